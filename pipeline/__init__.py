@@ -1,0 +1,17 @@
+"""Take-off analysis of spring-driven jumping robots from high-speed video.
+
+Stages (one module each): :mod:`pipeline.video` → :mod:`pipeline.markers` →
+:mod:`pipeline.tracking` → :mod:`pipeline.calibrate` → :mod:`pipeline.smoothing` →
+:mod:`pipeline.kinematics` → :mod:`pipeline.fit` ↔ :mod:`pipeline.model` → report.
+:mod:`pipeline.render` makes synthetic footage with exact ground truth from the model.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("pipeline")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0+unknown"
+
+G_MPS2 = 9.81
+"""Gravitational acceleration used throughout (m/s²)."""

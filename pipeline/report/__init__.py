@@ -1,0 +1,1 @@
+"""Figures and reports (HTML) of single trials, batches and design studies."""

@@ -1,0 +1,249 @@
+"""Robot specs: load, validate and describe the robot being analysed.
+
+A spec is a TOML file (see ``calibration/demonstrator.toml``)::
+
+    name = "rhomboid spring-linkage demonstrator"
+    segment_length_m = 0.15
+    [spring]
+    stiffness_per_knee_Nm_per_rad = 0.7
+    natural_angle_deg = 178.0
+    damping_per_knee_Nms_per_rad = 0.0     # optional, viscous, default 0
+    [masses_kg]
+    body = 0.1155          # joint B
+    upper_links = 0.0081   # both upper links together (uniform thin beams)
+    knees = 0.0634         # joints A and D together
+    lower_links = 0.0081   # both lower links together
+    foot = 0.0105          # joint F
+    [payload_kg]           # optional extra point masses, default 0
+    body = 0.0
+    knees = 0.0            # split equally between A and D
+    foot = 0.0
+
+Every key is checked: a missing or unknown key, a value of the wrong type or out of range
+raises :class:`~pipeline.errors.SpecError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import SpecError
+
+__all__ = ["Masses", "Payload", "RobotSpec", "load_robot", "default_robot_path", "MASS_KEYS"]
+
+MASS_KEYS = ("body", "upper_links", "knees", "lower_links", "foot")
+PAYLOAD_KEYS = ("body", "knees", "foot")
+
+
+@dataclass(frozen=True)
+class Masses:
+    """Lumped masses (kg) of the mass budget; links are per pair, knees for both joints."""
+
+    body: float
+    upper_links: float
+    knees: float
+    lower_links: float
+    foot: float
+
+    @property
+    def total(self) -> float:
+        return self.body + self.upper_links + self.knees + self.lower_links + self.foot
+
+
+@dataclass(frozen=True)
+class Payload:
+    """Extra point masses (kg) at joints: B, both knees together, F."""
+
+    body: float = 0.0
+    knees: float = 0.0
+    foot: float = 0.0
+
+    @property
+    def total(self) -> float:
+        return self.body + self.knees + self.foot
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A validated rhomboid spring-linkage robot (SI units)."""
+
+    name: str
+    segment_length_m: float
+    stiffness_per_knee_Nm_per_rad: float
+    natural_angle_rad: float
+    masses_kg: Masses
+    payload_kg: Payload = field(default_factory=Payload)
+    damping_per_knee_Nms_per_rad: float = 0.0
+    source: str = "<memory>"
+
+    def __post_init__(self) -> None:
+        def bad(key: str, msg: str) -> SpecError:
+            return SpecError(f"robot spec {self.source}: {key} {msg}")
+
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise bad("name", "must be a non-empty string")
+        _check_number(self.segment_length_m, "segment_length_m", bad, positive=True)
+        _check_number(self.stiffness_per_knee_Nm_per_rad, "spring.stiffness_per_knee_Nm_per_rad",
+                      bad, positive=True)
+        _check_number(self.damping_per_knee_Nms_per_rad, "spring.damping_per_knee_Nms_per_rad",
+                      bad, positive=False)
+        _check_number(self.natural_angle_rad, "spring.natural_angle_deg", bad, positive=None)
+        if not 0.0 < self.natural_angle_rad <= math.pi * (1 + 1e-12):
+            raise bad("spring.natural_angle_deg",
+                      f"must be in (0, 180], got {math.degrees(self.natural_angle_rad):g}")
+        for key in MASS_KEYS:
+            _check_number(getattr(self.masses_kg, key), f"masses_kg.{key}", bad, positive=False)
+        for key in PAYLOAD_KEYS:
+            _check_number(getattr(self.payload_kg, key), f"payload_kg.{key}", bad, positive=False)
+        if self.total_mass_kg <= 0.0:
+            raise bad("masses_kg", "must add up to a total mass > 0, got 0")
+
+    # -- derived quantities -------------------------------------------------------------
+    @property
+    def natural_angle_deg(self) -> float:
+        return math.degrees(self.natural_angle_rad)
+
+    @property
+    def characteristic_length_m(self) -> float:
+        """d = 2L, the leg length when straight."""
+        return 2.0 * self.segment_length_m
+
+    @property
+    def total_mass_kg(self) -> float:
+        return self.masses_kg.total + self.payload_kg.total
+
+    @property
+    def body_mass_kg(self) -> float:
+        """Point mass at joint B including payload."""
+        return self.masses_kg.body + self.payload_kg.body
+
+    @property
+    def knee_mass_kg(self) -> float:
+        """Point mass at both knees together including payload."""
+        return self.masses_kg.knees + self.payload_kg.knees
+
+    @property
+    def foot_mass_kg(self) -> float:
+        """Point mass at joint F including payload."""
+        return self.masses_kg.foot + self.payload_kg.foot
+
+    @property
+    def body_mass_fraction(self) -> float:
+        return self.body_mass_kg / self.total_mass_kg
+
+    def elastic_energy_J(self, knee_angle_rad: float) -> float:
+        """Elastic energy of both knee springs, ½k(θ₀−θ)² each."""
+        return self.stiffness_per_knee_Nm_per_rad * (self.natural_angle_rad - knee_angle_rad) ** 2
+
+    def replace(self, **changes: Any) -> "RobotSpec":
+        """A copy with fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_toml(self) -> str:
+        """The spec as TOML text that :func:`load_robot` reads back to an equal spec."""
+        lines = [
+            f"name = {_toml_str(self.name)}",
+            f"segment_length_m = {self.segment_length_m!r}",
+            "",
+            "[spring]",
+            f"stiffness_per_knee_Nm_per_rad = {self.stiffness_per_knee_Nm_per_rad!r}",
+            f"natural_angle_deg = {self.natural_angle_deg!r}",
+            f"damping_per_knee_Nms_per_rad = {self.damping_per_knee_Nms_per_rad!r}",
+            "",
+            "[masses_kg]",
+            *(f"{k} = {getattr(self.masses_kg, k)!r}" for k in MASS_KEYS),
+            "",
+            "[payload_kg]",
+            *(f"{k} = {getattr(self.payload_kg, k)!r}" for k in PAYLOAD_KEYS),
+        ]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, source: str = "<memory>") -> "RobotSpec":
+        """Build a spec from the parsed TOML mapping, checking every key."""
+
+        def bad(key: str, msg: str) -> SpecError:
+            return SpecError(f"robot spec {source}: {key} {msg}")
+
+        top = _section(data, "", {"name", "segment_length_m", "spring", "masses_kg", "payload_kg"},
+                       {"name", "segment_length_m", "spring", "masses_kg"}, bad)
+        spring = _section(top["spring"], "spring.",
+                          {"stiffness_per_knee_Nm_per_rad", "natural_angle_deg",
+                           "damping_per_knee_Nms_per_rad"},
+                          {"stiffness_per_knee_Nm_per_rad", "natural_angle_deg"}, bad)
+        masses = _section(top["masses_kg"], "masses_kg.", set(MASS_KEYS), set(MASS_KEYS), bad)
+        payload = _section(top.get("payload_kg", {}), "payload_kg.", set(PAYLOAD_KEYS), set(), bad)
+        natural_deg = spring["natural_angle_deg"]
+        _check_number(natural_deg, "spring.natural_angle_deg", bad, positive=None)
+        return cls(
+            name=top["name"],
+            segment_length_m=top["segment_length_m"],
+            stiffness_per_knee_Nm_per_rad=spring["stiffness_per_knee_Nm_per_rad"],
+            natural_angle_rad=math.radians(natural_deg),
+            damping_per_knee_Nms_per_rad=spring.get("damping_per_knee_Nms_per_rad", 0.0),
+            masses_kg=Masses(**{k: masses[k] for k in MASS_KEYS}),
+            payload_kg=Payload(**{k: payload.get(k, 0.0) for k in PAYLOAD_KEYS}),
+            source=source,
+        )
+
+
+def _toml_str(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _section(value: Any, prefix: str, allowed: set[str], required: set[str], bad) -> dict:
+    if not isinstance(value, Mapping):
+        raise bad(prefix.rstrip(".") or "file", "must be a table")
+    unknown = sorted(set(value) - allowed)
+    if unknown:
+        raise bad(prefix + unknown[0], "is not a known key "
+                  f"(expected one of: {', '.join(sorted(allowed))})")
+    missing = sorted(required - set(value))
+    if missing:
+        raise bad(prefix + missing[0], "is missing")
+    return dict(value)
+
+
+def _check_number(value: Any, key: str, bad, *, positive: bool | None) -> None:
+    """A finite real number; ``positive`` True: > 0, False: >= 0, None: any sign."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise bad(key, f"must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise bad(key, f"must be finite, got {value!r}")
+    if positive and value <= 0:
+        raise bad(key, f"must be > 0, got {value!r}")
+    if positive is False and value < 0:
+        raise bad(key, f"must be >= 0, got {value!r}")
+
+
+def default_robot_path() -> Path:
+    """The shipped demonstrator spec (``calibration/demonstrator.toml``)."""
+    return Path(str(resources.files("pipeline") / "data" / "demonstrator.toml"))
+
+
+def load_robot(path: str | Path | None = None) -> RobotSpec:
+    """Read and validate a robot spec TOML file; ``None`` gives the demonstrator.
+
+    Raises
+    ------
+    SpecError
+        If the file is missing, is not TOML, or any key is missing, unknown or invalid.
+    """
+    path = default_robot_path() if path is None else Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SpecError(f"robot spec {path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SpecError(f"robot spec {path}: cannot be read ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"robot spec {path}: not valid TOML ({exc})") from None
+    return RobotSpec.from_mapping(data, source=str(path))

@@ -1,0 +1,70 @@
+import json
+import math
+
+import pandas as pd
+import pytest
+
+from pipeline.cli import main
+from pipeline.model.linkage import simulate
+
+
+def test_help_lists_every_verb(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for verb in ("simulate",):
+        assert verb in out
+
+
+def test_simulate_prints_the_table_and_writes_outputs(tmp_path, capsys, demonstrator):
+    keep = tmp_path / "notes.txt"
+    keep.write_text("mine")
+    assert main(["simulate", "--charged-angle", "25", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    model = simulate(demonstrator, charged_angle_rad=math.radians(25)).takeoff
+    assert f"{model.com_vy_mps:.3f} m/s" in out and "premature" in out
+    assert "vertical KE of CoM" in out
+    summary = json.loads((tmp_path / "simulate.json").read_text())
+    assert summary["takeoff"]["com_vertical_velocity_mps"] == pytest.approx(model.com_vy_mps)
+    assert sum(summary["energy_fractions"].values()) == pytest.approx(1.0, abs=1e-6)
+    ts = pd.read_csv(tmp_path / "timeseries.csv")
+    assert ts["t_s"].iloc[-1] == pytest.approx(model.time_s)
+    for png in ("kinematics.png", "energy.png"):
+        assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert keep.read_text() == "mine"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_simulate_no_takeoff_is_an_error_without_outputs(tmp_path, capsys):
+    spec = tmp_path / "foot.toml"
+    spec.write_text("""name = "all at the foot"
+segment_length_m = 0.15
+[spring]
+stiffness_per_knee_Nm_per_rad = 0.7
+natural_angle_deg = 178.0
+[masses_kg]
+body = 0.0
+upper_links = 0.0
+knees = 0.0
+lower_links = 0.0
+foot = 0.2
+""")
+    out = tmp_path / "out"
+    assert main(["simulate", "--robot", str(spec), "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(spec) in err and "no take-off" in err
+    assert not out.exists()
+
+
+def test_simulate_bad_spec_and_bad_angle(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = 'x'\n")
+    assert main(["simulate", "--robot", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert str(bad) in err and "masses_kg is missing" in err
+    assert main(["simulate", "--charged-angle", "190"]) == 1
+    assert "--charged-angle" in capsys.readouterr().err
+
+
+def test_unknown_verb_is_a_usage_error(capsys):
+    assert main(["frobnicate"]) == 2
+    assert "unknown verb" in capsys.readouterr().err
