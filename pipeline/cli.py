@@ -1,6 +1,7 @@
 """Command line: a thin shell over the library. ``main(argv) -> exit code``.
 
     analyse simulate [--robot R.toml] [--charged-angle DEG] [--out DIR]
+    analyse render OUT.mp4 [options]
 """
 
 from __future__ import annotations
@@ -126,8 +127,121 @@ def cmd_simulate(argv: Sequence[str]) -> int:
     return EXIT_OK
 
 
+# -- render --------------------------------------------------------------------------------
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    if w < 64 or h < 64:
+        raise argparse.ArgumentTypeError(f"image size must be at least 64x64, got {text!r}")
+    return w, h
+
+
+def _pattern(text: str) -> tuple[int, int]:
+    try:
+        c, r = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS, got {text!r}") from None
+    if c < 2 or r < 2:
+        raise argparse.ArgumentTypeError(f"a pattern needs at least 2x2 inner corners, got {text!r}")
+    return c, r
+
+
+def _render_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="analyse render",
+        description="Render synthetic high-speed footage of a trial from the linkage model, with "
+                    "exact ground truth (<stem>.truth.csv, <stem>.truth.json, <stem>.robot.toml).")
+    p.add_argument("out", type=Path, metavar="OUT",
+                   help="video file (.mp4/.avi/.mov, .mkv lossless) or a folder for PNG frames")
+    p.add_argument("--robot", type=Path, default=None, help="robot spec TOML (default: demonstrator)")
+    p.add_argument("--charged-angle", type=float, default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG")
+    g = p.add_argument_group("trial")
+    g.add_argument("--hold-frames", type=int, default=30, help="static frames before release")
+    g.add_argument("--release-phase", type=float, default=0.37,
+                   help="release instant within its frame, in [0, 1) (default %(default)s)")
+    g.add_argument("--flight-frames", type=int, default=80, help="frames after take-off")
+    g.add_argument("--frames", type=int, default=None, help="total frames (overrides the above)")
+    g = p.add_argument_group("camera and sensor")
+    g.add_argument("--size", type=_size, default=(640, 480), metavar="WxH")
+    g.add_argument("--scale", type=float, default=None, metavar="PX_PER_M",
+                   help="pixels per metre in the marker plane (default: 0.94 x image height)")
+    g.add_argument("--focal-px", type=float, default=None, help="focal length in pixels")
+    g.add_argument("--roll", type=float, default=0.0, metavar="DEG", help="camera roll")
+    g.add_argument("--k1", type=float, default=0.0, help="radial distortion k1")
+    g.add_argument("--k2", type=float, default=0.0, help="radial distortion k2")
+    g.add_argument("--fps", type=float, default=1000.0, help="capture rate (default %(default)s)")
+    g.add_argument("--container-fps", type=float, default=None,
+                   help="frame rate written in the file (e.g. 30 for a playback-rate export)")
+    g.add_argument("--exposure-ms", type=float, default=1.0,
+                   help="exposure time; 0 renders without motion blur (default %(default)s)")
+    g.add_argument("--noise", type=float, default=2.0, help="sensor noise sigma, grey levels")
+    g.add_argument("--colour", action="store_true", help="BGR colour instead of grey")
+    g = p.add_argument_group("scene")
+    g.add_argument("--marker-diameter", type=float, default=12.0, metavar="PX")
+    g.add_argument("--dark-markers", action="store_true", help="dark discs on light backings")
+    g.add_argument("--plain-background", action="store_true", help="no background texture")
+    g.add_argument("--lighting", type=float, default=0.3,
+                   help="uneven lighting, relative peak-to-peak (default %(default)s)")
+    g.add_argument("--reflection", action="store_true", help="add a bright reflection spot")
+    g.add_argument("--timestamp", action="store_true", help="add a timestamp overlay")
+    g = p.add_argument_group("checkerboards")
+    g.add_argument("--checkerboards", type=int, default=0, metavar="N",
+                   help="also render N checkerboard images into <stem>_checkerboards/")
+    g.add_argument("--pattern", type=_pattern, default=(9, 6), metavar="COLSxROWS",
+                   help="inner corners of the checkerboard (default 9x6)")
+    g.add_argument("--square-mm", type=float, default=25.0)
+    p.add_argument("--seed", type=int, default=0)
+    return p
+
+
+def cmd_render(argv: Sequence[str]) -> int:
+    from .render import Scene, Sensor, default_camera, render_checkerboards, render_trial
+    from .robot import load_robot
+
+    args = _render_parser().parse_args(argv)
+    spec = load_robot(args.robot)
+    w, h = args.size
+    kw = {} if args.focal_px is None else {"focal_px": args.focal_px}
+    try:
+        camera = default_camera(w, h, scale_px_per_m=args.scale, k1=args.k1, k2=args.k2,
+                                roll_deg=args.roll, **kw)
+        sensor = Sensor(fps=args.fps, container_fps=args.container_fps,
+                        exposure_s=args.exposure_ms * 1e-3, noise_sigma=args.noise,
+                        colour=args.colour)
+        scene = Scene(marker_diameter_px=args.marker_diameter, light_markers=not args.dark_markers,
+                      textured_background=not args.plain_background,
+                      uneven_lighting=args.lighting, reflection_spot=args.reflection,
+                      timestamp=args.timestamp)
+        truth = render_trial(spec, args.out, camera=camera, sensor=sensor, scene=scene,
+                             charged_angle_rad=math.radians(args.charged_angle),
+                             hold_frames=args.hold_frames, release_phase=args.release_phase,
+                             flight_frames=args.flight_frames, n_frames=args.frames,
+                             seed=args.seed)
+    except ValueError as exc:
+        raise PipelineError(str(exc)) from None
+    line = f"wrote {args.out} ({truth['frames']} frames, {w}x{h}) with its truth"
+    if truth["took_off"]:
+        to = truth["takeoff"]
+        line += (f"; release {truth['release_time_s'] * 1e3:.2f} ms, take-off "
+                 f"{to['time_s'] * 1e3:.2f} ms at {to['knee_angle_deg']:.1f}°, "
+                 f"{to['com_vertical_velocity_mps']:.3f} m/s")
+    else:
+        line += f"; {truth['no_takeoff_reason']}"
+    print(line)
+    if args.checkerboards:
+        folder = args.out.parent / f"{args.out.stem}_checkerboards"
+        boards = render_checkerboards(camera, folder, n_images=args.checkerboards,
+                                      pattern=args.pattern, square_m=args.square_mm * 1e-3,
+                                      noise_sigma=args.noise, seed=args.seed)
+        print(f"wrote {len(boards.paths)} checkerboard images to {folder}")
+    return EXIT_OK
+
+
 # -- dispatch ------------------------------------------------------------------------------
 VERBS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
+    "render": (cmd_render, "render synthetic footage of a trial with exact ground truth"),
     "simulate": (cmd_simulate, "simulate a robot spec's take-off with the linkage model"),
 }
 

@@ -43,7 +43,8 @@ def staged_dir(final: Path) -> Iterator[Path]:
 def staged_files(directory: Path) -> Iterator[Path]:
     """Yield a staging folder whose files are moved into ``directory`` on success.
 
-    Other files already in ``directory`` are kept; files of the same name are replaced.
+    Other files already in ``directory`` are kept; files (and folders) of the same name are
+    replaced.
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -51,6 +52,9 @@ def staged_files(directory: Path) -> Iterator[Path]:
     try:
         yield tmp
         for item in sorted(tmp.iterdir()):
-            os.replace(item, directory / item.name)
+            dest = directory / item.name
+            if dest.is_dir() and not dest.is_symlink():
+                os.replace(dest, tmp / f".old-{item.name}")
+            os.replace(item, dest)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

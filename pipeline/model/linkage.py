@@ -293,6 +293,8 @@ class LinkageResult:
     takeoff: TakeoffState | None
     reason: str | None
     timeseries: pd.DataFrame = field(repr=False)
+    solution: object = field(default=None, repr=False)
+    """Dense solution ``t → [θ, θ̇, dissipated]`` over the phase (``None`` if nothing moved)."""
 
     @property
     def took_off(self) -> bool:
@@ -307,7 +309,7 @@ class LinkageResult:
 def simulate(model: RobotSpec | Linkage, *, charged_angle_rad: float,
              t_max_s: float = 2.0, sample_interval_s: float = 1e-4,
              tolerance_rad: float = DEFAULT_TOLERANCE_RAD,
-             rtol: float = 1e-10) -> LinkageResult:
+             stop_at_stall: bool = True, rtol: float = 1e-10) -> LinkageResult:
     """Integrate the acceleration phase from rest at the charged angle to take-off.
 
     Parameters
@@ -322,6 +324,9 @@ def simulate(model: RobotSpec | Linkage, *, charged_angle_rad: float,
         Spacing of the returned time series; the final state is always its last row.
     tolerance_rad
         Idealised band for the classification.
+    stop_at_stall
+        End the phase when the knee stops extending (the default); ``False`` follows the
+        linkage oscillating on the ground up to ``t_max_s`` (rendering a failed jump).
 
     Returns
     -------
@@ -376,14 +381,15 @@ def simulate(model: RobotSpec | Linkage, *, charged_angle_rad: float,
 
     for ev, direction in ((grf_zero, -1), (straight, 1), (stalled, -1)):
         ev.terminal, ev.direction = True, direction
+    stalled.terminal = stop_at_stall
 
     t_eval = np.arange(0.0, t_max_s, sample_interval_s)
     sol = solve_ivp(rhs, (0.0, t_max_s), (theta0, 0.0, 0.0), method="DOP853",
-                    t_eval=t_eval, events=(grf_zero, straight, stalled),
+                    t_eval=t_eval, events=(grf_zero, straight, stalled), dense_output=True,
                     rtol=rtol, atol=(1e-12, 1e-10, 1e-12 * max(stored, 1e-12)))
     if sol.status == -1:
         raise RuntimeError(f"linkage integration failed: {sol.message}")
-    hit = [i for i, te in enumerate(sol.t_events) if len(te)]
+    hit = [i for i, te in enumerate(sol.t_events) if len(te) and (i != 2 or stop_at_stall)]
     if hit:
         i = hit[0]
         t_end, y_end = float(sol.t_events[i][0]), sol.y_events[i][0]
@@ -398,7 +404,7 @@ def simulate(model: RobotSpec | Linkage, *, charged_angle_rad: float,
         reason = {1: f"no take-off: the legs straightened (180°) first, {where}",
                   2: f"no take-off: the linkage stopped extending {where}"}.get(
             hit[0] if hit else -1, f"no take-off within {t_max_s:g} s ({where})")
-        return LinkageResult(theta0, stored, None, reason, ts)
+        return LinkageResult(theta0, stored, None, reason, ts, sol.sol)
 
     last = ts.iloc[-1]
     energy = EnergyBreakdown.from_columns(last)
@@ -410,4 +416,4 @@ def simulate(model: RobotSpec | Linkage, *, charged_angle_rad: float,
                                         tolerance=tolerance_rad),
         stored_energy_J=stored, characteristic_length_m=d, energy=energy, g=lk.g,
     )
-    return LinkageResult(theta0, stored, takeoff, None, ts)
+    return LinkageResult(theta0, stored, takeoff, None, ts, sol.sol)

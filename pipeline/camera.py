@@ -1,0 +1,132 @@
+"""Pinhole camera with OpenCV's radial distortion, looking square-on at the marker plane.
+
+Image frame: pixels, x right, y down, origin at the top-left pixel's centre. World frame (the
+marker plane): metres, x right, y up, origin at the foot's resting ground contact.
+
+A world point maps to the *ideal* (undistorted) image as ``origin + s·R(roll)·(x, −y)`` with
+``s`` px/m, then to the recorded image by OpenCV's model about the principal point:
+``x_n = (u − c_x)/f``, ``r² = x_n² + y_n²``, ``u_d = c_x + f·x_n·(1 + k₁r² + k₂r⁴)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = ["Camera"]
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Intrinsics (focal length, principal point, k1, k2) and the marker plane's placement.
+
+    ``roll_deg`` is the angle by which the world's up direction appears turned anticlockwise in
+    the image; ``origin_px`` is where the world origin lands in the ideal image.
+    """
+
+    width_px: int
+    height_px: int
+    scale_px_per_m: float
+    origin_px: tuple[float, float]
+    focal_px: float = 1500.0
+    principal_px: tuple[float, float] | None = None
+    k1: float = 0.0
+    k2: float = 0.0
+    roll_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.width_px <= 0 or self.height_px <= 0:
+            raise ValueError(f"image size must be positive, got {self.width_px}x{self.height_px}")
+        if not self.scale_px_per_m > 0 or not self.focal_px > 0:
+            raise ValueError("scale_px_per_m and focal_px must be > 0")
+
+    @property
+    def principal(self) -> tuple[float, float]:
+        if self.principal_px is not None:
+            return self.principal_px
+        return ((self.width_px - 1) / 2.0, (self.height_px - 1) / 2.0)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """3×3 camera matrix K."""
+        cx, cy = self.principal
+        return np.array([[self.focal_px, 0.0, cx], [0.0, self.focal_px, cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def distortion(self) -> np.ndarray:
+        """OpenCV distortion vector (k1, k2, p1, p2, k3)."""
+        return np.array([self.k1, self.k2, 0.0, 0.0, 0.0])
+
+    @property
+    def distorted(self) -> bool:
+        return self.k1 != 0.0 or self.k2 != 0.0
+
+    @property
+    def distance_m(self) -> float:
+        """Distance of the marker plane from the camera centre."""
+        return self.focal_px / self.scale_px_per_m
+
+    def _rotation(self) -> np.ndarray:
+        a = math.radians(self.roll_deg)
+        # world up (0, 1) appears at angle `roll` anticlockwise from image up (0, −1)
+        return np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])
+
+    def world_to_ideal(self, xy_m: np.ndarray) -> np.ndarray:
+        """World points ``(..., 2)`` in metres to ideal (undistorted) pixels."""
+        xy = np.asarray(xy_m, dtype=float)
+        img = np.stack([xy[..., 0], -xy[..., 1]], axis=-1) @ self._rotation().T
+        return np.asarray(self.origin_px) + self.scale_px_per_m * img
+
+    def ideal_to_world(self, uv_px: np.ndarray) -> np.ndarray:
+        """Ideal pixels ``(..., 2)`` to world metres in the marker plane."""
+        img = (np.asarray(uv_px, dtype=float) - np.asarray(self.origin_px)) / self.scale_px_per_m
+        xy = img @ self._rotation()
+        return np.stack([xy[..., 0], -xy[..., 1]], axis=-1)
+
+    def distort(self, uv_px: np.ndarray) -> np.ndarray:
+        """Ideal pixels to recorded (distorted) pixels."""
+        uv = np.asarray(uv_px, dtype=float)
+        if not self.distorted:
+            return uv.copy()
+        c = np.asarray(self.principal)
+        n = (uv - c) / self.focal_px
+        r2 = (n * n).sum(axis=-1, keepdims=True)
+        return c + self.focal_px * n * (1.0 + self.k1 * r2 + self.k2 * r2 * r2)
+
+    def undistort(self, uv_px: np.ndarray) -> np.ndarray:
+        """Recorded pixels to ideal pixels (OpenCV's iterative inverse, to 1e-9 px)."""
+        uv = np.asarray(uv_px, dtype=float)
+        if not self.distorted:
+            return uv.copy()
+        return undistort_points(uv, self.matrix, self.distortion)
+
+    def world_to_image(self, xy_m: np.ndarray) -> np.ndarray:
+        """World metres to recorded pixels."""
+        return self.distort(self.world_to_ideal(xy_m))
+
+    def as_dict(self) -> dict:
+        return {
+            "width_px": self.width_px, "height_px": self.height_px,
+            "scale_px_per_m": self.scale_px_per_m, "origin_px": list(self.origin_px),
+            "focal_px": self.focal_px, "principal_px": list(self.principal),
+            "k1": self.k1, "k2": self.k2, "roll_deg": self.roll_deg,
+        }
+
+
+def undistort_points(uv_px: np.ndarray, matrix: np.ndarray, distortion: np.ndarray
+                     ) -> np.ndarray:
+    """Distorted pixels ``(..., 2)`` to ideal pixels with camera matrix ``matrix``."""
+    uv = np.asarray(uv_px, dtype=float)
+    flat = uv.reshape(-1, 1, 2)
+    ok = np.isfinite(flat).all(axis=-1).ravel()
+    out = np.full_like(flat, np.nan)
+    if ok.any():
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+        if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4: the iterating variant
+            out[ok] = cv2.undistortPointsIter(flat[ok], matrix, distortion, None, matrix, crit)
+        else:  # OpenCV 5: undistortPoints takes the criteria
+            out[ok] = cv2.undistortPoints(flat[ok], matrix, distortion, P=matrix, criteria=crit)
+    return out.reshape(uv.shape)

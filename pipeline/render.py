@@ -1,0 +1,626 @@
+"""Synthetic high-speed footage of a whole trial, with exact ground truth.
+
+A trial is a static hold at the charged knee angle, the release at a sub-frame instant, the
+acceleration phase of the linkage model, take-off and free flight (:mod:`pipeline.model.flight`).
+It is filmed by a :class:`~pipeline.camera.Camera` (pinhole, radial distortion, roll) with a
+:class:`Sensor` (capture rate, exposure, noise) looking at a :class:`Scene` (ground, textured and
+unevenly lit background, body casing, links, disc markers on a contrasting backing, optional
+distractors). Frame ``i`` is exposed over ``[t_i − e/2, t_i + e/2]`` with ``t_i = i / fps``;
+motion blur integrates sub-frames over the exposure.
+
+Truth per frame (``<stem>.truth.csv``): ``frame, t_s, phase, knee_angle_rad, knee_rate_radps,
+foot_y_m, com_y_m, com_vy_mps`` and for each joint J in B, A, D, F: ``J_x_m, J_y_m`` (world),
+``J_x_px, J_y_px`` (recorded image, at mid-exposure), ``J_x_px_exp, J_y_px_exp`` (recorded image,
+averaged over the exposure as rendered), ``J_x_ideal_px, J_y_ideal_px`` (undistorted image).
+Per trial (``<stem>.truth.json``): release, take-off, stored energy, efficiency, the camera, the
+sensor and the scene; the robot spec used is written as ``<stem>.robot.toml``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from . import G_MPS2
+from . import columns as col
+from .camera import Camera
+from .model.flight import FlightSolution, fly
+from .model.linkage import Linkage, LinkageResult, joint_positions, simulate
+from .output import staged_files
+from .robot import RobotSpec
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Sensor", "Scene", "TrialMotion", "trial_motion", "FrameRenderer", "render_trial",
+           "render_checkerboards", "default_camera", "CheckerboardSet"]
+
+HOLD, ACCELERATION, FLIGHT = "hold", "acceleration", "flight"
+
+
+# ------------------------------------------------------------------------------------------
+# motion
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class TrialMotion:
+    """Continuous motion of a trial: hold, release at ``release_time_s``, stance, flight."""
+
+    spec: RobotSpec
+    linkage: Linkage
+    charged_angle_rad: float
+    release_time_s: float
+    end_time_s: float
+    stance: LinkageResult
+    flight: FlightSolution | None
+
+    @property
+    def took_off(self) -> bool:
+        return self.stance.took_off
+
+    @property
+    def takeoff_time_s(self) -> float | None:
+        """Take-off instant in clip time (``None`` if it never takes off)."""
+        return self.release_time_s + self.stance.takeoff.time_s if self.took_off else None
+
+    def state(self, t) -> dict[str, np.ndarray]:
+        """Knee angle and rate, foot height and rate at clip times ``t`` (1-D)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        theta = np.full(t.shape, self.charged_angle_rad)
+        rate, y, yd = np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)
+        phase = np.full(t.shape, HOLD, dtype=object)
+        tau = t - self.release_time_s
+        t_stance_end = float(self.stance.final[col.T])
+        stance = (tau >= 0) & (tau <= t_stance_end)
+        if stance.any():
+            th, w, _ = self.stance.solution(tau[stance])
+            theta[stance], rate[stance] = th, w
+            phase[stance] = ACCELERATION
+        after = tau > t_stance_end
+        if after.any():
+            if self.flight is not None:
+                yf, th, ydf, w = self.flight(np.minimum(tau[after], self.flight.t_end))
+                y[after], theta[after], yd[after], rate[after] = yf, th, ydf, w
+                phase[after] = FLIGHT
+            else:  # never took off: it stays where it stopped
+                theta[after] = float(self.stance.final[col.KNEE_ANGLE])
+                phase[after] = ACCELERATION
+        return {"phase": phase, col.KNEE_ANGLE: theta, col.KNEE_RATE: rate,
+                col.FOOT_Y: y, "foot_vy_mps": yd}
+
+    def joints_world(self, t) -> np.ndarray:
+        """World positions (m) of B, A, D, F at times ``t``: shape ``(n, 4, 2)``."""
+        st = self.state(t)
+        rel = joint_positions(st[col.KNEE_ANGLE], self.spec.segment_length_m)
+        out = np.stack([rel[j] for j in col.JOINTS], axis=1)
+        out[:, :, 1] += st[col.FOOT_Y][:, None]
+        return out
+
+    def com(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """CoM height (m) and vertical velocity (m/s) at times ``t``."""
+        st = self.state(t)
+        lk, th, w = self.linkage, st[col.KNEE_ANGLE], st[col.KNEE_RATE]
+        return (st[col.FOOT_Y] + lk.com_height(th), st["foot_vy_mps"] + lk.com_velocity(th, w))
+
+
+def trial_motion(spec: RobotSpec, *, charged_angle_rad: float, release_time_s: float,
+                 end_time_s: float) -> TrialMotion:
+    """Integrate a whole trial: stance from ``release_time_s``, then flight to ``end_time_s``."""
+    lk = Linkage.from_spec(spec)
+    horizon = max(end_time_s - release_time_s, 1e-6)
+    stance = simulate(lk, charged_angle_rad=charged_angle_rad, t_max_s=horizon,
+                      stop_at_stall=False)
+    if stance.solution is None:
+        raise ValueError(f"robot spec {spec.source}: {stance.reason}")
+    flight = None
+    if stance.took_off:
+        to = stance.takeoff
+        flight = fly(lk, t0=to.time_s, knee_angle_rad=to.knee_angle_rad,
+                     knee_rate_radps=to.knee_rate_radps, t_end=max(horizon, to.time_s))
+    return TrialMotion(spec, lk, charged_angle_rad, release_time_s, end_time_s, stance, flight)
+
+
+# ------------------------------------------------------------------------------------------
+# configuration
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Sensor:
+    """Capture rate, the rate the container claims, exposure (0: no blur), noise, output."""
+
+    fps: float = 1000.0
+    container_fps: float | None = None
+    exposure_s: float = 0.0
+    noise_sigma: float = 2.0
+    colour: bool = False
+    max_blur_step_px: float = 0.5
+
+    @property
+    def written_fps(self) -> float:
+        return self.fps if self.container_fps is None else self.container_fps
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What is in front of the camera (sizes in px refer to the recorded image)."""
+
+    marker_diameter_px: float = 12.0
+    backing_ratio: float = 2.0        # backing disc diameter / marker diameter
+    light_markers: bool = True        # light discs on dark backings (else dark on light)
+    textured_background: bool = True
+    uneven_lighting: float = 0.3      # peak-to-peak relative illumination change
+    reflection_spot: bool = False
+    timestamp: bool = False
+    link_width_m: float = 0.010
+    casing_size_m: tuple[float, float] = (0.09, 0.06)
+    texture_seed: int = 7
+
+
+def default_camera(width_px: int = 640, height_px: int = 480, *, scale_px_per_m: float | None
+                   = None, **kw) -> Camera:
+    """A camera framing the robot: foot at the bottom centre, room above for early flight."""
+    scale = scale_px_per_m if scale_px_per_m is not None else 0.9375 * height_px
+    origin = (width_px / 2.0 - 0.5, height_px - 0.085 * height_px)
+    return Camera(width_px, height_px, scale, origin, focal_px=kw.pop("focal_px", 1.25 * width_px),
+                  **kw)
+
+
+# ------------------------------------------------------------------------------------------
+# drawing
+# ------------------------------------------------------------------------------------------
+def _disc_coverage(cx: float, cy: float, radii: tuple[float, ...], x0: int, y0: int, w: int,
+                   h: int) -> list[np.ndarray]:
+    """Fraction of each pixel of the box ``[x0, x0+w) × [y0, y0+h)`` inside concentric discs.
+
+    2×2 sub-samples with a linear edge ramp: the coverage centroid is within 0.005 px of the
+    disc centre. Returns one ``(h, w)`` array per radius.
+    """
+    xs = (np.arange(x0, x0 + w)[:, None] + _SUB).ravel() - cx
+    ys = (np.arange(y0, y0 + h)[:, None] + _SUB).ravel() - cy
+    d = np.sqrt(ys[:, None] ** 2 + xs[None, :] ** 2)
+    out = []
+    for r in radii:
+        cov = np.minimum(np.maximum(r + 0.25 - d, 0.0), 0.5)
+        out.append(cov.reshape(h, 2, w, 2).sum(axis=(1, 3)) * 0.5)
+    return out
+
+
+_SUB = np.array([-0.25, 0.25])
+
+
+class FrameRenderer:
+    """Renders frames of a trial one at a time (streamed; nothing but the background is kept).
+
+    Parameters
+    ----------
+    motion, camera, sensor, scene
+        The trial and how it is filmed.
+    seed
+        Seeds the sensor noise; the same seed gives the same frames.
+    """
+
+    def __init__(self, motion: TrialMotion, camera: Camera, *, sensor: Sensor = Sensor(),
+                 scene: Scene = Scene(), seed: int = 0) -> None:
+        self.motion, self.camera, self.sensor, self.scene = motion, camera, sensor, scene
+        self.n_channels = 3 if sensor.colour else 1
+        self.rng = np.random.default_rng(seed)
+        self.marker_r = scene.marker_diameter_px / 2.0
+        self.backing_r = self.marker_r * scene.backing_ratio
+        light = scene.light_markers
+        self.marker_level = np.array([235.0] * self.n_channels if light else [22.0] * self.n_channels)
+        self.backing_level = np.array([20.0] * self.n_channels if light else [238.0] * self.n_channels)
+        self.link_colour = (55.0,) if not sensor.colour else (40.0, 70.0, 110.0)
+        self.casing_colour = (175.0,) if not sensor.colour else (60.0, 110.0, 200.0)
+        self.plate_colour = (120.0,) if not sensor.colour else (90.0, 90.0, 90.0)
+        self._make_background()
+        self._make_noise()
+
+    # -- static parts ------------------------------------------------------------------------
+    def _illumination(self) -> np.ndarray:
+        h, w = self.camera.height_px, self.camera.width_px
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        a = self.scene.uneven_lighting
+        ramp = 1.0 + a * (0.5 - xx / max(w - 1, 1)) * 0.8
+        vign = 1.0 - a * 0.4 * (((xx - w / 2) / w) ** 2 + ((yy - h / 2) / h) ** 2)
+        return (ramp * vign).astype(np.float32)
+
+    def _make_background(self) -> None:
+        cam, scene = self.camera, self.scene
+        h, w, c = cam.height_px, cam.width_px, self.n_channels
+        rng = np.random.default_rng(scene.texture_seed)
+        base = np.array([105.0] * c if c == 1 else [120.0, 105.0, 95.0], dtype=np.float32)
+        img = np.broadcast_to(base, (h, w, c)).astype(np.float32).copy()
+        if scene.textured_background:
+            for sigma, amp in ((12.0, 14.0), (3.0, 6.0)):
+                field_ = cv2.GaussianBlur(rng.normal(size=(h, w)).astype(np.float32), (0, 0), sigma)
+                field_ *= amp / max(float(field_.std()), 1e-6)
+                img += field_[:, :, None]
+        # the ground: everything below the foot plate's underside, traced through the lens
+        ground_y = -(self.backing_r + 6.0) / cam.scale_px_per_m
+        grid = np.stack(np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float)), -1)
+        world_y = cam.ideal_to_world(cam.undistort(grid.reshape(-1, 2)))[:, 1].reshape(h, w)
+        m = np.clip((ground_y - world_y) * cam.scale_px_per_m + 0.5, 0.0, 1.0)
+        m = m.astype(np.float32)[:, :, None]
+        floor = np.array([70.0] * c if c == 1 else [60.0, 75.0, 85.0], dtype=np.float32)
+        img = img * (1 - m) + (floor + 0.4 * (img - base)) * m
+        self.ground_y_m = ground_y
+        self.illumination = self._illumination()
+        img *= self.illumination[:, :, None]
+        if scene.reflection_spot:
+            spot = cam.world_to_image(np.array([0.11, 0.16]))
+            self.reflection_px = spot
+            yy, xx = np.mgrid[0:h, 0:w]
+            s = self.marker_r * 0.8
+            img += (300.0 * np.exp(-((xx - spot[0]) ** 2 + (yy - spot[1]) ** 2) / (2 * s * s))
+                    )[:, :, None].astype(np.float32)
+        bg = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        self.background = bg[:, :, 0].copy() if c == 1 else bg
+
+    def _make_noise(self) -> None:
+        sigma = self.sensor.noise_sigma
+        self.noise_pad = 64
+        if sigma <= 0:
+            self.noise_bank = None
+            return
+        h, w = self.camera.height_px + self.noise_pad, self.camera.width_px + self.noise_pad
+        shape = (h, w) if self.n_channels == 1 else (h, w, 3)
+        bank = [np.rint(self.rng.normal(0.0, sigma, size=shape)).astype(np.int16)
+                for _ in range(6)]
+        self.noise_bank = [(np.clip(b, 0, 255).astype(np.uint8), np.clip(-b, 0, 255).astype(np.uint8))
+                           for b in bank]
+
+    # -- per frame ---------------------------------------------------------------------------
+    def frame_time(self, i: int) -> float:
+        return i / self.sensor.fps
+
+    def _subframe_times(self, i: int) -> np.ndarray:
+        t = self.frame_time(i)
+        e = self.sensor.exposure_s
+        if e <= 0:
+            return np.array([t])
+        probe = t + e * np.array([-0.5, 0.0, 0.5])
+        px = self.camera.world_to_image(self.motion.joints_world(probe))
+        span = float(np.max(np.linalg.norm(px[2] - px[0], axis=-1)) +
+                     np.max(np.linalg.norm(px[1] - px[0], axis=-1)))
+        n = int(np.clip(math.ceil(span / self.sensor.max_blur_step_px), 1, 256))
+        return t + e * ((np.arange(n) + 0.5) / n - 0.5)
+
+    def _robot_polys(self, joints_px: np.ndarray, joints_m: np.ndarray) -> list[np.ndarray]:
+        """Polygons (image px) of the casing, the four links and the foot plate."""
+        cam, scene = self.camera, self.scene
+        b, f = joints_m[0], joints_m[3]
+        cw, ch = scene.casing_size_m
+        gap = self.backing_r / cam.scale_px_per_m
+        casing = cam.world_to_image(b + np.array([[-cw / 2, gap], [cw / 2, gap],
+                                                  [cw / 2, gap + ch], [-cw / 2, gap + ch]]))
+        pw = 0.06
+        plate = cam.world_to_image(f + np.array([[-pw / 2, -gap - 0.004], [pw / 2, -gap - 0.004],
+                                                 [pw / 2, -gap + 0.002], [-pw / 2, -gap + 0.002]]))
+        half = 0.5 * scene.link_width_m * cam.scale_px_per_m
+        links = []
+        for i, j in ((0, 1), (1, 3), (0, 2), (2, 3)):
+            p, q = joints_px[i], joints_px[j]
+            d = q - p
+            n = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9) * half
+            links.append(np.array([p + n, q + n, q - n, p - n]))
+        return [casing, plate] + links
+
+    def render(self, i: int) -> tuple[np.ndarray, dict]:
+        """Frame ``i`` as uint8 (``H×W`` grey or ``H×W×3`` BGR) and its truth row."""
+        cam = self.camera
+        times = self._subframe_times(i)
+        joints_m = self.motion.joints_world(times)                # (n, 4, 2)
+        ideal = cam.world_to_ideal(joints_m)
+        joints_px = cam.distort(ideal)
+        pad = int(math.ceil(self.backing_r)) + 4
+        polys = [self._robot_polys(joints_px[k], joints_m[k]) for k in range(len(times))]
+        pts = np.concatenate([np.concatenate(p) for p in polys] + [joints_px.reshape(-1, 2)])
+        x0 = int(np.clip(np.floor(pts[:, 0].min()) - pad, 0, cam.width_px))
+        x1 = int(np.clip(np.ceil(pts[:, 0].max()) + pad + 1, 0, cam.width_px))
+        y0 = int(np.clip(np.floor(pts[:, 1].min()) - pad, 0, cam.height_px))
+        y1 = int(np.clip(np.ceil(pts[:, 1].max()) + pad + 1, 0, cam.height_px))
+        frame = self.background.copy()
+        if x1 > x0 and y1 > y0:
+            acc = np.zeros((y1 - y0, x1 - x0, self.n_channels), np.float32)
+            for k in range(len(times)):
+                acc += self._draw_robot(polys[k], joints_px[k], x0, y0, x1, y1)
+            region = np.clip(np.rint(acc / len(times)), 0, 255).astype(np.uint8)
+            frame[y0:y1, x0:x1] = region if self.n_channels == 3 else region[:, :, 0]
+        self._add_noise(frame)
+        t = self.frame_time(i)
+        if self.scene.timestamp:
+            self._draw_timestamp(frame, i, t)
+        return frame, self._truth_row(i, t, joints_px.mean(axis=0))
+
+    def _draw_robot(self, polys, joints_px, x0, y0, x1, y1) -> np.ndarray:
+        region = self.background[y0:y1, x0:x1].copy()
+        if region.ndim == 2:
+            region = region[:, :, None]
+        region = np.ascontiguousarray(region)
+        shift = 4
+        off = np.array([x0, y0])
+        colours = [self.casing_colour, self.plate_colour] + [self.link_colour] * 4
+        light = self._light_at(joints_px[0])
+        for poly, colour in zip(polys, colours):
+            p = np.round((poly - off) * (1 << shift)).astype(np.int32)
+            cv2.fillConvexPoly(region, p, tuple(c * light for c in colour), cv2.LINE_AA, shift)
+        out = region.astype(np.float32)
+        h, w = out.shape[:2]
+        for (cx, cy) in joints_px:
+            lx, ly = cx - x0, cy - y0
+            light = float(self._light_at((cx, cy)))
+            bx0 = int(math.floor(lx - self.backing_r - 2))
+            by0 = int(math.floor(ly - self.backing_r - 2))
+            size = int(math.ceil(2 * self.backing_r + 5))
+            sx0, sy0 = max(bx0, 0), max(by0, 0)
+            sx1, sy1 = min(bx0 + size, w), min(by0 + size, h)
+            if sx1 <= sx0 or sy1 <= sy0:
+                continue
+            pw, ph = sx1 - sx0, sy1 - sy0
+            back, disc = _disc_coverage(lx, ly, (self.backing_r, self.marker_r), sx0, sy0, pw, ph)
+            patch = out[sy0:sy1, sx0:sx1]
+            patch += (self.backing_level * light - patch) * back[:, :, None]
+            patch += (self.marker_level * light - patch) * disc[:, :, None]
+        return out
+
+    def _light_at(self, xy) -> float:
+        u = min(max(int(round(float(xy[0]))), 0), self.camera.width_px - 1)
+        v = min(max(int(round(float(xy[1]))), 0), self.camera.height_px - 1)
+        return float(self.illumination[v, u])
+
+    def _add_noise(self, frame: np.ndarray) -> None:
+        if self.noise_bank is None:
+            return
+        pos, neg = self.noise_bank[self.rng.integers(len(self.noise_bank))]
+        dy, dx = self.rng.integers(0, self.noise_pad, size=2)
+        h, w = frame.shape[:2]
+        cv2.add(frame, pos[dy:dy + h, dx:dx + w], dst=frame)
+        cv2.subtract(frame, neg[dy:dy + h, dx:dx + w], dst=frame)
+
+    def _draw_timestamp(self, frame: np.ndarray, i: int, t: float) -> None:
+        text = f"{t * 1e3:10.3f} ms   #{i:06d}"
+        scale = max(self.camera.height_px / 900.0, 0.4)
+        (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+        white = 255 if frame.ndim == 2 else (255, 255, 255)
+        black = 0 if frame.ndim == 2 else (0, 0, 0)
+        cv2.rectangle(frame, (4, 4), (12 + tw, 12 + th + base), black, -1)
+        cv2.putText(frame, text, (8, 8 + th), cv2.FONT_HERSHEY_SIMPLEX, scale, white, 1,
+                    cv2.LINE_AA)
+
+    def _truth_row(self, i: int, t: float, exposure_px: np.ndarray) -> dict:
+        m = self.motion
+        st = m.state([t])
+        jm = m.joints_world([t])[0]
+        ideal = self.camera.world_to_ideal(jm)
+        px = self.camera.distort(ideal)
+        com_y, com_vy = m.com([t])
+        row = {col.FRAME: i, col.T: t, "phase": st["phase"][0],
+               col.KNEE_ANGLE: st[col.KNEE_ANGLE][0], col.KNEE_RATE: st[col.KNEE_RATE][0],
+               col.FOOT_Y: st[col.FOOT_Y][0], col.COM_Y: com_y[0], col.COM_VY: com_vy[0]}
+        for k, j in enumerate(col.JOINTS):
+            row[f"{j}_x_m"], row[f"{j}_y_m"] = jm[k]
+            row[f"{j}_x_px"], row[f"{j}_y_px"] = px[k]
+            row[f"{j}_x_px_exp"], row[f"{j}_y_px_exp"] = exposure_px[k]
+            row[f"{j}_x_ideal_px"], row[f"{j}_y_ideal_px"] = ideal[k]
+        return row
+
+    def frames(self, n_frames: int) -> Iterator[tuple[np.ndarray, dict]]:
+        for i in range(n_frames):
+            yield self.render(i)
+
+
+# ------------------------------------------------------------------------------------------
+# whole trials on disk
+# ------------------------------------------------------------------------------------------
+FOURCC = {".mp4": "mp4v", ".avi": "MJPG", ".mkv": "FFV1", ".mov": "mp4v"}
+
+
+def trial_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor: Sensor,
+                  scene: Scene, seed: int, video: str) -> dict:
+    """The per-trial truth (JSON-ready)."""
+    fps = sensor.fps
+    out = {
+        "video": video, "fps": fps, "container_fps": sensor.written_fps, "frames": n_frames,
+        "width": camera.width_px, "height": camera.height_px, "seed": seed,
+        "robot": motion.spec.name,
+        "charged_knee_angle_deg": math.degrees(motion.charged_angle_rad),
+        "stored_energy_J": motion.stance.stored_energy_J,
+        "release_time_s": motion.release_time_s, "release_frame": motion.release_time_s * fps,
+        "took_off": motion.took_off,
+        "camera": camera.as_dict(), "sensor": asdict(sensor), "scene": asdict(scene),
+    }
+    if motion.took_off:
+        to = motion.stance.takeoff
+        t_to = motion.takeoff_time_s
+        out.update({
+            "takeoff": {"time_s": t_to, "frame": t_to * fps, "knee_angle_deg": to.knee_angle_deg,
+                        "knee_rate_radps": to.knee_rate_radps,
+                        "com_vertical_velocity_mps": to.com_vy_mps,
+                        "com_height_m": to.com_height_m, "classification": to.classification},
+            "acceleration_time_s": to.time_s,
+            "efficiency": to.efficiency, "jump_height_m": to.jump_height_m,
+            "normalised_jump_height": to.normalised_jump_height,
+            "energy_fractions": to.energy.fractions(to.stored_energy_J),
+            "straight_pose_stops_s": [motion.release_time_s + s for s in motion.flight.stops_s],
+            "landed_in_clip": motion.flight.landed,
+        })
+    else:
+        out["no_takeoff_reason"] = motion.stance.reason
+    return out
+
+
+def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = None,
+                 sensor: Sensor = Sensor(), scene: Scene = Scene(),
+                 charged_angle_rad: float = math.radians(25.0), hold_frames: int = 30,
+                 release_phase: float = 0.37, flight_frames: int = 80,
+                 n_frames: int | None = None, seed: int = 0) -> dict:
+    """Render a whole trial with ``<stem>.truth.csv``, ``.truth.json`` and ``.robot.toml`` beside.
+
+    ``path`` is a video file (``.mp4``, ``.avi``, ``.mov``: MPEG-4; ``.mkv``: lossless FFV1) or,
+    without a suffix, a folder of numbered PNG frames. The release is ``release_phase`` of a
+    frame after frame ``hold_frames``; ``n_frames`` defaults to the hold, the acceleration phase
+    and ``flight_frames``. Frames are streamed to the writer; everything is written to a staging
+    folder and moved into place when complete. Returns the truth summary.
+    """
+    path = Path(path)
+    camera = camera or default_camera()
+    if hold_frames < 0 or not 0.0 <= release_phase < 1.0:
+        raise ValueError("hold_frames must be >= 0 and release_phase in [0, 1)")
+    suffix = path.suffix.lower()
+    if suffix and suffix not in FOURCC:
+        raise ValueError(f"{path}: unsupported video extension (use one of {sorted(FOURCC)} "
+                         "or no extension for a folder of PNG frames)")
+    fps = sensor.fps
+    release = (hold_frames + release_phase) / fps
+    if n_frames is None:
+        probe = simulate(spec, charged_angle_rad=charged_angle_rad)
+        accel = probe.takeoff.time_s if probe.took_off else 0.1
+        n_frames = int(math.ceil((release + accel) * fps)) + flight_frames
+    motion = trial_motion(spec, charged_angle_rad=charged_angle_rad, release_time_s=release,
+                          end_time_s=(n_frames + 1) / fps)
+    renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
+    stem = path.stem
+    with staged_files(path.parent) as tmp:
+        rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,
+                                                sensor, camera)]
+        pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)
+        (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
+        summary = trial_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
+                                scene=scene, seed=seed, video=path.name)
+        summary["robot_spec"] = f"{stem}.robot.toml"
+        (tmp / f"{stem}.truth.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: str,
+                  sensor: Sensor, camera: Camera) -> Iterator[tuple[np.ndarray, dict]]:
+    if not suffix:
+        target.mkdir()
+        for frame, row in renderer.frames(n_frames):
+            cv2.imwrite(str(target / f"frame_{row[col.FRAME]:06d}.png"), frame)
+            yield frame, row
+        return
+    fourcc = FOURCC[suffix]
+    writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*fourcc), sensor.written_fps,
+                             (camera.width_px, camera.height_px), isColor=sensor.colour)
+    if not writer.isOpened():
+        raise RuntimeError(f"{target.name}: OpenCV cannot write this format ({fourcc})")
+    try:
+        for frame, row in renderer.frames(n_frames):
+            writer.write(frame)
+            yield frame, row
+    finally:
+        writer.release()
+
+
+# ------------------------------------------------------------------------------------------
+# checkerboards
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CheckerboardSet:
+    paths: list[Path]
+    object_points: np.ndarray          # (n_corners, 3) in metres, board frame
+    image_points: list[np.ndarray]     # per image (n_corners, 2) recorded px (exact)
+    pattern: tuple[int, int]
+    square_m: float
+    rvecs: list[np.ndarray] = field(default_factory=list)
+    tvecs: list[np.ndarray] = field(default_factory=list)
+
+
+def _board_poses(n: int, rng: np.random.Generator, camera: Camera, size_m: tuple[float, float]
+                 ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Random board poses whose projections fill a good part of the image."""
+    poses = []
+    f = camera.focal_px
+    w_m, h_m = size_m
+    while len(poses) < n:
+        # distance so the board spans 45–80 % of the image width
+        frac = rng.uniform(0.45, 0.8)
+        z = f * w_m / (frac * camera.width_px)
+        rx, ry = np.radians(rng.uniform(-35, 35, size=2))
+        rz = np.radians(rng.uniform(-20, 20))
+        R, _ = cv2.Rodrigues(np.array([rx, ry, rz]))
+        # centre the board somewhere in the middle 60 % of the image
+        cx, cy = camera.principal
+        u = rng.uniform(0.3, 0.7) * camera.width_px
+        v = rng.uniform(0.3, 0.7) * camera.height_px
+        centre = np.array([(u - cx) / f * z, (v - cy) / f * z, z])
+        t = centre - R @ np.array([w_m / 2, h_m / 2, 0.0])
+        corners = np.array([[0, 0, 0], [w_m, 0, 0], [w_m, h_m, 0], [0, h_m, 0]], float)
+        cam_pts = corners @ R.T + t
+        if (cam_pts[:, 2] <= 0.05).any():
+            continue
+        uv = cam_pts[:, :2] / cam_pts[:, 2:] * f + np.array([cx, cy])
+        margin = 0.03 * camera.width_px
+        if ((uv[:, 0] < margin) | (uv[:, 0] > camera.width_px - margin)
+                | (uv[:, 1] < margin) | (uv[:, 1] > camera.height_px - margin)).any():
+            continue
+        poses.append((cv2.Rodrigues(R)[0].ravel(), t))
+    return poses
+
+
+def render_checkerboards(camera: Camera, out_dir: str | Path, *, n_images: int = 12,
+                         pattern: tuple[int, int] = (9, 6), square_m: float = 0.025,
+                         noise_sigma: float = 2.0, seed: int = 0, prefix: str = "board"
+                         ) -> CheckerboardSet:
+    """Render checkerboard photos through ``camera`` (distortion included), exactly per pixel.
+
+    ``pattern`` is the number of inner corners (columns, rows). Each pixel is traced back through
+    the lens onto the board plane and 4×4 sub-sampled. Returns the files and exact corners.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    cols, rows = pattern
+    size = ((cols + 1) * square_m, (rows + 1) * square_m)
+    # inner corners in the board frame; the board's origin is its outer corner
+    gx, gy = np.meshgrid(np.arange(1, cols + 1), np.arange(1, rows + 1))
+    obj = np.stack([gx.ravel() * square_m, gy.ravel() * square_m, np.zeros(gx.size)], axis=1)
+    h, w = camera.height_px, camera.width_px
+    ss = 4
+    off = (np.arange(ss) + 0.5) / ss - 0.5
+    us = (np.arange(w)[:, None] + off).ravel()
+    vs = (np.arange(h)[:, None] + off).ravel()
+    U, V = np.meshgrid(us, vs)
+    ideal = camera.undistort(np.stack([U, V], axis=-1).reshape(-1, 2))
+    cx, cy = camera.principal
+    rays = np.stack([(ideal[:, 0] - cx) / camera.focal_px, (ideal[:, 1] - cy) / camera.focal_px,
+                     np.ones(len(ideal))], axis=1)
+    paths, image_points, rvecs, tvecs = [], [], [], []
+    margin_sq = 0.6  # white border around the squares, in squares
+    for k, (rvec, tvec) in enumerate(_board_poses(n_images, rng, camera, size)):
+        R, _ = cv2.Rodrigues(rvec)
+        n = R[:, 2]
+        s = (n @ tvec) / (rays @ n)                  # ray parameter hitting the plane
+        p = rays * s[:, None] - tvec                 # camera frame → board frame
+        bx, by = p @ R[:, 0], p @ R[:, 1]
+        i, j = np.floor(bx / square_m), np.floor(by / square_m)
+        inside = (bx > -margin_sq * square_m) & (bx < size[0] + margin_sq * square_m) \
+            & (by > -margin_sq * square_m) & (by < size[1] + margin_sq * square_m)
+        squares = (i >= 0) & (i <= cols) & (j >= 0) & (j <= rows)
+        black = squares & ((i + j) % 2 == 0)
+        val = np.where(inside, np.where(black, 30.0, 225.0), 110.0)
+        img = val.reshape(h, ss, w, ss).mean(axis=(1, 3))
+        img += rng.normal(0.0, noise_sigma, size=img.shape)
+        img8 = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        path = out_dir / f"{prefix}_{k:02d}.png"
+        cv2.imwrite(str(path), img8)
+        paths.append(path)
+        proj, _ = cv2.projectPoints(obj, rvec, tvec, camera.matrix, camera.distortion)
+        image_points.append(proj.reshape(-1, 2))
+        rvecs.append(rvec)
+        tvecs.append(tvec)
+    boards = CheckerboardSet(paths, obj, image_points, pattern, square_m, rvecs, tvecs)
+    (out_dir / f"{prefix}s.truth.json").write_text(json.dumps({
+        "pattern": list(pattern), "square_m": square_m, "camera": camera.as_dict(),
+        "images": [{"path": p.name, "corners_px": ip.tolist(), "rvec": r.tolist(),
+                    "tvec": t.tolist()} for p, ip, r, t in zip(paths, image_points, rvecs, tvecs)],
+    }, indent=1) + "\n")
+    return boards
+
+

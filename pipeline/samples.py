@@ -1,0 +1,81 @@
+"""The shipped sample videos: how each is rendered (seeded, deterministic).
+
+    python -m pipeline.samples [OUT_DIR]       (default: sample_videos/)
+
+writes ``demonstrator.mp4``, ``payload.mp4`` and ``distorted.mp4`` with their truth files, and
+the distorted-lens clip's checkerboards in ``distorted_checkerboards/``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .render import Scene, Sensor, default_camera, render_checkerboards, render_trial
+from .robot import Payload, RobotSpec, load_robot
+
+__all__ = ["SAMPLES", "Sample", "make_sample", "payload_robot"]
+
+
+def payload_robot() -> RobotSpec:
+    """The demonstrator carrying 200 g: 150 g on the body, 50 g on the foot."""
+    return load_robot().replace(name="demonstrator with 200 g payload (150 g body, 50 g foot)",
+                                payload_kg=Payload(body=0.150, foot=0.050), source="<payload>")
+
+
+@dataclass(frozen=True)
+class Sample:
+    name: str
+    robot: str                      # "demonstrator" or "payload"
+    camera: dict = field(default_factory=dict)
+    sensor: Sensor = Sensor(exposure_s=1e-3)
+    scene: Scene = Scene()
+    checkerboards: int = 0
+    seed: int = 0
+    charged_angle_deg: float = 25.0
+    release_phase: float = 0.37
+
+    def spec(self) -> RobotSpec:
+        return payload_robot() if self.robot == "payload" else load_robot()
+
+
+SAMPLES = {
+    s.name: s for s in (
+        Sample("demonstrator", "demonstrator", seed=1),
+        Sample("payload", "payload", seed=2, release_phase=0.81,
+               sensor=Sensor(exposure_s=1e-3, container_fps=30.0, colour=True),
+               scene=Scene(light_markers=False, reflection_spot=True, timestamp=True)),
+        Sample("distorted", "demonstrator", seed=3, release_phase=0.05,
+               camera={"k1": -0.15, "roll_deg": 3.0}, checkerboards=12),
+    )
+}
+
+
+def make_sample(sample: Sample, out_dir: str | Path) -> dict:
+    """Render one sample into ``out_dir``; returns its truth summary."""
+    out_dir = Path(out_dir)
+    camera = default_camera(640, 480, **sample.camera)
+    truth = render_trial(sample.spec(), out_dir / f"{sample.name}.mp4", camera=camera,
+                         sensor=sample.sensor, scene=sample.scene,
+                         charged_angle_rad=math.radians(sample.charged_angle_deg),
+                         release_phase=sample.release_phase, seed=sample.seed)
+    if sample.checkerboards:
+        render_checkerboards(camera, out_dir / f"{sample.name}_checkerboards",
+                             n_images=sample.checkerboards, seed=sample.seed, noise_sigma=1.0)
+    return truth
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    out = Path(argv[0]) if argv else Path("sample_videos")
+    for sample in SAMPLES.values():
+        truth = make_sample(sample, out)
+        print(f"{sample.name}: {truth['frames']} frames, take-off at frame "
+              f"{truth['takeoff']['frame']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,211 @@
+import json
+import math
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import columns as col
+from pipeline.camera import Camera
+from pipeline.model.linkage import simulate
+from pipeline.render import (FrameRenderer, Scene, Sensor, default_camera, render_checkerboards,
+                             render_trial, trial_motion)
+from pipeline.robot import Masses
+
+RELEASE = 30.37e-3
+
+
+@pytest.fixture(scope="module")
+def motion(demonstrator):
+    return trial_motion(demonstrator, charged_angle_rad=math.radians(25), release_time_s=RELEASE,
+                        end_time_s=0.2)
+
+
+def test_truth_takeoff_equals_the_linkage_model(tmp_path, demonstrator):
+    truth = render_trial(demonstrator, tmp_path / "t.mp4", flight_frames=10, seed=0)
+    model = simulate(demonstrator, charged_angle_rad=math.radians(25)).takeoff
+    to = truth["takeoff"]
+    assert truth["release_time_s"] == pytest.approx(RELEASE, abs=1e-15)
+    assert to["time_s"] == pytest.approx(RELEASE + model.time_s, abs=1e-12)
+    assert to["frame"] == pytest.approx(to["time_s"] * 1000.0)
+    assert to["knee_angle_deg"] == pytest.approx(model.knee_angle_deg, abs=1e-9)
+    assert to["com_vertical_velocity_mps"] == pytest.approx(model.com_vy_mps, rel=1e-12)
+    assert truth["efficiency"] == pytest.approx(model.efficiency, rel=1e-12)
+    saved = json.loads((tmp_path / "t.truth.json").read_text())
+    assert saved["takeoff"] == to
+    rows = pd.read_csv(tmp_path / "t.truth.csv")
+    assert len(rows) == truth["frames"]
+    # the per-frame truth is continuous through take-off
+    k = int(math.floor(to["frame"]))
+    assert rows[col.KNEE_ANGLE].iloc[k] < math.radians(to["knee_angle_deg"]) < \
+        rows[col.KNEE_ANGLE].iloc[k + 1]
+    assert (rows.loc[rows["phase"] != "flight", col.FOOT_Y] == 0).all()
+    assert (tmp_path / "t.robot.toml").read_text() == demonstrator.to_toml()
+
+
+def test_flight_conserves_energy(motion):
+    f = motion.flight
+    assert f is not None and len(f.stops_s) >= 1 and not f.landed
+    t = np.linspace(f.t0, f.t_end, 4001)
+    energy = f.energy(t, motion.charged_angle_rad)
+    stored = motion.stance.stored_energy_J
+    assert np.max(np.abs(energy / stored - 1.0)) < 1e-6
+    # the elastic stop keeps the knees from passing each other
+    assert motion.state(RELEASE + t)[col.KNEE_ANGLE].max() <= math.pi + 1e-9
+
+
+def test_flight_centre_of_mass_is_ballistic(motion):
+    t_to = motion.takeoff_time_s
+    t = t_to + np.linspace(0.0, 0.1, 50)
+    y, vy = motion.com(t)
+    v0 = motion.stance.takeoff.com_vy_mps
+    np.testing.assert_allclose(vy, v0 - 9.81 * (t - t_to), atol=1e-7)
+    np.testing.assert_allclose(y, motion.stance.takeoff.com_height_m + v0 * (t - t_to)
+                               - 0.5 * 9.81 * (t - t_to) ** 2, atol=1e-9)
+
+
+def marker_centroid(img: np.ndarray, x: float, y: float, radius: float, level: float):
+    """Plain intensity centroid of ``img - level`` inside a circle around (x, y)."""
+    r = int(math.ceil(radius)) + 1
+    x0, y0 = int(round(x)) - r, int(round(y)) - r
+    patch = img[y0:y0 + 2 * r + 1, x0:x0 + 2 * r + 1].astype(float) - level
+    yy, xx = np.mgrid[y0:y0 + 2 * r + 1, x0:x0 + 2 * r + 1]
+    w = np.where(np.hypot(xx - x, yy - y) <= radius, patch, 0.0)
+    return (w * xx).sum() / w.sum(), (w * yy).sum() / w.sum()
+
+
+def centroid_errors(renderer: FrameRenderer, frames, suffix: str):
+    errors = []
+    radius = renderer.marker_r + 3.0
+    for i in frames:
+        img, row = renderer.render(i)
+        apart = math.hypot(row["A_x_px"] - row["D_x_px"], row["A_y_px"] - row["D_y_px"])
+        for j in col.JOINTS:
+            if j in "AD" and apart < 2 * renderer.backing_r + 2:  # knees overlapping in flight
+                continue
+            x, y = row[f"{j}_x_px{suffix}"], row[f"{j}_y_px{suffix}"]
+            level = renderer.backing_level[0] * renderer._light_at((x, y))
+            cx, cy = marker_centroid(img, x, y, radius, level)
+            errors.append(math.hypot(cx - x, cy - y))
+    return np.array(errors)
+
+
+@pytest.mark.parametrize("camera", [default_camera(),
+                                    default_camera(k1=-0.15, roll_deg=3.0)],
+                         ids=["pinhole", "distorted"])
+def test_marker_centroids_match_truth_without_blur(motion, camera):
+    r = FrameRenderer(motion, camera, sensor=Sensor(noise_sigma=0.0), scene=Scene())
+    err = centroid_errors(r, range(0, 170, 3), "")
+    assert len(err) > 200
+    assert err.max() < 0.05
+
+
+def test_blurred_centroids_match_exposure_averaged_truth(motion):
+    r = FrameRenderer(motion, default_camera(), sensor=Sensor(noise_sigma=0.0, exposure_s=1e-3))
+    err = centroid_errors(r, range(25, 170, 2), "_exp")
+    assert len(err) > 200
+    assert err.max() < 0.05
+    # and the blur is real
+    img_sharp = FrameRenderer(motion, default_camera(), sensor=Sensor(noise_sigma=0.0)).render(75)[0]
+    img_blur = r.render(75)[0]
+    assert np.abs(img_sharp.astype(int) - img_blur.astype(int)).max() > 50
+
+
+def test_rendering_is_seeded_and_deterministic(motion):
+    a = FrameRenderer(motion, default_camera(), seed=5).render(60)[0]
+    b = FrameRenderer(motion, default_camera(), seed=5).render(60)[0]
+    c = FrameRenderer(motion, default_camera(), seed=6).render(60)[0]
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+    noise = a.astype(float) - FrameRenderer(motion, default_camera(),
+                                            sensor=Sensor(noise_sigma=0)).render(60)[0]
+    assert noise.std() == pytest.approx(2.0, rel=0.1)
+
+
+def test_container_rate_colour_and_image_folders(tmp_path, demonstrator):
+    truth = render_trial(demonstrator, tmp_path / "c.avi", n_frames=12,
+                         sensor=Sensor(container_fps=30.0, colour=True), seed=0)
+    cap = cv2.VideoCapture(str(tmp_path / "c.avi"))
+    assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(30.0)
+    ok, frame = cap.read()
+    assert ok and frame.shape == (480, 640, 3)
+    assert truth["fps"] == 1000.0 and truth["container_fps"] == 30.0
+    render_trial(demonstrator, tmp_path / "frames", n_frames=5, seed=0)
+    names = sorted(p.name for p in (tmp_path / "frames").iterdir())
+    assert names == [f"frame_{i:06d}.png" for i in range(5)]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_distractors_are_drawn(motion):
+    plain = FrameRenderer(motion, default_camera(), sensor=Sensor(noise_sigma=0)).render(10)[0]
+    busy = FrameRenderer(motion, default_camera(), sensor=Sensor(noise_sigma=0),
+                         scene=Scene(reflection_spot=True, timestamp=True))
+    img = busy.render(10)[0]
+    u, v = np.round(busy.reflection_px).astype(int)
+    assert img[v, u] > 240 > plain[v, u]
+    assert (img[4:20, 4:100] != plain[4:20, 4:100]).mean() > 0.5  # timestamp box
+
+
+def test_dark_markers_on_light_backings(motion):
+    r = FrameRenderer(motion, default_camera(), sensor=Sensor(noise_sigma=0),
+                      scene=Scene(light_markers=False))
+    img, row = r.render(0)
+    u, v = round(row["B_x_px"]), round(row["B_y_px"])
+    assert img[v, u] < 40 and img[v, u + int(r.marker_r) + 3] > 200
+
+
+def test_a_robot_that_never_takes_off(tmp_path, demonstrator):
+    weak = demonstrator.replace(stiffness_per_knee_Nm_per_rad=0.05)
+    truth = render_trial(weak, tmp_path / "w.mp4", n_frames=100, seed=0)
+    assert not truth["took_off"] and "no take-off" in truth["no_takeoff_reason"]
+    rows = pd.read_csv(tmp_path / "w.truth.csv")
+    assert (rows[col.FOOT_Y] == 0).all() and rows[col.KNEE_ANGLE].max() > math.radians(26)
+    foot_only = demonstrator.replace(masses_kg=Masses(0, 0, 0, 0, 0.2))
+    with pytest.raises(ValueError, match="all of the mass is at the foot"):
+        render_trial(foot_only, tmp_path / "f.mp4", n_frames=10)
+
+
+def test_camera_mapping_round_trips():
+    cam = Camera(640, 480, 500.0, (320.0, 440.0), focal_px=800.0, k1=-0.15, k2=0.02,
+                 roll_deg=3.0)
+    rng = np.random.default_rng(0)
+    px = rng.uniform([0, 0], [640, 480], size=(500, 2))
+    np.testing.assert_allclose(cam.distort(cam.undistort(px)), px, atol=1e-6)
+    world = rng.uniform([-0.3, 0.0], [0.3, 0.8], size=(100, 2))
+    np.testing.assert_allclose(cam.ideal_to_world(cam.world_to_ideal(world)), world, atol=1e-12)
+    up = cam.world_to_ideal(np.array([[0.0, 0.1]]))[0] - np.array(cam.origin_px)
+    assert math.degrees(math.atan2(-up[0], -up[1])) == pytest.approx(3.0)
+
+
+def test_checkerboards_have_exact_corners(tmp_path):
+    cam = default_camera(k1=-0.15)
+    boards = render_checkerboards(cam, tmp_path, n_images=3, seed=1, noise_sigma=1.0)
+    assert len(boards.paths) == 3 and (tmp_path / "boards.truth.json").exists()
+    for path, truth in zip(boards.paths, boards.image_points):
+        img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        found, corners = cv2.findChessboardCorners(img, boards.pattern)
+        assert found
+        corners = cv2.cornerSubPix(img, corners, (7, 7), (-1, -1),
+                                   (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4))
+        c = corners.reshape(-1, 2)
+        d = min(np.linalg.norm(c - truth, axis=1).mean(),
+                np.linalg.norm(c[::-1] - truth, axis=1).mean())
+        assert d < 0.1
+
+
+def test_shipped_samples_are_what_the_renderer_makes(tmp_path):
+    from pathlib import Path
+
+    from pipeline.samples import SAMPLES, make_sample
+
+    shipped = Path(__file__).resolve().parents[1] / "sample_videos"
+    truth = make_sample(SAMPLES["demonstrator"], tmp_path)
+    saved = json.loads((shipped / "demonstrator.truth.json").read_text())
+    assert saved["takeoff"] == pytest.approx(truth["takeoff"])
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "demonstrator.truth.csv"),
+                                  pd.read_csv(shipped / "demonstrator.truth.csv"))
+    for name in SAMPLES:
+        assert (shipped / f"{name}.mp4").stat().st_size > 100_000
+        assert json.loads((shipped / f"{name}.truth.json").read_text())["took_off"]
+    assert sum(p.stat().st_size for p in shipped.rglob("*") if p.is_file()) < 20e6
