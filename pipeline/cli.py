@@ -11,11 +11,12 @@ import json
 import logging
 import math
 import sys
+import warnings
 from pathlib import Path
 from typing import Callable, Sequence
 
 from . import __version__
-from .errors import PipelineError
+from .errors import PipelineError, PipelineWarning
 
 log = logging.getLogger("pipeline")
 
@@ -239,9 +240,121 @@ def cmd_render(argv: Sequence[str]) -> int:
     return EXIT_OK
 
 
+# -- track ---------------------------------------------------------------------------------
+class Progress:
+    """A one-line progress bar on stderr, only when it is a terminal."""
+
+    def __init__(self, label: str, total: int | None, *, stream=None) -> None:
+        self.stream = stream or sys.stderr
+        self.enabled = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.label, self.total, self.last = label, total, -1
+
+    def __call__(self, i: int) -> None:
+        if not self.enabled or i - self.last < 25:
+            return
+        self.last = i
+        if self.total:
+            frac = min((i + 1) / self.total, 1.0)
+            bar = "#" * int(30 * frac)
+            self.stream.write(f"\r{self.label} [{bar:<30}] {i + 1}/{self.total} frames")
+        else:
+            self.stream.write(f"\r{self.label} {i + 1} frames")
+        self.stream.flush()
+
+    def done(self) -> None:
+        if self.enabled and self.last >= 0:
+            self.stream.write("\r" + " " * 70 + "\r")
+            self.stream.flush()
+
+
+def _frame_range(text: str) -> tuple[int, int | None]:
+    try:
+        a, _, b = text.partition(":")
+        start = int(a) if a else 0
+        stop = int(b) if b else None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected START:STOP frames, got {text!r}") from None
+    if start < 0 or (stop is not None and stop <= start):
+        raise argparse.ArgumentTypeError(f"bad frame range {text!r}")
+    return start, stop
+
+
+def _polarity(text: str) -> int:
+    table = {"light": 1, "dark": -1}
+    if text not in table:
+        raise argparse.ArgumentTypeError("expected light or dark")
+    return table[text]
+
+
+def add_tracking_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("video and tracking")
+    g.add_argument("--fps", type=float, default=None,
+                   help="capture rate, overriding the container's (e.g. 1000 for a clip "
+                        "exported at 30 fps)")
+    g.add_argument("--frames", type=_frame_range, default=(0, None), metavar="START:STOP",
+                   help="frame range to analyse (0-based, STOP exclusive)")
+    g.add_argument("--markers", type=_polarity, default=None, metavar="light|dark",
+                   help="marker polarity (default: detected)")
+    g.add_argument("--marker-diameter", type=float, default=None, metavar="PX",
+                   help="marker disc diameter (default: measured)")
+    g.add_argument("--overlay", type=Path, default=None, metavar="FILE",
+                   help="also write a video with the tracked markers drawn")
+    g.add_argument("--backend", choices=("auto", "pyav", "opencv"), default="auto",
+                   help="video reader (default: PyAV if installed, else OpenCV)")
+
+
+def run_tracking(video: Path, args):
+    """Open ``video`` and track it with the options of :func:`add_tracking_options`."""
+    from .tracking import track
+    from .video import open_video
+
+    start, stop = args.frames
+    with open_video(video, fps=args.fps, backend=args.backend) as src:
+        src.check_frame_rate()
+        total = (stop or src.claimed_frames or 0) - start or None
+        bar = Progress(f"tracking {video.name}", total)
+        try:
+            tracks = track(src, polarity=args.markers, marker_diameter_px=args.marker_diameter,
+                           start=start, stop=stop, overlay=args.overlay, progress=bar)
+        finally:
+            bar.done()
+    return tracks
+
+
+def _track_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="analyse track",
+        description="Track the joint markers B, A, D, F in a video and write "
+                    "DIR/<stem>/tracks.csv (frame, t_s, marker, x_px, y_px, detected, quality).")
+    p.add_argument("video", type=Path, metavar="VIDEO", help="video file or folder of images")
+    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+                   help="output folder (default: results)")
+    add_tracking_options(p)
+    return p
+
+
+def cmd_track(argv: Sequence[str]) -> int:
+    from .output import staged_files
+
+    args = _track_parser().parse_args(argv)
+    tracks = run_tracking(args.video, args)
+    folder = args.out / args.video.stem
+    with staged_files(folder) as tmp:
+        tracks.table.to_csv(tmp / "tracks.csv", index=False)
+    detected = tracks.table["detected"].to_numpy().reshape(-1, 4).sum(axis=0)
+    print(f"{args.video}: {tracks.n_frames} frames at {tracks.fps:g} fps, markers "
+          f"{'light' if tracks.polarity > 0 else 'dark'} {2 * tracks.marker_radius_px:.1f} px; "
+          "detected " + ", ".join(f"{j} {n}" for j, n in zip("BADF", detected)))
+    for name, frame in tracks.lost.items():
+        print(f"  marker {name} lost for good at frame {frame}")
+    print(f"wrote {folder / 'tracks.csv'}")
+    return EXIT_OK
+
+
 # -- dispatch ------------------------------------------------------------------------------
 VERBS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "render": (cmd_render, "render synthetic footage of a trial with exact ground truth"),
+    "track": (cmd_track, "track the joint markers of a video into tracks.csv"),
     "simulate": (cmd_simulate, "simulate a robot spec's take-off with the linkage model"),
 }
 
@@ -253,10 +366,23 @@ def _top_help() -> str:
     return "\n".join(lines)
 
 
+class _Formatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        return f"analyse: {record.levelname.lower()}: {record.getMessage()}"
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"analyse: warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 ok, 1 failed, 2 usage)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    logging.basicConfig(level=logging.WARNING, format="analyse: %(levelname)s: %(message)s")
+    if not logging.getLogger().handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(_Formatter())
+        logging.getLogger().addHandler(handler)
+        logging.getLogger().setLevel(logging.WARNING)
     if not argv or argv[0] in ("-h", "--help"):
         print(_top_help())
         return EXIT_OK if argv else EXIT_USAGE
@@ -268,7 +394,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"analyse: error: unknown verb {verb!r}\n\n{_top_help()}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        return VERBS[verb][0](rest)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", PipelineWarning)
+            warnings.showwarning = _show_warning
+            return VERBS[verb][0](rest)
     except PipelineError as exc:
         print(f"analyse: error: {exc}", file=sys.stderr)
         return EXIT_FAILED

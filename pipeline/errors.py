@@ -27,3 +27,7 @@ class MeasurementError(PipelineError):
 
 class FitError(PipelineError):
     """The model cannot be fitted to the measured motion."""
+
+
+class PipelineWarning(UserWarning):
+    """Something the user should know about an input that can still be analysed."""

@@ -36,10 +36,12 @@ from .model.flight import FlightSolution, fly
 from .model.linkage import Linkage, LinkageResult, joint_positions, simulate
 from .output import staged_files
 from .robot import RobotSpec
+from .video import VideoSource
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Sensor", "Scene", "TrialMotion", "trial_motion", "FrameRenderer", "render_trial",
+__all__ = ["Sensor", "Scene", "TrialMotion", "trial_motion", "FrameRenderer", "RenderedClip",
+           "render_trial",
            "render_checkerboards", "default_camera", "CheckerboardSet"]
 
 HOLD, ACCELERATION, FLIGHT = "hold", "acceleration", "flight"
@@ -412,6 +414,35 @@ class FrameRenderer:
     def frames(self, n_frames: int) -> Iterator[tuple[np.ndarray, dict]]:
         for i in range(n_frames):
             yield self.render(i)
+
+
+class RenderedClip(VideoSource):
+    """A :class:`~pipeline.video.VideoSource` streaming frames straight from a renderer.
+
+    No codec is involved, so tests measure the tracker on exactly what was rendered. The truth
+    rows of the frames streamed so far are collected in :attr:`truth` (a DataFrame).
+    """
+
+    backend = "render"
+
+    def __init__(self, renderer: FrameRenderer, n_frames: int, *, name: str = "<rendered>"):
+        super().__init__(Path(name), None)
+        self.renderer = renderer
+        self.width, self.height = renderer.camera.width_px, renderer.camera.height_px
+        self.container_fps = renderer.sensor.fps
+        self.claimed_frames = n_frames
+        self._rows: list[dict] = []
+
+    def _decode(self) -> Iterator[np.ndarray]:
+        self._rows = []
+        for i in range(self.claimed_frames):
+            frame, row = self.renderer.render(i)
+            self._rows.append(row)
+            yield frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+
+    @property
+    def truth(self) -> pd.DataFrame:
+        return pd.DataFrame(self._rows)
 
 
 # ------------------------------------------------------------------------------------------

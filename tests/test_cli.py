@@ -11,7 +11,7 @@ from pipeline.model.linkage import simulate
 def test_help_lists_every_verb(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    for verb in ("simulate",):
+    for verb in ("simulate", "render", "track"):
         assert verb in out
 
 
@@ -68,3 +68,35 @@ def test_simulate_bad_spec_and_bad_angle(tmp_path, capsys):
 def test_unknown_verb_is_a_usage_error(capsys):
     assert main(["frobnicate"]) == 2
     assert "unknown verb" in capsys.readouterr().err
+
+
+def test_track_writes_tracks_csv(tmp_path, capsys, samples):
+    out = tmp_path / "res"
+    assert main(["track", str(samples / "payload.mp4"), "--out", str(out), "--fps", "1000",
+                 "--frames", "0:50", "--overlay", str(tmp_path / "ov.mp4")]) == 0
+    table = pd.read_csv(out / "payload" / "tracks.csv")
+    assert list(table.columns) == ["frame", "t_s", "marker", "x_px", "y_px", "detected",
+                                   "quality"]
+    assert len(table) == 200 and table["t_s"].max() == pytest.approx(0.049)
+    assert (tmp_path / "ov.mp4").exists()
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_track_warns_about_a_playback_rate(tmp_path, capsys, samples):
+    assert main(["track", str(samples / "payload.mp4"), "--out", str(tmp_path),
+                 "--frames", "0:5"]) == 0
+    err = capsys.readouterr().err
+    assert "30 fps" in err and "--fps" in err
+
+
+@pytest.mark.parametrize("content", [b"", b"not a video at all", None])
+def test_track_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, samples, content):
+    bad = tmp_path / "clip.mp4"
+    if content is None:  # truncated
+        content = (samples / "demonstrator.mp4").read_bytes()[:200_000]
+    bad.write_bytes(content)
+    out = tmp_path / "res"
+    assert main(["track", str(bad), "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(bad) in err
+    assert not (out / "clip" / "tracks.csv").exists()

@@ -1,0 +1,154 @@
+"""Tracking speed and accuracy on a rendered 1280×800, 1000-frame clip.
+
+    python benchmarks/tracking.py [--frames N] [--memory] [--keep DIR]
+
+Prints, from one run: plain decoding frames/s (the project's fastest reader, frames
+discarded), tracking frames/s (decoding included) and their ratio, and trackpy.locate's
+frames/s and RMS error on the same frames beside ours (if trackpy is installed). With
+``--memory`` it also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and prints
+their peak resident memory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pipeline.render import Scene, Sensor, default_camera, render_trial
+from pipeline.robot import load_robot
+from pipeline.tracking import track
+from pipeline.video import available_backends, open_video
+
+SCALE_PX_PER_M = 420.0  # the whole jump stays in view at 1280×800
+
+
+def make_clip(path: Path, n_frames: int, exposure_s: float = 1e-3) -> None:
+    if path.exists():
+        return
+    render_trial(load_robot(), path, camera=default_camera(1280, 800,
+                                                           scale_px_per_m=SCALE_PX_PER_M),
+                 sensor=Sensor(exposure_s=exposure_s), scene=Scene(), n_frames=n_frames, seed=11)
+
+
+def rms_error(pos: np.ndarray, truth: pd.DataFrame, frames: np.ndarray) -> float:
+    err = []
+    for k, j in enumerate("BADF"):
+        e = np.hypot(pos[frames, k, 0] - truth[f"{j}_x_px_exp"].to_numpy()[frames],
+                     pos[frames, k, 1] - truth[f"{j}_y_px_exp"].to_numpy()[frames])
+        err.append(e[np.isfinite(e)])
+    e = np.concatenate(err)
+    return float(np.sqrt(np.mean(e**2)))
+
+
+def trackpy_run(path: Path, truth: pd.DataFrame, frames: np.ndarray, diameter: int):
+    import trackpy
+
+    trackpy.quiet()
+    wanted = set(int(i) for i in frames)
+    imgs = {i: f.copy() for i, f in open_video(path).frames() if i in wanted}
+    pos = np.full((len(truth), 4, 2), np.nan)
+    start = time.perf_counter()
+    feats = {i: trackpy.locate(imgs[i], diameter, invert=False) for i in frames}
+    elapsed = time.perf_counter() - start
+    for i, f in feats.items():
+        xy = f[["x", "y"]].to_numpy()
+        for k, j in enumerate("BADF"):
+            t = np.array([truth[f"{j}_x_px_exp"][i], truth[f"{j}_y_px_exp"][i]])
+            if len(xy):
+                d = np.hypot(*(xy - t).T)
+                if d.min() < 3:
+                    pos[i, k] = xy[d.argmin()]
+    return len(frames) / elapsed, pos
+
+
+def _status_kb(key: str) -> int:
+    """VmRSS / VmHWM of this process (kB); unlike ru_maxrss, VmHWM starts afresh at exec."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(key + ":"):
+            return int(line.split()[1])
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
+def memory_child(path: str) -> None:
+    import tracemalloc
+
+    base_kb = _status_kb("VmRSS")
+    tracemalloc.start()
+    tr = track(open_video(path))
+    _, py_peak = tracemalloc.get_traced_memory()
+    peak_kb = _status_kb("VmHWM")
+    print(f"{tr.n_frames} {peak_kb} {peak_kb - base_kb} {py_peak}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--memory", action="store_true", help="also measure peak memory")
+    ap.add_argument("--keep", type=Path, default=None, help="folder to keep rendered clips in")
+    args = ap.parse_args()
+    tmp = tempfile.TemporaryDirectory()
+    folder = args.keep or Path(tmp.name)
+    folder.mkdir(parents=True, exist_ok=True)
+    clip = folder / f"bench_{args.frames}.mp4"
+    make_clip(clip, args.frames)
+    truth = pd.read_csv(clip.with_suffix(".truth.csv"))
+    backend = available_backends()[0]
+    print(f"clip: {clip.name}, 1280x800, {args.frames} frames, 1 ms blur; reader: {backend}")
+
+    # decode and track alternately, five times each (a shared machine is noisy)
+    decode, tracking = [], []
+    for _ in range(5):
+        with open_video(clip) as src:
+            start = time.perf_counter()
+            for _ in src.frames():
+                pass
+            decode.append(args.frames / (time.perf_counter() - start))
+        with open_video(clip) as src:
+            start = time.perf_counter()
+            tr = track(src)
+            tracking.append(args.frames / (time.perf_counter() - start))
+    d, t = max(decode), max(tracking)
+    pairs = sorted(b / a for a, b in zip(decode, tracking))
+    print(f"plain decode     {d:8.0f} frames/s  (best of 5)")
+    print(f"tracking         {t:8.0f} frames/s  (best of 5, decode included)")
+    print(f"ratio            {t / d:8.2f}   best/best; median of the 5 paired runs "
+          f"{pairs[2]:.2f} (target >= 0.8)")
+    pos = tr.positions()
+    sample = np.arange(0, args.frames, max(args.frames // 100, 1))
+    ours = rms_error(pos, truth, sample)
+    try:
+        diameter = int(2 * math.ceil(tr.marker_radius_px) + 4) | 1
+        tp_fps, tp_pos = trackpy_run(clip, truth, sample, diameter)
+        print(f"\non {len(sample)} frames:        frames/s   RMS error (px)")
+        print(f"  this tracker     {t:10.0f}   {ours:8.3f}")
+        print(f"  trackpy.locate   {tp_fps:10.1f}   {rms_error(tp_pos, truth, sample):8.3f}"
+              f"   (diameter={diameter}, whole frame)")
+    except ImportError:
+        print(f"\nRMS error on {len(sample)} frames: {ours:.3f} px (trackpy not installed)")
+
+    if args.memory:
+        print("\nmemory, tracking in a fresh process (MiB):")
+        print(f"  {'frames':>8}{'peak RSS':>10}{'RSS growth':>12}{'Python peak':>13}")
+        for n in (1000, 10000):
+            path = folder / f"bench_{n}.mp4"
+            make_clip(path, n)
+            out = subprocess.run([sys.executable, __file__, "--child", str(path)],
+                                 capture_output=True, text=True, check=True).stdout.split()
+            frames, peak, growth, py = (int(v) for v in out)
+            print(f"  {frames:8d}{peak / 1024:10.1f}{growth / 1024:12.1f}{py / 2**20:13.1f}")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "--child":
+        memory_child(sys.argv[2])
+    else:
+        main()

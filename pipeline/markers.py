@@ -1,0 +1,317 @@
+"""Disc markers: find them in a frame, and measure subpixel centres.
+
+Polarity ``+1`` means light discs on a darker surround, ``-1`` dark discs on a lighter one.
+A centre is the background-subtracted intensity-weighted centroid of the disc (the default, and
+the most accurate measured here; see ``benchmarks/markers.py``) or a 2-D Gaussian fit. With
+motion blur the centroid is the exposure-averaged position, which is what the timestamps
+(mid-exposure) refer to.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+from scipy.optimize import least_squares
+
+from .errors import TrackingError
+
+__all__ = ["Measurement", "Candidate", "estimate_noise", "find_candidates", "measure",
+           "find_robot", "RobotDetection"]
+
+LIGHT, DARK = 1, -1
+MIN_CONTRAST_SIGMA = 12.0
+"""A marker stands at least this many noise σ above its surround ..."""
+MIN_CONTRAST = 15.0
+"""... and at least this many grey levels."""
+
+
+class Measurement(NamedTuple):
+    """One measured marker: centre (px), contrast and weight above background, blob size."""
+
+    x: float
+    y: float
+    contrast: float      # peak − background, in grey levels (positive for either polarity)
+    background: float
+    mass: float          # Σ weights: grows when two discs merge
+    radius: float        # from the weighted second moment (uniform disc: r = 2σ)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    x: float
+    y: float
+    sigma: float
+    response: float
+    polarity: int
+
+
+def estimate_noise(a: np.ndarray, b: np.ndarray) -> float:
+    """Sensor noise σ (grey levels) from two frames of a static scene (robust MAD)."""
+    d = a.astype(np.float32) - b.astype(np.float32)
+    d = d[::2, ::2].ravel()
+    mad = float(np.median(np.abs(d - np.median(d))))
+    if mad == 0.0:  # quantised, nearly noise-free footage
+        return max(float(d.std()) / math.sqrt(2.0), 0.3)
+    return 1.4826 * mad / math.sqrt(2.0)
+
+
+def _log_response(img: np.ndarray, sigma: float) -> np.ndarray:
+    """Scale-normalised negative Laplacian of Gaussian (bright blobs positive)."""
+    blur = cv2.GaussianBlur(img, (0, 0), sigma)
+    return -(sigma * sigma) * cv2.Laplacian(blur, cv2.CV_32F, ksize=3)
+
+
+def _scale_space(frame: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                       np.ndarray]:
+    """Best LoG response over scales for light blobs and for dark blobs, with their scales.
+
+    Scales from 4 px up are computed on a half-size image (pyrDown) and brought back.
+    """
+    img = frame.astype(np.float32)
+    small = cv2.pyrDown(img)
+    best_l = best_d = None
+    h, w = img.shape
+    for s in sigmas:
+        if s >= 4.0:
+            r = cv2.resize(_log_response(small, s / 2.0), (w, h), interpolation=cv2.INTER_LINEAR)
+        else:
+            r = _log_response(img, s)
+        if best_l is None:
+            best_l, best_d = r, -r
+            sc_l = np.full(r.shape, s, np.float32)
+            sc_d = sc_l.copy()
+        else:
+            np.copyto(sc_l, s, where=r > best_l)
+            np.maximum(best_l, r, out=best_l)
+            np.copyto(sc_d, s, where=-r > best_d)
+            np.maximum(best_d, -r, out=best_d)
+    return best_l, sc_l, best_d, sc_d
+
+
+def _peaks(best: np.ndarray, scale: np.ndarray, polarity: int, max_candidates: int
+           ) -> list[Candidate]:
+    peaks = (best == cv2.dilate(best, np.ones((5, 5), np.uint8))) & (best > 0)
+    ys, xs = np.nonzero(peaks)
+    if not len(xs):
+        return []
+    resp = best[ys, xs]
+    order = np.argsort(resp)[::-1]
+    out: list[Candidate] = []
+    for k in order:
+        x, y, s = float(xs[k]), float(ys[k]), float(scale[ys[k], xs[k]])
+        if any((c.x - x) ** 2 + (c.y - y) ** 2 < (1.5 * max(c.sigma, s)) ** 2 for c in out):
+            continue
+        out.append(Candidate(x, y, s, float(resp[k]), polarity))
+        if len(out) >= max_candidates:
+            break
+    return out
+
+
+def find_candidates(frame: np.ndarray, *, polarities=(1, -1),
+                    sigmas=(2.0, 2.8, 4.0, 5.6, 8.0), max_candidates: int = 24,
+                    half_size: bool = False) -> dict[int, list[Candidate]]:
+    """Blob candidates over the whole frame (scale-space LoG maxima), strongest first,
+    for each polarity asked for. ``half_size`` searches a half-size copy (4× faster; for
+    markers of 8 px and more), returning full-size coordinates and scales."""
+    if half_size:
+        small = cv2.pyrDown(frame)
+        found = find_candidates(small, polarities=polarities,
+                                sigmas=tuple(s / 2 for s in sigmas if s >= 2.8),
+                                max_candidates=max_candidates)
+        return {p: [Candidate(2 * c.x + 0.5, 2 * c.y + 0.5, 2 * c.sigma, c.response, p)
+                    for c in cs] for p, cs in found.items()}
+    best_l, sc_l, best_d, sc_d = _scale_space(frame, sigmas)
+    out = {}
+    if 1 in polarities:
+        out[1] = _peaks(best_l, sc_l, 1, max_candidates)
+    if -1 in polarities:
+        out[-1] = _peaks(best_d, sc_d, -1, max_candidates)
+    return out
+
+
+_WINDOWS: dict[float, tuple] = {}
+
+
+def _window(rw: float) -> tuple:
+    """Cached integer-centred window: half size, size, inner-disc mask (255/0), ring mask."""
+    win = _WINDOWS.get(rw)
+    if win is None:
+        r_out = rw + 2.5
+        half = int(math.ceil(r_out)) + 1
+        n = 2 * half + 1
+        yy, xx = np.mgrid[-half:half + 1, -half:half + 1]
+        d2 = xx * xx + yy * yy
+        inner = np.where(d2 <= rw * rw, 255, 0).astype(np.uint8)
+        ring = np.where((d2 > (rw + 0.5) ** 2) & (d2 <= r_out * r_out), 255, 0).astype(np.uint8)
+        win = _WINDOWS[rw] = (half, n, inner, ring)
+    return win
+
+
+def measure(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
+            noise: float, blur_px: float = 0.0, method: str = "centroid",
+            iterations: int = 3, with_radius: bool = True,
+            background: float | None = None) -> Measurement | None:
+    """Subpixel centre of the disc marker near ``(x, y)`` in a ``uint8`` frame.
+
+    The window is a circle of radius ``radius + 1.5 + blur_px/2`` (blur rounded up to 0.5 px)
+    about the pixel nearest the current estimate; the background is the mean of a ring just
+    outside it; weights are the intensity above background less 2.5 noise σ, so background
+    noise carries no weight and the window's position within half a pixel does not bias the
+    centroid. The window follows the estimate up to ``iterations`` times. Returns ``None`` when
+    no disc stands out of the noise or the window leaves the frame. ``background`` (grey
+    levels), when known from the previous frame, is used instead of the ring mean.
+    """
+    h, w = frame.shape[:2]
+    half, n, inner, ring = _window(radius + 1.5 + 0.25 * math.ceil(2.0 * blur_px))
+    ix, iy = int(round(x)), int(round(y))
+    for _ in range(max(iterations, 1)):
+        x0, y0 = ix - half, iy - half
+        if x0 < 0 or y0 < 0 or x0 + n > w or y0 + n > h:
+            return None
+        patch = frame[y0:y0 + n, x0:x0 + n]
+        if polarity < 0:
+            patch = cv2.bitwise_not(patch)
+        if background is None:
+            bg = cv2.mean(patch, ring)[0]
+        else:
+            bg = background if polarity > 0 else 255.0 - background
+        wts = cv2.bitwise_and(cv2.subtract(patch, bg + 2.5 * noise), inner)
+        mo = cv2.moments(wts)
+        mass = mo["m00"]
+        if mass <= 0.0:
+            return None
+        peak = float(cv2.minMaxLoc(wts)[1]) + 2.5 * noise
+        if peak < 6.0 * noise:
+            return None
+        cx = x0 + mo["m10"] / mass
+        cy = y0 + mo["m01"] / mass
+        nx, ny = int(round(cx)), int(round(cy))
+        if nx == ix and ny == iy:
+            break
+        ix, iy = nx, ny
+    size = math.sqrt(2.0 * (mo["mu20"] + mo["mu02"]) / mass) if with_radius else math.nan
+    m = (cx, cy, peak, bg if polarity > 0 else 255.0 - bg, mass, size)
+    if method == "gaussian":
+        return _gaussian_fit(frame, m, radius=radius, polarity=polarity)
+    return Measurement(*m)
+
+
+def _gaussian_fit(frame: np.ndarray, m: tuple, *, radius: float, polarity: int
+                  ) -> Measurement | None:
+    """Refine a centroid by least-squares fit of a 2-D Gaussian plus constant background."""
+    cx, cy, peak, bg, mass, rad = m
+    half = int(math.ceil(radius + 3))
+    x0, y0 = int(round(cx)) - half, int(round(cy)) - half
+    patch = frame[y0:y0 + 2 * half + 1, x0:x0 + 2 * half + 1].astype(float) * polarity
+    yy, xx = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
+
+    def resid(p):
+        a, mx, my, s, b = p
+        return (b + a * np.exp(-((xx - mx) ** 2 + (yy - my) ** 2) / (2 * s * s)) - patch).ravel()
+
+    p0 = (peak, cx - x0, cy - y0, radius / 1.5, bg * polarity)
+    fit = least_squares(resid, p0, method="lm")
+    a, mx, my, s, b = fit.x
+    return Measurement(mx + x0, my + y0, a, b * polarity, mass, rad)
+
+
+@dataclass(frozen=True)
+class RobotDetection:
+    """The four joint markers found in one frame, in the order B, A, D, F."""
+
+    positions: np.ndarray      # (4, 2) px
+    polarity: int
+    radius: float              # marker radius, px
+    contrast: float            # mean contrast above background
+    link_length_px: float
+    link_spread: float         # relative spread of the four link lengths
+
+
+def _rhombi(points: np.ndarray, combos: np.ndarray):
+    """Order every 4-point combination as B (top), A (left), D (right), F (bottom).
+
+    Returns the ordered points ``(n, 4, 2)``, the relative spread of the four link lengths
+    ``(n,)`` and whether A and D lie on opposite sides of the B–F axis ``(n,)``.
+    """
+    pts = points[combos]                                     # (n, 4, 2)
+    order = np.argsort(pts[:, :, 1], axis=1)
+    pts = np.take_along_axis(pts, order[:, :, None], axis=1)  # by image y: B, ?, ?, F
+    mid = pts[:, 1:3]
+    swap = mid[:, 0, 0] > mid[:, 1, 0]
+    mid = np.where(swap[:, None, None], mid[:, ::-1], mid)   # A: smaller x
+    ordered = np.stack([pts[:, 0], mid[:, 0], mid[:, 1], pts[:, 3]], axis=1)
+    b, a, d, f = (ordered[:, k] for k in range(4))
+    links = np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(a - f, axis=1),
+                      np.linalg.norm(b - d, axis=1), np.linalg.norm(d - f, axis=1)], axis=1)
+    spread = links.std(axis=1) / links.mean(axis=1)
+    axis = f - b
+    side = lambda q: axis[:, 0] * (q[:, 1] - b[:, 1]) - axis[:, 1] * (q[:, 0] - b[:, 0])  # noqa
+    opposite = side(a) * side(d) < 0
+    return ordered, spread, opposite, links.mean(axis=1)
+
+
+def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
+               diameter_px: float | None = None, path: str = "frame") -> RobotDetection:
+    """Find B, A, D, F in a static frame from the linkage's topology.
+
+    Every set of four strong blob candidates (of either polarity, unless given) is scored as a
+    rhombus (four equal links, B on top, F at the bottom, A left, D right); the best one wins.
+    Large frames are searched at half size first, then at full size if nothing was found.
+    """
+    big = min(frame.shape[:2]) >= 600 and (diameter_px is None or diameter_px >= 8)
+    if big:
+        try:
+            return _find_robot(frame, noise, polarity, diameter_px, path, half_size=True)
+        except TrackingError:
+            pass
+    return _find_robot(frame, noise, polarity, diameter_px, path, half_size=False)
+
+
+def _find_robot(frame, noise, polarity, diameter_px, path, *, half_size) -> RobotDetection:
+    polarities = (LIGHT, DARK) if polarity is None else (polarity,)
+    best = None
+    all_cands = find_candidates(frame, polarities=polarities, max_candidates=12,
+                                half_size=half_size)
+    for pol in polarities:
+        cands = all_cands[pol]
+        if diameter_px is not None:
+            want = diameter_px / 2 / math.sqrt(2)
+            cands = [c for c in cands if 0.5 * want <= c.sigma <= 2.0 * want] or cands
+        meas = []
+        for c in cands:
+            r = diameter_px / 2 if diameter_px else c.sigma * math.sqrt(2)
+            m = measure(frame, c.x, c.y, radius=r, polarity=pol, noise=noise)
+            if m is not None:
+                m = measure(frame, m.x, m.y, radius=m.radius if not diameter_px else r,
+                            polarity=pol, noise=noise) or m
+                if m.contrast >= max(MIN_CONTRAST_SIGMA * noise, MIN_CONTRAST) and \
+                        m.radius >= 1.0:
+                    meas.append(m)
+        if len(meas) < 4:
+            continue
+        combos = np.array(list(itertools.combinations(range(len(meas)), 4)))
+        pts = np.array([[m.x, m.y] for m in meas])
+        radii = np.array([m.radius for m in meas])[combos]
+        contrast = np.array([m.contrast for m in meas])[combos]
+        ordered, spread, opposite, link = _rhombi(pts, combos)
+        size_spread = radii.std(axis=1) / radii.mean(axis=1)
+        score = spread + 0.5 * size_spread - 0.02 * np.log(contrast.min(axis=1) + 1.0)
+        similar = contrast.min(axis=1) * 3.0 >= contrast.max(axis=1)
+        score[~opposite | ~similar | (link < 3 * radii.mean(axis=1))] = np.inf
+        j = int(np.argmin(score))
+        if np.isfinite(score[j]) and (best is None or score[j] < best[0]):
+            best = (float(score[j]), ordered[j], pol, float(radii[j].mean()),
+                    float(contrast[j].mean()), float(spread[j]))
+    if best is None or best[5] > 0.2:
+        raise TrackingError(f"video {path}: no four markers forming the robot's linkage were "
+                            "found in the first frame (markers missing, or not disc markers)")
+    _, ordered, pol, radius, contrast, spread = best
+    if diameter_px:
+        radius = diameter_px / 2
+    links = [np.hypot(*(ordered[i] - ordered[j])) for i, j in ((0, 1), (1, 3), (0, 2), (2, 3))]
+    return RobotDetection(ordered, pol, radius, contrast, float(np.mean(links)), spread)

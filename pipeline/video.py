@@ -1,0 +1,410 @@
+"""Video sources: open a clip, read its metadata and stream grey frames in bounded memory.
+
+Readers share one small contract (as pims does): ``width``, ``height``, ``container_fps``,
+``fps`` (the capture rate: ``--fps`` if given, else the container's), ``claimed_frames`` (what
+the container says), and :meth:`VideoSource.frames`, a generator of ``(index, frame)`` with
+``frame`` a 2-D ``uint8`` array (luma). Three readers:
+
+* :class:`PyAVVideo` — PyAV (optional, ``pip install 'pipeline[av]'``): the luma plane straight
+  from the decoder, no colour conversion; the fastest where installed;
+* :class:`OpenCVVideo` — OpenCV/FFmpeg with ``CAP_PROP_CONVERT_RGB`` off: the luma plane too;
+* :class:`ImageFolder` — a folder of numbered images (``frame_000001.png`` ...).
+
+A clip that cannot be opened, holds no decodable frame or decodes to fewer frames than its
+container claims raises :class:`~pipeline.errors.VideoError` naming the file.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import threading
+import warnings
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from .errors import PipelineWarning, VideoError
+
+log = logging.getLogger(__name__)
+
+__all__ = ["VideoSource", "OpenCVVideo", "PyAVVideo", "ImageFolder", "open_video",
+           "FrameRateWarning", "PLAYBACK_RATE_LIMIT_FPS", "available_backends"]
+
+PLAYBACK_RATE_LIMIT_FPS = 200.0
+"""A container rate below this looks like a playback rate, not a high-speed capture rate."""
+
+IMAGE_SUFFIXES = {".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg", ".pgm"}
+TRUNCATION_SLACK_FRAMES = 1
+"""Containers may over-count by one frame; more missing frames mean truncation."""
+
+
+class FrameRateWarning(PipelineWarning):
+    """The container's frame rate looks like a playback rate; pass the capture rate."""
+
+
+class VideoSource:
+    """Base class of the readers; use :func:`open_video`."""
+
+    path: Path
+    width: int
+    height: int
+    container_fps: float | None
+    claimed_frames: int | None
+    backend: str = ""
+
+    def __init__(self, path: Path, fps: float | None) -> None:
+        self.path = path
+        self._fps_override = fps
+        self.decoded_frames: int | None = None
+
+    @property
+    def fps(self) -> float:
+        """Capture rate used for timing: the override if given, else the container's."""
+        if self._fps_override is not None:
+            return float(self._fps_override)
+        if not self.container_fps:
+            raise VideoError(f"video {self.path}: the container gives no frame rate; "
+                             "pass --fps with the capture rate")
+        return float(self.container_fps)
+
+    def check_frame_rate(self) -> None:
+        """Warn if no override was given and the container's rate looks like a playback rate."""
+        if self._fps_override is None and self.container_fps and \
+                self.container_fps < PLAYBACK_RATE_LIMIT_FPS:
+            warnings.warn(f"video {self.path}: the container says {self.container_fps:g} fps, "
+                          "which looks like a playback rate, not a high-speed capture rate; "
+                          "pass --fps with the capture rate", FrameRateWarning, stacklevel=2)
+
+    def _decode(self) -> Iterator[np.ndarray]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def frames(self, start: int = 0, stop: int | None = None, *, prefetch: int = 0
+               ) -> Iterator[tuple[int, np.ndarray]]:
+        """Stream ``(index, grey frame)`` for ``start <= index < stop``.
+
+        With ``prefetch > 0`` a separate process decodes up to ``prefetch`` frames ahead into
+        shared memory, so decoding runs in parallel with the caller's work (threads would
+        serialise on the interpreter lock); each yielded frame is then a read-only view, valid
+        until the next one is requested (copy it to keep it). Memory stays bounded either way.
+        After a complete pass ``decoded_frames`` holds the count; a clip with fewer frames than
+        its container claims raises :class:`VideoError` (truncated).
+        """
+        if start < 0 or (stop is not None and stop < start):
+            raise ValueError(f"bad frame range {start}:{stop}")
+        if prefetch > 0:
+            gen = _process_prefetch(self, prefetch, stop)
+        else:
+            gen = self._decode()
+        n = 0
+        try:
+            for n, frame in enumerate(gen, start=1):
+                i = n - 1
+                if stop is not None and i >= stop:
+                    return
+                if i >= start:
+                    yield i, frame
+        finally:
+            close = getattr(gen, "close", None)
+            if close is not None:
+                close()
+        if stop is not None and n >= stop:  # the decoder was told where to stop
+            return
+        self.decoded_frames = n
+        if n == 0:
+            raise VideoError(f"video {self.path}: no frame could be decoded (corrupt or not "
+                             "a video)")
+        if self.claimed_frames and n + TRUNCATION_SLACK_FRAMES < self.claimed_frames:
+            raise VideoError(f"video {self.path}: truncated or corrupt: the container claims "
+                             f"{self.claimed_frames} frames but only {n} could be decoded")
+
+    def count_frames(self) -> int:
+        """Decode the whole clip and return its true frame count."""
+        for _ in self.frames():
+            pass
+        return int(self.decoded_frames)
+
+    def metadata(self) -> dict:
+        return {"path": str(self.path), "fps": self.fps, "container_fps": self.container_fps,
+                "frames": self.decoded_frames if self.decoded_frames is not None
+                else self.claimed_frames, "width": self.width, "height": self.height,
+                "backend": self.backend}
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> "VideoSource":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _decode_into(source: "VideoSource", shm_name: str, slots: int, shape: tuple[int, int],
+                 free, full, index, stop: int | None, errors) -> None:
+    """Child process: decode frames into the shared ring buffer (slot n % slots)."""
+    from multiprocessing import shared_memory
+
+    shm = shared_memory.SharedMemory(name=shm_name)
+    try:
+        ring = np.ndarray((slots, *shape), np.uint8, buffer=shm.buf)
+        n = 0
+        try:
+            for frame in source._decode():
+                if stop is not None and n >= stop:
+                    break
+                free.acquire()
+                ring[n % slots] = frame
+                index[n % slots] = n
+                full.release()
+                n += 1
+            code = -1
+        except BaseException as exc:  # reported to the parent
+            errors.put(f"{type(exc).__name__}: {exc}" if not isinstance(exc, VideoError)
+                       else str(exc))
+            code = -2
+        free.acquire()
+        index[n % slots] = code
+        full.release()
+        del ring
+    finally:
+        shm.close()
+
+
+def _process_prefetch(source: "VideoSource", depth: int, stop: int | None
+                      ) -> Iterator[np.ndarray]:
+    """Frames decoded by a child process into shared memory, ``depth`` ahead."""
+    import multiprocessing as mp
+    from multiprocessing import shared_memory
+
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods()
+                         and threading.active_count() == 1 else "spawn")
+    shape = (source.height, source.width)
+    slots = max(int(depth), 2)
+    shm = shared_memory.SharedMemory(create=True, size=slots * shape[0] * shape[1])
+    ring = np.ndarray((slots, *shape), np.uint8, buffer=shm.buf)
+    free, full = ctx.Semaphore(slots), ctx.Semaphore(0)
+    index = ctx.Array("q", slots, lock=False)
+    errors = ctx.Queue()
+    proc = ctx.Process(target=_decode_into, name="video-decode", daemon=True,
+                       args=(source, shm.name, slots, shape, free, full, index, stop, errors))
+    proc.start()
+    n = 0
+    try:
+        while True:
+            while not full.acquire(timeout=0.5):
+                if not proc.is_alive():
+                    if full.acquire(timeout=0.1):  # it posted just before ending
+                        break
+                    raise VideoError(f"video {source.path}: the decoding process died "
+                                     f"(exit code {proc.exitcode})")
+            slot = n % slots
+            code = index[slot]
+            if code < 0:
+                if code == -2:
+                    raise VideoError(errors.get(timeout=5))
+                return
+            view = ring[slot]
+            view.flags.writeable = False
+            yield view
+            del view
+            free.release()
+            n += 1
+    finally:
+        if proc.is_alive():
+            proc.terminate()
+        proc.join(timeout=5)
+        del ring
+        try:
+            shm.close()
+        except BufferError:  # the caller still holds a frame view; freed with it
+            pass
+        shm.unlink()
+        errors.close()
+
+
+def _quiet_opencv() -> None:
+    """OpenCV logs a warning for the raw luma read; it is expected here."""
+    logging_ = getattr(getattr(cv2, "utils", None), "logging", None)
+    if logging_ is not None:
+        logging_.setLogLevel(logging_.LOG_LEVEL_ERROR)
+
+
+class OpenCVVideo(VideoSource):
+    """OpenCV/FFmpeg reader returning the decoder's luma plane."""
+
+    backend = "opencv"
+
+    def __init__(self, path: Path, fps: float | None = None) -> None:
+        super().__init__(path, fps)
+        _quiet_opencv()
+        cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+        if not cap.isOpened():
+            raise VideoError(f"video {path}: cannot be opened (not a video, or truncated or "
+                             "corrupt)")
+        self.width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        self.height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        rate = cap.get(cv2.CAP_PROP_FPS)
+        self.container_fps = float(rate) if rate and np.isfinite(rate) and rate > 0 else None
+        count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        self.claimed_frames = count if count > 0 else None
+        cap.release()
+        if self.width <= 0 or self.height <= 0:
+            raise VideoError(f"video {path}: has no video stream (not a video, or corrupt)")
+
+    def _decode(self) -> Iterator[np.ndarray]:
+        _quiet_opencv()
+        cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        raw = cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        h, w = self.height, self.width
+        try:
+            while True:
+                ok, frame = cap.read()
+                if not ok:
+                    return
+                if frame.ndim == 2 and frame.shape[0] >= h and frame.shape[1] >= w and raw:
+                    yield frame[:h, :w]            # the luma plane (planar YUV)
+                elif frame.ndim == 3:
+                    yield cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+                else:
+                    frame = frame.reshape(-1)[: h * w].reshape(h, w) if frame.size >= h * w \
+                        else None
+                    if frame is None:
+                        raise VideoError(f"video {self.path}: unexpected decoded frame layout")
+                    yield frame
+        finally:
+            cap.release()
+
+
+class PyAVVideo(VideoSource):
+    """PyAV reader returning the luma plane without conversion (multi-threaded decoding)."""
+
+    backend = "pyav"
+
+    def __init__(self, path: Path, fps: float | None = None) -> None:
+        import av  # optional dependency
+
+        super().__init__(path, fps)
+        self._av = av
+        try:
+            with av.open(str(path)) as container:
+                if not container.streams.video:
+                    raise VideoError(f"video {path}: has no video stream (not a video, or "
+                                     "corrupt)")
+                stream = container.streams.video[0]
+                self.width = stream.codec_context.width
+                self.height = stream.codec_context.height
+                rate = stream.average_rate or stream.base_rate
+                self.container_fps = float(rate) if rate else None
+                self.claimed_frames = int(stream.frames) or None
+        except VideoError:
+            raise
+        except Exception as exc:  # PyAV raises many FFmpeg error classes
+            raise VideoError(f"video {path}: cannot be opened (not a video, or truncated or "
+                             f"corrupt: {exc})") from None
+        if not self.width or not self.height:
+            raise VideoError(f"video {path}: has no video stream (not a video, or corrupt)")
+
+    def _decode(self) -> Iterator[np.ndarray]:
+        av = self._av
+        h, w = self.height, self.width
+        try:
+            container = av.open(str(self.path))
+        except Exception as exc:
+            raise VideoError(f"video {self.path}: cannot be opened ({exc})") from None
+        with container:
+            stream = container.streams.video[0]
+            stream.thread_type = "AUTO"
+            stream.thread_count = 4  # frames decode ahead while the caller works
+            n = 0
+            try:
+                for n, frame in enumerate(container.decode(stream), start=1):
+                    if frame.format.name in ("gray", "yuv420p", "yuvj420p", "yuv422p",
+                                             "yuvj422p", "yuv444p", "yuvj444p", "nv12"):
+                        plane = frame.planes[0]
+                        yield np.frombuffer(plane, np.uint8).reshape(h, plane.line_size)[:, :w]
+                    else:
+                        yield frame.to_ndarray(format="gray")
+            except av.error.FFmpegError as exc:
+                raise VideoError(f"video {self.path}: corrupt: decoding failed after {n} "
+                                 f"frames ({exc})") from None
+
+
+class ImageFolder(VideoSource):
+    """A folder of numbered images, in the order of the number in their names."""
+
+    backend = "images"
+
+    def __init__(self, path: Path, fps: float | None = None) -> None:
+        super().__init__(path, fps)
+        files = [p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES]
+        numbered = []
+        for p in files:
+            digits = re.findall(r"\d+", p.stem)
+            if digits:
+                numbered.append((int(digits[-1]), p.name, p))
+        if not numbered:
+            raise VideoError(f"video {path}: the folder holds no numbered images")
+        self.files = [p for _, _, p in sorted(numbered)]
+        first = cv2.imread(str(self.files[0]), cv2.IMREAD_GRAYSCALE)
+        if first is None:
+            raise VideoError(f"video {self.files[0]}: not a readable image")
+        self.height, self.width = first.shape
+        self.container_fps = None
+        self.claimed_frames = len(self.files)
+
+    def _decode(self) -> Iterator[np.ndarray]:
+        for p in self.files:
+            img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                raise VideoError(f"video {p}: not a readable image")
+            if img.shape != (self.height, self.width):
+                raise VideoError(f"video {p}: size {img.shape[1]}x{img.shape[0]} differs from "
+                                 f"the first image's {self.width}x{self.height}")
+            yield img
+
+
+def available_backends() -> list[str]:
+    """Readers usable here for video files, fastest first."""
+    out = []
+    try:
+        import av  # noqa: F401
+
+        out.append("pyav")
+    except ImportError:
+        pass
+    out.append("opencv")
+    return out
+
+
+def open_video(path: str | Path, *, fps: float | None = None, backend: str = "auto"
+               ) -> VideoSource:
+    """Open a video file or a folder of numbered images.
+
+    Parameters
+    ----------
+    path
+        Video file (anything FFmpeg reads: mp4, avi, mov, mkv) or folder of images.
+    fps
+        Capture rate, overriding the container's (high-speed exports often claim 30 fps).
+    backend
+        ``"auto"`` (PyAV if installed, else OpenCV), ``"pyav"`` or ``"opencv"``.
+    """
+    path = Path(path)
+    if fps is not None and not (np.isfinite(fps) and fps > 0):
+        raise VideoError(f"video {path}: the frame rate must be > 0, got {fps!r}")
+    if not path.exists():
+        raise VideoError(f"video {path}: file not found")
+    if path.is_dir():
+        return ImageFolder(path, fps)
+    if path.stat().st_size == 0:
+        raise VideoError(f"video {path}: the file is empty")
+    if backend == "auto":
+        backend = available_backends()[0]
+    if backend == "pyav":
+        return PyAVVideo(path, fps)
+    if backend == "opencv":
+        return OpenCVVideo(path, fps)
+    raise ValueError(f"unknown video backend {backend!r}")

@@ -1,0 +1,80 @@
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.errors import TrackingError
+from pipeline.importers import parse_names, read_dltdv_xypts, read_tracker_table
+
+NAMES = {"B": "mass A", "A": "mass B", "D": "mass C", "F": "mass D"}
+
+
+@pytest.fixture(scope="module")
+def truth(samples):
+    return pd.read_csv(samples / "demonstrator.truth.csv").iloc[:60]
+
+
+def tracker_text(truth, delim="\t", multi=True, scale=0.002, decimal="."):
+    """A Tracker export of the truth: metres, y up, origin at the image's top-left."""
+    names = list(NAMES.values())
+    lines = ["#multi:"] if multi else []
+    lines.append(delim.join(n + delim * 2 for n in names).rstrip(delim))
+    lines.append(delim.join(["t", "x", "y"] * 4))
+    for _, r in truth.iterrows():
+        vals = []
+        for j in "BADF":
+            x, y = r[f"{j}_x_px"] * scale, -r[f"{j}_y_px"] * scale
+            cells = [f"{r['t_s']:.4f}", f"{x:.6f}", f"{y:.6f}"]
+            if j == "D" and 10 <= r["frame"] < 13:   # a point Tracker lost
+                cells[1:] = ["", ""]
+            vals += [c.replace(".", decimal) for c in cells]
+        lines.append(delim.join(vals))
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("delim, decimal, multi", [("\t", ".", True), (",", ".", False),
+                                                   (";", ",", True)])
+def test_tracker_tables(tmp_path, truth, delim, decimal, multi):
+    path = tmp_path / "tracker.txt"
+    path.write_text(tracker_text(truth, delim, multi, decimal=decimal))
+    tracks = read_tracker_table(path, names=NAMES)
+    assert tracks.n_frames == 60 and tracks.fps == pytest.approx(1000.0)
+    pos = tracks.positions()
+    np.testing.assert_allclose(pos[:, 0, 0], truth["B_x_px"] * 0.002, atol=1e-6)
+    np.testing.assert_allclose(pos[:, 3, 1], truth["F_y_px"] * 0.002, atol=1e-6)
+    assert np.isnan(pos[10:13, 2]).all() and np.isfinite(pos[13, 2]).all()
+    assert ("D", 10, 12, "missing in the file") in tracks.gaps
+    assert tracks.link_length_px == pytest.approx(0.15 * 450 * 0.002, rel=0.01)
+
+
+def test_tracker_with_capture_rate_and_bad_names(tmp_path, truth):
+    path = tmp_path / "t.txt"
+    path.write_text(tracker_text(truth))
+    assert read_tracker_table(path, names=NAMES, fps=500.0).fps == 500.0
+    with pytest.raises(TrackingError, match=r"t.txt: no point called 'knee'.*mass A"):
+        read_tracker_table(path, names={**NAMES, "A": "knee"})
+    with pytest.raises(TrackingError, match="no point called 'B'"):
+        read_tracker_table(path)
+    (tmp_path / "junk.txt").write_text("a\nb\nc\nd\n")
+    with pytest.raises(TrackingError, match="junk.txt: expected columns t, x, y"):
+        read_tracker_table(tmp_path / "junk.txt")
+
+
+def test_dltdv_xypts(tmp_path, truth):
+    cols = {}
+    for j, name in zip("BADF", ("body", "kneeL", "kneeR", "foot")):
+        cols[f"{name}_cam1_X"] = truth[f"{j}_x_px"]
+        cols[f"{name}_cam1_Y"] = 480 - truth[f"{j}_y_px"]   # origin at the lower left
+    table = pd.DataFrame(cols)
+    table.loc[5, "kneeR_cam1_X"] = np.nan
+    path = tmp_path / "trialxypts.csv"
+    table.to_csv(path, index=False, na_rep="NaN")
+    names = parse_names("B=body,A=kneeL,D=kneeR,F=foot")
+    tracks = read_dltdv_xypts(path, fps=1000.0, names=names, height=480)
+    pos = tracks.positions()
+    np.testing.assert_allclose(pos[:, 1, 0], truth["A_x_px"], atol=1e-9)
+    np.testing.assert_allclose(pos[:, 1, 1], truth["A_y_px"], atol=1e-9)
+    assert np.isnan(pos[5, 2]).all()
+    with pytest.raises(TrackingError, match="not one of B, A, D, F"):
+        parse_names("Q=body")
+    with pytest.raises(TrackingError, match="no <name>_cam2_X"):
+        read_dltdv_xypts(path, fps=1000.0, names=names, camera=2)

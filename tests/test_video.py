@@ -1,0 +1,135 @@
+import shutil
+import warnings
+
+import cv2
+import numpy as np
+import pytest
+
+from pipeline.errors import VideoError
+from pipeline.video import FrameRateWarning, ImageFolder, available_backends, open_video
+
+BACKENDS = available_backends()
+
+
+@pytest.fixture(scope="module")
+def frames_dir(tmp_path_factory, samples):
+    """The first 20 frames of the demonstrator clip as a folder of numbered PNGs."""
+    d = tmp_path_factory.mktemp("frames")
+    with open_video(samples / "demonstrator.mp4", backend="opencv") as v:
+        for i, f in v.frames(0, 20):
+            cv2.imwrite(str(d / f"img{i}.png"), f)  # unpadded numbers: order by value
+    return d
+
+
+def test_pyav_is_available_to_the_tests():
+    assert BACKENDS[0] == "pyav"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_reader_contract(samples, backend):
+    with open_video(samples / "demonstrator.mp4", backend=backend) as v:
+        assert (v.width, v.height) == (640, 480)
+        assert v.container_fps == pytest.approx(1000.0)
+        assert v.claimed_frames == 159
+        frames = [(i, f.copy()) for i, f in v.frames()]
+        assert v.decoded_frames == 159 and len(frames) == 159
+        assert [i for i, _ in frames] == list(range(159))
+        assert all(f.dtype == np.uint8 and f.shape == (480, 640) for _, f in frames)
+        part = [(i, f.copy()) for i, f in v.frames(10, 13)]
+        assert [i for i, _ in part] == [10, 11, 12]
+        assert np.array_equal(part[0][1], frames[10][1])
+        md = v.metadata()
+        assert md["frames"] == 159 and md["fps"] == 1000.0
+
+
+def test_every_reader_gives_the_same_frames(samples, frames_dir):
+    ref = None
+    for backend in BACKENDS:
+        with open_video(samples / "demonstrator.mp4", backend=backend) as v:
+            got = [f.copy() for _, f in v.frames(0, 20)]
+        if ref is None:
+            ref = got
+        assert all(np.array_equal(a, b) for a, b in zip(ref, got)), backend
+    folder = open_video(frames_dir)
+    assert isinstance(folder, ImageFolder) and folder.claimed_frames == 20
+    got = [f.copy() for _, f in folder.frames()]
+    assert all(np.array_equal(a, b) for a, b in zip(ref, got))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_prefetching_process_gives_the_same_frames(samples, backend):
+    with open_video(samples / "payload.mp4", backend=backend) as v:
+        a = [f.copy() for _, f in v.frames(0, 40)]
+        b = [f.copy() for _, f in v.frames(0, 40, prefetch=4)]
+        full = sum(1 for _ in v.frames(prefetch=4))
+    assert full == 186 and all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_frame_rate_override_and_playback_rate_warning(samples):
+    v = open_video(samples / "payload.mp4")
+    assert v.fps == pytest.approx(30.0)
+    with pytest.warns(FrameRateWarning, match=r"payload.mp4.*30 fps.*--fps"):
+        v.check_frame_rate()
+    v = open_video(samples / "payload.mp4", fps=1000.0)
+    assert v.fps == 1000.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        v.check_frame_rate()
+    with pytest.raises(VideoError, match="frame rate must be > 0"):
+        open_video(samples / "payload.mp4", fps=0.0)
+
+
+def make_bad(tmp_path, samples, kind):
+    good = (samples / "demonstrator.mp4").read_bytes()
+    path = tmp_path / f"{kind}.mp4"
+    if kind == "truncated":
+        path.write_bytes(good[: len(good) // 2])
+    elif kind == "corrupt":
+        data = bytearray(good)
+        rng = np.random.default_rng(1)
+        idx = np.arange(100_000, 300_000, 997)
+        data_arr = np.frombuffer(bytes(data), np.uint8).copy()
+        data_arr[idx] = rng.integers(0, 256, size=idx.size)
+        path.write_bytes(data_arr.tobytes())
+    elif kind == "not-a-video":
+        path.write_text("frame,x,y\n1,2,3\n")
+    elif kind == "empty":
+        path.write_bytes(b"")
+    return path
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("kind, message", [
+    ("truncated", "cannot be opened"), ("corrupt", "corrupt"),
+    ("not-a-video", "cannot be opened"), ("empty", "the file is empty")])
+def test_bad_files_raise_video_errors_naming_the_file(tmp_path, samples, backend, kind, message):
+    path = make_bad(tmp_path, samples, kind)
+    with pytest.raises(VideoError, match=message) as err:
+        with open_video(path, backend=backend) as v:
+            for _ in v.frames():
+                pass
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_truncated_avi_is_detected_by_its_frame_count(tmp_path, backend):
+    from pipeline.render import render_trial
+    from pipeline.robot import load_robot
+
+    render_trial(load_robot(), tmp_path / "c.avi", n_frames=40, seed=0)
+    data = (tmp_path / "c.avi").read_bytes()
+    (tmp_path / "cut.avi").write_bytes(data[: len(data) // 2])
+    with pytest.raises(VideoError, match=r"cut.avi: truncated or corrupt: the container claims "
+                                         r"40 frames but only \d+ could be decoded"):
+        open_video(tmp_path / "cut.avi", backend=backend).count_frames()
+
+
+def test_missing_paths_and_empty_folders(tmp_path):
+    with pytest.raises(VideoError, match="file not found"):
+        open_video(tmp_path / "nope.mp4")
+    (tmp_path / "d").mkdir()
+    with pytest.raises(VideoError, match="no numbered images"):
+        open_video(tmp_path / "d")
+    shutil.copy(__file__, tmp_path / "d" / "x1.png")
+    with pytest.raises(VideoError, match="not a readable image"):
+        open_video(tmp_path / "d")
