@@ -351,8 +351,56 @@ def cmd_track(argv: Sequence[str]) -> int:
     return EXIT_OK
 
 
+# -- calibrate -----------------------------------------------------------------------------
+def _calibrate_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="analyse calibrate",
+        description="Camera intrinsics and lens distortion from checkerboard photos; writes a "
+                    "camera TOML for analyse --camera.")
+    p.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
+    p.add_argument("--pattern", type=_pattern, required=True, metavar="COLSxROWS",
+                   help="inner corners of the checkerboard, e.g. 9x6")
+    p.add_argument("--square-mm", type=float, required=True, help="square size in mm")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="CAMERA.toml")
+    p.add_argument("--full-distortion", action="store_true",
+                   help="fit k1, k2, p1, p2, k3 (default: radial k1, k2)")
+    p.add_argument("--scale-m-per-px", type=float, default=None,
+                   help="also record the marker-plane scale (else the robot's link length "
+                        "gives it per video)")
+    p.add_argument("--roll", type=float, default=None, metavar="DEG",
+                   help="also record the camera roll (else the robot's B-F axis gives it)")
+    return p
+
+
+def cmd_calibrate(argv: Sequence[str]) -> int:
+    import dataclasses
+
+    from .calibrate import calibrate_camera
+    from .output import staged_files
+
+    args = _calibrate_parser().parse_args(argv)
+    cam, boards = calibrate_camera(args.images, pattern=args.pattern,
+                                   square_m=args.square_mm * 1e-3,
+                                   full_distortion=args.full_distortion)
+    cam = dataclasses.replace(cam, scale_m_per_px=args.scale_m_per_px, roll_deg=args.roll)
+    with staged_files(args.output.parent if str(args.output.parent) else Path(".")) as tmp:
+        (tmp / args.output.name).write_text(cam.to_toml())
+    missing = [b.path.name for b in boards if not b.found]
+    k = cam.distortion
+    print(f"calibrated from {cam.boards_used} of {len(boards)} images "
+          f"({cam.width_px}x{cam.height_px}): RMS reprojection error "
+          f"{cam.rms_reprojection_px:.3f} px")
+    print(f"  focal length {cam.matrix[0, 0]:.1f} x {cam.matrix[1, 1]:.1f} px, principal point "
+          f"({cam.matrix[0, 2]:.1f}, {cam.matrix[1, 2]:.1f}), k1 {k[0]:.4f}, k2 {k[1]:.4f}")
+    if missing:
+        print(f"  no board found in: {', '.join(missing)}")
+    print(f"wrote {args.output}")
+    return EXIT_OK
+
+
 # -- dispatch ------------------------------------------------------------------------------
 VERBS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
+    "calibrate": (cmd_calibrate, "camera intrinsics and distortion from checkerboard photos"),
     "render": (cmd_render, "render synthetic footage of a trial with exact ground truth"),
     "track": (cmd_track, "track the joint markers of a video into tracks.csv"),
     "simulate": (cmd_simulate, "simulate a robot spec's take-off with the linkage model"),

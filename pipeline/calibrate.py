@@ -1,0 +1,316 @@
+"""Calibration: lens distortion from checkerboards, metric scale, gravity axis and ground.
+
+Pixels become metres in the marker plane in three steps: the tracked points (not the images)
+are undistorted with the camera file's intrinsics, if one is given; they are then scaled — by
+the camera file's ``scale_m_per_px`` if it has one, otherwise by the robot's own link length L
+between neighbouring joint markers over the static frames before release — and rotated so that
+gravity points down — by the camera file's ``roll_deg`` if given, otherwise by the B–F axis in
+the static frames (the robot stands upright on level ground), otherwise image vertical. The
+origin is the foot's resting position: the ground.
+
+Camera file (TOML, written by ``analyse calibrate``)::
+
+    image_width_px = 640
+    image_height_px = 480
+    camera_matrix = [[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]
+    distortion = [k1, k2, p1, p2, k3]      # OpenCV's order
+    rms_reprojection_px = 0.05
+    boards_used = 12
+    scale_m_per_px = 0.00222               # optional: marker-plane scale
+    roll_deg = 3.0                         # optional: camera roll about its axis
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from . import columns as col
+from .camera import undistort_points
+from .errors import CalibrationError
+from .robot import RobotSpec
+
+__all__ = ["CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibration",
+           "calibrate_plane", "static_frame_count", "BoardResult"]
+
+MIN_BOARDS = 5
+
+
+@dataclass(frozen=True)
+class CameraCalibration:
+    """Intrinsics and distortion of a camera, optionally its marker-plane scale and roll."""
+
+    width_px: int
+    height_px: int
+    matrix: np.ndarray = field(repr=False)
+    distortion: np.ndarray = field(repr=False)
+    rms_reprojection_px: float = math.nan
+    boards_used: int = 0
+    scale_m_per_px: float | None = None
+    roll_deg: float | None = None
+    source: str = "<memory>"
+
+    def undistort(self, uv_px: np.ndarray) -> np.ndarray:
+        """Recorded pixels ``(..., 2)`` to ideal pixels (same camera matrix)."""
+        return undistort_points(uv_px, self.matrix, self.distortion)
+
+    def to_toml(self) -> str:
+        m = self.matrix
+        lines = [
+            "# camera calibration written by analyse calibrate",
+            f"image_width_px = {self.width_px}",
+            f"image_height_px = {self.height_px}",
+            "camera_matrix = [" + ", ".join(
+                "[" + ", ".join(f"{v!r}" for v in map(float, row)) + "]" for row in m) + "]",
+            "distortion = [" + ", ".join(f"{float(v)!r}" for v in self.distortion) + "]",
+            f"rms_reprojection_px = {float(self.rms_reprojection_px)!r}",
+            f"boards_used = {self.boards_used}",
+        ]
+        if self.scale_m_per_px is not None:
+            lines.append(f"scale_m_per_px = {float(self.scale_m_per_px)!r}")
+        if self.roll_deg is not None:
+            lines.append(f"roll_deg = {float(self.roll_deg)!r}")
+        return "\n".join(lines) + "\n"
+
+
+def load_camera(path: str | Path) -> CameraCalibration:
+    """Read and check a camera TOML file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CalibrationError(f"camera file {path}: file not found") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise CalibrationError(f"camera file {path}: cannot be read ({exc})") from None
+    known = {"image_width_px", "image_height_px", "camera_matrix", "distortion",
+             "rms_reprojection_px", "boards_used", "scale_m_per_px", "roll_deg"}
+    for key in data:
+        if key not in known:
+            raise CalibrationError(f"camera file {path}: {key} is not a known key")
+    for key in ("image_width_px", "image_height_px", "camera_matrix"):
+        if key not in data:
+            raise CalibrationError(f"camera file {path}: {key} is missing")
+    try:
+        w, h = int(data["image_width_px"]), int(data["image_height_px"])
+        matrix = np.asarray(data["camera_matrix"], dtype=float)
+        dist = np.asarray(data.get("distortion", [0.0] * 5), dtype=float).ravel()
+    except (TypeError, ValueError) as exc:
+        raise CalibrationError(f"camera file {path}: bad value ({exc})") from None
+    if w <= 0 or h <= 0:
+        raise CalibrationError(f"camera file {path}: image size must be positive")
+    if matrix.shape != (3, 3) or not np.isfinite(matrix).all() or matrix[0, 0] <= 0 \
+            or matrix[1, 1] <= 0:
+        raise CalibrationError(f"camera file {path}: camera_matrix must be a 3x3 matrix with "
+                               "positive focal lengths")
+    if dist.size not in (4, 5, 8, 12, 14) or not np.isfinite(dist).all():
+        raise CalibrationError(f"camera file {path}: distortion must have 4, 5, 8, 12 or 14 "
+                               "finite coefficients")
+    scale = data.get("scale_m_per_px")
+    if scale is not None and not (isinstance(scale, (int, float)) and scale > 0):
+        raise CalibrationError(f"camera file {path}: scale_m_per_px must be > 0")
+    roll = data.get("roll_deg")
+    if roll is not None and not isinstance(roll, (int, float)):
+        raise CalibrationError(f"camera file {path}: roll_deg must be a number")
+    return CameraCalibration(w, h, matrix, dist, float(data.get("rms_reprojection_px", math.nan)),
+                             int(data.get("boards_used", 0)),
+                             None if scale is None else float(scale),
+                             None if roll is None else float(roll), str(path))
+
+
+# ------------------------------------------------------------------------------------------
+# checkerboards
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BoardResult:
+    path: Path
+    found: bool
+    corners: np.ndarray | None = None
+
+
+def find_board(path: Path, pattern: tuple[int, int]) -> tuple[BoardResult, tuple[int, int]]:
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise CalibrationError(f"checkerboard {path}: not a readable image")
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    found, corners = cv2.findChessboardCorners(img, pattern, flags=flags)
+    if not found:
+        return BoardResult(path, False), img.shape[::-1]
+    # a window of most of a square's size, but at least 5 px
+    span = np.linalg.norm(corners[0, 0] - corners[1, 0])
+    win = int(np.clip(round(span * 0.4), 5, 15))
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-5)
+    corners = cv2.cornerSubPix(img, corners, (win, win), (-1, -1), crit)
+    return BoardResult(path, True, corners.reshape(-1, 2)), img.shape[::-1]
+
+
+def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
+                     square_m: float, full_distortion: bool = False
+                     ) -> tuple[CameraCalibration, list[BoardResult]]:
+    """Intrinsics and distortion from checkerboard photos (OpenCV).
+
+    ``pattern`` counts inner corners (columns, rows). The radial model (k1, k2) is fitted by
+    default; ``full_distortion`` adds the tangential terms and k3. Raises
+    :class:`CalibrationError` if fewer than five boards are usable or image sizes differ.
+    """
+    if square_m <= 0:
+        raise CalibrationError(f"square size must be > 0, got {square_m}")
+    results, size = [], None
+    for p in map(Path, images):
+        if not p.exists():
+            raise CalibrationError(f"checkerboard {p}: file not found")
+        res, shape = find_board(p, pattern)
+        if size is None:
+            size = shape
+        elif shape != size:
+            raise CalibrationError(f"checkerboard {p}: size {shape[0]}x{shape[1]} differs "
+                                   f"from {size[0]}x{size[1]}")
+        results.append(res)
+    used = [r for r in results if r.found]
+    if len(used) < MIN_BOARDS:
+        missing = ", ".join(r.path.name for r in results if not r.found) or "none"
+        raise CalibrationError(f"only {len(used)} of {len(results)} images show a "
+                               f"{pattern[0]}x{pattern[1]} checkerboard (need {MIN_BOARDS}); "
+                               f"not found in: {missing}")
+    cols, rows = pattern
+    gx, gy = np.meshgrid(np.arange(cols), np.arange(rows))
+    obj = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1).astype(np.float32)
+    obj *= square_m
+    flags = 0 if full_distortion else (cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3)
+    rms, K, dist, _, _ = cv2.calibrateCamera(
+        [obj] * len(used), [r.corners.astype(np.float32) for r in used], size, None, None,
+        flags=flags)
+    return (CameraCalibration(size[0], size[1], K, dist.ravel(), float(rms), len(used)),
+            results)
+
+
+# ------------------------------------------------------------------------------------------
+# the marker plane
+# ------------------------------------------------------------------------------------------
+def static_frame_count(positions: np.ndarray, *, noise_px: float | None = None,
+                       min_frames: int = 3) -> int:
+    """Number of frames at the start in which no marker has moved (the hold before release).
+
+    A marker has moved once it is more than ``max(0.3 px, 8 × jitter)`` from its median over
+    the first frames, where the jitter is the frame-to-frame RMS over those frames.
+    """
+    pos = np.asarray(positions, float)
+    n = pos.shape[0]
+    head = pos[: max(min_frames, min(10, n))]
+    if noise_px is None:
+        d = np.diff(head, axis=0)
+        noise_px = float(np.sqrt(np.nanmean(d**2) / 2.0)) if len(d) else 0.0
+    ref = np.nanmedian(head, axis=0)
+    limit = max(0.3, 8.0 * noise_px)
+    dev = np.linalg.norm(pos - ref, axis=-1)               # (n, 4)
+    moved = np.nanmax(np.where(np.isfinite(dev), dev, 0.0), axis=1) > limit
+    if not moved.any():
+        return n
+    first = int(np.argmax(moved))
+    return max(first, 1)
+
+
+@dataclass(frozen=True)
+class PlaneCalibration:
+    """Pixel → world mapping in the marker plane, with where each part came from."""
+
+    scale_m_per_px: float
+    roll_rad: float
+    origin_px: np.ndarray            # ideal (undistorted) pixel of the world origin
+    camera: CameraCalibration | None
+    scale_source: str                # "camera file" | "link length"
+    roll_source: str                 # "camera file" | "B-F axis" | "image vertical"
+    link_length_px: float = math.nan
+    link_spread: float = math.nan    # relative sd of the link lengths (static frames)
+    axis_check_deg: float = math.nan  # B–F axis against the normal of the A–D line
+    static_frames: int = 0
+
+    def to_world(self, uv_px: np.ndarray) -> np.ndarray:
+        """Recorded pixels ``(..., 2)`` to world metres (x right, y up, origin at the foot)."""
+        uv = np.asarray(uv_px, float)
+        ideal = self.camera.undistort(uv) if self.camera is not None else uv
+        d = (ideal - self.origin_px) * self.scale_m_per_px
+        c, s = math.cos(self.roll_rad), math.sin(self.roll_rad)
+        # undo the roll: image up rotated by roll is world up
+        x = c * d[..., 0] - s * d[..., 1]
+        y = -(s * d[..., 0] + c * d[..., 1])
+        return np.stack([x, y], axis=-1)
+
+    def as_dict(self) -> dict:
+        return {"scale_m_per_px": self.scale_m_per_px, "scale_source": self.scale_source,
+                "roll_deg": math.degrees(self.roll_rad), "roll_source": self.roll_source,
+                "origin_px": [float(v) for v in self.origin_px],
+                "link_length_px": self.link_length_px, "link_spread": self.link_spread,
+                "axis_check_deg": self.axis_check_deg, "static_frames": self.static_frames,
+                "camera_file": None if self.camera is None else self.camera.source}
+
+
+def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
+                    camera: CameraCalibration | None = None,
+                    image_size: tuple[int, int] | None = None,
+                    static_frames: int | None = None,
+                    use_axis: bool = True, path: str = "video") -> PlaneCalibration:
+    """Scale, gravity axis and ground from the tracked markers of the static frames.
+
+    Parameters
+    ----------
+    positions
+        ``(n_frames, 4, 2)`` recorded pixel positions of B, A, D, F (NaN in gaps).
+    spec
+        The robot: its link length L is the scale reference.
+    camera
+        Optional camera file; it must be for this image size.
+    image_size
+        ``(width, height)`` of the video, checked against the camera file.
+    static_frames
+        Frames before release (default: :func:`static_frame_count`).
+    use_axis
+        Take the gravity axis from the B–F axis when the camera file gives no roll.
+    """
+    pos = np.asarray(positions, float)
+    if camera is not None and image_size is not None and \
+            (camera.width_px, camera.height_px) != tuple(image_size):
+        raise CalibrationError(f"camera file {camera.source}: made for "
+                               f"{camera.width_px}x{camera.height_px} images, but {path} is "
+                               f"{image_size[0]}x{image_size[1]}")
+    n_static = static_frame_count(pos) if static_frames is None else int(static_frames)
+    if n_static < 1:
+        raise CalibrationError(f"{path}: no static frames before the release")
+    ideal = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
+    ref = np.nanmedian(ideal, axis=0)                             # (4, 2)
+    if not np.isfinite(ref).all():
+        raise CalibrationError(f"{path}: a joint marker is missing in the static frames")
+    B, A, D, F = range(4)
+    links = np.array([np.linalg.norm(ideal[:, i] - ideal[:, j], axis=-1)
+                      for i, j in ((B, A), (A, F), (B, D), (D, F))])   # (4, n_static)
+    per_link = np.nanmean(links, axis=1)
+    link_px = float(per_link.mean())
+    spread = float(per_link.std() / link_px)
+    if camera is not None and camera.scale_m_per_px is not None:
+        scale, scale_src = camera.scale_m_per_px, "camera file"
+    else:
+        scale, scale_src = spec.segment_length_m / link_px, "link length"
+    up = ref[B] - ref[F]                      # image vector from the foot to the body
+    axis_roll = math.atan2(-up[0], -up[1])    # anticlockwise angle of world up in the image
+    knees = ref[D] - ref[A]
+    knee_roll = math.atan2(-knees[1], knees[0])
+    check = math.degrees((axis_roll - knee_roll + math.pi) % (2 * math.pi) - math.pi)
+    if camera is not None and camera.roll_deg is not None:
+        roll, roll_src = math.radians(camera.roll_deg), "camera file"
+    elif use_axis:
+        roll, roll_src = axis_roll, "B-F axis"
+    else:
+        roll, roll_src = 0.0, "image vertical"
+    return PlaneCalibration(scale, roll, ref[F].copy(), camera, scale_src, roll_src, link_px,
+                            spread, check, n_static)
+
+
+def world_positions(positions: np.ndarray, plane: PlaneCalibration) -> dict[str, np.ndarray]:
+    """World coordinates ``{joint: (n, 2)}`` of the tracked markers."""
+    w = plane.to_world(positions)
+    return {j: w[:, k] for k, j in enumerate(col.JOINTS)}

@@ -1,0 +1,148 @@
+import json
+import math
+import shutil
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.calibrate import (CameraCalibration, calibrate_camera, calibrate_plane,
+                                load_camera, static_frame_count)
+from pipeline.cli import main
+from pipeline.errors import CalibrationError
+from pipeline.render import FrameRenderer, RenderedClip, Sensor, default_camera, trial_motion
+from pipeline.tracking import track
+from pipeline.video import open_video
+
+
+@pytest.fixture(scope="module")
+def boards(samples):
+    return sorted((samples / "distorted_checkerboards").glob("*.png"))
+
+
+@pytest.fixture(scope="module")
+def camera(boards):
+    cam, results = calibrate_camera(boards, pattern=(9, 6), square_m=0.025)
+    assert all(r.found for r in results)
+    return cam
+
+
+def truth_points(samples, name, kind):
+    t = pd.read_csv(samples / f"{name}.truth.csv")
+    return np.stack([t[[f"{j}_x_{kind}", f"{j}_y_{kind}"]].to_numpy() for j in "BADF"], axis=1)
+
+
+def test_checkerboard_calibration_recovers_the_lens(samples, camera):
+    assert camera.rms_reprojection_px < 0.1 and camera.boards_used == 12
+    truth = json.loads((samples / "distorted.truth.json").read_text())["camera"]
+    assert camera.distortion[0] == pytest.approx(truth["k1"], abs=0.01)
+    assert camera.matrix[0, 0] == pytest.approx(truth["focal_px"], rel=0.005)
+    # undistorted marker positions against the distortion-free truth
+    ideal = camera.undistort(truth_points(samples, "distorted", "px"))
+    err = np.linalg.norm(ideal - truth_points(samples, "distorted", "ideal_px"), axis=-1)
+    assert np.sqrt(np.mean(err**2)) < 0.2
+
+
+def test_scale_from_link_length_and_gravity_axis_from_the_body_foot_axis(samples, camera,
+                                                                        demonstrator):
+    for name, cam in (("demonstrator", None), ("distorted", camera)):
+        truth = json.loads((samples / f"{name}.truth.json").read_text())
+        with open_video(samples / f"{name}.mp4") as v:
+            tracks = track(v)
+        plane = calibrate_plane(tracks.positions(), demonstrator, camera=cam,
+                                image_size=(640, 480))
+        true_scale = 1.0 / truth["camera"]["scale_px_per_m"]
+        assert plane.scale_source == "link length" and plane.roll_source == "B-F axis"
+        assert plane.scale_m_per_px == pytest.approx(true_scale, rel=0.003)
+        assert math.degrees(plane.roll_rad) == pytest.approx(truth["camera"]["roll_deg"],
+                                                             abs=0.2)
+        assert plane.link_spread < 0.003
+        assert 25 <= plane.static_frames <= truth["release_frame"] + 6
+        # the foot rests at the origin, B straight above it
+        world = plane.to_world(tracks.positions())
+        np.testing.assert_allclose(world[: plane.static_frames - 5, 3], 0.0, atol=2e-4)
+        t = pd.read_csv(samples / f"{name}.truth.csv")
+        np.testing.assert_allclose(world[:, 0, 1], t["B_y_m"], atol=1e-3)
+
+
+def test_without_the_camera_file_distortion_biases_the_scale(samples, demonstrator):
+    with open_video(samples / "distorted.mp4") as v:
+        plane = calibrate_plane(track(v).positions(), demonstrator)
+    assert abs(plane.scale_m_per_px * 450.0 - 1.0) > 0.005
+
+
+def test_camera_file_scale_and_roll_are_used(demonstrator, camera, tmp_path):
+    import dataclasses
+
+    cam = dataclasses.replace(camera, scale_m_per_px=0.002, roll_deg=-1.5)
+    path = tmp_path / "cam.toml"
+    path.write_text(cam.to_toml())
+    back = load_camera(path)
+    np.testing.assert_allclose(back.matrix, camera.matrix)
+    np.testing.assert_allclose(back.distortion, camera.distortion)
+    pos = np.tile(np.array([[320.0, 400.0], [250.0, 420.0], [390.0, 420.0], [320.0, 440.0]]),
+                  (10, 1, 1))
+    plane = calibrate_plane(pos, demonstrator, camera=back, image_size=(640, 480))
+    assert (plane.scale_source, plane.roll_source) == ("camera file", "camera file")
+    assert plane.scale_m_per_px == 0.002 and math.degrees(plane.roll_rad) == pytest.approx(-1.5)
+    with pytest.raises(CalibrationError, match=r"made for 640x480 images, but video is 1280x800"):
+        calibrate_plane(pos, demonstrator, camera=back, image_size=(1280, 800))
+
+
+def test_image_vertical_when_asked(demonstrator):
+    cam = default_camera(roll_deg=2.0)
+    motion = trial_motion(demonstrator, charged_angle_rad=math.radians(25),
+                          release_time_s=0.02, end_time_s=0.03)
+    clip = RenderedClip(FrameRenderer(motion, cam, sensor=Sensor(noise_sigma=0)), 15)
+    plane = calibrate_plane(track(clip).positions(), demonstrator, use_axis=False)
+    assert plane.roll_rad == 0.0 and plane.roll_source == "image vertical"
+    assert plane.axis_check_deg == pytest.approx(0.0, abs=0.05)
+
+
+def test_static_frames_end_at_the_release():
+    pos = np.zeros((50, 4, 2))
+    pos[30:, 0, 1] = -0.5 * 0.1 * np.arange(20) ** 2   # B accelerates from frame 30
+    assert static_frame_count(pos) in range(30, 34)
+    assert static_frame_count(np.zeros((8, 4, 2))) == 8
+
+
+def test_too_few_boards_lists_them(boards, tmp_path):
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((480, 640), 128, np.uint8))
+    with pytest.raises(CalibrationError, match=r"only 3 of 4 images.*need 5.*blank.png"):
+        calibrate_camera(boards[:3] + [blank], pattern=(9, 6), square_m=0.025)
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.full((100, 100), 128, np.uint8))
+    with pytest.raises(CalibrationError, match="small.png: size 100x100 differs"):
+        calibrate_camera(boards[:5] + [small], pattern=(9, 6), square_m=0.025)
+
+
+@pytest.mark.parametrize("text, key", [
+    ("image_width_px = 640\n", "image_height_px is missing"),
+    ("image_width_px = 640\nimage_height_px = 480\ncamera_matrix = [[1, 0], [0, 1]]\n",
+     "camera_matrix must be a 3x3"),
+    ("lens = 'wide'\n", "lens is not a known key"),
+])
+def test_bad_camera_files(tmp_path, text, key):
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    with pytest.raises(CalibrationError, match=rf"camera file {path}: {key}"):
+        load_camera(path)
+
+
+def test_calibrate_command(boards, tmp_path, capsys):
+    out = tmp_path / "cal" / "camera.toml"
+    images = [str(b) for b in boards[:8]]
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((480, 640), 128, np.uint8))
+    assert main(["calibrate", *images, str(blank), "--pattern", "9x6", "--square-mm", "25",
+                 "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "RMS reprojection error" in text and "no board found in: blank.png" in text
+    cam = load_camera(out)
+    assert isinstance(cam, CameraCalibration) and cam.boards_used == 8
+    shutil.rmtree(out.parent)
+    assert main(["calibrate", *images[:3], "--pattern", "9x6", "--square-mm", "25",
+                 "-o", str(out)]) == 1
+    assert "need 5" in capsys.readouterr().err and not out.exists()
