@@ -40,6 +40,8 @@ __all__ = ["CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibra
            "calibrate_plane", "static_frame_count", "BoardResult"]
 
 MIN_BOARDS = 5
+CENTROID_FLOOR_PX = 0.01
+"""Systematic accuracy of a marker centre (px) below which noise no longer averages out."""
 
 
 @dataclass(frozen=True)
@@ -202,6 +204,11 @@ def static_frame_count(positions: np.ndarray, *, noise_px: float | None = None,
     pos = np.asarray(positions, float)
     n = pos.shape[0]
     head = pos[: max(min_frames, min(10, n))]
+    missing = [col.JOINTS[k] for k in range(pos.shape[1])
+               if not np.isfinite(head[:, k]).all(axis=-1).any()]
+    if missing:
+        raise CalibrationError(f"marker {missing[0]} is not tracked in the first frames (at the "
+                               "image edge, or hidden)")
     if noise_px is None:
         d = np.diff(head, axis=0)
         noise_px = float(np.sqrt(np.nanmean(d**2) / 2.0)) if len(d) else 0.0
@@ -229,6 +236,7 @@ class PlaneCalibration:
     link_spread: float = math.nan    # relative sd of the link lengths (static frames)
     axis_check_deg: float = math.nan  # B–F axis against the normal of the A–D line
     static_frames: int = 0
+    scale_sd_rel: float = 0.0        # relative sd of the scale (0 when taken as given)
 
     def to_world(self, uv_px: np.ndarray) -> np.ndarray:
         """Recorded pixels ``(..., 2)`` to world metres (x right, y up, origin at the foot)."""
@@ -247,6 +255,7 @@ class PlaneCalibration:
                 "origin_px": [float(v) for v in self.origin_px],
                 "link_length_px": self.link_length_px, "link_spread": self.link_spread,
                 "axis_check_deg": self.axis_check_deg, "static_frames": self.static_frames,
+                "scale_sd_rel": self.scale_sd_rel,
                 "camera_file": None if self.camera is None else self.camera.source}
 
 
@@ -278,7 +287,13 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
         raise CalibrationError(f"camera file {camera.source}: made for "
                                f"{camera.width_px}x{camera.height_px} images, but {path} is "
                                f"{image_size[0]}x{image_size[1]}")
-    n_static = static_frame_count(pos) if static_frames is None else int(static_frames)
+    if static_frames is None:
+        try:
+            n_static = static_frame_count(pos)
+        except CalibrationError as exc:
+            raise CalibrationError(f"{path}: {exc}") from None
+    else:
+        n_static = int(static_frames)
     if n_static < 1:
         raise CalibrationError(f"{path}: no static frames before the release")
     ideal = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
@@ -292,9 +307,12 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
     link_px = float(per_link.mean())
     spread = float(per_link.std() / link_px)
     if camera is not None and camera.scale_m_per_px is not None:
-        scale, scale_src = camera.scale_m_per_px, "camera file"
+        scale, scale_src, scale_sd = camera.scale_m_per_px, "camera file", 0.0
     else:
         scale, scale_src = spec.segment_length_m / link_px, "link length"
+        # the four links disagree by `spread`; each centre has a systematic floor of
+        # CENTROID_FLOOR_PX, so a link length one of √2 times that
+        scale_sd = math.hypot(spread / 2.0, math.sqrt(2.0) * CENTROID_FLOOR_PX / link_px)
     up = ref[B] - ref[F]                      # image vector from the foot to the body
     axis_roll = math.atan2(-up[0], -up[1])    # anticlockwise angle of world up in the image
     knees = ref[D] - ref[A]
@@ -307,7 +325,7 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
     else:
         roll, roll_src = 0.0, "image vertical"
     return PlaneCalibration(scale, roll, ref[F].copy(), camera, scale_src, roll_src, link_px,
-                            spread, check, n_static)
+                            spread, check, n_static, scale_sd)
 
 
 def world_positions(positions: np.ndarray, plane: PlaneCalibration) -> dict[str, np.ndarray]:

@@ -193,6 +193,11 @@ def _render_parser() -> argparse.ArgumentParser:
     g.add_argument("--pattern", type=_pattern, default=(9, 6), metavar="COLSxROWS",
                    help="inner corners of the checkerboard (default 9x6)")
     g.add_argument("--square-mm", type=float, default=25.0)
+    g = p.add_argument_group("encoding")
+    g.add_argument("--codec", choices=("auto", "x264", "mp4v", "MJPG", "FFV1"), default="auto",
+                   help="auto: H.264 through PyAV for .mp4 when installed, else MPEG-4")
+    g.add_argument("--crf", type=int, default=10,
+                   help="H.264 constant quality, lower is better (default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
     return p
 
@@ -219,7 +224,7 @@ def cmd_render(argv: Sequence[str]) -> int:
                              charged_angle_rad=math.radians(args.charged_angle),
                              hold_frames=args.hold_frames, release_phase=args.release_phase,
                              flight_frames=args.flight_frames, n_frames=args.frames,
-                             seed=args.seed)
+                             seed=args.seed, codec=args.codec, crf=args.crf)
     except ValueError as exc:
         raise PipelineError(str(exc)) from None
     line = f"wrote {args.out} ({truth['frames']} frames, {w}x{h}) with its truth"

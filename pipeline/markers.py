@@ -21,6 +21,7 @@ from scipy.optimize import least_squares
 from .errors import TrackingError
 
 __all__ = ["Measurement", "Candidate", "estimate_noise", "find_candidates", "measure",
+           "blur_variance",
            "find_robot", "RobotDetection"]
 
 LIGHT, DARK = 1, -1
@@ -39,6 +40,9 @@ class Measurement(NamedTuple):
     background: float
     mass: float          # Σ weights: grows when two discs merge
     radius: float        # from the weighted second moment (uniform disc: r = 2σ)
+    cxx: float = math.nan  # weighted central second moments (px²): blur shows in them
+    cxy: float = math.nan
+    cyy: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -195,16 +199,46 @@ def measure(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: i
             break
         ix, iy = nx, ny
     size = math.sqrt(2.0 * (mo["mu20"] + mo["mu02"]) / mass) if with_radius else math.nan
-    m = (cx, cy, peak, bg if polarity > 0 else 255.0 - bg, mass, size)
+    m = (cx, cy, peak, bg if polarity > 0 else 255.0 - bg, mass, size,
+         mo["mu20"] / mass, mo["mu11"] / mass, mo["mu02"] / mass)
     if method == "gaussian":
         return _gaussian_fit(frame, m, radius=radius, polarity=polarity)
     return Measurement(*m)
 
 
+def blur_variance(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
+                  direction: tuple[float, float], blur_px: float) -> float:
+    """Second moment along ``direction`` minus across it (px²), without a noise threshold.
+
+    A disc smeared over a length ``b`` has ``b²/12`` more variance along its motion than
+    across it, so this measures the exposure: ``b = speed × exposure``. Returns NaN if the
+    window leaves the frame.
+    """
+    rw = radius + 1.5 + 0.5 * blur_px
+    half = int(math.ceil(rw + 2.5)) + 1
+    x0, y0 = int(round(x)) - half, int(round(y)) - half
+    h, w = frame.shape[:2]
+    if x0 < 0 or y0 < 0 or x0 + 2 * half + 1 > w or y0 + 2 * half + 1 > h:
+        return math.nan
+    p = frame[y0:y0 + 2 * half + 1, x0:x0 + 2 * half + 1].astype(np.float64) * polarity
+    yy, xx = np.mgrid[0:2 * half + 1, 0:2 * half + 1]
+    d2 = (xx - (x - x0)) ** 2 + (yy - (y - y0)) ** 2
+    ring = (d2 > (rw + 0.5) ** 2) & (d2 <= (rw + 2.5) ** 2)
+    wts = np.where(d2 <= rw * rw, p - p[ring].mean(), 0.0)
+    mass = wts.sum()
+    if mass <= 0:
+        return math.nan
+    cx, cy = (wts * xx).sum() / mass, (wts * yy).sum() / mass
+    ux, uy = direction
+    along = ((xx - cx) * ux + (yy - cy) * uy) ** 2
+    across = (-(xx - cx) * uy + (yy - cy) * ux) ** 2
+    return float((wts * (along - across)).sum() / mass)
+
+
 def _gaussian_fit(frame: np.ndarray, m: tuple, *, radius: float, polarity: int
                   ) -> Measurement | None:
     """Refine a centroid by least-squares fit of a 2-D Gaussian plus constant background."""
-    cx, cy, peak, bg, mass, rad = m
+    cx, cy, peak, bg, mass, rad = m[:6]
     half = int(math.ceil(radius + 3))
     x0, y0 = int(round(cx)) - half, int(round(cy)) - half
     patch = frame[y0:y0 + 2 * half + 1, x0:x0 + 2 * half + 1].astype(float) * polarity
@@ -217,7 +251,7 @@ def _gaussian_fit(frame: np.ndarray, m: tuple, *, radius: float, polarity: int
     p0 = (peak, cx - x0, cy - y0, radius / 1.5, bg * polarity)
     fit = least_squares(resid, p0, method="lm")
     a, mx, my, s, b = fit.x
-    return Measurement(mx + x0, my + y0, a, b * polarity, mass, rad)
+    return Measurement(mx + x0, my + y0, a, b * polarity, mass, rad, *m[6:])
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ import json
 import logging
 import math
 from dataclasses import asdict, dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Iterator
 
@@ -36,7 +37,7 @@ from .model.flight import FlightSolution, fly
 from .model.linkage import Linkage, LinkageResult, joint_positions, simulate
 from .output import staged_files
 from .robot import RobotSpec
-from .video import VideoSource
+from .video import VideoSource, available_backends
 
 log = logging.getLogger(__name__)
 
@@ -489,11 +490,14 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                  sensor: Sensor = Sensor(), scene: Scene = Scene(),
                  charged_angle_rad: float = math.radians(25.0), hold_frames: int = 30,
                  release_phase: float = 0.37, flight_frames: int = 80,
-                 n_frames: int | None = None, seed: int = 0) -> dict:
+                 n_frames: int | None = None, seed: int = 0, codec: str = "auto",
+                 crf: int = 10, preset: str = "medium") -> dict:
     """Render a whole trial with ``<stem>.truth.csv``, ``.truth.json`` and ``.robot.toml`` beside.
 
-    ``path`` is a video file (``.mp4``, ``.avi``, ``.mov``: MPEG-4; ``.mkv``: lossless FFV1) or,
-    without a suffix, a folder of numbered PNG frames. The release is ``release_phase`` of a
+    ``path`` is a video file or, without a suffix, a folder of numbered PNG frames. ``codec``
+    ``"auto"``: H.264 at constant quality ``crf`` for ``.mp4``/``.mov`` when PyAV is installed
+    (``"x264"``), else OpenCV's MPEG-4 (``"mp4v"``); MJPEG for ``.avi``; lossless FFV1 for
+    ``.mkv``. Lossy codecs drop marker motions much smaller than a pixel: keep ``crf`` low. The release is ``release_phase`` of a
     frame after frame ``hold_frames``; ``n_frames`` defaults to the hold, the acceleration phase
     and ``flight_frames``. Frames are streamed to the writer; everything is written to a staging
     folder and moved into place when complete. Returns the truth summary.
@@ -518,29 +522,83 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     stem = path.stem
     with staged_files(path.parent) as tmp:
         rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,
-                                                sensor, camera)]
+                                                sensor, camera, codec, crf, preset)]
         pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)
         (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
         summary = trial_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
                                 scene=scene, seed=seed, video=path.name)
+        summary["codec"] = _codec(suffix, codec) if suffix else "png"
         summary["robot_spec"] = f"{stem}.robot.toml"
         (tmp / f"{stem}.truth.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
 
+class _PyAVWriter:
+    """H.264 (libx264) through PyAV at a constant quality (CRF): small files, and at a low CRF
+    the small motions that marker timing depends on survive the compression."""
+
+    def __init__(self, path: Path, fps: float, width: int, height: int, colour: bool,
+                 crf: int, preset: str) -> None:
+        import av
+
+        self._av = av
+        self.container = av.open(str(path), "w")
+        self.stream = self.container.add_stream("libx264", rate=Fraction(fps).limit_denominator(
+            1000))
+        self.stream.width, self.stream.height = width, height
+        self.stream.pix_fmt = "yuv420p"
+        # "grain" keeps fine detail: without it the first sub-pixel steps of a marker that
+        # starts to move are dropped as noise
+        self.stream.options = {"crf": str(crf), "preset": preset, "tune": "grain"}
+        self.format = "bgr24" if colour else "gray"
+
+    def write(self, frame: np.ndarray) -> None:
+        vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format=self.format)
+        for packet in self.stream.encode(vf):
+            self.container.mux(packet)
+
+    def release(self) -> None:
+        for packet in self.stream.encode():
+            self.container.mux(packet)
+        self.container.close()
+
+
+class _OpenCVWriter:
+    def __init__(self, path: Path, fourcc: str, fps: float, width: int, height: int,
+                 colour: bool) -> None:
+        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps,
+                                      (width, height), isColor=colour)
+        if not self.writer.isOpened():
+            raise RuntimeError(f"{path.name}: OpenCV cannot write this format ({fourcc})")
+
+    def write(self, frame: np.ndarray) -> None:
+        self.writer.write(frame)
+
+    def release(self) -> None:
+        self.writer.release()
+
+
+def _codec(suffix: str, codec: str) -> str:
+    if codec == "auto":
+        if suffix in (".mp4", ".mov") and "pyav" in available_backends():
+            return "x264"
+        return FOURCC[suffix]
+    return codec
+
+
 def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: str,
-                  sensor: Sensor, camera: Camera) -> Iterator[tuple[np.ndarray, dict]]:
+                  sensor: Sensor, camera: Camera, codec: str, crf: int, preset: str
+                  ) -> Iterator[tuple[np.ndarray, dict]]:
     if not suffix:
         target.mkdir()
         for frame, row in renderer.frames(n_frames):
             cv2.imwrite(str(target / f"frame_{row[col.FRAME]:06d}.png"), frame)
             yield frame, row
         return
-    fourcc = FOURCC[suffix]
-    writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*fourcc), sensor.written_fps,
-                             (camera.width_px, camera.height_px), isColor=sensor.colour)
-    if not writer.isOpened():
-        raise RuntimeError(f"{target.name}: OpenCV cannot write this format ({fourcc})")
+    codec = _codec(suffix, codec)
+    size = (sensor.written_fps, camera.width_px, camera.height_px, sensor.colour)
+    writer = (_PyAVWriter(target, *size, crf, preset) if codec == "x264"
+              else _OpenCVWriter(target, codec, *size))
     try:
         for frame, row in renderer.frames(n_frames):
             writer.write(frame)

@@ -2,8 +2,9 @@
 
     python -m pipeline.samples [OUT_DIR]       (default: sample_videos/)
 
-writes ``demonstrator.mp4``, ``payload.mp4`` and ``distorted.mp4`` with their truth files, and
-the distorted-lens clip's checkerboards in ``distorted_checkerboards/``.
+writes ``demonstrator.mp4``, ``payload.mp4`` and ``distorted.mp4`` (H.264 at CRF 10, tuned
+for grain, through PyAV; 400×480) with their truth files, and the distorted-lens clip's checkerboards in
+``distorted_checkerboards/``.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ class Sample:
     seed: int = 0
     charged_angle_deg: float = 25.0
     release_phase: float = 0.37
+    hold_frames: int = 20
+    flight_frames: int = 45
 
     def spec(self) -> RobotSpec:
         return payload_robot() if self.robot == "payload" else load_robot()
@@ -56,11 +59,13 @@ SAMPLES = {
 def make_sample(sample: Sample, out_dir: str | Path) -> dict:
     """Render one sample into ``out_dir``; returns its truth summary."""
     out_dir = Path(out_dir)
-    camera = default_camera(640, 480, **sample.camera)
+    camera = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0, **sample.camera)
     truth = render_trial(sample.spec(), out_dir / f"{sample.name}.mp4", camera=camera,
                          sensor=sample.sensor, scene=sample.scene,
                          charged_angle_rad=math.radians(sample.charged_angle_deg),
-                         release_phase=sample.release_phase, seed=sample.seed)
+                         hold_frames=sample.hold_frames, flight_frames=sample.flight_frames,
+                         release_phase=sample.release_phase, seed=sample.seed,
+                         codec="x264", crf=10, preset="slow")
     if sample.checkerboards:
         render_checkerboards(camera, out_dir / f"{sample.name}_checkerboards",
                              n_images=sample.checkerboards, seed=sample.seed, noise_sigma=1.0)

@@ -27,7 +27,7 @@ from scipy.optimize import linear_sum_assignment
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import RobotDetection, estimate_noise, find_robot, measure
+from .markers import RobotDetection, blur_variance, estimate_noise, find_robot, measure
 from .video import VideoSource
 
 log = logging.getLogger(__name__)
@@ -37,6 +37,7 @@ __all__ = ["Tracks", "track", "TRACK_COLUMNS"]
 TRACK_COLUMNS = (col.FRAME, col.T, col.MARKER, col.X_PX, col.Y_PX, col.DETECTED, col.QUALITY)
 B, A, D, F = range(4)
 PREFETCH = 0
+BLUR_SAMPLES = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,6 +62,8 @@ class Tracks:
     gaps: list = field(default_factory=list)
     lost: dict = field(default_factory=dict)
     video: dict = field(default_factory=dict)
+    exposure_frames: float = math.nan   # exposure from motion blur, in frame intervals
+    exposure_samples: int = 0
 
     def positions(self) -> np.ndarray:
         """Array ``(n_frames, 4, 2)`` of pixel positions (B, A, D, F), NaN in gaps."""
@@ -235,8 +238,10 @@ def track(source: VideoSource, *, polarity: int | None = None,
     for name, frame in state.lost.items():
         log.warning("video %s: marker %s lost for good at frame %d", source.path, name,
                     frame + start)
+    exposure, samples = state.exposure()
     return Tracks(_tracks_table(pos, qual, fps), fps, source.width, source.height, pol, radius,
-                  noise, det.link_length_px, n, state.gaps, state.lost, source.metadata())
+                  noise, det.link_length_px, n, state.gaps, state.lost, source.metadata(),
+                  exposure, samples)
 
 
 def _chain(first, rest):
@@ -260,6 +265,7 @@ class _State:
         self._peak_level = 0.0
         self._ref_masses: list[list[float]] = [[] for _ in range(4)]
         self._mass_limit = [math.inf] * 4
+        self._blur: list[float] = []      # exposure² estimates (frames²) from B and F
 
     def calibrate_levels(self, frame: np.ndarray) -> None:
         """Reference contrast and background of each marker, from the first frame."""
@@ -383,9 +389,29 @@ class _State:
                 out_pos[k, 0], out_pos[k, 1] = meas.x, meas.y
                 out_q[k] = meas.contrast / max(self.noise, 1e-6)
                 self._close_gap(m, i)
+                if k in (B, F) and len(self._blur) < BLUR_SAMPLES:
+                    self._sample_blur(frame, m, meas, i)
                 m.accept(i, meas.x, meas.y)
             else:
                 self._open_gap(m, i, reasons.get(k, "missed"))
+
+    def _sample_blur(self, frame: np.ndarray, m: _Marker, meas, i: int) -> None:
+        """Exposure from the motion blur of a fast marker (its speed from the last frames)."""
+        if m.history and m.history[-1][0] == i - 1:
+            _, x0, y0 = m.history[-1]
+            vx, vy = meas.x - x0, meas.y - y0
+            speed = math.hypot(vx, vy)
+            if speed > 1.5:
+                d = blur_variance(frame, meas.x, meas.y, radius=self.radius, polarity=self.pol,
+                                  direction=(vx / speed, vy / speed), blur_px=speed)
+                if math.isfinite(d):
+                    self._blur.append(12.0 * d / speed**2)
+
+    def exposure(self) -> tuple[float, int]:
+        """Median exposure (frames) from the blur samples, NaN without fast motion."""
+        if len(self._blur) < 5:
+            return math.nan, len(self._blur)
+        return math.sqrt(max(float(np.median(self._blur)), 0.0)), len(self._blur)
 
     def _assign_knees(self, cands: dict, reasons: dict) -> dict:
         """Optimal assignment of the knee measurements to the knee predictions."""

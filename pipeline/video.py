@@ -5,9 +5,11 @@ Readers share one small contract (as pims does): ``width``, ``height``, ``contai
 the container says), and :meth:`VideoSource.frames`, a generator of ``(index, frame)`` with
 ``frame`` a 2-D ``uint8`` array (luma). Three readers:
 
-* :class:`PyAVVideo` — PyAV (optional, ``pip install 'pipeline[av]'``): the luma plane straight
-  from the decoder, no colour conversion; the fastest where installed;
-* :class:`OpenCVVideo` — OpenCV/FFmpeg with ``CAP_PROP_CONVERT_RGB`` off: the luma plane too;
+* :class:`PyAVVideo` — PyAV: the luma plane straight from the decoder, no colour conversion,
+  frame-threaded; the fastest, and the decoder's error reports reveal damaged data it would
+  otherwise conceal;
+* :class:`OpenCVVideo` — OpenCV/FFmpeg with ``CAP_PROP_CONVERT_RGB`` off: the luma plane too
+  (a fallback: it cannot see damage the decoder concealed);
 * :class:`ImageFolder` — a folder of numbered images (``frame_000001.png`` ...).
 
 A clip that cannot be opened, holds no decodable frame or decodes to fewer frames than its
@@ -309,27 +311,45 @@ class PyAVVideo(VideoSource):
 
     def _decode(self) -> Iterator[np.ndarray]:
         av = self._av
+        import av.logging as avlog
+
         h, w = self.height, self.width
         try:
             container = av.open(str(self.path))
         except Exception as exc:
             raise VideoError(f"video {self.path}: cannot be opened ({exc})") from None
-        with container:
-            stream = container.streams.video[0]
-            stream.thread_type = "AUTO"
-            stream.thread_count = 4  # frames decode ahead while the caller works
-            n = 0
-            try:
-                for n, frame in enumerate(container.decode(stream), start=1):
-                    if frame.format.name in ("gray", "yuv420p", "yuvj420p", "yuv422p",
-                                             "yuvj422p", "yuv444p", "yuvj444p", "nv12"):
-                        plane = frame.planes[0]
-                        yield np.frombuffer(plane, np.uint8).reshape(h, plane.line_size)[:, :w]
-                    else:
-                        yield frame.to_ndarray(format="gray")
-            except av.error.FFmpegError as exc:
-                raise VideoError(f"video {self.path}: corrupt: decoding failed after {n} "
-                                 f"frames ({exc})") from None
+        previous = avlog.get_level()
+        avlog.set_level(avlog.ERROR)
+        try:
+            # decoders conceal damaged data; their error messages are how corruption shows
+            with container, avlog.Capture(local=False) as logs:
+                stream = container.streams.video[0]
+                stream.thread_type = "AUTO"
+                stream.thread_count = 4  # frames decode ahead while the caller works
+                n = 0
+                try:
+                    for n, frame in enumerate(container.decode(stream), start=1):
+                        errors = [m for lvl, _, m in logs if lvl is not None and lvl <= 16]
+                        if errors:
+                            raise VideoError(f"video {self.path}: corrupt: the decoder reports "
+                                             f"damaged data near frame {n - 1} "
+                                             f"({errors[0].strip()})")
+                        if frame.format.name in LUMA_FORMATS:
+                            plane = frame.planes[0]
+                            yield np.frombuffer(plane, np.uint8).reshape(
+                                h, plane.line_size)[:, :w]
+                        else:
+                            yield frame.to_ndarray(format="gray")
+                except av.error.FFmpegError as exc:
+                    raise VideoError(f"video {self.path}: corrupt: decoding failed after {n} "
+                                     f"frames ({exc})") from None
+        finally:
+            avlog.set_level(previous)
+
+
+LUMA_FORMATS = frozenset(("gray", "yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p",
+                          "yuvj444p", "nv12"))
+"""Pixel formats whose first plane is the luma, used as it is."""
 
 
 class ImageFolder(VideoSource):

@@ -51,14 +51,14 @@ def test_scale_from_link_length_and_gravity_axis_from_the_body_foot_axis(samples
         with open_video(samples / f"{name}.mp4") as v:
             tracks = track(v)
         plane = calibrate_plane(tracks.positions(), demonstrator, camera=cam,
-                                image_size=(640, 480))
+                                image_size=(truth["width"], truth["height"]))
         true_scale = 1.0 / truth["camera"]["scale_px_per_m"]
         assert plane.scale_source == "link length" and plane.roll_source == "B-F axis"
         assert plane.scale_m_per_px == pytest.approx(true_scale, rel=0.003)
         assert math.degrees(plane.roll_rad) == pytest.approx(truth["camera"]["roll_deg"],
                                                              abs=0.2)
         assert plane.link_spread < 0.003
-        assert 25 <= plane.static_frames <= truth["release_frame"] + 6
+        assert truth["release_frame"] - 6 <= plane.static_frames <= truth["release_frame"] + 6
         # the foot rests at the origin, B straight above it
         world = plane.to_world(tracks.positions())
         np.testing.assert_allclose(world[: plane.static_frames - 5, 3], 0.0, atol=2e-4)
@@ -81,12 +81,12 @@ def test_camera_file_scale_and_roll_are_used(demonstrator, camera, tmp_path):
     back = load_camera(path)
     np.testing.assert_allclose(back.matrix, camera.matrix)
     np.testing.assert_allclose(back.distortion, camera.distortion)
-    pos = np.tile(np.array([[320.0, 400.0], [250.0, 420.0], [390.0, 420.0], [320.0, 440.0]]),
+    pos = np.tile(np.array([[200.0, 400.0], [130.0, 420.0], [270.0, 420.0], [200.0, 440.0]]),
                   (10, 1, 1))
-    plane = calibrate_plane(pos, demonstrator, camera=back, image_size=(640, 480))
+    plane = calibrate_plane(pos, demonstrator, camera=back, image_size=(400, 480))
     assert (plane.scale_source, plane.roll_source) == ("camera file", "camera file")
     assert plane.scale_m_per_px == 0.002 and math.degrees(plane.roll_rad) == pytest.approx(-1.5)
-    with pytest.raises(CalibrationError, match=r"made for 640x480 images, but video is 1280x800"):
+    with pytest.raises(CalibrationError, match=r"made for 400x480 images, but video is 1280x800"):
         calibrate_plane(pos, demonstrator, camera=back, image_size=(1280, 800))
 
 
@@ -109,7 +109,7 @@ def test_static_frames_end_at_the_release():
 
 def test_too_few_boards_lists_them(boards, tmp_path):
     blank = tmp_path / "blank.png"
-    cv2.imwrite(str(blank), np.full((480, 640), 128, np.uint8))
+    cv2.imwrite(str(blank), np.full((480, 400), 128, np.uint8))
     with pytest.raises(CalibrationError, match=r"only 3 of 4 images.*need 5.*blank.png"):
         calibrate_camera(boards[:3] + [blank], pattern=(9, 6), square_m=0.025)
     small = tmp_path / "small.png"
@@ -135,7 +135,7 @@ def test_calibrate_command(boards, tmp_path, capsys):
     out = tmp_path / "cal" / "camera.toml"
     images = [str(b) for b in boards[:8]]
     blank = tmp_path / "blank.png"
-    cv2.imwrite(str(blank), np.full((480, 640), 128, np.uint8))
+    cv2.imwrite(str(blank), np.full((480, 400), 128, np.uint8))
     assert main(["calibrate", *images, str(blank), "--pattern", "9x6", "--square-mm", "25",
                  "-o", str(out)]) == 0
     text = capsys.readouterr().out

@@ -1,0 +1,72 @@
+"""Take-off velocity by each estimator on the same footage: the comparison table.
+
+    python benchmarks/smoothing.py [--realisations N]
+
+Rendered demonstrator, 400×480, 1 ms exposure, noise σ = 2 (N seeded realisations of the same
+motion), and the three sample videos (H.264). Prints the take-off CoM velocity error of central
+differences, a zero-lag Butterworth filter, the RTS smoother without events, the RTS smoother
+used (events at release and take-off, free fall after take-off) and the ballistic fit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from conftest import NoisyFrames, measure_source  # noqa: E402
+
+from pipeline.calibrate import load_camera  # noqa: E402
+from pipeline.kinematics import compare_velocity_estimates  # noqa: E402
+from pipeline.render import FrameRenderer, Sensor, default_camera, trial_motion  # noqa: E402
+from pipeline.robot import load_robot  # noqa: E402
+from pipeline.samples import payload_robot  # noqa: E402
+from pipeline.video import open_video  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--realisations", type=int, default=20)
+    args = ap.parse_args()
+    spec = load_robot()
+    motion = trial_motion(spec, charged_angle_rad=math.radians(25), release_time_s=20.37e-3,
+                          end_time_s=0.14)
+    cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
+    clips = NoisyFrames(FrameRenderer(motion, cam, sensor=Sensor(exposure_s=1e-3,
+                                                                 noise_sigma=0.0)), 120)
+    v_true = motion.stance.takeoff.com_vy_mps
+    errors: dict[str, list[float]] = {}
+    for seed in range(args.realisations):
+        _, _, kin = measure_source(clips.source(seed=seed), spec)
+        for k, v in compare_velocity_estimates(kin).items():
+            errors.setdefault(k, []).append(100 * (v / v_true - 1))
+    samples = {}
+    for name in ("demonstrator", "payload", "distorted"):
+        truth = json.loads((REPO / "sample_videos" / f"{name}.truth.json").read_text())
+        robot = payload_robot() if name == "payload" else spec
+        camera = load_camera(REPO / "calibration" / "distorted_camera.toml") \
+            if name == "distorted" else None
+        with open_video(REPO / "sample_videos" / f"{name}.mp4", fps=1000.0) as v:
+            _, _, kin = measure_source(v, robot, camera=camera)
+        vt = truth["takeoff"]["com_vertical_velocity_mps"]
+        samples[name] = {k: 100 * (v / vt - 1) for k, v in compare_velocity_estimates(kin).items()}
+    print(f"take-off CoM velocity error (%): rendered footage over {args.realisations} noise "
+          "realisations (mean, RMS), and the sample videos")
+    head = f"{'estimator':44}{'mean':>8}{'RMS':>8}" + "".join(f"{n:>14}" for n in samples)
+    print(head)
+    for k, e in errors.items():
+        e = np.array(e)
+        row = f"{k:44}{e.mean():8.3f}{np.sqrt(np.mean(e**2)):8.3f}"
+        row += "".join(f"{samples[n][k]:14.3f}" for n in samples)
+        print(row)
+
+
+if __name__ == "__main__":
+    main()

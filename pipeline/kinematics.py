@@ -1,0 +1,544 @@
+"""Knee angle, centre of mass and foot height from the tracked joints; release and take-off.
+
+From calibrated joint positions (world metres, y up, origin at the foot's rest) this stage
+computes, per frame, the knee angle at each knee (angle BAF and BDF) and their mean, the stroke
+``|BF|/d``, the centre of mass from the robot's mass budget (joint masses at the joints, links
+at their midpoints; knees hidden by a gap are placed from B, F and the link length), and the
+foot height; each is RTS-smoothed (:mod:`pipeline.smoothing`) with its standard deviation.
+
+Events:
+
+* **release** — the start of motion, sub-frame: a quadratic-onset fit to the knee angle
+  (``θ = θ_c + ½α(t−t_r)² + ⅙β(t−t_r)³`` after ``t_r``);
+* **acceleration start** — the CoM velocity passing 0.5 m/s (the paper's definition);
+* **take-off** — the foot leaving the ground, sub-frame: the foot's acceleration is zero at the
+  instant the ground reaction vanishes, so it rises as ``c₃(t−t₀)³ + c₄(t−t₀)⁴``; that onset is
+  fitted to the foot height (:func:`_fit_takeoff`). The CoM acceleration there is reported as a cross-check (≈ −g);
+* **charged knee angle** — the mean over the static frames;
+* **ballistic take-off velocity** — a parabola with known g fitted to the early-flight CoM,
+  evaluated at take-off: an estimate independent of the smoother.
+
+Take-off values carry the timing uncertainty: ``sd² = sd_smoother² + (rate · sd_t)²``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import least_squares
+
+from . import G_MPS2
+from . import columns as col
+from .errors import MeasurementError
+from .model.takeoff import classify_takeoff
+from .robot import RobotSpec
+from .smoothing import Smoothed, butterworth, central_difference, smooth
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Kinematics", "measure", "knee_angles", "centre_of_mass", "fill_knees",
+           "compare_velocity_estimates", "ACCELERATION_START_MPS"]
+
+ACCELERATION_START_MPS = 0.5
+B, A, D, F = range(4)
+FLIGHT_FIT_S = 0.040          # early-flight window of the ballistic fit
+STANCE_CHECK_S = 0.015        # stance window of the take-off acceleration cross-check
+NIS_LIMIT = 2.0               # innovations larger than this on average: the noise was too small
+
+
+@dataclass(frozen=True, eq=False)
+class Kinematics:
+    """Measured kinematics and events of one trial (SI units; sd = one standard deviation).
+
+    ``timeseries`` columns: ``frame, t_s``, raw ``knee_angle_A_rad, knee_angle_D_rad,
+    knee_angle_raw_rad, com_y_raw_m, foot_y_raw_m`` and smoothed ``knee_angle_rad, knee_rate_radps,
+    stroke, com_x_m, com_y_m, com_vy_mps, com_ay_mps2, foot_y_m``, each smoothed one with a
+    ``*_sd`` column.
+    """
+
+    timeseries: pd.DataFrame = field(repr=False)
+    fps: float
+    static_frames: int
+    charged_angle_rad: float
+    charged_angle_sd_rad: float
+    release_time_s: float
+    release_sd_s: float
+    acceleration_start_time_s: float
+    takeoff_time_s: float
+    takeoff_sd_s: float
+    takeoff_angle_rad: float
+    takeoff_angle_sd_rad: float
+    takeoff_com_vy_mps: float
+    takeoff_com_vy_sd_mps: float
+    takeoff_com_ay_mps2: float        # from the stance frames: ≈ −g cross-checks the timing
+    takeoff_com_ay_sd_mps2: float
+    flight_com_ay_mps2: float         # free fall after take-off: ≈ −g checks the calibration
+    flight_com_ay_sd_mps2: float
+    ballistic_com_vy_mps: float
+    ballistic_com_vy_sd_mps: float
+    knee_difference_deg: float
+    classification: str
+    smoothers: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def takeoff_frame(self) -> float:
+        return self.takeoff_time_s * self.fps
+
+    @property
+    def release_frame(self) -> float:
+        return self.release_time_s * self.fps
+
+
+def knee_angles(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Angles BAF and BDF (rad) from world positions ``(n, 4, 2)``."""
+    def angle(k):
+        u, w = world[:, B] - world[:, k], world[:, F] - world[:, k]
+        cross = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+        return np.arctan2(np.abs(cross), (u * w).sum(axis=1))
+    return angle(A), angle(D)
+
+
+def fill_knees(world: np.ndarray, length_m: float) -> np.ndarray:
+    """Knees missing in a frame placed from B, F and the link length (A left, D right)."""
+    out = world.copy()
+    miss = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2)) & \
+        np.isfinite(world[:, [B, F]]).all(axis=(1, 2))
+    if not miss.any():
+        return out
+    b, f = world[miss, B], world[miss, F]
+    mid = 0.5 * (b + f)
+    axis = b - f
+    dist = np.linalg.norm(axis, axis=1)
+    half = np.sqrt(np.maximum(length_m**2 - (dist / 2) ** 2, 0.0))
+    n = np.stack([axis[:, 1], -axis[:, 0]], axis=1) / np.maximum(dist, 1e-12)[:, None]
+    p, q = mid + half[:, None] * n, mid - half[:, None] * n
+    left = np.where((p[:, 0] <= q[:, 0])[:, None], p, q)
+    right = np.where((p[:, 0] <= q[:, 0])[:, None], q, p)
+    out[miss, A], out[miss, D] = left, right
+    return out
+
+
+def centre_of_mass(world: np.ndarray, spec: RobotSpec) -> np.ndarray:
+    """CoM ``(n, 2)`` from the mass budget: joints at the joints, links at their midpoints."""
+    m = spec.masses_kg
+    b, a, d, f = (world[:, k] for k in range(4))
+    total = (spec.body_mass_kg * b + spec.knee_mass_kg / 2 * (a + d)
+             + m.upper_links / 2 * ((b + a) / 2 + (b + d) / 2)
+             + m.lower_links / 2 * ((a + f) / 2 + (d + f) / 2) + spec.foot_mass_kg * f)
+    return total / spec.total_mass_kg
+
+
+def _static_variance(z: np.ndarray, n_static: int, floor: float) -> float:
+    s = z[1:max(n_static - 1, 2)]
+    s = s[np.isfinite(s)]
+    if len(s) < 3:
+        return floor
+    return max(float(np.var(s, ddof=1)), floor)
+
+
+def _onset(tau: np.ndarray, coefs: Sequence[float], powers: Sequence[int],
+           exposure: float) -> np.ndarray:
+    """``Σ c_n max(τ, 0)^n`` averaged over an exposure window centred on each τ."""
+    if exposure <= 1e-9:
+        tp = np.maximum(tau, 0.0)
+        return sum(c * tp**n for c, n in zip(coefs, powers))
+    hi = np.maximum(tau + 0.5 * exposure, 0.0)
+    lo = np.maximum(tau - 0.5 * exposure, 0.0)
+    return sum(c * (hi ** (n + 1) - lo ** (n + 1)) / ((n + 1) * exposure)
+               for c, n in zip(coefs, powers))
+
+
+def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
+                 exposure: float = 0.0) -> tuple[float, float]:
+    """Sub-frame release from the onset of the knee angle's motion."""
+    static = theta[:n_static]
+    theta_c = float(np.nanmean(static))
+    noise = float(np.nanstd(static)) or 1e-6
+    dev = theta - theta_c
+    moving = np.flatnonzero((dev > 6 * noise) & (np.arange(len(t)) >= 1))
+    onset = None
+    for k in moving:
+        if k + 3 < len(dev) and np.all(np.diff(dev[k:k + 4]) > 0):
+            onset = int(k)
+            break
+    if onset is None:
+        raise MeasurementError(f"{path}: the robot never moves (no release in the clip)")
+    dt = t[1] - t[0]
+
+    def fit_until(after: int) -> tuple[float, float]:
+        lo, hi = max(onset - 10, 0), min(onset + after, len(t))
+        tt, yy = t[lo:hi], dev[lo:hi]
+        ok = np.isfinite(yy)
+        tt, yy = tt[ok], yy[ok]
+
+        def model(p):
+            tr, alpha, beta = p
+            return _onset(tt - tr, (0.5 * alpha, beta / 6.0), (2, 3), exposure)
+
+        t_guess = t[onset] - 1.5 * dt
+        tau_end = max(tt[-1] - t_guess, dt)
+        alpha0 = max(2 * yy[-1] / tau_end**2, 1e-6)
+        fit = least_squares(lambda p: (model(p) - yy) / noise, (t_guess, alpha0, 0.0),
+                            x_scale=(dt, alpha0, alpha0 / (10 * dt)))
+        return float(fit.x[0]), float(_param_sd(fit)[0])
+
+    # the onset model's approximation: half the change between a shorter and a longer window
+    t_r, sd = fit_until(8)
+    t_a, _ = fit_until(5)
+    t_b, _ = fit_until(12)
+    return t_r, math.hypot(sd, 0.5 * (t_b - t_a))
+
+
+def _param_sd(fit) -> np.ndarray:
+    """Standard errors from the Jacobian (residuals already in units of their sd, scaled by
+    the reduced chi-square when it exceeds 1)."""
+    J = fit.jac
+    dof = max(len(fit.fun) - len(fit.x), 1)
+    chi2 = float(np.sum(fit.fun**2)) / dof
+    try:
+        cov = np.linalg.inv(J.T @ J) * max(chi2, 1.0)
+    except np.linalg.LinAlgError:
+        return np.full(len(fit.x), np.inf)
+    return np.sqrt(np.maximum(np.diag(cov), 0.0))
+
+
+def _first_lift(foot: np.ndarray, ground: float, thr: float, after: int) -> int | None:
+    """First frame after ``after`` from which the foot is clearly and steadily rising."""
+    up = np.flatnonzero((foot - ground > thr) & (np.arange(len(foot)) > after))
+    for k in up:
+        nxt = foot[k:k + 4]
+        if len(nxt) == 4 and np.all(np.isfinite(nxt)) and np.all(nxt - ground > thr) \
+                and np.all(np.diff(nxt) > 0):
+            return int(k)
+    return None
+
+
+def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path: str,
+                 *, leg_length_m: float, exposure: float = 0.0,
+                 stops: Sequence[int] | None = None) -> tuple[float, float]:
+    """Sub-frame take-off from the onset of the foot's rise.
+
+    At the instant the ground reaction vanishes the foot's acceleration is zero, so it rises
+    as ``c₃τ³ + c₄τ⁴`` (τ = t − t₀), each frame averaged over the exposure. The fit runs from
+    the stance frames before the lift until the foot has risen by 3 % of the leg length (and
+    not past the legs' first straight-pose stop in flight, where the foot's acceleration
+    jumps). The ground level and the foot's noise are re-estimated from the frames between
+    the release and the lift, when the robot moves but the foot still stands. The standard
+    deviation adds, to the fit's own, half the change of t₀ between windows of 2 % and 4 %
+    of the leg length (the onset model's approximation).
+    """
+    dt = t[1] - t[0]
+    lift = _first_lift(foot, 0.0, 6.0 * noise, after)
+    if lift is None:
+        seen = foot[after:]
+        if np.isfinite(seen).sum() < 0.5 * len(seen):
+            raise MeasurementError(f"{path}: the foot leaves the view before take-off could "
+                                   "be measured")
+        raise MeasurementError(f"{path}: no take-off: the foot never leaves the ground in the "
+                               "clip")
+    stand = foot[after + 1:max(lift - 4, after + 2)]
+    stand = stand[np.isfinite(stand)]
+    ground = 0.0
+    if len(stand) >= 8:
+        ground = float(np.median(stand))
+        mad = float(np.median(np.abs(stand - ground)))
+        noise = max(noise, 1.4826 * mad)
+        lift = _first_lift(foot, ground, 6.0 * noise, after) or lift
+    lo = max(lift - 12, after)
+    limit = len(t)
+    if stops is not None:
+        later = [k for k in stops if k > lift]
+        if later:
+            limit = later[0]
+
+    def fit_until(rise: float):
+        above = np.flatnonzero((foot - ground > rise) & (np.arange(len(t)) > lift))
+        hi = min(int(above[0]) if len(above) else len(t), limit)
+        tt, yy = t[lo:hi], foot[lo:hi] - ground
+        ok = np.isfinite(yy)
+        tt, yy = tt[ok], yy[ok]
+        if len(tt) < 8:
+            raise MeasurementError(f"{path}: too few frames around the take-off to measure it")
+
+        def model(p):
+            t0, c3, c4, g0 = p
+            return g0 + _onset(tt - t0, (c3, c4), (3, 4), exposure)
+
+        t_guess = t[lift] - 2.0 * dt
+        c0 = max(yy[-1] / max(tt[-1] - t_guess, dt) ** 3, 1e-3)
+        fit = least_squares(lambda p: (model(p) - yy) / noise, (t_guess, c0, 0.0, 0.0),
+                            x_scale=(dt, c0, c0 / (5 * dt), noise),
+                            bounds=((t[lift] - 8 * dt, 0.0, -np.inf, -np.inf),
+                                    (t[lift], np.inf, np.inf, np.inf)))
+        return float(fit.x[0]), float(_param_sd(fit)[0])
+
+    t0, sd = fit_until(0.03 * leg_length_m)
+    t_short, _ = fit_until(0.02 * leg_length_m)
+    t_long, _ = fit_until(0.04 * leg_length_m)
+    return t0, math.hypot(sd, 0.5 * (t_long - t_short))
+
+
+def _segments(valid: np.ndarray, min_len: int = 5) -> list[tuple[int, int]]:
+    """Runs of consecutive valid frames ``[start, stop)``."""
+    out, start = [], None
+    for k, v in enumerate(valid):
+        if v and start is None:
+            start = k
+        elif not v and start is not None:
+            if k - start >= min_len:
+                out.append((start, k))
+            start = None
+    if start is not None and len(valid) - start >= min_len:
+        out.append((start, len(valid)))
+    return out
+
+
+def _event_scale(z: np.ndarray, dt: float, window: tuple[int, int]) -> float:
+    w = z[window[0]:window[1]]
+    d2 = np.abs(np.diff(w[np.isfinite(w)], 2)) / dt**2
+    return 3.0 * float(np.percentile(d2, 99)) if len(d2) else 0.0
+
+
+def _smooth_series(z, dt, r, events, window, quiet_from=None) -> Smoothed:
+    """Smooth with maximum-likelihood q; if the innovations show the static-frame noise too
+    small for the moving frames (NIS > 2, e.g. a lossy codec), scale it up to match."""
+    scale = _event_scale(z, dt, window)
+    s = smooth(z, dt=dt, r=r, events=events, event_scale=scale, window=window,
+               quiet_from=quiet_from)
+    for _ in range(2):
+        if not s.nis > NIS_LIMIT:
+            break
+        s = smooth(z, dt=dt, r=s.r * s.nis, events=events, event_scale=scale, window=window,
+                   quiet_from=quiet_from)
+    return s
+
+
+def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: int,
+            scale_sd_rel: float = 0.0, tolerance_rad: float = math.radians(1.0),
+            exposure_s: float | None = None,
+            path: str = "video") -> Kinematics:
+    """Measure the kinematics and events from calibrated joint positions.
+
+    Parameters
+    ----------
+    world
+        ``(n_frames, 4, 2)`` positions of B, A, D, F in metres (NaN in gaps), frame ``i`` at
+        ``t = i / fps`` (mid-exposure).
+    static_frames
+        Frames of the hold before release (from calibration).
+    scale_sd_rel
+        Relative uncertainty of the calibration scale, carried into velocities.
+    exposure_s
+        Exposure time: each frame is an average over it, which the release and take-off fits
+        take into account (``None``: 0, sharp frames).
+
+    Raises
+    ------
+    MeasurementError
+        No release, no take-off, or the foot leaving the view before take-off.
+    """
+    world = np.asarray(world, float)
+    n = world.shape[0]
+    dt = 1.0 / fps
+    t = np.arange(n) * dt
+    if static_frames < 3:
+        raise MeasurementError(f"{path}: the clip needs at least 3 static frames before the "
+                               f"release, found {static_frames}")
+    L = spec.segment_length_m
+    th_a, th_d = knee_angles(world)
+    theta = 0.5 * (th_a + th_d)
+    filled = fill_knees(world, L)
+    com = centre_of_mass(filled, spec)
+    foot = world[:, F, 1]
+    stroke = np.linalg.norm(filled[:, B] - filled[:, F], axis=1) / (2 * L)
+
+    # events from the raw series
+    exposure = float(exposure_s or 0.0)
+    t_r, sd_r = _fit_release(t, theta, static_frames, path, exposure)
+    k_r = int(math.ceil(t_r / dt - 1e-9))
+    foot_noise = math.sqrt(_static_variance(foot, static_frames, (1e-7) ** 2))
+    # the straight-pose stops in flight (mid-way through the gaps where the knees meet)
+    knee_gap = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2))
+    stops = [int((a + b) // 2) for a, b in _segments(knee_gap, min_len=1) if a > k_r]
+    t_to, sd_to = _fit_takeoff(t, foot, foot_noise, k_r, path, leg_length_m=2 * L,
+                               exposure=exposure, stops=stops)
+    if not t_r < t_to:
+        raise MeasurementError(f"{path}: the take-off found ({t_to:.4f} s) is not after the "
+                               f"release ({t_r:.4f} s)")
+    k_to = int(math.ceil(t_to / dt - 1e-9))
+    events = [k_r, k_to]
+    # every marker must be seen through the acceleration phase (gaps are fine, losses are not)
+    for k, name in enumerate(col.JOINTS):
+        seen = np.flatnonzero(np.isfinite(world[:, k, 0]))
+        if not len(seen) or seen[-1] < k_to:
+            last = int(seen[-1]) if len(seen) else 0
+            raise MeasurementError(f"{path}: marker {name} leaves the view (last seen in frame "
+                                   f"{last}) before the take-off at frame {t_to * fps:.1f}")
+    stops = [k for k in stops if k > k_to]  # B and F accelerations jump there
+
+    # smoothing (the likelihood of q over the dynamic window only)
+    lo = max(k_r - 15, 1)
+    hi = min(k_to + int(round(FLIGHT_FIT_S / dt)), n)
+    pos_floor = (1e-6 * L) ** 2
+    ang_floor = (1e-6) ** 2
+    smoothers: dict[str, Smoothed] = {}
+    ts = {col.FRAME: np.arange(n), col.T: t, "knee_angle_A_rad": th_a, "knee_angle_D_rad": th_d,
+          "knee_angle_raw_rad": theta, "com_y_raw_m": com[:, 1], "foot_y_raw_m": foot}
+
+    def put(name, s: Smoothed, value_col, rate_col=None, acc_col=None, seg=None):
+        lo_, hi_ = seg if seg else (0, n)
+        for key, j in ((value_col, 0), (rate_col, 1), (acc_col, 2)):
+            if key is None:
+                continue
+            ts.setdefault(key, np.full(n, np.nan))[lo_:hi_] = s.x[:, j]
+            ts.setdefault(key + "_sd", np.full(n, np.nan))[lo_:hi_] = s.sd[:, j]
+        smoothers.setdefault(name, s)
+
+    # knee angle: segments between knee gaps (the legs' stops reverse θ̇ inside the gaps)
+    valid = np.isfinite(theta)
+    theta_seg = None
+    for a_, b_ in _segments(valid):
+        zseg = theta[a_:b_]
+        ev = [k - a_ for k in events if a_ < k < b_]
+        win = (max(lo, a_) - a_, min(hi, b_) - a_)
+        if win[1] - win[0] < 10:
+            win = (0, b_ - a_)
+        r = _static_variance(theta, static_frames, ang_floor)
+        s = _smooth_series(zseg, dt, r, ev, win)
+        put("knee_angle" if a_ <= k_to < b_ else f"knee_angle_{a_}", s,
+            col.KNEE_ANGLE, col.KNEE_RATE, None, (a_, b_))
+        if a_ <= k_to - 1 < b_:
+            theta_seg = (a_, s)
+    if theta_seg is None:
+        raise MeasurementError(f"{path}: the knees are not tracked at the take-off")
+    ev_all = events + stops
+    for name, z, cols in (
+            ("com_y", com[:, 1], (col.COM_Y, col.COM_VY, col.COM_AY)),
+            ("com_x", com[:, 0], (col.COM_X, None, None)),
+            ("foot_y", foot, (col.FOOT_Y, None, None)),
+            ("stroke", stroke, (col.STROKE, None, None))):
+        floor = pos_floor if name != "stroke" else (1e-6) ** 2
+        r = _static_variance(z, static_frames, floor)
+        # the CoM falls freely after take-off: constant acceleration there, reached without
+        # a jump (the ground reaction vanishes continuously)
+        s = _smooth_series(z, dt, r, [k_r] if name == "com_y" else ev_all, (lo, hi),
+                           quiet_from=k_to if name == "com_y" else None)
+        put(name, s, *cols)
+
+    # values at take-off
+    a_, s_th = theta_seg
+    x, P = s_th.at(t_to, t0=a_ * dt)
+    th_to = float(x[0])
+    th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2)
+    s_c = smoothers["com_y"]
+    x, P = s_c.at(t_to, side=+1)  # from the free-fall side, whose acceleration is constant
+    v_to, a_flight = float(x[1]), float(x[2])
+    v_sd = math.sqrt(max(P[1, 1], 0.0) + (a_flight * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
+    a_flight_sd = math.sqrt(max(P[2, 2], 0.0))
+    a_to, a_sd = _stance_acceleration(t, com[:, 1], t_to, s_c.r)
+    vb, vb_sd = _ballistic(t, com[:, 1], t_to, s_c.r)
+    vb_sd = math.sqrt(vb_sd**2 + (G_MPS2 * sd_to) ** 2 + (vb * scale_sd_rel) ** 2)
+
+    # acceleration start: smoothed CoM velocity passing 0.5 m/s
+    vy = ts[col.COM_VY]
+    above = np.flatnonzero((vy > ACCELERATION_START_MPS) & (np.arange(n) >= k_r - 1))
+    if len(above) and above[0] > 0:
+        k = above[0]
+        frac = (ACCELERATION_START_MPS - vy[k - 1]) / (vy[k] - vy[k - 1])
+        t_acc = float(t[k - 1] + frac * dt)
+    else:
+        t_acc = math.nan
+
+    static = theta[:static_frames]
+    charged = float(np.nanmean(static))
+    charged_sd = float(np.nanstd(static, ddof=1) / math.sqrt(np.isfinite(static).sum()))
+    accel = slice(k_r, max(k_to, k_r + 1))
+    diff = np.degrees(np.nanmean(np.abs(th_a[accel] - th_d[accel])))
+    return Kinematics(
+        timeseries=pd.DataFrame(ts), fps=fps, static_frames=static_frames,
+        charged_angle_rad=charged, charged_angle_sd_rad=charged_sd,
+        release_time_s=t_r, release_sd_s=sd_r, acceleration_start_time_s=t_acc,
+        takeoff_time_s=t_to, takeoff_sd_s=sd_to,
+        takeoff_angle_rad=th_to, takeoff_angle_sd_rad=th_sd,
+        takeoff_com_vy_mps=v_to, takeoff_com_vy_sd_mps=v_sd,
+        takeoff_com_ay_mps2=a_to, takeoff_com_ay_sd_mps2=a_sd,
+        flight_com_ay_mps2=a_flight, flight_com_ay_sd_mps2=a_flight_sd,
+        ballistic_com_vy_mps=vb, ballistic_com_vy_sd_mps=vb_sd,
+        knee_difference_deg=float(diff),
+        classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
+        smoothers=smoothers)
+
+
+def _local_fit(tau: np.ndarray, y: np.ndarray, degree: int, r: float):
+    X = np.vander(tau, degree + 1, increasing=True)
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    resid = y - X @ coef
+    var = max(float(np.sum(resid**2)) / max(len(tau) - degree - 1, 1), r)
+    return coef, np.linalg.inv(X.T @ X) * var
+
+
+def _stance_acceleration(t: np.ndarray, y: np.ndarray, t_to: float, r: float
+                         ) -> tuple[float, float]:
+    """CoM acceleration at take-off from the stance frames alone (a quintic over 15 ms).
+
+    Independent of the take-off model: at the true take-off it is −g within its sd.
+    """
+    sel = (t <= t_to) & (t > t_to - STANCE_CHECK_S) & np.isfinite(y)
+    if sel.sum() < 9:
+        return math.nan, math.nan
+    coef, cov = _local_fit(t[sel] - t_to, y[sel], 5, r)
+    return 2.0 * float(coef[2]), 2.0 * math.sqrt(cov[2, 2])
+
+
+def _ballistic(t: np.ndarray, y: np.ndarray, t_to: float, r: float) -> tuple[float, float]:
+    """Take-off velocity from a parabola with known g through the early-flight CoM."""
+    sel = (t > t_to + 1e-3) & (t <= t_to + FLIGHT_FIT_S) & np.isfinite(y)
+    if sel.sum() < 5:
+        return math.nan, math.nan
+    tau = t[sel] - t_to
+    coef, cov = _local_fit(tau, y[sel] + 0.5 * G_MPS2 * tau**2, 1, r)
+    return float(coef[1]), float(math.sqrt(cov[1, 1]))
+
+
+def compare_velocity_estimates(kin: Kinematics, *, spec_dt: float | None = None
+                               ) -> dict[str, float]:
+    """Take-off CoM velocity by other estimators on the same footage, for comparison.
+
+    Central differences of the raw CoM height; a zero-lag 4th-order Butterworth low-pass
+    (cutoff by the discrepancy principle: the highest cutoff whose residual is the static
+    noise), then central differences; the RTS smoother without events; and the one used
+    (events at release and take-off, free fall after take-off). Each is read at the measured
+    take-off instant.
+    """
+    ts = kin.timeseries
+    dt = 1.0 / kin.fps
+    t = ts[col.T].to_numpy()
+    y = ts["com_y_raw_m"].to_numpy()
+    ok = np.isfinite(y)
+    yi = np.interp(t, t[ok], y[ok])
+    t_to = kin.takeoff_time_s
+    out = {}
+    v, _ = central_difference(yi, dt)
+    out["central difference"] = float(np.interp(t_to, t, v))
+    noise = math.sqrt(kin.smoothers["com_y"].r)
+    cut = None
+    for fc in np.geomspace(0.02 / dt, 0.4 / dt, 40):
+        f, _ = butterworth(yi, dt, cutoff_hz=float(fc))
+        if np.sqrt(np.mean((f - yi)[ok] ** 2)) <= noise:
+            cut = float(fc)
+            break
+    f, vb = butterworth(yi, dt, cutoff_hz=cut or 0.4 / dt)
+    out["Butterworth, zero-lag"] = float(np.interp(t_to, t, vb))
+    plain = smooth(y, dt=dt, r=kin.smoothers["com_y"].r,
+                   window=(max(int(kin.release_frame) - 15, 0),
+                           min(int(kin.takeoff_frame) + int(FLIGHT_FIT_S / dt), len(y))))
+    x, _ = plain.at(t_to)
+    out["RTS smoother, no events"] = float(x[1])
+    out["RTS smoother, events and free fall (used)"] = kin.takeoff_com_vy_mps
+    out["ballistic fit (cross-check)"] = kin.ballistic_com_vy_mps
+    return out

@@ -1,0 +1,232 @@
+"""Kalman (RTS) smoothing of measured trajectories with filterpy.
+
+Each series (a coordinate, a knee angle, the CoM height) is smoothed with a
+constant-acceleration state ``[value, rate, acceleration]`` driven by white jerk of spectral
+density ``q`` (``filterpy.common.Q_continuous_white_noise``) — a quintic smoothing spline. The
+measurement variance ``r`` comes from the static frames before release; ``q`` is the one that
+maximises the innovation likelihood (checked by the normalised innovation squared, ≈ 1). The
+release and the take-off are discontinuities: at those frames the process noise of the step
+grows by a large "event" covariance (passed as per-step ``Qs`` to both ``batch_filter`` and
+``rts_smoother``), so the acceleration may jump there instead of being smeared across them.
+
+For comparison, :func:`central_difference` and :func:`butterworth` are the usual alternatives.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from filterpy.common import Q_continuous_white_noise
+from filterpy.kalman import KalmanFilter
+from scipy.optimize import minimize_scalar
+from scipy.signal import butter, filtfilt
+
+__all__ = ["Smoothed", "smooth", "fit_process_noise", "central_difference", "butterworth",
+           "transition"]
+
+
+def transition(dt: float) -> np.ndarray:
+    """Constant-acceleration state transition over ``dt``."""
+    return np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True, eq=False)
+class Smoothed:
+    """A smoothed series: state means ``x`` (n, 3) and covariances ``P`` (n, 3, 3)."""
+
+    x: np.ndarray = field(repr=False)
+    P: np.ndarray = field(repr=False)
+    dt: float
+    q: float                  # white-jerk spectral density
+    r: float                  # measurement variance
+    log_likelihood: float
+    nis: float                # mean normalised innovation squared (≈ 1 when consistent)
+    n_measured: int
+
+    @property
+    def sd(self) -> np.ndarray:
+        """Standard deviations (n, 3) of value, rate and acceleration."""
+        return np.sqrt(np.maximum(np.einsum("nii->ni", self.P), 0.0))
+
+    def at(self, t: float, *, t0: float = 0.0, side: int = -1
+           ) -> tuple[np.ndarray, np.ndarray]:
+        """State and its covariance at time ``t`` (sub-frame), extrapolated from a frame.
+
+        ``side=-1`` uses the frame at or before ``t``, ``+1`` the one after.
+        """
+        pos = (t - t0) / self.dt
+        k = int(math.floor(pos)) if side < 0 else int(math.ceil(pos))
+        k = min(max(k, 0), len(self.x) - 1)
+        F = transition((pos - k) * self.dt)
+        return F @ self.x[k], F @ self.P[k] @ F.T
+
+
+QUIET = 1e-9
+"""Process noise of a ``quiet`` stretch, relative to the fitted one."""
+
+
+def _event_cov(scale: float, dt: float) -> np.ndarray:
+    """Covariance of an acceleration jump of size ``scale`` within one step."""
+    s = np.array([0.5 * scale * dt * dt, scale * dt, scale])
+    return np.diag(s * s)
+
+
+def _filter(z: np.ndarray, dt: float, r: float, q: float, events: Sequence[int],
+            event_scale: float, quiet_from: int | None = None, spread: float = 1.0):
+    """filterpy's batch filter on a series already in frame units (dt = 1, unit noise)."""
+    n = len(z)
+    F = transition(dt)
+    Q = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q)
+    Qs = [Q] * n
+    if quiet_from is not None:  # constant acceleration from there on (e.g. free fall)
+        Q0 = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q * QUIET)
+        Qs[max(quiet_from, 0):] = [Q0] * (n - max(quiet_from, 0))
+    jump = _event_cov(event_scale, dt)
+    for k in events:
+        if 0 <= k < n:
+            Qs[k] = Q + jump
+    Fs = [F] * n
+    kf = KalmanFilter(dim_x=3, dim_z=1)
+    kf.F, kf.H, kf.R = F, np.array([[1.0, 0.0, 0.0]]), np.array([[r]])
+    first = np.flatnonzero(np.isfinite(z))
+    kf.x = np.array([[float(z[first[0]]) if len(first) else 0.0], [0.0], [0.0]])
+    big = (10.0 * max(spread, 1.0)) ** 2  # diffuse: batch_filter predicts before the first update
+    kf.P = np.diag([big, big, big])
+    zs = [None if not np.isfinite(v) else np.array([[v]]) for v in z]
+    means, covs, means_p, covs_p = kf.batch_filter(zs, Fs=Fs, Qs=Qs)
+    return kf, means, covs, means_p, covs_p, Fs, Qs
+
+
+class _Units:
+    """Frame units: time in frames, values in units of the measurement noise (well
+    conditioned: the measurement variance is 1)."""
+
+    def __init__(self, z: np.ndarray, dt: float, r: float) -> None:
+        finite = z[np.isfinite(z)]
+        self.offset = float(finite[0]) if len(finite) else 0.0
+        self.scale = math.sqrt(r)
+        self.spread = (float(np.ptp(finite)) if len(finite) else 0.0) / self.scale
+        self.dt = dt
+
+    def series(self, z):
+        return (z - self.offset) / self.scale
+
+    def r(self, r):
+        return r / self.scale**2
+
+    def q(self, q):
+        return q * self.dt**5 / self.scale**2
+
+    def q_back(self, q):
+        return q * self.scale**2 / self.dt**5
+
+    def event(self, e):
+        return e * self.dt**2 / self.scale
+
+    def state_back(self, x, P):
+        u = np.array([self.scale, self.scale / self.dt, self.scale / self.dt**2])
+        x = x * u
+        x[:, 0] += self.offset
+        return x, P * u[:, None] * u[None, :]
+
+
+def _innovations(z, means_p, covs_p, r, skip: int = 3):
+    """Innovations and their variances; the first ``skip`` measurements (diffuse) excluded."""
+    ok = np.flatnonzero(np.isfinite(z))[skip:]
+    nu = z[ok] - means_p[ok, 0, 0]
+    s = covs_p[ok, 0, 0] + r
+    return nu, s
+
+
+def _log_likelihood(z, means_p, covs_p, r) -> tuple[float, float]:
+    nu, s = _innovations(z, means_p, covs_p, r)
+    if not len(nu) or not np.all(s > 0):  # no data, or round-off broke the covariance
+        return -math.inf, math.nan
+    ll = -0.5 * float(np.sum(nu * nu / s + np.log(2 * math.pi * s)))
+    return ll, float(np.mean(nu * nu / s))
+
+
+def fit_process_noise(z: np.ndarray, *, dt: float, r: float, events: Sequence[int] = (),
+                      event_scale: float = 0.0, window: tuple[int, int] | None = None,
+                      quiet_from: int | None = None,
+                      bounds_log10: tuple[float, float] = (-12.0, 6.0)) -> float:
+    """The white-jerk density ``q`` maximising the innovation likelihood of ``z``.
+
+    Only ``z[window[0]:window[1]]`` is used (the events shifted accordingly), which keeps the
+    search fast on long clips. ``bounds_log10`` bound q in frame units (time in frames, values
+    in units of the measurement noise).
+    """
+    z = np.asarray(z, float)
+    lo, hi = window if window is not None else (0, len(z))
+    zw = z[lo:hi]
+    u = _Units(zw, dt, r)
+    zn, rn, en = u.series(zw), u.r(r), u.event(event_scale)
+    ev = [k - lo for k in events if lo <= k < hi]
+    quiet = None if quiet_from is None else quiet_from - lo
+
+    def cost(log_q: float) -> float:
+        _, _, _, mp, cp, _, _ = _filter(zn, 1.0, rn, 10.0**log_q, ev, en, quiet, u.spread)
+        ll = _log_likelihood(zn, mp, cp, rn)[0]
+        return -ll if math.isfinite(ll) else 1e300
+
+    res = minimize_scalar(cost, bounds=bounds_log10, method="bounded",
+                          options={"xatol": 0.02})
+    return u.q_back(10.0 ** float(res.x))
+
+
+def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
+           events: Sequence[int] = (), event_scale: float = 0.0,
+           window: tuple[int, int] | None = None, quiet_from: int | None = None) -> Smoothed:
+    """RTS-smooth the series ``z`` (NaN where missing) sampled every ``dt`` seconds.
+
+    Parameters
+    ----------
+    r
+        Measurement variance (unit²), e.g. from the static frames.
+    q
+        White-jerk spectral density (unit²/s⁵); ``None``: maximum likelihood
+        (:func:`fit_process_noise`, over ``window``).
+    events
+        Frame indices at which the acceleration may jump (the step *into* that frame).
+    event_scale
+        Size of those jumps (unit/s²): the event covariance is that of a jump of this size.
+    quiet_from
+        From this frame on the acceleration is constant (no process noise): the CoM after
+        take-off falls freely. An event at that frame lets the acceleration change there.
+    """
+    z = np.asarray(z, float)
+    if r <= 0 or not math.isfinite(r):
+        raise ValueError(f"measurement variance must be > 0, got {r!r}")
+    if q is None:
+        q = fit_process_noise(z, dt=dt, r=r, events=events, event_scale=event_scale,
+                              window=window, quiet_from=quiet_from)
+    u = _Units(z, dt, r)
+    zn, rn = u.series(z), u.r(r)
+    kf, means, covs, means_p, covs_p, Fs, Qs = _filter(zn, 1.0, rn, u.q(q), events,
+                                                       u.event(event_scale), quiet_from,
+                                                       u.spread)
+    xs, Ps, _, _ = kf.rts_smoother(means, covs, Fs=Fs, Qs=Qs)
+    ll, nis = _log_likelihood(zn, means_p, covs_p, rn)
+    x, P = u.state_back(xs[:, :, 0], Ps)
+    return Smoothed(x, P, dt, q, r, ll - len(zn[np.isfinite(zn)]) * math.log(u.scale), nis,
+                    int(np.isfinite(z).sum()))
+
+
+def central_difference(z: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rate and acceleration by central differences (``numpy.gradient``)."""
+    v = np.gradient(z, dt)
+    return v, np.gradient(v, dt)
+
+
+def butterworth(z: np.ndarray, dt: float, *, cutoff_hz: float, order: int = 4
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-lag (forward-backward) Butterworth low-pass, then central differences.
+
+    Returns the filtered series and its rate.
+    """
+    b, a = butter(order, cutoff_hz * 2.0 * dt)
+    f = filtfilt(b, a, z)
+    return f, np.gradient(f, dt)

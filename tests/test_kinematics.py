@@ -1,0 +1,144 @@
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import measure_source
+
+from pipeline import G_MPS2
+from pipeline import columns as col
+from pipeline.calibrate import load_camera
+from pipeline.errors import MeasurementError, PipelineError
+from pipeline.kinematics import centre_of_mass, compare_velocity_estimates, knee_angles
+from pipeline.model.linkage import Linkage
+from pipeline.render import FrameRenderer, RenderedClip, Sensor, default_camera, trial_motion
+from pipeline.samples import payload_robot
+from pipeline.video import open_video
+
+REPO_CAMERA = "calibration/distorted_camera.toml"
+
+
+def check_against_truth(kin, takeoff, release_time_s, charged_deg):
+    fps = kin.fps
+    assert abs(kin.takeoff_frame - takeoff["time_s"] * fps) <= 1.0
+    assert abs(kin.release_frame - release_time_s * fps) <= 1.0
+    assert abs(math.degrees(kin.takeoff_angle_rad) - takeoff["knee_angle_deg"]) <= 1.0
+    v = takeoff["com_vertical_velocity_mps"]
+    assert abs(kin.takeoff_com_vy_mps / v - 1) <= 0.01
+    assert abs(kin.ballistic_com_vy_mps / v - 1) <= 0.01
+    assert abs(math.degrees(kin.charged_angle_rad) - charged_deg) <= 0.3
+    assert kin.classification == takeoff["classification"] == "premature"
+    # cross-checks: free fall at g after take-off, the stance side reaching −g at take-off
+    assert kin.flight_com_ay_mps2 == pytest.approx(-G_MPS2, rel=0.01)
+    assert abs(kin.takeoff_com_ay_mps2 + G_MPS2) <= 3 * kin.takeoff_com_ay_sd_mps2
+
+
+@pytest.mark.parametrize("name", ["demonstrator", "payload", "distorted"])
+def test_sample_videos(samples, name, demonstrator):
+    truth = json.loads((samples / f"{name}.truth.json").read_text())
+    spec = payload_robot() if name == "payload" else demonstrator
+    camera = load_camera(samples.parent / REPO_CAMERA) if name == "distorted" else None
+    with open_video(samples / f"{name}.mp4", fps=1000.0) as v:
+        _, _, kin = measure_source(v, spec, camera=camera)
+    check_against_truth(kin, truth["takeoff"], truth["release_time_s"],
+                        truth["charged_knee_angle_deg"])
+
+
+def test_rendered_footage_with_noise_and_blur(blurred_trial, demonstrator):
+    motion, clips = blurred_trial
+    _, _, kin = measure_source(clips.source(seed=11), demonstrator)
+    to = motion.stance.takeoff
+    check_against_truth(kin, {"time_s": motion.takeoff_time_s, "knee_angle_deg":
+                              to.knee_angle_deg, "com_vertical_velocity_mps": to.com_vy_mps,
+                              "classification": to.classification},
+                        motion.release_time_s, 25.0)
+    ts = kin.timeseries
+    for name in (col.KNEE_ANGLE, col.COM_VY, col.FOOT_Y, col.STROKE):
+        assert name in ts and name + "_sd" in ts
+    # the acceleration phase starts when the CoM passes 0.5 m/s
+    t = motion.release_time_s + np.linspace(0, motion.stance.takeoff.time_s, 2000)
+    _, vy = motion.com(t)
+    t_half = t[np.argmax(vy > 0.5)]
+    assert kin.acceleration_start_time_s == pytest.approx(t_half, abs=2e-4)
+    assert kin.knee_difference_deg < 0.1
+
+
+def test_reported_sds_are_honest(blurred_trial, demonstrator):
+    """Over 20 noise realisations the truth lies within ±2 sd in at least 85 % of them."""
+    motion, clips = blurred_trial
+    to = motion.stance.takeoff
+    inside_angle = inside_v = 0
+    for seed in range(20):
+        _, _, kin = measure_source(clips.source(seed=100 + seed), demonstrator)
+        inside_angle += abs(kin.takeoff_angle_rad - to.knee_angle_rad) \
+            <= 2 * kin.takeoff_angle_sd_rad
+        inside_v += abs(kin.takeoff_com_vy_mps - to.com_vy_mps) <= 2 * kin.takeoff_com_vy_sd_mps
+    assert inside_angle >= 17 and inside_v >= 17
+
+
+def test_the_chosen_smoother_has_the_lowest_velocity_error(blurred_trial, demonstrator):
+    """RMS take-off velocity error over ten noise realisations of the same footage."""
+    motion, clips = blurred_trial
+    v_true = motion.stance.takeoff.com_vy_mps
+    errors: dict[str, list] = {}
+    for seed in range(10):
+        _, _, kin = measure_source(clips.source(seed=200 + seed), demonstrator)
+        for k, v in compare_velocity_estimates(kin).items():
+            errors.setdefault(k, []).append(v / v_true - 1)
+    rms = {k: float(np.sqrt(np.mean(np.square(e)))) for k, e in errors.items()}
+    chosen = rms.pop("RTS smoother, events and free fall (used)")
+    rms.pop("ballistic fit (cross-check)")
+    assert set(rms) == {"central difference", "Butterworth, zero-lag",
+                        "RTS smoother, no events"}
+    assert chosen < min(rms.values())
+
+
+def test_geometry_of_knee_angle_and_centre_of_mass(samples, demonstrator):
+    import pandas as pd
+
+    t = pd.read_csv(samples / "demonstrator.truth.csv")
+    world = np.stack([t[[f"{j}_x_m", f"{j}_y_m"]].to_numpy() for j in "BADF"], axis=1)
+    a, d = knee_angles(world)
+    np.testing.assert_allclose(a, t[col.KNEE_ANGLE], atol=1e-9)
+    np.testing.assert_allclose(d, t[col.KNEE_ANGLE], atol=1e-9)
+    com = centre_of_mass(world, demonstrator)
+    np.testing.assert_allclose(com[:, 1], t[col.COM_Y], atol=1e-12)
+    np.testing.assert_allclose(com[:, 0], 0.0, atol=1e-12)
+    lk = Linkage.from_spec(demonstrator)
+    np.testing.assert_allclose(com[:30, 1], lk.com_height(t[col.KNEE_ANGLE][:30]), atol=1e-12)
+
+
+def test_a_robot_that_never_takes_off(demonstrator):
+    weak = demonstrator.replace(stiffness_per_knee_Nm_per_rad=0.05)
+    motion = trial_motion(weak, charged_angle_rad=math.radians(25), release_time_s=0.02,
+                          end_time_s=0.3)
+    clip = RenderedClip(FrameRenderer(motion, default_camera(), seed=1), 250, name="weak.mp4")
+    with pytest.raises(MeasurementError, match=r"weak.mp4: no take-off: the foot never leaves"):
+        measure_source(clip, weak)
+
+
+def test_a_robot_that_never_moves(demonstrator):
+    motion = trial_motion(demonstrator, charged_angle_rad=math.radians(25),
+                          release_time_s=1.0, end_time_s=0.1)
+    clip = RenderedClip(FrameRenderer(motion, default_camera(), seed=1), 60, name="still.mp4")
+    with pytest.raises(MeasurementError, match=r"still.mp4: the robot never moves"):
+        measure_source(clip, demonstrator)
+
+
+def test_markers_at_the_edge_or_leaving_the_view(demonstrator):
+    from pipeline.camera import Camera
+
+    motion = trial_motion(demonstrator, charged_angle_rad=math.radians(25),
+                          release_time_s=0.02, end_time_s=0.2)
+    # the robot stands 6 px from the bottom edge: the lower markers are cut off
+    cam = Camera(640, 480, 450.0, (319.5, 473.0), focal_px=800.0)
+    clip = RenderedClip(FrameRenderer(motion, cam, seed=2), 120, name="edge.mp4")
+    with pytest.raises(PipelineError, match=r"edge.mp4: marker [AFD] is not tracked in the "
+                                            r"first frames"):
+        measure_source(clip, demonstrator)
+    # the top of the view is 0.2 m above the ground: the body leaves it before take-off
+    cam = Camera(640, 140, 450.0, (319.5, 120.0), focal_px=800.0)
+    clip = RenderedClip(FrameRenderer(motion, cam, seed=2), 120, name="tight.mp4")
+    with pytest.raises(MeasurementError, match=r"tight.mp4: marker B leaves the view \(last "
+                                               r"seen in frame \d+\) before the take-off"):
+        measure_source(clip, demonstrator)

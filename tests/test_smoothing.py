@@ -1,0 +1,87 @@
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.smoothing import butterworth, central_difference, fit_process_noise, smooth
+
+DT = 1e-3
+
+
+def white_jerk_path(n, q, rng):
+    """Simulate the constant-acceleration model itself: exact truth for the smoother."""
+    F = np.array([[1, DT, DT**2 / 2], [0, 1, DT], [0, 0, 1]])
+    Q = q * np.array([[DT**5 / 20, DT**4 / 8, DT**3 / 6], [DT**4 / 8, DT**3 / 3, DT**2 / 2],
+                      [DT**3 / 6, DT**2 / 2, DT]])
+    x = np.zeros(3)
+    out = []
+    chol = np.linalg.cholesky(Q)
+    for _ in range(n):
+        x = F @ x + chol @ rng.normal(size=3)
+        out.append(x.copy())
+    return np.array(out)
+
+
+def test_maximum_likelihood_finds_the_process_noise_and_nis_is_one():
+    rng = np.random.default_rng(0)
+    q_true, r = 1e6, (2e-5) ** 2
+    truth = white_jerk_path(3000, q_true, rng)
+    z = truth[:, 0] + rng.normal(0, math.sqrt(r), len(truth))
+    q = fit_process_noise(z, dt=DT, r=r)
+    assert q == pytest.approx(q_true, rel=0.3)
+    s = smooth(z, dt=DT, r=r, q=q)
+    assert s.nis == pytest.approx(1.0, abs=0.1)
+    # the posterior sd is honest: ~95 % of the velocities within 2 sd
+    inside = np.abs(s.x[100:, 1] - truth[100:, 1]) < 2 * s.sd[100:, 1]
+    assert 0.9 < inside.mean() < 0.99
+
+
+def test_an_event_lets_the_acceleration_jump():
+    """Rest, then constant acceleration from a sub-frame instant (a release)."""
+    rng = np.random.default_rng(1)
+    t = np.arange(200) * DT
+    t_r, a = 0.0804, 100.0
+    y = np.where(t > t_r, 0.5 * a * (t - t_r) ** 2, 0.0)
+    r = (1e-5) ** 2
+    z = y + rng.normal(0, 1e-5, len(t))
+    k = int(math.ceil(t_r / DT))
+    v_true = np.where(t > t_r, a * (t - t_r), 0.0)
+    plain = smooth(z, dt=DT, r=r)
+    event = smooth(z, dt=DT, r=r, events=[k], event_scale=1000.0)
+    err = lambda s: np.max(np.abs(s.x[k + 2:k + 30, 1] - v_true[k + 2:k + 30]))  # noqa: E731
+    assert err(event) < 0.3 * err(plain)
+
+
+def test_quiet_stretch_keeps_the_acceleration_constant():
+    rng = np.random.default_rng(2)
+    t = np.arange(120) * DT
+    y = 1.0 + 3.0 * t - 4.905 * t**2
+    z = y + rng.normal(0, 1e-5, len(t))
+    s = smooth(z, dt=DT, r=1e-10, quiet_from=0)
+    np.testing.assert_allclose(s.x[2:, 2], -9.81, atol=0.05)   # after the diffuse start
+    np.testing.assert_allclose(s.x[2:, 1], 3.0 - 9.81 * t[2:], atol=2e-3)
+
+
+def test_gaps_are_bridged_and_interpolated():
+    t = np.arange(100) * DT
+    y = np.sin(2 * math.pi * 5 * t)
+    z = y.copy()
+    z[40:50] = np.nan
+    s = smooth(z, dt=DT, r=1e-8)
+    assert s.n_measured == 90
+    np.testing.assert_allclose(s.x[40:50, 0], y[40:50], atol=1e-3)
+    x, P = s.at(0.0455)
+    assert x[0] == pytest.approx(math.sin(2 * math.pi * 5 * 0.0455), abs=1e-3)
+    with pytest.raises(ValueError, match="variance must be > 0"):
+        smooth(z, dt=DT, r=0.0)
+
+
+def test_central_difference_and_butterworth():
+    t = np.arange(400) * DT
+    y = np.sin(2 * math.pi * 3 * t)
+    v, _ = central_difference(y, DT)
+    np.testing.assert_allclose(v[1:-1], 2 * math.pi * 3 * np.cos(2 * math.pi * 3 * t[1:-1]),
+                               rtol=0, atol=2e-3)
+    f, vf = butterworth(y + 1e-3 * np.random.default_rng(0).normal(size=len(t)), DT,
+                        cutoff_hz=20)
+    np.testing.assert_allclose(f[50:-50], y[50:-50], atol=3e-3)
