@@ -1,5 +1,7 @@
 """Command line: a thin shell over the library. ``main(argv) -> exit code``.
 
+    analyse VIDEO [VIDEO ...] [--robot R.toml] [--camera C.toml] [--fps F] [--out DIR]
+
     analyse simulate [--robot R.toml] [--charged-angle DEG] [--out DIR]
     analyse render OUT.mp4 [options]
 """
@@ -403,6 +405,110 @@ def cmd_calibrate(argv: Sequence[str]) -> int:
     return EXIT_OK
 
 
+# -- analysing -----------------------------------------------------------------------------
+def _analyse_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="analyse",
+        description="Measure the take-off of a spring-driven jumping robot from high-speed "
+                    "video: writes DIR/<video stem>/summary.json, timeseries.csv, tracks.csv, "
+                    "figures and report.html.")
+    p.add_argument("videos", nargs="+", type=Path, metavar="VIDEO",
+                   help="video files (or folders of numbered images)")
+    p.add_argument("--robot", type=Path, default=None, metavar="ROBOT.toml",
+                   help="robot spec (default: the shipped demonstrator)")
+    p.add_argument("--camera", type=Path, default=None, metavar="CAMERA.toml",
+                   help="camera calibration from 'analyse calibrate'")
+    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+                   help="output folder (default: results)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="trials analysed in parallel (default: one per core)")
+    p.add_argument("--exposure-ms", type=float, default=None,
+                   help="exposure time (default: measured from the motion blur)")
+    add_tracking_options(p)
+    return p
+
+
+def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
+    """Analyse one video and write its outputs; returns the summary."""
+    from .analysis import analyse_video
+    from .report.trial import read_frames, strip_frames, write_trial
+
+    start, stop = args.frames
+    bar = Progress(f"tracking {video.name}", None) if show_progress else None
+    try:
+        result = analyse_video(video, spec=spec, camera=camera, fps=args.fps,
+                               backend=args.backend, polarity=args.markers,
+                               marker_diameter_px=args.marker_diameter, frames=(start, stop),
+                               exposure_s=None if args.exposure_ms is None
+                               else args.exposure_ms * 1e-3, overlay=args.overlay,
+                               progress=bar)
+    finally:
+        if bar is not None:
+            bar.done()
+    frames = read_frames(video, strip_frames(result), fps=result.kinematics.fps,
+                         backend=args.backend, offset=start)
+    folder = write_trial(result, args.out, frames=frames)
+    return result.summary, folder
+
+
+def format_result(summary: dict, folder: Path) -> str:
+    to = summary["takeoff"]
+    model = summary["model"] or {}
+    fitp = summary["fit"]["parameters"]
+    vs = summary["measured_vs_model_percent"] or {}
+
+    def vs_model(key, model_key, digits):
+        if model.get(model_key) is None:
+            return ""
+        return f"   (model {model[model_key]:.{digits}f}, {vs[key]:+.1f} %)"
+
+    lines = [
+        f"{summary['trial']}: {summary['robot']['name']}",
+        f"  release         {summary['release_time_s'] * 1e3:8.2f} ms   (frame "
+        f"{summary['release_frame']:.2f})",
+        f"  take-off        {to['time_s'] * 1e3:8.2f} ms   (frame {to['frame']:.2f} ± "
+        f"{to['time_sd_s'] * 1e3:.2f}; {to['acceleration_time_s'] * 1e3:.1f} ms after "
+        "release)",
+        f"  knee angle      {to['knee_angle_deg']:8.1f} ± {to['knee_angle_sd_deg']:.1f}°  "
+        f"({to['classification']}; charged {summary['charged_knee_angle_deg']:.1f}°)"
+        + vs_model("takeoff_knee_angle", "takeoff_knee_angle_deg", 1),
+        f"  CoM velocity    {to['com_vertical_velocity_mps']:8.3f} ± "
+        f"{to['com_vertical_velocity_sd_mps']:.3f} m/s"
+        + vs_model("com_vertical_velocity", "com_vertical_velocity_mps", 3),
+        f"  efficiency      {summary['efficiency']:8.3f} ± {summary['efficiency_sd']:.3f}"
+        + vs_model("efficiency", "efficiency", 3),
+        f"  jump height     {summary['jump_height_m']:8.3f} ± "
+        f"{summary['jump_height_sd_m']:.3f} m  (h/d {summary['normalised_jump_height']:.2f})",
+        f"  stored energy   {summary['stored_energy_J']:8.3f} J",
+        f"  fit             k {fitp['stiffness_per_knee_Nm_per_rad']:.3f} ± "
+        f"{fitp['stiffness_per_knee_sd_Nm_per_rad']:.3f} N m/rad, θ0 "
+        f"{fitp['natural_angle_deg']:.1f} ± {fitp['natural_angle_sd_deg']:.1f}°, damping "
+        f"{fitp['damping_per_knee_Nms_per_rad']:.4f} N m s/rad, RMS "
+        f"{summary['fit']['rms_residual_deg']:.3f}°",
+        f"  wrote {folder}/ (summary.json, report.html, timeseries.csv, tracks.csv, figures)",
+    ]
+    return "\n".join(lines)
+
+
+def cmd_analyse(argv: Sequence[str]) -> int:
+    from .calibrate import load_camera
+    from .robot import load_robot
+
+    args = _analyse_parser().parse_args(argv)
+    spec = load_robot(args.robot)
+    camera = load_camera(args.camera) if args.camera is not None else None
+    failed = 0
+    for video in args.videos:
+        try:
+            summary, folder = analyse_one(video, args, spec, camera)
+        except PipelineError as exc:
+            failed += 1
+            print(f"analyse: error: {exc}", file=sys.stderr)
+            continue
+        print(format_result(summary, folder))
+    return EXIT_FAILED if failed else EXIT_OK
+
+
 # -- dispatch ------------------------------------------------------------------------------
 VERBS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "calibrate": (cmd_calibrate, "camera intrinsics and distortion from checkerboard photos"),
@@ -414,7 +520,11 @@ VERBS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
 
 def _top_help() -> str:
     lines = [f"analyse {__version__}: take-off analysis of spring-driven jumping robots", "",
-             "usage: analyse VERB [options]     (analyse VERB --help for each)", "", "verbs:"]
+             "usage: analyse VIDEO [VIDEO ...] [--robot R.toml] [--camera C.toml] [--fps F]",
+             "                                 [--out DIR] [--jobs N] [options]",
+             "       analyse VERB [options]     (analyse VERB --help for each)", "", "verbs:",
+             f"  {'analysing':<10} analyse VIDEO ...: measure the take-off and write the report",
+             "             (analyse VIDEO --help for its options)"]
     lines += [f"  {name:<10} {text}" for name, (_, text) in VERBS.items()]
     return "\n".join(lines)
 
@@ -443,14 +553,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"analyse {__version__}")
         return EXIT_OK
     verb, rest = argv[0], argv[1:]
-    if verb not in VERBS:
-        print(f"analyse: error: unknown verb {verb!r}\n\n{_top_help()}", file=sys.stderr)
+    if verb in VERBS:
+        command = VERBS[verb][0]
+    elif verb.startswith("-") or Path(verb).exists() or Path(verb).suffix:
+        command, rest = cmd_analyse, argv     # analyse VIDEO ...
+    else:
+        print(f"analyse: error: {verb!r} is neither a verb nor an existing video\n\n"
+              f"{_top_help()}", file=sys.stderr)
         return EXIT_USAGE
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", PipelineWarning)
             warnings.showwarning = _show_warning
-            return VERBS[verb][0](rest)
+            return command(rest)
     except PipelineError as exc:
         print(f"analyse: error: {exc}", file=sys.stderr)
         return EXIT_FAILED

@@ -49,6 +49,7 @@ B, A, D, F = range(4)
 FLIGHT_FIT_S = 0.040          # early-flight window of the ballistic fit
 STANCE_CHECK_S = 0.015        # stance window of the take-off acceleration cross-check
 NIS_LIMIT = 2.0               # innovations larger than this on average: the noise was too small
+SMOOTH_BEFORE, SMOOTH_AFTER = 50, 150   # smoothed series cover release − 50 … take-off + 150
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,9 +57,10 @@ class Kinematics:
     """Measured kinematics and events of one trial (SI units; sd = one standard deviation).
 
     ``timeseries`` columns: ``frame, t_s``, raw ``knee_angle_A_rad, knee_angle_D_rad,
-    knee_angle_raw_rad, com_y_raw_m, foot_y_raw_m`` and smoothed ``knee_angle_rad, knee_rate_radps,
-    stroke, com_x_m, com_y_m, com_vy_mps, com_ay_mps2, foot_y_m``, each smoothed one with a
-    ``*_sd`` column.
+    knee_angle_raw_rad, com_x_m, com_y_raw_m, foot_y_raw_m, stroke_raw`` and smoothed
+    ``knee_angle_rad, knee_rate_radps, stroke, com_y_m, com_vy_mps, com_ay_mps2, foot_y_m``,
+    each smoothed one with a ``*_sd`` column; the smoothed ones cover the frames from 50 before
+    the release to 150 after the take-off (NaN elsewhere).
     """
 
     timeseries: pd.DataFrame = field(repr=False)
@@ -83,6 +85,8 @@ class Kinematics:
     ballistic_com_vy_sd_mps: float
     knee_difference_deg: float
     classification: str
+    exposure_s: float = 0.0
+    stop_frames: tuple = ()            # frames of the legs' straight-pose stops in flight
     smoothers: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -381,54 +385,59 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
                                    f"{last}) before the take-off at frame {t_to * fps:.1f}")
     stops = [k for k in stops if k > k_to]  # B and F accelerations jump there
 
-    # smoothing (the likelihood of q over the dynamic window only)
-    lo = max(k_r - 15, 1)
-    hi = min(k_to + int(round(FLIGHT_FIT_S / dt)), n)
+    # smoothing: over the analysis window (release − 50 frames to take-off + 150), the
+    # process noise by the likelihood of the dynamic part of it
+    w0 = max(k_r - SMOOTH_BEFORE, 0)
+    w1 = min(k_to + SMOOTH_AFTER, n)
+    lo = max(k_r - 15, 1) - w0
+    hi = min(k_to + int(round(FLIGHT_FIT_S / dt)), n) - w0
     pos_floor = (1e-6 * L) ** 2
     ang_floor = (1e-6) ** 2
     smoothers: dict[str, Smoothed] = {}
     ts = {col.FRAME: np.arange(n), col.T: t, "knee_angle_A_rad": th_a, "knee_angle_D_rad": th_d,
-          "knee_angle_raw_rad": theta, "com_y_raw_m": com[:, 1], "foot_y_raw_m": foot}
+          "knee_angle_raw_rad": theta, "com_y_raw_m": com[:, 1], "foot_y_raw_m": foot,
+          "stroke_raw": np.linalg.norm(world[:, B] - world[:, F], axis=1) / (2 * L),
+          col.COM_X: com[:, 0]}
 
-    def put(name, s: Smoothed, value_col, rate_col=None, acc_col=None, seg=None):
-        lo_, hi_ = seg if seg else (0, n)
+    def put(name, s: Smoothed, value_col, rate_col=None, acc_col=None, seg=(0, 0)):
         for key, j in ((value_col, 0), (rate_col, 1), (acc_col, 2)):
             if key is None:
                 continue
-            ts.setdefault(key, np.full(n, np.nan))[lo_:hi_] = s.x[:, j]
-            ts.setdefault(key + "_sd", np.full(n, np.nan))[lo_:hi_] = s.sd[:, j]
+            ts.setdefault(key, np.full(n, np.nan))[seg[0]:seg[1]] = s.x[:, j]
+            ts.setdefault(key + "_sd", np.full(n, np.nan))[seg[0]:seg[1]] = s.sd[:, j]
         smoothers.setdefault(name, s)
+
+    def local(ks, a_):
+        return [k - a_ for k in ks]
 
     # knee angle: segments between knee gaps (the legs' stops reverse θ̇ inside the gaps)
     valid = np.isfinite(theta)
+    valid[:w0] = valid[w1:] = False
     theta_seg = None
+    r_theta = _static_variance(theta, static_frames, ang_floor)
     for a_, b_ in _segments(valid):
-        zseg = theta[a_:b_]
-        ev = [k - a_ for k in events if a_ < k < b_]
-        win = (max(lo, a_) - a_, min(hi, b_) - a_)
+        ev = [k for k in local(events, a_) if 0 < k < b_ - a_]
+        win = (max(lo + w0, a_) - a_, min(hi + w0, b_) - a_)
         if win[1] - win[0] < 10:
             win = (0, b_ - a_)
-        r = _static_variance(theta, static_frames, ang_floor)
-        s = _smooth_series(zseg, dt, r, ev, win)
+        s = _smooth_series(theta[a_:b_], dt, r_theta, ev, win)
         put("knee_angle" if a_ <= k_to < b_ else f"knee_angle_{a_}", s,
             col.KNEE_ANGLE, col.KNEE_RATE, None, (a_, b_))
         if a_ <= k_to - 1 < b_:
             theta_seg = (a_, s)
     if theta_seg is None:
         raise MeasurementError(f"{path}: the knees are not tracked at the take-off")
-    ev_all = events + stops
-    for name, z, cols in (
-            ("com_y", com[:, 1], (col.COM_Y, col.COM_VY, col.COM_AY)),
-            ("com_x", com[:, 0], (col.COM_X, None, None)),
-            ("foot_y", foot, (col.FOOT_Y, None, None)),
-            ("stroke", stroke, (col.STROKE, None, None))):
+    for name, z, cols, ev, quiet in (
+            # the CoM falls freely after take-off: constant acceleration there, reached
+            # without a jump (the ground reaction vanishes continuously)
+            ("com_y", com[:, 1], (col.COM_Y, col.COM_VY, col.COM_AY), [k_r], k_to),
+            ("foot_y", foot, (col.FOOT_Y, None, None), events + stops, None),
+            ("stroke", stroke, (col.STROKE, None, None), events + stops, None)):
         floor = pos_floor if name != "stroke" else (1e-6) ** 2
         r = _static_variance(z, static_frames, floor)
-        # the CoM falls freely after take-off: constant acceleration there, reached without
-        # a jump (the ground reaction vanishes continuously)
-        s = _smooth_series(z, dt, r, [k_r] if name == "com_y" else ev_all, (lo, hi),
-                           quiet_from=k_to if name == "com_y" else None)
-        put(name, s, *cols)
+        s = _smooth_series(z[w0:w1], dt, r, [k - w0 for k in ev if w0 <= k < w1], (lo, hi),
+                           quiet_from=None if quiet is None else quiet - w0)
+        put(name, s, *cols, seg=(w0, w1))
 
     # values at take-off
     a_, s_th = theta_seg
@@ -436,7 +445,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     th_to = float(x[0])
     th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2)
     s_c = smoothers["com_y"]
-    x, P = s_c.at(t_to, side=+1)  # from the free-fall side, whose acceleration is constant
+    x, P = s_c.at(t_to, t0=w0 * dt, side=+1)  # from free fall, whose acceleration is constant
     v_to, a_flight = float(x[1]), float(x[2])
     v_sd = math.sqrt(max(P[1, 1], 0.0) + (a_flight * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
     a_flight_sd = math.sqrt(max(P[2, 2], 0.0))
@@ -471,7 +480,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         ballistic_com_vy_mps=vb, ballistic_com_vy_sd_mps=vb_sd,
         knee_difference_deg=float(diff),
         classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
-        smoothers=smoothers)
+        exposure_s=exposure, stop_frames=tuple(stops), smoothers=smoothers)
 
 
 def _local_fit(tau: np.ndarray, y: np.ndarray, degree: int, r: float):

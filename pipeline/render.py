@@ -176,24 +176,27 @@ def default_camera(width_px: int = 640, height_px: int = 480, *, scale_px_per_m:
 # ------------------------------------------------------------------------------------------
 # drawing
 # ------------------------------------------------------------------------------------------
+SUBSAMPLES = 4
+_SUB = (np.arange(SUBSAMPLES) + 0.5) / SUBSAMPLES - 0.5
+
+
 def _disc_coverage(cx: float, cy: float, radii: tuple[float, ...], x0: int, y0: int, w: int,
                    h: int) -> list[np.ndarray]:
     """Fraction of each pixel of the box ``[x0, x0+w) × [y0, y0+h)`` inside concentric discs.
 
-    2×2 sub-samples with a linear edge ramp: the coverage centroid is within 0.005 px of the
-    disc centre. Returns one ``(h, w)`` array per radius.
+    4×4 sub-samples with a linear edge ramp one sub-sample wide: the coverage centroid is
+    within 0.003 px of the disc centre (0.002 px RMS). Returns one ``(h, w)`` array per radius.
     """
+    n = SUBSAMPLES
     xs = (np.arange(x0, x0 + w)[:, None] + _SUB).ravel() - cx
     ys = (np.arange(y0, y0 + h)[:, None] + _SUB).ravel() - cy
     d = np.sqrt(ys[:, None] ** 2 + xs[None, :] ** 2)
     out = []
+    half = 0.5 / n
     for r in radii:
-        cov = np.minimum(np.maximum(r + 0.25 - d, 0.0), 0.5)
-        out.append(cov.reshape(h, 2, w, 2).sum(axis=(1, 3)) * 0.5)
+        cov = np.minimum(np.maximum(r + half - d, 0.0), 2 * half)
+        out.append(cov.reshape(h, n, w, n).sum(axis=(1, 3)) * (1.0 / (2 * half * n * n)))
     return out
-
-
-_SUB = np.array([-0.25, 0.25])
 
 
 class FrameRenderer:

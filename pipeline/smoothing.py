@@ -149,6 +149,56 @@ def _log_likelihood(z, means_p, covs_p, r) -> tuple[float, float]:
     return ll, float(np.mean(nu * nu / s))
 
 
+def _loglik_fast(z: np.ndarray, r: float, q: float, events: Sequence[int], event: float,
+                 quiet_from: int | None, spread: float, skip: int = 3) -> float:
+    """The innovation log-likelihood of :func:`_filter` (frame units), in plain floats.
+
+    The same predict-then-update recursion as filterpy's ``batch_filter``, written out for the
+    3-state model so that the likelihood search costs microseconds per frame.
+    """
+    n = len(z)
+    big = (10.0 * max(spread, 1.0)) ** 2
+    finite = np.isfinite(z)
+    first = np.flatnonzero(finite)
+    x0, x1, x2 = (float(z[first[0]]) if len(first) else 0.0), 0.0, 0.0
+    p00, p01, p02, p11, p12, p22 = big, 0.0, 0.0, big, 0.0, big
+    qa = (q / 20.0, q / 8.0, q / 6.0, q / 3.0, q / 2.0, q)
+    qq = tuple(v * QUIET for v in qa)
+    ev = set(int(k) for k in events)
+    je = (0.25 * event * event, 0.0, 0.0, event * event, 0.0, event * event)
+    zl = z.tolist()
+    ll, seen = 0.0, 0
+    two_pi = 2.0 * math.pi
+    log = math.log
+    for k in range(n):
+        # predict: x = F x, P = F P Fᵀ + Q with F = [[1, 1, ½], [0, 1, 1], [0, 0, 1]]
+        x0, x1 = x0 + x1 + 0.5 * x2, x1 + x2
+        a00 = p00 + 2 * p01 + p02 + p11 + p12 + 0.25 * p22
+        a01 = p01 + p02 + p11 + 1.5 * p12 + 0.5 * p22
+        a02 = p02 + p12 + 0.5 * p22
+        a11 = p11 + 2 * p12 + p22
+        a12 = p12 + p22
+        Q = qq if quiet_from is not None and k >= quiet_from else qa
+        p00, p01, p02 = a00 + Q[0], a01 + Q[1], a02 + Q[2]
+        p11, p12, p22 = a11 + Q[3], a12 + Q[4], p22 + Q[5]
+        if k in ev:
+            p00, p11, p22 = p00 + je[0], p11 + je[3], p22 + je[5]
+        if not finite[k]:
+            continue
+        nu = zl[k] - x0
+        S = p00 + r
+        if S <= 0.0:
+            return -math.inf
+        seen += 1
+        if seen > skip:
+            ll -= 0.5 * (nu * nu / S + log(two_pi * S))
+        k0, k1, k2 = p00 / S, p01 / S, p02 / S
+        x0, x1, x2 = x0 + k0 * nu, x1 + k1 * nu, x2 + k2 * nu
+        p00, p01, p02, p11, p12, p22 = (p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02,
+                                        p11 - k1 * p01, p12 - k1 * p02, p22 - k2 * p02)
+    return ll if seen > skip else -math.inf
+
+
 def fit_process_noise(z: np.ndarray, *, dt: float, r: float, events: Sequence[int] = (),
                       event_scale: float = 0.0, window: tuple[int, int] | None = None,
                       quiet_from: int | None = None,
@@ -168,8 +218,7 @@ def fit_process_noise(z: np.ndarray, *, dt: float, r: float, events: Sequence[in
     quiet = None if quiet_from is None else quiet_from - lo
 
     def cost(log_q: float) -> float:
-        _, _, _, mp, cp, _, _ = _filter(zn, 1.0, rn, 10.0**log_q, ev, en, quiet, u.spread)
-        ll = _log_likelihood(zn, mp, cp, rn)[0]
+        ll = _loglik_fast(zn, rn, 10.0**log_q, ev, en, quiet, u.spread)
         return -ll if math.isfinite(ll) else 1e300
 
     res = minimize_scalar(cost, bounds=bounds_log10, method="bounded",

@@ -67,7 +67,7 @@ def test_simulate_bad_spec_and_bad_angle(tmp_path, capsys):
 
 def test_unknown_verb_is_a_usage_error(capsys):
     assert main(["frobnicate"]) == 2
-    assert "unknown verb" in capsys.readouterr().err
+    assert "neither a verb nor an existing video" in capsys.readouterr().err
 
 
 def test_track_writes_tracks_csv(tmp_path, capsys, samples):

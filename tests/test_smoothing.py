@@ -25,7 +25,7 @@ def white_jerk_path(n, q, rng):
 def test_maximum_likelihood_finds_the_process_noise_and_nis_is_one():
     rng = np.random.default_rng(0)
     q_true, r = 1e6, (2e-5) ** 2
-    truth = white_jerk_path(3000, q_true, rng)
+    truth = white_jerk_path(800, q_true, rng)
     z = truth[:, 0] + rng.normal(0, math.sqrt(r), len(truth))
     q = fit_process_noise(z, dt=DT, r=r)
     assert q == pytest.approx(q_true, rel=0.3)

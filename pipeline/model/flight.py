@@ -63,15 +63,20 @@ class FlightSolution:
 
 
 def _rhs(lk: Linkage):
+    L, G, mt, g = lk.length_m, float(lk.sum_mb), float(lk.total_mass_kg), lk.g
+    L2_4, a2, b2 = L * L / 4.0, float(lk.sum_ma2), float(lk.sum_mb2)
+    i4, dm = float(lk.sum_inertia) / 4.0, L * L / 8.0 * (float(lk.sum_ma2) - float(lk.sum_mb2))
+    k2, th0, c2 = 2.0 * lk.stiffness_per_knee, lk.natural_angle_rad, 2.0 * lk.damping_per_knee
+    sin, cos = math.sin, math.cos
+
     def rhs(t, q):
-        y, th, yd, thd = q
-        s, c = math.sin(th / 2), math.cos(th / 2)
-        m11, m12, m22 = lk.total_mass_kg, 0.5 * lk.length_m * c * lk.sum_mb, lk.inertia(th)
-        f1 = -lk.total_mass_kg * lk.g + 0.25 * lk.length_m * s * lk.sum_mb * thd * thd
-        f2 = (lk.spring_torque(th, thd) - lk.gravity_torque(th)
-              - 0.5 * lk.inertia_derivative(th) * thd * thd)
-        det = m11 * m22 - m12 * m12
-        return (yd, thd, (m22 * f1 - m12 * f2) / det, (m11 * f2 - m12 * f1) / det)
+        th, yd, thd = float(q[1]), float(q[2]), float(q[3])
+        s, c = sin(0.5 * th), cos(0.5 * th)
+        m12, m22 = 0.5 * L * c * G, L2_4 * (a2 * s * s + b2 * c * c) + i4
+        f1 = -mt * g + 0.25 * L * s * G * thd * thd
+        f2 = k2 * (th0 - th) - c2 * thd - 0.5 * g * L * G * c - 0.5 * dm * sin(th) * thd * thd
+        det = mt * m22 - m12 * m12
+        return (yd, thd, (m22 * f1 - m12 * f2) / det, (mt * f2 - m12 * f1) / det)
     return rhs
 
 

@@ -180,6 +180,35 @@ class Linkage:
         """Vertical ground reaction force on the foot (N), m_T (g + ÿ_CG)."""
         return self.total_mass_kg * (self.g + self.com_acceleration(theta, rate))
 
+    def scalar_dynamics(self):
+        """Fast plain-float versions of :meth:`acceleration` and :meth:`ground_reaction`.
+
+        Returns ``(acceleration(θ, θ̇), ground_reaction(θ, θ̇))`` for a scalar linkage; the
+        integrators call them thousands of times, where numpy's per-call cost dominates.
+        """
+        L2_4 = self.length_m**2 / 4.0
+        a2, b2 = float(self.sum_ma2), float(self.sum_mb2)
+        i4 = float(self.sum_inertia) / 4.0
+        dm = self.length_m**2 / 8.0 * (a2 - b2)
+        k2, th0, c2 = 2.0 * self.stiffness_per_knee, self.natural_angle_rad, \
+            2.0 * self.damping_per_knee
+        grav = 0.5 * self.g * self.length_m * self.sum_mb
+        mt, g = float(self.total_mass_kg), self.g
+        com = 0.5 * self.length_m * self.sum_mb / mt
+        sin, cos = math.sin, math.cos
+
+        def acceleration(theta: float, rate: float) -> float:
+            s, c = sin(0.5 * theta), cos(0.5 * theta)
+            inertia = L2_4 * (a2 * s * s + b2 * c * c) + i4
+            return (k2 * (th0 - theta) - c2 * rate - grav * c
+                    - 0.5 * dm * sin(theta) * rate * rate) / inertia
+
+        def ground_reaction(theta: float, rate: float) -> float:
+            acc = acceleration(theta, rate)
+            return mt * (g + com * (cos(0.5 * theta) * acc - 0.5 * sin(0.5 * theta) * rate * rate))
+
+        return acceleration, ground_reaction
+
     # -- energies -------------------------------------------------------------------------
     def stored_energy(self, charged_angle_rad):
         """Elastic energy of both springs at the charged angle (J)."""
@@ -366,12 +395,15 @@ def simulate(model: RobotSpec | Linkage, *, charged_angle_rad: float,
                              "no take-off: the spring torque at the charged angle does not "
                              "overcome the weight", frame(0.0, theta0, 0.0, 0.0))
 
+    accel, grf = lk.scalar_dynamics()
+    c2 = 2.0 * float(lk.damping_per_knee)
+
     def rhs(t, y):
-        theta, rate, _ = y
-        return (rate, lk.acceleration(theta, rate), 2.0 * lk.damping_per_knee * rate * rate)
+        theta, rate = float(y[0]), float(y[1])
+        return (rate, accel(theta, rate), c2 * rate * rate)
 
     def grf_zero(t, y):
-        return lk.ground_reaction(y[0], y[1])
+        return grf(float(y[0]), float(y[1]))
 
     def straight(t, y):
         return y[0] - math.pi

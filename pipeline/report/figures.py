@@ -48,7 +48,8 @@ def model_kinematics_figure(ts: pd.DataFrame, *, title: str = "") -> Figure:
 def energy_breakdown_figure(ts: pd.DataFrame, stored_energy_J: float, *,
                             title: str = "") -> Figure:
     """The stored energy split into its components, stacked against time."""
-    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    fig = Figure(figsize=(7.0, 4.2))
+    fig.subplots_adjust(left=0.09, right=0.9, bottom=0.12, top=0.9)
     ax = fig.subplots()
     t_ms = ts[col.T].to_numpy() * 1e3
     keys = [k for k in (col.GPE, col.KE_Y_COM, col.EPE, col.KE_X, col.KE_Y_REL, col.KE_ROT,

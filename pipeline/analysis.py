@@ -1,0 +1,187 @@
+"""One trial end to end: video → tracks → calibration → kinematics → fit → summary.
+
+:func:`analyse_video` runs the stages and returns a :class:`TrialResult` holding each stage's
+output and the ``summary.json`` mapping; writing files is left to the caller
+(:func:`pipeline.report.trial.write_trial`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from . import G_MPS2, __version__
+from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
+from .fit import FitResult, fit, nominal
+from .kinematics import Kinematics, measure
+from .model.linkage import LinkageResult
+from .robot import RobotSpec
+from .tracking import Tracks, track
+from .video import open_video
+
+log = logging.getLogger(__name__)
+
+__all__ = ["TrialResult", "analyse_video", "trial_summary"]
+
+
+@dataclass(frozen=True, eq=False)
+class TrialResult:
+    """Everything measured for one trial."""
+
+    video: Path
+    spec: RobotSpec
+    tracks: Tracks
+    plane: PlaneCalibration
+    kinematics: Kinematics
+    fit: FitResult
+    nominal: LinkageResult
+    summary: dict = field(repr=False)
+
+
+def analyse_video(video: str | Path, *, spec: RobotSpec,
+                  camera: CameraCalibration | None = None, fps: float | None = None,
+                  backend: str = "auto", polarity: int | None = None,
+                  marker_diameter_px: float | None = None, frames: tuple[int, int | None] =
+                  (0, None), exposure_s: float | None = None, overlay: str | Path | None = None,
+                  progress: Callable[[int], None] | None = None,
+                  check_frame_rate: bool = True) -> TrialResult:
+    """Analyse one video of a trial.
+
+    Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
+    the robot never takes off; nothing is written here.
+    """
+    video = Path(video)
+    start, stop = frames
+    with open_video(video, fps=fps, backend=backend) as src:
+        if check_frame_rate:
+            src.check_frame_rate()
+        tracks = track(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
+                       start=start, stop=stop, overlay=overlay, progress=progress)
+    pos = tracks.positions()
+    plane = calibrate_plane(pos, spec, camera=camera, image_size=(tracks.width, tracks.height),
+                            path=str(video))
+    if exposure_s is None and math.isfinite(tracks.exposure_frames):
+        exposure_s = tracks.exposure_frames / tracks.fps
+    kin = measure(plane.to_world(pos), fps=tracks.fps, spec=spec,
+                  static_frames=plane.static_frames, scale_sd_rel=plane.scale_sd_rel,
+                  exposure_s=exposure_s, path=str(video))
+    fitted = fit(kin, spec, path=str(video))
+    nom = nominal(spec, kin.charged_angle_rad)
+    summary = trial_summary(video, spec, tracks, plane, kin, fitted, nom, frame_offset=start)
+    return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary)
+
+
+def _pct(measured: float, model: float) -> float:
+    return 100.0 * (measured / model - 1.0) if model else math.nan
+
+
+def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCalibration,
+                  kin: Kinematics, fitted: FitResult, nom: LinkageResult, *,
+                  frame_offset: int = 0) -> dict:
+    """The ``summary.json`` mapping (times in s from the first frame of the video)."""
+    t0 = frame_offset / kin.fps
+    m_t = spec.total_mass_kg
+    stored = spec.elastic_energy_J(kin.charged_angle_rad)
+    stored_sd = abs(2 * spec.stiffness_per_knee_Nm_per_rad
+                    * (spec.natural_angle_rad - kin.charged_angle_rad)) * kin.charged_angle_sd_rad
+    v, v_sd = kin.takeoff_com_vy_mps, kin.takeoff_com_vy_sd_mps
+    ke = 0.5 * m_t * v * v
+    eff = ke / stored
+    eff_sd = eff * math.hypot(2 * v_sd / v, stored_sd / stored)
+    h = v * v / (2 * G_MPS2)
+    h_sd = h * 2 * v_sd / v
+    d = spec.characteristic_length_m
+    model = nom.takeoff
+    if model is not None:
+        model_block = {
+            "takeoff_knee_angle_deg": model.knee_angle_deg,
+            "com_vertical_velocity_mps": model.com_vy_mps,
+            "efficiency": model.efficiency,
+            "takeoff_time_after_release_s": model.time_s,
+            "jump_height_m": model.jump_height_m,
+            "classification": model.classification,
+            "energy_fractions": model.energy.fractions(model.stored_energy_J),
+        }
+    else:  # the spec as given would not leave the ground
+        model_block = {"takeoff_knee_angle_deg": None, "com_vertical_velocity_mps": None,
+                       "efficiency": None, "energy_fractions": None,
+                       "no_takeoff_reason": nom.reason}
+    fit_model = fitted.model.takeoff
+    md = tracks.video
+    summary = {
+        "trial": video.stem,
+        "program_version": __version__,
+        "video": {"path": str(video), "fps": kin.fps, "frames": md.get("frames"),
+                  "width": tracks.width, "height": tracks.height,
+                  "container_fps": md.get("container_fps"), "reader": md.get("backend"),
+                  "first_frame_analysed": frame_offset},
+        "robot": {"name": spec.name, "spec": spec.source, "total_mass_kg": m_t,
+                  "body_mass_fraction": spec.body_mass_fraction},
+        "charged_knee_angle_deg": math.degrees(kin.charged_angle_rad),
+        "charged_knee_angle_sd_deg": math.degrees(kin.charged_angle_sd_rad),
+        "stored_energy_J": stored,
+        "stored_energy_sd_J": stored_sd,
+        "release_time_s": t0 + kin.release_time_s,
+        "release_sd_s": kin.release_sd_s,
+        "release_frame": frame_offset + kin.release_frame,
+        "acceleration_start_time_s": t0 + kin.acceleration_start_time_s,
+        "takeoff": {
+            "time_s": t0 + kin.takeoff_time_s,
+            "time_sd_s": kin.takeoff_sd_s,
+            "frame": frame_offset + kin.takeoff_frame,
+            "knee_angle_deg": math.degrees(kin.takeoff_angle_rad),
+            "knee_angle_sd_deg": math.degrees(kin.takeoff_angle_sd_rad),
+            "com_vertical_velocity_mps": v,
+            "com_vertical_velocity_sd_mps": v_sd,
+            "classification": kin.classification,
+            "acceleration_time_s": kin.takeoff_time_s - kin.release_time_s,
+            "com_acceleration_at_takeoff_mps2": kin.takeoff_com_ay_mps2,
+            "com_acceleration_at_takeoff_sd_mps2": kin.takeoff_com_ay_sd_mps2,
+            "ballistic_com_vertical_velocity_mps": kin.ballistic_com_vy_mps,
+            "ballistic_com_vertical_velocity_sd_mps": kin.ballistic_com_vy_sd_mps,
+            "flight_com_acceleration_mps2": kin.flight_com_ay_mps2,
+            "flight_com_acceleration_sd_mps2": kin.flight_com_ay_sd_mps2,
+        },
+        "efficiency": eff,
+        "efficiency_sd": eff_sd,
+        "jump_height_m": h,
+        "jump_height_sd_m": h_sd,
+        "normalised_jump_height": h / d,
+        "normalised_jump_height_sd": h_sd / d,
+        "model": model_block,
+        "measured_vs_model_percent": None if model is None else {
+            "com_vertical_velocity": _pct(v, model.com_vy_mps),
+            "efficiency": _pct(eff, model.efficiency),
+            "takeoff_knee_angle": _pct(kin.takeoff_angle_rad, model.knee_angle_rad),
+            "acceleration_time": _pct(kin.takeoff_time_s - kin.release_time_s, model.time_s),
+        },
+        "fit": {
+            "parameters": fitted.parameters(),
+            "rms_residual_deg": math.degrees(fitted.rms_residual_rad),
+            "points": fitted.n_points,
+            "converged": fitted.success,
+            "takeoff_knee_angle_deg": None if fit_model is None else fit_model.knee_angle_deg,
+            "com_vertical_velocity_mps": None if fit_model is None else fit_model.com_vy_mps,
+        },
+        "calibration": plane.as_dict(),
+        "tracking": {
+            "markers": "light" if tracks.polarity > 0 else "dark",
+            "marker_diameter_px": 2 * tracks.marker_radius_px,
+            "noise_sigma": tracks.noise_sigma,
+            "exposure_s": kin.exposure_s,
+            "gaps": [{"marker": m, "first": a, "last": b, "reason": r} for m, a, b, r in
+                     tracks.gaps],
+            "lost": tracks.lost,
+        },
+        "quality": {
+            "knee_difference_deg": kin.knee_difference_deg,
+            "link_length_spread": plane.link_spread,
+            "axis_check_deg": plane.axis_check_deg,
+            "smoothers": {name: {"q": s.q, "r": s.r, "nis": s.nis}
+                          for name, s in kin.smoothers.items()},
+        },
+    }
+    return summary

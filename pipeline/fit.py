@@ -1,0 +1,211 @@
+"""Fit the linkage model to the measured knee angle; compare with the nominal model.
+
+The measured knee angle from the release through the take-off, and on into the early flight
+until the knees first meet, is matched by the rhomboid linkage model
+(:mod:`pipeline.model.linkage`, then :mod:`pipeline.model.flight`) started from rest at the
+measured charged angle, with
+four free parameters: the effective spring stiffness per knee, the spring's natural angle, a
+viscous damping coefficient per knee (friction) and the release instant. The mass budget and
+the link length are the spec's. ``scipy.optimize.least_squares`` minimises the residuals in
+units of the knee angle's measurement noise; standard errors come from the Jacobian (scaled by
+the reduced chi-square when it exceeds 1).
+
+The nominal model is the spec as given, started from the measured charged angle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import least_squares
+
+from . import columns as col
+from .errors import FitError
+from .kinematics import Kinematics
+from .model.flight import fly
+from .model.linkage import Linkage, LinkageResult, simulate
+from .robot import RobotSpec
+
+__all__ = ["FitResult", "fit", "nominal"]
+
+FLIGHT_FIT_S = 0.020
+MODEL_RTOL = 1e-8
+"""Integration tolerance inside the fit: far below the knee angle's noise (~1e-4 rad)."""
+"""The fit runs at most this long past the take-off (and stops where the knees first meet)."""
+
+
+@dataclass(frozen=True, eq=False)
+class FitResult:
+    """Fitted spring parameters, release instant and the fitted model's take-off."""
+
+    stiffness_per_knee_Nm_per_rad: float
+    stiffness_sd: float
+    natural_angle_rad: float
+    natural_angle_sd_rad: float
+    damping_per_knee_Nms_per_rad: float
+    damping_sd: float
+    release_time_s: float
+    release_sd_s: float
+    rms_residual_rad: float
+    n_points: int
+    model: LinkageResult = field(repr=False)
+    success: bool = True
+    message: str = ""
+
+    def parameters(self) -> dict:
+        """JSON-ready parameters with their standard errors (``summary.json``'s fit block)."""
+        return {
+            "stiffness_per_knee_Nm_per_rad": self.stiffness_per_knee_Nm_per_rad,
+            "stiffness_per_knee_sd_Nm_per_rad": self.stiffness_sd,
+            "natural_angle_deg": math.degrees(self.natural_angle_rad),
+            "natural_angle_sd_deg": math.degrees(self.natural_angle_sd_rad),
+            "damping_per_knee_Nms_per_rad": self.damping_per_knee_Nms_per_rad,
+            "damping_per_knee_sd_Nms_per_rad": self.damping_sd,
+            "release_time_s": self.release_time_s,
+            "release_sd_s": self.release_sd_s,
+        }
+
+
+def nominal(spec: RobotSpec, charged_angle_rad: float) -> LinkageResult:
+    """The spec's model from the measured charged angle."""
+    return simulate(spec, charged_angle_rad=charged_angle_rad)
+
+
+def _stance_angles(lk: Linkage, charged: float, t: np.ndarray, t_release: float
+                   ) -> np.ndarray:
+    """Knee angle of the foot-on-the-ground dynamics at times ``t`` (at rest before release),
+    integrated without the take-off event so that the cost is smooth in the parameters."""
+    tau = t - t_release
+    out = np.full(t.shape, charged)
+    inside = tau > 0
+    if not inside.any():
+        return out
+    sol = solve_ivp(lambda _, y: (y[1], lk.acceleration(y[0], y[1])), (0.0, float(tau.max())),
+                    (charged, 0.0), method="DOP853", dense_output=True, rtol=1e-10,
+                    atol=(1e-12, 1e-9))
+    out[inside] = sol.sol(tau[inside])[0]
+    return out
+
+
+def _model_angles(lk: Linkage, charged: float, t: np.ndarray, t_release: float
+                  ) -> np.ndarray:
+    """Knee angle of the model at times ``t``: at rest until ``t_release``, then stance, and
+    free flight after the model's own take-off (foot free, springs acting).
+
+    Stance and flight agree at take-off up to the angular acceleration, so the cost is smooth
+    in the parameters wherever the model's take-off falls.
+    """
+    tau = t - t_release
+    out = np.full(t.shape, charged)
+    inside = tau > 0
+    if not inside.any():
+        return out
+    end = float(tau.max())
+    stance = simulate(lk, charged_angle_rad=charged, t_max_s=end + 1e-3, stop_at_stall=False,
+                      sample_interval_s=1.0, rtol=MODEL_RTOL)
+    if stance.solution is None:
+        return np.full(t.shape, np.nan)
+    t_to = float(stance.final[col.T])
+    on = inside & (tau <= t_to)
+    if on.any():
+        out[on] = stance.solution(tau[on])[0]
+    off = tau > t_to
+    if off.any():
+        if not stance.took_off:
+            out[off] = float(stance.final[col.KNEE_ANGLE])
+        else:
+            to = stance.takeoff
+            flight = fly(lk, t0=t_to, knee_angle_rad=to.knee_angle_rad,
+                         knee_rate_radps=to.knee_rate_radps, t_end=max(end, t_to) + 1e-4,
+                         rtol=MODEL_RTOL)
+            out[off] = flight(np.minimum(tau[off], flight.t_end))[1]
+    return out
+
+
+_GAUSS = np.polynomial.legendre.leggauss(3)
+
+
+def _exposed(model, t: np.ndarray, exposure: float) -> np.ndarray:
+    """``model(t)`` averaged over an exposure window centred on each t (3-point Gauss)."""
+    if exposure <= 0:
+        return model(t)
+    nodes, weights = _GAUSS
+    sub = (t[:, None] + 0.5 * exposure * nodes[None, :]).ravel()
+    return (model(sub).reshape(len(t), 3) * weights).sum(axis=1) / 2.0
+
+
+def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
+    """Fit stiffness, natural angle, damping and release instant to the measured knee angle.
+
+    Raises
+    ------
+    FitError
+        If the measured phase is too short or the optimiser cannot reduce the residuals.
+    """
+    ts = kin.timeseries
+    t = ts[col.T].to_numpy()
+    theta = ts["knee_angle_raw_rad"].to_numpy()
+    dt = 1.0 / kin.fps
+    lo = max(int(kin.release_frame) - 5, 0)
+    # through the take-off into the early flight, until the knees first hide each other: the
+    # spring torque nearer its natural angle helps tell stiffness, natural angle and damping
+    # apart
+    k_to = int(math.floor(kin.takeoff_frame))
+    gap = np.flatnonzero(~np.isfinite(theta[k_to:]))
+    hi = k_to + (int(gap[0]) - 1 if len(gap) else len(theta) - 1 - k_to)
+    hi = min(hi, k_to + int(round(FLIGHT_FIT_S * kin.fps)))
+    sel = np.arange(lo, hi + 1)
+    sel = sel[np.isfinite(theta[sel])]
+    if len(sel) < 8:
+        raise FitError(f"{path}: too few frames between release and take-off to fit the model "
+                       f"({len(sel)})")
+    tt, yy = t[sel], theta[sel]
+    noise = max(float(np.nanstd(theta[1:kin.static_frames - 1])), 1e-5)
+    base = Linkage.from_spec(spec)
+    k0, th0 = spec.stiffness_per_knee_Nm_per_rad, spec.natural_angle_rad
+    charged0 = kin.charged_angle_rad
+    # k/k0, Δθ₀ (rad), c (N m s/rad), Δt_release (s), Δθ_charged (rad): the start angle is
+    # fitted too, since the static frames' mean carries the markers' pose-dependent
+    # sub-pixel errors, which the weakly determined θ₀ would otherwise absorb
+    x0 = np.array([1.0, 0.0, 0.0, 0.0, 0.0])
+    scale = np.array([0.05, math.radians(2.0), 1e-3 * k0, dt, noise])
+
+    def linkage(p):
+        return Linkage(**{**base.__dict__, "stiffness_per_knee": p[0] * k0,
+                          "natural_angle_rad": th0 + p[1], "damping_per_knee": max(p[2], 0.0)})
+
+    def residuals(p):
+        lk = linkage(p)
+        ang = _exposed(lambda x: _model_angles(lk, charged0 + p[4], x,
+                                               kin.release_time_s + p[3]), tt, kin.exposure_s)
+        return np.where(np.isfinite(ang), (yy - ang) / noise, 1e3)
+
+    lower = (0.2, math.radians(-60.0), 0.0, -3 * dt, -20 * noise)
+    upper = (5.0, math.radians(60.0), 0.05 * k0, 3 * dt, 20 * noise)
+    try:
+        sol = least_squares(residuals, x0, bounds=(lower, upper), x_scale=scale,
+                            diff_step=1e-4, max_nfev=100, ftol=1e-10, xtol=1e-10, gtol=1e-10)
+    except (ValueError, RuntimeError) as exc:
+        raise FitError(f"{path}: the model fit failed ({exc})") from None
+    J = sol.jac
+    dof = max(len(sol.fun) - len(sol.x), 1)
+    chi2 = float(np.sum(sol.fun**2)) / dof
+    try:
+        cov = np.linalg.inv(J.T @ J) * max(chi2, 1.0)
+        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    except np.linalg.LinAlgError:
+        sd = np.full(len(sol.x), np.nan)
+    p = sol.x
+    fitted = linkage(p)
+    model = simulate(fitted, charged_angle_rad=charged0 + p[4])
+    rms = float(np.sqrt(np.mean(sol.fun**2))) * noise
+    return FitResult(
+        stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=sd[0] * k0,
+        natural_angle_rad=th0 + p[1], natural_angle_sd_rad=sd[1],
+        damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=sd[2],
+        release_time_s=kin.release_time_s + p[3], release_sd_s=sd[3],
+        rms_residual_rad=rms, n_points=len(tt), model=model, success=bool(sol.success),
+        message=str(sol.message))

@@ -1,0 +1,401 @@
+"""The per-trial outputs: figures, ``summary.json``, CSV tables and a self-contained HTML report.
+
+Everything goes into a staging folder that replaces ``DIR/<stem>/`` only when complete.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+from matplotlib.figure import Figure
+
+from .. import columns as col
+from ..analysis import TrialResult
+from ..output import staged_dir
+from ..video import open_video
+from .figures import energy_breakdown_figure
+
+__all__ = ["write_trial", "trial_images", "FIGURES"]
+
+FIGURES = ("kinematics", "energy", "frames")
+MODEL_COLOURS = {"fit": "#1f77b4", "nominal": "#ff7f0e"}
+
+
+def _events(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
+    kin = result.kinematics
+    for t, label in ((kin.release_time_s, "release"), (kin.takeoff_time_s, "take-off")):
+        ax.axvline(t * 1e3 - t0_ms, color="0.45", ls="--", lw=1)
+        ax.annotate(label, (t * 1e3 - t0_ms, 1.0), xycoords=("data", "axes fraction"),
+                    rotation=90, va="top", ha="right", fontsize=8, color="0.35")
+
+
+def _model_series(result: TrialResult):
+    """Model time series on the clip's clock: (name, t_s, DataFrame)."""
+    out = []
+    for name, res, t_release in (("fit", result.fit.model, result.fit.release_time_s),
+                                 ("nominal", result.nominal, result.kinematics.release_time_s)):
+        ts = res.timeseries
+        out.append((name, ts[col.T].to_numpy() + t_release, ts))
+    return out
+
+
+def _window(result: TrialResult) -> tuple[float, float]:
+    kin = result.kinematics
+    return (kin.release_time_s - 0.008) * 1e3, (kin.takeoff_time_s + 0.030) * 1e3
+
+
+def knee_angle_panel(ax, result: TrialResult) -> None:
+    kin = result.kinematics
+    ts = kin.timeseries
+    t = ts[col.T].to_numpy() * 1e3
+    ax.plot(t, np.degrees(ts["knee_angle_raw_rad"]), ".", ms=3, color="k", label="measured")
+    for name, tm, mts in _model_series(result):
+        ax.plot(tm * 1e3, np.degrees(mts[col.KNEE_ANGLE]), color=MODEL_COLOURS[name], lw=1.4,
+                label=f"{name} model")
+    ax.axhline(result.spec.natural_angle_deg, color="0.6", lw=0.8, ls=":")
+    _events(ax, result)
+    ax.set_xlim(*_window(result))
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("knee angle θ (°)")
+    ax.legend(fontsize=7, loc="upper left")
+
+
+def com_velocity_panel(ax, result: TrialResult) -> None:
+    kin = result.kinematics
+    ts = kin.timeseries
+    t = ts[col.T].to_numpy() * 1e3
+    v, sd = ts[col.COM_VY].to_numpy(), ts[col.COM_VY + "_sd"].to_numpy()
+    lo, hi = _window(result)
+    shown = (t >= lo) & (t <= hi) & np.isfinite(v)
+    ax.fill_between(t[shown], (v - 2 * sd)[shown], (v + 2 * sd)[shown], color="#d62728",
+                    alpha=0.25, lw=0, label="measured ±2 sd")
+    ax.plot(t, v, color="#d62728", lw=1.4, label="measured (RTS smoothed)")
+    for name, tm, mts in _model_series(result):
+        ax.plot(tm * 1e3, mts[col.COM_VY], color=MODEL_COLOURS[name], lw=1.0, ls="--",
+                label=f"{name} model")
+    ax.errorbar([kin.takeoff_time_s * 1e3], [kin.ballistic_com_vy_mps],
+                yerr=[2 * kin.ballistic_com_vy_sd_mps], fmt="o", ms=4, color="k",
+                label="ballistic fit at take-off")
+    _events(ax, result)
+    ax.set_xlim(lo, hi)
+    top = float(np.nanmax(v[shown])) if shown.any() else 1.0
+    ax.set_ylim(-0.08 * top, 1.15 * top)
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("CoM vertical velocity (m/s)")
+    ax.legend(fontsize=7, loc="upper left")
+
+
+def stroke_panel(ax, result: TrialResult) -> None:
+    kin = result.kinematics
+    ts = kin.timeseries
+    t = ts[col.T].to_numpy() * 1e3
+    ax.plot(t, ts[col.STROKE], color="k", lw=1.4, label="measured |BF| / d")
+    for name, tm, mts in _model_series(result):
+        ax.plot(tm * 1e3, np.sin(mts[col.KNEE_ANGLE] / 2), color=MODEL_COLOURS[name], lw=1.0,
+                ls="--", label=f"{name} model")
+    _events(ax, result)
+    ax.set_xlim(*_window(result))
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("normalised stroke |BF| / d")
+    ax.legend(fontsize=7, loc="upper left")
+
+
+def foot_height_panel(ax, result: TrialResult) -> None:
+    kin = result.kinematics
+    ts = kin.timeseries
+    t = ts[col.T].to_numpy() * 1e3
+    ax.plot(t, ts["foot_y_raw_m"] * 1e3, ".", ms=3, color="k", label="measured")
+    ax.plot(t, ts[col.FOOT_Y] * 1e3, color="#2ca02c", lw=1.2, label="smoothed")
+    _events(ax, result)
+    lo = kin.takeoff_time_s * 1e3 - 15
+    ax.set_xlim(lo, kin.takeoff_time_s * 1e3 + 15)
+    sel = (t > lo) & (t < kin.takeoff_time_s * 1e3 + 15)
+    top = np.nanmax(ts["foot_y_raw_m"].to_numpy()[sel]) * 1e3 if sel.any() else 1.0
+    ax.set_ylim(-0.05 * top - 0.05, 1.05 * top + 0.05)
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("foot height (mm)")
+    ax.legend(fontsize=7, loc="upper left")
+
+
+def kinematics_figure(result: TrialResult) -> Figure:
+    """Knee angle, CoM velocity, stroke and foot height (2 × 2), events marked."""
+    fig = Figure(figsize=(11.0, 7.2))  # a fixed layout: constrained layout doubles the cost
+    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.08, top=0.97, wspace=0.22, hspace=0.28)
+    axes = fig.subplots(2, 2)
+    for ax, panel in zip(axes.ravel(), (knee_angle_panel, com_velocity_panel, stroke_panel,
+                                        foot_height_panel)):
+        ax.grid(alpha=0.3)
+        panel(ax, result)
+    return fig
+
+
+def energy_figure(result: TrialResult) -> Figure:
+    res = result.fit.model
+    fig = energy_breakdown_figure(res.timeseries, res.stored_energy_J,
+                                  title="energy breakdown of the fitted model")
+    return fig
+
+
+def frames_strip(result: TrialResult, frames: dict[int, np.ndarray]) -> np.ndarray:
+    """A strip of video frames around the take-off with the tracked markers drawn (BGR)."""
+    kin = result.kinematics
+    pos = result.tracks.positions()
+    idx = sorted(frames)
+    pts = np.concatenate([pos[i][np.isfinite(pos[i]).all(axis=1)] for i in idx])
+    pad = 6 * result.tracks.marker_radius_px
+    h, w = frames[idx[0]].shape[:2]
+    x0, x1 = int(max(pts[:, 0].min() - pad, 0)), int(min(pts[:, 0].max() + pad, w))
+    y0, y1 = int(max(pts[:, 1].min() - pad, 0)), int(min(pts[:, 1].max() + pad, h))
+    zoom = max(1.0, 360.0 / max(y1 - y0, 1))
+    colours = [(60, 60, 255), (60, 210, 60), (255, 140, 40), (0, 210, 255)]
+    tiles = []
+    for i in idx:
+        crop = cv2.cvtColor(np.ascontiguousarray(frames[i][y0:y1, x0:x1]), cv2.COLOR_GRAY2BGR)
+        crop = cv2.resize(crop, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_LINEAR)
+        for k, name in enumerate(col.JOINTS):
+            x, y = pos[i, k]
+            if np.isfinite(x):
+                c = (int(round((x - x0 + 0.5) * zoom - 0.5)), int(round((y - y0 + 0.5) * zoom
+                                                                       - 0.5)))
+                cv2.circle(crop, c, int(1.6 * result.tracks.marker_radius_px * zoom),
+                           colours[k], 1, cv2.LINE_AA)
+                cv2.putText(crop, name, (c[0] + 9, c[1] - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                            colours[k], 1, cv2.LINE_AA)
+        label = f"{(i / kin.fps - kin.takeoff_time_s) * 1e3:+.0f} ms"
+        band = np.full((22, crop.shape[1], 3), 255, np.uint8)
+        cv2.putText(band, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (30, 30, 30), 1,
+                    cv2.LINE_AA)
+        tiles.append(np.vstack([band, crop]))
+        tiles.append(np.full((tiles[-1].shape[0], 4, 3), 255, np.uint8))
+    return np.hstack(tiles[:-1])
+
+
+def strip_frames(result: TrialResult, n: int = 6) -> list[int]:
+    kin = result.kinematics
+    last = result.tracks.n_frames - 1
+    times = np.linspace(kin.release_time_s - 0.003, min(kin.takeoff_time_s + 0.03,
+                                                       last / kin.fps), n)
+    return sorted({int(np.clip(round(t * kin.fps), 0, last)) for t in times})
+
+
+def read_frames(video: Path, wanted: list[int], *, fps: float, backend: str, offset: int = 0
+                ) -> dict[int, np.ndarray]:
+    """The frames ``wanted`` (indices from ``offset``), decoding no further than needed."""
+    out = {}
+    with open_video(video, fps=fps, backend=backend) as src:
+        stop = offset + max(wanted) + 1
+        for i, f in src.frames(offset, stop):
+            if i - offset in wanted:
+                out[i - offset] = f.copy()
+    return out
+
+
+def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None
+                 ) -> dict[str, bytes]:
+    """The report's figures as PNG bytes, keyed as :data:`FIGURES`."""
+    images = {"kinematics": _png(kinematics_figure(result)), "energy": _png(energy_figure(result))}
+    if frames:
+        ok, data = cv2.imencode(".png", frames_strip(result, frames))
+        if ok:
+            images["frames"] = data.tobytes()
+    return images
+
+
+def _png(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    return buf.getvalue()
+
+
+def write_trial(result: TrialResult, out_dir: Path, *, frames: dict[int, np.ndarray] | None
+                ) -> Path:
+    """Write ``out_dir/<stem>/`` (staged: replaced only when everything was written)."""
+    final = Path(out_dir) / result.video.stem
+    with staged_dir(final) as tmp:
+        (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2,
+                                                     default=_json_default) + "\n")
+        result.kinematics.timeseries.to_csv(tmp / "timeseries.csv", index=False)
+        result.tracks.table.to_csv(tmp / "tracks.csv", index=False)
+        images = trial_images(result, frames)
+        for name, data in images.items():
+            (tmp / f"{name}.png").write_bytes(data)
+        (tmp / "report.html").write_text(report_html(result, images), encoding="utf-8")
+    return final
+
+
+def _json_default(obj):
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+# ------------------------------------------------------------------------------------------
+# HTML
+# ------------------------------------------------------------------------------------------
+def _pm(value, sd, digits=3, unit=""):
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "—"
+    text = f"{value:.{digits}f}"
+    if sd is not None and math.isfinite(sd):
+        text += f" ± {sd:.{digits}f}"
+    return text + (f" {unit}" if unit else "")
+
+
+def _rows(rows) -> str:
+    return "\n".join(f"<tr><th>{html.escape(a)}</th><td>{b}</td></tr>" for a, b in rows)
+
+
+CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;
+max-width:1000px;color:#222;line-height:1.4;padding:0 1em}
+h1{font-size:1.5em;margin-bottom:0.2em} h2{font-size:1.15em;margin-top:1.6em;
+border-bottom:1px solid #ddd;padding-bottom:0.2em}
+table{border-collapse:collapse;margin:0.5em 0} th,td{padding:0.25em 0.8em;text-align:left;
+border-bottom:1px solid #eee;vertical-align:top} th{font-weight:600;color:#444}
+.grid{display:grid;grid-template-columns:1fr 1fr;gap:1em} img{max-width:100%;height:auto}
+.headline td{font-size:1.1em} .note{color:#666;font-size:0.9em}
+figure{margin:0} figcaption{font-size:0.85em;color:#555}
+"""
+
+
+def _gaps_text(gaps: list[dict], shown: int = 6) -> str:
+    if not gaps:
+        return "none"
+    text = ", ".join(f"{g['marker']} {g['first']}–{g['last']} ({g['reason']})"
+                     for g in gaps[:shown])
+    return text + (f", and {len(gaps) - shown} more (tracks.csv)" if len(gaps) > shown else "")
+
+
+def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
+    s = result.summary
+    to = s["takeoff"]
+    model = s["model"] or {}
+    fit_p = s["fit"]["parameters"]
+    cal = s["calibration"]
+    vs = s["measured_vs_model_percent"] or {}
+    headline = [
+        ("take-off knee angle", _pm(to["knee_angle_deg"], to["knee_angle_sd_deg"], 1, "°")
+         + f" ({html.escape(to['classification'])}; natural angle "
+           f"{result.spec.natural_angle_deg:.1f}°)"),
+        ("CoM take-off velocity", _pm(to["com_vertical_velocity_mps"],
+                                      to["com_vertical_velocity_sd_mps"], 3, "m/s")),
+        ("elastic-kinetic efficiency", _pm(s["efficiency"], s["efficiency_sd"], 3)),
+        ("jump height (CoM rise)", _pm(s["jump_height_m"], s["jump_height_sd_m"], 3, "m")
+         + f" (h/d {_pm(s['normalised_jump_height'], s['normalised_jump_height_sd'], 2)})"),
+        ("stored energy", _pm(s["stored_energy_J"], s["stored_energy_sd_J"], 3, "J")),
+        ("charged knee angle", _pm(s["charged_knee_angle_deg"], s["charged_knee_angle_sd_deg"],
+                                   2, "°")),
+    ]
+    events = [
+        ("release", f"{s['release_time_s'] * 1e3:.2f} ± {s['release_sd_s'] * 1e3:.2f} ms "
+                    f"(frame {s['release_frame']:.2f})"),
+        ("acceleration start (CoM > 0.5 m/s)", f"{s['acceleration_start_time_s'] * 1e3:.2f} ms"),
+        ("take-off (foot leaves the ground)", f"{to['time_s'] * 1e3:.2f} ± "
+                                              f"{to['time_sd_s'] * 1e3:.2f} ms (frame "
+                                              f"{to['frame']:.2f})"),
+        ("acceleration phase", f"{to['acceleration_time_s'] * 1e3:.1f} ms"),
+        ("ballistic take-off velocity (cross-check)",
+         _pm(to["ballistic_com_vertical_velocity_mps"],
+             to["ballistic_com_vertical_velocity_sd_mps"], 3, "m/s")),
+        ("CoM acceleration at take-off, stance side (≈ −g)",
+         _pm(to["com_acceleration_at_takeoff_mps2"], to["com_acceleration_at_takeoff_sd_mps2"],
+             1, "m/s²")),
+        ("CoM acceleration in free fall (≈ −g)",
+         _pm(to["flight_com_acceleration_mps2"], to["flight_com_acceleration_sd_mps2"], 2,
+             "m/s²")),
+    ]
+    comparison = [("", "<b>measured</b> / <b>nominal model</b> / difference")]
+    if model.get("com_vertical_velocity_mps") is not None:
+        comparison += [
+            ("CoM take-off velocity", f"{to['com_vertical_velocity_mps']:.3f} / "
+                                      f"{model['com_vertical_velocity_mps']:.3f} m/s / "
+                                      f"{vs['com_vertical_velocity']:+.1f} %"),
+            ("efficiency", f"{s['efficiency']:.3f} / {model['efficiency']:.3f} / "
+                           f"{vs['efficiency']:+.1f} %"),
+            ("take-off knee angle", f"{to['knee_angle_deg']:.1f} / "
+                                    f"{model['takeoff_knee_angle_deg']:.1f}° / "
+                                    f"{vs['takeoff_knee_angle']:+.1f} %"),
+            ("acceleration phase", f"{to['acceleration_time_s'] * 1e3:.1f} / "
+                                   f"{model['takeoff_time_after_release_s'] * 1e3:.1f} ms / "
+                                   f"{vs['acceleration_time']:+.1f} %"),
+        ]
+        fr = model["energy_fractions"]
+        energy = ", ".join(f"{k} {100 * v:.1f} %" for k, v in fr.items()
+                           if k != "dissipated" or v)
+        comparison.append(("nominal energy split at take-off", html.escape(energy)))
+    else:
+        comparison.append(("nominal model", html.escape(str(model.get("no_takeoff_reason")))))
+    fit_rows = [
+        ("stiffness per knee", _pm(fit_p["stiffness_per_knee_Nm_per_rad"],
+                                   fit_p["stiffness_per_knee_sd_Nm_per_rad"], 3, "N m/rad")
+         + f" (spec {result.spec.stiffness_per_knee_Nm_per_rad:g})"),
+        ("natural angle", _pm(fit_p["natural_angle_deg"], fit_p["natural_angle_sd_deg"], 1, "°")
+         + f" (spec {result.spec.natural_angle_deg:g}°)"),
+        ("damping per knee", _pm(fit_p["damping_per_knee_Nms_per_rad"],
+                                 fit_p["damping_per_knee_sd_Nms_per_rad"], 4, "N m s/rad")),
+        ("release instant", _pm(fit_p["release_time_s"] * 1e3, fit_p["release_sd_s"] * 1e3, 2,
+                                "ms")),
+        ("RMS residual", f"{s['fit']['rms_residual_deg']:.4f}° over {s['fit']['points']} "
+                         "frames"),
+    ]
+    video = s["video"]
+    trk = s["tracking"]
+    quality = [
+        ("video", html.escape(f"{video['path']}: {video['frames']} frames, "
+                              f"{video['width']}×{video['height']}, {video['fps']:g} fps "
+                              f"(container {video['container_fps']})")),
+        ("markers", f"{trk['markers']}, {trk['marker_diameter_px']:.1f} px; noise σ "
+                    f"{trk['noise_sigma']:.2f}; exposure {trk['exposure_s'] * 1e3:.2f} ms "
+                    "(from the blur)"),
+        ("gaps", html.escape(_gaps_text(trk["gaps"]))),
+        ("scale", f"{cal['scale_m_per_px'] * 1e3:.4f} mm/px ± "
+                  f"{100 * cal['scale_sd_rel']:.3f} % from {html.escape(cal['scale_source'])}; "
+                  f"link spread {100 * cal['link_spread']:.3f} %"),
+        ("gravity axis", f"roll {cal['roll_deg']:.2f}° from {html.escape(cal['roll_source'])} "
+                         f"(A–D check {cal['axis_check_deg']:+.2f}°)"),
+        ("knee difference", f"{s['quality']['knee_difference_deg']:.3f}° (mean |θ_A − θ_D|)"),
+        ("smoother consistency", ", ".join(f"{k} NIS {v['nis']:.2f}" for k, v in
+                                           s["quality"]["smoothers"].items()
+                                           if not k[-1].isdigit())),
+    ]
+    captions = {
+        "kinematics": "Knee angle, measured with the fitted and the nominal model; CoM "
+                      "vertical velocity (RTS-smoothed, ±2 sd), the models and the ballistic "
+                      "estimate at take-off; normalised stroke |BF|/d; foot height around the "
+                      "take-off. Dashed lines: release and take-off.",
+        "energy": "Energy breakdown of the fitted model from release to take-off.",
+        "frames": "Frames around the take-off (time from take-off) with the tracked markers.",
+    }
+    figs = []
+    for name in FIGURES:
+        if name in images:
+            b64 = base64.b64encode(images[name]).decode("ascii")
+            wide = " style='grid-column:1/3'" if name != "energy" else ""
+            figs.append(f"<figure{wide}><img alt='{name}' src='data:image/png;base64,{b64}'>"
+                        f"<figcaption>{html.escape(captions[name])}</figcaption></figure>")
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(s['trial'])}: take-off</title>
+<style>{CSS}</style></head>
+<body>
+<h1>{html.escape(s['trial'])}: take-off analysis</h1>
+<p class="note">{html.escape(result.spec.name)}, analysed by analyse {html.escape(
+        s['program_version'])}. Values are ± one standard deviation.</p>
+<table class="headline">{_rows(headline)}</table>
+<h2>Events</h2><table>{_rows(events)}</table>
+<h2>Measured against the nominal model</h2><table>{_rows(comparison)}</table>
+<h2>Model fit to the measured knee angle</h2><table>{_rows(fit_rows)}</table>
+<h2>Figures</h2><div class="grid">{''.join(figs)}</div>
+<h2>Measurement quality</h2><table>{_rows(quality)}</table>
+<script>document.body.dataset.imagesLoaded = Array.from(document.images)
+  .filter(i => i.complete && i.naturalWidth > 0).length;</script>
+</body></html>
+"""

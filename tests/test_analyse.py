@@ -1,0 +1,151 @@
+"""`analyse VIDEO` end to end: the summary against the truth, the report, bad input."""
+
+import json
+import math
+import shutil
+import subprocess
+
+import pytest
+
+from pipeline.cli import main
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+REQUIRED = {"trial", "video", "charged_knee_angle_deg", "stored_energy_J", "release_time_s",
+            "takeoff", "efficiency", "efficiency_sd", "jump_height_m", "normalised_jump_height",
+            "model", "fit"}
+
+
+def run_sample(samples, tmp_path, name, extra=()):
+    args = [str(samples / f"{name}.mp4"), "--out", str(tmp_path / "out"), *extra]
+    if name == "payload":
+        args += ["--robot", str(samples / "payload.robot.toml"), "--fps", "1000"]
+    if name == "distorted":
+        args += ["--camera", str(samples.parent / "calibration" / "distorted_camera.toml")]
+    return main(args)
+
+
+@pytest.fixture(scope="module")
+def results(samples, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("analyse")
+    out = {}
+    for name in ("demonstrator", "payload", "distorted"):
+        assert run_sample(samples, tmp, name) == 0
+        out[name] = tmp / "out" / name
+    return out
+
+
+@pytest.mark.parametrize("name", ["demonstrator", "payload", "distorted"])
+def test_every_sample_video_against_its_truth(results, samples, name):
+    s = json.loads((results[name] / "summary.json").read_text())
+    truth = json.loads((samples / f"{name}.truth.json").read_text())
+    assert REQUIRED <= set(s)
+    assert {"path", "fps", "frames", "width", "height"} <= set(s["video"])
+    assert {"time_s", "frame", "knee_angle_deg", "knee_angle_sd_deg", "com_vertical_velocity_mps",
+            "com_vertical_velocity_sd_mps", "classification"} <= set(s["takeoff"])
+    assert {"takeoff_knee_angle_deg", "com_vertical_velocity_mps", "efficiency",
+            "energy_fractions"} <= set(s["model"])
+    assert {"gpe", "ke_y_com", "epe_residual", "ke_x", "ke_y_relative",
+            "ke_rot"} <= set(s["model"]["energy_fractions"])
+    assert {"parameters", "rms_residual_deg"} <= set(s["fit"])
+    to, tt = s["takeoff"], truth["takeoff"]
+    assert abs(to["knee_angle_deg"] - tt["knee_angle_deg"]) <= 1.0
+    assert abs(to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1) <= 0.01
+    assert abs(s["efficiency"] - truth["efficiency"]) <= 0.01
+    assert abs(to["frame"] - tt["frame"]) <= 1.0
+    assert to["classification"] == tt["classification"]
+    assert s["video"]["frames"] == truth["frames"] and s["video"]["fps"] == 1000.0
+    # the nominal model is the spec from the measured charged angle: the truth's own model
+    assert s["model"]["com_vertical_velocity_mps"] == pytest.approx(
+        tt["com_vertical_velocity_mps"], rel=2e-3)
+    for f in ("timeseries.csv", "tracks.csv", "report.html", "kinematics.png", "energy.png",
+              "frames.png"):
+        assert (results[name] / f).stat().st_size > 0
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (installed by .ci/run)")
+def test_report_renders_with_its_images_in_chromium(results, tmp_path):
+    report = results["demonstrator"] / "report.html"
+    text = report.read_text()
+    assert "src='data:image/png;base64," in text and "<img" in text
+    assert "http://" not in text and "https://" not in text   # self-contained
+    dom = subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=5000",
+         "--dump-dom", report.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    assert 'data-images-loaded="3"' in dom
+    shot = tmp_path / "report.png"
+    subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                    "--disable-background-networking", "--disable-component-update",
+                    "--disable-sync", f"--user-data-dir={tmp_path / 'profile2'}",
+                    "--window-size=1100,2400", f"--screenshot={shot}", report.as_uri()],
+                   capture_output=True, timeout=120)
+    assert shot.stat().st_size > 50_000
+
+
+def test_result_table_and_rerun_replaces_outputs(samples, tmp_path, capsys):
+    assert run_sample(samples, tmp_path, "demonstrator") == 0
+    out = capsys.readouterr().out
+    assert "take-off" in out and "CoM velocity" in out and "efficiency" in out
+    folder = tmp_path / "out" / "demonstrator"
+    (folder / "stale.txt").write_text("from an older run")
+    assert run_sample(samples, tmp_path, "demonstrator") == 0
+    assert not (folder / "stale.txt").exists() and (folder / "summary.json").exists()
+    assert not [p for p in folder.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_a_robot_that_never_takes_off(tmp_path, demonstrator, capsys):
+    from pipeline.render import render_trial
+
+    weak = demonstrator.replace(stiffness_per_knee_Nm_per_rad=0.05)
+    render_trial(weak, tmp_path / "weak.mp4", n_frames=150, seed=0)
+    out = tmp_path / "out"
+    assert main([str(tmp_path / "weak.mp4"), "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "weak.mp4" in err[0] and "no take-off" in err[0]
+    assert not (out / "weak").exists()
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"", "the file is empty"), (b"plain text, not a video", "cannot be opened"),
+    (None, "cannot be opened")])
+def test_bad_videos_keep_earlier_results(samples, tmp_path, capsys, content, message):
+    bad = tmp_path / "demonstrator.mp4"
+    bad.write_bytes(content if content is not None else
+                    (samples / "demonstrator.mp4").read_bytes()[:300_000])
+    out = tmp_path / "out" / "demonstrator"
+    out.mkdir(parents=True)
+    (out / "summary.json").write_text('{"earlier": true}')
+    assert main([str(bad), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0] and message in err[0]
+    assert json.loads((out / "summary.json").read_text()) == {"earlier": True}
+
+
+def test_a_video_without_markers(tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    path = tmp_path / "blank.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 1000.0, (320, 240), False)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        w.write(np.clip(100 + rng.normal(0, 2, (240, 320)), 0, 255).astype(np.uint8))
+    w.release()
+    assert main([str(path), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "blank.avi" in err and "no four markers" in err
+    assert not (tmp_path / "out" / "blank").exists()
+
+
+def test_bad_spec_and_camera_files(samples, tmp_path, capsys):
+    spec = tmp_path / "r.toml"
+    spec.write_text("name = 'x'\nsegment_length_m = -1\n")
+    assert main([str(samples / "demonstrator.mp4"), "--robot", str(spec)]) == 1
+    assert str(spec) in capsys.readouterr().err
+    cam = tmp_path / "c.toml"
+    cam.write_text("image_width_px = 640\nimage_height_px = 480\n"
+                   "camera_matrix = [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]\n")
+    assert main([str(samples / "demonstrator.mp4"), "--camera", str(cam),
+                 "--out", str(tmp_path / "o")]) == 1
+    assert "made for 640x480 images" in capsys.readouterr().err
