@@ -7,8 +7,11 @@ output and the ``summary.json`` mapping; writing files is left to the caller
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
+import multiprocessing as mp
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -16,7 +19,7 @@ from typing import Callable
 from . import G_MPS2, __version__
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, nominal
-from .kinematics import Kinematics, measure
+from .kinematics import Kinematics, extend, measure
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
 from .tracking import Tracks, track
@@ -29,7 +32,11 @@ __all__ = ["TrialResult", "analyse_video", "trial_summary"]
 
 @dataclass(frozen=True, eq=False)
 class TrialResult:
-    """Everything measured for one trial."""
+    """Everything measured for one trial.
+
+    ``images`` holds the report's figures (PNG bytes) when they were made alongside the
+    tracking (see :func:`analyse_video`), else ``None``.
+    """
 
     video: Path
     spec: RobotSpec
@@ -39,27 +46,12 @@ class TrialResult:
     fit: FitResult
     nominal: LinkageResult
     summary: dict = field(repr=False)
+    images: dict | None = field(default=None, repr=False)
 
 
-def analyse_video(video: str | Path, *, spec: RobotSpec,
-                  camera: CameraCalibration | None = None, fps: float | None = None,
-                  backend: str = "auto", polarity: int | None = None,
-                  marker_diameter_px: float | None = None, frames: tuple[int, int | None] =
-                  (0, None), exposure_s: float | None = None, overlay: str | Path | None = None,
-                  progress: Callable[[int], None] | None = None,
-                  check_frame_rate: bool = True) -> TrialResult:
-    """Analyse one video of a trial.
-
-    Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
-    the robot never takes off; nothing is written here.
-    """
-    video = Path(video)
-    start, stop = frames
-    with open_video(video, fps=fps, backend=backend) as src:
-        if check_frame_rate:
-            src.check_frame_rate()
-        tracks = track(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
-                       start=start, stop=stop, overlay=overlay, progress=progress)
+def _measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec,
+                    camera: CameraCalibration | None, exposure_s: float | None):
+    """Calibration, kinematics, model fit and nominal model from tracks."""
     pos = tracks.positions()
     plane = calibrate_plane(pos, spec, camera=camera, image_size=(tracks.width, tracks.height),
                             path=str(video))
@@ -69,9 +61,127 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                   static_frames=plane.static_frames, scale_sd_rel=plane.scale_sd_rel,
                   exposure_s=exposure_s, path=str(video))
     fitted = fit(kin, spec, path=str(video))
-    nom = nominal(spec, kin.charged_angle_rad)
+    return plane, kin, fitted, nominal(spec, kin.charged_angle_rad)
+
+
+def _strip(res: LinkageResult) -> LinkageResult:
+    return dataclasses.replace(res, solution=None)
+
+
+def _early_main(conn, video, spec, camera, exposure_s, backend, offset, fps) -> None:
+    """Forked worker: measure, fit and draw from the first part of the tracks."""
+    try:
+        tracks = conn.recv()
+    except EOFError:
+        return
+    if tracks is None:
+        return
+    try:
+        from .report.trial import read_frames, strip_frames, trial_images
+
+        plane, kin, fitted, nom = _measure_tracks(tracks, video, spec, camera, exposure_s)
+        fitted = dataclasses.replace(fitted, model=_strip(fitted.model))
+        nom = _strip(nom)
+        partial = TrialResult(video, spec, tracks, plane, kin, fitted, nom, {})
+        images = trial_images(partial)          # the strip from the tracker's crops
+        if "frames" not in images:
+            images = trial_images(partial, read_frames(video, strip_frames(partial), fps=fps,
+                                                       backend=backend, offset=offset))
+        conn.send(("ok", plane, kin, fitted, nom, images))
+    except BaseException as exc:  # the parent redoes the work and reports it properly
+        try:
+            conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+        except BaseException:
+            pass
+    finally:
+        conn.close()
+
+
+class _EarlyAnalysis:
+    """A process forked before decoding starts (so no threads are copied), which measures,
+    fits and draws the take-off while the parent tracks the rest of the clip."""
+
+    def __init__(self, *args) -> None:
+        ctx = mp.get_context("fork")
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_early_main, args=(child, *args), daemon=True,
+                                name="take-off-analysis")
+        self.proc.start()
+        child.close()
+        self.sent = False
+
+    @staticmethod
+    def possible() -> bool:
+        return "fork" in mp.get_all_start_methods() and threading.active_count() == 1 \
+            and not mp.current_process().daemon
+
+    def submit(self, tracks: Tracks) -> None:
+        self.conn.send(tracks)
+        self.sent = True
+
+    def result(self):
+        if not self.sent:
+            return None
+        try:
+            msg = self.conn.recv()
+        except (EOFError, OSError):
+            return None
+        return msg[1:] if msg[0] == "ok" else None
+
+    def close(self) -> None:
+        try:
+            if not self.sent:
+                self.conn.send(None)
+        except (BrokenPipeError, OSError):
+            pass
+        self.conn.close()
+        self.proc.join(timeout=2)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join()
+
+
+def analyse_video(video: str | Path, *, spec: RobotSpec,
+                  camera: CameraCalibration | None = None, fps: float | None = None,
+                  backend: str = "auto", polarity: int | None = None,
+                  marker_diameter_px: float | None = None, frames: tuple[int, int | None] =
+                  (0, None), exposure_s: float | None = None, overlay: str | Path | None = None,
+                  progress: Callable[[int], None] | None = None,
+                  check_frame_rate: bool = True, overlap: bool = True) -> TrialResult:
+    """Analyse one video of a trial.
+
+    With ``overlap`` (where processes can be forked), the take-off is measured, fitted and
+    drawn in a second process as soon as the tracking has passed it, while the rest of the
+    clip is tracked; the result is the same as done one after the other.
+
+    Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
+    the robot never takes off; nothing is written here.
+    """
+    video = Path(video)
+    start, stop = frames
+    early = None
+    with open_video(video, fps=fps, backend=backend) as src:
+        if check_frame_rate:
+            src.check_frame_rate()
+        if overlap and _EarlyAnalysis.possible():
+            early = _EarlyAnalysis(video, spec, camera, exposure_s, backend, start, src.fps)
+        try:
+            tracks = track(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
+                           start=start, stop=stop, overlay=overlay, progress=progress,
+                           on_lift=early.submit if early is not None else None,
+                           keep_crops=True)
+            done = early.result() if early is not None else None
+        finally:
+            if early is not None:
+                early.close()
+    images = None
+    if done is not None:
+        plane, kin, fitted, nom, images = done
+        kin = extend(kin, plane.to_world(tracks.positions()), spec)
+    else:
+        plane, kin, fitted, nom = _measure_tracks(tracks, video, spec, camera, exposure_s)
     summary = trial_summary(video, spec, tracks, plane, kin, fitted, nom, frame_offset=start)
-    return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary)
+    return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, images)
 
 
 def _pct(measured: float, model: float) -> float:

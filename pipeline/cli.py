@@ -431,7 +431,7 @@ def _analyse_parser() -> argparse.ArgumentParser:
 def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     """Analyse one video and write its outputs; returns the summary."""
     from .analysis import analyse_video
-    from .report.trial import read_frames, strip_frames, write_trial
+    from .report.trial import read_frames, strip_frames, trial_images, write_trial
 
     start, stop = args.frames
     bar = Progress(f"tracking {video.name}", None) if show_progress else None
@@ -445,9 +445,14 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     finally:
         if bar is not None:
             bar.done()
-    frames = read_frames(video, strip_frames(result), fps=result.kinematics.fps,
-                         backend=args.backend, offset=start)
-    folder = write_trial(result, args.out, frames=frames)
+    images = result.images
+    if images is None:
+        images = trial_images(result)         # the strip from the tracker's crops
+        if "frames" not in images:
+            images = trial_images(result, read_frames(video, strip_frames(result),
+                                                      fps=result.kinematics.fps,
+                                                      backend=args.backend, offset=start))
+    folder = write_trial(result, args.out, images=images)
     return result.summary, folder
 
 

@@ -103,24 +103,30 @@ def _model_angles(lk: Linkage, charged: float, t: np.ndarray, t_release: float
     inside = tau > 0
     if not inside.any():
         return out
-    end = float(tau.max())
-    stance = simulate(lk, charged_angle_rad=charged, t_max_s=end + 1e-3, stop_at_stall=False,
-                      sample_interval_s=1.0, rtol=MODEL_RTOL)
-    if stance.solution is None:
-        return np.full(t.shape, np.nan)
-    t_to = float(stance.final[col.T])
+    end = float(tau.max()) + 1e-4
+    accel, grf = lk.scalar_dynamics()
+
+    def rhs(_, y):
+        return (y[1], accel(float(y[0]), float(y[1])))
+
+    def lift(_, y):
+        return grf(float(y[0]), float(y[1]))
+
+    lift.terminal, lift.direction = True, -1
+    sol = solve_ivp(rhs, (0.0, end), (charged, 0.0), method="DOP853", dense_output=True,
+                    events=lift, rtol=MODEL_RTOL, atol=(1e-10, 1e-8))
+    t_to = float(sol.t[-1])
     on = inside & (tau <= t_to)
     if on.any():
-        out[on] = stance.solution(tau[on])[0]
+        out[on] = sol.sol(tau[on])[0]
     off = tau > t_to
     if off.any():
-        if not stance.took_off:
-            out[off] = float(stance.final[col.KNEE_ANGLE])
+        if not len(sol.t_events[0]):  # stopped without leaving the ground
+            out[off] = float(sol.y[0, -1])
         else:
-            to = stance.takeoff
-            flight = fly(lk, t0=t_to, knee_angle_rad=to.knee_angle_rad,
-                         knee_rate_radps=to.knee_rate_radps, t_end=max(end, t_to) + 1e-4,
-                         rtol=MODEL_RTOL)
+            th, rate = sol.y_events[0][0]
+            flight = fly(lk, t0=t_to, knee_angle_rad=float(th), knee_rate_radps=float(rate),
+                         t_end=end, rtol=MODEL_RTOL)
             out[off] = flight(np.minimum(tau[off], flight.t_end))[1]
     return out
 
@@ -187,7 +193,7 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     upper = (5.0, math.radians(60.0), 0.05 * k0, 3 * dt, 20 * noise)
     try:
         sol = least_squares(residuals, x0, bounds=(lower, upper), x_scale=scale,
-                            diff_step=1e-4, max_nfev=100, ftol=1e-10, xtol=1e-10, gtol=1e-10)
+                            diff_step=1e-4, max_nfev=25, ftol=1e-8, xtol=1e-8, gtol=1e-8)
     except (ValueError, RuntimeError) as exc:
         raise FitError(f"{path}: the model fit failed ({exc})") from None
     J = sol.jac

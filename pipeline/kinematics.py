@@ -23,6 +23,7 @@ Take-off values carry the timing uncertainty: ``sd² = sd_smoother² + (rate · 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -41,7 +42,8 @@ from .smoothing import Smoothed, butterworth, central_difference, smooth
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Kinematics", "measure", "knee_angles", "centre_of_mass", "fill_knees",
+__all__ = ["Kinematics", "measure", "knee_angles", "centre_of_mass", "fill_knees", "extend",
+           "raw_series",
            "compare_velocity_estimates", "ACCELERATION_START_MPS"]
 
 ACCELERATION_START_MPS = 0.5
@@ -49,7 +51,7 @@ B, A, D, F = range(4)
 FLIGHT_FIT_S = 0.040          # early-flight window of the ballistic fit
 STANCE_CHECK_S = 0.015        # stance window of the take-off acceleration cross-check
 NIS_LIMIT = 2.0               # innovations larger than this on average: the noise was too small
-SMOOTH_BEFORE, SMOOTH_AFTER = 50, 150   # smoothed series cover release − 50 … take-off + 150
+SMOOTH_BEFORE, SMOOTH_AFTER = 50, 60    # smoothed series cover release − 50 … take-off + 60
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,7 +62,7 @@ class Kinematics:
     knee_angle_raw_rad, com_x_m, com_y_raw_m, foot_y_raw_m, stroke_raw`` and smoothed
     ``knee_angle_rad, knee_rate_radps, stroke, com_y_m, com_vy_mps, com_ay_mps2, foot_y_m``,
     each smoothed one with a ``*_sd`` column; the smoothed ones cover the frames from 50 before
-    the release to 150 after the take-off (NaN elsewhere).
+    the release to 60 after the take-off (NaN elsewhere).
     """
 
     timeseries: pd.DataFrame = field(repr=False)
@@ -385,7 +387,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
                                    f"{last}) before the take-off at frame {t_to * fps:.1f}")
     stops = [k for k in stops if k > k_to]  # B and F accelerations jump there
 
-    # smoothing: over the analysis window (release − 50 frames to take-off + 150), the
+    # smoothing: over the analysis window (release − 50 frames to take-off + 60), the
     # process noise by the likelihood of the dynamic part of it
     w0 = max(k_r - SMOOTH_BEFORE, 0)
     w1 = min(k_to + SMOOTH_AFTER, n)
@@ -502,6 +504,41 @@ def _stance_acceleration(t: np.ndarray, y: np.ndarray, t_to: float, r: float
         return math.nan, math.nan
     coef, cov = _local_fit(t[sel] - t_to, y[sel], 5, r)
     return 2.0 * float(coef[2]), 2.0 * math.sqrt(cov[2, 2])
+
+
+def raw_series(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndarray]:
+    """The unsmoothed per-frame columns of :attr:`Kinematics.timeseries`."""
+    L = spec.segment_length_m
+    th_a, th_d = knee_angles(world)
+    com = centre_of_mass(fill_knees(world, L), spec)
+    return {"knee_angle_A_rad": th_a, "knee_angle_D_rad": th_d,
+            "knee_angle_raw_rad": 0.5 * (th_a + th_d), "com_y_raw_m": com[:, 1],
+            "foot_y_raw_m": world[:, F, 1],
+            "stroke_raw": np.linalg.norm(world[:, B] - world[:, F], axis=1) / (2 * L),
+            col.COM_X: com[:, 0]}
+
+
+def extend(kin: Kinematics, world: np.ndarray, spec: RobotSpec) -> Kinematics:
+    """The kinematics measured on the first frames of a clip, with the raw columns of the
+    time series extended to the whole clip (``world`` for every frame); the smoothed
+    columns, which cover the take-off window only, are padded with NaN."""
+    n = world.shape[0]
+    old = kin.timeseries
+    m = len(old)
+    if n < m:
+        raise ValueError("the whole clip cannot be shorter than its start")
+    data = {col.FRAME: np.arange(n), col.T: np.arange(n) / kin.fps}
+    raw = raw_series(world, spec)
+    for name in old.columns:
+        if name in data:
+            continue
+        if name in raw:
+            data[name] = raw[name]
+        else:
+            column = np.full(n, np.nan)
+            column[:m] = old[name].to_numpy()
+            data[name] = column
+    return dataclasses.replace(kin, timeseries=pd.DataFrame(data))
 
 
 def _ballistic(t: np.ndarray, y: np.ndarray, t_to: float, r: float) -> tuple[float, float]:

@@ -38,6 +38,7 @@ TRACK_COLUMNS = (col.FRAME, col.T, col.MARKER, col.X_PX, col.Y_PX, col.DETECTED,
 B, A, D, F = range(4)
 PREFETCH = 0
 BLUR_SAMPLES = 64
+LIFT_PX = 1.5  # the foot has clearly left the ground (for on_lift)
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +65,8 @@ class Tracks:
     video: dict = field(default_factory=dict)
     exposure_frames: float = math.nan   # exposure from motion blur, in frame intervals
     exposure_samples: int = 0
+    crops: dict = field(default_factory=dict, repr=False)   # frame → the robot's region
+    crop_origin: tuple = (0, 0)                              # (x0, y0) of the crops in px
 
     def positions(self) -> np.ndarray:
         """Array ``(n_frames, 4, 2)`` of pixel positions (B, A, D, F), NaN in gaps."""
@@ -156,7 +159,9 @@ class _Marker:
 def track(source: VideoSource, *, polarity: int | None = None,
           marker_diameter_px: float | None = None, start: int = 0, stop: int | None = None,
           max_gap: int = 60, overlay: str | Path | None = None,
-          progress: Callable[[int], None] | None = None) -> Tracks:
+          progress: Callable[[int], None] | None = None,
+          on_lift: Callable[["Tracks"], None] | None = None, lift_window: int = 50,
+          keep_crops: bool = False) -> Tracks:
     """Track B, A, D, F through ``source`` (streamed: frames are not kept).
 
     Parameters
@@ -175,6 +180,14 @@ def track(source: VideoSource, *, polarity: int | None = None,
         Write a video with the tracked markers and identities drawn, for checking by eye.
     progress
         Called with each frame index.
+    on_lift
+        Called once with the tracks so far when the foot has risen clearly (1.5 px) and
+        ``lift_window`` more frames have been tracked: the take-off analysis can start while
+        the rest of the clip is tracked.
+    keep_crops
+        Keep the robot's region of every other frame from just before it starts to move
+        until ``lift_window`` frames after the lift (``Tracks.crops``; bounded memory), for
+        a strip of frames in the report without decoding the clip again.
 
     Raises
     ------
@@ -217,6 +230,18 @@ def track(source: VideoSource, *, polarity: int | None = None,
     writer = _Overlay(overlay, fps, source.width, source.height) if overlay else None
     n = 0
     ok = False
+    foot_rest, lift_at, moving_at = float(pts[F][1]), None, None
+    meta = source.metadata()
+    crops: dict[int, np.ndarray] = {}
+    recent: list[tuple[int, np.ndarray]] = []
+    box = _crop_box(pts, det.link_length_px, radius, source.width, source.height)
+
+    def partial(n_: int) -> Tracks:
+        exposure_, samples_ = state.exposure()
+        return Tracks(_tracks_table(pos[:n_], qual[:n_], fps), fps, source.width,
+                      source.height, pol, radius, noise, det.link_length_px, n_,
+                      list(state.gaps), dict(state.lost), meta, exposure_, samples_,
+                      dict(crops), box[:2])
     try:
         for i, frame in _chain([(i0, f0), (i1, f1)], frames):
             k = i - start
@@ -229,6 +254,20 @@ def track(source: VideoSource, *, polarity: int | None = None,
             if progress is not None:
                 progress(i)
             n = k + 1
+            if lift_at is None and foot_rest - pos[k, F, 1] > LIFT_PX:
+                lift_at = k
+            if keep_crops and (lift_at is None or k <= lift_at + lift_window) and k % 2 == 0:
+                crop = frame[box[1]:box[3], box[0]:box[2]].copy()
+                if moving_at is None:
+                    recent = (recent + [(k, crop)])[-5:]  # the frames just before it moves
+                    if np.nanmax(np.abs(pos[k] - pts)) > LIFT_PX:
+                        moving_at = k
+                        crops.update(recent)
+                else:
+                    crops[k] = crop
+            if on_lift is not None and lift_at is not None and k == lift_at + lift_window:
+                on_lift(partial(n))
+                on_lift = None
         ok = True
     finally:
         if writer is not None:
@@ -241,7 +280,16 @@ def track(source: VideoSource, *, polarity: int | None = None,
     exposure, samples = state.exposure()
     return Tracks(_tracks_table(pos, qual, fps), fps, source.width, source.height, pol, radius,
                   noise, det.link_length_px, n, state.gaps, state.lost, source.metadata(),
-                  exposure, samples)
+                  exposure, samples, crops, box[:2])
+
+
+def _crop_box(pts: np.ndarray, link_px: float, radius: float, width: int, height: int):
+    """The region the robot occupies from the charged pose to its early flight (x0, y0, x1,
+    y1): 1.8 links either side of the foot, from below it to 4.5 links above it."""
+    fx, fy = pts[F]
+    x0, x1 = int(max(fx - 1.8 * link_px, 0)), int(min(fx + 1.8 * link_px, width))
+    y0, y1 = int(max(fy - 4.5 * link_px, 0)), int(min(fy + 4 * radius, height))
+    return x0, y0, x1, y1
 
 
 def _chain(first, rest):

@@ -325,7 +325,7 @@ class PyAVVideo(VideoSource):
             with container, avlog.Capture(local=False) as logs:
                 stream = container.streams.video[0]
                 stream.thread_type = "AUTO"
-                stream.thread_count = 4  # frames decode ahead while the caller works
+                stream.thread_count = 2  # frames decode ahead while the caller works (2: measured best)
                 n = 0
                 try:
                     for n, frame in enumerate(container.decode(stream), start=1):

@@ -15,6 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from .. import columns as col
 from ..analysis import TrialResult
@@ -133,6 +134,8 @@ def kinematics_figure(result: TrialResult) -> Figure:
                                         foot_height_panel)):
         ax.grid(alpha=0.3)
         panel(ax, result)
+        ax.xaxis.set_major_locator(MaxNLocator(6))  # fewer tick labels: text is what costs
+        ax.yaxis.set_major_locator(MaxNLocator(5))
     return fig
 
 
@@ -143,10 +146,15 @@ def energy_figure(result: TrialResult) -> Figure:
     return fig
 
 
-def frames_strip(result: TrialResult, frames: dict[int, np.ndarray]) -> np.ndarray:
-    """A strip of video frames around the take-off with the tracked markers drawn (BGR)."""
+def frames_strip(result: TrialResult, frames: dict[int, np.ndarray],
+                 origin: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """A strip of video frames around the take-off with the tracked markers drawn (BGR).
+
+    ``frames`` maps frame indices to images (whole frames, or crops whose top-left pixel is
+    ``origin`` in the frame).
+    """
     kin = result.kinematics
-    pos = result.tracks.positions()
+    pos = result.tracks.positions() - np.asarray(origin, float)
     idx = sorted(frames)
     pts = np.concatenate([pos[i][np.isfinite(pos[i]).all(axis=1)] for i in idx])
     pad = 6 * result.tracks.marker_radius_px
@@ -177,6 +185,20 @@ def frames_strip(result: TrialResult, frames: dict[int, np.ndarray]) -> np.ndarr
     return np.hstack(tiles[:-1])
 
 
+def strip_from_crops(result: TrialResult) -> dict[int, np.ndarray] | None:
+    """The tracker's kept crops nearest the strip's instants, if it kept any."""
+    crops = result.tracks.crops
+    if not crops:
+        return None
+    have = np.array(sorted(crops))
+    chosen = {}
+    for i in strip_frames(result):
+        j = int(have[np.argmin(np.abs(have - i))])
+        if abs(j - i) <= 2:
+            chosen[j] = crops[j]
+    return chosen if len(chosen) >= 3 else None
+
+
 def strip_frames(result: TrialResult, n: int = 6) -> list[int]:
     kin = result.kinematics
     last = result.tracks.n_frames - 1
@@ -197,12 +219,16 @@ def read_frames(video: Path, wanted: list[int], *, fps: float, backend: str, off
     return out
 
 
-def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None
+def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = None
                  ) -> dict[str, bytes]:
-    """The report's figures as PNG bytes, keyed as :data:`FIGURES`."""
+    """The report's figures as PNG bytes, keyed as :data:`FIGURES`; the strip of frames from
+    ``frames`` (whole frames) or else from the tracker's crops."""
     images = {"kinematics": _png(kinematics_figure(result)), "energy": _png(energy_figure(result))}
+    origin = (0, 0)
+    if not frames:
+        frames, origin = strip_from_crops(result), result.tracks.crop_origin
     if frames:
-        ok, data = cv2.imencode(".png", frames_strip(result, frames))
+        ok, data = cv2.imencode(".png", frames_strip(result, frames, origin))
         if ok:
             images["frames"] = data.tobytes()
     return images
@@ -214,16 +240,21 @@ def _png(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
-def write_trial(result: TrialResult, out_dir: Path, *, frames: dict[int, np.ndarray] | None
-                ) -> Path:
-    """Write ``out_dir/<stem>/`` (staged: replaced only when everything was written)."""
+def write_trial(result: TrialResult, out_dir: Path, *,
+                frames: dict[int, np.ndarray] | None = None,
+                images: dict[str, bytes] | None = None) -> Path:
+    """Write ``out_dir/<stem>/`` (staged: replaced only when everything was written).
+
+    ``images`` are the figures already made (else they are drawn here, with ``frames`` for
+    the strip of video frames)."""
     final = Path(out_dir) / result.video.stem
     with staged_dir(final) as tmp:
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2,
                                                      default=_json_default) + "\n")
         result.kinematics.timeseries.to_csv(tmp / "timeseries.csv", index=False)
         result.tracks.table.to_csv(tmp / "tracks.csv", index=False)
-        images = trial_images(result, frames)
+        if images is None:
+            images = trial_images(result, frames)
         for name, data in images.items():
             (tmp / f"{name}.png").write_bytes(data)
         (tmp / "report.html").write_text(report_html(result, images), encoding="utf-8")
