@@ -2,13 +2,19 @@
 
 The measured knee angle from the release through the take-off, and on into the early flight
 until the knees first meet, is matched by the rhomboid linkage model
-(:mod:`pipeline.model.linkage`, then :mod:`pipeline.model.flight`) started from rest at the
-measured charged angle, with
-four free parameters: the effective spring stiffness per knee, the spring's natural angle, a
-viscous damping coefficient per knee (friction) and the release instant. The mass budget and
-the link length are the spec's. ``scipy.optimize.least_squares`` minimises the residuals in
-units of the knee angle's measurement noise; standard errors come from the Jacobian (scaled by
-the reduced chi-square when it exceeds 1).
+(:mod:`pipeline.model.linkage`, then :mod:`pipeline.model.flight`) started from rest, with five
+free parameters: the effective spring stiffness per knee, the spring's natural angle, a viscous
+damping coefficient per knee (friction), the release instant and the charged angle. The mass
+budget and the link length are the spec's. ``scipy.optimize.least_squares`` minimises the
+residuals in units of the knee angle's measurement noise; standard errors come from the
+Jacobian (scaled by the reduced chi-square when it exceeds 1).
+
+The optimiser works on the stiffness and the spring torque at the charged angle,
+``k (θ₀ − θ_charged)``, instead of the stiffness and the natural angle: the torque is what the
+early acceleration fixes, while the natural angle alone is only weakly determined by one stroke
+(it trades off against the stiffness), so the two are strongly correlated and the optimiser
+would crawl along their valley. The natural angle and its standard error follow from the
+fitted pair.
 
 The nominal model is the spec as given, started from the measured charged angle.
 """
@@ -32,9 +38,9 @@ from .robot import RobotSpec
 __all__ = ["FitResult", "fit", "nominal"]
 
 FLIGHT_FIT_S = 0.020
+"""The fit runs at most this long past the take-off (and stops where the knees first meet)."""
 MODEL_RTOL = 1e-8
 """Integration tolerance inside the fit: far below the knee angle's noise (~1e-4 rad)."""
-"""The fit runs at most this long past the take-off (and stops where the knees first meet)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,22 +78,6 @@ class FitResult:
 def nominal(spec: RobotSpec, charged_angle_rad: float) -> LinkageResult:
     """The spec's model from the measured charged angle."""
     return simulate(spec, charged_angle_rad=charged_angle_rad)
-
-
-def _stance_angles(lk: Linkage, charged: float, t: np.ndarray, t_release: float
-                   ) -> np.ndarray:
-    """Knee angle of the foot-on-the-ground dynamics at times ``t`` (at rest before release),
-    integrated without the take-off event so that the cost is smooth in the parameters."""
-    tau = t - t_release
-    out = np.full(t.shape, charged)
-    inside = tau > 0
-    if not inside.any():
-        return out
-    sol = solve_ivp(lambda _, y: (y[1], lk.acceleration(y[0], y[1])), (0.0, float(tau.max())),
-                    (charged, 0.0), method="DOP853", dense_output=True, rtol=1e-10,
-                    atol=(1e-12, 1e-9))
-    out[inside] = sol.sol(tau[inside])[0]
-    return out
 
 
 def _model_angles(lk: Linkage, charged: float, t: np.ndarray, t_release: float
@@ -144,7 +134,8 @@ def _exposed(model, t: np.ndarray, exposure: float) -> np.ndarray:
 
 
 def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
-    """Fit stiffness, natural angle, damping and release instant to the measured knee angle.
+    """Fit stiffness, natural angle, damping, release instant and charged angle to the
+    measured knee angle.
 
     Raises
     ------
@@ -173,15 +164,19 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     base = Linkage.from_spec(spec)
     k0, th0 = spec.stiffness_per_knee_Nm_per_rad, spec.natural_angle_rad
     charged0 = kin.charged_angle_rad
-    # k/k0, Δθ₀ (rad), c (N m s/rad), Δt_release (s), Δθ_charged (rad): the start angle is
-    # fitted too, since the static frames' mean carries the markers' pose-dependent
+    # k/k0, torque at the charged angle / its spec value, c (N m s/rad), Δt_release (s),
+    # Δθ_charged (rad): the start angle is fitted too, since the static frames' mean carries the markers' pose-dependent
     # sub-pixel errors, which the weakly determined θ₀ would otherwise absorb
-    x0 = np.array([1.0, 0.0, 0.0, 0.0, 0.0])
-    scale = np.array([0.05, math.radians(2.0), 1e-3 * k0, dt, noise])
+    x0 = np.array([1.0, 1.0, 0.0, 0.0, 0.0])
+    scale = np.array([0.05, 0.01, 1e-3 * k0, dt, noise])
+    lever = th0 - charged0
+
+    def natural(p):
+        return charged0 + p[1] * lever / p[0]
 
     def linkage(p):
         return Linkage(**{**base.__dict__, "stiffness_per_knee": p[0] * k0,
-                          "natural_angle_rad": th0 + p[1], "damping_per_knee": max(p[2], 0.0)})
+                          "natural_angle_rad": natural(p), "damping_per_knee": max(p[2], 0.0)})
 
     def residuals(p):
         lk = linkage(p)
@@ -189,8 +184,8 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
                                                kin.release_time_s + p[3]), tt, kin.exposure_s)
         return np.where(np.isfinite(ang), (yy - ang) / noise, 1e3)
 
-    lower = (0.2, math.radians(-60.0), 0.0, -3 * dt, -20 * noise)
-    upper = (5.0, math.radians(60.0), 0.05 * k0, 3 * dt, 20 * noise)
+    lower = (0.2, 0.2, 0.0, -3 * dt, -20 * noise)
+    upper = (5.0, 5.0, 0.05 * k0, 3 * dt, 20 * noise)
     try:
         sol = least_squares(residuals, x0, bounds=(lower, upper), x_scale=scale,
                             diff_step=1e-4, max_nfev=25, ftol=1e-8, xtol=1e-8, gtol=1e-8)
@@ -205,12 +200,14 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     except np.linalg.LinAlgError:
         sd = np.full(len(sol.x), np.nan)
     p = sol.x
+    grad = np.array([-p[1] * lever / p[0] ** 2, lever / p[0], 0.0, 0.0, 0.0])
+    natural_sd = float(np.sqrt(max(grad @ cov @ grad, 0.0))) if np.all(np.isfinite(sd)) else math.nan
     fitted = linkage(p)
     model = simulate(fitted, charged_angle_rad=charged0 + p[4])
     rms = float(np.sqrt(np.mean(sol.fun**2))) * noise
     return FitResult(
         stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=sd[0] * k0,
-        natural_angle_rad=th0 + p[1], natural_angle_sd_rad=sd[1],
+        natural_angle_rad=natural(p), natural_angle_sd_rad=natural_sd,
         damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=sd[2],
         release_time_s=kin.release_time_s + p[3], release_sd_s=sd[3],
         rms_residual_rad=rms, n_points=len(tt), model=model, success=bool(sol.success),
