@@ -457,6 +457,8 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
 
 
 def format_result(summary: dict, folder: Path) -> str:
+    from .report import plus_minus
+
     to = summary["takeoff"]
     model = summary["model"] or {}
     fitp = summary["fit"]["parameters"]
@@ -467,29 +469,29 @@ def format_result(summary: dict, folder: Path) -> str:
             return ""
         return f"   (model {model[model_key]:.{digits}f}, {vs[key]:+.1f} %)"
 
+    pm = plus_minus
     lines = [
         f"{summary['trial']}: {summary['robot']['name']}",
-        f"  release         {summary['release_time_s'] * 1e3:8.2f} ms   (frame "
+        f"  release         {pm(summary['release_time_s'] * 1e3, summary['release_sd_s'] * 1e3, 2, 'ms')} (frame "
         f"{summary['release_frame']:.2f})",
-        f"  take-off        {to['time_s'] * 1e3:8.2f} ms   (frame {to['frame']:.2f} ± "
-        f"{to['time_sd_s'] * 1e3:.2f}; {to['acceleration_time_s'] * 1e3:.1f} ms after "
-        "release)",
-        f"  knee angle      {to['knee_angle_deg']:8.1f} ± {to['knee_angle_sd_deg']:.1f}°  "
+        f"  take-off        {pm(to['time_s'] * 1e3, to['time_sd_s'] * 1e3, 2, 'ms')} "
+        f"(frame {to['frame']:.2f}; {to['acceleration_time_s'] * 1e3:.1f} ms after release)",
+        f"  knee angle      {pm(to['knee_angle_deg'], to['knee_angle_sd_deg'], 1, '°')} "
         f"({to['classification']}; charged {summary['charged_knee_angle_deg']:.1f}°)"
         + vs_model("takeoff_knee_angle", "takeoff_knee_angle_deg", 1),
-        f"  CoM velocity    {to['com_vertical_velocity_mps']:8.3f} ± "
-        f"{to['com_vertical_velocity_sd_mps']:.3f} m/s"
+        f"  CoM velocity    "
+        f"{pm(to['com_vertical_velocity_mps'], to['com_vertical_velocity_sd_mps'], 3, 'm/s')}"
         + vs_model("com_vertical_velocity", "com_vertical_velocity_mps", 3),
-        f"  efficiency      {summary['efficiency']:8.3f} ± {summary['efficiency_sd']:.3f}"
+        f"  efficiency      {pm(summary['efficiency'], summary['efficiency_sd'], 3)}"
         + vs_model("efficiency", "efficiency", 3),
-        f"  jump height     {summary['jump_height_m']:8.3f} ± "
-        f"{summary['jump_height_sd_m']:.3f} m  (h/d {summary['normalised_jump_height']:.2f})",
-        f"  stored energy   {summary['stored_energy_J']:8.3f} J",
-        f"  fit             k {fitp['stiffness_per_knee_Nm_per_rad']:.3f} ± "
-        f"{fitp['stiffness_per_knee_sd_Nm_per_rad']:.3f} N m/rad, θ0 "
-        f"{fitp['natural_angle_deg']:.1f} ± {fitp['natural_angle_sd_deg']:.1f}°, damping "
-        f"{fitp['damping_per_knee_Nms_per_rad']:.4f} N m s/rad, RMS "
-        f"{summary['fit']['rms_residual_deg']:.3f}°",
+        f"  jump height     {pm(summary['jump_height_m'], summary['jump_height_sd_m'], 3, 'm')} "
+        f"(h/d {summary['normalised_jump_height']:.2f})",
+        f"  stored energy   {pm(summary['stored_energy_J'], summary['stored_energy_sd_J'], 3, 'J')}",
+        f"  fit             k "
+        f"{pm(fitp['stiffness_per_knee_Nm_per_rad'], fitp['stiffness_per_knee_sd_Nm_per_rad'], 3)}"
+        f" N m/rad, θ0 {pm(fitp['natural_angle_deg'], fitp['natural_angle_sd_deg'], 1, '°')}, "
+        f"damping {pm(fitp['damping_per_knee_Nms_per_rad'], fitp['damping_per_knee_sd_Nms_per_rad'], 4)}"
+        f" N m s/rad, RMS {summary['fit']['rms_residual_deg']:.3f}°",
         f"  wrote {folder}/ (summary.json, report.html, timeseries.csv, tracks.csv, figures)",
     ]
     return "\n".join(lines)

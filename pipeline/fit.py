@@ -41,6 +41,8 @@ FLIGHT_FIT_S = 0.020
 """The fit runs at most this long past the take-off (and stops where the knees first meet)."""
 MODEL_RTOL = 1e-8
 """Integration tolerance inside the fit: far below the knee angle's noise (~1e-4 rad)."""
+JAC_STEP = 0.01
+"""Finite-difference step of the Jacobian, as a fraction of each parameter's scale."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,17 +180,35 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
         return Linkage(**{**base.__dict__, "stiffness_per_knee": p[0] * k0,
                           "natural_angle_rad": natural(p), "damping_per_knee": max(p[2], 0.0)})
 
+    last: list = [None, None]    # the latest evaluation, reused by the Jacobian
+
     def residuals(p):
+        if last[0] is not None and np.array_equal(p, last[0]):
+            return last[1]
         lk = linkage(p)
         ang = _exposed(lambda x: _model_angles(lk, charged0 + p[4], x,
                                                kin.release_time_s + p[3]), tt, kin.exposure_s)
-        return np.where(np.isfinite(ang), (yy - ang) / noise, 1e3)
+        last[:] = [p.copy(), np.where(np.isfinite(ang), (yy - ang) / noise, 1e3)]
+        return last[1]
 
-    lower = (0.2, 0.2, 0.0, -3 * dt, -20 * noise)
-    upper = (5.0, 5.0, 0.05 * k0, 3 * dt, 20 * noise)
+    lower = np.array([0.2, 0.2, 0.0, -3 * dt, -20 * noise])
+    upper = np.array([5.0, 5.0, 0.05 * k0, 3 * dt, 20 * noise])
+
+    def jacobian(p):
+        f0 = residuals(p)
+        # forward differences with steps of a fixed fraction of each parameter's scale (the
+        # parameters that start at zero would get vanishing relative steps), inward at a bound
+        h = np.where(p + JAC_STEP * scale <= upper, JAC_STEP * scale, -JAC_STEP * scale)
+        J = np.empty((len(f0), len(p)))
+        for i in range(len(p)):
+            q = p.copy()
+            q[i] += h[i]
+            J[:, i] = (residuals(q) - f0) / h[i]
+        return J
+
     try:
-        sol = least_squares(residuals, x0, bounds=(lower, upper), x_scale=scale,
-                            diff_step=1e-4, max_nfev=25, ftol=1e-8, xtol=1e-8, gtol=1e-8)
+        sol = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), x_scale=scale,
+                            max_nfev=25, ftol=1e-8, xtol=1e-8, gtol=1e-8)
     except (ValueError, RuntimeError) as exc:
         raise FitError(f"{path}: the model fit failed ({exc})") from None
     J = sol.jac

@@ -47,6 +47,8 @@ def test_every_sample_video_against_its_truth(results, samples, name):
     assert {"gpe", "ke_y_com", "epe_residual", "ke_x", "ke_y_relative",
             "ke_rot"} <= set(s["model"]["energy_fractions"])
     assert {"parameters", "rms_residual_deg"} <= set(s["fit"])
+    # every fitted parameter has a finite standard error (also a damping fitted at zero)
+    assert all(math.isfinite(v) for v in s["fit"]["parameters"].values()), s["fit"]
     to, tt = s["takeoff"], truth["takeoff"]
     assert abs(to["knee_angle_deg"] - tt["knee_angle_deg"]) <= 1.0
     assert abs(to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1) <= 0.01

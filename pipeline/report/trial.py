@@ -21,6 +21,7 @@ from .. import columns as col
 from ..analysis import TrialResult
 from ..output import staged_dir
 from ..video import open_video
+from . import plus_minus
 from .figures import energy_breakdown_figure
 
 __all__ = ["write_trial", "trial_images", "FIGURES"]
@@ -272,15 +273,6 @@ def _json_default(obj):
 # ------------------------------------------------------------------------------------------
 # HTML
 # ------------------------------------------------------------------------------------------
-def _pm(value, sd, digits=3, unit=""):
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "—"
-    text = f"{value:.{digits}f}"
-    if sd is not None and math.isfinite(sd):
-        text += f" ± {sd:.{digits}f}"
-    return text + (f" {unit}" if unit else "")
-
-
 def _rows(rows) -> str:
     return "\n".join(f"<tr><th>{html.escape(a)}</th><td>{b}</td></tr>" for a, b in rows)
 
@@ -314,16 +306,16 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
     cal = s["calibration"]
     vs = s["measured_vs_model_percent"] or {}
     headline = [
-        ("take-off knee angle", _pm(to["knee_angle_deg"], to["knee_angle_sd_deg"], 1, "°")
+        ("take-off knee angle", plus_minus(to["knee_angle_deg"], to["knee_angle_sd_deg"], 1, "°")
          + f" ({html.escape(to['classification'])}; natural angle "
            f"{result.spec.natural_angle_deg:.1f}°)"),
-        ("CoM take-off velocity", _pm(to["com_vertical_velocity_mps"],
+        ("CoM take-off velocity", plus_minus(to["com_vertical_velocity_mps"],
                                       to["com_vertical_velocity_sd_mps"], 3, "m/s")),
-        ("elastic-kinetic efficiency", _pm(s["efficiency"], s["efficiency_sd"], 3)),
-        ("jump height (CoM rise)", _pm(s["jump_height_m"], s["jump_height_sd_m"], 3, "m")
-         + f" (h/d {_pm(s['normalised_jump_height'], s['normalised_jump_height_sd'], 2)})"),
-        ("stored energy", _pm(s["stored_energy_J"], s["stored_energy_sd_J"], 3, "J")),
-        ("charged knee angle", _pm(s["charged_knee_angle_deg"], s["charged_knee_angle_sd_deg"],
+        ("elastic-kinetic efficiency", plus_minus(s["efficiency"], s["efficiency_sd"], 3)),
+        ("jump height (CoM rise)", plus_minus(s["jump_height_m"], s["jump_height_sd_m"], 3, "m")
+         + f" (h/d {plus_minus(s['normalised_jump_height'], s['normalised_jump_height_sd'], 2)})"),
+        ("stored energy", plus_minus(s["stored_energy_J"], s["stored_energy_sd_J"], 3, "J")),
+        ("charged knee angle", plus_minus(s["charged_knee_angle_deg"], s["charged_knee_angle_sd_deg"],
                                    2, "°")),
     ]
     events = [
@@ -335,13 +327,13 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
                                               f"{to['frame']:.2f})"),
         ("acceleration phase", f"{to['acceleration_time_s'] * 1e3:.1f} ms"),
         ("ballistic take-off velocity (cross-check)",
-         _pm(to["ballistic_com_vertical_velocity_mps"],
+         plus_minus(to["ballistic_com_vertical_velocity_mps"],
              to["ballistic_com_vertical_velocity_sd_mps"], 3, "m/s")),
         ("CoM acceleration at take-off, stance side (≈ −g)",
-         _pm(to["com_acceleration_at_takeoff_mps2"], to["com_acceleration_at_takeoff_sd_mps2"],
+         plus_minus(to["com_acceleration_at_takeoff_mps2"], to["com_acceleration_at_takeoff_sd_mps2"],
              1, "m/s²")),
         ("CoM acceleration in free fall (≈ −g)",
-         _pm(to["flight_com_acceleration_mps2"], to["flight_com_acceleration_sd_mps2"], 2,
+         plus_minus(to["flight_com_acceleration_mps2"], to["flight_com_acceleration_sd_mps2"], 2,
              "m/s²")),
     ]
     comparison = [("", "<b>measured</b> / <b>nominal model</b> / difference")]
@@ -360,20 +352,23 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
                                    f"{vs['acceleration_time']:+.1f} %"),
         ]
         fr = model["energy_fractions"]
-        energy = ", ".join(f"{k} {100 * v:.1f} %" for k, v in fr.items()
+        names = {"gpe": "GPE", "ke_y_com": "vertical KE of CoM", "epe_residual": "EPE left",
+                 "ke_x": "horizontal KE", "ke_y_relative": "vertical KE relative to CoM",
+                 "ke_rot": "rotational KE", "dissipated": "dissipated"}
+        energy = ", ".join(f"{names.get(k, k)} {100 * v:.1f} %" for k, v in fr.items()
                            if k != "dissipated" or v)
         comparison.append(("nominal energy split at take-off", html.escape(energy)))
     else:
         comparison.append(("nominal model", html.escape(str(model.get("no_takeoff_reason")))))
     fit_rows = [
-        ("stiffness per knee", _pm(fit_p["stiffness_per_knee_Nm_per_rad"],
+        ("stiffness per knee", plus_minus(fit_p["stiffness_per_knee_Nm_per_rad"],
                                    fit_p["stiffness_per_knee_sd_Nm_per_rad"], 3, "N m/rad")
          + f" (spec {result.spec.stiffness_per_knee_Nm_per_rad:g})"),
-        ("natural angle", _pm(fit_p["natural_angle_deg"], fit_p["natural_angle_sd_deg"], 1, "°")
+        ("natural angle", plus_minus(fit_p["natural_angle_deg"], fit_p["natural_angle_sd_deg"], 1, "°")
          + f" (spec {result.spec.natural_angle_deg:g}°)"),
-        ("damping per knee", _pm(fit_p["damping_per_knee_Nms_per_rad"],
+        ("damping per knee", plus_minus(fit_p["damping_per_knee_Nms_per_rad"],
                                  fit_p["damping_per_knee_sd_Nms_per_rad"], 4, "N m s/rad")),
-        ("release instant", _pm(fit_p["release_time_s"] * 1e3, fit_p["release_sd_s"] * 1e3, 2,
+        ("release instant", plus_minus(fit_p["release_time_s"] * 1e3, fit_p["release_sd_s"] * 1e3, 2,
                                 "ms")),
         ("RMS residual", f"{s['fit']['rms_residual_deg']:.4f}° over {s['fit']['points']} "
                          "frames"),
