@@ -147,12 +147,15 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                   marker_diameter_px: float | None = None, frames: tuple[int, int | None] =
                   (0, None), exposure_s: float | None = None, overlay: str | Path | None = None,
                   progress: Callable[[int], None] | None = None,
-                  check_frame_rate: bool = True, overlap: bool = True) -> TrialResult:
+                  check_frame_rate: bool = True, overlap: bool = True,
+                  decode_threads: int = 2) -> TrialResult:
     """Analyse one video of a trial.
 
     With ``overlap`` (where processes can be forked), the take-off is measured, fitted and
     drawn in a second process as soon as the tracking has passed it, while the rest of the
-    clip is tracked; the result is the same as done one after the other.
+    clip is tracked; the result is the same as done one after the other. ``overlap=False``
+    and ``decode_threads=1`` keep the analysis on one core (for batches of trials run side by
+    side).
 
     Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
     the robot never takes off; nothing is written here.
@@ -160,7 +163,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     video = Path(video)
     start, stop = frames
     early = None
-    with open_video(video, fps=fps, backend=backend) as src:
+    with open_video(video, fps=fps, backend=backend, threads=decode_threads) as src:
         if check_frame_rate:
             src.check_frame_rate()
         if overlap and _EarlyAnalysis.possible():

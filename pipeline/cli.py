@@ -12,6 +12,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -412,20 +413,40 @@ def _analyse_parser() -> argparse.ArgumentParser:
         description="Measure the take-off of a spring-driven jumping robot from high-speed "
                     "video: writes DIR/<video stem>/summary.json, timeseries.csv, tracks.csv, "
                     "figures and report.html.")
-    p.add_argument("videos", nargs="+", type=Path, metavar="VIDEO",
-                   help="video files (or folders of numbered images)")
+    p.add_argument("videos", nargs="*", type=Path, metavar="VIDEO",
+                   help="video files (or folders of numbered images); more than one is a "
+                        "batch")
+    p.add_argument("--manifest", type=Path, default=None, metavar="TRIALS.toml|csv",
+                   help="a batch: each trial's video, robot spec, camera file, fps and labels")
     p.add_argument("--robot", type=Path, default=None, metavar="ROBOT.toml",
                    help="robot spec (default: the shipped demonstrator)")
     p.add_argument("--camera", type=Path, default=None, metavar="CAMERA.toml",
                    help="camera calibration from 'analyse calibrate'")
     p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
                    help="output folder (default: results)")
-    p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help="trials analysed in parallel (default: one per core)")
+    p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="batch: trials analysed in parallel, one core each (default: one "
+                        "per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="batch: run the trials on this Dask distributed scheduler (e.g. "
+                        "tcp://host:8786; the workers must see the same paths)")
+    p.add_argument("--force", action="store_true",
+                   help="batch: analyse again trials whose results are complete and "
+                        "whose inputs are unchanged (default: skip them)")
     p.add_argument("--exposure-ms", type=float, default=None,
                    help="exposure time (default: measured from the motion blur)")
     add_tracking_options(p)
     return p
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
@@ -501,18 +522,75 @@ def cmd_analyse(argv: Sequence[str]) -> int:
     from .calibrate import load_camera
     from .robot import load_robot
 
-    args = _analyse_parser().parse_args(argv)
+    parser = _analyse_parser()
+    args = parser.parse_args(argv)
+    if args.manifest is not None and args.videos:
+        parser.error("give either videos or --manifest, not both")
+    if args.manifest is None and not args.videos:
+        parser.error("give a video (or several, or --manifest)")
+    if args.manifest is not None or len(args.videos) > 1 or args.scheduler:
+        if args.overlay is not None:
+            parser.error("--overlay writes one video: use it with a single video")
+        return analyse_batch(args)
     spec = load_robot(args.robot)
     camera = load_camera(args.camera) if args.camera is not None else None
-    failed = 0
-    for video in args.videos:
-        try:
-            summary, folder = analyse_one(video, args, spec, camera)
-        except PipelineError as exc:
-            failed += 1
-            print(f"analyse: error: {exc}", file=sys.stderr)
-            continue
-        print(format_result(summary, folder))
+    summary, folder = analyse_one(args.videos[0], args, spec, camera)
+    print(format_result(summary, folder))
+    return EXIT_OK
+
+
+def _trial_line(outcome) -> str:
+    s = outcome.summary
+    if outcome.status != "ok":
+        return f"{outcome.trial.name}: failed: {outcome.error}"
+    to = s["takeoff"]
+    return (f"{outcome.trial.name}: {'reused' if outcome.reused else 'ok'}  "
+            f"{to['knee_angle_deg']:.1f}° {to['classification']}, "
+            f"{to['com_vertical_velocity_mps']:.3f} m/s, efficiency {s['efficiency']:.3f}")
+
+
+def analyse_batch(args) -> int:
+    """The batch path: trials in parallel (or on Dask), batch_summary.csv and the report."""
+    from .batch import TrialOptions, load_manifest, run_batch, trials_from_videos
+    from .report import plus_minus
+    from .report.batch import write_batch
+
+    if args.manifest is not None:
+        trials = load_manifest(args.manifest, defaults={
+            "robot": args.robot and args.robot.absolute(),
+            "camera": args.camera and args.camera.absolute(), "fps": args.fps})
+    else:
+        trials = trials_from_videos(args.videos, robot=args.robot, camera=args.camera,
+                                    fps=args.fps)
+    options = TrialOptions(frames=args.frames, markers=args.markers,
+                           marker_diameter_px=args.marker_diameter,
+                           exposure_ms=args.exposure_ms, backend=args.backend)
+    finished = [0]
+
+    def report(outcome) -> None:
+        finished[0] += 1
+        print(f"[{finished[0]}/{len(trials)}] {_trial_line(outcome)}", flush=True)
+        for w in outcome.warnings:
+            print(f"    warning: {w}", flush=True)
+
+    where = f"on {args.scheduler}" if args.scheduler else \
+        f"{min(args.jobs or os.cpu_count() or 1, len(trials))} at a time"
+    print(f"analysing {len(trials)} trials, {where}", flush=True)
+    outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
+                         scheduler=args.scheduler, force=args.force, report=report)
+    _, groups = write_batch(outcomes, args.out)
+    for _, g in groups.iterrows():
+        if g["ok"]:
+            print(f"  {g['group']} ({g['ok']} of {g['trials']}): knee angle "
+                  f"{plus_minus(g['takeoff.knee_angle_deg.mean'], g['takeoff.knee_angle_deg.sd'], 1, '°')}, "
+                  f"CoM velocity "
+                  f"{plus_minus(g['takeoff.com_vertical_velocity_mps.mean'], g['takeoff.com_vertical_velocity_mps.sd'], 2, 'm/s')}, "
+                  f"efficiency {plus_minus(g['efficiency.mean'], g['efficiency.sd'], 2)}")
+        else:
+            print(f"  {g['group']}: no trial analysed")
+    failed = sum(o.status != "ok" for o in outcomes)
+    print(f"wrote {args.out}/batch_summary.csv, batch_groups.csv, batch_report.html"
+          + (f"; {failed} of {len(trials)} trials failed" if failed else ""))
     return EXIT_FAILED if failed else EXIT_OK
 
 
@@ -529,6 +607,8 @@ def _top_help() -> str:
     lines = [f"analyse {__version__}: take-off analysis of spring-driven jumping robots", "",
              "usage: analyse VIDEO [VIDEO ...] [--robot R.toml] [--camera C.toml] [--fps F]",
              "                                 [--out DIR] [--jobs N] [options]",
+             "       analyse --manifest TRIALS.toml|csv [--out DIR] [--jobs N] "
+             "[--scheduler ADDRESS]",
              "       analyse VERB [options]     (analyse VERB --help for each)", "", "verbs:",
              f"  {'analysing':<10} analyse VIDEO ...: measure the take-off and write the report",
              "             (analyse VIDEO --help for its options)"]

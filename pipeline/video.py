@@ -285,11 +285,12 @@ class PyAVVideo(VideoSource):
 
     backend = "pyav"
 
-    def __init__(self, path: Path, fps: float | None = None) -> None:
-        import av  # optional dependency
+    def __init__(self, path: Path, fps: float | None = None, threads: int = 2) -> None:
+        import av
 
         super().__init__(path, fps)
         self._av = av
+        self.threads = max(int(threads), 1)
         try:
             with av.open(str(path)) as container:
                 if not container.streams.video:
@@ -324,8 +325,11 @@ class PyAVVideo(VideoSource):
             # decoders conceal damaged data; their error messages are how corruption shows
             with container, avlog.Capture(local=False) as logs:
                 stream = container.streams.video[0]
-                stream.thread_type = "AUTO"
-                stream.thread_count = 2  # frames decode ahead while the caller works (2: measured best)
+                if self.threads > 1:  # frames decode ahead while the caller works (2: measured best)
+                    stream.thread_type = "AUTO"
+                    stream.thread_count = self.threads
+                else:
+                    stream.thread_count = 1
                 n = 0
                 try:
                     for n, frame in enumerate(container.decode(stream), start=1):
@@ -399,8 +403,8 @@ def available_backends() -> list[str]:
     return out
 
 
-def open_video(path: str | Path, *, fps: float | None = None, backend: str = "auto"
-               ) -> VideoSource:
+def open_video(path: str | Path, *, fps: float | None = None, backend: str = "auto",
+               threads: int = 2) -> VideoSource:
     """Open a video file or a folder of numbered images.
 
     Parameters
@@ -411,6 +415,8 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
         Capture rate, overriding the container's (high-speed exports often claim 30 fps).
     backend
         ``"auto"`` (PyAV if installed, else OpenCV), ``"pyav"`` or ``"opencv"``.
+    threads
+        Decoding threads of the PyAV reader (1 where other processes use the other cores).
     """
     path = Path(path)
     if fps is not None and not (np.isfinite(fps) and fps > 0):
@@ -424,7 +430,7 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
     if backend == "auto":
         backend = available_backends()[0]
     if backend == "pyav":
-        return PyAVVideo(path, fps)
+        return PyAVVideo(path, fps, threads)
     if backend == "opencv":
         return OpenCVVideo(path, fps)
     raise ValueError(f"unknown video backend {backend!r}")

@@ -243,13 +243,17 @@ def _png(fig: Figure) -> bytes:
 
 def write_trial(result: TrialResult, out_dir: Path, *,
                 frames: dict[int, np.ndarray] | None = None,
-                images: dict[str, bytes] | None = None) -> Path:
-    """Write ``out_dir/<stem>/`` (staged: replaced only when everything was written).
+                images: dict[str, bytes] | None = None, name: str | None = None,
+                extra: dict[str, str] | None = None) -> Path:
+    """Write ``out_dir/<name>/`` (default name: the video's stem), staged: it replaces an
+    earlier folder only when everything was written.
 
     ``images`` are the figures already made (else they are drawn here, with ``frames`` for
-    the strip of video frames)."""
-    final = Path(out_dir) / result.video.stem
+    the strip of video frames); ``extra`` maps further file names to their text."""
+    final = Path(out_dir) / (name or result.video.stem)
     with staged_dir(final) as tmp:
+        for fname, text in (extra or {}).items():
+            (tmp / fname).write_text(text, encoding="utf-8")
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2,
                                                      default=_json_default) + "\n")
         result.kinematics.timeseries.to_csv(tmp / "timeseries.csv", index=False)

@@ -1,0 +1,507 @@
+"""Batches of trials: manifests, parallel or distributed runs, resume, group statistics.
+
+A batch is a list of :class:`Trial` (a video with its robot spec, camera file, frame rate and
+free-form labels), given on the command line or by a manifest (:func:`load_manifest`). Each
+trial is analysed by :func:`run_trial`, which writes ``DIR/<name>/`` exactly as a single
+``analyse VIDEO`` does, plus ``inputs.json``: the hashes of everything the result depends on
+(video content, spec, camera file, frame rate, options, program version). The folder is staged
+and renamed into place only when complete, so a folder with a matching ``inputs.json`` is a
+finished trial and a rerun skips it; anything else is redone.
+
+:func:`run_batch` runs the trials in parallel processes on this machine (each trial on one
+core) or on a Dask distributed cluster (``scheduler=ADDRESS``; the workers must see the same
+files under the same paths). A trial that fails is recorded with its error and the others go
+on. :func:`batch_table` and :func:`group_table` turn the outcomes into ``batch_summary.csv``
+and the per-group mean ± sd.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import dataclasses
+import hashlib
+import json
+import math
+import multiprocessing as mp
+import os
+import shutil
+import threading
+import time
+import tomllib
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+import pandas as pd
+
+from . import __version__
+from .errors import PipelineError
+from .robot import default_robot_path
+
+__all__ = ["Trial", "TrialOptions", "Outcome", "ManifestError", "load_manifest",
+           "trials_from_videos", "run_trial", "run_batch", "batch_table", "group_table",
+           "GROUP_METRICS", "INPUTS_FILE"]
+
+INPUTS_FILE = "inputs.json"
+TRIAL_FILES = ("summary.json", "timeseries.csv", "tracks.csv", "report.html", INPUTS_FILE)
+GROUP_METRICS = {
+    "takeoff.knee_angle_deg": ("take-off knee angle", "°", 1),
+    "takeoff.com_vertical_velocity_mps": ("CoM take-off velocity", "m/s", 3),
+    "efficiency": ("efficiency", "", 3),
+    "jump_height_m": ("jump height", "m", 3),
+    "normalised_jump_height": ("h/d", "", 2),
+    "takeoff.acceleration_time_s": ("acceleration phase", "s", 4),
+    "charged_knee_angle_deg": ("charged knee angle", "°", 2),
+    "stored_energy_J": ("stored energy", "J", 3),
+    "fit.parameters.stiffness_per_knee_Nm_per_rad": ("fitted stiffness", "N m/rad", 3),
+}
+"""Summary fields averaged per group: column → (label, unit, decimals)."""
+
+
+class ManifestError(PipelineError):
+    """A manifest file is invalid."""
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One video to analyse, with what it needs; paths are absolute."""
+
+    video: Path
+    name: str                      # output folder name (default: the video's stem)
+    robot: Path | None = None      # None: the shipped demonstrator
+    camera: Path | None = None
+    fps: float | None = None
+    labels: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def label_text(self) -> str:
+        return ", ".join(v if k == "label" else f"{k}={v}" for k, v in self.labels)
+
+
+@dataclass(frozen=True)
+class TrialOptions:
+    """Analysis options shared by every trial of a batch."""
+
+    frames: tuple[int, int | None] = (0, None)
+    markers: int | None = None
+    marker_diameter_px: float | None = None
+    exposure_ms: float | None = None
+    backend: str = "auto"
+
+
+@dataclass
+class Outcome:
+    """What became of one trial."""
+
+    trial: Trial
+    status: str                        # "ok" or "failed"
+    reused: bool = False               # an earlier complete result with the same inputs
+    summary: dict | None = None
+    error: str = ""
+    warnings: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    inputs: dict = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------------------------------
+# trials and manifests
+# ------------------------------------------------------------------------------------------
+def _check_names(trials: Sequence[Trial], source: str) -> None:
+    seen: dict[str, Path] = {}
+    for t in trials:
+        if t.name in seen:
+            raise ManifestError(f"{source}: {seen[t.name]} and {t.video} would both write "
+                                f"'{t.name}/' (give one of them a different name)")
+        seen[t.name] = t.video
+
+
+def trials_from_videos(videos: Iterable[Path], *, robot: Path | None = None,
+                       camera: Path | None = None, fps: float | None = None) -> list[Trial]:
+    """Trials for videos given on the command line, all with the same spec and camera."""
+    trials = [Trial(Path(v).absolute(), Path(v).stem,
+                    robot=Path(robot).absolute() if robot else None,
+                    camera=Path(camera).absolute() if camera else None, fps=fps)
+              for v in videos]
+    _check_names(trials, "command line")
+    return trials
+
+
+_TRIAL_KEYS = {"video", "name", "robot", "camera", "fps", "label", "labels"}
+
+
+def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
+    unknown = set(entry) - _TRIAL_KEYS
+    if unknown:
+        raise ManifestError(f"{where}: unknown key {sorted(unknown)[0]!r} (known: "
+                            f"{', '.join(sorted(_TRIAL_KEYS))})")
+    merged = {**defaults, **{k: v for k, v in entry.items() if v not in (None, "")}}
+    if not merged.get("video"):
+        raise ManifestError(f"{where}: missing key 'video'")
+
+    def path(key):
+        value = merged.get(key)
+        if value in (None, ""):
+            return None
+        if not isinstance(value, str):
+            raise ManifestError(f"{where}: {key!r} must be a path, got {value!r}")
+        p = Path(value).expanduser()
+        return (p if p.is_absolute() else base / p).absolute()
+
+    fps = merged.get("fps")
+    if fps is not None:
+        try:
+            fps = float(fps)
+        except (TypeError, ValueError):
+            raise ManifestError(f"{where}: 'fps' must be a number, got {fps!r}") from None
+        if not (math.isfinite(fps) and fps > 0):
+            raise ManifestError(f"{where}: 'fps' must be > 0, got {fps!r}")
+    labels: list[tuple[str, str]] = []
+    if merged.get("label") not in (None, ""):
+        labels.append(("label", str(merged["label"])))
+    extra = merged.get("labels") or {}
+    if not isinstance(extra, dict):
+        raise ManifestError(f"{where}: 'labels' must be a table of names and values")
+    labels += [(str(k), str(v)) for k, v in extra.items()]
+    video = path("video")
+    name = str(merged.get("name") or video.stem)
+    if not name or "/" in name or name.startswith("."):
+        raise ManifestError(f"{where}: 'name' must be a plain folder name, got {name!r}")
+    return Trial(video, name, robot=path("robot"), camera=path("camera"), fps=fps,
+                 labels=tuple(labels))
+
+
+def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Trial]:
+    """Read a TOML or CSV manifest; relative paths are relative to the manifest's folder.
+
+    TOML::
+
+        [defaults]                 # optional, for every trial
+        robot = "robots/demonstrator.toml"
+        camera = "camera.toml"
+        fps = 1000
+        [[trial]]
+        video = "t01.mp4"
+        label = "baseline"         # and/or labels = {payload = "150 g", at = "body"}
+        [[trial]]
+        video = "t02.mp4"
+        robot = "robots/payload.toml"
+        name = "t02-payload"       # output folder (default: the video's stem)
+
+    CSV: a header row with ``video`` and optionally ``name, robot, camera, fps, label``; any
+    other column is a label. Empty cells take the defaults.
+
+    ``defaults`` (``robot``, ``camera`` as absolute paths, ``fps``: the command line's) apply
+    beneath the manifest's own.
+    """
+    outer = {k: str(v) if isinstance(v, Path) else v for k, v in (defaults or {}).items()
+             if v is not None}
+    path = Path(path)
+    base = path.absolute().parent
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise ManifestError(f"manifest {path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ManifestError(f"manifest {path}: cannot be read ({exc})") from None
+    trials = []
+    if path.suffix.lower() == ".csv":
+        rows = list(csv.DictReader(text.splitlines()))
+        if not rows or "video" not in rows[0]:
+            raise ManifestError(f"manifest {path}: needs a header row with a 'video' column "
+                                "and one row per trial")
+        for i, row in enumerate(rows, start=2):
+            if None in row:
+                raise ManifestError(f"manifest {path}: line {i}: more cells than columns")
+            known = {k: v.strip() if isinstance(v, str) else v for k, v in row.items()
+                     if k in _TRIAL_KEYS - {"labels"}}
+            labels = {k: v.strip() for k, v in row.items()
+                      if k not in _TRIAL_KEYS and v and v.strip()}
+            trials.append(_trial_from({**known, "labels": labels}, base, outer,
+                                      f"manifest {path}: line {i}"))
+    else:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ManifestError(f"manifest {path}: not valid TOML ({exc})") from None
+        unknown = set(data) - {"defaults", "trial"}
+        if unknown:
+            raise ManifestError(f"manifest {path}: unknown key {sorted(unknown)[0]!r} "
+                                "(expected [defaults] and [[trial]] tables)")
+        defaults = data.get("defaults", {})
+        if not isinstance(defaults, dict):
+            raise ManifestError(f"manifest {path}: 'defaults' must be a table")
+        bad = set(defaults) - (_TRIAL_KEYS - {"video", "name"})
+        if bad:
+            raise ManifestError(f"manifest {path}: [defaults]: unknown key {sorted(bad)[0]!r}")
+        entries = data.get("trial", [])
+        if not isinstance(entries, list) or not entries:
+            raise ManifestError(f"manifest {path}: no [[trial]] tables")
+        for i, entry in enumerate(entries, start=1):
+            if not isinstance(entry, dict):
+                raise ManifestError(f"manifest {path}: trial {i} must be a table")
+            trials.append(_trial_from(entry, base, {**outer, **defaults},
+                                      f"manifest {path}: trial {i}"))
+    _check_names(trials, f"manifest {path}")
+    return trials
+
+
+# ------------------------------------------------------------------------------------------
+# one trial
+# ------------------------------------------------------------------------------------------
+def _file_hash(path: Path) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
+
+
+def _video_hash(path: Path) -> str:
+    if path.is_dir():  # a folder of numbered images: names and contents
+        h = hashlib.sha256()
+        for f in sorted(p for p in path.iterdir() if p.is_file()):
+            h.update(f.name.encode() + b"\0" + _file_hash(f).encode())
+        return h.hexdigest()
+    return _file_hash(path)
+
+
+def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
+    """Everything the trial's result depends on, hashed (``inputs.json``)."""
+    record = {
+        "video": str(trial.video),
+        "video_sha256": _video_hash(trial.video),
+        "robot_sha256": _file_hash(trial.robot or default_robot_path()),
+        "camera_sha256": _file_hash(trial.camera) if trial.camera else None,
+        "fps": trial.fps,
+        "options": dataclasses.asdict(options),
+        "program_version": __version__,
+    }
+    key = {k: v for k, v in record.items() if k != "video"}   # moving the files is fine
+    record["key"] = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+    return record
+
+
+def _complete(folder: Path, key: str) -> dict | None:
+    """The summary of a finished trial folder with this input key, else None."""
+    try:
+        if json.loads((folder / INPUTS_FILE).read_text()).get("key") != key:
+            return None
+        if not all((folder / f).is_file() for f in TRIAL_FILES):
+            return None
+        return json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _remove_stale_stages(out_dir: Path, name: str) -> None:
+    for prefix in (f".{name}.partial-", f".{name}.old-"):
+        for p in out_dir.glob(prefix + "*"):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
+              force: bool = False) -> Outcome:
+    """Analyse one trial into ``out_dir/<name>/`` unless an identical result is there.
+
+    Never raises for a bad trial: the error is in the outcome. Runs on one core (no
+    overlapping worker process, single-threaded decoding), as trials run side by side.
+    """
+    from .analysis import analyse_video
+    from .calibrate import load_camera
+    from .report.trial import read_frames, strip_frames, trial_images, write_trial
+    from .robot import load_robot
+
+    out_dir = Path(out_dir)
+    start = time.perf_counter()
+    caught: list[str] = []
+    try:
+        inputs = trial_inputs(trial, options)
+    except OSError as exc:
+        where = trial.video if not trial.video.exists() else exc.filename or trial.video
+        reason = "file not found" if isinstance(exc, FileNotFoundError) else exc.strerror
+        return Outcome(trial, "failed", error=f"{where}: {reason}",
+                       seconds=time.perf_counter() - start)
+    folder = out_dir / trial.name
+    if not force:
+        summary = _complete(folder, inputs["key"])
+        if summary is not None:
+            return Outcome(trial, "ok", reused=True, summary=summary, inputs=inputs,
+                           seconds=time.perf_counter() - start)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        _remove_stale_stages(out_dir, trial.name)
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            spec = load_robot(trial.robot)
+            camera = load_camera(trial.camera) if trial.camera else None
+            result = analyse_video(
+                trial.video, spec=spec, camera=camera, fps=trial.fps, backend=options.backend,
+                polarity=options.markers, marker_diameter_px=options.marker_diameter_px,
+                frames=options.frames, overlap=False, decode_threads=1,
+                exposure_s=None if options.exposure_ms is None else options.exposure_ms * 1e-3)
+            images = trial_images(result)
+            if "frames" not in images:
+                images = trial_images(result, read_frames(
+                    trial.video, strip_frames(result), fps=result.kinematics.fps,
+                    backend=options.backend, offset=options.frames[0]))
+            write_trial(result, out_dir, images=images, name=trial.name,
+                        extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
+        caught = [str(w.message) for w in seen]
+        return Outcome(trial, "ok", summary=result.summary, warnings=caught, inputs=inputs,
+                       seconds=time.perf_counter() - start)
+    except PipelineError as exc:
+        error = str(exc)
+    except Exception as exc:  # a bug must not take the batch down; it is reported as such
+        error = f"{trial.video}: internal error ({type(exc).__name__}: {exc})"
+    return Outcome(trial, "failed", error=error, warnings=caught, inputs=inputs,
+                   seconds=time.perf_counter() - start)
+
+
+# ------------------------------------------------------------------------------------------
+# many trials
+# ------------------------------------------------------------------------------------------
+def _pool_context():
+    fork = "fork" in mp.get_all_start_methods() and threading.active_count() == 1
+    return mp.get_context("fork" if fork else "spawn")
+
+
+def _run_local(trials, options, out_dir, jobs, force, report):
+    outcomes: dict[int, Outcome] = {}
+    todo = list(range(len(trials)))
+    if jobs == 1:
+        for i in todo:
+            outcomes[i] = run_trial(trials[i], options, out_dir, force=force)
+            report(outcomes[i])
+        return outcomes
+    for attempt in range(2):   # a worker killed by the system breaks the pool: retry once
+        broken = []
+        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)),
+                                    mp_context=_pool_context()) as pool:
+            futures = {pool.submit(run_trial, trials[i], options, out_dir, force=force): i
+                       for i in todo}
+            for fut in cf.as_completed(futures):
+                i = futures[fut]
+                try:
+                    outcomes[i] = fut.result()
+                except cf.process.BrokenProcessPool:
+                    broken.append(i)
+                    continue
+                report(outcomes[i])
+        if not broken:
+            break
+        todo = sorted(broken)
+        force = False     # what finished before the break is kept
+    for i in todo:
+        if i not in outcomes:
+            outcomes[i] = Outcome(trials[i], "failed", error=f"{trials[i].video}: the worker "
+                                  "process analysing it died (out of memory?)")
+            report(outcomes[i])
+    return outcomes
+
+
+def _run_dask(trials, options, out_dir, scheduler, force, report):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise PipelineError("--scheduler needs Dask's distributed scheduler: pip install "
+                            "'pipeline[cluster]'") from None
+    try:
+        client = Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise PipelineError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+    outcomes: dict[int, Outcome] = {}
+    with client:
+        futures = client.map(run_trial, trials, options=options, out_dir=str(out_dir),
+                             force=force, pure=False,
+                             key=[f"analyse-{t.name}-{os.urandom(4).hex()}" for t in trials])
+        index = {f.key: i for i, f in enumerate(futures)}
+        for fut in as_completed(futures):
+            i = index[fut.key]
+            try:
+                outcomes[i] = fut.result()
+            except Exception as exc:  # the worker died or lost the task
+                outcomes[i] = Outcome(trials[i], "failed", error=f"{trials[i].video}: the "
+                                      f"Dask task failed ({type(exc).__name__}: {exc})")
+            report(outcomes[i])
+    return outcomes
+
+
+def run_batch(trials: Sequence[Trial], out_dir: str | Path, *,
+              options: TrialOptions = TrialOptions(), jobs: int | None = None,
+              scheduler: str | None = None, force: bool = False,
+              report: Callable[[Outcome], None] | None = None) -> list[Outcome]:
+    """Run every trial (in parallel processes, or on a Dask cluster) and return their
+    outcomes in the trials' order. ``report`` is called as each trial finishes.
+
+    ``jobs`` defaults to one per core; ``force`` redoes trials that are already complete.
+    """
+    out_dir = Path(out_dir).absolute()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    report = report or (lambda outcome: None)
+    if not trials:
+        return []
+    if scheduler:
+        outcomes = _run_dask(trials, options, out_dir, scheduler, force, report)
+    else:
+        jobs = jobs or os.cpu_count() or 1
+        if jobs < 1:
+            raise ValueError("jobs must be >= 1")
+        outcomes = _run_local(trials, options, out_dir, jobs, force, report)
+    return [outcomes[i] for i in range(len(trials))]
+
+
+# ------------------------------------------------------------------------------------------
+# tables
+# ------------------------------------------------------------------------------------------
+def _group_names(outcomes: Sequence[Outcome]) -> list[str]:
+    """The group of each trial: trials with the same labels and the same robot spec (by
+    content) form a group, named by the labels and the spec file."""
+    names, keys = [], []
+    for o in outcomes:
+        t = o.trial
+        spec = t.robot.stem if t.robot else "demonstrator"
+        names.append(f"{t.label_text} · {spec}" if t.labels else spec)
+        keys.append((t.labels, o.inputs.get("robot_sha256") or str(t.robot)))
+    by_name: dict[str, set] = {}
+    for n, k in zip(names, keys):
+        by_name.setdefault(n, set()).add(k)
+    return [f"{n} [{k[1][:8]}]" if len(by_name[n]) > 1 else n for n, k in zip(names, keys)]
+
+
+def batch_table(outcomes: Sequence[Outcome]) -> pd.DataFrame:
+    """One row per trial: name, video, labels, group, status, error, then every summary
+    field (nested keys joined by dots; lists as JSON)."""
+    rows = []
+    for o, group in zip(outcomes, _group_names(outcomes)):
+        t = o.trial
+        row = {"trial": t.name, "video": str(t.video), "group": group,
+               "status": o.status, "reused": o.reused, "error": o.error,
+               "warnings": " | ".join(o.warnings), "robot": str(t.robot or ""),
+               "camera": str(t.camera or ""), "seconds": round(o.seconds, 3)}
+        row.update({f"label.{k}": v for k, v in t.labels})
+        if o.summary:
+            flat = pd.json_normalize(o.summary, sep=".").iloc[0].to_dict()
+            row.update({k: json.dumps(v) if isinstance(v, (list, dict)) else v
+                        for k, v in flat.items()})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def group_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per group (in order of appearance): trials, successful trials, and mean and sample
+    sd (ddof 1) of each :data:`GROUP_METRICS` column over the successful trials."""
+    ok = table[table["status"] == "ok"]
+    rows = []
+    for group in dict.fromkeys(table["group"]):
+        sel = ok[ok["group"] == group]
+        row = {"group": group, "trials": int((table["group"] == group).sum()),
+               "ok": len(sel)}
+        if len(sel) and "robot.body_mass_fraction" in sel:
+            row["body_mass_fraction"] = float(sel["robot.body_mass_fraction"].iloc[0])
+            row["robot"] = sel["robot.spec"].iloc[0]
+        for column in GROUP_METRICS:
+            values = pd.to_numeric(sel[column], errors="coerce") if column in sel else \
+                pd.Series(dtype=float)
+            row[f"{column}.mean"] = float(values.mean()) if len(values) else math.nan
+            row[f"{column}.sd"] = float(values.std(ddof=1)) if len(values) > 1 else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,266 @@
+"""Batches: manifests, group statistics, the batch report, failures, resume, Dask."""
+
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.batch import ManifestError, load_manifest
+from pipeline.cli import main
+from pipeline.render import Sensor, default_camera, render_trial
+from pipeline.samples import payload_robot
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+GROUPS = {"baseline": ["t1", "t2", "t3"], "payload 150 g body": ["p1", "p2", "p3"]}
+METRICS = {"takeoff.knee_angle_deg": ("takeoff", "knee_angle_deg"),
+           "takeoff.com_vertical_velocity_mps": ("takeoff", "com_vertical_velocity_mps"),
+           "efficiency": ("efficiency",), "jump_height_m": ("jump_height_m",)}
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory, demonstrator):
+    """Six small rendered trials: three of the demonstrator and three with a payload, at
+    slightly different charged angles, and a manifest of them."""
+    folder = tmp_path_factory.mktemp("clips")
+    cam = default_camera(320, 400, scale_px_per_m=360.0, focal_px=640.0)
+    heavy = payload_robot()
+    (folder / "payload.toml").write_text(heavy.to_toml())
+    entries = []
+    for k, (name, angle) in enumerate(zip(GROUPS["baseline"] + GROUPS["payload 150 g body"],
+                                          (24.0, 25.0, 26.0, 24.5, 25.0, 25.5))):
+        spec = demonstrator if name.startswith("t") else heavy
+        render_trial(spec, folder / f"{name}.mp4", camera=cam, sensor=Sensor(exposure_s=1e-3),
+                     charged_angle_rad=math.radians(angle), flight_frames=30, seed=k,
+                     codec="mp4v")
+        group = "baseline" if name.startswith("t") else "payload 150 g body"
+        robot = "" if name.startswith("t") else 'robot = "payload.toml"\n'
+        entries.append(f'[[trial]]\nvideo = "{name}.mp4"\nlabel = "{group}"\n{robot}')
+    (folder / "trials.toml").write_text("[defaults]\nfps = 1000\n\n" + "\n".join(entries))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def batch(clips, tmp_path_factory):
+    out = tmp_path_factory.mktemp("batch")
+    assert main(["--manifest", str(clips / "trials.toml"), "--out", str(out),
+                 "--jobs", "2"]) == 0
+    return out
+
+
+def _get(summary, path):
+    for key in path:
+        summary = summary[key]
+    return summary
+
+
+def test_group_means_and_sds_equal_the_trial_summaries(batch):
+    table = pd.read_csv(batch / "batch_summary.csv")
+    groups = pd.read_csv(batch / "batch_groups.csv")
+    assert sorted(table["trial"]) == sorted(GROUPS["baseline"] + GROUPS["payload 150 g body"])
+    assert (table["status"] == "ok").all()
+    assert len(groups) == 2
+    for label, names in GROUPS.items():
+        row = groups[groups["group"].str.startswith(label)]
+        assert len(row) == 1 and row["ok"].item() == 3
+        for column, path in METRICS.items():
+            values = [_get(json.loads((batch / n / "summary.json").read_text()), path)
+                      for n in names]
+            assert row[f"{column}.mean"].item() == pytest.approx(np.mean(values), rel=1e-12)
+            assert row[f"{column}.sd"].item() == pytest.approx(np.std(values, ddof=1),
+                                                               rel=1e-9)
+        # the rows of the table are the trials' summaries
+        for n in names:
+            s = json.loads((batch / n / "summary.json").read_text())
+            r = table[table["trial"] == n].iloc[0]
+            assert r["efficiency"] == pytest.approx(s["efficiency"], rel=1e-12)
+            assert r["label.label"] == label
+    # the payload group is heavier at the body, so the report plots efficiency against it
+    assert (batch / "batch_mass_fraction.png").stat().st_size > 0
+    assert groups["body_mass_fraction"].nunique() == 2
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (installed by .ci/run)")
+def test_batch_report_renders_in_chromium(batch):
+    html = (batch / "batch_report.html").read_text()
+    for name in GROUPS["baseline"]:
+        assert f"href='{name}/report.html'" in html
+    dom = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+                          "--dump-dom", (batch / "batch_report.html").as_uri()],
+                         capture_output=True, text=True, timeout=120).stdout
+    assert 'data-images-loaded="2"' in dom
+    assert "payload 150 g body" in dom and "Groups" in dom
+
+
+def test_a_failed_trial_does_not_stop_the_others(clips, tmp_path, capsys):
+    bad = tmp_path / "broken.mp4"
+    bad.write_bytes((clips / "t1.mp4").read_bytes()[:20_000])
+    videos = [clips / "t1.mp4", bad, tmp_path / "absent.mp4", clips / "t2.mp4"]
+    assert main([*map(str, videos), "--out", str(tmp_path / "out"), "--fps", "1000"]) == 1
+    out = capsys.readouterr().out
+    table = pd.read_csv(tmp_path / "out" / "batch_summary.csv").set_index("trial")
+    assert table.loc["t1", "status"] == "ok" and table.loc["t2", "status"] == "ok"
+    assert table.loc["broken", "status"] == "failed" and str(bad) in table.loc["broken", "error"]
+    assert "file not found" in table.loc["absent", "error"]
+    assert not (tmp_path / "out" / "broken").exists()
+    assert not (tmp_path / "out" / "absent").exists()
+    assert "2 of 4 trials failed" in out
+    assert "failed: " in (tmp_path / "out" / "batch_report.html").read_text()
+
+
+def test_rerun_skips_unchanged_trials_and_redoes_changed_ones(clips, tmp_path, capsys):
+    work = tmp_path / "clips"
+    shutil.copytree(clips, work)
+    manifest = work / "trials.toml"
+    out = tmp_path / "out"
+    assert main(["--manifest", str(manifest), "--out", str(out)]) == 0
+    first = {n: (out / n / "summary.json").read_text() for n in ("t1", "p1")}
+    capsys.readouterr()
+    assert main(["--manifest", str(manifest), "--out", str(out)]) == 0
+    table = pd.read_csv(out / "batch_summary.csv")
+    assert table["reused"].all()
+    assert capsys.readouterr().out.count(": reused") == 6
+    # a different spring in the payload spec: those three are analysed again
+    spec = work / "payload.toml"
+    spec.write_text(spec.read_text().replace("stiffness_per_knee_Nm_per_rad = 0.7",
+                                             "stiffness_per_knee_Nm_per_rad = 0.72"))
+    assert main(["--manifest", str(manifest), "--out", str(out)]) == 0
+    table = pd.read_csv(out / "batch_summary.csv").set_index("trial")
+    assert not table.loc[["p1", "p2", "p3"], "reused"].any()
+    assert table.loc[["t1", "t2", "t3"], "reused"].all()
+    assert (out / "t1" / "summary.json").read_text() == first["t1"]
+    assert (out / "p1" / "summary.json").read_text() != first["p1"]
+    # --force analyses everything again
+    assert main(["--manifest", str(manifest), "--out", str(out), "--force"]) == 0
+    assert not pd.read_csv(out / "batch_summary.csv")["reused"].any()
+
+
+def test_killed_batch_resumes_without_loss_or_duplicates(clips, tmp_path):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "pipeline.cli", "--manifest", str(clips / "trials.toml"),
+           "--out", str(out), "--jobs", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(out.glob("*/inputs.json")) and time.monotonic() < deadline:
+            assert proc.poll() is None, "the batch ended before it could be killed"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    done_before = {p.parent.name: p.parent.joinpath("summary.json").read_text()
+                   for p in out.glob("*/inputs.json")}
+    assert 1 <= len(done_before) < 6
+    # what a kill can leave behind: a staging folder, and a folder that is not complete
+    (out / ".p3.partial-x1y2").mkdir()
+    (out / ".p3.partial-x1y2" / "summary.json").write_text("{}")
+    half = next(n for n in ("p3", "p2", "p1") if n not in done_before)
+    (out / half).mkdir(exist_ok=True)
+    (out / half / "summary.json").write_text('{"half": true}')
+    assert main(["--manifest", str(clips / "trials.toml"), "--out", str(out)]) == 0
+    table = pd.read_csv(out / "batch_summary.csv")
+    assert sorted(table["trial"]) == ["p1", "p2", "p3", "t1", "t2", "t3"]   # no duplicates
+    assert (table["status"] == "ok").all()
+    reused = set(table.loc[table["reused"], "trial"])
+    assert reused == set(done_before)          # finished trials kept, nothing else taken
+    for name, text in done_before.items():
+        assert (out / name / "summary.json").read_text() == text
+    assert "half" not in json.loads((out / half / "summary.json").read_text())
+    folders = sorted(p.name for p in out.iterdir() if p.is_dir())
+    assert folders == ["p1", "p2", "p3", "t1", "t2", "t3"]       # no staging folders left
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_dask_cluster_gives_the_same_batch_summary(clips, batch, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler",
+                                  "--host", "127.0.0.1", "--port", str(port),
+                                  "--no-dashboard"], **quiet)
+    worker = None
+    try:
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker",
+                                   address, "--nthreads", "1", "--nworkers", "1",
+                                   "--no-dashboard", "--host", "127.0.0.1"], **quiet)
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with distributed.Client(address, timeout="5s") as client:
+                    client.wait_for_workers(1, timeout=60)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the Dask scheduler did not start"
+                time.sleep(0.5)
+        out = tmp_path / "dask"
+        assert main(["--manifest", str(clips / "trials.toml"), "--out", str(out),
+                     "--scheduler", address]) == 0
+    finally:
+        for p in (worker, scheduler):
+            if p is not None:
+                p.terminate()
+        for p in (worker, scheduler):
+            if p is not None:
+                p.wait(timeout=30)
+    local = pd.read_csv(batch / "batch_summary.csv").set_index("trial").sort_index()
+    remote = pd.read_csv(out / "batch_summary.csv").set_index("trial").sort_index()
+    assert list(local.columns) == list(remote.columns)
+    skip = {"seconds", "reused"}
+    for column in local.columns:
+        if column in skip:
+            continue
+        a, b = local[column], remote[column]
+        if pd.api.types.is_numeric_dtype(a) and pd.api.types.is_numeric_dtype(b):
+            np.testing.assert_allclose(a.to_numpy(float), b.to_numpy(float), rtol=1e-9,
+                                       equal_nan=True, err_msg=column)
+        else:
+            assert a.fillna("").astype(str).tolist() == b.fillna("").astype(str).tolist(), column
+    for name in local.index:
+        assert (out / name / "report.html").is_file()
+
+
+def test_csv_manifest_with_labels(tmp_path):
+    (tmp_path / "m.csv").write_text("video,fps,payload_g,position\n"
+                                    "a.mp4,1000,150,body\nsub/b.mp4,,0,\n")
+    trials = load_manifest(tmp_path / "m.csv")
+    assert [t.name for t in trials] == ["a", "b"]
+    assert trials[0].fps == 1000.0 and trials[1].fps is None
+    assert trials[0].labels == (("payload_g", "150"), ("position", "body"))
+    assert trials[1].labels == (("payload_g", "0"),)
+    assert trials[1].video == (tmp_path / "sub" / "b.mp4").absolute()
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[[trial]]\nvidoe = "a.mp4"\n', "trial 1: unknown key 'vidoe'"),
+    ('[[trial]]\nlabel = "x"\n', "trial 1: missing key 'video'"),
+    ('[[trial]]\nvideo = "a.mp4"\nfps = -5\n', "'fps' must be > 0"),
+    ('[[trial]]\nvideo = "a.mp4"\n[[trial]]\nvideo = "x/a.mp4"\n', "would both write 'a/'"),
+    ('[defaults]\ncolour = 1\n[[trial]]\nvideo = "a.mp4"\n', "[defaults]: unknown key"),
+    ("[[trial]\n", "not valid TOML"),
+    ("", "no [[trial]] tables"),
+])
+def test_bad_manifests_name_the_file_and_the_problem(tmp_path, capsys, text, message):
+    manifest = tmp_path / "trials.toml"
+    manifest.write_text(text)
+    with pytest.raises(ManifestError) as info:
+        load_manifest(manifest)
+    assert str(manifest) in str(info.value) and message in str(info.value)
+    assert main(["--manifest", str(manifest), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "out" / "batch_summary.csv").exists()
