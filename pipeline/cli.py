@@ -594,12 +594,146 @@ def analyse_batch(args) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
+# -- sweep ---------------------------------------------------------------------------------
+def _sweep_parser() -> argparse.ArgumentParser:
+    from .sweep import MOVABLE, PRESETS
+
+    p = argparse.ArgumentParser(
+        prog="analyse sweep",
+        description="Design studies with the batched linkage model: a preset reproducing one "
+                    "of the paper's design figures, or what-if changes to your robot. Writes "
+                    "DIR/sweep-<name>/<name>.csv, .png and .svg.")
+    p.add_argument("preset", nargs="?", choices=PRESETS, metavar="PRESET",
+                   help=f"one of {', '.join(PRESETS)} (or none, with --move or "
+                        "--stiffness-factor)")
+    p.add_argument("--robot", type=Path, default=None, metavar="ROBOT.toml",
+                   help="robot spec (default: the shipped demonstrator)")
+    p.add_argument("--charged-angle", type=float, default=25.0, metavar="DEG",
+                   help="charged knee angle (default 25)")
+    p.add_argument("--move", action="append", default=[], metavar="SOURCE:TARGET",
+                   help=f"what if: move 0–100 %% of a part's mass to another part ({', '.join(MOVABLE)}); "
+                        "repeat to move several")
+    p.add_argument("--stiffness-factor", type=_factors, default=None, metavar="F[,F...]",
+                   help="what if: the springs' stiffness scaled by each factor")
+    p.add_argument("--payload-g", type=float, default=200.0, metavar="G",
+                   help="payload preset: the mass shared between body and foot (default 200)")
+    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+                   help="output folder (default: results)")
+    return p
+
+
+def _factors(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got "
+                                         f"{text!r}") from None
+    if not values or any(not (math.isfinite(v) and v > 0) for v in values):
+        raise argparse.ArgumentTypeError(f"stiffness factors must be > 0, got {text!r}")
+    return values
+
+
+def _sweep_lines(name: str, table, spec) -> list[str]:
+    """A few lines of the headline numbers of a sweep."""
+    import numpy as np
+
+    lines = []
+    if name == "payload":
+        for model, g in table.groupby("model", sort=False):
+            best = g.loc[g["body_mass_fraction"].idxmax()]
+            lines.append(f"  {model:11} at body-mass fraction {best['body_mass_fraction']:.1%}: "
+                         f"efficiency {best['efficiency']:.3f}, h/d "
+                         f"{best['normalised_jump_height']:.2f}")
+    elif name in ("force", "height"):
+        alpha = table.attrs["current_alpha"]
+        for model, g in table.groupby("model", sort=False):
+            here = float(np.interp(math.log(alpha), np.log(g["alpha"]), g["efficiency"]))
+            h = float(np.interp(math.log(alpha), np.log(g["alpha"]),
+                                g["normalised_jump_height"]))
+            lines.append(f"  {model:24} at α = {alpha:.1f}: efficiency {here:.3f}, h/d "
+                         f"{h:.2f}; up to α = {g['alpha'].max():g}: efficiency at most "
+                         f"{g['efficiency'].max():.3f}")
+    elif name == "prismatic":
+        for f, g in table.groupby("body_mass_fraction", sort=False):
+            lines.append(f"  body-mass fraction {f:g}: {g['classification'].iloc[0]} take-off "
+                         f"after {g['takeoff_time_s'].iloc[0] * 1e3:.1f} ms, efficiency "
+                         f"{g['efficiency'].iloc[0]:.3f}")
+    elif name == "baton":
+        for k, g in table.groupby("normalised_stiffness", sort=False):
+            lines.append(f"  k_r/mgd = {k:g}: {g['classification'].iloc[0]} take-off at "
+                         f"{g['takeoff_angle_deg'].iloc[0]:.1f}° (natural angle "
+                         f"{g['natural_angle_deg'].iloc[0]:g}°)")
+    else:
+        lines.append(f"  {'moved':>6} {'body frac':>9} {'springs':>8} {'angle':>8} "
+                     f"{'v (m/s)':>8} {'efficiency':>10} {'h/d':>6}")
+        for _, r in table.iterrows():
+            if len(table) > 12 and round(r["share_moved"] * 100) % 25:
+                continue
+            angle = (f"{r['takeoff_knee_angle_deg']:7.1f}°" if r["took_off"] else
+                     "     —  ")
+            lines.append(f"  {r['share_moved']:6.0%} {r['body_mass_fraction']:9.3f} "
+                         f"{r['stiffness_factor']:7.2f}× {angle} "
+                         f"{r['com_vertical_velocity_mps']:8.3f} {r['efficiency']:10.3f} "
+                         f"{r['normalised_jump_height']:6.2f}")
+    return lines
+
+
+def cmd_sweep(argv: Sequence[str]) -> int:
+    from . import sweep
+    from .output import staged_dir
+    from .report.sweep import sweep_figure
+    from .robot import load_robot
+
+    parser = _sweep_parser()
+    args = parser.parse_args(argv)
+    what_if = bool(args.move) or args.stiffness_factor is not None
+    if args.preset and what_if:
+        parser.error("give a preset or --move/--stiffness-factor, not both")
+    if not args.preset and not what_if:
+        parser.error("give a preset or --move/--stiffness-factor")
+    if not 0.0 < args.charged_angle < 180.0:
+        parser.error(f"--charged-angle must be in (0, 180), got {args.charged_angle:g}")
+    try:
+        moves = [sweep.parse_move(m) for m in args.move]
+    except ValueError as exc:
+        parser.error(str(exc))
+    spec = load_robot(args.robot)
+    charged = math.radians(args.charged_angle)
+    name = args.preset or "what-if"
+    if name == "prismatic":
+        table = sweep.prismatic()
+    elif name == "baton":
+        table = sweep.baton()
+    elif name == "payload":
+        if not args.payload_g >= 0:
+            parser.error("--payload-g must be >= 0")
+        table = sweep.payload(spec, payload_kg=args.payload_g / 1e3, charged_angle_rad=charged)
+    elif name in ("force", "height"):
+        table = getattr(sweep, name)(spec, charged_angle_rad=charged)
+    else:
+        table = sweep.what_if(spec, moves=moves, stiffness_factors=args.stiffness_factor or
+                              [1.0], charged_angle_rad=charged)
+    fig = sweep_figure(name, table)
+    folder = args.out / f"sweep-{name}"
+    with staged_dir(folder) as tmp:
+        table.to_csv(tmp / f"{name}.csv", index=False)
+        fig.savefig(tmp / f"{name}.png", dpi=110)
+        fig.savefig(tmp / f"{name}.svg")
+    about = "" if name in ("prismatic", "baton") else f" ({spec.name})"
+    print(f"sweep {name}{about}: {len(table)} rows")
+    print("\n".join(_sweep_lines(name, table, spec)))
+    print(f"wrote {folder}/ ({name}.csv, {name}.png, {name}.svg)")
+    return EXIT_OK
+
+
 # -- dispatch ------------------------------------------------------------------------------
 VERBS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "calibrate": (cmd_calibrate, "camera intrinsics and distortion from checkerboard photos"),
     "render": (cmd_render, "render synthetic footage of a trial with exact ground truth"),
     "track": (cmd_track, "track the joint markers of a video into tracks.csv"),
     "simulate": (cmd_simulate, "simulate a robot spec's take-off with the linkage model"),
+    "sweep": (cmd_sweep, "design studies: the paper's design figures, what-if changes to a "
+                         "robot"),
 }
 
 
@@ -659,6 +793,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("analyse: interrupted", file=sys.stderr)
         return 130
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,7 +11,7 @@ from pipeline.model.linkage import simulate
 def test_help_lists_every_verb(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    for verb in ("simulate", "render", "track"):
+    for verb in ("analysing", "calibrate", "render", "simulate", "sweep", "track"):
         assert verb in out
 
 
