@@ -12,11 +12,13 @@ import logging
 import math
 import multiprocessing as mp
 import threading
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 from . import G_MPS2, __version__
+from .errors import PipelineWarning
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, nominal
 from .kinematics import Kinematics, extend, measure
@@ -26,6 +28,9 @@ from .tracking import Tracks, track
 from .video import open_video
 
 log = logging.getLogger(__name__)
+
+SPEC_MISMATCH_PERCENT = 15.0
+"""A take-off velocity this far (%) from the spec's model draws a warning about the spec."""
 
 __all__ = ["TrialResult", "analyse_video", "trial_summary"]
 
@@ -184,6 +189,12 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     else:
         plane, kin, fitted, nom = _measure_tracks(tracks, video, spec, camera, exposure_s)
     summary = trial_summary(video, spec, tracks, plane, kin, fitted, nom, frame_offset=start)
+    off = (summary["measured_vs_model_percent"] or {}).get("com_vertical_velocity")
+    if off is not None and abs(off) > SPEC_MISMATCH_PERCENT:
+        warnings.warn(f"{video}: the measured take-off velocity is {abs(off):.0f} % "
+                      f"{'below' if off < 0 else 'above'} the robot spec's model: does the "
+                      f"spec ({spec.source}) describe this robot (masses, springs)?",
+                      PipelineWarning, stacklevel=2)
     return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, images)
 
 

@@ -151,3 +151,10 @@ def test_bad_spec_and_camera_files(samples, tmp_path, capsys):
     assert main([str(samples / "demonstrator.mp4"), "--camera", str(cam),
                  "--out", str(tmp_path / "o")]) == 1
     assert "made for 640x480 images" in capsys.readouterr().err
+
+
+def test_a_spec_that_does_not_fit_the_robot_draws_a_warning(samples, tmp_path, capsys):
+    # the payload clip analysed with the plain demonstrator's spec: the robot is 200 g heavier
+    assert main([str(samples / "payload.mp4"), "--fps", "1000", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "below the robot spec's model" in err and "payload.mp4" in err
