@@ -19,7 +19,7 @@ from pathlib import Path
 
 from pipeline.analysis import analyse_video
 from pipeline.render import Sensor, default_camera, render_trial
-from pipeline.report.trial import trial_images, write_trial
+from pipeline.report.trial import write_trial
 from pipeline.robot import load_robot
 from pipeline.video import available_backends, open_video
 
@@ -33,8 +33,7 @@ def make_clip(path: Path, codec: str) -> None:
 def analyse_once(clip: Path, out: Path, spec) -> float:
     start = time.perf_counter()
     result = analyse_video(clip, spec=spec)
-    images = result.images if result.images is not None else trial_images(result)
-    write_trial(result, out, images=images)
+    write_trial(result, out, images=result.images)
     return time.perf_counter() - start
 
 

@@ -73,7 +73,7 @@ def _strip(res: LinkageResult) -> LinkageResult:
     return dataclasses.replace(res, solution=None)
 
 
-def _early_main(conn, video, spec, camera, exposure_s, backend, offset, fps) -> None:
+def _early_main(conn, video, spec, camera, exposure_s, backend, offset) -> None:
     """Forked worker: measure, fit and draw from the first part of the tracks."""
     try:
         tracks = conn.recv()
@@ -82,16 +82,13 @@ def _early_main(conn, video, spec, camera, exposure_s, backend, offset, fps) -> 
     if tracks is None:
         return
     try:
-        from .report.trial import read_frames, strip_frames, trial_images
+        from .report.trial import trial_images
 
         plane, kin, fitted, nom = _measure_tracks(tracks, video, spec, camera, exposure_s)
         fitted = dataclasses.replace(fitted, model=_strip(fitted.model))
         nom = _strip(nom)
         partial = TrialResult(video, spec, tracks, plane, kin, fitted, nom, {})
-        images = trial_images(partial)          # the strip from the tracker's crops
-        if "frames" not in images:
-            images = trial_images(partial, read_frames(video, strip_frames(partial), fps=fps,
-                                                       backend=backend, offset=offset))
+        images = trial_images(partial, backend=backend, offset=offset)
         conn.send(("ok", plane, kin, fitted, nom, images))
     except BaseException as exc:  # the parent redoes the work and reports it properly
         try:
@@ -172,7 +169,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
         if check_frame_rate:
             src.check_frame_rate()
         if overlap and _EarlyAnalysis.possible():
-            early = _EarlyAnalysis(video, spec, camera, exposure_s, backend, start, src.fps)
+            early = _EarlyAnalysis(video, spec, camera, exposure_s, backend, start)
         try:
             tracks = track(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                            start=start, stop=stop, overlay=overlay, progress=progress,

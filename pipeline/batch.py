@@ -37,7 +37,7 @@ from typing import Callable, Iterable, Sequence
 import pandas as pd
 
 from . import __version__
-from .errors import PipelineError
+from .errors import PipelineError, read_text
 from .robot import default_robot_path
 
 __all__ = ["Trial", "TrialOptions", "Outcome", "ManifestError", "load_manifest",
@@ -199,12 +199,7 @@ def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Tri
              if v is not None}
     path = Path(path)
     base = path.absolute().parent
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise ManifestError(f"manifest {path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ManifestError(f"manifest {path}: cannot be read ({exc})") from None
+    text = read_text(path, "manifest", ManifestError, encoding="utf-8-sig")
     trials = []
     if path.suffix.lower() == ".csv":
         rows = list(csv.DictReader(text.splitlines()))
@@ -307,7 +302,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
     """
     from .analysis import analyse_video
     from .calibrate import load_camera
-    from .report.trial import read_frames, strip_frames, trial_images, write_trial
+    from .report.trial import trial_images, write_trial
     from .robot import load_robot
 
     out_dir = Path(out_dir)
@@ -338,11 +333,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 polarity=options.markers, marker_diameter_px=options.marker_diameter_px,
                 frames=options.frames, overlap=False, decode_threads=1,
                 exposure_s=None if options.exposure_ms is None else options.exposure_ms * 1e-3)
-            images = trial_images(result)
-            if "frames" not in images:
-                images = trial_images(result, read_frames(
-                    trial.video, strip_frames(result), fps=result.kinematics.fps,
-                    backend=options.backend, offset=options.frames[0]))
+            images = trial_images(result, backend=options.backend, offset=options.frames[0])
             write_trial(result, out_dir, images=images, name=trial.name,
                         extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
         caught = [str(w.message) for w in seen]

@@ -23,7 +23,6 @@ Camera file (TOML, written by ``analyse calibrate``)::
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -33,7 +32,7 @@ import numpy as np
 
 from . import columns as col
 from .camera import undistort_points
-from .errors import CalibrationError
+from .errors import CalibrationError, read_toml
 from .robot import RobotSpec
 
 __all__ = ["CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibration",
@@ -84,12 +83,7 @@ class CameraCalibration:
 def load_camera(path: str | Path) -> CameraCalibration:
     """Read and check a camera TOML file."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CalibrationError(f"camera file {path}: file not found") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise CalibrationError(f"camera file {path}: cannot be read ({exc})") from None
+    data = read_toml(path, "camera file", CalibrationError)
     known = {"image_width_px", "image_height_px", "camera_matrix", "distortion",
              "rms_reprojection_px", "boards_used", "scale_m_per_px", "roll_deg"}
     for key in data:

@@ -342,13 +342,15 @@ def _track_parser() -> argparse.ArgumentParser:
 
 
 def cmd_track(argv: Sequence[str]) -> int:
+    from .columns import on_video_clock
     from .output import staged_files
 
     args = _track_parser().parse_args(argv)
     tracks = run_tracking(args.video, args)
     folder = args.out / args.video.stem
     with staged_files(folder) as tmp:
-        tracks.table.to_csv(tmp / "tracks.csv", index=False)
+        on_video_clock(tracks.table, args.frames[0], tracks.fps).to_csv(tmp / "tracks.csv",
+                                                                        index=False)
     detected = tracks.table["detected"].to_numpy().reshape(-1, 4).sum(axis=0)
     print(f"{args.video}: {tracks.n_frames} frames at {tracks.fps:g} fps, markers "
           f"{'light' if tracks.polarity > 0 else 'dark'} {2 * tracks.marker_radius_px:.1f} px; "
@@ -452,7 +454,7 @@ def _positive_int(text: str) -> int:
 def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     """Analyse one video and write its outputs; returns the summary."""
     from .analysis import analyse_video
-    from .report.trial import read_frames, strip_frames, trial_images, write_trial
+    from .report.trial import trial_images, write_trial
 
     start, stop = args.frames
     bar = Progress(f"tracking {video.name}", None) if show_progress else None
@@ -468,11 +470,7 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
             bar.done()
     images = result.images
     if images is None:
-        images = trial_images(result)         # the strip from the tracker's crops
-        if "frames" not in images:
-            images = trial_images(result, read_frames(video, strip_frames(result),
-                                                      fps=result.kinematics.fps,
-                                                      backend=args.backend, offset=start))
+        images = trial_images(result, backend=args.backend, offset=start)
     folder = write_trial(result, args.out, images=images)
     return result.summary, folder
 

@@ -39,3 +39,11 @@ QUALITY = "quality"
 
 JOINTS = ("B", "A", "D", "F")
 """Joint markers: body (top), left knee, right knee, foot."""
+
+
+def on_video_clock(table, offset: int, fps: float):
+    """A per-frame table (``frame``, ``t_s``) with frames and times counted from the video's
+    first frame instead of the first frame analysed (``offset``)."""
+    if not offset:
+        return table
+    return table.assign(**{FRAME: table[FRAME] + offset, T: table[T] + offset / fps})

@@ -1,5 +1,10 @@
 """Exceptions raised by the library; ``cli.py`` turns them into one-line messages."""
 
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
 
 class PipelineError(Exception):
     """Base class: an input or a result the pipeline cannot work with."""
@@ -31,3 +36,22 @@ class FitError(PipelineError):
 
 class PipelineWarning(UserWarning):
     """Something the user should know about an input that can still be analysed."""
+
+
+def read_text(path: Path, what: str, error: type[PipelineError], *,
+              encoding: str = "utf-8") -> str:
+    """The text of an input file, or ``error("<what> <path>: ...")`` saying why not."""
+    try:
+        return Path(path).read_text(encoding=encoding)
+    except FileNotFoundError:
+        raise error(f"{what} {path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{what} {path}: cannot be read ({exc})") from None
+
+
+def read_toml(path: Path, what: str, error: type[PipelineError]) -> dict:
+    """An input TOML file as a mapping, or ``error`` naming the file and the problem."""
+    try:
+        return tomllib.loads(read_text(path, what, error))
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} {path}: not valid TOML ({exc})") from None

@@ -30,7 +30,6 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from . import G_MPS2
 from . import columns as col
 from .camera import Camera
 from .model.flight import FlightSolution, fly

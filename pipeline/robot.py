@@ -27,13 +27,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from .errors import SpecError
+from .errors import SpecError, read_toml
 
 __all__ = ["Masses", "Payload", "RobotSpec", "load_robot", "default_robot_path", "MASS_KEYS"]
 
@@ -236,14 +235,4 @@ def load_robot(path: str | Path | None = None) -> RobotSpec:
         If the file is missing, is not TOML, or any key is missing, unknown or invalid.
     """
     path = default_robot_path() if path is None else Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SpecError(f"robot spec {path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(f"robot spec {path}: cannot be read ({exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"robot spec {path}: not valid TOML ({exc})") from None
-    return RobotSpec.from_mapping(data, source=str(path))
+    return RobotSpec.from_mapping(read_toml(path, "robot spec", SpecError), source=str(path))

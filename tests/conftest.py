@@ -92,6 +92,6 @@ def blurred_trial(demonstrator):
     motion = trial_motion(demonstrator, charged_angle_rad=_math.radians(25),
                           release_time_s=20.37e-3, end_time_s=0.14)
     cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
-    renderer = FrameRenderer(motion, cam, sensor=__import__("pipeline.render", fromlist=["x"])
-                             .Sensor(exposure_s=1e-3, noise_sigma=0.0), seed=0)
+    renderer = FrameRenderer(motion, cam, sensor=Sensor(exposure_s=1e-3, noise_sigma=0.0),
+                             seed=0)
     return motion, NoisyFrames(renderer, 120)

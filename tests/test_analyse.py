@@ -5,6 +5,7 @@ import math
 import shutil
 import subprocess
 
+import pandas as pd
 import pytest
 
 from pipeline.cli import main
@@ -158,3 +159,18 @@ def test_a_spec_that_does_not_fit_the_robot_draws_a_warning(samples, tmp_path, c
     assert main([str(samples / "payload.mp4"), "--fps", "1000", "--out", str(tmp_path)]) == 0
     err = capsys.readouterr().err
     assert "warning:" in err and "below the robot spec's model" in err and "payload.mp4" in err
+
+
+def test_a_frame_range_keeps_the_videos_clock(results, samples, tmp_path):
+    """With --frames 5:, every output counts frames and times from the video's first frame."""
+    full = json.loads((results["demonstrator"] / "summary.json").read_text())
+    assert main([str(samples / "demonstrator.mp4"), "--frames", "5:", "--out",
+                 str(tmp_path)]) == 0
+    part = json.loads((tmp_path / "demonstrator" / "summary.json").read_text())
+    assert part["video"]["first_frame_analysed"] == 5
+    assert part["takeoff"]["frame"] == pytest.approx(full["takeoff"]["frame"], abs=0.2)
+    assert part["release_time_s"] == pytest.approx(full["release_time_s"], abs=5e-4)
+    for name in ("tracks.csv", "timeseries.csv"):
+        table = pd.read_csv(tmp_path / "demonstrator" / name)
+        assert table["frame"].iloc[0] == 5 and table["t_s"].iloc[0] == pytest.approx(0.005)
+        assert table["frame"].iloc[-1] == full["video"]["frames"] - 1

@@ -80,6 +80,14 @@ def test_track_writes_tracks_csv(tmp_path, capsys, samples):
     assert len(table) == 200 and table["t_s"].max() == pytest.approx(0.049)
     assert (tmp_path / "ov.mp4").exists()
     assert "wrote" in capsys.readouterr().out
+    # a later range keeps the video's frame numbers and clock
+    assert main(["track", str(samples / "payload.mp4"), "--out", str(out), "--fps", "1000",
+                 "--frames", "10:50"]) == 0
+    later = pd.read_csv(out / "payload" / "tracks.csv")
+    assert later["frame"].min() == 10 and later["frame"].max() == 49
+    assert later["t_s"].min() == pytest.approx(0.010)
+    same = table[table["frame"] >= 10].reset_index(drop=True)
+    pd.testing.assert_series_equal(later["x_px"], same["x_px"], atol=1e-9)
 
 
 def test_track_warns_about_a_playback_rate(tmp_path, capsys, samples):

@@ -11,7 +11,7 @@ from pipeline.calibrate import load_camera
 from pipeline.errors import MeasurementError, PipelineError
 from pipeline.kinematics import centre_of_mass, compare_velocity_estimates, knee_angles
 from pipeline.model.linkage import Linkage
-from pipeline.render import FrameRenderer, RenderedClip, Sensor, default_camera, trial_motion
+from pipeline.render import FrameRenderer, RenderedClip, default_camera, trial_motion
 from pipeline.samples import payload_robot
 from pipeline.video import open_video
 

@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from ..batch import GROUP_METRICS, Outcome, batch_table, group_table
 from ..output import staged_files
 from . import plus_minus
-from .trial import CSS, _png, _rows
+from .trial import CSS, figure_png
 
 __all__ = ["write_batch", "per_trial_figure", "mass_fraction_figure", "batch_html"]
 
@@ -196,10 +196,10 @@ def write_batch(outcomes: Sequence[Outcome], out_dir: str | Path) -> tuple[pd.Da
     groups = group_table(table)
     images = {}
     if (table["status"] == "ok").any():
-        images["batch_trials"] = _png(per_trial_figure(table, groups))
+        images["batch_trials"] = figure_png(per_trial_figure(table, groups))
         fig = mass_fraction_figure(table, groups)
         if fig is not None:
-            images["batch_mass_fraction"] = _png(fig)
+            images["batch_mass_fraction"] = figure_png(fig)
     with staged_files(Path(out_dir)) as tmp:
         table.to_csv(tmp / "batch_summary.csv", index=False)
         groups.to_csv(tmp / "batch_groups.csv", index=False)

@@ -9,7 +9,6 @@ import base64
 import html
 import io
 import json
-import math
 from pathlib import Path
 
 import cv2
@@ -30,11 +29,11 @@ FIGURES = ("kinematics", "energy", "frames")
 MODEL_COLOURS = {"fit": "#1f77b4", "nominal": "#ff7f0e"}
 
 
-def _events(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
+def _events(ax, result: TrialResult, t0_ms: float) -> None:
     kin = result.kinematics
     for t, label in ((kin.release_time_s, "release"), (kin.takeoff_time_s, "take-off")):
-        ax.axvline(t * 1e3 - t0_ms, color="0.45", ls="--", lw=1)
-        ax.annotate(label, (t * 1e3 - t0_ms, 1.0), xycoords=("data", "axes fraction"),
+        ax.axvline(t * 1e3 + t0_ms, color="0.45", ls="--", lw=1)
+        ax.annotate(label, (t * 1e3 + t0_ms, 1.0), xycoords=("data", "axes fraction"),
                     rotation=90, va="top", ha="right", fontsize=8, color="0.35")
 
 
@@ -48,93 +47,90 @@ def _model_series(result: TrialResult):
     return out
 
 
-def _window(result: TrialResult) -> tuple[float, float]:
+def _window(result: TrialResult, t0_ms: float) -> tuple[float, float]:
     kin = result.kinematics
-    return (kin.release_time_s - 0.008) * 1e3, (kin.takeoff_time_s + 0.030) * 1e3
+    return ((kin.release_time_s - 0.008) * 1e3 + t0_ms,
+            (kin.takeoff_time_s + 0.030) * 1e3 + t0_ms)
 
 
-def knee_angle_panel(ax, result: TrialResult) -> None:
-    kin = result.kinematics
-    ts = kin.timeseries
-    t = ts[col.T].to_numpy() * 1e3
-    ax.plot(t, np.degrees(ts["knee_angle_raw_rad"]), ".", ms=3, color="k", label="measured")
-    for name, tm, mts in _model_series(result):
-        ax.plot(tm * 1e3, np.degrees(mts[col.KNEE_ANGLE]), color=MODEL_COLOURS[name], lw=1.4,
-                label=f"{name} model")
-    ax.axhline(result.spec.natural_angle_deg, color="0.6", lw=0.8, ls=":")
-    _events(ax, result)
-    ax.set_xlim(*_window(result))
+def _finish(ax, result: TrialResult, t0_ms: float, ylabel: str,
+            xlim: tuple[float, float] | None = None) -> None:
+    """Release and take-off marked, the window, labels and legend of a time panel."""
+    _events(ax, result, t0_ms)
+    ax.set_xlim(*(xlim or _window(result, t0_ms)))
     ax.set_xlabel("time (ms)")
-    ax.set_ylabel("knee angle θ (°)")
+    ax.set_ylabel(ylabel)
     ax.legend(fontsize=7, loc="upper left")
 
 
-def com_velocity_panel(ax, result: TrialResult) -> None:
+def knee_angle_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     kin = result.kinematics
     ts = kin.timeseries
-    t = ts[col.T].to_numpy() * 1e3
+    t = ts[col.T].to_numpy() * 1e3 + t0_ms
+    ax.plot(t, np.degrees(ts["knee_angle_raw_rad"]), ".", ms=3, color="k", label="measured")
+    for name, tm, mts in _model_series(result):
+        ax.plot(tm * 1e3 + t0_ms, np.degrees(mts[col.KNEE_ANGLE]), color=MODEL_COLOURS[name],
+                lw=1.4, label=f"{name} model")
+    ax.axhline(result.spec.natural_angle_deg, color="0.6", lw=0.8, ls=":")
+    _finish(ax, result, t0_ms, "knee angle θ (°)")
+
+
+def com_velocity_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
+    kin = result.kinematics
+    ts = kin.timeseries
+    t = ts[col.T].to_numpy() * 1e3 + t0_ms
     v, sd = ts[col.COM_VY].to_numpy(), ts[col.COM_VY + "_sd"].to_numpy()
-    lo, hi = _window(result)
+    lo, hi = _window(result, t0_ms)
     shown = (t >= lo) & (t <= hi) & np.isfinite(v)
     ax.fill_between(t[shown], (v - 2 * sd)[shown], (v + 2 * sd)[shown], color="#d62728",
                     alpha=0.25, lw=0, label="measured ±2 sd")
     ax.plot(t, v, color="#d62728", lw=1.4, label="measured (RTS smoothed)")
     for name, tm, mts in _model_series(result):
-        ax.plot(tm * 1e3, mts[col.COM_VY], color=MODEL_COLOURS[name], lw=1.0, ls="--",
-                label=f"{name} model")
-    ax.errorbar([kin.takeoff_time_s * 1e3], [kin.ballistic_com_vy_mps],
+        ax.plot(tm * 1e3 + t0_ms, mts[col.COM_VY], color=MODEL_COLOURS[name], lw=1.0,
+                ls="--", label=f"{name} model")
+    ax.errorbar([kin.takeoff_time_s * 1e3 + t0_ms], [kin.ballistic_com_vy_mps],
                 yerr=[2 * kin.ballistic_com_vy_sd_mps], fmt="o", ms=4, color="k",
                 label="ballistic fit at take-off")
-    _events(ax, result)
-    ax.set_xlim(lo, hi)
     top = float(np.nanmax(v[shown])) if shown.any() else 1.0
     ax.set_ylim(-0.08 * top, 1.15 * top)
-    ax.set_xlabel("time (ms)")
-    ax.set_ylabel("CoM vertical velocity (m/s)")
-    ax.legend(fontsize=7, loc="upper left")
+    _finish(ax, result, t0_ms, "CoM vertical velocity (m/s)", (lo, hi))
 
 
-def stroke_panel(ax, result: TrialResult) -> None:
+def stroke_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     kin = result.kinematics
     ts = kin.timeseries
-    t = ts[col.T].to_numpy() * 1e3
+    t = ts[col.T].to_numpy() * 1e3 + t0_ms
     ax.plot(t, ts[col.STROKE], color="k", lw=1.4, label="measured |BF| / d")
     for name, tm, mts in _model_series(result):
-        ax.plot(tm * 1e3, np.sin(mts[col.KNEE_ANGLE] / 2), color=MODEL_COLOURS[name], lw=1.0,
-                ls="--", label=f"{name} model")
-    _events(ax, result)
-    ax.set_xlim(*_window(result))
-    ax.set_xlabel("time (ms)")
-    ax.set_ylabel("normalised stroke |BF| / d")
-    ax.legend(fontsize=7, loc="upper left")
+        ax.plot(tm * 1e3 + t0_ms, np.sin(mts[col.KNEE_ANGLE] / 2), color=MODEL_COLOURS[name],
+                lw=1.0, ls="--", label=f"{name} model")
+    _finish(ax, result, t0_ms, "normalised stroke |BF| / d")
 
 
-def foot_height_panel(ax, result: TrialResult) -> None:
+def foot_height_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     kin = result.kinematics
     ts = kin.timeseries
-    t = ts[col.T].to_numpy() * 1e3
+    t = ts[col.T].to_numpy() * 1e3 + t0_ms
     ax.plot(t, ts["foot_y_raw_m"] * 1e3, ".", ms=3, color="k", label="measured")
     ax.plot(t, ts[col.FOOT_Y] * 1e3, color="#2ca02c", lw=1.2, label="smoothed")
-    _events(ax, result)
-    lo = kin.takeoff_time_s * 1e3 - 15
-    ax.set_xlim(lo, kin.takeoff_time_s * 1e3 + 15)
-    sel = (t > lo) & (t < kin.takeoff_time_s * 1e3 + 15)
+    lo, hi = kin.takeoff_time_s * 1e3 + t0_ms - 15, kin.takeoff_time_s * 1e3 + t0_ms + 15
+    sel = (t > lo) & (t < hi)
     top = np.nanmax(ts["foot_y_raw_m"].to_numpy()[sel]) * 1e3 if sel.any() else 1.0
     ax.set_ylim(-0.05 * top - 0.05, 1.05 * top + 0.05)
-    ax.set_xlabel("time (ms)")
-    ax.set_ylabel("foot height (mm)")
-    ax.legend(fontsize=7, loc="upper left")
+    _finish(ax, result, t0_ms, "foot height (mm)", (lo, hi))
 
 
-def kinematics_figure(result: TrialResult) -> Figure:
-    """Knee angle, CoM velocity, stroke and foot height (2 × 2), events marked."""
+def kinematics_figure(result: TrialResult, offset: int = 0) -> Figure:
+    """Knee angle, CoM velocity, stroke and foot height (2 × 2), events marked; times on the
+    video's clock (``offset``: the first frame analysed)."""
+    t0_ms = 1e3 * offset / result.kinematics.fps
     fig = Figure(figsize=(11.0, 7.2))  # a fixed layout: constrained layout doubles the cost
     fig.subplots_adjust(left=0.07, right=0.985, bottom=0.08, top=0.97, wspace=0.22, hspace=0.28)
     axes = fig.subplots(2, 2)
     for ax, panel in zip(axes.ravel(), (knee_angle_panel, com_velocity_panel, stroke_panel,
                                         foot_height_panel)):
         ax.grid(alpha=0.3)
-        panel(ax, result)
+        panel(ax, result, t0_ms)
         ax.xaxis.set_major_locator(MaxNLocator(6))  # fewer tick labels: text is what costs
         ax.yaxis.set_major_locator(MaxNLocator(5))
     return fig
@@ -220,14 +216,22 @@ def read_frames(video: Path, wanted: list[int], *, fps: float, backend: str, off
     return out
 
 
-def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = None
-                 ) -> dict[str, bytes]:
+def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = None, *,
+                 backend: str = "auto", offset: int | None = None) -> dict[str, bytes]:
     """The report's figures as PNG bytes, keyed as :data:`FIGURES`; the strip of frames from
-    ``frames`` (whole frames) or else from the tracker's crops."""
-    images = {"kinematics": _png(kinematics_figure(result)), "energy": _png(energy_figure(result))}
+    ``frames`` (whole frames), else from the tracker's crops, else read from the video
+    (``backend``; ``offset``: the first frame analysed, default the summary's)."""
+    if offset is None:
+        offset = first_frame(result)
+    images = {"kinematics": figure_png(kinematics_figure(result, offset)),
+              "energy": figure_png(energy_figure(result))}
     origin = (0, 0)
     if not frames:
         frames, origin = strip_from_crops(result), result.tracks.crop_origin
+    if not frames:   # no crops kept: read those frames again
+        frames, origin = read_frames(result.video, strip_frames(result),
+                                     fps=result.kinematics.fps, backend=backend,
+                                     offset=offset), (0, 0)
     if frames:
         ok, data = cv2.imencode(".png", frames_strip(result, frames, origin))
         if ok:
@@ -235,7 +239,12 @@ def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = Non
     return images
 
 
-def _png(fig: Figure) -> bytes:
+def first_frame(result: TrialResult) -> int:
+    """The first frame of the video that was analysed (``--frames START:``)."""
+    return int(result.summary.get("video", {}).get("first_frame_analysed", 0))
+
+
+def figure_png(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     return buf.getvalue()
@@ -256,8 +265,11 @@ def write_trial(result: TrialResult, out_dir: Path, *,
             (tmp / fname).write_text(text, encoding="utf-8")
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2,
                                                      default=_json_default) + "\n")
-        result.kinematics.timeseries.to_csv(tmp / "timeseries.csv", index=False)
-        result.tracks.table.to_csv(tmp / "tracks.csv", index=False)
+        offset, fps = first_frame(result), result.kinematics.fps
+        col.on_video_clock(result.kinematics.timeseries, offset, fps).to_csv(
+            tmp / "timeseries.csv", index=False)
+        col.on_video_clock(result.tracks.table, offset, fps).to_csv(tmp / "tracks.csv",
+                                                                 index=False)
         if images is None:
             images = trial_images(result, frames)
         for name, data in images.items():
