@@ -147,18 +147,22 @@ def test_killed_batch_resumes_without_loss_or_duplicates(clips, tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "pipeline.cli", "--manifest", str(clips / "trials.toml"),
            "--out", str(out), "--jobs", "1"]
+
+    def finished():          # renamed into place; staging folders (".name.partial-*") excluded
+        return [p for p in out.glob("*/inputs.json") if not p.parent.name.startswith(".")]
+
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     try:
         deadline = time.monotonic() + 120
-        while not list(out.glob("*/inputs.json")) and time.monotonic() < deadline:
+        while not finished() and time.monotonic() < deadline:
             assert proc.poll() is None, "the batch ended before it could be killed"
             time.sleep(0.05)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     done_before = {p.parent.name: p.parent.joinpath("summary.json").read_text()
-                   for p in out.glob("*/inputs.json")}
+                   for p in finished()}
     assert 1 <= len(done_before) < 6
     # what a kill can leave behind: a staging folder, and a folder that is not complete
     (out / ".p3.partial-x1y2").mkdir()
