@@ -12,8 +12,9 @@ falsi (Illinois) on partial steps; the legs straightening (θ = π) or the knee 
 drop out of the arrays, so the cost follows the designs still moving.
 
 At the default ``rtol=1e-8`` the take-off velocity and efficiency agree with the scipy model
-(DOP853, rtol 1e-10) to within 1.4e-7 relative over random designs with and without leg mass
-(``tests/test_batched.py`` asserts 1e-4).
+(DOP853, rtol 1e-10) to 1e-4 relative over random designs with and without leg mass
+(``tests/test_batched.py``); ``benchmarks/sweep.py`` prints the largest difference over its
+10,000 designs (2.5e-8 in velocity, 4.9e-8 in efficiency when measured).
 """
 
 from __future__ import annotations

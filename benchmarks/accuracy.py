@@ -1,0 +1,150 @@
+"""Accuracy figures of the README: the sample videos against their truth, and the model fit
+recovering a known spring.
+
+    python benchmarks/accuracy.py [--seeds N] [--realisations M]
+
+1. Each sample video analysed as ``analyse`` does (its spec, ``--fps 1000``, the distorted
+   clip with ``calibration/distorted_camera.toml``): tracking error against the truth's
+   exposure-averaged marker positions, release and take-off timing, take-off angle, velocity,
+   efficiency, charged angle, class, and the fitted stiffness and natural angle with their sds.
+2. The kinematics on M noise realisations (default 20) of the rendered demonstrator of
+   ``tests/test_kinematics.py`` (400×480, 450 px/m, 1 ms exposure, noise σ = 2): the largest
+   errors of take-off frame, knee angle and CoM velocity, charged angle and release, and how
+   often the truth lies within ±2 reported sd.
+3. The fit on N noise realisations (default 8) of a robot 10 % stiffer than its spec with
+   0.002 N m s/rad damping in its knees, filmed at 900 px/m with 24 px markers (1 ms exposure,
+   noise σ = 2; the footage of ``tests/test_fit.py``): the errors of the recovered stiffness,
+   natural angle and damping, and the reported sds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from conftest import NoisyFrames, measure_source  # noqa: E402
+
+from pipeline import columns as col  # noqa: E402
+from pipeline.analysis import analyse_video  # noqa: E402
+from pipeline.calibrate import load_camera  # noqa: E402
+from pipeline.fit import fit  # noqa: E402
+from pipeline.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion  # noqa: E402
+from pipeline.robot import load_robot  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "sample_videos"
+FPS = 1000.0          # the capture rate of the sample videos
+
+
+def samples() -> None:
+    print("sample videos against their truth (errors: measured - truth)")
+    print(f"{'clip':13}{'track RMS/max px':>18}{'release fr':>11}{'take-off fr':>12}"
+          f"{'angle °':>9}{'v %':>8}{'eff':>9}{'charged °':>10}  class      fitted k ± sd"
+          "           θ0 ± sd")
+    for name in ("demonstrator", "payload", "distorted"):
+        truth = json.loads((SAMPLES / f"{name}.truth.json").read_text())
+        rows = pd.read_csv(SAMPLES / f"{name}.truth.csv")
+        camera = load_camera(ROOT / "calibration" / "distorted_camera.toml") \
+            if name == "distorted" else None
+        spec = load_robot(SAMPLES / f"{name}.robot.toml")
+        r = analyse_video(SAMPLES / f"{name}.mp4", spec=spec, camera=camera, fps=FPS)
+        pos = r.tracks.positions()
+        err = np.concatenate([np.hypot(pos[:, k, 0] - rows[f"{j}_x_px_exp"],
+                                       pos[:, k, 1] - rows[f"{j}_y_px_exp"])
+                              for k, j in enumerate(col.JOINTS)])
+        err = err[np.isfinite(err)]
+        s, to, tt = r.summary, r.summary["takeoff"], truth["takeoff"]
+        fp = s["fit"]["parameters"]
+        print(f"{name:13}{np.sqrt(np.mean(err ** 2)):10.4f}/{err.max():.3f}"
+              f"{(s['release_time_s'] - truth['release_time_s']) * FPS:+11.2f}"
+              f"{to['frame'] - tt['frame']:+12.2f}"
+              f"{to['knee_angle_deg'] - tt['knee_angle_deg']:+9.2f}"
+              f"{100 * (to['com_vertical_velocity_mps'] / tt['com_vertical_velocity_mps'] - 1):+8.3f}"
+              f"{s['efficiency'] - truth['efficiency']:+9.4f}"
+              f"{s['charged_knee_angle_deg'] - truth['charged_knee_angle_deg']:+10.3f}  "
+              f"{to['classification'] == tt['classification']!s:9}"
+              f"{fp['stiffness_per_knee_Nm_per_rad']:7.3f} ± "
+              f"{fp['stiffness_per_knee_sd_Nm_per_rad']:.3f} N m/rad"
+              f"{fp['natural_angle_deg']:8.1f} ± {fp['natural_angle_sd_deg']:.1f}°")
+
+
+def kinematics(realisations: int) -> None:
+    spec = load_robot()
+    motion = trial_motion(spec, charged_angle_rad=math.radians(25), release_time_s=20.37e-3,
+                          end_time_s=0.14)
+    cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
+    clips = NoisyFrames(FrameRenderer(motion, cam, sensor=Sensor(exposure_s=1e-3,
+                                                                 noise_sigma=0.0)), 120)
+    to = motion.stance.takeoff
+    rows = []
+    for seed in range(realisations):
+        _, _, kin = measure_source(clips.source(seed=100 + seed), spec)
+        angle = kin.takeoff_angle_rad - to.knee_angle_rad
+        dv = kin.takeoff_com_vy_mps - to.com_vy_mps
+        rows.append({
+            "take-off frame": kin.takeoff_frame - motion.takeoff_time_s * kin.fps,
+            "angle °": math.degrees(angle),
+            "v %": 100 * dv / to.com_vy_mps,
+            "ballistic v %": 100 * (kin.ballistic_com_vy_mps / to.com_vy_mps - 1),
+            "charged °": math.degrees(kin.charged_angle_rad) - 25.0,
+            "release frame": kin.release_frame - motion.release_time_s * kin.fps,
+            "angle in 2 sd": abs(angle) <= 2 * kin.takeoff_angle_sd_rad,
+            "v in 2 sd": abs(dv) <= 2 * kin.takeoff_com_vy_sd_mps})
+    t = pd.DataFrame(rows)
+    print(f"\nkinematics on {realisations} noise realisations of the rendered demonstrator "
+          "(400×480, σ = 2, 1 ms blur)")
+    for name in t.columns:
+        if name.endswith("2 sd"):
+            print(f"  truth within ±2 sd, {name[:-8]:13}: {int(t[name].sum())}/{len(t)}")
+        else:
+            e = t[name].to_numpy(float)
+            print(f"  {name:14} error: largest {np.abs(e).max():.3f}, mean {e.mean():+.3f}")
+
+
+def fit_recovery(seeds: int) -> None:
+    spec = load_robot()
+    true = spec.replace(stiffness_per_knee_Nm_per_rad=0.77, damping_per_knee_Nms_per_rad=0.002)
+    motion = trial_motion(true, charged_angle_rad=math.radians(25), release_time_s=20.37e-3,
+                          end_time_s=0.1)
+    cam = default_camera(800, 960, scale_px_per_m=900.0, focal_px=1600.0)
+    print(f"\nfit on {seeds} noise realisations: stiffness 0.77 N m/rad (spec 0.7), natural "
+          "angle 178°, damping 0.002 N m s/rad")
+    print(f"{'seed':>4}{'k error %':>11}{'k sd %':>8}{'θ0 error °':>12}{'θ0 sd °':>9}"
+          f"{'c error %':>11}{'c sd %':>8}")
+    clips = NoisyFrames(FrameRenderer(motion, cam, scene=Scene(marker_diameter_px=24),
+                                      sensor=Sensor(exposure_s=1e-3, noise_sigma=0.0)), 95)
+    worst = np.zeros(3)
+    for seed in range(1, seeds + 1):
+        _, _, kin = measure_source(clips.source(seed=seed), spec)
+        f = fit(kin, spec)
+        e = (100 * (f.stiffness_per_knee_Nm_per_rad / 0.77 - 1),
+             math.degrees(f.natural_angle_rad) - 178.0,
+             100 * (f.damping_per_knee_Nms_per_rad / 0.002 - 1))
+        worst = np.maximum(worst, np.abs(e))
+        print(f"{seed:4d}{e[0]:+11.2f}{100 * f.stiffness_sd / 0.77:8.2f}{e[1]:+12.2f}"
+              f"{math.degrees(f.natural_angle_sd_rad):9.2f}{e[2]:+11.1f}"
+              f"{100 * f.damping_sd / 0.002:8.1f}")
+    print(f"largest errors: stiffness {worst[0]:.2f} %, natural angle {worst[1]:.2f}°, damping "
+          f"{worst[2]:.1f} % (targets: 3 %, 2°)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=8, help="noise realisations for the fit")
+    ap.add_argument("--realisations", type=int, default=20,
+                    help="noise realisations for the kinematics")
+    args = ap.parse_args()
+    samples()
+    kinematics(args.realisations)
+    fit_recovery(args.seeds)
+
+
+if __name__ == "__main__":
+    main()
