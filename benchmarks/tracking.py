@@ -1,10 +1,12 @@
 """Tracking speed and accuracy on a rendered 1280×800, 1000-frame clip.
 
-    python benchmarks/tracking.py [--frames N] [--memory] [--keep DIR]
+    python benchmarks/tracking.py [--frames N] [--runs N] [--memory] [--keep DIR]
 
-Prints, from one run: plain decoding frames/s (the project's fastest reader, frames
-discarded), tracking frames/s (decoding included) and their ratio, and trackpy.locate's
-frames/s and RMS error on the same frames beside ours (if trackpy is installed). With
+Prints, from one run, for the clip encoded as MPEG-4 part 2 (cheap to decode: the hard case
+for the ratio) and as H.264 at CRF 10 (what ``analyse render`` writes; costly to decode):
+plain decoding frames/s (the project's fastest reader, frames discarded), tracking frames/s
+(decoding included) and their ratio; then trackpy.locate's frames/s and RMS error on the same
+frames beside ours (if trackpy is installed). With
 ``--memory`` it also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and prints
 their peak resident memory.
 """
@@ -31,12 +33,33 @@ from pipeline.video import available_backends, open_video
 SCALE_PX_PER_M = 420.0  # the whole jump stays in view at 1280×800
 
 
-def make_clip(path: Path, n_frames: int, exposure_s: float = 1e-3) -> None:
+CODECS = (("mp4v", "MPEG-4 part 2 (mp4v)"), ("x264", "H.264, CRF 10, grain"))
+
+
+def make_clip(path: Path, n_frames: int, codec: str = "mp4v") -> None:
     if path.exists():
         return
     render_trial(load_robot(), path, camera=default_camera(1280, 800,
                                                            scale_px_per_m=SCALE_PX_PER_M),
-                 sensor=Sensor(exposure_s=exposure_s), scene=Scene(), n_frames=n_frames, seed=11)
+                 sensor=Sensor(exposure_s=1e-3), scene=Scene(), n_frames=n_frames, seed=11,
+                 codec=codec)
+
+
+def speed(clip: Path, n_frames: int, runs: int):
+    """Decoding and tracking alternately, ``runs`` times each (a shared machine is noisy)."""
+    decode, tracking = [], []
+    for _ in range(runs):
+        with open_video(clip) as src:
+            start = time.perf_counter()
+            for _ in src.frames():
+                pass
+            decode.append(n_frames / (time.perf_counter() - start))
+        with open_video(clip) as src:
+            start = time.perf_counter()
+            tr = track(src)
+            tracking.append(n_frames / (time.perf_counter() - start))
+    pairs = sorted(b / a for a, b in zip(decode, tracking))
+    return max(decode), max(tracking), float(np.median(pairs)), tr
 
 
 def rms_error(pos: np.ndarray, truth: pd.DataFrame, frames: np.ndarray) -> float:
@@ -92,43 +115,34 @@ def memory_child(path: str) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--memory", action="store_true", help="also measure peak memory")
     ap.add_argument("--keep", type=Path, default=None, help="folder to keep rendered clips in")
     args = ap.parse_args()
     tmp = tempfile.TemporaryDirectory()
     folder = args.keep or Path(tmp.name)
     folder.mkdir(parents=True, exist_ok=True)
-    clip = folder / f"bench_{args.frames}.mp4"
-    make_clip(clip, args.frames)
-    truth = pd.read_csv(clip.with_suffix(".truth.csv"))
     backend = available_backends()[0]
-    print(f"clip: {clip.name}, 1280x800, {args.frames} frames, 1 ms blur; reader: {backend}")
-
-    # decode and track alternately, five times each (a shared machine is noisy)
-    decode, tracking = [], []
-    for _ in range(5):
-        with open_video(clip) as src:
-            start = time.perf_counter()
-            for _ in src.frames():
-                pass
-            decode.append(args.frames / (time.perf_counter() - start))
-        with open_video(clip) as src:
-            start = time.perf_counter()
-            tr = track(src)
-            tracking.append(args.frames / (time.perf_counter() - start))
-    d, t = max(decode), max(tracking)
-    pairs = sorted(b / a for a, b in zip(decode, tracking))
-    print(f"plain decode     {d:8.0f} frames/s  (best of 5)")
-    print(f"tracking         {t:8.0f} frames/s  (best of 5, decode included)")
-    print(f"ratio            {t / d:8.2f}   best/best; median of the 5 paired runs "
-          f"{pairs[2]:.2f} (target >= 0.8)")
+    print(f"1280x800, {args.frames} frames, 1 ms blur; reader: {backend}; best of {args.runs} "
+          "alternating runs")
+    print(f"{'codec':24}{'decode frames/s':>17}{'tracking frames/s':>19}{'ratio':>7}"
+          f"{'median ratio':>14}  (target >= 0.8)")
+    runs = {}
+    for codec, label in CODECS:
+        clip = folder / f"bench_{args.frames}_{codec}.mp4"
+        make_clip(clip, args.frames, codec)
+        d, t, median, tr = speed(clip, args.frames, args.runs)
+        print(f"{label:24}{d:17.0f}{t:19.0f}{t / d:7.2f}{median:14.2f}")
+        runs[codec] = clip, t, tr
+    clip, t, tr = runs["mp4v"]          # accuracy against trackpy on the MPEG-4 clip
+    truth = pd.read_csv(clip.with_suffix(".truth.csv"))
     pos = tr.positions()
     sample = np.arange(0, args.frames, max(args.frames // 100, 1))
     ours = rms_error(pos, truth, sample)
     try:
         diameter = int(2 * math.ceil(tr.marker_radius_px) + 4) | 1
         tp_fps, tp_pos = trackpy_run(clip, truth, sample, diameter)
-        print(f"\non {len(sample)} frames:        frames/s   RMS error (px)")
+        print(f"\n{clip.name}, on {len(sample)} frames: frames/s   RMS error (px)")
         print(f"  this tracker     {t:10.0f}   {ours:8.3f}")
         print(f"  trackpy.locate   {tp_fps:10.1f}   {rms_error(tp_pos, truth, sample):8.3f}"
               f"   (diameter={diameter}, whole frame)")
@@ -139,7 +153,7 @@ def main() -> None:
         print("\nmemory, tracking in a fresh process (MiB):")
         print(f"  {'frames':>8}{'peak RSS':>10}{'RSS growth':>12}{'Python peak':>13}")
         for n in (1000, 10000):
-            path = folder / f"bench_{n}.mp4"
+            path = folder / f"bench_{n}_mp4v.mp4"
             make_clip(path, n)
             out = subprocess.run([sys.executable, __file__, "--child", str(path)],
                                  capture_output=True, text=True, check=True).stdout.split()

@@ -56,8 +56,7 @@ class Candidate:
 
 def estimate_noise(a: np.ndarray, b: np.ndarray) -> float:
     """Sensor noise σ (grey levels) from two frames of a static scene (robust MAD)."""
-    d = a.astype(np.float32) - b.astype(np.float32)
-    d = d[::2, ::2].ravel()
+    d = (a[::2, ::2].astype(np.int16) - b[::2, ::2]).ravel()
     mad = float(np.median(np.abs(d - np.median(d))))
     if mad == 0.0:  # quantised, nearly noise-free footage
         return max(float(d.std()) / math.sqrt(2.0), 0.3)
