@@ -7,11 +7,14 @@ recovering a known spring.
    clip with ``calibration/distorted_camera.toml``): tracking error against the truth's
    exposure-averaged marker positions, release and take-off timing, take-off angle, velocity,
    efficiency, charged angle, class, and the fitted stiffness and natural angle with their sds.
-2. The kinematics on M noise realisations (default 20) of the rendered demonstrator of
+2. The tracker on in-memory rendered frames of ``tests/test_tracking.py`` (640×480, 12 px
+   markers, noise σ = 2): RMS error on static frames, and in the acceleration phase and flight
+   with 1 ms exposure against the exposure-averaged truth.
+3. The kinematics on M noise realisations (default 20) of the rendered demonstrator of
    ``tests/test_kinematics.py`` (400×480, 450 px/m, 1 ms exposure, noise σ = 2): the largest
    errors of take-off frame, knee angle and CoM velocity, charged angle and release, and how
    often the truth lies within ±2 reported sd.
-3. The fit on N noise realisations (default 8) of a robot 10 % stiffer than its spec with
+4. The fit on N noise realisations (default 8) of a robot 10 % stiffer than its spec with
    0.002 N m s/rad damping in its knees, filmed at 900 px/m with 24 px markers (1 ms exposure,
    noise σ = 2; the footage of ``tests/test_fit.py``): the errors of the recovered stiffness,
    natural angle and damping, and the reported sds.
@@ -35,8 +38,10 @@ from pipeline import columns as col  # noqa: E402
 from pipeline.analysis import analyse_video  # noqa: E402
 from pipeline.calibrate import load_camera  # noqa: E402
 from pipeline.fit import fit  # noqa: E402
-from pipeline.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion  # noqa: E402
+from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor,  # noqa: E402
+                             default_camera, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402
+from pipeline.tracking import track  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_videos"
@@ -73,6 +78,28 @@ def samples() -> None:
               f"{fp['stiffness_per_knee_Nm_per_rad']:7.3f} ± "
               f"{fp['stiffness_per_knee_sd_Nm_per_rad']:.3f} N m/rad"
               f"{fp['natural_angle_deg']:8.1f} ± {fp['natural_angle_sd_deg']:.1f}°")
+
+
+def tracking() -> None:
+    motion = trial_motion(load_robot(), charged_angle_rad=math.radians(25),
+                          release_time_s=30.37e-3, end_time_s=0.2)
+    print("\ntracking on in-memory rendered frames (640×480, σ = 2): RMS error (px)")
+    for label, sensor, frames, seed, suffix in (
+            ("static frames", Sensor(noise_sigma=2.0), 30, 3, ""),
+            ("1 ms exposure", Sensor(noise_sigma=2.0, exposure_s=1e-3), 160, 4, "_exp")):
+        clip = RenderedClip(FrameRenderer(motion, default_camera(), seed=seed, sensor=sensor),
+                            frames)
+        pos = track(clip).positions()
+        phase = clip.truth["phase"].to_numpy()
+        parts = []
+        for name in ("hold", "acceleration", "flight"):
+            e = np.concatenate([np.hypot(pos[:, k, 0] - clip.truth[f"{j}_x_px{suffix}"],
+                                         pos[:, k, 1] - clip.truth[f"{j}_y_px{suffix}"]
+                                         )[phase == name] for k, j in enumerate(col.JOINTS)])
+            e = e[np.isfinite(e)]
+            if len(e):
+                parts.append(f"{name} {np.sqrt(np.mean(e ** 2)):.4f} ({len(e)} points)")
+        print(f"  {label:14}: " + ", ".join(parts))
 
 
 def kinematics(realisations: int) -> None:
@@ -142,6 +169,7 @@ def main() -> None:
                     help="noise realisations for the kinematics")
     args = ap.parse_args()
     samples()
+    tracking()
     kinematics(args.realisations)
     fit_recovery(args.seeds)
 
