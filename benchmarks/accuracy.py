@@ -7,14 +7,17 @@ recovering a known spring.
    clip with ``calibration/distorted_camera.toml``): tracking error against the truth's
    exposure-averaged marker positions, release and take-off timing, take-off angle, velocity,
    efficiency, charged angle, class, and the fitted stiffness and natural angle with their sds.
-2. The tracker on in-memory rendered frames of ``tests/test_tracking.py`` (640×480, 12 px
+2. Calibration from the distorted sample's checkerboards (k1 = -0.15): reprojection RMS, the
+   undistorted markers against the distortion-free truth, and the scale and gravity axis from
+   the robot's links on the sample clips, with and without the camera file.
+3. The tracker on in-memory rendered frames of ``tests/test_tracking.py`` (640×480, 12 px
    markers, noise σ = 2): RMS error on static frames, and in the acceleration phase and flight
    with 1 ms exposure against the exposure-averaged truth.
-3. The kinematics on M noise realisations (default 20) of the rendered demonstrator of
+4. The kinematics on M noise realisations (default 20) of the rendered demonstrator of
    ``tests/test_kinematics.py`` (400×480, 450 px/m, 1 ms exposure, noise σ = 2): the largest
    errors of take-off frame, knee angle and CoM velocity, charged angle and release, and how
    often the truth lies within ±2 reported sd.
-4. The fit on N noise realisations (default 8) of a robot 10 % stiffer than its spec with
+5. The fit on N noise realisations (default 8) of a robot 10 % stiffer than its spec with
    0.002 N m s/rad damping in its knees, filmed at 900 px/m with 24 px markers (1 ms exposure,
    noise σ = 2; the footage of ``tests/test_fit.py``): the errors of the recovered stiffness,
    natural angle and damping, and the reported sds.
@@ -36,12 +39,13 @@ from conftest import NoisyFrames, measure_source  # noqa: E402
 
 from pipeline import columns as col  # noqa: E402
 from pipeline.analysis import analyse_video  # noqa: E402
-from pipeline.calibrate import load_camera  # noqa: E402
+from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
 from pipeline.fit import fit  # noqa: E402
 from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor,  # noqa: E402
                              default_camera, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402
 from pipeline.tracking import track  # noqa: E402
+from pipeline.video import open_video  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_videos"
@@ -78,6 +82,31 @@ def samples() -> None:
               f"{fp['stiffness_per_knee_Nm_per_rad']:7.3f} ± "
               f"{fp['stiffness_per_knee_sd_Nm_per_rad']:.3f} N m/rad"
               f"{fp['natural_angle_deg']:8.1f} ± {fp['natural_angle_sd_deg']:.1f}°")
+
+
+def calibration() -> None:
+    boards = sorted((SAMPLES / "distorted_checkerboards").glob("*.png"))
+    cam, _ = calibrate_camera(boards, pattern=(9, 6), square_m=0.025)
+    rows = pd.read_csv(SAMPLES / "distorted.truth.csv")
+
+    def points(kind):
+        return np.stack([rows[[f"{j}_x_{kind}", f"{j}_y_{kind}"]].to_numpy() for j in col.JOINTS],
+                        axis=1)
+    err = np.linalg.norm(cam.undistort(points("px")) - points("ideal_px"), axis=-1)
+    print(f"\ncalibration: {cam.boards_used} boards, reprojection RMS "
+          f"{cam.rms_reprojection_px:.3f} px; undistorted markers against the distortion-free "
+          f"truth {np.sqrt(np.mean(err ** 2)):.4f} px RMS")
+    spec = load_robot()
+    for name, camera in (("demonstrator", None), ("distorted", cam), ("distorted", None)):
+        truth = json.loads((SAMPLES / f"{name}.truth.json").read_text())
+        with open_video(SAMPLES / f"{name}.mp4") as v:
+            pos = track(v).positions()
+        plane = calibrate_plane(pos, spec, camera=camera)
+        scale = plane.scale_m_per_px * truth["camera"]["scale_px_per_m"] - 1
+        print(f"  {name:12} {'with' if camera else 'without':7} camera file: scale "
+              f"{100 * scale:+.3f} % ({plane.scale_source}), gravity axis "
+              f"{math.degrees(plane.roll_rad):.3f}° for a {truth['camera']['roll_deg']:g}° roll "
+              f"({plane.roll_source})")
 
 
 def tracking() -> None:
@@ -169,6 +198,7 @@ def main() -> None:
                     help="noise realisations for the kinematics")
     args = ap.parse_args()
     samples()
+    calibration()
     tracking()
     kinematics(args.realisations)
     fit_recovery(args.seeds)
