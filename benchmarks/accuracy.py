@@ -7,17 +7,20 @@ recovering a known spring.
    clip with ``calibration/distorted_camera.toml``): tracking error against the truth's
    exposure-averaged marker positions, release and take-off timing, take-off angle, velocity,
    efficiency, charged angle, class, and the fitted stiffness and natural angle with their sds.
-2. Calibration from the distorted sample's checkerboards (k1 = -0.15): reprojection RMS, the
+2. The renderer's marker truth: a plain intensity centroid of each rendered disc (noise-free;
+   pinhole and distorted lens, and with 1 ms blur against the exposure-averaged truth), the
+   check of ``tests/test_render.py``.
+3. Calibration from the distorted sample's checkerboards (k1 = -0.15): reprojection RMS, the
    undistorted markers against the distortion-free truth, and the scale and gravity axis from
    the robot's links on the sample clips, with and without the camera file.
-3. The tracker on in-memory rendered frames of ``tests/test_tracking.py`` (640×480, 12 px
+4. The tracker on in-memory rendered frames of ``tests/test_tracking.py`` (640×480, 12 px
    markers, noise σ = 2): RMS error on static frames, and in the acceleration phase and flight
    with 1 ms exposure against the exposure-averaged truth.
-4. The kinematics on M noise realisations (default 20) of the rendered demonstrator of
+5. The kinematics on M noise realisations (default 20) of the rendered demonstrator of
    ``tests/test_kinematics.py`` (400×480, 450 px/m, 1 ms exposure, noise σ = 2): the largest
    errors of take-off frame, knee angle and CoM velocity, charged angle and release, and how
    often the truth lies within ±2 reported sd.
-5. The fit on N noise realisations (default 8) of a robot 10 % stiffer than its spec with
+6. The fit on N noise realisations (default 8) of a robot 10 % stiffer than its spec with
    0.002 N m s/rad damping in its knees, filmed at 900 px/m with 24 px markers (1 ms exposure,
    noise σ = 2; the footage of ``tests/test_fit.py``): the errors of the recovered stiffness,
    natural angle and damping, and the reported sds.
@@ -36,6 +39,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from conftest import NoisyFrames, measure_source  # noqa: E402
+from test_render import centroid_errors  # noqa: E402
 
 from pipeline import columns as col  # noqa: E402
 from pipeline.analysis import analyse_video  # noqa: E402
@@ -82,6 +86,22 @@ def samples() -> None:
               f"{fp['stiffness_per_knee_Nm_per_rad']:7.3f} ± "
               f"{fp['stiffness_per_knee_sd_Nm_per_rad']:.3f} N m/rad"
               f"{fp['natural_angle_deg']:8.1f} ± {fp['natural_angle_sd_deg']:.1f}°")
+
+
+def render_truth() -> None:
+    motion = trial_motion(load_robot(), charged_angle_rad=math.radians(25),
+                          release_time_s=30.37e-3, end_time_s=0.2)
+    print("\nrendered marker centroids against the truth (px, noise-free)")
+    for label, camera, sensor, frames, suffix in (
+            ("pinhole", default_camera(), Sensor(noise_sigma=0.0), range(0, 170, 3), ""),
+            ("distorted lens", default_camera(k1=-0.15, roll_deg=3.0), Sensor(noise_sigma=0.0),
+             range(0, 170, 3), ""),
+            ("1 ms blur", default_camera(), Sensor(noise_sigma=0.0, exposure_s=1e-3),
+             range(25, 170, 2), "_exp")):
+        err = centroid_errors(FrameRenderer(motion, camera, sensor=sensor, scene=Scene()),
+                              frames, suffix)
+        print(f"  {label:14}: largest {err.max():.4f}, RMS {np.sqrt(np.mean(err ** 2)):.4f} "
+              f"({len(err)} discs)")
 
 
 def calibration() -> None:
@@ -198,6 +218,7 @@ def main() -> None:
                     help="noise realisations for the kinematics")
     args = ap.parse_args()
     samples()
+    render_truth()
     calibration()
     tracking()
     kinematics(args.realisations)
