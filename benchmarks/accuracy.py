@@ -1,5 +1,4 @@
-"""Accuracy figures of the README: the sample videos against their truth, and the model fit
-recovering a known spring.
+"""Accuracy figures of the README, each stage scored against rendered truth.
 
     python benchmarks/accuracy.py [--seeds N] [--realisations M]
 
@@ -37,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' footage
 from conftest import NoisyFrames, measure_source  # noqa: E402
 from test_render import centroid_errors  # noqa: E402
 
