@@ -14,7 +14,7 @@ Events:
 * **take-off** — the foot leaving the ground, sub-frame: the foot's acceleration is zero at the
   instant the ground reaction vanishes, so it rises as ``c₃(t−t₀)³ + c₄(t−t₀)⁴``; that onset is
   fitted to the foot height (:func:`_fit_takeoff`). The CoM acceleration there is reported as a cross-check (≈ −g);
-* **charged knee angle** — the mean over the static frames;
+* **charged knee angle** — the mean over the still frames (exposed wholly before the release);
 * **ballistic take-off velocity** — a parabola with known g fitted to the early-flight CoM,
   evaluated at take-off: an estimate independent of the smoother.
 
@@ -161,10 +161,18 @@ def _onset(tau: np.ndarray, coefs: Sequence[float], powers: Sequence[int],
 
 def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
                  exposure: float = 0.0) -> tuple[float, float]:
-    """Sub-frame release from the onset of the knee angle's motion."""
+    """Sub-frame release from the onset of the knee angle's motion.
+
+    ``n_static`` (the calibration's count of still frames) may include the first frames after
+    the release, whose motion is still tiny: the level and noise here are robust to them, and
+    the charged level is a parameter of the fit, so they cannot delay the onset."""
     static = theta[:n_static]
-    theta_c = float(np.nanmean(static))
-    noise = float(np.nanstd(static)) or 1e-6
+    static = static[np.isfinite(static)]
+    theta_c = float(np.median(static))
+    step = np.diff(static)
+    noise = 1.4826 * float(np.median(np.abs(step - np.median(step)))) / math.sqrt(2.0) \
+        if len(step) >= 2 else 0.0
+    noise = noise or float(np.std(static)) or 1e-6
     dev = theta - theta_c
     moving = np.flatnonzero((dev > 6 * noise) & (np.arange(len(t)) >= 1))
     onset = None
@@ -183,14 +191,14 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
         tt, yy = tt[ok], yy[ok]
 
         def model(p):
-            tr, alpha, beta = p
-            return _onset(tt - tr, (0.5 * alpha, beta / 6.0), (2, 3), exposure)
+            tr, alpha, beta, level = p
+            return level + _onset(tt - tr, (0.5 * alpha, beta / 6.0), (2, 3), exposure)
 
         t_guess = t[onset] - 1.5 * dt
         tau_end = max(tt[-1] - t_guess, dt)
         alpha0 = max(2 * yy[-1] / tau_end**2, 1e-6)
-        fit = least_squares(lambda p: (model(p) - yy) / noise, (t_guess, alpha0, 0.0),
-                            x_scale=(dt, alpha0, alpha0 / (10 * dt)))
+        fit = least_squares(lambda p: (model(p) - yy) / noise, (t_guess, alpha0, 0.0, 0.0),
+                            x_scale=(dt, alpha0, alpha0 / (10 * dt), noise))
         return float(fit.x[0]), float(_param_sd(fit)[0])
 
     # the onset model's approximation: half the change between a shorter and a longer window
@@ -367,6 +375,12 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     exposure = float(exposure_s or 0.0)
     t_r, sd_r = _fit_release(t, theta, static_frames, path, exposure)
     k_r = int(math.ceil(t_r / dt - 1e-9))
+    # still frames: those exposed wholly before the release (the calibration's count may
+    # include the first frames of motion, which would bias the charged angle and the noise)
+    static_frames = min(static_frames, int(math.floor((t_r - 0.5 * exposure) / dt + 1e-9)) + 1)
+    if static_frames < 3:
+        raise MeasurementError(f"{path}: the clip needs at least 3 static frames before the "
+                               f"release, found {max(static_frames, 0)}")
     foot_noise = math.sqrt(_static_variance(foot, static_frames, (1e-7) ** 2))
     # the straight-pose stops in flight (mid-way through the gaps where the knees meet)
     knee_gap = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2))
