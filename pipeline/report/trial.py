@@ -34,7 +34,8 @@ def _events(ax, result: TrialResult, t0_ms: float) -> None:
     for t, label in ((kin.release_time_s, "release"), (kin.takeoff_time_s, "take-off")):
         ax.axvline(t * 1e3 + t0_ms, color="0.45", ls="--", lw=1)
         ax.annotate(label, (t * 1e3 + t0_ms, 1.0), xycoords=("data", "axes fraction"),
-                    rotation=90, va="top", ha="right", fontsize=8, color="0.35")
+                    rotation=90, va="top", ha="right", fontsize=8, color="0.35",
+                    annotation_clip=True)     # not drawn outside the panel's window
 
 
 def _model_series(result: TrialResult):
@@ -54,13 +55,14 @@ def _window(result: TrialResult, t0_ms: float) -> tuple[float, float]:
 
 
 def _finish(ax, result: TrialResult, t0_ms: float, ylabel: str,
-            xlim: tuple[float, float] | None = None) -> None:
-    """Release and take-off marked, the window, labels and legend of a time panel."""
+            xlim: tuple[float, float] | None = None, legend: str = "lower right") -> None:
+    """Release and take-off marked, the window, labels and legend of a time panel (the
+    legend clear of the event labels at the top)."""
     _events(ax, result, t0_ms)
     ax.set_xlim(*(xlim or _window(result, t0_ms)))
     ax.set_xlabel("time (ms)")
     ax.set_ylabel(ylabel)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc=legend)
 
 
 def knee_angle_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
@@ -117,7 +119,7 @@ def foot_height_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     sel = (t > lo) & (t < hi)
     top = np.nanmax(ts["foot_y_raw_m"].to_numpy()[sel]) * 1e3 if sel.any() else 1.0
     ax.set_ylim(-0.05 * top - 0.05, 1.05 * top + 0.05)
-    _finish(ax, result, t0_ms, "foot height (mm)", (lo, hi))
+    _finish(ax, result, t0_ms, "foot height (mm)", (lo, hi), legend="upper left")
 
 
 def kinematics_figure(result: TrialResult, offset: int = 0) -> Figure:
