@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' footage
-from conftest import NoisyFrames, measure_source  # noqa: E402
+from conftest import blurred_footage, measure_source, stiff_damped_footage  # noqa: E402
 from test_render import centroid_errors  # noqa: E402
 
 from pipeline import columns as col  # noqa: E402
@@ -87,9 +87,14 @@ def samples() -> None:
               f"{fp['natural_angle_deg']:8.1f} ± {fp['natural_angle_sd_deg']:.1f}°")
 
 
+def _long_trial():
+    """The trial of ``tests/test_render.py`` and ``tests/test_tracking.py``."""
+    return trial_motion(load_robot(), charged_angle_rad=math.radians(25),
+                        release_time_s=30.37e-3, end_time_s=0.2)
+
+
 def render_truth() -> None:
-    motion = trial_motion(load_robot(), charged_angle_rad=math.radians(25),
-                          release_time_s=30.37e-3, end_time_s=0.2)
+    motion = _long_trial()
     print("\nrendered marker centroids against the truth (px, noise-free)")
     for label, camera, sensor, frames, suffix in (
             ("pinhole", default_camera(), Sensor(noise_sigma=0.0), range(0, 170, 3), ""),
@@ -129,8 +134,7 @@ def calibration() -> None:
 
 
 def tracking() -> None:
-    motion = trial_motion(load_robot(), charged_angle_rad=math.radians(25),
-                          release_time_s=30.37e-3, end_time_s=0.2)
+    motion = _long_trial()
     print("\ntracking on in-memory rendered frames (640×480, σ = 2): RMS error (px)")
     for label, sensor, frames, seed, suffix in (
             ("static frames", Sensor(noise_sigma=2.0), 30, 3, ""),
@@ -152,11 +156,7 @@ def tracking() -> None:
 
 def kinematics(realisations: int) -> None:
     spec = load_robot()
-    motion = trial_motion(spec, charged_angle_rad=math.radians(25), release_time_s=20.37e-3,
-                          end_time_s=0.14)
-    cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
-    clips = NoisyFrames(FrameRenderer(motion, cam, sensor=Sensor(exposure_s=1e-3,
-                                                                 noise_sigma=0.0)), 120)
+    motion, clips = blurred_footage(spec)
     to = motion.stance.takeoff
     rows = []
     for seed in range(realisations):
@@ -185,27 +185,25 @@ def kinematics(realisations: int) -> None:
 
 def fit_recovery(seeds: int) -> None:
     spec = load_robot()
-    true = spec.replace(stiffness_per_knee_Nm_per_rad=0.77, damping_per_knee_Nms_per_rad=0.002)
-    motion = trial_motion(true, charged_angle_rad=math.radians(25), release_time_s=20.37e-3,
-                          end_time_s=0.1)
-    cam = default_camera(800, 960, scale_px_per_m=900.0, focal_px=1600.0)
-    print(f"\nfit on {seeds} noise realisations: stiffness 0.77 N m/rad (spec 0.7), natural "
-          "angle 178°, damping 0.002 N m s/rad")
+    true, _, clips = stiff_damped_footage(spec)
+    k, c = true.stiffness_per_knee_Nm_per_rad, true.damping_per_knee_Nms_per_rad
+    theta0 = math.degrees(true.natural_angle_rad)
+    print(f"\nfit on {seeds} noise realisations: stiffness {k:.2f} N m/rad (spec "
+          f"{spec.stiffness_per_knee_Nm_per_rad:g}), natural angle {theta0:g}°, damping "
+          f"{c:g} N m s/rad")
     print(f"{'seed':>4}{'k error %':>11}{'k sd %':>8}{'θ0 error °':>12}{'θ0 sd °':>9}"
           f"{'c error %':>11}{'c sd %':>8}")
-    clips = NoisyFrames(FrameRenderer(motion, cam, scene=Scene(marker_diameter_px=24),
-                                      sensor=Sensor(exposure_s=1e-3, noise_sigma=0.0)), 95)
     worst = np.zeros(3)
     for seed in range(1, seeds + 1):
         _, _, kin = measure_source(clips.source(seed=seed), spec)
         f = fit(kin, spec)
-        e = (100 * (f.stiffness_per_knee_Nm_per_rad / 0.77 - 1),
-             math.degrees(f.natural_angle_rad) - 178.0,
-             100 * (f.damping_per_knee_Nms_per_rad / 0.002 - 1))
+        e = (100 * (f.stiffness_per_knee_Nm_per_rad / k - 1),
+             math.degrees(f.natural_angle_rad) - theta0,
+             100 * (f.damping_per_knee_Nms_per_rad / c - 1))
         worst = np.maximum(worst, np.abs(e))
-        print(f"{seed:4d}{e[0]:+11.2f}{100 * f.stiffness_sd / 0.77:8.2f}{e[1]:+12.2f}"
+        print(f"{seed:4d}{e[0]:+11.2f}{100 * f.stiffness_sd / k:8.2f}{e[1]:+12.2f}"
               f"{math.degrees(f.natural_angle_sd_rad):9.2f}{e[2]:+11.1f}"
-              f"{100 * f.damping_sd / 0.002:8.1f}")
+              f"{100 * f.damping_sd / c:8.1f}")
     print(f"largest errors: stiffness {worst[0]:.2f} %, natural angle {worst[1]:.2f}°, damping "
           f"{worst[2]:.1f} % (targets: 3 %, 2°)")
 

@@ -12,18 +12,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from conftest import NoisyFrames, measure_source  # noqa: E402
+from conftest import blurred_footage, measure_source  # noqa: E402
 
 from pipeline.calibrate import load_camera  # noqa: E402
 from pipeline.kinematics import compare_velocity_estimates  # noqa: E402
-from pipeline.render import FrameRenderer, Sensor, default_camera, trial_motion  # noqa: E402
 from pipeline.robot import load_robot  # noqa: E402
 from pipeline.samples import payload_robot  # noqa: E402
 from pipeline.video import open_video  # noqa: E402
@@ -36,11 +34,7 @@ def main() -> None:
     ap.add_argument("--realisations", type=int, default=20)
     args = ap.parse_args()
     spec = load_robot()
-    motion = trial_motion(spec, charged_angle_rad=math.radians(25), release_time_s=20.37e-3,
-                          end_time_s=0.14)
-    cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
-    clips = NoisyFrames(FrameRenderer(motion, cam, sensor=Sensor(exposure_s=1e-3,
-                                                                 noise_sigma=0.0)), 120)
+    motion, clips = blurred_footage(spec)
     v_true = motion.stance.takeoff.com_vy_mps
     errors: dict[str, list[float]] = {}
     for seed in range(args.realisations):

@@ -84,14 +84,35 @@ class NoisyFrames:
         return Source()
 
 
+def blurred_footage(spec, *, release_time_s=20.37e-3, exposure_s=1e-3):
+    """A trial at 1000 fps, 400x480 at 450 px/m, 120 frames rendered once without noise:
+    ``(motion, NoisyFrames)`` (also the footage of the smoothing and accuracy benchmarks)."""
+    from pipeline.render import FrameRenderer, Sensor, default_camera, trial_motion
+
+    motion = trial_motion(spec, charged_angle_rad=_math.radians(25),
+                          release_time_s=release_time_s, end_time_s=0.14)
+    cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
+    renderer = FrameRenderer(motion, cam, sensor=Sensor(exposure_s=exposure_s, noise_sigma=0.0))
+    return motion, NoisyFrames(renderer, 120)
+
+
+def stiff_damped_footage(spec):
+    """A robot 10 % stiffer than ``spec`` (0.77 N m/rad for the demonstrator's 0.7) with
+    0.002 N m s/rad damping in its knees, filmed at 900 px/m with 24 px markers (1 ms
+    exposure), 95 frames rendered once without noise: ``(true spec, motion, NoisyFrames)``."""
+    from pipeline.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion
+
+    true = spec.replace(stiffness_per_knee_Nm_per_rad=1.1 * spec.stiffness_per_knee_Nm_per_rad,
+                        damping_per_knee_Nms_per_rad=0.002)
+    motion = trial_motion(true, charged_angle_rad=_math.radians(25), release_time_s=20.37e-3,
+                          end_time_s=0.1)
+    cam = default_camera(800, 960, scale_px_per_m=900.0, focal_px=1600.0)
+    renderer = FrameRenderer(motion, cam, sensor=Sensor(exposure_s=1e-3, noise_sigma=0.0),
+                             scene=Scene(marker_diameter_px=24))
+    return true, motion, NoisyFrames(renderer, 95)
+
+
 @pytest.fixture(scope="session")
 def blurred_trial(demonstrator):
     """The demonstrator at 1000 fps, 1 ms exposure, 400x480, rendered once without noise."""
-    from pipeline.render import FrameRenderer, Sensor, default_camera, trial_motion
-
-    motion = trial_motion(demonstrator, charged_angle_rad=_math.radians(25),
-                          release_time_s=20.37e-3, end_time_s=0.14)
-    cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
-    renderer = FrameRenderer(motion, cam, sensor=Sensor(exposure_s=1e-3, noise_sigma=0.0),
-                             seed=0)
-    return motion, NoisyFrames(renderer, 120)
+    return blurred_footage(demonstrator)

@@ -2,25 +2,17 @@ import math
 
 import numpy as np
 import pytest
-from conftest import NoisyFrames, measure_source
+from conftest import measure_source, stiff_damped_footage
 
 from pipeline.errors import FitError
 from pipeline.fit import fit, nominal
-from pipeline.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion
 
 
 @pytest.fixture(scope="module")
 def damped_stiff_trial(demonstrator):
     """A robot 10 % stiffer than its spec, with viscous damping in its knees, filmed at
     900 px/m with 24 px markers (1 ms exposure, noise σ = 2)."""
-    true = demonstrator.replace(stiffness_per_knee_Nm_per_rad=0.77,
-                                damping_per_knee_Nms_per_rad=0.002)
-    motion = trial_motion(true, charged_angle_rad=math.radians(25), release_time_s=20.37e-3,
-                          end_time_s=0.1)
-    cam = default_camera(800, 960, scale_px_per_m=900.0, focal_px=1600.0)
-    renderer = FrameRenderer(motion, cam, sensor=Sensor(exposure_s=1e-3, noise_sigma=0.0),
-                             scene=Scene(marker_diameter_px=24))
-    return true, motion, NoisyFrames(renderer, 95)
+    return stiff_damped_footage(demonstrator)
 
 
 def test_fit_recovers_stiffness_and_natural_angle(damped_stiff_trial, demonstrator):

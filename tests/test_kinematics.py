@@ -149,14 +149,9 @@ def test_release_and_charged_angle_are_unbiased(demonstrator, release_ms):
     """On noise-free footage the release lands within 0.05 frame of the truth and the charged
     angle within 0.005°, although the calibration's count of still frames runs a few frames
     past the release (their motion is tiny but not zero)."""
-    from conftest import NoisyFrames
+    from conftest import blurred_footage
 
-    from pipeline.render import Sensor
-
-    motion = trial_motion(demonstrator, charged_angle_rad=math.radians(25),
-                          release_time_s=release_ms * 1e-3, end_time_s=0.14)
-    cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
-    clips = NoisyFrames(FrameRenderer(motion, cam, sensor=Sensor(noise_sigma=0.0)), 120)
+    _, clips = blurred_footage(demonstrator, release_time_s=release_ms * 1e-3, exposure_s=0.0)
     _, plane, kin = measure_source(clips.source(seed=1, sigma=0.0), demonstrator)
     assert plane.static_frames > release_ms + 1          # the calibration's count overshoots
     assert abs(kin.release_frame - release_ms) < 0.05
