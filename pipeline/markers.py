@@ -21,7 +21,7 @@ from scipy.optimize import least_squares
 from .errors import TrackingError
 
 __all__ = ["Measurement", "Candidate", "estimate_noise", "find_candidates", "measure",
-           "blur_variance",
+           "window", "centroid", "blur_variance",
            "find_robot", "RobotDetection"]
 
 LIGHT, DARK = 1, -1
@@ -57,16 +57,32 @@ class Candidate:
 def estimate_noise(a: np.ndarray, b: np.ndarray) -> float:
     """Sensor noise σ (grey levels) from two frames of a static scene (robust MAD)."""
     d = (a[::2, ::2].astype(np.int16) - b[::2, ::2]).ravel()
-    mad = float(np.median(np.abs(d - np.median(d))))
+    # the differences are integers in [-255, 255]: medians from their histogram
+    values = np.arange(-255, 256, dtype=np.float64)
+    counts = np.bincount(d + 255, minlength=511)
+    med = _median_of_counts(values, counts)
+    dev = np.abs(values - med)
+    order = np.argsort(dev, kind="stable")
+    mad = _median_of_counts(dev[order], counts[order])
     if mad == 0.0:  # quantised, nearly noise-free footage
         return max(float(d.std()) / math.sqrt(2.0), 0.3)
     return 1.4826 * mad / math.sqrt(2.0)
 
 
+def _median_of_counts(values: np.ndarray, counts: np.ndarray) -> float:
+    """``np.median`` of the sample holding ``counts[j]`` copies of ``values[j]`` (sorted)."""
+    cum = np.cumsum(counts)
+    n = int(cum[-1])
+    upper = float(values[np.searchsorted(cum, n // 2, side="right")])
+    if n % 2:
+        return upper
+    return (float(values[np.searchsorted(cum, n // 2 - 1, side="right")]) + upper) / 2.0
+
+
 def _log_response(img: np.ndarray, sigma: float) -> np.ndarray:
     """Scale-normalised negative Laplacian of Gaussian (bright blobs positive)."""
     blur = cv2.GaussianBlur(img, (0, 0), sigma)
-    return -(sigma * sigma) * cv2.Laplacian(blur, cv2.CV_32F, ksize=3)
+    return cv2.Laplacian(blur, cv2.CV_32F, ksize=3, scale=-(sigma * sigma))
 
 
 def _scale_space(frame: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -77,31 +93,34 @@ def _scale_space(frame: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarray, np.
     """
     img = frame.astype(np.float32)
     small = cv2.pyrDown(img)
-    best_l = best_d = None
+    best = low = sc_l = sc_d = None   # the largest response (light), the smallest (dark)
     h, w = img.shape
     for s in sigmas:
         if s >= 4.0:
             r = cv2.resize(_log_response(small, s / 2.0), (w, h), interpolation=cv2.INTER_LINEAR)
         else:
             r = _log_response(img, s)
-        if best_l is None:
-            best_l, best_d = r, -r
+        if best is None:
+            best, low = r.copy(), r
             sc_l = np.full(r.shape, s, np.float32)
             sc_d = sc_l.copy()
         else:
-            np.copyto(sc_l, s, where=r > best_l)
-            np.maximum(best_l, r, out=best_l)
-            np.copyto(sc_d, s, where=-r > best_d)
-            np.maximum(best_d, -r, out=best_d)
-    return best_l, sc_l, best_d, sc_d
+            scale = np.full(r.shape, s, np.float32)
+            cv2.copyTo(scale, cv2.compare(r, best, cv2.CMP_GT), sc_l)
+            cv2.max(best, r, dst=best)
+            cv2.copyTo(scale, cv2.compare(r, low, cv2.CMP_LT), sc_d)
+            cv2.min(low, r, dst=low)
+    return best, sc_l, -low, sc_d
 
 
 def _peaks(best: np.ndarray, scale: np.ndarray, polarity: int, max_candidates: int
            ) -> list[Candidate]:
-    peaks = (best == cv2.dilate(best, np.ones((5, 5), np.uint8))) & (best > 0)
-    ys, xs = np.nonzero(peaks)
-    if not len(xs):
+    peaks = cv2.bitwise_and(cv2.compare(best, cv2.dilate(best, np.ones((5, 5), np.uint8)),
+                                        cv2.CMP_EQ), cv2.compare(best, 0.0, cv2.CMP_GT))
+    found = cv2.findNonZero(peaks)   # (x, y) in raster order, as np.nonzero gives them
+    if found is None:
         return []
+    xs, ys = found.reshape(-1, 2).T
     resp = best[ys, xs]
     order = np.argsort(resp)[::-1]
     out: list[Candidate] = []
@@ -141,7 +160,8 @@ _WINDOWS: dict[float, tuple] = {}
 
 
 def _window(rw: float) -> tuple:
-    """Cached integer-centred window: half size, size, inner-disc mask (255/0), ring mask."""
+    """Cached integer-centred window: half size, size, inner-disc mask (255/0), ring mask
+    and a cache of threshold images (the rounded threshold inside the disc, 255 outside)."""
     win = _WINDOWS.get(rw)
     if win is None:
         r_out = rw + 2.5
@@ -151,7 +171,7 @@ def _window(rw: float) -> tuple:
         d2 = xx * xx + yy * yy
         inner = np.where(d2 <= rw * rw, 255, 0).astype(np.uint8)
         ring = np.where((d2 > (rw + 0.5) ** 2) & (d2 <= r_out * r_out), 255, 0).astype(np.uint8)
-        win = _WINDOWS[rw] = (half, n, inner, ring)
+        win = _WINDOWS[rw] = (half, n, inner, ring, {})
     return win
 
 
@@ -169,10 +189,35 @@ def measure(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: i
     no disc stands out of the noise or the window leaves the frame. ``background`` (grey
     levels), when known from the previous frame, is used instead of the ring mean.
     """
+    c = centroid(frame, x, y, window(radius, blur_px), polarity, noise, background, iterations)
+    if c is None:
+        return None
+    cx, cy, peak, bg, mass, mo = c
+    size = math.sqrt(2.0 * (mo["mu20"] + mo["mu02"]) / mass) if with_radius else math.nan
+    m = (cx, cy, peak, bg, mass, size, mo["mu20"] / mass, mo["mu11"] / mass, mo["mu02"] / mass)
+    if method == "gaussian":
+        return _gaussian_fit(frame, m, radius=radius, polarity=polarity)
+    return Measurement(*m)
+
+
+def window(radius: float, blur_px: float = 0.0) -> tuple:
+    """The measuring window of :func:`measure` for a marker of ``radius`` blurred over
+    ``blur_px`` (cached): half size, size, inner-disc mask (255/0), ring mask."""
+    return _window(radius + 1.5 + 0.25 * math.ceil(2.0 * blur_px))
+
+
+def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
+             noise: float, background: float | None = None, iterations: int = 3):
+    """The core of :func:`measure` in the window ``win`` (from :func:`window`).
+
+    Returns ``(x, y, contrast, background, mass, moments)`` (``moments``: OpenCV's moments
+    of the weights) or ``None``. Called for every marker in every frame, so kept lean.
+    """
     h, w = frame.shape[:2]
-    half, n, inner, ring = _window(radius + 1.5 + 0.25 * math.ceil(2.0 * blur_px))
+    half, n, inner, ring, thresholds = win
+    lift = 2.5 * noise
     ix, iy = int(round(x)), int(round(y))
-    for _ in range(max(iterations, 1)):
+    for _ in range(iterations if iterations > 1 else 1):
         x0, y0 = ix - half, iy - half
         if x0 < 0 or y0 < 0 or x0 + n > w or y0 + n > h:
             return None
@@ -183,26 +228,33 @@ def measure(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: i
             bg = cv2.mean(patch, ring)[0]
         else:
             bg = background if polarity > 0 else 255.0 - background
-        wts = cv2.bitwise_and(cv2.subtract(patch, bg + 2.5 * noise), inner)
+        level = bg + lift
+        whole = round(level)
+        if abs(level - whole) == 0.5:
+            wts = cv2.bitwise_and(cv2.subtract(patch, level), inner)
+        else:
+            # saturating uint8 arithmetic rounds p − level half to even: the same as
+            # subtracting the rounded level, except at exact halves; the threshold image
+            # holds 255 outside the disc, which zeroes the weights there
+            below = thresholds.get(whole)
+            if below is None:
+                below = thresholds[whole] = np.where(inner > 0, min(whole, 255), 255
+                                                     ).astype(np.uint8)
+            wts = cv2.subtract(patch, below)
         mo = cv2.moments(wts)
         mass = mo["m00"]
         if mass <= 0.0:
             return None
-        peak = float(cv2.minMaxLoc(wts)[1]) + 2.5 * noise
+        peak = cv2.minMaxLoc(wts)[1] + lift
         if peak < 6.0 * noise:
             return None
         cx = x0 + mo["m10"] / mass
         cy = y0 + mo["m01"] / mass
-        nx, ny = int(round(cx)), int(round(cy))
+        nx, ny = round(cx), round(cy)
         if nx == ix and ny == iy:
             break
         ix, iy = nx, ny
-    size = math.sqrt(2.0 * (mo["mu20"] + mo["mu02"]) / mass) if with_radius else math.nan
-    m = (cx, cy, peak, bg if polarity > 0 else 255.0 - bg, mass, size,
-         mo["mu20"] / mass, mo["mu11"] / mass, mo["mu02"] / mass)
-    if method == "gaussian":
-        return _gaussian_fit(frame, m, radius=radius, polarity=polarity)
-    return Measurement(*m)
+    return cx, cy, peak, bg if polarity > 0 else 255.0 - bg, mass, mo
 
 
 def blur_variance(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: int,

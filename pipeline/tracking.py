@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -27,7 +28,8 @@ from scipy.optimize import linear_sum_assignment
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import RobotDetection, blur_variance, estimate_noise, find_robot, measure
+from .markers import (RobotDetection, blur_variance, centroid, estimate_noise, find_robot,
+                      measure, window)
 from .video import VideoSource
 
 log = logging.getLogger(__name__)
@@ -118,9 +120,12 @@ def _knees_from(b: tuple, f: tuple, l_ba: float, l_af: float):
 class _Marker:
     """A marker's recent detections (frame, x, y) and its gap state."""
 
+    __slots__ = ("name", "history", "contrast_ref", "gap_start", "gap_reason", "lost_at",
+                 "last", "vel", "background", "background_age")
+
     def __init__(self, name: str, pos) -> None:
         self.name = name
-        self.history: list[tuple[int, float, float]] = []
+        self.history: deque[tuple[int, float, float]] = deque(maxlen=3)
         self.contrast_ref = 0.0
         self.gap_start: int | None = None
         self.gap_reason = ""
@@ -139,8 +144,8 @@ class _Marker:
         if not h:
             return self.last
         i1, x1, y1 = h[-1]
-        if len(h) >= 3 and i - i1 == 1 and h[-1][0] - h[-3][0] == 2:
-            (_, xa, ya), (_, xb, yb) = h[-3], h[-2]
+        if len(h) == 3 and i - i1 == 1 and i1 - h[0][0] == 2:
+            (_, xa, ya), (_, xb, yb) = h[0], h[1]
             return (3 * x1 - 3 * xb + xa, 3 * y1 - 3 * yb + ya)  # constant acceleration
         return (x1 + self.vel[0] * (i - i1), y1 + self.vel[1] * (i - i1))
 
@@ -151,8 +156,6 @@ class _Marker:
             di = max(i - i0, 1)
             self.vel = ((x - x0) / di, (y - y0) / di)
         h.append((i, x, y))
-        if len(h) > 3:
-            h.pop(0)
         self.last = (x, y)
 
 
@@ -224,9 +227,7 @@ def track(source: VideoSource, *, polarity: int | None = None,
         state.calibrate_levels(f0)
     except TrackingError as exc:
         raise TrackingError(f"video {source.path}: {exc}") from None
-    n_cap = 1024
-    pos = np.full((n_cap, 4, 2), np.nan)
-    qual = np.zeros((n_cap, 4))
+    results = _Results()
     writer = _Overlay(overlay, fps, source.width, source.height) if overlay else None
     n = 0
     ok = False
@@ -238,29 +239,28 @@ def track(source: VideoSource, *, polarity: int | None = None,
 
     def partial(n_: int) -> Tracks:
         exposure_, samples_ = state.exposure()
-        return Tracks(_tracks_table(pos[:n_], qual[:n_], fps), fps, source.width,
+        pos_, qual_ = results.arrays()
+        return Tracks(_tracks_table(pos_, qual_, fps), fps, source.width,
                       source.height, pol, radius, noise, det.link_length_px, n_,
                       list(state.gaps), dict(state.lost), meta, exposure_, samples_,
                       dict(crops), box[:2])
     try:
         for i, frame in _chain([(i0, f0), (i1, f1)], frames):
             k = i - start
-            if k >= pos.shape[0]:
-                pos = np.concatenate([pos, np.full_like(pos, np.nan)])
-                qual = np.concatenate([qual, np.zeros_like(qual)])
-            state.step(frame, k, pos[k], qual[k])
+            row = state.step(frame, k)
+            results.append(row)
             if writer is not None:
-                writer.write(frame, pos[k], k)
+                writer.write(frame, np.reshape(row[:8], (4, 2)), k)
             if progress is not None:
                 progress(i)
             n = k + 1
-            if lift_at is None and foot_rest - pos[k, F, 1] > LIFT_PX:
+            if lift_at is None and foot_rest - row[7] > LIFT_PX:
                 lift_at = k
             if keep_crops and (lift_at is None or k <= lift_at + lift_window) and k % 2 == 0:
                 crop = frame[box[1]:box[3], box[0]:box[2]].copy()
                 if moving_at is None:
                     recent = (recent + [(k, crop)])[-5:]  # the frames just before it moves
-                    if np.nanmax(np.abs(pos[k] - pts)) > LIFT_PX:
+                    if np.nanmax(np.abs(np.reshape(row[:8], (4, 2)) - pts)) > LIFT_PX:
                         moving_at = k
                         crops.update(recent)
                 else:
@@ -272,7 +272,7 @@ def track(source: VideoSource, *, polarity: int | None = None,
     finally:
         if writer is not None:
             writer.close(keep=ok)
-    pos, qual = pos[:n], qual[:n]
+    pos, qual = results.arrays()
     state.finish(n)
     for name, frame in state.lost.items():
         log.warning("video %s: marker %s lost for good at frame %d", source.path, name,
@@ -281,6 +281,27 @@ def track(source: VideoSource, *, polarity: int | None = None,
     return Tracks(_tracks_table(pos, qual, fps), fps, source.width, source.height, pol, radius,
                   noise, det.link_length_px, n, state.gaps, state.lost, source.metadata(),
                   exposure, samples, crops, box[:2])
+
+
+class _Results:
+    """The rows of :meth:`_State.step`, gathered into arrays in blocks."""
+
+    BLOCK = 4096
+
+    def __init__(self) -> None:
+        self.blocks: list[np.ndarray] = []
+        self.rows: list[tuple] = []
+
+    def append(self, row: tuple) -> None:
+        self.rows.append(row)
+        if len(self.rows) == self.BLOCK:
+            self.blocks.append(np.array(self.rows, np.float64))
+            self.rows = []
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions ``(n, 4, 2)`` and qualities ``(n, 4)`` of the frames so far."""
+        table = np.concatenate(self.blocks + [np.array(self.rows, np.float64).reshape(-1, 12)])
+        return table[:, :8].reshape(-1, 4, 2), table[:, 8:]
 
 
 def _crop_box(pts: np.ndarray, link_px: float, radius: float, width: int, height: int):
@@ -314,6 +335,9 @@ class _State:
         self._ref_masses: list[list[float]] = [[] for _ in range(4)]
         self._mass_limit = [math.inf] * 4
         self._blur: list[float] = []      # exposure² estimates (frames²) from B and F
+        self._mass_known = False          # every marker's mass limit set (for _fast_step)
+        self._windows: dict[int, tuple] = {}  # blur in half pixels → measuring window
+        self._half_r2, self._two_r2 = (0.5 * self.radius) ** 2, (2.0 * self.radius) ** 2
 
     def calibrate_levels(self, frame: np.ndarray) -> None:
         """Reference contrast and background of each marker, from the first frame."""
@@ -385,7 +409,13 @@ class _State:
         return "missed", None
 
     # -- one frame --------------------------------------------------------------------------
-    def step(self, frame: np.ndarray, i: int, out_pos: np.ndarray, out_q: np.ndarray) -> None:
+    def step(self, frame: np.ndarray, i: int) -> tuple:
+        """Track frame ``i``: returns ``(Bx, By, Ax, Ay, Dx, Dy, Fx, Fy, qB, qA, qD, qF)``,
+        the positions (px; NaN in gaps) and qualities (0 in gaps)."""
+        row = self._fast_step(frame, i)
+        if row is not None:
+            return row
+        out = [math.nan] * 8 + [0.0] * 4
         mk = self.markers
         found: dict = {}
         reasons: dict[int, str] = {}
@@ -434,23 +464,119 @@ class _State:
                 continue
             if k in found:
                 meas = found[k]
-                out_pos[k, 0], out_pos[k, 1] = meas.x, meas.y
-                out_q[k] = meas.contrast / max(self.noise, 1e-6)
+                out[2 * k], out[2 * k + 1] = meas.x, meas.y
+                out[8 + k] = meas.contrast / max(self.noise, 1e-6)
                 self._close_gap(m, i)
                 if k in (B, F) and len(self._blur) < BLUR_SAMPLES:
-                    self._sample_blur(frame, m, meas, i)
+                    self._sample_blur(frame, m, meas.x, meas.y, i)
                 m.accept(i, meas.x, meas.y)
             else:
                 self._open_gap(m, i, reasons.get(k, "missed"))
+        return tuple(out)
 
-    def _sample_blur(self, frame: np.ndarray, m: _Marker, meas, i: int) -> None:
+    def _fast_step(self, frame: np.ndarray, i: int) -> tuple | None:
+        """The usual frame, in few steps: B and F tracked without a gap and found where they
+        were predicted, and either both knees found where predicted or the knees merged.
+        Gives exactly the row the general path of :meth:`step` gives; returns None, having
+        changed nothing, for any other frame.
+
+        It runs between two frames' decoding, which leaves little of it in the processor's
+        caches, so it keeps to few library calls (OpenCV and plain floats, no numpy)."""
+        mk = self.markers
+        if not self._mass_known:
+            self._mass_known = all(math.isfinite(v) for v in self._mass_limit)
+            if not self._mass_known:
+                return None
+        mb, ma, md, mf = mk
+        if mb.gap_start is not None or mb.lost_at is not None or \
+                mf.gap_start is not None or mf.lost_at is not None:
+            return None
+        at = self._at
+        b = at(frame, B, mb.predict(i), None)
+        if b is None:
+            return None
+        f = at(frame, F, mf.predict(i), None)
+        if f is None:
+            return None
+        bx, by, fx, fy = b[0], b[1], f[0], f[1]
+        knees = _knees_from((bx, by), (fx, fy), self.l_ba, self.l_af)
+        if knees is None:
+            return None
+        pa, pd_ = knees
+        va, vd = ma.vel, md.vel
+        if math.hypot(pa[0] - pd_[0], pa[1] - pd_[1]) < \
+                self.merge_distance + 0.5 * math.hypot(va[0] - vd[0], va[1] - vd[1]):
+            a = d = None      # the knees' markers touch: both become gaps
+        else:
+            if ma.gap_start is not None or ma.lost_at is not None or \
+                    md.gap_start is not None or md.lost_at is not None:
+                return None
+            a = at(frame, A, pa, (bx, by, fx, fy))
+            if a is None:
+                return None
+            d = at(frame, D, pd_, (bx, by, fx, fy))
+            if d is None:
+                return None
+            ax, ay, dx, dy = a[0], a[1], d[0], d[1]
+            if (ax - dx) * (ax - dx) + (ay - dy) * (ay - dy) < self._two_r2:  # one disc twice
+                return None
+            # each knee nearest its own prediction, and on its own side of the B→F axis
+            if not (math.hypot(pa[0] - ax, pa[1] - ay) < math.hypot(pa[0] - dx, pa[1] - dy)
+                    and math.hypot(pd_[0] - dx, pd_[1] - dy)
+                    < math.hypot(pd_[0] - ax, pd_[1] - ay)):
+                return None
+            ux, uy = fx - bx, fy - by
+            if ux * (ay - by) - uy * (ax - bx) < 0 or ux * (dy - by) - uy * (dx - bx) > 0:
+                return None
+        q_scale = max(self.noise, 1e-6)
+        sample = len(self._blur) < BLUR_SAMPLES
+        row = [math.nan] * 8 + [0.0] * 4
+        for k, c in enumerate((b, a, d, f)):
+            m = mk[k]
+            if c is None:
+                if m.lost_at is None:
+                    self._open_gap(m, i, "merged")
+                continue
+            m.background_age = m.background_age + 1 if m.background_age < 8 else 0
+            m.background = c[3]
+            if sample and (k == B or k == F):
+                self._sample_blur(frame, m, c[0], c[1], i)
+            m.accept(i, c[0], c[1])
+            row[2 * k], row[2 * k + 1], row[8 + k] = c[0], c[1], c[2] / q_scale
+        return tuple(row)
+
+    def _at(self, frame: np.ndarray, k: int, p, exclude):
+        """The centroid of marker ``k`` measured at ``p`` if it is accepted there at once
+        (as by :meth:`_measure_near` with no gap), else None; changes nothing."""
+        m = self.markers[k]
+        vx, vy = m.vel
+        blur = math.ceil(2.0 * math.hypot(vx, vy))   # the window grows in half pixels
+        win = self._windows.get(blur)
+        if win is None:
+            win = self._windows[blur] = window(self.radius, math.hypot(vx, vy))
+        c = centroid(frame, p[0], p[1], win, self.pol, self.noise,
+                     m.background if m.background_age < 8 else None)
+        if c is None:
+            return None
+        ex, ey = c[0] - p[0], c[1] - p[1]
+        if ex * ex + ey * ey >= self._half_r2 or c[2] <= 0.6 * m.contrast_ref or \
+                c[4] >= self._mass_limit[k]:
+            return None
+        if exclude is not None:
+            bx, by, fx, fy = exclude
+            ex, ey, gx, gy = c[0] - bx, c[1] - by, c[0] - fx, c[1] - fy
+            if ex * ex + ey * ey < self._two_r2 or gx * gx + gy * gy < self._two_r2:
+                return None
+        return c
+
+    def _sample_blur(self, frame: np.ndarray, m: _Marker, x: float, y: float, i: int) -> None:
         """Exposure from the motion blur of a fast marker (its speed from the last frames)."""
         if m.history and m.history[-1][0] == i - 1:
             _, x0, y0 = m.history[-1]
-            vx, vy = meas.x - x0, meas.y - y0
+            vx, vy = x - x0, y - y0
             speed = math.hypot(vx, vy)
             if speed > 1.5:
-                d = blur_variance(frame, meas.x, meas.y, radius=self.radius, polarity=self.pol,
+                d = blur_variance(frame, x, y, radius=self.radius, polarity=self.pol,
                                   direction=(vx / speed, vy / speed), blur_px=speed)
                 if math.isfinite(d):
                     self._blur.append(12.0 * d / speed**2)
