@@ -160,8 +160,9 @@ _WINDOWS: dict[float, tuple] = {}
 
 
 def _window(rw: float) -> tuple:
-    """Cached integer-centred window: half size, size, inner-disc mask (255/0), ring mask
-    and a cache of threshold images (the rounded threshold inside the disc, 255 outside)."""
+    """Cached integer-centred window: half size, size, inner-disc mask (255/0), ring mask,
+    a cache of threshold images (the rounded threshold inside the disc, 255 outside) and
+    the moment basis (rows 1, x, y over the window's pixels)."""
     win = _WINDOWS.get(rw)
     if win is None:
         r_out = rw + 2.5
@@ -171,7 +172,8 @@ def _window(rw: float) -> tuple:
         d2 = xx * xx + yy * yy
         inner = np.where(d2 <= rw * rw, 255, 0).astype(np.uint8)
         ring = np.where((d2 > (rw + 0.5) ** 2) & (d2 <= r_out * r_out), 255, 0).astype(np.uint8)
-        win = _WINDOWS[rw] = (half, n, inner, ring, {})
+        basis = np.stack([np.ones(n * n), (xx + half).ravel(), (yy + half).ravel()])
+        win = _WINDOWS[rw] = (half, n, inner, ring, {}, basis.astype(np.float64))
     return win
 
 
@@ -207,14 +209,18 @@ def window(radius: float, blur_px: float = 0.0) -> tuple:
 
 
 def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
-             noise: float, background: float | None = None, iterations: int = 3):
+             noise: float, background: float | None = None, iterations: int = 3,
+             second_moments: bool = True):
     """The core of :func:`measure` in the window ``win`` (from :func:`window`).
 
-    Returns ``(x, y, contrast, background, mass, moments)`` (``moments``: OpenCV's moments
-    of the weights) or ``None``. Called for every marker in every frame, so kept lean.
+    Returns ``(x, y, contrast, background, mass, moments)`` or ``None``. ``moments`` are
+    OpenCV's moments of the weights; without ``second_moments`` they are ``None`` and the
+    sums come from one product with the window's moment basis instead (the same exact
+    integer sums, at less cost: this runs for every marker in every frame).
     """
     h, w = frame.shape[:2]
-    half, n, inner, ring, thresholds = win
+    half, n, inner, ring, thresholds, basis = win
+    mo = None
     lift = 2.5 * noise
     ix, iy = int(round(x)), int(round(y))
     for _ in range(iterations if iterations > 1 else 1):
@@ -241,15 +247,18 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
                 below = thresholds[whole] = np.where(inner > 0, min(whole, 255), 255
                                                      ).astype(np.uint8)
             wts = cv2.subtract(patch, below)
-        mo = cv2.moments(wts)
-        mass = mo["m00"]
+        if second_moments:
+            mo = cv2.moments(wts)
+            mass, m10, m01 = mo["m00"], mo["m10"], mo["m01"]
+        else:
+            mass, m10, m01 = np.dot(basis, wts.reshape(-1)).tolist()
         if mass <= 0.0:
             return None
         peak = cv2.minMaxLoc(wts)[1] + lift
         if peak < 6.0 * noise:
             return None
-        cx = x0 + mo["m10"] / mass
-        cy = y0 + mo["m01"] / mass
+        cx = x0 + m10 / mass
+        cy = y0 + m01 / mass
         nx, ny = round(cx), round(cy)
         if nx == ix and ny == iy:
             break

@@ -375,13 +375,16 @@ class _State:
         ys, xs = np.nonzero(peaks)
         return "ok", [(float(x + cx0), float(y + cy0)) for x, y in zip(xs, ys)]
 
-    def _measure_near(self, frame, p, speed, gap, exclude=(), k=0):
+    def _measure_near(self, frame, p, speed, gap, exclude=(), k=0, trusted=False):
+        """Measure marker ``k`` near ``p``: at ``p`` itself first when the prediction is good
+        to a pixel (no gap, or ``trusted``: the knees from B, F and the link lengths), else
+        at the best candidate of a search window around it."""
         ref = self.markers[k].contrast_ref
         two_r = 2 * self.radius
         mk = self.markers[k]
-        if gap == 0:  # usually the prediction is good to a pixel: measure there first
-            # the surround changes slowly: refresh it every few frames
-            bg = mk.background if mk.background_age < 8 else None
+        if gap == 0 or trusted:
+            # the surround changes slowly: refresh it every few frames, and after a gap
+            bg = mk.background if gap == 0 and mk.background_age < 8 else None
             m = measure(frame, p[0], p[1], radius=self.radius, polarity=self.pol,
                         noise=self.noise, blur_px=speed, with_radius=False, background=bg)
             mk.background_age = mk.background_age + 1 if bg is not None else 0
@@ -432,11 +435,13 @@ class _State:
                 reasons[k] = status if meas is None else "merged"
         # the knees: from B and F by the link lengths when both were measured
         pa, pd_ = mk[A].predict(i), mk[D].predict(i)
+        trusted = False
         if B in found and F in found:
             knees = _knees_from((found[B].x, found[B].y), (found[F].x, found[F].y),
                                 self.l_ba, self.l_af)
             if knees is not None:
                 pa, pd_ = knees
+                trusted = True
         dv = math.hypot(mk[A].vel[0] - mk[D].vel[0], mk[A].vel[1] - mk[D].vel[1])
         if math.hypot(pa[0] - pd_[0], pa[1] - pd_[1]) < self.merge_distance + 0.5 * dv:
             for k in (A, D):
@@ -449,7 +454,8 @@ class _State:
                 if mk[k].lost_at is not None:
                     continue
                 status, meas = self._measure_near(frame, p, mk[k].speed,
-                                                  self._gap_len(mk[k], i), exclude, k=k)
+                                                  self._gap_len(mk[k], i), exclude, k=k,
+                                                  trusted=trusted)
                 if meas is None:
                     reasons[k] = status
                 elif not self._mass_ok(k, meas):
@@ -555,7 +561,7 @@ class _State:
         if win is None:
             win = self._windows[blur] = window(self.radius, math.hypot(vx, vy))
         c = centroid(frame, p[0], p[1], win, self.pol, self.noise,
-                     m.background if m.background_age < 8 else None)
+                     m.background if m.background_age < 8 else None, 3, False)
         if c is None:
             return None
         ex, ey = c[0] - p[0], c[1] - p[1]
