@@ -85,35 +85,31 @@ def _log_response(img: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.Laplacian(blur, cv2.CV_32F, ksize=3, scale=-(sigma * sigma))
 
 
-def _scale_space(frame: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                       np.ndarray]:
-    """Best LoG response over scales for light blobs and for dark blobs, with their scales.
+def _scale_space(frame: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarray, list]:
+    """Best LoG response over scales for light blobs (the largest) and for dark blobs (the
+    smallest, negated), and the responses at every scale (for the scale of a peak).
 
     Scales from 4 px up are computed on a half-size image (pyrDown) and brought back.
     """
     img = frame.astype(np.float32)
     small = cv2.pyrDown(img)
-    best = low = sc_l = sc_d = None   # the largest response (light), the smallest (dark)
     h, w = img.shape
+    responses = []
     for s in sigmas:
         if s >= 4.0:
             r = cv2.resize(_log_response(small, s / 2.0), (w, h), interpolation=cv2.INTER_LINEAR)
         else:
             r = _log_response(img, s)
-        if best is None:
-            best, low = r.copy(), r
-            sc_l = np.full(r.shape, s, np.float32)
-            sc_d = sc_l.copy()
+        if not responses:
+            best, low = r.copy(), r.copy()
         else:
-            scale = np.full(r.shape, s, np.float32)
-            cv2.copyTo(scale, cv2.compare(r, best, cv2.CMP_GT), sc_l)
             cv2.max(best, r, dst=best)
-            cv2.copyTo(scale, cv2.compare(r, low, cv2.CMP_LT), sc_d)
             cv2.min(low, r, dst=low)
-    return best, sc_l, -low, sc_d
+        responses.append(r)
+    return best, -low, responses
 
 
-def _peaks(best: np.ndarray, scale: np.ndarray, polarity: int, max_candidates: int
+def _peaks(best: np.ndarray, responses: list, sigmas, polarity: int, max_candidates: int
            ) -> list[Candidate]:
     peaks = cv2.bitwise_and(cv2.compare(best, cv2.dilate(best, np.ones((5, 5), np.uint8)),
                                         cv2.CMP_EQ), cv2.compare(best, 0.0, cv2.CMP_GT))
@@ -122,10 +118,13 @@ def _peaks(best: np.ndarray, scale: np.ndarray, polarity: int, max_candidates: i
         return []
     xs, ys = found.reshape(-1, 2).T
     resp = best[ys, xs]
+    # each peak's scale: the first with the strongest response there
+    at = np.stack([r[ys, xs] for r in responses])
+    scale = np.asarray(sigmas, np.float32)[at.argmax(0) if polarity > 0 else at.argmin(0)]
     order = np.argsort(resp)[::-1]
     out: list[Candidate] = []
     for k in order:
-        x, y, s = float(xs[k]), float(ys[k]), float(scale[ys[k], xs[k]])
+        x, y, s = float(xs[k]), float(ys[k]), float(scale[k])
         if any((c.x - x) ** 2 + (c.y - y) ** 2 < (1.5 * max(c.sigma, s)) ** 2 for c in out):
             continue
         out.append(Candidate(x, y, s, float(resp[k]), polarity))
@@ -147,12 +146,12 @@ def find_candidates(frame: np.ndarray, *, polarities=(1, -1),
                                 max_candidates=max_candidates)
         return {p: [Candidate(2 * c.x + 0.5, 2 * c.y + 0.5, 2 * c.sigma, c.response, p)
                     for c in cs] for p, cs in found.items()}
-    best_l, sc_l, best_d, sc_d = _scale_space(frame, sigmas)
+    best_l, best_d, responses = _scale_space(frame, sigmas)
     out = {}
     if 1 in polarities:
-        out[1] = _peaks(best_l, sc_l, 1, max_candidates)
+        out[1] = _peaks(best_l, responses, sigmas, 1, max_candidates)
     if -1 in polarities:
-        out[-1] = _peaks(best_d, sc_d, -1, max_candidates)
+        out[-1] = _peaks(best_d, responses, sigmas, -1, max_candidates)
     return out
 
 

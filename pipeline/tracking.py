@@ -286,7 +286,7 @@ def track(source: VideoSource, *, polarity: int | None = None,
 class _Results:
     """The rows of :meth:`_State.step`, gathered into arrays in blocks."""
 
-    BLOCK = 4096
+    BLOCK = 256
 
     def __init__(self) -> None:
         self.blocks: list[np.ndarray] = []
