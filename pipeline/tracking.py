@@ -482,7 +482,8 @@ class _State:
 
     def _fast_step(self, frame: np.ndarray, i: int) -> tuple | None:
         """The usual frame, in few steps: B and F tracked without a gap and found where they
-        were predicted, and either both knees found where predicted or the knees merged.
+        were predicted, and either both knees found where B, F and the link lengths put
+        them (also after a gap) or the knees merged.
         Gives exactly the row the general path of :meth:`step` gives; returns None, having
         changed nothing, for any other frame.
 
@@ -514,8 +515,7 @@ class _State:
                 self.merge_distance + 0.5 * math.hypot(va[0] - vd[0], va[1] - vd[1]):
             a = d = None      # the knees' markers touch: both become gaps
         else:
-            if ma.gap_start is not None or ma.lost_at is not None or \
-                    md.gap_start is not None or md.lost_at is not None:
+            if ma.lost_at is not None or md.lost_at is not None:
                 return None
             a = at(frame, A, pa, (bx, by, fx, fy))
             if a is None:
@@ -543,7 +543,11 @@ class _State:
                 if m.lost_at is None:
                     self._open_gap(m, i, "merged")
                 continue
-            m.background_age = m.background_age + 1 if m.background_age < 8 else 0
+            if m.gap_start is None:
+                m.background_age = m.background_age + 1 if m.background_age < 8 else 0
+            else:
+                m.background_age = 0
+                self._close_gap(m, i)
             m.background = c[3]
             if sample and (k == B or k == F):
                 self._sample_blur(frame, m, c[0], c[1], i)
@@ -560,8 +564,9 @@ class _State:
         win = self._windows.get(blur)
         if win is None:
             win = self._windows[blur] = window(self.radius, math.hypot(vx, vy))
+        known = m.gap_start is None and m.background_age < 8   # else a fresh surround
         c = centroid(frame, p[0], p[1], win, self.pol, self.noise,
-                     m.background if m.background_age < 8 else None, 3, False)
+                     m.background if known else None, 3, False)
         if c is None:
             return None
         ex, ey = c[0] - p[0], c[1] - p[1]
