@@ -124,3 +124,41 @@ def test_known_polarity_and_diameter(samples):
     with open_video(samples / "demonstrator.mp4") as v:
         tracks = track(v, polarity=1, marker_diameter_px=12.0, stop=30)
     assert tracks.marker_radius_px == 6.0 and tracks.n_frames == 30
+
+
+@pytest.mark.parametrize("name", ["demonstrator", "payload"])
+def test_lean_path_gives_exactly_the_general_paths_tracks(samples, name, monkeypatch):
+    """The usual frame's lean path (``_State._fast_step``) is only a faster way to the same
+    result: with it turned off, every position, quality, gap and loss is identical."""
+    from pipeline import tracking
+
+    lean = tracking._State._fast_step
+    taken = []
+
+    def counted(self, frame, i):
+        row = lean(self, frame, i)
+        taken.append(row is not None)
+        return row
+
+    monkeypatch.setattr(tracking._State, "_fast_step", counted)
+    with open_video(samples / f"{name}.mp4", fps=1000.0) as v:
+        fast = track(v)
+    assert sum(taken) > 0.9 * len(taken)          # it does carry the clip (knee merges too)
+    monkeypatch.setattr(tracking._State, "_fast_step", lambda self, frame, i: None)
+    with open_video(samples / f"{name}.mp4", fps=1000.0) as v:
+        general = track(v)
+    assert np.array_equal(fast.positions(), general.positions(), equal_nan=True)
+    assert np.array_equal(fast.table[col.QUALITY], general.table[col.QUALITY])
+    assert fast.gaps == general.gaps and fast.gaps and fast.lost == general.lost
+    assert fast.exposure_frames == general.exposure_frames
+
+
+def test_lean_path_loses_a_marker_as_the_general_path_does(motion, monkeypatch):
+    from pipeline import tracking
+
+    cam = Camera(640, 300, 450.0, (319.5, 280.0), focal_px=800.0)
+    fast = track(RenderedClip(FrameRenderer(motion, cam, seed=6), 170))
+    monkeypatch.setattr(tracking._State, "_fast_step", lambda self, frame, i: None)
+    general = track(RenderedClip(FrameRenderer(motion, cam, seed=6), 170))   # the same frames
+    assert fast.lost == general.lost and "B" in fast.lost and fast.gaps == general.gaps
+    assert np.array_equal(fast.positions(), general.positions(), equal_nan=True)
