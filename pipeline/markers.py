@@ -159,20 +159,23 @@ _WINDOWS: dict[float, tuple] = {}
 
 
 def _window(rw: float) -> tuple:
-    """Cached integer-centred window: half size, size, inner-disc mask (255/0), ring mask,
-    a cache of threshold images (the rounded threshold inside the disc, 255 outside) and
-    the moment basis (rows 1, x, y over the window's pixels)."""
+    """Cached integer-centred window: half size and size of the whole window (the disc and
+    the ring around it), the ring mask, half size and size of the disc's own square, the
+    disc mask on it (255/0), a cache of threshold images on it (the rounded threshold in the
+    disc, 255 outside) and the moment basis (rows 1, x, y over its pixels)."""
     win = _WINDOWS.get(rw)
     if win is None:
         r_out = rw + 2.5
         half = int(math.ceil(r_out)) + 1
-        n = 2 * half + 1
         yy, xx = np.mgrid[-half:half + 1, -half:half + 1]
         d2 = xx * xx + yy * yy
-        inner = np.where(d2 <= rw * rw, 255, 0).astype(np.uint8)
         ring = np.where((d2 > (rw + 0.5) ** 2) & (d2 <= r_out * r_out), 255, 0).astype(np.uint8)
-        basis = np.stack([np.ones(n * n), (xx + half).ravel(), (yy + half).ravel()])
-        win = _WINDOWS[rw] = (half, n, inner, ring, {}, basis.astype(np.float64))
+        h_in = int(math.floor(rw))       # the disc d² <= rw² lies within this square
+        yy, xx = np.mgrid[-h_in:h_in + 1, -h_in:h_in + 1]
+        inner = np.where(xx * xx + yy * yy <= rw * rw, 255, 0).astype(np.uint8)
+        basis = np.stack([np.ones(inner.size), (xx + h_in).ravel(), (yy + h_in).ravel()])
+        win = _WINDOWS[rw] = (half, 2 * half + 1, ring, h_in, 2 * h_in + 1, inner, {},
+                              basis.astype(np.float64))
     return win
 
 
@@ -218,7 +221,7 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
     integer sums, at less cost: this runs for every marker in every frame).
     """
     h, w = frame.shape[:2]
-    half, n, inner, ring, thresholds, basis = win
+    half, n, ring, h_in, n_in, inner, thresholds, basis = win
     mo = None
     lift = 2.5 * noise
     ix, iy = int(round(x)), int(round(y))
@@ -226,13 +229,16 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
         x0, y0 = ix - half, iy - half
         if x0 < 0 or y0 < 0 or x0 + n > w or y0 + n > h:
             return None
-        patch = frame[y0:y0 + n, x0:x0 + n]
-        if polarity < 0:
-            patch = cv2.bitwise_not(patch)
         if background is None:
-            bg = cv2.mean(patch, ring)[0]
+            around = frame[y0:y0 + n, x0:x0 + n]
+            bg = cv2.mean(around if polarity > 0 else cv2.bitwise_not(around), ring)[0]
         else:
             bg = background if polarity > 0 else 255.0 - background
+        # the weights vanish outside the disc: only its own square is read
+        x0, y0 = ix - h_in, iy - h_in
+        patch = frame[y0:y0 + n_in, x0:x0 + n_in]
+        if polarity < 0:
+            patch = cv2.bitwise_not(patch)
         level = bg + lift
         whole = round(level)
         if abs(level - whole) == 0.5:
