@@ -6,7 +6,8 @@ Prints, from one run, for the clip encoded as MPEG-4 part 2 (cheap to decode: th
 for the ratio) and as H.264 at CRF 10 (what ``analyse render`` writes; costly to decode):
 plain decoding frames/s (the project's fastest reader, frames discarded), tracking frames/s
 (decoding included) and their ratio; then trackpy.locate's frames/s and RMS error on the same
-frames beside ours (if trackpy is installed). With
+frames beside ours (if trackpy is installed); then the tracker's own cost per frame on frames
+decoded beforehand (up to 1000 held in memory). With
 ``--memory`` it also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and prints
 their peak resident memory.
 """
@@ -60,6 +61,33 @@ def speed(clip: Path, n_frames: int, runs: int):
             tracking.append(n_frames / (time.perf_counter() - start))
     pairs = sorted(b / a for a, b in zip(decode, tracking))
     return max(decode), max(tracking), float(np.median(pairs)), tr
+
+
+class _InMemory:
+    """The frames of a clip held in memory, as a video source (the tracker without decoding)."""
+
+    def __init__(self, clip: Path, n_frames: int) -> None:
+        with open_video(clip) as src:
+            self.frames_ = [f.copy() for _, f in src.frames(0, n_frames)]
+            self.path, self.fps = src.path, src.fps
+            self.width, self.height = src.width, src.height
+
+    def frames(self, start=0, stop=None, prefetch=0):
+        yield from enumerate(self.frames_)
+
+    def metadata(self) -> dict:
+        return {"path": str(self.path), "frames": len(self.frames_)}
+
+
+def tracker_alone_us(clip: Path, n_frames: int, runs: int) -> float:
+    """The tracker's own cost per frame (µs), on frames decoded beforehand (best of runs)."""
+    source = _InMemory(clip, n_frames)
+    best = math.inf
+    for _ in range(runs):
+        start = time.perf_counter()
+        track(source)
+        best = min(best, time.perf_counter() - start)
+    return best / len(source.frames_) * 1e6
 
 
 def rms_error(pos: np.ndarray, truth: pd.DataFrame, frames: np.ndarray) -> float:
@@ -148,6 +176,9 @@ def main() -> None:
               f"   (diameter={diameter}, whole frame)")
     except ImportError:
         print(f"\nRMS error on {len(sample)} frames: {ours:.3f} px (trackpy not installed)")
+
+    us = tracker_alone_us(runs["mp4v"][0], min(args.frames, 1000), args.runs)
+    print(f"\nthe tracker alone, on the MPEG-4 clip's frames held in memory: {us:.0f} µs/frame")
 
     if args.memory:
         print("\nmemory, tracking in a fresh process (MiB):")
