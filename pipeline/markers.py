@@ -206,7 +206,7 @@ def measure(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: i
 
 def window(radius: float, blur_px: float = 0.0) -> tuple:
     """The measuring window of :func:`measure` for a marker of ``radius`` blurred over
-    ``blur_px`` (cached): half size, size, inner-disc mask (255/0), ring mask."""
+    ``blur_px`` (cached; for :func:`centroid`)."""
     return _window(radius + 1.5 + 0.25 * math.ceil(2.0 * blur_px))
 
 

@@ -28,8 +28,8 @@ from scipy.optimize import linear_sum_assignment
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import (RobotDetection, blur_variance, centroid, estimate_noise, find_robot,
-                      measure, window)
+from .markers import (Measurement, RobotDetection, blur_variance, centroid, estimate_noise,
+                      find_robot, measure, window)
 from .video import VideoSource
 
 log = logging.getLogger(__name__)
@@ -383,16 +383,12 @@ class _State:
         two_r = 2 * self.radius
         mk = self.markers[k]
         if gap == 0 or trusted:
-            # the surround changes slowly: refresh it every few frames, and after a gap
-            bg = mk.background if gap == 0 and mk.background_age < 8 else None
-            m = measure(frame, p[0], p[1], radius=self.radius, polarity=self.pol,
-                        noise=self.noise, blur_px=speed, with_radius=False, background=bg)
-            mk.background_age = mk.background_age + 1 if bg is not None else 0
-            if (m is not None and math.hypot(m.x - p[0], m.y - p[1]) < 0.5 * self.radius
-                    and m.contrast > 0.6 * ref
-                    and not any(math.hypot(m.x - q[0], m.y - q[1]) < two_r for q in exclude)):
-                mk.background = m.background
-                return "ok", m
+            c = self._quick(frame, k, p, exclude)
+            mk.background_age = mk.background_age + 1 if gap == 0 and mk.background_age < 8 \
+                else 0
+            if c is not None:
+                mk.background = c[3]
+                return "ok", Measurement(c[0], c[1], c[2], c[3], c[4], math.nan)
         status, cands = self._search(frame, p, speed, gap)
         if status != "ok":
             return status, None
@@ -488,7 +484,8 @@ class _State:
         changed nothing, for any other frame.
 
         It runs between two frames' decoding, which leaves little of it in the processor's
-        caches, so it keeps to few library calls (OpenCV and plain floats, no numpy)."""
+        caches, so it keeps to few library calls: per marker two OpenCV calls and one small
+        matrix product (:meth:`_quick`), plain floats otherwise."""
         mk = self.markers
         if not self._mass_known:
             self._mass_known = all(math.isfinite(v) for v in self._mass_limit)
@@ -498,12 +495,12 @@ class _State:
         if mb.gap_start is not None or mb.lost_at is not None or \
                 mf.gap_start is not None or mf.lost_at is not None:
             return None
-        at = self._at
-        b = at(frame, B, mb.predict(i), None)
-        if b is None:
+        quick, limit = self._quick, self._mass_limit     # a heavier blob is two merged discs
+        b = quick(frame, B, mb.predict(i))
+        if b is None or b[4] >= limit[B]:
             return None
-        f = at(frame, F, mf.predict(i), None)
-        if f is None:
+        f = quick(frame, F, mf.predict(i))
+        if f is None or f[4] >= limit[F]:
             return None
         bx, by, fx, fy = b[0], b[1], f[0], f[1]
         knees = _knees_from((bx, by), (fx, fy), self.l_ba, self.l_af)
@@ -517,11 +514,11 @@ class _State:
         else:
             if ma.lost_at is not None or md.lost_at is not None:
                 return None
-            a = at(frame, A, pa, (bx, by, fx, fy))
-            if a is None:
+            a = quick(frame, A, pa, ((bx, by), (fx, fy)))
+            if a is None or a[4] >= limit[A]:
                 return None
-            d = at(frame, D, pd_, (bx, by, fx, fy))
-            if d is None:
+            d = quick(frame, D, pd_, ((bx, by), (fx, fy)))
+            if d is None or d[4] >= limit[D]:
                 return None
             ax, ay, dx, dy = a[0], a[1], d[0], d[1]
             if (ax - dx) * (ax - dx) + (ay - dy) * (ay - dy) < self._two_r2:  # one disc twice
@@ -555,28 +552,29 @@ class _State:
             row[2 * k], row[2 * k + 1], row[8 + k] = c[0], c[1], c[2] / q_scale
         return tuple(row)
 
-    def _at(self, frame: np.ndarray, k: int, p, exclude):
-        """The centroid of marker ``k`` measured at ``p`` if it is accepted there at once
-        (as by :meth:`_measure_near` with no gap), else None; changes nothing."""
+    def _quick(self, frame: np.ndarray, k: int, p, exclude=()):
+        """Marker ``k`` measured at its prediction ``p`` itself: the :func:`centroid` there if
+        it lies within half a radius of ``p``, stands out (contrast above 0.6 of the first
+        frame's) and is no other marker's (two radii from each point of ``exclude``), else
+        None; changes nothing. The surround level is the last one known, measured afresh
+        every 8 frames and after a gap (the surround changes slowly)."""
         m = self.markers[k]
-        vx, vy = m.vel
-        blur = math.ceil(2.0 * math.hypot(vx, vy))   # the window grows in half pixels
+        speed = math.hypot(*m.vel)
+        blur = math.ceil(2.0 * speed)   # the window grows in steps of half a pixel
         win = self._windows.get(blur)
         if win is None:
-            win = self._windows[blur] = window(self.radius, math.hypot(vx, vy))
-        known = m.gap_start is None and m.background_age < 8   # else a fresh surround
+            win = self._windows[blur] = window(self.radius, speed)
+        known = m.gap_start is None and m.background_age < 8
         c = centroid(frame, p[0], p[1], win, self.pol, self.noise,
                      m.background if known else None, 3, False)
         if c is None:
             return None
         ex, ey = c[0] - p[0], c[1] - p[1]
-        if ex * ex + ey * ey >= self._half_r2 or c[2] <= 0.6 * m.contrast_ref or \
-                c[4] >= self._mass_limit[k]:
+        if ex * ex + ey * ey >= self._half_r2 or c[2] <= 0.6 * m.contrast_ref:
             return None
-        if exclude is not None:
-            bx, by, fx, fy = exclude
-            ex, ey, gx, gy = c[0] - bx, c[1] - by, c[0] - fx, c[1] - fy
-            if ex * ex + ey * ey < self._two_r2 or gx * gx + gy * gy < self._two_r2:
+        for qx, qy in exclude:
+            ex, ey = c[0] - qx, c[1] - qy
+            if ex * ex + ey * ey < self._two_r2:
                 return None
         return c
 
