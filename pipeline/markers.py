@@ -157,6 +157,10 @@ def find_candidates(frame: np.ndarray, *, polarities=(1, -1),
 
 _WINDOWS: dict[float, tuple] = {}
 
+CENTRE_TOLERANCE_PX = 0.75
+"""How far (px, along x and along y) a centroid may lie from its window's centre pixel: the
+window reaches 1.5 px beyond the disc, so the disc's anti-aliased edge stays inside it."""
+
 
 def _window(rw: float) -> tuple:
     """Cached integer-centred window: half size and size of the whole window (the disc and
@@ -186,10 +190,12 @@ def measure(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: i
     """Subpixel centre of the disc marker near ``(x, y)`` in a ``uint8`` frame.
 
     The window is a circle of radius ``radius + 1.5 + blur_px/2`` (blur rounded up to 0.5 px)
-    about the pixel nearest the current estimate; the background is the mean of a ring just
-    outside it; weights are the intensity above background less 2.5 noise σ, so background
-    noise carries no weight and the window's position within half a pixel does not bias the
-    centroid. The window follows the estimate up to ``iterations`` times. Returns ``None`` when
+    about a pixel; the background is the mean of a ring just outside it; weights are the
+    intensity above background less 2.5 noise σ, so background noise carries no weight and
+    the window's position within :data:`CENTRE_TOLERANCE_PX` of the centre does not bias the
+    centroid. The window starts at the pixel nearest ``(x, y)`` and moves to the pixel
+    nearest the centroid, up to ``iterations`` times, while the centroid lies farther than
+    that from the window's centre. Returns ``None`` when
     no disc stands out of the noise or the window leaves the frame. ``background`` (grey
     levels), when known from the previous frame, is used instead of the ring mean.
     """
@@ -264,10 +270,9 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
             return None
         cx = x0 + m10 / mass
         cy = y0 + m01 / mass
-        nx, ny = round(cx), round(cy)
-        if nx == ix and ny == iy:
+        if abs(cx - ix) <= CENTRE_TOLERANCE_PX and abs(cy - iy) <= CENTRE_TOLERANCE_PX:
             break
-        ix, iy = nx, ny
+        ix, iy = round(cx), round(cy)
     return cx, cy, peak, bg if polarity > 0 else 255.0 - bg, mass, mo
 
 
