@@ -21,7 +21,7 @@ from scipy.optimize import least_squares
 from .errors import TrackingError
 
 __all__ = ["Measurement", "Candidate", "estimate_noise", "find_candidates", "measure",
-           "window", "centroid", "blur_variance",
+           "window", "centroid", "blur_crop", "blur_variance", "crop_blur_variance",
            "find_robot", "RobotDetection"]
 
 LIGHT, DARK = 1, -1
@@ -276,6 +276,18 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
     return cx, cy, peak, bg if polarity > 0 else 255.0 - bg, mass, mo
 
 
+def blur_crop(frame: np.ndarray, x: float, y: float, *, radius: float, blur_px: float):
+    """A copy of the square of pixels :func:`blur_variance` reads about ``(x, y)``, with
+    ``(x, y)`` in the copy's coordinates, for :func:`crop_blur_variance` (now or later);
+    None if the square leaves the frame."""
+    half = int(math.ceil(radius + 1.5 + 0.5 * blur_px + 2.5)) + 1   # the ring's outer edge
+    x0, y0, n = int(round(x)) - half, int(round(y)) - half, 2 * half + 1
+    h, w = frame.shape[:2]
+    if x0 < 0 or y0 < 0 or x0 + n > w or y0 + n > h:
+        return None
+    return frame[y0:y0 + n, x0:x0 + n].copy(), x - x0, y - y0
+
+
 def blur_variance(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
                   direction: tuple[float, float], blur_px: float) -> float:
     """Second moment along ``direction`` minus across it (px²), without a noise threshold.
@@ -284,15 +296,22 @@ def blur_variance(frame: np.ndarray, x: float, y: float, *, radius: float, polar
     across it, so this measures the exposure: ``b = speed × exposure``. Returns NaN if the
     window leaves the frame.
     """
-    rw = radius + 1.5 + 0.5 * blur_px
-    half = int(math.ceil(rw + 2.5)) + 1
-    x0, y0 = int(round(x)) - half, int(round(y)) - half
-    h, w = frame.shape[:2]
-    if x0 < 0 or y0 < 0 or x0 + 2 * half + 1 > w or y0 + 2 * half + 1 > h:
+    crop = blur_crop(frame, x, y, radius=radius, blur_px=blur_px)
+    if crop is None:
         return math.nan
-    p = frame[y0:y0 + 2 * half + 1, x0:x0 + 2 * half + 1].astype(np.float64) * polarity
-    yy, xx = np.mgrid[0:2 * half + 1, 0:2 * half + 1]
-    d2 = (xx - (x - x0)) ** 2 + (yy - (y - y0)) ** 2
+    return crop_blur_variance(*crop, radius=radius, polarity=polarity, direction=direction,
+                              blur_px=blur_px)
+
+
+def crop_blur_variance(crop: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
+                       direction: tuple[float, float], blur_px: float) -> float:
+    """:func:`blur_variance` on a square from :func:`blur_crop` (``(x, y)`` in its
+    coordinates)."""
+    rw = radius + 1.5 + 0.5 * blur_px
+    n = crop.shape[0]
+    p = crop.astype(np.float64) * polarity
+    yy, xx = np.mgrid[0:n, 0:n]
+    d2 = (xx - x) ** 2 + (yy - y) ** 2
     ring = (d2 > (rw + 0.5) ** 2) & (d2 <= (rw + 2.5) ** 2)
     wts = np.where(d2 <= rw * rw, p - p[ring].mean(), 0.0)
     mass = wts.sum()

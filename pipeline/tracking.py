@@ -28,8 +28,8 @@ from scipy.optimize import linear_sum_assignment
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import (Measurement, RobotDetection, blur_variance, centroid, estimate_noise,
-                      find_robot, measure, window)
+from .markers import (Measurement, RobotDetection, blur_crop, centroid, crop_blur_variance,
+                      estimate_noise, find_robot, measure, window)
 from .video import VideoSource
 
 log = logging.getLogger(__name__)
@@ -40,6 +40,7 @@ TRACK_COLUMNS = (col.FRAME, col.T, col.MARKER, col.X_PX, col.Y_PX, col.DETECTED,
 B, A, D, F = range(4)
 PREFETCH = 0
 BLUR_SAMPLES = 64
+BLUR_CROPS = BLUR_SAMPLES + 8   # spares for samples whose blur cannot be measured
 LIFT_PX = 1.5  # the foot has clearly left the ground (for on_lift)
 
 
@@ -335,6 +336,8 @@ class _State:
         self._ref_masses: list[list[float]] = [[] for _ in range(4)]
         self._mass_limit = [math.inf] * 4
         self._blur: list[float] = []      # exposure² estimates (frames²) from B and F
+        self._blur_crops: list[tuple] = []   # their pixels, measured when asked for (exposure)
+        self._blur_taken = 0
         self._mass_known = False          # every marker's mass limit set (for _fast_step)
         self._windows: dict[int, tuple] = {}  # blur in half pixels → measuring window
         self._half_r2, self._two_r2 = (0.5 * self.radius) ** 2, (2.0 * self.radius) ** 2
@@ -469,7 +472,7 @@ class _State:
                 out[2 * k], out[2 * k + 1] = meas.x, meas.y
                 out[8 + k] = meas.contrast / max(self.noise, 1e-6)
                 self._close_gap(m, i)
-                if k in (B, F) and len(self._blur) < BLUR_SAMPLES:
+                if k in (B, F) and self._blur_taken < BLUR_CROPS:
                     self._sample_blur(frame, m, meas.x, meas.y, i)
                 m.accept(i, meas.x, meas.y)
             else:
@@ -532,7 +535,7 @@ class _State:
             if ux * (ay - by) - uy * (ax - bx) < 0 or ux * (dy - by) - uy * (dx - bx) > 0:
                 return None
         q_scale = max(self.noise, 1e-6)
-        sample = len(self._blur) < BLUR_SAMPLES
+        sample = self._blur_taken < BLUR_CROPS
         row = [math.nan] * 8 + [0.0] * 4
         for k, c in enumerate((b, a, d, f)):
             m = mk[k]
@@ -579,19 +582,30 @@ class _State:
         return c
 
     def _sample_blur(self, frame: np.ndarray, m: _Marker, x: float, y: float, i: int) -> None:
-        """Exposure from the motion blur of a fast marker (its speed from the last frames)."""
+        """Exposure from the motion blur of a fast marker (its speed from the last frames).
+
+        Only the marker's pixels are kept here; their blur is measured when the exposure is
+        asked for, outside the loop over frames (whose decoding leaves the measuring code
+        out of the processor's caches)."""
         if m.history and m.history[-1][0] == i - 1:
             _, x0, y0 = m.history[-1]
             vx, vy = x - x0, y - y0
             speed = math.hypot(vx, vy)
             if speed > 1.5:
-                d = blur_variance(frame, x, y, radius=self.radius, polarity=self.pol,
-                                  direction=(vx / speed, vy / speed), blur_px=speed)
-                if math.isfinite(d):
-                    self._blur.append(12.0 * d / speed**2)
+                crop = blur_crop(frame, x, y, radius=self.radius, blur_px=speed)
+                if crop is not None:
+                    self._blur_crops.append((*crop, (vx / speed, vy / speed), speed))
+                    self._blur_taken += 1
 
     def exposure(self) -> tuple[float, int]:
-        """Median exposure (frames) from the blur samples, NaN without fast motion."""
+        """Median exposure (frames) from the first :data:`BLUR_SAMPLES` blur samples that
+        could be measured, NaN without fast motion."""
+        for crop, x, y, direction, speed in self._blur_crops:
+            d = crop_blur_variance(crop, x, y, radius=self.radius, polarity=self.pol,
+                                   direction=direction, blur_px=speed)
+            if math.isfinite(d) and len(self._blur) < BLUR_SAMPLES:
+                self._blur.append(12.0 * d / speed**2)
+        self._blur_crops.clear()
         if len(self._blur) < 5:
             return math.nan, len(self._blur)
         return math.sqrt(max(float(np.median(self._blur)), 0.0)), len(self._blur)

@@ -49,6 +49,29 @@ def test_accuracy_with_noise_and_blur(motion):
     assert np.sqrt(np.mean(err["flight"] ** 2)) <= 0.3
     assert tracks.noise_sigma == pytest.approx(2.0, rel=0.15)
     assert tracks.polarity == 1 and tracks.marker_radius_px == pytest.approx(6.0, rel=0.05)
+    # the exposure from the markers' motion blur: 1 ms at 1000 frames/s is one frame interval
+    assert tracks.exposure_samples == 64
+    assert tracks.exposure_frames == pytest.approx(1.0, rel=0.1)
+
+
+def test_blur_measured_later_from_its_crop_is_the_same():
+    """The tracker keeps a blurred marker's pixels (``blur_crop``) and measures them after
+    the loop over frames: the same value as on the frame, also where the centre lies on a
+    half pixel (where rounding the crop's own coordinates would pick another square)."""
+    from pipeline.markers import blur_crop, blur_variance, crop_blur_variance
+
+    yy, xx = np.mgrid[0:80, 0:90]
+    for x, y in ((40.5, 30.25), (41.5, 33.5), (37.137, 41.862)):
+        # a disc of radius 5 smeared 6 px along x (the mean of its shifted copies)
+        cover = np.mean([np.clip(5.5 - np.hypot(xx - x - s, yy - y), 0, 1)
+                         for s in np.linspace(-3, 3, 121)], axis=0)
+        frame = np.round(40 + 150 * cover).astype(np.uint8)
+        kw = dict(radius=5.0, polarity=1, direction=(1.0, 0.0), blur_px=6.0)
+        crop, cx, cy = blur_crop(frame, x, y, radius=5.0, blur_px=6.0)
+        whole = blur_variance(frame, x, y, **kw)
+        assert crop_blur_variance(crop, cx, cy, **kw) == whole
+        assert whole == pytest.approx(36 / 12, rel=0.15)       # b² / 12 for b = 6 px
+    assert blur_crop(frame, 3.0, 40.0, radius=5.0, blur_px=6.0) is None   # off the frame
 
 
 @pytest.mark.parametrize("name", ["demonstrator", "payload", "distorted"])
