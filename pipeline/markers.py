@@ -165,8 +165,8 @@ window reaches 1.5 px beyond the disc, so the disc's anti-aliased edge stays ins
 def _window(rw: float) -> tuple:
     """Cached integer-centred window: half size and size of the whole window (the disc and
     the ring around it), the ring mask, half size and size of the disc's own square, the
-    disc mask on it (255/0), a cache of threshold images on it (the rounded threshold in the
-    disc, 255 outside) and the moment basis (rows 1, x, y over its pixels)."""
+    disc mask on it (255/0) and the moment basis on it (rows 1, x, y over the disc's
+    pixels, 0 outside it)."""
     win = _WINDOWS.get(rw)
     if win is None:
         r_out = rw + 2.5
@@ -176,11 +176,28 @@ def _window(rw: float) -> tuple:
         ring = np.where((d2 > (rw + 0.5) ** 2) & (d2 <= r_out * r_out), 255, 0).astype(np.uint8)
         h_in = int(math.floor(rw))       # the disc d² <= rw² lies within this square
         yy, xx = np.mgrid[-h_in:h_in + 1, -h_in:h_in + 1]
-        inner = np.where(xx * xx + yy * yy <= rw * rw, 255, 0).astype(np.uint8)
+        disc = xx * xx + yy * yy <= rw * rw
+        inner = np.where(disc, 255, 0).astype(np.uint8)
         basis = np.stack([np.ones(inner.size), (xx + h_in).ravel(), (yy + h_in).ravel()])
-        win = _WINDOWS[rw] = (half, 2 * half + 1, ring, h_in, 2 * h_in + 1, inner, {},
-                              basis.astype(np.float64))
+        win = _WINDOWS[rw] = (half, 2 * half + 1, ring, h_in, 2 * h_in + 1, inner,
+                              (basis * disc.ravel()).astype(np.float64))
     return win
+
+
+_WEIGHTS: dict[tuple[int, float], np.ndarray] = {}
+
+
+def _weights_table(polarity: int, level: float) -> np.ndarray:
+    """Lookup table from grey level to weight: the marker's intensity above ``level``
+    (light markers: the grey level; dark ones: 255 minus it), rounded half to even and
+    floored at 0, as OpenCV's saturating uint8 subtraction gives it (cached)."""
+    key = (polarity, level)
+    table = _WEIGHTS.get(key)
+    if table is None:
+        grey = np.arange(256.0)
+        intensity = grey if polarity > 0 else 255.0 - grey
+        table = _WEIGHTS[key] = np.clip(np.rint(intensity - level), 0, 255).astype(np.uint8)
+    return table
 
 
 def measure(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
@@ -218,16 +235,17 @@ def window(radius: float, blur_px: float = 0.0) -> tuple:
 
 def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
              noise: float, background: float | None = None, iterations: int = 3,
-             second_moments: bool = True):
+             second_moments: bool = True, out: np.ndarray | None = None):
     """The core of :func:`measure` in the window ``win`` (from :func:`window`).
 
     Returns ``(x, y, contrast, background, mass, moments)`` or ``None``. ``moments`` are
     OpenCV's moments of the weights; without ``second_moments`` they are ``None`` and the
     sums come from one product with the window's moment basis instead (the same exact
-    integer sums, at less cost: this runs for every marker in every frame).
+    integer sums, at less cost: this runs for every marker in every frame). ``out``, a
+    ``uint8`` array the size of the disc's square, receives the weights (no allocation).
     """
     h, w = frame.shape[:2]
-    half, n, ring, h_in, n_in, inner, thresholds, basis = win
+    half, n, ring, h_in, n_in, inner, basis = win
     mo = None
     lift = 2.5 * noise
     ix, iy = int(round(x)), int(round(y))
@@ -242,30 +260,21 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
             bg = background if polarity > 0 else 255.0 - background
         # the weights vanish outside the disc: only its own square is read
         x0, y0 = ix - h_in, iy - h_in
-        patch = frame[y0:y0 + n_in, x0:x0 + n_in]
-        if polarity < 0:
-            patch = cv2.bitwise_not(patch)
         level = bg + lift
         whole = round(level)
-        if abs(level - whole) == 0.5:
-            wts = cv2.bitwise_and(cv2.subtract(patch, level), inner)
-        else:
-            # saturating uint8 arithmetic rounds p − level half to even: the same as
-            # subtracting the rounded level, except at exact halves; the threshold image
-            # holds 255 outside the disc, which zeroes the weights there
-            below = thresholds.get(whole)
-            if below is None:
-                below = thresholds[whole] = np.where(inner > 0, min(whole, 255), 255
-                                                     ).astype(np.uint8)
-            wts = cv2.subtract(patch, below)
+        # p − level rounded half to even is p − round(level), except at exact halves
+        wts = cv2.LUT(frame[y0:y0 + n_in, x0:x0 + n_in],
+                      _weights_table(polarity, level if abs(level - whole) == 0.5 else whole),
+                      out)
         if second_moments:
+            wts = cv2.bitwise_and(wts, inner)
             mo = cv2.moments(wts)
             mass, m10, m01 = mo["m00"], mo["m10"], mo["m01"]
-        else:
+        else:                             # the basis is 0 outside the disc
             mass, m10, m01 = np.dot(basis, wts.reshape(-1)).tolist()
         if mass <= 0.0:
             return None
-        peak = cv2.minMaxLoc(wts)[1] + lift
+        peak = cv2.minMaxLoc(wts, inner)[1] + lift
         if peak < 6.0 * noise:
             return None
         cx = x0 + m10 / mass

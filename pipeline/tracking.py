@@ -339,7 +339,7 @@ class _State:
         self._blur_crops: list[tuple] = []   # their pixels, measured when asked for (exposure)
         self._blur_taken = 0
         self._mass_known = False          # every marker's mass limit set (for _fast_step)
-        self._windows: dict[int, tuple] = {}  # blur in half pixels → measuring window
+        self._windows: dict[int, tuple] = {}  # blur in half pixels → window, weights buffer
         self._half_r2, self._two_r2 = (0.5 * self.radius) ** 2, (2.0 * self.radius) ** 2
 
     def calibrate_levels(self, frame: np.ndarray) -> None:
@@ -566,10 +566,11 @@ class _State:
         blur = math.ceil(2.0 * speed)   # the window grows in steps of half a pixel
         win = self._windows.get(blur)
         if win is None:
-            win = self._windows[blur] = window(self.radius, speed)
+            w = window(self.radius, speed)
+            win = self._windows[blur] = (w, np.empty((w[4], w[4]), np.uint8))
         known = m.gap_start is None and m.background_age < 8
-        c = centroid(frame, p[0], p[1], win, self.pol, self.noise,
-                     m.background if known else None, 3, False)
+        c = centroid(frame, p[0], p[1], win[0], self.pol, self.noise,
+                     m.background if known else None, 3, False, win[1])
         if c is None:
             return None
         ex, ey = c[0] - p[0], c[1] - p[1]
