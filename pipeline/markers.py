@@ -190,13 +190,14 @@ _WEIGHTS: dict[tuple[int, float], np.ndarray] = {}
 def _weights_table(polarity: int, level: float) -> np.ndarray:
     """Lookup table from grey level to weight: the marker's intensity above ``level``
     (light markers: the grey level; dark ones: 255 minus it), rounded half to even and
-    floored at 0, as OpenCV's saturating uint8 subtraction gives it (cached)."""
+    floored at 0, as OpenCV's saturating uint8 subtraction gives it; float64, so that the
+    weights' sums need no conversion (cached)."""
     key = (polarity, level)
     table = _WEIGHTS.get(key)
     if table is None:
         grey = np.arange(256.0)
         intensity = grey if polarity > 0 else 255.0 - grey
-        table = _WEIGHTS[key] = np.clip(np.rint(intensity - level), 0, 255).astype(np.uint8)
+        table = _WEIGHTS[key] = np.clip(np.rint(intensity - level), 0, 255)
     return table
 
 
@@ -235,14 +236,15 @@ def window(radius: float, blur_px: float = 0.0) -> tuple:
 
 def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
              noise: float, background: float | None = None, iterations: int = 3,
-             second_moments: bool = True, out: np.ndarray | None = None):
+             second_moments: bool = True, out: tuple | None = None):
     """The core of :func:`measure` in the window ``win`` (from :func:`window`).
 
     Returns ``(x, y, contrast, background, mass, moments)`` or ``None``. ``moments`` are
     OpenCV's moments of the weights; without ``second_moments`` they are ``None`` and the
     sums come from one product with the window's moment basis instead (the same exact
     integer sums, at less cost: this runs for every marker in every frame). ``out``, a
-    ``uint8`` array the size of the disc's square, receives the weights (no allocation).
+    float64 array the size of the disc's square and a flat view of it, receives the weights
+    (no allocation).
     """
     h, w = frame.shape[:2]
     half, n, ring, h_in, n_in, inner, basis = win
@@ -265,13 +267,13 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
         # p − level rounded half to even is p − round(level), except at exact halves
         wts = cv2.LUT(frame[y0:y0 + n_in, x0:x0 + n_in],
                       _weights_table(polarity, level if abs(level - whole) == 0.5 else whole),
-                      out)
+                      None if out is None else out[0])
         if second_moments:
-            wts = cv2.bitwise_and(wts, inner)
+            wts = cv2.bitwise_and(wts, wts, mask=inner)
             mo = cv2.moments(wts)
             mass, m10, m01 = mo["m00"], mo["m10"], mo["m01"]
         else:                             # the basis is 0 outside the disc
-            mass, m10, m01 = np.dot(basis, wts.reshape(-1)).tolist()
+            mass, m10, m01 = basis.dot(wts.reshape(-1) if out is None else out[1]).tolist()
         if mass <= 0.0:
             return None
         peak = cv2.minMaxLoc(wts, inner)[1] + lift

@@ -567,7 +567,8 @@ class _State:
         win = self._windows.get(blur)
         if win is None:
             w = window(self.radius, speed)
-            win = self._windows[blur] = (w, np.empty((w[4], w[4]), np.uint8))
+            buf = np.empty((w[4], w[4]))
+            win = self._windows[blur] = (w, (buf, buf.reshape(-1)))
         known = m.gap_start is None and m.background_age < 8
         c = centroid(frame, p[0], p[1], win[0], self.pol, self.noise,
                      m.background if known else None, 3, False, win[1])
