@@ -9,6 +9,7 @@ motion blur the centroid is the exposure-averaged position, which is what the ti
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -100,12 +101,14 @@ def _scale_space(frame: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarray, lis
             r = cv2.resize(_log_response(small, s / 2.0), (w, h), interpolation=cv2.INTER_LINEAR)
         else:
             r = _log_response(img, s)
-        if not responses:
-            best, low = r.copy(), r.copy()
-        else:
+        if len(responses) == 1:
+            best, low = cv2.max(responses[0], r), cv2.min(responses[0], r)
+        elif responses:
             cv2.max(best, r, dst=best)
             cv2.min(low, r, dst=low)
         responses.append(r)
+    if len(responses) == 1:
+        best, low = responses[0].copy(), responses[0].copy()
     return best, -low, responses
 
 
@@ -118,13 +121,18 @@ def _peaks(best: np.ndarray, responses: list, sigmas, polarity: int, max_candida
         return []
     xs, ys = found.reshape(-1, 2).T
     resp = best[ys, xs]
-    # each peak's scale: the first with the strongest response there
-    at = np.stack([r[ys, xs] for r in responses])
-    scale = np.asarray(sigmas, np.float32)[at.argmax(0) if polarity > 0 else at.argmin(0)]
     order = np.argsort(resp)[::-1]
+
+    def scale_of(idx):   # each peak's scale: the first with the strongest response there
+        at = np.stack([r[ys[idx], xs[idx]] for r in responses])
+        return np.asarray(sigmas, np.float32)[at.argmax(0) if polarity > 0 else at.argmin(0)]
+
+    scale = scale_of(order[:8 * max_candidates])     # the peaks looked at, as a rule
     out: list[Candidate] = []
-    for k in order:
-        x, y, s = float(xs[k]), float(ys[k]), float(scale[k])
+    for n, k in enumerate(order):
+        if n == len(scale):
+            scale = np.concatenate([scale, scale_of(order[n:])])
+        x, y, s = float(xs[k]), float(ys[k]), float(scale[n])
         if any((c.x - x) ** 2 + (c.y - y) ** 2 < (1.5 * max(c.sigma, s)) ** 2 for c in out):
             continue
         out.append(Candidate(x, y, s, float(resp[k]), polarity))
@@ -366,6 +374,14 @@ class RobotDetection:
     link_spread: float         # relative spread of the four link lengths
 
 
+@functools.lru_cache(maxsize=None)
+def _combinations(n: int) -> np.ndarray:
+    """Every choice of 4 of ``n`` indices, ``(C(n, 4), 4)`` (read-only, cached)."""
+    combos = np.array(list(itertools.combinations(range(n), 4)), np.intp).reshape(-1, 4)
+    combos.flags.writeable = False
+    return combos
+
+
 def _rhombi(points: np.ndarray, combos: np.ndarray):
     """Order every 4-point combination as B (top), A (left), D (right), F (bottom).
 
@@ -428,7 +444,7 @@ def _find_robot(frame, noise, polarity, diameter_px, path, *, half_size) -> Robo
                     meas.append(m)
         if len(meas) < 4:
             continue
-        combos = np.array(list(itertools.combinations(range(len(meas)), 4)))
+        combos = _combinations(len(meas))
         pts = np.array([[m.x, m.y] for m in meas])
         radii = np.array([m.radius for m in meas])[combos]
         contrast = np.array([m.contrast for m in meas])[combos]
