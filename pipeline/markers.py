@@ -193,6 +193,7 @@ def _window(rw: float) -> tuple:
 
 
 _WEIGHTS: dict[tuple[int, float], np.ndarray] = {}
+_RANGES = (None, range(1), range(2), range(3))
 
 
 def _weights_table(polarity: int, level: float) -> np.ndarray:
@@ -254,12 +255,13 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
     float64 array the size of the disc's square and a flat view of it, receives the weights
     (no allocation).
     """
-    h, w = frame.shape[:2]
+    shape = frame.shape
+    h, w = shape[0], shape[1]
     half, n, ring, h_in, n_in, inner, basis = win
     mo = None
     lift = 2.5 * noise
     ix, iy = int(round(x)), int(round(y))
-    for _ in range(iterations if iterations > 1 else 1):
+    for _ in _RANGES[iterations] if 0 < iterations < 4 else range(max(iterations, 1)):
         x0, y0 = ix - half, iy - half
         if x0 < 0 or y0 < 0 or x0 + n > w or y0 + n > h:
             return None

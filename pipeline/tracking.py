@@ -42,6 +42,7 @@ PREFETCH = 0
 BLUR_SAMPLES = 64
 BLUR_CROPS = BLUR_SAMPLES + 8   # spares for samples whose blur cannot be measured
 LIFT_PX = 1.5  # the foot has clearly left the ground (for on_lift)
+_GAP_ROW = (math.nan,) * 8 + (0.0,) * 4   # a frame's row with every marker in a gap
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,7 +155,7 @@ class _Marker:
         h = self.history
         if h:
             i0, x0, y0 = h[-1]
-            di = max(i - i0, 1)
+            di = i - i0 if i - i0 > 1 else 1
             self.vel = ((x - x0) / di, (y - y0) / di)
         h.append((i, x, y))
         self.last = (x, y)
@@ -341,6 +342,7 @@ class _State:
         self._mass_known = False          # every marker's mass limit set (for _fast_step)
         self._windows: dict[int, tuple] = {}  # blur in half pixels → window, weights buffer
         self._half_r2, self._two_r2 = (0.5 * self.radius) ** 2, (2.0 * self.radius) ** 2
+        self._q_scale = max(noise, 1e-6)       # quality: contrast in noise σ
 
     def calibrate_levels(self, frame: np.ndarray) -> None:
         """Reference contrast and background of each marker, from the first frame."""
@@ -417,7 +419,7 @@ class _State:
         row = self._fast_step(frame, i)
         if row is not None:
             return row
-        out = [math.nan] * 8 + [0.0] * 4
+        out = list(_GAP_ROW)
         mk = self.markers
         found: dict = {}
         reasons: dict[int, str] = {}
@@ -470,7 +472,7 @@ class _State:
             if k in found:
                 meas = found[k]
                 out[2 * k], out[2 * k + 1] = meas.x, meas.y
-                out[8 + k] = meas.contrast / max(self.noise, 1e-6)
+                out[8 + k] = meas.contrast / self._q_scale
                 self._close_gap(m, i)
                 if k in (B, F) and self._blur_taken < BLUR_CROPS:
                     self._sample_blur(frame, m, meas.x, meas.y, i)
@@ -534,9 +536,9 @@ class _State:
             ux, uy = fx - bx, fy - by
             if ux * (ay - by) - uy * (ax - bx) < 0 or ux * (dy - by) - uy * (dx - bx) > 0:
                 return None
-        q_scale = max(self.noise, 1e-6)
+        q_scale = self._q_scale
         sample = self._blur_taken < BLUR_CROPS
-        row = [math.nan] * 8 + [0.0] * 4
+        row = list(_GAP_ROW)
         for k, c in enumerate((b, a, d, f)):
             m = mk[k]
             if c is None:
