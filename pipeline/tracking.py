@@ -14,6 +14,7 @@ image, is lost for good and reported with the frame where it was lost.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from collections import deque
@@ -247,7 +248,7 @@ def track(source: VideoSource, *, polarity: int | None = None,
                       list(state.gaps), dict(state.lost), meta, exposure_, samples_,
                       dict(crops), box[:2])
     try:
-        for i, frame in _chain([(i0, f0), (i1, f1)], frames):
+        for i, frame in itertools.chain([(i0, f0), (i1, f1)], frames):
             k = i - start
             row = state.step(frame, k)
             results.append(row)
@@ -313,11 +314,6 @@ def _crop_box(pts: np.ndarray, link_px: float, radius: float, width: int, height
     x0, x1 = int(max(fx - 1.8 * link_px, 0)), int(min(fx + 1.8 * link_px, width))
     y0, y1 = int(max(fy - 4.5 * link_px, 0)), int(min(fy + 4 * radius, height))
     return x0, y0, x1, y1
-
-
-def _chain(first, rest):
-    yield from first
-    yield from rest
 
 
 class _State:
