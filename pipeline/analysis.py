@@ -31,6 +31,9 @@ log = logging.getLogger(__name__)
 
 SPEC_MISMATCH_PERCENT = 15.0
 """A take-off velocity this far (%) from the spec's model draws a warning about the spec."""
+FREE_FALL_WARN = 0.05
+"""A flight acceleration this far from −g (fraction of g, and 5 sd) draws a warning about the
+frame rate and the scale (beyond ``kinematics.FREE_FALL_TOLERANCE`` it is an error)."""
 
 __all__ = ["TrialResult", "analyse_video", "trial_summary"]
 
@@ -191,6 +194,12 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
         warnings.warn(f"{video}: the measured take-off velocity is {abs(off):.0f} % "
                       f"{'below' if off < 0 else 'above'} the robot spec's model: does the "
                       f"spec ({spec.source}) describe this robot (masses, springs)?",
+                      PipelineWarning, stacklevel=2)
+    a, a_sd = kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2
+    if abs(a + G_MPS2) > max(FREE_FALL_WARN * G_MPS2, 5.0 * a_sd):   # gross: an error before
+        warnings.warn(f"{video}: after the take-off the centre of mass accelerates at "
+                      f"{a:+.2f} m/s², {100 * abs(a + G_MPS2) / G_MPS2:.0f} % off free fall "
+                      f"(−{G_MPS2:.2f}): check the frame rate (--fps) and the scale",
                       PipelineWarning, stacklevel=2)
     return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, images)
 

@@ -48,6 +48,7 @@ __all__ = ["Kinematics", "measure", "knee_angles", "centre_of_mass", "fill_knees
 
 ACCELERATION_START_MPS = 0.5
 B, A, D, F = range(4)
+FREE_FALL_TOLERANCE = 0.5     # the flight acceleration may miss −g by this fraction of g
 FLIGHT_FIT_S = 0.040          # early-flight window of the ballistic fit
 STANCE_CHECK_S = 0.015        # stance window of the take-off acceleration cross-check
 NIS_LIMIT = 2.0               # innovations larger than this on average: the noise was too small
@@ -465,6 +466,11 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     v_to, a_flight = float(x[1]), float(x[2])
     v_sd = math.sqrt(max(P[1, 1], 0.0) + (a_flight * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
     a_flight_sd = math.sqrt(max(P[2, 2], 0.0))
+    if abs(a_flight + G_MPS2) > max(FREE_FALL_TOLERANCE * G_MPS2, 5.0 * a_flight_sd):
+        raise MeasurementError(
+            f"{path}: after the take-off the centre of mass accelerates at {a_flight:+.3g} "
+            f"± {a_flight_sd:.2g} m/s², not −{G_MPS2:.2f} (free fall): the tracked markers are "
+            "not the robot's joints, or the frame rate or the scale is wrong")
     a_to, a_sd = _stance_acceleration(t, com[:, 1], t_to, s_c.r)
     vb, vb_sd = _ballistic(t, com[:, 1], t_to, s_c.r)
     vb_sd = math.sqrt(vb_sd**2 + (G_MPS2 * sd_to) ** 2 + (vb * scale_sd_rel) ** 2)

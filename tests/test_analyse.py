@@ -161,6 +161,23 @@ def test_a_spec_that_does_not_fit_the_robot_draws_a_warning(samples, tmp_path, c
     assert "warning:" in err and "below the robot spec's model" in err and "payload.mp4" in err
 
 
+def test_a_wrong_frame_rate_is_an_error_or_a_warning(samples, tmp_path, capsys):
+    """Time scaled by k scales the flight's acceleration by 1/k²: at half the true rate it is
+    −g/4, an error that writes nothing; 10 % off it is −0.81 g, a warning."""
+    assert main([str(samples / "demonstrator.mp4"), "--fps", "500", "--out",
+                 str(tmp_path / "half")]) == 1
+    err = capsys.readouterr().err
+    assert "demonstrator.mp4: after the take-off the centre of mass accelerates at -2.4" in err
+    assert "not −9.81 (free fall)" in err and "frame rate" in err
+    assert not (tmp_path / "half").exists() or not any((tmp_path / "half").rglob("*.json"))
+    assert main([str(samples / "demonstrator.mp4"), "--fps", "900", "--out",
+                 str(tmp_path / "off")]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "accelerates at -7.9" in err and "19 % off free fall" in err
+    assert main([str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "right")]) == 0
+    assert "free fall" not in capsys.readouterr().err
+
+
 def test_a_frame_range_keeps_the_videos_clock(results, samples, tmp_path):
     """With --frames 5:, every output counts frames and times from the video's first frame."""
     full = json.loads((results["demonstrator"] / "summary.json").read_text())

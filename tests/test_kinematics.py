@@ -130,11 +130,15 @@ def test_markers_at_the_edge_or_leaving_the_view(demonstrator):
 
     motion = trial_motion(demonstrator, charged_angle_rad=math.radians(25),
                           release_time_s=0.02, end_time_s=0.2)
-    # the robot stands 6 px from the bottom edge: the lower markers are cut off
+    # the robot stands 6 px from the bottom edge: the lower markers are cut off (the foot's
+    # window does not fit, so the robot search may settle on dark blobs of the drawing: then
+    # their "flight" is no free fall)
     cam = Camera(640, 480, 450.0, (319.5, 473.0), focal_px=800.0)
     clip = RenderedClip(FrameRenderer(motion, cam, seed=2), 120, name="edge.mp4")
     with pytest.raises(PipelineError, match=r"edge.mp4: (marker [AFD] is not tracked in the "
-                                            r"first frames|the foot leaves the view)"):
+                                            r"first frames|the foot leaves the view|after the "
+                                            r"take-off the centre of mass accelerates at .* "
+                                            r"not −9.81 \(free fall\))"):
         measure_source(clip, demonstrator)
     # the top of the view is 0.2 m above the ground: the body leaves it before take-off
     cam = Camera(640, 140, 450.0, (319.5, 120.0), focal_px=800.0)
