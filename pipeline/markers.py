@@ -95,20 +95,13 @@ def _scale_space(frame: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarray, lis
     img = frame.astype(np.float32)
     small = cv2.pyrDown(img)
     h, w = img.shape
-    responses = []
-    for s in sigmas:
-        if s >= 4.0:
-            r = cv2.resize(_log_response(small, s / 2.0), (w, h), interpolation=cv2.INTER_LINEAR)
-        else:
-            r = _log_response(img, s)
-        if len(responses) == 1:
-            best, low = cv2.max(responses[0], r), cv2.min(responses[0], r)
-        elif responses:
-            cv2.max(best, r, dst=best)
-            cv2.min(low, r, dst=low)
-        responses.append(r)
-    if len(responses) == 1:
-        best, low = responses[0].copy(), responses[0].copy()
+    responses = [cv2.resize(_log_response(small, s / 2.0), (w, h),
+                            interpolation=cv2.INTER_LINEAR) if s >= 4.0 else
+                 _log_response(img, s) for s in sigmas]
+    best, low = cv2.max(responses[0], responses[-1]), cv2.min(responses[0], responses[-1])
+    for r in responses[1:-1]:
+        cv2.max(best, r, dst=best)
+        cv2.min(low, r, dst=low)
     return best, -low, responses
 
 
@@ -193,7 +186,6 @@ def _window(rw: float) -> tuple:
 
 
 _WEIGHTS: dict[tuple[int, float], np.ndarray] = {}
-_RANGES = (None, range(1), range(2), range(3))
 
 
 def _weights_table(polarity: int, level: float) -> np.ndarray:
@@ -255,13 +247,12 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
     float64 array the size of the disc's square and a flat view of it, receives the weights
     (no allocation).
     """
-    shape = frame.shape
-    h, w = shape[0], shape[1]
+    h, w = frame.shape[:2]
     half, n, ring, h_in, n_in, inner, basis = win
     mo = None
     lift = 2.5 * noise
     ix, iy = int(round(x)), int(round(y))
-    for _ in _RANGES[iterations] if 0 < iterations < 4 else range(max(iterations, 1)):
+    for _ in range(max(iterations, 1)):
         x0, y0 = ix - half, iy - half
         if x0 < 0 or y0 < 0 or x0 + n > w or y0 + n > h:
             return None
@@ -297,11 +288,17 @@ def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
     return cx, cy, peak, bg if polarity > 0 else 255.0 - bg, mass, mo
 
 
+def _blur_disc_radius(radius: float, blur_px: float) -> float:
+    """Radius of the disc whose blur :func:`blur_variance` measures (a ring around it gives
+    the background)."""
+    return radius + 1.5 + 0.5 * blur_px
+
+
 def blur_crop(frame: np.ndarray, x: float, y: float, *, radius: float, blur_px: float):
     """A copy of the square of pixels :func:`blur_variance` reads about ``(x, y)``, with
     ``(x, y)`` in the copy's coordinates, for :func:`crop_blur_variance` (now or later);
     None if the square leaves the frame."""
-    half = int(math.ceil(radius + 1.5 + 0.5 * blur_px + 2.5)) + 1   # the ring's outer edge
+    half = int(math.ceil(_blur_disc_radius(radius, blur_px) + 2.5)) + 1   # the ring's edge
     x0, y0, n = int(round(x)) - half, int(round(y)) - half, 2 * half + 1
     h, w = frame.shape[:2]
     if x0 < 0 or y0 < 0 or x0 + n > w or y0 + n > h:
@@ -328,7 +325,7 @@ def crop_blur_variance(crop: np.ndarray, x: float, y: float, *, radius: float, p
                        direction: tuple[float, float], blur_px: float) -> float:
     """:func:`blur_variance` on a square from :func:`blur_crop` (``(x, y)`` in its
     coordinates)."""
-    rw = radius + 1.5 + 0.5 * blur_px
+    rw = _blur_disc_radius(radius, blur_px)
     n = crop.shape[0]
     p = crop.astype(np.float64) * polarity
     yy, xx = np.mgrid[0:n, 0:n]
