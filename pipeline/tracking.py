@@ -142,6 +142,16 @@ class _Marker:
     def speed(self) -> float:
         return math.hypot(*self.vel)
 
+    @property
+    def surround_known(self) -> bool:
+        """Whether the last surround (background) level may stand in for the ring's: it
+        changes slowly, so it is measured afresh every 8 frames and after a gap."""
+        return self.gap_start is None and self.background_age < 8
+
+    def age_surround(self) -> None:
+        """Count a measurement at the prediction (see :attr:`surround_known`)."""
+        self.background_age = self.background_age + 1 if self.surround_known else 0
+
     def predict(self, i: int) -> tuple[float, float]:
         h = self.history
         if not h:
@@ -385,8 +395,7 @@ class _State:
         mk = self.markers[k]
         if gap == 0 or trusted:
             c = self._quick(frame, k, p, exclude)
-            mk.background_age = mk.background_age + 1 if gap == 0 and mk.background_age < 8 \
-                else 0
+            mk.age_surround()
             if c is not None:
                 mk.background = c[3]
                 return "ok", Measurement(c[0], c[1], c[2], c[3], c[4], math.nan)
@@ -541,10 +550,8 @@ class _State:
                 if m.lost_at is None:
                     self._open_gap(m, i, "merged")
                 continue
-            if m.gap_start is None:
-                m.background_age = m.background_age + 1 if m.background_age < 8 else 0
-            else:
-                m.background_age = 0
+            m.age_surround()
+            if m.gap_start is not None:
                 self._close_gap(m, i)
             m.background = c[3]
             if sample and (k == B or k == F):
@@ -560,16 +567,15 @@ class _State:
         None; changes nothing. The surround level is the last one known, measured afresh
         every 8 frames and after a gap (the surround changes slowly)."""
         m = self.markers[k]
-        speed = math.hypot(*m.vel)
+        speed = m.speed
         blur = math.ceil(2.0 * speed)   # the window grows in steps of half a pixel
         win = self._windows.get(blur)
         if win is None:
             w = window(self.radius, speed)
             buf = np.empty((w[4], w[4]))
             win = self._windows[blur] = (w, (buf, buf.reshape(-1)))
-        known = m.gap_start is None and m.background_age < 8
         c = centroid(frame, p[0], p[1], win[0], self.pol, self.noise,
-                     m.background if known else None, 3, False, win[1])
+                     m.background if m.surround_known else None, 3, False, win[1])
         if c is None:
             return None
         ex, ey = c[0] - p[0], c[1] - p[1]
