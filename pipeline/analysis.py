@@ -21,7 +21,7 @@ from . import G_MPS2, __version__
 from .errors import PipelineWarning
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, nominal
-from .kinematics import Kinematics, extend, measure
+from .kinematics import Kinematics, extend, free_fall_miss, measure
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
 from .tracking import Tracks, track
@@ -195,10 +195,10 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                       f"{'below' if off < 0 else 'above'} the robot spec's model: does the "
                       f"spec ({spec.source}) describe this robot (masses, springs)?",
                       PipelineWarning, stacklevel=2)
-    a, a_sd = kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2
-    if abs(a + G_MPS2) > max(FREE_FALL_WARN * G_MPS2, 5.0 * a_sd):   # gross: an error before
+    miss = free_fall_miss(kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2)
+    if miss > FREE_FALL_WARN:     # a gross miss was an error in measure
         warnings.warn(f"{video}: after the take-off the centre of mass accelerates at "
-                      f"{a:+.2f} m/s², {100 * abs(a + G_MPS2) / G_MPS2:.0f} % off free fall "
+                      f"{kin.flight_com_ay_mps2:+.2f} m/s², {100 * miss:.0f} % off free fall "
                       f"(−{G_MPS2:.2f}): check the frame rate (--fps) and the scale",
                       PipelineWarning, stacklevel=2)
     return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, images)

@@ -44,7 +44,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["Kinematics", "measure", "knee_angles", "centre_of_mass", "fill_knees", "extend",
            "raw_series",
-           "compare_velocity_estimates", "ACCELERATION_START_MPS"]
+           "compare_velocity_estimates", "free_fall_miss", "ACCELERATION_START_MPS"]
 
 ACCELERATION_START_MPS = 0.5
 B, A, D, F = range(4)
@@ -333,6 +333,13 @@ def _smooth_series(z, dt, r, events, window, quiet_from=None) -> Smoothed:
     return s
 
 
+def free_fall_miss(a_mps2: float, sd_mps2: float) -> float:
+    """How far (fraction of g) a vertical acceleration in flight is from −g, or 0 where
+    it is within 5 sd of it (or unknown)."""
+    off = abs(a_mps2 + G_MPS2)
+    return off / G_MPS2 if off > 5.0 * sd_mps2 else 0.0
+
+
 def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: int,
             scale_sd_rel: float = 0.0, tolerance_rad: float = math.radians(1.0),
             exposure_s: float | None = None,
@@ -466,7 +473,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     v_to, a_flight = float(x[1]), float(x[2])
     v_sd = math.sqrt(max(P[1, 1], 0.0) + (a_flight * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
     a_flight_sd = math.sqrt(max(P[2, 2], 0.0))
-    if abs(a_flight + G_MPS2) > max(FREE_FALL_TOLERANCE * G_MPS2, 5.0 * a_flight_sd):
+    if free_fall_miss(a_flight, a_flight_sd) > FREE_FALL_TOLERANCE:
         raise MeasurementError(
             f"{path}: after the take-off the centre of mass accelerates at {a_flight:+.3g} "
             f"± {a_flight_sd:.2g} m/s², not −{G_MPS2:.2f} (free fall): the tracked markers are "
