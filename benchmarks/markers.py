@@ -4,9 +4,10 @@ centroid of a binary blob (thresholded, connected component)?
     python benchmarks/markers.py
 
 Renders the demonstrator (noise σ = 2, 640×480, 12 px markers) without and with 1 ms exposure
-blur, measures every marker at its true position's neighbourhood with each method, and prints
+blur, measures every marker from 0.5 px off its true position with each method, and prints
 the RMS error against the truth (exposure-averaged for the blurred frames) and the time per
-measurement.
+measurement. The centroid runs twice: as the tracker uses it, and with its window moved
+whenever the estimate's nearest pixel changes.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import time
 import cv2
 import numpy as np
 
-from pipeline import columns as col
+from pipeline import columns as col, markers
 from pipeline.markers import measure
 from pipeline.render import FrameRenderer, Sensor, default_camera, trial_motion
 from pipeline.robot import load_robot
@@ -33,6 +34,17 @@ def binary_centroid(frame, x, y, radius):
     return x0 + cents[k][0], y0 + cents[k][1]
 
 
+def nearest_pixel_window(frame, x, y):
+    """The centroid with its window moved whenever the estimate's nearest pixel changes (a
+    tolerance of half a pixel instead of ``CENTRE_TOLERANCE_PX``)."""
+    kept = markers.CENTRE_TOLERANCE_PX
+    markers.CENTRE_TOLERANCE_PX = 0.5
+    try:
+        return measure(frame, x, y, radius=6.0, polarity=1, noise=2.0, blur_px=3.0)[:2]
+    finally:
+        markers.CENTRE_TOLERANCE_PX = kept
+
+
 def main() -> None:
     spec = load_robot()
     motion = trial_motion(spec, charged_angle_rad=math.radians(25), release_time_s=0.03037,
@@ -42,6 +54,7 @@ def main() -> None:
     methods = {
         "centroid (this project)": lambda f, x, y: measure(f, x, y, radius=6.0, polarity=1,
                                                             noise=2.0, blur_px=3.0)[:2],
+        "centroid, window on nearest px": nearest_pixel_window,
         "2-D Gaussian fit": lambda f, x, y: measure(f, x, y, radius=6.0, polarity=1, noise=2.0,
                                                      blur_px=3.0, method="gaussian")[:2],
         "binary blob centroid": lambda f, x, y: binary_centroid(f, x, y, 6.0),
