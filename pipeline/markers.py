@@ -1,10 +1,29 @@
-"""Disc markers: find them in a frame, and measure subpixel centres.
+"""Disc markers: find them in a frame, and measure their centres from the marker alone.
 
 Polarity ``+1`` means light discs on a darker surround, ``-1`` dark discs on a lighter one.
-A centre is the background-subtracted intensity-weighted centroid of the disc (the default, and
-the most accurate measured here; see ``benchmarks/markers.py``) or a 2-D Gaussian fit. With
-motion blur the centroid is the exposure-averaged position, which is what the timestamps
-(mid-exposure) refer to.
+
+A marker on a real robot is rarely alone: its links run into it, often brighter than the
+background; the foot's marker sits on the ground line; a backing disc may or may not be there;
+and during a 1 ms exposure a fast marker smears by as much as its own size, dragging its links
+with it. A centre must come from the marker, not from that surround. Two measurements do it:
+
+* :func:`edge_centre` — the marker's edge along rays from the estimated centre. On each ray the
+  edge lies half-way between the marker's level and the level just beyond it *on that ray*, so
+  a link, the ground line or a backing disc next to the marker moves no edge; a ray whose
+  surround is not uniform (a link's side, another marker) is not used. A circle fitted to the
+  edges gives the centre and the half-level radius. This is exact for a still marker and for
+  a short smear, and cheap.
+* :func:`smear_centre` — for a marker smeared by more than a fraction of its radius. During the
+  exposure the marker disc, its backing disc and its links (bands of measured width from the
+  joint towards the neighbouring joints) translate together by the smear vector, over a
+  background that stays; each pixel is the exposure-average of what covered it, which is
+  computed in closed form (the time each layer covers a point is an interval). The levels are
+  solved by linear least squares and the centre (and, until the exposure is known, the smear
+  length) by Gauss-Newton. The centre is the exposure-averaged position, which is what a
+  frame's mid-exposure timestamp refers to.
+
+:func:`measure` chooses between them by the expected smear; :func:`marker_look` measures on a
+still frame what the model needs (radius, contrast, backing disc, link widths).
 """
 
 from __future__ import annotations
@@ -13,7 +32,7 @@ import functools
 import itertools
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Sequence
 
 import cv2
 import numpy as np
@@ -21,29 +40,58 @@ from scipy.optimize import least_squares
 
 from .errors import TrackingError
 
-__all__ = ["Measurement", "Candidate", "estimate_noise", "find_candidates", "measure",
-           "window", "centroid", "blur_crop", "blur_variance", "crop_blur_variance",
-           "find_robot", "RobotDetection"]
+__all__ = ["Centre", "MarkerLook", "Candidate", "estimate_noise", "find_candidates",
+           "edge_centre", "smear_centre", "measure", "marker_look", "find_robot", "spatial_noise",
+           "RobotDetection", "SMEAR_MODEL_RADII"]
 
 LIGHT, DARK = 1, -1
 MIN_CONTRAST_SIGMA = 12.0
 """A marker stands at least this many noise σ above its surround ..."""
 MIN_CONTRAST = 15.0
 """... and at least this many grey levels."""
+SMEAR_MODEL_RADII = 0.5
+"""A marker smeared by more than this many of its radii is measured by :func:`smear_centre`
+(below it the edges are good to a few hundredths of a pixel; see ``benchmarks/markers.py``)."""
+RAY_STEP_PX = 0.5
+HALO_PX = 1.25
+"""The level beyond an edge is read this far outside the marker's outer boundary (the edge's
+anti-aliasing and the interpolation reach about a pixel)."""
 
 
-class Measurement(NamedTuple):
-    """One measured marker: centre (px), contrast and weight above background, blob size."""
+@dataclass(frozen=True)
+class Centre:
+    """One measured marker.
+
+    ``contrast`` is the marker's level above its surround and ``background`` the surround's
+    level, both in the frame's grey levels (contrast positive for either polarity). ``radius``
+    is the half-level radius of the edge (px). ``edges`` counts the rays whose edge was used
+    (0 when the smear model measured it); ``smear_px`` is the smear length the model fitted or
+    was given, ``rms`` its residual (grey levels), both NaN for the edge measurement.
+    """
 
     x: float
     y: float
-    contrast: float      # peak − background, in grey levels (positive for either polarity)
+    contrast: float
     background: float
-    mass: float          # Σ weights: grows when two discs merge
-    radius: float        # from the weighted second moment (uniform disc: r = 2σ)
-    cxx: float = math.nan  # weighted central second moments (px²): blur shows in them
-    cxy: float = math.nan
-    cyy: float = math.nan
+    radius: float
+    edges: int = 0
+    smear_px: float = math.nan
+    rms: float = math.nan
+
+
+@dataclass(frozen=True)
+class MarkerLook:
+    """What one marker looks like, measured on a still frame (:func:`marker_look`).
+
+    ``link_widths_px`` follows the order of the link directions it was measured with;
+    ``backing_radius_px`` is ``None`` without a backing disc.
+    """
+
+    radius_px: float
+    polarity: int
+    contrast: float
+    link_widths_px: tuple[float, ...] = ()
+    backing_radius_px: float | None = None
 
 
 @dataclass(frozen=True)
@@ -68,6 +116,18 @@ def estimate_noise(a: np.ndarray, b: np.ndarray) -> float:
     if mad == 0.0:  # quantised, nearly noise-free footage
         return max(float(d.std()) / math.sqrt(2.0), 0.3)
     return 1.4826 * mad / math.sqrt(2.0)
+
+
+def spatial_noise(frame: np.ndarray) -> float:
+    """Sensor noise σ (grey levels) from one frame's fine structure: the median absolute
+    response to the kernel ``[[1, −2, 1], [−2, 4, −2], [1, −2, 1]]`` (which cancels smooth
+    shading and edges), scaled to a σ (Immerkær's estimator, made robust). A lossy codec that
+    freezes still frames hides the noise from frame differences, not from this."""
+    kernel = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    small = frame[::2, ::2] if min(frame.shape[:2]) >= 200 else frame
+    response = cv2.filter2D(small.astype(np.float32), -1, kernel)[1:-1, 1:-1]
+    # |response| of pure noise is half-normal with σ·6: median = 0.6745·6σ
+    return max(float(np.median(np.abs(response))) / (0.6745 * 6.0), 0.3)
 
 
 def _median_of_counts(values: np.ndarray, counts: np.ndarray) -> float:
@@ -135,7 +195,7 @@ def _peaks(best: np.ndarray, responses: list, sigmas, polarity: int, max_candida
 
 
 def find_candidates(frame: np.ndarray, *, polarities=(1, -1),
-                    sigmas=(2.0, 2.8, 4.0, 5.6, 8.0), max_candidates: int = 24,
+                    sigmas=(2.0, 2.8, 4.0, 5.6, 8.0, 11.3), max_candidates: int = 24,
                     half_size: bool = False) -> dict[int, list[Candidate]]:
     """Blob candidates over the whole frame (scale-space LoG maxima), strongest first,
     for each polarity asked for. ``half_size`` searches a half-size copy (4× faster; for
@@ -156,209 +216,523 @@ def find_candidates(frame: np.ndarray, *, polarities=(1, -1),
     return out
 
 
-_WINDOWS: dict[float, tuple] = {}
-
-CENTRE_TOLERANCE_PX = 0.75
-"""How far (px, along x and along y) a centroid may lie from its window's centre pixel: the
-window reaches 1.5 px beyond the disc, so the disc's anti-aliased edge stays inside it."""
-
-
-def _window(rw: float) -> tuple:
-    """Cached integer-centred window: half size and size of the whole window (the disc and
-    the ring around it), the ring mask, half size and size of the disc's own square, the
-    disc mask on it (255/0) and the moment basis on it (rows 1, x, y over the disc's
-    pixels, 0 outside it)."""
-    win = _WINDOWS.get(rw)
-    if win is None:
-        r_out = rw + 2.5
-        half = int(math.ceil(r_out)) + 1
-        yy, xx = np.mgrid[-half:half + 1, -half:half + 1]
-        d2 = xx * xx + yy * yy
-        ring = np.where((d2 > (rw + 0.5) ** 2) & (d2 <= r_out * r_out), 255, 0).astype(np.uint8)
-        h_in = int(math.floor(rw))       # the disc d² <= rw² lies within this square
-        yy, xx = np.mgrid[-h_in:h_in + 1, -h_in:h_in + 1]
-        disc = xx * xx + yy * yy <= rw * rw
-        inner = np.where(disc, 255, 0).astype(np.uint8)
-        basis = np.stack([np.ones(inner.size), (xx + h_in).ravel(), (yy + h_in).ravel()])
-        win = _WINDOWS[rw] = (half, 2 * half + 1, ring, h_in, 2 * h_in + 1, inner,
-                              (basis * disc.ravel()).astype(np.float64))
-    return win
+# ------------------------------------------------------------------------------------------
+# the edge along rays
+# ------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=None)
+def _rays(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors of ``n`` rays evenly spread around the circle: cosines and sines."""
+    phi = 2.0 * np.pi * np.arange(n) / n
+    cos, sin = np.cos(phi), np.sin(phi)
+    cos.flags.writeable = sin.flags.writeable = False
+    return cos, sin
 
 
-_WEIGHTS: dict[tuple[int, float], np.ndarray] = {}
+def _ray_count(radius: float) -> int:
+    """Rays about 1.5 px apart along the edge, 16 to 48 (a multiple of 4)."""
+    return int(np.clip(4 * round(2.0 * math.pi * radius / 6.0), 16, 48))
 
 
-def _weights_table(polarity: int, level: float) -> np.ndarray:
-    """Lookup table from grey level to weight: the marker's intensity above ``level``
-    (light markers: the grey level; dark ones: 255 minus it), rounded half to even and
-    floored at 0, as OpenCV's saturating uint8 subtraction gives it; float64, so that the
-    weights' sums need no conversion (cached)."""
-    key = (polarity, level)
-    table = _WEIGHTS.get(key)
-    if table is None:
-        grey = np.arange(256.0)
-        intensity = grey if polarity > 0 else 255.0 - grey
-        table = _WEIGHTS[key] = np.clip(np.rint(intensity - level), 0, 255)
-    return table
-
-
-def measure(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
-            noise: float, blur_px: float = 0.0, method: str = "centroid",
-            iterations: int = 3, with_radius: bool = True,
-            background: float | None = None) -> Measurement | None:
-    """Subpixel centre of the disc marker near ``(x, y)`` in a ``uint8`` frame.
-
-    The window is a circle of radius ``radius + 1.5 + blur_px/2`` (blur rounded up to 0.5 px)
-    about a pixel; the background is the mean of a ring just outside it; weights are the
-    intensity above background less 2.5 noise σ, so background noise carries no weight and
-    the window's position within :data:`CENTRE_TOLERANCE_PX` of the centre does not bias the
-    centroid. The window starts at the pixel nearest ``(x, y)`` and moves to the pixel
-    nearest the centroid, up to ``iterations`` times, while the centroid lies farther than
-    that from the window's centre. Returns ``None`` when
-    no disc stands out of the noise or the window leaves the frame. ``background`` (grey
-    levels), when known from the previous frame, is used instead of the ring mean.
-    """
-    c = centroid(frame, x, y, window(radius, blur_px), polarity, noise, background, iterations)
-    if c is None:
-        return None
-    cx, cy, peak, bg, mass, mo = c
-    size = math.sqrt(2.0 * (mo["mu20"] + mo["mu02"]) / mass) if with_radius else math.nan
-    m = (cx, cy, peak, bg, mass, size, mo["mu20"] / mass, mo["mu11"] / mass, mo["mu02"] / mass)
-    if method == "gaussian":
-        return _gaussian_fit(frame, m, radius=radius, polarity=polarity)
-    return Measurement(*m)
-
-
-def window(radius: float, blur_px: float = 0.0) -> tuple:
-    """The measuring window of :func:`measure` for a marker of ``radius`` blurred over
-    ``blur_px`` (cached; for :func:`centroid`)."""
-    return _window(radius + 1.5 + 0.25 * math.ceil(2.0 * blur_px))
-
-
-def centroid(frame: np.ndarray, x: float, y: float, win: tuple, polarity: int,
-             noise: float, background: float | None = None, iterations: int = 3,
-             second_moments: bool = True, out: tuple | None = None):
-    """The core of :func:`measure` in the window ``win`` (from :func:`window`).
-
-    Returns ``(x, y, contrast, background, mass, moments)`` or ``None``. ``moments`` are
-    OpenCV's moments of the weights; without ``second_moments`` they are ``None`` and the
-    sums come from one product with the window's moment basis instead (the same exact
-    integer sums, at less cost: this runs for every marker in every frame). ``out``, a
-    float64 array the size of the disc's square and a flat view of it, receives the weights
-    (no allocation).
-    """
+def _crop(frame: np.ndarray, x: float, y: float, half: int, polarity: int):
+    """The square of ``frame`` within ``half`` px of the pixel nearest ``(x, y)`` (clipped to
+    the frame) as float32, negated for dark markers, and ``(x, y)`` in its coordinates."""
     h, w = frame.shape[:2]
-    half, n, ring, h_in, n_in, inner, basis = win
-    mo = None
-    lift = 2.5 * noise
     ix, iy = int(round(x)), int(round(y))
-    for _ in range(max(iterations, 1)):
-        x0, y0 = ix - half, iy - half
-        if x0 < 0 or y0 < 0 or x0 + n > w or y0 + n > h:
-            return None
-        if background is None:
-            around = frame[y0:y0 + n, x0:x0 + n]
-            bg = cv2.mean(around if polarity > 0 else cv2.bitwise_not(around), ring)[0]
-        else:
-            bg = background if polarity > 0 else 255.0 - background
-        # the weights vanish outside the disc: only its own square is read
-        x0, y0 = ix - h_in, iy - h_in
-        level = bg + lift
-        whole = round(level)
-        # p − level rounded half to even is p − round(level), except at exact halves
-        wts = cv2.LUT(frame[y0:y0 + n_in, x0:x0 + n_in],
-                      _weights_table(polarity, level if abs(level - whole) == 0.5 else whole),
-                      None if out is None else out[0])
-        if second_moments:
-            wts = cv2.bitwise_and(wts, wts, mask=inner)
-            mo = cv2.moments(wts)
-            mass, m10, m01 = mo["m00"], mo["m10"], mo["m01"]
-        else:                             # the basis is 0 outside the disc
-            mass, m10, m01 = basis.dot(wts.reshape(-1) if out is None else out[1]).tolist()
-        if mass <= 0.0:
-            return None
-        peak = cv2.minMaxLoc(wts, inner)[1] + lift
-        if peak < 6.0 * noise:
-            return None
-        cx = x0 + m10 / mass
-        cy = y0 + m01 / mass
-        if abs(cx - ix) <= CENTRE_TOLERANCE_PX and abs(cy - iy) <= CENTRE_TOLERANCE_PX:
-            break
-        ix, iy = round(cx), round(cy)
-    return cx, cy, peak, bg if polarity > 0 else 255.0 - bg, mass, mo
+    x0, y0 = max(ix - half, 0), max(iy - half, 0)
+    x1, y1 = min(ix + half + 1, w), min(iy + half + 1, h)
+    if x1 <= x0 or y1 <= y0:
+        return None, 0.0, 0.0
+    img = frame[y0:y1, x0:x1].astype(np.float32)
+    if polarity < 0:
+        np.negative(img, out=img)
+    return img, x - x0, y - y0
 
 
-def _blur_disc_radius(radius: float, blur_px: float) -> float:
-    """Radius of the disc whose blur :func:`blur_variance` measures (a ring around it gives
-    the background)."""
-    return radius + 1.5 + 0.5 * blur_px
+def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
+                smear: tuple[float, float] = (0.0, 0.0), noise: float = 1.0,
+                contrast: float | None = None, radius_known: bool = False,
+                iterations: int = 3) -> Centre | None:
+    """Centre of the disc marker near ``(x, y)`` from its edge along rays.
 
+    Each ray is sampled every half pixel (bilinear). The marker's level is the mean within a
+    pixel of the centre; the level beyond the edge is read on the same ray just outside the
+    marker's outer boundary (the edge plus half the ``smear`` along the ray, plus
+    :data:`HALO_PX`); the edge is where the ray first falls half-way between the two. A ray is
+    not used when the marker does not stand out of that surround by 0.4 of its ``contrast``
+    (the first frame's, when known), or when the surround is not uniform: along the ray over
+    1.5 px, and between neighbouring rays (a link's side, another marker). A circle fitted to
+    the edges (radius and centre, linear least squares) moves the estimate; this is repeated
+    up to ``iterations`` times, until it moves by less than 0.1 px (the fit from 0.1 px
+    off is then good to about 0.1²/(2·radius)). When the usable edges lie on one side only
+    (a marker on the ground line, among its links) and ``radius_known``, the circle keeps
+    ``radius``; when it is not known (a first guess, off by up to about half itself), the rays
+    are first sized and centred on every edge found on them. Returns ``None`` when fewer than a quarter of the rays (and fewer
+    than 6) are usable or they do not pin the centre.
 
-def blur_crop(frame: np.ndarray, x: float, y: float, *, radius: float, blur_px: float):
-    """A copy of the square of pixels :func:`blur_variance` reads about ``(x, y)``, with
-    ``(x, y)`` in the copy's coordinates, for :func:`crop_blur_variance` (now or later);
-    None if the square leaves the frame."""
-    half = int(math.ceil(_blur_disc_radius(radius, blur_px) + 2.5)) + 1   # the ring's edge
-    x0, y0, n = int(round(x)) - half, int(round(y)) - half, 2 * half + 1
-    h, w = frame.shape[:2]
-    if x0 < 0 or y0 < 0 or x0 + n > w or y0 + n > h:
-        return None
-    return frame[y0:y0 + n, x0:x0 + n].copy(), x - x0, y - y0
-
-
-def blur_variance(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
-                  direction: tuple[float, float], blur_px: float) -> float:
-    """Second moment along ``direction`` minus across it (px²), without a noise threshold.
-
-    A disc smeared over a length ``b`` has ``b²/12`` more variance along its motion than
-    across it, so this measures the exposure: ``b = speed × exposure``. Returns NaN if the
-    window leaves the frame.
+    A smear shorter than about the radius makes the half-level edge a slightly pinched
+    circle, symmetric about the exposure-averaged centre: beyond that, use
+    :func:`smear_centre`.
     """
-    crop = blur_crop(frame, x, y, radius=radius, blur_px=blur_px)
-    if crop is None:
-        return math.nan
-    return crop_blur_variance(*crop, radius=radius, polarity=polarity, direction=direction,
-                              blur_px=blur_px)
+    cx, cy = float(x), float(y)
+    if not radius_known:   # size and centre the rays on the marker's steepest edges first
+        got = _rough_centre(frame, cx, cy, radius, polarity)
+        if got is None:
+            return None
+        cx, cy, radius = got
+    n = _ray_count(radius)
+    geo = _ray_geometry(n, round(radius, 2), round(smear[0], 1), round(smear[1], 1))
+    result = None
+    for _ in range(max(iterations, 1)):
+        got = _ray_edges(frame, cx, cy, radius, polarity, geo)
+        if got is None:
+            return None
+        edge, found, out1, out2, inside = got
+        rise = inside - out1
+        ref = contrast if contrast is not None else float(np.median(rise[found]))
+        if not ref > 0:
+            return None
+        # a surround that changes by more than a tenth of the step from the marker moves the
+        # half-level edge by more than ~0.05 px: such rays are not used
+        tol = np.maximum(4.0 * noise, 0.1 * rise)
+        flat = np.abs(out1 - out2) <= tol
+        step = np.abs(out1 - out1[geo.next]) <= tol        # the next ray's surround
+        ok = found & flat & step & step[geo.prev] & (rise >= 0.4 * ref)
+        used = int(np.count_nonzero(ok))
+        if used < max(6, n // 4):
+            return None
+        basis = geo.basis[:, ok]
+        e = edge[ok]
+        s1, sc, ss = float(used), *basis[1:].sum(axis=1).tolist()
+        (scc, scs), (_, sss) = (basis[1:] @ basis[1:].T).tolist()
+        e0, ec, es = (basis @ e).tolist()
+        # the edges' directions about their mean: do they pin the centre and the radius apart?
+        mc, ms = sc / used, ss / used
+        if _low_eigenvalue(scc - used * mc * mc, scs - used * mc * ms, sss - used * ms * ms) \
+                >= 0.15 * used:
+            a0, dx, dy = _solve3(((s1, sc, ss), (sc, scc, scs), (ss, scs, sss)), (e0, ec, es))
+        elif radius_known and _low_eigenvalue(scc, scs, sss) >= 0.15 * used:
+            # edges on one side only (a marker on the ground line, in its links): the known
+            # radius pins the centre
+            det = scc * sss - scs * scs
+            bx, by = ec - radius * sc, es - radius * ss
+            a0, dx, dy = radius, (sss * bx - scs * by) / det, (scc * by - scs * bx) / det
+        else:
+            return None                              # the edges do not surround the centre
+        cx, cy = cx + dx, cy + dy
+        surround = float(out1[ok].mean())
+        result = Centre(cx, cy, inside - surround, polarity * surround, a0, used)
+        if dx * dx + dy * dy < 0.01:    # the edges from 0.1 px off miss by ~0.1²/2r: done
+            break
+    return result
 
 
-def crop_blur_variance(crop: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
-                       direction: tuple[float, float], blur_px: float) -> float:
-    """:func:`blur_variance` on a square from :func:`blur_crop` (``(x, y)`` in its
-    coordinates)."""
-    rw = _blur_disc_radius(radius, blur_px)
-    n = crop.shape[0]
-    p = crop.astype(np.float64) * polarity
-    yy, xx = np.mgrid[0:n, 0:n]
-    d2 = (xx - x) ** 2 + (yy - y) ** 2
-    ring = (d2 > (rw + 0.5) ** 2) & (d2 <= (rw + 2.5) ** 2)
-    wts = np.where(d2 <= rw * rw, p - p[ring].mean(), 0.0)
-    mass = wts.sum()
-    if mass <= 0:
-        return math.nan
-    cx, cy = (wts * xx).sum() / mass, (wts * yy).sum() / mass
-    ux, uy = direction
-    along = ((xx - cx) * ux + (yy - cy) * uy) ** 2
-    across = (-(xx - cx) * uy + (yy - cy) * ux) ** 2
-    return float((wts * (along - across)).sum() / mass)
+def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity: int
+                  ) -> tuple[float, float, float] | None:
+    """Centre and radius of a marker from a guess off by up to about half the radius: the
+    circle through the steepest descent along each of rays twice the guessed radius long,
+    repeated until it settles (at most 4 times)."""
+    for _ in range(4):
+        n = _ray_count(radius)
+        geo = _ray_geometry(n, round(2.0 * radius, 2), 0.0, 0.0)
+        img, ox, oy = _crop(frame, x, y, geo.half, polarity)
+        if img is None:
+            return None
+        prof = cv2.remap(img, geo.x + np.float32(ox), geo.y + np.float32(oy), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=math.nan)
+        # the fall over one pixel at samples 1, 2, ... (none beyond the frame's edge)
+        drop = np.nan_to_num(prof[:, :-2] - prof[:, 2:], nan=-1e9)
+        drop[:, :max(int(0.3 * radius / RAY_STEP_PX), 1) - 1] = -1e9
+        k = np.argmax(drop, axis=1)
+        rows = geo.rows
+        peak = drop[rows, k]
+        ok = peak > 0.25 * np.max(peak)
+        inner = (k > 0) & (k < drop.shape[1] - 1)
+        ok &= inner
+        kk = np.clip(k, 1, drop.shape[1] - 2)
+        a, b, c = drop[rows, kk - 1], peak, drop[rows, kk + 1]
+        curve = a - 2.0 * b + c
+        shift = np.where(ok & (curve < 0), 0.5 * (a - c) / np.where(curve < 0, curve, -1.0), 0.0)
+        edge = (k + 1 + np.clip(shift, -0.5, 0.5)) * RAY_STEP_PX
+        step = _circle_step(geo.basis[:, ok], edge[ok])
+        if step is None or not 0.5 <= step[0] <= 2.0 * radius:
+            return None
+        grown, dx, dy = step
+        x, y = x + dx, y + dy
+        settled = abs(grown - radius) < 0.2 and dx * dx + dy * dy < 0.04
+        radius = float(grown)
+        if settled:
+            break
+    return x, y, radius
 
 
-def _gaussian_fit(frame: np.ndarray, m: tuple, *, radius: float, polarity: int
-                  ) -> Measurement | None:
-    """Refine a centroid by least-squares fit of a 2-D Gaussian plus constant background."""
-    cx, cy, peak, bg, mass, rad = m[:6]
-    half = int(math.ceil(radius + 3))
-    x0, y0 = int(round(cx)) - half, int(round(cy)) - half
-    patch = frame[y0:y0 + 2 * half + 1, x0:x0 + 2 * half + 1].astype(float) * polarity
-    yy, xx = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
+def _ray_edges(frame: np.ndarray, cx: float, cy: float, radius: float, polarity: int,
+               geo: "_RayGeometry"):
+    """The rays' profiles about ``(cx, cy)`` and their edges: ``edge, found, out1, out2,
+    inside`` (see :func:`_edges`), or None if the rays leave the frame or find no edge. Where
+    an edge lies off the expected ``radius`` (a poor guess of the centre or the radius), its
+    ray's surround is read again, beyond the edge found on it."""
+    img, ox, oy = _crop(frame, cx, cy, geo.half, polarity)
+    if img is None:
+        return None
+    prof = cv2.remap(img, geo.x + np.float32(ox), geo.y + np.float32(oy), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=math.nan)
+    inside = float(prof[:, :3].sum()) / (3 * len(prof))    # within a pixel of the centre
+    edge, found, out1, out2 = _edges(prof, inside, geo.far, geo)
+    if not found.any():
+        return None
+    if np.any(np.abs(edge[found] - radius) > 0.3):
+        at = np.where(found, edge / RAY_STEP_PX + geo.beyond, geo.far)
+        edge, found, out1, out2 = _edges(prof, inside, at, geo)
+        if not found.any():
+            return None
+    return edge, found, out1, out2, inside
 
-    def resid(p):
-        a, mx, my, s, b = p
-        return (b + a * np.exp(-((xx - mx) ** 2 + (yy - my) ** 2) / (2 * s * s)) - patch).ravel()
 
-    p0 = (peak, cx - x0, cy - y0, radius / 1.5, bg * polarity)
-    fit = least_squares(resid, p0, method="lm")
-    a, mx, my, s, b = fit.x
-    return Measurement(mx + x0, my + y0, a, b * polarity, mass, rad, *m[6:])
+def _circle_step(basis: np.ndarray, edge: np.ndarray):
+    """Radius and centre offset of the circle through ``edge`` along the rays of ``basis``
+    (linear least squares), or None if they do not surround the centre."""
+    if basis.shape[1] < 6:
+        return None
+    normal = basis @ basis.T
+    if np.linalg.cond(normal) > 1e6:
+        return None
+    return np.linalg.solve(normal, basis @ edge)
+
+
+def _low_eigenvalue(a: float, b: float, c: float) -> float:
+    """The smaller eigenvalue of the symmetric 2×2 matrix ``[[a, b], [b, c]]``."""
+    return 0.5 * (a + c) - math.sqrt(0.25 * (a - c) ** 2 + b * b)
+
+
+def _solve3(m, v) -> tuple[float, float, float]:
+    """The solution of the symmetric 3×3 system ``m x = v`` (Cramer's rule, plain floats)."""
+    (a, b, c), (_, d, e), (_, _, f) = m
+    co = (d * f - e * e, c * e - b * f, b * e - c * d)
+    det = a * co[0] + b * co[1] + c * co[2]
+    x = (v[0] * co[0] + v[1] * co[1] + v[2] * co[2]) / det
+    y = (v[0] * co[1] + v[1] * (a * f - c * c) + v[2] * (b * c - a * e)) / det
+    z = (v[0] * co[2] + v[1] * (b * c - a * e) + v[2] * (a * d - b * b)) / det
+    return x, y, z
+
+
+@dataclass(frozen=True, eq=False)
+class _RayGeometry:
+    """Sample points of the rays of :func:`edge_centre` (relative to the centre, px), and
+    where each ray's surround is read (in samples)."""
+
+    x: np.ndarray              # (n, samples) float32
+    y: np.ndarray
+    basis: np.ndarray          # (3, n): 1, cos, sin
+    far: np.ndarray            # (n,) the expected edge plus `beyond`, in samples
+    beyond: np.ndarray         # (n,) from the edge to the surround, in samples
+    half: int                  # half size of the square the rays lie in
+    first: int                 # the first sample searched for the edge
+    rows: np.ndarray
+    prev: np.ndarray
+    next: np.ndarray
+
+
+@functools.lru_cache(maxsize=256)
+def _ray_geometry(n: int, radius: float, sx: float, sy: float) -> _RayGeometry:
+    cos, sin = _rays(n)
+    b = math.hypot(sx, sy)
+    along = np.abs(cos * sx + sin * sy) / b if b > 0 else np.zeros(n)
+    beyond = (0.5 * b * along + HALO_PX) / RAY_STEP_PX
+    far = radius / RAY_STEP_PX + beyond
+    rho = np.arange(0.0, float(np.max(far)) + 3.0 / RAY_STEP_PX + 2.0) * RAY_STEP_PX
+    k = np.arange(n)
+    return _RayGeometry((cos[:, None] * rho).astype(np.float32),
+                        (sin[:, None] * rho).astype(np.float32),
+                        np.stack([np.ones(n), cos, sin]), far, beyond,
+                        int(math.ceil(rho[-1])) + 2, max(int(0.3 * radius / RAY_STEP_PX), 1),
+                        k, (k - 1) % n, (k + 1) % n)
+
+
+_FURTHER = int(round(1.5 / RAY_STEP_PX))
+"""The surround's second reading, 1.5 px beyond the first (in samples)."""
+
+
+def _edges(prof: np.ndarray, inside: float, at: np.ndarray, geo: _RayGeometry):
+    """Half-level edges (px from the centre) of the ray profiles ``prof`` with the surround
+    read at sample ``at`` of each ray (and 1.5 px further): ``edge, found, out1, out2``."""
+    rows = geo.rows
+    at = np.clip(at, 0.0, prof.shape[1] - 2.0 - _FURTHER)
+    j = at.astype(np.intp)
+    w = (at - j).astype(np.float32)
+    a, b = prof[rows, j], prof[rows, j + 1]
+    out1 = a + (b - a) * w
+    a, b = prof[rows, j + _FURTHER], prof[rows, j + _FURTHER + 1]
+    out2 = a + (b - a) * w
+    level = 0.5 * (inside + out1)
+    below = prof < level[:, None]
+    below[:, :geo.first] = False
+    k = np.argmax(below, axis=1)
+    found = below[rows, k]
+    k = np.maximum(k, 1)
+    p0, p1 = prof[rows, k - 1], prof[rows, k - 0]
+    drop = p0 - p1
+    found &= drop > 0
+    edge = (k - 1 + (p0 - level) / np.where(found, drop, 1.0)) * RAY_STEP_PX
+    return edge, found, out1, out2
+
+
+# ------------------------------------------------------------------------------------------
+# the smear model
+# ------------------------------------------------------------------------------------------
+_ACROSS = np.array([-0.375, -0.125, 0.125, 0.375])
+"""Sub-samples of a pixel across the motion (along it, the pixel widens the smear)."""
+_BIG = 1e9
+
+
+def _overlap(lo1, hi1, lo2, hi2):
+    return np.maximum(np.minimum(hi1, hi2) - np.maximum(lo1, lo2), 0.0)
+
+
+def _disc_interval(qpar, qper, r):
+    """Shifts ``u`` along the motion for which a disc of radius ``r`` at ``u`` covers the
+    point at ``(qpar, qper)`` from the centre (an interval; empty as ``[0, 0]``)."""
+    h = np.sqrt(np.maximum(r * r - qper * qper, 0.0))
+    inside = h > 0
+    return np.where(inside, qpar - h, 0.0), np.where(inside, qpar + h, 0.0)
+
+
+def _strip_interval(qpar, qper, e, n, d, width):
+    """Shifts ``u`` for which the band of ``width`` from the centre along ``d`` covers the
+    point (the band ends at the joint; its part under the marker is taken off by the caller)."""
+    qd = qpar * (e @ d) + qper * (n @ d)
+    qx = qpar * (e[0] * d[1] - e[1] * d[0]) + qper * (n[0] * d[1] - n[1] * d[0])
+    ed, ex = float(e @ d), float(e[0] * d[1] - e[1] * d[0])
+    if abs(ed) < 1e-9:                     # moving across the band: its end does not move
+        lo1 = np.where(qd >= 0, -_BIG, _BIG)
+        hi1 = np.full_like(qd, _BIG)
+    elif ed > 0:
+        lo1, hi1 = np.full_like(qd, -_BIG), qd / ed
+    else:
+        lo1, hi1 = qd / ed, np.full_like(qd, _BIG)
+    if abs(ex) < 1e-9:                     # moving along the band
+        lo2 = np.where(np.abs(qx) <= 0.5 * width, -_BIG, _BIG)
+        hi2 = np.full_like(qx, _BIG)
+    else:
+        mid, hw = qx / ex, 0.5 * width / abs(ex)
+        lo2, hi2 = mid - hw, mid + hw
+    return np.maximum(lo1, lo2), np.minimum(hi1, hi2)
+
+
+def _layers(px: np.ndarray, py: np.ndarray, cx: np.ndarray, cy: np.ndarray, e: np.ndarray,
+            b: np.ndarray, look: MarkerLook, links: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """Fraction of the exposure for which each co-moving layer covers each pixel: the marker
+    disc, the backing ring (if any) and each link, in that order; for ``P`` sets of centre
+    ``(cx, cy)`` and smear length ``b`` at once (arrays of shape ``(P,)``; results ``(P, N)``
+    for ``N`` pixels).
+
+    The layers translate by ``b`` along the unit vector ``e`` during the exposure; a pixel is
+    a box one pixel long along ``e`` (which widens the smear to √(b² + 1)) and four
+    sub-samples across it.
+    """
+    n = np.array([-e[1], e[0]])
+    dx, dy = px[None, :] - cx[:, None], py[None, :] - cy[:, None]
+    qpar = (dx * e[0] + dy * e[1])[..., None]                  # (P, N, 1)
+    qper = (dx * n[0] + dy * n[1])[..., None] + _ACROSS          # (P, N, 4)
+    half = 0.5 * np.sqrt(b * b + 1.0)[:, None, None]
+    scale = 0.5 / half
+    lo, hi = _disc_interval(qpar, qper, look.radius_px)
+    out = [(_overlap(lo, hi, -half, half) * scale).mean(axis=-1)]
+    occluder = (lo, hi)
+    if look.backing_radius_px is not None:
+        blo, bhi = _disc_interval(qpar, qper, look.backing_radius_px)
+        out.append((_overlap(blo, bhi, -half, half) * scale).mean(axis=-1) - out[0])
+        occluder = (blo, bhi)
+    strips = []
+    for d, width in zip(links, look.link_widths_px):
+        slo, shi = _strip_interval(qpar, qper, e, n, d, width)
+        slo, shi = np.maximum(slo, -half), np.minimum(shi, half)
+        strips.append((slo, np.maximum(shi, slo)))
+    seen = [hi_ - lo_ - _overlap(lo_, hi_, *occluder) for lo_, hi_ in strips]
+    # where links overlap each other (near the joint, or legs folded together), each gets half
+    for i, j in itertools.combinations(range(len(strips)), 2):
+        lo = np.maximum(strips[i][0], strips[j][0])
+        hi = np.maximum(np.minimum(strips[i][1], strips[j][1]), lo)
+        both = 0.5 * (hi - lo - _overlap(lo, hi, *occluder))
+        seen[i] = seen[i] - both
+        seen[j] = seen[j] - both
+    out.extend((v * scale).mean(axis=-1) for v in seen)
+    return out
+
+
+class _LayerModel:
+    """The pixels around a smeared marker and the exposure-averaged layer model of them."""
+
+    def __init__(self, frame: np.ndarray, x: float, y: float, e: np.ndarray, b: float,
+                 look: MarkerLook, links: Sequence[np.ndarray],
+                 others: Sequence[tuple[float, float, float]] = (),
+                 background: np.ndarray | None = None) -> None:
+        outer = look.backing_radius_px or look.radius_px
+        reach = outer + 3.0
+        half = int(math.ceil(reach + 0.5 * b)) + 1
+        img, ox, oy = _crop(frame, x, y, half, look.polarity)
+        self.ok = img is not None and img.shape == (2 * half + 1, 2 * half + 1)
+        if not self.ok:
+            return
+        yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+        px, py = xx.ravel() - ox + x, yy.ravel() - oy + y   # frame coordinates
+        # the pixels within `reach` of the smear segment (fixed during the fit)
+        t = np.clip((px - x) * e[0] + (py - y) * e[1], -0.5 * b, 0.5 * b)
+        near = np.hypot(px - x - t * e[0], py - y - t * e[1]) <= reach
+        for ox_, oy_, clear in others:              # other markers' pixels are not this one's
+            near &= np.hypot(px - ox_, py - oy_) > clear
+        self.px, self.py, self.z = px[near], py[near], img.ravel()[near].astype(np.float64)
+        if background is not None:      # the scene without the robot, where it is known
+            bg = background[self.py.astype(np.intp), self.px.astype(np.intp)].astype(np.float64)
+            self.ground_columns = (bg * look.polarity, np.ones_like(bg))
+        else:                           # a level and its slopes
+            self.ground_columns = (np.ones_like(self.z), (self.px - x) / reach,
+                                   (self.py - y) / reach)
+        self.e, self.look, self.links = e, look, links
+
+    def solve(self, cx: np.ndarray, cy: np.ndarray, b: np.ndarray):
+        """Residuals ``(P, N)`` and levels ``(P, k)`` (the ground's: a level and its x and y
+        slopes, or a gain on the known background and an offset; then one per layer) for
+        ``P`` sets of centre and smear length (arrays ``(P,)``)."""
+        layers = _layers(self.px, self.py, cx, cy, self.e, b, self.look, self.links)
+        ground = 1.0 - sum(layers)
+        A = np.stack([*(ground * g for g in self.ground_columns), *layers], axis=-1)
+        At = A.transpose(0, 2, 1)
+        normal = At @ A
+        # a layer that misses every pixel (a link out of the window) has no level
+        normal += np.eye(A.shape[-1]) * (1e-9 * np.trace(normal, axis1=1, axis2=2))[:, None, None]
+        levels = np.linalg.solve(normal, (At @ self.z)[..., None])[..., 0]
+        return self.z - (A @ levels[..., None])[..., 0], levels
+
+
+def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
+                 smear: tuple[float, float], links: Sequence[Sequence[float]] = (),
+                 others: Sequence[tuple[float, float, float]] = (),
+                 background: np.ndarray | None = None, fit_smear: bool = True,
+                 iterations: int = 4) -> Centre | None:
+    """Exposure-averaged centre of a smeared marker, by the layer model (see the module).
+
+    ``smear`` is the marker's displacement over the exposure (px; its direction from the
+    tracked motion, its length the exposure times the speed); with ``fit_smear`` its length
+    is fitted too (while the exposure is not yet known). ``links`` are unit vectors from the
+    joint along each of its links (the order of ``look.link_widths_px``); ``others`` are
+    ``(x, y, clearance)`` of other markers near it, whose pixels within ``clearance`` are left
+    out; ``background`` is the scene without the robot (frame-sized), which then replaces a
+    level and slopes as the ground under the layers. Gauss-Newton with a forward-difference
+    Jacobian, all of whose model evaluations run
+    as one batch, until the centre moves by less than 0.005 px. Returns ``None`` if the
+    marker's window leaves the frame or the fit wanders off (by more than a radius).
+    """
+    b = math.hypot(*smear)
+    e = np.asarray(smear, float) / b if b > 0 else np.array([1.0, 0.0])
+    fit_smear = fit_smear and b >= 1.0
+    dirs = [np.asarray(d, float) / math.hypot(*d) for d in links]
+    model = _LayerModel(frame, x, y, e, b, look, dirs, others, background)
+    if not model.ok or len(model.z) < 20:
+        return None
+    p = np.array([x, y, b])
+    free = 3 if fit_smear else 2
+    steps = np.array([0.05, 0.05, 0.1])[:free]
+    trial = np.vstack([np.zeros(3), np.diag(np.r_[steps, [0.0] * (3 - free)])[:free]])
+    for _ in range(iterations):
+        q = p + trial                                   # p, then each parameter nudged
+        res, levels = model.solve(q[:, 0], q[:, 1], q[:, 2])
+        J = ((res[1:] - res[0]) / steps[:, None]).T
+        delta, *_ = np.linalg.lstsq(J, -res[0], rcond=None)
+        p[:free] += delta
+        p[2] = max(p[2], 0.0)
+        if math.hypot(p[0] - x, p[1] - y) > look.radius_px:
+            return None
+        if math.hypot(delta[0], delta[1]) < 5e-3:
+            break
+    cols = model.ground_columns
+    ground = float(np.mean(sum(g * v for g, v in zip(cols, levels[0]))))
+    return Centre(float(p[0]), float(p[1]), float(levels[0, len(cols)] - ground),
+                  float(look.polarity * ground), look.radius_px, 0, float(p[2]),
+                  float(np.sqrt(np.mean(res[0] * res[0]))))
+
+
+def measure(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, noise: float,
+            smear: tuple[float, float] = (0.0, 0.0), links: Sequence[Sequence[float]] = (),
+            others: Sequence[tuple[float, float, float]] = (),
+            background: np.ndarray | None = None, fit_smear: bool = True) -> Centre | None:
+    """Centre of the marker near ``(x, y)``: by its edges (:func:`edge_centre`) while its
+    expected smear is at most :data:`SMEAR_MODEL_RADII` radii, else by the layer model
+    (:func:`smear_centre`), which also takes over where the edges cannot pin the centre (a
+    marker half on the ground line, hemmed in by its links)."""
+    if math.hypot(*smear) <= SMEAR_MODEL_RADII * look.radius_px:
+        c = edge_centre(frame, x, y, radius=look.radius_px, polarity=look.polarity,
+                        smear=smear, noise=noise, contrast=look.contrast, radius_known=True)
+        if c is not None:
+            return c
+    return smear_centre(frame, x, y, look=look, smear=smear, links=links, others=others,
+                        background=background, fit_smear=fit_smear)
+
+
+def _backing_radius(frame: np.ndarray, c: Centre, polarity: int) -> float | None:
+    """Radius of a backing disc around a still marker, if there is one: on most rays, a
+    second edge between the level just outside the marker and the level further out, at the
+    same radius (within 1 px)."""
+    n = _ray_count(c.radius)
+    cos, sin = _rays(n)
+    rho = np.arange(c.radius + 1.5, 3.5 * c.radius + 3.0, RAY_STEP_PX)
+    img, ox, oy = _crop(frame, c.x, c.y, int(math.ceil(rho[-1])) + 2, polarity)
+    if img is None:
+        return None
+    prof = cv2.remap(img, (ox + cos[:, None] * rho).astype(np.float32),
+                     (oy + sin[:, None] * rho).astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=math.nan)
+    near, far = prof[:, 0], prof[:, -1]
+    step = near - far                       # light marker: a darker backing has step < 0
+    level = 0.5 * (near + far)
+    cross = np.argmax((prof - level[:, None]) * np.sign(step)[:, None] < 0, axis=1)
+    ok = (np.abs(step) >= 0.25 * c.contrast) & (cross > 0) & np.isfinite(far)
+    if ok.sum() < 0.6 * n:
+        return None
+    radii = rho[cross[ok]]
+    if np.std(radii) > 1.0 or abs(np.median(step[ok])) < 0.25 * c.contrast:
+        return None
+    return float(np.median(radii))
+
+
+def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: float,
+                radius_px: float, links: Sequence[Sequence[float]] = ()
+                ) -> tuple[Centre, MarkerLook] | None:
+    """Measure a still marker near ``(x, y)``: its centre by its edges, and what the layer
+    model needs — the disc's radius, a backing disc, the width of each link along
+    ``links`` (unit vectors from the joint) — by fitting the model to the frame (no smear).
+    ``radius_px`` is a first guess. Returns ``None`` if the marker's edge cannot be measured.
+    """
+    c = None
+    for _ in range(2):                       # the guess of the radius may be poor
+        c = edge_centre(frame, x, y, radius=radius_px, polarity=polarity, noise=noise) or c
+        if c is None:
+            return None
+        x, y, radius_px = c.x, c.y, c.radius
+    backing = _backing_radius(frame, c, polarity)
+    dirs = [np.asarray(d, float) / math.hypot(*d) for d in links]
+    guess = MarkerLook(c.radius, polarity, c.contrast, (c.radius,) * len(dirs), backing)
+    if not dirs:
+        return c, guess
+    e = np.array([1.0, 0.0])
+    model = _LayerModel(frame, c.x, c.y, e, 0.0, guess, dirs)
+    if not model.ok:
+        return c, guess
+
+    def residuals(p):
+        look = MarkerLook(p[2], polarity, c.contrast, tuple(p[3:]), backing)
+        model.look = look
+        return model.solve(p[:1], p[1:2], np.zeros(1))[0][0]
+
+    p0 = np.array([c.x, c.y, c.radius, *guess.link_widths_px])
+    top = 2.0 * (backing or c.radius)
+    fit = least_squares(residuals, p0, bounds=([c.x - 2, c.y - 2, 0.5 * c.radius]
+                                               + [0.5] * len(dirs),
+                                               [c.x + 2, c.y + 2, 1.5 * c.radius]
+                                               + [top] * len(dirs)),
+                        diff_step=1e-3, x_scale=1.0)
+    look = MarkerLook(float(fit.x[2]), polarity, c.contrast, tuple(map(float, fit.x[3:])),
+                      backing)
+    return c, look
 
 
 @dataclass(frozen=True)
@@ -434,13 +808,13 @@ def _find_robot(frame, noise, polarity, diameter_px, path, *, half_size) -> Robo
         meas = []
         for c in cands:
             r = diameter_px / 2 if diameter_px else c.sigma * math.sqrt(2)
-            m = measure(frame, c.x, c.y, radius=r, polarity=pol, noise=noise)
-            if m is not None:
-                m = measure(frame, m.x, m.y, radius=m.radius if not diameter_px else r,
-                            polarity=pol, noise=noise) or m
-                if m.contrast >= max(MIN_CONTRAST_SIGMA * noise, MIN_CONTRAST) and \
-                        m.radius >= 1.0:
-                    meas.append(m)
+            m = edge_centre(frame, c.x, c.y, radius=r, polarity=pol, noise=noise)
+            if m is not None and not diameter_px:   # the blob's scale is a rough radius
+                m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol,
+                                noise=noise) or m
+            if m is not None and m.radius >= 1.0 and \
+                    m.contrast >= max(MIN_CONTRAST_SIGMA * noise, MIN_CONTRAST):
+                meas.append(m)
         if len(meas) < 4:
             continue
         combos = _combinations(len(meas))
