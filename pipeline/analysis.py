@@ -177,7 +177,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
             tracks = track(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                            start=start, stop=stop, overlay=overlay, progress=progress,
                            on_lift=early.submit if early is not None else None,
-                           keep_crops=True)
+                           keep_crops=True, knees_pass=not spec.knee_stop)
             done = early.result() if early is not None else None
         finally:
             if early is not None:

@@ -1,20 +1,31 @@
 """Follow the joint markers B, A, D, F through a clip.
 
 Identities come from the linkage topology in the first (static) frame: B on top, F at the
-bottom, A left, D right (:func:`pipeline.markers.find_robot`). Each later frame is searched only
-near the predicted positions, so the cost does not grow with the image size: B and F are
-predicted from their recent motion; the knees A and D from the measured B and F and the link
-length (the two intersections of circles of radius L about B and F: A the left one, D the
-right one), which also keeps them from swapping. Candidates inside each search window are
-matched to the predictions by optimal assignment (``scipy.optimize.linear_sum_assignment``).
+bottom, A left, D right (:func:`pipeline.markers.find_robot`). There each marker's look is
+measured (:func:`pipeline.markers.marker_look`: radius, contrast, backing disc, link widths).
+Each later frame is searched only near the predicted positions, so the cost does not grow with
+the image size: B and F are predicted from their recent motion (constant acceleration); the
+knees A and D from the measured B and F and the link lengths (the two intersections of circles
+of radius L about B and F: A the left one, D the right one), which also keeps them from
+swapping.
+
+Every marker is measured one way (:func:`pipeline.markers.measure`), given what is around it:
+the directions of its links (towards the neighbouring joints), the other markers nearby, and
+its smear over the exposure (its velocity times the exposure). The exposure is not known at
+first: until enough fast markers have been measured, the smear is taken as the velocity over a
+whole frame interval (the longest it can be) and its length is fitted; the median of the
+fitted lengths over the speeds is the exposure (``Tracks.exposure_frames``).
+
 Missed detections, and knees so close that their markers touch (the legs straighten in flight),
 become flagged gaps, never a wrong blob; a marker missing for ``max_gap`` frames, or leaving the
-image, is lost for good and reported with the frame where it was lost.
+image, is lost for good and reported with the frame where it was lost. When the knees meet in
+the straight pose and part again, the images cannot tell a knee stop (the legs bounce back)
+from knees that pass each other: A is then the knee left of the B→F axis, or, for a robot
+without a knee stop (``knees_pass``), the knee on the side A was heading to.
 """
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
 from collections import deque
@@ -25,12 +36,11 @@ from typing import Callable
 import cv2
 import numpy as np
 import pandas as pd
-from scipy.optimize import linear_sum_assignment
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import (Measurement, RobotDetection, blur_crop, centroid, crop_blur_variance,
-                      estimate_noise, find_robot, measure, window)
+from .markers import (Centre, MarkerLook, RobotDetection, estimate_noise, find_robot,
+                      marker_look, measure, spatial_noise)
 from .video import VideoSource
 
 log = logging.getLogger(__name__)
@@ -39,11 +49,15 @@ __all__ = ["Tracks", "track", "TRACK_COLUMNS"]
 
 TRACK_COLUMNS = (col.FRAME, col.T, col.MARKER, col.X_PX, col.Y_PX, col.DETECTED, col.QUALITY)
 B, A, D, F = range(4)
-PREFETCH = 0
-BLUR_SAMPLES = 64
-BLUR_CROPS = BLUR_SAMPLES + 8   # spares for samples whose blur cannot be measured
+NEIGHBOURS = ((A, D), (B, F), (B, F), (A, D))
+"""The joints each marker's links run to."""
 LIFT_PX = 1.5  # the foot has clearly left the ground (for on_lift)
-_GAP_ROW = (math.nan,) * 8 + (0.0,) * 4   # a frame's row with every marker in a gap
+EXPOSURE_SAMPLES = 64
+"""Smear fits from which the exposure is measured ..."""
+EXPOSURE_MIN_SAMPLES = 8
+"""... and how many it takes before the exposure is used instead of fitted."""
+MIN_CONTRAST_RATIO = 0.4
+"""A marker is found when it stands out by at least this much of its first frame's contrast."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,7 +120,7 @@ def _tracks_table(pos: np.ndarray, quality: np.ndarray, fps: float) -> pd.DataFr
     })
 
 
-def _knees_from(b: tuple, f: tuple, l_ba: float, l_af: float):
+def _knees_from(b, f, l_ba: float, l_af: float):
     """Left and right intersections of circles |P−B| = l_ba, |P−F| = l_af (image coords)."""
     ax, ay = f[0] - b[0], f[1] - b[1]
     dist = math.hypot(ax, ay)
@@ -121,55 +135,76 @@ def _knees_from(b: tuple, f: tuple, l_ba: float, l_af: float):
 
 
 class _Marker:
-    """A marker's recent detections (frame, x, y) and its gap state."""
+    """One marker's look, its recent positions (frame, x, y) and its gap state."""
 
-    __slots__ = ("name", "history", "contrast_ref", "gap_start", "gap_reason", "lost_at",
-                 "last", "vel", "background", "background_age")
-
-    def __init__(self, name: str, pos) -> None:
+    def __init__(self, name: str, look: MarkerLook, pos) -> None:
         self.name = name
+        self.look = look
         self.history: deque[tuple[int, float, float]] = deque(maxlen=3)
-        self.contrast_ref = 0.0
         self.gap_start: int | None = None
         self.gap_reason = ""
         self.lost_at: int | None = None
         self.last = (float(pos[0]), float(pos[1]))
-        self.vel = (0.0, 0.0)
-        self.background = 0.0
-        self.background_age = 1 << 30   # no surround level known yet
+        self.vel = (0.0, 0.0)      # px per frame at the last position
 
-    @property
-    def speed(self) -> float:
-        return math.hypot(*self.vel)
-
-    @property
-    def surround_known(self) -> bool:
-        """Whether the last surround (background) level may stand in for the ring's: it
-        changes slowly, so it is measured afresh every 8 frames and after a gap."""
-        return self.gap_start is None and self.background_age < 8
-
-    def age_surround(self) -> None:
-        """Count a measurement at the prediction (see :attr:`surround_known`)."""
-        self.background_age = self.background_age + 1 if self.surround_known else 0
+    def _steady(self, i: int) -> bool:
+        h = self.history
+        return len(h) == 3 and h[-1][0] == i - 1 and h[0][0] == i - 3
 
     def predict(self, i: int) -> tuple[float, float]:
+        """Expected position in frame ``i``: constant acceleration over the last three
+        frames, else constant velocity from the last position."""
         h = self.history
         if not h:
             return self.last
         i1, x1, y1 = h[-1]
-        if len(h) == 3 and i - i1 == 1 and i1 - h[0][0] == 2:
+        if self._steady(i):
             (_, xa, ya), (_, xb, yb) = h[0], h[1]
-            return (3 * x1 - 3 * xb + xa, 3 * y1 - 3 * yb + ya)  # constant acceleration
+            return (3 * x1 - 3 * xb + xa, 3 * y1 - 3 * yb + ya)
         return (x1 + self.vel[0] * (i - i1), y1 + self.vel[1] * (i - i1))
+
+    def velocity(self, i: int) -> tuple[float, float]:
+        """Expected velocity in frame ``i`` (px per frame interval)."""
+        h = self.history
+        if self._steady(i):
+            (_, xa, ya), (_, xb, yb), (_, x1, y1) = h
+            ax, ay = x1 - 2 * xb + xa, y1 - 2 * yb + ya
+            return (x1 - xb + 1.5 * ax, y1 - yb + 1.5 * ay)
+        return self.vel
 
     def accept(self, i: int, x: float, y: float) -> None:
         h = self.history
         if h:
             i0, x0, y0 = h[-1]
-            di = i - i0 if i - i0 > 1 else 1
+            di = max(i - i0, 1)
             self.vel = ((x - x0) / di, (y - y0) / di)
         h.append((i, x, y))
         self.last = (x, y)
+
+
+class _Exposure:
+    """The exposure (frame intervals) from the smear lengths the layer model fits to fast
+    markers over their speeds: the median of the first :data:`EXPOSURE_SAMPLES`. The blur of
+    the optics and the codec reads as a smear too, so an exposure shorter than about a third
+    of a frame interval comes out as 0.1–0.3 (which moves the release and take-off fits by a
+    few thousandths of a frame: the exposure enters them squared)."""
+
+    def __init__(self) -> None:
+        self.samples: list[float] = []
+
+    def add(self, smear_px: float, speed_px: float) -> None:
+        if len(self.samples) < EXPOSURE_SAMPLES and math.isfinite(smear_px) and speed_px > 0:
+            self.samples.append(min(smear_px / speed_px, 1.0))
+
+    @property
+    def known(self) -> float | None:
+        """The exposure once it is measured well enough to be used, else ``None``."""
+        return float(np.median(self.samples)) if len(self.samples) >= EXPOSURE_MIN_SAMPLES \
+            else None
+
+    @property
+    def estimate(self) -> float:
+        return float(np.median(self.samples)) if len(self.samples) >= 5 else math.nan
 
 
 def track(source: VideoSource, *, polarity: int | None = None,
@@ -177,7 +212,7 @@ def track(source: VideoSource, *, polarity: int | None = None,
           max_gap: int = 60, overlay: str | Path | None = None,
           progress: Callable[[int], None] | None = None,
           on_lift: Callable[["Tracks"], None] | None = None, lift_window: int = 50,
-          keep_crops: bool = False) -> Tracks:
+          keep_crops: bool = False, knees_pass: bool = False) -> Tracks:
     """Track B, A, D, F through ``source`` (streamed: frames are not kept).
 
     Parameters
@@ -204,16 +239,20 @@ def track(source: VideoSource, *, polarity: int | None = None,
         Keep the robot's region of every other frame from just before it starts to move
         until ``lift_window`` frames after the lift (``Tracks.crops``; bounded memory), for
         a strip of frames in the report without decoding the clip again.
+    knees_pass
+        The robot has no knee stop: knees that meet in flight pass each other (A keeps the
+        side it was heading to, judged from its motion just before they met).
 
     Raises
     ------
     TrackingError
-        If the first frame does not show the four markers of the robot.
+        If the first frame does not show the four markers of the robot, or a marker cannot be
+        measured in the first frames.
     VideoError
         If the clip cannot be decoded.
     """
     fps = source.fps
-    frames = source.frames(start, stop, prefetch=PREFETCH)
+    frames = source.frames(start, stop)
     try:
         i0, f0 = next(frames)
         f0 = f0.copy()
@@ -221,99 +260,123 @@ def track(source: VideoSource, *, polarity: int | None = None,
         raise VideoError(f"video {source.path}: no frame in the range {start}:{stop}") from None
     try:
         i1, f1 = next(frames)
-        f1 = f1.copy()
     except StopIteration:
         raise TrackingError(f"video {source.path}: a clip of one frame cannot be tracked") \
             from None
     noise = estimate_noise(f0, f1)
     det: RobotDetection = find_robot(f0, noise=noise, polarity=polarity,
                                      diameter_px=marker_diameter_px, path=str(source.path))
-    radius, pol = det.radius, det.polarity
-    if marker_diameter_px is None and radius < 2.0:
-        raise TrackingError(f"video {source.path}: markers of {2 * radius:.1f} px are too small "
-                            "to measure (need a diameter of at least 4 px)")
-    pts = det.positions
-    l_ba = float(np.mean([np.hypot(*(pts[B] - pts[A])), np.hypot(*(pts[B] - pts[D]))]))
-    l_af = float(np.mean([np.hypot(*(pts[A] - pts[F])), np.hypot(*(pts[D] - pts[F]))]))
-    state = _State(det, noise, l_ba, l_af, source.width, source.height, max_gap)
-    try:
-        state.calibrate_levels(f0)
-    except TrackingError as exc:
-        raise TrackingError(f"video {source.path}: {exc}") from None
+    if marker_diameter_px is None and det.radius < 2.0:
+        raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are too "
+                            "small to measure (need a diameter of at least 4 px)")
+    # codec-frozen still frames hide the sensor's noise from frame differences; the image's
+    # own fine structure still shows it
+    tracker = _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap, knees_pass)
     results = _Results()
     writer = _Overlay(overlay, fps, source.width, source.height) if overlay else None
     n = 0
     ok = False
+    pts = tracker.start_positions
     foot_rest, lift_at, moving_at = float(pts[F][1]), None, None
     meta = source.metadata()
     crops: dict[int, np.ndarray] = {}
     recent: list[tuple[int, np.ndarray]] = []
-    box = _crop_box(pts, det.link_length_px, radius, source.width, source.height)
+    box = _crop_box(pts, det.link_length_px, det.radius, source.width, source.height)
 
-    def partial(n_: int) -> Tracks:
-        exposure_, samples_ = state.exposure()
+    def tracks_so_far(n_: int) -> Tracks:
         pos_, qual_ = results.arrays()
-        return Tracks(_tracks_table(pos_, qual_, fps), fps, source.width,
-                      source.height, pol, radius, noise, det.link_length_px, n_,
-                      list(state.gaps), dict(state.lost), meta, exposure_, samples_,
-                      dict(crops), box[:2])
+        return Tracks(_tracks_table(pos_, qual_, fps), fps, source.width, source.height,
+                      det.polarity, tracker.radius, tracker.noise, tracker.link_length_px, n_,
+                      list(tracker.gaps), dict(tracker.lost), meta, tracker.exposure.estimate,
+                      len(tracker.exposure.samples), dict(crops), box[:2])
+
     try:
-        for i, frame in itertools.chain([(i0, f0), (i1, f1)], frames):
+        for i, frame in _chain((i0, f0), (i1, f1), frames):
             k = i - start
-            row = state.step(frame, k)
-            results.append(row)
+            pos, quality = tracker.step(frame, k)
+            results.append(pos, quality)
             if writer is not None:
-                writer.write(frame, np.reshape(row[:8], (4, 2)), k)
+                writer.write(frame, pos, k)
             if progress is not None:
                 progress(i)
             n = k + 1
-            if lift_at is None and foot_rest - row[7] > LIFT_PX:
+            if lift_at is None and foot_rest - pos[F, 1] > LIFT_PX:
                 lift_at = k
             if keep_crops and (lift_at is None or k <= lift_at + lift_window) and k % 2 == 0:
                 crop = frame[box[1]:box[3], box[0]:box[2]].copy()
                 if moving_at is None:
                     recent = (recent + [(k, crop)])[-5:]  # the frames just before it moves
-                    if np.nanmax(np.abs(np.reshape(row[:8], (4, 2)) - pts)) > LIFT_PX:
+                    if np.nanmax(np.abs(pos - pts)) > LIFT_PX:
                         moving_at = k
                         crops.update(recent)
                 else:
                     crops[k] = crop
             if on_lift is not None and lift_at is not None and k == lift_at + lift_window:
-                on_lift(partial(n))
+                on_lift(tracks_so_far(n))
                 on_lift = None
         ok = True
     finally:
         if writer is not None:
             writer.close(keep=ok)
-    pos, qual = results.arrays()
-    state.finish(n)
-    for name, frame in state.lost.items():
+    tracker.finish(n)
+    for name, frame in tracker.lost.items():
         log.warning("video %s: marker %s lost for good at frame %d", source.path, name,
                     frame + start)
-    exposure, samples = state.exposure()
-    return Tracks(_tracks_table(pos, qual, fps), fps, source.width, source.height, pol, radius,
-                  noise, det.link_length_px, n, state.gaps, state.lost, source.metadata(),
-                  exposure, samples, crops, box[:2])
+    out = tracks_so_far(n)
+    return Tracks(out.table, fps, source.width, source.height, det.polarity, tracker.radius,
+                  tracker.noise, tracker.link_length_px, n, tracker.gaps, tracker.lost,
+                  source.metadata(), out.exposure_frames, out.exposure_samples, crops, box[:2])
+
+
+def _background(frame: np.ndarray, pts: np.ndarray, looks: list[MarkerLook]) -> np.ndarray:
+    """The first frame without the robot's markers and links (filled in from around them,
+    ``cv2.inpaint``): what a marker moving away uncovers (the ground, its line, texture)."""
+    mask = np.zeros(frame.shape[:2], np.uint8)
+    for k, look in enumerate(looks):
+        outer = (look.backing_radius_px or look.radius_px) + 2.0
+        cv2.circle(mask, (int(round(pts[k][0] * 16)), int(round(pts[k][1] * 16))),
+                   int(round(outer * 16)), 255, -1, cv2.LINE_8, 4)
+        for j, width in zip(NEIGHBOURS[k], look.link_widths_px):
+            p, q = pts[k], pts[j]
+            cv2.line(mask, (int(round(p[0] * 16)), int(round(p[1] * 16))),
+                     (int(round(q[0] * 16)), int(round(q[1] * 16))), 255,
+                     max(int(math.ceil(width + 3.0)), 1), cv2.LINE_8, 4)
+    image = frame if frame.dtype == np.uint8 else cv2.normalize(frame, None, 0, 255,
+                                                                 cv2.NORM_MINMAX, cv2.CV_8U)
+    return cv2.inpaint(image, mask, 3, cv2.INPAINT_TELEA).astype(np.float32)
+
+
+def _axis_offset(b: Centre, f: Centre, p: Centre) -> float:
+    """Distance (px) of ``p`` from the B→F axis, positive on its left (image coordinates)."""
+    ax, ay = f.x - b.x, f.y - b.y
+    return (ax * (p.y - b.y) - ay * (p.x - b.x)) / max(math.hypot(ax, ay), 1e-9)
+
+
+def _chain(first, second, rest):
+    yield first
+    yield second
+    yield from rest
 
 
 class _Results:
-    """The rows of :meth:`_State.step`, gathered into arrays in blocks."""
+    """Positions ``(4, 2)`` and qualities ``(4,)`` of each frame, gathered into arrays in
+    blocks (bounded overhead per frame)."""
 
     BLOCK = 256
 
     def __init__(self) -> None:
         self.blocks: list[np.ndarray] = []
-        self.rows: list[tuple] = []
+        self.rows: list[np.ndarray] = []
 
-    def append(self, row: tuple) -> None:
-        self.rows.append(row)
+    def append(self, pos: np.ndarray, quality: np.ndarray) -> None:
+        self.rows.append(np.concatenate([pos.ravel(), quality]))
         if len(self.rows) == self.BLOCK:
-            self.blocks.append(np.array(self.rows, np.float64))
+            self.blocks.append(np.array(self.rows))
             self.rows = []
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions ``(n, 4, 2)`` and qualities ``(n, 4)`` of the frames so far."""
-        table = np.concatenate(self.blocks + [np.array(self.rows, np.float64).reshape(-1, 12)])
+        table = np.concatenate(self.blocks + [np.array(self.rows).reshape(-1, 12)])
         return table[:, :8].reshape(-1, 4, 2), table[:, 8:]
 
 
@@ -326,341 +389,198 @@ def _crop_box(pts: np.ndarray, link_px: float, radius: float, width: int, height
     return x0, y0, x1, y1
 
 
-class _State:
-    """Per-frame tracking state machine."""
+class _Tracker:
+    """The markers' state from frame to frame."""
 
-    def __init__(self, det: RobotDetection, noise: float, l_ba: float, l_af: float,
-                 width: int, height: int, max_gap: int) -> None:
-        self.radius, self.pol, self.noise = det.radius, det.polarity, noise
-        self.l_ba, self.l_af = l_ba, l_af
-        self.width, self.height, self.max_gap = width, height, max_gap
-        self.markers = [_Marker(n, det.positions[k]) for k, n in enumerate(col.JOINTS)]
+    def __init__(self, frame: np.ndarray, det: RobotDetection, noise: float,
+                 source: VideoSource, max_gap: int, knees_pass: bool = False) -> None:
+        self.noise, self.pol = noise, det.polarity
+        self.knees_pass = knees_pass
+        self.a_side = 1.0           # A left of the B→F axis (+1) or right of it (-1)
+        self.a_offsets: deque[tuple[int, float]] = deque(maxlen=2)   # A's distance from it
+        self.width, self.height, self.max_gap = source.width, source.height, max_gap
+        pts = det.positions
+        looks, centres = [], []
+        for k, name in enumerate(col.JOINTS):
+            links = [pts[j] - pts[k] for j in NEIGHBOURS[k]]
+            got = marker_look(frame, *pts[k], polarity=det.polarity, noise=noise,
+                              radius_px=det.radius, links=links)
+            if got is None:
+                raise TrackingError(f"video {source.path}: marker {name} cannot be measured in "
+                                    "the first frame")
+            centres.append((got[0].x, got[0].y))
+            looks.append(got[1])
+        self.start_positions = np.array(centres)
+        pts = self.start_positions
+        self.l_ba = float(np.mean([np.hypot(*(pts[B] - pts[A])), np.hypot(*(pts[B] - pts[D]))]))
+        self.l_af = float(np.mean([np.hypot(*(pts[A] - pts[F])), np.hypot(*(pts[D] - pts[F]))]))
+        self.link_length_px = 0.5 * (self.l_ba + self.l_af)
+        self.radius = float(np.mean([lk.radius_px for lk in looks]))
+        self.markers = [_Marker(n, lk, p) for n, lk, p in zip(col.JOINTS, looks, pts)]
+        self.background = _background(frame, pts, looks)
+        self.exposure = _Exposure()
         self.gaps: list = []
         self.lost: dict = {}
-        self.merge_distance = 3.0 * self.radius
-        self._kernel = np.ones((3, 3), np.uint8)
-        self._peak_level = 0.0
-        self._ref_masses: list[list[float]] = [[] for _ in range(4)]
-        self._mass_limit = [math.inf] * 4
-        self._blur: list[float] = []      # exposure² estimates (frames²) from B and F
-        self._blur_crops: list[tuple] = []   # their pixels, measured when asked for (exposure)
-        self._blur_taken = 0
-        self._mass_known = False          # every marker's mass limit set (for _fast_step)
-        self._windows: dict[int, tuple] = {}  # blur in half pixels → window, weights buffer
-        self._half_r2, self._two_r2 = (0.5 * self.radius) ** 2, (2.0 * self.radius) ** 2
-        self._q_scale = max(noise, 1e-6)       # quality: contrast in noise σ
-
-    def calibrate_levels(self, frame: np.ndarray) -> None:
-        """Reference contrast and background of each marker, from the first frame."""
-        levels = []
-        for m in self.markers:
-            meas = measure(frame, *m.last, radius=self.radius, polarity=self.pol,
-                           noise=self.noise)
-            if meas is None:
-                raise TrackingError(f"marker {m.name} cannot be measured in the first frame")
-            m.contrast_ref = meas.contrast
-            bg = meas.background if self.pol > 0 else 255.0 - meas.background
-            levels.append(bg + 0.3 * meas.contrast)
-        self._peak_level = min(levels)
-
-    # -- measurement within a search window ---------------------------------------------
-    def _search(self, frame: np.ndarray, p, speed: float, gap: int):
-        r = self.radius
-        half = int(math.ceil(r + 3 + speed + 2 * min(gap, 10)))
-        x0, y0 = int(round(p[0])) - half, int(round(p[1])) - half
-        x1, y1 = x0 + 2 * half + 1, y0 + 2 * half + 1
-        margin = int(math.ceil(2 * r + 4))
-        if x0 < -margin or y0 < -margin or x1 > self.width + margin or \
-                y1 > self.height + margin:
-            return "outside", []
-        cx0, cy0 = max(x0, 0), max(y0, 0)
-        roi = frame[cy0:min(y1, self.height), cx0:min(x1, self.width)]
-        if roi.shape[0] < 3 or roi.shape[1] < 3:
-            return "outside", []
-        k = max(3, int(round(r)) | 1)
-        sm = cv2.blur(roi, (k, k))
-        if self.pol < 0:
-            sm = 255 - sm
-        peaks = sm == cv2.dilate(sm, self._kernel)
-        peaks &= sm > self._peak_level
-        ys, xs = np.nonzero(peaks)
-        return "ok", [(float(x + cx0), float(y + cy0)) for x, y in zip(xs, ys)]
-
-    def _measure_near(self, frame, p, speed, gap, exclude=(), k=0, trusted=False):
-        """Measure marker ``k`` near ``p``: at ``p`` itself first when the prediction is good
-        to a pixel (no gap, or ``trusted``: the knees from B, F and the link lengths), else
-        at the best candidate of a search window around it."""
-        ref = self.markers[k].contrast_ref
-        two_r = 2 * self.radius
-        mk = self.markers[k]
-        if gap == 0 or trusted:
-            c = self._quick(frame, k, p, exclude)
-            mk.age_surround()
-            if c is not None:
-                mk.background = c[3]
-                return "ok", Measurement(c[0], c[1], c[2], c[3], c[4], math.nan)
-        status, cands = self._search(frame, p, speed, gap)
-        if status != "ok":
-            return status, None
-        cands.sort(key=lambda c: (c[0] - p[0]) ** 2 + (c[1] - p[1]) ** 2)
-        gate = self.radius + 3 + speed + 2 * min(gap, 10)
-        for c in cands[:3]:
-            m = measure(frame, c[0], c[1], radius=self.radius, polarity=self.pol,
-                        noise=self.noise, blur_px=speed, with_radius=False)
-            if m is None or m.contrast < 0.4 * ref:
-                continue
-            if math.hypot(m.x - p[0], m.y - p[1]) > gate:
-                continue
-            if any(math.hypot(m.x - q[0], m.y - q[1]) < two_r for q in exclude):
-                continue
-            mk.background, mk.background_age = m.background, 0
-            return "ok", m
-        return "missed", None
 
     # -- one frame --------------------------------------------------------------------------
-    def step(self, frame: np.ndarray, i: int) -> tuple:
-        """Track frame ``i``: returns ``(Bx, By, Ax, Ay, Dx, Dy, Fx, Fy, qB, qA, qD, qF)``,
-        the positions (px; NaN in gaps) and qualities (0 in gaps)."""
-        row = self._fast_step(frame, i)
-        if row is not None:
-            return row
-        out = list(_GAP_ROW)
+    def step(self, frame: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Track frame ``i``: positions ``(4, 2)`` (px, NaN in gaps) and qualities ``(4,)``
+        (contrast in noise σ, 0 in gaps)."""
         mk = self.markers
-        found: dict = {}
+        expected = [m.predict(i) for m in mk]
+        found: dict[int, Centre] = {}
         reasons: dict[int, str] = {}
-        # B and F first: their own motion predicts them
-        for k in (B, F):
-            m = mk[k]
-            if m.lost_at is not None:
-                continue
-            status, meas = self._measure_near(frame, m.predict(i), m.speed, self._gap_len(m, i),
-                                              k=k)
-            if meas is not None and self._mass_ok(k, meas):
-                found[k] = meas
-            else:
-                reasons[k] = status if meas is None else "merged"
+        for k in (B, F):                  # B and F first: their own motion predicts them
+            if mk[k].lost_at is None:
+                self._find(frame, i, k, expected, found, reasons)
         # the knees: from B and F by the link lengths when both were measured
-        pa, pd_ = mk[A].predict(i), mk[D].predict(i)
-        trusted = False
+        knees = None
         if B in found and F in found:
             knees = _knees_from((found[B].x, found[B].y), (found[F].x, found[F].y),
                                 self.l_ba, self.l_af)
-            if knees is not None:
-                pa, pd_ = knees
-                trusted = True
-        dv = math.hypot(mk[A].vel[0] - mk[D].vel[0], mk[A].vel[1] - mk[D].vel[1])
-        if math.hypot(pa[0] - pd_[0], pa[1] - pd_[1]) < self.merge_distance + 0.5 * dv:
+        if knees is not None:
+            if self.knees_pass and mk[A].gap_reason == "merged" and mk[A].gap_start is not None:
+                self._side_after_meeting(i)
+            left, right = knees
+            expected[A], expected[D] = (left, right) if self.a_side > 0 else (right, left)
+        va, vd = mk[A].velocity(i), mk[D].velocity(i)
+        apart = math.hypot(expected[A][0] - expected[D][0], expected[A][1] - expected[D][1])
+        if apart < 3.0 * self.radius + 0.5 * math.hypot(va[0] - vd[0], va[1] - vd[1]):
+            for k in (A, D):              # the knees' markers touch: both become gaps
+                reasons[k] = "merged"
+        else:
             for k in (A, D):
                 if mk[k].lost_at is None:
-                    reasons[k] = "merged"
-        else:
-            cands = {}
-            exclude = [(found[j].x, found[j].y) for j in (B, F) if j in found]
-            for k, p in ((A, pa), (D, pd_)):
-                if mk[k].lost_at is not None:
-                    continue
-                status, meas = self._measure_near(frame, p, mk[k].speed,
-                                                  self._gap_len(mk[k], i), exclude, k=k,
-                                                  trusted=trusted)
-                if meas is None:
-                    reasons[k] = status
-                elif not self._mass_ok(k, meas):
-                    reasons[k] = "merged"
-                else:
-                    cands[k] = (p, meas)
-            found.update(self._assign_knees(cands, reasons))
-            self._check_sides(found, reasons)
-        for k in range(4):
-            m = mk[k]
+                    self._find(frame, i, k, expected, found, reasons, trusted=knees is not None)
+            self._check_knees(found, reasons, expected)
+        if A in found and B in found and F in found:
+            self.a_offsets.append((i, _axis_offset(found[B], found[F], found[A])))
+        pos = np.full((4, 2), np.nan)
+        quality = np.zeros(4)
+        for k, m in enumerate(mk):
             if m.lost_at is not None:
                 continue
-            if k in found:
-                meas = found[k]
-                out[2 * k], out[2 * k + 1] = meas.x, meas.y
-                out[8 + k] = meas.contrast / self._q_scale
-                self._close_gap(m, i)
-                if k in (B, F) and self._blur_taken < BLUR_CROPS:
-                    self._sample_blur(frame, m, meas.x, meas.y, i)
-                m.accept(i, meas.x, meas.y)
-            else:
-                self._open_gap(m, i, reasons.get(k, "missed"))
-        return tuple(out)
-
-    def _fast_step(self, frame: np.ndarray, i: int) -> tuple | None:
-        """The usual frame, in few steps: B and F tracked without a gap and found where they
-        were predicted, and either both knees found where B, F and the link lengths put
-        them (also after a gap) or the knees merged.
-        Gives exactly the row the general path of :meth:`step` gives; returns None, having
-        changed nothing, for any other frame.
-
-        It runs between two frames' decoding, which leaves little of it in the processor's
-        caches, so it keeps to few library calls: per marker two OpenCV calls and one small
-        matrix product (:meth:`_quick`), plain floats otherwise."""
-        mk = self.markers
-        if not self._mass_known:
-            self._mass_known = all(math.isfinite(v) for v in self._mass_limit)
-            if not self._mass_known:
-                return None
-        mb, ma, md, mf = mk
-        if mb.gap_start is not None or mb.lost_at is not None or \
-                mf.gap_start is not None or mf.lost_at is not None:
-            return None
-        quick, limit = self._quick, self._mass_limit     # a heavier blob is two merged discs
-        b = quick(frame, B, mb.predict(i))
-        if b is None or b[4] >= limit[B]:
-            return None
-        f = quick(frame, F, mf.predict(i))
-        if f is None or f[4] >= limit[F]:
-            return None
-        bx, by, fx, fy = b[0], b[1], f[0], f[1]
-        knees = _knees_from((bx, by), (fx, fy), self.l_ba, self.l_af)
-        if knees is None:
-            return None
-        pa, pd_ = knees
-        va, vd = ma.vel, md.vel
-        if math.hypot(pa[0] - pd_[0], pa[1] - pd_[1]) < \
-                self.merge_distance + 0.5 * math.hypot(va[0] - vd[0], va[1] - vd[1]):
-            a = d = None      # the knees' markers touch: both become gaps
-        else:
-            if ma.lost_at is not None or md.lost_at is not None:
-                return None
-            a = quick(frame, A, pa, ((bx, by), (fx, fy)))
-            if a is None or a[4] >= limit[A]:
-                return None
-            d = quick(frame, D, pd_, ((bx, by), (fx, fy)))
-            if d is None or d[4] >= limit[D]:
-                return None
-            ax, ay, dx, dy = a[0], a[1], d[0], d[1]
-            if (ax - dx) * (ax - dx) + (ay - dy) * (ay - dy) < self._two_r2:  # one disc twice
-                return None
-            # each knee nearest its own prediction, and on its own side of the B→F axis
-            if not (math.hypot(pa[0] - ax, pa[1] - ay) < math.hypot(pa[0] - dx, pa[1] - dy)
-                    and math.hypot(pd_[0] - dx, pd_[1] - dy)
-                    < math.hypot(pd_[0] - ax, pd_[1] - ay)):
-                return None
-            ux, uy = fx - bx, fy - by
-            if ux * (ay - by) - uy * (ax - bx) < 0 or ux * (dy - by) - uy * (dx - bx) > 0:
-                return None
-        q_scale = self._q_scale
-        sample = self._blur_taken < BLUR_CROPS
-        row = list(_GAP_ROW)
-        for k, c in enumerate((b, a, d, f)):
-            m = mk[k]
+            c = found.get(k)
             if c is None:
-                if m.lost_at is None:
-                    self._open_gap(m, i, "merged")
+                self._open_gap(m, i, reasons.get(k, "missed"))
                 continue
-            m.age_surround()
-            if m.gap_start is not None:
-                self._close_gap(m, i)
-            m.background = c[3]
-            if sample and (k == B or k == F):
-                self._sample_blur(frame, m, c[0], c[1], i)
-            m.accept(i, c[0], c[1])
-            row[2 * k], row[2 * k + 1], row[8 + k] = c[0], c[1], c[2] / q_scale
-        return tuple(row)
+            pos[k] = c.x, c.y
+            quality[k] = c.contrast / self.noise
+            self._close_gap(m, i)
+            m.accept(i, c.x, c.y)
+        return pos, quality
 
-    def _quick(self, frame: np.ndarray, k: int, p, exclude=()):
-        """Marker ``k`` measured at its prediction ``p`` itself: the :func:`centroid` there if
-        it lies within half a radius of ``p``, stands out (contrast above 0.6 of the first
-        frame's) and is no other marker's (two radii from each point of ``exclude``), else
-        None; changes nothing. The surround level is the last one known, measured afresh
-        every 8 frames and after a gap (the surround changes slowly)."""
+    def _find(self, frame, i: int, k: int, expected, found: dict, reasons: dict, *,
+              trusted: bool = False) -> None:
+        """Measure marker ``k`` near its expected position (after a gap, or where the
+        prediction misses, at the best blob of a search window around it)."""
         m = self.markers[k]
-        speed = m.speed
-        blur = math.ceil(2.0 * speed)   # the window grows in steps of half a pixel
-        win = self._windows.get(blur)
-        if win is None:
-            w = window(self.radius, speed)
-            buf = np.empty((w[4], w[4]))
-            win = self._windows[blur] = (w, (buf, buf.reshape(-1)))
-        c = centroid(frame, p[0], p[1], win[0], self.pol, self.noise,
-                     m.background if m.surround_known else None, 3, False, win[1])
-        if c is None:
+        gap = 0 if m.gap_start is None else i - m.gap_start
+        p = expected[k]
+        reach = m.look.radius_px + 3.0 + math.hypot(*m.vel) + 2.0 * min(gap, 10)
+        if not (-reach < p[0] < self.width + reach and -reach < p[1] < self.height + reach):
+            reasons[k] = "outside"
+            return
+        if gap == 0 or trusted:
+            c = self._measure(frame, i, k, p, expected, found)
+            if c is not None:
+                found[k] = c
+                return
+        for q in self._candidates(frame, p, reach):
+            c = self._measure(frame, i, k, q, expected, found, gate=(p, reach))
+            if c is not None:
+                found[k] = c
+                return
+        reasons[k] = "missed"
+
+    def _measure(self, frame, i: int, k: int, p, expected, found: dict,
+                 gate=None) -> Centre | None:
+        """Marker ``k`` measured at ``p``, given its links, its neighbours and its smear, if it
+        passes: it stands out (:data:`MIN_CONTRAST_RATIO`), lies within half a radius of
+        ``p`` (or inside ``gate``: centre and radius) and is no other marker."""
+        m = self.markers[k]
+        look = m.look
+        v = m.velocity(i)
+        exposure = self.exposure.known
+        smear = (v[0] * (exposure or 1.0), v[1] * (exposure or 1.0))
+        near = [(found[j].x, found[j].y) if j in found else expected[j] for j in range(4)]
+        links = [(near[j][0] - p[0], near[j][1] - p[1]) for j in NEIGHBOURS[k]]
+        others = []
+        for j in range(4):
+            if j != k:
+                vj = self.markers[j].vel
+                clear = self.markers[j].look.radius_px + 2.0 + 0.5 * math.hypot(*vj)
+                others.append((near[j][0], near[j][1], clear))
+        c = measure(frame, p[0], p[1], look=look, noise=self.noise, smear=smear, links=links,
+                    others=others, background=self.background, fit_smear=exposure is None)
+        if c is None or c.contrast < MIN_CONTRAST_RATIO * look.contrast:
             return None
-        ex, ey = c[0] - p[0], c[1] - p[1]
-        if ex * ex + ey * ey >= self._half_r2 or c[2] <= 0.6 * m.contrast_ref:
+        if c.edges and not 0.7 * look.radius_px <= c.radius <= 1.4 * look.radius_px:
+            return None                   # not this marker's edge (two discs merged)
+        centre, limit = gate if gate is not None else (p, 0.5 * look.radius_px)
+        if math.hypot(c.x - centre[0], c.y - centre[1]) > limit:
             return None
-        for qx, qy in exclude:
-            ex, ey = c[0] - qx, c[1] - qy
-            if ex * ex + ey * ey < self._two_r2:
+        for j, q in found.items():
+            if j != k and math.hypot(c.x - q.x, c.y - q.y) < 2.0 * look.radius_px:
                 return None
+        if exposure is None and not c.edges:
+            self.exposure.add(c.smear_px, math.hypot(*v))
         return c
 
-    def _sample_blur(self, frame: np.ndarray, m: _Marker, x: float, y: float, i: int) -> None:
-        """Exposure from the motion blur of a fast marker (its speed from the last frames).
+    def _candidates(self, frame: np.ndarray, p, reach: float) -> list[tuple[float, float]]:
+        """Blobs of about a marker's size within ``reach`` of ``p``, nearest first."""
+        r = self.radius
+        half = int(math.ceil(reach))
+        x0, y0 = int(round(p[0])) - half, int(round(p[1])) - half
+        cx0, cy0 = max(x0, 0), max(y0, 0)
+        roi = frame[cy0:min(y0 + 2 * half + 1, self.height), cx0:min(x0 + 2 * half + 1,
+                                                                      self.width)]
+        if roi.shape[0] < 3 or roi.shape[1] < 3:
+            return []
+        k = max(3, int(round(r)) | 1)
+        sm = cv2.blur(roi.astype(np.float32) * self.pol, (k, k))
+        peaks = (sm == cv2.dilate(sm, np.ones((3, 3), np.uint8))) & \
+            (sm > np.percentile(sm, 75))
+        ys, xs = np.nonzero(peaks)
+        cands = [(float(x + cx0), float(y + cy0)) for x, y in zip(xs, ys)]
+        cands.sort(key=lambda q: (q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2)
+        return cands[:3]
 
-        Only the marker's pixels are kept here; their blur is measured when the exposure is
-        asked for, outside the loop over frames (whose decoding leaves the measuring code
-        out of the processor's caches)."""
-        if m.history and m.history[-1][0] == i - 1:
-            _, x0, y0 = m.history[-1]
-            vx, vy = x - x0, y - y0
-            speed = math.hypot(vx, vy)
-            if speed > 1.5:
-                crop = blur_crop(frame, x, y, radius=self.radius, blur_px=speed)
-                if crop is not None:
-                    self._blur_crops.append((*crop, (vx / speed, vy / speed), speed))
-                    self._blur_taken += 1
+    def _check_knees(self, found: dict, reasons: dict, expected) -> None:
+        """Keep the knees only as a pair of distinct markers, each nearer its own expected
+        position, A left of the B→F axis and D right of it: never a swapped pair."""
+        if A in found and D in found:
+            a, d = found[A], found[D]
+            if math.hypot(a.x - d.x, a.y - d.y) < 2.0 * self.radius:   # one disc twice
+                for k in (A, D):
+                    del found[k]
+                    reasons[k] = "merged"
+                return
+            pa, pd_ = expected[A], expected[D]
+            if not (math.hypot(pa[0] - a.x, pa[1] - a.y) < math.hypot(pa[0] - d.x, pa[1] - d.y)
+                    and math.hypot(pd_[0] - d.x, pd_[1] - d.y)
+                    < math.hypot(pd_[0] - a.x, pd_[1] - a.y)):
+                for k in (A, D):
+                    del found[k]
+                    reasons[k] = "ambiguous"
+                return
+        if B in found and F in found:
+            for k, want in ((A, self.a_side), (D, -self.a_side)):
+                if k in found and _axis_offset(found[B], found[F], found[k]) * want < 0:
+                    del found[k]
+                    reasons[k] = "wrong side"
 
-    def exposure(self) -> tuple[float, int]:
-        """Median exposure (frames) from the first :data:`BLUR_SAMPLES` blur samples that
-        could be measured, NaN without fast motion."""
-        for crop, x, y, direction, speed in self._blur_crops:
-            d = crop_blur_variance(crop, x, y, radius=self.radius, polarity=self.pol,
-                                   direction=direction, blur_px=speed)
-            if math.isfinite(d) and len(self._blur) < BLUR_SAMPLES:
-                self._blur.append(12.0 * d / speed**2)
-        self._blur_crops.clear()
-        if len(self._blur) < 5:
-            return math.nan, len(self._blur)
-        return math.sqrt(max(float(np.median(self._blur)), 0.0)), len(self._blur)
-
-    def _assign_knees(self, cands: dict, reasons: dict) -> dict:
-        """Optimal assignment of the knee measurements to the knee predictions."""
-        if len(cands) < 2:
-            return {k: v[1] for k, v in cands.items()}
-        keys = sorted(cands)
-        (pa, ma), (pd_, md) = cands[keys[0]], cands[keys[1]]
-        if math.hypot(ma.x - md.x, ma.y - md.y) < 2 * self.radius:  # the same disc twice
-            for k in keys:
-                reasons[k] = "merged"
-            return {}
-        cost = np.array([[math.hypot(p[0] - m.x, p[1] - m.y) for m in (ma, md)]
-                         for p in (pa, pd_)])
-        if cost[0, 0] < cost[0, 1] and cost[1, 1] < cost[1, 0]:  # each nearest its own
-            return {keys[0]: ma, keys[1]: md}
-        rows, cols = linear_sum_assignment(cost)
-        meas = (ma, md)
-        return {keys[r]: meas[c] for r, c in zip(rows, cols)}
-
-    def _check_sides(self, found: dict, reasons: dict) -> None:
-        """A must lie left of the B→F axis and D right of it; never keep a swapped pair."""
-        if not (B in found and F in found):
+    def _side_after_meeting(self, i: int) -> None:
+        """Knees that pass each other: A is on the side its distance from the B→F axis,
+        carried on at the rate of the last two frames before the knees met, has reached."""
+        if len(self.a_offsets) < 2:
             return
-        bx, by = found[B].x, found[B].y
-        ax, ay = found[F].x - bx, found[F].y - by
-        for k, want in ((A, 1.0), (D, -1.0)):
-            if k not in found:
-                continue
-            side = ax * (found[k].y - by) - ay * (found[k].x - bx)  # > 0: left of B→F
-            if side * want < 0:
-                del found[k]
-                reasons[k] = "wrong side"
+        (i0, s0), (i1, s1) = self.a_offsets
+        ahead = s1 + (s1 - s0) / (i1 - i0) * (i - i1)
+        if ahead != 0.0:
+            self.a_side = math.copysign(1.0, ahead)
 
-    def _mass_ok(self, k: int, meas) -> bool:
-        """A blob much heavier than the marker was in the first frames is two merged discs."""
-        refs = self._ref_masses[k]
-        if len(refs) < 5:
-            refs.append(meas.mass)
-            if len(refs) == 5:
-                self._mass_limit[k] = 1.6 * float(np.median(refs)) + 50 * self.noise
-            return True
-        return meas.mass < self._mass_limit[k]
-
-    def _gap_len(self, m: _Marker, i: int) -> int:
-        return 0 if m.gap_start is None else i - m.gap_start
-
+    # -- gaps -------------------------------------------------------------------------------
     def _open_gap(self, m: _Marker, i: int, reason: str) -> None:
         if m.gap_start is None:
             m.gap_start, m.gap_reason = i, reason
