@@ -124,7 +124,8 @@ def trial_motion(spec: RobotSpec, *, charged_angle_rad: float, release_time_s: f
     if stance.took_off:
         to = stance.takeoff
         flight = fly(lk, t0=to.time_s, knee_angle_rad=to.knee_angle_rad,
-                     knee_rate_radps=to.knee_rate_radps, t_end=max(horizon, to.time_s))
+                     knee_rate_radps=to.knee_rate_radps, t_end=max(horizon, to.time_s),
+                     knee_stop=spec.knee_stop)
     return TrialMotion(spec, lk, charged_angle_rad, release_time_s, end_time_s, stance, flight)
 
 
@@ -149,18 +150,46 @@ class Sensor:
 
 @dataclass(frozen=True)
 class Scene:
-    """What is in front of the camera (sizes in px refer to the recorded image)."""
+    """What is in front of the camera (sizes in px refer to the recorded image).
+
+    Levels of links and the ground line are fractions of the way from the background's level
+    to the marker's (0: the background, 1: the marker; negative: away from the marker, e.g.
+    links darker than the background under light markers). Flicker is mains lighting: the
+    whole scene's brightness varies as ``1 + flicker_amplitude · sin(2π flicker_hz t)``,
+    averaged over each exposure.
+    """
 
     marker_diameter_px: float = 12.0
-    backing_ratio: float = 2.0        # backing disc diameter / marker diameter
-    light_markers: bool = True        # light discs on dark backings (else dark on light)
+    backing_ratio: float = 2.0        # backing disc diameter / marker diameter (<= 1: none,
+    #                                   the marker sits on its links)
+    light_markers: bool = True        # light discs (on dark backings); else dark (on light)
+    link_level: float = -0.385        # links' level (the default: dark links, 55 of 255)
+    link_width_ratio: float = 0.4     # link width / marker diameter
+    body_parts: bool = True           # a casing above B and a plate under F
+    ground: str = "plate"             # "plate": the ground below the foot plate; "line": the
+    #                                   foot marker on a bright ground line
+    ground_line_level: float = 0.4    # (from the background towards white)
+    ground_line_width_ratio: float = 0.35   # / marker diameter
     textured_background: bool = True
-    uneven_lighting: float = 0.3      # peak-to-peak relative illumination change
+    uneven_lighting: float = 0.3      # peak-to-peak relative illumination change (vignetting)
+    flicker_amplitude: float = 0.0
+    flicker_hz: float = 100.0
     reflection_spot: bool = False
     timestamp: bool = False
-    link_width_m: float = 0.010
     casing_size_m: tuple[float, float] = (0.09, 0.06)
     texture_seed: int = 7
+
+    def __post_init__(self) -> None:
+        if self.ground not in ("plate", "line"):
+            raise ValueError(f"scene ground must be 'plate' or 'line', got {self.ground!r}")
+        if not self.marker_diameter_px > 0 or not self.link_width_ratio >= 0:
+            raise ValueError("marker_diameter_px must be > 0 and link_width_ratio >= 0")
+        if not 0.0 <= self.flicker_amplitude < 1.0:
+            raise ValueError(f"flicker_amplitude must be in [0, 1), got {self.flicker_amplitude}")
+
+    @property
+    def has_backing(self) -> bool:
+        return self.backing_ratio > 1.0
 
 
 def default_camera(width_px: int = 640, height_px: int = 480, *, scale_px_per_m: float | None
@@ -215,11 +244,22 @@ class FrameRenderer:
         self.n_channels = 3 if sensor.colour else 1
         self.rng = np.random.default_rng(seed)
         self.marker_r = scene.marker_diameter_px / 2.0
-        self.backing_r = self.marker_r * scene.backing_ratio
+        self.backing_r = self.marker_r * scene.backing_ratio if scene.has_backing \
+            else self.marker_r
         light = scene.light_markers
-        self.marker_level = np.array([235.0] * self.n_channels if light else [22.0] * self.n_channels)
-        self.backing_level = np.array([20.0] * self.n_channels if light else [238.0] * self.n_channels)
-        self.link_colour = (55.0,) if not sensor.colour else (40.0, 70.0, 110.0)
+        c = self.n_channels
+        self.base_level = np.array([105.0] * c if c == 1 else [120.0, 105.0, 95.0])
+        self.marker_level = np.array([235.0] * c if light else [22.0] * c)
+        self.backing_level = np.array([20.0] * c if light else [238.0] * c)
+
+        def towards_marker(f):
+            return tuple(float(v) for v in np.clip(self.base_level + f * (
+                self.marker_level - self.base_level), 0, 255))
+
+        self.link_colour = towards_marker(scene.link_level)
+        # the ground line is bright whatever the markers are
+        self.line_colour = np.clip(self.base_level + scene.ground_line_level * (
+            235.0 - self.base_level), 0, 255).astype(np.float32)
         self.casing_colour = (175.0,) if not sensor.colour else (60.0, 110.0, 200.0)
         self.plate_colour = (120.0,) if not sensor.colour else (90.0, 90.0, 90.0)
         self._make_background()
@@ -245,14 +285,21 @@ class FrameRenderer:
                 field_ = cv2.GaussianBlur(rng.normal(size=(h, w)).astype(np.float32), (0, 0), sigma)
                 field_ *= amp / max(float(field_.std()), 1e-6)
                 img += field_[:, :, None]
-        # the ground: everything below the foot plate's underside, traced through the lens
-        ground_y = -(self.backing_r + 6.0) / cam.scale_px_per_m
+        # the ground: below the foot plate's underside, or below the foot marker's centre with
+        # a bright line along its edge; traced through the lens
         grid = np.stack(np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float)), -1)
         world_y = cam.ideal_to_world(cam.undistort(grid.reshape(-1, 2)))[:, 1].reshape(h, w)
-        m = np.clip((ground_y - world_y) * cam.scale_px_per_m + 0.5, 0.0, 1.0)
+        depth = -world_y * cam.scale_px_per_m          # px below the foot's resting centre
+        ground_y = 0.0 if scene.ground == "line" else -(self.backing_r + 6.0) / cam.scale_px_per_m
+        m = np.clip(depth + ground_y * cam.scale_px_per_m + 0.5, 0.0, 1.0)
         m = m.astype(np.float32)[:, :, None]
         floor = np.array([70.0] * c if c == 1 else [60.0, 75.0, 85.0], dtype=np.float32)
         img = img * (1 - m) + (floor + 0.4 * (img - base)) * m
+        if scene.ground == "line":
+            half = 0.5 * scene.ground_line_width_ratio * scene.marker_diameter_px
+            line = np.clip(np.minimum(depth + half, half - depth) + 0.5, 0.0, 1.0)
+            line = line.astype(np.float32)[:, :, None]
+            img = img * (1 - line) + self.line_colour * line
         self.ground_y_m = ground_y
         self.illumination = self._illumination()
         img *= self.illumination[:, :, None]
@@ -295,25 +342,32 @@ class FrameRenderer:
         n = int(np.clip(math.ceil(span / self.sensor.max_blur_step_px), 1, 256))
         return t + e * ((np.arange(n) + 0.5) / n - 0.5)
 
-    def _robot_polys(self, joints_px: np.ndarray, joints_m: np.ndarray) -> list[np.ndarray]:
-        """Polygons (image px) of the casing, the four links and the foot plate."""
+    def _robot_polys(self, joints_px: np.ndarray, joints_m: np.ndarray
+                     ) -> list[tuple[np.ndarray, tuple]]:
+        """Polygons (image px) and colours of the body parts (casing, foot plate) and the four
+        links, in drawing order."""
         cam, scene = self.camera, self.scene
         b, f = joints_m[0], joints_m[3]
-        cw, ch = scene.casing_size_m
-        gap = self.backing_r / cam.scale_px_per_m
-        casing = cam.world_to_image(b + np.array([[-cw / 2, gap], [cw / 2, gap],
-                                                  [cw / 2, gap + ch], [-cw / 2, gap + ch]]))
-        pw = 0.06
-        plate = cam.world_to_image(f + np.array([[-pw / 2, -gap - 0.004], [pw / 2, -gap - 0.004],
-                                                 [pw / 2, -gap + 0.002], [-pw / 2, -gap + 0.002]]))
-        half = 0.5 * scene.link_width_m * cam.scale_px_per_m
-        links = []
+        gap = max(self.backing_r, 2.0 * self.marker_r) / cam.scale_px_per_m
+        parts = []
+        if scene.body_parts:
+            cw, ch = scene.casing_size_m
+            parts.append((cam.world_to_image(b + np.array([[-cw / 2, gap], [cw / 2, gap],
+                                                           [cw / 2, gap + ch],
+                                                           [-cw / 2, gap + ch]])),
+                          self.casing_colour))
+            if scene.ground == "plate":
+                pw = 0.06
+                parts.append((cam.world_to_image(f + np.array(
+                    [[-pw / 2, -gap - 0.004], [pw / 2, -gap - 0.004], [pw / 2, -gap + 0.002],
+                     [-pw / 2, -gap + 0.002]])), self.plate_colour))
+        half = 0.5 * scene.link_width_ratio * scene.marker_diameter_px
         for i, j in ((0, 1), (1, 3), (0, 2), (2, 3)):
             p, q = joints_px[i], joints_px[j]
             d = q - p
             n = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9) * half
-            links.append(np.array([p + n, q + n, q - n, p - n]))
-        return [casing, plate] + links
+            parts.append((np.array([p + n, q + n, q - n, p - n]), self.link_colour))
+        return parts
 
     def render(self, i: int) -> tuple[np.ndarray, dict]:
         """Frame ``i`` as uint8 (``H×W`` grey or ``H×W×3`` BGR) and its truth row."""
@@ -324,7 +378,8 @@ class FrameRenderer:
         joints_px = cam.distort(ideal)
         pad = int(math.ceil(self.backing_r)) + 4
         polys = [self._robot_polys(joints_px[k], joints_m[k]) for k in range(len(times))]
-        pts = np.concatenate([np.concatenate(p) for p in polys] + [joints_px.reshape(-1, 2)])
+        pts = np.concatenate([poly for parts in polys for poly, _ in parts]
+                             + [joints_px.reshape(-1, 2)])
         x0 = int(np.clip(np.floor(pts[:, 0].min()) - pad, 0, cam.width_px))
         x1 = int(np.clip(np.ceil(pts[:, 0].max()) + pad + 1, 0, cam.width_px))
         y0 = int(np.clip(np.floor(pts[:, 1].min()) - pad, 0, cam.height_px))
@@ -336,8 +391,10 @@ class FrameRenderer:
                 acc += self._draw_robot(polys[k], joints_px[k], x0, y0, x1, y1)
             region = np.clip(np.rint(acc / len(times)), 0, 255).astype(np.uint8)
             frame[y0:y1, x0:x1] = region if self.n_channels == 3 else region[:, :, 0]
-        self._add_noise(frame)
         t = self.frame_time(i)
+        if self.scene.flicker_amplitude > 0:
+            frame = np.clip(np.rint(frame * np.float32(self.flicker(t))), 0, 255).astype(np.uint8)
+        self._add_noise(frame)
         if self.scene.timestamp:
             self._draw_timestamp(frame, i, t)
         return frame, self._truth_row(i, t, joints_px.mean(axis=0))
@@ -349,9 +406,8 @@ class FrameRenderer:
         region = np.ascontiguousarray(region)
         shift = 4
         off = np.array([x0, y0])
-        colours = [self.casing_colour, self.plate_colour] + [self.link_colour] * 4
         light = self._light_at(joints_px[0])
-        for poly, colour in zip(polys, colours):
+        for poly, colour in polys:
             p = np.round((poly - off) * (1 << shift)).astype(np.int32)
             cv2.fillConvexPoly(region, p, tuple(c * light for c in colour), cv2.LINE_AA, shift)
         out = region.astype(np.float32)
@@ -367,11 +423,23 @@ class FrameRenderer:
             if sx1 <= sx0 or sy1 <= sy0:
                 continue
             pw, ph = sx1 - sx0, sy1 - sy0
-            back, disc = _disc_coverage(lx, ly, (self.backing_r, self.marker_r), sx0, sy0, pw, ph)
             patch = out[sy0:sy1, sx0:sx1]
-            patch += (self.backing_level * light - patch) * back[:, :, None]
+            if self.scene.has_backing:
+                back, disc = _disc_coverage(lx, ly, (self.backing_r, self.marker_r), sx0, sy0,
+                                            pw, ph)
+                patch += (self.backing_level * light - patch) * back[:, :, None]
+            else:
+                (disc,) = _disc_coverage(lx, ly, (self.marker_r,), sx0, sy0, pw, ph)
             patch += (self.marker_level * light - patch) * disc[:, :, None]
         return out
+
+    def flicker(self, t: float) -> float:
+        """The scene's brightness factor in the frame exposed about ``t`` (mains flicker,
+        averaged over the exposure)."""
+        sc, e = self.scene, self.sensor.exposure_s
+        w = 2.0 * math.pi * sc.flicker_hz
+        average = math.sin(0.5 * w * e) / (0.5 * w * e) if e > 0 else 1.0
+        return 1.0 + sc.flicker_amplitude * average * math.sin(w * t)
 
     def _light_at(self, xy) -> float:
         u = min(max(int(round(float(xy[0]))), 0), self.camera.width_px - 1)

@@ -18,6 +18,9 @@ A spec is a TOML file (see ``calibration/demonstrator.toml``)::
     body = 0.0
     knees = 0.0            # split equally between A and D
     foot = 0.0
+    [linkage]              # optional
+    knee_stop = true       # the legs stop against their straight pose (false: the knees
+                           # pass each other in flight); default true
 
 Every key is checked: a missing or unknown key, a value of the wrong type or out of range
 raises :class:`~pipeline.errors.SpecError` naming the file and the key.
@@ -79,6 +82,7 @@ class RobotSpec:
     masses_kg: Masses
     payload_kg: Payload = field(default_factory=Payload)
     damping_per_knee_Nms_per_rad: float = 0.0
+    knee_stop: bool = True
     source: str = "<memory>"
 
     def __post_init__(self) -> None:
@@ -102,6 +106,8 @@ class RobotSpec:
             _check_number(getattr(self.payload_kg, key), f"payload_kg.{key}", bad, positive=False)
         if self.total_mass_kg <= 0.0:
             raise bad("masses_kg", "must add up to a total mass > 0, got 0")
+        if not isinstance(self.knee_stop, bool):
+            raise bad("linkage.knee_stop", f"must be true or false, got {self.knee_stop!r}")
 
     # -- derived quantities -------------------------------------------------------------
     @property
@@ -160,6 +166,9 @@ class RobotSpec:
             "",
             "[payload_kg]",
             *(f"{k} = {getattr(self.payload_kg, k)!r}" for k in PAYLOAD_KEYS),
+            "",
+            "[linkage]",
+            f"knee_stop = {'true' if self.knee_stop else 'false'}",
         ]
         return "\n".join(lines) + "\n"
 
@@ -170,7 +179,8 @@ class RobotSpec:
         def bad(key: str, msg: str) -> SpecError:
             return SpecError(f"robot spec {source}: {key} {msg}")
 
-        top = _section(data, "", {"name", "segment_length_m", "spring", "masses_kg", "payload_kg"},
+        top = _section(data, "", {"name", "segment_length_m", "spring", "masses_kg", "payload_kg",
+                                  "linkage"},
                        {"name", "segment_length_m", "spring", "masses_kg"}, bad)
         spring = _section(top["spring"], "spring.",
                           {"stiffness_per_knee_Nm_per_rad", "natural_angle_deg",
@@ -178,6 +188,7 @@ class RobotSpec:
                           {"stiffness_per_knee_Nm_per_rad", "natural_angle_deg"}, bad)
         masses = _section(top["masses_kg"], "masses_kg.", set(MASS_KEYS), set(MASS_KEYS), bad)
         payload = _section(top.get("payload_kg", {}), "payload_kg.", set(PAYLOAD_KEYS), set(), bad)
+        linkage = _section(top.get("linkage", {}), "linkage.", {"knee_stop"}, set(), bad)
         natural_deg = spring["natural_angle_deg"]
         _check_number(natural_deg, "spring.natural_angle_deg", bad, positive=None)
         return cls(
@@ -188,6 +199,7 @@ class RobotSpec:
             damping_per_knee_Nms_per_rad=spring.get("damping_per_knee_Nms_per_rad", 0.0),
             masses_kg=Masses(**{k: masses[k] for k in MASS_KEYS}),
             payload_kg=Payload(**{k: payload.get(k, 0.0) for k in PAYLOAD_KEYS}),
+            knee_stop=linkage.get("knee_stop", True),
             source=source,
         )
 

@@ -8,8 +8,9 @@ stance model. Lagrange's equations:
     m_T ÿ + M₁₂ θ̈ = −m_T g + ¼ L sin(θ/2) Σ m b · θ̇²
     M₁₂ ÿ + M θ̈  = 2k(θ₀ − θ) − 2c θ̇ − ½ g L cos(θ/2) Σ m b − ½ M′(θ) θ̇²
 
-(the first says the CoM falls freely). The legs cannot pass the straight pose: at θ = π a
-perfectly elastic stop reverses θ̇ (there ``M₁₂ = 0``, so ``ẏ`` is unchanged and energy is kept).
+(the first says the CoM falls freely). With a knee stop (the default) the legs cannot pass the
+straight pose: at θ = π a perfectly elastic stop reverses θ̇ (there ``M₁₂ = 0``, so ``ẏ`` is
+unchanged and energy is kept); without one the knees pass each other and θ exceeds π.
 """
 
 from __future__ import annotations
@@ -80,8 +81,13 @@ def _rhs(lk: Linkage):
     return rhs
 
 
+def _never(t, q):
+    return 1.0
+
+
 def fly(linkage: Linkage, *, t0: float, knee_angle_rad: float, knee_rate_radps: float,
-        t_end: float, rtol: float = 1e-11, max_stops: int = 10_000) -> FlightSolution:
+        t_end: float, rtol: float = 1e-11, max_stops: int = 10_000,
+        knee_stop: bool = True) -> FlightSolution:
     """Integrate the flight from take-off (foot on the ground, at rest) to ``t_end``.
 
     Stops early, with ``landed=True``, if the foot comes back down to the ground.
@@ -102,7 +108,7 @@ def fly(linkage: Linkage, *, t0: float, knee_angle_rad: float, knee_rate_radps: 
     landed = False
     while t < t_end:
         sol = solve_ivp(rhs, (t, t_end), q, method="DOP853", dense_output=True,
-                        events=(straight, landing), rtol=rtol,
+                        events=(straight if knee_stop else _never, landing), rtol=rtol,
                         atol=(1e-12, 1e-12, 1e-10, 1e-9))
         if sol.status == -1:
             raise RuntimeError(f"flight integration failed: {sol.message}")

@@ -1,0 +1,186 @@
+"""A seeded matrix of filmed trials with the variety real footage has, for testing the
+measurement on more than one look.
+
+Real scenes are not one picture: markers are stickers on the links with no backing disc, or
+discs on a contrasting backing; links are darker or brighter than the background and run into
+the markers; markers are 8 to 30 px across at 300 to 1700 px/m, exposed for up to a frame
+interval, so a fast marker smears by up to more than its own size; the foot's marker sits on a
+bright ground line; backgrounds are textured or plain, unevenly lit, and flicker with the mains;
+clips are saved with lossy or lossless codecs; in flight the robot leaves the top of the view,
+its knees meet (or pass each other, without a knee stop); a weak spring makes a slow hop, or
+no take-off at all.
+
+:func:`scene_matrix` draws trials from those ranges, seeded. Each :class:`SceneCase` has a
+``kind`` (the feature it is made to show; the other features are drawn at random) and renders
+itself with exact truth (:func:`pipeline.render.render_trial`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .camera import Camera
+from .render import Scene, Sensor, render_trial
+from .robot import RobotSpec, load_robot
+
+__all__ = ["SceneCase", "scene_matrix", "KINDS"]
+
+KINDS = (
+    "backed markers",
+    "bare markers, dark links",
+    "bare markers, bright wide links",
+    "small markers",
+    "large markers",
+    "long smear",
+    "no motion blur",
+    "foot on the ground line",
+    "mains flicker",
+    "plain, vignetted background",
+    "dark markers",
+    "H.264",
+    "MPEG-4 part 2",
+    "leaves the top of the view",
+    "no knee stop",
+    "slow hop",
+    "no take-off",
+)
+"""What each case of the matrix is made to show (the cases cycle through these)."""
+
+LINK_M = 0.15
+WEAK_HOP = {"stiffness_per_knee_Nm_per_rad": 0.06}        # a ~1 cm hop after ~0.36 s
+NO_TAKEOFF = {"stiffness_per_knee_Nm_per_rad": 0.05}      # cannot lift the robot from 28°
+
+
+@dataclass(frozen=True)
+class SceneCase:
+    """One filmed trial of the matrix: the robot, its charge, the camera, sensor and scene."""
+
+    name: str
+    kind: str
+    spec: RobotSpec = field(repr=False)
+    charged_angle_deg: float
+    camera: Camera
+    sensor: Sensor
+    scene: Scene
+    codec: str                  # "FFV1" (lossless), "x264" or "mp4v"
+    crf: int
+    hold_frames: int
+    release_phase: float
+    flight_frames: int
+    seed: int
+
+    @property
+    def suffix(self) -> str:
+        return ".mkv" if self.codec == "FFV1" else ".mp4"
+
+    @property
+    def takes_off(self) -> bool:
+        return self.kind != "no take-off"
+
+    def render(self, folder: str | Path) -> tuple[Path, dict]:
+        """Render the trial into ``folder`` (its truth files beside the clip); returns the
+        clip's path and the truth summary."""
+        path = Path(folder) / f"{self.name}{self.suffix}"
+        truth = render_trial(self.spec, path, camera=self.camera, sensor=self.sensor,
+                             scene=self.scene, charged_angle_rad=math.radians(
+                                 self.charged_angle_deg), hold_frames=self.hold_frames,
+                             release_phase=self.release_phase,
+                             flight_frames=self.flight_frames, seed=self.seed,
+                             codec=self.codec, crf=self.crf, preset="veryfast")
+        return path, truth
+
+
+def scene_matrix(count: int = 24, *, seed: int = 0) -> list[SceneCase]:
+    """``count`` trials cycling through :data:`KINDS`, every other feature drawn from its
+    range with ``np.random.default_rng(seed)``."""
+    rng = np.random.default_rng(seed)
+    return [_case(k, KINDS[k % len(KINDS)], rng) for k in range(count)]
+
+
+def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
+    u = rng.uniform
+    scale = u(300.0, 1700.0)
+    diameter = u(8.0, 30.0)
+    exposure = u(0.2e-3, 1e-3) if u() < 0.8 else 0.0
+    backing = u(1.6, 2.2) if u() < 0.25 else 0.0
+    link_level, link_width = u(-0.6, 0.5), u(0.3, 0.7)
+    ground = "line" if u() < 0.5 else "plate"
+    textured, vignette = u() < 0.7, u(0.0, 0.6)
+    flicker = u(0.05, 0.15) if u() < 0.25 else 0.0
+    flicker_hz = 100.0 if u() < 0.5 else 120.0
+    light = u() < 0.65
+    codec = ("FFV1", "x264", "mp4v")[int(rng.choice(3, p=(0.5, 0.3, 0.2)))]
+    noise = u(1.0, 4.0)
+    charged = u(22.0, 30.0)
+    spec = load_robot()
+    knee_stop = u() >= 0.2
+    leave = False
+    flight = 45
+    if kind == "backed markers":
+        backing = u(1.6, 2.2)
+    elif kind == "bare markers, dark links":
+        backing, link_level = 0.0, u(-0.6, -0.2)
+    elif kind == "bare markers, bright wide links":
+        backing, link_level, link_width = 0.0, u(0.35, 0.5), u(0.55, 0.7)
+    elif kind == "small markers":
+        diameter = u(8.0, 10.0)
+    elif kind == "large markers":
+        scale, diameter = u(1200.0, 1700.0), u(24.0, 30.0)
+    elif kind == "long smear":     # a 1 ms exposure at close range: more than a diameter
+        scale, diameter, exposure = u(1400.0, 1700.0), u(8.0, 10.0), 1e-3
+    elif kind == "no motion blur":
+        exposure = 0.0
+    elif kind == "foot on the ground line":
+        ground = "line"
+    elif kind == "mains flicker":
+        flicker = u(0.1, 0.15)
+    elif kind == "plain, vignetted background":
+        textured, vignette = False, u(0.5, 0.8)
+    elif kind == "dark markers":
+        light = False
+    elif kind == "H.264":
+        codec = "x264"
+    elif kind == "MPEG-4 part 2":
+        codec = "mp4v"
+    elif kind == "leaves the top of the view":
+        leave = True
+    elif kind == "no knee stop":
+        knee_stop = False
+    elif kind == "slow hop":
+        spec, charged, flight = spec.replace(**WEAK_HOP), 25.0, 30
+    elif kind == "no take-off":
+        spec, charged, flight = spec.replace(**NO_TAKEOFF), 28.0, 0
+    # a marker no wider than a quarter of a link
+    diameter = float(min(diameter, 0.25 * LINK_M * scale))
+    spec = spec.replace(knee_stop=knee_stop, name=f"{spec.name} ({kind})")
+    camera = _framing(scale, charged, diameter, leave, rng)
+    crf = int(rng.integers(8, 19))
+    return SceneCase(
+        name=f"s{k:02d}", kind=kind, spec=spec, charged_angle_deg=float(charged),
+        camera=camera,
+        sensor=Sensor(exposure_s=float(exposure), noise_sigma=float(noise)),
+        scene=Scene(marker_diameter_px=diameter, backing_ratio=float(backing),
+                    light_markers=light, link_level=float(link_level),
+                    link_width_ratio=float(link_width), body_parts=u() < 0.5, ground=ground,
+                    textured_background=textured, uneven_lighting=float(vignette),
+                    flicker_amplitude=float(flicker), flicker_hz=flicker_hz,
+                    texture_seed=int(rng.integers(1 << 16))),
+        codec=codec, crf=crf, hold_frames=int(rng.integers(20, 41)),
+        release_phase=float(u(0.0, 1.0)), flight_frames=flight, seed=int(rng.integers(1 << 16)))
+
+
+def _framing(scale: float, charged_deg: float, diameter: float, leave: bool,
+             rng: np.random.Generator) -> Camera:
+    """A camera square to the robot, the foot near the bottom centre, rolled by up to 2°;
+    tall enough for the early flight, or (``leave``) for about half of it."""
+    half_width = LINK_M * math.cos(math.radians(charged_deg) / 2) * scale + 2 * diameter + 24
+    width = int(math.ceil(2 * half_width / 16)) * 16
+    rise = 0.22 if leave else 0.45            # metres above the foot's rest kept in view
+    height = int(math.ceil((rise * scale + 3 * diameter + 30) / 16)) * 16
+    origin = (width / 2 - 0.5 + rng.uniform(-4, 4), height - 1.5 * diameter - 12)
+    return Camera(width, height, scale, origin, focal_px=2.0 * max(width, height),
+                  roll_deg=float(rng.uniform(-2.0, 2.0)))
