@@ -18,10 +18,11 @@ from pathlib import Path
 from typing import Callable
 
 from . import G_MPS2, __version__
-from .errors import PipelineWarning
+from .errors import MeasurementError, PipelineWarning
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, nominal
 from .kinematics import Kinematics, extend, free_fall_miss, measure
+from .markers import MARKER_FLOOR_PX
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
 from .tracking import Tracks, track
@@ -67,9 +68,27 @@ def _measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec,
         exposure_s = tracks.exposure_frames / tracks.fps
     kin = measure(plane.to_world(pos), fps=tracks.fps, spec=spec,
                   static_frames=plane.static_frames, scale_sd_rel=plane.scale_sd_rel,
-                  exposure_s=exposure_s, path=str(video))
+                  exposure_s=exposure_s, position_floor_m=MARKER_FLOOR_PX * plane.scale_m_per_px,
+                  path=str(video))
     fitted = fit(kin, spec, path=str(video))
+    if not kin.took_off:
+        _check_clip_covers_the_motion(kin, fitted, tracks, video)
     return plane, kin, fitted, nominal(spec, kin.charged_angle_rad)
+
+
+def _check_clip_covers_the_motion(kin: Kinematics, fitted: FitResult, tracks: Tracks,
+                                  video: Path) -> None:
+    """A clip in which the foot never lifts is a trial without take-off only if the motion
+    shows none coming: the model fitted to its knee angle must not leave the ground after the
+    clip's last frame."""
+    model = fitted.model
+    clip_end = (tracks.n_frames - 1) / tracks.fps
+    if model.took_off and fitted.release_time_s + model.takeoff.time_s > clip_end:
+        raise MeasurementError(
+            f"{video}: the clip ends ({clip_end:.3f} s) before the take-off that the motion "
+            f"shows is coming: the model fitted to the knee angle leaves the ground "
+            f"{model.takeoff.time_s * 1e3:.0f} ms after the release, at "
+            f"{fitted.release_time_s + model.takeoff.time_s:.3f} s")
 
 
 def _strip(res: LinkageResult) -> LinkageResult:
@@ -314,4 +333,36 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
                           for name, s in kin.smoothers.items()},
         },
     }
+    summary["classification"] = kin.classification
+    if not kin.took_off:
+        _no_takeoff_entries(summary, kin, fitted, nom)
     return summary
+
+
+def _verdict(res: LinkageResult) -> str:
+    """A model's take-off, or why it has none, in words."""
+    if res.took_off:
+        to = res.takeoff
+        return (f"takes off {to.time_s * 1e3:.0f} ms after the release at "
+                f"{to.knee_angle_deg:.1f}° and {to.com_vy_mps:.3f} m/s")
+    return f"does not take off ({res.reason})"
+
+
+def _no_takeoff_entries(summary: dict, kin: Kinematics, fitted: FitResult,
+                        nom: LinkageResult) -> None:
+    """``summary.json`` of a trial whose robot never leaves the ground: no take-off values,
+    what it did instead and what the models say."""
+    summary["takeoff"] = None
+    for key in ("efficiency", "efficiency_sd", "jump_height_m", "jump_height_sd_m",
+                "normalised_jump_height", "normalised_jump_height_sd",
+                "acceleration_start_time_s", "measured_vs_model_percent"):
+        summary[key] = None
+    summary["no_takeoff"] = {
+        "reason": kin.no_takeoff_reason,
+        "max_knee_angle_deg": math.degrees(kin.max_knee_angle_rad),
+        "max_knee_angle_sd_deg": math.degrees(kin.max_knee_angle_sd_rad),
+        "nominal_model": _verdict(nom),
+        "fitted_model": _verdict(fitted.model),
+    }
+
+

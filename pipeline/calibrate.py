@@ -33,14 +33,13 @@ import numpy as np
 from . import columns as col
 from .camera import undistort_points
 from .errors import CalibrationError, read_toml
+from .markers import MARKER_FLOOR_PX
 from .robot import RobotSpec
 
 __all__ = ["CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibration",
            "calibrate_plane", "static_frame_count", "BoardResult"]
 
 MIN_BOARDS = 5
-CENTROID_FLOOR_PX = 0.01
-"""Systematic accuracy of a marker centre (px) below which noise no longer averages out."""
 
 
 @dataclass(frozen=True)
@@ -305,8 +304,8 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
     else:
         scale, scale_src = spec.segment_length_m / link_px, "link length"
         # the four links disagree by `spread`; each centre has a systematic floor of
-        # CENTROID_FLOOR_PX, so a link length one of √2 times that
-        scale_sd = math.hypot(spread / 2.0, math.sqrt(2.0) * CENTROID_FLOOR_PX / link_px)
+        # MARKER_FLOOR_PX, so a link length one of √2 times that
+        scale_sd = math.hypot(spread / 2.0, math.sqrt(2.0) * MARKER_FLOOR_PX / link_px)
     up = ref[B] - ref[F]                      # image vector from the foot to the body
     axis_roll = math.atan2(-up[0], -up[1])    # anticlockwise angle of world up in the image
     knees = ref[D] - ref[A]

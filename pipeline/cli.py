@@ -479,6 +479,8 @@ def format_result(summary: dict, folder: Path) -> str:
     from .report import plus_minus
 
     to = summary["takeoff"]
+    if to is None:
+        return format_no_takeoff(summary, folder)
     model = summary["model"] or {}
     fitp = summary["fit"]["parameters"]
     vs = summary["measured_vs_model_percent"] or {}
@@ -514,6 +516,23 @@ def format_result(summary: dict, folder: Path) -> str:
         f"  wrote {folder}/ (summary.json, report.html, timeseries.csv, tracks.csv, figures)",
     ]
     return "\n".join(lines)
+
+
+def format_no_takeoff(summary: dict, folder: Path) -> str:
+    from .report import plus_minus
+
+    nt = summary["no_takeoff"]
+    return "\n".join([
+        f"{summary['trial']}: {summary['robot']['name']}",
+        f"  no take-off: {nt['reason']}",
+        f"  largest knee angle {plus_minus(nt['max_knee_angle_deg'], nt['max_knee_angle_sd_deg'], 1, '°')}"
+        f" (charged {summary['charged_knee_angle_deg']:.1f}°, release frame "
+        f"{summary['release_frame']:.2f})",
+        f"  stored energy   {plus_minus(summary['stored_energy_J'], summary['stored_energy_sd_J'], 3, 'J')}",
+        f"  spec's model    {nt['nominal_model']}",
+        f"  fitted model    {nt['fitted_model']}",
+        f"  wrote {folder}/ (summary.json, report.html, timeseries.csv, tracks.csv, figures)",
+    ])
 
 
 def cmd_analyse(argv: Sequence[str]) -> int:

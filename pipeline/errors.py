@@ -30,6 +30,11 @@ class MeasurementError(PipelineError):
     """Kinematics or events cannot be measured from the tracks (e.g. no take-off)."""
 
 
+class NoTakeoff(MeasurementError):
+    """The robot never leaves the ground in the clip (a result, not a failure: see
+    :func:`pipeline.kinematics.measure_no_takeoff`)."""
+
+
 class FitError(PipelineError):
     """The model cannot be fitted to the measured motion."""
 

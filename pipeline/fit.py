@@ -1,7 +1,8 @@
 """Fit the linkage model to the measured knee angle; compare with the nominal model.
 
 The measured knee angle from the release through the take-off, and on into the early flight
-until the knees first meet, is matched by the rhomboid linkage model
+until the knees first meet (or, for a robot that never leaves the ground, to the clip's end), is
+matched by the rhomboid linkage model
 (:mod:`pipeline.model.linkage`, then :mod:`pipeline.model.flight`) started from rest, with five
 free parameters: the effective spring stiffness per knee, the spring's natural angle, a viscous
 damping coefficient per knee (friction), the release instant and the charged angle. The mass
@@ -152,10 +153,13 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     # through the take-off into the early flight, until the knees first hide each other: the
     # spring torque nearer its natural angle helps tell stiffness, natural angle and damping
     # apart
-    k_to = int(math.floor(kin.takeoff_frame))
-    gap = np.flatnonzero(~np.isfinite(theta[k_to:]))
-    hi = k_to + (int(gap[0]) - 1 if len(gap) else len(theta) - 1 - k_to)
-    hi = min(hi, k_to + int(round(FLIGHT_FIT_S * kin.fps)))
+    if kin.took_off:
+        k_to = int(math.floor(kin.takeoff_frame))
+        gap = np.flatnonzero(~np.isfinite(theta[k_to:]))
+        hi = k_to + (int(gap[0]) - 1 if len(gap) else len(theta) - 1 - k_to)
+        hi = min(hi, k_to + int(round(FLIGHT_FIT_S * kin.fps)))
+    else:      # no take-off: the whole stance the clip shows
+        hi = len(theta) - 1
     sel = np.arange(lo, hi + 1)
     sel = sel[np.isfinite(theta[sel])]
     if len(sel) < 8:

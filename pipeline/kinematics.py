@@ -35,7 +35,7 @@ from scipy.optimize import least_squares
 
 from . import G_MPS2
 from . import columns as col
-from .errors import MeasurementError
+from .errors import MeasurementError, NoTakeoff
 from .model.takeoff import classify_takeoff
 from .robot import RobotSpec
 from .smoothing import Smoothed, butterworth, central_difference, smooth
@@ -91,6 +91,13 @@ class Kinematics:
     exposure_s: float = 0.0
     stop_frames: tuple = ()            # frames of the legs' straight-pose stops in flight
     smoothers: dict = field(default_factory=dict, repr=False)
+    max_knee_angle_rad: float = math.nan   # the largest knee angle reached before take-off
+    max_knee_angle_sd_rad: float = math.nan
+    no_takeoff_reason: str | None = None   # set when the robot never leaves the ground
+
+    @property
+    def took_off(self) -> bool:
+        return self.no_takeoff_reason is None
 
     @property
     def takeoff_frame(self) -> float:
@@ -160,53 +167,102 @@ def _onset(tau: np.ndarray, coefs: Sequence[float], powers: Sequence[int],
                for c, n in zip(coefs, powers))
 
 
+def _onset_fit(t: np.ndarray, y: np.ndarray, *, noise: float, window: tuple[int, int],
+               powers: Sequence[int], exposure: float, latest: float
+               ) -> tuple[float, float, float]:
+    """Onset time of ``y = level + Σ c_n max(t − t₀, 0)^n`` (each frame averaged over the
+    exposure) over ``y[window[0]:window[1]]``: the best of a grid of ``t₀`` up to ``latest``
+    in quarter frames (the model is linear in the level and the ``c_n`` for a given ``t₀``),
+    then refined by least squares. Returns ``t₀``, its standard error and the reduced
+    chi-square (residuals in units of ``noise``)."""
+    dt = t[1] - t[0]
+    lo, hi = window
+    tt, yy = t[lo:hi], y[lo:hi]
+    ok = np.isfinite(yy)
+    tt, yy = tt[ok], yy[ok]
+    if len(tt) < len(powers) + 4:
+        raise ValueError("too few frames for the onset fit")
+
+    def design(t0):
+        return np.stack([np.ones_like(tt)] + [_onset(tt - t0, (1.0,), (n,), exposure)
+                                              for n in powers], axis=1)
+
+    best = None
+    for t0 in np.arange(tt[0] + dt, latest + 0.5 * dt, 0.25 * dt):
+        A = design(t0)
+        c, *_ = np.linalg.lstsq(A, yy, rcond=None)
+        cost = float(np.sum((A @ c - yy) ** 2))
+        if best is None or cost < best[0]:
+            best = (cost, t0, c)
+    if best is None:
+        raise ValueError("no onset before the latest time")
+    _, t0, c = best
+    scale = np.r_[dt, noise, np.maximum(np.abs(c[1:]), 1e-12)]
+    fit = least_squares(lambda p: (design(p[0]) @ p[1:] - yy) / noise, np.r_[t0, c],
+                        x_scale=scale)
+    dof = max(len(yy) - len(fit.x), 1)
+    return float(fit.x[0]), float(_param_sd(fit)[0]), float(np.sum(fit.fun**2)) / dof
+
+
+def _first_rise(y: np.ndarray, level: float, threshold: float, after: int) -> int | None:
+    """First frame after ``after`` from which ``y`` stands ``threshold`` above ``level`` and
+    keeps rising for three more frames."""
+    up = np.flatnonzero((y - level > threshold) & (np.arange(len(y)) > after))
+    for k in up:
+        nxt = y[k:k + 4]
+        if len(nxt) == 4 and np.all(np.isfinite(nxt)) and np.all(nxt - level > threshold) \
+                and np.all(np.diff(nxt) > 0):
+            return int(k)
+    return None
+
+
+RELEASE_RISE_RAD = math.radians(4.0)
+"""The release's onset fit runs until the knee angle has opened by this much ..."""
+TAKEOFF_RISE = 0.02
+"""... the take-off's until the foot has risen by this fraction of the leg length."""
+CUBIC_MISFIT = 4.0
+"""A cubic rise whose residuals exceed this reduced chi-square, and half of which a fourth-power
+term takes away, is a slow rise (a weak spring): the fourth power is kept."""
+
+
 def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
-                 exposure: float = 0.0) -> tuple[float, float]:
+                 exposure: float = 0.0, floor_rad: float = 0.0) -> tuple[float, float]:
     """Sub-frame release from the onset of the knee angle's motion.
 
-    ``n_static`` (the calibration's count of still frames) may include the first frames after
-    the release, whose motion is still tiny: the level and noise here are robust to them, and
-    the charged level is a parameter of the fit, so they cannot delay the onset."""
+    At the release the spring's torque sets in at once, so the knee angle opens as
+    ``½ατ² + ⅙βτ³`` (τ = t − t_r), each frame averaged over the exposure; the onset fit runs
+    from the still frames until the angle has opened by :data:`RELEASE_RISE_RAD` (at least 6,
+    at most 40 frames after the motion shows). The level's noise comes from the still frames
+    but not below ``floor_rad`` (the markers' systematic error; a lossy codec freezes still
+    frames, so their scatter alone would make any drift look like motion). The standard
+    deviation adds, to the fit's own, half the change of t_r with a window a third shorter
+    (the onset model's approximation)."""
     static = theta[:n_static]
     static = static[np.isfinite(static)]
     theta_c = float(np.median(static))
     step = np.diff(static)
     noise = 1.4826 * float(np.median(np.abs(step - np.median(step)))) / math.sqrt(2.0) \
         if len(step) >= 2 else 0.0
-    noise = noise or float(np.std(static)) or 1e-6
-    dev = theta - theta_c
-    moving = np.flatnonzero((dev > 6 * noise) & (np.arange(len(t)) >= 1))
-    onset = None
-    for k in moving:
-        if k + 3 < len(dev) and np.all(np.diff(dev[k:k + 4]) > 0):
-            onset = int(k)
-            break
+    noise = max(noise, floor_rad, 1e-6)
+    onset = _first_rise(theta, theta_c, 6.0 * noise, 0)
     if onset is None:
         raise MeasurementError(f"{path}: the robot never moves (no release in the clip)")
-    dt = t[1] - t[0]
+    opened = np.flatnonzero((theta - theta_c > RELEASE_RISE_RAD) & (np.arange(len(t)) > onset))
+    end = int(opened[0]) if len(opened) else len(t)
+    end = int(np.clip(end, onset + 6, onset + 40))
+    start = max(onset - 40, 0)
 
-    def fit_until(after: int) -> tuple[float, float]:
-        lo, hi = max(onset - 10, 0), min(onset + after, len(t))
-        tt, yy = t[lo:hi], dev[lo:hi]
-        ok = np.isfinite(yy)
-        tt, yy = tt[ok], yy[ok]
+    def at(stop: int) -> float:
+        return _onset_fit(t, theta, noise=noise, window=(start, min(stop, len(t))),
+                          powers=(2, 3), exposure=exposure, latest=t[onset])
 
-        def model(p):
-            tr, alpha, beta, level = p
-            return level + _onset(tt - tr, (0.5 * alpha, beta / 6.0), (2, 3), exposure)
-
-        t_guess = t[onset] - 1.5 * dt
-        tau_end = max(tt[-1] - t_guess, dt)
-        alpha0 = max(2 * yy[-1] / tau_end**2, 1e-6)
-        fit = least_squares(lambda p: (model(p) - yy) / noise, (t_guess, alpha0, 0.0, 0.0),
-                            x_scale=(dt, alpha0, alpha0 / (10 * dt), noise))
-        return float(fit.x[0]), float(_param_sd(fit)[0])
-
-    # the onset model's approximation: half the change between a shorter and a longer window
-    t_r, sd = fit_until(8)
-    t_a, _ = fit_until(5)
-    t_b, _ = fit_until(12)
-    return t_r, math.hypot(sd, 0.5 * (t_b - t_a))
+    try:
+        t_r, sd, _ = at(end + 1)
+        t_short, _, _ = at(onset + max((end - onset) * 2 // 3, 4) + 1)
+    except ValueError:
+        raise MeasurementError(f"{path}: too few frames around the release to measure it") \
+            from None
+    return t_r, math.hypot(sd, 0.5 * (t_r - t_short))
 
 
 def _param_sd(fit) -> np.ndarray:
@@ -222,80 +278,68 @@ def _param_sd(fit) -> np.ndarray:
     return np.sqrt(np.maximum(np.diag(cov), 0.0))
 
 
-def _first_lift(foot: np.ndarray, ground: float, thr: float, after: int) -> int | None:
-    """First frame after ``after`` from which the foot is clearly and steadily rising."""
-    up = np.flatnonzero((foot - ground > thr) & (np.arange(len(foot)) > after))
-    for k in up:
-        nxt = foot[k:k + 4]
-        if len(nxt) == 4 and np.all(np.isfinite(nxt)) and np.all(nxt - ground > thr) \
-                and np.all(np.diff(nxt) > 0):
-            return int(k)
-    return None
-
-
 def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path: str,
-                 *, leg_length_m: float, exposure: float = 0.0,
+                 *, leg_length_m: float, exposure: float = 0.0, floor_m: float = 0.0,
                  stops: Sequence[int] | None = None) -> tuple[float, float]:
     """Sub-frame take-off from the onset of the foot's rise.
 
     At the instant the ground reaction vanishes the foot's acceleration is zero, so it rises
-    as ``c₃τ³ + c₄τ⁴`` (τ = t − t₀), each frame averaged over the exposure. The fit runs from
-    the stance frames before the lift until the foot has risen by 3 % of the leg length (and
-    not past the legs' first straight-pose stop in flight, where the foot's acceleration
-    jumps). The ground level and the foot's noise are re-estimated from the frames between
-    the release and the lift, when the robot moves but the foot still stands. The standard
-    deviation adds, to the fit's own, half the change of t₀ between windows of 2 % and 4 %
-    of the leg length (the onset model's approximation).
+    as ``c₃τ³`` (τ = t − t₀; with ``c₄τ⁴`` too when the rise is slow, see
+    :data:`CUBIC_MISFIT`), each frame averaged
+    over the exposure. The fit runs from the stance frames until the foot has risen by
+    :data:`TAKEOFF_RISE` of the leg length (at least 6 frames after it clearly lifts, and not
+    past the legs' first straight-pose stop in flight, where the foot's acceleration jumps).
+    The ground level and the foot's noise come from the frames between the release and the
+    lift, when the robot moves but the foot still stands, and are no smaller than the still
+    frames' and ``floor_m`` (the markers' systematic error). The standard deviation adds, to
+    the fit's own, half the change of t₀ with a window a third shorter (the onset model's
+    approximation) and the shift that an error of ``floor_m`` in the risen foot would cause.
     """
     dt = t[1] - t[0]
-    lift = _first_lift(foot, 0.0, 6.0 * noise, after)
+    noise = max(noise, floor_m)
+    lift = _first_rise(foot, 0.0, 6.0 * noise, after)
     if lift is None:
         seen = foot[after:]
         if np.isfinite(seen).sum() < 0.5 * len(seen):
             raise MeasurementError(f"{path}: the foot leaves the view before take-off could "
                                    "be measured")
-        raise MeasurementError(f"{path}: no take-off: the foot never leaves the ground in the "
-                               "clip")
+        raise NoTakeoff(f"{path}: the foot never leaves the ground in the clip")
     stand = foot[after + 1:max(lift - 4, after + 2)]
     stand = stand[np.isfinite(stand)]
     ground = 0.0
     if len(stand) >= 8:
         ground = float(np.median(stand))
-        mad = float(np.median(np.abs(stand - ground)))
-        noise = max(noise, 1.4826 * mad)
-        lift = _first_lift(foot, ground, 6.0 * noise, after) or lift
-    lo = max(lift - 12, after)
+        noise = max(noise, 1.4826 * float(np.median(np.abs(stand - ground))))
+        lift = _first_rise(foot, ground, 6.0 * noise, after) or lift
     limit = len(t)
     if stops is not None:
         later = [k for k in stops if k > lift]
         if later:
             limit = later[0]
+    risen = np.flatnonzero((foot - ground > TAKEOFF_RISE * leg_length_m)
+                           & (np.arange(len(t)) > lift))
+    end = min(max(int(risen[0]) if len(risen) else len(t), lift + 6), limit)
+    start = max(lift - 30, after)
+    height = foot - ground
 
-    def fit_until(rise: float):
-        above = np.flatnonzero((foot - ground > rise) & (np.arange(len(t)) > lift))
-        hi = min(int(above[0]) if len(above) else len(t), limit)
-        tt, yy = t[lo:hi], foot[lo:hi] - ground
-        ok = np.isfinite(yy)
-        tt, yy = tt[ok], yy[ok]
-        if len(tt) < 8:
-            raise MeasurementError(f"{path}: too few frames around the take-off to measure it")
+    def at(stop: int, powers=(3,), data=height) -> tuple[float, float, float]:
+        return _onset_fit(t, data, noise=noise, window=(start, stop), powers=powers,
+                          exposure=exposure, latest=t[lift])
 
-        def model(p):
-            t0, c3, c4, g0 = p
-            return g0 + _onset(tt - t0, (c3, c4), (3, 4), exposure)
-
-        t_guess = t[lift] - 2.0 * dt
-        c0 = max(yy[-1] / max(tt[-1] - t_guess, dt) ** 3, 1e-3)
-        fit = least_squares(lambda p: (model(p) - yy) / noise, (t_guess, c0, 0.0, 0.0),
-                            x_scale=(dt, c0, c0 / (5 * dt), noise),
-                            bounds=((t[lift] - 8 * dt, 0.0, -np.inf, -np.inf),
-                                    (t[lift], np.inf, np.inf, np.inf)))
-        return float(fit.x[0]), float(_param_sd(fit)[0])
-
-    t0, sd = fit_until(0.03 * leg_length_m)
-    t_short, _ = fit_until(0.02 * leg_length_m)
-    t_long, _ = fit_until(0.04 * leg_length_m)
-    return t0, math.hypot(sd, 0.5 * (t_long - t_short))
+    try:
+        t0, sd, chi2 = at(end)
+        powers = (3,)
+        if chi2 > CUBIC_MISFIT:          # a slow rise: the cubic does not describe it
+            t4, sd4, chi4 = at(end, (3, 4))
+            if chi4 < 0.5 * chi2:
+                t0, sd, powers = t4, sd4, (3, 4)
+        t_short, _, _ = at(lift + max((end - lift) * 2 // 3, 4), powers)
+        raised = np.where(np.arange(len(t)) >= lift, height + floor_m, height)
+        t_raised, _, _ = at(end, powers, raised)
+    except ValueError:
+        raise MeasurementError(f"{path}: too few frames around the take-off to measure it") \
+            from None
+    return t0, math.sqrt(sd**2 + (0.5 * (t0 - t_short)) ** 2 + (t0 - t_raised) ** 2)
 
 
 def _segments(valid: np.ndarray, min_len: int = 5) -> list[tuple[int, int]]:
@@ -342,7 +386,7 @@ def free_fall_miss(a_mps2: float, sd_mps2: float) -> float:
 
 def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: int,
             scale_sd_rel: float = 0.0, tolerance_rad: float = math.radians(1.0),
-            exposure_s: float | None = None,
+            exposure_s: float | None = None, position_floor_m: float = 0.0,
             path: str = "video") -> Kinematics:
     """Measure the kinematics and events from calibrated joint positions.
 
@@ -358,11 +402,18 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     exposure_s
         Exposure time: each frame is an average over it, which the release and take-off fits
         take into account (``None``: 0, sharp frames).
+    position_floor_m
+        The markers' systematic error (m): no noise level used for the events is taken
+        smaller (still frames of a lossy codec show next to no noise).
+
+    A robot whose foot never leaves the ground gets a result too: the release, the charged
+    angle and the largest knee angle reached, no take-off (``no_takeoff_reason`` says why;
+    every take-off value is NaN).
 
     Raises
     ------
     MeasurementError
-        No release, no take-off, or the foot leaving the view before take-off.
+        No release, or the foot leaving the view before take-off.
     """
     world = np.asarray(world, float)
     n = world.shape[0]
@@ -381,7 +432,8 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
 
     # events from the raw series
     exposure = float(exposure_s or 0.0)
-    t_r, sd_r = _fit_release(t, theta, static_frames, path, exposure)
+    t_r, sd_r = _fit_release(t, theta, static_frames, path, exposure,
+                             floor_rad=math.sqrt(2.0) * position_floor_m / L)
     k_r = int(math.ceil(t_r / dt - 1e-9))
     # still frames: those exposed wholly before the release (the calibration's count may
     # include the first frames of motion, which would bias the charged angle and the noise)
@@ -393,8 +445,13 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     # the straight-pose stops in flight (mid-way through the gaps where the knees meet)
     knee_gap = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2))
     stops = [int((a + b) // 2) for a, b in _segments(knee_gap, min_len=1) if a > k_r]
-    t_to, sd_to = _fit_takeoff(t, foot, foot_noise, k_r, path, leg_length_m=2 * L,
-                               exposure=exposure, stops=stops)
+    try:
+        t_to, sd_to = _fit_takeoff(t, foot, foot_noise, k_r, path, leg_length_m=2 * L,
+                                   floor_m=position_floor_m, exposure=exposure, stops=stops)
+    except NoTakeoff as exc:
+        return _stance_only(world, t, theta, static_frames, (t_r, sd_r), exposure, spec,
+                            ang_floor=max((1e-6) ** 2, (0.5 * position_floor_m / L) ** 2),
+                            reason=str(exc).split(": ", 1)[-1])
     if not t_r < t_to:
         raise MeasurementError(f"{path}: the take-off found ({t_to:.4f} s) is not after the "
                                f"release ({t_r:.4f} s)")
@@ -415,8 +472,8 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     w1 = min(k_to + SMOOTH_AFTER, n)
     lo = max(k_r - 15, 1) - w0
     hi = min(k_to + int(round(FLIGHT_FIT_S / dt)), n) - w0
-    pos_floor = (1e-6 * L) ** 2
-    ang_floor = (1e-6) ** 2
+    pos_floor = max((1e-6 * L) ** 2, (0.5 * position_floor_m) ** 2)
+    ang_floor = max((1e-6) ** 2, (0.5 * position_floor_m / L) ** 2)
     smoothers: dict[str, Smoothed] = {}
     ts = {col.FRAME: np.arange(n), col.T: t, "knee_angle_A_rad": th_a, "knee_angle_D_rad": th_d,
           "knee_angle_raw_rad": theta, "com_y_raw_m": com[:, 1], "foot_y_raw_m": foot,
@@ -510,6 +567,52 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         knee_difference_deg=float(diff),
         classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
         exposure_s=exposure, stop_frames=tuple(stops), smoothers=smoothers)
+
+
+def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_frames: int,
+                 release: tuple[float, float], exposure: float, spec: RobotSpec, *,
+                 ang_floor: float, reason: str) -> Kinematics:
+    """The kinematics of a robot that never leaves the ground: the release, the charged angle,
+    the knee angle smoothed from the release on and the largest reached (with its sd)."""
+    n = len(t)
+    dt = t[1] - t[0]
+    t_r, sd_r = release
+    k_r = int(math.ceil(t_r / dt - 1e-9))
+    ts = {col.FRAME: np.arange(n), col.T: t, **raw_series(world, spec)}
+    for name in (col.KNEE_ANGLE, col.KNEE_RATE, col.STROKE, col.COM_Y, col.COM_VY,
+                 col.COM_AY, col.FOOT_Y):
+        ts[name] = np.full(n, np.nan)
+        ts[name + "_sd"] = np.full(n, np.nan)
+    valid = np.isfinite(theta)
+    best, smoothers = (math.nan, math.nan), {}
+    for a_, b_ in _segments(valid):
+        ev = [k_r - a_] if a_ < k_r < b_ else []
+        s = _smooth_series(theta[a_:b_], dt, _static_variance(theta, static_frames, ang_floor),
+                           ev, (0, b_ - a_))
+        ts[col.KNEE_ANGLE][a_:b_], ts[col.KNEE_ANGLE + "_sd"][a_:b_] = s.x[:, 0], s.sd[:, 0]
+        ts[col.KNEE_RATE][a_:b_], ts[col.KNEE_RATE + "_sd"][a_:b_] = s.x[:, 1], s.sd[:, 1]
+        smoothers.setdefault("knee_angle", s)
+        after = np.arange(a_, b_) >= k_r
+        if after.any():
+            j = int(np.argmax(np.where(after, s.x[:, 0], -np.inf)))
+            if not s.x[j, 0] <= best[0]:
+                best = (float(s.x[j, 0]), float(s.sd[j, 0]))
+    static = theta[:static_frames]
+    nan = math.nan
+    return Kinematics(
+        timeseries=pd.DataFrame(ts), fps=1.0 / dt, static_frames=static_frames,
+        charged_angle_rad=float(np.nanmean(static)),
+        charged_angle_sd_rad=float(np.nanstd(static, ddof=1)
+                                   / math.sqrt(np.isfinite(static).sum())),
+        release_time_s=t_r, release_sd_s=sd_r, acceleration_start_time_s=nan,
+        takeoff_time_s=nan, takeoff_sd_s=nan, takeoff_angle_rad=nan, takeoff_angle_sd_rad=nan,
+        takeoff_com_vy_mps=nan, takeoff_com_vy_sd_mps=nan, takeoff_com_ay_mps2=nan,
+        takeoff_com_ay_sd_mps2=nan, flight_com_ay_mps2=nan, flight_com_ay_sd_mps2=nan,
+        ballistic_com_vy_mps=nan, ballistic_com_vy_sd_mps=nan,
+        knee_difference_deg=float(np.degrees(np.nanmean(np.abs(
+            knee_angles(world)[0][k_r:] - knee_angles(world)[1][k_r:])))),
+        classification="no take-off", exposure_s=exposure, smoothers=smoothers,
+        max_knee_angle_rad=best[0], max_knee_angle_sd_rad=best[1], no_takeoff_reason=reason)
 
 
 def _local_fit(tau: np.ndarray, y: np.ndarray, degree: int, r: float):

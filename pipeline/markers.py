@@ -52,6 +52,10 @@ MIN_CONTRAST = 15.0
 SMEAR_MODEL_RADII = 0.5
 """A marker smeared by more than this many of its radii is measured by :func:`smear_centre`
 (below it the edges are good to a few hundredths of a pixel; see ``benchmarks/markers.py``)."""
+MARKER_FLOOR_PX = 0.02
+"""The systematic error of a marker's centre (px) on the scenes measured (links, smear, the
+ground line, codecs; see ``benchmarks/accuracy.py``): it does not average out over frames, and
+still frames of a lossy codec, which show next to no noise, must not make it look smaller."""
 RAY_STEP_PX = 0.5
 HALO_PX = 1.25
 """The level beyond an edge is read this far outside the marker's outer boundary (the edge's

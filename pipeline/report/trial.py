@@ -138,6 +138,32 @@ def kinematics_figure(result: TrialResult, offset: int = 0) -> Figure:
     return fig
 
 
+def stance_figure(result: TrialResult, offset: int = 0) -> Figure:
+    """A trial without take-off: the knee angle from before the release to the clip's end,
+    measured (raw and smoothed ±2 sd) with the fitted and the nominal model."""
+    kin = result.kinematics
+    t0_ms = 1e3 * offset / kin.fps
+    fig = Figure(figsize=(11.0, 4.2))
+    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.13, top=0.95)
+    ax = fig.subplots()
+    ax.grid(alpha=0.3)
+    ts = kin.timeseries
+    t = ts[col.T].to_numpy() * 1e3 + t0_ms
+    th, sd = np.degrees(ts[col.KNEE_ANGLE]), np.degrees(ts[col.KNEE_ANGLE + "_sd"])
+    ax.plot(t, np.degrees(ts["knee_angle_raw_rad"]), ".", ms=2, color="0.55", label="measured")
+    ax.fill_between(t, th - 2 * sd, th + 2 * sd, color="k", alpha=0.2, lw=0)
+    ax.plot(t, th, color="k", lw=1.2, label="measured (RTS smoothed, ±2 sd)")
+    for name, tm, mts in _model_series(result):
+        ax.plot(tm * 1e3 + t0_ms, np.degrees(mts[col.KNEE_ANGLE]), color=MODEL_COLOURS[name],
+                lw=1.4, label=f"{name} model")
+    ax.axvline(kin.release_time_s * 1e3 + t0_ms, color="0.45", ls="--", lw=1)
+    ax.set_xlim(max(kin.release_time_s - 0.02, 0.0) * 1e3 + t0_ms, t[-1])
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("knee angle θ (°)")
+    ax.legend(fontsize=8, loc="lower right")
+    return fig
+
+
 def energy_figure(result: TrialResult) -> Figure:
     res = result.fit.model
     fig = energy_breakdown_figure(res.timeseries, res.stored_energy_J,
@@ -225,6 +251,8 @@ def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = Non
     (``backend``; ``offset``: the first frame analysed, default the summary's)."""
     if offset is None:
         offset = first_frame(result)
+    if not result.kinematics.took_off:
+        return {"kinematics": figure_png(stance_figure(result, offset))}
     images = {"kinematics": figure_png(kinematics_figure(result, offset)),
               "energy": figure_png(energy_figure(result))}
     origin = (0, 0)
@@ -316,8 +344,62 @@ def _gaps_text(gaps: list[dict], shown: int = 6) -> str:
     return text + (f", and {len(gaps) - shown} more (tracks.csv)" if len(gaps) > shown else "")
 
 
+def _page(title: str, note: str, body: str) -> str:
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>{CSS}</style></head>
+<body>
+<h1>{html.escape(title)}</h1>
+<p class="note">{html.escape(note)}</p>
+{body}
+<script>document.body.dataset.imagesLoaded = Array.from(document.images)
+  .filter(i => i.complete && i.naturalWidth > 0).length;</script>
+</body></html>
+"""
+
+
+def _figure(name: str, data: bytes, caption: str, wide: bool = True) -> str:
+    b64 = base64.b64encode(data).decode("ascii")
+    style = " style='grid-column:1/3'" if wide else ""
+    return (f"<figure{style}><img alt='{name}' src='data:image/png;base64,{b64}'>"
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
+    """The report of a trial in which the robot never leaves the ground."""
+    s = result.summary
+    nt = s["no_takeoff"]
+    fit_p = s["fit"]["parameters"]
+    facts = [
+        ("result", f"<b>no take-off</b>: {html.escape(nt['reason'])}"),
+        ("largest knee angle reached", plus_minus(nt["max_knee_angle_deg"],
+                                                  nt["max_knee_angle_sd_deg"], 1, "°")
+         + f" (natural angle {result.spec.natural_angle_deg:.1f}°)"),
+        ("charged knee angle", plus_minus(s["charged_knee_angle_deg"],
+                                          s["charged_knee_angle_sd_deg"], 2, "°")),
+        ("stored energy", plus_minus(s["stored_energy_J"], s["stored_energy_sd_J"], 3, "J")),
+        ("release", f"{s['release_time_s'] * 1e3:.2f} ± {s['release_sd_s'] * 1e3:.2f} ms "
+                    f"(frame {s['release_frame']:.2f})"),
+        ("the spec's model", html.escape(f"from the measured charged angle it "
+                                         f"{nt['nominal_model']}")),
+        ("the model fitted to the knee angle", html.escape(
+            f"stiffness {fit_p['stiffness_per_knee_Nm_per_rad']:.4f} N m/rad, natural angle "
+            f"{fit_p['natural_angle_deg']:.1f}°: it {nt['fitted_model']}")),
+    ]
+    figs = "".join(_figure(name, images[name], "Knee angle from the release to the end of "
+                           "the clip, measured and modelled; dashed: release.")
+                   for name in ("kinematics",) if name in images)
+    return _page(f"{s['trial']}: no take-off",
+                 f"{result.spec.name}, analysed by analyse {s['program_version']}. "
+                 "Values are ± one standard deviation.",
+                 f"<table class='headline'>{_rows(facts)}</table>"
+                 f"<h2>Figures</h2><div class='grid'>{figs}</div>")
+
+
 def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
     s = result.summary
+    if s["takeoff"] is None:
+        return no_takeoff_html(result, images)
     to = s["takeoff"]
     model = s["model"] or {}
     fit_p = s["fit"]["parameters"]
