@@ -214,6 +214,15 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                       f"{'below' if off < 0 else 'above'} the robot spec's model: does the "
                       f"spec ({spec.source}) describe this robot (masses, springs)?",
                       PipelineWarning, stacklevel=2)
+    if not kin.took_off:
+        jumps = [name for name, res in (("the spec's model", nom), ("the fitted model",
+                                                                    fitted.model))
+                 if res.took_off]
+        if jumps:
+            warnings.warn(f"{video}: the robot's foot never leaves the ground, but "
+                          f"{' and '.join(jumps)} would take off: does the spec "
+                          f"({spec.source}) describe this robot (masses, springs)?",
+                          PipelineWarning, stacklevel=2)
     miss = free_fall_miss(kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2)
     if miss > FREE_FALL_WARN:     # a gross miss was an error in measure
         warnings.warn(f"{video}: after the take-off the centre of mass accelerates at "

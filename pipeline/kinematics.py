@@ -230,7 +230,8 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
     """Sub-frame release from the onset of the knee angle's motion.
 
     At the release the spring's torque sets in at once, so the knee angle opens as
-    ``½ατ² + ⅙βτ³`` (τ = t − t_r), each frame averaged over the exposure; the onset fit runs
+    ``½ατ² + ⅙βτ³`` (τ = t − t_r; a fourth power too when that does not describe a slow
+    opening, see :data:`CUBIC_MISFIT`), each frame averaged over the exposure; the onset fit runs
     from the still frames until the angle has opened by :data:`RELEASE_RISE_RAD` (at least 6,
     at most 40 frames after the motion shows). The level's noise comes from the still frames
     but not below ``floor_rad`` (the markers' systematic error; a lossy codec freezes still
@@ -252,13 +253,18 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
     end = int(np.clip(end, onset + 6, onset + 40))
     start = max(onset - 40, 0)
 
-    def at(stop: int) -> float:
+    def at(stop: int, powers=(2, 3)) -> tuple[float, float, float]:
         return _onset_fit(t, theta, noise=noise, window=(start, min(stop, len(t))),
-                          powers=(2, 3), exposure=exposure, latest=t[onset])
+                          powers=powers, exposure=exposure, latest=t[onset])
 
     try:
-        t_r, sd, _ = at(end + 1)
-        t_short, _, _ = at(onset + max((end - onset) * 2 // 3, 4) + 1)
+        t_r, sd, chi2 = at(end + 1)
+        powers = (2, 3)
+        if chi2 > CUBIC_MISFIT:          # a slow opening: a fourth power too
+            t4, sd4, chi4 = at(end + 1, (2, 3, 4))
+            if chi4 < 0.5 * chi2:
+                t_r, sd, powers = t4, sd4, (2, 3, 4)
+        t_short, _, _ = at(onset + max((end - onset) * 2 // 3, 4) + 1, powers)
     except ValueError:
         raise MeasurementError(f"{path}: too few frames around the release to measure it") \
             from None

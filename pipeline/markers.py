@@ -476,7 +476,18 @@ def _edges(prof: np.ndarray, inside: float, at: np.ndarray, geo: _RayGeometry):
     p0, p1 = prof[rows, k - 1], prof[rows, k - 0]
     drop = p0 - p1
     found &= drop > 0
-    edge = (k - 1 + (p0 - level) / np.where(found, drop, 1.0)) * RAY_STEP_PX
+    cross = k - 1 + (p0 - level) / np.where(found, drop, 1.0)     # in samples
+    # the edge from the area under the ray's profile, scaled from the surround (0) to the
+    # marker's level (1), from as far inside the crossing as the surround is read outside it:
+    # unlike the crossing itself, this does not depend on where the edge falls between pixels
+    lo = np.clip(np.ceil(2.0 * cross - at), geo.first, at)
+    rise = inside - out1
+    frac = (prof - out1[:, None]) / np.where(found & (rise > 0), rise, 1.0)[:, None]
+    samples = np.arange(prof.shape[1])
+    inside_span = (samples[None, :] >= lo[:, None]) & (samples[None, :] < at[:, None])
+    area = np.where(inside_span, 0.5 * (frac + np.roll(frac, -1, axis=1)), 0.0).sum(axis=1)
+    edge = (lo + area) * RAY_STEP_PX
+    found &= np.isfinite(edge)
     return edge, found, out1, out2
 
 

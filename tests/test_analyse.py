@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import shutil
 import subprocess
 
@@ -97,16 +98,54 @@ def test_result_table_and_rerun_replaces_outputs(samples, tmp_path, capsys):
     assert not [p for p in folder.parent.iterdir() if p.name.startswith(".")]
 
 
-def test_a_robot_that_never_takes_off(tmp_path, demonstrator, capsys):
+@pytest.fixture(scope="module")
+def weak_trial(demonstrator, tmp_path_factory):
+    """A robot whose springs (0.05 N m/rad) cannot lift it, filmed for 0.3 s after release."""
     from pipeline.render import render_trial
 
-    weak = demonstrator.replace(stiffness_per_knee_Nm_per_rad=0.05)
-    render_trial(weak, tmp_path / "weak.mp4", n_frames=150, seed=0)
+    folder = tmp_path_factory.mktemp("weak")
+    weak = demonstrator.replace(stiffness_per_knee_Nm_per_rad=0.05, name="weak robot")
+    truth = render_trial(weak, folder / "weak.mp4", n_frames=330, seed=0)
+    return folder, truth
+
+
+def test_no_takeoff_is_a_result(weak_trial, tmp_path, capsys):
+    folder, truth = weak_trial
+    assert not truth["took_off"]
     out = tmp_path / "out"
-    assert main([str(tmp_path / "weak.mp4"), "--out", str(out)]) == 1
+    assert main([str(folder / "weak.mp4"), "--robot", str(folder / "weak.robot.toml"),
+                 "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "no take-off: the foot never leaves the ground" in said
+    s = json.loads((out / "weak" / "summary.json").read_text())
+    assert s["takeoff"] is None and s["classification"] == "no take-off"
+    assert s["efficiency"] is None and s["jump_height_m"] is None
+    # a spring this weak opens the knees slowly: the release is known to about a frame
+    assert abs(s["release_frame"] - truth["release_frame"]) <= 2 * s["release_sd_s"] * 1000
+    assert s["release_sd_s"] * 1000 < 2.0
+    assert s["stored_energy_J"] == pytest.approx(truth["stored_energy_J"], rel=0.01)
+    rows = pd.read_csv(folder / "weak.truth.csv")
+    assert s["no_takeoff"]["max_knee_angle_deg"] == pytest.approx(
+        math.degrees(rows["knee_angle_rad"].max()), abs=0.5)
+    assert s["no_takeoff"]["nominal_model"].startswith("does not take off")
+    assert "no take-off" in (out / "weak" / "report.html").read_text()
+
+
+def test_no_takeoff_with_a_spec_that_would_jump_warns(weak_trial, tmp_path, capsys):
+    folder, _ = weak_trial
+    assert main([str(folder / "weak.mp4"), "--out", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err
+    assert "never leaves the ground" in err and "does the spec" in err
+
+
+def test_a_clip_that_ends_before_the_takeoff_is_an_error(samples, tmp_path, capsys):
+    """Cut 45 frames after the release, 30 frames before the take-off that is coming."""
+    out = tmp_path / "out"
+    assert main([str(samples / "demonstrator.mp4"), "--frames", "0:65", "--out",
+                 str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "weak.mp4" in err[0] and "no take-off" in err[0]
-    assert not (out / "weak").exists()
+    assert len(err) == 1 and "ends" in err[0] and "before the take-off" in err[0]
+    assert not (out / "demonstrator").exists()
 
 
 @pytest.mark.parametrize("content, message", [
@@ -167,13 +206,17 @@ def test_a_wrong_frame_rate_is_an_error_or_a_warning(samples, tmp_path, capsys):
     assert main([str(samples / "demonstrator.mp4"), "--fps", "500", "--out",
                  str(tmp_path / "half")]) == 1
     err = capsys.readouterr().err
-    assert "demonstrator.mp4: after the take-off the centre of mass accelerates at -2.4" in err
+    said = re.search(r"demonstrator.mp4: after the take-off the centre of mass accelerates at "
+                     r"(-[0-9.]+)", err)
+    assert said and float(said.group(1)) == pytest.approx(-9.81 / 4, rel=0.05)
     assert "not −9.81 (free fall)" in err and "frame rate" in err
     assert not (tmp_path / "half").exists() or not any((tmp_path / "half").rglob("*.json"))
     assert main([str(samples / "demonstrator.mp4"), "--fps", "900", "--out",
                  str(tmp_path / "off")]) == 0
     err = capsys.readouterr().err
-    assert "warning:" in err and "accelerates at -7.9" in err and "19 % off free fall" in err
+    said = re.search(r"warning: .*accelerates at (-[0-9.]+) m/s², ([0-9]+) % off free fall", err)
+    assert said and float(said.group(1)) == pytest.approx(-9.81 * 0.81, rel=0.02)
+    assert int(said.group(2)) == pytest.approx(19, abs=2)
     assert main([str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "right")]) == 0
     assert "free fall" not in capsys.readouterr().err
 

@@ -6,6 +6,7 @@ from conftest import measure_source, stiff_damped_footage
 
 from pipeline.errors import FitError
 from pipeline.fit import fit, nominal
+from pipeline.markers import MARKER_FLOOR_PX
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +25,10 @@ def test_fit_recovers_stiffness_and_natural_angle(damped_stiff_trial, demonstrat
     assert abs(math.degrees(result.natural_angle_rad) - 178.0) <= 2.0
     assert result.damping_per_knee_Nms_per_rad == pytest.approx(0.002, rel=0.3)
     assert abs(result.release_time_s - motion.release_time_s) < 1e-4
-    assert math.degrees(result.rms_residual_rad) < 0.01
+    # the residual is what the markers' systematic error in motion allows: twice the floor,
+    # on each end of a link (135 px here)
+    link_px = 0.15 * 900.0
+    assert result.rms_residual_rad < 2 * math.sqrt(2) * MARKER_FLOOR_PX / link_px
     # the fitted model predicts the take-off the footage shows
     to = motion.stance.takeoff
     assert result.model.takeoff.knee_angle_deg == pytest.approx(to.knee_angle_deg, abs=0.5)
