@@ -223,6 +223,13 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                           f"{' and '.join(jumps)} would take off: does the spec "
                           f"({spec.source}) describe this robot (masses, springs)?",
                           PipelineWarning, stacklevel=2)
+    apart = _disagreement(kin)
+    if abs(apart) > GROUND_REACTION_DISAGREES_SD:
+        warnings.warn(f"{video}: the foot leaves the ground {kin.takeoff_time_s * 1e3:.2f} ms "
+                      f"in, but the centre of mass reaches −g (the ground stops pushing) at "
+                      f"{kin.ground_reaction_time_s * 1e3:.2f} ± "
+                      f"{kin.ground_reaction_sd_s * 1e3:.2f} ms: {abs(apart):.1f} sd apart",
+                      PipelineWarning, stacklevel=2)
     miss = free_fall_miss(kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2)
     if miss > FREE_FALL_WARN:     # a gross miss was an error in measure
         warnings.warn(f"{video}: after the take-off the centre of mass accelerates at "
@@ -230,6 +237,18 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                       f"(−{G_MPS2:.2f}): check the frame rate (--fps) and the scale",
                       PipelineWarning, stacklevel=2)
     return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, images)
+
+
+GROUND_REACTION_DISAGREES_SD = 3.0
+"""The foot's lift-off and the ground reaction's end (the CoM reaching −g) disagree when they
+lie this many combined sds apart: a warning."""
+
+
+def _disagreement(kin: Kinematics) -> float:
+    """(lift-off − ground reaction) in units of their combined sd (NaN if either is not
+    known)."""
+    sd = math.hypot(kin.takeoff_sd_s, kin.ground_reaction_sd_s)
+    return (kin.takeoff_time_s - kin.ground_reaction_time_s) / sd if sd > 0 else math.nan
 
 
 def _pct(measured: float, model: float) -> float:
@@ -282,9 +301,14 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
         "charged_knee_angle_sd_deg": math.degrees(kin.charged_angle_sd_rad),
         "stored_energy_J": stored,
         "stored_energy_sd_J": stored_sd,
-        "release_time_s": t0 + kin.release_time_s,
-        "release_sd_s": kin.release_sd_s,
-        "release_frame": frame_offset + kin.release_frame,
+        # the release: where the linkage model fitted to the knee angle starts to move (the
+        # whole opening pins it better than its first frames, in which it is hardly seen); the
+        # onset of the measured angle alone is the cross-check
+        "release_time_s": t0 + fitted.release_time_s,
+        "release_sd_s": fitted.release_sd_s,
+        "release_frame": frame_offset + fitted.release_time_s * kin.fps,
+        "release_onset_time_s": t0 + kin.release_time_s,
+        "release_onset_sd_s": kin.release_sd_s,
         "acceleration_start_time_s": t0 + kin.acceleration_start_time_s,
         "takeoff": {
             "time_s": t0 + kin.takeoff_time_s,
@@ -295,7 +319,10 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
             "com_vertical_velocity_mps": v,
             "com_vertical_velocity_sd_mps": v_sd,
             "classification": kin.classification,
-            "acceleration_time_s": kin.takeoff_time_s - kin.release_time_s,
+            "acceleration_time_s": kin.takeoff_time_s - fitted.release_time_s,
+            "ground_reaction_time_s": t0 + kin.ground_reaction_time_s,
+            "ground_reaction_sd_s": kin.ground_reaction_sd_s,
+            "lift_vs_ground_reaction_sd": _disagreement(kin),
             "com_acceleration_at_takeoff_mps2": kin.takeoff_com_ay_mps2,
             "com_acceleration_at_takeoff_sd_mps2": kin.takeoff_com_ay_sd_mps2,
             "ballistic_com_vertical_velocity_mps": kin.ballistic_com_vy_mps,
@@ -314,7 +341,8 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
             "com_vertical_velocity": _pct(v, model.com_vy_mps),
             "efficiency": _pct(eff, model.efficiency),
             "takeoff_knee_angle": _pct(kin.takeoff_angle_rad, model.knee_angle_rad),
-            "acceleration_time": _pct(kin.takeoff_time_s - kin.release_time_s, model.time_s),
+            "acceleration_time": _pct(kin.takeoff_time_s - fitted.release_time_s,
+                                      model.time_s),
         },
         "fit": {
             "parameters": fitted.parameters(),

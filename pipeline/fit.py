@@ -195,8 +195,8 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
         last[:] = [p.copy(), np.where(np.isfinite(ang), (yy - ang) / noise, 1e3)]
         return last[1]
 
-    lower = np.array([0.2, 0.2, 0.0, -3 * dt, -20 * noise])
-    upper = np.array([5.0, 5.0, 0.05 * k0, 3 * dt, 20 * noise])
+    lower = np.array([0.2, 0.2, 0.0, -6 * dt, -20 * noise])
+    upper = np.array([5.0, 5.0, 0.05 * k0, 6 * dt, 20 * noise])
 
     def jacobian(p):
         f0 = residuals(p)

@@ -50,7 +50,7 @@ ACCELERATION_START_MPS = 0.5
 B, A, D, F = range(4)
 FREE_FALL_TOLERANCE = 0.5     # the flight acceleration may miss −g by this fraction of g
 FLIGHT_FIT_S = 0.040          # early-flight window of the ballistic fit
-STANCE_CHECK_S = 0.015        # stance window of the take-off acceleration cross-check
+STANCE_CHECK_S = 0.020        # stance window of the take-off acceleration cross-checks
 NIS_LIMIT = 2.0               # innovations larger than this on average: the noise was too small
 SMOOTH_BEFORE, SMOOTH_AFTER = 50, 60    # smoothed series cover release − 50 … take-off + 60
 
@@ -91,6 +91,8 @@ class Kinematics:
     exposure_s: float = 0.0
     stop_frames: tuple = ()            # frames of the legs' straight-pose stops in flight
     smoothers: dict = field(default_factory=dict, repr=False)
+    ground_reaction_time_s: float = math.nan   # take-off by the CoM reaching −g (cross-check)
+    ground_reaction_sd_s: float = math.nan
     max_knee_angle_rad: float = math.nan   # the largest knee angle reached before take-off
     max_knee_angle_sd_rad: float = math.nan
     no_takeoff_reason: str | None = None   # set when the robot never leaves the ground
@@ -299,7 +301,8 @@ def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path
     lift, when the robot moves but the foot still stands, and are no smaller than the still
     frames' and ``floor_m`` (the markers' systematic error). The standard deviation adds, to
     the fit's own, half the change of t₀ with a window a third shorter (the onset model's
-    approximation) and the shift that an error of ``floor_m`` in the risen foot would cause.
+    approximation) and the shift that an error in the risen foot as large as the standing
+    foot's scatter (at least ``floor_m``) would cause.
     """
     dt = t[1] - t[0]
     noise = max(noise, floor_m)
@@ -312,10 +315,11 @@ def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path
         raise NoTakeoff(f"{path}: the foot never leaves the ground in the clip")
     stand = foot[after + 1:max(lift - 4, after + 2)]
     stand = stand[np.isfinite(stand)]
-    ground = 0.0
+    ground, wander = 0.0, 0.0
     if len(stand) >= 8:
         ground = float(np.median(stand))
-        noise = max(noise, 1.4826 * float(np.median(np.abs(stand - ground))))
+        wander = 1.4826 * float(np.median(np.abs(stand - ground)))
+        noise = max(noise, wander)
         lift = _first_rise(foot, ground, 6.0 * noise, after) or lift
     limit = len(t)
     if stops is not None:
@@ -340,7 +344,9 @@ def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path
             if chi4 < 0.5 * chi2:
                 t0, sd, powers = t4, sd4, (3, 4)
         t_short, _, _ = at(lift + max((end - lift) * 2 // 3, 4), powers)
-        raised = np.where(np.arange(len(t)) >= lift, height + floor_m, height)
+        # the risen foot may be off by as much as the standing one wandered (the links turning
+        # about it, the ground line), and at least by the markers' floor
+        raised = np.where(np.arange(len(t)) >= lift, height + max(floor_m, wander), height)
         t_raised, _, _ = at(end, powers, raised)
     except ValueError:
         raise MeasurementError(f"{path}: too few frames around the take-off to measure it") \
@@ -541,7 +547,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
             f"{path}: after the take-off the centre of mass accelerates at {a_flight:+.3g} "
             f"± {a_flight_sd:.2g} m/s², not −{G_MPS2:.2f} (free fall): the tracked markers are "
             "not the robot's joints, or the frame rate or the scale is wrong")
-    a_to, a_sd = _stance_acceleration(t, com[:, 1], t_to, s_c.r)
+    a_to, a_sd, t_grf, t_grf_sd = _stance_acceleration(t, com[:, 1], t_to, s_c.r)
     vb, vb_sd = _ballistic(t, com[:, 1], t_to, s_c.r)
     vb_sd = math.sqrt(vb_sd**2 + (G_MPS2 * sd_to) ** 2 + (vb * scale_sd_rel) ** 2)
 
@@ -572,7 +578,8 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         ballistic_com_vy_mps=vb, ballistic_com_vy_sd_mps=vb_sd,
         knee_difference_deg=float(diff),
         classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
-        exposure_s=exposure, stop_frames=tuple(stops), smoothers=smoothers)
+        exposure_s=exposure, stop_frames=tuple(stops), smoothers=smoothers,
+        ground_reaction_time_s=t_grf, ground_reaction_sd_s=t_grf_sd)
 
 
 def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_frames: int,
@@ -630,16 +637,40 @@ def _local_fit(tau: np.ndarray, y: np.ndarray, degree: int, r: float):
 
 
 def _stance_acceleration(t: np.ndarray, y: np.ndarray, t_to: float, r: float
-                         ) -> tuple[float, float]:
-    """CoM acceleration at take-off from the stance frames alone (a quintic over 15 ms).
+                         ) -> tuple[float, float, float, float]:
+    """CoM acceleration at take-off from the stance frames alone (a quintic over
+    :data:`STANCE_CHECK_S`), and the instant at which that quintic's acceleration is −g —
+    where the ground reaction vanishes — with their sds: ``a, a_sd, t_grf, t_grf_sd``.
 
-    Independent of the take-off model: at the true take-off it is −g within its sd.
+    Independent of the foot: at the true take-off the acceleration is −g within its sd, and
+    ``t_grf`` is the take-off by the ground reaction (a second derivative, so it is known to
+    about a frame at best).
     """
     sel = (t <= t_to) & (t > t_to - STANCE_CHECK_S) & np.isfinite(y)
     if sel.sum() < 9:
-        return math.nan, math.nan
+        return math.nan, math.nan, math.nan, math.nan
     coef, cov = _local_fit(t[sel] - t_to, y[sel], 5, r)
-    return 2.0 * float(coef[2]), 2.0 * math.sqrt(cov[2, 2])
+    powers = np.arange(6)
+    grow = powers * (powers - 1)                        # d²/dτ² of τⁿ: n(n−1)τⁿ⁻²
+
+    def acc(tau):
+        return float(sum(grow[n] * coef[n] * tau ** (n - 2) for n in range(2, 6)))
+
+    def jerk(tau):
+        return float(sum(grow[n] * (n - 2) * coef[n] * tau ** (n - 3) for n in range(3, 6)))
+
+    a0 = acc(0.0)
+    tau = 0.0
+    for _ in range(6):                                  # Newton: a(τ) = −g near τ = 0
+        j = jerk(tau)
+        if not j < 0:                                   # the push is not dying away
+            return a0, 2.0 * math.sqrt(cov[2, 2]), math.nan, math.nan
+        tau -= (acc(tau) + G_MPS2) / j
+        if abs(tau) > STANCE_CHECK_S:
+            return a0, 2.0 * math.sqrt(cov[2, 2]), math.nan, math.nan
+    grad = np.array([0.0, 0.0] + [grow[n] * tau ** (n - 2) for n in range(2, 6)]) / -jerk(tau)
+    tau_sd = math.sqrt(max(float(grad @ cov @ grad), 0.0))
+    return a0, 2.0 * math.sqrt(cov[2, 2]), t_to + tau, tau_sd
 
 
 def raw_series(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndarray]:

@@ -661,7 +661,9 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
             break
     cols = model.ground_columns
     ground = float(np.mean(sum(g * v for g, v in zip(cols, levels[0]))))
-    return Centre(float(p[0]), float(p[1]), float(levels[0, len(cols)] - ground),
+    # the marker stands out of its backing disc, if it has one, else of the ground
+    surround = levels[0, len(cols) + 1] if look.backing_radius_px is not None else ground
+    return Centre(float(p[0]), float(p[1]), float(levels[0, len(cols)] - surround),
                   float(look.polarity * ground), look.radius_px, 0, float(p[2]),
                   float(np.sqrt(np.mean(res[0] * res[0]))))
 

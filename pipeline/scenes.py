@@ -27,7 +27,7 @@ from .camera import Camera
 from .render import Scene, Sensor, render_trial
 from .robot import RobotSpec, load_robot
 
-__all__ = ["SceneCase", "scene_matrix", "KINDS"]
+__all__ = ["SceneCase", "scene_matrix", "KINDS", "CaseErrors", "TakeoffErrors", "evaluate"]
 
 KINDS = (
     "backed markers",
@@ -72,6 +72,7 @@ class SceneCase:
     release_phase: float
     flight_frames: int
     seed: int
+    n_frames: int | None = None        # None: the hold, the stance and ``flight_frames``
 
     @property
     def suffix(self) -> str:
@@ -89,8 +90,9 @@ class SceneCase:
                              scene=self.scene, charged_angle_rad=math.radians(
                                  self.charged_angle_deg), hold_frames=self.hold_frames,
                              release_phase=self.release_phase,
-                             flight_frames=self.flight_frames, seed=self.seed,
-                             codec=self.codec, crf=self.crf, preset="veryfast")
+                             flight_frames=self.flight_frames, n_frames=self.n_frames,
+                             seed=self.seed, codec=self.codec, crf=self.crf,
+                             preset="veryfast")
         return path, truth
 
 
@@ -120,6 +122,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     knee_stop = u() >= 0.2
     leave = False
     flight = 45
+    n_frames = None
     if kind == "backed markers":
         backing = u(1.6, 2.2)
     elif kind == "bare markers, dark links":
@@ -154,6 +157,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
         spec, charged, flight = spec.replace(**WEAK_HOP), 25.0, 30
     elif kind == "no take-off":
         spec, charged, flight = spec.replace(**NO_TAKEOFF), 28.0, 0
+        n_frames = 350           # a third of its slow extension (it would take 0.85 s)
     # a marker no wider than a quarter of a link
     diameter = float(min(diameter, 0.25 * LINK_M * scale))
     spec = spec.replace(knee_stop=knee_stop, name=f"{spec.name} ({kind})")
@@ -170,7 +174,8 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
                     flicker_amplitude=float(flicker), flicker_hz=flicker_hz,
                     texture_seed=int(rng.integers(1 << 16))),
         codec=codec, crf=crf, hold_frames=int(rng.integers(20, 41)),
-        release_phase=float(u(0.0, 1.0)), flight_frames=flight, seed=int(rng.integers(1 << 16)))
+        release_phase=float(u(0.0, 1.0)), flight_frames=flight, seed=int(rng.integers(1 << 16)),
+        n_frames=None if n_frames is None else n_frames + 40)
 
 
 def _framing(scale: float, charged_deg: float, diameter: float, leave: bool,
@@ -184,3 +189,107 @@ def _framing(scale: float, charged_deg: float, diameter: float, leave: bool,
     origin = (width / 2 - 0.5 + rng.uniform(-4, 4), height - 1.5 * diameter - 12)
     return Camera(width, height, scale, origin, focal_px=2.0 * max(width, height),
                   roll_deg=float(rng.uniform(-2.0, 2.0)))
+
+
+# ------------------------------------------------------------------------------------------
+# measured against the truth
+# ------------------------------------------------------------------------------------------
+FLIGHT_FRAMES_JUDGED = 30
+"""Marker errors in motion: the acceleration phase and this many frames of flight."""
+
+
+@dataclass(frozen=True)
+class TakeoffErrors:
+    """Measured minus true take-off values, each with the standard deviation reported."""
+
+    frame: float
+    frame_sd: float
+    angle_deg: float
+    angle_sd_deg: float
+    velocity_percent: float
+    velocity_sd_percent: float
+    efficiency: float
+    efficiency_sd: float
+
+
+@dataclass(frozen=True)
+class CaseErrors:
+    """How one trial of the matrix was measured, against its truth (see :func:`evaluate`).
+
+    Marker errors (px) are against the exposure-averaged truth, over the still frames and over
+    the moving ones (:data:`FLIGHT_FRAMES_JUDGED`); ``swapped`` counts frames in which a marker
+    was found more than two radii from its own truth (another joint's marker). ``error`` is the
+    analysis's error message, if it refused the trial.
+    """
+
+    case: SceneCase
+    still_rms_px: float
+    moving_rms_px: float
+    moving_max_px: float
+    swapped: int
+    release_frames: float
+    release_sd_frames: float
+    takeoff: TakeoffErrors | None
+    said_no_takeoff: bool
+    error: str | None = None
+
+
+def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
+    """Render ``case`` into ``folder`` (unless its clip is there already), analyse it as
+    ``analyse`` does (one core) and compare the markers, the events and the take-off with the
+    truth."""
+    import json
+    import warnings
+
+    import pandas as pd
+
+    from .analysis import analyse_video
+    from .errors import PipelineError
+
+    folder = Path(folder)
+    path = folder / f"{case.name}{case.suffix}"
+    if path.exists():
+        truth = json.loads((folder / f"{case.name}.truth.json").read_text())
+    else:
+        path, truth = case.render(folder)
+    rows = pd.read_csv(folder / f"{case.name}.truth.csv")
+    nan = math.nan
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = analyse_video(path, spec=case.spec, fps=case.sensor.fps, overlap=False,
+                                   decode_threads=1)
+    except PipelineError as exc:
+        return CaseErrors(case, nan, nan, nan, 0, nan, nan, None, False, str(exc))
+    pos = result.tracks.positions()
+    n = min(len(pos), len(rows))
+    phase = rows["phase"].to_numpy()[:n]
+    moving = phase == "acceleration"
+    moving[np.flatnonzero(phase == "flight")[:FLIGHT_FRAMES_JUDGED]] = True
+    err = np.stack([np.hypot(pos[:n, k, 0] - rows[f"{j}_x_px_exp"].to_numpy()[:n],
+                             pos[:n, k, 1] - rows[f"{j}_y_px_exp"].to_numpy()[:n])
+                    for k, j in enumerate("BADF")], axis=1)
+
+    def rms(sel):
+        e = err[sel].ravel()
+        e = e[np.isfinite(e)]
+        return float(np.sqrt(np.mean(e * e))) if len(e) else nan
+
+    seen = err[moving]
+    swapped = int(np.sum(np.isfinite(seen) & (seen > case.scene.marker_diameter_px)))
+    s = result.summary
+    fps = case.sensor.fps
+    to_truth, to = truth.get("takeoff"), s["takeoff"]
+    takeoff = None
+    if to_truth is not None and to is not None:
+        v_true = to_truth["com_vertical_velocity_mps"]
+        takeoff = TakeoffErrors(
+            to["frame"] - to_truth["frame"], to["time_sd_s"] * fps,
+            to["knee_angle_deg"] - to_truth["knee_angle_deg"], to["knee_angle_sd_deg"],
+            100 * (to["com_vertical_velocity_mps"] / v_true - 1),
+            100 * to["com_vertical_velocity_sd_mps"] / v_true,
+            s["efficiency"] - truth["efficiency"], s["efficiency_sd"])
+    return CaseErrors(case, rms(phase == "hold"), rms(moving),
+                      float(np.nanmax(seen)) if np.isfinite(seen).any() else nan, swapped,
+                      s["release_frame"] - truth["release_frame"], s["release_sd_s"] * fps,
+                      takeoff, s["takeoff"] is None)

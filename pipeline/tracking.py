@@ -319,6 +319,7 @@ def track(source: VideoSource, *, polarity: int | None = None,
         if writer is not None:
             writer.close(keep=ok)
     tracker.finish(n)
+    _check_first_frames(results, source.path)
     for name, frame in tracker.lost.items():
         log.warning("video %s: marker %s lost for good at frame %d", source.path, name,
                     frame + start)
@@ -350,6 +351,22 @@ def _axis_offset(b: Centre, f: Centre, p: Centre) -> float:
     """Distance (px) of ``p`` from the B→F axis, positive on its left (image coordinates)."""
     ax, ay = f.x - b.x, f.y - b.y
     return (ax * (p.y - b.y) - ay * (p.x - b.x)) / max(math.hypot(ax, ay), 1e-9)
+
+
+FIRST_FRAMES = 5
+"""Every marker must be found in most of this many first frames (it is the robot at rest)."""
+
+
+def _check_first_frames(results: "_Results", path) -> None:
+    """A joint the first frames do not show is not one of the robot's markers (or is at the
+    image's edge, or hidden): an error, not a track with holes."""
+    pos, _ = results.arrays()
+    head = np.isfinite(pos[:FIRST_FRAMES, :, 0])
+    for k, name in enumerate(col.JOINTS):
+        if len(head) and head[:, k].sum() < 0.5 * len(head) + 0.5:
+            raise TrackingError(f"video {path}: marker {name} is not found in the first "
+                                f"{len(head)} frames (at the image's edge, or hidden): is this "
+                                "the robot's linkage?")
 
 
 def _chain(first, second, rest):
