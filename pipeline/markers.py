@@ -42,7 +42,7 @@ from .errors import TrackingError
 
 __all__ = ["Centre", "MarkerLook", "Candidate", "estimate_noise", "find_candidates",
            "edge_centre", "smear_centre", "measure", "marker_look", "find_robot", "spatial_noise",
-           "RobotDetection", "SMEAR_MODEL_RADII"]
+           "edge_reach_px", "in_view", "RobotDetection", "SMEAR_MODEL_RADII"]
 
 LIGHT, DARK = 1, -1
 MIN_CONTRAST_SIGMA = 12.0
@@ -50,6 +50,9 @@ MIN_CONTRAST_SIGMA = 12.0
 MIN_CONTRAST = 15.0
 """... and at least this many grey levels."""
 SMEAR_MODEL_RADII = 0.5
+OUTLIER_SIGMAS = 4.0
+"""Pixels whose residual from the layer model exceeds this many robust σ of the residuals
+are left out of its fit."""
 """A marker smeared by more than this many of its radii is measured by :func:`smear_centre`
 (below it the edges are good to a few hundredths of a pixel; see ``benchmarks/markers.py``)."""
 MARKER_FLOOR_PX = 0.02
@@ -57,7 +60,7 @@ MARKER_FLOOR_PX = 0.02
 ground line, codecs; see ``benchmarks/accuracy.py``): it does not average out over frames, and
 still frames of a lossy codec, which show next to no noise, must not make it look smaller."""
 RAY_STEP_PX = 0.5
-HALO_PX = 1.25
+HALO_PX = 1.5
 """The level beyond an edge is read this far outside the marker's outer boundary (the edge's
 anti-aliasing and the interpolation reach about a pixel)."""
 
@@ -70,7 +73,9 @@ class Centre:
     level, both in the frame's grey levels (contrast positive for either polarity). ``radius``
     is the half-level radius of the edge (px). ``edges`` counts the rays whose edge was used
     (0 when the smear model measured it); ``smear_px`` is the smear length the model fitted or
-    was given, ``rms`` its residual (grey levels), both NaN for the edge measurement.
+    was given, ``rms`` its residual (grey levels), both NaN for the edge measurement;
+    ``edge_rms_px`` is the used edges' RMS distance from the fitted circle (NaN for the
+    model).
     """
 
     x: float
@@ -81,6 +86,7 @@ class Centre:
     edges: int = 0
     smear_px: float = math.nan
     rms: float = math.nan
+    edge_rms_px: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -233,8 +239,38 @@ def _rays(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _ray_count(radius: float) -> int:
-    """Rays about 1.5 px apart along the edge, 16 to 48 (a multiple of 4)."""
-    return int(np.clip(4 * round(2.0 * math.pi * radius / 6.0), 16, 48))
+    """Rays about 1.5 px apart along the edge, a multiple of 4 from 32 to 48 (on a small
+    marker with wide links a ray beside a link's is dropped with it: 32 keep enough)."""
+    return int(np.clip(4 * round(2.0 * math.pi * radius / 6.0), 32, 48))
+
+
+EDGE_BLUR_PX = 0.5
+"""The rays of :func:`edge_centre` read the image smoothed by a Gaussian of this σ (px):
+bilinear interpolation between pixels then follows an edge without a bias that depends on
+where the edge falls between pixels (pixel locking, 0.02–0.03 px on a 12 px marker without
+it, a third of that with it; the smoothing is symmetric, so it moves no centre)."""
+
+
+def _smoothed_crop(frame: np.ndarray, x: float, y: float, half: int, polarity: int):
+    """:func:`_crop` smoothed by :data:`EDGE_BLUR_PX` (for the rays)."""
+    img, ox, oy = _crop(frame, x, y, half, polarity)
+    if img is not None:
+        cv2.GaussianBlur(img, (0, 0), EDGE_BLUR_PX, dst=img, borderType=cv2.BORDER_REPLICATE)
+    return img, ox, oy
+
+
+def edge_reach_px(radius: float, smear: tuple[float, float] = (0.0, 0.0)) -> float:
+    """How far from a marker's centre (px) :func:`edge_centre` reads the image: the marker,
+    its edge and the surround beyond it must lie this far inside the frame (a marker cut by
+    the image's edge has no edge to measure; its centre would be off by a tenth of a pixel)."""
+    return _ray_geometry(_ray_count(radius), round(radius, 2), round(smear[0], 1),
+                         round(smear[1], 1)).reach
+
+
+def in_view(shape: tuple[int, ...], x: float, y: float, reach: float) -> bool:
+    """Whether ``(x, y)`` lies at least ``reach`` px inside a frame of ``shape``."""
+    h, w = shape[:2]
+    return reach <= x <= w - 1 - reach and reach <= y <= h - 1 - reach
 
 
 def _crop(frame: np.ndarray, x: float, y: float, half: int, polarity: int):
@@ -270,8 +306,11 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
     off is then good to about 0.1²/(2·radius)). When the usable edges lie on one side only
     (a marker on the ground line, among its links) and ``radius_known``, the circle keeps
     ``radius``; when it is not known (a first guess, off by up to about half itself), the rays
-    are first sized and centred on every edge found on them. Returns ``None`` when fewer than a quarter of the rays (and fewer
-    than 6) are usable or they do not pin the centre.
+    are first sized and centred on every edge found on them. An edge far off the fitted circle
+    (:data:`EDGE_OUTLIER_SIGMAS`) is left out and the circle fitted again. Returns ``None``
+    when fewer than a quarter of the rays (and fewer than 6) are usable, when they do not pin
+    the centre, or when the marker and its surround do not lie wholly inside the frame
+    (:func:`edge_reach_px`).
 
     A smear shorter than about the radius makes the half-level edge a slightly pinched
     circle, symmetric about the exposure-averaged centre: beyond that, use
@@ -282,7 +321,8 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
         got = _rough_centre(frame, cx, cy, radius, polarity)
         if got is None:
             return None
-        cx, cy, radius = got
+        cx, cy, radius = got          # measured on every edge found: known well enough
+        radius_known = True
     n = _ray_count(radius)
     geo = _ray_geometry(n, round(radius, 2), round(smear[0], 1), round(smear[1], 1))
     result = None
@@ -301,33 +341,65 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
         flat = np.abs(out1 - out2) <= tol
         step = np.abs(out1 - out1[geo.next]) <= tol        # the next ray's surround
         ok = found & flat & step & step[geo.prev] & (rise >= 0.4 * ref)
-        used = int(np.count_nonzero(ok))
-        if used < max(6, n // 4):
+        fitted = _fit_circle(geo.basis, edge, ok, n, radius if radius_known else None)
+        if fitted is None:
             return None
-        basis = geo.basis[:, ok]
-        e = edge[ok]
-        s1, sc, ss = float(used), *basis[1:].sum(axis=1).tolist()
-        (scc, scs), (_, sss) = (basis[1:] @ basis[1:].T).tolist()
-        e0, ec, es = (basis @ e).tolist()
-        # the edges' directions about their mean: do they pin the centre and the radius apart?
-        mc, ms = sc / used, ss / used
-        if _low_eigenvalue(scc - used * mc * mc, scs - used * mc * ms, sss - used * ms * ms) \
-                >= 0.15 * used:
-            a0, dx, dy = _solve3(((s1, sc, ss), (sc, scc, scs), (ss, scs, sss)), (e0, ec, es))
-        elif radius_known and _low_eigenvalue(scc, scs, sss) >= 0.15 * used:
-            # edges on one side only (a marker on the ground line, in its links): the known
-            # radius pins the centre
-            det = scc * sss - scs * scs
-            bx, by = ec - radius * sc, es - radius * ss
-            a0, dx, dy = radius, (sss * bx - scs * by) / det, (scc * by - scs * bx) / det
-        else:
-            return None                              # the edges do not surround the centre
+        a0, dx, dy, miss = fitted
+        # an edge off the circle by more than the others' scatter allows was moved by what the
+        # surround tests could not see (a ground line or a link edge just beyond the marker's)
+        spread = 1.4826 * float(np.median(np.abs(miss[ok])))
+        odd = ok & (np.abs(miss) > max(EDGE_OUTLIER_SIGMAS * spread, EDGE_OUTLIER_MIN_PX))
+        if odd.any():
+            ok &= ~odd
+            fitted = _fit_circle(geo.basis, edge, ok, n, radius if radius_known else None)
+            if fitted is None:
+                return None
+            a0, dx, dy, miss = fitted
+        used = int(np.count_nonzero(ok))
         cx, cy = cx + dx, cy + dy
         surround = float(out1[ok].mean())
-        result = Centre(cx, cy, inside - surround, polarity * surround, a0, used)
+        result = Centre(cx, cy, inside - surround, polarity * surround, a0, used,
+                        edge_rms_px=float(np.sqrt(np.mean(miss[ok] ** 2))))
         if dx * dx + dy * dy < 0.01:    # the edges from 0.1 px off miss by ~0.1²/2r: done
             break
     return result
+
+
+EDGE_OUTLIER_SIGMAS = 4.0
+"""An edge further off the fitted circle than this many robust σ of the edges' distances
+from it ..."""
+EDGE_OUTLIER_MIN_PX = 0.1
+"""... and than this (px) is left out, and the circle fitted again."""
+
+
+def _fit_circle(basis: np.ndarray, edge: np.ndarray, ok: np.ndarray, n: int,
+                radius: float | None):
+    """The circle through the edges of the rays ``ok``, linearised about the rays' centre:
+    ``(radius, dx, dy, miss)`` with ``miss`` every ray's edge minus the circle's; with a known
+    ``radius``, the centre alone where the edges lie on one side only. ``None`` if too few
+    rays are usable or they do not pin the centre."""
+    used = int(np.count_nonzero(ok))
+    if used < max(6, n // 4):
+        return None
+    b = basis[:, ok]
+    e = edge[ok]
+    s1, sc, ss = float(used), *b[1:].sum(axis=1).tolist()
+    (scc, scs), (_, sss) = (b[1:] @ b[1:].T).tolist()
+    e0, ec, es = (b @ e).tolist()
+    # the edges' directions about their mean: do they pin the centre and the radius apart?
+    mc, ms = sc / used, ss / used
+    if _low_eigenvalue(scc - used * mc * mc, scs - used * mc * ms, sss - used * ms * ms) \
+            >= 0.15 * used:
+        a0, dx, dy = _solve3(((s1, sc, ss), (sc, scc, scs), (ss, scs, sss)), (e0, ec, es))
+    elif radius is not None and _low_eigenvalue(scc, scs, sss) >= 0.15 * used:
+        # edges on one side only (a marker on the ground line, in its links): the known
+        # radius pins the centre
+        det = scc * sss - scs * scs
+        bx, by = ec - radius * sc, es - radius * ss
+        a0, dx, dy = radius, (sss * bx - scs * by) / det, (scc * by - scs * bx) / det
+    else:
+        return None                              # the edges do not surround the centre
+    return a0, dx, dy, edge - (a0 + dx * basis[1] + dy * basis[2])
 
 
 def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity: int
@@ -338,7 +410,7 @@ def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity
     for _ in range(4):
         n = _ray_count(radius)
         geo = _ray_geometry(n, round(2.0 * radius, 2), 0.0, 0.0)
-        img, ox, oy = _crop(frame, x, y, geo.half, polarity)
+        img, ox, oy = _smoothed_crop(frame, x, y, geo.half, polarity)
         if img is None:
             return None
         prof = cv2.remap(img, geo.x + np.float32(ox), geo.y + np.float32(oy), cv2.INTER_LINEAR,
@@ -375,7 +447,9 @@ def _ray_edges(frame: np.ndarray, cx: float, cy: float, radius: float, polarity:
     inside`` (see :func:`_edges`), or None if the rays leave the frame or find no edge. Where
     an edge lies off the expected ``radius`` (a poor guess of the centre or the radius), its
     ray's surround is read again, beyond the edge found on it."""
-    img, ox, oy = _crop(frame, cx, cy, geo.half, polarity)
+    if not in_view(frame.shape, cx, cy, geo.reach):
+        return None
+    img, ox, oy = _smoothed_crop(frame, cx, cy, geo.half, polarity)
     if img is None:
         return None
     prof = cv2.remap(img, geo.x + np.float32(ox), geo.y + np.float32(oy), cv2.INTER_LINEAR,
@@ -430,6 +504,7 @@ class _RayGeometry:
     far: np.ndarray            # (n,) the expected edge plus `beyond`, in samples
     beyond: np.ndarray         # (n,) from the edge to the surround, in samples
     half: int                  # half size of the square the rays lie in
+    reach: float               # the farthest the measurement reads from the centre (px)
     first: int                 # the first sample searched for the edge
     rows: np.ndarray
     prev: np.ndarray
@@ -445,10 +520,12 @@ def _ray_geometry(n: int, radius: float, sx: float, sy: float) -> _RayGeometry:
     far = radius / RAY_STEP_PX + beyond
     rho = np.arange(0.0, float(np.max(far)) + 3.0 / RAY_STEP_PX + 2.0) * RAY_STEP_PX
     k = np.arange(n)
+    # the surround is read up to 1.5 px beyond `far`, interpolated, on the smoothed image
+    reach = (float(np.max(far)) + _FURTHER + 1) * RAY_STEP_PX + 3.0 * EDGE_BLUR_PX + 1.0
     return _RayGeometry((cos[:, None] * rho).astype(np.float32),
                         (sin[:, None] * rho).astype(np.float32),
                         np.stack([np.ones(n), cos, sin]), far, beyond,
-                        int(math.ceil(rho[-1])) + 2, max(int(0.3 * radius / RAY_STEP_PX), 1),
+                        int(math.ceil(rho[-1])) + 2, reach, max(int(0.3 * radius / RAY_STEP_PX), 1),
                         k, (k - 1) % n, (k + 1) % n)
 
 
@@ -604,6 +681,11 @@ class _LayerModel:
                                    (self.py - y) / reach)
         self.e, self.look, self.links = e, look, links
 
+    def keep(self, mask: np.ndarray) -> None:
+        """Fit only the pixels where ``mask`` is true."""
+        self.px, self.py, self.z = self.px[mask], self.py[mask], self.z[mask]
+        self.ground_columns = tuple(g[mask] for g in self.ground_columns)
+
     def solve(self, cx: np.ndarray, cy: np.ndarray, b: np.ndarray):
         """Residuals ``(P, N)`` and levels ``(P, k)`` (the ground's: a level and its x and y
         slopes, or a gain on the known background and an offset; then one per layer) for
@@ -648,17 +730,36 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
     free = 3 if fit_smear else 2
     steps = np.array([0.05, 0.05, 0.1])[:free]
     trial = np.vstack([np.zeros(3), np.diag(np.r_[steps, [0.0] * (3 - free)])[:free]])
-    for _ in range(iterations):
-        q = p + trial                                   # p, then each parameter nudged
-        res, levels = model.solve(q[:, 0], q[:, 1], q[:, 2])
-        J = ((res[1:] - res[0]) / steps[:, None]).T
-        delta, *_ = np.linalg.lstsq(J, -res[0], rcond=None)
-        p[:free] += delta
-        p[2] = max(p[2], 0.0)
-        if math.hypot(p[0] - x, p[1] - y) > look.radius_px:
+
+    def gauss_newton(p):
+        for _ in range(iterations):
+            q = p + trial                                   # p, then each parameter nudged
+            res, levels = model.solve(q[:, 0], q[:, 1], q[:, 2])
+            J = ((res[1:] - res[0]) / steps[:, None]).T
+            delta, *_ = np.linalg.lstsq(J, -res[0], rcond=None)
+            p[:free] += delta
+            p[2] = max(p[2], 0.0)
+            if math.hypot(p[0] - x, p[1] - y) > look.radius_px:
+                return None
+            if math.hypot(delta[0], delta[1]) < 5e-3:
+                break
+        return res, levels
+
+    got = gauss_newton(p)
+    if got is None:
+        return None
+    res, levels = got
+    # pixels the layers cannot describe (parts of the robot that are neither marker, backing
+    # nor link, such as a body beside the marker) are left out, and the fit is run again
+    r = res[0]
+    scale = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+    odd = np.abs(r) > OUTLIER_SIGMAS * max(scale, 1.0)
+    if odd.any() and (~odd).sum() >= 20:
+        model.keep(~odd)
+        got = gauss_newton(p)
+        if got is None:
             return None
-        if math.hypot(delta[0], delta[1]) < 5e-3:
-            break
+        res, levels = got
     cols = model.ground_columns
     ground = float(np.mean(sum(g * v for g, v in zip(cols, levels[0]))))
     # the marker stands out of its backing disc, if it has one, else of the ground
@@ -673,10 +774,15 @@ def measure(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, noise: f
             others: Sequence[tuple[float, float, float]] = (),
             background: np.ndarray | None = None, fit_smear: bool = True) -> Centre | None:
     """Centre of the marker near ``(x, y)``: by its edges (:func:`edge_centre`) while its
-    expected smear is at most :data:`SMEAR_MODEL_RADII` radii, else by the layer model
-    (:func:`smear_centre`), which also takes over where the edges cannot pin the centre (a
-    marker half on the ground line, hemmed in by its links)."""
-    if math.hypot(*smear) <= SMEAR_MODEL_RADII * look.radius_px:
+    expected smear is at most :data:`SMEAR_MODEL_RADII` radii or, on a backing disc, keeps the
+    marker and its edge on the disc, else by the layer model (:func:`smear_centre`), which
+    also takes over where the edges cannot pin the centre (a marker half on the ground line,
+    hemmed in by its links). (Smeared into links or ground of another level, the edges are
+    pulled; a backing disc is one level all round.)"""
+    b = math.hypot(*smear)
+    on_backing = look.backing_radius_px is not None and \
+        look.radius_px + 0.5 * b + HALO_PX + 1.0 <= look.backing_radius_px
+    if b <= SMEAR_MODEL_RADII * look.radius_px or on_backing:
         c = edge_centre(frame, x, y, radius=look.radius_px, polarity=look.polarity,
                         smear=smear, noise=noise, contrast=look.contrast, radius_known=True)
         if c is not None:
@@ -795,6 +901,18 @@ def _rhombi(points: np.ndarray, combos: np.ndarray):
     return ordered, spread, opposite, links.mean(axis=1)
 
 
+ROUND_PX = 0.15
+"""A marker's edges lie on a circle: their RMS distance from it is at most this (px), plus
+three times the noise over the contrast (the edges' own scatter), on a still frame (a
+disc's edge is within a few hundredths; a patch of a backing ring or of a link, whose edges
+are not a circle, is tenths off)."""
+MAX_LINK_SPREAD = 0.05
+"""The four joints found form the robot's rhombus when its four link lengths agree to this
+relative standard deviation (a camera a little oblique, links not quite equal) ..."""
+MAX_SIZE_SPREAD = 0.15
+"""... and its four markers' radii to this one."""
+
+
 def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
                diameter_px: float | None = None, path: str = "frame") -> RobotDetection:
     """Find B, A, D, F in a static frame from the linkage's topology.
@@ -830,7 +948,8 @@ def _find_robot(frame, noise, polarity, diameter_px, path, *, half_size) -> Robo
                 m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol,
                                 noise=noise) or m
             if m is not None and m.radius >= 1.0 and \
-                    m.contrast >= max(MIN_CONTRAST_SIGMA * noise, MIN_CONTRAST):
+                    m.contrast >= max(MIN_CONTRAST_SIGMA * noise, MIN_CONTRAST) and \
+                    m.edge_rms_px <= ROUND_PX + 3.0 * noise / m.contrast:
                 meas.append(m)
         if len(meas) < 4:
             continue
@@ -846,11 +965,12 @@ def _find_robot(frame, noise, polarity, diameter_px, path, *, half_size) -> Robo
         j = int(np.argmin(score))
         if np.isfinite(score[j]) and (best is None or score[j] < best[0]):
             best = (float(score[j]), ordered[j], pol, float(radii[j].mean()),
-                    float(contrast[j].mean()), float(spread[j]))
-    if best is None or best[5] > 0.2:
+                    float(contrast[j].mean()), float(spread[j]), float(size_spread[j]))
+    if best is None or best[5] > MAX_LINK_SPREAD or best[6] > MAX_SIZE_SPREAD:
         raise TrackingError(f"video {path}: no four markers forming the robot's linkage were "
-                            "found in the first frame (markers missing, or not disc markers)")
-    _, ordered, pol, radius, contrast, spread = best
+                            "found in the first frame (markers missing, cut by the image's "
+                            "edge, or not disc markers)")
+    _, ordered, pol, radius, contrast, spread, _ = best
     if diameter_px:
         radius = diameter_px / 2
     links = [np.hypot(*(ordered[i] - ordered[j])) for i, j in ((0, 1), (1, 3), (0, 2), (2, 3))]

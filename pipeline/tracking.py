@@ -39,8 +39,8 @@ import pandas as pd
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import (Centre, MarkerLook, RobotDetection, estimate_noise, find_robot,
-                      marker_look, measure, spatial_noise)
+from .markers import (Centre, MarkerLook, RobotDetection, edge_reach_px, estimate_noise,
+                      find_robot, in_view, marker_look, measure, smear_centre, spatial_noise)
 from .video import VideoSource
 
 log = logging.getLogger(__name__)
@@ -495,8 +495,8 @@ class _Tracker:
         gap = 0 if m.gap_start is None else i - m.gap_start
         p = expected[k]
         reach = m.look.radius_px + 3.0 + math.hypot(*m.vel) + 2.0 * min(gap, 10)
-        if not (-reach < p[0] < self.width + reach and -reach < p[1] < self.height + reach):
-            reasons[k] = "outside"
+        if not in_view(frame.shape, p[0], p[1], edge_reach_px(m.look.radius_px, m.vel)):
+            reasons[k] = "outside"       # at the image's edge: it cannot be measured there
             return
         if gap == 0 or trusted:
             c = self._measure(frame, i, k, p, expected, found)
@@ -540,8 +540,17 @@ class _Tracker:
         for j, q in found.items():
             if j != k and math.hypot(c.x - q.x, c.y - q.y) < 2.0 * look.radius_px:
                 return None
-        if exposure is None and not c.edges:
-            self.exposure.add(c.smear_px, math.hypot(*v))
+        speed = math.hypot(*v)
+        if len(self.exposure.samples) < EXPOSURE_SAMPLES and speed >= 1.0:
+            if c.edges or exposure is not None:
+                # measured by its edges, or with the smear's length given: the layer model
+                # with the length free measures it
+                fitted = smear_centre(frame, c.x, c.y, look=look, smear=smear, links=links,
+                                      others=others, background=self.background)
+                if fitted is not None:
+                    self.exposure.add(fitted.smear_px, speed)
+            else:
+                self.exposure.add(c.smear_px, speed)
         return c
 
     def _candidates(self, frame: np.ndarray, p, reach: float) -> list[tuple[float, float]]:

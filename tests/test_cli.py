@@ -86,8 +86,11 @@ def test_track_writes_tracks_csv(tmp_path, capsys, samples):
     later = pd.read_csv(out / "payload" / "tracks.csv")
     assert later["frame"].min() == 10 and later["frame"].max() == 49
     assert later["t_s"].min() == pytest.approx(0.010)
+    # the same positions, up to what differs when the markers' looks and the background are
+    # measured on frame 10 instead of frame 0 (hundredths of the still-frame target, 0.05 px)
     same = table[table["frame"] >= 10].reset_index(drop=True)
-    pd.testing.assert_series_equal(later["x_px"], same["x_px"], atol=1e-9)
+    pd.testing.assert_series_equal(later["x_px"], same["x_px"], check_exact=False, atol=0.01,
+                                   rtol=0.0)
 
 
 def test_track_warns_about_a_playback_rate(tmp_path, capsys, samples):

@@ -1,5 +1,6 @@
 import math
 
+import cv2
 import numpy as np
 import pandas as pd
 import pytest
@@ -9,7 +10,7 @@ from pipeline.camera import Camera
 from pipeline.errors import TrackingError
 from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera,
                              trial_motion)
-from pipeline.tracking import TRACK_COLUMNS, track
+from pipeline.tracking import EXPOSURE_SAMPLES, TRACK_COLUMNS, track
 from pipeline.video import open_video
 
 
@@ -34,44 +35,25 @@ def errors_by_phase(tracks, truth, suffix="_exp"):
 
 
 def test_accuracy_with_noise_and_blur(motion):
-    """RMS ≤ 0.15 px on static frames (σ = 2) and ≤ 0.3 px in the acceleration phase (1 ms)."""
+    """RMS ≤ 0.05 px on still frames (σ = 2) and ≤ 0.15 px in the acceleration phase and
+    the flight (1 ms exposure): the scene matrix's targets (``tests/test_scenes.py``)."""
     static = RenderedClip(FrameRenderer(motion, default_camera(), seed=3,
                                         sensor=Sensor(noise_sigma=2.0)), 30)
     err = errors_by_phase(track(static), static.truth, suffix="")
     assert len(err["hold"]) == 120
-    assert np.sqrt(np.mean(err["hold"] ** 2)) <= 0.15
+    assert np.sqrt(np.mean(err["hold"] ** 2)) <= 0.05
     blurred = RenderedClip(FrameRenderer(motion, default_camera(), seed=4,
                                          sensor=Sensor(noise_sigma=2.0, exposure_s=1e-3)), 160)
     tracks = track(blurred)
     err = errors_by_phase(tracks, blurred.truth)
     assert len(err["acceleration"]) == 4 * 48
-    assert np.sqrt(np.mean(err["acceleration"] ** 2)) <= 0.3
-    assert np.sqrt(np.mean(err["flight"] ** 2)) <= 0.3
+    assert np.sqrt(np.mean(err["acceleration"] ** 2)) <= 0.15
+    assert np.sqrt(np.mean(err["flight"] ** 2)) <= 0.15
     assert tracks.noise_sigma == pytest.approx(2.0, rel=0.15)
     assert tracks.polarity == 1 and tracks.marker_radius_px == pytest.approx(6.0, rel=0.05)
-    # the exposure from the markers' motion blur: 1 ms at 1000 frames/s is one frame interval
-    assert tracks.exposure_samples == 64
+    # the exposure from the markers' smear: 1 ms at 1000 frames/s is one frame interval
+    assert tracks.exposure_samples == EXPOSURE_SAMPLES
     assert tracks.exposure_frames == pytest.approx(1.0, rel=0.1)
-
-
-def test_blur_measured_later_from_its_crop_is_the_same():
-    """The tracker keeps a blurred marker's pixels (``blur_crop``) and measures them after
-    the loop over frames: the same value as on the frame, also where the centre lies on a
-    half pixel (where rounding the crop's own coordinates would pick another square)."""
-    from pipeline.markers import blur_crop, blur_variance, crop_blur_variance
-
-    yy, xx = np.mgrid[0:80, 0:90]
-    for x, y in ((40.5, 30.25), (41.5, 33.5), (37.137, 41.862)):
-        # a disc of radius 5 smeared 6 px along x (the mean of its shifted copies)
-        cover = np.mean([np.clip(5.5 - np.hypot(xx - x - s, yy - y), 0, 1)
-                         for s in np.linspace(-3, 3, 121)], axis=0)
-        frame = np.round(40 + 150 * cover).astype(np.uint8)
-        kw = dict(radius=5.0, polarity=1, direction=(1.0, 0.0), blur_px=6.0)
-        crop, cx, cy = blur_crop(frame, x, y, radius=5.0, blur_px=6.0)
-        whole = blur_variance(frame, x, y, **kw)
-        assert crop_blur_variance(crop, cx, cy, **kw) == whole
-        assert whole == pytest.approx(36 / 12, rel=0.15)       # b² / 12 for b = 6 px
-    assert blur_crop(frame, 3.0, 40.0, radius=5.0, blur_px=6.0) is None   # off the frame
 
 
 @pytest.mark.parametrize("name", ["demonstrator", "payload", "distorted"])
@@ -84,7 +66,7 @@ def test_sample_videos_no_identity_swap(samples, name):
     err = errors_by_phase(tracks, truth)
     everything = np.concatenate(list(err.values()))
     assert everything.max() < 0.5          # a swapped or wrong blob would be tens of px off
-    assert np.sqrt(np.mean(everything ** 2)) < 0.1
+    assert np.sqrt(np.mean(everything ** 2)) < 0.05
     pos = tracks.positions()
     assert np.isfinite(pos[:, [0, 3]]).all()      # B and F never lost
     # knee gaps only where the knees come close (legs straight in flight), and never lost
@@ -144,44 +126,63 @@ def test_overlay_is_written_only_on_success(tmp_path, samples):
 
 
 def test_known_polarity_and_diameter(samples):
+    """Given polarity and diameter, the search looks for those; the radius is then
+    measured."""
     with open_video(samples / "demonstrator.mp4") as v:
         tracks = track(v, polarity=1, marker_diameter_px=12.0, stop=30)
-    assert tracks.marker_radius_px == 6.0 and tracks.n_frames == 30
+    assert tracks.marker_radius_px == pytest.approx(6.0, rel=0.02) and tracks.n_frames == 30
 
 
-@pytest.mark.parametrize("name", ["demonstrator", "payload"])
-def test_lean_path_gives_exactly_the_general_paths_tracks(samples, name, monkeypatch):
-    """The usual frame's lean path (``_State._fast_step``) is only a faster way to the same
-    result: with it turned off, every position, quality, gap and loss is identical."""
-    from pipeline import tracking
-
-    lean = tracking._State._fast_step
-    taken = []
-
-    def counted(self, frame, i):
-        row = lean(self, frame, i)
-        taken.append(row is not None)
-        return row
-
-    monkeypatch.setattr(tracking._State, "_fast_step", counted)
-    with open_video(samples / f"{name}.mp4", fps=1000.0) as v:
-        fast = track(v)
-    assert sum(taken) > 0.9 * len(taken)          # it does carry the clip (knee merges too)
-    monkeypatch.setattr(tracking._State, "_fast_step", lambda self, frame, i: None)
-    with open_video(samples / f"{name}.mp4", fps=1000.0) as v:
-        general = track(v)
-    assert np.array_equal(fast.positions(), general.positions(), equal_nan=True)
-    assert np.array_equal(fast.table[col.QUALITY], general.table[col.QUALITY])
-    assert fast.gaps == general.gaps and fast.gaps and fast.lost == general.lost
-    assert fast.exposure_frames == general.exposure_frames
+def test_knees_that_pass_each_other_keep_their_identity(demonstrator):
+    """Without a knee stop the legs straighten and cross in flight; the knees, hidden by
+    each other while they meet, come back each on the side it was heading to."""
+    spec = demonstrator.replace(knee_stop=False)
+    motion = trial_motion(spec, charged_angle_rad=math.radians(25), release_time_s=20e-3,
+                          end_time_s=0.14)
+    clip = RenderedClip(FrameRenderer(motion, default_camera(), seed=8,
+                                      sensor=Sensor(exposure_s=0.5e-3)), 130)
+    tracks = track(clip, knees_pass=True)
+    truth = clip.truth
+    crossed = np.flatnonzero(truth["A_x_px"] > truth["D_x_px"])
+    assert len(crossed) > 20                              # A is right of D after they pass
+    err = errors_by_phase(tracks, truth)
+    assert np.concatenate(list(err.values())).max() < 0.5
+    assert np.isfinite(tracks.positions()[crossed[-1], 1:3]).all()
+    # a tracker told the knees stop at the straight pose takes the mirror image: swapped
+    swapped = errors_by_phase(track(clip, knees_pass=False), truth)["flight"]
+    assert swapped.max() > 10.0
 
 
-def test_lean_path_loses_a_marker_as_the_general_path_does(motion, monkeypatch):
-    from pipeline import tracking
+def _hidden(clip, x, y, radius, first, last):
+    """``clip`` as a video source whose frames ``first``..``last`` have a disc of the
+    frame's median grey over ``(x, y)``."""
+    from pipeline.video import VideoSource
 
-    cam = Camera(640, 300, 450.0, (319.5, 280.0), focal_px=800.0)
-    fast = track(RenderedClip(FrameRenderer(motion, cam, seed=6), 170))
-    monkeypatch.setattr(tracking._State, "_fast_step", lambda self, frame, i: None)
-    general = track(RenderedClip(FrameRenderer(motion, cam, seed=6), 170))   # the same frames
-    assert fast.lost == general.lost and "B" in fast.lost and fast.gaps == general.gaps
-    assert np.array_equal(fast.positions(), general.positions(), equal_nan=True)
+    class Source(VideoSource):
+        backend = "render"
+
+        def __init__(self):
+            super().__init__(clip.path, None)
+            self.width, self.height = clip.width, clip.height
+            self.container_fps, self.claimed_frames = clip.container_fps, clip.claimed_frames
+
+        def _decode(self):
+            for i, (_, frame) in enumerate(clip.frames()):
+                frame = np.array(frame)
+                if first <= i <= last:
+                    cv2.circle(frame, (int(round(x)), int(round(y))), radius,
+                               int(np.median(frame)), -1)
+                yield frame
+
+    return Source()
+
+
+def test_a_joint_not_found_in_the_first_frames_is_an_error(motion, tmp_path):
+    """Tracking refuses what is not the robot: the foot marker found in the first frame but
+    hidden in the next four is an error naming it (``analyse track`` reports it, exit 1)."""
+    clip = RenderedClip(FrameRenderer(motion, default_camera(), seed=9), 20,
+                        name=str(tmp_path / "hidden.mp4"))
+    _, first = clip.renderer.render(0)
+    with pytest.raises(TrackingError, match=r"hidden.mp4: marker F is not found in the first "
+                                            r"5 frames"):
+        track(_hidden(clip, first["F_x_px"], first["F_y_px"], 10, 1, 4))

@@ -1,0 +1,175 @@
+"""One marker at a time, on patches drawn with exact coverage: the centre against the truth.
+
+Each patch is a disc marker at a random sub-pixel position on a background, with the scene's
+structure around it — links of a given level and width running into it, a backing disc, a
+bright ground line through it — optionally smeared by the exposure (the mean of the patch
+drawn at 41 points along the smear) and with Gaussian noise.
+"""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from pipeline import markers as mk
+from pipeline.render import _disc_coverage
+
+SIZE = 96
+LINK_DEGREES = (200.0, 340.0)   # a knee-like pair of links, below the horizontal
+
+
+def patch(cx, cy, *, r, rng, bg=100.0, marker=233.0, link=None, link_width=0.0,
+          backing=0.0, line=None, smear=(0.0, 0.0), noise=1.0):
+    """The patch and the unit vectors along its links. ``line`` is ``(level, width)`` of a
+    bright ground line through the marker's centre."""
+    acc = np.zeros((SIZE, SIZE))
+    steps = np.linspace(-0.5, 0.5, 41) if any(smear) else [0.0]
+    dirs = [(math.cos(math.radians(d)), math.sin(math.radians(d))) for d in LINK_DEGREES]
+    for s in steps:
+        x, y = cx + s * smear[0], cy + s * smear[1]
+        img = np.full((SIZE, SIZE), bg, np.float32)
+        if line is not None:
+            level, width = line
+            top, bottom = y - 0.5 * width, y + 0.5 * width
+            cv2.rectangle(img, (0, int(round(top * 16))), (SIZE * 16, int(round(bottom * 16))),
+                          level, -1, cv2.LINE_AA, 4)
+        if link is not None:
+            for u in dirs:
+                n = np.array([-u[1], u[0]]) * link_width / 2
+                p, q = np.array([x, y]), np.array([x, y]) + 80 * np.asarray(u)
+                poly = np.round(np.array([p + n, q + n, q - n, p - n]) * 16).astype(np.int32)
+                cv2.fillConvexPoly(img, poly, link, cv2.LINE_AA, 4)
+        img = img.astype(np.float64)
+        if backing:
+            (cov,) = _disc_coverage(x, y, (backing,), 0, 0, SIZE, SIZE)
+            img += (30.0 - img) * cov
+        (cov,) = _disc_coverage(x, y, (r,), 0, 0, SIZE, SIZE)
+        img += (marker - img) * cov
+        acc += img
+    acc /= len(steps)
+    acc += rng.normal(0.0, noise, acc.shape)
+    return np.clip(np.rint(acc), 0, 255).astype(np.uint8), dirs
+
+
+def centres(n, rng):
+    return [(SIZE / 2 + rng.uniform(-0.5, 0.5), SIZE / 2 + rng.uniform(-0.5, 0.5))
+            for _ in range(n)]
+
+
+def rms(errors):
+    return float(np.sqrt(np.mean(np.square(errors))))
+
+
+@pytest.mark.parametrize("link", [60.0, 100.0, 166.0])       # darker, equal, half-way up
+@pytest.mark.parametrize("r", [4.0, 6.0, 12.0])
+def test_edges_are_not_pulled_by_links(link, r):
+    """Links from darker than the background to half-way to the marker's level, 0.3–0.7
+    diameters wide, running into a still marker: RMS ≤ 0.04 px."""
+    rng = np.random.default_rng(int(link + r))
+    errors = []
+    for cx, cy in centres(30, rng):
+        width = rng.uniform(0.3, 0.7) * 2 * r
+        img, _ = patch(cx, cy, r=r, rng=rng, link=link, link_width=width)
+        c = mk.edge_centre(img, cx + 0.3, cy - 0.2, radius=r, polarity=1, noise=1.0)
+        assert c is not None
+        errors.append(math.hypot(c.x - cx, c.y - cy))
+    assert rms(errors) <= 0.04
+
+
+def test_edges_have_no_pixel_locking():
+    """The error hardly follows where the centre falls between pixels: over a 10×10 grid of
+    sub-pixel positions the mean error in each of ten bins of the x fraction stays within
+    the markers' systematic floor, ``MARKER_FLOOR_PX`` (noise-free, on bright links: the
+    rays beside the links, which are dropped, change with the position)."""
+    rng = np.random.default_rng(5)
+    frac, err = [], []
+    for fx in np.linspace(0.0, 0.9, 10):
+        for fy in np.linspace(0.0, 0.9, 10):
+            cx, cy = SIZE / 2 + fx, SIZE / 2 + fy
+            img, _ = patch(cx, cy, r=6.0, rng=rng, link=166.0, link_width=5.0, noise=0.0)
+            c = mk.edge_centre(img, cx + 0.2, cy, radius=6.0, polarity=1, noise=0.5)
+            frac.append(fx)
+            err.append(c.x - cx)
+    frac, err = np.array(frac), np.array(err)
+    assert max(abs(err[frac == f].mean()) for f in np.unique(frac)) <= mk.MARKER_FLOOR_PX
+
+
+def test_a_backing_disc_and_a_ground_line_do_not_pull_the_edges():
+    rng = np.random.default_rng(6)
+    for kind in ("backing", "line"):
+        errors = []
+        for cx, cy in centres(30, rng):
+            kw = dict(backing=12.0) if kind == "backing" else dict(line=(170.0, 4.0))
+            img, _ = patch(cx, cy, r=6.0, rng=rng, link=60.0, link_width=5.0, **kw)
+            c = mk.edge_centre(img, cx - 0.2, cy + 0.3, radius=6.0, polarity=1, noise=1.0,
+                               radius_known=True)
+            errors.append(math.hypot(c.x - cx, c.y - cy))
+        assert rms(errors) <= 0.03, kind
+
+
+@pytest.mark.parametrize("smear_radii", [0.75, 1.5, 2.5])
+def test_smeared_markers_on_bright_links(smear_radii):
+    """Smeared by up to 2.5 radii into bright links (where edges are pulled by a tenth of a
+    pixel and more): :func:`markers.measure` takes the layer model, RMS ≤ 0.05 px; the smear
+    length it fits is the true one within 5 %."""
+    rng = np.random.default_rng(int(10 * smear_radii))
+    r, errors, lengths = 6.0, [], []
+    for cx, cy in centres(20, rng):
+        angle = rng.uniform(0, 2 * math.pi)
+        b = smear_radii * r
+        smear = (b * math.cos(angle), b * math.sin(angle))
+        img, dirs = patch(cx, cy, r=r, rng=rng, link=166.0, link_width=r, smear=smear,
+                          noise=2.0)
+        look = mk.MarkerLook(r, 1, 133.0, (r, r), None)
+        c = mk.measure(img, cx + 0.3, cy - 0.3, look=look, noise=2.0, smear=smear, links=dirs)
+        assert c is not None and c.edges == 0               # the layer model measured it
+        errors.append(math.hypot(c.x - cx, c.y - cy))
+        lengths.append(c.smear_px / b)
+    assert rms(errors) <= 0.05
+    assert np.median(lengths) == pytest.approx(1.0, abs=0.05)
+
+
+def test_smeared_markers_on_a_backing_disc_keep_their_edges():
+    """On a backing disc the edges stay exact while the smeared marker stays on the disc,
+    and :func:`markers.measure` keeps them (a body beside the marker, which the layer model
+    does not know, then cannot pull it)."""
+    rng = np.random.default_rng(11)
+    errors = []
+    for cx, cy in centres(20, rng):
+        smear = (0.0, -6.0)                                     # a radius, upwards
+        img, dirs = patch(cx, cy, r=6.0, rng=rng, link=60.0, link_width=5.0, backing=12.0,
+                          smear=smear)
+        look = mk.MarkerLook(6.0, 1, 203.0, (5.0, 5.0), 12.0)
+        c = mk.measure(img, cx, cy + 0.2, look=look, noise=1.0, smear=smear, links=dirs)
+        assert c.edges > 0
+        errors.append(math.hypot(c.x - cx, c.y - cy))
+    assert rms(errors) <= 0.03
+
+
+def test_a_marker_cut_by_the_image_edge_is_not_measured():
+    rng = np.random.default_rng(12)
+    img, _ = patch(SIZE / 2, SIZE / 2, r=6.0, rng=rng)
+    reach = mk.edge_reach_px(6.0)
+    assert 6.0 + 1.5 < reach < 6.0 + 8.0                  # the edge, its surround, smoothing
+    inside = int(math.ceil(SIZE / 2 - reach))             # the disc's surround just inside
+    assert mk.edge_centre(img[inside:], SIZE / 2, SIZE / 2 - inside, radius=6.0,
+                          polarity=1) is not None
+    cut = img[SIZE // 2 - 3:]                             # the disc itself cut
+    assert mk.edge_centre(cut, SIZE / 2, 3.0, radius=6.0, polarity=1) is None
+    assert not mk.in_view(cut.shape, SIZE / 2, 3.0, reach)
+
+
+def test_spatial_noise_of_one_frame():
+    """σ from one frame's fine structure, on a textured, shaded background with markers:
+    within 10 % of the noise added."""
+    rng = np.random.default_rng(13)
+    h, w = 480, 640
+    yy, xx = np.mgrid[0:h, 0:w]
+    texture = cv2.GaussianBlur(rng.normal(0, 12, (h, w)).astype(np.float32), (0, 0), 6) * 4
+    base = 90 + 40 * (xx / w) + texture
+    for x, y in rng.uniform(50, 400, (8, 2)):
+        cv2.circle(base, (int(x), int(y)), 7, 230, -1, cv2.LINE_AA)
+    for sigma in (1.0, 2.0, 4.0):
+        frame = np.clip(np.rint(base + rng.normal(0, sigma, base.shape)), 0, 255).astype(np.uint8)
+        assert mk.spatial_noise(frame) == pytest.approx(sigma, rel=0.1)
