@@ -36,7 +36,7 @@ FREE_FALL_WARN = 0.05
 """A flight acceleration this far from −g (fraction of g, and 5 sd) draws a warning about the
 frame rate and the scale (beyond ``kinematics.FREE_FALL_TOLERANCE`` it is an error)."""
 
-__all__ = ["TrialResult", "analyse_video", "trial_summary"]
+__all__ = ["Measured", "TrialResult", "analyse_video", "measure_tracks", "trial_summary"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,22 +58,44 @@ class TrialResult:
     images: dict | None = field(default=None, repr=False)
 
 
-def _measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec,
-                    camera: CameraCalibration | None, exposure_s: float | None):
-    """Calibration, kinematics, model fit and nominal model from tracks."""
+@dataclass(frozen=True, eq=False)
+class Measured:
+    """What the tracks of one trial give: calibration, kinematics, fitted and nominal model."""
+
+    plane: PlaneCalibration
+    kinematics: Kinematics
+    fit: FitResult
+    nominal: LinkageResult
+
+
+def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
+                   camera: CameraCalibration | None = None,
+                   exposure_s: float | None = None) -> Measured:
+    """Calibration, kinematics, model fit and nominal model from tracks (the exposure, unless
+    given, from the markers' smear)."""
     pos = tracks.positions()
     plane = calibrate_plane(pos, spec, camera=camera, image_size=(tracks.width, tracks.height),
                             path=str(video))
     if exposure_s is None and math.isfinite(tracks.exposure_frames):
         exposure_s = tracks.exposure_frames / tracks.fps
-    kin = measure(plane.to_world(pos), fps=tracks.fps, spec=spec,
-                  static_frames=plane.static_frames, scale_sd_rel=plane.scale_sd_rel,
-                  exposure_s=exposure_s, position_floor_m=MARKER_FLOOR_PX * plane.scale_m_per_px,
-                  path=str(video))
+    world = plane.to_world(pos)
+
+    def measured(rise_shape=None) -> Kinematics:
+        return measure(world, fps=tracks.fps, spec=spec, static_frames=plane.static_frames,
+                       scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s,
+                       position_floor_m=MARKER_FLOOR_PX * plane.scale_m_per_px,
+                       rise_shape=rise_shape, path=str(video))
+
+    # the take-off from the foot's rise as a cubic, the model fitted through it, then the
+    # take-off again from the rise of the fitted model's foot (see kinematics._fit_takeoff)
+    kin = measured()
     fitted = fit(kin, spec, path=str(video))
+    rise = fitted.foot_rise(knee_stop=spec.knee_stop) if kin.took_off else None
+    if rise is not None:
+        kin = measured(rise)
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks, video)
-    return plane, kin, fitted, nominal(spec, kin.charged_angle_rad)
+    return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle_rad))
 
 
 def _check_clip_covers_the_motion(kin: Kinematics, fitted: FitResult, tracks: Tracks,
@@ -106,9 +128,10 @@ def _early_main(conn, video, spec, camera, exposure_s, backend, offset) -> None:
     try:
         from .report.trial import trial_images
 
-        plane, kin, fitted, nom = _measure_tracks(tracks, video, spec, camera, exposure_s)
-        fitted = dataclasses.replace(fitted, model=_strip(fitted.model))
-        nom = _strip(nom)
+        m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=exposure_s)
+        plane, kin = m.plane, m.kinematics
+        fitted = dataclasses.replace(m.fit, model=_strip(m.fit.model))
+        nom = _strip(m.nominal)
         partial = TrialResult(video, spec, tracks, plane, kin, fitted, nom, {})
         images = trial_images(partial, backend=backend, offset=offset)
         conn.send(("ok", plane, kin, fitted, nom, images))
@@ -206,7 +229,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
         plane, kin, fitted, nom, images = done
         kin = extend(kin, plane.to_world(tracks.positions()), spec)
     else:
-        plane, kin, fitted, nom = _measure_tracks(tracks, video, spec, camera, exposure_s)
+        m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=exposure_s)
+        plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
     summary = trial_summary(video, spec, tracks, plane, kin, fitted, nom, frame_offset=start)
     off = (summary["measured_vs_model_percent"] or {}).get("com_vertical_velocity")
     if off is not None and abs(off) > SPEC_MISMATCH_PERCENT:
@@ -320,6 +344,10 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
             "com_vertical_velocity_sd_mps": v_sd,
             "classification": kin.classification,
             "acceleration_time_s": kin.takeoff_time_s - fitted.release_time_s,
+            # the take-off: where the measured foot starts to rise as the fitted model's foot
+            # does; the onset of a cubic rise (no model) is the cross-check
+            "foot_onset_time_s": t0 + kin.takeoff_onset_time_s,
+            "foot_onset_sd_s": kin.takeoff_onset_sd_s,
             "ground_reaction_time_s": t0 + kin.ground_reaction_time_s,
             "ground_reaction_sd_s": kin.ground_reaction_sd_s,
             "lift_vs_ground_reaction_sd": _disagreement(kin),

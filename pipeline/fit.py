@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -40,6 +41,9 @@ __all__ = ["FitResult", "fit", "nominal"]
 
 FLIGHT_FIT_S = 0.020
 """The fit runs at most this long past the take-off (and stops where the knees first meet)."""
+RISE_DURATION_S = 0.1
+"""The fitted model's foot rise is integrated this long into the flight (longer than the lift
+is ever late plus the take-off fit's flight window)."""
 MODEL_RTOL = 1e-8
 """Integration tolerance inside the fit: far below the knee angle's noise (~1e-4 rad)."""
 JAC_STEP = 0.01
@@ -63,6 +67,29 @@ class FitResult:
     model: LinkageResult = field(repr=False)
     success: bool = True
     message: str = ""
+    linkage: Linkage | None = field(default=None, repr=False)   # the fitted model's linkage
+
+    def foot_rise(self, *, knee_stop: bool = True, duration_s: float = RISE_DURATION_S
+                  ) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The fitted model's foot height (m) ``τ`` s after its take-off (0 for τ ≤ 0), through
+        its flight (with the straight-pose stop where the robot has one): the shape of the
+        rise that :func:`pipeline.kinematics.measure` finds the take-off by. ``None`` when the
+        model does not leave the ground."""
+        if self.linkage is None or not self.model.took_off:
+            return None
+        to = self.model.takeoff
+        flight = fly(self.linkage, t0=0.0, knee_angle_rad=to.knee_angle_rad,
+                     knee_rate_radps=to.knee_rate_radps, t_end=duration_s, rtol=MODEL_RTOL,
+                     knee_stop=knee_stop)
+
+        def rise(tau: np.ndarray) -> np.ndarray:
+            tau = np.asarray(tau, float)
+            out = np.zeros(tau.shape)
+            up = tau > 0.0
+            if up.any():
+                out[up] = flight(np.minimum(tau[up], flight.t_end))[0]
+            return out
+        return rise
 
     def parameters(self) -> dict:
         """JSON-ready parameters with their standard errors (``summary.json``'s fit block)."""
@@ -171,8 +198,9 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     k0, th0 = spec.stiffness_per_knee_Nm_per_rad, spec.natural_angle_rad
     charged0 = kin.charged_angle_rad
     # k/k0, torque at the charged angle / its spec value, c (N m s/rad), Δt_release (s),
-    # Δθ_charged (rad): the start angle is fitted too, since the static frames' mean carries the markers' pose-dependent
-    # sub-pixel errors, which the weakly determined θ₀ would otherwise absorb
+    # Δθ_charged (rad): the start angle is fitted too, since the static frames' mean carries
+    # the markers' pose-dependent sub-pixel errors, which the weakly determined θ₀ would
+    # otherwise absorb
     x0 = np.array([1.0, 1.0, 0.0, 0.0, 0.0])
     scale = np.array([0.05, 0.01, 1e-3 * k0, dt, noise])
     lever = th0 - charged0
@@ -235,4 +263,4 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
         damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=sd[2],
         release_time_s=kin.release_time_s + p[3], release_sd_s=sd[3],
         rms_residual_rad=rms, n_points=len(tt), model=model, success=bool(sol.success),
-        message=str(sol.message))
+        message=str(sol.message), linkage=fitted)

@@ -12,8 +12,10 @@ Events:
   (``θ = θ_c + ½α(t−t_r)² + ⅙β(t−t_r)³`` after ``t_r``);
 * **acceleration start** — the CoM velocity passing 0.5 m/s (the paper's definition);
 * **take-off** — the foot leaving the ground, sub-frame: the foot's acceleration is zero at the
-  instant the ground reaction vanishes, so it rises as ``c₃(t−t₀)³ + c₄(t−t₀)⁴``; that onset is
-  fitted to the foot height (:func:`_fit_takeoff`). The CoM acceleration there is reported as a cross-check (≈ −g);
+  instant the ground reaction vanishes, so it starts to rise as ``c₃(t−t₀)³``; the onset of
+  the rise of the model fitted to the knee angle (given as ``rise_shape``), or of a cubic, is
+  fitted to the foot height (:func:`_fit_takeoff`). Cross-checks: the cubic's onset, and the
+  instant the stance CoM's acceleration reaches −g (the ground reaction's end);
 * **charged knee angle** — the mean over the still frames (exposed wholly before the release);
 * **ballistic take-off velocity** — a parabola with known g fitted to the early-flight CoM,
   evaluated at take-off: an estimate independent of the smoother.
@@ -27,7 +29,7 @@ import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -93,6 +95,8 @@ class Kinematics:
     smoothers: dict = field(default_factory=dict, repr=False)
     ground_reaction_time_s: float = math.nan   # take-off by the CoM reaching −g (cross-check)
     ground_reaction_sd_s: float = math.nan
+    takeoff_onset_time_s: float = math.nan     # the foot's rise onset as a cubic (no model)
+    takeoff_onset_sd_s: float = math.nan
     max_knee_angle_rad: float = math.nan   # the largest knee angle reached before take-off
     max_knee_angle_sd_rad: float = math.nan
     no_takeoff_reason: str | None = None   # set when the robot never leaves the ground
@@ -169,25 +173,49 @@ def _onset(tau: np.ndarray, coefs: Sequence[float], powers: Sequence[int],
                for c, n in zip(coefs, powers))
 
 
+Columns = Callable[[np.ndarray], list]
+"""The shape terms of an onset model: the exposure-averaged columns at ``τ = t − t₀``."""
+
+
+def _power_columns(powers: Sequence[int], exposure: float) -> Columns:
+    """``max(τ, 0)^n`` for each power, averaged over the exposure."""
+    return lambda tau: [_onset(tau, (1.0,), (n,), exposure) for n in powers]
+
+
+_SHAPE_NODES = np.polynomial.legendre.leggauss(8)
+
+
+def _shape_columns(shape: Callable[[np.ndarray], np.ndarray], exposure: float) -> Columns:
+    """A rise of known shape (zero before τ = 0), averaged over the exposure (8-point Gauss;
+    the shape is smooth but for its onset, where it rises as τ³)."""
+    if exposure <= 1e-9:
+        return lambda tau: [shape(tau)]
+    nodes, weights = _SHAPE_NODES
+
+    def columns(tau):
+        sub = (tau[:, None] + 0.5 * exposure * nodes[None, :]).ravel()
+        return [(shape(sub).reshape(len(tau), len(nodes)) * weights).sum(axis=1) / 2.0]
+    return columns
+
+
 def _onset_fit(t: np.ndarray, y: np.ndarray, *, noise: float, window: tuple[int, int],
-               powers: Sequence[int], exposure: float, latest: float
-               ) -> tuple[float, float, float]:
-    """Onset time of ``y = level + Σ c_n max(t − t₀, 0)^n`` (each frame averaged over the
-    exposure) over ``y[window[0]:window[1]]``: the best of a grid of ``t₀`` up to ``latest``
-    in quarter frames (the model is linear in the level and the ``c_n`` for a given ``t₀``),
-    then refined by least squares. Returns ``t₀``, its standard error and the reduced
-    chi-square (residuals in units of ``noise``)."""
+               columns: Columns, latest: float) -> tuple[float, float, float]:
+    """Onset time of ``y = level + Σ c_n f_n(t − t₀)`` (the ``f_n`` given by ``columns``) over
+    ``y[window[0]:window[1]]``: the best of a grid of ``t₀`` up to ``latest`` in quarter
+    frames (the model is linear in the level and the ``c_n`` for a given ``t₀``), then refined
+    by least squares. Returns ``t₀``, its standard error and the reduced chi-square (residuals
+    in units of ``noise``)."""
     dt = t[1] - t[0]
     lo, hi = window
     tt, yy = t[lo:hi], y[lo:hi]
     ok = np.isfinite(yy)
     tt, yy = tt[ok], yy[ok]
-    if len(tt) < len(powers) + 4:
+    n_terms = len(columns(tt[:1] - tt[0]))
+    if len(tt) < n_terms + 4:
         raise ValueError("too few frames for the onset fit")
 
     def design(t0):
-        return np.stack([np.ones_like(tt)] + [_onset(tt - t0, (1.0,), (n,), exposure)
-                                              for n in powers], axis=1)
+        return np.stack([np.ones_like(tt)] + columns(tt - t0), axis=1)
 
     best = None
     for t0 in np.arange(tt[0] + dt, latest + 0.5 * dt, 0.25 * dt):
@@ -221,7 +249,9 @@ def _first_rise(y: np.ndarray, level: float, threshold: float, after: int) -> in
 RELEASE_RISE_RAD = math.radians(4.0)
 """The release's onset fit runs until the knee angle has opened by this much ..."""
 TAKEOFF_RISE = 0.02
-"""... the take-off's until the foot has risen by this fraction of the leg length."""
+"""... the take-off's until the foot has risen by this fraction of the leg length ..."""
+TAKEOFF_MIN_FRAMES = 6
+"""... and for at least this many frames after it clearly lifts."""
 CUBIC_MISFIT = 4.0
 """A cubic rise whose residuals exceed this reduced chi-square, and half of which a fourth-power
 term takes away, is a slow rise (a weak spring): the fourth power is kept."""
@@ -257,7 +287,7 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
 
     def at(stop: int, powers=(2, 3)) -> tuple[float, float, float]:
         return _onset_fit(t, theta, noise=noise, window=(start, min(stop, len(t))),
-                          powers=powers, exposure=exposure, latest=t[onset])
+                          columns=_power_columns(powers, exposure), latest=t[onset])
 
     try:
         t_r, sd, chi2 = at(end + 1)
@@ -286,17 +316,36 @@ def _param_sd(fit) -> np.ndarray:
     return np.sqrt(np.maximum(np.diag(cov), 0.0))
 
 
+@dataclass(frozen=True)
+class _Takeoff:
+    """The take-off instant (s) and its sd; and the cubic onset's, which needs no model."""
+
+    time_s: float
+    sd_s: float
+    onset_time_s: float
+    onset_sd_s: float
+
+
 def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path: str,
                  *, leg_length_m: float, exposure: float = 0.0, floor_m: float = 0.0,
-                 stops: Sequence[int] | None = None) -> tuple[float, float]:
+                 stops: Sequence[int] | None = None,
+                 rise_shape: Callable[[np.ndarray], np.ndarray] | None = None) -> _Takeoff:
     """Sub-frame take-off from the onset of the foot's rise.
 
-    At the instant the ground reaction vanishes the foot's acceleration is zero, so it rises
-    as ``c₃τ³`` (τ = t − t₀; with ``c₄τ⁴`` too when the rise is slow, see
-    :data:`CUBIC_MISFIT`), each frame averaged
-    over the exposure. The fit runs from the stance frames until the foot has risen by
-    :data:`TAKEOFF_RISE` of the leg length (at least 6 frames after it clearly lifts, and not
-    past the legs' first straight-pose stop in flight, where the foot's acceleration jumps).
+    At the instant the ground reaction vanishes the foot's acceleration is zero, so it first
+    rises as ``c₃τ³`` (τ = t − t₀), each frame averaged over the exposure. Without a model
+    that onset is fitted from the stance frames until the foot has risen by
+    :data:`TAKEOFF_RISE` of the leg length (at least :data:`TAKEOFF_MIN_FRAMES` after it
+    clearly lifts, and not past the legs' first straight-pose stop in flight, where the foot's
+    acceleration jumps), with ``c₄τ⁴`` too when a cubic does not describe a slow rise (see
+    :data:`CUBIC_MISFIT`). Over that window the foot's acceleration grows faster than linearly
+    when the take-off comes well before the legs straighten (a heavy robot), and the cubic puts
+    the onset late by a few tenths of a frame; the noise does not show it. Given
+    ``rise_shape``, the rise of the model fitted to the knee angle (its foot height τ s after
+    its own take-off), the onset of that shape (times a free amplitude) is fitted instead, up to
+    the first straight-pose stop (at most :data:`FLIGHT_FIT_S` after the lift): the timing still
+    comes from where the measured foot leaves the ground, the shape from the physics.
+
     The ground level and the foot's noise come from the frames between the release and the
     lift, when the robot moves but the foot still stands, and are no smaller than the still
     frames' and ``floor_m`` (the markers' systematic error). The standard deviation adds, to
@@ -328,30 +377,36 @@ def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path
             limit = later[0]
     risen = np.flatnonzero((foot - ground > TAKEOFF_RISE * leg_length_m)
                            & (np.arange(len(t)) > lift))
-    end = min(max(int(risen[0]) if len(risen) else len(t), lift + 6), limit)
+    end = min(max(int(risen[0]) if len(risen) else len(t), lift + TAKEOFF_MIN_FRAMES), limit)
     start = max(lift - 30, after)
     height = foot - ground
+    # the risen foot may be off by as much as the standing one wandered (the links turning
+    # about it, the ground line), and at least by the markers' floor
+    raised = np.where(np.arange(len(t)) >= lift, height + max(floor_m, wander), height)
 
-    def at(stop: int, powers=(3,), data=height) -> tuple[float, float, float]:
-        return _onset_fit(t, data, noise=noise, window=(start, stop), powers=powers,
-                          exposure=exposure, latest=t[lift])
+    def timed(stop: int, columns: Columns) -> tuple[float, float, float]:
+        def at(stop_, data=height):
+            return _onset_fit(t, data, noise=noise, window=(start, stop_), columns=columns,
+                              latest=t[lift])
+        t0, sd, chi2 = at(stop)
+        t_short = at(lift + max((stop - lift) * 2 // 3, 4))[0]
+        t_raised = at(stop, raised)[0]
+        return t0, math.sqrt(sd**2 + (0.5 * (t0 - t_short)) ** 2 + (t0 - t_raised) ** 2), chi2
 
     try:
-        t0, sd, chi2 = at(end)
-        powers = (3,)
+        t_c, sd_c, chi2 = timed(end, _power_columns((3,), exposure))
         if chi2 > CUBIC_MISFIT:          # a slow rise: the cubic does not describe it
-            t4, sd4, chi4 = at(end, (3, 4))
+            t4, sd4, chi4 = timed(end, _power_columns((3, 4), exposure))
             if chi4 < 0.5 * chi2:
-                t0, sd, powers = t4, sd4, (3, 4)
-        t_short, _, _ = at(lift + max((end - lift) * 2 // 3, 4), powers)
-        # the risen foot may be off by as much as the standing one wandered (the links turning
-        # about it, the ground line), and at least by the markers' floor
-        raised = np.where(np.arange(len(t)) >= lift, height + max(floor_m, wander), height)
-        t_raised, _, _ = at(end, powers, raised)
+                t_c, sd_c = t4, sd4
+        if rise_shape is None:
+            return _Takeoff(t_c, sd_c, t_c, sd_c)
+        flight_end = min(limit, lift + int(round(FLIGHT_FIT_S / dt)))
+        t_s, sd_s, _ = timed(flight_end, _shape_columns(rise_shape, exposure))
     except ValueError:
         raise MeasurementError(f"{path}: too few frames around the take-off to measure it") \
             from None
-    return t0, math.sqrt(sd**2 + (0.5 * (t0 - t_short)) ** 2 + (t0 - t_raised) ** 2)
+    return _Takeoff(t_s, sd_s, t_c, sd_c)
 
 
 def _segments(valid: np.ndarray, min_len: int = 5) -> list[tuple[int, int]]:
@@ -399,6 +454,7 @@ def free_fall_miss(a_mps2: float, sd_mps2: float) -> float:
 def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: int,
             scale_sd_rel: float = 0.0, tolerance_rad: float = math.radians(1.0),
             exposure_s: float | None = None, position_floor_m: float = 0.0,
+            rise_shape: Callable[[np.ndarray], np.ndarray] | None = None,
             path: str = "video") -> Kinematics:
     """Measure the kinematics and events from calibrated joint positions.
 
@@ -417,6 +473,11 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     position_floor_m
         The markers' systematic error (m): no noise level used for the events is taken
         smaller (still frames of a lossy codec show next to no noise).
+    rise_shape
+        The foot's height (m) τ s after the take-off of the model fitted to the knee angle
+        (:meth:`pipeline.fit.FitResult.foot_rise`, zero for τ ≤ 0): the take-off is then the
+        onset of that shape in the measured foot height; without it, of a cubic (see
+        :func:`_fit_takeoff`). ``takeoff_onset_time_s`` is the cubic's either way.
 
     A robot whose foot never leaves the ground gets a result too: the release, the charged
     angle and the largest knee angle reached, no take-off (``no_takeoff_reason`` says why;
@@ -458,12 +519,14 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     knee_gap = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2))
     stops = [int((a + b) // 2) for a, b in _segments(knee_gap, min_len=1) if a > k_r]
     try:
-        t_to, sd_to = _fit_takeoff(t, foot, foot_noise, k_r, path, leg_length_m=2 * L,
-                                   floor_m=position_floor_m, exposure=exposure, stops=stops)
+        timing = _fit_takeoff(t, foot, foot_noise, k_r, path, leg_length_m=2 * L,
+                              floor_m=position_floor_m, exposure=exposure, stops=stops,
+                              rise_shape=rise_shape)
     except NoTakeoff as exc:
         return _stance_only(world, t, theta, static_frames, (t_r, sd_r), exposure, spec,
                             ang_floor=max((1e-6) ** 2, (0.5 * position_floor_m / L) ** 2),
                             reason=str(exc).split(": ", 1)[-1])
+    t_to, sd_to = timing.time_s, timing.sd_s
     if not t_r < t_to:
         raise MeasurementError(f"{path}: the take-off found ({t_to:.4f} s) is not after the "
                                f"release ({t_r:.4f} s)")
@@ -579,7 +642,8 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         knee_difference_deg=float(diff),
         classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
         exposure_s=exposure, stop_frames=tuple(stops), smoothers=smoothers,
-        ground_reaction_time_s=t_grf, ground_reaction_sd_s=t_grf_sd)
+        ground_reaction_time_s=t_grf, ground_reaction_sd_s=t_grf_sd,
+        takeoff_onset_time_s=timing.onset_time_s, takeoff_onset_sd_s=timing.onset_sd_s)
 
 
 def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_frames: int,

@@ -30,22 +30,20 @@ import math as _math  # noqa: E402
 import numpy as _np  # noqa: E402
 
 
-def measure_source(source, spec, *, camera=None, static_frames=None):
-    """track → calibrate → measure, as the analysis does (for the stage tests)."""
-    from pipeline.calibrate import calibrate_plane
-    from pipeline.kinematics import measure
+def measure_trial(source, spec, *, camera=None):
+    """track → calibrate → measure → fit → the take-off again, as the analysis does:
+    ``(tracks, pipeline.analysis.Measured)``."""
+    from pipeline.analysis import measure_tracks
     from pipeline.tracking import track
 
-    tracks = track(source)
-    pos = tracks.positions()
-    plane = calibrate_plane(pos, spec, camera=camera, static_frames=static_frames,
-                            path=str(source.path))
-    exposure = tracks.exposure_frames / tracks.fps if _math.isfinite(tracks.exposure_frames) \
-        else None
-    kin = measure(plane.to_world(pos), fps=tracks.fps, spec=spec,
-                  static_frames=plane.static_frames, scale_sd_rel=plane.scale_sd_rel,
-                  exposure_s=exposure, path=str(source.path))
-    return tracks, plane, kin
+    tracks = track(source, knees_pass=not spec.knee_stop)
+    return tracks, measure_tracks(tracks, source.path, spec, camera=camera)
+
+
+def measure_source(source, spec, *, camera=None):
+    """:func:`measure_trial`'s ``(tracks, plane, kinematics)`` (for the stage tests)."""
+    tracks, m = measure_trial(source, spec, camera=camera)
+    return tracks, m.plane, m.kinematics
 
 
 class NoisyFrames:

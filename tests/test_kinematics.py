@@ -3,12 +3,12 @@ import math
 
 import numpy as np
 import pytest
-from conftest import measure_source
+from conftest import measure_source, measure_trial
 
 from pipeline import G_MPS2
 from pipeline import columns as col
 from pipeline.calibrate import load_camera
-from pipeline.errors import MeasurementError, PipelineError
+from pipeline.errors import MeasurementError
 from pipeline.kinematics import centre_of_mass, compare_velocity_estimates, knee_angles
 from pipeline.model.linkage import Linkage
 from pipeline.render import FrameRenderer, RenderedClip, default_camera, trial_motion
@@ -109,12 +109,22 @@ def test_geometry_of_knee_angle_and_centre_of_mass(samples, demonstrator):
 
 
 def test_a_robot_that_never_takes_off(demonstrator):
+    """A spring too weak to lift the robot: a result, not an error — the release (from the
+    model fitted to the knee angle, as reported), and the largest knee angle the clip shows
+    (the truth within 2 sd and 0.05°)."""
     weak = demonstrator.replace(stiffness_per_knee_Nm_per_rad=0.05)
     motion = trial_motion(weak, charged_angle_rad=math.radians(25), release_time_s=0.02,
                           end_time_s=0.3)
     clip = RenderedClip(FrameRenderer(motion, default_camera(), seed=1), 250, name="weak.mp4")
-    with pytest.raises(MeasurementError, match=r"weak.mp4: no take-off: the foot never leaves"):
-        measure_source(clip, weak)
+    _, m = measure_trial(clip, weak)
+    kin = m.kinematics
+    assert not kin.took_off and kin.classification == "no take-off"
+    assert "the foot never leaves the ground" in kin.no_takeoff_reason
+    assert math.isnan(kin.takeoff_time_s) and math.isnan(kin.takeoff_com_vy_mps)
+    assert abs(m.fit.release_time_s * 1000.0 - 20.0) <= 0.15
+    shown = motion.state(np.arange(250) / 1000.0)[col.KNEE_ANGLE].max()
+    err = kin.max_knee_angle_rad - shown
+    assert abs(err) <= min(2 * kin.max_knee_angle_sd_rad, math.radians(0.05))
 
 
 def test_a_robot_that_never_moves(demonstrator):
@@ -127,18 +137,16 @@ def test_a_robot_that_never_moves(demonstrator):
 
 def test_markers_at_the_edge_or_leaving_the_view(demonstrator):
     from pipeline.camera import Camera
+    from pipeline.errors import TrackingError
 
     motion = trial_motion(demonstrator, charged_angle_rad=math.radians(25),
                           release_time_s=0.02, end_time_s=0.2)
-    # the robot stands 6 px from the bottom edge: the lower markers are cut off (the foot's
-    # window does not fit, so the robot search may settle on dark blobs of the drawing: then
-    # their "flight" is no free fall)
+    # the foot marker's edge a pixel from the bottom of the image (its surround beyond it):
+    # not measured (never the centre of a cut disc)
     cam = Camera(640, 480, 450.0, (319.5, 473.0), focal_px=800.0)
     clip = RenderedClip(FrameRenderer(motion, cam, seed=2), 120, name="edge.mp4")
-    with pytest.raises(PipelineError, match=r"edge.mp4: (marker [AFD] is not tracked in the "
-                                            r"first frames|the foot leaves the view|after the "
-                                            r"take-off the centre of mass accelerates at .* "
-                                            r"not −9.81 \(free fall\))"):
+    with pytest.raises(TrackingError, match=r"edge.mp4: no four markers forming the robot's "
+                                            r"linkage .*cut by the image's edge"):
         measure_source(clip, demonstrator)
     # the top of the view is 0.2 m above the ground: the body leaves it before take-off
     cam = Camera(640, 140, 450.0, (319.5, 120.0), focal_px=800.0)
@@ -151,8 +159,10 @@ def test_markers_at_the_edge_or_leaving_the_view(demonstrator):
 @pytest.mark.parametrize("release_ms", [20.0, 20.37, 20.8])
 def test_release_and_charged_angle_are_unbiased(demonstrator, release_ms):
     """On noise-free footage the release lands within 0.05 frame of the truth and the charged
-    angle within 0.005°, although the calibration's count of still frames runs a few frames
-    past the release (their motion is tiny but not zero)."""
+    angle within 0.01° (what a still pose's markers are off by where the centres fall between
+    pixels, ≤ 0.006 px each: ``test_markers.test_edges_have_no_pixel_locking``, over the 67 px
+    links), although the calibration's count of still frames runs a few frames past the
+    release (their motion is tiny but not zero)."""
     from conftest import blurred_footage
 
     _, clips = blurred_footage(demonstrator, release_time_s=release_ms * 1e-3, exposure_s=0.0)
@@ -161,4 +171,4 @@ def test_release_and_charged_angle_are_unbiased(demonstrator, release_ms):
     assert abs(kin.release_frame - release_ms) < 0.05
     last_still = kin.static_frames - 1                     # exposed before the release
     assert release_ms - 1 <= last_still <= release_ms
-    assert abs(math.degrees(kin.charged_angle_rad) - 25.0) < 0.005
+    assert abs(math.degrees(kin.charged_angle_rad) - 25.0) < 0.01
