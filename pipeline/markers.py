@@ -336,9 +336,11 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
         if not ref > 0:
             return None
         # a surround that changes by more than a tenth of the step from the marker moves the
-        # half-level edge by more than ~0.05 px: such rays are not used
+        # half-level edge by more than ~0.05 px: such rays are not used; a change the same all
+        # round (the outer edge of a narrow backing disc, concentric) moves no centre
         tol = np.maximum(4.0 * noise, 0.1 * rise)
-        flat = np.abs(out1 - out2) <= tol
+        change = out1 - out2
+        flat = np.abs(change - np.median(change[found])) <= tol
         step = np.abs(out1 - out1[geo.next]) <= tol        # the next ray's surround
         ok = found & flat & step & step[geo.prev] & (rise >= 0.4 * ref)
         fitted = _fit_circle(geo.basis, edge, ok, n, radius if radius_known else None)

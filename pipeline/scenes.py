@@ -181,10 +181,11 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
 def _framing(scale: float, charged_deg: float, diameter: float, leave: bool,
              rng: np.random.Generator) -> Camera:
     """A camera square to the robot, the foot near the bottom centre, rolled by up to 2°;
-    tall enough for the early flight, or (``leave``) for about half of it."""
+    tall enough for the early flight, or (``leave``) for the take-off and a few centimetres
+    more (the body then leaves the top of the view early in the flight)."""
     half_width = LINK_M * math.cos(math.radians(charged_deg) / 2) * scale + 2 * diameter + 24
     width = int(math.ceil(2 * half_width / 16)) * 16
-    rise = 0.22 if leave else 0.45            # metres above the foot's rest kept in view
+    rise = 2 * LINK_M + 0.05 if leave else 0.45      # metres above the foot's rest in view
     height = int(math.ceil((rise * scale + 3 * diameter + 30) / 16)) * 16
     origin = (width / 2 - 0.5 + rng.uniform(-4, 4), height - 1.5 * diameter - 12)
     return Camera(width, height, scale, origin, focal_px=2.0 * max(width, height),

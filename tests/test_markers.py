@@ -95,17 +95,22 @@ def test_edges_have_no_pixel_locking():
     assert max(abs(err[frac == f].mean()) for f in np.unique(frac)) <= mk.MARKER_FLOOR_PX
 
 
-def test_a_backing_disc_and_a_ground_line_do_not_pull_the_edges():
+@pytest.mark.parametrize("kind", ["backing", "narrow backing", "line"])
+def test_a_backing_disc_and_a_ground_line_do_not_pull_the_edges(kind):
+    """A backing disc twice the marker's size, one only 1.6 times it (its outer edge 2.4 px
+    beyond the marker's, where the surround is read), a bright ground line through the
+    marker: RMS ≤ 0.03 px, measured from a rough guess of the radius as the robot search
+    does."""
     rng = np.random.default_rng(6)
-    for kind in ("backing", "line"):
-        errors = []
-        for cx, cy in centres(30, rng):
-            kw = dict(backing=12.0) if kind == "backing" else dict(line=(170.0, 4.0))
-            img, _ = patch(cx, cy, r=6.0, rng=rng, link=60.0, link_width=5.0, **kw)
-            c = mk.edge_centre(img, cx - 0.2, cy + 0.3, radius=6.0, polarity=1, noise=1.0,
-                               radius_known=True)
-            errors.append(math.hypot(c.x - cx, c.y - cy))
-        assert rms(errors) <= 0.03, kind
+    r = 4.0 if kind == "narrow backing" else 6.0
+    kw = {"backing": dict(backing=12.0), "narrow backing": dict(backing=6.4),
+          "line": dict(line=(170.0, 4.0))}[kind]
+    errors = []
+    for cx, cy in centres(30, rng):
+        img, _ = patch(cx, cy, r=r, rng=rng, link=60.0, link_width=0.8 * r, **kw)
+        c = mk.edge_centre(img, cx - 0.2, cy + 0.3, radius=1.2 * r, polarity=1, noise=1.0)
+        errors.append(math.hypot(c.x - cx, c.y - cy))
+    assert rms(errors) <= 0.03
 
 
 @pytest.mark.parametrize("smear_radii", [0.75, 1.5, 2.5])
