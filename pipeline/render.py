@@ -619,7 +619,11 @@ class _PyAVWriter:
         self.stream.pix_fmt = "yuv420p"
         # "grain" keeps fine detail: without it the first sub-pixel steps of a marker that
         # starts to move are dropped as noise
-        self.stream.options = {"crf": str(crf), "preset": preset, "tune": "grain"}
+        # a rendered trial must be the same file every time: one thread, and no rate-control
+        # lookahead (with it, libx264 here gives a different bitstream now and then from the
+        # same frames)
+        self.stream.options = {"crf": str(crf), "preset": preset, "tune": "grain",
+                               "threads": "1", "x264-params": "rc-lookahead=0:mbtree=0"}
         self.format = "bgr24" if colour else "gray"
 
     def write(self, frame: np.ndarray) -> None:

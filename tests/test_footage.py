@@ -1,0 +1,65 @@
+"""Acceptance on footage this project did not render: ``../shared/footage/`` (four clips from a
+separate renderer with its own truth; see its README). ``analyse`` runs on each as a user would
+run it — e2 calibrated from its checkerboard photos first — and must measure, without any
+setting chosen for these files:
+
+* e1, e2: take-off knee angle within 0.6°, CoM velocity within 0.5 %, efficiency within 0.005,
+  take-off frame within 0.15;
+* e3 (a 1 cm hop 0.36 s after release): within 1°, 2 % and 0.005;
+* e4: "no take-off" (exit 0, ``summary.json`` with ``"takeoff": null``).
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from pipeline.cli import main
+
+FOOTAGE = Path(__file__).resolve().parents[2] / "shared" / "footage"
+pytestmark = pytest.mark.skipif(not FOOTAGE.is_dir(),
+                                reason=f"the external footage is not here ({FOOTAGE})")
+
+LIMITS = {  # knee angle (deg), CoM velocity (%), efficiency, take-off frame
+    "e1": (0.6, 0.5, 0.005, 0.15),
+    "e2": (0.6, 0.5, 0.005, 0.15),
+    "e3": (1.0, 2.0, 0.005, None),
+}
+
+
+def analyse(name: str, out: Path) -> tuple[int, dict | None, dict]:
+    clip = FOOTAGE / name
+    info = json.loads((clip / "truth.json").read_text())
+    args = [str(clip / info["video"]["file"]), "--robot", str(clip / "robot.toml"),
+            "--fps", str(info["video"]["fps"]), "--out", str(out)]
+    boards = sorted((clip / "checkerboards").glob("*.png"))
+    if boards:
+        camera = out.parent / f"{name}.camera.toml"
+        assert main(["calibrate", *map(str, boards), "--pattern", "9x6", "--square-mm", "30",
+                     "-o", str(camera)]) == 0
+        args += ["--camera", str(camera)]
+    rc = main(args)
+    found = list(out.glob("*/summary.json"))
+    return rc, json.loads(found[0].read_text()) if found else None, info["truth"]
+
+
+@pytest.mark.parametrize("name", sorted(LIMITS))
+def test_takeoff_within_the_targets(tmp_path, name):
+    rc, s, truth = analyse(name, tmp_path / "out")
+    assert rc == 0 and s is not None
+    angle, velocity, efficiency, frame = LIMITS[name]
+    to, tt = s["takeoff"], truth["takeoff"]
+    assert abs(to["knee_angle_deg"] - tt["knee_angle_deg"]) <= angle
+    assert abs(100 * (to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1)) \
+        <= velocity
+    assert abs(s["efficiency"] - truth["efficiency"]) <= efficiency
+    if frame is not None:
+        assert abs(to["frame"] - tt["frame"]) <= frame
+
+
+def test_a_robot_that_never_takes_off_is_a_result(tmp_path, capsys):
+    rc, s, truth = analyse("e4", tmp_path / "out")
+    assert truth["takeoff"] is None
+    assert rc == 0 and s is not None
+    assert s["takeoff"] is None and s["classification"] == "no take-off"
+    assert "no take-off:" in capsys.readouterr().out
