@@ -154,7 +154,7 @@ def main() -> None:
     print(f"1280x800, {args.frames} frames, 1 ms blur; reader: {backend}; best of {args.runs} "
           "alternating runs")
     print(f"{'codec':24}{'decode frames/s':>17}{'tracking frames/s':>19}{'ratio':>7}"
-          f"{'median ratio':>14}  (target >= 0.8)")
+          f"{'median ratio':>14}  (target: >= 0.6 on mp4v, about 1 on H.264)")
     runs = {}
     for codec, label in CODECS:
         clip = folder / f"bench_{args.frames}_{codec}.mp4"

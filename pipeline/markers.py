@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
+from . import layers, rays
 from .errors import TrackingError
 
 __all__ = ["Centre", "MarkerLook", "Candidate", "estimate_noise", "find_candidates",
@@ -241,9 +242,13 @@ def _rays(n: int) -> tuple[np.ndarray, np.ndarray]:
 def _ray_count(radius: float) -> int:
     """Rays about 1.5 px apart along the edge, a multiple of 4 from 32 to 48 (on a small
     marker with wide links a ray beside a link's is dropped with it: 32 keep enough)."""
-    return int(np.clip(4 * round(2.0 * math.pi * radius / 6.0), 32, 48))
+    return min(max(4 * round(2.0 * math.pi * radius / 6.0), 32), 48)
 
 
+ITERATION_ROOM_PX = 2
+"""The edge measurement reads a square this much wider than the rays need, in which its
+estimate may move (by more, it is not the marker near the guess; after a rough first guess
+of the radius and centre, half that radius more)."""
 EDGE_BLUR_PX = 0.5
 """The rays of :func:`edge_centre` read the image smoothed by a Gaussian of this σ (px):
 bilinear interpolation between pixels then follows an edge without a bias that depends on
@@ -251,20 +256,32 @@ where the edge falls between pixels (pixel locking, 0.02–0.03 px on a 12 px ma
 it, a third of that with it; the smoothing is symmetric, so it moves no centre)."""
 
 
+_SMOOTHING = cv2.getGaussianKernel(5, EDGE_BLUR_PX).astype(np.float32)[:, 0]
+"""The Gaussian of :data:`EDGE_BLUR_PX` (5 taps: to 4 σ)."""
+
+
 def _smoothed_crop(frame: np.ndarray, x: float, y: float, half: int, polarity: int):
-    """:func:`_crop` smoothed by :data:`EDGE_BLUR_PX` (for the rays)."""
-    img, ox, oy = _crop(frame, x, y, half, polarity)
-    if img is not None:
-        cv2.GaussianBlur(img, (0, 0), EDGE_BLUR_PX, dst=img, borderType=cv2.BORDER_REPLICATE)
-    return img, ox, oy
+    """:func:`_crop` smoothed by :data:`EDGE_BLUR_PX` (for the rays), in one filtering."""
+    h, w = frame.shape[:2]
+    ix, iy = int(round(x)), int(round(y))
+    x0, y0 = max(ix - half, 0), max(iy - half, 0)
+    x1, y1 = min(ix + half + 1, w), min(iy + half + 1, h)
+    if x1 <= x0 or y1 <= y0:
+        return None, 0.0, 0.0
+    # (a dark marker's crop negated by the filter)
+    img = cv2.sepFilter2D(frame[y0:y1, x0:x1], cv2.CV_32F, _SMOOTHING, polarity * _SMOOTHING,
+                          borderType=cv2.BORDER_REPLICATE)
+    return img, x - x0, y - y0
 
 
 def edge_reach_px(radius: float, smear: tuple[float, float] = (0.0, 0.0)) -> float:
     """How far from a marker's centre (px) :func:`edge_centre` reads the image: the marker,
     its edge and the surround beyond it must lie this far inside the frame (a marker cut by
-    the image's edge has no edge to measure; its centre would be off by a tenth of a pixel)."""
-    return _ray_geometry(_ray_count(radius), round(radius, 2), round(smear[0], 1),
-                         round(smear[1], 1)).reach
+    the image's edge has no edge to measure; its centre would be off by a tenth of a pixel).
+    The surround is read :data:`HALO_PX` beyond the smeared marker and 1.5 px further,
+    interpolated, on the smoothed image."""
+    return (radius + 0.5 * math.hypot(*smear) + HALO_PX + (_FURTHER + 1) * RAY_STEP_PX
+            + 3.0 * EDGE_BLUR_PX + 1.0)
 
 
 def in_view(shape: tuple[int, ...], x: float, y: float, reach: float) -> bool:
@@ -294,7 +311,8 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
                 iterations: int = 3) -> Centre | None:
     """Centre of the disc marker near ``(x, y)`` from its edge along rays.
 
-    Each ray is sampled every half pixel (bilinear). The marker's level is the mean within a
+    Each ray is sampled every half pixel (bilinear) on the image smoothed by
+    :data:`EDGE_BLUR_PX` (the loops are compiled: :mod:`pipeline.rays`). The marker's level is the mean within a
     pixel of the centre; the level beyond the edge is read on the same ray just outside the
     marker's outer boundary (the edge plus half the ``smear`` along the ray, plus
     :data:`HALO_PX`); the edge is where the ray first falls half-way between the two. A ray is
@@ -302,12 +320,12 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
     (the first frame's, when known), or when the surround is not uniform: along the ray over
     1.5 px, and between neighbouring rays (a link's side, another marker). A circle fitted to
     the edges (radius and centre, linear least squares) moves the estimate; this is repeated
-    up to ``iterations`` times, until it moves by less than 0.1 px (the fit from 0.1 px
-    off is then good to about 0.1²/(2·radius)). When the usable edges lie on one side only
+    up to ``iterations`` times, until it moves by less than :data:`pipeline.rays.SETTLED_PX`
+    (within :data:`ITERATION_ROOM_PX` of the guess). When the usable edges lie on one side only
     (a marker on the ground line, among its links) and ``radius_known``, the circle keeps
     ``radius``; when it is not known (a first guess, off by up to about half itself), the rays
     are first sized and centred on every edge found on them. An edge far off the fitted circle
-    (:data:`EDGE_OUTLIER_SIGMAS`) is left out and the circle fitted again. Returns ``None``
+    (:data:`pipeline.rays.OUTLIER_SIGMAS`) is left out and the circle fitted again. Returns ``None``
     when fewer than a quarter of the rays (and fewer than 6) are usable, when they do not pin
     the centre, or when the marker and its surround do not lie wholly inside the frame
     (:func:`edge_reach_px`).
@@ -317,91 +335,30 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
     :func:`smear_centre`.
     """
     cx, cy = float(x), float(y)
+    room = ITERATION_ROOM_PX
     if not radius_known:   # size and centre the rays on the marker's steepest edges first
         got = _rough_centre(frame, cx, cy, radius, polarity)
         if got is None:
             return None
         cx, cy, radius = got          # measured on every edge found: known well enough
         radius_known = True
-    n = _ray_count(radius)
-    geo = _ray_geometry(n, round(radius, 2), round(smear[0], 1), round(smear[1], 1))
-    result = None
-    for _ in range(max(iterations, 1)):
-        got = _ray_edges(frame, cx, cy, radius, polarity, geo)
-        if got is None:
-            return None
-        edge, found, out1, out2, inside = got
-        rise = inside - out1
-        ref = contrast if contrast is not None else float(np.median(rise[found]))
-        if not ref > 0:
-            return None
-        # a surround that changes by more than a tenth of the step from the marker moves the
-        # half-level edge by more than ~0.05 px: such rays are not used; a change the same all
-        # round (the outer edge of a narrow backing disc, concentric) moves no centre
-        tol = np.maximum(4.0 * noise, 0.1 * rise)
-        change = out1 - out2
-        flat = np.abs(change - np.median(change[found])) <= tol
-        step = np.abs(out1 - out1[geo.next]) <= tol        # the next ray's surround
-        ok = found & flat & step & step[geo.prev] & (rise >= 0.4 * ref)
-        fitted = _fit_circle(geo.basis, edge, ok, n, radius if radius_known else None)
-        if fitted is None:
-            return None
-        a0, dx, dy, miss = fitted
-        # an edge off the circle by more than the others' scatter allows was moved by what the
-        # surround tests could not see (a ground line or a link edge just beyond the marker's)
-        spread = 1.4826 * float(np.median(np.abs(miss[ok])))
-        odd = ok & (np.abs(miss) > max(EDGE_OUTLIER_SIGMAS * spread, EDGE_OUTLIER_MIN_PX))
-        if odd.any():
-            ok &= ~odd
-            fitted = _fit_circle(geo.basis, edge, ok, n, radius if radius_known else None)
-            if fitted is None:
-                return None
-            a0, dx, dy, miss = fitted
-        used = int(np.count_nonzero(ok))
-        cx, cy = cx + dx, cy + dy
-        surround = float(out1[ok].mean())
-        result = Centre(cx, cy, inside - surround, polarity * surround, a0, used,
-                        edge_rms_px=float(np.sqrt(np.mean(miss[ok] ** 2))))
-        if dx * dx + dy * dy < 0.01:    # the edges from 0.1 px off miss by ~0.1²/2r: done
-            break
-    return result
-
-
-EDGE_OUTLIER_SIGMAS = 4.0
-"""An edge further off the fitted circle than this many robust σ of the edges' distances
-from it ..."""
-EDGE_OUTLIER_MIN_PX = 0.1
-"""... and than this (px) is left out, and the circle fitted again."""
-
-
-def _fit_circle(basis: np.ndarray, edge: np.ndarray, ok: np.ndarray, n: int,
-                radius: float | None):
-    """The circle through the edges of the rays ``ok``, linearised about the rays' centre:
-    ``(radius, dx, dy, miss)`` with ``miss`` every ray's edge minus the circle's; with a known
-    ``radius``, the centre alone where the edges lie on one side only. ``None`` if too few
-    rays are usable or they do not pin the centre."""
-    used = int(np.count_nonzero(ok))
-    if used < max(6, n // 4):
+        room += int(math.ceil(0.5 * radius))     # (but the centre only to half of it)
+    geo = _geometry(radius, math.hypot(*smear))
+    reach = edge_reach_px(radius, smear)
+    if not in_view(frame.shape, cx, cy, reach):
         return None
-    b = basis[:, ok]
-    e = edge[ok]
-    s1, sc, ss = float(used), *b[1:].sum(axis=1).tolist()
-    (scc, scs), (_, sss) = (b[1:] @ b[1:].T).tolist()
-    e0, ec, es = (b @ e).tolist()
-    # the edges' directions about their mean: do they pin the centre and the radius apart?
-    mc, ms = sc / used, ss / used
-    if _low_eigenvalue(scc - used * mc * mc, scs - used * mc * ms, sss - used * ms * ms) \
-            >= 0.15 * used:
-        a0, dx, dy = _solve3(((s1, sc, ss), (sc, scc, scs), (ss, scs, sss)), (e0, ec, es))
-    elif radius is not None and _low_eigenvalue(scc, scs, sss) >= 0.15 * used:
-        # edges on one side only (a marker on the ground line, in its links): the known
-        # radius pins the centre
-        det = scc * sss - scs * scs
-        bx, by = ec - radius * sc, es - radius * ss
-        a0, dx, dy = radius, (sss * bx - scs * by) / det, (scc * by - scs * bx) / det
-    else:
-        return None                              # the edges do not surround the centre
-    return a0, dx, dy, edge - (a0 + dx * basis[1] + dy * basis[2])
+    # the smoothed image about the guess, wide enough for the estimate to move by `room`
+    img, ox, oy = _smoothed_crop(frame, cx, cy, int(math.ceil(reach)) + room, polarity)
+    x0, y0 = cx - ox, cy - oy                    # the crop's origin in the frame
+    # (the estimate keeps its surround inside the crop, so inside the frame)
+    fitted, x1, y1, a0, used, surround, rms, inside = rays.edge_centre(
+        img, ox, oy, reach, geo.cos, geo.sin, float(smear[0]), float(smear[1]), radius,
+        HALO_PX, geo.first, _FURTHER, RAY_STEP_PX, geo.samples, noise,
+        -1.0 if contrast is None else contrast, radius_known, iterations)
+    if not fitted:
+        return None
+    return Centre(x0 + x1, y0 + y1, inside - surround, polarity * surround, a0, used,
+                  edge_rms_px=rms)
 
 
 def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity: int
@@ -411,26 +368,12 @@ def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity
     repeated until it settles (at most 4 times)."""
     for _ in range(4):
         n = _ray_count(radius)
-        geo = _ray_geometry(n, round(2.0 * radius, 2), 0.0, 0.0)
+        geo = _geometry(2.0 * radius, n=n)
         img, ox, oy = _smoothed_crop(frame, x, y, geo.half, polarity)
         if img is None:
             return None
-        prof = cv2.remap(img, geo.x + np.float32(ox), geo.y + np.float32(oy), cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=math.nan)
-        # the fall over one pixel at samples 1, 2, ... (none beyond the frame's edge)
-        drop = np.nan_to_num(prof[:, :-2] - prof[:, 2:], nan=-1e9)
-        drop[:, :max(int(0.3 * radius / RAY_STEP_PX), 1) - 1] = -1e9
-        k = np.argmax(drop, axis=1)
-        rows = geo.rows
-        peak = drop[rows, k]
-        ok = peak > 0.25 * np.max(peak)
-        inner = (k > 0) & (k < drop.shape[1] - 1)
-        ok &= inner
-        kk = np.clip(k, 1, drop.shape[1] - 2)
-        a, b, c = drop[rows, kk - 1], peak, drop[rows, kk + 1]
-        curve = a - 2.0 * b + c
-        shift = np.where(ok & (curve < 0), 0.5 * (a - c) / np.where(curve < 0, curve, -1.0), 0.0)
-        edge = (k + 1 + np.clip(shift, -0.5, 0.5)) * RAY_STEP_PX
+        edge, ok = rays.steepest_edges(img, ox, oy, geo.cos, geo.sin, RAY_STEP_PX,
+                                       geo.samples, max(int(0.3 * radius / RAY_STEP_PX), 1))
         step = _circle_step(geo.basis[:, ok], edge[ok])
         if step is None or not 0.5 <= step[0] <= 2.0 * radius:
             return None
@@ -441,31 +384,6 @@ def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity
         if settled:
             break
     return x, y, radius
-
-
-def _ray_edges(frame: np.ndarray, cx: float, cy: float, radius: float, polarity: int,
-               geo: "_RayGeometry"):
-    """The rays' profiles about ``(cx, cy)`` and their edges: ``edge, found, out1, out2,
-    inside`` (see :func:`_edges`), or None if the rays leave the frame or find no edge. Where
-    an edge lies off the expected ``radius`` (a poor guess of the centre or the radius), its
-    ray's surround is read again, beyond the edge found on it."""
-    if not in_view(frame.shape, cx, cy, geo.reach):
-        return None
-    img, ox, oy = _smoothed_crop(frame, cx, cy, geo.half, polarity)
-    if img is None:
-        return None
-    prof = cv2.remap(img, geo.x + np.float32(ox), geo.y + np.float32(oy), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=math.nan)
-    inside = float(prof[:, :3].sum()) / (3 * len(prof))    # within a pixel of the centre
-    edge, found, out1, out2 = _edges(prof, inside, geo.far, geo)
-    if not found.any():
-        return None
-    if np.any(np.abs(edge[found] - radius) > 0.3):
-        at = np.where(found, edge / RAY_STEP_PX + geo.beyond, geo.far)
-        edge, found, out1, out2 = _edges(prof, inside, at, geo)
-        if not found.any():
-            return None
-    return edge, found, out1, out2, inside
 
 
 def _circle_step(basis: np.ndarray, edge: np.ndarray):
@@ -479,180 +397,42 @@ def _circle_step(basis: np.ndarray, edge: np.ndarray):
     return np.linalg.solve(normal, basis @ edge)
 
 
-def _low_eigenvalue(a: float, b: float, c: float) -> float:
-    """The smaller eigenvalue of the symmetric 2×2 matrix ``[[a, b], [b, c]]``."""
-    return 0.5 * (a + c) - math.sqrt(0.25 * (a - c) ** 2 + b * b)
-
-
-def _solve3(m, v) -> tuple[float, float, float]:
-    """The solution of the symmetric 3×3 system ``m x = v`` (Cramer's rule, plain floats)."""
-    (a, b, c), (_, d, e), (_, _, f) = m
-    co = (d * f - e * e, c * e - b * f, b * e - c * d)
-    det = a * co[0] + b * co[1] + c * co[2]
-    x = (v[0] * co[0] + v[1] * co[1] + v[2] * co[2]) / det
-    y = (v[0] * co[1] + v[1] * (a * f - c * c) + v[2] * (b * c - a * e)) / det
-    z = (v[0] * co[2] + v[1] * (b * c - a * e) + v[2] * (a * d - b * b)) / det
-    return x, y, z
-
-
 @dataclass(frozen=True, eq=False)
 class _RayGeometry:
-    """Sample points of the rays of :func:`edge_centre` (relative to the centre, px), and
-    where each ray's surround is read (in samples)."""
+    """The rays of :func:`edge_centre`: ``n`` directions, ``samples`` samples every
+    :data:`RAY_STEP_PX` from the centre."""
 
-    x: np.ndarray              # (n, samples) float32
-    y: np.ndarray
+    cos: np.ndarray            # (n,)
+    sin: np.ndarray
+    samples: int
     basis: np.ndarray          # (3, n): 1, cos, sin
-    far: np.ndarray            # (n,) the expected edge plus `beyond`, in samples
-    beyond: np.ndarray         # (n,) from the edge to the surround, in samples
     half: int                  # half size of the square the rays lie in
-    reach: float               # the farthest the measurement reads from the centre (px)
     first: int                 # the first sample searched for the edge
-    rows: np.ndarray
-    prev: np.ndarray
-    next: np.ndarray
 
 
 @functools.lru_cache(maxsize=256)
-def _ray_geometry(n: int, radius: float, sx: float, sy: float) -> _RayGeometry:
+def _ray_geometry(n: int, radius: float, samples: int) -> _RayGeometry:
     cos, sin = _rays(n)
-    b = math.hypot(sx, sy)
-    along = np.abs(cos * sx + sin * sy) / b if b > 0 else np.zeros(n)
-    beyond = (0.5 * b * along + HALO_PX) / RAY_STEP_PX
-    far = radius / RAY_STEP_PX + beyond
-    rho = np.arange(0.0, float(np.max(far)) + 3.0 / RAY_STEP_PX + 2.0) * RAY_STEP_PX
-    k = np.arange(n)
-    # the surround is read up to 1.5 px beyond `far`, interpolated, on the smoothed image
-    reach = (float(np.max(far)) + _FURTHER + 1) * RAY_STEP_PX + 3.0 * EDGE_BLUR_PX + 1.0
-    return _RayGeometry((cos[:, None] * rho).astype(np.float32),
-                        (sin[:, None] * rho).astype(np.float32),
-                        np.stack([np.ones(n), cos, sin]), far, beyond,
-                        int(math.ceil(rho[-1])) + 2, reach, max(int(0.3 * radius / RAY_STEP_PX), 1),
-                        k, (k - 1) % n, (k + 1) % n)
+    return _RayGeometry(cos, sin, samples, np.stack([np.ones(n), cos, sin]),
+                        int(math.ceil((samples - 1) * RAY_STEP_PX)) + 2,
+                        max(int(0.3 * radius / RAY_STEP_PX), 1))
+
+
+def _geometry(radius: float, smear_px: float = 0.0, n: int | None = None) -> _RayGeometry:
+    """``n`` rays (by default :func:`_ray_count`) for a marker of ``radius`` smeared by
+    ``smear_px``, long enough to read its surround (and 3 px more)."""
+    n = n or _ray_count(radius)
+    far = (radius + 0.5 * smear_px + HALO_PX) / RAY_STEP_PX
+    return _ray_geometry(n, round(radius, 1), int(math.ceil(far + 3.0 / RAY_STEP_PX)) + 3)
 
 
 _FURTHER = int(round(1.5 / RAY_STEP_PX))
 """The surround's second reading, 1.5 px beyond the first (in samples)."""
 
 
-def _edges(prof: np.ndarray, inside: float, at: np.ndarray, geo: _RayGeometry):
-    """Half-level edges (px from the centre) of the ray profiles ``prof`` with the surround
-    read at sample ``at`` of each ray (and 1.5 px further): ``edge, found, out1, out2``."""
-    rows = geo.rows
-    at = np.clip(at, 0.0, prof.shape[1] - 2.0 - _FURTHER)
-    j = at.astype(np.intp)
-    w = (at - j).astype(np.float32)
-    a, b = prof[rows, j], prof[rows, j + 1]
-    out1 = a + (b - a) * w
-    a, b = prof[rows, j + _FURTHER], prof[rows, j + _FURTHER + 1]
-    out2 = a + (b - a) * w
-    level = 0.5 * (inside + out1)
-    below = prof < level[:, None]
-    below[:, :geo.first] = False
-    k = np.argmax(below, axis=1)
-    found = below[rows, k]
-    k = np.maximum(k, 1)
-    p0, p1 = prof[rows, k - 1], prof[rows, k - 0]
-    drop = p0 - p1
-    found &= drop > 0
-    cross = k - 1 + (p0 - level) / np.where(found, drop, 1.0)     # in samples
-    # the edge from the area under the ray's profile, scaled from the surround (0) to the
-    # marker's level (1), from as far inside the crossing as the surround is read outside it:
-    # unlike the crossing itself, this does not depend on where the edge falls between pixels
-    lo = np.clip(np.ceil(2.0 * cross - at), geo.first, at)
-    rise = inside - out1
-    frac = (prof - out1[:, None]) / np.where(found & (rise > 0), rise, 1.0)[:, None]
-    samples = np.arange(prof.shape[1])
-    inside_span = (samples[None, :] >= lo[:, None]) & (samples[None, :] < at[:, None])
-    area = np.where(inside_span, 0.5 * (frac + np.roll(frac, -1, axis=1)), 0.0).sum(axis=1)
-    edge = (lo + area) * RAY_STEP_PX
-    found &= np.isfinite(edge)
-    return edge, found, out1, out2
-
-
 # ------------------------------------------------------------------------------------------
 # the smear model
 # ------------------------------------------------------------------------------------------
-_ACROSS = np.array([-0.375, -0.125, 0.125, 0.375])
-"""Sub-samples of a pixel across the motion (along it, the pixel widens the smear)."""
-_BIG = 1e9
-
-
-def _overlap(lo1, hi1, lo2, hi2):
-    return np.maximum(np.minimum(hi1, hi2) - np.maximum(lo1, lo2), 0.0)
-
-
-def _disc_interval(qpar, qper, r):
-    """Shifts ``u`` along the motion for which a disc of radius ``r`` at ``u`` covers the
-    point at ``(qpar, qper)`` from the centre (an interval; empty as ``[0, 0]``)."""
-    h = np.sqrt(np.maximum(r * r - qper * qper, 0.0))
-    inside = h > 0
-    return np.where(inside, qpar - h, 0.0), np.where(inside, qpar + h, 0.0)
-
-
-def _strip_interval(qpar, qper, e, n, d, width):
-    """Shifts ``u`` for which the band of ``width`` from the centre along ``d`` covers the
-    point (the band ends at the joint; its part under the marker is taken off by the caller)."""
-    qd = qpar * (e @ d) + qper * (n @ d)
-    qx = qpar * (e[0] * d[1] - e[1] * d[0]) + qper * (n[0] * d[1] - n[1] * d[0])
-    ed, ex = float(e @ d), float(e[0] * d[1] - e[1] * d[0])
-    if abs(ed) < 1e-9:                     # moving across the band: its end does not move
-        lo1 = np.where(qd >= 0, -_BIG, _BIG)
-        hi1 = np.full_like(qd, _BIG)
-    elif ed > 0:
-        lo1, hi1 = np.full_like(qd, -_BIG), qd / ed
-    else:
-        lo1, hi1 = qd / ed, np.full_like(qd, _BIG)
-    if abs(ex) < 1e-9:                     # moving along the band
-        lo2 = np.where(np.abs(qx) <= 0.5 * width, -_BIG, _BIG)
-        hi2 = np.full_like(qx, _BIG)
-    else:
-        mid, hw = qx / ex, 0.5 * width / abs(ex)
-        lo2, hi2 = mid - hw, mid + hw
-    return np.maximum(lo1, lo2), np.minimum(hi1, hi2)
-
-
-def _layers(px: np.ndarray, py: np.ndarray, cx: np.ndarray, cy: np.ndarray, e: np.ndarray,
-            b: np.ndarray, look: MarkerLook, links: Sequence[np.ndarray]) -> list[np.ndarray]:
-    """Fraction of the exposure for which each co-moving layer covers each pixel: the marker
-    disc, the backing ring (if any) and each link, in that order; for ``P`` sets of centre
-    ``(cx, cy)`` and smear length ``b`` at once (arrays of shape ``(P,)``; results ``(P, N)``
-    for ``N`` pixels).
-
-    The layers translate by ``b`` along the unit vector ``e`` during the exposure; a pixel is
-    a box one pixel long along ``e`` (which widens the smear to √(b² + 1)) and four
-    sub-samples across it.
-    """
-    n = np.array([-e[1], e[0]])
-    dx, dy = px[None, :] - cx[:, None], py[None, :] - cy[:, None]
-    qpar = (dx * e[0] + dy * e[1])[..., None]                  # (P, N, 1)
-    qper = (dx * n[0] + dy * n[1])[..., None] + _ACROSS          # (P, N, 4)
-    half = 0.5 * np.sqrt(b * b + 1.0)[:, None, None]
-    scale = 0.5 / half
-    lo, hi = _disc_interval(qpar, qper, look.radius_px)
-    out = [(_overlap(lo, hi, -half, half) * scale).mean(axis=-1)]
-    occluder = (lo, hi)
-    if look.backing_radius_px is not None:
-        blo, bhi = _disc_interval(qpar, qper, look.backing_radius_px)
-        out.append((_overlap(blo, bhi, -half, half) * scale).mean(axis=-1) - out[0])
-        occluder = (blo, bhi)
-    strips = []
-    for d, width in zip(links, look.link_widths_px):
-        slo, shi = _strip_interval(qpar, qper, e, n, d, width)
-        slo, shi = np.maximum(slo, -half), np.minimum(shi, half)
-        strips.append((slo, np.maximum(shi, slo)))
-    seen = [hi_ - lo_ - _overlap(lo_, hi_, *occluder) for lo_, hi_ in strips]
-    # where links overlap each other (near the joint, or legs folded together), each gets half
-    for i, j in itertools.combinations(range(len(strips)), 2):
-        lo = np.maximum(strips[i][0], strips[j][0])
-        hi = np.maximum(np.minimum(strips[i][1], strips[j][1]), lo)
-        both = 0.5 * (hi - lo - _overlap(lo, hi, *occluder))
-        seen[i] = seen[i] - both
-        seen[j] = seen[j] - both
-    out.extend((v * scale).mean(axis=-1) for v in seen)
-    return out
-
-
 class _LayerModel:
     """The pixels around a smeared marker and the exposure-averaged layer model of them."""
 
@@ -677,30 +457,28 @@ class _LayerModel:
         self.px, self.py, self.z = px[near], py[near], img.ravel()[near].astype(np.float64)
         if background is not None:      # the scene without the robot, where it is known
             bg = background[self.py.astype(np.intp), self.px.astype(np.intp)].astype(np.float64)
-            self.ground_columns = (bg * look.polarity, np.ones_like(bg))
+            self.ground_columns = np.stack([bg * look.polarity, np.ones_like(bg)])
         else:                           # a level and its slopes
-            self.ground_columns = (np.ones_like(self.z), (self.px - x) / reach,
-                                   (self.py - y) / reach)
-        self.e, self.look, self.links = e, look, links
+            self.ground_columns = np.stack([np.ones_like(self.z), (self.px - x) / reach,
+                                            (self.py - y) / reach])
+        self.e, self.look = e, look
+        self.links = np.array(links, float).reshape(-1, 2)
 
     def keep(self, mask: np.ndarray) -> None:
         """Fit only the pixels where ``mask`` is true."""
         self.px, self.py, self.z = self.px[mask], self.py[mask], self.z[mask]
-        self.ground_columns = tuple(g[mask] for g in self.ground_columns)
+        self.ground_columns = self.ground_columns[:, mask]
 
     def solve(self, cx: np.ndarray, cy: np.ndarray, b: np.ndarray):
         """Residuals ``(P, N)`` and levels ``(P, k)`` (the ground's: a level and its x and y
         slopes, or a gain on the known background and an offset; then one per layer) for
-        ``P`` sets of centre and smear length (arrays ``(P,)``)."""
-        layers = _layers(self.px, self.py, cx, cy, self.e, b, self.look, self.links)
-        ground = 1.0 - sum(layers)
-        A = np.stack([*(ground * g for g in self.ground_columns), *layers], axis=-1)
-        At = A.transpose(0, 2, 1)
-        normal = At @ A
-        # a layer that misses every pixel (a link out of the window) has no level
-        normal += np.eye(A.shape[-1]) * (1e-9 * np.trace(normal, axis1=1, axis2=2))[:, None, None]
-        levels = np.linalg.solve(normal, (At @ self.z)[..., None])[..., 0]
-        return self.z - (A @ levels[..., None])[..., 0], levels
+        ``P`` sets of centre and smear length (arrays ``(P,)``): see :mod:`pipeline.layers`."""
+        look = self.look
+        return layers.fit_levels(self.px, self.py, self.z, self.ground_columns,
+                                 np.asarray(cx, float), np.asarray(cy, float),
+                                 np.asarray(b, float), float(self.e[0]), float(self.e[1]),
+                                 float(look.radius_px), float(look.backing_radius_px or 0.0),
+                                 self.links, np.array(look.link_widths_px, float))
 
 
 def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
@@ -854,7 +632,7 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
                                                + [0.5] * len(dirs),
                                                [c.x + 2, c.y + 2, 1.5 * c.radius]
                                                + [top] * len(dirs)),
-                        diff_step=1e-3, x_scale=1.0)
+                        diff_step=1e-3, x_scale=1.0, xtol=1e-4, ftol=1e-4)
     look = MarkerLook(float(fit.x[2]), polarity, c.contrast, tuple(map(float, fit.x[3:])),
                       backing)
     return c, look

@@ -52,8 +52,10 @@ B, A, D, F = range(4)
 NEIGHBOURS = ((A, D), (B, F), (B, F), (A, D))
 """The joints each marker's links run to."""
 LIFT_PX = 1.5  # the foot has clearly left the ground (for on_lift)
-EXPOSURE_SAMPLES = 64
-"""Smear fits from which the exposure is measured ..."""
+EXPOSURE_SAMPLES = 16
+"""Smear fits (of markers moving at least :data:`EXPOSURE_MIN_SPEED_PX` per frame) from
+which the exposure is measured ..."""
+EXPOSURE_MIN_SPEED_PX = 1.0
 EXPOSURE_MIN_SAMPLES = 8
 """... and how many it takes before the exposure is used instead of fitted."""
 MIN_CONTRAST_RATIO = 0.4
@@ -191,16 +193,18 @@ class _Exposure:
 
     def __init__(self) -> None:
         self.samples: list[float] = []
-
-    def add(self, smear_px: float, speed_px: float) -> None:
-        if len(self.samples) < EXPOSURE_SAMPLES and math.isfinite(smear_px) and speed_px > 0:
-            self.samples.append(min(smear_px / speed_px, 1.0))
+        self.known: float | None = None
+        """The exposure once it is measured well enough to be used, else ``None``."""
 
     @property
-    def known(self) -> float | None:
-        """The exposure once it is measured well enough to be used, else ``None``."""
-        return float(np.median(self.samples)) if len(self.samples) >= EXPOSURE_MIN_SAMPLES \
-            else None
+    def wanted(self) -> bool:
+        return len(self.samples) < EXPOSURE_SAMPLES
+
+    def add(self, smear_px: float, speed_px: float) -> None:
+        if self.wanted and math.isfinite(smear_px) and speed_px > 0:
+            self.samples.append(min(smear_px / speed_px, 1.0))
+            if len(self.samples) >= EXPOSURE_MIN_SAMPLES:
+                self.known = float(np.median(self.samples))
 
     @property
     def estimate(self) -> float:
@@ -541,7 +545,7 @@ class _Tracker:
             if j != k and math.hypot(c.x - q.x, c.y - q.y) < 2.0 * look.radius_px:
                 return None
         speed = math.hypot(*v)
-        if len(self.exposure.samples) < EXPOSURE_SAMPLES and speed >= 1.0:
+        if self.exposure.wanted and speed >= EXPOSURE_MIN_SPEED_PX:
             if c.edges or exposure is not None:
                 # measured by its edges, or with the smear's length given: the layer model
                 # with the length free measures it

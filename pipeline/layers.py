@@ -1,0 +1,156 @@
+"""The exposure-averaged layer model of a smeared marker, compiled (numba): the inner loops of
+:func:`pipeline.markers.smear_centre`.
+
+The marker disc, its backing disc and its links translate together by ``b`` along the unit
+vector ``e`` during the exposure, over a ground (a known background, or a level and slopes).
+Each pixel is a box one pixel long along ``e`` (which widens the smear to √(b² + 1)) and four
+sub-samples across it; a layer's weight in a pixel is the fraction of the exposure for which
+it covers the pixel (a link's part under the marker or its backing disc is not seen; where
+two links overlap, each gets half). :func:`fit_levels` solves, for each of ``P`` sets of
+centre and smear length, the layers' and the ground's levels by linear least squares and
+returns the residuals: the Gauss–Newton steps of :func:`pipeline.markers.smear_centre` are
+made of these.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+ACROSS = np.array([-0.375, -0.125, 0.125, 0.375])
+"""Sub-samples of a pixel across the motion."""
+_BIG = 1e9
+
+
+@njit(cache=True)
+def _overlap(lo1, hi1, lo2, hi2):
+    return max(min(hi1, hi2) - max(lo1, lo2), 0.0)
+
+
+@njit(cache=True)
+def _disc(qpar, qper, r):
+    """Shifts ``u`` along the motion for which a disc of radius ``r`` at ``u`` covers the
+    point at ``(qpar, qper)`` from the centre (an interval; empty as ``[0, 0]``)."""
+    h2 = r * r - qper * qper
+    if h2 <= 0.0:
+        return 0.0, 0.0
+    h = math.sqrt(h2)
+    return qpar - h, qpar + h
+
+
+@njit(cache=True)
+def _strip(qpar, qper, ed, ex, nd, nx, width):
+    """Shifts ``u`` for which the band of ``width`` from the centre along ``d`` covers the
+    point (the band ends at the joint; its part under the marker is taken off by the caller).
+    ``ed, ex`` are ``e·d`` and ``e×d``; ``nd, nx`` the same for the normal ``n``."""
+    qd = qpar * ed + qper * nd
+    qx = qpar * ex + qper * nx
+    if abs(ed) < 1e-9:                     # moving across the band: its end does not move
+        lo1 = -_BIG if qd >= 0 else _BIG
+        hi1 = _BIG
+    elif ed > 0:
+        lo1, hi1 = -_BIG, qd / ed
+    else:
+        lo1, hi1 = qd / ed, _BIG
+    if abs(ex) < 1e-9:                     # moving along the band
+        lo2 = -_BIG if abs(qx) <= 0.5 * width else _BIG
+        hi2 = _BIG
+    else:
+        mid, hw = qx / ex, 0.5 * width / abs(ex)
+        lo2, hi2 = mid - hw, mid + hw
+    return max(lo1, lo2), min(hi1, hi2)
+
+
+@njit(cache=True)
+def _weights(px, py, cx, cy, e0, e1, b, radius, backing, dirs, widths, out):
+    """The layers' weights in each pixel for one centre and smear length: ``out[:, 0]`` the
+    disc, then the backing disc (if ``backing > 0``), then each link."""
+    n0, n1 = -e1, e0
+    half = 0.5 * math.sqrt(b * b + 1.0)
+    scale = 0.5 / half
+    n_links = len(widths)
+    has_backing = backing > 0.0
+    first_link = 2 if has_backing else 1
+    ed = np.empty(n_links)
+    ex = np.empty(n_links)
+    nd = np.empty(n_links)
+    nx = np.empty(n_links)
+    for j in range(n_links):
+        d0, d1 = dirs[j, 0], dirs[j, 1]
+        ed[j], ex[j] = e0 * d0 + e1 * d1, e0 * d1 - e1 * d0
+        nd[j], nx[j] = n0 * d0 + n1 * d1, n0 * d1 - n1 * d0
+    slo = np.empty(n_links)
+    shi = np.empty(n_links)
+    k = len(ACROSS)
+    for q in range(len(px)):
+        dx, dy = px[q] - cx, py[q] - cy
+        qpar = dx * e0 + dy * e1
+        qper0 = dx * n0 + dy * n1
+        for c in range(out.shape[1]):
+            out[q, c] = 0.0
+        for s in range(k):
+            qper = qper0 + ACROSS[s]
+            lo, hi = _disc(qpar, qper, radius)
+            disc = _overlap(lo, hi, -half, half)
+            out[q, 0] += disc
+            olo, ohi = lo, hi
+            if has_backing:
+                blo, bhi = _disc(qpar, qper, backing)
+                out[q, 1] += _overlap(blo, bhi, -half, half) - disc
+                olo, ohi = blo, bhi
+            for j in range(n_links):
+                a, z = _strip(qpar, qper, ed[j], ex[j], nd[j], nx[j], widths[j])
+                a = max(a, -half)
+                z = max(min(z, half), a)
+                slo[j], shi[j] = a, z
+            for j in range(n_links):
+                out[q, first_link + j] += shi[j] - slo[j] - _overlap(slo[j], shi[j], olo, ohi)
+            # where links overlap each other (near the joint, or legs folded together), each
+            # gets half
+            for i in range(n_links):
+                for j in range(i + 1, n_links):
+                    lo2 = max(slo[i], slo[j])
+                    hi2 = max(min(shi[i], shi[j]), lo2)
+                    both = 0.5 * (hi2 - lo2 - _overlap(lo2, hi2, olo, ohi))
+                    out[q, first_link + i] -= both
+                    out[q, first_link + j] -= both
+        for c in range(out.shape[1]):
+            out[q, c] *= scale / k
+
+
+@njit(cache=True)
+def fit_levels(px, py, z, ground, cx, cy, b, e0, e1, radius, backing, dirs, widths):
+    """For each of the ``P`` sets ``(cx[p], cy[p], b[p])``: the levels of the ground columns
+    (``ground``, ``(m, N)``: each multiplied by the ground's uncovered fraction) and of the
+    layers, by linear least squares over the ``N`` pixels ``(px, py)`` with values ``z``.
+    Returns the residuals ``(P, N)`` and the levels ``(P, m + layers)``."""
+    n_pix = len(px)
+    m = ground.shape[0]
+    n_layers = 1 + (1 if backing > 0.0 else 0) + len(widths)
+    k = m + n_layers
+    n_sets = len(cx)
+    res = np.empty((n_sets, n_pix))
+    levels = np.empty((n_sets, k))
+    w = np.empty((n_pix, n_layers))
+    A = np.empty((n_pix, k))
+    for p in range(n_sets):
+        _weights(px, py, cx[p], cy[p], e0, e1, b[p], radius, backing, dirs, widths, w)
+        for q in range(n_pix):
+            covered = 0.0
+            for c in range(n_layers):
+                covered += w[q, c]
+                A[q, m + c] = w[q, c]
+            for g in range(m):
+                A[q, g] = (1.0 - covered) * ground[g, q]
+        normal = A.T @ A
+        trace = 0.0
+        for c in range(k):
+            trace += normal[c, c]
+        for c in range(k):   # a layer that misses every pixel (a link out of the window)
+            normal[c, c] += 1e-9 * trace
+        lv = np.linalg.solve(normal, A.T @ z)
+        levels[p] = lv
+        res[p] = z - A @ lv
+    return res, levels
