@@ -80,19 +80,21 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
         exposure_s = tracks.exposure_frames / tracks.fps
     world = plane.to_world(pos)
 
-    def measured(rise_shape=None) -> Kinematics:
+    def measured(fitted: FitResult | None = None) -> Kinematics:
         return measure(world, fps=tracks.fps, spec=spec, static_frames=plane.static_frames,
                        scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s,
                        position_floor_m=MARKER_FLOOR_PX * plane.scale_m_per_px,
-                       rise_shape=rise_shape, path=str(video))
+                       rise_shape=fitted.foot_rise(knee_stop=spec.knee_stop) if fitted else None,
+                       model_takeoff=fitted.model_takeoff() if fitted else None,
+                       path=str(video))
 
     # the take-off from the foot's rise as a cubic, the model fitted through it, then the
-    # take-off again from the rise of the fitted model's foot (see kinematics._fit_takeoff)
+    # take-off again: the lift-off from the rise of the fitted model's foot, weighed with the
+    # fitted model's own take-off (see kinematics._fit_takeoff and _with_model)
     kin = measured()
     fitted = fit(kin, spec, path=str(video))
-    rise = fitted.foot_rise(knee_stop=spec.knee_stop) if kin.took_off else None
-    if rise is not None:
-        kin = measured(rise)
+    if kin.took_off and fitted.model.took_off:
+        kin = measured(fitted)
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks, video)
     return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle_rad))
@@ -249,11 +251,19 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                           PipelineWarning, stacklevel=2)
     apart = _disagreement(kin)
     if abs(apart) > GROUND_REACTION_DISAGREES_SD:
-        warnings.warn(f"{video}: the foot leaves the ground {kin.takeoff_time_s * 1e3:.2f} ms "
+        warnings.warn(f"{video}: the foot leaves the ground {kin.lift_time_s * 1e3:.2f} ms "
                       f"in, but the centre of mass reaches −g (the ground stops pushing) at "
                       f"{kin.ground_reaction_time_s * 1e3:.2f} ± "
                       f"{kin.ground_reaction_sd_s * 1e3:.2f} ms: {abs(apart):.1f} sd apart",
                       PipelineWarning, stacklevel=2)
+    apart = _apart(kin.lift_time_s, kin.lift_sd_s, fitted.takeoff_time_s, fitted.takeoff_sd_s)
+    if kin.took_off and abs(apart) > MODEL_DISAGREES_SD:
+        warnings.warn(f"{video}: the foot leaves the ground {kin.lift_time_s * 1e3:.2f} ± "
+                      f"{kin.lift_sd_s * 1e3:.2f} ms in, but the model fitted to the knee "
+                      f"angle at {fitted.takeoff_time_s * 1e3:.2f} ± "
+                      f"{fitted.takeoff_sd_s * 1e3:.3f} ms: {abs(apart):.1f} sd apart (the "
+                      "take-off reported weighs both; does the linkage model describe this "
+                      "robot?)", PipelineWarning, stacklevel=2)
     miss = free_fall_miss(kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2)
     if miss > FREE_FALL_WARN:     # a gross miss was an error in measure
         warnings.warn(f"{video}: after the take-off the centre of mass accelerates at "
@@ -263,16 +273,25 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, images)
 
 
+MODEL_DISAGREES_SD = 4.0
+"""The foot's lift-off and the fitted model's take-off disagree when they lie this many
+combined sds apart: a warning (a slow hop's foot, which rises by a tenth of a pixel in ten
+frames, comes within 3.5)."""
 GROUND_REACTION_DISAGREES_SD = 3.0
 """The foot's lift-off and the ground reaction's end (the CoM reaching −g) disagree when they
 lie this many combined sds apart: a warning."""
 
 
+def _apart(t1: float, sd1: float, t2: float, sd2: float) -> float:
+    """``t1 − t2`` in units of their combined sd (NaN if either is not known)."""
+    sd = math.hypot(sd1, sd2)
+    return (t1 - t2) / sd if sd > 0 else math.nan
+
+
 def _disagreement(kin: Kinematics) -> float:
-    """(lift-off − ground reaction) in units of their combined sd (NaN if either is not
-    known)."""
-    sd = math.hypot(kin.takeoff_sd_s, kin.ground_reaction_sd_s)
-    return (kin.takeoff_time_s - kin.ground_reaction_time_s) / sd if sd > 0 else math.nan
+    """(lift-off − ground reaction) in units of their combined sd."""
+    return _apart(kin.lift_time_s, kin.lift_sd_s, kin.ground_reaction_time_s,
+                  kin.ground_reaction_sd_s)
 
 
 def _pct(measured: float, model: float) -> float:
@@ -344,10 +363,15 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
             "com_vertical_velocity_sd_mps": v_sd,
             "classification": kin.classification,
             "acceleration_time_s": kin.takeoff_time_s - fitted.release_time_s,
-            # the take-off: where the measured foot starts to rise as the fitted model's foot
-            # does; the onset of a cubic rise (no model) is the cross-check
-            "foot_onset_time_s": t0 + kin.takeoff_onset_time_s,
-            "foot_onset_sd_s": kin.takeoff_onset_sd_s,
+            # the take-off: the foot's lift-off (where it starts to rise as the fitted model's
+            # foot does) and the fitted model's take-off, weighed by their inverse variances;
+            # each is kept, with their distance in sds, and the ground reaction's end
+            "lift_time_s": t0 + kin.lift_time_s,
+            "lift_sd_s": kin.lift_sd_s,
+            "model_time_s": t0 + fitted.takeoff_time_s,
+            "model_sd_s": fitted.takeoff_sd_s,
+            "lift_vs_model_sd": _apart(kin.lift_time_s, kin.lift_sd_s, fitted.takeoff_time_s,
+                                       fitted.takeoff_sd_s),
             "ground_reaction_time_s": t0 + kin.ground_reaction_time_s,
             "ground_reaction_sd_s": kin.ground_reaction_sd_s,
             "lift_vs_ground_reaction_sd": _disagreement(kin),

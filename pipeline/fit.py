@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 
 from . import columns as col
 from .errors import FitError
-from .kinematics import Kinematics
+from .kinematics import Kinematics, ModelTakeoff
 from .model.flight import fly
 from .model.linkage import Linkage, LinkageResult, simulate
 from .robot import RobotSpec
@@ -68,6 +68,16 @@ class FitResult:
     success: bool = True
     message: str = ""
     linkage: Linkage | None = field(default=None, repr=False)   # the fitted model's linkage
+    takeoff_time_s: float = math.nan   # the fitted model's take-off (s from the clip's start)
+    takeoff_sd_s: float = math.nan     # ... its sd from the parameters' covariance
+
+    def model_takeoff(self) -> ModelTakeoff | None:
+        """The fitted model's take-off for :func:`pipeline.kinematics.measure` (``None``
+        when it does not leave the ground)."""
+        if not self.model.took_off or not math.isfinite(self.takeoff_sd_s):
+            return None
+        return ModelTakeoff(self.takeoff_time_s, self.takeoff_sd_s,
+                            self.model.takeoff.knee_rate_radps)
 
     def foot_rise(self, *, knee_stop: bool = True, duration_s: float = RISE_DURATION_S
                   ) -> Callable[[np.ndarray], np.ndarray] | None:
@@ -257,10 +267,26 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     fitted = linkage(p)
     model = simulate(fitted, charged_angle_rad=charged0 + p[4])
     rms = float(np.sqrt(np.mean(sol.fun**2))) * noise
+
+    def takeoff_time(q) -> float:
+        """The take-off of the model with parameters ``q`` (s from the clip's start)."""
+        res = simulate(linkage(q), charged_angle_rad=charged0 + q[4], rtol=MODEL_RTOL)
+        return kin.release_time_s + q[3] + res.takeoff.time_s if res.took_off else math.nan
+
+    t_model, t_sd = math.nan, math.nan
+    if model.took_off:
+        t_model = kin.release_time_s + p[3] + model.takeoff.time_s
+        if np.all(np.isfinite(sd)):
+            # the take-off's sd from the parameters' covariance (forward differences)
+            at_p = takeoff_time(p)
+            steps = JAC_STEP * scale
+            grad_t = np.array([(takeoff_time(p + np.eye(len(p))[i] * steps[i]) - at_p)
+                               / steps[i] for i in range(len(p))])
+            t_sd = float(np.sqrt(max(grad_t @ cov @ grad_t, 0.0)))
     return FitResult(
         stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=sd[0] * k0,
         natural_angle_rad=natural(p), natural_angle_sd_rad=natural_sd,
         damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=sd[2],
         release_time_s=kin.release_time_s + p[3], release_sd_s=sd[3],
         rms_residual_rad=rms, n_points=len(tt), model=model, success=bool(sol.success),
-        message=str(sol.message), linkage=fitted)
+        message=str(sol.message), linkage=fitted, takeoff_time_s=t_model, takeoff_sd_s=t_sd)

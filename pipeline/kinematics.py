@@ -11,16 +11,20 @@ Events:
 * **release** — the start of motion, sub-frame: a quadratic-onset fit to the knee angle
   (``θ = θ_c + ½α(t−t_r)² + ⅙β(t−t_r)³`` after ``t_r``);
 * **acceleration start** — the CoM velocity passing 0.5 m/s (the paper's definition);
-* **take-off** — the foot leaving the ground, sub-frame: the foot's acceleration is zero at the
-  instant the ground reaction vanishes, so it starts to rise as ``c₃(t−t₀)³``; the onset of
+* **take-off** — the ground reaction vanishing, sub-frame. The foot's lift-off: its
+  acceleration is zero at that instant, so it starts to rise as ``c₃(t−t₀)³``; the onset of
   the rise of the model fitted to the knee angle (given as ``rise_shape``), or of a cubic, is
-  fitted to the foot height (:func:`_fit_takeoff`). Cross-checks: the cubic's onset, and the
-  instant the stance CoM's acceleration reaches −g (the ground reaction's end);
+  fitted to the foot height (:func:`_fit_takeoff`). Given the fitted model's own take-off
+  (``model_takeoff``), the two are weighed by their inverse variances (:func:`_with_model`).
+  Cross-check: the instant the stance CoM's acceleration reaches −g (the ground reaction's
+  end);
 * **charged knee angle** — the mean over the still frames (exposed wholly before the release);
 * **ballistic take-off velocity** — a parabola with known g fitted to the early-flight CoM,
   evaluated at take-off: an estimate independent of the smoother.
 
-Take-off values carry the timing uncertainty: ``sd² = sd_smoother² + (rate · sd_t)²``.
+Take-off values carry the timing uncertainty: ``sd² = sd_smoother² + (rate · sd_t)²``, and
+the knee angle also the markers' systematic error (``position_floor_m``), which no smoothing
+averages out.
 """
 
 from __future__ import annotations
@@ -44,9 +48,9 @@ from .smoothing import Smoothed, butterworth, central_difference, smooth
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Kinematics", "measure", "knee_angles", "centre_of_mass", "fill_knees", "extend",
-           "raw_series",
-           "compare_velocity_estimates", "free_fall_miss", "ACCELERATION_START_MPS"]
+__all__ = ["Kinematics", "ModelTakeoff", "measure", "knee_angles", "centre_of_mass",
+           "fill_knees", "extend", "raw_series", "compare_velocity_estimates",
+           "free_fall_miss", "ACCELERATION_START_MPS"]
 
 ACCELERATION_START_MPS = 0.5
 B, A, D, F = range(4)
@@ -95,8 +99,8 @@ class Kinematics:
     smoothers: dict = field(default_factory=dict, repr=False)
     ground_reaction_time_s: float = math.nan   # take-off by the CoM reaching −g (cross-check)
     ground_reaction_sd_s: float = math.nan
-    takeoff_onset_time_s: float = math.nan     # the foot's rise onset as a cubic (no model)
-    takeoff_onset_sd_s: float = math.nan
+    lift_time_s: float = math.nan     # the foot's lift-off alone (see measure's model_takeoff)
+    lift_sd_s: float = math.nan
     max_knee_angle_rad: float = math.nan   # the largest knee angle reached before take-off
     max_knee_angle_sd_rad: float = math.nan
     no_takeoff_reason: str | None = None   # set when the robot never leaves the ground
@@ -317,13 +321,23 @@ def _param_sd(fit) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class _Takeoff:
-    """The take-off instant (s) and its sd; and the cubic onset's, which needs no model."""
+class ModelTakeoff:
+    """Where the model fitted to the knee angle leaves the ground: the instant (s from the
+    clip's start), its sd from the fit's parameters, and the knee rate there (rad/s)."""
 
     time_s: float
     sd_s: float
-    onset_time_s: float
-    onset_sd_s: float
+    knee_rate_radps: float
+
+
+@dataclass(frozen=True)
+class _Takeoff:
+    """The take-off instant (s) and its sd; and the foot's lift-off alone."""
+
+    time_s: float
+    sd_s: float
+    foot_time_s: float
+    foot_sd_s: float
 
 
 def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path: str,
@@ -406,7 +420,22 @@ def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path
     except ValueError:
         raise MeasurementError(f"{path}: too few frames around the take-off to measure it") \
             from None
-    return _Takeoff(t_s, sd_s, t_c, sd_c)
+    return _Takeoff(t_s, sd_s, t_s, sd_s)
+
+
+def _with_model(foot: _Takeoff, model: ModelTakeoff, floor_rad: float) -> _Takeoff:
+    """The foot's lift-off and the fitted model's take-off, weighted by their inverse
+    variances. The model's sd counts, beside its parameters', what the markers' systematic
+    error on the knee angle (``floor_rad``) is worth in time at its knee rate: the model is
+    fitted through the whole stance, so it pins the take-off to a few thousandths of a frame
+    where the foot, which rises as τ³, cannot (a slow hop: its foot rises by a tenth of a
+    pixel in the ten frames after it leaves)."""
+    sd_m = math.hypot(model.sd_s, floor_rad / max(abs(model.knee_rate_radps), 1e-9))
+    if not (math.isfinite(model.time_s) and sd_m > 0 and foot.sd_s > 0):
+        return foot
+    w_f, w_m = foot.sd_s ** -2, sd_m ** -2
+    t = (w_f * foot.time_s + w_m * model.time_s) / (w_f + w_m)
+    return _Takeoff(t, (w_f + w_m) ** -0.5, foot.time_s, foot.sd_s)
 
 
 def _segments(valid: np.ndarray, min_len: int = 5) -> list[tuple[int, int]]:
@@ -455,6 +484,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
             scale_sd_rel: float = 0.0, tolerance_rad: float = math.radians(1.0),
             exposure_s: float | None = None, position_floor_m: float = 0.0,
             rise_shape: Callable[[np.ndarray], np.ndarray] | None = None,
+            model_takeoff: ModelTakeoff | None = None,
             path: str = "video") -> Kinematics:
     """Measure the kinematics and events from calibrated joint positions.
 
@@ -477,7 +507,11 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         The foot's height (m) τ s after the take-off of the model fitted to the knee angle
         (:meth:`pipeline.fit.FitResult.foot_rise`, zero for τ ≤ 0): the take-off is then the
         onset of that shape in the measured foot height; without it, of a cubic (see
-        :func:`_fit_takeoff`). ``takeoff_onset_time_s`` is the cubic's either way.
+        :func:`_fit_takeoff`).
+    model_takeoff
+        The take-off of the model fitted to the knee angle: the reported take-off is then
+        the weighted mean of the foot's lift-off and it (see :func:`_with_model`);
+        ``lift_time_s`` keeps the lift-off alone.
 
     A robot whose foot never leaves the ground gets a result too: the release, the charged
     angle and the largest knee angle reached, no take-off (``no_takeoff_reason`` says why;
@@ -525,7 +559,10 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     except NoTakeoff as exc:
         return _stance_only(world, t, theta, static_frames, (t_r, sd_r), exposure, spec,
                             ang_floor=max((1e-6) ** 2, (0.5 * position_floor_m / L) ** 2),
+                            systematic_rad=math.sqrt(2.0) * position_floor_m / L,
                             reason=str(exc).split(": ", 1)[-1])
+    if model_takeoff is not None:
+        timing = _with_model(timing, model_takeoff, math.sqrt(2.0) * position_floor_m / L)
     t_to, sd_to = timing.time_s, timing.sd_s
     if not t_r < t_to:
         raise MeasurementError(f"{path}: the take-off found ({t_to:.4f} s) is not after the "
@@ -599,7 +636,9 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     a_, s_th = theta_seg
     x, P = s_th.at(t_to, t0=a_ * dt)
     th_to = float(x[0])
-    th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2)
+    # the markers' systematic error does not average out over the frames the smoother uses
+    th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2
+                      + (math.sqrt(2.0) * position_floor_m / L) ** 2)
     s_c = smoothers["com_y"]
     x, P = s_c.at(t_to, t0=w0 * dt, side=+1)  # from free fall, whose acceleration is constant
     v_to, a_flight = float(x[1]), float(x[2])
@@ -643,14 +682,15 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
         exposure_s=exposure, stop_frames=tuple(stops), smoothers=smoothers,
         ground_reaction_time_s=t_grf, ground_reaction_sd_s=t_grf_sd,
-        takeoff_onset_time_s=timing.onset_time_s, takeoff_onset_sd_s=timing.onset_sd_s)
+        lift_time_s=timing.foot_time_s, lift_sd_s=timing.foot_sd_s)
 
 
 def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_frames: int,
                  release: tuple[float, float], exposure: float, spec: RobotSpec, *,
-                 ang_floor: float, reason: str) -> Kinematics:
+                 ang_floor: float, systematic_rad: float, reason: str) -> Kinematics:
     """The kinematics of a robot that never leaves the ground: the release, the charged angle,
-    the knee angle smoothed from the release on and the largest reached (with its sd)."""
+    the knee angle smoothed from the release on and the largest reached (with its sd, which
+    counts the markers' systematic error ``systematic_rad`` as the take-off angle's does)."""
     n = len(t)
     dt = t[1] - t[0]
     t_r, sd_r = release
@@ -673,7 +713,7 @@ def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_fra
         if after.any():
             j = int(np.argmax(np.where(after, s.x[:, 0], -np.inf)))
             if not s.x[j, 0] <= best[0]:
-                best = (float(s.x[j, 0]), float(s.sd[j, 0]))
+                best = (float(s.x[j, 0]), math.hypot(float(s.sd[j, 0]), systematic_rad))
     static = theta[:static_frames]
     nan = math.nan
     return Kinematics(

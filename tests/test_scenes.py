@@ -23,10 +23,6 @@ CASES = scene_matrix(24, seed=SEED)
 BY_NAME = {c.name: c for c in CASES}
 
 SHORT = {
-    # a slow hop (k = 0.06 N m/rad, a 1 cm hop) filmed with MPEG-4 part 2: the foot rises by
-    # 0.1 px in the 10 frames after its take-off, which the codec's 0.02 px wander hides; the
-    # take-off comes +3.1 ± 0.9 frames late (+2.9°, -6.7 % in velocity, -0.006 in efficiency)
-    ("s15", "events"): "slow hop on a lossy codec: take-off +3.1 frames late",
     # the model fitted to 0.35 s of a slow extension without take-off places the release
     # +0.21 ± 0.11 frame late
     ("s16", "events"): "no take-off: release +0.21 frame",
