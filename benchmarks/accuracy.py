@@ -1,25 +1,33 @@
 """Accuracy figures of the README, each stage scored against rendered truth.
 
-    python benchmarks/accuracy.py [--seeds N] [--realisations M]
+    python benchmarks/accuracy.py [--only SECTION ...] [--matrix-seed S] [--seeds N]
+                                  [--realisations M]
 
-1. Each sample video analysed as ``analyse`` does (its spec, ``--fps 1000``, the distorted
+0. ``matrix``: the scene matrix of ``tests/test_scenes.py`` (24 seeded trials cycling through
+   ``pipeline.scenes.KINDS``; ``--matrix-seed`` draws another), each analysed as ``analyse``
+   does: per scene kind the worst and the RMS errors of the markers (still, and in the
+   acceleration phase and the first 30 flight frames), release, take-off frame, knee angle,
+   CoM velocity and efficiency, and how often the truth lies within ±2 reported sd.
+   ``external``: the clips of ``../shared/footage/`` (another renderer, its own truth) through
+   the command line as ``tests/test_footage.py`` runs them.
+1. ``samples``: each sample video analysed as ``analyse`` does (its spec, ``--fps 1000``, the distorted
    clip with ``calibration/distorted_camera.toml``): tracking error against the truth's
    exposure-averaged marker positions, release and take-off timing, take-off angle, velocity,
    efficiency, charged angle, class, and the fitted stiffness and natural angle with their sds.
-2. The renderer's marker truth: a plain intensity centroid of each rendered disc (noise-free;
+2. ``render``: the renderer's marker truth: a plain intensity centroid of each rendered disc (noise-free;
    pinhole and distorted lens, and with 1 ms blur against the exposure-averaged truth), the
    check of ``tests/test_render.py``.
-3. Calibration from the distorted sample's checkerboards (k1 = -0.15): reprojection RMS, the
+3. ``calibration``: from the distorted sample's checkerboards (k1 = -0.15): reprojection RMS, the
    undistorted markers against the distortion-free truth, and the scale and gravity axis from
    the robot's links on the sample clips, with and without the camera file.
-4. The tracker on in-memory rendered frames of ``tests/test_tracking.py`` (640×480, 12 px
+4. ``tracking``: the tracker on in-memory rendered frames of ``tests/test_tracking.py`` (640×480, 12 px
    markers, noise σ = 2): RMS error on static frames, and in the acceleration phase and flight
    with 1 ms exposure against the exposure-averaged truth.
-5. The kinematics on M noise realisations (default 20) of the rendered demonstrator of
+5. ``kinematics``: on M noise realisations (default 20) of the rendered demonstrator of
    ``tests/test_kinematics.py`` (400×480, 450 px/m, 1 ms exposure, noise σ = 2): the largest
    errors of take-off frame, knee angle and CoM velocity, charged angle and release, and how
    often the truth lies within ±2 reported sd.
-6. The fit on N noise realisations (default 8) of a robot 10 % stiffer than its spec with
+6. ``fit``: on N noise realisations (default 8) of a robot 10 % stiffer than its spec with
    0.002 N m s/rad damping in its knees, filmed at 900 px/m with 24 px markers (1 ms exposure,
    noise σ = 2; the footage of ``tests/test_fit.py``): the errors of the recovered stiffness,
    natural angle and damping, and the reported sds.
@@ -28,9 +36,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import math
 import sys
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +50,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' footage
 from conftest import blurred_footage, measure_source, stiff_damped_footage  # noqa: E402
+from test_footage import FOOTAGE, LIMITS, analyse  # noqa: E402
 from test_render import centroid_errors  # noqa: E402
 
 from pipeline import columns as col  # noqa: E402
@@ -47,6 +60,7 @@ from pipeline.fit import fit  # noqa: E402
 from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor,  # noqa: E402
                              default_camera, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402
+from pipeline.scenes import KINDS, evaluate, scene_matrix  # noqa: E402
 from pipeline.tracking import track  # noqa: E402
 from pipeline.video import open_video  # noqa: E402
 
@@ -55,8 +69,85 @@ SAMPLES = ROOT / "sample_videos"
 FPS = 1000.0          # the capture rate of the sample videos
 
 
+def _evaluate(args):
+    case, folder = args
+    return evaluate(case, folder)
+
+
+def matrix(seed: int) -> None:
+    cases = scene_matrix(24, seed=seed)
+    with tempfile.TemporaryDirectory() as folder, ProcessPoolExecutor(2) as pool:
+        results = list(pool.map(_evaluate, [(c, folder) for c in cases]))
+    print(f"scene matrix (seed {seed}, {len(cases)} trials), per kind: worst |error| / RMS "
+          "(errors: measured - truth)")
+    columns = ("still px", "moving px", "release fr", "take-off fr", "angle °", "v %",
+               "efficiency")
+    print(f"{'kind':32}{'n':>2}" + "".join(f"{c:>16}" for c in columns))
+
+    def values(e):
+        to = e.takeoff
+        return (e.still_rms_px, e.moving_rms_px, e.release_frames) + (
+            (to.frame, to.angle_deg, to.velocity_percent, to.efficiency) if to else
+            (math.nan,) * 4)
+
+    def cell(v, digits):
+        v = v[np.isfinite(v)]
+        if not len(v):
+            return f"{'-':>16}"
+        return f"{np.abs(v).max():.{digits}f} / {np.sqrt(np.mean(v * v)):.{digits}f}".rjust(16)
+    digits = (3, 3, 2, 2, 2, 2, 4)
+    for kind in KINDS + ("all",):
+        got = [e for e in results if kind in ("all", e.case.kind)]
+        refused = [e for e in got if e.error]
+        table = np.array([values(e) for e in got if not e.error], float).reshape(-1, 7)
+        line = f"{kind:32}{len(got):>2}" + "".join(cell(table[:, i], d)
+                                                     for i, d in enumerate(digits))
+        if kind != "all":
+            to = [e.said_no_takeoff for e in got if not e.case.takes_off]
+            line += "".join(f"  refused: {e.error}" for e in refused)
+            line += f"  said no take-off: {all(to)}" if to else ""
+        print(line)
+    takeoffs = [e.takeoff for e in results if e.case.takes_off and e.takeoff]
+    inside = []
+    for value, sd in (("frame", "frame_sd"), ("angle_deg", "angle_sd_deg"),
+                      ("velocity_percent", "velocity_sd_percent"),
+                      ("efficiency", "efficiency_sd")):
+        n = sum(abs(getattr(t, value)) <= 2 * getattr(t, sd) for t in takeoffs)
+        inside.append(f"{value.split('_')[0]} {n}/{len(takeoffs)}")
+    print("truth within ±2 reported sd: " + ", ".join(inside))
+
+
+def external() -> None:
+    if not FOOTAGE.is_dir():
+        print(f"\nexternal clips: {FOOTAGE} is not here")
+        return
+    print(f"\nexternal clips ({FOOTAGE}) through the command line (errors: measured - truth; "
+          "in brackets the reported sd)")
+    print(f"{'clip':6}{'take-off fr':>18}{'angle °':>18}{'v %':>18}{'efficiency':>20}")
+    for name in sorted(LIMITS) + ["e4"]:
+        with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(io.StringIO()), \
+                contextlib.redirect_stderr(io.StringIO()):
+            rc, s, truth = analyse(name, Path(out) / "out")
+        if s is None:
+            print(f"{name:6}exit code {rc}, no summary")
+            continue
+        to, tt = s["takeoff"], truth["takeoff"]
+        if to is None or tt is None:
+            print(f"{name:6}{s['classification']} (truth: "
+                  f"{'no take-off' if tt is None else 'takes off'}), exit code {rc}")
+            continue
+        v = tt["com_vertical_velocity_mps"]
+        print(f"{name:6}{to['frame'] - tt['frame']:+10.3f} "
+              f"({to['time_sd_s'] * s['video']['fps']:.3f})"
+              f"{to['knee_angle_deg'] - tt['knee_angle_deg']:+10.3f} "
+              f"({to['knee_angle_sd_deg']:.3f})"
+              f"{100 * (to['com_vertical_velocity_mps'] / v - 1):+11.3f} "
+              f"({100 * to['com_vertical_velocity_sd_mps'] / v:.2f})"
+              f"{s['efficiency'] - truth['efficiency']:+12.4f} ({s['efficiency_sd']:.4f})")
+
+
 def samples() -> None:
-    print("sample videos against their truth (errors: measured - truth)")
+    print("\nsample videos against their truth (errors: measured - truth)")
     print(f"{'clip':13}{'track RMS/max px':>18}{'release fr':>11}{'take-off fr':>12}"
           f"{'angle °':>9}{'v %':>8}{'eff':>9}{'charged °':>10}  class      fitted k ± sd"
           "           θ0 ± sd")
@@ -210,16 +301,22 @@ def fit_recovery(seeds: int) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sections = {"matrix": None, "external": external, "samples": samples,
+                "render": render_truth, "calibration": calibration, "tracking": tracking,
+                "kinematics": None, "fit": None}
+    ap.add_argument("--only", nargs="+", choices=sections, default=list(sections),
+                    metavar="SECTION", help="the sections to run: " + ", ".join(sections))
+    ap.add_argument("--matrix-seed", type=int, default=0, help="the scene matrix's seed")
     ap.add_argument("--seeds", type=int, default=8, help="noise realisations for the fit")
     ap.add_argument("--realisations", type=int, default=20,
                     help="noise realisations for the kinematics")
     args = ap.parse_args()
-    samples()
-    render_truth()
-    calibration()
-    tracking()
-    kinematics(args.realisations)
-    fit_recovery(args.seeds)
+    sections.update(matrix=lambda: matrix(args.matrix_seed),
+                    kinematics=lambda: kinematics(args.realisations),
+                    fit=lambda: fit_recovery(args.seeds))
+    for name in sections:
+        if name in args.only:
+            sections[name]()
 
 
 if __name__ == "__main__":

@@ -1,85 +1,107 @@
-"""Which subpixel centre is best: background-subtracted centroid, 2-D Gaussian fit, or the
-centroid of a binary blob (thresholded, connected component)?
+"""How the tracker's marker centre compares with the plain centres of the same patches.
 
-    python benchmarks/markers.py
+    python benchmarks/markers.py [--patches N]
 
-Renders the demonstrator (noise σ = 2, 640×480, 12 px markers) without and with 1 ms exposure
-blur, measures every marker from 0.5 px off its true position with each method, and prints
-the RMS error against the truth (exposure-averaged for the blurred frames) and the time per
-measurement. The centroid runs twice: as the tracker uses it, and with its window moved
-whenever the estimate's nearest pixel changes.
+Draws N patches (default 40) of each scene of ``tests/test_markers.py`` — a 6 px marker at a
+random sub-pixel position with a pair of knee-like links running into it (darker than the
+background, or bright), on a bright ground line, and smeared by 1.5 radii into bright links —
+with noise σ = 2, and measures each from 0.4 px off its true position with:
+
+* ``markers.measure`` (this project: the edges, or the layer model for a long smear);
+* a grey-weighted centroid (weights above the surround's mean + 2.5 σ, in a disc 2 px wider
+  than the marker);
+* the centroid of the Otsu-thresholded blob (the largest connected component).
+
+Prints the RMS and largest error against the (exposure-averaged) truth per scene and the mean
+time per measurement.
 """
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
 
-from pipeline import columns as col, markers
-from pipeline.markers import measure
-from pipeline.render import FrameRenderer, Sensor, default_camera, trial_motion
-from pipeline.robot import load_robot
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' patches
+from test_markers import SIZE, patch  # noqa: E402
+
+from pipeline import markers as mk  # noqa: E402
+
+R = 6.0
+NOISE = 2.0
+SCENES = {
+    "dark links": dict(link=60.0, link_width=R),
+    "bright links": dict(link=166.0, link_width=R),
+    "ground line": dict(link=60.0, link_width=R, line=(170.0, 4.0)),
+    "smear 1.5 r, bright links": dict(link=166.0, link_width=R, smear=1.5 * R),
+}
 
 
-def binary_centroid(frame, x, y, radius):
-    half = int(radius * 2)
-    x0, y0 = int(round(x)) - half, int(round(y)) - half
-    patch = frame[y0:y0 + 2 * half + 1, x0:x0 + 2 * half + 1]
-    _, mask = cv2.threshold(patch, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(mask)
+def grey_centroid(img, x, y):
+    yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+    d = np.hypot(xx - x, yy - y)
+    ring = img[(d > R + 3) & (d <= R + 6)].astype(float)
+    w = np.clip(img - (ring.mean() + 2.5 * NOISE), 0, None) * (d <= R + 2)
+    return float((w * xx).sum() / w.sum()), float((w * yy).sum() / w.sum())
+
+
+def otsu_centroid(img, x, y):
+    _, mask = cv2.threshold(img, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    _, _, stats, cents = cv2.connectedComponentsWithStats(mask)
     k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return x0 + cents[k][0], y0 + cents[k][1]
-
-
-def nearest_pixel_window(frame, x, y):
-    """The centroid with its window moved whenever the estimate's nearest pixel changes (a
-    tolerance of half a pixel instead of ``CENTRE_TOLERANCE_PX``)."""
-    kept = markers.CENTRE_TOLERANCE_PX
-    markers.CENTRE_TOLERANCE_PX = 0.5
-    try:
-        return measure(frame, x, y, radius=6.0, polarity=1, noise=2.0, blur_px=3.0)[:2]
-    finally:
-        markers.CENTRE_TOLERANCE_PX = kept
+    return float(cents[k][0]), float(cents[k][1])
 
 
 def main() -> None:
-    spec = load_robot()
-    motion = trial_motion(spec, charged_angle_rad=math.radians(25), release_time_s=0.03037,
-                          end_time_s=0.2)
-    cam = default_camera()
-    print(f"{'':30}{'static RMS px':>15}{'blurred RMS px':>16}{'µs/marker':>11}")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--patches", type=int, default=40, help="patches per scene")
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    cases = {}
+    for name, kw in SCENES.items():
+        kw = dict(kw)
+        b = kw.pop("smear", 0.0)
+        rows = []
+        for _ in range(args.patches):
+            cx, cy = (SIZE / 2 + rng.uniform(-0.5, 0.5) for _ in "xy")
+            a = rng.uniform(0, 2 * math.pi)
+            smear = (b * math.cos(a), b * math.sin(a))
+            img, dirs = patch(cx, cy, r=R, rng=rng, smear=smear, noise=NOISE, **kw)
+            rows.append((img, dirs, smear, cx, cy))
+        cases[name] = rows
+
+    def this_project(img, dirs, smear, x, y):
+        look = mk.MarkerLook(R, 1, 133.0, (R, R), None)
+        c = mk.measure(img, x, y, look=look, noise=NOISE, smear=smear, links=dirs)
+        return (math.nan, math.nan) if c is None else (c.x, c.y)
+
     methods = {
-        "centroid (this project)": lambda f, x, y: measure(f, x, y, radius=6.0, polarity=1,
-                                                            noise=2.0, blur_px=3.0)[:2],
-        "centroid, window on nearest px": nearest_pixel_window,
-        "2-D Gaussian fit": lambda f, x, y: measure(f, x, y, radius=6.0, polarity=1, noise=2.0,
-                                                     blur_px=3.0, method="gaussian")[:2],
-        "binary blob centroid": lambda f, x, y: binary_centroid(f, x, y, 6.0),
+        "markers.measure (this project)": this_project,
+        "grey-weighted centroid": lambda img, dirs, smear, x, y: grey_centroid(img, x, y),
+        "Otsu blob centroid": lambda img, dirs, smear, x, y: otsu_centroid(img, x, y),
     }
-    frames = {}
-    for label, exposure, idx in (("static", 0.0, range(0, 30)),
-                                 ("blurred", 1e-3, range(31, 78))):
-        r = FrameRenderer(motion, cam, sensor=Sensor(noise_sigma=2.0, exposure_s=exposure),
-                          seed=2)
-        frames[label] = [r.render(i) for i in idx]
-    for name, fn in methods.items():
-        res, elapsed, count = {}, 0.0, 0
-        for label, suffix in (("static", ""), ("blurred", "_exp")):
+    this_project(*cases["dark links"][0][:3], 48.0, 48.0)   # compile the kernels first
+    print(f"{'RMS / largest error (px)':32}" + "".join(f"{n:>28}" for n in SCENES)
+          + f"{'µs/marker':>11}")
+    for label, fn in methods.items():
+        cells, elapsed, count = [], 0.0, 0
+        for rows in cases.values():
             err = []
-            for img, row in frames[label]:
-                for j in col.JOINTS:
-                    tx, ty = row[f"{j}_x_px{suffix}"], row[f"{j}_y_px{suffix}"]
-                    start = time.perf_counter()
-                    x, y = fn(img, tx + 0.4, ty - 0.3)
-                    elapsed += time.perf_counter() - start
-                    count += 1
-                    err.append(math.hypot(x - tx, y - ty))
-            res[label] = math.sqrt(np.mean(np.square(err)))
-        print(f"{name:30}{res['static']:15.4f}{res['blurred']:16.4f}"
-              f"{1e6 * elapsed / count:11.1f}")
+            for img, dirs, smear, cx, cy in rows:
+                start = time.perf_counter()
+                x, y = fn(img, dirs, smear, cx + 0.4, cy - 0.3)
+                elapsed += time.perf_counter() - start
+                count += 1
+                err.append(math.hypot(x - cx, y - cy))
+            err = np.array(err)
+            cells.append(f"{np.sqrt(np.mean(err ** 2)):.3f} / {err.max():.3f}")
+        print(f"{label:32}" + "".join(f"{c:>28}" for c in cells)
+              + f"{1e6 * elapsed / count:11.0f}")
 
 
 if __name__ == "__main__":

@@ -185,6 +185,22 @@ def _render_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("scene")
     g.add_argument("--marker-diameter", type=float, default=12.0, metavar="PX")
     g.add_argument("--dark-markers", action="store_true", help="dark discs on light backings")
+    g.add_argument("--backing-ratio", type=float, default=2.0, metavar="RATIO",
+                   help="backing disc diameter / marker diameter; 1 or less: no backing, the "
+                        "markers sit on their links (default %(default)s)")
+    g.add_argument("--link-level", type=float, default=-0.385, metavar="LEVEL",
+                   help="the links' level from the background's (0) to the markers' (1); "
+                        "negative: away from the markers (default %(default)s)")
+    g.add_argument("--link-width", type=float, default=0.4, metavar="RATIO",
+                   help="link width / marker diameter (default %(default)s)")
+    g.add_argument("--no-body", action="store_true",
+                   help="no casing above the body joint and no plate under the foot")
+    g.add_argument("--ground-line", action="store_true",
+                   help="the foot marker on a bright ground line (instead of a plate)")
+    g.add_argument("--flicker", type=float, default=0.0, metavar="AMPLITUDE",
+                   help="mains flicker, relative brightness amplitude in [0, 1) (default 0)")
+    g.add_argument("--flicker-hz", type=float, default=100.0,
+                   help="mains flicker frequency (default %(default)s)")
     g.add_argument("--plain-background", action="store_true", help="no background texture")
     g.add_argument("--lighting", type=float, default=0.3,
                    help="uneven lighting, relative peak-to-peak (default %(default)s)")
@@ -220,6 +236,10 @@ def cmd_render(argv: Sequence[str]) -> int:
                         exposure_s=args.exposure_ms * 1e-3, noise_sigma=args.noise,
                         colour=args.colour)
         scene = Scene(marker_diameter_px=args.marker_diameter, light_markers=not args.dark_markers,
+                      backing_ratio=args.backing_ratio, link_level=args.link_level,
+                      link_width_ratio=args.link_width, body_parts=not args.no_body,
+                      ground="line" if args.ground_line else "plate",
+                      flicker_amplitude=args.flicker, flicker_hz=args.flicker_hz,
                       textured_background=not args.plain_background,
                       uneven_lighting=args.lighting, reflection_spot=args.reflection,
                       timestamp=args.timestamp)

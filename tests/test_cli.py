@@ -93,6 +93,29 @@ def test_track_writes_tracks_csv(tmp_path, capsys, samples):
                                    rtol=0.0)
 
 
+def test_render_draws_the_scene_asked_for_and_track_measures_it(tmp_path, capsys):
+    """``analyse render`` with bare markers on bright wide links, the foot on a ground line,
+    no body parts and 120 Hz flicker: the truth records that scene, and ``analyse track``
+    finds every marker on the still frames within the still-frame target (0.05 px RMS)."""
+    clip = tmp_path / "bare.mkv"
+    assert main(["render", str(clip), "--backing-ratio", "1", "--link-level", "0.4",
+                 "--link-width", "0.6", "--ground-line", "--no-body", "--flicker", "0.1",
+                 "--flicker-hz", "120", "--hold-frames", "20", "--flight-frames", "5"]) == 0
+    scene = json.loads((tmp_path / "bare.truth.json").read_text())["scene"]
+    assert scene["backing_ratio"] == 1.0 and scene["link_level"] == 0.4
+    assert scene["link_width_ratio"] == 0.6 and scene["ground"] == "line"
+    assert not scene["body_parts"] and scene["flicker_amplitude"] == 0.1
+    assert scene["flicker_hz"] == 120.0
+    assert main(["track", str(clip), "--out", str(tmp_path / "res")]) == 0
+    tracks = pd.read_csv(tmp_path / "res" / "bare" / "tracks.csv")
+    truth = pd.read_csv(tmp_path / "bare.truth.csv")
+    still = tracks[tracks["frame"] < 20]
+    err = [math.hypot(r.x_px - truth.at[r.frame, f"{r.marker}_x_px"],
+                      r.y_px - truth.at[r.frame, f"{r.marker}_y_px"])
+           for r in still.itertuples()]
+    assert len(err) == 80 and math.sqrt(sum(e * e for e in err) / len(err)) <= 0.05
+
+
 def test_track_warns_about_a_playback_rate(tmp_path, capsys, samples):
     assert main(["track", str(samples / "payload.mp4"), "--out", str(tmp_path),
                  "--frames", "0:5"]) == 0
