@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from . import G_MPS2, __version__
 from .errors import MeasurementError, PipelineWarning
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
@@ -80,10 +82,11 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
         exposure_s = tracks.exposure_frames / tracks.fps
     world = plane.to_world(pos)
 
-    def measured(fitted: FitResult | None = None) -> Kinematics:
+    def measured(fitted: FitResult | None = None, floor_m: float = MARKER_FLOOR_PX
+                 * plane.scale_m_per_px) -> Kinematics:
         return measure(world, fps=tracks.fps, spec=spec, static_frames=plane.static_frames,
                        scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s,
-                       position_floor_m=MARKER_FLOOR_PX * plane.scale_m_per_px,
+                       position_floor_m=floor_m,
                        rise_shape=fitted.foot_rise(knee_stop=spec.knee_stop) if fitted else None,
                        model_takeoff=fitted.model_takeoff() if fitted else None,
                        path=str(video))
@@ -94,10 +97,33 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
     kin = measured()
     fitted = fit(kin, spec, path=str(video))
     if kin.took_off and fitted.model.took_off:
-        kin = measured(fitted)
+        end = int(kin.takeoff_frame) + LINK_FLOOR_FLIGHT_FRAMES
+        floor_m = max(MARKER_FLOOR_PX * plane.scale_m_per_px, link_floor_m(world[:end]))
+        kin = measured(fitted, floor_m)
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks, video)
     return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle_rad))
+
+
+LINK_FLOOR_FLIGHT_FRAMES = 30
+"""The markers' systematic error is measured from the clip's start to this many frames after
+the take-off (the motion whose values are reported)."""
+
+
+def link_floor_m(world: np.ndarray) -> float:
+    """The markers' systematic error (m) as the clip shows it: the links are rigid, so their
+    lengths change from frame to frame only by the errors of the two centres at their ends
+    (pose-dependent pulls, a smear the model describes less well); the RMS change of the four
+    lengths about their means, over the frames where all four joints were measured, is √2
+    times a centre's error."""
+    B, A, D, F = range(4)
+    lengths = np.stack([np.linalg.norm(world[:, i] - world[:, j], axis=-1)
+                        for i, j in ((B, A), (A, F), (B, D), (D, F))], axis=1)
+    lengths = lengths[np.isfinite(lengths).all(axis=1)]
+    if len(lengths) < 2:
+        return 0.0
+    change = lengths - lengths.mean(axis=0)
+    return float(np.sqrt(np.mean(change * change) / 2.0))
 
 
 def _check_clip_covers_the_motion(kin: Kinematics, fitted: FitResult, tracks: Tracks,
