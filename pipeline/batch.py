@@ -25,7 +25,6 @@ import json
 import math
 import multiprocessing as mp
 import os
-import shutil
 import threading
 import time
 import tomllib
@@ -108,9 +107,19 @@ class Outcome:
 # ------------------------------------------------------------------------------------------
 # trials and manifests
 # ------------------------------------------------------------------------------------------
+BATCH_FILES = ("batch_summary.csv", "batch_groups.csv", "batch_report.html", "batch_trials.png",
+               "batch_mass_fraction.png")
+"""What a batch writes into ``--out`` beside the trials' folders: no trial may take a name."""
+
+
 def _check_names(trials: Sequence[Trial], source: str) -> None:
+    from .output import LOCK_FILE, OWNER_FILE
+
     seen: dict[str, Path] = {}
     for t in trials:
+        if t.name in BATCH_FILES or t.name in (OWNER_FILE, LOCK_FILE):
+            raise ManifestError(f"{source}: {t.video}: the name {t.name!r} is one of the batch's "
+                                "own files (give the trial another name)")
         if t.name in seen:
             raise ManifestError(f"{source}: {seen[t.name]} and {t.video} would both write "
                                 f"'{t.name}/' (give one of them a different name)")
@@ -151,6 +160,8 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
 
     fps = merged.get("fps")
     if fps is not None:
+        if isinstance(fps, bool):
+            raise ManifestError(f"{where}: 'fps' must be a number, got {fps!r}")
         try:
             fps = float(fps)
         except (TypeError, ValueError):
@@ -166,7 +177,7 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
     labels += [(str(k), str(v)) for k, v in extra.items()]
     video = path("video")
     name = str(merged.get("name") or video.stem)
-    if not name or "/" in name or name.startswith("."):
+    if not name or "/" in name or "\\" in name or "\0" in name or name.startswith("."):
         raise ManifestError(f"{where}: 'name' must be a plain folder name, got {name!r}")
     return Trial(video, name, robot=path("robot"), camera=path("camera"), fps=fps,
                  labels=tuple(labels))
@@ -287,12 +298,6 @@ def _complete(folder: Path, key: str) -> dict | None:
         return None
 
 
-def _remove_stale_stages(out_dir: Path, name: str) -> None:
-    for prefix in (f".{name}.partial-", f".{name}.old-"):
-        for p in out_dir.glob(prefix + "*"):
-            shutil.rmtree(p, ignore_errors=True)
-
-
 def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
               force: bool = False) -> Outcome:
     """Analyse one trial into ``out_dir/<name>/`` unless an identical result is there.
@@ -302,6 +307,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
     """
     from .analysis import analyse_video
     from .calibrate import load_camera
+    from .output import check_replaceable
     from .report.trial import trial_images, write_trial
     from .robot import load_robot
 
@@ -322,8 +328,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
             return Outcome(trial, "ok", reused=True, summary=summary, inputs=inputs,
                            seconds=time.perf_counter() - start)
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        _remove_stale_stages(out_dir, trial.name)
+        check_replaceable(folder, inputs=[trial.video, trial.robot, trial.camera])
         with warnings.catch_warnings(record=True) as seen:
             warnings.simplefilter("always")
             spec = load_robot(trial.robot)

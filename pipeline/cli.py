@@ -413,7 +413,8 @@ def cmd_calibrate(argv: Sequence[str]) -> int:
                                    square_m=args.square_mm * 1e-3,
                                    full_distortion=args.full_distortion)
     cam = dataclasses.replace(cam, scale_m_per_px=args.scale_m_per_px, roll_deg=args.roll)
-    with staged_files(args.output.parent if str(args.output.parent) else Path(".")) as tmp:
+    with staged_files(args.output.parent if str(args.output.parent) else Path("."),
+                      named=True) as tmp:
         (tmp / args.output.name).write_text(cam.to_toml())
     missing = [b.path.name for b in boards if not b.found]
     k = cam.distortion
@@ -474,9 +475,12 @@ def _positive_int(text: str) -> int:
 def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     """Analyse one video and write its outputs; returns the summary."""
     from .analysis import analyse_video
+    from .output import check_replaceable
     from .report.trial import trial_images, write_trial
 
     start, stop = args.frames
+    check_replaceable(args.out / video.stem, inputs=[video, args.robot, args.camera,
+                                                      args.overlay])
     bar = Progress(f"tracking {video.name}", None) if show_progress else None
     try:
         result = analyse_video(video, spec=spec, camera=camera, fps=args.fps,
@@ -557,6 +561,7 @@ def format_no_takeoff(summary: dict, folder: Path) -> str:
 
 def cmd_analyse(argv: Sequence[str]) -> int:
     from .calibrate import load_camera
+    from .output import locked
     from .robot import load_robot
 
     parser = _analyse_parser()
@@ -568,10 +573,12 @@ def cmd_analyse(argv: Sequence[str]) -> int:
     if args.manifest is not None or len(args.videos) > 1 or args.scheduler:
         if args.overlay is not None:
             parser.error("--overlay writes one video: use it with a single video")
-        return analyse_batch(args)
+        with locked(args.out):
+            return analyse_batch(args)
     spec = load_robot(args.robot)
     camera = load_camera(args.camera) if args.camera is not None else None
-    summary, folder = analyse_one(args.videos[0], args, spec, camera)
+    with locked(args.out):
+        summary, folder = analyse_one(args.videos[0], args, spec, camera)
     print(format_result(summary, folder))
     return EXIT_OK
 
@@ -581,6 +588,10 @@ def _trial_line(outcome) -> str:
     if outcome.status != "ok":
         return f"{outcome.trial.name}: failed: {outcome.error}"
     to = s["takeoff"]
+    if to is None:
+        reason = (s.get("no_takeoff") or {}).get("reason", "")
+        return (f"{outcome.trial.name}: {'reused' if outcome.reused else 'ok'}  no take-off"
+                + (f": {reason}" if reason else ""))
     return (f"{outcome.trial.name}: {'reused' if outcome.reused else 'ok'}  "
             f"{to['knee_angle_deg']:.1f}° {to['classification']}, "
             f"{to['com_vertical_velocity_mps']:.3f} m/s, efficiency {s['efficiency']:.3f}")

@@ -263,7 +263,8 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
         sd = np.full(len(sol.x), np.nan)
     p = sol.x
     grad = np.array([-p[1] * lever / p[0] ** 2, lever / p[0], 0.0, 0.0, 0.0])
-    natural_sd = float(np.sqrt(max(grad @ cov @ grad, 0.0))) if np.all(np.isfinite(sd)) else math.nan
+    natural_sd = (float(np.sqrt(max(grad @ cov @ grad, 0.0))) if np.all(np.isfinite(sd))
+                  else math.nan)
     fitted = linkage(p)
     model = simulate(fitted, charged_angle_rad=charged0 + p[4])
     rms = float(np.sqrt(np.mean(sol.fun**2))) * noise

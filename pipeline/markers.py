@@ -51,11 +51,11 @@ MIN_CONTRAST_SIGMA = 12.0
 MIN_CONTRAST = 15.0
 """... and at least this many grey levels."""
 SMEAR_MODEL_RADII = 0.5
+"""A marker smeared by more than this many of its radii is measured by :func:`smear_centre`
+(below it the edges are good to a few hundredths of a pixel; see ``benchmarks/markers.py``)."""
 OUTLIER_SIGMAS = 4.0
 """Pixels whose residual from the layer model exceeds this many robust σ of the residuals
 are left out of its fit."""
-"""A marker smeared by more than this many of its radii is measured by :func:`smear_centre`
-(below it the edges are good to a few hundredths of a pixel; see ``benchmarks/markers.py``)."""
 MARKER_FLOOR_PX = 0.02
 """The systematic error of a marker's centre (px) on the scenes measured (links, smear, the
 ground line, codecs; see ``benchmarks/accuracy.py``): it does not average out over frames, and
@@ -312,10 +312,10 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
     """Centre of the disc marker near ``(x, y)`` from its edge along rays.
 
     Each ray is sampled every half pixel (bilinear) on the image smoothed by
-    :data:`EDGE_BLUR_PX` (the loops are compiled: :mod:`pipeline.rays`). The marker's level is the mean within a
-    pixel of the centre; the level beyond the edge is read on the same ray just outside the
-    marker's outer boundary (the edge plus half the ``smear`` along the ray, plus
-    :data:`HALO_PX`); the edge is where the ray first falls half-way between the two. A ray is
+    :data:`EDGE_BLUR_PX` (the loops are compiled: :mod:`pipeline.rays`). The marker's level is
+    the mean within a pixel of the centre; the level beyond the edge is read on the same ray
+    just outside the marker's outer boundary (the edge plus half the ``smear`` along the ray,
+    plus :data:`HALO_PX`); the edge is where the ray first falls half-way between the two. A ray is
     not used when the marker does not stand out of that surround by 0.4 of its ``contrast``
     (the first frame's, when known), or when the surround is not uniform: along the ray over
     1.5 px, and between neighbouring rays (a link's side, another marker). A circle fitted to

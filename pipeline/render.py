@@ -590,7 +590,7 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                           end_time_s=(n_frames + 1) / fps)
     renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
     stem = path.stem
-    with staged_files(path.parent) as tmp:
+    with staged_files(path.parent, named=True) as tmp:
         rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,
                                                 sensor, camera, codec, crf, preset)]
         pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)

@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import main
+from pipeline.output import LOCK_FILE, staged_dir
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 REQUIRED = {"trial", "video", "charged_knee_angle_deg", "stored_energy_J", "release_time_s",
@@ -88,14 +89,24 @@ def test_report_renders_with_its_images_in_chromium(results, tmp_path):
 
 
 def test_result_table_and_rerun_replaces_outputs(samples, tmp_path, capsys):
+    """A rerun replaces the program's own result folder; a file the user put into it makes
+    the rerun an error naming the folder, and nothing is touched."""
     assert run_sample(samples, tmp_path, "demonstrator") == 0
     out = capsys.readouterr().out
     assert "take-off" in out and "CoM velocity" in out and "efficiency" in out
     folder = tmp_path / "out" / "demonstrator"
-    (folder / "stale.txt").write_text("from an older run")
+    first = (folder / "summary.json").stat().st_mtime_ns
     assert run_sample(samples, tmp_path, "demonstrator") == 0
-    assert not (folder / "stale.txt").exists() and (folder / "summary.json").exists()
-    assert not [p for p in folder.parent.iterdir() if p.name.startswith(".")]
+    assert (folder / "summary.json").stat().st_mtime_ns != first
+    assert {p.name for p in folder.parent.iterdir()} == {"demonstrator", LOCK_FILE}
+    (folder / "notes.txt").write_text("mine")
+    before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
+    capsys.readouterr()
+    assert run_sample(samples, tmp_path, "demonstrator") == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(folder) in err[0] and "nothing was changed" in err[0]
+    assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
+    assert {p.name for p in folder.parent.iterdir()} == {"demonstrator", LOCK_FILE}
 
 
 @pytest.fixture(scope="module")
@@ -156,8 +167,8 @@ def test_bad_videos_keep_earlier_results(samples, tmp_path, capsys, content, mes
     bad.write_bytes(content if content is not None else
                     (samples / "demonstrator.mp4").read_bytes()[:300_000])
     out = tmp_path / "out" / "demonstrator"
-    out.mkdir(parents=True)
-    (out / "summary.json").write_text('{"earlier": true}')
+    with staged_dir(out) as earlier:                      # an earlier result of the program
+        (earlier / "summary.json").write_text('{"earlier": true}')
     assert main([str(bad), "--out", str(tmp_path / "out")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(bad) in err[0] and message in err[0]

@@ -16,6 +16,7 @@ import pytest
 
 from pipeline.batch import ManifestError, load_manifest
 from pipeline.cli import main
+from pipeline.output import OWNER_FILE, staged_dir
 from pipeline.render import Sensor, default_camera, render_trial
 from pipeline.samples import payload_robot
 
@@ -164,12 +165,17 @@ def test_killed_batch_resumes_without_loss_or_duplicates(clips, tmp_path):
     done_before = {p.parent.name: p.parent.joinpath("summary.json").read_text()
                    for p in finished()}
     assert 1 <= len(done_before) < 6
-    # what a kill can leave behind: a staging folder, and a folder that is not complete
-    (out / ".p3.partial-x1y2").mkdir()
-    (out / ".p3.partial-x1y2" / "summary.json").write_text("{}")
+    # what a kill can leave behind: the killed run's staging folder (marked with its process),
+    # and a result folder of the program's without all its files
+    stage = out / ".p3.partial-x1y2"
+    stage.mkdir()
+    (stage / "summary.json").write_text("{}")
+    (stage / OWNER_FILE).write_text(json.dumps({"program": "analyse", "pid": proc.pid,
+                                                "host": socket.gethostname(), "files": []}))
     half = next(n for n in ("p3", "p2", "p1") if n not in done_before)
-    (out / half).mkdir(exist_ok=True)
-    (out / half / "summary.json").write_text('{"half": true}')
+    shutil.rmtree(out / half, ignore_errors=True)
+    with staged_dir(out / half) as tmp:
+        (tmp / "summary.json").write_text('{"half": true}')
     assert main(["--manifest", str(clips / "trials.toml"), "--out", str(out)]) == 0
     table = pd.read_csv(out / "batch_summary.csv")
     assert sorted(table["trial"]) == ["p1", "p2", "p3", "t1", "t2", "t3"]   # no duplicates

@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import main
+from pipeline.output import OWNER_FILE
 from pipeline.model.linkage import simulate
 
 
@@ -31,7 +32,10 @@ def test_simulate_prints_the_table_and_writes_outputs(tmp_path, capsys, demonstr
     for png in ("kinematics.png", "energy.png"):
         assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert keep.read_text() == "mine"
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    # no staging left; the ownership file lists what the program wrote, not the user's file
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == [OWNER_FILE]
+    listed = json.loads((tmp_path / OWNER_FILE).read_text())["files"]
+    assert listed == sorted(["simulate.json", "timeseries.csv", "kinematics.png", "energy.png"])
 
 
 def test_simulate_no_takeoff_is_an_error_without_outputs(tmp_path, capsys):

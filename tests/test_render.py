@@ -9,6 +9,7 @@ import pytest
 from pipeline import columns as col
 from pipeline.camera import Camera
 from pipeline.model.linkage import simulate
+from pipeline.output import OWNER_FILE
 from pipeline.render import (FrameRenderer, Scene, Sensor, default_camera, render_checkerboards,
                              render_trial, trial_motion)
 from pipeline.robot import Masses
@@ -133,7 +134,7 @@ def test_container_rate_colour_and_image_folders(tmp_path, demonstrator):
     assert truth["fps"] == 1000.0 and truth["container_fps"] == 30.0
     render_trial(demonstrator, tmp_path / "frames", n_frames=5, seed=0)
     names = sorted(p.name for p in (tmp_path / "frames").iterdir())
-    assert names == [f"frame_{i:06d}.png" for i in range(5)]
+    assert names == [OWNER_FILE] + [f"frame_{i:06d}.png" for i in range(5)]   # the program's
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 

@@ -1,0 +1,146 @@
+"""What the program may replace: only folders and files it can prove it wrote.
+
+Each case is a user's folder or file in the way of an output, or another run holding the
+output folder; each must be one line naming it, exit code 1, and nothing touched.
+"""
+
+import json
+import os
+import socket
+
+import pytest
+
+from pipeline.batch import ManifestError, load_manifest
+from pipeline.cli import main
+from pipeline.output import (LOCK_FILE, OWNER_FILE, OutputError, clean_stale, locked, owned,
+                             staged_dir, staged_files)
+
+
+def snapshot(folder):
+    return {str(p.relative_to(folder)): (p.stat().st_mtime_ns, p.is_dir())
+            for p in sorted(folder.rglob("*"))}
+
+
+def one_line_error(capsys, *names):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("analyse: error: "), err
+    for name in names:
+        assert str(name) in err[0], err[0]
+    return err[0]
+
+
+def test_the_input_frames_folder_inside_out_is_not_replaced(tmp_path, capsys):
+    """``analyse shot/ --out .`` where ``./shot/`` holds the input frames."""
+    shot = tmp_path / "shot"
+    assert main(["render", str(shot), "--hold-frames", "5", "--flight-frames", "2"]) == 0
+    before = snapshot(tmp_path)
+    capsys.readouterr()
+    assert main([str(shot), "--fps", "1000", "--out", str(tmp_path)]) == 1
+    assert "nothing was changed" in one_line_error(capsys, shot)
+    after = snapshot(tmp_path)
+    assert {k: v for k, v in after.items() if k != LOCK_FILE} == before
+
+
+def test_a_users_file_where_the_result_folder_goes(tmp_path, samples, capsys):
+    (tmp_path / "r").mkdir()
+    mine = tmp_path / "r" / "demonstrator"
+    mine.write_text("x")
+    assert main([str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "r")]) == 1
+    one_line_error(capsys, mine)
+    assert mine.read_text() == "x"
+
+
+def test_out_an_existing_file_is_one_line(tmp_path, samples, capsys):
+    out = tmp_path / "out.txt"
+    out.write_text("mine")
+    for argv in ([str(samples / "demonstrator.mp4"), "--out", str(out)],
+                 ["simulate", "--out", str(out)],
+                 ["track", str(samples / "demonstrator.mp4"), "--out", str(out)]):
+        assert main(argv) == 1
+        one_line_error(capsys, out)
+        assert out.read_text() == "mine"
+
+
+def test_staged_files_replace_only_their_own_files(tmp_path):
+    (tmp_path / "tracks.csv").write_text("the user's")
+    with pytest.raises(OutputError, match="tracks.csv"):
+        with staged_files(tmp_path) as tmp:
+            (tmp / "tracks.csv").write_text("new")
+    assert (tmp_path / "tracks.csv").read_text() == "the user's"
+    assert not (tmp_path / OWNER_FILE).exists()
+    (tmp_path / "tracks.csv").unlink()
+    for text in ("first", "second"):                       # its own file: replaced
+        with staged_files(tmp_path) as tmp:
+            (tmp / "tracks.csv").write_text(text)
+    assert (tmp_path / "tracks.csv").read_text() == "second"
+    # a folder of the same name is never replaced by a file
+    (tmp_path / "energy.png").mkdir()
+    with pytest.raises(OutputError, match="energy.png"):
+        with staged_files(tmp_path) as tmp:
+            (tmp / "energy.png").write_bytes(b"png")
+    assert (tmp_path / "energy.png").is_dir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [OWNER_FILE, "energy.png",
+                                                          "tracks.csv"]
+
+
+def test_a_result_folder_with_a_users_file_in_it_is_kept(tmp_path):
+    final = tmp_path / "trial"
+    with staged_dir(final) as tmp:
+        (tmp / "summary.json").write_text("{}")
+    assert owned(final)
+    (final / "notes.txt").write_text("mine")
+    assert not owned(final)
+    with pytest.raises(OutputError, match="trial"):
+        with staged_dir(final) as tmp:
+            (tmp / "summary.json").write_text('{"new": 1}')
+    assert (final / "notes.txt").read_text() == "mine"
+    assert (final / "summary.json").read_text() == "{}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trial"]
+
+
+def test_stale_staging_is_cleaned_but_a_live_runs_is_not(tmp_path):
+    def stage(name, pid):
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / OWNER_FILE).write_text(json.dumps({
+            "program": "analyse", "pid": pid, "host": socket.gethostname(), "files": []}))
+        return folder
+
+    dead_pid = os.fork()
+    if dead_pid == 0:
+        os._exit(0)
+    os.waitpid(dead_pid, 0)
+    dead = stage(".t1.partial-abc", dead_pid)
+    live = stage(".t2.partial-def", os.getpid())
+    users = tmp_path / ".t3.partial-ghi"            # not marked: not the program's
+    users.mkdir()
+    clean_stale(tmp_path)
+    assert not dead.exists() and live.exists() and users.exists()
+
+
+def test_reserved_names_are_refused_as_trial_names(tmp_path):
+    (tmp_path / "a.mp4").write_bytes(b"")
+    for name in ("batch_report.html", "batch_summary.csv", OWNER_FILE, LOCK_FILE):
+        manifest = tmp_path / "m.toml"
+        manifest.write_text(f'[[trial]]\nvideo = "a.mp4"\nname = "{name}"\nfps = 1000\n')
+        with pytest.raises(ManifestError, match="name"):
+            load_manifest(manifest)
+
+
+def test_a_manifest_fps_must_be_a_number_not_a_boolean(tmp_path):
+    (tmp_path / "a.mp4").write_bytes(b"")
+    manifest = tmp_path / "m.toml"
+    manifest.write_text('[[trial]]\nvideo = "a.mp4"\nfps = true\n')
+    with pytest.raises(ManifestError, match="'fps' must be a number"):
+        load_manifest(manifest)
+
+
+def test_a_second_run_on_a_locked_out_fails_at_once(tmp_path, samples, capsys):
+    out = tmp_path / "out"
+    with locked(out):
+        assert main([str(samples / "demonstrator.mp4"), "--out", str(out)]) == 1
+        assert "another analyse run" in one_line_error(capsys, out)
+        assert main([str(samples / "demonstrator.mp4"), str(samples / "payload.mp4"),
+                     "--fps", "1000", "--out", str(out)]) == 1
+        one_line_error(capsys, out)
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_FILE]
