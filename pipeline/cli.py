@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from . import __version__
+from .cliargs import Parser, number
 from .errors import PipelineError, PipelineWarning
 
 log = logging.getLogger("pipeline")
@@ -30,14 +31,14 @@ DEFAULT_CHARGED_ANGLE_DEG = 25.0
 
 # -- simulate ------------------------------------------------------------------------------
 def _simulate_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="analyse simulate",
         description="Simulate the acceleration phase of a robot spec with the linkage model and "
                     "print the take-off state and energy breakdown.")
     p.add_argument("--robot", type=Path, default=None,
                    help="robot spec TOML (default: the shipped demonstrator)")
-    p.add_argument("--charged-angle", type=float, default=DEFAULT_CHARGED_ANGLE_DEG,
-                   metavar="DEG", help="knee angle at release in degrees (default: %(default)s)")
+    p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
+                   default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG", help="knee angle at release in degrees (default: %(default)s)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="also write simulate.json, timeseries.csv and PNG plots into DIR")
     return p
@@ -153,71 +154,73 @@ def _pattern(text: str) -> tuple[int, int]:
 
 
 def _render_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="analyse render",
         description="Render synthetic high-speed footage of a trial from the linkage model, with "
                     "exact ground truth (<stem>.truth.csv, <stem>.truth.json, <stem>.robot.toml).")
     p.add_argument("out", type=Path, metavar="OUT",
                    help="video file (.mp4/.avi/.mov, .mkv lossless) or a folder for PNG frames")
     p.add_argument("--robot", type=Path, default=None, help="robot spec TOML (default: demonstrator)")
-    p.add_argument("--charged-angle", type=float, default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG")
+    p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
+                   default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG")
     g = p.add_argument_group("trial")
-    g.add_argument("--hold-frames", type=int, default=30, help="static frames before release")
-    g.add_argument("--release-phase", type=float, default=0.37,
+    g.add_argument("--hold-frames", type=number(1, 100_000, integer=True), default=30, help="static frames before release")
+    g.add_argument("--release-phase", type=number(0, 1, high_open=True), default=0.37,
                    help="release instant within its frame, in [0, 1) (default %(default)s)")
-    g.add_argument("--flight-frames", type=int, default=80, help="frames after take-off")
-    g.add_argument("--frames", type=int, default=None, help="total frames (overrides the above)")
+    g.add_argument("--flight-frames", type=number(0, 100_000, integer=True), default=80, help="frames after take-off")
+    g.add_argument("--frames", type=number(2, 1_000_000, integer=True), default=None,
+                   help="total frames (overrides the above)")
     g = p.add_argument_group("camera and sensor")
     g.add_argument("--size", type=_size, default=(640, 480), metavar="WxH")
-    g.add_argument("--scale", type=float, default=None, metavar="PX_PER_M",
+    g.add_argument("--scale", type=number(0, 1e6, low_open=True), default=None, metavar="PX_PER_M",
                    help="pixels per metre in the marker plane (default: 0.94 x image height)")
-    g.add_argument("--focal-px", type=float, default=None, help="focal length in pixels")
-    g.add_argument("--roll", type=float, default=0.0, metavar="DEG", help="camera roll")
-    g.add_argument("--k1", type=float, default=0.0, help="radial distortion k1")
-    g.add_argument("--k2", type=float, default=0.0, help="radial distortion k2")
-    g.add_argument("--fps", type=float, default=1000.0, help="capture rate (default %(default)s)")
-    g.add_argument("--container-fps", type=float, default=None,
+    g.add_argument("--focal-px", type=number(0, 1e7, low_open=True), default=None, help="focal length in pixels")
+    g.add_argument("--roll", type=number(-180, 180), default=0.0, metavar="DEG", help="camera roll")
+    g.add_argument("--k1", type=number(-10, 10), default=0.0, help="radial distortion k1")
+    g.add_argument("--k2", type=number(-10, 10), default=0.0, help="radial distortion k2")
+    g.add_argument("--fps", type=number(1, 1e6), default=1000.0, help="capture rate (default %(default)s)")
+    g.add_argument("--container-fps", type=number(1, 1e6), default=None,
                    help="frame rate written in the file (e.g. 30 for a playback-rate export)")
-    g.add_argument("--exposure-ms", type=float, default=1.0,
+    g.add_argument("--exposure-ms", type=number(0, 1000), default=1.0,
                    help="exposure time; 0 renders without motion blur (default %(default)s)")
-    g.add_argument("--noise", type=float, default=2.0, help="sensor noise sigma, grey levels")
+    g.add_argument("--noise", type=number(0, 255), default=2.0, help="sensor noise sigma, grey levels")
     g.add_argument("--colour", action="store_true", help="BGR colour instead of grey")
     g = p.add_argument_group("scene")
-    g.add_argument("--marker-diameter", type=float, default=12.0, metavar="PX")
+    g.add_argument("--marker-diameter", type=number(2, 1000), default=12.0, metavar="PX")
     g.add_argument("--dark-markers", action="store_true", help="dark discs on light backings")
-    g.add_argument("--backing-ratio", type=float, default=2.0, metavar="RATIO",
+    g.add_argument("--backing-ratio", type=number(0, 20), default=2.0, metavar="RATIO",
                    help="backing disc diameter / marker diameter; 1 or less: no backing, the "
                         "markers sit on their links (default %(default)s)")
-    g.add_argument("--link-level", type=float, default=-0.385, metavar="LEVEL",
+    g.add_argument("--link-level", type=number(-1, 1), default=-0.385, metavar="LEVEL",
                    help="the links' level from the background's (0) to the markers' (1); "
                         "negative: away from the markers (default %(default)s)")
-    g.add_argument("--link-width", type=float, default=0.4, metavar="RATIO",
+    g.add_argument("--link-width", type=number(0, 3), default=0.4, metavar="RATIO",
                    help="link width / marker diameter (default %(default)s)")
     g.add_argument("--no-body", action="store_true",
                    help="no casing above the body joint and no plate under the foot")
     g.add_argument("--ground-line", action="store_true",
                    help="the foot marker on a bright ground line (instead of a plate)")
-    g.add_argument("--flicker", type=float, default=0.0, metavar="AMPLITUDE",
+    g.add_argument("--flicker", type=number(0, 1, high_open=True), default=0.0, metavar="AMPLITUDE",
                    help="mains flicker, relative brightness amplitude in [0, 1) (default 0)")
-    g.add_argument("--flicker-hz", type=float, default=100.0,
+    g.add_argument("--flicker-hz", type=number(0, 1e5, low_open=True), default=100.0,
                    help="mains flicker frequency (default %(default)s)")
     g.add_argument("--plain-background", action="store_true", help="no background texture")
-    g.add_argument("--lighting", type=float, default=0.3,
+    g.add_argument("--lighting", type=number(0, 1), default=0.3,
                    help="uneven lighting, relative peak-to-peak (default %(default)s)")
     g.add_argument("--reflection", action="store_true", help="add a bright reflection spot")
     g.add_argument("--timestamp", action="store_true", help="add a timestamp overlay")
     g = p.add_argument_group("checkerboards")
-    g.add_argument("--checkerboards", type=int, default=0, metavar="N",
+    g.add_argument("--checkerboards", type=number(0, 1000, integer=True), default=0, metavar="N",
                    help="also render N checkerboard images into <stem>_checkerboards/")
     g.add_argument("--pattern", type=_pattern, default=(9, 6), metavar="COLSxROWS",
                    help="inner corners of the checkerboard (default 9x6)")
-    g.add_argument("--square-mm", type=float, default=25.0)
+    g.add_argument("--square-mm", type=number(0, 1e4, low_open=True), default=25.0)
     g = p.add_argument_group("encoding")
     g.add_argument("--codec", choices=("auto", "x264", "mp4v", "MJPG", "FFV1"), default="auto",
                    help="auto: H.264 through PyAV for .mp4 when installed, else MPEG-4")
-    g.add_argument("--crf", type=int, default=10,
+    g.add_argument("--crf", type=number(0, 51, integer=True), default=10,
                    help="H.264 constant quality, lower is better (default %(default)s)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=number(0, 2**32 - 1, integer=True), default=0)
     return p
 
 
@@ -316,14 +319,14 @@ def _polarity(text: str) -> int:
 
 def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("video and tracking")
-    g.add_argument("--fps", type=float, default=None,
+    g.add_argument("--fps", type=number(1, 1e6), default=None,
                    help="capture rate, overriding the container's (e.g. 1000 for a clip "
                         "exported at 30 fps)")
     g.add_argument("--frames", type=_frame_range, default=(0, None), metavar="START:STOP",
                    help="frame range to analyse (0-based, STOP exclusive)")
     g.add_argument("--markers", type=_polarity, default=None, metavar="light|dark",
                    help="marker polarity (default: detected)")
-    g.add_argument("--marker-diameter", type=float, default=None, metavar="PX",
+    g.add_argument("--marker-diameter", type=number(2, 1000), default=None, metavar="PX",
                    help="marker disc diameter (default: measured)")
     g.add_argument("--overlay", type=Path, default=None, metavar="FILE",
                    help="also write a video with the tracked markers drawn")
@@ -350,7 +353,7 @@ def run_tracking(video: Path, args):
 
 
 def _track_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="analyse track",
         description="Track the joint markers B, A, D, F in a video and write "
                     "DIR/<stem>/tracks.csv (frame, t_s, marker, x_px, y_px, detected, quality).")
@@ -383,21 +386,21 @@ def cmd_track(argv: Sequence[str]) -> int:
 
 # -- calibrate -----------------------------------------------------------------------------
 def _calibrate_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="analyse calibrate",
         description="Camera intrinsics and lens distortion from checkerboard photos; writes a "
                     "camera TOML for analyse --camera.")
     p.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
     p.add_argument("--pattern", type=_pattern, required=True, metavar="COLSxROWS",
                    help="inner corners of the checkerboard, e.g. 9x6")
-    p.add_argument("--square-mm", type=float, required=True, help="square size in mm")
+    p.add_argument("--square-mm", type=number(0, 1e4, low_open=True), required=True, help="square size in mm")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="CAMERA.toml")
     p.add_argument("--full-distortion", action="store_true",
                    help="fit k1, k2, p1, p2, k3 (default: radial k1, k2)")
-    p.add_argument("--scale-m-per-px", type=float, default=None,
+    p.add_argument("--scale-m-per-px", type=number(0, 1e3, low_open=True), default=None,
                    help="also record the marker-plane scale (else the robot's link length "
                         "gives it per video)")
-    p.add_argument("--roll", type=float, default=None, metavar="DEG",
+    p.add_argument("--roll", type=number(-180, 180), default=None, metavar="DEG",
                    help="also record the camera roll (else the robot's B-F axis gives it)")
     return p
 
@@ -431,7 +434,7 @@ def cmd_calibrate(argv: Sequence[str]) -> int:
 
 # -- analysing -----------------------------------------------------------------------------
 def _analyse_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="analyse",
         description="Measure the take-off of a spring-driven jumping robot from high-speed "
                     "video: writes DIR/<video stem>/summary.json, timeseries.csv, tracks.csv, "
@@ -456,7 +459,7 @@ def _analyse_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="batch: analyse again trials whose results are complete and "
                         "whose inputs are unchanged (default: skip them)")
-    p.add_argument("--exposure-ms", type=float, default=None,
+    p.add_argument("--exposure-ms", type=number(0, 1000), default=None,
                    help="exposure time (default: measured from the motion blur)")
     add_tracking_options(p)
     return p
@@ -623,7 +626,7 @@ def analyse_batch(args) -> int:
 
     where = f"on {args.scheduler}" if args.scheduler else \
         f"{min(args.jobs or os.cpu_count() or 1, len(trials))} at a time"
-    print(f"analysing {len(trials)} trials, {where}", flush=True)
+    print(f"analysing {len(trials)} trial{'s' if len(trials) != 1 else ''}, {where}", flush=True)
     outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
                          scheduler=args.scheduler, force=args.force, report=report)
     _, groups = write_batch(outcomes, args.out)
@@ -646,7 +649,7 @@ def analyse_batch(args) -> int:
 def _sweep_parser() -> argparse.ArgumentParser:
     from .sweep import MOVABLE, PRESETS
 
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="analyse sweep",
         description="Design studies with the batched linkage model: a preset reproducing one "
                     "of the paper's design figures, or what-if changes to your robot. Writes "
@@ -656,14 +659,14 @@ def _sweep_parser() -> argparse.ArgumentParser:
                         "--stiffness-factor)")
     p.add_argument("--robot", type=Path, default=None, metavar="ROBOT.toml",
                    help="robot spec (default: the shipped demonstrator)")
-    p.add_argument("--charged-angle", type=float, default=25.0, metavar="DEG",
+    p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True), default=25.0, metavar="DEG",
                    help="charged knee angle (default 25)")
     p.add_argument("--move", action="append", default=[], metavar="SOURCE:TARGET",
                    help=f"what if: move 0–100 %% of a part's mass to another part ({', '.join(MOVABLE)}); "
                         "repeat to move several")
     p.add_argument("--stiffness-factor", type=_factors, default=None, metavar="F[,F...]",
                    help="what if: the springs' stiffness scaled by each factor")
-    p.add_argument("--payload-g", type=float, default=200.0, metavar="G",
+    p.add_argument("--payload-g", type=number(0, 1e6), default=200.0, metavar="G",
                    help="payload preset: the mass shared between body and foot (default 200)")
     p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
                    help="output folder (default: results)")
@@ -795,6 +798,9 @@ def _top_help() -> str:
              f"  {'analysing':<10} analyse VIDEO ...: measure the take-off and write the report",
              "             (analyse VIDEO --help for its options)"]
     lines += [f"  {name:<10} {text}" for name, (_, text) in VERBS.items()]
+    lines += ["", "--debug (with any verb) shows the traceback of an internal error",
+              "exit codes: 0 done (a trial without take-off is a result), 1 failed, 2 usage, "
+              "130/143 interrupted"]
     return "\n".join(lines)
 
 
@@ -821,6 +827,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv[0] == "--version":
         print(f"analyse {__version__}")
         return EXIT_OK
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
+    if not argv:
+        print(_top_help())
+        return EXIT_USAGE
     verb, rest = argv[0], argv[1:]
     if verb in VERBS:
         command = VERBS[verb][0]
@@ -843,6 +854,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    except Exception as exc:   # a bug, or a failure no check foresaw: one line, not a traceback
+        if debug:
+            raise
+        print(f"analyse: internal error: {_describe(exc)} (run again with --debug for the "
+              "traceback)", file=sys.stderr)
+        return EXIT_FAILED
+
+
+def _describe(exc: BaseException) -> str:
+    """An unexpected exception in words: an operating-system error names its file."""
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"{where}{exc.strerror}"
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -65,8 +65,52 @@ def test_simulate_bad_spec_and_bad_angle(tmp_path, capsys):
     assert main(["simulate", "--robot", str(bad)]) == 1
     err = capsys.readouterr().err
     assert str(bad) in err and "masses_kg is missing" in err
-    assert main(["simulate", "--charged-angle", "190"]) == 1
+    assert main(["simulate", "--charged-angle", "190"]) == 2          # out of (0, 180)
     assert "--charged-angle" in capsys.readouterr().err
+    assert main(["simulate", "--charged-angle", "179"]) == 1          # beyond the natural angle
+    assert "--charged-angle" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["render", "OUT.mp4", "--fps", "0"], "--fps"),
+    (["render", "OUT.mp4", "--noise", "-1"], "--noise"),
+    (["render", "OUT.mp4", "--exposure-ms", "inf"], "--exposure-ms"),
+    (["render", "OUT.mp4", "--crf", "2.5"], "--crf"),
+    (["VIDEO.mp4", "--exposure-ms", "-1"], "--exposure-ms"),
+    (["VIDEO.mp4", "--exposure-ms", "nan"], "--exposure-ms"),
+    (["VIDEO.mp4", "--fps", "1e300"], "--fps"),
+    (["VIDEO.mp4", "--fps", "1e-300"], "--fps"),
+    (["VIDEO.mp4", "--marker-diameter", "1e6"], "--marker-diameter"),
+    (["VIDEO.mp4", "--marker-diameter", "-5"], "--marker-diameter"),
+    (["track", "VIDEO.mp4", "--marker-diameter", "nan"], "--marker-diameter"),
+    (["calibrate", "a.png", "--pattern", "9x6", "--square-mm", "0", "-o", "c.toml"],
+     "--square-mm"),
+    (["sweep", "payload", "--payload-g", "-3"], "--payload-g"),
+])
+def test_bad_option_values_are_one_line_usage_errors(tmp_path, capsys, monkeypatch, argv,
+                                                     option):
+    """Each numeric option is checked for finiteness and range before any work: one line
+    naming the option and the allowed range, exit code 2, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "VIDEO.mp4").write_bytes(b"")
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and option in err[0] and "--help" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["VIDEO.mp4"]
+
+
+def test_an_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, capsys):
+    import pipeline.cli as cli
+
+    def broken(argv):
+        raise ZeroDivisionError("division by zero")
+    monkeypatch.setitem(cli.VERBS, "simulate", (broken, "broken"))
+    assert main(["simulate"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["analyse: internal error: ZeroDivisionError: division by zero (run again "
+                   "with --debug for the traceback)"]
+    with pytest.raises(ZeroDivisionError):
+        main(["simulate", "--debug"])
 
 
 def test_unknown_verb_is_a_usage_error(capsys):

@@ -1,0 +1,63 @@
+"""Command-line values checked at the edge: numbers that are finite and in range, in the units
+the user typed, and usage errors as one line.
+
+    p = Parser(prog="analyse render")
+    p.add_argument("--fps", type=number(0, 1e6, low_open=True), default=1000.0)
+
+A value out of range is a usage error naming the option and the range (argparse adds the
+option's name), before any work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import Callable, NoReturn
+
+__all__ = ["Parser", "number"]
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line with where to find help (exit 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"analyse: error: {self.prog}: {message} (see {self.prog} --help)",
+              file=sys.stderr)
+        sys.exit(2)
+
+
+def _text(value: float) -> str:
+    return str(int(value)) if float(value).is_integer() else f"{value:g}"
+
+
+def number(low: float | None = None, high: float | None = None, *, low_open: bool = False,
+           high_open: bool = False, integer: bool = False) -> Callable[[str], float]:
+    """An argparse ``type``: a finite number (a whole one with ``integer``) in the range from
+    ``low`` to ``high`` (either end open or absent)."""
+    if low is not None and high is not None:
+        where = (f"in {'(' if low_open else '['}{_text(low)}, {_text(high)}"
+                 f"{')' if high_open else ']'}")
+    elif low is not None:
+        where = f"{'>' if low_open else '>='} {_text(low)}"
+    elif high is not None:
+        where = f"{'<' if high_open else '<='} {_text(high)}"
+    else:
+        where = "finite"
+    kind = "a whole number" if integer else "a number"
+
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+        below = low is not None and (value <= low if low_open else value < low)
+        above = high is not None and (value >= high if high_open else value > high)
+        if below or above:
+            raise argparse.ArgumentTypeError(f"must be {where}, got {text}")
+        return value
+
+    parse.__name__ = "whole number" if integer else "number"   # argparse's "invalid ... value"
+    return parse
