@@ -25,6 +25,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 import tomllib
@@ -360,6 +361,30 @@ def _pool_context():
     return mp.get_context("fork" if fork else "spawn")
 
 
+def _terminated(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+def _worker_init() -> None:
+    """A worker ends its trial when told to stop (SIGTERM from the batch, SIGINT from the
+    terminal) by an exception, so the trial's staging folder is removed on the way out."""
+    signal.signal(signal.SIGTERM, _terminated)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Cancel the queued trials and end the running ones (their workers clean up)."""
+    workers = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for w in workers:
+        if w.is_alive():
+            w.terminate()                    # SIGTERM: see _worker_init
+    for w in workers:
+        w.join(timeout=10)
+        if w.is_alive():
+            w.kill()
+
+
 def _run_local(trials, options, out_dir, jobs, force, report):
     outcomes: dict[int, Outcome] = {}
     todo = list(range(len(trials)))
@@ -370,8 +395,9 @@ def _run_local(trials, options, out_dir, jobs, force, report):
         return outcomes
     for attempt in range(2):   # a worker killed by the system breaks the pool: retry once
         broken = []
-        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)),
-                                    mp_context=_pool_context()) as pool:
+        pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)),
+                                      mp_context=_pool_context(), initializer=_worker_init)
+        try:
             futures = {pool.submit(run_trial, trials[i], options, out_dir, force=force): i
                        for i in todo}
             for fut in cf.as_completed(futures):
@@ -382,6 +408,10 @@ def _run_local(trials, options, out_dir, jobs, force, report):
                     broken.append(i)
                     continue
                 report(outcomes[i])
+        except BaseException:        # interrupted (SIGINT, SIGTERM): stop now, not after all
+            _stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
         if not broken:
             break
         todo = sorted(broken)
@@ -410,14 +440,18 @@ def _run_dask(trials, options, out_dir, scheduler, force, report):
                              force=force, pure=False,
                              key=[f"analyse-{t.name}-{os.urandom(4).hex()}" for t in trials])
         index = {f.key: i for i, f in enumerate(futures)}
-        for fut in as_completed(futures):
-            i = index[fut.key]
-            try:
-                outcomes[i] = fut.result()
-            except Exception as exc:  # the worker died or lost the task
-                outcomes[i] = Outcome(trials[i], "failed", error=f"{trials[i].video}: the "
-                                      f"Dask task failed ({type(exc).__name__}: {exc})")
-            report(outcomes[i])
+        try:
+            for fut in as_completed(futures):
+                i = index[fut.key]
+                try:
+                    outcomes[i] = fut.result()
+                except Exception as exc:  # the worker died or lost the task
+                    outcomes[i] = Outcome(trials[i], "failed", error=f"{trials[i].video}: "
+                                          f"the Dask task failed ({type(exc).__name__}: {exc})")
+                report(outcomes[i])
+        except BaseException:        # interrupted: the cluster drops what is queued
+            client.cancel(futures, force=True)
+            raise
     return outcomes
 
 

@@ -13,6 +13,7 @@ import json
 import logging
 import math
 import os
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -841,6 +842,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"analyse: error: {verb!r} is neither a verb nor an existing video\n\n"
               f"{_top_help()}", file=sys.stderr)
         return EXIT_USAGE
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        signal.signal(signal.SIGTERM, _terminated)   # like Ctrl-C: clean up, then exit 143
+    except ValueError:                               # not the main thread: leave it
+        previous = None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", PipelineWarning)
@@ -852,6 +858,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("analyse: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("analyse: terminated", file=sys.stderr)
+        return 143
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     except Exception as exc:   # a bug, or a failure no check foresaw: one line, not a traceback
@@ -860,6 +869,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"analyse: internal error: {_describe(exc)} (run again with --debug for the "
               "traceback)", file=sys.stderr)
         return EXIT_FAILED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Terminated(BaseException):
+    """SIGTERM: raised where the program is, so that staged outputs are removed on the way
+    out (as for Ctrl-C)."""
+
+
+def _terminated(signum, frame):
+    raise Terminated()
 
 
 def _describe(exc: BaseException) -> str:

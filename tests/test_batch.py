@@ -189,6 +189,63 @@ def test_killed_batch_resumes_without_loss_or_duplicates(clips, tmp_path):
     assert folders == ["p1", "p2", "p3", "t1", "t2", "t3"]       # no staging folders left
 
 
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupted_parallel_batch_stops_at_once(clips, tmp_path, sig, code):
+    """SIGINT or SIGTERM to a batch of six trials running two at a time, once the first has
+    finished: it exits within 10 s with 130 or 143, starts no queued trial, leaves no staging
+    folder and no half-written result; a rerun completes the rest, nothing lost or doubled."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "pipeline.cli", "--manifest", str(clips / "trials.toml"),
+           "--out", str(out), "--jobs", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+
+    def finished():
+        return [p.parent for p in out.glob("*/summary.json")
+                if not p.parent.name.startswith(".")]
+    deadline = time.monotonic() + 120
+    while not finished() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    assert proc.poll() is None, "the batch ended before it could be interrupted"
+    proc.send_signal(sig)
+    sent = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code and time.monotonic() - sent < 10
+    assert err.strip().splitlines()[-1] in ("analyse: interrupted", "analyse: terminated")
+    done = {p.name for p in finished()}
+    assert 1 <= len(done) < 6
+    assert not [p for p in out.iterdir() if ".partial-" in p.name or ".old-" in p.name]
+    assert not (out / "batch_summary.csv").exists()
+    for name in done:                                        # each one complete
+        assert {"summary.json", "report.html", "tracks.csv"} <= {p.name for p in
+                                                                 (out / name).iterdir()}
+    assert main(["--manifest", str(clips / "trials.toml"), "--out", str(out)]) == 0
+    table = pd.read_csv(out / "batch_summary.csv")
+    assert sorted(table["trial"]) == ["p1", "p2", "p3", "t1", "t2", "t3"]
+    assert (table["status"] == "ok").all() and set(table.loc[table["reused"], "trial"]) == done
+
+
+def test_two_batches_on_one_out_the_second_fails_at_once(clips, tmp_path, capsys):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "pipeline.cli", "--manifest", str(clips / "trials.toml"),
+           "--out", str(out), "--jobs", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while not list(out.glob(".*.partial-*")) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        start = time.monotonic()
+        assert main(["--manifest", str(clips / "trials.toml"), "--out", str(out)]) == 1
+        assert time.monotonic() - start < 5
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "another analyse run" in err[0]
+    finally:
+        assert proc.wait(timeout=300) == 0                   # the first is undisturbed
+    table = pd.read_csv(out / "batch_summary.csv")
+    assert sorted(table["trial"]) == ["p1", "p2", "p3", "t1", "t2", "t3"]
+    assert (table["status"] == "ok").all()
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
