@@ -21,6 +21,7 @@ import concurrent.futures as cf
 import csv
 import dataclasses
 import hashlib
+import io
 import json
 import math
 import multiprocessing as mp
@@ -184,6 +185,37 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
                  labels=tuple(labels))
 
 
+def _csv_rows(text: str, path: Path) -> list[tuple[int, dict[str, str]]]:
+    """The rows of a CSV manifest with their line numbers, parsed strictly: an unclosed quote,
+    or a row whose number of cells differs from the header's, is an error naming its line."""
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    rows, line = [], 1
+    try:
+        header = next(reader, None)
+        if not header or "video" not in [h.strip() for h in header]:
+            raise ManifestError(f"manifest {path}: needs a header row with a 'video' column "
+                                "and one row per trial")
+        header = [h.strip() for h in header]
+        while True:
+            line = reader.line_num + 1                      # where the next row starts
+            cells = next(reader, None)
+            if cells is None:
+                break
+            if not cells or not any(c.strip() for c in cells):
+                continue                                    # a blank line
+            if len(cells) != len(header):
+                raise ManifestError(f"manifest {path}: line {line}: {len(cells)} cells for "
+                                    f"{len(header)} columns")
+            rows.append((line, dict(zip(header, cells))))
+    except csv.Error as exc:
+        raise ManifestError(f"manifest {path}: line {line}: not valid CSV ({exc}; an "
+                            "unclosed quote?)") from None
+    if not rows:
+        raise ManifestError(f"manifest {path}: needs a header row with a 'video' column and "
+                            "one row per trial")
+    return rows
+
+
 def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Trial]:
     """Read a TOML or CSV manifest; relative paths are relative to the manifest's folder.
 
@@ -214,13 +246,7 @@ def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Tri
     text = read_text(path, "manifest", ManifestError, encoding="utf-8-sig")
     trials = []
     if path.suffix.lower() == ".csv":
-        rows = list(csv.DictReader(text.splitlines()))
-        if not rows or "video" not in rows[0]:
-            raise ManifestError(f"manifest {path}: needs a header row with a 'video' column "
-                                "and one row per trial")
-        for i, row in enumerate(rows, start=2):
-            if None in row:
-                raise ManifestError(f"manifest {path}: line {i}: more cells than columns")
+        for i, row in _csv_rows(text, path):
             known = {k: v.strip() if isinstance(v, str) else v for k, v in row.items()
                      if k in _TRIAL_KEYS - {"labels"}}
             labels = {k: v.strip() for k, v in row.items()

@@ -577,8 +577,7 @@ def cmd_analyse(argv: Sequence[str]) -> int:
     if args.manifest is not None or len(args.videos) > 1 or args.scheduler:
         if args.overlay is not None:
             parser.error("--overlay writes one video: use it with a single video")
-        with locked(args.out):
-            return analyse_batch(args)
+        return analyse_batch(args)
     spec = load_robot(args.robot)
     camera = load_camera(args.camera) if args.camera is not None else None
     with locked(args.out):
@@ -604,6 +603,7 @@ def _trial_line(outcome) -> str:
 def analyse_batch(args) -> int:
     """The batch path: trials in parallel (or on Dask), batch_summary.csv and the report."""
     from .batch import TrialOptions, load_manifest, run_batch, trials_from_videos
+    from .output import locked
     from .report import plus_minus
     from .report.batch import write_batch
 
@@ -627,10 +627,12 @@ def analyse_batch(args) -> int:
 
     where = f"on {args.scheduler}" if args.scheduler else \
         f"{min(args.jobs or os.cpu_count() or 1, len(trials))} at a time"
-    print(f"analysing {len(trials)} trial{'s' if len(trials) != 1 else ''}, {where}", flush=True)
-    outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
-                         scheduler=args.scheduler, force=args.force, report=report)
-    _, groups = write_batch(outcomes, args.out)
+    with locked(args.out):
+        print(f"analysing {len(trials)} trial{'s' if len(trials) != 1 else ''}, {where}",
+              flush=True)
+        outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
+                             scheduler=args.scheduler, force=args.force, report=report)
+        _, groups = write_batch(outcomes, args.out)
     for _, g in groups.iterrows():
         if g["ok"]:
             print(f"  {g['group']} ({g['ok']} of {g['trials']}): knee angle "

@@ -222,8 +222,10 @@ def staged_files(directory: Path, *, named: bool = False) -> Iterator[Path]:
 @contextlib.contextmanager
 def locked(folder: Path) -> Iterator[None]:
     """Hold the output lock of ``folder`` (made if missing) while writing into it; another
-    run holding it is an :class:`OutputError` at once, naming the folder."""
+    run holding it is an :class:`OutputError` at once, naming the folder. A folder made here
+    that holds nothing but the lock afterwards (the run failed) is removed again."""
     folder = Path(folder)
+    made = not folder.exists()
     _make_dir(folder)
     lock = FileLock(str(folder / LOCK_FILE), timeout=0)
     try:
@@ -238,3 +240,8 @@ def locked(folder: Path) -> Iterator[None]:
         yield
     finally:
         lock.release()
+        if made:             # a run that wrote nothing leaves no folder it made behind
+            with contextlib.suppress(OSError):
+                if [p.name for p in folder.iterdir()] == [LOCK_FILE]:
+                    (folder / LOCK_FILE).unlink()
+                    folder.rmdir()

@@ -313,6 +313,27 @@ def test_csv_manifest_with_labels(tmp_path):
 
 
 @pytest.mark.parametrize("text, message", [
+    ('video,fps\na.mp4,1000\n"b.mp4,1000\nc.mp4,1000\n', "line 3: not valid CSV"),
+    ("video,fps,label\na.mp4,1000\n", "line 2: 2 cells for 3 columns"),
+    ("video,fps\na.mp4,1000,x\n", "line 2: 3 cells for 2 columns"),
+    ("vid,fps\na.mp4,1000\n", "needs a header row with a 'video' column"),
+    ("video,fps\n", "one row per trial"),
+])
+def test_csv_manifests_are_read_strictly(tmp_path, capsys, text, message):
+    """An unclosed quote (which would swallow the rows after it into one cell) or a row whose
+    cell count differs from the header's is an error naming the line, and nothing is run."""
+    manifest = tmp_path / "trials.csv"
+    manifest.write_text(text)
+    with pytest.raises(ManifestError) as info:
+        load_manifest(manifest)
+    assert str(manifest) in str(info.value) and message in str(info.value)
+    assert main(["--manifest", str(manifest), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("text, message", [
     ('[[trial]]\nvidoe = "a.mp4"\n', "trial 1: unknown key 'vidoe'"),
     ('[[trial]]\nlabel = "x"\n', "trial 1: missing key 'video'"),
     ('[[trial]]\nvideo = "a.mp4"\nfps = -5\n', "'fps' must be > 0"),

@@ -143,4 +143,5 @@ def test_a_second_run_on_a_locked_out_fails_at_once(tmp_path, samples, capsys):
         assert main([str(samples / "demonstrator.mp4"), str(samples / "payload.mp4"),
                      "--fps", "1000", "--out", str(out)]) == 1
         one_line_error(capsys, out)
-    assert sorted(p.name for p in out.iterdir()) == [LOCK_FILE]
+        assert sorted(p.name for p in out.iterdir()) == [LOCK_FILE]
+    assert not out.exists()              # the folder the lock made, empty, is removed again
