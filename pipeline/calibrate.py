@@ -79,6 +79,44 @@ class CameraCalibration:
         return "\n".join(lines) + "\n"
 
 
+FOCAL_RANGE = (0.1, 100.0)
+"""Plausible focal lengths, in image widths (a fisheye to a long telephoto)."""
+RADIAL_RANGE = (0.2, 5.0)
+"""Plausible radial distortion over the image: the factor by which a point's distance from the
+principal point changes."""
+
+
+def _implausible(matrix: np.ndarray, dist: np.ndarray, w: int, h: int) -> str:
+    """What makes a camera matrix and distortion implausible for a ``w`` × ``h`` image, or ''.
+
+    The focal lengths lie within :data:`FOCAL_RANGE` image widths and within a factor of 2 of
+    each other, the principal point in the image; over the image (to its corners) the radial
+    distortion keeps the distance from the principal point growing with the radius and
+    changes it by a factor within :data:`RADIAL_RANGE`.
+    """
+    fx, fy, cx, cy = matrix[0, 0], matrix[1, 1], matrix[0, 2], matrix[1, 2]
+    lo, hi = FOCAL_RANGE
+    if not (lo * w <= fx <= hi * w and lo * w <= fy <= hi * w and 0.5 <= fx / fy <= 2.0):
+        return (f"focal lengths {fx:g}, {fy:g} px are implausible for an image {w} px wide "
+                f"({lo:g}–{hi:g} widths, aspect within 2)")
+    if not (0.0 <= cx <= w and 0.0 <= cy <= h):
+        return f"principal point ({cx:g}, {cy:g}) lies outside the {w}x{h} image"
+    k = np.zeros(14)
+    k[:dist.size] = dist
+    corners = np.array([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]])
+    r_max = float(np.max(np.hypot((corners[:, 0] - cx) / fx, (corners[:, 1] - cy) / fy)))
+    r2 = np.linspace(0.0, r_max, 200) ** 2
+    factor = ((1 + k[0] * r2 + k[1] * r2 ** 2 + k[4] * r2 ** 3)
+              / (1 + k[5] * r2 + k[6] * r2 ** 2 + k[7] * r2 ** 3))
+    radius = np.sqrt(r2) * factor
+    if not (np.all(np.isfinite(factor)) and np.all(np.diff(radius) > 0)
+            and RADIAL_RANGE[0] <= factor.min() and factor.max() <= RADIAL_RANGE[1]):
+        return (f"the distortion {', '.join(f'{v:g}' for v in dist[:5])} folds or stretches "
+                "the image beyond any lens (radial factor "
+                f"{np.nanmin(factor):.3g}–{np.nanmax(factor):.3g} to the corners)")
+    return ""
+
+
 def load_camera(path: str | Path) -> CameraCalibration:
     """Read and check a camera TOML file."""
     path = Path(path)
@@ -106,6 +144,10 @@ def load_camera(path: str | Path) -> CameraCalibration:
     if dist.size not in (4, 5, 8, 12, 14) or not np.isfinite(dist).all():
         raise CalibrationError(f"camera file {path}: distortion must have 4, 5, 8, 12 or 14 "
                                "finite coefficients")
+    problem = _implausible(matrix, dist, w, h)
+    if problem:
+        raise CalibrationError(f"camera file {path}: {problem}: not a calibration of a real "
+                               "camera (recalibrate with analyse calibrate)")
     scale = data.get("scale_m_per_px")
     if scale is not None and not (isinstance(scale, (int, float)) and scale > 0):
         raise CalibrationError(f"camera file {path}: scale_m_per_px must be > 0")
@@ -180,6 +222,10 @@ def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
     rms, K, dist, _, _ = cv2.calibrateCamera(
         [obj] * len(used), [r.corners.astype(np.float32) for r in used], size, None, None,
         flags=flags)
+    problem = _implausible(K, dist.ravel(), *size)
+    if problem:
+        raise CalibrationError(f"calibration from {len(used)} checkerboard images: {problem} "
+                               "(boards too few, too alike or too small in the view)")
     return (CameraCalibration(size[0], size[1], K, dist.ravel(), float(rms), len(used)),
             results)
 

@@ -118,17 +118,30 @@ def test_too_few_boards_lists_them(boards, tmp_path):
         calibrate_camera(boards[:5] + [small], pattern=(9, 6), square_m=0.025)
 
 
+GOOD = ("image_width_px = 640\nimage_height_px = 480\n"
+        "camera_matrix = [[800.0, 0, 320.0], [0, 800.0, 240.0], [0, 0, 1]]\n")
+
+
 @pytest.mark.parametrize("text, key", [
     ("image_width_px = 640\n", "image_height_px is missing"),
     ("image_width_px = 640\nimage_height_px = 480\ncamera_matrix = [[1, 0], [0, 1]]\n",
      "camera_matrix must be a 3x3"),
     ("lens = 'wide'\n", "lens is not a known key"),
+    (GOOD + "distortion = [1e9, 0, 0, 0, 0]\n", "the distortion 1e.09, 0, 0, 0, 0 folds"),
+    (GOOD + "distortion = [-5, 0, 0, 0, 0]\n", "the distortion -5, 0, 0, 0, 0 folds"),
+    (GOOD.replace("800.0", "1e9") + "distortion = [0, 0, 0, 0, 0]\n", "focal lengths"),
+    (GOOD.replace("320.0", "-900.0") + "distortion = [0, 0, 0, 0, 0]\n", "principal point"),
 ])
 def test_bad_camera_files(tmp_path, text, key):
+    """Missing, unknown and malformed keys, and values no real camera has (a distortion that
+    folds the image or stretches it far beyond any lens, a focal length of 10⁹ px, a
+    principal point off the image): errors naming the file."""
     path = tmp_path / "c.toml"
     path.write_text(text)
     with pytest.raises(CalibrationError, match=rf"camera file {path}: {key}"):
         load_camera(path)
+    path.write_text(GOOD + "distortion = [-0.3, 0.1, 0, 0, 0]\n")     # a wide-angle lens
+    assert load_camera(path).distortion[0] == -0.3
 
 
 def test_calibrate_command(boards, tmp_path, capsys):
