@@ -6,7 +6,14 @@ Stages (one module each): :mod:`pipeline.video` → :mod:`pipeline.markers` →
 :mod:`pipeline.render` makes synthetic footage with exact ground truth from the model.
 """
 
+import os
 from importlib.metadata import PackageNotFoundError, version
+
+# OpenCV's FFmpeg reader and OpenCV itself print their own log lines (a truncated file's
+# "moov atom not found"); the program reports every failure itself, in one line. Set before
+# cv2 is first imported; a user's own setting wins.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
 try:
     __version__ = version("pipeline")

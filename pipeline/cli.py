@@ -485,6 +485,9 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     start, stop = args.frames
     check_replaceable(args.out / video.stem, inputs=[video, args.robot, args.camera,
                                                       args.overlay])
+    if args.overlay is not None and args.overlay.is_dir():
+        raise PipelineError(f"--overlay {args.overlay}: is a folder (give a video file's name)")
+    new_overlay = args.overlay is not None and not args.overlay.exists()
     bar = Progress(f"tracking {video.name}", None) if show_progress else None
     try:
         result = analyse_video(video, spec=spec, camera=camera, fps=args.fps,
@@ -493,13 +496,17 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
                                exposure_s=None if args.exposure_ms is None
                                else args.exposure_ms * 1e-3, overlay=args.overlay,
                                progress=bar)
+        images = result.images
+        if images is None:
+            images = trial_images(result, backend=args.backend, offset=start)
+        folder = write_trial(result, args.out, images=images)
+    except BaseException:
+        if new_overlay:          # a failed run leaves no overlay of its own behind
+            args.overlay.unlink(missing_ok=True)
+        raise
     finally:
         if bar is not None:
             bar.done()
-    images = result.images
-    if images is None:
-        images = trial_images(result, backend=args.backend, offset=start)
-    folder = write_trial(result, args.out, images=images)
     return result.summary, folder
 
 

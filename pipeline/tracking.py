@@ -638,6 +638,8 @@ class _Overlay:
 
     def __init__(self, path, fps: float, width: int, height: int) -> None:
         self.path = Path(path)
+        if self.path.is_dir():
+            raise VideoError(f"overlay {self.path}: is a folder (give a video file's name)")
         # written beside under a temporary name, renamed into place when tracking succeeded
         self.partial = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix or '.mp4'}")
         self.writer = cv2.VideoWriter(str(self.partial), cv2.VideoWriter_fourcc(*"mp4v"),

@@ -227,6 +227,12 @@ def _process_prefetch(source: "VideoSource", depth: int, stop: int | None
         errors.close()
 
 
+def _reason(exc: Exception) -> str:
+    """An FFmpeg error in words (its text without the raw error number and the path)."""
+    text = getattr(exc, "strerror", None)
+    return str(text) if text else str(exc)
+
+
 def _quiet_opencv() -> None:
     """OpenCV logs a warning for the raw luma read; it is expected here."""
     logging_ = getattr(getattr(cv2, "utils", None), "logging", None)
@@ -306,7 +312,7 @@ class PyAVVideo(VideoSource):
             raise
         except Exception as exc:  # PyAV raises many FFmpeg error classes
             raise VideoError(f"video {path}: cannot be opened (not a video, or truncated or "
-                             f"corrupt: {exc})") from None
+                             f"corrupt: {_reason(exc)})") from None
         if not self.width or not self.height:
             raise VideoError(f"video {path}: has no video stream (not a video, or corrupt)")
 
@@ -318,7 +324,7 @@ class PyAVVideo(VideoSource):
         try:
             container = av.open(str(self.path))
         except Exception as exc:
-            raise VideoError(f"video {self.path}: cannot be opened ({exc})") from None
+            raise VideoError(f"video {self.path}: cannot be opened ({_reason(exc)})") from None
         previous = avlog.get_level()
         avlog.set_level(avlog.ERROR)
         try:
@@ -346,7 +352,7 @@ class PyAVVideo(VideoSource):
                             yield frame.to_ndarray(format="gray")
                 except av.error.FFmpegError as exc:
                     raise VideoError(f"video {self.path}: corrupt: decoding failed after {n} "
-                                     f"frames ({exc})") from None
+                                     f"frames ({_reason(exc)})") from None
         finally:
             avlog.set_level(previous)
 

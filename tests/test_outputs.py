@@ -145,3 +145,23 @@ def test_a_second_run_on_a_locked_out_fails_at_once(tmp_path, samples, capsys):
         one_line_error(capsys, out)
         assert sorted(p.name for p in out.iterdir()) == [LOCK_FILE]
     assert not out.exists()              # the folder the lock made, empty, is removed again
+
+
+def test_overlay_naming_a_folder_is_one_line_and_leaves_nothing(tmp_path, samples, capsys):
+    folder = tmp_path / "ov"
+    folder.mkdir()
+    for argv in ([str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "res")],
+                 ["track", str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "res")]):
+        assert main([*argv, "--overlay", str(folder)]) == 1
+        one_line_error(capsys, folder)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ov"]
+
+
+def test_a_failed_run_leaves_no_overlay_behind(tmp_path, samples, capsys):
+    """The demonstrator clip at a tenth of its frame rate: tracked (the overlay written),
+    then refused (its flight is no free fall); the overlay the run made is removed."""
+    overlay = tmp_path / "ov.mp4"
+    assert main([str(samples / "demonstrator.mp4"), "--fps", "100", "--out",
+                 str(tmp_path / "res"), "--overlay", str(overlay)]) == 1
+    one_line_error(capsys, "free fall")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
