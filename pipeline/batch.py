@@ -387,15 +387,31 @@ def _pool_context():
     return mp.get_context("fork" if fork else "spawn")
 
 
+_IN_TRIAL = False
+"""Whether this worker process is analysing a trial (see :func:`_worker_init`)."""
+
+
 def _terminated(signum, frame):
+    if not _IN_TRIAL:                 # idle: nothing to clean up, and nothing to say
+        os._exit(128 + signum)
     raise SystemExit(128 + signum)
 
 
 def _worker_init() -> None:
     """A worker ends its trial when told to stop (SIGTERM from the batch, SIGINT from the
-    terminal) by an exception, so the trial's staging folder is removed on the way out."""
+    terminal) by an exception, so the trial's staging folder is removed on the way out; an
+    idle worker just exits."""
     signal.signal(signal.SIGTERM, _terminated)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGINT, _terminated)
+
+
+def _worker_trial(*args, **kwargs) -> Outcome:
+    global _IN_TRIAL
+    _IN_TRIAL = True
+    try:
+        return run_trial(*args, **kwargs)
+    finally:
+        _IN_TRIAL = False
 
 
 def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
@@ -424,7 +440,7 @@ def _run_local(trials, options, out_dir, jobs, force, report):
         pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)),
                                       mp_context=_pool_context(), initializer=_worker_init)
         try:
-            futures = {pool.submit(run_trial, trials[i], options, out_dir, force=force): i
+            futures = {pool.submit(_worker_trial, trials[i], options, out_dir, force=force): i
                        for i in todo}
             for fut in cf.as_completed(futures):
                 i = futures[fut]

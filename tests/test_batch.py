@@ -210,10 +210,10 @@ def test_an_interrupted_parallel_batch_stops_at_once(clips, tmp_path, sig, code)
     proc.send_signal(sig)
     sent = time.monotonic()
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == code and time.monotonic() - sent < 10
-    assert err.strip().splitlines()[-1] in ("analyse: interrupted", "analyse: terminated")
+    assert proc.returncode == code and time.monotonic() - sent < 10, err
+    assert err.strip().splitlines()[-1] in ("analyse: interrupted", "analyse: terminated"), err
     done = {p.name for p in finished()}
-    assert 1 <= len(done) < 6
+    assert 1 <= len(done) < 6, (done, err)
     assert not [p for p in out.iterdir() if ".partial-" in p.name or ".old-" in p.name]
     assert not (out / "batch_summary.csv").exists()
     for name in done:                                        # each one complete
