@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from . import __version__
-from .cliargs import Parser, number
+from .cliargs import Parser, number, one_line
 from .errors import PipelineError, PipelineWarning
 
 log = logging.getLogger("pipeline")
@@ -837,6 +837,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv[0] == "--version":
         print(f"analyse {__version__}")
         return EXIT_OK
+    bad = next((a for a in argv if "\0" in a), None)
+    if bad is not None:
+        print(f"analyse: error: the argument {bad.replace(chr(0), '␀')!r} contains a NUL "
+              "character", file=sys.stderr)
+        return EXIT_USAGE
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
     if not argv:
@@ -862,7 +867,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             warnings.showwarning = _show_warning
             return command(rest)
     except PipelineError as exc:
-        print(f"analyse: error: {exc}", file=sys.stderr)
+        print(f"analyse: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
         print("analyse: interrupted", file=sys.stderr)
@@ -875,8 +880,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:   # a bug, or a failure no check foresaw: one line, not a traceback
         if debug:
             raise
-        print(f"analyse: internal error: {_describe(exc)} (run again with --debug for the "
-              "traceback)", file=sys.stderr)
+        print(f"analyse: internal error: {one_line(_describe(exc))} (run again with --debug "
+              "for the traceback)", file=sys.stderr)
         return EXIT_FAILED
     finally:
         if previous is not None:

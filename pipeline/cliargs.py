@@ -15,16 +15,21 @@ import math
 import sys
 from typing import Callable, NoReturn
 
-__all__ = ["Parser", "number"]
+__all__ = ["Parser", "number", "one_line"]
 
 
 class Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line with where to find help (exit 2)."""
 
     def error(self, message: str) -> NoReturn:
-        print(f"analyse: error: {self.prog}: {message} (see {self.prog} --help)",
+        print(f"analyse: error: {self.prog}: {one_line(message)} (see {self.prog} --help)",
               file=sys.stderr)
         sys.exit(2)
+
+
+def one_line(text: str) -> str:
+    """``text`` with its control characters (a line break a user typed) escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
 
 
 def _text(value: float) -> str:
