@@ -7,6 +7,7 @@ output folder; each must be one line naming it, exit code 1, and nothing touched
 import json
 import os
 import socket
+from pathlib import Path
 
 import pytest
 
@@ -165,3 +166,28 @@ def test_a_failed_run_leaves_no_overlay_behind(tmp_path, samples, capsys):
                  str(tmp_path / "res"), "--overlay", str(overlay)]) == 1
     one_line_error(capsys, "free fall")
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_an_out_folder_that_cannot_be_written_is_one_line(tmp_path, samples, capsys,
+                                                          monkeypatch):
+    """A read-only --out (as a read-only mount or another user's folder shows it: no write
+    permission): one line naming it before any work, nothing written."""
+    import pipeline.output as output
+
+    out = tmp_path / "ro"
+    out.mkdir()
+    monkeypatch.setattr(output.os, "access", lambda path, mode: Path(path) != out)
+    assert main([str(samples / "demonstrator.mp4"), "--out", str(out)]) == 1
+    assert "permission denied" in one_line_error(capsys, out)
+    assert list(out.iterdir()) == []
+
+
+def test_result_folders_get_the_usual_permissions(tmp_path):
+    """Staging folders are made private (mkdtemp); the result is not: as mkdir would make it
+    under the process's umask."""
+    final = tmp_path / "trial"
+    with staged_dir(final) as tmp:
+        (tmp / "summary.json").write_text("{}")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert final.stat().st_mode & 0o777 == 0o777 & ~umask
