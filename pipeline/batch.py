@@ -38,7 +38,7 @@ from typing import Callable, Iterable, Sequence
 import pandas as pd
 
 from . import __version__
-from .errors import PipelineError, read_text
+from .errors import PipelineError, PipelineWarning, read_text
 from .robot import default_robot_path
 
 __all__ = ["Trial", "TrialOptions", "Outcome", "ManifestError", "load_manifest",
@@ -368,7 +368,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
             images = trial_images(result, backend=options.backend, offset=options.frames[0])
             write_trial(result, out_dir, images=images, name=trial.name,
                         extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
-        caught = [str(w.message) for w in seen]
+        caught = [str(w.message) for w in seen if issubclass(w.category, PipelineWarning)]
         return Outcome(trial, "ok", summary=result.summary, warnings=caught, inputs=inputs,
                        seconds=time.perf_counter() - start)
     except PipelineError as exc:

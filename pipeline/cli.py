@@ -863,6 +863,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         previous = None
     try:
         with warnings.catch_warnings():
+            # the program's own warnings are shown; a library's (numpy's "All-NaN slice",
+            # matplotlib's missing glyphs) are about its internals, not the user's data
+            warnings.simplefilter("ignore")
             warnings.simplefilter("always", PipelineWarning)
             warnings.showwarning = _show_warning
             return command(rest)

@@ -8,8 +8,9 @@ everything in it is listed there, and a file only when its folder's ownership fi
 anything else in the way — the user's own folder or file, an input inside ``--out``, a file
 added to a result folder — is an :class:`OutputError` naming it, and nothing is touched.
 
-Staging folders of a run that died (killed, power lost) are removed by the next run that
-writes beside them: a staging folder whose writer process no longer exists on this host.
+Staging folders and partial files (:func:`partial_file`) of a run that died (killed, power
+lost) are removed by the next run that writes beside them: those whose writer process no
+longer exists on this host.
 A live run's staging folders are never touched. :func:`locked` holds a lock per output
 folder, so two runs writing into one folder do not interleave.
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import socket
 import tempfile
@@ -31,7 +33,7 @@ from . import __version__
 from .errors import PipelineError
 
 __all__ = ["OutputError", "OWNER_FILE", "LOCK_FILE", "staged_dir", "staged_files", "owned",
-           "check_replaceable", "clean_stale", "locked"]
+           "check_replaceable", "clean_stale", "locked", "partial_file"]
 
 OWNER_FILE = ".analyse-output"
 LOCK_FILE = ".analyse.lock"
@@ -89,9 +91,22 @@ def _is_stage(path: Path) -> bool:
     return path.name.startswith(".") and any(s in path.name for s in _STAGES)
 
 
+_PARTIAL_FILE = re.compile(r"^\..+\.partial@(?P<host>.+)@(?P<pid>\d+)(\.[A-Za-z0-9]+)?$")
+
+
+def partial_file(final: Path) -> Path:
+    """The hidden name a single output file (an overlay video) is written under until it is
+    complete; it names the writing process, so that :func:`clean_stale` can tell a dead run's
+    leftover from a live run's file."""
+    final = Path(final)
+    return final.with_name(f".{final.stem}.partial@{socket.gethostname()}@{os.getpid()}"
+                           f"{final.suffix or '.mp4'}")
+
+
 def clean_stale(parent: Path) -> None:
-    """Remove the staging folders in ``parent`` left by runs that died (their writer process
-    is gone); live runs' staging folders and anything not marked as the program's stay."""
+    """Remove the staging folders and partial files in ``parent`` left by runs that died
+    (their writer process is gone); live runs' and anything not marked as the program's
+    stay."""
     try:
         entries = list(Path(parent).iterdir())
     except OSError:
@@ -100,6 +115,10 @@ def clean_stale(parent: Path) -> None:
         owner = _owner(p) if _is_stage(p) and p.is_dir() and not p.is_symlink() else None
         if owner is not None and not _alive(owner):
             shutil.rmtree(p, ignore_errors=True)
+        m = _PARTIAL_FILE.match(p.name)
+        if m and p.is_file() and not _alive({"host": m["host"], "pid": m["pid"]}):
+            with contextlib.suppress(OSError):
+                p.unlink()
 
 
 def _new_stage(parent: Path, prefix: str) -> Path:

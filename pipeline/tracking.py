@@ -41,6 +41,7 @@ from . import columns as col
 from .errors import TrackingError, VideoError
 from .markers import (Centre, MarkerLook, RobotDetection, edge_reach_px, estimate_noise,
                       find_robot, in_view, marker_look, measure, smear_centre, spatial_noise)
+from .output import clean_stale, partial_file
 from .video import VideoSource
 
 log = logging.getLogger(__name__)
@@ -641,7 +642,8 @@ class _Overlay:
         if self.path.is_dir():
             raise VideoError(f"overlay {self.path}: is a folder (give a video file's name)")
         # written beside under a temporary name, renamed into place when tracking succeeded
-        self.partial = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix or '.mp4'}")
+        clean_stale(self.path.parent if str(self.path.parent) else Path("."))
+        self.partial = partial_file(self.path)
         self.writer = cv2.VideoWriter(str(self.partial), cv2.VideoWriter_fourcc(*"mp4v"),
                                       min(fps, 1000.0), (width, height), isColor=True)
         if not self.writer.isOpened():

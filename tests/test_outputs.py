@@ -191,3 +191,20 @@ def test_result_folders_get_the_usual_permissions(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert final.stat().st_mode & 0o777 == 0o777 & ~umask
+
+
+def test_a_killed_runs_partial_overlay_is_cleaned_by_the_next(tmp_path, samples, capsys):
+    dead_pid = os.fork()
+    if dead_pid == 0:
+        os._exit(0)
+    os.waitpid(dead_pid, 0)
+    host = socket.gethostname()
+    dead = tmp_path / f".ov.partial@{host}@{dead_pid}.mp4"
+    live = tmp_path / f".other.partial@{host}@{os.getpid()}.mp4"
+    mine = tmp_path / ".ov.partial.mp4"                       # not a name the program uses
+    for p in (dead, live, mine):
+        p.write_bytes(b"half a video")
+    assert main(["track", str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "res"),
+                 "--frames", "0:20", "--overlay", str(tmp_path / "ov.mp4")]) == 0
+    assert not dead.exists() and live.exists() and mine.exists()
+    assert (tmp_path / "ov.mp4").stat().st_size > 1000
