@@ -75,6 +75,10 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
                    exposure_s: float | None = None) -> Measured:
     """Calibration, kinematics, model fit and nominal model from tracks (the exposure, unless
     given, from the markers' smear)."""
+    if exposure_s is not None and exposure_s > 1.0 / tracks.fps * (1 + 1e-9):
+        raise MeasurementError(f"{video}: an exposure of {exposure_s * 1e3:g} ms is longer than "
+                               f"the frame interval ({1e3 / tracks.fps:g} ms at "
+                               f"{tracks.fps:g} fps): check --exposure-ms and --fps")
     pos = tracks.positions()
     plane = calibrate_plane(pos, spec, camera=camera, image_size=(tracks.width, tracks.height),
                             path=str(video))

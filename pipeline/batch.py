@@ -394,6 +394,10 @@ _IN_TRIAL = False
 def _terminated(signum, frame):
     if not _IN_TRIAL:                 # idle: nothing to clean up, and nothing to say
         os._exit(128 + signum)
+    # once told, the trial's clean-up (its staging folder) must not be cut short by a second
+    # signal (the pool terminates every worker again when one of them has exited)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     raise SystemExit(128 + signum)
 
 

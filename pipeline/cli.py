@@ -114,7 +114,8 @@ def cmd_simulate(argv: Sequence[str]) -> int:
     spec = load_robot(args.robot)
     if not 0.0 < args.charged_angle < spec.natural_angle_deg:
         raise PipelineError(f"--charged-angle must be between 0 and the natural angle "
-                            f"{spec.natural_angle_deg:g}°, got {args.charged_angle:g}")
+                            f"{spec.natural_angle_deg:g}° of robot spec {spec.source}, got "
+                            f"{args.charged_angle:g}")
     result = simulate(spec, charged_angle_rad=math.radians(args.charged_angle))
     if not result.took_off:
         raise PipelineError(f"robot spec {spec.source}: {result.reason}")
@@ -230,6 +231,9 @@ def cmd_render(argv: Sequence[str]) -> int:
     from .robot import load_robot
 
     args = _render_parser().parse_args(argv)
+    if args.exposure_ms > 1e3 / args.fps * (1 + 1e-9):
+        raise PipelineError(f"--exposure-ms {args.exposure_ms:g} is longer than the frame "
+                            f"interval ({1e3 / args.fps:g} ms at --fps {args.fps:g})")
     spec = load_robot(args.robot)
     w, h = args.size
     kw = {} if args.focal_px is None else {"focal_px": args.focal_px}

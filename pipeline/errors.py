@@ -39,6 +39,11 @@ class FitError(PipelineError):
     """The model cannot be fitted to the measured motion."""
 
 
+class ModelError(PipelineError):
+    """The model's equations cannot be integrated for these parameters (values far outside
+    what a robot has, e.g. a stiffness of 1e300 N m/rad)."""
+
+
 class PipelineWarning(UserWarning):
     """Something the user should know about an input that can still be analysed."""
 

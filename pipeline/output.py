@@ -180,13 +180,15 @@ def staged_dir(final: Path) -> Iterator[Path]:
     _make_dir(final.parent)
     check_replaceable(final)
     clean_stale(final.parent)
-    tmp = _new_stage(final.parent, f".{final.name}.partial-")
+    tmp = None
     try:
+        tmp = _new_stage(final.parent, f".{final.name}.partial-")
         yield tmp
         _mark(tmp, (p.name for p in tmp.iterdir() if p.name != OWNER_FILE))
         check_replaceable(final)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
     old = None
     if final.exists():

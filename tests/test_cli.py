@@ -6,6 +6,7 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.output import OWNER_FILE
+from pipeline.robot import default_robot_path
 from pipeline.model.linkage import simulate
 
 
@@ -182,3 +183,18 @@ def test_track_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, sample
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and str(bad) in err
     assert not (out / "clip" / "tracks.csv").exists()
+
+
+def test_values_no_robot_or_camera_has_are_one_line_errors(tmp_path, capsys):
+    """A spring of 1e300 N m/rad (the model's integration fails) and an exposure longer than
+    the frame interval: one line naming the spec or the options, exit 1, nothing written."""
+    spec = tmp_path / "stiff.toml"
+    spec.write_text(default_robot_path().read_text().replace(
+        "stiffness_per_knee_Nm_per_rad = 0.7", "stiffness_per_knee_Nm_per_rad = 1e300"))
+    assert main(["simulate", "--robot", str(spec), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(spec) in err[0] and "cannot be integrated" in err[0]
+    assert main(["render", str(tmp_path / "r.mp4"), "--exposure-ms", "5"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--exposure-ms 5" in err[0] and "frame interval" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["stiff.toml"]

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..errors import ModelError
 from .linkage import Linkage
 
 __all__ = ["FlightSolution", "fly"]
@@ -111,7 +112,8 @@ def fly(linkage: Linkage, *, t0: float, knee_angle_rad: float, knee_rate_radps: 
                         events=(straight if knee_stop else _never, landing), rtol=rtol,
                         atol=(1e-12, 1e-12, 1e-10, 1e-9))
         if sol.status == -1:
-            raise RuntimeError(f"flight integration failed: {sol.message}")
+            raise ModelError(f"the flight model cannot be integrated ({sol.message}): its "
+                             "values are far outside what a robot has")
         t_stop = float(sol.t[-1])
         pieces.append((t, t_stop, sol.sol))
         if sol.status == 0:

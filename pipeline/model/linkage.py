@@ -35,6 +35,7 @@ from scipy.integrate import solve_ivp
 
 from .. import G_MPS2
 from .. import columns as col
+from ..errors import ModelError
 from ..robot import RobotSpec
 from .takeoff import DEFAULT_TOLERANCE_RAD, classify_takeoff
 
@@ -420,7 +421,9 @@ def simulate(model: RobotSpec | Linkage, *, charged_angle_rad: float,
                     t_eval=t_eval, events=(grf_zero, straight, stalled), dense_output=True,
                     rtol=rtol, atol=(1e-12, 1e-10, 1e-12 * max(stored, 1e-12)))
     if sol.status == -1:
-        raise RuntimeError(f"linkage integration failed: {sol.message}")
+        where = f"robot spec {model.source}: " if getattr(model, "source", None) else ""
+        raise ModelError(f"{where}the linkage model cannot be integrated ({sol.message}): "
+                         "its values are far outside what a robot has")
     hit = [i for i, te in enumerate(sol.t_events) if len(te) and (i != 2 or stop_at_stall)]
     if hit:
         i = hit[0]
