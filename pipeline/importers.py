@@ -1,13 +1,14 @@
 """Read marker trajectories already digitised by other tools into a tracks table.
 
 * **Tracker** (physlets.org/tracker) exported data tables: delimited text (tab, comma or
-  semicolon), an optional ``#multi:`` line, one row of point-mass names, then ``t, x, y``
-  columns per point mass. Tracker's coordinates have y up; they become image-like coordinates
+  semicolon), an optional ``#multi:`` line, one row of point-mass names, then either Tracker's
+  export layout — one shared ``t`` (or ``frame``) column followed by ``x, y`` for every mass,
+  each name over its mass's ``x`` — or a per-mass ``t, x, y`` layout (a DataTool copy). Tracker's coordinates have y up; they become image-like coordinates
   (``x_px = x``, ``y_px = −y``) in Tracker's units. The scale is recovered later from the
   robot's link length, so any unit works.
-* **DLTdv8** ``xypts.csv``: one row per frame, columns ``<name>_cam1_X`` and ``<name>_cam1_Y``
-  (or ``_U``/``_V``), NaN where a point is missing; pixels with the origin at the image's lower
-  left, so ``y_px = height − Y`` (or ``−Y`` when the height is not given).
+* **DLTdv** ``xypts.csv``: one row per frame, columns ``<name>_cam1_X`` and ``<name>_cam1_Y``
+  (or ``_U``/``_V``), NaN where a point is missing; pixels with the origin at the image's upper
+  left (DLTdv8), or at its lower left (DLTdv7: ``y_px = height − Y``); B above F checks which.
 
 ``names`` maps each joint to the file's point name, e.g. ``{"B": "mass A", "A": "knee L", ...}``;
 it may be omitted when the file's points are already called B, A, D and F.
@@ -111,17 +112,9 @@ def read_tracker_table(path: str | Path, *, names: Mapping[str, str] | None = No
         raise TrackingError(f"tracks {path}: not a Tracker data table (too few lines)")
     delim = _delimiter(lines[1])
     rows = list(csv.reader(io.StringIO("\n".join(lines)), delimiter=delim))
-    name_row, head = rows[0], [h.strip() for h in rows[1]]
-    starts = [i for i, h in enumerate(head) if h == "t"]
-    if not starts or any(head[i + 1:i + 3] != ["x", "y"] for i in starts):
-        raise TrackingError(f"tracks {path}: expected columns t, x, y for each point mass, "
-                            f"got {head[:6]}")
-    point_names = [n.strip() for n in name_row if n.strip()]
-    if len(point_names) != len(starts):
-        raise TrackingError(f"tracks {path}: {len(point_names)} point names for "
-                            f"{len(starts)} groups of t, x, y columns")
-    names = _resolve(names, point_names, path)
-
+    name_row, head = [n.strip() for n in rows[0]], [h.strip().lower() for h in rows[1]]
+    columns = _tracker_columns(name_row, head, path)      # point name -> (x column, y column)
+    names = _resolve(names, list(columns), path)
     def num(v: str) -> float:
         v = v.strip()
         if not v:
@@ -133,9 +126,13 @@ def read_tracker_table(path: str | Path, *, names: Mapping[str, str] | None = No
 
     data = np.array([[num(v) for v in r] + [math.nan] * (len(head) - len(r))
                      for r in rows[2:]], dtype=float)
-    groups = {point_names[g]: i for g, i in enumerate(starts)}
-    t = data[:, groups[names["B"]]]
+    x_b = columns[names["B"]][0]
+    clock = x_b - 1 if head[x_b - 1] in ("t", "frame") else 0   # B's own clock, or the shared
     if fps is None:
+        if head[clock] != "t":
+            raise TrackingError(f"tracks {path}: the table counts frames, not time; pass the "
+                                "capture rate (--fps)")
+        t = data[:, clock]
         dt = np.diff(t[np.isfinite(t)])
         if not len(dt) or not np.all(dt > 0):
             raise TrackingError(f"tracks {path}: the t column cannot give the frame rate; "
@@ -143,14 +140,69 @@ def read_tracker_table(path: str | Path, *, names: Mapping[str, str] | None = No
         fps = 1.0 / float(np.median(dt))
     xy = {}
     for joint, name in names.items():
-        i = groups[name]
-        xy[joint] = np.stack([data[:, i + 1], -data[:, i + 2]], axis=1)
+        ix, iy = columns[name]
+        xy[joint] = np.stack([data[:, ix], -data[:, iy]], axis=1)
     return _finish(path, xy, float(fps), "tracker")
 
 
+def _tracker_columns(name_row: list[str], head: list[str], path: Path
+                     ) -> dict[str, tuple[int, int]]:
+    """Where each point mass's x and y are in a Tracker table, in either layout:
+
+    * Tracker's export (``ExportDataDialog``): ONE clock column (``t``, or ``frame``), then
+      ``x, y`` for every mass; the name row names each mass once, over its ``x`` column (the
+      cell over the clock is empty);
+    * a per-mass layout (a DataTool copy): ``t, x, y`` for each mass, its name over its ``t``.
+    """
+    clocks = [i for i, h in enumerate(head) if h in ("t", "frame")]
+    if not clocks or clocks[0] != 0:
+        raise TrackingError(f"tracks {path}: expected a t (or frame) column first, then x, y "
+                            f"for each point mass, got {head[:6]}")
+    out: dict[str, tuple[int, int]] = {}
+    if len(clocks) == 1:                                    # t x y x y ...
+        pairs = list(range(1, len(head) - 1, 2))
+        if len(head) < 3 or any(head[i:i + 2] != ["x", "y"] for i in pairs) \
+                or (len(head) - 1) % 2:
+            raise TrackingError(f"tracks {path}: expected x, y columns for each point mass "
+                                f"after {head[0]}, got {head[:7]}")
+        cells = name_row + [""] * (len(head) - len(name_row))
+        for i in pairs:
+            name = cells[i] or cells[i + 1]
+            if not name:
+                raise TrackingError(f"tracks {path}: no point-mass name over columns "
+                                    f"{i + 1}-{i + 2} (x, y)")
+            if name in out:
+                raise TrackingError(f"tracks {path}: the point-mass name {name!r} appears twice")
+            out[name] = (i, i + 1)
+    else:                                                   # t x y t x y ...
+        if any(head[i + 1:i + 3] != ["x", "y"] for i in clocks):
+            raise TrackingError(f"tracks {path}: expected columns t, x, y for each point "
+                                f"mass, got {head[:6]}")
+        cells = name_row + [""] * (len(head) - len(name_row))
+        for i in clocks:
+            name = next((c for c in cells[i:i + 3] if c), "")
+            if not name:
+                raise TrackingError(f"tracks {path}: no point-mass name over columns "
+                                    f"{i + 1}-{i + 3} (t, x, y)")
+            if name in out:
+                raise TrackingError(f"tracks {path}: the point-mass name {name!r} appears twice")
+            out[name] = (i + 1, i + 2)
+    return out
+
+
 def read_dltdv_xypts(path: str | Path, *, fps: float, names: Mapping[str, str] | None = None,
-                     height: int | None = None, camera: int = 1) -> Tracks:
-    """Read a DLTdv8 ``xypts.csv`` (one row per frame) for camera ``camera``."""
+                     height: int | None = None, camera: int = 1,
+                     origin: str = "upper-left") -> Tracks:
+    """Read a DLTdv ``xypts.csv`` (one row per frame) for camera ``camera``.
+
+    ``origin`` is where the file's pixel coordinates start: ``"upper-left"`` (DLTdv8, as the
+    image's rows run) or ``"lower-left"`` (DLTdv7 and earlier; ``y_px = height − Y``, or
+    ``−Y`` without ``height``). The body joint B must come out above the foot F in the first
+    frame; otherwise the origin is the other one, and that is an error saying so.
+    """
+    if origin not in ("upper-left", "lower-left"):
+        raise TrackingError(f"tracks {path}: origin must be 'upper-left' (DLTdv8) or "
+                            f"'lower-left' (DLTdv7), got {origin!r}")
     path = Path(path)
     try:
         table = pd.read_csv(path)
@@ -171,5 +223,13 @@ def read_dltdv_xypts(path: str | Path, *, fps: float, names: Mapping[str, str] |
         cx, cy = available[name]
         x = pd.to_numeric(table[cx], errors="coerce").to_numpy(float)
         y = pd.to_numeric(table[cy], errors="coerce").to_numpy(float)
-        xy[joint] = np.stack([x, (height - y) if height is not None else -y], axis=1)
+        if origin == "lower-left":
+            y = (height - y) if height is not None else -y
+        xy[joint] = np.stack([x, y], axis=1)
+    b_y, f_y = xy["B"][0, 1], xy["F"][0, 1]
+    if np.isfinite(b_y) and np.isfinite(f_y) and b_y > f_y:
+        other = "lower-left (DLTdv7)" if origin == "upper-left" else "upper-left (DLTdv8)"
+        raise TrackingError(f"tracks {path}: the body joint B comes out below the foot F with "
+                            f"the {origin} origin: the file's y axis runs the other way (origin "
+                            f"{other})")
     return _finish(path, xy, float(fps), "dltdv")

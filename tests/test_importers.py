@@ -46,6 +46,50 @@ def test_tracker_tables(tmp_path, truth, delim, decimal, multi):
     assert tracks.link_length_px == pytest.approx(0.15 * 450 * 0.002, rel=0.01)
 
 
+def tracker_export_text(truth, delim="\t", multi=True, scale=0.002, decimal=".", clock="t"):
+    """Tracker's own export (ExportDataDialog): ONE clock column (t, or the frame number),
+    then x, y of every mass; the name row starts with the delimiter (nothing over the clock)
+    and names each mass once, over its x column."""
+    names = list(NAMES.values())
+    lines = ["#multi:"] if multi else []
+    lines.append(delim.join([""] + [c for n in names for c in (n, "")]))
+    lines.append(delim.join([clock] + ["x", "y"] * 4))
+    for _, r in truth.iterrows():
+        cells = [f"{r['t_s']:.4f}" if clock == "t" else str(int(r["frame"]))]
+        for j in "BADF":
+            x, y = r[f"{j}_x_px"] * scale, -r[f"{j}_y_px"] * scale
+            pair = [f"{x:.6f}", f"{y:.6f}"]
+            if j == "D" and 10 <= r["frame"] < 13:   # a point Tracker lost
+                pair = ["", ""]
+            cells += pair
+        lines.append(delim.join(c.replace(".", decimal) for c in cells))
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("delim, decimal, multi, clock", [
+    ("\t", ".", True, "t"), ("\t", ",", False, "t"), (",", ".", True, "t"),
+    (";", ",", False, "t"), ("\t", ".", True, "frame")])
+def test_tracker_export_with_one_shared_time_column(tmp_path, truth, delim, decimal, multi,
+                                                    clock):
+    """Tracker's real export layout, tab, comma or semicolon separated, with and without the
+    #multi: line, decimal commas where the delimiter allows them, time or frame number first
+    (then the capture rate must be given)."""
+    path = tmp_path / "export.txt"
+    path.write_text(tracker_export_text(truth, delim, multi, decimal=decimal, clock=clock))
+    if clock == "frame":
+        with pytest.raises(TrackingError, match="counts frames, not time; pass the capture"):
+            read_tracker_table(path, names=NAMES)
+    tracks = read_tracker_table(path, names=NAMES, fps=1000.0 if clock == "frame" else None)
+    assert tracks.n_frames == 60 and tracks.fps == pytest.approx(1000.0)
+    pos = tracks.positions()
+    for k, j in enumerate("BADF"):
+        ok = np.isfinite(pos[:, k, 0])
+        np.testing.assert_allclose(pos[ok, k, 0], truth[f"{j}_x_px"][ok] * 0.002, atol=1e-6)
+        np.testing.assert_allclose(pos[ok, k, 1], truth[f"{j}_y_px"][ok] * 0.002, atol=1e-6)
+    assert np.isnan(pos[10:13, 2]).all() and ("D", 10, 12, "missing in the file") in tracks.gaps
+    assert tracks.link_length_px == pytest.approx(0.15 * 450 * 0.002, rel=0.01)
+
+
 def test_tracker_with_capture_rate_and_bad_names(tmp_path, truth):
     path = tmp_path / "t.txt"
     path.write_text(tracker_text(truth))
@@ -55,25 +99,33 @@ def test_tracker_with_capture_rate_and_bad_names(tmp_path, truth):
     with pytest.raises(TrackingError, match="no point called 'B'"):
         read_tracker_table(path)
     (tmp_path / "junk.txt").write_text("a\nb\nc\nd\n")
-    with pytest.raises(TrackingError, match="junk.txt: expected columns t, x, y"):
+    with pytest.raises(TrackingError, match=r"junk.txt: expected a t \(or frame\) column"):
         read_tracker_table(tmp_path / "junk.txt")
 
 
-def test_dltdv_xypts(tmp_path, truth):
+@pytest.mark.parametrize("origin", ["upper-left", "lower-left"])
+def test_dltdv_xypts(tmp_path, truth, origin):
+    """DLTdv8 (image rows, origin at the upper left) and DLTdv7 (origin at the lower left):
+    the pixels come back exactly; read with the wrong origin, B would be below F, which is
+    an error naming the other origin."""
     cols = {}
     for j, name in zip("BADF", ("body", "kneeL", "kneeR", "foot")):
         cols[f"{name}_cam1_X"] = truth[f"{j}_x_px"]
-        cols[f"{name}_cam1_Y"] = 480 - truth[f"{j}_y_px"]   # origin at the lower left
+        cols[f"{name}_cam1_Y"] = (truth[f"{j}_y_px"] if origin == "upper-left"
+                                  else 480 - truth[f"{j}_y_px"])
     table = pd.DataFrame(cols)
     table.loc[5, "kneeR_cam1_X"] = np.nan
     path = tmp_path / "trialxypts.csv"
     table.to_csv(path, index=False, na_rep="NaN")
     names = parse_names("B=body,A=kneeL,D=kneeR,F=foot")
-    tracks = read_dltdv_xypts(path, fps=1000.0, names=names, height=480)
+    tracks = read_dltdv_xypts(path, fps=1000.0, names=names, height=480, origin=origin)
     pos = tracks.positions()
     np.testing.assert_allclose(pos[:, 1, 0], truth["A_x_px"], atol=1e-9)
     np.testing.assert_allclose(pos[:, 1, 1], truth["A_y_px"], atol=1e-9)
     assert np.isnan(pos[5, 2]).all()
+    wrong = "lower-left" if origin == "upper-left" else "upper-left"
+    with pytest.raises(TrackingError, match=f"B comes out below the foot F with the {wrong}"):
+        read_dltdv_xypts(path, fps=1000.0, names=names, height=480, origin=wrong)
     with pytest.raises(TrackingError, match="not one of B, A, D, F"):
         parse_names("Q=body")
     with pytest.raises(TrackingError, match="no <name>_cam2_X"):
