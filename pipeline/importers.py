@@ -147,46 +147,33 @@ def read_tracker_table(path: str | Path, *, names: Mapping[str, str] | None = No
 
 def _tracker_columns(name_row: list[str], head: list[str], path: Path
                      ) -> dict[str, tuple[int, int]]:
-    """Where each point mass's x and y are in a Tracker table, in either layout:
+    """Where each point mass's x and y are in a Tracker table.
 
-    * Tracker's export (``ExportDataDialog``): ONE clock column (``t``, or ``frame``), then
-      ``x, y`` for every mass; the name row names each mass once, over its ``x`` column (the
-      cell over the clock is empty);
-    * a per-mass layout (a DataTool copy): ``t, x, y`` for each mass, its name over its ``t``.
+    The name row names each mass once, over the first of its columns; a mass's columns run to
+    the next name. Among them are its ``x`` and ``y`` (other columns — speeds, pixel
+    coordinates — are passed over). That covers Tracker's export (``ExportDataDialog``: ONE
+    clock column, ``t`` or ``frame``, then the columns of every mass) and a per-mass layout
+    (a DataTool copy: ``t, x, y`` for each mass, its name over its ``t``).
     """
-    clocks = [i for i, h in enumerate(head) if h in ("t", "frame")]
-    if not clocks or clocks[0] != 0:
+    if not head or head[0] not in ("t", "frame"):
         raise TrackingError(f"tracks {path}: expected a t (or frame) column first, then x, y "
                             f"for each point mass, got {head[:6]}")
+    cells = name_row + [""] * (len(head) - len(name_row))
+    starts = [i for i, c in enumerate(cells[:len(head)]) if c]
+    if not starts:
+        raise TrackingError(f"tracks {path}: no point-mass names in the row above the column "
+                            "names")
     out: dict[str, tuple[int, int]] = {}
-    if len(clocks) == 1:                                    # t x y x y ...
-        pairs = list(range(1, len(head) - 1, 2))
-        if len(head) < 3 or any(head[i:i + 2] != ["x", "y"] for i in pairs) \
-                or (len(head) - 1) % 2:
-            raise TrackingError(f"tracks {path}: expected x, y columns for each point mass "
-                                f"after {head[0]}, got {head[:7]}")
-        cells = name_row + [""] * (len(head) - len(name_row))
-        for i in pairs:
-            name = cells[i] or cells[i + 1]
-            if not name:
-                raise TrackingError(f"tracks {path}: no point-mass name over columns "
-                                    f"{i + 1}-{i + 2} (x, y)")
-            if name in out:
-                raise TrackingError(f"tracks {path}: the point-mass name {name!r} appears twice")
-            out[name] = (i, i + 1)
-    else:                                                   # t x y t x y ...
-        if any(head[i + 1:i + 3] != ["x", "y"] for i in clocks):
-            raise TrackingError(f"tracks {path}: expected columns t, x, y for each point "
-                                f"mass, got {head[:6]}")
-        cells = name_row + [""] * (len(head) - len(name_row))
-        for i in clocks:
-            name = next((c for c in cells[i:i + 3] if c), "")
-            if not name:
-                raise TrackingError(f"tracks {path}: no point-mass name over columns "
-                                    f"{i + 1}-{i + 3} (t, x, y)")
-            if name in out:
-                raise TrackingError(f"tracks {path}: the point-mass name {name!r} appears twice")
-            out[name] = (i + 1, i + 2)
+    for k, i in enumerate(starts):
+        end = starts[k + 1] if k + 1 < len(starts) else len(head)
+        group = head[i:end]
+        if "x" not in group or "y" not in group:
+            raise TrackingError(f"tracks {path}: no x and y columns under {cells[i]!r} (its "
+                                f"columns: {', '.join(group)})")
+        if cells[i] in out:
+            raise TrackingError(f"tracks {path}: the point-mass name {cells[i]!r} appears "
+                                "twice")
+        out[cells[i]] = (i + group.index("x"), i + group.index("y"))
     return out
 
 

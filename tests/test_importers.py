@@ -46,14 +46,16 @@ def test_tracker_tables(tmp_path, truth, delim, decimal, multi):
     assert tracks.link_length_px == pytest.approx(0.15 * 450 * 0.002, rel=0.01)
 
 
-def tracker_export_text(truth, delim="\t", multi=True, scale=0.002, decimal=".", clock="t"):
+def tracker_export_text(truth, delim="\t", multi=True, scale=0.002, decimal=".", clock="t",
+                        extra=()):
     """Tracker's own export (ExportDataDialog): ONE clock column (t, or the frame number),
-    then x, y of every mass; the name row starts with the delimiter (nothing over the clock)
-    and names each mass once, over its x column."""
+    then x, y (and the ``extra`` columns chosen in Tracker's table) of every mass; the name row
+    starts with the delimiter (nothing over the clock) and names each mass once, over its
+    first column."""
     names = list(NAMES.values())
     lines = ["#multi:"] if multi else []
-    lines.append(delim.join([""] + [c for n in names for c in (n, "")]))
-    lines.append(delim.join([clock] + ["x", "y"] * 4))
+    lines.append(delim.join([""] + [c for n in names for c in (n, "", *[""] * len(extra))]))
+    lines.append(delim.join([clock] + ["x", "y", *extra] * 4))
     for _, r in truth.iterrows():
         cells = [f"{r['t_s']:.4f}" if clock == "t" else str(int(r["frame"]))]
         for j in "BADF":
@@ -61,21 +63,23 @@ def tracker_export_text(truth, delim="\t", multi=True, scale=0.002, decimal=".",
             pair = [f"{x:.6f}", f"{y:.6f}"]
             if j == "D" and 10 <= r["frame"] < 13:   # a point Tracker lost
                 pair = ["", ""]
-            cells += pair
+            cells += pair + ["1.5"] * len(extra)
         lines.append(delim.join(c.replace(".", decimal) for c in cells))
     return "\n".join(lines) + "\n"
 
 
-@pytest.mark.parametrize("delim, decimal, multi, clock", [
-    ("\t", ".", True, "t"), ("\t", ",", False, "t"), (",", ".", True, "t"),
-    (";", ",", False, "t"), ("\t", ".", True, "frame")])
+@pytest.mark.parametrize("delim, decimal, multi, clock, extra", [
+    ("\t", ".", True, "t", ()), ("\t", ",", False, "t", ()), (",", ".", True, "t", ()),
+    (";", ",", False, "t", ()), ("\t", ".", True, "frame", ()),
+    ("\t", ".", True, "t", ("v", "pixelx", "pixely"))])
 def test_tracker_export_with_one_shared_time_column(tmp_path, truth, delim, decimal, multi,
-                                                    clock):
+                                                    clock, extra):
     """Tracker's real export layout, tab, comma or semicolon separated, with and without the
     #multi: line, decimal commas where the delimiter allows them, time or frame number first
     (then the capture rate must be given)."""
     path = tmp_path / "export.txt"
-    path.write_text(tracker_export_text(truth, delim, multi, decimal=decimal, clock=clock))
+    path.write_text(tracker_export_text(truth, delim, multi, decimal=decimal, clock=clock,
+                                        extra=extra))
     if clock == "frame":
         with pytest.raises(TrackingError, match="counts frames, not time; pass the capture"):
             read_tracker_table(path, names=NAMES)
