@@ -10,19 +10,20 @@
    CoM velocity and efficiency, and how often the truth lies within ±2 reported sd.
    ``external``: the clips of ``../shared/footage/`` (another renderer, its own truth) through
    the command line as ``tests/test_footage.py`` runs them.
-1. ``samples``: each sample video analysed as ``analyse`` does (its spec, ``--fps 1000``, the distorted
-   clip with ``calibration/distorted_camera.toml``): tracking error against the truth's
-   exposure-averaged marker positions, release and take-off timing, take-off angle, velocity,
-   efficiency, charged angle, class, and the fitted stiffness and natural angle with their sds.
-2. ``render``: the renderer's marker truth: a plain intensity centroid of each rendered disc (noise-free;
-   pinhole and distorted lens, and with 1 ms blur against the exposure-averaged truth), the
-   check of ``tests/test_render.py``.
-3. ``calibration``: from the distorted sample's checkerboards (k1 = -0.15): reprojection RMS, the
-   undistorted markers against the distortion-free truth, and the scale and gravity axis from
-   the robot's links on the sample clips, with and without the camera file.
-4. ``tracking``: the tracker on in-memory rendered frames of ``tests/test_tracking.py`` (640×480, 12 px
-   markers, noise σ = 2): RMS error on static frames, and in the acceleration phase and flight
-   with 1 ms exposure against the exposure-averaged truth.
+1. ``samples``: each sample video analysed as ``analyse`` does (its spec, ``--fps 1000``, the
+   distorted clip with ``calibration/distorted_camera.toml``): tracking error against the
+   truth's exposure-averaged marker positions, release and take-off timing, take-off angle,
+   velocity, efficiency, charged angle, class, and the fitted stiffness and natural angle with
+   their sds.
+2. ``render``: the renderer's marker truth: a plain intensity centroid of each rendered disc
+   (noise-free; pinhole and distorted lens, and with 1 ms blur against the exposure-averaged
+   truth), the check of ``tests/test_render.py``.
+3. ``calibration``: from the distorted sample's checkerboards (k1 = -0.15): reprojection RMS,
+   the undistorted markers against the distortion-free truth, and the scale and gravity axis
+   from the robot's links on the sample clips, with and without the camera file.
+4. ``tracking``: the tracker on in-memory rendered frames of ``tests/test_tracking.py``
+   (640×480, 12 px markers, noise σ = 2): RMS error on static frames, and in the acceleration
+   phase and flight with 1 ms exposure against the exposure-averaged truth.
 5. ``kinematics``: on M noise realisations (default 20) of the rendered demonstrator of
    ``tests/test_kinematics.py`` (400×480, 450 px/m, 1 ms exposure, noise σ = 2): the largest
    errors of take-off frame, knee angle and CoM velocity, charged angle and release, and how
