@@ -362,6 +362,20 @@ LUMA_FORMATS = frozenset(("gray", "yuv420p", "yuvj420p", "yuv422p", "yuvj422p", 
 """Pixel formats whose first plane is the luma, used as it is."""
 
 
+def _check_numbering(path: Path, numbered: list[tuple[int, Path]]) -> None:
+    """The frames' numbers must run on one by one: a missing frame would shift every later
+    one on the clock (a take-off a whole frame late), and two files with one number leave the
+    order to chance. Either is an error naming the first such frame."""
+    for (a, pa), (b, pb) in zip(numbered, numbered[1:]):
+        if b == a:
+            raise VideoError(f"video {path}: {pa.name} and {pb.name} both give frame number "
+                             f"{a}")
+        if b != a + 1:
+            missing = f"frame {a + 1}" if b == a + 2 else f"frames {a + 1}-{b - 1}"
+            raise VideoError(f"video {path}: {missing} missing (between {pa.name} and "
+                             f"{pb.name}); the clock of every later frame would be wrong")
+
+
 class ImageFolder(VideoSource):
     """A folder of numbered images, in the order of the number in their names."""
 
@@ -377,7 +391,9 @@ class ImageFolder(VideoSource):
                 numbered.append((int(digits[-1]), p.name, p))
         if not numbered:
             raise VideoError(f"video {path}: the folder holds no numbered images")
-        self.files = [p for _, _, p in sorted(numbered)]
+        numbered.sort()
+        _check_numbering(path, [(n, p) for n, _, p in numbered])
+        self.files = [p for _, _, p in numbered]
         first = cv2.imread(str(self.files[0]), cv2.IMREAD_GRAYSCALE)
         if first is None:
             raise VideoError(f"video {self.files[0]}: not a readable image")

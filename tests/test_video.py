@@ -144,3 +144,25 @@ def test_missing_paths_and_empty_folders(tmp_path):
     shutil.copy(__file__, tmp_path / "d" / "x1.png")
     with pytest.raises(VideoError, match="not a readable image"):
         open_video(tmp_path / "d")
+
+
+@pytest.mark.parametrize("change, message", [
+    ("drop", r"frame 7 missing \(between img6.png and img8.png\)"),
+    ("drop three", r"frames 7-9 missing \(between img6.png and img10.png\)"),
+    ("double", r"img05.png and img5.png both give frame number 5"),
+])
+def test_image_sequences_must_number_every_frame_once(frames_dir, tmp_path, change, message):
+    """A frame missing from a numbered sequence would put every later frame a frame early on
+    the clock; two files with one number leave the order to chance: both are errors naming
+    the first such frame."""
+    folder = tmp_path / "seq"
+    shutil.copytree(frames_dir, folder)
+    if change == "drop":
+        (folder / "img7.png").unlink()
+    elif change == "drop three":
+        for k in (7, 8, 9):
+            (folder / f"img{k}.png").unlink()
+    else:
+        shutil.copy(folder / "img5.png", folder / "img05.png")
+    with pytest.raises(VideoError, match=message):
+        open_video(folder)
