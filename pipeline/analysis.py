@@ -23,7 +23,7 @@ from . import G_MPS2, __version__
 from .errors import MeasurementError, PipelineWarning
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, nominal
-from .kinematics import Kinematics, extend, free_fall_miss, measure
+from .kinematics import Kinematics, extend, free_fall_miss, link_lengths, measure
 from .markers import MARKER_FLOOR_PX
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
@@ -120,9 +120,7 @@ def link_floor_m(world: np.ndarray) -> float:
     (pose-dependent pulls, a smear the model describes less well); the RMS change of the four
     lengths about their means, over the frames where all four joints were measured, is √2
     times a centre's error."""
-    B, A, D, F = range(4)
-    lengths = np.stack([np.linalg.norm(world[:, i] - world[:, j], axis=-1)
-                        for i, j in ((B, A), (A, F), (B, D), (D, F))], axis=1)
+    lengths = link_lengths(world)
     lengths = lengths[np.isfinite(lengths).all(axis=1)]
     if len(lengths) < 2:
         return 0.0

@@ -33,6 +33,7 @@ import numpy as np
 from . import columns as col
 from .camera import undistort_points
 from .errors import CalibrationError, read_toml
+from .kinematics import link_lengths
 from .markers import MARKER_FLOOR_PX
 from .robot import RobotSpec
 
@@ -340,9 +341,7 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
     if not np.isfinite(ref).all():
         raise CalibrationError(f"{path}: a joint marker is missing in the static frames")
     B, A, D, F = range(4)
-    links = np.array([np.linalg.norm(ideal[:, i] - ideal[:, j], axis=-1)
-                      for i, j in ((B, A), (A, F), (B, D), (D, F))])   # (4, n_static)
-    per_link = np.nanmean(links, axis=1)
+    per_link = np.nanmean(link_lengths(ideal), axis=0)            # (4,)
     link_px = float(per_link.mean())
     spread = float(per_link.std() / link_px)
     if camera is not None and camera.scale_m_per_px is not None:

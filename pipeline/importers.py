@@ -27,6 +27,7 @@ import pandas as pd
 
 from . import columns as col
 from .errors import TrackingError
+from .kinematics import link_lengths
 from .tracking import Tracks, _tracks_table
 
 __all__ = ["read_tracker_table", "read_dltdv_xypts", "parse_names"]
@@ -77,8 +78,7 @@ def _finish(path: Path, xy: dict[str, np.ndarray], fps: float, kind: str) -> Tra
                 run = None
         if run is not None:
             gaps.append((j, run, n - 1, "missing in the file (to the end)"))
-    p0 = pos[0]
-    links = [math.hypot(*(p0[a] - p0[b])) for a, b in ((0, 1), (1, 3), (0, 2), (2, 3))]
+    links = link_lengths(pos[:1])[0]
     quality = np.where(ok, 1.0, 0.0)
     return Tracks(_tracks_table(pos, quality, fps), fps, 0, 0, 0, math.nan, math.nan,
                   float(np.mean(links)), n, gaps, {},

@@ -48,8 +48,8 @@ from .smoothing import Smoothed, butterworth, central_difference, smooth
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Kinematics", "ModelTakeoff", "measure", "knee_angles", "centre_of_mass",
-           "fill_knees", "extend", "raw_series", "compare_velocity_estimates",
+__all__ = ["Kinematics", "ModelTakeoff", "measure", "knee_angles", "link_lengths",
+           "centre_of_mass", "fill_knees", "extend", "raw_series", "compare_velocity_estimates",
            "free_fall_miss", "ACCELERATION_START_MPS"]
 
 ACCELERATION_START_MPS = 0.5
@@ -116,6 +116,17 @@ class Kinematics:
     @property
     def release_frame(self) -> float:
         return self.release_time_s * self.fps
+
+
+LINKS = ((B, A), (A, F), (B, D), (D, F))
+"""The four links, as pairs of joints."""
+
+
+def link_lengths(positions: np.ndarray) -> np.ndarray:
+    """The lengths ``(n, 4)`` of the links :data:`LINKS` from joint positions ``(n, 4, 2)``
+    (in their units; NaN where a joint is missing)."""
+    return np.stack([np.linalg.norm(positions[:, i] - positions[:, j], axis=-1)
+                     for i, j in LINKS], axis=1)
 
 
 def knee_angles(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -408,19 +419,19 @@ def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path
         return t0, math.sqrt(sd**2 + (0.5 * (t0 - t_short)) ** 2 + (t0 - t_raised) ** 2), chi2
 
     try:
-        t_c, sd_c, chi2 = timed(end, _power_columns((3,), exposure))
-        if chi2 > CUBIC_MISFIT:          # a slow rise: the cubic does not describe it
-            t4, sd4, chi4 = timed(end, _power_columns((3, 4), exposure))
-            if chi4 < 0.5 * chi2:
-                t_c, sd_c = t4, sd4
-        if rise_shape is None:
-            return _Takeoff(t_c, sd_c, t_c, sd_c)
-        flight_end = min(limit, lift + int(round(FLIGHT_FIT_S / dt)))
-        t_s, sd_s, _ = timed(flight_end, _shape_columns(rise_shape, exposure))
+        if rise_shape is not None:
+            flight_end = min(limit, lift + int(round(FLIGHT_FIT_S / dt)))
+            t0, sd, _ = timed(flight_end, _shape_columns(rise_shape, exposure))
+        else:
+            t0, sd, chi2 = timed(end, _power_columns((3,), exposure))
+            if chi2 > CUBIC_MISFIT:          # a slow rise: the cubic does not describe it
+                t4, sd4, chi4 = timed(end, _power_columns((3, 4), exposure))
+                if chi4 < 0.5 * chi2:
+                    t0, sd = t4, sd4
     except ValueError:
         raise MeasurementError(f"{path}: too few frames around the take-off to measure it") \
             from None
-    return _Takeoff(t_s, sd_s, t_s, sd_s)
+    return _Takeoff(t0, sd, t0, sd)
 
 
 def _with_model(foot: _Takeoff, model: ModelTakeoff, floor_rad: float) -> _Takeoff:
@@ -530,6 +541,10 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         raise MeasurementError(f"{path}: the clip needs at least 3 static frames before the "
                                f"release, found {static_frames}")
     L = spec.segment_length_m
+    # the markers' systematic error in the knee angle (two markers' worth, over a link), and
+    # the variance no knee-angle measurement is taken below
+    angle_floor_rad = math.sqrt(2.0) * position_floor_m / L
+    ang_floor = max((1e-6) ** 2, (0.5 * position_floor_m / L) ** 2)
     th_a, th_d = knee_angles(world)
     theta = 0.5 * (th_a + th_d)
     filled = fill_knees(world, L)
@@ -540,7 +555,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     # events from the raw series
     exposure = float(exposure_s or 0.0)
     t_r, sd_r = _fit_release(t, theta, static_frames, path, exposure,
-                             floor_rad=math.sqrt(2.0) * position_floor_m / L)
+                             floor_rad=angle_floor_rad)
     k_r = int(math.ceil(t_r / dt - 1e-9))
     # still frames: those exposed wholly before the release (the calibration's count may
     # include the first frames of motion, which would bias the charged angle and the noise)
@@ -558,11 +573,10 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
                               rise_shape=rise_shape)
     except NoTakeoff as exc:
         return _stance_only(world, t, theta, static_frames, (t_r, sd_r), exposure, spec,
-                            ang_floor=max((1e-6) ** 2, (0.5 * position_floor_m / L) ** 2),
-                            systematic_rad=math.sqrt(2.0) * position_floor_m / L,
+                            ang_floor=ang_floor, systematic_rad=angle_floor_rad,
                             reason=str(exc).split(": ", 1)[-1])
     if model_takeoff is not None:
-        timing = _with_model(timing, model_takeoff, math.sqrt(2.0) * position_floor_m / L)
+        timing = _with_model(timing, model_takeoff, angle_floor_rad)
     t_to, sd_to = timing.time_s, timing.sd_s
     if not t_r < t_to:
         raise MeasurementError(f"{path}: the take-off found ({t_to:.4f} s) is not after the "
@@ -585,7 +599,6 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     lo = max(k_r - 15, 1) - w0
     hi = min(k_to + int(round(FLIGHT_FIT_S / dt)), n) - w0
     pos_floor = max((1e-6 * L) ** 2, (0.5 * position_floor_m) ** 2)
-    ang_floor = max((1e-6) ** 2, (0.5 * position_floor_m / L) ** 2)
     smoothers: dict[str, Smoothed] = {}
     ts = {col.FRAME: np.arange(n), col.T: t, "knee_angle_A_rad": th_a, "knee_angle_D_rad": th_d,
           "knee_angle_raw_rad": theta, "com_y_raw_m": com[:, 1], "foot_y_raw_m": foot,
@@ -637,8 +650,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     x, P = s_th.at(t_to, t0=a_ * dt)
     th_to = float(x[0])
     # the markers' systematic error does not average out over the frames the smoother uses
-    th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2
-                      + (math.sqrt(2.0) * position_floor_m / L) ** 2)
+    th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2 + angle_floor_rad ** 2)
     s_c = smoothers["com_y"]
     x, P = s_c.at(t_to, t0=w0 * dt, side=+1)  # from free fall, whose acceleration is constant
     v_to, a_flight = float(x[1]), float(x[2])

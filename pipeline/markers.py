@@ -260,14 +260,23 @@ _SMOOTHING = cv2.getGaussianKernel(5, EDGE_BLUR_PX).astype(np.float32)[:, 0]
 """The Gaussian of :data:`EDGE_BLUR_PX` (5 taps: to 4 σ)."""
 
 
-def _smoothed_crop(frame: np.ndarray, x: float, y: float, half: int, polarity: int):
-    """:func:`_crop` smoothed by :data:`EDGE_BLUR_PX` (for the rays), in one filtering."""
-    h, w = frame.shape[:2]
+def _window(shape: tuple[int, ...], x: float, y: float, half: int
+            ) -> tuple[int, int, int, int] | None:
+    """The square within ``half`` px of the pixel nearest ``(x, y)``, clipped to a frame of
+    ``shape``, as ``(x0, y0, x1, y1)``; ``None`` if nothing of it is inside."""
+    h, w = shape[:2]
     ix, iy = int(round(x)), int(round(y))
     x0, y0 = max(ix - half, 0), max(iy - half, 0)
     x1, y1 = min(ix + half + 1, w), min(iy + half + 1, h)
-    if x1 <= x0 or y1 <= y0:
+    return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
+
+
+def _smoothed_crop(frame: np.ndarray, x: float, y: float, half: int, polarity: int):
+    """:func:`_crop` smoothed by :data:`EDGE_BLUR_PX` (for the rays), in one filtering."""
+    box = _window(frame.shape, x, y, half)
+    if box is None:
         return None, 0.0, 0.0
+    x0, y0, x1, y1 = box
     # (a dark marker's crop negated by the filter)
     img = cv2.sepFilter2D(frame[y0:y1, x0:x1], cv2.CV_32F, _SMOOTHING, polarity * _SMOOTHING,
                           borderType=cv2.BORDER_REPLICATE)
@@ -293,12 +302,10 @@ def in_view(shape: tuple[int, ...], x: float, y: float, reach: float) -> bool:
 def _crop(frame: np.ndarray, x: float, y: float, half: int, polarity: int):
     """The square of ``frame`` within ``half`` px of the pixel nearest ``(x, y)`` (clipped to
     the frame) as float32, negated for dark markers, and ``(x, y)`` in its coordinates."""
-    h, w = frame.shape[:2]
-    ix, iy = int(round(x)), int(round(y))
-    x0, y0 = max(ix - half, 0), max(iy - half, 0)
-    x1, y1 = min(ix + half + 1, w), min(iy + half + 1, h)
-    if x1 <= x0 or y1 <= y0:
+    box = _window(frame.shape, x, y, half)
+    if box is None:
         return None, 0.0, 0.0
+    x0, y0, x1, y1 = box
     img = frame[y0:y1, x0:x1].astype(np.float32)
     if polarity < 0:
         np.negative(img, out=img)
