@@ -39,7 +39,8 @@ def _simulate_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", type=Path, default=None,
                    help="robot spec TOML (default: the shipped demonstrator)")
     p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
-                   default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG", help="knee angle at release in degrees (default: %(default)s)")
+                   default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG",
+                   help="knee angle at release in degrees (default: %(default)s)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="also write simulate.json, timeseries.csv and PNG plots into DIR")
     return p
@@ -166,10 +167,12 @@ def _render_parser() -> argparse.ArgumentParser:
     p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
                    default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG")
     g = p.add_argument_group("trial")
-    g.add_argument("--hold-frames", type=number(1, 100_000, integer=True), default=30, help="static frames before release")
+    g.add_argument("--hold-frames", type=number(1, 100_000, integer=True), default=30,
+                   help="static frames before release")
     g.add_argument("--release-phase", type=number(0, 1, high_open=True), default=0.37,
                    help="release instant within its frame, in [0, 1) (default %(default)s)")
-    g.add_argument("--flight-frames", type=number(0, 100_000, integer=True), default=80, help="frames after take-off")
+    g.add_argument("--flight-frames", type=number(0, 100_000, integer=True), default=80,
+                   help="frames after take-off")
     g.add_argument("--frames", type=number(2, 1_000_000, integer=True), default=None,
                    help="total frames (overrides the above)")
     g = p.add_argument_group("camera and sensor")
@@ -202,7 +205,8 @@ def _render_parser() -> argparse.ArgumentParser:
                    help="no casing above the body joint and no plate under the foot")
     g.add_argument("--ground-line", action="store_true",
                    help="the foot marker on a bright ground line (instead of a plate)")
-    g.add_argument("--flicker", type=number(0, 1, high_open=True), default=0.0, metavar="AMPLITUDE",
+    g.add_argument("--flicker", type=number(0, 1, high_open=True), default=0.0,
+                   metavar="AMPLITUDE",
                    help="mains flicker, relative brightness amplitude in [0, 1) (default 0)")
     g.add_argument("--flicker-hz", type=number(0, 1e5, low_open=True), default=100.0,
                    help="mains flicker frequency (default %(default)s)")
@@ -398,7 +402,8 @@ def _calibrate_parser() -> argparse.ArgumentParser:
     p.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
     p.add_argument("--pattern", type=_pattern, required=True, metavar="COLSxROWS",
                    help="inner corners of the checkerboard, e.g. 9x6")
-    p.add_argument("--square-mm", type=number(0, 1e4, low_open=True), required=True, help="square size in mm")
+    p.add_argument("--square-mm", type=number(0, 1e4, low_open=True), required=True,
+                   help="square size in mm")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="CAMERA.toml")
     p.add_argument("--full-distortion", action="store_true",
                    help="fit k1, k2, p1, p2, k3 (default: radial k1, k2)")
@@ -421,8 +426,7 @@ def cmd_calibrate(argv: Sequence[str]) -> int:
                                    square_m=args.square_mm * 1e-3,
                                    full_distortion=args.full_distortion)
     cam = dataclasses.replace(cam, scale_m_per_px=args.scale_m_per_px, roll_deg=args.roll)
-    with staged_files(args.output.parent if str(args.output.parent) else Path("."),
-                      named=True) as tmp:
+    with staged_files(args.output.parent, named=True) as tmp:
         (tmp / args.output.name).write_text(cam.to_toml())
     missing = [b.path.name for b in boards if not b.found]
     k = cam.distortion
@@ -489,8 +493,6 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     start, stop = args.frames
     check_replaceable(args.out / video.stem, inputs=[video, args.robot, args.camera,
                                                       args.overlay])
-    if args.overlay is not None and args.overlay.is_dir():
-        raise PipelineError(f"--overlay {args.overlay}: is a folder (give a video file's name)")
     new_overlay = args.overlay is not None and not args.overlay.exists()
     bar = Progress(f"tracking {video.name}", None) if show_progress else None
     try:

@@ -642,7 +642,7 @@ class _Overlay:
         if self.path.is_dir():
             raise VideoError(f"overlay {self.path}: is a folder (give a video file's name)")
         # written beside under a temporary name, renamed into place when tracking succeeded
-        clean_stale(self.path.parent if str(self.path.parent) else Path("."))
+        clean_stale(self.path.parent)
         self.partial = partial_file(self.path)
         self.writer = cv2.VideoWriter(str(self.partial), cv2.VideoWriter_fourcc(*"mp4v"),
                                       min(fps, 1000.0), (width, height), isColor=True)

@@ -325,17 +325,27 @@ def test_csv_manifest_with_labels(tmp_path):
     assert trials[1].video == (tmp_path / "sub" / "b.mp4").absolute()
 
 
-@pytest.mark.parametrize("text, message", [
-    ('video,fps\na.mp4,1000\n"b.mp4,1000\nc.mp4,1000\n', "line 3: not valid CSV"),
-    ("video,fps,label\na.mp4,1000\n", "line 2: 2 cells for 3 columns"),
-    ("video,fps\na.mp4,1000,x\n", "line 2: 3 cells for 2 columns"),
-    ("vid,fps\na.mp4,1000\n", "needs a header row with a 'video' column"),
-    ("video,fps\n", "one row per trial"),
+@pytest.mark.parametrize("name, text, message", [
+    # CSV, read strictly: an unclosed quote would swallow the rows after it into one cell
+    ("trials.csv", 'video,fps\na.mp4,1000\n"b.mp4,1000\nc.mp4,1000\n', "line 3: not valid CSV"),
+    ("trials.csv", "video,fps,label\na.mp4,1000\n", "line 2: 2 cells for 3 columns"),
+    ("trials.csv", "video,fps\na.mp4,1000,x\n", "line 2: 3 cells for 2 columns"),
+    ("trials.csv", "vid,fps\na.mp4,1000\n", "needs a header row with a 'video' column"),
+    ("trials.csv", "video,fps\n", "one row per trial"),
+    ("trials.toml", '[[trial]]\nvidoe = "a.mp4"\n', "trial 1: unknown key 'vidoe'"),
+    ("trials.toml", '[[trial]]\nlabel = "x"\n', "trial 1: missing key 'video'"),
+    ("trials.toml", '[[trial]]\nvideo = "a.mp4"\nfps = -5\n', "'fps' must be > 0"),
+    ("trials.toml", '[[trial]]\nvideo = "a.mp4"\n[[trial]]\nvideo = "x/a.mp4"\n',
+     "would both write 'a/'"),
+    ("trials.toml", '[defaults]\ncolour = 1\n[[trial]]\nvideo = "a.mp4"\n',
+     "[defaults]: unknown key"),
+    ("trials.toml", "[[trial]\n", "not valid TOML"),
+    ("trials.toml", "", "no [[trial]] tables"),
 ])
-def test_csv_manifests_are_read_strictly(tmp_path, capsys, text, message):
-    """An unclosed quote (which would swallow the rows after it into one cell) or a row whose
-    cell count differs from the header's is an error naming the line, and nothing is run."""
-    manifest = tmp_path / "trials.csv"
+def test_bad_manifests_name_the_file_and_the_problem(tmp_path, capsys, name, text, message):
+    """A bad manifest is an error naming the file (and, for CSV, the line where the bad row
+    starts) and the problem; the command line says so in one line and runs nothing."""
+    manifest = tmp_path / name
     manifest.write_text(text)
     with pytest.raises(ManifestError) as info:
         load_manifest(manifest)
@@ -344,24 +354,3 @@ def test_csv_manifests_are_read_strictly(tmp_path, capsys, text, message):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
     assert not (tmp_path / "out").exists()
-
-
-@pytest.mark.parametrize("text, message", [
-    ('[[trial]]\nvidoe = "a.mp4"\n', "trial 1: unknown key 'vidoe'"),
-    ('[[trial]]\nlabel = "x"\n', "trial 1: missing key 'video'"),
-    ('[[trial]]\nvideo = "a.mp4"\nfps = -5\n', "'fps' must be > 0"),
-    ('[[trial]]\nvideo = "a.mp4"\n[[trial]]\nvideo = "x/a.mp4"\n', "would both write 'a/'"),
-    ('[defaults]\ncolour = 1\n[[trial]]\nvideo = "a.mp4"\n', "[defaults]: unknown key"),
-    ("[[trial]\n", "not valid TOML"),
-    ("", "no [[trial]] tables"),
-])
-def test_bad_manifests_name_the_file_and_the_problem(tmp_path, capsys, text, message):
-    manifest = tmp_path / "trials.toml"
-    manifest.write_text(text)
-    with pytest.raises(ManifestError) as info:
-        load_manifest(manifest)
-    assert str(manifest) in str(info.value) and message in str(info.value)
-    assert main(["--manifest", str(manifest), "--out", str(tmp_path / "out")]) == 1
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and message in err[0]
-    assert not (tmp_path / "out" / "batch_summary.csv").exists()
