@@ -5,7 +5,8 @@
 Rendered demonstrator, 400×480, 1 ms exposure, noise σ = 2 (N seeded realisations of the same
 motion), and the three sample videos (H.264). Prints the take-off CoM velocity error of central
 differences, a zero-lag Butterworth filter, the RTS smoother without events, the RTS smoother
-used (events at release and take-off, free fall after take-off) and the ballistic fit.
+with them (events at release and take-off, free fall after take-off; the cross-check) and the
+ballistic fit with the known g (used).
 """
 
 from __future__ import annotations

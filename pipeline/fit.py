@@ -1,6 +1,7 @@
 """Fit the linkage model to the measured knee angle; compare with the nominal model.
 
-The measured knee angle from the release through the take-off, and on into the early flight
+The measured knee angle from the hold's last frames (:data:`~pipeline.kinematics.HOLD_FRAMES`)
+through the release and the take-off, and on into the early flight
 until the knees first meet (or, for a robot that never leaves the ground, to the clip's end), is
 matched by the rhomboid linkage model
 (:mod:`pipeline.model.linkage`, then :mod:`pipeline.model.flight`) started from rest, with five
@@ -8,7 +9,8 @@ free parameters: the effective spring stiffness per knee, the spring's natural a
 damping coefficient per knee (friction), the release instant and the charged angle. The mass
 budget and the link length are the spec's. ``scipy.optimize.least_squares`` minimises the
 residuals in units of the knee angle's measurement noise; standard errors come from the
-Jacobian (scaled by the reduced chi-square when it exceeds 1).
+Jacobian (scaled by the reduced chi-square when it exceeds 1, and by the residuals'
+frame-to-frame correlation, :func:`~pipeline.kinematics.correlation_factor`).
 
 The optimiser works on the stiffness and the spring torque at the charged angle,
 ``k (θ₀ − θ_charged)``, instead of the stiffness and the natural angle: the torque is what the
@@ -32,7 +34,7 @@ from scipy.optimize import least_squares
 
 from . import columns as col
 from .errors import FitError
-from .kinematics import Kinematics, ModelTakeoff
+from .kinematics import HOLD_FRAMES, Kinematics, ModelTakeoff, correlation_factor
 from .model.flight import fly
 from .model.linkage import Linkage, LinkageResult, simulate
 from .robot import RobotSpec
@@ -186,7 +188,8 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     t = ts[col.T].to_numpy()
     theta = ts["knee_angle_raw_rad"].to_numpy()
     dt = 1.0 / kin.fps
-    lo = max(int(kin.release_frame) - 5, 0)
+    # from the hold's last frames (they pin the charged level the opening starts from)
+    lo = max(int(kin.release_frame) - HOLD_FRAMES, 0)
     # through the take-off into the early flight, until the knees first hide each other: the
     # spring torque nearer its natural angle helps tell stiffness, natural angle and damping
     # apart
@@ -199,9 +202,10 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
         hi = len(theta) - 1
     sel = np.arange(lo, hi + 1)
     sel = sel[np.isfinite(theta[sel])]
-    if len(sel) < 8:
+    moving = int(np.sum(sel >= kin.release_frame))
+    if moving < 8:
         raise FitError(f"{path}: too few frames between release and take-off to fit the model "
-                       f"({len(sel)})")
+                       f"({moving})")
     tt, yy = t[sel], theta[sel]
     noise = max(float(np.nanstd(theta[1:kin.static_frames - 1])), 1e-5)
     base = Linkage.from_spec(spec)
@@ -257,7 +261,7 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     dof = max(len(sol.fun) - len(sol.x), 1)
     chi2 = float(np.sum(sol.fun**2)) / dof
     try:
-        cov = np.linalg.inv(J.T @ J) * max(chi2, 1.0)
+        cov = np.linalg.inv(J.T @ J) * max(chi2, 1.0) * correlation_factor(sol.fun)
         sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     except np.linalg.LinAlgError:
         sd = np.full(len(sol.x), np.nan)

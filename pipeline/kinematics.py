@@ -19,8 +19,9 @@ Events:
   Cross-check: the instant the stance CoM's acceleration reaches −g (the ground reaction's
   end);
 * **charged knee angle** — the mean over the still frames (exposed wholly before the release);
-* **ballistic take-off velocity** — a parabola with known g fitted to the early-flight CoM,
-  evaluated at take-off: an estimate independent of the smoother.
+* **take-off velocity** — a parabola with the known g fitted to the early-flight CoM,
+  evaluated at take-off (:func:`_ballistic`); the smoother's velocity there, whose flight
+  acceleration is fitted too, is the cross-check.
 
 Take-off values carry the timing uncertainty: ``sd² = sd_smoother² + (rate · sd_t)²``, and
 the knee angle also the markers' systematic error (``position_floor_m``), which no smoothing
@@ -90,8 +91,8 @@ class Kinematics:
     takeoff_com_ay_sd_mps2: float
     flight_com_ay_mps2: float         # free fall after take-off: ≈ −g checks the calibration
     flight_com_ay_sd_mps2: float
-    ballistic_com_vy_mps: float
-    ballistic_com_vy_sd_mps: float
+    smoother_com_vy_mps: float        # the RTS smoother's take-off velocity (cross-check)
+    smoother_com_vy_sd_mps: float
     knee_difference_deg: float
     classification: str
     exposure_s: float = 0.0
@@ -261,6 +262,9 @@ def _first_rise(y: np.ndarray, level: float, threshold: float, after: int) -> in
     return None
 
 
+HOLD_FRAMES = 40
+"""Still frames before the release that the release's fits take in: they pin the charged level
+from which the slow first opening is told apart."""
 RELEASE_RISE_RAD = math.radians(4.0)
 """The release's onset fit runs until the knee angle has opened by this much ..."""
 TAKEOFF_RISE = 0.02
@@ -298,7 +302,7 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
     opened = np.flatnonzero((theta - theta_c > RELEASE_RISE_RAD) & (np.arange(len(t)) > onset))
     end = int(opened[0]) if len(opened) else len(t)
     end = int(np.clip(end, onset + 6, onset + 40))
-    start = max(onset - 40, 0)
+    start = max(onset - HOLD_FRAMES, 0)
 
     def at(stop: int, powers=(2, 3)) -> tuple[float, float, float]:
         return _onset_fit(t, theta, noise=noise, window=(start, min(stop, len(t))),
@@ -318,14 +322,30 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
     return t_r, math.hypot(sd, 0.5 * (t_r - t_short))
 
 
+def correlation_factor(residuals: np.ndarray) -> float:
+    """How much a fit's parameter variances grow because its residuals are correlated from one
+    frame to the next: ``(1 + ρ) / (1 − ρ)``, ρ their lag-one autocorrelation (taken as 0 when
+    negative, at most 0.9), the variance factor of a series with AR(1) errors; the fit holds
+    ``n (1 − ρ) / (1 + ρ)`` independent frames, not n. The markers' errors are correlated in
+    time where a lossy codec carries blocks over from frame to frame and where a smeared
+    marker's bias changes with its speed: counting each frame as independent would make the sd
+    too short."""
+    r = np.asarray(residuals, float)
+    r = r[np.isfinite(r)]
+    if len(r) < 8 or not np.any(r):
+        return 1.0
+    rho = min(max(float(np.dot(r[1:], r[:-1]) / np.dot(r, r)), 0.0), 0.9)
+    return (1.0 + rho) / (1.0 - rho)
+
+
 def _param_sd(fit) -> np.ndarray:
     """Standard errors from the Jacobian (residuals already in units of their sd, scaled by
-    the reduced chi-square when it exceeds 1)."""
+    the reduced chi-square when it exceeds 1 and by their :func:`correlation_factor`)."""
     J = fit.jac
     dof = max(len(fit.fun) - len(fit.x), 1)
     chi2 = float(np.sum(fit.fun**2)) / dof
     try:
-        cov = np.linalg.inv(J.T @ J) * max(chi2, 1.0)
+        cov = np.linalg.inv(J.T @ J) * max(chi2, 1.0) * correlation_factor(fit.fun)
     except np.linalg.LinAlgError:
         return np.full(len(fit.x), np.inf)
     return np.sqrt(np.maximum(np.diag(cov), 0.0))
@@ -653,8 +673,9 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2 + angle_floor_rad ** 2)
     s_c = smoothers["com_y"]
     x, P = s_c.at(t_to, t0=w0 * dt, side=+1)  # from free fall, whose acceleration is constant
-    v_to, a_flight = float(x[1]), float(x[2])
-    v_sd = math.sqrt(max(P[1, 1], 0.0) + (a_flight * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
+    v_smooth, a_flight = float(x[1]), float(x[2])
+    v_smooth_sd = math.sqrt(max(P[1, 1], 0.0) + (a_flight * sd_to) ** 2
+                            + (v_smooth * scale_sd_rel) ** 2)
     a_flight_sd = math.sqrt(max(P[2, 2], 0.0))
     if free_fall_miss(a_flight, a_flight_sd) > FREE_FALL_TOLERANCE:
         raise MeasurementError(
@@ -662,8 +683,15 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
             f"± {a_flight_sd:.2g} m/s², not −{G_MPS2:.2f} (free fall): the tracked markers are "
             "not the robot's joints, or the frame rate or the scale is wrong")
     a_to, a_sd, t_grf, t_grf_sd = _stance_acceleration(t, com[:, 1], t_to, s_c.r)
-    vb, vb_sd = _ballistic(t, com[:, 1], t_to, s_c.r)
-    vb_sd = math.sqrt(vb_sd**2 + (G_MPS2 * sd_to) ** 2 + (vb * scale_sd_rel) ** 2)
+    # the take-off velocity: the flight's parabola with the known g (the smoother, which fits
+    # the flight's acceleration too, takes in the speed-dependent bias of smeared markers as
+    # an acceleration a few per cent off g, and its velocity with it); the smoother's where
+    # the flight is too short to fit
+    v_to, v_sd = _ballistic(t, com[:, 1], t_to, s_c.r, position_floor_m)
+    if math.isfinite(v_to):
+        v_sd = math.sqrt(v_sd**2 + (G_MPS2 * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
+    else:
+        v_to, v_sd = v_smooth, v_smooth_sd
 
     # acceleration start: smoothed CoM velocity passing 0.5 m/s
     vy = ts[col.COM_VY]
@@ -689,7 +717,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         takeoff_com_vy_mps=v_to, takeoff_com_vy_sd_mps=v_sd,
         takeoff_com_ay_mps2=a_to, takeoff_com_ay_sd_mps2=a_sd,
         flight_com_ay_mps2=a_flight, flight_com_ay_sd_mps2=a_flight_sd,
-        ballistic_com_vy_mps=vb, ballistic_com_vy_sd_mps=vb_sd,
+        smoother_com_vy_mps=v_smooth, smoother_com_vy_sd_mps=v_smooth_sd,
         knee_difference_deg=float(diff),
         classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
         exposure_s=exposure, stop_frames=tuple(stops), smoothers=smoothers,
@@ -737,7 +765,7 @@ def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_fra
         takeoff_time_s=nan, takeoff_sd_s=nan, takeoff_angle_rad=nan, takeoff_angle_sd_rad=nan,
         takeoff_com_vy_mps=nan, takeoff_com_vy_sd_mps=nan, takeoff_com_ay_mps2=nan,
         takeoff_com_ay_sd_mps2=nan, flight_com_ay_mps2=nan, flight_com_ay_sd_mps2=nan,
-        ballistic_com_vy_mps=nan, ballistic_com_vy_sd_mps=nan,
+        smoother_com_vy_mps=nan, smoother_com_vy_sd_mps=nan,
         knee_difference_deg=float(np.degrees(np.nanmean(np.abs(
             knee_angles(world)[0][k_r:] - knee_angles(world)[1][k_r:])))),
         classification="no take-off", exposure_s=exposure, smoothers=smoothers,
@@ -749,7 +777,7 @@ def _local_fit(tau: np.ndarray, y: np.ndarray, degree: int, r: float):
     coef, *_ = np.linalg.lstsq(X, y, rcond=None)
     resid = y - X @ coef
     var = max(float(np.sum(resid**2)) / max(len(tau) - degree - 1, 1), r)
-    return coef, np.linalg.inv(X.T @ X) * var
+    return coef, np.linalg.inv(X.T @ X) * var * correlation_factor(resid)
 
 
 def _stance_acceleration(t: np.ndarray, y: np.ndarray, t_to: float, r: float
@@ -824,14 +852,19 @@ def extend(kin: Kinematics, world: np.ndarray, spec: RobotSpec) -> Kinematics:
     return dataclasses.replace(kin, timeseries=pd.DataFrame(data))
 
 
-def _ballistic(t: np.ndarray, y: np.ndarray, t_to: float, r: float) -> tuple[float, float]:
-    """Take-off velocity from a parabola with known g through the early-flight CoM."""
+def _ballistic(t: np.ndarray, y: np.ndarray, t_to: float, r: float, floor_m: float = 0.0
+               ) -> tuple[float, float]:
+    """Take-off velocity from a parabola with known g through the early-flight CoM, and its sd:
+    the fit's, and what the markers' systematic error (``floor_m``, which changes with the pose
+    and which no fit averages out) is worth in a slope over the frames fitted, ``√2·floor/T``
+    (a short flight, as when the clip ends or the robot leaves the view, is worth less)."""
     sel = (t > t_to + 1e-3) & (t <= t_to + FLIGHT_FIT_S) & np.isfinite(y)
     if sel.sum() < 5:
         return math.nan, math.nan
     tau = t[sel] - t_to
     coef, cov = _local_fit(tau, y[sel] + 0.5 * G_MPS2 * tau**2, 1, r)
-    return float(coef[1]), float(math.sqrt(cov[1, 1]))
+    systematic = math.sqrt(2.0) * floor_m / float(tau[-1] - tau[0])
+    return float(coef[1]), math.hypot(math.sqrt(cov[1, 1]), systematic)
 
 
 def compare_velocity_estimates(kin: Kinematics, *, spec_dt: float | None = None
@@ -840,9 +873,9 @@ def compare_velocity_estimates(kin: Kinematics, *, spec_dt: float | None = None
 
     Central differences of the raw CoM height; a zero-lag 4th-order Butterworth low-pass
     (cutoff by the discrepancy principle: the highest cutoff whose residual is the static
-    noise), then central differences; the RTS smoother without events; and the one used
-    (events at release and take-off, free fall after take-off). Each is read at the measured
-    take-off instant.
+    noise), then central differences; the RTS smoother without events, and with them (events
+    at release and take-off, free fall after take-off); and the one used, the ballistic fit
+    with the known g. Each is read at the measured take-off instant.
     """
     ts = kin.timeseries
     dt = 1.0 / kin.fps
@@ -868,6 +901,6 @@ def compare_velocity_estimates(kin: Kinematics, *, spec_dt: float | None = None
                            min(int(kin.takeoff_frame) + int(FLIGHT_FIT_S / dt), len(y))))
     x, _ = plain.at(t_to)
     out["RTS smoother, no events"] = float(x[1])
-    out["RTS smoother, events and free fall (used)"] = kin.takeoff_com_vy_mps
-    out["ballistic fit (cross-check)"] = kin.ballistic_com_vy_mps
+    out["RTS smoother, events and free fall (cross-check)"] = kin.smoother_com_vy_mps
+    out["ballistic fit, known g (used)"] = kin.takeoff_com_vy_mps
     return out

@@ -25,7 +25,7 @@ def check_against_truth(kin, takeoff, release_time_s, charged_deg):
     assert abs(math.degrees(kin.takeoff_angle_rad) - takeoff["knee_angle_deg"]) <= 1.0
     v = takeoff["com_vertical_velocity_mps"]
     assert abs(kin.takeoff_com_vy_mps / v - 1) <= 0.01
-    assert abs(kin.ballistic_com_vy_mps / v - 1) <= 0.01
+    assert abs(kin.smoother_com_vy_mps / v - 1) <= 0.01
     assert abs(math.degrees(kin.charged_angle_rad) - charged_deg) <= 0.3
     assert kin.classification == takeoff["classification"] == "premature"
     # cross-checks: free fall at g after take-off, the stance side reaching −g at take-off
@@ -76,7 +76,7 @@ def test_reported_sds_are_honest(blurred_trial, demonstrator):
     assert inside_angle >= 17 and inside_v >= 17
 
 
-def test_the_chosen_smoother_has_the_lowest_velocity_error(blurred_trial, demonstrator):
+def test_the_chosen_estimator_has_the_lowest_velocity_error(blurred_trial, demonstrator):
     """RMS take-off velocity error over ten noise realisations of the same footage."""
     motion, clips = blurred_trial
     v_true = motion.stance.takeoff.com_vy_mps
@@ -86,10 +86,9 @@ def test_the_chosen_smoother_has_the_lowest_velocity_error(blurred_trial, demons
         for k, v in compare_velocity_estimates(kin).items():
             errors.setdefault(k, []).append(v / v_true - 1)
     rms = {k: float(np.sqrt(np.mean(np.square(e)))) for k, e in errors.items()}
-    chosen = rms.pop("RTS smoother, events and free fall (used)")
-    rms.pop("ballistic fit (cross-check)")
-    assert set(rms) == {"central difference", "Butterworth, zero-lag",
-                        "RTS smoother, no events"}
+    chosen = rms.pop("ballistic fit, known g (used)")
+    assert set(rms) == {"central difference", "Butterworth, zero-lag", "RTS smoother, no events",
+                        "RTS smoother, events and free fall (cross-check)"}
     assert chosen < min(rms.values())
 
 

@@ -23,9 +23,10 @@ CASES = scene_matrix(24, seed=SEED)
 BY_NAME = {c.name: c for c in CASES}
 
 SHORT = {
-    # the model fitted to 0.35 s of a slow extension without take-off places the release
-    # +0.21 ± 0.11 frame late
-    ("s16", "events"): "no take-off: release +0.21 frame",
+    # the model fitted to 0.35 s of a slow extension without take-off (and to the hold's last
+    # 40 frames) places the release +0.16 ± 0.11 frame late: the codec's frame-to-frame
+    # correlated errors in the first, hardly opened frames
+    ("s16", "events"): "no take-off: release +0.16 frame",
 }
 
 

@@ -90,9 +90,9 @@ def com_velocity_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     for name, tm, mts in _model_series(result):
         ax.plot(tm * 1e3 + t0_ms, mts[col.COM_VY], color=MODEL_COLOURS[name], lw=1.0,
                 ls="--", label=f"{name} model")
-    ax.errorbar([kin.takeoff_time_s * 1e3 + t0_ms], [kin.ballistic_com_vy_mps],
-                yerr=[2 * kin.ballistic_com_vy_sd_mps], fmt="o", ms=4, color="k",
-                label="ballistic fit at take-off")
+    ax.errorbar([kin.takeoff_time_s * 1e3 + t0_ms], [kin.takeoff_com_vy_mps],
+                yerr=[2 * kin.takeoff_com_vy_sd_mps], fmt="o", ms=4, color="k",
+                label="take-off velocity (ballistic fit)")
     top = float(np.nanmax(v[shown])) if shown.any() else 1.0
     ax.set_ylim(-0.08 * top, 1.15 * top)
     _finish(ax, result, t0_ms, "CoM vertical velocity (m/s)", (lo, hi))
@@ -426,9 +426,9 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
                                               f"{to['time_sd_s'] * 1e3:.2f} ms (frame "
                                               f"{to['frame']:.2f})"),
         ("acceleration phase", f"{to['acceleration_time_s'] * 1e3:.1f} ms"),
-        ("ballistic take-off velocity (cross-check)",
-         plus_minus(to["ballistic_com_vertical_velocity_mps"],
-             to["ballistic_com_vertical_velocity_sd_mps"], 3, "m/s")),
+        ("take-off velocity of the RTS smoother, flight acceleration fitted (cross-check)",
+         plus_minus(to["smoother_com_vertical_velocity_mps"],
+             to["smoother_com_vertical_velocity_sd_mps"], 3, "m/s")),
         ("CoM acceleration at take-off, stance side (≈ −g)",
          plus_minus(to["com_acceleration_at_takeoff_mps2"], to["com_acceleration_at_takeoff_sd_mps2"],
              1, "m/s²")),
@@ -495,8 +495,8 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
     ]
     captions = {
         "kinematics": "Knee angle, measured with the fitted and the nominal model; CoM "
-                      "vertical velocity (RTS-smoothed, ±2 sd), the models and the ballistic "
-                      "estimate at take-off; normalised stroke |BF|/d; foot height around the "
+                      "vertical velocity (RTS-smoothed, ±2 sd), the models and the take-off "
+                      "velocity (the flight's parabola with the known g); normalised stroke |BF|/d; foot height around the "
                       "take-off. Dashed lines: release and take-off.",
         "energy": "Energy breakdown of the fitted model from release to take-off.",
         "frames": "Frames around the take-off (time from take-off) with the tracked markers.",
