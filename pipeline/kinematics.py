@@ -324,8 +324,9 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
 
 def correlation_factor(residuals: np.ndarray) -> float:
     """How much a fit's parameter variances grow because its residuals are correlated from one
-    frame to the next: ``(1 + ρ) / (1 − ρ)``, ρ their lag-one autocorrelation (taken as 0 when
-    negative, at most 0.9), the variance factor of a series with AR(1) errors; the fit holds
+    frame to the next: ``(1 + ρ) / (1 − ρ)``, ρ their lag-one autocorrelation (its estimate's
+    small-sample bias, −(1 + 4ρ)/n, added back; taken as 0 when negative, at most 0.9), the
+    variance factor of a series with AR(1) errors; the fit holds
     ``n (1 − ρ) / (1 + ρ)`` independent frames, not n. The markers' errors are correlated in
     time where a lossy codec carries blocks over from frame to frame and where a smeared
     marker's bias changes with its speed: counting each frame as independent would make the sd
@@ -334,7 +335,8 @@ def correlation_factor(residuals: np.ndarray) -> float:
     r = r[np.isfinite(r)]
     if len(r) < 8 or not np.any(r):
         return 1.0
-    rho = min(max(float(np.dot(r[1:], r[:-1]) / np.dot(r, r)), 0.0), 0.9)
+    rho = float(np.dot(r[1:], r[:-1]) / np.dot(r, r))
+    rho = min(max(rho + (1.0 + 4.0 * rho) / len(r), 0.0), 0.9)
     return (1.0 + rho) / (1.0 - rho)
 
 

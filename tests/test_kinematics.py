@@ -171,3 +171,26 @@ def test_release_and_charged_angle_are_unbiased(demonstrator, release_ms):
     last_still = kin.static_frames - 1                     # exposed before the release
     assert release_ms - 1 <= last_still <= release_ms
     assert abs(math.degrees(kin.charged_angle_rad) - 25.0) < 0.01
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.5, 0.8])
+def test_fit_sds_count_frame_to_frame_correlated_errors(rho):
+    """A line fitted through 40 frames whose errors are AR(1) with correlation ρ (as a lossy
+    codec or a smear's changing bias makes them): over 2000 realisations the reported slope sd
+    matches the slope's actual scatter within 25 % (counting every frame as independent would
+    report it 1.7× too short at ρ = 0.5 and 3× at ρ = 0.8; the factor reports 0.92× and 0.81× of
+    it there, 1.02× at ρ = 0)."""
+    from pipeline.kinematics import _local_fit
+
+    rng = np.random.default_rng(7)
+    tau = np.arange(40) * 1e-3
+    slopes, sds = [], []
+    for _ in range(2000):
+        e = np.empty(len(tau))
+        e[0] = rng.normal()
+        for i in range(1, len(tau)):
+            e[i] = rho * e[i - 1] + math.sqrt(1 - rho * rho) * rng.normal()
+        coef, cov = _local_fit(tau, 0.5 + 2.0 * tau + 1e-3 * e, 1, r=0.0)
+        slopes.append(coef[1])
+        sds.append(math.sqrt(cov[1, 1]))
+    assert np.median(sds) == pytest.approx(np.std(slopes), rel=0.25)
