@@ -259,7 +259,7 @@ def kinematics(realisations: int) -> None:
             "take-off frame": kin.takeoff_frame - motion.takeoff_time_s * kin.fps,
             "angle °": math.degrees(angle),
             "v %": 100 * dv / to.com_vy_mps,
-            "ballistic v %": 100 * (kin.ballistic_com_vy_mps / to.com_vy_mps - 1),
+            "smoother v %": 100 * (kin.smoother_com_vy_mps / to.com_vy_mps - 1),
             "charged °": math.degrees(kin.charged_angle_rad) - 25.0,
             "release frame": kin.release_frame - motion.release_time_s * kin.fps,
             "angle in 2 sd": abs(angle) <= 2 * kin.takeoff_angle_sd_rad,
