@@ -23,9 +23,9 @@ Events:
   evaluated at take-off (:func:`_ballistic`); the smoother's velocity there, whose flight
   acceleration is fitted too, is the cross-check.
 
-Take-off values carry the timing uncertainty: ``sd² = sd_smoother² + (rate · sd_t)²``, and
-the knee angle also the markers' systematic error (``position_floor_m``), which no smoothing
-averages out.
+Take-off values carry the timing uncertainty: ``sd² = sd_fit² + (rate · sd_t)²``, and the
+markers' systematic error (``position_floor_m``), which no smoothing averages out: the knee
+angle the floor itself, the velocity the floor over the flight frames fitted.
 """
 
 from __future__ import annotations

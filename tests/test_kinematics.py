@@ -178,8 +178,7 @@ def test_fit_sds_count_frame_to_frame_correlated_errors(rho):
     """A line fitted through 40 frames whose errors are AR(1) with correlation ρ (as a lossy
     codec or a smear's changing bias makes them): over 2000 realisations the reported slope sd
     matches the slope's actual scatter within 25 % (counting every frame as independent would
-    report it 1.7× too short at ρ = 0.5 and 3× at ρ = 0.8; the factor reports 0.92× and 0.81× of
-    it there, 1.02× at ρ = 0)."""
+    report it 1.7× too short at ρ = 0.5 and 3× at ρ = 0.8)."""
     from pipeline.kinematics import _local_fit
 
     rng = np.random.default_rng(7)

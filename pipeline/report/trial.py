@@ -496,8 +496,9 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
     captions = {
         "kinematics": "Knee angle, measured with the fitted and the nominal model; CoM "
                       "vertical velocity (RTS-smoothed, ±2 sd), the models and the take-off "
-                      "velocity (the flight's parabola with the known g); normalised stroke |BF|/d; foot height around the "
-                      "take-off. Dashed lines: release and take-off.",
+                      "velocity (the flight's parabola with the known g); normalised stroke "
+                      "|BF|/d; foot height around the take-off. Dashed lines: release and "
+                      "take-off.",
         "energy": "Energy breakdown of the fitted model from release to take-off.",
         "frames": "Frames around the take-off (time from take-off) with the tracked markers.",
     }
