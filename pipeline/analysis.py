@@ -225,14 +225,15 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                   (0, None), exposure_s: float | None = None, overlay: str | Path | None = None,
                   progress: Callable[[int], None] | None = None,
                   check_frame_rate: bool = True, overlap: bool = True,
-                  decode_threads: int = 2) -> TrialResult:
+                  decode_threads: int = 2, allow_gaps: bool = False) -> TrialResult:
     """Analyse one video of a trial.
 
     With ``overlap`` (where processes can be forked), the take-off is measured, fitted and
     drawn in a second process as soon as the tracking has passed it, while the rest of the
     clip is tracked; the result is the same as done one after the other. ``overlap=False``
     and ``decode_threads=1`` keep the analysis on one core (for batches of trials run side by
-    side).
+    side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
+    the numbers as the clock (see :func:`~pipeline.video.open_video`).
 
     Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
     the robot never takes off; nothing is written here.
@@ -240,7 +241,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     video = Path(video)
     start, stop = frames
     early = None
-    with open_video(video, fps=fps, backend=backend, threads=decode_threads) as src:
+    with open_video(video, fps=fps, backend=backend, threads=decode_threads,
+                    allow_gaps=allow_gaps) as src:
         if check_frame_rate:
             src.check_frame_rate()
         if overlap and _EarlyAnalysis.possible():
@@ -365,7 +367,8 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
         "video": {"path": str(video), "fps": kin.fps, "frames": md.get("frames"),
                   "width": tracks.width, "height": tracks.height,
                   "container_fps": md.get("container_fps"), "reader": md.get("backend"),
-                  "first_frame_analysed": frame_offset},
+                  "first_frame_analysed": frame_offset,
+                  "missing_frames": md.get("missing_frames", [])},
         "robot": {"name": spec.name, "spec": spec.source, "total_mass_kg": m_t,
                   "body_mass_fraction": spec.body_mass_fraction},
         "charged_knee_angle_deg": math.degrees(kin.charged_angle_rad),

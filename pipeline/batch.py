@@ -90,6 +90,7 @@ class TrialOptions:
     marker_diameter_px: float | None = None
     exposure_ms: float | None = None
     backend: str = "auto"
+    allow_gaps: bool = False
 
 
 @dataclass
@@ -364,6 +365,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 trial.video, spec=spec, camera=camera, fps=trial.fps, backend=options.backend,
                 polarity=options.markers, marker_diameter_px=options.marker_diameter_px,
                 frames=options.frames, overlap=False, decode_threads=1,
+                allow_gaps=options.allow_gaps,
                 exposure_s=None if options.exposure_ms is None else options.exposure_ms * 1e-3)
             images = trial_images(result, backend=options.backend, offset=options.frames[0])
             write_trial(result, out_dir, images=images, name=trial.name,

@@ -341,6 +341,9 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                    help="also write a video with the tracked markers drawn")
     g.add_argument("--backend", choices=("auto", "pyav", "opencv"), default="auto",
                    help="video reader (default: PyAV if installed, else OpenCV)")
+    g.add_argument("--allow-gaps", action="store_true",
+                   help="a folder of images whose numbering skips frames: the numbers are the "
+                        "capture's frame numbers (missing frames become gaps in the tracks)")
 
 
 def run_tracking(video: Path, args):
@@ -349,7 +352,8 @@ def run_tracking(video: Path, args):
     from .video import open_video
 
     start, stop = args.frames
-    with open_video(video, fps=args.fps, backend=args.backend) as src:
+    with open_video(video, fps=args.fps, backend=args.backend,
+                    allow_gaps=args.allow_gaps) as src:
         src.check_frame_rate()
         total = (stop or src.claimed_frames or 0) - start or None
         bar = Progress(f"tracking {video.name}", total)
@@ -501,7 +505,7 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
                                marker_diameter_px=args.marker_diameter, frames=(start, stop),
                                exposure_s=None if args.exposure_ms is None
                                else args.exposure_ms * 1e-3, overlay=args.overlay,
-                               progress=bar)
+                               progress=bar, allow_gaps=args.allow_gaps)
         images = result.images
         if images is None:
             images = trial_images(result, backend=args.backend, offset=start)
@@ -629,7 +633,8 @@ def analyse_batch(args) -> int:
                                     fps=args.fps)
     options = TrialOptions(frames=args.frames, markers=args.markers,
                            marker_diameter_px=args.marker_diameter,
-                           exposure_ms=args.exposure_ms, backend=args.backend)
+                           exposure_ms=args.exposure_ms, backend=args.backend,
+                           allow_gaps=args.allow_gaps)
     finished = [0]
 
     def report(outcome) -> None:

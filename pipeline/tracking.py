@@ -263,6 +263,9 @@ def track(source: VideoSource, *, polarity: int | None = None,
         f0 = f0.copy()
     except StopIteration:
         raise VideoError(f"video {source.path}: no frame in the range {start}:{stop}") from None
+    if i0 != start:
+        raise VideoError(f"video {source.path}: frame {start}, the first of the range, is "
+                         f"missing from the clip (the next is {i0}); start at a frame it has")
     try:
         i1, f1 = next(frames)
     except StopIteration:
@@ -298,6 +301,10 @@ def track(source: VideoSource, *, polarity: int | None = None,
     try:
         for i, frame in _chain((i0, f0), (i1, f1), frames):
             k = i - start
+            for gap in range(n, k):       # frames missing from the clip: gaps on the clock
+                results.append(*tracker.skip(gap))
+                if writer is not None:
+                    writer.write(frame, np.full((4, 2), np.nan), gap)
             pos, quality = tracker.step(frame, k)
             results.append(pos, quality)
             if writer is not None:
@@ -491,6 +498,13 @@ class _Tracker:
             self._close_gap(m, i)
             m.accept(i, c.x, c.y)
         return pos, quality
+
+    def skip(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Frame ``i`` is missing from the clip: every marker has a gap there."""
+        for m in self.markers:
+            if m.lost_at is None:
+                self._open_gap(m, i, "no frame")
+        return np.full((4, 2), np.nan), np.zeros(4)
 
     def _find(self, frame, i: int, k: int, expected, found: dict, reasons: dict, *,
               trusted: bool = False) -> None:

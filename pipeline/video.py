@@ -57,6 +57,10 @@ class VideoSource:
     claimed_frames: int | None
     backend: str = ""
 
+    frame_numbers: list[int] | None = None
+    """Each decoded frame's place on the clock (frame intervals from the first), where frames
+    are missing from the clip (see :class:`ImageFolder`); ``None``: one after the other."""
+
     def __init__(self, path: Path, fps: float | None) -> None:
         self.path = path
         self._fps_override = fps
@@ -85,7 +89,8 @@ class VideoSource:
 
     def frames(self, start: int = 0, stop: int | None = None, *, prefetch: int = 0
                ) -> Iterator[tuple[int, np.ndarray]]:
-        """Stream ``(index, grey frame)`` for ``start <= index < stop``.
+        """Stream ``(index, grey frame)`` for ``start <= index < stop``: the index is the
+        frame's place on the clock (:attr:`frame_numbers`; a missing frame is skipped).
 
         With ``prefetch > 0`` a separate process decodes up to ``prefetch`` frames ahead into
         shared memory, so decoding runs in parallel with the caller's work (threads would
@@ -101,9 +106,10 @@ class VideoSource:
         else:
             gen = self._decode()
         n = 0
+        numbers = self.frame_numbers
         try:
             for n, frame in enumerate(gen, start=1):
-                i = n - 1
+                i = n - 1 if numbers is None else numbers[n - 1]
                 if stop is not None and i >= stop:
                     return
                 if i >= start:
@@ -129,10 +135,13 @@ class VideoSource:
         return int(self.decoded_frames)
 
     def metadata(self) -> dict:
-        return {"path": str(self.path), "fps": self.fps, "container_fps": self.container_fps,
+        meta = {"path": str(self.path), "fps": self.fps, "container_fps": self.container_fps,
                 "frames": self.decoded_frames if self.decoded_frames is not None
                 else self.claimed_frames, "width": self.width, "height": self.height,
                 "backend": self.backend}
+        if self.frame_numbers is not None:
+            meta["missing_frames"] = missing_frames(self.frame_numbers)
+        return meta
 
     def close(self) -> None:
         pass
@@ -362,26 +371,40 @@ LUMA_FORMATS = frozenset(("gray", "yuv420p", "yuvj420p", "yuv422p", "yuvj422p", 
 """Pixel formats whose first plane is the luma, used as it is."""
 
 
-def _check_numbering(path: Path, numbered: list[tuple[int, Path]]) -> None:
+def _check_numbering(path: Path, numbered: list[tuple[int, Path]], *,
+                     allow_gaps: bool = False) -> None:
     """The frames' numbers must run on one by one: a missing frame would shift every later
     one on the clock (a take-off a whole frame late), and two files with one number leave the
-    order to chance. Either is an error naming the first such frame."""
+    order to chance. Either is an error naming the first such frame; with ``allow_gaps`` the
+    numbers are the clock, and only a doubled number is an error."""
     for (a, pa), (b, pb) in zip(numbered, numbered[1:]):
         if b == a:
             raise VideoError(f"video {path}: {pa.name} and {pb.name} both give frame number "
                              f"{a}")
-        if b != a + 1:
+        if b != a + 1 and not allow_gaps:
             missing = f"frame {a + 1}" if b == a + 2 else f"frames {a + 1}-{b - 1}"
             raise VideoError(f"video {path}: {missing} missing (between {pa.name} and "
-                             f"{pb.name}); the clock of every later frame would be wrong")
+                             f"{pb.name}); the clock of every later frame would be wrong "
+                             "(pass --allow-gaps if the numbers are the capture's frame "
+                             "numbers)")
+
+
+def missing_frames(numbers: list[int]) -> list[int]:
+    """The places on the clock that ``numbers`` (ascending) skip."""
+    have = np.asarray(numbers)
+    return np.setdiff1d(np.arange(have[0], have[-1] + 1), have).tolist()
 
 
 class ImageFolder(VideoSource):
-    """A folder of numbered images, in the order of the number in their names."""
+    """A folder of numbered images, in the order of the number in their names (the last
+    run of digits). With ``allow_gaps`` the numbers are the frames' places on the clock, so a
+    frame the camera dropped is a gap (:attr:`frame_numbers`), not a shift of all later ones.
+    """
 
     backend = "images"
 
-    def __init__(self, path: Path, fps: float | None = None) -> None:
+    def __init__(self, path: Path, fps: float | None = None, *,
+                 allow_gaps: bool = False) -> None:
         super().__init__(path, fps)
         files = [p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES]
         numbered = []
@@ -392,8 +415,14 @@ class ImageFolder(VideoSource):
         if not numbered:
             raise VideoError(f"video {path}: the folder holds no numbered images")
         numbered.sort()
-        _check_numbering(path, [(n, p) for n, _, p in numbered])
+        _check_numbering(path, [(n, p) for n, _, p in numbered], allow_gaps=allow_gaps)
         self.files = [p for _, _, p in numbered]
+        first_number = numbered[0][0]
+        if numbered[-1][0] - first_number + 1 != len(numbered):
+            self.frame_numbers = [n - first_number for n, _, _ in numbered]
+            missing = missing_frames(self.frame_numbers)
+            log.warning("video %s: %d frame(s) missing from the numbering (first: %d), "
+                        "tracked as gaps", path, len(missing), missing[0] + first_number)
         first = cv2.imread(str(self.files[0]), cv2.IMREAD_GRAYSCALE)
         if first is None:
             raise VideoError(f"video {self.files[0]}: not a readable image")
@@ -426,7 +455,7 @@ def available_backends() -> list[str]:
 
 
 def open_video(path: str | Path, *, fps: float | None = None, backend: str = "auto",
-               threads: int = 2) -> VideoSource:
+               threads: int = 2, allow_gaps: bool = False) -> VideoSource:
     """Open a video file or a folder of numbered images.
 
     Parameters
@@ -439,6 +468,9 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
         ``"auto"`` (PyAV if installed, else OpenCV), ``"pyav"`` or ``"opencv"``.
     threads
         Decoding threads of the PyAV reader (1 where other processes use the other cores).
+    allow_gaps
+        A folder of images whose numbering skips frames is read with the numbers as the
+        clock (the missing frames become gaps in the tracks), not refused.
     """
     path = Path(path)
     if fps is not None and not (np.isfinite(fps) and fps > 0):
@@ -446,7 +478,7 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
     if not path.exists():
         raise VideoError(f"video {path}: file not found")
     if path.is_dir():
-        return ImageFolder(path, fps)
+        return ImageFolder(path, fps, allow_gaps=allow_gaps)
     if path.stat().st_size == 0:
         raise VideoError(f"video {path}: the file is empty")
     if backend == "auto":

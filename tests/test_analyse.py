@@ -245,3 +245,34 @@ def test_a_frame_range_keeps_the_videos_clock(results, samples, tmp_path):
         table = pd.read_csv(tmp_path / "demonstrator" / name)
         assert table["frame"].iloc[0] == 5 and table["t_s"].iloc[0] == pytest.approx(0.005)
         assert table["frame"].iloc[-1] == full["video"]["frames"] - 1
+
+
+def test_dropped_frames_of_an_image_sequence_are_gaps_on_the_right_clock(demonstrator, tmp_path,
+                                                                          capsys):
+    """A camera that dropped frames saves the rest under their frame numbers: without
+    --allow-gaps that is an error naming the first missing frame; with it the missing frames
+    are gaps in every track and the take-off values meet the accuracy targets against the
+    truth (frame 0.15, knee angle 0.6°, velocity 0.5 %, efficiency 0.005)."""
+    from pipeline.render import render_trial
+
+    truth = render_trial(demonstrator, tmp_path / "seq", seed=3)
+    release, takeoff = truth["release_frame"], truth["takeoff"]["frame"]
+    dropped = [int((release + takeoff) / 2), int(takeoff) + 5]    # in the push, in flight
+    for k in dropped:
+        (tmp_path / "seq" / f"frame_{k:06d}.png").unlink()
+    args = [str(tmp_path / "seq"), "--fps", "1000", "--out", str(tmp_path / "out")]
+    assert main(args) == 1
+    assert f"frame {dropped[0]} missing" in capsys.readouterr().err
+    assert not (tmp_path / "out" / "seq").exists()
+    assert main(args + ["--allow-gaps"]) == 0
+    s = json.loads((tmp_path / "out" / "seq" / "summary.json").read_text())
+    assert s["video"]["missing_frames"] == dropped
+    tracks = pd.read_csv(tmp_path / "out" / "seq" / "tracks.csv")
+    gone = tracks[tracks["frame"].isin(dropped)]
+    assert len(gone) == 8 and gone["x_px"].isna().all() and not gone["detected"].any()
+    assert tracks["frame"].max() == truth["frames"] - 1
+    to, tt = s["takeoff"], truth["takeoff"]
+    assert abs(to["frame"] - tt["frame"]) <= 0.15
+    assert abs(to["knee_angle_deg"] - tt["knee_angle_deg"]) <= 0.6
+    assert abs(to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1) <= 0.005
+    assert abs(s["efficiency"] - truth["efficiency"]) <= 0.005

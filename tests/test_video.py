@@ -166,3 +166,27 @@ def test_image_sequences_must_number_every_frame_once(frames_dir, tmp_path, chan
         shutil.copy(folder / "img5.png", folder / "img05.png")
     with pytest.raises(VideoError, match=message):
         open_video(folder)
+    if change != "double":       # with --allow-gaps the numbers are the clock
+        with open_video(folder, fps=1000, allow_gaps=True) as v:
+            got = dict(v.frames())
+            missing = v.metadata()["missing_frames"]
+        whole = dict(open_video(frames_dir).frames())
+        assert missing == ([7] if change == "drop" else [7, 8, 9])
+        assert sorted(got) == [i for i in range(20) if i not in missing]
+        assert all(np.array_equal(got[i], whole[i]) for i in got)
+        assert dict(open_video(folder, allow_gaps=True).frames(8, 12)).keys() == \
+            ({8, 9, 10, 11} - set(missing))
+    else:
+        with pytest.raises(VideoError, match=message):
+            open_video(folder, allow_gaps=True)
+
+
+def test_image_sequences_may_start_at_any_number(frames_dir, tmp_path):
+    """A capture's frame numbers rarely start at 0: the first file is frame 0 of the clip."""
+    folder = tmp_path / "seq"
+    folder.mkdir()
+    for k in range(5, 20):
+        shutil.copy(frames_dir / f"img{k}.png", folder / f"shot_{k + 1000:05d}.png")
+    (folder / "shot_01010.png").unlink()
+    with open_video(folder, fps=1000, allow_gaps=True) as v:
+        assert sorted(dict(v.frames())) == [i for i in range(15) if i != 5]

@@ -234,9 +234,11 @@ def strip_frames(result: TrialResult, n: int = 6) -> list[int]:
 
 def read_frames(video: Path, wanted: list[int], *, fps: float, backend: str, offset: int = 0
                 ) -> dict[int, np.ndarray]:
-    """The frames ``wanted`` (indices from ``offset``), decoding no further than needed."""
+    """The frames ``wanted`` (indices from ``offset``), decoding no further than needed (a
+    frame missing from an image folder's numbering is left out: the analysis has accepted
+    or refused the gaps already)."""
     out = {}
-    with open_video(video, fps=fps, backend=backend) as src:
+    with open_video(video, fps=fps, backend=backend, allow_gaps=True) as src:
         stop = offset + max(wanted) + 1
         for i, f in src.frames(offset, stop):
             if i - offset in wanted:
