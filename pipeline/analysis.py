@@ -225,7 +225,9 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                   (0, None), exposure_s: float | None = None, overlay: str | Path | None = None,
                   progress: Callable[[int], None] | None = None,
                   check_frame_rate: bool = True, overlap: bool = True,
-                  decode_threads: int = 2, allow_gaps: bool = False) -> TrialResult:
+                  decode_threads: int = 2, allow_gaps: bool = False,
+                  points: dict[str, tuple[float, float]] | None = None,
+                  roi: tuple[int, int, int, int] | None = None) -> TrialResult:
     """Analyse one video of a trial.
 
     With ``overlap`` (where processes can be forked), the take-off is measured, fitted and
@@ -233,7 +235,9 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     clip is tracked; the result is the same as done one after the other. ``overlap=False``
     and ``decode_threads=1`` keep the analysis on one core (for batches of trials run side by
     side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
-    the numbers as the clock (see :func:`~pipeline.video.open_video`).
+    the numbers as the clock (see :func:`~pipeline.video.open_video`). ``points`` (the
+    markers' pixel positions in the first frame analysed) and ``roi`` (a search region) are
+    the tracker's (:func:`~pipeline.tracking.track`).
 
     Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
     the robot never takes off; nothing is written here.
@@ -251,7 +255,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
             tracks = track(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                            start=start, stop=stop, overlay=overlay, progress=progress,
                            on_lift=early.submit if early is not None else None,
-                           keep_crops=True, knees_pass=not spec.knee_stop)
+                           keep_crops=True, knees_pass=not spec.knee_stop, points=points,
+                           roi=roi)
             done = early.result() if early is not None else None
         finally:
             if early is not None:

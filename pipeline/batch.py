@@ -91,6 +91,7 @@ class TrialOptions:
     exposure_ms: float | None = None
     backend: str = "auto"
     allow_gaps: bool = False
+    roi: tuple[int, int, int, int] | None = None
 
 
 @dataclass
@@ -105,6 +106,9 @@ class Outcome:
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
     inputs: dict = field(default_factory=dict)
+    search_picture: bytes | None = field(default=None, repr=False)
+    """PNG of the first frame's candidate blobs when the robot search failed (written into
+    the batch's folder by :func:`run_batch`)."""
 
 
 # ------------------------------------------------------------------------------------------
@@ -335,7 +339,9 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
     """
     from .analysis import analyse_video
     from .calibrate import load_camera
+    from .markers import RobotNotFound
     from .output import check_replaceable
+    from .report.first_frame import search_picture
     from .report.trial import trial_images, write_trial
     from .robot import load_robot
 
@@ -365,7 +371,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 trial.video, spec=spec, camera=camera, fps=trial.fps, backend=options.backend,
                 polarity=options.markers, marker_diameter_px=options.marker_diameter_px,
                 frames=options.frames, overlap=False, decode_threads=1,
-                allow_gaps=options.allow_gaps,
+                allow_gaps=options.allow_gaps, roi=options.roi,
                 exposure_s=None if options.exposure_ms is None else options.exposure_ms * 1e-3)
             images = trial_images(result, backend=options.backend, offset=options.frames[0])
             write_trial(result, out_dir, images=images, name=trial.name,
@@ -373,6 +379,10 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
         caught = [str(w.message) for w in seen if issubclass(w.category, PipelineWarning)]
         return Outcome(trial, "ok", summary=result.summary, warnings=caught, inputs=inputs,
                        seconds=time.perf_counter() - start)
+    except RobotNotFound as exc:       # the picture goes into the batch's folder
+        return Outcome(trial, "failed", error=str(exc), warnings=caught, inputs=inputs,
+                       seconds=time.perf_counter() - start,
+                       search_picture=search_picture(exc))
     except PipelineError as exc:
         error = str(exc)
     except Exception as exc:  # a bug must not take the batch down; it is reported as such
@@ -514,7 +524,13 @@ def run_batch(trials: Sequence[Trial], out_dir: str | Path, *,
     """
     out_dir = Path(out_dir).absolute()
     out_dir.mkdir(parents=True, exist_ok=True)
-    report = report or (lambda outcome: None)
+    tell = report or (lambda outcome: None)
+
+    def report(outcome: Outcome) -> None:
+        if outcome.search_picture is not None:      # written here, by one process
+            _write_search_picture(outcome, out_dir)
+        tell(outcome)
+
     if not trials:
         return []
     if scheduler:
@@ -525,6 +541,19 @@ def run_batch(trials: Sequence[Trial], out_dir: str | Path, *,
             raise ValueError("jobs must be >= 1")
         outcomes = _run_local(trials, options, out_dir, jobs, force, report)
     return [outcomes[i] for i in range(len(trials))]
+
+
+def _write_search_picture(outcome: Outcome, out_dir: Path) -> None:
+    """A trial whose robot search failed: its picture of the candidate blobs into
+    ``out_dir``, named in its error (see :mod:`pipeline.report.first_frame`)."""
+    from .report.first_frame import search_failure_message, write_search_picture
+
+    try:
+        picture = write_search_picture(outcome.search_picture, out_dir, outcome.trial.name)
+        outcome.error = search_failure_message(outcome.error, picture)
+    except (OSError, PipelineError) as err:
+        outcome.error = search_failure_message(outcome.error, None, str(err))
+    outcome.search_picture = None
 
 
 # ------------------------------------------------------------------------------------------

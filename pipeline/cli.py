@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from . import __version__
-from .cliargs import Parser, number, one_line
+from .cliargs import Parser, number, one_line, points, region
 from .errors import PipelineError, PipelineWarning
 
 log = logging.getLogger("pipeline")
@@ -341,6 +341,11 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                    help="also write a video with the tracked markers drawn")
     g.add_argument("--backend", choices=("auto", "pyav", "opencv"), default="auto",
                    help="video reader (default: PyAV if installed, else OpenCV)")
+    g.add_argument("--points", type=points, default=None, metavar='"B=x,y A=x,y D=x,y F=x,y"',
+                   help="the markers' pixel positions in the first frame analysed, instead of "
+                        "the automatic search (one video)")
+    g.add_argument("--roi", type=region, default=None, metavar="x0,y0,x1,y1",
+                   help="search for the robot only in this region of the first frame (px)")
     g.add_argument("--allow-gaps", action="store_true",
                    help="a folder of images whose numbering skips frames: the numbers are the "
                         "capture's frame numbers (missing frames become gaps in the tracks)")
@@ -348,6 +353,8 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
 
 def run_tracking(video: Path, args):
     """Open ``video`` and track it with the options of :func:`add_tracking_options`."""
+    from .markers import RobotNotFound
+    from .report.first_frame import explain_search_failure
     from .tracking import track
     from .video import open_video
 
@@ -359,7 +366,10 @@ def run_tracking(video: Path, args):
         bar = Progress(f"tracking {video.name}", total)
         try:
             tracks = track(src, polarity=args.markers, marker_diameter_px=args.marker_diameter,
-                           start=start, stop=stop, overlay=args.overlay, progress=bar)
+                           start=start, stop=stop, overlay=args.overlay, progress=bar,
+                           points=args.points, roi=args.roi)
+        except RobotNotFound as exc:
+            raise explain_search_failure(exc, args.out, video.stem) from None
         finally:
             bar.done()
     return tracks
@@ -491,7 +501,9 @@ def _positive_int(text: str) -> int:
 def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     """Analyse one video and write its outputs; returns the summary."""
     from .analysis import analyse_video
+    from .markers import RobotNotFound
     from .output import check_replaceable
+    from .report.first_frame import explain_search_failure
     from .report.trial import trial_images, write_trial
 
     start, stop = args.frames
@@ -505,11 +517,16 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
                                marker_diameter_px=args.marker_diameter, frames=(start, stop),
                                exposure_s=None if args.exposure_ms is None
                                else args.exposure_ms * 1e-3, overlay=args.overlay,
-                               progress=bar, allow_gaps=args.allow_gaps)
+                               progress=bar, allow_gaps=args.allow_gaps, points=args.points,
+                               roi=args.roi)
         images = result.images
         if images is None:
             images = trial_images(result, backend=args.backend, offset=start)
         folder = write_trial(result, args.out, images=images)
+    except RobotNotFound as exc:
+        if new_overlay:
+            args.overlay.unlink(missing_ok=True)
+        raise explain_search_failure(exc, args.out, video.stem) from None
     except BaseException:
         if new_overlay:          # a failed run leaves no overlay of its own behind
             args.overlay.unlink(missing_ok=True)
@@ -594,6 +611,9 @@ def cmd_analyse(argv: Sequence[str]) -> int:
     if args.manifest is not None or len(args.videos) > 1 or args.scheduler:
         if args.overlay is not None:
             parser.error("--overlay writes one video: use it with a single video")
+        if args.points is not None:
+            parser.error("--points gives the markers' positions in one clip: use it with a "
+                         "single video")
         return analyse_batch(args)
     spec = load_robot(args.robot)
     camera = load_camera(args.camera) if args.camera is not None else None
@@ -634,7 +654,7 @@ def analyse_batch(args) -> int:
     options = TrialOptions(frames=args.frames, markers=args.markers,
                            marker_diameter_px=args.marker_diameter,
                            exposure_ms=args.exposure_ms, backend=args.backend,
-                           allow_gaps=args.allow_gaps)
+                           allow_gaps=args.allow_gaps, roi=args.roi)
     finished = [0]
 
     def report(outcome) -> None:

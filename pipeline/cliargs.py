@@ -15,7 +15,7 @@ import math
 import sys
 from typing import Callable, NoReturn
 
-__all__ = ["Parser", "number", "one_line"]
+__all__ = ["Parser", "number", "one_line", "points", "region"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -66,3 +66,40 @@ def number(low: float | None = None, high: float | None = None, *, low_open: boo
 
     parse.__name__ = "whole number" if integer else "number"   # argparse's "invalid ... value"
     return parse
+
+
+def points(text: str) -> dict[str, tuple[float, float]]:
+    """An argparse ``type`` for ``--points``: ``"B=x,y A=x,y D=x,y F=x,y"`` (pixels; the four
+    joints each once, in any order, separated by spaces or semicolons)."""
+    out: dict[str, tuple[float, float]] = {}
+    for item in text.replace(";", " ").split():
+        name, eq, xy = item.partition("=")
+        name = name.strip().upper()
+        try:
+            x, y = (float(v) for v in xy.split(","))
+        except ValueError:
+            x = y = math.nan
+        if not eq or name not in "BADF" or len(name) != 1 or not (math.isfinite(x)
+                                                                 and math.isfinite(y)):
+            raise argparse.ArgumentTypeError(f"expected NAME=x,y with NAME one of B, A, D, F, "
+                                             f"got {item!r}")
+        if name in out:
+            raise argparse.ArgumentTypeError(f"{name} is given twice")
+        out[name] = (x, y)
+    missing = [k for k in "BADF" if k not in out]
+    if missing:
+        raise argparse.ArgumentTypeError(f"the positions of {', '.join(missing)} are missing "
+                                         '(give "B=x,y A=x,y D=x,y F=x,y")')
+    return out
+
+
+def region(text: str) -> tuple[int, int, int, int]:
+    """An argparse ``type`` for ``--roi``: ``x0,y0,x1,y1`` in whole pixels, x1 > x0, y1 > y0."""
+    try:
+        x0, y0, x1, y1 = (int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected x0,y0,x1,y1 in whole pixels, got "
+                                         f"{text!r}") from None
+    if x1 <= x0 or y1 <= y0 or min(x0, y0) < 0:
+        raise argparse.ArgumentTypeError(f"expected 0 <= x0 < x1 and 0 <= y0 < y1, got {text!r}")
+    return x0, y0, x1, y1

@@ -700,44 +700,95 @@ MAX_SIZE_SPREAD = 0.15
 """... and its four markers' radii to this one."""
 
 
+@dataclass(frozen=True)
+class Blob:
+    """A round blob measured in a frame: centre and radius (px), contrast (grey levels) and
+    polarity (+1 light, −1 dark)."""
+
+    x: float
+    y: float
+    radius: float
+    contrast: float
+    polarity: int
+
+
+class RobotNotFound(TrackingError):
+    """The automatic search found no four markers forming the robot's linkage. ``frame`` is
+    the frame searched and ``candidates`` the round blobs measured in it (strongest first),
+    for a picture from which the user can read the markers' positions."""
+
+    def __init__(self, message: str, frame: np.ndarray, candidates: list[Blob]) -> None:
+        super().__init__(message)
+        self.frame = frame
+        self.candidates = candidates
+
+
+Roi = tuple[int, int, int, int]
+"""A search region in pixels: x0, y0, x1, y1 (x1 and y1 exclusive)."""
+
+
 def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
-               diameter_px: float | None = None, path: str = "frame") -> RobotDetection:
+               diameter_px: float | None = None, path: str = "frame",
+               roi: Roi | None = None) -> RobotDetection:
     """Find B, A, D, F in a static frame from the linkage's topology.
 
     Every set of four strong blob candidates (of either polarity, unless given) is scored as a
     rhombus (four equal links, B on top, F at the bottom, A left, D right); the best one wins.
     Large frames are searched at half size first, then at full size if nothing was found.
+    With ``roi`` only blobs inside that region are candidates. Raises :class:`RobotNotFound`
+    (with the blobs it measured) when no four of them form the linkage.
     """
-    big = min(frame.shape[:2]) >= 600 and (diameter_px is None or diameter_px >= 8)
+    h, w = frame.shape[:2]
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        raise TrackingError(f"video {path}: the search region {roi} holds almost none of the "
+                            f"{w}x{h} image")
+    region = (x0, y0, x1, y1)
+    big = min(y1 - y0, x1 - x0) >= 600 and (diameter_px is None or diameter_px >= 8)
     if big:
         try:
-            return _find_robot(frame, noise, polarity, diameter_px, path, half_size=True)
-        except TrackingError:
+            return _find_robot(frame, noise, polarity, diameter_px, path, region,
+                               half_size=True)
+        except RobotNotFound:
             pass
-    return _find_robot(frame, noise, polarity, diameter_px, path, half_size=False)
+    return _find_robot(frame, noise, polarity, diameter_px, path, region, half_size=False)
 
 
-def _find_robot(frame, noise, polarity, diameter_px, path, *, half_size) -> RobotDetection:
+def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
+                    diameter_px: float | None) -> list[Centre]:
+    """The candidates that are round disc markers, measured by their edges."""
+    meas = []
+    for c in cands:
+        r = diameter_px / 2 if diameter_px else c.sigma * math.sqrt(2)
+        m = edge_centre(frame, c.x, c.y, radius=r, polarity=pol, noise=noise)
+        if m is not None and not diameter_px:   # the blob's scale is a rough radius
+            m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol, noise=noise) or m
+        if m is not None and m.radius >= 1.0 and \
+                m.contrast >= max(MIN_CONTRAST_SIGMA * noise, MIN_CONTRAST) and \
+                m.edge_rms_px <= ROUND_PX + 3.0 * noise / m.contrast:
+            meas.append(m)
+    return meas
+
+
+def _find_robot(frame, noise, polarity, diameter_px, path, region, *, half_size
+                ) -> RobotDetection:
     polarities = (LIGHT, DARK) if polarity is None else (polarity,)
     best = None
-    all_cands = find_candidates(frame, polarities=polarities, max_candidates=12,
-                                half_size=half_size)
+    x0, y0, x1, y1 = region
+    found = find_candidates(frame[y0:y1, x0:x1], polarities=polarities, max_candidates=12,
+                            half_size=half_size)
+    seen: list[Blob] = []
     for pol in polarities:
-        cands = all_cands[pol]
+        cands = [Candidate(c.x + x0, c.y + y0, c.sigma, c.response, c.polarity)
+                 for c in found[pol]]
         if diameter_px is not None:
             want = diameter_px / 2 / math.sqrt(2)
             cands = [c for c in cands if 0.5 * want <= c.sigma <= 2.0 * want] or cands
-        meas = []
-        for c in cands:
-            r = diameter_px / 2 if diameter_px else c.sigma * math.sqrt(2)
-            m = edge_centre(frame, c.x, c.y, radius=r, polarity=pol, noise=noise)
-            if m is not None and not diameter_px:   # the blob's scale is a rough radius
-                m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol,
-                                noise=noise) or m
-            if m is not None and m.radius >= 1.0 and \
-                    m.contrast >= max(MIN_CONTRAST_SIGMA * noise, MIN_CONTRAST) and \
-                    m.edge_rms_px <= ROUND_PX + 3.0 * noise / m.contrast:
-                meas.append(m)
+        meas = _measured_blobs(frame, cands, pol, noise, diameter_px)
+        for m in meas:                    # one blob per marker (candidates can converge)
+            if all(math.hypot(m.x - b.x, m.y - b.y) > b.radius for b in seen):
+                seen.append(Blob(m.x, m.y, m.radius, m.contrast, pol))
         if len(meas) < 4:
             continue
         combos = _combinations(len(meas))
@@ -754,11 +805,86 @@ def _find_robot(frame, noise, polarity, diameter_px, path, *, half_size) -> Robo
             best = (float(score[j]), ordered[j], pol, float(radii[j].mean()),
                     float(contrast[j].mean()), float(spread[j]), float(size_spread[j]))
     if best is None or best[5] > MAX_LINK_SPREAD or best[6] > MAX_SIZE_SPREAD:
-        raise TrackingError(f"video {path}: no four markers forming the robot's linkage were "
-                            "found in the first frame (markers missing, cut by the image's "
-                            "edge, or not disc markers)")
+        where = "in the first frame" if region == (0, 0, frame.shape[1], frame.shape[0]) \
+            else f"in the search region {region}"
+        raise RobotNotFound(f"video {path}: no four markers forming the robot's linkage were "
+                            f"found {where} (markers missing, cut by the image's edge, or "
+                            "not disc markers)", frame,
+                            sorted(seen, key=lambda m: -m.contrast))
     _, ordered, pol, radius, contrast, spread, _ = best
-    if diameter_px:
-        radius = diameter_px / 2
+    return _detection(ordered, pol, diameter_px / 2 if diameter_px else radius, contrast)
+
+
+def _detection(ordered: np.ndarray, pol: int, radius: float, contrast: float
+               ) -> RobotDetection:
     links = [np.hypot(*(ordered[i] - ordered[j])) for i, j in ((0, 1), (1, 3), (0, 2), (2, 3))]
-    return RobotDetection(ordered, pol, radius, contrast, float(np.mean(links)), spread)
+    return RobotDetection(ordered, pol, radius, contrast, float(np.mean(links)),
+                          float(np.std(links) / np.mean(links)))
+
+
+POINTS_REACH = 0.25
+"""A marker given by hand (``--points``) is looked for within this fraction of the mean link
+length (the four points' distances) of the point (at least 1.5 marker diameters, 6 px) ..."""
+POINTS_MARGIN_PX = 24
+"""... in a crop of the frame this much wider on each side (the blob filter's largest scale
+responds to the crop's edges)."""
+
+
+def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]], *,
+                      noise: float, polarity: int | None = None,
+                      diameter_px: float | None = None, path: str = "frame"
+                      ) -> RobotDetection:
+    """B, A, D, F from positions given by hand: each marker is measured at the round blob
+    nearest its point (within :data:`POINTS_REACH`), of the polarity (unless given) for which
+    all four are found with the most contrast. The identities are the user's; the four must
+    still form the linkage (links equal within :data:`MAX_LINK_SPREAD`)."""
+    names = "BADF"
+    given = np.array([points[k] for k in names], float)
+    h, w = frame.shape[:2]
+    for k, (x, y) in zip(names, given):
+        if not (0 <= x < w and 0 <= y < h):
+            raise TrackingError(f"video {path}: --points {k}={x:g},{y:g} lies outside the "
+                                f"{w}x{h} image")
+    link = np.mean([np.hypot(*(given[i] - given[j])) for i, j in ((0, 1), (1, 3), (0, 2),
+                                                                   (2, 3))])
+    reach = POINTS_REACH * link
+    r = max(reach, 1.5 * (diameter_px or 0.0), 6.0)
+    pad = r + POINTS_MARGIN_PX        # the blob filter's response at a crop's edge stays out
+    polarities = (LIGHT, DARK) if polarity is None else (polarity,)
+    best, missing = None, (0, None)
+    for pol in polarities:
+        found = []
+        for k, (x, y) in zip(names, given):
+            x0, y0 = int(max(x - pad, 0)), int(max(y - pad, 0))
+            x1, y1 = int(min(x + pad + 1, w)), int(min(y + pad + 1, h))
+            cands = find_candidates(frame[y0:y1, x0:x1], polarities=(pol,),
+                                    max_candidates=12)[pol]
+            cands = [Candidate(c.x + x0, c.y + y0, c.sigma, c.response, pol) for c in cands
+                     if math.hypot(c.x + x0 - x, c.y + y0 - y) <= r]
+            meas = [m for m in _measured_blobs(frame, cands, pol, noise, diameter_px)
+                    if math.hypot(m.x - x, m.y - y) <= r]
+            if not meas:
+                if len(found) >= missing[0]:
+                    missing = (len(found), (k, x, y))
+                break
+            found.append(min(meas, key=lambda m: math.hypot(m.x - x, m.y - y)))
+        if len(found) == 4:
+            score = min(m.contrast for m in found)
+            if best is None or score > best[0]:
+                best = (score, pol, found)
+    if best is None:
+        k, x, y = missing[1]
+        raise TrackingError(f"video {path}: no round marker found within {r:.0f} px of "
+                            f"--points {k}={x:g},{y:g}")
+    _, pol, found = best
+    ordered = np.array([[m.x, m.y] for m in found])
+    det = _detection(ordered, pol, diameter_px / 2 if diameter_px else
+                     float(np.mean([m.radius for m in found])),
+                     float(np.mean([m.contrast for m in found])))
+    if det.link_spread > MAX_LINK_SPREAD:
+        lengths = ", ".join(f"{np.hypot(*(ordered[i] - ordered[j])):.1f}"
+                            for i, j in ((0, 1), (1, 3), (0, 2), (2, 3)))
+        raise TrackingError(f"video {path}: the markers at --points do not form the robot's "
+                            f"linkage (links B-A, A-F, B-D, D-F: {lengths} px, not equal within "
+                            f"{100 * MAX_LINK_SPREAD:.0f} %): check the names and positions")
+    return det

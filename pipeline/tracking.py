@@ -39,8 +39,9 @@ import pandas as pd
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import (Centre, MarkerLook, RobotDetection, edge_reach_px, estimate_noise,
-                      find_robot, in_view, marker_look, measure, smear_centre, spatial_noise)
+from .markers import (Centre, MarkerLook, RobotDetection, Roi, edge_reach_px, estimate_noise,
+                      find_robot, in_view, marker_look, measure, robot_from_points,
+                      smear_centre, spatial_noise)
 from .output import clean_stale, partial_file
 from .video import VideoSource
 
@@ -217,7 +218,9 @@ def track(source: VideoSource, *, polarity: int | None = None,
           max_gap: int = 60, overlay: str | Path | None = None,
           progress: Callable[[int], None] | None = None,
           on_lift: Callable[["Tracks"], None] | None = None, lift_window: int = 50,
-          keep_crops: bool = False, knees_pass: bool = False) -> Tracks:
+          keep_crops: bool = False, knees_pass: bool = False,
+          points: dict[str, tuple[float, float]] | None = None,
+          roi: Roi | None = None) -> Tracks:
     """Track B, A, D, F through ``source`` (streamed: frames are not kept).
 
     Parameters
@@ -247,12 +250,18 @@ def track(source: VideoSource, *, polarity: int | None = None,
     knees_pass
         The robot has no knee stop: knees that meet in flight pass each other (A keeps the
         side it was heading to, judged from its motion just before they met).
+    points
+        Pixel positions of B, A, D, F in the first frame tracked (read off by the user), used
+        instead of the automatic search (:func:`~pipeline.markers.robot_from_points`).
+    roi
+        Search only this region of the first frame (x0, y0, x1, y1 in px).
 
     Raises
     ------
     TrackingError
-        If the first frame does not show the four markers of the robot, or a marker cannot be
-        measured in the first frames.
+        If the first frame does not show the four markers of the robot
+        (:class:`~pipeline.markers.RobotNotFound` from the automatic search), or a marker
+        cannot be measured in the first frames.
     VideoError
         If the clip cannot be decoded.
     """
@@ -272,8 +281,12 @@ def track(source: VideoSource, *, polarity: int | None = None,
         raise TrackingError(f"video {source.path}: a clip of one frame cannot be tracked") \
             from None
     noise = estimate_noise(f0, f1)
-    det: RobotDetection = find_robot(f0, noise=noise, polarity=polarity,
-                                     diameter_px=marker_diameter_px, path=str(source.path))
+    if points is not None:
+        det = robot_from_points(f0, points, noise=noise, polarity=polarity,
+                                diameter_px=marker_diameter_px, path=str(source.path))
+    else:
+        det = find_robot(f0, noise=noise, polarity=polarity, diameter_px=marker_diameter_px,
+                         path=str(source.path), roi=roi)
     if marker_diameter_px is None and det.radius < 2.0:
         raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are too "
                             "small to measure (need a diameter of at least 4 px)")

@@ -276,3 +276,100 @@ def test_dropped_frames_of_an_image_sequence_are_gaps_on_the_right_clock(demonst
     assert abs(to["knee_angle_deg"] - tt["knee_angle_deg"]) <= 0.6
     assert abs(to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1) <= 0.005
     assert abs(s["efficiency"] - truth["efficiency"]) <= 0.005
+
+
+@pytest.fixture(scope="module")
+def dim_marker(demonstrator, tmp_path_factory):
+    """A trial whose marker B shows a quarter of the others' contrast in every frame (a worn
+    or shaded marker): the automatic search, which wants four similar markers, finds no
+    robot. Returns the folder of frames, its truth and the truth's rows."""
+    import cv2
+    import numpy as np
+
+    from pipeline.render import render_trial
+
+    tmp = tmp_path_factory.mktemp("dim")
+    truth = render_trial(demonstrator, tmp / "dim", seed=4)
+    rows = pd.read_csv(tmp / "dim.truth.csv")
+    r = 12 / 2 + 1.5                       # the marker and its edge's blur
+    for _, row in rows.iterrows():
+        path = tmp / "dim" / f"frame_{int(row['frame']):06d}.png"
+        img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE).astype(np.float32)
+        yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+        d = np.hypot(xx - row["B_x_px"], yy - row["B_y_px"])
+        ring = np.median(img[(d > r + 1) & (d < r + 3)])
+        img -= np.clip(r + 0.5 - d, 0, 1) * 0.75 * (img - ring)
+        cv2.imwrite(str(path), np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    return tmp / "dim", truth, rows
+
+
+def test_a_failed_search_writes_a_picture_and_points_get_in(dim_marker, tmp_path, capsys):
+    """When the search fails the error says how to give the markers by hand and writes
+    <trial>.first_frame.png with the candidate blobs numbered (pixel for pixel); the
+    positions read off it to a couple of pixels (--points) then give the take-off within the
+    accuracy targets against the truth."""
+    import cv2
+
+    folder, truth, rows = dim_marker
+    out = tmp_path / "out"
+    args = [str(folder), "--fps", "1000", "--out", str(out)]
+    assert main(args) == 1
+    err = capsys.readouterr().err
+    picture = out / "dim.first_frame.png"
+    assert f"numbered in {picture}" in err and "--points" in err and "--roi" in err
+    assert err.count("\n") == 1 and not (out / "dim").exists()
+    img = cv2.imread(str(picture))
+    assert img.shape[:2] == (truth["height"], truth["width"])
+    first = rows.iloc[0]
+    read_off = " ".join(f"{j}={first[f'{j}_x_px'] + 1.7:.0f},{first[f'{j}_y_px'] - 1.2:.0f}"
+                        for j in "BADF")
+    assert main(args + ["--points", read_off]) == 0
+    s = json.loads((out / "dim" / "summary.json").read_text())
+    to, tt = s["takeoff"], truth["takeoff"]
+    assert abs(to["frame"] - tt["frame"]) <= 0.15
+    assert abs(to["knee_angle_deg"] - tt["knee_angle_deg"]) <= 0.6
+    assert abs(to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1) <= 0.005
+    assert abs(s["efficiency"] - truth["efficiency"]) <= 0.005
+
+
+def test_points_that_are_not_the_robot_are_errors(dim_marker, tmp_path, capsys):
+    folder, truth, rows = dim_marker
+    first = rows.iloc[0]
+    at = {j: (first[f"{j}_x_px"], first[f"{j}_y_px"]) for j in "BADF"}
+
+    def run(points):
+        code = main([str(folder), "--fps", "1000", "--out", str(tmp_path),
+                     "--points", " ".join(f"{j}={x:.0f},{y:.0f}" for j, (x, y) in points)])
+        return code, capsys.readouterr().err
+
+    swapped = [("B", at["B"]), ("A", at["F"]), ("D", at["D"]), ("F", at["A"])]
+    code, err = run(swapped)
+    assert code == 1 and "do not form the robot's linkage" in err
+    off = [("B", at["B"]), ("A", at["A"]), ("D", at["D"]), ("F", (at["F"][0], 20.0))]
+    code, err = run(off)
+    assert code == 1 and "no round marker found within" in err and "F=" in err
+    outside = [("B", at["B"]), ("A", (-5.0, 3.0)), ("D", at["D"]), ("F", at["F"])]
+    code, err = run(outside)
+    assert code == 1 and "A=-5,3 lies outside the 640x480 image" in err
+    for bad, message in (("B=1,2 A=3,4 D=5,6", "the positions of F are missing"),
+                         ("B=1,2 A=3,4 D=5,6 F=7", "expected NAME=x,y"),
+                         ("B=1,2 B=3,4 D=5,6 F=7,8", "B is given twice")):
+        assert main([str(folder), "--points", bad]) == 2
+        assert message in capsys.readouterr().err
+    assert not list(tmp_path.glob("*/summary.json"))
+
+
+def test_a_batch_writes_the_pictures_of_failed_searches(dim_marker, tmp_path, capsys):
+    folder, _, _ = dim_marker
+    for name in ("one", "two"):
+        shutil.copytree(folder, tmp_path / "in" / name)
+    out = tmp_path / "out"
+    assert main([str(tmp_path / "in" / "one"), str(tmp_path / "in" / "two"), "--fps", "1000",
+                 "--out", str(out)]) == 1
+    printed = capsys.readouterr().out
+    for name in ("one", "two"):
+        assert (out / f"{name}.first_frame.png").is_file()
+        assert f"numbered in {out / f'{name}.first_frame.png'}" in printed
+    assert main([str(tmp_path / "in" / "one"), str(tmp_path / "in" / "two"), "--points",
+                 "B=1,2 A=3,4 D=5,6 F=7,8"]) == 2
+    assert "use it with a single video" in capsys.readouterr().err

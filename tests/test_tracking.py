@@ -186,3 +186,23 @@ def test_a_joint_not_found_in_the_first_frames_is_an_error(motion, tmp_path):
     with pytest.raises(TrackingError, match=r"hidden.mp4: marker F is not found in the first "
                                             r"5 frames"):
         track(_hidden(clip, first["F_x_px"], first["F_y_px"], 10, 1, 4))
+
+
+def test_a_search_region_picks_one_of_two_robots(samples):
+    """Two robots in view (the sample's first frame twice, side by side): --roi picks the
+    one asked for; its markers are where the single robot's are, shifted by exactly the
+    copy's offset. A region without a robot is an error that says so."""
+    from pipeline.markers import estimate_noise, find_robot
+
+    with open_video(samples / "demonstrator.mp4") as v:
+        (_, f0), (_, f1) = [(i, f.copy()) for i, f in v.frames(0, 2)]
+    noise = estimate_noise(f0, f1)
+    alone = find_robot(f0, noise=noise)
+    h, w = f0.shape
+    two = np.hstack([f0, f0])
+    for roi, dx in (((0, 0, w, h), 0), ((w, 0, 2 * w, h), w)):
+        got = find_robot(two, noise=noise, roi=roi)
+        np.testing.assert_allclose(got.positions, alone.positions + [dx, 0], atol=1e-6)
+    x0 = int(alone.positions[:, 0].min()) - 20
+    with pytest.raises(TrackingError, match=r"no four markers .* in the search region"):
+        find_robot(two, noise=noise, roi=(0, 0, x0, h))
