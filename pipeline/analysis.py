@@ -372,7 +372,7 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
         "video": {"path": str(video), "fps": kin.fps, "frames": md.get("frames"),
                   "width": tracks.width, "height": tracks.height,
                   "container_fps": md.get("container_fps"), "reader": md.get("backend"),
-                  "first_frame_analysed": frame_offset,
+                  "first_frame_analysed": frame_offset, "bit_depth": md.get("bit_depth", 8),
                   "missing_frames": md.get("missing_frames", [])},
         "robot": {"name": spec.name, "spec": spec.source, "total_mass_kg": m_t,
                   "body_mass_fraction": spec.body_mass_fraction},

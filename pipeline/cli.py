@@ -190,6 +190,9 @@ def _render_parser() -> argparse.ArgumentParser:
                    help="exposure time; 0 renders without motion blur (default %(default)s)")
     g.add_argument("--noise", type=number(0, 255), default=2.0, help="sensor noise sigma, grey levels")
     g.add_argument("--colour", action="store_true", help="BGR colour instead of grey")
+    g.add_argument("--bit-depth", type=number(8, 16, integer=True), default=8, metavar="BITS",
+                   help="significant bits of the grey levels (above 8: 16-bit TIFFs, or FFV1 "
+                        "in .mkv; default 8)")
     g = p.add_argument_group("scene")
     g.add_argument("--marker-diameter", type=number(2, 1000), default=12.0, metavar="PX")
     g.add_argument("--dark-markers", action="store_true", help="dark discs on light backings")
@@ -246,7 +249,7 @@ def cmd_render(argv: Sequence[str]) -> int:
                                 roll_deg=args.roll, **kw)
         sensor = Sensor(fps=args.fps, container_fps=args.container_fps,
                         exposure_s=args.exposure_ms * 1e-3, noise_sigma=args.noise,
-                        colour=args.colour)
+                        colour=args.colour, bit_depth=args.bit_depth)
         scene = Scene(marker_diameter_px=args.marker_diameter, light_markers=not args.dark_markers,
                       backing_ratio=args.backing_ratio, link_level=args.link_level,
                       link_width_ratio=args.link_width, body_parts=not args.no_body,

@@ -49,7 +49,13 @@ LIGHT, DARK = 1, -1
 MIN_CONTRAST_SIGMA = 12.0
 """A marker stands at least this many noise σ above its surround ..."""
 MIN_CONTRAST = 15.0
-"""... and at least this many grey levels."""
+"""... and at least this many grey levels of 8 bits (scaled to the frame's depth: 240 at 12
+bits)."""
+
+
+def min_contrast(noise: float, bit_depth: int = 8) -> float:
+    """The least contrast (grey levels) of a marker in frames of this noise and depth."""
+    return max(MIN_CONTRAST_SIGMA * noise, MIN_CONTRAST * 2.0 ** (bit_depth - 8))
 SMEAR_MODEL_RADII = 0.5
 """A marker smeared by more than this many of its radii is measured by :func:`smear_centre`
 (below it the edges are good to a few hundredths of a pixel; see ``benchmarks/markers.py``)."""
@@ -116,10 +122,11 @@ class Candidate:
 
 def estimate_noise(a: np.ndarray, b: np.ndarray) -> float:
     """Sensor noise σ (grey levels) from two frames of a static scene (robust MAD)."""
-    d = (a[::2, ::2].astype(np.int16) - b[::2, ::2]).ravel()
-    # the differences are integers in [-255, 255]: medians from their histogram
-    values = np.arange(-255, 256, dtype=np.float64)
-    counts = np.bincount(d + 255, minlength=511)
+    top = int(np.iinfo(a.dtype).max)
+    d = (a[::2, ::2].astype(np.int32) - b[::2, ::2]).ravel()
+    # the differences are integers in [-top, top]: medians from their histogram
+    values = np.arange(-top, top + 1, dtype=np.float64)
+    counts = np.bincount(d + top, minlength=2 * top + 1)
     med = _median_of_counts(values, counts)
     dev = np.abs(values - med)
     order = np.argsort(dev, kind="stable")
@@ -729,14 +736,15 @@ Roi = tuple[int, int, int, int]
 
 def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
                diameter_px: float | None = None, path: str = "frame",
-               roi: Roi | None = None) -> RobotDetection:
+               roi: Roi | None = None, bit_depth: int = 8) -> RobotDetection:
     """Find B, A, D, F in a static frame from the linkage's topology.
 
     Every set of four strong blob candidates (of either polarity, unless given) is scored as a
     rhombus (four equal links, B on top, F at the bottom, A left, D right); the best one wins.
     Large frames are searched at half size first, then at full size if nothing was found.
-    With ``roi`` only blobs inside that region are candidates. Raises :class:`RobotNotFound`
-    (with the blobs it measured) when no four of them form the linkage.
+    With ``roi`` only blobs inside that region are candidates; ``bit_depth`` is the grey
+    levels' (:func:`min_contrast`). Raises :class:`RobotNotFound` (with the blobs it measured)
+    when no four of them form the linkage.
     """
     h, w = frame.shape[:2]
     x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
@@ -748,15 +756,16 @@ def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
     big = min(y1 - y0, x1 - x0) >= 600 and (diameter_px is None or diameter_px >= 8)
     if big:
         try:
-            return _find_robot(frame, noise, polarity, diameter_px, path, region,
+            return _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth,
                                half_size=True)
         except RobotNotFound:
             pass
-    return _find_robot(frame, noise, polarity, diameter_px, path, region, half_size=False)
+    return _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth,
+                       half_size=False)
 
 
 def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
-                    diameter_px: float | None) -> list[Centre]:
+                    diameter_px: float | None, bit_depth: int) -> list[Centre]:
     """The candidates that are round disc markers, measured by their edges."""
     meas = []
     for c in cands:
@@ -765,13 +774,13 @@ def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
         if m is not None and not diameter_px:   # the blob's scale is a rough radius
             m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol, noise=noise) or m
         if m is not None and m.radius >= 1.0 and \
-                m.contrast >= max(MIN_CONTRAST_SIGMA * noise, MIN_CONTRAST) and \
+                m.contrast >= min_contrast(noise, bit_depth) and \
                 m.edge_rms_px <= ROUND_PX + 3.0 * noise / m.contrast:
             meas.append(m)
     return meas
 
 
-def _find_robot(frame, noise, polarity, diameter_px, path, region, *, half_size
+def _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth, *, half_size
                 ) -> RobotDetection:
     polarities = (LIGHT, DARK) if polarity is None else (polarity,)
     best = None
@@ -785,7 +794,7 @@ def _find_robot(frame, noise, polarity, diameter_px, path, region, *, half_size
         if diameter_px is not None:
             want = diameter_px / 2 / math.sqrt(2)
             cands = [c for c in cands if 0.5 * want <= c.sigma <= 2.0 * want] or cands
-        meas = _measured_blobs(frame, cands, pol, noise, diameter_px)
+        meas = _measured_blobs(frame, cands, pol, noise, diameter_px, bit_depth)
         for m in meas:                    # one blob per marker (candidates can converge)
             if all(math.hypot(m.x - b.x, m.y - b.y) > b.radius for b in seen):
                 seen.append(Blob(m.x, m.y, m.radius, m.contrast, pol))
@@ -832,8 +841,8 @@ responds to the crop's edges)."""
 
 def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]], *,
                       noise: float, polarity: int | None = None,
-                      diameter_px: float | None = None, path: str = "frame"
-                      ) -> RobotDetection:
+                      diameter_px: float | None = None, path: str = "frame",
+                      bit_depth: int = 8) -> RobotDetection:
     """B, A, D, F from positions given by hand: each marker is measured at the round blob
     nearest its point (within :data:`POINTS_REACH`), of the polarity (unless given) for which
     all four are found with the most contrast. The identities are the user's; the four must
@@ -861,7 +870,8 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
                                     max_candidates=12)[pol]
             cands = [Candidate(c.x + x0, c.y + y0, c.sigma, c.response, pol) for c in cands
                      if math.hypot(c.x + x0 - x, c.y + y0 - y) <= r]
-            meas = [m for m in _measured_blobs(frame, cands, pol, noise, diameter_px)
+            meas = [m for m in _measured_blobs(frame, cands, pol, noise, diameter_px,
+                                               bit_depth)
                     if math.hypot(m.x - x, m.y - y) <= r]
             if not meas:
                 if len(found) >= missing[0]:

@@ -134,7 +134,11 @@ def trial_motion(spec: RobotSpec, *, charged_angle_rad: float, release_time_s: f
 # ------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Sensor:
-    """Capture rate, the rate the container claims, exposure (0: no blur), noise, output."""
+    """Capture rate, the rate the container claims, exposure (0: no blur), noise, output.
+
+    ``bit_depth`` above 8 gives ``uint16`` frames with that many significant bits (grey only):
+    the scene's levels and ``noise_sigma`` are on the 8-bit scale, multiplied by
+    ``(2**bit_depth − 1) / 255`` and rounded once, at the end."""
 
     fps: float = 1000.0
     container_fps: float | None = None
@@ -142,6 +146,7 @@ class Sensor:
     noise_sigma: float = 2.0
     colour: bool = False
     max_blur_step_px: float = 0.5
+    bit_depth: int = 8
 
     @property
     def written_fps(self) -> float:
@@ -241,6 +246,10 @@ class FrameRenderer:
     def __init__(self, motion: TrialMotion, camera: Camera, *, sensor: Sensor = Sensor(),
                  scene: Scene = Scene(), seed: int = 0) -> None:
         self.motion, self.camera, self.sensor, self.scene = motion, camera, sensor, scene
+        if not 8 <= sensor.bit_depth <= 16 or (sensor.bit_depth > 8 and sensor.colour):
+            raise ValueError(f"a bit depth of {sensor.bit_depth} is not rendered (8, or 9-16 "
+                             "for grey frames)")
+        self.deep = sensor.bit_depth > 8      # float levels, rounded once to uint16
         self.n_channels = 3 if sensor.colour else 1
         self.rng = np.random.default_rng(seed)
         self.marker_r = scene.marker_diameter_px / 2.0
@@ -310,13 +319,13 @@ class FrameRenderer:
             s = self.marker_r * 0.8
             img += (300.0 * np.exp(-((xx - spot[0]) ** 2 + (yy - spot[1]) ** 2) / (2 * s * s))
                     )[:, :, None].astype(np.float32)
-        bg = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        bg = img if self.deep else np.clip(np.rint(img), 0, 255).astype(np.uint8)
         self.background = bg[:, :, 0].copy() if c == 1 else bg
 
     def _make_noise(self) -> None:
         sigma = self.sensor.noise_sigma
         self.noise_pad = 64
-        if sigma <= 0:
+        if sigma <= 0 or self.deep:     # deep frames: fresh noise each frame (_add_noise)
             self.noise_bank = None
             return
         h, w = self.camera.height_px + self.noise_pad, self.camera.width_px + self.noise_pad
@@ -389,14 +398,20 @@ class FrameRenderer:
             acc = np.zeros((y1 - y0, x1 - x0, self.n_channels), np.float32)
             for k in range(len(times)):
                 acc += self._draw_robot(polys[k], joints_px[k], x0, y0, x1, y1)
-            region = np.clip(np.rint(acc / len(times)), 0, 255).astype(np.uint8)
+            region = acc / len(times) if self.deep else \
+                np.clip(np.rint(acc / len(times)), 0, 255).astype(np.uint8)
             frame[y0:y1, x0:x1] = region if self.n_channels == 3 else region[:, :, 0]
         t = self.frame_time(i)
         if self.scene.flicker_amplitude > 0:
-            frame = np.clip(np.rint(frame * np.float32(self.flicker(t))), 0, 255).astype(np.uint8)
+            frame = frame * np.float32(self.flicker(t))
+            if not self.deep:
+                frame = np.clip(np.rint(frame), 0, 255).astype(np.uint8)
         self._add_noise(frame)
         if self.scene.timestamp:
             self._draw_timestamp(frame, i, t)
+        if self.deep:
+            full = 2 ** self.sensor.bit_depth - 1
+            frame = np.clip(np.rint(frame * np.float32(full / 255.0)), 0, full).astype(np.uint16)
         return frame, self._truth_row(i, t, joints_px.mean(axis=0))
 
     def _draw_robot(self, polys, joints_px, x0, y0, x1, y1) -> np.ndarray:
@@ -447,6 +462,9 @@ class FrameRenderer:
         return float(self.illumination[v, u])
 
     def _add_noise(self, frame: np.ndarray) -> None:
+        if self.deep and self.sensor.noise_sigma > 0:
+            frame += self.rng.normal(0.0, self.sensor.noise_sigma, frame.shape).astype(
+                np.float32)
         if self.noise_bank is None:
             return
         pos, neg = self.noise_bank[self.rng.integers(len(self.noise_bank))]
@@ -502,6 +520,7 @@ class RenderedClip(VideoSource):
         self.width, self.height = renderer.camera.width_px, renderer.camera.height_px
         self.container_fps = renderer.sensor.fps
         self.claimed_frames = n_frames
+        self.bit_depth = renderer.sensor.bit_depth
         self._rows: list[dict] = []
 
     def _decode(self) -> Iterator[np.ndarray]:
@@ -564,10 +583,12 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                  crf: int = 10, preset: str = "medium") -> dict:
     """Render a whole trial with ``<stem>.truth.csv``, ``.truth.json`` and ``.robot.toml`` beside.
 
-    ``path`` is a video file or, without a suffix, a folder of numbered PNG frames. ``codec``
-    ``"auto"``: H.264 at constant quality ``crf`` for ``.mp4``/``.mov`` when PyAV is installed
-    (``"x264"``), else OpenCV's MPEG-4 (``"mp4v"``); MJPEG for ``.avi``; lossless FFV1 for
-    ``.mkv``. Lossy codecs drop marker motions much smaller than a pixel: keep ``crf`` low. The release is ``release_phase`` of a
+    ``path`` is a video file or, without a suffix, a folder of numbered PNG frames (16-bit
+    TIFF when ``sensor.bit_depth`` > 8). ``codec`` ``"auto"``: H.264 at constant quality
+    ``crf`` for ``.mp4``/``.mov`` when PyAV is installed (``"x264"``), else OpenCV's MPEG-4
+    (``"mp4v"``); MJPEG for ``.avi``; lossless FFV1 for ``.mkv`` (the only video file for more
+    than 8 bits, through PyAV: ``gray10le``, ``gray12le`` ...). Lossy codecs drop marker
+    motions much smaller than a pixel: keep ``crf`` low. The release is ``release_phase`` of a
     frame after frame ``hold_frames``; ``n_frames`` defaults to the hold, the acceleration phase
     and ``flight_frames``. Frames are streamed to the writer; everything is written to a staging
     folder and moved into place when complete. Returns the truth summary.
@@ -580,6 +601,9 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     if suffix and suffix not in FOURCC:
         raise ValueError(f"{path}: unsupported video extension (use one of {sorted(FOURCC)} "
                          "or no extension for a folder of PNG frames)")
+    if sensor.bit_depth > 8 and suffix and (suffix != ".mkv" or codec not in ("auto", "FFV1")):
+        raise ValueError(f"{path}: {sensor.bit_depth}-bit frames are written to a folder of "
+                         "TIFFs (no extension) or to .mkv (FFV1)")
     fps = sensor.fps
     release = (hold_frames + release_phase) / fps
     if n_frames is None:
@@ -597,7 +621,8 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
         (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
         summary = trial_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
                                 scene=scene, seed=seed, video=path.name)
-        summary["codec"] = _codec(suffix, codec) if suffix else "png"
+        summary["codec"] = _codec(suffix, codec) if suffix else \
+            ("tiff" if sensor.bit_depth > 8 else "png")
         summary["robot_spec"] = f"{stem}.robot.toml"
         (tmp / f"{stem}.truth.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
@@ -637,6 +662,41 @@ class _PyAVWriter:
         self.container.close()
 
 
+class _DeepFFV1Writer:
+    """Lossless FFV1 through PyAV at 9–16 bits (``gray{bits}le``): what the PyAV reader
+    delivers back exactly."""
+
+    def __init__(self, path: Path, fps: float, width: int, height: int, bits: int) -> None:
+        import av
+
+        self._av = av
+        self.container = av.open(str(path), "w")
+        self.stream = self.container.add_stream("ffv1", rate=Fraction(fps).limit_denominator(
+            1000))
+        self.stream.width, self.stream.height = width, height
+        self.format = f"gray{bits}le" if bits < 16 else "gray16le"
+        self.stream.pix_fmt = self.format
+
+    def write(self, frame: np.ndarray) -> None:
+        vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format=self.format)
+        for packet in self.stream.encode(vf):
+            self.container.mux(packet)
+
+    def release(self) -> None:
+        for packet in self.stream.encode():
+            self.container.mux(packet)
+        self.container.close()
+
+
+def _write_tiff(path: Path, frame: np.ndarray, sensor: Sensor) -> None:
+    """One deep frame as a 16-bit grey TIFF (baseline, uncompressed) with its significant
+    bits in the standard MaxSampleValue tag, as camera software writes them."""
+    import tifffile
+
+    tifffile.imwrite(path, frame, photometric="minisblack",
+                     extratags=[(281, "H", 1, 2 ** sensor.bit_depth - 1, True)])
+
+
 class _OpenCVWriter:
     def __init__(self, path: Path, fourcc: str, fps: float, width: int, height: int,
                  colour: bool) -> None:
@@ -666,13 +726,22 @@ def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: 
     if not suffix:
         target.mkdir()
         for frame, row in renderer.frames(n_frames):
-            cv2.imwrite(str(target / f"frame_{row[col.FRAME]:06d}.png"), frame)
+            name = f"frame_{row[col.FRAME]:06d}"
+            if frame.dtype == np.uint8:
+                cv2.imwrite(str(target / f"{name}.png"), frame)
+            else:
+                _write_tiff(target / f"{name}.tif", frame, sensor)
             yield frame, row
         return
     codec = _codec(suffix, codec)
     size = (sensor.written_fps, camera.width_px, camera.height_px, sensor.colour)
-    writer = (_PyAVWriter(target, *size, crf, preset) if codec == "x264"
-              else _OpenCVWriter(target, codec, *size))
+    if sensor.bit_depth > 8:
+        writer = _DeepFFV1Writer(target, sensor.written_fps, camera.width_px, camera.height_px,
+                                 sensor.bit_depth)
+    elif codec == "x264":
+        writer = _PyAVWriter(target, *size, crf, preset)
+    else:
+        writer = _OpenCVWriter(target, codec, *size)
     try:
         for frame, row in renderer.frames(n_frames):
             writer.write(frame)

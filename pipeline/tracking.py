@@ -43,7 +43,7 @@ from .markers import (Centre, MarkerLook, RobotDetection, Roi, edge_reach_px, es
                       find_robot, in_view, marker_look, measure, robot_from_points,
                       smear_centre, spatial_noise)
 from .output import clean_stale, partial_file
-from .video import VideoSource
+from .video import VideoSource, to_8bit
 
 log = logging.getLogger(__name__)
 
@@ -283,10 +283,11 @@ def track(source: VideoSource, *, polarity: int | None = None,
     noise = estimate_noise(f0, f1)
     if points is not None:
         det = robot_from_points(f0, points, noise=noise, polarity=polarity,
-                                diameter_px=marker_diameter_px, path=str(source.path))
+                                diameter_px=marker_diameter_px, path=str(source.path),
+                                bit_depth=source.bit_depth)
     else:
         det = find_robot(f0, noise=noise, polarity=polarity, diameter_px=marker_diameter_px,
-                         path=str(source.path), roi=roi)
+                         path=str(source.path), roi=roi, bit_depth=source.bit_depth)
     if marker_diameter_px is None and det.radius < 2.0:
         raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are too "
                             "small to measure (need a diameter of at least 4 px)")
@@ -294,7 +295,8 @@ def track(source: VideoSource, *, polarity: int | None = None,
     # own fine structure still shows it
     tracker = _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap, knees_pass)
     results = _Results()
-    writer = _Overlay(overlay, fps, source.width, source.height) if overlay else None
+    writer = _Overlay(overlay, fps, source.width, source.height, source.bit_depth) \
+        if overlay else None
     n = 0
     ok = False
     pts = tracker.start_positions
@@ -367,9 +369,8 @@ def _background(frame: np.ndarray, pts: np.ndarray, looks: list[MarkerLook]) -> 
             cv2.line(mask, (int(round(p[0] * 16)), int(round(p[1] * 16))),
                      (int(round(q[0] * 16)), int(round(q[1] * 16))), 255,
                      max(int(math.ceil(width + 3.0)), 1), cv2.LINE_8, 4)
-    image = frame if frame.dtype == np.uint8 else cv2.normalize(frame, None, 0, 255,
-                                                                 cv2.NORM_MINMAX, cv2.CV_8U)
-    return cv2.inpaint(image, mask, 3, cv2.INPAINT_TELEA).astype(np.float32)
+    # 8- or 16-bit grey levels, inpainted at their own depth
+    return cv2.inpaint(frame, mask, 3, cv2.INPAINT_TELEA).astype(np.float32)
 
 
 def _axis_offset(b: Centre, f: Centre, p: Centre) -> float:
@@ -664,8 +665,9 @@ class _Overlay:
 
     COLOURS = {0: (60, 60, 255), 1: (60, 220, 60), 2: (255, 160, 40), 3: (0, 220, 255)}
 
-    def __init__(self, path, fps: float, width: int, height: int) -> None:
+    def __init__(self, path, fps: float, width: int, height: int, bit_depth: int = 8) -> None:
         self.path = Path(path)
+        self.bit_depth = bit_depth
         if self.path.is_dir():
             raise VideoError(f"overlay {self.path}: is a folder (give a video file's name)")
         # written beside under a temporary name, renamed into place when tracking succeeded
@@ -677,7 +679,7 @@ class _Overlay:
             raise VideoError(f"overlay {self.path}: cannot be written")
 
     def write(self, frame: np.ndarray, pos: np.ndarray, i: int) -> None:
-        img = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+        img = cv2.cvtColor(to_8bit(frame, self.bit_depth), cv2.COLOR_GRAY2BGR)
         for k, name in enumerate(col.JOINTS):
             x, y = pos[k]
             if not np.isfinite(x):

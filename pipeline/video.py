@@ -3,14 +3,17 @@
 Readers share one small contract (as pims does): ``width``, ``height``, ``container_fps``,
 ``fps`` (the capture rate: ``--fps`` if given, else the container's), ``claimed_frames`` (what
 the container says), and :meth:`VideoSource.frames`, a generator of ``(index, frame)`` with
-``frame`` a 2-D ``uint8`` array (luma). Three readers:
+``frame`` a 2-D array of grey levels (luma): ``uint8``, or ``uint16`` for deeper footage, whose
+significant bits are ``bit_depth`` (values up to ``2**bit_depth − 1``, never rounded to 8
+bits). Three readers:
 
 * :class:`PyAVVideo` — PyAV: the luma plane straight from the decoder, no colour conversion,
   frame-threaded; the fastest, and the decoder's error reports reveal damaged data it would
   otherwise conceal;
 * :class:`OpenCVVideo` — OpenCV/FFmpeg with ``CAP_PROP_CONVERT_RGB`` off: the luma plane too
   (a fallback: it cannot see damage the decoder concealed);
-* :class:`ImageFolder` — a folder of numbered images (``frame_000001.png`` ...).
+* :class:`ImageFolder` — a folder of numbered images (``frame_000001.png`` ...): TIFF through
+  ``tifffile``, the rest through OpenCV, 8 or 16 bits.
 
 A clip that cannot be opened, holds no decodable frame or decodes to fewer frames than its
 container claims raises :class:`~pipeline.errors.VideoError` naming the file.
@@ -32,7 +35,7 @@ from .errors import PipelineWarning, VideoError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["VideoSource", "OpenCVVideo", "PyAVVideo", "ImageFolder", "open_video",
+__all__ = ["VideoSource", "OpenCVVideo", "PyAVVideo", "ImageFolder", "open_video", "to_8bit",
            "FrameRateWarning", "PLAYBACK_RATE_LIMIT_FPS", "available_backends"]
 
 PLAYBACK_RATE_LIMIT_FPS = 200.0
@@ -56,6 +59,8 @@ class VideoSource:
     container_fps: float | None
     claimed_frames: int | None
     backend: str = ""
+    bit_depth: int = 8
+    """Significant bits of the grey levels (8 for ``uint8`` frames; 9–16 for ``uint16``)."""
 
     frame_numbers: list[int] | None = None
     """Each decoded frame's place on the clock (frame intervals from the first), where frames
@@ -138,7 +143,7 @@ class VideoSource:
         meta = {"path": str(self.path), "fps": self.fps, "container_fps": self.container_fps,
                 "frames": self.decoded_frames if self.decoded_frames is not None
                 else self.claimed_frames, "width": self.width, "height": self.height,
-                "backend": self.backend}
+                "backend": self.backend, "bit_depth": self.bit_depth}
         if self.frame_numbers is not None:
             meta["missing_frames"] = missing_frames(self.frame_numbers)
         return meta
@@ -267,7 +272,11 @@ class OpenCVVideo(VideoSource):
         self.container_fps = float(rate) if rate and np.isfinite(rate) and rate > 0 else None
         count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
         self.claimed_frames = count if count > 0 else None
+        tag = int(cap.get(cv2.CAP_PROP_CODEC_PIXEL_FORMAT)).to_bytes(4, "little")
         cap.release()
+        if tag[:2] in (b"Y1", b"Y3") and tag[3] > 8:     # FFmpeg's tags of deep grey / YUV
+            raise VideoError(f"video {path}: {tag[3]}-bit frames, which the OpenCV reader "
+                             "would cut to 8 bits: use --backend pyav")
         if self.width <= 0 or self.height <= 0:
             raise VideoError(f"video {path}: has no video stream (not a video, or corrupt)")
 
@@ -317,6 +326,7 @@ class PyAVVideo(VideoSource):
                 rate = stream.average_rate or stream.base_rate
                 self.container_fps = float(rate) if rate else None
                 self.claimed_frames = int(stream.frames) or None
+                pix_fmt = stream.codec_context.pix_fmt or ""
         except VideoError:
             raise
         except Exception as exc:  # PyAV raises many FFmpeg error classes
@@ -324,6 +334,9 @@ class PyAVVideo(VideoSource):
                              f"corrupt: {_reason(exc)})") from None
         if not self.width or not self.height:
             raise VideoError(f"video {path}: has no video stream (not a video, or corrupt)")
+        deep = DEEP_FORMAT.fullmatch(pix_fmt)
+        if deep:
+            self.bit_depth = int(deep.group(1))
 
     def _decode(self) -> Iterator[np.ndarray]:
         av = self._av
@@ -357,6 +370,10 @@ class PyAVVideo(VideoSource):
                             plane = frame.planes[0]
                             yield np.frombuffer(plane, np.uint8).reshape(
                                 h, plane.line_size)[:, :w]
+                        elif DEEP_FORMAT.fullmatch(frame.format.name):
+                            plane = frame.planes[0]
+                            yield np.frombuffer(plane, "<u2").reshape(
+                                h, plane.line_size // 2)[:, :w]
                         else:
                             yield frame.to_ndarray(format="gray")
                 except av.error.FFmpegError as exc:
@@ -369,6 +386,9 @@ class PyAVVideo(VideoSource):
 LUMA_FORMATS = frozenset(("gray", "yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p",
                           "yuvj444p", "nv12"))
 """Pixel formats whose first plane is the luma, used as it is."""
+DEEP_FORMAT = re.compile(r"(?:gray|yuv4[240]{2}p|yuvj4[240]{2}p)(9|1[0-6])le")
+"""Pixel formats with more than 8 bits whose first plane is the luma (little-endian words):
+read as ``uint16`` with that many significant bits."""
 
 
 def _check_numbering(path: Path, numbered: list[tuple[int, Path]], *,
@@ -417,28 +437,90 @@ class ImageFolder(VideoSource):
         numbered.sort()
         _check_numbering(path, [(n, p) for n, _, p in numbered], allow_gaps=allow_gaps)
         self.files = [p for _, _, p in numbered]
+        first, declared = _read_grey(self.files[0])
+        self.height, self.width = first.shape
+        self.dtype = first.dtype
+        self.bit_depth = significant_bits(first, declared)
+        self.container_fps = None
+        self.claimed_frames = len(self.files)
         first_number = numbered[0][0]
         if numbered[-1][0] - first_number + 1 != len(numbered):
             self.frame_numbers = [n - first_number for n, _, _ in numbered]
             missing = missing_frames(self.frame_numbers)
             log.warning("video %s: %d frame(s) missing from the numbering (first: %d), "
                         "tracked as gaps", path, len(missing), missing[0] + first_number)
-        first = cv2.imread(str(self.files[0]), cv2.IMREAD_GRAYSCALE)
-        if first is None:
-            raise VideoError(f"video {self.files[0]}: not a readable image")
-        self.height, self.width = first.shape
-        self.container_fps = None
-        self.claimed_frames = len(self.files)
 
     def _decode(self) -> Iterator[np.ndarray]:
         for p in self.files:
-            img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise VideoError(f"video {p}: not a readable image")
+            img, _ = _read_grey(p)
             if img.shape != (self.height, self.width):
                 raise VideoError(f"video {p}: size {img.shape[1]}x{img.shape[0]} differs from "
                                  f"the first image's {self.width}x{self.height}")
+            if img.dtype != self.dtype:
+                raise VideoError(f"video {p}: {img.dtype} grey levels, but the first image's "
+                                 f"are {self.dtype}")
             yield img
+
+
+def to_8bit(frame: np.ndarray, bit_depth: int) -> np.ndarray:
+    """A frame's grey levels cut to 8 bits, for pictures only (never for measuring)."""
+    if frame.dtype == np.uint8:
+        return frame
+    return np.minimum(frame >> max(bit_depth - 8, 0), 255).astype(np.uint8)
+
+
+TIFF_SUFFIXES = {".tif", ".tiff"}
+
+
+def _read_grey(path: Path) -> tuple[np.ndarray, int | None]:
+    """One image as grey levels at its own depth (``uint8`` or ``uint16``; colour to grey by
+    the luma weights) and the bits per sample its header declares (``None``: not said).
+    TIFF through ``tifffile`` (OpenCV would drop 16-bit TIFFs it cannot decode, and reports
+    no bits per sample), the rest through OpenCV."""
+    declared = None
+    try:
+        if path.suffix.lower() in TIFF_SUFFIXES:
+            import tifffile
+
+            with tifffile.TiffFile(path) as tif:
+                page = tif.pages[0]
+                img = page.asarray()
+                declared = int(page.bitspersample)
+                top = page.tags.get("MaxSampleValue")       # the significant bits, if said
+                if top is not None and np.ndim(top.value) == 0 and 0 < int(top.value):
+                    declared = min(declared, int(top.value).bit_length())
+                rgb = page.photometric == tifffile.PHOTOMETRIC.RGB
+            if img.ndim == 3 and rgb:
+                img = img[..., 2::-1] if img.shape[-1] >= 3 else img
+        else:
+            img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    except Exception as exc:        # tifffile raises its own and numpy's errors
+        raise VideoError(f"video {path}: not a readable image ({_reason(exc)})") from None
+    if img is None:
+        raise VideoError(f"video {path}: not a readable image")
+    if img.dtype not in (np.uint8, np.uint16):
+        raise VideoError(f"video {path}: {img.dtype} samples; 8- or 16-bit unsigned grey "
+                         "levels are read")
+    if img.ndim == 3 and img.shape[2] in (3, 4):
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else
+                           cv2.COLOR_BGRA2GRAY)
+    if img.ndim != 2:
+        raise VideoError(f"video {path}: an image of shape {img.shape} is not a grey or "
+                         "colour frame")
+    return img, declared
+
+
+def significant_bits(frame: np.ndarray, declared: int | None = None) -> int:
+    """The grey levels' significant bits: 8 for ``uint8``; for ``uint16``, what the header
+    declares when it is less than 16, else the fewest of 10, 12, 14 and 16 bits that hold the
+    frame's largest value (cameras store 10–12-bit samples in 16-bit words, most often in the
+    low bits)."""
+    if frame.dtype == np.uint8:
+        return 8
+    if declared is not None and 8 < declared < 16:
+        return int(declared)
+    need = int(frame.max()).bit_length()
+    return next(b for b in (10, 12, 14, 16) if b >= need)
 
 
 def available_backends() -> list[str]:

@@ -373,3 +373,33 @@ def test_a_batch_writes_the_pictures_of_failed_searches(dim_marker, tmp_path, ca
     assert main([str(tmp_path / "in" / "one"), str(tmp_path / "in" / "two"), "--points",
                  "B=1,2 A=3,4 D=5,6 F=7,8"]) == 2
     assert "use it with a single video" in capsys.readouterr().err
+
+
+def test_a_12_bit_trial_from_tiffs_and_from_its_lossless_video(demonstrator, tmp_path):
+    """A 12-bit trial (uint16 frames, never rounded to 8 bits) from a 16-bit TIFF sequence
+    and from the same frames in FFV1: the take-off values agree within their sds and meet
+    the accuracy targets against the truth; the noise is reported in the file's own grey
+    levels (σ = 2 of 255 is 32 of 4095)."""
+    from pipeline.render import Sensor, render_trial
+
+    sensor = Sensor(bit_depth=12, exposure_s=1e-3)
+    summaries = {}
+    for target in ("trial", "trial.mkv"):
+        truth = render_trial(demonstrator, tmp_path / target, sensor=sensor, seed=5)
+        out = tmp_path / f"out-{target}"
+        assert main([str(tmp_path / target), "--fps", "1000", "--out", str(out)]) == 0
+        summaries[target] = json.loads((out / "trial" / "summary.json").read_text())
+    tiff, video = summaries["trial"], summaries["trial.mkv"]
+    for s in (tiff, video):
+        assert s["video"]["bit_depth"] == 12
+        assert s["tracking"]["noise_sigma"] == pytest.approx(2 * 4095 / 255, rel=0.15)
+        to, tt = s["takeoff"], truth["takeoff"]
+        assert abs(to["frame"] - tt["frame"]) <= 0.15
+        assert abs(to["knee_angle_deg"] - tt["knee_angle_deg"]) <= 0.6
+        assert abs(to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1) <= 0.005
+        assert abs(s["efficiency"] - truth["efficiency"]) <= 0.005
+    for key, sd in (("frame", None), ("knee_angle_deg", "knee_angle_sd_deg"),
+                    ("com_vertical_velocity_mps", "com_vertical_velocity_sd_mps")):
+        spread = tiff["takeoff"]["time_sd_s"] * 1000 if sd is None else tiff["takeoff"][sd]
+        assert abs(tiff["takeoff"][key] - video["takeoff"][key]) <= spread
+    assert abs(tiff["efficiency"] - video["efficiency"]) <= tiff["efficiency_sd"]

@@ -190,3 +190,59 @@ def test_image_sequences_may_start_at_any_number(frames_dir, tmp_path):
     (folder / "shot_01010.png").unlink()
     with open_video(folder, fps=1000, allow_gaps=True) as v:
         assert sorted(dict(v.frames())) == [i for i in range(15) if i != 5]
+
+
+@pytest.fixture(scope="module")
+def deep_clip(tmp_path_factory, demonstrator):
+    """Eight 12-bit frames of a trial as 16-bit TIFFs and as FFV1 (gray12le) in .mkv."""
+    from pipeline.render import Sensor, render_trial
+
+    d = tmp_path_factory.mktemp("deep")
+    for target in ("tif", "clip.mkv"):
+        render_trial(demonstrator, d / target, sensor=Sensor(bit_depth=12), n_frames=8,
+                     seed=2)
+    return d
+
+
+def test_deep_frames_keep_their_bits(deep_clip):
+    """12-bit frames come back exactly, as uint16 with 12 significant bits, from TIFFs
+    (tifffile) and from FFV1 (PyAV); OpenCV, which would cut them to 8 bits, refuses."""
+    import tifffile
+
+    written = [tifffile.imread(p) for p in sorted((deep_clip / "tif").glob("*.tif"))]
+    assert len(written) == 8 and written[0].dtype == np.uint16
+    assert 2 ** 11 <= max(int(w.max()) for w in written) < 2 ** 12
+    for path in (deep_clip / "tif", deep_clip / "clip.mkv"):
+        with open_video(path, fps=1000, backend="pyav") as v:
+            got = [f.copy() for _, f in v.frames()]
+            assert v.bit_depth == 12 and v.metadata()["bit_depth"] == 12
+        assert len(got) == 8 and all(np.array_equal(a, b) for a, b in zip(got, written))
+    with pytest.raises(VideoError, match=r"clip.mkv: 12-bit frames, which the OpenCV reader "
+                                         r"would cut to 8 bits: use --backend pyav"):
+        open_video(deep_clip / "clip.mkv", backend="opencv")
+
+
+def test_deep_images_from_other_software(deep_clip, tmp_path):
+    """TIFFs that do not say their significant bits (12-bit samples in the low bits of 16-bit
+    words), colour TIFFs and 16-bit PNGs: the grey levels at full depth, the bits from the
+    data; samples that are not unsigned integers are refused by name."""
+    import tifffile
+
+    first = tifffile.imread(deep_clip / "tif" / "frame_000000.tif")
+    (tmp_path / "plain").mkdir()
+    tifffile.imwrite(tmp_path / "plain" / "f_1.tif", first)           # no MaxSampleValue
+    tifffile.imwrite(tmp_path / "plain" / "f_2.tif", first)
+    with open_video(tmp_path / "plain", fps=1000) as v:
+        assert v.bit_depth == 12 and np.array_equal(next(v.frames())[1], first)
+    (tmp_path / "rgb").mkdir()
+    rgb = np.stack([first, first, first], axis=-1)
+    tifffile.imwrite(tmp_path / "rgb" / "f_1.tif", rgb, photometric="rgb")
+    cv2.imwrite(str(tmp_path / "rgb" / "f_2.png"), rgb)              # 16-bit PNG (BGR)
+    with open_video(tmp_path / "rgb", fps=1000) as v:
+        frames = [f for _, f in v.frames()]
+    assert all(f.dtype == np.uint16 and np.abs(f.astype(int) - first).max() <= 1
+               for f in frames)
+    (tmp_path / "float").mkdir()
+    tifffile.imwrite(tmp_path / "float" / "f_1.tif", first.astype(np.float32))
+    with pytest.raises(VideoError, match=r"f_1.tif: float32 samples; 8- or 16-bit unsigned"):
+        open_video(tmp_path / "float")

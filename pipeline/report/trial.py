@@ -19,7 +19,7 @@ from matplotlib.ticker import MaxNLocator
 from .. import columns as col
 from ..analysis import TrialResult
 from ..output import staged_dir
-from ..video import open_video
+from ..video import open_video, to_8bit
 from . import plus_minus
 from .figures import energy_breakdown_figure
 
@@ -189,8 +189,10 @@ def frames_strip(result: TrialResult, frames: dict[int, np.ndarray],
     zoom = max(1.0, 360.0 / max(y1 - y0, 1))
     colours = [(60, 60, 255), (60, 210, 60), (255, 140, 40), (0, 210, 255)]
     tiles = []
+    bits = int(result.tracks.video.get("bit_depth", 8))
     for i in idx:
-        crop = cv2.cvtColor(np.ascontiguousarray(frames[i][y0:y1, x0:x1]), cv2.COLOR_GRAY2BGR)
+        crop = cv2.cvtColor(np.ascontiguousarray(to_8bit(frames[i][y0:y1, x0:x1], bits)),
+                            cv2.COLOR_GRAY2BGR)
         crop = cv2.resize(crop, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_LINEAR)
         for k, name in enumerate(col.JOINTS):
             x, y = pos[i, k]
