@@ -218,6 +218,27 @@ class _EarlyAnalysis:
             self.proc.join()
 
 
+EXPOSURE_DISAGREES = 0.02
+"""An exposure given by hand that differs from the camera header's by more than this fraction
+draws a warning."""
+
+
+def _exposure(src, given_s: float | None) -> float | None:
+    """The exposure to measure with: the user's if given (a warning where it disagrees with
+    the camera's header), else the header's, else ``None`` (measured from the smear)."""
+    header = src.exposure_s
+    if given_s is not None and header is not None and \
+            abs(given_s - header) > EXPOSURE_DISAGREES * max(header, 1e-9):
+        warnings.warn(f"video {src.path}: --exposure-ms {given_s * 1e3:g} differs from the "
+                      f"shutter in the camera's header ({header * 1e3:g} ms); the given one is "
+                      "used", PipelineWarning, stacklevel=3)
+    if given_s is None and header is not None and header > 1.0 / src.fps * (1 + 1e-9):
+        raise MeasurementError(f"{src.path}: the header's shutter ({header * 1e3:g} ms) is "
+                               f"longer than the frame interval at {src.fps:g} fps: check "
+                               "--fps, or give --exposure-ms")
+    return given_s if given_s is not None else header
+
+
 def analyse_video(video: str | Path, *, spec: RobotSpec,
                   camera: CameraCalibration | None = None, fps: float | None = None,
                   backend: str = "auto", polarity: int | None = None,
@@ -249,6 +270,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                     allow_gaps=allow_gaps) as src:
         if check_frame_rate:
             src.check_frame_rate()
+        exposure_s = _exposure(src, exposure_s)
         if overlap and _EarlyAnalysis.possible():
             early = _EarlyAnalysis(video, spec, camera, exposure_s, backend, start)
         try:
@@ -373,6 +395,8 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
                   "width": tracks.width, "height": tracks.height,
                   "container_fps": md.get("container_fps"), "reader": md.get("backend"),
                   "first_frame_analysed": frame_offset, "bit_depth": md.get("bit_depth", 8),
+                  "first_frame_number": md.get("first_frame_number"),
+                  "header_exposure_s": md.get("header_exposure_s"),
                   "missing_frames": md.get("missing_frames", [])},
         "robot": {"name": spec.name, "spec": spec.source, "total_mass_kg": m_t,
                   "body_mass_fraction": spec.body_mass_fraction},

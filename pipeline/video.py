@@ -13,7 +13,8 @@ bits). Three readers:
 * :class:`OpenCVVideo` — OpenCV/FFmpeg with ``CAP_PROP_CONVERT_RGB`` off: the luma plane too
   (a fallback: it cannot see damage the decoder concealed);
 * :class:`ImageFolder` — a folder of numbered images (``frame_000001.png`` ...): TIFF through
-  ``tifffile``, the rest through OpenCV, 8 or 16 bits.
+  ``tifffile``, the rest through OpenCV, 8 or 16 bits;
+* :class:`~pipeline.cameras.MrawVideo` — a Photron MRAW clip (:mod:`pipeline.cameras`).
 
 A clip that cannot be opened, holds no decodable frame or decodes to fewer frames than its
 container claims raises :class:`~pipeline.errors.VideoError` naming the file.
@@ -61,6 +62,13 @@ class VideoSource:
     backend: str = ""
     bit_depth: int = 8
     """Significant bits of the grey levels (8 for ``uint8`` frames; 9–16 for ``uint16``)."""
+    exposure_s: float | None = None
+    """The exposure the file's header gives (``None``: not said)."""
+    first_frame_number: int | None = None
+    """The first frame's number relative to the trigger, where the header gives it."""
+    header_trusted: bool = False
+    """The header's frame rate is the capture rate (a high-speed camera's file), not a
+    playback rate."""
 
     frame_numbers: list[int] | None = None
     """Each decoded frame's place on the clock (frame intervals from the first), where frames
@@ -82,8 +90,15 @@ class VideoSource:
         return float(self.container_fps)
 
     def check_frame_rate(self) -> None:
-        """Warn if no override was given and the container's rate looks like a playback rate."""
-        if self._fps_override is None and self.container_fps and \
+        """Warn if no override was given and the container's rate looks like a playback rate,
+        or if an override disagrees with a camera header's record rate."""
+        if self.header_trusted and self._fps_override is not None and self.container_fps and \
+                abs(self._fps_override / self.container_fps - 1) > 1e-3:
+            warnings.warn(f"video {self.path}: --fps {self._fps_override:g} differs from the "
+                          f"record rate in the camera's header ({self.container_fps:g} fps); "
+                          "the header's is the capture rate unless the camera was set wrong",
+                          FrameRateWarning, stacklevel=2)
+        if self._fps_override is None and self.container_fps and not self.header_trusted and \
                 self.container_fps < PLAYBACK_RATE_LIMIT_FPS:
             warnings.warn(f"video {self.path}: the container says {self.container_fps:g} fps, "
                           "which looks like a playback rate, not a high-speed capture rate; "
@@ -146,6 +161,10 @@ class VideoSource:
                 "backend": self.backend, "bit_depth": self.bit_depth}
         if self.frame_numbers is not None:
             meta["missing_frames"] = missing_frames(self.frame_numbers)
+        if self.exposure_s is not None:
+            meta["header_exposure_s"] = self.exposure_s
+        if self.first_frame_number is not None:
+            meta["first_frame_number"] = self.first_frame_number
         return meta
 
     def close(self) -> None:
@@ -470,6 +489,8 @@ def to_8bit(frame: np.ndarray, bit_depth: int) -> np.ndarray:
 
 
 TIFF_SUFFIXES = {".tif", ".tiff"}
+CAMERA_SUFFIXES = {".cih", ".cihx", ".mraw"}
+"""High-speed camera files (:mod:`pipeline.cameras`)."""
 
 
 def _read_grey(path: Path) -> tuple[np.ndarray, int | None]:
@@ -543,7 +564,8 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
     Parameters
     ----------
     path
-        Video file (anything FFmpeg reads: mp4, avi, mov, mkv) or folder of images.
+        Video file (anything FFmpeg reads: mp4, avi, mov, mkv), Photron MRAW (its ``.cihx``,
+        ``.cih`` or ``.mraw``) or folder of images.
     fps
         Capture rate, overriding the container's (high-speed exports often claim 30 fps).
     backend
@@ -563,6 +585,10 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
         return ImageFolder(path, fps, allow_gaps=allow_gaps)
     if path.stat().st_size == 0:
         raise VideoError(f"video {path}: the file is empty")
+    if path.suffix.lower() in CAMERA_SUFFIXES:
+        from .cameras import MrawVideo
+
+        return MrawVideo(path, fps)
     if backend == "auto":
         backend = available_backends()[0]
     if backend == "pyav":

@@ -1,0 +1,166 @@
+"""High-speed camera files: Photron MRAW read against real headers, with frames the tests write
+to the layout Photron's file format uses (the raw file is the frames one after the other, no
+header: 8 bits as bytes, 16 bits as little-endian words, 12 bits packed as two pixels in three
+bytes, first pixel's high 8 bits, its low 4 bits with the second pixel's high 4, the second's
+low 8; the header, `.cih` text or `.cihx` XML after a binary preamble, gives the size, rate,
+shutter, start frame and bits)."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.cli import main
+from pipeline.errors import VideoError
+from pipeline.video import FrameRateWarning, open_video
+
+HEADERS = Path(__file__).parent / "data" / "photron"
+
+
+def pack12(frames: np.ndarray) -> bytes:
+    """12-bit samples, two pixels in three bytes (Photron's packed MRAW)."""
+    p = frames.astype(np.uint16).reshape(-1, 2)
+    a, b = p[:, 0], p[:, 1]
+    out = np.stack([a >> 4, ((a & 0xF) << 4) | (b >> 8), b & 0xFF], axis=1)
+    return out.astype(np.uint8).tobytes()
+
+
+def write_mraw(frames: np.ndarray, path: Path, bits: int) -> None:
+    if bits == 12:
+        path.write_bytes(pack12(frames))
+    elif bits == 16:
+        path.write_bytes(frames.astype("<u2").tobytes())
+    else:
+        path.write_bytes(frames.astype(np.uint8).tobytes())
+
+
+@pytest.mark.parametrize("name, shape, bits, fps, shutter_s, start, depth", [
+    ("ball_12bit.cihx", (15, 384, 384), 12, 30000.0, 20e-6, 52, 12),
+    ("beam.cihx", (4, 80, 1024), 16, 50000.0, 5e-6, 0, 12),
+    ("sample_60k_16bit.cih", (12, 368, 896), 16, 60000.0, 1.25e-6, 49300, 12),
+])
+def test_real_photron_headers_with_frames_of_their_layout(tmp_path, name, shape, bits, fps,
+                                                          shutter_s, start, depth):
+    """Every frame comes back exactly (12-bit packed decoded, words kept at their 12 bits),
+    streamed; the header's rate, shutter, start frame and bits are the clip's."""
+    header = tmp_path / name
+    shutil.copy(HEADERS / name, header)
+    frames = np.random.default_rng(1).integers(0, 2 ** depth, size=shape, dtype=np.uint16)
+    write_mraw(frames, header.with_suffix(".mraw"), bits)
+    for given in (header, header.with_suffix(".mraw")):
+        with open_video(given) as v:
+            got = [f.copy() for _, f in v.frames()]
+            assert (v.width, v.height, v.claimed_frames) == (shape[2], shape[1], shape[0])
+            assert v.fps == fps and v.exposure_s == pytest.approx(shutter_s, rel=1e-9)
+            assert v.first_frame_number == start and v.bit_depth == depth
+            meta = v.metadata()
+        assert len(got) == shape[0] and all(np.array_equal(a, b) for a, b in zip(got, frames))
+        assert meta["first_frame_number"] == start and meta["bit_depth"] == depth
+    # a part of the clip decodes only that part
+    with open_video(header) as v:
+        assert [i for i, _ in v.frames(2, 4)] == [2, 3]
+
+
+def test_broken_mraw_clips_are_named(tmp_path):
+    header = tmp_path / "ball_12bit.cihx"
+    shutil.copy(HEADERS / header.name, header)
+    with pytest.raises(VideoError, match=r"ball_12bit.cihx: its frames, ball_12bit.mraw, are "
+                                         r"not beside it"):
+        open_video(header)
+    frames = np.zeros((14, 384, 384), np.uint16)                 # one frame short
+    write_mraw(frames, header.with_suffix(".mraw"), 12)
+    with pytest.raises(VideoError, match=r"truncated: the header says 15 frames but the file "
+                                         r"holds 14"):
+        open_video(header)
+    (tmp_path / "lone.mraw").write_bytes(b"\0" * 100)
+    with pytest.raises(VideoError, match=r"lone.mraw: no .cihx or .cih header beside it"):
+        open_video(tmp_path / "lone.mraw")
+    colour = tmp_path / "colour.cih"
+    colour.write_text((HEADERS / "sample_60k_16bit.cih").read_text().replace(
+        "Color Type : Mono", "Color Type : Color"))
+    write_mraw(np.zeros((12, 368, 896), np.uint16), colour.with_suffix(".mraw"), 16)
+    with pytest.raises(VideoError, match=r"colour.cih: colour type 'color'; only monochrome"):
+        open_video(colour)
+    (tmp_path / "junk.cihx").write_bytes(b"\x00\x01 not xml")
+    (tmp_path / "junk.mraw").write_bytes(b"\0" * 100)
+    with pytest.raises(VideoError, match=r"junk.cihx: not a readable Photron header"):
+        open_video(tmp_path / "junk.cihx")
+
+
+CIHX = """<?xml version="1.0" encoding="utf-8"?>
+<cih>
+    <fileInfo><date>2026/12/19</date></fileInfo>
+    <imageFileInfo><fileFormat>Mraw</fileFormat></imageFileInfo>
+    <imageDataInfo>
+        <resolution><width>{w}</width><height>{h}</height></resolution>
+        <colorInfo><type>Mono</type><bit>12</bit></colorInfo>
+        <effectiveBit><depth>12</depth><side>Lower</side></effectiveBit>
+    </imageDataInfo>
+    <frameInfo><recordedFrame>{n}</recordedFrame><totalFrame>{n}</totalFrame>
+        <startFrame>-{n}</startFrame></frameInfo>
+    <recordInfo><recordRate>{fps}</recordRate><shutterSpeed>{reciprocal}</shutterSpeed>
+        <shutterSpeedNsec>{ns}</shutterSpeedNsec></recordInfo>
+    <deviceInfo><deviceName>rendered</deviceName></deviceInfo>
+    <basicInfo><comment></comment></basicInfo>
+</cih>
+"""
+
+
+def test_a_rendered_trial_from_mraw_takes_its_clock_and_shutter_from_the_header(
+        demonstrator, tmp_path, capsys):
+    """A 12-bit trial written as packed MRAW with a .cihx: analysed without --fps or
+    --exposure-ms, the header's record rate and shutter are used (no playback-rate warning),
+    the take-off meets the accuracy targets against the truth; --fps against the header
+    draws a warning."""
+    import tifffile
+
+    from pipeline.render import Sensor, render_trial
+
+    truth = render_trial(demonstrator, tmp_path / "tif", sensor=Sensor(bit_depth=12,
+                                                                       exposure_s=0.5e-3),
+                         seed=6)
+    frames = np.stack([tifffile.imread(p) for p in sorted((tmp_path / "tif").glob("*.tif"))])
+    n, h, w = frames.shape
+    (tmp_path / "trial.cihx").write_bytes(b"\x00\x10binary preamble\x00" + CIHX.format(
+        w=w, h=h, n=n, fps=1000, reciprocal=2000, ns=500000).encode())
+    write_mraw(frames, tmp_path / "trial.mraw", 12)
+    out = tmp_path / "out"
+    assert main([str(tmp_path / "trial.cihx"), "--out", str(out)]) == 0
+    assert "warning" not in capsys.readouterr().err
+    s = json.loads((out / "trial" / "summary.json").read_text())
+    assert s["video"]["fps"] == 1000 and s["video"]["header_exposure_s"] == 0.5e-3
+    assert s["video"]["first_frame_number"] == -n and s["video"]["bit_depth"] == 12
+    assert s["tracking"]["exposure_s"] == 0.5e-3
+    to, tt = s["takeoff"], truth["takeoff"]
+    assert abs(to["frame"] - tt["frame"]) <= 0.15
+    assert abs(to["knee_angle_deg"] - tt["knee_angle_deg"]) <= 0.6
+    assert abs(to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1) <= 0.005
+    assert abs(s["efficiency"] - truth["efficiency"]) <= 0.005
+    with open_video(tmp_path / "trial.mraw", fps=500) as v:
+        with pytest.warns(FrameRateWarning, match=r"--fps 500 differs from the record rate in "
+                                                  r"the camera's header \(1000 fps\)"):
+            v.check_frame_rate()
+
+
+def test_an_exposure_given_by_hand_overrides_the_header_with_a_warning(tmp_path):
+    from pipeline.analysis import _exposure
+    from pipeline.errors import MeasurementError, PipelineWarning
+
+    header = tmp_path / "beam.cihx"
+    shutil.copy(HEADERS / header.name, header)
+    write_mraw(np.zeros((4, 80, 1024), np.uint16), header.with_suffix(".mraw"), 16)
+    with open_video(header) as v:
+        assert _exposure(v, None) == pytest.approx(5e-6)
+        with pytest.warns(PipelineWarning, match=r"--exposure-ms 0.01 differs from the shutter "
+                                                 r"in the camera's header \(0.005 ms\)"):
+            assert _exposure(v, 1e-5) == 1e-5
+    with open_video(header, fps=100_000) as v:     # 10 µs frames: a 5 µs shutter fits
+        assert _exposure(v, None) == pytest.approx(5e-6)
+    with open_video(header, fps=300_000) as v:
+        with pytest.warns(FrameRateWarning):
+            v.check_frame_rate()
+        with pytest.raises(MeasurementError, match=r"shutter \(0.005 ms\) is longer than the "
+                                                   r"frame interval at 300000 fps"):
+            _exposure(v, None)
