@@ -1,11 +1,13 @@
-"""High-speed camera files: Photron MRAW with its ``.cih``/``.cihx`` header.
+"""High-speed camera files: Photron MRAW with its ``.cih``/``.cihx`` header, Phantom ``.cine``.
 
-The header is read by ``pyMRAW`` (its parser of both header kinds, and its decoder of 12-bit
-packed data, one frame at a time); frames are streamed from the raw file, never loaded as a
-whole. What the header says is the clip's truth: the record rate, the shutter (exposure), the
-image size, the frame count, the significant bits and the first frame's number relative to
-the trigger (``Start Frame``). ``--fps`` and ``--exposure-ms`` still override them, with a
-warning where they disagree (:func:`pipeline.video.VideoSource.check_frame_rate`).
+MRAW headers are read by ``pyMRAW`` (its parser of both header kinds, and its decoder of 12-bit
+packed data, one frame at a time); ``.cine`` by ``pims`` (its reader of the Vision Research
+file format: headers, tagged blocks, one frame at a time). ``pycine`` was not chosen: it
+requires the full ``opencv-python``, which conflicts with the headless OpenCV this project
+uses. Frames are streamed, never loaded as a whole. What the header says is the clip's truth:
+the frame rate, the exposure, the image size, the frame count, the significant bits and the
+first frame's number relative to the trigger. ``--fps`` and ``--exposure-ms`` still override
+them, with a warning where they disagree (:meth:`pipeline.video.VideoSource.check_frame_rate`).
 """
 
 from __future__ import annotations
@@ -19,9 +21,10 @@ import numpy as np
 from .errors import VideoError
 from .video import VideoSource
 
-__all__ = ["MrawVideo", "MRAW_SUFFIXES"]
+__all__ = ["MrawVideo", "CineVideo", "MRAW_SUFFIXES", "CINE_SUFFIXES"]
 
 MRAW_SUFFIXES = {".cih", ".cihx", ".mraw"}
+CINE_SUFFIXES = {".cine"}
 
 
 def _header_of(path: Path) -> Path:
@@ -151,3 +154,84 @@ class MrawVideo(VideoSource):
                 yield self._pymraw.nb_read_uint12(chunk).reshape(h, w)
             else:
                 yield chunk.reshape(h, w)
+
+
+DECIMATION_TOLERANCE = 0.01
+"""A clip saved with every k-th recorded frame: the frames' time stamps give the record rate
+over k to within this fraction."""
+
+
+class CineVideo(VideoSource):
+    """A Phantom ``.cine`` clip (monochrome, uncompressed; 8 or 16 bits per pixel, 10- and
+    12-bit packed as pims reads them).
+
+    The frame rate is the setup's record rate, unless the frames' own time stamps show the
+    clip was saved with every k-th frame (Phantom Camera Control's decimation): then the
+    record rate over k. The exposure is the median of the frames' own exposures (the tagged
+    block), else the setup's shutter. ``first_frame_number`` is the first frame's number
+    relative to the trigger."""
+
+    backend = "cine"
+
+    def __init__(self, path: Path, fps: float | None = None) -> None:
+        super().__init__(path, fps)
+        try:
+            from pims.cine import Cine
+        except ImportError:
+            raise VideoError(f"video {path}: reading Phantom .cine needs pims: pip install "
+                             "'pims>=0.6'") from None
+        try:
+            cine = Cine(str(path))
+        except Exception as exc:       # struct.error, KeyError, TypeError from a bad file
+            raise VideoError(f"video {path}: not a readable Phantom cine file "
+                             f"({type(exc).__name__}: {exc})") from None
+        self._cine = cine
+        try:
+            setup, bitmap = cine.setup_fields_dict, cine.bitmapinfo_dict
+            self.width, self.height = int(bitmap["bi_width"]), int(bitmap["bi_height"])
+            self.claimed_frames = len(cine)
+            self.first_frame_number = int(cine.header_dict["first_image_no"])
+            record_fps = float(setup["frame_rate"])
+            real_bpp = int(setup.get("real_bpp", bitmap["bi_bit_count"]))
+            shutter = float(setup.get("shutter_ns", 0)) * 1e-9
+            exposures = [e for e in (cine.all_exposures or []) if e > 0]
+            stamps = np.array([t.timestamp() + frac for t, frac in
+                               (cine.frame_time_stamps or [])])
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            cine.close()
+            raise VideoError(f"video {path}: the cine header lacks or garbles {exc}") from None
+        if cine.cfa != 0:
+            cine.close()
+            raise VideoError(f"video {path}: a colour (CFA {cine.cfa}) cine; only monochrome "
+                             "is read")
+        if cine.compression != 0:
+            cine.close()
+            raise VideoError(f"video {path}: compressed cine (compression "
+                             f"{cine.compression}); save it uncompressed")
+        self.record_fps = record_fps
+        self.container_fps = _saved_rate(record_fps, stamps)
+        self.bit_depth = 8 if bitmap["bi_bit_count"] == 8 else min(max(real_bpp, 9), 16)
+        exposure = float(np.median(exposures)) if exposures else shutter
+        self.exposure_s = exposure if exposure > 0 else None
+        self.header_trusted = True
+
+    def _decode(self) -> Iterator[np.ndarray]:
+        for j in range(self.claimed_frames):
+            yield np.asarray(self._cine.get_frame(j))
+
+    def close(self) -> None:
+        self._cine.close()
+
+
+def _saved_rate(record_fps: float, stamps: np.ndarray) -> float:
+    """The rate of the frames as saved: ``record_fps``, or that over k when the time stamps
+    show every k-th frame was kept (or the stamps' own rate when neither fits)."""
+    steps = np.diff(stamps)
+    steps = steps[steps > 0]
+    if len(steps) < 2 or not record_fps > 0:
+        return record_fps
+    ratio = record_fps * float(np.median(steps))
+    k = max(round(ratio), 1)
+    if abs(ratio - k) <= DECIMATION_TOLERANCE * k:
+        return record_fps / k
+    return 1.0 / float(np.median(steps))

@@ -14,7 +14,8 @@ bits). Three readers:
   (a fallback: it cannot see damage the decoder concealed);
 * :class:`ImageFolder` — a folder of numbered images (``frame_000001.png`` ...): TIFF through
   ``tifffile``, the rest through OpenCV, 8 or 16 bits;
-* :class:`~pipeline.cameras.MrawVideo` — a Photron MRAW clip (:mod:`pipeline.cameras`).
+* :class:`~pipeline.cameras.MrawVideo`, :class:`~pipeline.cameras.CineVideo` — Photron MRAW
+  and Phantom cine clips (:mod:`pipeline.cameras`).
 
 A clip that cannot be opened, holds no decodable frame or decodes to fewer frames than its
 container claims raises :class:`~pipeline.errors.VideoError` naming the file.
@@ -489,7 +490,7 @@ def to_8bit(frame: np.ndarray, bit_depth: int) -> np.ndarray:
 
 
 TIFF_SUFFIXES = {".tif", ".tiff"}
-CAMERA_SUFFIXES = {".cih", ".cihx", ".mraw"}
+CAMERA_SUFFIXES = {".cih", ".cihx", ".mraw", ".cine"}
 """High-speed camera files (:mod:`pipeline.cameras`)."""
 
 
@@ -565,7 +566,7 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
     ----------
     path
         Video file (anything FFmpeg reads: mp4, avi, mov, mkv), Photron MRAW (its ``.cihx``,
-        ``.cih`` or ``.mraw``) or folder of images.
+        ``.cih`` or ``.mraw``), Phantom ``.cine`` or folder of images.
     fps
         Capture rate, overriding the container's (high-speed exports often claim 30 fps).
     backend
@@ -586,9 +587,9 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
     if path.stat().st_size == 0:
         raise VideoError(f"video {path}: the file is empty")
     if path.suffix.lower() in CAMERA_SUFFIXES:
-        from .cameras import MrawVideo
+        from .cameras import CINE_SUFFIXES, CineVideo, MrawVideo
 
-        return MrawVideo(path, fps)
+        return (CineVideo if path.suffix.lower() in CINE_SUFFIXES else MrawVideo)(path, fps)
     if backend == "auto":
         backend = available_backends()[0]
     if backend == "pyav":

@@ -164,3 +164,53 @@ def test_an_exposure_given_by_hand_overrides_the_header_with_a_warning(tmp_path)
         with pytest.raises(MeasurementError, match=r"shutter \(0.005 ms\) is longer than the "
                                                    r"frame interval at 300000 fps"):
             _exposure(v, None)
+
+
+PHANTOM = Path(__file__).parent / "data" / "phantom" / "cine_781.cine"
+
+
+def cine_images(data: bytes):
+    """Where each image's pixels lie in a cine file, by the Vision Research layout:
+    CINEFILEHEADER (ImageCount at byte 20, OffImageOffsets at 32), BITMAPINFOHEADER at 44
+    (biWidth, biHeight at 48, 52; biBitCount at 58; biSizeImage at 64), the images' 64-bit
+    offsets, and at each a 32-bit annotation size, the annotation, then the pixels, bottom
+    row first."""
+    import struct
+
+    count, = struct.unpack_from("<I", data, 20)
+    images_at, = struct.unpack_from("<I", data, 32)
+    width, height = struct.unpack_from("<ii", data, 48)
+    bits, = struct.unpack_from("<H", data, 58)
+    size, = struct.unpack_from("<I", data, 64)
+    offsets = struct.unpack_from(f"<{count}q", data, images_at)
+    starts = [o + struct.unpack_from("<I", data, o)[0] for o in offsets]
+    return starts, (height, width), bits, size
+
+
+def test_a_real_phantom_cine_and_its_clock(tmp_path):
+    """The real recording's header: 9000 fps as saved (every 10th of 90 000 recorded), the
+    frames' exposure, 12 bits, the first frame's number; with its pixels replaced by known
+    ones (rows written bottom first, as the format stores them) every frame comes back
+    exactly, top row first."""
+    with open_video(PHANTOM) as v:
+        assert (v.width, v.height, v.claimed_frames) == (256, 256, 15)
+        assert v.fps == 9000.0 and v.record_fps == 90000.0 and v.bit_depth == 12
+        assert v.exposure_s == pytest.approx(9.70e-6, abs=0.01e-6)
+        assert v.first_frame_number == -5417
+        real = [f.copy() for _, f in v.frames()]
+    assert len(real) == 15 and real[0].dtype == np.uint16 and 2000 < real[0].max() < 4096
+    data = bytearray(PHANTOM.read_bytes())
+    starts, shape, bits, size = cine_images(bytes(data))
+    assert bits == 16 and size == 2 * shape[0] * shape[1]
+    known = np.random.default_rng(3).integers(0, 4096, size=(len(starts),) + shape,
+                                              dtype=np.uint16)
+    for at, frame in zip(starts, known):
+        data[at:at + size] = frame[::-1].astype("<u2").tobytes()
+    copy = tmp_path / "known.cine"
+    copy.write_bytes(bytes(data))
+    with open_video(copy) as v:
+        got = [f.copy() for _, f in v.frames()]
+    assert all(np.array_equal(a, b) for a, b in zip(got, known))
+    (tmp_path / "bad.cine").write_bytes(bytes(data[:300]))
+    with pytest.raises(VideoError, match=r"bad.cine: not a readable Phantom cine file"):
+        open_video(tmp_path / "bad.cine")
