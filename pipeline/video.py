@@ -275,7 +275,8 @@ def _quiet_opencv() -> None:
 
 
 class OpenCVVideo(VideoSource):
-    """OpenCV/FFmpeg reader returning the decoder's luma plane."""
+    """OpenCV/FFmpeg reader returning the decoder's luma plane (planar YUV and grey), else grey
+    from its BGR conversion (RGB, packed YUV)."""
 
     backend = "opencv"
 
@@ -292,18 +293,22 @@ class OpenCVVideo(VideoSource):
         self.container_fps = float(rate) if rate and np.isfinite(rate) and rate > 0 else None
         count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
         self.claimed_frames = count if count > 0 else None
-        tag = int(cap.get(cv2.CAP_PROP_CODEC_PIXEL_FORMAT)).to_bytes(4, "little")
         cap.release()
-        if tag[:2] in (b"Y1", b"Y3") and tag[3] > 8:     # FFmpeg's tags of deep grey / YUV
-            raise VideoError(f"video {path}: {tag[3]}-bit frames, which the OpenCV reader "
-                             "would cut to 8 bits: use --backend pyav")
+        # OpenCV does not say the pixel format; with its conversion off it hands over the
+        # first plane as 8-bit, which is the luma only for planar YUV and grey
+        pix_fmt = stream_pixel_format(path)
+        deep = DEEP_FORMAT.fullmatch(pix_fmt or "")
+        if deep:
+            raise VideoError(f"video {path}: {deep.group(1)}-bit frames ({pix_fmt}), which the "
+                             "OpenCV reader would cut to 8 bits: use --backend pyav")
+        self._raw = pix_fmt is None or pix_fmt in LUMA_FORMATS
         if self.width <= 0 or self.height <= 0:
             raise VideoError(f"video {path}: has no video stream (not a video, or corrupt)")
 
     def _decode(self) -> Iterator[np.ndarray]:
         _quiet_opencv()
         cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
-        raw = cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        raw = self._raw and cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
         h, w = self.height, self.width
         try:
             while True:
@@ -394,8 +399,9 @@ class PyAVVideo(VideoSource):
                             plane = frame.planes[0]
                             yield np.frombuffer(plane, "<u2").reshape(
                                 h, plane.line_size // 2)[:, :w]
-                        else:
-                            yield frame.to_ndarray(format="gray")
+                        else:      # RGB, packed YUV, palette: grey from BGR (as OpenCV)
+                            yield cv2.cvtColor(frame.to_ndarray(format="bgr24"),
+                                               cv2.COLOR_BGR2GRAY)
                 except av.error.FFmpegError as exc:
                     raise VideoError(f"video {self.path}: corrupt: decoding failed after {n} "
                                      f"frames ({_reason(exc)})") from None
@@ -404,11 +410,25 @@ class PyAVVideo(VideoSource):
 
 
 LUMA_FORMATS = frozenset(("gray", "yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p",
-                          "yuvj444p", "nv12"))
-"""Pixel formats whose first plane is the luma, used as it is."""
-DEEP_FORMAT = re.compile(r"(?:gray|yuv4[240]{2}p|yuvj4[240]{2}p)(9|1[0-6])le")
+                          "yuvj444p", "yuv410p", "yuv411p", "yuvj411p", "yuv440p", "yuvj440p",
+                          "nv12", "nv21", "nv16", "nv24", "nv42", "yuva420p", "yuva422p",
+                          "yuva444p"))
+"""8-bit pixel formats whose first plane is the luma, used as it is (both readers)."""
+DEEP_FORMAT = re.compile(r"(?:gray|yuva?4[0-4]{2}p|yuvj4[0-4]{2}p)(9|1[0-6])le")
 """Pixel formats with more than 8 bits whose first plane is the luma (little-endian words):
-read as ``uint16`` with that many significant bits."""
+read as ``uint16`` with that many significant bits (PyAV only)."""
+
+
+def stream_pixel_format(path: Path) -> str | None:
+    """The pixel format of a video file's first video stream, as FFmpeg (PyAV) names it;
+    ``None`` if PyAV cannot tell."""
+    try:
+        import av
+
+        with av.open(str(path)) as container:
+            return container.streams.video[0].codec_context.pix_fmt
+    except Exception:       # PyAV missing, or its many FFmpeg error classes
+        return None
 
 
 def _check_numbering(path: Path, numbered: list[tuple[int, Path]], *,

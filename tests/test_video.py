@@ -246,3 +246,63 @@ def test_deep_images_from_other_software(deep_clip, tmp_path):
     tifffile.imwrite(tmp_path / "float" / "f_1.tif", first.astype(np.float32))
     with pytest.raises(VideoError, match=r"f_1.tif: float32 samples; 8- or 16-bit unsigned"):
         open_video(tmp_path / "float")
+
+
+def _formats(codec):
+    import av
+
+    return sorted(f.name for f in av.codec.Codec(codec, "w").video_formats or ())
+
+
+PIXEL_FORMAT_CLIPS = ([("ffv1", ".mkv", f) for f in _formats("ffv1")]
+                      + [("rawvideo", ".avi", f) for f in ("bgr24", "rgb24", "yuyv422",
+                                                           "uyvy422", "nv12", "nv21",
+                                                           "rgb565le")])
+
+
+@pytest.mark.parametrize("codec, suffix, pix_fmt", PIXEL_FORMAT_CLIPS,
+                         ids=[f"{c}-{p}" for c, _, p in PIXEL_FORMAT_CLIPS])
+def test_both_readers_give_one_grey_level_per_pixel_format(tmp_path, codec, suffix, pix_fmt):
+    """Every pixel format FFmpeg's lossless FFV1 (and raw AVI, for packed formats) can hold:
+    the two readers give the same frames, the luma plane as it was encoded where the format
+    has one; deeper than 8 bits the PyAV reader gives all the bits and OpenCV refuses."""
+    import av
+
+    from pipeline.video import DEEP_FORMAT, LUMA_FORMATS
+
+    rng = np.random.default_rng(0)
+    rgb = cv2.GaussianBlur(rng.integers(20, 235, size=(48, 64, 3)).astype(np.uint8), (0, 0), 2)
+    path = tmp_path / f"clip{suffix}"
+    planes = []
+    try:
+        with av.open(str(path), "w") as out:
+            stream = out.add_stream(codec, rate=1000)
+            stream.width, stream.height, stream.pix_fmt = 64, 48, pix_fmt
+            for k in range(3):
+                frame = av.VideoFrame.from_ndarray(np.roll(rgb, 5 * k, 1), format="rgb24")
+                frame = frame.reformat(format=pix_fmt)
+                luma = frame.planes[0]
+                planes.append(np.frombuffer(luma, np.uint8).reshape(48, luma.line_size)[:, :64]
+                              if pix_fmt in LUMA_FORMATS else None)
+                for packet in stream.encode(frame):
+                    out.mux(packet)
+            for packet in stream.encode():
+                out.mux(packet)
+    except (av.error.FFmpegError, ValueError):
+        pytest.skip(f"FFmpeg here cannot write {pix_fmt} with {codec}")
+    with open_video(path, fps=1000, backend="pyav") as v:
+        pyav = [f.copy() for _, f in v.frames()]
+        deep = DEEP_FORMAT.fullmatch(pix_fmt)
+        assert v.bit_depth == (int(deep.group(1)) if deep else 8)
+    assert len(pyav) == 3 and all(f.shape == (48, 64) for f in pyav)
+    if deep:
+        assert pyav[0].dtype == np.uint16 and int(pyav[0].max()) < 2 ** int(deep.group(1))
+        with pytest.raises(VideoError, match=r"would cut to 8 bits: use --backend pyav"):
+            open_video(path, fps=1000, backend="opencv")
+        return
+    with open_video(path, fps=1000, backend="opencv") as v:
+        opencv = [f.copy() for _, f in v.frames()]
+    assert all(np.array_equal(a, b) for a, b in zip(pyav, opencv))
+    for got, plane in zip(pyav, planes):
+        if plane is not None:
+            assert np.array_equal(got, plane)          # the luma plane, as encoded
