@@ -217,8 +217,9 @@ def test_deep_frames_keep_their_bits(deep_clip):
             got = [f.copy() for _, f in v.frames()]
             assert v.bit_depth == 12 and v.metadata()["bit_depth"] == 12
         assert len(got) == 8 and all(np.array_equal(a, b) for a, b in zip(got, written))
-    with pytest.raises(VideoError, match=r"clip.mkv: 12-bit frames, which the OpenCV reader "
-                                         r"would cut to 8 bits: use --backend pyav"):
+    with pytest.raises(VideoError, match=r"clip.mkv: 12-bit frames \(gray12le\), which the "
+                                         r"OpenCV reader would cut to 8 bits: use --backend "
+                                         r"pyav"):
         open_video(deep_clip / "clip.mkv", backend="opencv")
 
 
