@@ -294,12 +294,18 @@ def _file_hash(path: Path) -> str:
 
 
 def _video_hash(path: Path) -> str:
-    if path.is_dir():  # a folder of numbered images: names and contents
-        h = hashlib.sha256()
-        for f in sorted(p for p in path.iterdir() if p.is_file()):
-            h.update(f.name.encode() + b"\0" + _file_hash(f).encode())
-        return h.hexdigest()
-    return _file_hash(path)
+    """The clip's content: a folder of numbered images by names and contents, an MRAW clip
+    by its header and its frames, else the file."""
+    from .cameras import clip_files
+
+    files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else \
+        clip_files(path)
+    if len(files) == 1 and not path.is_dir():
+        return _file_hash(path)
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.name.encode() + b"\0" + _file_hash(f).encode())
+    return h.hexdigest()
 
 
 def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
@@ -355,6 +361,8 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
         reason = "file not found" if isinstance(exc, FileNotFoundError) else exc.strerror
         return Outcome(trial, "failed", error=f"{where}: {reason}",
                        seconds=time.perf_counter() - start)
+    except PipelineError as exc:         # e.g. an MRAW clip without its header
+        return Outcome(trial, "failed", error=str(exc), seconds=time.perf_counter() - start)
     folder = out_dir / trial.name
     if not force:
         summary = _complete(folder, inputs["key"])

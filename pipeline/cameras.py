@@ -21,7 +21,7 @@ import numpy as np
 from .errors import VideoError
 from .video import VideoSource
 
-__all__ = ["MrawVideo", "CineVideo", "MRAW_SUFFIXES", "CINE_SUFFIXES"]
+__all__ = ["MrawVideo", "CineVideo", "MRAW_SUFFIXES", "CINE_SUFFIXES", "clip_files"]
 
 MRAW_SUFFIXES = {".cih", ".cihx", ".mraw"}
 CINE_SUFFIXES = {".cine"}
@@ -73,6 +73,15 @@ def _shutter_s(value) -> float:
     except (ValueError, ZeroDivisionError):
         return math.nan
     return 1.0 / v if v >= 1.0 else v
+
+
+def clip_files(path: Path) -> list[Path]:
+    """The files a clip consists of: an MRAW clip's header and raw frames, else the file."""
+    path = Path(path)
+    if path.suffix.lower() in MRAW_SUFFIXES:
+        header = _header_of(path) if path.suffix.lower() == ".mraw" else path
+        return [header, header.with_suffix(".mraw")]
+    return [path]
 
 
 class MrawVideo(VideoSource):
