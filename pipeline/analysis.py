@@ -80,7 +80,8 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
                                f"the frame interval ({1e3 / tracks.fps:g} ms at "
                                f"{tracks.fps:g} fps): check --exposure-ms and --fps")
     pos = tracks.positions()
-    plane = calibrate_plane(pos, spec, camera=camera, image_size=(tracks.width, tracks.height),
+    plane = calibrate_plane(pos, spec, camera=camera,
+                            image_size=(tracks.width, tracks.height) if tracks.width else None,
                             path=str(video))
     if exposure_s is None and math.isfinite(tracks.exposure_frames):
         exposure_s = tracks.exposure_frames / tracks.fps
@@ -270,6 +271,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                     allow_gaps=allow_gaps) as src:
         if check_frame_rate:
             src.check_frame_rate()
+        source = "given" if exposure_s is not None else \
+            "camera header" if src.exposure_s is not None else "blur"
         exposure_s = _exposure(src, exposure_s)
         if overlap and _EarlyAnalysis.possible():
             early = _EarlyAnalysis(video, spec, camera, exposure_s, backend, start)
@@ -290,7 +293,40 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     else:
         m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=exposure_s)
         plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
-    summary = trial_summary(video, spec, tracks, plane, kin, fitted, nom, frame_offset=start)
+    return _result(video, spec, tracks, Measured(plane, kin, fitted, nom), images, start,
+                   source)
+
+
+def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
+                   names: dict[str, str] | None = None,
+                   camera: CameraCalibration | None = None, fps: float | None = None,
+                   height_px: int | None = None, exposure_s: float | None = None
+                   ) -> TrialResult:
+    """Analyse a trial from tracks another tool digitised (:func:`pipeline.importers.
+    read_tracks`): the same calibration, kinematics, events and fit as from a video. The
+    exposure is the one given (a file of positions holds none; without it the fits take the
+    frames as instants)."""
+    from .importers import read_tracks
+
+    path = Path(path)
+    if camera is not None and fmt == "tracker":
+        raise MeasurementError(f"tracks {path}: a Tracker data table is in Tracker's world "
+                               "units, not pixels, so a camera file cannot undistort it: "
+                               "import the .trk project (pixels) or leave out --camera")
+    if fmt == "dltdv7" and height_px is None and camera is not None:
+        height_px = camera.height_px        # the lower-left origin needs the image's height
+    tracks = read_tracks(path, fmt=fmt, names=names, fps=fps, height=height_px)
+    m = measure_tracks(tracks, path, spec, camera=camera, exposure_s=exposure_s)
+    return _result(path, spec, tracks, m, None, 0,
+                   "given" if exposure_s is not None else "none")
+
+
+def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, images, start: int,
+            exposure_source: str) -> TrialResult:
+    """The summary of what was measured, and the warnings it calls for."""
+    plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
+    summary = trial_summary(video, spec, tracks, plane, kin, fitted, nom, frame_offset=start,
+                            exposure_source=exposure_source)
     off = (summary["measured_vs_model_percent"] or {}).get("com_vertical_velocity")
     if off is not None and abs(off) > SPEC_MISMATCH_PERCENT:
         warnings.warn(f"{video}: the measured take-off velocity is {abs(off):.0f} % "
@@ -357,7 +393,7 @@ def _pct(measured: float, model: float) -> float:
 
 def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCalibration,
                   kin: Kinematics, fitted: FitResult, nom: LinkageResult, *,
-                  frame_offset: int = 0) -> dict:
+                  frame_offset: int = 0, exposure_source: str = "blur") -> dict:
     """The ``summary.json`` mapping (times in s from the first frame of the video)."""
     t0 = frame_offset / kin.fps
     m_t = spec.total_mass_kg
@@ -466,10 +502,12 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
         },
         "calibration": plane.as_dict(),
         "tracking": {
-            "markers": "light" if tracks.polarity > 0 else "dark",
+            "markers": "imported" if tracks.video.get("imported") else
+            "light" if tracks.polarity > 0 else "dark",
             "marker_diameter_px": 2 * tracks.marker_radius_px,
             "noise_sigma": tracks.noise_sigma,
             "exposure_s": kin.exposure_s,
+            "exposure_source": exposure_source,
             "gaps": [{"marker": m, "first": a, "last": b, "reason": r} for m, a, b, r in
                      tracks.gaps],
             "lost": tracks.lost,

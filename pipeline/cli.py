@@ -21,6 +21,7 @@ from typing import Callable, Sequence
 
 from . import __version__
 from .cliargs import Parser, number, one_line, points, region
+from .importers import FORMATS
 from .errors import PipelineError, PipelineWarning
 
 log = logging.getLogger("pipeline")
@@ -487,6 +488,17 @@ def _analyse_parser() -> argparse.ArgumentParser:
                         "whose inputs are unchanged (default: skip them)")
     p.add_argument("--exposure-ms", type=number(0, 1000), default=None,
                    help="exposure time (default: measured from the motion blur)")
+    g = p.add_argument_group("tracks digitised by another tool (instead of a video)")
+    g.add_argument("--tracks", type=Path, default=None, metavar="FILE",
+                   help="analyse these tracks: a Tracker export table or .trk project, a "
+                        "DLTdv xypts.csv or a CSV of pixel positions (see --format)")
+    g.add_argument("--format", choices=FORMATS, default=None, dest="tracks_format",
+                   help="what --tracks is: tracker (export table), trk (project), dltdv8 "
+                        "(upper-left origin), dltdv7 (lower-left), csv (pixels)")
+    g.add_argument("--names", default=None, metavar="B=NAME,A=NAME,D=NAME,F=NAME",
+                   help="the file's names of the joints (default: B, A, D, F)")
+    g.add_argument("--height", type=number(1, 1e6, integer=True), default=None, metavar="PX",
+                   help="dltdv7: the image height the lower-left origin counts from")
     add_tracking_options(p)
     return p
 
@@ -607,6 +619,10 @@ def cmd_analyse(argv: Sequence[str]) -> int:
 
     parser = _analyse_parser()
     args = parser.parse_args(argv)
+    if args.tracks is not None:
+        return analyse_imported(args, parser)
+    if args.tracks_format or args.names or args.height:
+        parser.error("--format, --names and --height describe --tracks FILE")
     if args.manifest is not None and args.videos:
         parser.error("give either videos or --manifest, not both")
     if args.manifest is None and not args.videos:
@@ -623,6 +639,41 @@ def cmd_analyse(argv: Sequence[str]) -> int:
     with locked(args.out):
         summary, folder = analyse_one(args.videos[0], args, spec, camera)
     print(format_result(summary, folder))
+    return EXIT_OK
+
+
+def analyse_imported(args, parser) -> int:
+    """``analyse --tracks FILE``: the whole analysis from digitised tracks."""
+    from .analysis import analyse_tracks
+    from .calibrate import load_camera
+    from .importers import parse_names
+    from .output import check_replaceable, locked
+    from .report.trial import trial_images, write_trial
+    from .robot import load_robot
+
+    if args.videos or args.manifest is not None:
+        parser.error("give either videos or --tracks FILE, not both")
+    if args.tracks_format is None:
+        parser.error(f"--tracks needs --format ({', '.join(FORMATS)})")
+    video_only = [flag for flag, value in (("--overlay", args.overlay), ("--points", args.points),
+                                           ("--roi", args.roi), ("--markers", args.markers),
+                                           ("--marker-diameter", args.marker_diameter))
+                  if value is not None]
+    if video_only or args.frames != (0, None) or args.allow_gaps:
+        parser.error(f"{(video_only or ['--frames/--allow-gaps'])[0]} is for videos, not "
+                     "--tracks")
+    spec = load_robot(args.robot)
+    camera = load_camera(args.camera) if args.camera is not None else None
+    with locked(args.out):
+        check_replaceable(args.out / args.tracks.stem, inputs=[args.tracks, args.robot,
+                                                               args.camera])
+        result = analyse_tracks(args.tracks, spec=spec, fmt=args.tracks_format,
+                                names=parse_names(args.names), camera=camera, fps=args.fps,
+                                height_px=args.height,
+                                exposure_s=None if args.exposure_ms is None
+                                else args.exposure_ms * 1e-3)
+        folder = write_trial(result, args.out, images=trial_images(result, offset=0))
+    print(format_result(result.summary, folder))
     return EXIT_OK
 
 

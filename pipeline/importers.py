@@ -3,12 +3,19 @@
 * **Tracker** (physlets.org/tracker) exported data tables: delimited text (tab, comma or
   semicolon), an optional ``#multi:`` line, one row of point-mass names, then either Tracker's
   export layout — one shared ``t`` (or ``frame``) column followed by ``x, y`` for every mass,
-  each name over its mass's ``x`` — or a per-mass ``t, x, y`` layout (a DataTool copy). Tracker's coordinates have y up; they become image-like coordinates
-  (``x_px = x``, ``y_px = −y``) in Tracker's units. The scale is recovered later from the
-  robot's link length, so any unit works.
+  each name over its mass's ``x`` — or a per-mass ``t, x, y`` layout (a DataTool copy).
+  Tracker's coordinates have y up; they become image-like coordinates (``x_px = x``,
+  ``y_px = −y``) in Tracker's units. The scale is recovered later from the robot's link
+  length, so any unit works (but a camera file, which needs pixels, does not apply).
+* **Tracker** ``.trk`` project files (XML): each point mass's marked positions per video
+  frame (``PointMass$FrameData`` ``x, y``: image pixels, y down, as Tracker keeps them; its
+  coordinate system only turns them into its world units), the clip's ``startframe``,
+  ``stepsize`` and frame duration (``delta_t``, ms).
 * **DLTdv** ``xypts.csv``: one row per frame, columns ``<name>_cam1_X`` and ``<name>_cam1_Y``
   (or ``_U``/``_V``), NaN where a point is missing; pixels with the origin at the image's upper
   left (DLTdv8), or at its lower left (DLTdv7: ``y_px = height − Y``); B above F checks which.
+* **CSV of pixel positions**: this program's own ``tracks.csv`` (long: ``frame, t_s, marker,
+  x_px, y_px, …``) or one row per frame with ``B_x_px, B_y_px, …, F_y_px`` (and ``frame``).
 
 ``names`` maps each joint to the file's point name, e.g. ``{"B": "mass A", "A": "knee L", ...}``;
 it may be omitted when the file's points are already called B, A, D and F.
@@ -20,17 +27,19 @@ import csv
 import io
 import math
 from pathlib import Path
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 import pandas as pd
 
 from . import columns as col
 from .errors import TrackingError
-from .kinematics import link_lengths
-from .tracking import Tracks, _tracks_table
 
-__all__ = ["read_tracker_table", "read_dltdv_xypts", "parse_names"]
+if TYPE_CHECKING:
+    from .tracking import Tracks
+
+__all__ = ["read_tracker_table", "read_dltdv_xypts", "read_trk", "read_pixel_csv",
+           "read_tracks", "parse_names", "FORMATS"]
 
 
 def parse_names(text: str | None) -> dict[str, str] | None:
@@ -60,7 +69,11 @@ def _resolve(names: Mapping[str, str] | None, available: list[str], path: Path) 
     return names
 
 
-def _finish(path: Path, xy: dict[str, np.ndarray], fps: float, kind: str) -> Tracks:
+def _finish(path: Path, xy: dict[str, np.ndarray], fps: float, kind: str,
+            extra: dict | None = None) -> Tracks:
+    from .kinematics import link_lengths
+    from .tracking import Tracks, _tracks_table
+
     n = len(next(iter(xy.values())))
     pos = np.stack([xy[j] for j in col.JOINTS], axis=1)         # (n, 4, 2)
     ok = np.isfinite(pos).all(axis=-1)
@@ -80,10 +93,14 @@ def _finish(path: Path, xy: dict[str, np.ndarray], fps: float, kind: str) -> Tra
             gaps.append((j, run, n - 1, "missing in the file (to the end)"))
     links = link_lengths(pos[:1])[0]
     quality = np.where(ok, 1.0, 0.0)
+    b_y, f_y = pos[0, 0, 1], pos[0, 3, 1]
+    if b_y > f_y:
+        raise TrackingError(f"tracks {path}: the body joint B comes out below the foot F in the "
+                            "first frame: check the names (--names) and the file's y axis")
     return Tracks(_tracks_table(pos, quality, fps), fps, 0, 0, 0, math.nan, math.nan,
                   float(np.mean(links)), n, gaps, {},
                   {"path": str(path), "fps": fps, "frames": n, "width": None, "height": None,
-                   "backend": kind})
+                   "backend": kind, "imported": True, **(extra or {})})
 
 
 def _delimiter(header: str) -> str:
@@ -220,3 +237,163 @@ def read_dltdv_xypts(path: str | Path, *, fps: float, names: Mapping[str, str] |
                             f"the {origin} origin: the file's y axis runs the other way (origin "
                             f"{other})")
     return _finish(path, xy, float(fps), "dltdv")
+
+
+def _trk_property(obj, name: str):
+    """The ``<property name=...>`` child of an XML ``<object>`` (or ``None``)."""
+    for p in obj.findall("property"):
+        if p.get("name") == name:
+            return p
+    return None
+
+
+def _trk_number(obj, name: str, default=None):
+    p = _trk_property(obj, name) if obj is not None else None
+    if p is None or p.text is None:
+        return default
+    try:
+        return float(p.text)
+    except ValueError:
+        return default
+
+
+def trk_point_masses(root) -> dict[str, dict[int, tuple[float, float]]]:
+    """Each point mass of a parsed Tracker project (its XML root): name → {video frame:
+    (x, y) image pixels}. Other tracks (axes, tape measures, protractors) are passed over."""
+    masses: dict[str, dict[int, tuple[float, float]]] = {}
+    for obj in root.iter("object"):
+        if not (obj.get("class") or "").endswith("tracker.PointMass"):
+            continue
+        name_p = _trk_property(obj, "name")
+        frames = _trk_property(obj, "framedata")
+        steps: dict[int, tuple[float, float]] = {}
+        for item in (frames if frames is not None else []):
+            data = item.find("object")
+            key = (item.get("name") or "").strip("[]")
+            if data is None or not key.isdigit():
+                continue
+            x, y = _trk_number(data, "x"), _trk_number(data, "y")
+            if x is not None and y is not None:
+                steps[int(key)] = (x, y)
+        masses[(name_p.text or "") if name_p is not None else ""] = steps
+    return masses
+
+
+def read_trk(path: str | Path, *, names: Mapping[str, str] | None = None,
+             fps: float | None = None) -> Tracks:
+    """Read a Tracker project file (see the module notes). ``fps`` gives the capture rate;
+    without it the rate comes from the clip's frame duration in the file (right only if it
+    was set to the capture rate in Tracker). Rows run from the first frame in which all four
+    joints are marked, every ``stepsize`` frames of the clip."""
+    import xml.etree.ElementTree as ET
+
+    path = Path(path)
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise TrackingError(f"tracks {path}: not a readable Tracker project ({exc})") from None
+    if "TrackerPanel" not in (root.get("class") or ""):
+        raise TrackingError(f"tracks {path}: not a Tracker project (no TrackerPanel)")
+    masses = trk_point_masses(root)
+    if not masses:
+        raise TrackingError(f"tracks {path}: the project has no point masses")
+    names = _resolve(names, list(masses), path)
+    clip = next((o for o in root.iter("object")
+                 if (o.get("class") or "").endswith("media.core.VideoClip")), None)
+    control = next((o for o in root.iter("object")
+                    if (o.get("class") or "").endswith("ClipControl")), None)
+    start = int(_trk_number(clip, "startframe", 0))
+    step = max(int(_trk_number(clip, "stepsize", 1)), 1)
+    marked = [set(masses[names[j]]) for j in col.JOINTS]
+    common = sorted(set.intersection(*marked))
+    if not common:
+        raise TrackingError(f"tracks {path}: no frame in which all four joints are marked")
+    first, last = common[0], max(max(m) for m in marked)
+    if fps is None:
+        delta_ms = _trk_number(control, "delta_t") or _trk_number(
+            next((o for o in root.iter("object") if _trk_property(o, "delta_t") is not None
+                  ), None), "delta_t")
+        if not delta_ms or delta_ms <= 0:
+            raise TrackingError(f"tracks {path}: the project gives no frame duration; pass the "
+                                "capture rate (--fps)")
+        fps = 1000.0 / delta_ms
+    frames = list(range(first, last + 1, step))
+    xy = {j: np.array([masses[names[j]].get(f, (math.nan, math.nan)) for f in frames], float)
+          for j in col.JOINTS}
+    return _finish(path, xy, float(fps) / step, "trk",
+                   {"first_frame_number": first, "clip_start_frame": start,
+                    "frame_step": step})
+
+
+def read_pixel_csv(path: str | Path, *, fps: float | None = None) -> Tracks:
+    """Read pixel positions from CSV: this program's long ``tracks.csv`` (``frame, t_s,
+    marker, x_px, y_px``) or one row per frame with ``B_x_px, B_y_px, …`` (see the module
+    notes). The rate comes from ``t_s`` unless ``fps`` is given."""
+    path = Path(path)
+    try:
+        table = pd.read_csv(path)
+    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        raise TrackingError(f"tracks {path}: cannot be read as CSV ({exc})") from None
+    if {col.MARKER, col.X_PX, col.Y_PX, col.FRAME} <= set(table.columns):
+        wide = table.pivot_table(index=col.FRAME, columns=col.MARKER,
+                                 values=[col.X_PX, col.Y_PX], aggfunc="first", dropna=False)
+        missing = [j for j in col.JOINTS if (col.X_PX, j) not in wide.columns]
+        if missing:
+            raise TrackingError(f"tracks {path}: no rows for marker {missing[0]} (the file has "
+                                f"{', '.join(map(str, sorted(set(table[col.MARKER]))))})")
+        frames = wide.index.to_numpy()
+        xy = {j: np.stack([wide[(col.X_PX, j)].to_numpy(float),
+                           wide[(col.Y_PX, j)].to_numpy(float)], axis=1) for j in col.JOINTS}
+        times = table.groupby(col.FRAME)[col.T].first().to_numpy(float) \
+            if col.T in table.columns else None
+    else:
+        need = [f"{j}_{a}_px" for j in col.JOINTS for a in "xy"]
+        absent = [c for c in need if c not in table.columns]
+        if absent:
+            raise TrackingError(f"tracks {path}: expected the columns frame, marker, x_px, y_px "
+                                f"(long) or {', '.join(need[:2])} … (wide); {absent[0]} is "
+                                "missing")
+        frames = table[col.FRAME].to_numpy() if col.FRAME in table.columns else \
+            np.arange(len(table))
+        xy = {j: table[[f"{j}_x_px", f"{j}_y_px"]].to_numpy(float) for j in col.JOINTS}
+        times = table[col.T].to_numpy(float) if col.T in table.columns else None
+    if len(frames) > 1 and np.any(np.diff(frames) != 1):
+        raise TrackingError(f"tracks {path}: the frames must run on one by one (a missing "
+                            "frame is a row of empty positions)")
+    if fps is None:
+        dt = np.diff(times) if times is not None else np.array([])
+        if not len(dt) or not np.all(dt > 0):
+            raise TrackingError(f"tracks {path}: no t_s column to give the frame rate; pass "
+                                "--fps")
+        fps = 1.0 / float(np.median(dt))
+    return _finish(path, xy, float(fps), "csv",
+                   {"first_frame_number": int(frames[0]) if len(frames) else 0})
+
+
+FORMATS = ("tracker", "trk", "dltdv8", "dltdv7", "csv")
+"""The ``--format`` of ``--tracks``: a Tracker export table, a Tracker project, DLTdv8 and
+DLTdv7 ``xypts.csv`` (told apart only by this, never guessed), a CSV of pixel positions."""
+
+
+def read_tracks(path: str | Path, *, fmt: str, names: Mapping[str, str] | None = None,
+                fps: float | None = None, height: int | None = None) -> Tracks:
+    """Read imported tracks in one of :data:`FORMATS`."""
+    path = Path(path)
+    if not path.is_file():
+        raise TrackingError(f"tracks {path}: file not found")
+    if fmt == "tracker":
+        return read_tracker_table(path, names=names, fps=fps)
+    if fmt == "trk":
+        return read_trk(path, names=names, fps=fps)
+    if fmt in ("dltdv8", "dltdv7"):
+        if fps is None:
+            raise TrackingError(f"tracks {path}: a DLTdv file holds no frame rate; pass the "
+                                "capture rate (--fps)")
+        return read_dltdv_xypts(path, fps=fps, names=names, height=height,
+                                origin="upper-left" if fmt == "dltdv8" else "lower-left")
+    if fmt == "csv":
+        if names:
+            raise TrackingError(f"tracks {path}: a CSV of pixel positions names its markers "
+                                "B, A, D, F (no --names)")
+        return read_pixel_csv(path, fps=fps)
+    raise TrackingError(f"tracks {path}: unknown format {fmt!r} (one of {', '.join(FORMATS)})")

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -134,3 +136,175 @@ def test_dltdv_xypts(tmp_path, truth, origin):
         parse_names("Q=body")
     with pytest.raises(TrackingError, match="no <name>_cam2_X"):
         read_dltdv_xypts(path, fps=1000.0, names=names, camera=2)
+
+
+REAL_TRACKER = Path(__file__).resolve().parents[2] / "shared" / "real" / "tracker"
+
+
+def trk_text(points: dict[str, dict[int, tuple[float, float]]], *, delta_t_ms: float,
+             start: int = 0, step: int = 1) -> str:
+    """A Tracker project as Tracker saves it (the layout of the real files in
+    shared/real/tracker: a TrackerPanel; its VideoClip's startframe and stepsize; the clip
+    control's delta_t in ms; each PointMass's framedata array, one entry "[n]" per marked
+    video frame n with the image position x, y in pixels)."""
+    masses = []
+    for name, steps in points.items():
+        items = "".join(
+            f'<property name="[{n}]" type="object"><object class="org.opensourcephysics.'
+            f'cabrillo.tracker.PointMass$FrameData"><property name="x" type="double">{float(x)!r}'
+            f'</property><property name="y" type="double">{float(y)!r}</property></object>'
+            f'</property>\n' for n, (x, y) in sorted(steps.items()))
+        masses.append(
+            '<property name="item" type="object"><object class="org.opensourcephysics.'
+            f'cabrillo.tracker.PointMass"><property name="mass" type="double">1.0</property>'
+            f'<property name="name" type="string">{name}</property><property name='
+            '"framedata" type="array" class="[Lorg.opensourcephysics.cabrillo.tracker.'
+            f'PointMass$FrameData;">\n{items}</property></object></property>\n')
+    return (
+        '<?xml version="1.0" encoding="UTF-8"?>\n<object class="org.opensourcephysics.'
+        'cabrillo.tracker.TrackerPanel">\n<property name="videoclip" type="object"><object '
+        'class="org.opensourcephysics.media.core.VideoClip"><property name="startframe" '
+        f'type="int">{start}</property><property name="stepsize" type="int">{step}</property>'
+        '</object></property>\n<property name="clipcontrol" type="object"><object class="org.'
+        'opensourcephysics.media.core.StepperClipControl"><property name="rate" type="double">'
+        f'1.0</property><property name="delta_t" type="double">{delta_t_ms!r}</property>'
+        '</object></property>\n<property name="tracks" type="collection" class="java.util.'
+        f'ArrayList">\n{"".join(masses)}</property>\n</object>\n')
+
+
+def test_tracker_projects_give_the_marked_pixels_and_the_clip_timing(tmp_path, truth):
+    """A .trk in Tracker's layout: every marked image position back (pixels, y down, no
+    conversion), rows from the first frame with all four joints, every stepsize frames, the
+    rate from delta_t unless --fps gives the capture rate; a joint marked later than the
+    others starts a gap."""
+    from pipeline.importers import read_trk
+
+    points = {name: {int(r["frame"]) + 7: (r[f"{j}_x_px"], r[f"{j}_y_px"])
+                     for _, r in truth.iterrows()} for j, name in NAMES.items()}
+    del points["mass C"][7 + 20]                                    # D unmarked in one frame
+    path = tmp_path / "trial.trk"
+    path.write_text(trk_text(points, delta_t_ms=1.0, start=3))
+    tracks = read_trk(path, names=NAMES)
+    assert tracks.n_frames == 60 and tracks.fps == pytest.approx(1000.0)
+    assert tracks.video["first_frame_number"] == 7
+    pos = tracks.positions()
+    np.testing.assert_allclose(pos[:, 0, 0], truth["B_x_px"], atol=1e-12)
+    np.testing.assert_allclose(pos[:, 3, 1], truth["F_y_px"], atol=1e-12)
+    assert np.isnan(pos[20, 2]).all() and ("D", 20, 20, "missing in the file") in tracks.gaps
+    assert read_trk(path, names=NAMES, fps=4000.0).fps == 4000.0
+    path.write_text(trk_text(points, delta_t_ms=1.0, step=2))
+    assert read_trk(path, names=NAMES).fps == pytest.approx(500.0)     # every other frame
+    with pytest.raises(TrackingError, match=r"no point called 'knee'.*mass A, mass B"):
+        read_trk(path, names={**NAMES, "A": "knee"})
+    (tmp_path / "junk.trk").write_text("<html/>")
+    with pytest.raises(TrackingError, match="junk.trk: not a Tracker project"):
+        read_trk(tmp_path / "junk.trk")
+
+
+@pytest.mark.skipif(not REAL_TRACKER.is_dir(), reason="shared/real/tracker/ is not here")
+def test_real_tracker_projects_are_read():
+    """Tracker's own example projects: every point mass with its marks (image pixels, as in
+    the XML: cup 3's first mark in CupsClips is (203.92, 35.04), falling to y 151 by frame 8),
+    its tape measures and axes passed over; the clip timing 99 ms per frame."""
+    import xml.etree.ElementTree as ET
+
+    from pipeline.importers import read_trk, trk_point_masses
+
+    cups = trk_point_masses(ET.parse(REAL_TRACKER / "CupsClips_CupsClips.trk").getroot())
+    assert set(cups) == {"cup 3", "cup 7"}
+    assert cups["cup 3"][0] == (203.92075078206466, 35.03649635036496)
+    assert cups["cup 3"][8] == (204.17101147028154, 151.15745568300315)
+    assert sorted(cups["cup 3"]) == list(range(9))
+    car = trk_point_masses(ET.parse(REAL_TRACKER / "car.trk").getroot())
+    protractor = trk_point_masses(ET.parse(REAL_TRACKER / "protractor2ab.trk").getroot())
+    assert "masa A" in car and len(car["masa A"]) > 10
+    assert {"mass A", "mass B"} <= set(protractor)
+    with pytest.raises(TrackingError, match=r"no point called 'B'.*cup 3, cup 7"):
+        read_trk(REAL_TRACKER / "CupsClips_CupsClips.trk")
+    # the two cups as B, A, D, F (B the higher one): read on Tracker's clock
+    names = {"B": "cup 7", "A": "cup 3", "D": "cup 3", "F": "cup 3"}
+    first = min(set(cups["cup 3"]) & set(cups["cup 7"]))
+    if cups["cup 7"][first][1] > cups["cup 3"][first][1]:
+        names = {"B": "cup 3", "A": "cup 7", "D": "cup 7", "F": "cup 7"}
+    tracks = read_trk(REAL_TRACKER / "CupsClips_CupsClips.trk", names=names)
+    assert tracks.fps == pytest.approx(1000.0 / 99.0)
+    assert tuple(tracks.positions()[0, 0]) == cups[names["B"]][first]
+
+
+@pytest.fixture(scope="module")
+def analysed_video(samples, tmp_path_factory):
+    """The demonstrator clip analysed from its video: its summary and its tracks."""
+    import json
+
+    from pipeline.cli import main
+
+    out = tmp_path_factory.mktemp("video")
+    assert main([str(samples / "demonstrator.mp4"), "--out", str(out)]) == 0
+    folder = out / "demonstrator"
+    return json.loads((folder / "summary.json").read_text()), \
+        pd.read_csv(folder / "tracks.csv")
+
+
+def _exports(tracks: pd.DataFrame, folder: Path) -> dict[str, tuple[Path, list[str]]]:
+    """The video's tracks written in each importer's layout: path and the options it needs."""
+    wide = tracks.pivot(index="frame", columns="marker", values=["x_px", "y_px"])
+    frames = wide.index.to_numpy()
+    xy = {j: (wide[("x_px", j)].to_numpy(), wide[("y_px", j)].to_numpy()) for j in "BADF"}
+    out = {}
+    # Tracker's export: shared t, then x, y per mass; its default coordinates (origin at the
+    # image centre, y up, pixels)
+    lines = ["#multi:", "\t" + "\t".join(f"{n}\t" for n in NAMES.values()).rstrip("\t"),
+             "t\t" + "\t".join(["x", "y"] * 4)]
+    for i, f in enumerate(frames):
+        cells = [f"{f / 1000:.4f}"]
+        for j in "BADF":
+            x, y = xy[j][0][i] - 200.0, 240.0 - xy[j][1][i]
+            cells += ["", ""] if np.isnan(x) else [f"{x:.6f}", f"{y:.6f}"]
+        lines.append("\t".join(cells))
+    (folder / "export.txt").write_text("\n".join(lines) + "\n")
+    names = ",".join(f"{j}={n}" for j, n in NAMES.items())
+    out["tracker"] = (folder / "export.txt", ["--names", names])
+    points = {NAMES[j]: {int(f): (xy[j][0][i], xy[j][1][i]) for i, f in enumerate(frames)
+                         if np.isfinite(xy[j][0][i])} for j in "BADF"}
+    (folder / "project.trk").write_text(trk_text(points, delta_t_ms=1.0))
+    out["trk"] = (folder / "project.trk", ["--names", names])
+    cols8 = {f"{n}_cam1_{a}": xy[j][k] for j, n in zip("BADF", ("body", "kL", "kR", "foot"))
+             for k, a in enumerate("XY")}
+    pd.DataFrame(cols8).to_csv(folder / "dltdv8xypts.csv", index=False, na_rep="NaN")
+    out["dltdv8"] = (folder / "dltdv8xypts.csv",
+                     ["--fps", "1000", "--names", "B=body,A=kL,D=kR,F=foot"])
+    cols7 = {f"pt{k + 1}_cam1_{a}": (xy[j][0] if a == "X" else 480 - xy[j][1])
+             for k, j in enumerate("BADF") for a in "XY"}
+    pd.DataFrame(cols7).to_csv(folder / "dltdv7xypts.csv", index=False, na_rep="NaN")
+    out["dltdv7"] = (folder / "dltdv7xypts.csv",
+                     ["--fps", "1000", "--height", "480", "--names", "B=pt1,A=pt2,D=pt3,F=pt4"])
+    tracks.to_csv(folder / "long.csv", index=False)
+    out["csv"] = (folder / "long.csv", [])
+    return out
+
+
+@pytest.mark.parametrize("fmt", ["tracker", "trk", "dltdv8", "dltdv7", "csv"])
+def test_a_trial_from_its_exported_tracks_measures_as_from_its_video(analysed_video, tmp_path,
+                                                                     fmt, capsys):
+    """The same trial from its video and from its tracks exported in each tool's layout
+    (`analyse --tracks FILE --format …`, with the exposure the video showed): the take-off
+    values agree within their sds."""
+    import json
+
+    from pipeline.cli import main
+
+    video, tracks = analysed_video
+    path, options = _exports(tracks, tmp_path)[fmt]
+    out = tmp_path / "out"
+    args = ["--tracks", str(path), "--format", fmt, "--out", str(out), "--exposure-ms",
+            f"{video['tracking']['exposure_s'] * 1e3:.6f}", *options]
+    assert main(args) == 0, capsys.readouterr().err
+    s = json.loads((out / path.stem / "summary.json").read_text())
+    assert (out / path.stem / "report.html").is_file()
+    a, b = video["takeoff"], s["takeoff"]
+    assert abs(a["time_s"] - b["time_s"]) <= a["time_sd_s"]
+    for key, sd in (("knee_angle_deg", "knee_angle_sd_deg"),
+                    ("com_vertical_velocity_mps", "com_vertical_velocity_sd_mps")):
+        assert abs(a[key] - b[key]) <= a[sd], key
+    assert abs(video["efficiency"] - s["efficiency"]) <= video["efficiency_sd"]
+    assert abs(video["release_time_s"] - s["release_time_s"]) <= video["release_sd_s"]

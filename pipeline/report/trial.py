@@ -262,7 +262,7 @@ def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = Non
     origin = (0, 0)
     if not frames:
         frames, origin = strip_from_crops(result), result.tracks.crop_origin
-    if not frames:   # no crops kept: read those frames again
+    if not frames and not result.tracks.video.get("imported"):   # read those frames again
         frames, origin = read_frames(result.video, strip_frames(result),
                                      fps=result.kinematics.fps, backend=backend,
                                      offset=offset), (0, 0)
@@ -481,11 +481,18 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
     trk = s["tracking"]
     quality = [
         ("video", html.escape(f"{video['path']}: {video['frames']} frames, "
-                              f"{video['width']}×{video['height']}, {video['fps']:g} fps "
-                              f"(container {video['container_fps']})")),
-        ("markers", f"{trk['markers']}, {trk['marker_diameter_px']:.1f} px; noise σ "
-                    f"{trk['noise_sigma']:.2f}; exposure {trk['exposure_s'] * 1e3:.2f} ms "
-                    "(from the blur)"),
+                              + (f"{video['width']}×{video['height']}, " if video['width']
+                                 else "")
+                              + f"{video['fps']:g} fps"
+                              + (f" (container {video['container_fps']})"
+                                 if video['container_fps'] else ""))),
+        ("markers", (f"digitised by another tool ({html.escape(str(video['reader']))})"
+                     if trk["markers"] == "imported" else
+                     f"{trk['markers']}, {trk['marker_diameter_px']:.1f} px; noise σ "
+                     f"{trk['noise_sigma']:.2f}")
+         + (f"; exposure {trk['exposure_s'] * 1e3:.2f} ms ({trk['exposure_source']})"
+            if trk["exposure_source"] != "none" else "; no exposure given (frames taken as "
+            "instants)")),
         ("gaps", html.escape(_gaps_text(trk["gaps"]))),
         ("scale", f"{cal['scale_m_per_px'] * 1e3:.4f} mm/px ± "
                   f"{100 * cal['scale_sd_rel']:.3f} % from {html.escape(cal['scale_source'])}; "
