@@ -67,7 +67,9 @@ class ManifestError(PipelineError):
 
 @dataclass(frozen=True)
 class Trial:
-    """One video to analyse, with what it needs; paths are absolute."""
+    """One trial to analyse, with what it needs; paths are absolute. ``video`` is the trial's
+    input: a video, or, with ``tracks_format``, a file of tracks digitised by another tool
+    (:func:`pipeline.analysis.analyse_tracks`; ``names`` gives its joints' names)."""
 
     video: Path
     name: str                      # output folder name (default: the video's stem)
@@ -75,6 +77,8 @@ class Trial:
     camera: Path | None = None
     fps: float | None = None
     labels: tuple[tuple[str, str], ...] = ()
+    tracks_format: str | None = None
+    names: str | None = None
 
     @property
     def label_text(self) -> str:
@@ -144,7 +148,8 @@ def trials_from_videos(videos: Iterable[Path], *, robot: Path | None = None,
     return trials
 
 
-_TRIAL_KEYS = {"video", "name", "robot", "camera", "fps", "label", "labels"}
+_TRIAL_KEYS = {"video", "tracks", "format", "names", "name", "robot", "camera", "fps", "label",
+               "labels"}
 
 
 def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
@@ -153,8 +158,20 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
         raise ManifestError(f"{where}: unknown key {sorted(unknown)[0]!r} (known: "
                             f"{', '.join(sorted(_TRIAL_KEYS))})")
     merged = {**defaults, **{k: v for k, v in entry.items() if v not in (None, "")}}
-    if not merged.get("video"):
-        raise ManifestError(f"{where}: missing key 'video'")
+    if not merged.get("video") and not merged.get("tracks"):
+        raise ManifestError(f"{where}: missing key 'video' (or 'tracks': a file of tracks "
+                            "digitised by another tool, with 'format')")
+    if merged.get("video") and merged.get("tracks"):
+        raise ManifestError(f"{where}: give either 'video' or 'tracks', not both")
+    fmt = merged.get("format")
+    if merged.get("tracks"):
+        from .importers import FORMATS
+
+        if fmt not in FORMATS:
+            raise ManifestError(f"{where}: 'tracks' needs 'format', one of "
+                                f"{', '.join(FORMATS)} (got {fmt!r})")
+    elif fmt or merged.get("names"):
+        raise ManifestError(f"{where}: 'format' and 'names' describe 'tracks', not a video")
 
     def path(key):
         value = merged.get(key)
@@ -182,12 +199,17 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
     if not isinstance(extra, dict):
         raise ManifestError(f"{where}: 'labels' must be a table of names and values")
     labels += [(str(k), str(v)) for k, v in extra.items()]
-    video = path("video")
+    video = path("video") or path("tracks")
     name = str(merged.get("name") or video.stem)
     if not name or "/" in name or "\\" in name or "\0" in name or name.startswith("."):
         raise ManifestError(f"{where}: 'name' must be a plain folder name, got {name!r}")
+    names = merged.get("names")
+    if names is not None and not isinstance(names, str):
+        raise ManifestError(f"{where}: 'names' must be text like \"B=body,A=knee L,...\", "
+                            f"got {names!r}")
     return Trial(video, name, robot=path("robot"), camera=path("camera"), fps=fps,
-                 labels=tuple(labels))
+                 labels=tuple(labels), tracks_format=fmt if merged.get("tracks") else None,
+                 names=names)
 
 
 def _csv_rows(text: str, path: Path) -> list[tuple[int, dict[str, str]]]:
@@ -237,9 +259,14 @@ def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Tri
         video = "t02.mp4"
         robot = "robots/payload.toml"
         name = "t02-payload"       # output folder (default: the video's stem)
+        [[trial]]
+        tracks = "t03.trk"         # digitised in Tracker: tracks instead of a video
+        format = "trk"             # tracker, trk, dltdv8, dltdv7 or csv
+        names = "B=body,A=knee L,D=knee R,F=foot"
 
-    CSV: a header row with ``video`` and optionally ``name, robot, camera, fps, label``; any
-    other column is a label. Empty cells take the defaults.
+    CSV: a header row with ``video`` (or ``tracks`` and ``format``) and optionally ``names,
+    name, robot, camera, fps, label``; any other column is a label. Empty cells take the
+    defaults.
 
     ``defaults`` (``robot``, ``camera`` as absolute paths, ``fps``: the command line's) apply
     beneath the manifest's own.
@@ -270,7 +297,7 @@ def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Tri
         defaults = data.get("defaults", {})
         if not isinstance(defaults, dict):
             raise ManifestError(f"manifest {path}: 'defaults' must be a table")
-        bad = set(defaults) - (_TRIAL_KEYS - {"video", "name"})
+        bad = set(defaults) - (_TRIAL_KEYS - {"video", "tracks", "name"})
         if bad:
             raise ManifestError(f"manifest {path}: [defaults]: unknown key {sorted(bad)[0]!r}")
         entries = data.get("trial", [])
@@ -316,6 +343,8 @@ def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
         "robot_sha256": _file_hash(trial.robot or default_robot_path()),
         "camera_sha256": _file_hash(trial.camera) if trial.camera else None,
         "fps": trial.fps,
+        "tracks_format": trial.tracks_format,
+        "names": trial.names,
         "options": dataclasses.asdict(options),
         "program_version": __version__,
     }
@@ -343,8 +372,9 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
     Never raises for a bad trial: the error is in the outcome. Runs on one core (no
     overlapping worker process, single-threaded decoding), as trials run side by side.
     """
-    from .analysis import analyse_video
+    from .analysis import analyse_tracks, analyse_video
     from .calibrate import load_camera
+    from .importers import parse_names
     from .markers import RobotNotFound
     from .output import check_replaceable
     from .report.first_frame import search_picture
@@ -375,12 +405,18 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
             warnings.simplefilter("always")
             spec = load_robot(trial.robot)
             camera = load_camera(trial.camera) if trial.camera else None
-            result = analyse_video(
-                trial.video, spec=spec, camera=camera, fps=trial.fps, backend=options.backend,
-                polarity=options.markers, marker_diameter_px=options.marker_diameter_px,
-                frames=options.frames, overlap=False, decode_threads=1,
-                allow_gaps=options.allow_gaps, roi=options.roi,
-                exposure_s=None if options.exposure_ms is None else options.exposure_ms * 1e-3)
+            exposure_s = None if options.exposure_ms is None else options.exposure_ms * 1e-3
+            if trial.tracks_format:
+                result = analyse_tracks(trial.video, spec=spec, fmt=trial.tracks_format,
+                                        names=parse_names(trial.names), camera=camera,
+                                        fps=trial.fps, exposure_s=exposure_s)
+            else:
+                result = analyse_video(
+                    trial.video, spec=spec, camera=camera, fps=trial.fps,
+                    backend=options.backend, polarity=options.markers,
+                    marker_diameter_px=options.marker_diameter_px, frames=options.frames,
+                    overlap=False, decode_threads=1, allow_gaps=options.allow_gaps,
+                    roi=options.roi, exposure_s=exposure_s)
             images = trial_images(result, backend=options.backend, offset=options.frames[0])
             write_trial(result, out_dir, images=images, name=trial.name,
                         extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})

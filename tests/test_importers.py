@@ -308,3 +308,35 @@ def test_a_trial_from_its_exported_tracks_measures_as_from_its_video(analysed_vi
         assert abs(a[key] - b[key]) <= a[sd], key
     assert abs(video["efficiency"] - s["efficiency"]) <= video["efficiency_sd"]
     assert abs(video["release_time_s"] - s["release_time_s"]) <= video["release_sd_s"]
+
+
+def test_a_manifest_of_digitised_trials(analysed_video, tmp_path, capsys):
+    """Manifest trials may give tracks (with their format and names) instead of a video; a
+    trial that gives both, or tracks without a format, is an error naming it."""
+    import json
+
+    from pipeline.cli import main
+
+    video, tracks = analysed_video
+    exports = _exports(tracks, tmp_path)
+    names = exports["trk"][1][1]
+    (tmp_path / "trials.toml").write_text(
+        '[defaults]\nfps = 1000\n'
+        f'[[trial]]\ntracks = "{exports["csv"][0].name}"\nformat = "csv"\n'
+        f'[[trial]]\ntracks = "{exports["trk"][0].name}"\nformat = "trk"\nnames = "{names}"\n')
+    out = tmp_path / "out"
+    assert main(["--manifest", str(tmp_path / "trials.toml"), "--out", str(out), "--jobs", "1",
+                 "--exposure-ms", f"{video['tracking']['exposure_s'] * 1e3:.6f}"]) == 0
+    table = pd.read_csv(out / "batch_summary.csv")
+    assert list(table["status"]) == ["ok", "ok"]
+    for stem in ("long", "project"):
+        s = json.loads((out / stem / "summary.json").read_text())
+        assert abs(s["takeoff"]["knee_angle_deg"] - video["takeoff"]["knee_angle_deg"]) \
+            <= video["takeoff"]["knee_angle_sd_deg"]
+    capsys.readouterr()
+    (tmp_path / "bad.toml").write_text('[[trial]]\nvideo = "a.mp4"\ntracks = "long.csv"\n')
+    assert main(["--manifest", str(tmp_path / "bad.toml"), "--out", str(out)]) == 1
+    assert "trial 1: give either 'video' or 'tracks', not both" in capsys.readouterr().err
+    (tmp_path / "bad.toml").write_text('[[trial]]\ntracks = "long.csv"\n')
+    assert main(["--manifest", str(tmp_path / "bad.toml"), "--out", str(out)]) == 1
+    assert "'tracks' needs 'format', one of tracker, trk" in capsys.readouterr().err
