@@ -171,6 +171,41 @@ class BoardResult:
     corners: np.ndarray | None = None
 
 
+BOARD_KINDS = ("checkerboard", "circles", "acircles")
+"""Calibration targets: a checkerboard (inner corners), a symmetric and an asymmetric circle
+grid (circle centres, OpenCV's ``findCirclesGrid``)."""
+
+
+def board_points(kind: str, pattern: tuple[int, int], spacing_m: float) -> np.ndarray:
+    """The target's points in its own frame (m), in the order OpenCV finds them: a
+    checkerboard's inner corners and a symmetric grid's centres ``spacing_m`` apart; an
+    asymmetric grid's centres at ``((2j + i mod 2) s/2, i s/2)`` for row i, column j (its
+    rows ``spacing_m / 2`` apart, every other one shifted by that: ``spacing_m`` is the
+    distance between neighbouring centres in a row)."""
+    cols, rows = pattern
+    if kind == "acircles":
+        ii, jj = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+        xy = np.stack([(2 * jj + ii % 2).ravel(), ii.ravel()], axis=1) * (spacing_m / 2)
+    else:
+        gx, gy = np.meshgrid(np.arange(cols), np.arange(rows))
+        xy = np.stack([gx.ravel(), gy.ravel()], axis=1) * spacing_m
+    return np.concatenate([xy, np.zeros((len(xy), 1))], axis=1).astype(np.float32)
+
+
+def find_circle_grid(path: Path, pattern: tuple[int, int], asymmetric: bool
+                     ) -> tuple[BoardResult, tuple[int, int]]:
+    """The centres of a circle grid's circles (dark on light, or light on dark)."""
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise CalibrationError(f"circle grid {path}: not a readable image")
+    flags = cv2.CALIB_CB_ASYMMETRIC_GRID if asymmetric else cv2.CALIB_CB_SYMMETRIC_GRID
+    for view in (img, 255 - img):                 # OpenCV's blob finder wants dark circles
+        found, centres = cv2.findCirclesGrid(view, pattern, flags=flags)
+        if found:
+            return BoardResult(path, True, centres.reshape(-1, 2)), img.shape[::-1]
+    return BoardResult(path, False), img.shape[::-1]
+
+
 def find_board(path: Path, pattern: tuple[int, int]) -> tuple[BoardResult, tuple[int, int]]:
     img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if img is None:
@@ -188,37 +223,44 @@ def find_board(path: Path, pattern: tuple[int, int]) -> tuple[BoardResult, tuple
 
 
 def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
-                     square_m: float, full_distortion: bool = False
+                     square_m: float, full_distortion: bool = False,
+                     kind: str = "checkerboard"
                      ) -> tuple[CameraCalibration, list[BoardResult]]:
-    """Intrinsics and distortion from checkerboard photos (OpenCV).
+    """Intrinsics and distortion from photos of a calibration target (OpenCV).
 
-    ``pattern`` counts inner corners (columns, rows). The radial model (k1, k2) is fitted by
-    default; ``full_distortion`` adds the tangential terms and k3. Raises
-    :class:`CalibrationError` if fewer than five boards are usable or image sizes differ.
+    ``kind`` is one of :data:`BOARD_KINDS`; ``pattern`` counts a checkerboard's inner corners
+    or a grid's circles (columns, rows); ``square_m`` is the square size or the circles'
+    spacing (:func:`board_points`). The radial model (k1, k2) is fitted by default;
+    ``full_distortion`` adds the tangential terms and k3. Raises :class:`CalibrationError` if
+    fewer than five targets are usable or image sizes differ.
     """
+    if kind not in BOARD_KINDS:
+        raise CalibrationError(f"unknown calibration target {kind!r} (one of "
+                               f"{', '.join(BOARD_KINDS)})")
     if square_m <= 0:
         raise CalibrationError(f"square size must be > 0, got {square_m}")
+    target = "checkerboard" if kind == "checkerboard" else "circle grid"
     results, size = [], None
     for p in map(Path, images):
         if not p.exists():
-            raise CalibrationError(f"checkerboard {p}: file not found")
-        res, shape = find_board(p, pattern)
+            raise CalibrationError(f"{target} {p}: file not found")
+        res, shape = find_board(p, pattern) if kind == "checkerboard" else \
+            find_circle_grid(p, pattern, asymmetric=kind == "acircles")
         if size is None:
             size = shape
         elif shape != size:
-            raise CalibrationError(f"checkerboard {p}: size {shape[0]}x{shape[1]} differs "
+            raise CalibrationError(f"{target} {p}: size {shape[0]}x{shape[1]} differs "
                                    f"from {size[0]}x{size[1]}")
         results.append(res)
     used = [r for r in results if r.found]
     if len(used) < MIN_BOARDS:
         missing = ", ".join(r.path.name for r in results if not r.found) or "none"
+        what = {"checkerboard": "checkerboard", "circles": "symmetric circle grid",
+                "acircles": "asymmetric circle grid"}[kind]
         raise CalibrationError(f"only {len(used)} of {len(results)} images show a "
-                               f"{pattern[0]}x{pattern[1]} checkerboard (need {MIN_BOARDS}); "
+                               f"{pattern[0]}x{pattern[1]} {what} (need {MIN_BOARDS}); "
                                f"not found in: {missing}")
-    cols, rows = pattern
-    gx, gy = np.meshgrid(np.arange(cols), np.arange(rows))
-    obj = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1).astype(np.float32)
-    obj *= square_m
+    obj = board_points(kind, pattern, square_m)
     flags = 0 if full_distortion else (cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3)
     rms, K, dist, _, _ = cv2.calibrateCamera(
         [obj] * len(used), [r.corners.astype(np.float32) for r in used], size, None, None,

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import math
@@ -155,6 +156,23 @@ def _pattern(text: str) -> tuple[int, int]:
     if c < 2 or r < 2:
         raise argparse.ArgumentTypeError(f"a pattern needs at least 2x2 inner corners, got {text!r}")
     return c, r
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """A calibration target from ``--pattern``: its kind and its size (columns, rows)."""
+
+    kind: str
+    size: tuple[int, int]
+
+
+def _target(text: str) -> Target:
+    kind, _, size = text.rpartition(":")
+    kind = kind.lower() or "checkerboard"
+    if kind not in ("checkerboard", "circles", "acircles"):
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS, circles:COLSxROWS or "
+                                         f"acircles:COLSxROWS, got {text!r}")
+    return Target(kind, _pattern(size))
 
 
 def _render_parser() -> argparse.ArgumentParser:
@@ -415,13 +433,16 @@ def cmd_track(argv: Sequence[str]) -> int:
 def _calibrate_parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="analyse calibrate",
-        description="Camera intrinsics and lens distortion from checkerboard photos; writes a "
-                    "camera TOML for analyse --camera.")
+        description="Camera intrinsics and lens distortion from photos of a checkerboard or a "
+                    "circle grid; writes a camera TOML for analyse --camera.")
     p.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
-    p.add_argument("--pattern", type=_pattern, required=True, metavar="COLSxROWS",
-                   help="inner corners of the checkerboard, e.g. 9x6")
-    p.add_argument("--square-mm", type=number(0, 1e4, low_open=True), required=True,
-                   help="square size in mm")
+    p.add_argument("--pattern", type=_target, required=True, metavar="[circles:|acircles:]COLSxROWS",
+                   help="a checkerboard's inner corners (9x6), or a symmetric (circles:7x5) or "
+                        "asymmetric (acircles:4x11) circle grid's circles")
+    p.add_argument("--square-mm", type=number(0, 1e4, low_open=True), default=None,
+                   help="checkerboard: square size in mm")
+    p.add_argument("--spacing-mm", type=number(0, 1e4, low_open=True), default=None,
+                   help="circle grid: distance between neighbouring centres in a row, in mm")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="CAMERA.toml")
     p.add_argument("--full-distortion", action="store_true",
                    help="fit k1, k2, p1, p2, k3 (default: radial k1, k2)")
@@ -434,14 +455,18 @@ def _calibrate_parser() -> argparse.ArgumentParser:
 
 
 def cmd_calibrate(argv: Sequence[str]) -> int:
-    import dataclasses
-
     from .calibrate import calibrate_camera
     from .output import staged_files
 
-    args = _calibrate_parser().parse_args(argv)
-    cam, boards = calibrate_camera(args.images, pattern=args.pattern,
-                                   square_m=args.square_mm * 1e-3,
+    parser = _calibrate_parser()
+    args = parser.parse_args(argv)
+    board = args.pattern.kind == "checkerboard"
+    size_mm = args.square_mm if board else args.spacing_mm
+    if size_mm is None or (args.spacing_mm if board else args.square_mm) is not None:
+        parser.error("a checkerboard needs --square-mm" if board else
+                     "a circle grid needs --spacing-mm")
+    cam, boards = calibrate_camera(args.images, pattern=args.pattern.size,
+                                   square_m=size_mm * 1e-3, kind=args.pattern.kind,
                                    full_distortion=args.full_distortion)
     cam = dataclasses.replace(cam, scale_m_per_px=args.scale_m_per_px, roll_deg=args.roll)
     with staged_files(args.output.parent, named=True) as tmp:

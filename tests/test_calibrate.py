@@ -159,3 +159,36 @@ def test_calibrate_command(boards, tmp_path, capsys):
     assert main(["calibrate", *images[:3], "--pattern", "9x6", "--square-mm", "25",
                  "-o", str(out)]) == 1
     assert "need 5" in capsys.readouterr().err and not out.exists()
+
+
+@pytest.mark.parametrize("kind, pattern", [("circles", (7, 5)), ("acircles", (4, 11))])
+def test_circle_grids_recover_the_lens(tmp_path, kind, pattern, capsys):
+    """Symmetric and asymmetric circle grids rendered through a known lens (k1 −0.15, focal
+    800 px): `analyse calibrate --pattern circles:7x5 --spacing-mm 30` recovers k1 within 0.01
+    and the focal length within 0.5 %, as checkerboards do."""
+    from pipeline.render import render_circle_grids
+
+    lens = default_camera(640, 480, k1=-0.15, focal_px=800.0)
+    grids = render_circle_grids(lens, tmp_path / "grids", n_images=8, pattern=pattern,
+                                spacing_m=0.03, asymmetric=kind == "acircles", seed=2)
+    out = tmp_path / "camera.toml"
+    assert main(["calibrate", *map(str, grids.paths), "--pattern",
+                 f"{kind}:{pattern[0]}x{pattern[1]}", "--spacing-mm", "30", "-o",
+                 str(out)]) == 0
+    cam = load_camera(out)
+    assert cam.distortion[0] == pytest.approx(-0.15, abs=0.01)
+    assert cam.matrix[0, 0] == pytest.approx(800.0, rel=0.005)
+    assert cam.matrix[1, 1] == pytest.approx(800.0, rel=0.005)
+    capsys.readouterr()
+    wrong = f"{pattern[0] + 2}x{pattern[1] + 2}"                # more circles than drawn
+    assert main(["calibrate", *map(str, grids.paths), "--pattern", f"{kind}:{wrong}",
+                 "--spacing-mm", "30", "-o", str(tmp_path / "no.toml")]) == 1
+    err = capsys.readouterr().err
+    assert f"only 0 of 8 images show a {wrong}" in err and "circle grid" in err
+    assert not (tmp_path / "no.toml").exists()
+    assert main(["calibrate", *map(str, grids.paths), "--pattern", f"{kind}:7x5",
+                 "--square-mm", "30", "-o", str(out)]) == 2
+    assert "a circle grid needs --spacing-mm" in capsys.readouterr().err
+    assert main(["calibrate", str(grids.paths[0]), "--pattern", "hexagons:3x3",
+                 "--spacing-mm", "30", "-o", str(out)]) == 2
+    assert "acircles:COLSxROWS" in capsys.readouterr().err
