@@ -21,6 +21,8 @@
 3. ``calibration``: from the distorted sample's checkerboards (k1 = -0.15): reprojection RMS,
    the undistorted markers against the distortion-free truth, and the scale and gravity axis
    from the robot's links on the sample clips, with and without the camera file.
+   ``oblique``: cameras pitched 5–8° and yawed 2–4° to the robot's plane: the take-off with
+   the lens calibration alone and with the plane's pose (``calibrate --plane``).
 4. ``tracking``: the tracker on in-memory rendered frames of ``tests/test_tracking.py``
    (640×480, 12 px markers, noise σ = 2): RMS error on static frames, and in the acceleration
    phase and flight with 1 ms exposure against the exposure-averaged truth.
@@ -225,6 +227,42 @@ def calibration() -> None:
               f"({plane.roll_source})")
 
 
+def oblique() -> None:
+    """Cameras not square to the robot's plane (exact perspective, lens k1 −0.1): the take-off
+    with the lens calibration alone and with the plane's pose from one photo of a board lying
+    in the robot's plane, as tests/test_calibrate.py renders them."""
+    import shutil
+    import warnings
+
+    from pipeline.calibrate import plane_pose
+    from pipeline.scenes import oblique_trial
+
+    print("\noblique camera: take-off velocity / knee angle error, largest link-length change "
+          "(warning above 0.3 %)")
+    spec = load_robot()
+    for pitch, yaw in ((5.0, 2.0), (6.0, 3.0), (8.0, -4.0)):
+        tmp = Path(tempfile.mkdtemp())
+        trial = oblique_trial(spec, tmp, pitch_deg=pitch, yaw_deg=yaw)
+        truth = trial.truth
+        cam, _ = calibrate_camera(trial.boards, pattern=(9, 6), square_m=0.025)
+        with_plane = plane_pose(cam, trial.plane_photo, kind="checkerboard", pattern=(9, 6),
+                                square_m=0.025)
+        for label, camera in (("lens only", cam), ("plane photo", with_plane)):
+            with warnings.catch_warnings(record=True) as seen:
+                warnings.simplefilter("always")
+                s = analyse_video(trial.video, spec=spec, camera=camera,
+                                  overlap=False).summary
+            warned = any("--plane" in str(w.message) for w in seen)
+            to, tt = s["takeoff"], truth["takeoff"]
+            change = s["calibration"]["scale_change"]["change"]
+            dv = to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1
+            print(f"  pitch {pitch:+.0f}° yaw {yaw:+.0f}°, {label:11}: velocity "
+                  f"{100 * dv:+.3f} %, "
+                  f"knee angle {to['knee_angle_deg'] - tt['knee_angle_deg']:+.3f}°, links "
+                  f"{100 * change:+.2f} %{', warned' if warned else ''}")
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def tracking() -> None:
     motion = _long_trial()
     print("\ntracking on in-memory rendered frames (640×480, σ = 2): RMS error (px)")
@@ -303,7 +341,8 @@ def fit_recovery(seeds: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sections = {"matrix": None, "external": external, "samples": samples,
-                "render": render_truth, "calibration": calibration, "tracking": tracking,
+                "render": render_truth, "calibration": calibration, "oblique": oblique,
+                "tracking": tracking,
                 "kinematics": None, "fit": None}
     ap.add_argument("--only", nargs="+", choices=sections, default=list(sections),
                     metavar="SECTION", help="the sections to run: " + ", ".join(sections))

@@ -88,7 +88,7 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
     world = plane.to_world(pos)
 
     def measured(fitted: FitResult | None = None, floor_m: float = MARKER_FLOOR_PX
-                 * plane.scale_m_per_px) -> Kinematics:
+                 * plane.metres_per_px) -> Kinematics:
         return measure(world, fps=tracks.fps, spec=spec, static_frames=plane.static_frames,
                        scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s,
                        position_floor_m=floor_m,
@@ -103,7 +103,7 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
     fitted = fit(kin, spec, path=str(video))
     if kin.took_off and fitted.model.took_off:
         end = int(kin.takeoff_frame) + LINK_FLOOR_FLIGHT_FRAMES
-        floor_m = max(MARKER_FLOOR_PX * plane.scale_m_per_px, link_floor_m(world[:end]))
+        floor_m = max(MARKER_FLOOR_PX * plane.metres_per_px, link_floor_m(world[:end]))
         kin = measured(fitted, floor_m)
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks, video)
@@ -113,6 +113,66 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
 LINK_FLOOR_FLIGHT_FRAMES = 30
 """The markers' systematic error is measured from the clip's start to this many frames after
 the take-off (the motion whose values are reported)."""
+
+
+SCALE_CHANGE_FLIGHT_FRAMES = 32
+"""The link lengths are followed from the standing robot through the push to this many frames
+after the take-off (:func:`scale_change`) ..."""
+SCALE_CHANGE_WINDOW = 10
+"""... as means over windows of this many frames."""
+SCALE_CHANGE_WARN = 0.003
+"""A change of the links' measured length by more than this fraction from the standing robot
+to any moment of its push or early flight (and by more than three of its sds) means the camera
+is not square to the robot's plane (or its lens is not calibrated): a warning that names the
+plane photo."""
+
+
+@dataclass(frozen=True)
+class ScaleChange:
+    """The largest change of the links' mean measured length from the standing robot's, over
+    the push and the early flight (a fraction), its sd, and the frame where it is largest."""
+
+    change: float
+    sd: float
+    frame: int
+
+
+def scale_change(world: np.ndarray, static_frames: int, takeoff_frame: float) -> ScaleChange:
+    """The links are rigid: seen square-on (or through the plane's pose) their lengths in
+    metres stay the same whatever the robot's pose and height. A camera looking at the robot's
+    plane askew measures them at a scale that changes along the image and differs along and
+    across the tilt, so they seem to shrink or grow as the robot opens and rises."""
+    lengths = link_lengths(world)
+    ok = np.isfinite(lengths).all(axis=1)
+    mean = np.where(ok, lengths.mean(axis=1), np.nan)
+    stand = mean[:static_frames]
+    stand = stand[np.isfinite(stand)]
+    end = int(math.floor(takeoff_frame)) + SCALE_CHANGE_FLIGHT_FRAMES \
+        if math.isfinite(takeoff_frame) else len(mean)
+    if len(stand) < 3:
+        return ScaleChange(math.nan, math.nan, -1)
+    level = float(stand.mean())
+    steps = np.diff(mean)
+    steps = steps[np.isfinite(steps)]
+    frame_sd = float(np.std(steps) / math.sqrt(2.0)) if len(steps) > 2 else 0.0
+    best = ScaleChange(0.0, 0.0, -1)
+    n = SCALE_CHANGE_WINDOW
+    for k in range(static_frames, min(end, len(mean)) - n + 1, n):
+        window = mean[k:k + n]
+        window = window[np.isfinite(window)]
+        if len(window) < n // 2:
+            continue
+        change = float(window.mean()) / level - 1.0
+        if abs(change) > abs(best.change):
+            sd = math.hypot(frame_sd / math.sqrt(len(window)), frame_sd / math.sqrt(len(stand)))
+            best = ScaleChange(change, sd / level, k + n // 2)
+    return best
+
+
+def _squareness(world: np.ndarray, static_frames: int, kin: Kinematics) -> dict:
+    """The sign of a camera not square to the robot's plane, for ``summary.json``."""
+    sc = scale_change(world, static_frames, kin.takeoff_frame if kin.took_off else math.nan)
+    return {"scale_change": {"change": sc.change, "sd": sc.sd, "frame": sc.frame}}
 
 
 def link_floor_m(world: np.ndarray) -> float:
@@ -357,6 +417,15 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, images, s
                       f"{fitted.takeoff_sd_s * 1e3:.3f} ms: {abs(apart):.1f} sd apart (the "
                       "take-off reported weighs both; does the linkage model describe this "
                       "robot?)", PipelineWarning, stacklevel=2)
+    sc = summary["calibration"]["scale_change"]
+    askew = abs(sc["change"]) > max(SCALE_CHANGE_WARN, 3.0 * sc["sd"])
+    if askew and not (plane.camera is not None and plane.camera.has_plane):
+        warnings.warn(f"{video}: the links measure {100 * sc['change']:+.2f} ± "
+                      f"{100 * sc['sd']:.2f} % longer at frame {sc['frame']} than standing: the "
+                      "camera is not square to the robot's plane (or its lens is not "
+                      "calibrated), so one scale does not hold and the take-off velocity is off "
+                      "with it; give the plane's pose: analyse calibrate ... --plane "
+                      "PHOTO_OF_THE_BOARD_IN_THE_ROBOTS_PLANE", PipelineWarning, stacklevel=2)
     miss = free_fall_miss(kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2)
     if miss > FREE_FALL_WARN:     # a gross miss was an error in measure
         warnings.warn(f"{video}: after the take-off the centre of mass accelerates at "
@@ -500,7 +569,8 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
             "takeoff_knee_angle_deg": None if fit_model is None else fit_model.knee_angle_deg,
             "com_vertical_velocity_mps": None if fit_model is None else fit_model.com_vy_mps,
         },
-        "calibration": plane.as_dict(),
+        "calibration": {**plane.as_dict(), **_squareness(plane.to_world(tracks.positions()),
+                                                         plane.static_frames, kin)},
         "tracking": {
             "markers": "imported" if tracks.video.get("imported") else
             "light" if tracks.polarity > 0 else "dark",

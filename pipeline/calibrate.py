@@ -23,6 +23,7 @@ Camera file (TOML, written by ``analyse calibrate``)::
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -45,7 +46,9 @@ MIN_BOARDS = 5
 
 @dataclass(frozen=True)
 class CameraCalibration:
-    """Intrinsics and distortion of a camera, optionally its marker-plane scale and roll."""
+    """Intrinsics and distortion of a camera, optionally its marker-plane scale and roll, or
+    the marker plane's pose (``plane_rvec``, ``plane_tvec``: a board lying in the plane, in the
+    camera's frame, OpenCV's convention, metres), from a photo of that board."""
 
     width_px: int
     height_px: int
@@ -56,10 +59,33 @@ class CameraCalibration:
     scale_m_per_px: float | None = None
     roll_deg: float | None = None
     source: str = "<memory>"
+    plane_rvec: np.ndarray | None = field(default=None, repr=False)
+    plane_tvec: np.ndarray | None = field(default=None, repr=False)
 
     def undistort(self, uv_px: np.ndarray) -> np.ndarray:
         """Recorded pixels ``(..., 2)`` to ideal pixels (same camera matrix)."""
         return undistort_points(uv_px, self.matrix, self.distortion)
+
+    @property
+    def has_plane(self) -> bool:
+        return self.plane_rvec is not None
+
+    def to_plane(self, uv_px: np.ndarray) -> np.ndarray:
+        """Recorded pixels ``(..., 2)`` to the marker plane (m, in the plane board's frame:
+        x along its rows, y along its columns, i.e. image-like, y down), each pixel's ray
+        through the lens met with the plane."""
+        uv = np.asarray(uv_px, float)
+        ideal = self.undistort(uv)
+        K = self.matrix
+        rays = np.stack([(ideal[..., 0] - K[0, 2]) / K[0, 0],
+                         (ideal[..., 1] - K[1, 2]) / K[1, 1], np.ones(ideal.shape[:-1])],
+                        axis=-1)
+        R, _ = cv2.Rodrigues(np.asarray(self.plane_rvec, float))
+        t = np.asarray(self.plane_tvec, float)
+        n = R[:, 2]
+        s = (n @ t) / (rays @ n)
+        points = rays * s[..., None] - t
+        return np.stack([points @ R[:, 0], points @ R[:, 1]], axis=-1)
 
     def to_toml(self) -> str:
         m = self.matrix
@@ -77,6 +103,13 @@ class CameraCalibration:
             lines.append(f"scale_m_per_px = {float(self.scale_m_per_px)!r}")
         if self.roll_deg is not None:
             lines.append(f"roll_deg = {float(self.roll_deg)!r}")
+        if self.has_plane:
+            lines += ["# the marker plane: a board lying in it, seen from the camera "
+                      "(OpenCV rvec, tvec in m)",
+                      "plane_rotation = [" + ", ".join(f"{float(v)!r}" for v in
+                                                       np.ravel(self.plane_rvec)) + "]",
+                      "plane_translation_m = [" + ", ".join(f"{float(v)!r}" for v in
+                                                            np.ravel(self.plane_tvec)) + "]"]
         return "\n".join(lines) + "\n"
 
 
@@ -123,7 +156,8 @@ def load_camera(path: str | Path) -> CameraCalibration:
     path = Path(path)
     data = read_toml(path, "camera file", CalibrationError)
     known = {"image_width_px", "image_height_px", "camera_matrix", "distortion",
-             "rms_reprojection_px", "boards_used", "scale_m_per_px", "roll_deg"}
+             "rms_reprojection_px", "boards_used", "scale_m_per_px", "roll_deg",
+             "plane_rotation", "plane_translation_m"}
     for key in data:
         if key not in known:
             raise CalibrationError(f"camera file {path}: {key} is not a known key")
@@ -155,10 +189,27 @@ def load_camera(path: str | Path) -> CameraCalibration:
     roll = data.get("roll_deg")
     if roll is not None and not isinstance(roll, (int, float)):
         raise CalibrationError(f"camera file {path}: roll_deg must be a number")
+    pose = [data.get("plane_rotation"), data.get("plane_translation_m")]
+    if (pose[0] is None) != (pose[1] is None):
+        raise CalibrationError(f"camera file {path}: plane_rotation and plane_translation_m "
+                               "come together")
+    if pose[0] is not None:
+        try:
+            pose = [np.asarray(v, dtype=float).ravel() for v in pose]
+        except (TypeError, ValueError):
+            pose = [np.zeros(0), np.zeros(0)]
+        if any(v.shape != (3,) or not np.isfinite(v).all() for v in pose) or pose[1][2] <= 0:
+            raise CalibrationError(f"camera file {path}: plane_rotation and "
+                                   "plane_translation_m must be three numbers each (the plane "
+                                   "in front of the camera)")
+        if scale is not None:
+            raise CalibrationError(f"camera file {path}: scale_m_per_px and the plane's pose "
+                                   "both give the scale; keep one")
     return CameraCalibration(w, h, matrix, dist, float(data.get("rms_reprojection_px", math.nan)),
                              int(data.get("boards_used", 0)),
                              None if scale is None else float(scale),
-                             None if roll is None else float(roll), str(path))
+                             None if roll is None else float(roll), str(path), pose[0],
+                             pose[1])
 
 
 # ------------------------------------------------------------------------------------------
@@ -273,6 +324,34 @@ def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
             results)
 
 
+def plane_pose(camera: CameraCalibration, image: str | Path, *, kind: str,
+               pattern: tuple[int, int], square_m: float) -> CameraCalibration:
+    """``camera`` with the marker plane's pose, from one photo of the target lying flat in
+    the robot's plane of motion (``cv2.solvePnP`` from its points and the lens calibration)."""
+    image = Path(image)
+    if not image.exists():
+        raise CalibrationError(f"plane image {image}: file not found")
+    res, size = find_board(image, pattern) if kind == "checkerboard" else \
+        find_circle_grid(image, pattern, asymmetric=kind == "acircles")
+    if size != (camera.width_px, camera.height_px):
+        raise CalibrationError(f"plane image {image}: size {size[0]}x{size[1]} differs from "
+                               f"the calibration's {camera.width_px}x{camera.height_px}")
+    if not res.found:
+        raise CalibrationError(f"plane image {image}: no {pattern[0]}x{pattern[1]} "
+                               f"{'checkerboard' if kind == 'checkerboard' else 'circle grid'} "
+                               "found")
+    obj = board_points(kind, pattern, square_m)
+    ok, rvec, tvec = cv2.solvePnP(obj, res.corners.astype(np.float64), camera.matrix,
+                                  camera.distortion, flags=cv2.SOLVEPNP_ITERATIVE)
+    if not ok or tvec[2, 0] <= 0:
+        raise CalibrationError(f"plane image {image}: the target's pose cannot be solved")
+    R, _ = cv2.Rodrigues(rvec)
+    if R[2, 2] < 0:      # the target's z towards the camera: turn its y so that x, y run as
+        R = R @ np.diag([1.0, -1.0, -1.0])      # the image's do (not mirrored)
+    return dataclasses.replace(camera, plane_rvec=cv2.Rodrigues(R)[0].ravel(),
+                               plane_tvec=tvec.ravel(), scale_m_per_px=None)
+
+
 # ------------------------------------------------------------------------------------------
 # the marker plane
 # ------------------------------------------------------------------------------------------
@@ -312,19 +391,19 @@ class PlaneCalibration:
     roll_rad: float
     origin_px: np.ndarray            # ideal (undistorted) pixel of the world origin
     camera: CameraCalibration | None
-    scale_source: str                # "camera file" | "link length"
+    scale_source: str                # "camera file" | "link length" | "plane photo"
     roll_source: str                 # "camera file" | "B-F axis" | "image vertical"
     link_length_px: float = math.nan
     link_spread: float = math.nan    # relative sd of the link lengths (static frames)
     axis_check_deg: float = math.nan  # B–F axis against the normal of the A–D line
     static_frames: int = 0
     scale_sd_rel: float = 0.0        # relative sd of the scale (0 when taken as given)
+    metres_per_px: float = math.nan  # one image pixel at the robot, in the plane (m)
 
     def to_world(self, uv_px: np.ndarray) -> np.ndarray:
         """Recorded pixels ``(..., 2)`` to world metres (x right, y up, origin at the foot)."""
-        uv = np.asarray(uv_px, float)
-        ideal = self.camera.undistort(uv) if self.camera is not None else uv
-        d = (ideal - self.origin_px) * self.scale_m_per_px
+        d = (ideal_points(np.asarray(uv_px, float), self.camera) - self.origin_px) \
+            * self.scale_m_per_px
         c, s = math.cos(self.roll_rad), math.sin(self.roll_rad)
         # undo the roll: image up rotated by roll is world up
         x = c * d[..., 0] - s * d[..., 1]
@@ -337,8 +416,17 @@ class PlaneCalibration:
                 "origin_px": [float(v) for v in self.origin_px],
                 "link_length_px": self.link_length_px, "link_spread": self.link_spread,
                 "axis_check_deg": self.axis_check_deg, "static_frames": self.static_frames,
-                "scale_sd_rel": self.scale_sd_rel,
+                "scale_sd_rel": self.scale_sd_rel, "metres_per_px": self.metres_per_px,
                 "camera_file": None if self.camera is None else self.camera.source}
+
+
+def ideal_points(uv_px: np.ndarray, camera: CameraCalibration | None) -> np.ndarray:
+    """Recorded pixels to the image-like frame the plane's scale and roll apply to: the ideal
+    (undistorted) pixels, or, with the plane's pose, metres in the plane (ray–plane
+    intersection: exact for a camera not square to the plane)."""
+    if camera is None:
+        return uv_px
+    return camera.to_plane(uv_px) if camera.has_plane else camera.undistort(uv_px)
 
 
 def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
@@ -378,15 +466,20 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
         n_static = int(static_frames)
     if n_static < 1:
         raise CalibrationError(f"{path}: no static frames before the release")
-    ideal = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
+    ideal = ideal_points(pos[:n_static], camera)
     ref = np.nanmedian(ideal, axis=0)                             # (4, 2)
     if not np.isfinite(ref).all():
         raise CalibrationError(f"{path}: a joint marker is missing in the static frames")
     B, A, D, F = range(4)
+    pixels = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
+    link_px = float(np.nanmean(link_lengths(pixels)))
     per_link = np.nanmean(link_lengths(ideal), axis=0)            # (4,)
-    link_px = float(per_link.mean())
-    spread = float(per_link.std() / link_px)
-    if camera is not None and camera.scale_m_per_px is not None:
+    spread = float(per_link.std() / per_link.mean())
+    local = None                                                  # m per image pixel
+    if camera is not None and camera.has_plane:       # plane metres already
+        scale, scale_src, scale_sd = 1.0, "plane photo", 0.0
+        local = float(per_link.mean()) / link_px
+    elif camera is not None and camera.scale_m_per_px is not None:
         scale, scale_src, scale_sd = camera.scale_m_per_px, "camera file", 0.0
     else:
         scale, scale_src = spec.segment_length_m / link_px, "link length"
@@ -405,7 +498,7 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
     else:
         roll, roll_src = 0.0, "image vertical"
     return PlaneCalibration(scale, roll, ref[F].copy(), camera, scale_src, roll_src, link_px,
-                            spread, check, n_static, scale_sd)
+                            spread, check, n_static, scale_sd, local or scale)
 
 
 def world_positions(positions: np.ndarray, plane: PlaneCalibration) -> dict[str, np.ndarray]:

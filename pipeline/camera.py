@@ -1,11 +1,14 @@
-"""Pinhole camera with OpenCV's radial distortion, looking square-on at the marker plane.
+"""Pinhole camera with OpenCV's radial distortion, looking at the marker plane.
 
 Image frame: pixels, x right, y down, origin at the top-left pixel's centre. World frame (the
 marker plane): metres, x right, y up, origin at the foot's resting ground contact.
 
-A world point maps to the *ideal* (undistorted) image as ``origin + s·R(roll)·(x, −y)`` with
-``s`` px/m, then to the recorded image by OpenCV's model about the principal point:
-``x_n = (u − c_x)/f``, ``r² = x_n² + y_n²``, ``u_d = c_x + f·x_n·(1 + k₁r² + k₂r⁴)``.
+Square-on, a world point maps to the *ideal* (undistorted) image as ``origin + s·R(roll)·(x,
+−y)`` with ``s`` px/m: the plane lies ``f/s`` in front of the camera. A camera turned about its
+centre by ``pitch`` (about the image's x axis, positive: looking down) and ``yaw`` (about its y
+axis, positive: looking right) sees that image through the homography ``K·R·K⁻¹`` — the exact
+perspective of the plane. Then the recorded image follows OpenCV's model about the principal
+point: ``x_n = (u − c_x)/f``, ``r² = x_n² + y_n²``, ``u_d = c_x + f·x_n·(1 + k₁r² + k₂r⁴)``.
 """
 
 from __future__ import annotations
@@ -24,7 +27,9 @@ class Camera:
     """Intrinsics (focal length, principal point, k1, k2) and the marker plane's placement.
 
     ``roll_deg`` is the angle by which the world's up direction appears turned anticlockwise in
-    the image; ``origin_px`` is where the world origin lands in the ideal image.
+    the image; ``origin_px`` is where the world origin lands in the ideal image of the square-on
+    camera; ``pitch_deg`` and ``yaw_deg`` turn the camera about its centre (see the module
+    notes).
     """
 
     width_px: int
@@ -36,6 +41,8 @@ class Camera:
     k1: float = 0.0
     k2: float = 0.0
     roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
 
     def __post_init__(self) -> None:
         if self.width_px <= 0 or self.height_px <= 0:
@@ -74,17 +81,60 @@ class Camera:
         # world up (0, 1) appears at angle `roll` anticlockwise from image up (0, −1)
         return np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])
 
+    @property
+    def tilted(self) -> bool:
+        return self.pitch_deg != 0.0 or self.yaw_deg != 0.0
+
+    @property
+    def turn(self) -> np.ndarray:
+        """The camera's rotation from square-on: points in the square-on camera's frame to its
+        own (``X₁ = R·X₀``)."""
+        p, y = math.radians(self.pitch_deg), math.radians(self.yaw_deg)
+        # looking down moves the view's content up in the image; looking right, left
+        rx = np.array([[1, 0, 0], [0, math.cos(p), -math.sin(p)], [0, math.sin(p), math.cos(p)]])
+        ry = np.array([[math.cos(y), 0, -math.sin(y)], [0, 1, 0], [math.sin(y), 0, math.cos(y)]])
+        return rx @ ry
+
+    def _homography(self) -> np.ndarray:
+        K = self.matrix
+        return K @ self.turn @ np.linalg.inv(K)
+
+    @staticmethod
+    def _apply(H: np.ndarray, uv: np.ndarray) -> np.ndarray:
+        h = np.concatenate([uv, np.ones(uv.shape[:-1] + (1,))], axis=-1) @ H.T
+        return h[..., :2] / h[..., 2:]
+
     def world_to_ideal(self, xy_m: np.ndarray) -> np.ndarray:
         """World points ``(..., 2)`` in metres to ideal (undistorted) pixels."""
         xy = np.asarray(xy_m, dtype=float)
         img = np.stack([xy[..., 0], -xy[..., 1]], axis=-1) @ self._rotation().T
-        return np.asarray(self.origin_px) + self.scale_px_per_m * img
+        square_on = np.asarray(self.origin_px) + self.scale_px_per_m * img
+        return self._apply(self._homography(), square_on) if self.tilted else square_on
 
     def ideal_to_world(self, uv_px: np.ndarray) -> np.ndarray:
         """Ideal pixels ``(..., 2)`` to world metres in the marker plane."""
-        img = (np.asarray(uv_px, dtype=float) - np.asarray(self.origin_px)) / self.scale_px_per_m
+        uv = np.asarray(uv_px, dtype=float)
+        if self.tilted:
+            uv = self._apply(np.linalg.inv(self._homography()), uv)
+        img = (uv - np.asarray(self.origin_px)) / self.scale_px_per_m
         xy = img @ self._rotation()
         return np.stack([xy[..., 0], -xy[..., 1]], axis=-1)
+
+    def plane_pose(self, origin_m: tuple[float, float] = (0.0, 0.0)
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Where a board lying in the marker plane sits in this camera's frame (OpenCV's
+        ``rvec``, ``tvec``, metres): its x axis along world x, its y axis along world −y (the
+        image's down), its origin at the world point ``origin_m``."""
+        cx, cy = self.principal
+        ox, oy = self.origin_px
+        s = self.scale_px_per_m
+        rot = self._rotation()
+        ex = np.r_[rot[:, 0], 0.0]                     # world x in the square-on frame
+        ey = np.r_[rot[:, 1], 0.0]                     # world −y
+        t0 = np.array([(ox - cx) / s, (oy - cy) / s, self.focal_px / s])
+        t0 = t0 + origin_m[0] * ex - origin_m[1] * ey
+        R = self.turn @ np.stack([ex, ey, [0.0, 0.0, 1.0]], axis=1)
+        return cv2.Rodrigues(R)[0].ravel(), self.turn @ t0
 
     def distort(self, uv_px: np.ndarray) -> np.ndarray:
         """Ideal pixels to recorded (distorted) pixels."""
@@ -113,6 +163,7 @@ class Camera:
             "scale_px_per_m": self.scale_px_per_m, "origin_px": list(self.origin_px),
             "focal_px": self.focal_px, "principal_px": list(self.principal),
             "k1": self.k1, "k2": self.k2, "roll_deg": self.roll_deg,
+            "pitch_deg": self.pitch_deg, "yaw_deg": self.yaw_deg,
         }
 
 

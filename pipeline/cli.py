@@ -446,6 +446,11 @@ def _calibrate_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", type=Path, required=True, metavar="CAMERA.toml")
     p.add_argument("--full-distortion", action="store_true",
                    help="fit k1, k2, p1, p2, k3 (default: radial k1, k2)")
+    p.add_argument("--plane", type=Path, default=None, metavar="PLANE_IMAGE",
+                   help="a photo of the target lying flat in the robot's plane of motion, taken "
+                        "with the trials' camera set-up: the camera file then holds the plane's "
+                        "pose, and each tracked point is met with that plane (exact for a "
+                        "camera not square to it)")
     p.add_argument("--scale-m-per-px", type=number(0, 1e3, low_open=True), default=None,
                    help="also record the marker-plane scale (else the robot's link length "
                         "gives it per video)")
@@ -455,7 +460,7 @@ def _calibrate_parser() -> argparse.ArgumentParser:
 
 
 def cmd_calibrate(argv: Sequence[str]) -> int:
-    from .calibrate import calibrate_camera
+    from .calibrate import calibrate_camera, plane_pose
     from .output import staged_files
 
     parser = _calibrate_parser()
@@ -468,7 +473,12 @@ def cmd_calibrate(argv: Sequence[str]) -> int:
     cam, boards = calibrate_camera(args.images, pattern=args.pattern.size,
                                    square_m=size_mm * 1e-3, kind=args.pattern.kind,
                                    full_distortion=args.full_distortion)
+    if args.plane is not None and args.scale_m_per_px is not None:
+        parser.error("--plane gives the scale; leave out --scale-m-per-px")
     cam = dataclasses.replace(cam, scale_m_per_px=args.scale_m_per_px, roll_deg=args.roll)
+    if args.plane is not None:
+        cam = plane_pose(cam, args.plane, kind=args.pattern.kind, pattern=args.pattern.size,
+                         square_m=size_mm * 1e-3)
     with staged_files(args.output.parent, named=True) as tmp:
         (tmp / args.output.name).write_text(cam.to_toml())
     missing = [b.path.name for b in boards if not b.found]
@@ -480,6 +490,13 @@ def cmd_calibrate(argv: Sequence[str]) -> int:
           f"({cam.matrix[0, 2]:.1f}, {cam.matrix[1, 2]:.1f}), k1 {k[0]:.4f}, k2 {k[1]:.4f}")
     if missing:
         print(f"  no board found in: {', '.join(missing)}")
+    if cam.has_plane:
+        import cv2
+        import numpy as np
+
+        normal = cv2.Rodrigues(np.asarray(cam.plane_rvec))[0][:, 2]
+        print(f"  marker plane from {args.plane.name}: {np.linalg.norm(cam.plane_tvec):.3f} m "
+              f"away, {np.degrees(np.arccos(min(abs(normal[2]), 1.0))):.1f}° from square-on")
     print(f"wrote {args.output}")
     return EXIT_OK
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from fractions import Fraction
 from pathlib import Path
 from typing import Iterator
@@ -199,11 +199,17 @@ class Scene:
 
 def default_camera(width_px: int = 640, height_px: int = 480, *, scale_px_per_m: float | None
                    = None, **kw) -> Camera:
-    """A camera framing the robot: foot at the bottom centre, room above for early flight."""
+    """A camera framing the robot: foot at the bottom centre, room above for early flight (also
+    when ``pitch_deg``/``yaw_deg`` turn it: the foot stays where it would be seen square-on).
+    """
     scale = scale_px_per_m if scale_px_per_m is not None else 0.9375 * height_px
     origin = (width_px / 2.0 - 0.5, height_px - 0.085 * height_px)
-    return Camera(width_px, height_px, scale, origin, focal_px=kw.pop("focal_px", 1.25 * width_px),
-                  **kw)
+    camera = Camera(width_px, height_px, scale, origin,
+                    focal_px=kw.pop("focal_px", 1.25 * width_px), **kw)
+    if camera.tilted:        # the square-on origin the turned camera sees at `origin`
+        square_on = Camera._apply(np.linalg.inv(camera._homography()), np.asarray(origin))
+        camera = replace(camera, origin_px=tuple(float(v) for v in square_on))
+    return camera
 
 
 # ------------------------------------------------------------------------------------------
@@ -798,12 +804,15 @@ def _board_poses(n: int, rng: np.random.Generator, camera: Camera, size_m: tuple
 
 def render_checkerboards(camera: Camera, out_dir: str | Path, *, n_images: int = 12,
                          pattern: tuple[int, int] = (9, 6), square_m: float = 0.025,
-                         noise_sigma: float = 2.0, seed: int = 0, prefix: str = "board"
+                         noise_sigma: float = 2.0, seed: int = 0, prefix: str = "board",
+                         poses: list[tuple[np.ndarray, np.ndarray]] | None = None
                          ) -> CheckerboardSet:
     """Render checkerboard photos through ``camera`` (distortion included), exactly per pixel.
 
     ``pattern`` is the number of inner corners (columns, rows). Each pixel is traced back through
-    the lens onto the board plane and 4×4 sub-sampled. Returns the files and exact corners.
+    the lens onto the board plane and 4×4 sub-sampled. The boards lie in random poses, or in
+    ``poses`` (``rvec, tvec`` of the board's outer corner, e.g. :meth:`Camera.plane_pose`: a
+    board lying in the marker plane). Returns the files and exact corners.
     """
     cols, rows = pattern
     size = ((cols + 1) * square_m, (rows + 1) * square_m)
@@ -822,7 +831,7 @@ def render_checkerboards(camera: Camera, out_dir: str | Path, *, n_images: int =
 
     return _render_boards(camera, Path(out_dir), n_images=n_images, size_m=size, obj=obj,
                           paint=paint, pattern=pattern, spacing_m=square_m, kind="checkerboard",
-                          noise_sigma=noise_sigma, seed=seed, prefix=prefix)
+                          noise_sigma=noise_sigma, seed=seed, prefix=prefix, poses=poses)
 
 
 CIRCLE_RADIUS = 0.3
@@ -876,7 +885,7 @@ def render_circle_grids(camera: Camera, out_dir: str | Path, *, n_images: int = 
 
 def _render_boards(camera: Camera, out_dir: Path, *, n_images: int, size_m, obj, paint,
                    pattern, spacing_m: float, kind: str, noise_sigma: float, seed: int,
-                   prefix: str) -> CheckerboardSet:
+                   prefix: str, poses=None) -> CheckerboardSet:
     """Boards of ``size_m`` in random poses: each pixel traced back through the lens onto the
     board plane, painted by ``paint(bx, by)`` (board-frame metres), 4×4 sub-sampled, with
     noise; ``obj``, the board points whose projections are the truth."""
@@ -893,7 +902,8 @@ def _render_boards(camera: Camera, out_dir: Path, *, n_images: int, size_m, obj,
     rays = np.stack([(ideal[:, 0] - cx) / camera.focal_px, (ideal[:, 1] - cy) / camera.focal_px,
                      np.ones(len(ideal))], axis=1)
     paths, image_points, rvecs, tvecs = [], [], [], []
-    for k, (rvec, tvec) in enumerate(_board_poses(n_images, rng, camera, size_m)):
+    chosen = _board_poses(n_images, rng, camera, size_m) if poses is None else poses
+    for k, (rvec, tvec) in enumerate(chosen):
         R, _ = cv2.Rodrigues(rvec)
         n = R[:, 2]
         s = (n @ tvec) / (rays @ n)                  # ray parameter hitting the plane

@@ -27,7 +27,8 @@ from .camera import Camera
 from .render import Scene, Sensor, render_trial
 from .robot import RobotSpec, load_robot
 
-__all__ = ["SceneCase", "scene_matrix", "KINDS", "CaseErrors", "TakeoffErrors", "evaluate"]
+__all__ = ["SceneCase", "scene_matrix", "KINDS", "CaseErrors", "TakeoffErrors", "evaluate",
+           "ObliqueTrial", "oblique_trial"]
 
 KINDS = (
     "backed markers",
@@ -294,3 +295,33 @@ def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
                       float(np.nanmax(seen)) if np.isfinite(seen).any() else nan, swapped,
                       s["release_frame"] - truth["release_frame"], s["release_sd_s"] * fps,
                       takeoff, s["takeoff"] is None)
+
+
+@dataclass(frozen=True)
+class ObliqueTrial:
+    """A trial filmed by a camera not square to the robot's plane: the clip and its truth,
+    checkerboard photos for the lens, and one photo of a board lying in the robot's plane."""
+
+    video: Path
+    truth: dict
+    boards: list[Path]
+    plane_photo: Path
+
+
+def oblique_trial(spec: RobotSpec, folder: str | Path, *, pitch_deg: float, yaw_deg: float
+                  ) -> ObliqueTrial:
+    """Render :class:`ObliqueTrial` into ``folder``: 640×480 at 600 px/m, focal length 800 px,
+    lens k1 −0.1, the camera turned by ``pitch_deg`` (down) and ``yaw_deg`` (exact
+    perspective), 1 ms exposure; 10 boards (9×6, 25 mm); the plane photo's board over the
+    robot's standing region."""
+    from .render import default_camera, render_checkerboards
+
+    folder = Path(folder)
+    lens = default_camera(640, 480, scale_px_per_m=600.0, focal_px=800.0, k1=-0.1,
+                          pitch_deg=pitch_deg, yaw_deg=yaw_deg)
+    truth = render_trial(spec, folder / "trial.mkv", camera=lens,
+                         sensor=Sensor(exposure_s=1e-3), seed=7)
+    boards = render_checkerboards(lens, folder / "boards", n_images=10, seed=8)
+    plane = render_checkerboards(lens, folder / "plane", n_images=1, seed=9, prefix="plane",
+                                 poses=[lens.plane_pose((-0.14, 0.23))])
+    return ObliqueTrial(folder / "trial.mkv", truth, boards.paths, plane.paths[0])

@@ -192,3 +192,35 @@ def test_circle_grids_recover_the_lens(tmp_path, kind, pattern, capsys):
     assert main(["calibrate", str(grids.paths[0]), "--pattern", "hexagons:3x3",
                  "--spacing-mm", "30", "-o", str(out)]) == 2
     assert "acircles:COLSxROWS" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("pitch, yaw", [(6.0, 3.0), (8.0, -4.0)])
+def test_a_camera_not_square_to_the_robots_plane(demonstrator, tmp_path, capsys, pitch, yaw):
+    """A camera looking down at the robot by 6–8° and turned 3–4° (rendered with exact
+    perspective, lens k1 −0.1): with the plane's pose from one photo of a board lying in the
+    robot's plane (`calibrate --plane`), the take-off velocity is within 0.3 % of the truth;
+    with the lens calibration alone it is not, and the analysis warns that the links measure
+    longer in flight, naming the plane photo."""
+    from pipeline.scenes import oblique_trial
+
+    trial = oblique_trial(demonstrator, tmp_path, pitch_deg=pitch, yaw_deg=yaw)
+    truth = trial.truth
+    common = ["calibrate", *map(str, trial.boards), "--pattern", "9x6", "--square-mm", "25"]
+    assert main([*common, "-o", str(tmp_path / "lens.toml")]) == 0
+    assert main([*common, "--plane", str(trial.plane_photo), "-o",
+                 str(tmp_path / "plane.toml")]) == 0
+    assert "marker plane from plane_00.png" in capsys.readouterr().out
+    assert load_camera(tmp_path / "plane.toml").has_plane
+    v_true = truth["takeoff"]["com_vertical_velocity_mps"]
+    velocity = {}
+    for name in ("lens", "plane"):
+        out = tmp_path / f"out-{name}"
+        assert main([str(tmp_path / "trial.mkv"), "--camera", str(tmp_path / f"{name}.toml"),
+                     "--out", str(out)]) == 0
+        s = json.loads((out / "trial" / "summary.json").read_text())
+        velocity[name] = s["takeoff"]["com_vertical_velocity_mps"] / v_true - 1
+        err = capsys.readouterr().err
+        assert ("--plane" in err) == (name == "lens"), err
+        assert (s["calibration"]["scale_source"] == "plane photo") == (name == "plane")
+    assert abs(velocity["plane"]) <= 0.003
+    assert abs(velocity["lens"]) > 0.003         # the premise: one scale is not enough

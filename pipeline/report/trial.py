@@ -494,8 +494,12 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
             if trk["exposure_source"] != "none" else "; no exposure given (frames taken as "
             "instants)")),
         ("gaps", html.escape(_gaps_text(trk["gaps"]))),
-        ("scale", f"{cal['scale_m_per_px'] * 1e3:.4f} mm/px ± "
-                  f"{100 * cal['scale_sd_rel']:.3f} % from {html.escape(cal['scale_source'])}; "
+        ("scale", (f"{cal['metres_per_px'] * 1e3:.4f} mm per pixel at the robot, each point "
+                   "met with the marker plane (plane photo); "
+                   if cal["scale_source"] == "plane photo" else
+                   f"{cal['scale_m_per_px'] * 1e3:.4f} mm/px ± "
+                   f"{100 * cal['scale_sd_rel']:.3f} % from {html.escape(cal['scale_source'])}; ")
+         + 
                   f"link spread {100 * cal['link_spread']:.3f} %"),
         ("gravity axis", f"roll {cal['roll_deg']:.2f}° from {html.escape(cal['roll_source'])} "
                          f"(A–D check {cal['axis_check_deg']:+.2f}°)"),
