@@ -21,6 +21,8 @@
 3. ``calibration``: from the distorted sample's checkerboards (k1 = -0.15): reprojection RMS,
    the undistorted markers against the distortion-free truth, and the scale and gravity axis
    from the robot's links on the sample clips, with and without the camera file.
+   ``windows``: the checkerboard corners' error by the refinement window's size, on rendered
+   blurred boards and on OpenCV's real photos (``pipeline.calibrate.CORNER_WINDOW``).
    ``oblique``: cameras pitched 5–8° and yawed 2–4° to the robot's plane: the take-off with
    the lens calibration alone and with the plane's pose (``calibrate --plane``).
 4. ``tracking``: the tracker on in-memory rendered frames of ``tests/test_tracking.py``
@@ -48,6 +50,7 @@ import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
 
@@ -61,7 +64,7 @@ from pipeline.analysis import analyse_video  # noqa: E402
 from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
 from pipeline.fit import fit  # noqa: E402
 from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor,  # noqa: E402
-                             default_camera, trial_motion)
+                             default_camera, render_checkerboards, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402
 from pipeline.scenes import KINDS, evaluate, scene_matrix  # noqa: E402
 from pipeline.tracking import track  # noqa: E402
@@ -227,6 +230,55 @@ def calibration() -> None:
               f"({plane.roll_source})")
 
 
+def corner_windows() -> None:
+    """Checkerboard corners by the window's half-size, as a fraction of the distance to the
+    nearest neighbouring corner (``pipeline.calibrate.CORNER_WINDOW``): the corners' RMS error
+    on rendered boards (k1 −0.2, 640×480) blurred and JPEG-compressed, and the calibration of
+    OpenCV's real photos (``../shared/real/opencv_left/``) against the published one."""
+    import tempfile
+
+    from pipeline import calibrate
+
+    tmp = Path(tempfile.mkdtemp())
+    boards = render_checkerboards(default_camera(640, 480, k1=-0.2), tmp, n_images=12, seed=3)
+    fractions = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45)
+    default = calibrate.CORNER_WINDOW
+    print("\ncorner windows (half-size / nearest corner's distance): corner RMS error (px) on "
+          "rendered boards")
+    for blur, quality in ((0.0, None), (0.8, 90), (1.5, 80), (2.5, 75)):
+        row = []
+        for f in fractions:
+            calibrate.CORNER_WINDOW = f
+            errors = []
+            for path, truth in zip(boards.paths, boards.image_points):
+                img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+                if blur:
+                    img = cv2.GaussianBlur(img, (0, 0), blur)
+                if quality:
+                    img = cv2.imdecode(cv2.imencode(".jpg", img,
+                                                    [cv2.IMWRITE_JPEG_QUALITY, quality])[1], 0)
+                cv2.imwrite(str(tmp / "view.png"), img)
+                res, _ = calibrate.find_board(tmp / "view.png", (9, 6))
+                if res.found:
+                    c = res.corners
+                    if np.linalg.norm(c[0] - truth[0]) > np.linalg.norm(c[-1] - truth[0]):
+                        c = c[::-1]                    # the board found the other way round
+                    errors.append(c - truth)
+            e = np.concatenate(errors)
+            row.append(f"{f}: {np.sqrt(np.mean(e ** 2)):.3f}")
+        print(f"  blur {blur} px, JPEG {quality or '-'}: " + "  ".join(row))
+    real = sorted((ROOT.parent / "shared" / "real" / "opencv_left").glob("left*.jpg"))
+    if real:
+        print("  OpenCV's real photos (published fx 535.92, cx 342.28, cy 235.57):")
+        for f in fractions:
+            calibrate.CORNER_WINDOW = f
+            cam, _ = calibrate.calibrate_camera(real, pattern=(9, 6), square_m=0.025)
+            K = cam.matrix
+            print(f"    {f}: RMS {cam.rms_reprojection_px:.3f} px, fx {K[0, 0]:.2f}, fy "
+                  f"{K[1, 1]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
+    calibrate.CORNER_WINDOW = default
+
+
 def oblique() -> None:
     """Cameras not square to the robot's plane (exact perspective, lens k1 −0.1): the take-off
     with the lens calibration alone and with the plane's pose from one photo of a board lying
@@ -341,7 +393,8 @@ def fit_recovery(seeds: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sections = {"matrix": None, "external": external, "samples": samples,
-                "render": render_truth, "calibration": calibration, "oblique": oblique,
+                "render": render_truth, "calibration": calibration,
+                "windows": corner_windows, "oblique": oblique,
                 "tracking": tracking,
                 "kinematics": None, "fit": None}
     ap.add_argument("--only", nargs="+", choices=sections, default=list(sections),

@@ -217,9 +217,41 @@ def load_camera(path: str | Path) -> CameraCalibration:
 # ------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class BoardResult:
+    """One calibration photo: whether the target was found, its points (px) and, once
+    calibrated, the view's RMS reprojection error (px)."""
+
     path: Path
     found: bool
     corners: np.ndarray | None = None
+    rms_px: float = math.nan
+    dropped: bool = False           # left out by ``drop_worst``
+
+
+CORNER_WINDOW = 0.25
+"""Each checkerboard corner is refined (``cv2.cornerSubPix``) in a window whose half-size is
+this fraction of the distance to its nearest neighbouring corner: it holds the corner's own
+four edges and, however foreshortened the board, none of the neighbouring corners. On
+OpenCV's real photos of boards at a slant, 0.15–0.35 give the same calibration (RMS 0.18–0.20
+px) and 0.4 already reaches the neighbours (RMS 0.39, 0.45: 1.6 px); on rendered boards,
+blurred and JPEG-compressed, larger windows are better by at most 0.015 px
+(``benchmarks/accuracy.py --only windows``)."""
+OUTLIER_VIEW = 3.0
+"""A view whose RMS reprojection error exceeds this many times the median view's is named."""
+
+
+def corner_spacing(corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
+    """Each corner's distance (px) to its nearest neighbour along the board's rows and
+    columns."""
+    cols, rows = pattern
+    g = np.asarray(corners, float).reshape(rows, cols, 2)
+    d = np.full((rows, cols), np.inf)
+    along = np.linalg.norm(np.diff(g, axis=1), axis=2)
+    across = np.linalg.norm(np.diff(g, axis=0), axis=2)
+    d[:, :-1] = np.minimum(d[:, :-1], along)
+    d[:, 1:] = np.minimum(d[:, 1:], along)
+    d[:-1, :] = np.minimum(d[:-1, :], across)
+    d[1:, :] = np.minimum(d[1:, :], across)
+    return d.ravel()
 
 
 BOARD_KINDS = ("checkerboard", "circles", "acircles")
@@ -265,25 +297,30 @@ def find_board(path: Path, pattern: tuple[int, int]) -> tuple[BoardResult, tuple
     found, corners = cv2.findChessboardCorners(img, pattern, flags=flags)
     if not found:
         return BoardResult(path, False), img.shape[::-1]
-    # a window of most of a square's size, but at least 5 px
-    span = np.linalg.norm(corners[0, 0] - corners[1, 0])
-    win = int(np.clip(round(span * 0.4), 5, 15))
+    corners = np.asarray(corners, np.float32).reshape(-1, 2)     # (N, 2) or (N, 1, 2)
+    half = np.maximum(np.rint(CORNER_WINDOW * corner_spacing(corners, pattern)), 2).astype(int)
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-5)
-    corners = cv2.cornerSubPix(img, corners, (win, win), (-1, -1), crit)
-    return BoardResult(path, True, corners.reshape(-1, 2)), img.shape[::-1]
+    refined = corners.copy()
+    for w in np.unique(half):                   # the corners of one window size together
+        sel = half == w
+        refined[sel] = cv2.cornerSubPix(img, corners[sel].reshape(-1, 1, 2).copy(),
+                                        (int(w), int(w)), (-1, -1), crit).reshape(-1, 2)
+    return BoardResult(path, True, refined), img.shape[::-1]
 
 
 def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
                      square_m: float, full_distortion: bool = False,
-                     kind: str = "checkerboard"
+                     kind: str = "checkerboard", drop_worst: int = 0
                      ) -> tuple[CameraCalibration, list[BoardResult]]:
     """Intrinsics and distortion from photos of a calibration target (OpenCV).
 
     ``kind`` is one of :data:`BOARD_KINDS`; ``pattern`` counts a checkerboard's inner corners
     or a grid's circles (columns, rows); ``square_m`` is the square size or the circles'
     spacing (:func:`board_points`). The radial model (k1, k2) is fitted by default;
-    ``full_distortion`` adds the tangential terms and k3. Raises :class:`CalibrationError` if
-    fewer than five targets are usable or image sizes differ.
+    ``full_distortion`` adds the tangential terms and k3. Each view's RMS reprojection error
+    is in its :class:`BoardResult`; ``drop_worst`` leaves out that many of the worst views and
+    calibrates again (their results keep their error, ``found`` stays true). Raises
+    :class:`CalibrationError` if fewer than five targets are usable or image sizes differ.
     """
     if kind not in BOARD_KINDS:
         raise CalibrationError(f"unknown calibration target {kind!r} (one of "
@@ -313,15 +350,47 @@ def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
                                f"not found in: {missing}")
     obj = board_points(kind, pattern, square_m)
     flags = 0 if full_distortion else (cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3)
-    rms, K, dist, _, _ = cv2.calibrateCamera(
-        [obj] * len(used), [r.corners.astype(np.float32) for r in used], size, None, None,
-        flags=flags)
+
+    def solve(views):
+        rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(
+            [obj] * len(views), [r.corners.astype(np.float32) for r in views], size, None,
+            None, flags=flags)
+        errors = {}
+        for r, rv, tv in zip(views, rvecs, tvecs):
+            proj, _ = cv2.projectPoints(obj, rv, tv, K, dist)
+            errors[r.path] = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - r.corners)
+                                                          ** 2, axis=1))))
+        return float(rms), K, dist, errors
+
+    rms, K, dist, errors = solve(used)
+    if drop_worst:
+        if len(used) - drop_worst < MIN_BOARDS:
+            raise CalibrationError(f"--drop-worst {drop_worst} would leave "
+                                   f"{len(used) - drop_worst} of {len(used)} targets (need "
+                                   f"{MIN_BOARDS})")
+        keep = sorted(used, key=lambda r: errors[r.path])[:len(used) - drop_worst]
+        rms, K, dist, kept = solve(keep)
+        errors.update(kept)
+        used = keep
     problem = _implausible(K, dist.ravel(), *size)
     if problem:
-        raise CalibrationError(f"calibration from {len(used)} checkerboard images: {problem} "
-                               "(boards too few, too alike or too small in the view)")
-    return (CameraCalibration(size[0], size[1], K, dist.ravel(), float(rms), len(used)),
-            results)
+        raise CalibrationError(f"calibration from {len(used)} {target} images: {problem} "
+                               "(targets too few, too alike or too small in the view)")
+    kept = {r.path for r in used}
+    results = [dataclasses.replace(r, rms_px=errors.get(r.path, math.nan),
+                                   dropped=r.found and r.path not in kept) for r in results]
+    return (CameraCalibration(size[0], size[1], K, dist.ravel(), rms, len(used)), results)
+
+
+def outlier_views(results: Sequence[BoardResult]) -> list[BoardResult]:
+    """The views whose RMS reprojection error exceeds :data:`OUTLIER_VIEW` times the median
+    view's, worst first."""
+    rms = [r.rms_px for r in results if math.isfinite(r.rms_px)]
+    if len(rms) < 3:
+        return []
+    limit = OUTLIER_VIEW * float(np.median(rms))
+    return sorted((r for r in results if math.isfinite(r.rms_px) and r.rms_px > limit),
+                  key=lambda r: -r.rms_px)
 
 
 def plane_pose(camera: CameraCalibration, image: str | Path, *, kind: str,

@@ -446,6 +446,9 @@ def _calibrate_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", type=Path, required=True, metavar="CAMERA.toml")
     p.add_argument("--full-distortion", action="store_true",
                    help="fit k1, k2, p1, p2, k3 (default: radial k1, k2)")
+    p.add_argument("--drop-worst", type=number(0, 1000, integer=True), default=0, metavar="N",
+                   help="leave out the N views with the largest reprojection error and "
+                        "calibrate again")
     p.add_argument("--plane", type=Path, default=None, metavar="PLANE_IMAGE",
                    help="a photo of the target lying flat in the robot's plane of motion, taken "
                         "with the trials' camera set-up: the camera file then holds the plane's "
@@ -460,7 +463,9 @@ def _calibrate_parser() -> argparse.ArgumentParser:
 
 
 def cmd_calibrate(argv: Sequence[str]) -> int:
-    from .calibrate import calibrate_camera, plane_pose
+    import numpy as np
+
+    from .calibrate import calibrate_camera, outlier_views, plane_pose
     from .output import staged_files
 
     parser = _calibrate_parser()
@@ -472,7 +477,8 @@ def cmd_calibrate(argv: Sequence[str]) -> int:
                      "a circle grid needs --spacing-mm")
     cam, boards = calibrate_camera(args.images, pattern=args.pattern.size,
                                    square_m=size_mm * 1e-3, kind=args.pattern.kind,
-                                   full_distortion=args.full_distortion)
+                                   full_distortion=args.full_distortion,
+                                   drop_worst=int(args.drop_worst))
     if args.plane is not None and args.scale_m_per_px is not None:
         parser.error("--plane gives the scale; leave out --scale-m-per-px")
     cam = dataclasses.replace(cam, scale_m_per_px=args.scale_m_per_px, roll_deg=args.roll)
@@ -490,9 +496,18 @@ def cmd_calibrate(argv: Sequence[str]) -> int:
           f"({cam.matrix[0, 2]:.1f}, {cam.matrix[1, 2]:.1f}), k1 {k[0]:.4f}, k2 {k[1]:.4f}")
     if missing:
         print(f"  no board found in: {', '.join(missing)}")
+    views = [b for b in boards if b.found and not b.dropped]
+    worst = max(views, key=lambda b: b.rms_px)
+    print(f"  worst view {worst.path.name}: {worst.rms_px:.3f} px (median "
+          f"{np.median([b.rms_px for b in views]):.3f} px)")
+    far = outlier_views(boards)
+    if far and not args.drop_worst:
+        print(f"  far above the rest: {', '.join(f'{b.path.name} {b.rms_px:.2f} px' for b in far)}"
+              f" (--drop-worst {len(far)} leaves them out)")
+    if args.drop_worst:
+        print(f"  left out: {', '.join(b.path.name for b in boards if b.dropped)}")
     if cam.has_plane:
         import cv2
-        import numpy as np
 
         normal = cv2.Rodrigues(np.asarray(cam.plane_rvec))[0][:, 2]
         print(f"  marker plane from {args.plane.name}: {np.linalg.norm(cam.plane_tvec):.3f} m "

@@ -1,6 +1,7 @@
 import json
 import math
 import shutil
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -224,3 +225,75 @@ def test_a_camera_not_square_to_the_robots_plane(demonstrator, tmp_path, capsys,
         assert (s["calibration"]["scale_source"] == "plane photo") == (name == "plane")
     assert abs(velocity["plane"]) <= 0.003
     assert abs(velocity["lens"]) > 0.003         # the premise: one scale is not enough
+
+
+REAL_LEFT = Path(__file__).resolve().parents[2] / "shared" / "real" / "opencv_left"
+PUBLISHED = {"fx": 535.92, "fy": 535.92, "cx": 342.28, "cy": 235.57}     # left_intrinsics.yml
+
+
+@pytest.fixture(scope="module")
+def real_left():
+    if not REAL_LEFT.is_dir():
+        pytest.skip("shared/real/opencv_left/ is not here")
+    return sorted(REAL_LEFT.glob("left*.jpg"))
+
+
+def test_real_checkerboard_photos(real_left, tmp_path, capsys):
+    """OpenCV's own photos (13 boards, 9x6, 25 mm): every board found, RMS ≤ 0.45 px, the
+    worst view named with its error."""
+    assert main(["calibrate", *map(str, real_left), "--pattern", "9x6", "--square-mm", "25",
+                 "-o", str(tmp_path / "left.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "from 13 of 13 images" in out and "worst view left" in out
+    cam = load_camera(tmp_path / "left.toml")
+    assert cam.boards_used == 13 and cam.rms_reprojection_px <= 0.45
+
+
+@pytest.mark.xfail(strict=True, reason="per-corner windows (a quarter of the nearest corner's "
+                   "distance) give fx 533.0, fy 533.2 (-0.5 %) and cy 233.5 (2.1 px off) "
+                   "against OpenCV's published 535.92 / 235.57, which its own recipe (fixed "
+                   "11-px half windows, RMS 0.41 px) reaches; the small windows' RMS is 0.19")
+def test_real_checkerboard_photos_match_the_published_calibration(real_left):
+    cam, _ = calibrate_camera(real_left, pattern=(9, 6), square_m=0.025)
+    K = cam.matrix
+    assert K[0, 0] == pytest.approx(PUBLISHED["fx"], rel=0.005)
+    assert K[1, 1] == pytest.approx(PUBLISHED["fy"], rel=0.005)
+    assert abs(K[0, 2] - PUBLISHED["cx"]) <= 2.0 and abs(K[1, 2] - PUBLISHED["cy"]) <= 2.0
+
+
+def test_corner_windows_do_not_depend_on_the_corner_array_shape(real_left, monkeypatch):
+    """OpenCV returns the corners as (N, 1, 2) or, in newer versions, (N, 2): the windows come
+    from the board's own square size either way, so the corners are the same."""
+    from pipeline import calibrate
+
+    first, _ = calibrate.find_board(real_left[0], (9, 6))
+    found = cv2.findChessboardCorners
+
+    def flat(*args, **kw):
+        ok, corners = found(*args, **kw)
+        return ok, None if corners is None else corners.reshape(-1, 2)
+
+    monkeypatch.setattr(calibrate.cv2, "findChessboardCorners", flat)
+    second, _ = calibrate.find_board(real_left[0], (9, 6))
+    np.testing.assert_array_equal(first.corners, second.corners)
+
+
+def test_a_view_far_off_the_rest_is_named_and_can_be_left_out(tmp_path, capsys):
+    """Ten boards through one lens and one through another: that view's error is far above
+    the rest, named with --drop-worst as the remedy, and --drop-worst 1 recovers the lens."""
+    from pipeline.render import render_checkerboards
+
+    lens = default_camera(640, 480, k1=-0.15, focal_px=800.0)
+    good = render_checkerboards(lens, tmp_path / "b", n_images=10, seed=4).paths
+    odd = render_checkerboards(default_camera(640, 480, k1=0.2, focal_px=760.0), tmp_path / "o",
+                               n_images=1, seed=5, prefix="odd").paths
+    args = ["calibrate", *map(str, good + odd), "--pattern", "9x6", "--square-mm", "25", "-o",
+            str(tmp_path / "c.toml")]
+    assert main(args) == 0
+    assert "far above the rest: odd_00.png" in capsys.readouterr().out
+    assert main(args + ["--drop-worst", "1"]) == 0
+    assert "left out: odd_00.png" in capsys.readouterr().out
+    cam = load_camera(tmp_path / "c.toml")
+    assert cam.boards_used == 10 and cam.distortion[0] == pytest.approx(-0.15, abs=0.01)
+    assert main(args + ["--drop-worst", "7"]) == 1
+    assert "would leave 4 of 11 targets" in capsys.readouterr().err
