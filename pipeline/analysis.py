@@ -169,6 +169,13 @@ def scale_change(world: np.ndarray, static_frames: int, takeoff_frame: float) ->
     return best
 
 
+def askew(scale_change_: dict) -> bool:
+    """Whether a ``calibration.scale_change`` shows a camera not square to the robot's plane
+    (:data:`SCALE_CHANGE_WARN`)."""
+    change, sd = scale_change_["change"], scale_change_["sd"]
+    return math.isfinite(change) and abs(change) > max(SCALE_CHANGE_WARN, 3.0 * sd)
+
+
 def _squareness(world: np.ndarray, static_frames: int, kin: Kinematics) -> dict:
     """The sign of a camera not square to the robot's plane, for ``summary.json``."""
     sc = scale_change(world, static_frames, kin.takeoff_frame if kin.took_off else math.nan)
@@ -418,8 +425,7 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, images, s
                       "take-off reported weighs both; does the linkage model describe this "
                       "robot?)", PipelineWarning, stacklevel=2)
     sc = summary["calibration"]["scale_change"]
-    askew = abs(sc["change"]) > max(SCALE_CHANGE_WARN, 3.0 * sc["sd"])
-    if askew and not (plane.camera is not None and plane.camera.has_plane):
+    if askew(sc) and not (plane.camera is not None and plane.camera.has_plane):
         warnings.warn(f"{video}: the links measure {100 * sc['change']:+.2f} ± "
                       f"{100 * sc['sd']:.2f} % longer at frame {sc['frame']} than standing: the "
                       "camera is not square to the robot's plane (or its lens is not "

@@ -8,6 +8,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import math
 import json
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from .. import columns as col
-from ..analysis import TrialResult
+from ..analysis import TrialResult, askew
 from ..output import staged_dir
 from ..video import open_video, to_8bit
 from . import plus_minus
@@ -224,6 +225,20 @@ def strip_from_crops(result: TrialResult) -> dict[int, np.ndarray] | None:
         if abs(j - i) <= 2:
             chosen[j] = crops[j]
     return chosen if len(chosen) >= 3 else None
+
+
+def _scale_change_text(cal: dict) -> str:
+    """The links' largest length change from the standing robot, and what it means."""
+    sc = cal["scale_change"]
+    if not math.isfinite(sc["change"]):
+        return "not measured (too few frames)"
+    text = (f"the links' length changes by at most {100 * sc['change']:+.2f} ± "
+            f"{100 * sc['sd']:.2f} % from the standing robot (frame {sc['frame']})")
+    if askew(sc) and cal["scale_source"] != "plane photo":
+        text += (": <strong>the camera is not square to the robot's plane</strong> (or its lens"
+                 " is not calibrated), so one scale does not hold; calibrate with --plane and "
+                 "a photo of the board lying in the robot's plane")
+    return text
 
 
 def strip_frames(result: TrialResult, n: int = 6) -> list[int]:
@@ -501,6 +516,7 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
                    f"{100 * cal['scale_sd_rel']:.3f} % from {html.escape(cal['scale_source'])}; ")
          + 
                   f"link spread {100 * cal['link_spread']:.3f} %"),
+        ("scale over the clip", _scale_change_text(cal)),
         ("gravity axis", f"roll {cal['roll_deg']:.2f}° from {html.escape(cal['roll_source'])} "
                          f"(A–D check {cal['axis_check_deg']:+.2f}°)"),
         ("knee difference", f"{s['quality']['knee_difference_deg']:.3f}° (mean |θ_A − θ_D|)"),
