@@ -17,6 +17,8 @@ from pathlib import Path
 from typing import Iterator
 
 import numpy as np
+import pyMRAW
+from pims.cine import Cine
 
 from .errors import VideoError
 from .video import VideoSource
@@ -91,12 +93,6 @@ class MrawVideo(VideoSource):
 
     def __init__(self, path: Path, fps: float | None = None) -> None:
         super().__init__(path, fps)
-        try:
-            import pyMRAW
-        except ImportError:
-            raise VideoError(f"video {path}: reading Photron MRAW needs pyMRAW: pip install "
-                             "'pyMRAW>=0.32'") from None
-        self._pymraw = pyMRAW
         header = _header_of(path)
         try:
             cih = pyMRAW.get_cih(str(header))
@@ -160,7 +156,7 @@ class MrawVideo(VideoSource):
             chunk = np.array(data)            # this frame's bytes only
             if self.bits_per_pixel == 12:      # two pixels in three bytes
                 chunk.flags.writeable = False  # (the decoder's compiled signature)
-                yield self._pymraw.nb_read_uint12(chunk).reshape(h, w)
+                yield pyMRAW.nb_read_uint12(chunk).reshape(h, w)
             else:
                 yield chunk.reshape(h, w)
 
@@ -184,11 +180,6 @@ class CineVideo(VideoSource):
 
     def __init__(self, path: Path, fps: float | None = None) -> None:
         super().__init__(path, fps)
-        try:
-            from pims.cine import Cine
-        except ImportError:
-            raise VideoError(f"video {path}: reading Phantom .cine needs pims: pip install "
-                             "'pims>=0.6'") from None
         try:
             cine = Cine(str(path))
         except Exception as exc:       # struct.error, KeyError, TypeError from a bad file

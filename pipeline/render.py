@@ -635,53 +635,44 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
 
 
 class _PyAVWriter:
-    """H.264 (libx264) through PyAV at a constant quality (CRF): small files, and at a low CRF
-    the small motions that marker timing depends on survive the compression."""
+    """Frames through PyAV: ``codec`` with the stream's ``pix_fmt`` and ``options``, each
+    frame handed over as ``frame_format``."""
 
-    def __init__(self, path: Path, fps: float, width: int, height: int, colour: bool,
-                 crf: int, preset: str) -> None:
+    def __init__(self, path: Path, fps: float, width: int, height: int, *, codec: str,
+                 pix_fmt: str, frame_format: str, options: dict | None = None) -> None:
         import av
 
         self._av = av
         self.container = av.open(str(path), "w")
-        self.stream = self.container.add_stream("libx264", rate=Fraction(fps).limit_denominator(
+        self.stream = self.container.add_stream(codec, rate=Fraction(fps).limit_denominator(
             1000))
         self.stream.width, self.stream.height = width, height
-        self.stream.pix_fmt = "yuv420p"
-        # "grain" keeps fine detail: without it the first sub-pixel steps of a marker that
-        # starts to move are dropped as noise
-        # a rendered trial must be the same file every time: one thread, and no rate-control
-        # lookahead (with it, libx264 here gives a different bitstream now and then from the
-        # same frames)
-        self.stream.options = {"crf": str(crf), "preset": preset, "tune": "grain",
-                               "threads": "1", "x264-params": "rc-lookahead=0:mbtree=0"}
-        self.format = "bgr24" if colour else "gray"
+        self.stream.pix_fmt = pix_fmt
+        if options:
+            self.stream.options = options
+        self.format = frame_format
 
-    def write(self, frame: np.ndarray) -> None:
-        vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format=self.format)
-        for packet in self.stream.encode(vf):
-            self.container.mux(packet)
+    @classmethod
+    def h264(cls, path: Path, fps: float, width: int, height: int, colour: bool, crf: int,
+             preset: str) -> "_PyAVWriter":
+        """H.264 (libx264) at a constant quality (CRF): small files, and at a low CRF the small
+        motions that marker timing depends on survive the compression. "grain" keeps fine
+        detail (without it the first sub-pixel steps of a marker that starts to move are
+        dropped as noise); one thread and no rate-control lookahead make a rendered trial the
+        same file every time (with it, libx264 here gives a different bitstream now and then
+        from the same frames)."""
+        return cls(path, fps, width, height, codec="libx264", pix_fmt="yuv420p",
+                   frame_format="bgr24" if colour else "gray",
+                   options={"crf": str(crf), "preset": preset, "tune": "grain", "threads": "1",
+                            "x264-params": "rc-lookahead=0:mbtree=0"})
 
-    def release(self) -> None:
-        for packet in self.stream.encode():
-            self.container.mux(packet)
-        self.container.close()
-
-
-class _DeepFFV1Writer:
-    """Lossless FFV1 through PyAV at 9–16 bits (``gray{bits}le``): what the PyAV reader
-    delivers back exactly."""
-
-    def __init__(self, path: Path, fps: float, width: int, height: int, bits: int) -> None:
-        import av
-
-        self._av = av
-        self.container = av.open(str(path), "w")
-        self.stream = self.container.add_stream("ffv1", rate=Fraction(fps).limit_denominator(
-            1000))
-        self.stream.width, self.stream.height = width, height
-        self.format = f"gray{bits}le" if bits < 16 else "gray16le"
-        self.stream.pix_fmt = self.format
+    @classmethod
+    def deep_ffv1(cls, path: Path, fps: float, width: int, height: int, bits: int
+                  ) -> "_PyAVWriter":
+        """Lossless FFV1 at 9–16 bits (``gray{bits}le``): what the PyAV reader delivers back
+        exactly."""
+        fmt = f"gray{bits}le" if bits < 16 else "gray16le"
+        return cls(path, fps, width, height, codec="ffv1", pix_fmt=fmt, frame_format=fmt)
 
     def write(self, frame: np.ndarray) -> None:
         vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format=self.format)
@@ -742,10 +733,10 @@ def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: 
     codec = _codec(suffix, codec)
     size = (sensor.written_fps, camera.width_px, camera.height_px, sensor.colour)
     if sensor.bit_depth > 8:
-        writer = _DeepFFV1Writer(target, sensor.written_fps, camera.width_px, camera.height_px,
-                                 sensor.bit_depth)
+        writer = _PyAVWriter.deep_ffv1(target, sensor.written_fps, camera.width_px,
+                                       camera.height_px, sensor.bit_depth)
     elif codec == "x264":
-        writer = _PyAVWriter(target, *size, crf, preset)
+        writer = _PyAVWriter.h264(target, *size, crf, preset)
     else:
         writer = _OpenCVWriter(target, codec, *size)
     try:

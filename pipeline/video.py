@@ -395,7 +395,7 @@ class PyAVVideo(VideoSource):
                             plane = frame.planes[0]
                             yield np.frombuffer(plane, np.uint8).reshape(
                                 h, plane.line_size)[:, :w]
-                        elif DEEP_FORMAT.fullmatch(frame.format.name):
+                        elif self.bit_depth > 8:        # a deep format (DEEP_FORMAT)
                             plane = frame.planes[0]
                             yield np.frombuffer(plane, "<u2").reshape(
                                 h, plane.line_size // 2)[:, :w]
