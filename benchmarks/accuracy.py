@@ -7,7 +7,8 @@
    ``pipeline.scenes.KINDS``; ``--matrix-seed`` draws another), each analysed as ``analyse``
    does: per scene kind the worst and the RMS errors of the markers (still, and in the
    acceleration phase and the first 30 flight frames), release, take-off frame, knee angle,
-   CoM velocity and efficiency, and how often the truth lies within ±2 reported sd.
+   CoM velocity and efficiency, how often the truth lies within ±2 reported sd, and the links'
+   largest length change from the standing robot.
    ``external``: the clips of ``../shared/footage/`` (another renderer, its own truth) through
    the command line as ``tests/test_footage.py`` runs them.
 1. ``samples``: each sample video analysed as ``analyse`` does (its spec, ``--fps 1000``, the
@@ -121,6 +122,9 @@ def matrix(seed: int) -> None:
         n = sum(abs(getattr(t, value)) <= 2 * getattr(t, sd) for t in takeoffs)
         inside.append(f"{value.split('_')[0]} {n}/{len(takeoffs)}")
     print("truth within ±2 reported sd: " + ", ".join(inside))
+    changes = np.array([e.scale_change for e in results if not e.error], float)
+    print(f"links' largest length change from the standing robot (square-on: the warning of "
+          f"an askew camera above 0.3 %): {100 * np.nanmax(np.abs(changes)):.3f} %")
 
 
 def external() -> None:

@@ -221,7 +221,8 @@ class CaseErrors:
     Marker errors (px) are against the exposure-averaged truth, over the still frames and over
     the moving ones (:data:`FLIGHT_FRAMES_JUDGED`); ``swapped`` counts frames in which a marker
     was found more than two radii from its own truth (another joint's marker). ``error`` is the
-    analysis's error message, if it refused the trial.
+    analysis's error message, if it refused the trial; ``scale_change`` the links' largest
+    length change from the standing robot (``calibration.scale_change`` of its summary).
     """
 
     case: SceneCase
@@ -234,6 +235,7 @@ class CaseErrors:
     takeoff: TakeoffErrors | None
     said_no_takeoff: bool
     error: str | None = None
+    scale_change: float = math.nan
 
 
 def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
@@ -294,7 +296,8 @@ def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
     return CaseErrors(case, rms(phase == "hold"), rms(moving),
                       float(np.nanmax(seen)) if np.isfinite(seen).any() else nan, swapped,
                       s["release_frame"] - truth["release_frame"], s["release_sd_s"] * fps,
-                      takeoff, s["takeoff"] is None)
+                      takeoff, s["takeoff"] is None,
+                      scale_change=s["calibration"]["scale_change"]["change"])
 
 
 @dataclass(frozen=True)
