@@ -15,8 +15,12 @@ from importlib.metadata import PackageNotFoundError, version
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 
+DISTRIBUTION = "takeoff-analysis"
+"""The name the package is installed under (``pip install takeoff-analysis``; the import name
+``pipeline`` is taken on the package index by an unrelated project)."""
+
 try:
-    __version__ = version("pipeline")
+    __version__ = version(DISTRIBUTION)
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 

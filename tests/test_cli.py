@@ -17,6 +17,15 @@ def test_help_lists_every_verb(capsys):
         assert verb in out
 
 
+def test_version_is_the_installed_distributions(capsys):
+    """The version comes from the distribution ``takeoff-analysis`` (the name ``pipeline`` on
+    the package index belongs to an unrelated project)."""
+    from importlib.metadata import version
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"analyse {version('takeoff-analysis')}"
+
+
 def test_simulate_prints_the_table_and_writes_outputs(tmp_path, capsys, demonstrator):
     keep = tmp_path / "notes.txt"
     keep.write_text("mine")
