@@ -2,8 +2,13 @@ import math
 
 import numpy as np
 import pytest
+from filterpy.common import Q_continuous_white_noise
+from filterpy.kalman import KalmanFilter
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from pipeline.smoothing import butterworth, central_difference, fit_process_noise, smooth
+from pipeline.smoothing import (QUIET, _loglik_fast, butterworth, central_difference,
+                                fit_process_noise, smooth)
 
 DT = 1e-3
 
@@ -85,3 +90,48 @@ def test_central_difference_and_butterworth():
     f, vf = butterworth(y + 1e-3 * np.random.default_rng(0).normal(size=len(t)), DT,
                         cutoff_hz=20)
     np.testing.assert_allclose(f[50:-50], y[50:-50], atol=3e-3)
+
+
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(8, 120), log_q=st.floats(-12.0, 6.0),
+       gaps=st.floats(0.0, 0.4), event=st.floats(0.0, 50.0),
+       quiet=st.one_of(st.none(), st.integers(0, 120)))
+@settings(max_examples=200, deadline=None)
+def test_the_fast_likelihood_is_filterpys(seed, n, log_q, gaps, event, quiet):
+    """The hand-written recursion behind the process-noise search gives the log-likelihood
+    filterpy's ``KalmanFilter`` accumulates (predict with its Q, update where there is a
+    measurement; the first three updates, from the diffuse start, left out), on random series
+    with gaps, acceleration jumps and a quiet stretch, over the search's whole range of q.
+    In frame units, as the search calls it: unit measurement noise. To 1e-7: filterpy updates
+    the covariance in Joseph form, the recursion in the short form."""
+    r = 1.0
+    rng = np.random.default_rng(seed)
+    z = np.cumsum(np.cumsum(rng.normal(size=n))) + rng.normal(scale=math.sqrt(r), size=n)
+    z[rng.random(n) < gaps] = np.nan
+    if not np.isfinite(z).any():
+        z[0] = 0.0
+    events = sorted(set(rng.integers(0, n, size=2).tolist()))
+    spread = float(np.nanmax(z) - np.nanmin(z)) / math.sqrt(r)
+    q = 10.0**log_q
+
+    kf = KalmanFilter(dim_x=3, dim_z=1)
+    kf.F = np.array([[1.0, 1.0, 0.5], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0]])
+    kf.H, kf.R = np.array([[1.0, 0.0, 0.0]]), np.array([[r]])
+    kf.x = np.array([[z[np.isfinite(z)][0]], [0.0], [0.0]])
+    kf.P = np.eye(3) * (10.0 * max(spread, 1.0)) ** 2
+    jump = np.diag([0.5 * event, event, event]) ** 2
+    expected, updates = 0.0, 0
+    for k in range(n):
+        Q = Q_continuous_white_noise(dim=3, dt=1.0,
+                                     spectral_density=q * (QUIET if quiet is not None
+                                                           and k >= quiet else 1.0))
+        kf.predict(Q=Q + (jump if k in events else 0.0))
+        if np.isfinite(z[k]):
+            kf.update(np.array([[z[k]]]))
+            updates += 1
+            if updates > 3:
+                expected += kf.log_likelihood
+    got = _loglik_fast(z, r, q, events, event, quiet, spread)
+    if updates <= 3:
+        assert got == -math.inf
+    else:
+        assert got == pytest.approx(expected, rel=1e-7, abs=1e-7)
