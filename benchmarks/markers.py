@@ -7,7 +7,7 @@ random sub-pixel position with a pair of knee-like links running into it (darker
 background, or bright), on a bright ground line, and smeared by 1.5 radii into bright links —
 with noise σ = 2, and measures each from 0.4 px off its true position with:
 
-* ``markers.measure`` (this project: the edges, or the layer model for a long smear);
+* ``markers.measure_marker`` (this project: the edges, or the layer model for a long smear);
 * a grey-weighted centroid (weights above the surround's mean + 2.5 σ, in a disc 2 px wider
   than the marker);
 * the centroid of the Otsu-thresholded blob (the largest connected component).
@@ -29,6 +29,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' patches
 from test_markers import SIZE, patch  # noqa: E402
+
+from _record import record
 
 from pipeline import markers as mk  # noqa: E402
 
@@ -77,11 +79,11 @@ def main() -> None:
 
     def this_project(img, dirs, smear, x, y):
         look = mk.MarkerLook(R, 1, 133.0, (R, R), None)
-        c = mk.measure(img, x, y, look=look, noise=NOISE, smear=smear, links=dirs)
+        c = mk.measure_marker(img, x, y, look=look, noise=NOISE, smear=smear, links=dirs)
         return (math.nan, math.nan) if c is None else (c.x, c.y)
 
     methods = {
-        "markers.measure (this project)": this_project,
+        "markers.measure_marker (this project)": this_project,
         "grey-weighted centroid": lambda img, dirs, smear, x, y: grey_centroid(img, x, y),
         "Otsu blob centroid": lambda img, dirs, smear, x, y: otsu_centroid(img, x, y),
     }
@@ -105,4 +107,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    record(main)

@@ -513,6 +513,39 @@ def free_fall_miss(a_mps2: float, sd_mps2: float) -> float:
     return off / G_MPS2 if off > 5.0 * sd_mps2 else 0.0
 
 
+@dataclass(frozen=True)
+class _Floors:
+    """The markers' systematic error as floors: in the knee angle (two markers' worth, over a
+    link), and the variances no knee-angle or position measurement is taken below."""
+
+    position_m: float
+    angle_rad: float
+    angle_var: float
+    position_var: float
+
+    @classmethod
+    def of(cls, position_floor_m: float, length_m: float) -> "_Floors":
+        return cls(position_m=position_floor_m,
+                   angle_rad=math.sqrt(2.0) * position_floor_m / length_m,
+                   angle_var=max((1e-6) ** 2, (0.5 * position_floor_m / length_m) ** 2),
+                   position_var=max((1e-6 * length_m) ** 2, (0.5 * position_floor_m) ** 2))
+
+
+@dataclass(frozen=True)
+class _Events:
+    """The release, the still frames before it, and the take-off (``None`` where the foot never
+    leaves the ground, ``no_takeoff_reason`` saying why)."""
+
+    release_s: float
+    release_sd_s: float
+    release_frame: int               # the first frame after the release
+    static_frames: int               # frames exposed wholly before the release
+    takeoff: _Takeoff | None
+    takeoff_frame: int = -1          # the first frame after the take-off
+    stops: tuple[int, ...] = ()      # the legs' straight-pose stops in flight
+    no_takeoff_reason: str = ""
+
+
 def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: int,
             scale_sd_rel: float = 0.0, tolerance_rad: float = math.radians(1.0),
             exposure_s: float | None = None, position_floor_m: float = 0.0,
@@ -556,28 +589,35 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         No release, or the foot leaving the view before take-off.
     """
     world = np.asarray(world, float)
-    n = world.shape[0]
-    dt = 1.0 / fps
-    t = np.arange(n) * dt
+    t = np.arange(world.shape[0]) * (1.0 / fps)
+    floors = _Floors.of(position_floor_m, spec.segment_length_m)
+    raw = raw_series(world, spec)
+    exposure = float(exposure_s or 0.0)
+    ev = _events(world, t, raw, static_frames, exposure, floors, spec,
+                 rise_shape=rise_shape, model_takeoff=model_takeoff, path=path)
+    if ev.takeoff is None:
+        return _stance_only(world, t, raw["knee_angle_raw_rad"], ev.static_frames,
+                            (ev.release_s, ev.release_sd_s), exposure, spec,
+                            ang_floor=floors.angle_var, systematic_rad=floors.angle_rad,
+                            reason=ev.no_takeoff_reason)
+    ts, smoothers, knee = _smoothed(t, raw, ev, floors, path)
+    return _takeoff_state(t, raw, ts, smoothers, knee, ev, floors, spec, fps=fps,
+                          exposure=exposure, scale_sd_rel=scale_sd_rel,
+                          tolerance_rad=tolerance_rad, path=path)
+
+
+def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exposure: float,
+            floors: _Floors, spec: RobotSpec, *, rise_shape, model_takeoff: ModelTakeoff | None,
+            path: str) -> _Events:
+    """The release from the knee angle, then the take-off from the foot's lift (weighed with
+    the fitted model's take-off, where given)."""
+    dt = t[1] - t[0]
     if static_frames < 3:
         raise MeasurementError(f"{path}: the clip needs at least 3 static frames before the "
                                f"release, found {static_frames}")
-    L = spec.segment_length_m
-    # the markers' systematic error in the knee angle (two markers' worth, over a link), and
-    # the variance no knee-angle measurement is taken below
-    angle_floor_rad = math.sqrt(2.0) * position_floor_m / L
-    ang_floor = max((1e-6) ** 2, (0.5 * position_floor_m / L) ** 2)
-    th_a, th_d = knee_angles(world)
-    theta = 0.5 * (th_a + th_d)
-    filled = fill_knees(world, L)
-    com = centre_of_mass(filled, spec)
-    foot = world[:, F, 1]
-    stroke = np.linalg.norm(filled[:, B] - filled[:, F], axis=1) / (2 * L)
-
-    # events from the raw series
-    exposure = float(exposure_s or 0.0)
+    theta, foot = raw["knee_angle_raw_rad"], raw["foot_y_raw_m"]
     t_r, sd_r = _fit_release(t, theta, static_frames, path, exposure,
-                             floor_rad=angle_floor_rad)
+                             floor_rad=floors.angle_rad)
     k_r = int(math.ceil(t_r / dt - 1e-9))
     # still frames: those exposed wholly before the release (the calibration's count may
     # include the first frames of motion, which would bias the charged angle and the noise)
@@ -589,43 +629,46 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     # the straight-pose stops in flight (mid-way through the gaps where the knees meet)
     knee_gap = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2))
     stops = [int((a + b) // 2) for a, b in _segments(knee_gap, min_len=1) if a > k_r]
+    release = dict(release_s=t_r, release_sd_s=sd_r, release_frame=k_r,
+                   static_frames=static_frames)
     try:
-        timing = _fit_takeoff(t, foot, foot_noise, k_r, path, leg_length_m=2 * L,
-                              floor_m=position_floor_m, exposure=exposure, stops=stops,
-                              rise_shape=rise_shape)
+        timing = _fit_takeoff(t, foot, foot_noise, k_r, path,
+                              leg_length_m=2 * spec.segment_length_m, floor_m=floors.position_m,
+                              exposure=exposure, stops=stops, rise_shape=rise_shape)
     except NoTakeoff as exc:
-        return _stance_only(world, t, theta, static_frames, (t_r, sd_r), exposure, spec,
-                            ang_floor=ang_floor, systematic_rad=angle_floor_rad,
-                            reason=str(exc).split(": ", 1)[-1])
+        return _Events(**release, takeoff=None, no_takeoff_reason=str(exc).split(": ", 1)[-1])
     if model_takeoff is not None:
-        timing = _with_model(timing, model_takeoff, angle_floor_rad)
-    t_to, sd_to = timing.time_s, timing.sd_s
+        timing = _with_model(timing, model_takeoff, floors.angle_rad)
+    t_to = timing.time_s
     if not t_r < t_to:
         raise MeasurementError(f"{path}: the take-off found ({t_to:.4f} s) is not after the "
                                f"release ({t_r:.4f} s)")
     k_to = int(math.ceil(t_to / dt - 1e-9))
-    events = [k_r, k_to]
     # every marker must be seen through the acceleration phase (gaps are fine, losses are not)
     for k, name in enumerate(col.JOINTS):
         seen = np.flatnonzero(np.isfinite(world[:, k, 0]))
         if not len(seen) or seen[-1] < k_to:
             last = int(seen[-1]) if len(seen) else 0
             raise MeasurementError(f"{path}: marker {name} leaves the view (last seen in frame "
-                                   f"{last}) before the take-off at frame {t_to * fps:.1f}")
-    stops = [k for k in stops if k > k_to]  # B and F accelerations jump there
+                                   f"{last}) before the take-off at frame {t_to / dt:.1f}")
+    # the stops after the take-off, where B's and F's accelerations jump
+    return _Events(**release, takeoff=timing, takeoff_frame=k_to,
+                   stops=tuple(k for k in stops if k > k_to))
 
-    # smoothing: over the analysis window (release − 50 frames to take-off + 60), the
-    # process noise by the likelihood of the dynamic part of it
-    w0 = max(k_r - SMOOTH_BEFORE, 0)
-    w1 = min(k_to + SMOOTH_AFTER, n)
+
+def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, path: str):
+    """The smoothed series over the analysis window (release − 50 frames to take-off + 60),
+    each one's process noise by the likelihood of the dynamic part of it: the time-series
+    columns, the smoothers by name, and the knee angle's smoother across the take-off with
+    its first frame."""
+    n, dt = len(t), t[1] - t[0]
+    k_r, k_to = ev.release_frame, ev.takeoff_frame
+    events = [k_r, k_to]
+    w0, w1 = max(k_r - SMOOTH_BEFORE, 0), min(k_to + SMOOTH_AFTER, n)
     lo = max(k_r - 15, 1) - w0
     hi = min(k_to + int(round(FLIGHT_FIT_S / dt)), n) - w0
-    pos_floor = max((1e-6 * L) ** 2, (0.5 * position_floor_m) ** 2)
     smoothers: dict[str, Smoothed] = {}
-    ts = {col.FRAME: np.arange(n), col.T: t, "knee_angle_A_rad": th_a, "knee_angle_D_rad": th_d,
-          "knee_angle_raw_rad": theta, "com_y_raw_m": com[:, 1], "foot_y_raw_m": foot,
-          "stroke_raw": np.linalg.norm(world[:, B] - world[:, F], axis=1) / (2 * L),
-          col.COM_X: com[:, 0]}
+    ts = {col.FRAME: np.arange(n), col.T: t, **raw}
 
     def put(name, s: Smoothed, value_col, rate_col=None, acc_col=None, seg=(0, 0)):
         for key, j in ((value_col, 0), (rate_col, 1), (acc_col, 2)):
@@ -635,45 +678,53 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
             ts.setdefault(key + "_sd", np.full(n, np.nan))[seg[0]:seg[1]] = s.sd[:, j]
         smoothers.setdefault(name, s)
 
-    def local(ks, a_):
-        return [k - a_ for k in ks]
-
     # knee angle: segments between knee gaps (the legs' stops reverse θ̇ inside the gaps)
+    theta = raw["knee_angle_raw_rad"]
     valid = np.isfinite(theta)
     valid[:w0] = valid[w1:] = False
-    theta_seg = None
-    r_theta = _static_variance(theta, static_frames, ang_floor)
+    knee = None
+    r_theta = _static_variance(theta, ev.static_frames, floors.angle_var)
     for a_, b_ in _segments(valid):
-        ev = [k for k in local(events, a_) if 0 < k < b_ - a_]
+        local = [k - a_ for k in events if 0 < k - a_ < b_ - a_]
         win = (max(lo + w0, a_) - a_, min(hi + w0, b_) - a_)
         if win[1] - win[0] < 10:
             win = (0, b_ - a_)
-        s = _smooth_series(theta[a_:b_], dt, r_theta, ev, win)
+        s = _smooth_series(theta[a_:b_], dt, r_theta, local, win)
         put("knee_angle" if a_ <= k_to < b_ else f"knee_angle_{a_}", s,
             col.KNEE_ANGLE, col.KNEE_RATE, None, (a_, b_))
         if a_ <= k_to - 1 < b_:
-            theta_seg = (a_, s)
-    if theta_seg is None:
+            knee = (a_, s)
+    if knee is None:
         raise MeasurementError(f"{path}: the knees are not tracked at the take-off")
-    for name, z, cols, ev, quiet in (
+    stops = list(ev.stops)
+    for name, z, cols, ev_, quiet in (
             # the CoM falls freely after take-off: constant acceleration there, reached
             # without a jump (the ground reaction vanishes continuously)
-            ("com_y", com[:, 1], (col.COM_Y, col.COM_VY, col.COM_AY), [k_r], k_to),
-            ("foot_y", foot, (col.FOOT_Y, None, None), events + stops, None),
-            ("stroke", stroke, (col.STROKE, None, None), events + stops, None)):
-        floor = pos_floor if name != "stroke" else (1e-6) ** 2
-        r = _static_variance(z, static_frames, floor)
-        s = _smooth_series(z[w0:w1], dt, r, [k - w0 for k in ev if w0 <= k < w1], (lo, hi),
+            ("com_y", raw["com_y_raw_m"], (col.COM_Y, col.COM_VY, col.COM_AY), [k_r], k_to),
+            ("foot_y", raw["foot_y_raw_m"], (col.FOOT_Y, None, None), events + stops, None),
+            ("stroke", raw["stroke_raw"], (col.STROKE, None, None), events + stops, None)):
+        floor = floors.position_var if name != "stroke" else (1e-6) ** 2
+        r = _static_variance(z, ev.static_frames, floor)
+        s = _smooth_series(z[w0:w1], dt, r, [k - w0 for k in ev_ if w0 <= k < w1], (lo, hi),
                            quiet_from=None if quiet is None else quiet - w0)
         put(name, s, *cols, seg=(w0, w1))
+    return ts, smoothers, knee
 
-    # values at take-off
-    a_, s_th = theta_seg
+
+def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev: _Events,
+                   floors: _Floors, spec: RobotSpec, *, fps: float, exposure: float,
+                   scale_sd_rel: float, tolerance_rad: float, path: str) -> Kinematics:
+    """The knee angle and the CoM's velocity at the take-off, the flight's free fall (checked),
+    the cross-checks and the charged angle."""
+    n, dt = len(t), t[1] - t[0]
+    t_to, sd_to = ev.takeoff.time_s, ev.takeoff.sd_s
+    a_, s_th = knee
     x, P = s_th.at(t_to, t0=a_ * dt)
     th_to = float(x[0])
     # the markers' systematic error does not average out over the frames the smoother uses
-    th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2 + angle_floor_rad ** 2)
+    th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2 + floors.angle_rad ** 2)
     s_c = smoothers["com_y"]
+    w0 = max(ev.release_frame - SMOOTH_BEFORE, 0)
     x, P = s_c.at(t_to, t0=w0 * dt, side=+1)  # from free fall, whose acceleration is constant
     v_smooth, a_flight = float(x[1]), float(x[2])
     v_smooth_sd = math.sqrt(max(P[1, 1], 0.0) + (a_flight * sd_to) ** 2
@@ -684,12 +735,13 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
             f"{path}: after the take-off the centre of mass accelerates at {a_flight:+.3g} "
             f"± {a_flight_sd:.2g} m/s², not −{G_MPS2:.2f} (free fall): the tracked markers are "
             "not the robot's joints, or the frame rate or the scale is wrong")
-    a_to, a_sd, t_grf, t_grf_sd = _stance_acceleration(t, com[:, 1], t_to, s_c.r)
+    com_y = raw["com_y_raw_m"]
+    a_to, a_sd, t_grf, t_grf_sd = _stance_acceleration(t, com_y, t_to, s_c.r)
     # the take-off velocity: the flight's parabola with the known g (the smoother, which fits
     # the flight's acceleration too, takes in the speed-dependent bias of smeared markers as
     # an acceleration a few per cent off g, and its velocity with it); the smoother's where
     # the flight is too short to fit
-    v_to, v_sd = _ballistic(t, com[:, 1], t_to, s_c.r, position_floor_m)
+    v_to, v_sd = _ballistic(t, com_y, t_to, s_c.r, floors.position_m)
     if math.isfinite(v_to):
         v_sd = math.sqrt(v_sd**2 + (G_MPS2 * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
     else:
@@ -697,6 +749,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
 
     # acceleration start: smoothed CoM velocity passing 0.5 m/s
     vy = ts[col.COM_VY]
+    k_r = ev.release_frame
     above = np.flatnonzero((vy > ACCELERATION_START_MPS) & (np.arange(n) >= k_r - 1))
     if len(above) and above[0] > 0:
         k = above[0]
@@ -705,16 +758,17 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     else:
         t_acc = math.nan
 
-    static = theta[:static_frames]
-    charged = float(np.nanmean(static))
-    charged_sd = float(np.nanstd(static, ddof=1) / math.sqrt(np.isfinite(static).sum()))
-    accel = slice(k_r, max(k_to, k_r + 1))
-    diff = np.degrees(np.nanmean(np.abs(th_a[accel] - th_d[accel])))
+    static = raw["knee_angle_raw_rad"][:ev.static_frames]
+    accel = slice(k_r, max(ev.takeoff_frame, k_r + 1))
+    diff = np.degrees(np.nanmean(np.abs(raw["knee_angle_A_rad"][accel]
+                                        - raw["knee_angle_D_rad"][accel])))
     return Kinematics(
-        timeseries=pd.DataFrame(ts), fps=fps, static_frames=static_frames,
-        charged_angle_rad=charged, charged_angle_sd_rad=charged_sd,
-        release_time_s=t_r, release_sd_s=sd_r, acceleration_start_time_s=t_acc,
-        takeoff_time_s=t_to, takeoff_sd_s=sd_to,
+        timeseries=pd.DataFrame(ts), fps=fps, static_frames=ev.static_frames,
+        charged_angle_rad=float(np.nanmean(static)),
+        charged_angle_sd_rad=float(np.nanstd(static, ddof=1)
+                                   / math.sqrt(np.isfinite(static).sum())),
+        release_time_s=ev.release_s, release_sd_s=ev.release_sd_s,
+        acceleration_start_time_s=t_acc, takeoff_time_s=t_to, takeoff_sd_s=sd_to,
         takeoff_angle_rad=th_to, takeoff_angle_sd_rad=th_sd,
         takeoff_com_vy_mps=v_to, takeoff_com_vy_sd_mps=v_sd,
         takeoff_com_ay_mps2=a_to, takeoff_com_ay_sd_mps2=a_sd,
@@ -722,9 +776,9 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
         smoother_com_vy_mps=v_smooth, smoother_com_vy_sd_mps=v_smooth_sd,
         knee_difference_deg=float(diff),
         classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
-        exposure_s=exposure, stop_frames=tuple(stops), smoothers=smoothers,
+        exposure_s=exposure, stop_frames=ev.stops, smoothers=smoothers,
         ground_reaction_time_s=t_grf, ground_reaction_sd_s=t_grf_sd,
-        lift_time_s=timing.foot_time_s, lift_sd_s=timing.foot_sd_s)
+        lift_time_s=ev.takeoff.foot_time_s, lift_sd_s=ev.takeoff.foot_sd_s)
 
 
 def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_frames: int,

@@ -22,7 +22,7 @@ with it. A centre must come from the marker, not from that surround. Two measure
   length) by Gauss-Newton. The centre is the exposure-averaged position, which is what a
   frame's mid-exposure timestamp refers to.
 
-:func:`measure` chooses between them by the expected smear; :func:`marker_look` measures on a
+:func:`measure_marker` chooses between them by the expected smear; :func:`marker_look` measures on a
 still frame what the model needs (radius, contrast, backing disc, link widths).
 """
 
@@ -42,7 +42,7 @@ from . import layers, rays
 from .errors import TrackingError
 
 __all__ = ["Centre", "MarkerLook", "Candidate", "estimate_noise", "find_candidates",
-           "edge_centre", "smear_centre", "measure", "marker_look", "find_robot", "spatial_noise",
+           "edge_centre", "smear_centre", "measure_marker", "marker_look", "find_robot", "spatial_noise",
            "edge_reach_px", "in_view", "RobotDetection", "SMEAR_MODEL_RADII"]
 
 LIGHT, DARK = 1, -1
@@ -563,10 +563,12 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
                   float(np.sqrt(np.mean(res[0] * res[0]))))
 
 
-def measure(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, noise: float,
-            smear: tuple[float, float] = (0.0, 0.0), links: Sequence[Sequence[float]] = (),
-            others: Sequence[tuple[float, float, float]] = (),
-            background: np.ndarray | None = None, fit_smear: bool = True) -> Centre | None:
+def measure_marker(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, noise: float,
+                   smear: tuple[float, float] = (0.0, 0.0),
+                   links: Sequence[Sequence[float]] = (),
+                   others: Sequence[tuple[float, float, float]] = (),
+                   background: np.ndarray | None = None,
+                   fit_smear: bool = True) -> Centre | None:
     """Centre of the marker near ``(x, y)``: by its edges (:func:`edge_centre`) while its
     expected smear is at most :data:`SMEAR_MODEL_RADII` radii or, on a backing disc, keeps the
     marker and its edge on the disc, else by the layer model (:func:`smear_centre`), which

@@ -547,7 +547,7 @@ class RenderedClip(VideoSource):
 FOURCC = {".mp4": "mp4v", ".avi": "MJPG", ".mkv": "FFV1", ".mov": "mp4v"}
 
 
-def trial_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor: Sensor,
+def truth_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor: Sensor,
                   scene: Scene, seed: int, video: str) -> dict:
     """The per-trial truth (JSON-ready)."""
     fps = sensor.fps
@@ -625,7 +625,7 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                                                 sensor, camera, codec, crf, preset)]
         pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)
         (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
-        summary = trial_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
+        summary = truth_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
                                 scene=scene, seed=seed, video=path.name)
         summary["codec"] = _codec(suffix, codec) if suffix else \
             ("tiff" if sensor.bit_depth > 8 else "png")

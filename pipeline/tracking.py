@@ -9,7 +9,7 @@ knees A and D from the measured B and F and the link lengths (the two intersecti
 of radius L about B and F: A the left one, D the right one), which also keeps them from
 swapping.
 
-Every marker is measured one way (:func:`pipeline.markers.measure`), given what is around it:
+Every marker is measured one way (:func:`pipeline.markers.measure_marker`), given what is around it:
 the directions of its links (towards the neighbouring joints), the other markers nearby, and
 its smear over the exposure (its velocity times the exposure). The exposure is not known at
 first: until enough fast markers have been measured, the smear is taken as the velocity over a
@@ -40,7 +40,7 @@ import pandas as pd
 from . import columns as col
 from .errors import TrackingError, VideoError
 from .markers import (Centre, MarkerLook, RobotDetection, Roi, edge_reach_px, estimate_noise,
-                      find_robot, in_view, marker_look, measure, robot_from_points,
+                      find_robot, in_view, marker_look, measure_marker, robot_from_points,
                       smear_centre, spatial_noise)
 from .output import clean_stale, partial_file
 from .video import VideoSource, to_8bit
@@ -561,8 +561,9 @@ class _Tracker:
                 vj = self.markers[j].vel
                 clear = self.markers[j].look.radius_px + 2.0 + 0.5 * math.hypot(*vj)
                 others.append((near[j][0], near[j][1], clear))
-        c = measure(frame, p[0], p[1], look=look, noise=self.noise, smear=smear, links=links,
-                    others=others, background=self.background, fit_smear=exposure is None)
+        c = measure_marker(frame, p[0], p[1], look=look, noise=self.noise, smear=smear,
+                           links=links, others=others, background=self.background,
+                           fit_smear=exposure is None)
         if c is None or c.contrast < MIN_CONTRAST_RATIO * look.contrast:
             return None
         if c.edges and not 0.7 * look.radius_px <= c.radius <= 1.4 * look.radius_px:

@@ -116,7 +116,7 @@ def test_a_backing_disc_and_a_ground_line_do_not_pull_the_edges(kind):
 @pytest.mark.parametrize("smear_radii", [0.75, 1.5, 2.5])
 def test_smeared_markers_on_bright_links(smear_radii):
     """Smeared by up to 2.5 radii into bright links (where edges are pulled by a tenth of a
-    pixel and more): :func:`markers.measure` takes the layer model, RMS ≤ 0.05 px; the smear
+    pixel and more): :func:`markers.measure_marker` takes the layer model, RMS ≤ 0.05 px; the smear
     length it fits is the true one within 5 %."""
     rng = np.random.default_rng(int(10 * smear_radii))
     r, errors, lengths = 6.0, [], []
@@ -127,7 +127,7 @@ def test_smeared_markers_on_bright_links(smear_radii):
         img, dirs = patch(cx, cy, r=r, rng=rng, link=166.0, link_width=r, smear=smear,
                           noise=2.0)
         look = mk.MarkerLook(r, 1, 133.0, (r, r), None)
-        c = mk.measure(img, cx + 0.3, cy - 0.3, look=look, noise=2.0, smear=smear, links=dirs)
+        c = mk.measure_marker(img, cx + 0.3, cy - 0.3, look=look, noise=2.0, smear=smear, links=dirs)
         assert c is not None and c.edges == 0               # the layer model measured it
         errors.append(math.hypot(c.x - cx, c.y - cy))
         lengths.append(c.smear_px / b)
@@ -137,7 +137,7 @@ def test_smeared_markers_on_bright_links(smear_radii):
 
 def test_smeared_markers_on_a_backing_disc_keep_their_edges():
     """On a backing disc the edges stay exact while the smeared marker stays on the disc,
-    and :func:`markers.measure` keeps them (a body beside the marker, which the layer model
+    and :func:`markers.measure_marker` keeps them (a body beside the marker, which the layer model
     does not know, then cannot pull it)."""
     rng = np.random.default_rng(11)
     errors = []
@@ -146,7 +146,7 @@ def test_smeared_markers_on_a_backing_disc_keep_their_edges():
         img, dirs = patch(cx, cy, r=6.0, rng=rng, link=60.0, link_width=5.0, backing=12.0,
                           smear=smear)
         look = mk.MarkerLook(6.0, 1, 203.0, (5.0, 5.0), 12.0)
-        c = mk.measure(img, cx, cy + 0.2, look=look, noise=1.0, smear=smear, links=dirs)
+        c = mk.measure_marker(img, cx, cy + 0.2, look=look, noise=1.0, smear=smear, links=dirs)
         assert c.edges > 0
         errors.append(math.hypot(c.x - cx, c.y - cy))
     assert rms(errors) <= 0.03
