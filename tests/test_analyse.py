@@ -37,6 +37,7 @@ def results(samples, tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["demonstrator", "payload", "distorted"])
 def test_every_sample_video_against_its_truth(results, samples, name):
     s = json.loads((results[name] / "summary.json").read_text())
@@ -67,6 +68,7 @@ def test_every_sample_video_against_its_truth(results, samples, name):
         assert (results[name] / f).stat().st_size > 0
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (installed by .ci/run)")
 def test_report_renders_with_its_images_in_chromium(results, tmp_path):
     report = results["demonstrator"] / "report.html"
@@ -88,6 +90,7 @@ def test_report_renders_with_its_images_in_chromium(results, tmp_path):
     assert shot.stat().st_size > 50_000
 
 
+@pytest.mark.slow
 def test_result_table_and_rerun_replaces_outputs(samples, tmp_path, capsys):
     """A rerun replaces the program's own result folder; a file the user put into it makes
     the rerun an error naming the folder, and nothing is touched."""
@@ -120,6 +123,7 @@ def weak_trial(demonstrator, tmp_path_factory):
     return folder, truth
 
 
+@pytest.mark.slow
 def test_no_takeoff_is_a_result(weak_trial, tmp_path, capsys):
     folder, truth = weak_trial
     assert not truth["took_off"]
@@ -142,6 +146,7 @@ def test_no_takeoff_is_a_result(weak_trial, tmp_path, capsys):
     assert "no take-off" in (out / "weak" / "report.html").read_text()
 
 
+@pytest.mark.slow
 def test_no_takeoff_with_a_spec_that_would_jump_warns(weak_trial, tmp_path, capsys):
     folder, _ = weak_trial
     assert main([str(folder / "weak.mp4"), "--out", str(tmp_path / "out")]) == 0
@@ -204,6 +209,7 @@ def test_bad_spec_and_camera_files(samples, tmp_path, capsys):
     assert "made for 640x480 images" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_spec_that_does_not_fit_the_robot_draws_a_warning(samples, tmp_path, capsys):
     # the payload clip analysed with the plain demonstrator's spec: the robot is 200 g heavier
     assert main([str(samples / "payload.mp4"), "--fps", "1000", "--out", str(tmp_path)]) == 0
@@ -211,6 +217,7 @@ def test_a_spec_that_does_not_fit_the_robot_draws_a_warning(samples, tmp_path, c
     assert "warning:" in err and "below the robot spec's model" in err and "payload.mp4" in err
 
 
+@pytest.mark.slow
 def test_a_wrong_frame_rate_is_an_error_or_a_warning(samples, tmp_path, capsys):
     """Time scaled by k scales the flight's acceleration by 1/k²: at half the true rate it is
     −g/4, an error that writes nothing; 10 % off it is −0.81 g, a warning."""
@@ -232,6 +239,7 @@ def test_a_wrong_frame_rate_is_an_error_or_a_warning(samples, tmp_path, capsys):
     assert "free fall" not in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_frame_range_keeps_the_videos_clock(results, samples, tmp_path):
     """With --frames 5:, every output counts frames and times from the video's first frame."""
     full = json.loads((results["demonstrator"] / "summary.json").read_text())
@@ -247,6 +255,7 @@ def test_a_frame_range_keeps_the_videos_clock(results, samples, tmp_path):
         assert table["frame"].iloc[-1] == full["video"]["frames"] - 1
 
 
+@pytest.mark.slow
 def test_dropped_frames_of_an_image_sequence_are_gaps_on_the_right_clock(demonstrator, tmp_path,
                                                                           capsys):
     """A camera that dropped frames saves the rest under their frame numbers: without
@@ -303,6 +312,7 @@ def dim_marker(demonstrator, tmp_path_factory):
     return tmp / "dim", truth, rows
 
 
+@pytest.mark.slow
 def test_a_failed_search_writes_a_picture_and_points_get_in(dim_marker, tmp_path, capsys):
     """When the search fails the error says how to give the markers by hand and writes
     <trial>.first_frame.png with the candidate blobs numbered (pixel for pixel); the
@@ -375,6 +385,7 @@ def test_a_batch_writes_the_pictures_of_failed_searches(dim_marker, tmp_path, ca
     assert "use it with a single video" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_12_bit_trial_from_tiffs_and_from_its_lossless_video(demonstrator, tmp_path):
     """A 12-bit trial (uint16 frames, never rounded to 8 bits) from a 16-bit TIFF sequence
     and from the same frames in FFV1: the take-off values agree within their sds and meet

@@ -63,6 +63,7 @@ def _get(summary, path):
     return summary
 
 
+@pytest.mark.slow
 def test_group_means_and_sds_equal_the_trial_summaries(batch):
     table = pd.read_csv(batch / "batch_summary.csv")
     groups = pd.read_csv(batch / "batch_groups.csv")
@@ -89,6 +90,7 @@ def test_group_means_and_sds_equal_the_trial_summaries(batch):
     assert groups["body_mass_fraction"].nunique() == 2
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (installed by .ci/run)")
 def test_batch_report_renders_in_chromium(batch):
     html = (batch / "batch_report.html").read_text()
@@ -101,6 +103,7 @@ def test_batch_report_renders_in_chromium(batch):
     assert "payload 150 g body" in dom and "Groups" in dom
 
 
+@pytest.mark.slow
 def test_a_failed_trial_does_not_stop_the_others(clips, tmp_path, capsys):
     bad = tmp_path / "broken.mp4"
     bad.write_bytes((clips / "t1.mp4").read_bytes()[:20_000])
@@ -117,6 +120,7 @@ def test_a_failed_trial_does_not_stop_the_others(clips, tmp_path, capsys):
     assert "failed: " in (tmp_path / "out" / "batch_report.html").read_text()
 
 
+@pytest.mark.slow
 def test_rerun_skips_unchanged_trials_and_redoes_changed_ones(clips, tmp_path, capsys):
     work = tmp_path / "clips"
     shutil.copytree(clips, work)
@@ -144,6 +148,7 @@ def test_rerun_skips_unchanged_trials_and_redoes_changed_ones(clips, tmp_path, c
     assert not pd.read_csv(out / "batch_summary.csv")["reused"].any()
 
 
+@pytest.mark.slow
 def test_killed_batch_resumes_without_loss_or_duplicates(clips, tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "pipeline.cli", "--manifest", str(clips / "trials.toml"),
@@ -189,6 +194,7 @@ def test_killed_batch_resumes_without_loss_or_duplicates(clips, tmp_path):
     assert folders == ["p1", "p2", "p3", "t1", "t2", "t3"]       # no staging folders left
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_an_interrupted_parallel_batch_stops_at_once(clips, tmp_path, sig, code):
     """SIGINT or SIGTERM to a batch of six trials running two at a time, once the first has
@@ -225,6 +231,7 @@ def test_an_interrupted_parallel_batch_stops_at_once(clips, tmp_path, sig, code)
     assert (table["status"] == "ok").all() and set(table.loc[table["reused"], "trial"]) == done
 
 
+@pytest.mark.slow
 def test_two_batches_on_one_out_the_second_fails_at_once(clips, tmp_path, capsys):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "pipeline.cli", "--manifest", str(clips / "trials.toml"),
@@ -252,6 +259,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_same_batch_summary(clips, batch, tmp_path):
     distributed = pytest.importorskip("distributed")
     port = _free_port()

@@ -162,6 +162,7 @@ def test_calibrate_command(boards, tmp_path, capsys):
     assert "need 5" in capsys.readouterr().err and not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind, pattern", [("circles", (7, 5)), ("acircles", (4, 11))])
 def test_circle_grids_recover_the_lens(tmp_path, kind, pattern, capsys):
     """Symmetric and asymmetric circle grids rendered through a known lens (k1 −0.15, focal
@@ -195,6 +196,7 @@ def test_circle_grids_recover_the_lens(tmp_path, kind, pattern, capsys):
     assert "acircles:COLSxROWS" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pitch, yaw", [(6.0, 3.0), (8.0, -4.0)])
 def test_a_camera_not_square_to_the_robots_plane(demonstrator, tmp_path, capsys, pitch, yaw):
     """A camera looking down at the robot by 6–8° and turned 3–4° (rendered with exact
@@ -280,6 +282,7 @@ def test_corner_windows_do_not_depend_on_the_corner_array_shape(real_left, monke
     np.testing.assert_array_equal(first.corners, second.corners)
 
 
+@pytest.mark.slow
 def test_a_view_far_off_the_rest_is_named_and_can_be_left_out(tmp_path, capsys):
     """Ten boards through one lens and one through another: that view's error is far above
     the rest, named with --drop-worst as the remedy, and --drop-worst 1 recovers the lens."""

@@ -108,6 +108,7 @@ CIHX = """<?xml version="1.0" encoding="utf-8"?>
 """
 
 
+@pytest.mark.slow
 def test_a_rendered_trial_from_mraw_takes_its_clock_and_shutter_from_the_header(
         demonstrator, tmp_path, capsys):
     """A 12-bit trial written as packed MRAW with a .cihx: analysed without --fps or

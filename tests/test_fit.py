@@ -16,6 +16,7 @@ def damped_stiff_trial(demonstrator):
     return stiff_damped_footage(demonstrator)
 
 
+@pytest.mark.slow
 def test_fit_recovers_stiffness_and_natural_angle(damped_stiff_trial, demonstrator):
     true, motion, clips = damped_stiff_trial
     _, _, kin = measure_source(clips.source(seed=1), demonstrator)
@@ -38,6 +39,7 @@ def test_fit_recovers_stiffness_and_natural_angle(damped_stiff_trial, demonstrat
     assert abs(nom.com_vy_mps / to.com_vy_mps - 1) > 0.01
 
 
+@pytest.mark.slow
 def test_fit_needs_the_acceleration_phase(damped_stiff_trial, demonstrator):
     import dataclasses
 

@@ -17,8 +17,9 @@ import pytest
 from pipeline.cli import main
 
 FOOTAGE = Path(__file__).resolve().parents[2] / "shared" / "footage"
-pytestmark = pytest.mark.skipif(not FOOTAGE.is_dir(),
-                                reason=f"the external footage is not here ({FOOTAGE})")
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(not FOOTAGE.is_dir(),
+                                 reason=f"the external footage is not here ({FOOTAGE})")]
 
 LIMITS = {  # knee angle (deg), CoM velocity (%), efficiency, take-off frame
     "e1": (0.6, 0.5, 0.005, 0.15),

@@ -283,6 +283,7 @@ def _exports(tracks: pd.DataFrame, folder: Path) -> dict[str, tuple[Path, list[s
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["tracker", "trk", "dltdv8", "dltdv7", "csv"])
 def test_a_trial_from_its_exported_tracks_measures_as_from_its_video(analysed_video, tmp_path,
                                                                      fmt, capsys):
@@ -310,6 +311,7 @@ def test_a_trial_from_its_exported_tracks_measures_as_from_its_video(analysed_vi
     assert abs(video["release_time_s"] - s["release_time_s"]) <= video["release_sd_s"]
 
 
+@pytest.mark.slow
 def test_a_manifest_of_digitised_trials(analysed_video, tmp_path, capsys):
     """Manifest trials may give tracks (with their format and names) instead of a video; a
     trial that gives both, or tracks without a format, is an error naming it."""

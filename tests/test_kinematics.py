@@ -33,6 +33,7 @@ def check_against_truth(kin, takeoff, release_time_s, charged_deg):
     assert abs(kin.takeoff_com_ay_mps2 + G_MPS2) <= 3 * kin.takeoff_com_ay_sd_mps2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["demonstrator", "payload", "distorted"])
 def test_sample_videos(samples, name, demonstrator):
     truth = json.loads((samples / f"{name}.truth.json").read_text())
@@ -44,6 +45,7 @@ def test_sample_videos(samples, name, demonstrator):
                         truth["charged_knee_angle_deg"])
 
 
+@pytest.mark.slow
 def test_rendered_footage_with_noise_and_blur(blurred_trial, demonstrator):
     motion, clips = blurred_trial
     _, _, kin = measure_source(clips.source(seed=11), demonstrator)
@@ -63,6 +65,7 @@ def test_rendered_footage_with_noise_and_blur(blurred_trial, demonstrator):
     assert kin.knee_difference_deg < 0.1
 
 
+@pytest.mark.slow
 def test_reported_sds_are_honest(blurred_trial, demonstrator):
     """Over 20 noise realisations the truth lies within ±2 sd in at least 85 % of them."""
     motion, clips = blurred_trial
@@ -76,6 +79,7 @@ def test_reported_sds_are_honest(blurred_trial, demonstrator):
     assert inside_angle >= 17 and inside_v >= 17
 
 
+@pytest.mark.slow
 def test_the_chosen_estimator_has_the_lowest_velocity_error(blurred_trial, demonstrator):
     """RMS take-off velocity error over ten noise realisations of the same footage."""
     motion, clips = blurred_trial
@@ -155,6 +159,7 @@ def test_markers_at_the_edge_or_leaving_the_view(demonstrator):
         measure_source(clip, demonstrator)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("release_ms", [20.0, 20.37, 20.8])
 def test_release_and_charged_angle_are_unbiased(demonstrator, release_ms):
     """On noise-free footage the release lands within 0.05 frame of the truth and the charged

@@ -113,6 +113,7 @@ def test_a_backing_disc_and_a_ground_line_do_not_pull_the_edges(kind):
     assert rms(errors) <= 0.03
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("smear_radii", [0.75, 1.5, 2.5])
 def test_smeared_markers_on_bright_links(smear_radii):
     """Smeared by up to 2.5 radii into bright links (where edges are pulled by a tenth of a
@@ -135,6 +136,7 @@ def test_smeared_markers_on_bright_links(smear_radii):
     assert np.median(lengths) == pytest.approx(1.0, abs=0.05)
 
 
+@pytest.mark.slow
 def test_smeared_markers_on_a_backing_disc_keep_their_edges():
     """On a backing disc the edges stay exact while the smeared marker stays on the disc,
     and :func:`markers.measure_marker` keeps them (a body beside the marker, which the layer model

@@ -23,6 +23,7 @@ def motion(demonstrator):
                         end_time_s=0.2)
 
 
+@pytest.mark.slow
 def test_truth_takeoff_equals_the_linkage_model(tmp_path, demonstrator):
     truth = render_trial(demonstrator, tmp_path / "t.mp4", flight_frames=10, seed=0)
     model = simulate(demonstrator, charged_angle_rad=math.radians(25)).takeoff
@@ -156,6 +157,7 @@ def test_dark_markers_on_light_backings(motion):
     assert img[v, u] < 40 and img[v, u + int(r.marker_r) + 3] > 200
 
 
+@pytest.mark.slow
 def test_a_robot_that_never_takes_off(tmp_path, demonstrator):
     weak = demonstrator.replace(stiffness_per_knee_Nm_per_rad=0.05)
     truth = render_trial(weak, tmp_path / "w.mp4", n_frames=100, seed=0)
@@ -179,6 +181,7 @@ def test_camera_mapping_round_trips():
     assert math.degrees(math.atan2(-up[0], -up[1])) == pytest.approx(3.0)
 
 
+@pytest.mark.slow
 def test_checkerboards_have_exact_corners(tmp_path):
     cam = default_camera(k1=-0.15)
     boards = render_checkerboards(cam, tmp_path, n_images=3, seed=1, noise_sigma=1.0)
@@ -195,6 +198,7 @@ def test_checkerboards_have_exact_corners(tmp_path):
         assert d < 0.1
 
 
+@pytest.mark.slow
 def test_shipped_samples_are_what_the_renderer_makes(tmp_path):
     from pathlib import Path
 

@@ -18,6 +18,8 @@ import pytest
 from pipeline.render import Scene
 from pipeline.scenes import KINDS, evaluate, scene_matrix
 
+pytestmark = pytest.mark.slow      # every scene rendered and analysed end to end
+
 SEED = 0
 CASES = scene_matrix(24, seed=SEED)
 BY_NAME = {c.name: c for c in CASES}

@@ -101,8 +101,10 @@ def test_the_fast_likelihood_is_filterpys(seed, n, log_q, gaps, event, quiet):
     filterpy's ``KalmanFilter`` accumulates (predict with its Q, update where there is a
     measurement; the first three updates, from the diffuse start, left out), on random series
     with gaps, acceleration jumps and a quiet stretch, over the search's whole range of q.
-    In frame units, as the search calls it: unit measurement noise. To 1e-7: filterpy updates
-    the covariance in Joseph form, the recursion in the short form."""
+    In frame units, as the search calls it: unit measurement noise. To 1e-6 relative: filterpy
+    updates the covariance in Joseph form, the recursion in the short form, and where q is
+    far too small for the series (a likelihood thousands of units below its maximum) their
+    round-off differs by up to ~2e-7 of it."""
     r = 1.0
     rng = np.random.default_rng(seed)
     z = np.cumsum(np.cumsum(rng.normal(size=n))) + rng.normal(scale=math.sqrt(r), size=n)
@@ -134,4 +136,4 @@ def test_the_fast_likelihood_is_filterpys(seed, n, log_q, gaps, event, quiet):
     if updates <= 3:
         assert got == -math.inf
     else:
-        assert got == pytest.approx(expected, rel=1e-7, abs=1e-7)
+        assert got == pytest.approx(expected, rel=1e-6, abs=1e-6)

@@ -121,6 +121,7 @@ def test_what_if_moving_the_knees_to_the_body(demonstrator):
         sweep.parse_move("knees:wings")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", sweep.PRESETS)
 def test_sweep_command_writes_table_and_figures(preset, tmp_path, capsys):
     assert main(["sweep", preset, "--out", str(tmp_path)]) == 0

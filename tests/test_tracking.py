@@ -34,6 +34,7 @@ def errors_by_phase(tracks, truth, suffix="_exp"):
     return out
 
 
+@pytest.mark.slow
 def test_accuracy_with_noise_and_blur(motion):
     """RMS ≤ 0.05 px on still frames (σ = 2) and ≤ 0.15 px in the acceleration phase and
     the flight (1 ms exposure): the scene matrix's targets (``tests/test_scenes.py``)."""
@@ -56,6 +57,7 @@ def test_accuracy_with_noise_and_blur(motion):
     assert tracks.exposure_frames == pytest.approx(1.0, rel=0.1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["demonstrator", "payload", "distorted"])
 def test_sample_videos_no_identity_swap(samples, name):
     truth = pd.read_csv(samples / f"{name}.truth.csv")
@@ -79,6 +81,7 @@ def test_sample_videos_no_identity_swap(samples, name):
         assert tracks.polarity == -1   # dark markers, with a reflection spot and a timestamp
 
 
+@pytest.mark.slow
 def test_distractors_do_not_capture_a_marker(motion):
     scene = Scene(reflection_spot=True, timestamp=True)
     clip = RenderedClip(FrameRenderer(motion, default_camera(), scene=scene, seed=5,
@@ -133,6 +136,7 @@ def test_known_polarity_and_diameter(samples):
     assert tracks.marker_radius_px == pytest.approx(6.0, rel=0.02) and tracks.n_frames == 30
 
 
+@pytest.mark.slow
 def test_knees_that_pass_each_other_keep_their_identity(demonstrator):
     """Without a knee stop the legs straighten and cross in flight; the knees, hidden by
     each other while they meet, come back each on the side it was heading to."""
