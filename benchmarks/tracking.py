@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from _record import record
+
 from pipeline.render import Scene, Sensor, default_camera, render_trial
 from pipeline.robot import load_robot
 from pipeline.tracking import track
@@ -72,7 +74,7 @@ class _InMemory:
             self.path, self.fps = src.path, src.fps
             self.width, self.height = src.width, src.height
 
-    def frames(self, start=0, stop=None, prefetch=0):
+    def frames(self, start=0, stop=None):
         yield from enumerate(self.frames_)
 
     def metadata(self) -> dict:
@@ -196,4 +198,4 @@ if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "--child":
         memory_child(sys.argv[2])
     else:
-        main()
+        record(main)

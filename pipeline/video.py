@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import logging
 import re
-import threading
 import warnings
 from pathlib import Path
 from typing import Iterator
@@ -108,24 +107,17 @@ class VideoSource:
     def _decode(self) -> Iterator[np.ndarray]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def frames(self, start: int = 0, stop: int | None = None, *, prefetch: int = 0
+    def frames(self, start: int = 0, stop: int | None = None
                ) -> Iterator[tuple[int, np.ndarray]]:
         """Stream ``(index, grey frame)`` for ``start <= index < stop``: the index is the
         frame's place on the clock (:attr:`frame_numbers`; a missing frame is skipped).
 
-        With ``prefetch > 0`` a separate process decodes up to ``prefetch`` frames ahead into
-        shared memory, so decoding runs in parallel with the caller's work (threads would
-        serialise on the interpreter lock); each yielded frame is then a read-only view, valid
-        until the next one is requested (copy it to keep it). Memory stays bounded either way.
-        After a complete pass ``decoded_frames`` holds the count; a clip with fewer frames than
+        One frame is held at a time. After a complete pass ``decoded_frames`` holds the count; a clip with fewer frames than
         its container claims raises :class:`VideoError` (truncated).
         """
         if start < 0 or (stop is not None and stop < start):
             raise ValueError(f"bad frame range {start}:{stop}")
-        if prefetch > 0:
-            gen = _process_prefetch(self, prefetch, stop)
-        else:
-            gen = self._decode()
+        gen = self._decode()
         n = 0
         numbers = self.frame_numbers
         try:
@@ -176,89 +168,6 @@ class VideoSource:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def _decode_into(source: "VideoSource", shm_name: str, slots: int, shape: tuple[int, int],
-                 free, full, index, stop: int | None, errors) -> None:
-    """Child process: decode frames into the shared ring buffer (slot n % slots)."""
-    from multiprocessing import shared_memory
-
-    shm = shared_memory.SharedMemory(name=shm_name)
-    try:
-        ring = np.ndarray((slots, *shape), np.uint8, buffer=shm.buf)
-        n = 0
-        try:
-            for frame in source._decode():
-                if stop is not None and n >= stop:
-                    break
-                free.acquire()
-                ring[n % slots] = frame
-                index[n % slots] = n
-                full.release()
-                n += 1
-            code = -1
-        except BaseException as exc:  # reported to the parent
-            errors.put(f"{type(exc).__name__}: {exc}" if not isinstance(exc, VideoError)
-                       else str(exc))
-            code = -2
-        free.acquire()
-        index[n % slots] = code
-        full.release()
-        del ring
-    finally:
-        shm.close()
-
-
-def _process_prefetch(source: "VideoSource", depth: int, stop: int | None
-                      ) -> Iterator[np.ndarray]:
-    """Frames decoded by a child process into shared memory, ``depth`` ahead."""
-    import multiprocessing as mp
-    from multiprocessing import shared_memory
-
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods()
-                         and threading.active_count() == 1 else "spawn")
-    shape = (source.height, source.width)
-    slots = max(int(depth), 2)
-    shm = shared_memory.SharedMemory(create=True, size=slots * shape[0] * shape[1])
-    ring = np.ndarray((slots, *shape), np.uint8, buffer=shm.buf)
-    free, full = ctx.Semaphore(slots), ctx.Semaphore(0)
-    index = ctx.Array("q", slots, lock=False)
-    errors = ctx.Queue()
-    proc = ctx.Process(target=_decode_into, name="video-decode", daemon=True,
-                       args=(source, shm.name, slots, shape, free, full, index, stop, errors))
-    proc.start()
-    n = 0
-    try:
-        while True:
-            while not full.acquire(timeout=0.5):
-                if not proc.is_alive():
-                    if full.acquire(timeout=0.1):  # it posted just before ending
-                        break
-                    raise VideoError(f"video {source.path}: the decoding process died "
-                                     f"(exit code {proc.exitcode})")
-            slot = n % slots
-            code = index[slot]
-            if code < 0:
-                if code == -2:
-                    raise VideoError(errors.get(timeout=5))
-                return
-            view = ring[slot]
-            view.flags.writeable = False
-            yield view
-            del view
-            free.release()
-            n += 1
-    finally:
-        if proc.is_alive():
-            proc.terminate()
-        proc.join(timeout=5)
-        del ring
-        try:
-            shm.close()
-        except BufferError:  # the caller still holds a frame view; freed with it
-            pass
-        shm.unlink()
-        errors.close()
 
 
 def _reason(exc: Exception) -> str:

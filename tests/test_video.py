@@ -63,15 +63,6 @@ def test_every_reader_gives_the_same_frames(samples, frames_dir):
     assert all(np.array_equal(a, b) for a, b in zip(ref, got))
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_prefetching_process_gives_the_same_frames(samples, backend):
-    with open_video(samples / "payload.mp4", backend=backend) as v:
-        a = [f.copy() for _, f in v.frames(0, 40)]
-        b = [f.copy() for _, f in v.frames(0, 40, prefetch=4)]
-        full = sum(1 for _ in v.frames(prefetch=4))
-    assert full == truth(samples, "payload")["frames"] and all(np.array_equal(x, y) for x, y in zip(a, b))
-
-
 def test_frame_rate_override_and_playback_rate_warning(samples):
     v = open_video(samples / "payload.mp4")
     assert v.fps == pytest.approx(30.0)
