@@ -7,6 +7,7 @@ output and the ``summary.json`` mapping; writing files is left to the caller
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import math
@@ -27,8 +28,9 @@ from .kinematics import Kinematics, extend, free_fall_miss, link_lengths, measur
 from .markers import MARKER_FLOOR_PX
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
-from .tracking import Tracks, track
+from .tracking import Tracking, Tracks
 from .video import open_video
+from .watchers import Crops, FrameCrops, LiftWatch, Overlay
 
 log = logging.getLogger(__name__)
 
@@ -46,7 +48,8 @@ class TrialResult:
     """Everything measured for one trial.
 
     ``images`` holds the report's figures (PNG bytes) when they were made alongside the
-    tracking (see :func:`analyse_video`), else ``None``.
+    tracking (see :func:`analyse_video`), else ``None``; ``crops`` the robot's region of
+    frames around the take-off kept while tracking (for the report's strip of frames).
     """
 
     video: Path
@@ -58,6 +61,7 @@ class TrialResult:
     nominal: LinkageResult
     summary: dict = field(repr=False)
     images: dict | None = field(default=None, repr=False)
+    crops: FrameCrops | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,23 +219,23 @@ def _strip(res: LinkageResult) -> LinkageResult:
     return dataclasses.replace(res, solution=None)
 
 
-def _early_main(conn, video, spec, camera, exposure_s, backend, offset) -> None:
-    """Forked worker: measure, fit and draw from the first part of the tracks."""
+def _early_main(conn, video, spec, camera, exposure_s, draw) -> None:
+    """Forked worker: measure, fit and draw (``draw``, if given) from the first part of the
+    tracks."""
     try:
-        tracks = conn.recv()
+        got = conn.recv()
     except EOFError:
         return
-    if tracks is None:
+    if got is None:
         return
+    tracks, crops = got
     try:
-        from .report.trial import trial_images
-
         m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=exposure_s)
         plane, kin = m.plane, m.kinematics
         fitted = dataclasses.replace(m.fit, model=_strip(m.fit.model))
         nom = _strip(m.nominal)
-        partial = TrialResult(video, spec, tracks, plane, kin, fitted, nom, {})
-        images = trial_images(partial, backend=backend, offset=offset)
+        partial = TrialResult(video, spec, tracks, plane, kin, fitted, nom, {}, crops=crops)
+        images = draw(partial) if draw is not None else None
         conn.send(("ok", plane, kin, fitted, nom, images))
     except BaseException as exc:  # the parent redoes the work and reports it properly
         try:
@@ -260,8 +264,8 @@ class _EarlyAnalysis:
         return "fork" in mp.get_all_start_methods() and threading.active_count() == 1 \
             and not mp.current_process().daemon
 
-    def submit(self, tracks: Tracks) -> None:
-        self.conn.send(tracks)
+    def submit(self, tracks: Tracks, crops: FrameCrops) -> None:
+        self.conn.send((tracks, crops))
         self.sent = True
 
     def result(self):
@@ -316,20 +320,24 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                   check_frame_rate: bool = True, overlap: bool = True,
                   decode_threads: int = 2, allow_gaps: bool = False,
                   points: dict[str, tuple[float, float]] | None = None,
-                  roi: tuple[int, int, int, int] | None = None) -> TrialResult:
+                  roi: tuple[int, int, int, int] | None = None,
+                  draw: Callable[[TrialResult], dict] | None = None) -> TrialResult:
     """Analyse one video of a trial.
 
-    With ``overlap`` (where processes can be forked), the take-off is measured, fitted and
-    drawn in a second process as soon as the tracking has passed it, while the rest of the
-    clip is tracked; the result is the same as done one after the other. ``overlap=False``
-    and ``decode_threads=1`` keep the analysis on one core (for batches of trials run side by
-    side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
-    the numbers as the clock (see :func:`~pipeline.video.open_video`). ``points`` (the
-    markers' pixel positions in the first frame analysed) and ``roi`` (a search region) are
-    the tracker's (:func:`~pipeline.tracking.track`).
+    With ``overlap`` (where processes can be forked), the take-off is measured, fitted and,
+    with ``draw`` (the report's figures of a result, e.g.
+    :func:`pipeline.report.trial.trial_images`), drawn in a second process as soon as the
+    tracking has passed it, while the rest of the clip is tracked; the result is the same as
+    done one after the other. ``overlap=False`` and ``decode_threads=1`` keep the analysis on
+    one core (for batches of trials run side by side). ``allow_gaps``: a folder of images
+    whose numbering skips frames is analysed with the numbers as the clock (see
+    :func:`~pipeline.video.open_video`). ``points`` (the markers' pixel positions in the first
+    frame analysed) and ``roi`` (a search region) are the tracker's
+    (:class:`~pipeline.tracking.Tracking`); ``overlay`` a video of the tracked markers to
+    write, ``progress`` is called with each frame's number.
 
     Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
-    the robot never takes off; nothing is written here.
+    the robot never takes off; nothing is written here but the overlay.
     """
     video = Path(video)
     start, stop = frames
@@ -342,13 +350,21 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
             "camera header" if src.exposure_s is not None else "blur"
         exposure_s = _exposure(src, exposure_s)
         if overlap and _EarlyAnalysis.possible():
-            early = _EarlyAnalysis(video, spec, camera, exposure_s, backend, start)
+            early = _EarlyAnalysis(video, spec, camera, exposure_s, draw)
         try:
-            tracks = track(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
-                           start=start, stop=stop, overlay=overlay, progress=progress,
-                           on_lift=early.submit if early is not None else None,
-                           keep_crops=True, knees_pass=not spec.knee_stop, points=points,
-                           roi=roi)
+            tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
+                                start=start, stop=stop, knees_pass=not spec.knee_stop,
+                                points=points, roi=roi)
+            crops = Crops(tracking)
+            consumers: list[Callable] = [crops]
+            if progress is not None:
+                consumers.insert(0, lambda row: progress(row.number))
+            if early is not None:
+                consumers.append(LiftWatch(tracking, lambda tr: early.submit(tr, crops.crops())))
+            with Overlay(overlay, tracking) if overlay else contextlib.nullcontext() as drawn:
+                if drawn is not None:
+                    consumers.insert(0, drawn)
+                tracks = tracking.run(*consumers)
             done = early.result() if early is not None else None
         finally:
             if early is not None:
@@ -361,7 +377,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
         m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=exposure_s)
         plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
     return _result(video, spec, tracks, Measured(plane, kin, fitted, nom), images, start,
-                   source)
+                   source, crops=crops.crops())
 
 
 def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
@@ -389,7 +405,7 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
 
 
 def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, images, start: int,
-            exposure_source: str) -> TrialResult:
+            exposure_source: str, crops: FrameCrops | None = None) -> TrialResult:
     """The summary of what was measured, and the warnings it calls for."""
     plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
     summary = trial_summary(video, spec, tracks, plane, kin, fitted, nom, frame_offset=start,
@@ -438,7 +454,7 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, images, s
                       f"{kin.flight_com_ay_mps2:+.2f} m/s², {100 * miss:.0f} % off free fall "
                       f"(−{G_MPS2:.2f}): check the frame rate (--fps) and the scale",
                       PipelineWarning, stacklevel=2)
-    return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, images)
+    return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, images, crops)
 
 
 MODEL_DISAGREES_SD = 4.0

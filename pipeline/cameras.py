@@ -21,7 +21,7 @@ import pyMRAW
 from pims.cine import Cine
 
 from .errors import VideoError
-from .video import VideoSource
+from .source import VideoSource
 
 __all__ = ["MrawVideo", "CineVideo", "MRAW_SUFFIXES", "CINE_SUFFIXES", "clip_files"]
 

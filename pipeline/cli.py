@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import logging
 import math
@@ -377,8 +378,9 @@ def run_tracking(video: Path, args):
     """Open ``video`` and track it with the options of :func:`add_tracking_options`."""
     from .markers import RobotNotFound
     from .report.first_frame import explain_search_failure
-    from .tracking import track
+    from .tracking import Tracking
     from .video import open_video
+    from .watchers import Overlay
 
     start, stop = args.frames
     with open_video(video, fps=args.fps, backend=args.backend,
@@ -387,14 +389,18 @@ def run_tracking(video: Path, args):
         total = (stop or src.claimed_frames or 0) - start or None
         bar = Progress(f"tracking {video.name}", total)
         try:
-            tracks = track(src, polarity=args.markers, marker_diameter_px=args.marker_diameter,
-                           start=start, stop=stop, overlay=args.overlay, progress=bar,
-                           points=args.points, roi=args.roi)
+            tracking = Tracking(src, polarity=args.markers,
+                                marker_diameter_px=args.marker_diameter, start=start,
+                                stop=stop, points=args.points, roi=args.roi)
+            consumers = [lambda row: bar(row.number)]
+            if args.overlay is None:
+                return tracking.run(*consumers)
+            with Overlay(args.overlay, tracking) as overlay:
+                return tracking.run(overlay, *consumers)
         except RobotNotFound as exc:
             raise explain_search_failure(exc, args.out, video.stem) from None
         finally:
             bar.done()
-    return tracks
 
 
 def _track_parser() -> argparse.ArgumentParser:
@@ -590,7 +596,8 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
                                exposure_s=None if args.exposure_ms is None
                                else args.exposure_ms * 1e-3, overlay=args.overlay,
                                progress=bar, allow_gaps=args.allow_gaps, points=args.points,
-                               roi=args.roi)
+                               roi=args.roi, draw=functools.partial(
+                                   trial_images, backend=args.backend, offset=start))
         images = result.images
         if images is None:
             images = trial_images(result, backend=args.backend, offset=start)

@@ -30,8 +30,7 @@ import logging
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import cv2
 import numpy as np
@@ -42,18 +41,16 @@ from .errors import TrackingError, VideoError
 from .markers import (Centre, MarkerLook, RobotDetection, Roi, edge_reach_px, estimate_noise,
                       find_robot, in_view, marker_look, measure_marker, robot_from_points,
                       smear_centre, spatial_noise)
-from .output import clean_stale, partial_file
-from .video import VideoSource, to_8bit
+from .video import VideoSource
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Tracks", "track", "TRACK_COLUMNS"]
+__all__ = ["Tracks", "TrackedFrame", "Tracking", "track", "TRACK_COLUMNS"]
 
 TRACK_COLUMNS = (col.FRAME, col.T, col.MARKER, col.X_PX, col.Y_PX, col.DETECTED, col.QUALITY)
 B, A, D, F = range(4)
 NEIGHBOURS = ((A, D), (B, F), (B, F), (A, D))
 """The joints each marker's links run to."""
-LIFT_PX = 1.5  # the foot has clearly left the ground (for on_lift)
 EXPOSURE_SAMPLES = 16
 """Smear fits (of markers moving at least :data:`EXPOSURE_MIN_SPEED_PX` per frame) from
 which the exposure is measured ..."""
@@ -88,8 +85,13 @@ class Tracks:
     video: dict = field(default_factory=dict)
     exposure_frames: float = math.nan   # exposure from motion blur, in frame intervals
     exposure_samples: int = 0
-    crops: dict = field(default_factory=dict, repr=False)   # frame → the robot's region
-    crop_origin: tuple = (0, 0)                              # (x0, y0) of the crops in px
+
+    @classmethod
+    def from_rows(cls, positions: np.ndarray, quality: np.ndarray, **fields) -> "Tracks":
+        """Tracks from per-frame rows: ``positions`` ``(n, 4, 2)`` px (NaN where a marker was
+        not found) and ``quality`` ``(n, 4)``; every other field by name."""
+        return cls(table=_tracks_table(positions, quality, fields["fps"]),
+                   n_frames=len(positions), **fields)
 
     def positions(self) -> np.ndarray:
         """Array ``(n_frames, 4, 2)`` of pixel positions (B, A, D, F), NaN in gaps."""
@@ -122,6 +124,18 @@ def _tracks_table(pos: np.ndarray, quality: np.ndarray, fps: float) -> pd.DataFr
         col.DETECTED: np.isfinite(pos[:, :, 0]).ravel(),
         col.QUALITY: quality.ravel(),
     })
+
+
+@dataclass(frozen=True, eq=False)
+class TrackedFrame:
+    """One frame as :meth:`Tracking.rows` yields it."""
+
+    index: int                  # frames from the first one tracked: the tracks' clock
+    number: int                 # the frame's index in the clip
+    frame: np.ndarray | None    # its image, valid until the next row (None: missing from
+    #                             the clip's numbering, a gap in every track)
+    positions: np.ndarray       # (4, 2) px of B, A, D, F, NaN where not found
+    quality: np.ndarray         # (4,) contrast over noise, 0 where not found
 
 
 def _knees_from(b, f, l_ba: float, l_af: float):
@@ -213,15 +227,12 @@ class _Exposure:
         return float(np.median(self.samples)) if len(self.samples) >= 5 else math.nan
 
 
-def track(source: VideoSource, *, polarity: int | None = None,
-          marker_diameter_px: float | None = None, start: int = 0, stop: int | None = None,
-          max_gap: int = 60, overlay: str | Path | None = None,
-          progress: Callable[[int], None] | None = None,
-          on_lift: Callable[["Tracks"], None] | None = None, lift_window: int = 50,
-          keep_crops: bool = False, knees_pass: bool = False,
-          points: dict[str, tuple[float, float]] | None = None,
-          roi: Roi | None = None) -> Tracks:
-    """Track B, A, D, F through ``source`` (streamed: frames are not kept).
+class Tracking:
+    """A clip being tracked: made, it finds the robot in the first frame (or raises);
+    :meth:`rows` then streams every frame's positions, and :meth:`tracks` gathers those so
+    far. Frames in, positions out: what is done with the frames as they pass (an overlay
+    video, a progress bar, crops for the report, an early start of the analysis) is the
+    caller's, as consumers of the rows (:mod:`pipeline.watchers`).
 
     Parameters
     ----------
@@ -235,18 +246,6 @@ def track(source: VideoSource, *, polarity: int | None = None,
         Frame range to track (0-based, stop exclusive).
     max_gap
         A marker missing for more frames than this is lost for good.
-    overlay
-        Write a video with the tracked markers and identities drawn, for checking by eye.
-    progress
-        Called with each frame index.
-    on_lift
-        Called once with the tracks so far when the foot has risen clearly (1.5 px) and
-        ``lift_window`` more frames have been tracked: the take-off analysis can start while
-        the rest of the clip is tracked.
-    keep_crops
-        Keep the robot's region of every other frame from just before it starts to move
-        until ``lift_window`` frames after the lift (``Tracks.crops``; bounded memory), for
-        a strip of frames in the report without decoding the clip again.
     knees_pass
         The robot has no knee stop: knees that meet in flight pass each other (A keeps the
         side it was heading to, judged from its motion just before they met).
@@ -265,95 +264,112 @@ def track(source: VideoSource, *, polarity: int | None = None,
     VideoError
         If the clip cannot be decoded.
     """
-    fps = source.fps
-    frames = source.frames(start, stop)
-    try:
-        i0, f0 = next(frames)
-        f0 = f0.copy()
-    except StopIteration:
-        raise VideoError(f"video {source.path}: no frame in the range {start}:{stop}") from None
-    if i0 != start:
-        raise VideoError(f"video {source.path}: frame {start}, the first of the range, is "
-                         f"missing from the clip (the next is {i0}); start at a frame it has")
-    try:
-        i1, f1 = next(frames)
-    except StopIteration:
-        raise TrackingError(f"video {source.path}: a clip of one frame cannot be tracked") \
-            from None
-    noise = estimate_noise(f0, f1)
-    if points is not None:
-        det = robot_from_points(f0, points, noise=noise, polarity=polarity,
-                                diameter_px=marker_diameter_px, path=str(source.path),
-                                bit_depth=source.bit_depth)
-    else:
-        det = find_robot(f0, noise=noise, polarity=polarity, diameter_px=marker_diameter_px,
-                         path=str(source.path), roi=roi, bit_depth=source.bit_depth)
-    if marker_diameter_px is None and det.radius < 2.0:
-        raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are too "
-                            "small to measure (need a diameter of at least 4 px)")
-    # codec-frozen still frames hide the sensor's noise from frame differences; the image's
-    # own fine structure still shows it
-    tracker = _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap, knees_pass)
-    results = _Results()
-    writer = _Overlay(overlay, fps, source.width, source.height, source.bit_depth) \
-        if overlay else None
-    n = 0
-    ok = False
-    pts = tracker.start_positions
-    foot_rest, lift_at, moving_at = float(pts[F][1]), None, None
-    meta = source.metadata()
-    crops: dict[int, np.ndarray] = {}
-    recent: list[tuple[int, np.ndarray]] = []
-    box = _crop_box(pts, det.link_length_px, det.radius, source.width, source.height)
 
-    def tracks_so_far(n_: int) -> Tracks:
-        pos_, qual_ = results.arrays()
-        return Tracks(_tracks_table(pos_, qual_, fps), fps, source.width, source.height,
-                      det.polarity, tracker.radius, tracker.noise, tracker.link_length_px, n_,
-                      list(tracker.gaps), dict(tracker.lost), meta, tracker.exposure.estimate,
-                      len(tracker.exposure.samples), dict(crops), box[:2])
+    def __init__(self, source: VideoSource, *, polarity: int | None = None,
+                 marker_diameter_px: float | None = None, start: int = 0,
+                 stop: int | None = None, max_gap: int = 60, knees_pass: bool = False,
+                 points: dict[str, tuple[float, float]] | None = None,
+                 roi: Roi | None = None) -> None:
+        self.source, self.start = source, start
+        self._frames = source.frames(start, stop)
+        try:
+            i0, f0 = next(self._frames)
+            f0 = f0.copy()
+        except StopIteration:
+            raise VideoError(f"video {source.path}: no frame in the range {start}:{stop}") \
+                from None
+        if i0 != start:
+            raise VideoError(f"video {source.path}: frame {start}, the first of the range, is "
+                             f"missing from the clip (the next is {i0}); start at a frame it "
+                             "has")
+        try:
+            i1, f1 = next(self._frames)
+        except StopIteration:
+            raise TrackingError(f"video {source.path}: a clip of one frame cannot be "
+                                "tracked") from None
+        self._first = ((i0, f0), (i1, f1))
+        noise = estimate_noise(f0, f1)
+        if points is not None:
+            det = robot_from_points(f0, points, noise=noise, polarity=polarity,
+                                    diameter_px=marker_diameter_px, path=str(source.path),
+                                    bit_depth=source.bit_depth)
+        else:
+            det = find_robot(f0, noise=noise, polarity=polarity,
+                             diameter_px=marker_diameter_px, path=str(source.path), roi=roi,
+                             bit_depth=source.bit_depth)
+        if marker_diameter_px is None and det.radius < 2.0:
+            raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are "
+                                "too small to measure (need a diameter of at least 4 px)")
+        self.polarity = det.polarity
+        # codec-frozen still frames hide the sensor's noise from frame differences; the
+        # image's own fine structure still shows it
+        self._tracker = _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap,
+                                 knees_pass)
+        self._results = _Results()
+        self.n_frames = 0
+        self._meta = source.metadata()
 
-    try:
-        for i, frame in _chain((i0, f0), (i1, f1), frames):
+    @property
+    def start_positions(self) -> np.ndarray:
+        """``(4, 2)`` px of B, A, D, F measured in the first frame."""
+        return self._tracker.start_positions
+
+    @property
+    def link_length_px(self) -> float:
+        return self._tracker.link_length_px
+
+    @property
+    def marker_radius_px(self) -> float:
+        return self._tracker.radius
+
+    def rows(self) -> Iterator[TrackedFrame]:
+        """Track every frame: one :class:`TrackedFrame` each, frames missing from the clip's
+        numbering as rows of gaps. At the end, checks that the first frames showed every
+        marker and logs the markers lost for good."""
+        tracker, start = self._tracker, self.start
+        first, second = self._first
+        self._first = None
+        for i, frame in _chain(first, second, self._frames):
             k = i - start
-            for gap in range(n, k):       # frames missing from the clip: gaps on the clock
-                results.append(*tracker.skip(gap))
-                if writer is not None:
-                    writer.write(frame, np.full((4, 2), np.nan), gap)
+            for gap in range(self.n_frames, k):   # frames missing from the clip
+                pos, quality = tracker.skip(gap)
+                self._results.append(pos, quality)
+                yield TrackedFrame(gap, gap + start, None, pos, quality)
             pos, quality = tracker.step(frame, k)
-            results.append(pos, quality)
-            if writer is not None:
-                writer.write(frame, pos, k)
-            if progress is not None:
-                progress(i)
-            n = k + 1
-            if lift_at is None and foot_rest - pos[F, 1] > LIFT_PX:
-                lift_at = k
-            if keep_crops and (lift_at is None or k <= lift_at + lift_window) and k % 2 == 0:
-                crop = frame[box[1]:box[3], box[0]:box[2]].copy()
-                if moving_at is None:
-                    recent = (recent + [(k, crop)])[-5:]  # the frames just before it moves
-                    if np.nanmax(np.abs(pos - pts)) > LIFT_PX:
-                        moving_at = k
-                        crops.update(recent)
-                else:
-                    crops[k] = crop
-            if on_lift is not None and lift_at is not None and k == lift_at + lift_window:
-                on_lift(tracks_so_far(n))
-                on_lift = None
-        ok = True
-    finally:
-        if writer is not None:
-            writer.close(keep=ok)
-    tracker.finish(n)
-    _check_first_frames(results, source.path)
-    for name, frame in tracker.lost.items():
-        log.warning("video %s: marker %s lost for good at frame %d", source.path, name,
-                    frame + start)
-    out = tracks_so_far(n)
-    return Tracks(out.table, fps, source.width, source.height, det.polarity, tracker.radius,
-                  tracker.noise, tracker.link_length_px, n, tracker.gaps, tracker.lost,
-                  source.metadata(), out.exposure_frames, out.exposure_samples, crops, box[:2])
+            self._results.append(pos, quality)
+            self.n_frames = k + 1
+            yield TrackedFrame(k, i, frame, pos, quality)
+        tracker.finish(self.n_frames)
+        _check_first_frames(self._results, self.source.path)
+        for name, frame in tracker.lost.items():
+            log.warning("video %s: marker %s lost for good at frame %d", self.source.path,
+                        name, frame + start)
+        self._meta = self.source.metadata()     # the frame count is known now
+
+    def tracks(self) -> Tracks:
+        """The tracks of the frames so far."""
+        pos, quality = self._results.arrays()
+        t = self._tracker
+        return Tracks.from_rows(
+            pos, quality, fps=self.source.fps, width=self.source.width,
+            height=self.source.height, polarity=self.polarity, marker_radius_px=t.radius,
+            noise_sigma=t.noise, link_length_px=t.link_length_px, gaps=list(t.gaps),
+            lost=dict(t.lost), video=dict(self._meta), exposure_frames=t.exposure.estimate,
+            exposure_samples=len(t.exposure.samples))
+
+
+    def run(self, *consumers: Callable[[TrackedFrame], None]) -> Tracks:
+        """Track every frame, handing each row to the ``consumers`` in turn; the tracks."""
+        for row in self.rows():
+            for consume in consumers:
+                consume(row)
+        return self.tracks()
+
+
+def track(source: VideoSource, **options) -> Tracks:
+    """Track B, A, D, F through ``source`` (streamed: frames are not kept); ``options`` are
+    :class:`Tracking`'s."""
+    return Tracking(source, **options).run()
 
 
 def _background(frame: np.ndarray, pts: np.ndarray, looks: list[MarkerLook]) -> np.ndarray:
@@ -421,15 +437,6 @@ class _Results:
         """Positions ``(n, 4, 2)`` and qualities ``(n, 4)`` of the frames so far."""
         table = np.concatenate(self.blocks + [np.array(self.rows).reshape(-1, 12)])
         return table[:, :8].reshape(-1, 4, 2), table[:, 8:]
-
-
-def _crop_box(pts: np.ndarray, link_px: float, radius: float, width: int, height: int):
-    """The region the robot occupies from the charged pose to its early flight (x0, y0, x1,
-    y1): 1.8 links either side of the foot, from below it to 4.5 links above it."""
-    fx, fy = pts[F]
-    x0, x1 = int(max(fx - 1.8 * link_px, 0)), int(min(fx + 1.8 * link_px, width))
-    y0, y1 = int(max(fy - 4.5 * link_px, 0)), int(min(fy + 4 * radius, height))
-    return x0, y0, x1, y1
 
 
 class _Tracker:
@@ -659,44 +666,3 @@ class _Tracker:
         for m in self.markers:
             if m.gap_start is not None and m.lost_at is None:
                 self.gaps.append((m.name, m.gap_start, n - 1, m.gap_reason + " (to the end)"))
-
-
-class _Overlay:
-    """Writes the tracked markers and identities over the frames (MPEG-4)."""
-
-    COLOURS = {0: (60, 60, 255), 1: (60, 220, 60), 2: (255, 160, 40), 3: (0, 220, 255)}
-
-    def __init__(self, path, fps: float, width: int, height: int, bit_depth: int = 8) -> None:
-        self.path = Path(path)
-        self.bit_depth = bit_depth
-        if self.path.is_dir():
-            raise VideoError(f"overlay {self.path}: is a folder (give a video file's name)")
-        # written beside under a temporary name, renamed into place when tracking succeeded
-        clean_stale(self.path.parent)
-        self.partial = partial_file(self.path)
-        self.writer = cv2.VideoWriter(str(self.partial), cv2.VideoWriter_fourcc(*"mp4v"),
-                                      min(fps, 1000.0), (width, height), isColor=True)
-        if not self.writer.isOpened():
-            raise VideoError(f"overlay {self.path}: cannot be written")
-
-    def write(self, frame: np.ndarray, pos: np.ndarray, i: int) -> None:
-        img = cv2.cvtColor(to_8bit(frame, self.bit_depth), cv2.COLOR_GRAY2BGR)
-        for k, name in enumerate(col.JOINTS):
-            x, y = pos[k]
-            if not np.isfinite(x):
-                continue
-            c = self.COLOURS[k]
-            cv2.circle(img, (int(round(x * 16)), int(round(y * 16))), 10 * 16, c, 1,
-                       cv2.LINE_AA, 4)
-            cv2.putText(img, name, (int(x) + 12, int(y) - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, c,
-                        1, cv2.LINE_AA)
-        cv2.putText(img, f"#{i}", (8, img.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
-                    (255, 255, 255), 1, cv2.LINE_AA)
-        self.writer.write(img)
-
-    def close(self, *, keep: bool) -> None:
-        self.writer.release()
-        if keep:
-            self.partial.replace(self.path)
-        else:
-            self.partial.unlink(missing_ok=True)

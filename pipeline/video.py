@@ -25,149 +25,23 @@ from __future__ import annotations
 
 import logging
 import re
-import warnings
 from pathlib import Path
 from typing import Iterator
 
 import cv2
 import numpy as np
 
-from .errors import PipelineWarning, VideoError
+from .cameras import CINE_SUFFIXES, MRAW_SUFFIXES, CineVideo, MrawVideo
+from .errors import VideoError
+from .source import (PLAYBACK_RATE_LIMIT_FPS, FrameRateWarning, VideoSource,
+                     missing_frames)
 
 log = logging.getLogger(__name__)
 
 __all__ = ["VideoSource", "OpenCVVideo", "PyAVVideo", "ImageFolder", "open_video", "to_8bit",
            "FrameRateWarning", "PLAYBACK_RATE_LIMIT_FPS", "available_backends"]
 
-PLAYBACK_RATE_LIMIT_FPS = 200.0
-"""A container rate below this looks like a playback rate, not a high-speed capture rate."""
-
 IMAGE_SUFFIXES = {".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg", ".pgm"}
-TRUNCATION_SLACK_FRAMES = 1
-"""Containers may over-count by one frame; more missing frames mean truncation."""
-
-
-class FrameRateWarning(PipelineWarning):
-    """The container's frame rate looks like a playback rate; pass the capture rate."""
-
-
-class VideoSource:
-    """Base class of the readers; use :func:`open_video`."""
-
-    path: Path
-    width: int
-    height: int
-    container_fps: float | None
-    claimed_frames: int | None
-    backend: str = ""
-    bit_depth: int = 8
-    """Significant bits of the grey levels (8 for ``uint8`` frames; 9–16 for ``uint16``)."""
-    exposure_s: float | None = None
-    """The exposure the file's header gives (``None``: not said)."""
-    first_frame_number: int | None = None
-    """The first frame's number relative to the trigger, where the header gives it."""
-    header_trusted: bool = False
-    """The header's frame rate is the capture rate (a high-speed camera's file), not a
-    playback rate."""
-
-    frame_numbers: list[int] | None = None
-    """Each decoded frame's place on the clock (frame intervals from the first), where frames
-    are missing from the clip (see :class:`ImageFolder`); ``None``: one after the other."""
-
-    def __init__(self, path: Path, fps: float | None) -> None:
-        self.path = path
-        self._fps_override = fps
-        self.decoded_frames: int | None = None
-
-    @property
-    def fps(self) -> float:
-        """Capture rate used for timing: the override if given, else the container's."""
-        if self._fps_override is not None:
-            return float(self._fps_override)
-        if not self.container_fps:
-            raise VideoError(f"video {self.path}: the container gives no frame rate; "
-                             "pass --fps with the capture rate")
-        return float(self.container_fps)
-
-    def check_frame_rate(self) -> None:
-        """Warn if no override was given and the container's rate looks like a playback rate,
-        or if an override disagrees with a camera header's record rate."""
-        if self.header_trusted and self._fps_override is not None and self.container_fps and \
-                abs(self._fps_override / self.container_fps - 1) > 1e-3:
-            warnings.warn(f"video {self.path}: --fps {self._fps_override:g} differs from the "
-                          f"record rate in the camera's header ({self.container_fps:g} fps); "
-                          "the header's is the capture rate unless the camera was set wrong",
-                          FrameRateWarning, stacklevel=2)
-        if self._fps_override is None and self.container_fps and not self.header_trusted and \
-                self.container_fps < PLAYBACK_RATE_LIMIT_FPS:
-            warnings.warn(f"video {self.path}: the container says {self.container_fps:g} fps, "
-                          "which looks like a playback rate, not a high-speed capture rate; "
-                          "pass --fps with the capture rate", FrameRateWarning, stacklevel=2)
-
-    def _decode(self) -> Iterator[np.ndarray]:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def frames(self, start: int = 0, stop: int | None = None
-               ) -> Iterator[tuple[int, np.ndarray]]:
-        """Stream ``(index, grey frame)`` for ``start <= index < stop``: the index is the
-        frame's place on the clock (:attr:`frame_numbers`; a missing frame is skipped).
-
-        One frame is held at a time. After a complete pass ``decoded_frames`` holds the count; a clip with fewer frames than
-        its container claims raises :class:`VideoError` (truncated).
-        """
-        if start < 0 or (stop is not None and stop < start):
-            raise ValueError(f"bad frame range {start}:{stop}")
-        gen = self._decode()
-        n = 0
-        numbers = self.frame_numbers
-        try:
-            for n, frame in enumerate(gen, start=1):
-                i = n - 1 if numbers is None else numbers[n - 1]
-                if stop is not None and i >= stop:
-                    return
-                if i >= start:
-                    yield i, frame
-        finally:
-            close = getattr(gen, "close", None)
-            if close is not None:
-                close()
-        if stop is not None and n >= stop:  # the decoder was told where to stop
-            return
-        self.decoded_frames = n
-        if n == 0:
-            raise VideoError(f"video {self.path}: no frame could be decoded (corrupt or not "
-                             "a video)")
-        if self.claimed_frames and n + TRUNCATION_SLACK_FRAMES < self.claimed_frames:
-            raise VideoError(f"video {self.path}: truncated or corrupt: the container claims "
-                             f"{self.claimed_frames} frames but only {n} could be decoded")
-
-    def count_frames(self) -> int:
-        """Decode the whole clip and return its true frame count."""
-        for _ in self.frames():
-            pass
-        return int(self.decoded_frames)
-
-    def metadata(self) -> dict:
-        meta = {"path": str(self.path), "fps": self.fps, "container_fps": self.container_fps,
-                "frames": self.decoded_frames if self.decoded_frames is not None
-                else self.claimed_frames, "width": self.width, "height": self.height,
-                "backend": self.backend, "bit_depth": self.bit_depth}
-        if self.frame_numbers is not None:
-            meta["missing_frames"] = missing_frames(self.frame_numbers)
-        if self.exposure_s is not None:
-            meta["header_exposure_s"] = self.exposure_s
-        if self.first_frame_number is not None:
-            meta["first_frame_number"] = self.first_frame_number
-        return meta
-
-    def close(self) -> None:
-        pass
-
-    def __enter__(self) -> "VideoSource":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def _reason(exc: Exception) -> str:
@@ -358,12 +232,6 @@ def _check_numbering(path: Path, numbered: list[tuple[int, Path]], *,
                              "numbers)")
 
 
-def missing_frames(numbers: list[int]) -> list[int]:
-    """The places on the clock that ``numbers`` (ascending) skip."""
-    have = np.asarray(numbers)
-    return np.setdiff1d(np.arange(have[0], have[-1] + 1), have).tolist()
-
-
 class ImageFolder(VideoSource):
     """A folder of numbered images, in the order of the number in their names (the last
     run of digits). With ``allow_gaps`` the numbers are the frames' places on the clock, so a
@@ -419,7 +287,7 @@ def to_8bit(frame: np.ndarray, bit_depth: int) -> np.ndarray:
 
 
 TIFF_SUFFIXES = {".tif", ".tiff"}
-CAMERA_SUFFIXES = {".cih", ".cihx", ".mraw", ".cine"}
+CAMERA_SUFFIXES = MRAW_SUFFIXES | CINE_SUFFIXES
 """High-speed camera files (:mod:`pipeline.cameras`)."""
 
 
@@ -516,8 +384,6 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
     if path.stat().st_size == 0:
         raise VideoError(f"video {path}: the file is empty")
     if path.suffix.lower() in CAMERA_SUFFIXES:
-        from .cameras import CINE_SUFFIXES, CineVideo, MrawVideo
-
         return (CineVideo if path.suffix.lower() in CINE_SUFFIXES else MrawVideo)(path, fps)
     if backend == "auto":
         backend = available_backends()[0]

@@ -7,11 +7,12 @@ import pytest
 
 from pipeline import columns as col
 from pipeline.camera import Camera
-from pipeline.errors import TrackingError
+from pipeline.errors import TrackingError, VideoError
 from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera,
                              trial_motion)
-from pipeline.tracking import EXPOSURE_SAMPLES, TRACK_COLUMNS, track
+from pipeline.tracking import EXPOSURE_SAMPLES, TRACK_COLUMNS, Tracking, track
 from pipeline.video import open_video
+from pipeline.watchers import Crops, LiftWatch, Overlay, crop_box
 
 
 @pytest.fixture(scope="module")
@@ -116,16 +117,44 @@ def test_no_markers_is_a_tracking_error(tmp_path, motion):
 def test_overlay_is_written_only_on_success(tmp_path, samples):
     out = tmp_path / "overlay.mp4"
     with open_video(samples / "demonstrator.mp4") as v:
-        track(v, overlay=out, stop=40)
+        tracking = Tracking(v, stop=40)
+        with Overlay(out, tracking) as overlay:
+            tracking.run(overlay)
     with open_video(out) as ov:
         assert ov.count_frames() == 40
     assert not list(tmp_path.glob(".*partial*"))
     bad = tmp_path / "bad.mp4"
     bad.write_bytes((samples / "demonstrator.mp4").read_bytes()[:100_000] + b"\0" * 1000)
-    with pytest.raises(Exception):
+    with pytest.raises(VideoError, match="bad.mp4"):
         with open_video(bad) as v:
-            track(v, overlay=tmp_path / "never.mp4")
+            tracking = Tracking(v)
+            with Overlay(tmp_path / "never.mp4", tracking) as overlay:
+                tracking.run(overlay)
     assert not (tmp_path / "never.mp4").exists() and not list(tmp_path.glob(".*partial*"))
+
+
+def test_the_tracker_streams_rows_to_its_consumers(samples):
+    """Frames in, positions out: every frame's row reaches each consumer in order and the
+    tracks are those rows; the lift watch hands over the tracks so far once, 20 frames after
+    the foot's lift; the crops around the take-off stay few."""
+    seen, handed = [], []
+    with open_video(samples / "demonstrator.mp4") as v:
+        tracking = Tracking(v)
+        crops = Crops(tracking, window=20)
+        lift = LiftWatch(tracking, handed.append, window=20)
+        tracks = tracking.run(lambda row: seen.append((row.index, row.positions.copy())),
+                              crops, lift)
+    assert [k for k, _ in seen] == list(range(tracks.n_frames))
+    np.testing.assert_array_equal(np.array([p for _, p in seen]), tracks.positions())
+    assert len(handed) == 1 and lift.lift_at is not None
+    assert handed[0].n_frames == lift.lift_at + 21 < tracks.n_frames
+    np.testing.assert_array_equal(handed[0].positions(),
+                                  tracks.positions()[:handed[0].n_frames])
+    kept = crops.crops()
+    assert 3 <= len(kept.images) <= 40 and max(kept.images) <= lift.lift_at + 20
+    x0, y0, x1, y1 = crop_box(tracking)
+    assert kept.origin == (x0, y0)
+    assert all(img.shape == (y1 - y0, x1 - x0) for img in kept.images.values())
 
 
 def test_known_polarity_and_diameter(samples):

@@ -214,8 +214,8 @@ def frames_strip(result: TrialResult, frames: dict[int, np.ndarray],
 
 
 def strip_from_crops(result: TrialResult) -> dict[int, np.ndarray] | None:
-    """The tracker's kept crops nearest the strip's instants, if it kept any."""
-    crops = result.tracks.crops
+    """The crops kept while tracking nearest the strip's instants, if any were kept."""
+    crops = result.crops.images if result.crops is not None else {}
     if not crops:
         return None
     have = np.array(sorted(crops))
@@ -266,7 +266,7 @@ def read_frames(video: Path, wanted: list[int], *, fps: float, backend: str, off
 def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = None, *,
                  backend: str = "auto", offset: int | None = None) -> dict[str, bytes]:
     """The report's figures as PNG bytes, keyed as :data:`FIGURES`; the strip of frames from
-    ``frames`` (whole frames), else from the tracker's crops, else read from the video
+    ``frames`` (whole frames), else from the crops kept while tracking, else read from the video
     (``backend``; ``offset``: the first frame analysed, default the summary's)."""
     if offset is None:
         offset = first_frame(result)
@@ -276,7 +276,8 @@ def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = Non
               "energy": figure_png(energy_figure(result))}
     origin = (0, 0)
     if not frames:
-        frames, origin = strip_from_crops(result), result.tracks.crop_origin
+        frames = strip_from_crops(result)
+        origin = result.crops.origin if frames else (0, 0)
     if not frames and not result.tracks.video.get("imported"):   # read those frames again
         frames, origin = read_frames(result.video, strip_frames(result),
                                      fps=result.kinematics.fps, backend=backend,

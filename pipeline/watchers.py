@@ -1,0 +1,159 @@
+"""What is done with the frames while they are tracked: consumers of
+:meth:`pipeline.tracking.Tracking.rows`, which the caller connects.
+
+* :class:`Overlay` writes a video with the tracked markers drawn, for checking by eye;
+* :class:`Crops` keeps the robot's region of some frames around the take-off, for the strip
+  of frames in the report without decoding the clip again;
+* :class:`LiftWatch` hands the tracks so far to a callback once the foot has clearly left the
+  ground, so that the take-off can be analysed while the rest of the clip is tracked.
+
+Each is called with every :class:`~pipeline.tracking.TrackedFrame`, in order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from . import columns as col
+from .errors import VideoError
+from .output import clean_stale, partial_file
+from .tracking import TrackedFrame, Tracking, Tracks
+from .video import to_8bit
+
+__all__ = ["Crops", "FrameCrops", "LiftWatch", "Overlay", "LIFT_PX"]
+
+F = 3
+LIFT_PX = 1.5
+"""The foot has clearly left the ground (and the robot has started to move) when it is this
+far from its first position."""
+
+
+class Overlay:
+    """Writes the tracked markers and identities over the frames (MPEG-4). A context manager:
+    the video is written beside under a temporary name and moved into place when the block
+    ends without an error, else removed."""
+
+    COLOURS = {0: (60, 60, 255), 1: (60, 220, 60), 2: (255, 160, 40), 3: (0, 220, 255)}
+
+    def __init__(self, path: str | Path, tracking: Tracking) -> None:
+        src = tracking.source
+        self.path = Path(path)
+        self.bit_depth = src.bit_depth
+        self.size = (src.width, src.height)
+        if self.path.is_dir():
+            raise VideoError(f"overlay {self.path}: is a folder (give a video file's name)")
+        clean_stale(self.path.parent)
+        self.partial = partial_file(self.path)
+        self.writer = cv2.VideoWriter(str(self.partial), cv2.VideoWriter_fourcc(*"mp4v"),
+                                      min(src.fps, 1000.0), self.size, isColor=True)
+        if not self.writer.isOpened():
+            raise VideoError(f"overlay {self.path}: cannot be written")
+
+    def __call__(self, row: TrackedFrame) -> None:
+        if row.frame is None:             # missing from the clip: a black frame, labelled
+            img = np.zeros((self.size[1], self.size[0], 3), np.uint8)
+        else:
+            img = cv2.cvtColor(to_8bit(row.frame, self.bit_depth), cv2.COLOR_GRAY2BGR)
+        for k, name in enumerate(col.JOINTS):
+            x, y = row.positions[k]
+            if not np.isfinite(x):
+                continue
+            c = self.COLOURS[k]
+            cv2.circle(img, (int(round(x * 16)), int(round(y * 16))), 10 * 16, c, 1,
+                       cv2.LINE_AA, 4)
+            cv2.putText(img, name, (int(x) + 12, int(y) - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, c,
+                        1, cv2.LINE_AA)
+        label = f"#{row.index}" + (" missing" if row.frame is None else "")
+        cv2.putText(img, label, (8, img.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                    (255, 255, 255), 1, cv2.LINE_AA)
+        self.writer.write(img)
+
+    def __enter__(self) -> "Overlay":
+        return self
+
+    def __exit__(self, exc_type, *exc) -> None:
+        self.writer.release()
+        if exc_type is None:
+            self.partial.replace(self.path)
+        else:
+            self.partial.unlink(missing_ok=True)
+
+
+@dataclass(frozen=True, eq=False)
+class FrameCrops:
+    """The robot's region of some frames: frame index → image, and the region's top-left
+    pixel in the frame."""
+
+    images: dict
+    origin: tuple[int, int]
+
+
+def crop_box(tracking: Tracking) -> tuple[int, int, int, int]:
+    """The region the robot occupies from the charged pose to its early flight (x0, y0, x1,
+    y1): 1.8 links either side of the foot, from below it to 4.5 links above it."""
+    fx, fy = tracking.start_positions[F]
+    link, radius = tracking.link_length_px, tracking.marker_radius_px
+    width, height = tracking.source.width, tracking.source.height
+    x0, x1 = int(max(fx - 1.8 * link, 0)), int(min(fx + 1.8 * link, width))
+    y0, y1 = int(max(fy - 4.5 * link, 0)), int(min(fy + 4 * radius, height))
+    return x0, y0, x1, y1
+
+
+class Crops:
+    """Keeps the robot's region (:func:`crop_box`) of every other frame from just before the
+    robot starts to move until ``window`` frames after the foot's lift: bounded memory."""
+
+    def __init__(self, tracking: Tracking, window: int = 50) -> None:
+        self.box = crop_box(tracking)
+        self.rest = tracking.start_positions.copy()
+        self.window = window
+        self.kept: dict[int, np.ndarray] = {}
+        self.recent: list[tuple[int, np.ndarray]] = []
+        self.moving_at: int | None = None
+        self.lift_at: int | None = None
+
+    def __call__(self, row: TrackedFrame) -> None:
+        k, pos = row.index, row.positions
+        if self.lift_at is None and self.rest[F, 1] - pos[F, 1] > LIFT_PX:
+            self.lift_at = k
+        if row.frame is None or k % 2 or (self.lift_at is not None
+                                          and k > self.lift_at + self.window):
+            return
+        x0, y0, x1, y1 = self.box
+        crop = row.frame[y0:y1, x0:x1].copy()
+        if self.moving_at is None:
+            self.recent = (self.recent + [(k, crop)])[-5:]   # the frames just before it moves
+            if np.nanmax(np.abs(pos - self.rest)) > LIFT_PX:
+                self.moving_at = k
+                self.kept.update(self.recent)
+        else:
+            self.kept[k] = crop
+
+    def crops(self) -> FrameCrops:
+        return FrameCrops(dict(self.kept), self.box[:2])
+
+
+class LiftWatch:
+    """Calls ``then(tracks so far)`` once, ``window`` frames after the foot has risen clearly
+    (:data:`LIFT_PX`) above its first position."""
+
+    def __init__(self, tracking: Tracking, then: Callable[[Tracks], None],
+                 window: int = 50) -> None:
+        self.tracking, self.then, self.window = tracking, then, window
+        self.rest_y = float(tracking.start_positions[F, 1])
+        self.lift_at: int | None = None
+        self.done = False
+
+    def __call__(self, row: TrackedFrame) -> None:
+        if self.done:
+            return
+        if self.lift_at is None and self.rest_y - row.positions[F, 1] > LIFT_PX:
+            self.lift_at = row.index
+        if self.lift_at is not None and row.index == self.lift_at + self.window:
+            self.done = True
+            self.then(self.tracking.tracks())
