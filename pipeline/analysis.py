@@ -28,6 +28,8 @@ from .kinematics import Kinematics, extend, free_fall_miss, link_lengths, measur
 from .markers import MARKER_FLOOR_PX
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
+from .summary import (Comparison, Estimate, FitParameters, FitSummary, NominalModel,
+                      NoTakeoff, RobotInfo, Takeoff, TrialSummary, VideoInfo)
 from .tracking import Tracking, Tracks
 from .video import open_video
 from .watchers import Crops, FrameCrops, LiftWatch, Overlay
@@ -59,7 +61,7 @@ class TrialResult:
     kinematics: Kinematics
     fit: FitResult
     nominal: LinkageResult
-    summary: dict = field(repr=False)
+    summary: TrialSummary = field(repr=False)
     images: dict | None = field(default=None, repr=False)
     crops: FrameCrops | None = field(default=None, repr=False)
 
@@ -219,7 +221,7 @@ def _strip(res: LinkageResult) -> LinkageResult:
     return dataclasses.replace(res, solution=None)
 
 
-def _early_main(conn, video, spec, camera, exposure_s, draw) -> None:
+def _early_main(conn, video, spec, camera, exposure_s, offset, draw) -> None:
     """Forked worker: measure, fit and draw (``draw``, if given) from the first part of the
     tracks."""
     try:
@@ -234,7 +236,9 @@ def _early_main(conn, video, spec, camera, exposure_s, draw) -> None:
         plane, kin = m.plane, m.kinematics
         fitted = dataclasses.replace(m.fit, model=_strip(m.fit.model))
         nom = _strip(m.nominal)
-        partial = TrialResult(video, spec, tracks, plane, kin, fitted, nom, {}, crops=crops)
+        partial = TrialResult(video, spec, tracks, plane, kin, fitted, nom,
+                              trial_summary(video, spec, tracks, plane, kin, fitted, nom,
+                                            frame_offset=offset), crops=crops)
         images = draw(partial) if draw is not None else None
         conn.send(("ok", plane, kin, fitted, nom, images))
     except BaseException as exc:  # the parent redoes the work and reports it properly
@@ -334,7 +338,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     :func:`~pipeline.video.open_video`). ``points`` (the markers' pixel positions in the first
     frame analysed) and ``roi`` (a search region) are the tracker's
     (:class:`~pipeline.tracking.Tracking`); ``overlay`` a video of the tracked markers to
-    write, ``progress`` is called with each frame's number.
+    write, ``progress`` is called once per frame with its number.
 
     Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
     the robot never takes off; nothing is written here but the overlay.
@@ -350,7 +354,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
             "camera header" if src.exposure_s is not None else "blur"
         exposure_s = _exposure(src, exposure_s)
         if overlap and _EarlyAnalysis.possible():
-            early = _EarlyAnalysis(video, spec, camera, exposure_s, draw)
+            early = _EarlyAnalysis(video, spec, camera, exposure_s, start, draw)
         try:
             tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                                 start=start, stop=stop, knees_pass=not spec.knee_stop,
@@ -410,7 +414,8 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, images, s
     plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
     summary = trial_summary(video, spec, tracks, plane, kin, fitted, nom, frame_offset=start,
                             exposure_source=exposure_source)
-    off = (summary["measured_vs_model_percent"] or {}).get("com_vertical_velocity")
+    off = summary.measured_vs_model_percent
+    off = None if off is None else off.com_vertical_velocity
     if off is not None and abs(off) > SPEC_MISMATCH_PERCENT:
         warnings.warn(f"{video}: the measured take-off velocity is {abs(off):.0f} % "
                       f"{'below' if off < 0 else 'above'} the robot spec's model: does the "
@@ -440,7 +445,7 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, images, s
                       f"{fitted.takeoff_sd_s * 1e3:.3f} ms: {abs(apart):.1f} sd apart (the "
                       "take-off reported weighs both; does the linkage model describe this "
                       "robot?)", PipelineWarning, stacklevel=2)
-    sc = summary["calibration"]["scale_change"]
+    sc = summary.calibration["scale_change"]
     if askew(sc) and not (plane.camera is not None and plane.camera.has_plane):
         warnings.warn(f"{video}: the links measure {100 * sc['change']:+.2f} ± "
                       f"{100 * sc['sd']:.2f} % longer at frame {sc['frame']} than standing: the "
@@ -484,116 +489,54 @@ def _pct(measured: float, model: float) -> float:
 
 def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCalibration,
                   kin: Kinematics, fitted: FitResult, nom: LinkageResult, *,
-                  frame_offset: int = 0, exposure_source: str = "blur") -> dict:
-    """The ``summary.json`` mapping (times in s from the first frame of the video)."""
+                  frame_offset: int = 0, exposure_source: str = "blur") -> TrialSummary:
+    """What was measured, as written to ``summary.json`` (times in s from the first frame
+    of the video)."""
     t0 = frame_offset / kin.fps
     m_t = spec.total_mass_kg
+    deg = math.degrees
     stored = spec.elastic_energy_J(kin.charged_angle_rad)
     stored_sd = abs(2 * spec.stiffness_per_knee_Nm_per_rad
                     * (spec.natural_angle_rad - kin.charged_angle_rad)) * kin.charged_angle_sd_rad
-    v, v_sd = kin.takeoff_com_vy_mps, kin.takeoff_com_vy_sd_mps
-    ke = 0.5 * m_t * v * v
-    eff = ke / stored
-    eff_sd = eff * math.hypot(2 * v_sd / v, stored_sd / stored)
-    h = v * v / (2 * G_MPS2)
-    h_sd = h * 2 * v_sd / v
-    d = spec.characteristic_length_m
-    model = nom.takeoff
-    if model is not None:
-        model_block = {
-            "takeoff_knee_angle_deg": model.knee_angle_deg,
-            "com_vertical_velocity_mps": model.com_vy_mps,
-            "efficiency": model.efficiency,
-            "takeoff_time_after_release_s": model.time_s,
-            "jump_height_m": model.jump_height_m,
-            "classification": model.classification,
-            "energy_fractions": model.energy.fractions(model.stored_energy_J),
-        }
-    else:  # the spec as given would not leave the ground
-        model_block = {"takeoff_knee_angle_deg": None, "com_vertical_velocity_mps": None,
-                       "efficiency": None, "energy_fractions": None,
-                       "no_takeoff_reason": nom.reason}
-    fit_model = fitted.model.takeoff
     md = tracks.video
-    summary = {
-        "trial": video.stem,
-        "program_version": __version__,
-        "video": {"path": str(video), "fps": kin.fps, "frames": md.get("frames"),
-                  "width": tracks.width, "height": tracks.height,
-                  "container_fps": md.get("container_fps"), "reader": md.get("backend"),
-                  "first_frame_analysed": frame_offset, "bit_depth": md.get("bit_depth", 8),
-                  "first_frame_number": md.get("first_frame_number"),
-                  "header_exposure_s": md.get("header_exposure_s"),
-                  "missing_frames": md.get("missing_frames", [])},
-        "robot": {"name": spec.name, "spec": spec.source, "total_mass_kg": m_t,
-                  "body_mass_fraction": spec.body_mass_fraction},
-        "charged_knee_angle_deg": math.degrees(kin.charged_angle_rad),
-        "charged_knee_angle_sd_deg": math.degrees(kin.charged_angle_sd_rad),
-        "stored_energy_J": stored,
-        "stored_energy_sd_J": stored_sd,
+    fit_model = fitted.model.takeoff
+    p = fitted.parameters()
+    common = dict(
+        trial=video.stem, program_version=__version__,
+        video=VideoInfo(path=str(video), fps=kin.fps, frames=md.get("frames"),
+                        width=tracks.width, height=tracks.height,
+                        container_fps=md.get("container_fps"), reader=md.get("backend"),
+                        first_frame_analysed=frame_offset, bit_depth=md.get("bit_depth", 8),
+                        first_frame_number=md.get("first_frame_number"),
+                        header_exposure_s=md.get("header_exposure_s"),
+                        missing_frames=md.get("missing_frames", [])),
+        robot=RobotInfo(name=spec.name, spec=spec.source, total_mass_kg=m_t,
+                        body_mass_fraction=spec.body_mass_fraction),
+        charged_knee_angle=Estimate(deg(kin.charged_angle_rad), deg(kin.charged_angle_sd_rad),
+                                    "deg"),
+        stored_energy=Estimate(stored, stored_sd, "J"),
         # the release: where the linkage model fitted to the knee angle starts to move (the
         # whole opening pins it better than its first frames, in which it is hardly seen); the
         # onset of the measured angle alone is the cross-check
-        "release_time_s": t0 + fitted.release_time_s,
-        "release_sd_s": fitted.release_sd_s,
-        "release_frame": frame_offset + fitted.release_time_s * kin.fps,
-        "release_onset_time_s": t0 + kin.release_time_s,
-        "release_onset_sd_s": kin.release_sd_s,
-        "acceleration_start_time_s": t0 + kin.acceleration_start_time_s,
-        "takeoff": {
-            "time_s": t0 + kin.takeoff_time_s,
-            "time_sd_s": kin.takeoff_sd_s,
-            "frame": frame_offset + kin.takeoff_frame,
-            "knee_angle_deg": math.degrees(kin.takeoff_angle_rad),
-            "knee_angle_sd_deg": math.degrees(kin.takeoff_angle_sd_rad),
-            "com_vertical_velocity_mps": v,
-            "com_vertical_velocity_sd_mps": v_sd,
-            "classification": kin.classification,
-            "acceleration_time_s": kin.takeoff_time_s - fitted.release_time_s,
-            # the take-off: the foot's lift-off (where it starts to rise as the fitted model's
-            # foot does) and the fitted model's take-off, weighed by their inverse variances;
-            # each is kept, with their distance in sds, and the ground reaction's end
-            "lift_time_s": t0 + kin.lift_time_s,
-            "lift_sd_s": kin.lift_sd_s,
-            "model_time_s": t0 + fitted.takeoff_time_s,
-            "model_sd_s": fitted.takeoff_sd_s,
-            "lift_vs_model_sd": _apart(kin.lift_time_s, kin.lift_sd_s, fitted.takeoff_time_s,
-                                       fitted.takeoff_sd_s),
-            "ground_reaction_time_s": t0 + kin.ground_reaction_time_s,
-            "ground_reaction_sd_s": kin.ground_reaction_sd_s,
-            "lift_vs_ground_reaction_sd": _disagreement(kin),
-            "com_acceleration_at_takeoff_mps2": kin.takeoff_com_ay_mps2,
-            "com_acceleration_at_takeoff_sd_mps2": kin.takeoff_com_ay_sd_mps2,
-            "smoother_com_vertical_velocity_mps": kin.smoother_com_vy_mps,
-            "smoother_com_vertical_velocity_sd_mps": kin.smoother_com_vy_sd_mps,
-            "flight_com_acceleration_mps2": kin.flight_com_ay_mps2,
-            "flight_com_acceleration_sd_mps2": kin.flight_com_ay_sd_mps2,
-        },
-        "efficiency": eff,
-        "efficiency_sd": eff_sd,
-        "jump_height_m": h,
-        "jump_height_sd_m": h_sd,
-        "normalised_jump_height": h / d,
-        "normalised_jump_height_sd": h_sd / d,
-        "model": model_block,
-        "measured_vs_model_percent": None if model is None else {
-            "com_vertical_velocity": _pct(v, model.com_vy_mps),
-            "efficiency": _pct(eff, model.efficiency),
-            "takeoff_knee_angle": _pct(kin.takeoff_angle_rad, model.knee_angle_rad),
-            "acceleration_time": _pct(kin.takeoff_time_s - fitted.release_time_s,
-                                      model.time_s),
-        },
-        "fit": {
-            "parameters": fitted.parameters(),
-            "rms_residual_deg": math.degrees(fitted.rms_residual_rad),
-            "points": fitted.n_points,
-            "converged": fitted.success,
-            "takeoff_knee_angle_deg": None if fit_model is None else fit_model.knee_angle_deg,
-            "com_vertical_velocity_mps": None if fit_model is None else fit_model.com_vy_mps,
-        },
-        "calibration": {**plane.as_dict(), **_squareness(plane.to_world(tracks.positions()),
-                                                         plane.static_frames, kin)},
-        "tracking": {
+        release=Estimate(t0 + fitted.release_time_s, fitted.release_sd_s, "s"),
+        release_frame=frame_offset + fitted.release_time_s * kin.fps,
+        release_onset=Estimate(t0 + kin.release_time_s, kin.release_sd_s, "s"),
+        model=_nominal_model(nom),
+        fit=FitSummary(
+            parameters=FitParameters(
+                stiffness_per_knee=Estimate(p["stiffness_per_knee_Nm_per_rad"],
+                                            p["stiffness_per_knee_sd_Nm_per_rad"], "Nm_per_rad"),
+                natural_angle=Estimate(p["natural_angle_deg"], p["natural_angle_sd_deg"], "deg"),
+                damping_per_knee=Estimate(p["damping_per_knee_Nms_per_rad"],
+                                          p["damping_per_knee_sd_Nms_per_rad"], "Nms_per_rad"),
+                release=Estimate(p["release_time_s"], p["release_sd_s"], "s")),
+            rms_residual_deg=deg(fitted.rms_residual_rad), points=fitted.n_points,
+            converged=fitted.success,
+            takeoff_knee_angle_deg=None if fit_model is None else fit_model.knee_angle_deg,
+            com_vertical_velocity_mps=None if fit_model is None else fit_model.com_vy_mps),
+        calibration={**plane.as_dict(), **_squareness(plane.to_world(tracks.positions()),
+                                                      plane.static_frames, kin)},
+        tracking={
             "markers": "imported" if tracks.video.get("imported") else
             "light" if tracks.polarity > 0 else "dark",
             "marker_diameter_px": 2 * tracks.marker_radius_px,
@@ -604,18 +547,80 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
                      tracks.gaps],
             "lost": tracks.lost,
         },
-        "quality": {
+        quality={
             "knee_difference_deg": kin.knee_difference_deg,
             "link_length_spread": plane.link_spread,
             "axis_check_deg": plane.axis_check_deg,
             "smoothers": {name: {"q": s.q, "r": s.r, "nis": s.nis}
                           for name, s in kin.smoothers.items()},
         },
-    }
-    summary["classification"] = kin.classification
+        classification=kin.classification)
     if not kin.took_off:
-        _no_takeoff_entries(summary, kin, fitted, nom)
-    return summary
+        return TrialSummary(
+            **common, acceleration_start_time_s=None, takeoff=None, efficiency=None,
+            jump_height=None, normalised_jump_height=None, measured_vs_model_percent=None,
+            no_takeoff=NoTakeoff(
+                reason=kin.no_takeoff_reason,
+                max_knee_angle=Estimate(deg(kin.max_knee_angle_rad),
+                                        deg(kin.max_knee_angle_sd_rad), "deg"),
+                nominal_model=_verdict(nom), fitted_model=_verdict(fitted.model)))
+    v, v_sd = kin.takeoff_com_vy_mps, kin.takeoff_com_vy_sd_mps
+    eff = 0.5 * m_t * v * v / stored
+    eff_sd = eff * math.hypot(2 * v_sd / v, stored_sd / stored)
+    h = v * v / (2 * G_MPS2)
+    h_sd = h * 2 * v_sd / v
+    d = spec.characteristic_length_m
+    acceleration_time = kin.takeoff_time_s - fitted.release_time_s
+    model = nom.takeoff
+    return TrialSummary(
+        **common,
+        acceleration_start_time_s=t0 + kin.acceleration_start_time_s,
+        takeoff=Takeoff(
+            time=Estimate(t0 + kin.takeoff_time_s, kin.takeoff_sd_s, "s"),
+            frame=frame_offset + kin.takeoff_frame,
+            knee_angle=Estimate(deg(kin.takeoff_angle_rad), deg(kin.takeoff_angle_sd_rad),
+                                "deg"),
+            com_vertical_velocity=Estimate(v, v_sd, "mps"),
+            classification=kin.classification,
+            acceleration_time_s=acceleration_time,
+            # the take-off: the foot's lift-off (where it starts to rise as the fitted model's
+            # foot does) and the fitted model's take-off, weighed by their inverse variances;
+            # each is kept, with their distance in sds, and the ground reaction's end
+            lift=Estimate(t0 + kin.lift_time_s, kin.lift_sd_s, "s"),
+            model=Estimate(t0 + fitted.takeoff_time_s, fitted.takeoff_sd_s, "s"),
+            lift_vs_model_sd=_apart(kin.lift_time_s, kin.lift_sd_s, fitted.takeoff_time_s,
+                                    fitted.takeoff_sd_s),
+            ground_reaction=Estimate(t0 + kin.ground_reaction_time_s, kin.ground_reaction_sd_s,
+                                     "s"),
+            lift_vs_ground_reaction_sd=_disagreement(kin),
+            com_acceleration_at_takeoff=Estimate(kin.takeoff_com_ay_mps2,
+                                                 kin.takeoff_com_ay_sd_mps2, "mps2"),
+            smoother_com_vertical_velocity=Estimate(kin.smoother_com_vy_mps,
+                                                    kin.smoother_com_vy_sd_mps, "mps"),
+            flight_com_acceleration=Estimate(kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2,
+                                             "mps2")),
+        efficiency=Estimate(eff, eff_sd),
+        jump_height=Estimate(h, h_sd, "m"),
+        normalised_jump_height=Estimate(h / d, h_sd / d),
+        measured_vs_model_percent=None if model is None else Comparison(
+            com_vertical_velocity=_pct(v, model.com_vy_mps),
+            efficiency=_pct(eff, model.efficiency),
+            takeoff_knee_angle=_pct(kin.takeoff_angle_rad, model.knee_angle_rad),
+            acceleration_time=_pct(acceleration_time, model.time_s)))
+
+
+def _nominal_model(nom: LinkageResult) -> NominalModel:
+    model = nom.takeoff
+    if model is None:       # the spec as given would not leave the ground
+        return NominalModel(takeoff_knee_angle_deg=None, com_vertical_velocity_mps=None,
+                            efficiency=None, no_takeoff_reason=nom.reason)
+    return NominalModel(takeoff_knee_angle_deg=model.knee_angle_deg,
+                        com_vertical_velocity_mps=model.com_vy_mps,
+                        efficiency=model.efficiency,
+                        takeoff_time_after_release_s=model.time_s,
+                        jump_height_m=model.jump_height_m,
+                        classification=model.classification,
+                        energy_fractions=model.energy.fractions(model.stored_energy_J))
 
 
 def _verdict(res: LinkageResult) -> str:
@@ -625,23 +630,3 @@ def _verdict(res: LinkageResult) -> str:
         return (f"takes off {to.time_s * 1e3:.0f} ms after the release at "
                 f"{to.knee_angle_deg:.1f}° and {to.com_vy_mps:.3f} m/s")
     return f"does not take off ({res.reason})"
-
-
-def _no_takeoff_entries(summary: dict, kin: Kinematics, fitted: FitResult,
-                        nom: LinkageResult) -> None:
-    """``summary.json`` of a trial whose robot never leaves the ground: no take-off values,
-    what it did instead and what the models say."""
-    summary["takeoff"] = None
-    for key in ("efficiency", "efficiency_sd", "jump_height_m", "jump_height_sd_m",
-                "normalised_jump_height", "normalised_jump_height_sd",
-                "acceleration_start_time_s", "measured_vs_model_percent"):
-        summary[key] = None
-    summary["no_takeoff"] = {
-        "reason": kin.no_takeoff_reason,
-        "max_knee_angle_deg": math.degrees(kin.max_knee_angle_rad),
-        "max_knee_angle_sd_deg": math.degrees(kin.max_knee_angle_sd_rad),
-        "nominal_model": _verdict(nom),
-        "fitted_model": _verdict(fitted.model),
-    }
-
-

@@ -40,6 +40,7 @@ import pandas as pd
 from . import __version__
 from .errors import PipelineError, PipelineWarning, read_text
 from .robot import default_robot_path
+from .summary import QUANTITIES
 
 __all__ = ["Trial", "TrialOptions", "Outcome", "ManifestError", "load_manifest",
            "trials_from_videos", "run_trial", "run_batch", "batch_table", "group_table",
@@ -47,18 +48,9 @@ __all__ = ["Trial", "TrialOptions", "Outcome", "ManifestError", "load_manifest",
 
 INPUTS_FILE = "inputs.json"
 TRIAL_FILES = ("summary.json", "timeseries.csv", "tracks.csv", "report.html", INPUTS_FILE)
-GROUP_METRICS = {
-    "takeoff.knee_angle_deg": ("take-off knee angle", "°", 1),
-    "takeoff.com_vertical_velocity_mps": ("CoM take-off velocity", "m/s", 3),
-    "efficiency": ("efficiency", "", 3),
-    "jump_height_m": ("jump height", "m", 3),
-    "normalised_jump_height": ("h/d", "", 2),
-    "takeoff.acceleration_time_s": ("acceleration phase", "s", 4),
-    "charged_knee_angle_deg": ("charged knee angle", "°", 2),
-    "stored_energy_J": ("stored energy", "J", 3),
-    "fit.parameters.stiffness_per_knee_Nm_per_rad": ("fitted stiffness", "N m/rad", 3),
-}
-"""Summary fields averaged per group: column → (label, unit, decimals)."""
+GROUP_METRICS = tuple(q.key for q in QUANTITIES)
+"""The ``batch_summary.csv`` columns averaged per group: the headline results
+(:data:`pipeline.summary.QUANTITIES`)."""
 
 
 class ManifestError(PipelineError):
@@ -421,7 +413,8 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
             write_trial(result, out_dir, images=images, name=trial.name,
                         extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
         caught = [str(w.message) for w in seen if issubclass(w.category, PipelineWarning)]
-        return Outcome(trial, "ok", summary=result.summary, warnings=caught, inputs=inputs,
+        return Outcome(trial, "ok", summary=result.summary.to_dict(), warnings=caught,
+                       inputs=inputs,
                        seconds=time.perf_counter() - start)
     except RobotNotFound as exc:       # the picture goes into the batch's folder
         return Outcome(trial, "failed", error=str(exc), warnings=caught, inputs=inputs,
@@ -638,21 +631,30 @@ def batch_table(outcomes: Sequence[Outcome]) -> pd.DataFrame:
 
 
 def group_table(table: pd.DataFrame) -> pd.DataFrame:
-    """Per group (in order of appearance): trials, successful trials, and mean and sample
-    sd (ddof 1) of each :data:`GROUP_METRICS` column over the successful trials."""
+    """Per group (in order of appearance): trials, successful trials, the robot spec and its
+    body-mass fraction, and the mean and sample sd (ddof 1) of each :data:`GROUP_METRICS`
+    column over the successful trials (``<column>.mean``, ``<column>.sd``)."""
+    order = list(dict.fromkeys(table["group"]))
+    counts = table.groupby("group", sort=False).size().rename("trials")
     ok = table[table["status"] == "ok"]
-    rows = []
-    for group in dict.fromkeys(table["group"]):
-        sel = ok[ok["group"] == group]
-        row = {"group": group, "trials": int((table["group"] == group).sum()),
-               "ok": len(sel)}
-        if len(sel) and "robot.body_mass_fraction" in sel:
-            row["body_mass_fraction"] = float(sel["robot.body_mass_fraction"].iloc[0])
-            row["robot"] = sel["robot.spec"].iloc[0]
-        for column in GROUP_METRICS:
-            values = pd.to_numeric(sel[column], errors="coerce") if column in sel else \
-                pd.Series(dtype=float)
-            row[f"{column}.mean"] = float(values.mean()) if len(values) else math.nan
-            row[f"{column}.sd"] = float(values.std(ddof=1)) if len(values) > 1 else math.nan
-        rows.append(row)
-    return pd.DataFrame(rows)
+    values = pd.DataFrame({c: pd.to_numeric(ok[c], errors="coerce") if c in ok else math.nan
+                           for c in GROUP_METRICS}, index=ok.index)
+    values["group"] = ok["group"]
+    stats = values.groupby("group", sort=False).agg(["mean", lambda v: v.std(ddof=1)])
+    stats.columns = [f"{c}.{'mean' if how == 'mean' else 'sd'}" for c, how in stats.columns]
+    first = ok.groupby("group", sort=False).first()
+    out = pd.DataFrame({"group": order, "trials": counts.reindex(order).to_numpy(),
+                        "ok": ok.groupby("group").size().reindex(order, fill_value=0)
+                        .to_numpy()})
+    if "robot.body_mass_fraction" in first:
+        out["body_mass_fraction"] = pd.to_numeric(
+            first["robot.body_mass_fraction"].reindex(order), errors="coerce").to_numpy()
+        out["robot"] = first["robot.spec"].reindex(order).to_numpy()
+    stats = stats.reindex(order)
+    for column in stats.columns:
+        out[column] = stats[column].to_numpy(dtype=float)
+    for column in GROUP_METRICS:            # no trial analysed at all
+        for how in ("mean", "sd"):
+            if f"{column}.{how}" not in out:
+                out[f"{column}.{how}"] = math.nan
+    return out

@@ -21,6 +21,8 @@ import warnings
 from pathlib import Path
 from typing import Callable, Sequence
 
+from tqdm import tqdm
+
 from . import __version__
 from .cliargs import Parser, number, one_line, points, region
 from .importers import FORMATS
@@ -49,70 +51,13 @@ def _simulate_parser() -> argparse.ArgumentParser:
     return p
 
 
-def simulation_summary(spec, result) -> dict:
-    """The JSON-ready summary of a simulation that took off."""
-    from .model.bounds import force_to_weight_ratio, peak_charging_force
-
-    to = result.takeoff
-    return {
-        "robot": spec.name,
-        "robot_spec": spec.source,
-        "charged_knee_angle_deg": math.degrees(result.charged_angle_rad),
-        "stored_energy_J": result.stored_energy_J,
-        "peak_charging_force_N": peak_charging_force(spec, result.charged_angle_rad),
-        "force_to_weight_ratio": force_to_weight_ratio(spec, result.charged_angle_rad),
-        "takeoff": {
-            "time_s": to.time_s,
-            "knee_angle_deg": to.knee_angle_deg,
-            "knee_rate_radps": to.knee_rate_radps,
-            "com_vertical_velocity_mps": to.com_vy_mps,
-            "com_height_m": to.com_height_m,
-            "classification": to.classification,
-        },
-        "efficiency": to.efficiency,
-        "jump_height_m": to.jump_height_m,
-        "normalised_jump_height": to.normalised_jump_height,
-        "energy_J": {k: v * result.stored_energy_J
-                     for k, v in to.energy.fractions(result.stored_energy_J).items()},
-        "energy_fractions": to.energy.fractions(result.stored_energy_J),
-    }
-
-
-def format_simulation(summary: dict, natural_angle_deg: float) -> str:
-    to = summary["takeoff"]
-    rows = [
-        f"{summary['robot']}, charged to {summary['charged_knee_angle_deg']:.1f}°",
-        f"  stored energy              {summary['stored_energy_J']:8.3f} J",
-        f"  peak charging force        {summary['peak_charging_force_N']:8.2f} N  "
-        f"(force-to-weight ratio {summary['force_to_weight_ratio']:.2f})",
-        f"  take-off time              {to['time_s'] * 1e3:8.2f} ms after release",
-        f"  take-off knee angle        {to['knee_angle_deg']:8.2f} °  ({to['classification']}; "
-        f"natural angle {natural_angle_deg:.1f}°)",
-        f"  knee angular velocity      {to['knee_rate_radps']:8.2f} rad/s",
-        f"  CoM vertical velocity      {to['com_vertical_velocity_mps']:8.3f} m/s",
-        f"  efficiency                 {summary['efficiency']:8.3f}",
-        f"  jump height                {summary['jump_height_m']:8.3f} m  "
-        f"(normalised {summary['normalised_jump_height']:.2f})",
-        "  energy at take-off               J        %",
-    ]
-    names = {"gpe": "gravitational (GPE)", "ke_y_com": "vertical KE of CoM",
-             "epe_residual": "residual elastic (EPE)", "ke_x": "horizontal KE",
-             "ke_y_relative": "vertical KE relative to CoM", "ke_rot": "rotational KE",
-             "dissipated": "dissipated (damping)"}
-    for key, frac in summary["energy_fractions"].items():
-        if key == "dissipated" and frac == 0.0:
-            continue
-        rows.append(f"    {names[key]:<27} {summary['energy_J'][key]:7.3f}  {100 * frac:6.1f}")
-    total = sum(summary["energy_fractions"].values())
-    rows.append(f"    {'total':<27} {total * summary['stored_energy_J']:7.3f}  {100 * total:6.1f}")
-    return "\n".join(rows)
-
-
 def cmd_simulate(argv: Sequence[str]) -> int:
     from .model.linkage import simulate
     from .output import staged_files
     from .report.figures import energy_breakdown_figure, model_kinematics_figure
+    from .report.text import format_simulation
     from .robot import load_robot
+    from .summary import simulation_summary
 
     args = _simulate_parser().parse_args(argv)
     spec = load_robot(args.robot)
@@ -304,30 +249,10 @@ def cmd_render(argv: Sequence[str]) -> int:
 
 
 # -- track ---------------------------------------------------------------------------------
-class Progress:
-    """A one-line progress bar on stderr, only when it is a terminal."""
-
-    def __init__(self, label: str, total: int | None, *, stream=None) -> None:
-        self.stream = stream or sys.stderr
-        self.enabled = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.label, self.total, self.last = label, total, -1
-
-    def __call__(self, i: int) -> None:
-        if not self.enabled or i - self.last < 25:
-            return
-        self.last = i
-        if self.total:
-            frac = min((i + 1) / self.total, 1.0)
-            bar = "#" * int(30 * frac)
-            self.stream.write(f"\r{self.label} [{bar:<30}] {i + 1}/{self.total} frames")
-        else:
-            self.stream.write(f"\r{self.label} {i + 1} frames")
-        self.stream.flush()
-
-    def done(self) -> None:
-        if self.enabled and self.last >= 0:
-            self.stream.write("\r" + " " * 70 + "\r")
-            self.stream.flush()
+def progress_bar(label: str, total: int | None) -> tqdm:
+    """A progress bar of frames on stderr, shown only when it is a terminal."""
+    return tqdm(total=total, desc=label, unit=" frames", leave=False, mininterval=0.25,
+                disable=not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty()))
 
 
 def _frame_range(text: str) -> tuple[int, int | None]:
@@ -387,12 +312,12 @@ def run_tracking(video: Path, args):
                     allow_gaps=args.allow_gaps) as src:
         src.check_frame_rate()
         total = (stop or src.claimed_frames or 0) - start or None
-        bar = Progress(f"tracking {video.name}", total)
+        bar = progress_bar(f"tracking {video.name}", total)
         try:
             tracking = Tracking(src, polarity=args.markers,
                                 marker_diameter_px=args.marker_diameter, start=start,
                                 stop=stop, points=args.points, roi=args.roi)
-            consumers = [lambda row: bar(row.number)]
+            consumers = [lambda row: bar.update()]
             if args.overlay is None:
                 return tracking.run(*consumers)
             with Overlay(args.overlay, tracking) as overlay:
@@ -400,7 +325,7 @@ def run_tracking(video: Path, args):
         except RobotNotFound as exc:
             raise explain_search_failure(exc, args.out, video.stem) from None
         finally:
-            bar.done()
+            bar.close()
 
 
 def _track_parser() -> argparse.ArgumentParser:
@@ -588,14 +513,15 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     check_replaceable(args.out / video.stem, inputs=[video, args.robot, args.camera,
                                                       args.overlay])
     new_overlay = args.overlay is not None and not args.overlay.exists()
-    bar = Progress(f"tracking {video.name}", None) if show_progress else None
+    bar = progress_bar(f"tracking {video.name}", None) if show_progress else None
     try:
         result = analyse_video(video, spec=spec, camera=camera, fps=args.fps,
                                backend=args.backend, polarity=args.markers,
                                marker_diameter_px=args.marker_diameter, frames=(start, stop),
                                exposure_s=None if args.exposure_ms is None
                                else args.exposure_ms * 1e-3, overlay=args.overlay,
-                               progress=bar, allow_gaps=args.allow_gaps, points=args.points,
+                               progress=None if bar is None else (lambda _: bar.update()),
+                               allow_gaps=args.allow_gaps, points=args.points,
                                roi=args.roi, draw=functools.partial(
                                    trial_images, backend=args.backend, offset=start))
         images = result.images
@@ -612,68 +538,8 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
         raise
     finally:
         if bar is not None:
-            bar.done()
+            bar.close()
     return result.summary, folder
-
-
-def format_result(summary: dict, folder: Path) -> str:
-    from .report import plus_minus
-
-    to = summary["takeoff"]
-    if to is None:
-        return format_no_takeoff(summary, folder)
-    model = summary["model"] or {}
-    fitp = summary["fit"]["parameters"]
-    vs = summary["measured_vs_model_percent"] or {}
-
-    def vs_model(key, model_key, digits):
-        if model.get(model_key) is None:
-            return ""
-        return f"   (model {model[model_key]:.{digits}f}, {vs[key]:+.1f} %)"
-
-    pm = plus_minus
-    lines = [
-        f"{summary['trial']}: {summary['robot']['name']}",
-        f"  release         {pm(summary['release_time_s'] * 1e3, summary['release_sd_s'] * 1e3, 2, 'ms')} (frame "
-        f"{summary['release_frame']:.2f})",
-        f"  take-off        {pm(to['time_s'] * 1e3, to['time_sd_s'] * 1e3, 2, 'ms')} "
-        f"(frame {to['frame']:.2f}; {to['acceleration_time_s'] * 1e3:.1f} ms after release)",
-        f"  knee angle      {pm(to['knee_angle_deg'], to['knee_angle_sd_deg'], 1, '°')} "
-        f"({to['classification']}; charged {summary['charged_knee_angle_deg']:.1f}°)"
-        + vs_model("takeoff_knee_angle", "takeoff_knee_angle_deg", 1),
-        f"  CoM velocity    "
-        f"{pm(to['com_vertical_velocity_mps'], to['com_vertical_velocity_sd_mps'], 3, 'm/s')}"
-        + vs_model("com_vertical_velocity", "com_vertical_velocity_mps", 3),
-        f"  efficiency      {pm(summary['efficiency'], summary['efficiency_sd'], 3)}"
-        + vs_model("efficiency", "efficiency", 3),
-        f"  jump height     {pm(summary['jump_height_m'], summary['jump_height_sd_m'], 3, 'm')} "
-        f"(h/d {summary['normalised_jump_height']:.2f})",
-        f"  stored energy   {pm(summary['stored_energy_J'], summary['stored_energy_sd_J'], 3, 'J')}",
-        f"  fit             k "
-        f"{pm(fitp['stiffness_per_knee_Nm_per_rad'], fitp['stiffness_per_knee_sd_Nm_per_rad'], 3)}"
-        f" N m/rad, θ0 {pm(fitp['natural_angle_deg'], fitp['natural_angle_sd_deg'], 1, '°')}, "
-        f"damping {pm(fitp['damping_per_knee_Nms_per_rad'], fitp['damping_per_knee_sd_Nms_per_rad'], 4)}"
-        f" N m s/rad, RMS {summary['fit']['rms_residual_deg']:.3f}°",
-        f"  wrote {folder}/ (summary.json, report.html, timeseries.csv, tracks.csv, figures)",
-    ]
-    return "\n".join(lines)
-
-
-def format_no_takeoff(summary: dict, folder: Path) -> str:
-    from .report import plus_minus
-
-    nt = summary["no_takeoff"]
-    return "\n".join([
-        f"{summary['trial']}: {summary['robot']['name']}",
-        f"  no take-off: {nt['reason']}",
-        f"  largest knee angle {plus_minus(nt['max_knee_angle_deg'], nt['max_knee_angle_sd_deg'], 1, '°')}"
-        f" (charged {summary['charged_knee_angle_deg']:.1f}°, release frame "
-        f"{summary['release_frame']:.2f})",
-        f"  stored energy   {plus_minus(summary['stored_energy_J'], summary['stored_energy_sd_J'], 3, 'J')}",
-        f"  spec's model    {nt['nominal_model']}",
-        f"  fitted model    {nt['fitted_model']}",
-        f"  wrote {folder}/ (summary.json, report.html, timeseries.csv, tracks.csv, figures)",
-    ])
 
 
 def cmd_analyse(argv: Sequence[str]) -> int:
@@ -702,6 +568,8 @@ def cmd_analyse(argv: Sequence[str]) -> int:
     camera = load_camera(args.camera) if args.camera is not None else None
     with locked(args.out):
         summary, folder = analyse_one(args.videos[0], args, spec, camera)
+    from .report.text import format_result
+
     print(format_result(summary, folder))
     return EXIT_OK
 
@@ -737,30 +605,18 @@ def analyse_imported(args, parser) -> int:
                                 exposure_s=None if args.exposure_ms is None
                                 else args.exposure_ms * 1e-3)
         folder = write_trial(result, args.out, images=trial_images(result, offset=0))
+    from .report.text import format_result
+
     print(format_result(result.summary, folder))
     return EXIT_OK
-
-
-def _trial_line(outcome) -> str:
-    s = outcome.summary
-    if outcome.status != "ok":
-        return f"{outcome.trial.name}: failed: {outcome.error}"
-    to = s["takeoff"]
-    if to is None:
-        reason = (s.get("no_takeoff") or {}).get("reason", "")
-        return (f"{outcome.trial.name}: {'reused' if outcome.reused else 'ok'}  no take-off"
-                + (f": {reason}" if reason else ""))
-    return (f"{outcome.trial.name}: {'reused' if outcome.reused else 'ok'}  "
-            f"{to['knee_angle_deg']:.1f}° {to['classification']}, "
-            f"{to['com_vertical_velocity_mps']:.3f} m/s, efficiency {s['efficiency']:.3f}")
 
 
 def analyse_batch(args) -> int:
     """The batch path: trials in parallel (or on Dask), batch_summary.csv and the report."""
     from .batch import TrialOptions, load_manifest, run_batch, trials_from_videos
     from .output import locked
-    from .report import plus_minus
     from .report.batch import write_batch
+    from .report.text import group_line, trial_line
 
     if args.manifest is not None:
         trials = load_manifest(args.manifest, defaults={
@@ -777,7 +633,9 @@ def analyse_batch(args) -> int:
 
     def report(outcome) -> None:
         finished[0] += 1
-        print(f"[{finished[0]}/{len(trials)}] {_trial_line(outcome)}", flush=True)
+        line = trial_line(outcome.trial.name, outcome.status, outcome.summary,
+                          reused=outcome.reused, error=outcome.error)
+        print(f"[{finished[0]}/{len(trials)}] {line}", flush=True)
         for w in outcome.warnings:
             print(f"    warning: {w}", flush=True)
 
@@ -790,14 +648,7 @@ def analyse_batch(args) -> int:
                              scheduler=args.scheduler, force=args.force, report=report)
         _, groups = write_batch(outcomes, args.out)
     for _, g in groups.iterrows():
-        if g["ok"]:
-            print(f"  {g['group']} ({g['ok']} of {g['trials']}): knee angle "
-                  f"{plus_minus(g['takeoff.knee_angle_deg.mean'], g['takeoff.knee_angle_deg.sd'], 1, '°')}, "
-                  f"CoM velocity "
-                  f"{plus_minus(g['takeoff.com_vertical_velocity_mps.mean'], g['takeoff.com_vertical_velocity_mps.sd'], 2, 'm/s')}, "
-                  f"efficiency {plus_minus(g['efficiency.mean'], g['efficiency.sd'], 2)}")
-        else:
-            print(f"  {g['group']}: no trial analysed")
+        print(group_line(g))
     failed = sum(o.status != "ok" for o in outcomes)
     print(f"wrote {args.out}/batch_summary.csv, batch_groups.csv, batch_report.html"
           + (f"; {failed} of {len(trials)} trials failed" if failed else ""))
@@ -843,51 +694,6 @@ def _factors(text: str) -> list[float]:
     return values
 
 
-def _sweep_lines(name: str, table, spec) -> list[str]:
-    """A few lines of the headline numbers of a sweep."""
-    import numpy as np
-
-    lines = []
-    if name == "payload":
-        for model, g in table.groupby("model", sort=False):
-            best = g.loc[g["body_mass_fraction"].idxmax()]
-            lines.append(f"  {model:11} at body-mass fraction {best['body_mass_fraction']:.1%}: "
-                         f"efficiency {best['efficiency']:.3f}, h/d "
-                         f"{best['normalised_jump_height']:.2f}")
-    elif name in ("force", "height"):
-        alpha = table.attrs["current_alpha"]
-        for model, g in table.groupby("model", sort=False):
-            here = float(np.interp(math.log(alpha), np.log(g["alpha"]), g["efficiency"]))
-            h = float(np.interp(math.log(alpha), np.log(g["alpha"]),
-                                g["normalised_jump_height"]))
-            lines.append(f"  {model:24} at α = {alpha:.1f}: efficiency {here:.3f}, h/d "
-                         f"{h:.2f}; up to α = {g['alpha'].max():g}: efficiency at most "
-                         f"{g['efficiency'].max():.3f}")
-    elif name == "prismatic":
-        for f, g in table.groupby("body_mass_fraction", sort=False):
-            lines.append(f"  body-mass fraction {f:g}: {g['classification'].iloc[0]} take-off "
-                         f"after {g['takeoff_time_s'].iloc[0] * 1e3:.1f} ms, efficiency "
-                         f"{g['efficiency'].iloc[0]:.3f}")
-    elif name == "baton":
-        for k, g in table.groupby("normalised_stiffness", sort=False):
-            lines.append(f"  k_r/mgd = {k:g}: {g['classification'].iloc[0]} take-off at "
-                         f"{g['takeoff_angle_deg'].iloc[0]:.1f}° (natural angle "
-                         f"{g['natural_angle_deg'].iloc[0]:g}°)")
-    else:
-        lines.append(f"  {'moved':>6} {'body frac':>9} {'springs':>8} {'angle':>8} "
-                     f"{'v (m/s)':>8} {'efficiency':>10} {'h/d':>6}")
-        for _, r in table.iterrows():
-            if len(table) > 12 and round(r["share_moved"] * 100) % 25:
-                continue
-            angle = (f"{r['takeoff_knee_angle_deg']:7.1f}°" if r["took_off"] else
-                     "     —  ")
-            lines.append(f"  {r['share_moved']:6.0%} {r['body_mass_fraction']:9.3f} "
-                         f"{r['stiffness_factor']:7.2f}× {angle} "
-                         f"{r['com_vertical_velocity_mps']:8.3f} {r['efficiency']:10.3f} "
-                         f"{r['normalised_jump_height']:6.2f}")
-    return lines
-
-
 def cmd_sweep(argv: Sequence[str]) -> int:
     from . import sweep
     from .output import staged_dir
@@ -931,7 +737,9 @@ def cmd_sweep(argv: Sequence[str]) -> int:
         fig.savefig(tmp / f"{name}.svg")
     about = "" if name in ("prismatic", "baton") else f" ({spec.name})"
     print(f"sweep {name}{about}: {len(table)} rows")
-    print("\n".join(_sweep_lines(name, table, spec)))
+    from .report.text import sweep_lines
+
+    print("\n".join(sweep_lines(name, table)))
     print(f"wrote {folder}/ ({name}.csv, {name}.png, {name}.svg)")
     return EXIT_OK
 

@@ -281,7 +281,7 @@ def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
 
     seen = err[moving]
     swapped = int(np.sum(np.isfinite(seen) & (seen > case.scene.marker_diameter_px)))
-    s = result.summary
+    s = result.summary.to_dict()
     fps = case.sensor.fps
     to_truth, to = truth.get("takeoff"), s["takeoff"]
     takeoff = None

@@ -1,3 +1,4 @@
+import html
 import json
 import math
 import shutil
@@ -225,7 +226,7 @@ def test_a_camera_not_square_to_the_robots_plane(demonstrator, tmp_path, capsys,
         err = capsys.readouterr().err
         assert ("--plane" in err) == (name == "lens"), err
         assert (s["calibration"]["scale_source"] == "plane photo") == (name == "plane")
-        report = (out / "trial" / "report.html").read_text()
+        report = html.unescape((out / "trial" / "report.html").read_text())
         assert ("not square to the robot's plane" in report) == (name == "lens")
     assert abs(velocity["plane"]) <= 0.003
     assert abs(velocity["lens"]) > 0.003         # the premise: one scale is not enough

@@ -208,3 +208,17 @@ def test_a_killed_runs_partial_overlay_is_cleaned_by_the_next(tmp_path, samples,
                  "--frames", "0:20", "--overlay", str(tmp_path / "ov.mp4")]) == 0
     assert not dead.exists() and live.exists() and mine.exists()
     assert (tmp_path / "ov.mp4").stat().st_size > 1000
+
+
+def test_the_reports_escape_what_they_show():
+    """The HTML templates escape every value (a trial or group named with markup shows as
+    text)."""
+    from pipeline.report.trial import TEMPLATES, Row
+
+    page = TEMPLATES.get_template("trial.html.j2").render(
+        title="<b>t</b>", heading="a<script>x()</script>", note="n & m",
+        headline=[Row("<i>label</i>", "1 < 2", note=" & more")], before=[], figs=[],
+        after=[])
+    assert "<script>x()" not in page and "a&lt;script&gt;x()&lt;/script&gt;" in page
+    assert "&lt;i&gt;label&lt;/i&gt;" in page and "1 &lt; 2 &amp; more" in page
+    assert "n &amp; m" in page

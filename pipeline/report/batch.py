@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import base64
-import html
 import math
 from pathlib import Path
 from typing import Sequence
@@ -12,10 +11,11 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from ..batch import GROUP_METRICS, Outcome, batch_table, group_table
+from ..batch import Outcome, batch_table, group_table
 from ..output import staged_files
 from . import plus_minus
-from .trial import CSS, figure_png
+from ..summary import QUANTITIES
+from .trial import TEMPLATES, figure_png
 
 __all__ = ["write_batch", "per_trial_figure", "mass_fraction_figure", "batch_html"]
 
@@ -126,67 +126,43 @@ def mass_fraction_figure(table: pd.DataFrame, groups: pd.DataFrame) -> Figure | 
     return fig
 
 
-def _link(name: str) -> str:
-    return f"<a href='{html.escape(name)}/report.html'>{html.escape(name)}</a>"
+BATCH_CAPTIONS = {
+    "batch_trials": "Take-off knee angle and efficiency of each trial (± sd); lines and bands: "
+                    "group mean ± sd.",
+    "batch_mass_fraction": "Efficiency against body-mass fraction: group mean ± sd (filled), "
+                           "each group's nominal model (open), and the model's curve.",
+}
+TRIAL_COLUMNS = ("takeoff.knee_angle_deg", "takeoff.com_vertical_velocity_mps", "efficiency")
+"""The headline results shown for each trial of a batch."""
 
 
 def batch_html(table: pd.DataFrame, groups: pd.DataFrame, images: dict[str, bytes]) -> str:
-    head = "".join(f"<th>{html.escape(label)}{' (' + unit + ')' if unit else ''}</th>"
-                   for label, unit, _ in GROUP_METRICS.values())
-    group_rows = []
-    for _, g in groups.iterrows():
-        cells = "".join(
-            f"<td>{plus_minus(g[f'{c}.mean'], g[f'{c}.sd'], d)}</td>"
-            for c, (_, _, d) in GROUP_METRICS.items())
-        group_rows.append(f"<tr><th>{html.escape(g['group'])}</th><td>{g['ok']} of "
-                          f"{g['trials']}</td>{cells}</tr>")
+    """The batch report: the groups' means ± sds of the headline results, each trial's, and
+    the figures."""
+    quantities = {q.key: q for q in QUANTITIES}
+    group_head = [f"{q.label} ({q.unit})" if q.unit else q.label for q in QUANTITIES]
+    group_rows = [{"name": g["group"], "ok": g["ok"], "trials": g["trials"],
+                   "cells": [plus_minus(g[f"{q.key}.mean"], g[f"{q.key}.sd"], q.digits)
+                             for q in QUANTITIES]}
+                  for _, g in groups.iterrows()]
     trial_rows = []
     for _, r in table.iterrows():
-        if r["status"] == "ok":
-            cells = (f"<td>{plus_minus(r.get('takeoff.knee_angle_deg'), r.get('takeoff.knee_angle_sd_deg'), 1, '°')}</td>"
-                     f"<td>{plus_minus(r.get('takeoff.com_vertical_velocity_mps'), r.get('takeoff.com_vertical_velocity_sd_mps'), 3, 'm/s')}</td>"
-                     f"<td>{plus_minus(r.get('efficiency'), r.get('efficiency_sd'), 3)}</td>"
-                     f"<td>{html.escape(str(r.get('takeoff.classification', '')))}</td>"
-                     f"<td>{'reused' if r['reused'] else 'analysed'}</td>")
-            name = _link(r["trial"])
-        else:
-            cells = f"<td colspan='5' class='error'>failed: {html.escape(r['error'])}</td>"
-            name = html.escape(r["trial"])
-        trial_rows.append(f"<tr><th>{name}</th><td>{html.escape(r['group'])}</td>{cells}</tr>")
-    figs = "".join(
-        f"<figure><img alt='{n}' src='data:image/png;base64,"
-        f"{base64.b64encode(b).decode('ascii')}'><figcaption>{html.escape(c)}</figcaption>"
-        f"</figure>" for n, b, c in (
-            (n, images[n], cap) for n, cap in (
-                ("batch_trials", "Take-off knee angle and efficiency of each trial (± sd); "
-                                 "lines and bands: group mean ± sd."),
-                ("batch_mass_fraction", "Efficiency against body-mass fraction: group mean ± "
-                                        "sd (filled), each group's nominal model (open), and "
-                                        "the model's curve."))
-            if n in images))
+        ok = r["status"] == "ok"
+        cells = [plus_minus(r.get(k), r.get(quantities[k].sd_key), quantities[k].digits,
+                            quantities[k].unit) for k in TRIAL_COLUMNS] if ok else []
+        trial_rows.append({"name": r["trial"], "group": r["group"], "link": ok,
+                           "error": None if ok else r["error"], "cells": cells,
+                           "classification": str(r.get("takeoff.classification", "")),
+                           "how": "reused" if r["reused"] else "analysed"})
     n_ok = int((table["status"] == "ok").sum())
-    failed = len(table) - n_ok
-    status = f"{n_ok} of {len(table)} trials analysed" + (
-        f"; <span class='error'>{failed} failed</span>" if failed else "")
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>batch: take-off analysis</title>
-<style>{CSS} .error{{color:#b00020}} .wide td,.wide th{{font-size:0.9em}}</style></head>
-<body>
-<h1>Batch: take-off analysis</h1>
-<p class="note">{status}. Group values are mean ± sample sd over the trials analysed;
-trial values are ± one sd. Groups are trials with the same labels and robot spec.</p>
-<h2>Groups</h2>
-<div style="overflow-x:auto"><table class="wide"><tr><th>group</th><th>trials</th>{head}</tr>
-{''.join(group_rows)}</table></div>
-<h2>Trials</h2>
-<table><tr><th>trial</th><th>group</th><th>take-off knee angle</th><th>CoM velocity</th>
-<th>efficiency</th><th>class</th><th></th></tr>
-{''.join(trial_rows)}</table>
-<h2>Figures</h2>{figs}
-<script>document.body.dataset.imagesLoaded = Array.from(document.images)
-  .filter(i => i.complete && i.naturalWidth > 0).length;</script>
-</body></html>
-"""
+    figs = [{"name": n, "data": base64.b64encode(images[n]).decode("ascii"), "caption": c,
+             "wide": False} for n, c in BATCH_CAPTIONS.items() if n in images]
+    return TEMPLATES.get_template("batch.html.j2").render(
+        title="batch: take-off analysis", heading="Batch: take-off analysis",
+        analysed=n_ok, total=len(table), failed=len(table) - n_ok,
+        group_head=group_head, groups=group_rows,
+        trial_head=[quantities[k].label for k in TRIAL_COLUMNS], trials=trial_rows,
+        figs=figs)
 
 
 def write_batch(outcomes: Sequence[Outcome], out_dir: str | Path) -> tuple[pd.DataFrame,

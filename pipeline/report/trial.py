@@ -6,13 +6,14 @@ Everything goes into a staging folder that replaces ``DIR/<stem>/`` only when co
 from __future__ import annotations
 
 import base64
-import html
 import io
-import math
 import json
+import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
+import jinja2
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
@@ -20,6 +21,7 @@ from matplotlib.ticker import MaxNLocator
 from .. import columns as col
 from ..analysis import TrialResult, askew
 from ..output import staged_dir
+from ..summary import ENERGY_LABELS, TrialSummary, summary_rows
 from ..video import open_video, to_8bit
 from . import plus_minus
 from .figures import energy_breakdown_figure
@@ -227,18 +229,19 @@ def strip_from_crops(result: TrialResult) -> dict[int, np.ndarray] | None:
     return chosen if len(chosen) >= 3 else None
 
 
-def _scale_change_text(cal: dict) -> str:
-    """The links' largest length change from the standing robot, and what it means."""
+def _scale_change_text(cal: dict) -> tuple[str, str]:
+    """The links' largest length change from the standing robot, and what it means where the
+    camera looks askew at the robot's plane."""
     sc = cal["scale_change"]
     if not math.isfinite(sc["change"]):
-        return "not measured (too few frames)"
+        return "not measured (too few frames)", ""
     text = (f"the links' length changes by at most {100 * sc['change']:+.2f} ± "
             f"{100 * sc['sd']:.2f} % from the standing robot (frame {sc['frame']})")
     if askew(sc) and cal["scale_source"] != "plane photo":
-        text += (": <strong>the camera is not square to the robot's plane</strong> (or its lens"
-                 " is not calibrated), so one scale does not hold; calibrate with --plane and "
-                 "a photo of the board lying in the robot's plane")
-    return text
+        return text, (": the camera is not square to the robot's plane (or its lens is not "
+                      "calibrated), so one scale does not hold; calibrate with --plane and a "
+                      "photo of the board lying in the robot's plane")
+    return text, ""
 
 
 def strip_frames(result: TrialResult, n: int = 6) -> list[int]:
@@ -291,7 +294,7 @@ def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = Non
 
 def first_frame(result: TrialResult) -> int:
     """The first frame of the video that was analysed (``--frames START:``)."""
-    return int(result.summary.get("video", {}).get("first_frame_analysed", 0))
+    return int(result.summary.video.first_frame_analysed)
 
 
 def figure_png(fig: Figure) -> bytes:
@@ -313,7 +316,7 @@ def write_trial(result: TrialResult, out_dir: Path, *,
     with staged_dir(final) as tmp:
         for fname, text in (extra or {}).items():
             (tmp / fname).write_text(text, encoding="utf-8")
-        (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2,
+        (tmp / "summary.json").write_text(json.dumps(result.summary.to_dict(), indent=2,
                                                      default=_json_default) + "\n")
         offset, fps = first_frame(result), result.kinematics.fps
         col.on_video_clock(result.kinematics.timeseries, offset, fps).to_csv(
@@ -339,21 +342,20 @@ def _json_default(obj):
 # ------------------------------------------------------------------------------------------
 # HTML
 # ------------------------------------------------------------------------------------------
-def _rows(rows) -> str:
-    return "\n".join(f"<tr><th>{html.escape(a)}</th><td>{b}</td></tr>" for a, b in rows)
+TEMPLATES = jinja2.Environment(loader=jinja2.PackageLoader("pipeline.report", "templates"),
+                               autoescape=True, trim_blocks=True, keep_trailing_newline=True)
+"""The reports' page templates (autoescaped: every value is text)."""
 
 
-CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;
-max-width:1000px;color:#222;line-height:1.4;padding:0 1em}
-h1{font-size:1.5em;margin-bottom:0.2em} h2{font-size:1.15em;margin-top:1.6em;
-border-bottom:1px solid #ddd;padding-bottom:0.2em}
-table{border-collapse:collapse;margin:0.5em 0} th,td{padding:0.25em 0.8em;text-align:left;
-border-bottom:1px solid #eee;vertical-align:top} th{font-weight:600;color:#444}
-.grid{display:grid;grid-template-columns:1fr 1fr;gap:1em} img{max-width:100%;height:auto}
-.headline td{font-size:1.1em} .note{color:#666;font-size:0.9em}
-figure{margin:0} figcaption{font-size:0.85em;color:#555}
-"""
+@dataclass(frozen=True)
+class Row:
+    """One row of a report table: a label and its text (``strong``: emphasised), with a
+    ``note`` straight after it (give its leading space or colon)."""
+
+    label: str
+    text: str
+    strong: bool = False
+    note: str = ""
 
 
 def _gaps_text(gaps: list[dict], shown: int = 6) -> str:
@@ -364,197 +366,153 @@ def _gaps_text(gaps: list[dict], shown: int = 6) -> str:
     return text + (f", and {len(gaps) - shown} more (tracks.csv)" if len(gaps) > shown else "")
 
 
-def _page(title: str, note: str, body: str) -> str:
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
-<style>{CSS}</style></head>
-<body>
-<h1>{html.escape(title)}</h1>
-<p class="note">{html.escape(note)}</p>
-{body}
-<script>document.body.dataset.imagesLoaded = Array.from(document.images)
-  .filter(i => i.complete && i.naturalWidth > 0).length;</script>
-</body></html>
-"""
+def _figures(images: dict[str, bytes], captions: dict[str, str]) -> list[dict]:
+    return [{"name": name, "data": base64.b64encode(images[name]).decode("ascii"),
+             "caption": caption, "wide": name != "energy"}
+            for name, caption in captions.items() if name in images]
 
 
-def _figure(name: str, data: bytes, caption: str, wide: bool = True) -> str:
-    b64 = base64.b64encode(data).decode("ascii")
-    style = " style='grid-column:1/3'" if wide else ""
-    return (f"<figure{style}><img alt='{name}' src='data:image/png;base64,{b64}'>"
-            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+def _pm(e, digits: int, unit: str = "", scale: float = 1.0) -> str:
+    return "—" if e is None else plus_minus(e.value * scale, e.sd * scale, digits, unit)
+
+
+def _headline(s: TrialSummary, shown: tuple[str, ...]) -> list[Row]:
+    """The headline quantities (:data:`~pipeline.summary.QUANTITIES`) named in ``shown``."""
+    return [Row(q.label, plus_minus(e.value, e.sd, q.digits, q.unit))
+            for q, e in summary_rows(s) if q.key in shown and e is not None]
 
 
 def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
     """The report of a trial in which the robot never leaves the ground."""
     s = result.summary
-    nt = s["no_takeoff"]
-    fit_p = s["fit"]["parameters"]
+    nt, p = s.no_takeoff, s.fit.parameters
     facts = [
-        ("result", f"<b>no take-off</b>: {html.escape(nt['reason'])}"),
-        ("largest knee angle reached", plus_minus(nt["max_knee_angle_deg"],
-                                                  nt["max_knee_angle_sd_deg"], 1, "°")
-         + f" (natural angle {result.spec.natural_angle_deg:.1f}°)"),
-        ("charged knee angle", plus_minus(s["charged_knee_angle_deg"],
-                                          s["charged_knee_angle_sd_deg"], 2, "°")),
-        ("stored energy", plus_minus(s["stored_energy_J"], s["stored_energy_sd_J"], 3, "J")),
-        ("release", f"{s['release_time_s'] * 1e3:.2f} ± {s['release_sd_s'] * 1e3:.2f} ms "
-                    f"(frame {s['release_frame']:.2f})"),
-        ("the spec's model", html.escape(f"from the measured charged angle it "
-                                         f"{nt['nominal_model']}")),
-        ("the model fitted to the knee angle", html.escape(
-            f"stiffness {fit_p['stiffness_per_knee_Nm_per_rad']:.4f} N m/rad, natural angle "
-            f"{fit_p['natural_angle_deg']:.1f}°: it {nt['fitted_model']}")),
+        Row("result", "no take-off", strong=True, note=f": {nt.reason}"),
+        Row("largest knee angle reached", _pm(nt.max_knee_angle, 1, "°")
+            + f" (natural angle {result.spec.natural_angle_deg:.1f}°)"),
+        *_headline(s, ("charged_knee_angle_deg", "stored_energy_J")),
+        Row("release", f"{_pm(s.release, 2, 'ms', 1e3)} (frame {s.release_frame:.2f})"),
+        Row("the spec's model", f"from the measured charged angle it {nt.nominal_model}"),
+        Row("the model fitted to the knee angle",
+            f"stiffness {p.stiffness_per_knee.value:.4f} N m/rad, natural angle "
+            f"{p.natural_angle.value:.1f}°: it {nt.fitted_model}"),
     ]
-    figs = "".join(_figure(name, images[name], "Knee angle from the release to the end of "
-                           "the clip, measured and modelled; dashed: release.")
-                   for name in ("kinematics",) if name in images)
-    return _page(f"{s['trial']}: no take-off",
-                 f"{result.spec.name}, analysed by analyse {s['program_version']}. "
-                 "Values are ± one standard deviation.",
-                 f"<table class='headline'>{_rows(facts)}</table>"
-                 f"<h2>Figures</h2><div class='grid'>{figs}</div>")
+    figs = _figures(images, {"kinematics": "Knee angle from the release to the end of the "
+                                           "clip, measured and modelled; dashed: release."})
+    return TEMPLATES.get_template("trial.html.j2").render(
+        title=f"{s.trial}: no take-off", heading=f"{s.trial}: no take-off",
+        note=f"{result.spec.name}, analysed by analyse {s.program_version}. Values are ± one "
+             "standard deviation.", headline=facts, before=[], figs=figs, after=[])
+
+
+def _comparison(s: TrialSummary) -> list[Row]:
+    to, model, vs = s.takeoff, s.model, s.measured_vs_model_percent
+    rows = [Row("", "measured / nominal model / difference", strong=True)]
+    if model.no_takeoff_reason is not None:
+        return rows + [Row("nominal model", str(model.no_takeoff_reason))]
+    rows += [
+        Row("CoM take-off velocity", f"{to.com_vertical_velocity.value:.3f} / "
+                                     f"{model.com_vertical_velocity_mps:.3f} m/s / "
+                                     f"{vs.com_vertical_velocity:+.1f} %"),
+        Row("efficiency", f"{s.efficiency.value:.3f} / {model.efficiency:.3f} / "
+                          f"{vs.efficiency:+.1f} %"),
+        Row("take-off knee angle", f"{to.knee_angle.value:.1f} / "
+                                   f"{model.takeoff_knee_angle_deg:.1f}° / "
+                                   f"{vs.takeoff_knee_angle:+.1f} %"),
+        Row("acceleration phase", f"{to.acceleration_time_s * 1e3:.1f} / "
+                                  f"{model.takeoff_time_after_release_s * 1e3:.1f} ms / "
+                                  f"{vs.acceleration_time:+.1f} %"),
+    ]
+    split = ", ".join(f"{ENERGY_LABELS[k]} {100 * v:.1f} %"
+                      for k, v in model.energy_fractions.items() if k != "dissipated" or v)
+    return rows + [Row("nominal energy split at take-off", split)]
+
+
+def _quality(s: TrialSummary) -> list[Row]:
+    video, trk, cal = s.video, s.tracking, s.calibration
+    if trk["markers"] == "imported":
+        markers = f"digitised by another tool ({video.reader})"
+    else:
+        markers = (f"{trk['markers']}, {trk['marker_diameter_px']:.1f} px; noise σ "
+                   f"{trk['noise_sigma']:.2f}")
+    markers += (f"; exposure {trk['exposure_s'] * 1e3:.2f} ms ({trk['exposure_source']})"
+                if trk["exposure_source"] != "none" else
+                "; no exposure given (frames taken as instants)")
+    if cal["scale_source"] == "plane photo":
+        scale = (f"{cal['metres_per_px'] * 1e3:.4f} mm per pixel at the robot, each point met "
+                 "with the marker plane (plane photo); ")
+    else:
+        scale = (f"{cal['scale_m_per_px'] * 1e3:.4f} mm/px ± {100 * cal['scale_sd_rel']:.3f} % "
+                 f"from {cal['scale_source']}; ")
+    change, askew_note = _scale_change_text(cal)
+    return [
+        Row("video", f"{video.path}: {video.frames} frames, "
+            + (f"{video.width}×{video.height}, " if video.width else "") + f"{video.fps:g} fps"
+            + (f" (container {video.container_fps})" if video.container_fps else "")),
+        Row("markers", markers),
+        Row("gaps", _gaps_text(trk["gaps"])),
+        Row("scale", scale + f"link spread {100 * cal['link_spread']:.3f} %"),
+        Row("scale over the clip", change, note=askew_note),
+        Row("gravity axis", f"roll {cal['roll_deg']:.2f}° from {cal['roll_source']} "
+                            f"(A–D check {cal['axis_check_deg']:+.2f}°)"),
+        Row("knee difference", f"{s.quality['knee_difference_deg']:.3f}° (mean |θ_A − θ_D|)"),
+        Row("smoother consistency", ", ".join(f"{k} NIS {v['nis']:.2f}" for k, v in
+                                              s.quality["smoothers"].items()
+                                              if not k[-1].isdigit())),
+    ]
+
+
+CAPTIONS = {
+    "kinematics": "Knee angle, measured with the fitted and the nominal model; CoM vertical "
+                  "velocity (RTS-smoothed, ±2 sd), the models and the take-off velocity (the "
+                  "flight's parabola with the known g); normalised stroke |BF|/d; foot height "
+                  "around the take-off. Dashed lines: release and take-off.",
+    "energy": "Energy breakdown of the fitted model from release to take-off.",
+    "frames": "Frames around the take-off (time from take-off) with the tracked markers.",
+}
 
 
 def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
+    """The self-contained HTML report of one trial."""
     s = result.summary
-    if s["takeoff"] is None:
+    if s.takeoff is None:
         return no_takeoff_html(result, images)
-    to = s["takeoff"]
-    model = s["model"] or {}
-    fit_p = s["fit"]["parameters"]
-    cal = s["calibration"]
-    vs = s["measured_vs_model_percent"] or {}
-    headline = [
-        ("take-off knee angle", plus_minus(to["knee_angle_deg"], to["knee_angle_sd_deg"], 1, "°")
-         + f" ({html.escape(to['classification'])}; natural angle "
-           f"{result.spec.natural_angle_deg:.1f}°)"),
-        ("CoM take-off velocity", plus_minus(to["com_vertical_velocity_mps"],
-                                      to["com_vertical_velocity_sd_mps"], 3, "m/s")),
-        ("elastic-kinetic efficiency", plus_minus(s["efficiency"], s["efficiency_sd"], 3)),
-        ("jump height (CoM rise)", plus_minus(s["jump_height_m"], s["jump_height_sd_m"], 3, "m")
-         + f" (h/d {plus_minus(s['normalised_jump_height'], s['normalised_jump_height_sd'], 2)})"),
-        ("stored energy", plus_minus(s["stored_energy_J"], s["stored_energy_sd_J"], 3, "J")),
-        ("charged knee angle", plus_minus(s["charged_knee_angle_deg"], s["charged_knee_angle_sd_deg"],
-                                   2, "°")),
-    ]
+    to, p, spec = s.takeoff, s.fit.parameters, result.spec
+    headline = _headline(s, ("takeoff.knee_angle_deg", "takeoff.com_vertical_velocity_mps",
+                             "efficiency", "jump_height_m", "stored_energy_J",
+                             "charged_knee_angle_deg"))
+    headline[0] = Row(headline[0].label, headline[0].text, note=f" ({to.classification}; "
+                      f"natural angle {spec.natural_angle_deg:.1f}°)")
+    headline[3] = Row(headline[3].label, headline[3].text,
+                      note=f" (h/d {_pm(s.normalised_jump_height, 2)})")
     events = [
-        ("release", f"{s['release_time_s'] * 1e3:.2f} ± {s['release_sd_s'] * 1e3:.2f} ms "
-                    f"(frame {s['release_frame']:.2f})"),
-        ("acceleration start (CoM > 0.5 m/s)", f"{s['acceleration_start_time_s'] * 1e3:.2f} ms"),
-        ("take-off (foot leaves the ground)", f"{to['time_s'] * 1e3:.2f} ± "
-                                              f"{to['time_sd_s'] * 1e3:.2f} ms (frame "
-                                              f"{to['frame']:.2f})"),
-        ("acceleration phase", f"{to['acceleration_time_s'] * 1e3:.1f} ms"),
-        ("take-off velocity of the RTS smoother, flight acceleration fitted (cross-check)",
-         plus_minus(to["smoother_com_vertical_velocity_mps"],
-             to["smoother_com_vertical_velocity_sd_mps"], 3, "m/s")),
-        ("CoM acceleration at take-off, stance side (≈ −g)",
-         plus_minus(to["com_acceleration_at_takeoff_mps2"], to["com_acceleration_at_takeoff_sd_mps2"],
-             1, "m/s²")),
-        ("CoM acceleration in free fall (≈ −g)",
-         plus_minus(to["flight_com_acceleration_mps2"], to["flight_com_acceleration_sd_mps2"], 2,
-             "m/s²")),
+        Row("release", f"{_pm(s.release, 2, 'ms', 1e3)} (frame {s.release_frame:.2f})"),
+        Row("acceleration start (CoM > 0.5 m/s)", f"{s.acceleration_start_time_s * 1e3:.2f} ms"),
+        Row("take-off (foot leaves the ground)", f"{_pm(to.time, 2, 'ms', 1e3)} (frame "
+                                                 f"{to.frame:.2f})"),
+        Row("acceleration phase", f"{to.acceleration_time_s * 1e3:.1f} ms"),
+        Row("take-off velocity of the RTS smoother, flight acceleration fitted (cross-check)",
+            _pm(to.smoother_com_vertical_velocity, 3, "m/s")),
+        Row("CoM acceleration at take-off, stance side (≈ −g)",
+            _pm(to.com_acceleration_at_takeoff, 1, "m/s²")),
+        Row("CoM acceleration in free fall (≈ −g)",
+            _pm(to.flight_com_acceleration, 2, "m/s²")),
     ]
-    comparison = [("", "<b>measured</b> / <b>nominal model</b> / difference")]
-    if model.get("com_vertical_velocity_mps") is not None:
-        comparison += [
-            ("CoM take-off velocity", f"{to['com_vertical_velocity_mps']:.3f} / "
-                                      f"{model['com_vertical_velocity_mps']:.3f} m/s / "
-                                      f"{vs['com_vertical_velocity']:+.1f} %"),
-            ("efficiency", f"{s['efficiency']:.3f} / {model['efficiency']:.3f} / "
-                           f"{vs['efficiency']:+.1f} %"),
-            ("take-off knee angle", f"{to['knee_angle_deg']:.1f} / "
-                                    f"{model['takeoff_knee_angle_deg']:.1f}° / "
-                                    f"{vs['takeoff_knee_angle']:+.1f} %"),
-            ("acceleration phase", f"{to['acceleration_time_s'] * 1e3:.1f} / "
-                                   f"{model['takeoff_time_after_release_s'] * 1e3:.1f} ms / "
-                                   f"{vs['acceleration_time']:+.1f} %"),
-        ]
-        fr = model["energy_fractions"]
-        names = {"gpe": "GPE", "ke_y_com": "vertical KE of CoM", "epe_residual": "EPE left",
-                 "ke_x": "horizontal KE", "ke_y_relative": "vertical KE relative to CoM",
-                 "ke_rot": "rotational KE", "dissipated": "dissipated"}
-        energy = ", ".join(f"{names.get(k, k)} {100 * v:.1f} %" for k, v in fr.items()
-                           if k != "dissipated" or v)
-        comparison.append(("nominal energy split at take-off", html.escape(energy)))
-    else:
-        comparison.append(("nominal model", html.escape(str(model.get("no_takeoff_reason")))))
     fit_rows = [
-        ("stiffness per knee", plus_minus(fit_p["stiffness_per_knee_Nm_per_rad"],
-                                   fit_p["stiffness_per_knee_sd_Nm_per_rad"], 3, "N m/rad")
-         + f" (spec {result.spec.stiffness_per_knee_Nm_per_rad:g})"),
-        ("natural angle", plus_minus(fit_p["natural_angle_deg"], fit_p["natural_angle_sd_deg"], 1, "°")
-         + f" (spec {result.spec.natural_angle_deg:g}°)"),
-        ("damping per knee", plus_minus(fit_p["damping_per_knee_Nms_per_rad"],
-                                 fit_p["damping_per_knee_sd_Nms_per_rad"], 4, "N m s/rad")),
-        ("release instant", plus_minus(fit_p["release_time_s"] * 1e3, fit_p["release_sd_s"] * 1e3, 2,
-                                "ms")),
-        ("RMS residual", f"{s['fit']['rms_residual_deg']:.4f}° over {s['fit']['points']} "
-                         "frames"),
+        Row("stiffness per knee", _pm(p.stiffness_per_knee, 3, "N m/rad")
+            + f" (spec {spec.stiffness_per_knee_Nm_per_rad:g})"),
+        Row("natural angle", _pm(p.natural_angle, 1, "°")
+            + f" (spec {spec.natural_angle_deg:g}°)"),
+        Row("damping per knee", _pm(p.damping_per_knee, 4, "N m s/rad")),
+        Row("release instant", _pm(p.release, 2, "ms", 1e3)),
+        Row("RMS residual", f"{s.fit.rms_residual_deg:.4f}° over {s.fit.points} frames"),
     ]
-    video = s["video"]
-    trk = s["tracking"]
-    quality = [
-        ("video", html.escape(f"{video['path']}: {video['frames']} frames, "
-                              + (f"{video['width']}×{video['height']}, " if video['width']
-                                 else "")
-                              + f"{video['fps']:g} fps"
-                              + (f" (container {video['container_fps']})"
-                                 if video['container_fps'] else ""))),
-        ("markers", (f"digitised by another tool ({html.escape(str(video['reader']))})"
-                     if trk["markers"] == "imported" else
-                     f"{trk['markers']}, {trk['marker_diameter_px']:.1f} px; noise σ "
-                     f"{trk['noise_sigma']:.2f}")
-         + (f"; exposure {trk['exposure_s'] * 1e3:.2f} ms ({trk['exposure_source']})"
-            if trk["exposure_source"] != "none" else "; no exposure given (frames taken as "
-            "instants)")),
-        ("gaps", html.escape(_gaps_text(trk["gaps"]))),
-        ("scale", (f"{cal['metres_per_px'] * 1e3:.4f} mm per pixel at the robot, each point "
-                   "met with the marker plane (plane photo); "
-                   if cal["scale_source"] == "plane photo" else
-                   f"{cal['scale_m_per_px'] * 1e3:.4f} mm/px ± "
-                   f"{100 * cal['scale_sd_rel']:.3f} % from {html.escape(cal['scale_source'])}; ")
-         + 
-                  f"link spread {100 * cal['link_spread']:.3f} %"),
-        ("scale over the clip", _scale_change_text(cal)),
-        ("gravity axis", f"roll {cal['roll_deg']:.2f}° from {html.escape(cal['roll_source'])} "
-                         f"(A–D check {cal['axis_check_deg']:+.2f}°)"),
-        ("knee difference", f"{s['quality']['knee_difference_deg']:.3f}° (mean |θ_A − θ_D|)"),
-        ("smoother consistency", ", ".join(f"{k} NIS {v['nis']:.2f}" for k, v in
-                                           s["quality"]["smoothers"].items()
-                                           if not k[-1].isdigit())),
-    ]
-    captions = {
-        "kinematics": "Knee angle, measured with the fitted and the nominal model; CoM "
-                      "vertical velocity (RTS-smoothed, ±2 sd), the models and the take-off "
-                      "velocity (the flight's parabola with the known g); normalised stroke "
-                      "|BF|/d; foot height around the take-off. Dashed lines: release and "
-                      "take-off.",
-        "energy": "Energy breakdown of the fitted model from release to take-off.",
-        "frames": "Frames around the take-off (time from take-off) with the tracked markers.",
-    }
-    figs = []
-    for name in FIGURES:
-        if name in images:
-            b64 = base64.b64encode(images[name]).decode("ascii")
-            wide = " style='grid-column:1/3'" if name != "energy" else ""
-            figs.append(f"<figure{wide}><img alt='{name}' src='data:image/png;base64,{b64}'>"
-                        f"<figcaption>{html.escape(captions[name])}</figcaption></figure>")
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{html.escape(s['trial'])}: take-off</title>
-<style>{CSS}</style></head>
-<body>
-<h1>{html.escape(s['trial'])}: take-off analysis</h1>
-<p class="note">{html.escape(result.spec.name)}, analysed by analyse {html.escape(
-        s['program_version'])}. Values are ± one standard deviation.</p>
-<table class="headline">{_rows(headline)}</table>
-<h2>Events</h2><table>{_rows(events)}</table>
-<h2>Measured against the nominal model</h2><table>{_rows(comparison)}</table>
-<h2>Model fit to the measured knee angle</h2><table>{_rows(fit_rows)}</table>
-<h2>Figures</h2><div class="grid">{''.join(figs)}</div>
-<h2>Measurement quality</h2><table>{_rows(quality)}</table>
-<script>document.body.dataset.imagesLoaded = Array.from(document.images)
-  .filter(i => i.complete && i.naturalWidth > 0).length;</script>
-</body></html>
-"""
+    return TEMPLATES.get_template("trial.html.j2").render(
+        title=f"{s.trial}: take-off", heading=f"{s.trial}: take-off analysis",
+        note=f"{spec.name}, analysed by analyse {s.program_version}. Values are ± one standard "
+             "deviation.", headline=headline,
+        before=[{"title": "Events", "rows": events},
+                {"title": "Measured against the nominal model", "rows": _comparison(s)},
+                {"title": "Model fit to the measured knee angle", "rows": fit_rows}],
+        figs=_figures(images, CAPTIONS),
+        after=[{"title": "Measurement quality", "rows": _quality(s)}])

@@ -1,0 +1,179 @@
+"""What the command line prints: a trial's result table, a batch's trial lines, a
+simulation's take-off and a design study's headline numbers."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..summary import ENERGY_LABELS, QUANTITIES, Estimate, TrialSummary
+from . import plus_minus
+
+__all__ = ["format_result", "trial_line", "group_line", "format_simulation", "sweep_lines"]
+
+_Q = {q.key: q for q in QUANTITIES}
+WROTE = "(summary.json, report.html, timeseries.csv, tracks.csv, figures)"
+
+
+def _pm(e: Estimate | None, key: str) -> str:
+    """An estimate as :data:`~pipeline.summary.QUANTITIES` says to show it."""
+    q = _Q[key]
+    return "—" if e is None else plus_minus(e.value, e.sd, q.digits, q.unit)
+
+
+def format_result(s: TrialSummary, folder: Path) -> str:
+    """The terminal's table of one trial."""
+    if s.takeoff is None:
+        return _format_no_takeoff(s, folder)
+    to, model, vs = s.takeoff, s.model, s.measured_vs_model_percent
+    p = s.fit.parameters
+
+    def vs_model(percent, model_value, digits):
+        if model_value is None or percent is None:
+            return ""
+        return f"   (model {model_value:.{digits}f}, {percent:+.1f} %)"
+
+    ms = 1e3
+    return "\n".join([
+        f"{s.trial}: {s.robot.name}",
+        f"  release         {plus_minus(s.release.value * ms, s.release.sd * ms, 2, 'ms')} "
+        f"(frame {s.release_frame:.2f})",
+        f"  take-off        {plus_minus(to.time.value * ms, to.time.sd * ms, 2, 'ms')} "
+        f"(frame {to.frame:.2f}; {to.acceleration_time_s * ms:.1f} ms after release)",
+        f"  knee angle      {_pm(to.knee_angle, 'takeoff.knee_angle_deg')} "
+        f"({to.classification}; charged {s.charged_knee_angle.value:.1f}°)"
+        + vs_model(vs and vs.takeoff_knee_angle, model.takeoff_knee_angle_deg, 1),
+        f"  CoM velocity    "
+        f"{_pm(to.com_vertical_velocity, 'takeoff.com_vertical_velocity_mps')}"
+        + vs_model(vs and vs.com_vertical_velocity, model.com_vertical_velocity_mps, 3),
+        f"  efficiency      {_pm(s.efficiency, 'efficiency')}"
+        + vs_model(vs and vs.efficiency, model.efficiency, 3),
+        f"  jump height     {_pm(s.jump_height, 'jump_height_m')} "
+        f"(h/d {s.normalised_jump_height.value:.2f})",
+        f"  stored energy   {_pm(s.stored_energy, 'stored_energy_J')}",
+        f"  fit             k {plus_minus(p.stiffness_per_knee.value, p.stiffness_per_knee.sd, 3)}"
+        f" N m/rad, θ0 {plus_minus(p.natural_angle.value, p.natural_angle.sd, 1, '°')}, "
+        f"damping {plus_minus(p.damping_per_knee.value, p.damping_per_knee.sd, 4)}"
+        f" N m s/rad, RMS {s.fit.rms_residual_deg:.3f}°",
+        f"  wrote {folder}/ {WROTE}",
+    ])
+
+
+def _format_no_takeoff(s: TrialSummary, folder: Path) -> str:
+    nt = s.no_takeoff
+    return "\n".join([
+        f"{s.trial}: {s.robot.name}",
+        f"  no take-off: {nt.reason}",
+        f"  largest knee angle "
+        f"{plus_minus(nt.max_knee_angle.value, nt.max_knee_angle.sd, 1, '°')}"
+        f" (charged {s.charged_knee_angle.value:.1f}°, release frame {s.release_frame:.2f})",
+        f"  stored energy   {_pm(s.stored_energy, 'stored_energy_J')}",
+        f"  spec's model    {nt.nominal_model}",
+        f"  fitted model    {nt.fitted_model}",
+        f"  wrote {folder}/ {WROTE}",
+    ])
+
+
+def trial_line(name: str, status: str, summary: dict | None, *, reused: bool = False,
+               error: str | None = None) -> str:
+    """One line per trial of a batch (from its ``summary.json`` mapping, which a reused
+    trial has from its folder)."""
+    if status != "ok":
+        return f"{name}: failed: {error}"
+    how = "reused" if reused else "ok"
+    to = summary["takeoff"]
+    if to is None:
+        reason = (summary.get("no_takeoff") or {}).get("reason", "")
+        return f"{name}: {how}  no take-off" + (f": {reason}" if reason else "")
+    return (f"{name}: {how}  {to['knee_angle_deg']:.1f}° {to['classification']}, "
+            f"{to['com_vertical_velocity_mps']:.3f} m/s, efficiency {summary['efficiency']:.3f}")
+
+
+def group_line(g: pd.Series) -> str:
+    """One line per group of a batch (a row of :func:`pipeline.batch.group_table`): the
+    means ± sds of its take-off angle, velocity and efficiency."""
+    if not g["ok"]:
+        return f"  {g['group']}: no trial analysed"
+
+    def mean_sd(key, label, digits):
+        q = _Q[key]
+        return f"{label} {plus_minus(g[f'{key}.mean'], g[f'{key}.sd'], digits, q.unit)}"
+
+    return (f"  {g['group']} ({g['ok']} of {g['trials']}): "
+            + ", ".join([mean_sd("takeoff.knee_angle_deg", "knee angle", 1),
+                         mean_sd("takeoff.com_vertical_velocity_mps", "CoM velocity", 2),
+                         mean_sd("efficiency", "efficiency", 2)]))
+
+
+def format_simulation(summary: dict, natural_angle_deg: float) -> str:
+    """``analyse simulate``'s table (from :func:`pipeline.summary.simulation_summary`)."""
+    to = summary["takeoff"]
+    rows = [
+        f"{summary['robot']}, charged to {summary['charged_knee_angle_deg']:.1f}°",
+        f"  stored energy              {summary['stored_energy_J']:8.3f} J",
+        f"  peak charging force        {summary['peak_charging_force_N']:8.2f} N  "
+        f"(force-to-weight ratio {summary['force_to_weight_ratio']:.2f})",
+        f"  take-off time              {to['time_s'] * 1e3:8.2f} ms after release",
+        f"  take-off knee angle        {to['knee_angle_deg']:8.2f} °  ({to['classification']}; "
+        f"natural angle {natural_angle_deg:.1f}°)",
+        f"  knee angular velocity      {to['knee_rate_radps']:8.2f} rad/s",
+        f"  CoM vertical velocity      {to['com_vertical_velocity_mps']:8.3f} m/s",
+        f"  efficiency                 {summary['efficiency']:8.3f}",
+        f"  jump height                {summary['jump_height_m']:8.3f} m  "
+        f"(normalised {summary['normalised_jump_height']:.2f})",
+        "  energy at take-off               J        %",
+    ]
+    for key, frac in summary["energy_fractions"].items():
+        if key == "dissipated" and frac == 0.0:
+            continue
+        rows.append(f"    {ENERGY_LABELS[key]:<27} {summary['energy_J'][key]:7.3f}  "
+                    f"{100 * frac:6.1f}")
+    total = sum(summary["energy_fractions"].values())
+    rows.append(f"    {'total':<27} {total * summary['stored_energy_J']:7.3f}  {100 * total:6.1f}")
+    return "\n".join(rows)
+
+
+def sweep_lines(name: str, table: pd.DataFrame) -> list[str]:
+    """A few lines of the headline numbers of a design study."""
+    lines = []
+    if name == "payload":
+        for model, g in table.groupby("model", sort=False):
+            best = g.loc[g["body_mass_fraction"].idxmax()]
+            lines.append(f"  {model:11} at body-mass fraction {best['body_mass_fraction']:.1%}: "
+                         f"efficiency {best['efficiency']:.3f}, h/d "
+                         f"{best['normalised_jump_height']:.2f}")
+    elif name in ("force", "height"):
+        alpha = table.attrs["current_alpha"]
+        for model, g in table.groupby("model", sort=False):
+            here = float(np.interp(math.log(alpha), np.log(g["alpha"]), g["efficiency"]))
+            h = float(np.interp(math.log(alpha), np.log(g["alpha"]),
+                                g["normalised_jump_height"]))
+            lines.append(f"  {model:24} at α = {alpha:.1f}: efficiency {here:.3f}, h/d "
+                         f"{h:.2f}; up to α = {g['alpha'].max():g}: efficiency at most "
+                         f"{g['efficiency'].max():.3f}")
+    elif name == "prismatic":
+        for f, g in table.groupby("body_mass_fraction", sort=False):
+            lines.append(f"  body-mass fraction {f:g}: {g['classification'].iloc[0]} take-off "
+                         f"after {g['takeoff_time_s'].iloc[0] * 1e3:.1f} ms, efficiency "
+                         f"{g['efficiency'].iloc[0]:.3f}")
+    elif name == "baton":
+        for k, g in table.groupby("normalised_stiffness", sort=False):
+            lines.append(f"  k_r/mgd = {k:g}: {g['classification'].iloc[0]} take-off at "
+                         f"{g['takeoff_angle_deg'].iloc[0]:.1f}° (natural angle "
+                         f"{g['natural_angle_deg'].iloc[0]:g}°)")
+    else:
+        lines.append(f"  {'moved':>6} {'body frac':>9} {'springs':>8} {'angle':>8} "
+                     f"{'v (m/s)':>8} {'efficiency':>10} {'h/d':>6}")
+        for _, r in table.iterrows():
+            if len(table) > 12 and round(r["share_moved"] * 100) % 25:
+                continue
+            angle = (f"{r['takeoff_knee_angle_deg']:7.1f}°" if r["took_off"] else
+                     "     —  ")
+            lines.append(f"  {r['share_moved']:6.0%} {r['body_mass_fraction']:9.3f} "
+                         f"{r['stiffness_factor']:7.2f}× {angle} "
+                         f"{r['com_vertical_velocity_mps']:8.3f} {r['efficiency']:10.3f} "
+                         f"{r['normalised_jump_height']:6.2f}")
+    return lines

@@ -1,0 +1,330 @@
+"""The results of one trial, typed: :class:`TrialSummary`, written as ``summary.json``.
+
+Every measured value is an :class:`Estimate` (value, standard deviation, unit). In
+``summary.json`` an estimate becomes two keys, ``<name>_<unit>`` and ``<name>_sd_<unit>``
+(``efficiency`` and ``efficiency_sd`` for a value without unit), unless the field names its
+keys; times are in s from the video's first frame, frames 0-based and fractional. The fields'
+comments below are the keys' documentation.
+
+:data:`QUANTITIES` describes the headline results once — their place in ``summary.json``,
+label, unit and decimals — for the terminal table, the HTML report and the batch tables.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+__all__ = ["Estimate", "TrialSummary", "Takeoff", "NoTakeoff", "NominalModel", "Comparison",
+           "FitParameters", "FitSummary", "VideoInfo", "RobotInfo", "Quantity", "QUANTITIES",
+           "summary_rows", "UNIT_TEXT"]
+
+UNIT_TEXT = {"": "", "s": "s", "ms": "ms", "deg": "°", "mps": "m/s", "mps2": "m/s²", "J": "J",
+             "m": "m", "Nm_per_rad": "N m/rad", "Nms_per_rad": "N m s/rad"}
+"""How a unit suffix reads for people."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A measured value and its standard deviation (one sd), in ``unit`` (a key suffix of
+    :data:`UNIT_TEXT`)."""
+
+    value: float
+    sd: float
+    unit: str = ""
+
+    def keys(self, name: str) -> tuple[str, str]:
+        suffix = f"_{self.unit}" if self.unit else ""
+        return f"{name}{suffix}", f"{name}_sd{suffix}"
+
+    def scaled(self, factor: float, unit: str) -> "Estimate":
+        return Estimate(self.value * factor, self.sd * factor, unit)
+
+
+def keyed(value_key: str, sd_key: str, **kw):
+    """A field holding an :class:`Estimate` under keys other than the default."""
+    return field(metadata={"keys": (value_key, sd_key)}, **kw)
+
+
+def estimate(unit: str, **kw):
+    """A field holding an :class:`Estimate` (or ``None``) in ``unit``: what its keys are
+    named after when it is ``None``."""
+    return field(metadata={"unit": unit}, **kw)
+
+
+OMIT_IF_NONE = {"omit_if_none": True}
+
+
+def to_json(obj) -> Any:
+    """``summary.json``'s mapping of a dataclass of this module (fields in order)."""
+    if not dataclasses.is_dataclass(obj):
+        return obj
+    if hasattr(obj, "json"):
+        return obj.json()
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if value is None and f.metadata.get("omit_if_none"):
+            continue
+        if isinstance(value, Estimate) or "keys" in f.metadata or "unit" in f.metadata:
+            unit = value.unit if isinstance(value, Estimate) else f.metadata.get("unit", "")
+            keys = f.metadata.get("keys") or Estimate(0.0, 0.0, unit).keys(f.name)
+            out[keys[0]] = None if value is None else value.value
+            out[keys[1]] = None if value is None else value.sd
+        else:
+            out[f.name] = to_json(value)
+    return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class VideoInfo:
+    """``video``: the clip as read."""
+
+    path: str
+    fps: float                     # the capture rate used
+    frames: int | None
+    width: int | None              # px (None for imported tracks)
+    height: int | None
+    container_fps: float | None    # what the container said
+    reader: str | None             # pyav, opencv, images, mraw, cine, or the import format
+    first_frame_analysed: int      # --frames START
+    bit_depth: int
+    first_frame_number: int | None  # relative to the camera's trigger, from its header
+    header_exposure_s: float | None
+    missing_frames: list           # frames an image sequence's numbering skips
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobotInfo:
+    """``robot``: the spec the trial was analysed with."""
+
+    name: str
+    spec: str                      # the spec file
+    total_mass_kg: float
+    body_mass_fraction: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class Takeoff:
+    """``takeoff`` (``null`` when the robot never leaves the ground)."""
+
+    time: Estimate                 # time_s, time_sd_s: the foot's lift-off and the fitted
+    #                                model's take-off weighed by their inverse variances
+    frame: float
+    knee_angle: Estimate           # knee_angle_deg (+ _sd_deg)
+    com_vertical_velocity: Estimate  # com_vertical_velocity_mps: the flight's parabola, known g
+    classification: str            # premature, idealised or delayed
+    acceleration_time_s: float     # from the release
+    lift: Estimate = keyed("lift_time_s", "lift_sd_s")       # the foot's lift-off alone
+    model: Estimate = keyed("model_time_s", "model_sd_s")    # the fitted model's take-off
+    lift_vs_model_sd: float                                  # their distance in sds
+    ground_reaction: Estimate = keyed("ground_reaction_time_s", "ground_reaction_sd_s")
+    #                                the CoM's acceleration reaching −g (cross-check)
+    lift_vs_ground_reaction_sd: float
+    com_acceleration_at_takeoff: Estimate      # com_acceleration_at_takeoff_mps2, stance side
+    smoother_com_vertical_velocity: Estimate   # the RTS smoother's velocity (cross-check)
+    flight_com_acceleration: Estimate          # flight_com_acceleration_mps2: ≈ −g
+
+
+@dataclass(frozen=True, kw_only=True)
+class NominalModel:
+    """``model``: the spec's linkage model from the measured charged angle."""
+
+    takeoff_knee_angle_deg: float | None
+    com_vertical_velocity_mps: float | None
+    efficiency: float | None
+    takeoff_time_after_release_s: float | None = None
+    jump_height_m: float | None = None
+    classification: str | None = None
+    energy_fractions: dict | None = None   # gpe, ke_y_com, epe_residual, ke_x, ke_y_relative,
+    #                                        ke_rot, dissipated: fractions of the stored energy
+    no_takeoff_reason: str | None = None   # when the spec as given would not leave the ground
+
+    def json(self) -> dict:
+        if self.no_takeoff_reason is not None:
+            return {"takeoff_knee_angle_deg": None, "com_vertical_velocity_mps": None,
+                    "efficiency": None, "energy_fractions": None,
+                    "no_takeoff_reason": self.no_takeoff_reason}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.name != "no_takeoff_reason"}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Comparison:
+    """``measured_vs_model_percent``: measured over the nominal model, −1, in %."""
+
+    com_vertical_velocity: float
+    efficiency: float
+    takeoff_knee_angle: float
+    acceleration_time: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class FitParameters:
+    """``fit.parameters``: the linkage model fitted to the knee angle."""
+
+    stiffness_per_knee: Estimate          # stiffness_per_knee_Nm_per_rad (+ _sd_)
+    natural_angle: Estimate               # natural_angle_deg
+    damping_per_knee: Estimate            # damping_per_knee_Nms_per_rad (viscous)
+    release: Estimate = keyed("release_time_s", "release_sd_s")   # s from the clip's start
+
+
+@dataclass(frozen=True, kw_only=True)
+class FitSummary:
+    """``fit``."""
+
+    parameters: FitParameters
+    rms_residual_deg: float
+    points: int                               # frames fitted
+    converged: bool
+    takeoff_knee_angle_deg: float | None      # the fitted model's take-off
+    com_vertical_velocity_mps: float | None
+
+
+@dataclass(frozen=True, kw_only=True)
+class NoTakeoff:
+    """``no_takeoff`` (only when the robot never leaves the ground)."""
+
+    reason: str
+    max_knee_angle: Estimate                  # max_knee_angle_deg: the largest reached
+    nominal_model: str                        # the spec's model's verdict, in words
+    fitted_model: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialSummary:
+    """Everything ``summary.json`` holds, in its order. ``calibration`` (scale and its source,
+    roll, origin, link length and spread, the camera file, ``scale_change``), ``tracking``
+    (markers, their size and noise, exposure and its source, gaps, lost markers) and
+    ``quality`` (knee difference, link spread, axis check, each smoother's q, r and NIS) are
+    the stages' own mappings."""
+
+    trial: str
+    program_version: str
+    video: VideoInfo
+    robot: RobotInfo
+    charged_knee_angle: Estimate              # charged_knee_angle_deg: the hold's mean
+    stored_energy: Estimate                   # stored_energy_J: the spec's springs
+    release: Estimate = keyed("release_time_s", "release_sd_s")
+    #                                           where the fitted model starts to move
+    release_frame: float
+    release_onset: Estimate = keyed("release_onset_time_s", "release_onset_sd_s")
+    #                                           the onset of the measured angle (cross-check)
+    acceleration_start_time_s: float | None     # the CoM passing 0.5 m/s
+    takeoff: Takeoff | None
+    efficiency: Estimate | None = estimate("")   # ½ m v² / stored energy
+    jump_height: Estimate | None = estimate("m")  # v²/2g
+    normalised_jump_height: Estimate | None = estimate("")   # h/d, d = 2L
+    model: NominalModel
+    measured_vs_model_percent: Comparison | None
+    fit: FitSummary
+    calibration: dict
+    tracking: dict
+    quality: dict
+    classification: str                       # the take-off class, or "no take-off"
+    no_takeoff: NoTakeoff | None = field(default=None, metadata=OMIT_IF_NONE)
+
+    def to_dict(self) -> dict:
+        """The ``summary.json`` mapping."""
+        return to_json(self)
+
+
+# ------------------------------------------------------------------------------------------
+# the headline results, described once
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Quantity:
+    """One headline result: where it is in ``summary.json`` (``block.name_unit``), its label,
+    display unit and decimals, and how to get it from a :class:`TrialSummary`."""
+
+    block: str                    # "" at the top level, else e.g. "takeoff"
+    name: str
+    json_unit: str
+    label: str
+    unit: str
+    digits: int
+    get: Callable[[TrialSummary], Estimate | None]
+
+    def _dotted(self, key: str) -> str:
+        return f"{self.block}.{key}" if self.block else key
+
+    @property
+    def key(self) -> str:
+        """Its value's key (dotted: the ``batch_summary.csv`` column)."""
+        return self._dotted(Estimate(0.0, 0.0, self.json_unit).keys(self.name)[0])
+
+    @property
+    def sd_key(self) -> str:
+        return self._dotted(Estimate(0.0, 0.0, self.json_unit).keys(self.name)[1])
+
+
+def _takeoff(name: str) -> Callable[[TrialSummary], Estimate | None]:
+    return lambda s: None if s.takeoff is None else getattr(s.takeoff, name)
+
+
+def _acceleration_time(s: TrialSummary) -> Estimate | None:
+    return None if s.takeoff is None else Estimate(s.takeoff.acceleration_time_s, math.nan, "s")
+
+
+QUANTITIES: tuple[Quantity, ...] = (
+    Quantity("takeoff", "knee_angle", "deg", "take-off knee angle", "°", 1,
+             _takeoff("knee_angle")),
+    Quantity("takeoff", "com_vertical_velocity", "mps", "CoM take-off velocity", "m/s", 3,
+             _takeoff("com_vertical_velocity")),
+    Quantity("", "efficiency", "", "efficiency", "", 3, lambda s: s.efficiency),
+    Quantity("", "jump_height", "m", "jump height", "m", 3, lambda s: s.jump_height),
+    Quantity("", "normalised_jump_height", "", "h/d", "", 2,
+             lambda s: s.normalised_jump_height),
+    Quantity("takeoff", "acceleration_time", "s", "acceleration phase", "s", 4,
+             _acceleration_time),
+    Quantity("", "charged_knee_angle", "deg", "charged knee angle", "°", 2,
+             lambda s: s.charged_knee_angle),
+    Quantity("", "stored_energy", "J", "stored energy", "J", 3, lambda s: s.stored_energy),
+    Quantity("fit.parameters", "stiffness_per_knee", "Nm_per_rad", "fitted stiffness",
+             "N m/rad", 3, lambda s: s.fit.parameters.stiffness_per_knee),
+)
+"""The headline results: the terminal's and the report's table, the batch's group means."""
+
+
+def summary_rows(s: TrialSummary) -> list[tuple[Quantity, Estimate | None]]:
+    """Each of :data:`QUANTITIES` with its estimate in ``s`` (``None`` where it has none)."""
+    return [(q, q.get(s)) for q in QUANTITIES]
+
+
+ENERGY_LABELS = {"gpe": "gravitational (GPE)", "ke_y_com": "vertical KE of CoM",
+                 "epe_residual": "residual elastic (EPE)", "ke_x": "horizontal KE",
+                 "ke_y_relative": "vertical KE relative to CoM", "ke_rot": "rotational KE",
+                 "dissipated": "dissipated (damping)"}
+"""The parts of the energy breakdown (``energy_fractions``' keys), in words."""
+
+
+def simulation_summary(spec, result) -> dict:
+    """``simulate.json``: the take-off of a simulation (:func:`pipeline.model.linkage.
+    simulate`) that took off."""
+    from .model.bounds import force_to_weight_ratio, peak_charging_force
+
+    to = result.takeoff
+    return {
+        "robot": spec.name,
+        "robot_spec": spec.source,
+        "charged_knee_angle_deg": math.degrees(result.charged_angle_rad),
+        "stored_energy_J": result.stored_energy_J,
+        "peak_charging_force_N": peak_charging_force(spec, result.charged_angle_rad),
+        "force_to_weight_ratio": force_to_weight_ratio(spec, result.charged_angle_rad),
+        "takeoff": {
+            "time_s": to.time_s,
+            "knee_angle_deg": to.knee_angle_deg,
+            "knee_rate_radps": to.knee_rate_radps,
+            "com_vertical_velocity_mps": to.com_vy_mps,
+            "com_height_m": to.com_height_m,
+            "classification": to.classification,
+        },
+        "efficiency": to.efficiency,
+        "jump_height_m": to.jump_height_m,
+        "normalised_jump_height": to.normalised_jump_height,
+        "energy_J": {k: v * result.stored_energy_J
+                     for k, v in to.energy.fractions(result.stored_energy_J).items()},
+        "energy_fractions": to.energy.fractions(result.stored_energy_J),
+    }
