@@ -60,6 +60,8 @@ from conftest import blurred_footage, measure_source, stiff_damped_footage  # no
 from test_footage import FOOTAGE, LIMITS, analyse  # noqa: E402
 from test_render import centroid_errors  # noqa: E402
 
+from _record import record
+
 from pipeline import columns as col  # noqa: E402
 from pipeline.analysis import analyse_video  # noqa: E402
 from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
@@ -173,7 +175,8 @@ def samples() -> None:
                                        pos[:, k, 1] - rows[f"{j}_y_px_exp"])
                               for k, j in enumerate(col.JOINTS)])
         err = err[np.isfinite(err)]
-        s, to, tt = r.summary, r.summary["takeoff"], truth["takeoff"]
+        s = r.summary.to_dict()
+        to, tt = s["takeoff"], truth["takeoff"]
         fp = s["fit"]["parameters"]
         print(f"{name:13}{np.sqrt(np.mean(err ** 2)):10.4f}/{err.max():.3f}"
               f"{(s['release_time_s'] - truth['release_time_s']) * FPS:+11.2f}"
@@ -307,7 +310,7 @@ def oblique() -> None:
             with warnings.catch_warnings(record=True) as seen:
                 warnings.simplefilter("always")
                 s = analyse_video(trial.video, spec=spec, camera=camera,
-                                  overlap=False).summary
+                                  overlap=False).summary.to_dict()
             warned = any("--plane" in str(w.message) for w in seen)
             to, tt = s["takeoff"], truth["takeoff"]
             change = s["calibration"]["scale_change"]["change"]
@@ -417,4 +420,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    record(main)

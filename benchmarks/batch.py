@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _record import record
+
 from pipeline.batch import run_batch, trials_from_videos
 from pipeline.render import Sensor, default_camera, render_trial
 from pipeline.robot import load_robot
@@ -63,4 +65,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    record(main)

@@ -26,6 +26,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 from test_cameras import CIHX, write_mraw  # noqa: E402
 
+from _record import record
+
 from pipeline.render import Sensor, render_trial  # noqa: E402
 from pipeline.robot import load_robot  # noqa: E402
 from pipeline.video import open_video  # noqa: E402
@@ -112,4 +114,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    record(main)

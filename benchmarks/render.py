@@ -16,6 +16,8 @@ from pathlib import Path
 
 import cv2
 
+from _record import record
+
 from pipeline.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion
 from pipeline.robot import load_robot
 
@@ -51,4 +53,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    record(main)

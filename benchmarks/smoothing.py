@@ -21,6 +21,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from conftest import blurred_footage, measure_source  # noqa: E402
 
+from _record import record
+
 from pipeline.calibrate import load_camera  # noqa: E402
 from pipeline.kinematics import compare_velocity_estimates  # noqa: E402
 from pipeline.robot import load_robot  # noqa: E402
@@ -64,4 +66,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    record(main)

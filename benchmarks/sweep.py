@@ -18,6 +18,8 @@ import time
 
 import numpy as np
 
+from _record import record
+
 from pipeline.model.bounds import stiffness_for_force_to_weight
 from pipeline.model.linkage import simulate
 from pipeline.robot import load_robot
@@ -65,4 +67,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    record(main)
