@@ -283,6 +283,20 @@ def corner_windows() -> None:
             K = cam.matrix
             print(f"    {f}: RMS {cam.rms_reprojection_px:.3f} px, fx {K[0, 0]:.2f}, fy "
                   f"{K[1, 1]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
+        # another corner finder on the same photos: OpenCV's sector-based one, sub-pixel by
+        # itself (no window), with the same lens model
+        obj = np.zeros((54, 3), np.float32)
+        obj[:, :2] = np.mgrid[0:9, 0:6].T.reshape(-1, 2) * 0.025
+        found = [cv2.findChessboardCornersSB(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), (9, 6),
+                                             flags=cv2.CALIB_CB_NORMALIZE_IMAGE
+                                             | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+                 for p in real]
+        corners = [c.reshape(-1, 1, 2).astype(np.float32) for ok, c in found if ok]
+        rms, K, *_ = cv2.calibrateCamera([obj] * len(corners), corners, (640, 480), None,
+                                         None, flags=cv2.CALIB_ZERO_TANGENT_DIST
+                                         | cv2.CALIB_FIX_K3)
+        print(f"    findChessboardCornersSB ({len(corners)} boards): RMS {rms:.3f} px, fx "
+              f"{K[0, 0]:.2f}, fy {K[1, 1]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
     calibrate.CORNER_WINDOW = default
 
 

@@ -32,7 +32,7 @@ import functools
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import cv2
 import numpy as np
@@ -613,9 +613,16 @@ def _backing_radius(frame: np.ndarray, c: Centre, polarity: int) -> float | None
     return float(np.median(radii))
 
 
+class StillMarker(NamedTuple):
+    """A still marker measured by :func:`marker_look`: its centre and its look."""
+
+    centre: Centre
+    look: MarkerLook
+
+
 def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: float,
                 radius_px: float, links: Sequence[Sequence[float]] = ()
-                ) -> tuple[Centre, MarkerLook] | None:
+                ) -> StillMarker | None:
     """Measure a still marker near ``(x, y)``: its centre by its edges, and what the layer
     model needs — the disc's radius, a backing disc, the width of each link along
     ``links`` (unit vectors from the joint) — by fitting the model to the frame (no smear).
@@ -631,11 +638,11 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
     dirs = [np.asarray(d, float) / math.hypot(*d) for d in links]
     guess = MarkerLook(c.radius, polarity, c.contrast, (c.radius,) * len(dirs), backing)
     if not dirs:
-        return c, guess
+        return StillMarker(c, guess)
     e = np.array([1.0, 0.0])
     model = _LayerModel(frame, c.x, c.y, e, 0.0, guess, dirs)
     if not model.ok:
-        return c, guess
+        return StillMarker(c, guess)
 
     def residuals(p):
         look = MarkerLook(p[2], polarity, c.contrast, tuple(p[3:]), backing)
@@ -651,7 +658,7 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
                         diff_step=1e-3, x_scale=1.0, xtol=1e-4, ftol=1e-4)
     look = MarkerLook(float(fit.x[2]), polarity, c.contrast, tuple(map(float, fit.x[3:])),
                       backing)
-    return c, look
+    return StillMarker(c, look)
 
 
 @dataclass(frozen=True)

@@ -458,8 +458,8 @@ class _Tracker:
             if got is None:
                 raise TrackingError(f"video {source.path}: marker {name} cannot be measured in "
                                     "the first frame")
-            centres.append((got[0].x, got[0].y))
-            looks.append(got[1])
+            centres.append((got.centre.x, got.centre.y))
+            looks.append(got.look)
         self.start_positions = np.array(centres)
         pts = self.start_positions
         self.l_ba = float(np.mean([np.hypot(*(pts[B] - pts[A])), np.hypot(*(pts[B] - pts[D]))]))

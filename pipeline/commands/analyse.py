@@ -1,0 +1,221 @@
+"""``analyse VIDEO ...``, ``--manifest`` and ``--tracks``: the main job."""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+from pathlib import Path
+from typing import Sequence
+
+from ..cliargs import Parser, number
+from ..importers import FORMATS
+from . import EXIT_FAILED, EXIT_OK
+from .track import add_tracking_options, progress_bar
+
+
+def parser() -> argparse.ArgumentParser:
+    p = Parser(
+        prog="analyse",
+        description="Measure the take-off of a spring-driven jumping robot from high-speed "
+                    "video: writes DIR/<video stem>/summary.json, timeseries.csv, tracks.csv, "
+                    "figures and report.html.")
+    p.add_argument("videos", nargs="*", type=Path, metavar="VIDEO",
+                   help="video files (or folders of numbered images); more than one is a "
+                        "batch")
+    p.add_argument("--manifest", type=Path, default=None, metavar="TRIALS.toml|csv",
+                   help="a batch: each trial's video, robot spec, camera file, fps and labels")
+    p.add_argument("--robot", type=Path, default=None, metavar="ROBOT.toml",
+                   help="robot spec (default: the shipped demonstrator)")
+    p.add_argument("--camera", type=Path, default=None, metavar="CAMERA.toml",
+                   help="camera calibration from 'analyse calibrate'")
+    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+                   help="output folder (default: results)")
+    p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="batch: trials analysed in parallel, one core each (default: one "
+                        "per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="batch: run the trials on this Dask distributed scheduler (e.g. "
+                        "tcp://host:8786; the workers must see the same paths)")
+    p.add_argument("--force", action="store_true",
+                   help="batch: analyse again trials whose results are complete and "
+                        "whose inputs are unchanged (default: skip them)")
+    p.add_argument("--exposure-ms", type=number(0, 1000), default=None,
+                   help="exposure time (default: measured from the motion blur)")
+    g = p.add_argument_group("tracks digitised by another tool (instead of a video)")
+    g.add_argument("--tracks", type=Path, default=None, metavar="FILE",
+                   help="analyse these tracks: a Tracker export table or .trk project, a "
+                        "DLTdv xypts.csv or a CSV of pixel positions (see --format)")
+    g.add_argument("--format", choices=FORMATS, default=None, dest="tracks_format",
+                   help="what --tracks is: tracker (export table), trk (project), dltdv8 "
+                        "(upper-left origin), dltdv7 (lower-left), csv (pixels)")
+    g.add_argument("--names", default=None, metavar="B=NAME,A=NAME,D=NAME,F=NAME",
+                   help="the file's names of the joints (default: B, A, D, F)")
+    g.add_argument("--height", type=number(1, 1e6, integer=True), default=None, metavar="PX",
+                   help="dltdv7: the image height the lower-left origin counts from")
+    add_tracking_options(p)
+    return p
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
+    """Analyse one video and write its outputs; returns the summary."""
+    from ..analysis import analyse_video
+    from ..markers import RobotNotFound
+    from ..output import check_replaceable
+    from ..report.first_frame import explain_search_failure
+    from ..report.trial import trial_images, write_trial
+
+    start, stop = args.frames
+    check_replaceable(args.out / video.stem, inputs=[video, args.robot, args.camera,
+                                                      args.overlay])
+    new_overlay = args.overlay is not None and not args.overlay.exists()
+    bar = progress_bar(f"tracking {video.name}", None) if show_progress else None
+    try:
+        result = analyse_video(video, spec=spec, camera=camera, fps=args.fps,
+                               backend=args.backend, polarity=args.markers,
+                               marker_diameter_px=args.marker_diameter, frames=(start, stop),
+                               exposure_s=None if args.exposure_ms is None
+                               else args.exposure_ms * 1e-3, overlay=args.overlay,
+                               progress=None if bar is None else (lambda _: bar.update()),
+                               allow_gaps=args.allow_gaps, points=args.points,
+                               roi=args.roi, draw=functools.partial(
+                                   trial_images, backend=args.backend, offset=start))
+        images = result.images
+        if images is None:
+            images = trial_images(result, backend=args.backend, offset=start)
+        folder = write_trial(result, args.out, images=images)
+    except RobotNotFound as exc:
+        if new_overlay:
+            args.overlay.unlink(missing_ok=True)
+        raise explain_search_failure(exc, args.out, video.stem) from None
+    except BaseException:
+        if new_overlay:          # a failed run leaves no overlay of its own behind
+            args.overlay.unlink(missing_ok=True)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    return result.summary, folder
+
+
+def run(argv: Sequence[str]) -> int:
+    from ..calibrate import load_camera
+    from ..output import locked
+    from ..robot import load_robot
+
+    p = parser()
+    args = p.parse_args(argv)
+    if args.tracks is not None:
+        return analyse_imported(args, p)
+    if args.tracks_format or args.names or args.height:
+        p.error("--format, --names and --height describe --tracks FILE")
+    if args.manifest is not None and args.videos:
+        p.error("give either videos or --manifest, not both")
+    if args.manifest is None and not args.videos:
+        p.error("give a video (or several, or --manifest)")
+    if args.manifest is not None or len(args.videos) > 1 or args.scheduler:
+        if args.overlay is not None:
+            p.error("--overlay writes one video: use it with a single video")
+        if args.points is not None:
+            p.error("--points gives the markers' positions in one clip: use it with a "
+                         "single video")
+        return analyse_batch(args)
+    spec = load_robot(args.robot)
+    camera = load_camera(args.camera) if args.camera is not None else None
+    with locked(args.out):
+        summary, folder = analyse_one(args.videos[0], args, spec, camera)
+    from ..report.text import format_result
+
+    print(format_result(summary, folder))
+    return EXIT_OK
+
+
+def analyse_imported(args, p: argparse.ArgumentParser) -> int:
+    """``analyse --tracks FILE``: the whole analysis from digitised tracks."""
+    from ..analysis import analyse_tracks
+    from ..calibrate import load_camera
+    from ..importers import parse_names
+    from ..output import check_replaceable, locked
+    from ..report.trial import trial_images, write_trial
+    from ..robot import load_robot
+
+    if args.videos or args.manifest is not None:
+        p.error("give either videos or --tracks FILE, not both")
+    if args.tracks_format is None:
+        p.error(f"--tracks needs --format ({', '.join(FORMATS)})")
+    video_only = [flag for flag, value in (("--overlay", args.overlay), ("--points", args.points),
+                                           ("--roi", args.roi), ("--markers", args.markers),
+                                           ("--marker-diameter", args.marker_diameter))
+                  if value is not None]
+    if video_only or args.frames != (0, None) or args.allow_gaps:
+        p.error(f"{(video_only or ['--frames/--allow-gaps'])[0]} is for videos, not "
+                     "--tracks")
+    spec = load_robot(args.robot)
+    camera = load_camera(args.camera) if args.camera is not None else None
+    with locked(args.out):
+        check_replaceable(args.out / args.tracks.stem, inputs=[args.tracks, args.robot,
+                                                               args.camera])
+        result = analyse_tracks(args.tracks, spec=spec, fmt=args.tracks_format,
+                                names=parse_names(args.names), camera=camera, fps=args.fps,
+                                height_px=args.height,
+                                exposure_s=None if args.exposure_ms is None
+                                else args.exposure_ms * 1e-3)
+        folder = write_trial(result, args.out, images=trial_images(result, offset=0))
+    from ..report.text import format_result
+
+    print(format_result(result.summary, folder))
+    return EXIT_OK
+
+
+def analyse_batch(args) -> int:
+    """The batch path: trials in parallel (or on Dask), batch_summary.csv and the report."""
+    from ..batch import TrialOptions, load_manifest, run_batch, trials_from_videos
+    from ..output import locked
+    from ..report.batch import write_batch
+    from ..report.text import group_line, trial_line
+
+    if args.manifest is not None:
+        trials = load_manifest(args.manifest, defaults={
+            "robot": args.robot and args.robot.absolute(),
+            "camera": args.camera and args.camera.absolute(), "fps": args.fps})
+    else:
+        trials = trials_from_videos(args.videos, robot=args.robot, camera=args.camera,
+                                    fps=args.fps)
+    options = TrialOptions(frames=args.frames, markers=args.markers,
+                           marker_diameter_px=args.marker_diameter,
+                           exposure_ms=args.exposure_ms, backend=args.backend,
+                           allow_gaps=args.allow_gaps, roi=args.roi)
+    finished = [0]
+
+    def report(outcome) -> None:
+        finished[0] += 1
+        line = trial_line(outcome.trial.name, outcome.status, outcome.summary,
+                          reused=outcome.reused, error=outcome.error)
+        print(f"[{finished[0]}/{len(trials)}] {line}", flush=True)
+        for w in outcome.warnings:
+            print(f"    warning: {w}", flush=True)
+
+    where = f"on {args.scheduler}" if args.scheduler else \
+        f"{min(args.jobs or os.cpu_count() or 1, len(trials))} at a time"
+    with locked(args.out):
+        print(f"analysing {len(trials)} trial{'s' if len(trials) != 1 else ''}, {where}",
+              flush=True)
+        outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
+                             scheduler=args.scheduler, force=args.force, report=report)
+        _, groups = write_batch(outcomes, args.out)
+    for _, g in groups.iterrows():
+        print(group_line(g))
+    failed = sum(o.status != "ok" for o in outcomes)
+    print(f"wrote {args.out}/batch_summary.csv, batch_groups.csv, batch_report.html"
+          + (f"; {failed} of {len(trials)} trials failed" if failed else ""))
+    return EXIT_FAILED if failed else EXIT_OK

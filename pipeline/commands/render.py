@@ -1,0 +1,177 @@
+"""``analyse render``: synthetic footage of a trial with exact ground truth."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from pathlib import Path
+from typing import Sequence
+
+from ..cliargs import Parser, number
+from ..errors import PipelineError
+from . import DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    if w < 64 or h < 64:
+        raise argparse.ArgumentTypeError(f"image size must be at least 64x64, got {text!r}")
+    return w, h
+
+
+def _pattern(text: str) -> tuple[int, int]:
+    try:
+        c, r = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS, got {text!r}") from None
+    if c < 2 or r < 2:
+        raise argparse.ArgumentTypeError(f"a pattern needs at least 2x2 inner corners, got {text!r}")
+    return c, r
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """A calibration target from ``--pattern``: its kind and its size (columns, rows)."""
+
+    kind: str
+    size: tuple[int, int]
+
+
+def _target(text: str) -> Target:
+    kind, _, size = text.rpartition(":")
+    kind = kind.lower() or "checkerboard"
+    if kind not in ("checkerboard", "circles", "acircles"):
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS, circles:COLSxROWS or "
+                                         f"acircles:COLSxROWS, got {text!r}")
+    return Target(kind, _pattern(size))
+
+
+def parser() -> argparse.ArgumentParser:
+    p = Parser(
+        prog="analyse render",
+        description="Render synthetic high-speed footage of a trial from the linkage model, with "
+                    "exact ground truth (<stem>.truth.csv, <stem>.truth.json, <stem>.robot.toml).")
+    p.add_argument("out", type=Path, metavar="OUT",
+                   help="video file (.mp4/.avi/.mov, .mkv lossless) or a folder for PNG frames")
+    p.add_argument("--robot", type=Path, default=None, help="robot spec TOML (default: demonstrator)")
+    p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
+                   default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG")
+    g = p.add_argument_group("trial")
+    g.add_argument("--hold-frames", type=number(1, 100_000, integer=True), default=30,
+                   help="static frames before release")
+    g.add_argument("--release-phase", type=number(0, 1, high_open=True), default=0.37,
+                   help="release instant within its frame, in [0, 1) (default %(default)s)")
+    g.add_argument("--flight-frames", type=number(0, 100_000, integer=True), default=80,
+                   help="frames after take-off")
+    g.add_argument("--frames", type=number(2, 1_000_000, integer=True), default=None,
+                   help="total frames (overrides the above)")
+    g = p.add_argument_group("camera and sensor")
+    g.add_argument("--size", type=_size, default=(640, 480), metavar="WxH")
+    g.add_argument("--scale", type=number(0, 1e6, low_open=True), default=None, metavar="PX_PER_M",
+                   help="pixels per metre in the marker plane (default: 0.94 x image height)")
+    g.add_argument("--focal-px", type=number(0, 1e7, low_open=True), default=None, help="focal length in pixels")
+    g.add_argument("--roll", type=number(-180, 180), default=0.0, metavar="DEG", help="camera roll")
+    g.add_argument("--k1", type=number(-10, 10), default=0.0, help="radial distortion k1")
+    g.add_argument("--k2", type=number(-10, 10), default=0.0, help="radial distortion k2")
+    g.add_argument("--fps", type=number(1, 1e6), default=1000.0, help="capture rate (default %(default)s)")
+    g.add_argument("--container-fps", type=number(1, 1e6), default=None,
+                   help="frame rate written in the file (e.g. 30 for a playback-rate export)")
+    g.add_argument("--exposure-ms", type=number(0, 1000), default=1.0,
+                   help="exposure time; 0 renders without motion blur (default %(default)s)")
+    g.add_argument("--noise", type=number(0, 255), default=2.0, help="sensor noise sigma, grey levels")
+    g.add_argument("--colour", action="store_true", help="BGR colour instead of grey")
+    g.add_argument("--bit-depth", type=number(8, 16, integer=True), default=8, metavar="BITS",
+                   help="significant bits of the grey levels (above 8: 16-bit TIFFs, or FFV1 "
+                        "in .mkv; default 8)")
+    g = p.add_argument_group("scene")
+    g.add_argument("--marker-diameter", type=number(2, 1000), default=12.0, metavar="PX")
+    g.add_argument("--dark-markers", action="store_true", help="dark discs on light backings")
+    g.add_argument("--backing-ratio", type=number(0, 20), default=2.0, metavar="RATIO",
+                   help="backing disc diameter / marker diameter; 1 or less: no backing, the "
+                        "markers sit on their links (default %(default)s)")
+    g.add_argument("--link-level", type=number(-1, 1), default=-0.385, metavar="LEVEL",
+                   help="the links' level from the background's (0) to the markers' (1); "
+                        "negative: away from the markers (default %(default)s)")
+    g.add_argument("--link-width", type=number(0, 3), default=0.4, metavar="RATIO",
+                   help="link width / marker diameter (default %(default)s)")
+    g.add_argument("--no-body", action="store_true",
+                   help="no casing above the body joint and no plate under the foot")
+    g.add_argument("--ground-line", action="store_true",
+                   help="the foot marker on a bright ground line (instead of a plate)")
+    g.add_argument("--flicker", type=number(0, 1, high_open=True), default=0.0,
+                   metavar="AMPLITUDE",
+                   help="mains flicker, relative brightness amplitude in [0, 1) (default 0)")
+    g.add_argument("--flicker-hz", type=number(0, 1e5, low_open=True), default=100.0,
+                   help="mains flicker frequency (default %(default)s)")
+    g.add_argument("--plain-background", action="store_true", help="no background texture")
+    g.add_argument("--lighting", type=number(0, 1), default=0.3,
+                   help="uneven lighting, relative peak-to-peak (default %(default)s)")
+    g.add_argument("--reflection", action="store_true", help="add a bright reflection spot")
+    g.add_argument("--timestamp", action="store_true", help="add a timestamp overlay")
+    g = p.add_argument_group("checkerboards")
+    g.add_argument("--checkerboards", type=number(0, 1000, integer=True), default=0, metavar="N",
+                   help="also render N checkerboard images into <stem>_checkerboards/")
+    g.add_argument("--pattern", type=_pattern, default=(9, 6), metavar="COLSxROWS",
+                   help="inner corners of the checkerboard (default 9x6)")
+    g.add_argument("--square-mm", type=number(0, 1e4, low_open=True), default=25.0)
+    g = p.add_argument_group("encoding")
+    g.add_argument("--codec", choices=("auto", "x264", "mp4v", "MJPG", "FFV1"), default="auto",
+                   help="auto: H.264 through PyAV for .mp4 when installed, else MPEG-4")
+    g.add_argument("--crf", type=number(0, 51, integer=True), default=10,
+                   help="H.264 constant quality, lower is better (default %(default)s)")
+    p.add_argument("--seed", type=number(0, 2**32 - 1, integer=True), default=0)
+    return p
+
+
+def run(argv: Sequence[str]) -> int:
+    from ..render import Scene, Sensor, default_camera, render_checkerboards, render_trial
+    from ..robot import load_robot
+
+    args = parser().parse_args(argv)
+    if args.exposure_ms > 1e3 / args.fps * (1 + 1e-9):
+        raise PipelineError(f"--exposure-ms {args.exposure_ms:g} is longer than the frame "
+                            f"interval ({1e3 / args.fps:g} ms at --fps {args.fps:g})")
+    spec = load_robot(args.robot)
+    w, h = args.size
+    kw = {} if args.focal_px is None else {"focal_px": args.focal_px}
+    try:
+        camera = default_camera(w, h, scale_px_per_m=args.scale, k1=args.k1, k2=args.k2,
+                                roll_deg=args.roll, **kw)
+        sensor = Sensor(fps=args.fps, container_fps=args.container_fps,
+                        exposure_s=args.exposure_ms * 1e-3, noise_sigma=args.noise,
+                        colour=args.colour, bit_depth=args.bit_depth)
+        scene = Scene(marker_diameter_px=args.marker_diameter, light_markers=not args.dark_markers,
+                      backing_ratio=args.backing_ratio, link_level=args.link_level,
+                      link_width_ratio=args.link_width, body_parts=not args.no_body,
+                      ground="line" if args.ground_line else "plate",
+                      flicker_amplitude=args.flicker, flicker_hz=args.flicker_hz,
+                      textured_background=not args.plain_background,
+                      uneven_lighting=args.lighting, reflection_spot=args.reflection,
+                      timestamp=args.timestamp)
+        truth = render_trial(spec, args.out, camera=camera, sensor=sensor, scene=scene,
+                             charged_angle_rad=math.radians(args.charged_angle),
+                             hold_frames=args.hold_frames, release_phase=args.release_phase,
+                             flight_frames=args.flight_frames, n_frames=args.frames,
+                             seed=args.seed, codec=args.codec, crf=args.crf)
+    except ValueError as exc:
+        raise PipelineError(str(exc)) from None
+    line = f"wrote {args.out} ({truth['frames']} frames, {w}x{h}) with its truth"
+    if truth["took_off"]:
+        to = truth["takeoff"]
+        line += (f"; release {truth['release_time_s'] * 1e3:.2f} ms, take-off "
+                 f"{to['time_s'] * 1e3:.2f} ms at {to['knee_angle_deg']:.1f}°, "
+                 f"{to['com_vertical_velocity_mps']:.3f} m/s")
+    else:
+        line += f"; {truth['no_takeoff_reason']}"
+    print(line)
+    if args.checkerboards:
+        folder = args.out.parent / f"{args.out.stem}_checkerboards"
+        boards = render_checkerboards(camera, folder, n_images=args.checkerboards,
+                                      pattern=args.pattern, square_m=args.square_mm * 1e-3,
+                                      noise_sigma=args.noise, seed=args.seed)
+        print(f"wrote {len(boards.paths)} checkerboard images to {folder}")
+    return EXIT_OK

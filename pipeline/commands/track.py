@@ -1,0 +1,124 @@
+"""``analyse track``, and the tracking options every video command shares."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from tqdm import tqdm
+
+from ..cliargs import Parser, number, points, region
+from . import EXIT_OK
+
+
+def progress_bar(label: str, total: int | None) -> tqdm:
+    """A progress bar of frames on stderr, shown only when it is a terminal."""
+    return tqdm(total=total, desc=label, unit=" frames", leave=False, mininterval=0.25,
+                disable=not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty()))
+
+
+def _frame_range(text: str) -> tuple[int, int | None]:
+    try:
+        a, _, b = text.partition(":")
+        start = int(a) if a else 0
+        stop = int(b) if b else None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected START:STOP frames, got {text!r}") from None
+    if start < 0 or (stop is not None and stop <= start):
+        raise argparse.ArgumentTypeError(f"bad frame range {text!r}")
+    return start, stop
+
+
+def _polarity(text: str) -> int:
+    table = {"light": 1, "dark": -1}
+    if text not in table:
+        raise argparse.ArgumentTypeError("expected light or dark")
+    return table[text]
+
+
+def add_tracking_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("video and tracking")
+    g.add_argument("--fps", type=number(1, 1e6), default=None,
+                   help="capture rate, overriding the container's (e.g. 1000 for a clip "
+                        "exported at 30 fps)")
+    g.add_argument("--frames", type=_frame_range, default=(0, None), metavar="START:STOP",
+                   help="frame range to analyse (0-based, STOP exclusive)")
+    g.add_argument("--markers", type=_polarity, default=None, metavar="light|dark",
+                   help="marker polarity (default: detected)")
+    g.add_argument("--marker-diameter", type=number(2, 1000), default=None, metavar="PX",
+                   help="marker disc diameter (default: measured)")
+    g.add_argument("--overlay", type=Path, default=None, metavar="FILE",
+                   help="also write a video with the tracked markers drawn")
+    g.add_argument("--backend", choices=("auto", "pyav", "opencv"), default="auto",
+                   help="video reader (default: PyAV if installed, else OpenCV)")
+    g.add_argument("--points", type=points, default=None, metavar='"B=x,y A=x,y D=x,y F=x,y"',
+                   help="the markers' pixel positions in the first frame analysed, instead of "
+                        "the automatic search (one video)")
+    g.add_argument("--roi", type=region, default=None, metavar="x0,y0,x1,y1",
+                   help="search for the robot only in this region of the first frame (px)")
+    g.add_argument("--allow-gaps", action="store_true",
+                   help="a folder of images whose numbering skips frames: the numbers are the "
+                        "capture's frame numbers (missing frames become gaps in the tracks)")
+
+
+def run_tracking(video: Path, args):
+    """Open ``video`` and track it with the options of :func:`add_tracking_options`."""
+    from ..markers import RobotNotFound
+    from ..report.first_frame import explain_search_failure
+    from ..tracking import Tracking
+    from ..video import open_video
+    from ..watchers import Overlay
+
+    start, stop = args.frames
+    with open_video(video, fps=args.fps, backend=args.backend,
+                    allow_gaps=args.allow_gaps) as src:
+        src.check_frame_rate()
+        total = (stop or src.claimed_frames or 0) - start or None
+        bar = progress_bar(f"tracking {video.name}", total)
+        try:
+            tracking = Tracking(src, polarity=args.markers,
+                                marker_diameter_px=args.marker_diameter, start=start,
+                                stop=stop, points=args.points, roi=args.roi)
+            consumers = [lambda row: bar.update()]
+            if args.overlay is None:
+                return tracking.run(*consumers)
+            with Overlay(args.overlay, tracking) as overlay:
+                return tracking.run(overlay, *consumers)
+        except RobotNotFound as exc:
+            raise explain_search_failure(exc, args.out, video.stem) from None
+        finally:
+            bar.close()
+
+
+def parser() -> argparse.ArgumentParser:
+    p = Parser(
+        prog="analyse track",
+        description="Track the joint markers B, A, D, F in a video and write "
+                    "DIR/<stem>/tracks.csv (frame, t_s, marker, x_px, y_px, detected, quality).")
+    p.add_argument("video", type=Path, metavar="VIDEO", help="video file or folder of images")
+    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+                   help="output folder (default: results)")
+    add_tracking_options(p)
+    return p
+
+
+def run(argv: Sequence[str]) -> int:
+    from ..columns import on_video_clock
+    from ..output import staged_files
+
+    args = parser().parse_args(argv)
+    tracks = run_tracking(args.video, args)
+    folder = args.out / args.video.stem
+    with staged_files(folder) as tmp:
+        on_video_clock(tracks.table, args.frames[0], tracks.fps).to_csv(tmp / "tracks.csv",
+                                                                        index=False)
+    detected = tracks.table["detected"].to_numpy().reshape(-1, 4).sum(axis=0)
+    print(f"{args.video}: {tracks.n_frames} frames at {tracks.fps:g} fps, markers "
+          f"{'light' if tracks.polarity > 0 else 'dark'} {2 * tracks.marker_radius_px:.1f} px; "
+          "detected " + ", ".join(f"{j} {n}" for j, n in zip("BADF", detected)))
+    for name, frame in tracks.lost.items():
+        print(f"  marker {name} lost for good at frame {frame}")
+    print(f"wrote {folder / 'tracks.csv'}")
+    return EXIT_OK
