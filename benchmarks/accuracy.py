@@ -323,8 +323,7 @@ def oblique() -> None:
         for label, camera in (("lens only", cam), ("plane photo", with_plane)):
             with warnings.catch_warnings(record=True) as seen:
                 warnings.simplefilter("always")
-                s = analyse_video(trial.video, spec=spec, camera=camera,
-                                  overlap=False).summary.to_dict()
+                s = analyse_video(trial.video, spec=spec, camera=camera).summary.to_dict()
             warned = any("--plane" in str(w.message) for w in seen)
             to, tt = s["takeoff"], truth["takeoff"]
             change = s["calibration"]["scale_change"]["change"]

@@ -11,7 +11,6 @@ runs; and, for information, the `analyse` command's wall time including interpre
 from __future__ import annotations
 
 import argparse
-import functools
 import subprocess
 import sys
 import tempfile
@@ -22,7 +21,7 @@ from _record import record
 
 from pipeline.analysis import analyse_video
 from pipeline.render import Sensor, default_camera, render_trial
-from pipeline.report.trial import trial_images, write_trial
+from pipeline.report.trial import write_trial
 from pipeline.robot import load_robot
 from pipeline.video import available_backends, open_video
 
@@ -33,14 +32,11 @@ def make_clip(path: Path, codec: str) -> None:
                      sensor=Sensor(exposure_s=1e-3), n_frames=1000, seed=11, codec=codec)
 
 
-def analyse_once(clip: Path, out: Path, spec, *, overlap: bool) -> float:
-    """The analysis as ``analyse VIDEO`` runs it: with ``overlap``, the take-off measured,
-    fitted and drawn in a second process while the rest of the clip is tracked; without, one
-    after the other."""
+def analyse_once(clip: Path, out: Path, spec) -> float:
+    """The analysis as ``analyse VIDEO`` runs it, figures and report written."""
     start = time.perf_counter()
-    result = analyse_video(clip, spec=spec, overlap=overlap,
-                           draw=functools.partial(trial_images, offset=0))
-    write_trial(result, out, images=result.images)
+    result = analyse_video(clip, spec=spec)
+    write_trial(result, out)
     return time.perf_counter() - start
 
 
@@ -56,29 +52,26 @@ def main() -> None:
     print(f"1280x800, 1000 frames, 1 ms blur; reader: {available_backends()[0]}; best of "
           f"{args.runs} alternating runs")
     print(f"{'codec':28}{'decode s':>10}{'frames/s':>10}{'analyse s':>11}{'ratio':>8}"
-          f"{'no overlap s':>14}{'overlap gain':>14}{'command s':>11}")
+          f"{'command s':>11}")
     for codec, label in (("mp4v", "MPEG-4 part 2 (mp4v)"), ("x264", "H.264, CRF 10, grain")):
         clip = folder / f"analyse_bench_{codec}.mp4"
         make_clip(clip, codec)
-        decode, analyse, serial = [], [], []
+        decode, analyse = [], []
         for _ in range(args.runs):
             with open_video(clip) as src:
                 start = time.perf_counter()
                 n = sum(1 for _ in src.frames())
                 decode.append(time.perf_counter() - start)
-            analyse.append(analyse_once(clip, Path(tmp.name) / "out", spec, overlap=True))
-            serial.append(analyse_once(clip, Path(tmp.name) / "out", spec, overlap=False))
-        d, a, a1 = min(decode), min(analyse), min(serial)
+            analyse.append(analyse_once(clip, Path(tmp.name) / "out", spec))
+        d, a = min(decode), min(analyse)
         start = time.perf_counter()
         subprocess.run([sys.executable, "-m", "pipeline.cli", str(clip), "--out",
                         str(Path(tmp.name) / "cli")], check=True, capture_output=True)
         cmd = time.perf_counter() - start
-        print(f"{label:28}{d:10.3f}{n / d:10.0f}{a:11.3f}{a / d:8.2f}{a1:14.3f}{a1 / a:14.2f}"
-              f"{cmd:11.3f}")
-    print("analyse: tracking, calibration, kinematics, model fit, figures and report written, "
-          "the take-off analysed alongside the tracking; no overlap: the same one after the "
-          "other (overlap gain: its time over analyse's); command: the analyse command with "
-          "interpreter start-up and imports (target: ratio <= 2)")
+        print(f"{label:28}{d:10.3f}{n / d:10.0f}{a:11.3f}{a / d:8.2f}{cmd:11.3f}")
+    print("analyse: tracking, calibration, kinematics, model fit, figures and report written; "
+          "command: the analyse command with interpreter start-up and imports (target: "
+          "ratio <= 2)")
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ from _record import record
 
 from pipeline.render import Scene, Sensor, default_camera, render_trial
 from pipeline.robot import load_robot
+from pipeline.source import VideoSource
 from pipeline.tracking import track
 from pipeline.video import available_backends, open_video
 
@@ -65,20 +66,20 @@ def speed(clip: Path, n_frames: int, runs: int):
     return max(decode), max(tracking), float(np.median(pairs)), tr
 
 
-class _InMemory:
+class _InMemory(VideoSource):
     """The frames of a clip held in memory, as a video source (the tracker without decoding)."""
+
+    backend = "memory"
 
     def __init__(self, clip: Path, n_frames: int) -> None:
         with open_video(clip) as src:
             self.frames_ = [f.copy() for _, f in src.frames(0, n_frames)]
-            self.path, self.fps = src.path, src.fps
+            super().__init__(src.path, src.fps)
             self.width, self.height = src.width, src.height
+        self.container_fps, self.claimed_frames = None, len(self.frames_)
 
-    def frames(self, start=0, stop=None):
-        yield from enumerate(self.frames_)
-
-    def metadata(self) -> dict:
-        return {"path": str(self.path), "frames": len(self.frames_)}
+    def _decode(self):
+        yield from self.frames_
 
 
 def tracker_alone_us(clip: Path, n_frames: int, runs: int) -> float:

@@ -8,11 +8,8 @@ output and the ``summary.json`` mapping; writing files is left to the caller
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import logging
 import math
-import multiprocessing as mp
-import threading
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +21,7 @@ from . import G_MPS2, __version__
 from .errors import MeasurementError, PipelineWarning
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, nominal
-from .kinematics import Kinematics, extend, free_fall_miss, link_lengths, measure
+from .kinematics import Kinematics, free_fall_miss, link_lengths, measure
 from .markers import MARKER_FLOOR_PX
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
@@ -32,7 +29,7 @@ from .summary import (Comparison, Estimate, FitParameters, FitSummary, NominalMo
                       NoTakeoff, RobotInfo, Takeoff, TrialSummary, VideoInfo)
 from .tracking import Tracking, Tracks
 from .video import open_video
-from .watchers import Crops, FrameCrops, LiftWatch, Overlay
+from .watchers import Crops, FrameCrops, Overlay
 
 log = logging.getLogger(__name__)
 
@@ -49,9 +46,8 @@ __all__ = ["Measured", "TrialResult", "analyse_video", "measure_tracks", "trial_
 class TrialResult:
     """Everything measured for one trial.
 
-    ``images`` holds the report's figures (PNG bytes) when they were made alongside the
-    tracking (see :func:`analyse_video`), else ``None``; ``crops`` the robot's region of
-    frames around the take-off kept while tracking (for the report's strip of frames).
+    ``crops`` holds the robot's region of frames around the take-off kept while tracking
+    (for the report's strip of frames).
     """
 
     video: Path
@@ -62,7 +58,6 @@ class TrialResult:
     fit: FitResult
     nominal: LinkageResult
     summary: TrialSummary = field(repr=False)
-    images: dict | None = field(default=None, repr=False)
     crops: FrameCrops | None = field(default=None, repr=False)
 
 
@@ -217,83 +212,6 @@ def _check_clip_covers_the_motion(kin: Kinematics, fitted: FitResult, tracks: Tr
             f"{fitted.release_time_s + model.takeoff.time_s:.3f} s")
 
 
-def _strip(res: LinkageResult) -> LinkageResult:
-    return dataclasses.replace(res, solution=None)
-
-
-def _early_main(conn, video, spec, camera, exposure_s, offset, draw) -> None:
-    """Forked worker: measure, fit and draw (``draw``, if given) from the first part of the
-    tracks."""
-    try:
-        got = conn.recv()
-    except EOFError:
-        return
-    if got is None:
-        return
-    tracks, crops = got
-    try:
-        m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=exposure_s)
-        plane, kin = m.plane, m.kinematics
-        fitted = dataclasses.replace(m.fit, model=_strip(m.fit.model))
-        nom = _strip(m.nominal)
-        partial = TrialResult(video, spec, tracks, plane, kin, fitted, nom,
-                              trial_summary(video, spec, tracks, plane, kin, fitted, nom,
-                                            frame_offset=offset), crops=crops)
-        images = draw(partial) if draw is not None else None
-        conn.send(("ok", plane, kin, fitted, nom, images))
-    except BaseException as exc:  # the parent redoes the work and reports it properly
-        try:
-            conn.send(("failed", f"{type(exc).__name__}: {exc}"))
-        except BaseException:
-            pass
-    finally:
-        conn.close()
-
-
-class _EarlyAnalysis:
-    """A process forked before decoding starts (so no threads are copied), which measures,
-    fits and draws the take-off while the parent tracks the rest of the clip."""
-
-    def __init__(self, *args) -> None:
-        ctx = mp.get_context("fork")
-        self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_early_main, args=(child, *args), daemon=True,
-                                name="take-off-analysis")
-        self.proc.start()
-        child.close()
-        self.sent = False
-
-    @staticmethod
-    def possible() -> bool:
-        return "fork" in mp.get_all_start_methods() and threading.active_count() == 1 \
-            and not mp.current_process().daemon
-
-    def submit(self, tracks: Tracks, crops: FrameCrops) -> None:
-        self.conn.send((tracks, crops))
-        self.sent = True
-
-    def result(self):
-        if not self.sent:
-            return None
-        try:
-            msg = self.conn.recv()
-        except (EOFError, OSError):
-            return None
-        return msg[1:] if msg[0] == "ok" else None
-
-    def close(self) -> None:
-        try:
-            if not self.sent:
-                self.conn.send(None)
-        except (BrokenPipeError, OSError):
-            pass
-        self.conn.close()
-        self.proc.join(timeout=2)
-        if self.proc.is_alive():
-            self.proc.terminate()
-            self.proc.join()
-
-
 EXPOSURE_DISAGREES = 0.02
 """An exposure given by hand that differs from the camera header's by more than this fraction
 draws a warning."""
@@ -321,31 +239,26 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                   marker_diameter_px: float | None = None, frames: tuple[int, int | None] =
                   (0, None), exposure_s: float | None = None, overlay: str | Path | None = None,
                   progress: Callable[[int], None] | None = None,
-                  check_frame_rate: bool = True, overlap: bool = True,
-                  decode_threads: int = 2, allow_gaps: bool = False,
+                  check_frame_rate: bool = True, decode_threads: int = 2,
+                  allow_gaps: bool = False,
                   points: dict[str, tuple[float, float]] | None = None,
-                  roi: tuple[int, int, int, int] | None = None,
-                  draw: Callable[[TrialResult], dict] | None = None) -> TrialResult:
-    """Analyse one video of a trial.
+                  roi: tuple[int, int, int, int] | None = None) -> TrialResult:
+    """Analyse one video of a trial: track it, then measure, fit and summarise.
 
-    With ``overlap`` (where processes can be forked), the take-off is measured, fitted and,
-    with ``draw`` (the report's figures of a result, e.g.
-    :func:`pipeline.report.trial.trial_images`), drawn in a second process as soon as the
-    tracking has passed it, while the rest of the clip is tracked; the result is the same as
-    done one after the other. ``overlap=False`` and ``decode_threads=1`` keep the analysis on
-    one core (for batches of trials run side by side). ``allow_gaps``: a folder of images
-    whose numbering skips frames is analysed with the numbers as the clock (see
-    :func:`~pipeline.video.open_video`). ``points`` (the markers' pixel positions in the first
-    frame analysed) and ``roi`` (a search region) are the tracker's
-    (:class:`~pipeline.tracking.Tracking`); ``overlay`` a video of the tracked markers to
-    write, ``progress`` is called once per frame with its number.
+    ``decode_threads=1`` keeps the analysis on one core (for batches of trials run side by
+    side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
+    the numbers as the clock (see :func:`~pipeline.video.open_video`). ``points`` (the
+    markers' pixel positions in the first frame analysed) and ``roi`` (a search region) are
+    the tracker's (:class:`~pipeline.tracking.Tracking`); ``overlay`` a video of the tracked
+    markers to write, ``progress`` is called once per frame with its number. The robot's
+    region of the frames around the take-off is kept while tracking (``TrialResult.crops``),
+    so the report's strip of frames needs no second pass over the video.
 
     Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
     the robot never takes off; nothing is written here but the overlay.
     """
     video = Path(video)
     start, stop = frames
-    early = None
     with open_video(video, fps=fps, backend=backend, threads=decode_threads,
                     allow_gaps=allow_gaps) as src:
         if check_frame_rate:
@@ -353,35 +266,19 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
         source = "given" if exposure_s is not None else \
             "camera header" if src.exposure_s is not None else "blur"
         exposure_s = _exposure(src, exposure_s)
-        if overlap and _EarlyAnalysis.possible():
-            early = _EarlyAnalysis(video, spec, camera, exposure_s, start, draw)
-        try:
-            tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
-                                start=start, stop=stop, knees_pass=not spec.knee_stop,
-                                points=points, roi=roi)
-            crops = Crops(tracking)
-            consumers: list[Callable] = [crops]
-            if progress is not None:
-                consumers.insert(0, lambda row: progress(row.number))
-            if early is not None:
-                consumers.append(LiftWatch(tracking, lambda tr: early.submit(tr, crops.crops())))
-            with Overlay(overlay, tracking) if overlay else contextlib.nullcontext() as drawn:
-                if drawn is not None:
-                    consumers.insert(0, drawn)
-                tracks = tracking.run(*consumers)
-            done = early.result() if early is not None else None
-        finally:
-            if early is not None:
-                early.close()
-    images = None
-    if done is not None:
-        plane, kin, fitted, nom, images = done
-        kin = extend(kin, plane.to_world(tracks.positions()), spec)
-    else:
-        m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=exposure_s)
-        plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
-    return _result(video, spec, tracks, Measured(plane, kin, fitted, nom), images, start,
-                   source, crops=crops.crops())
+        tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
+                            start=start, stop=stop, knees_pass=not spec.knee_stop,
+                            points=points, roi=roi)
+        crops = Crops(tracking)
+        consumers: list[Callable] = [crops]
+        if progress is not None:
+            consumers.insert(0, lambda row: progress(row.number))
+        with Overlay(overlay, tracking) if overlay else contextlib.nullcontext() as drawn:
+            if drawn is not None:
+                consumers.insert(0, drawn)
+            tracks = tracking.run(*consumers)
+    m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=exposure_s)
+    return _result(video, spec, tracks, m, start, source, crops=crops.crops())
 
 
 def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
@@ -404,11 +301,10 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
         height_px = camera.height_px        # the lower-left origin needs the image's height
     tracks = read_tracks(path, fmt=fmt, names=names, fps=fps, height=height_px)
     m = measure_tracks(tracks, path, spec, camera=camera, exposure_s=exposure_s)
-    return _result(path, spec, tracks, m, None, 0,
-                   "given" if exposure_s is not None else "none")
+    return _result(path, spec, tracks, m, 0, "given" if exposure_s is not None else "none")
 
 
-def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, images, start: int,
+def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: int,
             exposure_source: str, crops: FrameCrops | None = None) -> TrialResult:
     """The summary of what was measured, and the warnings it calls for."""
     plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
@@ -459,7 +355,7 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, images, s
                       f"{kin.flight_com_ay_mps2:+.2f} m/s², {100 * miss:.0f} % off free fall "
                       f"(−{G_MPS2:.2f}): check the frame rate (--fps) and the scale",
                       PipelineWarning, stacklevel=2)
-    return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, images, crops)
+    return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, crops)
 
 
 MODEL_DISAGREES_SD = 4.0

@@ -407,7 +407,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                     trial.video, spec=spec, camera=camera, fps=trial.fps,
                     backend=options.backend, polarity=options.markers,
                     marker_diameter_px=options.marker_diameter_px, frames=options.frames,
-                    overlap=False, decode_threads=1, allow_gaps=options.allow_gaps,
+                    decode_threads=1, allow_gaps=options.allow_gaps,
                     roi=options.roi, exposure_s=exposure_s)
             images = trial_images(result, backend=options.backend, offset=options.frames[0])
             write_trial(result, out_dir, images=images, name=trial.name,

@@ -30,7 +30,6 @@ angle the floor itself, the velocity the floor over the flight frames fitted.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -50,7 +49,7 @@ from .smoothing import Smoothed, butterworth, central_difference, smooth
 log = logging.getLogger(__name__)
 
 __all__ = ["Kinematics", "ModelTakeoff", "measure", "knee_angles", "link_lengths",
-           "centre_of_mass", "fill_knees", "extend", "raw_series", "compare_velocity_estimates",
+           "centre_of_mass", "fill_knees", "raw_series", "compare_velocity_estimates",
            "free_fall_miss", "ACCELERATION_START_MPS"]
 
 ACCELERATION_START_MPS = 0.5
@@ -883,29 +882,6 @@ def raw_series(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndarray]:
             "foot_y_raw_m": world[:, F, 1],
             "stroke_raw": np.linalg.norm(world[:, B] - world[:, F], axis=1) / (2 * L),
             col.COM_X: com[:, 0]}
-
-
-def extend(kin: Kinematics, world: np.ndarray, spec: RobotSpec) -> Kinematics:
-    """The kinematics measured on the first frames of a clip, with the raw columns of the
-    time series extended to the whole clip (``world`` for every frame); the smoothed
-    columns, which cover the take-off window only, are padded with NaN."""
-    n = world.shape[0]
-    old = kin.timeseries
-    m = len(old)
-    if n < m:
-        raise ValueError("the whole clip cannot be shorter than its start")
-    data = {col.FRAME: np.arange(n), col.T: np.arange(n) / kin.fps}
-    raw = raw_series(world, spec)
-    for name in old.columns:
-        if name in data:
-            continue
-        if name in raw:
-            data[name] = raw[name]
-        else:
-            column = np.full(n, np.nan)
-            column[:m] = old[name].to_numpy()
-            data[name] = column
-    return dataclasses.replace(kin, timeseries=pd.DataFrame(data))
 
 
 def _ballistic(t: np.ndarray, y: np.ndarray, t_to: float, r: float, floor_m: float = 0.0

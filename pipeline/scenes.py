@@ -261,7 +261,7 @@ def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            result = analyse_video(path, spec=case.spec, fps=case.sensor.fps, overlap=False,
+            result = analyse_video(path, spec=case.spec, fps=case.sensor.fps,
                                    decode_threads=1)
     except PipelineError as exc:
         return CaseErrors(case, nan, nan, nan, 0, nan, nan, None, False, str(exc))

@@ -3,9 +3,7 @@
 
 * :class:`Overlay` writes a video with the tracked markers drawn, for checking by eye;
 * :class:`Crops` keeps the robot's region of some frames around the take-off, for the strip
-  of frames in the report without decoding the clip again;
-* :class:`LiftWatch` hands the tracks so far to a callback once the foot has clearly left the
-  ground, so that the take-off can be analysed while the rest of the clip is tracked.
+  of frames in the report without decoding the clip again.
 
 Each is called with every :class:`~pipeline.tracking.TrackedFrame`, in order.
 """
@@ -14,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import cv2
 import numpy as np
@@ -22,10 +19,10 @@ import numpy as np
 from . import columns as col
 from .errors import VideoError
 from .output import clean_stale, partial_file
-from .tracking import TrackedFrame, Tracking, Tracks
+from .tracking import TrackedFrame, Tracking
 from .video import to_8bit
 
-__all__ = ["Crops", "FrameCrops", "LiftWatch", "Overlay", "LIFT_PX"]
+__all__ = ["Crops", "FrameCrops", "Overlay", "LIFT_PX", "crop_box"]
 
 F = 3
 LIFT_PX = 1.5
@@ -136,24 +133,3 @@ class Crops:
 
     def crops(self) -> FrameCrops:
         return FrameCrops(dict(self.kept), self.box[:2])
-
-
-class LiftWatch:
-    """Calls ``then(tracks so far)`` once, ``window`` frames after the foot has risen clearly
-    (:data:`LIFT_PX`) above its first position."""
-
-    def __init__(self, tracking: Tracking, then: Callable[[Tracks], None],
-                 window: int = 50) -> None:
-        self.tracking, self.then, self.window = tracking, then, window
-        self.rest_y = float(tracking.start_positions[F, 1])
-        self.lift_at: int | None = None
-        self.done = False
-
-    def __call__(self, row: TrackedFrame) -> None:
-        if self.done:
-            return
-        if self.lift_at is None and self.rest_y - row.positions[F, 1] > LIFT_PX:
-            self.lift_at = row.index
-        if self.lift_at is not None and row.index == self.lift_at + self.window:
-            self.done = True
-            self.then(self.tracking.tracks())

@@ -12,7 +12,7 @@ from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor, default
                              trial_motion)
 from pipeline.tracking import EXPOSURE_SAMPLES, TRACK_COLUMNS, Tracking, track
 from pipeline.video import open_video
-from pipeline.watchers import Crops, LiftWatch, Overlay, crop_box
+from pipeline.watchers import LIFT_PX, Crops, Overlay, crop_box
 
 
 @pytest.fixture(scope="module")
@@ -135,23 +135,22 @@ def test_overlay_is_written_only_on_success(tmp_path, samples):
 
 def test_the_tracker_streams_rows_to_its_consumers(samples):
     """Frames in, positions out: every frame's row reaches each consumer in order and the
-    tracks are those rows; the lift watch hands over the tracks so far once, 20 frames after
-    the foot's lift; the crops around the take-off stay few."""
-    seen, handed = [], []
+    tracks are those rows; the crops kept for the report cover the robot's region from just
+    before it moves to 20 frames after the foot's lift, every other frame."""
+    seen = []
     with open_video(samples / "demonstrator.mp4") as v:
         tracking = Tracking(v)
         crops = Crops(tracking, window=20)
-        lift = LiftWatch(tracking, handed.append, window=20)
         tracks = tracking.run(lambda row: seen.append((row.index, row.positions.copy())),
-                              crops, lift)
+                              crops)
     assert [k for k, _ in seen] == list(range(tracks.n_frames))
     np.testing.assert_array_equal(np.array([p for _, p in seen]), tracks.positions())
-    assert len(handed) == 1 and lift.lift_at is not None
-    assert handed[0].n_frames == lift.lift_at + 21 < tracks.n_frames
-    np.testing.assert_array_equal(handed[0].positions(),
-                                  tracks.positions()[:handed[0].n_frames])
     kept = crops.crops()
-    assert 3 <= len(kept.images) <= 40 and max(kept.images) <= lift.lift_at + 20
+    lift = crops.lift_at
+    foot = tracks.positions()[:, 3, 1]
+    assert lift is not None and foot[0] - foot[lift] > LIFT_PX >= foot[0] - foot[lift - 1]
+    assert 3 <= len(kept.images) <= 40 and max(kept.images) == lift + 20 - (lift % 2)
+    assert all(k % 2 == 0 for k in kept.images)
     x0, y0, x1, y1 = crop_box(tracking)
     assert kept.origin == (x0, y0)
     assert all(img.shape == (y1 - y0, x1 - x0) for img in kept.images.values())

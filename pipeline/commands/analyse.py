@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import functools
 import os
 from pathlib import Path
 from typing import Sequence
@@ -88,11 +87,8 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
                                else args.exposure_ms * 1e-3, overlay=args.overlay,
                                progress=None if bar is None else (lambda _: bar.update()),
                                allow_gaps=args.allow_gaps, points=args.points,
-                               roi=args.roi, draw=functools.partial(
-                                   trial_images, backend=args.backend, offset=start))
-        images = result.images
-        if images is None:
-            images = trial_images(result, backend=args.backend, offset=start)
+                               roi=args.roi)
+        images = trial_images(result, backend=args.backend, offset=start)
         folder = write_trial(result, args.out, images=images)
     except RobotNotFound as exc:
         if new_overlay:
