@@ -88,7 +88,7 @@ def main() -> None:
         "Otsu blob centroid": lambda img, dirs, smear, x, y: otsu_centroid(img, x, y),
     }
     this_project(*cases["dark links"][0][:3], 48.0, 48.0)   # compile the kernels first
-    print(f"{'RMS / largest error (px)':32}" + "".join(f"{n:>28}" for n in SCENES)
+    print(f"{'RMS / largest error (px)':40}" + "".join(f"{n:>28}" for n in SCENES)
           + f"{'µs/marker':>11}")
     for label, fn in methods.items():
         cells, elapsed, count = [], 0.0, 0
@@ -102,7 +102,7 @@ def main() -> None:
                 err.append(math.hypot(x - cx, y - cy))
             err = np.array(err)
             cells.append(f"{np.sqrt(np.mean(err ** 2)):.3f} / {err.max():.3f}")
-        print(f"{label:32}" + "".join(f"{c:>28}" for c in cells)
+        print(f"{label:40}" + "".join(f"{c:>28}" for c in cells)
               + f"{1e6 * elapsed / count:11.0f}")
 
 
