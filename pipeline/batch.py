@@ -463,6 +463,10 @@ def _worker_trial(*args, **kwargs) -> Outcome:
     _IN_TRIAL = True
     try:
         return run_trial(*args, **kwargs)
+    except SystemExit as stop:
+        # told to stop (see _terminated): the trial cleaned up on the way out; the worker ends
+        # now rather than wait, deaf to signals, for the pool to send it no more work
+        os._exit(stop.code if isinstance(stop.code, int) else 1)
     finally:
         _IN_TRIAL = False
 
