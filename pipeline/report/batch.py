@@ -35,8 +35,10 @@ def per_trial_figure(table: pd.DataFrame, groups: pd.DataFrame) -> Figure:
     fig = Figure(figsize=(9.0, 6.0), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     x = np.arange(len(table))
-    panels = (("takeoff.knee_angle_deg", "takeoff.knee_angle_sd_deg", "take-off knee angle (°)"),
-              ("efficiency", "efficiency_sd", "efficiency ½m_T v²/E_stored"))
+    q = {q.key: q for q in QUANTITIES}
+    angle, eff = q["takeoff.knee_angle_deg"], q["efficiency"]
+    panels = ((angle.key, angle.sd_key, "take-off knee angle (°)"),
+              (eff.key, eff.sd_key, "efficiency ½m_T v²/E_stored"))
     for ax, (column, sd_column, label) in zip(axes, panels):
         y, sd = _num(table, column), _num(table, sd_column)
         for k, group in enumerate(groups["group"]):
@@ -45,7 +47,7 @@ def per_trial_figure(table: pd.DataFrame, groups: pd.DataFrame) -> Figure:
             ok = sel & np.isfinite(y)
             if ok.any():
                 ax.errorbar(x[ok], y[ok], yerr=sd[ok], fmt="o", color=colour, capsize=3,
-                            label=group if column == "takeoff.knee_angle_deg" else None)
+                            label=group if column == angle.key else None)
             row = groups.iloc[k]
             mean, spread = row[f"{column}.mean"], row[f"{column}.sd"]
             if math.isfinite(mean) and sel.any():

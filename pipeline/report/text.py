@@ -77,6 +77,14 @@ def _format_no_takeoff(s: TrialSummary, folder: Path) -> str:
     ])
 
 
+def _lookup(summary: dict, dotted: str):
+    """The value at a dotted ``summary.json`` key (``None`` where a block is null)."""
+    value = summary
+    for part in dotted.split("."):
+        value = None if value is None else value.get(part)
+    return value
+
+
 def trial_line(name: str, status: str, summary: dict | None, *, reused: bool = False,
                error: str | None = None) -> str:
     """One line per trial of a batch (from its ``summary.json`` mapping, which a reused
@@ -84,12 +92,13 @@ def trial_line(name: str, status: str, summary: dict | None, *, reused: bool = F
     if status != "ok":
         return f"{name}: failed: {error}"
     how = "reused" if reused else "ok"
-    to = summary["takeoff"]
-    if to is None:
+    if summary["takeoff"] is None:
         reason = (summary.get("no_takeoff") or {}).get("reason", "")
         return f"{name}: {how}  no take-off" + (f": {reason}" if reason else "")
-    return (f"{name}: {how}  {to['knee_angle_deg']:.1f}° {to['classification']}, "
-            f"{to['com_vertical_velocity_mps']:.3f} m/s, efficiency {summary['efficiency']:.3f}")
+    angle, speed, eff = (_lookup(summary, key) for key in (
+        "takeoff.knee_angle_deg", "takeoff.com_vertical_velocity_mps", "efficiency"))
+    return (f"{name}: {how}  {angle:.1f}° {summary['classification']}, {speed:.3f} m/s, "
+            f"efficiency {eff:.3f}")
 
 
 def group_line(g: pd.Series) -> str:
