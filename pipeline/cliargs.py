@@ -11,11 +11,13 @@ option's name), before any work.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from typing import Callable, NoReturn
 
-__all__ = ["Parser", "number", "one_line", "points", "region"]
+__all__ = ["Parser", "Target", "image_size", "number", "one_line", "pattern", "points", "region",
+           "target"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -103,3 +105,43 @@ def region(text: str) -> tuple[int, int, int, int]:
     if x1 <= x0 or y1 <= y0 or min(x0, y0) < 0:
         raise argparse.ArgumentTypeError(f"expected 0 <= x0 < x1 and 0 <= y0 < y1, got {text!r}")
     return x0, y0, x1, y1
+
+
+def _pair(text: str, *, what: str, least: int, needs: str) -> tuple[int, int]:
+    """Two whole numbers written ``AxB``, each at least ``least``."""
+    try:
+        a, b = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if a < least or b < least:
+        raise argparse.ArgumentTypeError(f"{needs}, got {text!r}")
+    return a, b
+
+
+def image_size(text: str) -> tuple[int, int]:
+    """``WIDTHxHEIGHT`` of an image, at least 64x64."""
+    return _pair(text, what="WIDTHxHEIGHT", least=64, needs="image size must be at least 64x64")
+
+
+def pattern(text: str) -> tuple[int, int]:
+    """``COLSxROWS`` of a calibration target, at least 2x2."""
+    return _pair(text, what="COLSxROWS", least=2,
+                 needs="a pattern needs at least 2x2 inner corners")
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """A calibration target from ``--pattern``: its kind and its size (columns, rows)."""
+
+    kind: str
+    size: tuple[int, int]
+
+
+def target(text: str) -> Target:
+    """``[circles:|acircles:]COLSxROWS``: a checkerboard's inner corners or a circle grid."""
+    kind, _, size = text.rpartition(":")
+    kind = kind.lower() or "checkerboard"
+    if kind not in ("checkerboard", "circles", "acircles"):
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS, circles:COLSxROWS or "
+                                         f"acircles:COLSxROWS, got {text!r}")
+    return Target(kind, pattern(size))

@@ -7,9 +7,8 @@ import dataclasses
 from pathlib import Path
 from typing import Sequence
 
-from ..cliargs import Parser, number
+from ..cliargs import Parser, number, target
 from . import EXIT_OK
-from .render import _target
 
 
 def parser() -> argparse.ArgumentParser:
@@ -18,7 +17,7 @@ def parser() -> argparse.ArgumentParser:
         description="Camera intrinsics and lens distortion from photos of a checkerboard or a "
                     "circle grid; writes a camera TOML for analyse --camera.")
     p.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
-    p.add_argument("--pattern", type=_target, required=True, metavar="[circles:|acircles:]COLSxROWS",
+    p.add_argument("--pattern", type=target, required=True, metavar="[circles:|acircles:]COLSxROWS",
                    help="a checkerboard's inner corners (9x6), or a symmetric (circles:7x5) or "
                         "asymmetric (acircles:4x11) circle grid's circles")
     p.add_argument("--square-mm", type=number(0, 1e4, low_open=True), default=None,

@@ -3,51 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 from pathlib import Path
 from typing import Sequence
 
-from ..cliargs import Parser, number
+from ..cliargs import Parser, image_size, number, pattern
 from ..errors import PipelineError
 from . import DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
-    if w < 64 or h < 64:
-        raise argparse.ArgumentTypeError(f"image size must be at least 64x64, got {text!r}")
-    return w, h
-
-
-def _pattern(text: str) -> tuple[int, int]:
-    try:
-        c, r = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected COLSxROWS, got {text!r}") from None
-    if c < 2 or r < 2:
-        raise argparse.ArgumentTypeError(f"a pattern needs at least 2x2 inner corners, got {text!r}")
-    return c, r
-
-
-@dataclasses.dataclass(frozen=True)
-class Target:
-    """A calibration target from ``--pattern``: its kind and its size (columns, rows)."""
-
-    kind: str
-    size: tuple[int, int]
-
-
-def _target(text: str) -> Target:
-    kind, _, size = text.rpartition(":")
-    kind = kind.lower() or "checkerboard"
-    if kind not in ("checkerboard", "circles", "acircles"):
-        raise argparse.ArgumentTypeError(f"expected COLSxROWS, circles:COLSxROWS or "
-                                         f"acircles:COLSxROWS, got {text!r}")
-    return Target(kind, _pattern(size))
 
 
 def parser() -> argparse.ArgumentParser:
@@ -70,7 +32,7 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--frames", type=number(2, 1_000_000, integer=True), default=None,
                    help="total frames (overrides the above)")
     g = p.add_argument_group("camera and sensor")
-    g.add_argument("--size", type=_size, default=(640, 480), metavar="WxH")
+    g.add_argument("--size", type=image_size, default=(640, 480), metavar="WxH")
     g.add_argument("--scale", type=number(0, 1e6, low_open=True), default=None, metavar="PX_PER_M",
                    help="pixels per metre in the marker plane (default: 0.94 x image height)")
     g.add_argument("--focal-px", type=number(0, 1e7, low_open=True), default=None, help="focal length in pixels")
@@ -115,7 +77,7 @@ def parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("checkerboards")
     g.add_argument("--checkerboards", type=number(0, 1000, integer=True), default=0, metavar="N",
                    help="also render N checkerboard images into <stem>_checkerboards/")
-    g.add_argument("--pattern", type=_pattern, default=(9, 6), metavar="COLSxROWS",
+    g.add_argument("--pattern", type=pattern, default=(9, 6), metavar="COLSxROWS",
                    help="inner corners of the checkerboard (default 9x6)")
     g.add_argument("--square-mm", type=number(0, 1e4, low_open=True), default=25.0)
     g = p.add_argument_group("encoding")
