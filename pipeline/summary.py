@@ -19,17 +19,13 @@ from typing import Any, Callable
 
 __all__ = ["Estimate", "TrialSummary", "Takeoff", "NoTakeoff", "NominalModel", "Comparison",
            "FitParameters", "FitSummary", "VideoInfo", "RobotInfo", "Quantity", "QUANTITIES",
-           "summary_rows", "UNIT_TEXT"]
-
-UNIT_TEXT = {"": "", "s": "s", "ms": "ms", "deg": "°", "mps": "m/s", "mps2": "m/s²", "J": "J",
-             "m": "m", "Nm_per_rad": "N m/rad", "Nms_per_rad": "N m s/rad"}
-"""How a unit suffix reads for people."""
+           "summary_rows"]
 
 
 @dataclass(frozen=True)
 class Estimate:
-    """A measured value and its standard deviation (one sd), in ``unit`` (a key suffix of
-    :data:`UNIT_TEXT`)."""
+    """A measured value and its standard deviation (one sd), in ``unit``: the suffix of its
+    ``summary.json`` keys (``deg``, ``mps``, ``J``, …; empty for a ratio)."""
 
     value: float
     sd: float
@@ -38,9 +34,6 @@ class Estimate:
     def keys(self, name: str) -> tuple[str, str]:
         suffix = f"_{self.unit}" if self.unit else ""
         return f"{name}{suffix}", f"{name}_sd{suffix}"
-
-    def scaled(self, factor: float, unit: str) -> "Estimate":
-        return Estimate(self.value * factor, self.sd * factor, unit)
 
 
 def keyed(value_key: str, sd_key: str, **kw):

@@ -376,9 +376,10 @@ def _pm(e, digits: int, unit: str = "", scale: float = 1.0) -> str:
     return "—" if e is None else plus_minus(e.value * scale, e.sd * scale, digits, unit)
 
 
-def _headline(s: TrialSummary, shown: tuple[str, ...]) -> list[Row]:
-    """The headline quantities (:data:`~pipeline.summary.QUANTITIES`) named in ``shown``."""
-    return [Row(q.label, plus_minus(e.value, e.sd, q.digits, q.unit))
+def _headline(s: TrialSummary, shown: dict[str, str]) -> list[Row]:
+    """The headline quantities (:data:`~pipeline.summary.QUANTITIES`) whose keys ``shown``
+    maps to the note after each, in the quantities' order."""
+    return [Row(q.label, plus_minus(e.value, e.sd, q.digits, q.unit), note=shown[q.key])
             for q, e in summary_rows(s) if q.key in shown and e is not None]
 
 
@@ -390,7 +391,7 @@ def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
         Row("result", "no take-off", strong=True, note=f": {nt.reason}"),
         Row("largest knee angle reached", _pm(nt.max_knee_angle, 1, "°")
             + f" (natural angle {result.spec.natural_angle_deg:.1f}°)"),
-        *_headline(s, ("charged_knee_angle_deg", "stored_energy_J")),
+        *_headline(s, {"charged_knee_angle_deg": "", "stored_energy_J": ""}),
         Row("release", f"{_pm(s.release, 2, 'ms', 1e3)} (frame {s.release_frame:.2f})"),
         Row("the spec's model", f"from the measured charged angle it {nt.nominal_model}"),
         Row("the model fitted to the knee angle",
@@ -478,13 +479,12 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
     if s.takeoff is None:
         return no_takeoff_html(result, images)
     to, p, spec = s.takeoff, s.fit.parameters, result.spec
-    headline = _headline(s, ("takeoff.knee_angle_deg", "takeoff.com_vertical_velocity_mps",
-                             "efficiency", "jump_height_m", "stored_energy_J",
-                             "charged_knee_angle_deg"))
-    headline[0] = Row(headline[0].label, headline[0].text, note=f" ({to.classification}; "
-                      f"natural angle {spec.natural_angle_deg:.1f}°)")
-    headline[3] = Row(headline[3].label, headline[3].text,
-                      note=f" (h/d {_pm(s.normalised_jump_height, 2)})")
+    headline = _headline(s, {
+        "takeoff.knee_angle_deg": f" ({to.classification}; natural angle "
+                                  f"{spec.natural_angle_deg:.1f}°)",
+        "takeoff.com_vertical_velocity_mps": "", "efficiency": "",
+        "jump_height_m": f" (h/d {_pm(s.normalised_jump_height, 2)})",
+        "stored_energy_J": "", "charged_knee_angle_deg": ""})
     events = [
         Row("release", f"{_pm(s.release, 2, 'ms', 1e3)} (frame {s.release_frame:.2f})"),
         Row("acceleration start (CoM > 0.5 m/s)", f"{s.acceleration_start_time_s * 1e3:.2f} ms"),
