@@ -17,13 +17,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from _plain import plain_decoding
 from _record import record
 
 from pipeline.analysis import analyse_video
 from pipeline.render import Sensor, default_camera, render_trial
 from pipeline.report.trial import write_trial
 from pipeline.robot import load_robot
-from pipeline.video import available_backends, open_video
+from pipeline.video import available_backends
 
 
 def make_clip(path: Path, codec: str) -> None:
@@ -58,10 +59,8 @@ def main() -> None:
         make_clip(clip, codec)
         decode, analyse = [], []
         for _ in range(args.runs):
-            with open_video(clip) as src:
-                start = time.perf_counter()
-                n = sum(1 for _ in src.frames())
-                decode.append(time.perf_counter() - start)
+            n, seconds = plain_decoding(clip)
+            decode.append(seconds)
             analyse.append(analyse_once(clip, Path(tmp.name) / "out", spec))
         d, a = min(decode), min(analyse)
         start = time.perf_counter()

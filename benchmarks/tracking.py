@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from _plain import plain_decoding
 from _record import record
 
 from pipeline.render import Scene, Sensor, default_camera, render_trial
@@ -53,11 +54,8 @@ def speed(clip: Path, n_frames: int, runs: int):
     """Decoding and tracking alternately, ``runs`` times each (a shared machine is noisy)."""
     decode, tracking = [], []
     for _ in range(runs):
-        with open_video(clip) as src:
-            start = time.perf_counter()
-            for _ in src.frames():
-                pass
-            decode.append(n_frames / (time.perf_counter() - start))
+        n, seconds = plain_decoding(clip)
+        decode.append(n / seconds)
         with open_video(clip) as src:
             start = time.perf_counter()
             tr = track(src)

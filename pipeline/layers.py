@@ -24,12 +24,12 @@ ACROSS = np.array([-0.375, -0.125, 0.125, 0.375])
 _BIG = 1e9
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _overlap(lo1, hi1, lo2, hi2):
     return max(min(hi1, hi2) - max(lo1, lo2), 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _disc(qpar, qper, r):
     """Shifts ``u`` along the motion for which a disc of radius ``r`` at ``u`` covers the
     point at ``(qpar, qper)`` from the centre (an interval; empty as ``[0, 0]``)."""
@@ -40,7 +40,7 @@ def _disc(qpar, qper, r):
     return qpar - h, qpar + h
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _strip(qpar, qper, ed, ex, nd, nx, width):
     """Shifts ``u`` for which the band of ``width`` from the centre along ``d`` covers the
     point (the band ends at the joint; its part under the marker is taken off by the caller).
@@ -63,7 +63,7 @@ def _strip(qpar, qper, ed, ex, nd, nx, width):
     return max(lo1, lo2), min(hi1, hi2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _weights(px, py, cx, cy, e0, e1, b, radius, backing, dirs, widths, out):
     """The layers' weights in each pixel for one centre and smear length: ``out[:, 0]`` the
     disc, then the backing disc (if ``backing > 0``), then each link."""
@@ -120,7 +120,7 @@ def _weights(px, py, cx, cy, e0, e1, b, radius, backing, dirs, widths, out):
             out[q, c] *= scale / k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def fit_levels(px, py, z, ground, cx, cy, b, e0, e1, radius, backing, dirs, widths):
     """For each of the ``P`` sets ``(cx[p], cy[p], b[p])``: the levels of the ground columns
     (``ground``, ``(m, N)``: each multiplied by the ground's uncovered fraction) and of the

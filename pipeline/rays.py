@@ -28,7 +28,7 @@ not at all, so a fit that moved the estimate by less than this is not repeated (
 misses is of order d³/r², or d²/2r times how lopsided the rays used are)."""
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _profiles(img, ox, oy, cos, sin, step, n_samples):
     """The rays' profiles ``(n, n_samples)``, sample ``k`` at ``k·step`` px from ``(ox, oy)``
     (pixel centres at integers), bilinear; NaN where a neighbour is outside ``img``."""
@@ -49,7 +49,7 @@ def _profiles(img, ox, oy, cos, sin, step, n_samples):
     return prof
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _edges(prof, inside, at, first, further, step, edge, found, out1, out2):
     """Each ray's half-level edge (px from the centre) with its surround read at sample
     ``at[i]`` and ``further`` samples beyond; the edge from the area under the profile,
@@ -96,7 +96,7 @@ def _edges(prof, inside, at, first, further, step, edge, found, out1, out2):
             found[i] = True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ray_edges(img, ox, oy, cos, sin, sx, sy, radius, halo, first, further, step, n_samples):
     """Sample the rays about ``(ox, oy)`` of ``img`` and find their edges: ``(ok, edge, found,
     out1, out2, inside)``, ``ok`` false when no ray has an edge. Each ray's surround is read
@@ -134,13 +134,13 @@ def ray_edges(img, ox, oy, cos, sin, sx, sy, radius, halo, first, further, step,
     return found.any(), edge, found, out1, out2, inside
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _low_eigenvalue(a, b, c):
     """The smaller eigenvalue of the symmetric 2×2 matrix ``[[a, b], [b, c]]``."""
     return 0.5 * (a + c) - math.sqrt(0.25 * (a - c) ** 2 + b * b)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fit_circle(cos, sin, edge, ok, n_min, radius, radius_known):
     """The circle through the edges of the rays ``ok`` (linearised about the rays' centre):
     ``(fitted, radius, dx, dy)``; with a known ``radius``, the centre alone where the edges
@@ -177,7 +177,7 @@ def _fit_circle(cos, sin, edge, ok, n_min, radius, radius_known):
     return False, 0.0, 0.0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def fit_edges(cos, sin, edge, found, out1, out2, inside, noise, contrast, radius,
               radius_known):
     """Keep the rays whose marker stands out of a uniform surround and fit the circle through
@@ -234,7 +234,7 @@ def fit_edges(cos, sin, edge, found, out1, out2, inside, noise, contrast, radius
     return True, dx, dy, a0, used, surround / used, math.sqrt(sq / used)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def steepest_edges(img, ox, oy, cos, sin, step, n_samples, skip):
     """Each ray's steepest descent (the largest fall over one pixel, refined by a parabola
     through its neighbours), in px from ``(ox, oy)``, for a first guess of a marker's edge:
@@ -273,7 +273,7 @@ def steepest_edges(img, ox, oy, cos, sin, step, n_samples, skip):
     return edge, ok
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_centre(img, x, y, reach, cos, sin, sx, sy, radius, halo, first, further, step,
                 n_samples, noise, contrast, radius_known, iterations):
     """The marker's centre from ``(x, y)`` (in ``img``'s pixels) by :func:`ray_edges` and

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import queue
+import threading
 import warnings
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, NamedTuple
 
 import numpy as np
 
 from .errors import PipelineWarning, VideoError
 
-__all__ = ["VideoSource", "FrameRateWarning", "PLAYBACK_RATE_LIMIT_FPS", "missing_frames"]
+__all__ = ["VideoSource", "FrameRateWarning", "PLAYBACK_RATE_LIMIT_FPS", "missing_frames",
+           "read_ahead", "READ_AHEAD_FRAMES"]
 
 PLAYBACK_RATE_LIMIT_FPS = 200.0
 """A container rate below this looks like a playback rate, not a high-speed capture rate."""
@@ -27,6 +30,64 @@ def missing_frames(numbers: list[int]) -> list[int]:
     """The places on the clock that ``numbers`` (ascending) skip."""
     have = np.asarray(numbers)
     return np.setdiff1d(np.arange(have[0], have[-1] + 1), have).tolist()
+
+
+READ_AHEAD_FRAMES = 4
+"""Frames a reader decodes ahead, in a thread, while the caller works on the previous ones."""
+
+_END = object()
+
+
+class _Failed(NamedTuple):
+    error: BaseException
+
+
+def read_ahead(frames: Iterator, depth: int = READ_AHEAD_FRAMES) -> Iterator:
+    """The items of ``frames``, produced by a thread up to ``depth`` ahead of the caller.
+
+    Decoding (FFmpeg, OpenCV, file reads) runs outside the GIL, so it overlaps the caller's
+    work on the frames already decoded. An error in ``frames`` is raised here, after the items
+    produced before it. When the caller stops early (or is interrupted), the thread stops
+    after the item it is producing and closes ``frames``; at most ``depth + 1`` items are held.
+    """
+    items: queue.Queue = queue.Queue(depth)
+    stop = threading.Event()
+
+    def put(item) -> bool:
+        while not stop.is_set():
+            try:
+                items.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                pass
+        return False
+
+    def produce() -> None:
+        try:
+            for item in frames:
+                if not put(item):
+                    return
+            put(_END)
+        except BaseException as exc:     # handed to the caller, raised there
+            put(_Failed(exc))
+        finally:
+            close = getattr(frames, "close", None)
+            if close is not None:
+                close()
+
+    worker = threading.Thread(target=produce, name="read-ahead", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = items.get()
+            if item is _END:
+                return
+            if isinstance(item, _Failed):
+                raise item.error
+            yield item
+    finally:
+        stop.set()
+        worker.join()
 
 
 class VideoSource:
@@ -47,6 +108,10 @@ class VideoSource:
     header_trusted: bool = False
     """The header's frame rate is the capture rate (a high-speed camera's file), not a
     playback rate."""
+
+    read_ahead: int = 0
+    """Frames decoded ahead in a thread (:func:`read_ahead`; 0: none), set by
+    :func:`pipeline.video.open_video`."""
 
     frame_numbers: list[int] | None = None
     """Each decoded frame's place on the clock (frame intervals from the first), where frames
@@ -90,12 +155,15 @@ class VideoSource:
         """Stream ``(index, grey frame)`` for ``start <= index < stop``: the index is the
         frame's place on the clock (:attr:`frame_numbers`; a missing frame is skipped).
 
-        One frame is held at a time. After a complete pass ``decoded_frames`` holds the count; a clip with fewer frames than
-        its container claims raises :class:`VideoError` (truncated).
+        One frame is held at a time (and :attr:`read_ahead` more, decoding). After a complete
+        pass ``decoded_frames`` holds the count; a clip with fewer frames than its container
+        claims raises :class:`VideoError` (truncated).
         """
         if start < 0 or (stop is not None and stop < start):
             raise ValueError(f"bad frame range {start}:{stop}")
         gen = self._decode()
+        if self.read_ahead > 0:
+            gen = read_ahead(gen, self.read_ahead)
         n = 0
         numbers = self.frame_numbers
         try:

@@ -33,8 +33,8 @@ import numpy as np
 
 from .cameras import CINE_SUFFIXES, MRAW_SUFFIXES, CineVideo, MrawVideo
 from .errors import VideoError
-from .source import (PLAYBACK_RATE_LIMIT_FPS, FrameRateWarning, VideoSource,
-                     missing_frames)
+from .source import (PLAYBACK_RATE_LIMIT_FPS, READ_AHEAD_FRAMES, FrameRateWarning,
+                     VideoSource, missing_frames)
 
 log = logging.getLogger(__name__)
 
@@ -369,7 +369,9 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
     backend
         ``"auto"`` (PyAV if installed, else OpenCV), ``"pyav"`` or ``"opencv"``.
     threads
-        Decoding threads of the PyAV reader (1 where other processes use the other cores).
+        Decoding threads of the PyAV reader; with more than one, every reader also decodes
+        :data:`~pipeline.source.READ_AHEAD_FRAMES` frames ahead in a thread while the caller
+        works (1: one core, where other processes use the others).
     allow_gaps
         A folder of images whose numbering skips frames is read with the numbers as the
         clock (the missing frames become gaps in the tracks), not refused.
@@ -379,6 +381,13 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
         raise VideoError(f"video {path}: the frame rate must be > 0, got {fps!r}")
     if not path.exists():
         raise VideoError(f"video {path}: file not found")
+    source = _reader(path, fps, backend, threads, allow_gaps)
+    source.read_ahead = READ_AHEAD_FRAMES if threads > 1 else 0
+    return source
+
+
+def _reader(path: Path, fps: float | None, backend: str, threads: int, allow_gaps: bool
+            ) -> VideoSource:
     if path.is_dir():
         return ImageFolder(path, fps, allow_gaps=allow_gaps)
     if path.stat().st_size == 0:

@@ -1,5 +1,6 @@
 import json
 import shutil
+import threading
 import warnings
 
 import cv2
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 from pipeline.errors import VideoError
+from pipeline.source import READ_AHEAD_FRAMES, read_ahead
 from pipeline.video import FrameRateWarning, ImageFolder, available_backends, open_video
 
 BACKENDS = available_backends()
@@ -61,6 +63,64 @@ def test_every_reader_gives_the_same_frames(samples, frames_dir):
     assert isinstance(folder, ImageFolder) and folder.claimed_frames == 20
     got = [f.copy() for _, f in folder.frames()]
     assert all(np.array_equal(a, b) for a, b in zip(ref, got))
+
+
+def test_frames_read_ahead_are_the_frames_read_one_by_one(samples):
+    """A reader opened with threads decodes ahead in a thread: the same frames, in order,
+    with the truncation check and the early stop of a range intact."""
+    with open_video(samples / "demonstrator.mp4", threads=1) as v:
+        assert v.read_ahead == 0
+        ref = [(i, f.copy()) for i, f in v.frames()]
+    with open_video(samples / "demonstrator.mp4") as v:
+        assert v.read_ahead == READ_AHEAD_FRAMES > 0
+        got = [(i, f.copy()) for i, f in v.frames()]
+        assert v.decoded_frames == len(ref)
+        part = [i for i, _ in v.frames(5, 8)]
+    assert [i for i, _ in got] == [i for i, _ in ref] and part == [5, 6, 7]
+    assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(ref, got))
+    assert not [t for t in threading.enumerate() if t.name == "read-ahead"]
+
+
+class _Counted:
+    """A generator of frames 0, 1, 2, ... that fails after ``fail_after`` items, recording
+    what was produced and whether it was closed."""
+
+    def __init__(self, n: int, fail_after: int | None = None) -> None:
+        self.n, self.fail_after, self.made, self.closed = n, fail_after, 0, False
+
+    def __iter__(self):
+        try:
+            for i in range(self.n):
+                if self.fail_after is not None and i == self.fail_after:
+                    raise VideoError("video x.mp4: corrupt")
+                self.made += 1
+                yield i
+        finally:
+            self.closed = True
+
+
+def test_read_ahead_hands_on_errors_and_stops_when_the_caller_does():
+    items = _Counted(10, fail_after=6)
+    got = []
+    with pytest.raises(VideoError, match="corrupt"):
+        for i in read_ahead(iter(items), 2):
+            got.append(i)
+    assert got == list(range(6)) and items.closed
+    # a caller that stops early: the thread stops within the queue's depth and closes the
+    # generator; nothing is left running
+    items = _Counted(10_000)
+    frames = read_ahead(iter(items), 3)
+    assert [next(frames) for _ in range(5)] == list(range(5))
+    frames.close()
+    assert items.closed and items.made <= 5 + 3 + 1
+    # an exception in the caller's loop (an interrupt) does the same
+    items = _Counted(10_000)
+    with pytest.raises(KeyboardInterrupt):
+        for i in read_ahead(iter(items), 3):
+            if i == 3:
+                raise KeyboardInterrupt
+    assert items.closed and items.made <= 4 + 3 + 1
+    assert not [t for t in threading.enumerate() if t.name == "read-ahead"]
 
 
 def test_frame_rate_override_and_playback_rate_warning(samples):

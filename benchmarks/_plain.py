@@ -1,0 +1,19 @@
+"""Plain decoding, the reference the speed ratios are measured against."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from pipeline.video import open_video
+
+
+def plain_decoding(clip: Path) -> tuple[int, float]:
+    """Frames in ``clip`` and the seconds the project's fastest reader takes to decode them
+    all, frames discarded: FFmpeg's own threads, without the read-ahead thread (which only
+    pays while the caller works on the frames)."""
+    with open_video(clip) as src:
+        src.read_ahead = 0
+        start = time.perf_counter()
+        n = sum(1 for _ in src.frames())
+        return n, time.perf_counter() - start
