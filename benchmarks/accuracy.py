@@ -297,6 +297,23 @@ def corner_windows() -> None:
                                          | cv2.CALIB_FIX_K3)
         print(f"    findChessboardCornersSB ({len(corners)} boards): RMS {rms:.3f} px, fx "
               f"{K[0, 0]:.2f}, fy {K[1, 1]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
+        # OpenCV's calibration sample: one fixed window for every corner, 30 iterations or
+        # 0.1 px, aspect ratio fixed, k1 k2 p1 p2 k3 (the published calibration's recipe)
+        images = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in real]
+        first = [cv2.findChessboardCorners(img, (9, 6), flags=cv2.CALIB_CB_ADAPTIVE_THRESH
+                                           | cv2.CALIB_CB_NORMALIZE_IMAGE)[1] for img in images]
+        closest = min(float(calibrate.corner_spacing(c.reshape(-1, 2), (9, 6)).min())
+                      for c in first)
+        print(f"    one fixed window for every corner, as OpenCV's calibration sample (the "
+              f"closest corners are {closest:.1f} px apart):")
+        for half in (5, 7, 9, 11):
+            corners = [cv2.cornerSubPix(img, c.reshape(-1, 1, 2).copy(), (half, half), (-1, -1),
+                                        (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30,
+                                         0.1)) for img, c in zip(images, first)]
+            rms, K, *_ = cv2.calibrateCamera([obj] * len(corners), corners, (640, 480), None,
+                                             None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
+            print(f"      half-size {half} px ({2 * half + 1} px wide): RMS {rms:.3f} px, fx "
+                  f"{K[0, 0]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
     calibrate.CORNER_WINDOW = default
 
 
