@@ -19,6 +19,7 @@ import numpy as np
 
 from . import G_MPS2, __version__
 from .errors import MeasurementError, PipelineWarning
+from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, nominal
 from .kinematics import Kinematics, free_fall_miss, link_lengths, measure
@@ -459,10 +460,16 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
                 reason=kin.no_takeoff_reason,
                 max_knee_angle=Estimate(deg(kin.max_knee_angle_rad),
                                         deg(kin.max_knee_angle_sd_rad), "deg"),
-                nominal_model=_verdict(nom), fitted_model=_verdict(fitted.model)))
+                nominal_model=_verdict(nom), fitted_model=_verdict(fitted.model)),
+            loss_budget_reason="the robot does not take off")
     v, v_sd = kin.takeoff_com_vy_mps, kin.takeoff_com_vy_sd_mps
     eff = 0.5 * m_t * v * v / stored
     eff_sd = eff * math.hypot(2 * v_sd / v, stored_sd / stored)
+    budget = loss_budget(spec, fitted, {
+        "efficiency": (eff, eff_sd), "com_vertical_velocity_mps": (v, v_sd),
+        "takeoff_knee_angle_deg": (deg(kin.takeoff_angle_rad), deg(kin.takeoff_angle_sd_rad))},
+        measured_charge_rad=kin.charged_angle_rad,
+        measured_charge_sd_rad=kin.charged_angle_sd_rad)
     h = v * v / (2 * G_MPS2)
     h_sd = h * 2 * v_sd / v
     d = spec.characteristic_length_m
@@ -502,7 +509,9 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
             com_vertical_velocity=_pct(v, model.com_vy_mps),
             efficiency=_pct(eff, model.efficiency),
             takeoff_knee_angle=_pct(kin.takeoff_angle_rad, model.knee_angle_rad),
-            acceleration_time=_pct(acceleration_time, model.time_s)))
+            acceleration_time=_pct(acceleration_time, model.time_s)),
+        loss_budget=None if isinstance(budget, str) else budget,
+        loss_budget_reason=budget if isinstance(budget, str) else None)
 
 
 def _nominal_model(nom: LinkageResult) -> NominalModel:

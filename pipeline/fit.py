@@ -72,6 +72,10 @@ class FitResult:
     linkage: Linkage | None = field(default=None, repr=False)   # the fitted model's linkage
     takeoff_time_s: float = math.nan   # the fitted model's take-off (s from the clip's start)
     takeoff_sd_s: float = math.nan     # ... its sd from the parameters' covariance
+    charged_angle_rad: float = math.nan   # the fitted model's start angle
+    covariance: np.ndarray | None = field(default=None, repr=False)
+    """Covariance ``(4, 4)`` of the stiffness per knee (N m/rad), natural angle (rad), damping
+    per knee (N m s/rad) and charged angle (rad), in that order (:data:`PHYSICAL`)."""
 
     def model_takeoff(self) -> ModelTakeoff | None:
         """The fitted model's take-off for :func:`pipeline.kinematics.measure` (``None``
@@ -115,6 +119,10 @@ class FitResult:
             "release_time_s": self.release_time_s,
             "release_sd_s": self.release_sd_s,
         }
+
+
+PHYSICAL = ("stiffness_per_knee", "natural_angle_rad", "damping_per_knee", "charged_angle_rad")
+"""The physical parameters of :attr:`FitResult.covariance`, in its order."""
 
 
 def nominal(spec: RobotSpec, charged_angle_rad: float) -> LinkageResult:
@@ -266,8 +274,14 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     except np.linalg.LinAlgError:
         sd = np.full(len(sol.x), np.nan)
     p = sol.x
-    grad = np.array([-p[1] * lever / p[0] ** 2, lever / p[0], 0.0, 0.0, 0.0])
-    natural_sd = (float(np.sqrt(max(grad @ cov @ grad, 0.0))) if np.all(np.isfinite(sd))
+    # the physical parameters from the optimiser's: k = p₀k₀, θ₀ = θc + p₁(θ₀ − θc)_spec / p₀,
+    # c = p₂, the start angle θc + p₄ (rows: their gradients)
+    to_physical = np.array([[k0, 0.0, 0.0, 0.0, 0.0],
+                            [-p[1] * lever / p[0] ** 2, lever / p[0], 0.0, 0.0, 0.0],
+                            [0.0, 0.0, 1.0, 0.0, 0.0],
+                            [0.0, 0.0, 0.0, 0.0, 1.0]])
+    physical_cov = to_physical @ cov @ to_physical.T if np.all(np.isfinite(sd)) else None
+    natural_sd = (float(np.sqrt(max(physical_cov[1, 1], 0.0))) if physical_cov is not None
                   else math.nan)
     fitted = linkage(p)
     model = simulate(fitted, charged_angle_rad=charged0 + p[4])
@@ -294,4 +308,5 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
         damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=sd[2],
         release_time_s=kin.release_time_s + p[3], release_sd_s=sd[3],
         rms_residual_rad=rms, n_points=len(tt), model=model, success=bool(sol.success),
-        message=str(sol.message), linkage=fitted, takeoff_time_s=t_model, takeoff_sd_s=t_sd)
+        message=str(sol.message), linkage=fitted, takeoff_time_s=t_model, takeoff_sd_s=t_sd,
+        charged_angle_rad=charged0 + p[4], covariance=physical_cov)

@@ -763,9 +763,7 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
                                         - raw["knee_angle_D_rad"][accel])))
     return Kinematics(
         timeseries=pd.DataFrame(ts), fps=fps, static_frames=ev.static_frames,
-        charged_angle_rad=float(np.nanmean(static)),
-        charged_angle_sd_rad=float(np.nanstd(static, ddof=1)
-                                   / math.sqrt(np.isfinite(static).sum())),
+        **_charged(static, floors.angle_rad),
         release_time_s=ev.release_s, release_sd_s=ev.release_sd_s,
         acceleration_start_time_s=t_acc, takeoff_time_s=t_to, takeoff_sd_s=sd_to,
         takeoff_angle_rad=th_to, takeoff_angle_sd_rad=th_sd,
@@ -778,6 +776,15 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
         exposure_s=exposure, stop_frames=ev.stops, smoothers=smoothers,
         ground_reaction_time_s=t_grf, ground_reaction_sd_s=t_grf_sd,
         lift_time_s=ev.takeoff.foot_time_s, lift_sd_s=ev.takeoff.foot_sd_s)
+
+
+def _charged(static: np.ndarray, systematic_rad: float) -> dict[str, float]:
+    """The charged angle, the still frames' mean, and its sd: the mean's, and the markers'
+    systematic error, which the mean over frames of one pose does not average out."""
+    n = int(np.isfinite(static).sum())
+    return {"charged_angle_rad": float(np.nanmean(static)),
+            "charged_angle_sd_rad": math.hypot(float(np.nanstd(static, ddof=1)) / math.sqrt(n),
+                                               systematic_rad)}
 
 
 def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_frames: int,
@@ -813,9 +820,7 @@ def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_fra
     nan = math.nan
     return Kinematics(
         timeseries=pd.DataFrame(ts), fps=1.0 / dt, static_frames=static_frames,
-        charged_angle_rad=float(np.nanmean(static)),
-        charged_angle_sd_rad=float(np.nanstd(static, ddof=1)
-                                   / math.sqrt(np.isfinite(static).sum())),
+        **_charged(static, systematic_rad),
         release_time_s=t_r, release_sd_s=sd_r, acceleration_start_time_s=nan,
         takeoff_time_s=nan, takeoff_sd_s=nan, takeoff_angle_rad=nan, takeoff_angle_sd_rad=nan,
         takeoff_com_vy_mps=nan, takeoff_com_vy_sd_mps=nan, takeoff_com_ay_mps2=nan,

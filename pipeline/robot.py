@@ -8,6 +8,8 @@ A spec is a TOML file (see ``calibration/demonstrator.toml``)::
     stiffness_per_knee_Nm_per_rad = 0.7
     natural_angle_deg = 178.0
     damping_per_knee_Nms_per_rad = 0.0     # optional, viscous, default 0
+    charged_angle_deg = 25.0               # optional: the knee angle the latch is made to
+                                           # hold (the loss budget's nominal charge)
     [masses_kg]
     body = 0.1155          # joint B
     upper_links = 0.0081   # both upper links together (uniform thin beams)
@@ -83,6 +85,8 @@ class RobotSpec:
     payload_kg: Payload = field(default_factory=Payload)
     damping_per_knee_Nms_per_rad: float = 0.0
     knee_stop: bool = True
+    charged_angle_rad: float | None = None
+    """The nominal charge (the knee angle the latch is made to hold), where the spec gives it."""
     source: str = "<memory>"
 
     def __post_init__(self) -> None:
@@ -106,6 +110,13 @@ class RobotSpec:
             _check_number(getattr(self.payload_kg, key), f"payload_kg.{key}", bad, positive=False)
         if self.total_mass_kg <= 0.0:
             raise bad("masses_kg", "must add up to a total mass > 0, got 0")
+        if self.charged_angle_rad is not None:
+            _check_number(self.charged_angle_rad, "spring.charged_angle_deg", bad, positive=True)
+            if not self.charged_angle_rad < self.natural_angle_rad:
+                raise bad("spring.charged_angle_deg",
+                          f"must be below the natural angle "
+                          f"({math.degrees(self.natural_angle_rad):g}), got "
+                          f"{math.degrees(self.charged_angle_rad):g}")
         if not isinstance(self.knee_stop, bool):
             raise bad("linkage.knee_stop", f"must be true or false, got {self.knee_stop!r}")
 
@@ -160,6 +171,8 @@ class RobotSpec:
             f"stiffness_per_knee_Nm_per_rad = {self.stiffness_per_knee_Nm_per_rad!r}",
             f"natural_angle_deg = {self.natural_angle_deg!r}",
             f"damping_per_knee_Nms_per_rad = {self.damping_per_knee_Nms_per_rad!r}",
+            *([] if self.charged_angle_rad is None else
+              [f"charged_angle_deg = {math.degrees(self.charged_angle_rad)!r}"]),
             "",
             "[masses_kg]",
             *(f"{k} = {getattr(self.masses_kg, k)!r}" for k in MASS_KEYS),
@@ -184,13 +197,16 @@ class RobotSpec:
                        {"name", "segment_length_m", "spring", "masses_kg"}, bad)
         spring = _section(top["spring"], "spring.",
                           {"stiffness_per_knee_Nm_per_rad", "natural_angle_deg",
-                           "damping_per_knee_Nms_per_rad"},
+                           "damping_per_knee_Nms_per_rad", "charged_angle_deg"},
                           {"stiffness_per_knee_Nm_per_rad", "natural_angle_deg"}, bad)
         masses = _section(top["masses_kg"], "masses_kg.", set(MASS_KEYS), set(MASS_KEYS), bad)
         payload = _section(top.get("payload_kg", {}), "payload_kg.", set(PAYLOAD_KEYS), set(), bad)
         linkage = _section(top.get("linkage", {}), "linkage.", {"knee_stop"}, set(), bad)
         natural_deg = spring["natural_angle_deg"]
         _check_number(natural_deg, "spring.natural_angle_deg", bad, positive=None)
+        charged_deg = spring.get("charged_angle_deg")
+        if charged_deg is not None:
+            _check_number(charged_deg, "spring.charged_angle_deg", bad, positive=True)
         return cls(
             name=top["name"],
             segment_length_m=top["segment_length_m"],
@@ -200,6 +216,7 @@ class RobotSpec:
             masses_kg=Masses(**{k: masses[k] for k in MASS_KEYS}),
             payload_kg=Payload(**{k: payload.get(k, 0.0) for k in PAYLOAD_KEYS}),
             knee_stop=linkage.get("knee_stop", True),
+            charged_angle_rad=None if charged_deg is None else math.radians(charged_deg),
             source=source,
         )
 

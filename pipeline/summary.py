@@ -218,6 +218,12 @@ class TrialSummary:
     quality: dict
     classification: str                       # the take-off class, or "no take-off"
     no_takeoff: NoTakeoff | None = field(default=None, metadata=OMIT_IF_NONE)
+    loss_budget: Any = None
+    #   the gap from the nominal model to the measured take-off in parts (pipeline.budget:
+    #   efficiency, com_vertical_velocity_mps, takeoff_knee_angle_deg, each with nominal,
+    #   measured, spring, damping, charge, residual and their *_sd; nominal_charge_given);
+    #   null without a take-off or where it cannot be made, with the reason:
+    loss_budget_reason: str | None = field(default=None, metadata=OMIT_IF_NONE)
 
     def to_dict(self) -> dict:
         """The ``summary.json`` mapping."""

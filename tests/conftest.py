@@ -94,16 +94,18 @@ def blurred_footage(spec, *, release_time_s=20.37e-3, exposure_s=1e-3):
     return motion, NoisyFrames(renderer, 120)
 
 
-def stiff_damped_footage(spec):
-    """A robot 10 % stiffer than ``spec`` (0.77 N m/rad for the demonstrator's 0.7) with
-    0.002 N m s/rad damping in its knees, filmed at 900 px/m with 24 px markers (1 ms
-    exposure), 95 frames rendered once without noise: ``(true spec, motion, NoisyFrames)``."""
+def stiff_damped_footage(spec, *, stiffness_factor=1.1, damping=0.002, charged_deg=25.0):
+    """A robot ``stiffness_factor`` times as stiff as ``spec`` (by default 10 % stiffer: 0.77
+    N m/rad for the demonstrator's 0.7) with ``damping`` N m s/rad in its knees, charged to
+    ``charged_deg``, filmed at 900 px/m with 24 px markers (1 ms exposure), 95 frames rendered
+    once without noise: ``(true spec, motion, NoisyFrames)``."""
     from pipeline.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion
 
-    true = spec.replace(stiffness_per_knee_Nm_per_rad=1.1 * spec.stiffness_per_knee_Nm_per_rad,
-                        damping_per_knee_Nms_per_rad=0.002)
-    motion = trial_motion(true, charged_angle_rad=_math.radians(25), release_time_s=20.37e-3,
-                          end_time_s=0.1)
+    true = spec.replace(stiffness_per_knee_Nm_per_rad=stiffness_factor
+                        * spec.stiffness_per_knee_Nm_per_rad,
+                        damping_per_knee_Nms_per_rad=damping)
+    motion = trial_motion(true, charged_angle_rad=_math.radians(charged_deg),
+                          release_time_s=20.37e-3, end_time_s=0.1)
     cam = default_camera(800, 960, scale_px_per_m=900.0, focal_px=1600.0)
     renderer = FrameRenderer(motion, cam, sensor=Sensor(exposure_s=1e-3, noise_sigma=0.0),
                              scene=Scene(marker_diameter_px=24))

@@ -63,8 +63,23 @@ def test_every_sample_video_against_its_truth(results, samples, name):
     # the nominal model is the spec from the measured charged angle: the truth's own model
     assert s["model"]["com_vertical_velocity_mps"] == pytest.approx(
         tt["com_vertical_velocity_mps"], rel=2e-3)
+    # the loss budget: each value from the nominal model's to the measured, by part
+    budget = s["loss_budget"]
+    assert budget["nominal_charge_given"] is False and "loss_budget_reason" not in s
+    for key, measured in (("efficiency", s["efficiency"]),
+                          ("com_vertical_velocity_mps", to["com_vertical_velocity_mps"]),
+                          ("takeoff_knee_angle_deg", to["knee_angle_deg"])):
+        line = budget[key]
+        parts = ("spring", "damping", "charge", "residual")
+        assert {*parts, *(f"{p}_sd" for p in parts), "nominal", "measured"} == set(line)
+        assert line["measured"] == measured
+        assert line["nominal"] + sum(line[p] for p in parts) == pytest.approx(measured,
+                                                                             abs=1e-9)
+        assert all(line[f"{p}_sd"] > 0 for p in parts)
+    assert budget["efficiency"]["nominal"] == pytest.approx(s["model"]["efficiency"],
+                                                            rel=1e-6)
     for f in ("timeseries.csv", "tracks.csv", "report.html", "kinematics.png", "energy.png",
-              "frames.png"):
+              "budget.png", "frames.png"):
         assert (results[name] / f).stat().st_size > 0
 
 
@@ -80,7 +95,8 @@ def test_report_renders_with_its_images_in_chromium(results, tmp_path):
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
          f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=5000",
          "--dump-dom", report.as_uri()], capture_output=True, text=True, timeout=120).stdout
-    assert 'data-images-loaded="3"' in dom
+    assert 'data-images-loaded="4"' in dom
+    assert "Why it falls short of the model: the loss budget" in text
     shot = tmp_path / "report.png"
     subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
                     "--disable-background-networking", "--disable-component-update",
@@ -97,6 +113,7 @@ def test_result_table_and_rerun_replaces_outputs(samples, tmp_path, capsys):
     assert run_sample(samples, tmp_path, "demonstrator") == 0
     out = capsys.readouterr().out
     assert "take-off" in out and "CoM velocity" in out and "efficiency" in out
+    assert "loss budget" in out and "residual" in out
     folder = tmp_path / "out" / "demonstrator"
     first = (folder / "summary.json").stat().st_mtime_ns
     assert run_sample(samples, tmp_path, "demonstrator") == 0
@@ -144,6 +161,7 @@ def test_no_takeoff_is_a_result(weak_trial, tmp_path, capsys):
         math.degrees(rows["knee_angle_rad"].max()), abs=0.5)
     assert s["no_takeoff"]["nominal_model"].startswith("does not take off")
     assert "no take-off" in (out / "weak" / "report.html").read_text()
+    assert s["loss_budget"] is None and s["loss_budget_reason"] == "the robot does not take off"
 
 
 @pytest.mark.slow

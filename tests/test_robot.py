@@ -22,7 +22,8 @@ def test_demonstrator_is_the_default_and_matches_the_mass_budget():
 
 
 def test_round_trip_through_toml(tmp_path):
-    spec = load_robot().replace(damping_per_knee_Nms_per_rad=0.001)
+    spec = load_robot().replace(damping_per_knee_Nms_per_rad=0.001,
+                                charged_angle_rad=math.radians(26.5))
     path = tmp_path / "r.toml"
     path.write_text(spec.to_toml())
     assert load_robot(path) == spec.replace(source=str(path))
@@ -41,6 +42,12 @@ GOOD = DEMO.read_text()
      "spring.natural_angle_deg"),
     (lambda s: s.replace("natural_angle_deg = 178.0", "natural_angle_deg = 0.0"),
      "spring.natural_angle_deg"),
+    (lambda s: s.replace("natural_angle_deg = 178.0",
+                         "natural_angle_deg = 178.0\ncharged_angle_deg = 179.0"),
+     "spring.charged_angle_deg"),
+    (lambda s: s.replace("natural_angle_deg = 178.0",
+                         "natural_angle_deg = 178.0\ncharged_angle_deg = -5"),
+     "spring.charged_angle_deg"),
     (lambda s: s.replace("foot = 0.0105", "foot = -0.01"), "masses_kg.foot"),
     (lambda s: s.replace("foot = 0.0105", "feet = 0.0105"), "masses_kg.feet"),
     (lambda s: s.replace("knees = 0.0634", "knees = \"heavy\""), "masses_kg.knees"),

@@ -8,7 +8,12 @@ from matplotlib.figure import Figure
 
 from .. import columns as col
 
-__all__ = ["model_kinematics_figure", "energy_breakdown_figure", "ENERGY_LABELS"]
+__all__ = ["model_kinematics_figure", "energy_breakdown_figure", "budget_figure",
+           "ENERGY_LABELS", "BUDGET_LABELS"]
+
+BUDGET_LABELS = {"spring": "spring\n(k, θ₀)", "damping": "damping", "charge": "charge",
+                 "residual": "residual\n(not modelled)"}
+"""The loss budget's parts as the figure names them."""
 
 ENERGY_LABELS = {
     col.GPE: "gravitational (GPE)",
@@ -72,4 +77,36 @@ def energy_breakdown_figure(ts: pd.DataFrame, stored_energy_J: float, *,
     ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def budget_figure(line, *, label: str = "efficiency", title: str = "") -> Figure:
+    """A waterfall from the nominal model's value down (or up) to the measured one: each part
+    of a :class:`pipeline.budget.BudgetLine` a bar from where the previous ended, ±1 sd."""
+    fig = Figure(figsize=(6.0, 3.2), layout="constrained")
+    ax = fig.subplots()
+    names = ["nominal\nmodel", *(BUDGET_LABELS[k] for k in line.parts), "measured"]
+    level = line.nominal
+    ax.bar(0, line.nominal, color="#1f77b4", width=0.6)
+    for i, part in enumerate(line.parts.values(), start=1):
+        ax.bar(i, part.value, bottom=level, width=0.6,
+               color="#d62728" if part.value < 0 else "#2ca02c")
+        ax.errorbar(i, level + part.value, yerr=part.sd, color="black", capsize=3, lw=1)
+        ax.plot([i - 1.3, i + 0.3], [level, level], color="grey", lw=0.6, ls=":")
+        level += part.value
+    ax.bar(len(names) - 1, line.measured, color="#7f7f7f", width=0.6)
+    values = [line.nominal, line.measured]
+    span = max(values) - min(values)
+    lows = [line.nominal + sum(p.value for p in list(line.parts.values())[:k])
+            for k in range(len(line.parts) + 1)]
+    low, high = min(lows + values), max(lows + values)
+    pad = max(0.15 * (high - low), 0.02 * abs(high), span * 0.1, 1e-12)
+    ax.set_ylim(low - pad, high + pad)
+    for x, value in ((0, line.nominal), (len(names) - 1, line.measured)):
+        ax.annotate(f"{value:.4g}", (x, value), ha="center", va="bottom", fontsize=8,
+                    xytext=(0, 2), textcoords="offset points")
+    ax.set_xticks(range(len(names)), names, fontsize=8)
+    ax.set_ylabel(label)
+    if title:
+        ax.set_title(title, fontsize=10)
     return fig

@@ -58,8 +58,30 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         f" N m/rad, θ0 {plus_minus(p.natural_angle.value, p.natural_angle.sd, 1, '°')}, "
         f"damping {plus_minus(p.damping_per_knee.value, p.damping_per_knee.sd, 4)}"
         f" N m s/rad, RMS {s.fit.rms_residual_deg:.3f}°",
+        *_budget_lines(s),
         f"  wrote {folder}/ {WROTE}",
     ])
+
+
+BUDGET_COLUMNS = (("efficiency", "efficiency", 3), ("com_vertical_velocity_mps", "CoM m/s", 3),
+                  ("takeoff_knee_angle_deg", "knee °", 2))
+
+
+def _budget_lines(s: TrialSummary) -> list[str]:
+    """The loss budget: each value from the nominal model's, part by part, to the measured."""
+    b = s.loss_budget
+    if b is None:
+        return [f"  loss budget     none: {s.loss_budget_reason}"]
+    names = list(next(iter(b.lines.values())).parts)
+    head = "  loss budget" + f"{'':19}{'nominal':>9}" + "".join(
+        f"{n:>20}" for n in names) + f"{'measured':>10}"
+    rows = [head]
+    for key, label, digits in BUDGET_COLUMNS:
+        line = b.lines[key]
+        rows.append(f"    {label:<26}{line.nominal:>9.{digits}f}" + "".join(
+            f" {plus_minus(p.value, p.sd, digits, signed=True):>19}"
+            for p in line.parts.values()) + f"{line.measured:>10.{digits}f}")
+    return rows
 
 
 def _format_no_takeoff(s: TrialSummary, folder: Path) -> str:

@@ -24,11 +24,11 @@ from ..output import staged_dir
 from ..summary import ENERGY_LABELS, TrialSummary, summary_rows
 from ..video import open_video, to_8bit
 from . import plus_minus
-from .figures import energy_breakdown_figure
+from .figures import BUDGET_LABELS, budget_figure, energy_breakdown_figure
 
 __all__ = ["write_trial", "trial_images", "FIGURES"]
 
-FIGURES = ("kinematics", "energy", "frames")
+FIGURES = ("kinematics", "energy", "budget", "frames")
 MODEL_COLOURS = {"fit": "#1f77b4", "nominal": "#ff7f0e"}
 
 
@@ -277,6 +277,11 @@ def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = Non
         return {"kinematics": figure_png(stance_figure(result, offset))}
     images = {"kinematics": figure_png(kinematics_figure(result, offset)),
               "energy": figure_png(energy_figure(result))}
+    budget = result.summary.loss_budget
+    if budget is not None:
+        images["budget"] = figure_png(budget_figure(
+            budget.lines["efficiency"], title="efficiency: from the nominal model to the "
+                                              "measured take-off"))
     origin = (0, 0)
     if not frames:
         frames = strip_from_crops(result)
@@ -368,7 +373,7 @@ def _gaps_text(gaps: list[dict], shown: int = 6) -> str:
 
 def _figures(images: dict[str, bytes], captions: dict[str, str]) -> list[dict]:
     return [{"name": name, "data": base64.b64encode(images[name]).decode("ascii"),
-             "caption": caption, "wide": name != "energy"}
+             "caption": caption, "wide": name not in ("energy", "budget")}
             for name, caption in captions.items() if name in images]
 
 
@@ -469,8 +474,36 @@ CAPTIONS = {
                   "flight's parabola with the known g); normalised stroke |BF|/d; foot height "
                   "around the take-off. Dashed lines: release and take-off.",
     "energy": "Energy breakdown of the fitted model from release to take-off.",
+    "budget": "Loss budget of the efficiency: the nominal model's, each difference the fit "
+              "found switched on (averaged over the orders they can be switched on in), ±1 sd, "
+              "and what the fitted model does not explain, down to the measured efficiency.",
     "frames": "Frames around the take-off (time from take-off) with the tracked markers.",
 }
+
+
+BUDGET_ROWS = (("efficiency", "efficiency", 3, ""),
+               ("com_vertical_velocity_mps", "CoM take-off velocity", 3, "m/s"),
+               ("takeoff_knee_angle_deg", "take-off knee angle", 2, "°"))
+
+
+def _budget(s: TrialSummary) -> list[Row]:
+    """The loss budget's rows: each value from the nominal model's to the measured, by part."""
+    b = s.loss_budget
+    if b is None:
+        return [Row("loss budget", f"none: {s.loss_budget_reason}")]
+    rows = []
+    for key, label, digits, unit in BUDGET_ROWS:
+        line = b.lines[key]
+        parts = ", ".join(f"{BUDGET_LABELS[k].split(chr(10))[0]} "
+                          f"{plus_minus(p.value, p.sd, digits, unit, signed=True)}"
+                          for k, p in line.parts.items())
+        rows.append(Row(label, f"nominal model {plus_minus(line.nominal, None, digits, unit)}"
+                               f" → measured {plus_minus(line.measured, None, digits, unit)}: "
+                               f"{parts}"))
+    charge = ("the spec's nominal charge" if b.nominal_charge_given else
+              "the measured charged angle (the spec gives no nominal charge)")
+    rows.append(Row("nominal model", f"the spec's spring and damping, from {charge}"))
+    return rows
 
 
 def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
@@ -513,6 +546,8 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
              "deviation.", headline=headline,
         before=[{"title": "Events", "rows": events},
                 {"title": "Measured against the nominal model", "rows": _comparison(s)},
+                {"title": "Why it falls short of the model: the loss budget",
+                 "rows": _budget(s)},
                 {"title": "Model fit to the measured knee angle", "rows": fit_rows}],
         figs=_figures(images, CAPTIONS),
         after=[{"title": "Measurement quality", "rows": _quality(s)}])
