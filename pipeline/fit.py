@@ -183,6 +183,62 @@ def _exposed(model, t: np.ndarray, exposure: float) -> np.ndarray:
     return (model(sub).reshape(len(t), 3) * weights).sum(axis=1) / 2.0
 
 
+@dataclass(frozen=True, eq=False)
+class KneeData:
+    """What the model is fitted to: the measured knee angle over the fitted frames, its noise,
+    and the measured release and charged angle the fit starts from."""
+
+    t: np.ndarray              # s, the fitted frames' times
+    theta: np.ndarray          # rad
+    noise_rad: float           # the still frames' scatter
+    release_s: float           # the onset of the measured angle (the fit's start)
+    charged_rad: float         # the still frames' mean
+    exposure_s: float
+    fps: float
+
+    @classmethod
+    def of(cls, kin: Kinematics, *, path: str = "video") -> "KneeData":
+        ts = kin.timeseries
+        return cls.select(ts[col.T].to_numpy(), ts["knee_angle_raw_rad"].to_numpy(),
+                          fps=kin.fps, release_s=kin.release_time_s,
+                          static_frames=kin.static_frames, charged_rad=kin.charged_angle_rad,
+                          takeoff_frame=kin.takeoff_frame if kin.took_off else None,
+                          exposure_s=kin.exposure_s, path=path)
+
+    @classmethod
+    def select(cls, t: np.ndarray, theta: np.ndarray, *, fps: float, release_s: float,
+               static_frames: int, charged_rad: float, takeoff_frame: float | None,
+               exposure_s: float, path: str = "video") -> "KneeData":
+        """The fitted frames of a clip's knee angle (frame ``i`` at ``t[i]``; the release and
+        the take-off frame counted from ``t[0]``): from the hold's last frames
+        (:data:`~pipeline.kinematics.HOLD_FRAMES`; they pin the charged level the opening
+        starts from) through the take-off into the early flight, until the knees first hide
+        each other (the spring torque nearer its natural angle helps tell stiffness, natural
+        angle and damping apart), or to the clip's end without a take-off."""
+        release_frame = (release_s - t[0]) * fps
+        lo = max(int(release_frame) - HOLD_FRAMES, 0)
+        if takeoff_frame is not None:
+            k_to = int(math.floor(takeoff_frame))
+            gap = np.flatnonzero(~np.isfinite(theta[k_to:]))
+            hi = k_to + (int(gap[0]) - 1 if len(gap) else len(theta) - 1 - k_to)
+            hi = min(hi, k_to + int(round(FLIGHT_FIT_S * fps)))
+        else:
+            hi = len(theta) - 1
+        sel = np.arange(lo, hi + 1)
+        sel = sel[np.isfinite(theta[sel])]
+        moving = int(np.sum(sel >= release_frame))
+        if moving < 8:
+            raise FitError(f"{path}: too few frames between release and take-off to fit the "
+                           f"model ({moving})")
+        noise = max(float(np.nanstd(theta[1:static_frames - 1])), 1e-5)
+        return cls(t[sel], theta[sel], noise, release_s, charged_rad, exposure_s, fps)
+
+    def model(self, lk: Linkage, charged_rad: float, release_s: float) -> np.ndarray:
+        """The model's knee angle at the fitted frames, each averaged over the exposure."""
+        return _exposed(lambda x: _model_angles(lk, charged_rad, x, release_s), self.t,
+                        self.exposure_s)
+
+
 def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     """Fit stiffness, natural angle, damping, release instant and charged angle to the
     measured knee angle.
@@ -192,30 +248,9 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     FitError
         If the measured phase is too short or the optimiser cannot reduce the residuals.
     """
-    ts = kin.timeseries
-    t = ts[col.T].to_numpy()
-    theta = ts["knee_angle_raw_rad"].to_numpy()
-    dt = 1.0 / kin.fps
-    # from the hold's last frames (they pin the charged level the opening starts from)
-    lo = max(int(kin.release_frame) - HOLD_FRAMES, 0)
-    # through the take-off into the early flight, until the knees first hide each other: the
-    # spring torque nearer its natural angle helps tell stiffness, natural angle and damping
-    # apart
-    if kin.took_off:
-        k_to = int(math.floor(kin.takeoff_frame))
-        gap = np.flatnonzero(~np.isfinite(theta[k_to:]))
-        hi = k_to + (int(gap[0]) - 1 if len(gap) else len(theta) - 1 - k_to)
-        hi = min(hi, k_to + int(round(FLIGHT_FIT_S * kin.fps)))
-    else:      # no take-off: the whole stance the clip shows
-        hi = len(theta) - 1
-    sel = np.arange(lo, hi + 1)
-    sel = sel[np.isfinite(theta[sel])]
-    moving = int(np.sum(sel >= kin.release_frame))
-    if moving < 8:
-        raise FitError(f"{path}: too few frames between release and take-off to fit the model "
-                       f"({moving})")
-    tt, yy = t[sel], theta[sel]
-    noise = max(float(np.nanstd(theta[1:kin.static_frames - 1])), 1e-5)
+    data = KneeData.of(kin, path=path)
+    tt, yy, noise = data.t, data.theta, data.noise_rad
+    dt = 1.0 / data.fps
     base = Linkage.from_spec(spec)
     k0, th0 = spec.stiffness_per_knee_Nm_per_rad, spec.natural_angle_rad
     charged0 = kin.charged_angle_rad
@@ -240,8 +275,7 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
         if last[0] is not None and np.array_equal(p, last[0]):
             return last[1]
         lk = linkage(p)
-        ang = _exposed(lambda x: _model_angles(lk, charged0 + p[4], x,
-                                               kin.release_time_s + p[3]), tt, kin.exposure_s)
+        ang = data.model(lk, charged0 + p[4], kin.release_time_s + p[3])
         last[:] = [p.copy(), np.where(np.isfinite(ang), (yy - ang) / noise, 1e3)]
         return last[1]
 

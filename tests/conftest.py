@@ -82,12 +82,12 @@ class NoisyFrames:
         return Source()
 
 
-def blurred_footage(spec, *, release_time_s=20.37e-3, exposure_s=1e-3):
+def blurred_footage(spec, *, release_time_s=20.37e-3, exposure_s=1e-3, charged_deg=25.0):
     """A trial at 1000 fps, 400x480 at 450 px/m, 120 frames rendered once without noise:
     ``(motion, NoisyFrames)`` (also the footage of the smoothing and accuracy benchmarks)."""
     from pipeline.render import FrameRenderer, Sensor, default_camera, trial_motion
 
-    motion = trial_motion(spec, charged_angle_rad=_math.radians(25),
+    motion = trial_motion(spec, charged_angle_rad=_math.radians(charged_deg),
                           release_time_s=release_time_s, end_time_s=0.14)
     cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
     renderer = FrameRenderer(motion, cam, sensor=Sensor(exposure_s=exposure_s, noise_sigma=0.0))

@@ -91,6 +91,48 @@ def test_group_means_and_sds_equal_the_trial_summaries(batch):
 
 
 @pytest.mark.slow
+def test_each_group_gets_a_joint_fit_and_its_loss_budget(batch, clips, demonstrator):
+    """The trials of a group fitted together, from their folders: the batch's columns are that
+    fit's; the trials, rendered to their spec, give its stiffness within 3 sd; one spring for
+    three strokes leaves the natural angle narrower than one stroke does; the group's budget
+    adds up to the trials' mean gap from the nominal model."""
+    from pipeline.fit import KneeData
+    from pipeline.groupfit import joint_fit, knee_data_from
+    from pipeline.report.text import group_line
+
+    groups = pd.read_csv(batch / "batch_groups.csv")
+    row = groups[groups["group"].str.startswith("baseline")].iloc[0]
+    data = [knee_data_from(batch / n)[0] for n in GROUPS["baseline"]]
+    direct = joint_fit(data, demonstrator)
+    assert row["joint.trials"] == 3
+    assert row["joint.stiffness_per_knee_Nm_per_rad"] == pytest.approx(
+        direct.stiffness_per_knee_Nm_per_rad, rel=1e-9)
+    assert abs(row["joint.stiffness_per_knee_Nm_per_rad"] - 0.7) <= \
+        3 * row["joint.stiffness_per_knee_sd_Nm_per_rad"]
+    assert row["joint.natural_angle_sd_deg"] < row["single.natural_angle_sd_deg.median"]
+    assert row["joint.natural_angle_narrowed"] > 1
+    parts = ("spring", "damping", "charge", "residual")
+    budget = {p: row[f"joint.loss_budget.efficiency.{p}"] for p in parts}
+    effs = [json.loads((batch / n / "summary.json").read_text())["efficiency"]
+            for n in GROUPS["baseline"]]
+    assert row["joint.loss_budget.efficiency.measured"] == pytest.approx(np.mean(effs))
+    assert row["joint.loss_budget.efficiency.nominal"] + sum(budget.values()) == \
+        pytest.approx(np.mean(effs), abs=1e-9)
+    assert "joint fit of 3" in group_line(row)
+    html = (batch / "batch_report.html").read_text()
+    assert "One spring per group: the joint fit" in html and "narrower than one trial" in html
+    # what the folder holds is what the analysis fitted
+    from pipeline.analysis import analyse_video
+    first = GROUPS["baseline"][0]
+    kin = analyse_video(clips / f"{first}.mp4", spec=demonstrator, fps=1000.0).kinematics
+    mine = KneeData.of(kin)
+    assert np.array_equal(mine.t, data[0].t) and np.allclose(mine.theta, data[0].theta,
+                                                             rtol=0, atol=1e-12)
+    assert mine.noise_rad == pytest.approx(data[0].noise_rad, rel=1e-9)
+    assert mine.release_s == pytest.approx(data[0].release_s, abs=1e-12)
+
+
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (installed by .ci/run)")
 def test_batch_report_renders_in_chromium(batch):
     html = (batch / "batch_report.html").read_text()

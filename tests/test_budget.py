@@ -119,3 +119,37 @@ def test_a_trial_to_spec_has_parts_consistent_with_zero(blurred_trial, demonstra
         # the spring's and damping's parts are near zero, so the charge's is the change
         # (up to its share of their interaction)
         assert line.parts["charge"].value == pytest.approx(change, rel=0.05), name
+
+
+@pytest.fixture(scope="module")
+def charged_group(demonstrator):
+    """Five trials of the demonstrator charged to 20–30°, each measured and fitted alone."""
+    from conftest import blurred_footage
+
+    out = []
+    for i, charged in enumerate((20.0, 22.5, 25.0, 27.5, 30.0)):
+        motion, clips = blurred_footage(demonstrator, charged_deg=charged)
+        _, _, kin = measure_source(clips.source(seed=10 + i), demonstrator)
+        out.append((motion, kin, fit(kin, demonstrator)))
+    return out
+
+
+@pytest.mark.slow
+def test_a_joint_fit_of_trials_at_several_charges_pins_the_natural_angle(charged_group,
+                                                                         demonstrator):
+    """One stroke leaves the natural angle to several degrees; five strokes from charges
+    20–30° fitted together give it within 1°, and the stiffness within 1 %."""
+    from pipeline.fit import KneeData
+    from pipeline.groupfit import joint_fit
+
+    singles = [f for _, _, f in charged_group]
+    assert min(math.degrees(f.natural_angle_sd_rad) for f in singles) > 2.0
+    group = joint_fit([KneeData.of(kin) for _, kin, _ in charged_group], demonstrator)
+    assert group.success
+    assert abs(math.degrees(group.natural_angle_rad - demonstrator.natural_angle_rad)) <= 1.0
+    assert group.stiffness_per_knee_Nm_per_rad == pytest.approx(
+        demonstrator.stiffness_per_knee_Nm_per_rad, rel=0.01)
+    narrowed = min(f.natural_angle_sd_rad for f in singles) / group.natural_angle_sd_rad
+    assert narrowed > 5
+    for (motion, _, _), release in zip(charged_group, group.release_s):
+        assert abs(release - motion.release_time_s) * 1000 <= 0.15

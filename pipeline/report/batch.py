@@ -12,6 +12,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ..batch import Outcome, batch_table, group_table
+from ..groupfit import GroupResult, fit_groups
 from ..output import staged_files
 from . import plus_minus
 from ..summary import QUANTITIES
@@ -138,9 +139,43 @@ TRIAL_COLUMNS = ("takeoff.knee_angle_deg", "takeoff.com_vertical_velocity_mps", 
 """The headline results shown for each trial of a batch."""
 
 
-def batch_html(table: pd.DataFrame, groups: pd.DataFrame, images: dict[str, bytes]) -> str:
-    """The batch report: the groups' means ± sds of the headline results, each trial's, and
-    the figures."""
+JOINT_ROWS = (("stiffness_per_knee", "stiffness per knee", 4, "N m/rad"),
+              ("natural_angle", "natural angle", 2, "°"),
+              ("damping_per_knee", "damping per knee", 5, "N m s/rad"))
+
+
+def _joint_rows(joint: dict) -> list[dict]:
+    """Per group: the joint fit's parameters beside the single fits' spread, and the group's
+    loss budget of the efficiency."""
+    out = []
+    for group, res in joint.items():
+        if not isinstance(res, GroupResult):
+            out.append({"name": group, "reason": res})
+            continue
+        cells = []
+        for name, label, digits, unit in JOINT_ROWS:
+            value, sd = res.joint()[name]
+            mean, spread, own = res.singles[name]
+            cells.append(f"{label}: {plus_minus(value, sd, digits, unit)} (single trials "
+                         f"{plus_minus(mean, spread, digits, unit)}, each ± "
+                         f"{own:.{digits}f})")
+        cells.append(f"the natural angle {res.narrowed:.0f}× narrower than one trial's fit")
+        if isinstance(res.budget, str):
+            cells.append(f"loss budget: none ({res.budget})")
+        else:
+            line = res.budget["efficiency"]
+            parts = ", ".join(f"{k} {plus_minus(p.value, p.sd, 3, signed=True)}"
+                              for k, p in line.parts.items())
+            cells.append(f"efficiency, mean of the trials: nominal model {line.nominal:.3f} → "
+                         f"measured {line.measured:.3f}: {parts}")
+        out.append({"name": group, "trials": len(res.trials), "cells": cells, "reason": None})
+    return out
+
+
+def batch_html(table: pd.DataFrame, groups: pd.DataFrame, images: dict[str, bytes],
+               joint: dict | None = None) -> str:
+    """The batch report: the groups' means ± sds of the headline results and their joint
+    fits, each trial's results, and the figures."""
     quantities = {q.key: q for q in QUANTITIES}
     group_head = [f"{q.label} ({q.unit})" if q.unit else q.label for q in QUANTITIES]
     group_rows = [{"name": g["group"], "ok": g["ok"], "trials": g["trials"],
@@ -162,7 +197,7 @@ def batch_html(table: pd.DataFrame, groups: pd.DataFrame, images: dict[str, byte
     return TEMPLATES.get_template("batch.html.j2").render(
         title="batch: take-off analysis", heading="Batch: take-off analysis",
         analysed=n_ok, total=len(table), failed=len(table) - n_ok,
-        group_head=group_head, groups=group_rows,
+        group_head=group_head, groups=group_rows, joint=_joint_rows(joint or {}),
         trial_head=[quantities[k].label for k in TRIAL_COLUMNS], trials=trial_rows,
         figs=figs)
 
@@ -172,6 +207,10 @@ def write_batch(outcomes: Sequence[Outcome], out_dir: str | Path) -> tuple[pd.Da
     """Write the batch files into ``out_dir`` (staged); returns the trial and group tables."""
     table = batch_table(outcomes)
     groups = group_table(table)
+    joint = fit_groups(table, Path(out_dir))
+    rows = [joint[g].row() if isinstance(joint.get(g), GroupResult) else
+            {"joint.reason": joint.get(g, "")} for g in groups["group"]]
+    groups = pd.concat([groups, pd.DataFrame(rows, index=groups.index)], axis=1)
     images = {}
     if (table["status"] == "ok").any():
         images["batch_trials"] = figure_png(per_trial_figure(table, groups))
@@ -183,6 +222,6 @@ def write_batch(outcomes: Sequence[Outcome], out_dir: str | Path) -> tuple[pd.Da
         groups.to_csv(tmp / "batch_groups.csv", index=False)
         for name, data in images.items():
             (tmp / f"{name}.png").write_bytes(data)
-        (tmp / "batch_report.html").write_text(batch_html(table, groups, images),
+        (tmp / "batch_report.html").write_text(batch_html(table, groups, images, joint),
                                                encoding="utf-8")
     return table, groups

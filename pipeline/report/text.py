@@ -133,10 +133,22 @@ def group_line(g: pd.Series) -> str:
         q = _Q[key]
         return f"{label} {plus_minus(g[f'{key}.mean'], g[f'{key}.sd'], digits, q.unit)}"
 
-    return (f"  {g['group']} ({g['ok']} of {g['trials']}): "
+    line = (f"  {g['group']} ({g['ok']} of {g['trials']}): "
             + ", ".join([mean_sd("takeoff.knee_angle_deg", "knee angle", 1),
                          mean_sd("takeoff.com_vertical_velocity_mps", "CoM velocity", 2),
                          mean_sd("efficiency", "efficiency", 2)]))
+    if pd.notna(g.get("joint.trials")):
+        def joint(name, unit_key, digits, unit=""):
+            return plus_minus(g[f"joint.{name}{unit_key}"], g[f"joint.{name}_sd{unit_key}"],
+                              digits, unit)
+        line += (f"\n    joint fit of {int(g['joint.trials'])}: k "
+                 f"{joint('stiffness_per_knee', '_Nm_per_rad', 4, 'N m/rad')}, θ0 "
+                 f"{joint('natural_angle', '_deg', 2, '°')} "
+                 f"({g['joint.natural_angle_narrowed']:.0f}× narrower than one trial's), "
+                 f"damping {joint('damping_per_knee', '_Nms_per_rad', 5, 'N m s/rad')}")
+    elif isinstance(g.get("joint.reason"), str) and g["joint.reason"]:
+        line += f"\n    no joint fit: {g['joint.reason']}"
+    return line
 
 
 def format_simulation(summary: dict, natural_angle_deg: float) -> str:

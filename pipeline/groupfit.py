@@ -1,0 +1,313 @@
+"""One spring for a group of trials: the joint fit, and the group's loss budget.
+
+Trials of one robot (same spec and labels) share its spring and its friction, but each has its
+own release and charge. The joint fit matches every trial's measured knee angle
+(:class:`~pipeline.fit.KneeData`) with the linkage model at once: one stiffness, natural angle
+and damping per knee for the group, a release instant and a start angle per trial. One stroke
+hardly tells the natural angle from the stiffness (they trade off: the torque at the charged
+angle is what the opening shows); strokes from different charged angles pin it down.
+
+The optimiser works, as the single fit does, on the stiffness and the spring torque at a
+reference angle (the trials' mean charged angle) rather than on the natural angle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff,
+                     Part, model_parts, nominal_state)
+from .errors import FitError
+from .fit import JAC_STEP, KneeData
+from .kinematics import correlation_factor
+from .model.linkage import Linkage
+from .robot import RobotSpec
+
+__all__ = ["GroupFit", "GroupResult", "joint_fit", "group_budget", "fit_groups", "knee_data_from"]
+
+
+@dataclass(frozen=True, eq=False)
+class GroupFit:
+    """The group's spring and damping, and each trial's release and start angle."""
+
+    stiffness_per_knee_Nm_per_rad: float
+    stiffness_sd: float
+    natural_angle_rad: float
+    natural_angle_sd_rad: float
+    damping_per_knee_Nms_per_rad: float
+    damping_sd: float
+    release_s: tuple[float, ...]
+    charged_angle_rad: tuple[float, ...]
+    rms_residual_rad: float
+    n_points: int
+    success: bool
+    covariance: np.ndarray = field(repr=False)
+    """``(3 + n, 3 + n)``: stiffness, natural angle, damping, then each trial's start angle."""
+
+
+def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group"
+              ) -> GroupFit:
+    """Fit one stiffness, natural angle and damping to every trial's knee angle, each trial
+    with its own release and start angle.
+
+    Raises :class:`~pipeline.errors.FitError` for fewer than two trials or a failed fit."""
+    n = len(trials)
+    if n < 2:
+        raise FitError(f"{name}: a joint fit needs two trials or more, got {n}")
+    base = Linkage.from_spec(spec)
+    k0, th0 = spec.stiffness_per_knee_Nm_per_rad, spec.natural_angle_rad
+    ref = float(np.mean([d.charged_rad for d in trials]))
+    lever = th0 - ref
+    noise = [d.noise_rad for d in trials]
+    dt = min(1.0 / d.fps for d in trials)
+    shared = 3
+    x0 = np.zeros(shared + 2 * n)
+    x0[:2] = 1.0
+    scale = np.r_[0.05, 0.01, 1e-3 * k0, np.ravel([(dt, s) for s in noise])]
+    lower = np.r_[0.2, 0.2, 0.0, np.ravel([(-6 * dt, -20 * s) for s in noise])]
+    upper = np.r_[5.0, 5.0, 0.05 * k0, np.ravel([(6 * dt, 20 * s) for s in noise])]
+
+    def linkage(p):
+        return Linkage(**{**base.__dict__, "stiffness_per_knee": p[0] * k0,
+                          "natural_angle_rad": ref + p[1] * lever / p[0],
+                          "damping_per_knee": max(p[2], 0.0)})
+
+    def trial_residuals(p, i):
+        d = trials[i]
+        dt_i, dth_i = p[shared + 2 * i], p[shared + 2 * i + 1]
+        ang = d.model(linkage(p), d.charged_rad + dth_i, d.release_s + dt_i)
+        return np.where(np.isfinite(ang), (d.theta - ang) / d.noise_rad, 1e3)
+
+    def residuals(p):
+        return np.concatenate([trial_residuals(p, i) for i in range(n)])
+
+    sizes = [len(d.t) for d in trials]
+    starts = np.r_[0, np.cumsum(sizes)]
+
+    def jacobian(p):
+        # the shared parameters move every trial, a trial's own only its own frames
+        f0 = [trial_residuals(p, i) for i in range(n)]
+        h = np.where(p + JAC_STEP * scale <= upper, JAC_STEP * scale, -JAC_STEP * scale)
+        J = np.zeros((starts[-1], len(p)))
+        for j in range(len(p)):
+            q = p.copy()
+            q[j] += h[j]
+            rows = range(n) if j < shared else [(j - shared) // 2]
+            for i in rows:
+                J[starts[i]:starts[i + 1], j] = (trial_residuals(q, i) - f0[i]) / h[j]
+        return J
+
+    try:
+        sol = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), x_scale=scale,
+                            max_nfev=40, ftol=1e-8, xtol=1e-8, gtol=1e-8)
+    except (ValueError, RuntimeError) as exc:
+        raise FitError(f"{name}: the joint fit failed ({exc})") from None
+    p = sol.x
+    dof = max(len(sol.fun) - len(p), 1)
+    chi2 = float(np.sum(sol.fun ** 2)) / dof
+    try:
+        cov = np.linalg.inv(sol.jac.T @ sol.jac) * max(chi2, 1.0) * correlation_factor(sol.fun)
+    except np.linalg.LinAlgError:
+        raise FitError(f"{name}: the joint fit does not determine its parameters") from None
+    # the physical parameters: k, θ₀ = ref + p₁ lever / p₀, c, and each trial's start angle
+    G = np.zeros((shared + n, len(p)))
+    G[0, 0] = k0
+    G[1, 0], G[1, 1] = -p[1] * lever / p[0] ** 2, lever / p[0]
+    G[2, 2] = 1.0
+    for i in range(n):
+        G[shared + i, shared + 2 * i + 1] = 1.0
+    phys = G @ cov @ G.T
+    sd = np.sqrt(np.maximum(np.diag(phys), 0.0))
+    rms = math.sqrt(float(np.mean(np.concatenate(
+        [(trial_residuals(p, i) * trials[i].noise_rad) ** 2 for i in range(n)]))))
+    return GroupFit(
+        stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=float(sd[0]),
+        natural_angle_rad=ref + p[1] * lever / p[0], natural_angle_sd_rad=float(sd[1]),
+        damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=float(sd[2]),
+        release_s=tuple(d.release_s + p[shared + 2 * i] for i, d in enumerate(trials)),
+        charged_angle_rad=tuple(d.charged_rad + p[shared + 2 * i + 1]
+                                for i, d in enumerate(trials)),
+        rms_residual_rad=rms, n_points=int(starts[-1]), success=bool(sol.success),
+        covariance=phys)
+
+
+def group_budget(spec: RobotSpec, group: GroupFit,
+                 measured: Sequence[Mapping[str, tuple[float, float]]],
+                 measured_charge_rad: Sequence[float]) -> dict[str, BudgetLine] | str:
+    """The group's loss budget: the trials' budgets with the group's spring and damping (each
+    from its own charge), averaged; sds from the joint fit's covariance and the measured
+    values' (of a mean of the trials). ``measured`` and ``measured_charge_rad`` are per trial,
+    in the joint fit's order. A string says why there is none."""
+    n = len(measured)
+    given = spec.charged_angle_rad is not None
+
+    def mean_parts(v: np.ndarray):
+        """The trials' mean start and end values and parts for physical parameters ``v``
+        (k, θ₀, c, then each trial's start angle)."""
+        got = [model_parts(spec, nominal_state(spec, spec.charged_angle_rad if given
+                                               else measured_charge_rad[i]),
+                           ModelState(v[0], v[1], v[2], v[3 + i])) for i in range(n)]
+        return (np.mean([g.start for g in got], axis=0), np.mean([g.end for g in got], axis=0),
+                {f: np.mean([g.parts[f] for g in got], axis=0) for f in FACTORS})
+
+    v0 = np.r_[group.stiffness_per_knee_Nm_per_rad, group.natural_angle_rad,
+               group.damping_per_knee_Nms_per_rad, group.charged_angle_rad]
+    cov = group.covariance
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    try:
+        start, end, parts = mean_parts(v0)
+        grads = {f: np.zeros((len(BUDGET_QUANTITIES), len(v0))) for f in (*FACTORS, "end")}
+        for j in range(len(v0)):
+            if sd[j] <= 0:
+                continue
+            step = np.zeros(len(v0))
+            step[j] = STEP_SDS * sd[j]
+            _, end_j, parts_j = mean_parts(v0 + step)
+            grads["end"][:, j] = (end_j - end) / step[j]
+            for f in FACTORS:
+                grads[f][:, j] = (parts_j[f] - parts[f]) / step[j]
+    except NoTakeoff as exc:
+        return f"a model between the spec and the group's fit does not take off ({exc})"
+    lines = {}
+    for q, key in enumerate(BUDGET_QUANTITIES):
+        values = np.array([m[key][0] for m in measured])
+        value_sd = math.sqrt(sum(m[key][1] ** 2 for m in measured)) / n
+        model_sd = {f: math.sqrt(max(float(grads[f][q] @ cov @ grads[f][q]), 0.0))
+                    for f in (*FACTORS, "end")}
+        out = {f: Part(float(parts[f][q]), model_sd[f]) for f in FACTORS}
+        out["residual"] = Part(float(values.mean() - end[q]),
+                               math.hypot(value_sd, model_sd["end"]))
+        lines[key] = BudgetLine(nominal=float(start[q]), measured=float(values.mean()),
+                                parts=out)
+    return lines
+
+
+# ------------------------------------------------------------------------------------------
+# a batch's groups, from the trials' folders
+# ------------------------------------------------------------------------------------------
+def knee_data_from(folder: Path) -> tuple[KneeData, dict]:
+    """A trial's :class:`~pipeline.fit.KneeData` from what ``analyse`` wrote into ``folder``
+    (``summary.json`` and ``timeseries.csv``), and its summary."""
+    import json
+
+    import pandas as pd
+
+    s = json.loads((folder / "summary.json").read_text())
+    ts = pd.read_csv(folder / "timeseries.csv", usecols=["t_s", "knee_angle_raw_rad"])
+    t, theta = ts["t_s"].to_numpy(), ts["knee_angle_raw_rad"].to_numpy()
+    fps = float(s["video"]["fps"])
+    exposure = float(s["tracking"]["exposure_s"] or 0.0)
+    release = float(s["release_onset_time_s"])
+    # the frames exposed wholly before the release
+    static = int(np.sum(t + 0.5 * exposure < release))
+    to = s["takeoff"]
+    data = KneeData.select(
+        t, theta, fps=fps, release_s=release, static_frames=static,
+        charged_rad=math.radians(s["charged_knee_angle_deg"]),
+        takeoff_frame=None if to is None else to["frame"] - s["video"]["first_frame_analysed"],
+        exposure_s=exposure, path=str(folder))
+    return data, s
+
+
+def measured_of(s: dict) -> dict[str, tuple[float, float]]:
+    """A trial's measured take-off values for the loss budget, from its ``summary.json``."""
+    to = s["takeoff"]
+    return {"efficiency": (s["efficiency"], s["efficiency_sd"]),
+            "com_vertical_velocity_mps": (to["com_vertical_velocity_mps"],
+                                          to["com_vertical_velocity_sd_mps"]),
+            "takeoff_knee_angle_deg": (to["knee_angle_deg"], to["knee_angle_sd_deg"])}
+
+
+SINGLE_FIT = (("stiffness_per_knee", "stiffness_per_knee_Nm_per_rad"),
+              ("natural_angle", "natural_angle_deg"),
+              ("damping_per_knee", "damping_per_knee_Nms_per_rad"))
+"""The fitted parameters and their ``summary.json`` keys (``fit.parameters``)."""
+
+
+@dataclass(frozen=True, eq=False)
+class GroupResult:
+    """A group's joint fit, its trials' single fits (mean, sd and the median of their own
+    sds, per parameter) and its loss budget (or why there is none)."""
+
+    group: str
+    trials: tuple[str, ...]
+    fit: GroupFit
+    singles: dict[str, tuple[float, float, float]]
+    budget: dict[str, BudgetLine] | str
+
+    def joint(self) -> dict[str, tuple[float, float]]:
+        """The joint fit's value and sd per :data:`SINGLE_FIT` parameter (natural angle in °)."""
+        f = self.fit
+        return {"stiffness_per_knee": (f.stiffness_per_knee_Nm_per_rad, f.stiffness_sd),
+                "natural_angle": (math.degrees(f.natural_angle_rad),
+                                  math.degrees(f.natural_angle_sd_rad)),
+                "damping_per_knee": (f.damping_per_knee_Nms_per_rad, f.damping_sd)}
+
+    @property
+    def narrowed(self) -> float:
+        """How many times narrower the joint fit leaves the natural angle than one trial's
+        fit does (the median of the single fits' sds over the joint fit's)."""
+        joint_sd = self.joint()["natural_angle"][1]
+        return self.singles["natural_angle"][2] / joint_sd if joint_sd > 0 else math.nan
+
+    def row(self) -> dict:
+        """Its columns of ``batch_groups.csv``."""
+        out = {"joint.trials": len(self.trials)}
+        for name, key in SINGLE_FIT:
+            value, sd = self.joint()[name]
+            mean, spread, own = self.singles[name]
+            unit = key[len(name):]
+            out.update({f"joint.{name}{unit}": value, f"joint.{name}_sd{unit}": sd,
+                        f"single.{name}{unit}.mean": mean, f"single.{name}{unit}.sd": spread,
+                        f"single.{name}_sd{unit}.median": own})
+        out["joint.natural_angle_narrowed"] = self.narrowed
+        if isinstance(self.budget, str):
+            out["joint.loss_budget_reason"] = self.budget
+        else:
+            for key, line in self.budget.items():
+                for part, value in line.json().items():
+                    out[f"joint.loss_budget.{key}.{part}"] = value
+        return out
+
+
+def fit_groups(table, out_dir: Path) -> dict[str, GroupResult | str]:
+    """Per group of a batch (rows of :func:`pipeline.batch.batch_table`): the joint fit of
+    the trials analysed that took off, read from their folders in ``out_dir``; a string says
+    why a group has none (fewer than two such trials, a fit that failed)."""
+    from .errors import PipelineError
+    from .robot import load_robot
+
+    out: dict[str, GroupResult | str] = {}
+    for group, rows in table.groupby("group", sort=False):
+        ok = rows[rows["status"] == "ok"]
+        if "takeoff.frame" in ok:
+            ok = ok[ok["takeoff.frame"].notna()]
+        else:
+            ok = ok.iloc[:0]
+        if len(ok) < 2:
+            out[group] = f"{len(ok)} trial{'s' if len(ok) != 1 else ''} with a take-off " \
+                         "(a joint fit needs two)"
+            continue
+        try:
+            spec = load_robot(ok["robot.spec"].iloc[0])
+            read = [knee_data_from(Path(out_dir) / name) for name in ok["trial"]]
+            group_fit = joint_fit([d for d, _ in read], spec, name=str(group))
+        except (PipelineError, OSError, KeyError, ValueError) as exc:
+            out[group] = f"the joint fit failed ({exc})"
+            continue
+        singles = {}
+        for name, key in SINGLE_FIT:
+            values = [s["fit"]["parameters"][key] for _, s in read]
+            own = [s["fit"]["parameters"][key.replace(name, f"{name}_sd")] for _, s in read]
+            singles[name] = (float(np.mean(values)), float(np.std(values, ddof=1)),
+                             float(np.median(own)))
+        budget = group_budget(spec, group_fit, [measured_of(s) for _, s in read],
+                              [math.radians(s["charged_knee_angle_deg"]) for _, s in read])
+        out[group] = GroupResult(str(group), tuple(ok["trial"]), group_fit, singles, budget)
+    return out
