@@ -51,10 +51,15 @@ class GroupFit:
     """``(3 + n, 3 + n)``: stiffness, natural angle, damping, then each trial's start angle."""
 
 
-def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group"
-              ) -> GroupFit:
+def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group",
+              jackknife: bool = True) -> GroupFit:
     """Fit one stiffness, natural angle and damping to every trial's knee angle, each trial
     with its own release and start angle.
+
+    The shared parameters' sds are the larger of the fit's covariance and, from three trials
+    on (``jackknife``), the leave-one-out estimate: the markers' systematic errors differ
+    from one pose to the next, so the trials disagree by more than their noise, which the
+    covariance alone does not see (on rendered trials it is about half the jackknife's).
 
     Raises :class:`~pipeline.errors.FitError` for fewer than two trials or a failed fit."""
     n = len(trials)
@@ -123,12 +128,23 @@ def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group
     for i in range(n):
         G[shared + i, shared + 2 * i + 1] = 1.0
     phys = G @ cov @ G.T
+    natural = ref + p[1] * lever / p[0]
+    if jackknife and n >= 3:
+        # leave each trial out in turn: the shared parameters' spread (jackknife variance)
+        left = [joint_fit([d for j, d in enumerate(trials) if j != i], spec, name=name,
+                          jackknife=False) for i in range(n)]
+        values = np.array([[g.stiffness_per_knee_Nm_per_rad, g.natural_angle_rad,
+                            g.damping_per_knee_Nms_per_rad] for g in left])
+        spread = np.sqrt((n - 1) / n * np.sum((values - values.mean(axis=0)) ** 2, axis=0))
+        own = np.sqrt(np.maximum(np.diag(phys)[:shared], 1e-300))
+        grow = np.r_[np.maximum(spread / own, 1.0), np.ones(n)]
+        phys = phys * np.outer(grow, grow)       # the correlations kept
     sd = np.sqrt(np.maximum(np.diag(phys), 0.0))
     rms = math.sqrt(float(np.mean(np.concatenate(
         [(trial_residuals(p, i) * trials[i].noise_rad) ** 2 for i in range(n)]))))
     return GroupFit(
         stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=float(sd[0]),
-        natural_angle_rad=ref + p[1] * lever / p[0], natural_angle_sd_rad=float(sd[1]),
+        natural_angle_rad=natural, natural_angle_sd_rad=float(sd[1]),
         damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=float(sd[2]),
         release_s=tuple(d.release_s + p[shared + 2 * i] for i, d in enumerate(trials)),
         charged_angle_rad=tuple(d.charged_rad + p[shared + 2 * i + 1]
