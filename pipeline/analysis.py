@@ -102,7 +102,9 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
     # take-off again: the lift-off from the rise of the fitted model's foot, weighed with the
     # fitted model's own take-off (see kinematics._fit_takeoff and _with_model)
     kin = measured()
-    fitted = fit(kin, spec, path=str(video))
+    fitted = fit(kin, spec, path=str(video),
+                 floor_rad=math.sqrt(2.0) * MARKER_FLOOR_PX * plane.metres_per_px
+                 / spec.segment_length_m)
     if kin.took_off and fitted.model.took_off:
         end = int(kin.takeoff_frame) + LINK_FLOOR_FLIGHT_FRAMES
         floor_m = max(MARKER_FLOOR_PX * plane.metres_per_px, link_floor_m(world[:end]))

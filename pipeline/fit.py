@@ -239,9 +239,16 @@ class KneeData:
                         self.exposure_s)
 
 
-def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
+def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: float = 0.0
+        ) -> FitResult:
     """Fit stiffness, natural angle, damping, release instant and charged angle to the
     measured knee angle.
+
+    ``floor_rad`` is the markers' systematic error in the knee angle: the still frames' level
+    is known only to it relative to the moving frames' (a marker's pose-dependent error
+    changes as it starts to move; a lossy codec freezes still frames), so the release's sd
+    adds how far the release moves when the still frames are shifted by it (to first order,
+    from the fit's Jacobian).
 
     Raises
     ------
@@ -308,6 +315,12 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
     except np.linalg.LinAlgError:
         sd = np.full(len(sol.x), np.nan)
     p = sol.x
+    still = (tt < kin.release_time_s + p[3]) * (floor_rad / noise)
+    try:
+        step = np.linalg.solve(J.T @ J, J.T @ still)
+        release_sd = math.hypot(sd[3], step[3])
+    except np.linalg.LinAlgError:
+        release_sd = math.nan
     # the physical parameters from the optimiser's: k = p₀k₀, θ₀ = θc + p₁(θ₀ − θc)_spec / p₀,
     # c = p₂, the start angle θc + p₄ (rows: their gradients)
     to_physical = np.array([[k0, 0.0, 0.0, 0.0, 0.0],
@@ -340,7 +353,7 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video") -> FitResult:
         stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=sd[0] * k0,
         natural_angle_rad=natural(p), natural_angle_sd_rad=natural_sd,
         damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=sd[2],
-        release_time_s=kin.release_time_s + p[3], release_sd_s=sd[3],
+        release_time_s=kin.release_time_s + p[3], release_sd_s=release_sd,
         rms_residual_rad=rms, n_points=len(tt), model=model, success=bool(sol.success),
         message=str(sol.message), linkage=fitted, takeoff_time_s=t_model, takeoff_sd_s=t_sd,
         charged_angle_rad=charged0 + p[4], covariance=physical_cov)

@@ -26,8 +26,8 @@ BY_NAME = {c.name: c for c in CASES}
 
 SHORT = {
     # the model fitted to 0.35 s of a slow extension without take-off (and to the hold's last
-    # 40 frames) places the release +0.16 ± 0.11 frame late: the codec's frame-to-frame
-    # correlated errors in the first, hardly opened frames
+    # 40 frames) places the release +0.16 ± 0.34 frame late: the markers' smooth,
+    # pose-dependent errors (0.01-0.03 px) in the middle of the stroke (docs/design.md)
     ("s16", "events"): "no take-off: release +0.16 frame",
 }
 
