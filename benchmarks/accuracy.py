@@ -178,11 +178,12 @@ def samples() -> None:
         s = r.summary.to_dict()
         to, tt = s["takeoff"], truth["takeoff"]
         fp = s["fit"]["parameters"]
+        v_ratio = to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"]
         print(f"{name:13}{np.sqrt(np.mean(err ** 2)):10.4f}/{err.max():.3f}"
               f"{(s['release_time_s'] - truth['release_time_s']) * FPS:+11.2f}"
               f"{to['frame'] - tt['frame']:+12.2f}"
               f"{to['knee_angle_deg'] - tt['knee_angle_deg']:+9.2f}"
-              f"{100 * (to['com_vertical_velocity_mps'] / tt['com_vertical_velocity_mps'] - 1):+8.3f}"
+              f"{100 * (v_ratio - 1):+8.3f}"
               f"{s['efficiency'] - truth['efficiency']:+9.4f}"
               f"{s['charged_knee_angle_deg'] - truth['charged_knee_angle_deg']:+10.3f}  "
               f"{to['classification'] == tt['classification']!s:9}"

@@ -42,8 +42,8 @@ from . import layers, rays
 from .errors import TrackingError
 
 __all__ = ["Centre", "MarkerLook", "Candidate", "estimate_noise", "find_candidates",
-           "edge_centre", "smear_centre", "measure_marker", "marker_look", "find_robot", "spatial_noise",
-           "edge_reach_px", "in_view", "RobotDetection", "SMEAR_MODEL_RADII"]
+           "edge_centre", "smear_centre", "measure_marker", "marker_look", "find_robot",
+           "spatial_noise", "edge_reach_px", "in_view", "RobotDetection", "SMEAR_MODEL_RADII"]
 
 LIGHT, DARK = 1, -1
 MIN_CONTRAST_SIGMA = 12.0

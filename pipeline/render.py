@@ -338,8 +338,8 @@ class FrameRenderer:
         shape = (h, w) if self.n_channels == 1 else (h, w, 3)
         bank = [np.rint(self.rng.normal(0.0, sigma, size=shape)).astype(np.int16)
                 for _ in range(6)]
-        self.noise_bank = [(np.clip(b, 0, 255).astype(np.uint8), np.clip(-b, 0, 255).astype(np.uint8))
-                           for b in bank]
+        self.noise_bank = [(np.clip(b, 0, 255).astype(np.uint8),
+                            np.clip(-b, 0, 255).astype(np.uint8)) for b in bank]
 
     # -- per frame ---------------------------------------------------------------------------
     def frame_time(self, i: int) -> float:

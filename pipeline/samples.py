@@ -3,8 +3,8 @@
     python -m pipeline.samples [OUT_DIR]       (default: sample_videos/)
 
 writes ``demonstrator.mp4``, ``payload.mp4`` and ``distorted.mp4`` (H.264 at CRF 10, tuned
-for grain, through PyAV; 400×480) with their truth files, and the distorted-lens clip's checkerboards in
-``distorted_checkerboards/``.
+for grain, through PyAV; 400×480) with their truth files, and the distorted-lens clip's
+checkerboards in ``distorted_checkerboards/``.
 """
 
 from __future__ import annotations

@@ -226,8 +226,8 @@ def what_if(spec: RobotSpec, *, moves: Sequence[tuple[str, str]] = (),
             d = spec
             for source, target in moves:
                 d = move_mass(d, source, target, float(s))
-            designs.append(d.replace(stiffness_per_knee_Nm_per_rad=spec.stiffness_per_knee_Nm_per_rad
-                                     * factor))
+            designs.append(d.replace(
+                stiffness_per_knee_Nm_per_rad=spec.stiffness_per_knee_Nm_per_rad * factor))
             share_col.append(s)
             factor_col.append(factor)
     label = ", ".join(f"{a}→{b}" for a, b in moves) or "none"

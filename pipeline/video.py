@@ -161,7 +161,7 @@ class PyAVVideo(VideoSource):
             # decoders conceal damaged data; their error messages are how corruption shows
             with container, avlog.Capture(local=False) as logs:
                 stream = container.streams.video[0]
-                if self.threads > 1:  # frames decode ahead while the caller works (2: measured best)
+                if self.threads > 1:  # FFmpeg's frame threads (2: measured best)
                     stream.thread_type = "AUTO"
                     stream.thread_count = self.threads
                 else:

@@ -128,7 +128,8 @@ def test_smeared_markers_on_bright_links(smear_radii):
         img, dirs = patch(cx, cy, r=r, rng=rng, link=166.0, link_width=r, smear=smear,
                           noise=2.0)
         look = mk.MarkerLook(r, 1, 133.0, (r, r), None)
-        c = mk.measure_marker(img, cx + 0.3, cy - 0.3, look=look, noise=2.0, smear=smear, links=dirs)
+        c = mk.measure_marker(img, cx + 0.3, cy - 0.3, look=look, noise=2.0, smear=smear,
+                              links=dirs)
         assert c is not None and c.edges == 0               # the layer model measured it
         errors.append(math.hypot(c.x - cx, c.y - cy))
         lengths.append(c.smear_px / b)

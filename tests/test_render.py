@@ -109,7 +109,8 @@ def test_blurred_centroids_match_exposure_averaged_truth(motion):
     assert len(err) > 200
     assert err.max() < 0.05
     # and the blur is real
-    img_sharp = FrameRenderer(motion, default_camera(), sensor=Sensor(noise_sigma=0.0)).render(75)[0]
+    sharp = FrameRenderer(motion, default_camera(), sensor=Sensor(noise_sigma=0.0))
+    img_sharp = sharp.render(75)[0]
     img_blur = r.render(75)[0]
     assert np.abs(img_sharp.astype(int) - img_blur.astype(int)).max() > 50
 

@@ -19,7 +19,8 @@ def parser() -> argparse.ArgumentParser:
                     "exact ground truth (<stem>.truth.csv, <stem>.truth.json, <stem>.robot.toml).")
     p.add_argument("out", type=Path, metavar="OUT",
                    help="video file (.mp4/.avi/.mov, .mkv lossless) or a folder for PNG frames")
-    p.add_argument("--robot", type=Path, default=None, help="robot spec TOML (default: demonstrator)")
+    p.add_argument("--robot", type=Path, default=None,
+                   help="robot spec TOML (default: demonstrator)")
     p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
                    default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG")
     g = p.add_argument_group("trial")
@@ -35,16 +36,19 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--size", type=image_size, default=(640, 480), metavar="WxH")
     g.add_argument("--scale", type=number(0, 1e6, low_open=True), default=None, metavar="PX_PER_M",
                    help="pixels per metre in the marker plane (default: 0.94 x image height)")
-    g.add_argument("--focal-px", type=number(0, 1e7, low_open=True), default=None, help="focal length in pixels")
+    g.add_argument("--focal-px", type=number(0, 1e7, low_open=True), default=None,
+                   help="focal length in pixels")
     g.add_argument("--roll", type=number(-180, 180), default=0.0, metavar="DEG", help="camera roll")
     g.add_argument("--k1", type=number(-10, 10), default=0.0, help="radial distortion k1")
     g.add_argument("--k2", type=number(-10, 10), default=0.0, help="radial distortion k2")
-    g.add_argument("--fps", type=number(1, 1e6), default=1000.0, help="capture rate (default %(default)s)")
+    g.add_argument("--fps", type=number(1, 1e6), default=1000.0,
+                   help="capture rate (default %(default)s)")
     g.add_argument("--container-fps", type=number(1, 1e6), default=None,
                    help="frame rate written in the file (e.g. 30 for a playback-rate export)")
     g.add_argument("--exposure-ms", type=number(0, 1000), default=1.0,
                    help="exposure time; 0 renders without motion blur (default %(default)s)")
-    g.add_argument("--noise", type=number(0, 255), default=2.0, help="sensor noise sigma, grey levels")
+    g.add_argument("--noise", type=number(0, 255), default=2.0,
+                   help="sensor noise sigma, grey levels")
     g.add_argument("--colour", action="store_true", help="BGR colour instead of grey")
     g.add_argument("--bit-depth", type=number(8, 16, integer=True), default=8, metavar="BITS",
                    help="significant bits of the grey levels (above 8: 16-bit TIFFs, or FFV1 "

@@ -24,11 +24,11 @@ def parser() -> argparse.ArgumentParser:
                         "--stiffness-factor)")
     p.add_argument("--robot", type=Path, default=None, metavar="ROBOT.toml",
                    help="robot spec (default: the shipped demonstrator)")
-    p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True), default=25.0, metavar="DEG",
-                   help="charged knee angle (default 25)")
+    p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
+                   default=25.0, metavar="DEG", help="charged knee angle (default 25)")
     p.add_argument("--move", action="append", default=[], metavar="SOURCE:TARGET",
-                   help=f"what if: move 0–100 %% of a part's mass to another part ({', '.join(MOVABLE)}); "
-                        "repeat to move several")
+                   help="what if: move 0–100 %% of a part's mass to another part "
+                        f"({', '.join(MOVABLE)}); repeat to move several")
     p.add_argument("--stiffness-factor", type=_factors, default=None, metavar="F[,F...]",
                    help="what if: the springs' stiffness scaled by each factor")
     p.add_argument("--payload-g", type=number(0, 1e6), default=200.0, metavar="G",
