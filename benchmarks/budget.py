@@ -23,11 +23,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' footage
 from conftest import blurred_footage, measure_source, stiff_damped_footage  # noqa: E402
-from test_budget import budget_of  # noqa: E402
+from test_budget import budget_of, true_parts  # noqa: E402
 
 from _record import record  # noqa: E402
 
-from pipeline.budget import FACTORS, ModelState, model_parts, nominal_state  # noqa: E402
+from pipeline.budget import FACTORS  # noqa: E402
 from pipeline.fit import KneeData, fit  # noqa: E402
 from pipeline.groupfit import joint_fit  # noqa: E402
 from pipeline.robot import load_robot  # noqa: E402
@@ -41,11 +41,7 @@ def soft_spring(seeds: int) -> None:
           "(the truth's part)")
     for seed in range(1, seeds + 1):
         kin, budget = budget_of(clips, spec, seed)
-        truth = model_parts(spec, nominal_state(spec, kin.charged_angle_rad),
-                            ModelState(true.stiffness_per_knee_Nm_per_rad,
-                                       true.natural_angle_rad,
-                                       true.damping_per_knee_Nms_per_rad,
-                                       motion.charged_angle_rad))
+        truth = true_parts(spec, true, motion, kin)
         for q, (key, label, digits) in enumerate((("efficiency", "efficiency", 4),
                                                   ("com_vertical_velocity_mps", "v m/s", 3))):
             line = budget.lines[key]

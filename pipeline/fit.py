@@ -239,6 +239,17 @@ class KneeData:
                         self.exposure_s)
 
 
+def fit_covariance(sol) -> np.ndarray:
+    """The parameters' covariance of a ``least_squares`` solution whose residuals are in
+    units of the noise: from the Jacobian, scaled by the reduced chi-square when it exceeds 1
+    and by the residuals' frame-to-frame correlation (:func:`correlation_factor`). Raises
+    ``numpy.linalg.LinAlgError`` when the Jacobian does not determine the parameters."""
+    dof = max(len(sol.fun) - len(sol.x), 1)
+    chi2 = float(np.sum(sol.fun ** 2)) / dof
+    return (np.linalg.inv(sol.jac.T @ sol.jac) * max(chi2, 1.0)
+            * correlation_factor(sol.fun))
+
+
 def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: float = 0.0
         ) -> FitResult:
     """Fit stiffness, natural angle, damping, release instant and charged angle to the
@@ -307,10 +318,8 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
     except (ValueError, RuntimeError) as exc:
         raise FitError(f"{path}: the model fit failed ({exc})") from None
     J = sol.jac
-    dof = max(len(sol.fun) - len(sol.x), 1)
-    chi2 = float(np.sum(sol.fun**2)) / dof
     try:
-        cov = np.linalg.inv(J.T @ J) * max(chi2, 1.0) * correlation_factor(sol.fun)
+        cov = fit_covariance(sol)
         sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     except np.linalg.LinAlgError:
         sd = np.full(len(sol.x), np.nan)

@@ -24,8 +24,7 @@ from scipy.optimize import least_squares
 from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff,
                      Part, model_parts, nominal_state)
 from .errors import FitError
-from .fit import JAC_STEP, KneeData
-from .kinematics import correlation_factor
+from .fit import JAC_STEP, KneeData, fit_covariance
 from .model.linkage import Linkage
 from .robot import RobotSpec
 
@@ -114,10 +113,8 @@ def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group
     except (ValueError, RuntimeError) as exc:
         raise FitError(f"{name}: the joint fit failed ({exc})") from None
     p = sol.x
-    dof = max(len(sol.fun) - len(p), 1)
-    chi2 = float(np.sum(sol.fun ** 2)) / dof
     try:
-        cov = np.linalg.inv(sol.jac.T @ sol.jac) * max(chi2, 1.0) * correlation_factor(sol.fun)
+        cov = fit_covariance(sol)
     except np.linalg.LinAlgError:
         raise FitError(f"{name}: the joint fit does not determine its parameters") from None
     # the physical parameters: k, θ₀ = ref + p₁ lever / p₀, c, and each trial's start angle

@@ -44,6 +44,13 @@ def budget_of(clips, spec, seed):
                             measured_charge_sd_rad=kin.charged_angle_sd_rad)
 
 
+def true_parts(spec, true, motion, kin):
+    """The same split of the model run with the parameters the footage was rendered with."""
+    return model_parts(spec, nominal_state(spec, kin.charged_angle_rad),
+                       ModelState(true.stiffness_per_knee_Nm_per_rad, true.natural_angle_rad,
+                                  true.damping_per_knee_Nms_per_rad, motion.charged_angle_rad))
+
+
 @pytest.fixture(scope="module")
 def soft_damped_trial(demonstrator):
     """A spring 10 % softer than the spec's, 0.002 N m s/rad damping in the knees."""
@@ -63,11 +70,7 @@ def test_the_budget_finds_a_softer_spring_and_the_damping(soft_damped_trial, dem
     for seed in (1, 2, 3, 4):
         misses = []
         kin, budget = budget_of(clips, demonstrator, seed)
-        truth = model_parts(demonstrator, nominal_state(demonstrator, kin.charged_angle_rad),
-                            ModelState(true.stiffness_per_knee_Nm_per_rad,
-                                       true.natural_angle_rad,
-                                       true.damping_per_knee_Nms_per_rad,
-                                       motion.charged_angle_rad))
+        truth = true_parts(demonstrator, true, motion, kin)
         for q, name in enumerate(BUDGET_QUANTITIES):
             line = budget.lines[name]
             for factor in FACTORS:
