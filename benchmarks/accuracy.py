@@ -58,6 +58,7 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' footage
 from conftest import blurred_footage, measure_source, stiff_damped_footage  # noqa: E402
 from test_footage import FOOTAGE, LIMITS, analyse  # noqa: E402
+from test_calibrate import opencv_sample_corners  # noqa: E402
 from test_render import centroid_errors  # noqa: E402
 
 from _record import record
@@ -259,12 +260,7 @@ def corner_windows() -> None:
             calibrate.CORNER_WINDOW = f
             errors = []
             for path, truth in zip(boards.paths, boards.image_points):
-                img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-                if blur:
-                    img = cv2.GaussianBlur(img, (0, 0), blur)
-                if quality:
-                    img = cv2.imdecode(cv2.imencode(".jpg", img,
-                                                    [cv2.IMWRITE_JPEG_QUALITY, quality])[1], 0)
+                img = _degrade(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE), blur, quality)
                 cv2.imwrite(str(tmp / "view.png"), img)
                 res, _ = calibrate.find_board(tmp / "view.png", (9, 6))
                 if res.found:
@@ -307,15 +303,81 @@ def corner_windows() -> None:
                       for c in first)
         print(f"    one fixed window for every corner, as OpenCV's calibration sample (the "
               f"closest corners are {closest:.1f} px apart):")
+        by_half = {}
         for half in (5, 7, 9, 11):
-            corners = [cv2.cornerSubPix(img, c.reshape(-1, 1, 2).copy(), (half, half), (-1, -1),
-                                        (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30,
-                                         0.1)) for img, c in zip(images, first)]
+            by_half[half] = corners = opencv_sample_corners(images, half)
             rms, K, *_ = cv2.calibrateCamera([obj] * len(corners), corners, (640, 480), None,
                                              None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
             print(f"      half-size {half} px ({2 * half + 1} px wide): RMS {rms:.3f} px, fx "
                   f"{K[0, 0]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
+        # the corners the widest window moves off where the 15 px window puts them
+        moved = [np.linalg.norm((a - b).reshape(-1, 2), axis=1) > 0.5
+                 for a, b in zip(by_half[11], by_half[7])]
+        rms, K, *_ = cv2.calibrateCamera([obj[~m] for m in moved],
+                                         [c[~m] for c, m in zip(by_half[11], moved)],
+                                         (640, 480), None, None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
+        shifts = np.concatenate([np.linalg.norm((a - b).reshape(-1, 2), axis=1)[m]
+                                 for a, b, m in zip(by_half[11], by_half[7], moved)])
+        views = ", ".join(p.stem for p, m in zip(real, moved) if m.any())
+        print(f"      half-size 11 px without the {int(shifts.size)} corners it moves "
+              f"{shifts.min():.1f}–{shifts.max():.1f} px from the 15 px window's ({views}): RMS "
+              f"{rms:.3f} px, fx {K[0, 0]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
+        calibrate.CORNER_WINDOW = default
+        _real_twin(real, tmp, obj)
     calibrate.CORNER_WINDOW = default
+
+
+def _degrade(img: np.ndarray, blur_px: float, jpeg_quality: int | None) -> np.ndarray:
+    """``img`` blurred (Gaussian σ, px) and JPEG-compressed, as a real photo is."""
+    if blur_px:
+        img = cv2.GaussianBlur(img, (0, 0), blur_px)
+    if jpeg_quality:
+        img = cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY,
+                                                      jpeg_quality])[1], 0)
+    return img
+
+
+def _real_twin(real: list[Path], tmp: Path, obj: np.ndarray) -> None:
+    """OpenCV's 13 real views rendered: the boards in the published calibration's poses,
+    through a lens with its focal length and principal point and the radial distortion (k1,
+    k2) that this project's calibration finds in the photos, blurred and JPEG-compressed;
+    the focal length and principal point recovered by this project's windows and by OpenCV's
+    sample's fixed windows, against the rendered truth."""
+    from pipeline import calibrate
+    from pipeline.camera import Camera
+
+    published = cv2.FileStorage(str(real[0].parent / "left_intrinsics.yml"),
+                                cv2.FILE_STORAGE_READ)
+    K = published.getNode("camera_matrix").mat()
+    extrinsics = published.getNode("extrinsic_parameters").mat()
+    published.release()
+    lens, _ = calibrate.calibrate_camera(real, pattern=(9, 6), square_m=0.025)
+    k1, k2 = (float(v) for v in np.ravel(lens.distortion)[:2])
+    camera = Camera(640, 480, 1000.0, (320.0, 240.0), focal_px=float(K[0, 0]),
+                    principal_px=(float(K[0, 2]), float(K[1, 2])), k1=k1, k2=k2)
+    square = 0.025
+    poses = []
+    for row in extrinsics:                 # OpenCV's board origin is its first inner corner
+        R, _ = cv2.Rodrigues(row[:3])
+        poses.append((row[:3].copy(), row[3:] - R @ np.array([square, square, 0.0])))
+    boards = render_checkerboards(camera, tmp / "twin", poses=poses, seed=1)
+    fx, cy = camera.focal_px, camera.principal[1]
+    print(f"  a rendered twin of those views (their published poses, fx {fx:.2f}, cy {cy:.2f}, "
+          f"k1 {k1:.3f}, k2 {k2:.3f}): fx and cy error (px)")
+    for blur, quality in ((0.0, None), (0.8, 90), (1.6, 80)):
+        images, paths = [], []
+        for path in boards.paths:
+            images.append(_degrade(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE), blur, quality))
+            paths.append(tmp / "twin" / f"view_{path.name}")
+            cv2.imwrite(str(paths[-1]), images[-1])
+        ours, _ = calibrate.calibrate_camera(paths, pattern=(9, 6), square_m=square)
+        row = [f"ours {ours.matrix[0, 0] - fx:+.2f}, {ours.matrix[1, 2] - cy:+.2f}"]
+        for half in (5, 11):
+            corners = opencv_sample_corners(images, half)
+            _, Kh, *_ = cv2.calibrateCamera([obj] * len(corners), corners, (640, 480), None,
+                                            None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
+            row.append(f"half-size {half} px {Kh[0, 0] - fx:+.2f}, {Kh[1, 2] - cy:+.2f}")
+        print(f"    blur {blur} px, JPEG {quality or '-'}: " + "  ".join(row))
 
 
 def oblique() -> None:

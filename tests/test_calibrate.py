@@ -257,13 +257,47 @@ def test_real_checkerboard_photos(real_left, tmp_path, capsys):
 @pytest.mark.xfail(strict=True, reason="per-corner windows (a quarter of the nearest corner's "
                    "distance) give fx 533.0, fy 533.2 (-0.5 %) and cy 233.5 (2.1 px off) "
                    "against OpenCV's published 535.92 / 235.57, which its own recipe (fixed "
-                   "11-px half windows, RMS 0.41 px) reaches; the small windows' RMS is 0.19")
+                   "11-px half windows) reaches only with 15 corners its window moves 0.7-6.2 "
+                   "px off the corner (see the next test)")
 def test_real_checkerboard_photos_match_the_published_calibration(real_left):
     cam, _ = calibrate_camera(real_left, pattern=(9, 6), square_m=0.025)
     K = cam.matrix
     assert K[0, 0] == pytest.approx(PUBLISHED["fx"], rel=0.005)
     assert K[1, 1] == pytest.approx(PUBLISHED["fy"], rel=0.005)
     assert abs(K[0, 2] - PUBLISHED["cx"]) <= 2.0 and abs(K[1, 2] - PUBLISHED["cy"]) <= 2.0
+
+
+def opencv_sample_corners(images: list[np.ndarray], half: int) -> list[np.ndarray]:
+    """The corners as OpenCV's calibration sample refines them: ``findChessboardCorners``,
+    then one ``half``-size ``cornerSubPix`` window for every corner, 30 iterations or 0.1 px
+    (the recipe of ``left_intrinsics.yml``, with ``half`` 11)."""
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.1)
+    found = [cv2.findChessboardCorners(img, (9, 6), flags=cv2.CALIB_CB_ADAPTIVE_THRESH
+                                       | cv2.CALIB_CB_NORMALIZE_IMAGE)[1] for img in images]
+    return [cv2.cornerSubPix(img, c.reshape(-1, 1, 2).copy(), (half, half), (-1, -1), crit)
+            for img, c in zip(images, found)]
+
+
+def test_the_published_recipe_without_the_corners_its_window_moves_agrees(real_left):
+    """The published calibration's 23 px windows are wider than these boards' closest corner
+    spacing (21.8 px): they move a few corners off the corner, to where no narrower window
+    nor the sector-based finder puts them. Without the corners it moves by more than 0.5 px
+    from where a 15 px window puts them, OpenCV's own recipe agrees with this project's
+    calibration: fx, fy within 0.2 %, the principal point within 1 px."""
+    images = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in real_left]
+    wide, narrow = opencv_sample_corners(images, 11), opencv_sample_corners(images, 7)
+    moved = [np.linalg.norm((a - b).reshape(-1, 2), axis=1) > 0.5 for a, b in zip(wide, narrow)]
+    n_moved = sum(int(m.sum()) for m in moved)
+    assert 0 < n_moved <= 0.05 * 54 * len(images)     # a few corners, not the board
+    obj = np.zeros((54, 3), np.float32)
+    obj[:, :2] = np.mgrid[0:9, 0:6].T.reshape(-1, 2) * 0.025
+    _, recipe, *_ = cv2.calibrateCamera([obj[~m] for m in moved],
+                                        [c[~m] for c, m in zip(wide, moved)], (640, 480),
+                                        None, None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
+    ours = calibrate_camera(real_left, pattern=(9, 6), square_m=0.025)[0].matrix
+    assert ours[0, 0] == pytest.approx(recipe[0, 0], rel=0.002)
+    assert ours[1, 1] == pytest.approx(recipe[1, 1], rel=0.002)
+    assert np.abs(ours[:2, 2] - recipe[:2, 2]).max() <= 1.0
 
 
 def test_corner_windows_do_not_depend_on_the_corner_array_shape(real_left, monkeypatch):
