@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -250,10 +250,140 @@ def fit_covariance(sol) -> np.ndarray:
             * correlation_factor(sol.fun))
 
 
+@dataclass(frozen=True, eq=False)
+class LinkageFit:
+    """The linkage model fitted to one or more trials' knee angles (:func:`fit_linkage`).
+
+    The optimiser's parameters ``x``: the stiffness over the spec's, the spring torque at the
+    reference angle (the trials' mean charged angle) over the spec's, the damping per knee
+    (N m s/rad), then each trial's release shift (s) and start-angle shift (rad) from its
+    :class:`KneeData`'s."""
+
+    trials: tuple[KneeData, ...]
+    spec: RobotSpec
+    reference_rad: float          # the angle the fitted torque is taken at
+    x: np.ndarray
+    scale: np.ndarray             # the parameters' typical sizes (finite-difference steps)
+    solution: object = field(repr=False)      # scipy's OptimizeResult
+    covariance: np.ndarray | None = field(repr=False)
+    """The optimiser's parameters' covariance (:func:`fit_covariance`); ``None`` when the
+    Jacobian does not determine them."""
+
+    SHARED = 3
+    """Parameters every trial shares (stiffness, torque, damping); two more per trial."""
+
+    def linkage(self, x: np.ndarray | None = None) -> Linkage:
+        """The model's linkage at parameters ``x`` (default: the fitted ones)."""
+        x = self.x if x is None else x
+        spec = self.spec
+        return Linkage(**{**Linkage.from_spec(spec).__dict__,
+                          "stiffness_per_knee": x[0] * spec.stiffness_per_knee_Nm_per_rad,
+                          "natural_angle_rad": self.natural_angle(x),
+                          "damping_per_knee": max(x[2], 0.0)})
+
+    def natural_angle(self, x: np.ndarray | None = None) -> float:
+        """θ₀ = reference + torque ratio × (θ₀ − reference)_spec / stiffness ratio."""
+        x = self.x if x is None else x
+        return self.reference_rad + x[1] * (self.spec.natural_angle_rad - self.reference_rad) \
+            / x[0]
+
+    def release_s(self, i: int, x: np.ndarray | None = None) -> float:
+        x = self.x if x is None else x
+        return self.trials[i].release_s + x[self.SHARED + 2 * i]
+
+    def charged_rad(self, i: int, x: np.ndarray | None = None) -> float:
+        x = self.x if x is None else x
+        return self.trials[i].charged_rad + x[self.SHARED + 2 * i + 1]
+
+    def physical_covariance(self) -> np.ndarray | None:
+        """``(3 + n, 3 + n)``: stiffness per knee (N m/rad), natural angle (rad), damping
+        per knee (N m s/rad), then each trial's start angle (rad); ``None`` with no
+        covariance."""
+        if self.covariance is None:
+            return None
+        x, n = self.x, len(self.trials)
+        k0 = self.spec.stiffness_per_knee_Nm_per_rad
+        lever = self.spec.natural_angle_rad - self.reference_rad
+        G = np.zeros((self.SHARED + n, len(x)))
+        G[0, 0] = k0
+        G[1, 0], G[1, 1] = -x[1] * lever / x[0] ** 2, lever / x[0]
+        G[2, 2] = 1.0
+        for i in range(n):
+            G[self.SHARED + i, self.SHARED + 2 * i + 1] = 1.0
+        return G @ self.covariance @ G.T
+
+    def residuals(self, i: int, x: np.ndarray | None = None) -> np.ndarray:
+        """Trial ``i``'s residuals at ``x`` in units of its noise."""
+        x = self.x if x is None else x
+        return _trial_residuals(self.trials[i], self.linkage(x), self.charged_rad(i, x),
+                                self.release_s(i, x))
+
+
+def _trial_residuals(d: KneeData, lk: Linkage, charged_rad: float, release_s: float
+                     ) -> np.ndarray:
+    ang = d.model(lk, charged_rad, release_s)
+    return np.where(np.isfinite(ang), (d.theta - ang) / d.noise_rad, 1e3)
+
+
+def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
+                max_evaluations: int) -> LinkageFit:
+    """Fit one stiffness, natural angle and damping per knee to every trial's knee angle,
+    each trial with its own release and start angle (the single fit is the case of one
+    trial). ``max_evaluations`` bounds the optimiser's model evaluations (the Jacobian's
+    not counted). Raises :class:`FitError` if the optimiser fails."""
+    trials = tuple(trials)
+    n, shared = len(trials), LinkageFit.SHARED
+    k0 = spec.stiffness_per_knee_Nm_per_rad
+    ref = float(np.mean([d.charged_rad for d in trials]))
+    noise = [d.noise_rad for d in trials]
+    dt = min(1.0 / d.fps for d in trials)
+    # the start angle is fitted too, since the still frames' mean carries the markers'
+    # pose-dependent sub-pixel errors, which the weakly determined θ₀ would otherwise absorb
+    x0 = np.zeros(shared + 2 * n)
+    x0[:2] = 1.0
+    scale = np.r_[0.05, 0.01, 1e-3 * k0, np.ravel([(dt, s) for s in noise])]
+    lower = np.r_[0.2, 0.2, 0.0, np.ravel([(-6 * dt, -20 * s) for s in noise])]
+    upper = np.r_[5.0, 5.0, 0.05 * k0, np.ravel([(6 * dt, 20 * s) for s in noise])]
+    problem = LinkageFit(trials, spec, ref, x0, scale, None, None)
+    starts = np.r_[0, np.cumsum([len(d.t) for d in trials])]
+    last: list = [None, None]    # the latest evaluation, reused by the Jacobian
+
+    def residuals(x):
+        if last[0] is None or not np.array_equal(x, last[0]):
+            last[:] = [x.copy(), np.concatenate([problem.residuals(i, x) for i in range(n)])]
+        return last[1]
+
+    def jacobian(x):
+        # forward differences with steps of a fixed fraction of each parameter's scale (the
+        # parameters that start at zero would get vanishing relative steps), inward at a
+        # bound; the shared parameters move every trial, a trial's own only its frames
+        f0 = residuals(x)
+        h = np.where(x + JAC_STEP * scale <= upper, JAC_STEP * scale, -JAC_STEP * scale)
+        J = np.zeros((len(f0), len(x)))
+        for j in range(len(x)):
+            q = x.copy()
+            q[j] += h[j]
+            for i in (range(n) if j < shared else [(j - shared) // 2]):
+                rows = slice(starts[i], starts[i + 1])
+                J[rows, j] = (problem.residuals(i, q) - f0[rows]) / h[j]
+        return J
+
+    try:
+        sol = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), x_scale=scale,
+                            max_nfev=max_evaluations, ftol=1e-8, xtol=1e-8, gtol=1e-8)
+    except (ValueError, RuntimeError) as exc:
+        raise FitError(f"{name}: the model fit failed ({exc})") from None
+    try:
+        cov = fit_covariance(sol)
+    except np.linalg.LinAlgError:
+        cov = None
+    return LinkageFit(trials, spec, ref, sol.x, scale, sol, cov)
+
+
 def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: float = 0.0
         ) -> FitResult:
     """Fit stiffness, natural angle, damping, release instant and charged angle to the
-    measured knee angle.
+    measured knee angle (:func:`fit_linkage` on the one trial).
 
     ``floor_rad`` is the markers' systematic error in the knee angle: the still frames' level
     is known only to it relative to the moving frames' (a marker's pose-dependent error
@@ -267,102 +397,47 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
         If the measured phase is too short or the optimiser cannot reduce the residuals.
     """
     data = KneeData.of(kin, path=path)
-    tt, yy, noise = data.t, data.theta, data.noise_rad
-    dt = 1.0 / data.fps
-    base = Linkage.from_spec(spec)
-    k0, th0 = spec.stiffness_per_knee_Nm_per_rad, spec.natural_angle_rad
-    charged0 = kin.charged_angle_rad
-    # k/k0, torque at the charged angle / its spec value, c (N m s/rad), Δt_release (s),
-    # Δθ_charged (rad): the start angle is fitted too, since the static frames' mean carries
-    # the markers' pose-dependent sub-pixel errors, which the weakly determined θ₀ would
-    # otherwise absorb
-    x0 = np.array([1.0, 1.0, 0.0, 0.0, 0.0])
-    scale = np.array([0.05, 0.01, 1e-3 * k0, dt, noise])
-    lever = th0 - charged0
-
-    def natural(p):
-        return charged0 + p[1] * lever / p[0]
-
-    def linkage(p):
-        return Linkage(**{**base.__dict__, "stiffness_per_knee": p[0] * k0,
-                          "natural_angle_rad": natural(p), "damping_per_knee": max(p[2], 0.0)})
-
-    last: list = [None, None]    # the latest evaluation, reused by the Jacobian
-
-    def residuals(p):
-        if last[0] is not None and np.array_equal(p, last[0]):
-            return last[1]
-        lk = linkage(p)
-        ang = data.model(lk, charged0 + p[4], kin.release_time_s + p[3])
-        last[:] = [p.copy(), np.where(np.isfinite(ang), (yy - ang) / noise, 1e3)]
-        return last[1]
-
-    lower = np.array([0.2, 0.2, 0.0, -6 * dt, -20 * noise])
-    upper = np.array([5.0, 5.0, 0.05 * k0, 6 * dt, 20 * noise])
-
-    def jacobian(p):
-        f0 = residuals(p)
-        # forward differences with steps of a fixed fraction of each parameter's scale (the
-        # parameters that start at zero would get vanishing relative steps), inward at a bound
-        h = np.where(p + JAC_STEP * scale <= upper, JAC_STEP * scale, -JAC_STEP * scale)
-        J = np.empty((len(f0), len(p)))
-        for i in range(len(p)):
-            q = p.copy()
-            q[i] += h[i]
-            J[:, i] = (residuals(q) - f0) / h[i]
-        return J
-
-    try:
-        sol = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), x_scale=scale,
-                            max_nfev=25, ftol=1e-8, xtol=1e-8, gtol=1e-8)
-    except (ValueError, RuntimeError) as exc:
-        raise FitError(f"{path}: the model fit failed ({exc})") from None
+    got = fit_linkage([data], spec, name=path, max_evaluations=25)
+    sol, cov = got.solution, got.covariance
     J = sol.jac
-    try:
-        cov = fit_covariance(sol)
-        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    except np.linalg.LinAlgError:
-        sd = np.full(len(sol.x), np.nan)
+    sd = (np.sqrt(np.maximum(np.diag(cov), 0.0)) if cov is not None
+          else np.full(len(sol.x), np.nan))
     p = sol.x
-    still = (tt < kin.release_time_s + p[3]) * (floor_rad / noise)
+    still = (data.t < got.release_s(0)) * (floor_rad / data.noise_rad)
     try:
         step = np.linalg.solve(J.T @ J, J.T @ still)
         release_sd = math.hypot(sd[3], step[3])
     except np.linalg.LinAlgError:
         release_sd = math.nan
-    # the physical parameters from the optimiser's: k = p₀k₀, θ₀ = θc + p₁(θ₀ − θc)_spec / p₀,
-    # c = p₂, the start angle θc + p₄ (rows: their gradients)
-    to_physical = np.array([[k0, 0.0, 0.0, 0.0, 0.0],
-                            [-p[1] * lever / p[0] ** 2, lever / p[0], 0.0, 0.0, 0.0],
-                            [0.0, 0.0, 1.0, 0.0, 0.0],
-                            [0.0, 0.0, 0.0, 0.0, 1.0]])
-    physical_cov = to_physical @ cov @ to_physical.T if np.all(np.isfinite(sd)) else None
+    physical_cov = got.physical_covariance() if np.all(np.isfinite(sd)) else None
     natural_sd = (float(np.sqrt(max(physical_cov[1, 1], 0.0))) if physical_cov is not None
                   else math.nan)
-    fitted = linkage(p)
-    model = simulate(fitted, charged_angle_rad=charged0 + p[4])
-    rms = float(np.sqrt(np.mean(sol.fun**2))) * noise
+    fitted = got.linkage()
+    model = simulate(fitted, charged_angle_rad=got.charged_rad(0))
+    rms = float(np.sqrt(np.mean(sol.fun**2))) * data.noise_rad
 
     def takeoff_time(q) -> float:
         """The take-off of the model with parameters ``q`` (s from the clip's start)."""
-        res = simulate(linkage(q), charged_angle_rad=charged0 + q[4], rtol=MODEL_RTOL)
-        return kin.release_time_s + q[3] + res.takeoff.time_s if res.took_off else math.nan
+        res = simulate(got.linkage(q), charged_angle_rad=got.charged_rad(0, q),
+                       rtol=MODEL_RTOL)
+        return got.release_s(0, q) + res.takeoff.time_s if res.took_off else math.nan
 
     t_model, t_sd = math.nan, math.nan
     if model.took_off:
-        t_model = kin.release_time_s + p[3] + model.takeoff.time_s
+        t_model = got.release_s(0) + model.takeoff.time_s
         if np.all(np.isfinite(sd)):
             # the take-off's sd from the parameters' covariance (forward differences)
             at_p = takeoff_time(p)
-            steps = JAC_STEP * scale
+            steps = JAC_STEP * got.scale
             grad_t = np.array([(takeoff_time(p + np.eye(len(p))[i] * steps[i]) - at_p)
                                / steps[i] for i in range(len(p))])
             t_sd = float(np.sqrt(max(grad_t @ cov @ grad_t, 0.0)))
+    k0 = spec.stiffness_per_knee_Nm_per_rad
     return FitResult(
         stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=sd[0] * k0,
-        natural_angle_rad=natural(p), natural_angle_sd_rad=natural_sd,
+        natural_angle_rad=got.natural_angle(), natural_angle_sd_rad=natural_sd,
         damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=sd[2],
-        release_time_s=kin.release_time_s + p[3], release_sd_s=release_sd,
-        rms_residual_rad=rms, n_points=len(tt), model=model, success=bool(sol.success),
+        release_time_s=got.release_s(0), release_sd_s=release_sd,
+        rms_residual_rad=rms, n_points=len(data.t), model=model, success=bool(sol.success),
         message=str(sol.message), linkage=fitted, takeoff_time_s=t_model, takeoff_sd_s=t_sd,
-        charged_angle_rad=charged0 + p[4], covariance=physical_cov)
+        charged_angle_rad=got.charged_rad(0), covariance=physical_cov)

@@ -7,8 +7,9 @@ and damping per knee for the group, a release instant and a start angle per tria
 hardly tells the natural angle from the stiffness (they trade off: the torque at the charged
 angle is what the opening shows); strokes from different charged angles pin it down.
 
-The optimiser works, as the single fit does, on the stiffness and the spring torque at a
-reference angle (the trials' mean charged angle) rather than on the natural angle.
+The fit is the single fit's (:func:`~pipeline.fit.fit_linkage`) on every trial at once: the
+optimiser works on the stiffness and the spring torque at a reference angle (the trials' mean
+charged angle) rather than on the natural angle.
 """
 
 from __future__ import annotations
@@ -19,13 +20,11 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff,
                      Part, model_parts, nominal_state)
 from .errors import FitError
-from .fit import JAC_STEP, KneeData, fit_covariance
-from .model.linkage import Linkage
+from .fit import KneeData, LinkageFit, fit_linkage
 from .robot import RobotSpec
 
 __all__ = ["GroupFit", "GroupResult", "joint_fit", "group_budget", "fit_groups", "knee_data_from"]
@@ -64,68 +63,12 @@ def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group
     n = len(trials)
     if n < 2:
         raise FitError(f"{name}: a joint fit needs two trials or more, got {n}")
-    base = Linkage.from_spec(spec)
-    k0, th0 = spec.stiffness_per_knee_Nm_per_rad, spec.natural_angle_rad
-    ref = float(np.mean([d.charged_rad for d in trials]))
-    lever = th0 - ref
-    noise = [d.noise_rad for d in trials]
-    dt = min(1.0 / d.fps for d in trials)
-    shared = 3
-    x0 = np.zeros(shared + 2 * n)
-    x0[:2] = 1.0
-    scale = np.r_[0.05, 0.01, 1e-3 * k0, np.ravel([(dt, s) for s in noise])]
-    lower = np.r_[0.2, 0.2, 0.0, np.ravel([(-6 * dt, -20 * s) for s in noise])]
-    upper = np.r_[5.0, 5.0, 0.05 * k0, np.ravel([(6 * dt, 20 * s) for s in noise])]
-
-    def linkage(p):
-        return Linkage(**{**base.__dict__, "stiffness_per_knee": p[0] * k0,
-                          "natural_angle_rad": ref + p[1] * lever / p[0],
-                          "damping_per_knee": max(p[2], 0.0)})
-
-    def trial_residuals(p, i):
-        d = trials[i]
-        dt_i, dth_i = p[shared + 2 * i], p[shared + 2 * i + 1]
-        ang = d.model(linkage(p), d.charged_rad + dth_i, d.release_s + dt_i)
-        return np.where(np.isfinite(ang), (d.theta - ang) / d.noise_rad, 1e3)
-
-    def residuals(p):
-        return np.concatenate([trial_residuals(p, i) for i in range(n)])
-
-    sizes = [len(d.t) for d in trials]
-    starts = np.r_[0, np.cumsum(sizes)]
-
-    def jacobian(p):
-        # the shared parameters move every trial, a trial's own only its own frames
-        f0 = [trial_residuals(p, i) for i in range(n)]
-        h = np.where(p + JAC_STEP * scale <= upper, JAC_STEP * scale, -JAC_STEP * scale)
-        J = np.zeros((starts[-1], len(p)))
-        for j in range(len(p)):
-            q = p.copy()
-            q[j] += h[j]
-            rows = range(n) if j < shared else [(j - shared) // 2]
-            for i in rows:
-                J[starts[i]:starts[i + 1], j] = (trial_residuals(q, i) - f0[i]) / h[j]
-        return J
-
-    try:
-        sol = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), x_scale=scale,
-                            max_nfev=40, ftol=1e-8, xtol=1e-8, gtol=1e-8)
-    except (ValueError, RuntimeError) as exc:
-        raise FitError(f"{name}: the joint fit failed ({exc})") from None
-    p = sol.x
-    try:
-        cov = fit_covariance(sol)
-    except np.linalg.LinAlgError:
-        raise FitError(f"{name}: the joint fit does not determine its parameters") from None
-    # the physical parameters: k, θ₀ = ref + p₁ lever / p₀, c, and each trial's start angle
-    G = np.zeros((shared + n, len(p)))
-    G[0, 0] = k0
-    G[1, 0], G[1, 1] = -p[1] * lever / p[0] ** 2, lever / p[0]
-    G[2, 2] = 1.0
-    for i in range(n):
-        G[shared + i, shared + 2 * i + 1] = 1.0
-    phys = G @ cov @ G.T
-    natural = ref + p[1] * lever / p[0]
+    got = fit_linkage(trials, spec, name=name, max_evaluations=40)
+    if got.covariance is None:
+        raise FitError(f"{name}: the joint fit does not determine its parameters")
+    p, shared = got.x, LinkageFit.SHARED
+    phys = got.physical_covariance()
+    natural = got.natural_angle()
     if jackknife and n >= 3:
         # leave each trial out in turn: the shared parameters' spread (jackknife variance)
         left = [joint_fit([d for j, d in enumerate(trials) if j != i], spec, name=name,
@@ -138,16 +81,15 @@ def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group
         phys = phys * np.outer(grow, grow)       # the correlations kept
     sd = np.sqrt(np.maximum(np.diag(phys), 0.0))
     rms = math.sqrt(float(np.mean(np.concatenate(
-        [(trial_residuals(p, i) * trials[i].noise_rad) ** 2 for i in range(n)]))))
+        [(got.residuals(i) * trials[i].noise_rad) ** 2 for i in range(n)]))))
     return GroupFit(
-        stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=float(sd[0]),
-        natural_angle_rad=natural, natural_angle_sd_rad=float(sd[1]),
+        stiffness_per_knee_Nm_per_rad=p[0] * spec.stiffness_per_knee_Nm_per_rad,
+        stiffness_sd=float(sd[0]), natural_angle_rad=natural, natural_angle_sd_rad=float(sd[1]),
         damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=float(sd[2]),
-        release_s=tuple(d.release_s + p[shared + 2 * i] for i, d in enumerate(trials)),
-        charged_angle_rad=tuple(d.charged_rad + p[shared + 2 * i + 1]
-                                for i, d in enumerate(trials)),
-        rms_residual_rad=rms, n_points=int(starts[-1]), success=bool(sol.success),
-        covariance=phys)
+        release_s=tuple(got.release_s(i) for i in range(n)),
+        charged_angle_rad=tuple(got.charged_rad(i) for i in range(n)),
+        rms_residual_rad=rms, n_points=int(sum(len(d.t) for d in trials)),
+        success=bool(got.solution.success), covariance=phys)
 
 
 def group_budget(spec: RobotSpec, group: GroupFit,
