@@ -24,7 +24,8 @@ class Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line with where to find help (exit 2)."""
 
     def error(self, message: str) -> NoReturn:
-        print(f"analyse: error: {self.prog}: {one_line(message)} (see {self.prog} --help)",
+        verb = "" if self.prog == "analyse" else f"{self.prog}: "
+        print(f"analyse: error: {verb}{one_line(message)} (see {self.prog} --help)",
               file=sys.stderr)
         sys.exit(2)
 
