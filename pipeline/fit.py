@@ -25,7 +25,7 @@ The nominal model is the spec as given, started from the measured charged angle.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -39,7 +39,8 @@ from .model.flight import fly
 from .model.linkage import Linkage, LinkageResult, simulate
 from .robot import RobotSpec
 
-__all__ = ["FitResult", "fit", "nominal"]
+__all__ = ["FitResult", "KneeData", "LinkageFit", "SpringEstimate", "fit", "fit_linkage",
+           "nominal"]
 
 FLIGHT_FIT_S = 0.020
 """The fit runs at most this long past the take-off (and stops where the knees first meet)."""
@@ -53,8 +54,8 @@ JAC_STEP = 0.01
 
 
 @dataclass(frozen=True, eq=False)
-class FitResult:
-    """Fitted spring parameters, release instant and the fitted model's take-off."""
+class SpringEstimate:
+    """A fitted spring and friction per knee with their sds (of one trial or a group)."""
 
     stiffness_per_knee_Nm_per_rad: float
     stiffness_sd: float
@@ -62,6 +63,12 @@ class FitResult:
     natural_angle_sd_rad: float
     damping_per_knee_Nms_per_rad: float
     damping_sd: float
+
+
+@dataclass(frozen=True, eq=False)
+class FitResult(SpringEstimate):
+    """Fitted spring parameters, release instant and the fitted model's take-off."""
+
     release_time_s: float
     release_sd_s: float
     rms_residual_rad: float
@@ -344,7 +351,7 @@ def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
     scale = np.r_[0.05, 0.01, 1e-3 * k0, np.ravel([(dt, s) for s in noise])]
     lower = np.r_[0.2, 0.2, 0.0, np.ravel([(-6 * dt, -20 * s) for s in noise])]
     upper = np.r_[5.0, 5.0, 0.05 * k0, np.ravel([(6 * dt, 20 * s) for s in noise])]
-    problem = LinkageFit(trials, spec, ref, x0, scale, None, None)
+    problem = LinkageFit(trials, spec, ref, x0, scale, solution=None, covariance=None)
     starts = np.r_[0, np.cumsum([len(d.t) for d in trials])]
     last: list = [None, None]    # the latest evaluation, reused by the Jacobian
 
@@ -377,7 +384,7 @@ def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
         cov = fit_covariance(sol)
     except np.linalg.LinAlgError:
         cov = None
-    return LinkageFit(trials, spec, ref, sol.x, scale, sol, cov)
+    return replace(problem, x=sol.x, solution=sol, covariance=cov)
 
 
 def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: float = 0.0

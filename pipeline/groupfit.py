@@ -24,22 +24,16 @@ import numpy as np
 from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff,
                      Part, model_parts, nominal_state)
 from .errors import FitError
-from .fit import KneeData, LinkageFit, fit_linkage
+from .fit import KneeData, LinkageFit, SpringEstimate, fit_linkage
 from .robot import RobotSpec
 
 __all__ = ["GroupFit", "GroupResult", "joint_fit", "group_budget", "fit_groups", "knee_data_from"]
 
 
 @dataclass(frozen=True, eq=False)
-class GroupFit:
+class GroupFit(SpringEstimate):
     """The group's spring and damping, and each trial's release and start angle."""
 
-    stiffness_per_knee_Nm_per_rad: float
-    stiffness_sd: float
-    natural_angle_rad: float
-    natural_angle_sd_rad: float
-    damping_per_knee_Nms_per_rad: float
-    damping_sd: float
     release_s: tuple[float, ...]
     charged_angle_rad: tuple[float, ...]
     rms_residual_rad: float
