@@ -58,7 +58,7 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' footage
 from conftest import blurred_footage, measure_source, stiff_damped_footage  # noqa: E402
 from test_footage import FOOTAGE, LIMITS, analyse  # noqa: E402
-from test_calibrate import opencv_sample_corners  # noqa: E402
+from test_calibrate import opencv_sample_corners, recipe_without_moved_corners  # noqa: E402
 from test_render import centroid_errors  # noqa: E402
 
 from _record import record
@@ -250,8 +250,8 @@ def corner_windows() -> None:
 
     tmp = Path(tempfile.mkdtemp())
     boards = render_checkerboards(default_camera(640, 480, k1=-0.2), tmp, n_images=12, seed=3)
-    fractions = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45)
     default = calibrate.CORNER_WINDOW
+    fractions = tuple(sorted({0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, default}))
     print("\ncorner windows (half-size / nearest corner's distance): corner RMS error (px) on "
           "rendered boards")
     for blur, quality in ((0.0, None), (0.8, 90), (1.5, 80), (2.5, 75)):
@@ -277,13 +277,14 @@ def corner_windows() -> None:
         for f in fractions:
             calibrate.CORNER_WINDOW = f
             cam, _ = calibrate.calibrate_camera(real, pattern=(9, 6), square_m=0.025)
+            if f == default:
+                lens = cam
             K = cam.matrix
             print(f"    {f}: RMS {cam.rms_reprojection_px:.3f} px, fx {K[0, 0]:.2f}, fy "
                   f"{K[1, 1]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
         # another corner finder on the same photos: OpenCV's sector-based one, sub-pixel by
         # itself (no window), with the same lens model
-        obj = np.zeros((54, 3), np.float32)
-        obj[:, :2] = np.mgrid[0:9, 0:6].T.reshape(-1, 2) * 0.025
+        obj = calibrate.board_points("checkerboard", (9, 6), 0.025)
         found = [cv2.findChessboardCornersSB(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), (9, 6),
                                              flags=cv2.CALIB_CB_NORMALIZE_IMAGE
                                              | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
@@ -303,28 +304,21 @@ def corner_windows() -> None:
                       for c in first)
         print(f"    one fixed window for every corner, as OpenCV's calibration sample (the "
               f"closest corners are {closest:.1f} px apart):")
-        by_half = {}
         for half in (5, 7, 9, 11):
-            by_half[half] = corners = opencv_sample_corners(images, half)
+            corners = opencv_sample_corners(images, half)
             rms, K, *_ = cv2.calibrateCamera([obj] * len(corners), corners, (640, 480), None,
                                              None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
             print(f"      half-size {half} px ({2 * half + 1} px wide): RMS {rms:.3f} px, fx "
                   f"{K[0, 0]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
         # the corners the widest window moves off where the 15 px window puts them
-        moved = [np.linalg.norm((a - b).reshape(-1, 2), axis=1) > 0.5
-                 for a, b in zip(by_half[11], by_half[7])]
-        rms, K, *_ = cv2.calibrateCamera([obj[~m] for m in moved],
-                                         [c[~m] for c, m in zip(by_half[11], moved)],
-                                         (640, 480), None, None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
-        shifts = np.concatenate([np.linalg.norm((a - b).reshape(-1, 2), axis=1)[m]
-                                 for a, b, m in zip(by_half[11], by_half[7], moved)])
+        moved, shifts, rms, K = recipe_without_moved_corners(images)
         views = ", ".join(p.stem for p, m in zip(real, moved) if m.any())
         print(f"      half-size 11 px without the {int(shifts.size)} corners it moves "
               f"{shifts.min():.1f}–{shifts.max():.1f} px from the 15 px window's ({views}): RMS "
               f"{rms:.3f} px, fx {K[0, 0]:.2f}, cx {K[0, 2]:.2f}, cy {K[1, 2]:.2f}")
-        calibrate.CORNER_WINDOW = default
-        _real_twin(real, tmp, obj)
     calibrate.CORNER_WINDOW = default
+    if real:
+        _real_twin(real, lens, tmp)
 
 
 def _degrade(img: np.ndarray, blur_px: float, jpeg_quality: int | None) -> np.ndarray:
@@ -337,12 +331,13 @@ def _degrade(img: np.ndarray, blur_px: float, jpeg_quality: int | None) -> np.nd
     return img
 
 
-def _real_twin(real: list[Path], tmp: Path, obj: np.ndarray) -> None:
+def _real_twin(real: list[Path], lens, tmp: Path) -> None:
     """OpenCV's 13 real views rendered: the boards in the published calibration's poses,
     through a lens with its focal length and principal point and the radial distortion (k1,
     k2) that this project's calibration finds in the photos, blurred and JPEG-compressed;
     the focal length and principal point recovered by this project's windows and by OpenCV's
-    sample's fixed windows, against the rendered truth."""
+    sample's fixed windows, against the rendered truth. ``lens`` is this project's calibration
+    of the photos."""
     from pipeline import calibrate
     from pipeline.camera import Camera
 
@@ -351,11 +346,11 @@ def _real_twin(real: list[Path], tmp: Path, obj: np.ndarray) -> None:
     K = published.getNode("camera_matrix").mat()
     extrinsics = published.getNode("extrinsic_parameters").mat()
     published.release()
-    lens, _ = calibrate.calibrate_camera(real, pattern=(9, 6), square_m=0.025)
     k1, k2 = (float(v) for v in np.ravel(lens.distortion)[:2])
     camera = Camera(640, 480, 1000.0, (320.0, 240.0), focal_px=float(K[0, 0]),
                     principal_px=(float(K[0, 2]), float(K[1, 2])), k1=k1, k2=k2)
     square = 0.025
+    obj = calibrate.board_points("checkerboard", (9, 6), square)
     poses = []
     for row in extrinsics:                 # OpenCV's board origin is its first inner corner
         R, _ = cv2.Rodrigues(row[:3])

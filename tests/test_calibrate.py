@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.calibrate import (CameraCalibration, calibrate_camera, calibrate_plane,
-                                load_camera, static_frame_count)
+from pipeline.calibrate import (CameraCalibration, board_points, calibrate_camera,
+                                calibrate_plane, load_camera, static_frame_count)
 from pipeline.cli import main
 from pipeline.errors import CalibrationError
 from pipeline.render import FrameRenderer, RenderedClip, Sensor, default_camera, trial_motion
@@ -278,6 +278,21 @@ def opencv_sample_corners(images: list[np.ndarray], half: int) -> list[np.ndarra
             for img, c in zip(images, found)]
 
 
+def recipe_without_moved_corners(images: list[np.ndarray]):
+    """The published recipe (23 px windows) without the corners its window moves by more than
+    0.5 px from where a 15 px window puts them: the per-view masks of those corners, each
+    moved corner's shift (px) and ``cv2.calibrateCamera``'s RMS and camera matrix without
+    them."""
+    wide, narrow = opencv_sample_corners(images, 11), opencv_sample_corners(images, 7)
+    shift = [np.linalg.norm((a - b).reshape(-1, 2), axis=1) for a, b in zip(wide, narrow)]
+    moved = [d > 0.5 for d in shift]
+    obj = board_points("checkerboard", (9, 6), 0.025)
+    rms, K, *_ = cv2.calibrateCamera([obj[~m] for m in moved],
+                                     [c[~m] for c, m in zip(wide, moved)], (640, 480),
+                                     None, None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
+    return moved, np.concatenate([d[m] for d, m in zip(shift, moved)]), rms, K
+
+
 def test_the_published_recipe_without_the_corners_its_window_moves_agrees(real_left):
     """The published calibration's 23 px windows are wider than these boards' closest corner
     spacing (21.8 px): they move a few corners off the corner, to where no narrower window
@@ -285,15 +300,9 @@ def test_the_published_recipe_without_the_corners_its_window_moves_agrees(real_l
     from where a 15 px window puts them, OpenCV's own recipe agrees with this project's
     calibration: fx, fy within 0.2 %, the principal point within 1 px."""
     images = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in real_left]
-    wide, narrow = opencv_sample_corners(images, 11), opencv_sample_corners(images, 7)
-    moved = [np.linalg.norm((a - b).reshape(-1, 2), axis=1) > 0.5 for a, b in zip(wide, narrow)]
+    moved, _, _, recipe = recipe_without_moved_corners(images)
     n_moved = sum(int(m.sum()) for m in moved)
     assert 0 < n_moved <= 0.05 * 54 * len(images)     # a few corners, not the board
-    obj = np.zeros((54, 3), np.float32)
-    obj[:, :2] = np.mgrid[0:9, 0:6].T.reshape(-1, 2) * 0.025
-    _, recipe, *_ = cv2.calibrateCamera([obj[~m] for m in moved],
-                                        [c[~m] for c, m in zip(wide, moved)], (640, 480),
-                                        None, None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
     ours = calibrate_camera(real_left, pattern=(9, 6), square_m=0.025)[0].matrix
     assert ours[0, 0] == pytest.approx(recipe[0, 0], rel=0.002)
     assert ours[1, 1] == pytest.approx(recipe[1, 1], rel=0.002)
