@@ -28,7 +28,7 @@ from .render import Scene, Sensor, render_trial
 from .robot import RobotSpec, load_robot
 
 __all__ = ["SceneCase", "scene_matrix", "KINDS", "CaseErrors", "TakeoffErrors", "evaluate",
-           "ObliqueTrial", "oblique_trial"]
+           "TARGETS", "ObliqueTrial", "oblique_trial"]
 
 KINDS = (
     "backed markers",
@@ -199,6 +199,13 @@ def _framing(scale: float, charged_deg: float, diameter: float, leave: bool,
 FLIGHT_FRAMES_JUDGED = 30
 """Marker errors in motion: the acceleration phase and this many frames of flight."""
 
+TARGETS = {"still_px": 0.05, "moving_px": 0.15, "release_frames": 0.15,
+           "takeoff_frames": 0.15, "angle_deg": 0.6, "velocity_percent": 0.5,
+           "efficiency": 0.005}
+"""The accuracy every scene of the matrix is held to (largest |measured − true|): marker
+centres RMS on still frames and in motion, release and take-off time, take-off knee angle,
+CoM take-off velocity and efficiency."""
+
 
 @dataclass(frozen=True)
 class TakeoffErrors:
@@ -236,6 +243,39 @@ class CaseErrors:
     said_no_takeoff: bool
     error: str | None = None
     scale_change: float = math.nan
+
+    def shortfalls(self, part: str) -> list[str]:
+        """What falls short of :data:`TARGETS` in ``part``, ``"markers"`` (centres and
+        identity) or ``"events"`` (release, take-off and its values, or "no take-off" said
+        where the robot never leaves the ground), each as a phrase; empty when all hold."""
+        if self.error is not None:
+            return [f"refused: {self.error}"]
+        out: list[str] = []
+        if part == "markers":
+            checks = [("still_px", self.still_rms_px, " px RMS still"),
+                      ("moving_px", self.moving_rms_px, " px RMS moving")]
+            if self.swapped:
+                out.append(f"{self.swapped} frames swapped")
+        elif part == "events":
+            checks = [("release_frames", self.release_frames, " frame release")]
+            to = self.takeoff
+            if not self.case.takes_off:
+                if not self.said_no_takeoff or to is not None:
+                    out.append("no take-off not said")
+            elif to is None:
+                out.append("no take-off measured")
+            else:
+                checks += [("takeoff_frames", to.frame, " frame take-off"),
+                           ("angle_deg", to.angle_deg, "° knee angle"),
+                           ("velocity_percent", to.velocity_percent, " % velocity"),
+                           ("efficiency", to.efficiency, " efficiency")]
+        else:
+            raise ValueError(f"part: {part!r} is neither 'markers' nor 'events'")
+        for key, value, unit in checks:
+            if not abs(value) <= TARGETS[key]:           # NaN falls short too
+                sign = "" if key.endswith("_px") else "+"
+                out.append(f"{value:{sign}.3g}{unit} (target {TARGETS[key]:g})")
+        return out
 
 
 def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:

@@ -1,14 +1,16 @@
 """The scene matrix: 24 seeded trials with the variety real footage has, each rendered with
 exact truth and analysed as ``analyse`` does, against the targets of the accuracy contract.
 
-Targets on every scene: marker centres RMS ≤ 0.05 px on still frames and ≤ 0.15 px in motion
-(the acceleration phase and 30 frames of flight), no identity swap; release and take-off
-within 0.15 frame, the take-off knee angle within 0.6°, the CoM take-off velocity within
-0.5 %, the efficiency within 0.005; over the matrix, the truth within ±2 reported sd in at
-least 90 % of the scenes for each take-off value. A scene that falls short is listed below as
+Targets on every scene (``pipeline.scenes.TARGETS``): marker centres RMS ≤ 0.05 px on still
+frames and ≤ 0.15 px in motion (the acceleration phase and 30 frames of flight), no identity
+swap; release and take-off within 0.15 frame, the take-off knee angle within 0.6°, the CoM
+take-off velocity within 0.5 %, the efficiency within 0.005; "no take-off" said where the
+robot never leaves the ground; over the matrix, the truth within ±2 reported sd in at least
+90 % of the scenes for each take-off value. A scene that falls short is listed below as
 an expected failure with what it measures (strict: when it passes, the test says so).
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -16,9 +18,9 @@ import pandas as pd
 import pytest
 
 from pipeline.render import Scene
-from pipeline.scenes import KINDS, evaluate, scene_matrix
+from pipeline.scenes import KINDS, TARGETS, CaseErrors, TakeoffErrors, evaluate, scene_matrix
 
-pytestmark = pytest.mark.slow      # every scene rendered and analysed end to end
+SLOW = pytest.mark.slow      # every scene rendered and analysed end to end
 
 SEED = 0
 CASES = scene_matrix(24, seed=SEED)
@@ -34,7 +36,7 @@ SHORT = {
 
 def expect(name, what):
     reason = SHORT.get((name, what))
-    marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+    marks = [SLOW] + ([pytest.mark.xfail(strict=True, reason=reason)] if reason else [])
     return pytest.param(name, marks=marks, id=f"{name}-{BY_NAME[name].kind}")
 
 
@@ -55,6 +57,7 @@ def measured(folder):
     return get
 
 
+@SLOW
 def test_the_matrix_draws_the_scenes_real_footage_has(measured, folder):
     assert len(CASES) >= 24 and {c.kind for c in CASES} == set(KINDS)
     scenes = [c.scene for c in CASES]
@@ -93,28 +96,15 @@ def test_the_matrix_draws_the_scenes_real_footage_has(measured, folder):
 
 @pytest.mark.parametrize("name", [expect(c.name, "markers") for c in CASES])
 def test_marker_centres_hold_on_every_scene(measured, name):
-    e = measured(name)
-    assert e.error is None, e.error
-    assert e.still_rms_px <= 0.05
-    assert e.moving_rms_px <= 0.15
-    assert e.swapped == 0
+    assert measured(name).shortfalls("markers") == []
 
 
 @pytest.mark.parametrize("name", [expect(c.name, "events") for c in CASES])
 def test_events_hold_on_every_scene(measured, name):
-    e = measured(name)
-    assert e.error is None, e.error
-    assert abs(e.release_frames) <= 0.15
-    if not e.case.takes_off:
-        assert e.said_no_takeoff and e.takeoff is None
-        return
-    to = e.takeoff
-    assert abs(to.frame) <= 0.15
-    assert abs(to.angle_deg) <= 0.6
-    assert abs(to.velocity_percent) <= 0.5
-    assert abs(to.efficiency) <= 0.005
+    assert measured(name).shortfalls("events") == []
 
 
+@SLOW
 def test_uncertainties_are_honest(measured):
     """The truth within ±2 reported sd in at least 90 % of the scenes that take off, for each
     of take-off time, knee angle, CoM velocity and efficiency."""
@@ -125,3 +115,43 @@ def test_uncertainties_are_honest(measured):
                       ("efficiency", "efficiency_sd")):
         inside = [abs(getattr(to, value)) <= 2 * getattr(to, sd) for to in takeoffs]
         assert sum(inside) >= math.ceil(0.9 * len(inside)), value
+
+
+def test_shortfalls_name_every_target_missed_and_only_those():
+    """Each target checked on its own side of the limit: just inside passes, just outside
+    (or NaN, or a refusal) is named."""
+    jumping = next(c for c in CASES if c.takes_off)
+    grounded = next(c for c in CASES if not c.takes_off)
+    inside = {k: 0.99 * v for k, v in TARGETS.items()}
+
+    def errors(case, over=(), nan=(), takeoff=True, said=False, error=None):
+        v = {k: (1.01 * TARGETS[k] if k in over else math.nan if k in nan else inside[k])
+             for k in TARGETS}
+        to = TakeoffErrors(v["takeoff_frames"], 0.1, -v["angle_deg"], 0.1,
+                           v["velocity_percent"], 0.1, -v["efficiency"], 0.001)
+        return CaseErrors(case, v["still_px"], v["moving_px"], 1.0, 0, -v["release_frames"],
+                          0.1, to if takeoff else None, said, error)
+
+    assert errors(jumping).shortfalls("markers") == []
+    assert errors(jumping).shortfalls("events") == []
+    for key in TARGETS:
+        part = "markers" if key.endswith("_px") else "events"
+        for case in (errors(jumping, over=[key]), errors(jumping, nan=[key])):
+            missed = case.shortfalls(part)
+            assert len(missed) == 1 and f"(target {TARGETS[key]:g})" in missed[0], (key, missed)
+            other = "events" if part == "markers" else "markers"
+            assert case.shortfalls(other) == []
+    assert dataclasses.replace(errors(jumping), swapped=3).shortfalls("markers") == [
+        "3 frames swapped"]
+    assert errors(jumping, takeoff=False).shortfalls("events") == ["no take-off measured"]
+    assert errors(grounded, takeoff=False, said=True).shortfalls("events") == []
+    # a robot that never leaves the ground: its release counts, the take-off values do not
+    assert errors(grounded, takeoff=False, said=True, over=["angle_deg"]).shortfalls(
+        "events") == []
+    assert errors(grounded, takeoff=False, said=True,
+                  over=["release_frames"]).shortfalls("events") != []
+    assert errors(grounded, takeoff=False).shortfalls("events") == ["no take-off not said"]
+    assert errors(jumping, error="video x: no robot").shortfalls("markers") == [
+        "refused: video x: no robot"]
+    with pytest.raises(ValueError):
+        errors(jumping).shortfalls("everything")
