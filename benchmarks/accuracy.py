@@ -1,14 +1,15 @@
 """Accuracy figures of the README, each stage scored against rendered truth.
 
-    python benchmarks/accuracy.py [--only SECTION ...] [--matrix-seed S] [--seeds N]
+    python benchmarks/accuracy.py [--only SECTION ...] [--matrix-seed S ...] [--seeds N]
                                   [--realisations M]
 
 0. ``matrix``: the scene matrix of ``tests/test_scenes.py`` (24 seeded trials cycling through
-   ``pipeline.scenes.KINDS``; ``--matrix-seed`` draws another), each analysed as ``analyse``
-   does: per scene kind the worst and the RMS errors of the markers (still, and in the
-   acceleration phase and the first 30 flight frames), release, take-off frame, knee angle,
-   CoM velocity and efficiency, how often the truth lies within ±2 reported sd, and the links'
-   largest length change from the standing robot.
+   ``pipeline.scenes.KINDS``; ``--matrix-seed`` draws others, one table each), each analysed
+   as ``analyse`` does: per scene kind the worst and the RMS errors of the markers (still, and
+   in the acceleration phase and the first 30 flight frames), release, take-off frame, knee
+   angle, CoM velocity and efficiency, how often the truth lies within ±2 reported sd, the
+   links' largest length change from the standing robot, and every scene that falls short of
+   a target (``pipeline.scenes.TARGETS``) with its reported sd.
    ``external``: the clips of ``../shared/footage/`` (another renderer, its own truth) through
    the command line as ``tests/test_footage.py`` runs them.
 1. ``samples``: each sample video analysed as ``analyse`` does (its spec, ``--fps 1000``, the
@@ -84,7 +85,14 @@ def _evaluate(args):
     return evaluate(case, folder)
 
 
-def matrix(seed: int) -> None:
+def matrix(seeds: list[int]) -> None:
+    for k, seed in enumerate(seeds):
+        if k:
+            print()
+        matrix_seed(seed)
+
+
+def matrix_seed(seed: int) -> None:
     cases = scene_matrix(24, seed=seed)
     with tempfile.TemporaryDirectory() as folder, ProcessPoolExecutor(2) as pool:
         results = list(pool.map(_evaluate, [(c, folder) for c in cases]))
@@ -117,17 +125,29 @@ def matrix(seed: int) -> None:
             line += "".join(f"  refused: {e.error}" for e in refused)
             line += f"  said no take-off: {all(to)}" if to else ""
         print(line)
-    takeoffs = [e.takeoff for e in results if e.case.takes_off and e.takeoff]
+    jumped = [e for e in results if e.case.takes_off and e.takeoff]
     inside = []
     for value, sd in (("frame", "frame_sd"), ("angle_deg", "angle_sd_deg"),
                       ("velocity_percent", "velocity_sd_percent"),
                       ("efficiency", "efficiency_sd")):
-        n = sum(abs(getattr(t, value)) <= 2 * getattr(t, sd) for t in takeoffs)
-        inside.append(f"{value.split('_')[0]} {n}/{len(takeoffs)}")
+        outside = [e.case.name for e in jumped
+                   if not abs(getattr(e.takeoff, value)) <= 2 * getattr(e.takeoff, sd)]
+        inside.append(f"{value.split('_')[0]} {len(jumped) - len(outside)}/{len(jumped)}"
+                      + (f" (not {' '.join(outside)})" if outside else ""))
     print("truth within ±2 reported sd: " + ", ".join(inside))
     changes = np.array([e.scale_change for e in results if not e.error], float)
     print(f"links' largest length change from the standing robot (square-on: the warning of "
           f"an askew camera above 0.3 %): {100 * np.nanmax(np.abs(changes)):.3f} %")
+    short = [(e, e.shortfalls("markers") + e.shortfalls("events")) for e in results]
+    short = [(e, missed) for e, missed in short if missed]
+    print(f"scenes short of a target: {len(short)} of {len(results)}")
+    for e, missed in short:
+        sds = f"release sd {e.release_sd_frames:.2f} frame"
+        if e.takeoff is not None:
+            sds += f", angle sd {e.takeoff.angle_sd_deg:.2f}°"
+        print(f"  {e.case.name} {e.case.kind} ({e.case.codec}, {e.case.camera.scale_px_per_m:.0f}"
+              f" px/m, {e.case.scene.marker_diameter_px:.0f} px markers): "
+              + "; ".join(missed) + f" [{sds}]")
 
 
 def external() -> None:
@@ -494,7 +514,8 @@ def main() -> None:
                 "kinematics": None, "fit": None}
     ap.add_argument("--only", nargs="+", choices=sections, default=list(sections),
                     metavar="SECTION", help="the sections to run: " + ", ".join(sections))
-    ap.add_argument("--matrix-seed", type=int, default=0, help="the scene matrix's seed")
+    ap.add_argument("--matrix-seed", type=int, nargs="+", default=[0], metavar="S",
+                    help="the scene matrix's seeds (one table each)")
     ap.add_argument("--seeds", type=int, default=8, help="noise realisations for the fit")
     ap.add_argument("--realisations", type=int, default=20,
                     help="noise realisations for the kinematics")
