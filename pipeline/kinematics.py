@@ -718,7 +718,10 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
     n, dt = len(t), t[1] - t[0]
     t_to, sd_to = ev.takeoff.time_s, ev.takeoff.sd_s
     a_, s_th = knee
-    x, P = s_th.at(t_to, t0=a_ * dt)
+    # from the nearer frame: θ and θ̇ are continuous at the take-off and the smoother lets θ̈
+    # jump there, so either side's state holds up to the instant, and the shorter
+    # extrapolation carries less of the rate's error
+    x, P = s_th.at(t_to, t0=a_ * dt, side=0)
     th_to = float(x[0])
     # the markers' systematic error does not average out over the frames the smoother uses
     th_sd = math.sqrt(max(P[0, 0], 0.0) + (x[1] * sd_to) ** 2 + floors.angle_rad ** 2)

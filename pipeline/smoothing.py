@@ -55,9 +55,13 @@ class Smoothed:
            ) -> tuple[np.ndarray, np.ndarray]:
         """State and its covariance at time ``t`` (sub-frame), extrapolated from a frame.
 
-        ``side=-1`` uses the frame at or before ``t``, ``+1`` the one after.
+        ``side=-1`` uses the frame at or before ``t``, ``+1`` the one after, ``0`` the nearer
+        of the two (the shorter extrapolation, where an event between them lets the
+        acceleration jump at ``t`` and either side's state holds up to it).
         """
         pos = (t - t0) / self.dt
+        if side == 0:
+            side = -1 if pos - math.floor(pos) < 0.5 else +1
         k = int(math.floor(pos)) if side < 0 else int(math.ceil(pos))
         k = min(max(k, 0), len(self.x) - 1)
         F = transition((pos - k) * self.dt)

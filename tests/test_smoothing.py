@@ -57,6 +57,31 @@ def test_an_event_lets_the_acceleration_jump():
     assert err(event) < 0.3 * err(plain)
 
 
+def test_an_instant_between_frames_is_best_read_from_the_nearer_frame():
+    """The acceleration jumps at a sub-frame instant (a take-off; value and rate continuous):
+    the state carried from the nearer frame is closer to the truth there than the one carried
+    from the frame before (over 200 noise realisations), and is that one's state when the
+    frame before is the nearer."""
+    rng = np.random.default_rng(3)
+    t = np.arange(160) * DT
+    a1, a2, r = 400.0, -100.0, (2e-5) ** 2
+    errors = {-1: [], 0: []}
+    for _ in range(200):
+        t_j = (80 + rng.uniform(0.6, 0.95)) * DT
+        y = np.where(t < t_j, 0.5 * a1 * t**2,
+                     0.5 * a1 * t_j**2 + a1 * t_j * (t - t_j) + 0.5 * a2 * (t - t_j) ** 2)
+        z = y + rng.normal(0, math.sqrt(r), len(t))
+        s = smooth(z, dt=DT, r=r, q=1e7, events=[81], event_scale=1000.0)
+        y_j = 0.5 * a1 * t_j**2
+        for side in errors:
+            errors[side].append(s.at(t_j, side=side)[0][0] - y_j)
+    rms = {side: float(np.sqrt(np.mean(np.square(e)))) for side, e in errors.items()}
+    assert rms[0] < 0.8 * rms[-1], rms
+    early = 80.3 * DT
+    assert np.array_equal(s.at(early, side=0)[0], s.at(early, side=-1)[0])
+    assert np.array_equal(s.at(80.7 * DT, side=0)[0], s.at(80.7 * DT, side=+1)[0])
+
+
 def test_quiet_stretch_keeps_the_acceleration_constant():
     rng = np.random.default_rng(2)
     t = np.arange(120) * DT
