@@ -127,12 +127,9 @@ def matrix_seed(seed: int) -> None:
         print(line)
     jumped = [e for e in results if e.case.takes_off and e.takeoff]
     inside = []
-    for value, sd in (("frame", "frame_sd"), ("angle_deg", "angle_sd_deg"),
-                      ("velocity_percent", "velocity_sd_percent"),
-                      ("efficiency", "efficiency_sd")):
-        outside = [e.case.name for e in jumped
-                   if not abs(getattr(e.takeoff, value)) <= 2 * getattr(e.takeoff, sd)]
-        inside.append(f"{value.split('_')[0]} {len(jumped) - len(outside)}/{len(jumped)}"
+    for value in ("frame", "angle", "velocity", "efficiency"):
+        outside = [e.case.name for e in jumped if not e.takeoff.within_two_sd()[value]]
+        inside.append(f"{value} {len(jumped) - len(outside)}/{len(jumped)}"
                       + (f" (not {' '.join(outside)})" if outside else ""))
     print("truth within ±2 reported sd: " + ", ".join(inside))
     changes = np.array([e.scale_change for e in results if not e.error], float)

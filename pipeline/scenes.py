@@ -220,6 +220,15 @@ class TakeoffErrors:
     efficiency: float
     efficiency_sd: float
 
+    def within_two_sd(self) -> dict[str, bool]:
+        """For each take-off value (``frame``, ``angle``, ``velocity``, ``efficiency``): does
+        the truth lie within ±2 reported sd of the measurement?"""
+        pairs = {"frame": (self.frame, self.frame_sd),
+                 "angle": (self.angle_deg, self.angle_sd_deg),
+                 "velocity": (self.velocity_percent, self.velocity_sd_percent),
+                 "efficiency": (self.efficiency, self.efficiency_sd)}
+        return {name: bool(abs(error) <= 2 * sd) for name, (error, sd) in pairs.items()}
+
 
 @dataclass(frozen=True)
 class CaseErrors:

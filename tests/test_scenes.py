@@ -110,11 +110,9 @@ def test_uncertainties_are_honest(measured):
     of take-off time, knee angle, CoM velocity and efficiency."""
     takeoffs = [measured(c.name).takeoff for c in CASES if c.takes_off]
     assert all(to is not None for to in takeoffs)
-    for value, sd in (("frame", "frame_sd"), ("angle_deg", "angle_sd_deg"),
-                      ("velocity_percent", "velocity_sd_percent"),
-                      ("efficiency", "efficiency_sd")):
-        inside = [abs(getattr(to, value)) <= 2 * getattr(to, sd) for to in takeoffs]
-        assert sum(inside) >= math.ceil(0.9 * len(inside)), value
+    inside = [to.within_two_sd() for to in takeoffs]
+    for value in ("frame", "angle", "velocity", "efficiency"):
+        assert sum(i[value] for i in inside) >= math.ceil(0.9 * len(inside)), value
 
 
 def test_shortfalls_name_every_target_missed_and_only_those():
@@ -127,11 +125,16 @@ def test_shortfalls_name_every_target_missed_and_only_those():
     def errors(case, over=(), nan=(), takeoff=True, said=False, error=None):
         v = {k: (1.01 * TARGETS[k] if k in over else math.nan if k in nan else inside[k])
              for k in TARGETS}
-        to = TakeoffErrors(v["takeoff_frames"], 0.1, -v["angle_deg"], 0.1,
-                           v["velocity_percent"], 0.1, -v["efficiency"], 0.001)
+        to = TakeoffErrors(v["takeoff_frames"], 0.1, -v["angle_deg"], 0.3,
+                           v["velocity_percent"], 0.3, -v["efficiency"], 0.003)
         return CaseErrors(case, v["still_px"], v["moving_px"], 1.0, 0, -v["release_frames"],
                           0.1, to if takeoff else None, said, error)
 
+    assert errors(jumping).takeoff.within_two_sd() == dict.fromkeys(
+        ("frame", "angle", "velocity", "efficiency"), True)
+    wide = dataclasses.replace(errors(jumping).takeoff, angle_deg=0.61, velocity_percent=math.nan)
+    assert wide.within_two_sd() == {"frame": True, "angle": False, "velocity": False,
+                                    "efficiency": True}
     assert errors(jumping).shortfalls("markers") == []
     assert errors(jumping).shortfalls("events") == []
     for key in TARGETS:
