@@ -10,6 +10,10 @@
    angle, CoM velocity and efficiency, how often the truth lies within ±2 reported sd, the
    links' largest length change from the standing robot, and every scene that falls short of
    a target (``pipeline.scenes.TARGETS``) with its reported sd.
+   ``release``: the matrix's robot that never takes off (each ``--matrix-seed``): its measured
+   release against the truth, the same fit on the exact knee angle with white noise of the
+   clip's still-frame level instead of the markers' errors (M realisations), and the knees'
+   angular acceleration just after the release (from the truth).
    ``external``: the clips of ``../shared/footage/`` (another renderer, its own truth) through
    the command line as ``tests/test_footage.py`` runs them.
 1. ``samples``: each sample video analysed as ``analyse`` does (its spec, ``--fps 1000``, the
@@ -67,7 +71,7 @@ from _record import record
 from pipeline import columns as col  # noqa: E402
 from pipeline.analysis import analyse_video  # noqa: E402
 from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
-from pipeline.fit import fit  # noqa: E402
+from pipeline.fit import KneeData, fit, fit_linkage  # noqa: E402
 from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor,  # noqa: E402
                              default_camera, render_checkerboards, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402
@@ -145,6 +149,43 @@ def matrix_seed(seed: int) -> None:
         print(f"  {e.case.name} {e.case.kind} ({e.case.codec}, {e.case.camera.scale_px_per_m:.0f}"
               f" px/m, {e.case.scene.marker_diameter_px:.0f} px markers): "
               + "; ".join(missed) + f" [{sds}]")
+
+
+def release_limit(seeds: list[int], realisations: int) -> None:
+    print("\nrelease of the robot that never takes off: measured, and the same fit on the exact"
+          " knee angle with white noise at the clip's still-frame level (frames)")
+    print(f"{'seed':>4}  {'px/m':>5}  {'codec':5}  {'measured':>17}  {'white noise only':>23}"
+          f"  {'knee acceleration':>20}")
+    for seed in seeds:
+        case = next(c for c in scene_matrix(24, seed=seed) if not c.takes_off)
+        with tempfile.TemporaryDirectory() as folder:
+            path, truth = case.render(folder)
+            rows = pd.read_csv(Path(folder) / f"{case.name}.truth.csv")
+            result = analyse_video(path, spec=case.spec, fps=case.sensor.fps,
+                                   decode_threads=1)
+        kin, fps = result.kinematics, result.kinematics.fps
+        t = kin.timeseries[col.T].to_numpy()
+        true = rows["knee_angle_rad"].to_numpy()[:len(t)]
+        noise = KneeData.of(kin).noise_rad
+        rng = np.random.default_rng(seed)
+        errors = []
+        for _ in range(realisations):
+            theta = true + rng.normal(0.0, noise, len(true))
+            data = KneeData.select(t, theta, fps=fps, release_s=kin.release_time_s,
+                                   static_frames=kin.static_frames,
+                                   charged_rad=float(np.mean(theta[:kin.static_frames])),
+                                   takeoff_frame=None, exposure_s=0.0)
+            got = fit_linkage([data], case.spec, name=case.name, max_evaluations=25)
+            errors.append((got.release_s(0) - t[0]) * fps - truth["release_frame"])
+        # the knees' acceleration from the true angle 10 frames after the release
+        k = int(math.ceil(truth["release_frame"])) + 10
+        tau = (k - truth["release_frame"]) / fps
+        alpha = 2.0 * (true[k] - true[0]) / tau**2
+        measured = result.fit.release_time_s * fps - truth["release_frame"]
+        print(f"{seed:4d}  {case.camera.scale_px_per_m:5.0f}  {case.codec:5}"
+              f"  {measured:+8.3f} (sd {result.fit.release_sd_s * fps:.2f})"
+              f"  {np.mean(errors):+8.3f} ± {np.std(errors, ddof=1):.3f} (n {realisations})"
+              f"  {alpha:14.1f} rad/s²")
 
 
 def external() -> None:
@@ -504,7 +545,7 @@ def fit_recovery(seeds: int) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sections = {"matrix": None, "external": external, "samples": samples,
+    sections = {"matrix": None, "release": None, "external": external, "samples": samples,
                 "render": render_truth, "calibration": calibration,
                 "windows": corner_windows, "oblique": oblique,
                 "tracking": tracking,
@@ -518,6 +559,7 @@ def main() -> None:
                     help="noise realisations for the kinematics")
     args = ap.parse_args()
     sections.update(matrix=lambda: matrix(args.matrix_seed),
+                    release=lambda: release_limit(args.matrix_seed, args.realisations),
                     kinematics=lambda: kinematics(args.realisations),
                     fit=lambda: fit_recovery(args.seeds))
     for name in sections:
