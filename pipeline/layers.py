@@ -1,8 +1,9 @@
 """The exposure-averaged layer model of a smeared marker, compiled (numba): the inner loops of
 :func:`pipeline.markers.smear_centre`.
 
-The marker disc, its backing disc and its links translate together by ``b`` along the unit
-vector ``e`` during the exposure, over a ground (a known background, or a level and slopes).
+The marker disc, its backing disc, its links and the body parts beyond straight edges beside
+it (half-planes, under the links) translate together by ``b`` along the unit vector ``e``
+during the exposure, over a ground (a known background, or a level and slopes).
 Each pixel is a box one pixel long along ``e`` (which widens the smear to √(b² + 1)) and four
 sub-samples across it; a layer's weight in a pixel is the fraction of the exposure for which
 it covers the pixel (a link's part under the marker or its backing disc is not seen; where
@@ -64,9 +65,23 @@ def _strip(qpar, qper, ed, ex, nd, nx, width):
 
 
 @njit(cache=True, nogil=True)
-def _weights(px, py, cx, cy, e0, e1, b, radius, backing, dirs, widths, out):
+def _half_plane(qpar, qper, em, nm, dist):
+    """Shifts ``u`` for which the half-plane ``q·m ≥ dist`` (``m`` a unit normal pointing away
+    from the centre; ``em, nm`` are ``e·m`` and ``n·m``) covers the point."""
+    reach = qpar * em + qper * nm - dist
+    if abs(em) < 1e-9:                     # moving along the edge: it covers or it does not
+        return (-_BIG, _BIG) if reach >= 0.0 else (0.0, 0.0)
+    if em > 0:
+        return -_BIG, reach / em
+    return reach / em, _BIG
+
+
+@njit(cache=True, nogil=True)
+def _weights(px, py, cx, cy, e0, e1, b, radius, backing, dirs, widths, edges, out):
     """The layers' weights in each pixel for one centre and smear length: ``out[:, 0]`` the
-    disc, then the backing disc (if ``backing > 0``), then each link."""
+    disc, then the backing disc (if ``backing > 0``), then each link, then each body edge
+    (``edges`` rows ``(m_x, m_y, distance)``: a part of the body beyond a straight edge,
+    under the links and the marker)."""
     n0, n1 = -e1, e0
     half = 0.5 * math.sqrt(b * b + 1.0)
     scale = 0.5 / half
@@ -83,6 +98,13 @@ def _weights(px, py, cx, cy, e0, e1, b, radius, backing, dirs, widths, out):
         nd[j], nx[j] = n0 * d0 + n1 * d1, n0 * d1 - n1 * d0
     slo = np.empty(n_links)
     shi = np.empty(n_links)
+    n_edges = len(edges)
+    first_edge = first_link + n_links
+    em = np.empty(n_edges)
+    nm = np.empty(n_edges)
+    for j in range(n_edges):
+        em[j] = e0 * edges[j, 0] + e1 * edges[j, 1]
+        nm[j] = n0 * edges[j, 0] + n1 * edges[j, 1]
     k = len(ACROSS)
     for q in range(len(px)):
         dx, dy = px[q] - cx, py[q] - cy
@@ -116,19 +138,28 @@ def _weights(px, py, cx, cy, e0, e1, b, radius, backing, dirs, widths, out):
                     both = 0.5 * (hi2 - lo2 - _overlap(lo2, hi2, olo, ohi))
                     out[q, first_link + i] -= both
                     out[q, first_link + j] -= both
+            for j in range(n_edges):      # under the marker (or its backing) and the links
+                a, z = _half_plane(qpar, qper, em[j], nm[j], edges[j, 2])
+                a = max(a, -half)
+                z = max(min(z, half), a)
+                seen = z - a - _overlap(a, z, olo, ohi)
+                for i in range(n_links):
+                    seen -= _overlap(a, z, slo[i], shi[i]) - \
+                        _overlap(max(a, slo[i]), min(z, shi[i]), olo, ohi)
+                out[q, first_edge + j] += max(seen, 0.0)
         for c in range(out.shape[1]):
             out[q, c] *= scale / k
 
 
 @njit(cache=True, nogil=True)
-def fit_levels(px, py, z, ground, cx, cy, b, e0, e1, radius, backing, dirs, widths):
+def fit_levels(px, py, z, ground, cx, cy, b, e0, e1, radius, backing, dirs, widths, edges):
     """For each of the ``P`` sets ``(cx[p], cy[p], b[p])``: the levels of the ground columns
     (``ground``, ``(m, N)``: each multiplied by the ground's uncovered fraction) and of the
     layers, by linear least squares over the ``N`` pixels ``(px, py)`` with values ``z``.
     Returns the residuals ``(P, N)`` and the levels ``(P, m + layers)``."""
     n_pix = len(px)
     m = ground.shape[0]
-    n_layers = 1 + (1 if backing > 0.0 else 0) + len(widths)
+    n_layers = 1 + (1 if backing > 0.0 else 0) + len(widths) + len(edges)
     k = m + n_layers
     n_sets = len(cx)
     res = np.empty((n_sets, n_pix))
@@ -136,7 +167,7 @@ def fit_levels(px, py, z, ground, cx, cy, b, e0, e1, radius, backing, dirs, widt
     w = np.empty((n_pix, n_layers))
     A = np.empty((n_pix, k))
     for p in range(n_sets):
-        _weights(px, py, cx[p], cy[p], e0, e1, b[p], radius, backing, dirs, widths, w)
+        _weights(px, py, cx[p], cy[p], e0, e1, b[p], radius, backing, dirs, widths, edges, w)
         for q in range(n_pix):
             covered = 0.0
             for c in range(n_layers):

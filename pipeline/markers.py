@@ -20,10 +20,13 @@ with it. A centre must come from the marker, not from that surround. Two measure
   computed in closed form (the time each layer covers a point is an interval). The levels are
   solved by linear least squares and the centre (and, until the exposure is known, the smear
   length) by Gauss-Newton. The centre is the exposure-averaged position, which is what a
-  frame's mid-exposure timestamp refers to.
+  frame's mid-exposure timestamp refers to. A body part beside the marker (a casing above the
+  body's marker, a plate under the foot's) smears with it; where its straight edge was found
+  on the still frame, it is one more layer, a half-plane, and it stays one where it explains
+  the smeared pixels (else it was texture or the ground, which does not move).
 
 :func:`measure_marker` chooses between them by the expected smear; :func:`marker_look` measures on a
-still frame what the model needs (radius, contrast, backing disc, link widths).
+still frame what the model needs (radius, contrast, backing disc, link widths, a body edge).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple, Sequence
 
 import cv2
@@ -82,7 +85,8 @@ class Centre:
     (0 when the smear model measured it); ``smear_px`` is the smear length the model fitted or
     was given, ``rms`` its residual (grey levels), both NaN for the edge measurement;
     ``edge_rms_px`` is the used edges' RMS distance from the fitted circle (NaN for the
-    model).
+    model); ``edge_ratio`` the layer model's residual with a body edge over that without it,
+    where both were fitted (:func:`smear_centre`).
     """
 
     x: float
@@ -94,6 +98,7 @@ class Centre:
     smear_px: float = math.nan
     rms: float = math.nan
     edge_rms_px: float = math.nan
+    edge_ratio: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -101,7 +106,9 @@ class MarkerLook:
     """What one marker looks like, measured on a still frame (:func:`marker_look`).
 
     ``link_widths_px`` follows the order of the link directions it was measured with;
-    ``backing_radius_px`` is ``None`` without a backing disc.
+    ``backing_radius_px`` is ``None`` without a backing disc. ``body_edges`` are straight
+    edges of body parts beside the marker that may move with it (:func:`_body_edge`), each
+    ``(m_x, m_y, distance_px)``: the unit normal away from the marker and the distance.
     """
 
     radius_px: float
@@ -109,6 +116,7 @@ class MarkerLook:
     contrast: float
     link_widths_px: tuple[float, ...] = ()
     backing_radius_px: float | None = None
+    body_edges: tuple[tuple[float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -453,9 +461,9 @@ class _LayerModel:
     def __init__(self, frame: np.ndarray, x: float, y: float, e: np.ndarray, b: float,
                  look: MarkerLook, links: Sequence[np.ndarray],
                  others: Sequence[tuple[float, float, float]] = (),
-                 background: np.ndarray | None = None) -> None:
+                 background: np.ndarray | None = None, reach: float | None = None) -> None:
         outer = look.backing_radius_px or look.radius_px
-        reach = outer + 3.0
+        reach = outer + 3.0 if reach is None else reach
         half = int(math.ceil(reach + 0.5 * b)) + 1
         img, ox, oy = _crop(frame, x, y, half, look.polarity)
         self.ok = img is not None and img.shape == (2 * half + 1, 2 * half + 1)
@@ -483,23 +491,26 @@ class _LayerModel:
         self.px, self.py, self.z = self.px[mask], self.py[mask], self.z[mask]
         self.ground_columns = self.ground_columns[:, mask]
 
-    def solve(self, cx: np.ndarray, cy: np.ndarray, b: np.ndarray):
+    def solve(self, cx: np.ndarray, cy: np.ndarray, b: np.ndarray,
+              look: MarkerLook | None = None):
         """Residuals ``(P, N)`` and levels ``(P, k)`` (the ground's: a level and its x and y
         slopes, or a gain on the known background and an offset; then one per layer) for
-        ``P`` sets of centre and smear length (arrays ``(P,)``): see :mod:`pipeline.layers`."""
-        look = self.look
+        ``P`` sets of centre and smear length (arrays ``(P,)``), with the layers of ``look``
+        (by default the model's): see :mod:`pipeline.layers`."""
+        look = look or self.look
         return layers.fit_levels(self.px, self.py, self.z, self.ground_columns,
                                  np.asarray(cx, float), np.asarray(cy, float),
                                  np.asarray(b, float), float(self.e[0]), float(self.e[1]),
                                  float(look.radius_px), float(look.backing_radius_px or 0.0),
-                                 self.links, np.array(look.link_widths_px, float))
+                                 self.links, np.array(look.link_widths_px, float),
+                                 np.array(look.body_edges, float).reshape(-1, 3))
 
 
 def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
                  smear: tuple[float, float], links: Sequence[Sequence[float]] = (),
                  others: Sequence[tuple[float, float, float]] = (),
                  background: np.ndarray | None = None, fit_smear: bool = True,
-                 iterations: int = 4) -> Centre | None:
+                 compare_edges: bool = False, iterations: int = 4) -> Centre | None:
     """Exposure-averaged centre of a smeared marker, by the layer model (see the module).
 
     ``smear`` is the marker's displacement over the exposure (px; its direction from the
@@ -508,10 +519,14 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
     joint along each of its links (the order of ``look.link_widths_px``); ``others`` are
     ``(x, y, clearance)`` of other markers near it, whose pixels within ``clearance`` are left
     out; ``background`` is the scene without the robot (frame-sized), which then replaces a
-    level and slopes as the ground under the layers. Gauss-Newton with a forward-difference
-    Jacobian, all of whose model evaluations run
-    as one batch, until the centre moves by less than 0.005 px. Returns ``None`` if the
-    marker's window leaves the frame or the fit wanders off (by more than a radius).
+    level and slopes as the ground under the layers. A body edge of the ``look`` that the
+    smeared window reaches is drawn as a layer that moves with the marker; with
+    ``compare_edges`` the model is fitted without it too, on the same pixels, and the edge is
+    kept if it takes away at least :data:`BODY_EDGE_GAIN` of the residual sum of squares (the
+    returned ``edge_ratio``: with the edge over without it). Gauss-Newton with a
+    forward-difference Jacobian, all of whose model evaluations run as one batch, until the
+    centre moves by less than 0.005 px. Returns ``None`` if the marker's window leaves the
+    frame or the fit wanders off (by more than a radius).
     """
     b = math.hypot(*smear)
     e = np.asarray(smear, float) / b if b > 0 else np.array([1.0, 0.0])
@@ -520,15 +535,14 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
     model = _LayerModel(frame, x, y, e, b, look, dirs, others, background)
     if not model.ok or len(model.z) < 20:
         return None
-    p = np.array([x, y, b])
     free = 3 if fit_smear else 2
     steps = np.array([0.05, 0.05, 0.1])[:free]
     trial = np.vstack([np.zeros(3), np.diag(np.r_[steps, [0.0] * (3 - free)])[:free]])
 
-    def gauss_newton(p):
+    def gauss_newton(p, look_):
         for _ in range(iterations):
             q = p + trial                                   # p, then each parameter nudged
-            res, levels = model.solve(q[:, 0], q[:, 1], q[:, 2])
+            res, levels = model.solve(q[:, 0], q[:, 1], q[:, 2], look_)
             J = ((res[1:] - res[0]) / steps[:, None]).T
             delta, *_ = np.linalg.lstsq(J, -res[0], rcond=None)
             p[:free] += delta
@@ -539,10 +553,21 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
                 break
         return res, levels
 
-    got = gauss_newton(p)
-    if got is None:
+    # a body edge the window does not reach is no layer; one it reaches, with the comparison
+    # asked for, is weighed against the model without it on the same pixels
+    reached = tuple(edge for edge in look.body_edges if _edge_in_reach(model, x, y, e, b, edge))
+    look = replace(look, body_edges=reached) if reached != look.body_edges else look
+    looks = [look, replace(look, body_edges=())] if reached and compare_edges else [look]
+    fits = []
+    for lk in looks:
+        p = np.array([x, y, b])
+        got = gauss_newton(p, lk)
+        if got is not None:
+            fits.append((float(np.sum(got[0][0] ** 2)), lk, p, got))
+    if not fits:
         return None
-    res, levels = got
+    edge_ratio = fits[0][0] / max(fits[1][0], 1e-12) if len(fits) == 2 else math.nan
+    _, look, p, (res, levels) = fits[1] if edge_ratio > 1.0 - BODY_EDGE_GAIN else fits[0]
     # pixels the layers cannot describe (parts of the robot that are neither marker, backing
     # nor link, such as a body beside the marker) are left out, and the fit is run again
     r = res[0]
@@ -550,7 +575,7 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
     odd = np.abs(r) > OUTLIER_SIGMAS * max(scale, 1.0)
     if odd.any() and (~odd).sum() >= 20:
         model.keep(~odd)
-        got = gauss_newton(p)
+        got = gauss_newton(p, look)
         if got is None:
             return None
         res, levels = got
@@ -560,7 +585,16 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
     surround = levels[0, len(cols) + 1] if look.backing_radius_px is not None else ground
     return Centre(float(p[0]), float(p[1]), float(levels[0, len(cols)] - surround),
                   float(look.polarity * ground), look.radius_px, 0, float(p[2]),
-                  float(np.sqrt(np.mean(res[0] * res[0]))))
+                  float(np.sqrt(np.mean(res[0] * res[0]))), edge_ratio=edge_ratio)
+
+
+def _edge_in_reach(model: _LayerModel, x: float, y: float, e: np.ndarray, b: float,
+                   edge: tuple[float, float, float]) -> bool:
+    """Whether the body beyond ``edge`` reaches any of the model's pixels during the
+    exposure."""
+    mx, my, dist = edge
+    reach = (model.px - x) * mx + (model.py - y) * my + 0.5 * b * abs(e[0] * mx + e[1] * my)
+    return bool(len(reach)) and float(reach.max()) + 1.0 >= dist
 
 
 def measure_marker(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, noise: float,
@@ -568,7 +602,7 @@ def measure_marker(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, n
                    links: Sequence[Sequence[float]] = (),
                    others: Sequence[tuple[float, float, float]] = (),
                    background: np.ndarray | None = None,
-                   fit_smear: bool = True) -> Centre | None:
+                   fit_smear: bool = True, compare_edges: bool = False) -> Centre | None:
     """Centre of the marker near ``(x, y)``: by its edges (:func:`edge_centre`) while its
     expected smear is at most :data:`SMEAR_MODEL_RADII` radii or, on a backing disc, keeps the
     marker and its edge on the disc, else by the layer model (:func:`smear_centre`), which
@@ -584,7 +618,8 @@ def measure_marker(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, n
         if c is not None:
             return c
     return smear_centre(frame, x, y, look=look, smear=smear, links=links, others=others,
-                        background=background, fit_smear=fit_smear)
+                        background=background, fit_smear=fit_smear,
+                        compare_edges=compare_edges)
 
 
 def _backing_radius(frame: np.ndarray, c: Centre, polarity: int) -> float | None:
@@ -621,11 +656,13 @@ class StillMarker(NamedTuple):
 
 
 def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: float,
-                radius_px: float, links: Sequence[Sequence[float]] = ()
-                ) -> StillMarker | None:
+                radius_px: float, links: Sequence[Sequence[float]] = (),
+                body_edge: bool = False) -> StillMarker | None:
     """Measure a still marker near ``(x, y)``: its centre by its edges, and what the layer
     model needs — the disc's radius, a backing disc, the width of each link along
-    ``links`` (unit vectors from the joint) — by fitting the model to the frame (no smear).
+    ``links`` (unit vectors from the joint) — by fitting the model to the frame (no smear);
+    with ``body_edge`` also the straight edge of a body part beside it (:func:`_body_edge`:
+    the body's and the foot's markers, not the knees', which are joints of links only).
     ``radius_px`` is a first guess. Returns ``None`` if the marker's edge cannot be measured.
     """
     c = None
@@ -658,7 +695,75 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
                         diff_step=1e-3, x_scale=1.0, xtol=1e-4, ftol=1e-4)
     look = MarkerLook(float(fit.x[2]), polarity, c.contrast, tuple(map(float, fit.x[3:])),
                       backing)
+    edge = _body_edge(frame, c, look, dirs) if body_edge else None
+    if edge is not None:
+        look = replace(look, body_edges=(edge,))
     return StillMarker(c, look)
+
+
+BODY_EDGE_REACH_RADII = 2.0
+"""A body edge is looked for this many marker radii beyond the marker's outer boundary (and
+3 px more): about half the longest smear the layer model measures (1.5 diameters), which is
+how far past its own window the marker's smeared window reaches."""
+BODY_EDGE_PIXELS = 1500
+"""The body edge is fitted on at most about this many of its window's pixels."""
+BODY_EDGE_GAIN = 0.2
+"""A body edge found on the still frame is drawn, on a smeared marker, only where it takes
+away at least this fraction of the layer model's residual sum of squares. Over the scene
+matrix's long smears (seeds 0–4) a casing or a foot plate beside the marker takes away a
+median 0.47–0.95 of it in its first eight smeared frames; an edge found in texture or on the
+ground, which does not move with the marker, at most 0.05."""
+
+
+def _body_edge(frame: np.ndarray, c: Centre, look: MarkerLook, dirs: Sequence[np.ndarray]
+               ) -> tuple[float, float, float] | None:
+    """The straight edge of a body part beside a still marker (a casing, a foot plate), as
+    ``(m_x, m_y, distance)``: the unit normal pointing away from the marker and the edge's
+    distance from its centre (px).
+
+    The layer model without smear is fitted on a window :data:`BODY_EDGE_REACH_RADII` wider
+    than the marker's; of a grid of half-planes beyond the marker (directions every 10°,
+    distances every half pixel) the one whose coverage, apart from the ground's level and
+    slopes, best matches the residuals starts a least-squares fit of the model with the
+    half-plane as one more layer. The edge that explains the window best is returned even
+    where there is none (texture, the ground): whether a part beyond it moves with the marker
+    shows only in motion (:func:`smear_centre`, ``compare_edges``). The window's pixels are
+    thinned to about :data:`BODY_EDGE_PIXELS`. ``None`` when the window leaves the frame."""
+    outer = look.backing_radius_px or look.radius_px
+    reach = outer + BODY_EDGE_REACH_RADII * look.radius_px + 3.0
+    model = _LayerModel(frame, c.x, c.y, np.array([1.0, 0.0]), 0.0, look, dirs, reach=reach)
+    if not model.ok or len(model.z) < 20:
+        return None
+    stride = max(int(math.sqrt(len(model.z) / BODY_EDGE_PIXELS)), 1)
+    if stride > 1:      # every k-th row and column of a large marker's window
+        model.keep((np.round(model.px) % stride == 0) & (np.round(model.py) % stride == 0))
+    at = (np.array([c.x]), np.array([c.y]), np.zeros(1))
+    r0 = model.solve(*at)[0][0]
+    dx, dy = model.px - c.x, model.py - c.y
+    ground, _ = np.linalg.qr(np.stack([np.ones_like(dx), dx, dy], axis=1))
+    off = np.hypot(dx, dy) > outer + 0.5                 # the pixels beside the marker
+    angles = np.radians(np.arange(0.0, 360.0, 10.0))
+    along = np.cos(angles)[:, None] * dx + np.sin(angles)[:, None] * dy
+    best = (0.0, 0.0, 0.0)
+    for dist in np.arange(outer + 1.0, reach - 1.0, 0.5):
+        h = np.clip(along - dist + 0.5, 0.0, 1.0) * off              # (directions, pixels)
+        h -= (h @ ground) @ ground.T                    # apart from the ground's level, slopes
+        hh = np.einsum("ij,ij->i", h, h)
+        gain = (h @ r0) ** 2 / np.maximum(hh, 1e-9)
+        k = int(np.argmax(gain))
+        if gain[k] > best[0]:
+            best = (float(gain[k]), float(angles[k]), float(dist))
+    if best[0] <= 0.0:
+        return None
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        edge = (math.cos(p[0]), math.sin(p[0]), p[1])
+        model.e = np.array(edge[:2])    # pixel boxes along the normal: smooth in the distance
+        return model.solve(*at, replace(look, body_edges=(edge,)))[0][0]
+
+    fit = least_squares(residuals, np.array(best[1:]), x_scale=np.array([0.05, 0.5]),
+                        diff_step=1e-3, xtol=1e-4, ftol=1e-4)
+    return (math.cos(fit.x[0]), math.sin(fit.x[0]), float(fit.x[1]))
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,9 @@
 
 Identities come from the linkage topology in the first (static) frame: B on top, F at the
 bottom, A left, D right (:func:`pipeline.markers.find_robot`). There each marker's look is
-measured (:func:`pipeline.markers.marker_look`: radius, contrast, backing disc, link widths).
+measured (:func:`pipeline.markers.marker_look`: radius, contrast, backing disc, link widths;
+for B and F the straight edge of a body part beside it, kept or dropped by the first smeared
+frames, :data:`BODY_EDGE_VOTES`).
 Each later frame is searched only near the predicted positions, so the cost does not grow with
 the image size: B and F are predicted from their recent motion (constant acceleration); the
 knees A and D from the measured B and F and the link lengths (the two intersections of circles
@@ -29,7 +31,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Iterator
 
 import cv2
@@ -38,9 +40,9 @@ import pandas as pd
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import (Centre, MarkerLook, RobotDetection, Roi, edge_reach_px, estimate_noise,
-                      find_robot, in_view, marker_look, measure_marker, robot_from_points,
-                      smear_centre, spatial_noise)
+from .markers import (BODY_EDGE_GAIN, Centre, MarkerLook, RobotDetection, Roi, edge_reach_px,
+                      estimate_noise, find_robot, in_view, marker_look, measure_marker,
+                      robot_from_points, smear_centre, spatial_noise)
 from .video import VideoSource
 
 log = logging.getLogger(__name__)
@@ -51,6 +53,10 @@ TRACK_COLUMNS = (col.FRAME, col.T, col.MARKER, col.X_PX, col.Y_PX, col.DETECTED,
 B, A, D, F = range(4)
 NEIGHBOURS = ((A, D), (B, F), (B, F), (A, D))
 """The joints each marker's links run to."""
+BODY_EDGE_VOTES = 8
+"""A marker's body edge (:func:`pipeline.markers.marker_look`) is kept or dropped by the median
+verdict of its first this many smeared measurements that reach it
+(:data:`pipeline.markers.BODY_EDGE_GAIN`)."""
 EXPOSURE_SAMPLES = 16
 """Smear fits (of markers moving at least :data:`EXPOSURE_MIN_SPEED_PX` per frame) from
 which the exposure is measured ..."""
@@ -158,6 +164,8 @@ class _Marker:
     def __init__(self, name: str, look: MarkerLook, pos) -> None:
         self.name = name
         self.look = look
+        self.edge_votes: list[float] | None = [] if look.body_edges else None
+        """The smeared measurements' verdicts on the look's body edge, until it is settled."""
         self.history: deque[tuple[int, float, float]] = deque(maxlen=3)
         self.gap_start: int | None = None
         self.gap_reason = ""
@@ -189,6 +197,18 @@ class _Marker:
             ax, ay = x1 - 2 * xb + xa, y1 - 2 * yb + ya
             return (x1 - xb + 1.5 * ax, y1 - yb + 1.5 * ay)
         return self.vel
+
+    def weigh_edge(self, ratio: float) -> None:
+        """One smeared measurement's verdict on the look's body edge (the layer model's
+        residual with it over without it); after :data:`BODY_EDGE_VOTES` the median settles
+        it: the edge is kept (and no longer weighed) or dropped from the look."""
+        if self.edge_votes is None or not math.isfinite(ratio):
+            return
+        self.edge_votes.append(ratio)
+        if len(self.edge_votes) >= BODY_EDGE_VOTES:
+            if float(np.median(self.edge_votes)) > 1.0 - BODY_EDGE_GAIN:
+                self.look = replace(self.look, body_edges=())
+            self.edge_votes = None
 
     def accept(self, i: int, x: float, y: float) -> None:
         h = self.history
@@ -454,7 +474,7 @@ class _Tracker:
         for k, name in enumerate(col.JOINTS):
             links = [pts[j] - pts[k] for j in NEIGHBOURS[k]]
             got = marker_look(frame, *pts[k], polarity=det.polarity, noise=noise,
-                              radius_px=det.radius, links=links)
+                              radius_px=det.radius, links=links, body_edge=k in (B, F))
             if got is None:
                 raise TrackingError(f"video {source.path}: marker {name} cannot be measured in "
                                     "the first frame")
@@ -568,9 +588,10 @@ class _Tracker:
                 vj = self.markers[j].vel
                 clear = self.markers[j].look.radius_px + 2.0 + 0.5 * math.hypot(*vj)
                 others.append((near[j][0], near[j][1], clear))
+        weigh = m.edge_votes is not None
         c = measure_marker(frame, p[0], p[1], look=look, noise=self.noise, smear=smear,
                            links=links, others=others, background=self.background,
-                           fit_smear=exposure is None)
+                           fit_smear=exposure is None, compare_edges=weigh)
         if c is None or c.contrast < MIN_CONTRAST_RATIO * look.contrast:
             return None
         if c.edges and not 0.7 * look.radius_px <= c.radius <= 1.4 * look.radius_px:
@@ -587,11 +608,13 @@ class _Tracker:
                 # measured by its edges, or with the smear's length given: the layer model
                 # with the length free measures it
                 fitted = smear_centre(frame, c.x, c.y, look=look, smear=smear, links=links,
-                                      others=others, background=self.background)
+                                      others=others, background=self.background,
+                                      compare_edges=weigh)
                 if fitted is not None:
                     self.exposure.add(fitted.smear_px, speed)
             else:
                 self.exposure.add(c.smear_px, speed)
+        m.weigh_edge(c.edge_ratio)
         return c
 
     def _candidates(self, frame: np.ndarray, p, reach: float) -> list[tuple[float, float]]:

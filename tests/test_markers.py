@@ -6,6 +6,7 @@ bright ground line through it — optionally smeared by the exposure (the mean o
 drawn at 41 points along the smear) and with Gaussian noise.
 """
 
+import dataclasses
 import math
 
 import cv2
@@ -20,9 +21,13 @@ LINK_DEGREES = (200.0, 340.0)   # a knee-like pair of links, below the horizonta
 
 
 def patch(cx, cy, *, r, rng, bg=100.0, marker=233.0, link=None, link_width=0.0,
-          backing=0.0, line=None, smear=(0.0, 0.0), noise=1.0):
+          backing=0.0, line=None, body=None, smear=(0.0, 0.0), noise=1.0, parts=True):
     """The patch and the unit vectors along its links. ``line`` is ``(level, width)`` of a
-    bright ground line through the marker's centre."""
+    bright ground line through the marker's centre; ``body`` is ``(level, normal_deg,
+    distance, moves)``: the part of a body beyond a straight edge that far from the marker's
+    centre (normal pointing away from it), which moves with the marker or stays where the
+    marker is at mid-exposure. Without ``parts``, only the background and a body that does
+    not move (the scene without the robot)."""
     acc = np.zeros((SIZE, SIZE))
     steps = np.linspace(-0.5, 0.5, 41) if any(smear) else [0.0]
     dirs = [(math.cos(math.radians(d)), math.sin(math.radians(d))) for d in LINK_DEGREES]
@@ -34,22 +39,40 @@ def patch(cx, cy, *, r, rng, bg=100.0, marker=233.0, link=None, link_width=0.0,
             top, bottom = y - 0.5 * width, y + 0.5 * width
             cv2.rectangle(img, (0, int(round(top * 16))), (SIZE * 16, int(round(bottom * 16))),
                           level, -1, cv2.LINE_AA, 4)
-        if link is not None:
+        if body is not None and (parts or not body[3]):
+            level, normal, distance, moves = body
+            ox, oy = (x, y) if moves else (cx, cy)
+            img += (level - img) * half_plane(ox, oy, math.radians(normal), distance)
+        if parts and link is not None:
             for u in dirs:
                 n = np.array([-u[1], u[0]]) * link_width / 2
                 p, q = np.array([x, y]), np.array([x, y]) + 80 * np.asarray(u)
                 poly = np.round(np.array([p + n, q + n, q - n, p - n]) * 16).astype(np.int32)
                 cv2.fillConvexPoly(img, poly, link, cv2.LINE_AA, 4)
         img = img.astype(np.float64)
-        if backing:
+        if parts and backing:
             (cov,) = _disc_coverage(x, y, (backing,), 0, 0, SIZE, SIZE)
             img += (30.0 - img) * cov
-        (cov,) = _disc_coverage(x, y, (r,), 0, 0, SIZE, SIZE)
-        img += (marker - img) * cov
+        if parts:
+            (cov,) = _disc_coverage(x, y, (r,), 0, 0, SIZE, SIZE)
+            img += (marker - img) * cov
         acc += img
     acc /= len(steps)
     acc += rng.normal(0.0, noise, acc.shape)
     return np.clip(np.rint(acc), 0, 255).astype(np.uint8), dirs
+
+
+def half_plane(x, y, normal, distance):
+    """Exact coverage of each pixel of the patch by the half-plane beyond the straight edge
+    ``distance`` from ``(x, y)`` along the unit normal at angle ``normal`` (radians): the
+    square pixel's area there, integrated in 64 strips across the normal."""
+    m = np.array([math.cos(normal), math.sin(normal)])
+    yy, xx = np.mgrid[0:SIZE, 0:SIZE].astype(float)
+    beyond = (xx - x) * m[0] + (yy - y) * m[1] - distance   # the pixel centre's distance
+    a, b = sorted(np.abs(m))[::-1]                          # the larger component first
+    v = (np.arange(64) + 0.5) / 64 - 0.5
+    strips = np.clip((beyond[..., None] + b * v) / a + 0.5, 0.0, 1.0)
+    return strips.mean(axis=-1).astype(np.float32)
 
 
 def centres(n, rng):
@@ -153,6 +176,91 @@ def test_smeared_markers_on_a_backing_disc_keep_their_edges():
         assert c.edges > 0
         errors.append(math.hypot(c.x - cx, c.y - cy))
     assert rms(errors) <= 0.03
+
+
+@pytest.mark.parametrize("motion_deg", [90.0, 60.0, 0.0, 200.0])
+@pytest.mark.parametrize("normal_deg", [90.0, 75.0])
+@pytest.mark.parametrize("smear", [0.0, 6.0])
+def test_the_body_layer_is_the_exposure_average_of_its_coverage(motion_deg, normal_deg, smear):
+    """The layer model's weight of a half-plane body part (6 px from the centre), against its
+    exact coverage averaged over 201 points of the smear: within 0.003 on average; at most
+    1/8 anywhere (where the motion runs along the edge, the model's four samples across each
+    pixel box show)."""
+    from pipeline import layers
+
+    x, y = 48.3, 47.6
+    e = np.array([math.cos(math.radians(motion_deg)), math.sin(math.radians(motion_deg))])
+    yy, xx = np.mgrid[30:70, 30:70].astype(float)
+    px, py = xx.ravel(), yy.ravel()
+    normal = math.radians(normal_deg)
+    out = np.zeros((len(px), 2))
+    layers._weights(px, py, x, y, e[0], e[1], smear, 0.5, 0.0, np.zeros((0, 2)), np.zeros(0),
+                    np.array([[math.cos(normal), math.sin(normal), 6.0]]), out)
+    exact = np.mean([half_plane(x + s * smear * e[0], y + s * smear * e[1], normal, 6.0)
+                     for s in np.linspace(-0.5, 0.5, 201)], axis=0)[30:70, 30:70].ravel()
+    beside = np.hypot(px - x, py - y) > 2.0 + 0.5 * smear       # off the (0.5 px) disc
+    error = np.abs(out[beside, 1] - exact[beside])
+    assert error.mean() <= 0.003
+    assert error.max() <= 0.125
+
+
+BODIES = {"casing": (175.0, 2.0), "plate": (130.0, 1.3)}   # level, edge distance in radii
+
+
+@pytest.mark.parametrize("kind", sorted(BODIES))
+def test_a_body_edge_beside_a_still_marker_is_found(kind):
+    """A straight-edged body part beside the marker, away from its links (a bright casing two
+    radii from the centre, a faint foot plate just beyond the marker's edge): the still
+    marker's look holds the edge, its direction within 2° and its distance within 0.2 px."""
+    rng = np.random.default_rng(20 + len(kind))
+    r, (level, dist) = 4.5, BODIES[kind]
+    for cx, cy in centres(5, rng):
+        img, dirs = patch(cx, cy, r=r, rng=rng, link=60.0, link_width=0.6 * r,
+                          body=(level, 90.0, dist * r, True), noise=1.5)
+        got = mk.marker_look(img, cx + 0.2, cy - 0.3, polarity=1, noise=1.5, radius_px=r,
+                             links=dirs, body_edge=True)
+        (mx, my, d), = got.look.body_edges
+        assert abs(math.degrees(math.atan2(my, mx)) - 90.0) <= 2.0
+        assert d == pytest.approx(dist * r, abs=0.2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", sorted(BODIES))
+@pytest.mark.parametrize("moves", [True, False])
+def test_a_smeared_marker_beside_a_body_edge(kind, moves):
+    """Smeared by 1.5 diameters towards a body part: with the edge found on the still frame
+    and weighed against the model without it, RMS ≤ 0.05 px, whether the part moves with the
+    marker (a casing: the layer model draws it smeared too, where without it the centre is
+    pulled by more than 0.1 px) or stays (the ground, known from the scene without the robot:
+    the edge is then left out). The verdicts' median is what the tracker settles on."""
+    rng = np.random.default_rng(30 + len(kind) + moves)
+    r, (level, dist) = 4.5, BODIES[kind]
+    body = (level, 90.0, dist * r, moves)
+    still, dirs = patch(SIZE / 2, SIZE / 2, r=r, rng=rng, link=60.0, link_width=0.6 * r,
+                        body=(level, 90.0, dist * r, True), noise=1.5)
+    look = mk.marker_look(still, SIZE / 2, SIZE / 2, polarity=1, noise=1.5, radius_px=r,
+                          links=dirs, body_edge=True).look
+    assert look.body_edges
+    bare = dataclasses.replace(look, body_edges=())
+    errors, pulled, verdicts = [], [], []
+    for cx, cy in centres(15, rng):
+        smear = (0.0, 3.0 * r)
+        img, _ = patch(cx, cy, r=r, rng=rng, link=60.0, link_width=0.6 * r, body=body,
+                       smear=smear, noise=1.5)
+        scene, _ = patch(cx, cy, r=r, rng=rng, body=body, noise=0.0, parts=False)
+        ground = None if moves else scene.astype(np.float32)
+        for lk, out in ((look, errors), (bare, pulled)):
+            c = mk.measure_marker(img, cx + 0.3, cy - 0.3, look=lk, noise=1.5, smear=smear,
+                                  links=dirs, background=ground, fit_smear=False,
+                                  compare_edges=True)
+            out.append(math.hypot(c.x - cx, c.y - cy))
+            if lk is look:
+                verdicts.append(c.edge_ratio)
+    assert rms(errors) <= 0.05
+    kept = np.median(verdicts) <= 1.0 - mk.BODY_EDGE_GAIN
+    assert kept == moves
+    if moves:
+        assert rms(pulled) > 0.1
 
 
 def test_a_marker_cut_by_the_image_edge_is_not_measured():
