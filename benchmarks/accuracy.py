@@ -11,7 +11,8 @@
    links' largest length change from the standing robot, and every scene that falls short of
    a target (``pipeline.scenes.TARGETS``) with its reported sd.
    ``release``: the matrix's robot that never takes off (each ``--matrix-seed``): its measured
-   release against the truth, the same fit on the exact knee angle with white noise of the
+   release against the truth, the same scene on a plain background where its background is
+   textured, the same fit on the exact knee angle with white noise of the
    clip's still-frame level instead of the markers' errors (M realisations), and the knees'
    angular acceleration just after the release (from the truth).
    ``external``: the clips of ``../shared/footage/`` (another renderer, its own truth) through
@@ -53,6 +54,7 @@ import json
 import math
 import sys
 import tempfile
+from dataclasses import replace
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -152,10 +154,11 @@ def matrix_seed(seed: int) -> None:
 
 
 def release_limit(seeds: list[int], realisations: int) -> None:
-    print("\nrelease of the robot that never takes off: measured, and the same fit on the exact"
-          " knee angle with white noise at the clip's still-frame level (frames)")
-    print(f"{'seed':>4}  {'px/m':>5}  {'codec':5}  {'measured':>17}  {'white noise only':>23}"
-          f"  {'knee acceleration':>20}")
+    print("\nrelease of the robot that never takes off: measured, the same scene on a plain "
+          "background where it is textured, and the same fit on the exact knee angle with white "
+          "noise at the clip's still-frame level (frames)")
+    print(f"{'seed':>4}  {'px/m':>5}  {'codec':5}  {'measured':>17}  {'plain background':>17}"
+          f"  {'white noise only':>23}  {'knee acceleration':>20}")
     for seed in seeds:
         case = next(c for c in scene_matrix(24, seed=seed) if not c.takes_off)
         with tempfile.TemporaryDirectory() as folder:
@@ -163,6 +166,16 @@ def release_limit(seeds: list[int], realisations: int) -> None:
             rows = pd.read_csv(Path(folder) / f"{case.name}.truth.csv")
             result = analyse_video(path, spec=case.spec, fps=case.sensor.fps,
                                    decode_threads=1)
+        plain = "-"
+        if case.scene.textured_background:
+            untextured = replace(case, scene=replace(case.scene, textured_background=False))
+            with tempfile.TemporaryDirectory() as folder:
+                path, _ = untextured.render(folder)
+                got = analyse_video(path, spec=case.spec, fps=case.sensor.fps,
+                                    decode_threads=1).fit
+            fps = case.sensor.fps
+            plain = f"{got.release_time_s * fps - truth['release_frame']:+8.3f} " \
+                    f"(sd {got.release_sd_s * fps:.2f})"
         kin, fps = result.kinematics, result.kinematics.fps
         t = kin.timeseries[col.T].to_numpy()
         true = rows["knee_angle_rad"].to_numpy()[:len(t)]
@@ -183,7 +196,7 @@ def release_limit(seeds: list[int], realisations: int) -> None:
         alpha = 2.0 * (true[k] - true[0]) / tau**2
         measured = result.fit.release_time_s * fps - truth["release_frame"]
         print(f"{seed:4d}  {case.camera.scale_px_per_m:5.0f}  {case.codec:5}"
-              f"  {measured:+8.3f} (sd {result.fit.release_sd_s * fps:.2f})"
+              f"  {measured:+8.3f} (sd {result.fit.release_sd_s * fps:.2f})  {plain:>17}"
               f"  {np.mean(errors):+8.3f} ± {np.std(errors, ddof=1):.3f} (n {realisations})"
               f"  {alpha:14.1f} rad/s²")
 
