@@ -159,23 +159,26 @@ def release_limit(seeds: list[int], realisations: int) -> None:
           "noise at the clip's still-frame level (frames)")
     print(f"{'seed':>4}  {'px/m':>5}  {'codec':5}  {'measured':>17}  {'plain background':>17}"
           f"  {'white noise only':>23}  {'knee acceleration':>20}")
-    for seed in seeds:
-        case = next(c for c in scene_matrix(24, seed=seed) if not c.takes_off)
+    def analysed(case):
+        """The case rendered and analysed as ``analyse`` does: result, truth, truth rows."""
         with tempfile.TemporaryDirectory() as folder:
             path, truth = case.render(folder)
             rows = pd.read_csv(Path(folder) / f"{case.name}.truth.csv")
-            result = analyse_video(path, spec=case.spec, fps=case.sensor.fps,
-                                   decode_threads=1)
+            return analyse_video(path, spec=case.spec, fps=case.sensor.fps,
+                                 decode_threads=1), truth, rows
+
+    def release(result, truth) -> str:
+        fps = result.kinematics.fps
+        return f"{result.fit.release_time_s * fps - truth['release_frame']:+8.3f} " \
+               f"(sd {result.fit.release_sd_s * fps:.2f})"
+
+    for seed in seeds:
+        case = next(c for c in scene_matrix(24, seed=seed) if not c.takes_off)
+        result, truth, rows = analysed(case)
         plain = "-"
         if case.scene.textured_background:
             untextured = replace(case, scene=replace(case.scene, textured_background=False))
-            with tempfile.TemporaryDirectory() as folder:
-                path, _ = untextured.render(folder)
-                got = analyse_video(path, spec=case.spec, fps=case.sensor.fps,
-                                    decode_threads=1).fit
-            fps = case.sensor.fps
-            plain = f"{got.release_time_s * fps - truth['release_frame']:+8.3f} " \
-                    f"(sd {got.release_sd_s * fps:.2f})"
+            plain = release(*analysed(untextured)[:2])
         kin, fps = result.kinematics, result.kinematics.fps
         t = kin.timeseries[col.T].to_numpy()
         true = rows["knee_angle_rad"].to_numpy()[:len(t)]
@@ -194,9 +197,8 @@ def release_limit(seeds: list[int], realisations: int) -> None:
         k = int(math.ceil(truth["release_frame"])) + 10
         tau = (k - truth["release_frame"]) / fps
         alpha = 2.0 * (true[k] - true[0]) / tau**2
-        measured = result.fit.release_time_s * fps - truth["release_frame"]
         print(f"{seed:4d}  {case.camera.scale_px_per_m:5.0f}  {case.codec:5}"
-              f"  {measured:+8.3f} (sd {result.fit.release_sd_s * fps:.2f})  {plain:>17}"
+              f"  {release(result, truth)}  {plain:>17}"
               f"  {np.mean(errors):+8.3f} ± {np.std(errors, ddof=1):.3f} (n {realisations})"
               f"  {alpha:14.1f} rad/s²")
 

@@ -703,16 +703,16 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
 
 BODY_EDGE_REACH_RADII = 2.0
 """A body edge is looked for this many marker radii beyond the marker's outer boundary (and
-3 px more): about half the longest smear the layer model measures (1.5 diameters), which is
-how far past its own window the marker's smeared window reaches."""
+3 px more): how far past its own window the marker's smeared window reaches, half the longest
+smear the layer model measures (1.5 diameters: 1.5 radii), with half a radius to spare."""
 BODY_EDGE_PIXELS = 1500
 """The body edge is fitted on at most about this many of its window's pixels."""
 BODY_EDGE_GAIN = 0.2
 """A body edge found on the still frame is drawn, on a smeared marker, only where it takes
-away at least this fraction of the layer model's residual sum of squares. Over the scene
-matrix's long smears (seeds 0–4) a casing or a foot plate beside the marker takes away a
-median 0.47–0.95 of it in its first eight smeared frames; an edge found in texture or on the
-ground, which does not move with the marker, at most 0.05."""
+away at least this fraction of the layer model's residual sum of squares: a casing or a foot
+plate beside the marker takes away most of it, an edge found in texture or on the ground, which
+does not move with the marker, next to nothing (``tests/test_markers.py`` holds the verdict
+both ways)."""
 
 
 def _body_edge(frame: np.ndarray, c: Centre, look: MarkerLook, dirs: Sequence[np.ndarray]
