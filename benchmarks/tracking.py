@@ -7,8 +7,9 @@ for the ratio) and as H.264 at CRF 10 (what ``analyse render`` writes; costly to
 plain decoding frames/s (the project's fastest reader, frames discarded), tracking frames/s
 (decoding included) and their ratio; then trackpy.locate's frames/s and RMS error on the same
 frames beside ours (if trackpy is installed); then the tracker's own cost per frame on frames
-decoded beforehand (up to 1000 held in memory). With
-``--memory`` it also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and prints
+decoded beforehand (up to 1000 held in memory), and the best ratio the CPU allows: plain
+decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over the
+machine's cores, against plain decoding's wall time. With ``--memory`` it also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and prints
 their peak resident memory.
 """
 
@@ -16,12 +17,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import resource
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -50,18 +53,28 @@ def make_clip(path: Path, n_frames: int, codec: str = "mp4v") -> None:
                  codec=codec)
 
 
-def speed(clip: Path, n_frames: int, runs: int):
+class Speed(NamedTuple):
+    decode_fps: float            # plain decoding, best run
+    tracking_fps: float          # tracking (decoding included), best run
+    median_ratio: float          # of the runs' tracking / decoding
+    decode_cpu_us: float         # CPU time of plain decoding per frame, every thread's (best)
+    tracks: object
+
+
+def speed(clip: Path, n_frames: int, runs: int) -> Speed:
     """Decoding and tracking alternately, ``runs`` times each (a shared machine is noisy)."""
-    decode, tracking = [], []
+    decode, tracking, cpu = [], [], []
     for _ in range(runs):
+        cpu_start = time.process_time()
         n, seconds = plain_decoding(clip)
+        cpu.append((time.process_time() - cpu_start) / n * 1e6)
         decode.append(n / seconds)
         with open_video(clip) as src:
             start = time.perf_counter()
             tr = track(src)
             tracking.append(n_frames / (time.perf_counter() - start))
     pairs = sorted(b / a for a, b in zip(decode, tracking))
-    return max(decode), max(tracking), float(np.median(pairs)), tr
+    return Speed(max(decode), max(tracking), float(np.median(pairs)), min(cpu), tr)
 
 
 class _InMemory(VideoSource):
@@ -160,10 +173,12 @@ def main() -> None:
     for codec, label in CODECS:
         clip = folder / f"bench_{args.frames}_{codec}.mp4"
         make_clip(clip, args.frames, codec)
-        d, t, median, tr = speed(clip, args.frames, args.runs)
-        print(f"{label:24}{d:17.0f}{t:19.0f}{t / d:7.2f}{median:14.2f}")
-        runs[codec] = clip, t, tr
-    clip, t, tr = runs["mp4v"]          # accuracy against trackpy on the MPEG-4 clip
+        sp = speed(clip, args.frames, args.runs)
+        print(f"{label:24}{sp.decode_fps:17.0f}{sp.tracking_fps:19.0f}"
+              f"{sp.tracking_fps / sp.decode_fps:7.2f}{sp.median_ratio:14.2f}")
+        runs[codec] = clip, sp
+    clip, sp = runs["mp4v"]          # accuracy against trackpy on the MPEG-4 clip
+    t, tr = sp.tracking_fps, sp.tracks
     truth = pd.read_csv(clip.with_suffix(".truth.csv"))
     pos = tr.positions()
     sample = np.arange(0, args.frames, max(args.frames // 100, 1))
@@ -178,8 +193,15 @@ def main() -> None:
     except ImportError:
         print(f"\nRMS error on {len(sample)} frames: {ours:.3f} px (trackpy not installed)")
 
-    us = tracker_alone_us(runs["mp4v"][0], min(args.frames, 1000), args.runs)
+    us = tracker_alone_us(clip, min(args.frames, 1000), args.runs)
     print(f"\nthe tracker alone, on the MPEG-4 clip's frames held in memory: {us:.0f} µs/frame")
+    # the CPU both need, shared perfectly over the cores, bounds what any overlap can reach
+    cores = len(os.sched_getaffinity(0))
+    bound_us = (sp.decode_cpu_us + us) / cores
+    print(f"the CPU budget on the MPEG-4 clip: plain decoding takes {sp.decode_cpu_us:.0f} µs of "
+          f"CPU per frame (all its threads; {1e6 / sp.decode_fps:.0f} µs wall), the tracker "
+          f"{us:.0f}: on {cores} cores no overlap of the two tracks faster than "
+          f"{bound_us:.0f} µs/frame, a ratio of at most {1e6 / sp.decode_fps / bound_us:.2f}")
 
     if args.memory:
         print("\nmemory, tracking in a fresh process (MiB):")
