@@ -73,7 +73,7 @@ from _record import record
 from pipeline import columns as col  # noqa: E402
 from pipeline.analysis import analyse_video  # noqa: E402
 from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
-from pipeline.fit import KneeData, fit, fit_linkage  # noqa: E402
+from pipeline.fit import KneeData, fit, fit_linkage, knee_floor_rad  # noqa: E402
 from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor,  # noqa: E402
                              default_camera, render_checkerboards, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402
@@ -183,6 +183,7 @@ def release_limit(seeds: list[int], realisations: int) -> None:
         t = kin.timeseries[col.T].to_numpy()
         true = rows["knee_angle_rad"].to_numpy()[:len(t)]
         noise = KneeData.of(kin).noise_rad
+        floor = knee_floor_rad(result.plane.metres_per_px, case.spec.segment_length_m)
         rng = np.random.default_rng(seed)
         errors = []
         for _ in range(realisations):
@@ -190,7 +191,7 @@ def release_limit(seeds: list[int], realisations: int) -> None:
             data = KneeData.select(t, theta, fps=fps, release_s=kin.release_time_s,
                                    static_frames=kin.static_frames,
                                    charged_rad=float(np.mean(theta[:kin.static_frames])),
-                                   takeoff_frame=None, exposure_s=0.0)
+                                   takeoff_frame=None, exposure_s=0.0, floor_rad=floor)
             got = fit_linkage([data], case.spec, name=case.name, max_evaluations=25)
             errors.append((got.release_s(0) - t[0]) * fps - truth["release_frame"])
         # the knees' acceleration from the true angle 10 frames after the release

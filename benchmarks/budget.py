@@ -22,13 +22,12 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' footage
-from conftest import blurred_footage, measure_source, stiff_damped_footage  # noqa: E402
-from test_budget import budget_of, true_parts  # noqa: E402
+from conftest import blurred_footage, stiff_damped_footage  # noqa: E402
+from test_budget import CHARGES_DEG, budget_of, charged_trials, true_parts  # noqa: E402
 
 from _record import record  # noqa: E402
 
 from pipeline.budget import FACTORS  # noqa: E402
-from pipeline.fit import KneeData, fit  # noqa: E402
 from pipeline.groupfit import joint_fit  # noqa: E402
 from pipeline.robot import load_robot  # noqa: E402
 
@@ -67,17 +66,14 @@ def group() -> None:
     spec = load_robot()
     print("\nfive trials charged to 20-30° (450 px/m): natural angle (spec "
           f"{spec.natural_angle_deg:g}°)")
-    data, singles = [], []
-    for i, charged in enumerate((20.0, 22.5, 25.0, 27.5, 30.0)):
-        _, clips = blurred_footage(spec, charged_deg=charged)
-        _, _, kin = measure_source(clips.source(seed=10 + i), spec)
-        f = fit(kin, spec)
-        singles.append(f)
-        data.append(KneeData.of(kin))
+    trials = charged_trials(spec)
+    singles = [f for _, _, f in trials]
+    for charged, f in zip(CHARGES_DEG, singles):
         print(f"  charged {charged:4.1f}°, alone: {math.degrees(f.natural_angle_rad):7.2f} ± "
               f"{math.degrees(f.natural_angle_sd_rad):.2f}°, stiffness "
-              f"{f.stiffness_per_knee_Nm_per_rad:.4f} ± {f.stiffness_sd:.4f} N m/rad")
-    g = joint_fit(data, spec)
+              f"{f.stiffness_per_knee_Nm_per_rad:.4f} ± {f.stiffness_sd:.4f} N m/rad"
+              + ("" if f.damping_per_knee_Nms_per_rad > 0 else " (no damping shown)"))
+    g = joint_fit([data for _, data, _ in trials], spec)
     best_single = min(f.natural_angle_sd_rad for f in singles)
     print(f"  joint fit of the five: {math.degrees(g.natural_angle_rad):.2f} ± "
           f"{math.degrees(g.natural_angle_sd_rad):.2f}° (error "

@@ -21,7 +21,7 @@ from . import G_MPS2, __version__
 from .errors import MeasurementError, PipelineWarning
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
-from .fit import FitResult, fit, nominal
+from .fit import FitResult, fit, knee_floor_rad, nominal
 from .kinematics import Kinematics, free_fall_miss, link_lengths, measure
 from .markers import MARKER_FLOOR_PX
 from .model.linkage import LinkageResult
@@ -103,8 +103,7 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
     # fitted model's own take-off (see kinematics._fit_takeoff and _with_model)
     kin = measured()
     fitted = fit(kin, spec, path=str(video),
-                 floor_rad=math.sqrt(2.0) * MARKER_FLOOR_PX * plane.metres_per_px
-                 / spec.segment_length_m)
+                 floor_rad=knee_floor_rad(plane.metres_per_px, spec.segment_length_m))
     if kin.took_off and fitted.model.took_off:
         end = int(kin.takeoff_frame) + LINK_FLOOR_FLIGHT_FRAMES
         floor_m = max(MARKER_FLOOR_PX * plane.metres_per_px, link_floor_m(world[:end]))

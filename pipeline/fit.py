@@ -6,7 +6,8 @@ until the knees first meet (or, for a robot that never leaves the ground, to the
 matched by the rhomboid linkage model
 (:mod:`pipeline.model.linkage`, then :mod:`pipeline.model.flight`) started from rest, with five
 free parameters: the effective spring stiffness per knee, the spring's natural angle, a viscous
-damping coefficient per knee (friction), the release instant and the charged angle. The mass
+damping coefficient per knee (friction; kept only where the knee angle shows it, else fixed at
+zero, :data:`DAMPING_SHOWN_SD`), the release instant and the charged angle. The mass
 budget and the link length are the spec's. ``scipy.optimize.least_squares`` minimises the
 residuals in units of the knee angle's measurement noise; standard errors come from the
 Jacobian (scaled by the reduced chi-square when it exceeds 1, and by the residuals'
@@ -35,12 +36,13 @@ from scipy.optimize import least_squares
 from . import columns as col
 from .errors import FitError
 from .kinematics import HOLD_FRAMES, Kinematics, ModelTakeoff, correlation_factor
+from .markers import MARKER_FLOOR_PX
 from .model.flight import fly
 from .model.linkage import Linkage, LinkageResult, simulate
 from .robot import RobotSpec
 
 __all__ = ["FitResult", "KneeData", "LinkageFit", "SpringEstimate", "fit", "fit_linkage",
-           "nominal"]
+           "knee_floor_rad", "nominal"]
 
 FLIGHT_FIT_S = 0.020
 """The fit runs at most this long past the take-off (and stops where the knees first meet)."""
@@ -51,6 +53,22 @@ MODEL_RTOL = 1e-8
 """Integration tolerance inside the fit: far below the knee angle's noise (~1e-4 rad)."""
 JAC_STEP = 0.01
 """Finite-difference step of the Jacobian, as a fraction of each parameter's scale."""
+DAMPING_SHOWN_SD = 2.0
+"""The damping is kept only where the knee angle shows it: more than this many sds above zero
+(its sd with the markers' systematic floor, :meth:`LinkageFit.floor_shift`, as the release's);
+else the fit is repeated with none, as a robot spec without damping has it. The noise gives an
+undamped robot a positive fitted damping in about half of its clips, and the damping,
+correlated with the stiffness, the natural angle and the release, takes them along (most where
+the spring opens the knees slowly); the zero bound on it makes that error one-sided. The sds
+stay those of the fit with the damping: it is not shown, but not ruled out either."""
+DAMPING = 2
+"""The damping's place among the optimiser's parameters."""
+
+
+def knee_floor_rad(metres_per_px: float, segment_length_m: float) -> float:
+    """The markers' systematic error (:data:`~pipeline.markers.MARKER_FLOOR_PX`) in the knee
+    angle: two markers' worth across a link."""
+    return math.sqrt(2.0) * MARKER_FLOOR_PX * metres_per_px / segment_length_m
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,20 +220,26 @@ class KneeData:
     charged_rad: float         # the still frames' mean
     exposure_s: float
     fps: float
+    floor_rad: float = 0.0
+    """The markers' systematic error in the knee angle (:func:`knee_floor_rad`): the still
+    frames' level is known only to it against the moving frames' (a marker's pose-dependent
+    error changes as it starts to move; a lossy codec freezes still frames)."""
 
     @classmethod
-    def of(cls, kin: Kinematics, *, path: str = "video") -> "KneeData":
+    def of(cls, kin: Kinematics, *, path: str = "video", floor_rad: float = 0.0
+           ) -> "KneeData":
         ts = kin.timeseries
         return cls.select(ts[col.T].to_numpy(), ts["knee_angle_raw_rad"].to_numpy(),
                           fps=kin.fps, release_s=kin.release_time_s,
                           static_frames=kin.static_frames, charged_rad=kin.charged_angle_rad,
                           takeoff_frame=kin.takeoff_frame if kin.took_off else None,
-                          exposure_s=kin.exposure_s, path=path)
+                          exposure_s=kin.exposure_s, path=path, floor_rad=floor_rad)
 
     @classmethod
     def select(cls, t: np.ndarray, theta: np.ndarray, *, fps: float, release_s: float,
                static_frames: int, charged_rad: float, takeoff_frame: float | None,
-               exposure_s: float, path: str = "video") -> "KneeData":
+               exposure_s: float, path: str = "video", floor_rad: float = 0.0
+               ) -> "KneeData":
         """The fitted frames of a clip's knee angle (frame ``i`` at ``t[i]``; the release and
         the take-off frame counted from ``t[0]``): from the hold's last frames
         (:data:`~pipeline.kinematics.HOLD_FRAMES`; they pin the charged level the opening
@@ -238,7 +262,8 @@ class KneeData:
             raise FitError(f"{path}: too few frames between release and take-off to fit the "
                            f"model ({moving})")
         noise = max(float(np.nanstd(theta[1:static_frames - 1])), 1e-5)
-        return cls(t[sel], theta[sel], noise, release_s, charged_rad, exposure_s, fps)
+        return cls(t[sel], theta[sel], noise, release_s, charged_rad, exposure_s, fps,
+                   floor_rad)
 
     def model(self, lk: Linkage, charged_rad: float, release_s: float) -> np.ndarray:
         """The model's knee angle at the fitted frames, each averaged over the exposure."""
@@ -274,7 +299,15 @@ class LinkageFit:
     solution: object = field(repr=False)      # scipy's OptimizeResult
     covariance: np.ndarray | None = field(repr=False)
     """The optimiser's parameters' covariance (:func:`fit_covariance`); ``None`` when the
-    Jacobian does not determine them."""
+    Jacobian does not determine them. Without damping (:attr:`damped`) that of the fit with
+    it (:attr:`with_damping`): the damping the knee angle leaves possible widens the others'
+    sds."""
+    damped: bool = True
+    """The damping was fitted; ``False``: fixed at zero, as the knee angle does not show it
+    (:data:`DAMPING_SHOWN_SD`)."""
+    with_damping: "LinkageFit | None" = field(default=None, repr=False)
+    """Without damping, the fit with it: its covariance and its :meth:`floor_shift`, hence
+    every sd, are this fit's (the damping is not shown, but not ruled out)."""
 
     SHARED = 3
     """Parameters every trial shares (stiffness, torque, damping); two more per trial."""
@@ -304,10 +337,13 @@ class LinkageFit:
 
     def physical_covariance(self) -> np.ndarray | None:
         """``(3 + n, 3 + n)``: stiffness per knee (N m/rad), natural angle (rad), damping
-        per knee (N m s/rad), then each trial's start angle (rad); ``None`` with no
-        covariance."""
+        per knee (N m s/rad), then each trial's start angle (rad), the markers' systematic
+        error moving them all together (:meth:`floor_shift`, a term of rank one); ``None``
+        with no covariance."""
         if self.covariance is None:
             return None
+        shift = self.floor_shift()
+        cov = self.covariance + np.outer(shift, shift)
         x, n = self.x, len(self.trials)
         k0 = self.spec.stiffness_per_knee_Nm_per_rad
         lever = self.spec.natural_angle_rad - self.reference_rad
@@ -317,7 +353,38 @@ class LinkageFit:
         G[2, 2] = 1.0
         for i in range(n):
             G[self.SHARED + i, self.SHARED + 2 * i + 1] = 1.0
-        return G @ self.covariance @ G.T
+        return G @ cov @ G.T
+
+    @property
+    def free(self) -> np.ndarray:
+        """Which of ``x`` the optimiser moved (all but the damping without :attr:`damped`)."""
+        free = np.ones(len(self.x), bool)
+        free[DAMPING] = self.damped
+        return free
+
+    def floor_shift(self) -> np.ndarray:
+        """How far each parameter moves (to first order, from the fit's Jacobian) when every
+        trial's still frames shift by its :attr:`KneeData.floor_rad` against its moving ones
+        (0 for a parameter not fitted)."""
+        if self.with_damping is not None:
+            return self.with_damping.floor_shift()
+        still = np.concatenate([(d.t < self.release_s(i)) * (d.floor_rad / d.noise_rad)
+                                for i, d in enumerate(self.trials)])
+        J = self.solution.jac
+        shift = np.zeros(len(self.x))
+        try:
+            shift[self.free] = np.linalg.solve(J.T @ J, J.T @ still)
+        except np.linalg.LinAlgError:
+            shift[:] = np.nan
+        return shift
+
+    def sd(self) -> np.ndarray:
+        """The parameters' sds: the covariance's, with :meth:`floor_shift` added in
+        quadrature (NaN without a covariance)."""
+        if self.covariance is None:
+            return np.full(len(self.x), np.nan)
+        return np.hypot(np.sqrt(np.maximum(np.diag(self.covariance), 0.0)),
+                        self.floor_shift())
 
     def residuals(self, i: int, x: np.ndarray | None = None) -> np.ndarray:
         """Trial ``i``'s residuals at ``x`` in units of its noise."""
@@ -337,7 +404,26 @@ def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
     """Fit one stiffness, natural angle and damping per knee to every trial's knee angle,
     each trial with its own release and start angle (the single fit is the case of one
     trial). ``max_evaluations`` bounds the optimiser's model evaluations (the Jacobian's
-    not counted). Raises :class:`FitError` if the optimiser fails."""
+    not counted) in each of at most two fits: where the damping is no more than
+    :data:`DAMPING_SHOWN_SD` of its sds (:meth:`LinkageFit.sd`, with the trials' systematic
+    floors), the fit is repeated without it, keeping the first fit's sds
+    (:attr:`LinkageFit.with_damping`). Raises :class:`FitError` if the optimiser fails."""
+    got = _optimise(trials, spec, name=name, max_evaluations=max_evaluations, damped=True)
+    if got.covariance is None or got.x[DAMPING] > DAMPING_SHOWN_SD * got.sd()[DAMPING]:
+        return got
+    start = got.x.copy()
+    start[DAMPING] = 0.0
+    undamped = _optimise(trials, spec, name=name, max_evaluations=max_evaluations,
+                         damped=False, start=start)
+    return replace(undamped, covariance=got.covariance, with_damping=got)
+
+
+def _optimise(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
+              max_evaluations: int, damped: bool, start: np.ndarray | None = None
+              ) -> LinkageFit:
+    """One least-squares fit of :func:`fit_linkage` (the damping fixed at zero unless
+    ``damped``), from ``start`` (default: the spec, the trials' own releases and start
+    angles)."""
     trials = tuple(trials)
     n, shared = len(trials), LinkageFit.SHARED
     k0 = spec.stiffness_per_knee_Nm_per_rad
@@ -351,40 +437,53 @@ def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
     scale = np.r_[0.05, 0.01, 1e-3 * k0, np.ravel([(dt, s) for s in noise])]
     lower = np.r_[0.2, 0.2, 0.0, np.ravel([(-6 * dt, -20 * s) for s in noise])]
     upper = np.r_[5.0, 5.0, 0.05 * k0, np.ravel([(6 * dt, 20 * s) for s in noise])]
-    problem = LinkageFit(trials, spec, ref, x0, scale, solution=None, covariance=None)
+    if start is not None:
+        x0 = np.clip(start, lower, upper)
+    problem = LinkageFit(trials, spec, ref, x0, scale, solution=None, covariance=None,
+                         damped=damped)
+    free = problem.free
     starts = np.r_[0, np.cumsum([len(d.t) for d in trials])]
     last: list = [None, None]    # the latest evaluation, reused by the Jacobian
 
-    def residuals(x):
-        if last[0] is None or not np.array_equal(x, last[0]):
-            last[:] = [x.copy(), np.concatenate([problem.residuals(i, x) for i in range(n)])]
+    def full(z):
+        x = x0.copy()
+        x[free] = z
+        return x
+
+    def residuals(z):
+        if last[0] is None or not np.array_equal(z, last[0]):
+            x = full(z)
+            last[:] = [z.copy(), np.concatenate([problem.residuals(i, x) for i in range(n)])]
         return last[1]
 
-    def jacobian(x):
+    def jacobian(z):
         # forward differences with steps of a fixed fraction of each parameter's scale (the
         # parameters that start at zero would get vanishing relative steps), inward at a
         # bound; the shared parameters move every trial, a trial's own only its frames
-        f0 = residuals(x)
+        f0, x = residuals(z), full(z)
         h = np.where(x + JAC_STEP * scale <= upper, JAC_STEP * scale, -JAC_STEP * scale)
-        J = np.zeros((len(f0), len(x)))
-        for j in range(len(x)):
+        moved = np.flatnonzero(free)
+        J = np.zeros((len(f0), len(moved)))
+        for c, j in enumerate(moved):
             q = x.copy()
             q[j] += h[j]
             for i in (range(n) if j < shared else [(j - shared) // 2]):
                 rows = slice(starts[i], starts[i + 1])
-                J[rows, j] = (problem.residuals(i, q) - f0[rows]) / h[j]
+                J[rows, c] = (problem.residuals(i, q) - f0[rows]) / h[j]
         return J
 
     try:
-        sol = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), x_scale=scale,
+        sol = least_squares(residuals, x0[free], jac=jacobian,
+                            bounds=(lower[free], upper[free]), x_scale=scale[free],
                             max_nfev=max_evaluations, ftol=1e-8, xtol=1e-8, gtol=1e-8)
     except (ValueError, RuntimeError) as exc:
         raise FitError(f"{name}: the model fit failed ({exc})") from None
     try:
-        cov = fit_covariance(sol)
+        cov = np.zeros((len(x0), len(x0)))
+        cov[np.ix_(free, free)] = fit_covariance(sol)
     except np.linalg.LinAlgError:
         cov = None
-    return replace(problem, x=sol.x, solution=sol, covariance=cov)
+    return replace(problem, x=full(sol.x), solution=sol, covariance=cov)
 
 
 def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: float = 0.0
@@ -392,33 +491,26 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
     """Fit stiffness, natural angle, damping, release instant and charged angle to the
     measured knee angle (:func:`fit_linkage` on the one trial).
 
-    ``floor_rad`` is the markers' systematic error in the knee angle: the still frames' level
-    is known only to it relative to the moving frames' (a marker's pose-dependent error
-    changes as it starts to move; a lossy codec freezes still frames), so the release's sd
-    adds how far the release moves when the still frames are shifted by it (to first order,
-    from the fit's Jacobian).
+    ``floor_rad`` is the markers' systematic error in the knee angle
+    (:attr:`KneeData.floor_rad`): the sds of the release and of the physical parameters add
+    how far they move when the still frames are shifted by it (to first order, from the fit's
+    Jacobian; :meth:`LinkageFit.floor_shift`), and the damping is kept only where it stands
+    out of them (:func:`fit_linkage`).
 
     Raises
     ------
     FitError
         If the measured phase is too short or the optimiser cannot reduce the residuals.
     """
-    data = KneeData.of(kin, path=path)
+    data = KneeData.of(kin, path=path, floor_rad=floor_rad)
     got = fit_linkage([data], spec, name=path, max_evaluations=25)
     sol, cov = got.solution, got.covariance
-    J = sol.jac
-    sd = (np.sqrt(np.maximum(np.diag(cov), 0.0)) if cov is not None
-          else np.full(len(sol.x), np.nan))
-    p = sol.x
-    still = (data.t < got.release_s(0)) * (floor_rad / data.noise_rad)
-    try:
-        step = np.linalg.solve(J.T @ J, J.T @ still)
-        release_sd = math.hypot(sd[3], step[3])
-    except np.linalg.LinAlgError:
-        release_sd = math.nan
+    sd = got.sd()
+    p = got.x
+    release_sd = float(sd[LinkageFit.SHARED])
     physical_cov = got.physical_covariance() if np.all(np.isfinite(sd)) else None
-    natural_sd = (float(np.sqrt(max(physical_cov[1, 1], 0.0))) if physical_cov is not None
-                  else math.nan)
+    physical_sd = (np.sqrt(np.maximum(np.diag(physical_cov), 0.0)) if physical_cov is not None
+                   else np.full(len(PHYSICAL), math.nan))
     fitted = got.linkage()
     model = simulate(fitted, charged_angle_rad=got.charged_rad(0))
     rms = float(np.sqrt(np.mean(sol.fun**2))) * data.noise_rad
@@ -433,7 +525,8 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
     if model.took_off:
         t_model = got.release_s(0) + model.takeoff.time_s
         if np.all(np.isfinite(sd)):
-            # the take-off's sd from the parameters' covariance (forward differences)
+            # the take-off's sd from the parameters' covariance (forward differences; without
+            # a damping shown, that of the fit with it, the damping's step included)
             at_p = takeoff_time(p)
             steps = JAC_STEP * got.scale
             grad_t = np.array([(takeoff_time(p + np.eye(len(p))[i] * steps[i]) - at_p)
@@ -441,9 +534,9 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
             t_sd = float(np.sqrt(max(grad_t @ cov @ grad_t, 0.0)))
     k0 = spec.stiffness_per_knee_Nm_per_rad
     return FitResult(
-        stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=sd[0] * k0,
-        natural_angle_rad=got.natural_angle(), natural_angle_sd_rad=natural_sd,
-        damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=sd[2],
+        stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=physical_sd[0],
+        natural_angle_rad=got.natural_angle(), natural_angle_sd_rad=physical_sd[1],
+        damping_per_knee_Nms_per_rad=max(p[DAMPING], 0.0), damping_sd=physical_sd[2],
         release_time_s=got.release_s(0), release_sd_s=release_sd,
         rms_residual_rad=rms, n_points=len(data.t), model=model, success=bool(sol.success),
         message=str(sol.message), linkage=fitted, takeoff_time_s=t_model, takeoff_sd_s=t_sd,

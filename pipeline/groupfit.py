@@ -24,7 +24,7 @@ import numpy as np
 from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff,
                      Part, model_parts, nominal_state)
 from .errors import FitError
-from .fit import KneeData, LinkageFit, SpringEstimate, fit_linkage
+from .fit import KneeData, LinkageFit, SpringEstimate, fit_linkage, knee_floor_rad
 from .robot import RobotSpec
 
 __all__ = ["GroupFit", "GroupResult", "joint_fit", "group_budget", "fit_groups", "knee_data_from"]
@@ -140,9 +140,10 @@ def group_budget(spec: RobotSpec, group: GroupFit,
 # ------------------------------------------------------------------------------------------
 # a batch's groups, from the trials' folders
 # ------------------------------------------------------------------------------------------
-def knee_data_from(folder: Path) -> tuple[KneeData, dict]:
+def knee_data_from(folder: Path, spec: RobotSpec) -> tuple[KneeData, dict]:
     """A trial's :class:`~pipeline.fit.KneeData` from what ``analyse`` wrote into ``folder``
-    (``summary.json`` and ``timeseries.csv``), and its summary."""
+    (``summary.json`` and ``timeseries.csv``; the markers' systematic floor from its scale and
+    ``spec``'s link length), and its summary."""
     import json
 
     import pandas as pd
@@ -160,7 +161,9 @@ def knee_data_from(folder: Path) -> tuple[KneeData, dict]:
         t, theta, fps=fps, release_s=release, static_frames=static,
         charged_rad=math.radians(s["charged_knee_angle_deg"]),
         takeoff_frame=None if to is None else to["frame"] - s["video"]["first_frame_analysed"],
-        exposure_s=exposure, path=str(folder))
+        exposure_s=exposure, path=str(folder),
+        floor_rad=knee_floor_rad(float(s["calibration"]["metres_per_px"]),
+                                 spec.segment_length_m))
     return data, s
 
 
@@ -245,7 +248,7 @@ def fit_groups(table, out_dir: Path) -> dict[str, GroupResult | str]:
             continue
         try:
             spec = load_robot(ok["robot.spec"].iloc[0])
-            read = [knee_data_from(Path(out_dir) / name) for name in ok["trial"]]
+            read = [knee_data_from(Path(out_dir) / name, spec) for name in ok["trial"]]
             group_fit = joint_fit([d for d, _ in read], spec, name=str(group))
         except (PipelineError, OSError, KeyError, ValueError) as exc:
             out[group] = f"the joint fit failed ({exc})"

@@ -102,7 +102,7 @@ def test_each_group_gets_a_joint_fit_and_its_loss_budget(batch, clips, demonstra
 
     groups = pd.read_csv(batch / "batch_groups.csv")
     row = groups[groups["group"].str.startswith("baseline")].iloc[0]
-    data = [knee_data_from(batch / n)[0] for n in GROUPS["baseline"]]
+    data = [knee_data_from(batch / n, demonstrator)[0] for n in GROUPS["baseline"]]
     direct = joint_fit(data, demonstrator)
     assert row["joint.trials"] == 3
     assert row["joint.stiffness_per_knee_Nm_per_rad"] == pytest.approx(

@@ -9,7 +9,7 @@ from conftest import measure_source, stiff_damped_footage
 
 from pipeline.budget import (BUDGET_QUANTITIES, FACTORS, ModelState, loss_budget, model_parts,
                              nominal_state, shapley)
-from pipeline.fit import fit
+from pipeline.fit import KneeData, fit, knee_floor_rad
 
 
 def test_shapley_parts_split_an_interaction_evenly_and_add_up():
@@ -37,9 +37,15 @@ def measured_values(kin, spec):
                                        math.degrees(kin.takeoff_angle_sd_rad))}
 
 
+def floor_of(plane, spec):
+    return knee_floor_rad(plane.metres_per_px, spec.segment_length_m)
+
+
 def budget_of(clips, spec, seed):
-    _, _, kin = measure_source(clips.source(seed=seed), spec)
-    return kin, loss_budget(spec, fit(kin, spec), measured_values(kin, spec),
+    """As ``analyse`` does: the fit with the markers' systematic floor, then the budget."""
+    _, plane, kin = measure_source(clips.source(seed=seed), spec)
+    fitted = fit(kin, spec, floor_rad=floor_of(plane, spec))
+    return kin, loss_budget(spec, fitted, measured_values(kin, spec),
                             measured_charge_rad=kin.charged_angle_rad,
                             measured_charge_sd_rad=kin.charged_angle_sd_rad)
 
@@ -126,14 +132,24 @@ def test_a_trial_to_spec_has_parts_consistent_with_zero(blurred_trial, demonstra
 
 @pytest.fixture(scope="module")
 def charged_group(demonstrator):
-    """Five trials of the demonstrator charged to 20–30°, each measured and fitted alone."""
+    return charged_trials(demonstrator)
+
+
+CHARGES_DEG = (20.0, 22.5, 25.0, 27.5, 30.0)
+
+
+def charged_trials(spec):
+    """Five trials of ``spec`` charged to 20–30° (:data:`CHARGES_DEG`), each measured and
+    fitted alone as ``analyse`` does (with the markers' systematic floor): ``(motion, knee
+    angle data, fit)`` each (also the trials of ``benchmarks/budget.py``)."""
     from conftest import blurred_footage
 
     out = []
-    for i, charged in enumerate((20.0, 22.5, 25.0, 27.5, 30.0)):
-        motion, clips = blurred_footage(demonstrator, charged_deg=charged)
-        _, _, kin = measure_source(clips.source(seed=10 + i), demonstrator)
-        out.append((motion, kin, fit(kin, demonstrator)))
+    for i, charged in enumerate(CHARGES_DEG):
+        motion, clips = blurred_footage(spec, charged_deg=charged)
+        _, plane, kin = measure_source(clips.source(seed=10 + i), spec)
+        floor = floor_of(plane, spec)
+        out.append((motion, KneeData.of(kin, floor_rad=floor), fit(kin, spec, floor_rad=floor)))
     return out
 
 
@@ -142,12 +158,11 @@ def test_a_joint_fit_of_trials_at_several_charges_pins_the_natural_angle(charged
                                                                          demonstrator):
     """One stroke leaves the natural angle to several degrees; five strokes from charges
     20–30° fitted together give it within 1°, and the stiffness within 1 %."""
-    from pipeline.fit import KneeData
     from pipeline.groupfit import joint_fit
 
     singles = [f for _, _, f in charged_group]
     assert min(math.degrees(f.natural_angle_sd_rad) for f in singles) > 2.0
-    group = joint_fit([KneeData.of(kin) for _, kin, _ in charged_group], demonstrator)
+    group = joint_fit([data for _, data, _ in charged_group], demonstrator)
     assert group.success
     assert abs(math.degrees(group.natural_angle_rad - demonstrator.natural_angle_rad)) <= 1.0
     assert group.stiffness_per_knee_Nm_per_rad == pytest.approx(

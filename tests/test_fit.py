@@ -5,7 +5,7 @@ import pytest
 from conftest import measure_source, stiff_damped_footage
 
 from pipeline.errors import FitError
-from pipeline.fit import fit, nominal
+from pipeline.fit import fit, knee_floor_rad, nominal
 from pipeline.markers import MARKER_FLOOR_PX
 
 
@@ -49,3 +49,29 @@ def test_fit_needs_the_acceleration_phase(damped_stiff_trial, demonstrator):
     ts.loc[int(kin.release_frame):, "knee_angle_raw_rad"] = np.nan
     with pytest.raises(FitError, match="too few frames"):
         fit(dataclasses.replace(kin, timeseries=ts), demonstrator, path="x.mp4")
+
+
+@pytest.mark.slow
+def test_a_damping_the_knee_angle_does_not_show_is_left_out(demonstrator, monkeypatch):
+    """The undamped demonstrator (450 px/m, 1 ms exposure) on four noise realisations: the
+    fit keeps no damping, but its sd, and gives the stiffness within 0.2 %; kept, the damping
+    the noise puts in takes the stiffness further than that. (A damped robot's damping is kept:
+    ``test_fit_recovers_stiffness_and_natural_angle``.)"""
+    import pipeline.fit
+    from conftest import blurred_footage
+
+    _, clips = blurred_footage(demonstrator)
+    k0 = demonstrator.stiffness_per_knee_Nm_per_rad
+    left_out, kept = [], []
+    for seed in range(1, 5):
+        _, plane, kin = measure_source(clips.source(seed=seed), demonstrator)
+        floor = knee_floor_rad(plane.metres_per_px, demonstrator.segment_length_m)
+        result = fit(kin, demonstrator, floor_rad=floor)
+        assert result.damping_per_knee_Nms_per_rad == 0.0 and result.damping_sd > 0
+        left_out.append(abs(result.stiffness_per_knee_Nm_per_rad / k0 - 1))
+        with monkeypatch.context() as m:
+            m.setattr(pipeline.fit, "DAMPING_SHOWN_SD", -1.0)       # always kept
+            forced = fit(kin, demonstrator, floor_rad=floor)
+        kept.append(abs(forced.stiffness_per_knee_Nm_per_rad / k0 - 1))
+    assert max(left_out) <= 0.002, left_out
+    assert max(kept) > 0.002, kept

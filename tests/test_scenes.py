@@ -26,11 +26,8 @@ SEED = 0
 CASES = scene_matrix(24, seed=SEED)
 BY_NAME = {c.name: c for c in CASES}
 
-SHORT = {
-    # the model fitted to 0.35 s of a slow extension without take-off (and to the hold's last
-    # 40 frames) places the release +0.16 ± 0.34 frame late: the markers' smooth,
-    # pose-dependent errors (0.01-0.03 px) in the middle of the stroke (docs/design.md)
-    ("s16", "events"): "no take-off: release +0.16 frame",
+SHORT: dict[tuple[str, str], str] = {
+    # (scene, "markers" or "events"): what it measures, where a scene falls short
 }
 
 
