@@ -11,7 +11,8 @@
    links' largest length change from the standing robot, and every scene that falls short of
    a target (``pipeline.scenes.TARGETS``) with its reported sd.
    ``release``: the matrix's robot that never takes off (each ``--matrix-seed``): its measured
-   release against the truth, the same scene on a plain background where its background is
+   release against the truth, the same knee angle fitted with the damping kept though the
+   knee angle does not show it, the same scene on a plain background where its background is
    textured, the same fit on the exact knee angle with white noise of the
    clip's still-frame level instead of the markers' errors (M realisations), and the knees'
    angular acceleration just after the release (from the truth).
@@ -154,11 +155,12 @@ def matrix_seed(seed: int) -> None:
 
 
 def release_limit(seeds: list[int], realisations: int) -> None:
-    print("\nrelease of the robot that never takes off: measured, the same scene on a plain "
-          "background where it is textured, and the same fit on the exact knee angle with white "
-          "noise at the clip's still-frame level (frames)")
-    print(f"{'seed':>4}  {'px/m':>5}  {'codec':5}  {'measured':>17}  {'plain background':>17}"
-          f"  {'white noise only':>23}  {'knee acceleration':>20}")
+    print("\nrelease of the robot that never takes off: measured, the same knee angle fitted "
+          "with the damping kept though not shown, the same scene on a plain background where it "
+          "is textured, and the same fit on the exact knee angle with white noise at the clip's "
+          "still-frame level (frames)")
+    print(f"{'seed':>4}  {'px/m':>5}  {'codec':5}  {'measured':>17}  {'damping kept':>17}"
+          f"  {'plain background':>17}  {'white noise only':>23}  {'knee acceleration':>20}")
     def analysed(case):
         """The case rendered and analysed as ``analyse`` does: result, truth, truth rows."""
         with tempfile.TemporaryDirectory() as folder:
@@ -167,10 +169,10 @@ def release_limit(seeds: list[int], realisations: int) -> None:
             return analyse_video(path, spec=case.spec, fps=case.sensor.fps,
                                  decode_threads=1), truth, rows
 
-    def release(result, truth) -> str:
-        fps = result.kinematics.fps
-        return f"{result.fit.release_time_s * fps - truth['release_frame']:+8.3f} " \
-               f"(sd {result.fit.release_sd_s * fps:.2f})"
+    def release(result, truth, fitted=None) -> str:
+        fps, fitted = result.kinematics.fps, fitted or result.fit
+        return f"{fitted.release_time_s * fps - truth['release_frame']:+8.3f} " \
+               f"(sd {fitted.release_sd_s * fps:.2f})"
 
     for seed in seeds:
         case = next(c for c in scene_matrix(24, seed=seed) if not c.takes_off)
@@ -184,6 +186,7 @@ def release_limit(seeds: list[int], realisations: int) -> None:
         true = rows["knee_angle_rad"].to_numpy()[:len(t)]
         noise = KneeData.of(kin).noise_rad
         floor = knee_floor_rad(result.plane.metres_per_px, case.spec.segment_length_m)
+        damped = release(result, truth, fit(kin, case.spec, floor_rad=floor, keep_damping=True))
         rng = np.random.default_rng(seed)
         errors = []
         for _ in range(realisations):
@@ -199,7 +202,7 @@ def release_limit(seeds: list[int], realisations: int) -> None:
         tau = (k - truth["release_frame"]) / fps
         alpha = 2.0 * (true[k] - true[0]) / tau**2
         print(f"{seed:4d}  {case.camera.scale_px_per_m:5.0f}  {case.codec:5}"
-              f"  {release(result, truth)}  {plain:>17}"
+              f"  {release(result, truth)}  {damped:>17}  {plain:>17}"
               f"  {np.mean(errors):+8.3f} ± {np.std(errors, ddof=1):.3f} (n {realisations})"
               f"  {alpha:14.1f} rad/s²")
 

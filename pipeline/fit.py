@@ -400,16 +400,18 @@ def _trial_residuals(d: KneeData, lk: Linkage, charged_rad: float, release_s: fl
 
 
 def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
-                max_evaluations: int) -> LinkageFit:
+                max_evaluations: int, keep_damping: bool = False) -> LinkageFit:
     """Fit one stiffness, natural angle and damping per knee to every trial's knee angle,
     each trial with its own release and start angle (the single fit is the case of one
     trial). ``max_evaluations`` bounds the optimiser's model evaluations (the Jacobian's
     not counted) in each of at most two fits: where the damping is no more than
     :data:`DAMPING_SHOWN_SD` of its sds (:meth:`LinkageFit.sd`, with the trials' systematic
     floors), the fit is repeated without it, keeping the first fit's sds
-    (:attr:`LinkageFit.with_damping`). Raises :class:`FitError` if the optimiser fails."""
+    (:attr:`LinkageFit.with_damping`); ``keep_damping`` keeps it whatever it is. Raises
+    :class:`FitError` if the optimiser fails."""
     got = _optimise(trials, spec, name=name, max_evaluations=max_evaluations, damped=True)
-    if got.covariance is None or got.x[DAMPING] > DAMPING_SHOWN_SD * got.sd()[DAMPING]:
+    if keep_damping or got.covariance is None \
+            or got.x[DAMPING] > DAMPING_SHOWN_SD * got.sd()[DAMPING]:
         return got
     start = got.x.copy()
     start[DAMPING] = 0.0
@@ -486,8 +488,8 @@ def _optimise(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
     return replace(problem, x=full(sol.x), solution=sol, covariance=cov)
 
 
-def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: float = 0.0
-        ) -> FitResult:
+def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: float = 0.0,
+        keep_damping: bool = False) -> FitResult:
     """Fit stiffness, natural angle, damping, release instant and charged angle to the
     measured knee angle (:func:`fit_linkage` on the one trial).
 
@@ -495,7 +497,7 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
     (:attr:`KneeData.floor_rad`): the sds of the release and of the physical parameters add
     how far they move when the still frames are shifted by it (to first order, from the fit's
     Jacobian; :meth:`LinkageFit.floor_shift`), and the damping is kept only where it stands
-    out of them (:func:`fit_linkage`).
+    out of them, or with ``keep_damping`` (:func:`fit_linkage`).
 
     Raises
     ------
@@ -503,7 +505,7 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
         If the measured phase is too short or the optimiser cannot reduce the residuals.
     """
     data = KneeData.of(kin, path=path, floor_rad=floor_rad)
-    got = fit_linkage([data], spec, name=path, max_evaluations=25)
+    got = fit_linkage([data], spec, name=path, max_evaluations=25, keep_damping=keep_damping)
     sol, cov = got.solution, got.covariance
     sd = got.sd()
     p = got.x

@@ -52,12 +52,11 @@ def test_fit_needs_the_acceleration_phase(damped_stiff_trial, demonstrator):
 
 
 @pytest.mark.slow
-def test_a_damping_the_knee_angle_does_not_show_is_left_out(demonstrator, monkeypatch):
+def test_a_damping_the_knee_angle_does_not_show_is_left_out(demonstrator):
     """The undamped demonstrator (450 px/m, 1 ms exposure) on four noise realisations: the
     fit keeps no damping, but its sd, and gives the stiffness within 0.2 %; kept, the damping
     the noise puts in takes the stiffness further than that. (A damped robot's damping is kept:
     ``test_fit_recovers_stiffness_and_natural_angle``.)"""
-    import pipeline.fit
     from conftest import blurred_footage
 
     _, clips = blurred_footage(demonstrator)
@@ -69,9 +68,7 @@ def test_a_damping_the_knee_angle_does_not_show_is_left_out(demonstrator, monkey
         result = fit(kin, demonstrator, floor_rad=floor)
         assert result.damping_per_knee_Nms_per_rad == 0.0 and result.damping_sd > 0
         left_out.append(abs(result.stiffness_per_knee_Nm_per_rad / k0 - 1))
-        with monkeypatch.context() as m:
-            m.setattr(pipeline.fit, "DAMPING_SHOWN_SD", -1.0)       # always kept
-            forced = fit(kin, demonstrator, floor_rad=floor)
+        forced = fit(kin, demonstrator, floor_rad=floor, keep_damping=True)
         kept.append(abs(forced.stiffness_per_knee_Nm_per_rad / k0 - 1))
     assert max(left_out) <= 0.002, left_out
     assert max(kept) > 0.002, kept
