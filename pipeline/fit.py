@@ -337,13 +337,11 @@ class LinkageFit:
 
     def physical_covariance(self) -> np.ndarray | None:
         """``(3 + n, 3 + n)``: stiffness per knee (N m/rad), natural angle (rad), damping
-        per knee (N m s/rad), then each trial's start angle (rad), the markers' systematic
-        error moving them all together (:meth:`floor_shift`, a term of rank one); ``None``
-        with no covariance."""
+        per knee (N m s/rad), then each trial's start angle (rad); ``None`` with no
+        covariance."""
         if self.covariance is None:
             return None
-        shift = self.floor_shift()
-        cov = self.covariance + np.outer(shift, shift)
+        cov = self.covariance
         x, n = self.x, len(self.trials)
         k0 = self.spec.stiffness_per_knee_Nm_per_rad
         lever = self.spec.natural_angle_rad - self.reference_rad
@@ -494,10 +492,10 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
     measured knee angle (:func:`fit_linkage` on the one trial).
 
     ``floor_rad`` is the markers' systematic error in the knee angle
-    (:attr:`KneeData.floor_rad`): the sds of the release and of the physical parameters add
-    how far they move when the still frames are shifted by it (to first order, from the fit's
-    Jacobian; :meth:`LinkageFit.floor_shift`), and the damping is kept only where it stands
-    out of them, or with ``keep_damping`` (:func:`fit_linkage`).
+    (:attr:`KneeData.floor_rad`): the release's sd adds how far it moves when the still frames
+    are shifted by it (to first order, from the fit's Jacobian; :meth:`LinkageFit.floor_shift`),
+    and the damping is kept only where it stands out of its sd so widened, or with
+    ``keep_damping`` (:func:`fit_linkage`).
 
     Raises
     ------
