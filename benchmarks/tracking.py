@@ -9,8 +9,8 @@ plain decoding frames/s (the project's fastest reader, frames discarded), tracki
 frames beside ours (if trackpy is installed); then the tracker's own cost per frame on frames
 decoded beforehand (up to 1000 held in memory), and the best ratio the CPU allows: plain
 decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over the
-machine's cores, against plain decoding's wall time. With ``--memory`` it also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and prints
-their peak resident memory.
+machine's cores, against plain decoding's wall time. With ``--memory`` it also tracks a
+1,000-frame and a 10,000-frame clip in fresh processes and prints their peak resident memory.
 """
 
 from __future__ import annotations

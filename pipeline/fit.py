@@ -56,11 +56,12 @@ JAC_STEP = 0.01
 DAMPING_SHOWN_SD = 2.0
 """The damping is kept only where the knee angle shows it: more than this many sds above zero
 (its sd with the markers' systematic floor, :meth:`LinkageFit.floor_shift`, as the release's);
-else the fit is repeated with none, as a robot spec without damping has it. The noise gives an
-undamped robot a positive fitted damping in about half of its clips, and the damping,
-correlated with the stiffness, the natural angle and the release, takes them along (most where
-the spring opens the knees slowly); the zero bound on it makes that error one-sided. The sds
-stay those of the fit with the damping: it is not shown, but not ruled out either."""
+else the fit is repeated with none, as a robot spec without damping has it. The noise is as
+likely to push an undamped robot's fitted damping up as down, and down it stops at zero: it
+comes out positive in about half of its clips, one-sided, and takes the stiffness, the natural
+angle and the release along, which it is correlated with (most where the spring opens the
+knees slowly). The sds stay those of the fit with the damping: it is not shown, but not ruled
+out either."""
 DAMPING = 2
 """The damping's place among the optimiser's parameters."""
 
@@ -341,7 +342,6 @@ class LinkageFit:
         covariance."""
         if self.covariance is None:
             return None
-        cov = self.covariance
         x, n = self.x, len(self.trials)
         k0 = self.spec.stiffness_per_knee_Nm_per_rad
         lever = self.spec.natural_angle_rad - self.reference_rad
@@ -351,7 +351,7 @@ class LinkageFit:
         G[2, 2] = 1.0
         for i in range(n):
             G[self.SHARED + i, self.SHARED + 2 * i + 1] = 1.0
-        return G @ cov @ G.T
+        return G @ self.covariance @ G.T
 
     @property
     def free(self) -> np.ndarray:
