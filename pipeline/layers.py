@@ -185,3 +185,47 @@ def fit_levels(px, py, z, ground, cx, cy, b, e0, e1, radius, backing, dirs, widt
         levels[p] = lv
         res[p] = z - A @ lv
     return res, levels
+
+
+STEPS = np.array([0.05, 0.05, 0.1])
+"""The forward-difference steps of :func:`gauss_newton`: the centre's x and y, the smear's
+length (px)."""
+SETTLED_PX = 5e-3
+""":func:`gauss_newton` stops once a step moves the centre by less than this (px)."""
+
+
+@njit(cache=True, nogil=True)
+def gauss_newton(px, py, z, ground, p, free, iterations, x, y, wander, e0, e1, radius,
+                 backing, dirs, widths, edges):
+    """Gauss–Newton on the centre ``p[:2]`` and, with ``free == 3``, the smear length
+    ``p[2]`` (``p`` is updated in place; the length stays at least 0), from ``(x, y)``: each
+    step's Jacobian by forward differences of :data:`STEPS`, the unnudged set and the nudged
+    ones evaluated as one batch of :func:`fit_levels`; at most ``iterations`` steps, until
+    one moves the centre by less than :data:`SETTLED_PX`. Returns ``(ok, residuals,
+    levels)`` of the last unnudged evaluation (made before the last step); ``ok`` is false
+    if the centre wandered more than ``wander`` px from ``(x, y)``."""
+    n_sets = free + 1
+    n_pix = len(z)
+    cx, cy, b = np.empty(n_sets), np.empty(n_sets), np.empty(n_sets)
+    jac = np.empty((n_pix, free))
+    rcond = np.finfo(np.float64).eps * max(n_pix, free)     # as numpy's rcond=None
+    res, levels = np.empty((n_sets, n_pix)), np.empty((n_sets, 1))
+    for _ in range(iterations):
+        cx[:], cy[:], b[:] = p[0], p[1], p[2]
+        cx[1] += STEPS[0]
+        cy[2] += STEPS[1]
+        if free == 3:
+            b[3] += STEPS[2]
+        res, levels = fit_levels(px, py, z, ground, cx, cy, b, e0, e1, radius, backing, dirs,
+                                 widths, edges)
+        for j in range(free):
+            jac[:, j] = (res[j + 1] - res[0]) / STEPS[j]
+        delta = np.linalg.lstsq(jac, -res[0], rcond)[0]
+        for j in range(free):
+            p[j] += delta[j]
+        p[2] = max(p[2], 0.0)
+        if math.hypot(p[0] - x, p[1] - y) > wander:
+            return False, res[0], levels[0]
+        if math.hypot(delta[0], delta[1]) < SETTLED_PX:
+            break
+    return True, res[0], levels[0]

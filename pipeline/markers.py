@@ -483,7 +483,7 @@ class _LayerModel:
         else:                           # a level and its slopes
             self.ground_columns = np.stack([np.ones_like(self.z), (self.px - x) / reach,
                                             (self.py - y) / reach])
-        self.e, self.look = e, look
+        self.x, self.y, self.e, self.look = float(x), float(y), e, look
         self.links = np.array(links, float).reshape(-1, 2)
 
     def keep(self, mask: np.ndarray) -> None:
@@ -491,19 +491,34 @@ class _LayerModel:
         self.px, self.py, self.z = self.px[mask], self.py[mask], self.z[mask]
         self.ground_columns = self.ground_columns[:, mask]
 
+    def _layers(self, look: MarkerLook) -> tuple:
+        """The layers of ``look`` as :mod:`pipeline.layers` takes them: the disc's and the
+        backing disc's radii (0: none), the links' directions and widths, the body edges."""
+        return (float(look.radius_px), float(look.backing_radius_px or 0.0), self.links,
+                np.array(look.link_widths_px, float),
+                np.array(look.body_edges, float).reshape(-1, 3))
+
     def solve(self, cx: np.ndarray, cy: np.ndarray, b: np.ndarray,
               look: MarkerLook | None = None):
         """Residuals ``(P, N)`` and levels ``(P, k)`` (the ground's: a level and its x and y
         slopes, or a gain on the known background and an offset; then one per layer) for
         ``P`` sets of centre and smear length (arrays ``(P,)``), with the layers of ``look``
         (by default the model's): see :mod:`pipeline.layers`."""
-        look = look or self.look
         return layers.fit_levels(self.px, self.py, self.z, self.ground_columns,
                                  np.asarray(cx, float), np.asarray(cy, float),
                                  np.asarray(b, float), float(self.e[0]), float(self.e[1]),
-                                 float(look.radius_px), float(look.backing_radius_px or 0.0),
-                                 self.links, np.array(look.link_widths_px, float),
-                                 np.array(look.body_edges, float).reshape(-1, 3))
+                                 *self._layers(look or self.look))
+
+    def gauss_newton(self, p: np.ndarray, free: int, iterations: int, wander: float,
+                     look: MarkerLook):
+        """Fit the centre (and the smear's length, with ``free == 3``) from ``p``, updated in
+        place, with the layers of ``look``: :func:`pipeline.layers.gauss_newton` from where
+        the model was made. The residuals ``(N,)`` and levels ``(k,)`` of its last
+        evaluation, or ``None`` if the centre wandered more than ``wander`` px."""
+        ok, res, levels = layers.gauss_newton(
+            self.px, self.py, self.z, self.ground_columns, p, free, iterations, self.x,
+            self.y, wander, float(self.e[0]), float(self.e[1]), *self._layers(look))
+        return (res, levels) if ok else None
 
 
 def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
@@ -536,23 +551,7 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
     if not model.ok or len(model.z) < 20:
         return None
     free = 3 if fit_smear else 2
-    steps = np.array([0.05, 0.05, 0.1])[:free]
-    trial = np.vstack([np.zeros(3), np.diag(np.r_[steps, [0.0] * (3 - free)])[:free]])
-
-    def gauss_newton(p, look_):
-        for _ in range(iterations):
-            q = p + trial                                   # p, then each parameter nudged
-            res, levels = model.solve(q[:, 0], q[:, 1], q[:, 2], look_)
-            J = ((res[1:] - res[0]) / steps[:, None]).T
-            delta, *_ = np.linalg.lstsq(J, -res[0], rcond=None)
-            p[:free] += delta
-            p[2] = max(p[2], 0.0)
-            if math.hypot(p[0] - x, p[1] - y) > look.radius_px:
-                return None
-            if math.hypot(delta[0], delta[1]) < 5e-3:
-                break
-        return res, levels
-
+    wander = look.radius_px       # a fit that moves further has left the marker
     # a body edge the window does not reach is no layer; one it reaches, with the comparison
     # asked for, is weighed against the model without it on the same pixels
     reached = tuple(edge for edge in look.body_edges if _edge_in_reach(model, x, y, e, b, edge))
@@ -561,31 +560,30 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
     fits = []
     for lk in looks:
         p = np.array([x, y, b])
-        got = gauss_newton(p, lk)
+        got = model.gauss_newton(p, free, iterations, wander, lk)
         if got is not None:
-            fits.append((float(np.sum(got[0][0] ** 2)), lk, p, got))
+            fits.append((float(np.sum(got[0] ** 2)), lk, p, got))
     if not fits:
         return None
     edge_ratio = fits[0][0] / max(fits[1][0], 1e-12) if len(fits) == 2 else math.nan
     _, look, p, (res, levels) = fits[1] if edge_ratio > 1.0 - BODY_EDGE_GAIN else fits[0]
     # pixels the layers cannot describe (parts of the robot that are neither marker, backing
     # nor link, such as a body beside the marker) are left out, and the fit is run again
-    r = res[0]
-    scale = 1.4826 * float(np.median(np.abs(r - np.median(r))))
-    odd = np.abs(r) > OUTLIER_SIGMAS * max(scale, 1.0)
+    scale = 1.4826 * float(np.median(np.abs(res - np.median(res))))
+    odd = np.abs(res) > OUTLIER_SIGMAS * max(scale, 1.0)
     if odd.any() and (~odd).sum() >= 20:
         model.keep(~odd)
-        got = gauss_newton(p, look)
+        got = model.gauss_newton(p, free, iterations, wander, look)
         if got is None:
             return None
         res, levels = got
     cols = model.ground_columns
-    ground = float(np.mean(sum(g * v for g, v in zip(cols, levels[0]))))
+    ground = float(np.mean(sum(g * v for g, v in zip(cols, levels))))
     # the marker stands out of its backing disc, if it has one, else of the ground
-    surround = levels[0, len(cols) + 1] if look.backing_radius_px is not None else ground
-    return Centre(float(p[0]), float(p[1]), float(levels[0, len(cols)] - surround),
+    surround = levels[len(cols) + 1] if look.backing_radius_px is not None else ground
+    return Centre(float(p[0]), float(p[1]), float(levels[len(cols)] - surround),
                   float(look.polarity * ground), look.radius_px, 0, float(p[2]),
-                  float(np.sqrt(np.mean(res[0] * res[0]))), edge_ratio=edge_ratio)
+                  float(np.sqrt(np.mean(res * res))), edge_ratio=edge_ratio)
 
 
 def _edge_in_reach(model: _LayerModel, x: float, y: float, e: np.ndarray, b: float,
