@@ -9,7 +9,9 @@ plain decoding frames/s (the project's fastest reader, frames discarded), tracki
 frames beside ours (if trackpy is installed); then the tracker's own cost per frame on frames
 decoded beforehand (up to 1000 held in memory), and the best ratio the CPU allows: plain
 decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over the
-machine's cores, against plain decoding's wall time. With ``--memory`` it also tracks a
+machine's cores, against plain decoding's wall time; then the CPU time per frame the fastest
+tracking run took, every thread's (decoder, read-ahead, tracker: more than the two alone where
+they slow each other down), and how busy it kept the cores. With ``--memory`` it also tracks a
 1,000-frame and a 10,000-frame clip in fresh processes and prints their peak resident memory.
 """
 
@@ -58,23 +60,26 @@ class Speed(NamedTuple):
     tracking_fps: float          # tracking (decoding included), best run
     median_ratio: float          # of the runs' tracking / decoding
     decode_cpu_us: float         # CPU time of plain decoding per frame, every thread's (best)
+    tracking_cpu_us: float       # CPU time per frame of the fastest tracking run, every thread's
     tracks: object
 
 
 def speed(clip: Path, n_frames: int, runs: int) -> Speed:
     """Decoding and tracking alternately, ``runs`` times each (a shared machine is noisy)."""
-    decode, tracking, cpu = [], [], []
+    decode, tracking, cpu, tracking_cpu = [], [], [], []
     for _ in range(runs):
         cpu_start = time.process_time()
         n, seconds = plain_decoding(clip)
         cpu.append((time.process_time() - cpu_start) / n * 1e6)
         decode.append(n / seconds)
         with open_video(clip) as src:
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.process_time()
             tr = track(src)
             tracking.append(n_frames / (time.perf_counter() - start))
+            tracking_cpu.append((time.process_time() - cpu_start) / n_frames * 1e6)
     pairs = sorted(b / a for a, b in zip(decode, tracking))
-    return Speed(max(decode), max(tracking), float(np.median(pairs)), min(cpu), tr)
+    return Speed(max(decode), max(tracking), float(np.median(pairs)), min(cpu),
+                 tracking_cpu[int(np.argmax(tracking))], tr)
 
 
 class _InMemory(VideoSource):
@@ -202,6 +207,10 @@ def main() -> None:
           f"CPU per frame (all its threads; {1e6 / sp.decode_fps:.0f} µs wall), the tracker "
           f"{us:.0f}: on {cores} cores no overlap of the two tracks faster than "
           f"{bound_us:.0f} µs/frame, a ratio of at most {1e6 / sp.decode_fps / bound_us:.2f}")
+    wall_us = 1e6 / sp.tracking_fps
+    print(f"tracking (decoding included), its fastest run: {sp.tracking_cpu_us:.0f} µs of CPU "
+          f"per frame over all its threads in {wall_us:.0f} µs wall, the cores busy "
+          f"{sp.tracking_cpu_us / (cores * wall_us):.0%} of the time")
 
     if args.memory:
         print("\nmemory, tracking in a fresh process (MiB):")
