@@ -152,6 +152,28 @@ def _weights(px, py, cx, cy, e0, e1, b, radius, backing, dirs, widths, edges, ou
 
 
 @njit(cache=True, nogil=True)
+def window_pixels(img, ox, oy, x, y, e0, e1, b, reach, others):
+    """The pixels of the crop ``img`` (``(x, y)`` at ``(ox, oy)`` in it) within ``reach`` of
+    the smear segment (``b`` long along ``(e0, e1)``, centred on ``(x, y)``) and not within
+    the clearance of any of ``others`` (rows ``(x, y, clearance)``): their frame coordinates
+    and values ``(px, py, z)``, row by row."""
+    h, w = img.shape
+    px, py, z = np.empty(h * w), np.empty(h * w), np.empty(h * w)
+    n = 0
+    for row in range(h):
+        for col in range(w):
+            qx, qy = (col - ox) + x, (row - oy) + y
+            t = min(max((qx - x) * e0 + (qy - y) * e1, -0.5 * b), 0.5 * b)
+            keep = np.hypot(qx - x - t * e0, qy - y - t * e1) <= reach
+            for k in range(others.shape[0]):
+                keep = keep and np.hypot(qx - others[k, 0], qy - others[k, 1]) > others[k, 2]
+            if keep:
+                px[n], py[n], z[n] = qx, qy, img[row, col]
+                n += 1
+    return px[:n].copy(), py[:n].copy(), z[:n].copy()
+
+
+@njit(cache=True, nogil=True)
 def fit_levels(px, py, z, ground, cx, cy, b, e0, e1, radius, backing, dirs, widths, edges):
     """For each of the ``P`` sets ``(cx[p], cy[p], b[p])``: the levels of the ground columns
     (``ground``, ``(m, N)``: each multiplied by the ground's uncovered fraction) and of the

@@ -75,8 +75,7 @@ HALO_PX = 1.5
 anti-aliasing and the interpolation reach about a pixel)."""
 
 
-@dataclass(frozen=True)
-class Centre:
+class Centre(NamedTuple):
     """One measured marker.
 
     ``contrast`` is the marker's level above its surround and ``background`` the surround's
@@ -469,14 +468,11 @@ class _LayerModel:
         self.ok = img is not None and img.shape == (2 * half + 1, 2 * half + 1)
         if not self.ok:
             return
-        yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
-        px, py = xx.ravel() - ox + x, yy.ravel() - oy + y   # frame coordinates
-        # the pixels within `reach` of the smear segment (fixed during the fit)
-        t = np.clip((px - x) * e[0] + (py - y) * e[1], -0.5 * b, 0.5 * b)
-        near = np.hypot(px - x - t * e[0], py - y - t * e[1]) <= reach
-        for ox_, oy_, clear in others:              # other markers' pixels are not this one's
-            near &= np.hypot(px - ox_, py - oy_) > clear
-        self.px, self.py, self.z = px[near], py[near], img.ravel()[near].astype(np.float64)
+        # the pixels within `reach` of the smear segment (fixed during the fit), other
+        # markers' left out
+        self.px, self.py, self.z = layers.window_pixels(
+            img, ox, oy, float(x), float(y), float(e[0]), float(e[1]), float(b), float(reach),
+            np.array(others, float).reshape(-1, 3))
         if background is not None:      # the scene without the robot, where it is known
             bg = background[self.py.astype(np.intp), self.px.astype(np.intp)].astype(np.float64)
             self.ground_columns = np.stack([bg * look.polarity, np.ones_like(bg)])
