@@ -7,12 +7,13 @@ for the ratio) and as H.264 at CRF 10 (what ``analyse render`` writes; costly to
 plain decoding frames/s (the project's fastest reader, frames discarded), tracking frames/s
 (decoding included) and their ratio; then trackpy.locate's frames/s and RMS error on the same
 frames beside ours (if trackpy is installed); then the tracker's own cost per frame on frames
-decoded beforehand (up to 1000 held in memory), and the best ratio the CPU allows: plain
-decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over the
-machine's cores, against plain decoding's wall time; then the CPU time per frame the fastest
-tracking run took, every thread's (decoder, read-ahead, tracker: more than the two alone where
-they slow each other down), and how busy it kept the cores. With ``--memory`` it also tracks a
-1,000-frame and a 10,000-frame clip in fresh processes and prints their peak resident memory.
+decoded beforehand (up to 1000 held in memory) and how much of it is its setup, and the best
+ratio the CPU allows: plain decoding's CPU time per frame (every thread's) and the tracker's,
+shared perfectly over the machine's cores, against plain decoding's wall time; then the CPU
+time per frame the fastest tracking run took, every thread's (decoder, read-ahead, tracker:
+more than the two alone where they slow each other down), and how busy it kept the cores.
+With ``--memory`` it also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and
+prints their peak resident memory.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from _record import record
 from pipeline.render import Scene, Sensor, default_camera, render_trial
 from pipeline.robot import load_robot
 from pipeline.source import VideoSource
-from pipeline.tracking import track
+from pipeline.tracking import Tracking, track
 from pipeline.video import available_backends, open_video
 
 SCALE_PX_PER_M = 420.0  # the whole jump stays in view at 1280×800
@@ -98,15 +99,22 @@ class _InMemory(VideoSource):
         yield from self.frames_
 
 
-def tracker_alone_us(clip: Path, n_frames: int, runs: int) -> float:
-    """The tracker's own cost per frame (µs), on frames decoded beforehand (best of runs)."""
+class TrackerAlone(NamedTuple):
+    per_frame_us: float          # the whole tracking, per frame (best run)
+    setup_ms: float              # of which finding the robot and its markers' looks (best run)
+
+
+def tracker_alone(clip: Path, n_frames: int, runs: int) -> TrackerAlone:
+    """The tracker's own cost on frames decoded beforehand (best of runs)."""
     source = _InMemory(clip, n_frames)
-    best = math.inf
+    best, setup = math.inf, math.inf
     for _ in range(runs):
         start = time.perf_counter()
-        track(source)
+        tracking = Tracking(source)
+        setup = min(setup, time.perf_counter() - start)
+        tracking.run()
         best = min(best, time.perf_counter() - start)
-    return best / len(source.frames_) * 1e6
+    return TrackerAlone(best / len(source.frames_) * 1e6, setup * 1e3)
 
 
 def rms_error(pos: np.ndarray, truth: pd.DataFrame, frames: np.ndarray) -> float:
@@ -198,8 +206,10 @@ def main() -> None:
     except ImportError:
         print(f"\nRMS error on {len(sample)} frames: {ours:.3f} px (trackpy not installed)")
 
-    us = tracker_alone_us(clip, min(args.frames, 1000), args.runs)
-    print(f"\nthe tracker alone, on the MPEG-4 clip's frames held in memory: {us:.0f} µs/frame")
+    alone = tracker_alone(clip, min(args.frames, 1000), args.runs)
+    us = alone.per_frame_us
+    print(f"\nthe tracker alone, on the MPEG-4 clip's frames held in memory: {us:.0f} µs/frame, "
+          f"of which {alone.setup_ms:.0f} ms once (finding the robot, its markers' looks)")
     # the CPU both need, shared perfectly over the cores, bounds what any overlap can reach
     cores = len(os.sched_getaffinity(0))
     bound_us = (sp.decode_cpu_us + us) / cores
