@@ -5,15 +5,16 @@
 Prints, from one run, for the clip encoded as MPEG-4 part 2 (cheap to decode: the hard case
 for the ratio) and as H.264 at CRF 10 (what ``analyse render`` writes; costly to decode):
 plain decoding frames/s (the project's fastest reader, frames discarded), tracking frames/s
-(decoding included) and their ratio; then trackpy.locate's frames/s and RMS error on the same
-frames beside ours (if trackpy is installed); then the tracker's own cost per frame on frames
-decoded beforehand (up to 1000 held in memory) and how much of it is its setup, and the best
-ratio the CPU allows: plain decoding's CPU time per frame (every thread's) and the tracker's,
-shared perfectly over the machine's cores, against plain decoding's wall time; then the CPU
-time per frame the fastest tracking run took, every thread's (decoder, read-ahead, tracker:
-more than the two alone where they slow each other down), and how busy it kept the cores.
-With ``--memory`` it also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and
-prints their peak resident memory.
+(decoding included), their ratio (of the best runs), and the median and range of each run's
+own ratio; then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
+trackpy is installed); then the tracker's own cost per frame on frames decoded beforehand (up
+to 1000 held in memory) and how much of it is its setup, and the best ratio the CPU allows:
+plain decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over
+the machine's cores, against plain decoding's wall time; then the CPU time per frame the
+fastest tracking run took, every thread's (decoder, read-ahead, tracker: more than the two
+alone where they slow each other down), and how busy it kept the cores. With ``--memory`` it
+also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and prints their peak
+resident memory.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ class Speed(NamedTuple):
     decode_fps: float            # plain decoding, best run
     tracking_fps: float          # tracking (decoding included), best run
     median_ratio: float          # of the runs' tracking / decoding
+    ratio_range: tuple[float, float]   # the lowest and highest of them
     decode_cpu_us: float         # CPU time of plain decoding per frame, every thread's (best)
     tracking_cpu_us: float       # CPU time per frame of the fastest tracking run, every thread's
     tracks: object
@@ -79,8 +81,8 @@ def speed(clip: Path, n_frames: int, runs: int) -> Speed:
             tracking.append(n_frames / (time.perf_counter() - start))
             tracking_cpu.append((time.process_time() - cpu_start) / n_frames * 1e6)
     pairs = sorted(b / a for a, b in zip(decode, tracking))
-    return Speed(max(decode), max(tracking), float(np.median(pairs)), min(cpu),
-                 tracking_cpu[int(np.argmax(tracking))], tr)
+    return Speed(max(decode), max(tracking), float(np.median(pairs)), (pairs[0], pairs[-1]),
+                 min(cpu), tracking_cpu[int(np.argmax(tracking))], tr)
 
 
 class _InMemory(VideoSource):
@@ -181,14 +183,15 @@ def main() -> None:
     print(f"1280x800, {args.frames} frames, 1 ms blur; reader: {backend}; best of {args.runs} "
           "alternating runs")
     print(f"{'codec':24}{'decode frames/s':>17}{'tracking frames/s':>19}{'ratio':>7}"
-          f"{'median ratio':>14}  (target: >= 0.6 on mp4v, about 1 on H.264)")
+          f"{'median ratio':>14}{'runs':>11}  (target: >= 0.6 on mp4v, about 1 on H.264)")
     runs = {}
     for codec, label in CODECS:
         clip = folder / f"bench_{args.frames}_{codec}.mp4"
         make_clip(clip, args.frames, codec)
         sp = speed(clip, args.frames, args.runs)
         print(f"{label:24}{sp.decode_fps:17.0f}{sp.tracking_fps:19.0f}"
-              f"{sp.tracking_fps / sp.decode_fps:7.2f}{sp.median_ratio:14.2f}")
+              f"{sp.tracking_fps / sp.decode_fps:7.2f}{sp.median_ratio:14.2f}"
+              f"{sp.ratio_range[0]:7.2f}–{sp.ratio_range[1]:.2f}")
         runs[codec] = clip, sp
     clip, sp = runs["mp4v"]          # accuracy against trackpy on the MPEG-4 clip
     t, tr = sp.tracking_fps, sp.tracks
