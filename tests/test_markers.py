@@ -204,6 +204,38 @@ def test_the_body_layer_is_the_exposure_average_of_its_coverage(motion_deg, norm
     assert error.max() <= 0.125
 
 
+@pytest.mark.parametrize("motion_deg, smear", [(0.0, 0.0), (35.0, 7.5), (250.0, 12.0)])
+def test_the_layer_model_reads_the_pixels_near_the_smear_and_not_the_neighbours(motion_deg,
+                                                                               smear):
+    """The layer model's pixels: those within ``reach`` of the smear's segment, less those
+    within another marker's clearance, against distances to 2001 points along the segment
+    (a pixel within 0.01 px of either boundary may go either way); their values and frame
+    coordinates are the crop's."""
+    from pipeline import layers
+
+    rng = np.random.default_rng(int(motion_deg))
+    img = rng.uniform(0.0, 255.0, (41, 45)).astype(np.float32)
+    ox, oy, x, y, reach = 21.3, 19.8, 310.3, 205.8, 9.0     # the crop's (ox, oy) is (x, y)
+    e = np.array([math.cos(math.radians(motion_deg)), math.sin(math.radians(motion_deg))])
+    others = np.array([[x + 8.0, y - 3.0, 4.5], [x - 15.0, y + 2.0, 6.0]])
+    px, py, z = layers.window_pixels(img, ox, oy, x, y, e[0], e[1], smear, reach, others)
+    rows, cols = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    qx, qy = (cols - ox + x).ravel(), (rows - oy + y).ravel()
+    along = np.linspace(-0.5, 0.5, 2001) * smear
+    d = np.min(np.hypot(qx[:, None] - x - along * e[0], qy[:, None] - y - along * e[1]), axis=1)
+    clear = np.min(np.hypot(qx[:, None] - others[:, 0], qy[:, None] - others[:, 1])
+                   - others[:, 2], axis=1)
+    surely_in = (d < reach - 0.01) & (clear > 0.01)
+    surely_out = (d > reach + 0.01) | (clear < -0.01)
+    picked = np.zeros(len(qx), bool)
+    index = np.round(py - y + oy).astype(int) * img.shape[1] + np.round(px - x + ox).astype(int)
+    picked[index] = True
+    assert picked[surely_in].all() and not picked[surely_out].any()
+    assert surely_in.sum() > 100 and surely_out.sum() > 100    # both sides are tested
+    assert np.array_equal(z, img.ravel()[index].astype(np.float64))
+    assert np.allclose(px, qx[index]) and np.allclose(py, qy[index])
+
+
 BODIES = {"casing": (175.0, 2.0), "plate": (130.0, 1.3)}   # level, edge distance in radii
 
 
