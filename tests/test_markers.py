@@ -236,6 +236,37 @@ def test_the_layer_model_reads_the_pixels_near_the_smear_and_not_the_neighbours(
     assert np.allclose(px, qx[index]) and np.allclose(py, qy[index])
 
 
+@pytest.mark.parametrize("free", [2, 3])
+def test_the_layer_models_gauss_newton_finds_the_centre_of_its_own_model(free):
+    """Pixels made by the layer model itself (a marker 6 px in radius smeared 5 px at 30°,
+    two links, a sloping ground): Gauss–Newton from 0.4 px off finds the centre within 0.001
+    px (and, with the smear's length free, the length within 0.005 px), with residuals of
+    zero; allowed to wander only 0.1 px from its start, it reports that it wandered."""
+    from pipeline import layers
+
+    truth, length, e = (40.2, 39.7), 5.0, np.array([math.cos(0.5236), math.sin(0.5236)])
+    yy, xx = np.mgrid[24:57, 24:57].astype(float)
+    px, py = xx.ravel(), yy.ravel()
+    ground = np.stack([np.ones_like(px), (px - 40.0) / 10.0, (py - 40.0) / 10.0])
+    dirs = np.array([[math.cos(3.5), math.sin(3.5)], [math.cos(5.9), math.sin(5.9)]])
+    widths, edges = np.array([3.0, 3.0]), np.zeros((0, 3))
+    w = np.zeros((len(px), 3))
+    layers._weights(px, py, *truth, e[0], e[1], length, 6.0, 0.0, dirs, widths, edges, w)
+    z = (1.0 - w.sum(axis=1)) * (ground.T @ [90.0, 6.0, -4.0]) + w @ [230.0, 150.0, 140.0]
+    start = np.array([truth[0] + 0.3, truth[1] - 0.25, length if free == 2 else 4.0])
+    p = start.copy()
+    ok, res, _ = layers.gauss_newton(px, py, z, ground, p, free, 8, start[0], start[1], 2.0,
+                                     e[0], e[1], 6.0, 0.0, dirs, widths, edges)
+    assert ok
+    assert math.hypot(p[0] - truth[0], p[1] - truth[1]) <= 1e-3
+    assert abs(p[2] - length) <= 5e-3
+    assert np.sqrt(np.mean(res ** 2)) <= 0.05       # grey levels, of a 140-level contrast
+    p = start.copy()                    # the centre is 0.39 px away: further than 0.1 px
+    ok, *_ = layers.gauss_newton(px, py, z, ground, p, free, 8, start[0], start[1], 0.1,
+                                 e[0], e[1], 6.0, 0.0, dirs, widths, edges)
+    assert not ok
+
+
 BODIES = {"casing": (175.0, 2.0), "plate": (130.0, 1.3)}   # level, edge distance in radii
 
 
