@@ -9,8 +9,8 @@ sub-samples across it; a layer's weight in a pixel is the fraction of the exposu
 it covers the pixel (a link's part under the marker or its backing disc is not seen; where
 two links overlap, each gets half). :func:`fit_levels` solves, for each of ``P`` sets of
 centre and smear length, the layers' and the ground's levels by linear least squares and
-returns the residuals: the Gauss–Newton steps of :func:`pipeline.markers.smear_centre` are
-made of these.
+returns the residuals; :func:`gauss_newton` fits the centre (and the smear's length) from
+batches of these. :func:`window_pixels` picks the pixels the model is fitted on.
 """
 
 from __future__ import annotations
@@ -222,17 +222,17 @@ def gauss_newton(px, py, z, ground, p, free, iterations, x, y, wander, e0, e1, r
     """Gauss–Newton on the centre ``p[:2]`` and, with ``free == 3``, the smear length
     ``p[2]`` (``p`` is updated in place; the length stays at least 0), from ``(x, y)``: each
     step's Jacobian by forward differences of :data:`STEPS`, the unnudged set and the nudged
-    ones evaluated as one batch of :func:`fit_levels`; at most ``iterations`` steps, until
-    one moves the centre by less than :data:`SETTLED_PX`. Returns ``(ok, residuals,
-    levels)`` of the last unnudged evaluation (made before the last step); ``ok`` is false
-    if the centre wandered more than ``wander`` px from ``(x, y)``."""
+    ones evaluated as one batch of :func:`fit_levels`; at most ``iterations`` steps (at least
+    one), until one moves the centre by less than :data:`SETTLED_PX`. Returns ``(ok,
+    residuals, levels)`` of the last unnudged evaluation (made before the last step); ``ok``
+    is false if the centre wandered more than ``wander`` px from ``(x, y)``."""
     n_sets = free + 1
     n_pix = len(z)
     cx, cy, b = np.empty(n_sets), np.empty(n_sets), np.empty(n_sets)
     jac = np.empty((n_pix, free))
     rcond = np.finfo(np.float64).eps * max(n_pix, free)     # as numpy's rcond=None
     res, levels = np.empty((n_sets, n_pix)), np.empty((n_sets, 1))
-    for _ in range(iterations):
+    for _ in range(max(iterations, 1)):      # (res and levels above only type them)
         cx[:], cy[:], b[:] = p[0], p[1], p[2]
         cx[1] += STEPS[0]
         cy[2] += STEPS[1]

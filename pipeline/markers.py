@@ -535,9 +535,8 @@ def smear_centre(frame: np.ndarray, x: float, y: float, *, look: MarkerLook,
     ``compare_edges`` the model is fitted without it too, on the same pixels, and the edge is
     kept if it takes away at least :data:`BODY_EDGE_GAIN` of the residual sum of squares (the
     returned ``edge_ratio``: with the edge over without it). Gauss-Newton with a
-    forward-difference Jacobian, all of whose model evaluations run as one batch, until the
-    centre moves by less than 0.005 px. Returns ``None`` if the marker's window leaves the
-    frame or the fit wanders off (by more than a radius).
+    forward-difference Jacobian (:func:`pipeline.layers.gauss_newton`). Returns ``None`` if
+    the marker's window leaves the frame or the fit wanders off (by more than a radius).
     """
     b = math.hypot(*smear)
     e = np.asarray(smear, float) / b if b > 0 else np.array([1.0, 0.0])

@@ -240,8 +240,8 @@ def test_the_layer_model_reads_the_pixels_near_the_smear_and_not_the_neighbours(
 def test_the_layer_models_gauss_newton_finds_the_centre_of_its_own_model(free):
     """Pixels made by the layer model itself (a marker 6 px in radius smeared 5 px at 30°,
     two links, a sloping ground): Gauss–Newton from 0.4 px off finds the centre within 0.001
-    px (and, with the smear's length free, the length within 0.005 px), with residuals of
-    zero; allowed to wander only 0.1 px from its start, it reports that it wandered."""
+    px (and, with the smear's length free, the length within 0.005 px), its residuals under
+    0.05 grey levels; allowed to wander only 0.1 px from its start, it reports that it wandered."""
     from pipeline import layers
 
     truth, length, e = (40.2, 39.7), 5.0, np.array([math.cos(0.5236), math.sin(0.5236)])
