@@ -6,7 +6,9 @@ Prints, from one run, for the clip encoded as MPEG-4 part 2 (cheap to decode: th
 for the ratio) and as H.264 at CRF 10 (what ``analyse render`` writes; costly to decode):
 plain decoding frames/s (the project's fastest reader, frames discarded), tracking frames/s
 (decoding included), their ratio (of the best runs), and the median and range of each run's
-own ratio; then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
+own ratio; the median and range of the same ratio for the tracker's reader alone (its
+read-ahead thread, frames discarded: how far the machine's load moves the ratio with no
+tracking at all); then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
 trackpy is installed); then the tracker's own cost per frame on frames decoded beforehand (up
 to 1000 held in memory) and how much of it is its setup, and the best ratio the CPU allows:
 plain decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over
@@ -62,27 +64,35 @@ class Speed(NamedTuple):
     tracking_fps: float          # tracking (decoding included), best run
     median_ratio: float          # of the runs' tracking / decoding
     ratio_range: tuple[float, float]   # the lowest and highest of them
+    reader_ratio: float          # median of the runs' reader alone / decoding ...
+    reader_range: tuple[float, float]  # ... and their range: the machine's noise, no tracker
     decode_cpu_us: float         # CPU time of plain decoding per frame, every thread's (best)
     tracking_cpu_us: float       # CPU time per frame of the fastest tracking run, every thread's
     tracks: object
 
 
 def speed(clip: Path, n_frames: int, runs: int) -> Speed:
-    """Decoding and tracking alternately, ``runs`` times each (a shared machine is noisy)."""
-    decode, tracking, cpu, tracking_cpu = [], [], [], []
+    """Decoding, the tracker's reader alone and tracking in turn, ``runs`` times each (a shared
+    machine is noisy)."""
+    decode, reader, tracking, cpu, tracking_cpu = [], [], [], [], []
     for _ in range(runs):
         cpu_start = time.process_time()
         n, seconds = plain_decoding(clip)
         cpu.append((time.process_time() - cpu_start) / n * 1e6)
         decode.append(n / seconds)
+        with open_video(clip) as src:      # as tracking reads it (read-ahead), frames discarded
+            start = time.perf_counter()
+            reader.append(sum(1 for _ in src.frames()) / (time.perf_counter() - start))
         with open_video(clip) as src:
             start, cpu_start = time.perf_counter(), time.process_time()
             tr = track(src)
             tracking.append(n_frames / (time.perf_counter() - start))
             tracking_cpu.append((time.process_time() - cpu_start) / n_frames * 1e6)
     pairs = sorted(b / a for a, b in zip(decode, tracking))
+    alone = sorted(b / a for a, b in zip(decode, reader))
     return Speed(max(decode), max(tracking), float(np.median(pairs)), (pairs[0], pairs[-1]),
-                 min(cpu), tracking_cpu[int(np.argmax(tracking))], tr)
+                 float(np.median(alone)), (alone[0], alone[-1]), min(cpu),
+                 tracking_cpu[int(np.argmax(tracking))], tr)
 
 
 class _InMemory(VideoSource):
@@ -193,6 +203,10 @@ def main() -> None:
               f"{sp.tracking_fps / sp.decode_fps:7.2f}{sp.median_ratio:14.2f}"
               f"{sp.ratio_range[0]:7.2f}–{sp.ratio_range[1]:.2f}")
         runs[codec] = clip, sp
+    print("the tracker's reader alone (its read-ahead thread, frames discarded) over plain "
+          "decoding, each run's (the machine's noise, with no tracking): "
+          + "; ".join(f"{codec} median {sp.reader_ratio:.2f}, runs {sp.reader_range[0]:.2f}–"
+                      f"{sp.reader_range[1]:.2f}" for codec, (_, sp) in runs.items()))
     clip, sp = runs["mp4v"]          # accuracy against trackpy on the MPEG-4 clip
     t, tr = sp.tracking_fps, sp.tracks
     truth = pd.read_csv(clip.with_suffix(".truth.csv"))
