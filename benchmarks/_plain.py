@@ -8,12 +8,14 @@ from pathlib import Path
 from pipeline.video import open_video
 
 
-def plain_decoding(clip: Path) -> tuple[int, float]:
+def plain_decoding(clip: Path, *, read_ahead: bool = False) -> tuple[int, float]:
     """Frames in ``clip`` and the seconds the project's fastest reader takes to decode them
     all, frames discarded: FFmpeg's own threads, without the read-ahead thread (which only
-    pays while the caller works on the frames)."""
+    pays while the caller works on the frames), or with it (``read_ahead``: as tracking reads
+    the clip)."""
     with open_video(clip) as src:
-        src.read_ahead = 0
+        if not read_ahead:
+            src.read_ahead = 0
         start = time.perf_counter()
         n = sum(1 for _ in src.frames())
         return n, time.perf_counter() - start

@@ -80,9 +80,8 @@ def speed(clip: Path, n_frames: int, runs: int) -> Speed:
         n, seconds = plain_decoding(clip)
         cpu.append((time.process_time() - cpu_start) / n * 1e6)
         decode.append(n / seconds)
-        with open_video(clip) as src:      # as tracking reads it (read-ahead), frames discarded
-            start = time.perf_counter()
-            reader.append(sum(1 for _ in src.frames()) / (time.perf_counter() - start))
+        n, seconds = plain_decoding(clip, read_ahead=True)
+        reader.append(n / seconds)
         with open_video(clip) as src:
             start, cpu_start = time.perf_counter(), time.process_time()
             tr = track(src)
