@@ -563,7 +563,13 @@ def run_batch(trials: Sequence[Trial], out_dir: str | Path, *,
 
     ``jobs`` defaults to one per core; ``force`` redoes trials that are already complete.
     """
+    from .output import check_paths
+
     out_dir = Path(out_dir).absolute()
+    inputs = [p for t in trials for p in (t.video, t.robot, t.camera)]
+    check_paths([out_dir / name for name in BATCH_FILES], inputs)
+    for t in trials:
+        check_paths([out_dir / t.name], inputs)
     out_dir.mkdir(parents=True, exist_ok=True)
     tell = report or (lambda outcome: None)
 

@@ -4,9 +4,14 @@ Outputs are written into a hidden staging folder beside their destination and mo
 only when everything was written. The program replaces only what it can prove it wrote: every
 folder it writes carries an ownership file (:data:`OWNER_FILE`, JSON: the program, its version,
 the writing process and host, the files it put there). A result folder is replaced only when
-everything in it is listed there, and a file only when its folder's ownership file lists it;
-anything else in the way — the user's own folder or file, an input inside ``--out``, a file
-added to a result folder — is an :class:`OutputError` naming it, and nothing is touched.
+everything in it is listed there, and a file only when its folder's ownership file lists it
+as it was written (its size and modification time): anything else in the way — the user's own
+folder or file, a file the user put where one of the program's was, an input inside ``--out``,
+a file added to a result folder — is an :class:`OutputError` naming it, and nothing is
+touched. That holds for the outputs the user names (``--overlay``, ``calibrate -o``, ``render
+OUT``) as for those beside them. No output may be an input, hold one or lie inside an input
+folder (:func:`check_paths`): every command checks its outputs against its inputs before any
+work.
 
 Staging folders and partial files (:func:`partial_file`) of a run that died (killed, power
 lost) are removed by the next run that writes beside them: those whose writer process no
@@ -20,7 +25,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import re
 import shutil
 import socket
 import tempfile
@@ -33,7 +37,8 @@ from . import __version__
 from .errors import PipelineError
 
 __all__ = ["OutputError", "OWNER_FILE", "LOCK_FILE", "staged_dir", "staged_files", "owned",
-           "check_replaceable", "clean_stale", "locked", "partial_file"]
+           "check_paths", "check_replaceable", "check_files", "clean_stale", "discard",
+           "locked"]
 
 OWNER_FILE = ".analyse-output"
 LOCK_FILE = ".analyse.lock"
@@ -68,10 +73,30 @@ def owned(folder: Path) -> bool:
     return entries <= set(owner.get("files", ()))
 
 
-def _mark(folder: Path, files: Iterable[str] = ()) -> None:
-    (folder / OWNER_FILE).write_text(json.dumps({
-        "program": "analyse", "version": __version__, "pid": os.getpid(),
-        "host": socket.gethostname(), "files": sorted(set(files))}, indent=1) + "\n")
+def _stamp(path: Path) -> list[int] | None:
+    """What a file the program wrote looked like: its size and modification time."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return [st.st_size, st.st_mtime_ns]
+
+
+def _mark(folder: Path, files: Iterable[str] = (), stamps: dict | None = None) -> None:
+    record = {"program": "analyse", "version": __version__, "pid": os.getpid(),
+              "host": socket.gethostname(), "files": sorted(set(files))}
+    if stamps:
+        record["stamps"] = {k: stamps[k] for k in sorted(stamps)}
+    (folder / OWNER_FILE).write_text(json.dumps(record, indent=1) + "\n")
+
+
+def _owns_file(owner: dict | None, path: Path) -> bool:
+    """Whether ``owner`` (the folder's ownership record) lists ``path`` as the program wrote
+    it: listed, and unchanged since where its size and time were recorded."""
+    if owner is None or path.name not in owner.get("files", ()):
+        return False
+    stamp = (owner.get("stamps") or {}).get(path.name)
+    return stamp is None or _stamp(path) == list(stamp)
 
 
 def _alive(owner: dict) -> bool:
@@ -91,22 +116,9 @@ def _is_stage(path: Path) -> bool:
     return path.name.startswith(".") and any(s in path.name for s in _STAGES)
 
 
-_PARTIAL_FILE = re.compile(r"^\..+\.partial@(?P<host>.+)@(?P<pid>\d+)(\.[A-Za-z0-9]+)?$")
-
-
-def partial_file(final: Path) -> Path:
-    """The hidden name a single output file (an overlay video) is written under until it is
-    complete; it names the writing process, so that :func:`clean_stale` can tell a dead run's
-    leftover from a live run's file."""
-    final = Path(final)
-    return final.with_name(f".{final.stem}.partial@{socket.gethostname()}@{os.getpid()}"
-                           f"{final.suffix or '.mp4'}")
-
-
 def clean_stale(parent: Path) -> None:
-    """Remove the staging folders and partial files in ``parent`` left by runs that died
-    (their writer process is gone); live runs' and anything not marked as the program's
-    stay."""
+    """Remove the staging folders in ``parent`` left by runs that died (their writer process
+    is gone); live runs' and anything not marked as the program's stay."""
     try:
         entries = list(Path(parent).iterdir())
     except OSError:
@@ -115,10 +127,6 @@ def clean_stale(parent: Path) -> None:
         owner = _owner(p) if _is_stage(p) and p.is_dir() and not p.is_symlink() else None
         if owner is not None and not _alive(owner):
             shutil.rmtree(p, ignore_errors=True)
-        m = _PARTIAL_FILE.match(p.name)
-        if m and p.is_file() and not _alive({"host": m["host"], "pid": m["pid"]}):
-            with contextlib.suppress(OSError):
-                p.unlink()
 
 
 def _new_stage(parent: Path, prefix: str) -> Path:
@@ -151,21 +159,69 @@ def _make_dir(folder: Path) -> None:
         raise OutputError(f"{folder}: permission denied (cannot write the results there)")
 
 
-def check_replaceable(final: Path, inputs: Iterable[Path | None] = ()) -> None:
-    """Raise :class:`OutputError` unless ``final`` is absent or wholly the program's, and
-    holds none of ``inputs`` (call it before long work, so that the work is not done in
-    vain)."""
-    final = Path(final)
-    where = final.resolve()
-    for item in inputs:
-        if item is None:
+def _same(a: Path, b: Path) -> bool:
+    """Whether two paths name one file or folder (after links; hard links included)."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _within(inner: Path, outer: Path) -> bool:
+    """Whether ``inner`` lies inside the folder ``outer`` (after links)."""
+    return outer.resolve() in inner.resolve().parents
+
+
+def check_paths(outputs: Iterable[Path | None], inputs: Iterable[Path | None]) -> None:
+    """Raise :class:`OutputError` if an output is one of the inputs (the same file after
+    links), holds one (an output folder replaced as a whole) or lies inside an input folder
+    (a folder of frames): call it before any work, with everything the command writes and
+    everything it reads."""
+    inputs = [Path(p) for p in inputs if p is not None]
+    for out in outputs:
+        if out is None:
             continue
-        item = Path(item).resolve()
-        if item == where or where in item.parents:
-            raise OutputError(f"{final}: is where the results would go, but it holds the input "
-                              f"{item}; nothing was changed: choose another --out")
+        out = Path(out)
+        for item in inputs:
+            if _same(out, item):
+                raise OutputError(f"{out}: is an input of this run ({item}) and would be "
+                                  "overwritten; nothing was changed: give the output another "
+                                  "name")
+            if _within(item, out):
+                raise OutputError(f"{out}: is where the results would go, but it holds the "
+                                  f"input {item.resolve()}; nothing was changed: choose "
+                                  "another --out")
+            if item.is_dir() and _within(out, item):
+                raise OutputError(f"{out}: lies inside the input folder {item}, which would "
+                                  "change it; nothing was changed: write the output elsewhere")
+
+
+def check_replaceable(final: Path, inputs: Iterable[Path | None] = ()) -> None:
+    """Raise :class:`OutputError` unless ``final`` is absent or wholly the program's, and is
+    none of ``inputs`` and holds none of them (call it before long work, so that the work is
+    not done in vain)."""
+    final = Path(final)
+    check_paths([final], inputs)
     if (final.exists() or final.is_symlink()) and not owned(final):
         raise _in_the_way(final, "results")
+
+
+def check_files(directory: Path, names: Iterable[str]) -> None:
+    """Raise :class:`OutputError` unless each of ``names`` in ``directory`` is absent or a
+    file the program wrote there and nobody changed since (a folder: wholly the program's)."""
+    directory = Path(directory)
+    mine = _owner(directory)
+    for name in names:
+        dest = directory / name
+        if not (dest.exists() or dest.is_symlink()):
+            continue
+        if dest.is_dir() and not dest.is_symlink():
+            if not owned(dest):
+                raise _in_the_way(dest, f"folder {name}")
+        elif dest.is_symlink() or not _owns_file(mine, dest):
+            raise _in_the_way(dest, f"file {name}")
 
 
 @contextlib.contextmanager
@@ -200,44 +256,64 @@ def staged_dir(final: Path) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def staged_files(directory: Path, *, named: bool = False) -> Iterator[Path]:
+def staged_files(directory: Path, names: Iterable[str] = ()) -> Iterator[Path]:
     """Yield a staging folder whose files are moved into ``directory`` on success.
 
     Other files already in ``directory`` are kept. A file of the same name is replaced only if
-    the program wrote it (it is listed in the directory's ownership file) or, with ``named``,
-    if the user named it as the output (``render OUT``, ``calibrate -o``); a folder in the
-    way only by a folder of frames, and only if it is wholly the program's (:func:`owned`).
-    Nothing is moved into place unless every item can be.
+    the program wrote it and nobody changed it since (:func:`check_files`), a folder in the
+    way only by a folder of frames that is wholly the program's (:func:`owned`); ``names``,
+    the files to be written, are checked before the block runs, and everything again before
+    anything is moved: nothing is moved into place unless every item can be. The files
+    written are recorded in the directory's ownership file.
     """
     directory = Path(directory)
     _make_dir(directory)
+    check_files(directory, names)
     clean_stale(directory)
     tmp = _new_stage(directory, ".partial-")
     try:
         yield tmp
         items = sorted(p for p in tmp.iterdir() if p.name != OWNER_FILE)
-        mine = set((_owner(directory) or {}).get("files", ()))
         for item in items:
             dest = directory / item.name
             if item.is_dir():              # a folder of frames: replaces only its own kind
                 _mark(item, (p.name for p in item.iterdir()))
-                if (dest.exists() or dest.is_symlink()) and not owned(dest):
-                    raise _in_the_way(dest, f"folder {item.name}")
             elif dest.is_dir() and not dest.is_symlink():
                 raise _in_the_way(dest, f"file {item.name}")
-            elif (dest.exists() or dest.is_symlink()) and not named and item.name not in mine:
-                raise _in_the_way(dest, f"file {item.name}")
+        check_files(directory, [p.name for p in items])
+        if (directory / OWNER_FILE).exists() and _owner(directory) is None:
+            raise _in_the_way(directory / OWNER_FILE, "ownership file")
         for item in items:
             dest = directory / item.name
             if dest.is_dir() and not dest.is_symlink():
                 os.replace(dest, tmp / f".old-{item.name}")
             os.replace(item, dest)
-        if not named:
-            if (directory / OWNER_FILE).exists() and _owner(directory) is None:
-                raise _in_the_way(directory / OWNER_FILE, "ownership file")
-            _mark(directory, mine | {p.name for p in items})
+        owner = _owner(directory) or {}
+        stamps = dict(owner.get("stamps") or {})
+        stamps.update({p.name: _stamp(directory / p.name) for p in items
+                       if not (directory / p.name).is_dir()})
+        _mark(directory, set(owner.get("files", ())) | {p.name for p in items}, stamps)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def discard(path: Path) -> None:
+    """Remove a file the program wrote (and nobody changed since), and its entry in the
+    folder's ownership file (the ownership file too when it lists nothing more); anything
+    else is left as it is."""
+    path = Path(path)
+    owner = _owner(path.parent)
+    if not _owns_file(owner, path):
+        return
+    with contextlib.suppress(OSError):
+        path.unlink()
+    files = set(owner.get("files", ())) - {path.name}
+    stamps = {k: v for k, v in (owner.get("stamps") or {}).items() if k != path.name}
+    with contextlib.suppress(OSError):
+        if files:
+            _mark(path.parent, files, stamps)
+        else:
+            (path.parent / OWNER_FILE).unlink()
 
 
 @contextlib.contextmanager

@@ -581,6 +581,13 @@ def truth_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor:
     return out
 
 
+def render_outputs(path: Path) -> list[str]:
+    """The names :func:`render_trial` writes beside each other: the video (or folder of
+    frames) and its truth and spec."""
+    stem = Path(path).stem
+    return [Path(path).name, f"{stem}.truth.csv", f"{stem}.truth.json", f"{stem}.robot.toml"]
+
+
 def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = None,
                  sensor: Sensor = Sensor(), scene: Scene = Scene(),
                  charged_angle_rad: float = math.radians(25.0), hold_frames: int = 30,
@@ -620,7 +627,7 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                           end_time_s=(n_frames + 1) / fps)
     renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
     stem = path.stem
-    with staged_files(path.parent, named=True) as tmp:
+    with staged_files(path.parent, render_outputs(path)) as tmp:
         rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,
                                                 sensor, camera, codec, crf, preset)]
         pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)
@@ -879,8 +886,8 @@ def _render_boards(camera: Camera, out_dir: Path, *, n_images: int, size_m, obj,
                    prefix: str, poses=None) -> CheckerboardSet:
     """Boards of ``size_m`` in random poses: each pixel traced back through the lens onto the
     board plane, painted by ``paint(bx, by)`` (board-frame metres), 4×4 sub-sampled, with
-    noise; ``obj``, the board points whose projections are the truth."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    noise; ``obj``, the board points whose projections are the truth. Written into
+    ``out_dir`` when all are done, never over a file the program did not write."""
     rng = np.random.default_rng(seed)
     h, w = camera.height_px, camera.width_px
     ss = 4
@@ -892,8 +899,21 @@ def _render_boards(camera: Camera, out_dir: Path, *, n_images: int, size_m, obj,
     cx, cy = camera.principal
     rays = np.stack([(ideal[:, 0] - cx) / camera.focal_px, (ideal[:, 1] - cy) / camera.focal_px,
                      np.ones(len(ideal))], axis=1)
-    paths, image_points, rvecs, tvecs = [], [], [], []
     chosen = _board_poses(n_images, rng, camera, size_m) if poses is None else poses
+    names = [f"{prefix}_{k:02d}.png" for k in range(len(chosen))] + [f"{prefix}s.truth.json"]
+    with staged_files(out_dir, names) as tmp:
+        boards = _paint_boards(camera, tmp, chosen, rays, (h, w, ss), obj, paint, pattern,
+                               spacing_m, kind, noise_sigma, rng, prefix)
+    return replace(boards, paths=[out_dir / p.name for p in boards.paths])
+
+
+def _paint_boards(camera: Camera, out_dir: Path, chosen, rays, shape, obj, paint, pattern,
+                  spacing_m: float, kind: str, noise_sigma: float, rng,
+                  prefix: str) -> CheckerboardSet:
+    """The boards of :func:`_render_boards` in the poses ``chosen``, written into
+    ``out_dir``."""
+    h, w, ss = shape
+    paths, image_points, rvecs, tvecs = [], [], [], []
     for k, (rvec, tvec) in enumerate(chosen):
         R, _ = cv2.Rodrigues(rvec)
         n = R[:, 2]

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import columns as col
 from .errors import VideoError
-from .output import clean_stale, partial_file
+from .output import staged_files
 from .tracking import TrackedFrame, Tracking
 from .video import to_8bit
 
@@ -32,8 +32,9 @@ far from its first position."""
 
 class Overlay:
     """Writes the tracked markers and identities over the frames (MPEG-4). A context manager:
-    the video is written beside under a temporary name and moved into place when the block
-    ends without an error, else removed."""
+    the video is written into a staging folder beside it and moved into place when the block
+    ends without an error, else removed (:func:`pipeline.output.staged_files`: never over a
+    file the program did not write)."""
 
     COLOURS = {0: (60, 60, 255), 1: (60, 220, 60), 2: (255, 160, 40), 3: (0, 220, 255)}
 
@@ -44,12 +45,14 @@ class Overlay:
         self.size = (src.width, src.height)
         if self.path.is_dir():
             raise VideoError(f"overlay {self.path}: is a folder (give a video file's name)")
-        clean_stale(self.path.parent)
-        self.partial = partial_file(self.path)
-        self.writer = cv2.VideoWriter(str(self.partial), cv2.VideoWriter_fourcc(*"mp4v"),
+        self._staged = staged_files(self.path.parent, [self.path.name])
+        partial = self._staged.__enter__() / self.path.name
+        self.writer = cv2.VideoWriter(str(partial), cv2.VideoWriter_fourcc(*"mp4v"),
                                       min(src.fps, 1000.0), self.size, isColor=True)
         if not self.writer.isOpened():
-            raise VideoError(f"overlay {self.path}: cannot be written")
+            error = VideoError(f"overlay {self.path}: cannot be written")
+            self._staged.__exit__(VideoError, error, None)     # nothing is moved into place
+            raise error
 
     def __call__(self, row: TrackedFrame) -> None:
         if row.frame is None:             # missing from the clip: a black frame, labelled
@@ -73,12 +76,9 @@ class Overlay:
     def __enter__(self) -> "Overlay":
         return self
 
-    def __exit__(self, exc_type, *exc) -> None:
+    def __exit__(self, *exc) -> None:
         self.writer.release()
-        if exc_type is None:
-            self.partial.replace(self.path)
-        else:
-            self.partial.unlink(missing_ok=True)
+        self._staged.__exit__(*exc)
 
 
 @dataclass(frozen=True, eq=False)

@@ -194,16 +194,24 @@ def test_result_folders_get_the_usual_permissions(tmp_path):
 
 
 def test_a_killed_runs_partial_overlay_is_cleaned_by_the_next(tmp_path, samples, capsys):
+    """The overlay is written in a staging folder beside it: a dead run's is removed by the
+    next run writing there, a live run's and the user's own folders stay."""
     dead_pid = os.fork()
     if dead_pid == 0:
         os._exit(0)
     os.waitpid(dead_pid, 0)
-    host = socket.gethostname()
-    dead = tmp_path / f".ov.partial@{host}@{dead_pid}.mp4"
-    live = tmp_path / f".other.partial@{host}@{os.getpid()}.mp4"
-    mine = tmp_path / ".ov.partial.mp4"                       # not a name the program uses
-    for p in (dead, live, mine):
-        p.write_bytes(b"half a video")
+
+    def stage(name, pid):
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / OWNER_FILE).write_text(json.dumps({
+            "program": "analyse", "pid": pid, "host": socket.gethostname(), "files": []}))
+        (folder / "ov.mp4").write_bytes(b"half a video")
+        return folder
+
+    dead, live = stage(".partial-dead", dead_pid), stage(".partial-live", os.getpid())
+    mine = tmp_path / ".partial-mine"                         # not marked: the user's
+    mine.mkdir()
     assert main(["track", str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "res"),
                  "--frames", "0:20", "--overlay", str(tmp_path / "ov.mp4")]) == 0
     assert not dead.exists() and live.exists() and mine.exists()
@@ -222,3 +230,136 @@ def test_the_reports_escape_what_they_show():
     assert "<script>x()" not in page and "a&lt;script&gt;x()&lt;/script&gt;" in page
     assert "&lt;i&gt;label&lt;/i&gt;" in page and "1 &lt; 2 &amp; more" in page
     assert "n &amp; m" in page
+
+
+# -- inputs are never outputs -------------------------------------------------------------
+def digest(path):
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("verb", ["analyse", "track"])
+@pytest.mark.parametrize("how", ["same", "symlink", "hardlink"])
+def test_the_overlay_is_never_the_footage(tmp_path, samples, capsys, verb, how):
+    """``analyse clip.mp4 --overlay clip.mp4`` (or a link to it) is refused before any work:
+    the footage is kept byte for byte and no result is written."""
+    clip = tmp_path / "clip.mp4"
+    clip.write_bytes((samples / "demonstrator.mp4").read_bytes())
+    before = digest(clip)
+    overlay = clip
+    if how == "symlink":
+        overlay = tmp_path / "link.mp4"
+        overlay.symlink_to(clip)
+    elif how == "hardlink":
+        overlay = tmp_path / "hard.mp4"
+        os.link(clip, overlay)
+    argv = ["track"] if verb == "track" else []
+    assert main([*argv, str(clip), "--out", str(tmp_path / "res"), "--overlay",
+                 str(overlay)]) == 1
+    assert "is an input" in one_line_error(capsys, overlay)
+    assert digest(clip) == before
+    assert not (tmp_path / "res").exists()
+
+
+def test_the_overlay_must_be_a_video_name(tmp_path, samples, capsys):
+    notes = tmp_path / "notes.txt"
+    notes.write_text("mine")
+    assert main([str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "res"),
+                 "--overlay", str(notes)]) == 1
+    one_line_error(capsys, notes, ".mp4")
+    assert notes.read_text() == "mine"
+
+
+def test_an_overlay_over_a_users_video_is_refused_but_its_own_is_replaced(tmp_path, samples,
+                                                                           capsys):
+    """A file where the overlay goes is replaced only if the program wrote it there (and
+    nobody changed it since)."""
+    theirs = tmp_path / "theirs.mp4"
+    theirs.write_bytes(b"the user's video")
+    argv = ["track", str(samples / "demonstrator.mp4"), "--frames", "0:10", "--out",
+            str(tmp_path / "res")]
+    assert main([*argv, "--overlay", str(theirs)]) == 1
+    one_line_error(capsys, theirs)
+    assert theirs.read_bytes() == b"the user's video"
+    ours = tmp_path / "ours.mp4"
+    assert main([*argv, "--overlay", str(ours)]) == 0
+    first = ours.stat().st_mtime_ns
+    assert main([*argv, "--overlay", str(ours)]) == 0          # its own: replaced
+    assert ours.stat().st_mtime_ns != first
+    ours.write_bytes(b"edited by the user")                      # changed since: kept
+    assert main([*argv, "--overlay", str(ours)]) == 1
+    one_line_error(capsys, ours)
+    assert ours.read_bytes() == b"edited by the user"
+
+
+def test_calibrate_never_writes_over_a_photo(tmp_path, capsys):
+    """``calibrate cb/board_*.png -o cb/board_00.png`` (as ``-o *.png`` expands): refused
+    before any work; so is a camera file the user wrote by hand."""
+    from pipeline.render import default_camera, render_checkerboards
+
+    boards = render_checkerboards(default_camera(320, 240), tmp_path / "cb", n_images=4,
+                                  seed=1)
+    photo = boards.paths[0]
+    before = digest(photo)
+    images = [str(p) for p in boards.paths]
+    assert main(["calibrate", *images, "--pattern", "9x6", "--square-mm", "25", "-o",
+                 str(photo)]) == 2
+    one_line_error(capsys, photo, ".toml")
+    assert digest(photo) == before
+    hand = tmp_path / "camera.toml"
+    hand.write_text("# my own camera file\n")
+    assert main(["calibrate", *images, "--pattern", "9x6", "--square-mm", "25", "-o",
+                 str(hand)]) == 1
+    one_line_error(capsys, hand)
+    assert hand.read_text() == "# my own camera file\n"
+    link = tmp_path / "cb" / "plane.toml"
+    link.symlink_to(photo)
+    assert main(["calibrate", *images, "--pattern", "9x6", "--square-mm", "25", "-o",
+                 str(link)]) == 1
+    one_line_error(capsys, link)
+    assert digest(photo) == before
+
+
+def test_render_never_replaces_the_users_side_files(tmp_path, capsys):
+    """``render rv/t1.mp4`` where ``rv/t1.robot.toml`` and ``rv/t1.truth.json`` are the
+    user's, ``--checkerboards`` where ``board_00.png`` is, and a spec that is one of the
+    outputs: refused before any work, each file kept."""
+    rv = tmp_path / "rv"
+    rv.mkdir()
+    spec = rv / "t1.robot.toml"
+    spec.write_text((Path(__file__).parents[1] / "pipeline" / "data"
+                     / "demonstrator.toml").read_text())
+    (rv / "t1.truth.json").write_text("{}")
+    short = ["--hold-frames", "3", "--flight-frames", "2", "--size", "160x120"]
+    before = snapshot(rv)
+    assert main(["render", str(rv / "t1.mp4"), *short]) == 1
+    one_line_error(capsys, "t1.")
+    assert main(["render", str(rv / "t1.mp4"), "--robot", str(spec), *short]) == 1
+    assert "is an input" in one_line_error(capsys, spec)
+    assert snapshot(rv) == before
+    boards = rv / "t2_checkerboards"
+    boards.mkdir()
+    (boards / "board_00.png").write_bytes(b"my photo")
+    before = snapshot(rv)
+    assert main(["render", str(rv / "t2.mp4"), "--checkerboards", "2", *short]) == 1
+    one_line_error(capsys, boards / "board_00.png")
+    assert snapshot(rv) == before
+    # the program's own outputs are replaced on a second run
+    for _ in range(2):
+        assert main(["render", str(rv / "t3.mp4"), "--checkerboards", "2", *short]) == 0
+    capsys.readouterr()
+
+
+def test_a_batch_never_replaces_a_folder_holding_another_trials_input(tmp_path, samples,
+                                                                      capsys):
+    """Trial ``a``'s video lies in ``res/b/`` where trial ``b``'s results would go."""
+    res = tmp_path / "res"
+    (res / "b").mkdir(parents=True)
+    a = res / "b" / "a.mp4"
+    a.write_bytes((samples / "demonstrator.mp4").read_bytes())
+    b = tmp_path / "b.mp4"
+    b.write_bytes((samples / "demonstrator.mp4").read_bytes())
+    assert main([str(a), str(b), "--out", str(res), "--jobs", "1"]) == 1
+    one_line_error(capsys, res / "b", a.name)
+    assert a.is_file() and not (res / "a").exists()

@@ -137,7 +137,8 @@ def test_container_rate_colour_and_image_folders(tmp_path, demonstrator):
     render_trial(demonstrator, tmp_path / "frames", n_frames=5, seed=0)
     names = sorted(p.name for p in (tmp_path / "frames").iterdir())
     assert names == [OWNER_FILE] + [f"frame_{i:06d}.png" for i in range(5)]   # the program's
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    # no staging left behind; the ownership file lists what was written
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == [OWNER_FILE]
 
 
 def test_distractors_are_drawn(motion):

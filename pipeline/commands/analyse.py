@@ -10,7 +10,7 @@ from typing import Sequence
 from ..cliargs import Parser, number
 from ..importers import FORMATS
 from . import EXIT_FAILED, EXIT_OK
-from .track import add_tracking_options, progress_bar
+from .track import add_tracking_options, check_overlay, progress_bar
 
 
 def parser() -> argparse.ArgumentParser:
@@ -70,11 +70,12 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     """Analyse one video and write its outputs; returns the summary."""
     from ..analysis import analyse_video
     from ..markers import RobotNotFound
-    from ..output import check_replaceable
+    from ..output import check_replaceable, discard
     from ..report.first_frame import explain_search_failure
     from ..report.trial import trial_images, write_trial
 
     start, stop = args.frames
+    check_overlay(args.overlay, [video, args.robot, args.camera])
     check_replaceable(args.out / video.stem, inputs=[video, args.robot, args.camera,
                                                       args.overlay])
     new_overlay = args.overlay is not None and not args.overlay.exists()
@@ -92,11 +93,11 @@ def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
         folder = write_trial(result, args.out, images=images)
     except RobotNotFound as exc:
         if new_overlay:
-            args.overlay.unlink(missing_ok=True)
+            discard(args.overlay)
         raise explain_search_failure(exc, args.out, video.stem) from None
     except BaseException:
         if new_overlay:          # a failed run leaves no overlay of its own behind
-            args.overlay.unlink(missing_ok=True)
+            discard(args.overlay)
         raise
     finally:
         if bar is not None:

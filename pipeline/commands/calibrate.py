@@ -47,10 +47,15 @@ def run(argv: Sequence[str]) -> int:
     import numpy as np
 
     from ..calibrate import calibrate_camera, outlier_views, plane_pose
-    from ..output import staged_files
+    from ..output import check_files, check_paths, staged_files
 
     p = parser()
     args = p.parse_args(argv)
+    if args.output.suffix.lower() != ".toml":
+        p.error(f"-o {args.output}: a camera file is TOML: give a name ending in .toml")
+    check_paths([args.output], [*args.images, args.plane])
+    if args.output.parent.is_dir():
+        check_files(args.output.parent, [args.output.name])
     board = args.pattern.kind == "checkerboard"
     size_mm = args.square_mm if board else args.spacing_mm
     if size_mm is None or (args.spacing_mm if board else args.square_mm) is not None:
@@ -66,7 +71,7 @@ def run(argv: Sequence[str]) -> int:
     if args.plane is not None:
         cam = plane_pose(cam, args.plane, kind=args.pattern.kind, pattern=args.pattern.size,
                          square_m=size_mm * 1e-3)
-    with staged_files(args.output.parent, named=True) as tmp:
+    with staged_files(args.output.parent, [args.output.name]) as tmp:
         (tmp / args.output.name).write_text(cam.to_toml())
     missing = [b.path.name for b in boards if not b.found]
     k = cam.distortion

@@ -94,10 +94,23 @@ def parser() -> argparse.ArgumentParser:
 
 
 def run(argv: Sequence[str]) -> int:
-    from ..render import Scene, Sensor, default_camera, render_checkerboards, render_trial
+    from ..output import check_files, check_paths
+    from ..render import (Scene, Sensor, default_camera, render_checkerboards, render_outputs,
+                          render_trial)
     from ..robot import load_robot
 
     args = parser().parse_args(argv)
+    boards = args.out.parent / f"{args.out.stem}_checkerboards"
+    outputs = [args.out.parent / name for name in render_outputs(args.out)]
+    board_names = [f"board_{k:02d}.png" for k in range(args.checkerboards)] + \
+        ["boards.truth.json"]
+    if args.checkerboards:
+        outputs += [boards / name for name in board_names]
+    check_paths(outputs, [args.robot])
+    if args.out.parent.is_dir():
+        check_files(args.out.parent, render_outputs(args.out))
+    if args.checkerboards and boards.is_dir():
+        check_files(boards, board_names)
     if args.exposure_ms > 1e3 / args.fps * (1 + 1e-9):
         raise PipelineError(f"--exposure-ms {args.exposure_ms:g} is longer than the frame "
                             f"interval ({1e3 / args.fps:g} ms at --fps {args.fps:g})")
@@ -135,9 +148,8 @@ def run(argv: Sequence[str]) -> int:
         line += f"; {truth['no_takeoff_reason']}"
     print(line)
     if args.checkerboards:
-        folder = args.out.parent / f"{args.out.stem}_checkerboards"
-        boards = render_checkerboards(camera, folder, n_images=args.checkerboards,
-                                      pattern=args.pattern, square_m=args.square_mm * 1e-3,
-                                      noise_sigma=args.noise, seed=args.seed)
-        print(f"wrote {len(boards.paths)} checkerboard images to {folder}")
+        rendered = render_checkerboards(camera, boards, n_images=args.checkerboards,
+                                        pattern=args.pattern, square_m=args.square_mm * 1e-3,
+                                        noise_sigma=args.noise, seed=args.seed)
+        print(f"wrote {len(rendered.paths)} checkerboard images to {boards}")
     return EXIT_OK

@@ -63,6 +63,23 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "capture's frame numbers (missing frames become gaps in the tracks)")
 
 
+OVERLAY_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v")
+
+
+def check_overlay(overlay: Path | None, inputs) -> None:
+    """``--overlay FILE``: a video file's name (by its suffix) that is none of the run's
+    ``inputs``; an error before any work, else nothing."""
+    from ..errors import PipelineError
+    from ..output import check_paths
+
+    if overlay is None:
+        return
+    if overlay.suffix.lower() not in OVERLAY_SUFFIXES:
+        raise PipelineError(f"--overlay {overlay}: an overlay is a video file: give a name "
+                            f"ending in {', '.join(OVERLAY_SUFFIXES)}")
+    check_paths([overlay], inputs)
+
+
 def run_tracking(video: Path, args):
     """Open ``video`` and track it with the options of :func:`add_tracking_options`."""
     from ..markers import RobotNotFound
@@ -106,12 +123,16 @@ def parser() -> argparse.ArgumentParser:
 
 def run(argv: Sequence[str]) -> int:
     from ..columns import on_video_clock
-    from ..output import staged_files
+    from ..output import check_files, check_paths, staged_files
 
     args = parser().parse_args(argv)
-    tracks = run_tracking(args.video, args)
     folder = args.out / args.video.stem
-    with staged_files(folder) as tmp:
+    check_overlay(args.overlay, [args.video])
+    check_paths([folder / "tracks.csv", folder], [args.video, args.overlay])
+    if folder.is_dir():
+        check_files(folder, ["tracks.csv"])
+    tracks = run_tracking(args.video, args)
+    with staged_files(folder, ["tracks.csv"]) as tmp:
         on_video_clock(tracks.table, args.frames[0], tracks.fps).to_csv(tmp / "tracks.csv",
                                                                         index=False)
     detected = tracks.table["detected"].to_numpy().reshape(-1, 4).sum(axis=0)
