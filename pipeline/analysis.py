@@ -11,14 +11,14 @@ import contextlib
 import logging
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from . import G_MPS2, __version__
-from .errors import MeasurementError, PipelineWarning
+from .errors import MeasurementError, PipelineWarning, VideoError
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, knee_floor_rad, nominal
@@ -28,6 +28,7 @@ from .model.linkage import LinkageResult
 from .robot import RobotSpec
 from .summary import (Comparison, Estimate, FitParameters, FitSummary, NominalModel,
                       NoTakeoff, RobotInfo, Takeoff, TrialSummary, VideoInfo)
+from .timing import TimingFault, UnresolvedFault, corrected_places, describe, find_faults
 from .tracking import Tracking, Tracks
 from .video import open_video
 from .watchers import Crops, FrameCrops, Overlay
@@ -40,7 +41,8 @@ FREE_FALL_WARN = 0.05
 """A flight acceleration this far from −g (fraction of g, and 5 sd) draws a warning about the
 frame rate and the scale (beyond ``kinematics.FREE_FALL_TOLERANCE`` it is an error)."""
 
-__all__ = ["Measured", "TrialResult", "analyse_video", "measure_tracks", "trial_summary"]
+__all__ = ["Measured", "TrialResult", "TrackedVideo", "track_video", "analyse_video",
+           "analyse_tracks", "measure_tracks", "trial_summary"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,6 +237,138 @@ def _exposure(src, given_s: float | None) -> float | None:
     return given_s if given_s is not None else header
 
 
+TIMING_PASSES = 6
+"""A clip is tracked again, on the clock mended for the timing faults its motion shows, up
+to this many times in all (each pass judges what lies after the faults mended before)."""
+
+
+def _file_frame(clock: list[int | None], place: int) -> int:
+    """The clip's number of the frame at ``place`` on ``clock`` (each decoded frame's
+    place)."""
+    return next((d for d, p in enumerate(clock) if p == place), place)
+
+
+class _held(contextlib.AbstractContextManager):
+    """Holds the warnings and log records of the program raised inside, to be replayed (or
+    dropped, for a pass that is done again)."""
+
+    def __enter__(self) -> "_held":
+        self._warnings = warnings.catch_warnings(record=True)
+        self.caught = self._warnings.__enter__()
+        warnings.simplefilter("always")
+        self.records: list[logging.LogRecord] = []
+        self._handler = logging.Handler()
+        self._handler.emit = self.records.append
+        self._logger = logging.getLogger("pipeline")
+        self._propagate = self._logger.propagate
+        self._logger.addHandler(self._handler)
+        self._logger.propagate = False
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._logger.removeHandler(self._handler)
+        self._logger.propagate = self._propagate
+        self._warnings.__exit__(*exc)
+        if exc[0] is not None:            # a failure: what was said before it is told
+            self.replay()
+
+    def replay(self) -> None:
+        for w in self.caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        for record in self.records:
+            logging.getLogger(record.name).handle(record)
+
+
+def _fault_record(fault: TimingFault, frame: int) -> dict:
+    """A timing fault for ``summary.json``'s ``video.timing_faults``: the clip's frame
+    number, its kind, its shift in frame intervals and what it is in words."""
+    return {"frame": frame, "kind": fault.kind, "shift": fault.shift,
+            "what": describe(fault, frame)}
+
+
+@dataclass(frozen=True, eq=False)
+class TrackedVideo:
+    """A clip tracked on its true clock (:func:`track_video`): the tracks, the robot's region
+    of the frames around the take-off, and the exposure to measure with and where it came
+    from (``given``, ``camera header`` or ``blur``: ``None``, measured from the smear)."""
+
+    tracks: Tracks
+    crops: FrameCrops
+    exposure_s: float | None
+    exposure_source: str
+
+
+def track_video(video: str | Path, *, fps: float | None = None, backend: str = "auto",
+                polarity: int | None = None, marker_diameter_px: float | None = None,
+                frames: tuple[int, int | None] = (0, None), exposure_s: float | None = None,
+                overlay: str | Path | None = None,
+                progress: Callable[[int], None] | None = None, check_frame_rate: bool = True,
+                decode_threads: int = 2, allow_gaps: bool = False, knees_pass: bool = False,
+                points: dict[str, tuple[float, float]] | None = None,
+                roi: tuple[int, int, int, int] | None = None) -> TrackedVideo:
+    """Track a clip's joint markers on its true clock.
+
+    The clip is tracked on the clock its file gives (the container's timestamps, an image
+    sequence's numbers). Where the motion then shows a frame written twice or dropped
+    (:mod:`pipeline.timing`), the clip is tracked again on the mended clock — the tracker's
+    predictions, and the smears they give, are then right across the fault — and each fault
+    is a warning and a record in ``tracks.video["timing_faults"]``; faults the mended clock
+    still shows are a :class:`~pipeline.errors.VideoError` naming the frame. The options are
+    :func:`analyse_video`'s.
+    """
+    video = Path(video)
+    start, stop = frames
+    exposure: dict[str, float | str | None] = {}
+
+    def tracked(places: list[int | None] | None = None):
+        with open_video(video, fps=fps, backend=backend, threads=decode_threads,
+                        allow_gaps=allow_gaps, places=places) as src:
+            if places is None:            # the first pass: the checks before any work
+                if check_frame_rate:
+                    src.check_frame_rate()
+                exposure["source"] = "given" if exposure_s is not None else \
+                    "camera header" if src.exposure_s is not None else "blur"
+                exposure["s"] = _exposure(src, exposure_s)
+            tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
+                                start=start, stop=stop, knees_pass=knees_pass, points=points,
+                                roi=roi)
+            crops = Crops(tracking)
+            consumers: list[Callable] = [crops]
+            if progress is not None:
+                consumers.insert(0, lambda row: progress(row.number))
+            with Overlay(overlay, tracking) if overlay else contextlib.nullcontext() as drawn:
+                if drawn is not None:
+                    consumers.insert(0, drawn)
+                tracks = tracking.run(*consumers)
+            return src, tracks, crops
+
+    places: list[int | None] | None = None
+    found: list[dict] = []
+    for _ in range(TIMING_PASSES):
+        with _held() as held:             # a pass tracked again says nothing of its own
+            src, tracks, crops = tracked(places)
+        clock = src.frame_numbers or list(range(src.decoded_frames or start + tracks.n_frames))
+        try:
+            faults = find_faults(tracks.positions())
+        except UnresolvedFault as exc:
+            where = _file_frame(clock, exc.place + start)
+            raise VideoError(f"video {video}: {exc.what.format(where)}: a timing fault that "
+                             "cannot be mended (check the capture)") from None
+        if not faults:
+            break
+        found += [_fault_record(f, _file_frame(clock, f.place + start)) for f in faults]
+        places = corrected_places(clock, faults, start=start)
+    else:
+        raise VideoError(f"video {video}: more than {TIMING_PASSES - 1} timing faults one "
+                         f"after another (the last: {found[-1]['what']}): check the capture")
+    held.replay()
+    for f in found:
+        warnings.warn(f"video {video}: {f['what']}", PipelineWarning, stacklevel=2)
+    if found:
+        tracks = replace(tracks, video={**tracks.video, "timing_faults": found})
+    return TrackedVideo(tracks, crops.crops(), exposure["s"], str(exposure["source"]))
+
+
 def analyse_video(video: str | Path, *, spec: RobotSpec,
                   camera: CameraCalibration | None = None, fps: float | None = None,
                   backend: str = "auto", polarity: int | None = None,
@@ -245,7 +379,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                   allow_gaps: bool = False,
                   points: dict[str, tuple[float, float]] | None = None,
                   roi: tuple[int, int, int, int] | None = None) -> TrialResult:
-    """Analyse one video of a trial: track it, then measure, fit and summarise.
+    """Analyse one video of a trial: track it (:func:`track_video`), then measure, fit and
+    summarise.
 
     ``decode_threads=1`` keeps the analysis on one core (for batches of trials run side by
     side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
@@ -260,27 +395,15 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     the robot never takes off; nothing is written here but the overlay.
     """
     video = Path(video)
-    start, stop = frames
-    with open_video(video, fps=fps, backend=backend, threads=decode_threads,
-                    allow_gaps=allow_gaps) as src:
-        if check_frame_rate:
-            src.check_frame_rate()
-        source = "given" if exposure_s is not None else \
-            "camera header" if src.exposure_s is not None else "blur"
-        exposure_s = _exposure(src, exposure_s)
-        tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
-                            start=start, stop=stop, knees_pass=not spec.knee_stop,
-                            points=points, roi=roi)
-        crops = Crops(tracking)
-        consumers: list[Callable] = [crops]
-        if progress is not None:
-            consumers.insert(0, lambda row: progress(row.number))
-        with Overlay(overlay, tracking) if overlay else contextlib.nullcontext() as drawn:
-            if drawn is not None:
-                consumers.insert(0, drawn)
-            tracks = tracking.run(*consumers)
-    m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=exposure_s)
-    return _result(video, spec, tracks, m, start, source, crops=crops.crops())
+    clip = track_video(video, fps=fps, backend=backend, polarity=polarity,
+                       marker_diameter_px=marker_diameter_px, frames=frames,
+                       exposure_s=exposure_s, overlay=overlay, progress=progress,
+                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
+                       allow_gaps=allow_gaps, knees_pass=not spec.knee_stop, points=points,
+                       roi=roi)
+    m = measure_tracks(clip.tracks, video, spec, camera=camera, exposure_s=clip.exposure_s)
+    return _result(video, spec, clip.tracks, m, frames[0], clip.exposure_source,
+                   crops=clip.crops)
 
 
 def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
@@ -407,7 +530,9 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
                         first_frame_analysed=frame_offset, bit_depth=md.get("bit_depth", 8),
                         first_frame_number=md.get("first_frame_number"),
                         header_exposure_s=md.get("header_exposure_s"),
-                        missing_frames=md.get("missing_frames", [])),
+                        missing_frames=md.get("missing_frames", []),
+                        repeated_frames=md.get("repeated_frames", []),
+                        timing_faults=md.get("timing_faults", [])),
         robot=RobotInfo(name=spec.name, spec=spec.source, total_mass_kg=m_t,
                         body_mass_fraction=spec.body_mass_fraction),
         charged_knee_angle=Estimate(deg(kin.charged_angle_rad), deg(kin.charged_angle_sd_rad),

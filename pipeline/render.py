@@ -40,7 +40,7 @@ from .video import VideoSource, available_backends
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Sensor", "Scene", "TrialMotion", "trial_motion", "FrameRenderer", "RenderedClip",
+__all__ = ["Sensor", "Scene", "Capture", "TrialMotion", "trial_motion", "FrameRenderer", "RenderedClip",
            "render_trial",
            "render_checkerboards", "render_circle_grids", "default_camera", "CheckerboardSet"]
 
@@ -151,6 +151,62 @@ class Sensor:
     @property
     def written_fps(self) -> float:
         return self.fps if self.container_fps is None else self.container_fps
+
+
+@dataclass(frozen=True)
+class Capture:
+    """Which of the camera's frames the file holds, and what its timestamps say: the faults
+    of a capture chain (a frame dropped, a frame written twice) and honest gaps.
+
+    ``sequence`` is the camera frame each written frame shows, in order (``None``: every
+    frame once); a frame listed twice in a row is written twice (the same image). With
+    ``timestamps`` ``"capture"`` the container's timestamps are the capture times (a dropped
+    frame is a gap in them; a video file through PyAV only, and no frame twice); with
+    ``"even"`` they run on at the container's rate whatever the sequence (the fault is in the
+    images alone)."""
+
+    sequence: tuple[int, ...] | None = None
+    timestamps: str = "capture"
+
+    def __post_init__(self) -> None:
+        if self.timestamps not in ("capture", "even"):
+            raise ValueError(f"timestamps must be 'capture' or 'even', got {self.timestamps!r}")
+        seq = self.sequence
+        if seq is not None:
+            if not seq or min(seq) < 0:
+                raise ValueError("a capture sequence lists camera frames >= 0")
+            if self.timestamps == "capture" and any(b <= a for a, b in zip(seq, seq[1:])):
+                raise ValueError("with capture timestamps the camera frames must increase")
+
+    def frames(self, n_frames: int) -> tuple[int, ...]:
+        """The camera frame each written frame shows."""
+        return tuple(range(n_frames)) if self.sequence is None else self.sequence
+
+    @property
+    def faithful(self) -> bool:
+        """Every camera frame, once, in order."""
+        return self.sequence is None
+
+    @classmethod
+    def dropping(cls, n_frames: int, dropped, *, timestamps: str = "even") -> "Capture":
+        """Every frame but ``dropped``."""
+        gone = set(dropped)
+        return cls(tuple(i for i in range(n_frames) if i not in gone), timestamps)
+
+    @classmethod
+    def repeating(cls, n_frames: int, repeated, *, replace: bool = False) -> "Capture":
+        """Every frame, with each of ``repeated`` written twice (inserted: every later frame
+        one place later), or, with ``replace``, written again in the next frame's place."""
+        seq: list[int] = []
+        twice = set(repeated)
+        skip = {i + 1 for i in twice} if replace else set()
+        for i in range(n_frames):
+            if i in skip:
+                continue
+            seq.append(i)
+            if i in twice:
+                seq.append(i)
+        return cls(tuple(seq), "even")
 
 
 @dataclass(frozen=True)
@@ -593,7 +649,7 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                  charged_angle_rad: float = math.radians(25.0), hold_frames: int = 30,
                  release_phase: float = 0.37, flight_frames: int = 80,
                  n_frames: int | None = None, seed: int = 0, codec: str = "auto",
-                 crf: int = 10, preset: str = "medium") -> dict:
+                 crf: int = 10, preset: str = "medium", capture: Capture = Capture()) -> dict:
     """Render a whole trial with ``<stem>.truth.csv``, ``.truth.json`` and ``.robot.toml`` beside.
 
     ``path`` is a video file or, without a suffix, a folder of numbered PNG frames (16-bit
@@ -604,7 +660,9 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     motions much smaller than a pixel: keep ``crf`` low. The release is ``release_phase`` of a
     frame after frame ``hold_frames``; ``n_frames`` defaults to the hold, the acceleration phase
     and ``flight_frames``. Frames are streamed to the writer; everything is written to a staging
-    folder and moved into place when complete. Returns the truth summary.
+    folder and moved into place when complete. ``capture`` writes some of the camera's
+    ``n_frames`` frames, or some twice, with honest or even timestamps (:class:`Capture`).
+    Returns the truth summary.
     """
     path = Path(path)
     camera = camera or default_camera()
@@ -623,13 +681,16 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
         probe = simulate(spec, charged_angle_rad=charged_angle_rad)
         accel = probe.takeoff.time_s if probe.took_off else 0.1
         n_frames = int(math.ceil((release + accel) * fps)) + flight_frames
+    if max(capture.frames(n_frames)) >= n_frames:
+        raise ValueError(f"the capture sequence names camera frames beyond the {n_frames} "
+                         "rendered")
     motion = trial_motion(spec, charged_angle_rad=charged_angle_rad, release_time_s=release,
                           end_time_s=(n_frames + 1) / fps)
     renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
     stem = path.stem
     with staged_files(path.parent, render_outputs(path)) as tmp:
         rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,
-                                                sensor, camera, codec, crf, preset)]
+                                                sensor, camera, codec, crf, preset, capture)]
         pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)
         (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
         summary = truth_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
@@ -637,6 +698,11 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
         summary["codec"] = _codec(suffix, codec) if suffix else \
             ("tiff" if sensor.bit_depth > 8 else "png")
         summary["robot_spec"] = f"{stem}.robot.toml"
+        if not capture.faithful:
+            summary["frames"] = len(rows)
+            summary["capture"] = {"camera_frames": n_frames,
+                                  "sequence": list(capture.frames(n_frames)),
+                                  "timestamps": capture.timestamps}
         (tmp / f"{stem}.truth.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
@@ -681,8 +747,19 @@ class _PyAVWriter:
         fmt = f"gray{bits}le" if bits < 16 else "gray16le"
         return cls(path, fps, width, height, codec="ffv1", pix_fmt=fmt, frame_format=fmt)
 
-    def write(self, frame: np.ndarray) -> None:
+    TIME_BASE = Fraction(1, 1_000_000)
+    """Timestamps given with :meth:`write` are written to the microsecond."""
+
+    def write(self, frame: np.ndarray, time_s: float | None = None) -> None:
+        """Encode ``frame``, at ``time_s`` on the container's clock where given (else the
+        next tick at the stream's rate)."""
         vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format=self.format)
+        if time_s is not None:
+            if self.stream.codec_context.time_base != self.TIME_BASE:
+                self.stream.codec_context.time_base = self.TIME_BASE
+                self.stream.time_base = self.TIME_BASE
+            vf.pts = round(time_s / self.TIME_BASE)
+            vf.time_base = self.TIME_BASE
         for packet in self.stream.encode(vf):
             self.container.mux(packet)
 
@@ -709,8 +786,8 @@ class _OpenCVWriter:
         if not self.writer.isOpened():
             raise RuntimeError(f"{path.name}: OpenCV cannot write this format ({fourcc})")
 
-    def write(self, frame: np.ndarray) -> None:
-        self.writer.write(frame)
+    def write(self, frame: np.ndarray, time_s: float | None = None) -> None:
+        self.writer.write(frame)           # at the stream's rate (no timestamps of its own)
 
     def release(self) -> None:
         self.writer.release()
@@ -725,12 +802,31 @@ def _codec(suffix: str, codec: str) -> str:
 
 
 def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: str,
-                  sensor: Sensor, camera: Camera, codec: str, crf: int, preset: str
-                  ) -> Iterator[tuple[np.ndarray, dict]]:
+                  sensor: Sensor, camera: Camera, codec: str, crf: int, preset: str,
+                  capture: Capture = Capture()) -> Iterator[tuple[np.ndarray, dict]]:
+    """Render and write the frames ``capture`` lists; yields each written frame with its
+    truth row (``t_s``: the capture time of what it shows; where ``capture`` is not every
+    frame once, ``frame`` is its place in the file and ``camera_frame`` the camera frame it
+    shows)."""
+    sequence = capture.frames(n_frames)
+
+    def written() -> Iterator[tuple[int, np.ndarray, dict]]:
+        last: tuple[int, np.ndarray, dict] | None = None
+        for place, i in enumerate(sequence):
+            if last is None or last[0] != i:
+                frame, row = renderer.render(i)
+                last = (i, frame, row)
+            yield place, last[1], last[2] if capture.faithful else \
+                {**last[2], col.FRAME: place, "camera_frame": i}
+
+    stamped = capture.timestamps == "capture" and not capture.faithful
     if not suffix:
+        if capture.timestamps == "even" and not capture.faithful:
+            raise ValueError(f"{target}: a folder of frames is numbered by the camera's frames: "
+                             "render a faulty capture chain to a video file")
         target.mkdir()
-        for frame, row in renderer.frames(n_frames):
-            name = f"frame_{row[col.FRAME]:06d}"
+        for place, frame, row in written():
+            name = f"frame_{sequence[place]:06d}"
             if frame.dtype == np.uint8:
                 cv2.imwrite(str(target / f"{name}.png"), frame)
             else:
@@ -738,6 +834,9 @@ def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: 
             yield frame, row
         return
     codec = _codec(suffix, codec)
+    if stamped and not (codec == "x264" or sensor.bit_depth > 8):
+        raise ValueError(f"{target}: capture timestamps with gaps are written through PyAV "
+                         "(H.264 in .mp4/.mov, FFV1 in .mkv)")
     size = (sensor.written_fps, camera.width_px, camera.height_px, sensor.colour)
     if sensor.bit_depth > 8:
         writer = _PyAVWriter.deep_ffv1(target, sensor.written_fps, camera.width_px,
@@ -746,9 +845,11 @@ def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: 
         writer = _PyAVWriter.h264(target, *size, crf, preset)
     else:
         writer = _OpenCVWriter(target, codec, *size)
+    # the container's clock runs at its own rate (a playback rate for an export)
+    scale = sensor.fps / sensor.written_fps
     try:
-        for frame, row in renderer.frames(n_frames):
-            writer.write(frame)
+        for place, frame, row in written():
+            writer.write(frame, time_s=row[col.T] * scale if stamped else None)
             yield frame, row
     finally:
         writer.release()

@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator, NamedTuple
+from typing import Iterator, NamedTuple, Sequence
 
 import numpy as np
 
 from .errors import PipelineWarning, VideoError
 
 __all__ = ["VideoSource", "FrameRateWarning", "PLAYBACK_RATE_LIMIT_FPS", "missing_frames",
-           "read_ahead", "READ_AHEAD_FRAMES"]
+           "read_ahead", "READ_AHEAD_FRAMES", "Clock", "clock_from_timestamps",
+           "EVEN_TOLERANCE"]
 
 PLAYBACK_RATE_LIMIT_FPS = 200.0
 """A container rate below this looks like a playback rate, not a high-speed capture rate."""
@@ -30,6 +33,102 @@ def missing_frames(numbers: list[int]) -> list[int]:
     """The places on the clock that ``numbers`` (ascending) skip."""
     have = np.asarray(numbers)
     return np.setdiff1d(np.arange(have[0], have[-1] + 1), have).tolist()
+
+
+EVEN_TOLERANCE = 0.01
+"""Timestamps within this fraction of a frame interval (and half a tick of the container's
+time base) of a whole number of intervals from the first are on an even clock."""
+REPEAT_FRACTION = 0.5
+"""A frame less than this fraction of an interval after the previous one repeats its time."""
+
+
+@dataclass(frozen=True)
+class Clock:
+    """Where each decoded frame lies on the capture clock, read off the container's
+    timestamps: ``places[i]`` is decoded frame ``i``'s place in frame intervals from the
+    first (a frame the camera or the chain dropped leaves its place empty), ``None`` for a
+    frame whose timestamp repeats the one before (it is not read)."""
+
+    places: tuple[int | None, ...]
+    interval_s: float               # the container's frame interval (its own clock)
+
+    @property
+    def repeated(self) -> list[int]:
+        """Decoded frames that repeat the previous frame's timestamp."""
+        return [i for i, p in enumerate(self.places) if p is None]
+
+    @property
+    def missing(self) -> list[int]:
+        """The places on the clock that no frame fills."""
+        return missing_frames([p for p in self.places if p is not None])
+
+    @property
+    def even(self) -> bool:
+        """One frame at each place, none left out or repeated."""
+        return not self.repeated and not self.missing
+
+
+def clock_from_timestamps(times_s: Sequence[float], *, path: Path | str,
+                          tick_s: float = 0.0) -> Clock:
+    """The clock of a clip whose container gives each frame's time (``times_s``, in
+    presentation order; ``tick_s``: the container's time base).
+
+    The frame interval is the median interval (gaps and repeats are the exception); a frame
+    less than half an interval after the previous one repeats its time. Every other frame
+    must lie a whole number of intervals from the first (within :data:`EVEN_TOLERANCE`):
+    a clip whose frames were captured at uneven times is a
+    :class:`~pipeline.errors.VideoError` that names the first such frame.
+    """
+    t = np.asarray(times_s, dtype=float)
+    if len(t) < 2:
+        return Clock(tuple(range(len(t))), math.nan)
+    steps = np.diff(t)
+    if np.any(steps < 0):
+        k = int(np.argmax(steps < 0)) + 1
+        raise VideoError(f"video {path}: the timestamps run backwards at frame {k} "
+                         f"({t[k] * 1e3:.3f} ms after {t[k - 1] * 1e3:.3f} ms)")
+    moving = steps[steps > 0]
+    if not len(moving):
+        raise VideoError(f"video {path}: every frame has the same timestamp")
+    interval = float(np.median(moving))
+    keep = np.concatenate([[True], steps >= REPEAT_FRACTION * interval])
+    # the interval and the clock's origin refined by a line through the frames' times at
+    # their places, over ever more frames (a time base coarser than the interval rounds
+    # each time its own way, so the median interval is off by up to half a tick), leaving
+    # out the frames off the line
+    kept = np.flatnonzero(keep)
+    origin = t[0]
+    tolerance = EVEN_TOLERANCE + 0.5 * tick_s / interval
+    span = 8
+    while True:
+        use = kept[:span]
+        n = np.rint((t[use] - origin) / interval)
+        for off in (0.25, 4 * tolerance, 2 * tolerance):
+            if len(use) < 2 or np.ptp(n) == 0:
+                break
+            interval, origin = (float(v) for v in np.polyfit(n, t[use], 1))
+            close = np.abs(t[use] - origin - n * interval) <= off * interval
+            use, n = use[close], n[close]
+        if span >= len(kept):
+            break
+        span *= 8
+    place = (t - origin) / interval
+    tolerance = EVEN_TOLERANCE + 0.5 * tick_s / interval
+    places: list[int | None] = []
+    first = int(round(place[0]))
+    for k in range(len(t)):
+        if not keep[k]:
+            places.append(None)
+            continue
+        n_k = int(round(place[k]))
+        if abs(place[k] - n_k) > tolerance:
+            raise VideoError(
+                f"video {path}: frame {k} is at {t[k] * 1e3:.3f} ms, {abs(place[k] - n_k):.0%} "
+                f"of a frame interval off the clock of the others ({1 / interval:g} fps): the "
+                "frames were captured at uneven times (a variable frame rate), which is not "
+                "analysed")
+        places.append(n_k - first)
+    return Clock(tuple(places), interval)
 
 
 READ_AHEAD_FRAMES = 4
@@ -90,6 +189,15 @@ def read_ahead(frames: Iterator, depth: int = READ_AHEAD_FRAMES) -> Iterator:
         worker.join()
 
 
+def _place(numbers: list[int | None], k: int) -> int | None:
+    """Decoded frame ``k``'s place on the clock (a decoder that gives more frames than the
+    container listed: the clock runs on from the last)."""
+    if k < len(numbers):
+        return numbers[k]
+    last = next((n for n in reversed(numbers) if n is not None), -1)
+    return last + k - len(numbers) + 1
+
+
 class VideoSource:
     """Base class of the readers; use :func:`open_video`."""
 
@@ -113,9 +221,12 @@ class VideoSource:
     """Frames decoded ahead in a thread (:func:`read_ahead`; 0: none), set by
     :func:`pipeline.video.open_video`."""
 
-    frame_numbers: list[int] | None = None
+    frame_numbers: list[int | None] | None = None
     """Each decoded frame's place on the clock (frame intervals from the first), where frames
-    are missing from the clip (see :class:`ImageFolder`); ``None``: one after the other."""
+    are missing from the clip (see :class:`ImageFolder`, :class:`Clock`), ``None`` for a frame
+    that repeats the previous frame's timestamp (not read); ``None``: one after the other."""
+    repeated_frames: list[int] = []
+    """Decoded frames left out because their timestamp repeats the previous frame's."""
 
     def __init__(self, path: Path, fps: float | None) -> None:
         self.path = path
@@ -168,7 +279,9 @@ class VideoSource:
         numbers = self.frame_numbers
         try:
             for n, frame in enumerate(gen, start=1):
-                i = n - 1 if numbers is None else numbers[n - 1]
+                i = n - 1 if numbers is None else _place(numbers, n - 1)
+                if i is None:                 # its timestamp repeats the previous frame's
+                    continue
                 if stop is not None and i >= stop:
                     return
                 if i >= start:
@@ -199,7 +312,10 @@ class VideoSource:
                 else self.claimed_frames, "width": self.width, "height": self.height,
                 "backend": self.backend, "bit_depth": self.bit_depth}
         if self.frame_numbers is not None:
-            meta["missing_frames"] = missing_frames(self.frame_numbers)
+            meta["missing_frames"] = missing_frames([n for n in self.frame_numbers
+                                                     if n is not None])
+        if self.repeated_frames:
+            meta["repeated_frames"] = list(self.repeated_frames)
         if self.exposure_s is not None:
             meta["header_exposure_s"] = self.exposure_s
         if self.first_frame_number is not None:

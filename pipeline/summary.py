@@ -86,7 +86,12 @@ class VideoInfo:
     bit_depth: int
     first_frame_number: int | None  # relative to the camera's trigger, from its header
     header_exposure_s: float | None
-    missing_frames: list           # frames an image sequence's numbering skips
+    missing_frames: list           # places on the clock no frame fills (an image
+    #                                sequence's numbering, or the container's timestamps, skip)
+    repeated_frames: list = field(default_factory=list)   # frames whose timestamp repeats the
+    #                                previous one's (left out)
+    timing_faults: list = field(default_factory=list)     # faults the motion shows (a frame
+    #                                repeated or dropped), mended: frame, kind, shift, what
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -34,7 +34,7 @@ import numpy as np
 from .cameras import CINE_SUFFIXES, MRAW_SUFFIXES, CineVideo, MrawVideo
 from .errors import VideoError
 from .source import (PLAYBACK_RATE_LIMIT_FPS, READ_AHEAD_FRAMES, FrameRateWarning,
-                     VideoSource, missing_frames)
+                     VideoSource, clock_from_timestamps, missing_frames)
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +87,7 @@ class OpenCVVideo(VideoSource):
         self._raw = pix_fmt is None or pix_fmt in LUMA_FORMATS
         if self.width <= 0 or self.height <= 0:
             raise VideoError(f"video {path}: has no video stream (not a video, or corrupt)")
+        _read_clock(self)
 
     def _decode(self) -> Iterator[np.ndarray]:
         _quiet_opencv()
@@ -145,6 +146,7 @@ class PyAVVideo(VideoSource):
         deep = DEEP_FORMAT.fullmatch(pix_fmt)
         if deep:
             self.bit_depth = int(deep.group(1))
+        _read_clock(self)
 
     def _decode(self) -> Iterator[np.ndarray]:
         av = self._av
@@ -200,6 +202,59 @@ LUMA_FORMATS = frozenset(("gray", "yuv420p", "yuvj420p", "yuv422p", "yuvj422p", 
 DEEP_FORMAT = re.compile(r"(?:gray|yuva?4[0-4]{2}p|yuvj4[0-4]{2}p)(9|1[0-6])le")
 """Pixel formats with more than 8 bits whose first plane is the luma (little-endian words):
 read as ``uint16`` with that many significant bits (PyAV only)."""
+
+
+def container_timestamps(path: Path) -> tuple[list[float], float] | None:
+    """Each frame's presentation time in a video file's first video stream (s, in
+    presentation order) and the stream's time base, from its packets (no decoding); ``None``
+    where PyAV is missing or the container gives no timestamps."""
+    try:
+        import av
+
+        with av.open(str(path)) as container:
+            stream = container.streams.video[0]
+            base = stream.time_base
+            stamps = sorted(p.pts for p in container.demux(stream) if p.pts is not None
+                            and p.size)
+    except Exception:       # PyAV missing, or its many FFmpeg error classes
+        return None
+    if not stamps or base is None:
+        return None
+    return [float(ts * base) for ts in stamps], float(base)
+
+
+def _read_clock(source: VideoSource) -> None:
+    """Set a video file's clock from its container's timestamps: the frame rate from its
+    frame interval (an average rate would count a gap as slower frames), and, where frames
+    are missing or repeat a timestamp, each frame's place (:class:`~pipeline.source.Clock`;
+    a warning names them). A clip captured at uneven times is refused there."""
+    stamps = container_timestamps(source.path)
+    if stamps is None:
+        return
+    clock = clock_from_timestamps(stamps[0], path=source.path, tick_s=stamps[1])
+    if not np.isfinite(clock.interval_s):
+        return
+    declared = source.container_fps
+    if not declared or abs(declared * clock.interval_s - 1.0) > 1e-4:
+        source.container_fps = round(1.0 / clock.interval_s, 6)
+    if clock.even:
+        return
+    source.frame_numbers = list(clock.places)
+    source.repeated_frames = clock.repeated
+    missing, repeated = clock.missing, clock.repeated
+    if missing:
+        log.warning("video %s: the timestamps skip %d frame(s) (%s), tracked as gaps",
+                    source.path, len(missing), _frames_text(missing))
+    if repeated:
+        log.warning("video %s: %d frame(s) repeat the previous frame's timestamp (%s), left "
+                    "out", source.path, len(repeated), _frames_text(repeated))
+
+
+def _frames_text(frames: list[int], most: int = 5) -> str:
+    """``frames 3, 4, 9`` (the first ``most``, then how many more)."""
+    head = ", ".join(str(f) for f in frames[:most])
+    more = f" and {len(frames) - most} more" if len(frames) > most else ""
+    return f"frame{'s' if len(frames) > 1 else ''} {head}{more}"
 
 
 def stream_pixel_format(path: Path) -> str | None:
@@ -356,7 +411,8 @@ def available_backends() -> list[str]:
 
 
 def open_video(path: str | Path, *, fps: float | None = None, backend: str = "auto",
-               threads: int = 2, allow_gaps: bool = False) -> VideoSource:
+               threads: int = 2, allow_gaps: bool = False,
+               places: list[int | None] | None = None) -> VideoSource:
     """Open a video file or a folder of numbered images.
 
     Parameters
@@ -375,6 +431,10 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
     allow_gaps
         A folder of images whose numbering skips frames is read with the numbers as the
         clock (the missing frames become gaps in the tracks), not refused.
+    places
+        Each decoded frame's place on the clock, ``None`` for a frame not to read, instead of
+        the file's own clock (:attr:`~pipeline.source.VideoSource.frame_numbers`): a clock
+        mended for timing faults (:mod:`pipeline.timing`).
     """
     path = Path(path)
     if fps is not None and not (np.isfinite(fps) and fps > 0):
@@ -383,6 +443,9 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
         raise VideoError(f"video {path}: file not found")
     source = _reader(path, fps, backend, threads, allow_gaps)
     source.read_ahead = READ_AHEAD_FRAMES if threads > 1 else 0
+    if places is not None:
+        source.frame_numbers = list(places)
+        source.repeated_frames = [i for i, p in enumerate(places) if p is None]
     return source
 
 

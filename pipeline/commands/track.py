@@ -81,32 +81,23 @@ def check_overlay(overlay: Path | None, inputs) -> None:
 
 
 def run_tracking(video: Path, args):
-    """Open ``video`` and track it with the options of :func:`add_tracking_options`."""
+    """Track ``video`` on its true clock (:func:`pipeline.analysis.track_video`) with the
+    options of :func:`add_tracking_options`."""
+    from ..analysis import track_video
     from ..markers import RobotNotFound
     from ..report.first_frame import explain_search_failure
-    from ..tracking import Tracking
-    from ..video import open_video
-    from ..watchers import Overlay
 
-    start, stop = args.frames
-    with open_video(video, fps=args.fps, backend=args.backend,
-                    allow_gaps=args.allow_gaps) as src:
-        src.check_frame_rate()
-        total = (stop or src.claimed_frames or 0) - start or None
-        bar = progress_bar(f"tracking {video.name}", total)
-        try:
-            tracking = Tracking(src, polarity=args.markers,
-                                marker_diameter_px=args.marker_diameter, start=start,
-                                stop=stop, points=args.points, roi=args.roi)
-            consumers = [lambda row: bar.update()]
-            if args.overlay is None:
-                return tracking.run(*consumers)
-            with Overlay(args.overlay, tracking) as overlay:
-                return tracking.run(overlay, *consumers)
-        except RobotNotFound as exc:
-            raise explain_search_failure(exc, args.out, video.stem) from None
-        finally:
-            bar.close()
+    bar = progress_bar(f"tracking {video.name}", None)
+    try:
+        return track_video(video, fps=args.fps, backend=args.backend, polarity=args.markers,
+                           marker_diameter_px=args.marker_diameter, frames=args.frames,
+                           overlay=args.overlay, progress=lambda _: bar.update(),
+                           allow_gaps=args.allow_gaps, points=args.points,
+                           roi=args.roi).tracks
+    except RobotNotFound as exc:
+        raise explain_search_failure(exc, args.out, video.stem) from None
+    finally:
+        bar.close()
 
 
 def parser() -> argparse.ArgumentParser:

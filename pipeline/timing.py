@@ -1,0 +1,206 @@
+"""Timing faults a capture chain leaves in the images: a frame written twice, a frame dropped.
+
+A container whose timestamps skip or repeat frames says so (:class:`pipeline.source.Clock`).
+A chain that drops or repeats a frame but stamps the rest evenly leaves its mark only in the
+motion: while the robot moves,
+
+* a **repeated frame** shows every moving marker where it was one frame before (the same
+  image: the same centres, within a small fraction of the markers' motion);
+* a **dropped frame** moves every marker on by a whole extra frame of its motion: the
+  frame after it lies one frame interval later than its place on the clock (and once a
+  repeated frame that was written in addition to the others is left out, the frames after
+  it lie one earlier).
+
+:func:`find_faults` finds the first such fault in tracked positions; :func:`corrected_places`
+gives the clock that undoes it (a repeat left out, the frames after a jump moved to their
+true places), on which the clip is tracked again, until the motion shows none
+(:func:`pipeline.analysis.track_video`). A robot at rest shows neither, and neither matters
+there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ["TimingFault", "UnresolvedFault", "find_faults", "corrected_places", "describe", "MIN_SPEED_PX"]
+
+MIN_SPEED_PX = 1.0
+"""A marker moving at least this far per frame interval shows a timing fault (slower ones
+are not weighed)."""
+REPEAT_FRACTION = 0.1
+"""A frame repeats the one before when every moving marker moved less than this fraction of
+its motion of the frame before."""
+FIT_FRAMES = 6
+"""A jump is measured against a quadratic through this many frames before it ..."""
+SHIFT_AGREEMENT = 0.3
+"""... and is a whole number of frame intervals: every moving marker lies within this
+fraction of its motion per frame of where that quadratic puts it at its shifted place."""
+
+
+@dataclass(frozen=True)
+class TimingFault:
+    """One fault on the clock: at place ``place`` (frame intervals from the first frame
+    analysed), a frame that ``repeats`` the one before, or a jump of ``shift`` frame
+    intervals (+1: a frame is missing before it; −1: the frames from here on are one
+    interval earlier than their places)."""
+
+    place: int
+    kind: str                  # "repeated" or "jump"
+    shift: int = 0
+
+
+def _repeats(pos: np.ndarray) -> list[int]:
+    """Frames whose moving markers all sit where they were in the last frame before them
+    that is not itself a repeat (a frame written two or more times in a row)."""
+    out: list[int] = []
+    prev, before = None, None            # the last two frames not repeated
+    for k in range(len(pos)):
+        if prev is not None and before is not None and \
+                all(j in out for j in range(prev + 1, k)):
+            speed = np.linalg.norm(pos[prev] - pos[before], axis=1) / (prev - before)
+            step = np.linalg.norm(pos[k] - pos[prev], axis=1)
+            moving = np.isfinite(speed) & np.isfinite(step) & (speed >= MIN_SPEED_PX)
+            if moving.any() and np.all(step[moving] < REPEAT_FRACTION * speed[moving]):
+                out.append(k)
+                continue
+        if np.isfinite(pos[k]).any():
+            before, prev = prev, k
+    return out
+
+
+def _extrapolate(pos: np.ndarray, k: int, at: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Positions ``(len(at), 4, 2)`` at places ``at`` and velocities ``(4, 2)`` at ``k``
+    from a quadratic through the :data:`FIT_FRAMES` frames before ``k`` (NaN where a marker
+    was not measured in enough of them)."""
+    lo = max(k - FIT_FRAMES, 0)
+    t = np.arange(lo, k, dtype=float) - k
+    window = pos[lo:k]
+    out = np.full((len(at), 4, 2), np.nan)
+    vel = np.full((4, 2), np.nan)
+    for j in range(4):
+        for c in range(2):
+            y = window[:, j, c]
+            ok = np.isfinite(y)
+            if ok.sum() < 4:
+                continue
+            coef = np.polyfit(t[ok], y[ok], 2)
+            out[:, j, c] = np.polyval(coef, np.asarray(at, float) - k)
+            vel[j, c] = coef[1]
+    return out, vel
+
+
+SHIFTS = (-2, -1, 1, 2)
+"""The jumps looked for, in frame intervals."""
+JUDGED_FRAMES = 3
+"""A jump at a frame is judged by it and the frames after it: a whole shift that most of
+them agree on (the tracker may measure the first frame after a fault with the motion before
+it)."""
+
+
+def _shift_of(pos: np.ndarray, k: int, m: int) -> int | None:
+    """The whole shift (0 or one of :data:`SHIFTS`) by which frame ``m`` lies off its place,
+    judged against the quadratic through the frames before ``k``: the one that puts every
+    moving marker within :data:`SHIFT_AGREEMENT` of its motion per frame; ``None`` if none
+    does, or nothing moves."""
+    ahead, vel = _extrapolate(pos, k, [float(m + n) for n in (0, *SHIFTS)])
+    speed = np.linalg.norm(vel, axis=1)
+    moving = np.isfinite(speed) & (speed >= MIN_SPEED_PX) & np.isfinite(pos[m]).all(axis=1)
+    if not moving.any():
+        return None
+    off = np.linalg.norm(pos[m][moving] - ahead[:, moving], axis=2) / speed[moving]
+    fits = np.all(off < SHIFT_AGREEMENT, axis=1)
+    return (0, *SHIFTS)[int(np.argmax(fits))] if fits.any() else None
+
+
+def _jump(votes: list[int | None]) -> int:
+    """The whole number of frame intervals by which the frames judged (their shifts,
+    :func:`_shift_of`) lie off their places, 0 if none: the first does not lie on its place,
+    and most of the :data:`JUDGED_FRAMES` agree on one whole shift."""
+    shifted = [v for v in votes if v]
+    if len(votes) < JUDGED_FRAMES or votes[0] == 0 or not shifted:
+        return 0
+    n = max(set(shifted), key=shifted.count)
+    return n if shifted.count(n) * 2 > len(votes) else 0
+
+
+class UnresolvedFault(ValueError):
+    """A fault no mended clock undoes, at ``place``: a jump back onto places other frames
+    hold (not a frame written twice), or a frame off its place that the frames after it do
+    not follow (frames out of order)."""
+
+    def __init__(self, place: int, what: str) -> None:
+        super().__init__(what)
+        self.place = place
+        self.what = what
+
+
+def find_faults(positions: np.ndarray) -> list[TimingFault]:
+    """The first timing fault in tracked positions ``(n, 4, 2)`` px on the clock (NaN
+    where a marker was not found): a frame repeated (with the repeats straight after it), or
+    a jump; empty if there is none. The tracks after a fault are measured with the wrong
+    motion, so what lies beyond it is judged once the clip is tracked again on the mended
+    clock (:func:`pipeline.analysis.track_video`).
+
+    Raises :class:`UnresolvedFault` where no mended clock undoes what the motion shows."""
+    pos = np.array(positions, dtype=float)
+    repeats = _repeats(pos)
+    first_repeat = repeats[0] if repeats else len(pos)
+    for k in range(FIT_FRAMES, min(first_repeat, len(pos) - JUDGED_FRAMES + 1)):
+        if not np.isfinite(pos[k]).any():
+            continue
+        votes = [_shift_of(pos, k, m) for m in range(k, k + JUDGED_FRAMES)]
+        n = _jump(votes)
+        if not n and votes[0]:
+            raise UnresolvedFault(k, f"frame {{}} lies {votes[0]:+d} frame intervals off its "
+                                  "place, but the frames after it do not follow (frames out "
+                                  "of order?)")
+        if n < 0 and (k + n < 0 or np.isfinite(pos[k + n:k]).any()):
+            raise UnresolvedFault(k, f"the frames from {{}} on lie {-n} frame interval(s) "
+                                  "earlier than their places, onto frames the clip holds")
+        if n:                           # (back onto places a left-out repeat emptied)
+            return [TimingFault(k, "jump", n)]
+    run = [j for i, j in enumerate(repeats) if j == first_repeat + i]
+    return [TimingFault(j, "repeated") for j in run]
+
+
+def corrected_places(places: Sequence[int | None], faults: Sequence[TimingFault], *,
+                     start: int = 0) -> list[int | None]:
+    """The clock ``places`` (each decoded frame's place, ``None``: not read) with ``faults``
+    (on places counted from ``start``) undone: a repeated frame is not read, and every frame
+    from a jump on moves by its shift."""
+    out = list(places)
+    shift_from: list[tuple[int, int]] = []
+    for f in faults:
+        target = f.place + start
+        if f.kind == "repeated":
+            out = [None if p == target else p for p in out]
+        else:
+            shift_from.append((target, f.shift))
+    if shift_from:
+        moved = []
+        for p in out:
+            if p is None:
+                moved.append(None)
+                continue
+            moved.append(p + sum(s for at, s in shift_from if p >= at))
+        out = moved
+    return out
+
+
+def describe(fault: TimingFault, frame: int) -> str:
+    """A fault in words; ``frame`` is the clip's number of the frame at its place."""
+    if fault.kind == "repeated":
+        return (f"frame {frame} repeats frame {frame - 1} (the same image while the robot "
+                "moves): left out")
+    n = abs(fault.shift)
+    many = "s" if n > 1 else ""
+    if fault.shift > 0:
+        return (f"{n} frame{many} missing before frame {frame} (the markers jump on by "
+                f"{n + 1} frames of their motion): frame {frame} and the later ones are timed "
+                f"{n} interval{many} later")
+    return (f"frame {frame} and the later ones lie {n} interval{many} earlier than their "
+            "places (a frame written in addition to the others): timed so")
