@@ -75,6 +75,7 @@ from pipeline import columns as col  # noqa: E402
 from pipeline.analysis import analyse_video  # noqa: E402
 from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
 from pipeline.fit import KneeData, fit, fit_linkage, knee_floor_rad  # noqa: E402
+from pipeline.markers import MARKER_FLOOR_PX  # noqa: E402
 from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor,  # noqa: E402
                              default_camera, render_checkerboards, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402
@@ -185,7 +186,8 @@ def release_limit(seeds: list[int], realisations: int) -> None:
         t = kin.timeseries[col.T].to_numpy()
         true = rows["knee_angle_rad"].to_numpy()[:len(t)]
         noise = KneeData.of(kin).noise_rad
-        floor = knee_floor_rad(result.plane.metres_per_px, case.spec.segment_length_m)
+        floor = knee_floor_rad(MARKER_FLOOR_PX * result.plane.metres_per_px,
+                               case.spec.segment_length_m)
         damped = release(result, truth, fit(kin, case.spec, floor_rad=floor, keep_damping=True))
         rng = np.random.default_rng(seed)
         errors = []

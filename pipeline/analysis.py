@@ -11,7 +11,7 @@ import contextlib
 import logging
 import math
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Callable
 
@@ -22,13 +22,13 @@ from .errors import MeasurementError, PipelineWarning, VideoError
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, knee_floor_rad, nominal
-from .kinematics import Kinematics, free_fall_miss, link_lengths, measure
-from .markers import MARKER_FLOOR_PX
+from .kinematics import Kinematics, link_lengths, measure
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
 from .summary import (Comparison, Estimate, FitParameters, FitSummary, NominalModel,
                       NoTakeoff, RobotInfo, Takeoff, TrialSummary, VideoInfo)
-from .timing import TimingFault, UnresolvedFault, corrected_places, describe, find_faults
+from .timing import (MIN_SPEED_PX, TimingFault, UnresolvedFault, corrected_places, describe,
+                     find_faults)
 from .tracking import Tracking, Tracks
 from .video import open_video
 from .watchers import Crops, FrameCrops, Overlay
@@ -37,9 +37,19 @@ log = logging.getLogger(__name__)
 
 SPEC_MISMATCH_PERCENT = 15.0
 """A take-off velocity this far (%) from the spec's model draws a warning about the spec."""
-FREE_FALL_WARN = 0.05
-"""A flight acceleration this far from −g (fraction of g, and 5 sd) draws a warning about the
-frame rate and the scale (beyond ``kinematics.FREE_FALL_TOLERANCE`` it is an error)."""
+CROSS_CHECK_SD = 3.0
+"""A cross-check fails where the two sides differ by more than this many of their combined sds
+and by more than its own least margin:"""
+FREE_FALL_WARN = 0.01
+"""... a flight acceleration this far from −g (fraction of g) draws a warning about the frame
+rate and the scale, which it bounds together (beyond ``kinematics.FREE_FALL_TOLERANCE`` it
+is an error);"""
+SCALE_WARN = 0.01
+"""... links measured this far (fraction) from the spec's length at a camera file's scale
+draw a warning naming both files;"""
+TILT_WARN_DEG = 0.5
+"""... a flight falling this far from the vertical used (the roll) draws a warning naming
+where the roll came from."""
 
 __all__ = ["Measured", "TrialResult", "TrackedVideo", "track_video", "analyse_video",
            "analyse_tracks", "measure_tracks", "trial_summary"]
@@ -72,6 +82,7 @@ class Measured:
     kinematics: Kinematics
     fit: FitResult
     nominal: LinkageResult
+    centre_floor_m: float        # a centre's systematic error the fit was given (m)
 
 
 def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
@@ -84,15 +95,18 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
                                f"the frame interval ({1e3 / tracks.fps:g} ms at "
                                f"{tracks.fps:g} fps): check --exposure-ms and --fps")
     pos = tracks.positions()
+    world_floor = math.isnan(tracks.centre_floor)
     plane = calibrate_plane(pos, spec, camera=camera,
                             image_size=(tracks.width, tracks.height) if tracks.width else None,
-                            path=str(video))
+                            path=str(video), pixel_size=tracks.pixel_size,
+                            centre_floor=link_floor(pos) if world_floor else tracks.centre_floor)
     if exposure_s is None and math.isfinite(tracks.exposure_frames):
         exposure_s = tracks.exposure_frames / tracks.fps
     world = plane.to_world(pos)
+    # a centre's systematic error: this tracker's, or (imported tracks) the links' own
+    floor0_m = link_floor_m(world) if world_floor else tracks.centre_floor * plane.metres_per_px
 
-    def measured(fitted: FitResult | None = None, floor_m: float = MARKER_FLOOR_PX
-                 * plane.metres_per_px) -> Kinematics:
+    def measured(fitted: FitResult | None = None, floor_m: float = floor0_m) -> Kinematics:
         return measure(world, fps=tracks.fps, spec=spec, static_frames=plane.static_frames,
                        scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s,
                        position_floor_m=floor_m,
@@ -105,14 +119,14 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
     # fitted model's own take-off (see kinematics._fit_takeoff and _with_model)
     kin = measured()
     fitted = fit(kin, spec, path=str(video),
-                 floor_rad=knee_floor_rad(plane.metres_per_px, spec.segment_length_m))
+                 floor_rad=knee_floor_rad(floor0_m, spec.segment_length_m))
     if kin.took_off and fitted.model.took_off:
         end = int(kin.takeoff_frame) + LINK_FLOOR_FLIGHT_FRAMES
-        floor_m = max(MARKER_FLOOR_PX * plane.metres_per_px, link_floor_m(world[:end]))
+        floor_m = max(floor0_m, link_floor_m(world[:end]))
         kin = measured(fitted, floor_m)
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks, video)
-    return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle_rad))
+    return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle_rad), floor0_m)
 
 
 LINK_FLOOR_FLIGHT_FRAMES = 30
@@ -187,18 +201,23 @@ def _squareness(world: np.ndarray, static_frames: int, kin: Kinematics) -> dict:
     return {"scale_change": {"change": sc.change, "sd": sc.sd, "frame": sc.frame}}
 
 
-def link_floor_m(world: np.ndarray) -> float:
-    """The markers' systematic error (m) as the clip shows it: the links are rigid, so their
-    lengths change from frame to frame only by the errors of the two centres at their ends
-    (pose-dependent pulls, a smear the model describes less well); the RMS change of the four
-    lengths about their means, over the frames where all four joints were measured, is √2
-    times a centre's error."""
-    lengths = link_lengths(world)
+def link_floor(positions: np.ndarray) -> float:
+    """The markers' systematic error (in the positions' unit) as the clip shows it: the links
+    are rigid, so their lengths change from frame to frame only by the errors of the two
+    centres at their ends (pose-dependent pulls, a smear the model describes less well); the
+    RMS change of the four lengths about their means, over the frames where all four joints
+    were measured, is √2 times a centre's error. (Of image positions: a camera seen square
+    to the robot's plane, as :func:`scale_change` checks.)"""
+    lengths = link_lengths(positions)
     lengths = lengths[np.isfinite(lengths).all(axis=1)]
     if len(lengths) < 2:
         return 0.0
     change = lengths - lengths.mean(axis=0)
     return float(np.sqrt(np.mean(change * change) / 2.0))
+
+
+link_floor_m = link_floor
+"""The markers' systematic error in metres, of world positions (:func:`link_floor`)."""
 
 
 def _check_clip_covers_the_motion(kin: Kinematics, fitted: FitResult, tracks: Tracks,
@@ -246,6 +265,32 @@ def _file_frame(clock: list[int | None], place: int) -> int:
     """The clip's number of the frame at ``place`` on ``clock`` (each decoded frame's
     place)."""
     return next((d for d, p in enumerate(clock) if p == place), place)
+
+
+class _warnings_kept(contextlib.AbstractContextManager):
+    """Keeps the program's warnings (:class:`~pipeline.errors.PipelineWarning`) raised
+    inside, for the result's ``summary.json`` (:meth:`into`), and warns them again on the
+    way out; other warnings pass as they are."""
+
+    def __enter__(self) -> "_warnings_kept":
+        self._catch = warnings.catch_warnings(record=True)
+        self.caught = self._catch.__enter__()
+        warnings.simplefilter("always", PipelineWarning)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._catch.__exit__(*exc)
+        for w in self.caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+    @property
+    def messages(self) -> list[str]:
+        return list(dict.fromkeys(str(w.message) for w in self.caught
+                                  if issubclass(w.category, PipelineWarning)))
+
+    def into(self, result: "TrialResult") -> "TrialResult":
+        """``result`` with the warnings so far in its summary."""
+        return replace(result, summary=replace(result.summary, warnings=self.messages))
 
 
 class _held(contextlib.AbstractContextManager):
@@ -395,26 +440,31 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     the robot never takes off; nothing is written here but the overlay.
     """
     video = Path(video)
-    clip = track_video(video, fps=fps, backend=backend, polarity=polarity,
-                       marker_diameter_px=marker_diameter_px, frames=frames,
-                       exposure_s=exposure_s, overlay=overlay, progress=progress,
-                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
-                       allow_gaps=allow_gaps, knees_pass=not spec.knee_stop, points=points,
-                       roi=roi)
-    m = measure_tracks(clip.tracks, video, spec, camera=camera, exposure_s=clip.exposure_s)
-    return _result(video, spec, clip.tracks, m, frames[0], clip.exposure_source,
-                   crops=clip.crops)
+    with _warnings_kept() as kept:
+        clip = track_video(video, fps=fps, backend=backend, polarity=polarity,
+                           marker_diameter_px=marker_diameter_px, frames=frames,
+                           exposure_s=exposure_s, overlay=overlay, progress=progress,
+                           check_frame_rate=check_frame_rate, decode_threads=decode_threads,
+                           allow_gaps=allow_gaps, knees_pass=not spec.knee_stop,
+                           points=points, roi=roi)
+        m = measure_tracks(clip.tracks, video, spec, camera=camera,
+                           exposure_s=clip.exposure_s)
+        result = _result(video, spec, clip.tracks, m, frames[0], clip.exposure_source,
+                         crops=clip.crops)
+    return kept.into(result)
 
 
 def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
                    names: dict[str, str] | None = None,
                    camera: CameraCalibration | None = None, fps: float | None = None,
-                   height_px: int | None = None, exposure_s: float | None = None
-                   ) -> TrialResult:
+                   height_px: int | None = None, exposure_s: float | None = None,
+                   units: str | None = None) -> TrialResult:
     """Analyse a trial from tracks another tool digitised (:func:`pipeline.importers.
-    read_tracks`): the same calibration, kinematics, events and fit as from a video. The
-    exposure is the one given (a file of positions holds none; without it the fits take the
-    frames as instants)."""
+    read_tracks`, in ``units``: px, mm, cm or m, ``None``: found from the links): the same
+    calibration, kinematics, events and fit as from a video, on the file's clock mended for
+    the timing faults its motion shows (a frame repeated or dropped: :mod:`pipeline.timing`,
+    each a warning). The exposure is the one given (a file of positions holds none; without
+    it the fits take the frames as instants)."""
     from .importers import read_tracks
 
     path = Path(path)
@@ -422,18 +472,66 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
         raise MeasurementError(f"tracks {path}: a Tracker data table is in Tracker's world "
                                "units, not pixels, so a camera file cannot undistort it: "
                                "import the .trk project (pixels) or leave out --camera")
+    if camera is not None and units not in (None, "px"):
+        raise MeasurementError(f"tracks {path}: a camera file undistorts pixels, but the "
+                               f"tracks are in {units}: leave out --camera or --units")
     if fmt == "dltdv7" and height_px is None and camera is not None:
         height_px = camera.height_px        # the lower-left origin needs the image's height
-    tracks = read_tracks(path, fmt=fmt, names=names, fps=fps, height=height_px)
-    m = measure_tracks(tracks, path, spec, camera=camera, exposure_s=exposure_s)
-    return _result(path, spec, tracks, m, 0, "given" if exposure_s is not None else "none")
+    with _warnings_kept() as kept:
+        tracks = read_tracks(path, fmt=fmt, names=names, fps=fps, height=height_px,
+                             units=units if camera is None else "px",
+                             link_length_m=spec.segment_length_m)
+        tracks = _retimed(tracks, path)
+        m = measure_tracks(tracks, path, spec, camera=camera, exposure_s=exposure_s)
+        result = _result(path, spec, tracks, m, 0,
+                         "given" if exposure_s is not None else "none")
+    return kept.into(result)
+
+
+def _retimed(tracks: Tracks, path: Path) -> Tracks:
+    """Imported tracks on the clock mended for the timing faults their motion shows (as
+    :func:`track_video` does, without tracking again: each position was digitised on its
+    own)."""
+    from .importers import missing_runs
+
+    pos, quality = tracks.positions(), tracks.quality()
+    rows = list(range(len(pos)))          # the file's row at each place (-1: none)
+    found = []
+    for _ in range(TIMING_PASSES):
+        try:
+            faults = find_faults(pos, min_speed=MIN_SPEED_PX * tracks.pixel_size)
+        except UnresolvedFault as exc:
+            raise MeasurementError(f"tracks {path}: {exc.what.format(rows[exc.place])}: a "
+                                   "timing fault that cannot be mended") from None
+        if not faults:
+            break
+        found += [_fault_record(f, rows[f.place]) for f in faults]
+        mended = corrected_places(list(range(len(pos))), faults)
+        n = max(p for p in mended if p is not None) + 1
+        moved, moved_q, moved_rows = np.full((n, 4, 2), np.nan), np.zeros((n, 4)), [-1] * n
+        for old, new in enumerate(mended):
+            if new is not None:
+                moved[new], moved_q[new], moved_rows[new] = pos[old], quality[old], rows[old]
+        pos, quality, rows = moved, moved_q, moved_rows
+    else:
+        raise MeasurementError(f"tracks {path}: more than {TIMING_PASSES - 1} timing faults "
+                               f"one after another (the last: {found[-1]['what']})")
+    if not found:
+        return tracks
+    for f in found:
+        warnings.warn(f"tracks {path}: {f['what'].replace('frame', 'row')}", PipelineWarning,
+                      stacklevel=3)
+    kept = {f.name: getattr(tracks, f.name) for f in fields(Tracks)
+            if f.name not in ("table", "n_frames", "gaps", "video")}
+    return Tracks.from_rows(pos, quality, gaps=missing_runs(pos),
+                            video={**tracks.video, "timing_faults": found}, **kept)
 
 
 def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: int,
             exposure_source: str, crops: FrameCrops | None = None) -> TrialResult:
     """The summary of what was measured, and the warnings it calls for."""
     plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
-    summary = trial_summary(video, spec, tracks, plane, kin, fitted, nom, frame_offset=start,
+    summary = trial_summary(video, spec, tracks, m, frame_offset=start,
                             exposure_source=exposure_source)
     off = summary.measured_vs_model_percent
     off = None if off is None else off.com_vertical_velocity
@@ -474,13 +572,50 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
                       "calibrated), so one scale does not hold and the take-off velocity is off "
                       "with it; give the plane's pose: analyse calibrate ... --plane "
                       "PHOTO_OF_THE_BOARD_IN_THE_ROBOTS_PLANE", PipelineWarning, stacklevel=2)
-    miss = free_fall_miss(kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2)
-    if miss > FREE_FALL_WARN:     # a gross miss was an error in measure
-        warnings.warn(f"{video}: after the take-off the centre of mass accelerates at "
-                      f"{kin.flight_com_ay_mps2:+.2f} m/s², {100 * miss:.0f} % off free fall "
-                      f"(−{G_MPS2:.2f}): check the frame rate (--fps) and the scale",
-                      PipelineWarning, stacklevel=2)
+    for message in cross_checks(video, spec, plane, kin, m.centre_floor_m):
+        warnings.warn(message, PipelineWarning, stacklevel=2)
     return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, crops)
+
+
+def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kinematics,
+                 centre_floor_m: float) -> list[str]:
+    """What the clip says against the files it was analysed with, each failure a message:
+    the links' length at a camera file's scale against the spec's, the flight's fall
+    against g (the scale and the frame rate together) and against the vertical used (the
+    roll). Each fails beyond :data:`CROSS_CHECK_SD` combined sds and its own margin."""
+    out = []
+    camera = plane.camera
+    if camera is not None and plane.scale_source in ("camera file", "plane photo"):
+        measured = plane.link_length_px * plane.metres_per_px
+        sd = math.hypot(plane.link_spread / 2.0,
+                        math.sqrt(2.0) * centre_floor_m / measured) if measured > 0 else 0.0
+        off = measured / spec.segment_length_m - 1.0
+        if abs(off) > max(SCALE_WARN, CROSS_CHECK_SD * sd):
+            where = "" if plane.scale_source == "camera file" else " (its plane photo)"
+            out.append(f"{video}: at the scale of camera file {camera.source}{where} the links "
+                       f"measure "
+                       f"{measured:.4f} m, {100 * abs(off):.1f} ± {100 * sd:.1f} % "
+                       f"{'longer' if off > 0 else 'shorter'} than robot spec "
+                       f"{spec.source}'s {spec.segment_length_m:g} m: one of the two is off, "
+                       "and the take-off velocity with it (the efficiency twice as much)")
+    if not kin.took_off:
+        return out
+    a, a_sd = kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2
+    miss = abs(a + G_MPS2)
+    if math.isfinite(miss) and miss > max(FREE_FALL_WARN * G_MPS2, CROSS_CHECK_SD * a_sd):
+        out.append(f"{video}: after the take-off the centre of mass accelerates at {a:+.2f} ± "
+                   f"{a_sd:.2f} m/s², {100 * miss / G_MPS2:.1f} % off free fall "
+                   f"(−{G_MPS2:.2f}): the frame rate (--fps) or the scale is off (a scale error goes one to one "
+                   "into the take-off velocity)")
+    tilt, tilt_sd = math.degrees(kin.flight_tilt_rad), math.degrees(kin.flight_tilt_sd_rad)
+    if math.isfinite(tilt) and abs(tilt) > max(TILT_WARN_DEG, CROSS_CHECK_SD * tilt_sd):
+        source = f"camera file {camera.source}" if plane.roll_source == "camera file" else \
+            plane.roll_source
+        out.append(f"{video}: in flight the centre of mass falls {abs(tilt):.2f} ± "
+                   f"{tilt_sd:.2f}° {'right' if tilt > 0 else 'left'} of the vertical used "
+                   f"(a roll of {math.degrees(plane.roll_rad):.2f}° from {source}): the "
+                   "roll is off, and every velocity leans with it")
+    return out
 
 
 MODEL_DISAGREES_SD = 4.0
@@ -508,11 +643,12 @@ def _pct(measured: float, model: float) -> float:
     return 100.0 * (measured / model - 1.0) if model else math.nan
 
 
-def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCalibration,
-                  kin: Kinematics, fitted: FitResult, nom: LinkageResult, *,
+def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
                   frame_offset: int = 0, exposure_source: str = "blur") -> TrialSummary:
     """What was measured, as written to ``summary.json`` (times in s from the first frame
     of the video)."""
+    plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
+    centre_floor_m = m.centre_floor_m
     t0 = frame_offset / kin.fps
     m_t = spec.total_mass_kg
     deg = math.degrees
@@ -557,11 +693,13 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, plane: PlaneCali
             converged=fitted.success,
             takeoff_knee_angle_deg=None if fit_model is None else fit_model.knee_angle_deg,
             com_vertical_velocity_mps=None if fit_model is None else fit_model.com_vy_mps),
-        calibration={**plane.as_dict(), **_squareness(plane.to_world(tracks.positions()),
-                                                      plane.static_frames, kin)},
+        calibration={**plane.as_dict(), "centre_floor_m": centre_floor_m,
+                     **_squareness(plane.to_world(tracks.positions()), plane.static_frames,
+                                   kin)},
         tracking={
             "markers": "imported" if tracks.video.get("imported") else
             "light" if tracks.polarity > 0 else "dark",
+            "units": tracks.units,
             "marker_diameter_px": 2 * tracks.marker_radius_px,
             "noise_sigma": tracks.noise_sigma,
             "exposure_s": kin.exposure_s,

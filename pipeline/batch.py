@@ -71,6 +71,7 @@ class Trial:
     labels: tuple[tuple[str, str], ...] = ()
     tracks_format: str | None = None
     names: str | None = None
+    units: str | None = None       # of imported tracks (None: found from the links)
 
     @property
     def label_text(self) -> str:
@@ -140,8 +141,8 @@ def trials_from_videos(videos: Iterable[Path], *, robot: Path | None = None,
     return trials
 
 
-_TRIAL_KEYS = {"video", "tracks", "format", "names", "name", "robot", "camera", "fps", "label",
-               "labels"}
+_TRIAL_KEYS = {"video", "tracks", "format", "names", "units", "name", "robot", "camera", "fps",
+               "label", "labels"}
 
 
 def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
@@ -162,8 +163,12 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
         if fmt not in FORMATS:
             raise ManifestError(f"{where}: 'tracks' needs 'format', one of "
                                 f"{', '.join(FORMATS)} (got {fmt!r})")
-    elif fmt or merged.get("names"):
-        raise ManifestError(f"{where}: 'format' and 'names' describe 'tracks', not a video")
+    elif fmt or merged.get("names") or merged.get("units"):
+        raise ManifestError(f"{where}: 'format', 'names' and 'units' describe 'tracks', not a "
+                            "video")
+    units = merged.get("units")
+    if units not in (None, "px", "mm", "cm", "m"):
+        raise ManifestError(f"{where}: 'units' must be px, mm, cm or m, got {units!r}")
 
     def path(key):
         value = merged.get(key)
@@ -201,7 +206,7 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
                             f"got {names!r}")
     return Trial(video, name, robot=path("robot"), camera=path("camera"), fps=fps,
                  labels=tuple(labels), tracks_format=fmt if merged.get("tracks") else None,
-                 names=names)
+                 names=names, units=units)
 
 
 def _csv_rows(text: str, path: Path) -> list[tuple[int, dict[str, str]]]:
@@ -337,6 +342,7 @@ def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
         "fps": trial.fps,
         "tracks_format": trial.tracks_format,
         "names": trial.names,
+        "units": trial.units,
         "options": dataclasses.asdict(options),
         "program_version": __version__,
     }
@@ -401,7 +407,8 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
             if trial.tracks_format:
                 result = analyse_tracks(trial.video, spec=spec, fmt=trial.tracks_format,
                                         names=parse_names(trial.names), camera=camera,
-                                        fps=trial.fps, exposure_s=exposure_s)
+                                        fps=trial.fps, exposure_s=exposure_s,
+                                        units=trial.units)
             else:
                 result = analyse_video(
                     trial.video, spec=spec, camera=camera, fps=trial.fps,

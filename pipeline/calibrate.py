@@ -424,12 +424,18 @@ def plane_pose(camera: CameraCalibration, image: str | Path, *, kind: str,
 # ------------------------------------------------------------------------------------------
 # the marker plane
 # ------------------------------------------------------------------------------------------
+STILL_PX = 0.3
+"""A marker has moved once it is at least this far from where it stood (and 8 times its
+frame-to-frame jitter)."""
+
+
 def static_frame_count(positions: np.ndarray, *, noise_px: float | None = None,
-                       min_frames: int = 3) -> int:
+                       min_frames: int = 3, still_px: float = STILL_PX) -> int:
     """Number of frames at the start in which no marker has moved (the hold before release).
 
-    A marker has moved once it is more than ``max(0.3 px, 8 × jitter)`` from its median over
-    the first frames, where the jitter is the frame-to-frame RMS over those frames.
+    A marker has moved once it is more than ``max(still_px, 8 × jitter)`` from its median
+    over the first frames, where the jitter is the frame-to-frame RMS over those frames
+    (``still_px`` in the positions' unit: :data:`STILL_PX` image pixels).
     """
     pos = np.asarray(positions, float)
     n = pos.shape[0]
@@ -443,7 +449,7 @@ def static_frame_count(positions: np.ndarray, *, noise_px: float | None = None,
         d = np.diff(head, axis=0)
         noise_px = float(np.sqrt(np.nanmean(d**2) / 2.0)) if len(d) else 0.0
     ref = np.nanmedian(head, axis=0)
-    limit = max(0.3, 8.0 * noise_px)
+    limit = max(still_px, 8.0 * noise_px)
     dev = np.linalg.norm(pos - ref, axis=-1)               # (n, 4)
     moved = np.nanmax(np.where(np.isfinite(dev), dev, 0.0), axis=1) > limit
     if not moved.any():
@@ -502,7 +508,8 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
                     camera: CameraCalibration | None = None,
                     image_size: tuple[int, int] | None = None,
                     static_frames: int | None = None,
-                    use_axis: bool = True, path: str = "video") -> PlaneCalibration:
+                    use_axis: bool = True, path: str = "video", pixel_size: float = 1.0,
+                    centre_floor: float = MARKER_FLOOR_PX) -> PlaneCalibration:
     """Scale, gravity axis and ground from the tracked markers of the static frames.
 
     Parameters
@@ -519,6 +526,9 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
         Frames before release (default: :func:`static_frame_count`).
     use_axis
         Take the gravity axis from the B–F axis when the camera file gives no roll.
+    pixel_size, centre_floor
+        One image pixel, and a centre's systematic error, in the positions' unit
+        (:class:`~pipeline.tracking.Tracks`).
     """
     pos = np.asarray(positions, float)
     if camera is not None and image_size is not None and \
@@ -528,7 +538,7 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
                                f"{image_size[0]}x{image_size[1]}")
     if static_frames is None:
         try:
-            n_static = static_frame_count(pos)
+            n_static = static_frame_count(pos, still_px=STILL_PX * pixel_size)
         except CalibrationError as exc:
             raise CalibrationError(f"{path}: {exc}") from None
     else:
@@ -552,9 +562,9 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
         scale, scale_src, scale_sd = camera.scale_m_per_px, "camera file", 0.0
     else:
         scale, scale_src = spec.segment_length_m / link_px, "link length"
-        # the four links disagree by `spread`; each centre has a systematic floor of
-        # MARKER_FLOOR_PX, so a link length one of √2 times that
-        scale_sd = math.hypot(spread / 2.0, math.sqrt(2.0) * MARKER_FLOOR_PX / link_px)
+        # the four links disagree by `spread`; each centre has a systematic floor, so a link
+        # length one of √2 times that
+        scale_sd = math.hypot(spread / 2.0, math.sqrt(2.0) * centre_floor / link_px)
     up = ref[B] - ref[F]                      # image vector from the foot to the body
     axis_roll = math.atan2(-up[0], -up[1])    # anticlockwise angle of world up in the image
     knees = ref[D] - ref[A]

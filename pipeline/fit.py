@@ -36,7 +36,6 @@ from scipy.optimize import least_squares
 from . import columns as col
 from .errors import FitError
 from .kinematics import HOLD_FRAMES, Kinematics, ModelTakeoff, correlation_factor
-from .markers import MARKER_FLOOR_PX
 from .model.flight import fly
 from .model.linkage import Linkage, LinkageResult, simulate
 from .robot import RobotSpec
@@ -66,10 +65,10 @@ DAMPING = 2
 """The damping's place among the optimiser's parameters."""
 
 
-def knee_floor_rad(metres_per_px: float, segment_length_m: float) -> float:
-    """The markers' systematic error (:data:`~pipeline.markers.MARKER_FLOOR_PX`) in the knee
-    angle: two markers' worth across a link."""
-    return math.sqrt(2.0) * MARKER_FLOOR_PX * metres_per_px / segment_length_m
+def knee_floor_rad(centre_floor_m: float, segment_length_m: float) -> float:
+    """A centre's systematic error (m; :data:`~pipeline.markers.MARKER_FLOOR_PX` for this
+    tracker's) in the knee angle: two markers' worth across a link."""
+    return math.sqrt(2.0) * centre_floor_m / segment_length_m
 
 
 @dataclass(frozen=True, eq=False)

@@ -25,6 +25,7 @@ from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelStat
                      Part, model_parts, nominal_state)
 from .errors import FitError
 from .fit import KneeData, LinkageFit, SpringEstimate, fit_linkage, knee_floor_rad
+from .markers import MARKER_FLOOR_PX
 from .robot import RobotSpec
 
 __all__ = ["GroupFit", "GroupResult", "joint_fit", "group_budget", "fit_groups", "knee_data_from"]
@@ -162,9 +163,16 @@ def knee_data_from(folder: Path, spec: RobotSpec) -> tuple[KneeData, dict]:
         charged_rad=math.radians(s["charged_knee_angle_deg"]),
         takeoff_frame=None if to is None else to["frame"] - s["video"]["first_frame_analysed"],
         exposure_s=exposure, path=str(folder),
-        floor_rad=knee_floor_rad(float(s["calibration"]["metres_per_px"]),
-                                 spec.segment_length_m))
+        floor_rad=knee_floor_rad(_centre_floor_m(s["calibration"]), spec.segment_length_m))
     return data, s
+
+
+def _centre_floor_m(calibration: dict) -> float:
+    """The centre's systematic error a trial's fit was given (m); a summary written before
+    it was recorded: this tracker's."""
+    if calibration.get("centre_floor_m") is not None:
+        return float(calibration["centre_floor_m"])
+    return MARKER_FLOOR_PX * float(calibration["metres_per_px"])
 
 
 def measured_of(s: dict) -> dict[str, tuple[float, float]]:

@@ -4,9 +4,11 @@
   semicolon), an optional ``#multi:`` line, one row of point-mass names, then either Tracker's
   export layout — one shared ``t`` (or ``frame``) column followed by ``x, y`` for every mass,
   each name over its mass's ``x`` — or a per-mass ``t, x, y`` layout (a DataTool copy).
-  Tracker's coordinates have y up; they become image-like coordinates (``x_px = x``,
-  ``y_px = −y``) in Tracker's units. The scale is recovered later from the robot's link
-  length, so any unit works (but a camera file, which needs pixels, does not apply).
+  Tracker's coordinates have y up; they become image-like coordinates (x, −y) in Tracker's
+  units. The scale is recovered later from the robot's link length, and every threshold
+  scales with the file's own link length (:data:`NOMINAL_LINK_PX`), so any unit gives the
+  same result; the unit is found from the link length (m and cm, which no pixel track can be),
+  or given (``units``); a camera file, which needs pixels, applies only to pixels.
 * **Tracker** ``.trk`` project files (XML): each point mass's marked positions per video
   frame (``PointMass$FrameData`` ``x, y``: image pixels, y down, as Tracker keeps them; its
   coordinate system only turns them into its world units), the clip's ``startframe``,
@@ -19,6 +21,11 @@
 
 ``names`` maps each joint to the file's point name, e.g. ``{"B": "mass A", "A": "knee L", ...}``;
 it may be omitted when the file's points are already called B, A, D and F.
+
+A file's clock is its own: where it gives each row's time (Tracker's ``t``, ``t_s``) or frame
+number, rows it skips become gaps and two rows for one time are an error; times at uneven
+intervals are refused. A ``--fps`` that disagrees with the file's times is a warning (the
+given rate is used).
 """
 
 from __future__ import annotations
@@ -32,14 +39,25 @@ from typing import TYPE_CHECKING, Mapping
 import numpy as np
 import pandas as pd
 
+import warnings
+
 from . import columns as col
-from .errors import TrackingError
+from .errors import PipelineWarning, TrackingError, VideoError
 
 if TYPE_CHECKING:
     from .tracking import Tracks
 
 __all__ = ["read_tracker_table", "read_dltdv_xypts", "read_trk", "read_pixel_csv",
-           "read_tracks", "parse_names", "FORMATS"]
+           "read_tracks", "parse_names", "FORMATS", "UNITS", "NOMINAL_LINK_PX"]
+
+UNITS = {"px": None, "mm": 1e-3, "cm": 1e-2, "m": 1.0}
+"""The units of imported positions: pixels, or a length (metres per unit)."""
+NOMINAL_LINK_PX = 150.0
+"""Imported tracks are analysed as if their links were this many image pixels long: what
+the thresholds set in pixels scale with (:attr:`pipeline.tracking.Tracks.pixel_size`), so a
+file in any unit gives the same result."""
+UNIT_MATCH = 0.25
+"""A file's links measure the spec's link length in a unit within this fraction."""
 
 
 def parse_names(text: str | None) -> dict[str, str] | None:
@@ -53,6 +71,8 @@ def parse_names(text: str | None) -> dict[str, str] | None:
         joint, name = (s.strip() for s in part.split("=", 1))
         if joint not in col.JOINTS:
             raise TrackingError(f"marker names: {joint!r} is not one of B, A, D, F")
+        if joint in out:
+            raise TrackingError(f"marker names: {joint} is given twice")
         out[joint] = name
     return out
 
@@ -66,20 +86,85 @@ def _resolve(names: Mapping[str, str] | None, available: list[str], path: Path) 
         if name not in available:
             raise TrackingError(f"tracks {path}: no point called {name!r} (for {joint}); the "
                                 f"file has: {', '.join(available)}")
+    twice = [n for n in set(names.values()) if list(names.values()).count(n) > 1]
+    if twice:
+        joints = [j for j in col.JOINTS if names[j] == twice[0]]
+        raise TrackingError(f"tracks {path}: the point {twice[0]!r} is given for both "
+                            f"{' and '.join(joints)} (--names): each joint needs its own")
     return names
 
 
-def _finish(path: Path, xy: dict[str, np.ndarray], fps: float, kind: str,
-            extra: dict | None = None) -> Tracks:
-    from .kinematics import link_lengths
-    from .tracking import Tracks, _tracks_table
+def _placed(xy: dict[str, np.ndarray], places: np.ndarray) -> dict[str, np.ndarray]:
+    """Rows at their places on the clock (``places``: ascending, from 0): the places no row
+    fills become rows of NaN."""
+    n = int(places[-1]) + 1 if len(places) else 0
+    out = {}
+    for j, a in xy.items():
+        full = np.full((n, 2), np.nan)
+        full[places] = a
+        out[j] = full
+    return out
 
-    n = len(next(iter(xy.values())))
-    pos = np.stack([xy[j] for j in col.JOINTS], axis=1)         # (n, 4, 2)
+
+def _clock_rows(path: Path, times: np.ndarray, fps: float | None, *, what: str
+                ) -> tuple[np.ndarray, float]:
+    """Each row's place on the file's clock and the frame rate: from the rows' ``times``
+    (s; a row skipped is a gap, two rows for one time an error), the rate ``fps`` if given
+    (a warning where the times disagree with it)."""
+    from .source import PLAYBACK_RATE_LIMIT_FPS, clock_from_timestamps
+
+    finite = np.isfinite(times)
+    if not finite.all():
+        row = int(np.argmax(~finite))
+        raise TrackingError(f"tracks {path}: row {row + 1} has no {what}")
+    try:
+        clock = clock_from_timestamps(times, path=path)
+    except VideoError as exc:
+        raise TrackingError(str(exc).replace(f"video {path}", f"tracks {path}")
+                            .replace("frame ", "row ", 1)) from None
+    if clock.repeated:
+        row = clock.repeated[0]
+        raise TrackingError(f"tracks {path}: rows {row} and {row + 1} give the same {what} "
+                            f"({times[row]:g}): one frame twice")
+    rate = 1.0 / clock.interval_s if np.isfinite(clock.interval_s) else None
+    if fps is None:
+        if rate is None:
+            raise TrackingError(f"tracks {path}: the {what} column cannot give the frame "
+                                "rate; pass --fps")
+        fps = rate
+    elif rate is not None and abs(rate / fps - 1.0) > 0.01 and \
+            rate >= PLAYBACK_RATE_LIMIT_FPS:   # (a playback rate is there to be overridden)
+        warnings.warn(f"tracks {path}: the file's {what} column runs at {rate:g} fps, but "
+                      f"--fps says {fps:g}; --fps is used", PipelineWarning, stacklevel=3)
+    return np.array(clock.places, dtype=int), float(fps)
+
+
+def _check_topology(path: Path, pos: np.ndarray) -> None:
+    """The first frame must show the linkage: B on top and F at the foot, with the knees A
+    and D either side of the B–F axis and the four links of about one length; else the names
+    (or the file's y axis) are wrong, and the error says which."""
+    from .kinematics import link_lengths
+
+    first = pos[:1]
+    links = link_lengths(first)[0]
+    b, _, _, f = first[0]
+    if b[1] > f[1]:
+        raise TrackingError(f"tracks {path}: the body joint B comes out below the foot F in the "
+                            "first frame: are the names of B and F swapped (--names), or does "
+                            "the file's y axis run the other way?")
+    spread = float(np.ptp(links) / np.mean(links))
+    if spread > 0.3:
+        raise TrackingError(f"tracks {path}: in the first frame the four links B-A, B-D, A-F, "
+                            f"D-F measure {', '.join(f'{v:.4g}' for v in links)}: not a rhombus "
+                            "of equal links; are the names right (B top, F foot, A and D the "
+                            "knees; --names)?")
+
+
+def missing_runs(pos: np.ndarray) -> list[tuple[str, int, int, str]]:
+    """The runs of frames in which each joint has no position: ``(joint, first, last,
+    reason)`` (the gaps of :class:`~pipeline.tracking.Tracks`)."""
     ok = np.isfinite(pos).all(axis=-1)
-    pos[~ok] = np.nan
-    if not ok[0].all():
-        raise TrackingError(f"tracks {path}: every joint needs a position in the first frame")
+    n = len(pos)
     gaps = []
     for k, j in enumerate(col.JOINTS):
         run = None
@@ -91,16 +176,63 @@ def _finish(path: Path, xy: dict[str, np.ndarray], fps: float, kind: str,
                 run = None
         if run is not None:
             gaps.append((j, run, n - 1, "missing in the file (to the end)"))
+    return gaps
+
+
+def _finish(path: Path, xy: dict[str, np.ndarray], fps: float, kind: str,
+            extra: dict | None = None) -> Tracks:
+    from .kinematics import link_lengths
+    from .tracking import Tracks, _tracks_table
+
+    n = len(next(iter(xy.values())))
+    pos = np.stack([xy[j] for j in col.JOINTS], axis=1)         # (n, 4, 2)
+    if n < 2:
+        raise TrackingError(f"tracks {path}: {n} frame{'' if n == 1 else 's'}: nothing to "
+                            "analyse")
+    infinite = np.isinf(pos)
+    if infinite.any():
+        row, k = (int(v) for v in np.argwhere(infinite)[0][:2])
+        raise TrackingError(f"tracks {path}: an infinite coordinate for {col.JOINTS[k]} in row "
+                            f"{row + 1}")
+    ok = np.isfinite(pos).all(axis=-1)
+    pos[~ok] = np.nan
+    if not ok[0].all():
+        raise TrackingError(f"tracks {path}: every joint needs a position in the first frame")
+    _check_topology(path, pos)
+    gaps = missing_runs(pos)
     links = link_lengths(pos[:1])[0]
     quality = np.where(ok, 1.0, 0.0)
-    b_y, f_y = pos[0, 0, 1], pos[0, 3, 1]
-    if b_y > f_y:
-        raise TrackingError(f"tracks {path}: the body joint B comes out below the foot F in the "
-                            "first frame: check the names (--names) and the file's y axis")
+    link = float(np.mean(links))
     return Tracks(_tracks_table(pos, quality, fps), fps, 0, 0, 0, math.nan, math.nan,
-                  float(np.mean(links)), n, gaps, {},
+                  link, n, gaps, {},
                   {"path": str(path), "fps": fps, "frames": n, "width": None, "height": None,
-                   "backend": kind, "imported": True, **(extra or {})})
+                   "backend": kind, "imported": True, **(extra or {})},
+                  pixel_size=link / NOMINAL_LINK_PX, centre_floor=math.nan)
+
+
+def _with_units(tracks: Tracks, units: str | None, link_length_m: float | None, path: Path
+                ) -> Tracks:
+    """The tracks' unit: ``units`` if given, else found from the links' length against the
+    spec's (metres and centimetres, which no pixel track can be; anything else is taken as
+    pixels, as millimetres and pixels cannot be told apart and the analysis is the same)."""
+    from dataclasses import replace
+
+    if units is not None and units not in UNITS:
+        raise TrackingError(f"tracks {path}: unknown unit {units!r} (one of "
+                            f"{', '.join(UNITS)})")
+    found = units
+    if found is None and link_length_m:
+        ratio = tracks.link_length_px / link_length_m        # file units per metre
+        for unit in ("m", "cm"):
+            if abs(ratio * UNITS[unit] - 1.0) <= UNIT_MATCH:
+                found = unit
+        if found is None and tracks.link_length_px < 5.0:
+            raise TrackingError(
+                f"tracks {path}: the links measure {tracks.link_length_px:.4g} in the file's "
+                f"unit, too short for pixels and no length for a {link_length_m:g} m link in "
+                "mm, cm or m: give the unit (--units px|mm|cm|m) or check the spec")
+    return replace(tracks, units=found or "px",
+                   video={**tracks.video, "units": found or "px"})
 
 
 def _delimiter(header: str) -> str:
@@ -145,21 +277,34 @@ def read_tracker_table(path: str | Path, *, names: Mapping[str, str] | None = No
                      for r in rows[2:]], dtype=float)
     x_b = columns[names["B"]][0]
     clock = x_b - 1 if head[x_b - 1] in ("t", "frame") else 0   # B's own clock, or the shared
-    if fps is None:
-        if head[clock] != "t":
+    if head[clock] == "t":
+        places, fps = _clock_rows(path, data[:, clock], fps, what="t")
+    else:
+        if fps is None:
             raise TrackingError(f"tracks {path}: the table counts frames, not time; pass the "
                                 "capture rate (--fps)")
-        t = data[:, clock]
-        dt = np.diff(t[np.isfinite(t)])
-        if not len(dt) or not np.all(dt > 0):
-            raise TrackingError(f"tracks {path}: the t column cannot give the frame rate; "
-                                "pass --fps")
-        fps = 1.0 / float(np.median(dt))
+        places = _frame_places(path, data[:, clock])
     xy = {}
     for joint, name in names.items():
         ix, iy = columns[name]
         xy[joint] = np.stack([data[:, ix], -data[:, iy]], axis=1)
-    return _finish(path, xy, float(fps), "tracker")
+    return _finish(path, _placed(xy, places), float(fps), "tracker")
+
+
+def _frame_places(path: Path, frames: np.ndarray) -> np.ndarray:
+    """Rows' places on the clock from their frame numbers (ascending whole numbers; one
+    skipped is a gap)."""
+    frames = np.asarray(frames, dtype=float)
+    if not np.isfinite(frames).all() or np.any(frames != np.round(frames)):
+        raise TrackingError(f"tracks {path}: the frame column holds something other than "
+                            "whole frame numbers")
+    steps = np.diff(frames)
+    if np.any(steps <= 0):
+        row = int(np.argmax(steps <= 0)) + 1
+        raise TrackingError(f"tracks {path}: frame {int(frames[row])} (row {row + 1}) does not "
+                            f"follow frame {int(frames[row - 1])}: frames must ascend, each "
+                            "once")
+    return (frames - frames[0]).astype(int)
 
 
 def _tracker_columns(name_row: list[str], head: list[str], path: Path
@@ -279,6 +424,21 @@ def trk_point_masses(root) -> dict[str, dict[int, tuple[float, float]]]:
     return masses
 
 
+def trk_clock(root) -> tuple[int, int, float | None]:
+    """A parsed Tracker project's clip timing: its start frame, step size and frame
+    duration (ms; ``None`` where the project gives none)."""
+    clip = next((o for o in root.iter("object")
+                 if (o.get("class") or "").endswith("media.core.VideoClip")), None)
+    control = next((o for o in root.iter("object")
+                    if (o.get("class") or "").endswith("ClipControl")), None)
+    start = int(_trk_number(clip, "startframe", 0))
+    step = max(int(_trk_number(clip, "stepsize", 1)), 1)
+    delta_ms = _trk_number(control, "delta_t") or _trk_number(
+        next((o for o in root.iter("object") if _trk_property(o, "delta_t") is not None),
+             None), "delta_t")
+    return start, step, delta_ms
+
+
 def read_trk(path: str | Path, *, names: Mapping[str, str] | None = None,
              fps: float | None = None) -> Tracks:
     """Read a Tracker project file (see the module notes). ``fps`` gives the capture rate;
@@ -298,21 +458,13 @@ def read_trk(path: str | Path, *, names: Mapping[str, str] | None = None,
     if not masses:
         raise TrackingError(f"tracks {path}: the project has no point masses")
     names = _resolve(names, list(masses), path)
-    clip = next((o for o in root.iter("object")
-                 if (o.get("class") or "").endswith("media.core.VideoClip")), None)
-    control = next((o for o in root.iter("object")
-                    if (o.get("class") or "").endswith("ClipControl")), None)
-    start = int(_trk_number(clip, "startframe", 0))
-    step = max(int(_trk_number(clip, "stepsize", 1)), 1)
+    start, step, delta_ms = trk_clock(root)
     marked = [set(masses[names[j]]) for j in col.JOINTS]
     common = sorted(set.intersection(*marked))
     if not common:
         raise TrackingError(f"tracks {path}: no frame in which all four joints are marked")
     first, last = common[0], max(max(m) for m in marked)
     if fps is None:
-        delta_ms = _trk_number(control, "delta_t") or _trk_number(
-            next((o for o in root.iter("object") if _trk_property(o, "delta_t") is not None
-                  ), None), "delta_t")
         if not delta_ms or delta_ms <= 0:
             raise TrackingError(f"tracks {path}: the project gives no frame duration; pass the "
                                 "capture rate (--fps)")
@@ -335,6 +487,15 @@ def read_pixel_csv(path: str | Path, *, fps: float | None = None) -> Tracks:
     except (OSError, ValueError, pd.errors.ParserError) as exc:
         raise TrackingError(f"tracks {path}: cannot be read as CSV ({exc})") from None
     if {col.MARKER, col.X_PX, col.Y_PX, col.FRAME} <= set(table.columns):
+        twice = table[table.duplicated([col.FRAME, col.MARKER], keep=False)]
+        if len(twice):
+            first = twice.groupby([col.FRAME, col.MARKER])[[col.X_PX, col.Y_PX]].nunique(
+                dropna=False)
+            clash = first[(first > 1).any(axis=1)]
+            if len(clash):
+                frame, marker = clash.index[0]
+                raise TrackingError(f"tracks {path}: two rows for frame {frame}, marker "
+                                    f"{marker} give different positions")
         wide = table.pivot_table(index=col.FRAME, columns=col.MARKER,
                                  values=[col.X_PX, col.Y_PX], aggfunc="first", dropna=False)
         missing = [j for j in col.JOINTS if (col.X_PX, j) not in wide.columns]
@@ -353,21 +514,26 @@ def read_pixel_csv(path: str | Path, *, fps: float | None = None) -> Tracks:
             raise TrackingError(f"tracks {path}: expected the columns frame, marker, x_px, y_px "
                                 f"(long) or {', '.join(need[:2])} … (wide); {absent[0]} is "
                                 "missing")
-        frames = table[col.FRAME].to_numpy() if col.FRAME in table.columns else \
-            np.arange(len(table))
+        frames = table[col.FRAME].to_numpy() if col.FRAME in table.columns else None
         xy = {j: table[[f"{j}_x_px", f"{j}_y_px"]].to_numpy(float) for j in col.JOINTS}
         times = table[col.T].to_numpy(float) if col.T in table.columns else None
-    if len(frames) > 1 and np.any(np.diff(frames) != 1):
-        raise TrackingError(f"tracks {path}: the frames must run on one by one (a missing "
-                            "frame is a row of empty positions)")
-    if fps is None:
-        dt = np.diff(times) if times is not None else np.array([])
-        if not len(dt) or not np.all(dt > 0):
+    if frames is not None:
+        places = _frame_places(path, frames)
+        if times is not None:           # the rate from the times, checked against --fps
+            fps = _clock_rows(path, times, fps, what="t_s")[1]
+        elif fps is None:
             raise TrackingError(f"tracks {path}: no t_s column to give the frame rate; pass "
                                 "--fps")
-        fps = 1.0 / float(np.median(dt))
-    return _finish(path, xy, float(fps), "csv",
-                   {"first_frame_number": int(frames[0]) if len(frames) else 0})
+    elif times is not None:
+        places, fps = _clock_rows(path, times, fps, what="t_s")
+    else:
+        if fps is None:
+            raise TrackingError(f"tracks {path}: no t_s column to give the frame rate; pass "
+                                "--fps")
+        places = np.arange(len(table))
+    return _finish(path, _placed(xy, places), float(fps), "csv",
+                   {"first_frame_number": int(frames[0]) if frames is not None and len(frames)
+                    else 0})
 
 
 FORMATS = ("tracker", "trk", "dltdv8", "dltdv7", "csv")
@@ -376,11 +542,18 @@ DLTdv7 ``xypts.csv`` (told apart only by this, never guessed), a CSV of pixel po
 
 
 def read_tracks(path: str | Path, *, fmt: str, names: Mapping[str, str] | None = None,
-                fps: float | None = None, height: int | None = None) -> Tracks:
-    """Read imported tracks in one of :data:`FORMATS`."""
+                fps: float | None = None, height: int | None = None,
+                units: str | None = None, link_length_m: float | None = None) -> Tracks:
+    """Read imported tracks in one of :data:`FORMATS`, in ``units`` (one of :data:`UNITS`;
+    ``None``: found from the links against ``link_length_m``, the robot's)."""
     path = Path(path)
     if not path.is_file():
         raise TrackingError(f"tracks {path}: file not found")
+    return _with_units(_read(path, fmt, names, fps, height), units, link_length_m, path)
+
+
+def _read(path: Path, fmt: str, names: Mapping[str, str] | None, fps: float | None,
+          height: int | None) -> Tracks:
     if fmt == "tracker":
         return read_tracker_table(path, names=names, fps=fps)
     if fmt == "trk":

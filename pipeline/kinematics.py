@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["Kinematics", "ModelTakeoff", "measure", "knee_angles", "link_lengths",
            "centre_of_mass", "fill_knees", "raw_series", "compare_velocity_estimates",
-           "free_fall_miss", "ACCELERATION_START_MPS"]
+           "free_fall_miss", "flight_fall", "FlightFall", "ACCELERATION_START_MPS"]
 
 ACCELERATION_START_MPS = 0.5
 B, A, D, F = range(4)
@@ -89,6 +89,7 @@ class Kinematics:
     takeoff_com_ay_mps2: float        # from the stance frames: ≈ −g cross-checks the timing
     takeoff_com_ay_sd_mps2: float
     flight_com_ay_mps2: float         # free fall after take-off: ≈ −g checks the calibration
+    #                                   (flight_fall; the smoother's if the flight is short)
     flight_com_ay_sd_mps2: float
     smoother_com_vy_mps: float        # the RTS smoother's take-off velocity (cross-check)
     smoother_com_vy_sd_mps: float
@@ -104,6 +105,8 @@ class Kinematics:
     max_knee_angle_rad: float = math.nan   # the largest knee angle reached before take-off
     max_knee_angle_sd_rad: float = math.nan
     no_takeoff_reason: str | None = None   # set when the robot never leaves the ground
+    flight_tilt_rad: float = math.nan      # the flight's fall from the vertical used (+:
+    flight_tilt_sd_rad: float = math.nan   # towards +x): the roll's error (flight_fall)
 
     @property
     def took_off(self) -> bool:
@@ -743,6 +746,10 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
     # the flight's acceleration too, takes in the speed-dependent bias of smeared markers as
     # an acceleration a few per cent off g, and its velocity with it); the smoother's where
     # the flight is too short to fit
+    fall = flight_fall(t, np.stack([raw[col.COM_X], com_y], axis=1), t_to, s_c.r,
+                       floors.position_m)
+    if math.isfinite(fall.ay_mps2):     # the smoother's takes in the smear's speed-dependent
+        a_flight, a_flight_sd = fall.ay_mps2, fall.ay_sd_mps2      # bias, and not its sd
     v_to, v_sd = _ballistic(t, com_y, t_to, s_c.r, floors.position_m)
     if math.isfinite(v_to):
         v_sd = math.sqrt(v_sd**2 + (G_MPS2 * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
@@ -778,7 +785,47 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
         classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
         exposure_s=exposure, stop_frames=ev.stops, smoothers=smoothers,
         ground_reaction_time_s=t_grf, ground_reaction_sd_s=t_grf_sd,
-        lift_time_s=ev.takeoff.foot_time_s, lift_sd_s=ev.takeoff.foot_sd_s)
+        lift_time_s=ev.takeoff.foot_time_s, lift_sd_s=ev.takeoff.foot_sd_s,
+        flight_tilt_rad=fall.tilt_rad, flight_tilt_sd_rad=fall.tilt_sd_rad)
+
+
+FLIGHT_FALL_S = 0.060
+"""The flight's fall is measured over at most this long after the take-off
+(:func:`flight_fall`)."""
+
+
+@dataclass(frozen=True)
+class FlightFall:
+    """The CoM's acceleration in free flight, from a parabola through each coordinate:
+    vertical (≈ −g: checks the scale and the frame rate together) and the direction of the
+    fall from the world's vertical (rad, + towards +x: checks the roll), with their sds."""
+
+    ay_mps2: float
+    ay_sd_mps2: float
+    tilt_rad: float
+    tilt_sd_rad: float
+
+
+def flight_fall(t: np.ndarray, com: np.ndarray, t_to: float, r: float, floor_m: float
+                ) -> FlightFall:
+    """:class:`FlightFall` over :data:`FLIGHT_FALL_S` after the take-off (in free fall the
+    CoM's acceleration is g, straight down, whatever the linkage does). The sds are the fits'
+    and what the markers' systematic error ``floor_m`` is worth in a curvature over the
+    frames fitted (``8·floor/T²``: a pose-dependent error that bends the track as the robot
+    opens)."""
+    sel = (t > t_to + 1e-3) & (t <= t_to + FLIGHT_FALL_S) & np.isfinite(com).all(axis=1)
+    nan = math.nan
+    if sel.sum() < 8:
+        return FlightFall(nan, nan, nan, nan)
+    tau = t[sel] - t_to
+    (cx, cov_x), (cy, cov_y) = (_local_fit(tau, com[sel, k], 2, r) for k in (0, 1))
+    systematic = 8.0 * floor_m / float(tau[-1] - tau[0]) ** 2
+    ax, ay = 2.0 * cx[2], 2.0 * cy[2]
+    sd_x = math.hypot(2.0 * math.sqrt(cov_x[2, 2]), systematic)
+    sd_y = math.hypot(2.0 * math.sqrt(cov_y[2, 2]), systematic)
+    norm = ax * ax + ay * ay
+    tilt_sd = math.hypot(ay * sd_x, ax * sd_y) / norm if norm > 0 else nan
+    return FlightFall(float(ay), sd_y, math.atan2(ax, -ay), tilt_sd)
 
 
 def _charged(static: np.ndarray, systematic_rad: float) -> dict[str, float]:

@@ -40,8 +40,8 @@ from .video import VideoSource, available_backends
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Sensor", "Scene", "Capture", "TrialMotion", "trial_motion", "FrameRenderer", "RenderedClip",
-           "render_trial",
+__all__ = ["Sensor", "Scene", "Capture", "TrialMotion", "trial_motion", "FrameRenderer",
+           "RenderedClip", "render_trial",
            "render_checkerboards", "render_circle_grids", "default_camera", "CheckerboardSet"]
 
 HOLD, ACCELERATION, FLIGHT = "hold", "acceleration", "flight"

@@ -229,6 +229,7 @@ class TrialSummary:
     #   measured, spring, damping, charge, residual and their *_sd; nominal_charge_given);
     #   null without a take-off or where it cannot be made, with the reason:
     loss_budget_reason: str | None = field(default=None, metadata=OMIT_IF_NONE)
+    warnings: list = field(default_factory=list)   # what the analysis warned of, in words
 
     def to_dict(self) -> dict:
         """The ``summary.json`` mapping."""

@@ -20,13 +20,13 @@ there.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
-__all__ = ["TimingFault", "UnresolvedFault", "find_faults", "corrected_places", "describe", "MIN_SPEED_PX"]
+__all__ = ["TimingFault", "UnresolvedFault", "find_faults", "corrected_places", "describe",
+           "MIN_SPEED_PX"]
 
 MIN_SPEED_PX = 1.0
 """A marker moving at least this far per frame interval shows a timing fault (slower ones
@@ -53,7 +53,7 @@ class TimingFault:
     shift: int = 0
 
 
-def _repeats(pos: np.ndarray) -> list[int]:
+def _repeats(pos: np.ndarray, min_speed: float) -> list[int]:
     """Frames whose moving markers all sit where they were in the last frame before them
     that is not itself a repeat (a frame written two or more times in a row)."""
     out: list[int] = []
@@ -63,7 +63,7 @@ def _repeats(pos: np.ndarray) -> list[int]:
                 all(j in out for j in range(prev + 1, k)):
             speed = np.linalg.norm(pos[prev] - pos[before], axis=1) / (prev - before)
             step = np.linalg.norm(pos[k] - pos[prev], axis=1)
-            moving = np.isfinite(speed) & np.isfinite(step) & (speed >= MIN_SPEED_PX)
+            moving = np.isfinite(speed) & np.isfinite(step) & (speed >= min_speed)
             if moving.any() and np.all(step[moving] < REPEAT_FRACTION * speed[moving]):
                 out.append(k)
                 continue
@@ -101,14 +101,14 @@ them agree on (the tracker may measure the first frame after a fault with the mo
 it)."""
 
 
-def _shift_of(pos: np.ndarray, k: int, m: int) -> int | None:
+def _shift_of(pos: np.ndarray, k: int, m: int, min_speed: float) -> int | None:
     """The whole shift (0 or one of :data:`SHIFTS`) by which frame ``m`` lies off its place,
     judged against the quadratic through the frames before ``k``: the one that puts every
     moving marker within :data:`SHIFT_AGREEMENT` of its motion per frame; ``None`` if none
     does, or nothing moves."""
     ahead, vel = _extrapolate(pos, k, [float(m + n) for n in (0, *SHIFTS)])
     speed = np.linalg.norm(vel, axis=1)
-    moving = np.isfinite(speed) & (speed >= MIN_SPEED_PX) & np.isfinite(pos[m]).all(axis=1)
+    moving = np.isfinite(speed) & (speed >= min_speed) & np.isfinite(pos[m]).all(axis=1)
     if not moving.any():
         return None
     off = np.linalg.norm(pos[m][moving] - ahead[:, moving], axis=2) / speed[moving]
@@ -138,21 +138,23 @@ class UnresolvedFault(ValueError):
         self.what = what
 
 
-def find_faults(positions: np.ndarray) -> list[TimingFault]:
-    """The first timing fault in tracked positions ``(n, 4, 2)`` px on the clock (NaN
-    where a marker was not found): a frame repeated (with the repeats straight after it), or
+def find_faults(positions: np.ndarray, *, min_speed: float = MIN_SPEED_PX
+                ) -> list[TimingFault]:
+    """The first timing fault in tracked positions ``(n, 4, 2)`` on the clock (NaN where a
+    marker was not found; markers slower than ``min_speed`` per frame, in the positions'
+    unit, are not weighed): a frame repeated (with the repeats straight after it), or
     a jump; empty if there is none. The tracks after a fault are measured with the wrong
     motion, so what lies beyond it is judged once the clip is tracked again on the mended
     clock (:func:`pipeline.analysis.track_video`).
 
     Raises :class:`UnresolvedFault` where no mended clock undoes what the motion shows."""
     pos = np.array(positions, dtype=float)
-    repeats = _repeats(pos)
+    repeats = _repeats(pos, min_speed)
     first_repeat = repeats[0] if repeats else len(pos)
     for k in range(FIT_FRAMES, min(first_repeat, len(pos) - JUDGED_FRAMES + 1)):
         if not np.isfinite(pos[k]).any():
             continue
-        votes = [_shift_of(pos, k, m) for m in range(k, k + JUDGED_FRAMES)]
+        votes = [_shift_of(pos, k, m, min_speed) for m in range(k, k + JUDGED_FRAMES)]
         n = _jump(votes)
         if not n and votes[0]:
             raise UnresolvedFault(k, f"frame {{}} lies {votes[0]:+d} frame intervals off its "

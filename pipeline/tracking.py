@@ -40,9 +40,9 @@ import pandas as pd
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import (BODY_EDGE_GAIN, Centre, MarkerLook, RobotDetection, Roi, edge_reach_px,
-                      estimate_noise, find_robot, in_view, marker_look, measure_marker,
-                      robot_from_points, smear_centre, spatial_noise)
+from .markers import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, RobotDetection,
+                      Roi, edge_reach_px, estimate_noise, find_robot, in_view, marker_look,
+                      measure_marker, robot_from_points, smear_centre, spatial_noise)
 from .video import VideoSource
 
 log = logging.getLogger(__name__)
@@ -91,6 +91,15 @@ class Tracks:
     video: dict = field(default_factory=dict)
     exposure_frames: float = math.nan   # exposure from motion blur, in frame intervals
     exposure_samples: int = 0
+    units: str = "px"                   # the positions' unit: px, or mm, cm, m (imported)
+    pixel_size: float = 1.0
+    """One image pixel in the positions' unit: what the thresholds set in pixels scale with.
+    Imported tracks have a nominal one (:data:`pipeline.importers.NOMINAL_LINK_PX`), so that
+    the analysis is the same in whatever unit a file is written."""
+    centre_floor: float = MARKER_FLOOR_PX
+    """A centre's systematic error in the positions' unit (this tracker's,
+    :data:`~pipeline.markers.MARKER_FLOOR_PX`); NaN: measured from the links' rigidity
+    (imported tracks, whose tool's error is not known)."""
 
     @classmethod
     def from_rows(cls, positions: np.ndarray, quality: np.ndarray, **fields) -> "Tracks":
@@ -107,6 +116,15 @@ class Tracks:
             rows = t[t[col.MARKER] == name]
             out[rows[col.FRAME].to_numpy(), k, 0] = rows[col.X_PX].to_numpy()
             out[rows[col.FRAME].to_numpy(), k, 1] = rows[col.Y_PX].to_numpy()
+        return out
+
+    def quality(self) -> np.ndarray:
+        """Array ``(n_frames, 4)`` of the markers' qualities (B, A, D, F; 0 in gaps)."""
+        out = np.zeros((self.n_frames, 4))
+        t = self.table
+        for k, name in enumerate(col.JOINTS):
+            rows = t[t[col.MARKER] == name]
+            out[rows[col.FRAME].to_numpy(), k] = rows[col.QUALITY].to_numpy()
         return out
 
     def wide(self) -> pd.DataFrame:

@@ -250,9 +250,10 @@ def test_a_wrong_frame_rate_is_an_error_or_a_warning(samples, tmp_path, capsys):
     assert main([str(samples / "demonstrator.mp4"), "--fps", "900", "--out",
                  str(tmp_path / "off")]) == 0
     err = capsys.readouterr().err
-    said = re.search(r"warning: .*accelerates at (-[0-9.]+) m/s², ([0-9]+) % off free fall", err)
+    said = re.search(r"warning: .*accelerates at (-[0-9.]+) ± [0-9.]+ m/s², ([0-9.]+) % off free "
+                     r"fall", err)
     assert said and float(said.group(1)) == pytest.approx(-9.81 * 0.81, rel=0.02)
-    assert int(said.group(2)) == pytest.approx(19, abs=2)
+    assert float(said.group(2)) == pytest.approx(19, abs=2)
     assert main([str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "right")]) == 0
     assert "free fall" not in capsys.readouterr().err
 
@@ -432,3 +433,48 @@ def test_a_12_bit_trial_from_tiffs_and_from_its_lossless_video(demonstrator, tmp
         spread = tiff["takeoff"]["time_sd_s"] * 1000 if sd is None else tiff["takeoff"][sd]
         assert abs(tiff["takeoff"][key] - video["takeoff"][key]) <= spread
     assert abs(tiff["efficiency"] - video["efficiency"]) <= tiff["efficiency_sd"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("change, says", [
+    ({"scale_m_per_px": 1.03 / 450.0},
+     r"at the scale of camera file .*cam.toml the links measure 0\.15[0-9]+ m, 3\.[0-9] ± "
+     r"0\.[0-9] % longer than robot spec .*distorted.robot.toml's 0\.15 m"),
+    ({"scale_m_per_px": 1.0 / 450.0, "segment_length_m": 0.1545},
+     r"the links measure 0\.15[0-9]+ m, 2\.[0-9] ± 0\.[0-9] % shorter than robot spec "
+     r".*spec.toml's 0\.1545 m"),
+    ({"roll_deg": 8.0}, r"in flight the centre of mass falls [4-6]\.[0-9]+ ± [0-9.]+° .* of the "
+                        r"vertical used \(a roll of 8\.00° from camera file .*cam.toml\)"),
+])
+def test_the_scale_and_the_vertical_are_cross_checked(samples, tmp_path, capsys, change, says):
+    """A camera file whose scale is 3 % off, a spec whose link is 3 % off a right camera file's
+    scale, a camera file rolled 5° from the clip's: a warning naming both files, in the terminal
+    and in summary.json's warnings (the distorted sample: 450 px/m, rolled 3°)."""
+    camera = (samples.parent / "calibration" / "distorted_camera.toml").read_text()
+    camera += "".join(f"{k} = {v!r}\n" for k, v in change.items() if k != "segment_length_m")
+    (tmp_path / "cam.toml").write_text(camera)
+    spec = (samples / "distorted.robot.toml").read_text()
+    if "segment_length_m" in change:
+        spec = re.sub(r"segment_length_m = [0-9.]+", f"segment_length_m = "
+                      f"{change['segment_length_m']}", spec)
+    (tmp_path / "spec.toml").write_text(spec)
+    robot = tmp_path / "spec.toml" if "segment_length_m" in change else \
+        samples / "distorted.robot.toml"
+    assert main([str(samples / "distorted.mp4"), "--camera", str(tmp_path / "cam.toml"),
+                 "--robot", str(robot), "--out", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err
+    assert re.search(says, err), err
+    summary = json.loads((tmp_path / "out" / "distorted" / "summary.json").read_text())
+    assert any(re.search(says, w) for w in summary["warnings"]), summary["warnings"]
+
+
+@pytest.mark.slow
+def test_a_right_camera_file_draws_no_cross_check_warning(samples, tmp_path, capsys):
+    camera = (samples.parent / "calibration" / "distorted_camera.toml").read_text()
+    (tmp_path / "cam.toml").write_text(camera + "scale_m_per_px = 0.0022222222\nroll_deg = 3.0\n")
+    assert main([str(samples / "distorted.mp4"), "--camera", str(tmp_path / "cam.toml"),
+                 "--robot", str(samples / "distorted.robot.toml"), "--out",
+                 str(tmp_path / "out")]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert json.loads((tmp_path / "out" / "distorted" / "summary.json").read_text())[
+        "warnings"] == []

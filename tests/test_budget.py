@@ -10,6 +10,7 @@ from conftest import measure_source, stiff_damped_footage
 from pipeline.budget import (BUDGET_QUANTITIES, FACTORS, ModelState, loss_budget, model_parts,
                              nominal_state, shapley)
 from pipeline.fit import KneeData, fit, knee_floor_rad
+from pipeline.markers import MARKER_FLOOR_PX
 
 
 def test_shapley_parts_split_an_interaction_evenly_and_add_up():
@@ -38,7 +39,7 @@ def measured_values(kin, spec):
 
 
 def floor_of(plane, spec):
-    return knee_floor_rad(plane.metres_per_px, spec.segment_length_m)
+    return knee_floor_rad(MARKER_FLOOR_PX * plane.metres_per_px, spec.segment_length_m)
 
 
 def budget_of(clips, spec, seed):

@@ -64,7 +64,8 @@ def test_a_damping_the_knee_angle_does_not_show_is_left_out(demonstrator):
     left_out, kept = [], []
     for seed in range(1, 5):
         _, plane, kin = measure_source(clips.source(seed=seed), demonstrator)
-        floor = knee_floor_rad(plane.metres_per_px, demonstrator.segment_length_m)
+        floor = knee_floor_rad(MARKER_FLOOR_PX * plane.metres_per_px,
+                               demonstrator.segment_length_m)
         result = fit(kin, demonstrator, floor_rad=floor)
         assert result.damping_per_knee_Nms_per_rad == 0.0 and result.damping_sd > 0
         left_out.append(abs(result.stiffness_per_knee_Nm_per_rad / k0 - 1))

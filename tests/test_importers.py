@@ -4,6 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline.errors import PipelineWarning
+
 from pipeline.errors import TrackingError
 from pipeline.importers import parse_names, read_dltdv_xypts, read_tracker_table
 
@@ -99,7 +101,8 @@ def test_tracker_export_with_one_shared_time_column(tmp_path, truth, delim, deci
 def test_tracker_with_capture_rate_and_bad_names(tmp_path, truth):
     path = tmp_path / "t.txt"
     path.write_text(tracker_text(truth))
-    assert read_tracker_table(path, names=NAMES, fps=500.0).fps == 500.0
+    with pytest.warns(PipelineWarning, match="t column runs at 1000 fps, but --fps says 500"):
+        assert read_tracker_table(path, names=NAMES, fps=500.0).fps == 500.0
     with pytest.raises(TrackingError, match=r"t.txt: no point called 'knee'.*mass A"):
         read_tracker_table(path, names={**NAMES, "A": "knee"})
     with pytest.raises(TrackingError, match="no point called 'B'"):
@@ -208,7 +211,7 @@ def test_real_tracker_projects_are_read():
     its tape measures and axes passed over; the clip timing 99 ms per frame."""
     import xml.etree.ElementTree as ET
 
-    from pipeline.importers import read_trk, trk_point_masses
+    from pipeline.importers import read_trk, trk_clock, trk_point_masses
 
     cups = trk_point_masses(ET.parse(REAL_TRACKER / "CupsClips_CupsClips.trk").getroot())
     assert set(cups) == {"cup 3", "cup 7"}
@@ -221,14 +224,13 @@ def test_real_tracker_projects_are_read():
     assert {"mass A", "mass B"} <= set(protractor)
     with pytest.raises(TrackingError, match=r"no point called 'B'.*cup 3, cup 7"):
         read_trk(REAL_TRACKER / "CupsClips_CupsClips.trk")
-    # the two cups as B, A, D, F (B the higher one): read on Tracker's clock
-    names = {"B": "cup 7", "A": "cup 3", "D": "cup 3", "F": "cup 3"}
-    first = min(set(cups["cup 3"]) & set(cups["cup 7"]))
-    if cups["cup 7"][first][1] > cups["cup 3"][first][1]:
-        names = {"B": "cup 3", "A": "cup 7", "D": "cup 7", "F": "cup 7"}
-    tracks = read_trk(REAL_TRACKER / "CupsClips_CupsClips.trk", names=names)
-    assert tracks.fps == pytest.approx(1000.0 / 99.0)
-    assert tuple(tracks.positions()[0, 0]) == cups[names["B"]][first]
+    # two cups cannot stand for four joints
+    with pytest.raises(TrackingError, match="'cup 3' is given for both A and D and F"):
+        read_trk(REAL_TRACKER / "CupsClips_CupsClips.trk",
+                 names={"B": "cup 7", "A": "cup 3", "D": "cup 3", "F": "cup 3"})
+    root = ET.parse(REAL_TRACKER / "CupsClips_CupsClips.trk").getroot()
+    start, step, delta_ms = trk_clock(root)
+    assert (start, step) == (0, 1) and delta_ms == pytest.approx(99.0)
 
 
 @pytest.fixture(scope="module")
@@ -342,3 +344,60 @@ def test_a_manifest_of_digitised_trials(analysed_video, tmp_path, capsys):
     (tmp_path / "bad.toml").write_text('[[trial]]\ntracks = "long.csv"\n')
     assert main(["--manifest", str(tmp_path / "bad.toml"), "--out", str(out)]) == 1
     assert "'tracks' needs 'format', one of tracker, trk" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_tracks_in_any_length_unit_measure_the_same(analysed_video, tmp_path, capsys):
+    """The video's tracks as Tracker tables in pixels, mm, cm and m (y up): the unit is
+    found from the link length (or given), and every take-off value and sd is the same
+    (values within 1 % of their sd, sds within 1 %: the files round each unit its own way)."""
+    import json
+
+    from pipeline.cli import main
+
+    _, tracks = analysed_video
+    wide = tracks.pivot(index="frame", columns="marker", values=["x_px", "y_px"])
+    metres_per_px = 0.15 / 67.5                       # the sample: 450 px/m
+    results = {}
+    for unit, per_px in (("px", 1.0), ("mm", 1e3 * metres_per_px),
+                         ("cm", 1e2 * metres_per_px), ("m", metres_per_px)):
+        lines = ["\t" + "\t".join(f"{n}\t" for n in NAMES.values()).rstrip("\t"),
+                 "t\t" + "\t".join(["x", "y"] * 4)]
+        for f in wide.index:
+            cells = [f"{f / 1000:.4f}"]
+            for j in "BADF":
+                x, y = wide.loc[f, ("x_px", j)], wide.loc[f, ("y_px", j)]
+                cells += ["", ""] if np.isnan(x) else [f"{x * per_px:.9g}", f"{-y * per_px:.9g}"]
+            lines.append("\t".join(cells))
+        path = tmp_path / f"in_{unit}.txt"
+        path.write_text("\n".join(lines) + "\n")
+        out = tmp_path / "out"
+        given = ["--units", "mm"] if unit == "mm" else []    # mm cannot be told from pixels
+        names = ",".join(f"{j}={n}" for j, n in NAMES.items())
+        assert main(["--tracks", str(path), "--format", "tracker", "--names", names, "--out",
+                     str(out), *given]) == 0, capsys.readouterr().err
+        results[unit] = json.loads((out / path.stem / "summary.json").read_text())
+        header = (out / path.stem / "tracks.csv").read_text().splitlines()[0]
+        assert f"x_{unit}" in header
+    ref = results["px"]
+    pairs = [("takeoff", "time_s", "time_sd_s"), ("takeoff", "knee_angle_deg", "knee_angle_sd_deg"),
+             ("takeoff", "com_vertical_velocity_mps", "com_vertical_velocity_sd_mps"),
+             ("", "efficiency", "efficiency_sd"), ("", "release_time_s", "release_sd_s")]
+    for unit, s in results.items():
+        assert s["tracking"]["units"] == unit
+        for block, key, sd in pairs:
+            got, want = (s[block], ref[block]) if block else (s, ref)
+            assert abs(got[key] - want[key]) <= 0.01 * want[sd], (unit, key)
+            assert got[sd] == pytest.approx(want[sd], rel=0.01), (unit, sd)
+
+
+def test_a_unit_no_link_length_fits_is_refused(tmp_path, truth):
+    """Links of 0.05 units for a 0.15 m link: too short for pixels, no length in mm, cm or m."""
+    from pipeline.importers import read_tracks
+
+    path = tmp_path / "t.txt"
+    path.write_text(tracker_text(truth, scale=0.05 / 67.5))
+    with pytest.raises(TrackingError, match=r"t.txt: the links measure 0.05.*--units"):
+        read_tracks(path, fmt="tracker", names=NAMES, link_length_m=0.15)
+    assert read_tracks(path, fmt="tracker", names=NAMES, link_length_m=0.15,
+                       units="m").units == "m"

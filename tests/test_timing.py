@@ -2,7 +2,6 @@
 repeated, a frame dropped) found from the motion and mended, or refused naming the frame."""
 
 import json
-import math
 import warnings
 
 import numpy as np

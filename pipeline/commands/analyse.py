@@ -52,6 +52,9 @@ def parser() -> argparse.ArgumentParser:
                    help="the file's names of the joints (default: B, A, D, F)")
     g.add_argument("--height", type=number(1, 1e6, integer=True), default=None, metavar="PX",
                    help="dltdv7: the image height the lower-left origin counts from")
+    g.add_argument("--units", choices=("px", "mm", "cm", "m"), default=None,
+                   help="the file's length unit (default: found from the robot's link "
+                        "length; m and cm are told from pixels, mm read as pixels)")
     add_tracking_options(p)
     return p
 
@@ -114,8 +117,8 @@ def run(argv: Sequence[str]) -> int:
     args = p.parse_args(argv)
     if args.tracks is not None:
         return analyse_imported(args, p)
-    if args.tracks_format or args.names or args.height:
-        p.error("--format, --names and --height describe --tracks FILE")
+    if args.tracks_format or args.names or args.height or args.units:
+        p.error("--format, --names, --height and --units describe --tracks FILE")
     if args.manifest is not None and args.videos:
         p.error("give either videos or --manifest, not both")
     if args.manifest is None and not args.videos:
@@ -164,7 +167,7 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
                                                                args.camera])
         result = analyse_tracks(args.tracks, spec=spec, fmt=args.tracks_format,
                                 names=parse_names(args.names), camera=camera, fps=args.fps,
-                                height_px=args.height,
+                                height_px=args.height, units=args.units,
                                 exposure_s=None if args.exposure_ms is None
                                 else args.exposure_ms * 1e-3)
         folder = write_trial(result, args.out, images=trial_images(result, offset=0))

@@ -32,6 +32,15 @@ FIGURES = ("kinematics", "energy", "budget", "frames")
 MODEL_COLOURS = {"fit": "#1f77b4", "nominal": "#ff7f0e"}
 
 
+def _in_units(tracks):
+    """The tracks table with its position columns named for their unit (imported tracks in
+    mm, cm or m: ``x_m``, ``y_m``, ...)."""
+    if tracks.units == "px":
+        return tracks.table
+    return tracks.table.rename(columns={col.X_PX: f"x_{tracks.units}",
+                                        col.Y_PX: f"y_{tracks.units}"})
+
+
 def _events(ax, result: TrialResult, t0_ms: float) -> None:
     kin = result.kinematics
     for t, label in ((kin.release_time_s, "release"), (kin.takeoff_time_s, "take-off")):
@@ -326,7 +335,7 @@ def write_trial(result: TrialResult, out_dir: Path, *,
         offset, fps = first_frame(result), result.kinematics.fps
         col.on_video_clock(result.kinematics.timeseries, offset, fps).to_csv(
             tmp / "timeseries.csv", index=False)
-        col.on_video_clock(result.tracks.table, offset, fps).to_csv(tmp / "tracks.csv",
+        col.on_video_clock(_in_units(result.tracks), offset, fps).to_csv(tmp / "tracks.csv",
                                                                  index=False)
         if images is None:
             images = trial_images(result, frames)
@@ -388,6 +397,14 @@ def _headline(s: TrialSummary, shown: dict[str, str]) -> list[Row]:
             for q, e in summary_rows(s) if q.key in shown and e is not None]
 
 
+def _warnings(s: TrialSummary) -> list[dict]:
+    """The section of what the analysis warned of (none without warnings)."""
+    if not s.warnings:
+        return []
+    return [{"title": "Warnings", "rows": [Row(f"{k}", w) for k, w in
+                                           enumerate(s.warnings, start=1)]}]
+
+
 def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
     """The report of a trial in which the robot never leaves the ground."""
     s = result.summary
@@ -408,7 +425,8 @@ def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
     return TEMPLATES.get_template("trial.html.j2").render(
         title=f"{s.trial}: no take-off", heading=f"{s.trial}: no take-off",
         note=f"{result.spec.name}, analysed by analyse {s.program_version}. Values are ± one "
-             "standard deviation.", headline=facts, before=[], figs=figs, after=[])
+             "standard deviation.", headline=facts, before=[], figs=figs,
+        after=_warnings(s))
 
 
 def _comparison(s: TrialSummary) -> list[Row]:
@@ -550,4 +568,4 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
                  "rows": _budget(s)},
                 {"title": "Model fit to the measured knee angle", "rows": fit_rows}],
         figs=_figures(images, CAPTIONS),
-        after=[{"title": "Measurement quality", "rows": _quality(s)}])
+        after=[{"title": "Measurement quality", "rows": _quality(s)}, *_warnings(s)])
