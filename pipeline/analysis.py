@@ -574,7 +574,64 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
                       "PHOTO_OF_THE_BOARD_IN_THE_ROBOTS_PLANE", PipelineWarning, stacklevel=2)
     for message in cross_checks(video, spec, plane, kin, m.centre_floor_m):
         warnings.warn(message, PipelineWarning, stacklevel=2)
+    misfit = spec_verdict(summary, spec)
+    summary = replace(summary, quality={
+        **summary.quality, "spec": "fits" if not misfit else
+        f"spec does not fit: {'; '.join(misfit)}"})
+    if misfit:
+        warnings.warn(f"{video}: the robot spec {spec.source} does not fit this robot: "
+                      f"{'; '.join(misfit)}", PipelineWarning, stacklevel=2)
     return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, crops)
+
+
+SPEC_FIT_SD = 3.0
+"""A fitted spring parameter is off its spec when it is this many of its sds away, and ..."""
+SPEC_ANGLE_DEG = 10.0
+"""... (natural angle, measured charge against the spec's nominal charge) this many degrees,
+or ..."""
+SPEC_STIFFNESS_FACTOR = 1.5
+"""... (stiffness) more than this factor either way: a real spring a little off its spec is
+what the loss budget's spring part measures; this far off, the spec is not this robot's."""
+UNPINNED_ANGLE_SD_DEG = 45.0
+"""The fit leaves the spring unpinned when the natural angle's sd exceeds this ..."""
+UNPINNED_STIFFNESS_SD = 0.5
+"""... or the stiffness's relative sd this: the spec's masses cannot move as the knees did."""
+
+
+def spec_verdict(s: TrialSummary, spec: RobotSpec) -> list[str]:
+    """Why the spec does not describe the robot of this trial (empty: it fits), each with
+    the numbers: an efficiency above 1, a fitted natural angle outside (0°, 180°], a fit that
+    cannot pin the spring, a fitted spring or a measured charge far off the spec's."""
+    out = []
+    if s.efficiency is not None and s.efficiency.value > 1.0:
+        out.append(f"the efficiency {s.efficiency.value:.3f} ± {s.efficiency.sd:.3f} is above 1 "
+                   "(more kinetic energy than the spec's springs store)")
+    p = s.fit.parameters
+    theta, theta_sd = p.natural_angle.value, p.natural_angle.sd
+    k, k_sd = p.stiffness_per_knee.value, p.stiffness_per_knee.sd
+    if not -1.0 < theta <= 181.0:                      # a degree's slack for the fit's error
+        out.append(f"the fitted natural angle {theta:.1f} ± {theta_sd:.1f}° lies outside "
+                   "(0°, 180°]")
+    if theta_sd > UNPINNED_ANGLE_SD_DEG or not k > 0 or k_sd > UNPINNED_STIFFNESS_SD * k:
+        out.append(f"the fit cannot pin the spring (stiffness {k:.3g} ± {k_sd:.2g} N m/rad, "
+                   f"natural angle {theta:.1f} ± {theta_sd:.1f}°): the spec's masses do not "
+                   "move as the robot did")
+    elif abs(theta - spec.natural_angle_deg) > max(SPEC_ANGLE_DEG, SPEC_FIT_SD * theta_sd):
+        out.append(f"the fitted natural angle {theta:.1f} ± {theta_sd:.1f}° is far off the "
+                   f"spec's {spec.natural_angle_deg:g}°")
+    spec_k = spec.stiffness_per_knee_Nm_per_rad
+    if k > 0 and k_sd <= UNPINNED_STIFFNESS_SD * k and \
+            abs(math.log(k / spec_k)) > math.log(SPEC_STIFFNESS_FACTOR) and \
+            abs(k - spec_k) > SPEC_FIT_SD * k_sd:
+        out.append(f"the fitted stiffness {k:.3g} ± {k_sd:.2g} N m/rad is far off the spec's "
+                   f"{spec_k:g}")
+    if spec.charged_angle_rad is not None:
+        charged, charged_sd = s.charged_knee_angle.value, s.charged_knee_angle.sd
+        nominal = math.degrees(spec.charged_angle_rad)
+        if abs(charged - nominal) > max(SPEC_ANGLE_DEG, SPEC_FIT_SD * charged_sd):
+            out.append(f"the measured charged angle {charged:.1f} ± {charged_sd:.1f}° is far "
+                       f"off the spec's nominal charge {nominal:g}°")
+    return out
 
 
 def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kinematics,

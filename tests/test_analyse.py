@@ -228,11 +228,30 @@ def test_bad_spec_and_camera_files(samples, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_a_spec_that_does_not_fit_the_robot_draws_a_warning(samples, tmp_path, capsys):
-    # the payload clip analysed with the plain demonstrator's spec: the robot is 200 g heavier
-    assert main([str(samples / "payload.mp4"), "--fps", "1000", "--out", str(tmp_path)]) == 0
-    err = capsys.readouterr().err
-    assert "warning:" in err and "below the robot spec's model" in err and "payload.mp4" in err
+def test_a_spec_that_does_not_fit_the_robot_is_said_so(samples, results, tmp_path, capsys):
+    """The payload clip with the plain demonstrator's spec (the robot is 200 g heavier), and
+    the demonstrator clip with the payload's spec: the result's quality says "spec does not
+    fit" with the numbers, in the terminal table, summary.json and the report; the samples
+    with their own specs fit."""
+    for clip, spec, says in (
+            ("payload", [], r"the fitted natural angle [0-9.]+ ± [0-9.]+° lies outside "
+                            r"\(0°, 180°\]"),
+            ("demonstrator", ["--robot", str(samples / "payload.robot.toml")],
+             r"the efficiency 1\.0[0-9]+ ± 0\.0[0-9]+ is above 1")):
+        out = tmp_path / clip
+        assert main([str(samples / f"{clip}.mp4"), "--fps", "1000", "--out", str(out),
+                     *spec]) == 0
+        captured = capsys.readouterr()
+        assert "below the robot spec's model" in captured.err or \
+            "above the robot spec's model" in captured.err
+        line = next(ln for ln in captured.out.splitlines() if ln.strip().startswith("quality"))
+        assert "spec does not fit" in line and re.search(says, line), line
+        summary = json.loads((out / clip / "summary.json").read_text())
+        assert summary["quality"]["spec"].startswith("spec does not fit")
+        assert re.search(says, summary["quality"]["spec"])
+        assert "spec does not fit" in (out / clip / "report.html").read_text()
+    for folder in results.values():
+        assert json.loads((folder / "summary.json").read_text())["quality"]["spec"] == "fits"
 
 
 @pytest.mark.slow

@@ -59,8 +59,15 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         f"damping {plus_minus(p.damping_per_knee.value, p.damping_per_knee.sd, 4)}"
         f" N m s/rad, RMS {s.fit.rms_residual_deg:.3f}°",
         *_budget_lines(s),
+        *_spec_line(s),
         f"  wrote {folder}/ {WROTE}",
     ])
+
+
+def _spec_line(s: TrialSummary) -> list[str]:
+    """The quality line of a spec that does not fit the robot (none where it fits)."""
+    verdict = s.quality.get("spec", "fits")
+    return [] if verdict == "fits" else [f"  quality         {verdict}"]
 
 
 BUDGET_COLUMNS = (("efficiency", "efficiency", 3), ("com_vertical_velocity_mps", "CoM m/s", 3),
@@ -95,6 +102,7 @@ def _format_no_takeoff(s: TrialSummary, folder: Path) -> str:
         f"  stored energy   {_pm(s.stored_energy, 'stored_energy_J')}",
         f"  spec's model    {nt.nominal_model}",
         f"  fitted model    {nt.fitted_model}",
+        *_spec_line(s),
         f"  wrote {folder}/ {WROTE}",
     ])
 
@@ -119,8 +127,10 @@ def trial_line(name: str, status: str, summary: dict | None, *, reused: bool = F
         return f"{name}: {how}  no take-off" + (f": {reason}" if reason else "")
     angle, speed, eff = (_lookup(summary, key) for key in (
         "takeoff.knee_angle_deg", "takeoff.com_vertical_velocity_mps", "efficiency"))
+    misfit = "" if (summary.get("quality") or {}).get("spec", "fits") == "fits" else \
+        "; spec does not fit"
     return (f"{name}: {how}  {angle:.1f}° {summary['classification']}, {speed:.3f} m/s, "
-            f"efficiency {eff:.3f}")
+            f"efficiency {eff:.3f}{misfit}")
 
 
 def group_line(g: pd.Series) -> str:

@@ -480,6 +480,8 @@ def _quality(s: TrialSummary) -> list[Row]:
         Row("gravity axis", f"roll {cal['roll_deg']:.2f}° from {cal['roll_source']} "
                             f"(A–D check {cal['axis_check_deg']:+.2f}°)"),
         Row("knee difference", f"{s.quality['knee_difference_deg']:.3f}° (mean |θ_A − θ_D|)"),
+        Row("robot spec", s.quality.get("spec", "fits"),
+            strong=s.quality.get("spec", "fits") != "fits"),
         Row("smoother consistency", ", ".join(f"{k} NIS {v['nis']:.2f}" for k, v in
                                               s.quality["smoothers"].items()
                                               if not k[-1].isdigit())),
