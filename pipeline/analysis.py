@@ -423,9 +423,10 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
                   check_frame_rate: bool = True, decode_threads: int = 2,
                   allow_gaps: bool = False,
                   points: dict[str, tuple[float, float]] | None = None,
-                  roi: tuple[int, int, int, int] | None = None) -> TrialResult:
+                  roi: tuple[int, int, int, int] | None = None,
+                  name: str | None = None) -> TrialResult:
     """Analyse one video of a trial: track it (:func:`track_video`), then measure, fit and
-    summarise.
+    summarise. ``name`` is the trial's (its results folder; default: the video's stem).
 
     ``decode_threads=1`` keeps the analysis on one core (for batches of trials run side by
     side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
@@ -450,7 +451,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
         m = measure_tracks(clip.tracks, video, spec, camera=camera,
                            exposure_s=clip.exposure_s)
         result = _result(video, spec, clip.tracks, m, frames[0], clip.exposure_source,
-                         crops=clip.crops)
+                         crops=clip.crops, name=name)
     return kept.into(result)
 
 
@@ -458,7 +459,7 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
                    names: dict[str, str] | None = None,
                    camera: CameraCalibration | None = None, fps: float | None = None,
                    height_px: int | None = None, exposure_s: float | None = None,
-                   units: str | None = None) -> TrialResult:
+                   units: str | None = None, name: str | None = None) -> TrialResult:
     """Analyse a trial from tracks another tool digitised (:func:`pipeline.importers.
     read_tracks`, in ``units``: px, mm, cm or m, ``None``: found from the links): the same
     calibration, kinematics, events and fit as from a video, on the file's clock mended for
@@ -484,7 +485,7 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
         tracks = _retimed(tracks, path)
         m = measure_tracks(tracks, path, spec, camera=camera, exposure_s=exposure_s)
         result = _result(path, spec, tracks, m, 0,
-                         "given" if exposure_s is not None else "none")
+                         "given" if exposure_s is not None else "none", name=name)
     return kept.into(result)
 
 
@@ -528,11 +529,13 @@ def _retimed(tracks: Tracks, path: Path) -> Tracks:
 
 
 def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: int,
-            exposure_source: str, crops: FrameCrops | None = None) -> TrialResult:
-    """The summary of what was measured, and the warnings it calls for."""
+            exposure_source: str, crops: FrameCrops | None = None,
+            name: str | None = None) -> TrialResult:
+    """The summary of what was measured (the trial called ``name``, default the video's
+    stem), and the warnings it calls for."""
     plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
     summary = trial_summary(video, spec, tracks, m, frame_offset=start,
-                            exposure_source=exposure_source)
+                            exposure_source=exposure_source, name=name)
     off = summary.measured_vs_model_percent
     off = None if off is None else off.com_vertical_velocity
     if off is not None and abs(off) > SPEC_MISMATCH_PERCENT:
@@ -701,7 +704,8 @@ def _pct(measured: float, model: float) -> float:
 
 
 def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
-                  frame_offset: int = 0, exposure_source: str = "blur") -> TrialSummary:
+                  frame_offset: int = 0, exposure_source: str = "blur",
+                  name: str | None = None) -> TrialSummary:
     """What was measured, as written to ``summary.json`` (times in s from the first frame
     of the video)."""
     plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
@@ -716,7 +720,7 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
     fit_model = fitted.model.takeoff
     p = fitted.parameters()
     common = dict(
-        trial=video.stem, program_version=__version__,
+        trial=name or video.stem, program_version=__version__,
         video=VideoInfo(path=str(video), fps=kin.fps, frames=md.get("frames"),
                         width=tracks.width, height=tracks.height,
                         container_fps=md.get("container_fps"), reader=md.get("backend"),

@@ -309,6 +309,54 @@ def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Tri
     return trials
 
 
+FINGERPRINT_BYTES = 1 << 20
+"""A clip's quick fingerprint: its size and this many bytes from each end."""
+
+
+def _fingerprint(path: Path) -> tuple:
+    """Size and both ends of a clip's files (names and sizes for a folder of images)."""
+    from .cameras import clip_files
+
+    if path.is_dir():
+        return tuple(sorted((p.name, p.stat().st_size) for p in path.iterdir() if p.is_file()))
+    out = []
+    for f in clip_files(path):
+        size = f.stat().st_size
+        with open(f, "rb") as fh:
+            head = fh.read(FINGERPRINT_BYTES)
+            fh.seek(max(size - FINGERPRINT_BYTES, 0))
+            tail = fh.read(FINGERPRINT_BYTES)
+        out.append((size, hashlib.sha256(head + tail).hexdigest()))
+    return tuple(out)
+
+
+def check_trials(trials: Sequence[Trial]) -> None:
+    """Before any work: every trial's input is a file or a folder (never a FIFO or a
+    device), and no two trials are the same clip analysed the same way (a trial counted
+    twice makes a group's sd shrink and its joint fit narrower than it is), which is an
+    error naming both."""
+    from .cameras import clip_files
+    from .errors import PipelineError
+    from .video import check_regular
+
+    seen: dict[tuple, Trial] = {}
+    for t in trials:
+        for f in ([t.video] if t.video.is_dir() else clip_files(t.video)):
+            check_regular(f, "tracks" if t.tracks_format else "video")
+        try:
+            quick = _fingerprint(t.video)
+        except (OSError, PipelineError):
+            continue                   # unreadable: the trial fails with its own error
+        how = (_spec_key(t.robot), t.camera and _spec_key(t.camera), t.fps, t.tracks_format,
+               t.names, t.units)
+        earlier = seen.get((quick, how))
+        if earlier is not None and _video_hash(earlier.video) == _video_hash(t.video):
+            raise ManifestError(f"trials {earlier.name} ({earlier.video}) and {t.name} "
+                                f"({t.video}) are the same clip analysed the same way: counted "
+                                "twice, a group's sd would shrink; leave one of them out")
+        seen[(quick, how)] = t
+
+
 # ------------------------------------------------------------------------------------------
 # one trial
 # ------------------------------------------------------------------------------------------
@@ -408,16 +456,16 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 result = analyse_tracks(trial.video, spec=spec, fmt=trial.tracks_format,
                                         names=parse_names(trial.names), camera=camera,
                                         fps=trial.fps, exposure_s=exposure_s,
-                                        units=trial.units)
+                                        units=trial.units, name=trial.name)
             else:
                 result = analyse_video(
                     trial.video, spec=spec, camera=camera, fps=trial.fps,
                     backend=options.backend, polarity=options.markers,
                     marker_diameter_px=options.marker_diameter_px, frames=options.frames,
                     decode_threads=1, allow_gaps=options.allow_gaps,
-                    roi=options.roi, exposure_s=exposure_s)
+                    roi=options.roi, exposure_s=exposure_s, name=trial.name)
             images = trial_images(result, backend=options.backend, offset=options.frames[0])
-            write_trial(result, out_dir, images=images, name=trial.name,
+            write_trial(result, out_dir, images=images,
                         extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
         caught = [str(w.message) for w in seen if issubclass(w.category, PipelineWarning)]
         return Outcome(trial, "ok", summary=result.summary.to_dict(), warnings=caught,
@@ -564,20 +612,26 @@ def _run_dask(trials, options, out_dir, scheduler, force, report):
 def run_batch(trials: Sequence[Trial], out_dir: str | Path, *,
               options: TrialOptions = TrialOptions(), jobs: int | None = None,
               scheduler: str | None = None, force: bool = False,
-              report: Callable[[Outcome], None] | None = None) -> list[Outcome]:
+              report: Callable[[Outcome], None] | None = None,
+              started: Callable[[], None] | None = None) -> list[Outcome]:
     """Run every trial (in parallel processes, or on a Dask cluster) and return their
-    outcomes in the trials' order. ``report`` is called as each trial finishes.
+    outcomes in the trials' order, after checking them (:func:`check_trials`, and that no
+    output is an input); ``started`` is called once they pass, ``report`` as each trial
+    finishes.
 
     ``jobs`` defaults to one per core; ``force`` redoes trials that are already complete.
     """
     from .output import check_paths
 
     out_dir = Path(out_dir).absolute()
+    check_trials(trials)
     inputs = [p for t in trials for p in (t.video, t.robot, t.camera)]
     check_paths([out_dir / name for name in BATCH_FILES], inputs)
     for t in trials:
         check_paths([out_dir / t.name], inputs)
     out_dir.mkdir(parents=True, exist_ok=True)
+    if started is not None:
+        started()
     tell = report or (lambda outcome: None)
 
     def report(outcome: Outcome) -> None:
@@ -613,19 +667,32 @@ def _write_search_picture(outcome: Outcome, out_dir: Path) -> None:
 # ------------------------------------------------------------------------------------------
 # tables
 # ------------------------------------------------------------------------------------------
+def _spec_key(robot: Path | None) -> str:
+    """A spec file's content (its hash; the path where it cannot be read)."""
+    try:
+        return _file_hash(robot or default_robot_path())
+    except OSError:
+        return str(robot)
+
+
 def _group_names(outcomes: Sequence[Outcome]) -> list[str]:
     """The group of each trial: trials with the same labels and the same robot spec (by
-    content) form a group, named by the labels and the spec file."""
-    names, keys = [], []
-    for o in outcomes:
-        t = o.trial
-        spec = t.robot.stem if t.robot else "demonstrator"
-        names.append(f"{t.label_text} · {spec}" if t.labels else spec)
-        keys.append((t.labels, o.inputs.get("robot_sha256") or str(t.robot)))
-    by_name: dict[str, set] = {}
-    for n, k in zip(names, keys):
-        by_name.setdefault(n, set()).add(k)
-    return [f"{n} [{k[1][:8]}]" if len(by_name[n]) > 1 else n for n, k in zip(names, keys)]
+    content) form a group, named by its labels ("unlabelled" without), and, where specs
+    differ under one name, by its spec file (its path, where two files share a name)."""
+    keys = [(o.trial.labels, o.inputs.get("robot_sha256") or _spec_key(o.trial.robot))
+            for o in outcomes]
+    base = [o.trial.label_text or "unlabelled" for o in outcomes]
+    specs = [o.trial.robot or default_robot_path() for o in outcomes]
+    names = base
+    for spec_name in (lambda p: p.name, str):
+        by_name: dict[str, set] = {}
+        for n, k in zip(names, keys):
+            by_name.setdefault(n, set()).add(k)
+        if all(len(v) == 1 for v in by_name.values()):
+            break
+        names = [f"{b} · {spec_name(p)}" if len(by_name[n]) > 1 else n
+                 for n, b, p in zip(names, base, specs)]
+    return names
 
 
 def batch_table(outcomes: Sequence[Outcome]) -> pd.DataFrame:
@@ -634,16 +701,17 @@ def batch_table(outcomes: Sequence[Outcome]) -> pd.DataFrame:
     rows = []
     for o, group in zip(outcomes, _group_names(outcomes)):
         t = o.trial
-        row = {"trial": t.name, "video": str(t.video), "group": group,
+        own = {"trial": t.name, "video": str(t.video), "group": group,
                "status": o.status, "reused": o.reused, "error": o.error,
                "warnings": " | ".join(o.warnings), "robot": str(t.robot or ""),
                "camera": str(t.camera or ""), "seconds": round(o.seconds, 3)}
-        row.update({f"label.{k}": v for k, v in t.labels})
-        if o.summary:
+        own.update({f"label.{k}": v for k, v in t.labels})
+        row = {}
+        if o.summary:                     # the trial's own columns are its identity
             flat = pd.json_normalize(o.summary, sep=".").iloc[0].to_dict()
             row.update({k: json.dumps(v) if isinstance(v, (list, dict)) else v
-                        for k, v in flat.items()})
-        rows.append(row)
+                        for k, v in flat.items() if k not in own})
+        rows.append({**own, **row})
     return pd.DataFrame(rows)
 
 

@@ -546,7 +546,13 @@ def read_tracks(path: str | Path, *, fmt: str, names: Mapping[str, str] | None =
                 units: str | None = None, link_length_m: float | None = None) -> Tracks:
     """Read imported tracks in one of :data:`FORMATS`, in ``units`` (one of :data:`UNITS`;
     ``None``: found from the links against ``link_length_m``, the robot's)."""
+    from .video import check_regular
+
     path = Path(path)
+    try:
+        check_regular(path, "tracks")
+    except VideoError as exc:
+        raise TrackingError(str(exc)) from None
     if not path.is_file():
         raise TrackingError(f"tracks {path}: file not found")
     return _with_units(_read(path, fmt, names, fps, height), units, link_length_m, path)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import re
+import stat
 from pathlib import Path
 from typing import Iterator
 
@@ -397,6 +398,19 @@ def significant_bits(frame: np.ndarray, declared: int | None = None) -> int:
     return next(b for b in (10, 12, 14, 16) if b >= need)
 
 
+def check_regular(path: Path, what: str = "video") -> None:
+    """Refuse (:class:`~pipeline.errors.VideoError`, naming it) a FIFO, device or socket
+    where a file is read: reading one would wait for ever, or never end."""
+    try:
+        mode = Path(path).stat().st_mode
+    except OSError:
+        return                         # a missing file is the reader's to name
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else \
+            "a device"
+        raise VideoError(f"{what} {path}: is {kind}, not a file")
+
+
 def available_backends() -> list[str]:
     """Readers usable here for video files, fastest first."""
     out = []
@@ -453,6 +467,7 @@ def _reader(path: Path, fps: float | None, backend: str, threads: int, allow_gap
             ) -> VideoSource:
     if path.is_dir():
         return ImageFolder(path, fps, allow_gaps=allow_gaps)
+    check_regular(path)
     if path.stat().st_size == 0:
         raise VideoError(f"video {path}: the file is empty")
     if path.suffix.lower() in CAMERA_SUFFIXES:

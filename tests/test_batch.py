@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -403,4 +404,94 @@ def test_bad_manifests_name_the_file_and_the_problem(tmp_path, capsys, name, tex
     assert main(["--manifest", str(manifest), "--out", str(tmp_path / "out")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_a_trials_name_is_its_identity_everywhere(clips, tmp_path, demonstrator):
+    """Three days' ``t01.mp4``, two named in the manifest: each trial's name is its folder,
+    its summary's ``trial``, its row of batch_summary.csv and its link in the report, and
+    the joint fit reads each trial's own folder (never one by the video's stem)."""
+    from pipeline.groupfit import joint_fit, knee_data_from
+
+    for day, source in (("day1", "t1"), ("day2", "t2"), ("day3", "t3")):
+        (tmp_path / day).mkdir()
+        shutil.copy(clips / f"{source}.mp4", tmp_path / day / "t01.mp4")
+    (tmp_path / "trials.toml").write_text(
+        '[defaults]\nfps = 1000\nlabel = "baseline"\n'
+        '[[trial]]\nvideo = "day1/t01.mp4"\nname = "run1"\n'
+        '[[trial]]\nvideo = "day2/t01.mp4"\nname = "d2-t01"\n'
+        '[[trial]]\nvideo = "day3/t01.mp4"\n')
+    out = tmp_path / "out"
+    assert main(["--manifest", str(tmp_path / "trials.toml"), "--out", str(out),
+                 "--jobs", "1"]) == 0
+    names = ["run1", "d2-t01", "t01"]
+    table = pd.read_csv(out / "batch_summary.csv")
+    assert list(table["trial"]) == names and set(table["group"]) == {"baseline"}
+    html = (out / "batch_report.html").read_text()
+    for name, day in zip(names, ("day1", "day2", "day3")):
+        s = json.loads((out / name / "summary.json").read_text())
+        assert s["trial"] == name and s["video"]["path"].endswith(f"{day}/t01.mp4")
+        assert f"href='{name}/report.html'" in html
+    groups = pd.read_csv(out / "batch_groups.csv")
+    direct = joint_fit([knee_data_from(out / n, demonstrator)[0] for n in names],
+                       demonstrator)
+    assert groups.loc[0, "joint.trials"] == 3
+    assert groups.loc[0, "joint.stiffness_per_knee_Nm_per_rad"] == pytest.approx(
+        direct.stiffness_per_knee_Nm_per_rad, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_the_same_clip_twice_in_a_batch_is_refused(clips, tmp_path, capsys):
+    """A clip listed twice (or a copy of it), analysed the same way, would count as two
+    trials: refused before any work, naming both."""
+    shutil.copy(clips / "t1.mp4", tmp_path / "copy.mp4")
+    for videos in ([clips / "t1.mp4", clips / "t2.mp4", tmp_path / "copy.mp4"],):
+        assert main([*map(str, videos), "--out", str(tmp_path / "out"), "--fps", "1000"]) == 1
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("analyse: error: trials t1 (") and "copy (" in err
+        assert "the same clip" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+    (tmp_path / "twice.toml").write_text(
+        f'[[trial]]\nvideo = "{clips / "t1.mp4"}"\nname = "a"\n'
+        f'[[trial]]\nvideo = "{clips / "t1.mp4"}"\nname = "b"\n')
+    assert main(["--manifest", str(tmp_path / "twice.toml"), "--out", str(tmp_path / "out"),
+                 "--fps", "1000"]) == 1
+    assert "trials a (" in capsys.readouterr().err
+
+
+def test_groups_are_named_by_their_labels(tmp_path):
+    """Labels name a group ("unlabelled" without); specs that differ under one label add the
+    spec file's name (its path where two share a name); a trial that failed before it was
+    hashed is in its group all the same, never a hash or "None"."""
+    from pipeline.batch import Outcome, Trial, _group_names
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    heavy = tmp_path / "a" / "spec.toml"
+    heavy.write_text("x = 1\n")
+    other = tmp_path / "b" / "spec.toml"
+    other.write_text("x = 2\n")
+    trials = [Trial(tmp_path / "t1.mp4", "t1"), Trial(tmp_path / "t2.mp4", "t2"),
+              Trial(tmp_path / "t3.mp4", "t3", labels=(("label", "base"),)),
+              Trial(tmp_path / "t4.mp4", "t4", robot=heavy, labels=(("label", "base"),)),
+              Trial(tmp_path / "t5.mp4", "t5", robot=other, labels=(("label", "base"),))]
+    outcomes = [Outcome(t, "failed", error="never hashed") for t in trials]
+    names = _group_names(outcomes)
+    assert names[:2] == ["unlabelled", "unlabelled"]
+    assert names[2] == "base · demonstrator.toml"
+    assert names[3] == f"base · {heavy}" and names[4] == f"base · {other}"
+    assert not any("None" in n or "[" in n for n in names)
+
+
+@pytest.mark.parametrize("single", [True, False])
+def test_a_fifo_or_a_device_is_refused_before_it_is_read(tmp_path, samples, capsys, single):
+    """Reading a FIFO waits for ever and /dev/zero never ends: refused at once, one line."""
+    fifo = tmp_path / "pipe.mp4"
+    os.mkfifo(fifo)
+    for bad, kind in ((fifo, "a FIFO"), (Path("/dev/zero"), "a device")):
+        videos = [bad] if single else [samples / "demonstrator.mp4", bad]
+        assert main([*map(str, videos), "--out", str(tmp_path / "out")]) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"analyse: error: video {bad}: is {kind}, not a file"]
     assert not (tmp_path / "out").exists()

@@ -207,11 +207,14 @@ def analyse_batch(args) -> int:
 
     where = f"on {args.scheduler}" if args.scheduler else \
         f"{min(args.jobs or os.cpu_count() or 1, len(trials))} at a time"
-    with locked(args.out):
+    def started() -> None:
         print(f"analysing {len(trials)} trial{'s' if len(trials) != 1 else ''}, {where}",
               flush=True)
+
+    with locked(args.out):
         outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
-                             scheduler=args.scheduler, force=args.force, report=report)
+                             scheduler=args.scheduler, force=args.force, report=report,
+                             started=started)
         _, groups = write_batch(outcomes, args.out)
     for _, g in groups.iterrows():
         print(group_line(g))

@@ -319,14 +319,14 @@ def figure_png(fig: Figure) -> bytes:
 
 def write_trial(result: TrialResult, out_dir: Path, *,
                 frames: dict[int, np.ndarray] | None = None,
-                images: dict[str, bytes] | None = None, name: str | None = None,
+                images: dict[str, bytes] | None = None,
                 extra: dict[str, str] | None = None) -> Path:
-    """Write ``out_dir/<name>/`` (default name: the video's stem), staged: it replaces an
+    """Write ``out_dir/<trial>/`` (the trial's name: its summary's), staged: it replaces an
     earlier folder only when everything was written.
 
     ``images`` are the figures already made (else they are drawn here, with ``frames`` for
     the strip of video frames); ``extra`` maps further file names to their text."""
-    final = Path(out_dir) / (name or result.video.stem)
+    final = Path(out_dir) / result.summary.trial
     with staged_dir(final) as tmp:
         for fname, text in (extra or {}).items():
             (tmp / fname).write_text(text, encoding="utf-8")
