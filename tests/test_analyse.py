@@ -411,6 +411,7 @@ def test_a_batch_writes_the_pictures_of_failed_searches(dim_marker, tmp_path, ca
     folder, _, _ = dim_marker
     for name in ("one", "two"):
         shutil.copytree(folder, tmp_path / "in" / name)
+    max(tmp_path.glob("in/two/*.png")).unlink()       # two trials, not one clip twice
     out = tmp_path / "out"
     assert main([str(tmp_path / "in" / "one"), str(tmp_path / "in" / "two"), "--fps", "1000",
                  "--out", str(out)]) == 1
