@@ -302,17 +302,16 @@ class _held(contextlib.AbstractContextManager):
         self.caught = self._warnings.__enter__()
         warnings.simplefilter("always")
         self.records: list[logging.LogRecord] = []
-        self._handler = logging.Handler()
-        self._handler.emit = self.records.append
+        handler = logging.Handler()
+        handler.emit = self.records.append
         self._logger = logging.getLogger("pipeline")
-        self._propagate = self._logger.propagate
-        self._logger.addHandler(self._handler)
+        self._before = (self._logger.handlers[:], self._logger.propagate)
+        self._logger.handlers = [handler]
         self._logger.propagate = False
         return self
 
     def __exit__(self, *exc) -> None:
-        self._logger.removeHandler(self._handler)
-        self._logger.propagate = self._propagate
+        self._logger.handlers, self._logger.propagate = self._before
         self._warnings.__exit__(*exc)
         if exc[0] is not None:            # a failure: what was said before it is told
             self.replay()

@@ -18,6 +18,7 @@ and the per-group mean ± sd.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -33,7 +34,7 @@ import tomllib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterable, Iterator, Sequence
 
 import pandas as pd
 
@@ -47,6 +48,8 @@ __all__ = ["Trial", "TrialOptions", "Outcome", "ManifestError", "load_manifest",
            "GROUP_METRICS", "INPUTS_FILE"]
 
 INPUTS_FILE = "inputs.json"
+HEARTBEAT_FILE = ".analyse-batch"
+"""A running batch's heartbeat in its ``--out`` (:class:`Heartbeat`)."""
 TRIAL_FILES = ("summary.json", "timeseries.csv", "tracks.csv", "report.html", INPUTS_FILE)
 GROUP_METRICS = tuple(q.key for q in QUANTITIES)
 """The ``batch_summary.csv`` columns averaged per group: the headline results
@@ -96,7 +99,7 @@ class Outcome:
     """What became of one trial."""
 
     trial: Trial
-    status: str                        # "ok" or "failed"
+    status: str                        # "ok", "failed", or "not run" (the batch stopped)
     reused: bool = False               # an earlier complete result with the same inputs
     summary: dict | None = None
     error: str = ""
@@ -412,11 +415,13 @@ def _complete(folder: Path, key: str) -> dict | None:
 
 
 def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
-              force: bool = False) -> Outcome:
+              force: bool = False, heartbeat: Heartbeat | None = None) -> Outcome:
     """Analyse one trial into ``out_dir/<name>/`` unless an identical result is there.
 
     Never raises for a bad trial: the error is in the outcome. Runs on one core (no
-    overlapping worker process, single-threaded decoding), as trials run side by side.
+    overlapping worker process, single-threaded decoding), as trials run side by side. With
+    the ``heartbeat`` of the batch that asked for it, the result is written only while that
+    batch runs.
     """
     from .analysis import analyse_tracks, analyse_video
     from .calibrate import load_camera
@@ -466,6 +471,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                     roi=options.roi, exposure_s=exposure_s, name=trial.name)
             images = trial_images(result, backend=options.backend, offset=options.frames[0])
             write_trial(result, out_dir, images=images,
+                        wanted=None if heartbeat is None else heartbeat.gone,
                         extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
         caught = [str(w.message) for w in seen if issubclass(w.category, PipelineWarning)]
         return Outcome(trial, "ok", summary=result.summary.to_dict(), warnings=caught,
@@ -491,39 +497,89 @@ def _pool_context():
     return mp.get_context("fork" if fork else "spawn")
 
 
-_IN_TRIAL = False
-"""Whether this worker process is analysing a trial (see :func:`_worker_init`)."""
+HEARTBEAT_S = 1.0
+"""A running batch touches its heartbeat file this often ..."""
+HEARTBEAT_STALE_S = 30.0
+"""... and a trial whose batch's heartbeat is this old, or gone, is not written (the command
+that asked for it has exited, or was killed)."""
+WATCH_PARENT_S = 0.5
+"""A worker process checks this often that the batch that started it still runs."""
 
 
-def _terminated(signum, frame):
-    if not _IN_TRIAL:                 # idle: nothing to clean up, and nothing to say
-        os._exit(128 + signum)
-    # once told, the trial's clean-up (its staging folder) must not be cut short by a second
-    # signal (the pool terminates every worker again when one of them has exited)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    raise SystemExit(128 + signum)
+@dataclass(frozen=True)
+class Heartbeat:
+    """A running batch's heartbeat: a file in its ``--out`` holding the batch's token,
+    touched every :data:`HEARTBEAT_S` and removed when the command ends (the workers, local
+    or on a cluster, see the same folder)."""
+
+    path: Path
+    token: str
+
+    def gone(self) -> str | None:
+        """Why the batch no longer wants results (``None``: it does)."""
+        try:
+            if self.path.read_text() != self.token:
+                return "another batch took over its output folder"
+            age = time.time() - self.path.stat().st_mtime
+        except OSError:
+            return "the batch that asked for it has stopped"
+        if age > HEARTBEAT_STALE_S:
+            return f"the batch that asked for it has been silent for {age:.0f} s"
+        return None
 
 
-def _worker_init() -> None:
-    """A worker ends its trial when told to stop (SIGTERM from the batch, SIGINT from the
-    terminal) by an exception, so the trial's staging folder is removed on the way out; an
-    idle worker just exits."""
-    signal.signal(signal.SIGTERM, _terminated)
-    signal.signal(signal.SIGINT, _terminated)
+@contextlib.contextmanager
+def _beating(out_dir: Path) -> Iterator[Heartbeat]:
+    """A heartbeat for the batch writing into ``out_dir`` while the block runs."""
+    beat = Heartbeat(out_dir / HEARTBEAT_FILE, os.urandom(8).hex())
+    beat.path.write_text(beat.token)
+    stop = threading.Event()
 
+    def touch() -> None:
+        while not stop.wait(HEARTBEAT_S):
+            with contextlib.suppress(OSError):
+                os.utime(beat.path)
 
-def _worker_trial(*args, **kwargs) -> Outcome:
-    global _IN_TRIAL
-    _IN_TRIAL = True
+    thread = threading.Thread(target=touch, name="heartbeat", daemon=True)
+    thread.start()
     try:
-        return run_trial(*args, **kwargs)
-    except SystemExit as stop:
-        # told to stop (see _terminated): the trial cleaned up on the way out; the worker ends
-        # now rather than wait, deaf to signals, for the pool to send it no more work
-        os._exit(stop.code if isinstance(stop.code, int) else 1)
+        yield beat
     finally:
-        _IN_TRIAL = False
+        stop.set()
+        thread.join()
+        with contextlib.suppress(OSError):
+            beat.path.unlink()
+
+
+def _stop_worker(signum, frame) -> None:
+    """A worker told to stop: its unfinished outputs removed, it exits at once (unwinding
+    through whatever it was in would print tracebacks of the libraries it was in)."""
+    from .output import abandon
+
+    abandon()
+    os._exit(128 + signum)
+
+
+def _ignore(signum, frame) -> None:
+    """Ctrl-C and a closed terminal reach the workers too; the batch's own process answers
+    them (and stops the workers)."""
+
+
+def _worker_init(parent: int) -> None:
+    """A worker stops (:func:`_stop_worker`) when told to (SIGTERM from the batch) or when the
+    batch that started it is gone (killed: the worker is then another process's child)."""
+    from .output import deferred
+
+    signal.signal(signal.SIGTERM, deferred(_stop_worker))
+    for sig in (signal.SIGINT, signal.SIGHUP):
+        signal.signal(sig, _ignore)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(WATCH_PARENT_S)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="watch-parent", daemon=True).start()
 
 
 def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
@@ -539,21 +595,41 @@ def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
             w.kill()
 
 
-def _run_local(trials, options, out_dir, jobs, force, report):
+def _start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker (the pool's helper process) deaf to a closed
+    terminal, as it is to Ctrl-C: else SIGHUP kills it and it is started again, with
+    tracebacks (an ignored signal stays ignored in the process it starts)."""
+    from multiprocessing import resource_tracker
+
+    try:
+        previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    except ValueError:                   # not the main thread: as it is
+        resource_tracker.ensure_running()
+        return
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        signal.signal(signal.SIGHUP, previous)
+
+
+def _run_local(trials, options, out_dir, jobs, force, report, heartbeat):
     outcomes: dict[int, Outcome] = {}
     todo = list(range(len(trials)))
     if jobs == 1:
         for i in todo:
-            outcomes[i] = run_trial(trials[i], options, out_dir, force=force)
+            outcomes[i] = run_trial(trials[i], options, out_dir, force=force,
+                                    heartbeat=heartbeat)
             report(outcomes[i])
         return outcomes
+    _start_resource_tracker()
     for attempt in range(2):   # a worker killed by the system breaks the pool: retry once
         broken = []
         pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)),
-                                      mp_context=_pool_context(), initializer=_worker_init)
+                                      mp_context=_pool_context(), initializer=_worker_init,
+                                      initargs=(os.getpid(),))
         try:
-            futures = {pool.submit(_worker_trial, trials[i], options, out_dir, force=force): i
-                       for i in todo}
+            futures = {pool.submit(run_trial, trials[i], options, out_dir, force=force,
+                                   heartbeat=heartbeat): i for i in todo}
             for fut in cf.as_completed(futures):
                 i = futures[fut]
                 try:
@@ -578,20 +654,31 @@ def _run_local(trials, options, out_dir, jobs, force, report):
     return outcomes
 
 
-def _run_dask(trials, options, out_dir, scheduler, force, report):
+class BatchStopped(PipelineError):
+    """A batch that could not go on (its Dask scheduler lost): the message says why, and
+    ``outcomes`` are every trial's, those that did not finish marked ``"not run"``."""
+
+    def __init__(self, message: str, outcomes: list[Outcome]) -> None:
+        super().__init__(message)
+        self.outcomes = outcomes
+
+
+def _run_dask(trials, options, out_dir, scheduler, force, report, heartbeat):
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise PipelineError("--scheduler needs Dask's distributed scheduler: pip install "
-                            "'pipeline[cluster]'") from None
+                            "'takeoff-analysis[cluster]'") from None
     try:
         client = Client(scheduler, timeout="20s")
     except (OSError, TimeoutError, ValueError) as exc:
-        raise PipelineError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+        raise PipelineError(f"--scheduler {scheduler}: cannot reach the Dask scheduler "
+                            f"({exc})") from None
     outcomes: dict[int, Outcome] = {}
+    lost = None
     with client:
         futures = client.map(run_trial, trials, options=options, out_dir=str(out_dir),
-                             force=force, pure=False,
+                             force=force, heartbeat=heartbeat, pure=False,
                              key=[f"analyse-{t.name}-{os.urandom(4).hex()}" for t in trials])
         index = {f.key: i for i, f in enumerate(futures)}
         try:
@@ -599,13 +686,27 @@ def _run_dask(trials, options, out_dir, scheduler, force, report):
                 i = index[fut.key]
                 try:
                     outcomes[i] = fut.result()
-                except Exception as exc:  # the worker died or lost the task
+                except Exception as exc:  # the worker died or lost the task, or the cluster
+                    if client.status != "running":
+                        lost = exc
+                        break
                     outcomes[i] = Outcome(trials[i], "failed", error=f"{trials[i].video}: "
                                           f"the Dask task failed ({type(exc).__name__}: {exc})")
                 report(outcomes[i])
-        except BaseException:        # interrupted: the cluster drops what is queued
-            client.cancel(futures, force=True)
-            raise
+        except BaseException as exc:  # interrupted, or the scheduler gone under the loop
+            if not isinstance(exc, Exception) or client.status == "running":
+                with contextlib.suppress(Exception):
+                    client.cancel(futures, force=True)
+                raise
+            lost = exc
+    if lost is not None:
+        left = [i for i in range(len(trials)) if i not in outcomes]
+        for i in left:
+            outcomes[i] = Outcome(trials[i], "not run", error=f"the Dask scheduler at "
+                                  f"{scheduler} was lost before it ran")
+        raise BatchStopped(f"--scheduler {scheduler}: lost the Dask scheduler, "
+                           f"{len(left)} of {len(trials)} trials not run",
+                           [outcomes[i] for i in range(len(trials))])
     return outcomes
 
 
@@ -641,13 +742,15 @@ def run_batch(trials: Sequence[Trial], out_dir: str | Path, *,
 
     if not trials:
         return []
-    if scheduler:
-        outcomes = _run_dask(trials, options, out_dir, scheduler, force, report)
-    else:
-        jobs = jobs or os.cpu_count() or 1
-        if jobs < 1:
-            raise ValueError("jobs must be >= 1")
-        outcomes = _run_local(trials, options, out_dir, jobs, force, report)
+    with _beating(out_dir) as heartbeat:
+        if scheduler:
+            outcomes = _run_dask(trials, options, out_dir, scheduler, force, report,
+                                 heartbeat)
+        else:
+            jobs = jobs or os.cpu_count() or 1
+            if jobs < 1:
+                raise ValueError("jobs must be >= 1")
+            outcomes = _run_local(trials, options, out_dir, jobs, force, report, heartbeat)
     return [outcomes[i] for i in range(len(trials))]
 
 

@@ -21,6 +21,7 @@ from .cliargs import one_line
 from .commands import (EXIT_FAILED, EXIT_OK, EXIT_USAGE, analyse, calibrate, render, simulate,
                        sweep, track)
 from .errors import PipelineError, PipelineWarning
+from .output import deferred
 
 
 # -- dispatch ------------------------------------------------------------------------------
@@ -46,7 +47,7 @@ def _top_help() -> str:
     lines += [f"  {name:<10} {text}" for name, (_, text) in VERBS.items()]
     lines += ["", "--debug (with any verb) shows the traceback of an internal error",
               "exit codes: 0 done (a trial without take-off is a result), 1 failed, 2 usage, "
-              "130/143 interrupted"]
+              "129/130/143 hung up, interrupted, terminated"]
     return "\n".join(lines)
 
 
@@ -62,11 +63,17 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 ok, 1 failed, 2 usage)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not logging.getLogger().handlers:
+    ours = logging.getLogger("pipeline")
+    if not ours.handlers:
+        # the program's own records, one line each; a library's (Dask's, say) are about its
+        # internals, and the error they lead to is the program's to say
         handler = logging.StreamHandler()
         handler.setFormatter(_Formatter())
-        logging.getLogger().addHandler(handler)
-        logging.getLogger().setLevel(logging.WARNING)
+        ours.addHandler(handler)
+        ours.setLevel(logging.WARNING)
+        ours.propagate = False
+        if not logging.getLogger().handlers:
+            logging.getLogger().addHandler(logging.NullHandler())
     if not argv or argv[0] in ("-h", "--help"):
         print(_top_help())
         return EXIT_OK if argv else EXIT_USAGE
@@ -92,11 +99,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"analyse: error: {verb!r} is neither a verb nor an existing video\n\n"
               f"{_top_help()}", file=sys.stderr)
         return EXIT_USAGE
-    previous = signal.getsignal(signal.SIGTERM)
+    previous = {}
     try:
-        signal.signal(signal.SIGTERM, _terminated)   # like Ctrl-C: clean up, then exit 143
-    except ValueError:                               # not the main thread: leave it
-        previous = None
+        # Ctrl-C, SIGTERM and a closed terminal: clean up, then exit 130, 143, 129 (never
+        # while an output is being moved into place)
+        for sig, handler in _HANDLERS.items():
+            previous[sig] = signal.signal(sig, deferred(handler))
+    except ValueError:                               # not the main thread: leave them
+        previous = {}
     try:
         with warnings.catch_warnings():
             # the program's own warnings are shown; a library's (numpy's "All-NaN slice",
@@ -111,9 +121,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("analyse: interrupted", file=sys.stderr)
         return 130
-    except Terminated:
-        print("analyse: terminated", file=sys.stderr)
-        return 143
+    except Terminated as stop:
+        print(f"analyse: {'hung up' if stop.signum == signal.SIGHUP else 'terminated'}",
+              file=sys.stderr)
+        return 128 + stop.signum
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     except Exception as exc:   # a bug, or a failure no check foresaw: one line, not a traceback
@@ -123,17 +134,29 @@ def main(argv: Sequence[str] | None = None) -> int:
               "for the traceback)", file=sys.stderr)
         return EXIT_FAILED
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 class Terminated(BaseException):
-    """SIGTERM: raised where the program is, so that staged outputs are removed on the way
-    out (as for Ctrl-C)."""
+    """SIGTERM or SIGHUP: raised where the program is, so that staged outputs are removed on
+    the way out (as for Ctrl-C)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 def _terminated(signum, frame):
-    raise Terminated()
+    raise Terminated(signum)
+
+
+def _interrupted(signum, frame):
+    raise KeyboardInterrupt
+
+
+_HANDLERS = {signal.SIGINT: _interrupted, signal.SIGTERM: _terminated,
+             signal.SIGHUP: _terminated}
 
 
 def _describe(exc: BaseException) -> str:

@@ -18,6 +18,10 @@ lost) are removed by the next run that writes beside them: those whose writer pr
 longer exists on this host.
 A live run's staging folders are never touched. :func:`locked` holds a lock per output
 folder, so two runs writing into one folder do not interleave.
+
+Moving outputs into place is never cut in two by a signal: handlers wrapped in
+:func:`deferred` wait for the move to end. A process told to stop can remove its staging
+folders on the way out (:func:`abandon`) without unwinding through the code it was in.
 """
 
 from __future__ import annotations
@@ -26,10 +30,11 @@ import contextlib
 import json
 import os
 import shutil
+import signal
 import socket
 import tempfile
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Callable, Iterable, Iterator
 
 from filelock import FileLock, Timeout
 
@@ -38,7 +43,7 @@ from .errors import PipelineError
 
 __all__ = ["OutputError", "OWNER_FILE", "LOCK_FILE", "staged_dir", "staged_files", "owned",
            "check_paths", "check_replaceable", "check_files", "clean_stale", "discard",
-           "locked"]
+           "locked", "deferred", "abandon"]
 
 OWNER_FILE = ".analyse-output"
 LOCK_FILE = ".analyse.lock"
@@ -129,8 +134,49 @@ def clean_stale(parent: Path) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
+_LIVE: set[Path] = set()
+"""The staging folders this process is writing (what :func:`abandon` removes)."""
+_moving = 0
+_deferred: list[int] = []
+
+
+@contextlib.contextmanager
+def _into_place() -> Iterator[None]:
+    """Outputs being moved into place: a signal waits until they are (:func:`deferred`)."""
+    global _moving
+    _moving += 1
+    try:
+        yield
+    finally:
+        _moving -= 1
+        if not _moving and _deferred:
+            signum = _deferred[0]
+            _deferred.clear()
+            signal.raise_signal(signum)          # its handler runs now
+
+
+def deferred(handler: Callable) -> Callable:
+    """A signal handler that waits while outputs are being moved into place (so that a
+    result is never half replaced), then runs."""
+    def wrapped(signum, frame):
+        if _moving:
+            _deferred.append(signum)
+            return
+        handler(signum, frame)
+    return wrapped
+
+
+def abandon() -> None:
+    """Remove the staging folders this process is writing (it was told to stop and exits at
+    once): what it had not finished is not left behind."""
+    for stage in list(_LIVE):
+        shutil.rmtree(stage, ignore_errors=True)
+    _LIVE.clear()
+
+
 def _new_stage(parent: Path, prefix: str) -> Path:
     tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    _LIVE.add(tmp)
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(tmp, 0o777 & ~umask)       # as a plain mkdir would make it (mkdtemp: 0700)
@@ -225,12 +271,15 @@ def check_files(directory: Path, names: Iterable[str]) -> None:
 
 
 @contextlib.contextmanager
-def staged_dir(final: Path) -> Iterator[Path]:
+def staged_dir(final: Path, *, wanted: Callable[[], str | None] | None = None
+               ) -> Iterator[Path]:
     """Yield a staging folder that replaces ``final`` as a whole on success.
 
     ``final`` may be absent or a folder this program wrote; anything else there is an
     :class:`OutputError` before any work (and again before the move). On an exception the
-    staging folder is removed and ``final`` is left as it was.
+    staging folder is removed and ``final`` is left as it was. ``wanted``, asked just before
+    the move, says why the result is no longer wanted (the batch that asked for it has
+    stopped), or ``None``: then nothing is moved, and the :class:`OutputError` says why.
     """
     final = Path(final)
     _make_dir(final.parent)
@@ -242,17 +291,29 @@ def staged_dir(final: Path) -> Iterator[Path]:
         yield tmp
         _mark(tmp, (p.name for p in tmp.iterdir() if p.name != OWNER_FILE))
         check_replaceable(final)
+        with _into_place():
+            gone = wanted() if wanted is not None else None
+            if gone:
+                raise OutputError(f"{final}: not written: {gone}")
+            old = None
+            if final.exists():
+                old = _new_stage(final.parent, f".{final.name}.old-")
+                os.replace(final, old / final.name)
+            try:
+                os.replace(tmp, final)
+            except BaseException:
+                if old is not None:          # the earlier result back in its place
+                    os.replace(old / final.name, final)
+                raise
+            _LIVE.discard(tmp)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+                _LIVE.discard(old)
     except BaseException:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+            _LIVE.discard(tmp)
         raise
-    old = None
-    if final.exists():
-        old = _new_stage(final.parent, f".{final.name}.old-")
-        os.replace(final, old / final.name)
-    os.replace(tmp, final)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -283,18 +344,20 @@ def staged_files(directory: Path, names: Iterable[str] = ()) -> Iterator[Path]:
         check_files(directory, [p.name for p in items])
         if (directory / OWNER_FILE).exists() and _owner(directory) is None:
             raise _in_the_way(directory / OWNER_FILE, "ownership file")
-        for item in items:
-            dest = directory / item.name
-            if dest.is_dir() and not dest.is_symlink():
-                os.replace(dest, tmp / f".old-{item.name}")
-            os.replace(item, dest)
-        owner = _owner(directory) or {}
-        stamps = dict(owner.get("stamps") or {})
-        stamps.update({p.name: _stamp(directory / p.name) for p in items
-                       if not (directory / p.name).is_dir()})
-        _mark(directory, set(owner.get("files", ())) | {p.name for p in items}, stamps)
+        with _into_place():
+            for item in items:
+                dest = directory / item.name
+                if dest.is_dir() and not dest.is_symlink():
+                    os.replace(dest, tmp / f".old-{item.name}")
+                os.replace(item, dest)
+            owner = _owner(directory) or {}
+            stamps = dict(owner.get("stamps") or {})
+            stamps.update({p.name: _stamp(directory / p.name) for p in items
+                           if not (directory / p.name).is_dir()})
+            _mark(directory, set(owner.get("files", ())) | {p.name for p in items}, stamps)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+        _LIVE.discard(tmp)
 
 
 def discard(path: Path) -> None:

@@ -495,3 +495,109 @@ def test_a_fifo_or_a_device_is_refused_before_it_is_read(tmp_path, samples, caps
         err = capsys.readouterr().err.strip().splitlines()
         assert err == [f"analyse: error: video {bad}: is {kind}, not a file"]
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143),
+                                       (signal.SIGHUP, 129)])
+def test_ctrl_c_to_the_whole_batch_says_one_line(clips, tmp_path, sig, code):
+    """Ctrl-C in a terminal signals the batch's whole process group (the parent and its
+    workers), as does a closed terminal (SIGHUP): one line, no worker's traceback."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "pipeline.cli", "--manifest", str(clips / "trials.toml"),
+           "--out", str(out), "--jobs", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not list(out.glob("*/summary.json")) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.3)                          # the next trials under way
+    os.killpg(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    lines = err.strip().splitlines()
+    assert proc.returncode == code, err
+    assert lines == [{130: "analyse: interrupted", 143: "analyse: terminated",
+                      129: "analyse: hung up"}[code]], err
+    assert not [p for p in out.iterdir() if ".partial-" in p.name or ".old-" in p.name]
+
+
+def _trial_folders(out: Path) -> set[str]:
+    return {p.parent.name for p in out.glob("*/summary.json") if not p.parent.name[0] == "."}
+
+
+@pytest.mark.slow
+def test_the_workers_of_a_killed_batch_stop_and_write_nothing_more(clips, tmp_path):
+    """SIGKILL of a parallel batch's own process: its workers notice within a second, stop
+    without writing (their staging removed), and a rerun finishes the rest."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "pipeline.cli", "--manifest", str(clips / "trials.toml"),
+           "--out", str(out), "--jobs", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not _trial_folders(out) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.3)
+    proc.kill()
+    proc.wait()
+    time.sleep(3)
+    alive = subprocess.run(["pgrep", "-g", str(proc.pid), "-f", "pipeline"],
+                           capture_output=True, text=True).stdout.split()
+    assert alive == [], alive
+    written = _trial_folders(out)
+    time.sleep(5)
+    assert _trial_folders(out) == written and len(written) < 6
+    assert not [p for p in out.iterdir() if ".partial-" in p.name]
+    assert main(["--manifest", str(clips / "trials.toml"), "--out", str(out)]) == 0
+    assert len(_trial_folders(out)) == 6
+
+
+@pytest.mark.slow
+def test_a_lost_dask_scheduler_stops_the_batch_in_one_line(clips, tmp_path):
+    """The scheduler killed mid-batch: one line naming it, exit 1, the unfinished trials
+    "not run" in batch_summary.csv, and nothing written after the command exits (the worker
+    finishing its trial does not write it)."""
+    distributed = pytest.importorskip("distributed")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler",
+                                  "--host", "127.0.0.1", "--port", str(port),
+                                  "--no-dashboard"], **quiet)
+    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address,
+                               "--nthreads", "1", "--nworkers", "1", "--no-dashboard",
+                               "--host", "127.0.0.1"], **quiet)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with distributed.Client(address, timeout="5s") as client:
+                    client.wait_for_workers(1, timeout=60)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the Dask scheduler did not start"
+                time.sleep(0.5)
+        out = tmp_path / "out"
+        proc = subprocess.Popen([sys.executable, "-m", "pipeline.cli", "--manifest",
+                                 str(clips / "trials.toml"), "--out", str(out), "--scheduler",
+                                 address], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)
+        deadline = time.monotonic() + 120
+        while not _trial_folders(out) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        scheduler.kill()
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 1, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"analyse: error: --scheduler {address}: "
+                                                       "lost the Dask scheduler"), err
+        table = pd.read_csv(out / "batch_summary.csv")
+        done = set(table.loc[table["status"] == "ok", "trial"])
+        assert set(table["status"]) <= {"ok", "not run"} and (table["status"] == "not run").any()
+        assert _trial_folders(out) == done
+        time.sleep(8)                      # what the worker would have done meanwhile
+        assert _trial_folders(out) == done
+    finally:
+        for p in (worker, scheduler):
+            p.kill()
+            p.wait(timeout=30)

@@ -179,7 +179,7 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
 
 def analyse_batch(args) -> int:
     """The batch path: trials in parallel (or on Dask), batch_summary.csv and the report."""
-    from ..batch import TrialOptions, load_manifest, run_batch, trials_from_videos
+    from ..batch import BatchStopped, TrialOptions, load_manifest, run_batch, trials_from_videos
     from ..output import locked
     from ..report.batch import write_batch
     from ..report.text import group_line, trial_line
@@ -212,13 +212,17 @@ def analyse_batch(args) -> int:
               flush=True)
 
     with locked(args.out):
-        outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
-                             scheduler=args.scheduler, force=args.force, report=report,
-                             started=started)
+        try:
+            outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
+                                 scheduler=args.scheduler, force=args.force, report=report,
+                                 started=started)
+        except BatchStopped as stopped:    # what finished is kept, the rest marked not run
+            write_batch(stopped.outcomes, args.out)
+            raise
         _, groups = write_batch(outcomes, args.out)
     for _, g in groups.iterrows():
         print(group_line(g))
-    failed = sum(o.status != "ok" for o in outcomes)
+    failed = sum(o.status == "failed" for o in outcomes)
     print(f"wrote {args.out}/batch_summary.csv, batch_groups.csv, batch_report.html"
           + (f"; {failed} of {len(trials)} trials failed" if failed else ""))
     return EXIT_FAILED if failed else EXIT_OK

@@ -188,7 +188,8 @@ def batch_html(table: pd.DataFrame, groups: pd.DataFrame, images: dict[str, byte
         cells = [plus_minus(r.get(k), r.get(quantities[k].sd_key), quantities[k].digits,
                             quantities[k].unit) for k in TRIAL_COLUMNS] if ok else []
         trial_rows.append({"name": r["trial"], "group": r["group"], "link": ok,
-                           "error": None if ok else r["error"], "cells": cells,
+                           "error": None if ok else f"{r['status']}: {r['error']}",
+                           "cells": cells,
                            "classification": str(r.get("takeoff.classification", "")),
                            "how": "reused" if r["reused"] else "analysed"})
     n_ok = int((table["status"] == "ok").sum())

@@ -120,7 +120,7 @@ def trial_line(name: str, status: str, summary: dict | None, *, reused: bool = F
     """One line per trial of a batch (from its ``summary.json`` mapping, which a reused
     trial has from its folder)."""
     if status != "ok":
-        return f"{name}: failed: {error}"
+        return f"{name}: {status}: {error}"
     how = "reused" if reused else "ok"
     if summary["takeoff"] is None:
         reason = (summary.get("no_takeoff") or {}).get("reason", "")

@@ -11,6 +11,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import cv2
 import jinja2
@@ -320,14 +321,16 @@ def figure_png(fig: Figure) -> bytes:
 def write_trial(result: TrialResult, out_dir: Path, *,
                 frames: dict[int, np.ndarray] | None = None,
                 images: dict[str, bytes] | None = None,
-                extra: dict[str, str] | None = None) -> Path:
+                extra: dict[str, str] | None = None,
+                wanted: Callable[[], str | None] | None = None) -> Path:
     """Write ``out_dir/<trial>/`` (the trial's name: its summary's), staged: it replaces an
-    earlier folder only when everything was written.
+    earlier folder only when everything was written (and ``wanted``, asked just before, says
+    nothing against it: :func:`pipeline.output.staged_dir`).
 
     ``images`` are the figures already made (else they are drawn here, with ``frames`` for
     the strip of video frames); ``extra`` maps further file names to their text."""
     final = Path(out_dir) / result.summary.trial
-    with staged_dir(final) as tmp:
+    with staged_dir(final, wanted=wanted) as tmp:
         for fname, text in (extra or {}).items():
             (tmp / fname).write_text(text, encoding="utf-8")
         (tmp / "summary.json").write_text(json.dumps(result.summary.to_dict(), indent=2,
