@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 
 from . import G_MPS2, __version__
-from .errors import MeasurementError, PipelineWarning, VideoError
+from .errors import MeasurementError, PipelineWarning, VideoError, check_argument
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .fit import FitResult, fit, knee_floor_rad, nominal
@@ -342,6 +342,34 @@ class TrackedVideo:
     exposure_source: str
 
 
+def _check_video_options(func: str, *, video, fps, backend, polarity, marker_diameter_px,
+                         frames, exposure_s, overlay, progress, decode_threads, points,
+                         roi) -> None:
+    """The options of :func:`track_video` and :func:`analyse_video` checked, each a
+    ``TypeError`` or ``ValueError`` naming it."""
+    check_argument(func, "video", video, "path", optional=False)
+    check_argument(func, "fps", fps, "positive")
+    check_argument(func, "marker_diameter_px", marker_diameter_px, "positive")
+    check_argument(func, "exposure_s", exposure_s, "number")
+    check_argument(func, "overlay", overlay, "path")
+    check_argument(func, "progress", progress, "callable")
+    check_argument(func, "decode_threads", decode_threads, "count", optional=False)
+    check_argument(func, "points", points, dict)
+    if backend not in ("auto", "pyav", "opencv"):
+        raise ValueError(f"{func}: backend must be 'auto', 'pyav' or 'opencv', got "
+                         f"{backend!r}")
+    if polarity not in (None, 1, -1):
+        raise ValueError(f"{func}: polarity must be +1 (light markers), -1 (dark) or None, "
+                         f"got {polarity!r}")
+    if not (isinstance(frames, tuple) and len(frames) == 2 and isinstance(frames[0], int)
+            and (frames[1] is None or isinstance(frames[1], int))):
+        raise TypeError(f"{func}: frames must be (start, stop) whole frames (stop may be "
+                        f"None), got {frames!r}")
+    if roi is not None and not (isinstance(roi, tuple) and len(roi) == 4
+                                and all(isinstance(v, int) for v in roi)):
+        raise TypeError(f"{func}: roi must be (x0, y0, x1, y1) whole pixels, got {roi!r}")
+
+
 def track_video(video: str | Path, *, fps: float | None = None, backend: str = "auto",
                 polarity: int | None = None, marker_diameter_px: float | None = None,
                 frames: tuple[int, int | None] = (0, None), exposure_s: float | None = None,
@@ -360,6 +388,11 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
     still shows are a :class:`~pipeline.errors.VideoError` naming the frame. The options are
     :func:`analyse_video`'s.
     """
+    _check_video_options("track_video", video=video, fps=fps, backend=backend,
+                         polarity=polarity, marker_diameter_px=marker_diameter_px,
+                         frames=frames, exposure_s=exposure_s, overlay=overlay,
+                         progress=progress, decode_threads=decode_threads, points=points,
+                         roi=roi)
     video = Path(video)
     start, stop = frames
     exposure: dict[str, float | str | None] = {}
@@ -413,7 +446,7 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
     return TrackedVideo(tracks, crops.crops(), exposure["s"], str(exposure["source"]))
 
 
-def analyse_video(video: str | Path, *, spec: RobotSpec,
+def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                   camera: CameraCalibration | None = None, fps: float | None = None,
                   backend: str = "auto", polarity: int | None = None,
                   marker_diameter_px: float | None = None, frames: tuple[int, int | None] =
@@ -439,6 +472,14 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     Raises the stages' :class:`~pipeline.errors.PipelineError` subclasses on bad input or when
     the robot never takes off; nothing is written here but the overlay.
     """
+    spec = _spec_or_default("analyse_video", spec)
+    check_argument("analyse_video", "camera", camera, CameraCalibration)
+    check_argument("analyse_video", "name", name, "text")
+    _check_video_options("analyse_video", video=video, fps=fps, backend=backend,
+                         polarity=polarity, marker_diameter_px=marker_diameter_px,
+                         frames=frames, exposure_s=exposure_s, overlay=overlay,
+                         progress=progress, decode_threads=decode_threads, points=points,
+                         roi=roi)
     video = Path(video)
     with _warnings_kept() as kept:
         clip = track_video(video, fps=fps, backend=backend, polarity=polarity,
@@ -454,7 +495,15 @@ def analyse_video(video: str | Path, *, spec: RobotSpec,
     return kept.into(result)
 
 
-def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
+def _spec_or_default(func: str, spec: RobotSpec | None) -> RobotSpec:
+    """``spec``, or the shipped demonstrator's where ``None`` (as the command line)."""
+    from .robot import load_robot
+
+    check_argument(func, "spec", spec, RobotSpec)
+    return load_robot() if spec is None else spec
+
+
+def analyse_tracks(path: str | Path, *, spec: RobotSpec | None = None, fmt: str,
                    names: dict[str, str] | None = None,
                    camera: CameraCalibration | None = None, fps: float | None = None,
                    height_px: int | None = None, exposure_s: float | None = None,
@@ -465,8 +514,21 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec, fmt: str,
     the timing faults its motion shows (a frame repeated or dropped: :mod:`pipeline.timing`,
     each a warning). The exposure is the one given (a file of positions holds none; without
     it the fits take the frames as instants)."""
-    from .importers import read_tracks
+    from .importers import FORMATS, read_tracks
 
+    spec = _spec_or_default("analyse_tracks", spec)
+    func = "analyse_tracks"
+    check_argument(func, "path", path, "path", optional=False)
+    check_argument(func, "camera", camera, CameraCalibration)
+    check_argument(func, "fps", fps, "positive")
+    check_argument(func, "height_px", height_px, "count")
+    check_argument(func, "exposure_s", exposure_s, "number")
+    check_argument(func, "names", names, dict)
+    check_argument(func, "name", name, "text")
+    if fmt not in FORMATS:
+        raise ValueError(f"{func}: fmt must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if units not in (None, "px", "mm", "cm", "m"):
+        raise ValueError(f"{func}: units must be 'px', 'mm', 'cm', 'm' or None, got {units!r}")
     path = Path(path)
     if camera is not None and fmt == "tracker":
         raise MeasurementError(f"tracks {path}: a Tracker data table is in Tracker's world "

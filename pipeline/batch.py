@@ -30,7 +30,6 @@ import os
 import signal
 import threading
 import time
-import tomllib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +38,7 @@ from typing import Callable, Iterable, Iterator, Sequence
 import pandas as pd
 
 from . import __version__
-from .errors import PipelineError, PipelineWarning, read_text
+from .errors import PipelineError, PipelineWarning, parse_toml, read_text
 from .robot import default_robot_path
 from .summary import QUANTITIES
 
@@ -286,10 +285,7 @@ def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Tri
             trials.append(_trial_from({**known, "labels": labels}, base, outer,
                                       f"manifest {path}: line {i}"))
     else:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ManifestError(f"manifest {path}: not valid TOML ({exc})") from None
+        data = parse_toml(text, f"manifest {path}", ManifestError)
         unknown = set(data) - {"defaults", "trial"}
         if unknown:
             raise ManifestError(f"manifest {path}: unknown key {sorted(unknown)[0]!r} "

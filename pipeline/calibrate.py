@@ -33,10 +33,11 @@ import numpy as np
 
 from . import columns as col
 from .camera import undistort_points
-from .errors import CalibrationError, read_toml
+from .errors import CalibrationError, check_argument, read_toml
 from .kinematics import link_lengths
 from .markers import MARKER_FLOOR_PX
 from .robot import RobotSpec
+from .video import read_image
 
 __all__ = ["CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibration",
            "calibrate_plane", "static_frame_count", "BoardResult"]
@@ -153,6 +154,7 @@ def _implausible(matrix: np.ndarray, dist: np.ndarray, w: int, h: int) -> str:
 
 def load_camera(path: str | Path) -> CameraCalibration:
     """Read and check a camera TOML file."""
+    check_argument("load_camera", "path", path, "path", optional=False)
     path = Path(path)
     data = read_toml(path, "camera file", CalibrationError)
     known = {"image_width_px", "image_height_px", "camera_matrix", "distortion",
@@ -278,7 +280,7 @@ def board_points(kind: str, pattern: tuple[int, int], spacing_m: float) -> np.nd
 def find_circle_grid(path: Path, pattern: tuple[int, int], asymmetric: bool
                      ) -> tuple[BoardResult, tuple[int, int]]:
     """The centres of a circle grid's circles (dark on light, or light on dark)."""
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    img = read_image(path, cv2.IMREAD_GRAYSCALE)
     if img is None:
         raise CalibrationError(f"circle grid {path}: not a readable image")
     flags = cv2.CALIB_CB_ASYMMETRIC_GRID if asymmetric else cv2.CALIB_CB_SYMMETRIC_GRID
@@ -290,7 +292,7 @@ def find_circle_grid(path: Path, pattern: tuple[int, int], asymmetric: bool
 
 
 def find_board(path: Path, pattern: tuple[int, int]) -> tuple[BoardResult, tuple[int, int]]:
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    img = read_image(path, cv2.IMREAD_GRAYSCALE)
     if img is None:
         raise CalibrationError(f"checkerboard {path}: not a readable image")
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE

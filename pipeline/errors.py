@@ -59,9 +59,57 @@ def read_text(path: Path, what: str, error: type[PipelineError], *,
         raise error(f"{what} {path}: cannot be read ({exc})") from None
 
 
+def parse_toml(text: str, where: str, error: type[PipelineError]) -> dict:
+    """TOML text as a mapping, or ``error`` naming ``where`` (the file) and the problem."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{where}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise error(f"{where}: not valid TOML (nested too deeply)") from None
+
+
 def read_toml(path: Path, what: str, error: type[PipelineError]) -> dict:
     """An input TOML file as a mapping, or ``error`` naming the file and the problem."""
-    try:
-        return tomllib.loads(read_text(path, what, error))
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"{what} {path}: not valid TOML ({exc})") from None
+    return parse_toml(read_text(path, what, error), f"{what} {path}", error)
+
+
+def _number_like(value) -> bool:
+    import numbers
+
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def check_argument(func: str, name: str, value, kind: str, *, optional: bool = True) -> None:
+    """Raise ``TypeError`` naming ``func``'s argument ``name`` unless ``value`` is of ``kind``:
+    ``"number"`` (a real number, not a bool or text), ``"positive"`` (a number > 0),
+    ``"count"`` (a whole number >= 1), ``"path"`` (text or a path), ``"text"``, ``"flag"``
+    (a bool), ``"callable"``, or a class; ``None`` passes where ``optional``."""
+    import math
+    import os
+
+    if value is None and optional:
+        return
+    if isinstance(kind, type):
+        ok, want = isinstance(value, kind), f"a {kind.__name__}"
+    elif kind == "number":
+        ok, want = _number_like(value) and math.isfinite(value), "a finite number"
+    elif kind == "positive":
+        ok, want = _number_like(value) and math.isfinite(value) and value > 0, \
+            "a number > 0"
+    elif kind == "count":
+        ok, want = isinstance(value, int) and not isinstance(value, bool) and value >= 1, \
+            "a whole number >= 1"
+    elif kind == "path":
+        ok, want = isinstance(value, (str, os.PathLike)), "a path (str or pathlib.Path)"
+    elif kind == "text":
+        ok, want = isinstance(value, str), "text (str)"
+    elif kind == "flag":
+        ok, want = isinstance(value, bool), "True or False"
+    elif kind == "callable":
+        ok, want = callable(value), "a function"
+    else:                                          # pragma: no cover - a programming error
+        raise ValueError(f"unknown kind {kind!r}")
+    if not ok:
+        raise TypeError(f"{func}: {name} must be {want}{' or None' if optional else ''}, got "
+                        f"{value!r} ({type(value).__name__})")

@@ -205,9 +205,23 @@ def _make_dir(folder: Path) -> None:
         raise OutputError(f"{folder}: permission denied (cannot write the results there)")
 
 
+def _real(path: Path) -> Path:
+    """``path`` after its links (a loop, or a link to nothing, as far as it goes)."""
+    return Path(os.path.realpath(path))
+
+
+def _exists(path: Path) -> bool:
+    """Whether ``path`` is there (a link to nothing counts); one that cannot be looked at is
+    an :class:`OutputError` naming it."""
+    try:
+        return path.exists() or path.is_symlink()
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be reached ({exc.strerror})") from None
+
+
 def _same(a: Path, b: Path) -> bool:
     """Whether two paths name one file or folder (after links; hard links included)."""
-    if a.resolve() == b.resolve():
+    if _real(a) == _real(b):
         return True
     try:
         return os.path.samefile(a, b)
@@ -217,7 +231,7 @@ def _same(a: Path, b: Path) -> bool:
 
 def _within(inner: Path, outer: Path) -> bool:
     """Whether ``inner`` lies inside the folder ``outer`` (after links)."""
-    return outer.resolve() in inner.resolve().parents
+    return _real(outer) in _real(inner).parents
 
 
 def check_paths(outputs: Iterable[Path | None], inputs: Iterable[Path | None]) -> None:
@@ -230,6 +244,7 @@ def check_paths(outputs: Iterable[Path | None], inputs: Iterable[Path | None]) -
         if out is None:
             continue
         out = Path(out)
+        check_name(out)
         for item in inputs:
             if _same(out, item):
                 raise OutputError(f"{out}: is an input of this run ({item}) and would be "
@@ -237,7 +252,7 @@ def check_paths(outputs: Iterable[Path | None], inputs: Iterable[Path | None]) -
                                   "name")
             if _within(item, out):
                 raise OutputError(f"{out}: is where the results would go, but it holds the "
-                                  f"input {item.resolve()}; nothing was changed: choose "
+                                  f"input {_real(item)}; nothing was changed: choose "
                                   "another --out")
             if item.is_dir() and _within(out, item):
                 raise OutputError(f"{out}: lies inside the input folder {item}, which would "
@@ -250,8 +265,29 @@ def check_replaceable(final: Path, inputs: Iterable[Path | None] = ()) -> None:
     not done in vain)."""
     final = Path(final)
     check_paths([final], inputs)
-    if (final.exists() or final.is_symlink()) and not owned(final):
+    check_name(final)
+    if _exists(final) and not owned(final):
         raise _in_the_way(final, "results")
+
+
+STAGE_SUFFIX = ".partial-xxxxxxxx"
+"""The longest a staging folder's name is beyond its final name's (and a leading dot)."""
+
+
+def check_name(final: Path) -> None:
+    """Raise :class:`OutputError` if ``final``'s name (or its staging folder's) is longer
+    than its file system allows, before any work."""
+    limit = 255
+    parent = final.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    with contextlib.suppress(OSError, ValueError):
+        limit = os.pathconf(parent, "PC_NAME_MAX")
+    need = len(os.fsencode(final.name)) + len(STAGE_SUFFIX) + 1
+    if need > limit:
+        raise OutputError(f"{final}: a name of {len(final.name)} characters is too long for "
+                          f"its file system ({limit} bytes, with room for the staging "
+                          "folder's): rename the video or give the trial a shorter name")
 
 
 def check_files(directory: Path, names: Iterable[str]) -> None:
@@ -288,7 +324,11 @@ def staged_dir(final: Path, *, wanted: Callable[[], str | None] | None = None
     tmp = None
     try:
         tmp = _new_stage(final.parent, f".{final.name}.partial-")
-        yield tmp
+        try:
+            yield tmp
+        except OSError as exc:                # a full disk, a quota: the result is not there
+            raise OutputError(f"{final}: cannot be written ({exc.strerror or exc}); nothing "
+                              "was changed") from None
         _mark(tmp, (p.name for p in tmp.iterdir() if p.name != OWNER_FILE))
         check_replaceable(final)
         with _into_place():
@@ -333,7 +373,11 @@ def staged_files(directory: Path, names: Iterable[str] = ()) -> Iterator[Path]:
     clean_stale(directory)
     tmp = _new_stage(directory, ".partial-")
     try:
-        yield tmp
+        try:
+            yield tmp
+        except OSError as exc:                # a full disk, a quota: nothing is moved
+            raise OutputError(f"{directory}: cannot be written ({exc.strerror or exc}); "
+                              "nothing was changed") from None
         items = sorted(p for p in tmp.iterdir() if p.name != OWNER_FILE)
         for item in items:
             dest = directory / item.name
@@ -385,7 +429,7 @@ def locked(folder: Path) -> Iterator[None]:
     run holding it is an :class:`OutputError` at once, naming the folder. A folder made here
     that holds nothing but the lock afterwards (the run failed) is removed again."""
     folder = Path(folder)
-    made = not folder.exists()
+    made = not _exists(folder)
     _make_dir(folder)
     lock = FileLock(str(folder / LOCK_FILE), timeout=0)
     try:

@@ -37,7 +37,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from .errors import SpecError, read_toml
+from .errors import SpecError, check_argument, read_toml
 
 __all__ = ["Masses", "Payload", "RobotSpec", "load_robot", "default_robot_path", "MASS_KEYS"]
 
@@ -263,5 +263,6 @@ def load_robot(path: str | Path | None = None) -> RobotSpec:
     SpecError
         If the file is missing, is not TOML, or any key is missing, unknown or invalid.
     """
+    check_argument("load_robot", "path", path, "path")
     path = default_robot_path() if path is None else Path(path)
     return RobotSpec.from_mapping(read_toml(path, "robot spec", SpecError), source=str(path))

@@ -15,7 +15,7 @@ import numpy as np
 from .errors import PipelineWarning, VideoError
 
 __all__ = ["VideoSource", "FrameRateWarning", "PLAYBACK_RATE_LIMIT_FPS", "missing_frames",
-           "read_ahead", "READ_AHEAD_FRAMES", "Clock", "clock_from_timestamps",
+           "read_ahead", "READ_AHEAD_FRAMES", "Clock", "CoarseClock", "clock_from_timestamps",
            "EVEN_TOLERANCE"]
 
 PLAYBACK_RATE_LIMIT_FPS = 200.0
@@ -38,8 +38,36 @@ def missing_frames(numbers: list[int]) -> list[int]:
 EVEN_TOLERANCE = 0.01
 """Timestamps within this fraction of a frame interval (and half a tick of the container's
 time base) of a whole number of intervals from the first are on an even clock."""
+COARSE_TICK = 0.02
+"""A container's time base coarser than this fraction of the frame interval rounds each
+interval its own way (240 fps in 1/600 s ticks: 2, 3, 2, 3 ticks): the interval then first
+comes from the times :data:`SPAN_FRAMES` frames apart."""
+SPAN_FRAMES = 8
 REPEAT_FRACTION = 0.5
 """A frame less than this fraction of an interval after the previous one repeats its time."""
+
+
+COARSE_TICKS = 4.0
+"""A container's time base with fewer ticks than this to a frame (and no whole number of
+them) rounds the frames' times too coarsely to place them (:class:`CoarseClock`)."""
+
+
+def _rounded_unevenly(steps: np.ndarray, tick_s: float) -> bool:
+    """Whether frame intervals of a few ticks are no whole number of them: the rounding
+    then makes steps of the next number of ticks (2, 3, 2, 3), which are no multiple of the
+    usual step (a frame skipped makes one); in one-tick steps, the two-tick ones are too many
+    for frames skipped now and then."""
+    ticks = np.rint(steps / tick_s).astype(int)
+    usual = int(np.median(ticks))
+    if usual > 1:
+        return bool(np.any(ticks % usual))
+    return float(np.mean(ticks == 2)) > 0.04
+
+
+class CoarseClock(VideoError):
+    """A container's time base too coarse to tell a frame's place on the clock (fewer than
+    :data:`COARSE_TICKS` ticks to a frame, and no whole number of them): its timestamps say
+    nothing the frames' order does not."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +120,16 @@ def clock_from_timestamps(times_s: Sequence[float], *, path: Path | str,
         raise VideoError(f"video {path}: every frame has the same timestamp")
     interval = float(np.median(moving))
     keep = np.concatenate([[True], steps >= REPEAT_FRACTION * interval])
+    if tick_s > 0 and interval < COARSE_TICKS * tick_s and _rounded_unevenly(
+            steps[keep[1:]], tick_s):
+        raise CoarseClock(f"video {path}: its time base ({tick_s * 1e3:g} ms) is too coarse "
+                          f"to place frames about {interval * 1e3:.3g} ms apart")
+    spans = t[keep][SPAN_FRAMES:] - t[keep][:-SPAN_FRAMES]
+    if tick_s > COARSE_TICK * interval and len(spans):
+        # a time base this coarse rounds each interval its own way; a gap only lengthens a
+        # span, so the shorter spans hold none
+        interval = float(np.percentile(spans, 25)) / SPAN_FRAMES
+        keep = np.concatenate([[True], steps >= REPEAT_FRACTION * interval])
     # the interval and the clock's origin refined by a line through the frames' times at
     # their places, over ever more frames (a time base coarser than the interval rounds
     # each time its own way, so the median interval is off by up to half a tick), leaving
@@ -99,8 +137,8 @@ def clock_from_timestamps(times_s: Sequence[float], *, path: Path | str,
     kept = np.flatnonzero(keep)
     origin = t[0]
     tolerance = EVEN_TOLERANCE + 0.5 * tick_s / interval
-    span = 8
-    while True:
+    span = 2 * SPAN_FRAMES
+    while True:                          # each doubling within what the fit so far pins
         use = kept[:span]
         n = np.rint((t[use] - origin) / interval)
         for off in (0.25, 4 * tolerance, 2 * tolerance):
@@ -111,7 +149,7 @@ def clock_from_timestamps(times_s: Sequence[float], *, path: Path | str,
             use, n = use[close], n[close]
         if span >= len(kept):
             break
-        span *= 8
+        span *= 2
     place = (t - origin) / interval
     tolerance = EVEN_TOLERANCE + 0.5 * tick_s / interval
     places: list[int | None] = []

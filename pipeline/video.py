@@ -23,9 +23,12 @@ container claims raises :class:`~pipeline.errors.VideoError` naming the file.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import re
 import stat
+import sys
 from pathlib import Path
 from typing import Iterator
 
@@ -33,9 +36,9 @@ import cv2
 import numpy as np
 
 from .cameras import CINE_SUFFIXES, MRAW_SUFFIXES, CineVideo, MrawVideo
-from .errors import VideoError
-from .source import (PLAYBACK_RATE_LIMIT_FPS, READ_AHEAD_FRAMES, FrameRateWarning,
-                     VideoSource, clock_from_timestamps, missing_frames)
+from .errors import VideoError, check_argument
+from .source import (PLAYBACK_RATE_LIMIT_FPS, READ_AHEAD_FRAMES, CoarseClock,
+                     FrameRateWarning, VideoSource, clock_from_timestamps, missing_frames)
 
 log = logging.getLogger(__name__)
 
@@ -51,11 +54,13 @@ def _reason(exc: Exception) -> str:
     return str(text) if text else str(exc)
 
 
-def _quiet_opencv() -> None:
-    """OpenCV logs a warning for the raw luma read; it is expected here."""
+def _quiet_opencv(silent: bool = False) -> None:
+    """OpenCV logs a warning for the raw luma read; it is expected here (``silent``: and its
+    errors about a damaged file, which the program says itself)."""
     logging_ = getattr(getattr(cv2, "utils", None), "logging", None)
     if logging_ is not None:
-        logging_.setLogLevel(logging_.LOG_LEVEL_ERROR)
+        logging_.setLogLevel(logging_.LOG_LEVEL_SILENT if silent else
+                             logging_.LOG_LEVEL_ERROR)
 
 
 class OpenCVVideo(VideoSource):
@@ -232,7 +237,11 @@ def _read_clock(source: VideoSource) -> None:
     stamps = container_timestamps(source.path)
     if stamps is None:
         return
-    clock = clock_from_timestamps(stamps[0], path=source.path, tick_s=stamps[1])
+    try:
+        clock = clock_from_timestamps(stamps[0], path=source.path, tick_s=stamps[1])
+    except CoarseClock as exc:              # frames in the order the file holds them
+        log.info("%s", exc)
+        return
     if not np.isfinite(clock.interval_s):
         return
     declared = source.container_fps
@@ -335,6 +344,51 @@ class ImageFolder(VideoSource):
             yield img
 
 
+LIBRARY_LINES = (b"libpng ", b"Corrupt JPEG", b"Premature end of JPEG", b"Invalid JPEG",
+                 b"Warning: ", b"[ERROR:", b"[ WARN:")
+"""What the image libraries under OpenCV print straight to the process's stderr about a
+damaged file (which the program says in its own words)."""
+
+
+@contextlib.contextmanager
+def _library_lines_held() -> Iterator[None]:
+    """The process's stderr (file descriptor 2) caught while the block runs: the image
+    libraries' own lines (:data:`LIBRARY_LINES`) are dropped, anything else written meanwhile
+    (another thread's) is passed on."""
+    try:
+        sys.stderr.flush()
+        read, write = os.pipe()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        yield
+        return
+    os.set_blocking(read, False)
+    os.dup2(write, 2)
+    os.close(write)
+    caught = bytearray()
+    try:
+        yield
+    finally:
+        os.dup2(saved, 2)            # the pipe's last writer closed: it reads to its end
+        os.close(saved)
+        with contextlib.suppress(BlockingIOError):
+            while chunk := os.read(read, 65536):
+                caught += chunk
+        os.close(read)
+        kept = [ln for ln in bytes(caught).splitlines(keepends=True)
+                if not ln.lstrip().startswith(LIBRARY_LINES)]
+        if kept:
+            os.write(2, b"".join(kept))
+
+
+def read_image(path: Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray | None:
+    """``cv2.imread`` without the image libraries' own lines on stderr (``None``: not a
+    readable image, for the caller to say so)."""
+    _quiet_opencv(silent=True)
+    with _library_lines_held():
+        return cv2.imread(str(path), flags)
+
+
 def to_8bit(frame: np.ndarray, bit_depth: int) -> np.ndarray:
     """A frame's grey levels cut to 8 bits, for pictures only (never for measuring)."""
     if frame.dtype == np.uint8:
@@ -368,7 +422,7 @@ def _read_grey(path: Path) -> tuple[np.ndarray, int | None]:
             if img.ndim == 3 and rgb:
                 img = img[..., 2::-1] if img.shape[-1] >= 3 else img
         else:
-            img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            img = read_image(path)
     except Exception as exc:        # tifffile raises its own and numpy's errors
         raise VideoError(f"video {path}: not a readable image ({_reason(exc)})") from None
     if img is None:
@@ -450,10 +504,18 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
         the file's own clock (:attr:`~pipeline.source.VideoSource.frame_numbers`): a clock
         mended for timing faults (:mod:`pipeline.timing`).
     """
+    check_argument("open_video", "path", path, "path", optional=False)
+    check_argument("open_video", "fps", fps, "number")
+    check_argument("open_video", "threads", threads, "count", optional=False)
+    if backend not in ("auto", "pyav", "opencv"):
+        raise ValueError(f"open_video: backend must be 'auto', 'pyav' or 'opencv', got "
+                         f"{backend!r}")
     path = Path(path)
     if fps is not None and not (np.isfinite(fps) and fps > 0):
         raise VideoError(f"video {path}: the frame rate must be > 0, got {fps!r}")
     if not path.exists():
+        if path.is_symlink():
+            raise VideoError(f"video {path}: a symbolic link to nothing (broken, or a loop)")
         raise VideoError(f"video {path}: file not found")
     source = _reader(path, fps, backend, threads, allow_gaps)
     source.read_ahead = READ_AHEAD_FRAMES if threads > 1 else 0

@@ -401,3 +401,55 @@ def test_a_unit_no_link_length_fits_is_refused(tmp_path, truth):
         read_tracks(path, fmt="tracker", names=NAMES, link_length_m=0.15)
     assert read_tracks(path, fmt="tracker", names=NAMES, link_length_m=0.15,
                        units="m").units == "m"
+
+
+@pytest.mark.parametrize("names, message", [
+    ({**NAMES, "B": NAMES["F"], "F": NAMES["B"]}, "are the names of B and F swapped"),
+    ({**NAMES, "B": NAMES["A"], "A": NAMES["B"]}, "not a rhombus of equal links; are the names "
+                                                  "right"),
+    ({**NAMES, "D": NAMES["A"]}, "'mass B' is given for both A and D"),
+])
+def test_wrong_names_say_what_is_wrong(tmp_path, truth, names, message):
+    path = tmp_path / "t.txt"
+    path.write_text(tracker_text(truth))
+    with pytest.raises(TrackingError, match=f"t.txt: .*{message}"):
+        read_tracker_table(path, names=names)
+
+
+def test_conflicting_rows_infinite_coordinates_and_a_rate_against_fps(tmp_path, truth):
+    from pipeline.importers import read_pixel_csv
+
+    rows = []
+    for _, r in truth.iterrows():
+        for j in "BADF":
+            rows.append({"frame": int(r["frame"]), "t_s": r["t_s"], "marker": j,
+                         "x_px": r[f"{j}_x_px"], "y_px": r[f"{j}_y_px"]})
+    table = pd.DataFrame(rows)
+    fast = tmp_path / "fast.csv"
+    table.assign(t_s=table["t_s"] / 2).to_csv(fast, index=False)
+    with pytest.warns(PipelineWarning, match=r"t_s column runs at 2000 fps, but --fps says "
+                                             "1000"):
+        assert read_pixel_csv(fast, fps=1000.0).fps == 1000.0
+    clash = pd.concat([table, table.iloc[[8]].assign(x_px=table.iloc[8]["x_px"] + 3)])
+    clash.to_csv(tmp_path / "clash.csv", index=False)
+    with pytest.raises(TrackingError, match="two rows for frame 2, marker B give different"):
+        read_pixel_csv(tmp_path / "clash.csv", fps=1000.0)
+    same = pd.concat([table, table.iloc[[8]]])            # the same row twice is one row
+    same.to_csv(tmp_path / "same.csv", index=False)
+    assert read_pixel_csv(tmp_path / "same.csv", fps=1000.0).n_frames == 60
+    table.loc[13, "y_px"] = np.inf
+    table.to_csv(tmp_path / "inf.csv", index=False)
+    with pytest.raises(TrackingError, match="an infinite coordinate for A in row 4"):
+        read_pixel_csv(tmp_path / "inf.csv", fps=1000.0)
+
+
+def test_rows_the_file_skips_are_gaps_on_its_clock(tmp_path, truth):
+    """A Tracker table whose t column skips two frames: gaps there, every later row on its
+    own time, never shifted onto the frames before."""
+    path = tmp_path / "t.txt"
+    path.write_text(tracker_text(truth.drop(index=[20, 21])))
+    tracks = read_tracker_table(path, names=NAMES)
+    assert tracks.n_frames == 60
+    pos = tracks.positions()
+    assert np.isnan(pos[20:22]).all()
+    np.testing.assert_allclose(pos[22:, 0, 0], truth["B_x_px"][22:] * 0.002, atol=1e-6)

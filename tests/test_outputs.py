@@ -363,3 +363,122 @@ def test_a_batch_never_replaces_a_folder_holding_another_trials_input(tmp_path, 
     assert main([str(a), str(b), "--out", str(res), "--jobs", "1"]) == 1
     one_line_error(capsys, res / "b", a.name)
     assert a.is_file() and not (res / "a").exists()
+
+
+# -- the messages of the second round of bad inputs -------------------------------------------
+def test_a_full_disk_names_the_output_and_changes_nothing(tmp_path, samples, capsys,
+                                                          monkeypatch):
+    import errno
+
+    import pipeline.report.trial as trial
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(trial, "report_html", full)
+    out = tmp_path / "res"
+    assert main([str(samples / "demonstrator.mp4"), "--out", str(out)]) == 1
+    line = one_line_error(capsys, out / "demonstrator", "No space left on device")
+    assert "internal error" not in line
+    assert not out.exists() or not [p for p in out.iterdir() if p.name != LOCK_FILE]
+
+
+def test_a_name_too_long_for_the_file_system_is_refused_before_any_work(tmp_path, samples,
+                                                                        capsys):
+    long = tmp_path / ("v" * 240 + ".mp4")
+    long.symlink_to(samples / "demonstrator.mp4")
+    assert main([str(long), "--out", str(tmp_path / "res")]) == 1
+    assert "too long for its file system" in one_line_error(capsys, "v" * 240)
+    assert not (tmp_path / "res").exists()
+
+
+def test_a_link_loop_and_an_unreachable_out_are_one_line(tmp_path, samples, capsys,
+                                                         monkeypatch):
+    loop = tmp_path / "loop.mp4"
+    loop.symlink_to(loop)
+    assert main([str(loop), "--out", str(tmp_path / "res")]) == 1
+    assert "symbolic link to nothing" in one_line_error(capsys, loop)
+    hidden = tmp_path / "locked" / "res"
+    real_exists = Path.exists
+
+    def exists(self, **kw):               # as a folder without search permission shows it
+        if str(self).startswith(str(tmp_path / "locked")):
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_exists(self, **kw)
+
+    monkeypatch.setattr(Path, "exists", exists)
+    assert main([str(samples / "demonstrator.mp4"), "--out", str(hidden)]) == 1
+    line = one_line_error(capsys, hidden)
+    assert "internal error" not in line and "Permission denied" in line
+
+
+@pytest.mark.parametrize("what", ["robot", "camera", "manifest"])
+def test_deeply_nested_toml_is_one_line(tmp_path, samples, capsys, what):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 3000 + "]" * 3000 + "\n")
+    argv = {"robot": [str(samples / "demonstrator.mp4"), "--robot", str(deep)],
+            "camera": [str(samples / "demonstrator.mp4"), "--camera", str(deep)],
+            "manifest": ["--manifest", str(deep)]}[what]
+    assert main([*argv, "--out", str(tmp_path / "res")]) == 1
+    assert "nested too deeply" in one_line_error(capsys, deep)
+
+
+def test_an_empty_scheduler_is_a_usage_error(tmp_path, samples, capsys):
+    assert main([str(samples / "demonstrator.mp4"), str(samples / "payload.mp4"),
+                 "--scheduler", "", "--out", str(tmp_path / "res")]) == 2
+    assert "--scheduler" in capsys.readouterr().err
+
+
+def test_the_missing_dask_hint_names_the_distribution(tmp_path, samples, capsys, monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_dask(name, *args, **kwargs):
+        if name.startswith("distributed"):
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_dask)
+    assert main([str(samples / "demonstrator.mp4"), "--scheduler", "tcp://127.0.0.1:1",
+                 "--out", str(tmp_path / "res")]) == 1
+    assert "pip install 'takeoff-analysis[cluster]'" in one_line_error(capsys)
+
+
+def test_a_damaged_image_is_the_programs_one_line(tmp_path, capsys):
+    """A damaged PNG in a folder of frames: the image libraries' own lines (libpng's, which
+    it prints itself) do not reach the terminal, the program's line names the file."""
+    import subprocess
+    import sys
+
+    import cv2
+    import numpy as np
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    ok, png = cv2.imencode(".png", np.full((40, 40), 100, np.uint8))
+    data = bytearray(png.tobytes())
+    data[data.find(b"IDAT") + 10] ^= 0xFF
+    (frames / "frame_000000.png").write_bytes(bytes(data))
+    (frames / "frame_000001.png").write_bytes(png.tobytes())
+    run = subprocess.run([sys.executable, "-m", "pipeline.cli", str(frames), "--fps", "1000",
+                          "--out", str(tmp_path / "res")], capture_output=True, text=True)
+    assert run.returncode == 1
+    assert run.stderr.strip().splitlines() == [
+        f"analyse: error: video {frames / 'frame_000000.png'}: not a readable image"]
+
+
+def test_the_python_api_names_a_wrong_argument():
+    from pipeline.analysis import analyse_tracks, analyse_video
+    from pipeline.video import open_video
+
+    with pytest.raises(TypeError, match=r"analyse_video: fps must be a number > 0 .* '1000'"):
+        analyse_video("clip.mp4", fps="1000")
+    with pytest.raises(TypeError, match=r"analyse_video: spec must be a RobotSpec .* 'x'"):
+        analyse_video("clip.mp4", spec="x")
+    with pytest.raises(TypeError, match=r"analyse_tracks: camera must be a CameraCalibration"):
+        analyse_tracks("t.csv", fmt="csv", camera="camera.toml")
+    with pytest.raises(ValueError, match=r"analyse_tracks: fmt must be one of"):
+        analyse_tracks("t.csv", fmt="excel")
+    with pytest.raises(TypeError, match=r"open_video: threads must be a whole number >= 1"):
+        open_video("clip.mp4", threads=0)

@@ -6,10 +6,12 @@ file, and the command line ends with exit code 0, 1 or 2, its messages one line 
 never a traceback, and no file written outside ``--out``.
 """
 
+import math
 import re
 import string
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -158,3 +160,97 @@ def test_a_nul_character_is_one_line(capsys, argv):
     assert main(argv) in (1, 2)
     lines = one_line_each(capsys.readouterr().err)
     assert len(lines) == 1 and re.search("NUL", lines[0])
+
+
+# -- imported tracks: units and timestamps ----------------------------------------------------
+RHOMBUS_PX = [(100.0, 40.0), (60.0, 110.0), (140.0, 110.0), (100.0, 180.0)]   # B, A, D, F
+
+
+def tracker_table(rows: list[tuple[float, list[tuple[float, float]]]], per_px: float) -> str:
+    """A Tracker export (shared t column, y up) of ``rows``: (time, the four joints' pixel
+    positions), in a unit of ``per_px`` per pixel."""
+    lines = ["\tB\t\tA\t\tD\t\tF", "t\t" + "\t".join(["x", "y"] * 4)]
+    for t, joints in rows:
+        lines.append("\t".join([f"{t:.9g}"] + [f"{v:.12g}" for x, y in joints
+                                                for v in (x * per_px, -y * per_px)]))
+    return "\n".join(lines) + "\n"
+
+
+@SETTINGS
+@given(unit=st.sampled_from(["px", "mm", "cm", "m"]),
+       px_per_m=st.floats(300, 3000), given_unit=st.booleans(),
+       skipped=st.lists(st.integers(1, 38), max_size=4, unique=True),
+       rate=st.sampled_from([240.0, 500.0, 1000.0, 2000.0, 5000.0]),
+       offset_s=st.floats(0, 10))
+def test_imported_units_and_clocks(tmp_path_factory, unit, px_per_m, given_unit, skipped,
+                                   rate, offset_s):
+    """Any unit and scale, rows skipped on the file's clock, any start time: the positions
+    come back in the file's unit on their places (the rows skipped: gaps), the rate from the
+    times, the unit found from the link (m and cm) or as given."""
+    from pipeline.importers import UNITS, read_tracks
+
+    scale = 1.0 if unit == "px" else 1.0 / px_per_m / UNITS[unit]     # file units per px
+    rows = [(offset_s + i / rate, [(x + 0.01 * i, y - 0.02 * i) for x, y in RHOMBUS_PX])
+            for i in range(40) if i not in skipped]
+    link_px = math.hypot(40, 70)
+    spec_link = link_px / px_per_m                      # the robot the file shows
+    path = tmp_path_factory.mktemp("units") / "t.txt"
+    path.write_text(tracker_table(rows, scale))
+    tracks = read_tracks(path, fmt="tracker", names={j: j for j in "BADF"},
+                         link_length_m=spec_link, units=unit if given_unit else None)
+    found = unit if given_unit or unit in ("m", "cm") else "px"
+    assert tracks.units == found
+    assert tracks.fps == pytest.approx(rate, rel=1e-6)
+    assert tracks.n_frames == 40
+    pos = tracks.positions()
+    for i in range(40):
+        if i in skipped:
+            assert np.isnan(pos[i]).all()
+        else:
+            want = np.array([(x + 0.01 * i, y - 0.02 * i) for x, y in RHOMBUS_PX]) * scale
+            np.testing.assert_allclose(pos[i], want, rtol=1e-8, atol=1e-12 + 1e-9 * scale)
+    assert tracks.pixel_size == pytest.approx(tracks.link_length_px / 150.0)
+
+
+@SETTINGS
+@given(tick=st.sampled_from([1e-6, 1 / 90000, 1 / 15360, 1 / 600, 1e-3]),
+       ticks=st.one_of(st.integers(1, 3).map(float), st.floats(4.0, 5e4)),
+       skipped=st.lists(st.integers(1, 198), max_size=6, unique=True),
+       repeated=st.lists(st.integers(1, 198), max_size=3, unique=True),
+       offset_s=st.floats(0, 100))
+def test_container_clocks(tick, ticks, skipped, repeated, offset_s):
+    """Timestamps rounded to the container's time base (a whole number of ticks to a frame,
+    or at least 4), frames skipped and timestamps repeated: each frame's place comes back
+    exactly, the repeats marked, the interval the rate's."""
+    from pipeline.source import clock_from_timestamps
+
+    interval = ticks * tick
+    places = [i for i in range(200) if i not in skipped]
+    times, want = [], []
+    for i in places:
+        times.append(round((offset_s + i * interval) / tick) * tick)
+        want.append(i)
+        if i in repeated:
+            times.append(times[-1])
+            want.append(None)
+    clock = clock_from_timestamps(times, path="c.mp4", tick_s=tick)
+    first = want[0]
+    assert list(clock.places) == [None if w is None else w - first for w in want]
+    assert clock.interval_s == pytest.approx(interval, rel=1e-3)
+
+
+@SETTINGS
+@given(ticks=st.floats(1.05, 3.95).filter(lambda v: abs(v - round(v)) > 0.05))
+def test_a_time_base_too_coarse_to_place_frames_is_said_so(ticks):
+    """Fewer than 4 ticks to a frame, and no whole number: the clock places the frames right
+    or says that the time base is too coarse to (a clip at 993 fps in 1 ms ticks looks like
+    1000 fps with a frame dropped now and then) — it never reads them wrong."""
+    from pipeline.source import CoarseClock, clock_from_timestamps
+
+    times = [round(i * ticks) * 1e-3 for i in range(200)]
+    try:
+        clock = clock_from_timestamps(times, path="c.mp4", tick_s=1e-3)
+    except CoarseClock as exc:
+        assert "too coarse" in str(exc)
+        return
+    assert clock.places == tuple(range(200))

@@ -33,7 +33,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
                    help="batch: trials analysed in parallel, one core each (default: one "
                         "per core)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+    p.add_argument("--scheduler", type=_address, default=None, metavar="ADDRESS",
                    help="batch: run the trials on this Dask distributed scheduler (e.g. "
                         "tcp://host:8786; the workers must see the same paths)")
     p.add_argument("--force", action="store_true",
@@ -57,6 +57,15 @@ def parser() -> argparse.ArgumentParser:
                         "length; m and cm are told from pixels, mm read as pixels)")
     add_tracking_options(p)
     return p
+
+
+def _address(text: str) -> str:
+    """A Dask scheduler's address: ``tcp://host:port`` (or another Dask protocol), or
+    ``host:port``."""
+    if not text.strip() or any(c.isspace() for c in text):
+        raise argparse.ArgumentTypeError(f"expected a scheduler's address like "
+                                          f"tcp://host:8786, got {text!r}")
+    return text
 
 
 def _positive_int(text: str) -> int:
