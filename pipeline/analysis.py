@@ -31,7 +31,7 @@ from .timing import (MIN_SPEED_PX, TimingFault, UnresolvedFault, corrected_place
                      find_faults)
 from .tracking import Tracking, Tracks
 from .video import open_video
-from .watchers import Crops, FrameCrops, Overlay
+from .watchers import Crops, FrameCrops, Overlay, staged_overlay
 
 log = logging.getLogger(__name__)
 
@@ -385,27 +385,41 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
     (:mod:`pipeline.timing`), the clip is tracked again on the mended clock — the tracker's
     predictions, and the smears they give, are then right across the fault — and each fault
     is a warning and a record in ``tracks.video["timing_faults"]``; faults the mended clock
-    still shows are a :class:`~pipeline.errors.VideoError` naming the frame. The options are
-    :func:`analyse_video`'s.
+    still shows are a :class:`~pipeline.errors.VideoError` naming the frame. ``overlay``, a
+    video of the tracked markers, is moved into place once the clip is tracked. The options
+    are :func:`analyse_video`'s.
     """
     _check_video_options("track_video", video=video, fps=fps, backend=backend,
                          polarity=polarity, marker_diameter_px=marker_diameter_px,
                          frames=frames, exposure_s=exposure_s, overlay=overlay,
                          progress=progress, decode_threads=decode_threads, points=points,
                          roi=roi)
-    video = Path(video)
-    start, stop = frames
-    exposure: dict[str, float | str | None] = {}
+    with staged_overlay(overlay) as drawn:
+        return _track(Path(video), fps=fps, backend=backend, polarity=polarity,
+                      marker_diameter_px=marker_diameter_px, frames=frames,
+                      exposure_s=exposure_s, overlay_file=drawn, progress=progress,
+                      check_frame_rate=check_frame_rate, decode_threads=decode_threads,
+                      allow_gaps=allow_gaps, knees_pass=knees_pass, points=points, roi=roi)
 
-    def tracked(places: list[int | None] | None = None):
+
+def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
+           overlay_file, progress, check_frame_rate, decode_threads, allow_gaps, knees_pass,
+           points, roi) -> TrackedVideo:
+    """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
+    start, stop = frames
+    with open_video(video, fps=fps, backend=backend, threads=decode_threads,
+                    allow_gaps=allow_gaps) as src:
+        if check_frame_rate:              # the checks before any work, said whatever follows
+            src.check_frame_rate()
+        for note in src.notes:
+            warnings.warn(note, PipelineWarning, stacklevel=3)
+        source = "given" if exposure_s is not None else \
+            "camera header" if src.exposure_s is not None else "blur"
+        exposure_s = _exposure(src, exposure_s)
+
+    def tracked(places: list[int | None] | None):
         with open_video(video, fps=fps, backend=backend, threads=decode_threads,
                         allow_gaps=allow_gaps, places=places) as src:
-            if places is None:            # the first pass: the checks before any work
-                if check_frame_rate:
-                    src.check_frame_rate()
-                exposure["source"] = "given" if exposure_s is not None else \
-                    "camera header" if src.exposure_s is not None else "blur"
-                exposure["s"] = _exposure(src, exposure_s)
             tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                                 start=start, stop=stop, knees_pass=knees_pass, points=points,
                                 roi=roi)
@@ -413,7 +427,8 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
             consumers: list[Callable] = [crops]
             if progress is not None:
                 consumers.insert(0, lambda row: progress(row.number))
-            with Overlay(overlay, tracking) if overlay else contextlib.nullcontext() as drawn:
+            with Overlay(overlay_file, tracking) if overlay_file else \
+                    contextlib.nullcontext() as drawn:
                 if drawn is not None:
                     consumers.insert(0, drawn)
                 tracks = tracking.run(*consumers)
@@ -443,7 +458,7 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
         warnings.warn(f"video {video}: {f['what']}", PipelineWarning, stacklevel=2)
     if found:
         tracks = replace(tracks, video={**tracks.video, "timing_faults": found})
-    return TrackedVideo(tracks, crops.crops(), exposure["s"], str(exposure["source"]))
+    return TrackedVideo(tracks, crops.crops(), exposure_s, source)
 
 
 def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
@@ -481,13 +496,13 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                          progress=progress, decode_threads=decode_threads, points=points,
                          roi=roi)
     video = Path(video)
-    with _warnings_kept() as kept:
-        clip = track_video(video, fps=fps, backend=backend, polarity=polarity,
-                           marker_diameter_px=marker_diameter_px, frames=frames,
-                           exposure_s=exposure_s, overlay=overlay, progress=progress,
-                           check_frame_rate=check_frame_rate, decode_threads=decode_threads,
-                           allow_gaps=allow_gaps, knees_pass=not spec.knee_stop,
-                           points=points, roi=roi)
+    with _warnings_kept() as kept, staged_overlay(overlay) as drawn:
+        clip = _track(video, fps=fps, backend=backend, polarity=polarity,
+                      marker_diameter_px=marker_diameter_px, frames=frames,
+                      exposure_s=exposure_s, overlay_file=drawn, progress=progress,
+                      check_frame_rate=check_frame_rate, decode_threads=decode_threads,
+                      allow_gaps=allow_gaps, knees_pass=not spec.knee_stop, points=points,
+                      roi=roi)
         m = measure_tracks(clip.tracks, video, spec, camera=camera,
                            exposure_s=clip.exposure_s)
         result = _result(video, spec, clip.tracks, m, frames[0], clip.exposure_source,
@@ -581,7 +596,7 @@ def _retimed(tracks: Tracks, path: Path) -> Tracks:
     if not found:
         return tracks
     for f in found:
-        warnings.warn(f"tracks {path}: {f['what'].replace('frame', 'row')}", PipelineWarning,
+        warnings.warn(f"tracks {path}: {f['what']} (frames on the file's clock)", PipelineWarning,
                       stacklevel=3)
     kept = {f.name: getattr(tracks, f.name) for f in fields(Tracks)
             if f.name not in ("table", "n_frames", "gaps", "video")}
@@ -726,8 +741,8 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
     if math.isfinite(miss) and miss > max(FREE_FALL_WARN * G_MPS2, CROSS_CHECK_SD * a_sd):
         out.append(f"{video}: after the take-off the centre of mass accelerates at {a:+.2f} ± "
                    f"{a_sd:.2f} m/s², {100 * miss / G_MPS2:.1f} % off free fall "
-                   f"(−{G_MPS2:.2f}): the frame rate (--fps) or the scale is off (a scale error goes one to one "
-                   "into the take-off velocity)")
+                   f"(−{G_MPS2:.2f}): the frame rate (--fps) or the scale is off (a scale "
+                   "error goes one to one into the take-off velocity)")
     tilt, tilt_sd = math.degrees(kin.flight_tilt_rad), math.degrees(kin.flight_tilt_sd_rad)
     if math.isfinite(tilt) and abs(tilt) > max(TILT_WARN_DEG, CROSS_CHECK_SD * tilt_sd):
         source = f"camera file {camera.source}" if plane.roll_source == "camera file" else \

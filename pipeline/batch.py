@@ -338,9 +338,13 @@ def check_trials(trials: Sequence[Trial]) -> None:
     from .errors import PipelineError
     from .video import check_regular
 
-    seen: dict[tuple, Trial] = {}
+    seen: dict[tuple, list[Trial]] = {}
     for t in trials:
-        for f in ([t.video] if t.video.is_dir() else clip_files(t.video)):
+        try:
+            files = [t.video] if t.video.is_dir() else clip_files(t.video)
+        except (OSError, PipelineError):
+            files = [t.video]          # (an MRAW without its header fails as its trial)
+        for f in files:
             check_regular(f, "tracks" if t.tracks_format else "video")
         try:
             quick = _fingerprint(t.video)
@@ -348,12 +352,13 @@ def check_trials(trials: Sequence[Trial]) -> None:
             continue                   # unreadable: the trial fails with its own error
         how = (_spec_key(t.robot), t.camera and _spec_key(t.camera), t.fps, t.tracks_format,
                t.names, t.units)
-        earlier = seen.get((quick, how))
-        if earlier is not None and _video_hash(earlier.video) == _video_hash(t.video):
-            raise ManifestError(f"trials {earlier.name} ({earlier.video}) and {t.name} "
-                                f"({t.video}) are the same clip analysed the same way: counted "
-                                "twice, a group's sd would shrink; leave one of them out")
-        seen[(quick, how)] = t
+        for earlier in seen.get((quick, how), []):
+            if _video_hash(earlier.video) == _video_hash(t.video):
+                raise ManifestError(f"trials {earlier.name} ({earlier.video}) and {t.name} "
+                                    f"({t.video}) are the same clip analysed the same way: "
+                                    "counted twice, a group's sd would shrink; leave one of "
+                                    "them out")
+        seen.setdefault((quick, how), []).append(t)
 
 
 # ------------------------------------------------------------------------------------------
@@ -408,6 +413,17 @@ def _complete(folder: Path, key: str) -> dict | None:
         return json.loads((folder / "summary.json").read_text())
     except (OSError, ValueError):
         return None
+
+
+def _finished(trial: Trial, options: TrialOptions, out_dir: Path) -> Outcome | None:
+    """The outcome of a trial whose complete result with these inputs is in its folder
+    (``None``: none is)."""
+    try:
+        inputs = trial_inputs(trial, options)
+    except (OSError, PipelineError):
+        return None
+    summary = _complete(out_dir / trial.name, inputs["key"])
+    return None if summary is None else Outcome(trial, "ok", summary=summary, inputs=inputs)
 
 
 def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
@@ -498,11 +514,13 @@ HEARTBEAT_S = 1.0
 HEARTBEAT_STALE_S = 30.0
 """... and a trial whose batch's heartbeat is this old, or gone, is not written (the command
 that asked for it has exited, or was killed)."""
+HELD_AT_START = {signal.SIGINT, signal.SIGHUP, signal.SIGTERM}
+"""Signals held while a pool's workers start (their handlers are not set yet)."""
 WATCH_PARENT_S = 0.5
 """A worker process checks this often that the batch that started it still runs."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Heartbeat:
     """A running batch's heartbeat: a file in its ``--out`` holding the batch's token,
     touched every :data:`HEARTBEAT_S` and removed when the command ends (the workers, local
@@ -510,6 +528,33 @@ class Heartbeat:
 
     path: Path
     token: str
+    _stop: threading.Event = field(default_factory=threading.Event, repr=False,
+                                   compare=False)
+    _thread: list = field(default_factory=list, repr=False, compare=False)
+
+    def __getstate__(self) -> dict:           # what a worker needs: where, and whose
+        return {"path": self.path, "token": self.token}
+
+    def __setstate__(self, state: dict) -> None:
+        object.__setattr__(self, "path", state["path"])
+        object.__setattr__(self, "token", state["token"])
+        object.__setattr__(self, "_stop", threading.Event())
+        object.__setattr__(self, "_thread", [])
+
+    def start(self) -> None:
+        """Touch the file every :data:`HEARTBEAT_S` from now on, in a thread (started once;
+        after a pool's workers are forked, so that none is forked beside it)."""
+        if self._thread:
+            return
+
+        def touch() -> None:
+            while not self._stop.wait(HEARTBEAT_S):
+                with contextlib.suppress(OSError):
+                    os.utime(self.path)
+
+        thread = threading.Thread(target=touch, name="heartbeat", daemon=True)
+        self._thread.append(thread)
+        thread.start()
 
     def gone(self) -> str | None:
         """Why the batch no longer wants results (``None``: it does)."""
@@ -526,25 +571,20 @@ class Heartbeat:
 
 @contextlib.contextmanager
 def _beating(out_dir: Path) -> Iterator[Heartbeat]:
-    """A heartbeat for the batch writing into ``out_dir`` while the block runs."""
+    """A heartbeat for the batch writing into ``out_dir`` while the block runs (its
+    :meth:`Heartbeat.start` starts the beating); its file is removed at the end, unless
+    another batch has taken it over."""
     beat = Heartbeat(out_dir / HEARTBEAT_FILE, os.urandom(8).hex())
-    beat.path.write_text(beat.token)
-    stop = threading.Event()
-
-    def touch() -> None:
-        while not stop.wait(HEARTBEAT_S):
-            with contextlib.suppress(OSError):
-                os.utime(beat.path)
-
-    thread = threading.Thread(target=touch, name="heartbeat", daemon=True)
-    thread.start()
     try:
+        beat.path.write_text(beat.token)
         yield beat
     finally:
-        stop.set()
-        thread.join()
+        beat._stop.set()
+        for thread in beat._thread:
+            thread.join()
         with contextlib.suppress(OSError):
-            beat.path.unlink()
+            if beat.path.read_text() == beat.token:
+                beat.path.unlink()
 
 
 def _stop_worker(signum, frame) -> None:
@@ -569,6 +609,7 @@ def _worker_init(parent: int) -> None:
     signal.signal(signal.SIGTERM, deferred(_stop_worker))
     for sig in (signal.SIGINT, signal.SIGHUP):
         signal.signal(sig, _ignore)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD_AT_START)   # (see _run_local)
 
     def watch() -> None:
         while os.getppid() == parent:
@@ -612,6 +653,7 @@ def _run_local(trials, options, out_dir, jobs, force, report, heartbeat):
     outcomes: dict[int, Outcome] = {}
     todo = list(range(len(trials)))
     if jobs == 1:
+        heartbeat.start()
         for i in todo:
             outcomes[i] = run_trial(trials[i], options, out_dir, force=force,
                                     heartbeat=heartbeat)
@@ -624,8 +666,15 @@ def _run_local(trials, options, out_dir, jobs, force, report, heartbeat):
                                       mp_context=_pool_context(), initializer=_worker_init,
                                       initargs=(os.getpid(),))
         try:
-            futures = {pool.submit(run_trial, trials[i], options, out_dir, force=force,
-                                   heartbeat=heartbeat): i for i in todo}
+            # a worker is deaf to Ctrl-C from its first instant (it inherits the mask; its
+            # handlers, once set, unblock them), and nothing is forked beside the heartbeat
+            previous = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_AT_START)
+            try:
+                futures = {pool.submit(run_trial, trials[i], options, out_dir, force=force,
+                                       heartbeat=heartbeat): i for i in todo}
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+            heartbeat.start()
             for fut in cf.as_completed(futures):
                 i = futures[fut]
                 try:
@@ -661,7 +710,7 @@ class BatchStopped(PipelineError):
 
 def _run_dask(trials, options, out_dir, scheduler, force, report, heartbeat):
     try:
-        from distributed import Client, as_completed
+        from distributed import Client, KilledWorker, as_completed
     except ImportError:
         raise PipelineError("--scheduler needs Dask's distributed scheduler: pip install "
                             "'takeoff-analysis[cluster]'") from None
@@ -673,6 +722,7 @@ def _run_dask(trials, options, out_dir, scheduler, force, report, heartbeat):
     outcomes: dict[int, Outcome] = {}
     lost = None
     with client:
+        heartbeat.start()
         futures = client.map(run_trial, trials, options=options, out_dir=str(out_dir),
                              force=force, heartbeat=heartbeat, pure=False,
                              key=[f"analyse-{t.name}-{os.urandom(4).hex()}" for t in trials])
@@ -682,12 +732,12 @@ def _run_dask(trials, options, out_dir, scheduler, force, report, heartbeat):
                 i = index[fut.key]
                 try:
                     outcomes[i] = fut.result()
-                except Exception as exc:  # the worker died or lost the task, or the cluster
-                    if client.status != "running":
-                        lost = exc
-                        break
+                except KilledWorker as exc:   # the workers running it died: that trial
                     outcomes[i] = Outcome(trials[i], "failed", error=f"{trials[i].video}: "
                                           f"the Dask task failed ({type(exc).__name__}: {exc})")
+                except Exception as exc:  # run_trial never raises: the cluster itself failed
+                    lost = exc
+                    break
                 report(outcomes[i])
         except BaseException as exc:  # interrupted, or the scheduler gone under the loop
             if not isinstance(exc, Exception) or client.status == "running":
@@ -696,10 +746,15 @@ def _run_dask(trials, options, out_dir, scheduler, force, report, heartbeat):
                 raise
             lost = exc
     if lost is not None:
-        left = [i for i in range(len(trials)) if i not in outcomes]
-        for i in left:
-            outcomes[i] = Outcome(trials[i], "not run", error=f"the Dask scheduler at "
-                                  f"{scheduler} was lost before it ran")
+        left = []
+        for i in range(len(trials)):
+            if i in outcomes:
+                continue
+            done = _finished(trials[i], options, Path(out_dir))   # written, its word lost
+            outcomes[i] = done or Outcome(trials[i], "not run", error=f"the Dask scheduler "
+                                          f"at {scheduler} was lost before it ran")
+            if done is None:
+                left.append(i)
         raise BatchStopped(f"--scheduler {scheduler}: lost the Dask scheduler, "
                            f"{len(left)} of {len(trials)} trials not run",
                            [outcomes[i] for i in range(len(trials))])

@@ -106,11 +106,11 @@ def _placed(xy: dict[str, np.ndarray], places: np.ndarray) -> dict[str, np.ndarr
     return out
 
 
-def _clock_rows(path: Path, times: np.ndarray, fps: float | None, *, what: str
-                ) -> tuple[np.ndarray, float]:
+def _clock_rows(path: Path, times: np.ndarray, fps: float | None, *, what: str,
+                tick_s: float = 0.0) -> tuple[np.ndarray, float]:
     """Each row's place on the file's clock and the frame rate: from the rows' ``times``
-    (s; a row skipped is a gap, two rows for one time an error), the rate ``fps`` if given
-    (a warning where the times disagree with it)."""
+    (s, printed to ``tick_s``; a row skipped is a gap, two rows for one time an error), the
+    rate ``fps`` if given (a warning where the times disagree with it)."""
     from .source import PLAYBACK_RATE_LIMIT_FPS, clock_from_timestamps
 
     finite = np.isfinite(times)
@@ -118,7 +118,7 @@ def _clock_rows(path: Path, times: np.ndarray, fps: float | None, *, what: str
         row = int(np.argmax(~finite))
         raise TrackingError(f"tracks {path}: row {row + 1} has no {what}")
     try:
-        clock = clock_from_timestamps(times, path=path)
+        clock = clock_from_timestamps(times, path=path, tick_s=tick_s)
     except VideoError as exc:
         raise TrackingError(str(exc).replace(f"video {path}", f"tracks {path}")
                             .replace("frame ", "row ", 1)) from None
@@ -273,22 +273,55 @@ def read_tracker_table(path: str | Path, *, names: Mapping[str, str] | None = No
         except ValueError:
             raise TrackingError(f"tracks {path}: {v!r} is not a number") from None
 
-    data = np.array([[num(v) for v in r] + [math.nan] * (len(head) - len(r))
-                     for r in rows[2:]], dtype=float)
-    x_b = columns[names["B"]][0]
-    clock = x_b - 1 if head[x_b - 1] in ("t", "frame") else 0   # B's own clock, or the shared
-    if head[clock] == "t":
-        places, fps = _clock_rows(path, data[:, clock], fps, what="t")
+    cells = [r + [""] * (len(head) - len(r)) for r in rows[2:]]
+    data = np.array([[num(v) for v in r] for r in cells], dtype=float)
+    # each mass on its own clock column (a DataTool copy's), or the shared one
+    clocks = {j: columns[n][0] - 1 if head[columns[n][0] - 1] in ("t", "frame") else 0
+              for j, n in names.items()}
+    if any(head[c] != head[0] for c in clocks.values()):
+        raise TrackingError(f"tracks {path}: the masses' clocks mix t and frame columns")
+    rowed = {j: np.isfinite(data[:, c]) for j, c in clocks.items()}
+    for j, c in clocks.items():
+        ix, iy = columns[names[j]]
+        lost = ~rowed[j] & (np.isfinite(data[:, ix]) | np.isfinite(data[:, iy]))
+        if lost.any():
+            raise TrackingError(f"tracks {path}: row {int(np.argmax(lost)) + 1} has a position "
+                                f"of {names[j]!r} but no {head[c]}")
+    values = np.unique(np.concatenate([data[rowed[j], c] for j, c in clocks.items()]))
+    if head[0] == "t":
+        texts = [cells[i][c] for j, c in clocks.items() for i in np.flatnonzero(rowed[j])]
+        place_of, fps = _clock_rows(path, values, fps, what="t",
+                                    tick_s=_printed_tick(texts))
     else:
         if fps is None:
             raise TrackingError(f"tracks {path}: the table counts frames, not time; pass the "
                                 "capture rate (--fps)")
-        places = _frame_places(path, data[:, clock])
+        place_of = _frame_places(path, values)
+    where = dict(zip(values.tolist(), place_of.tolist()))
+    n = int(place_of[-1]) + 1
     xy = {}
     for joint, name in names.items():
         ix, iy = columns[name]
-        xy[joint] = np.stack([data[:, ix], -data[:, iy]], axis=1)
-    return _finish(path, _placed(xy, places), float(fps), "tracker")
+        rows_of = np.flatnonzero(rowed[joint])
+        full = np.full((n, 2), np.nan)
+        full[[where[v] for v in data[rows_of, clocks[joint]].tolist()]] = \
+            np.stack([data[rows_of, ix], -data[rows_of, iy]], axis=1)
+        xy[joint] = full
+    return _finish(path, xy, float(fps), "tracker")
+
+
+def _printed_tick(texts: list[str]) -> float:
+    """The resolution times are printed to (``0.004`` → 1 ms), the time base of a table."""
+    decimals = 0
+    for text in texts:
+        text = text.strip().replace(",", ".").lower()
+        if "e" in text:
+            mantissa, _, exponent = text.partition("e")
+            places = len(mantissa.partition(".")[2]) - int(exponent)
+        else:
+            places = len(text.partition(".")[2])
+        decimals = max(decimals, places)
+    return 10.0 ** -decimals
 
 
 def _frame_places(path: Path, frames: np.ndarray) -> np.ndarray:

@@ -64,7 +64,8 @@ def _owner(folder: Path) -> dict | None:
 
 def owned(folder: Path) -> bool:
     """Whether the program may replace ``folder`` as a whole: it has a valid ownership file
-    and everything in it is listed there (a file the user added since keeps it)."""
+    and everything in it is listed there as the program wrote it (a file the user added, or
+    edited, since keeps it)."""
     folder = Path(folder)
     if not folder.is_dir() or folder.is_symlink():
         return False
@@ -72,10 +73,11 @@ def owned(folder: Path) -> bool:
     if owner is None:
         return False
     try:
-        entries = {p.name for p in folder.iterdir()} - {OWNER_FILE, LOCK_FILE}
+        entries = [p for p in folder.iterdir() if p.name not in (OWNER_FILE, LOCK_FILE)]
     except OSError:
         return False
-    return entries <= set(owner.get("files", ()))
+    return all(_owns_file(owner, p) if not p.is_dir() or p.is_symlink() else
+               p.name in owner.get("files", ()) and owned(p) for p in entries)
 
 
 def _stamp(path: Path) -> list[int] | None:
@@ -329,7 +331,9 @@ def staged_dir(final: Path, *, wanted: Callable[[], str | None] | None = None
         except OSError as exc:                # a full disk, a quota: the result is not there
             raise OutputError(f"{final}: cannot be written ({exc.strerror or exc}); nothing "
                               "was changed") from None
-        _mark(tmp, (p.name for p in tmp.iterdir() if p.name != OWNER_FILE))
+        written = [p for p in tmp.iterdir() if p.name != OWNER_FILE]
+        _mark(tmp, (p.name for p in written),
+              {p.name: _stamp(p) for p in written if not p.is_dir()})
         check_replaceable(final)
         with _into_place():
             gone = wanted() if wanted is not None else None
@@ -424,11 +428,18 @@ def discard(path: Path) -> None:
 
 
 @contextlib.contextmanager
-def locked(folder: Path) -> Iterator[None]:
+def locked(folder: Path, inputs: Iterable[Path | None] = ()) -> Iterator[None]:
     """Hold the output lock of ``folder`` (made if missing) while writing into it; another
-    run holding it is an :class:`OutputError` at once, naming the folder. A folder made here
-    that holds nothing but the lock afterwards (the run failed) is removed again."""
+    run holding it is an :class:`OutputError` at once, naming the folder, and so is a folder
+    that is, or lies in, one of the run's ``inputs`` (its lock file would change it). A
+    folder made here that holds nothing but the lock afterwards (the run failed) is removed
+    again."""
     folder = Path(folder)
+    for item in inputs:
+        if item is not None and Path(item).is_dir() and (_same(folder, Path(item))
+                                                         or _within(folder, Path(item))):
+            raise OutputError(f"{folder}: lies inside the input folder {item}, which would "
+                              "change it; nothing was changed: choose another --out")
     made = not _exists(folder)
     _make_dir(folder)
     lock = FileLock(str(folder / LOCK_FILE), timeout=0)

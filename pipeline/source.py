@@ -44,9 +44,17 @@ interval its own way (240 fps in 1/600 s ticks: 2, 3, 2, 3 ticks): the interval 
 comes from the times :data:`SPAN_FRAMES` frames apart."""
 SPAN_FRAMES = 8
 REPEAT_FRACTION = 0.5
-"""A frame less than this fraction of an interval after the previous one repeats its time."""
+"""A frame less than this fraction of an interval after the previous one is no frame of its
+own: it repeats the time before (within :data:`EVEN_TOLERANCE` and half a tick), or it is off
+the clock (uneven)."""
 
 
+COARSE_ONE_TICK = 0.25
+"""In a clock of one tick a frame, more steps than this fraction that are not one tick are
+rounding (a rate below the time base's), not frames skipped."""
+COARSE_REPEATS = 0.02
+"""More frames than this fraction that share the timestamp before them: a rate above the
+time base's, not frames written twice."""
 COARSE_TICKS = 4.0
 """A container's time base with fewer ticks than this to a frame (and no whole number of
 them) rounds the frames' times too coarsely to place them (:class:`CoarseClock`)."""
@@ -55,13 +63,17 @@ them) rounds the frames' times too coarsely to place them (:class:`CoarseClock`)
 def _rounded_unevenly(steps: np.ndarray, tick_s: float) -> bool:
     """Whether frame intervals of a few ticks are no whole number of them: the rounding
     then makes steps of the next number of ticks (2, 3, 2, 3), which are no multiple of the
-    usual step (a frame skipped makes one); in one-tick steps, the two-tick ones are too many
-    for frames skipped now and then."""
+    usual step (a frame skipped makes one), or, in one-tick steps, so many two-tick ones that
+    they cannot be frames skipped (a clock of one tick a frame, with honest gaps, is read as
+    it is); frames sharing a timestamp now and then (a rate above the time base's) too."""
     ticks = np.rint(steps / tick_s).astype(int)
-    usual = int(np.median(ticks))
+    if float(np.mean(ticks == 0)) > COARSE_REPEATS:
+        return True
+    moving = ticks[ticks > 0]
+    usual = int(np.median(moving))
     if usual > 1:
-        return bool(np.any(ticks % usual))
-    return float(np.mean(ticks == 2)) > 0.04
+        return bool(np.any(moving % usual))
+    return float(np.mean(moving != 1)) > COARSE_ONE_TICK
 
 
 class CoarseClock(VideoError):
@@ -120,14 +132,15 @@ def clock_from_timestamps(times_s: Sequence[float], *, path: Path | str,
         raise VideoError(f"video {path}: every frame has the same timestamp")
     interval = float(np.median(moving))
     keep = np.concatenate([[True], steps >= REPEAT_FRACTION * interval])
-    if tick_s > 0 and interval < COARSE_TICKS * tick_s and _rounded_unevenly(
-            steps[keep[1:]], tick_s):
+    if tick_s > 0 and interval < COARSE_TICKS * tick_s and _rounded_unevenly(steps, tick_s):
         raise CoarseClock(f"video {path}: its time base ({tick_s * 1e3:g} ms) is too coarse "
                           f"to place frames about {interval * 1e3:.3g} ms apart")
     spans = t[keep][SPAN_FRAMES:] - t[keep][:-SPAN_FRAMES]
-    if tick_s > COARSE_TICK * interval and len(spans):
-        # a time base this coarse rounds each interval its own way; a gap only lengthens a
-        # span, so the shorter spans hold none
+    ticks = np.rint(moving / tick_s) if tick_s > 0 else None
+    if tick_s > COARSE_TICK * interval and len(spans) and np.any(ticks % np.median(ticks)):
+        # a time base this coarse rounds each interval its own way (where every step is a
+        # whole number of the usual one, that is the interval); a gap only lengthens a span,
+        # so the shorter spans hold none
         interval = float(np.percentile(spans, 25)) / SPAN_FRAMES
         keep = np.concatenate([[True], steps >= REPEAT_FRACTION * interval])
     # the interval and the clock's origin refined by a line through the frames' times at
@@ -155,11 +168,11 @@ def clock_from_timestamps(times_s: Sequence[float], *, path: Path | str,
     places: list[int | None] = []
     first = int(round(place[0]))
     for k in range(len(t)):
-        if not keep[k]:
-            places.append(None)
-            continue
         n_k = int(round(place[k]))
-        if abs(place[k] - n_k) > tolerance:
+        if not keep[k] and t[k] - t[k - 1] <= tolerance * interval:
+            places.append(None)                 # the time before it, repeated
+            continue
+        if not keep[k] or abs(place[k] - n_k) > tolerance:
             raise VideoError(
                 f"video {path}: frame {k} is at {t[k] * 1e3:.3f} ms, {abs(place[k] - n_k):.0%} "
                 f"of a frame interval off the clock of the others ({1 / interval:g} fps): the "
@@ -270,6 +283,9 @@ class VideoSource:
         self.path = path
         self._fps_override = fps
         self.decoded_frames: int | None = None
+        self.notes: list[str] = []
+        """What the reader found in the file worth telling (frames its clock skips or
+        repeats), in words: the analysis warns of each."""
 
     @property
     def fps(self) -> float:

@@ -72,11 +72,13 @@ def _repeats(pos: np.ndarray, min_speed: float) -> list[int]:
     return out
 
 
-def _extrapolate(pos: np.ndarray, k: int, at: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+def _extrapolate(pos: np.ndarray, k: int, at: Sequence[float], *, frames: int = 0,
+                 degree: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Positions ``(len(at), 4, 2)`` at places ``at`` and velocities ``(4, 2)`` at ``k``
-    from a quadratic through the :data:`FIT_FRAMES` frames before ``k`` (NaN where a marker
-    was not measured in enough of them)."""
-    lo = max(k - FIT_FRAMES, 0)
+    from a polynomial of ``degree`` through the ``frames`` (default :data:`FIT_FRAMES`)
+    frames before ``k`` (NaN where a marker was not measured in enough of them)."""
+    frames = frames or FIT_FRAMES
+    lo = max(k - frames, 0)
     t = np.arange(lo, k, dtype=float) - k
     window = pos[lo:k]
     out = np.full((len(at), 4, 2), np.nan)
@@ -85,14 +87,16 @@ def _extrapolate(pos: np.ndarray, k: int, at: Sequence[float]) -> tuple[np.ndarr
         for c in range(2):
             y = window[:, j, c]
             ok = np.isfinite(y)
-            if ok.sum() < 4:
+            if ok.sum() < degree + 2:
                 continue
-            coef = np.polyfit(t[ok], y[ok], 2)
+            coef = np.polyfit(t[ok], y[ok], degree)
             out[:, j, c] = np.polyval(coef, np.asarray(at, float) - k)
-            vel[j, c] = coef[1]
+            vel[j, c] = coef[-2]
     return out, vel
 
 
+SHORT_FIT_FRAMES = 3
+"""... or, where that quadratic fits no shift, against a line through this many frames."""
 SHIFTS = (-2, -1, 1, 2)
 """The jumps looked for, in frame intervals."""
 JUDGED_FRAMES = 3
@@ -103,17 +107,23 @@ it)."""
 
 def _shift_of(pos: np.ndarray, k: int, m: int, min_speed: float) -> int | None:
     """The whole shift (0 or one of :data:`SHIFTS`) by which frame ``m`` lies off its place,
-    judged against the quadratic through the frames before ``k``: the one that puts every
-    moving marker within :data:`SHIFT_AGREEMENT` of its motion per frame; ``None`` if none
-    does, or nothing moves."""
-    ahead, vel = _extrapolate(pos, k, [float(m + n) for n in (0, *SHIFTS)])
-    speed = np.linalg.norm(vel, axis=1)
-    moving = np.isfinite(speed) & (speed >= min_speed) & np.isfinite(pos[m]).all(axis=1)
-    if not moving.any():
-        return None
-    off = np.linalg.norm(pos[m][moving] - ahead[:, moving], axis=2) / speed[moving]
-    fits = np.all(off < SHIFT_AGREEMENT, axis=1)
-    return (0, *SHIFTS)[int(np.argmax(fits))] if fits.any() else None
+    judged against the quadratic through the frames before ``k`` (or, where that fits no
+    shift, as just after an abrupt change of the acceleration, the line through the last
+    :data:`SHORT_FIT_FRAMES`): the one that puts every moving marker within
+    :data:`SHIFT_AGREEMENT` of its motion per frame; ``None`` if none does, or nothing
+    moves."""
+    at = [float(m + n) for n in (0, *SHIFTS)]
+    for fit in ({}, {"frames": SHORT_FIT_FRAMES, "degree": 1}):
+        ahead, vel = _extrapolate(pos, k, at, **fit)
+        speed = np.linalg.norm(vel, axis=1)
+        moving = np.isfinite(speed) & (speed >= min_speed) & np.isfinite(pos[m]).all(axis=1)
+        if not moving.any():
+            return None
+        off = np.linalg.norm(pos[m][moving] - ahead[:, moving], axis=2) / speed[moving]
+        fits = np.all(off < SHIFT_AGREEMENT, axis=1)
+        if fits.any():
+            return (0, *SHIFTS)[int(np.argmax(fits))]
+    return None
 
 
 def _jump(votes: list[int | None]) -> int:
@@ -155,8 +165,12 @@ def find_faults(positions: np.ndarray, *, min_speed: float = MIN_SPEED_PX
         if not np.isfinite(pos[k]).any():
             continue
         votes = [_shift_of(pos, k, m, min_speed) for m in range(k, k + JUDGED_FRAMES)]
+        if votes[0] is None and np.isfinite(pos[k - 1]).any():
+            votes[0] = 0          # (unmeasured is a jump only just after a gap: a left-out
+            #                        repeat, after which the tracker measured it with no motion)
         n = _jump(votes)
-        if not n and votes[0]:
+        contradicted = any(v is not None and v != votes[0] for v in votes[1:])
+        if not n and votes[0] and contradicted:
             raise UnresolvedFault(k, f"frame {{}} lies {votes[0]:+d} frame intervals off its "
                                   "place, but the frames after it do not follow (frames out "
                                   "of order?)")

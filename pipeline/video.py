@@ -253,11 +253,11 @@ def _read_clock(source: VideoSource) -> None:
     source.repeated_frames = clock.repeated
     missing, repeated = clock.missing, clock.repeated
     if missing:
-        log.warning("video %s: the timestamps skip %d frame(s) (%s), tracked as gaps",
-                    source.path, len(missing), _frames_text(missing))
+        source.notes.append(f"video {source.path}: the timestamps skip {len(missing)} "
+                            f"frame(s) ({_frames_text(missing)}), tracked as gaps")
     if repeated:
-        log.warning("video %s: %d frame(s) repeat the previous frame's timestamp (%s), left "
-                    "out", source.path, len(repeated), _frames_text(repeated))
+        source.notes.append(f"video {source.path}: {len(repeated)} frame(s) repeat the previous "
+                            f"frame's timestamp ({_frames_text(repeated)}), left out")
 
 
 def _frames_text(frames: list[int], most: int = 5) -> str:
@@ -329,8 +329,9 @@ class ImageFolder(VideoSource):
         if numbered[-1][0] - first_number + 1 != len(numbered):
             self.frame_numbers = [n - first_number for n, _, _ in numbered]
             missing = missing_frames(self.frame_numbers)
-            log.warning("video %s: %d frame(s) missing from the numbering (first: %d), "
-                        "tracked as gaps", path, len(missing), missing[0] + first_number)
+            self.notes.append(f"video {path}: {len(missing)} frame(s) missing from the "
+                              f"numbering (first: {missing[0] + first_number}), tracked as "
+                              "gaps")
 
     def _decode(self) -> Iterator[np.ndarray]:
         for p in self.files:

@@ -10,8 +10,10 @@ Each is called with every :class:`~pipeline.tracking.TrackedFrame`, in order.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 import cv2
 import numpy as np
@@ -22,7 +24,7 @@ from .output import staged_files
 from .tracking import TrackedFrame, Tracking
 from .video import to_8bit
 
-__all__ = ["Crops", "FrameCrops", "Overlay", "LIFT_PX", "crop_box"]
+__all__ = ["Crops", "FrameCrops", "Overlay", "staged_overlay", "LIFT_PX", "crop_box"]
 
 F = 3
 LIFT_PX = 1.5
@@ -31,10 +33,9 @@ far from its first position."""
 
 
 class Overlay:
-    """Writes the tracked markers and identities over the frames (MPEG-4). A context manager:
-    the video is written into a staging folder beside it and moved into place when the block
-    ends without an error, else removed (:func:`pipeline.output.staged_files`: never over a
-    file the program did not write)."""
+    """Writes the tracked markers and identities over the frames (MPEG-4) into ``path``. A
+    context manager: on an error the file is removed. (Write it into a staging folder:
+    :func:`staged_overlay`.)"""
 
     COLOURS = {0: (60, 60, 255), 1: (60, 220, 60), 2: (255, 160, 40), 3: (0, 220, 255)}
 
@@ -43,16 +44,10 @@ class Overlay:
         self.path = Path(path)
         self.bit_depth = src.bit_depth
         self.size = (src.width, src.height)
-        if self.path.is_dir():
-            raise VideoError(f"overlay {self.path}: is a folder (give a video file's name)")
-        self._staged = staged_files(self.path.parent, [self.path.name])
-        partial = self._staged.__enter__() / self.path.name
-        self.writer = cv2.VideoWriter(str(partial), cv2.VideoWriter_fourcc(*"mp4v"),
+        self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"),
                                       min(src.fps, 1000.0), self.size, isColor=True)
         if not self.writer.isOpened():
-            error = VideoError(f"overlay {self.path}: cannot be written")
-            self._staged.__exit__(VideoError, error, None)     # nothing is moved into place
-            raise error
+            raise VideoError(f"overlay {self.path}: cannot be written")
 
     def __call__(self, row: TrackedFrame) -> None:
         if row.frame is None:             # missing from the clip: a black frame, labelled
@@ -76,9 +71,25 @@ class Overlay:
     def __enter__(self) -> "Overlay":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, *exc) -> None:
         self.writer.release()
-        self._staged.__exit__(*exc)
+        if exc_type is not None:
+            self.path.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def staged_overlay(path: str | Path | None) -> Iterator[Path | None]:
+    """The file to write an overlay video into (``None`` without one): in a staging folder
+    beside ``path``, moved into place when the block ends without an error, else removed
+    (:func:`pipeline.output.staged_files`: never over a file the program did not write)."""
+    if path is None:
+        yield None
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise VideoError(f"overlay {path}: is a folder (give a video file's name)")
+    with staged_files(path.parent, [path.name]) as stage:
+        yield stage / path.name
 
 
 @dataclass(frozen=True, eq=False)

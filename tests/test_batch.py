@@ -601,3 +601,18 @@ def test_a_lost_dask_scheduler_stops_the_batch_in_one_line(clips, tmp_path):
         for p in (worker, scheduler):
             p.kill()
             p.wait(timeout=30)
+
+
+def test_a_bad_clip_fails_its_own_trial_and_a_copy_is_found_past_others(tmp_path, capsys):
+    """An MRAW without its header fails as its trial (the batch goes on); a folder of frames
+    copied, with another clip between the two, is still the same clip twice."""
+    from pipeline.batch import Trial, check_trials
+
+    (tmp_path / "a.mraw").write_bytes(b"")
+    check_trials([Trial(tmp_path / "a.mraw", "a"), Trial(tmp_path / "missing.mp4", "m")])
+    for name, level in (("A", 1), ("B", 2), ("C", 1)):
+        (tmp_path / name).mkdir()
+        for k in range(3):
+            (tmp_path / name / f"frame_{k}.png").write_bytes(bytes([level + k]) * 64)
+    with pytest.raises(ManifestError, match="trials A .* and C .* are the same clip"):
+        check_trials([Trial(tmp_path / n, n) for n in "ABC"])

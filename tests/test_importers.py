@@ -453,3 +453,46 @@ def test_rows_the_file_skips_are_gaps_on_its_clock(tmp_path, truth):
     pos = tracks.positions()
     assert np.isnan(pos[20:22]).all()
     np.testing.assert_allclose(pos[22:, 0, 0], truth["B_x_px"][22:] * 0.002, atol=1e-6)
+
+
+def test_a_per_mass_table_places_each_mass_by_its_own_clock(tmp_path, truth):
+    """A DataTool copy: each mass its own t, x, y; B's columns end early (ragged) and the
+    other masses start a frame later: each row on its own mass's clock."""
+    names = list(NAMES.values())
+    lines = ["\t".join(n + "\t\t" for n in names).rstrip("\t"), "\t".join(["t", "x", "y"] * 4)]
+    for k, (_, r) in enumerate(truth.iterrows()):
+        cells = []
+        for j in "BADF":
+            if (j == "B" and k >= 50) or (j != "B" and k == 0):
+                cells += ["", "", ""]
+            else:
+                cells += [f"{r['t_s']:.4f}", f"{r[f'{j}_x_px'] * 0.002:.6f}",
+                          f"{-r[f'{j}_y_px'] * 0.002:.6f}"]
+        lines.append("\t".join(cells))
+    path = tmp_path / "datatool.txt"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(TrackingError, match="every joint needs a position in the first frame"):
+        read_tracker_table(path, names=NAMES)
+    lines[2] = "\t".join(f"{truth['t_s'][0]:.4f}\t{truth[f'{j}_x_px'][0] * 0.002:.6f}\t"
+                         f"{-truth[f'{j}_y_px'][0] * 0.002:.6f}" for j in "BADF")
+    path.write_text("\n".join(lines) + "\n")
+    tracks = read_tracker_table(path, names=NAMES)
+    pos = tracks.positions()
+    assert tracks.n_frames == 60 and np.isnan(pos[50:, 0]).all()
+    np.testing.assert_allclose(pos[:50, 0, 0], truth["B_x_px"][:50] * 0.002, atol=1e-6)
+    np.testing.assert_allclose(pos[:, 3, 1], truth["F_y_px"] * 0.002, atol=1e-6)
+
+
+def test_times_printed_to_a_millisecond_at_240_fps(tmp_path, truth):
+    """Tracker's t column rounded to 3 decimals at 240 fps (4.17 ms a frame): read on an
+    even clock at 240 fps, not refused as uneven."""
+    lines = ["\t" + "\t".join(f"{n}\t" for n in NAMES.values()).rstrip("\t"),
+             "t\t" + "\t".join(["x", "y"] * 4)]
+    for i, (_, r) in enumerate(truth.iterrows()):
+        lines.append("\t".join([f"{i / 240:.3f}"] + [f"{v:.6f}" for j in "BADF" for v in (
+            r[f"{j}_x_px"] * 0.002, -r[f"{j}_y_px"] * 0.002)]))
+    path = tmp_path / "t.txt"
+    path.write_text("\n".join(lines) + "\n")
+    tracks = read_tracker_table(path, names=NAMES)
+    assert tracks.fps == pytest.approx(240.0, rel=1e-3) and tracks.n_frames == 60
+    assert np.isfinite(tracks.positions()).all()

@@ -482,3 +482,45 @@ def test_the_python_api_names_a_wrong_argument():
         analyse_tracks("t.csv", fmt="excel")
     with pytest.raises(TypeError, match=r"open_video: threads must be a whole number >= 1"):
         open_video("clip.mp4", threads=0)
+
+
+def test_a_result_folder_whose_files_were_edited_is_kept(tmp_path):
+    """A file of a result folder the user edited since it was written keeps the folder."""
+    import time
+
+    final = tmp_path / "trial"
+    with staged_dir(final) as tmp:
+        (tmp / "summary.json").write_text("{}")
+    assert owned(final)
+    time.sleep(0.01)
+    (final / "summary.json").write_text('{"my": "notes"}')
+    assert not owned(final)
+    with pytest.raises(OutputError, match="trial"):
+        with staged_dir(final) as tmp:
+            (tmp / "summary.json").write_text("{}")
+    assert (final / "summary.json").read_text() == '{"my": "notes"}'
+
+
+def test_no_lock_file_goes_into_an_input_folder(tmp_path, capsys):
+    """``analyse frames --out frames``: refused, and the input folder gets no lock file."""
+    frames = tmp_path / "frames"
+    assert main(["render", str(frames), "--hold-frames", "3", "--flight-frames", "2",
+                 "--size", "160x120"]) == 0
+    capsys.readouterr()
+    before = snapshot(frames)
+    assert main([str(frames), "--fps", "1000", "--out", str(frames)]) == 1
+    one_line_error(capsys, frames)
+    assert snapshot(frames) == before
+
+
+def test_a_failed_run_keeps_the_earlier_overlay(tmp_path, samples, capsys):
+    """An overlay is moved into place only when the analysis succeeds: a run that fails
+    (its flight no free fall at --fps 100) leaves the earlier run's overlay as it was."""
+    overlay = tmp_path / "ov.mp4"
+    assert main([str(samples / "demonstrator.mp4"), "--frames", "0:100", "--out",
+                 str(tmp_path / "res"), "--overlay", str(overlay)]) == 0
+    first = overlay.read_bytes()
+    assert main([str(samples / "demonstrator.mp4"), "--fps", "100", "--out",
+                 str(tmp_path / "res"), "--overlay", str(overlay)]) == 1
+    capsys.readouterr()
+    assert overlay.read_bytes() == first

@@ -240,11 +240,13 @@ def test_container_clocks(tick, ticks, skipped, repeated, offset_s):
 
 
 @SETTINGS
-@given(ticks=st.floats(1.05, 3.95).filter(lambda v: abs(v - round(v)) > 0.05))
+@given(ticks=st.floats(0.3, 3.95).filter(lambda v: abs(v - round(v)) > 0.05 and
+                                          not 1.0 < v < 1.3))
 def test_a_time_base_too_coarse_to_place_frames_is_said_so(ticks):
     """Fewer than 4 ticks to a frame, and no whole number: the clock places the frames right
-    or says that the time base is too coarse to (a clip at 993 fps in 1 ms ticks looks like
-    1000 fps with a frame dropped now and then) — it never reads them wrong."""
+    or says that the time base is too coarse to — it never reads them wrong. (Between 1 and
+    1.3 ticks a frame the timestamps are those of a clock of one tick a frame that skipped a
+    frame now and then, and they are read so: 993 fps in 1 ms ticks is 1000 fps with gaps.)"""
     from pipeline.source import CoarseClock, clock_from_timestamps
 
     times = [round(i * ticks) * 1e-3 for i in range(200)]

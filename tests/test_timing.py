@@ -45,6 +45,17 @@ def test_a_kink_in_the_motion_is_no_fault():
     assert find_faults(pos) == []
 
 
+@pytest.mark.parametrize("gone", [58, 61, 62, 63, 64])
+def test_a_frame_dropped_just_after_a_kink_is_found(gone):
+    """Just after the acceleration changes abruptly the quadratic through the frames before
+    fits no shift; the line through the last three does."""
+    pos = motion(90)
+    t = np.arange(90.0) - 60
+    pos[60:] += (0.5 * -0.2 * t[60:] ** 2)[:, None, None] * np.array([0.0, -1.0])
+    assert find_faults(pos[[i for i in range(90) if i != gone]]) == [
+        TimingFault(gone, "jump", 1)]
+
+
 def test_the_knees_stopping_at_once_is_no_fault():
     """Knees stopped against the straight pose (their velocity gone at one frame) while the
     body and foot go on."""
@@ -108,6 +119,17 @@ def test_uneven_timestamps_are_refused_naming_the_frame():
     t[9] = t[3]
     with pytest.raises(VideoError, match="backwards at frame 9"):
         clock_from_timestamps(t, path="c.mp4")
+
+
+def test_a_clock_of_one_tick_a_frame_keeps_its_gaps_and_a_near_repeat_is_uneven():
+    """1000 fps in 1 ms ticks (Matroska's) with a frame skipped every 20: each gap on the
+    clock; a frame 0.45 intervals after the one before is uneven, not a repeat."""
+    frames = [i for i in range(100) if i % 20 != 7]
+    clock = clock_from_timestamps(np.array(frames) * 1e-3, path="c.mkv", tick_s=1e-3)
+    assert clock.places == tuple(frames) and clock.missing == [7, 27, 47, 67, 87]
+    with pytest.raises(VideoError, match="frame 3 is at 2.450 ms, 45% of a frame interval"):
+        clock_from_timestamps(np.array([0, 1, 2, 2.45, 3, 4, 5, 6, 7, 8, 9]) * 1e-3,
+                              path="c.mp4", tick_s=1e-6)
 
 
 def test_a_coarse_time_base_is_no_unevenness():
@@ -192,3 +214,22 @@ def test_frames_out_of_order_are_refused(tmp_path, demonstrator):
                  hold_frames=16, n_frames=N_FRAMES, seed=5, capture=Capture(seq, "even"))
     with pytest.raises(VideoError, match=r"swapped.mp4: frame 50 lies \+1 frame intervals off"):
         analyse_video(path, spec=demonstrator, fps=1000.0)
+
+
+@pytest.mark.slow
+def test_the_first_passes_warnings_are_kept_when_a_fault_is_mended(tmp_path, demonstrator):
+    """A clip exported at 30 fps with a frame dropped: tracked again on the mended clock, and
+    the playback-rate warning of its first look is still said."""
+    from pipeline.analysis import track_video
+    from pipeline.render import Capture, Sensor, default_camera, render_trial
+
+    path = tmp_path / "drop30.mp4"
+    render_trial(demonstrator, path, camera=default_camera(320, 400, scale_px_per_m=380.0),
+                 sensor=Sensor(container_fps=30.0), hold_frames=16, n_frames=N_FRAMES,
+                 seed=5, capture=Capture.dropping(N_FRAMES, (70,)))
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        track_video(path)
+    said = [str(w.message) for w in seen]
+    assert any("looks like a playback rate" in s for s in said), said
+    assert any("missing before frame 70" in s for s in said), said

@@ -141,7 +141,7 @@ def run(argv: Sequence[str]) -> int:
         return analyse_batch(args)
     spec = load_robot(args.robot)
     camera = load_camera(args.camera) if args.camera is not None else None
-    with locked(args.out):
+    with locked(args.out, inputs=[args.videos[0]]):
         summary, folder = analyse_one(args.videos[0], args, spec, camera)
     from ..report.text import format_result
 
@@ -171,7 +171,7 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
                      "--tracks")
     spec = load_robot(args.robot)
     camera = load_camera(args.camera) if args.camera is not None else None
-    with locked(args.out):
+    with locked(args.out, inputs=[args.tracks]):
         check_replaceable(args.out / args.tracks.stem, inputs=[args.tracks, args.robot,
                                                                args.camera])
         result = analyse_tracks(args.tracks, spec=spec, fmt=args.tracks_format,
@@ -220,7 +220,7 @@ def analyse_batch(args) -> int:
         print(f"analysing {len(trials)} trial{'s' if len(trials) != 1 else ''}, {where}",
               flush=True)
 
-    with locked(args.out):
+    with locked(args.out, inputs=[t.video for t in trials]):
         try:
             outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
                                  scheduler=args.scheduler, force=args.force, report=report,
