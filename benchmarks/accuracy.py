@@ -143,6 +143,11 @@ def matrix_seed(seed: int) -> None:
     changes = np.array([e.scale_change for e in results if not e.error], float)
     print(f"links' largest length change from the standing robot (square-on: the warning of "
           f"an askew camera above 0.3 %): {100 * np.nanmax(np.abs(changes)):.3f} %")
+    warned = [e for e in results if e.warnings]
+    print(f"scenes drawing a warning (cross-checks, timing faults, a spec that does not fit): "
+          f"{len(warned)} of {len(results)}")
+    for e in warned:
+        print(f"  {e.case.name} {e.case.kind}: " + " | ".join(e.warnings))
     short = [(e, e.shortfalls("markers") + e.shortfalls("events")) for e in results]
     short = [(e, missed) for e, missed in short if missed]
     print(f"scenes short of a target: {len(short)} of {len(results)}")

@@ -666,11 +666,15 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
 SPEC_FIT_SD = 3.0
 """A fitted spring parameter is off its spec when it is this many of its sds away, and ..."""
 SPEC_ANGLE_DEG = 10.0
-"""... (natural angle, measured charge against the spec's nominal charge) this many degrees,
-or ..."""
+"""... (the measured charge against the spec's nominal charge) this many degrees, or ..."""
 SPEC_STIFFNESS_FACTOR = 1.5
 """... (stiffness) more than this factor either way: a real spring a little off its spec is
 what the loss budget's spring part measures; this far off, the spec is not this robot's."""
+SPEC_NATURAL_SD = 5.0
+SPEC_NATURAL_DEG = 30.0
+"""The fitted natural angle is off its spec, or outside (0°, 180°], this many sds (and, off
+its spec, degrees) away: one stroke pins it only loosely (on rendered trials true to their
+spec it comes out up to 3.7 reported sds, 24°, off the spec's)."""
 UNPINNED_ANGLE_SD_DEG = 45.0
 """The fit leaves the spring unpinned when the natural angle's sd exceeds this ..."""
 UNPINNED_STIFFNESS_SD = 0.5
@@ -688,14 +692,16 @@ def spec_verdict(s: TrialSummary, spec: RobotSpec) -> list[str]:
     p = s.fit.parameters
     theta, theta_sd = p.natural_angle.value, p.natural_angle.sd
     k, k_sd = p.stiffness_per_knee.value, p.stiffness_per_knee.sd
-    if not -1.0 < theta <= 181.0:                      # a degree's slack for the fit's error
+    outside = max(-theta, theta - 180.0)
+    if outside > max(1.0, SPEC_NATURAL_SD * theta_sd):
         out.append(f"the fitted natural angle {theta:.1f} ± {theta_sd:.1f}° lies outside "
                    "(0°, 180°]")
     if theta_sd > UNPINNED_ANGLE_SD_DEG or not k > 0 or k_sd > UNPINNED_STIFFNESS_SD * k:
         out.append(f"the fit cannot pin the spring (stiffness {k:.3g} ± {k_sd:.2g} N m/rad, "
                    f"natural angle {theta:.1f} ± {theta_sd:.1f}°): the spec's masses do not "
                    "move as the robot did")
-    elif abs(theta - spec.natural_angle_deg) > max(SPEC_ANGLE_DEG, SPEC_FIT_SD * theta_sd):
+    elif abs(theta - spec.natural_angle_deg) > max(SPEC_NATURAL_DEG,
+                                                   SPEC_NATURAL_SD * theta_sd):
         out.append(f"the fitted natural angle {theta:.1f} ± {theta_sd:.1f}° is far off the "
                    f"spec's {spec.natural_angle_deg:g}°")
     spec_k = spec.stiffness_per_knee_Nm_per_rad

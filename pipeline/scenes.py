@@ -238,7 +238,9 @@ class CaseErrors:
     the moving ones (:data:`FLIGHT_FRAMES_JUDGED`); ``swapped`` counts frames in which a marker
     was found more than two radii from its own truth (another joint's marker). ``error`` is the
     analysis's error message, if it refused the trial; ``scale_change`` the links' largest
-    length change from the standing robot (``calibration.scale_change`` of its summary).
+    length change from the standing robot (``calibration.scale_change`` of its summary);
+    ``warnings`` what the analysis warned of (a rendered scene, true to its spec, should draw
+    none).
     """
 
     case: SceneCase
@@ -252,6 +254,7 @@ class CaseErrors:
     said_no_takeoff: bool
     error: str | None = None
     scale_change: float = math.nan
+    warnings: tuple[str, ...] = ()     # what the analysis warned of (summary.json's)
 
     def shortfalls(self, part: str) -> list[str]:
         """What falls short of :data:`TARGETS` in ``part``, ``"markers"`` (centres and
@@ -346,7 +349,8 @@ def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
                       float(np.nanmax(seen)) if np.isfinite(seen).any() else nan, swapped,
                       s["release_frame"] - truth["release_frame"], s["release_sd_s"] * fps,
                       takeoff, s["takeoff"] is None,
-                      scale_change=s["calibration"]["scale_change"]["change"])
+                      scale_change=s["calibration"]["scale_change"]["change"],
+                      warnings=tuple(s["warnings"]))
 
 
 @dataclass(frozen=True)

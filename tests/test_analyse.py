@@ -234,8 +234,8 @@ def test_a_spec_that_does_not_fit_the_robot_is_said_so(samples, results, tmp_pat
     fit" with the numbers, in the terminal table, summary.json and the report; the samples
     with their own specs fit."""
     for clip, spec, says in (
-            ("payload", [], r"the fitted natural angle [0-9.]+ ± [0-9.]+° lies outside "
-                            r"\(0°, 180°\]"),
+            ("payload", [], r"the fit cannot pin the spring \(stiffness [0-9.]+ ± [0-9.]+ "
+                            r"N m/rad, natural angle [0-9.]+ ± [0-9.]+°\)"),
             ("demonstrator", ["--robot", str(samples / "payload.robot.toml")],
              r"the efficiency 1\.0[0-9]+ ± 0\.0[0-9]+ is above 1")):
         out = tmp_path / clip
