@@ -334,13 +334,13 @@ def test_dask_cluster_gives_the_same_batch_summary(clips, batch, tmp_path):
                                  str(clips / "trials.toml"), "--out", str(stopped),
                                  "--scheduler", address], **quiet)
         deadline = time.monotonic() + 120
-        while not list(stopped.glob("*/summary.json")) and time.monotonic() < deadline:
+        while not _trial_folders(stopped) and time.monotonic() < deadline:
             time.sleep(0.02)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=30) == 130
         time.sleep(5)                      # what the worker would have done meanwhile
-        written = [p for p in stopped.glob("*/summary.json") if not p.parent.name[0] == "."]
-        assert 1 <= len(written) <= 2       # the first, and at most the one already running
+        written = _trial_folders(stopped)
+        assert len(written) == 1            # the first; the one running is not written
     finally:
         for p in (worker, scheduler):
             if p is not None:
