@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from pipeline.video import open_video
+from pipeline.frames.video import open_video
 
 
 def plain_decoding(clip: Path, *, read_ahead: bool = False) -> tuple[int, float]:

@@ -4,12 +4,12 @@
                                   [--realisations M]
 
 0. ``matrix``: the scene matrix of ``tests/test_scenes.py`` (24 seeded trials cycling through
-   ``pipeline.scenes.KINDS``; ``--matrix-seed`` draws others, one table each), each analysed
-   as ``analyse`` does: per scene kind the worst and the RMS errors of the markers (still, and
+   ``pipeline.synthetic.scenes.KINDS``; ``--matrix-seed`` draws others, one table each), each
+   analysed as ``analyse`` does: per scene kind the worst and the RMS errors of the markers (still, and
    in the acceleration phase and the first 30 flight frames), release, take-off frame, knee
    angle, CoM velocity and efficiency, how often the truth lies within ±2 reported sd, the
    links' largest length change from the standing robot, and every scene that falls short of
-   a target (``pipeline.scenes.TARGETS``) with its reported sd.
+   a target (``pipeline.synthetic.scenes.TARGETS``) with its reported sd.
    ``release``: the matrix's robot that never takes off (each ``--matrix-seed``): its measured
    release against the truth, the same knee angle fitted with the damping kept though the
    knee angle does not show it, the same scene on a plain background where its background is
@@ -76,12 +76,12 @@ from pipeline.analysis import analyse_video  # noqa: E402
 from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
 from pipeline.fit import KneeData, fit, fit_linkage, knee_floor_rad  # noqa: E402
 from pipeline.markers import MARKER_FLOOR_PX  # noqa: E402
-from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor,  # noqa: E402
-                             default_camera, render_checkerboards, trial_motion)
+from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera,
+                                       render_checkerboards, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402
-from pipeline.scenes import KINDS, evaluate, scene_matrix  # noqa: E402
+from pipeline.synthetic.scenes import KINDS, evaluate, scene_matrix  # noqa: E402
 from pipeline.tracking import track  # noqa: E402
-from pipeline.video import open_video  # noqa: E402
+from pipeline.frames.video import open_video  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_videos"
@@ -423,7 +423,7 @@ def _real_twin(real: list[Path], lens, tmp: Path) -> None:
     sample's fixed windows, against the rendered truth. ``lens`` is this project's calibration
     of the photos."""
     from pipeline import calibrate
-    from pipeline.camera import Camera
+    from pipeline.pinhole import Camera
 
     published = cv2.FileStorage(str(real[0].parent / "left_intrinsics.yml"),
                                 cv2.FILE_STORAGE_READ)
@@ -467,7 +467,7 @@ def oblique() -> None:
     import warnings
 
     from pipeline.calibrate import plane_pose
-    from pipeline.scenes import oblique_trial
+    from pipeline.synthetic.scenes import oblique_trial
 
     print("\noblique camera: take-off velocity / knee angle error, largest link-length change "
           "(warning above 0.3 %)")

@@ -21,10 +21,10 @@ from _plain import plain_decoding
 from _record import record
 
 from pipeline.analysis import analyse_video
-from pipeline.render import Sensor, default_camera, render_trial
+from pipeline.frames.video import available_backends
 from pipeline.report.trial import write_trial
 from pipeline.robot import load_robot
-from pipeline.video import available_backends
+from pipeline.synthetic.render import Sensor, default_camera, render_trial
 
 
 def make_clip(path: Path, codec: str) -> None:

@@ -20,8 +20,8 @@ from pathlib import Path
 from _record import record
 
 from pipeline.batch import run_batch, trials_from_videos
-from pipeline.render import Sensor, default_camera, render_trial
 from pipeline.robot import load_robot
+from pipeline.synthetic.render import Sensor, default_camera, render_trial
 
 
 def make_clips(folder: Path, n: int) -> list[Path]:

@@ -28,9 +28,9 @@ from test_cameras import CIHX, write_mraw  # noqa: E402
 
 from _record import record
 
-from pipeline.render import Sensor, render_trial  # noqa: E402
+from pipeline.synthetic.render import Sensor, render_trial  # noqa: E402
 from pipeline.robot import load_robot  # noqa: E402
-from pipeline.video import open_video  # noqa: E402
+from pipeline.frames.video import open_video  # noqa: E402
 
 
 def files_of(path: Path) -> list[Path]:

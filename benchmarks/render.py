@@ -18,8 +18,8 @@ import cv2
 
 from _record import record
 
-from pipeline.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion
 from pipeline.robot import load_robot
+from pipeline.synthetic.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion
 
 
 def main() -> None:

@@ -26,8 +26,8 @@ from _record import record
 from pipeline.calibrate import load_camera  # noqa: E402
 from pipeline.kinematics import compare_velocity_estimates  # noqa: E402
 from pipeline.robot import load_robot  # noqa: E402
-from pipeline.samples import payload_robot  # noqa: E402
-from pipeline.video import open_video  # noqa: E402
+from pipeline.synthetic.samples import payload_robot  # noqa: E402
+from pipeline.frames.video import open_video  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -38,11 +38,11 @@ import pandas as pd
 from _plain import plain_decoding
 from _record import record
 
-from pipeline.render import Scene, Sensor, default_camera, render_trial
+from pipeline.frames.source import VideoSource
+from pipeline.frames.video import available_backends, open_video
 from pipeline.robot import load_robot
-from pipeline.source import VideoSource
+from pipeline.synthetic.render import Scene, Sensor, default_camera, render_trial
 from pipeline.tracking import Tracking, track
-from pipeline.video import available_backends, open_video
 
 SCALE_PX_PER_M = 420.0  # the whole jump stays in view at 1280×800
 

@@ -1,9 +1,9 @@
 """Take-off analysis of spring-driven jumping robots from high-speed video.
 
-Stages (one module each): :mod:`pipeline.video` → :mod:`pipeline.markers` →
-:mod:`pipeline.tracking` → :mod:`pipeline.calibrate` → :mod:`pipeline.smoothing` →
-:mod:`pipeline.kinematics` → :mod:`pipeline.fit` ↔ :mod:`pipeline.model` → report.
-:mod:`pipeline.render` makes synthetic footage with exact ground truth from the model.
+Stages: :mod:`pipeline.frames` → :mod:`pipeline.markers` → :mod:`pipeline.tracking` →
+:mod:`pipeline.calibrate` → :mod:`pipeline.smoothing` → :mod:`pipeline.kinematics` →
+:mod:`pipeline.fit` ↔ :mod:`pipeline.model` → report. :mod:`pipeline.synthetic` makes footage
+with exact ground truth from the model.
 """
 
 import os

@@ -18,19 +18,19 @@ from typing import Callable
 import numpy as np
 
 from . import G_MPS2, __version__
-from .errors import MeasurementError, PipelineWarning, VideoError, check_argument
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
+from .errors import MeasurementError, PipelineWarning, VideoError, check_argument
 from .fit import FitResult, fit, knee_floor_rad, nominal
+from .frames.video import open_video
 from .kinematics import Kinematics, link_lengths, measure
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
-from .summary import (Comparison, Estimate, FitParameters, FitSummary, NominalModel,
-                      NoTakeoff, RobotInfo, Takeoff, TrialSummary, VideoInfo)
+from .summary import (Comparison, Estimate, FitParameters, FitSummary, NominalModel, NoTakeoff,
+                      RobotInfo, Takeoff, TrialSummary, VideoInfo)
 from .timing import (MIN_SPEED_PX, TimingFault, UnresolvedFault, corrected_places, describe,
                      find_faults)
 from .tracking import Tracking, Tracks
-from .video import open_video
 from .watchers import Crops, FrameCrops, Overlay, staged_overlay
 
 log = logging.getLogger(__name__)
@@ -477,7 +477,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
 
     ``decode_threads=1`` keeps the analysis on one core (for batches of trials run side by
     side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
-    the numbers as the clock (see :func:`~pipeline.video.open_video`). ``points`` (the
+    the numbers as the clock (see :func:`~pipeline.frames.video.open_video`). ``points`` (the
     markers' pixel positions in the first frame analysed) and ``roi`` (a search region) are
     the tracker's (:class:`~pipeline.tracking.Tracking`); ``overlay`` a video of the tracked
     markers to write, ``progress`` is called once per frame with its number. The robot's

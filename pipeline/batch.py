@@ -314,7 +314,7 @@ FINGERPRINT_BYTES = 1 << 20
 
 def _fingerprint(path: Path) -> tuple:
     """Size and both ends of a clip's files (names and sizes for a folder of images)."""
-    from .cameras import clip_files
+    from .frames.highspeed import clip_files
 
     if path.is_dir():
         return tuple(sorted((p.name, p.stat().st_size) for p in path.iterdir() if p.is_file()))
@@ -334,9 +334,9 @@ def check_trials(trials: Sequence[Trial]) -> None:
     device), and no two trials are the same clip analysed the same way (a trial counted
     twice makes a group's sd shrink and its joint fit narrower than it is), which is an
     error naming both."""
-    from .cameras import clip_files
     from .errors import PipelineError
-    from .video import check_regular
+    from .frames.highspeed import clip_files
+    from .frames.video import check_regular
 
     seen: dict[tuple, list[Trial]] = {}
     for t in trials:
@@ -372,7 +372,7 @@ def _file_hash(path: Path) -> str:
 def _video_hash(path: Path) -> str:
     """The clip's content: a folder of numbered images by names and contents, an MRAW clip
     by its header and its frames, else the file."""
-    from .cameras import clip_files
+    from .frames.highspeed import clip_files
 
     files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else \
         clip_files(path)

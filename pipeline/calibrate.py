@@ -32,12 +32,12 @@ import cv2
 import numpy as np
 
 from . import columns as col
-from .camera import undistort_points
 from .errors import CalibrationError, check_argument, read_toml
+from .frames.video import read_image
 from .kinematics import link_lengths
 from .markers import MARKER_FLOOR_PX
+from .pinhole import undistort_points
 from .robot import RobotSpec
-from .video import read_image
 
 __all__ = ["CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibration",
            "calibrate_plane", "static_frame_count", "BoardResult"]

@@ -111,7 +111,7 @@ def _clock_rows(path: Path, times: np.ndarray, fps: float | None, *, what: str,
     """Each row's place on the file's clock and the frame rate: from the rows' ``times``
     (s, printed to ``tick_s``; a row skipped is a gap, two rows for one time an error), the
     rate ``fps`` if given (a warning where the times disagree with it)."""
-    from .source import PLAYBACK_RATE_LIMIT_FPS, clock_from_timestamps
+    from .frames.source import PLAYBACK_RATE_LIMIT_FPS, clock_from_timestamps
 
     finite = np.isfinite(times)
     if not finite.all():
@@ -579,7 +579,7 @@ def read_tracks(path: str | Path, *, fmt: str, names: Mapping[str, str] | None =
                 units: str | None = None, link_length_m: float | None = None) -> Tracks:
     """Read imported tracks in one of :data:`FORMATS`, in ``units`` (one of :data:`UNITS`;
     ``None``: found from the links against ``link_length_m``, the robot's)."""
-    from .video import check_regular
+    from .frames.video import check_regular
 
     path = Path(path)
     try:

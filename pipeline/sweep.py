@@ -30,8 +30,7 @@ import numpy as np
 import pandas as pd
 
 from . import columns as col
-from .model import baton as baton_model
-from .model import prismatic as prismatic_model
+from .model import baton as baton_model, prismatic as prismatic_model
 from .model.batched import simulate_batch, stack_linkages
 from .model.bounds import (force_to_weight_ratio, ideal_spring_height, linear_spring_height,
                            stiffness_for_force_to_weight)

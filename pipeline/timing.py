@@ -1,6 +1,6 @@
 """Timing faults a capture chain leaves in the images: a frame written twice, a frame dropped.
 
-A container whose timestamps skip or repeat frames says so (:class:`pipeline.source.Clock`).
+A container whose timestamps skip or repeat frames says so (:class:`pipeline.frames.source.Clock`).
 A chain that drops or repeats a frame but stamps the rest evenly leaves its mark only in the
 motion: while the robot moves,
 

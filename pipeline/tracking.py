@@ -40,10 +40,10 @@ import pandas as pd
 
 from . import columns as col
 from .errors import TrackingError, VideoError
-from .markers import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, RobotDetection,
-                      Roi, edge_reach_px, estimate_noise, find_robot, in_view, marker_look,
+from .frames.video import VideoSource
+from .markers import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, RobotDetection, Roi,
+                      edge_reach_px, estimate_noise, find_robot, in_view, marker_look,
                       measure_marker, robot_from_points, smear_centre, spatial_noise)
-from .video import VideoSource
 
 log = logging.getLogger(__name__)
 
@@ -275,7 +275,7 @@ class Tracking:
     Parameters
     ----------
     source
-        An opened video (:func:`pipeline.video.open_video`).
+        An opened video (:func:`pipeline.frames.video.open_video`).
     polarity
         ``+1`` light markers, ``-1`` dark markers, ``None``: detected from the first frame.
     marker_diameter_px

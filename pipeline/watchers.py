@@ -20,9 +20,9 @@ import numpy as np
 
 from . import columns as col
 from .errors import VideoError
+from .frames.video import to_8bit
 from .output import staged_files
 from .tracking import TrackedFrame, Tracking
-from .video import to_8bit
 
 __all__ = ["Crops", "FrameCrops", "Overlay", "staged_overlay", "LIFT_PX", "crop_box"]
 

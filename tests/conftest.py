@@ -61,7 +61,7 @@ class NoisyFrames:
     def source(self, seed, sigma=2.0):
         from pathlib import Path
 
-        from pipeline.video import VideoSource
+        from pipeline.frames.video import VideoSource
 
         frames, cam, fps = self.frames, self.camera, self.fps
 
@@ -85,7 +85,7 @@ class NoisyFrames:
 def blurred_footage(spec, *, release_time_s=20.37e-3, exposure_s=1e-3, charged_deg=25.0):
     """A trial at 1000 fps, 400x480 at 450 px/m, 120 frames rendered once without noise:
     ``(motion, NoisyFrames)`` (also the footage of the smoothing and accuracy benchmarks)."""
-    from pipeline.render import FrameRenderer, Sensor, default_camera, trial_motion
+    from pipeline.synthetic.render import FrameRenderer, Sensor, default_camera, trial_motion
 
     motion = trial_motion(spec, charged_angle_rad=_math.radians(charged_deg),
                           release_time_s=release_time_s, end_time_s=0.14)
@@ -99,7 +99,8 @@ def stiff_damped_footage(spec, *, stiffness_factor=1.1, damping=0.002, charged_d
     N m/rad for the demonstrator's 0.7) with ``damping`` N m s/rad in its knees, charged to
     ``charged_deg``, filmed at 900 px/m with 24 px markers (1 ms exposure), 95 frames rendered
     once without noise: ``(true spec, motion, NoisyFrames)``."""
-    from pipeline.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion
+    from pipeline.synthetic.render import (FrameRenderer, Scene, Sensor, default_camera,
+                                           trial_motion)
 
     true = spec.replace(stiffness_per_knee_Nm_per_rad=stiffness_factor
                         * spec.stiffness_per_knee_Nm_per_rad,

@@ -18,8 +18,8 @@ import pytest
 from pipeline.batch import ManifestError, load_manifest
 from pipeline.cli import main
 from pipeline.output import OWNER_FILE, staged_dir
-from pipeline.render import Sensor, default_camera, render_trial
-from pipeline.samples import payload_robot
+from pipeline.synthetic.render import Sensor, default_camera, render_trial
+from pipeline.synthetic.samples import payload_robot
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 GROUPS = {"baseline": ["t1", "t2", "t3"], "payload 150 g body": ["p1", "p2", "p3"]}

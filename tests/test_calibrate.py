@@ -9,13 +9,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.calibrate import (CameraCalibration, board_points, calibrate_camera,
-                                calibrate_plane, load_camera, static_frame_count)
+from pipeline.calibrate import (CameraCalibration, board_points, calibrate_camera, calibrate_plane,
+                                load_camera, static_frame_count)
 from pipeline.cli import main
 from pipeline.errors import CalibrationError
-from pipeline.render import FrameRenderer, RenderedClip, Sensor, default_camera, trial_motion
+from pipeline.frames.video import open_video
+from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Sensor, default_camera,
+                                       trial_motion)
 from pipeline.tracking import track
-from pipeline.video import open_video
 
 
 @pytest.fixture(scope="module")
@@ -169,7 +170,7 @@ def test_circle_grids_recover_the_lens(tmp_path, kind, pattern, capsys):
     """Symmetric and asymmetric circle grids rendered through a known lens (k1 −0.15, focal
     800 px): `analyse calibrate --pattern circles:7x5 --spacing-mm 30` recovers k1 within 0.01
     and the focal length within 0.5 %, as checkerboards do."""
-    from pipeline.render import render_circle_grids
+    from pipeline.synthetic.render import render_circle_grids
 
     lens = default_camera(640, 480, k1=-0.15, focal_px=800.0)
     grids = render_circle_grids(lens, tmp_path / "grids", n_images=8, pattern=pattern,
@@ -205,7 +206,7 @@ def test_a_camera_not_square_to_the_robots_plane(demonstrator, tmp_path, capsys,
     robot's plane (`calibrate --plane`), the take-off velocity is within 0.3 % of the truth;
     with the lens calibration alone it is not, and the analysis warns that the links measure
     longer in flight, naming the plane photo."""
-    from pipeline.scenes import oblique_trial
+    from pipeline.synthetic.scenes import oblique_trial
 
     trial = oblique_trial(demonstrator, tmp_path, pitch_deg=pitch, yaw_deg=yaw)
     truth = trial.truth
@@ -330,7 +331,7 @@ def test_corner_windows_do_not_depend_on_the_corner_array_shape(real_left, monke
 def test_a_view_far_off_the_rest_is_named_and_can_be_left_out(tmp_path, capsys):
     """Ten boards through one lens and one through another: that view's error is far above
     the rest, named with --drop-worst as the remedy, and --drop-worst 1 recovers the lens."""
-    from pipeline.render import render_checkerboards
+    from pipeline.synthetic.render import render_checkerboards
 
     lens = default_camera(640, 480, k1=-0.15, focal_px=800.0)
     good = render_checkerboards(lens, tmp_path / "b", n_images=10, seed=4).paths

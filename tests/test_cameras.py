@@ -14,7 +14,7 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.errors import VideoError
-from pipeline.video import FrameRateWarning, open_video
+from pipeline.frames.video import FrameRateWarning, open_video
 
 HEADERS = Path(__file__).parent / "data" / "photron"
 
@@ -117,7 +117,7 @@ def test_a_rendered_trial_from_mraw_takes_its_clock_and_shutter_from_the_header(
     draws a warning."""
     import tifffile
 
-    from pipeline.render import Sensor, render_trial
+    from pipeline.synthetic.render import Sensor, render_trial
 
     truth = render_trial(demonstrator, tmp_path / "tif", sensor=Sensor(bit_depth=12,
                                                                        exposure_s=0.5e-3),

@@ -5,15 +5,14 @@ import numpy as np
 import pytest
 from conftest import measure_source, measure_trial
 
-from pipeline import G_MPS2
-from pipeline import columns as col
+from pipeline import G_MPS2, columns as col
 from pipeline.calibrate import load_camera
 from pipeline.errors import MeasurementError
+from pipeline.frames.video import open_video
 from pipeline.kinematics import centre_of_mass, compare_velocity_estimates, knee_angles
 from pipeline.model.linkage import Linkage
-from pipeline.render import FrameRenderer, RenderedClip, default_camera, trial_motion
-from pipeline.samples import payload_robot
-from pipeline.video import open_video
+from pipeline.synthetic.render import FrameRenderer, RenderedClip, default_camera, trial_motion
+from pipeline.synthetic.samples import payload_robot
 
 REPO_CAMERA = "calibration/distorted_camera.toml"
 
@@ -139,8 +138,8 @@ def test_a_robot_that_never_moves(demonstrator):
 
 
 def test_markers_at_the_edge_or_leaving_the_view(demonstrator):
-    from pipeline.camera import Camera
     from pipeline.errors import TrackingError
+    from pipeline.pinhole import Camera
 
     motion = trial_motion(demonstrator, charged_angle_rad=math.radians(25),
                           release_time_s=0.02, end_time_s=0.2)

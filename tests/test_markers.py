@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from pipeline import markers as mk
-from pipeline.render import _disc_coverage
+from pipeline.synthetic.render import _disc_coverage
 
 SIZE = 96
 LINK_DEGREES = (200.0, 340.0)   # a knee-like pair of links, below the horizontal

@@ -296,7 +296,7 @@ def test_an_overlay_over_a_users_video_is_refused_but_its_own_is_replaced(tmp_pa
 def test_calibrate_never_writes_over_a_photo(tmp_path, capsys):
     """``calibrate cb/board_*.png -o cb/board_00.png`` (as ``-o *.png`` expands): refused
     before any work; so is a camera file the user wrote by hand."""
-    from pipeline.render import default_camera, render_checkerboards
+    from pipeline.synthetic.render import default_camera, render_checkerboards
 
     boards = render_checkerboards(default_camera(320, 240), tmp_path / "cb", n_images=4,
                                   seed=1)
@@ -470,7 +470,7 @@ def test_a_damaged_image_is_the_programs_one_line(tmp_path, capsys):
 
 def test_the_python_api_names_a_wrong_argument():
     from pipeline.analysis import analyse_tracks, analyse_video
-    from pipeline.video import open_video
+    from pipeline.frames.video import open_video
 
     with pytest.raises(TypeError, match=r"analyse_video: fps must be a number > 0 .* '1000'"):
         analyse_video("clip.mp4", fps="1000")

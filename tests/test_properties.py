@@ -222,7 +222,7 @@ def test_container_clocks(tick, ticks, skipped, repeated, offset_s):
     """Timestamps rounded to the container's time base (a whole number of ticks to a frame,
     or at least 4), frames skipped and timestamps repeated: each frame's place comes back
     exactly, the repeats marked, the interval the rate's."""
-    from pipeline.source import clock_from_timestamps
+    from pipeline.frames.source import clock_from_timestamps
 
     interval = ticks * tick
     places = [i for i in range(200) if i not in skipped]
@@ -247,7 +247,7 @@ def test_a_time_base_too_coarse_to_place_frames_is_said_so(ticks):
     or says that the time base is too coarse to — it never reads them wrong. (Between 1 and
     1.3 ticks a frame the timestamps are those of a clock of one tick a frame that skipped a
     frame now and then, and they are read so: 993 fps in 1 ms ticks is 1000 fps with gaps.)"""
-    from pipeline.source import CoarseClock, clock_from_timestamps
+    from pipeline.frames.source import CoarseClock, clock_from_timestamps
 
     times = [round(i * ticks) * 1e-3 for i in range(200)]
     try:

@@ -7,12 +7,12 @@ import pandas as pd
 import pytest
 
 from pipeline import columns as col
-from pipeline.camera import Camera
 from pipeline.model.linkage import simulate
 from pipeline.output import OWNER_FILE
-from pipeline.render import (FrameRenderer, Scene, Sensor, default_camera, render_checkerboards,
-                             render_trial, trial_motion)
+from pipeline.pinhole import Camera
 from pipeline.robot import Masses
+from pipeline.synthetic.render import (FrameRenderer, Scene, Sensor, default_camera,
+                                       render_checkerboards, render_trial, trial_motion)
 
 RELEASE = 30.37e-3
 
@@ -204,7 +204,7 @@ def test_checkerboards_have_exact_corners(tmp_path):
 def test_shipped_samples_are_what_the_renderer_makes(tmp_path):
     from pathlib import Path
 
-    from pipeline.samples import SAMPLES, make_sample
+    from pipeline.synthetic.samples import SAMPLES, make_sample
 
     shipped = Path(__file__).resolve().parents[1] / "sample_videos"
     truth = make_sample(SAMPLES["demonstrator"], tmp_path)

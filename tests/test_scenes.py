@@ -1,8 +1,8 @@
 """The scene matrix: 24 seeded trials with the variety real footage has, each rendered with
 exact truth and analysed as ``analyse`` does, against the targets of the accuracy contract.
 
-Targets on every scene (``pipeline.scenes.TARGETS``): marker centres RMS ≤ 0.05 px on still
-frames and ≤ 0.15 px in motion (the acceleration phase and 30 frames of flight), no identity
+Targets on every scene (``pipeline.synthetic.scenes.TARGETS``): marker centres RMS ≤ 0.05 px on
+still frames and ≤ 0.15 px in motion (the acceleration phase and 30 frames of flight), no identity
 swap; release and take-off within 0.15 frame, the take-off knee angle within 0.6°, the CoM
 take-off velocity within 0.5 %, the efficiency within 0.005; "no take-off" said where the
 robot never leaves the ground; over the matrix, the truth within ±2 reported sd in at least
@@ -17,8 +17,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.render import Scene
-from pipeline.scenes import KINDS, TARGETS, CaseErrors, TakeoffErrors, evaluate, scene_matrix
+from pipeline.synthetic.render import Scene
+from pipeline.synthetic.scenes import (KINDS, TARGETS, CaseErrors, TakeoffErrors, evaluate,
+                                       scene_matrix)
 
 SLOW = pytest.mark.slow      # every scene rendered and analysed end to end
 

@@ -6,12 +6,12 @@ import pandas as pd
 import pytest
 
 from pipeline import columns as col
-from pipeline.camera import Camera
 from pipeline.errors import TrackingError, VideoError
-from pipeline.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera,
-                             trial_motion)
+from pipeline.frames.video import open_video
+from pipeline.pinhole import Camera
+from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera,
+                                       trial_motion)
 from pipeline.tracking import EXPOSURE_SAMPLES, TRACK_COLUMNS, Tracking, track
-from pipeline.video import open_video
 from pipeline.watchers import LIFT_PX, Crops, Overlay, crop_box
 
 
@@ -188,7 +188,7 @@ def test_knees_that_pass_each_other_keep_their_identity(demonstrator):
 def _hidden(clip, x, y, radius, first, last):
     """``clip`` as a video source whose frames ``first``..``last`` have a disc of the
     frame's median grey over ``(x, y)``."""
-    from pipeline.video import VideoSource
+    from pipeline.frames.video import VideoSource
 
     class Source(VideoSource):
         backend = "render"

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from pipeline.errors import VideoError
-from pipeline.source import READ_AHEAD_FRAMES, read_ahead
-from pipeline.video import FrameRateWarning, ImageFolder, available_backends, open_video
+from pipeline.frames.source import READ_AHEAD_FRAMES, read_ahead
+from pipeline.frames.video import FrameRateWarning, ImageFolder, available_backends, open_video
 
 BACKENDS = available_backends()
 
@@ -173,8 +173,8 @@ def test_bad_files_raise_video_errors_naming_the_file(tmp_path, samples, backend
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_truncated_avi_is_detected_by_its_frame_count(tmp_path, backend):
-    from pipeline.render import render_trial
     from pipeline.robot import load_robot
+    from pipeline.synthetic.render import render_trial
 
     render_trial(load_robot(), tmp_path / "c.avi", n_frames=40, seed=0)
     data = (tmp_path / "c.avi").read_bytes()
@@ -246,7 +246,7 @@ def test_image_sequences_may_start_at_any_number(frames_dir, tmp_path):
 @pytest.fixture(scope="module")
 def deep_clip(tmp_path_factory, demonstrator):
     """Eight 12-bit frames of a trial as 16-bit TIFFs and as FFV1 (gray12le) in .mkv."""
-    from pipeline.render import Sensor, render_trial
+    from pipeline.synthetic.render import Sensor, render_trial
 
     d = tmp_path_factory.mktemp("deep")
     for target in ("tif", "clip.mkv"):
@@ -320,7 +320,7 @@ def test_both_readers_give_one_grey_level_per_pixel_format(tmp_path, codec, suff
     has one; deeper than 8 bits the PyAV reader gives all the bits and OpenCV refuses."""
     import av
 
-    from pipeline.video import DEEP_FORMAT, LUMA_FORMATS
+    from pipeline.frames.video import DEEP_FORMAT, LUMA_FORMATS
 
     rng = np.random.default_rng(0)
     rgb = cv2.GaussianBlur(rng.integers(20, 235, size=(48, 64, 3)).astype(np.uint8), (0, 0), 2)

@@ -21,9 +21,9 @@ from matplotlib.ticker import MaxNLocator
 
 from .. import columns as col
 from ..analysis import TrialResult, askew
+from ..frames.video import open_video, to_8bit
 from ..output import staged_dir
 from ..summary import ENERGY_LABELS, TrialSummary, summary_rows
-from ..video import open_video, to_8bit
 from . import plus_minus
 from .figures import BUDGET_LABELS, budget_figure, energy_breakdown_figure
 

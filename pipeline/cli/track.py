@@ -9,8 +9,7 @@ from typing import Sequence
 
 from tqdm import tqdm
 
-from ..cliargs import Parser, number, points, region
-from . import EXIT_OK
+from .args import EXIT_OK, Parser, number, points, region
 
 
 def progress_bar(label: str, total: int | None) -> tqdm:

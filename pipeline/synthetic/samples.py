@@ -1,6 +1,6 @@
 """The shipped sample videos: how each is rendered (seeded, deterministic).
 
-    python -m pipeline.samples [OUT_DIR]       (default: sample_videos/)
+    python -m pipeline.synthetic.samples [OUT_DIR]       (default: sample_videos/)
 
 writes ``demonstrator.mp4``, ``payload.mp4`` and ``distorted.mp4`` (H.264 at CRF 10, tuned
 for grain, through PyAV; 400×480) with their truth files, and the distorted-lens clip's
@@ -14,8 +14,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..robot import Payload, RobotSpec, load_robot
 from .render import Scene, Sensor, default_camera, render_checkerboards, render_trial
-from .robot import Payload, RobotSpec, load_robot
 
 __all__ = ["SAMPLES", "Sample", "make_sample", "payload_robot"]
 

@@ -7,8 +7,7 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-from ..cliargs import Parser, number
-from . import EXIT_OK
+from .args import EXIT_OK, Parser, number
 
 
 def parser() -> argparse.ArgumentParser:

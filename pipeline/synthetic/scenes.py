@@ -12,7 +12,7 @@ no take-off at all.
 
 :func:`scene_matrix` draws trials from those ranges, seeded. Each :class:`SceneCase` has a
 ``kind`` (the feature it is made to show; the other features are drawn at random) and renders
-itself with exact truth (:func:`pipeline.render.render_trial`).
+itself with exact truth (:func:`pipeline.synthetic.render.render_trial`).
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Camera
+from ..pinhole import Camera
+from ..robot import RobotSpec, load_robot
 from .render import Scene, Sensor, render_trial
-from .robot import RobotSpec, load_robot
 
 __all__ = ["SceneCase", "scene_matrix", "KINDS", "CaseErrors", "TakeoffErrors", "evaluate",
            "TARGETS", "ObliqueTrial", "oblique_trial"]
@@ -299,8 +299,8 @@ def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
 
     import pandas as pd
 
-    from .analysis import analyse_video
-    from .errors import PipelineError
+    from ..analysis import analyse_video
+    from ..errors import PipelineError
 
     folder = Path(folder)
     path = folder / f"{case.name}{case.suffix}"

@@ -16,12 +16,11 @@ import warnings
 from pathlib import Path
 from typing import Callable, Sequence
 
-from . import __version__
-from .cliargs import one_line
-from .commands import (EXIT_FAILED, EXIT_OK, EXIT_USAGE, analyse, calibrate, render, simulate,
-                       sweep, track)
-from .errors import PipelineError, PipelineWarning
-from .output import deferred
+from .. import __version__
+from ..errors import PipelineError, PipelineWarning
+from ..output import deferred
+from . import analyse, calibrate, render, simulate, sweep, track
+from .args import EXIT_FAILED, EXIT_OK, EXIT_USAGE, one_line
 
 
 # -- dispatch ------------------------------------------------------------------------------
@@ -167,6 +166,3 @@ def _describe(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

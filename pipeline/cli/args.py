@@ -16,7 +16,14 @@ import math
 import sys
 from typing import Callable, NoReturn
 
-__all__ = ["Parser", "Target", "image_size", "number", "one_line", "pattern", "points", "region",
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+"""The exit codes: done, failed, a usage error (and 128 + the signal when stopped)."""
+
+DEFAULT_CHARGED_ANGLE_DEG = 25.0
+"""The charged knee angle ``simulate`` and ``render`` use unless told."""
+
+__all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "DEFAULT_CHARGED_ANGLE_DEG", "Parser",
+           "Target", "image_size", "number", "one_line", "pattern", "points", "region",
            "target"]
 
 

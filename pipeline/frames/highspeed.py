@@ -7,7 +7,8 @@ requires the full ``opencv-python``, which conflicts with the headless OpenCV th
 uses. Frames are streamed, never loaded as a whole. What the header says is the clip's truth:
 the frame rate, the exposure, the image size, the frame count, the significant bits and the
 first frame's number relative to the trigger. ``--fps`` and ``--exposure-ms`` still override
-them, with a warning where they disagree (:meth:`pipeline.video.VideoSource.check_frame_rate`).
+them, with a warning where they disagree
+(:meth:`pipeline.frames.source.VideoSource.check_frame_rate`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 import pyMRAW
 from pims.cine import Cine
 
-from .errors import VideoError
+from ..errors import VideoError
 from .source import VideoSource
 
 __all__ = ["MrawVideo", "CineVideo", "MRAW_SUFFIXES", "CINE_SUFFIXES", "clip_files"]

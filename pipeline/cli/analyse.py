@@ -7,9 +7,8 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-from ..cliargs import Parser, number
 from ..importers import FORMATS
-from . import EXIT_FAILED, EXIT_OK
+from .args import EXIT_FAILED, EXIT_OK, Parser, number
 from .track import add_tracking_options, check_overlay, progress_bar
 
 

@@ -8,9 +8,8 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-from ..cliargs import Parser, number
 from ..errors import PipelineError
-from . import DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK
+from .args import DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK, Parser, number
 
 
 def parser() -> argparse.ArgumentParser:

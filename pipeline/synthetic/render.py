@@ -2,7 +2,7 @@
 
 A trial is a static hold at the charged knee angle, the release at a sub-frame instant, the
 acceleration phase of the linkage model, take-off and free flight (:mod:`pipeline.model.flight`).
-It is filmed by a :class:`~pipeline.camera.Camera` (pinhole, radial distortion, roll) with a
+It is filmed by a :class:`~pipeline.pinhole.Camera` (pinhole, radial distortion, roll) with a
 :class:`Sensor` (capture rate, exposure, noise) looking at a :class:`Scene` (ground, textured and
 unevenly lit background, body casing, links, disc markers on a contrasting backing, optional
 distractors). Frame ``i`` is exposed over ``[t_i − e/2, t_i + e/2]`` with ``t_i = i / fps``;
@@ -30,13 +30,13 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from . import columns as col
-from .camera import Camera
-from .model.flight import FlightSolution, fly
-from .model.linkage import Linkage, LinkageResult, joint_positions, simulate
-from .output import staged_files
-from .robot import RobotSpec
-from .video import VideoSource, available_backends
+from .. import columns as col
+from ..frames.video import VideoSource, available_backends
+from ..model.flight import FlightSolution, fly
+from ..model.linkage import Linkage, LinkageResult, joint_positions, simulate
+from ..output import staged_files
+from ..pinhole import Camera
+from ..robot import RobotSpec
 
 log = logging.getLogger(__name__)
 
@@ -568,7 +568,7 @@ class FrameRenderer:
 
 
 class RenderedClip(VideoSource):
-    """A :class:`~pipeline.video.VideoSource` streaming frames straight from a renderer.
+    """A :class:`~pipeline.frames.video.VideoSource` streaming frames straight from a renderer.
 
     No codec is involved, so tests measure the tracker on exactly what was rendered. The truth
     rows of the frames streamed so far are collected in :attr:`truth` (a DataFrame).

@@ -1,4 +1,4 @@
-"""The readers' common contract: :class:`VideoSource` (see :mod:`pipeline.video`)."""
+"""The readers' common contract: :class:`VideoSource` (see :mod:`pipeline.frames.video`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from typing import Iterator, NamedTuple, Sequence
 
 import numpy as np
 
-from .errors import PipelineWarning, VideoError
+from ..errors import PipelineWarning, VideoError
 
 __all__ = ["VideoSource", "FrameRateWarning", "PLAYBACK_RATE_LIMIT_FPS", "missing_frames",
            "read_ahead", "READ_AHEAD_FRAMES", "Clock", "CoarseClock", "clock_from_timestamps",
@@ -270,7 +270,7 @@ class VideoSource:
 
     read_ahead: int = 0
     """Frames decoded ahead in a thread (:func:`read_ahead`; 0: none), set by
-    :func:`pipeline.video.open_video`."""
+    :func:`pipeline.frames.video.open_video`."""
 
     frame_numbers: list[int | None] | None = None
     """Each decoded frame's place on the clock (frame intervals from the first), where frames

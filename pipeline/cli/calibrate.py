@@ -7,8 +7,7 @@ import dataclasses
 from pathlib import Path
 from typing import Sequence
 
-from ..cliargs import Parser, number, target
-from . import EXIT_OK
+from .args import EXIT_OK, Parser, number, target
 
 
 def parser() -> argparse.ArgumentParser:

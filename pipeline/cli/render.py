@@ -7,9 +7,8 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-from ..cliargs import Parser, image_size, number, pattern
 from ..errors import PipelineError
-from . import DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK
+from .args import DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK, Parser, image_size, number, pattern
 
 
 def parser() -> argparse.ArgumentParser:
@@ -95,9 +94,9 @@ def parser() -> argparse.ArgumentParser:
 
 def run(argv: Sequence[str]) -> int:
     from ..output import check_files, check_paths
-    from ..render import (Scene, Sensor, default_camera, render_checkerboards, render_outputs,
-                          render_trial)
     from ..robot import load_robot
+    from ..synthetic.render import (Scene, Sensor, default_camera, render_checkerboards,
+                                    render_outputs, render_trial)
 
     args = parser().parse_args(argv)
     boards = args.out.parent / f"{args.out.stem}_checkerboards"

@@ -14,8 +14,9 @@ bits). Three readers:
   (a fallback: it cannot see damage the decoder concealed);
 * :class:`ImageFolder` — a folder of numbered images (``frame_000001.png`` ...): TIFF through
   ``tifffile``, the rest through OpenCV, 8 or 16 bits;
-* :class:`~pipeline.cameras.MrawVideo`, :class:`~pipeline.cameras.CineVideo` — Photron MRAW
-  and Phantom cine clips (:mod:`pipeline.cameras`).
+* :class:`~pipeline.frames.highspeed.MrawVideo`,
+  :class:`~pipeline.frames.highspeed.CineVideo` — Photron MRAW and Phantom cine clips
+  (:mod:`pipeline.frames.highspeed`).
 
 A clip that cannot be opened, holds no decodable frame or decodes to fewer frames than its
 container claims raises :class:`~pipeline.errors.VideoError` naming the file.
@@ -35,10 +36,10 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from .cameras import CINE_SUFFIXES, MRAW_SUFFIXES, CineVideo, MrawVideo
-from .errors import VideoError, check_argument
-from .source import (PLAYBACK_RATE_LIMIT_FPS, READ_AHEAD_FRAMES, CoarseClock,
-                     FrameRateWarning, VideoSource, clock_from_timestamps, missing_frames)
+from ..errors import VideoError, check_argument
+from .highspeed import CINE_SUFFIXES, MRAW_SUFFIXES, CineVideo, MrawVideo
+from .source import (PLAYBACK_RATE_LIMIT_FPS, READ_AHEAD_FRAMES, CoarseClock, FrameRateWarning,
+                     VideoSource, clock_from_timestamps, missing_frames)
 
 log = logging.getLogger(__name__)
 
@@ -232,7 +233,7 @@ def container_timestamps(path: Path) -> tuple[list[float], float] | None:
 def _read_clock(source: VideoSource) -> None:
     """Set a video file's clock from its container's timestamps: the frame rate from its
     frame interval (an average rate would count a gap as slower frames), and, where frames
-    are missing or repeat a timestamp, each frame's place (:class:`~pipeline.source.Clock`;
+    are missing or repeat a timestamp, each frame's place (:class:`~pipeline.frames.source.Clock`;
     a warning names them). A clip captured at uneven times is refused there."""
     stamps = container_timestamps(source.path)
     if stamps is None:
@@ -399,7 +400,7 @@ def to_8bit(frame: np.ndarray, bit_depth: int) -> np.ndarray:
 
 TIFF_SUFFIXES = {".tif", ".tiff"}
 CAMERA_SUFFIXES = MRAW_SUFFIXES | CINE_SUFFIXES
-"""High-speed camera files (:mod:`pipeline.cameras`)."""
+"""High-speed camera files (:mod:`pipeline.frames.highspeed`)."""
 
 
 def _read_grey(path: Path) -> tuple[np.ndarray, int | None]:
@@ -495,14 +496,14 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
         ``"auto"`` (PyAV if installed, else OpenCV), ``"pyav"`` or ``"opencv"``.
     threads
         Decoding threads of the PyAV reader; with more than one, every reader also decodes
-        :data:`~pipeline.source.READ_AHEAD_FRAMES` frames ahead in a thread while the caller
+        :data:`~pipeline.frames.source.READ_AHEAD_FRAMES` frames ahead in a thread while the caller
         works (1: one core, where other processes use the others).
     allow_gaps
         A folder of images whose numbering skips frames is read with the numbers as the
         clock (the missing frames become gaps in the tracks), not refused.
     places
         Each decoded frame's place on the clock, ``None`` for a frame not to read, instead of
-        the file's own clock (:attr:`~pipeline.source.VideoSource.frame_numbers`): a clock
+        the file's own clock (:attr:`~pipeline.frames.source.VideoSource.frame_numbers`): a clock
         mended for timing faults (:mod:`pipeline.timing`).
     """
     check_argument("open_video", "path", path, "path", optional=False)
