@@ -5,9 +5,9 @@
 
 0. ``matrix``: the scene matrix of ``tests/test_scenes.py`` (24 seeded trials cycling through
    ``pipeline.synthetic.scenes.KINDS``; ``--matrix-seed`` draws others, one table each), each
-   analysed as ``analyse`` does: per scene kind the worst and the RMS errors of the markers (still, and
-   in the acceleration phase and the first 30 flight frames), release, take-off frame, knee
-   angle, CoM velocity and efficiency, how often the truth lies within ±2 reported sd, the
+   analysed as ``analyse`` does: per scene kind the worst and the RMS errors of the markers
+   (still, and in the acceleration phase and the first 30 flight frames), release, take-off frame,
+   knee angle, CoM velocity and efficiency, how often the truth lies within ±2 reported sd, the
    links' largest length change from the standing robot, and every scene that falls short of
    a target (``pipeline.synthetic.scenes.TARGETS``) with its reported sd.
    ``release``: the matrix's robot that never takes off (each ``--matrix-seed``): its measured
@@ -75,7 +75,7 @@ from pipeline import columns as col  # noqa: E402
 from pipeline.analysis import analyse_video  # noqa: E402
 from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
 from pipeline.fit import KneeData, fit, fit_linkage, knee_floor_rad  # noqa: E402
-from pipeline.markers import MARKER_FLOOR_PX  # noqa: E402
+from pipeline.markers.centre import MARKER_FLOOR_PX  # noqa: E402
 from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera,
                                        render_checkerboards, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402

@@ -7,7 +7,8 @@ random sub-pixel position with a pair of knee-like links running into it (darker
 background, or bright), on a bright ground line, and smeared by 1.5 radii into bright links —
 with noise σ = 2, and measures each from 0.4 px off its true position with:
 
-* ``markers.measure_marker`` (this project: the edges, or the layer model for a long smear);
+* ``pipeline.markers.centre.measure_marker`` (this project: the edges, or the layer model for a
+  long smear);
 * a grey-weighted centroid (weights above the surround's mean + 2.5 σ, in a disc 2 px wider
   than the marker);
 * the centroid of the Otsu-thresholded blob (the largest connected component).
@@ -32,7 +33,7 @@ from test_markers import SIZE, patch  # noqa: E402
 
 from _record import record
 
-from pipeline import markers as mk  # noqa: E402
+from pipeline.markers import centre as mk  # noqa: E402
 
 R = 6.0
 NOISE = 2.0
@@ -83,7 +84,7 @@ def main() -> None:
         return (math.nan, math.nan) if c is None else (c.x, c.y)
 
     methods = {
-        "markers.measure_marker (this project)": this_project,
+        "markers.centre.measure_marker (this project)": this_project,
         "grey-weighted centroid": lambda img, dirs, smear, x, y: grey_centroid(img, x, y),
         "Otsu blob centroid": lambda img, dirs, smear, x, y: otsu_centroid(img, x, y),
     }

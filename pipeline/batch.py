@@ -438,7 +438,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
     from .analysis import analyse_tracks, analyse_video
     from .calibrate import load_camera
     from .importers import parse_names
-    from .markers import RobotNotFound
+    from .markers.detect import RobotNotFound
     from .output import check_replaceable
     from .report.first_frame import search_picture
     from .report.trial import trial_images, write_trial

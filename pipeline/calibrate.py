@@ -35,7 +35,7 @@ from . import columns as col
 from .errors import CalibrationError, check_argument, read_toml
 from .frames.video import read_image
 from .kinematics import link_lengths
-from .markers import MARKER_FLOOR_PX
+from .markers.centre import MARKER_FLOOR_PX
 from .pinhole import undistort_points
 from .robot import RobotSpec
 

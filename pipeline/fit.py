@@ -66,7 +66,7 @@ DAMPING = 2
 
 
 def knee_floor_rad(centre_floor_m: float, segment_length_m: float) -> float:
-    """A centre's systematic error (m; :data:`~pipeline.markers.MARKER_FLOOR_PX` for this
+    """A centre's systematic error (m; :data:`~pipeline.markers.centre.MARKER_FLOOR_PX` for this
     tracker's) in the knee angle: two markers' worth across a link."""
     return math.sqrt(2.0) * centre_floor_m / segment_length_m
 

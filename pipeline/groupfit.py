@@ -25,7 +25,7 @@ from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelStat
                      model_parts, nominal_state)
 from .errors import FitError
 from .fit import KneeData, LinkageFit, SpringEstimate, fit_linkage, knee_floor_rad
-from .markers import MARKER_FLOOR_PX
+from .markers.centre import MARKER_FLOOR_PX
 from .robot import RobotSpec
 
 __all__ = ["GroupFit", "GroupResult", "joint_fit", "group_budget", "fit_groups", "knee_data_from"]

@@ -1,8 +1,8 @@
 """Follow the joint markers B, A, D, F through a clip.
 
 Identities come from the linkage topology in the first (static) frame: B on top, F at the
-bottom, A left, D right (:func:`pipeline.markers.find_robot`). There each marker's look is
-measured (:func:`pipeline.markers.marker_look`: radius, contrast, backing disc, link widths;
+bottom, A left, D right (:func:`pipeline.markers.detect.find_robot`). There each marker's look is
+measured (:func:`pipeline.markers.centre.marker_look`: radius, contrast, backing disc, link widths;
 for B and F the straight edge of a body part beside it, kept or dropped by the first smeared
 frames, :data:`BODY_EDGE_VOTES`).
 Each later frame is searched only near the predicted positions, so the cost does not grow with
@@ -11,11 +11,11 @@ knees A and D from the measured B and F and the link lengths (the two intersecti
 of radius L about B and F: A the left one, D the right one), which also keeps them from
 swapping.
 
-Every marker is measured one way (:func:`pipeline.markers.measure_marker`), given what is around it:
-the directions of its links (towards the neighbouring joints), the other markers nearby, and
-its smear over the exposure (its velocity times the exposure). The exposure is not known at
-first: until enough fast markers have been measured, the smear is taken as the velocity over a
-whole frame interval (the longest it can be) and its length is fitted; the median of the
+Every marker is measured one way (:func:`pipeline.markers.centre.measure_marker`), given what is
+around it: the directions of its links (towards the neighbouring joints), the other markers
+nearby, and its smear over the exposure (its velocity times the exposure). The exposure is not
+known at first: until enough fast markers have been measured, the smear is taken as the velocity
+over a whole frame interval (the longest it can be) and its length is fitted; the median of the
 fitted lengths over the speeds is the exposure (``Tracks.exposure_frames``).
 
 Missed detections, and knees so close that their markers touch (the legs straighten in flight),
@@ -41,9 +41,10 @@ import pandas as pd
 from . import columns as col
 from .errors import TrackingError, VideoError
 from .frames.video import VideoSource
-from .markers import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, RobotDetection, Roi,
-                      edge_reach_px, estimate_noise, find_robot, in_view, marker_look,
-                      measure_marker, robot_from_points, smear_centre, spatial_noise)
+from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, edge_reach_px,
+                             estimate_noise, in_view, marker_look, measure_marker, smear_centre,
+                             spatial_noise)
+from .markers.detect import RobotDetection, Roi, find_robot, robot_from_points
 
 log = logging.getLogger(__name__)
 
@@ -54,9 +55,9 @@ B, A, D, F = range(4)
 NEIGHBOURS = ((A, D), (B, F), (B, F), (A, D))
 """The joints each marker's links run to."""
 BODY_EDGE_VOTES = 8
-"""A marker's body edge (:func:`pipeline.markers.marker_look`) is kept or dropped by the median
-verdict of its first this many smeared measurements that reach it
-(:data:`pipeline.markers.BODY_EDGE_GAIN`)."""
+"""A marker's body edge (:func:`pipeline.markers.centre.marker_look`) is kept or dropped by the
+median verdict of its first this many smeared measurements that reach it
+(:data:`pipeline.markers.centre.BODY_EDGE_GAIN`)."""
 EXPOSURE_SAMPLES = 16
 """Smear fits (of markers moving at least :data:`EXPOSURE_MIN_SPEED_PX` per frame) from
 which the exposure is measured ..."""
@@ -98,7 +99,7 @@ class Tracks:
     the analysis is the same in whatever unit a file is written."""
     centre_floor: float = MARKER_FLOOR_PX
     """A centre's systematic error in the positions' unit (this tracker's,
-    :data:`~pipeline.markers.MARKER_FLOOR_PX`); NaN: measured from the links' rigidity
+    :data:`~pipeline.markers.centre.MARKER_FLOOR_PX`); NaN: measured from the links' rigidity
     (imported tracks, whose tool's error is not known)."""
 
     @classmethod
@@ -289,7 +290,7 @@ class Tracking:
         side it was heading to, judged from its motion just before they met).
     points
         Pixel positions of B, A, D, F in the first frame tracked (read off by the user), used
-        instead of the automatic search (:func:`~pipeline.markers.robot_from_points`).
+        instead of the automatic search (:func:`~pipeline.markers.detect.robot_from_points`).
     roi
         Search only this region of the first frame (x0, y0, x1, y1 in px).
 
@@ -297,7 +298,7 @@ class Tracking:
     ------
     TrackingError
         If the first frame does not show the four markers of the robot
-        (:class:`~pipeline.markers.RobotNotFound` from the automatic search), or a marker
+        (:class:`~pipeline.markers.detect.RobotNotFound` from the automatic search), or a marker
         cannot be measured in the first frames.
     VideoError
         If the clip cannot be decoded.

@@ -10,7 +10,7 @@ from conftest import measure_source, stiff_damped_footage
 from pipeline.budget import (BUDGET_QUANTITIES, FACTORS, ModelState, loss_budget, model_parts,
                              nominal_state, shapley)
 from pipeline.fit import KneeData, fit, knee_floor_rad
-from pipeline.markers import MARKER_FLOOR_PX
+from pipeline.markers.centre import MARKER_FLOOR_PX
 
 
 def test_shapley_parts_split_an_interaction_evenly_and_add_up():

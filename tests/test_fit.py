@@ -6,7 +6,7 @@ from conftest import measure_source, stiff_damped_footage
 
 from pipeline.errors import FitError
 from pipeline.fit import fit, knee_floor_rad, nominal
-from pipeline.markers import MARKER_FLOOR_PX
+from pipeline.markers.centre import MARKER_FLOOR_PX
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline import markers as mk
+from pipeline.markers import centre as mk
 from pipeline.synthetic.render import _disc_coverage
 
 SIZE = 96
@@ -140,8 +140,8 @@ def test_a_backing_disc_and_a_ground_line_do_not_pull_the_edges(kind):
 @pytest.mark.parametrize("smear_radii", [0.75, 1.5, 2.5])
 def test_smeared_markers_on_bright_links(smear_radii):
     """Smeared by up to 2.5 radii into bright links (where edges are pulled by a tenth of a
-    pixel and more): :func:`markers.measure_marker` takes the layer model, RMS ≤ 0.05 px; the smear
-    length it fits is the true one within 5 %."""
+    pixel and more): :func:`~pipeline.markers.centre.measure_marker` takes the layer model, RMS ≤
+    0.05 px; the smear length it fits is the true one within 5 %."""
     rng = np.random.default_rng(int(10 * smear_radii))
     r, errors, lengths = 6.0, [], []
     for cx, cy in centres(20, rng):
@@ -163,8 +163,8 @@ def test_smeared_markers_on_bright_links(smear_radii):
 @pytest.mark.slow
 def test_smeared_markers_on_a_backing_disc_keep_their_edges():
     """On a backing disc the edges stay exact while the smeared marker stays on the disc,
-    and :func:`markers.measure_marker` keeps them (a body beside the marker, which the layer model
-    does not know, then cannot pull it)."""
+    and :func:`~pipeline.markers.centre.measure_marker` keeps them (a body beside the marker,
+    which the layer model does not know, then cannot pull it)."""
     rng = np.random.default_rng(11)
     errors = []
     for cx, cy in centres(20, rng):
@@ -186,7 +186,7 @@ def test_the_body_layer_is_the_exposure_average_of_its_coverage(motion_deg, norm
     exact coverage averaged over 201 points of the smear: within 0.003 on average; at most
     1/8 anywhere (where the motion runs along the edge, the model's four samples across each
     pixel box show)."""
-    from pipeline import layers
+    from pipeline.markers import layers
 
     x, y = 48.3, 47.6
     e = np.array([math.cos(math.radians(motion_deg)), math.sin(math.radians(motion_deg))])
@@ -211,7 +211,7 @@ def test_the_layer_model_reads_the_pixels_near_the_smear_and_not_the_neighbours(
     within another marker's clearance, against distances to 2001 points along the segment
     (a pixel within 0.01 px of either boundary may go either way); their values and frame
     coordinates are the crop's."""
-    from pipeline import layers
+    from pipeline.markers import layers
 
     rng = np.random.default_rng(int(motion_deg))
     img = rng.uniform(0.0, 255.0, (41, 45)).astype(np.float32)
@@ -242,7 +242,7 @@ def test_the_layer_models_gauss_newton_finds_the_centre_of_its_own_model(free):
     two links, a sloping ground): Gauss–Newton from 0.4 px off finds the centre within 0.001
     px (and, with the smear's length free, the length within 0.005 px), its residuals under
     0.05 grey levels; allowed to wander only 0.1 px from its start, it reports that it wandered."""
-    from pipeline import layers
+    from pipeline.markers import layers
 
     truth, length, e = (40.2, 39.7), 5.0, np.array([math.cos(0.5236), math.sin(0.5236)])
     yy, xx = np.mgrid[24:57, 24:57].astype(float)

@@ -224,7 +224,8 @@ def test_a_search_region_picks_one_of_two_robots(samples):
     """Two robots in view (the sample's first frame twice, side by side): --roi picks the
     one asked for; its markers are where the single robot's are, shifted by exactly the
     copy's offset. A region without a robot is an error that says so."""
-    from pipeline.markers import estimate_noise, find_robot
+    from pipeline.markers.centre import estimate_noise
+    from pipeline.markers.detect import find_robot
 
     with open_video(samples / "demonstrator.mp4") as v:
         (_, f0), (_, f1) = [(i, f.copy()) for i, f in v.frames(0, 2)]

@@ -80,7 +80,7 @@ def _positive_int(text: str) -> int:
 def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
     """Analyse one video and write its outputs; returns the summary."""
     from ..analysis import analyse_video
-    from ..markers import RobotNotFound
+    from ..markers.detect import RobotNotFound
     from ..output import check_replaceable, discard
     from ..report.first_frame import explain_search_failure
     from ..report.trial import trial_images, write_trial

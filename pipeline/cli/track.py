@@ -83,7 +83,7 @@ def run_tracking(video: Path, args):
     """Track ``video`` on its true clock (:func:`pipeline.analysis.track_video`) with the
     options of :func:`add_tracking_options`."""
     from ..analysis import track_video
-    from ..markers import RobotNotFound
+    from ..markers.detect import RobotNotFound
     from ..report.first_frame import explain_search_failure
 
     bar = progress_bar(f"tracking {video.name}", None)

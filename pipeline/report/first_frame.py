@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from ..errors import PipelineError, TrackingError
-from ..markers import Blob, RobotNotFound
+from ..markers.detect import Blob, RobotNotFound
 from ..output import staged_files
 
 __all__ = ["candidates_image", "explain_search_failure", "search_picture",

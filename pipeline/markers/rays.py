@@ -1,11 +1,11 @@
 """The edge of a disc marker along rays, compiled (numba): the inner loops of
-:func:`pipeline.markers.edge_centre`.
+:func:`pipeline.markers.centre.edge_centre`.
 
 :func:`ray_edges` samples the rays on a (smoothed) crop and finds each ray's edge and the
 surround beyond it; :func:`fit_edges` keeps the rays whose surround is uniform and fits the
 circle through their edges. Plain loops over the rays and their samples: each marker costs
 microseconds, where the same steps as array operations cost a few hundred (their overhead on
-arrays of 32 rays, not their arithmetic). See :func:`pipeline.markers.edge_centre` for what
+arrays of 32 rays, not their arithmetic). See :func:`pipeline.markers.centre.edge_centre` for what
 each step means.
 """
 

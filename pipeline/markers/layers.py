@@ -1,5 +1,5 @@
 """The exposure-averaged layer model of a smeared marker, compiled (numba): the inner loops of
-:func:`pipeline.markers.smear_centre`.
+:func:`pipeline.markers.centre.smear_centre`.
 
 The marker disc, its backing disc, its links and the body parts beyond straight edges beside
 it (half-planes, under the links) translate together by ``b`` along the unit vector ``e``

@@ -1,0 +1,365 @@
+"""The robot in one frame: its four joint markers among the blobs, with their identities.
+
+Scale-space LoG blobs of either polarity (:func:`find_candidates`) are measured by their edges
+(:func:`~pipeline.markers.centre.edge_centre`); only round ones are kept, and the four that form
+the robot's rhombus (four links equal within :data:`MAX_LINK_SPREAD`, radii within
+:data:`MAX_SIZE_SPREAD`; B on top, F at the bottom, A left, D right) fix the identities, the
+polarity and the marker size (:func:`find_robot`). Positions the user read off a picture seed
+them instead (:func:`robot_from_points`).
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from ..errors import TrackingError
+from .centre import Centre, edge_centre, min_contrast
+
+__all__ = ["Candidate", "find_candidates", "RobotDetection", "Blob", "RobotNotFound",
+           "find_robot", "robot_from_points", "MAX_LINK_SPREAD", "MAX_SIZE_SPREAD"]
+
+LIGHT, DARK = 1, -1
+
+
+@dataclass(frozen=True)
+class Candidate:
+    x: float
+    y: float
+    sigma: float
+    response: float
+    polarity: int
+
+
+def _log_response(img: np.ndarray, sigma: float) -> np.ndarray:
+    """Scale-normalised negative Laplacian of Gaussian (bright blobs positive)."""
+    blur = cv2.GaussianBlur(img, (0, 0), sigma)
+    return cv2.Laplacian(blur, cv2.CV_32F, ksize=3, scale=-(sigma * sigma))
+
+
+def _scale_space(frame: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarray, list]:
+    """Best LoG response over scales for light blobs (the largest) and for dark blobs (the
+    smallest, negated), and the responses at every scale (for the scale of a peak).
+
+    Scales from 4 px up are computed on a half-size image (pyrDown) and brought back.
+    """
+    img = frame.astype(np.float32)
+    small = cv2.pyrDown(img)
+    h, w = img.shape
+    responses = [cv2.resize(_log_response(small, s / 2.0), (w, h),
+                            interpolation=cv2.INTER_LINEAR) if s >= 4.0 else
+                 _log_response(img, s) for s in sigmas]
+    best, low = cv2.max(responses[0], responses[-1]), cv2.min(responses[0], responses[-1])
+    for r in responses[1:-1]:
+        cv2.max(best, r, dst=best)
+        cv2.min(low, r, dst=low)
+    return best, -low, responses
+
+
+def _peaks(best: np.ndarray, responses: list, sigmas, polarity: int, max_candidates: int
+           ) -> list[Candidate]:
+    peaks = cv2.bitwise_and(cv2.compare(best, cv2.dilate(best, np.ones((5, 5), np.uint8)),
+                                        cv2.CMP_EQ), cv2.compare(best, 0.0, cv2.CMP_GT))
+    found = cv2.findNonZero(peaks)   # (x, y) in raster order, as np.nonzero gives them
+    if found is None:
+        return []
+    xs, ys = found.reshape(-1, 2).T
+    resp = best[ys, xs]
+    order = np.argsort(resp)[::-1]
+
+    def scale_of(idx):   # each peak's scale: the first with the strongest response there
+        at = np.stack([r[ys[idx], xs[idx]] for r in responses])
+        return np.asarray(sigmas, np.float32)[at.argmax(0) if polarity > 0 else at.argmin(0)]
+
+    scale = scale_of(order[:8 * max_candidates])     # the peaks looked at, as a rule
+    out: list[Candidate] = []
+    for n, k in enumerate(order):
+        if n == len(scale):
+            scale = np.concatenate([scale, scale_of(order[n:])])
+        x, y, s = float(xs[k]), float(ys[k]), float(scale[n])
+        if any((c.x - x) ** 2 + (c.y - y) ** 2 < (1.5 * max(c.sigma, s)) ** 2 for c in out):
+            continue
+        out.append(Candidate(x, y, s, float(resp[k]), polarity))
+        if len(out) >= max_candidates:
+            break
+    return out
+
+
+def find_candidates(frame: np.ndarray, *, polarities=(1, -1),
+                    sigmas=(2.0, 2.8, 4.0, 5.6, 8.0, 11.3), max_candidates: int = 24,
+                    half_size: bool = False) -> dict[int, list[Candidate]]:
+    """Blob candidates over the whole frame (scale-space LoG maxima), strongest first,
+    for each polarity asked for. ``half_size`` searches a half-size copy (4× faster; for
+    markers of 8 px and more), returning full-size coordinates and scales."""
+    if half_size:
+        small = cv2.pyrDown(frame)
+        found = find_candidates(small, polarities=polarities,
+                                sigmas=tuple(s / 2 for s in sigmas if s >= 2.8),
+                                max_candidates=max_candidates)
+        return {p: [Candidate(2 * c.x + 0.5, 2 * c.y + 0.5, 2 * c.sigma, c.response, p)
+                    for c in cs] for p, cs in found.items()}
+    best_l, best_d, responses = _scale_space(frame, sigmas)
+    out = {}
+    if 1 in polarities:
+        out[1] = _peaks(best_l, responses, sigmas, 1, max_candidates)
+    if -1 in polarities:
+        out[-1] = _peaks(best_d, responses, sigmas, -1, max_candidates)
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# the edge along rays
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RobotDetection:
+    """The four joint markers found in one frame, in the order B, A, D, F."""
+
+    positions: np.ndarray      # (4, 2) px
+    polarity: int
+    radius: float              # marker radius, px
+    contrast: float            # mean contrast above background
+    link_length_px: float
+    link_spread: float         # relative spread of the four link lengths
+
+
+@functools.lru_cache(maxsize=None)
+def _combinations(n: int) -> np.ndarray:
+    """Every choice of 4 of ``n`` indices, ``(C(n, 4), 4)`` (read-only, cached)."""
+    combos = np.array(list(itertools.combinations(range(n), 4)), np.intp).reshape(-1, 4)
+    combos.flags.writeable = False
+    return combos
+
+
+def _rhombi(points: np.ndarray, combos: np.ndarray):
+    """Order every 4-point combination as B (top), A (left), D (right), F (bottom).
+
+    Returns the ordered points ``(n, 4, 2)``, the relative spread of the four link lengths
+    ``(n,)`` and whether A and D lie on opposite sides of the B–F axis ``(n,)``.
+    """
+    pts = points[combos]                                     # (n, 4, 2)
+    order = np.argsort(pts[:, :, 1], axis=1)
+    pts = np.take_along_axis(pts, order[:, :, None], axis=1)  # by image y: B, ?, ?, F
+    mid = pts[:, 1:3]
+    swap = mid[:, 0, 0] > mid[:, 1, 0]
+    mid = np.where(swap[:, None, None], mid[:, ::-1], mid)   # A: smaller x
+    ordered = np.stack([pts[:, 0], mid[:, 0], mid[:, 1], pts[:, 3]], axis=1)
+    b, a, d, f = (ordered[:, k] for k in range(4))
+    links = np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(a - f, axis=1),
+                      np.linalg.norm(b - d, axis=1), np.linalg.norm(d - f, axis=1)], axis=1)
+    spread = links.std(axis=1) / links.mean(axis=1)
+    axis = f - b
+    side = lambda q: axis[:, 0] * (q[:, 1] - b[:, 1]) - axis[:, 1] * (q[:, 0] - b[:, 0])  # noqa
+    opposite = side(a) * side(d) < 0
+    return ordered, spread, opposite, links.mean(axis=1)
+
+
+ROUND_PX = 0.15
+"""A marker's edges lie on a circle: their RMS distance from it is at most this (px), plus
+three times the noise over the contrast (the edges' own scatter), on a still frame (a
+disc's edge is within a few hundredths; a patch of a backing ring or of a link, whose edges
+are not a circle, is tenths off)."""
+MAX_LINK_SPREAD = 0.05
+"""The four joints found form the robot's rhombus when its four link lengths agree to this
+relative standard deviation (a camera a little oblique, links not quite equal) ..."""
+MAX_SIZE_SPREAD = 0.15
+"""... and its four markers' radii to this one."""
+
+
+@dataclass(frozen=True)
+class Blob:
+    """A round blob measured in a frame: centre and radius (px), contrast (grey levels) and
+    polarity (+1 light, −1 dark)."""
+
+    x: float
+    y: float
+    radius: float
+    contrast: float
+    polarity: int
+
+
+class RobotNotFound(TrackingError):
+    """The automatic search found no four markers forming the robot's linkage. ``frame`` is
+    the frame searched and ``candidates`` the round blobs measured in it (strongest first),
+    for a picture from which the user can read the markers' positions."""
+
+    def __init__(self, message: str, frame: np.ndarray, candidates: list[Blob]) -> None:
+        super().__init__(message)
+        self.frame = frame
+        self.candidates = candidates
+
+
+Roi = tuple[int, int, int, int]
+"""A search region in pixels: x0, y0, x1, y1 (x1 and y1 exclusive)."""
+
+
+def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
+               diameter_px: float | None = None, path: str = "frame",
+               roi: Roi | None = None, bit_depth: int = 8) -> RobotDetection:
+    """Find B, A, D, F in a static frame from the linkage's topology.
+
+    Every set of four strong blob candidates (of either polarity, unless given) is scored as a
+    rhombus (four equal links, B on top, F at the bottom, A left, D right); the best one wins.
+    Large frames are searched at half size first, then at full size if nothing was found.
+    With ``roi`` only blobs inside that region are candidates; ``bit_depth`` is the grey
+    levels' (:func:`min_contrast`). Raises :class:`RobotNotFound` (with the blobs it measured)
+    when no four of them form the linkage.
+    """
+    h, w = frame.shape[:2]
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        raise TrackingError(f"video {path}: the search region {roi} holds almost none of the "
+                            f"{w}x{h} image")
+    region = (x0, y0, x1, y1)
+    big = min(y1 - y0, x1 - x0) >= 600 and (diameter_px is None or diameter_px >= 8)
+    if big:
+        try:
+            return _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth,
+                               half_size=True)
+        except RobotNotFound:
+            pass
+    return _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth,
+                       half_size=False)
+
+
+def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
+                    diameter_px: float | None, bit_depth: int) -> list[Centre]:
+    """The candidates that are round disc markers, measured by their edges."""
+    meas = []
+    for c in cands:
+        r = diameter_px / 2 if diameter_px else c.sigma * math.sqrt(2)
+        m = edge_centre(frame, c.x, c.y, radius=r, polarity=pol, noise=noise)
+        if m is not None and not diameter_px:   # the blob's scale is a rough radius
+            m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol, noise=noise) or m
+        if m is not None and m.radius >= 1.0 and \
+                m.contrast >= min_contrast(noise, bit_depth) and \
+                m.edge_rms_px <= ROUND_PX + 3.0 * noise / m.contrast:
+            meas.append(m)
+    return meas
+
+
+def _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth, *, half_size
+                ) -> RobotDetection:
+    polarities = (LIGHT, DARK) if polarity is None else (polarity,)
+    best = None
+    x0, y0, x1, y1 = region
+    found = find_candidates(frame[y0:y1, x0:x1], polarities=polarities, max_candidates=12,
+                            half_size=half_size)
+    seen: list[Blob] = []
+    for pol in polarities:
+        cands = [Candidate(c.x + x0, c.y + y0, c.sigma, c.response, c.polarity)
+                 for c in found[pol]]
+        if diameter_px is not None:
+            want = diameter_px / 2 / math.sqrt(2)
+            cands = [c for c in cands if 0.5 * want <= c.sigma <= 2.0 * want] or cands
+        meas = _measured_blobs(frame, cands, pol, noise, diameter_px, bit_depth)
+        for m in meas:                    # one blob per marker (candidates can converge)
+            if all(math.hypot(m.x - b.x, m.y - b.y) > b.radius for b in seen):
+                seen.append(Blob(m.x, m.y, m.radius, m.contrast, pol))
+        if len(meas) < 4:
+            continue
+        combos = _combinations(len(meas))
+        pts = np.array([[m.x, m.y] for m in meas])
+        radii = np.array([m.radius for m in meas])[combos]
+        contrast = np.array([m.contrast for m in meas])[combos]
+        ordered, spread, opposite, link = _rhombi(pts, combos)
+        size_spread = radii.std(axis=1) / radii.mean(axis=1)
+        score = spread + 0.5 * size_spread - 0.02 * np.log(contrast.min(axis=1) + 1.0)
+        similar = contrast.min(axis=1) * 3.0 >= contrast.max(axis=1)
+        score[~opposite | ~similar | (link < 3 * radii.mean(axis=1))] = np.inf
+        j = int(np.argmin(score))
+        if np.isfinite(score[j]) and (best is None or score[j] < best[0]):
+            best = (float(score[j]), ordered[j], pol, float(radii[j].mean()),
+                    float(contrast[j].mean()), float(spread[j]), float(size_spread[j]))
+    if best is None or best[5] > MAX_LINK_SPREAD or best[6] > MAX_SIZE_SPREAD:
+        where = "in the first frame" if region == (0, 0, frame.shape[1], frame.shape[0]) \
+            else f"in the search region {region}"
+        raise RobotNotFound(f"video {path}: no four markers forming the robot's linkage were "
+                            f"found {where} (markers missing, cut by the image's edge, or "
+                            "not disc markers)", frame,
+                            sorted(seen, key=lambda m: -m.contrast))
+    _, ordered, pol, radius, contrast, spread, _ = best
+    return _detection(ordered, pol, diameter_px / 2 if diameter_px else radius, contrast)
+
+
+def _detection(ordered: np.ndarray, pol: int, radius: float, contrast: float
+               ) -> RobotDetection:
+    links = [np.hypot(*(ordered[i] - ordered[j])) for i, j in ((0, 1), (1, 3), (0, 2), (2, 3))]
+    return RobotDetection(ordered, pol, radius, contrast, float(np.mean(links)),
+                          float(np.std(links) / np.mean(links)))
+
+
+POINTS_REACH = 0.25
+"""A marker given by hand (``--points``) is looked for within this fraction of the mean link
+length (the four points' distances) of the point (at least 1.5 marker diameters, 6 px) ..."""
+POINTS_MARGIN_PX = 24
+"""... in a crop of the frame this much wider on each side (the blob filter's largest scale
+responds to the crop's edges)."""
+
+
+def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]], *,
+                      noise: float, polarity: int | None = None,
+                      diameter_px: float | None = None, path: str = "frame",
+                      bit_depth: int = 8) -> RobotDetection:
+    """B, A, D, F from positions given by hand: each marker is measured at the round blob
+    nearest its point (within :data:`POINTS_REACH`), of the polarity (unless given) for which
+    all four are found with the most contrast. The identities are the user's; the four must
+    still form the linkage (links equal within :data:`MAX_LINK_SPREAD`)."""
+    names = "BADF"
+    given = np.array([points[k] for k in names], float)
+    h, w = frame.shape[:2]
+    for k, (x, y) in zip(names, given):
+        if not (0 <= x < w and 0 <= y < h):
+            raise TrackingError(f"video {path}: --points {k}={x:g},{y:g} lies outside the "
+                                f"{w}x{h} image")
+    link = np.mean([np.hypot(*(given[i] - given[j])) for i, j in ((0, 1), (1, 3), (0, 2),
+                                                                   (2, 3))])
+    reach = POINTS_REACH * link
+    r = max(reach, 1.5 * (diameter_px or 0.0), 6.0)
+    pad = r + POINTS_MARGIN_PX        # the blob filter's response at a crop's edge stays out
+    polarities = (LIGHT, DARK) if polarity is None else (polarity,)
+    best, missing = None, (0, None)
+    for pol in polarities:
+        found = []
+        for k, (x, y) in zip(names, given):
+            x0, y0 = int(max(x - pad, 0)), int(max(y - pad, 0))
+            x1, y1 = int(min(x + pad + 1, w)), int(min(y + pad + 1, h))
+            cands = find_candidates(frame[y0:y1, x0:x1], polarities=(pol,),
+                                    max_candidates=12)[pol]
+            cands = [Candidate(c.x + x0, c.y + y0, c.sigma, c.response, pol) for c in cands
+                     if math.hypot(c.x + x0 - x, c.y + y0 - y) <= r]
+            meas = [m for m in _measured_blobs(frame, cands, pol, noise, diameter_px,
+                                               bit_depth)
+                    if math.hypot(m.x - x, m.y - y) <= r]
+            if not meas:
+                if len(found) >= missing[0]:
+                    missing = (len(found), (k, x, y))
+                break
+            found.append(min(meas, key=lambda m: math.hypot(m.x - x, m.y - y)))
+        if len(found) == 4:
+            score = min(m.contrast for m in found)
+            if best is None or score > best[0]:
+                best = (score, pol, found)
+    if best is None:
+        k, x, y = missing[1]
+        raise TrackingError(f"video {path}: no round marker found within {r:.0f} px of "
+                            f"--points {k}={x:g},{y:g}")
+    _, pol, found = best
+    ordered = np.array([[m.x, m.y] for m in found])
+    det = _detection(ordered, pol, diameter_px / 2 if diameter_px else
+                     float(np.mean([m.radius for m in found])),
+                     float(np.mean([m.contrast for m in found])))
+    if det.link_spread > MAX_LINK_SPREAD:
+        lengths = ", ".join(f"{np.hypot(*(ordered[i] - ordered[j])):.1f}"
+                            for i, j in ((0, 1), (1, 3), (0, 2), (2, 3)))
+        raise TrackingError(f"video {path}: the markers at --points do not form the robot's "
+                            f"linkage (links B-A, A-F, B-D, D-F: {lengths} px, not equal within "
+                            f"{100 * MAX_LINK_SPREAD:.0f} %): check the names and positions")
+    return det
+
