@@ -32,9 +32,10 @@ import cv2
 import numpy as np
 
 from . import columns as col
+from .columns import A, B, D, F
 from .errors import CalibrationError, check_argument, read_toml
 from .frames.video import read_image
-from .kinematics import link_lengths
+from .geometry import link_lengths
 from .markers.centre import MARKER_FLOOR_PX
 from .pinhole import undistort_points
 from .robot import RobotSpec
@@ -551,7 +552,6 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
     ref = np.nanmedian(ideal, axis=0)                             # (4, 2)
     if not np.isfinite(ref).all():
         raise CalibrationError(f"{path}: a joint marker is missing in the static frames")
-    B, A, D, F = range(4)
     pixels = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
     link_px = float(np.nanmean(link_lengths(pixels)))
     per_link = np.nanmean(link_lengths(ideal), axis=0)            # (4,)
@@ -580,9 +580,3 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
         roll, roll_src = 0.0, "image vertical"
     return PlaneCalibration(scale, roll, ref[F].copy(), camera, scale_src, roll_src, link_px,
                             spread, check, n_static, scale_sd, local or scale)
-
-
-def world_positions(positions: np.ndarray, plane: PlaneCalibration) -> dict[str, np.ndarray]:
-    """World coordinates ``{joint: (n, 2)}`` of the tracked markers."""
-    w = plane.to_world(positions)
-    return {j: w[:, k] for k, j in enumerate(col.JOINTS)}

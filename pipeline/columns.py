@@ -12,7 +12,6 @@ BODY_Y = "body_y_m"
 FOOT_Y = "foot_y_m"
 COM_X = "com_x_m"
 COM_Y = "com_y_m"
-COM_VX = "com_vx_mps"
 COM_VY = "com_vy_mps"
 COM_AY = "com_ay_mps2"
 GRF = "grf_N"
@@ -32,13 +31,13 @@ ENERGY_COLUMNS = (GPE, EPE, KE_X, KE_Y_COM, KE_Y_REL, KE_ROT, DISSIPATED)
 # image and world positions of a marker
 X_PX = "x_px"
 Y_PX = "y_px"
-X_M = "x_m"
-Y_M = "y_m"
 DETECTED = "detected"
 QUALITY = "quality"
 
 JOINTS = ("B", "A", "D", "F")
 """Joint markers: body (top), left knee, right knee, foot."""
+B, A, D, F = range(4)
+"""Each joint's index in :data:`JOINTS` (and in position arrays ``(n, 4, 2)``)."""
 
 
 def on_video_clock(table, offset: int, fps: float):

@@ -21,8 +21,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff, Part,
-                     model_parts, nominal_state)
+from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff, Part, model_parts, nominal_state)
 from .errors import FitError
 from .fit import KneeData, LinkageFit, SpringEstimate, fit_linkage, knee_floor_rad
 from .markers.centre import MARKER_FLOOR_PX

@@ -143,7 +143,7 @@ def _check_topology(path: Path, pos: np.ndarray) -> None:
     """The first frame must show the linkage: B on top and F at the foot, with the knees A
     and D either side of the B–F axis and the four links of about one length; else the names
     (or the file's y axis) are wrong, and the error says which."""
-    from .kinematics import link_lengths
+    from .geometry import link_lengths
 
     first = pos[:1]
     links = link_lengths(first)[0]
@@ -181,7 +181,7 @@ def missing_runs(pos: np.ndarray) -> list[tuple[str, int, int, str]]:
 
 def _finish(path: Path, xy: dict[str, np.ndarray], fps: float, kind: str,
             extra: dict | None = None) -> Tracks:
-    from .kinematics import link_lengths
+    from .geometry import link_lengths
     from .tracking import Tracks, _tracks_table
 
     n = len(next(iter(xy.values())))

@@ -39,21 +39,20 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from . import G_MPS2
-from . import columns as col
+from . import G_MPS2, columns as col
+from .columns import A, D
 from .errors import MeasurementError, NoTakeoff
+from .geometry import knee_angles, raw_series
 from .model.takeoff import classify_takeoff
 from .robot import RobotSpec
 from .smoothing import Smoothed, butterworth, central_difference, smooth
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Kinematics", "ModelTakeoff", "measure", "knee_angles", "link_lengths",
-           "centre_of_mass", "fill_knees", "raw_series", "compare_velocity_estimates",
+__all__ = ["Kinematics", "ModelTakeoff", "measure", "compare_velocity_estimates",
            "free_fall_miss", "flight_fall", "FlightFall", "ACCELERATION_START_MPS"]
 
 ACCELERATION_START_MPS = 0.5
-B, A, D, F = range(4)
 FREE_FALL_TOLERANCE = 0.5     # the flight acceleration may miss −g by this fraction of g
 FLIGHT_FIT_S = 0.040          # early-flight window of the ballistic fit
 STANCE_CHECK_S = 0.020        # stance window of the take-off acceleration cross-checks
@@ -119,56 +118,6 @@ class Kinematics:
     @property
     def release_frame(self) -> float:
         return self.release_time_s * self.fps
-
-
-LINKS = ((B, A), (A, F), (B, D), (D, F))
-"""The four links, as pairs of joints."""
-
-
-def link_lengths(positions: np.ndarray) -> np.ndarray:
-    """The lengths ``(n, 4)`` of the links :data:`LINKS` from joint positions ``(n, 4, 2)``
-    (in their units; NaN where a joint is missing)."""
-    return np.stack([np.linalg.norm(positions[:, i] - positions[:, j], axis=-1)
-                     for i, j in LINKS], axis=1)
-
-
-def knee_angles(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Angles BAF and BDF (rad) from world positions ``(n, 4, 2)``."""
-    def angle(k):
-        u, w = world[:, B] - world[:, k], world[:, F] - world[:, k]
-        cross = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
-        return np.arctan2(np.abs(cross), (u * w).sum(axis=1))
-    return angle(A), angle(D)
-
-
-def fill_knees(world: np.ndarray, length_m: float) -> np.ndarray:
-    """Knees missing in a frame placed from B, F and the link length (A left, D right)."""
-    out = world.copy()
-    miss = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2)) & \
-        np.isfinite(world[:, [B, F]]).all(axis=(1, 2))
-    if not miss.any():
-        return out
-    b, f = world[miss, B], world[miss, F]
-    mid = 0.5 * (b + f)
-    axis = b - f
-    dist = np.linalg.norm(axis, axis=1)
-    half = np.sqrt(np.maximum(length_m**2 - (dist / 2) ** 2, 0.0))
-    n = np.stack([axis[:, 1], -axis[:, 0]], axis=1) / np.maximum(dist, 1e-12)[:, None]
-    p, q = mid + half[:, None] * n, mid - half[:, None] * n
-    left = np.where((p[:, 0] <= q[:, 0])[:, None], p, q)
-    right = np.where((p[:, 0] <= q[:, 0])[:, None], q, p)
-    out[miss, A], out[miss, D] = left, right
-    return out
-
-
-def centre_of_mass(world: np.ndarray, spec: RobotSpec) -> np.ndarray:
-    """CoM ``(n, 2)`` from the mass budget: joints at the joints, links at their midpoints."""
-    m = spec.masses_kg
-    b, a, d, f = (world[:, k] for k in range(4))
-    total = (spec.body_mass_kg * b + spec.knee_mass_kg / 2 * (a + d)
-             + m.upper_links / 2 * ((b + a) / 2 + (b + d) / 2)
-             + m.lower_links / 2 * ((a + f) / 2 + (d + f) / 2) + spec.foot_mass_kg * f)
-    return total / spec.total_mass_kg
 
 
 def _static_variance(z: np.ndarray, n_static: int, floor: float) -> float:
@@ -925,18 +874,6 @@ def _stance_acceleration(t: np.ndarray, y: np.ndarray, t_to: float, r: float
     grad = np.array([0.0, 0.0] + [grow[n] * tau ** (n - 2) for n in range(2, 6)]) / -jerk(tau)
     tau_sd = math.sqrt(max(float(grad @ cov @ grad), 0.0))
     return a0, 2.0 * math.sqrt(cov[2, 2]), t_to + tau, tau_sd
-
-
-def raw_series(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndarray]:
-    """The unsmoothed per-frame columns of :attr:`Kinematics.timeseries`."""
-    L = spec.segment_length_m
-    th_a, th_d = knee_angles(world)
-    com = centre_of_mass(fill_knees(world, L), spec)
-    return {"knee_angle_A_rad": th_a, "knee_angle_D_rad": th_d,
-            "knee_angle_raw_rad": 0.5 * (th_a + th_d), "com_y_raw_m": com[:, 1],
-            "foot_y_raw_m": world[:, F, 1],
-            "stroke_raw": np.linalg.norm(world[:, B] - world[:, F], axis=1) / (2 * L),
-            col.COM_X: com[:, 0]}
 
 
 def _ballistic(t: np.ndarray, y: np.ndarray, t_to: float, r: float, floor_m: float = 0.0

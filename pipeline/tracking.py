@@ -39,6 +39,7 @@ import numpy as np
 import pandas as pd
 
 from . import columns as col
+from .columns import A, B, D, F
 from .errors import TrackingError, VideoError
 from .frames.video import VideoSource
 from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, edge_reach_px,
@@ -51,7 +52,6 @@ log = logging.getLogger(__name__)
 __all__ = ["Tracks", "TrackedFrame", "Tracking", "track", "TRACK_COLUMNS"]
 
 TRACK_COLUMNS = (col.FRAME, col.T, col.MARKER, col.X_PX, col.Y_PX, col.DETECTED, col.QUALITY)
-B, A, D, F = range(4)
 NEIGHBOURS = ((A, D), (B, F), (B, F), (A, D))
 """The joints each marker's links run to."""
 BODY_EDGE_VOTES = 8

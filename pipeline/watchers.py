@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from . import columns as col
+from .columns import F
 from .errors import VideoError
 from .frames.video import to_8bit
 from .output import staged_files
@@ -26,7 +27,6 @@ from .tracking import TrackedFrame, Tracking
 
 __all__ = ["Crops", "FrameCrops", "Overlay", "staged_overlay", "LIFT_PX", "crop_box"]
 
-F = 3
 LIFT_PX = 1.5
 """The foot has clearly left the ground (and the robot has started to move) when it is this
 far from its first position."""

@@ -9,7 +9,8 @@ from pipeline import G_MPS2, columns as col
 from pipeline.calibrate import load_camera
 from pipeline.errors import MeasurementError
 from pipeline.frames.video import open_video
-from pipeline.kinematics import centre_of_mass, compare_velocity_estimates, knee_angles
+from pipeline.geometry import centre_of_mass, knee_angles
+from pipeline.kinematics import compare_velocity_estimates
 from pipeline.model.linkage import Linkage
 from pipeline.synthetic.render import FrameRenderer, RenderedClip, default_camera, trial_motion
 from pipeline.synthetic.samples import payload_robot
