@@ -76,7 +76,8 @@ from pipeline.analysis import analyse_video  # noqa: E402
 from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
 from pipeline.fit import KneeData, fit, fit_linkage, knee_floor_rad  # noqa: E402
 from pipeline.markers.centre import MARKER_FLOOR_PX  # noqa: E402
-from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera, render_checkerboards, trial_motion)
+from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera,
+                                       render_checkerboards, trial_motion)
 from pipeline.robot import load_robot  # noqa: E402
 from pipeline.synthetic.scenes import KINDS, evaluate, scene_matrix  # noqa: E402
 from pipeline.tracking import track  # noqa: E402

@@ -19,7 +19,8 @@ from pathlib import Path
 
 from _record import record
 
-from pipeline.batch import run_batch, trials_from_videos
+from pipeline.batch import run_batch
+from pipeline.manifest import trials_from_videos
 from pipeline.robot import load_robot
 from pipeline.synthetic.render import Sensor, default_camera, render_trial
 

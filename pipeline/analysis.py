@@ -23,12 +23,14 @@ from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .errors import MeasurementError, PipelineWarning, VideoError, check_argument
 from .fit import FitResult, fit, knee_floor_rad, nominal
 from .frames.video import open_video
-from .kinematics import Kinematics, measure
 from .geometry import link_lengths
+from .kinematics import Kinematics, measure
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
-from .summary import (Comparison, Estimate, FitParameters, FitSummary, NominalModel, NoTakeoff, RobotInfo, Takeoff, TrialSummary, VideoInfo)
-from .timing import (MIN_SPEED_PX, TimingFault, UnresolvedFault, corrected_places, describe, find_faults)
+from .summary import (Comparison, Estimate, FitParameters, FitSummary, NominalModel, NoTakeoff,
+                      RobotInfo, Takeoff, TrialSummary, VideoInfo)
+from .timing import (MIN_SPEED_PX, TimingFault, UnresolvedFault, corrected_places, describe,
+                     find_faults)
 from .tracking import Tracking, Tracks
 from .watchers import Crops, FrameCrops, Overlay, staged_overlay
 

@@ -21,7 +21,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff, Part, model_parts, nominal_state)
+from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff, Part,
+                     model_parts, nominal_state)
 from .errors import FitError
 from .fit import KneeData, LinkageFit, SpringEstimate, fit_linkage, knee_floor_rad
 from .markers.centre import MARKER_FLOOR_PX
@@ -236,7 +237,7 @@ class GroupResult:
 
 
 def fit_groups(table, out_dir: Path) -> dict[str, GroupResult | str]:
-    """Per group of a batch (rows of :func:`pipeline.batch.batch_table`): the joint fit of
+    """Per group of a batch (rows of :func:`pipeline.report.tables.batch_table`): the joint fit of
     the trials analysed that took off, read from their folders in ``out_dir``; a string says
     why a group has none (fewer than two such trials, a fit that failed)."""
     from .errors import PipelineError

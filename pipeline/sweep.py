@@ -32,7 +32,8 @@ import pandas as pd
 from . import columns as col
 from .model import baton as baton_model, prismatic as prismatic_model
 from .model.batched import simulate_batch, stack_linkages
-from .model.bounds import (force_to_weight_ratio, ideal_spring_height, linear_spring_height, stiffness_for_force_to_weight)
+from .model.bounds import (force_to_weight_ratio, ideal_spring_height, linear_spring_height,
+                           stiffness_for_force_to_weight)
 from .robot import MASS_KEYS, Masses, Payload, RobotSpec
 
 __all__ = ["PRESETS", "MOVABLE", "prismatic", "baton", "payload", "force", "height",

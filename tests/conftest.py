@@ -99,7 +99,8 @@ def stiff_damped_footage(spec, *, stiffness_factor=1.1, damping=0.002, charged_d
     N m/rad for the demonstrator's 0.7) with ``damping`` N m s/rad in its knees, charged to
     ``charged_deg``, filmed at 900 px/m with 24 px markers (1 ms exposure), 95 frames rendered
     once without noise: ``(true spec, motion, NoisyFrames)``."""
-    from pipeline.synthetic.render import (FrameRenderer, Scene, Sensor, default_camera, trial_motion)
+    from pipeline.synthetic.render import (FrameRenderer, Scene, Sensor, default_camera,
+                                           trial_motion)
 
     true = spec.replace(stiffness_per_knee_Nm_per_rad=stiffness_factor
                         * spec.stiffness_per_knee_Nm_per_rad,

@@ -15,8 +15,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.batch import ManifestError, load_manifest
 from pipeline.cli import main
+from pipeline.manifest import ManifestError, load_manifest
 from pipeline.output import OWNER_FILE, staged_dir
 from pipeline.synthetic.render import Sensor, default_camera, render_trial
 from pipeline.synthetic.samples import payload_robot
@@ -464,7 +464,8 @@ def test_groups_are_named_by_their_labels(tmp_path):
     """Labels name a group ("unlabelled" without); specs that differ under one label add the
     spec file's name (its path where two share a name); a trial that failed before it was
     hashed is in its group all the same, never a hash or "None"."""
-    from pipeline.batch import Outcome, Trial, _group_names
+    from pipeline.report.tables import _group_names
+    from pipeline.trial import Outcome, Trial
 
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
@@ -606,7 +607,8 @@ def test_a_lost_dask_scheduler_stops_the_batch_in_one_line(clips, tmp_path):
 def test_a_bad_clip_fails_its_own_trial_and_a_copy_is_found_past_others(tmp_path, capsys):
     """An MRAW without its header fails as its trial (the batch goes on); a folder of frames
     copied, with another clip between the two, is still the same clip twice."""
-    from pipeline.batch import Trial, check_trials
+    from pipeline.batch import check_trials
+    from pipeline.trial import Trial
 
     (tmp_path / "a.mraw").write_bytes(b"")
     check_trials([Trial(tmp_path / "a.mraw", "a"), Trial(tmp_path / "missing.mp4", "m")])

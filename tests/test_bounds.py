@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from pipeline.model.bounds import (charging_force, force_to_weight_ratio, ideal_spring_height, linear_spring_height, peak_charging_force, stiffness_for_force_to_weight)
+from pipeline.model.bounds import (charging_force, force_to_weight_ratio, ideal_spring_height,
+                                   linear_spring_height, peak_charging_force,
+                                   stiffness_for_force_to_weight)
 
 
 def test_charging_work_equals_stored_energy(demonstrator, charged_angle):

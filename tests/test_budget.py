@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from conftest import measure_source, stiff_damped_footage
 
-from pipeline.budget import (BUDGET_QUANTITIES, FACTORS, ModelState, loss_budget, model_parts, nominal_state, shapley)
+from pipeline.budget import (BUDGET_QUANTITIES, FACTORS, ModelState, loss_budget, model_parts,
+                             nominal_state, shapley)
 from pipeline.fit import KneeData, fit, knee_floor_rad
 from pipeline.markers.centre import MARKER_FLOOR_PX
 

@@ -9,11 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.calibrate import (CameraCalibration, board_points, calibrate_camera, calibrate_plane, load_camera, static_frame_count)
+from pipeline.calibrate import (CameraCalibration, board_points, calibrate_camera, calibrate_plane,
+                                load_camera, static_frame_count)
 from pipeline.cli import main
 from pipeline.errors import CalibrationError
 from pipeline.frames.video import open_video
-from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Sensor, default_camera, trial_motion)
+from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Sensor, default_camera,
+                                       trial_motion)
 from pipeline.tracking import track
 
 

@@ -220,14 +220,14 @@ def test_a_real_phantom_cine_and_its_clock(tmp_path):
 def test_a_batch_knows_an_mraw_clip_by_its_frames_too(tmp_path):
     """The batch's input key covers the raw frames, not only the header: new frames under an
     unchanged header are analysed again, not reused."""
-    from pipeline.batch import _video_hash
+    from pipeline.trial import video_hash
 
     header = tmp_path / "beam.cihx"
     shutil.copy(HEADERS / header.name, header)
     frames = np.zeros((4, 80, 1024), np.uint16)
     write_mraw(frames, header.with_suffix(".mraw"), 16)
-    before = _video_hash(header)
-    assert _video_hash(header.with_suffix(".mraw")) == before
+    before = video_hash(header)
+    assert video_hash(header.with_suffix(".mraw")) == before
     frames[2, 40, 500] = 7
     write_mraw(frames, header.with_suffix(".mraw"), 16)
-    assert _video_hash(header) != before
+    assert video_hash(header) != before

@@ -5,9 +5,9 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import main
+from pipeline.model.linkage import simulate
 from pipeline.output import OWNER_FILE
 from pipeline.robot import default_robot_path
-from pipeline.model.linkage import simulate
 
 
 def test_help_lists_every_verb(capsys):

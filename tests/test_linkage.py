@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from pipeline import G_MPS2
-from pipeline import columns as col
+from pipeline import G_MPS2, columns as col
 from pipeline.model.linkage import Linkage, components, joint_positions, simulate
 from pipeline.robot import Masses, Payload
 

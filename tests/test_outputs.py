@@ -11,9 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.batch import ManifestError, load_manifest
 from pipeline.cli import main
-from pipeline.output import (LOCK_FILE, OWNER_FILE, OutputError, clean_stale, locked, owned, staged_dir, staged_files)
+from pipeline.manifest import ManifestError, load_manifest
+from pipeline.output import (LOCK_FILE, OWNER_FILE, OutputError, clean_stale, locked, owned,
+                             staged_dir, staged_files)
 
 
 def snapshot(folder):

@@ -16,10 +16,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pipeline.batch import load_manifest
 from pipeline.calibrate import load_camera
 from pipeline.cli import main
 from pipeline.errors import PipelineError
+from pipeline.manifest import load_manifest
 from pipeline.robot import default_robot_path
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True,

@@ -11,7 +11,8 @@ from pipeline.model.linkage import simulate
 from pipeline.output import OWNER_FILE
 from pipeline.pinhole import Camera
 from pipeline.robot import Masses
-from pipeline.synthetic.render import (FrameRenderer, Scene, Sensor, default_camera, render_checkerboards, render_trial, trial_motion)
+from pipeline.synthetic.render import (FrameRenderer, Scene, Sensor, default_camera,
+                                       render_checkerboards, render_trial, trial_motion)
 
 RELEASE = 30.37e-3
 

@@ -18,7 +18,8 @@ import pandas as pd
 import pytest
 
 from pipeline.synthetic.render import Scene
-from pipeline.synthetic.scenes import (KINDS, TARGETS, CaseErrors, TakeoffErrors, evaluate, scene_matrix)
+from pipeline.synthetic.scenes import (KINDS, TARGETS, CaseErrors, TakeoffErrors, evaluate,
+                                       scene_matrix)
 
 SLOW = pytest.mark.slow      # every scene rendered and analysed end to end
 

@@ -7,7 +7,8 @@ from filterpy.kalman import KalmanFilter
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.smoothing import (QUIET, _loglik_fast, butterworth, central_difference, fit_process_noise, smooth)
+from pipeline.smoothing import (QUIET, _loglik_fast, butterworth, central_difference,
+                                fit_process_noise, smooth)
 
 DT = 1e-3
 

@@ -8,8 +8,7 @@ import pytest
 
 from pipeline import sweep
 from pipeline.cli import main
-from pipeline.model import baton as baton_model
-from pipeline.model import prismatic as prismatic_model
+from pipeline.model import baton as baton_model, prismatic as prismatic_model
 from pipeline.model.bounds import force_to_weight_ratio
 from pipeline.model.linkage import simulate
 from pipeline.robot import Masses

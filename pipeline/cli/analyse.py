@@ -187,10 +187,12 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
 
 def analyse_batch(args) -> int:
     """The batch path: trials in parallel (or on Dask), batch_summary.csv and the report."""
-    from ..batch import BatchStopped, TrialOptions, load_manifest, run_batch, trials_from_videos
+    from ..batch import BatchStopped, run_batch
+    from ..manifest import load_manifest, trials_from_videos
     from ..output import locked
     from ..report.batch import write_batch
     from ..report.text import group_line, trial_line
+    from ..trial import TrialOptions
 
     if args.manifest is not None:
         trials = load_manifest(args.manifest, defaults={

@@ -38,7 +38,8 @@ import numpy as np
 
 from ..errors import VideoError, check_argument
 from .highspeed import CINE_SUFFIXES, MRAW_SUFFIXES, CineVideo, MrawVideo
-from .source import (PLAYBACK_RATE_LIMIT_FPS, READ_AHEAD_FRAMES, CoarseClock, FrameRateWarning, VideoSource, clock_from_timestamps, missing_frames)
+from .source import (PLAYBACK_RATE_LIMIT_FPS, READ_AHEAD_FRAMES, CoarseClock, FrameRateWarning,
+                     VideoSource, clock_from_timestamps, missing_frames)
 
 log = logging.getLogger(__name__)
 

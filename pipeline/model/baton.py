@@ -24,8 +24,7 @@ import pandas as pd
 from scipy.integrate import quad, solve_ivp
 from scipy.optimize import brentq
 
-from .. import G_MPS2
-from .. import columns as col
+from .. import G_MPS2, columns as col
 from .takeoff import DEFAULT_TOLERANCE_RAD, classify_takeoff
 
 __all__ = ["Baton", "BatonTakeoff", "takeoff_closed_form", "simulate"]

@@ -33,8 +33,7 @@ import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
 
-from .. import G_MPS2
-from .. import columns as col
+from .. import G_MPS2, columns as col
 from ..errors import ModelError
 from ..robot import RobotSpec
 from .takeoff import DEFAULT_TOLERANCE_RAD, classify_takeoff

@@ -26,8 +26,7 @@ import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
 
-from .. import G_MPS2
-from .. import columns as col
+from .. import G_MPS2, columns as col
 from .takeoff import classify_takeoff
 
 __all__ = ["Prismatic", "PrismaticTakeoff", "takeoff_closed_form", "simulate"]

@@ -11,11 +11,12 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from ..batch import Outcome, batch_table, group_table
 from ..groupfit import GroupResult, fit_groups
 from ..output import staged_files
-from . import plus_minus
 from ..summary import QUANTITIES
+from ..trial import Outcome
+from . import plus_minus
+from .tables import batch_table, group_table
 from .trial import TEMPLATES, figure_png
 
 __all__ = ["write_batch", "per_trial_figure", "mass_fraction_figure", "batch_html"]

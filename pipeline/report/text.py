@@ -134,7 +134,7 @@ def trial_line(name: str, status: str, summary: dict | None, *, reused: bool = F
 
 
 def group_line(g: pd.Series) -> str:
-    """One line per group of a batch (a row of :func:`pipeline.batch.group_table`): the
+    """One line per group of a batch (a row of :func:`pipeline.report.tables.group_table`): the
     means ± sds of its take-off angle, velocity and efficiency."""
     if not g["ok"]:
         return f"  {g['group']}: no trial analysed"

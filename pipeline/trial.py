@@ -1,0 +1,317 @@
+"""One trial, from its inputs to its folder: the only way a trial is analysed.
+
+A :class:`Trial` is a video (or a file of tracks) with its robot spec, camera file, frame rate,
+name and labels; :func:`run_trial` analyses it with the :class:`TrialOptions` of the run and
+writes ``DIR/<name>/`` (``summary.json``, the tables, the figures, the report, and
+``inputs.json``: the hashes of everything the result depends on: video content, spec, camera
+file, frame rate, options, program version). The folder is staged and renamed into place only
+when complete, so a folder with a matching ``inputs.json`` is a finished trial, which a rerun
+reuses; anything else is redone. The outcome says what became of it (:class:`Outcome`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import json
+import os
+import threading
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import __version__
+from .errors import PipelineError, PipelineWarning
+from .robot import default_robot_path
+
+__all__ = ["Trial", "TrialOptions", "Outcome", "Heartbeat", "run_trial", "trial_inputs",
+           "INPUTS_FILE", "TRIAL_FILES"]
+
+
+INPUTS_FILE = "inputs.json"
+
+
+TRIAL_FILES = ("summary.json", "timeseries.csv", "tracks.csv", "report.html", INPUTS_FILE)
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One trial to analyse, with what it needs; paths are absolute. ``video`` is the trial's
+    input: a video, or, with ``tracks_format``, a file of tracks digitised by another tool
+    (:func:`pipeline.analysis.analyse_tracks`; ``names`` gives its joints' names)."""
+
+    video: Path
+    name: str                      # output folder name (default: the video's stem)
+    robot: Path | None = None      # None: the shipped demonstrator
+    camera: Path | None = None
+    fps: float | None = None
+    labels: tuple[tuple[str, str], ...] = ()
+    tracks_format: str | None = None
+    names: str | None = None
+    units: str | None = None       # of imported tracks (None: found from the links)
+
+    @property
+    def label_text(self) -> str:
+        return ", ".join(v if k == "label" else f"{k}={v}" for k, v in self.labels)
+
+
+@dataclass(frozen=True)
+class TrialOptions:
+    """Analysis options shared by every trial of a batch."""
+
+    frames: tuple[int, int | None] = (0, None)
+    markers: int | None = None
+    marker_diameter_px: float | None = None
+    exposure_ms: float | None = None
+    backend: str = "auto"
+    allow_gaps: bool = False
+    roi: tuple[int, int, int, int] | None = None
+
+
+@dataclass
+class Outcome:
+    """What became of one trial."""
+
+    trial: Trial
+    status: str                        # "ok", "failed", or "not run" (the batch stopped)
+    reused: bool = False               # an earlier complete result with the same inputs
+    summary: dict | None = None
+    error: str = ""
+    warnings: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    inputs: dict = field(default_factory=dict)
+    search_picture: bytes | None = field(default=None, repr=False)
+    """PNG of the first frame's candidate blobs when the robot search failed (written into
+    the batch's folder by :func:`run_batch`)."""
+
+
+FINGERPRINT_BYTES = 1 << 20
+"""A clip's quick fingerprint: its size and this many bytes from each end."""
+
+
+def fingerprint(path: Path) -> tuple:
+    """Size and both ends of a clip's files (names and sizes for a folder of images)."""
+    from .frames.highspeed import clip_files
+
+    if path.is_dir():
+        return tuple(sorted((p.name, p.stat().st_size) for p in path.iterdir() if p.is_file()))
+    out = []
+    for f in clip_files(path):
+        size = f.stat().st_size
+        with open(f, "rb") as fh:
+            head = fh.read(FINGERPRINT_BYTES)
+            fh.seek(max(size - FINGERPRINT_BYTES, 0))
+            tail = fh.read(FINGERPRINT_BYTES)
+        out.append((size, hashlib.sha256(head + tail).hexdigest()))
+    return tuple(out)
+
+
+# ------------------------------------------------------------------------------------------
+# one trial
+# ------------------------------------------------------------------------------------------
+def file_hash(path: Path) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
+
+
+def video_hash(path: Path) -> str:
+    """The clip's content: a folder of numbered images by names and contents, an MRAW clip
+    by its header and its frames, else the file."""
+    from .frames.highspeed import clip_files
+
+    files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else \
+        clip_files(path)
+    if len(files) == 1 and not path.is_dir():
+        return file_hash(path)
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.name.encode() + b"\0" + file_hash(f).encode())
+    return h.hexdigest()
+
+
+def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
+    """Everything the trial's result depends on, hashed (``inputs.json``)."""
+    record = {
+        "video": str(trial.video),
+        "video_sha256": video_hash(trial.video),
+        "robot_sha256": file_hash(trial.robot or default_robot_path()),
+        "camera_sha256": file_hash(trial.camera) if trial.camera else None,
+        "fps": trial.fps,
+        "tracks_format": trial.tracks_format,
+        "names": trial.names,
+        "units": trial.units,
+        "options": dataclasses.asdict(options),
+        "program_version": __version__,
+    }
+    key = {k: v for k, v in record.items() if k != "video"}   # moving the files is fine
+    record["key"] = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+    return record
+
+
+def _complete(folder: Path, key: str) -> dict | None:
+    """The summary of a finished trial folder with this input key, else None."""
+    try:
+        if json.loads((folder / INPUTS_FILE).read_text()).get("key") != key:
+            return None
+        if not all((folder / f).is_file() for f in TRIAL_FILES):
+            return None
+        return json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def finished_outcome(trial: Trial, options: TrialOptions, out_dir: Path) -> Outcome | None:
+    """The outcome of a trial whose complete result with these inputs is in its folder
+    (``None``: none is)."""
+    try:
+        inputs = trial_inputs(trial, options)
+    except (OSError, PipelineError):
+        return None
+    summary = _complete(out_dir / trial.name, inputs["key"])
+    return None if summary is None else Outcome(trial, "ok", summary=summary, inputs=inputs)
+
+
+def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
+              force: bool = False, heartbeat: Heartbeat | None = None) -> Outcome:
+    """Analyse one trial into ``out_dir/<name>/`` unless an identical result is there.
+
+    Never raises for a bad trial: the error is in the outcome. Runs on one core (no
+    overlapping worker process, single-threaded decoding), as trials run side by side. With
+    the ``heartbeat`` of the batch that asked for it, the result is written only while that
+    batch runs.
+    """
+    from .analysis import analyse_tracks, analyse_video
+    from .calibrate import load_camera
+    from .importers import parse_names
+    from .markers.detect import RobotNotFound
+    from .output import check_replaceable
+    from .report.first_frame import search_picture
+    from .report.trial import trial_images, write_trial
+    from .robot import load_robot
+
+    out_dir = Path(out_dir)
+    start = time.perf_counter()
+    caught: list[str] = []
+    try:
+        inputs = trial_inputs(trial, options)
+    except OSError as exc:
+        where = trial.video if not trial.video.exists() else exc.filename or trial.video
+        reason = "file not found" if isinstance(exc, FileNotFoundError) else exc.strerror
+        return Outcome(trial, "failed", error=f"{where}: {reason}",
+                       seconds=time.perf_counter() - start)
+    except PipelineError as exc:         # e.g. an MRAW clip without its header
+        return Outcome(trial, "failed", error=str(exc), seconds=time.perf_counter() - start)
+    folder = out_dir / trial.name
+    if not force:
+        summary = _complete(folder, inputs["key"])
+        if summary is not None:
+            return Outcome(trial, "ok", reused=True, summary=summary, inputs=inputs,
+                           seconds=time.perf_counter() - start)
+    try:
+        check_replaceable(folder, inputs=[trial.video, trial.robot, trial.camera])
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            spec = load_robot(trial.robot)
+            camera = load_camera(trial.camera) if trial.camera else None
+            exposure_s = None if options.exposure_ms is None else options.exposure_ms * 1e-3
+            if trial.tracks_format:
+                result = analyse_tracks(trial.video, spec=spec, fmt=trial.tracks_format,
+                                        names=parse_names(trial.names), camera=camera,
+                                        fps=trial.fps, exposure_s=exposure_s,
+                                        units=trial.units, name=trial.name)
+            else:
+                result = analyse_video(
+                    trial.video, spec=spec, camera=camera, fps=trial.fps,
+                    backend=options.backend, polarity=options.markers,
+                    marker_diameter_px=options.marker_diameter_px, frames=options.frames,
+                    decode_threads=1, allow_gaps=options.allow_gaps,
+                    roi=options.roi, exposure_s=exposure_s, name=trial.name)
+            images = trial_images(result, backend=options.backend, offset=options.frames[0])
+            write_trial(result, out_dir, images=images,
+                        wanted=None if heartbeat is None else heartbeat.gone,
+                        extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
+        caught = [str(w.message) for w in seen if issubclass(w.category, PipelineWarning)]
+        return Outcome(trial, "ok", summary=result.summary.to_dict(), warnings=caught,
+                       inputs=inputs,
+                       seconds=time.perf_counter() - start)
+    except RobotNotFound as exc:       # the picture goes into the batch's folder
+        return Outcome(trial, "failed", error=str(exc), warnings=caught, inputs=inputs,
+                       seconds=time.perf_counter() - start,
+                       search_picture=search_picture(exc))
+    except PipelineError as exc:
+        error = str(exc)
+    except Exception as exc:  # a bug must not take the batch down; it is reported as such
+        error = f"{trial.video}: internal error ({type(exc).__name__}: {exc})"
+    return Outcome(trial, "failed", error=error, warnings=caught, inputs=inputs,
+                   seconds=time.perf_counter() - start)
+
+
+HEARTBEAT_S = 1.0
+"""A running batch touches its heartbeat file this often ..."""
+
+
+HEARTBEAT_STALE_S = 30.0
+"""... and a trial whose batch's heartbeat is this old, or gone, is not written (the command
+that asked for it has exited, or was killed)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Heartbeat:
+    """A running batch's heartbeat: a file in its ``--out`` holding the batch's token,
+    touched every :data:`HEARTBEAT_S` and removed when the command ends (the workers, local
+    or on a cluster, see the same folder)."""
+
+    path: Path
+    token: str
+    _stop: threading.Event = field(default_factory=threading.Event, repr=False,
+                                   compare=False)
+    _thread: list = field(default_factory=list, repr=False, compare=False)
+
+    def __getstate__(self) -> dict:           # what a worker needs: where, and whose
+        return {"path": self.path, "token": self.token}
+
+    def __setstate__(self, state: dict) -> None:
+        object.__setattr__(self, "path", state["path"])
+        object.__setattr__(self, "token", state["token"])
+        object.__setattr__(self, "_stop", threading.Event())
+        object.__setattr__(self, "_thread", [])
+
+    def start(self) -> None:
+        """Touch the file every :data:`HEARTBEAT_S` from now on, in a thread (started once;
+        after a pool's workers are forked, so that none is forked beside it)."""
+        if self._thread:
+            return
+
+        def touch() -> None:
+            while not self._stop.wait(HEARTBEAT_S):
+                with contextlib.suppress(OSError):
+                    os.utime(self.path)
+
+        thread = threading.Thread(target=touch, name="heartbeat", daemon=True)
+        self._thread.append(thread)
+        thread.start()
+
+    def gone(self) -> str | None:
+        """Why the batch no longer wants results (``None``: it does)."""
+        try:
+            if self.path.read_text() != self.token:
+                return "another batch took over its output folder"
+            age = time.time() - self.path.stat().st_mtime
+        except OSError:
+            return "the batch that asked for it has stopped"
+        if age > HEARTBEAT_STALE_S:
+            return f"the batch that asked for it has been silent for {age:.0f} s"
+        return None
+
+
+# ------------------------------------------------------------------------------------------
+# tables
+# ------------------------------------------------------------------------------------------
+def spec_key(robot: Path | None) -> str:
+    """A spec file's content (its hash; the path where it cannot be read)."""
+    try:
+        return file_hash(robot or default_robot_path())
+    except OSError:
+        return str(robot)
