@@ -53,7 +53,6 @@ import contextlib
 import io
 import json
 import math
-import sys
 import tempfile
 from dataclasses import replace
 from concurrent.futures import ProcessPoolExecutor
@@ -63,28 +62,28 @@ import cv2
 import numpy as np
 import pandas as pd
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' footage
-from conftest import blurred_footage, measure_source, stiff_damped_footage  # noqa: E402
-from test_footage import FOOTAGE, LIMITS, analyse  # noqa: E402
-from test_calibrate import opencv_sample_corners, recipe_without_moved_corners  # noqa: E402
-from test_render import centroid_errors  # noqa: E402
-
 from _record import record
 
-from pipeline import columns as col  # noqa: E402
-from pipeline.analysis import analyse_video  # noqa: E402
-from pipeline.calibrate import calibrate_camera, calibrate_plane, load_camera  # noqa: E402
-from pipeline.fit import KneeData, fit, fit_linkage, knee_floor_rad  # noqa: E402
-from pipeline.markers.centre import MARKER_FLOOR_PX  # noqa: E402
-from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera,
-                                       render_checkerboards, trial_motion)
-from pipeline.robot import load_robot  # noqa: E402
-from pipeline.synthetic.scenes import KINDS, evaluate, scene_matrix  # noqa: E402
-from pipeline.tracking import track  # noqa: E402
-from pipeline.frames.video import open_video  # noqa: E402
+from pipeline import columns as col
+from pipeline.analysis import analyse_video
+from pipeline.calibrate import (calibrate_camera, calibrate_plane, load_camera,
+                                opencv_sample_corners, recipe_without_moved_corners)
+from pipeline.fit import KneeData, fit, fit_linkage, knee_floor_rad
+from pipeline.frames.video import open_video
+from pipeline.markers.centre import MARKER_FLOOR_PX
+from pipeline.robot import load_robot
+from pipeline.synthetic.boards import render_checkerboards
+from pipeline.synthetic.external import LIMITS, analyse
+from pipeline.synthetic.footage import (blurred_footage, centroid_errors, measure_source,
+                                        stiff_damped_footage)
+from pipeline.synthetic.motion import trial_motion
+from pipeline.synthetic.raster import FrameRenderer, RenderedClip, Scene, Sensor, default_camera
+from pipeline.synthetic.scenes import KINDS, evaluate, scene_matrix
+from pipeline.tracking import track
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_videos"
+FOOTAGE = ROOT.parent / "shared" / "footage"   # another renderer's clips, where they are here
 FPS = 1000.0          # the capture rate of the sample videos
 
 
@@ -224,7 +223,7 @@ def external() -> None:
     for name in sorted(LIMITS) + ["e4"]:
         with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(io.StringIO()), \
                 contextlib.redirect_stderr(io.StringIO()):
-            rc, s, truth = analyse(name, Path(out) / "out")
+            rc, s, truth = analyse(FOOTAGE / name, Path(out) / "out")
         if s is None:
             print(f"{name:6}exit code {rc}, no summary")
             continue

@@ -24,7 +24,8 @@ from pipeline.analysis import analyse_video
 from pipeline.frames.video import available_backends
 from pipeline.report.trial import write_trial
 from pipeline.robot import load_robot
-from pipeline.synthetic.render import Sensor, default_camera, render_trial
+from pipeline.synthetic.clips import render_trial
+from pipeline.synthetic.raster import Sensor, default_camera
 
 
 def make_clip(path: Path, codec: str) -> None:

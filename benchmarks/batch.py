@@ -22,7 +22,8 @@ from _record import record
 from pipeline.batch import run_batch
 from pipeline.manifest import trials_from_videos
 from pipeline.robot import load_robot
-from pipeline.synthetic.render import Sensor, default_camera, render_trial
+from pipeline.synthetic.clips import render_trial
+from pipeline.synthetic.raster import Sensor, default_camera
 
 
 def make_clips(folder: Path, n: int) -> list[Path]:

@@ -18,18 +18,14 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' footage
-from conftest import blurred_footage, stiff_damped_footage  # noqa: E402
-from test_budget import CHARGES_DEG, budget_of, charged_trials, true_parts  # noqa: E402
+from _record import record
 
-from _record import record  # noqa: E402
-
-from pipeline.budget import FACTORS  # noqa: E402
-from pipeline.groupfit import joint_fit  # noqa: E402
-from pipeline.robot import load_robot  # noqa: E402
+from pipeline.budget import FACTORS
+from pipeline.groupfit import joint_fit
+from pipeline.robot import load_robot
+from pipeline.synthetic.footage import (CHARGES_DEG, blurred_footage, budget_of, charged_trials,
+                                        stiff_damped_footage, true_parts)
 
 
 def soft_spring(seeds: int) -> None:

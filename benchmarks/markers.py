@@ -21,19 +21,15 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' patches
-from test_markers import SIZE, patch  # noqa: E402
-
 from _record import record
 
-from pipeline.markers import centre as mk  # noqa: E402
+from pipeline.markers import centre as mk
+from pipeline.synthetic.footage import PATCH_SIZE as SIZE, marker_patch as patch
 
 R = 6.0
 NOISE = 2.0

@@ -15,22 +15,21 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
-from test_cameras import CIHX, write_mraw  # noqa: E402
-
 from _record import record
 
-from pipeline.synthetic.render import Sensor, render_trial  # noqa: E402
-from pipeline.robot import load_robot  # noqa: E402
-from pipeline.frames.video import open_video  # noqa: E402
+from pipeline.frames.video import open_video
+from pipeline.robot import load_robot
+from pipeline.synthetic.clips import render_trial
+from pipeline.synthetic.footage import CIHX, write_mraw
+from pipeline.synthetic.raster import Sensor
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def files_of(path: Path) -> list[Path]:

@@ -19,7 +19,8 @@ import cv2
 from _record import record
 
 from pipeline.robot import load_robot
-from pipeline.synthetic.render import FrameRenderer, Scene, Sensor, default_camera, trial_motion
+from pipeline.synthetic.motion import trial_motion
+from pipeline.synthetic.raster import FrameRenderer, Scene, Sensor, default_camera
 
 
 def main() -> None:

@@ -13,21 +13,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from conftest import blurred_footage, measure_source  # noqa: E402
-
 from _record import record
 
-from pipeline.calibrate import load_camera  # noqa: E402
-from pipeline.kinematics import compare_velocity_estimates  # noqa: E402
-from pipeline.robot import load_robot  # noqa: E402
-from pipeline.synthetic.samples import payload_robot  # noqa: E402
-from pipeline.frames.video import open_video  # noqa: E402
+from pipeline.calibrate import load_camera
+from pipeline.frames.video import open_video
+from pipeline.kinematics import compare_velocity_estimates
+from pipeline.robot import load_robot
+from pipeline.synthetic.footage import blurred_footage, measure_source
+from pipeline.synthetic.samples import payload_robot
 
 REPO = Path(__file__).resolve().parents[1]
 

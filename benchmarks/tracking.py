@@ -41,7 +41,8 @@ from _record import record
 from pipeline.frames.source import VideoSource
 from pipeline.frames.video import available_backends, open_video
 from pipeline.robot import load_robot
-from pipeline.synthetic.render import Scene, Sensor, default_camera, render_trial
+from pipeline.synthetic.clips import render_trial
+from pipeline.synthetic.raster import Scene, Sensor, default_camera
 from pipeline.tracking import Tracking, track
 
 SCALE_PX_PER_M = 420.0  # the whole jump stays in view at 1280×800

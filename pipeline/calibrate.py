@@ -580,3 +580,29 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
         roll, roll_src = 0.0, "image vertical"
     return PlaneCalibration(scale, roll, ref[F].copy(), camera, scale_src, roll_src, link_px,
                             spread, check, n_static, scale_sd, local or scale)
+
+
+def opencv_sample_corners(images: list[np.ndarray], half: int) -> list[np.ndarray]:
+    """The corners as OpenCV's calibration sample refines them: ``findChessboardCorners``,
+    then one ``half``-size ``cornerSubPix`` window for every corner, 30 iterations or 0.1 px
+    (the recipe of ``left_intrinsics.yml``, with ``half`` 11)."""
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.1)
+    found = [cv2.findChessboardCorners(img, (9, 6), flags=cv2.CALIB_CB_ADAPTIVE_THRESH
+                                       | cv2.CALIB_CB_NORMALIZE_IMAGE)[1] for img in images]
+    return [cv2.cornerSubPix(img, c.reshape(-1, 1, 2).copy(), (half, half), (-1, -1), crit)
+            for img, c in zip(images, found)]
+
+
+def recipe_without_moved_corners(images: list[np.ndarray]):
+    """The published recipe (23 px windows) without the corners its window moves by more than
+    0.5 px from where a 15 px window puts them: the per-view masks of those corners, each
+    moved corner's shift (px) and ``cv2.calibrateCamera``'s RMS and camera matrix without
+    them."""
+    wide, narrow = opencv_sample_corners(images, 11), opencv_sample_corners(images, 7)
+    shift = [np.linalg.norm((a - b).reshape(-1, 2), axis=1) for a, b in zip(wide, narrow)]
+    moved = [d > 0.5 for d in shift]
+    obj = board_points("checkerboard", (9, 6), 0.025)
+    rms, K, *_ = cv2.calibrateCamera([obj[~m] for m in moved],
+                                     [c[~m] for c, m in zip(wide, moved)], (640, 480),
+                                     None, None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
+    return moved, np.concatenate([d[m] for d, m in zip(shift, moved)]), rms, K

@@ -132,7 +132,7 @@ def test_result_table_and_rerun_replaces_outputs(samples, tmp_path, capsys):
 @pytest.fixture(scope="module")
 def weak_trial(demonstrator, tmp_path_factory):
     """A robot whose springs (0.05 N m/rad) cannot lift it, filmed for 0.3 s after release."""
-    from pipeline.synthetic.render import render_trial
+    from pipeline.synthetic.clips import render_trial
 
     folder = tmp_path_factory.mktemp("weak")
     weak = demonstrator.replace(stiffness_per_knee_Nm_per_rad=0.05, name="weak robot")
@@ -300,7 +300,7 @@ def test_dropped_frames_of_an_image_sequence_are_gaps_on_the_right_clock(demonst
     --allow-gaps that is an error naming the first missing frame; with it the missing frames
     are gaps in every track and the take-off values meet the accuracy targets against the
     truth (frame 0.15, knee angle 0.6°, velocity 0.5 %, efficiency 0.005)."""
-    from pipeline.synthetic.render import render_trial
+    from pipeline.synthetic.clips import render_trial
 
     truth = render_trial(demonstrator, tmp_path / "seq", seed=3)
     release, takeoff = truth["release_frame"], truth["takeoff"]["frame"]
@@ -333,7 +333,7 @@ def dim_marker(demonstrator, tmp_path_factory):
     import cv2
     import numpy as np
 
-    from pipeline.synthetic.render import render_trial
+    from pipeline.synthetic.clips import render_trial
 
     tmp = tmp_path_factory.mktemp("dim")
     truth = render_trial(demonstrator, tmp / "dim", seed=4)
@@ -430,7 +430,8 @@ def test_a_12_bit_trial_from_tiffs_and_from_its_lossless_video(demonstrator, tmp
     and from the same frames in FFV1: the take-off values agree within their sds and meet
     the accuracy targets against the truth; the noise is reported in the file's own grey
     levels (σ = 2 of 255 is 32 of 4095)."""
-    from pipeline.synthetic.render import Sensor, render_trial
+    from pipeline.synthetic.clips import render_trial
+    from pipeline.synthetic.raster import Sensor
 
     sensor = Sensor(bit_depth=12, exposure_s=1e-3)
     summaries = {}

@@ -18,7 +18,8 @@ import pytest
 from pipeline.cli import main
 from pipeline.manifest import ManifestError, load_manifest
 from pipeline.output import OWNER_FILE, staged_dir
-from pipeline.synthetic.render import Sensor, default_camera, render_trial
+from pipeline.synthetic.clips import render_trial
+from pipeline.synthetic.raster import Sensor, default_camera
 from pipeline.synthetic.samples import payload_robot
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

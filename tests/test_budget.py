@@ -5,12 +5,12 @@ import math
 
 import numpy as np
 import pytest
-from conftest import measure_source, stiff_damped_footage
 
-from pipeline.budget import (BUDGET_QUANTITIES, FACTORS, ModelState, loss_budget, model_parts,
-                             nominal_state, shapley)
-from pipeline.fit import KneeData, fit, knee_floor_rad
-from pipeline.markers.centre import MARKER_FLOOR_PX
+from pipeline.budget import (BUDGET_QUANTITIES, FACTORS, loss_budget, model_parts, nominal_state,
+                             shapley)
+from pipeline.fit import fit
+from pipeline.synthetic.footage import (budget_of, charged_trials, measured_values,
+                                        stiff_damped_footage, true_parts)
 
 
 def test_shapley_parts_split_an_interaction_evenly_and_add_up():
@@ -28,34 +28,6 @@ def test_shapley_parts_split_an_interaction_evenly_and_add_up():
     total = sum(p[0] for p in parts.values())
     assert total == pytest.approx(value(frozenset(FACTORS))[0] - value(frozenset())[0],
                                   abs=1e-15)
-
-
-def measured_values(kin, spec):
-    v, v_sd = kin.takeoff_com_vy_mps, kin.takeoff_com_vy_sd_mps
-    eff = 0.5 * spec.total_mass_kg * v * v / spec.elastic_energy_J(kin.charged_angle_rad)
-    return {"efficiency": (eff, 2 * eff * v_sd / v), "com_vertical_velocity_mps": (v, v_sd),
-            "takeoff_knee_angle_deg": (math.degrees(kin.takeoff_angle_rad),
-                                       math.degrees(kin.takeoff_angle_sd_rad))}
-
-
-def floor_of(plane, spec):
-    return knee_floor_rad(MARKER_FLOOR_PX * plane.metres_per_px, spec.segment_length_m)
-
-
-def budget_of(clips, spec, seed):
-    """As ``analyse`` does: the fit with the markers' systematic floor, then the budget."""
-    _, plane, kin = measure_source(clips.source(seed=seed), spec)
-    fitted = fit(kin, spec, floor_rad=floor_of(plane, spec))
-    return kin, loss_budget(spec, fitted, measured_values(kin, spec),
-                            measured_charge_rad=kin.charged_angle_rad,
-                            measured_charge_sd_rad=kin.charged_angle_sd_rad)
-
-
-def true_parts(spec, true, motion, kin):
-    """The same split of the model run with the parameters the footage was rendered with."""
-    return model_parts(spec, nominal_state(spec, kin.charged_angle_rad),
-                       ModelState(true.stiffness_per_knee_Nm_per_rad, true.natural_angle_rad,
-                                  true.damping_per_knee_Nms_per_rad, motion.charged_angle_rad))
 
 
 @pytest.fixture(scope="module")
@@ -134,24 +106,6 @@ def test_a_trial_to_spec_has_parts_consistent_with_zero(blurred_trial, demonstra
 @pytest.fixture(scope="module")
 def charged_group(demonstrator):
     return charged_trials(demonstrator)
-
-
-CHARGES_DEG = (20.0, 22.5, 25.0, 27.5, 30.0)
-
-
-def charged_trials(spec):
-    """Five trials of ``spec`` charged to 20–30° (:data:`CHARGES_DEG`), each measured and
-    fitted alone as ``analyse`` does (with the markers' systematic floor): ``(motion, knee
-    angle data, fit)`` each (also the trials of ``benchmarks/budget.py``)."""
-    from conftest import blurred_footage
-
-    out = []
-    for i, charged in enumerate(CHARGES_DEG):
-        motion, clips = blurred_footage(spec, charged_deg=charged)
-        _, plane, kin = measure_source(clips.source(seed=10 + i), spec)
-        floor = floor_of(plane, spec)
-        out.append((motion, KneeData.of(kin, floor_rad=floor), fit(kin, spec, floor_rad=floor)))
-    return out
 
 
 @pytest.mark.slow

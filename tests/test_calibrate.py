@@ -9,13 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.calibrate import (CameraCalibration, board_points, calibrate_camera, calibrate_plane,
-                                load_camera, static_frame_count)
+from pipeline.calibrate import (CameraCalibration, calibrate_camera, calibrate_plane, load_camera,
+                                recipe_without_moved_corners, static_frame_count)
 from pipeline.cli import main
 from pipeline.errors import CalibrationError
 from pipeline.frames.video import open_video
-from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Sensor, default_camera,
-                                       trial_motion)
+from pipeline.synthetic.motion import trial_motion
+from pipeline.synthetic.raster import FrameRenderer, RenderedClip, Sensor, default_camera
 from pipeline.tracking import track
 
 
@@ -170,7 +170,7 @@ def test_circle_grids_recover_the_lens(tmp_path, kind, pattern, capsys):
     """Symmetric and asymmetric circle grids rendered through a known lens (k1 −0.15, focal
     800 px): `analyse calibrate --pattern circles:7x5 --spacing-mm 30` recovers k1 within 0.01
     and the focal length within 0.5 %, as checkerboards do."""
-    from pipeline.synthetic.render import render_circle_grids
+    from pipeline.synthetic.boards import render_circle_grids
 
     lens = default_camera(640, 480, k1=-0.15, focal_px=800.0)
     grids = render_circle_grids(lens, tmp_path / "grids", n_images=8, pattern=pattern,
@@ -268,32 +268,6 @@ def test_real_checkerboard_photos_match_the_published_calibration(real_left):
     assert abs(K[0, 2] - PUBLISHED["cx"]) <= 2.0 and abs(K[1, 2] - PUBLISHED["cy"]) <= 2.0
 
 
-def opencv_sample_corners(images: list[np.ndarray], half: int) -> list[np.ndarray]:
-    """The corners as OpenCV's calibration sample refines them: ``findChessboardCorners``,
-    then one ``half``-size ``cornerSubPix`` window for every corner, 30 iterations or 0.1 px
-    (the recipe of ``left_intrinsics.yml``, with ``half`` 11)."""
-    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.1)
-    found = [cv2.findChessboardCorners(img, (9, 6), flags=cv2.CALIB_CB_ADAPTIVE_THRESH
-                                       | cv2.CALIB_CB_NORMALIZE_IMAGE)[1] for img in images]
-    return [cv2.cornerSubPix(img, c.reshape(-1, 1, 2).copy(), (half, half), (-1, -1), crit)
-            for img, c in zip(images, found)]
-
-
-def recipe_without_moved_corners(images: list[np.ndarray]):
-    """The published recipe (23 px windows) without the corners its window moves by more than
-    0.5 px from where a 15 px window puts them: the per-view masks of those corners, each
-    moved corner's shift (px) and ``cv2.calibrateCamera``'s RMS and camera matrix without
-    them."""
-    wide, narrow = opencv_sample_corners(images, 11), opencv_sample_corners(images, 7)
-    shift = [np.linalg.norm((a - b).reshape(-1, 2), axis=1) for a, b in zip(wide, narrow)]
-    moved = [d > 0.5 for d in shift]
-    obj = board_points("checkerboard", (9, 6), 0.025)
-    rms, K, *_ = cv2.calibrateCamera([obj[~m] for m in moved],
-                                     [c[~m] for c, m in zip(wide, moved)], (640, 480),
-                                     None, None, flags=cv2.CALIB_FIX_ASPECT_RATIO)
-    return moved, np.concatenate([d[m] for d, m in zip(shift, moved)]), rms, K
-
-
 def test_the_published_recipe_without_the_corners_its_window_moves_agrees(real_left):
     """The published calibration's 23 px windows are wider than these boards' closest corner
     spacing (21.8 px): they move a few corners off the corner, to where no narrower window
@@ -331,7 +305,7 @@ def test_corner_windows_do_not_depend_on_the_corner_array_shape(real_left, monke
 def test_a_view_far_off_the_rest_is_named_and_can_be_left_out(tmp_path, capsys):
     """Ten boards through one lens and one through another: that view's error is far above
     the rest, named with --drop-worst as the remedy, and --drop-worst 1 recovers the lens."""
-    from pipeline.synthetic.render import render_checkerboards
+    from pipeline.synthetic.boards import render_checkerboards
 
     lens = default_camera(640, 480, k1=-0.15, focal_px=800.0)
     good = render_checkerboards(lens, tmp_path / "b", n_images=10, seed=4).paths

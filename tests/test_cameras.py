@@ -15,25 +15,9 @@ import pytest
 from pipeline.cli import main
 from pipeline.errors import VideoError
 from pipeline.frames.video import FrameRateWarning, open_video
+from pipeline.synthetic.footage import CIHX, write_mraw
 
 HEADERS = Path(__file__).parent / "data" / "photron"
-
-
-def pack12(frames: np.ndarray) -> bytes:
-    """12-bit samples, two pixels in three bytes (Photron's packed MRAW)."""
-    p = frames.astype(np.uint16).reshape(-1, 2)
-    a, b = p[:, 0], p[:, 1]
-    out = np.stack([a >> 4, ((a & 0xF) << 4) | (b >> 8), b & 0xFF], axis=1)
-    return out.astype(np.uint8).tobytes()
-
-
-def write_mraw(frames: np.ndarray, path: Path, bits: int) -> None:
-    if bits == 12:
-        path.write_bytes(pack12(frames))
-    elif bits == 16:
-        path.write_bytes(frames.astype("<u2").tobytes())
-    else:
-        path.write_bytes(frames.astype(np.uint8).tobytes())
 
 
 @pytest.mark.parametrize("name, shape, bits, fps, shutter_s, start, depth", [
@@ -89,25 +73,6 @@ def test_broken_mraw_clips_are_named(tmp_path):
         open_video(tmp_path / "junk.cihx")
 
 
-CIHX = """<?xml version="1.0" encoding="utf-8"?>
-<cih>
-    <fileInfo><date>2026/12/19</date></fileInfo>
-    <imageFileInfo><fileFormat>Mraw</fileFormat></imageFileInfo>
-    <imageDataInfo>
-        <resolution><width>{w}</width><height>{h}</height></resolution>
-        <colorInfo><type>Mono</type><bit>12</bit></colorInfo>
-        <effectiveBit><depth>12</depth><side>Lower</side></effectiveBit>
-    </imageDataInfo>
-    <frameInfo><recordedFrame>{n}</recordedFrame><totalFrame>{n}</totalFrame>
-        <startFrame>-{n}</startFrame></frameInfo>
-    <recordInfo><recordRate>{fps}</recordRate><shutterSpeed>{reciprocal}</shutterSpeed>
-        <shutterSpeedNsec>{ns}</shutterSpeedNsec></recordInfo>
-    <deviceInfo><deviceName>rendered</deviceName></deviceInfo>
-    <basicInfo><comment></comment></basicInfo>
-</cih>
-"""
-
-
 @pytest.mark.slow
 def test_a_rendered_trial_from_mraw_takes_its_clock_and_shutter_from_the_header(
         demonstrator, tmp_path, capsys):
@@ -117,7 +82,8 @@ def test_a_rendered_trial_from_mraw_takes_its_clock_and_shutter_from_the_header(
     draws a warning."""
     import tifffile
 
-    from pipeline.synthetic.render import Sensor, render_trial
+    from pipeline.synthetic.clips import render_trial
+    from pipeline.synthetic.raster import Sensor
 
     truth = render_trial(demonstrator, tmp_path / "tif", sensor=Sensor(bit_depth=12,
                                                                        exposure_s=0.5e-3),

@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import measure_source, stiff_damped_footage
+from pipeline.synthetic.footage import measure_source, stiff_damped_footage
 
 from pipeline.errors import FitError
 from pipeline.fit import fit, knee_floor_rad, nominal
@@ -57,7 +57,7 @@ def test_a_damping_the_knee_angle_does_not_show_is_left_out(demonstrator):
     fit keeps no damping, but its sd, and gives the stiffness within 0.2 %; kept, the damping
     the noise puts in takes the stiffness further than that. (A damped robot's damping is kept:
     ``test_fit_recovers_stiffness_and_natural_angle``.)"""
-    from conftest import blurred_footage
+    from pipeline.synthetic.footage import blurred_footage
 
     _, clips = blurred_footage(demonstrator)
     k0 = demonstrator.stiffness_per_knee_Nm_per_rad

@@ -9,44 +9,21 @@ setting chosen for these files:
 * e4: "no take-off" (exit 0, ``summary.json`` with ``"takeoff": null``).
 """
 
-import json
 from pathlib import Path
 
 import pytest
 
-from pipeline.cli import main
+from pipeline.synthetic.external import LIMITS, analyse
 
 FOOTAGE = Path(__file__).resolve().parents[2] / "shared" / "footage"
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not FOOTAGE.is_dir(),
                                  reason=f"the external footage is not here ({FOOTAGE})")]
 
-LIMITS = {  # knee angle (deg), CoM velocity (%), efficiency, take-off frame
-    "e1": (0.6, 0.5, 0.005, 0.15),
-    "e2": (0.6, 0.5, 0.005, 0.15),
-    "e3": (1.0, 2.0, 0.005, None),
-}
-
-
-def analyse(name: str, out: Path) -> tuple[int, dict | None, dict]:
-    clip = FOOTAGE / name
-    info = json.loads((clip / "truth.json").read_text())
-    args = [str(clip / info["video"]["file"]), "--robot", str(clip / "robot.toml"),
-            "--fps", str(info["video"]["fps"]), "--out", str(out)]
-    boards = sorted((clip / "checkerboards").glob("*.png"))
-    if boards:
-        camera = out.parent / f"{name}.camera.toml"
-        assert main(["calibrate", *map(str, boards), "--pattern", "9x6", "--square-mm", "30",
-                     "-o", str(camera)]) == 0
-        args += ["--camera", str(camera)]
-    rc = main(args)
-    found = list(out.glob("*/summary.json"))
-    return rc, json.loads(found[0].read_text()) if found else None, info["truth"]
-
 
 @pytest.mark.parametrize("name", sorted(LIMITS))
 def test_takeoff_within_the_targets(tmp_path, name):
-    rc, s, truth = analyse(name, tmp_path / "out")
+    rc, s, truth = analyse(FOOTAGE / name, tmp_path / "out")
     assert rc == 0 and s is not None
     angle, velocity, efficiency, frame = LIMITS[name]
     to, tt = s["takeoff"], truth["takeoff"]
@@ -59,7 +36,7 @@ def test_takeoff_within_the_targets(tmp_path, name):
 
 
 def test_a_robot_that_never_takes_off_is_a_result(tmp_path, capsys):
-    rc, s, truth = analyse("e4", tmp_path / "out")
+    rc, s, truth = analyse(FOOTAGE / "e4", tmp_path / "out")
     assert truth["takeoff"] is None
     assert rc == 0 and s is not None
     assert s["takeoff"] is None and s["classification"] == "no take-off"

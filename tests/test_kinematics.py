@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import measure_source, measure_trial
+from pipeline.synthetic.footage import measure_source, measure_trial
 
 from pipeline import G_MPS2, columns as col
 from pipeline.calibrate import load_camera
@@ -12,7 +12,8 @@ from pipeline.frames.video import open_video
 from pipeline.geometry import centre_of_mass, knee_angles
 from pipeline.kinematics import compare_velocity_estimates
 from pipeline.model.linkage import Linkage
-from pipeline.synthetic.render import FrameRenderer, RenderedClip, default_camera, trial_motion
+from pipeline.synthetic.motion import trial_motion
+from pipeline.synthetic.raster import FrameRenderer, RenderedClip, default_camera
 from pipeline.synthetic.samples import payload_robot
 
 REPO_CAMERA = "calibration/distorted_camera.toml"
@@ -167,7 +168,7 @@ def test_release_and_charged_angle_are_unbiased(demonstrator, release_ms):
     pixels, ≤ 0.006 px each: ``test_markers.test_edges_have_no_pixel_locking``, over the 67 px
     links), although the calibration's count of still frames runs a few frames past the
     release (their motion is tiny but not zero)."""
-    from conftest import blurred_footage
+    from pipeline.synthetic.footage import blurred_footage
 
     _, clips = blurred_footage(demonstrator, release_time_s=release_ms * 1e-3, exposure_s=0.0)
     _, plane, kin = measure_source(clips.source(seed=1, sigma=0.0), demonstrator)

@@ -14,65 +14,7 @@ import numpy as np
 import pytest
 
 from pipeline.markers import centre as mk
-from pipeline.synthetic.render import _disc_coverage
-
-SIZE = 96
-LINK_DEGREES = (200.0, 340.0)   # a knee-like pair of links, below the horizontal
-
-
-def patch(cx, cy, *, r, rng, bg=100.0, marker=233.0, link=None, link_width=0.0,
-          backing=0.0, line=None, body=None, smear=(0.0, 0.0), noise=1.0, parts=True):
-    """The patch and the unit vectors along its links. ``line`` is ``(level, width)`` of a
-    bright ground line through the marker's centre; ``body`` is ``(level, normal_deg,
-    distance, moves)``: the part of a body beyond a straight edge that far from the marker's
-    centre (normal pointing away from it), which moves with the marker or stays where the
-    marker is at mid-exposure. Without ``parts``, only the background and a body that does
-    not move (the scene without the robot)."""
-    acc = np.zeros((SIZE, SIZE))
-    steps = np.linspace(-0.5, 0.5, 41) if any(smear) else [0.0]
-    dirs = [(math.cos(math.radians(d)), math.sin(math.radians(d))) for d in LINK_DEGREES]
-    for s in steps:
-        x, y = cx + s * smear[0], cy + s * smear[1]
-        img = np.full((SIZE, SIZE), bg, np.float32)
-        if line is not None:
-            level, width = line
-            top, bottom = y - 0.5 * width, y + 0.5 * width
-            cv2.rectangle(img, (0, int(round(top * 16))), (SIZE * 16, int(round(bottom * 16))),
-                          level, -1, cv2.LINE_AA, 4)
-        if body is not None and (parts or not body[3]):
-            level, normal, distance, moves = body
-            ox, oy = (x, y) if moves else (cx, cy)
-            img += (level - img) * half_plane(ox, oy, math.radians(normal), distance)
-        if parts and link is not None:
-            for u in dirs:
-                n = np.array([-u[1], u[0]]) * link_width / 2
-                p, q = np.array([x, y]), np.array([x, y]) + 80 * np.asarray(u)
-                poly = np.round(np.array([p + n, q + n, q - n, p - n]) * 16).astype(np.int32)
-                cv2.fillConvexPoly(img, poly, link, cv2.LINE_AA, 4)
-        img = img.astype(np.float64)
-        if parts and backing:
-            (cov,) = _disc_coverage(x, y, (backing,), 0, 0, SIZE, SIZE)
-            img += (30.0 - img) * cov
-        if parts:
-            (cov,) = _disc_coverage(x, y, (r,), 0, 0, SIZE, SIZE)
-            img += (marker - img) * cov
-        acc += img
-    acc /= len(steps)
-    acc += rng.normal(0.0, noise, acc.shape)
-    return np.clip(np.rint(acc), 0, 255).astype(np.uint8), dirs
-
-
-def half_plane(x, y, normal, distance):
-    """Exact coverage of each pixel of the patch by the half-plane beyond the straight edge
-    ``distance`` from ``(x, y)`` along the unit normal at angle ``normal`` (radians): the
-    square pixel's area there, integrated in 64 strips across the normal."""
-    m = np.array([math.cos(normal), math.sin(normal)])
-    yy, xx = np.mgrid[0:SIZE, 0:SIZE].astype(float)
-    beyond = (xx - x) * m[0] + (yy - y) * m[1] - distance   # the pixel centre's distance
-    a, b = sorted(np.abs(m))[::-1]                          # the larger component first
-    v = (np.arange(64) + 0.5) / 64 - 0.5
-    strips = np.clip((beyond[..., None] + b * v) / a + 0.5, 0.0, 1.0)
-    return strips.mean(axis=-1).astype(np.float32)
+from pipeline.synthetic.footage import PATCH_SIZE as SIZE, half_plane, marker_patch as patch
 
 
 def centres(n, rng):

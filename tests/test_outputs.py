@@ -296,7 +296,8 @@ def test_an_overlay_over_a_users_video_is_refused_but_its_own_is_replaced(tmp_pa
 def test_calibrate_never_writes_over_a_photo(tmp_path, capsys):
     """``calibrate cb/board_*.png -o cb/board_00.png`` (as ``-o *.png`` expands): refused
     before any work; so is a camera file the user wrote by hand."""
-    from pipeline.synthetic.render import default_camera, render_checkerboards
+    from pipeline.synthetic.boards import render_checkerboards
+    from pipeline.synthetic.raster import default_camera
 
     boards = render_checkerboards(default_camera(320, 240), tmp_path / "cb", n_images=4,
                                   seed=1)

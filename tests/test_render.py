@@ -11,8 +11,11 @@ from pipeline.model.linkage import simulate
 from pipeline.output import OWNER_FILE
 from pipeline.pinhole import Camera
 from pipeline.robot import Masses
-from pipeline.synthetic.render import (FrameRenderer, Scene, Sensor, default_camera,
-                                       render_checkerboards, render_trial, trial_motion)
+from pipeline.synthetic.boards import render_checkerboards
+from pipeline.synthetic.clips import render_trial
+from pipeline.synthetic.footage import centroid_errors
+from pipeline.synthetic.motion import trial_motion
+from pipeline.synthetic.raster import FrameRenderer, Scene, Sensor, default_camera
 
 RELEASE = 30.37e-3
 
@@ -65,32 +68,6 @@ def test_flight_centre_of_mass_is_ballistic(motion):
     np.testing.assert_allclose(vy, v0 - 9.81 * (t - t_to), atol=1e-7)
     np.testing.assert_allclose(y, motion.stance.takeoff.com_height_m + v0 * (t - t_to)
                                - 0.5 * 9.81 * (t - t_to) ** 2, atol=1e-9)
-
-
-def marker_centroid(img: np.ndarray, x: float, y: float, radius: float, level: float):
-    """Plain intensity centroid of ``img - level`` inside a circle around (x, y)."""
-    r = int(math.ceil(radius)) + 1
-    x0, y0 = int(round(x)) - r, int(round(y)) - r
-    patch = img[y0:y0 + 2 * r + 1, x0:x0 + 2 * r + 1].astype(float) - level
-    yy, xx = np.mgrid[y0:y0 + 2 * r + 1, x0:x0 + 2 * r + 1]
-    w = np.where(np.hypot(xx - x, yy - y) <= radius, patch, 0.0)
-    return (w * xx).sum() / w.sum(), (w * yy).sum() / w.sum()
-
-
-def centroid_errors(renderer: FrameRenderer, frames, suffix: str):
-    errors = []
-    radius = renderer.marker_r + 3.0
-    for i in frames:
-        img, row = renderer.render(i)
-        apart = math.hypot(row["A_x_px"] - row["D_x_px"], row["A_y_px"] - row["D_y_px"])
-        for j in col.JOINTS:
-            if j in "AD" and apart < 2 * renderer.backing_r + 2:  # knees overlapping in flight
-                continue
-            x, y = row[f"{j}_x_px{suffix}"], row[f"{j}_y_px{suffix}"]
-            level = renderer.backing_level[0] * renderer._light_at((x, y))
-            cx, cy = marker_centroid(img, x, y, radius, level)
-            errors.append(math.hypot(cx - x, cy - y))
-    return np.array(errors)
 
 
 @pytest.mark.parametrize("camera", [default_camera(),

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.synthetic.render import Scene
+from pipeline.synthetic.raster import Scene
 from pipeline.synthetic.scenes import (KINDS, TARGETS, CaseErrors, TakeoffErrors, evaluate,
                                        scene_matrix)
 

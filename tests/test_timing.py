@@ -160,7 +160,8 @@ CASES = {
 @pytest.fixture(scope="module")
 def fault_clips(tmp_path_factory, demonstrator):
     """The demonstrator (take-off near frame 64) filmed through faulty capture chains."""
-    from pipeline.synthetic.render import Capture, default_camera, render_trial
+    from pipeline.synthetic.clips import Capture, render_trial
+    from pipeline.synthetic.raster import default_camera
 
     folder = tmp_path_factory.mktemp("timing")
     camera = default_camera(320, 400, scale_px_per_m=380.0)
@@ -206,7 +207,8 @@ def test_timing_faults_are_mended_and_said(fault_clips, case, demonstrator):
 @pytest.mark.slow
 def test_frames_out_of_order_are_refused(tmp_path, demonstrator):
     from pipeline.analysis import analyse_video
-    from pipeline.synthetic.render import Capture, default_camera, render_trial
+    from pipeline.synthetic.clips import Capture, render_trial
+    from pipeline.synthetic.raster import default_camera
 
     seq = tuple(range(50)) + (51, 50) + tuple(range(52, N_FRAMES))
     path = tmp_path / "swapped.mp4"
@@ -221,7 +223,8 @@ def test_the_first_passes_warnings_are_kept_when_a_fault_is_mended(tmp_path, dem
     """A clip exported at 30 fps with a frame dropped: tracked again on the mended clock, and
     the playback-rate warning of its first look is still said."""
     from pipeline.analysis import track_video
-    from pipeline.synthetic.render import Capture, Sensor, default_camera, render_trial
+    from pipeline.synthetic.clips import Capture, render_trial
+    from pipeline.synthetic.raster import Sensor, default_camera
 
     path = tmp_path / "drop30.mp4"
     render_trial(demonstrator, path, camera=default_camera(320, 400, scale_px_per_m=380.0),

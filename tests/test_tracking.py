@@ -9,8 +9,8 @@ from pipeline import columns as col
 from pipeline.errors import TrackingError, VideoError
 from pipeline.frames.video import open_video
 from pipeline.pinhole import Camera
-from pipeline.synthetic.render import (FrameRenderer, RenderedClip, Scene, Sensor, default_camera,
-                                       trial_motion)
+from pipeline.synthetic.motion import trial_motion
+from pipeline.synthetic.raster import FrameRenderer, RenderedClip, Scene, Sensor, default_camera
 from pipeline.tracking import EXPOSURE_SAMPLES, TRACK_COLUMNS, Tracking, track
 from pipeline.watchers import LIFT_PX, Crops, Overlay, crop_box
 

@@ -174,7 +174,7 @@ def test_bad_files_raise_video_errors_naming_the_file(tmp_path, samples, backend
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_truncated_avi_is_detected_by_its_frame_count(tmp_path, backend):
     from pipeline.robot import load_robot
-    from pipeline.synthetic.render import render_trial
+    from pipeline.synthetic.clips import render_trial
 
     render_trial(load_robot(), tmp_path / "c.avi", n_frames=40, seed=0)
     data = (tmp_path / "c.avi").read_bytes()
@@ -246,7 +246,8 @@ def test_image_sequences_may_start_at_any_number(frames_dir, tmp_path):
 @pytest.fixture(scope="module")
 def deep_clip(tmp_path_factory, demonstrator):
     """Eight 12-bit frames of a trial as 16-bit TIFFs and as FFV1 (gray12le) in .mkv."""
-    from pipeline.synthetic.render import Sensor, render_trial
+    from pipeline.synthetic.clips import render_trial
+    from pipeline.synthetic.raster import Sensor
 
     d = tmp_path_factory.mktemp("deep")
     for target in ("tif", "clip.mkv"):

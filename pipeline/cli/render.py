@@ -95,8 +95,9 @@ def parser() -> argparse.ArgumentParser:
 def run(argv: Sequence[str]) -> int:
     from ..output import check_files, check_paths
     from ..robot import load_robot
-    from ..synthetic.render import (Scene, Sensor, default_camera, render_checkerboards,
-                                    render_outputs, render_trial)
+    from ..synthetic.boards import render_checkerboards
+    from ..synthetic.clips import render_outputs, render_trial
+    from ..synthetic.raster import Scene, Sensor, default_camera
 
     args = parser().parse_args(argv)
     boards = args.out.parent / f"{args.out.stem}_checkerboards"

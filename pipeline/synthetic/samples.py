@@ -15,7 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..robot import Payload, RobotSpec, load_robot
-from .render import Scene, Sensor, default_camera, render_checkerboards, render_trial
+from .boards import render_checkerboards
+from .clips import render_trial
+from .raster import Scene, Sensor, default_camera
 
 __all__ = ["SAMPLES", "Sample", "make_sample", "payload_robot"]
 

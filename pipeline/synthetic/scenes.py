@@ -12,7 +12,7 @@ no take-off at all.
 
 :func:`scene_matrix` draws trials from those ranges, seeded. Each :class:`SceneCase` has a
 ``kind`` (the feature it is made to show; the other features are drawn at random) and renders
-itself with exact truth (:func:`pipeline.synthetic.render.render_trial`).
+itself with exact truth (:func:`pipeline.synthetic.clips.render_trial`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ import numpy as np
 
 from ..pinhole import Camera
 from ..robot import RobotSpec, load_robot
-from .render import Scene, Sensor, render_trial
+from .clips import render_trial
+from .raster import Scene, Sensor
 
 __all__ = ["SceneCase", "scene_matrix", "KINDS", "CaseErrors", "TakeoffErrors", "evaluate",
            "TARGETS", "ObliqueTrial", "oblique_trial"]
@@ -370,7 +371,8 @@ def oblique_trial(spec: RobotSpec, folder: str | Path, *, pitch_deg: float, yaw_
     lens k1 −0.1, the camera turned by ``pitch_deg`` (down) and ``yaw_deg`` (exact
     perspective), 1 ms exposure; 10 boards (9×6, 25 mm); the plane photo's board over the
     robot's standing region."""
-    from .render import default_camera, render_checkerboards
+    from .boards import render_checkerboards
+    from .raster import default_camera
 
     folder = Path(folder)
     lens = default_camera(640, 480, scale_px_per_m=600.0, focal_px=800.0, k1=-0.1,

@@ -1,0 +1,348 @@
+"""A whole trial rendered into a file (a video, or a folder of frames) with its exact truth.
+
+Truth per frame (``<stem>.truth.csv``): ``frame, t_s, phase, knee_angle_rad, knee_rate_radps,
+foot_y_m, com_y_m, com_vy_mps`` and for each joint J in B, A, D, F: ``J_x_m, J_y_m`` (world),
+``J_x_px, J_y_px`` (recorded image, at mid-exposure), ``J_x_px_exp, J_y_px_exp`` (recorded image,
+averaged over the exposure as rendered), ``J_x_ideal_px, J_y_ideal_px`` (undistorted image).
+Per trial (``<stem>.truth.json``): release, take-off, stored energy, efficiency, the camera, the
+sensor and the scene; the robot spec used is written as ``<stem>.robot.toml``. A faulty capture
+chain (frames dropped or written twice, honest or even timestamps) is a :class:`Capture`."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from fractions import Fraction
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from .. import columns as col
+from ..frames.video import available_backends
+from ..model.linkage import simulate
+from ..output import staged_files
+from ..pinhole import Camera
+from ..robot import RobotSpec
+
+from .motion import TrialMotion, trial_motion
+from .raster import FrameRenderer, Scene, Sensor, default_camera
+
+__all__ = ["Capture", "render_trial", "render_outputs", "truth_summary", "FOURCC"]
+
+
+@dataclass(frozen=True)
+class Capture:
+    """Which of the camera's frames the file holds, and what its timestamps say: the faults
+    of a capture chain (a frame dropped, a frame written twice) and honest gaps.
+
+    ``sequence`` is the camera frame each written frame shows, in order (``None``: every
+    frame once); a frame listed twice in a row is written twice (the same image). With
+    ``timestamps`` ``"capture"`` the container's timestamps are the capture times (a dropped
+    frame is a gap in them; a video file through PyAV only, and no frame twice); with
+    ``"even"`` they run on at the container's rate whatever the sequence (the fault is in the
+    images alone)."""
+
+    sequence: tuple[int, ...] | None = None
+    timestamps: str = "capture"
+
+    def __post_init__(self) -> None:
+        if self.timestamps not in ("capture", "even"):
+            raise ValueError(f"timestamps must be 'capture' or 'even', got {self.timestamps!r}")
+        seq = self.sequence
+        if seq is not None:
+            if not seq or min(seq) < 0:
+                raise ValueError("a capture sequence lists camera frames >= 0")
+            if self.timestamps == "capture" and any(b <= a for a, b in zip(seq, seq[1:])):
+                raise ValueError("with capture timestamps the camera frames must increase")
+
+    def frames(self, n_frames: int) -> tuple[int, ...]:
+        """The camera frame each written frame shows."""
+        return tuple(range(n_frames)) if self.sequence is None else self.sequence
+
+    @property
+    def faithful(self) -> bool:
+        """Every camera frame, once, in order."""
+        return self.sequence is None
+
+    @classmethod
+    def dropping(cls, n_frames: int, dropped, *, timestamps: str = "even") -> "Capture":
+        """Every frame but ``dropped``."""
+        gone = set(dropped)
+        return cls(tuple(i for i in range(n_frames) if i not in gone), timestamps)
+
+    @classmethod
+    def repeating(cls, n_frames: int, repeated, *, replace: bool = False) -> "Capture":
+        """Every frame, with each of ``repeated`` written twice (inserted: every later frame
+        one place later), or, with ``replace``, written again in the next frame's place."""
+        seq: list[int] = []
+        twice = set(repeated)
+        skip = {i + 1 for i in twice} if replace else set()
+        for i in range(n_frames):
+            if i in skip:
+                continue
+            seq.append(i)
+            if i in twice:
+                seq.append(i)
+        return cls(tuple(seq), "even")
+
+
+# ------------------------------------------------------------------------------------------
+# whole trials on disk
+# ------------------------------------------------------------------------------------------
+FOURCC = {".mp4": "mp4v", ".avi": "MJPG", ".mkv": "FFV1", ".mov": "mp4v"}
+
+
+def truth_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor: Sensor,
+                  scene: Scene, seed: int, video: str) -> dict:
+    """The per-trial truth (JSON-ready)."""
+    fps = sensor.fps
+    out = {
+        "video": video, "fps": fps, "container_fps": sensor.written_fps, "frames": n_frames,
+        "width": camera.width_px, "height": camera.height_px, "seed": seed,
+        "robot": motion.spec.name,
+        "charged_knee_angle_deg": math.degrees(motion.charged_angle_rad),
+        "stored_energy_J": motion.stance.stored_energy_J,
+        "release_time_s": motion.release_time_s, "release_frame": motion.release_time_s * fps,
+        "took_off": motion.took_off,
+        "camera": camera.as_dict(), "sensor": asdict(sensor), "scene": asdict(scene),
+    }
+    if motion.took_off:
+        to = motion.stance.takeoff
+        t_to = motion.takeoff_time_s
+        out.update({
+            "takeoff": {"time_s": t_to, "frame": t_to * fps, "knee_angle_deg": to.knee_angle_deg,
+                        "knee_rate_radps": to.knee_rate_radps,
+                        "com_vertical_velocity_mps": to.com_vy_mps,
+                        "com_height_m": to.com_height_m, "classification": to.classification},
+            "acceleration_time_s": to.time_s,
+            "efficiency": to.efficiency, "jump_height_m": to.jump_height_m,
+            "normalised_jump_height": to.normalised_jump_height,
+            "energy_fractions": to.energy.fractions(to.stored_energy_J),
+            "straight_pose_stops_s": [motion.release_time_s + s for s in motion.flight.stops_s],
+            "landed_in_clip": motion.flight.landed,
+        })
+    else:
+        out["no_takeoff_reason"] = motion.stance.reason
+    return out
+
+
+def render_outputs(path: Path) -> list[str]:
+    """The names :func:`render_trial` writes beside each other: the video (or folder of
+    frames) and its truth and spec."""
+    stem = Path(path).stem
+    return [Path(path).name, f"{stem}.truth.csv", f"{stem}.truth.json", f"{stem}.robot.toml"]
+
+
+def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = None,
+                 sensor: Sensor = Sensor(), scene: Scene = Scene(),
+                 charged_angle_rad: float = math.radians(25.0), hold_frames: int = 30,
+                 release_phase: float = 0.37, flight_frames: int = 80,
+                 n_frames: int | None = None, seed: int = 0, codec: str = "auto",
+                 crf: int = 10, preset: str = "medium", capture: Capture = Capture()) -> dict:
+    """Render a whole trial with ``<stem>.truth.csv``, ``.truth.json`` and ``.robot.toml`` beside.
+
+    ``path`` is a video file or, without a suffix, a folder of numbered PNG frames (16-bit
+    TIFF when ``sensor.bit_depth`` > 8). ``codec`` ``"auto"``: H.264 at constant quality
+    ``crf`` for ``.mp4``/``.mov`` when PyAV is installed (``"x264"``), else OpenCV's MPEG-4
+    (``"mp4v"``); MJPEG for ``.avi``; lossless FFV1 for ``.mkv`` (the only video file for more
+    than 8 bits, through PyAV: ``gray10le``, ``gray12le`` ...). Lossy codecs drop marker
+    motions much smaller than a pixel: keep ``crf`` low. The release is ``release_phase`` of a
+    frame after frame ``hold_frames``; ``n_frames`` defaults to the hold, the acceleration phase
+    and ``flight_frames``. Frames are streamed to the writer; everything is written to a staging
+    folder and moved into place when complete. ``capture`` writes some of the camera's
+    ``n_frames`` frames, or some twice, with honest or even timestamps (:class:`Capture`).
+    Returns the truth summary.
+    """
+    path = Path(path)
+    camera = camera or default_camera()
+    if hold_frames < 0 or not 0.0 <= release_phase < 1.0:
+        raise ValueError("hold_frames must be >= 0 and release_phase in [0, 1)")
+    suffix = path.suffix.lower()
+    if suffix and suffix not in FOURCC:
+        raise ValueError(f"{path}: unsupported video extension (use one of {sorted(FOURCC)} "
+                         "or no extension for a folder of PNG frames)")
+    if sensor.bit_depth > 8 and suffix and (suffix != ".mkv" or codec not in ("auto", "FFV1")):
+        raise ValueError(f"{path}: {sensor.bit_depth}-bit frames are written to a folder of "
+                         "TIFFs (no extension) or to .mkv (FFV1)")
+    fps = sensor.fps
+    release = (hold_frames + release_phase) / fps
+    if n_frames is None:
+        probe = simulate(spec, charged_angle_rad=charged_angle_rad)
+        accel = probe.takeoff.time_s if probe.took_off else 0.1
+        n_frames = int(math.ceil((release + accel) * fps)) + flight_frames
+    if max(capture.frames(n_frames)) >= n_frames:
+        raise ValueError(f"the capture sequence names camera frames beyond the {n_frames} "
+                         "rendered")
+    motion = trial_motion(spec, charged_angle_rad=charged_angle_rad, release_time_s=release,
+                          end_time_s=(n_frames + 1) / fps)
+    renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
+    stem = path.stem
+    with staged_files(path.parent, render_outputs(path)) as tmp:
+        rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,
+                                                sensor, camera, codec, crf, preset, capture)]
+        pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)
+        (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
+        summary = truth_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
+                                scene=scene, seed=seed, video=path.name)
+        summary["codec"] = _codec(suffix, codec) if suffix else \
+            ("tiff" if sensor.bit_depth > 8 else "png")
+        summary["robot_spec"] = f"{stem}.robot.toml"
+        if not capture.faithful:
+            summary["frames"] = len(rows)
+            summary["capture"] = {"camera_frames": n_frames,
+                                  "sequence": list(capture.frames(n_frames)),
+                                  "timestamps": capture.timestamps}
+        (tmp / f"{stem}.truth.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+class _PyAVWriter:
+    """Frames through PyAV: ``codec`` with the stream's ``pix_fmt`` and ``options``, each
+    frame handed over as ``frame_format``."""
+
+    def __init__(self, path: Path, fps: float, width: int, height: int, *, codec: str,
+                 pix_fmt: str, frame_format: str, options: dict | None = None) -> None:
+        import av
+
+        self._av = av
+        self.container = av.open(str(path), "w")
+        self.stream = self.container.add_stream(codec, rate=Fraction(fps).limit_denominator(
+            1000))
+        self.stream.width, self.stream.height = width, height
+        self.stream.pix_fmt = pix_fmt
+        if options:
+            self.stream.options = options
+        self.format = frame_format
+
+    @classmethod
+    def h264(cls, path: Path, fps: float, width: int, height: int, colour: bool, crf: int,
+             preset: str) -> "_PyAVWriter":
+        """H.264 (libx264) at a constant quality (CRF): small files, and at a low CRF the small
+        motions that marker timing depends on survive the compression. "grain" keeps fine
+        detail (without it the first sub-pixel steps of a marker that starts to move are
+        dropped as noise); one thread and no rate-control lookahead make a rendered trial the
+        same file every time (with it, libx264 here gives a different bitstream now and then
+        from the same frames)."""
+        return cls(path, fps, width, height, codec="libx264", pix_fmt="yuv420p",
+                   frame_format="bgr24" if colour else "gray",
+                   options={"crf": str(crf), "preset": preset, "tune": "grain", "threads": "1",
+                            "x264-params": "rc-lookahead=0:mbtree=0"})
+
+    @classmethod
+    def deep_ffv1(cls, path: Path, fps: float, width: int, height: int, bits: int
+                  ) -> "_PyAVWriter":
+        """Lossless FFV1 at 9–16 bits (``gray{bits}le``): what the PyAV reader delivers back
+        exactly."""
+        fmt = f"gray{bits}le" if bits < 16 else "gray16le"
+        return cls(path, fps, width, height, codec="ffv1", pix_fmt=fmt, frame_format=fmt)
+
+    TIME_BASE = Fraction(1, 1_000_000)
+    """Timestamps given with :meth:`write` are written to the microsecond."""
+
+    def write(self, frame: np.ndarray, time_s: float | None = None) -> None:
+        """Encode ``frame``, at ``time_s`` on the container's clock where given (else the
+        next tick at the stream's rate)."""
+        vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format=self.format)
+        if time_s is not None:
+            if self.stream.codec_context.time_base != self.TIME_BASE:
+                self.stream.codec_context.time_base = self.TIME_BASE
+                self.stream.time_base = self.TIME_BASE
+            vf.pts = round(time_s / self.TIME_BASE)
+            vf.time_base = self.TIME_BASE
+        for packet in self.stream.encode(vf):
+            self.container.mux(packet)
+
+    def release(self) -> None:
+        for packet in self.stream.encode():
+            self.container.mux(packet)
+        self.container.close()
+
+
+def _write_tiff(path: Path, frame: np.ndarray, sensor: Sensor) -> None:
+    """One deep frame as a 16-bit grey TIFF (baseline, uncompressed) with its significant
+    bits in the standard MaxSampleValue tag, as camera software writes them."""
+    import tifffile
+
+    tifffile.imwrite(path, frame, photometric="minisblack",
+                     extratags=[(281, "H", 1, 2 ** sensor.bit_depth - 1, True)])
+
+
+class _OpenCVWriter:
+    def __init__(self, path: Path, fourcc: str, fps: float, width: int, height: int,
+                 colour: bool) -> None:
+        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps,
+                                      (width, height), isColor=colour)
+        if not self.writer.isOpened():
+            raise RuntimeError(f"{path.name}: OpenCV cannot write this format ({fourcc})")
+
+    def write(self, frame: np.ndarray, time_s: float | None = None) -> None:
+        self.writer.write(frame)           # at the stream's rate (no timestamps of its own)
+
+    def release(self) -> None:
+        self.writer.release()
+
+
+def _codec(suffix: str, codec: str) -> str:
+    if codec == "auto":
+        if suffix in (".mp4", ".mov") and "pyav" in available_backends():
+            return "x264"
+        return FOURCC[suffix]
+    return codec
+
+
+def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: str,
+                  sensor: Sensor, camera: Camera, codec: str, crf: int, preset: str,
+                  capture: Capture = Capture()) -> Iterator[tuple[np.ndarray, dict]]:
+    """Render and write the frames ``capture`` lists; yields each written frame with its
+    truth row (``t_s``: the capture time of what it shows; where ``capture`` is not every
+    frame once, ``frame`` is its place in the file and ``camera_frame`` the camera frame it
+    shows)."""
+    sequence = capture.frames(n_frames)
+
+    def written() -> Iterator[tuple[int, np.ndarray, dict]]:
+        last: tuple[int, np.ndarray, dict] | None = None
+        for place, i in enumerate(sequence):
+            if last is None or last[0] != i:
+                frame, row = renderer.render(i)
+                last = (i, frame, row)
+            yield place, last[1], last[2] if capture.faithful else \
+                {**last[2], col.FRAME: place, "camera_frame": i}
+
+    stamped = capture.timestamps == "capture" and not capture.faithful
+    if not suffix:
+        if capture.timestamps == "even" and not capture.faithful:
+            raise ValueError(f"{target}: a folder of frames is numbered by the camera's frames: "
+                             "render a faulty capture chain to a video file")
+        target.mkdir()
+        for place, frame, row in written():
+            name = f"frame_{sequence[place]:06d}"
+            if frame.dtype == np.uint8:
+                cv2.imwrite(str(target / f"{name}.png"), frame)
+            else:
+                _write_tiff(target / f"{name}.tif", frame, sensor)
+            yield frame, row
+        return
+    codec = _codec(suffix, codec)
+    if stamped and not (codec == "x264" or sensor.bit_depth > 8):
+        raise ValueError(f"{target}: capture timestamps with gaps are written through PyAV "
+                         "(H.264 in .mp4/.mov, FFV1 in .mkv)")
+    size = (sensor.written_fps, camera.width_px, camera.height_px, sensor.colour)
+    if sensor.bit_depth > 8:
+        writer = _PyAVWriter.deep_ffv1(target, sensor.written_fps, camera.width_px,
+                                       camera.height_px, sensor.bit_depth)
+    elif codec == "x264":
+        writer = _PyAVWriter.h264(target, *size, crf, preset)
+    else:
+        writer = _OpenCVWriter(target, codec, *size)
+    # the container's clock runs at its own rate (a playback rate for an export)
+    scale = sensor.fps / sensor.written_fps
+    try:
+        for place, frame, row in written():
+            writer.write(frame, time_s=row[col.T] * scale if stamped else None)
+            yield frame, row
+    finally:
+        writer.release()

@@ -1,0 +1,36 @@
+"""Clips of another renderer (a folder per clip holding ``truth.json``, ``robot.toml``, the
+video and perhaps ``checkerboards/``), run through the command line as a user runs them, and
+the targets each is held to."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+LIMITS = {  # knee angle (deg), CoM velocity (%), efficiency, take-off frame
+    "e1": (0.6, 0.5, 0.005, 0.15),
+    "e2": (0.6, 0.5, 0.005, 0.15),
+    "e3": (1.0, 2.0, 0.005, None),
+}
+
+
+def analyse(clip: Path, out: Path) -> tuple[int, dict | None, dict]:
+    """The clip in folder ``clip`` through ``analyse`` into ``out`` as a user runs it
+    (calibrated first from its checkerboard photos where it has them): the exit code, the
+    summary (``None`` where none was written) and the clip's truth."""
+    from ..cli import main
+
+    name = clip.name
+    info = json.loads((clip / "truth.json").read_text())
+    args = [str(clip / info["video"]["file"]), "--robot", str(clip / "robot.toml"),
+            "--fps", str(info["video"]["fps"]), "--out", str(out)]
+    boards = sorted((clip / "checkerboards").glob("*.png"))
+    if boards:
+        camera = out.parent / f"{name}.camera.toml"
+        if main(["calibrate", *map(str, boards), "--pattern", "9x6", "--square-mm", "30",
+                 "-o", str(camera)]) != 0:
+            raise RuntimeError(f"{name}: its checkerboards did not calibrate")
+        args += ["--camera", str(camera)]
+    rc = main(args)
+    found = list(out.glob("*/summary.json"))
+    return rc, json.loads(found[0].read_text()) if found else None, info["truth"]

@@ -1,0 +1,101 @@
+"""A trial's motion, from the linkage model: the hold at the charged knee angle, the release at
+a sub-frame instant, the acceleration phase, the take-off and the free flight
+(:mod:`pipeline.model.flight`), as joint positions at any instant."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import columns as col
+from ..model.flight import FlightSolution, fly
+from ..model.linkage import Linkage, LinkageResult, joint_positions, simulate
+from ..robot import RobotSpec
+
+__all__ = ["TrialMotion", "trial_motion", "HOLD", "ACCELERATION", "FLIGHT"]
+
+
+HOLD, ACCELERATION, FLIGHT = "hold", "acceleration", "flight"
+
+
+# ------------------------------------------------------------------------------------------
+# motion
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class TrialMotion:
+    """Continuous motion of a trial: hold, release at ``release_time_s``, stance, flight."""
+
+    spec: RobotSpec
+    linkage: Linkage
+    charged_angle_rad: float
+    release_time_s: float
+    end_time_s: float
+    stance: LinkageResult
+    flight: FlightSolution | None
+
+    @property
+    def took_off(self) -> bool:
+        return self.stance.took_off
+
+    @property
+    def takeoff_time_s(self) -> float | None:
+        """Take-off instant in clip time (``None`` if it never takes off)."""
+        return self.release_time_s + self.stance.takeoff.time_s if self.took_off else None
+
+    def state(self, t) -> dict[str, np.ndarray]:
+        """Knee angle and rate, foot height and rate at clip times ``t`` (1-D)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        theta = np.full(t.shape, self.charged_angle_rad)
+        rate, y, yd = np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)
+        phase = np.full(t.shape, HOLD, dtype=object)
+        tau = t - self.release_time_s
+        t_stance_end = float(self.stance.final[col.T])
+        stance = (tau >= 0) & (tau <= t_stance_end)
+        if stance.any():
+            th, w, _ = self.stance.solution(tau[stance])
+            theta[stance], rate[stance] = th, w
+            phase[stance] = ACCELERATION
+        after = tau > t_stance_end
+        if after.any():
+            if self.flight is not None:
+                yf, th, ydf, w = self.flight(np.minimum(tau[after], self.flight.t_end))
+                y[after], theta[after], yd[after], rate[after] = yf, th, ydf, w
+                phase[after] = FLIGHT
+            else:  # never took off: it stays where it stopped
+                theta[after] = float(self.stance.final[col.KNEE_ANGLE])
+                phase[after] = ACCELERATION
+        return {"phase": phase, col.KNEE_ANGLE: theta, col.KNEE_RATE: rate,
+                col.FOOT_Y: y, "foot_vy_mps": yd}
+
+    def joints_world(self, t) -> np.ndarray:
+        """World positions (m) of B, A, D, F at times ``t``: shape ``(n, 4, 2)``."""
+        st = self.state(t)
+        rel = joint_positions(st[col.KNEE_ANGLE], self.spec.segment_length_m)
+        out = np.stack([rel[j] for j in col.JOINTS], axis=1)
+        out[:, :, 1] += st[col.FOOT_Y][:, None]
+        return out
+
+    def com(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """CoM height (m) and vertical velocity (m/s) at times ``t``."""
+        st = self.state(t)
+        lk, th, w = self.linkage, st[col.KNEE_ANGLE], st[col.KNEE_RATE]
+        return (st[col.FOOT_Y] + lk.com_height(th), st["foot_vy_mps"] + lk.com_velocity(th, w))
+
+
+def trial_motion(spec: RobotSpec, *, charged_angle_rad: float, release_time_s: float,
+                 end_time_s: float) -> TrialMotion:
+    """Integrate a whole trial: stance from ``release_time_s``, then flight to ``end_time_s``."""
+    lk = Linkage.from_spec(spec)
+    horizon = max(end_time_s - release_time_s, 1e-6)
+    stance = simulate(lk, charged_angle_rad=charged_angle_rad, t_max_s=horizon,
+                      stop_at_stall=False)
+    if stance.solution is None:
+        raise ValueError(f"robot spec {spec.source}: {stance.reason}")
+    flight = None
+    if stance.took_off:
+        to = stance.takeoff
+        flight = fly(lk, t0=to.time_s, knee_angle_rad=to.knee_angle_rad,
+                     knee_rate_radps=to.knee_rate_radps, t_end=max(horizon, to.time_s),
+                     knee_stop=spec.knee_stop)
+    return TrialMotion(spec, lk, charged_angle_rad, release_time_s, end_time_s, stance, flight)

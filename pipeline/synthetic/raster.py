@@ -1,0 +1,440 @@
+"""Frames of a trial drawn exactly: a :class:`~pipeline.pinhole.Camera` (pinhole, radial
+distortion, roll) with a :class:`Sensor` (capture rate, exposure, noise) looking at a
+:class:`Scene` (ground, textured and unevenly lit background, body casing, links, disc markers on
+a contrasting backing, optional distractors). Frame ``i`` is exposed over ``[t_i − e/2, t_i +
+e/2]`` with ``t_i = i / fps``; motion blur integrates sub-frames over the exposure. Each frame
+comes with its truth row (:meth:`FrameRenderer.render`); :class:`RenderedClip` streams them as
+a video with no codec between."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from .. import columns as col
+from ..frames.video import VideoSource
+from ..pinhole import Camera
+
+from .motion import TrialMotion
+
+__all__ = ["Sensor", "Scene", "FrameRenderer", "RenderedClip", "default_camera"]
+
+
+# ------------------------------------------------------------------------------------------
+# configuration
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Sensor:
+    """Capture rate, the rate the container claims, exposure (0: no blur), noise, output.
+
+    ``bit_depth`` above 8 gives ``uint16`` frames with that many significant bits (grey only):
+    the scene's levels and ``noise_sigma`` are on the 8-bit scale, multiplied by
+    ``(2**bit_depth − 1) / 255`` and rounded once, at the end."""
+
+    fps: float = 1000.0
+    container_fps: float | None = None
+    exposure_s: float = 0.0
+    noise_sigma: float = 2.0
+    colour: bool = False
+    max_blur_step_px: float = 0.5
+    bit_depth: int = 8
+
+    @property
+    def written_fps(self) -> float:
+        return self.fps if self.container_fps is None else self.container_fps
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What is in front of the camera (sizes in px refer to the recorded image).
+
+    Levels of links and the ground line are fractions of the way from the background's level
+    to the marker's (0: the background, 1: the marker; negative: away from the marker, e.g.
+    links darker than the background under light markers). Flicker is mains lighting: the
+    whole scene's brightness varies as ``1 + flicker_amplitude · sin(2π flicker_hz t)``,
+    averaged over each exposure.
+    """
+
+    marker_diameter_px: float = 12.0
+    backing_ratio: float = 2.0        # backing disc diameter / marker diameter (<= 1: none,
+    #                                   the marker sits on its links)
+    light_markers: bool = True        # light discs (on dark backings); else dark (on light)
+    link_level: float = -0.385        # links' level (the default: dark links, 55 of 255)
+    link_width_ratio: float = 0.4     # link width / marker diameter
+    body_parts: bool = True           # a casing above B and a plate under F
+    ground: str = "plate"             # "plate": the ground below the foot plate; "line": the
+    #                                   foot marker on a bright ground line
+    ground_line_level: float = 0.4    # (from the background towards white)
+    ground_line_width_ratio: float = 0.35   # / marker diameter
+    textured_background: bool = True
+    uneven_lighting: float = 0.3      # peak-to-peak relative illumination change (vignetting)
+    flicker_amplitude: float = 0.0
+    flicker_hz: float = 100.0
+    reflection_spot: bool = False
+    timestamp: bool = False
+    casing_size_m: tuple[float, float] = (0.09, 0.06)
+    texture_seed: int = 7
+
+    def __post_init__(self) -> None:
+        if self.ground not in ("plate", "line"):
+            raise ValueError(f"scene ground must be 'plate' or 'line', got {self.ground!r}")
+        if not self.marker_diameter_px > 0 or not self.link_width_ratio >= 0:
+            raise ValueError("marker_diameter_px must be > 0 and link_width_ratio >= 0")
+        if not 0.0 <= self.flicker_amplitude < 1.0:
+            raise ValueError(f"flicker_amplitude must be in [0, 1), got {self.flicker_amplitude}")
+
+    @property
+    def has_backing(self) -> bool:
+        return self.backing_ratio > 1.0
+
+
+def default_camera(width_px: int = 640, height_px: int = 480, *, scale_px_per_m: float | None
+                   = None, **kw) -> Camera:
+    """A camera framing the robot: foot at the bottom centre, room above for early flight (also
+    when ``pitch_deg``/``yaw_deg`` turn it: the foot stays where it would be seen square-on).
+    """
+    scale = scale_px_per_m if scale_px_per_m is not None else 0.9375 * height_px
+    origin = (width_px / 2.0 - 0.5, height_px - 0.085 * height_px)
+    camera = Camera(width_px, height_px, scale, origin,
+                    focal_px=kw.pop("focal_px", 1.25 * width_px), **kw)
+    if camera.tilted:        # the square-on origin the turned camera sees at `origin`
+        square_on = Camera._apply(np.linalg.inv(camera._homography()), np.asarray(origin))
+        camera = replace(camera, origin_px=tuple(float(v) for v in square_on))
+    return camera
+
+
+# ------------------------------------------------------------------------------------------
+# drawing
+# ------------------------------------------------------------------------------------------
+SUBSAMPLES = 4
+
+
+_SUB = (np.arange(SUBSAMPLES) + 0.5) / SUBSAMPLES - 0.5
+
+
+def _disc_coverage(cx: float, cy: float, radii: tuple[float, ...], x0: int, y0: int, w: int,
+                   h: int) -> list[np.ndarray]:
+    """Fraction of each pixel of the box ``[x0, x0+w) × [y0, y0+h)`` inside concentric discs.
+
+    4×4 sub-samples with a linear edge ramp one sub-sample wide: the coverage centroid is
+    within 0.003 px of the disc centre (0.002 px RMS). Returns one ``(h, w)`` array per radius.
+    """
+    n = SUBSAMPLES
+    xs = (np.arange(x0, x0 + w)[:, None] + _SUB).ravel() - cx
+    ys = (np.arange(y0, y0 + h)[:, None] + _SUB).ravel() - cy
+    d = np.sqrt(ys[:, None] ** 2 + xs[None, :] ** 2)
+    out = []
+    half = 0.5 / n
+    for r in radii:
+        cov = np.minimum(np.maximum(r + half - d, 0.0), 2 * half)
+        out.append(cov.reshape(h, n, w, n).sum(axis=(1, 3)) * (1.0 / (2 * half * n * n)))
+    return out
+
+
+class FrameRenderer:
+    """Renders frames of a trial one at a time (streamed; nothing but the background is kept).
+
+    Parameters
+    ----------
+    motion, camera, sensor, scene
+        The trial and how it is filmed.
+    seed
+        Seeds the sensor noise; the same seed gives the same frames.
+    """
+
+    def __init__(self, motion: TrialMotion, camera: Camera, *, sensor: Sensor = Sensor(),
+                 scene: Scene = Scene(), seed: int = 0) -> None:
+        self.motion, self.camera, self.sensor, self.scene = motion, camera, sensor, scene
+        if not 8 <= sensor.bit_depth <= 16 or (sensor.bit_depth > 8 and sensor.colour):
+            raise ValueError(f"a bit depth of {sensor.bit_depth} is not rendered (8, or 9-16 "
+                             "for grey frames)")
+        self.deep = sensor.bit_depth > 8      # float levels, rounded once to uint16
+        self.n_channels = 3 if sensor.colour else 1
+        self.rng = np.random.default_rng(seed)
+        self.marker_r = scene.marker_diameter_px / 2.0
+        self.backing_r = self.marker_r * scene.backing_ratio if scene.has_backing \
+            else self.marker_r
+        light = scene.light_markers
+        c = self.n_channels
+        self.base_level = np.array([105.0] * c if c == 1 else [120.0, 105.0, 95.0])
+        self.marker_level = np.array([235.0] * c if light else [22.0] * c)
+        self.backing_level = np.array([20.0] * c if light else [238.0] * c)
+
+        def towards_marker(f):
+            return tuple(float(v) for v in np.clip(self.base_level + f * (
+                self.marker_level - self.base_level), 0, 255))
+
+        self.link_colour = towards_marker(scene.link_level)
+        # the ground line is bright whatever the markers are
+        self.line_colour = np.clip(self.base_level + scene.ground_line_level * (
+            235.0 - self.base_level), 0, 255).astype(np.float32)
+        self.casing_colour = (175.0,) if not sensor.colour else (60.0, 110.0, 200.0)
+        self.plate_colour = (120.0,) if not sensor.colour else (90.0, 90.0, 90.0)
+        self._make_background()
+        self._make_noise()
+
+    # -- static parts ------------------------------------------------------------------------
+    def _illumination(self) -> np.ndarray:
+        h, w = self.camera.height_px, self.camera.width_px
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        a = self.scene.uneven_lighting
+        ramp = 1.0 + a * (0.5 - xx / max(w - 1, 1)) * 0.8
+        vign = 1.0 - a * 0.4 * (((xx - w / 2) / w) ** 2 + ((yy - h / 2) / h) ** 2)
+        return (ramp * vign).astype(np.float32)
+
+    def _make_background(self) -> None:
+        cam, scene = self.camera, self.scene
+        h, w, c = cam.height_px, cam.width_px, self.n_channels
+        rng = np.random.default_rng(scene.texture_seed)
+        base = np.array([105.0] * c if c == 1 else [120.0, 105.0, 95.0], dtype=np.float32)
+        img = np.broadcast_to(base, (h, w, c)).astype(np.float32).copy()
+        if scene.textured_background:
+            for sigma, amp in ((12.0, 14.0), (3.0, 6.0)):
+                field_ = cv2.GaussianBlur(rng.normal(size=(h, w)).astype(np.float32), (0, 0), sigma)
+                field_ *= amp / max(float(field_.std()), 1e-6)
+                img += field_[:, :, None]
+        # the ground: below the foot plate's underside, or below the foot marker's centre with
+        # a bright line along its edge; traced through the lens
+        grid = np.stack(np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float)), -1)
+        world_y = cam.ideal_to_world(cam.undistort(grid.reshape(-1, 2)))[:, 1].reshape(h, w)
+        depth = -world_y * cam.scale_px_per_m          # px below the foot's resting centre
+        ground_y = 0.0 if scene.ground == "line" else -(self.backing_r + 6.0) / cam.scale_px_per_m
+        m = np.clip(depth + ground_y * cam.scale_px_per_m + 0.5, 0.0, 1.0)
+        m = m.astype(np.float32)[:, :, None]
+        floor = np.array([70.0] * c if c == 1 else [60.0, 75.0, 85.0], dtype=np.float32)
+        img = img * (1 - m) + (floor + 0.4 * (img - base)) * m
+        if scene.ground == "line":
+            half = 0.5 * scene.ground_line_width_ratio * scene.marker_diameter_px
+            line = np.clip(np.minimum(depth + half, half - depth) + 0.5, 0.0, 1.0)
+            line = line.astype(np.float32)[:, :, None]
+            img = img * (1 - line) + self.line_colour * line
+        self.ground_y_m = ground_y
+        self.illumination = self._illumination()
+        img *= self.illumination[:, :, None]
+        if scene.reflection_spot:
+            spot = cam.world_to_image(np.array([0.11, 0.16]))
+            self.reflection_px = spot
+            yy, xx = np.mgrid[0:h, 0:w]
+            s = self.marker_r * 0.8
+            img += (300.0 * np.exp(-((xx - spot[0]) ** 2 + (yy - spot[1]) ** 2) / (2 * s * s))
+                    )[:, :, None].astype(np.float32)
+        bg = img if self.deep else np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        self.background = bg[:, :, 0].copy() if c == 1 else bg
+
+    def _make_noise(self) -> None:
+        sigma = self.sensor.noise_sigma
+        self.noise_pad = 64
+        if sigma <= 0 or self.deep:     # deep frames: fresh noise each frame (_add_noise)
+            self.noise_bank = None
+            return
+        h, w = self.camera.height_px + self.noise_pad, self.camera.width_px + self.noise_pad
+        shape = (h, w) if self.n_channels == 1 else (h, w, 3)
+        bank = [np.rint(self.rng.normal(0.0, sigma, size=shape)).astype(np.int16)
+                for _ in range(6)]
+        self.noise_bank = [(np.clip(b, 0, 255).astype(np.uint8),
+                            np.clip(-b, 0, 255).astype(np.uint8)) for b in bank]
+
+    # -- per frame ---------------------------------------------------------------------------
+    def frame_time(self, i: int) -> float:
+        return i / self.sensor.fps
+
+    def _subframe_times(self, i: int) -> np.ndarray:
+        t = self.frame_time(i)
+        e = self.sensor.exposure_s
+        if e <= 0:
+            return np.array([t])
+        probe = t + e * np.array([-0.5, 0.0, 0.5])
+        px = self.camera.world_to_image(self.motion.joints_world(probe))
+        span = float(np.max(np.linalg.norm(px[2] - px[0], axis=-1)) +
+                     np.max(np.linalg.norm(px[1] - px[0], axis=-1)))
+        n = int(np.clip(math.ceil(span / self.sensor.max_blur_step_px), 1, 256))
+        return t + e * ((np.arange(n) + 0.5) / n - 0.5)
+
+    def _robot_polys(self, joints_px: np.ndarray, joints_m: np.ndarray
+                     ) -> list[tuple[np.ndarray, tuple]]:
+        """Polygons (image px) and colours of the body parts (casing, foot plate) and the four
+        links, in drawing order."""
+        cam, scene = self.camera, self.scene
+        b, f = joints_m[0], joints_m[3]
+        gap = max(self.backing_r, 2.0 * self.marker_r) / cam.scale_px_per_m
+        parts = []
+        if scene.body_parts:
+            cw, ch = scene.casing_size_m
+            parts.append((cam.world_to_image(b + np.array([[-cw / 2, gap], [cw / 2, gap],
+                                                           [cw / 2, gap + ch],
+                                                           [-cw / 2, gap + ch]])),
+                          self.casing_colour))
+            if scene.ground == "plate":
+                pw = 0.06
+                parts.append((cam.world_to_image(f + np.array(
+                    [[-pw / 2, -gap - 0.004], [pw / 2, -gap - 0.004], [pw / 2, -gap + 0.002],
+                     [-pw / 2, -gap + 0.002]])), self.plate_colour))
+        half = 0.5 * scene.link_width_ratio * scene.marker_diameter_px
+        for i, j in ((0, 1), (1, 3), (0, 2), (2, 3)):
+            p, q = joints_px[i], joints_px[j]
+            d = q - p
+            n = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9) * half
+            parts.append((np.array([p + n, q + n, q - n, p - n]), self.link_colour))
+        return parts
+
+    def render(self, i: int) -> tuple[np.ndarray, dict]:
+        """Frame ``i`` as uint8 (``H×W`` grey or ``H×W×3`` BGR) and its truth row."""
+        cam = self.camera
+        times = self._subframe_times(i)
+        joints_m = self.motion.joints_world(times)                # (n, 4, 2)
+        ideal = cam.world_to_ideal(joints_m)
+        joints_px = cam.distort(ideal)
+        pad = int(math.ceil(self.backing_r)) + 4
+        polys = [self._robot_polys(joints_px[k], joints_m[k]) for k in range(len(times))]
+        pts = np.concatenate([poly for parts in polys for poly, _ in parts]
+                             + [joints_px.reshape(-1, 2)])
+        x0 = int(np.clip(np.floor(pts[:, 0].min()) - pad, 0, cam.width_px))
+        x1 = int(np.clip(np.ceil(pts[:, 0].max()) + pad + 1, 0, cam.width_px))
+        y0 = int(np.clip(np.floor(pts[:, 1].min()) - pad, 0, cam.height_px))
+        y1 = int(np.clip(np.ceil(pts[:, 1].max()) + pad + 1, 0, cam.height_px))
+        frame = self.background.copy()
+        if x1 > x0 and y1 > y0:
+            acc = np.zeros((y1 - y0, x1 - x0, self.n_channels), np.float32)
+            for k in range(len(times)):
+                acc += self._draw_robot(polys[k], joints_px[k], x0, y0, x1, y1)
+            region = acc / len(times) if self.deep else \
+                np.clip(np.rint(acc / len(times)), 0, 255).astype(np.uint8)
+            frame[y0:y1, x0:x1] = region if self.n_channels == 3 else region[:, :, 0]
+        t = self.frame_time(i)
+        if self.scene.flicker_amplitude > 0:
+            frame = frame * np.float32(self.flicker(t))
+            if not self.deep:
+                frame = np.clip(np.rint(frame), 0, 255).astype(np.uint8)
+        self._add_noise(frame)
+        if self.scene.timestamp:
+            self._draw_timestamp(frame, i, t)
+        if self.deep:
+            full = 2 ** self.sensor.bit_depth - 1
+            frame = np.clip(np.rint(frame * np.float32(full / 255.0)), 0, full).astype(np.uint16)
+        return frame, self._truth_row(i, t, joints_px.mean(axis=0))
+
+    def _draw_robot(self, polys, joints_px, x0, y0, x1, y1) -> np.ndarray:
+        region = self.background[y0:y1, x0:x1].copy()
+        if region.ndim == 2:
+            region = region[:, :, None]
+        region = np.ascontiguousarray(region)
+        shift = 4
+        off = np.array([x0, y0])
+        light = self._light_at(joints_px[0])
+        for poly, colour in polys:
+            p = np.round((poly - off) * (1 << shift)).astype(np.int32)
+            cv2.fillConvexPoly(region, p, tuple(c * light for c in colour), cv2.LINE_AA, shift)
+        out = region.astype(np.float32)
+        h, w = out.shape[:2]
+        for (cx, cy) in joints_px:
+            lx, ly = cx - x0, cy - y0
+            light = float(self._light_at((cx, cy)))
+            bx0 = int(math.floor(lx - self.backing_r - 2))
+            by0 = int(math.floor(ly - self.backing_r - 2))
+            size = int(math.ceil(2 * self.backing_r + 5))
+            sx0, sy0 = max(bx0, 0), max(by0, 0)
+            sx1, sy1 = min(bx0 + size, w), min(by0 + size, h)
+            if sx1 <= sx0 or sy1 <= sy0:
+                continue
+            pw, ph = sx1 - sx0, sy1 - sy0
+            patch = out[sy0:sy1, sx0:sx1]
+            if self.scene.has_backing:
+                back, disc = _disc_coverage(lx, ly, (self.backing_r, self.marker_r), sx0, sy0,
+                                            pw, ph)
+                patch += (self.backing_level * light - patch) * back[:, :, None]
+            else:
+                (disc,) = _disc_coverage(lx, ly, (self.marker_r,), sx0, sy0, pw, ph)
+            patch += (self.marker_level * light - patch) * disc[:, :, None]
+        return out
+
+    def flicker(self, t: float) -> float:
+        """The scene's brightness factor in the frame exposed about ``t`` (mains flicker,
+        averaged over the exposure)."""
+        sc, e = self.scene, self.sensor.exposure_s
+        w = 2.0 * math.pi * sc.flicker_hz
+        average = math.sin(0.5 * w * e) / (0.5 * w * e) if e > 0 else 1.0
+        return 1.0 + sc.flicker_amplitude * average * math.sin(w * t)
+
+    def _light_at(self, xy) -> float:
+        u = min(max(int(round(float(xy[0]))), 0), self.camera.width_px - 1)
+        v = min(max(int(round(float(xy[1]))), 0), self.camera.height_px - 1)
+        return float(self.illumination[v, u])
+
+    def _add_noise(self, frame: np.ndarray) -> None:
+        if self.deep and self.sensor.noise_sigma > 0:
+            frame += self.rng.normal(0.0, self.sensor.noise_sigma, frame.shape).astype(
+                np.float32)
+        if self.noise_bank is None:
+            return
+        pos, neg = self.noise_bank[self.rng.integers(len(self.noise_bank))]
+        dy, dx = self.rng.integers(0, self.noise_pad, size=2)
+        h, w = frame.shape[:2]
+        cv2.add(frame, pos[dy:dy + h, dx:dx + w], dst=frame)
+        cv2.subtract(frame, neg[dy:dy + h, dx:dx + w], dst=frame)
+
+    def _draw_timestamp(self, frame: np.ndarray, i: int, t: float) -> None:
+        text = f"{t * 1e3:10.3f} ms   #{i:06d}"
+        scale = max(self.camera.height_px / 900.0, 0.4)
+        (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+        white = 255 if frame.ndim == 2 else (255, 255, 255)
+        black = 0 if frame.ndim == 2 else (0, 0, 0)
+        cv2.rectangle(frame, (4, 4), (12 + tw, 12 + th + base), black, -1)
+        cv2.putText(frame, text, (8, 8 + th), cv2.FONT_HERSHEY_SIMPLEX, scale, white, 1,
+                    cv2.LINE_AA)
+
+    def _truth_row(self, i: int, t: float, exposure_px: np.ndarray) -> dict:
+        m = self.motion
+        st = m.state([t])
+        jm = m.joints_world([t])[0]
+        ideal = self.camera.world_to_ideal(jm)
+        px = self.camera.distort(ideal)
+        com_y, com_vy = m.com([t])
+        row = {col.FRAME: i, col.T: t, "phase": st["phase"][0],
+               col.KNEE_ANGLE: st[col.KNEE_ANGLE][0], col.KNEE_RATE: st[col.KNEE_RATE][0],
+               col.FOOT_Y: st[col.FOOT_Y][0], col.COM_Y: com_y[0], col.COM_VY: com_vy[0]}
+        for k, j in enumerate(col.JOINTS):
+            row[f"{j}_x_m"], row[f"{j}_y_m"] = jm[k]
+            row[f"{j}_x_px"], row[f"{j}_y_px"] = px[k]
+            row[f"{j}_x_px_exp"], row[f"{j}_y_px_exp"] = exposure_px[k]
+            row[f"{j}_x_ideal_px"], row[f"{j}_y_ideal_px"] = ideal[k]
+        return row
+
+    def frames(self, n_frames: int) -> Iterator[tuple[np.ndarray, dict]]:
+        for i in range(n_frames):
+            yield self.render(i)
+
+
+class RenderedClip(VideoSource):
+    """A :class:`~pipeline.frames.video.VideoSource` streaming frames straight from a renderer.
+
+    No codec is involved, so tests measure the tracker on exactly what was rendered. The truth
+    rows of the frames streamed so far are collected in :attr:`truth` (a DataFrame).
+    """
+
+    backend = "render"
+
+    def __init__(self, renderer: FrameRenderer, n_frames: int, *, name: str = "<rendered>"):
+        super().__init__(Path(name), None)
+        self.renderer = renderer
+        self.width, self.height = renderer.camera.width_px, renderer.camera.height_px
+        self.container_fps = renderer.sensor.fps
+        self.claimed_frames = n_frames
+        self.bit_depth = renderer.sensor.bit_depth
+        self._rows: list[dict] = []
+
+    def _decode(self) -> Iterator[np.ndarray]:
+        self._rows = []
+        for i in range(self.claimed_frames):
+            frame, row = self.renderer.render(i)
+            self._rows.append(row)
+            yield frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+
+    @property
+    def truth(self) -> pd.DataFrame:
+        return pd.DataFrame(self._rows)
