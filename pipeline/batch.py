@@ -23,8 +23,8 @@ from typing import Callable, Iterator, Sequence
 
 from .errors import PipelineError
 from .manifest import BATCH_FILES, ManifestError
-from .trial import (Heartbeat, Outcome, Trial, TrialOptions, fingerprint, finished_outcome,
-                    run_trial, spec_key, video_hash)
+from .trial import (Heartbeat, Outcome, Trial, TrialOptions, check_regular_files, fingerprint,
+                    finished_outcome, run_trial, spec_key, video_hash)
 
 __all__ = ["run_batch", "check_trials", "BatchStopped", "HEARTBEAT_FILE"]
 
@@ -37,24 +37,15 @@ def check_trials(trials: Sequence[Trial]) -> None:
     device), and no two trials are the same clip analysed the same way (a trial counted
     twice makes a group's sd shrink and its joint fit narrower than it is), which is an
     error naming both."""
-    from .errors import PipelineError
-    from .frames.highspeed import clip_files
-    from .frames.video import check_regular
-
     seen: dict[tuple, list[Trial]] = {}
     for t in trials:
-        try:
-            files = [t.video] if t.video.is_dir() else clip_files(t.video)
-        except (OSError, PipelineError):
-            files = [t.video]          # (an MRAW without its header fails as its trial)
-        for f in files:
-            check_regular(f, "tracks" if t.tracks_format else "video")
+        check_regular_files(t)
         try:
             quick = fingerprint(t.video)
         except (OSError, PipelineError):
             continue                   # unreadable: the trial fails with its own error
         how = (spec_key(t.robot), t.camera and spec_key(t.camera), t.fps, t.tracks_format,
-               t.names, t.units)
+               t.names, t.units, t.height_px, t.points)
         for earlier in seen.get((quick, how), []):
             if video_hash(earlier.video) == video_hash(t.video):
                 raise ManifestError(f"trials {earlier.name} ({earlier.video}) and {t.name} "

@@ -53,8 +53,8 @@ def trials_from_videos(videos: Iterable[Path], *, robot: Path | None = None,
     return trials
 
 
-_TRIAL_KEYS = {"video", "tracks", "format", "names", "units", "name", "robot", "camera", "fps",
-               "label", "labels"}
+_TRIAL_KEYS = {"video", "tracks", "format", "names", "units", "height", "name", "robot",
+               "camera", "fps", "label", "labels"}
 
 
 def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
@@ -75,9 +75,9 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
         if fmt not in FORMATS:
             raise ManifestError(f"{where}: 'tracks' needs 'format', one of "
                                 f"{', '.join(FORMATS)} (got {fmt!r})")
-    elif fmt or merged.get("names") or merged.get("units"):
-        raise ManifestError(f"{where}: 'format', 'names' and 'units' describe 'tracks', not a "
-                            "video")
+    elif fmt or merged.get("names") or merged.get("units") or merged.get("height"):
+        raise ManifestError(f"{where}: 'format', 'names', 'units' and 'height' describe "
+                            "'tracks', not a video")
     units = merged.get("units")
     if units not in (None, "px", "mm", "cm", "m"):
         raise ManifestError(f"{where}: 'units' must be px, mm, cm or m, got {units!r}")
@@ -91,6 +91,16 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
         p = Path(value).expanduser()
         return (p if p.is_absolute() else base / p).absolute()
 
+    height = merged.get("height")
+    if height is not None:
+        try:
+            whole = not isinstance(height, bool) and float(height) == int(height)
+        except (TypeError, ValueError):
+            whole = False
+        if not whole or int(height) < 1:
+            raise ManifestError(f"{where}: 'height' must be the image height in pixels, a "
+                                f"whole number, got {height!r}")
+        height = int(height)
     fps = merged.get("fps")
     if fps is not None:
         if isinstance(fps, bool):
@@ -118,7 +128,7 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
                             f"got {names!r}")
     return Trial(video, name, robot=path("robot"), camera=path("camera"), fps=fps,
                  labels=tuple(labels), tracks_format=fmt if merged.get("tracks") else None,
-                 names=names, units=units)
+                 names=names, units=units, height_px=height)
 
 
 def _csv_rows(text: str, path: Path) -> list[tuple[int, dict[str, str]]]:

@@ -21,12 +21,16 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable
 
 from . import __version__
 from .errors import PipelineError, PipelineWarning
 from .robot import default_robot_path
 
-__all__ = ["Trial", "TrialOptions", "Outcome", "Heartbeat", "run_trial", "trial_inputs",
+if TYPE_CHECKING:
+    from .analysis import TrialResult
+
+__all__ = ["Trial", "TrialOptions", "Outcome", "Heartbeat", "analyse_trial", "run_trial", "trial_inputs",
            "INPUTS_FILE", "TRIAL_FILES"]
 
 
@@ -38,9 +42,12 @@ TRIAL_FILES = ("summary.json", "timeseries.csv", "tracks.csv", "report.html", IN
 
 @dataclass(frozen=True)
 class Trial:
-    """One trial to analyse, with what it needs; paths are absolute. ``video`` is the trial's
-    input: a video, or, with ``tracks_format``, a file of tracks digitised by another tool
-    (:func:`pipeline.analysis.analyse_tracks`; ``names`` gives its joints' names)."""
+    """One trial to analyse, with what it needs (a batch's paths are absolute). ``video`` is
+    the trial's input: a video, or, with ``tracks_format``, a file of tracks digitised by
+    another tool (:func:`pipeline.analysis.analyse_tracks`; ``names`` gives its joints' names,
+    ``units`` their length unit, ``height_px`` the image height of a lower-left origin).
+    ``points``: the markers' pixel positions in the first frame analysed, instead of the
+    automatic search (joint name, (x, y))."""
 
     video: Path
     name: str                      # output folder name (default: the video's stem)
@@ -51,6 +58,8 @@ class Trial:
     tracks_format: str | None = None
     names: str | None = None
     units: str | None = None       # of imported tracks (None: found from the links)
+    height_px: int | None = None   # dltdv7 tracks: the image height
+    points: tuple[tuple[str, tuple[float, float]], ...] | None = None
 
     @property
     def label_text(self) -> str:
@@ -69,6 +78,10 @@ class TrialOptions:
     allow_gaps: bool = False
     roi: tuple[int, int, int, int] | None = None
 
+    @property
+    def exposure_s(self) -> float | None:
+        return None if self.exposure_ms is None else self.exposure_ms * 1e-3
+
 
 @dataclass
 class Outcome:
@@ -85,6 +98,20 @@ class Outcome:
     search_picture: bytes | None = field(default=None, repr=False)
     """PNG of the first frame's candidate blobs when the robot search failed (written into
     the batch's folder by :func:`run_batch`)."""
+
+
+def check_regular_files(trial: Trial) -> None:
+    """The trial's input is files or a folder, never a FIFO or a device (read, one waits for
+    ever and the other never ends): an error naming it, before anything is read."""
+    from .frames.highspeed import clip_files
+    from .frames.video import check_regular
+
+    try:
+        files = [trial.video] if trial.video.is_dir() else clip_files(trial.video)
+    except (OSError, PipelineError):
+        files = [trial.video]          # (an MRAW without its header fails as its trial)
+    for f in files:
+        check_regular(f, "tracks" if trial.tracks_format else "video")
 
 
 FINGERPRINT_BYTES = 1 << 20
@@ -142,12 +169,31 @@ def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
         "tracks_format": trial.tracks_format,
         "names": trial.names,
         "units": trial.units,
+        "height_px": trial.height_px,
+        "points": None if trial.points is None else dict(trial.points),
         "options": dataclasses.asdict(options),
         "program_version": __version__,
     }
     key = {k: v for k, v in record.items() if k != "video"}   # moving the files is fine
     record["key"] = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
     return record
+
+
+def _inputs(trial: Trial, options: TrialOptions) -> dict:
+    """:func:`trial_inputs`, a file that cannot be read an error naming it."""
+    from .errors import TrackingError
+    from .frames.video import check_present
+
+    if trial.tracks_format:
+        check_present(trial.video, "tracks", TrackingError)
+    else:
+        check_present(trial.video)
+    try:
+        return trial_inputs(trial, options)
+    except OSError as exc:
+        where = trial.video if not trial.video.exists() else exc.filename or trial.video
+        reason = "file not found" if isinstance(exc, FileNotFoundError) else exc.strerror
+        raise PipelineError(f"{where}: {reason}") from None
 
 
 def _complete(folder: Path, key: str) -> dict | None:
@@ -173,69 +219,98 @@ def finished_outcome(trial: Trial, options: TrialOptions, out_dir: Path) -> Outc
     return None if summary is None else Outcome(trial, "ok", summary=summary, inputs=inputs)
 
 
+def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
+                  inputs: dict | None = None, overlay: Path | None = None,
+                  progress: Callable[[int], None] | None = None, decode_threads: int = 1,
+                  wanted: Callable[[], str | None] | None = None) -> TrialResult:
+    """Analyse one trial and write ``out_dir/<name>/``: the one path from a trial to its
+    folder (:func:`run_trial` for a batch's trial, the command line for one video).
+
+    ``inputs`` is its :func:`trial_inputs` (worked out here where not given), written as
+    ``inputs.json``. ``overlay``: a video of the tracked markers to write as well (left behind
+    only by a run that succeeds); ``progress`` is called once per frame tracked;
+    ``decode_threads=1`` keeps the run on one core (trials run side by side); ``wanted`` says
+    why the result is no longer wanted (``None``: it is), asked before it is put in place.
+    Raises the stages' :class:`~pipeline.errors.PipelineError` on bad input.
+    """
+    from .analysis import analyse_tracks, analyse_video
+    from .calibrate import load_camera
+    from .importers import parse_names
+    from .output import check_replaceable, discard
+    from .report.trial import trial_images, write_trial
+    from .robot import load_robot
+
+    out_dir = Path(out_dir)
+    check_replaceable(out_dir / trial.name, inputs=[trial.video, trial.robot, trial.camera,
+                                                    overlay])
+    if inputs is None:
+        check_regular_files(trial)
+        inputs = _inputs(trial, options)
+    new_overlay = overlay is not None and not overlay.exists()
+    try:
+        spec = load_robot(trial.robot)
+        camera = load_camera(trial.camera) if trial.camera else None
+        if trial.tracks_format:
+            result = analyse_tracks(trial.video, spec=spec, fmt=trial.tracks_format,
+                                    names=parse_names(trial.names), camera=camera,
+                                    fps=trial.fps, height_px=trial.height_px,
+                                    exposure_s=options.exposure_s, units=trial.units,
+                                    name=trial.name)
+        else:
+            result = analyse_video(
+                trial.video, spec=spec, camera=camera, fps=trial.fps, backend=options.backend,
+                polarity=options.markers, marker_diameter_px=options.marker_diameter_px,
+                frames=options.frames, exposure_s=options.exposure_s, overlay=overlay,
+                progress=progress, decode_threads=decode_threads,
+                allow_gaps=options.allow_gaps,
+                points=None if trial.points is None else dict(trial.points), roi=options.roi,
+                name=trial.name)
+        images = trial_images(result, backend=options.backend, offset=options.frames[0])
+        write_trial(result, out_dir, images=images, wanted=wanted,
+                    extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
+    except BaseException:
+        if new_overlay:          # a failed run leaves no overlay of its own behind
+            discard(overlay)
+        raise
+    return result
+
+
 def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
               force: bool = False, heartbeat: Heartbeat | None = None) -> Outcome:
-    """Analyse one trial into ``out_dir/<name>/`` unless an identical result is there.
+    """A batch's trial: analysed into ``out_dir/<name>/`` (:func:`analyse_trial`) unless an
+    identical result is there.
 
     Never raises for a bad trial: the error is in the outcome. Runs on one core (no
     overlapping worker process, single-threaded decoding), as trials run side by side. With
     the ``heartbeat`` of the batch that asked for it, the result is written only while that
     batch runs.
     """
-    from .analysis import analyse_tracks, analyse_video
-    from .calibrate import load_camera
-    from .importers import parse_names
     from .markers.detect import RobotNotFound
-    from .output import check_replaceable
     from .report.first_frame import search_picture
-    from .report.trial import trial_images, write_trial
-    from .robot import load_robot
 
     out_dir = Path(out_dir)
     start = time.perf_counter()
     caught: list[str] = []
     try:
-        inputs = trial_inputs(trial, options)
-    except OSError as exc:
-        where = trial.video if not trial.video.exists() else exc.filename or trial.video
-        reason = "file not found" if isinstance(exc, FileNotFoundError) else exc.strerror
-        return Outcome(trial, "failed", error=f"{where}: {reason}",
-                       seconds=time.perf_counter() - start)
+        inputs = _inputs(trial, options)
     except PipelineError as exc:         # e.g. an MRAW clip without its header
         return Outcome(trial, "failed", error=str(exc), seconds=time.perf_counter() - start)
-    folder = out_dir / trial.name
     if not force:
-        summary = _complete(folder, inputs["key"])
+        summary = _complete(out_dir / trial.name, inputs["key"])
         if summary is not None:
             return Outcome(trial, "ok", reused=True, summary=summary, inputs=inputs,
                            seconds=time.perf_counter() - start)
     try:
-        check_replaceable(folder, inputs=[trial.video, trial.robot, trial.camera])
         with warnings.catch_warnings(record=True) as seen:
             warnings.simplefilter("always")
-            spec = load_robot(trial.robot)
-            camera = load_camera(trial.camera) if trial.camera else None
-            exposure_s = None if options.exposure_ms is None else options.exposure_ms * 1e-3
-            if trial.tracks_format:
-                result = analyse_tracks(trial.video, spec=spec, fmt=trial.tracks_format,
-                                        names=parse_names(trial.names), camera=camera,
-                                        fps=trial.fps, exposure_s=exposure_s,
-                                        units=trial.units, name=trial.name)
-            else:
-                result = analyse_video(
-                    trial.video, spec=spec, camera=camera, fps=trial.fps,
-                    backend=options.backend, polarity=options.markers,
-                    marker_diameter_px=options.marker_diameter_px, frames=options.frames,
-                    decode_threads=1, allow_gaps=options.allow_gaps,
-                    roi=options.roi, exposure_s=exposure_s, name=trial.name)
-            images = trial_images(result, backend=options.backend, offset=options.frames[0])
-            write_trial(result, out_dir, images=images,
-                        wanted=None if heartbeat is None else heartbeat.gone,
-                        extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
-        caught = [str(w.message) for w in seen if issubclass(w.category, PipelineWarning)]
+            try:
+                result = analyse_trial(trial, options, out_dir, inputs=inputs,
+                                       wanted=None if heartbeat is None else heartbeat.gone)
+            finally:
+                caught = [str(w.message) for w in seen
+                          if issubclass(w.category, PipelineWarning)]
         return Outcome(trial, "ok", summary=result.summary.to_dict(), warnings=caught,
-                       inputs=inputs,
-                       seconds=time.perf_counter() - start)
+                       inputs=inputs, seconds=time.perf_counter() - start)
     except RobotNotFound as exc:       # the picture goes into the batch's folder
         return Outcome(trial, "failed", error=str(exc), warnings=caught, inputs=inputs,
                        seconds=time.perf_counter() - start,

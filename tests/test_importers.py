@@ -327,13 +327,15 @@ def test_a_manifest_of_digitised_trials(analysed_video, tmp_path, capsys):
     (tmp_path / "trials.toml").write_text(
         '[defaults]\nfps = 1000\n'
         f'[[trial]]\ntracks = "{exports["csv"][0].name}"\nformat = "csv"\n'
-        f'[[trial]]\ntracks = "{exports["trk"][0].name}"\nformat = "trk"\nnames = "{names}"\n')
+        f'[[trial]]\ntracks = "{exports["trk"][0].name}"\nformat = "trk"\nnames = "{names}"\n'
+        f'[[trial]]\ntracks = "{exports["dltdv7"][0].name}"\nformat = "dltdv7"\nheight = 480\n'
+        'names = "B=pt1,A=pt2,D=pt3,F=pt4"\n')
     out = tmp_path / "out"
     assert main(["--manifest", str(tmp_path / "trials.toml"), "--out", str(out), "--jobs", "1",
                  "--exposure-ms", f"{video['tracking']['exposure_s'] * 1e3:.6f}"]) == 0
     table = pd.read_csv(out / "batch_summary.csv")
-    assert list(table["status"]) == ["ok", "ok"]
-    for stem in ("long", "project"):
+    assert list(table["status"]) == ["ok", "ok", "ok"]
+    for stem in ("long", "project", "dltdv7xypts"):
         s = json.loads((out / stem / "summary.json").read_text())
         assert abs(s["takeoff"]["knee_angle_deg"] - video["takeoff"]["knee_angle_deg"]) \
             <= video["takeoff"]["knee_angle_sd_deg"]
@@ -344,6 +346,11 @@ def test_a_manifest_of_digitised_trials(analysed_video, tmp_path, capsys):
     (tmp_path / "bad.toml").write_text('[[trial]]\ntracks = "long.csv"\n')
     assert main(["--manifest", str(tmp_path / "bad.toml"), "--out", str(out)]) == 1
     assert "'tracks' needs 'format', one of tracker, trk" in capsys.readouterr().err
+    (tmp_path / "bad.toml").write_text('[[trial]]\ntracks = "long.csv"\nformat = "dltdv7"\n'
+                                       'height = 480.5\n')
+    assert main(["--manifest", str(tmp_path / "bad.toml"), "--out", str(out)]) == 1
+    assert "trial 1: 'height' must be the image height in pixels, a whole number, got 480.5" \
+        in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from ..importers import FORMATS
 from .args import EXIT_FAILED, EXIT_OK, Parser, number
 from .track import add_tracking_options, check_overlay, progress_bar
+
+if TYPE_CHECKING:
+    from ..trial import TrialOptions
 
 
 def parser() -> argparse.ArgumentParser:
@@ -77,50 +80,15 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def analyse_one(video: Path, args, spec, camera, *, show_progress: bool = True):
-    """Analyse one video and write its outputs; returns the summary."""
-    from ..analysis import analyse_video
-    from ..markers.detect import RobotNotFound
-    from ..output import check_replaceable, discard
-    from ..report.first_frame import explain_search_failure
-    from ..report.trial import trial_images, write_trial
+def _options(args) -> "TrialOptions":
+    from ..trial import TrialOptions
 
-    start, stop = args.frames
-    check_overlay(args.overlay, [video, args.robot, args.camera])
-    check_replaceable(args.out / video.stem, inputs=[video, args.robot, args.camera,
-                                                      args.overlay])
-    new_overlay = args.overlay is not None and not args.overlay.exists()
-    bar = progress_bar(f"tracking {video.name}", None) if show_progress else None
-    try:
-        result = analyse_video(video, spec=spec, camera=camera, fps=args.fps,
-                               backend=args.backend, polarity=args.markers,
-                               marker_diameter_px=args.marker_diameter, frames=(start, stop),
-                               exposure_s=None if args.exposure_ms is None
-                               else args.exposure_ms * 1e-3, overlay=args.overlay,
-                               progress=None if bar is None else (lambda _: bar.update()),
-                               allow_gaps=args.allow_gaps, points=args.points,
-                               roi=args.roi)
-        images = trial_images(result, backend=args.backend, offset=start)
-        folder = write_trial(result, args.out, images=images)
-    except RobotNotFound as exc:
-        if new_overlay:
-            discard(args.overlay)
-        raise explain_search_failure(exc, args.out, video.stem) from None
-    except BaseException:
-        if new_overlay:          # a failed run leaves no overlay of its own behind
-            discard(args.overlay)
-        raise
-    finally:
-        if bar is not None:
-            bar.close()
-    return result.summary, folder
+    return TrialOptions(frames=args.frames, markers=args.markers,
+                        marker_diameter_px=args.marker_diameter, exposure_ms=args.exposure_ms,
+                        backend=args.backend, allow_gaps=args.allow_gaps, roi=args.roi)
 
 
 def run(argv: Sequence[str]) -> int:
-    from ..calibrate import load_camera
-    from ..output import locked
-    from ..robot import load_robot
-
     p = parser()
     args = p.parse_args(argv)
     if args.tracks is not None:
@@ -138,24 +106,19 @@ def run(argv: Sequence[str]) -> int:
             p.error("--points gives the markers' positions in one clip: use it with a "
                          "single video")
         return analyse_batch(args)
-    spec = load_robot(args.robot)
-    camera = load_camera(args.camera) if args.camera is not None else None
-    with locked(args.out, inputs=[args.videos[0]]):
-        summary, folder = analyse_one(args.videos[0], args, spec, camera)
-    from ..report.text import format_result
+    from ..trial import Trial
 
-    print(format_result(summary, folder))
-    return EXIT_OK
+    video = args.videos[0]
+    trial = Trial(video, video.stem, robot=args.robot, camera=args.camera, fps=args.fps,
+                  points=None if args.points is None else tuple(args.points.items()))
+    check_overlay(args.overlay, [video, args.robot, args.camera])
+    return analyse_single(trial, _options(args), args.out, overlay=args.overlay)
 
 
 def analyse_imported(args, p: argparse.ArgumentParser) -> int:
     """``analyse --tracks FILE``: the whole analysis from digitised tracks."""
-    from ..analysis import analyse_tracks
-    from ..calibrate import load_camera
     from ..importers import parse_names
-    from ..output import check_replaceable, locked
-    from ..report.trial import trial_images, write_trial
-    from ..robot import load_robot
+    from ..trial import Trial
 
     if args.videos or args.manifest is not None:
         p.error("give either videos or --tracks FILE, not both")
@@ -168,20 +131,34 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
     if video_only or args.frames != (0, None) or args.allow_gaps:
         p.error(f"{(video_only or ['--frames/--allow-gaps'])[0]} is for videos, not "
                      "--tracks")
-    spec = load_robot(args.robot)
-    camera = load_camera(args.camera) if args.camera is not None else None
-    with locked(args.out, inputs=[args.tracks]):
-        check_replaceable(args.out / args.tracks.stem, inputs=[args.tracks, args.robot,
-                                                               args.camera])
-        result = analyse_tracks(args.tracks, spec=spec, fmt=args.tracks_format,
-                                names=parse_names(args.names), camera=camera, fps=args.fps,
-                                height_px=args.height, units=args.units,
-                                exposure_s=None if args.exposure_ms is None
-                                else args.exposure_ms * 1e-3)
-        folder = write_trial(result, args.out, images=trial_images(result, offset=0))
-    from ..report.text import format_result
+    parse_names(args.names)                      # a bad --names is an error before any work
+    trial = Trial(args.tracks, args.tracks.stem, robot=args.robot, camera=args.camera,
+                  fps=args.fps, tracks_format=args.tracks_format, names=args.names,
+                  units=args.units, height_px=args.height)
+    return analyse_single(trial, _options(args), args.out)
 
-    print(format_result(result.summary, folder))
+
+def analyse_single(trial, options, out: Path, *, overlay: Path | None = None) -> int:
+    """One trial (:func:`pipeline.trial.analyse_trial`, with a progress bar for a video),
+    then its table on the terminal and its warnings; a failed robot search also leaves the
+    picture of its candidates in ``out``."""
+    from ..markers.detect import RobotNotFound
+    from ..output import locked
+    from ..report.first_frame import explain_search_failure
+    from ..report.text import format_result
+    from ..trial import analyse_trial
+
+    bar = None if trial.tracks_format else progress_bar(f"tracking {trial.video.name}", None)
+    with locked(out, inputs=[trial.video]):
+        try:
+            result = analyse_trial(trial, options, out, overlay=overlay, decode_threads=2,
+                                   progress=None if bar is None else (lambda _: bar.update()))
+        except RobotNotFound as exc:
+            raise explain_search_failure(exc, out, trial.name) from None
+        finally:
+            if bar is not None:
+                bar.close()
+    print(format_result(result.summary, out / trial.name))
     return EXIT_OK
 
 
@@ -192,8 +169,6 @@ def analyse_batch(args) -> int:
     from ..output import locked
     from ..report.batch import write_batch
     from ..report.text import group_line, trial_line
-    from ..trial import TrialOptions
-
     if args.manifest is not None:
         trials = load_manifest(args.manifest, defaults={
             "robot": args.robot and args.robot.absolute(),
@@ -201,10 +176,7 @@ def analyse_batch(args) -> int:
     else:
         trials = trials_from_videos(args.videos, robot=args.robot, camera=args.camera,
                                     fps=args.fps)
-    options = TrialOptions(frames=args.frames, markers=args.markers,
-                           marker_diameter_px=args.marker_diameter,
-                           exposure_ms=args.exposure_ms, backend=args.backend,
-                           allow_gaps=args.allow_gaps, roi=args.roi)
+    options = _options(args)
     finished = [0]
 
     def report(outcome) -> None:

@@ -36,7 +36,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from ..errors import VideoError, check_argument
+from ..errors import PipelineError, VideoError, check_argument
 from .highspeed import CINE_SUFFIXES, MRAW_SUFFIXES, CineVideo, MrawVideo
 from .source import (PLAYBACK_RATE_LIMIT_FPS, READ_AHEAD_FRAMES, CoarseClock, FrameRateWarning,
                      VideoSource, clock_from_timestamps, missing_frames)
@@ -454,6 +454,16 @@ def significant_bits(frame: np.ndarray, declared: int | None = None) -> int:
     return next(b for b in (10, 12, 14, 16) if b >= need)
 
 
+def check_present(path: Path, what: str = "video",
+                  error: type[PipelineError] = VideoError) -> None:
+    """An ``error`` naming ``path`` where nothing is there: not found, or a symbolic link
+    to nothing."""
+    if not path.exists():
+        if path.is_symlink():
+            raise error(f"{what} {path}: a symbolic link to nothing (broken, or a loop)")
+        raise error(f"{what} {path}: file not found")
+
+
 def check_regular(path: Path, what: str = "video") -> None:
     """Refuse (:class:`~pipeline.errors.VideoError`, naming it) a FIFO, device or socket
     where a file is read: reading one would wait for ever, or never end."""
@@ -515,10 +525,7 @@ def open_video(path: str | Path, *, fps: float | None = None, backend: str = "au
     path = Path(path)
     if fps is not None and not (np.isfinite(fps) and fps > 0):
         raise VideoError(f"video {path}: the frame rate must be > 0, got {fps!r}")
-    if not path.exists():
-        if path.is_symlink():
-            raise VideoError(f"video {path}: a symbolic link to nothing (broken, or a loop)")
-        raise VideoError(f"video {path}: file not found")
+    check_present(path)
     source = _reader(path, fps, backend, threads, allow_gaps)
     source.read_ahead = READ_AHEAD_FRAMES if threads > 1 else 0
     if places is not None:
