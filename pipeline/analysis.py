@@ -27,8 +27,9 @@ from .geometry import link_lengths
 from .kinematics import Kinematics, measure
 from .model.linkage import LinkageResult
 from .robot import RobotSpec
-from .summary import (Comparison, Estimate, FitParameters, FitSummary, NominalModel, NoTakeoff,
-                      RobotInfo, Takeoff, TrialSummary, VideoInfo)
+from .summary import (Comparison, Estimate, FitParameters, FitSummary, Gap, NominalModel,
+                      NoTakeoff, QualityInfo, RobotInfo, ScaleChange, SmootherFit, Takeoff,
+                      TrackingInfo, TrialSummary, VideoInfo)
 from .timing import (MIN_SPEED_PX, TimingFault, UnresolvedFault, corrected_places, describe,
                      find_faults)
 from .tracking import Tracking, Tracks
@@ -147,16 +148,6 @@ is not square to the robot's plane (or its lens is not calibrated): a warning th
 plane photo."""
 
 
-@dataclass(frozen=True)
-class ScaleChange:
-    """The largest change of the links' mean measured length from the standing robot's, over
-    the push and the early flight (a fraction), its sd, and the frame where it is largest."""
-
-    change: float
-    sd: float
-    frame: int
-
-
 def scale_change(world: np.ndarray, static_frames: int, takeoff_frame: float) -> ScaleChange:
     """The links are rigid: seen square-on (or through the plane's pose) their lengths in
     metres stay the same whatever the robot's pose and height. A camera looking at the robot's
@@ -189,17 +180,11 @@ def scale_change(world: np.ndarray, static_frames: int, takeoff_frame: float) ->
     return best
 
 
-def askew(scale_change_: dict) -> bool:
+def askew(change: ScaleChange) -> bool:
     """Whether a ``calibration.scale_change`` shows a camera not square to the robot's plane
     (:data:`SCALE_CHANGE_WARN`)."""
-    change, sd = scale_change_["change"], scale_change_["sd"]
-    return math.isfinite(change) and abs(change) > max(SCALE_CHANGE_WARN, 3.0 * sd)
-
-
-def _squareness(world: np.ndarray, static_frames: int, kin: Kinematics) -> dict:
-    """The sign of a camera not square to the robot's plane, for ``summary.json``."""
-    sc = scale_change(world, static_frames, kin.takeoff_frame if kin.took_off else math.nan)
-    return {"scale_change": {"change": sc.change, "sd": sc.sd, "frame": sc.frame}}
+    return math.isfinite(change.change) and \
+        abs(change.change) > max(SCALE_CHANGE_WARN, 3.0 * change.sd)
 
 
 def link_floor(positions: np.ndarray) -> float:
@@ -644,10 +629,10 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
                       f"{fitted.takeoff_sd_s * 1e3:.3f} ms: {abs(apart):.1f} sd apart (the "
                       "take-off reported weighs both; does the linkage model describe this "
                       "robot?)", PipelineWarning, stacklevel=2)
-    sc = summary.calibration["scale_change"]
+    sc = summary.calibration.scale_change
     if askew(sc) and not (plane.camera is not None and plane.camera.has_plane):
-        warnings.warn(f"{video}: the links measure {100 * sc['change']:+.2f} ± "
-                      f"{100 * sc['sd']:.2f} % longer at frame {sc['frame']} than standing: the "
+        warnings.warn(f"{video}: the links measure {100 * sc.change:+.2f} ± "
+                      f"{100 * sc.sd:.2f} % longer at frame {sc.frame} than standing: the "
                       "camera is not square to the robot's plane (or its lens is not "
                       "calibrated), so one scale does not hold and the take-off velocity is off "
                       "with it; give the plane's pose: analyse calibrate ... --plane "
@@ -655,9 +640,8 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
     for message in cross_checks(video, spec, plane, kin, m.centre_floor_m):
         warnings.warn(message, PipelineWarning, stacklevel=2)
     misfit = spec_verdict(summary, spec)
-    summary = replace(summary, quality={
-        **summary.quality, "spec": "fits" if not misfit else
-        f"spec does not fit: {'; '.join(misfit)}"})
+    summary = replace(summary, quality=replace(
+        summary.quality, spec=f"spec does not fit: {'; '.join(misfit)}" if misfit else "fits"))
     if misfit:
         warnings.warn(f"{video}: the robot spec {spec.source} does not fit this robot: "
                       f"{'; '.join(misfit)}", PipelineWarning, stacklevel=2)
@@ -837,28 +821,23 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             converged=fitted.success,
             takeoff_knee_angle_deg=None if fit_model is None else fit_model.knee_angle_deg,
             com_vertical_velocity_mps=None if fit_model is None else fit_model.com_vy_mps),
-        calibration={**plane.as_dict(), "centre_floor_m": centre_floor_m,
-                     **_squareness(plane.to_world(tracks.positions()), plane.static_frames,
-                                   kin)},
-        tracking={
-            "markers": "imported" if tracks.video.get("imported") else
+        calibration=plane.info(
+            centre_floor_m=centre_floor_m,
+            scale_change=scale_change(plane.to_world(tracks.positions()), plane.static_frames,
+                                      kin.takeoff_frame if kin.took_off else math.nan)),
+        tracking=TrackingInfo(
+            markers="imported" if tracks.video.get("imported") else
             "light" if tracks.polarity > 0 else "dark",
-            "units": tracks.units,
-            "marker_diameter_px": 2 * tracks.marker_radius_px,
-            "noise_sigma": tracks.noise_sigma,
-            "exposure_s": kin.exposure_s,
-            "exposure_source": exposure_source,
-            "gaps": [{"marker": m, "first": a, "last": b, "reason": r} for m, a, b, r in
-                     tracks.gaps],
-            "lost": tracks.lost,
-        },
-        quality={
-            "knee_difference_deg": kin.knee_difference_deg,
-            "link_length_spread": plane.link_spread,
-            "axis_check_deg": plane.axis_check_deg,
-            "smoothers": {name: {"q": s.q, "r": s.r, "nis": s.nis}
-                          for name, s in kin.smoothers.items()},
-        },
+            units=tracks.units, marker_diameter_px=2 * tracks.marker_radius_px,
+            noise_sigma=tracks.noise_sigma, exposure_s=kin.exposure_s,
+            exposure_source=exposure_source,
+            gaps=[Gap(marker=m, first=a, last=b, reason=r) for m, a, b, r in tracks.gaps],
+            lost=tracks.lost),
+        quality=QualityInfo(
+            knee_difference_deg=kin.knee_difference_deg,
+            link_length_spread=plane.link_spread, axis_check_deg=plane.axis_check_deg,
+            smoothers={name: SmootherFit(q=s.q, r=s.r, nis=s.nis)
+                       for name, s in kin.smoothers.items()}),
         classification=kin.classification)
     if not kin.took_off:
         return TrialSummary(

@@ -35,8 +35,9 @@ import numpy as np
 from .fit import FitResult
 from .model.linkage import Linkage, simulate
 from .robot import RobotSpec
+from .summary import BudgetLine, Estimate, LossBudget
 
-__all__ = ["FACTORS", "BUDGET_QUANTITIES", "Part", "BudgetLine", "LossBudget", "loss_budget",
+__all__ = ["FACTORS", "BUDGET_QUANTITIES", "loss_budget",
            "ModelState", "ModelParts", "model_parts", "nominal_state", "shapley", "NoTakeoff"]
 
 FACTORS = ("spring", "damping", "charge")
@@ -63,39 +64,6 @@ class ModelState:
     @classmethod
     def of(cls, v: np.ndarray) -> "ModelState":
         return cls(*map(float, v))
-
-
-@dataclass(frozen=True)
-class Part:
-    value: float
-    sd: float
-
-
-@dataclass(frozen=True, kw_only=True)
-class BudgetLine:
-    """One take-off value from the nominal model's down to the measured one."""
-
-    nominal: float
-    measured: float
-    parts: dict[str, Part]      # FACTORS and "residual", adding up to measured − nominal
-
-    def json(self) -> dict:
-        return {"nominal": self.nominal, "measured": self.measured,
-                **{name: p.value for name, p in self.parts.items()},
-                **{f"{name}_sd": p.sd for name, p in self.parts.items()}}
-
-
-@dataclass(frozen=True, kw_only=True)
-class LossBudget:
-    lines: dict[str, BudgetLine]          # keyed by BUDGET_QUANTITIES
-    nominal_charge_given: bool
-
-    def json(self) -> dict:
-        """``summary.json``'s ``loss_budget``: per value its nominal and measured value, the
-        parts and their sds (``spring``, ``spring_sd``, …), and whether the spec gave the
-        nominal charge."""
-        return {**{q: line.json() for q, line in self.lines.items()},
-                "nominal_charge_given": self.nominal_charge_given}
 
 
 class NoTakeoff(Exception):
@@ -211,8 +179,8 @@ def loss_budget(spec: RobotSpec, fitted: FitResult, measured: Mapping[str, tuple
         value, value_sd = measured[name]
         model_sd = {f: math.sqrt(max(float(grads[f][q] @ cov @ grads[f][q]), 0.0))
                     for f in (*FACTORS, "end")}
-        out = {f: Part(float(at.parts[f][q]), model_sd[f]) for f in FACTORS}
-        out["residual"] = Part(float(value - at.end[q]), math.hypot(value_sd, model_sd["end"]))
+        out = {f: Estimate(float(at.parts[f][q]), model_sd[f]) for f in FACTORS}
+        out["residual"] = Estimate(float(value - at.end[q]), math.hypot(value_sd, model_sd["end"]))
         lines[name] = BudgetLine(nominal=float(at.start[q]), measured=float(value), parts=out)
     return LossBudget(lines=lines, nominal_charge_given=given)
 

@@ -39,6 +39,7 @@ from .geometry import link_lengths
 from .markers.centre import MARKER_FLOOR_PX
 from .pinhole import undistort_points
 from .robot import RobotSpec
+from .summary import CalibrationInfo, ScaleChange
 
 __all__ = ["CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibration",
            "calibrate_plane", "static_frame_count", "BoardResult"]
@@ -488,14 +489,18 @@ class PlaneCalibration:
         y = -(s * d[..., 0] + c * d[..., 1])
         return np.stack([x, y], axis=-1)
 
-    def as_dict(self) -> dict:
-        return {"scale_m_per_px": self.scale_m_per_px, "scale_source": self.scale_source,
-                "roll_deg": math.degrees(self.roll_rad), "roll_source": self.roll_source,
-                "origin_px": [float(v) for v in self.origin_px],
-                "link_length_px": self.link_length_px, "link_spread": self.link_spread,
-                "axis_check_deg": self.axis_check_deg, "static_frames": self.static_frames,
-                "scale_sd_rel": self.scale_sd_rel, "metres_per_px": self.metres_per_px,
-                "camera_file": None if self.camera is None else self.camera.source}
+    def info(self, *, centre_floor_m: float, scale_change: ScaleChange) -> CalibrationInfo:
+        """``summary.json``'s ``calibration``, with the centres' systematic error and the
+        scale's change over the clip."""
+        return CalibrationInfo(
+            scale_m_per_px=self.scale_m_per_px, scale_source=self.scale_source,
+            roll_deg=math.degrees(self.roll_rad), roll_source=self.roll_source,
+            origin_px=[float(v) for v in self.origin_px], link_length_px=self.link_length_px,
+            link_spread=self.link_spread, axis_check_deg=self.axis_check_deg,
+            static_frames=self.static_frames, scale_sd_rel=self.scale_sd_rel,
+            metres_per_px=self.metres_per_px,
+            camera_file=None if self.camera is None else self.camera.source,
+            centre_floor_m=centre_floor_m, scale_change=scale_change)
 
 
 def ideal_points(uv_px: np.ndarray, camera: CameraCalibration | None) -> np.ndarray:

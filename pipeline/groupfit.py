@@ -21,12 +21,13 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, BudgetLine, ModelState, NoTakeoff, Part,
-                     model_parts, nominal_state)
+from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, ModelState, NoTakeoff, model_parts,
+                     nominal_state)
 from .errors import FitError
 from .fit import KneeData, LinkageFit, SpringEstimate, fit_linkage, knee_floor_rad
 from .markers.centre import MARKER_FLOOR_PX
 from .robot import RobotSpec
+from .summary import BudgetLine, CalibrationInfo, Estimate, TrialSummary
 
 __all__ = ["GroupFit", "GroupResult", "joint_fit", "group_budget", "fit_groups", "knee_data_from"]
 
@@ -130,8 +131,8 @@ def group_budget(spec: RobotSpec, group: GroupFit,
         value_sd = math.sqrt(sum(m[key][1] ** 2 for m in measured)) / n
         model_sd = {f: math.sqrt(max(float(grads[f][q] @ cov @ grads[f][q]), 0.0))
                     for f in (*FACTORS, "end")}
-        out = {f: Part(float(parts[f][q]), model_sd[f]) for f in FACTORS}
-        out["residual"] = Part(float(values.mean() - end[q]),
+        out = {f: Estimate(float(parts[f][q]), model_sd[f]) for f in FACTORS}
+        out["residual"] = Estimate(float(values.mean() - end[q]),
                                math.hypot(value_sd, model_sd["end"]))
         lines[key] = BudgetLine(nominal=float(start[q]), measured=float(values.mean()),
                                 parts=out)
@@ -141,7 +142,7 @@ def group_budget(spec: RobotSpec, group: GroupFit,
 # ------------------------------------------------------------------------------------------
 # a batch's groups, from the trials' folders
 # ------------------------------------------------------------------------------------------
-def knee_data_from(folder: Path, spec: RobotSpec) -> tuple[KneeData, dict]:
+def knee_data_from(folder: Path, spec: RobotSpec) -> tuple[KneeData, TrialSummary]:
     """A trial's :class:`~pipeline.fit.KneeData` from what ``analyse`` wrote into ``folder``
     (``summary.json`` and ``timeseries.csv``; the markers' systematic floor from its scale and
     ``spec``'s link length), and its summary."""
@@ -149,39 +150,38 @@ def knee_data_from(folder: Path, spec: RobotSpec) -> tuple[KneeData, dict]:
 
     import pandas as pd
 
-    s = json.loads((folder / "summary.json").read_text())
+    s = TrialSummary.from_dict(json.loads((folder / "summary.json").read_text()))
     ts = pd.read_csv(folder / "timeseries.csv", usecols=["t_s", "knee_angle_raw_rad"])
     t, theta = ts["t_s"].to_numpy(), ts["knee_angle_raw_rad"].to_numpy()
-    fps = float(s["video"]["fps"])
-    exposure = float(s["tracking"]["exposure_s"] or 0.0)
-    release = float(s["release_onset_time_s"])
+    exposure = s.tracking.exposure_s or 0.0
+    release = s.release_onset.value
     # the frames exposed wholly before the release
     static = int(np.sum(t + 0.5 * exposure < release))
-    to = s["takeoff"]
     data = KneeData.select(
-        t, theta, fps=fps, release_s=release, static_frames=static,
-        charged_rad=math.radians(s["charged_knee_angle_deg"]),
-        takeoff_frame=None if to is None else to["frame"] - s["video"]["first_frame_analysed"],
+        t, theta, fps=s.video.fps, release_s=release, static_frames=static,
+        charged_rad=math.radians(s.charged_knee_angle.value),
+        takeoff_frame=None if s.takeoff is None else
+        s.takeoff.frame - s.video.first_frame_analysed,
         exposure_s=exposure, path=str(folder),
-        floor_rad=knee_floor_rad(_centre_floor_m(s["calibration"]), spec.segment_length_m))
+        floor_rad=knee_floor_rad(_centre_floor_m(s.calibration), spec.segment_length_m))
     return data, s
 
 
-def _centre_floor_m(calibration: dict) -> float:
+def _centre_floor_m(calibration: CalibrationInfo) -> float:
     """The centre's systematic error a trial's fit was given (m); a summary written before
     it was recorded: this tracker's."""
-    if calibration.get("centre_floor_m") is not None:
-        return float(calibration["centre_floor_m"])
-    return MARKER_FLOOR_PX * float(calibration["metres_per_px"])
+    if calibration.centre_floor_m is not None:
+        return calibration.centre_floor_m
+    return MARKER_FLOOR_PX * calibration.metres_per_px
 
 
-def measured_of(s: dict) -> dict[str, tuple[float, float]]:
-    """A trial's measured take-off values for the loss budget, from its ``summary.json``."""
-    to = s["takeoff"]
-    return {"efficiency": (s["efficiency"], s["efficiency_sd"]),
-            "com_vertical_velocity_mps": (to["com_vertical_velocity_mps"],
-                                          to["com_vertical_velocity_sd_mps"]),
-            "takeoff_knee_angle_deg": (to["knee_angle_deg"], to["knee_angle_sd_deg"])}
+def measured_of(s: TrialSummary) -> dict[str, tuple[float, float]]:
+    """A trial's measured take-off values for the loss budget."""
+    to = s.takeoff
+    return {"efficiency": (s.efficiency.value, s.efficiency.sd),
+            "com_vertical_velocity_mps": (to.com_vertical_velocity.value,
+                                          to.com_vertical_velocity.sd),
+            "takeoff_knee_angle_deg": (to.knee_angle.value, to.knee_angle.sd)}
 
 
 SINGLE_FIT = (("stiffness_per_knee", "stiffness_per_knee_Nm_per_rad"),
@@ -263,11 +263,11 @@ def fit_groups(table, out_dir: Path) -> dict[str, GroupResult | str]:
             continue
         singles = {}
         for name, key in SINGLE_FIT:
-            values = [s["fit"]["parameters"][key] for _, s in read]
-            own = [s["fit"]["parameters"][key.replace(name, f"{name}_sd")] for _, s in read]
+            values = [getattr(s.fit.parameters, name).value for _, s in read]
+            own = [getattr(s.fit.parameters, name).sd for _, s in read]
             singles[name] = (float(np.mean(values)), float(np.std(values, ddof=1)),
                              float(np.median(own)))
         budget = group_budget(spec, group_fit, [measured_of(s) for _, s in read],
-                              [math.radians(s["charged_knee_angle_deg"]) for _, s in read])
+                              [math.radians(s.charged_knee_angle.value) for _, s in read])
         out[group] = GroupResult(str(group), tuple(ok["trial"]), group_fit, singles, budget)
     return out

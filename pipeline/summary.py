@@ -14,12 +14,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
+import typing
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+import numpy as np
+
 __all__ = ["Estimate", "TrialSummary", "Takeoff", "NoTakeoff", "NominalModel", "Comparison",
-           "FitParameters", "FitSummary", "VideoInfo", "RobotInfo", "Quantity", "QUANTITIES",
-           "summary_rows"]
+           "FitParameters", "FitSummary", "VideoInfo", "RobotInfo", "CalibrationInfo",
+           "ScaleChange", "TrackingInfo", "Gap", "QualityInfo", "SmootherFit", "LossBudget",
+           "BudgetLine", "Quantity", "QUANTITIES", "summary_rows"]
 
 
 @dataclass(frozen=True)
@@ -31,14 +36,41 @@ class Estimate:
     sd: float
     unit: str = ""
 
+    def __post_init__(self) -> None:          # plain floats, whatever computed them
+        object.__setattr__(self, "value", float(self.value))
+        object.__setattr__(self, "sd", float(self.sd))
+
     def keys(self, name: str) -> tuple[str, str]:
         suffix = f"_{self.unit}" if self.unit else ""
         return f"{name}{suffix}", f"{name}_sd{suffix}"
 
 
-def keyed(value_key: str, sd_key: str, **kw):
-    """A field holding an :class:`Estimate` under keys other than the default."""
-    return field(metadata={"keys": (value_key, sd_key)}, **kw)
+def plain(value):
+    """``value`` in Python's own types: numpy's scalars as ``float``, ``int`` or ``bool``,
+    arrays as lists, through lists, tuples and mappings."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return type(value)(plain(v) for v in value)
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    return value
+
+
+class Record:
+    """A block of ``summary.json``: a frozen dataclass whose numbers are plain Python ones,
+    whatever computed them (:func:`plain`)."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, plain(getattr(self, f.name)))
+
+
+def keyed(value_key: str, sd_key: str, unit: str, **kw):
+    """A field holding an :class:`Estimate` in ``unit`` under keys other than the default."""
+    return field(metadata={"keys": (value_key, sd_key), "unit": unit}, **kw)
 
 
 def estimate(unit: str, **kw):
@@ -50,8 +82,18 @@ def estimate(unit: str, **kw):
 OMIT_IF_NONE = {"omit_if_none": True}
 
 
+def _keys(f: dataclasses.Field) -> tuple[str, str]:
+    """The ``summary.json`` keys of an :class:`Estimate` field: its value's and its sd's."""
+    return f.metadata.get("keys") or Estimate(0.0, 0.0, f.metadata["unit"]).keys(f.name)
+
+
 def to_json(obj) -> Any:
-    """``summary.json``'s mapping of a dataclass of this module (fields in order)."""
+    """``summary.json``'s mapping of a dataclass of this module (fields in order), and of
+    the lists and mappings that hold them."""
+    if isinstance(obj, list):
+        return [to_json(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_json(v) for k, v in obj.items()}
     if not dataclasses.is_dataclass(obj):
         return obj
     if hasattr(obj, "json"):
@@ -61,18 +103,68 @@ def to_json(obj) -> Any:
         value = getattr(obj, f.name)
         if value is None and f.metadata.get("omit_if_none"):
             continue
-        if isinstance(value, Estimate) or "keys" in f.metadata or "unit" in f.metadata:
-            unit = value.unit if isinstance(value, Estimate) else f.metadata.get("unit", "")
-            keys = f.metadata.get("keys") or Estimate(0.0, 0.0, unit).keys(f.name)
-            out[keys[0]] = None if value is None else value.value
-            out[keys[1]] = None if value is None else value.sd
+        if "unit" in f.metadata:
+            value_key, sd_key = _keys(f)
+            out[value_key] = None if value is None else value.value
+            out[sd_key] = None if value is None else value.sd
         else:
             out[f.name] = to_json(value)
     return out
 
 
+def from_json(cls, data: Any):
+    """The dataclass ``cls`` of this module from its ``summary.json`` mapping
+    (:func:`to_json`'s inverse); a key the mapping lacks takes the field's default, and a
+    missing key without one is a :class:`KeyError` naming it."""
+    if hasattr(cls, "from_json"):
+        return cls.from_json(data)
+    if not isinstance(data, dict):
+        raise TypeError(f"{cls.__name__}: expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    kw: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        kind = hints[f.name]
+        if "unit" in f.metadata:
+            value_key, sd_key = _keys(f)
+            if value_key not in data and _has_default(f):
+                continue
+            value = data[value_key]
+            kw[f.name] = None if value is None else Estimate(
+                value, math.nan if data[sd_key] is None else data[sd_key],
+                f.metadata["unit"])
+            continue
+        if f.name not in data:
+            if _has_default(f):
+                continue
+            raise KeyError(f"{cls.__name__}.{f.name}")
+        kw[f.name] = _typed(kind, data[f.name])
+    return cls(**kw)
+
+
+def _has_default(f: dataclasses.Field) -> bool:
+    return f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+
+
+def _typed(kind, value):
+    """``value`` read from JSON as the type ``kind`` says (dataclasses of this module, lists
+    and mappings of them, optional ones; anything else as it is)."""
+    if value is None:
+        return None
+    args = [a for a in typing.get_args(kind) if a is not type(None)]
+    origin = typing.get_origin(kind)
+    if origin in (typing.Union, types.UnionType) and len(args) == 1:
+        return _typed(args[0], value)
+    if dataclasses.is_dataclass(kind):
+        return from_json(kind, value)
+    if origin is list and args and dataclasses.is_dataclass(args[0]):
+        return [from_json(args[0], v) for v in value]
+    if origin is dict and len(args) == 2 and dataclasses.is_dataclass(args[1]):
+        return {k: from_json(args[1], v) for k, v in value.items()}
+    return value
+
+
 @dataclass(frozen=True, kw_only=True)
-class VideoInfo:
+class VideoInfo(Record):
     """``video``: the clip as read."""
 
     path: str
@@ -95,7 +187,7 @@ class VideoInfo:
 
 
 @dataclass(frozen=True, kw_only=True)
-class RobotInfo:
+class RobotInfo(Record):
     """``robot``: the spec the trial was analysed with."""
 
     name: str
@@ -105,29 +197,29 @@ class RobotInfo:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Takeoff:
+class Takeoff(Record):
     """``takeoff`` (``null`` when the robot never leaves the ground)."""
 
-    time: Estimate                 # time_s, time_sd_s: the foot's lift-off and the fitted
-    #                                model's take-off weighed by their inverse variances
+    time: Estimate = estimate("s")     # the foot's lift-off and the fitted model's take-off
+    #                                    weighed by their inverse variances
     frame: float
-    knee_angle: Estimate           # knee_angle_deg (+ _sd_deg)
-    com_vertical_velocity: Estimate  # com_vertical_velocity_mps: the flight's parabola, known g
-    classification: str            # premature, idealised or delayed
-    acceleration_time_s: float     # from the release
-    lift: Estimate = keyed("lift_time_s", "lift_sd_s")       # the foot's lift-off alone
-    model: Estimate = keyed("model_time_s", "model_sd_s")    # the fitted model's take-off
-    lift_vs_model_sd: float                                  # their distance in sds
-    ground_reaction: Estimate = keyed("ground_reaction_time_s", "ground_reaction_sd_s")
-    #                                the CoM's acceleration reaching −g (cross-check)
+    knee_angle: Estimate = estimate("deg")
+    com_vertical_velocity: Estimate = estimate("mps")     # the flight's parabola, known g
+    classification: str                # premature, idealised or delayed
+    acceleration_time_s: float         # from the release
+    lift: Estimate = keyed("lift_time_s", "lift_sd_s", "s")      # the foot's lift-off alone
+    model: Estimate = keyed("model_time_s", "model_sd_s", "s")   # the fitted model's take-off
+    lift_vs_model_sd: float                                      # their distance in sds
+    ground_reaction: Estimate = keyed("ground_reaction_time_s", "ground_reaction_sd_s", "s")
+    #                                    the CoM's acceleration reaching −g (cross-check)
     lift_vs_ground_reaction_sd: float
-    com_acceleration_at_takeoff: Estimate      # com_acceleration_at_takeoff_mps2, stance side
-    smoother_com_vertical_velocity: Estimate   # the RTS smoother's velocity (cross-check)
-    flight_com_acceleration: Estimate          # flight_com_acceleration_mps2: ≈ −g
+    com_acceleration_at_takeoff: Estimate = estimate("mps2")     # stance side
+    smoother_com_vertical_velocity: Estimate = estimate("mps")   # the RTS smoother's
+    flight_com_acceleration: Estimate = estimate("mps2")         # ≈ −g
 
 
 @dataclass(frozen=True, kw_only=True)
-class NominalModel:
+class NominalModel(Record):
     """``model``: the spec's linkage model from the measured charged angle."""
 
     takeoff_knee_angle_deg: float | None
@@ -150,7 +242,7 @@ class NominalModel:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Comparison:
+class Comparison(Record):
     """``measured_vs_model_percent``: measured over the nominal model, −1, in %."""
 
     com_vertical_velocity: float
@@ -160,17 +252,17 @@ class Comparison:
 
 
 @dataclass(frozen=True, kw_only=True)
-class FitParameters:
+class FitParameters(Record):
     """``fit.parameters``: the linkage model fitted to the knee angle."""
 
-    stiffness_per_knee: Estimate          # stiffness_per_knee_Nm_per_rad (+ _sd_)
-    natural_angle: Estimate               # natural_angle_deg
-    damping_per_knee: Estimate            # damping_per_knee_Nms_per_rad (viscous)
-    release: Estimate = keyed("release_time_s", "release_sd_s")   # s from the clip's start
+    stiffness_per_knee: Estimate = estimate("Nm_per_rad")
+    natural_angle: Estimate = estimate("deg")
+    damping_per_knee: Estimate = estimate("Nms_per_rad")                # viscous
+    release: Estimate = keyed("release_time_s", "release_sd_s", "s")   # from the clip's start
 
 
 @dataclass(frozen=True, kw_only=True)
-class FitSummary:
+class FitSummary(Record):
     """``fit``."""
 
     parameters: FitParameters
@@ -182,17 +274,140 @@ class FitSummary:
 
 
 @dataclass(frozen=True, kw_only=True)
-class NoTakeoff:
+class NoTakeoff(Record):
     """``no_takeoff`` (only when the robot never leaves the ground)."""
 
     reason: str
-    max_knee_angle: Estimate                  # max_knee_angle_deg: the largest reached
+    max_knee_angle: Estimate = estimate("deg")   # the largest reached
     nominal_model: str                        # the spec's model's verdict, in words
     fitted_model: str
 
 
+@dataclass(frozen=True)
+class ScaleChange(Record):
+    """``calibration.scale_change``: the largest change of the links' mean measured length
+    from the standing robot's over the push and the early flight (a fraction), its sd, and
+    the frame where it is largest (-1: none measured). Rigid links seen square-on keep their
+    length; a camera askew to the robot's plane makes them seem to shrink or grow."""
+
+    change: float
+    sd: float
+    frame: int
+
+
 @dataclass(frozen=True, kw_only=True)
-class TrialSummary:
+class CalibrationInfo(Record):
+    """``calibration``: pixels to metres in the robot's plane, and where each part came
+    from."""
+
+    scale_m_per_px: float
+    scale_source: str              # camera file, link length or plane photo
+    roll_deg: float                # the image's roll from the vertical
+    roll_source: str               # camera file, B-F axis or image vertical
+    origin_px: list                # the world origin (the foot standing), ideal pixels
+    link_length_px: float          # the links' mean length standing
+    link_spread: float             # the links' relative sd standing
+    axis_check_deg: float          # the B–F axis against the normal of the A–D line
+    static_frames: int             # frames before the release
+    scale_sd_rel: float            # the scale's relative sd (0 when taken as given)
+    metres_per_px: float           # one image pixel at the robot, in the plane
+    camera_file: str | None
+    centre_floor_m: float | None = None   # a marker centre's systematic error the fit was
+    #                                       given (None in a summary written before it was)
+    scale_change: ScaleChange
+
+
+@dataclass(frozen=True, kw_only=True)
+class Gap(Record):
+    """``tracking.gaps[]``: frames ``first``…``last`` in which ``marker`` was not measured."""
+
+    marker: str
+    first: int
+    last: int
+    reason: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackingInfo(Record):
+    """``tracking``: the markers as tracked (or imported)."""
+
+    markers: str                   # light, dark or imported
+    units: str                     # of the positions (px, or an imported file's unit)
+    marker_diameter_px: float
+    noise_sigma: float             # the image noise (grey levels)
+    exposure_s: float
+    exposure_source: str           # given, header, blur or none
+    gaps: list[Gap]
+    lost: dict                     # marker → the frame from which it is lost for good
+
+
+@dataclass(frozen=True, kw_only=True)
+class SmootherFit(Record):
+    """``quality.smoothers.<series>``: an RTS smoother's process and measurement noise and
+    its mean normalised innovation squared (≈ 1 when consistent)."""
+
+    q: float
+    r: float
+    nis: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class QualityInfo(Record):
+    """``quality``: the checks of the measurement."""
+
+    knee_difference_deg: float     # mean |θ_A − θ_D|
+    link_length_spread: float
+    axis_check_deg: float
+    smoothers: dict[str, SmootherFit]
+    spec: str = "fits"             # or "spec does not fit: <why>"
+
+
+@dataclass(frozen=True, kw_only=True)
+class BudgetLine(Record):
+    """``loss_budget.<value>``: one take-off value from the nominal model's down to the
+    measured one, in parts (:data:`pipeline.budget.FACTORS` and ``residual``) that add up to
+    measured − nominal."""
+
+    nominal: float
+    measured: float
+    parts: dict[str, Estimate]
+
+    def json(self) -> dict:
+        return {"nominal": self.nominal, "measured": self.measured,
+                **{name: p.value for name, p in self.parts.items()},
+                **{f"{name}_sd": p.sd for name, p in self.parts.items()}}
+
+    @classmethod
+    def from_json(cls, data: dict) -> "BudgetLine":
+        names = [k for k in data if k not in ("nominal", "measured") and
+                 not k.endswith("_sd")]
+        return cls(nominal=data["nominal"], measured=data["measured"],
+                   parts={n: Estimate(data[n], data[f"{n}_sd"]) for n in names})
+
+
+@dataclass(frozen=True, kw_only=True)
+class LossBudget(Record):
+    """``loss_budget``: the gap from the nominal model to the measured take-off in parts
+    (:mod:`pipeline.budget`), per take-off value."""
+
+    lines: dict[str, BudgetLine]          # keyed by pipeline.budget.BUDGET_QUANTITIES
+    nominal_charge_given: bool            # whether the spec gave the nominal charge
+
+    def json(self) -> dict:
+        """Per value its nominal and measured value, the parts and their sds (``spring``,
+        ``spring_sd``, …), and whether the spec gave the nominal charge."""
+        return {**{q: line.json() for q, line in self.lines.items()},
+                "nominal_charge_given": self.nominal_charge_given}
+
+    @classmethod
+    def from_json(cls, data: dict) -> "LossBudget":
+        return cls(lines={k: BudgetLine.from_json(v) for k, v in data.items()
+                          if k != "nominal_charge_given"},
+                   nominal_charge_given=data["nominal_charge_given"])
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialSummary(Record):
     """Everything ``summary.json`` holds, in its order. ``calibration`` (scale and its source,
     roll, origin, link length and spread, the camera file, ``scale_change``), ``tracking``
     (markers, their size and noise, exposure and its source, gaps, lost markers) and
@@ -203,12 +418,12 @@ class TrialSummary:
     program_version: str
     video: VideoInfo
     robot: RobotInfo
-    charged_knee_angle: Estimate              # charged_knee_angle_deg: the hold's mean
-    stored_energy: Estimate                   # stored_energy_J: the spec's springs
-    release: Estimate = keyed("release_time_s", "release_sd_s")
+    charged_knee_angle: Estimate = estimate("deg")   # the hold's mean
+    stored_energy: Estimate = estimate("J")          # the spec's springs
+    release: Estimate = keyed("release_time_s", "release_sd_s", "s")
     #                                           where the fitted model starts to move
     release_frame: float
-    release_onset: Estimate = keyed("release_onset_time_s", "release_onset_sd_s")
+    release_onset: Estimate = keyed("release_onset_time_s", "release_onset_sd_s", "s")
     #                                           the onset of the measured angle (cross-check)
     acceleration_start_time_s: float | None     # the CoM passing 0.5 m/s
     takeoff: Takeoff | None
@@ -218,12 +433,12 @@ class TrialSummary:
     model: NominalModel
     measured_vs_model_percent: Comparison | None
     fit: FitSummary
-    calibration: dict
-    tracking: dict
-    quality: dict
+    calibration: CalibrationInfo
+    tracking: TrackingInfo
+    quality: QualityInfo
     classification: str                       # the take-off class, or "no take-off"
     no_takeoff: NoTakeoff | None = field(default=None, metadata=OMIT_IF_NONE)
-    loss_budget: Any = None
+    loss_budget: LossBudget | None = None
     #   the gap from the nominal model to the measured take-off in parts (pipeline.budget:
     #   efficiency, com_vertical_velocity_mps, takeoff_knee_angle_deg, each with nominal,
     #   measured, spring, damping, charge, residual and their *_sd; nominal_charge_given);
@@ -234,6 +449,15 @@ class TrialSummary:
     def to_dict(self) -> dict:
         """The ``summary.json`` mapping."""
         return to_json(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "TrialSummary":
+        """A ``summary.json`` mapping read back (:meth:`to_dict`'s inverse). A mapping that
+        is not a summary of this program is a :class:`ValueError`."""
+        try:
+            return from_json(cls, data)
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"not a trial summary ({type(exc).__name__}: {exc})") from None
 
 
 # ------------------------------------------------------------------------------------------

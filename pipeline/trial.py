@@ -26,12 +26,13 @@ from typing import TYPE_CHECKING, Callable
 from . import __version__
 from .errors import PipelineError, PipelineWarning
 from .robot import default_robot_path
+from .summary import TrialSummary
 
 if TYPE_CHECKING:
     from .analysis import TrialResult
 
-__all__ = ["Trial", "TrialOptions", "Outcome", "Heartbeat", "analyse_trial", "run_trial", "trial_inputs",
-           "INPUTS_FILE", "TRIAL_FILES"]
+__all__ = ["Trial", "TrialOptions", "Outcome", "Heartbeat", "analyse_trial", "run_trial",
+           "trial_inputs", "INPUTS_FILE", "TRIAL_FILES"]
 
 
 INPUTS_FILE = "inputs.json"
@@ -90,7 +91,7 @@ class Outcome:
     trial: Trial
     status: str                        # "ok", "failed", or "not run" (the batch stopped)
     reused: bool = False               # an earlier complete result with the same inputs
-    summary: dict | None = None
+    summary: TrialSummary | None = None
     error: str = ""
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
@@ -196,14 +197,14 @@ def _inputs(trial: Trial, options: TrialOptions) -> dict:
         raise PipelineError(f"{where}: {reason}") from None
 
 
-def _complete(folder: Path, key: str) -> dict | None:
+def _complete(folder: Path, key: str) -> TrialSummary | None:
     """The summary of a finished trial folder with this input key, else None."""
     try:
         if json.loads((folder / INPUTS_FILE).read_text()).get("key") != key:
             return None
         if not all((folder / f).is_file() for f in TRIAL_FILES):
             return None
-        return json.loads((folder / "summary.json").read_text())
+        return TrialSummary.from_dict(json.loads((folder / "summary.json").read_text()))
     except (OSError, ValueError):
         return None
 
@@ -309,7 +310,7 @@ def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
             finally:
                 caught = [str(w.message) for w in seen
                           if issubclass(w.category, PipelineWarning)]
-        return Outcome(trial, "ok", summary=result.summary.to_dict(), warnings=caught,
+        return Outcome(trial, "ok", summary=result.summary, warnings=caught,
                        inputs=inputs, seconds=time.perf_counter() - start)
     except RobotNotFound as exc:       # the picture goes into the batch's folder
         return Outcome(trial, "failed", error=str(exc), warnings=caught, inputs=inputs,

@@ -1,5 +1,6 @@
 """`analyse VIDEO` end to end: the summary against the truth, the report, bad input."""
 
+import dataclasses
 import json
 import math
 import re
@@ -11,6 +12,7 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.output import LOCK_FILE, staged_dir
+from pipeline.summary import TrialSummary
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 REQUIRED = {"trial", "video", "charged_knee_angle_deg", "stored_energy_J", "release_time_s",
@@ -81,6 +83,43 @@ def test_every_sample_video_against_its_truth(results, samples, name):
     for f in ("timeseries.csv", "tracks.csv", "report.html", "kinematics.png", "energy.png",
               "budget.png", "frames.png"):
         assert (results[name] / f).stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["demonstrator", "payload", "distorted"])
+def test_a_summary_reads_back_as_it_was_written(results, name):
+    """``TrialSummary.from_dict`` is ``to_dict``'s inverse: the file read back and written
+    again is the same text, and every number in it is a plain float, int or bool."""
+    text = (results[name] / "summary.json").read_text()
+    s = TrialSummary.from_dict(json.loads(text))
+    assert json.dumps(s.to_dict(), indent=2) + "\n" == text
+    assert type(s.takeoff.knee_angle.value) is float and s.takeoff.knee_angle.unit == "deg"
+    assert type(s.calibration.scale_change.frame) is int
+    assert set(s.loss_budget.lines) == {"efficiency", "com_vertical_velocity_mps",
+                                        "takeoff_knee_angle_deg"}
+    assert all(type(v) in (float, int, bool, str) or v is None for v in _leaves(s))
+
+
+def _leaves(obj):
+    """Every value held in a summary's dataclasses, lists and mappings."""
+    if dataclasses.is_dataclass(obj):
+        for f in dataclasses.fields(obj):
+            yield from _leaves(getattr(obj, f.name))
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            yield from _leaves(v)
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            yield from _leaves(v)
+    else:
+        yield obj
+
+
+def test_a_mapping_that_is_no_summary_is_a_value_error():
+    with pytest.raises(ValueError, match="not a trial summary"):
+        TrialSummary.from_dict({"half": True})
+    with pytest.raises(ValueError, match="not a trial summary"):
+        TrialSummary.from_dict([])
 
 
 @pytest.mark.slow
@@ -162,6 +201,11 @@ def test_no_takeoff_is_a_result(weak_trial, tmp_path, capsys):
     assert s["no_takeoff"]["nominal_model"].startswith("does not take off")
     assert "no take-off" in (out / "weak" / "report.html").read_text()
     assert s["loss_budget"] is None and s["loss_budget_reason"] == "the robot does not take off"
+    text = (out / "weak" / "summary.json").read_text()
+    typed = TrialSummary.from_dict(json.loads(text))
+    assert json.dumps(typed.to_dict(), indent=2) + "\n" == text
+    assert typed.takeoff is None and typed.no_takeoff.max_knee_angle.unit == "deg"
+    assert typed.model.no_takeoff_reason is not None
 
 
 @pytest.mark.slow

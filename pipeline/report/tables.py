@@ -54,7 +54,7 @@ def batch_table(outcomes: Sequence[Outcome]) -> pd.DataFrame:
         own.update({f"label.{k}": v for k, v in t.labels})
         row = {}
         if o.summary:                     # the trial's own columns are its identity
-            flat = pd.json_normalize(o.summary, sep=".").iloc[0].to_dict()
+            flat = pd.json_normalize(o.summary.to_dict(), sep=".").iloc[0].to_dict()
             row.update({k: json.dumps(v) if isinstance(v, (list, dict)) else v
                         for k, v in flat.items() if k not in own})
         rows.append({**own, **row})

@@ -66,7 +66,7 @@ def format_result(s: TrialSummary, folder: Path) -> str:
 
 def _spec_line(s: TrialSummary) -> list[str]:
     """The quality line of a spec that does not fit the robot (none where it fits)."""
-    verdict = s.quality.get("spec", "fits")
+    verdict = s.quality.spec
     return [] if verdict == "fits" else [f"  quality         {verdict}"]
 
 
@@ -107,29 +107,21 @@ def _format_no_takeoff(s: TrialSummary, folder: Path) -> str:
     ])
 
 
-def _lookup(summary: dict, dotted: str):
-    """The value at a dotted ``summary.json`` key (``None`` where a block is null)."""
-    value = summary
-    for part in dotted.split("."):
-        value = None if value is None else value.get(part)
-    return value
-
-
-def trial_line(name: str, status: str, summary: dict | None, *, reused: bool = False,
+def trial_line(name: str, status: str, summary: TrialSummary | None, *, reused: bool = False,
                error: str | None = None) -> str:
-    """One line per trial of a batch (from its ``summary.json`` mapping, which a reused
-    trial has from its folder)."""
+    """One line per trial of a batch (a reused trial's summary read back from its
+    folder)."""
     if status != "ok":
         return f"{name}: {status}: {error}"
     how = "reused" if reused else "ok"
-    if summary["takeoff"] is None:
-        reason = (summary.get("no_takeoff") or {}).get("reason", "")
+    if summary.takeoff is None:
+        reason = summary.no_takeoff.reason if summary.no_takeoff else ""
         return f"{name}: {how}  no take-off" + (f": {reason}" if reason else "")
-    angle, speed, eff = (_lookup(summary, key) for key in (
-        "takeoff.knee_angle_deg", "takeoff.com_vertical_velocity_mps", "efficiency"))
-    misfit = "" if (summary.get("quality") or {}).get("spec", "fits") == "fits" else \
-        "; spec does not fit"
-    return (f"{name}: {how}  {angle:.1f}° {summary['classification']}, {speed:.3f} m/s, "
+    angle = summary.takeoff.knee_angle.value
+    speed = summary.takeoff.com_vertical_velocity.value
+    eff = summary.efficiency.value
+    misfit = "" if summary.quality.spec == "fits" else "; spec does not fit"
+    return (f"{name}: {how}  {angle:.1f}° {summary.classification}, {speed:.3f} m/s, "
             f"efficiency {eff:.3f}{misfit}")
 
 

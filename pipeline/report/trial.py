@@ -23,7 +23,7 @@ from .. import columns as col
 from ..analysis import TrialResult, askew
 from ..frames.video import open_video, to_8bit
 from ..output import staged_dir
-from ..summary import ENERGY_LABELS, TrialSummary, summary_rows
+from ..summary import ENERGY_LABELS, CalibrationInfo, Gap, TrialSummary, summary_rows
 from . import plus_minus
 from .figures import BUDGET_LABELS, budget_figure, energy_breakdown_figure
 
@@ -239,15 +239,15 @@ def strip_from_crops(result: TrialResult) -> dict[int, np.ndarray] | None:
     return chosen if len(chosen) >= 3 else None
 
 
-def _scale_change_text(cal: dict) -> tuple[str, str]:
+def _scale_change_text(cal: CalibrationInfo) -> tuple[str, str]:
     """The links' largest length change from the standing robot, and what it means where the
     camera looks askew at the robot's plane."""
-    sc = cal["scale_change"]
-    if not math.isfinite(sc["change"]):
+    sc = cal.scale_change
+    if not math.isfinite(sc.change):
         return "not measured (too few frames)", ""
-    text = (f"the links' length changes by at most {100 * sc['change']:+.2f} ± "
-            f"{100 * sc['sd']:.2f} % from the standing robot (frame {sc['frame']})")
-    if askew(sc) and cal["scale_source"] != "plane photo":
+    text = (f"the links' length changes by at most {100 * sc.change:+.2f} ± "
+            f"{100 * sc.sd:.2f} % from the standing robot (frame {sc.frame})")
+    if askew(sc) and cal.scale_source != "plane photo":
         return text, (": the camera is not square to the robot's plane (or its lens is not "
                       "calibrated), so one scale does not hold; calibrate with --plane and a "
                       "photo of the board lying in the robot's plane")
@@ -333,8 +333,8 @@ def write_trial(result: TrialResult, out_dir: Path, *,
     with staged_dir(final, wanted=wanted) as tmp:
         for fname, text in (extra or {}).items():
             (tmp / fname).write_text(text, encoding="utf-8")
-        (tmp / "summary.json").write_text(json.dumps(result.summary.to_dict(), indent=2,
-                                                     default=_json_default) + "\n")
+        (tmp / "summary.json").write_text(json.dumps(result.summary.to_dict(), indent=2)
+                                          + "\n")
         offset, fps = first_frame(result), result.kinematics.fps
         col.on_video_clock(result.kinematics.timeseries, offset, fps).to_csv(
             tmp / "timeseries.csv", index=False)
@@ -346,14 +346,6 @@ def write_trial(result: TrialResult, out_dir: Path, *,
             (tmp / f"{name}.png").write_bytes(data)
         (tmp / "report.html").write_text(report_html(result, images), encoding="utf-8")
     return final
-
-
-def _json_default(obj):
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 # ------------------------------------------------------------------------------------------
@@ -375,10 +367,10 @@ class Row:
     note: str = ""
 
 
-def _gaps_text(gaps: list[dict], shown: int = 6) -> str:
+def _gaps_text(gaps: list[Gap], shown: int = 6) -> str:
     if not gaps:
         return "none"
-    text = ", ".join(f"{g['marker']} {g['first']}–{g['last']} ({g['reason']})"
+    text = ", ".join(f"{g.marker} {g.first}–{g.last} ({g.reason})"
                      for g in gaps[:shown])
     return text + (f", and {len(gaps) - shown} more (tracks.csv)" if len(gaps) > shown else "")
 
@@ -457,36 +449,35 @@ def _comparison(s: TrialSummary) -> list[Row]:
 
 def _quality(s: TrialSummary) -> list[Row]:
     video, trk, cal = s.video, s.tracking, s.calibration
-    if trk["markers"] == "imported":
+    if trk.markers == "imported":
         markers = f"digitised by another tool ({video.reader})"
     else:
-        markers = (f"{trk['markers']}, {trk['marker_diameter_px']:.1f} px; noise σ "
-                   f"{trk['noise_sigma']:.2f}")
-    markers += (f"; exposure {trk['exposure_s'] * 1e3:.2f} ms ({trk['exposure_source']})"
-                if trk["exposure_source"] != "none" else
+        markers = (f"{trk.markers}, {trk.marker_diameter_px:.1f} px; noise σ "
+                   f"{trk.noise_sigma:.2f}")
+    markers += (f"; exposure {trk.exposure_s * 1e3:.2f} ms ({trk.exposure_source})"
+                if trk.exposure_source != "none" else
                 "; no exposure given (frames taken as instants)")
-    if cal["scale_source"] == "plane photo":
-        scale = (f"{cal['metres_per_px'] * 1e3:.4f} mm per pixel at the robot, each point met "
+    if cal.scale_source == "plane photo":
+        scale = (f"{cal.metres_per_px * 1e3:.4f} mm per pixel at the robot, each point met "
                  "with the marker plane (plane photo); ")
     else:
-        scale = (f"{cal['scale_m_per_px'] * 1e3:.4f} mm/px ± {100 * cal['scale_sd_rel']:.3f} % "
-                 f"from {cal['scale_source']}; ")
+        scale = (f"{cal.scale_m_per_px * 1e3:.4f} mm/px ± {100 * cal.scale_sd_rel:.3f} % "
+                 f"from {cal.scale_source}; ")
     change, askew_note = _scale_change_text(cal)
     return [
         Row("video", f"{video.path}: {video.frames} frames, "
             + (f"{video.width}×{video.height}, " if video.width else "") + f"{video.fps:g} fps"
             + (f" (container {video.container_fps})" if video.container_fps else "")),
         Row("markers", markers),
-        Row("gaps", _gaps_text(trk["gaps"])),
-        Row("scale", scale + f"link spread {100 * cal['link_spread']:.3f} %"),
+        Row("gaps", _gaps_text(trk.gaps)),
+        Row("scale", scale + f"link spread {100 * cal.link_spread:.3f} %"),
         Row("scale over the clip", change, note=askew_note),
-        Row("gravity axis", f"roll {cal['roll_deg']:.2f}° from {cal['roll_source']} "
-                            f"(A–D check {cal['axis_check_deg']:+.2f}°)"),
-        Row("knee difference", f"{s.quality['knee_difference_deg']:.3f}° (mean |θ_A − θ_D|)"),
-        Row("robot spec", s.quality.get("spec", "fits"),
-            strong=s.quality.get("spec", "fits") != "fits"),
-        Row("smoother consistency", ", ".join(f"{k} NIS {v['nis']:.2f}" for k, v in
-                                              s.quality["smoothers"].items()
+        Row("gravity axis", f"roll {cal.roll_deg:.2f}° from {cal.roll_source} "
+                            f"(A–D check {cal.axis_check_deg:+.2f}°)"),
+        Row("knee difference", f"{s.quality.knee_difference_deg:.3f}° (mean |θ_A − θ_D|)"),
+        Row("robot spec", s.quality.spec, strong=s.quality.spec != "fits"),
+        Row("smoother consistency", ", ".join(f"{k} NIS {v.nis:.2f}" for k, v in
+                                              s.quality.smoothers.items()
                                               if not k[-1].isdigit())),
     ]
 
