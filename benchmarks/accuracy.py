@@ -176,8 +176,8 @@ def release_limit(seeds: list[int], realisations: int) -> None:
 
     def release(result, truth, fitted=None) -> str:
         fps, fitted = result.kinematics.fps, fitted or result.fit
-        return f"{fitted.release_time_s * fps - truth['release_frame']:+8.3f} " \
-               f"(sd {fitted.release_sd_s * fps:.2f})"
+        return f"{fitted.release_time.value * fps - truth['release_frame']:+8.3f} " \
+               f"(sd {fitted.release_time.sd * fps:.2f})"
 
     for seed in seeds:
         case = next(c for c in scene_matrix(24, seed=seed) if not c.takes_off)
@@ -197,7 +197,7 @@ def release_limit(seeds: list[int], realisations: int) -> None:
         errors = []
         for _ in range(realisations):
             theta = true + rng.normal(0.0, noise, len(true))
-            data = KneeData.select(t, theta, fps=fps, release_s=kin.release_time_s,
+            data = KneeData.select(t, theta, fps=fps, release_s=kin.release_time.value,
                                    static_frames=kin.static_frames,
                                    charged_rad=float(np.mean(theta[:kin.static_frames])),
                                    takeoff_frame=None, exposure_s=0.0, floor_rad=floor)
@@ -521,17 +521,17 @@ def kinematics(realisations: int) -> None:
     rows = []
     for seed in range(realisations):
         _, _, kin = measure_source(clips.source(seed=100 + seed), spec)
-        angle = kin.takeoff_angle_rad - to.knee_angle_rad
-        dv = kin.takeoff_com_vy_mps - to.com_vy_mps
+        angle = kin.takeoff_angle.value - to.knee_angle_rad
+        dv = kin.takeoff_com_vy.value - to.com_vy_mps
         rows.append({
             "take-off frame": kin.takeoff_frame - motion.takeoff_time_s * kin.fps,
             "angle °": math.degrees(angle),
             "v %": 100 * dv / to.com_vy_mps,
-            "smoother v %": 100 * (kin.smoother_com_vy_mps / to.com_vy_mps - 1),
-            "charged °": math.degrees(kin.charged_angle_rad) - 25.0,
+            "smoother v %": 100 * (kin.smoother_com_vy.value / to.com_vy_mps - 1),
+            "charged °": math.degrees(kin.charged_angle.value) - 25.0,
             "release frame": kin.release_frame - motion.release_time_s * kin.fps,
-            "angle in 2 sd": abs(angle) <= 2 * kin.takeoff_angle_sd_rad,
-            "v in 2 sd": abs(dv) <= 2 * kin.takeoff_com_vy_sd_mps})
+            "angle in 2 sd": abs(angle) <= 2 * kin.takeoff_angle.sd,
+            "v in 2 sd": abs(dv) <= 2 * kin.takeoff_com_vy.sd})
     t = pd.DataFrame(rows)
     print(f"\nkinematics on {realisations} noise realisations of the rendered demonstrator "
           "(400×480, σ = 2, 1 ms blur)")
@@ -557,13 +557,13 @@ def fit_recovery(seeds: int) -> None:
     for seed in range(1, seeds + 1):
         _, _, kin = measure_source(clips.source(seed=seed), spec)
         f = fit(kin, spec)
-        e = (100 * (f.stiffness_per_knee_Nm_per_rad / k - 1),
-             math.degrees(f.natural_angle_rad) - theta0,
-             100 * (f.damping_per_knee_Nms_per_rad / c - 1))
+        e = (100 * (f.stiffness_per_knee.value / k - 1),
+             math.degrees(f.natural_angle.value) - theta0,
+             100 * (f.damping_per_knee.value / c - 1))
         worst = np.maximum(worst, np.abs(e))
-        print(f"{seed:4d}{e[0]:+11.2f}{100 * f.stiffness_sd / k:8.2f}{e[1]:+12.2f}"
-              f"{math.degrees(f.natural_angle_sd_rad):9.2f}{e[2]:+11.1f}"
-              f"{100 * f.damping_sd / c:8.1f}")
+        print(f"{seed:4d}{e[0]:+11.2f}{100 * f.stiffness_per_knee.sd / k:8.2f}{e[1]:+12.2f}"
+              f"{math.degrees(f.natural_angle.sd):9.2f}{e[2]:+11.1f}"
+              f"{100 * f.damping_per_knee.sd / c:8.1f}")
     print(f"largest errors: stiffness {worst[0]:.2f} %, natural angle {worst[1]:.2f}°, damping "
           f"{worst[2]:.1f} % (targets: 3 %, 2°)")
 

@@ -65,17 +65,18 @@ def group() -> None:
     trials = charged_trials(spec)
     singles = [f for _, _, f in trials]
     for charged, f in zip(CHARGES_DEG, singles):
-        print(f"  charged {charged:4.1f}°, alone: {math.degrees(f.natural_angle_rad):7.2f} ± "
-              f"{math.degrees(f.natural_angle_sd_rad):.2f}°, stiffness "
-              f"{f.stiffness_per_knee_Nm_per_rad:.4f} ± {f.stiffness_sd:.4f} N m/rad"
-              + ("" if f.damping_per_knee_Nms_per_rad > 0 else " (no damping shown)"))
+        print(f"  charged {charged:4.1f}°, alone: {math.degrees(f.natural_angle.value):7.2f} ± "
+              f"{math.degrees(f.natural_angle.sd):.2f}°, stiffness "
+              f"{f.stiffness_per_knee.value:.4f} ± {f.stiffness_per_knee.sd:.4f} N m/rad"
+              + ("" if f.damping_per_knee.value > 0 else " (no damping shown)"))
     g = joint_fit([data for _, data, _ in trials], spec)
-    best_single = min(f.natural_angle_sd_rad for f in singles)
-    print(f"  joint fit of the five: {math.degrees(g.natural_angle_rad):.2f} ± "
-          f"{math.degrees(g.natural_angle_sd_rad):.2f}° (error "
-          f"{math.degrees(g.natural_angle_rad) - spec.natural_angle_deg:+.2f}°; target 1°), "
-          f"{best_single / g.natural_angle_sd_rad:.0f}× narrower than the narrowest single "
-          f"fit; stiffness {g.stiffness_per_knee_Nm_per_rad:.4f} ± {g.stiffness_sd:.4f} N m/rad")
+    best_single = min(f.natural_angle.sd for f in singles)
+    print(f"  joint fit of the five: {math.degrees(g.natural_angle.value):.2f} ± "
+          f"{math.degrees(g.natural_angle.sd):.2f}° (error "
+          f"{math.degrees(g.natural_angle.value) - spec.natural_angle_deg:+.2f}°; target 1°), "
+          f"{best_single / g.natural_angle.sd:.0f}× narrower than the narrowest single "
+          f"fit; stiffness {g.stiffness_per_knee.value:.4f} ± {g.stiffness_per_knee.sd:.4f} "
+          "N m/rad")
 
 
 def main() -> None:

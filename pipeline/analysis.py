@@ -128,7 +128,7 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
         kin = measured(fitted, floor_m)
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks, video)
-    return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle_rad), floor0_m)
+    return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle.value), floor0_m)
 
 
 LINK_FLOOR_FLIGHT_FRAMES = 30
@@ -213,12 +213,12 @@ def _check_clip_covers_the_motion(kin: Kinematics, fitted: FitResult, tracks: Tr
     clip's last frame."""
     model = fitted.model
     clip_end = (tracks.n_frames - 1) / tracks.fps
-    if model.took_off and fitted.release_time_s + model.takeoff.time_s > clip_end:
+    if model.took_off and fitted.release_time.value + model.takeoff.time_s > clip_end:
         raise MeasurementError(
             f"{video}: the clip ends ({clip_end:.3f} s) before the take-off that the motion "
             f"shows is coming: the model fitted to the knee angle leaves the ground "
             f"{model.takeoff.time_s * 1e3:.0f} ms after the release, at "
-            f"{fitted.release_time_s + model.takeoff.time_s:.3f} s")
+            f"{fitted.release_time.value + model.takeoff.time_s:.3f} s")
 
 
 EXPOSURE_DISAGREES = 0.02
@@ -616,17 +616,17 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
                           PipelineWarning, stacklevel=2)
     apart = _disagreement(kin)
     if abs(apart) > GROUND_REACTION_DISAGREES_SD:
-        warnings.warn(f"{video}: the foot leaves the ground {kin.lift_time_s * 1e3:.2f} ms "
+        warnings.warn(f"{video}: the foot leaves the ground {kin.lift_time.value * 1e3:.2f} ms "
                       f"in, but the centre of mass reaches −g (the ground stops pushing) at "
-                      f"{kin.ground_reaction_time_s * 1e3:.2f} ± "
-                      f"{kin.ground_reaction_sd_s * 1e3:.2f} ms: {abs(apart):.1f} sd apart",
+                      f"{kin.ground_reaction_time.value * 1e3:.2f} ± "
+                      f"{kin.ground_reaction_time.sd * 1e3:.2f} ms: {abs(apart):.1f} sd apart",
                       PipelineWarning, stacklevel=2)
-    apart = _apart(kin.lift_time_s, kin.lift_sd_s, fitted.takeoff_time_s, fitted.takeoff_sd_s)
+    apart = _apart(kin.lift_time, fitted.takeoff_time)
     if kin.took_off and abs(apart) > MODEL_DISAGREES_SD:
-        warnings.warn(f"{video}: the foot leaves the ground {kin.lift_time_s * 1e3:.2f} ± "
-                      f"{kin.lift_sd_s * 1e3:.2f} ms in, but the model fitted to the knee "
-                      f"angle at {fitted.takeoff_time_s * 1e3:.2f} ± "
-                      f"{fitted.takeoff_sd_s * 1e3:.3f} ms: {abs(apart):.1f} sd apart (the "
+        warnings.warn(f"{video}: the foot leaves the ground {kin.lift_time.value * 1e3:.2f} ± "
+                      f"{kin.lift_time.sd * 1e3:.2f} ms in, but the model fitted to the knee "
+                      f"angle at {fitted.takeoff_time.value * 1e3:.2f} ± "
+                      f"{fitted.takeoff_time.sd * 1e3:.3f} ms: {abs(apart):.1f} sd apart (the "
                       "take-off reported weighs both; does the linkage model describe this "
                       "robot?)", PipelineWarning, stacklevel=2)
     sc = summary.calibration.scale_change
@@ -727,14 +727,14 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
                        "and the take-off velocity with it (the efficiency twice as much)")
     if not kin.took_off:
         return out
-    a, a_sd = kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2
+    a, a_sd = kin.flight_com_ay.value, kin.flight_com_ay.sd
     miss = abs(a + G_MPS2)
     if math.isfinite(miss) and miss > max(FREE_FALL_WARN * G_MPS2, CROSS_CHECK_SD * a_sd):
         out.append(f"{video}: after the take-off the centre of mass accelerates at {a:+.2f} ± "
                    f"{a_sd:.2f} m/s², {100 * miss / G_MPS2:.1f} % off free fall "
                    f"(−{G_MPS2:.2f}): the frame rate (--fps) or the scale is off (a scale "
                    "error goes one to one into the take-off velocity)")
-    tilt, tilt_sd = math.degrees(kin.flight_tilt_rad), math.degrees(kin.flight_tilt_sd_rad)
+    tilt, tilt_sd = math.degrees(kin.flight_tilt.value), math.degrees(kin.flight_tilt.sd)
     if math.isfinite(tilt) and abs(tilt) > max(TILT_WARN_DEG, CROSS_CHECK_SD * tilt_sd):
         source = f"camera file {camera.source}" if plane.roll_source == "camera file" else \
             plane.roll_source
@@ -754,16 +754,15 @@ GROUND_REACTION_DISAGREES_SD = 3.0
 lie this many combined sds apart: a warning."""
 
 
-def _apart(t1: float, sd1: float, t2: float, sd2: float) -> float:
-    """``t1 − t2`` in units of their combined sd (NaN if either is not known)."""
-    sd = math.hypot(sd1, sd2)
-    return (t1 - t2) / sd if sd > 0 else math.nan
+def _apart(first: Estimate, second: Estimate) -> float:
+    """``first − second`` in units of their combined sd (NaN if either is not known)."""
+    sd = math.hypot(first.sd, second.sd)
+    return (first.value - second.value) / sd if sd > 0 else math.nan
 
 
 def _disagreement(kin: Kinematics) -> float:
     """(lift-off − ground reaction) in units of their combined sd."""
-    return _apart(kin.lift_time_s, kin.lift_sd_s, kin.ground_reaction_time_s,
-                  kin.ground_reaction_sd_s)
+    return _apart(kin.lift_time, kin.ground_reaction_time)
 
 
 def _pct(measured: float, model: float) -> float:
@@ -780,12 +779,11 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
     t0 = frame_offset / kin.fps
     m_t = spec.total_mass_kg
     deg = math.degrees
-    stored = spec.elastic_energy_J(kin.charged_angle_rad)
+    stored = spec.elastic_energy_J(kin.charged_angle.value)
     stored_sd = abs(2 * spec.stiffness_per_knee_Nm_per_rad
-                    * (spec.natural_angle_rad - kin.charged_angle_rad)) * kin.charged_angle_sd_rad
+                    * (spec.natural_angle_rad - kin.charged_angle.value)) * kin.charged_angle.sd
     md = tracks.video
     fit_model = fitted.model.takeoff
-    p = fitted.parameters()
     common = dict(
         trial=name or video.stem, program_version=__version__,
         video=VideoInfo(path=str(video), fps=kin.fps, frames=md.get("frames"),
@@ -799,24 +797,20 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
                         timing_faults=md.get("timing_faults", [])),
         robot=RobotInfo(name=spec.name, spec=spec.source, total_mass_kg=m_t,
                         body_mass_fraction=spec.body_mass_fraction),
-        charged_knee_angle=Estimate(deg(kin.charged_angle_rad), deg(kin.charged_angle_sd_rad),
-                                    "deg"),
+        charged_knee_angle=kin.charged_angle.in_degrees(),
         stored_energy=Estimate(stored, stored_sd, "J"),
         # the release: where the linkage model fitted to the knee angle starts to move (the
         # whole opening pins it better than its first frames, in which it is hardly seen); the
         # onset of the measured angle alone is the cross-check
-        release=Estimate(t0 + fitted.release_time_s, fitted.release_sd_s, "s"),
-        release_frame=frame_offset + fitted.release_time_s * kin.fps,
-        release_onset=Estimate(t0 + kin.release_time_s, kin.release_sd_s, "s"),
+        release=fitted.release_time.after(t0),
+        release_frame=frame_offset + fitted.release_time.value * kin.fps,
+        release_onset=kin.release_time.after(t0),
         model=_nominal_model(nom),
         fit=FitSummary(
             parameters=FitParameters(
-                stiffness_per_knee=Estimate(p["stiffness_per_knee_Nm_per_rad"],
-                                            p["stiffness_per_knee_sd_Nm_per_rad"], "Nm_per_rad"),
-                natural_angle=Estimate(p["natural_angle_deg"], p["natural_angle_sd_deg"], "deg"),
-                damping_per_knee=Estimate(p["damping_per_knee_Nms_per_rad"],
-                                          p["damping_per_knee_sd_Nms_per_rad"], "Nms_per_rad"),
-                release=Estimate(p["release_time_s"], p["release_sd_s"], "s")),
+                stiffness_per_knee=fitted.stiffness_per_knee,
+                natural_angle=fitted.natural_angle.in_degrees(),
+                damping_per_knee=fitted.damping_per_knee, release=fitted.release_time),
             rms_residual_deg=deg(fitted.rms_residual_rad), points=fitted.n_points,
             converged=fitted.success,
             takeoff_knee_angle_deg=None if fit_model is None else fit_model.knee_angle_deg,
@@ -845,57 +839,51 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             jump_height=None, normalised_jump_height=None, measured_vs_model_percent=None,
             no_takeoff=NoTakeoff(
                 reason=kin.no_takeoff_reason,
-                max_knee_angle=Estimate(deg(kin.max_knee_angle_rad),
-                                        deg(kin.max_knee_angle_sd_rad), "deg"),
+                max_knee_angle=kin.max_knee_angle.in_degrees(),
                 nominal_model=_verdict(nom), fitted_model=_verdict(fitted.model)),
             loss_budget_reason="the robot does not take off")
-    v, v_sd = kin.takeoff_com_vy_mps, kin.takeoff_com_vy_sd_mps
+    velocity = kin.takeoff_com_vy
+    v, v_sd = velocity.value, velocity.sd
     eff = 0.5 * m_t * v * v / stored
     eff_sd = eff * math.hypot(2 * v_sd / v, stored_sd / stored)
     budget = loss_budget(spec, fitted, {
         "efficiency": (eff, eff_sd), "com_vertical_velocity_mps": (v, v_sd),
-        "takeoff_knee_angle_deg": (deg(kin.takeoff_angle_rad), deg(kin.takeoff_angle_sd_rad))},
-        measured_charge_rad=kin.charged_angle_rad,
-        measured_charge_sd_rad=kin.charged_angle_sd_rad)
+        "takeoff_knee_angle_deg": (deg(kin.takeoff_angle.value), deg(kin.takeoff_angle.sd))},
+        measured_charge_rad=kin.charged_angle.value,
+        measured_charge_sd_rad=kin.charged_angle.sd)
     h = v * v / (2 * G_MPS2)
     h_sd = h * 2 * v_sd / v
     d = spec.characteristic_length_m
-    acceleration_time = kin.takeoff_time_s - fitted.release_time_s
+    acceleration_time = kin.takeoff_time.value - fitted.release_time.value
     model = nom.takeoff
     return TrialSummary(
         **common,
         acceleration_start_time_s=t0 + kin.acceleration_start_time_s,
         takeoff=Takeoff(
-            time=Estimate(t0 + kin.takeoff_time_s, kin.takeoff_sd_s, "s"),
+            time=kin.takeoff_time.after(t0),
             frame=frame_offset + kin.takeoff_frame,
-            knee_angle=Estimate(deg(kin.takeoff_angle_rad), deg(kin.takeoff_angle_sd_rad),
-                                "deg"),
-            com_vertical_velocity=Estimate(v, v_sd, "mps"),
+            knee_angle=kin.takeoff_angle.in_degrees(),
+            com_vertical_velocity=velocity,
             classification=kin.classification,
             acceleration_time_s=acceleration_time,
             # the take-off: the foot's lift-off (where it starts to rise as the fitted model's
             # foot does) and the fitted model's take-off, weighed by their inverse variances;
             # each is kept, with their distance in sds, and the ground reaction's end
-            lift=Estimate(t0 + kin.lift_time_s, kin.lift_sd_s, "s"),
-            model=Estimate(t0 + fitted.takeoff_time_s, fitted.takeoff_sd_s, "s"),
-            lift_vs_model_sd=_apart(kin.lift_time_s, kin.lift_sd_s, fitted.takeoff_time_s,
-                                    fitted.takeoff_sd_s),
-            ground_reaction=Estimate(t0 + kin.ground_reaction_time_s, kin.ground_reaction_sd_s,
-                                     "s"),
+            lift=kin.lift_time.after(t0),
+            model=fitted.takeoff_time.after(t0),
+            lift_vs_model_sd=_apart(kin.lift_time, fitted.takeoff_time),
+            ground_reaction=kin.ground_reaction_time.after(t0),
             lift_vs_ground_reaction_sd=_disagreement(kin),
-            com_acceleration_at_takeoff=Estimate(kin.takeoff_com_ay_mps2,
-                                                 kin.takeoff_com_ay_sd_mps2, "mps2"),
-            smoother_com_vertical_velocity=Estimate(kin.smoother_com_vy_mps,
-                                                    kin.smoother_com_vy_sd_mps, "mps"),
-            flight_com_acceleration=Estimate(kin.flight_com_ay_mps2, kin.flight_com_ay_sd_mps2,
-                                             "mps2")),
+            com_acceleration_at_takeoff=kin.takeoff_com_ay,
+            smoother_com_vertical_velocity=kin.smoother_com_vy,
+            flight_com_acceleration=kin.flight_com_ay),
         efficiency=Estimate(eff, eff_sd),
         jump_height=Estimate(h, h_sd, "m"),
         normalised_jump_height=Estimate(h / d, h_sd / d),
         measured_vs_model_percent=None if model is None else Comparison(
             com_vertical_velocity=_pct(v, model.com_vy_mps),
             efficiency=_pct(eff, model.efficiency),
-            takeoff_knee_angle=_pct(kin.takeoff_angle_rad, model.knee_angle_rad),
+            takeoff_knee_angle=_pct(kin.takeoff_angle.value, model.knee_angle_rad),
             acceleration_time=_pct(acceleration_time, model.time_s)),
         loss_budget=None if isinstance(budget, str) else budget,
         loss_budget_reason=budget if isinstance(budget, str) else None)

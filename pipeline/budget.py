@@ -155,8 +155,8 @@ def loss_budget(spec: RobotSpec, fitted: FitResult, measured: Mapping[str, tuple
         cov[3, 3] = measured_charge_sd_rad ** 2
     given = spec.charged_angle_rad is not None
     start = nominal_state(spec, spec.charged_angle_rad if given else measured_charge_rad)
-    end = ModelState(fitted.stiffness_per_knee_Nm_per_rad, fitted.natural_angle_rad,
-                     fitted.damping_per_knee_Nms_per_rad, fitted.charged_angle_rad)
+    end = ModelState(fitted.stiffness_per_knee.value, fitted.natural_angle.value,
+                     fitted.damping_per_knee.value, fitted.charged_angle_rad)
     try:
         at = model_parts(spec, start, end)
         # first-order propagation of the fit's covariance: each part's gradient in the four

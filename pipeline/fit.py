@@ -39,6 +39,7 @@ from .kinematics import HOLD_FRAMES, Kinematics, ModelTakeoff, correlation_facto
 from .model.flight import fly
 from .model.linkage import Linkage, LinkageResult, simulate
 from .robot import RobotSpec
+from .summary import Estimate
 
 __all__ = ["FitResult", "KneeData", "LinkageFit", "SpringEstimate", "fit", "fit_linkage",
            "knee_floor_rad", "nominal"]
@@ -75,28 +76,25 @@ def knee_floor_rad(centre_floor_m: float, segment_length_m: float) -> float:
 class SpringEstimate:
     """A fitted spring and friction per knee with their sds (of one trial or a group)."""
 
-    stiffness_per_knee_Nm_per_rad: float
-    stiffness_sd: float
-    natural_angle_rad: float
-    natural_angle_sd_rad: float
-    damping_per_knee_Nms_per_rad: float
-    damping_sd: float
+    stiffness_per_knee: Estimate       # N m/rad
+    natural_angle: Estimate            # rad
+    damping_per_knee: Estimate         # N m s/rad (viscous)
 
 
 @dataclass(frozen=True, eq=False)
 class FitResult(SpringEstimate):
     """Fitted spring parameters, release instant and the fitted model's take-off."""
 
-    release_time_s: float
-    release_sd_s: float
+    release_time: Estimate             # s from the clip's start
     rms_residual_rad: float
     n_points: int
     model: LinkageResult = field(repr=False)
     success: bool = True
     message: str = ""
     linkage: Linkage | None = field(default=None, repr=False)   # the fitted model's linkage
-    takeoff_time_s: float = math.nan   # the fitted model's take-off (s from the clip's start)
-    takeoff_sd_s: float = math.nan     # ... its sd from the parameters' covariance
+    takeoff_time: Estimate = Estimate(math.nan, math.nan, "s")
+    #                                    the fitted model's take-off (s from the clip's start;
+    #                                    its sd from the parameters' covariance)
     charged_angle_rad: float = math.nan   # the fitted model's start angle
     covariance: np.ndarray | None = field(default=None, repr=False)
     """Covariance ``(4, 4)`` of the stiffness per knee (N m/rad), natural angle (rad), damping
@@ -105,9 +103,9 @@ class FitResult(SpringEstimate):
     def model_takeoff(self) -> ModelTakeoff | None:
         """The fitted model's take-off for :func:`pipeline.kinematics.measure` (``None``
         when it does not leave the ground)."""
-        if not self.model.took_off or not math.isfinite(self.takeoff_sd_s):
+        if not self.model.took_off or not math.isfinite(self.takeoff_time.sd):
             return None
-        return ModelTakeoff(self.takeoff_time_s, self.takeoff_sd_s,
+        return ModelTakeoff(self.takeoff_time.value, self.takeoff_time.sd,
                             self.model.takeoff.knee_rate_radps)
 
     def foot_rise(self, *, knee_stop: bool = True, duration_s: float = RISE_DURATION_S
@@ -131,19 +129,6 @@ class FitResult(SpringEstimate):
                 out[up] = flight(np.minimum(tau[up], flight.t_end))[0]
             return out
         return rise
-
-    def parameters(self) -> dict:
-        """JSON-ready parameters with their standard errors (``summary.json``'s fit block)."""
-        return {
-            "stiffness_per_knee_Nm_per_rad": self.stiffness_per_knee_Nm_per_rad,
-            "stiffness_per_knee_sd_Nm_per_rad": self.stiffness_sd,
-            "natural_angle_deg": math.degrees(self.natural_angle_rad),
-            "natural_angle_sd_deg": math.degrees(self.natural_angle_sd_rad),
-            "damping_per_knee_Nms_per_rad": self.damping_per_knee_Nms_per_rad,
-            "damping_per_knee_sd_Nms_per_rad": self.damping_sd,
-            "release_time_s": self.release_time_s,
-            "release_sd_s": self.release_sd_s,
-        }
 
 
 PHYSICAL = ("stiffness_per_knee", "natural_angle_rad", "damping_per_knee", "charged_angle_rad")
@@ -230,8 +215,8 @@ class KneeData:
            ) -> "KneeData":
         ts = kin.timeseries
         return cls.select(ts[col.T].to_numpy(), ts["knee_angle_raw_rad"].to_numpy(),
-                          fps=kin.fps, release_s=kin.release_time_s,
-                          static_frames=kin.static_frames, charged_rad=kin.charged_angle_rad,
+                          fps=kin.fps, release_s=kin.release_time.value,
+                          static_frames=kin.static_frames, charged_rad=kin.charged_angle.value,
                           takeoff_frame=kin.takeoff_frame if kin.took_off else None,
                           exposure_s=kin.exposure_s, path=path, floor_rad=floor_rad)
 
@@ -533,10 +518,10 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
             t_sd = float(np.sqrt(max(grad_t @ cov @ grad_t, 0.0)))
     k0 = spec.stiffness_per_knee_Nm_per_rad
     return FitResult(
-        stiffness_per_knee_Nm_per_rad=p[0] * k0, stiffness_sd=physical_sd[0],
-        natural_angle_rad=got.natural_angle(), natural_angle_sd_rad=physical_sd[1],
-        damping_per_knee_Nms_per_rad=max(p[DAMPING], 0.0), damping_sd=physical_sd[2],
-        release_time_s=got.release_s(0), release_sd_s=release_sd,
+        stiffness_per_knee=Estimate(p[0] * k0, physical_sd[0], "Nm_per_rad"),
+        natural_angle=Estimate(got.natural_angle(), physical_sd[1], "rad"),
+        damping_per_knee=Estimate(max(p[DAMPING], 0.0), physical_sd[2], "Nms_per_rad"),
+        release_time=Estimate(got.release_s(0), release_sd, "s"),
         rms_residual_rad=rms, n_points=len(data.t), model=model, success=bool(sol.success),
-        message=str(sol.message), linkage=fitted, takeoff_time_s=t_model, takeoff_sd_s=t_sd,
+        message=str(sol.message), linkage=fitted, takeoff_time=Estimate(t_model, t_sd, "s"),
         charged_angle_rad=got.charged_rad(0), covariance=physical_cov)

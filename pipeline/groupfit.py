@@ -69,8 +69,8 @@ def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group
         # leave each trial out in turn: the shared parameters' spread (jackknife variance)
         left = [joint_fit([d for j, d in enumerate(trials) if j != i], spec, name=name,
                           jackknife=False) for i in range(n)]
-        values = np.array([[g.stiffness_per_knee_Nm_per_rad, g.natural_angle_rad,
-                            g.damping_per_knee_Nms_per_rad] for g in left])
+        values = np.array([[g.stiffness_per_knee.value, g.natural_angle.value,
+                            g.damping_per_knee.value] for g in left])
         spread = np.sqrt((n - 1) / n * np.sum((values - values.mean(axis=0)) ** 2, axis=0))
         own = np.sqrt(np.maximum(np.diag(phys)[:shared], 1e-300))
         grow = np.r_[np.maximum(spread / own, 1.0), np.ones(n)]
@@ -79,9 +79,10 @@ def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group
     rms = math.sqrt(float(np.mean(np.concatenate(
         [(got.residuals(i) * trials[i].noise_rad) ** 2 for i in range(n)]))))
     return GroupFit(
-        stiffness_per_knee_Nm_per_rad=p[0] * spec.stiffness_per_knee_Nm_per_rad,
-        stiffness_sd=float(sd[0]), natural_angle_rad=natural, natural_angle_sd_rad=float(sd[1]),
-        damping_per_knee_Nms_per_rad=max(p[2], 0.0), damping_sd=float(sd[2]),
+        stiffness_per_knee=Estimate(p[0] * spec.stiffness_per_knee_Nm_per_rad, sd[0],
+                                    "Nm_per_rad"),
+        natural_angle=Estimate(natural, sd[1], "rad"),
+        damping_per_knee=Estimate(max(p[2], 0.0), sd[2], "Nms_per_rad"),
         release_s=tuple(got.release_s(i) for i in range(n)),
         charged_angle_rad=tuple(got.charged_rad(i) for i in range(n)),
         rms_residual_rad=rms, n_points=int(sum(len(d.t) for d in trials)),
@@ -107,8 +108,8 @@ def group_budget(spec: RobotSpec, group: GroupFit,
         return (np.mean([g.start for g in got], axis=0), np.mean([g.end for g in got], axis=0),
                 {f: np.mean([g.parts[f] for g in got], axis=0) for f in FACTORS})
 
-    v0 = np.r_[group.stiffness_per_knee_Nm_per_rad, group.natural_angle_rad,
-               group.damping_per_knee_Nms_per_rad, group.charged_angle_rad]
+    v0 = np.r_[group.stiffness_per_knee.value, group.natural_angle.value,
+               group.damping_per_knee.value, group.charged_angle_rad]
     cov = group.covariance
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     try:
@@ -204,10 +205,10 @@ class GroupResult:
     def joint(self) -> dict[str, tuple[float, float]]:
         """The joint fit's value and sd per :data:`SINGLE_FIT` parameter (natural angle in °)."""
         f = self.fit
-        return {"stiffness_per_knee": (f.stiffness_per_knee_Nm_per_rad, f.stiffness_sd),
-                "natural_angle": (math.degrees(f.natural_angle_rad),
-                                  math.degrees(f.natural_angle_sd_rad)),
-                "damping_per_knee": (f.damping_per_knee_Nms_per_rad, f.damping_sd)}
+        return {"stiffness_per_knee": (f.stiffness_per_knee.value, f.stiffness_per_knee.sd),
+                "natural_angle": (math.degrees(f.natural_angle.value),
+                                  math.degrees(f.natural_angle.sd)),
+                "damping_per_knee": (f.damping_per_knee.value, f.damping_per_knee.sd)}
 
     @property
     def narrowed(self) -> float:

@@ -46,6 +46,7 @@ from .geometry import knee_angles, raw_series
 from .model.takeoff import classify_takeoff
 from .robot import RobotSpec
 from .smoothing import Smoothed, butterworth, central_difference, smooth
+from .summary import Estimate
 
 log = logging.getLogger(__name__)
 
@@ -60,9 +61,15 @@ NIS_LIMIT = 2.0               # innovations larger than this on average: the noi
 SMOOTH_BEFORE, SMOOTH_AFTER = 50, 60    # smoothed series cover release − 50 … take-off + 60
 
 
+UNKNOWN_S = Estimate(math.nan, math.nan, "s")
+UNKNOWN_RAD = Estimate(math.nan, math.nan, "rad")
+"""What a robot that never leaves the ground has no value for."""
+
+
 @dataclass(frozen=True, eq=False)
 class Kinematics:
-    """Measured kinematics and events of one trial (SI units; sd = one standard deviation).
+    """Measured kinematics and events of one trial, each measured value an
+    :class:`~pipeline.summary.Estimate` (SI units; sd = one standard deviation).
 
     ``timeseries`` columns: ``frame, t_s``, raw ``knee_angle_A_rad, knee_angle_D_rad,
     knee_angle_raw_rad, com_x_m, com_y_raw_m, foot_y_raw_m, stroke_raw`` and smoothed
@@ -74,38 +81,28 @@ class Kinematics:
     timeseries: pd.DataFrame = field(repr=False)
     fps: float
     static_frames: int
-    charged_angle_rad: float
-    charged_angle_sd_rad: float
-    release_time_s: float
-    release_sd_s: float
+    charged_angle: Estimate              # rad: the still frames' mean
+    release_time: Estimate               # s: the onset of the measured angle
     acceleration_start_time_s: float
-    takeoff_time_s: float
-    takeoff_sd_s: float
-    takeoff_angle_rad: float
-    takeoff_angle_sd_rad: float
-    takeoff_com_vy_mps: float
-    takeoff_com_vy_sd_mps: float
-    takeoff_com_ay_mps2: float        # from the stance frames: ≈ −g cross-checks the timing
-    takeoff_com_ay_sd_mps2: float
-    flight_com_ay_mps2: float         # free fall after take-off: ≈ −g checks the calibration
-    #                                   (flight_fall; the smoother's if the flight is short)
-    flight_com_ay_sd_mps2: float
-    smoother_com_vy_mps: float        # the RTS smoother's take-off velocity (cross-check)
-    smoother_com_vy_sd_mps: float
+    takeoff_time: Estimate               # s
+    takeoff_angle: Estimate              # rad
+    takeoff_com_vy: Estimate             # m/s: the flight's parabola, known g
+    takeoff_com_ay: Estimate             # m/s², from the stance frames: ≈ −g cross-checks the
+    #                                      timing
+    flight_com_ay: Estimate              # m/s², free fall after take-off: ≈ −g checks the
+    #                                      calibration (flight_fall; the smoother's if short)
+    smoother_com_vy: Estimate            # m/s: the RTS smoother's take-off velocity
     knee_difference_deg: float
     classification: str
     exposure_s: float = 0.0
     stop_frames: tuple = ()            # frames of the legs' straight-pose stops in flight
     smoothers: dict = field(default_factory=dict, repr=False)
-    ground_reaction_time_s: float = math.nan   # take-off by the CoM reaching −g (cross-check)
-    ground_reaction_sd_s: float = math.nan
-    lift_time_s: float = math.nan     # the foot's lift-off alone (see measure's model_takeoff)
-    lift_sd_s: float = math.nan
-    max_knee_angle_rad: float = math.nan   # the largest knee angle reached before take-off
-    max_knee_angle_sd_rad: float = math.nan
-    no_takeoff_reason: str | None = None   # set when the robot never leaves the ground
-    flight_tilt_rad: float = math.nan      # the flight's fall from the vertical used (+:
-    flight_tilt_sd_rad: float = math.nan   # towards +x): the roll's error (flight_fall)
+    ground_reaction_time: Estimate = UNKNOWN_S  # take-off by the CoM reaching −g (cross-check)
+    lift_time: Estimate = UNKNOWN_S    # the foot's lift-off alone (see measure's model_takeoff)
+    max_knee_angle: Estimate = UNKNOWN_RAD   # the largest knee angle reached before take-off
+    no_takeoff_reason: str | None = None     # set when the robot never leaves the ground
+    flight_tilt: Estimate = UNKNOWN_RAD      # the flight's fall from the vertical used (+:
+    #                                          towards +x): the roll's error (flight_fall)
 
     @property
     def took_off(self) -> bool:
@@ -113,11 +110,11 @@ class Kinematics:
 
     @property
     def takeoff_frame(self) -> float:
-        return self.takeoff_time_s * self.fps
+        return self.takeoff_time.value * self.fps
 
     @property
     def release_frame(self) -> float:
-        return self.release_time_s * self.fps
+        return self.release_time.value * self.fps
 
 
 def _static_variance(z: np.ndarray, n_static: int, floor: float) -> float:
@@ -722,20 +719,20 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
                                         - raw["knee_angle_D_rad"][accel])))
     return Kinematics(
         timeseries=pd.DataFrame(ts), fps=fps, static_frames=ev.static_frames,
-        **_charged(static, floors.angle_rad),
-        release_time_s=ev.release_s, release_sd_s=ev.release_sd_s,
-        acceleration_start_time_s=t_acc, takeoff_time_s=t_to, takeoff_sd_s=sd_to,
-        takeoff_angle_rad=th_to, takeoff_angle_sd_rad=th_sd,
-        takeoff_com_vy_mps=v_to, takeoff_com_vy_sd_mps=v_sd,
-        takeoff_com_ay_mps2=a_to, takeoff_com_ay_sd_mps2=a_sd,
-        flight_com_ay_mps2=a_flight, flight_com_ay_sd_mps2=a_flight_sd,
-        smoother_com_vy_mps=v_smooth, smoother_com_vy_sd_mps=v_smooth_sd,
+        charged_angle=_charged(static, floors.angle_rad),
+        release_time=Estimate(ev.release_s, ev.release_sd_s, "s"),
+        acceleration_start_time_s=t_acc, takeoff_time=Estimate(t_to, sd_to, "s"),
+        takeoff_angle=Estimate(th_to, th_sd, "rad"),
+        takeoff_com_vy=Estimate(v_to, v_sd, "mps"),
+        takeoff_com_ay=Estimate(a_to, a_sd, "mps2"),
+        flight_com_ay=Estimate(a_flight, a_flight_sd, "mps2"),
+        smoother_com_vy=Estimate(v_smooth, v_smooth_sd, "mps"),
         knee_difference_deg=float(diff),
         classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
         exposure_s=exposure, stop_frames=ev.stops, smoothers=smoothers,
-        ground_reaction_time_s=t_grf, ground_reaction_sd_s=t_grf_sd,
-        lift_time_s=ev.takeoff.foot_time_s, lift_sd_s=ev.takeoff.foot_sd_s,
-        flight_tilt_rad=fall.tilt_rad, flight_tilt_sd_rad=fall.tilt_sd_rad)
+        ground_reaction_time=Estimate(t_grf, t_grf_sd, "s"),
+        lift_time=Estimate(ev.takeoff.foot_time_s, ev.takeoff.foot_sd_s, "s"),
+        flight_tilt=Estimate(fall.tilt_rad, fall.tilt_sd_rad, "rad"))
 
 
 FLIGHT_FALL_S = 0.060
@@ -777,13 +774,13 @@ def flight_fall(t: np.ndarray, com: np.ndarray, t_to: float, r: float, floor_m: 
     return FlightFall(float(ay), sd_y, math.atan2(ax, -ay), tilt_sd)
 
 
-def _charged(static: np.ndarray, systematic_rad: float) -> dict[str, float]:
+def _charged(static: np.ndarray, systematic_rad: float) -> Estimate:
     """The charged angle, the still frames' mean, and its sd: the mean's, and the markers'
     systematic error, which the mean over frames of one pose does not average out."""
     n = int(np.isfinite(static).sum())
-    return {"charged_angle_rad": float(np.nanmean(static)),
-            "charged_angle_sd_rad": math.hypot(float(np.nanstd(static, ddof=1)) / math.sqrt(n),
-                                               systematic_rad)}
+    return Estimate(float(np.nanmean(static)),
+                    math.hypot(float(np.nanstd(static, ddof=1)) / math.sqrt(n), systematic_rad),
+                    "rad")
 
 
 def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_frames: int,
@@ -819,16 +816,15 @@ def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_fra
     nan = math.nan
     return Kinematics(
         timeseries=pd.DataFrame(ts), fps=1.0 / dt, static_frames=static_frames,
-        **_charged(static, systematic_rad),
-        release_time_s=t_r, release_sd_s=sd_r, acceleration_start_time_s=nan,
-        takeoff_time_s=nan, takeoff_sd_s=nan, takeoff_angle_rad=nan, takeoff_angle_sd_rad=nan,
-        takeoff_com_vy_mps=nan, takeoff_com_vy_sd_mps=nan, takeoff_com_ay_mps2=nan,
-        takeoff_com_ay_sd_mps2=nan, flight_com_ay_mps2=nan, flight_com_ay_sd_mps2=nan,
-        smoother_com_vy_mps=nan, smoother_com_vy_sd_mps=nan,
+        charged_angle=_charged(static, systematic_rad),
+        release_time=Estimate(t_r, sd_r, "s"), acceleration_start_time_s=nan,
+        takeoff_time=UNKNOWN_S, takeoff_angle=UNKNOWN_RAD,
+        takeoff_com_vy=Estimate(nan, nan, "mps"), takeoff_com_ay=Estimate(nan, nan, "mps2"),
+        flight_com_ay=Estimate(nan, nan, "mps2"), smoother_com_vy=Estimate(nan, nan, "mps"),
         knee_difference_deg=float(np.degrees(np.nanmean(np.abs(
             knee_angles(world)[0][k_r:] - knee_angles(world)[1][k_r:])))),
         classification="no take-off", exposure_s=exposure, smoothers=smoothers,
-        max_knee_angle_rad=best[0], max_knee_angle_sd_rad=best[1], no_takeoff_reason=reason)
+        max_knee_angle=Estimate(best[0], best[1], "rad"), no_takeoff_reason=reason)
 
 
 def _local_fit(tau: np.ndarray, y: np.ndarray, degree: int, r: float):
@@ -907,7 +903,7 @@ def compare_velocity_estimates(kin: Kinematics, *, spec_dt: float | None = None
     y = ts["com_y_raw_m"].to_numpy()
     ok = np.isfinite(y)
     yi = np.interp(t, t[ok], y[ok])
-    t_to = kin.takeoff_time_s
+    t_to = kin.takeoff_time.value
     out = {}
     v, _ = central_difference(yi, dt)
     out["central difference"] = float(np.interp(t_to, t, v))
@@ -925,6 +921,6 @@ def compare_velocity_estimates(kin: Kinematics, *, spec_dt: float | None = None
                            min(int(kin.takeoff_frame) + int(FLIGHT_FIT_S / dt), len(y))))
     x, _ = plain.at(t_to)
     out["RTS smoother, no events"] = float(x[1])
-    out["RTS smoother, events and free fall (cross-check)"] = kin.smoother_com_vy_mps
-    out["ballistic fit, known g (used)"] = kin.takeoff_com_vy_mps
+    out["RTS smoother, events and free fall (cross-check)"] = kin.smoother_com_vy.value
+    out["ballistic fit, known g (used)"] = kin.takeoff_com_vy.value
     return out

@@ -44,6 +44,16 @@ class Estimate:
         suffix = f"_{self.unit}" if self.unit else ""
         return f"{name}{suffix}", f"{name}_sd{suffix}"
 
+    def in_degrees(self) -> "Estimate":
+        """This angle, in radians, in degrees."""
+        if self.unit != "rad":
+            raise ValueError(f"in_degrees: an angle in rad, not {self.unit or 'a ratio'}")
+        return Estimate(math.degrees(self.value), math.degrees(self.sd), "deg")
+
+    def after(self, offset: float) -> "Estimate":
+        """This instant (or value) ``offset`` later: the sd is the same."""
+        return Estimate(offset + self.value, self.sd, self.unit)
+
 
 def plain(value):
     """``value`` in Python's own types: numpy's scalars as ``float``, ``int`` or ``bool``,

@@ -108,7 +108,7 @@ def test_each_group_gets_a_joint_fit_and_its_loss_budget(batch, clips, demonstra
     direct = joint_fit(data, demonstrator)
     assert row["joint.trials"] == 3
     assert row["joint.stiffness_per_knee_Nm_per_rad"] == pytest.approx(
-        direct.stiffness_per_knee_Nm_per_rad, rel=1e-9)
+        direct.stiffness_per_knee.value, rel=1e-9)
     assert abs(row["joint.stiffness_per_knee_Nm_per_rad"] - 0.7) <= \
         3 * row["joint.stiffness_per_knee_sd_Nm_per_rad"]
     assert row["joint.natural_angle_sd_deg"] < row["single.natural_angle_sd_deg.median"]
@@ -439,7 +439,7 @@ def test_a_trials_name_is_its_identity_everywhere(clips, tmp_path, demonstrator)
                        demonstrator)
     assert groups.loc[0, "joint.trials"] == 3
     assert groups.loc[0, "joint.stiffness_per_knee_Nm_per_rad"] == pytest.approx(
-        direct.stiffness_per_knee_Nm_per_rad, rel=1e-9)
+        direct.stiffness_per_knee.value, rel=1e-9)
 
 
 @pytest.mark.slow

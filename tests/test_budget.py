@@ -84,12 +84,12 @@ def test_a_trial_to_spec_has_parts_consistent_with_zero(blurred_trial, demonstra
     for name in BUDGET_QUANTITIES:
         for part_name, part in budget.lines[name].parts.items():
             assert abs(part.value) <= 2 * part.sd, (name, part_name)
-    short = kin.charged_angle_rad + math.radians(2.0)
+    short = kin.charged_angle.value + math.radians(2.0)
     spec = demonstrator.replace(charged_angle_rad=short)
     fitted = fit(kin, spec)
     budget = loss_budget(spec, fitted, measured_values(kin, spec),
-                         measured_charge_rad=kin.charged_angle_rad,
-                         measured_charge_sd_rad=kin.charged_angle_sd_rad)
+                         measured_charge_rad=kin.charged_angle.value,
+                         measured_charge_sd_rad=kin.charged_angle.sd)
     assert budget.nominal_charge_given
     by_charge = model_parts(demonstrator, nominal_state(demonstrator, short),
                             nominal_state(demonstrator, fitted.charged_angle_rad))
@@ -116,13 +116,13 @@ def test_a_joint_fit_of_trials_at_several_charges_pins_the_natural_angle(charged
     from pipeline.groupfit import joint_fit
 
     singles = [f for _, _, f in charged_group]
-    assert min(math.degrees(f.natural_angle_sd_rad) for f in singles) > 2.0
+    assert min(math.degrees(f.natural_angle.sd) for f in singles) > 2.0
     group = joint_fit([data for _, data, _ in charged_group], demonstrator)
     assert group.success
-    assert abs(math.degrees(group.natural_angle_rad - demonstrator.natural_angle_rad)) <= 1.0
-    assert group.stiffness_per_knee_Nm_per_rad == pytest.approx(
+    assert abs(math.degrees(group.natural_angle.value - demonstrator.natural_angle_rad)) <= 1.0
+    assert group.stiffness_per_knee.value == pytest.approx(
         demonstrator.stiffness_per_knee_Nm_per_rad, rel=0.01)
-    narrowed = min(f.natural_angle_sd_rad for f in singles) / group.natural_angle_sd_rad
+    narrowed = min(f.natural_angle.sd for f in singles) / group.natural_angle.sd
     assert narrowed > 5
     for (motion, _, _), release in zip(charged_group, group.release_s):
         assert abs(release - motion.release_time_s) * 1000 <= 0.15

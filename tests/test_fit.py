@@ -22,10 +22,10 @@ def test_fit_recovers_stiffness_and_natural_angle(damped_stiff_trial, demonstrat
     _, _, kin = measure_source(clips.source(seed=1), demonstrator)
     result = fit(kin, demonstrator)
     assert result.success
-    assert result.stiffness_per_knee_Nm_per_rad == pytest.approx(0.77, rel=0.03)
-    assert abs(math.degrees(result.natural_angle_rad) - 178.0) <= 2.0
-    assert result.damping_per_knee_Nms_per_rad == pytest.approx(0.002, rel=0.3)
-    assert abs(result.release_time_s - motion.release_time_s) < 1e-4
+    assert result.stiffness_per_knee.value == pytest.approx(0.77, rel=0.03)
+    assert abs(math.degrees(result.natural_angle.value) - 178.0) <= 2.0
+    assert result.damping_per_knee.value == pytest.approx(0.002, rel=0.3)
+    assert abs(result.release_time.value - motion.release_time_s) < 1e-4
     # the residual is what the markers' systematic error in motion allows: twice the floor,
     # on each end of a link (135 px here)
     link_px = 0.15 * 900.0
@@ -35,7 +35,7 @@ def test_fit_recovers_stiffness_and_natural_angle(damped_stiff_trial, demonstrat
     assert result.model.takeoff.knee_angle_deg == pytest.approx(to.knee_angle_deg, abs=0.5)
     assert result.model.takeoff.com_vy_mps == pytest.approx(to.com_vy_mps, rel=0.005)
     # while the nominal (spec) model, softer and undamped, does not
-    nom = nominal(demonstrator, kin.charged_angle_rad).takeoff
+    nom = nominal(demonstrator, kin.charged_angle.value).takeoff
     assert abs(nom.com_vy_mps / to.com_vy_mps - 1) > 0.01
 
 
@@ -67,9 +67,9 @@ def test_a_damping_the_knee_angle_does_not_show_is_left_out(demonstrator):
         floor = knee_floor_rad(MARKER_FLOOR_PX * plane.metres_per_px,
                                demonstrator.segment_length_m)
         result = fit(kin, demonstrator, floor_rad=floor)
-        assert result.damping_per_knee_Nms_per_rad == 0.0 and result.damping_sd > 0
-        left_out.append(abs(result.stiffness_per_knee_Nm_per_rad / k0 - 1))
+        assert result.damping_per_knee.value == 0.0 and result.damping_per_knee.sd > 0
+        left_out.append(abs(result.stiffness_per_knee.value / k0 - 1))
         forced = fit(kin, demonstrator, floor_rad=floor, keep_damping=True)
-        kept.append(abs(forced.stiffness_per_knee_Nm_per_rad / k0 - 1))
+        kept.append(abs(forced.stiffness_per_knee.value / k0 - 1))
     assert max(left_out) <= 0.002, left_out
     assert max(kept) > 0.002, kept

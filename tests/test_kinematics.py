@@ -23,15 +23,15 @@ def check_against_truth(kin, takeoff, release_time_s, charged_deg):
     fps = kin.fps
     assert abs(kin.takeoff_frame - takeoff["time_s"] * fps) <= 1.0
     assert abs(kin.release_frame - release_time_s * fps) <= 1.0
-    assert abs(math.degrees(kin.takeoff_angle_rad) - takeoff["knee_angle_deg"]) <= 1.0
+    assert abs(math.degrees(kin.takeoff_angle.value) - takeoff["knee_angle_deg"]) <= 1.0
     v = takeoff["com_vertical_velocity_mps"]
-    assert abs(kin.takeoff_com_vy_mps / v - 1) <= 0.01
-    assert abs(kin.smoother_com_vy_mps / v - 1) <= 0.01
-    assert abs(math.degrees(kin.charged_angle_rad) - charged_deg) <= 0.3
+    assert abs(kin.takeoff_com_vy.value / v - 1) <= 0.01
+    assert abs(kin.smoother_com_vy.value / v - 1) <= 0.01
+    assert abs(math.degrees(kin.charged_angle.value) - charged_deg) <= 0.3
     assert kin.classification == takeoff["classification"] == "premature"
     # cross-checks: free fall at g after take-off, the stance side reaching −g at take-off
-    assert kin.flight_com_ay_mps2 == pytest.approx(-G_MPS2, rel=0.01)
-    assert abs(kin.takeoff_com_ay_mps2 + G_MPS2) <= 3 * kin.takeoff_com_ay_sd_mps2
+    assert kin.flight_com_ay.value == pytest.approx(-G_MPS2, rel=0.01)
+    assert abs(kin.takeoff_com_ay.value + G_MPS2) <= 3 * kin.takeoff_com_ay.sd
 
 
 @pytest.mark.slow
@@ -74,9 +74,9 @@ def test_reported_sds_are_honest(blurred_trial, demonstrator):
     inside_angle = inside_v = 0
     for seed in range(20):
         _, _, kin = measure_source(clips.source(seed=100 + seed), demonstrator)
-        inside_angle += abs(kin.takeoff_angle_rad - to.knee_angle_rad) \
-            <= 2 * kin.takeoff_angle_sd_rad
-        inside_v += abs(kin.takeoff_com_vy_mps - to.com_vy_mps) <= 2 * kin.takeoff_com_vy_sd_mps
+        inside_angle += abs(kin.takeoff_angle.value - to.knee_angle_rad) \
+            <= 2 * kin.takeoff_angle.sd
+        inside_v += abs(kin.takeoff_com_vy.value - to.com_vy_mps) <= 2 * kin.takeoff_com_vy.sd
     assert inside_angle >= 17 and inside_v >= 17
 
 
@@ -124,11 +124,11 @@ def test_a_robot_that_never_takes_off(demonstrator):
     kin = m.kinematics
     assert not kin.took_off and kin.classification == "no take-off"
     assert "the foot never leaves the ground" in kin.no_takeoff_reason
-    assert math.isnan(kin.takeoff_time_s) and math.isnan(kin.takeoff_com_vy_mps)
-    assert abs(m.fit.release_time_s * 1000.0 - 20.0) <= 0.15
+    assert math.isnan(kin.takeoff_time.value) and math.isnan(kin.takeoff_com_vy.value)
+    assert abs(m.fit.release_time.value * 1000.0 - 20.0) <= 0.15
     shown = motion.state(np.arange(250) / 1000.0)[col.KNEE_ANGLE].max()
-    err = kin.max_knee_angle_rad - shown
-    assert abs(err) <= min(2 * kin.max_knee_angle_sd_rad, math.radians(0.05))
+    err = kin.max_knee_angle.value - shown
+    assert abs(err) <= min(2 * kin.max_knee_angle.sd, math.radians(0.05))
 
 
 def test_a_robot_that_never_moves(demonstrator):
@@ -176,7 +176,7 @@ def test_release_and_charged_angle_are_unbiased(demonstrator, release_ms):
     assert abs(kin.release_frame - release_ms) < 0.05
     last_still = kin.static_frames - 1                     # exposed before the release
     assert release_ms - 1 <= last_still <= release_ms
-    assert abs(math.degrees(kin.charged_angle_rad) - 25.0) < 0.01
+    assert abs(math.degrees(kin.charged_angle.value) - 25.0) < 0.01
 
 
 @pytest.mark.parametrize("rho", [0.0, 0.5, 0.8])

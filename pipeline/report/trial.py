@@ -44,7 +44,7 @@ def _in_units(tracks):
 
 def _events(ax, result: TrialResult, t0_ms: float) -> None:
     kin = result.kinematics
-    for t, label in ((kin.release_time_s, "release"), (kin.takeoff_time_s, "take-off")):
+    for t, label in ((kin.release_time.value, "release"), (kin.takeoff_time.value, "take-off")):
         ax.axvline(t * 1e3 + t0_ms, color="0.45", ls="--", lw=1)
         ax.annotate(label, (t * 1e3 + t0_ms, 1.0), xycoords=("data", "axes fraction"),
                     rotation=90, va="top", ha="right", fontsize=8, color="0.35",
@@ -54,8 +54,8 @@ def _events(ax, result: TrialResult, t0_ms: float) -> None:
 def _model_series(result: TrialResult):
     """Model time series on the clip's clock: (name, t_s, DataFrame)."""
     out = []
-    for name, res, t_release in (("fit", result.fit.model, result.fit.release_time_s),
-                                 ("nominal", result.nominal, result.kinematics.release_time_s)):
+    for name, res, t_release in (("fit", result.fit.model, result.fit.release_time.value),
+                                 ("nominal", result.nominal, result.kinematics.release_time.value)):
         ts = res.timeseries
         out.append((name, ts[col.T].to_numpy() + t_release, ts))
     return out
@@ -63,8 +63,8 @@ def _model_series(result: TrialResult):
 
 def _window(result: TrialResult, t0_ms: float) -> tuple[float, float]:
     kin = result.kinematics
-    return ((kin.release_time_s - 0.008) * 1e3 + t0_ms,
-            (kin.takeoff_time_s + 0.030) * 1e3 + t0_ms)
+    return ((kin.release_time.value - 0.008) * 1e3 + t0_ms,
+            (kin.takeoff_time.value + 0.030) * 1e3 + t0_ms)
 
 
 def _finish(ax, result: TrialResult, t0_ms: float, ylabel: str,
@@ -103,8 +103,8 @@ def com_velocity_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     for name, tm, mts in _model_series(result):
         ax.plot(tm * 1e3 + t0_ms, mts[col.COM_VY], color=MODEL_COLOURS[name], lw=1.0,
                 ls="--", label=f"{name} model")
-    ax.errorbar([kin.takeoff_time_s * 1e3 + t0_ms], [kin.takeoff_com_vy_mps],
-                yerr=[2 * kin.takeoff_com_vy_sd_mps], fmt="o", ms=4, color="k",
+    ax.errorbar([kin.takeoff_time.value * 1e3 + t0_ms], [kin.takeoff_com_vy.value],
+                yerr=[2 * kin.takeoff_com_vy.sd], fmt="o", ms=4, color="k",
                 label="take-off velocity (ballistic fit)")
     top = float(np.nanmax(v[shown])) if shown.any() else 1.0
     ax.set_ylim(-0.08 * top, 1.15 * top)
@@ -128,7 +128,7 @@ def foot_height_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     t = ts[col.T].to_numpy() * 1e3 + t0_ms
     ax.plot(t, ts["foot_y_raw_m"] * 1e3, ".", ms=3, color="k", label="measured")
     ax.plot(t, ts[col.FOOT_Y] * 1e3, color="#2ca02c", lw=1.2, label="smoothed")
-    lo, hi = kin.takeoff_time_s * 1e3 + t0_ms - 15, kin.takeoff_time_s * 1e3 + t0_ms + 15
+    lo, hi = kin.takeoff_time.value * 1e3 + t0_ms - 15, kin.takeoff_time.value * 1e3 + t0_ms + 15
     sel = (t > lo) & (t < hi)
     top = np.nanmax(ts["foot_y_raw_m"].to_numpy()[sel]) * 1e3 if sel.any() else 1.0
     ax.set_ylim(-0.05 * top - 0.05, 1.05 * top + 0.05)
@@ -169,8 +169,8 @@ def stance_figure(result: TrialResult, offset: int = 0) -> Figure:
     for name, tm, mts in _model_series(result):
         ax.plot(tm * 1e3 + t0_ms, np.degrees(mts[col.KNEE_ANGLE]), color=MODEL_COLOURS[name],
                 lw=1.4, label=f"{name} model")
-    ax.axvline(kin.release_time_s * 1e3 + t0_ms, color="0.45", ls="--", lw=1)
-    ax.set_xlim(max(kin.release_time_s - 0.02, 0.0) * 1e3 + t0_ms, t[-1])
+    ax.axvline(kin.release_time.value * 1e3 + t0_ms, color="0.45", ls="--", lw=1)
+    ax.set_xlim(max(kin.release_time.value - 0.02, 0.0) * 1e3 + t0_ms, t[-1])
     ax.set_xlabel("time (ms)")
     ax.set_ylabel("knee angle θ (°)")
     ax.legend(fontsize=8, loc="lower right")
@@ -216,7 +216,7 @@ def frames_strip(result: TrialResult, frames: dict[int, np.ndarray],
                            colours[k], 1, cv2.LINE_AA)
                 cv2.putText(crop, name, (c[0] + 9, c[1] - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                             colours[k], 1, cv2.LINE_AA)
-        label = f"{(i / kin.fps - kin.takeoff_time_s) * 1e3:+.0f} ms"
+        label = f"{(i / kin.fps - kin.takeoff_time.value) * 1e3:+.0f} ms"
         band = np.full((22, crop.shape[1], 3), 255, np.uint8)
         cv2.putText(band, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (30, 30, 30), 1,
                     cv2.LINE_AA)
@@ -257,7 +257,7 @@ def _scale_change_text(cal: CalibrationInfo) -> tuple[str, str]:
 def strip_frames(result: TrialResult, n: int = 6) -> list[int]:
     kin = result.kinematics
     last = result.tracks.n_frames - 1
-    times = np.linspace(kin.release_time_s - 0.003, min(kin.takeoff_time_s + 0.03,
+    times = np.linspace(kin.release_time.value - 0.003, min(kin.takeoff_time.value + 0.03,
                                                        last / kin.fps), n)
     return sorted({int(np.clip(round(t * kin.fps), 0, last)) for t in times})
 

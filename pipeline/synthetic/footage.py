@@ -224,11 +224,11 @@ CIHX = """<?xml version="1.0" encoding="utf-8"?>
 
 
 def measured_values(kin, spec):
-    v, v_sd = kin.takeoff_com_vy_mps, kin.takeoff_com_vy_sd_mps
-    eff = 0.5 * spec.total_mass_kg * v * v / spec.elastic_energy_J(kin.charged_angle_rad)
+    v, v_sd = kin.takeoff_com_vy.value, kin.takeoff_com_vy.sd
+    eff = 0.5 * spec.total_mass_kg * v * v / spec.elastic_energy_J(kin.charged_angle.value)
     return {"efficiency": (eff, 2 * eff * v_sd / v), "com_vertical_velocity_mps": (v, v_sd),
-            "takeoff_knee_angle_deg": (math.degrees(kin.takeoff_angle_rad),
-                                       math.degrees(kin.takeoff_angle_sd_rad))}
+            "takeoff_knee_angle_deg": (math.degrees(kin.takeoff_angle.value),
+                                       math.degrees(kin.takeoff_angle.sd))}
 
 
 def floor_of(plane, spec):
@@ -240,13 +240,13 @@ def budget_of(clips, spec, seed):
     _, plane, kin = measure_source(clips.source(seed=seed), spec)
     fitted = fit(kin, spec, floor_rad=floor_of(plane, spec))
     return kin, loss_budget(spec, fitted, measured_values(kin, spec),
-                            measured_charge_rad=kin.charged_angle_rad,
-                            measured_charge_sd_rad=kin.charged_angle_sd_rad)
+                            measured_charge_rad=kin.charged_angle.value,
+                            measured_charge_sd_rad=kin.charged_angle.sd)
 
 
 def true_parts(spec, true, motion, kin):
     """The same split of the model run with the parameters the footage was rendered with."""
-    return model_parts(spec, nominal_state(spec, kin.charged_angle_rad),
+    return model_parts(spec, nominal_state(spec, kin.charged_angle.value),
                        ModelState(true.stiffness_per_knee_Nm_per_rad, true.natural_angle_rad,
                                   true.damping_per_knee_Nms_per_rad, motion.charged_angle_rad))
 
