@@ -201,7 +201,7 @@ def release_limit(seeds: list[int], realisations: int) -> None:
                                    static_frames=kin.static_frames,
                                    charged_rad=float(np.mean(theta[:kin.static_frames])),
                                    takeoff_frame=None, exposure_s=0.0, floor_rad=floor)
-            got = fit_linkage([data], case.spec, name=case.name, max_evaluations=25)
+            got = fit_linkage([data], case.spec, max_evaluations=25)
             errors.append((got.release_s(0) - t[0]) * fps - truth["release_frame"])
         # the knees' acceleration from the true angle 10 frames after the release
         k = int(math.ceil(truth["release_frame"])) + 10

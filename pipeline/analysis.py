@@ -20,7 +20,7 @@ import numpy as np
 from . import G_MPS2, __version__
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
-from .errors import MeasurementError, PipelineWarning, VideoError, check_argument
+from .errors import MeasurementError, PipelineWarning, VideoError, check_argument, located
 from .fit import FitResult, fit, knee_floor_rad, nominal
 from .frames.video import open_video
 from .geometry import link_lengths
@@ -91,16 +91,22 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
                    camera: CameraCalibration | None = None,
                    exposure_s: float | None = None) -> Measured:
     """Calibration, kinematics, model fit and nominal model from tracks (the exposure, unless
-    given, from the markers' smear)."""
+    given, from the markers' smear). The stages' errors name ``video``, the tracks' file."""
+    with located(video):
+        return _measured(tracks, spec, camera, exposure_s)
+
+
+def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
+              exposure_s: float | None) -> Measured:
     if exposure_s is not None and exposure_s > 1.0 / tracks.fps * (1 + 1e-9):
-        raise MeasurementError(f"{video}: an exposure of {exposure_s * 1e3:g} ms is longer than "
-                               f"the frame interval ({1e3 / tracks.fps:g} ms at "
-                               f"{tracks.fps:g} fps): check --exposure-ms and --fps")
+        raise MeasurementError(f"an exposure of {exposure_s * 1e3:g} ms is longer than the "
+                               f"frame interval ({1e3 / tracks.fps:g} ms at {tracks.fps:g} "
+                               "fps): check --exposure-ms and --fps")
     pos = tracks.positions()
     world_floor = math.isnan(tracks.centre_floor)
     plane = calibrate_plane(pos, spec, camera=camera,
                             image_size=(tracks.width, tracks.height) if tracks.width else None,
-                            path=str(video), pixel_size=tracks.pixel_size,
+                            pixel_size=tracks.pixel_size,
                             centre_floor=link_floor(pos) if world_floor else tracks.centre_floor)
     if exposure_s is None and math.isfinite(tracks.exposure_frames):
         exposure_s = tracks.exposure_frames / tracks.fps
@@ -113,21 +119,19 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
                        scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s,
                        position_floor_m=floor_m,
                        rise_shape=fitted.foot_rise(knee_stop=spec.knee_stop) if fitted else None,
-                       model_takeoff=fitted.model_takeoff() if fitted else None,
-                       path=str(video))
+                       model_takeoff=fitted.model_takeoff() if fitted else None)
 
     # the take-off from the foot's rise as a cubic, the model fitted through it, then the
     # take-off again: the lift-off from the rise of the fitted model's foot, weighed with the
     # fitted model's own take-off (see kinematics._fit_takeoff and _with_model)
     kin = measured()
-    fitted = fit(kin, spec, path=str(video),
-                 floor_rad=knee_floor_rad(floor0_m, spec.segment_length_m))
+    fitted = fit(kin, spec, floor_rad=knee_floor_rad(floor0_m, spec.segment_length_m))
     if kin.took_off and fitted.model.took_off:
         end = int(kin.takeoff_frame) + LINK_FLOOR_FLIGHT_FRAMES
         floor_m = max(floor0_m, link_floor_m(world[:end]))
         kin = measured(fitted, floor_m)
     if not kin.took_off:
-        _check_clip_covers_the_motion(kin, fitted, tracks, video)
+        _check_clip_covers_the_motion(kin, fitted, tracks)
     return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle.value), floor0_m)
 
 
@@ -206,8 +210,7 @@ link_floor_m = link_floor
 """The markers' systematic error in metres, of world positions (:func:`link_floor`)."""
 
 
-def _check_clip_covers_the_motion(kin: Kinematics, fitted: FitResult, tracks: Tracks,
-                                  video: Path) -> None:
+def _check_clip_covers_the_motion(kin: Kinematics, fitted: FitResult, tracks: Tracks) -> None:
     """A clip in which the foot never lifts is a trial without take-off only if the motion
     shows none coming: the model fitted to its knee angle must not leave the ground after the
     clip's last frame."""
@@ -215,7 +218,7 @@ def _check_clip_covers_the_motion(kin: Kinematics, fitted: FitResult, tracks: Tr
     clip_end = (tracks.n_frames - 1) / tracks.fps
     if model.took_off and fitted.release_time.value + model.takeoff.time_s > clip_end:
         raise MeasurementError(
-            f"{video}: the clip ends ({clip_end:.3f} s) before the take-off that the motion "
+            f"the clip ends ({clip_end:.3f} s) before the take-off that the motion "
             f"shows is coming: the model fitted to the knee angle leaves the ground "
             f"{model.takeoff.time_s * 1e3:.0f} ms after the release, at "
             f"{fitted.release_time.value + model.takeoff.time_s:.3f} s")

@@ -516,7 +516,7 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
                     camera: CameraCalibration | None = None,
                     image_size: tuple[int, int] | None = None,
                     static_frames: int | None = None,
-                    use_axis: bool = True, path: str = "video", pixel_size: float = 1.0,
+                    use_axis: bool = True, pixel_size: float = 1.0,
                     centre_floor: float = MARKER_FLOOR_PX) -> PlaneCalibration:
     """Scale, gravity axis and ground from the tracked markers of the static frames.
 
@@ -542,21 +542,18 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
     if camera is not None and image_size is not None and \
             (camera.width_px, camera.height_px) != tuple(image_size):
         raise CalibrationError(f"camera file {camera.source}: made for "
-                               f"{camera.width_px}x{camera.height_px} images, but {path} is "
+                               f"{camera.width_px}x{camera.height_px} images, not "
                                f"{image_size[0]}x{image_size[1]}")
     if static_frames is None:
-        try:
-            n_static = static_frame_count(pos, still_px=STILL_PX * pixel_size)
-        except CalibrationError as exc:
-            raise CalibrationError(f"{path}: {exc}") from None
+        n_static = static_frame_count(pos, still_px=STILL_PX * pixel_size)
     else:
         n_static = int(static_frames)
     if n_static < 1:
-        raise CalibrationError(f"{path}: no static frames before the release")
+        raise CalibrationError("no static frames before the release")
     ideal = ideal_points(pos[:n_static], camera)
     ref = np.nanmedian(ideal, axis=0)                             # (4, 2)
     if not np.isfinite(ref).all():
-        raise CalibrationError(f"{path}: a joint marker is missing in the static frames")
+        raise CalibrationError("a joint marker is missing in the static frames")
     pixels = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
     link_px = float(np.nanmean(link_lengths(pixels)))
     per_link = np.nanmean(link_lengths(ideal), axis=0)            # (4,)

@@ -2,12 +2,32 @@
 
 from __future__ import annotations
 
+import contextlib
 import tomllib
 from pathlib import Path
+from typing import Iterator
 
 
 class PipelineError(Exception):
-    """Base class: an input or a result the pipeline cannot work with."""
+    """Base class: an input or a result the pipeline cannot work with. The stages raise it
+    with what went wrong; where it meets its input, :func:`located` names the file."""
+
+    where: str | None = None
+    """The input the message names (set by :func:`located`)."""
+
+
+@contextlib.contextmanager
+def located(where: object) -> Iterator[None]:
+    """The boundary where a stage meets its input: a :class:`PipelineError` raised inside
+    that names none yet gets ``where`` (``video clip.mp4``, a file of tracks, a trial's
+    folder) in front of its message."""
+    try:
+        yield
+    except PipelineError as exc:
+        if exc.where is None:
+            exc.where = str(where)
+            exc.args = (f"{where}: {exc.args[0]}" if exc.args else str(where), *exc.args[1:])
+        raise
 
 
 class SpecError(PipelineError, ValueError):

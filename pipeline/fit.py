@@ -211,20 +211,18 @@ class KneeData:
     error changes as it starts to move; a lossy codec freezes still frames)."""
 
     @classmethod
-    def of(cls, kin: Kinematics, *, path: str = "video", floor_rad: float = 0.0
-           ) -> "KneeData":
+    def of(cls, kin: Kinematics, *, floor_rad: float = 0.0) -> "KneeData":
         ts = kin.timeseries
         return cls.select(ts[col.T].to_numpy(), ts["knee_angle_raw_rad"].to_numpy(),
                           fps=kin.fps, release_s=kin.release_time.value,
                           static_frames=kin.static_frames, charged_rad=kin.charged_angle.value,
                           takeoff_frame=kin.takeoff_frame if kin.took_off else None,
-                          exposure_s=kin.exposure_s, path=path, floor_rad=floor_rad)
+                          exposure_s=kin.exposure_s, floor_rad=floor_rad)
 
     @classmethod
     def select(cls, t: np.ndarray, theta: np.ndarray, *, fps: float, release_s: float,
                static_frames: int, charged_rad: float, takeoff_frame: float | None,
-               exposure_s: float, path: str = "video", floor_rad: float = 0.0
-               ) -> "KneeData":
+               exposure_s: float, floor_rad: float = 0.0) -> "KneeData":
         """The fitted frames of a clip's knee angle (frame ``i`` at ``t[i]``; the release and
         the take-off frame counted from ``t[0]``): from the hold's last frames
         (:data:`~pipeline.kinematics.HOLD_FRAMES`; they pin the charged level the opening
@@ -244,8 +242,8 @@ class KneeData:
         sel = sel[np.isfinite(theta[sel])]
         moving = int(np.sum(sel >= release_frame))
         if moving < 8:
-            raise FitError(f"{path}: too few frames between release and take-off to fit the "
-                           f"model ({moving})")
+            raise FitError(f"too few frames between release and take-off to fit the model "
+                           f"({moving})")
         noise = max(float(np.nanstd(theta[1:static_frames - 1])), 1e-5)
         return cls(t[sel], theta[sel], noise, release_s, charged_rad, exposure_s, fps,
                    floor_rad)
@@ -381,7 +379,7 @@ def _trial_residuals(d: KneeData, lk: Linkage, charged_rad: float, release_s: fl
     return np.where(np.isfinite(ang), (d.theta - ang) / d.noise_rad, 1e3)
 
 
-def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
+def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *,
                 max_evaluations: int, keep_damping: bool = False) -> LinkageFit:
     """Fit one stiffness, natural angle and damping per knee to every trial's knee angle,
     each trial with its own release and start angle (the single fit is the case of one
@@ -391,18 +389,18 @@ def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
     floors), the fit is repeated without it, keeping the first fit's sds
     (:attr:`LinkageFit.with_damping`); ``keep_damping`` keeps it whatever it is. Raises
     :class:`FitError` if the optimiser fails."""
-    got = _optimise(trials, spec, name=name, max_evaluations=max_evaluations, damped=True)
+    got = _optimise(trials, spec, max_evaluations=max_evaluations, damped=True)
     if keep_damping or got.covariance is None \
             or got.x[DAMPING] > DAMPING_SHOWN_SD * got.sd()[DAMPING]:
         return got
     start = got.x.copy()
     start[DAMPING] = 0.0
-    undamped = _optimise(trials, spec, name=name, max_evaluations=max_evaluations,
+    undamped = _optimise(trials, spec, max_evaluations=max_evaluations,
                          damped=False, start=start)
     return replace(undamped, covariance=got.covariance, with_damping=got)
 
 
-def _optimise(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
+def _optimise(trials: Sequence[KneeData], spec: RobotSpec, *,
               max_evaluations: int, damped: bool, start: np.ndarray | None = None
               ) -> LinkageFit:
     """One least-squares fit of :func:`fit_linkage` (the damping fixed at zero unless
@@ -461,7 +459,7 @@ def _optimise(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
                             bounds=(lower[free], upper[free]), x_scale=scale[free],
                             max_nfev=max_evaluations, ftol=1e-8, xtol=1e-8, gtol=1e-8)
     except (ValueError, RuntimeError) as exc:
-        raise FitError(f"{name}: the model fit failed ({exc})") from None
+        raise FitError(f"the model fit failed ({exc})") from None
     try:
         cov = np.zeros((len(x0), len(x0)))
         cov[np.ix_(free, free)] = fit_covariance(sol)
@@ -470,7 +468,7 @@ def _optimise(trials: Sequence[KneeData], spec: RobotSpec, *, name: str,
     return replace(problem, x=full(sol.x), solution=sol, covariance=cov)
 
 
-def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: float = 0.0,
+def fit(kin: Kinematics, spec: RobotSpec, *, floor_rad: float = 0.0,
         keep_damping: bool = False) -> FitResult:
     """Fit stiffness, natural angle, damping, release instant and charged angle to the
     measured knee angle (:func:`fit_linkage` on the one trial).
@@ -486,8 +484,8 @@ def fit(kin: Kinematics, spec: RobotSpec, *, path: str = "video", floor_rad: flo
     FitError
         If the measured phase is too short or the optimiser cannot reduce the residuals.
     """
-    data = KneeData.of(kin, path=path, floor_rad=floor_rad)
-    got = fit_linkage([data], spec, name=path, max_evaluations=25, keep_damping=keep_damping)
+    data = KneeData.of(kin, floor_rad=floor_rad)
+    got = fit_linkage([data], spec, max_evaluations=25, keep_damping=keep_damping)
     sol, cov = got.solution, got.covariance
     sd = got.sd()
     p = got.x

@@ -23,7 +23,7 @@ import numpy as np
 
 from .budget import (BUDGET_QUANTITIES, FACTORS, STEP_SDS, ModelState, NoTakeoff, model_parts,
                      nominal_state)
-from .errors import FitError
+from .errors import FitError, located
 from .fit import KneeData, LinkageFit, SpringEstimate, fit_linkage, knee_floor_rad
 from .markers.centre import MARKER_FLOOR_PX
 from .robot import RobotSpec
@@ -57,11 +57,12 @@ def joint_fit(trials: Sequence[KneeData], spec: RobotSpec, *, name: str = "group
 
     Raises :class:`~pipeline.errors.FitError` for fewer than two trials or a failed fit."""
     n = len(trials)
-    if n < 2:
-        raise FitError(f"{name}: a joint fit needs two trials or more, got {n}")
-    got = fit_linkage(trials, spec, name=name, max_evaluations=40)
-    if got.covariance is None:
-        raise FitError(f"{name}: the joint fit does not determine its parameters")
+    with located(name):
+        if n < 2:
+            raise FitError(f"a joint fit needs two trials or more, got {n}")
+        got = fit_linkage(trials, spec, max_evaluations=40)
+        if got.covariance is None:
+            raise FitError("the joint fit does not determine its parameters")
     p, shared = got.x, LinkageFit.SHARED
     phys = got.physical_covariance()
     natural = got.natural_angle()
@@ -158,13 +159,13 @@ def knee_data_from(folder: Path, spec: RobotSpec) -> tuple[KneeData, TrialSummar
     release = s.release_onset.value
     # the frames exposed wholly before the release
     static = int(np.sum(t + 0.5 * exposure < release))
-    data = KneeData.select(
-        t, theta, fps=s.video.fps, release_s=release, static_frames=static,
-        charged_rad=math.radians(s.charged_knee_angle.value),
-        takeoff_frame=None if s.takeoff is None else
-        s.takeoff.frame - s.video.first_frame_analysed,
-        exposure_s=exposure, path=str(folder),
-        floor_rad=knee_floor_rad(_centre_floor_m(s.calibration), spec.segment_length_m))
+    with located(folder):
+        data = KneeData.select(
+            t, theta, fps=s.video.fps, release_s=release, static_frames=static,
+            charged_rad=math.radians(s.charged_knee_angle.value),
+            takeoff_frame=None if s.takeoff is None else
+            s.takeoff.frame - s.video.first_frame_analysed, exposure_s=exposure,
+            floor_rad=knee_floor_rad(_centre_floor_m(s.calibration), spec.segment_length_m))
     return data, s
 
 

@@ -224,7 +224,7 @@ CUBIC_MISFIT = 4.0
 term takes away, is a slow rise (a weak spring): the fourth power is kept."""
 
 
-def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
+def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int,
                  exposure: float = 0.0, floor_rad: float = 0.0) -> tuple[float, float]:
     """Sub-frame release from the onset of the knee angle's motion.
 
@@ -246,7 +246,7 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
     noise = max(noise, floor_rad, 1e-6)
     onset = _first_rise(theta, theta_c, 6.0 * noise, 0)
     if onset is None:
-        raise MeasurementError(f"{path}: the robot never moves (no release in the clip)")
+        raise MeasurementError("the robot never moves (no release in the clip)")
     opened = np.flatnonzero((theta - theta_c > RELEASE_RISE_RAD) & (np.arange(len(t)) > onset))
     end = int(opened[0]) if len(opened) else len(t)
     end = int(np.clip(end, onset + 6, onset + 40))
@@ -265,7 +265,7 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int, path: str,
                 t_r, sd, powers = t4, sd4, (2, 3, 4)
         t_short, _, _ = at(onset + max((end - onset) * 2 // 3, 4) + 1, powers)
     except ValueError:
-        raise MeasurementError(f"{path}: too few frames around the release to measure it") \
+        raise MeasurementError("too few frames around the release to measure it") \
             from None
     return t_r, math.hypot(sd, 0.5 * (t_r - t_short))
 
@@ -321,7 +321,7 @@ class _Takeoff:
     foot_sd_s: float
 
 
-def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path: str,
+def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int,
                  *, leg_length_m: float, exposure: float = 0.0, floor_m: float = 0.0,
                  stops: Sequence[int] | None = None,
                  rise_shape: Callable[[np.ndarray], np.ndarray] | None = None) -> _Takeoff:
@@ -354,9 +354,9 @@ def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path
     if lift is None:
         seen = foot[after:]
         if np.isfinite(seen).sum() < 0.5 * len(seen):
-            raise MeasurementError(f"{path}: the foot leaves the view before take-off could "
+            raise MeasurementError("the foot leaves the view before take-off could "
                                    "be measured")
-        raise NoTakeoff(f"{path}: the foot never leaves the ground in the clip")
+        raise NoTakeoff("the foot never leaves the ground in the clip")
     stand = foot[after + 1:max(lift - 4, after + 2)]
     stand = stand[np.isfinite(stand)]
     ground, wander = 0.0, 0.0
@@ -399,7 +399,7 @@ def _fit_takeoff(t: np.ndarray, foot: np.ndarray, noise: float, after: int, path
                 if chi4 < 0.5 * chi2:
                     t0, sd = t4, sd4
     except ValueError:
-        raise MeasurementError(f"{path}: too few frames around the take-off to measure it") \
+        raise MeasurementError("too few frames around the take-off to measure it") \
             from None
     return _Takeoff(t0, sd, t0, sd)
 
@@ -498,8 +498,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
             scale_sd_rel: float = 0.0, tolerance_rad: float = math.radians(1.0),
             exposure_s: float | None = None, position_floor_m: float = 0.0,
             rise_shape: Callable[[np.ndarray], np.ndarray] | None = None,
-            model_takeoff: ModelTakeoff | None = None,
-            path: str = "video") -> Kinematics:
+            model_takeoff: ModelTakeoff | None = None) -> Kinematics:
     """Measure the kinematics and events from calibrated joint positions.
 
     Parameters
@@ -542,36 +541,36 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     raw = raw_series(world, spec)
     exposure = float(exposure_s or 0.0)
     ev = _events(world, t, raw, static_frames, exposure, floors, spec,
-                 rise_shape=rise_shape, model_takeoff=model_takeoff, path=path)
+                 rise_shape=rise_shape, model_takeoff=model_takeoff)
     if ev.takeoff is None:
         return _stance_only(world, t, raw["knee_angle_raw_rad"], ev.static_frames,
                             (ev.release_s, ev.release_sd_s), exposure, spec,
                             ang_floor=floors.angle_var, systematic_rad=floors.angle_rad,
                             reason=ev.no_takeoff_reason)
-    ts, smoothers, knee = _smoothed(t, raw, ev, floors, path)
+    ts, smoothers, knee = _smoothed(t, raw, ev, floors)
     return _takeoff_state(t, raw, ts, smoothers, knee, ev, floors, spec, fps=fps,
                           exposure=exposure, scale_sd_rel=scale_sd_rel,
-                          tolerance_rad=tolerance_rad, path=path)
+                          tolerance_rad=tolerance_rad)
 
 
 def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exposure: float,
-            floors: _Floors, spec: RobotSpec, *, rise_shape, model_takeoff: ModelTakeoff | None,
-            path: str) -> _Events:
+            floors: _Floors, spec: RobotSpec, *, rise_shape,
+            model_takeoff: ModelTakeoff | None) -> _Events:
     """The release from the knee angle, then the take-off from the foot's lift (weighed with
     the fitted model's take-off, where given)."""
     dt = t[1] - t[0]
     if static_frames < 3:
-        raise MeasurementError(f"{path}: the clip needs at least 3 static frames before the "
+        raise MeasurementError("the clip needs at least 3 static frames before the "
                                f"release, found {static_frames}")
     theta, foot = raw["knee_angle_raw_rad"], raw["foot_y_raw_m"]
-    t_r, sd_r = _fit_release(t, theta, static_frames, path, exposure,
+    t_r, sd_r = _fit_release(t, theta, static_frames, exposure,
                              floor_rad=floors.angle_rad)
     k_r = int(math.ceil(t_r / dt - 1e-9))
     # still frames: those exposed wholly before the release (the calibration's count may
     # include the first frames of motion, which would bias the charged angle and the noise)
     static_frames = min(static_frames, int(math.floor((t_r - 0.5 * exposure) / dt + 1e-9)) + 1)
     if static_frames < 3:
-        raise MeasurementError(f"{path}: the clip needs at least 3 static frames before the "
+        raise MeasurementError("the clip needs at least 3 static frames before the "
                                f"release, found {max(static_frames, 0)}")
     foot_noise = math.sqrt(_static_variance(foot, static_frames, (1e-7) ** 2))
     # the straight-pose stops in flight (mid-way through the gaps where the knees meet)
@@ -580,16 +579,16 @@ def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exp
     release = dict(release_s=t_r, release_sd_s=sd_r, release_frame=k_r,
                    static_frames=static_frames)
     try:
-        timing = _fit_takeoff(t, foot, foot_noise, k_r, path,
+        timing = _fit_takeoff(t, foot, foot_noise, k_r,
                               leg_length_m=2 * spec.segment_length_m, floor_m=floors.position_m,
                               exposure=exposure, stops=stops, rise_shape=rise_shape)
     except NoTakeoff as exc:
-        return _Events(**release, takeoff=None, no_takeoff_reason=str(exc).split(": ", 1)[-1])
+        return _Events(**release, takeoff=None, no_takeoff_reason=str(exc))
     if model_takeoff is not None:
         timing = _with_model(timing, model_takeoff, floors.angle_rad)
     t_to = timing.time_s
     if not t_r < t_to:
-        raise MeasurementError(f"{path}: the take-off found ({t_to:.4f} s) is not after the "
+        raise MeasurementError(f"the take-off found ({t_to:.4f} s) is not after the "
                                f"release ({t_r:.4f} s)")
     k_to = int(math.ceil(t_to / dt - 1e-9))
     # every marker must be seen through the acceleration phase (gaps are fine, losses are not)
@@ -597,14 +596,14 @@ def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exp
         seen = np.flatnonzero(np.isfinite(world[:, k, 0]))
         if not len(seen) or seen[-1] < k_to:
             last = int(seen[-1]) if len(seen) else 0
-            raise MeasurementError(f"{path}: marker {name} leaves the view (last seen in frame "
+            raise MeasurementError(f"marker {name} leaves the view (last seen in frame "
                                    f"{last}) before the take-off at frame {t_to / dt:.1f}")
     # the stops after the take-off, where B's and F's accelerations jump
     return _Events(**release, takeoff=timing, takeoff_frame=k_to,
                    stops=tuple(k for k in stops if k > k_to))
 
 
-def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, path: str):
+def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors):
     """The smoothed series over the analysis window (release − 50 frames to take-off + 60),
     each one's process noise by the likelihood of the dynamic part of it: the time-series
     columns, the smoothers by name, and the knee angle's smoother across the take-off with
@@ -643,7 +642,7 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, path: str)
         if a_ <= k_to - 1 < b_:
             knee = (a_, s)
     if knee is None:
-        raise MeasurementError(f"{path}: the knees are not tracked at the take-off")
+        raise MeasurementError("the knees are not tracked at the take-off")
     stops = list(ev.stops)
     for name, z, cols, ev_, quiet in (
             # the CoM falls freely after take-off: constant acceleration there, reached
@@ -661,7 +660,7 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, path: str)
 
 def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev: _Events,
                    floors: _Floors, spec: RobotSpec, *, fps: float, exposure: float,
-                   scale_sd_rel: float, tolerance_rad: float, path: str) -> Kinematics:
+                   scale_sd_rel: float, tolerance_rad: float) -> Kinematics:
     """The knee angle and the CoM's velocity at the take-off, the flight's free fall (checked),
     the cross-checks and the charged angle."""
     n, dt = len(t), t[1] - t[0]
@@ -683,7 +682,7 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
     a_flight_sd = math.sqrt(max(P[2, 2], 0.0))
     if free_fall_miss(a_flight, a_flight_sd) > FREE_FALL_TOLERANCE:
         raise MeasurementError(
-            f"{path}: after the take-off the centre of mass accelerates at {a_flight:+.3g} "
+            f"after the take-off the centre of mass accelerates at {a_flight:+.3g} "
             f"± {a_flight_sd:.2g} m/s², not −{G_MPS2:.2f} (free fall): the tracked markers are "
             "not the robot's joints, or the frame rate or the scale is wrong")
     com_y = raw["com_y_raw_m"]

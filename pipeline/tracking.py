@@ -40,7 +40,7 @@ import pandas as pd
 
 from . import columns as col
 from .columns import A, B, D, F
-from .errors import TrackingError, VideoError
+from .errors import TrackingError, VideoError, located
 from .frames.video import VideoSource
 from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, edge_reach_px,
                              estimate_noise, in_view, marker_look, measure_marker, smear_centre,
@@ -328,14 +328,15 @@ class Tracking:
                                 "tracked") from None
         self._first = ((i0, f0), (i1, f1))
         noise = estimate_noise(f0, f1)
-        if points is not None:
-            det = robot_from_points(f0, points, noise=noise, polarity=polarity,
-                                    diameter_px=marker_diameter_px, path=str(source.path),
-                                    bit_depth=source.bit_depth)
-        else:
-            det = find_robot(f0, noise=noise, polarity=polarity,
-                             diameter_px=marker_diameter_px, path=str(source.path), roi=roi,
-                             bit_depth=source.bit_depth)
+        with located(f"video {source.path}"):
+            if points is not None:
+                det = robot_from_points(f0, points, noise=noise, polarity=polarity,
+                                        diameter_px=marker_diameter_px,
+                                        bit_depth=source.bit_depth)
+            else:
+                det = find_robot(f0, noise=noise, polarity=polarity,
+                                 diameter_px=marker_diameter_px, roi=roi,
+                                 bit_depth=source.bit_depth)
         if marker_diameter_px is None and det.radius < 2.0:
             raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are "
                                 "too small to measure (need a diameter of at least 4 px)")

@@ -89,7 +89,7 @@ def test_camera_file_scale_and_roll_are_used(demonstrator, camera, tmp_path):
     plane = calibrate_plane(pos, demonstrator, camera=back, image_size=(400, 480))
     assert (plane.scale_source, plane.roll_source) == ("camera file", "camera file")
     assert plane.scale_m_per_px == 0.002 and math.degrees(plane.roll_rad) == pytest.approx(-1.5)
-    with pytest.raises(CalibrationError, match=r"made for 400x480 images, but video is 1280x800"):
+    with pytest.raises(CalibrationError, match=r"made for 400x480 images, not 1280x800"):
         calibrate_plane(pos, demonstrator, camera=back, image_size=(1280, 800))
 
 

@@ -207,3 +207,15 @@ def test_values_no_robot_or_camera_has_are_one_line_errors(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--exposure-ms 5" in err[0] and "frame interval" in err[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["stiff.toml"]
+
+
+def test_an_error_gets_its_file_once_at_the_boundary():
+    """A stage raises with what went wrong; the boundary that knows the input names it, and
+    an outer boundary leaves a named error as it is."""
+    from pipeline.errors import MeasurementError, located
+
+    with pytest.raises(MeasurementError) as info:
+        with located("trials/t1"), located("video clip.mp4"):
+            raise MeasurementError("the robot never moves")
+    assert str(info.value) == "video clip.mp4: the robot never moves"
+    assert info.value.where == "video clip.mp4"

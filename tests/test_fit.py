@@ -2,11 +2,11 @@ import math
 
 import numpy as np
 import pytest
-from pipeline.synthetic.footage import measure_source, stiff_damped_footage
 
-from pipeline.errors import FitError
+from pipeline.errors import FitError, located
 from pipeline.fit import fit, knee_floor_rad, nominal
 from pipeline.markers.centre import MARKER_FLOOR_PX
+from pipeline.synthetic.footage import measure_source, stiff_damped_footage
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +47,8 @@ def test_fit_needs_the_acceleration_phase(damped_stiff_trial, demonstrator):
     _, _, kin = measure_source(clips.source(seed=2), demonstrator)
     ts = kin.timeseries.copy()
     ts.loc[int(kin.release_frame):, "knee_angle_raw_rad"] = np.nan
-    with pytest.raises(FitError, match="too few frames"):
-        fit(dataclasses.replace(kin, timeseries=ts), demonstrator, path="x.mp4")
+    with pytest.raises(FitError, match="^x.mp4: too few frames"), located("x.mp4"):
+        fit(dataclasses.replace(kin, timeseries=ts), demonstrator)
 
 
 @pytest.mark.slow

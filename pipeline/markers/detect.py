@@ -199,8 +199,8 @@ Roi = tuple[int, int, int, int]
 
 
 def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
-               diameter_px: float | None = None, path: str = "frame",
-               roi: Roi | None = None, bit_depth: int = 8) -> RobotDetection:
+               diameter_px: float | None = None, roi: Roi | None = None,
+               bit_depth: int = 8) -> RobotDetection:
     """Find B, A, D, F in a static frame from the linkage's topology.
 
     Every set of four strong blob candidates (of either polarity, unless given) is scored as a
@@ -214,17 +214,17 @@ def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
     x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
     x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
     if x1 - x0 < 8 or y1 - y0 < 8:
-        raise TrackingError(f"video {path}: the search region {roi} holds almost none of the "
-                            f"{w}x{h} image")
+        raise TrackingError(f"the search region {roi} holds almost none of the {w}x{h} "
+                            "image")
     region = (x0, y0, x1, y1)
     big = min(y1 - y0, x1 - x0) >= 600 and (diameter_px is None or diameter_px >= 8)
     if big:
         try:
-            return _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth,
+            return _find_robot(frame, noise, polarity, diameter_px, region, bit_depth,
                                half_size=True)
         except RobotNotFound:
             pass
-    return _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth,
+    return _find_robot(frame, noise, polarity, diameter_px, region, bit_depth,
                        half_size=False)
 
 
@@ -244,7 +244,7 @@ def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
     return meas
 
 
-def _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth, *, half_size
+def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_size
                 ) -> RobotDetection:
     polarities = (LIGHT, DARK) if polarity is None else (polarity,)
     best = None
@@ -280,7 +280,7 @@ def _find_robot(frame, noise, polarity, diameter_px, path, region, bit_depth, *,
     if best is None or best[5] > MAX_LINK_SPREAD or best[6] > MAX_SIZE_SPREAD:
         where = "in the first frame" if region == (0, 0, frame.shape[1], frame.shape[0]) \
             else f"in the search region {region}"
-        raise RobotNotFound(f"video {path}: no four markers forming the robot's linkage were "
+        raise RobotNotFound(f"no four markers forming the robot's linkage were "
                             f"found {where} (markers missing, cut by the image's edge, or "
                             "not disc markers)", frame,
                             sorted(seen, key=lambda m: -m.contrast))
@@ -305,7 +305,7 @@ responds to the crop's edges)."""
 
 def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]], *,
                       noise: float, polarity: int | None = None,
-                      diameter_px: float | None = None, path: str = "frame",
+                      diameter_px: float | None = None,
                       bit_depth: int = 8) -> RobotDetection:
     """B, A, D, F from positions given by hand: each marker is measured at the round blob
     nearest its point (within :data:`POINTS_REACH`), of the polarity (unless given) for which
@@ -316,7 +316,7 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
     h, w = frame.shape[:2]
     for k, (x, y) in zip(names, given):
         if not (0 <= x < w and 0 <= y < h):
-            raise TrackingError(f"video {path}: --points {k}={x:g},{y:g} lies outside the "
+            raise TrackingError(f"--points {k}={x:g},{y:g} lies outside the "
                                 f"{w}x{h} image")
     link = np.mean([np.hypot(*(given[i] - given[j])) for i, j in ((0, 1), (1, 3), (0, 2),
                                                                    (2, 3))])
@@ -348,7 +348,7 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
                 best = (score, pol, found)
     if best is None:
         k, x, y = missing[1]
-        raise TrackingError(f"video {path}: no round marker found within {r:.0f} px of "
+        raise TrackingError(f"no round marker found within {r:.0f} px of "
                             f"--points {k}={x:g},{y:g}")
     _, pol, found = best
     ordered = np.array([[m.x, m.y] for m in found])
@@ -358,7 +358,7 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
     if det.link_spread > MAX_LINK_SPREAD:
         lengths = ", ".join(f"{np.hypot(*(ordered[i] - ordered[j])):.1f}"
                             for i, j in ((0, 1), (1, 3), (0, 2), (2, 3)))
-        raise TrackingError(f"video {path}: the markers at --points do not form the robot's "
+        raise TrackingError(f"the markers at --points do not form the robot's "
                             f"linkage (links B-A, A-F, B-D, D-F: {lengths} px, not equal within "
                             f"{100 * MAX_LINK_SPREAD:.0f} %): check the names and positions")
     return det
