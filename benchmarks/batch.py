@@ -19,7 +19,7 @@ from pathlib import Path
 
 from _record import record
 
-from pipeline.batch import run_batch
+from pipeline.batch import run_trials
 from pipeline.manifest import trials_from_videos
 from pipeline.robot import load_robot
 from pipeline.synthetic.clips import render_trial
@@ -55,7 +55,7 @@ def main() -> None:
         for jobs in (1, 2):
             out = Path(tmp.name) / f"out{jobs}"
             start = time.perf_counter()
-            outcomes = run_batch(trials, out, jobs=jobs, force=True)
+            outcomes = run_trials(trials, out, jobs=jobs, force=True)
             times[jobs].append(time.perf_counter() - start)
             assert all(o.status == "ok" for o in outcomes), [o.error for o in outcomes]
     one, two = min(times[1]), min(times[2])

@@ -1,9 +1,25 @@
 """Take-off analysis of spring-driven jumping robots from high-speed video.
 
+The Python interface (each name imported when first used, so that the command line starts
+fast)::
+
+    import pipeline
+    result = pipeline.analyse_video("clip.mp4")           # the shipped demonstrator's spec
+    result.summary.takeoff.knee_angle                     # Estimate(value, sd, "deg")
+    result.timeseries                                     # DataFrame, unit-suffixed columns
+
+Opening and tracking a video (:func:`open_video`, :func:`track_video`), importing tracks
+(:func:`read_tracks`), analysing a video or tracks (:func:`analyse_video`,
+:func:`analyse_tracks`), loading a robot spec and a camera file (:func:`load_robot`,
+:func:`load_camera`), running a batch (:func:`load_manifest`, :func:`trials_from_videos`,
+:func:`run_batch`) and reading results folders back (:func:`load_result`,
+:func:`load_batch`); see the guide's "Using it from Python".
+
 Stages: :mod:`pipeline.frames` → :mod:`pipeline.markers` → :mod:`pipeline.tracking` →
 :mod:`pipeline.calibrate` → :mod:`pipeline.smoothing` → :mod:`pipeline.kinematics` →
-:mod:`pipeline.fit` ↔ :mod:`pipeline.model` → report. :mod:`pipeline.synthetic` makes footage
-with exact ground truth from the model.
+:mod:`pipeline.fit` ↔ :mod:`pipeline.model` → :mod:`pipeline.summary` → report; one trial
+from its inputs to its folder in :mod:`pipeline.trial`, many in :mod:`pipeline.batch`.
+:mod:`pipeline.synthetic` makes footage with exact ground truth from the model.
 """
 
 import os
@@ -26,3 +42,40 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 
 G_MPS2 = 9.81
 """Gravitational acceleration used throughout (m/s²)."""
+
+
+_API = {
+    # functions
+    "open_video": "frames.video", "track_video": "analysis", "read_tracks": "importers",
+    "analyse_video": "analysis", "analyse_tracks": "analysis", "load_robot": "robot",
+    "load_camera": "calibrate", "load_manifest": "manifest",
+    "trials_from_videos": "manifest", "run_batch": "batch", "load_result": "results",
+    "load_batch": "results",
+    # what they take and return
+    "RobotSpec": "robot", "CameraCalibration": "calibrate", "VideoSource": "frames.source",
+    "TrackedVideo": "analysis", "Tracks": "tracking", "TrialResult": "analysis",
+    "Kinematics": "kinematics", "FitResult": "fit", "TrialSummary": "summary",
+    "Estimate": "summary", "Trial": "trial", "TrialOptions": "trial", "Outcome": "trial",
+    "BatchRun": "batch",
+    "SavedTrial": "results", "SavedBatch": "results", "PipelineError": "errors",
+    "PipelineWarning": "errors",
+}
+"""The public names and the modules they live in."""
+
+__all__ = ["DISTRIBUTION", "__version__", "G_MPS2", *_API]
+
+
+def __getattr__(name: str):
+    """A public name, imported from its module when first asked for (PEP 562)."""
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'pipeline' has no attribute {name!r}")
+    from importlib import import_module
+
+    value = getattr(import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_API})

@@ -16,8 +16,9 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import pandas as pd
 
-from . import G_MPS2, __version__
+from . import G_MPS2, __version__, columns as col
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .errors import MeasurementError, PipelineWarning, VideoError, check_argument, located
@@ -74,6 +75,24 @@ class TrialResult:
     nominal: LinkageResult
     summary: TrialSummary = field(repr=False)
     crops: FrameCrops | None = field(default=None, repr=False)
+
+    @property
+    def timeseries(self) -> pd.DataFrame:
+        """``timeseries.csv``: the kinematics per frame (:class:`~pipeline.kinematics.
+        Kinematics`), frames and times counted from the video's first frame."""
+        return col.on_video_clock(self.kinematics.timeseries,
+                                  self.summary.video.first_frame_analysed, self.kinematics.fps)
+
+    @property
+    def tracks_table(self) -> pd.DataFrame:
+        """``tracks.csv``: the markers' positions per frame, frames and times counted from
+        the video's first frame (imported tracks in their file's unit: ``x_mm``, ...)."""
+        table = self.tracks.table
+        if self.tracks.units != "px":
+            table = table.rename(columns={col.X_PX: f"x_{self.tracks.units}",
+                                          col.Y_PX: f"y_{self.tracks.units}"})
+        return col.on_video_clock(table, self.summary.video.first_frame_analysed,
+                                  self.kinematics.fps)
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,6 +1,6 @@
 """Many trials at once: in parallel processes on this machine, or on a Dask cluster.
 
-:func:`run_batch` checks the trials (:func:`check_trials`: no FIFO or device, no clip twice,
+:func:`run_trials` checks the trials (:func:`check_trials`: no FIFO or device, no clip twice,
 no output an input) and runs each with :func:`pipeline.trial.run_trial`, one core each, or on a
 Dask distributed cluster (``scheduler=ADDRESS``; the workers must see the same files under the
 same paths). A trial that fails is recorded with its error and the others go on; the trials
@@ -18,15 +18,19 @@ import os
 import signal
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
+
+import pandas as pd
 
 from .errors import PipelineError
 from .manifest import BATCH_FILES, ManifestError
 from .trial import (Heartbeat, Outcome, Trial, TrialOptions, check_regular_files, fingerprint,
                     finished_outcome, run_trial, spec_key, video_hash)
 
-__all__ = ["run_batch", "check_trials", "BatchStopped", "HEARTBEAT_FILE"]
+__all__ = ["run_batch", "run_trials", "BatchRun", "check_trials", "BatchStopped",
+           "HEARTBEAT_FILE"]
 
 HEARTBEAT_FILE = ".analyse-batch"
 """A running batch's heartbeat in its ``--out`` (:class:`Heartbeat`)."""
@@ -261,11 +265,45 @@ def _run_dask(trials, options, out_dir, scheduler, force, report, heartbeat):
     return outcomes
 
 
+@dataclass(frozen=True, eq=False)
+class BatchRun:
+    """What a batch did: each trial's outcome (in the trials' order) and the tables it wrote
+    (``batch_summary.csv``: a row per trial; ``batch_groups.csv``: a row per group)."""
+
+    outcomes: list[Outcome]
+    table: pd.DataFrame
+    groups: pd.DataFrame
+
+
 def run_batch(trials: Sequence[Trial], out_dir: str | Path, *,
               options: TrialOptions = TrialOptions(), jobs: int | None = None,
               scheduler: str | None = None, force: bool = False,
               report: Callable[[Outcome], None] | None = None,
-              started: Callable[[], None] | None = None) -> list[Outcome]:
+              started: Callable[[], None] | None = None) -> BatchRun:
+    """Analyse the trials into ``out_dir`` as ``analyse --manifest`` does: each trial's
+    folder (:func:`run_trials`), then the batch's tables, the groups' joint fits and the
+    report, with ``out_dir`` locked against another run meanwhile. A batch that stops
+    (:class:`BatchStopped`) writes what finished first."""
+    from .output import locked
+    from .report.batch import write_batch
+
+    with locked(out_dir, inputs=[t.video for t in trials]):
+        try:
+            outcomes = run_trials(trials, out_dir, options=options, jobs=jobs,
+                                  scheduler=scheduler, force=force, report=report,
+                                  started=started)
+        except BatchStopped as stopped:    # what finished is kept, the rest marked not run
+            write_batch(stopped.outcomes, out_dir)
+            raise
+        table, groups = write_batch(outcomes, out_dir)
+    return BatchRun(outcomes, table, groups)
+
+
+def run_trials(trials: Sequence[Trial], out_dir: str | Path, *,
+               options: TrialOptions = TrialOptions(), jobs: int | None = None,
+               scheduler: str | None = None, force: bool = False,
+               report: Callable[[Outcome], None] | None = None,
+               started: Callable[[], None] | None = None) -> list[Outcome]:
     """Run every trial (in parallel processes, or on a Dask cluster) and return their
     outcomes in the trials' order, after checking them (:func:`check_trials`, and that no
     output is an input); ``started`` is called once they pass, ``report`` as each trial

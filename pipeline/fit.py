@@ -300,15 +300,15 @@ class LinkageFit:
         x = self.x if x is None else x
         spec = self.spec
         return Linkage(**{**Linkage.from_spec(spec).__dict__,
-                          "stiffness_per_knee": x[0] * spec.stiffness_per_knee_Nm_per_rad,
+                          "stiffness_per_knee": float(x[0] * spec.stiffness_per_knee_Nm_per_rad),
                           "natural_angle_rad": self.natural_angle(x),
-                          "damping_per_knee": max(x[2], 0.0)})
+                          "damping_per_knee": float(max(x[2], 0.0))})
 
     def natural_angle(self, x: np.ndarray | None = None) -> float:
         """θ₀ = reference + torque ratio × (θ₀ − reference)_spec / stiffness ratio."""
         x = self.x if x is None else x
-        return self.reference_rad + x[1] * (self.spec.natural_angle_rad - self.reference_rad) \
-            / x[0]
+        return float(self.reference_rad + x[1] * (self.spec.natural_angle_rad
+                                                  - self.reference_rad) / x[0])
 
     def release_s(self, i: int, x: np.ndarray | None = None) -> float:
         x = self.x if x is None else x
@@ -522,4 +522,4 @@ def fit(kin: Kinematics, spec: RobotSpec, *, floor_rad: float = 0.0,
         release_time=Estimate(got.release_s(0), release_sd, "s"),
         rms_residual_rad=rms, n_points=len(data.t), model=model, success=bool(sol.success),
         message=str(sol.message), linkage=fitted, takeoff_time=Estimate(t_model, t_sd, "s"),
-        charged_angle_rad=got.charged_rad(0), covariance=physical_cov)
+        charged_angle_rad=float(got.charged_rad(0)), covariance=physical_cov)

@@ -264,7 +264,8 @@ def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
     xs, Ps, _, _ = kf.rts_smoother(means, covs, Fs=Fs, Qs=Qs)
     ll, nis = _log_likelihood(zn, means_p, covs_p, rn)
     x, P = u.state_back(xs[:, :, 0], Ps)
-    return Smoothed(x, P, dt, q, r, ll - len(zn[np.isfinite(zn)]) * math.log(u.scale), nis,
+    return Smoothed(x, P, float(dt), float(q), float(r),
+                    ll - len(zn[np.isfinite(zn)]) * math.log(u.scale), nis,
                     int(np.isfinite(z).sum()))
 
 

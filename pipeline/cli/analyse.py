@@ -164,11 +164,10 @@ def analyse_single(trial, options, out: Path, *, overlay: Path | None = None) ->
 
 def analyse_batch(args) -> int:
     """The batch path: trials in parallel (or on Dask), batch_summary.csv and the report."""
-    from ..batch import BatchStopped, run_batch
+    from ..batch import run_batch
     from ..manifest import load_manifest, trials_from_videos
-    from ..output import locked
-    from ..report.batch import write_batch
     from ..report.text import group_line, trial_line
+
     if args.manifest is not None:
         trials = load_manifest(args.manifest, defaults={
             "robot": args.robot and args.robot.absolute(),
@@ -189,22 +188,17 @@ def analyse_batch(args) -> int:
 
     where = f"on {args.scheduler}" if args.scheduler else \
         f"{min(args.jobs or os.cpu_count() or 1, len(trials))} at a time"
+
     def started() -> None:
         print(f"analysing {len(trials)} trial{'s' if len(trials) != 1 else ''}, {where}",
               flush=True)
 
-    with locked(args.out, inputs=[t.video for t in trials]):
-        try:
-            outcomes = run_batch(trials, args.out, options=options, jobs=args.jobs,
-                                 scheduler=args.scheduler, force=args.force, report=report,
-                                 started=started)
-        except BatchStopped as stopped:    # what finished is kept, the rest marked not run
-            write_batch(stopped.outcomes, args.out)
-            raise
-        _, groups = write_batch(outcomes, args.out)
-    for _, g in groups.iterrows():
+    done = run_batch(trials, args.out, options=options, jobs=args.jobs,
+                     scheduler=args.scheduler, force=args.force, report=report,
+                     started=started)
+    for _, g in done.groups.iterrows():
         print(group_line(g))
-    failed = sum(o.status == "failed" for o in outcomes)
+    failed = sum(o.status == "failed" for o in done.outcomes)
     print(f"wrote {args.out}/batch_summary.csv, batch_groups.csv, batch_report.html"
           + (f"; {failed} of {len(trials)} trials failed" if failed else ""))
     return EXIT_FAILED if failed else EXIT_OK

@@ -33,15 +33,6 @@ FIGURES = ("kinematics", "energy", "budget", "frames")
 MODEL_COLOURS = {"fit": "#1f77b4", "nominal": "#ff7f0e"}
 
 
-def _in_units(tracks):
-    """The tracks table with its position columns named for their unit (imported tracks in
-    mm, cm or m: ``x_m``, ``y_m``, ...)."""
-    if tracks.units == "px":
-        return tracks.table
-    return tracks.table.rename(columns={col.X_PX: f"x_{tracks.units}",
-                                        col.Y_PX: f"y_{tracks.units}"})
-
-
 def _events(ax, result: TrialResult, t0_ms: float) -> None:
     kin = result.kinematics
     for t, label in ((kin.release_time.value, "release"), (kin.takeoff_time.value, "take-off")):
@@ -335,11 +326,8 @@ def write_trial(result: TrialResult, out_dir: Path, *,
             (tmp / fname).write_text(text, encoding="utf-8")
         (tmp / "summary.json").write_text(json.dumps(result.summary.to_dict(), indent=2)
                                           + "\n")
-        offset, fps = first_frame(result), result.kinematics.fps
-        col.on_video_clock(result.kinematics.timeseries, offset, fps).to_csv(
-            tmp / "timeseries.csv", index=False)
-        col.on_video_clock(_in_units(result.tracks), offset, fps).to_csv(tmp / "tracks.csv",
-                                                                 index=False)
+        result.timeseries.to_csv(tmp / "timeseries.csv", index=False)
+        result.tracks_table.to_csv(tmp / "tracks.csv", index=False)
         if images is None:
             images = trial_images(result, frames)
         for name, data in images.items():
