@@ -451,6 +451,7 @@ def test_points_that_are_not_the_robot_are_errors(dim_marker, tmp_path, capsys):
     assert not list(tmp_path.glob("*/summary.json"))
 
 
+@pytest.mark.slow        # a batch of two starts a process pool
 def test_a_batch_writes_the_pictures_of_failed_searches(dim_marker, tmp_path, capsys):
     folder, _, _ = dim_marker
     for name in ("one", "two"):

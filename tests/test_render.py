@@ -1,5 +1,6 @@
 import json
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -11,6 +12,7 @@ from pipeline.model.linkage import simulate
 from pipeline.output import OWNER_FILE
 from pipeline.pinhole import Camera
 from pipeline.robot import Masses
+from pipeline.synthetic import cache, clips
 from pipeline.synthetic.boards import render_checkerboards
 from pipeline.synthetic.clips import render_trial
 from pipeline.synthetic.footage import centroid_errors
@@ -101,6 +103,33 @@ def test_rendering_is_seeded_and_deterministic(motion):
     noise = a.astype(float) - FrameRenderer(motion, default_camera(),
                                             sensor=Sensor(noise_sigma=0)).render(60)[0]
     assert noise.std() == pytest.approx(2.0, rel=0.1)
+
+
+def test_a_trial_rendered_before_is_copied_from_the_cache(tmp_path, demonstrator, monkeypatch):
+    """With the cache folder set, a second trial of the same parameters is the first's files,
+    copied without rendering; another seed or name is a new entry; the key follows the
+    renderer's own modules."""
+    monkeypatch.setenv(cache.ENV, str(tmp_path / "cache"))
+    first = render_trial(demonstrator, tmp_path / "a" / "t.mp4", n_frames=6, seed=1)
+    assert len(list((tmp_path / "cache").iterdir())) == 1
+
+    def not_rendered(*args, **kwargs):
+        raise AssertionError("rendered again")
+
+    with monkeypatch.context() as m:
+        m.setattr(clips, "_render", not_rendered)
+        again = render_trial(demonstrator, tmp_path / "b" / "t.mp4", n_frames=6, seed=1)
+    assert again == first
+    for name in clips.render_outputs(tmp_path / "a" / "t.mp4"):
+        assert (tmp_path / "b" / name).read_bytes() == (tmp_path / "a" / name).read_bytes()
+    render_trial(demonstrator, tmp_path / "a" / "t.mp4", n_frames=6, seed=2)   # replaces its own
+    render_trial(demonstrator, tmp_path / "a" / "u.mp4", n_frames=6, seed=1)
+    assert len(list((tmp_path / "cache").iterdir())) == 3
+    package = Path(cache.__file__).parents[1]
+    made_of = {p.relative_to(package).as_posix() for p in cache.source_files()}
+    assert {"synthetic/raster.py", "synthetic/motion.py", "model/linkage.py", "robot.py",
+            "pinhole.py", "synthetic/clips.py"} <= made_of
+    assert "tracking.py" not in made_of and "synthetic/cache.py" in made_of
 
 
 def test_container_rate_colour_and_image_folders(tmp_path, demonstrator):

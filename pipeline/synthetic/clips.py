@@ -28,6 +28,7 @@ from ..output import staged_files
 from ..pinhole import Camera
 from ..robot import RobotSpec
 
+from . import cache
 from .motion import TrialMotion, trial_motion
 from .raster import FrameRenderer, Scene, Sensor, default_camera
 
@@ -155,7 +156,8 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     and ``flight_frames``. Frames are streamed to the writer; everything is written to a staging
     folder and moved into place when complete. ``capture`` writes some of the camera's
     ``n_frames`` frames, or some twice, with honest or even timestamps (:class:`Capture`).
-    Returns the truth summary.
+    Returns the truth summary (as ``<stem>.truth.json`` reads). With ``TAKEOFF_RENDER_CACHE``
+    set, a trial rendered before is copied from that folder (:mod:`pipeline.synthetic.cache`).
     """
     path = Path(path)
     camera = camera or default_camera()
@@ -177,27 +179,43 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     if max(capture.frames(n_frames)) >= n_frames:
         raise ValueError(f"the capture sequence names camera frames beyond the {n_frames} "
                          "rendered")
-    motion = trial_motion(spec, charged_angle_rad=charged_angle_rad, release_time_s=release,
-                          end_time_s=(n_frames + 1) / fps)
+    names = render_outputs(path)
+    kept = cache.key(spec, path.name, camera, sensor, scene, charged_angle_rad, hold_frames,
+                     release_phase, n_frames, seed, codec, crf, preset, capture)
+    with staged_files(path.parent, names) as tmp:
+        if not cache.fetch(kept, tmp):
+            _render(spec, tmp / path.name, camera=camera, sensor=sensor, scene=scene,
+                    charged_angle_rad=charged_angle_rad, release_s=release,
+                    n_frames=n_frames, seed=seed, codec=codec, crf=crf, preset=preset,
+                    capture=capture)
+            cache.store(kept, tmp, names)
+        return json.loads((tmp / names[2]).read_text())
+
+
+def _render(spec: RobotSpec, path: Path, *, camera: Camera, sensor: Sensor, scene: Scene,
+            charged_angle_rad: float, release_s: float, n_frames: int, seed: int, codec: str,
+            crf: int, preset: str, capture: Capture) -> None:
+    """:func:`render_trial`'s files, written into ``path``'s folder."""
+    suffix = path.suffix.lower()
+    motion = trial_motion(spec, charged_angle_rad=charged_angle_rad, release_time_s=release_s,
+                          end_time_s=(n_frames + 1) / sensor.fps)
     renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
-    stem = path.stem
-    with staged_files(path.parent, render_outputs(path)) as tmp:
-        rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,
-                                                sensor, camera, codec, crf, preset, capture)]
-        pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)
-        (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
-        summary = truth_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
-                                scene=scene, seed=seed, video=path.name)
-        summary["codec"] = _codec(suffix, codec) if suffix else \
-            ("tiff" if sensor.bit_depth > 8 else "png")
-        summary["robot_spec"] = f"{stem}.robot.toml"
-        if not capture.faithful:
-            summary["frames"] = len(rows)
-            summary["capture"] = {"camera_frames": n_frames,
-                                  "sequence": list(capture.frames(n_frames)),
-                                  "timestamps": capture.timestamps}
-        (tmp / f"{stem}.truth.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary
+    stem, tmp = path.stem, path.parent
+    rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,
+                                            sensor, camera, codec, crf, preset, capture)]
+    pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)
+    (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
+    summary = truth_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
+                            scene=scene, seed=seed, video=path.name)
+    summary["codec"] = _codec(suffix, codec) if suffix else \
+        ("tiff" if sensor.bit_depth > 8 else "png")
+    summary["robot_spec"] = f"{stem}.robot.toml"
+    if not capture.faithful:
+        summary["frames"] = len(rows)
+        summary["capture"] = {"camera_frames": n_frames,
+                              "sequence": list(capture.frames(n_frames)),
+                              "timestamps": capture.timestamps}
+    (tmp / f"{stem}.truth.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 
 class _PyAVWriter:
