@@ -13,8 +13,47 @@ from pipeline.robot import default_robot_path
 def test_help_lists_every_verb(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    for verb in ("analysing", "calibrate", "render", "simulate", "sweep", "track"):
-        assert verb in out
+    verbs = [line.split()[0] for line in out.split("verbs:")[1].splitlines() if line.strip()
+             and line.startswith("  ") and not line.startswith("   ")]
+    assert verbs == ["calibrate", "render", "track", "simulate", "sweep"]   # no pseudo-verb
+    assert "analyse VIDEO ... measures the take-off" in out
+    assert main(["VIDEO", "--help"]) == 0                   # as the help says
+    assert "--overlay" in capsys.readouterr().out
+
+
+def test_every_option_and_argument_has_help_text():
+    import argparse
+
+    from pipeline.cli import analyse, calibrate, render, simulate, sweep, track
+
+    for verb in (analyse, calibrate, render, simulate, sweep, track):
+        for action in verb.parser()._actions:
+            assert action.help and action.help != argparse.SUPPRESS, \
+                (verb.__name__, action.option_strings or action.dest)
+
+
+@pytest.mark.parametrize("argv, meant", [
+    (["calibrat"], "did you mean calibrate?"),
+    (["simulat", "--help"], "did you mean simulate?"),
+    (["VIDEO", "--help"], None),
+    (["sample_videos/demonstrator.mp4", "--overaly", "o.mp4"], "did you mean --overlay?"),
+    (["render", "o.mp4", "--sed", "3"], "did you mean --seed?"),
+    (["simulate", "--charged-angel", "30"], "did you mean --charged-angle?"),
+    (["frobnicate"], ""),
+])
+def test_a_misspelt_verb_or_option_is_named_with_its_likely_meaning(argv, meant, capsys,
+                                                                      tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code = main(argv)
+    err = capsys.readouterr().err.strip()
+    if meant is None:              # asks for help on a word that is no verb: the video's options
+        assert code == 0
+        return
+    assert code == 2 and len(err.splitlines()) == 1
+    if meant:
+        assert meant in err
+    else:
+        assert "did you mean" not in err and "neither a verb nor an existing video" in err
 
 
 def test_version_is_the_installed_distributions(capsys):
@@ -121,11 +160,6 @@ def test_an_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch
                    "with --debug for the traceback)"]
     with pytest.raises(ZeroDivisionError):
         main(["simulate", "--debug"])
-
-
-def test_unknown_verb_is_a_usage_error(capsys):
-    assert main(["frobnicate"]) == 2
-    assert "neither a verb nor an existing video" in capsys.readouterr().err
 
 
 def test_track_writes_tracks_csv(tmp_path, capsys, samples):

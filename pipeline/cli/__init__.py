@@ -20,7 +20,7 @@ from .. import __version__
 from ..errors import PipelineError, PipelineWarning
 from ..output import deferred
 from . import analyse, calibrate, render, simulate, sweep, track
-from .args import EXIT_FAILED, EXIT_OK, EXIT_USAGE, one_line
+from .args import EXIT_FAILED, EXIT_OK, EXIT_USAGE, did_you_mean, one_line
 
 
 # -- dispatch ------------------------------------------------------------------------------
@@ -40,9 +40,9 @@ def _top_help() -> str:
              "                                 [--out DIR] [--jobs N] [options]",
              "       analyse --manifest TRIALS.toml|csv [--out DIR] [--jobs N] "
              "[--scheduler ADDRESS]",
-             "       analyse VERB [options]     (analyse VERB --help for each)", "", "verbs:",
-             f"  {'analysing':<10} analyse VIDEO ...: measure the take-off and write the report",
-             "             (analyse VIDEO --help for its options)"]
+             "       analyse VERB [options]     (analyse VERB --help for each)", "",
+             "analyse VIDEO ... measures the take-off and writes the report",
+             "(analyse VIDEO --help lists its options)", "", "verbs:"]
     lines += [f"  {name:<10} {text}" for name, (_, text) in VERBS.items()]
     lines += ["", "--debug (with any verb) shows the traceback of an internal error",
               "exit codes: 0 done (a trial without take-off is a result), 1 failed, 2 usage, "
@@ -92,11 +92,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     verb, rest = argv[0], argv[1:]
     if verb in VERBS:
         command = VERBS[verb][0]
-    elif verb.startswith("-") or Path(verb).exists() or Path(verb).suffix:
-        command, rest = analyse.run, argv     # analyse VIDEO ...
+    elif (verb.startswith("-") or Path(verb).exists() or Path(verb).suffix
+          or ({"-h", "--help"} & set(rest) and not did_you_mean(verb, VERBS))):
+        command, rest = analyse.run, argv     # analyse VIDEO ... (or VIDEO --help)
     else:
-        print(f"analyse: error: {verb!r} is neither a verb nor an existing video\n\n"
-              f"{_top_help()}", file=sys.stderr)
+        print(f"analyse: error: {one_line(verb)!r} is neither a verb nor an existing video"
+              f"{did_you_mean(verb, VERBS)} (see analyse --help)", file=sys.stderr)
         return EXIT_USAGE
     previous = {}
     try:

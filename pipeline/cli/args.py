@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import difflib
 import math
 import sys
 from typing import Callable, NoReturn
@@ -23,18 +24,38 @@ DEFAULT_CHARGED_ANGLE_DEG = 25.0
 """The charged knee angle ``simulate`` and ``render`` use unless told."""
 
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "DEFAULT_CHARGED_ANGLE_DEG", "Parser",
-           "Target", "image_size", "number", "one_line", "pattern", "points", "region",
+           "Target", "did_you_mean", "image_size", "number", "one_line", "pattern", "points", "region",
            "target"]
 
 
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line with where to find help (exit 2)."""
+    """An argument parser whose usage errors are one line with where to find help (exit 2),
+    and a misspelt option's likely meaning."""
 
     def error(self, message: str) -> NoReturn:
         verb = "" if self.prog == "analyse" else f"{self.prog}: "
-        print(f"analyse: error: {verb}{one_line(message)} (see {self.prog} --help)",
-              file=sys.stderr)
+        print(f"analyse: error: {verb}{one_line(message)}{self._suggestion(message)} "
+              f"(see {self.prog} --help)", file=sys.stderr)
         sys.exit(2)
+
+    def _suggestion(self, message: str) -> str:
+        """``; did you mean --overlay?`` for an unrecognised option that is close to one."""
+        head, _, rest = message.partition(": ")
+        if head != "unrecognized arguments":
+            return ""
+        options = [o for o in self._option_string_actions if o.startswith("--")]
+        for word in rest.split():
+            hint = did_you_mean(word.partition("=")[0], options) if word.startswith("-") else ""
+            if hint:
+                return hint
+        return ""
+
+
+def did_you_mean(word: str, choices) -> str:
+    """``"; did you mean X?"`` for the choice closest to ``word`` (a typo's distance), or
+    ``""``."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]}?" if close else ""
 
 
 def one_line(text: str) -> str:

@@ -15,7 +15,9 @@ def parser() -> argparse.ArgumentParser:
         prog="analyse calibrate",
         description="Camera intrinsics and lens distortion from photos of a checkerboard or a "
                     "circle grid; writes a camera TOML for analyse --camera.")
-    p.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
+    p.add_argument("images", nargs="+", type=Path, metavar="IMAGE",
+                   help="photos of the target in different poses, taken with the trials' "
+                        "camera and lens settings (ten or more, filling the view between them)")
     p.add_argument("--pattern", type=target, required=True, metavar="[circles:|acircles:]COLSxROWS",
                    help="a checkerboard's inner corners (9x6), or a symmetric (circles:7x5) or "
                         "asymmetric (acircles:4x11) circle grid's circles")
@@ -23,7 +25,9 @@ def parser() -> argparse.ArgumentParser:
                    help="checkerboard: square size in mm")
     p.add_argument("--spacing-mm", type=number(0, 1e4, low_open=True), default=None,
                    help="circle grid: distance between neighbouring centres in a row, in mm")
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="CAMERA.toml")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="CAMERA.toml",
+                   help="the camera file to write (never over a photo or a file the program "
+                        "did not write)")
     p.add_argument("--full-distortion", action="store_true",
                    help="fit k1, k2, p1, p2, k3 (default: radial k1, k2)")
     p.add_argument("--drop-worst", type=number(0, 1000, integer=True), default=0, metavar="N",

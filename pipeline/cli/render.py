@@ -21,7 +21,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", type=Path, default=None,
                    help="robot spec TOML (default: demonstrator)")
     p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
-                   default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG")
+                   default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG",
+                   help="knee angle the spring is charged to before release (default "
+                        "%(default)s)")
     g = p.add_argument_group("trial")
     g.add_argument("--hold-frames", type=number(1, 100_000, integer=True), default=30,
                    help="static frames before release")
@@ -32,7 +34,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--frames", type=number(2, 1_000_000, integer=True), default=None,
                    help="total frames (overrides the above)")
     g = p.add_argument_group("camera and sensor")
-    g.add_argument("--size", type=image_size, default=(640, 480), metavar="WxH")
+    g.add_argument("--size", type=image_size, default=(640, 480), metavar="WxH",
+                   help="image size in pixels (default 640x480)")
     g.add_argument("--scale", type=number(0, 1e6, low_open=True), default=None, metavar="PX_PER_M",
                    help="pixels per metre in the marker plane (default: 0.94 x image height)")
     g.add_argument("--focal-px", type=number(0, 1e7, low_open=True), default=None,
@@ -53,7 +56,8 @@ def parser() -> argparse.ArgumentParser:
                    help="significant bits of the grey levels (above 8: 16-bit TIFFs, or FFV1 "
                         "in .mkv; default 8)")
     g = p.add_argument_group("scene")
-    g.add_argument("--marker-diameter", type=number(2, 1000), default=12.0, metavar="PX")
+    g.add_argument("--marker-diameter", type=number(2, 1000), default=12.0, metavar="PX",
+                   help="marker disc diameter in the image (default %(default)s)")
     g.add_argument("--dark-markers", action="store_true", help="dark discs on light backings")
     g.add_argument("--backing-ratio", type=number(0, 20), default=2.0, metavar="RATIO",
                    help="backing disc diameter / marker diameter; 1 or less: no backing, the "
@@ -82,13 +86,15 @@ def parser() -> argparse.ArgumentParser:
                    help="also render N checkerboard images into <stem>_checkerboards/")
     g.add_argument("--pattern", type=pattern, default=(9, 6), metavar="COLSxROWS",
                    help="inner corners of the checkerboard (default 9x6)")
-    g.add_argument("--square-mm", type=number(0, 1e4, low_open=True), default=25.0)
+    g.add_argument("--square-mm", type=number(0, 1e4, low_open=True), default=25.0,
+                   help="checkerboard square size (default %(default)s)")
     g = p.add_argument_group("encoding")
     g.add_argument("--codec", choices=("auto", "x264", "mp4v", "MJPG", "FFV1"), default="auto",
                    help="auto: H.264 through PyAV for .mp4 when installed, else MPEG-4")
     g.add_argument("--crf", type=number(0, 51, integer=True), default=10,
                    help="H.264 constant quality, lower is better (default %(default)s)")
-    p.add_argument("--seed", type=number(0, 2**32 - 1, integer=True), default=0)
+    p.add_argument("--seed", type=number(0, 2**32 - 1, integer=True), default=0,
+                   help="seed of the sensor noise and the checkerboards' poses (default 0)")
     return p
 
 
