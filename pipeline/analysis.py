@@ -27,7 +27,7 @@ from .frames.video import open_video
 from .geometry import link_lengths
 from .kinematics import Kinematics, measure
 from .model.linkage import LinkageResult
-from .robot import RobotSpec
+from .robot import RobotSpec, default_robot_path
 from .summary import (Comparison, Estimate, FitParameters, FitSummary, Gap, NominalModel,
                       NoTakeoff, QualityInfo, RobotInfo, ScaleChange, SmootherFit, Takeoff,
                       TrackingInfo, TrialSummary, VideoInfo)
@@ -624,18 +624,18 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
     off = None if off is None else off.com_vertical_velocity
     if off is not None and abs(off) > SPEC_MISMATCH_PERCENT:
         warnings.warn(f"{video}: the measured take-off velocity is {abs(off):.0f} % "
-                      f"{'below' if off < 0 else 'above'} the robot spec's model: does the "
-                      f"spec ({spec.source}) describe this robot (masses, springs)?",
-                      PipelineWarning, stacklevel=2)
+                      f"{'below' if off < 0 else 'above'} the robot spec's model: does "
+                      f"{_spec_named(spec)} describe this robot (masses, springs)?"
+                      f"{_spec_beside(video, spec, ' ')}", PipelineWarning, stacklevel=2)
     if not kin.took_off:
         jumps = [name for name, res in (("the spec's model", nom), ("the fitted model",
                                                                     fitted.model))
                  if res.took_off]
         if jumps:
             warnings.warn(f"{video}: the robot's foot never leaves the ground, but "
-                          f"{' and '.join(jumps)} would take off: does the spec "
-                          f"({spec.source}) describe this robot (masses, springs)?",
-                          PipelineWarning, stacklevel=2)
+                          f"{' and '.join(jumps)} would take off: does "
+                          f"{_spec_named(spec)} describe this robot (masses, springs)?"
+                          f"{_spec_beside(video, spec, ' ')}", PipelineWarning, stacklevel=2)
     apart = _disagreement(kin)
     if abs(apart) > GROUND_REACTION_DISAGREES_SD:
         warnings.warn(f"{video}: the foot leaves the ground {kin.lift_time.value * 1e3:.2f} ms "
@@ -665,8 +665,9 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
     summary = replace(summary, quality=replace(
         summary.quality, spec=f"spec does not fit: {'; '.join(misfit)}" if misfit else "fits"))
     if misfit:
-        warnings.warn(f"{video}: the robot spec {spec.source} does not fit this robot: "
-                      f"{'; '.join(misfit)}", PipelineWarning, stacklevel=2)
+        warnings.warn(f"{video}: {_spec_named(spec)} does not fit this robot: "
+                      f"{'; '.join(misfit)}{_spec_beside(video, spec, '; ')}", PipelineWarning,
+                      stacklevel=2)
     return TrialResult(video, spec, tracks, plane, kin, fitted, nom, summary, crops)
 
 
@@ -724,6 +725,26 @@ def spec_verdict(s: TrialSummary, spec: RobotSpec) -> list[str]:
             out.append(f"the measured charged angle {charged:.1f} ± {charged_sd:.1f}° is far "
                        f"off the spec's nominal charge {nominal:g}°")
     return out
+
+
+def _spec_named(spec: RobotSpec) -> str:
+    """The spec a trial was analysed with, in words: its file, or the default's."""
+    if Path(spec.source) == default_robot_path():
+        return "the default robot spec (the shipped demonstrator's)"
+    return f"the robot spec {spec.source}"
+
+
+def _spec_beside(video: Path, spec: RobotSpec, lead: str) -> str:
+    """Where a spec lies beside the clip (``<stem>.robot.toml``) and the trial was analysed
+    with another: ``lead`` and the option that gives it."""
+    video = Path(video)
+    beside = video.parent / f"{video.stem if video.suffix else video.name}.robot.toml"
+    try:
+        if not beside.is_file() or beside.resolve() == Path(spec.source).resolve():
+            return ""
+    except OSError:
+        return ""
+    return f"{lead}{beside} lies beside the clip: analyse it with --robot {beside}"
 
 
 def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kinematics,

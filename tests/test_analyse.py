@@ -1,9 +1,14 @@
 """`analyse VIDEO` end to end: the summary against the truth, the report, bad input."""
 
+import contextlib
 import dataclasses
+import glob
+import io
 import json
 import math
+import os
 import re
+import shlex
 import shutil
 import subprocess
 
@@ -29,14 +34,41 @@ def run_sample(samples, tmp_path, name, extra=()):
     return main(args)
 
 
+def sample_commands(samples):
+    """The commands ``sample_videos/README.md`` lists (its indented lines), as arguments."""
+    text = (samples / "README.md").read_text(encoding="utf-8")
+    return [shlex.split(line) for line in text.splitlines() if line.startswith("    analyse ")]
+
+
 @pytest.fixture(scope="module")
 def results(samples, tmp_path_factory):
+    """Each sample analysed by the command its README gives, run as written from a copy of
+    the repository's root (the shell's globs expanded): no warning, results in results/."""
     tmp = tmp_path_factory.mktemp("analyse")
-    out = {}
-    for name in ("demonstrator", "payload", "distorted"):
-        assert run_sample(samples, tmp, name) == 0
-        out[name] = tmp / "out" / name
-    return out
+    for folder in ("sample_videos", "calibration"):
+        (tmp / folder).symlink_to(samples.parent / folder)
+    commands = sample_commands(samples)
+    assert [c[1] for c in commands if c[1] != "calibrate"] == [
+        f"sample_videos/{name}.mp4" for name in ("demonstrator", "payload", "distorted")]
+    here = os.getcwd()
+    os.chdir(tmp)
+    try:
+        for command in commands:
+            argv = [a for arg in command[1:] for a in (sorted(glob.glob(arg)) or [arg])]
+            said = io.StringIO()
+            with contextlib.redirect_stderr(said):
+                assert main(argv) == 0, said.getvalue()
+            assert "warning" not in said.getvalue(), (command, said.getvalue())
+    finally:
+        os.chdir(here)
+    assert (tmp / "distorted_camera.toml").is_file()
+    return {name: tmp / "results" / name for name in ("demonstrator", "payload", "distorted")}
+
+
+def test_the_readme_points_to_the_samples_commands(samples):
+    readme = (samples.parent / "README.md").read_text(encoding="utf-8")
+    assert "sample_videos/README.md" in readme
+    assert ["analyse", "sample_videos/demonstrator.mp4"] in sample_commands(samples)
 
 
 @pytest.mark.slow
@@ -276,18 +308,25 @@ def test_a_spec_that_does_not_fit_the_robot_is_said_so(samples, results, tmp_pat
     """The payload clip with the plain demonstrator's spec (the robot is 200 g heavier), and
     the demonstrator clip with the payload's spec: the result's quality says "spec does not
     fit" with the numbers, in the terminal table, summary.json and the report; the samples
-    with their own specs fit."""
-    for clip, spec, says in (
+    with their own specs fit. The warning names the spec used, and the spec beside the clip
+    with the option that gives it."""
+    beside = f"{samples / 'payload.robot.toml'} lies beside the clip: analyse it with --robot"
+    for clip, spec, says, used, hint in (
             ("payload", [], r"the fit cannot pin the spring \(stiffness [0-9.]+ ± [0-9.]+ "
-                            r"N m/rad, natural angle [0-9.]+ ± [0-9.]+°\)"),
+                            r"N m/rad, natural angle [0-9.]+ ± [0-9.]+°\)",
+             "the default robot spec (the shipped demonstrator's) does not fit", beside),
             ("demonstrator", ["--robot", str(samples / "payload.robot.toml")],
-             r"the efficiency 1\.0[0-9]+ ± 0\.0[0-9]+ is above 1")):
+             r"the efficiency 1\.0[0-9]+ ± 0\.0[0-9]+ is above 1",
+             f"the robot spec {samples / 'payload.robot.toml'} does not fit",
+             f"{samples / 'demonstrator.robot.toml'} lies beside the clip")):
         out = tmp_path / clip
         assert main([str(samples / f"{clip}.mp4"), "--fps", "1000", "--out", str(out),
                      *spec]) == 0
         captured = capsys.readouterr()
         assert "below the robot spec's model" in captured.err or \
             "above the robot spec's model" in captured.err
+        warned = next(ln for ln in captured.err.splitlines() if "does not fit this" in ln)
+        assert used in warned and hint in warned, warned
         line = next(ln for ln in captured.out.splitlines() if ln.strip().startswith("quality"))
         assert "spec does not fit" in line and re.search(says, line), line
         summary = json.loads((out / clip / "summary.json").read_text())
