@@ -530,9 +530,11 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec | None = None, fmt: str,
                    names: dict[str, str] | None = None,
                    camera: CameraCalibration | None = None, fps: float | None = None,
                    height_px: int | None = None, exposure_s: float | None = None,
-                   units: str | None = None, name: str | None = None) -> TrialResult:
+                   units: str | None = None, name: str | None = None,
+                   min_likelihood: float | None = None) -> TrialResult:
     """Analyse a trial from tracks another tool digitised (:func:`pipeline.importers.
-    read_tracks`, in ``units``: px, mm, cm or m, ``None``: found from the links): the same
+    read_tracks`, in ``units``: px, mm, cm or m, ``None``: found from the links;
+    ``min_likelihood``: DeepLabCut's least likelihood of a point kept, default 0.9): the same
     calibration, kinematics, events and fit as from a video, on the file's clock mended for
     the timing faults its motion shows (a frame repeated or dropped: :mod:`pipeline.timing`,
     each a warning). The exposure is the one given (a file of positions holds none; without
@@ -548,6 +550,7 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec | None = None, fmt: str,
     check_argument(func, "exposure_s", exposure_s, "number")
     check_argument(func, "names", names, dict)
     check_argument(func, "name", name, "text")
+    check_argument(func, "min_likelihood", min_likelihood, "number")
     if fmt not in FORMATS:
         raise ValueError(f"{func}: fmt must be one of {', '.join(FORMATS)}, got {fmt!r}")
     if units not in (None, "px", "mm", "cm", "m"):
@@ -565,7 +568,8 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec | None = None, fmt: str,
     with _warnings_kept() as kept:
         tracks = read_tracks(path, fmt=fmt, names=names, fps=fps, height=height_px,
                              units=units if camera is None else "px",
-                             link_length_m=spec.segment_length_m)
+                             link_length_m=spec.segment_length_m,
+                             min_likelihood=min_likelihood)
         tracks = _retimed(tracks, path)
         m = measure_tracks(tracks, path, spec, camera=camera, exposure_s=exposure_s)
         result = _result(path, spec, tracks, m, 0,

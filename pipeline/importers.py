@@ -16,6 +16,10 @@
 * **DLTdv** ``xypts.csv``: one row per frame, columns ``<name>_cam1_X`` and ``<name>_cam1_Y``
   (or ``_U``/``_V``), NaN where a point is missing; pixels with the origin at the image's upper
   left (DLTdv8), or at its lower left (DLTdv7: ``y_px = height − Y``); B above F checks which.
+* **DeepLabCut** predictions of a video (or its labels): CSV with the header rows ``scorer,
+  bodyparts, coords`` (and ``individuals`` for several animals; ``x, y, likelihood`` per body
+  part) or the same table in H5; pixels, y down. Points less likely than ``min_likelihood``
+  are gaps.
 * **CSV of pixel positions**: this program's own ``tracks.csv`` (long: ``frame, t_s, marker,
   x_px, y_px, …``) or one row per frame with ``B_x_px, B_y_px, …, F_y_px`` (and ``frame``).
 
@@ -48,7 +52,7 @@ if TYPE_CHECKING:
     from .tracking import Tracks
 
 __all__ = ["read_tracker_table", "read_dltdv_xypts", "read_trk", "read_pixel_csv",
-           "read_tracks", "parse_names", "FORMATS", "UNITS", "NOMINAL_LINK_PX"]
+           "read_deeplabcut", "read_deeplabcut_table", "read_tracks", "MIN_LIKELIHOOD", "parse_names", "FORMATS", "UNITS", "NOMINAL_LINK_PX"]
 
 UNITS = {"px": None, "mm": 1e-3, "cm": 1e-2, "m": 1.0}
 """The units of imported positions: pixels, or a length (metres per unit)."""
@@ -569,16 +573,177 @@ def read_pixel_csv(path: str | Path, *, fps: float | None = None) -> Tracks:
                     else 0})
 
 
-FORMATS = ("tracker", "trk", "dltdv8", "dltdv7", "csv")
+DLC_LEVELS = ("scorer", "individuals", "bodyparts", "coords")
+"""The header rows of a DeepLabCut CSV (the column levels of its H5), in their order."""
+MIN_LIKELIHOOD = 0.9
+"""DeepLabCut points less likely than this are left out (gaps), unless told otherwise."""
+
+
+def _dlc_csv(path: Path) -> tuple[list[tuple[str, str, str]], list[list[str]], np.ndarray]:
+    """A DeepLabCut CSV: each data column's ``(individual, bodypart, coord)``, each row's
+    index cells, and the values (rows × data columns, NaN where empty)."""
+    try:
+        rows = list(csv.reader(io.StringIO(path.read_text(encoding="utf-8-sig"))))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise TrackingError(f"tracks {path}: cannot be read ({exc})") from None
+    levels = {}
+    while len(levels) < len(rows) and rows[len(levels)] and \
+            rows[len(levels)][0].strip().lower() in DLC_LEVELS:
+        levels[rows[len(levels)][0].strip().lower()] = rows[len(levels)]
+    if "bodyparts" not in levels or "coords" not in levels:
+        raise TrackingError(f"tracks {path}: not a DeepLabCut file (its first rows name the "
+                            "scorer, bodyparts and coords)")
+    coords = [c.strip().lower() for c in levels["coords"]]
+    data = [i for i, c in enumerate(coords) if c in ("x", "y", "likelihood")]
+    if not data:
+        raise TrackingError(f"tracks {path}: its coords row has no x, y columns")
+    first = data[0]
+
+    def level(name: str, i: int) -> str:
+        row = levels.get(name)
+        return row[i].strip() if row is not None and i < len(row) else ""
+
+    keys = [(level("individuals", i), level("bodyparts", i), coords[i]) for i in data]
+    body = [r for r in rows[len(levels):] if any(c.strip() for c in r)]
+    values = np.full((len(body), len(data)), np.nan)
+    for n, row in enumerate(body):
+        for m, i in enumerate(data):
+            cell = row[i].strip() if i < len(row) else ""
+            if cell:
+                try:
+                    values[n, m] = float(cell)
+                except ValueError:
+                    raise TrackingError(f"tracks {path}: row {len(levels) + n + 1}: {cell!r} "
+                                        "is not a number") from None
+    return keys, [r[:first] for r in body], values
+
+
+def _dlc_h5(path: Path) -> tuple[list[tuple[str, str, str]], list[list[str]], np.ndarray]:
+    """A DeepLabCut H5 (a pandas table with the columns of :data:`DLC_LEVELS`), as
+    :func:`_dlc_csv` gives a CSV."""
+    from importlib.util import find_spec
+
+    if find_spec("tables") is None:             # pandas reads HDF5 through PyTables
+        raise TrackingError(f"tracks {path}: reading DeepLabCut's .h5 needs PyTables "
+                            "(pip install tables), or give its .csv")
+    try:
+        with pd.HDFStore(path, mode="r") as store:
+            keys = store.keys()
+            key = "/df_with_missing" if "/df_with_missing" in keys else (keys or [None])[0]
+            if key is None:
+                raise TrackingError(f"tracks {path}: the HDF5 file holds no table")
+            table = store[key]
+    except TrackingError:
+        raise
+    except Exception as exc:              # PyTables' and HDF5's own errors, a damaged file
+        raise TrackingError(f"tracks {path}: cannot be read as HDF5 ({exc})") from None
+    names = list(getattr(table.columns, "names", []) or [])
+    if "bodyparts" not in names or "coords" not in names:
+        raise TrackingError(f"tracks {path}: not a DeepLabCut table (its columns have no "
+                            "bodyparts and coords levels)")
+
+    def level(name: str) -> list[str]:
+        return [str(v) for v in table.columns.get_level_values(name)] if name in names \
+            else [""] * table.shape[1]
+
+    keys = list(zip(level("individuals"), level("bodyparts"), [c.lower() for c in
+                                                               level("coords")]))
+    index = [list(map(str, i)) if isinstance(i, tuple) else [str(i)] for i in table.index]
+    values = table.apply(pd.to_numeric, errors="coerce").to_numpy(float)
+    return keys, index, values
+
+
+def _dlc_frames(index: list[list[str]]) -> np.ndarray | None:
+    """The rows' frame numbers: the index itself (analysed video), or the number an image's
+    name ends with (labelled frames, ``img0067.png``); ``None`` if neither gives them."""
+    import re
+
+    out = []
+    for cells in index:
+        last = cells[-1].strip() if cells else ""
+        try:
+            out.append(float(last))
+            continue
+        except ValueError:
+            pass
+        found = re.search(r"(\d+)\D*$", Path(last).name)
+        if found is None:
+            return None
+        out.append(float(found.group(1)))
+    return np.array(out)
+
+
+def read_deeplabcut_table(path: str | Path) -> pd.DataFrame:
+    """DeepLabCut's table as it is, from its CSV or H5: columns ``(individual, bodypart,
+    coord)`` (the individual ``""`` in a file of one animal; coords ``x, y, likelihood``, or
+    ``x, y`` in labels), NaN where a cell is empty, indexed by each row's frame number (the
+    file's index, or the number its image's name ends with; else the rows in order)."""
+    path = Path(path)
+    keys, index, values = (_dlc_h5 if path.suffix.lower() in (".h5", ".hdf5", ".hdf")
+                           else _dlc_csv)(path)
+    frames = _dlc_frames(index)
+    return pd.DataFrame(values, index=pd.Index(frames if frames is not None
+                                               else np.arange(len(values)), name="frame"),
+                        columns=pd.MultiIndex.from_tuples(
+                            keys, names=["individuals", "bodyparts", "coords"]))
+
+
+def read_deeplabcut(path: str | Path, *, fps: float, names: Mapping[str, str] | None = None,
+                    min_likelihood: float = MIN_LIKELIHOOD) -> Tracks:
+    """Read DeepLabCut's predictions (or labels) of one video: its CSV (three header rows,
+    ``scorer, bodyparts, coords``; four with ``individuals`` for several animals) or its H5
+    (the same columns as a pandas MultiIndex). Coordinates are image pixels, y down. A point
+    is a body part, or ``individual/bodypart`` where several individuals have it. Points less
+    likely than ``min_likelihood`` are gaps; rows skipped in the frame numbering too."""
+    path = Path(path)
+    if not 0.0 <= min_likelihood <= 1.0:
+        raise TrackingError(f"tracks {path}: the least likelihood must be in [0, 1], got "
+                            f"{min_likelihood:g}")
+    table = read_deeplabcut_table(path)
+    keys, values = list(table.columns), table.to_numpy(float)
+    individuals = sorted({k[0] for k in keys})
+    column = {key: i for i, key in enumerate(keys)}
+    points: dict[str, tuple[str, str]] = {}
+    for ind, part, _ in keys:
+        owners = {k[0] for k in keys if k[1] == part}
+        if len(individuals) > 1:
+            points.setdefault(f"{ind}/{part}", (ind, part))
+        if len(owners) == 1:
+            points.setdefault(part, (ind, part))
+    names = _resolve(names, list(points), path)
+    xy = {}
+    for joint, name in names.items():
+        ind, part = points[name]
+        if (ind, part, "x") not in column or (ind, part, "y") not in column:
+            raise TrackingError(f"tracks {path}: the point {name!r} has no x and y columns")
+        xy[joint] = values[:, [column[(ind, part, "x")], column[(ind, part, "y")]]].copy()
+        likely = column.get((ind, part, "likelihood"))
+        if likely is not None:
+            low = values[:, likely] < min_likelihood        # (NaN: no likelihood, kept)
+            if low[0]:
+                raise TrackingError(f"tracks {path}: in the first row {name!r} ({joint}) has "
+                                    f"likelihood {values[0, likely]:.3g}, below "
+                                    f"{min_likelihood:g} (--min-likelihood): every joint "
+                                    "needs a position in the first frame")
+            xy[joint][low] = np.nan
+    frames = table.index.to_numpy(float)
+    return _finish(path, _placed(xy, _frame_places(path, frames)), float(fps), "dlc",
+                   {"first_frame_number": int(frames[0]) if len(frames) else 0})
+
+
+FORMATS = ("tracker", "trk", "dltdv8", "dltdv7", "dlc", "csv")
 """The ``--format`` of ``--tracks``: a Tracker export table, a Tracker project, DLTdv8 and
-DLTdv7 ``xypts.csv`` (told apart only by this, never guessed), a CSV of pixel positions."""
+DLTdv7 ``xypts.csv`` (told apart only by this, never guessed), DeepLabCut's CSV or H5, a CSV
+of pixel positions."""
 
 
 def read_tracks(path: str | Path, *, fmt: str, names: Mapping[str, str] | None = None,
                 fps: float | None = None, height: int | None = None,
-                units: str | None = None, link_length_m: float | None = None) -> Tracks:
+                units: str | None = None, link_length_m: float | None = None,
+                min_likelihood: float | None = None) -> Tracks:
     """Read imported tracks in one of :data:`FORMATS`, in ``units`` (one of :data:`UNITS`;
-    ``None``: found from the links against ``link_length_m``, the robot's)."""
+    ``None``: found from the links against ``link_length_m``, the robot's); ``min_likelihood``
+    for DeepLabCut's (default :data:`MIN_LIKELIHOOD`)."""
     from .frames.video import check_regular
 
     path = Path(path)
@@ -588,11 +753,15 @@ def read_tracks(path: str | Path, *, fmt: str, names: Mapping[str, str] | None =
         raise TrackingError(str(exc)) from None
     if not path.is_file():
         raise TrackingError(f"tracks {path}: file not found")
-    return _with_units(_read(path, fmt, names, fps, height), units, link_length_m, path)
+    if min_likelihood is not None and fmt != "dlc":
+        raise TrackingError(f"tracks {path}: a least likelihood is for DeepLabCut's files "
+                            "(--format dlc)")
+    return _with_units(_read(path, fmt, names, fps, height, min_likelihood), units,
+                       link_length_m, path)
 
 
 def _read(path: Path, fmt: str, names: Mapping[str, str] | None, fps: float | None,
-          height: int | None) -> Tracks:
+          height: int | None, min_likelihood: float | None) -> Tracks:
     if fmt == "tracker":
         return read_tracker_table(path, names=names, fps=fps)
     if fmt == "trk":
@@ -603,6 +772,12 @@ def _read(path: Path, fmt: str, names: Mapping[str, str] | None, fps: float | No
                                 "capture rate (--fps)")
         return read_dltdv_xypts(path, fps=fps, names=names, height=height,
                                 origin="upper-left" if fmt == "dltdv8" else "lower-left")
+    if fmt == "dlc":
+        if fps is None:
+            raise TrackingError(f"tracks {path}: a DeepLabCut file holds no frame rate; pass "
+                                "the capture rate (--fps)")
+        return read_deeplabcut(path, fps=fps, names=names, min_likelihood=MIN_LIKELIHOOD
+                               if min_likelihood is None else min_likelihood)
     if fmt == "csv":
         if names:
             raise TrackingError(f"tracks {path}: a CSV of pixel positions names its markers "

@@ -53,8 +53,8 @@ def trials_from_videos(videos: Iterable[Path], *, robot: Path | None = None,
     return trials
 
 
-_TRIAL_KEYS = {"video", "tracks", "format", "names", "units", "height", "name", "robot",
-               "camera", "fps", "label", "labels"}
+_TRIAL_KEYS = {"video", "tracks", "format", "names", "units", "height", "min_likelihood",
+               "name", "robot", "camera", "fps", "label", "labels"}
 
 
 def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
@@ -75,9 +75,22 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
         if fmt not in FORMATS:
             raise ManifestError(f"{where}: 'tracks' needs 'format', one of "
                                 f"{', '.join(FORMATS)} (got {fmt!r})")
-    elif fmt or merged.get("names") or merged.get("units") or merged.get("height"):
-        raise ManifestError(f"{where}: 'format', 'names', 'units' and 'height' describe "
-                            "'tracks', not a video")
+    elif fmt or merged.get("names") or merged.get("units") or merged.get("height") or \
+            merged.get("min_likelihood") is not None:
+        raise ManifestError(f"{where}: 'format', 'names', 'units', 'height' and "
+                            "'min_likelihood' describe 'tracks', not a video")
+    least = merged.get("min_likelihood")
+    if least is not None:
+        try:
+            least = float(least) if not isinstance(least, bool) else math.nan
+        except (TypeError, ValueError):
+            least = math.nan
+        if not 0.0 <= least <= 1.0:
+            raise ManifestError(f"{where}: 'min_likelihood' must be a number in [0, 1], got "
+                                f"{merged['min_likelihood']!r}")
+        if fmt != "dlc":
+            raise ManifestError(f"{where}: 'min_likelihood' is for DeepLabCut's files "
+                                "(format = \"dlc\")")
     units = merged.get("units")
     if units not in (None, "px", "mm", "cm", "m"):
         raise ManifestError(f"{where}: 'units' must be px, mm, cm or m, got {units!r}")
@@ -128,7 +141,7 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
                             f"got {names!r}")
     return Trial(video, name, robot=path("robot"), camera=path("camera"), fps=fps,
                  labels=tuple(labels), tracks_format=fmt if merged.get("tracks") else None,
-                 names=names, units=units, height_px=height)
+                 names=names, units=units, height_px=height, min_likelihood=least)
 
 
 def _csv_rows(text: str, path: Path) -> list[tuple[int, dict[str, str]]]:
@@ -180,12 +193,12 @@ def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Tri
         name = "t02-payload"       # output folder (default: the video's stem)
         [[trial]]
         tracks = "t03.trk"         # digitised in Tracker: tracks instead of a video
-        format = "trk"             # tracker, trk, dltdv8, dltdv7 or csv
+        format = "trk"             # tracker, trk, dltdv8, dltdv7, dlc or csv
         names = "B=body,A=knee L,D=knee R,F=foot"
 
     CSV: a header row with ``video`` (or ``tracks`` and ``format``) and optionally ``names,
-    name, robot, camera, fps, label``; any other column is a label. Empty cells take the
-    defaults.
+    units, height, min_likelihood, name, robot, camera, fps, label``; any other column is a
+    label. Empty cells take the defaults.
 
     ``defaults`` (``robot``, ``camera`` as absolute paths, ``fps``: the command line's) apply
     beneath the manifest's own.

@@ -46,7 +46,8 @@ class Trial:
     """One trial to analyse, with what it needs (a batch's paths are absolute). ``video`` is
     the trial's input: a video, or, with ``tracks_format``, a file of tracks digitised by
     another tool (:func:`pipeline.analysis.analyse_tracks`; ``names`` gives its joints' names,
-    ``units`` their length unit, ``height_px`` the image height of a lower-left origin).
+    ``units`` their length unit, ``height_px`` the image height of a lower-left origin,
+    ``min_likelihood`` the least likelihood of a DeepLabCut point kept).
     ``points``: the markers' pixel positions in the first frame analysed, instead of the
     automatic search (joint name, (x, y))."""
 
@@ -60,6 +61,7 @@ class Trial:
     names: str | None = None
     units: str | None = None       # of imported tracks (None: found from the links)
     height_px: int | None = None   # dltdv7 tracks: the image height
+    min_likelihood: float | None = None   # dlc tracks (None: importers.MIN_LIKELIHOOD)
     points: tuple[tuple[str, tuple[float, float]], ...] | None = None
 
     @property
@@ -171,6 +173,8 @@ def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
         "names": trial.names,
         "units": trial.units,
         "height_px": trial.height_px,
+        **({"min_likelihood": trial.min_likelihood} if trial.min_likelihood is not None
+           else {}),
         "points": None if trial.points is None else dict(trial.points),
         "options": dataclasses.asdict(options),
         "program_version": __version__,
@@ -256,7 +260,7 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                                     names=parse_names(trial.names), camera=camera,
                                     fps=trial.fps, height_px=trial.height_px,
                                     exposure_s=options.exposure_s, units=trial.units,
-                                    name=trial.name)
+                                    name=trial.name, min_likelihood=trial.min_likelihood)
         else:
             result = analyse_video(
                 trial.video, spec=spec, camera=camera, fps=trial.fps, backend=options.backend,

@@ -7,7 +7,8 @@ import pytest
 from pipeline.errors import PipelineWarning
 
 from pipeline.errors import TrackingError
-from pipeline.importers import parse_names, read_dltdv_xypts, read_tracker_table
+from pipeline.importers import (DLC_LEVELS, parse_names, read_deeplabcut,
+                                read_deeplabcut_table, read_dltdv_xypts, read_tracker_table)
 
 NAMES = {"B": "mass A", "A": "mass B", "D": "mass C", "F": "mass D"}
 
@@ -282,11 +283,41 @@ def _exports(tracks: pd.DataFrame, folder: Path) -> dict[str, tuple[Path, list[s
                      ["--fps", "1000", "--height", "480", "--names", "B=pt1,A=pt2,D=pt3,F=pt4"])
     tracks.to_csv(folder / "long.csv", index=False)
     out["csv"] = (folder / "long.csv", [])
+    # DeepLabCut: one animal in CSV, its joints named B, A, D, F; two individuals in H5 (the
+    # robot and a marker on the floor), named individual/bodypart. A few points of knee D are
+    # unlikely: gaps.
+    likelihood = {j: np.where(np.isfinite(xy[j][0]), 0.99, np.nan) for j in "BADF"}
+    likelihood["D"][10:13] = 0.4
+    single = dlc_table(frames, {("", j): (xy[j][0], xy[j][1], likelihood[j]) for j in "BADF"})
+    single.to_csv(folder / "trialDLC_resnet50_robotDec24shuffle1_100000.csv")
+    out["dlc"] = (folder / "trialDLC_resnet50_robotDec24shuffle1_100000.csv", ["--fps", "1000"])
+    parts = {("robot", n): (xy[j][0], xy[j][1], likelihood[j])
+             for j, n in zip("BADF", ("body", "knee", "knee2", "foot"))}
+    parts[("floor", "knee")] = (np.full(len(frames), 20.0), np.full(len(frames), 400.0),
+                                np.full(len(frames), 0.95))
+    dlc_table(frames, parts).to_hdf(folder / "trialDLC_dlcrnetms5.h5", key="df_with_missing",
+                                    format="table", mode="w")
+    out["dlc-h5"] = (folder / "trialDLC_dlcrnetms5.h5",
+                     ["--fps", "1000", "--names", "B=body,A=robot/knee,D=knee2,F=foot"])
     return out
 
 
+def dlc_table(frames, points, scorer="DLC_resnet50_robotDec24shuffle1_100000"):
+    """A table as DeepLabCut writes its predictions: columns (scorer, [individuals,] bodyparts,
+    coords), rows the frames. ``points``: (individual or "", bodypart) → (x, y, likelihood)."""
+    several = any(ind for ind, _ in points)
+    columns, data = [], []
+    for (ind, part), (x, y, p) in points.items():
+        for coord, values in zip(("x", "y", "likelihood"), (x, y, p)):
+            columns.append((scorer, ind, part, coord) if several else (scorer, part, coord))
+            data.append(values)
+    names = list(DLC_LEVELS) if several else ["scorer", "bodyparts", "coords"]
+    return pd.DataFrame(np.array(data).T, index=frames,
+                        columns=pd.MultiIndex.from_tuples(columns, names=names))
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("fmt", ["tracker", "trk", "dltdv8", "dltdv7", "csv"])
+@pytest.mark.parametrize("fmt", ["tracker", "trk", "dltdv8", "dltdv7", "dlc", "dlc-h5", "csv"])
 def test_a_trial_from_its_exported_tracks_measures_as_from_its_video(analysed_video, tmp_path,
                                                                      fmt, capsys):
     """The same trial from its video and from its tracks exported in each tool's layout
@@ -299,7 +330,8 @@ def test_a_trial_from_its_exported_tracks_measures_as_from_its_video(analysed_vi
     video, tracks = analysed_video
     path, options = _exports(tracks, tmp_path)[fmt]
     out = tmp_path / "out"
-    args = ["--tracks", str(path), "--format", fmt, "--out", str(out), "--exposure-ms",
+    args = ["--tracks", str(path), "--format", fmt.split("-")[0], "--out", str(out),
+            "--exposure-ms",
             f"{video['tracking']['exposure_s'] * 1e3:.6f}", *options]
     assert main(args) == 0, capsys.readouterr().err
     s = json.loads((out / path.stem / "summary.json").read_text())
@@ -503,3 +535,89 @@ def test_times_printed_to_a_millisecond_at_240_fps(tmp_path, truth):
     tracks = read_tracker_table(path, names=NAMES)
     assert tracks.fps == pytest.approx(240.0, rel=1e-3) and tracks.n_frames == 60
     assert np.isfinite(tracks.positions()).all()
+
+
+DLC_FILES = Path(__file__).parent / "data" / "deeplabcut"
+DLC_SINGLE = "reachingvideo1shortDLC_resnet50_TESTNov4shuffle1_10"
+DLC_MULTI = "m3v1mp4shortDLC_effnet_b0_multi_mouseApr12shuffle1_5_el_filtered"
+
+
+@pytest.mark.parametrize("stem, individuals, parts, rows", [
+    (DLC_SINGLE, [""], ["bodypart1", "bodypart2", "bodypart3", "objectA"], 12),
+    (DLC_MULTI, ["individual1", "individual2", "individual3", "single"],
+     ["bodypart1", "bodypart2", "bodypart3", "corner1", "corner2"], 31),
+])
+def test_deeplabcuts_own_files_are_read_as_written(stem, individuals, parts, rows):
+    """DeepLabCut's own outputs (one animal; several, with empty cells): the CSV's cells as
+    printed, and its H5 twin the same table."""
+    import csv
+
+    table = read_deeplabcut_table(DLC_FILES / f"{stem}.csv")
+    assert sorted(set(table.columns.get_level_values("individuals"))) == individuals
+    assert sorted(set(table.columns.get_level_values("bodyparts"))) == parts
+    assert set(table.columns.get_level_values("coords")) == {"x", "y", "likelihood"}
+    assert list(table.index) == list(range(rows))
+    text = (DLC_FILES / f"{stem}.csv").read_text()
+    printed = [r for r in csv.reader(text.splitlines()) if r and r[0] not in DLC_LEVELS]
+    assert len(printed) == rows
+    for r, row in zip(printed, table.itertuples(index=False)):
+        assert [float(c) if c else None for c in r[1:]] == \
+            [None if np.isnan(v) else v for v in row]
+    h5 = read_deeplabcut_table(DLC_FILES / f"{stem}.h5")
+    pd.testing.assert_frame_equal(h5, table)
+
+
+def test_deeplabcut_points_by_name_likelihood_and_what_is_refused(tmp_path, truth):
+    """A file in DeepLabCut's layout: the joints' pixels come back exactly; unlikely points
+    are gaps (or kept with a lower --min-likelihood); a body part two individuals have is
+    named individual/bodypart; an unlikely first point, a missing name and a lost frame rate
+    are errors saying so."""
+    from pipeline.importers import read_tracks
+
+    frames = truth["frame"].to_numpy()
+    p = {j: np.full(len(frames), 0.97) for j in "BADF"}
+    p["A"][20:23] = 0.5
+    points = {("robot", n): (truth[f"{j}_x_px"], truth[f"{j}_y_px"], p[j])
+              for j, n in zip("BADF", ("body", "knee", "kneeR", "foot"))}
+    points[("cage", "knee")] = (truth["B_x_px"] + 500, truth["B_y_px"], p["B"])
+    path = tmp_path / "trialDLC.csv"
+    dlc_table(frames, points).to_csv(path)
+    names = {"B": "body", "A": "robot/knee", "D": "kneeR", "F": "foot"}
+    pos = read_deeplabcut(path, fps=1000.0, names=names).positions()
+    np.testing.assert_allclose(pos[:, 3, 0], truth["F_x_px"], atol=1e-9)
+    np.testing.assert_allclose(pos[:, 1, 1][:20], truth["A_y_px"][:20], atol=1e-9)
+    assert np.isnan(pos[20:23, 1]).all() and np.isfinite(pos[23:, 1]).all()
+    kept = read_deeplabcut(path, fps=1000.0, names=names, min_likelihood=0.4).positions()
+    assert np.isfinite(kept).all()
+    with pytest.raises(TrackingError, match="no point called 'knee'.*robot/knee"):
+        read_deeplabcut(path, fps=1000.0, names={**names, "A": "knee"})
+    p["D"][0] = 0.2
+    dlc_table(frames, points).to_csv(path)
+    with pytest.raises(TrackingError, match=r"first row 'kneeR' \(D\) has likelihood 0.2, "
+                                            r"below 0.9 \(--min-likelihood\)"):
+        read_deeplabcut(path, fps=1000.0, names=names)
+    with pytest.raises(TrackingError, match="holds no frame rate; pass the capture rate"):
+        read_tracks(path, fmt="dlc", names=names)
+    with pytest.raises(TrackingError, match="a least likelihood is for DeepLabCut"):
+        read_tracks(path, fmt="csv", fps=1000.0, min_likelihood=0.5)
+    other = tmp_path / "other.csv"
+    other.write_text("frame,B_x_px\n0,1\n")
+    with pytest.raises(TrackingError, match="not a DeepLabCut file"):
+        read_deeplabcut(other, fps=1000.0)
+    from pipeline.cli import main
+    from pipeline.manifest import ManifestError, load_manifest
+
+    assert main(["--tracks", str(path), "--format", "csv", "--min-likelihood", "0.5"]) == 2
+    assert main([str(path.with_suffix(".mp4")), "--min-likelihood", "0.5"]) == 2
+    manifest = tmp_path / "trials.toml"
+    manifest.write_text(f'[[trial]]\ntracks = "{path.name}"\nformat = "dlc"\n'
+                        'min_likelihood = 0.5\n')
+    assert load_manifest(manifest)[0].min_likelihood == 0.5
+    manifest.write_text(f'[[trial]]\ntracks = "{path.name}"\nformat = "csv"\n'
+                        'min_likelihood = 0.5\n')
+    with pytest.raises(ManifestError, match="'min_likelihood' is for DeepLabCut's files"):
+        load_manifest(manifest)
+    broken = tmp_path / "broken.h5"
+    broken.write_bytes(b"\x89HDF\r\n\x1a\nnot really")
+    with pytest.raises(TrackingError, match="broken.h5: cannot be read as HDF5"):
+        read_deeplabcut(broken, fps=1000.0)

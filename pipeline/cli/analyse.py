@@ -49,7 +49,8 @@ def parser() -> argparse.ArgumentParser:
                         "DLTdv xypts.csv or a CSV of pixel positions (see --format)")
     g.add_argument("--format", choices=FORMATS, default=None, dest="tracks_format",
                    help="what --tracks is: tracker (export table), trk (project), dltdv8 "
-                        "(upper-left origin), dltdv7 (lower-left), csv (pixels)")
+                        "(upper-left origin), dltdv7 (lower-left), dlc (DeepLabCut's .csv "
+                        "or .h5), csv (pixels)")
     g.add_argument("--names", default=None, metavar="B=NAME,A=NAME,D=NAME,F=NAME",
                    help="the file's names of the joints (default: B, A, D, F)")
     g.add_argument("--height", type=number(1, 1e6, integer=True), default=None, metavar="PX",
@@ -57,6 +58,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--units", choices=("px", "mm", "cm", "m"), default=None,
                    help="the file's length unit (default: found from the robot's link "
                         "length; m and cm are told from pixels, mm read as pixels)")
+    g.add_argument("--min-likelihood", type=number(0, 1), default=None, metavar="P",
+                   help="dlc: points less likely than this are gaps (default 0.9)")
     add_tracking_options(p)
     return p
 
@@ -93,8 +96,10 @@ def run(argv: Sequence[str]) -> int:
     args = p.parse_args(argv)
     if args.tracks is not None:
         return analyse_imported(args, p)
-    if args.tracks_format or args.names or args.height or args.units:
-        p.error("--format, --names, --height and --units describe --tracks FILE")
+    if args.tracks_format or args.names or args.height or args.units or \
+            args.min_likelihood is not None:
+        p.error("--format, --names, --height, --units and --min-likelihood describe "
+                "--tracks FILE")
     if args.manifest is not None and args.videos:
         p.error("give either videos or --manifest, not both")
     if args.manifest is None and not args.videos:
@@ -131,10 +136,12 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
     if video_only or args.frames != (0, None) or args.allow_gaps:
         p.error(f"{(video_only or ['--frames/--allow-gaps'])[0]} is for videos, not "
                      "--tracks")
+    if args.min_likelihood is not None and args.tracks_format != "dlc":
+        p.error("--min-likelihood is for DeepLabCut's files (--format dlc)")
     parse_names(args.names)                      # a bad --names is an error before any work
     trial = Trial(args.tracks, args.tracks.stem, robot=args.robot, camera=args.camera,
                   fps=args.fps, tracks_format=args.tracks_format, names=args.names,
-                  units=args.units, height_px=args.height)
+                  units=args.units, height_px=args.height, min_likelihood=args.min_likelihood)
     return analyse_single(trial, _options(args), args.out)
 
 
