@@ -24,6 +24,7 @@ from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .errors import MeasurementError, PipelineWarning, VideoError, check_argument, located
 from .fit import FitResult, fit, knee_floor_rad, nominal
 from .frames.video import open_video
+from .frames.writer import VIEWING_FPS
 from .geometry import link_lengths
 from .kinematics import Kinematics, measure
 from .model.linkage import LinkageResult
@@ -351,8 +352,8 @@ class TrackedVideo:
 
 
 def _check_video_options(func: str, *, video, fps, backend, polarity, marker_diameter_px,
-                         frames, exposure_s, overlay, progress, decode_threads, points,
-                         roi) -> None:
+                         frames, exposure_s, overlay, overlay_fps, progress, decode_threads,
+                         points, roi) -> None:
     """The options of :func:`track_video` and :func:`analyse_video` checked, each a
     ``TypeError`` or ``ValueError`` naming it."""
     check_argument(func, "video", video, "path", optional=False)
@@ -360,6 +361,7 @@ def _check_video_options(func: str, *, video, fps, backend, polarity, marker_dia
     check_argument(func, "marker_diameter_px", marker_diameter_px, "positive")
     check_argument(func, "exposure_s", exposure_s, "number")
     check_argument(func, "overlay", overlay, "path")
+    check_argument(func, "overlay_fps", overlay_fps, "positive", optional=False)
     check_argument(func, "progress", progress, "callable")
     check_argument(func, "decode_threads", decode_threads, "count", optional=False)
     check_argument(func, "points", points, dict)
@@ -381,7 +383,7 @@ def _check_video_options(func: str, *, video, fps, backend, polarity, marker_dia
 def track_video(video: str | Path, *, fps: float | None = None, backend: str = "auto",
                 polarity: int | None = None, marker_diameter_px: float | None = None,
                 frames: tuple[int, int | None] = (0, None), exposure_s: float | None = None,
-                overlay: str | Path | None = None,
+                overlay: str | Path | None = None, overlay_fps: float = VIEWING_FPS,
                 progress: Callable[[int], None] | None = None, check_frame_rate: bool = True,
                 decode_threads: int = 2, allow_gaps: bool = False, knees_pass: bool = False,
                 points: dict[str, tuple[float, float]] | None = None,
@@ -400,18 +402,19 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
     _check_video_options("track_video", video=video, fps=fps, backend=backend,
                          polarity=polarity, marker_diameter_px=marker_diameter_px,
                          frames=frames, exposure_s=exposure_s, overlay=overlay,
-                         progress=progress, decode_threads=decode_threads, points=points,
-                         roi=roi)
+                         overlay_fps=overlay_fps, progress=progress,
+                         decode_threads=decode_threads, points=points, roi=roi)
     with staged_overlay(overlay) as drawn:
         return _track(Path(video), fps=fps, backend=backend, polarity=polarity,
                       marker_diameter_px=marker_diameter_px, frames=frames,
-                      exposure_s=exposure_s, overlay_file=drawn, progress=progress,
+                      exposure_s=exposure_s, overlay_file=drawn, overlay_fps=overlay_fps,
+                      progress=progress,
                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
                       allow_gaps=allow_gaps, knees_pass=knees_pass, points=points, roi=roi)
 
 
 def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
-           overlay_file, progress, check_frame_rate, decode_threads, allow_gaps, knees_pass,
+           overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps, knees_pass,
            points, roi) -> TrackedVideo:
     """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
     start, stop = frames
@@ -435,7 +438,7 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
             consumers: list[Callable] = [crops]
             if progress is not None:
                 consumers.insert(0, lambda row: progress(row.number))
-            with Overlay(overlay_file, tracking) if overlay_file else \
+            with Overlay(overlay_file, tracking, overlay_fps) if overlay_file else \
                     contextlib.nullcontext() as drawn:
                 if drawn is not None:
                     consumers.insert(0, drawn)
@@ -474,7 +477,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                   backend: str = "auto", polarity: int | None = None,
                   marker_diameter_px: float | None = None, frames: tuple[int, int | None] =
                   (0, None), exposure_s: float | None = None, overlay: str | Path | None = None,
-                  progress: Callable[[int], None] | None = None,
+                  overlay_fps: float = VIEWING_FPS, progress: Callable[[int], None] | None = None,
                   check_frame_rate: bool = True, decode_threads: int = 2,
                   allow_gaps: bool = False,
                   points: dict[str, tuple[float, float]] | None = None,
@@ -488,7 +491,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
     the numbers as the clock (see :func:`~pipeline.frames.video.open_video`). ``points`` (the
     markers' pixel positions in the first frame analysed) and ``roi`` (a search region) are
     the tracker's (:class:`~pipeline.tracking.Tracking`); ``overlay`` a video of the tracked
-    markers to write, ``progress`` is called once per frame with its number. The robot's
+    markers to write (H.264 playing at ``overlay_fps``), ``progress`` is called once per frame with its number. The robot's
     region of the frames around the take-off is kept while tracking (``TrialResult.crops``),
     so the report's strip of frames needs no second pass over the video.
 
@@ -501,13 +504,14 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
     _check_video_options("analyse_video", video=video, fps=fps, backend=backend,
                          polarity=polarity, marker_diameter_px=marker_diameter_px,
                          frames=frames, exposure_s=exposure_s, overlay=overlay,
-                         progress=progress, decode_threads=decode_threads, points=points,
-                         roi=roi)
+                         overlay_fps=overlay_fps, progress=progress,
+                         decode_threads=decode_threads, points=points, roi=roi)
     video = Path(video)
     with _warnings_kept() as kept, staged_overlay(overlay) as drawn:
         clip = _track(video, fps=fps, backend=backend, polarity=polarity,
                       marker_diameter_px=marker_diameter_px, frames=frames,
-                      exposure_s=exposure_s, overlay_file=drawn, progress=progress,
+                      exposure_s=exposure_s, overlay_file=drawn, overlay_fps=overlay_fps,
+                      progress=progress,
                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
                       allow_gaps=allow_gaps, knees_pass=not spec.knee_stop, points=points,
                       roi=roi)

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
 from . import __version__
+from .frames.writer import VIEWING_FPS
 from .errors import PipelineError, PipelineWarning
 from .robot import default_robot_path
 from .summary import TrialSummary
@@ -226,14 +227,14 @@ def finished_outcome(trial: Trial, options: TrialOptions, out_dir: Path) -> Outc
 
 def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                   inputs: dict | None = None, overlay: Path | None = None,
-                  progress: Callable[[int], None] | None = None, decode_threads: int = 1,
+                  overlay_fps: float = VIEWING_FPS, progress: Callable[[int], None] | None = None, decode_threads: int = 1,
                   wanted: Callable[[], str | None] | None = None) -> TrialResult:
     """Analyse one trial and write ``out_dir/<name>/``: the one path from a trial to its
     folder (:func:`run_trial` for a batch's trial, the command line for one video).
 
     ``inputs`` is its :func:`trial_inputs` (worked out here where not given), written as
-    ``inputs.json``. ``overlay``: a video of the tracked markers to write as well (left behind
-    only by a run that succeeds); ``progress`` is called once per frame tracked;
+    ``inputs.json``. ``overlay``: a video of the tracked markers to write as well, playing at
+    ``overlay_fps`` (left behind only by a run that succeeds); ``progress`` is called once per frame tracked;
     ``decode_threads=1`` keeps the run on one core (trials run side by side); ``wanted`` says
     why the result is no longer wanted (``None``: it is), asked before it is put in place.
     Raises the stages' :class:`~pipeline.errors.PipelineError` on bad input.
@@ -266,7 +267,7 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 trial.video, spec=spec, camera=camera, fps=trial.fps, backend=options.backend,
                 polarity=options.markers, marker_diameter_px=options.marker_diameter_px,
                 frames=options.frames, exposure_s=options.exposure_s, overlay=overlay,
-                progress=progress, decode_threads=decode_threads,
+                overlay_fps=overlay_fps, progress=progress, decode_threads=decode_threads,
                 allow_gaps=options.allow_gaps,
                 points=None if trial.points is None else dict(trial.points), roi=options.roi,
                 name=trial.name)

@@ -1,7 +1,8 @@
 """What is done with the frames while they are tracked: consumers of
 :meth:`pipeline.tracking.Tracking.rows`, which the caller connects.
 
-* :class:`Overlay` writes a video with the tracked markers drawn, for checking by eye;
+* :class:`Overlay` writes a video with the tracked markers drawn, for checking by eye (H.264
+  at a viewing rate);
 * :class:`Crops` keeps the robot's region of some frames around the take-off, for the strip
   of frames in the report without decoding the clip again.
 
@@ -19,9 +20,10 @@ import cv2
 import numpy as np
 
 from . import columns as col
-from .columns import F
+from .columns import A, B, D, F
 from .errors import VideoError
 from .frames.video import to_8bit
+from .frames.writer import VIEWING_FPS, PyAVWriter
 from .output import staged_files
 from .tracking import TrackedFrame, Tracking
 
@@ -33,48 +35,71 @@ far from its first position."""
 
 
 class Overlay:
-    """Writes the tracked markers and identities over the frames (MPEG-4) into ``path``. A
-    context manager: on an error the file is removed. (Write it into a staging folder:
-    :func:`staged_overlay`.)"""
+    """Writes the tracked markers, their links and identities over the frames into ``path``:
+    H.264 played at ``fps`` (a viewing rate: the capture's slow motion, said in each frame's
+    label with its frame number and time), rings the size of the markers. A context manager:
+    on an error the file is removed. (Write it into a staging folder: :func:`staged_overlay`.)
+    """
 
     COLOURS = {0: (60, 60, 255), 1: (60, 220, 60), 2: (255, 160, 40), 3: (0, 220, 255)}
+    LINKS = ((B, A), (B, D), (A, F), (D, F))
 
-    def __init__(self, path: str | Path, tracking: Tracking) -> None:
+    def __init__(self, path: str | Path, tracking: Tracking, fps: float = VIEWING_FPS) -> None:
         src = tracking.source
         self.path = Path(path)
         self.bit_depth = src.bit_depth
         self.size = (src.width, src.height)
-        self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"),
-                                      min(src.fps, 1000.0), self.size, isColor=True)
-        if not self.writer.isOpened():
-            raise VideoError(f"overlay {self.path}: cannot be written")
+        self.capture_fps = src.fps
+        self.slower = src.fps / fps
+        self.ring_px = max(1.6 * tracking.marker_radius_px, tracking.marker_radius_px + 3.0)
+        even = (src.width + src.width % 2, src.height + src.height % 2)   # for yuv420p
+        try:
+            self.writer = PyAVWriter.viewing(self.path, fps, *even)
+        except Exception as exc:        # FFmpeg's own errors: a folder, a full disk, a codec
+            raise VideoError(f"overlay {self.path}: cannot be written ({exc})") from None
+        self.pad = (even[0] - src.width, even[1] - src.height)
 
     def __call__(self, row: TrackedFrame) -> None:
         if row.frame is None:             # missing from the clip: a black frame, labelled
             img = np.zeros((self.size[1], self.size[0], 3), np.uint8)
         else:
-            img = cv2.cvtColor(to_8bit(row.frame, self.bit_depth), cv2.COLOR_GRAY2BGR)
+            img = to_8bit(row.frame, self.bit_depth)
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
+        scale = 16
+        pos = row.positions
+        for i, j in self.LINKS:
+            if np.isfinite(pos[[i, j]]).all():
+                cv2.line(img, tuple(int(round(v * scale)) for v in pos[i]),
+                         tuple(int(round(v * scale)) for v in pos[j]), (200, 200, 200), 1,
+                         cv2.LINE_AA, 4)
         for k, name in enumerate(col.JOINTS):
-            x, y = row.positions[k]
+            x, y = pos[k]
             if not np.isfinite(x):
                 continue
             c = self.COLOURS[k]
-            cv2.circle(img, (int(round(x * 16)), int(round(y * 16))), 10 * 16, c, 1,
-                       cv2.LINE_AA, 4)
-            cv2.putText(img, name, (int(x) + 12, int(y) - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, c,
-                        1, cv2.LINE_AA)
-        label = f"#{row.index}" + (" missing" if row.frame is None else "")
-        cv2.putText(img, label, (8, img.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+            cv2.circle(img, (int(round(x * scale)), int(round(y * scale))),
+                       int(round(self.ring_px * scale)), c, 1, cv2.LINE_AA, 4)
+            cv2.putText(img, name, (int(x + self.ring_px) + 2, int(y - self.ring_px)),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.5, c, 1, cv2.LINE_AA)
+        label = (f"frame {row.number}  {row.number / self.capture_fps * 1e3:.1f} ms  "
+                 f"({self.slower:.3g}x slower)" + ("  missing" if row.frame is None else ""))
+        cv2.putText(img, label, (6, img.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(img, label, (6, img.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                     (255, 255, 255), 1, cv2.LINE_AA)
+        if any(self.pad):
+            img = cv2.copyMakeBorder(img, 0, self.pad[1], 0, self.pad[0], cv2.BORDER_REPLICATE)
         self.writer.write(img)
 
     def __enter__(self) -> "Overlay":
         return self
 
     def __exit__(self, exc_type, *exc) -> None:
-        self.writer.release()
-        if exc_type is not None:
-            self.path.unlink(missing_ok=True)
+        try:
+            self.writer.release()
+        finally:
+            if exc_type is not None:
+                self.path.unlink(missing_ok=True)
 
 
 @contextlib.contextmanager

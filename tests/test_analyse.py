@@ -154,6 +154,57 @@ def test_a_mapping_that_is_no_summary_is_a_value_error():
         TrialSummary.from_dict([])
 
 
+def test_the_overlay_is_h264_at_the_viewing_rate_with_rings_the_markers_size(samples,
+                                                                              tmp_path):
+    """``--overlay`` writes H.264 playing at ``--overlay-fps``, one picture per frame tracked;
+    each marker's ring is drawn at its tracked position, its radius from the marker's; and
+    Chromium plays the file (the MPEG-4 Part 2 it once was, it refuses)."""
+    import av
+    import numpy as np
+
+    overlay = tmp_path / "ov.mp4"
+    out = tmp_path / "res"
+    assert main([str(samples / "demonstrator.mp4"), "--out", str(out), "--overlay",
+                 str(overlay), "--overlay-fps", "25"]) == 0
+    table = pd.read_csv(out / "demonstrator" / "tracks.csv")
+    summary = json.loads((out / "demonstrator" / "summary.json").read_text())
+    frames = summary["video"]["frames"]
+    with av.open(str(overlay)) as container:
+        stream = container.streams.video[0]
+        assert stream.codec_context.name == "h264" and stream.average_rate == 25
+        assert stream.codec_context.pix_fmt == "yuv420p"
+        pictures = [f.to_ndarray(format="bgr24") for f in container.decode(video=0)]
+        assert container.duration / 1e6 == pytest.approx(frames / 25, abs=0.05)
+    assert len(pictures) == frames
+    # B's ring (red) beside its marker: 1.6 marker radii from the tracked centre
+    b = table[(table["marker"] == "B") & (table["frame"] == 5)].iloc[0]
+    radius = summary["tracking"]["marker_diameter_px"] / 2
+    ring = max(1.6 * radius, radius + 3)
+    blue, green, red = pictures[5][int(round(b["y_px"])), int(round(b["x_px"] + ring))].astype(
+        int)
+    assert red > green + 60 and red > blue + 60, (blue, green, red)
+    inside = pictures[5][int(round(b["y_px"])), int(round(b["x_px"] + ring + 4))].astype(int)
+    assert np.ptp(inside) < 40                       # grey beyond the ring
+    if CHROMIUM is None:
+        pytest.skip("the browser's check needs Debian's chromium (installed by .ci/run)")
+    page = tmp_path / "play.html"
+    page.write_text(f"""<!doctype html><title>waiting</title>
+<video id="v" src="{overlay.name}" muted preload="auto"></video><script>
+const v = document.getElementById("v");
+v.addEventListener("loadeddata", () => {{ document.title = "played " + v.duration; }});
+v.addEventListener("error", () => {{ document.title = "refused " + v.error.code; }});
+</script>""")
+    dom = subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--allow-file-access-from-files", f"--user-data-dir={tmp_path / 'profile'}",
+         "--virtual-time-budget=5000", "--dump-dom", page.as_uri()], capture_output=True,
+        text=True, timeout=120).stdout
+    title = re.search(r"<title>([^<]*)</title>", dom).group(1)
+    assert title.startswith("played "), title
+    assert float(title.split()[1]) == pytest.approx(frames / 25, abs=0.05)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (installed by .ci/run)")
 def test_report_renders_with_its_images_in_chromium(results, tmp_path):

@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
+from ..frames.writer import VIEWING_FPS
 from ..importers import FORMATS
 from .args import EXIT_FAILED, EXIT_OK, Parser, number
 from .track import add_tracking_options, check_overlay, progress_bar
@@ -117,7 +118,8 @@ def run(argv: Sequence[str]) -> int:
     trial = Trial(video, video.stem, robot=args.robot, camera=args.camera, fps=args.fps,
                   points=None if args.points is None else tuple(args.points.items()))
     check_overlay(args.overlay, [video, args.robot, args.camera])
-    return analyse_single(trial, _options(args), args.out, overlay=args.overlay)
+    return analyse_single(trial, _options(args), args.out, overlay=args.overlay,
+                          overlay_fps=args.overlay_fps)
 
 
 def analyse_imported(args, p: argparse.ArgumentParser) -> int:
@@ -145,7 +147,8 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
     return analyse_single(trial, _options(args), args.out)
 
 
-def analyse_single(trial, options, out: Path, *, overlay: Path | None = None) -> int:
+def analyse_single(trial, options, out: Path, *, overlay: Path | None = None,
+                   overlay_fps: float = VIEWING_FPS) -> int:
     """One trial (:func:`pipeline.trial.analyse_trial`, with a progress bar for a video),
     then its table on the terminal and its warnings; a failed robot search also leaves the
     picture of its candidates in ``out``."""
@@ -158,7 +161,8 @@ def analyse_single(trial, options, out: Path, *, overlay: Path | None = None) ->
     bar = None if trial.tracks_format else progress_bar(f"tracking {trial.video.name}", None)
     with locked(out, inputs=[trial.video]):
         try:
-            result = analyse_trial(trial, options, out, overlay=overlay, decode_threads=2,
+            result = analyse_trial(trial, options, out, overlay=overlay,
+                                   overlay_fps=overlay_fps, decode_threads=2,
                                    progress=None if bar is None else (lambda _: bar.update()))
         except RobotNotFound as exc:
             raise explain_search_failure(exc, out, trial.name) from None

@@ -9,6 +9,7 @@ from typing import Sequence
 
 from tqdm import tqdm
 
+from ..frames.writer import VIEWING_FPS
 from .args import EXIT_OK, Parser, number, points, region
 
 
@@ -49,7 +50,11 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--marker-diameter", type=number(2, 1000), default=None, metavar="PX",
                    help="marker disc diameter (default: measured)")
     g.add_argument("--overlay", type=Path, default=None, metavar="FILE",
-                   help="also write a video with the tracked markers drawn")
+                   help="also write a video with the tracked markers drawn (H.264, to watch "
+                        "in a browser or player)")
+    g.add_argument("--overlay-fps", type=number(1, 1000), default=VIEWING_FPS, metavar="FPS",
+                   help="the rate the overlay plays at (default 30: the capture in slow "
+                        "motion)")
     g.add_argument("--backend", choices=("auto", "pyav", "opencv"), default="auto",
                    help="video reader (default: PyAV if installed, else OpenCV)")
     g.add_argument("--points", type=points, default=None, metavar='"B=x,y A=x,y D=x,y F=x,y"',
@@ -90,7 +95,8 @@ def run_tracking(video: Path, args):
     try:
         return track_video(video, fps=args.fps, backend=args.backend, polarity=args.markers,
                            marker_diameter_px=args.marker_diameter, frames=args.frames,
-                           overlay=args.overlay, progress=lambda _: bar.update(),
+                           overlay=args.overlay, overlay_fps=args.overlay_fps,
+                           progress=lambda _: bar.update(),
                            allow_gaps=args.allow_gaps, points=args.points,
                            roi=args.roi).tracks
     except RobotNotFound as exc:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass
-from fractions import Fraction
 from pathlib import Path
 from typing import Iterator
 
@@ -23,6 +22,7 @@ import pandas as pd
 
 from .. import columns as col
 from ..frames.video import available_backends
+from ..frames.writer import PyAVWriter
 from ..model.linkage import simulate
 from ..output import staged_files
 from ..pinhole import Camera
@@ -218,68 +218,6 @@ def _render(spec: RobotSpec, path: Path, *, camera: Camera, sensor: Sensor, scen
     (tmp / f"{stem}.truth.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 
-class _PyAVWriter:
-    """Frames through PyAV: ``codec`` with the stream's ``pix_fmt`` and ``options``, each
-    frame handed over as ``frame_format``."""
-
-    def __init__(self, path: Path, fps: float, width: int, height: int, *, codec: str,
-                 pix_fmt: str, frame_format: str, options: dict | None = None) -> None:
-        import av
-
-        self._av = av
-        self.container = av.open(str(path), "w")
-        self.stream = self.container.add_stream(codec, rate=Fraction(fps).limit_denominator(
-            1000))
-        self.stream.width, self.stream.height = width, height
-        self.stream.pix_fmt = pix_fmt
-        if options:
-            self.stream.options = options
-        self.format = frame_format
-
-    @classmethod
-    def h264(cls, path: Path, fps: float, width: int, height: int, colour: bool, crf: int,
-             preset: str) -> "_PyAVWriter":
-        """H.264 (libx264) at a constant quality (CRF): small files, and at a low CRF the small
-        motions that marker timing depends on survive the compression. "grain" keeps fine
-        detail (without it the first sub-pixel steps of a marker that starts to move are
-        dropped as noise); one thread and no rate-control lookahead make a rendered trial the
-        same file every time (with it, libx264 here gives a different bitstream now and then
-        from the same frames)."""
-        return cls(path, fps, width, height, codec="libx264", pix_fmt="yuv420p",
-                   frame_format="bgr24" if colour else "gray",
-                   options={"crf": str(crf), "preset": preset, "tune": "grain", "threads": "1",
-                            "x264-params": "rc-lookahead=0:mbtree=0"})
-
-    @classmethod
-    def deep_ffv1(cls, path: Path, fps: float, width: int, height: int, bits: int
-                  ) -> "_PyAVWriter":
-        """Lossless FFV1 at 9–16 bits (``gray{bits}le``): what the PyAV reader delivers back
-        exactly."""
-        fmt = f"gray{bits}le" if bits < 16 else "gray16le"
-        return cls(path, fps, width, height, codec="ffv1", pix_fmt=fmt, frame_format=fmt)
-
-    TIME_BASE = Fraction(1, 1_000_000)
-    """Timestamps given with :meth:`write` are written to the microsecond."""
-
-    def write(self, frame: np.ndarray, time_s: float | None = None) -> None:
-        """Encode ``frame``, at ``time_s`` on the container's clock where given (else the
-        next tick at the stream's rate)."""
-        vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format=self.format)
-        if time_s is not None:
-            if self.stream.codec_context.time_base != self.TIME_BASE:
-                self.stream.codec_context.time_base = self.TIME_BASE
-                self.stream.time_base = self.TIME_BASE
-            vf.pts = round(time_s / self.TIME_BASE)
-            vf.time_base = self.TIME_BASE
-        for packet in self.stream.encode(vf):
-            self.container.mux(packet)
-
-    def release(self) -> None:
-        for packet in self.stream.encode():
-            self.container.mux(packet)
-        self.container.close()
-
-
 def _write_tiff(path: Path, frame: np.ndarray, sensor: Sensor) -> None:
     """One deep frame as a 16-bit grey TIFF (baseline, uncompressed) with its significant
     bits in the standard MaxSampleValue tag, as camera software writes them."""
@@ -350,10 +288,10 @@ def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: 
                          "(H.264 in .mp4/.mov, FFV1 in .mkv)")
     size = (sensor.written_fps, camera.width_px, camera.height_px, sensor.colour)
     if sensor.bit_depth > 8:
-        writer = _PyAVWriter.deep_ffv1(target, sensor.written_fps, camera.width_px,
+        writer = PyAVWriter.deep_ffv1(target, sensor.written_fps, camera.width_px,
                                        camera.height_px, sensor.bit_depth)
     elif codec == "x264":
-        writer = _PyAVWriter.h264(target, *size, crf, preset)
+        writer = PyAVWriter.h264(target, *size, crf, preset)
     else:
         writer = _OpenCVWriter(target, codec, *size)
     # the container's clock runs at its own rate (a playback rate for an export)
