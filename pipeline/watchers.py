@@ -138,15 +138,18 @@ def crop_box(tracking: Tracking) -> tuple[int, int, int, int]:
 
 
 class Crops:
-    """Keeps the robot's region (:func:`crop_box`) of every other frame from just before the
-    robot starts to move until ``window`` frames after the foot's lift: bounded memory."""
+    """Keeps the robot's region (:func:`crop_box`) of the frames around the take-off for the
+    report's strip, in bounded memory: every other frame from just before the robot starts to
+    move until ``window`` frames after the foot's lift, and every frame from ``near`` frames
+    before the lift to ``near`` after it (the take-off is just before the lift)."""
 
-    def __init__(self, tracking: Tracking, window: int = 50) -> None:
+    def __init__(self, tracking: Tracking, window: int = 50, near: int = 8) -> None:
         self.box = crop_box(tracking)
         self.rest = tracking.start_positions.copy()
-        self.window = window
+        self.window, self.near = window, near
         self.kept: dict[int, np.ndarray] = {}
-        self.recent: list[tuple[int, np.ndarray]] = []
+        self.recent: list[tuple[int, np.ndarray]] = []   # before the robot moves
+        self.odd: list[tuple[int, np.ndarray]] = []      # the latest odd frames before the lift
         self.moving_at: int | None = None
         self.lift_at: int | None = None
 
@@ -154,8 +157,12 @@ class Crops:
         k, pos = row.index, row.positions
         if self.lift_at is None and self.rest[F, 1] - pos[F, 1] > LIFT_PX:
             self.lift_at = k
-        if row.frame is None or k % 2 or (self.lift_at is not None
-                                          and k > self.lift_at + self.window):
+            self.kept.update((j, c) for j, c in self.odd if j >= k - self.near)
+            self.odd = []
+        if row.frame is None or (self.lift_at is not None and k > self.lift_at + self.window):
+            return
+        near_after = self.lift_at is not None and k <= self.lift_at + self.near
+        if k % 2 and not near_after and (self.moving_at is None or self.lift_at is not None):
             return
         x0, y0, x1, y1 = self.box
         crop = row.frame[y0:y1, x0:x1].copy()
@@ -164,6 +171,8 @@ class Crops:
             if np.nanmax(np.abs(pos - self.rest)) > LIFT_PX:
                 self.moving_at = k
                 self.kept.update(self.recent)
+        elif k % 2 and self.lift_at is None:
+            self.odd = (self.odd + [(k, crop)])[-(self.near // 2 + 1):]
         else:
             self.kept[k] = crop
 

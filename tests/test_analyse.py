@@ -634,3 +634,31 @@ def test_a_right_camera_file_draws_no_cross_check_warning(samples, tmp_path, cap
     assert "warning" not in capsys.readouterr().err
     assert json.loads((tmp_path / "out" / "distorted" / "summary.json").read_text())[
         "warnings"] == []
+
+
+def test_the_strip_shows_each_frame_around_the_takeoff_from_the_crops_kept(samples):
+    """frames.png: a row from the release into the flight and a row of each frame from two
+    before the take-off to two after, the frame nearest the take-off in the middle; the crops
+    kept while tracking hold those very frames (no second pass over the video)."""
+    import numpy as np
+
+    import pipeline
+    from pipeline.report.trial import (frames_strip, read_frames, strip_frames,
+                                       strip_from_crops)
+
+    result = pipeline.analyse_video(samples / "demonstrator.mp4")
+    at = round(result.summary.takeoff.frame)
+    chosen = strip_frames(result)
+    assert chosen.takeoff == tuple(range(at - 2, at + 3))
+    assert chosen.wide[0] < result.kinematics.release_time.value * 1000 < chosen.wide[1]
+    assert chosen.wide[-1] > at + 20
+    kept = strip_from_crops(result)
+    assert kept is not None and kept[0].takeoff == chosen.takeoff
+    frames = kept[1]
+    whole = read_frames(result.video, kept[0].all, fps=1000.0, backend="auto")
+    x0, y0 = result.crops.origin
+    for i, crop in frames.items():
+        h, w = crop.shape[:2]
+        np.testing.assert_array_equal(crop, whole[i][y0:y0 + h, x0:x0 + w])
+    strip = frames_strip(result, frames, kept[0], result.crops.origin)
+    assert strip.shape[0] > 2 * 260 and strip.shape[2] == 3

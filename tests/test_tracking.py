@@ -136,7 +136,8 @@ def test_overlay_is_written_only_on_success(tmp_path, samples):
 def test_the_tracker_streams_rows_to_its_consumers(samples):
     """Frames in, positions out: every frame's row reaches each consumer in order and the
     tracks are those rows; the crops kept for the report cover the robot's region from just
-    before it moves to 20 frames after the foot's lift, every other frame."""
+    before it moves to 20 frames after the foot's lift, every other frame, and every frame
+    from 8 before the lift to 8 after."""
     seen = []
     with open_video(samples / "demonstrator.mp4") as v:
         tracking = Tracking(v)
@@ -149,8 +150,9 @@ def test_the_tracker_streams_rows_to_its_consumers(samples):
     lift = crops.lift_at
     foot = tracks.positions()[:, 3, 1]
     assert lift is not None and foot[0] - foot[lift] > LIFT_PX >= foot[0] - foot[lift - 1]
-    assert 3 <= len(kept.images) <= 40 and max(kept.images) == lift + 20 - (lift % 2)
-    assert all(k % 2 == 0 for k in kept.images)
+    even = sorted(k for k in kept.images if k % 2 == 0)
+    assert even == list(range(even[0], lift + 21, 2)) and even[0] < crops.moving_at <= even[5]
+    assert {k for k in kept.images if k % 2} == {k for k in range(lift - 8, lift + 9) if k % 2}
     x0, y0, x1, y1 = crop_box(tracking)
     assert kept.origin == (x0, y0)
     assert all(img.shape == (y1 - y0, x1 - x0) for img in kept.images.values())

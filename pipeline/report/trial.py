@@ -27,7 +27,7 @@ from ..summary import ENERGY_LABELS, CalibrationInfo, Gap, TrialSummary, summary
 from . import plus_minus
 from .figures import BUDGET_LABELS, budget_figure, energy_breakdown_figure
 
-__all__ = ["write_trial", "trial_images", "FIGURES"]
+__all__ = ["write_trial", "trial_images", "FIGURES", "StripFrames", "strip_frames"]
 
 FIGURES = ("kinematics", "energy", "budget", "frames")
 MODEL_COLOURS = {"fit": "#1f77b4", "nominal": "#ff7f0e"}
@@ -175,25 +175,48 @@ def energy_figure(result: TrialResult) -> Figure:
     return fig
 
 
-def frames_strip(result: TrialResult, frames: dict[int, np.ndarray],
-                 origin: tuple[int, int] = (0, 0)) -> np.ndarray:
-    """A strip of video frames around the take-off with the tracked markers drawn (BGR).
+@dataclass(frozen=True)
+class StripFrames:
+    """The frames of the report's strip, on the tracks' clock: ``wide`` from just before the
+    release into the flight, ``takeoff`` each frame from two before the take-off to two after
+    (the frame nearest the take-off in the middle)."""
 
-    ``frames`` maps frame indices to images (whole frames, or crops whose top-left pixel is
-    ``origin`` in the frame).
-    """
+    wide: tuple[int, ...]
+    takeoff: tuple[int, ...]
+
+    @property
+    def all(self) -> list[int]:
+        return sorted(set(self.wide) | set(self.takeoff))
+
+
+def strip_frames(result: TrialResult, n: int = 6) -> StripFrames:
+    kin = result.kinematics
+    last = result.tracks.n_frames - 1
+    times = np.linspace(kin.release_time.value - 0.003, min(kin.takeoff_time.value + 0.03,
+                                                       last / kin.fps), n)
+    wide = sorted({int(np.clip(round(t * kin.fps), 0, last)) for t in times})
+    at = int(round(kin.takeoff_time.value * kin.fps))
+    takeoff = sorted({int(np.clip(at + d, 0, last)) for d in range(-2, 3)})
+    return StripFrames(tuple(wide), tuple(takeoff))
+
+
+def _tiles(result: TrialResult, frames: dict[int, np.ndarray], idx, origin, *, offset: int,
+           height_px: int, decimals: int) -> np.ndarray:
+    """One row of the strip: the frames ``idx`` cropped to where the markers move in them,
+    zoomed to ``height_px``, the tracked markers drawn, each labelled underneath with its
+    frame number in the clip and its time from the take-off."""
     kin = result.kinematics
     pos = result.tracks.positions() - np.asarray(origin, float)
-    idx = sorted(frames)
     pts = np.concatenate([pos[i][np.isfinite(pos[i]).all(axis=1)] for i in idx])
-    pad = 6 * result.tracks.marker_radius_px
+    radius = result.tracks.marker_radius_px
+    pad = 6 * radius
     h, w = frames[idx[0]].shape[:2]
     x0, x1 = int(max(pts[:, 0].min() - pad, 0)), int(min(pts[:, 0].max() + pad, w))
     y0, y1 = int(max(pts[:, 1].min() - pad, 0)), int(min(pts[:, 1].max() + pad, h))
-    zoom = max(1.0, 360.0 / max(y1 - y0, 1))
+    zoom = height_px / max(y1 - y0, 1)
     colours = [(60, 60, 255), (60, 210, 60), (255, 140, 40), (0, 210, 255)]
-    tiles = []
     bits = int(result.tracks.video.get("bit_depth", 8))
+    tiles = []
     for i in idx:
         crop = cv2.cvtColor(np.ascontiguousarray(to_8bit(frames[i][y0:y1, x0:x1], bits)),
                             cv2.COLOR_GRAY2BGR)
@@ -203,31 +226,61 @@ def frames_strip(result: TrialResult, frames: dict[int, np.ndarray],
             if np.isfinite(x):
                 c = (int(round((x - x0 + 0.5) * zoom - 0.5)), int(round((y - y0 + 0.5) * zoom
                                                                        - 0.5)))
-                cv2.circle(crop, c, int(1.6 * result.tracks.marker_radius_px * zoom),
-                           colours[k], 1, cv2.LINE_AA)
+                cv2.circle(crop, c, int(1.6 * radius * zoom), colours[k], 1, cv2.LINE_AA)
                 cv2.putText(crop, name, (c[0] + 9, c[1] - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                             colours[k], 1, cv2.LINE_AA)
-        label = f"{(i / kin.fps - kin.takeoff_time.value) * 1e3:+.0f} ms"
-        band = np.full((22, crop.shape[1], 3), 255, np.uint8)
-        cv2.putText(band, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (30, 30, 30), 1,
-                    cv2.LINE_AA)
-        tiles.append(np.vstack([band, crop]))
+        ms = (i / kin.fps - kin.takeoff_time.value) * 1e3
+        band = np.full((38, max(crop.shape[1], 96), 3), 255, np.uint8)
+        for line, text in enumerate((f"frame {offset + i}", f"{ms:+.{decimals}f} ms")):
+            cv2.putText(band, text, (4, 15 + 17 * line), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                        (30, 30, 30), 1, cv2.LINE_AA)
+        if band.shape[1] > crop.shape[1]:
+            crop = cv2.copyMakeBorder(crop, 0, 0, 0, band.shape[1] - crop.shape[1],
+                                      cv2.BORDER_CONSTANT, value=(255, 255, 255))
+        tiles.append(np.vstack([crop, band]))
         tiles.append(np.full((tiles[-1].shape[0], 4, 3), 255, np.uint8))
     return np.hstack(tiles[:-1])
 
 
-def strip_from_crops(result: TrialResult) -> dict[int, np.ndarray] | None:
-    """The crops kept while tracking nearest the strip's instants, if any were kept."""
+def frames_strip(result: TrialResult, frames: dict[int, np.ndarray], chosen: StripFrames,
+                 origin: tuple[int, int] = (0, 0), *, offset: int = 0) -> np.ndarray:
+    """The strip of video frames (BGR): above, ``chosen.wide`` from the release into the
+    flight; below, each frame around the take-off (``chosen.takeoff``), each labelled with
+    its frame number in the clip (the tracks' index + ``offset``) and its time from the
+    take-off, the tracked markers drawn.
+
+    ``frames`` maps frame indices to images (whole frames, or crops whose top-left pixel is
+    ``origin`` in the frame).
+    """
+    rows = [_tiles(result, frames, list(chosen.wide), origin, offset=offset, height_px=300,
+                   decimals=0),
+            _tiles(result, frames, list(chosen.takeoff), origin, offset=offset,
+                   height_px=260, decimals=1)]
+    width = max(r.shape[1] for r in rows)
+    rows = [cv2.copyMakeBorder(r, 0, 0, 0, width - r.shape[1], cv2.BORDER_CONSTANT,
+                               value=(255, 255, 255)) for r in rows]
+    return np.vstack([rows[0], np.full((10, width, 3), 255, np.uint8), rows[1]])
+
+
+def strip_from_crops(result: TrialResult) -> tuple[StripFrames, dict[int, np.ndarray]] | None:
+    """The strip's frames from the crops kept while tracking: the wide row's nearest kept
+    (within two frames), the take-off's exactly; ``None`` where they were not kept."""
     crops = result.crops.images if result.crops is not None else {}
     if not crops:
         return None
+    chosen = strip_frames(result)
+    if any(i not in crops for i in chosen.takeoff):
+        return None
     have = np.array(sorted(crops))
-    chosen = {}
-    for i in strip_frames(result):
+    wide = []
+    for i in chosen.wide:
         j = int(have[np.argmin(np.abs(have - i))])
         if abs(j - i) <= 2:
-            chosen[j] = crops[j]
-    return chosen if len(chosen) >= 3 else None
+            wide.append(j)
+    if len(wide) < 3:
+        return None
+    kept = StripFrames(tuple(sorted(set(wide))), chosen.takeoff)
+    return kept, {i: crops[i] for i in kept.all}
 
 
 def _scale_change_text(cal: CalibrationInfo) -> tuple[str, str]:
@@ -243,14 +296,6 @@ def _scale_change_text(cal: CalibrationInfo) -> tuple[str, str]:
                       "calibrated), so one scale does not hold; calibrate with --plane and a "
                       "photo of the board lying in the robot's plane")
     return text, ""
-
-
-def strip_frames(result: TrialResult, n: int = 6) -> list[int]:
-    kin = result.kinematics
-    last = result.tracks.n_frames - 1
-    times = np.linspace(kin.release_time.value - 0.003, min(kin.takeoff_time.value + 0.03,
-                                                       last / kin.fps), n)
-    return sorted({int(np.clip(round(t * kin.fps), 0, last)) for t in times})
 
 
 def read_frames(video: Path, wanted: list[int], *, fps: float, backend: str, offset: int = 0
@@ -283,16 +328,17 @@ def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = Non
         images["budget"] = figure_png(budget_figure(
             budget.lines["efficiency"], title="efficiency: from the nominal model to the "
                                               "measured take-off"))
-    origin = (0, 0)
+    origin, chosen = (0, 0), strip_frames(result)
     if not frames:
-        frames = strip_from_crops(result)
-        origin = result.crops.origin if frames else (0, 0)
+        kept = strip_from_crops(result)
+        if kept is not None:
+            (chosen, frames), origin = kept, result.crops.origin
     if not frames and not result.tracks.video.get("imported"):   # read those frames again
-        frames, origin = read_frames(result.video, strip_frames(result),
-                                     fps=result.kinematics.fps, backend=backend,
-                                     offset=offset), (0, 0)
-    if frames:
-        ok, data = cv2.imencode(".png", frames_strip(result, frames, origin))
+        frames = read_frames(result.video, chosen.all, fps=result.kinematics.fps,
+                             backend=backend, offset=offset)
+    if frames and all(i in frames for i in chosen.all):
+        ok, data = cv2.imencode(".png", frames_strip(result, frames, chosen, origin,
+                                                     offset=offset))
         if ok:
             images["frames"] = data.tobytes()
     return images
@@ -479,7 +525,9 @@ CAPTIONS = {
     "budget": "Loss budget of the efficiency: the nominal model's, each difference the fit "
               "found switched on (averaged over the orders they can be switched on in), ±1 sd, "
               "and what the fitted model does not explain, down to the measured efficiency.",
-    "frames": "Frames around the take-off (time from take-off) with the tracked markers.",
+    "frames": "Frames from the release into the flight (above) and each frame from two before "
+              "the take-off to two after (below), with the tracked markers; frame numbers are "
+              "the clip's, times from the take-off.",
 }
 
 
