@@ -296,7 +296,8 @@ def test_no_takeoff_with_a_spec_that_would_jump_warns(weak_trial, tmp_path, caps
     folder, _ = weak_trial
     assert main([str(folder / "weak.mp4"), "--out", str(tmp_path / "out")]) == 0
     err = capsys.readouterr().err
-    assert "never leaves the ground" in err and "does the spec" in err
+    assert "never leaves the ground" in err and "does the default robot spec" in err
+    assert f"{folder / 'weak.robot.toml'} lies beside the clip" in err
 
 
 def test_a_clip_that_ends_before_the_takeoff_is_an_error(samples, tmp_path, capsys):

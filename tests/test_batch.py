@@ -148,6 +148,36 @@ def test_batch_report_renders_in_chromium(batch):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (installed by .ci/run)")
+def test_the_reports_read_at_1280_px_with_every_column_labelled_and_values_by_their_sd(
+        batch, page_layout):
+    """The batch report and a trial's report fit 1280 px without scrolling sideways; the
+    groups are named by their labels; every column of the trials' table has a head; each
+    value ± sd shows the sd to two significant figures and the value to the same place."""
+    import re
+
+    for page in (batch / "batch_report.html", batch / "t1" / "report.html"):
+        scroll, client, sideways = page_layout(page, 1280)
+        assert scroll <= client and not sideways, (page.name, scroll, client, sideways)
+    html = (batch / "batch_report.html").read_text()
+    groups = html.split("<h2>Groups</h2>")[1].split("<h2>")[0]
+    assert re.findall(r"<tr><th>group</th><th>([^<]*)</th><th>([^<]*)</th></tr>", groups) == \
+        [tuple(GROUPS)]
+    trials = html.split("<h2>Trials</h2>")[1].split("</tr>")[0]
+    heads = re.findall(r"<th>([^<]*)</th>", trials)
+    assert heads[-2:] == ["class", "status"] and all(h.strip() for h in heads)
+    shown = re.findall(r"(-?\d+\.?\d*) ± (\d+\.?\d*)", html)
+    assert len(shown) > 20
+    for value, sd in shown:
+        if sd == "0":                                 # identical values: no spread to show
+            continue
+        places = len(sd.partition(".")[2])
+        assert len(value.partition(".")[2]) == places, (value, sd)
+        digits = sd.replace(".", "").lstrip("0")
+        assert len(digits) == 2 or float(sd) >= 10, (value, sd)
+
+
+@pytest.mark.slow
 def test_a_failed_trial_does_not_stop_the_others(clips, tmp_path, capsys):
     bad = tmp_path / "broken.mp4"
     bad.write_bytes((clips / "t1.mp4").read_bytes()[:20_000])

@@ -253,3 +253,22 @@ def test_an_error_gets_its_file_once_at_the_boundary():
             raise MeasurementError("the robot never moves")
     assert str(info.value) == "video clip.mp4: the robot never moves"
     assert info.value.where == "video clip.mp4"
+
+
+@pytest.mark.parametrize("value, sd, shown", [
+    (4.975930, 0.00007, "4.975930 ± 0.000070"),     # the sd to two significant figures
+    (111.08212, 0.036, "111.082 ± 0.036"),
+    (177.53, 3.4, "177.5 ± 3.4"),
+    (5.0, 0.0996, "5.00 ± 0.10"),                    # 0.0996 rounds to 0.10, not 0.100
+    (2.0, 9.96, "2 ± 10"),
+    (331.4, 1205.3, "331 ± 1205"),
+    (3.51, 0.0, "3.510 ± 0"),                         # identical trials: digits, no spread
+    (0.51, None, "0.510"),
+    (float("nan"), 0.1, "—"),
+])
+def test_values_are_rounded_by_their_sd(value, sd, shown):
+    from pipeline.report import plus_minus, sd_text
+
+    assert plus_minus(value, sd, 3) == shown
+    if sd and value == value:
+        assert sd_text(sd) == shown.split(" ± ")[1]

@@ -15,7 +15,7 @@ from ..groupfit import GroupResult, fit_groups
 from ..output import staged_files
 from ..summary import QUANTITIES
 from ..trial import Outcome
-from . import plus_minus
+from . import plus_minus, sd_text
 from .tables import batch_table, group_table
 from .trial import TEMPLATES, figure_png
 
@@ -159,8 +159,8 @@ def _joint_rows(joint: dict) -> list[dict]:
             mean, spread, own = res.singles[name]
             cells.append(f"{label}: {plus_minus(value, sd, digits, unit)} (single trials "
                          f"{plus_minus(mean, spread, digits, unit)}, each ± "
-                         f"{own:.{digits}f})")
-        cells.append(f"the natural angle {res.narrowed:.0f}× narrower than one trial's fit")
+                         f"{sd_text(own)})")
+        cells.append(f"the natural angle {res.narrowed:.2g}× narrower than one trial's fit")
         if isinstance(res.budget, str):
             cells.append(f"loss budget: none ({res.budget})")
         else:
@@ -173,21 +173,34 @@ def _joint_rows(joint: dict) -> list[dict]:
     return out
 
 
+GROUPS_PER_TABLE = 4
+"""Groups side by side in one table of the batch report (more: another table below), so
+that the page reads at 1280 px without scrolling sideways."""
+
+
+def _headed(q) -> str:
+    """A quantity's column or row head, with its unit."""
+    return f"{q.label} ({q.unit})" if q.unit else q.label
+
+
 def batch_html(table: pd.DataFrame, groups: pd.DataFrame, images: dict[str, bytes],
                joint: dict | None = None) -> str:
     """The batch report: the groups' means ± sds of the headline results and their joint
     fits, each trial's results, and the figures."""
     quantities = {q.key: q for q in QUANTITIES}
-    group_head = [f"{q.label} ({q.unit})" if q.unit else q.label for q in QUANTITIES]
-    group_rows = [{"name": g["group"], "ok": g["ok"], "trials": g["trials"],
-                   "cells": [plus_minus(g[f"{q.key}.mean"], g[f"{q.key}.sd"], q.digits)
-                             for q in QUANTITIES]}
-                  for _, g in groups.iterrows()]
+    named = [g for _, g in groups.iterrows()]
+    group_tables = [{"names": [g["group"] for g in part],
+                     "trials": [f"{g['ok']} of {g['trials']}" for g in part],
+                     "rows": [{"label": _headed(q), "cells": [
+                         plus_minus(g[f"{q.key}.mean"], g[f"{q.key}.sd"], q.digits)
+                         for g in part]} for q in QUANTITIES]}
+                    for part in (named[i:i + GROUPS_PER_TABLE]
+                                 for i in range(0, len(named), GROUPS_PER_TABLE))]
     trial_rows = []
     for _, r in table.iterrows():
         ok = r["status"] == "ok"
-        cells = [plus_minus(r.get(k), r.get(quantities[k].sd_key), quantities[k].digits,
-                            quantities[k].unit) for k in TRIAL_COLUMNS] if ok else []
+        cells = [plus_minus(r.get(k), r.get(quantities[k].sd_key), quantities[k].digits)
+                 for k in TRIAL_COLUMNS] if ok else []
         trial_rows.append({"name": r["trial"], "group": r["group"], "link": ok,
                            "error": None if ok else f"{r['status']}: {r['error']}",
                            "cells": cells,
@@ -199,8 +212,8 @@ def batch_html(table: pd.DataFrame, groups: pd.DataFrame, images: dict[str, byte
     return TEMPLATES.get_template("batch.html.j2").render(
         title="batch: take-off analysis", heading="Batch: take-off analysis",
         analysed=n_ok, total=len(table), failed=len(table) - n_ok,
-        group_head=group_head, groups=group_rows, joint=_joint_rows(joint or {}),
-        trial_head=[quantities[k].label for k in TRIAL_COLUMNS], trials=trial_rows,
+        group_tables=group_tables, joint=_joint_rows(joint or {}),
+        trial_head=[_headed(quantities[k]) for k in TRIAL_COLUMNS], trials=trial_rows,
         figs=figs)
 
 
