@@ -73,7 +73,7 @@ from pipeline.frames.video import open_video
 from pipeline.markers.centre import MARKER_FLOOR_PX
 from pipeline.robot import load_robot
 from pipeline.synthetic.boards import render_checkerboards
-from pipeline.synthetic.external import LIMITS, analyse
+from pipeline.synthetic.external import ENV, LIMITS, analyse, footage_folder
 from pipeline.synthetic.footage import (blurred_footage, centroid_errors, measure_source,
                                         stiff_damped_footage)
 from pipeline.synthetic.motion import trial_motion
@@ -83,7 +83,7 @@ from pipeline.tracking import track
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_videos"
-FOOTAGE = ROOT.parent / "shared" / "footage"   # another renderer's clips, where they are here
+FOOTAGE = footage_folder()                     # another renderer's clips, where they are here
 FPS = 1000.0          # the capture rate of the sample videos
 
 
@@ -215,10 +215,10 @@ def release_limit(seeds: list[int], realisations: int) -> None:
 
 def external() -> None:
     if not FOOTAGE.is_dir():
-        print(f"\nexternal clips: {FOOTAGE} is not here")
+        print(f"\nexternal clips: not here (set {ENV} to their folder)")
         return
-    print(f"\nexternal clips ({FOOTAGE}) through the command line (errors: measured - truth; "
-          "in brackets the reported sd)")
+    print("\nexternal clips (another renderer's) through the command line (errors: measured - "
+          "truth; in brackets the reported sd)")
     print(f"{'clip':6}{'take-off fr':>18}{'angle °':>18}{'v %':>18}{'efficiency':>20}")
     for name in sorted(LIMITS) + ["e4"]:
         with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(io.StringIO()), \
@@ -326,7 +326,7 @@ def corner_windows() -> None:
     """Checkerboard corners by the window's half-size, as a fraction of the distance to the
     nearest neighbouring corner (``pipeline.calibrate.CORNER_WINDOW``): the corners' RMS error
     on rendered boards (k1 −0.2, 640×480) blurred and JPEG-compressed, and the calibration of
-    OpenCV's real photos (``../shared/real/opencv_left/``) against the published one."""
+    OpenCV's real photos (``tests/data/opencv_left/``) against the published one."""
     import tempfile
 
     from pipeline import calibrate
@@ -354,7 +354,7 @@ def corner_windows() -> None:
             e = np.concatenate(errors)
             row.append(f"{f}: {np.sqrt(np.mean(e ** 2)):.3f}")
         print(f"  blur {blur} px, JPEG {quality or '-'}: " + "  ".join(row))
-    real = sorted((ROOT.parent / "shared" / "real" / "opencv_left").glob("left*.jpg"))
+    real = sorted((ROOT / "tests" / "data" / "opencv_left").glob("left*.jpg"))
     if real:
         print("  OpenCV's real photos (published fx 535.92, cx 342.28, cy 235.57):")
         for f in fractions:

@@ -233,14 +233,12 @@ def test_a_camera_not_square_to_the_robots_plane(demonstrator, tmp_path, capsys,
     assert abs(velocity["lens"]) > 0.003         # the premise: one scale is not enough
 
 
-REAL_LEFT = Path(__file__).resolve().parents[2] / "shared" / "real" / "opencv_left"
+REAL_LEFT = Path(__file__).parent / "data" / "opencv_left"     # OpenCV's own sample photos
 PUBLISHED = {"fx": 535.92, "fy": 535.92, "cx": 342.28, "cy": 235.57}     # left_intrinsics.yml
 
 
 @pytest.fixture(scope="module")
 def real_left():
-    if not REAL_LEFT.is_dir():
-        pytest.skip("shared/real/opencv_left/ is not here")
     return sorted(REAL_LEFT.glob("left*.jpg"))
 
 

@@ -1,5 +1,6 @@
-"""Acceptance on footage this project did not render: ``../shared/footage/`` (four clips from a
-separate renderer with its own truth; see its README). ``analyse`` runs on each as a user would
+"""Acceptance on footage this project did not render: clips from a separate renderer with
+its own truth (``synthetic.external.footage_folder``: the folder ``TAKEOFF_EXTERNAL_FOOTAGE``
+names). ``analyse`` runs on each as a user would
 run it — e2 calibrated from its checkerboard photos first — and must measure, without any
 setting chosen for these files:
 
@@ -9,16 +10,16 @@ setting chosen for these files:
 * e4: "no take-off" (exit 0, ``summary.json`` with ``"takeoff": null``).
 """
 
-from pathlib import Path
 
 import pytest
 
-from pipeline.synthetic.external import LIMITS, analyse
+from pipeline.synthetic.external import ENV, LIMITS, analyse, footage_folder
 
-FOOTAGE = Path(__file__).resolve().parents[2] / "shared" / "footage"
+FOOTAGE = footage_folder()
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not FOOTAGE.is_dir(),
-                                 reason=f"the external footage is not here ({FOOTAGE})")]
+                                 reason=f"the external clips (another renderer's, with their "
+                                        f"truth) are not here: set {ENV} to their folder")]
 
 
 @pytest.mark.parametrize("name", sorted(LIMITS))

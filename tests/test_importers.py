@@ -142,7 +142,10 @@ def test_dltdv_xypts(tmp_path, truth, origin):
         read_dltdv_xypts(path, fps=1000.0, names=names, camera=2)
 
 
-REAL_TRACKER = Path(__file__).resolve().parents[2] / "shared" / "real" / "tracker"
+REAL_TRACKER = Path(__file__).parent / "data" / "tracker"       # Tracker's own projects
+CAR_TRK = next((p for p in (REAL_TRACKER / "car.trk",
+                            Path(__file__).resolve().parents[2] / "shared" / "real" / "tracker"
+                            / "car.trk") if p.is_file()), None)
 
 
 def trk_text(points: dict[str, dict[int, tuple[float, float]]], *, delta_t_ms: float,
@@ -205,7 +208,6 @@ def test_tracker_projects_give_the_marked_pixels_and_the_clip_timing(tmp_path, t
         read_trk(tmp_path / "junk.trk")
 
 
-@pytest.mark.skipif(not REAL_TRACKER.is_dir(), reason="shared/real/tracker/ is not here")
 def test_real_tracker_projects_are_read():
     """Tracker's own example projects: every point mass with its marks (image pixels, as in
     the XML: cup 3's first mark in CupsClips is (203.92, 35.04), falling to y 151 by frame 8),
@@ -219,9 +221,7 @@ def test_real_tracker_projects_are_read():
     assert cups["cup 3"][0] == (203.92075078206466, 35.03649635036496)
     assert cups["cup 3"][8] == (204.17101147028154, 151.15745568300315)
     assert sorted(cups["cup 3"]) == list(range(9))
-    car = trk_point_masses(ET.parse(REAL_TRACKER / "car.trk").getroot())
     protractor = trk_point_masses(ET.parse(REAL_TRACKER / "protractor2ab.trk").getroot())
-    assert "masa A" in car and len(car["masa A"]) > 10
     assert {"mass A", "mass B"} <= set(protractor)
     with pytest.raises(TrackingError, match=r"no point called 'B'.*cup 3, cup 7"):
         read_trk(REAL_TRACKER / "CupsClips_CupsClips.trk")
@@ -232,6 +232,19 @@ def test_real_tracker_projects_are_read():
     root = ET.parse(REAL_TRACKER / "CupsClips_CupsClips.trk").getroot()
     start, step, delta_ms = trk_clock(root)
     assert (start, step) == (0, 1) and delta_ms == pytest.approx(99.0)
+
+
+@pytest.mark.skipif(CAR_TRK is None, reason="car.trk is not shipped: put src2/test/osp/car.trk "
+                    "of github.com/OpenSourcePhysics/tracker (commit cc88882) into "
+                    "tests/data/tracker/")
+def test_a_tracker_project_in_another_language_is_read():
+    """Tracker's car.trk (a project made in Spanish): its point mass and its many marks."""
+    import xml.etree.ElementTree as ET
+
+    from pipeline.importers import trk_point_masses
+
+    car = trk_point_masses(ET.parse(CAR_TRK).getroot())
+    assert "masa A" in car and len(car["masa A"]) > 10
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,19 @@ the targets each is held to."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
+
+ENV = "TAKEOFF_EXTERNAL_FOOTAGE"
+"""The environment variable that names the folder of the external clips (``e1/e1.mp4`` with
+its ``truth.json`` and ``robot.toml``, …)."""
+
+
+def footage_folder() -> Path:
+    """Where the external clips are: the folder ``TAKEOFF_EXTERNAL_FOOTAGE`` names, else
+    ``shared/footage`` beside the repository (where this project's machines keep them)."""
+    here = Path(__file__).resolve().parents[2]
+    return Path(os.environ.get(ENV) or here.parent / "shared" / "footage")
 
 LIMITS = {  # knee angle (deg), CoM velocity (%), efficiency, take-off frame
     "e1": (0.6, 0.5, 0.005, 0.15),
