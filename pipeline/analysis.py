@@ -353,7 +353,7 @@ class TrackedVideo:
 
 def _check_video_options(func: str, *, video, fps, backend, polarity, marker_diameter_px,
                          frames, exposure_s, overlay, overlay_fps, progress, decode_threads,
-                         points, roi) -> None:
+                         points, roi, points_frame=None) -> None:
     """The options of :func:`track_video` and :func:`analyse_video` checked, each a
     ``TypeError`` or ``ValueError`` naming it."""
     check_argument(func, "video", video, "path", optional=False)
@@ -365,6 +365,10 @@ def _check_video_options(func: str, *, video, fps, backend, polarity, marker_dia
     check_argument(func, "progress", progress, "callable")
     check_argument(func, "decode_threads", decode_threads, "count", optional=False)
     check_argument(func, "points", points, dict)
+    check_argument(func, "points_frame", points_frame, "number")
+    if points_frame is not None and (points_frame != int(points_frame) or points_frame < 0):
+        raise ValueError(f"{func}: points_frame must be a frame number >= 0, got "
+                         f"{points_frame!r}")
     if backend not in ("auto", "pyav", "opencv"):
         raise ValueError(f"{func}: backend must be 'auto', 'pyav' or 'opencv', got "
                          f"{backend!r}")
@@ -387,6 +391,7 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
                 progress: Callable[[int], None] | None = None, check_frame_rate: bool = True,
                 decode_threads: int = 2, allow_gaps: bool = False, knees_pass: bool = False,
                 points: dict[str, tuple[float, float]] | None = None,
+                points_frame: int | None = None,
                 roi: tuple[int, int, int, int] | None = None) -> TrackedVideo:
     """Track a clip's joint markers on its true clock.
 
@@ -403,19 +408,21 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
                          polarity=polarity, marker_diameter_px=marker_diameter_px,
                          frames=frames, exposure_s=exposure_s, overlay=overlay,
                          overlay_fps=overlay_fps, progress=progress,
-                         decode_threads=decode_threads, points=points, roi=roi)
+                         decode_threads=decode_threads, points=points, roi=roi,
+                         points_frame=points_frame)
     with staged_overlay(overlay) as drawn:
         return _track(Path(video), fps=fps, backend=backend, polarity=polarity,
                       marker_diameter_px=marker_diameter_px, frames=frames,
                       exposure_s=exposure_s, overlay_file=drawn, overlay_fps=overlay_fps,
                       progress=progress,
                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
-                      allow_gaps=allow_gaps, knees_pass=knees_pass, points=points, roi=roi)
+                      allow_gaps=allow_gaps, knees_pass=knees_pass, points=points, roi=roi,
+                      points_frame=points_frame)
 
 
 def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
            overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps, knees_pass,
-           points, roi) -> TrackedVideo:
+           points, roi, points_frame=None) -> TrackedVideo:
     """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
     start, stop = frames
     with open_video(video, fps=fps, backend=backend, threads=decode_threads,
@@ -433,7 +440,7 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
                         allow_gaps=allow_gaps, places=places) as src:
             tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                                 start=start, stop=stop, knees_pass=knees_pass, points=points,
-                                roi=roi)
+                                roi=roi, points_frame=points_frame)
             crops = Crops(tracking)
             consumers: list[Callable] = [crops]
             if progress is not None:
@@ -481,6 +488,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                   check_frame_rate: bool = True, decode_threads: int = 2,
                   allow_gaps: bool = False,
                   points: dict[str, tuple[float, float]] | None = None,
+                  points_frame: int | None = None,
                   roi: tuple[int, int, int, int] | None = None,
                   name: str | None = None) -> TrialResult:
     """Analyse one video of a trial: track it (:func:`track_video`), then measure, fit and
@@ -489,9 +497,11 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
     ``decode_threads=1`` keeps the analysis on one core (for batches of trials run side by
     side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
     the numbers as the clock (see :func:`~pipeline.frames.video.open_video`). ``points`` (the
-    markers' pixel positions in the first frame analysed) and ``roi`` (a search region) are
-    the tracker's (:class:`~pipeline.tracking.Tracking`); ``overlay`` a video of the tracked
-    markers to write (H.264 playing at ``overlay_fps``), ``progress`` is called once per frame with its number. The robot's
+    markers' pixel positions in the first frame analysed, or in the clip's frame
+    ``points_frame``) and ``roi`` (a search region) are the tracker's
+    (:class:`~pipeline.tracking.Tracking`); ``overlay`` a video of the tracked markers to
+    write (H.264 playing at ``overlay_fps``), ``progress`` is called once per frame with its
+    number. The robot's
     region of the frames around the take-off is kept while tracking (``TrialResult.crops``),
     so the report's strip of frames needs no second pass over the video.
 
@@ -505,7 +515,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                          polarity=polarity, marker_diameter_px=marker_diameter_px,
                          frames=frames, exposure_s=exposure_s, overlay=overlay,
                          overlay_fps=overlay_fps, progress=progress,
-                         decode_threads=decode_threads, points=points, roi=roi)
+                         decode_threads=decode_threads, points=points, roi=roi,
+                         points_frame=points_frame)
     video = Path(video)
     with _warnings_kept() as kept, staged_overlay(overlay) as drawn:
         clip = _track(video, fps=fps, backend=backend, polarity=polarity,
@@ -514,6 +525,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       progress=progress,
                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
                       allow_gaps=allow_gaps, knees_pass=not spec.knee_stop, points=points,
+                      points_frame=points_frame,
                       roi=roi)
         m = measure_tracks(clip.tracks, video, spec, camera=camera,
                            exposure_s=clip.exposure_s)

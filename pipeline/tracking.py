@@ -291,6 +291,10 @@ class Tracking:
     points
         Pixel positions of B, A, D, F in the first frame tracked (read off by the user), used
         instead of the automatic search (:func:`~pipeline.markers.detect.robot_from_points`).
+    points_frame
+        The clip's frame the ``points`` were read in: a later one than ``start`` tracks from
+        ``start`` as usual and starts afresh from the points there (markers lost or in a gap
+        come back), to go on after a loss.
     roi
         Search only this region of the first frame (x0, y0, x1, y1 in px).
 
@@ -308,8 +312,16 @@ class Tracking:
                  marker_diameter_px: float | None = None, start: int = 0,
                  stop: int | None = None, max_gap: int = 60, knees_pass: bool = False,
                  points: dict[str, tuple[float, float]] | None = None,
-                 roi: Roi | None = None) -> None:
+                 roi: Roi | None = None, points_frame: int | None = None) -> None:
         self.source, self.start = source, start
+        if points_frame is not None and (points is None or points_frame < start or (
+                stop is not None and points_frame >= stop)):
+            raise TrackingError(f"video {source.path}: the points' frame {points_frame} needs "
+                                f"points and must lie in the frames tracked ({start}:"
+                                f"{'' if stop is None else stop})")
+        self._reseed = None
+        if points_frame is not None and points_frame > start:   # a fresh start there
+            self._reseed, points = (points_frame - start, points), None
         self._frames = source.frames(start, stop)
         try:
             i0, f0 = next(self._frames)
@@ -341,6 +353,8 @@ class Tracking:
             raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are "
                                 "too small to measure (need a diameter of at least 4 px)")
         self.polarity = det.polarity
+        self.detection = det            # what the search found in the first frame
+        self.first_frame = f0
         # codec-frozen still frames hide the sensor's noise from frame differences; the
         # image's own fine structure still shows it
         self._tracker = _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap,
@@ -375,6 +389,8 @@ class Tracking:
                 pos, quality = tracker.skip(gap)
                 self._results.append(pos, quality)
                 yield TrackedFrame(gap, gap + start, None, pos, quality)
+            if self._reseed is not None and k == self._reseed[0]:
+                tracker.reseed(k, self._reseed[1])
             pos, quality = tracker.step(frame, k)
             self._results.append(pos, quality)
             self.n_frames = k + 1
@@ -704,6 +720,28 @@ class _Tracker:
         if m.gap_start is not None:
             self.gaps.append((m.name, m.gap_start, i - 1, m.gap_reason))
             m.gap_start = None
+
+    def reseed(self, i: int, points: dict[str, tuple[float, float]]) -> None:
+        """Start afresh at frame ``i`` from the markers' positions given there (``--points``
+        with ``--points-frame``): each marker is looked for at its point, a marker lost or in a
+        gap comes back, and the knees' sides follow the points."""
+        for m in self.markers:
+            x, y = points[m.name]
+            if m.lost_at is not None:
+                self.gaps = [(n, a, i - 1 if b is None and n == m.name else b,
+                              why.replace("lost: ", "") if b is None and n == m.name else why)
+                             for n, a, b, why in self.gaps]
+                self.lost.pop(m.name, None)
+                m.lost_at, m.gap_start = None, None
+            m.history.clear()
+            m.last, m.vel = (float(x), float(y)), (0.0, 0.0)
+        knees = _knees_from(points["B"], points["F"], self.l_ba, self.l_af)
+        if knees is not None:
+            left, right = knees
+            a = points["A"]
+            self.a_side = 1.0 if math.hypot(a[0] - left[0], a[1] - left[1]) <= math.hypot(
+                a[0] - right[0], a[1] - right[1]) else -1.0
+        self.a_offsets.clear()
 
     def finish(self, n: int) -> None:
         for m in self.markers:

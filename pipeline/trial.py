@@ -64,6 +64,7 @@ class Trial:
     height_px: int | None = None   # dltdv7 tracks: the image height
     min_likelihood: float | None = None   # dlc tracks (None: importers.MIN_LIKELIHOOD)
     points: tuple[tuple[str, tuple[float, float]], ...] | None = None
+    points_frame: int | None = None    # the clip's frame the points are in (None: the first)
 
     @property
     def label_text(self) -> str:
@@ -177,6 +178,7 @@ def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
         **({"min_likelihood": trial.min_likelihood} if trial.min_likelihood is not None
            else {}),
         "points": None if trial.points is None else dict(trial.points),
+        **({"points_frame": trial.points_frame} if trial.points_frame is not None else {}),
         "options": dataclasses.asdict(options),
         "program_version": __version__,
     }
@@ -269,7 +271,8 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 frames=options.frames, exposure_s=options.exposure_s, overlay=overlay,
                 overlay_fps=overlay_fps, progress=progress, decode_threads=decode_threads,
                 allow_gaps=options.allow_gaps,
-                points=None if trial.points is None else dict(trial.points), roi=options.roi,
+                points=None if trial.points is None else dict(trial.points),
+                points_frame=trial.points_frame, roi=options.roi,
                 name=trial.name)
         images = trial_images(result, backend=options.backend, offset=options.frames[0])
         write_trial(result, out_dir, images=images, wanted=wanted,

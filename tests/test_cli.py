@@ -272,3 +272,51 @@ def test_values_are_rounded_by_their_sd(value, sd, shown):
     assert plus_minus(value, sd, 3) == shown
     if sd and value == value:
         assert sd_text(sd) == shown.split(" ± ")[1]
+
+
+def test_preview_draws_the_search_without_tracking(tmp_path, capsys, samples):
+    """``track --preview``: the first frame's search drawn into DIR/<stem>.first_frame.png
+    (the robot found, its positions printed; or the candidates of a failed search in --roi,
+    exit 1), and no tracks.csv."""
+    import cv2
+
+    out = tmp_path / "res"
+    assert main(["track", str(samples / "demonstrator.mp4"), "--preview", "--out", str(out),
+                 "--roi", "50,150,350,470"]) == 0
+    said = capsys.readouterr().out
+    picture = out / "demonstrator.first_frame.png"
+    assert f"wrote {picture}" in said and "B 199.5,410.0" in said
+    image = cv2.imread(str(picture))
+    assert image.shape == (480, 400, 3)
+    assert (image[150, 50:350] > 250).all()               # the --roi's white edge
+    assert not (out / "demonstrator").exists()            # nothing tracked
+    assert main(["track", str(samples / "demonstrator.mp4"), "--preview", "--out", str(out),
+                 "--roi", "0,0,100,100"]) == 1
+    err = capsys.readouterr().err
+    assert "search region (0, 0, 100, 100)" in err and str(picture) in err
+    assert main(["track", str(samples / "demonstrator.mp4"), "--points-frame", "40"]) == 2
+    assert "give --points too" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_tracks_corrected_by_hand_are_analysed_from_tracks_csv(tmp_path, capsys, samples):
+    """The guide's route for correcting frames: track, blank a marker's rows in tracks.csv,
+    analyse the file with --tracks --format csv: the take-off as from the video."""
+    out = tmp_path / "res"
+    assert main(["track", str(samples / "demonstrator.mp4"), "--out", str(out)]) == 0
+    table = pd.read_csv(out / "demonstrator" / "tracks.csv")
+    wrong = (table["marker"] == "A") & table["frame"].between(30, 32)
+    table.loc[wrong, ["x_px", "y_px"]] = float("nan")
+    table.to_csv(tmp_path / "corrected.csv", index=False)
+    assert main([str(samples / "demonstrator.mp4"), "--out", str(tmp_path / "video")]) == 0
+    assert main(["--tracks", str(tmp_path / "corrected.csv"), "--format", "csv", "--out",
+                 str(tmp_path / "fixed"), "--exposure-ms", "1"]) == 0
+    video = json.loads((tmp_path / "video" / "demonstrator" / "summary.json").read_text())
+    fixed = json.loads((tmp_path / "fixed" / "corrected" / "summary.json").read_text())
+    gaps = [(g["first"], g["last"]) for g in fixed["tracking"]["gaps"] if g["marker"] == "A"]
+    assert (30, 32) in gaps and (30, 32) not in [
+        (g["first"], g["last"]) for g in video["tracking"]["gaps"] if g["marker"] == "A"]
+    a, b = video["takeoff"], fixed["takeoff"]
+    assert abs(a["knee_angle_deg"] - b["knee_angle_deg"]) <= 2 * a["knee_angle_sd_deg"]
+    assert abs(a["com_vertical_velocity_mps"] - b["com_vertical_velocity_mps"]) <= \
+        2 * a["com_vertical_velocity_sd_mps"]

@@ -241,3 +241,38 @@ def test_a_search_region_picks_one_of_two_robots(samples):
     x0 = int(alone.positions[:, 0].min()) - 20
     with pytest.raises(TrackingError, match=r"no four markers .* in the search region"):
         find_robot(two, noise=noise, roi=(0, 0, x0, h))
+
+
+def test_points_at_a_later_frame_bring_a_lost_marker_back(blurred_trial):
+    """A marker hidden long enough to be lost for good: the points read off a later frame
+    (``--points-frame``) start the tracker afresh there, and from then on every marker is
+    tracked as in the clip without the hiding (within 0.05 px); the loss is a closed gap."""
+    _, footage = blurred_trial
+    truth = footage.truth
+    hide = range(10, 16)                       # frames in which knee A is painted over
+
+    class Hidden(type(footage.source(1))):
+        def _decode(self):
+            for i, frame in enumerate(super()._decode()):
+                if i in hide:
+                    x, y = truth.loc[i, "A_x_px"], truth.loc[i, "A_y_px"]
+                    cv2.circle(frame, (int(round(x)), int(round(y))), 14, 95, -1)
+                yield frame
+
+    def tracked(source, **options):
+        tracking = Tracking(source, max_gap=4, **options)
+        return tracking.run()
+
+    plain = tracked(footage.source(1))
+    lost = tracked(Hidden())
+    assert lost.lost["A"] == 10 and np.isnan(lost.positions()[16:, 1]).all()
+    at = 40
+    given = {j: (truth.loc[at, f"{j}_x_px"] + 0.3, truth.loc[at, f"{j}_y_px"] - 0.3)
+             for j in col.JOINTS}
+    back = tracked(Hidden(), points=given, points_frame=at)
+    assert back.lost == plain.lost and back.lost.get("A") != 10
+    assert ("A", 10, at - 1, "not found (missed)") in [tuple(g) for g in back.gaps]
+    np.testing.assert_allclose(back.positions()[at:], plain.positions()[at:], atol=0.05)
+    np.testing.assert_array_equal(back.positions()[:10], lost.positions()[:10])
+    with pytest.raises(TrackingError, match="the points' frame 200 needs points and must lie"):
+        Tracking(footage.source(1), points=given, points_frame=200, stop=120)

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Sequence
 from ..frames.writer import VIEWING_FPS
 from ..importers import FORMATS
 from .args import EXIT_FAILED, EXIT_OK, Parser, number
-from .track import add_tracking_options, check_overlay, progress_bar
+from .track import add_tracking_options, check_overlay, check_points, progress_bar
 
 if TYPE_CHECKING:
     from ..trial import TrialOptions
@@ -95,6 +95,7 @@ def _options(args) -> "TrialOptions":
 def run(argv: Sequence[str]) -> int:
     p = parser()
     args = p.parse_args(argv)
+    check_points(p, args)
     if args.tracks is not None:
         return analyse_imported(args, p)
     if args.tracks_format or args.names or args.height or args.units or \
@@ -116,7 +117,8 @@ def run(argv: Sequence[str]) -> int:
 
     video = args.videos[0]
     trial = Trial(video, video.stem, robot=args.robot, camera=args.camera, fps=args.fps,
-                  points=None if args.points is None else tuple(args.points.items()))
+                  points=None if args.points is None else tuple(args.points.items()),
+                  points_frame=args.points_frame)
     check_overlay(args.overlay, [video, args.robot, args.camera])
     return analyse_single(trial, _options(args), args.out, overlay=args.overlay,
                           overlay_fps=args.overlay_fps)
@@ -132,6 +134,7 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
     if args.tracks_format is None:
         p.error(f"--tracks needs --format ({', '.join(FORMATS)})")
     video_only = [flag for flag, value in (("--overlay", args.overlay), ("--points", args.points),
+                                           ("--points-frame", args.points_frame),
                                            ("--roi", args.roi), ("--markers", args.markers),
                                            ("--marker-diameter", args.marker_diameter))
                   if value is not None]

@@ -60,11 +60,21 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--points", type=points, default=None, metavar='"B=x,y A=x,y D=x,y F=x,y"',
                    help="the markers' pixel positions in the first frame analysed, instead of "
                         "the automatic search (one video)")
+    g.add_argument("--points-frame", type=number(0, 1e9, integer=True), default=None,
+                   metavar="N",
+                   help="the clip's frame --points are in: a later one than the first "
+                        "tracked starts afresh from them there (to go on after a loss)")
     g.add_argument("--roi", type=region, default=None, metavar="x0,y0,x1,y1",
                    help="search for the robot only in this region of the first frame (px)")
     g.add_argument("--allow-gaps", action="store_true",
                    help="a folder of images whose numbering skips frames: the numbers are the "
                         "capture's frame numbers (missing frames become gaps in the tracks)")
+
+
+def check_points(p: argparse.ArgumentParser, args) -> None:
+    """``--points-frame`` says which frame ``--points`` are in: it needs them."""
+    if args.points_frame is not None and args.points is None:
+        p.error("--points-frame says which frame --points are in: give --points too")
 
 
 OVERLAY_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v")
@@ -98,6 +108,7 @@ def run_tracking(video: Path, args):
                            overlay=args.overlay, overlay_fps=args.overlay_fps,
                            progress=lambda _: bar.update(),
                            allow_gaps=args.allow_gaps, points=args.points,
+                           points_frame=args.points_frame,
                            roi=args.roi).tracks
     except RobotNotFound as exc:
         raise explain_search_failure(exc, args.out, video.stem) from None
@@ -113,15 +124,54 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("video", type=Path, metavar="VIDEO", help="video file or folder of images")
     p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
                    help="output folder (default: results)")
+    p.add_argument("--preview", action="store_true",
+                   help="only search the first frame analysed and write DIR/<stem>.first_frame"
+                        ".png: the round blobs numbered with their positions, --roi drawn, the "
+                        "robot's markers named where found (nothing is tracked)")
     add_tracking_options(p)
     return p
+
+
+def preview(video: Path, args) -> int:
+    """``analyse track VIDEO --preview``: the search of the first frame analysed, drawn."""
+    from ..errors import PipelineError
+    from ..frames.video import open_video
+    from ..markers.detect import RobotNotFound
+    from ..report.first_frame import (explain_search_failure, preview_picture,
+                                      write_search_picture)
+    from ..tracking import Tracking
+
+    if args.overlay is not None:
+        raise PipelineError("--preview tracks nothing: leave out --overlay")
+    with open_video(video, fps=args.fps, backend=args.backend,
+                    allow_gaps=args.allow_gaps) as src:
+        try:
+            tracking = Tracking(src, polarity=args.markers,
+                                marker_diameter_px=args.marker_diameter, start=args.frames[0],
+                                stop=args.frames[1], points=args.points, roi=args.roi,
+                                points_frame=args.points_frame)
+        except RobotNotFound as exc:
+            raise explain_search_failure(exc, args.out, video.stem) from None
+        picture = write_search_picture(preview_picture(tracking.first_frame,
+                                                       tracking.detection, args.roi),
+                                       args.out, video.stem)
+    where = ", ".join(f"{name} {x:.1f},{y:.1f}" for name, (x, y)
+                      in zip("BADF", tracking.start_positions))
+    print(f"{video}: frame {args.frames[0]}: the robot's markers at {where} (px); "
+          f"wrote {picture}")
+    return EXIT_OK
 
 
 def run(argv: Sequence[str]) -> int:
     from ..columns import on_video_clock
     from ..output import check_files, check_paths, staged_files
 
-    args = parser().parse_args(argv)
+    p = parser()
+    args = p.parse_args(argv)
+    check_points(p, args)
+    if args.preview:
+        check_paths([args.out / f"{args.video.stem}.first_frame.png"], [args.video])
+        return preview(args.video, args)
     folder = args.out / args.video.stem
     check_overlay(args.overlay, [args.video])
     check_paths([folder / "tracks.csv", folder], [args.video, args.overlay])

@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import cv2
@@ -126,6 +126,7 @@ class RobotDetection:
     contrast: float            # mean contrast above background
     link_length_px: float
     link_spread: float         # relative spread of the four link lengths
+    candidates: tuple = ()     # the round blobs the search measured (Blob), strongest first
 
 
 @functools.lru_cache(maxsize=None)
@@ -188,10 +189,12 @@ class RobotNotFound(TrackingError):
     the frame searched and ``candidates`` the round blobs measured in it (strongest first),
     for a picture from which the user can read the markers' positions."""
 
-    def __init__(self, message: str, frame: np.ndarray, candidates: list[Blob]) -> None:
+    def __init__(self, message: str, frame: np.ndarray, candidates: list[Blob],
+                 region: "Roi | None" = None) -> None:
         super().__init__(message)
         self.frame = frame
         self.candidates = candidates
+        self.region = region            # the search region (--roi), None: the whole frame
 
 
 Roi = tuple[int, int, int, int]
@@ -283,9 +286,13 @@ def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_
         raise RobotNotFound(f"no four markers forming the robot's linkage were "
                             f"found {where} (markers missing, cut by the image's edge, or "
                             "not disc markers)", frame,
-                            sorted(seen, key=lambda m: -m.contrast))
+                            sorted(seen, key=lambda m: -m.contrast),
+                            None if region == (0, 0, frame.shape[1], frame.shape[0])
+                            else region)
     _, ordered, pol, radius, contrast, spread, _ = best
-    return _detection(ordered, pol, diameter_px / 2 if diameter_px else radius, contrast)
+    return replace(_detection(ordered, pol, diameter_px / 2 if diameter_px else radius,
+                              contrast), candidates=tuple(sorted(seen, key=lambda m:
+                                                                 -m.contrast)))
 
 
 def _detection(ordered: np.ndarray, pol: int, radius: float, contrast: float

@@ -12,7 +12,7 @@ from ..errors import PipelineError, TrackingError
 from ..markers.detect import Blob, RobotNotFound
 from ..output import staged_files
 
-__all__ = ["candidates_image", "explain_search_failure", "search_picture",
+__all__ = ["candidates_image", "explain_search_failure", "search_picture", "preview_picture",
            "write_search_picture", "search_failure_message", "picture_name"]
 
 HOW_TO = ('pass --points "B=x,y A=x,y D=x,y F=x,y" (the markers\' pixel positions in the first '
@@ -20,11 +20,14 @@ HOW_TO = ('pass --points "B=x,y A=x,y D=x,y F=x,y" (the markers\' pixel position
           "only there)")
 
 
-def candidates_image(frame: np.ndarray, candidates: Sequence[Blob]) -> np.ndarray:
+def candidates_image(frame: np.ndarray, candidates: Sequence[Blob], *,
+                     region: tuple[int, int, int, int] | None = None,
+                     found: np.ndarray | None = None) -> np.ndarray:
     """The frame (BGR, pixel for pixel, so that any image viewer reads positions off it)
     with each candidate blob circled and labelled ``number: x,y`` (its centre in pixels),
     light markers in orange and dark ones in blue, and a ruler every 50 px along the top and
-    left edges."""
+    left edges; the search ``region`` (``--roi``) as a white rectangle, and the markers
+    ``found`` (B, A, D, F: ``(4, 2)`` px) named in green with the linkage between them."""
     grey = frame if frame.dtype == np.uint8 else cv2.normalize(frame, None, 0, 255,
                                                                cv2.NORM_MINMAX, cv2.CV_8U)
     img = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
@@ -47,6 +50,15 @@ def candidates_image(frame: np.ndarray, candidates: Sequence[Blob]) -> np.ndarra
             cv2.line(img, (0, v), (10 if long else 5, v), (255, 255, 255), 1)
             if long and v:
                 text(str(v), (13, v + 4), (255, 255, 255), 0.35)
+    if region is not None:
+        cv2.rectangle(img, region[:2], (region[2] - 1, region[3] - 1), (255, 255, 255), 1)
+        text("--roi", (region[0] + 3, region[1] + 14), (255, 255, 255))
+    if found is not None:
+        for i, j in ((0, 1), (0, 2), (1, 3), (2, 3)):
+            cv2.line(img, tuple(int(round(v)) for v in found[i]),
+                     tuple(int(round(v)) for v in found[j]), (80, 220, 80), 1, cv2.LINE_AA)
+        for name, (x, y) in zip("BADF", found):
+            text(name, (int(x) - 16, int(y) + 16), (80, 220, 80), 0.5)
     for n, c in enumerate(candidates, start=1):
         colour = (0, 140, 255) if c.polarity > 0 else (255, 120, 0)
         centre = (int(round(c.x * 16)), int(round(c.y * 16)))
@@ -62,7 +74,18 @@ def picture_name(name: str) -> str:
 
 def search_picture(exc: RobotNotFound) -> bytes:
     """:func:`candidates_image` of a failed search as PNG bytes."""
-    ok, data = cv2.imencode(".png", candidates_image(exc.frame, exc.candidates))
+    return _png(candidates_image(exc.frame, exc.candidates, region=exc.region))
+
+
+def preview_picture(frame: np.ndarray, detection, region=None) -> bytes:
+    """:func:`candidates_image` of a search that found the robot (``detection``, a
+    :class:`~pipeline.markers.detect.RobotDetection`) as PNG bytes."""
+    return _png(candidates_image(frame, detection.candidates, region=region,
+                                 found=detection.positions))
+
+
+def _png(image: np.ndarray) -> bytes:
+    ok, data = cv2.imencode(".png", image)
     if not ok:                                                  # pragma: no cover
         raise TrackingError("cannot encode the picture of the candidate blobs")
     return data.tobytes()
