@@ -188,7 +188,7 @@ def release_limit(seeds: list[int], realisations: int) -> None:
             plain = release(*analysed(untextured)[:2])
         kin, fps = result.kinematics, result.kinematics.fps
         t = kin.timeseries[col.T].to_numpy()
-        true = rows["knee_angle_rad"].to_numpy()[:len(t)]
+        true = np.radians(rows["knee_angle_deg"].to_numpy()[:len(t)])
         noise = KneeData.of(kin).noise_rad
         floor = knee_floor_rad(MARKER_FLOOR_PX * result.plane.metres_per_px,
                                case.spec.segment_length_m)

@@ -80,8 +80,9 @@ class TrialResult:
     @property
     def timeseries(self) -> pd.DataFrame:
         """``timeseries.csv``: the kinematics per frame (:class:`~pipeline.kinematics.
-        Kinematics`), frames and times counted from the video's first frame."""
-        return col.on_video_clock(self.kinematics.timeseries,
+        Kinematics`), frames and times counted from the video's first frame, angles in
+        degrees (:func:`pipeline.columns.in_output_units`)."""
+        return col.on_video_clock(col.in_output_units(self.kinematics.timeseries),
                                   self.summary.video.first_frame_analysed, self.kinematics.fps)
 
     @property

@@ -153,8 +153,8 @@ def knee_data_from(folder: Path, spec: RobotSpec) -> tuple[KneeData, TrialSummar
     import pandas as pd
 
     s = TrialSummary.from_dict(json.loads((folder / "summary.json").read_text()))
-    ts = pd.read_csv(folder / "timeseries.csv", usecols=["t_s", "knee_angle_raw_rad"])
-    t, theta = ts["t_s"].to_numpy(), ts["knee_angle_raw_rad"].to_numpy()
+    ts = pd.read_csv(folder / "timeseries.csv", usecols=["t_s", "knee_angle_raw_deg"])
+    t, theta = ts["t_s"].to_numpy(), np.radians(ts["knee_angle_raw_deg"].to_numpy())
     exposure = s.tracking.exposure_s or 0.0
     release = s.release_onset.value
     # the frames exposed wholly before the release

@@ -280,7 +280,7 @@ def test_no_takeoff_is_a_result(weak_trial, tmp_path, capsys):
     assert s["stored_energy_J"] == pytest.approx(truth["stored_energy_J"], rel=0.01)
     rows = pd.read_csv(folder / "weak.truth.csv")
     assert s["no_takeoff"]["max_knee_angle_deg"] == pytest.approx(
-        math.degrees(rows["knee_angle_rad"].max()), abs=0.5)
+        rows["knee_angle_deg"].max(), abs=0.5)
     assert s["no_takeoff"]["nominal_model"].startswith("does not take off")
     assert "no take-off" in (out / "weak" / "report.html").read_text()
     assert s["loss_budget"] is None and s["loss_budget_reason"] == "the robot does not take off"
@@ -289,6 +289,52 @@ def test_no_takeoff_is_a_result(weak_trial, tmp_path, capsys):
     assert json.dumps(typed.to_dict(), indent=2) + "\n" == text
     assert typed.takeoff is None and typed.no_takeoff.max_knee_angle.unit == "deg"
     assert typed.model.no_takeoff_reason is not None
+    assert_valid_summary(s)
+
+
+def assert_valid_summary(summary: dict) -> None:
+    """``summary`` is valid against the schema the package ships."""
+    import jsonschema
+
+    from pipeline.schema import shipped_schema
+
+    jsonschema.Draft202012Validator(shipped_schema()).validate(summary)
+
+
+def test_the_shipped_schema_is_the_typed_results_and_refuses_what_they_are_not():
+    """pipeline/data/summary.schema.json is what the typed results make (regenerate with
+    python -m pipeline.schema); it is a valid JSON Schema that holds a summary to its keys and
+    types."""
+    import jsonschema
+
+    from pipeline.schema import shipped_schema, summary_schema
+
+    assert shipped_schema() == summary_schema()
+    jsonschema.Draft202012Validator.check_schema(shipped_schema())
+    validator = jsonschema.Draft202012Validator(shipped_schema())
+    required = shipped_schema()["required"]
+    assert {"trial", "takeoff", "efficiency", "efficiency_sd", "jump_height_m", "model",
+            "fit", "charged_knee_angle_deg", "stored_energy_J", "release_time_s"} <= \
+        set(required)
+    takeoff = shipped_schema()["properties"]["takeoff"]["anyOf"][0]
+    assert {"time_s", "frame", "knee_angle_deg", "knee_angle_sd_deg",
+            "com_vertical_velocity_mps", "com_vertical_velocity_sd_mps",
+            "classification"} <= set(takeoff["required"])
+    assert not validator.is_valid({"trial": "t1"})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["demonstrator", "payload", "distorted"])
+def test_every_summary_written_is_valid_against_the_schema(results, name):
+    summary = json.loads((results[name] / "summary.json").read_text())
+    assert_valid_summary(summary)
+    import jsonschema
+
+    for broken in ({**summary, "takeoff": {**summary["takeoff"], "knee_angle_deg": "111"}},
+                   {k: v for k, v in summary.items() if k != "efficiency_sd"},
+                   {**summary, "extra_key": 1}):
+        with pytest.raises(jsonschema.ValidationError):
+            assert_valid_summary(broken)
 
 
 @pytest.mark.slow

@@ -103,13 +103,14 @@ def test_geometry_of_knee_angle_and_centre_of_mass(samples, demonstrator):
     t = pd.read_csv(samples / "demonstrator.truth.csv")
     world = np.stack([t[[f"{j}_x_m", f"{j}_y_m"]].to_numpy() for j in "BADF"], axis=1)
     a, d = knee_angles(world)
-    np.testing.assert_allclose(a, t[col.KNEE_ANGLE], atol=1e-9)
-    np.testing.assert_allclose(d, t[col.KNEE_ANGLE], atol=1e-9)
+    theta = np.radians(t["knee_angle_deg"].to_numpy())
+    np.testing.assert_allclose(a, theta, atol=1e-9)
+    np.testing.assert_allclose(d, theta, atol=1e-9)
     com = centre_of_mass(world, demonstrator)
     np.testing.assert_allclose(com[:, 1], t[col.COM_Y], atol=1e-12)
     np.testing.assert_allclose(com[:, 0], 0.0, atol=1e-12)
     lk = Linkage.from_spec(demonstrator)
-    np.testing.assert_allclose(com[:30, 1], lk.com_height(t[col.KNEE_ANGLE][:30]), atol=1e-12)
+    np.testing.assert_allclose(com[:30, 1], lk.com_height(theta[:30]), atol=1e-12)
 
 
 def test_a_robot_that_never_takes_off(demonstrator):

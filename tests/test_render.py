@@ -45,8 +45,8 @@ def test_truth_takeoff_equals_the_linkage_model(tmp_path, demonstrator):
     assert len(rows) == truth["frames"]
     # the per-frame truth is continuous through take-off
     k = int(math.floor(to["frame"]))
-    assert rows[col.KNEE_ANGLE].iloc[k] < math.radians(to["knee_angle_deg"]) < \
-        rows[col.KNEE_ANGLE].iloc[k + 1]
+    assert rows["knee_angle_deg"].iloc[k] < to["knee_angle_deg"] < \
+        rows["knee_angle_deg"].iloc[k + 1]
     assert (rows.loc[rows["phase"] != "flight", col.FOOT_Y] == 0).all()
     assert (tmp_path / "t.robot.toml").read_text() == demonstrator.to_toml()
 
@@ -171,7 +171,7 @@ def test_a_robot_that_never_takes_off(tmp_path, demonstrator):
     truth = render_trial(weak, tmp_path / "w.mp4", n_frames=100, seed=0)
     assert not truth["took_off"] and "no take-off" in truth["no_takeoff_reason"]
     rows = pd.read_csv(tmp_path / "w.truth.csv")
-    assert (rows[col.FOOT_Y] == 0).all() and rows[col.KNEE_ANGLE].max() > math.radians(26)
+    assert (rows[col.FOOT_Y] == 0).all() and rows["knee_angle_deg"].max() > 26
     foot_only = demonstrator.replace(masses_kg=Masses(0, 0, 0, 0, 0.2))
     with pytest.raises(ValueError, match="all of the mass is at the foot"):
         render_trial(foot_only, tmp_path / "f.mp4", n_frames=10)

@@ -28,6 +28,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def run(argv: Sequence[str]) -> int:
+    from ..columns import in_output_units
     from ..model.linkage import simulate
     from ..output import staged_files
     from ..report.figures import energy_breakdown_figure, model_kinematics_figure
@@ -49,7 +50,7 @@ def run(argv: Sequence[str]) -> int:
     if args.out is not None:
         with staged_files(args.out) as tmp:
             (tmp / "simulate.json").write_text(json.dumps(summary, indent=2) + "\n")
-            result.timeseries.to_csv(tmp / "timeseries.csv", index=False)
+            in_output_units(result.timeseries).to_csv(tmp / "timeseries.csv", index=False)
             title = f"{spec.name}, charged to {args.charged_angle:g}°"
             model_kinematics_figure(result.timeseries, title=title).savefig(
                 tmp / "kinematics.png", dpi=120)

@@ -50,6 +50,7 @@ def _factors(text: str) -> list[float]:
 
 def run(argv: Sequence[str]) -> int:
     from .. import sweep
+    from ..columns import in_output_units
     from ..output import staged_dir
     from ..report.sweep import sweep_figure
     from ..robot import load_robot
@@ -86,7 +87,7 @@ def run(argv: Sequence[str]) -> int:
     fig = sweep_figure(name, table)
     folder = args.out / f"sweep-{name}"
     with staged_dir(folder) as tmp:
-        table.to_csv(tmp / f"{name}.csv", index=False)
+        in_output_units(table).to_csv(tmp / f"{name}.csv", index=False)
         fig.savefig(tmp / f"{name}.png", dpi=110)
         fig.savefig(tmp / f"{name}.svg")
     about = "" if name in ("prismatic", "baton") else f" ({spec.name})"

@@ -1,6 +1,6 @@
 """A whole trial rendered into a file (a video, or a folder of frames) with its exact truth.
 
-Truth per frame (``<stem>.truth.csv``): ``frame, t_s, phase, knee_angle_rad, knee_rate_radps,
+Truth per frame (``<stem>.truth.csv``): ``frame, t_s, phase, knee_angle_deg, knee_rate_degps,
 foot_y_m, com_y_m, com_vy_mps`` and for each joint J in B, A, D, F: ``J_x_m, J_y_m`` (world),
 ``J_x_px, J_y_px`` (recorded image, at mid-exposure), ``J_x_px_exp, J_y_px_exp`` (recorded image,
 averaged over the exposure as rendered), ``J_x_ideal_px, J_y_ideal_px`` (undistorted image).
@@ -203,7 +203,7 @@ def _render(spec: RobotSpec, path: Path, *, camera: Camera, sensor: Sensor, scen
     stem, tmp = path.stem, path.parent
     rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,
                                             sensor, camera, codec, crf, preset, capture)]
-    pd.DataFrame(rows).to_csv(tmp / f"{stem}.truth.csv", index=False)
+    col.in_output_units(pd.DataFrame(rows)).to_csv(tmp / f"{stem}.truth.csv", index=False)
     (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
     summary = truth_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
                             scene=scene, seed=seed, video=path.name)

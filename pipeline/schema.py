@@ -1,0 +1,149 @@
+"""The JSON Schema of ``summary.json``, made from the typed results (:mod:`pipeline.summary`).
+
+:func:`summary_schema` walks :class:`~pipeline.summary.TrialSummary` as
+:func:`~pipeline.summary.to_json` writes it: each block an object with exactly its keys, each
+:class:`~pipeline.summary.Estimate` two numbers (the value's key and its sd's, named after its
+unit), optional blocks ``null``. The package ships it as ``pipeline/data/summary.schema.json``
+(``python -m pipeline.schema`` prints it; a test checks the two agree and validates written
+summaries against it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import types
+import typing
+from importlib import resources
+from typing import Any
+
+from . import summary as sm
+
+__all__ = ["summary_schema", "shipped_schema", "SCHEMA_FILE"]
+
+SCHEMA_FILE = "summary.schema.json"
+UNIT_WORDS = {"": "a ratio", "s": "seconds", "deg": "degrees", "mps": "m/s", "mps2": "m/s²",
+              "m": "metres", "J": "joules", "Nm_per_rad": "N m/rad", "Nms_per_rad": "N m s/rad",
+              "rad": "radians"}
+
+
+def summary_schema() -> dict:
+    """The schema of a ``summary.json`` (JSON Schema, draft 2020-12)."""
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": "summary.json: one trial's take-off, as analyse writes it",
+            **_object(sm.TrialSummary)}
+
+
+def shipped_schema() -> dict:
+    """The schema as shipped in the package (``pipeline/data/summary.schema.json``)."""
+    return json.loads((resources.files("pipeline") / "data" / SCHEMA_FILE).read_text("utf-8"))
+
+
+NULL = {"type": "null"}
+
+
+def _nullable(schema: dict) -> dict:
+    return {"anyOf": [schema, NULL]}
+
+
+def _number(nullable: bool, description: str) -> dict:
+    kind: Any = ["number", "null"] if nullable else "number"
+    return {"type": kind, "description": description}
+
+
+def _optional(kind) -> tuple[Any, bool]:
+    """``kind`` without ``None``, and whether it allowed ``None``."""
+    args = typing.get_args(kind)
+    if typing.get_origin(kind) in (typing.Union, types.UnionType) and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        return (rest[0] if len(rest) == 1 else typing.Union[tuple(rest)]), True
+    return kind, False
+
+
+def _type(kind) -> dict:
+    kind, nullable = _optional(kind)
+    origin, args = typing.get_origin(kind), typing.get_args(kind)
+    if dataclasses.is_dataclass(kind):
+        schema = _object(kind)
+    elif kind is bool:
+        schema = {"type": "boolean"}
+    elif kind is int:
+        schema = {"type": "integer"}
+    elif kind is float:
+        schema = {"type": "number"}
+    elif kind is str:
+        schema = {"type": "string"}
+    elif kind is list or origin is list:
+        schema = {"type": "array", **({"items": _type(args[0])} if args else {})}
+    elif kind is dict or origin is dict:
+        schema = {"type": "object",
+                  **({"additionalProperties": _type(args[1])} if len(args) == 2 else {})}
+    else:
+        schema = {}
+    return _nullable(schema) if nullable else schema
+
+
+def _object(cls, *, own: bool = True) -> dict:
+    """The schema of a block written by :func:`~pipeline.summary.to_json` (``own``: by the
+    block's own ``json()`` where it has one: :data:`CUSTOM`)."""
+    if own and cls in CUSTOM:
+        return CUSTOM[cls]()
+    hints = typing.get_type_hints(cls)
+    properties: dict[str, dict] = {}
+    required: list[str] = []
+    for f in dataclasses.fields(cls):
+        if "unit" in f.metadata:
+            value_key, sd_key = sm._keys(f)
+            _, nullable = _optional(hints[f.name])
+            words = UNIT_WORDS.get(f.metadata["unit"], f.metadata["unit"])
+            properties[value_key] = _number(nullable, f"{f.name.replace('_', ' ')}, {words}")
+            properties[sd_key] = _number(nullable, f"its standard deviation, {words}")
+            required += [value_key, sd_key]
+            continue
+        properties[f.name] = _type(hints[f.name])
+        if not f.metadata.get("omit_if_none"):
+            required.append(f.name)
+    return {"type": "object", "properties": properties, "required": required,
+            "additionalProperties": False}
+
+
+def _nominal_model() -> dict:
+    """:class:`~pipeline.summary.NominalModel`: without a take-off of the spec's model only
+    its four headline keys (``null``) and the reason."""
+    schema = _object(sm.NominalModel, own=False)
+    schema["required"] = ["takeoff_knee_angle_deg", "com_vertical_velocity_mps", "efficiency",
+                          "energy_fractions"]
+    return schema
+
+
+def _budget_line() -> dict:
+    """:class:`~pipeline.summary.BudgetLine`: nominal, measured, and each part with its sd."""
+    from .budget import FACTORS
+
+    parts = (*FACTORS, "residual")
+    properties = {"nominal": {"type": "number"}, "measured": {"type": "number"}}
+    for part in parts:
+        properties[part] = {"type": "number", "description": f"the {part}'s part"}
+        properties[f"{part}_sd"] = {"type": "number", "description": "its sd"}
+    return {"type": "object", "properties": properties, "required": list(properties),
+            "additionalProperties": False}
+
+
+def _loss_budget() -> dict:
+    """:class:`~pipeline.summary.LossBudget`: a line per budgeted value, and whether the
+    spec gave the nominal charge."""
+    from .budget import BUDGET_QUANTITIES
+
+    properties = {q: _budget_line() for q in BUDGET_QUANTITIES}
+    properties["nominal_charge_given"] = {"type": "boolean"}
+    return {"type": "object", "properties": properties, "required": list(properties),
+            "additionalProperties": False}
+
+
+CUSTOM = {sm.NominalModel: _nominal_model, sm.BudgetLine: _budget_line,
+          sm.LossBudget: _loss_budget}
+"""Blocks written by their own ``json()``, with their own schemas."""
+
+
+if __name__ == "__main__":
+    print(json.dumps(summary_schema(), indent=2))
