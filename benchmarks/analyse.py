@@ -1,16 +1,23 @@
-"""`analyse` against plain decoding of the same 1000-frame 1280×800 clip.
+"""Seconds to a result: `analyse` on the demonstrator sample, split by stage, and against
+plain decoding of the same 1000-frame 1280×800 clip.
 
     python benchmarks/analyse.py [--keep DIR] [--runs N]
 
-Prints, from one run: plain decoding frames/s (the project's fastest reader, frames
-discarded), the time of the whole analysis of the clip (tracking, calibration, kinematics,
-model fit, figures and report written) and their ratio (target <= 2), best of N alternating
-runs; and, for information, the `analyse` command's wall time including interpreter start-up.
+Prints, from one run: the command `analyse sample_videos/demonstrator.mp4` warm (the median
+of N runs; target <= 3 s), its first run with no compiled kernels cached, as after a fresh
+install (target <= 15 s), and `analyse --help` (target <= 0.3 s); the warm run's split by
+stage (interpreter and imports, then each stage of :mod:`pipeline.progress`); then plain
+decoding frames/s of the big clip (the project's fastest reader, frames discarded), the time
+of the whole analysis of it (tracking, calibration, kinematics, model fit, figures and report
+written) and their ratio (target <= 2), best of N alternating runs, and the command's wall
+time on it.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -42,6 +49,50 @@ def analyse_once(clip: Path, out: Path, spec) -> float:
     return time.perf_counter() - start
 
 
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "sample_videos" / "demonstrator.mp4"
+COMMAND = [sys.executable, "-m", "pipeline.cli"]
+
+STAGE_PROBE = """
+import sys, time
+t0 = time.perf_counter()
+from pathlib import Path
+import pipeline.cli
+from pipeline import progress
+from pipeline.trial import Trial, TrialOptions, analyse_trial
+marks = [("imports", t0)]
+with progress.listening(lambda name: marks.append((name, time.perf_counter()))):
+    analyse_trial(Trial(Path(sys.argv[1]), "demonstrator"), TrialOptions(), Path(sys.argv[2]))
+marks.append(("end", time.perf_counter()))
+print(";".join(f"{name}={end - begin:.2f}" for (name, begin), (_, end) in zip(marks,
+                                                                           marks[1:])))
+"""
+
+
+def wall(args: list[str], env: dict | None = None) -> float:
+    start = time.perf_counter()
+    subprocess.run(args, check=True, capture_output=True, env=env, cwd=ROOT)
+    return time.perf_counter() - start
+
+
+def sample_seconds(runs: int, out: Path) -> None:
+    """The demonstrator sample: warm, first run, help, and the warm split by stage."""
+    warm = [wall(COMMAND + [str(SAMPLE), "--out", str(out / f"w{i}")]) for i in range(runs)]
+    with tempfile.TemporaryDirectory() as cache:
+        first = wall(COMMAND + [str(SAMPLE), "--out", str(out / "first")],
+                     env={**os.environ, "NUMBA_CACHE_DIR": cache})
+    helps = [wall(COMMAND + ["--help"]) for _ in range(runs)]
+    split = subprocess.run([sys.executable, "-c", STAGE_PROBE, str(SAMPLE), str(out / "s")],
+                           check=True, capture_output=True, text=True,
+                           cwd=ROOT).stdout.strip().split(";")
+    print(f"analyse sample_videos/demonstrator.mp4 (114 frames, 400x480), median of {runs}:")
+    print(f"  warm {statistics.median(warm):.2f} s (target <= 3 s); first run, no compiled "
+          f"kernels cached {first:.2f} s (target <= 15 s); analyse --help "
+          f"{statistics.median(helps):.2f} s (target <= 0.3 s)")
+    print("  the warm run by stage (s): " + ", ".join(p.replace("=", " ") for p in split)
+          + " (and the interpreter's start)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--keep", type=Path, default=None, help="folder to keep the clip in")
@@ -51,6 +102,8 @@ def main() -> None:
     folder = args.keep or Path(tmp.name)
     folder.mkdir(parents=True, exist_ok=True)
     spec = load_robot()
+    sample_seconds(args.runs, Path(tmp.name) / "sample")
+    print()
     print(f"1280x800, 1000 frames, 1 ms blur; reader: {available_backends()[0]}; best of "
           f"{args.runs} alternating runs")
     print(f"{'codec':28}{'decode s':>10}{'frames/s':>10}{'analyse s':>11}{'ratio':>8}"

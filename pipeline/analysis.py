@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from . import G_MPS2, __version__, columns as col
+from . import G_MPS2, __version__, columns as col, progress as stages
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
 from .errors import MeasurementError, PipelineWarning, VideoError, check_argument, located
@@ -113,6 +113,7 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
                    exposure_s: float | None = None) -> Measured:
     """Calibration, kinematics, model fit and nominal model from tracks (the exposure, unless
     given, from the markers' smear). The stages' errors name ``video``, the tracks' file."""
+    stages.stage("smoothing and fit")
     with located(video):
         return _measured(tracks, spec, camera, exposure_s)
 
@@ -422,9 +423,10 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
 
 
 def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
-           overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps, knees_pass,
-           points, roi, points_frame=None) -> TrackedVideo:
+           overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps,
+           knees_pass, points, roi, points_frame=None) -> TrackedVideo:
     """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
+    stages.stage("tracking")
     start, stop = frames
     with open_video(video, fps=fps, backend=backend, threads=decode_threads,
                     allow_gaps=allow_gaps) as src:
@@ -910,6 +912,7 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
     v, v_sd = velocity.value, velocity.sd
     eff = 0.5 * m_t * v * v / stored
     eff_sd = eff * math.hypot(2 * v_sd / v, stored_sd / stored)
+    stages.stage("loss budget")
     budget = loss_budget(spec, fitted, {
         "efficiency": (eff, eff_sd), "com_vertical_velocity_mps": (v, v_sd),
         "takeoff_knee_angle_deg": (deg(kin.takeoff_angle.value), deg(kin.takeoff_angle.sd))},

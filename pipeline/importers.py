@@ -52,7 +52,8 @@ if TYPE_CHECKING:
     from .tracking import Tracks
 
 __all__ = ["read_tracker_table", "read_dltdv_xypts", "read_trk", "read_pixel_csv",
-           "read_deeplabcut", "read_deeplabcut_table", "read_tracks", "MIN_LIKELIHOOD", "parse_names", "FORMATS", "UNITS", "NOMINAL_LINK_PX"]
+           "read_deeplabcut", "read_deeplabcut_table", "read_tracks", "MIN_LIKELIHOOD",
+           "parse_names", "FORMATS", "UNITS", "NOMINAL_LINK_PX"]
 
 UNITS = {"px": None, "mm": 1e-3, "cm": 1e-2, "m": 1.0}
 """The units of imported positions: pixels, or a length (metres per unit)."""

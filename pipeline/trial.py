@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
-from . import __version__
+from . import __version__, progress as stages
 from .frames.writer import VIEWING_FPS
 from .errors import PipelineError, PipelineWarning
 from .robot import default_robot_path
@@ -229,14 +229,16 @@ def finished_outcome(trial: Trial, options: TrialOptions, out_dir: Path) -> Outc
 
 def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                   inputs: dict | None = None, overlay: Path | None = None,
-                  overlay_fps: float = VIEWING_FPS, progress: Callable[[int], None] | None = None, decode_threads: int = 1,
+                  overlay_fps: float = VIEWING_FPS,
+                  progress: Callable[[int], None] | None = None, decode_threads: int = 1,
                   wanted: Callable[[], str | None] | None = None) -> TrialResult:
     """Analyse one trial and write ``out_dir/<name>/``: the one path from a trial to its
     folder (:func:`run_trial` for a batch's trial, the command line for one video).
 
     ``inputs`` is its :func:`trial_inputs` (worked out here where not given), written as
     ``inputs.json``. ``overlay``: a video of the tracked markers to write as well, playing at
-    ``overlay_fps`` (left behind only by a run that succeeds); ``progress`` is called once per frame tracked;
+    ``overlay_fps`` (left behind only by a run that succeeds); ``progress`` is called once per
+    frame tracked, and each stage is told to :mod:`pipeline.progress`'s listener;
     ``decode_threads=1`` keeps the run on one core (trials run side by side); ``wanted`` says
     why the result is no longer wanted (``None``: it is), asked before it is put in place.
     Raises the stages' :class:`~pipeline.errors.PipelineError` on bad input.
@@ -274,6 +276,7 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 points=None if trial.points is None else dict(trial.points),
                 points_frame=trial.points_frame, roi=options.roi,
                 name=trial.name)
+        stages.stage("figures and report")
         images = trial_images(result, backend=options.backend, offset=options.frames[0])
         write_trial(result, out_dir, images=images, wanted=wanted,
                     extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})

@@ -320,3 +320,24 @@ def test_tracks_corrected_by_hand_are_analysed_from_tracks_csv(tmp_path, capsys,
     assert abs(a["knee_angle_deg"] - b["knee_angle_deg"]) <= 2 * a["knee_angle_sd_deg"]
     assert abs(a["com_vertical_velocity_mps"] - b["com_vertical_velocity_mps"]) <= \
         2 * a["com_vertical_velocity_sd_mps"]
+
+
+def test_a_trials_stages_are_told_in_order_and_a_batch_says_what_is_left(tmp_path, samples):
+    """The stages a trial passes reach pipeline.progress's listener in order (a trial of
+    imported tracks has no tracking); a batch's lines say the time left at the pace so far."""
+    from pipeline.cli.analyse import eta
+    from pipeline.progress import STAGES, listening
+    from pipeline.trial import Trial, TrialOptions, analyse_trial
+
+    seen: list[str] = []
+    with listening(seen.append):
+        analyse_trial(Trial(samples / "demonstrator.mp4", "d"), TrialOptions(), tmp_path)
+    assert seen == list(STAGES)
+    seen.clear()
+    with listening(seen.append):
+        analyse_trial(Trial(tmp_path / "d" / "tracks.csv", "t", tracks_format="csv"),
+                      TrialOptions(), tmp_path)
+    assert seen == list(STAGES[1:])
+    assert eta(30.0, 2, 5) == "  (about 0:45 left)"
+    assert eta(100.0, 1, 2) == "  (about 1:40 left)"
+    assert eta(10.0, 5, 5) == ""

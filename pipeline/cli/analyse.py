@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import argparse
 import os
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 from ..frames.writer import VIEWING_FPS
-from ..importers import FORMATS
 from .args import EXIT_FAILED, EXIT_OK, Parser, number
-from .track import add_tracking_options, check_overlay, check_points, progress_bar
+from .track import StageLines, add_tracking_options, check_overlay, check_points, progress_bar
 
 if TYPE_CHECKING:
     from ..trial import TrialOptions
 
 
 def parser() -> argparse.ArgumentParser:
+    from ..importers import FORMATS          # (pandas: not for the top-level help)
+
     p = Parser(
         prog="analyse",
         description="Measure the take-off of a spring-driven jumping robot from high-speed "
@@ -132,6 +134,8 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
     if args.videos or args.manifest is not None:
         p.error("give either videos or --tracks FILE, not both")
     if args.tracks_format is None:
+        from ..importers import FORMATS
+
         p.error(f"--tracks needs --format ({', '.join(FORMATS)})")
     video_only = [flag for flag, value in (("--overlay", args.overlay), ("--points", args.points),
                                            ("--points-frame", args.points_frame),
@@ -157,12 +161,13 @@ def analyse_single(trial, options, out: Path, *, overlay: Path | None = None,
     picture of its candidates in ``out``."""
     from ..markers.detect import RobotNotFound
     from ..output import locked
+    from ..progress import listening
     from ..report.first_frame import explain_search_failure
     from ..report.text import format_result
     from ..trial import analyse_trial
 
     bar = None if trial.tracks_format else progress_bar(f"tracking {trial.video.name}", None)
-    with locked(out, inputs=[trial.video]):
+    with locked(out, inputs=[trial.video]), listening(StageLines(bar)):
         try:
             result = analyse_trial(trial, options, out, overlay=overlay,
                                    overlay_fps=overlay_fps, decode_threads=2,
@@ -174,6 +179,15 @@ def analyse_single(trial, options, out: Path, *, overlay: Path | None = None,
                 bar.close()
     print(format_result(result.summary, out / trial.name))
     return EXIT_OK
+
+
+def eta(elapsed_s: float, done: int, total: int) -> str:
+    """``"  (about 1:05 left)"``: the trials left at the pace of those done (``""`` when all
+    are done)."""
+    if done >= total or done <= 0:
+        return ""
+    left = round(elapsed_s / done * (total - done))
+    return f"  (about {left // 60}:{left % 60:02d} left)"
 
 
 def analyse_batch(args) -> int:
@@ -191,12 +205,14 @@ def analyse_batch(args) -> int:
                                     fps=args.fps)
     options = _options(args)
     finished = [0]
+    began = [time.monotonic()]
 
     def report(outcome) -> None:
         finished[0] += 1
         line = trial_line(outcome.trial.name, outcome.status, outcome.summary,
                           reused=outcome.reused, error=outcome.error)
-        print(f"[{finished[0]}/{len(trials)}] {line}", flush=True)
+        print(f"[{finished[0]}/{len(trials)}] {line}"
+              f"{eta(time.monotonic() - began[0], finished[0], len(trials))}", flush=True)
         for w in outcome.warnings:
             print(f"    warning: {w}", flush=True)
 
@@ -204,6 +220,7 @@ def analyse_batch(args) -> int:
         f"{min(args.jobs or os.cpu_count() or 1, len(trials))} at a time"
 
     def started() -> None:
+        began[0] = time.monotonic()
         print(f"analysing {len(trials)} trial{'s' if len(trials) != 1 else ''}, {where}",
               flush=True)
 

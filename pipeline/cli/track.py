@@ -19,6 +19,31 @@ def progress_bar(label: str, total: int | None) -> tqdm:
                 disable=not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty()))
 
 
+class StageLines:
+    """The stages of a run on the terminal (stderr, only on a terminal): the tracking's bar
+    closes when the next stage begins, and each later stage is a line with the seconds the
+    one before it took (:mod:`pipeline.progress`)."""
+
+    def __init__(self, bar: tqdm | None) -> None:
+        import time
+
+        self.bar, self.clock = bar, time.perf_counter
+        self.shown = hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
+        self.since = self.clock()
+
+    def __call__(self, name: str) -> None:
+        if name == "tracking":
+            return
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+        if self.shown:
+            now = self.clock()
+            print(f"  {name} ({now - self.since:.1f} s since the last stage began)",
+                  file=sys.stderr, flush=True)
+            self.since = now
+
+
 def _frame_range(text: str) -> tuple[int, int | None]:
     try:
         a, _, b = text.partition(":")

@@ -18,8 +18,6 @@ from pathlib import Path
 from typing import Iterator
 
 import numpy as np
-import pyMRAW
-from pims.cine import Cine
 
 from ..errors import VideoError
 from .source import VideoSource
@@ -96,6 +94,8 @@ class MrawVideo(VideoSource):
         super().__init__(path, fps)
         header = _header_of(path)
         try:
+            import pyMRAW          # (imported when needed: it compiles its decoders on import)
+
             cih = pyMRAW.get_cih(str(header))
         except Exception as exc:        # its parser raises KeyError, ValueError, ExpatError
             raise VideoError(f"video {header}: not a readable Photron header "
@@ -151,6 +151,8 @@ class MrawVideo(VideoSource):
         h, w = self.height, self.width
         dtype = {8: np.uint8, 12: np.uint8, 16: "<u2"}[self.bits_per_pixel]
         count = self.frame_bytes if self.bits_per_pixel == 12 else h * w
+        import pyMRAW
+
         for i in range(self.claimed_frames):
             data = np.memmap(self.raw, dtype=dtype, mode="r", offset=i * self.frame_bytes,
                              shape=(count,))
@@ -182,6 +184,8 @@ class CineVideo(VideoSource):
     def __init__(self, path: Path, fps: float | None = None) -> None:
         super().__init__(path, fps)
         try:
+            from pims.cine import Cine
+
             cine = Cine(str(path))
         except Exception as exc:       # struct.error, KeyError, TypeError from a bad file
             raise VideoError(f"video {path}: not a readable Phantom cine file "

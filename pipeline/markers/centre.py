@@ -393,7 +393,8 @@ class _LayerModel:
     def keep(self, mask: np.ndarray) -> None:
         """Fit only the pixels where ``mask`` is true."""
         self.px, self.py, self.z = self.px[mask], self.py[mask], self.z[mask]
-        self.ground_columns = self.ground_columns[:, mask]
+        # (C order, as the compiled kernels were built for: an F-ordered copy compiles again)
+        self.ground_columns = np.ascontiguousarray(self.ground_columns[:, mask])
 
     def _layers(self, look: MarkerLook) -> tuple:
         """The layers of ``look`` as :mod:`pipeline.markers.layers` takes them: the disc's and the
