@@ -234,6 +234,8 @@ def main() -> None:
           f"CPU per frame (all its threads; {1e6 / sp.decode_fps:.0f} µs wall), the tracker "
           f"{us:.0f}: on {cores} cores no overlap of the two tracks faster than "
           f"{bound_us:.0f} µs/frame, a ratio of at most {1e6 / sp.decode_fps / bound_us:.2f}")
+    print(f"the tracker's CPU per frame over plain decoding's: {us / sp.decode_cpu_us:.2f} "
+          "(target <= 0.5)")
     wall_us = 1e6 / sp.tracking_fps
     print(f"tracking (decoding included), its fastest run: {sp.tracking_cpu_us:.0f} µs of CPU "
           f"per frame over all its threads in {wall_us:.0f} µs wall, the cores busy "

@@ -587,10 +587,14 @@ def _dlc_csv(path: Path) -> tuple[list[tuple[str, str, str]], list[list[str]], n
         rows = list(csv.reader(io.StringIO(path.read_text(encoding="utf-8-sig"))))
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise TrackingError(f"tracks {path}: cannot be read ({exc})") from None
-    levels = {}
-    while len(levels) < len(rows) and rows[len(levels)] and \
-            rows[len(levels)][0].strip().lower() in DLC_LEVELS:
-        levels[rows[len(levels)][0].strip().lower()] = rows[len(levels)]
+    levels: dict[str, list[str]] = {}
+    for row in rows:                              # the header rows, each level once
+        name = row[0].strip().lower() if row else ""
+        if name not in DLC_LEVELS:
+            break
+        if name in levels:
+            raise TrackingError(f"tracks {path}: the header row {name!r} comes twice")
+        levels[name] = row
     if "bodyparts" not in levels or "coords" not in levels:
         raise TrackingError(f"tracks {path}: not a DeepLabCut file (its first rows name the "
                             "scorer, bodyparts and coords)")
@@ -638,6 +642,9 @@ def _dlc_h5(path: Path) -> tuple[list[tuple[str, str, str]], list[list[str]], np
         raise
     except Exception as exc:              # PyTables' and HDF5's own errors, a damaged file
         raise TrackingError(f"tracks {path}: cannot be read as HDF5 ({exc})") from None
+    if not isinstance(table, pd.DataFrame):
+        raise TrackingError(f"tracks {path}: not a DeepLabCut table (its HDF5 holds a "
+                            f"{type(table).__name__}, not a table)")
     names = list(getattr(table.columns, "names", []) or [])
     if "bodyparts" not in names or "coords" not in names:
         raise TrackingError(f"tracks {path}: not a DeepLabCut table (its columns have no "
@@ -682,6 +689,8 @@ def read_deeplabcut_table(path: str | Path) -> pd.DataFrame:
     path = Path(path)
     keys, index, values = (_dlc_h5 if path.suffix.lower() in (".h5", ".hdf5", ".hdf")
                            else _dlc_csv)(path)
+    if not len(values):
+        raise TrackingError(f"tracks {path}: no rows of positions")
     frames = _dlc_frames(index)
     return pd.DataFrame(values, index=pd.Index(frames if frames is not None
                                                else np.arange(len(values)), name="frame"),

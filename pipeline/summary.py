@@ -555,7 +555,7 @@ def simulation_summary(spec, result) -> dict:
         "takeoff": {
             "time_s": to.time_s,
             "knee_angle_deg": to.knee_angle_deg,
-            "knee_rate_radps": to.knee_rate_radps,
+            "knee_rate_degps": math.degrees(to.knee_rate_radps),
             "com_vertical_velocity_mps": to.com_vy_mps,
             "com_height_m": to.com_height_m,
             "classification": to.classification,

@@ -395,6 +395,10 @@ class Tracking:
             self._results.append(pos, quality)
             self.n_frames = k + 1
             yield TrackedFrame(k, i, frame, pos, quality)
+        if self._reseed is not None and self._reseed[0] >= self.n_frames:
+            raise TrackingError(f"video {self.source.path}: the points' frame "
+                                f"{self._reseed[0] + start} is not in the clip (its last frame "
+                                f"tracked is {self.n_frames - 1 + start})")
         tracker.finish(self.n_frames)
         _check_first_frames(self._results, self.source.path)
         for name, frame in tracker.lost.items():

@@ -39,6 +39,10 @@ __all__ = ["Trial", "TrialOptions", "Outcome", "Heartbeat", "analyse_trial", "ru
 INPUTS_FILE = "inputs.json"
 
 
+OUTPUT_FORMAT = 2
+"""The layout of a trial's files, part of what its result depends on: a folder written in an
+earlier layout (1: angles in radians in ``timeseries.csv``) is analysed again, never reused."""
+
 TRIAL_FILES = ("summary.json", "timeseries.csv", "tracks.csv", "report.html", INPUTS_FILE)
 
 
@@ -181,6 +185,7 @@ def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
         **({"points_frame": trial.points_frame} if trial.points_frame is not None else {}),
         "options": dataclasses.asdict(options),
         "program_version": __version__,
+        "output_format": OUTPUT_FORMAT,
     }
     key = {k: v for k, v in record.items() if k != "video"}   # moving the files is fine
     record["key"] = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()

@@ -81,8 +81,10 @@ class Overlay:
                        int(round(self.ring_px * scale)), c, 1, cv2.LINE_AA, 4)
             cv2.putText(img, name, (int(x + self.ring_px) + 2, int(y - self.ring_px)),
                         cv2.FONT_HERSHEY_SIMPLEX, 0.5, c, 1, cv2.LINE_AA)
-        label = (f"frame {row.number}  {row.number / self.capture_fps * 1e3:.1f} ms  "
-                 f"({self.slower:.3g}x slower)" + ("  missing" if row.frame is None else ""))
+        pace = f"{self.slower:.3g}x slower" if self.slower >= 1 else \
+            f"{1 / self.slower:.3g}x faster"
+        label = (f"frame {row.number}  {row.number / self.capture_fps * 1e3:.1f} ms  ({pace})"
+                 + ("  missing" if row.frame is None else ""))
         cv2.putText(img, label, (6, img.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                     (0, 0, 0), 3, cv2.LINE_AA)
         cv2.putText(img, label, (6, img.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45,

@@ -296,6 +296,13 @@ def test_preview_draws_the_search_without_tracking(tmp_path, capsys, samples):
     assert "search region (0, 0, 100, 100)" in err and str(picture) in err
     assert main(["track", str(samples / "demonstrator.mp4"), "--points-frame", "40"]) == 2
     assert "give --points too" in capsys.readouterr().err
+    for extra, said in ((["--overlay", str(tmp_path / "o.mp4")], "leave out --overlay"),
+                        (["--points", "B=1,2 A=3,4 D=5,6 F=7,8", "--points-frame", "9"],
+                         "use --frames N: to preview frame N")):
+        assert main(["track", str(samples / "demonstrator.mp4"), "--preview", *extra]) == 2
+        assert said in capsys.readouterr().err
+    assert main([str(samples / "demonstrator.mp4"), "--overlay-fps", "25"]) == 2
+    assert "give --overlay too" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -338,6 +345,6 @@ def test_a_trials_stages_are_told_in_order_and_a_batch_says_what_is_left(tmp_pat
         analyse_trial(Trial(tmp_path / "d" / "tracks.csv", "t", tracks_format="csv"),
                       TrialOptions(), tmp_path)
     assert seen == list(STAGES[1:])
-    assert eta(30.0, 2, 5) == "  (about 0:45 left)"
-    assert eta(100.0, 1, 2) == "  (about 1:40 left)"
-    assert eta(10.0, 5, 5) == ""
+    assert eta(30.0, 2, 3) == "  (about 0:45 left)"
+    assert eta(100.0, 1, 1) == "  (about 1:40 left)"
+    assert eta(10.0, 5, 0) == "" and eta(0.1, 0, 4) == ""        # all done; all reused

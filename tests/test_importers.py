@@ -630,6 +630,18 @@ def test_deeplabcut_points_by_name_likelihood_and_what_is_refused(tmp_path, trut
                         'min_likelihood = 0.5\n')
     with pytest.raises(ManifestError, match="'min_likelihood' is for DeepLabCut's files"):
         load_manifest(manifest)
+    twice = tmp_path / "twice.csv"
+    twice.write_text("scorer,s,s\nscorer,s,s\nbodyparts,B,B\ncoords,x,y\n0,1,2\n")
+    with pytest.raises(TrackingError, match="the header row 'scorer' comes twice"):
+        read_deeplabcut(twice, fps=1000.0)
+    empty = tmp_path / "empty.csv"
+    empty.write_text("scorer,s,s\nbodyparts,B,B\ncoords,x,y\n")
+    with pytest.raises(TrackingError, match="empty.csv: no rows of positions"):
+        read_deeplabcut(empty, fps=1000.0)
+    series = tmp_path / "series.h5"
+    pd.Series([1.0, 2.0]).to_hdf(series, key="df_with_missing")
+    with pytest.raises(TrackingError, match="series.h5: not a DeepLabCut table"):
+        read_deeplabcut(series, fps=1000.0)
     broken = tmp_path / "broken.h5"
     broken.write_bytes(b"\x89HDF\r\n\x1a\nnot really")
     with pytest.raises(TrackingError, match="broken.h5: cannot be read as HDF5"):

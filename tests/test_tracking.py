@@ -276,3 +276,6 @@ def test_points_at_a_later_frame_bring_a_lost_marker_back(blurred_trial):
     np.testing.assert_array_equal(back.positions()[:10], lost.positions()[:10])
     with pytest.raises(TrackingError, match="the points' frame 200 needs points and must lie"):
         Tracking(footage.source(1), points=given, points_frame=200, stop=120)
+    with pytest.raises(TrackingError, match=r"the points' frame 200 is not in the clip \(its "
+                                            r"last frame tracked is 119\)"):
+        tracked(footage.source(1), points=given, points_frame=200)

@@ -181,13 +181,13 @@ def analyse_single(trial, options, out: Path, *, overlay: Path | None = None,
     return EXIT_OK
 
 
-def eta(elapsed_s: float, done: int, total: int) -> str:
-    """``"  (about 1:05 left)"``: the trials left at the pace of those done (``""`` when all
-    are done)."""
-    if done >= total or done <= 0:
+def eta(elapsed_s: float, analysed: int, left: int) -> str:
+    """``"  (about 1:05 left)"``: the ``left`` trials at the pace of the ``analysed`` ones so
+    far (results reused take no time and do not count); ``""`` with none left or no pace."""
+    if left <= 0 or analysed <= 0:
         return ""
-    left = round(elapsed_s / done * (total - done))
-    return f"  (about {left // 60}:{left % 60:02d} left)"
+    seconds = round(elapsed_s / analysed * left)
+    return f"  (about {seconds // 60}:{seconds % 60:02d} left)"
 
 
 def analyse_batch(args) -> int:
@@ -204,15 +204,16 @@ def analyse_batch(args) -> int:
         trials = trials_from_videos(args.videos, robot=args.robot, camera=args.camera,
                                     fps=args.fps)
     options = _options(args)
-    finished = [0]
+    finished, analysed = [0], [0]
     began = [time.monotonic()]
 
     def report(outcome) -> None:
         finished[0] += 1
+        analysed[0] += not outcome.reused
         line = trial_line(outcome.trial.name, outcome.status, outcome.summary,
                           reused=outcome.reused, error=outcome.error)
-        print(f"[{finished[0]}/{len(trials)}] {line}"
-              f"{eta(time.monotonic() - began[0], finished[0], len(trials))}", flush=True)
+        left = eta(time.monotonic() - began[0], analysed[0], len(trials) - finished[0])
+        print(f"[{finished[0]}/{len(trials)}] {line}{left}", flush=True)
         for w in outcome.warnings:
             print(f"    warning: {w}", flush=True)
 

@@ -24,8 +24,8 @@ DEFAULT_CHARGED_ANGLE_DEG = 25.0
 """The charged knee angle ``simulate`` and ``render`` use unless told."""
 
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "DEFAULT_CHARGED_ANGLE_DEG", "Parser",
-           "Target", "did_you_mean", "image_size", "number", "one_line", "pattern", "points", "region",
-           "target"]
+           "Target", "did_you_mean", "image_size", "number", "one_line", "pattern", "points",
+           "region", "target"]
 
 
 class Parser(argparse.ArgumentParser):

@@ -77,9 +77,9 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--overlay", type=Path, default=None, metavar="FILE",
                    help="also write a video with the tracked markers drawn (H.264, to watch "
                         "in a browser or player)")
-    g.add_argument("--overlay-fps", type=number(1, 1000), default=VIEWING_FPS, metavar="FPS",
-                   help="the rate the overlay plays at (default 30: the capture in slow "
-                        "motion)")
+    g.add_argument("--overlay-fps", type=number(1, 1000), default=None, metavar="FPS",
+                   help=f"the rate the overlay plays at (default {VIEWING_FPS:g}: a "
+                        "high-speed capture in slow motion)")
     g.add_argument("--backend", choices=("auto", "pyav", "opencv"), default="auto",
                    help="video reader (default: PyAV if installed, else OpenCV)")
     g.add_argument("--points", type=points, default=None, metavar='"B=x,y A=x,y D=x,y F=x,y"',
@@ -97,9 +97,14 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
 
 
 def check_points(p: argparse.ArgumentParser, args) -> None:
-    """``--points-frame`` says which frame ``--points`` are in: it needs them."""
+    """``--points-frame`` says which frame ``--points`` are in: it needs them; an overlay's
+    rate needs the overlay."""
     if args.points_frame is not None and args.points is None:
         p.error("--points-frame says which frame --points are in: give --points too")
+    if args.overlay_fps is not None and args.overlay is None:
+        p.error("--overlay-fps is the rate of the --overlay video: give --overlay too")
+    if args.overlay_fps is None:
+        args.overlay_fps = VIEWING_FPS
 
 
 OVERLAY_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v")
@@ -159,15 +164,12 @@ def parser() -> argparse.ArgumentParser:
 
 def preview(video: Path, args) -> int:
     """``analyse track VIDEO --preview``: the search of the first frame analysed, drawn."""
-    from ..errors import PipelineError
     from ..frames.video import open_video
     from ..markers.detect import RobotNotFound
     from ..report.first_frame import (explain_search_failure, preview_picture,
                                       write_search_picture)
     from ..tracking import Tracking
 
-    if args.overlay is not None:
-        raise PipelineError("--preview tracks nothing: leave out --overlay")
     with open_video(video, fps=args.fps, backend=args.backend,
                     allow_gaps=args.allow_gaps) as src:
         try:
@@ -194,6 +196,11 @@ def run(argv: Sequence[str]) -> int:
     p = parser()
     args = p.parse_args(argv)
     check_points(p, args)
+    if args.preview and args.overlay is not None:
+        p.error("--preview tracks nothing: leave out --overlay")
+    if args.preview and args.points_frame not in (None, args.frames[0]):
+        p.error("--preview searches the first frame analysed: --points-frame would be "
+                "another (use --frames N: to preview frame N)")
     if args.preview:
         check_paths([args.out / f"{args.video.stem}.first_frame.png"], [args.video])
         return preview(args.video, args)

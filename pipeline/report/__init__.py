@@ -27,8 +27,8 @@ def plus_minus(value, sd=None, digits: int = 3, unit: str = "", *, signed: bool 
                ) -> str:
     """``value ± sd unit``, rounded by the sd: the sd to two significant figures and the value
     to the same decimal place (at most 8 decimals); without an sd (or with an sd of 0, shown
-    as ``± 0``: identical trials), ``digits`` decimals. ``—`` for a missing value; ``signed``: with its sign always (a
-    change)."""
+    as ``± 0``: identical trials), ``digits`` decimals. ``—`` for a missing value; ``signed``:
+    with its sign always (a change)."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "—"
     if sd is not None and math.isfinite(sd) and sd > 0:

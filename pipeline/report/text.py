@@ -164,7 +164,7 @@ def format_simulation(summary: dict, natural_angle_deg: float) -> str:
         f"  take-off time              {to['time_s'] * 1e3:8.2f} ms after release",
         f"  take-off knee angle        {to['knee_angle_deg']:8.2f} °  ({to['classification']}; "
         f"natural angle {natural_angle_deg:.1f}°)",
-        f"  knee angular velocity      {to['knee_rate_radps']:8.2f} rad/s",
+        f"  knee angular velocity      {to['knee_rate_degps']:8.0f} °/s",
         f"  CoM vertical velocity      {to['com_vertical_velocity_mps']:8.3f} m/s",
         f"  efficiency                 {summary['efficiency']:8.3f}",
         f"  jump height                {summary['jump_height_m']:8.3f} m  "

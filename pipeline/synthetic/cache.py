@@ -15,6 +15,7 @@ import ast
 import hashlib
 import os
 import shutil
+import tempfile
 from functools import cache
 from pathlib import Path
 
@@ -78,61 +79,76 @@ def source_files(root: str = "pipeline.synthetic.clips") -> tuple[Path, ...]:
     return tuple(sorted(set(seen.values())))
 
 
+LIBRARIES = ("numpy", "scipy", "pandas", "opencv-python-headless", "av", "tifffile")
+"""The libraries whose versions a rendered trial depends on (its frames, encoding, motion and
+truth tables)."""
+
+
 @cache
 def _environment() -> str:
-    import cv2
-    import numpy as np
+    from importlib.metadata import PackageNotFoundError, version
 
-    try:
-        import av
-        av_version = av.__version__
-    except ImportError:
-        av_version = "none"
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "none"
+
     digest = hashlib.sha256()
     for path in source_files():
         digest.update(path.relative_to(_PACKAGE).as_posix().encode())
         digest.update(path.read_bytes())
-    return f"{digest.hexdigest()} numpy {np.__version__} cv2 {cv2.__version__} av {av_version}"
+    return " ".join([digest.hexdigest(), *(f"{n} {installed(n)}" for n in LIBRARIES)])
 
 
-def key(*parts: object) -> str:
-    """The cache key of a trial made from ``parts`` (their reprs) by this renderer."""
+def key(*parts: object) -> str | None:
+    """The cache key of a trial made from ``parts`` (their reprs) by this renderer (``None``
+    when no cache folder is set)."""
+    if folder() is None:
+        return None
     text = "\n".join([_environment(), *map(repr, parts)])
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def fetch(name: str, into: Path) -> bool:
-    """Copy the cached trial ``name`` (a key) into folder ``into``; ``False`` if none is kept."""
+def fetch(name: str | None, into: Path) -> bool:
+    """Copy the cached trial ``name`` (a key) into folder ``into``; ``False`` if none is kept
+    (or it cannot be read: the trial is then rendered)."""
     root = folder()
-    entry = root / name if root else None
+    entry = root / name if root and name else None
     if entry is None or not entry.is_dir():
         return False
-    for item in entry.iterdir():
-        if item.is_dir():
-            shutil.copytree(item, into / item.name)
-        else:
-            shutil.copy2(item, into / item.name)
+    try:
+        for item in entry.iterdir():
+            if item.is_dir():
+                shutil.copytree(item, into / item.name)
+            else:
+                shutil.copy2(item, into / item.name)
+    except OSError:
+        for item in into.iterdir():                   # a partial copy: render instead
+            shutil.rmtree(item) if item.is_dir() else item.unlink()
+        return False
     return True
 
 
-def store(name: str, made: Path, names: list[str]) -> None:
+def store(name: str | None, made: Path, names: list[str]) -> None:
     """Keep the files ``names`` of folder ``made`` as the trial ``name`` (a key). The entry is
     copied under a private name and renamed into place, so a reader never sees half of it; a
-    second writer of the same key leaves the first's."""
+    second writer of the same key leaves the first's; a cache that cannot be written is left
+    as it is (the trial was rendered)."""
     root = folder()
-    if root is None:
+    if root is None or name is None:
         return
-    root.mkdir(parents=True, exist_ok=True)
-    partial = root / f".{name}.{os.getpid()}"
-    shutil.rmtree(partial, ignore_errors=True)
-    partial.mkdir()
-    for item in names:
-        source = made / item
-        if source.is_dir():
-            shutil.copytree(source, partial / item)
-        else:
-            shutil.copy2(source, partial / item)
+    partial = None
     try:
+        root.mkdir(parents=True, exist_ok=True)
+        partial = Path(tempfile.mkdtemp(dir=root, prefix=f".{name}."))
+        for item in names:
+            source = made / item
+            if source.is_dir():
+                shutil.copytree(source, partial / item)
+            else:
+                shutil.copy2(source, partial / item)
         partial.rename(root / name)
-    except OSError:                                   # kept by another writer meanwhile
-        shutil.rmtree(partial, ignore_errors=True)
+    except OSError:            # kept by another writer meanwhile, or no room: not kept
+        if partial is not None:
+            shutil.rmtree(partial, ignore_errors=True)

@@ -116,7 +116,7 @@ def truth_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor:
         t_to = motion.takeoff_time_s
         out.update({
             "takeoff": {"time_s": t_to, "frame": t_to * fps, "knee_angle_deg": to.knee_angle_deg,
-                        "knee_rate_radps": to.knee_rate_radps,
+                        "knee_rate_degps": math.degrees(to.knee_rate_radps),
                         "com_vertical_velocity_mps": to.com_vy_mps,
                         "com_height_m": to.com_height_m, "classification": to.classification},
             "acceleration_time_s": to.time_s,
