@@ -641,7 +641,8 @@ def _dlc_h5(path: Path) -> tuple[list[tuple[str, str, str]], list[list[str]], np
     except TrackingError:
         raise
     except Exception as exc:              # PyTables' and HDF5's own errors, a damaged file
-        raise TrackingError(f"tracks {path}: cannot be read as HDF5 ({exc})") from None
+        raise TrackingError(f"tracks {path}: cannot be read as HDF5: not an HDF5 file, or a "
+                            f"damaged one ({type(exc).__name__})") from None
     if not isinstance(table, pd.DataFrame):
         raise TrackingError(f"tracks {path}: not a DeepLabCut table (its HDF5 holds a "
                             f"{type(table).__name__}, not a table)")
@@ -691,6 +692,11 @@ def read_deeplabcut_table(path: str | Path) -> pd.DataFrame:
                            else _dlc_csv)(path)
     if not len(values):
         raise TrackingError(f"tracks {path}: no rows of positions")
+    twice = next((k for i, k in enumerate(keys) if k in keys[:i]), None)
+    if twice is not None:
+        who = f"{twice[0]}/{twice[1]}" if twice[0] else twice[1]
+        raise TrackingError(f"tracks {path}: the body part {who!r} has its {twice[2]} column "
+                            "twice")
     frames = _dlc_frames(index)
     return pd.DataFrame(values, index=pd.Index(frames if frames is not None
                                                else np.arange(len(values)), name="frame"),
@@ -761,6 +767,8 @@ def read_tracks(path: str | Path, *, fmt: str, names: Mapping[str, str] | None =
         check_regular(path, "tracks")
     except VideoError as exc:
         raise TrackingError(str(exc)) from None
+    if path.is_dir():
+        raise TrackingError(f"tracks {path}: is a folder, not a file of tracks")
     if not path.is_file():
         raise TrackingError(f"tracks {path}: file not found")
     if min_likelihood is not None and fmt != "dlc":

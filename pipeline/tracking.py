@@ -316,8 +316,9 @@ class Tracking:
         self.source, self.start = source, start
         if points_frame is not None and (points is None or points_frame < start or (
                 stop is not None and points_frame >= stop)):
-            raise TrackingError(f"video {source.path}: the points' frame {points_frame} needs "
-                                f"points and must lie in the frames tracked ({start}:"
+            need = "needs points and " if points is None else ""
+            raise TrackingError(f"video {source.path}: the points' frame {points_frame} {need}"
+                                f"must lie in the frames tracked ({start}:"
                                 f"{'' if stop is None else stop})")
         self._reseed = None
         if points_frame is not None and points_frame > start:   # a fresh start there
@@ -389,9 +390,17 @@ class Tracking:
                 pos, quality = tracker.skip(gap)
                 self._results.append(pos, quality)
                 yield TrackedFrame(gap, gap + start, None, pos, quality)
-            if self._reseed is not None and k == self._reseed[0]:
+            reseeding = self._reseed is not None and k == self._reseed[0]
+            if reseeding:
                 tracker.reseed(k, self._reseed[1])
             pos, quality = tracker.step(frame, k)
+            if reseeding and not np.isfinite(pos).all():
+                missed = [name for name, p in zip(col.JOINTS, pos) if not np.isfinite(p).all()]
+                x, y = self._reseed[1][missed[0]]
+                raise TrackingError(f"video {self.source.path}: frame {i}: no marker {missed[0]} "
+                                    f"found near --points {missed[0]}={x:g},{y:g} (the points of "
+                                    "--points-frame must be the markers' positions in that "
+                                    "frame)")
             self._results.append(pos, quality)
             self.n_frames = k + 1
             yield TrackedFrame(k, i, frame, pos, quality)

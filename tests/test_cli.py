@@ -263,6 +263,7 @@ def test_an_error_gets_its_file_once_at_the_boundary():
     (2.0, 9.96, "2 ± 10"),
     (331.4, 1205.3, "331 ± 1205"),
     (3.51, 0.0, "3.510 ± 0"),                         # identical trials: digits, no spread
+    (0.5, 3.2e-9, "0.5000000000 ± 0.0000000032"),
     (0.51, None, "0.510"),
     (float("nan"), 0.1, "—"),
 ])
@@ -348,3 +349,20 @@ def test_a_trials_stages_are_told_in_order_and_a_batch_says_what_is_left(tmp_pat
     assert eta(30.0, 2, 3) == "  (about 0:45 left)"
     assert eta(100.0, 1, 1) == "  (about 1:40 left)"
     assert eta(10.0, 5, 0) == "" and eta(0.1, 0, 4) == ""        # all done; all reused
+
+
+def test_empty_and_over_long_names_are_one_line_errors(tmp_path, capsys, samples, monkeypatch):
+    """An empty name is a usage error (it would be the current folder); a name longer than
+    the file system allows is one line naming it, wherever it is given."""
+    monkeypatch.chdir(tmp_path)
+    for argv in ([""], ["track", str(samples / "demonstrator.mp4"), "--out", ""],
+                 ["--tracks", "", "--format", "csv"]):
+        assert main(argv) == 2
+        assert "an empty name" in capsys.readouterr().err
+    long = "q" * 300
+    for argv in ([f"{long}.mp4"], [str(samples / "demonstrator.mp4"), f"{long}.mp4"],
+                 ["track", str(samples / "demonstrator.mp4"), "--out", str(tmp_path / long)]):
+        assert main(argv) == 1, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "the name is too long for its file system" in err[0], err
+    assert not list(tmp_path.iterdir())

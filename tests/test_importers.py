@@ -638,6 +638,20 @@ def test_deeplabcut_points_by_name_likelihood_and_what_is_refused(tmp_path, trut
     empty.write_text("scorer,s,s\nbodyparts,B,B\ncoords,x,y\n")
     with pytest.raises(TrackingError, match="empty.csv: no rows of positions"):
         read_deeplabcut(empty, fps=1000.0)
+    dup = tmp_path / "dup.csv"
+    dup.write_text("scorer,s,s,s,s\nbodyparts,B,B,B,B\ncoords,x,y,x,y\n0,1,2,3,4\n")
+    with pytest.raises(TrackingError, match="the body part 'B' has its x column twice"):
+        read_deeplabcut(dup, fps=1000.0)
+    (tmp_path / "folder.csv").mkdir()
+    with pytest.raises(TrackingError, match="folder.csv: is a folder, not a file of tracks"):
+        read_tracks(tmp_path / "folder.csv", fmt="dlc", fps=1000.0)
+    text = tmp_path / "text.h5"
+    text.write_text("not hdf5\n")
+    with pytest.raises(TrackingError, match=r"text.h5: cannot be read as HDF5: not an HDF5 file, "
+                                            r"or a damaged one \(\w+\)$"):
+        read_deeplabcut(text, fps=1000.0)
+    assert main(["--tracks", str(path), "--format", "dlc", "--fps", "1000", "--names",
+                 "B:hip"]) == 2
     series = tmp_path / "series.h5"
     pd.Series([1.0, 2.0]).to_hdf(series, key="df_with_missing")
     with pytest.raises(TrackingError, match="series.h5: not a DeepLabCut table"):

@@ -274,8 +274,11 @@ def test_points_at_a_later_frame_bring_a_lost_marker_back(blurred_trial):
     assert ("A", 10, at - 1, "not found (missed)") in [tuple(g) for g in back.gaps]
     np.testing.assert_allclose(back.positions()[at:], plain.positions()[at:], atol=0.05)
     np.testing.assert_array_equal(back.positions()[:10], lost.positions()[:10])
-    with pytest.raises(TrackingError, match="the points' frame 200 needs points and must lie"):
+    with pytest.raises(TrackingError, match="the points' frame 200 must lie in the frames"):
         Tracking(footage.source(1), points=given, points_frame=200, stop=120)
+    stale = {j: (truth.loc[0, f"{j}_x_px"], truth.loc[0, f"{j}_y_px"]) for j in col.JOINTS}
+    with pytest.raises(TrackingError, match=r"frame 90: no marker B found near --points B="):
+        tracked(footage.source(1), points=stale, points_frame=90)
     with pytest.raises(TrackingError, match=r"the points' frame 200 is not in the clip \(its "
                                             r"last frame tracked is 119\)"):
         tracked(footage.source(1), points=given, points_frame=200)

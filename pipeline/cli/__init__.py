@@ -9,6 +9,7 @@ dispatched, and every failure becomes one line and an exit code.
 
 from __future__ import annotations
 
+import errno
 import logging
 import signal
 import sys
@@ -90,9 +91,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(_top_help())
         return EXIT_USAGE
     verb, rest = argv[0], argv[1:]
+    try:
+        exists = Path(verb).exists()
+    except (OSError, ValueError):          # a name too long for the file system, say
+        exists = False
     if verb in VERBS:
         command = VERBS[verb][0]
-    elif (verb.startswith("-") or Path(verb).exists() or Path(verb).suffix
+    elif (verb.startswith("-") or exists or Path(verb).suffix
           or ({"-h", "--help"} & set(rest) and not did_you_mean(verb, VERBS))):
         command, rest = analyse.run, argv     # analyse VIDEO ... (or VIDEO --help)
     else:
@@ -117,6 +122,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             return command(rest)
     except PipelineError as exc:
         print(f"analyse: error: {one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILED
+    except OSError as exc:
+        if exc.errno != errno.ENAMETOOLONG:
+            if debug:
+                raise
+            print(f"analyse: internal error: {one_line(_describe(exc))} (run again with "
+                  "--debug for the traceback)", file=sys.stderr)
+            return EXIT_FAILED
+        name = str(exc.filename or "a path")
+        shown = name if len(name) <= 80 else f"{name[:40]}…{name[-20:]}"
+        print(f"analyse: error: {one_line(shown)}: the name is too long for its file system "
+              f"({len(name)} characters)", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
         print("analyse: interrupted", file=sys.stderr)

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 from ..frames.writer import VIEWING_FPS
-from .args import EXIT_FAILED, EXIT_OK, Parser, number
+from .args import EXIT_FAILED, EXIT_OK, Parser, number, path
 from .track import StageLines, add_tracking_options, check_overlay, check_points, progress_bar
 
 if TYPE_CHECKING:
@@ -24,16 +24,16 @@ def parser() -> argparse.ArgumentParser:
         description="Measure the take-off of a spring-driven jumping robot from high-speed "
                     "video: writes DIR/<video stem>/summary.json, timeseries.csv, tracks.csv, "
                     "figures and report.html.")
-    p.add_argument("videos", nargs="*", type=Path, metavar="VIDEO",
+    p.add_argument("videos", nargs="*", type=path, metavar="VIDEO",
                    help="video files (or folders of numbered images); more than one is a "
                         "batch")
-    p.add_argument("--manifest", type=Path, default=None, metavar="TRIALS.toml|csv",
+    p.add_argument("--manifest", type=path, default=None, metavar="TRIALS.toml|csv",
                    help="a batch: each trial's video, robot spec, camera file, fps and labels")
-    p.add_argument("--robot", type=Path, default=None, metavar="ROBOT.toml",
+    p.add_argument("--robot", type=path, default=None, metavar="ROBOT.toml",
                    help="robot spec (default: the shipped demonstrator)")
-    p.add_argument("--camera", type=Path, default=None, metavar="CAMERA.toml",
+    p.add_argument("--camera", type=path, default=None, metavar="CAMERA.toml",
                    help="camera calibration from 'analyse calibrate'")
-    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+    p.add_argument("--out", type=path, default=Path("results"), metavar="DIR",
                    help="output folder (default: results)")
     p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
                    help="batch: trials analysed in parallel, one core each (default: one "
@@ -47,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--exposure-ms", type=number(0, 1000), default=None,
                    help="exposure time (default: measured from the motion blur)")
     g = p.add_argument_group("tracks digitised by another tool (instead of a video)")
-    g.add_argument("--tracks", type=Path, default=None, metavar="FILE",
+    g.add_argument("--tracks", type=path, default=None, metavar="FILE",
                    help="analyse these tracks: a Tracker export table or .trk project, a "
                         "DLTdv xypts.csv or a CSV of pixel positions (see --format)")
     g.add_argument("--format", choices=FORMATS, default=None, dest="tracks_format",
@@ -128,6 +128,7 @@ def run(argv: Sequence[str]) -> int:
 
 def analyse_imported(args, p: argparse.ArgumentParser) -> int:
     """``analyse --tracks FILE``: the whole analysis from digitised tracks."""
+    from ..errors import PipelineError
     from ..importers import parse_names
     from ..trial import Trial
 
@@ -147,7 +148,10 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
                      "--tracks")
     if args.min_likelihood is not None and args.tracks_format != "dlc":
         p.error("--min-likelihood is for DeepLabCut's files (--format dlc)")
-    parse_names(args.names)                      # a bad --names is an error before any work
+    try:
+        parse_names(args.names)                  # a bad --names is an error before any work
+    except PipelineError as exc:
+        p.error(f"--names: {exc}")
     trial = Trial(args.tracks, args.tracks.stem, robot=args.robot, camera=args.camera,
                   fps=args.fps, tracks_format=args.tracks_format, names=args.names,
                   units=args.units, height_px=args.height, min_likelihood=args.min_likelihood)

@@ -15,6 +15,7 @@ import dataclasses
 import difflib
 import math
 import sys
+from pathlib import Path
 from typing import Callable, NoReturn
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -24,8 +25,8 @@ DEFAULT_CHARGED_ANGLE_DEG = 25.0
 """The charged knee angle ``simulate`` and ``render`` use unless told."""
 
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "DEFAULT_CHARGED_ANGLE_DEG", "Parser",
-           "Target", "did_you_mean", "image_size", "number", "one_line", "pattern", "points",
-           "region", "target"]
+           "Target", "did_you_mean", "image_size", "number", "one_line", "path", "pattern",
+           "points", "region", "target"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -56,6 +57,14 @@ def did_you_mean(word: str, choices) -> str:
     ``""``."""
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
     return f"; did you mean {close[0]}?" if close else ""
+
+
+def path(text: str) -> Path:
+    """An argparse ``type`` for a file or folder name: not empty (an empty name would be the
+    current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty name (give a file or folder)")
+    return Path(text)
 
 
 def one_line(text: str) -> str:

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from pathlib import Path
 from typing import Sequence
 
-from .args import EXIT_OK, Parser, number, target
+from .args import EXIT_OK, Parser, number, path, target
 
 
 def parser() -> argparse.ArgumentParser:
@@ -15,7 +14,7 @@ def parser() -> argparse.ArgumentParser:
         prog="analyse calibrate",
         description="Camera intrinsics and lens distortion from photos of a checkerboard or a "
                     "circle grid; writes a camera TOML for analyse --camera.")
-    p.add_argument("images", nargs="+", type=Path, metavar="IMAGE",
+    p.add_argument("images", nargs="+", type=path, metavar="IMAGE",
                    help="photos of the target in different poses, taken with the trials' "
                         "camera and lens settings (ten or more, filling the view between them)")
     p.add_argument("--pattern", type=target, required=True, metavar="[circles:|acircles:]COLSxROWS",
@@ -25,7 +24,7 @@ def parser() -> argparse.ArgumentParser:
                    help="checkerboard: square size in mm")
     p.add_argument("--spacing-mm", type=number(0, 1e4, low_open=True), default=None,
                    help="circle grid: distance between neighbouring centres in a row, in mm")
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="CAMERA.toml",
+    p.add_argument("-o", "--output", type=path, required=True, metavar="CAMERA.toml",
                    help="the camera file to write (never over a photo or a file the program "
                         "did not write)")
     p.add_argument("--full-distortion", action="store_true",
@@ -33,7 +32,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--drop-worst", type=number(0, 1000, integer=True), default=0, metavar="N",
                    help="leave out the N views with the largest reprojection error and "
                         "calibrate again")
-    p.add_argument("--plane", type=Path, default=None, metavar="PLANE_IMAGE",
+    p.add_argument("--plane", type=path, default=None, metavar="PLANE_IMAGE",
                    help="a photo of the target lying flat in the robot's plane of motion, taken "
                         "with the trials' camera set-up: the camera file then holds the plane's "
                         "pose, and each tracked point is met with that plane (exact for a "

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 from typing import Sequence
 
 from ..errors import PipelineError
-from .args import DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK, Parser, image_size, number, pattern
+from .args import (DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK, Parser, image_size, number, path,
+                   pattern)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -16,9 +16,9 @@ def parser() -> argparse.ArgumentParser:
         prog="analyse render",
         description="Render synthetic high-speed footage of a trial from the linkage model, with "
                     "exact ground truth (<stem>.truth.csv, <stem>.truth.json, <stem>.robot.toml).")
-    p.add_argument("out", type=Path, metavar="OUT",
+    p.add_argument("out", type=path, metavar="OUT",
                    help="video file (.mp4/.avi/.mov, .mkv lossless) or a folder for PNG frames")
-    p.add_argument("--robot", type=Path, default=None,
+    p.add_argument("--robot", type=path, default=None,
                    help="robot spec TOML (default: demonstrator)")
     p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
                    default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG",

@@ -5,11 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 from typing import Sequence
 
 from ..errors import PipelineError
-from .args import DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK, Parser, number
+from .args import DEFAULT_CHARGED_ANGLE_DEG, EXIT_OK, Parser, number, path
 
 
 def parser() -> argparse.ArgumentParser:
@@ -17,12 +16,12 @@ def parser() -> argparse.ArgumentParser:
         prog="analyse simulate",
         description="Simulate the acceleration phase of a robot spec with the linkage model and "
                     "print the take-off state and energy breakdown.")
-    p.add_argument("--robot", type=Path, default=None,
+    p.add_argument("--robot", type=path, default=None,
                    help="robot spec TOML (default: the shipped demonstrator)")
     p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
                    default=DEFAULT_CHARGED_ANGLE_DEG, metavar="DEG",
                    help="knee angle at release in degrees (default: %(default)s)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+    p.add_argument("--out", type=path, default=None, metavar="DIR",
                    help="also write simulate.json, timeseries.csv and PNG plots into DIR")
     return p
 

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-from .args import EXIT_OK, Parser, number
+from .args import EXIT_OK, Parser, number, path
 
 
 def parser() -> argparse.ArgumentParser:
@@ -21,7 +21,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("preset", nargs="?", choices=PRESETS, metavar="PRESET",
                    help=f"one of {', '.join(PRESETS)} (or none, with --move or "
                         "--stiffness-factor)")
-    p.add_argument("--robot", type=Path, default=None, metavar="ROBOT.toml",
+    p.add_argument("--robot", type=path, default=None, metavar="ROBOT.toml",
                    help="robot spec (default: the shipped demonstrator)")
     p.add_argument("--charged-angle", type=number(0, 180, low_open=True, high_open=True),
                    default=25.0, metavar="DEG", help="charged knee angle (default 25)")
@@ -32,7 +32,7 @@ def parser() -> argparse.ArgumentParser:
                    help="what if: the springs' stiffness scaled by each factor")
     p.add_argument("--payload-g", type=number(0, 1e6), default=200.0, metavar="G",
                    help="payload preset: the mass shared between body and foot (default 200)")
-    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+    p.add_argument("--out", type=path, default=Path("results"), metavar="DIR",
                    help="output folder (default: results)")
     return p
 

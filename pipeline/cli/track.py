@@ -10,7 +10,7 @@ from typing import Sequence
 from tqdm import tqdm
 
 from ..frames.writer import VIEWING_FPS
-from .args import EXIT_OK, Parser, number, points, region
+from .args import EXIT_OK, Parser, number, path, points, region
 
 
 def progress_bar(label: str, total: int | None) -> tqdm:
@@ -74,7 +74,7 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                    help="marker polarity (default: detected)")
     g.add_argument("--marker-diameter", type=number(2, 1000), default=None, metavar="PX",
                    help="marker disc diameter (default: measured)")
-    g.add_argument("--overlay", type=Path, default=None, metavar="FILE",
+    g.add_argument("--overlay", type=path, default=None, metavar="FILE",
                    help="also write a video with the tracked markers drawn (H.264, to watch "
                         "in a browser or player)")
     g.add_argument("--overlay-fps", type=number(1, 1000), default=None, metavar="FPS",
@@ -151,8 +151,8 @@ def parser() -> argparse.ArgumentParser:
         prog="analyse track",
         description="Track the joint markers B, A, D, F in a video and write "
                     "DIR/<stem>/tracks.csv (frame, t_s, marker, x_px, y_px, detected, quality).")
-    p.add_argument("video", type=Path, metavar="VIDEO", help="video file or folder of images")
-    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+    p.add_argument("video", type=path, metavar="VIDEO", help="video file or folder of images")
+    p.add_argument("--out", type=path, default=Path("results"), metavar="DIR",
                    help="output folder (default: results)")
     p.add_argument("--preview", action="store_true",
                    help="only search the first frame analysed and write DIR/<stem>.first_frame"

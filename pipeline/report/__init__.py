@@ -8,8 +8,9 @@ __all__ = ["plus_minus", "sd_text"]
 
 
 def _decimals(sd: float) -> int:
-    """The decimals that show ``sd`` (> 0) to two significant figures (at most 8)."""
-    digits = min(max(1 - math.floor(math.log10(sd)), 0), 8)
+    """The decimals that show ``sd`` (> 0) to two significant figures (at most 12: a smaller
+    sd shows as 0.000000000000)."""
+    digits = min(max(1 - math.floor(math.log10(sd)), 0), 12)
     if float(f"{sd:.{digits}f}") >= 10 ** (2 - digits):     # 9.96 rounds up to 10
         digits = max(digits - 1, 0)
     return digits
@@ -26,7 +27,7 @@ def sd_text(sd: float, unit: str = "") -> str:
 def plus_minus(value, sd=None, digits: int = 3, unit: str = "", *, signed: bool = False
                ) -> str:
     """``value ± sd unit``, rounded by the sd: the sd to two significant figures and the value
-    to the same decimal place (at most 8 decimals); without an sd (or with an sd of 0, shown
+    to the same decimal place (at most 12 decimals); without an sd (or with an sd of 0, shown
     as ``± 0``: identical trials), ``digits`` decimals. ``—`` for a missing value; ``signed``:
     with its sign always (a change)."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
