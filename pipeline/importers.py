@@ -37,6 +37,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Mapping
 
@@ -665,8 +666,6 @@ def _dlc_h5(path: Path) -> tuple[list[tuple[str, str, str]], list[list[str]], np
 def _dlc_frames(index: list[list[str]]) -> np.ndarray | None:
     """The rows' frame numbers: the index itself (analysed video), or the number an image's
     name ends with (labelled frames, ``img0067.png``); ``None`` if neither gives them."""
-    import re
-
     out = []
     for cells in index:
         last = cells[-1].strip() if cells else ""

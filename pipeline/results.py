@@ -49,19 +49,18 @@ class SavedBatch:
 
 
 def _read_json(path: Path, what: str):
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ResultsError(f"{what} {path.parent}: no {path.name} (not written by "
-                           "analyse, or not complete)") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ResultsError(f"{what} {path.parent}: {path.name} cannot be read ({exc})") \
-            from None
+    return _read(path, what, lambda p: json.loads(p.read_text(encoding="utf-8")))
 
 
 def _read_csv(path: Path, what: str) -> pd.DataFrame:
+    return _read(path, what, pd.read_csv)
+
+
+def _read(path: Path, what: str, parse):
+    """``parse(path)``; a file missing or unreadable is a :class:`ResultsError` naming the
+    ``what`` folder (``results folder``, ``batch folder``)."""
     try:
-        return pd.read_csv(path)
+        return parse(path)
     except FileNotFoundError:
         raise ResultsError(f"{what} {path.parent}: no {path.name} (not written by "
                            "analyse, or not complete)") from None

@@ -123,7 +123,7 @@ def run(argv: Sequence[str]) -> int:
                   points_frame=args.points_frame)
     check_overlay(args.overlay, [video, args.robot, args.camera])
     return analyse_single(trial, _options(args), args.out, overlay=args.overlay,
-                          overlay_fps=args.overlay_fps)
+                          overlay_fps=args.overlay_fps or VIEWING_FPS)
 
 
 def analyse_imported(args, p: argparse.ArgumentParser) -> int:

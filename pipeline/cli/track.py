@@ -103,8 +103,6 @@ def check_points(p: argparse.ArgumentParser, args) -> None:
         p.error("--points-frame says which frame --points are in: give --points too")
     if args.overlay_fps is not None and args.overlay is None:
         p.error("--overlay-fps is the rate of the --overlay video: give --overlay too")
-    if args.overlay_fps is None:
-        args.overlay_fps = VIEWING_FPS
 
 
 OVERLAY_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v")
@@ -135,7 +133,7 @@ def run_tracking(video: Path, args):
     try:
         return track_video(video, fps=args.fps, backend=args.backend, polarity=args.markers,
                            marker_diameter_px=args.marker_diameter, frames=args.frames,
-                           overlay=args.overlay, overlay_fps=args.overlay_fps,
+                           overlay=args.overlay, overlay_fps=args.overlay_fps or VIEWING_FPS,
                            progress=lambda _: bar.update(),
                            allow_gaps=args.allow_gaps, points=args.points,
                            points_frame=args.points_frame,

@@ -125,7 +125,10 @@ def fetch(name: str | None, into: Path) -> bool:
                 shutil.copy2(item, into / item.name)
     except OSError:
         for item in into.iterdir():                   # a partial copy: render instead
-            shutil.rmtree(item) if item.is_dir() else item.unlink()
+            if item.is_dir():
+                shutil.rmtree(item)
+            else:
+                item.unlink()
         return False
     return True
 
