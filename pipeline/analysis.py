@@ -21,6 +21,7 @@ import pandas as pd
 from . import G_MPS2, __version__, columns as col, progress as stages
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
+from .capture import RollingShutter, frames_at, retimed
 from .errors import MeasurementError, PipelineWarning, VideoError, check_argument, located
 from .fit import FitResult, fit, knee_floor_rad, nominal
 from .frames.video import open_video
@@ -106,6 +107,8 @@ class Measured:
     fit: FitResult
     nominal: LinkageResult
     centre_floor_m: float        # a centre's systematic error the fit was given (m)
+    positions_px: np.ndarray = field(repr=False)
+    """The positions measured ``(n, 4, 2)``, each at its frame's time (:mod:`pipeline.capture`)."""
 
 
 def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
@@ -125,6 +128,9 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
                                f"frame interval ({1e3 / tracks.fps:g} ms at {tracks.fps:g} "
                                "fps): check --exposure-ms and --fps")
     pos = tracks.positions()
+    offsets = tracks.capture_offsets()
+    if offsets is not None:         # each marker moved to its frame's time (pipeline.capture)
+        pos = retimed(pos, offsets, tracks.fps)
     world_floor = math.isnan(tracks.centre_floor)
     plane = calibrate_plane(pos, spec, camera=camera,
                             image_size=(tracks.width, tracks.height) if tracks.width else None,
@@ -154,7 +160,7 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
         kin = measured(fitted, floor_m)
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks)
-    return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle.value), floor0_m)
+    return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle.value), floor0_m, pos)
 
 
 LINK_FLOOR_FLIGHT_FRAMES = 30
@@ -479,7 +485,23 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
         warnings.warn(f"video {video}: {f['what']}", PipelineWarning, stacklevel=2)
     if found:
         tracks = replace(tracks, video={**tracks.video, "timing_faults": found})
+    if src.capture_offsets_s is not None:
+        tracks = replace(tracks, frame_offsets_s=_place_offsets(
+            src.capture_offsets_s, places or src.frame_numbers, start, tracks.n_frames))
     return TrackedVideo(tracks, crops.crops(), exposure_s, source)
+
+
+def _place_offsets(offsets: list[float], places: list[int | None] | None, start: int,
+                   n: int) -> np.ndarray:
+    """Each decoded frame's capture offset (``offsets``) at its place (``places``, ``None``:
+    one after the other) among the ``n`` places from ``start`` (0 at a place no frame
+    fills)."""
+    out = np.zeros(n)
+    for d, off in enumerate(offsets):
+        p = d if places is None else (places[d] if d < len(places) else None)
+        if p is not None and 0 <= p - start < n:
+            out[p - start] = off
+    return out
 
 
 def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
@@ -493,9 +515,13 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                   points: dict[str, tuple[float, float]] | None = None,
                   points_frame: int | None = None,
                   roi: tuple[int, int, int, int] | None = None,
+                  rolling_shutter: RollingShutter | None = None,
                   name: str | None = None) -> TrialResult:
     """Analyse one video of a trial: track it (:func:`track_video`), then measure, fit and
     summarise. ``name`` is the trial's (its results folder; default: the video's stem).
+    ``rolling_shutter``: the camera's (default: the camera file's, if it gives one): each
+    marker is then timed by its row (:mod:`pipeline.capture`). Frames captured at uneven
+    times are timed by the container's timestamps whatever the shutter.
 
     ``decode_threads=1`` keeps the analysis on one core (for batches of trials run side by
     side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
@@ -514,6 +540,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
     spec = _spec_or_default("analyse_video", spec)
     check_argument("analyse_video", "camera", camera, CameraCalibration)
     check_argument("analyse_video", "name", name, "text")
+    check_argument("analyse_video", "rolling_shutter", rolling_shutter, RollingShutter)
     _check_video_options("analyse_video", video=video, fps=fps, backend=backend,
                          polarity=polarity, marker_diameter_px=marker_diameter_px,
                          frames=frames, exposure_s=exposure_s, overlay=overlay,
@@ -530,9 +557,10 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       allow_gaps=allow_gaps, knees_pass=not spec.knee_stop, points=points,
                       points_frame=points_frame,
                       roi=roi)
-        m = measure_tracks(clip.tracks, video, spec, camera=camera,
-                           exposure_s=clip.exposure_s)
-        result = _result(video, spec, clip.tracks, m, frames[0], clip.exposure_source,
+        shutter = rolling_shutter or (camera.rolling_shutter if camera else None)
+        tracks = replace(clip.tracks, rolling_shutter=shutter)
+        m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=clip.exposure_s)
+        result = _result(video, spec, tracks, m, frames[0], clip.exposure_source,
                          crops=clip.crops, name=name)
     return kept.into(result)
 
@@ -849,6 +877,7 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
     stored_sd = abs(2 * spec.stiffness_per_knee_Nm_per_rad
                     * (spec.natural_angle_rad - kin.charged_angle.value)) * kin.charged_angle.sd
     md = tracks.video
+    shutter = tracks.rolling_shutter
     fit_model = fitted.model.takeoff
     common = dict(
         trial=name or video.stem, program_version=__version__,
@@ -860,7 +889,11 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
                         header_exposure_s=md.get("header_exposure_s"),
                         missing_frames=md.get("missing_frames", []),
                         repeated_frames=md.get("repeated_frames", []),
-                        timing_faults=md.get("timing_faults", [])),
+                        timing_faults=md.get("timing_faults", []),
+                        capture_jitter_sd_s=None if tracks.frame_offsets_s is None else
+                        float(np.std(tracks.frame_offsets_s)),
+                        rolling_shutter_s=shutter and shutter.readout_s,
+                        readout=shutter and shutter.direction),
         robot=RobotInfo(name=spec.name, spec=spec.source, total_mass_kg=m_t,
                         body_mass_fraction=spec.body_mass_fraction),
         charged_knee_angle=kin.charged_angle.in_degrees(),
@@ -869,7 +902,8 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
         # whole opening pins it better than its first frames, in which it is hardly seen); the
         # onset of the measured angle alone is the cross-check
         release=fitted.release_time.after(t0),
-        release_frame=frame_offset + fitted.release_time.value * kin.fps,
+        release_frame=frame_offset + float(frames_at(fitted.release_time.value,
+                                                     tracks.frame_offsets_s, kin.fps)),
         release_onset=kin.release_time.after(t0),
         model=_nominal_model(nom),
         fit=FitSummary(
@@ -883,7 +917,7 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             com_vertical_velocity_mps=None if fit_model is None else fit_model.com_vy_mps),
         calibration=plane.info(
             centre_floor_m=centre_floor_m,
-            scale_change=scale_change(plane.to_world(tracks.positions()), plane.static_frames,
+            scale_change=scale_change(plane.to_world(m.positions_px), plane.static_frames,
                                       kin.takeoff_frame if kin.took_off else math.nan)),
         tracking=TrackingInfo(
             markers="imported" if tracks.video.get("imported") else
@@ -928,7 +962,8 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
         acceleration_start_time_s=t0 + kin.acceleration_start_time_s,
         takeoff=Takeoff(
             time=kin.takeoff_time.after(t0),
-            frame=frame_offset + kin.takeoff_frame,
+            frame=frame_offset + float(frames_at(kin.takeoff_time.value,
+                                                 tracks.frame_offsets_s, kin.fps)),
             knee_angle=kin.takeoff_angle.in_degrees(),
             com_vertical_velocity=velocity,
             classification=kin.classification,

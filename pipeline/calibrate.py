@@ -33,6 +33,7 @@ import numpy as np
 
 from . import columns as col
 from .columns import A, B, D, F
+from .capture import READOUTS, RollingShutter
 from .errors import CalibrationError, check_argument, read_toml
 from .frames.video import read_image
 from .geometry import link_lengths
@@ -64,6 +65,8 @@ class CameraCalibration:
     source: str = "<memory>"
     plane_rvec: np.ndarray | None = field(default=None, repr=False)
     plane_tvec: np.ndarray | None = field(default=None, repr=False)
+    rolling_shutter: RollingShutter | None = None
+    """The camera's rolling shutter (``rolling_shutter_ms`` and ``readout`` in the file)."""
 
     def undistort(self, uv_px: np.ndarray) -> np.ndarray:
         """Recorded pixels ``(..., 2)`` to ideal pixels (same camera matrix)."""
@@ -106,6 +109,10 @@ class CameraCalibration:
             lines.append(f"scale_m_per_px = {float(self.scale_m_per_px)!r}")
         if self.roll_deg is not None:
             lines.append(f"roll_deg = {float(self.roll_deg)!r}")
+        if self.rolling_shutter is not None:
+            lines += ["# the rolling shutter: the rows' readout time and order",
+                      f"rolling_shutter_ms = {self.rolling_shutter.readout_s * 1e3!r}",
+                      f'readout = "{self.rolling_shutter.direction}"']
         if self.has_plane:
             lines += ["# the marker plane: a board lying in it, seen from the camera "
                       "(OpenCV rvec, tvec in m)",
@@ -161,7 +168,7 @@ def load_camera(path: str | Path) -> CameraCalibration:
     data = read_toml(path, "camera file", CalibrationError)
     known = {"image_width_px", "image_height_px", "camera_matrix", "distortion",
              "rms_reprojection_px", "boards_used", "scale_m_per_px", "roll_deg",
-             "plane_rotation", "plane_translation_m"}
+             "plane_rotation", "plane_translation_m", "rolling_shutter_ms", "readout"}
     for key in data:
         if key not in known:
             raise CalibrationError(f"camera file {path}: {key} is not a known key")
@@ -213,7 +220,24 @@ def load_camera(path: str | Path) -> CameraCalibration:
                              int(data.get("boards_used", 0)),
                              None if scale is None else float(scale),
                              None if roll is None else float(roll), str(path), pose[0],
-                             pose[1])
+                             pose[1], _rolling_shutter(data, path))
+
+
+def _rolling_shutter(data: dict, path: Path) -> RollingShutter | None:
+    """A camera file's rolling shutter: ``rolling_shutter_ms`` (the rows' readout time) and
+    ``readout`` (``top-down``, the default, or ``bottom-up``)."""
+    ms, readout = data.get("rolling_shutter_ms"), data.get("readout")
+    if ms is None:
+        if readout is not None:
+            raise CalibrationError(f"camera file {path}: readout needs rolling_shutter_ms")
+        return None
+    if isinstance(ms, bool) or not isinstance(ms, (int, float)) or not 0 <= ms < 1e3:
+        raise CalibrationError(f"camera file {path}: rolling_shutter_ms must be a number of "
+                               "milliseconds ≥ 0")
+    if readout is not None and readout not in READOUTS:
+        raise CalibrationError(f"camera file {path}: readout must be {' or '.join(READOUTS)}, "
+                               f"not {readout!r}")
+    return RollingShutter(float(ms) * 1e-3, readout or READOUTS[0])
 
 
 # ------------------------------------------------------------------------------------------

@@ -79,8 +79,10 @@ def _event_cov(scale: float, dt: float) -> np.ndarray:
 
 
 def _filter(z: np.ndarray, dt: float, r: float, q: float, events: Sequence[int],
-            event_scale: float, quiet_from: int | None = None, spread: float = 1.0):
-    """filterpy's batch filter on a series already in frame units (dt = 1, unit noise)."""
+            event_scale: float, quiet_from: int | None = None, spread: float = 1.0,
+            offsets: np.ndarray | None = None):
+    """filterpy's batch filter on a series already in frame units (dt = 1, unit noise);
+    ``offsets`` (frame units): when each measurement was taken after its frame's time."""
     n = len(z)
     F = transition(dt)
     Q = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q)
@@ -100,7 +102,8 @@ def _filter(z: np.ndarray, dt: float, r: float, q: float, events: Sequence[int],
     big = (10.0 * max(spread, 1.0)) ** 2  # diffuse: batch_filter predicts before the first update
     kf.P = np.diag([big, big, big])
     zs = [None if not np.isfinite(v) else np.array([[v]]) for v in z]
-    means, covs, means_p, covs_p = kf.batch_filter(zs, Fs=Fs, Qs=Qs)
+    Hs = None if offsets is None else [np.array([[1.0, d, 0.5 * d * d]]) for d in offsets]
+    means, covs, means_p, covs_p = kf.batch_filter(zs, Fs=Fs, Qs=Qs, Hs=Hs)
     return kf, means, covs, means_p, covs_p, Fs, Qs
 
 
@@ -137,16 +140,19 @@ class _Units:
         return x, P * u[:, None] * u[None, :]
 
 
-def _innovations(z, means_p, covs_p, r, skip: int = 3):
-    """Innovations and their variances; the first ``skip`` measurements (diffuse) excluded."""
+def _innovations(z, means_p, covs_p, r, offsets=None, skip: int = 3):
+    """Innovations and their variances (each measurement ``offsets`` frames after its frame,
+    ``None``: at it); the first ``skip`` measurements (diffuse) excluded."""
     ok = np.flatnonzero(np.isfinite(z))[skip:]
-    nu = z[ok] - means_p[ok, 0, 0]
-    s = covs_p[ok, 0, 0] + r
+    d = np.zeros(len(ok)) if offsets is None else np.asarray(offsets, float)[ok]
+    H = np.stack([np.ones_like(d), d, 0.5 * d * d], axis=1)
+    nu = z[ok] - np.einsum("ni,ni->n", H, means_p[ok, :, 0])
+    s = np.einsum("ni,nij,nj->n", H, covs_p[ok], H) + r
     return nu, s
 
 
-def _log_likelihood(z, means_p, covs_p, r) -> tuple[float, float]:
-    nu, s = _innovations(z, means_p, covs_p, r)
+def _log_likelihood(z, means_p, covs_p, r, offsets=None) -> tuple[float, float]:
+    nu, s = _innovations(z, means_p, covs_p, r, offsets)
     if not len(nu) or not np.all(s > 0):  # no data, or round-off broke the covariance
         return -math.inf, math.nan
     ll = -0.5 * float(np.sum(nu * nu / s + np.log(2 * math.pi * s)))
@@ -232,7 +238,8 @@ def fit_process_noise(z: np.ndarray, *, dt: float, r: float, events: Sequence[in
 
 def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
            events: Sequence[int] = (), event_scale: float = 0.0,
-           window: tuple[int, int] | None = None, quiet_from: int | None = None) -> Smoothed:
+           window: tuple[int, int] | None = None, quiet_from: int | None = None,
+           offsets_s: np.ndarray | None = None) -> Smoothed:
     """RTS-smooth the series ``z`` (NaN where missing) sampled every ``dt`` seconds.
 
     Parameters
@@ -249,6 +256,11 @@ def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
     quiet_from
         From this frame on the acceleration is constant (no process noise): the CoM after
         take-off falls freely. An event at that frame lets the acceleration change there.
+    offsets_s
+        When each measurement was taken after its frame's time (s; a rolling shutter's row,
+        a capture clock's jitter): each is then a measurement of the state at its own time,
+        and the smoothed states are at the frames' times. The process noise is fitted as if
+        every measurement were at its frame (the offsets are a small part of an interval).
     """
     z = np.asarray(z, float)
     if r <= 0 or not math.isfinite(r):
@@ -258,11 +270,14 @@ def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
                               window=window, quiet_from=quiet_from)
     u = _Units(z, dt, r)
     zn, rn = u.series(z), u.r(r)
+    offsets = None if offsets_s is None else np.asarray(offsets_s, float) / dt
+    if offsets is not None and (offsets.shape != z.shape or not np.isfinite(offsets).all()):
+        raise ValueError("offsets_s must be finite, one for each measurement")
     kf, means, covs, means_p, covs_p, Fs, Qs = _filter(zn, 1.0, rn, u.q(q), events,
                                                        u.event(event_scale), quiet_from,
-                                                       u.spread)
+                                                       u.spread, offsets)
     xs, Ps, _, _ = kf.rts_smoother(means, covs, Fs=Fs, Qs=Qs)
-    ll, nis = _log_likelihood(zn, means_p, covs_p, rn)
+    ll, nis = _log_likelihood(zn, means_p, covs_p, rn, offsets)
     x, P = u.state_back(xs[:, :, 0], Ps)
     return Smoothed(x, P, float(dt), float(q), float(r),
                     ll - len(zn[np.isfinite(zn)]) * math.log(u.scale), nis,

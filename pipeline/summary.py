@@ -194,6 +194,11 @@ class VideoInfo(Record):
     #                                previous one's (left out)
     timing_faults: list = field(default_factory=list)     # faults the motion shows (a frame
     #                                repeated or dropped), mended: frame, kind, shift, what
+    capture_jitter_sd_s: float | None = None   # frames captured at uneven times (the
+    #                                container's timestamps): their sd off an even clock
+    rolling_shutter_s: float | None = None     # the rows' readout time each marker was timed
+    #                                by (None: a global shutter)
+    readout: str | None = None                 # top-down or bottom-up
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -40,6 +40,7 @@ import pandas as pd
 
 from . import columns as col
 from .columns import A, B, D, F
+from .capture import RollingShutter, marker_offsets
 from .errors import TrackingError, VideoError, located
 from .frames.video import VideoSource
 from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, edge_reach_px,
@@ -64,6 +65,11 @@ which the exposure is measured ..."""
 EXPOSURE_MIN_SPEED_PX = 1.0
 EXPOSURE_MIN_SAMPLES = 8
 """... and how many it takes before the exposure is used instead of fitted."""
+CANDIDATES = 6
+"""Where a marker is not where it was expected, the nearest this many blobs are measured."""
+SIMILAR_CONTRAST = 0.75
+"""... of which the nearest that stands out by at least this fraction of the strongest's
+contrast is the marker."""
 MIN_CONTRAST_RATIO = 0.4
 """A marker is found when it stands out by at least this much of its first frame's contrast."""
 
@@ -101,6 +107,20 @@ class Tracks:
     """A centre's systematic error in the positions' unit (this tracker's,
     :data:`~pipeline.markers.centre.MARKER_FLOOR_PX`); NaN: measured from the links' rigidity
     (imported tracks, whose tool's error is not known)."""
+    frame_offsets_s: np.ndarray | None = field(default=None, repr=False)
+    """Where the frames were captured at uneven times: each frame's capture time after its
+    place on the even clock (s, ``(n_frames,)``; :mod:`pipeline.capture`); ``None``: even."""
+    rolling_shutter: RollingShutter | None = None
+    """The camera's rolling shutter, where it has one (each marker imaged at its row's time)."""
+
+    def capture_offsets(self) -> np.ndarray | None:
+        """When each marker ``(n_frames, 4)`` was imaged after its frame's time (s), ``None``
+        where every marker was imaged at its frame's time (an even clock, a global shutter)."""
+        if self.frame_offsets_s is None and self.rolling_shutter is None:
+            return None
+        return marker_offsets(self.positions(), height=self.height,
+                              frame_offsets_s=self.frame_offsets_s,
+                              shutter=self.rolling_shutter)
 
     @classmethod
     def from_rows(cls, positions: np.ndarray, quality: np.ndarray, **fields) -> "Tracks":
@@ -612,11 +632,16 @@ class _Tracker:
             if c is not None:
                 found[k] = c
                 return
-        for q in self._candidates(frame, p, reach):
-            c = self._measure(frame, i, k, q, expected, found, gate=(p, reach))
-            if c is not None:
-                found[k] = c
-                return
+        # every blob near enough that measures as a marker: the nearest of those that stand
+        # out about as much as the strongest (a patch of background framed by the links
+        # passes as a weak marker, not as a strong one)
+        measured = [c for q in self._candidates(frame, p, reach)
+                    if (c := self._measure(frame, i, k, q, expected, found,
+                                           gate=(p, reach))) is not None]
+        if measured:
+            strongest = max(c.contrast for c in measured)
+            found[k] = next(c for c in measured if c.contrast >= SIMILAR_CONTRAST * strongest)
+            return
         reasons[k] = "missed"
 
     def _measure(self, frame, i: int, k: int, p, expected, found: dict,
@@ -683,7 +708,7 @@ class _Tracker:
         ys, xs = np.nonzero(peaks)
         cands = [(float(x + cx0), float(y + cy0)) for x, y in zip(xs, ys)]
         cands.sort(key=lambda q: (q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2)
-        return cands[:3]
+        return cands[:CANDIDATES]
 
     def _check_knees(self, found: dict, reasons: dict, expected) -> None:
         """Keep the knees only as a pair of distinct markers, each nearer its own expected

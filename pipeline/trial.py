@@ -31,6 +31,7 @@ from .summary import TrialSummary
 
 if TYPE_CHECKING:
     from .analysis import TrialResult
+    from .capture import RollingShutter
 
 __all__ = ["Trial", "TrialOptions", "Outcome", "Heartbeat", "analyse_trial", "run_trial",
            "trial_inputs", "INPUTS_FILE", "TRIAL_FILES"]
@@ -86,10 +87,19 @@ class TrialOptions:
     backend: str = "auto"
     allow_gaps: bool = False
     roi: tuple[int, int, int, int] | None = None
+    rolling_shutter_ms: float | None = None     # None: the camera file's, if it gives one
+    readout: str = "top-down"
 
     @property
     def exposure_s(self) -> float | None:
         return None if self.exposure_ms is None else self.exposure_ms * 1e-3
+
+    @property
+    def rolling_shutter(self) -> RollingShutter | None:
+        from .capture import RollingShutter
+
+        return None if self.rolling_shutter_ms is None else \
+            RollingShutter(self.rolling_shutter_ms * 1e-3, self.readout)
 
 
 @dataclass
@@ -280,7 +290,7 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 allow_gaps=options.allow_gaps,
                 points=None if trial.points is None else dict(trial.points),
                 points_frame=trial.points_frame, roi=options.roi,
-                name=trial.name)
+                rolling_shutter=options.rolling_shutter, name=trial.name)
         stages.stage("figures and report")
         images = trial_images(result, backend=options.backend, offset=options.frames[0])
         write_trial(result, out_dir, images=images, wanted=wanted,

@@ -135,6 +135,11 @@ def test_simulate_bad_spec_and_bad_angle(tmp_path, capsys):
     (["calibrate", "a.png", "--pattern", "9x6", "--square-mm", "0", "-o", "c.toml"],
      "--square-mm"),
     (["sweep", "payload", "--payload-g", "-3"], "--payload-g"),
+    (["VIDEO.mp4", "--rolling-shutter-ms", "-0.5"], "--rolling-shutter-ms"),
+    (["VIDEO.mp4", "--readout", "bottom-up"], "--rolling-shutter-ms"),
+    (["VIDEO.mp4", "--readout", "left-right", "--rolling-shutter-ms", "1"], "--readout"),
+    (["--tracks", "VIDEO.mp4", "--format", "csv", "--rolling-shutter-ms", "1"],
+     "--rolling-shutter-ms"),
 ])
 def test_bad_option_values_are_one_line_usage_errors(tmp_path, capsys, monkeypatch, argv,
                                                      option):

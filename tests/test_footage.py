@@ -4,10 +4,16 @@ names). ``analyse`` runs on each as a user would
 run it — e2 calibrated from its checkerboard photos first — and must measure, without any
 setting chosen for these files:
 
-* e1, e2: take-off knee angle within 0.6°, CoM velocity within 0.5 %, efficiency within 0.005,
-  take-off frame within 0.15;
+* e1, e2, e5, e6, e7 (rolling shutter, given as a data sheet gives it), e9: take-off knee angle
+  within 0.6°, CoM velocity within 0.5 %, efficiency within 0.005, take-off frame within 0.15;
 * e3 (a 1 cm hop 0.36 s after release): within 1°, 2 % and 0.005;
+* e8 (7 px markers, H.264 CRF 30): within 1°, 1 %, 0.01 and 0.15 frame;
+* e10 (240 fps, a jittered capture clock, a rolling shutter): within 1.5°, 1 %, 0.01 and
+  0.15 frame;
 * e4: "no take-off" (exit 0, ``summary.json`` with ``"takeoff": null``).
+
+The clips this program does not yet measure within their targets are expected failures
+(strict: one that passes fails the run, so that it is taken in): each says why.
 """
 
 
@@ -22,7 +28,20 @@ pytestmark = [pytest.mark.slow,
                                         f"truth) are not here: set {ENV} to their folder")]
 
 
-@pytest.mark.parametrize("name", sorted(LIMITS))
+NOT_YET = {
+    "e5": "colour: the markers differ from their surroundings in hue only, and the tracker "
+          "reads the luma",
+    "e6": "a knee hidden behind a paddle through the take-off is not predicted from the "
+          "linkage",
+    "e9": "quadrant (checker) markers are not detected",
+    "e10": "at 240 fps the foot's lift-off is found a frame late (the fit of the linkage "
+           "model to 14 frames of push cannot pin the spring)",
+}
+
+
+@pytest.mark.parametrize("name", [
+    pytest.param(n, marks=pytest.mark.xfail(reason=NOT_YET[n], strict=True)) if n in NOT_YET
+    else n for n in sorted(LIMITS)])
 def test_takeoff_within_the_targets(tmp_path, name):
     rc, s, truth = analyse(FOOTAGE / name, tmp_path / "out")
     assert rc == 0 and s is not None

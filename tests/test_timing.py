@@ -110,10 +110,28 @@ def test_timestamps_with_gaps_and_repeats_give_each_frame_its_place():
     assert clock.interval_s == pytest.approx(1e-3)
 
 
+def test_frames_captured_at_uneven_times_keep_their_places_and_offsets():
+    """A phone's clock: 240 fps with a capture jitter of sd 0.2 ms in the timestamps. Each
+    frame keeps its place; its offset from that place is its jitter (up to the line the
+    clock is fitted as: a shift and a rate within the jitter's own scatter)."""
+    rng = np.random.default_rng(3)
+    jitter = rng.normal(0.0, 0.2e-3, 120)
+    t = 0.01 + np.arange(120) / 240 + jitter
+    clock = clock_from_timestamps(np.round(t, 6), path="c.mp4", tick_s=1e-6)
+    assert clock.places == tuple(range(120)) and clock.even
+    assert 1 / clock.interval_s == pytest.approx(240, rel=2e-4)
+    off = np.asarray(clock.offsets_s)
+    line = np.polyval(np.polyfit(np.arange(120), jitter - off, 1), np.arange(120))
+    assert np.max(np.abs(jitter - off - line)) < 2e-6          # the timestamps' 1 µs
+    assert np.max(np.abs(line)) < 0.1e-3
+    even = clock_from_timestamps(np.arange(50) / 240, path="c.mp4", tick_s=1e-6)
+    assert even.offsets_s is None
+
+
 def test_uneven_timestamps_are_refused_naming_the_frame():
     t = np.arange(20) * 1e-3
-    t[7] += 0.2e-3
-    with pytest.raises(VideoError, match="c.mp4: frame 7 .* 20% of a frame interval"):
+    t[7] += 0.4e-3
+    with pytest.raises(VideoError, match="c.mp4: frame 7 .* 40% of a frame interval"):
         clock_from_timestamps(t, path="c.mp4", tick_s=1e-6)
     t = np.arange(20) * 1e-3
     t[9] = t[3]

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
+from ..capture import READOUTS
 from ..frames.writer import VIEWING_FPS
 from .args import EXIT_FAILED, EXIT_OK, Parser, number, path
 from .track import StageLines, add_tracking_options, check_overlay, check_points, progress_bar
@@ -46,6 +47,12 @@ def parser() -> argparse.ArgumentParser:
                         "whose inputs are unchanged (default: skip them)")
     p.add_argument("--exposure-ms", type=number(0, 1000), default=None,
                    help="exposure time (default: measured from the motion blur)")
+    p.add_argument("--rolling-shutter-ms", type=number(0, 1000), default=None, metavar="T",
+                   help="the camera's rolling shutter reads a frame's rows over T ms: each "
+                        "marker is timed by its row (default: the camera file's, else a "
+                        "global shutter)")
+    p.add_argument("--readout", choices=READOUTS, default=None,
+                   help="the order the rolling shutter reads the rows (default top-down)")
     g = p.add_argument_group("tracks digitised by another tool (instead of a video)")
     g.add_argument("--tracks", type=path, default=None, metavar="FILE",
                    help="analyse these tracks: a Tracker export table or .trk project, a "
@@ -91,13 +98,21 @@ def _options(args) -> "TrialOptions":
 
     return TrialOptions(frames=args.frames, markers=args.markers,
                         marker_diameter_px=args.marker_diameter, exposure_ms=args.exposure_ms,
-                        backend=args.backend, allow_gaps=args.allow_gaps, roi=args.roi)
+                        backend=args.backend, allow_gaps=args.allow_gaps, roi=args.roi,
+                        rolling_shutter_ms=args.rolling_shutter_ms,
+                        readout=args.readout or READOUTS[0])
 
 
 def run(argv: Sequence[str]) -> int:
     p = parser()
     args = p.parse_args(argv)
     check_points(p, args)
+    if args.readout is not None and args.rolling_shutter_ms is None:
+        p.error("--readout is the order of a rolling shutter's rows: give "
+                "--rolling-shutter-ms T with it")
+    if args.tracks is not None and args.rolling_shutter_ms is not None:
+        p.error("--rolling-shutter-ms times each marker by its row in the video: use it "
+                "with a video, not --tracks")
     if args.tracks is not None:
         return analyse_imported(args, p)
     if args.tracks_format or args.names or args.height or args.units or \

@@ -16,7 +16,7 @@ from ..errors import PipelineWarning, VideoError
 
 __all__ = ["VideoSource", "FrameRateWarning", "PLAYBACK_RATE_LIMIT_FPS", "missing_frames",
            "read_ahead", "READ_AHEAD_FRAMES", "Clock", "CoarseClock", "clock_from_timestamps",
-           "EVEN_TOLERANCE"]
+           "EVEN_TOLERANCE", "JITTER_LIMIT"]
 
 PLAYBACK_RATE_LIMIT_FPS = 200.0
 """A container rate below this looks like a playback rate, not a high-speed capture rate."""
@@ -47,6 +47,12 @@ REPEAT_FRACTION = 0.5
 """A frame less than this fraction of an interval after the previous one is no frame of its
 own: it repeats the time before (within :data:`EVEN_TOLERANCE` and half a tick), or it is off
 the clock (uneven)."""
+
+
+JITTER_LIMIT = 0.3
+"""A frame off its place on the clock by more than :data:`EVEN_TOLERANCE` but less than this
+fraction of an interval was captured at its own time (a phone's variable frame rate): it is
+timed by its timestamp. Farther off, its place is not clear, and the clip is refused."""
 
 
 COARSE_ONE_TICK = 0.25
@@ -91,6 +97,9 @@ class Clock:
 
     places: tuple[int | None, ...]
     interval_s: float               # the container's frame interval (its own clock)
+    offsets_s: tuple[float, ...] | None = None
+    """Where frames were captured at uneven times (within :data:`JITTER_LIMIT` of their
+    places): each decoded frame's time after its place's (s; ``None``: an even clock)."""
 
     @property
     def repeated(self) -> list[int]:
@@ -115,9 +124,10 @@ def clock_from_timestamps(times_s: Sequence[float], *, path: Path | str,
 
     The frame interval is the median interval (gaps and repeats are the exception); a frame
     less than half an interval after the previous one repeats its time. Every other frame
-    must lie a whole number of intervals from the first (within :data:`EVEN_TOLERANCE`):
-    a clip whose frames were captured at uneven times is a
-    :class:`~pipeline.errors.VideoError` that names the first such frame.
+    lies a whole number of intervals from the first: within :data:`EVEN_TOLERANCE` on an
+    even clock; frames captured at uneven times (jitter) within :data:`JITTER_LIMIT`, each
+    with its offset (:attr:`Clock.offsets_s`). A frame farther off is a
+    :class:`~pipeline.errors.VideoError` that names it.
     """
     t = np.asarray(times_s, dtype=float)
     if len(t) < 2:
@@ -165,21 +175,30 @@ def clock_from_timestamps(times_s: Sequence[float], *, path: Path | str,
         span *= 2
     place = (t - origin) / interval
     tolerance = EVEN_TOLERANCE + 0.5 * tick_s / interval
+    whole = np.rint(place)
+    jittered = bool(np.any(np.abs(place - whole)[keep] > tolerance))
+    near = keep & (np.abs(place - whole) <= JITTER_LIMIT)
+    if jittered and near.sum() > 2:       # each frame at its own time: the clock through all
+        interval, origin = (float(v) for v in np.polyfit(whole[near], t[near], 1))
+        place = (t - origin) / interval
+        whole = np.rint(place)
+    limit = JITTER_LIMIT if jittered else tolerance
     places: list[int | None] = []
-    first = int(round(place[0]))
+    first = int(whole[0])
     for k in range(len(t)):
-        n_k = int(round(place[k]))
+        n_k = int(whole[k])
         if not keep[k] and t[k] - t[k - 1] <= tolerance * interval:
             places.append(None)                 # the time before it, repeated
             continue
-        if not keep[k] or abs(place[k] - n_k) > tolerance:
+        if not keep[k] or abs(place[k] - n_k) > limit:
             raise VideoError(
                 f"video {path}: frame {k} is at {t[k] * 1e3:.3f} ms, {abs(place[k] - n_k):.0%} "
-                f"of a frame interval off the clock of the others ({1 / interval:g} fps): the "
-                "frames were captured at uneven times (a variable frame rate), which is not "
-                "analysed")
+                f"of a frame interval off the clock of the others ({1 / interval:g} fps): "
+                f"frames captured more than {JITTER_LIMIT:.0%} of an interval off an even "
+                "clock (a frame rate that changes) are not analysed")
         places.append(n_k - first)
-    return Clock(tuple(places), interval)
+    offsets = tuple(float(v) for v in (place - whole) * interval) if jittered else None
+    return Clock(tuple(places), interval, offsets)
 
 
 READ_AHEAD_FRAMES = 4
@@ -278,6 +297,9 @@ class VideoSource:
     that repeats the previous frame's timestamp (not read); ``None``: one after the other."""
     repeated_frames: list[int] = []
     """Decoded frames left out because their timestamp repeats the previous frame's."""
+    capture_offsets_s: list[float] | None = None
+    """Where the frames were captured at uneven times (the container's timestamps say so):
+    each decoded frame's time after its place on the even clock (s); ``None``: even."""
 
     def __init__(self, path: Path, fps: float | None) -> None:
         self.path = path

@@ -234,7 +234,8 @@ def _read_clock(source: VideoSource) -> None:
     """Set a video file's clock from its container's timestamps: the frame rate from its
     frame interval (an average rate would count a gap as slower frames), and, where frames
     are missing or repeat a timestamp, each frame's place (:class:`~pipeline.frames.source.Clock`;
-    a warning names them). A clip captured at uneven times is refused there."""
+    a warning names them); where the frames were captured at uneven times, each one's offset
+    from its place (a note says so)."""
     stamps = container_timestamps(source.path)
     if stamps is None:
         return
@@ -248,6 +249,13 @@ def _read_clock(source: VideoSource) -> None:
     declared = source.container_fps
     if not declared or abs(declared * clock.interval_s - 1.0) > 1e-4:
         source.container_fps = round(1.0 / clock.interval_s, 6)
+    if clock.offsets_s is not None:
+        off = np.asarray(clock.offsets_s)
+        source.capture_offsets_s = list(clock.offsets_s)
+        source.notes.append(f"video {source.path}: the frames were captured at uneven times "
+                            f"(by the container's timestamps: sd {np.std(off) * 1e3:.3g} ms, "
+                            f"at most {np.max(np.abs(off)) * 1e3:.3g} ms off an even clock of "
+                            f"{1 / clock.interval_s:.6g} fps): each is timed by its timestamp")
     if clock.even:
         return
     source.frame_numbers = list(clock.places)

@@ -23,19 +23,33 @@ LIMITS = {  # knee angle (deg), CoM velocity (%), efficiency, take-off frame
     "e1": (0.6, 0.5, 0.005, 0.15),
     "e2": (0.6, 0.5, 0.005, 0.15),
     "e3": (1.0, 2.0, 0.005, None),
+    "e5": (0.6, 0.5, 0.005, 0.15),
+    "e6": (0.6, 0.5, 0.005, 0.15),
+    "e7": (0.6, 0.5, 0.005, 0.15),
+    "e8": (1.0, 1.0, 0.01, 0.15),
+    "e9": (0.6, 0.5, 0.005, 0.15),
+    "e10": (1.5, 1.0, 0.01, 0.15),
 }
 
 
 def analyse(clip: Path, out: Path) -> tuple[int, dict | None, dict]:
     """The clip in folder ``clip`` through ``analyse`` into ``out`` as a user runs it
-    (calibrated first from its checkerboard photos where it has them): the exit code, the
-    summary (``None`` where none was written) and the clip's truth."""
+    (calibrated first from its checkerboard photos where it has them; a rolling shutter
+    given as a camera's data sheet gives it; a clip whose container's timestamps are the
+    capture times without ``--fps``): the exit code, the summary (``None`` where none was
+    written) and the clip's truth."""
     from ..cli import main
 
     name = clip.name
     info = json.loads((clip / "truth.json").read_text())
-    args = [str(clip / info["video"]["file"]), "--robot", str(clip / "robot.toml"),
-            "--fps", str(info["video"]["fps"]), "--out", str(out)]
+    video = info["video"]
+    args = [str(clip / video["file"]), "--robot", str(clip / "robot.toml"), "--out", str(out)]
+    if not video.get("vfr"):
+        args += ["--fps", str(video["fps"])]
+    shutter = video.get("rolling_shutter")
+    if shutter:
+        args += ["--rolling-shutter-ms", str(shutter["readout_ms"]),
+                 "--readout", shutter["direction"]]
     boards = sorted((clip / "checkerboards").glob("*.png"))
     if boards:
         camera = out.parent / f"{name}.camera.toml"

@@ -1,0 +1,113 @@
+"""When each marker was imaged (:mod:`pipeline.capture`): a rolling shutter's rows and an
+uneven capture clock, against closed-form motion sampled at the instants a camera images it."""
+
+import numpy as np
+import pytest
+
+from pipeline.calibrate import CameraCalibration, load_camera
+from pipeline.capture import RollingShutter, frames_at, marker_offsets, retimed
+from pipeline.errors import CalibrationError
+from pipeline.smoothing import smooth
+
+FPS = 1000.0
+H = 768
+
+
+def path_px(t):
+    """A marker's height (px) that starts still, accelerates hard and flies (a smooth
+    stand-in for a take-off: 0 → 6000 px/s over 50 ms, then −g at 1300 px/m)."""
+    t = np.asarray(t, float)
+    push = np.clip(t - 0.02, 0.0, 0.05)
+    y = 600.0 - 6000.0 * push ** 3 / (3 * 0.05 ** 2)
+    fly = np.clip(t - 0.07, 0.0, None)
+    return y - 6000.0 * fly + 0.5 * 9.81 * 1300.0 * fly ** 2
+
+
+def test_a_rolling_shutters_rows_are_timed_about_the_centre_row():
+    top_down = RollingShutter(0.6e-3, "top-down")
+    rows = np.array([0.0, H / 2 - 0.5, H - 1.0])
+    np.testing.assert_allclose(top_down.row_offsets_s(rows, H),
+                               [-(H / 2 - 0.5) / H * 0.6e-3, 0.0, (H / 2 - 0.5) / H * 0.6e-3])
+    bottom_up = RollingShutter(0.6e-3, "bottom-up")
+    np.testing.assert_allclose(bottom_up.row_offsets_s(rows, H),
+                               -top_down.row_offsets_s(rows, H))
+    with pytest.raises(ValueError, match="top-down or bottom-up"):
+        RollingShutter(1e-3, "sideways")
+
+
+def test_measurements_at_their_own_times_smooth_to_the_frames_times():
+    """Measurements up to ±0.3 frame off their frames (noise 0.05 px): the smoother given
+    their times finds the path at the frames' times within its sd; taken as at the frames,
+    it is off by the motion over the offsets (up to 1.8 px here)."""
+    rng = np.random.default_rng(1)
+    n = 140
+    k = np.arange(n)
+    d = rng.uniform(-0.3, 0.3, n) / FPS
+    z = path_px(k / FPS + d) + rng.normal(0, 0.05, n)
+    truth = path_px(k / FPS)
+    s = smooth(z, dt=1 / FPS, r=0.05 ** 2, offsets_s=d)
+    miss = s.x[:, 0] - truth
+    assert np.sqrt(np.mean(miss ** 2)) < 0.06      # the noise's level (the push's end is
+    #                                                a jump of the acceleration)
+    assert np.mean(np.abs(miss) < 3 * s.sd[:, 0]) > 0.97
+    plain = smooth(z, dt=1 / FPS, r=0.05 ** 2)
+    assert np.max(np.abs(plain.x[:, 0] - truth)) > 1.0
+    with pytest.raises(ValueError, match="offsets_s"):
+        smooth(z, dt=1 / FPS, r=0.05 ** 2, offsets_s=d[:-1])
+
+
+def imaged(shutter: RollingShutter, frame_offsets, n, x_px=300.0, lead_s=0.0):
+    """A marker's (x, y) as a camera with ``shutter`` images it in frames ``0..n-1`` (its
+    row's time found by fixed-point iteration) and at the frames' times."""
+    k = np.arange(n)
+    t = k / FPS + frame_offsets
+    y = path_px(t + lead_s)
+    for _ in range(20):                    # the row a marker is on sets when it is imaged
+        y = path_px(t + lead_s + shutter.row_offsets_s(y, H))
+    return np.stack([np.full(n, x_px), y], axis=1), path_px(k / FPS + lead_s)
+
+
+@pytest.mark.parametrize("direction", ["top-down", "bottom-up"])
+def test_retimed_markers_are_where_they_were_at_their_frames_time(direction):
+    """Two markers at different heights under a 0.9 ms rolling shutter and a capture clock
+    jittered by 0.05 frame (noise 0.05 px): moved to their frames' times they are within the
+    noise of the path there; as imaged, more than 2 px off."""
+    rng = np.random.default_rng(2)
+    n = 160
+    shutter = RollingShutter(0.9e-3, direction)
+    jitter = rng.normal(0, 0.05, n) / FPS
+    first, truth_a = imaged(shutter, jitter, n)
+    second, truth_b = imaged(shutter, jitter, n, x_px=320.0, lead_s=0.004)
+    pos = np.stack([first, second], axis=1) + rng.normal(0, 0.05, (n, 2, 2))
+    offsets = marker_offsets(pos, height=H, frame_offsets_s=jitter, shutter=shutter)
+    moved = retimed(pos, offsets, FPS)
+    truth = np.stack([truth_a, truth_b], axis=1)
+    assert np.max(np.abs(pos[..., 1] - truth)) > 2.0
+    miss = moved[..., 1] - truth
+    assert np.sqrt(np.mean(miss ** 2)) < 0.06 and np.max(np.abs(miss)) < 0.25
+    np.testing.assert_allclose(moved[..., 0], pos[..., 0], atol=1e-3)   # x still: kept
+
+
+def test_frames_at_times_between_the_capture_times():
+    assert frames_at(np.array([0.0105]), None, FPS)[0] == pytest.approx(10.5)
+    off = np.array([0.0, 0.2, -0.1, 0.0]) / FPS      # frames at 0, 1.2, 1.9, 3 ms
+    got = frames_at(np.array([0.0012, 0.00155, 0.0019, -0.001, 0.004]), off, FPS)
+    np.testing.assert_allclose(got, [1.0, 1.5, 2.0, -1.0, 4.0])
+
+
+def test_a_camera_file_gives_its_rolling_shutter(tmp_path):
+    cam = CameraCalibration(640, 480, np.array([[800.0, 0, 320], [0, 800.0, 240], [0, 0, 1]]),
+                            np.zeros(5), rolling_shutter=RollingShutter(2e-3, "bottom-up"))
+    path = tmp_path / "c.toml"
+    path.write_text(cam.to_toml())
+    back = load_camera(path).rolling_shutter
+    assert back.direction == "bottom-up" and back.readout_s == pytest.approx(2e-3)
+    good = cam.to_toml().split("# the rolling shutter")[0]
+    for extra, problem in (('readout = "top-down"\n', "readout needs rolling_shutter_ms"),
+                           ("rolling_shutter_ms = -1\n", "rolling_shutter_ms must be"),
+                           ('rolling_shutter_ms = 1\nreadout = "up"\n', "readout must be")):
+        path.write_text(good + extra)
+        with pytest.raises(CalibrationError, match=f"camera file {path}: {problem}"):
+            load_camera(path)
+    path.write_text(good + "rolling_shutter_ms = 1.5\n")
+    assert load_camera(path).rolling_shutter == RollingShutter(1.5e-3, "top-down")
