@@ -8,7 +8,8 @@ plain decoding frames/s (the project's fastest reader, frames discarded), tracki
 (decoding included), their ratio (of the best runs), and the median and range of each run's
 own ratio; the median and range of the same ratio for the tracker's reader alone (its
 read-ahead thread, frames discarded: how far the machine's load moves the ratio with no
-tracking at all); then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
+tracking at all); the tracking time per frame of the mp4v clip in colour (markers standing out
+in hue only, read through a projection of their colour) against the grey clip's; then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
 trackpy is installed); then the tracker's own cost per frame on frames decoded beforehand (up
 to 1000 held in memory) and how much of it is its setup, and the best ratio the CPU allows:
 plain decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over
@@ -58,6 +59,34 @@ def make_clip(path: Path, n_frames: int, codec: str = "mp4v") -> None:
                                                            scale_px_per_m=SCALE_PX_PER_M),
                  sensor=Sensor(exposure_s=1e-3), scene=Scene(), n_frames=n_frames, seed=11,
                  codec=codec)
+
+
+COLOURS_BGR = ((60.0, 180.0, 95.0), (150.0, 140.0, 125.0), (105.0, 150.0, 180.0))
+"""Green markers on grey-blue links before a warm wall: they differ in hue, hardly in luma."""
+
+
+def make_colour_clip(path: Path, n_frames: int) -> None:
+    """The clip of :func:`make_clip` (mp4v) in colour, its markers standing out in hue only."""
+    if path.exists():
+        return
+    render_trial(load_robot(), path, camera=default_camera(1280, 800,
+                                                           scale_px_per_m=SCALE_PX_PER_M),
+                 sensor=Sensor(exposure_s=1e-3, colour=True),
+                 scene=Scene(colours_bgr=COLOURS_BGR, backing_ratio=1.0, link_width_ratio=0.5,
+                             ground="line"),
+                 n_frames=n_frames, seed=11, codec="mp4v")
+
+
+def tracking_seconds(clips: list[Path], runs: int) -> list[float]:
+    """Each clip's best tracking time (decoding included), the clips run in turn."""
+    best = [math.inf] * len(clips)
+    for _ in range(runs):
+        for k, clip in enumerate(clips):
+            with open_video(clip) as src:
+                start = time.perf_counter()
+                track(src)
+                best[k] = min(best[k], time.perf_counter() - start)
+    return best
 
 
 class Speed(NamedTuple):
@@ -207,6 +236,13 @@ def main() -> None:
           "decoding, each run's (the machine's noise, with no tracking): "
           + "; ".join(f"{codec} median {sp.reader_ratio:.2f}, runs {sp.reader_range[0]:.2f}–"
                       f"{sp.reader_range[1]:.2f}" for codec, (_, sp) in runs.items()))
+    colour = folder / f"bench_{args.frames}_colour.mp4"
+    make_colour_clip(colour, args.frames)
+    grey_s, colour_s = tracking_seconds([runs["mp4v"][0], colour], args.runs)
+    print(f"colour (green markers differing in hue only, mp4v): tracking "
+          f"{colour_s / args.frames * 1e6:.0f} µs/frame, the grey clip's "
+          f"{grey_s / args.frames * 1e6:.0f}: colour over grey {colour_s / grey_s:.2f} "
+          "(target <= 2)")
     clip, sp = runs["mp4v"]          # accuracy against trackpy on the MPEG-4 clip
     t, tr = sp.tracking_fps, sp.tracks
     truth = pd.read_csv(clip.with_suffix(".truth.csv"))

@@ -361,9 +361,17 @@ class TrackedVideo:
 
 def _check_video_options(func: str, *, video, fps, backend, polarity, marker_diameter_px,
                          frames, exposure_s, overlay, overlay_fps, progress, decode_threads,
-                         points, roi, points_frame=None) -> None:
+                         points, roi, points_frame=None, marker_colour=None) -> None:
     """The options of :func:`track_video` and :func:`analyse_video` checked, each a
     ``TypeError`` or ``ValueError`` naming it."""
+    from .markers.colour import named_colour
+
+    check_argument(func, "marker_colour", marker_colour, "text")
+    if marker_colour is not None:
+        try:
+            named_colour(marker_colour)
+        except ValueError as exc:
+            raise ValueError(f"{func}: {exc}") from None
     check_argument(func, "video", video, "path", optional=False)
     check_argument(func, "fps", fps, "positive")
     check_argument(func, "marker_diameter_px", marker_diameter_px, "positive")
@@ -400,7 +408,8 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
                 decode_threads: int = 2, allow_gaps: bool = False, knees_pass: bool = False,
                 points: dict[str, tuple[float, float]] | None = None,
                 points_frame: int | None = None,
-                roi: tuple[int, int, int, int] | None = None) -> TrackedVideo:
+                roi: tuple[int, int, int, int] | None = None,
+                marker_colour: str | None = None) -> TrackedVideo:
     """Track a clip's joint markers on its true clock.
 
     The clip is tracked on the clock its file gives (the container's timestamps, an image
@@ -417,7 +426,7 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
                          frames=frames, exposure_s=exposure_s, overlay=overlay,
                          overlay_fps=overlay_fps, progress=progress,
                          decode_threads=decode_threads, points=points, roi=roi,
-                         points_frame=points_frame)
+                         points_frame=points_frame, marker_colour=marker_colour)
     with staged_overlay(overlay) as drawn:
         return _track(Path(video), fps=fps, backend=backend, polarity=polarity,
                       marker_diameter_px=marker_diameter_px, frames=frames,
@@ -425,12 +434,12 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
                       progress=progress,
                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
                       allow_gaps=allow_gaps, knees_pass=knees_pass, points=points, roi=roi,
-                      points_frame=points_frame)
+                      points_frame=points_frame, marker_colour=marker_colour)
 
 
 def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
            overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps,
-           knees_pass, points, roi, points_frame=None) -> TrackedVideo:
+           knees_pass, points, roi, points_frame=None, marker_colour=None) -> TrackedVideo:
     """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
     stages.stage("tracking")
     start, stop = frames
@@ -449,7 +458,8 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
                         allow_gaps=allow_gaps, places=places) as src:
             tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                                 start=start, stop=stop, knees_pass=knees_pass, points=points,
-                                roi=roi, points_frame=points_frame)
+                                roi=roi, points_frame=points_frame,
+                                marker_colour=marker_colour)
             crops = Crops(tracking)
             consumers: list[Callable] = [crops]
             if progress is not None:
@@ -516,12 +526,15 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                   points_frame: int | None = None,
                   roi: tuple[int, int, int, int] | None = None,
                   rolling_shutter: RollingShutter | None = None,
+                  marker_colour: str | None = None,
                   name: str | None = None) -> TrialResult:
     """Analyse one video of a trial: track it (:func:`track_video`), then measure, fit and
     summarise. ``name`` is the trial's (its results folder; default: the video's stem).
     ``rolling_shutter``: the camera's (default: the camera file's, if it gives one): each
     marker is then timed by its row (:mod:`pipeline.capture`). Frames captured at uneven
-    times are timed by the container's timestamps whatever the shutter.
+    times are timed by the container's timestamps whatever the shutter. ``marker_colour``:
+    the markers' colour in a colour clip (a name of :data:`~pipeline.markers.colour.COLOURS`
+    or ``RRGGBB``; ``None``: found from the first frame, :mod:`pipeline.markers.colour`).
 
     ``decode_threads=1`` keeps the analysis on one core (for batches of trials run side by
     side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
@@ -546,7 +559,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                          frames=frames, exposure_s=exposure_s, overlay=overlay,
                          overlay_fps=overlay_fps, progress=progress,
                          decode_threads=decode_threads, points=points, roi=roi,
-                         points_frame=points_frame)
+                         points_frame=points_frame, marker_colour=marker_colour)
     video = Path(video)
     with _warnings_kept() as kept, staged_overlay(overlay) as drawn:
         clip = _track(video, fps=fps, backend=backend, polarity=polarity,
@@ -556,7 +569,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
                       allow_gaps=allow_gaps, knees_pass=not spec.knee_stop, points=points,
                       points_frame=points_frame,
-                      roi=roi)
+                      roi=roi, marker_colour=marker_colour)
         shutter = rolling_shutter or (camera.rolling_shutter if camera else None)
         tracks = replace(clip.tracks, rolling_shutter=shutter)
         m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=clip.exposure_s)
@@ -926,7 +939,9 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             noise_sigma=tracks.noise_sigma, exposure_s=kin.exposure_s,
             exposure_source=exposure_source,
             gaps=[Gap(marker=m, first=a, last=b, reason=r) for m, a, b, r in tracks.gaps],
-            lost=tracks.lost),
+            lost=tracks.lost, colour=md.get("colour"),
+            colour_weights_bgr=md.get("colour_weights_bgr"),
+            colour_offset=md.get("colour_offset")),
         quality=QualityInfo(
             knee_difference_deg=kin.knee_difference_deg,
             link_length_spread=plane.link_spread, axis_check_deg=plane.axis_check_deg,

@@ -354,6 +354,11 @@ class TrackingInfo(Record):
     exposure_source: str           # given, header, blur or none
     gaps: list[Gap]
     lost: dict                     # marker → the frame from which it is lost for good
+    colour: str | None = None      # a colour video's markers read through this projection of
+    #                                its colour (a sticker colour's, fitted: Fisher's), None:
+    #                                the luma
+    colour_weights_bgr: list | None = None    # grey = weights · (b, g, r) + offset
+    colour_offset: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)

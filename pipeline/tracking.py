@@ -46,6 +46,8 @@ from .frames.video import VideoSource
 from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, edge_reach_px,
                              estimate_noise, in_view, marker_look, measure_marker, smear_centre,
                              spatial_noise)
+from .markers.colour import (LUMA, fisher_projection, named_colour, sticker_projections,
+                             texture_noise)
 from .markers.detect import RobotDetection, Roi, find_robot, robot_from_points
 
 log = logging.getLogger(__name__)
@@ -65,6 +67,10 @@ which the exposure is measured ..."""
 EXPOSURE_MIN_SPEED_PX = 1.0
 EXPOSURE_MIN_SAMPLES = 8
 """... and how many it takes before the exposure is used instead of fitted."""
+GREY_LEVELS = 3
+"""A pixel whose channels differ by at most this many levels is grey ..."""
+COLOURED_FRACTION = 0.01
+"""... and a frame with fewer coloured pixels than this fraction is a grey scene."""
 CANDIDATES = 6
 """Where a marker is not where it was expected, the nearest this many blobs are measured."""
 SIMILAR_CONTRAST = 0.75
@@ -317,6 +323,10 @@ class Tracking:
         come back), to go on after a loss.
     roi
         Search only this region of the first frame (x0, y0, x1, y1 in px).
+    marker_colour
+        The markers' colour in a colour clip (a name of
+        :data:`~pipeline.markers.colour.COLOURS` or ``RRGGBB``); ``None``: found from the
+        first frame (:mod:`pipeline.markers.colour`).
 
     Raises
     ------
@@ -332,7 +342,8 @@ class Tracking:
                  marker_diameter_px: float | None = None, start: int = 0,
                  stop: int | None = None, max_gap: int = 60, knees_pass: bool = False,
                  points: dict[str, tuple[float, float]] | None = None,
-                 roi: Roi | None = None, points_frame: int | None = None) -> None:
+                 roi: Roi | None = None, points_frame: int | None = None,
+                 marker_colour: str | None = None) -> None:
         self.source, self.start = source, start
         if points_frame is not None and (points is None or points_frame < start or (
                 stop is not None and points_frame >= stop)):
@@ -343,6 +354,45 @@ class Tracking:
         self._reseed = None
         if points_frame is not None and points_frame > start:   # a fresh start there
             self._reseed, points = (points_frame - start, points), None
+        self.stop = stop
+        self._colour: dict = {}       # the projection of colour the markers are read in
+
+        def detect(f0, noise):
+            with located(f"video {source.path}"):
+                if points is not None:
+                    return robot_from_points(f0, points, noise=noise, polarity=polarity,
+                                             diameter_px=marker_diameter_px,
+                                             bit_depth=source.bit_depth)
+                return find_robot(f0, noise=noise, polarity=polarity,
+                                  diameter_px=marker_diameter_px, roi=roi,
+                                  bit_depth=source.bit_depth,
+                                  pixel_step=1 if source.projection is None else
+                                  source.chroma_step)
+
+        bgr = self._colour_frame() if source.has_colour else None
+        if marker_colour is not None and bgr is None:
+            raise TrackingError(f"video {source.path}: --marker-colour {marker_colour} needs a "
+                                "colour video, and this one is grey")
+        det, f0, noise = self._detected(detect) if bgr is None else \
+            self._detect_in_colour(detect, bgr, marker_colour)
+        if marker_diameter_px is None and det.radius < 2.0:
+            raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are "
+                                "too small to measure (need a diameter of at least 4 px)")
+        self.polarity = det.polarity
+        self.detection = det            # what the search found in the first frame
+        self.first_frame = f0
+        # codec-frozen still frames hide the sensor's noise from frame differences; the
+        # image's own fine structure still shows it
+        self._tracker = _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap,
+                                 knees_pass)
+        self._results = _Results()
+        self.n_frames = 0
+        self._meta = {**source.metadata(), **self._colour}
+
+    def _first_frames(self) -> tuple[np.ndarray, float]:
+        """Start streaming the frames (made grey by the source's projection): the first one
+        and the noise of the first two."""
+        source, start, stop = self.source, self.start, self.stop
         self._frames = source.frames(start, stop)
         try:
             i0, f0 = next(self._frames)
@@ -360,29 +410,60 @@ class Tracking:
             raise TrackingError(f"video {source.path}: a clip of one frame cannot be "
                                 "tracked") from None
         self._first = ((i0, f0), (i1, f1))
-        noise = estimate_noise(f0, f1)
-        with located(f"video {source.path}"):
-            if points is not None:
-                det = robot_from_points(f0, points, noise=noise, polarity=polarity,
-                                        diameter_px=marker_diameter_px,
-                                        bit_depth=source.bit_depth)
-            else:
-                det = find_robot(f0, noise=noise, polarity=polarity,
-                                 diameter_px=marker_diameter_px, roi=roi,
-                                 bit_depth=source.bit_depth)
-        if marker_diameter_px is None and det.radius < 2.0:
-            raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are "
-                                "too small to measure (need a diameter of at least 4 px)")
-        self.polarity = det.polarity
-        self.detection = det            # what the search found in the first frame
-        self.first_frame = f0
-        # codec-frozen still frames hide the sensor's noise from frame differences; the
-        # image's own fine structure still shows it
-        self._tracker = _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap,
-                                 knees_pass)
-        self._results = _Results()
-        self.n_frames = 0
-        self._meta = source.metadata()
+        return f0, estimate_noise(f0, f1)
+
+    def _detected(self, detect):
+        f0, noise = self._first_frames()
+        if self.source.projection is not None:     # a projection of colour: its codec's
+            noise = max(noise, texture_noise(f0))   # texture is its noise
+        return detect(f0, noise), f0, noise
+
+    def _colour_frame(self) -> np.ndarray | None:
+        """The first frame in BGR where its pixels have colour (a grey scene stored with
+        chroma planes has none: every pixel's channels within :data:`GREY_LEVELS`)."""
+        source = self.source
+        source.colour_out = True
+        try:
+            bgr = next(source.frames(self.start, self.start + 1))[1].copy()
+        except StopIteration:
+            return None
+        finally:
+            source.colour_out = False
+        spread = bgr.max(axis=2).astype(np.int16) - bgr.min(axis=2)
+        return bgr if float(np.mean(spread > GREY_LEVELS)) > COLOURED_FRACTION else None
+
+    def _detect_in_colour(self, detect, bgr: np.ndarray, marker_colour: str | None):
+        """The robot in a colour clip's first frame (:mod:`pipeline.markers.colour`): in the
+        named colour's projection, else in the luma or, where the luma shows none, in a
+        sticker colour's projection; then in the projection fitted to the markers found."""
+        source = self.source
+        if marker_colour is not None:
+            tries = [named_colour(marker_colour, bgr)]
+        else:
+            tries = [LUMA, *sticker_projections(bgr)]
+        first_error = None
+        for projection in tries:
+            source.projection = None if projection.is_luma else projection
+            try:
+                det, f0, noise = self._detected(detect)
+                break
+            except TrackingError as exc:
+                first_error = first_error or exc
+        else:
+            source.projection = None
+            raise first_error
+        if source.projection is None:
+            return det, f0, noise
+        try:                          # the direction the markers found stand out most in
+            source.projection = fisher_projection(bgr, det.positions, det.radius)
+            return self._detected(detect)
+        except (TrackingError, ValueError):
+            source.projection = projection
+            return self._detected(detect)
+        finally:
+            p = source.projection
+            self._colour = {"colour": p.name, "colour_weights_bgr": list(p.weights),
+                            "colour_offset": p.offset}
 
     @property
     def start_positions(self) -> np.ndarray:
@@ -433,7 +514,7 @@ class Tracking:
         for name, frame in tracker.lost.items():
             log.warning("video %s: marker %s lost for good at frame %d", self.source.path,
                         name, frame + start)
-        self._meta = self.source.metadata()     # the frame count is known now
+        self._meta = {**self.source.metadata(), **self._colour}   # the frame count is known now
 
     def tracks(self) -> Tracks:
         """The tracks of the frames so far."""

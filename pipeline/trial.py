@@ -89,6 +89,7 @@ class TrialOptions:
     roi: tuple[int, int, int, int] | None = None
     rolling_shutter_ms: float | None = None     # None: the camera file's, if it gives one
     readout: str = "top-down"
+    marker_colour: str | None = None            # a colour video's markers (None: found)
 
     @property
     def exposure_s(self) -> float | None:
@@ -290,7 +291,8 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 allow_gaps=options.allow_gaps,
                 points=None if trial.points is None else dict(trial.points),
                 points_frame=trial.points_frame, roi=options.roi,
-                rolling_shutter=options.rolling_shutter, name=trial.name)
+                rolling_shutter=options.rolling_shutter,
+                marker_colour=options.marker_colour, name=trial.name)
         stages.stage("figures and report")
         images = trial_images(result, backend=options.backend, offset=options.frames[0])
         write_trial(result, out_dir, images=images, wanted=wanted,

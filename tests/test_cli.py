@@ -140,6 +140,8 @@ def test_simulate_bad_spec_and_bad_angle(tmp_path, capsys):
     (["VIDEO.mp4", "--readout", "left-right", "--rolling-shutter-ms", "1"], "--readout"),
     (["--tracks", "VIDEO.mp4", "--format", "csv", "--rolling-shutter-ms", "1"],
      "--rolling-shutter-ms"),
+    (["VIDEO.mp4", "--marker-colour", "greenish"], "--marker-colour"),
+    (["--tracks", "VIDEO.mp4", "--format", "csv", "--marker-colour", "red"], "--marker-colour"),
 ])
 def test_bad_option_values_are_one_line_usage_errors(tmp_path, capsys, monkeypatch, argv,
                                                      option):

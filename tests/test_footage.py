@@ -29,8 +29,6 @@ pytestmark = [pytest.mark.slow,
 
 
 NOT_YET = {
-    "e5": "colour: the markers differ from their surroundings in hue only, and the tracker "
-          "reads the luma",
     "e6": "a knee hidden behind a paddle through the take-off is not predicted from the "
           "linkage",
     "e9": "quadrant (checker) markers are not detected",

@@ -100,6 +100,7 @@ def _options(args) -> "TrialOptions":
                         marker_diameter_px=args.marker_diameter, exposure_ms=args.exposure_ms,
                         backend=args.backend, allow_gaps=args.allow_gaps, roi=args.roi,
                         rolling_shutter_ms=args.rolling_shutter_ms,
+                        marker_colour=args.marker_colour,
                         readout=args.readout or READOUTS[0])
 
 
@@ -156,7 +157,8 @@ def analyse_imported(args, p: argparse.ArgumentParser) -> int:
     video_only = [flag for flag, value in (("--overlay", args.overlay), ("--points", args.points),
                                            ("--points-frame", args.points_frame),
                                            ("--roi", args.roi), ("--markers", args.markers),
-                                           ("--marker-diameter", args.marker_diameter))
+                                           ("--marker-diameter", args.marker_diameter),
+                                           ("--marker-colour", args.marker_colour))
                   if value is not None]
     if video_only or args.frames != (0, None) or args.allow_gaps:
         p.error(f"{(video_only or ['--frames/--allow-gaps'])[0]} is for videos, not "

@@ -63,6 +63,18 @@ def _polarity(text: str) -> int:
     return table[text]
 
 
+def _colour(text: str) -> str:
+    """A marker colour: a name the program knows, or ``RRGGBB``."""
+    from ..markers.colour import COLOURS
+
+    known = text.lower() in COLOURS or (len(text.lstrip("#")) == 6 and all(
+        c in "0123456789abcdef" for c in text.lower().lstrip("#")))
+    if not known:
+        raise argparse.ArgumentTypeError(f"expected one of {', '.join(COLOURS)} or RRGGBB "
+                                          f"(hex), got {text!r}")
+    return text
+
+
 def add_tracking_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("video and tracking")
     g.add_argument("--fps", type=number(1, 1e6), default=None,
@@ -74,6 +86,9 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                    help="marker polarity (default: detected)")
     g.add_argument("--marker-diameter", type=number(2, 1000), default=None, metavar="PX",
                    help="marker disc diameter (default: measured)")
+    g.add_argument("--marker-colour", type=_colour, default=None, metavar="NAME|RRGGBB",
+                   help="a colour video: the markers' colour, e.g. red, green, blue, yellow "
+                        "or ff8000 (default: found from the first frame)")
     g.add_argument("--overlay", type=path, default=None, metavar="FILE",
                    help="also write a video with the tracked markers drawn (H.264, to watch "
                         "in a browser or player)")
@@ -136,8 +151,8 @@ def run_tracking(video: Path, args):
                            overlay=args.overlay, overlay_fps=args.overlay_fps or VIEWING_FPS,
                            progress=lambda _: bar.update(),
                            allow_gaps=args.allow_gaps, points=args.points,
-                           points_frame=args.points_frame,
-                           roi=args.roi).tracks
+                           points_frame=args.points_frame, roi=args.roi,
+                           marker_colour=args.marker_colour).tracks
     except RobotNotFound as exc:
         raise explain_search_failure(exc, args.out, video.stem) from None
     finally:
@@ -174,7 +189,8 @@ def preview(video: Path, args) -> int:
             tracking = Tracking(src, polarity=args.markers,
                                 marker_diameter_px=args.marker_diameter, start=args.frames[0],
                                 stop=args.frames[1], points=args.points, roi=args.roi,
-                                points_frame=args.points_frame)
+                                points_frame=args.points_frame,
+                                marker_colour=args.marker_colour)
         except RobotNotFound as exc:
             raise explain_search_failure(exc, args.out, video.stem) from None
         picture = write_search_picture(preview_picture(tracking.first_frame,

@@ -297,6 +297,15 @@ class VideoSource:
     that repeats the previous frame's timestamp (not read); ``None``: one after the other."""
     repeated_frames: list[int] = []
     """Decoded frames left out because their timestamp repeats the previous frame's."""
+    has_colour: bool = False
+    """The file's frames have colour (8-bit chroma): :attr:`projection` can be set."""
+    projection = None
+    """How a colour frame is made grey (:class:`pipeline.markers.colour.Projection`); ``None``:
+    the luma (a grey file's own levels)."""
+    chroma_step: int = 1
+    """A colour file's chroma planes have one sample every this many pixels (2: 4:2:0)."""
+    colour_out: bool = False
+    """Hand over the BGR frames themselves (``H×W×3``; to choose the projection from)."""
     capture_offsets_s: list[float] | None = None
     """Where the frames were captured at uneven times (the container's timestamps say so):
     each decoded frame's time after its place on the even clock (s); ``None``: even."""
@@ -340,7 +349,9 @@ class VideoSource:
     def frames(self, start: int = 0, stop: int | None = None
                ) -> Iterator[tuple[int, np.ndarray]]:
         """Stream ``(index, grey frame)`` for ``start <= index < stop``: the index is the
-        frame's place on the clock (:attr:`frame_numbers`; a missing frame is skipped).
+        frame's place on the clock (:attr:`frame_numbers`; a missing frame is skipped). A
+        colour file's frames are made grey by :attr:`projection` (or are BGR, with
+        :attr:`colour_out`).
 
         One frame is held at a time (and :attr:`read_ahead` more, decoding). After a complete
         pass ``decoded_frames`` holds the count; a clip with fewer frames than its container

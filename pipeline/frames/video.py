@@ -92,6 +92,8 @@ class OpenCVVideo(VideoSource):
             raise VideoError(f"video {path}: {deep.group(1)}-bit frames ({pix_fmt}), which the "
                              "OpenCV reader would cut to 8 bits: use --backend pyav")
         self._raw = pix_fmt is None or pix_fmt in LUMA_FORMATS
+        self.has_colour = _has_colour(pix_fmt)
+        self.chroma_step = _chroma_step(pix_fmt)
         if self.width <= 0 or self.height <= 0:
             raise VideoError(f"video {path}: has no video stream (not a video, or corrupt)")
         _read_clock(self)
@@ -99,14 +101,17 @@ class OpenCVVideo(VideoSource):
     def _decode(self) -> Iterator[np.ndarray]:
         _quiet_opencv()
         cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
-        raw = self._raw and cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        colour = self.has_colour and (self.colour_out or self.projection is not None)
+        raw = self._raw and not colour and cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
         h, w = self.height, self.width
         try:
             while True:
                 ok, frame = cap.read()
                 if not ok:
                     return
-                if frame.ndim == 2 and frame.shape[0] >= h and frame.shape[1] >= w and raw:
+                if colour and frame.ndim == 3:
+                    yield frame if self.colour_out else self.projection.apply(frame)
+                elif frame.ndim == 2 and frame.shape[0] >= h and frame.shape[1] >= w and raw:
                     yield frame[:h, :w]            # the luma plane (planar YUV)
                 elif frame.ndim == 3:
                     yield cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
@@ -153,6 +158,8 @@ class PyAVVideo(VideoSource):
         deep = DEEP_FORMAT.fullmatch(pix_fmt)
         if deep:
             self.bit_depth = int(deep.group(1))
+        self.has_colour = _has_colour(pix_fmt)
+        self.chroma_step = _chroma_step(pix_fmt)
         _read_clock(self)
 
     def _decode(self) -> Iterator[np.ndarray]:
@@ -176,6 +183,7 @@ class PyAVVideo(VideoSource):
                 else:
                     stream.thread_count = 1
                 n = 0
+                colour = self.has_colour and (self.colour_out or self.projection is not None)
                 try:
                     for n, frame in enumerate(container.decode(stream), start=1):
                         errors = [m for lvl, _, m in logs if lvl is not None and lvl <= 16]
@@ -183,7 +191,10 @@ class PyAVVideo(VideoSource):
                             raise VideoError(f"video {self.path}: corrupt: the decoder reports "
                                              f"damaged data near frame {n - 1} "
                                              f"({errors[0].strip()})")
-                        if frame.format.name in LUMA_FORMATS:
+                        if colour:
+                            bgr = frame.to_ndarray(format="bgr24")
+                            yield bgr if self.colour_out else self.projection.apply(bgr)
+                        elif frame.format.name in LUMA_FORMATS:
                             plane = frame.planes[0]
                             yield np.frombuffer(plane, np.uint8).reshape(
                                 h, plane.line_size)[:, :w]
@@ -199,6 +210,17 @@ class PyAVVideo(VideoSource):
                                      f"frames ({_reason(exc)})") from None
         finally:
             avlog.set_level(previous)
+
+
+def _has_colour(pix_fmt: str | None) -> bool:
+    """Whether frames of this pixel format have 8-bit colour (chroma planes or RGB)."""
+    return bool(pix_fmt) and not pix_fmt.startswith(("gray", "ya", "mono")) and \
+        DEEP_FORMAT.fullmatch(pix_fmt) is None and not re.search(r"(9|1[0-6])(le|be)$", pix_fmt)
+
+
+def _chroma_step(pix_fmt: str | None) -> int:
+    """Pixels a chroma sample spans (the wider way) in this pixel format."""
+    return 2 if pix_fmt and re.search(r"4(20|22|11|10|40)|nv(12|21|16)", pix_fmt) else 1
 
 
 LUMA_FORMATS = frozenset(("gray", "yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p",

@@ -203,15 +203,17 @@ Roi = tuple[int, int, int, int]
 
 def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
                diameter_px: float | None = None, roi: Roi | None = None,
-               bit_depth: int = 8) -> RobotDetection:
+               bit_depth: int = 8, pixel_step: int = 1) -> RobotDetection:
     """Find B, A, D, F in a static frame from the linkage's topology.
 
     Every set of four strong blob candidates (of either polarity, unless given) is scored as a
     rhombus (four equal links, B on top, F at the bottom, A left, D right); the best one wins.
     Large frames are searched at half size first, then at full size if nothing was found.
     With ``roi`` only blobs inside that region are candidates; ``bit_depth`` is the grey
-    levels' (:func:`min_contrast`). Raises :class:`RobotNotFound` (with the blobs it measured)
-    when no four of them form the linkage.
+    levels' (:func:`min_contrast`); ``pixel_step`` the image's own pixel in frame pixels (2 for
+    a projection of colour whose chroma is subsampled 4:2:0: the markers' edges are as round as
+    that resolution draws them, :data:`ROUND_PX` as many times). Raises :class:`RobotNotFound`
+    (with the blobs it measured) when no four of them form the linkage.
     """
     h, w = frame.shape[:2]
     x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
@@ -224,15 +226,16 @@ def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
     if big:
         try:
             return _find_robot(frame, noise, polarity, diameter_px, region, bit_depth,
-                               half_size=True)
+                               half_size=True, round_px=ROUND_PX * pixel_step)
         except RobotNotFound:
             pass
     return _find_robot(frame, noise, polarity, diameter_px, region, bit_depth,
-                       half_size=False)
+                       half_size=False, round_px=ROUND_PX * pixel_step)
 
 
 def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
-                    diameter_px: float | None, bit_depth: int) -> list[Centre]:
+                    diameter_px: float | None, bit_depth: int,
+                    round_px: float = ROUND_PX) -> list[Centre]:
     """The candidates that are round disc markers, measured by their edges."""
     meas = []
     for c in cands:
@@ -242,13 +245,13 @@ def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
             m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol, noise=noise) or m
         if m is not None and m.radius >= 1.0 and \
                 m.contrast >= min_contrast(noise, bit_depth) and \
-                m.edge_rms_px <= ROUND_PX + 3.0 * noise / m.contrast:
+                m.edge_rms_px <= round_px + 3.0 * noise / m.contrast:
             meas.append(m)
     return meas
 
 
-def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_size
-                ) -> RobotDetection:
+def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_size,
+                round_px: float = ROUND_PX) -> RobotDetection:
     polarities = (LIGHT, DARK) if polarity is None else (polarity,)
     best = None
     x0, y0, x1, y1 = region
@@ -261,7 +264,7 @@ def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_
         if diameter_px is not None:
             want = diameter_px / 2 / math.sqrt(2)
             cands = [c for c in cands if 0.5 * want <= c.sigma <= 2.0 * want] or cands
-        meas = _measured_blobs(frame, cands, pol, noise, diameter_px, bit_depth)
+        meas = _measured_blobs(frame, cands, pol, noise, diameter_px, bit_depth, round_px)
         for m in meas:                    # one blob per marker (candidates can converge)
             if all(math.hypot(m.x - b.x, m.y - b.y) > b.radius for b in seen):
                 seen.append(Blob(m.x, m.y, m.radius, m.contrast, pol))

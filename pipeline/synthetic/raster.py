@@ -80,6 +80,9 @@ class Scene:
     timestamp: bool = False
     casing_size_m: tuple[float, float] = (0.09, 0.06)
     texture_seed: int = 7
+    colours_bgr: tuple[tuple[float, float, float], ...] | None = None
+    """Colour frames: the markers', the links' and the wall's BGR levels (in that order;
+    ``None``: light or dark markers and links between them and a warm grey wall)."""
 
     def __post_init__(self) -> None:
         if self.ground not in ("plate", "line"):
@@ -88,6 +91,9 @@ class Scene:
             raise ValueError("marker_diameter_px must be > 0 and link_width_ratio >= 0")
         if not 0.0 <= self.flicker_amplitude < 1.0:
             raise ValueError(f"flicker_amplitude must be in [0, 1), got {self.flicker_amplitude}")
+        if self.colours_bgr is not None and (len(self.colours_bgr) != 3 or any(
+                len(c) != 3 for c in self.colours_bgr)):
+            raise ValueError("colours_bgr is three BGR triples: markers, links, wall")
 
     @property
     def has_backing(self) -> bool:
@@ -171,6 +177,10 @@ class FrameRenderer:
                 self.marker_level - self.base_level), 0, 255))
 
         self.link_colour = towards_marker(scene.link_level)
+        if scene.colours_bgr is not None and c == 3:
+            marker, link, wall = (np.array(v, float) for v in scene.colours_bgr)
+            self.base_level, self.marker_level = wall, marker
+            self.link_colour = tuple(float(v) for v in link)
         # the ground line is bright whatever the markers are
         self.line_colour = np.clip(self.base_level + scene.ground_line_level * (
             235.0 - self.base_level), 0, 255).astype(np.float32)
@@ -192,7 +202,7 @@ class FrameRenderer:
         cam, scene = self.camera, self.scene
         h, w, c = cam.height_px, cam.width_px, self.n_channels
         rng = np.random.default_rng(scene.texture_seed)
-        base = np.array([105.0] * c if c == 1 else [120.0, 105.0, 95.0], dtype=np.float32)
+        base = np.asarray(self.base_level, dtype=np.float32)
         img = np.broadcast_to(base, (h, w, c)).astype(np.float32).copy()
         if scene.textured_background:
             for sigma, amp in ((12.0, 14.0), (3.0, 6.0)):
