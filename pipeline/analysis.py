@@ -477,6 +477,9 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
         with _held() as held:             # a pass tracked again says nothing of its own
             src, tracks, crops = tracked(places)
         clock = src.frame_numbers or list(range(src.decoded_frames or start + tracks.n_frames))
+        if src.capture_offsets_s is not None:
+            break     # timestamps that show each frame's jitter are the capture times: they
+            #           show a frame dropped too (and the jitter is no fault of the motion)
         try:
             faults = find_faults(tracks.positions())
         except UnresolvedFault as exc:

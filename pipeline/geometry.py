@@ -38,7 +38,8 @@ def knee_angles(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fill_knees(world: np.ndarray, length_m: float) -> np.ndarray:
-    """Knees missing in a frame placed from B, F and the link length (A left, D right)."""
+    """Knees missing in a frame placed from B, F and the link length (A left, D right; a
+    knee measured in that frame keeps its measurement)."""
     out = world.copy()
     miss = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2)) & \
         np.isfinite(world[:, [B, F]]).all(axis=(1, 2))
@@ -53,7 +54,9 @@ def fill_knees(world: np.ndarray, length_m: float) -> np.ndarray:
     p, q = mid + half[:, None] * n, mid - half[:, None] * n
     left = np.where((p[:, 0] <= q[:, 0])[:, None], p, q)
     right = np.where((p[:, 0] <= q[:, 0])[:, None], q, p)
-    out[miss, A], out[miss, D] = left, right
+    for k, placed in ((A, left), (D, right)):     # a knee measured keeps its measurement
+        hidden = ~np.isfinite(world[miss, k]).all(axis=1)
+        out[np.flatnonzero(miss)[hidden], k] = placed[hidden]
     return out
 
 
@@ -72,8 +75,12 @@ def raw_series(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndarray]:
     L = spec.segment_length_m
     th_a, th_d = knee_angles(world)
     com = centre_of_mass(fill_knees(world, L), spec)
+    # the triangles BAF and BDF have the same sides, so the same angle at the knee: one knee
+    # hidden, the other gives it
+    both = np.isfinite(th_a) & np.isfinite(th_d)
+    knee = np.where(both, 0.5 * (th_a + th_d), np.where(np.isfinite(th_a), th_a, th_d))
     return {"knee_angle_A_rad": th_a, "knee_angle_D_rad": th_d,
-            "knee_angle_raw_rad": 0.5 * (th_a + th_d), "com_y_raw_m": com[:, 1],
+            "knee_angle_raw_rad": knee, "com_y_raw_m": com[:, 1],
             "foot_y_raw_m": world[:, F, 1],
             "stroke_raw": np.linalg.norm(world[:, B] - world[:, F], axis=1) / (2 * L),
             col.COM_X: com[:, 0]}

@@ -440,17 +440,18 @@ def _event_scale(z: np.ndarray, dt: float, window: tuple[int, int]) -> float:
     return 3.0 * float(np.percentile(d2, 99)) if len(d2) else 0.0
 
 
-def _smooth_series(z, dt, r, events, window, quiet_from=None) -> Smoothed:
+def _smooth_series(z, dt, r, events, window, quiet_from=None, r_scale=None) -> Smoothed:
     """Smooth with maximum-likelihood q; if the innovations show the static-frame noise too
-    small for the moving frames (NIS > 2, e.g. a lossy codec), scale it up to match."""
+    small for the moving frames (NIS > 2, e.g. a lossy codec), scale it up to match.
+    ``r_scale``: each measurement's variance in units of ``r``."""
     scale = _event_scale(z, dt, window)
     s = smooth(z, dt=dt, r=r, events=events, event_scale=scale, window=window,
-               quiet_from=quiet_from)
+               quiet_from=quiet_from, r_scale=r_scale)
     for _ in range(2):
         if not s.nis > NIS_LIMIT:
             break
         s = smooth(z, dt=dt, r=s.r * s.nis, events=events, event_scale=scale, window=window,
-                   quiet_from=quiet_from)
+                   quiet_from=quiet_from, r_scale=r_scale)
     return s
 
 
@@ -636,7 +637,11 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors):
         win = (max(lo + w0, a_) - a_, min(hi + w0, b_) - a_)
         if win[1] - win[0] < 10:
             win = (0, b_ - a_)
-        s = _smooth_series(theta[a_:b_], dt, r_theta, local, win)
+        # one knee's angle where the other is hidden: twice the variance of both's mean
+        one = ~(np.isfinite(raw["knee_angle_A_rad"][a_:b_])
+                & np.isfinite(raw["knee_angle_D_rad"][a_:b_]))
+        s = _smooth_series(theta[a_:b_], dt, r_theta, local, win,
+                           r_scale=np.where(one, 2.0, 1.0) if one.any() else None)
         put("knee_angle" if a_ <= k_to < b_ else f"knee_angle_{a_}", s,
             col.KNEE_ANGLE, col.KNEE_RATE, None, (a_, b_))
         if a_ <= k_to - 1 < b_:

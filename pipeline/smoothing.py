@@ -80,7 +80,7 @@ def _event_cov(scale: float, dt: float) -> np.ndarray:
 
 def _filter(z: np.ndarray, dt: float, r: float, q: float, events: Sequence[int],
             event_scale: float, quiet_from: int | None = None, spread: float = 1.0,
-            offsets: np.ndarray | None = None):
+            offsets: np.ndarray | None = None, r_scale: np.ndarray | None = None):
     """filterpy's batch filter on a series already in frame units (dt = 1, unit noise);
     ``offsets`` (frame units): when each measurement was taken after its frame's time."""
     n = len(z)
@@ -103,7 +103,8 @@ def _filter(z: np.ndarray, dt: float, r: float, q: float, events: Sequence[int],
     kf.P = np.diag([big, big, big])
     zs = [None if not np.isfinite(v) else np.array([[v]]) for v in z]
     Hs = None if offsets is None else [np.array([[1.0, d, 0.5 * d * d]]) for d in offsets]
-    means, covs, means_p, covs_p = kf.batch_filter(zs, Fs=Fs, Qs=Qs, Hs=Hs)
+    Rs = None if r_scale is None else [np.array([[r * v]]) for v in r_scale]
+    means, covs, means_p, covs_p = kf.batch_filter(zs, Fs=Fs, Qs=Qs, Hs=Hs, Rs=Rs)
     return kf, means, covs, means_p, covs_p, Fs, Qs
 
 
@@ -140,19 +141,21 @@ class _Units:
         return x, P * u[:, None] * u[None, :]
 
 
-def _innovations(z, means_p, covs_p, r, offsets=None, skip: int = 3):
+def _innovations(z, means_p, covs_p, r, offsets=None, skip: int = 3, r_scale=None):
     """Innovations and their variances (each measurement ``offsets`` frames after its frame,
     ``None``: at it); the first ``skip`` measurements (diffuse) excluded."""
     ok = np.flatnonzero(np.isfinite(z))[skip:]
     d = np.zeros(len(ok)) if offsets is None else np.asarray(offsets, float)[ok]
     H = np.stack([np.ones_like(d), d, 0.5 * d * d], axis=1)
     nu = z[ok] - np.einsum("ni,ni->n", H, means_p[ok, :, 0])
-    s = np.einsum("ni,nij,nj->n", H, covs_p[ok], H) + r
+    s = np.einsum("ni,nij,nj->n", H, covs_p[ok], H) + r * (
+        1.0 if r_scale is None else np.asarray(r_scale, float)[ok])
     return nu, s
 
 
-def _log_likelihood(z, means_p, covs_p, r, offsets=None) -> tuple[float, float]:
-    nu, s = _innovations(z, means_p, covs_p, r, offsets)
+def _log_likelihood(z, means_p, covs_p, r, offsets=None, r_scale=None
+                    ) -> tuple[float, float]:
+    nu, s = _innovations(z, means_p, covs_p, r, offsets, r_scale=r_scale)
     if not len(nu) or not np.all(s > 0):  # no data, or round-off broke the covariance
         return -math.inf, math.nan
     ll = -0.5 * float(np.sum(nu * nu / s + np.log(2 * math.pi * s)))
@@ -239,7 +242,8 @@ def fit_process_noise(z: np.ndarray, *, dt: float, r: float, events: Sequence[in
 def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
            events: Sequence[int] = (), event_scale: float = 0.0,
            window: tuple[int, int] | None = None, quiet_from: int | None = None,
-           offsets_s: np.ndarray | None = None) -> Smoothed:
+           offsets_s: np.ndarray | None = None, r_scale: np.ndarray | None = None
+           ) -> Smoothed:
     """RTS-smooth the series ``z`` (NaN where missing) sampled every ``dt`` seconds.
 
     Parameters
@@ -261,6 +265,9 @@ def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
         a capture clock's jitter): each is then a measurement of the state at its own time,
         and the smoothed states are at the frames' times. The process noise is fitted as if
         every measurement were at its frame (the offsets are a small part of an interval).
+    r_scale
+        Each measurement's variance in units of ``r`` (a knee angle from one knee where the
+        other is hidden: 2); the process noise is fitted as if all were ``r``.
     """
     z = np.asarray(z, float)
     if r <= 0 or not math.isfinite(r):
@@ -273,11 +280,14 @@ def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
     offsets = None if offsets_s is None else np.asarray(offsets_s, float) / dt
     if offsets is not None and (offsets.shape != z.shape or not np.isfinite(offsets).all()):
         raise ValueError("offsets_s must be finite, one for each measurement")
+    if r_scale is not None and (np.shape(r_scale) != z.shape or not np.all(
+            np.asarray(r_scale) > 0)):
+        raise ValueError("r_scale must be > 0, one for each measurement")
     kf, means, covs, means_p, covs_p, Fs, Qs = _filter(zn, 1.0, rn, u.q(q), events,
                                                        u.event(event_scale), quiet_from,
-                                                       u.spread, offsets)
+                                                       u.spread, offsets, r_scale)
     xs, Ps, _, _ = kf.rts_smoother(means, covs, Fs=Fs, Qs=Qs)
-    ll, nis = _log_likelihood(zn, means_p, covs_p, rn, offsets)
+    ll, nis = _log_likelihood(zn, means_p, covs_p, rn, offsets, r_scale)
     x, P = u.state_back(xs[:, :, 0], Ps)
     return Smoothed(x, P, float(dt), float(q), float(r),
                     ll - len(zn[np.isfinite(zn)]) * math.log(u.scale), nis,

@@ -67,6 +67,26 @@ which the exposure is measured ..."""
 EXPOSURE_MIN_SPEED_PX = 1.0
 EXPOSURE_MIN_SAMPLES = 8
 """... and how many it takes before the exposure is used instead of fitted."""
+OWN_LOOK_FRAMES = 15
+"""A marker's own look is that of its last this many measurements ..."""
+OWN_LOOK_MIN = 5
+"""... once there are this many; a measurement departs from it with a contrast below ..."""
+CONTRAST_DROP = 0.6
+"""... this fraction of theirs (mains flicker changes it by a quarter at most), edges off
+their circle by more than ..."""
+EDGE_RMS_PX = 0.15
+"""... this (px) and ..."""
+EDGE_RMS_FACTOR = 4.0
+"""... this many times their recent median."""
+LINKAGE_JUMP_RADII = 1.0
+"""A knee's offset from where B, F and the link lengths put it moves by at most this many of
+its marker's radii (perspective moves it by a few pixels as the robot rises) ..."""
+LINKAGE_JUMP_SPEED = 0.3
+"""... or this fraction of its motion per frame from one frame to the next (a rolling
+shutter, a capture clock's jitter and perspective draw a fast marker off the links' geometry
+by a part of its motion) ..."""
+LINKAGE_RESTART = 5
+"""... and after a gap of more than this many frames it is set afresh."""
 GREY_LEVELS = 3
 """A pixel whose channels differ by at most this many levels is grey ..."""
 COLOURED_FRACTION = 0.01
@@ -217,6 +237,29 @@ class _Marker:
         self.lost_at: int | None = None
         self.last = (float(pos[0]), float(pos[1]))
         self.vel = (0.0, 0.0)      # px per frame at the last position
+        self.recent: deque[tuple[float, float]] = deque(maxlen=OWN_LOOK_FRAMES)
+        """The last measurements' contrast and edges' RMS off their circle (NaN: measured by
+        the smear model): the marker's own look, which a part of it covered departs from."""
+
+    def departs(self, c: Centre) -> bool:
+        """Whether measurement ``c`` departs from the marker's own look (a part of it
+        covered, an object touching it): its contrast below :data:`CONTRAST_DROP` of its
+        recent median or above its inverse (a dark occluder behind a light marker), or,
+        measured by its edges, edges further off their circle than :data:`EDGE_RMS_PX` and
+        :data:`EDGE_RMS_FACTOR` times their recent median."""
+        if len(self.recent) < OWN_LOOK_MIN:
+            return False
+        # (measured by the edges or by the smear model, a marker's contrast is over its rim or
+        # over the scene beyond it: each is weighed against its own kind; its surround is not,
+        # as mains flicker moves a light scene's by more than a partly covered marker's)
+        alike = [v for v, e in self.recent if math.isfinite(e) == bool(c.edges)]
+        if len(alike) >= OWN_LOOK_MIN:
+            contrast = float(np.median(alike))
+            if not CONTRAST_DROP < c.contrast / contrast < 1.0 / CONTRAST_DROP:
+                return True
+        rms = [e for _, e in self.recent if math.isfinite(e)]
+        return bool(c.edges and rms and c.edge_rms_px > max(
+            EDGE_RMS_PX, EDGE_RMS_FACTOR * float(np.median(rms))))
 
     def _steady(self, i: int) -> bool:
         h = self.history
@@ -255,7 +298,7 @@ class _Marker:
                 self.look = replace(self.look, body_edges=())
             self.edge_votes = None
 
-    def accept(self, i: int, x: float, y: float) -> None:
+    def accept(self, i: int, x: float, y: float, c: Centre | None = None) -> None:
         h = self.history
         if h:
             i0, x0, y0 = h[-1]
@@ -263,6 +306,8 @@ class _Marker:
             self.vel = ((x - x0) / di, (y - y0) / di)
         h.append((i, x, y))
         self.last = (x, y)
+        if c is not None:
+            self.recent.append((c.contrast, c.edge_rms_px if c.edges else math.nan))
 
 
 class _Exposure:
@@ -618,6 +663,8 @@ class _Tracker:
         self.knees_pass = knees_pass
         self.a_side = 1.0           # A left of the B→F axis (+1) or right of it (-1)
         self.a_offsets: deque[tuple[int, float]] = deque(maxlen=2)   # A's distance from it
+        self.linkage_offsets: dict[int, tuple[int, float, float] | None] = {A: None, D: None}
+        """Each knee's last offset from where B, F and the links put it: (frame, dx, dy)."""
         self.width, self.height, self.max_gap = source.width, source.height, max_gap
         pts = det.positions
         looks, centres = [], []
@@ -673,6 +720,8 @@ class _Tracker:
                 if mk[k].lost_at is None:
                     self._find(frame, i, k, expected, found, reasons, trusted=knees is not None)
             self._check_knees(found, reasons, expected)
+            if knees is not None:
+                self._check_linkage(i, found, reasons, expected)
         if A in found and B in found and F in found:
             self.a_offsets.append((i, _axis_offset(found[B], found[F], found[A])))
         pos = np.full((4, 2), np.nan)
@@ -687,7 +736,7 @@ class _Tracker:
             pos[k] = c.x, c.y
             quality[k] = c.contrast / self.noise
             self._close_gap(m, i)
-            m.accept(i, c.x, c.y)
+            m.accept(i, c.x, c.y, c)
         return pos, quality
 
     def skip(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -814,6 +863,33 @@ class _Tracker:
                 if k in found and _axis_offset(found[B], found[F], found[k]) * want < 0:
                     del found[k]
                     reasons[k] = "wrong side"
+
+    def _check_linkage(self, i: int, found: dict, reasons: dict, expected) -> None:
+        """A knee is no measurement of its marker (a part of it covered, an occluder's edge
+        beside it) where its look departs from its own (:meth:`_Marker.departs`), or where its
+        offset from the place B, F and the link lengths put it (``expected``: a camera askew
+        to the robot's plane makes it a few pixels that change as the robot opens) jumps from
+        the last one by more than :data:`LINKAGE_JUMP_RADII` and :data:`LINKAGE_JUMP_SPEED` of
+        its motion per frame: a gap, which the linkage bridges until it shows whole again.
+        After a gap of more than :data:`LINKAGE_RESTART` frames the offset is set afresh."""
+        for k in (A, D):
+            if k not in found:
+                continue
+            c, p = found[k], expected[k]
+            offset = (i, c.x - p[0], c.y - p[1])
+            last = self.linkage_offsets[k]
+            jump = 0.0 if last is None or i - last[0] > LINKAGE_RESTART else \
+                math.hypot(offset[1] - last[1], offset[2] - last[2])
+            limit = max(LINKAGE_JUMP_RADII * self.markers[k].look.radius_px,
+                        LINKAGE_JUMP_SPEED * math.hypot(*self.markers[k].vel))
+            if jump > limit:
+                del found[k]
+                reasons[k] = "off the linkage"
+            elif self.markers[k].departs(c):
+                del found[k]
+                reasons[k] = "partly hidden"
+            else:
+                self.linkage_offsets[k] = offset
 
     def _side_after_meeting(self, i: int) -> None:
         """Knees that pass each other: A is on the side its distance from the B→F axis,

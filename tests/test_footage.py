@@ -29,11 +29,7 @@ pytestmark = [pytest.mark.slow,
 
 
 NOT_YET = {
-    "e6": "a knee hidden behind a paddle through the take-off is not predicted from the "
-          "linkage",
     "e9": "quadrant (checker) markers are not detected",
-    "e10": "at 240 fps the foot's lift-off is found a frame late (the fit of the linkage "
-           "model to 14 frames of push cannot pin the spring)",
 }
 
 
