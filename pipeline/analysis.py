@@ -29,6 +29,7 @@ from .frames.writer import VIEWING_FPS
 from .geometry import link_lengths
 from .kinematics import Kinematics, measure
 from .model.linkage import LinkageResult
+from .markers.detect import kind_of
 from .robot import RobotSpec, default_robot_path
 from .summary import (Comparison, Estimate, FitParameters, FitSummary, Gap, NominalModel,
                       NoTakeoff, QualityInfo, RobotInfo, ScaleChange, SmootherFit, Takeoff,
@@ -388,9 +389,9 @@ def _check_video_options(func: str, *, video, fps, backend, polarity, marker_dia
     if backend not in ("auto", "pyav", "opencv"):
         raise ValueError(f"{func}: backend must be 'auto', 'pyav' or 'opencv', got "
                          f"{backend!r}")
-    if polarity not in (None, 1, -1):
-        raise ValueError(f"{func}: polarity must be +1 (light markers), -1 (dark) or None, "
-                         f"got {polarity!r}")
+    if polarity not in (None, 1, -1, 0):
+        raise ValueError(f"{func}: polarity must be +1 (light markers), -1 (dark), 0 "
+                         f"(quadrant markers) or None, got {polarity!r}")
     if not (isinstance(frames, tuple) and len(frames) == 2 and isinstance(frames[0], int)
             and (frames[1] is None or isinstance(frames[1], int))):
         raise TypeError(f"{func}: frames must be (start, stop) whole frames (stop may be "
@@ -937,7 +938,7 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
                                       kin.takeoff_frame if kin.took_off else math.nan)),
         tracking=TrackingInfo(
             markers="imported" if tracks.video.get("imported") else
-            "light" if tracks.polarity > 0 else "dark",
+            kind_of(tracks.polarity),
             units=tracks.units, marker_diameter_px=2 * tracks.marker_radius_px,
             noise_sigma=tracks.noise_sigma, exposure_s=kin.exposure_s,
             exposure_source=exposure_source,

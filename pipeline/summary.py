@@ -346,7 +346,7 @@ class Gap(Record):
 class TrackingInfo(Record):
     """``tracking``: the markers as tracked (or imported)."""
 
-    markers: str                   # light, dark or imported
+    markers: str                   # light, dark, quadrant or imported
     units: str                     # of the positions (px, or an imported file's unit)
     marker_diameter_px: float
     noise_sigma: float             # the image noise (grey levels)

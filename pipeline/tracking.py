@@ -43,12 +43,14 @@ from .columns import A, B, D, F
 from .capture import RollingShutter, marker_offsets
 from .errors import TrackingError, VideoError, located
 from .frames.video import VideoSource
-from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, edge_reach_px,
-                             estimate_noise, in_view, marker_look, measure_marker, smear_centre,
-                             spatial_noise)
+from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, StillMarker,
+                             edge_reach_px, estimate_noise, in_view, marker_look, measure_marker,
+                             smear_centre, spatial_noise)
 from .markers.colour import (LUMA, fisher_projection, named_colour, sticker_projections,
                              texture_noise)
-from .markers.detect import RobotDetection, Roi, find_robot, robot_from_points
+from .markers.detect import (QUADRANT, RobotDetection, RobotNotFound, Roi, find_quadrant_robot,
+                             find_robot, robot_from_points)
+from .markers.quadrant import quadrant_centre, saddle_candidates
 
 log = logging.getLogger(__name__)
 
@@ -408,28 +410,46 @@ class Tracking:
                     return robot_from_points(f0, points, noise=noise, polarity=polarity,
                                              diameter_px=marker_diameter_px,
                                              bit_depth=source.bit_depth)
-                return find_robot(f0, noise=noise, polarity=polarity,
-                                  diameter_px=marker_diameter_px, roi=roi,
-                                  bit_depth=source.bit_depth,
-                                  pixel_step=1 if source.projection is None else
-                                  source.chroma_step)
+                quadrants = dict(noise=noise, diameter_px=marker_diameter_px, roi=roi,
+                                 bit_depth=source.bit_depth)
+                if polarity == QUADRANT:
+                    return find_quadrant_robot(f0, **quadrants)
+                try:
+                    return find_robot(f0, noise=noise, polarity=polarity,
+                                      diameter_px=marker_diameter_px, roi=roi,
+                                      bit_depth=source.bit_depth,
+                                      pixel_step=1 if source.projection is None else
+                                      source.chroma_step)
+                except RobotNotFound:
+                    if polarity is not None:
+                        raise
+                    try:                    # no discs: quadrant markers, perhaps
+                        return find_quadrant_robot(f0, **quadrants)
+                    except RobotNotFound:
+                        pass
+                    raise
 
         bgr = self._colour_frame() if source.has_colour else None
         if marker_colour is not None and bgr is None:
             raise TrackingError(f"video {source.path}: --marker-colour {marker_colour} needs a "
                                 "colour video, and this one is grey")
-        det, f0, noise = self._detected(detect) if bgr is None else \
-            self._detect_in_colour(detect, bgr, marker_colour)
-        if marker_diameter_px is None and det.radius < 2.0:
-            raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px are "
-                                "too small to measure (need a diameter of at least 4 px)")
+        def begin(f0, noise):
+            """The robot found in the first frame, and the tracker set up on it."""
+            det = detect(f0, noise)
+            if marker_diameter_px is None and det.radius < 2.0:
+                raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px "
+                                    "are too small to measure (need a diameter of at least "
+                                    "4 px)")
+            # codec-frozen still frames hide the sensor's noise from frame differences; the
+            # image's own fine structure still shows it
+            return det, _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap,
+                                 knees_pass)
+
+        (det, self._tracker), f0, noise = self._detected(begin) if bgr is None else \
+            self._detect_in_colour(begin, bgr, marker_colour)
         self.polarity = det.polarity
         self.detection = det            # what the search found in the first frame
         self.first_frame = f0
-        # codec-frozen still frames hide the sensor's noise from frame differences; the
-        # image's own fine structure still shows it
-        self._tracker = _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap,
-                                 knees_pass)
         self._results = _Results()
         self.n_frames = 0
         self._meta = {**source.metadata(), **self._colour}
@@ -458,10 +478,15 @@ class Tracking:
         return f0, estimate_noise(f0, f1)
 
     def _detected(self, detect):
+        """``detect(first frame, noise)``, the first frame and the noise it took."""
         f0, noise = self._first_frames()
-        if self.source.projection is not None:     # a projection of colour: its codec's
-            noise = max(noise, texture_noise(f0))   # texture is its noise
-        return detect(f0, noise), f0, noise
+        if self.source.projection is None:
+            return detect(f0, noise), f0, noise
+        try:
+            return detect(f0, noise), f0, noise
+        except TrackingError:      # a projection of colour: still frames hide the codec's
+            noise = max(noise, texture_noise(f0))   # texture in the chroma, its noise
+            return detect(f0, noise), f0, noise
 
     def _colour_frame(self) -> np.ndarray | None:
         """The first frame in BGR where its pixels have colour (a grey scene stored with
@@ -490,7 +515,7 @@ class Tracking:
         for projection in tries:
             source.projection = None if projection.is_luma else projection
             try:
-                det, f0, noise = self._detected(detect)
+                found, f0, noise = self._detected(detect)
                 break
             except TrackingError as exc:
                 first_error = first_error or exc
@@ -498,7 +523,8 @@ class Tracking:
             source.projection = None
             raise first_error
         if source.projection is None:
-            return det, f0, noise
+            return found, f0, noise
+        det = found[0]
         try:                          # the direction the markers found stand out most in
             source.projection = fisher_projection(bgr, det.positions, det.radius)
             return self._detected(detect)
@@ -670,8 +696,13 @@ class _Tracker:
         looks, centres = [], []
         for k, name in enumerate(col.JOINTS):
             links = [pts[j] - pts[k] for j in NEIGHBOURS[k]]
-            got = marker_look(frame, *pts[k], polarity=det.polarity, noise=noise,
-                              radius_px=det.radius, links=links, body_edge=k in (B, F))
+            if det.polarity == QUADRANT:       # measured at its saddle: no layer model
+                c = quadrant_centre(frame, *pts[k], radius=det.radius)
+                got = None if c is None else StillMarker(c, MarkerLook(det.radius, QUADRANT,
+                                                                       c.contrast))
+            else:
+                got = marker_look(frame, *pts[k], polarity=det.polarity, noise=noise,
+                                  radius_px=det.radius, links=links, body_edge=k in (B, F))
             if got is None:
                 raise TrackingError(f"video {source.path}: marker {name} cannot be measured in "
                                     "the first frame")
@@ -781,6 +812,9 @@ class _Tracker:
         ``p`` (or inside ``gate``: centre and radius) and is no other marker."""
         m = self.markers[k]
         look = m.look
+        if look.polarity == QUADRANT:      # at its saddle point (:mod:`.markers.quadrant`)
+            c = quadrant_centre(frame, p[0], p[1], radius=look.radius_px)
+            return c if c is not None and self._passes(c, k, p, found, gate) else None
         v = m.velocity(i)
         exposure = self.exposure.known
         smear = (v[0] * (exposure or 1.0), v[1] * (exposure or 1.0))
@@ -796,16 +830,8 @@ class _Tracker:
         c = measure_marker(frame, p[0], p[1], look=look, noise=self.noise, smear=smear,
                            links=links, others=others, background=self.background,
                            fit_smear=exposure is None, compare_edges=weigh)
-        if c is None or c.contrast < MIN_CONTRAST_RATIO * look.contrast:
+        if c is None or not self._passes(c, k, p, found, gate):
             return None
-        if c.edges and not 0.7 * look.radius_px <= c.radius <= 1.4 * look.radius_px:
-            return None                   # not this marker's edge (two discs merged)
-        centre, limit = gate if gate is not None else (p, 0.5 * look.radius_px)
-        if math.hypot(c.x - centre[0], c.y - centre[1]) > limit:
-            return None
-        for j, q in found.items():
-            if j != k and math.hypot(c.x - q.x, c.y - q.y) < 2.0 * look.radius_px:
-                return None
         speed = math.hypot(*v)
         if self.exposure.wanted and speed >= EXPOSURE_MIN_SPEED_PX:
             if c.edges or exposure is not None:
@@ -821,6 +847,22 @@ class _Tracker:
         m.weigh_edge(c.edge_ratio)
         return c
 
+    def _passes(self, c: Centre, k: int, p, found: dict, gate) -> bool:
+        """Whether marker ``k``'s measurement ``c`` at ``p`` stands out
+        (:data:`MIN_CONTRAST_RATIO`), has this marker's size where its edges measured it, lies
+        within half a radius of ``p`` (or inside ``gate``: centre and radius) and is no other
+        marker."""
+        look = self.markers[k].look
+        if c.contrast < MIN_CONTRAST_RATIO * look.contrast:
+            return False
+        if c.edges and not 0.7 * look.radius_px <= c.radius <= 1.4 * look.radius_px:
+            return False                  # not this marker's edge (two discs merged)
+        centre, limit = gate if gate is not None else (p, 0.5 * look.radius_px)
+        if math.hypot(c.x - centre[0], c.y - centre[1]) > limit:
+            return False
+        return all(j == k or math.hypot(c.x - q.x, c.y - q.y) >= 2.0 * look.radius_px
+                   for j, q in found.items())
+
     def _candidates(self, frame: np.ndarray, p, reach: float) -> list[tuple[float, float]]:
         """Blobs of about a marker's size within ``reach`` of ``p``, nearest first."""
         r = self.radius
@@ -831,12 +873,17 @@ class _Tracker:
                                                                       self.width)]
         if roi.shape[0] < 3 or roi.shape[1] < 3:
             return []
-        k = max(3, int(round(r)) | 1)
-        sm = cv2.blur(roi.astype(np.float32) * self.pol, (k, k))
-        peaks = (sm == cv2.dilate(sm, np.ones((3, 3), np.uint8))) & \
-            (sm > np.percentile(sm, 75))
-        ys, xs = np.nonzero(peaks)
-        cands = [(float(x + cx0), float(y + cy0)) for x, y in zip(xs, ys)]
+        if self.pol == QUADRANT:           # quadrant markers: the strongest saddles there
+            cands = [(x, y) for x, y, _, _ in saddle_candidates(
+                frame, most=CANDIDATES, region=(cx0, cy0, cx0 + roi.shape[1],
+                                                cy0 + roi.shape[0]))]
+        else:
+            k = max(3, int(round(r)) | 1)
+            sm = cv2.blur(roi.astype(np.float32) * self.pol, (k, k))
+            peaks = (sm == cv2.dilate(sm, np.ones((3, 3), np.uint8))) & \
+                (sm > np.percentile(sm, 75))
+            ys, xs = np.nonzero(peaks)
+            cands = [(float(x + cx0), float(y + cy0)) for x, y in zip(xs, ys)]
         cands.sort(key=lambda q: (q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2)
         return cands[:CANDIDATES]
 

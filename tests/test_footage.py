@@ -11,9 +11,6 @@ setting chosen for these files:
 * e10 (240 fps, a jittered capture clock, a rolling shutter): within 1.5°, 1 %, 0.01 and
   0.15 frame;
 * e4: "no take-off" (exit 0, ``summary.json`` with ``"takeoff": null``).
-
-The clips this program does not yet measure within their targets are expected failures
-(strict: one that passes fails the run, so that it is taken in): each says why.
 """
 
 
@@ -28,14 +25,7 @@ pytestmark = [pytest.mark.slow,
                                         f"truth) are not here: set {ENV} to their folder")]
 
 
-NOT_YET = {
-    "e9": "quadrant (checker) markers are not detected",
-}
-
-
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(reason=NOT_YET[n], strict=True)) if n in NOT_YET
-    else n for n in sorted(LIMITS)])
+@pytest.mark.parametrize("name", sorted(LIMITS))
 def test_takeoff_within_the_targets(tmp_path, name):
     rc, s, truth = analyse(FOOTAGE / name, tmp_path / "out")
     assert rc == 0 and s is not None

@@ -57,10 +57,11 @@ def _frame_range(text: str) -> tuple[int, int | None]:
 
 
 def _polarity(text: str) -> int:
-    table = {"light": 1, "dark": -1}
-    if text not in table:
-        raise argparse.ArgumentTypeError("expected light or dark")
-    return table[text]
+    from ..markers.detect import MARKER_KINDS
+
+    if text not in MARKER_KINDS:
+        raise argparse.ArgumentTypeError(f"expected {', '.join(MARKER_KINDS)}")
+    return MARKER_KINDS[text]
 
 
 def _colour(text: str) -> str:
@@ -82,8 +83,9 @@ def add_tracking_options(p: argparse.ArgumentParser) -> None:
                         "exported at 30 fps)")
     g.add_argument("--frames", type=_frame_range, default=(0, None), metavar="START:STOP",
                    help="frame range to analyse (0-based, STOP exclusive)")
-    g.add_argument("--markers", type=_polarity, default=None, metavar="light|dark",
-                   help="marker polarity (default: detected)")
+    g.add_argument("--markers", type=_polarity, default=None, metavar="light|dark|quadrant",
+                   help="the markers: light or dark discs, or quadrant (black and white "
+                        "quarters) (default: detected)")
     g.add_argument("--marker-diameter", type=number(2, 1000), default=None, metavar="PX",
                    help="marker disc diameter (default: measured)")
     g.add_argument("--marker-colour", type=_colour, default=None, metavar="NAME|RRGGBB",
@@ -227,9 +229,11 @@ def run(argv: Sequence[str]) -> int:
     with staged_files(folder, ["tracks.csv"]) as tmp:
         on_video_clock(tracks.table, args.frames[0], tracks.fps).to_csv(tmp / "tracks.csv",
                                                                         index=False)
+    from ..markers.detect import kind_of
+
     detected = tracks.table["detected"].to_numpy().reshape(-1, 4).sum(axis=0)
     print(f"{args.video}: {tracks.n_frames} frames at {tracks.fps:g} fps, markers "
-          f"{'light' if tracks.polarity > 0 else 'dark'} {2 * tracks.marker_radius_px:.1f} px; "
+          f"{kind_of(tracks.polarity)} {2 * tracks.marker_radius_px:.1f} px; "
           "detected " + ", ".join(f"{j} {n}" for j, n in zip("BADF", detected)))
     for name, frame in tracks.lost.items():
         print(f"  marker {name} lost for good at frame {frame}")

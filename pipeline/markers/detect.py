@@ -26,6 +26,15 @@ __all__ = ["Candidate", "find_candidates", "RobotDetection", "Blob", "RobotNotFo
            "find_robot", "robot_from_points", "MAX_LINK_SPREAD", "MAX_SIZE_SPREAD"]
 
 LIGHT, DARK = 1, -1
+QUADRANT = 0
+"""The "polarity" of quadrant markers (black and white quarters: :mod:`.quadrant`)."""
+MARKER_KINDS = {"light": LIGHT, "dark": DARK, "quadrant": QUADRANT}
+"""The markers' kinds by name (``--markers``), as the tracker's polarity."""
+
+
+def kind_of(polarity: int) -> str:
+    """The name of the markers of ``polarity`` (:data:`MARKER_KINDS`)."""
+    return next(name for name, p in MARKER_KINDS.items() if p == polarity)
 
 
 @dataclass(frozen=True)
@@ -268,21 +277,9 @@ def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_
         for m in meas:                    # one blob per marker (candidates can converge)
             if all(math.hypot(m.x - b.x, m.y - b.y) > b.radius for b in seen):
                 seen.append(Blob(m.x, m.y, m.radius, m.contrast, pol))
-        if len(meas) < 4:
-            continue
-        combos = _combinations(len(meas))
-        pts = np.array([[m.x, m.y] for m in meas])
-        radii = np.array([m.radius for m in meas])[combos]
-        contrast = np.array([m.contrast for m in meas])[combos]
-        ordered, spread, opposite, link = _rhombi(pts, combos)
-        size_spread = radii.std(axis=1) / radii.mean(axis=1)
-        score = spread + 0.5 * size_spread - 0.02 * np.log(contrast.min(axis=1) + 1.0)
-        similar = contrast.min(axis=1) * 3.0 >= contrast.max(axis=1)
-        score[~opposite | ~similar | (link < 3 * radii.mean(axis=1))] = np.inf
-        j = int(np.argmin(score))
-        if np.isfinite(score[j]) and (best is None or score[j] < best[0]):
-            best = (float(score[j]), ordered[j], pol, float(radii[j].mean()),
-                    float(contrast[j].mean()), float(spread[j]), float(size_spread[j]))
+        found_here = _best_rhombus(meas, pol)
+        if found_here is not None and (best is None or found_here[0] < best[0]):
+            best = found_here
     if best is None or best[5] > MAX_LINK_SPREAD or best[6] > MAX_SIZE_SPREAD:
         where = "in the first frame" if region == (0, 0, frame.shape[1], frame.shape[0]) \
             else f"in the search region {region}"
@@ -296,6 +293,60 @@ def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_
     return replace(_detection(ordered, pol, diameter_px / 2 if diameter_px else radius,
                               contrast), candidates=tuple(sorted(seen, key=lambda m:
                                                                  -m.contrast)))
+
+
+def _best_rhombus(meas: Sequence[Centre], pol: int):
+    """Of every four of the markers ``meas``, the best rhombus (four links alike, markers
+    alike in size and contrast): ``(score, ordered positions, pol, radius, contrast, link
+    spread, size spread)``, ``None`` where no four form one."""
+    if len(meas) < 4:
+        return None
+    combos = _combinations(len(meas))
+    pts = np.array([[m.x, m.y] for m in meas])
+    radii = np.array([m.radius for m in meas])[combos]
+    contrast = np.array([m.contrast for m in meas])[combos]
+    ordered, spread, opposite, link = _rhombi(pts, combos)
+    size_spread = radii.std(axis=1) / radii.mean(axis=1)
+    score = spread + 0.5 * size_spread - 0.02 * np.log(contrast.min(axis=1) + 1.0)
+    similar = contrast.min(axis=1) * 3.0 >= contrast.max(axis=1)
+    score[~opposite | ~similar | (link < 3 * radii.mean(axis=1))] = np.inf
+    j = int(np.argmin(score))
+    if not np.isfinite(score[j]):
+        return None
+    return (float(score[j]), ordered[j], pol, float(radii[j].mean()),
+            float(contrast[j].mean()), float(spread[j]), float(size_spread[j]))
+
+
+QUADRANT_CANDIDATES = 12
+"""The strongest saddles measured as quadrant markers."""
+
+
+def find_quadrant_robot(frame: np.ndarray, *, noise: float, diameter_px: float | None = None,
+                        roi: Roi | None = None, bit_depth: int = 8) -> RobotDetection:
+    """B, A, D, F as quadrant markers (:mod:`.quadrant`): the strongest saddles of the frame,
+    each measured at its saddle point with its radius (where its quarters end) and
+    contrast, and the four that form the robot's rhombus (:func:`find_robot`'s scoring).
+    Raises :class:`RobotNotFound` when no four do."""
+    from .quadrant import quadrant_centre, quadrant_radius, saddle_candidates
+
+    h, w = frame.shape[:2]
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
+    region = (max(x0, 0), max(y0, 0), min(x1, w), min(y1, h))
+    meas = []
+    for x, y, sigma, _ in saddle_candidates(frame, most=QUADRANT_CANDIDATES, region=region):
+        r = diameter_px / 2 if diameter_px else quadrant_radius(frame, x, y,
+                                                                 most_px=8.0 * sigma)
+        c = None if r is None or r < 2.0 else quadrant_centre(frame, x, y, radius=r)
+        if c is not None and c.contrast >= min_contrast(noise, bit_depth):
+            meas.append(c)
+    best = _best_rhombus(meas, QUADRANT)
+    if best is None or best[5] > MAX_LINK_SPREAD or best[6] > MAX_SIZE_SPREAD:
+        raise RobotNotFound("no four quadrant markers forming the robot's linkage were found "
+                            "in the first frame", frame,
+                            [Blob(m.x, m.y, m.radius, m.contrast, QUADRANT) for m in meas],
+                            None if region == (0, 0, w, h) else region)
+    _, ordered, pol, radius, contrast, _, _ = best
+    return _detection(ordered, pol, diameter_px / 2 if diameter_px else radius, contrast)
 
 
 def _detection(ordered: np.ndarray, pol: int, radius: float, contrast: float

@@ -80,6 +80,9 @@ class Scene:
     timestamp: bool = False
     casing_size_m: tuple[float, float] = (0.09, 0.06)
     texture_seed: int = 7
+    quadrant_markers: bool = False
+    """Quadrant markers (black and white quarters, the knees' turning with their upper links)
+    instead of discs of one level."""
     colours_bgr: tuple[tuple[float, float, float], ...] | None = None
     """Colour frames: the markers', the links' and the wall's BGR levels (in that order;
     ``None``: light or dark markers and links between them and a warm grey wall)."""
@@ -141,6 +144,37 @@ def _disc_coverage(cx: float, cy: float, radii: tuple[float, ...], x0: int, y0: 
         cov = np.minimum(np.maximum(r + half - d, 0.0), 2 * half)
         out.append(cov.reshape(h, n, w, n).sum(axis=(1, 3)) * (1.0 / (2 * half * n * n)))
     return out
+
+
+QUADRANT_LEVELS = (235.0, 20.0)
+"""A quadrant marker's white and black quarters."""
+
+
+def _quadrant_coverage(cx: float, cy: float, r: float, turn: float, x0: int, y0: int, w: int,
+                       h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fractions of each pixel of the box ``[x0, x0+w) × [y0, y0+h)`` in the white and the
+    black quarters of a disc of radius ``r`` at ``(cx, cy)`` whose quarters' edges lie along
+    ``turn`` and across it (rad): as :func:`_disc_coverage`, 4×4 sub-samples with linear
+    ramps one sub-sample wide."""
+    n = SUBSAMPLES
+    xs = (np.arange(x0, x0 + w)[:, None] + _SUB).ravel() - cx
+    ys = (np.arange(y0, y0 + h)[:, None] + _SUB).ravel() - cy
+    d = np.sqrt(ys[:, None] ** 2 + xs[None, :] ** 2)
+    half = 0.5 / n
+    inside = np.minimum(np.maximum(r + half - d, 0.0), 2 * half) / (2 * half)
+    c, s = math.cos(turn), math.sin(turn)
+    along = xs[None, :] * c + ys[:, None] * s
+    across = -xs[None, :] * s + ys[:, None] * c
+    # each sub-sample white or black, with a linear ramp one sub-sample wide across the
+    # quarters' edges (as the disc's rim: no bias from where the centre falls in a pixel)
+    edge = np.minimum(np.abs(along), np.abs(across)) * np.sign(along * across)
+    white = inside * np.clip(0.5 + edge * n, 0.0, 1.0)
+    black = inside - white
+
+    def pixels(a):
+        return a.reshape(h, n, w, n).mean(axis=(1, 3))
+
+    return pixels(white), pixels(black)
 
 
 class FrameRenderer:
@@ -342,7 +376,7 @@ class FrameRenderer:
             cv2.fillConvexPoly(region, p, tuple(c * light for c in colour), cv2.LINE_AA, shift)
         out = region.astype(np.float32)
         h, w = out.shape[:2]
-        for (cx, cy) in joints_px:
+        for k, (cx, cy) in enumerate(joints_px):
             lx, ly = cx - x0, cy - y0
             light = float(self._light_at((cx, cy)))
             bx0 = int(math.floor(lx - self.backing_r - 2))
@@ -360,6 +394,13 @@ class FrameRenderer:
                 patch += (self.backing_level * light - patch) * back[:, :, None]
             else:
                 (disc,) = _disc_coverage(lx, ly, (self.marker_r,), sx0, sy0, pw, ph)
+            if self.scene.quadrant_markers:       # the knees' turn with their upper links
+                b = joints_px[0]
+                turn = 0.0 if k in (0, 3) else math.atan2(b[1] - cy, b[0] - cx)
+                white, black = _quadrant_coverage(lx, ly, self.marker_r, turn, sx0, sy0, pw, ph)
+                patch += (QUADRANT_LEVELS[0] * light - patch) * white[:, :, None]
+                patch += (QUADRANT_LEVELS[1] * light - patch) * black[:, :, None]
+                continue
             patch += (self.marker_level * light - patch) * disc[:, :, None]
         return out
 
