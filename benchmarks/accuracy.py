@@ -17,7 +17,7 @@
    clip's still-frame level instead of the markers' errors (M realisations), and the knees'
    angular acceleration just after the release (from the truth).
    ``external``: the clips of ``../shared/footage/`` (another renderer, its own truth) through
-   the command line as ``tests/test_footage.py`` runs them.
+   the command line as ``tests/test_footage.py`` runs them, each error against its targets.
 1. ``samples``: each sample video analysed as ``analyse`` does (its spec, ``--fps 1000``, the
    distorted clip with ``calibration/distorted_camera.toml``): tracking error against the
    truth's exposure-averaged marker positions, release and take-off timing, take-off angle,
@@ -219,13 +219,16 @@ def external() -> None:
         return
     print("\nexternal clips (another renderer's) through the command line (errors: measured - "
           "truth; in brackets the reported sd)")
-    print(f"{'clip':6}{'take-off fr':>18}{'angle °':>18}{'v %':>18}{'efficiency':>20}")
-    for name in sorted(LIMITS) + ["e4"]:
-        with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(io.StringIO()), \
-                contextlib.redirect_stderr(io.StringIO()):
+    print(f"{'clip':6}{'take-off fr':>18}{'angle °':>18}{'v %':>18}{'efficiency':>20}"
+          "  within its targets")
+    for name in sorted([*LIMITS, "e4"], key=lambda n: int(n[1:])):
+        said = io.StringIO()
+        with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(said), \
+                contextlib.redirect_stderr(said):
             rc, s, truth = analyse(FOOTAGE / name, Path(out) / "out")
         if s is None:
-            print(f"{name:6}exit code {rc}, no summary")
+            last = (said.getvalue().strip().splitlines() or ["(nothing said)"])[-1]
+            print(f"{name:6}exit code {rc}, no summary: {last[:140]}")
             continue
         to, tt = s["takeoff"], truth["takeoff"]
         if to is None or tt is None:
@@ -233,13 +236,18 @@ def external() -> None:
                   f"{'no take-off' if tt is None else 'takes off'}), exit code {rc}")
             continue
         v = tt["com_vertical_velocity_mps"]
+        errors = (to["knee_angle_deg"] - tt["knee_angle_deg"],
+                  100 * (to["com_vertical_velocity_mps"] / v - 1),
+                  s["efficiency"] - truth["efficiency"], to["frame"] - tt["frame"])
+        within = all(lim is None or abs(e) <= lim for e, lim in zip(errors, LIMITS[name]))
         print(f"{name:6}{to['frame'] - tt['frame']:+10.3f} "
               f"({to['time_sd_s'] * s['video']['fps']:.3f})"
               f"{to['knee_angle_deg'] - tt['knee_angle_deg']:+10.3f} "
               f"({to['knee_angle_sd_deg']:.3f})"
               f"{100 * (to['com_vertical_velocity_mps'] / v - 1):+11.3f} "
               f"({100 * to['com_vertical_velocity_sd_mps'] / v:.2f})"
-              f"{s['efficiency'] - truth['efficiency']:+12.4f} ({s['efficiency_sd']:.4f})")
+              f"{s['efficiency'] - truth['efficiency']:+12.4f} ({s['efficiency_sd']:.4f})"
+              f"  {'yes' if within else 'NO'}")
 
 
 def samples() -> None:

@@ -21,8 +21,9 @@ import pandas as pd
 from . import G_MPS2, __version__, columns as col, progress as stages
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
-from .capture import RollingShutter, frames_at, retimed
-from .errors import MeasurementError, PipelineWarning, VideoError, check_argument, located
+from .capture import READOUTS, RollingShutter, frames_at, marker_offsets, retimed
+from .errors import (FreeFallError, MeasurementError, PipelineError, PipelineWarning, VideoError,
+                     check_argument, located)
 from .fit import FitResult, fit, knee_floor_rad, nominal
 from .frames.video import open_video
 from .frames.writer import VIEWING_FPS
@@ -153,7 +154,15 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
     # the take-off from the foot's rise as a cubic, the model fitted through it, then the
     # take-off again: the lift-off from the rise of the fitted model's foot, weighed with the
     # fitted model's own take-off (see kinematics._fit_takeoff and _with_model)
-    kin = measured()
+    try:
+        kin = measured()
+    except FreeFallError as exc:
+        hint = _rolling_shutter_hint(tracks, lambda pos: measure(
+            plane.to_world(pos), fps=tracks.fps, spec=spec, static_frames=plane.static_frames,
+            scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s, position_floor_m=floor0_m))
+        if not hint:
+            raise
+        raise FreeFallError(f"{exc}, or {hint}", exc.a_mps2, exc.sd_mps2) from None
     fitted = fit(kin, spec, floor_rad=knee_floor_rad(floor0_m, spec.segment_length_m))
     if kin.took_off and fitted.model.took_off:
         end = int(kin.takeoff_frame) + LINK_FLOOR_FLIGHT_FRAMES
@@ -162,6 +171,43 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks)
     return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle.value), floor0_m, pos)
+
+
+SHUTTER_READOUTS = (0.1, 0.2, 0.35, 0.5, 0.7, 1.0)
+"""The rolling shutters' readouts tried (in frame intervals) where the CoM does not fall
+freely and no shutter was given (:func:`_rolling_shutter_hint`)."""
+
+
+def _rolling_shutter_hint(tracks: Tracks, measured: Callable[[np.ndarray], Kinematics]) -> str:
+    """Where the CoM does not fall freely and no rolling shutter was given: the rolling
+    shutter through which the markers fall freely, in words for the error (empty where none
+    does, or one was given, or the image's height is not known). The readouts of
+    :data:`SHUTTER_READOUTS` are tried either way: the way through which the fall is free at
+    the most of them, and the range of those (the fall alone pins the readout only loosely:
+    the camera's data sheet gives it)."""
+    if tracks.rolling_shutter is not None or not tracks.height:
+        return ""
+    raw = tracks.positions()
+    free: dict[str, list[float]] = {d: [] for d in READOUTS}
+    for direction in READOUTS:
+        for fraction in SHUTTER_READOUTS:
+            shutter = RollingShutter(fraction / tracks.fps, direction)
+            pos = retimed(raw, marker_offsets(raw, height=tracks.height,
+                                              frame_offsets_s=tracks.frame_offsets_s,
+                                              shutter=shutter), tracks.fps)
+            try:
+                measured(pos)
+            except PipelineError:
+                continue
+            free[direction].append(shutter.readout_s)
+    direction = max(READOUTS, key=lambda d: len(free[d]))
+    if not free[direction]:
+        return ""
+    lo, hi = (v * 1e3 for v in (min(free[direction]), max(free[direction])))
+    span = f"{lo:.2g} ms" if lo == hi else f"{lo:.2g}–{hi:.2g} ms"
+    return (f"the camera has a rolling shutter: the markers fall freely as if its rows were "
+            f"read {direction} over {span} (give its readout: --rolling-shutter-ms T "
+            "--readout top-down|bottom-up)")
 
 
 LINK_FLOOR_FLIGHT_FRAMES = 30

@@ -55,6 +55,14 @@ class NoTakeoff(MeasurementError):
     :func:`pipeline.kinematics.measure_no_takeoff`)."""
 
 
+class FreeFallError(MeasurementError):
+    """The centre of mass does not fall freely after the take-off (``a_mps2 ± sd_mps2``)."""
+
+    def __init__(self, message: str, a_mps2: float, sd_mps2: float) -> None:
+        super().__init__(message)
+        self.a_mps2, self.sd_mps2 = a_mps2, sd_mps2
+
+
 class FitError(PipelineError):
     """The model cannot be fitted to the measured motion."""
 

@@ -41,7 +41,7 @@ from scipy.optimize import least_squares
 
 from . import G_MPS2, columns as col
 from .columns import A, D
-from .errors import MeasurementError, NoTakeoff
+from .errors import FreeFallError, MeasurementError, NoTakeoff
 from .geometry import knee_angles, raw_series
 from .model.takeoff import classify_takeoff
 from .robot import RobotSpec
@@ -686,10 +686,11 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
                             + (v_smooth * scale_sd_rel) ** 2)
     a_flight_sd = math.sqrt(max(P[2, 2], 0.0))
     if free_fall_miss(a_flight, a_flight_sd) > FREE_FALL_TOLERANCE:
-        raise MeasurementError(
+        raise FreeFallError(
             f"after the take-off the centre of mass accelerates at {a_flight:+.3g} "
             f"± {a_flight_sd:.2g} m/s², not −{G_MPS2:.2f} (free fall): the tracked markers are "
-            "not the robot's joints, or the frame rate or the scale is wrong")
+            "not the robot's joints, or the frame rate or the scale is wrong", a_flight,
+            a_flight_sd)
     com_y = raw["com_y_raw_m"]
     a_to, a_sd, t_grf, t_grf_sd = _stance_acceleration(t, com_y, t_to, s_c.r)
     # the take-off velocity: the flight's parabola with the known g (the smoother, which fits

@@ -111,3 +111,57 @@ def test_a_camera_file_gives_its_rolling_shutter(tmp_path):
             load_camera(path)
     path.write_text(good + "rolling_shutter_ms = 1.5\n")
     assert load_camera(path).rolling_shutter == RollingShutter(1.5e-3, "top-down")
+
+
+def rolling_tracks(readout_s: float, direction: str, fps: float = 1000.0):
+    """A trial's joints as a camera of 640×400 at 1250 px/m with a rolling shutter images them
+    (each marker at its row's time, noise 0.03 px), as tracks."""
+    from pipeline.robot import load_robot
+    from pipeline.synthetic.motion import trial_motion
+    from pipeline.synthetic.raster import default_camera
+    from pipeline.tracking import Tracks
+
+    spec = load_robot()
+    motion = trial_motion(spec, charged_angle_rad=np.radians(25.0), release_time_s=0.0304,
+                          end_time_s=0.16)
+    cam = default_camera(640, 400, scale_px_per_m=1250.0, focal_px=1350.0)
+    n, shutter = 150, RollingShutter(readout_s, direction)
+    t = np.arange(n) / 1000.0
+    pos = cam.world_to_image(motion.joints_world(t).reshape(-1, 2)).reshape(n, 4, 2)
+    for _ in range(15):                  # each marker at the time its row is read
+        when = t[:, None] + shutter.row_offsets_s(pos[..., 1], 400)
+        own = motion.joints_world(when.ravel()).reshape(n, 4, 4, 2)[:, range(4), range(4)]
+        pos = cam.world_to_image(own.reshape(-1, 2)).reshape(n, 4, 2)
+    pos = pos + np.random.default_rng(0).normal(0, 0.03, pos.shape)
+    tracks = Tracks.from_rows(pos, np.full((n, 4), 50.0), fps=fps, width=640, height=400,
+                              polarity=1, marker_radius_px=7.5, noise_sigma=2.0,
+                              link_length_px=94.0)
+    return spec, tracks
+
+
+@pytest.mark.parametrize("direction", ["top-down", "bottom-up"])
+def test_a_rolling_shutter_not_given_is_named_when_the_fall_is_not_free(direction):
+    """Rows read over 0.8 ms: without the shutter the CoM does not fall freely, and the error
+    names a rolling shutter read the right way over a range holding 0.8 ms (as one of the
+    causes it lists: a frame rate 1.5 times too high is explained by a shutter too); with it
+    given, the fall is free."""
+    import dataclasses
+    import warnings
+
+    from pipeline.analysis import measure_tracks
+    from pipeline.errors import FreeFallError
+
+    spec, tracks = rolling_tracks(0.8e-3, direction)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(FreeFallError) as err:
+            measure_tracks(tracks, "t.csv", spec)
+        said = str(err.value)
+        assert f"rolling shutter: the markers fall freely as if its rows were read {direction}" \
+            in said and "--rolling-shutter-ms" in said
+        lo, hi = (float(v) for v in said.split(f"read {direction} over ")[1].split(" ms")[0]
+                  .split("–"))
+        assert lo <= 0.8 <= hi
+        given = dataclasses.replace(tracks, rolling_shutter=RollingShutter(0.8e-3, direction))
+        fall = measure_tracks(given, "t.csv", spec).kinematics.flight_com_ay
+        assert abs(fall.value + 9.81) < 3 * fall.sd + 0.3
