@@ -67,7 +67,7 @@ def saddle_candidates(frame: np.ndarray, *, most: int = 24,
 
 RING = 0.6
 """The contrast is read around a circle of this fraction of the radius."""
-WINDOW = 0.5
+WINDOW = 0.6
 """The saddle point is refined in a window of this fraction of the radius (each side) ..."""
 SMOOTH_PX = 1.0
 """... of the image smoothed by a Gaussian of this sd (px): the noise averaged over more of

@@ -49,6 +49,8 @@ KINDS = (
     "no knee stop",
     "slow hop",
     "no take-off",
+    "colour, hue only",
+    "quadrant markers",
 )
 """What each case of the matrix is made to show (the cases cycle through these)."""
 
@@ -125,6 +127,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     leave = False
     flight = 45
     n_frames = None
+    colour, colours, quadrants = False, None, False
     if kind == "backed markers":
         backing = u(1.6, 2.2)
     elif kind == "bare markers, dark links":
@@ -160,6 +163,12 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     elif kind == "no take-off":
         spec, charged, flight = spec.replace(**NO_TAKEOFF), 28.0, 0
         n_frames = 350           # a third of its slow extension (it would take 0.85 s)
+    elif kind == "colour, hue only":
+        colour, backing, diameter = True, 0.0, max(diameter, 12.0)
+        colours = _hue_only(rng)
+    elif kind == "quadrant markers":
+        quadrants, backing, light = True, 0.0, False
+        diameter, link_level = max(diameter, 14.0), u(0.2, 0.45)
     # a marker no wider than a quarter of a link
     diameter = float(min(diameter, 0.25 * LINK_M * scale))
     spec = spec.replace(knee_stop=knee_stop, name=f"{spec.name} ({kind})")
@@ -168,16 +177,39 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     return SceneCase(
         name=f"s{k:02d}", kind=kind, spec=spec, charged_angle_deg=float(charged),
         camera=camera,
-        sensor=Sensor(exposure_s=float(exposure), noise_sigma=float(noise)),
+        sensor=Sensor(exposure_s=float(exposure), noise_sigma=float(noise), colour=colour),
         scene=Scene(marker_diameter_px=diameter, backing_ratio=float(backing),
                     light_markers=light, link_level=float(link_level),
                     link_width_ratio=float(link_width), body_parts=u() < 0.5, ground=ground,
                     textured_background=textured, uneven_lighting=float(vignette),
                     flicker_amplitude=float(flicker), flicker_hz=flicker_hz,
-                    texture_seed=int(rng.integers(1 << 16))),
+                    texture_seed=int(rng.integers(1 << 16)), colours_bgr=colours,
+                    quadrant_markers=quadrants),
         codec=codec, crf=crf, hold_frames=int(rng.integers(20, 41)),
         release_phase=float(u(0.0, 1.0)), flight_frames=flight, seed=int(rng.integers(1 << 16)),
         n_frames=None if n_frames is None else n_frames + 40)
+
+
+STICKERS_BGR = ((60.0, 180.0, 95.0), (70.0, 60.0, 200.0), (200.0, 120.0, 40.0),
+                (40.0, 150.0, 230.0))
+"""Sticker colours (green, red, blue, orange) the hue-only scenes draw from."""
+
+
+def _hue_only(rng: np.random.Generator) -> tuple[tuple[float, float, float], ...]:
+    """Markers of a sticker colour on grey-blue links before a warm wall whose grey levels
+    (luma) lie within a few levels of the markers' (links 0–6 below, wall 5–20 above): they
+    differ in hue only."""
+    marker = np.array(STICKERS_BGR[int(rng.integers(len(STICKERS_BGR)))])
+    luma = np.array([0.114, 0.587, 0.299])
+
+    def at(colour, level):            # the colour shifted to the luma ``level``
+        c = np.asarray(colour, float)
+        return tuple(float(v) for v in np.clip(c + (level - c @ luma), 0, 255))
+
+    m = float(marker @ luma)
+    links = at((150.0, 140.0, 125.0), m - rng.uniform(0.0, 6.0))
+    wall = at((105.0, 150.0, 180.0), m + rng.uniform(5.0, 20.0))
+    return (tuple(map(float, marker)), links, wall)
 
 
 def _framing(scale: float, charged_deg: float, diameter: float, leave: bool,
