@@ -69,6 +69,10 @@ RING = 0.6
 """The contrast is read around a circle of this fraction of the radius."""
 WINDOW = 0.6
 """The saddle point is refined in a window of this fraction of the radius (each side) ..."""
+ODD_FRACTION = 0.25
+"""A quadrant marker is point-symmetric about its centre: the odd harmonics of the grey levels
+around it are below this fraction of the quarters' (a few per cent on real markers; a disc at a
+joint of links, an edge: half and more)."""
 SMOOTH_PX = 1.0
 """... of the image smoothed by a Gaussian of this sd (px): the noise averaged over more of
 the quarters' edges, the saddle where it was (the pattern is point-symmetric)."""
@@ -91,8 +95,8 @@ def quadrant_centre(frame: np.ndarray, x: float, y: float, *, radius: float
                     ) -> Centre | None:
     """The saddle point of the quadrant marker near ``(x, y)`` (see the module's notes), its
     contrast (the quarters' difference) and the mean of its ring; ``None`` where no
-    quarters show around it (a ring without the second harmonic) or it is at the frame's
-    edge."""
+    quarters show around it (a ring not point-symmetric: :data:`ODD_FRACTION`) or it is at
+    the frame's edge."""
     h, w = frame.shape[:2]
     win = max(int(round(WINDOW * radius)), 2)
     pad = 2 * win + 4                  # the window may move by its size, and the blur's reach
@@ -111,10 +115,10 @@ def quadrant_centre(frame: np.ndarray, x: float, y: float, *, radius: float
     if not len(ring):
         return None
     phi = np.linspace(0.0, 2 * math.pi, len(ring), endpoint=False)
-    second = 2.0 * abs(np.mean(ring * np.exp(-2j * phi)))      # the quarters' amplitude
-    first = 2.0 * abs(np.mean(ring * np.exp(-1j * phi)))       # an edge across it instead
-    if second <= first:
-        return None
+    harmonic = [2.0 * abs(np.mean(ring * np.exp(-1j * k * phi))) for k in (1, 2, 3)]
+    second = harmonic[1]                                         # the quarters' amplitude
+    if max(harmonic[0], harmonic[2]) > ODD_FRACTION * second:  # not point-symmetric: an edge
+        return None                                              # or a joint of links
     return Centre(cx, cy, 2.0 * second, float(ring.mean()), float(radius))
 
 
