@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import math
+import statistics
 from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Callable, Iterator
@@ -256,12 +257,12 @@ class _Marker:
         # as mains flicker moves a light scene's by more than a partly covered marker's)
         alike = [v for v, e in self.recent if math.isfinite(e) == bool(c.edges)]
         if len(alike) >= OWN_LOOK_MIN:
-            contrast = float(np.median(alike))
+            contrast = statistics.median(alike)
             if not CONTRAST_DROP < c.contrast / contrast < 1.0 / CONTRAST_DROP:
                 return True
         rms = [e for _, e in self.recent if math.isfinite(e)]
         return bool(c.edges and rms and c.edge_rms_px > max(
-            EDGE_RMS_PX, EDGE_RMS_FACTOR * float(np.median(rms))))
+            EDGE_RMS_PX, EDGE_RMS_FACTOR * statistics.median(rms)))
 
     def _steady(self, i: int) -> bool:
         h = self.history
@@ -441,9 +442,10 @@ class Tracking:
                                     "are too small to measure (need a diameter of at least "
                                     "4 px)")
             # codec-frozen still frames hide the sensor's noise from frame differences; the
-            # image's own fine structure still shows it
-            return det, _Tracker(f0, det, max(noise, spatial_noise(f0)), source, max_gap,
-                                 knees_pass)
+            # image's own fine structure still shows it (and a projection of colour, the
+            # codec's texture in the chroma: the markers' edges are weighed against it)
+            floor = spatial_noise(f0) if source.projection is None else texture_noise(f0)
+            return det, _Tracker(f0, det, max(noise, floor), source, max_gap, knees_pass)
 
         (det, self._tracker), f0, noise = self._detected(begin) if bgr is None else \
             self._detect_in_colour(begin, bgr, marker_colour)

@@ -110,3 +110,28 @@ def test_a_colour_clip_is_measured_through_its_markers_colour(colour_clip, demon
 def test_a_marker_colour_for_a_grey_clip_is_an_error(samples, demonstrator):
     with pytest.raises(TrackingError, match="needs a colour video, and this one is grey"):
         analyse_video(samples / "demonstrator.mp4", spec=demonstrator, marker_colour="red")
+
+
+@pytest.mark.parametrize("fmt", ["yuv420p", "yuvj420p"])
+def test_a_projection_from_the_planes_is_the_projection_of_the_bgr_frame(fmt):
+    """A smooth colour frame in 4:2:0: its projection computed from the planes (no BGR frame
+    made) is that of FFmpeg's own BGR conversion of it, wherever no level saturates: up to a
+    constant of at most 1.5 BGR levels (FFmpeg's rounding), with a scatter below one
+    (the chroma's upsampling differs)."""
+    import av
+
+    yy, xx = np.mgrid[0:96, 0:128].astype(float)
+    bgr = np.stack([60 + xx, 180 - 0.8 * yy, 95 + 0.5 * xx + 0.5 * yy], axis=2)
+    frame = av.VideoFrame.from_ndarray(np.clip(bgr, 0, 255).astype(np.uint8), format="bgr24")
+    frame = frame.reformat(format=fmt)
+    back = frame.to_ndarray(format="bgr24")
+    projection = named_colour("green", back)
+    planes = [np.frombuffer(p, np.uint8).reshape(-1, p.line_size) for p in frame.planes]
+    direct = projection.apply_yuv420(planes[0][:96, :128], planes[1][:48, :64],
+                                     planes[2][:48, :64], full_range=fmt == "yuvj420p")
+    via_bgr = projection.apply(back).astype(float)
+    inside = (via_bgr > 2) & (via_bgr < 253)
+    gain = float(np.linalg.norm(projection.weights))        # grey levels per BGR level
+    assert inside.mean() > 0.5
+    miss = (direct.astype(float) - via_bgr)[inside] / gain
+    assert abs(np.mean(miss)) < 1.5 and np.std(miss) < 1.0

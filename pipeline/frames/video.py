@@ -191,7 +191,15 @@ class PyAVVideo(VideoSource):
                             raise VideoError(f"video {self.path}: corrupt: the decoder reports "
                                              f"damaged data near frame {n - 1} "
                                              f"({errors[0].strip()})")
-                        if colour:
+                        if colour and not self.colour_out and frame.format.name in YUV420:
+                            planes = [np.frombuffer(p, np.uint8).reshape(
+                                -1, p.line_size)[:, :(w if k == 0 else (w + 1) // 2)]
+                                for k, p in enumerate(frame.planes[:3])]
+                            yield self.projection.apply_yuv420(
+                                planes[0][:h], planes[1][:(h + 1) // 2],
+                                planes[2][:(h + 1) // 2],
+                                full_range=frame.format.name == "yuvj420p")
+                        elif colour:
                             bgr = frame.to_ndarray(format="bgr24")
                             yield bgr if self.colour_out else self.projection.apply(bgr)
                         elif frame.format.name in LUMA_FORMATS:
@@ -223,6 +231,8 @@ def _chroma_step(pix_fmt: str | None) -> int:
     return 2 if pix_fmt and re.search(r"4(20|22|11|10|40)|nv(12|21|16)", pix_fmt) else 1
 
 
+YUV420 = frozenset(("yuv420p", "yuvj420p"))
+"""Planar 4:2:0 formats a projection of colour is computed from directly (the planes)."""
 LUMA_FORMATS = frozenset(("gray", "yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p",
                           "yuvj444p", "yuv410p", "yuv411p", "yuvj411p", "yuv440p", "yuvj440p",
                           "nv12", "nv21", "nv16", "nv24", "nv42", "yuva420p", "yuva422p",

@@ -50,12 +50,40 @@ class Projection:
         grey = cv2.transform(bgr, np.array([[*self.weights, self.offset]], np.float32))
         return grey if grey.ndim == 2 else grey[..., 0]
 
+    def apply_yuv420(self, y: np.ndarray, u: np.ndarray, v: np.ndarray, *,
+                     full_range: bool = False) -> np.ndarray:
+        """The grey frame (uint8) straight from a 4:2:0 frame's planes: the projection is
+        linear in the BGR levels, which are linear in Y, U and V (ITU-R BT.601; limited range
+        unless ``full_range``), so it is one weighted sum of the luma and the chroma (the
+        chroma's part at its own resolution, then upsampled), in 16-bit integers; a third of
+        the cost of converting to BGR first."""
+        a, b, c, d = yuv_coefficients(self.weights, self.offset, full_range=full_range)
+        h, w = y.shape
+        chroma = cv2.addWeighted(u, b, v, c, d, dtype=cv2.CV_16S)
+        chroma = cv2.resize(chroma, (w, h), interpolation=cv2.INTER_LINEAR)
+        return cv2.add(cv2.multiply(y, a, dtype=cv2.CV_16S), chroma, dtype=cv2.CV_8U)
+
     @property
     def is_luma(self) -> bool:
         return np.allclose(self.weights, LUMA_WEIGHTS_BGR) and self.offset == 0.0
 
 
 LUMA = Projection(LUMA_WEIGHTS_BGR, 0.0, None, "luma")
+
+BT601_LIMITED = (np.array([[1.164383, 2.017232, 0.0], [1.164383, -0.391762, -0.812968],
+                           [1.164383, 0.0, 1.596027]]), 16.0)
+"""B, G, R from ``(Y − 16, U − 128, V − 128)``: ITU-R BT.601, limited range (video's)."""
+BT601_FULL = (np.array([[1.0, 1.772, 0.0], [1.0, -0.344136, -0.714136], [1.0, 0.0, 1.402]]),
+              0.0)
+"""... and full range (``yuvj420p``, JPEG's)."""
+
+
+def yuv_coefficients(weights, offset: float, *, full_range: bool = False
+                     ) -> tuple[float, float, float, float]:
+    """``(a, b, c, d)`` with ``weights · (B, G, R) + offset = a Y + b U + c V + d``."""
+    matrix, y0 = BT601_FULL if full_range else BT601_LIMITED
+    a, b, c = np.asarray(weights, float) @ matrix
+    return float(a), float(b), float(c), float(offset - a * y0 - 128.0 * (b + c))
 
 COLOURS = {"red": "ff0000", "green": "00ff00", "blue": "0000ff", "yellow": "ffff00",
            "cyan": "00ffff", "magenta": "ff00ff", "orange": "ff8000", "purple": "8000ff",
