@@ -129,6 +129,13 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
         raise MeasurementError(f"an exposure of {exposure_s * 1e3:g} ms is longer than the "
                                f"frame interval ({1e3 / tracks.fps:g} ms at {tracks.fps:g} "
                                "fps): check --exposure-ms and --fps")
+    shutter = tracks.rolling_shutter
+    if shutter is not None and shutter.readout_s > 1.0 / tracks.fps * (1 + 1e-9):
+        raise MeasurementError(f"a rolling shutter that reads its rows over "
+                               f"{shutter.readout_s * 1e3:g} ms is slower than the frame "
+                               f"interval ({1e3 / tracks.fps:g} ms at {tracks.fps:g} fps): "
+                               "check --rolling-shutter-ms (or the camera file's "
+                               "rolling_shutter_ms) and --fps")
     pos = tracks.positions()
     offsets = tracks.capture_offsets()
     if offsets is not None:         # each marker moved to its frame's time (pipeline.capture)
@@ -670,6 +677,10 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec | None = None, fmt: str,
         raise MeasurementError(f"tracks {path}: a Tracker data table is in Tracker's world "
                                "units, not pixels, so a camera file cannot undistort it: "
                                "import the .trk project (pixels) or leave out --camera")
+    if camera is not None and camera.rolling_shutter is not None:
+        warnings.warn(f"tracks {path}: the camera file's rolling shutter is not applied to "
+                      "imported tracks (each position is taken at its row's frame time)",
+                      PipelineWarning, stacklevel=2)
     if camera is not None and units not in (None, "px"):
         raise MeasurementError(f"tracks {path}: a camera file undistorts pixels, but the "
                                f"tracks are in {units}: leave out --camera or --units")

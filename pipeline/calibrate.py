@@ -232,8 +232,8 @@ def _rolling_shutter(data: dict, path: Path) -> RollingShutter | None:
             raise CalibrationError(f"camera file {path}: readout needs rolling_shutter_ms")
         return None
     if isinstance(ms, bool) or not isinstance(ms, (int, float)) or not 0 <= ms < 1e3:
-        raise CalibrationError(f"camera file {path}: rolling_shutter_ms must be a number of "
-                               "milliseconds ≥ 0")
+        raise CalibrationError(f"camera file {path}: rolling_shutter_ms must be the rows' "
+                               f"readout time in milliseconds, from 0 to below 1000, not {ms!r}")
     if readout is not None and readout not in READOUTS:
         raise CalibrationError(f"camera file {path}: readout must be {' or '.join(READOUTS)}, "
                                f"not {readout!r}")

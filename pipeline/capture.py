@@ -42,6 +42,9 @@ class RollingShutter:
     direction: str = "top-down"
 
     def __post_init__(self) -> None:
+        if isinstance(self.readout_s, bool) or not isinstance(self.readout_s, (int, float)):
+            raise TypeError(f"a rolling shutter's readout_s is a number of seconds, not "
+                            f"{self.readout_s!r}")
         if not (math.isfinite(self.readout_s) and self.readout_s >= 0):
             raise ValueError(f"a rolling shutter's readout must be ≥ 0 s, got {self.readout_s!r}")
         if self.direction not in READOUTS:

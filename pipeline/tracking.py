@@ -523,6 +523,10 @@ class Tracking:
                 first_error = first_error or exc
         else:
             source.projection = None
+            if marker_colour is not None and isinstance(first_error, RobotNotFound):
+                raise RobotNotFound(f"{first_error} (searched where {marker_colour} stands out: "
+                                    "check --marker-colour)", first_error.frame,
+                                    first_error.candidates, first_error.region) from None
             raise first_error
         if source.projection is None:
             return found, f0, noise

@@ -31,6 +31,7 @@ from .summary import TrialSummary
 
 if TYPE_CHECKING:
     from .analysis import TrialResult
+    from .calibrate import CameraCalibration
     from .capture import RollingShutter
 
 __all__ = ["Trial", "TrialOptions", "Outcome", "Heartbeat", "analyse_trial", "run_trial",
@@ -88,19 +89,30 @@ class TrialOptions:
     allow_gaps: bool = False
     roi: tuple[int, int, int, int] | None = None
     rolling_shutter_ms: float | None = None     # None: the camera file's, if it gives one
-    readout: str = "top-down"
+    readout: str | None = None                  # None: the camera file's, else top-down
     marker_colour: str | None = None            # a colour video's markers (None: found)
 
     @property
     def exposure_s(self) -> float | None:
         return None if self.exposure_ms is None else self.exposure_ms * 1e-3
 
-    @property
-    def rolling_shutter(self) -> RollingShutter | None:
-        from .capture import RollingShutter
+    def rolling_shutter(self, camera: CameraCalibration | None) -> RollingShutter | None:
+        """The rolling shutter: the readout time and order given, each else the camera
+        file's (the order else top-down); ``None``: a global shutter."""
+        from .capture import READOUTS, RollingShutter
+        from .errors import CalibrationError
 
-        return None if self.rolling_shutter_ms is None else \
-            RollingShutter(self.rolling_shutter_ms * 1e-3, self.readout)
+        filed = camera.rolling_shutter if camera is not None else None
+        readout_s = self.rolling_shutter_ms * 1e-3 if self.rolling_shutter_ms is not None \
+            else (filed.readout_s if filed else None)
+        if readout_s is None:
+            if self.readout is not None:
+                raise CalibrationError("--readout is the order of a rolling shutter's rows: "
+                                       "give its readout time too (--rolling-shutter-ms T, or "
+                                       "rolling_shutter_ms in the camera file)")
+            return None
+        return RollingShutter(readout_s, self.readout or (filed.direction if filed
+                                                          else READOUTS[0]))
 
 
 @dataclass
@@ -291,7 +303,7 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 allow_gaps=options.allow_gaps,
                 points=None if trial.points is None else dict(trial.points),
                 points_frame=trial.points_frame, roi=options.roi,
-                rolling_shutter=options.rolling_shutter,
+                rolling_shutter=options.rolling_shutter(camera),
                 marker_colour=options.marker_colour, name=trial.name)
         stages.stage("figures and report")
         images = trial_images(result, backend=options.backend, offset=options.frames[0])

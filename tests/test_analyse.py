@@ -576,7 +576,7 @@ def test_points_that_are_not_the_robot_are_errors(dim_marker, tmp_path, capsys):
     assert code == 1 and "do not form the robot's linkage" in err
     off = [("B", at["B"]), ("A", at["A"]), ("D", at["D"]), ("F", (at["F"][0], 20.0))]
     code, err = run(off)
-    assert code == 1 and "no round marker found within" in err and "F=" in err
+    assert code == 1 and "no round or quadrant marker found within" in err and "F=" in err
     outside = [("B", at["B"]), ("A", (-5.0, 3.0)), ("D", at["D"]), ("F", at["F"])]
     code, err = run(outside)
     assert code == 1 and "A=-5,3 lies outside the 640x480 image" in err

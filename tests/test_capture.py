@@ -165,3 +165,38 @@ def test_a_rolling_shutter_not_given_is_named_when_the_fall_is_not_free(directio
         given = dataclasses.replace(tracks, rolling_shutter=RollingShutter(0.8e-3, direction))
         fall = measure_tracks(given, "t.csv", spec).kinematics.flight_com_ay
         assert abs(fall.value + 9.81) < 3 * fall.sd + 0.3
+
+
+def test_a_readout_slower_than_the_frame_interval_is_an_error():
+    import dataclasses
+
+    from pipeline.analysis import measure_tracks
+    from pipeline.errors import MeasurementError
+
+    spec, tracks = rolling_tracks(0.8e-3, "top-down")
+    slow = dataclasses.replace(tracks, rolling_shutter=RollingShutter(5e-3, "top-down"))
+    with pytest.raises(MeasurementError, match=r"reads its rows over 5 ms is slower than the "
+                                               r"frame interval \(1 ms at 1000 fps\)"):
+        measure_tracks(slow, "t.csv", spec)
+    with pytest.raises(TypeError, match="readout_s is a number of seconds"):
+        RollingShutter("0.5")
+
+
+def test_the_flags_and_the_camera_file_each_give_what_they_name():
+    """A readout time given keeps the camera file's order, an order given keeps its time;
+    an order without any time is an error."""
+    from pipeline.trial import TrialOptions
+
+    cam = CameraCalibration(640, 480, np.array([[800.0, 0, 320], [0, 800.0, 240], [0, 0, 1]]),
+                            np.zeros(5), rolling_shutter=RollingShutter(0.8e-3, "bottom-up"))
+    plain = CameraCalibration(640, 480, cam.matrix, np.zeros(5))
+    assert TrialOptions(rolling_shutter_ms=0.3).rolling_shutter(cam) == \
+        RollingShutter(0.3e-3, "bottom-up")
+    assert TrialOptions(readout="top-down").rolling_shutter(cam) == \
+        RollingShutter(0.8e-3, "top-down")
+    assert TrialOptions().rolling_shutter(cam) == cam.rolling_shutter
+    assert TrialOptions(rolling_shutter_ms=1.0).rolling_shutter(None) == \
+        RollingShutter(1e-3, "top-down")
+    assert TrialOptions().rolling_shutter(plain) is None
+    with pytest.raises(CalibrationError, match="--readout is the order of a rolling shutter"):
+        TrialOptions(readout="bottom-up").rolling_shutter(plain)

@@ -96,3 +96,17 @@ def test_a_clip_of_quadrant_markers_is_analysed(tmp_path, demonstrator, named):
     assert abs(to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1) <= 0.005
     assert abs(s["efficiency"] - truth["efficiency"]) <= 0.005
     assert abs(to["frame"] - tt["frame"]) <= 0.15
+
+
+def test_points_seed_quadrant_markers(footage):
+    """``--points`` a few pixels off each quadrant marker: measured at its saddle, the
+    markers named and known as quadrant markers (found without the kind named, too)."""
+    from pipeline.markers.detect import robot_from_points
+
+    motion, clip = footage
+    frame = next(clip.source(1)._decode())
+    truth = np.array([[clip.truth[f"{j}_{c}_px"][0] for c in "xy"] for j in "BADF"])
+    points = {j: (x + 2.0, y - 1.5) for j, (x, y) in zip("BADF", truth)}
+    for polarity in (QUADRANT, None):
+        det = robot_from_points(frame, points, noise=2.0, polarity=polarity)
+        assert det.polarity == QUADRANT and np.max(np.abs(det.positions - truth)) < 0.1

@@ -101,16 +101,16 @@ def _options(args) -> "TrialOptions":
                         backend=args.backend, allow_gaps=args.allow_gaps, roi=args.roi,
                         rolling_shutter_ms=args.rolling_shutter_ms,
                         marker_colour=args.marker_colour,
-                        readout=args.readout or READOUTS[0])
+                        readout=args.readout)
 
 
 def run(argv: Sequence[str]) -> int:
     p = parser()
     args = p.parse_args(argv)
     check_points(p, args)
-    if args.readout is not None and args.rolling_shutter_ms is None:
+    if args.readout is not None and args.rolling_shutter_ms is None and args.camera is None:
         p.error("--readout is the order of a rolling shutter's rows: give "
-                "--rolling-shutter-ms T with it")
+                "--rolling-shutter-ms T with it (or a camera file that gives its readout)")
     if args.tracks is not None and args.rolling_shutter_ms is not None:
         p.error("--rolling-shutter-ms times each marker by its row in the video: use it "
                 "with a video, not --tracks")

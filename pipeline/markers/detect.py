@@ -321,24 +321,31 @@ QUADRANT_CANDIDATES = 12
 """The strongest saddles measured as quadrant markers."""
 
 
+def _quadrants_near(frame: np.ndarray, region: Roi, noise: float, diameter_px: float | None,
+                    bit_depth: int, most: int = 6) -> list[Centre]:
+    """The quadrant markers measured at the ``most`` strongest saddles in ``region``."""
+    from .quadrant import quadrant_centre, quadrant_radius, saddle_candidates
+
+    out = []
+    for x, y, sigma, _ in saddle_candidates(frame, most=most, region=region):
+        r = diameter_px / 2 if diameter_px else quadrant_radius(frame, x, y,
+                                                                 most_px=8.0 * sigma)
+        c = None if r is None or r < 2.0 else quadrant_centre(frame, x, y, radius=r)
+        if c is not None and c.contrast >= min_contrast(noise, bit_depth):
+            out.append(c)
+    return out
+
+
 def find_quadrant_robot(frame: np.ndarray, *, noise: float, diameter_px: float | None = None,
                         roi: Roi | None = None, bit_depth: int = 8) -> RobotDetection:
     """B, A, D, F as quadrant markers (:mod:`.quadrant`): the strongest saddles of the frame,
     each measured at its saddle point with its radius (where its quarters end) and
     contrast, and the four that form the robot's rhombus (:func:`find_robot`'s scoring).
     Raises :class:`RobotNotFound` when no four do."""
-    from .quadrant import quadrant_centre, quadrant_radius, saddle_candidates
-
     h, w = frame.shape[:2]
     x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
     region = (max(x0, 0), max(y0, 0), min(x1, w), min(y1, h))
-    meas = []
-    for x, y, sigma, _ in saddle_candidates(frame, most=QUADRANT_CANDIDATES, region=region):
-        r = diameter_px / 2 if diameter_px else quadrant_radius(frame, x, y,
-                                                                 most_px=8.0 * sigma)
-        c = None if r is None or r < 2.0 else quadrant_centre(frame, x, y, radius=r)
-        if c is not None and c.contrast >= min_contrast(noise, bit_depth):
-            meas.append(c)
+    meas = _quadrants_near(frame, region, noise, diameter_px, bit_depth, QUADRANT_CANDIDATES)
     best = _best_rhombus(meas, QUADRANT)
     if best is None or best[5] > MAX_LINK_SPREAD or best[6] > MAX_SIZE_SPREAD:
         raise RobotNotFound("no four quadrant markers forming the robot's linkage were found "
@@ -384,20 +391,22 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
     reach = POINTS_REACH * link
     r = max(reach, 1.5 * (diameter_px or 0.0), 6.0)
     pad = r + POINTS_MARGIN_PX        # the blob filter's response at a crop's edge stays out
-    polarities = (LIGHT, DARK) if polarity is None else (polarity,)
+    polarities = (LIGHT, DARK, QUADRANT) if polarity is None else (polarity,)
     best, missing = None, (0, None)
     for pol in polarities:
         found = []
         for k, (x, y) in zip(names, given):
             x0, y0 = int(max(x - pad, 0)), int(max(y - pad, 0))
             x1, y1 = int(min(x + pad + 1, w)), int(min(y + pad + 1, h))
-            cands = find_candidates(frame[y0:y1, x0:x1], polarities=(pol,),
-                                    max_candidates=12)[pol]
-            cands = [Candidate(c.x + x0, c.y + y0, c.sigma, c.response, pol) for c in cands
-                     if math.hypot(c.x + x0 - x, c.y + y0 - y) <= r]
-            meas = [m for m in _measured_blobs(frame, cands, pol, noise, diameter_px,
-                                               bit_depth)
-                    if math.hypot(m.x - x, m.y - y) <= r]
+            if pol == QUADRANT:
+                meas = _quadrants_near(frame, (x0, y0, x1, y1), noise, diameter_px, bit_depth)
+            else:
+                cands = find_candidates(frame[y0:y1, x0:x1], polarities=(pol,),
+                                        max_candidates=12)[pol]
+                cands = [Candidate(c.x + x0, c.y + y0, c.sigma, c.response, pol)
+                         for c in cands if math.hypot(c.x + x0 - x, c.y + y0 - y) <= r]
+                meas = _measured_blobs(frame, cands, pol, noise, diameter_px, bit_depth)
+            meas = [m for m in meas if math.hypot(m.x - x, m.y - y) <= r]
             if not meas:
                 if len(found) >= missing[0]:
                     missing = (len(found), (k, x, y))
@@ -409,7 +418,9 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
                 best = (score, pol, found)
     if best is None:
         k, x, y = missing[1]
-        raise TrackingError(f"no round marker found within {r:.0f} px of "
+        raise TrackingError(f"no round or quadrant marker found within {r:.0f} px of "
+                            f"--points {k}={x:g},{y:g}" if polarity is None else
+                            f"no {kind_of(polarity)} marker found within {r:.0f} px of "
                             f"--points {k}={x:g},{y:g}")
     _, pol, found = best
     ordered = np.array([[m.x, m.y] for m in found])
