@@ -8,8 +8,9 @@ plain decoding frames/s (the project's fastest reader, frames discarded), tracki
 (decoding included), their ratio (of the best runs), and the median and range of each run's
 own ratio; the median and range of the same ratio for the tracker's reader alone (its
 read-ahead thread, frames discarded: how far the machine's load moves the ratio with no
-tracking at all); the tracking time per frame of the mp4v clip in colour (markers standing out
-in hue only, read through a projection of their colour) against the grey clip's; then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
+tracking at all); the tracking time per frame of a clip of bare markers in colour (standing
+out in hue only, read through a projection of their colour) against the same scene's in grey;
+then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
 trackpy is installed); then the tracker's own cost per frame on frames decoded beforehand (up
 to 1000 held in memory) and how much of it is its setup, and the best ratio the CPU allows:
 plain decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over
@@ -65,13 +66,15 @@ COLOURS_BGR = ((60.0, 180.0, 95.0), (150.0, 140.0, 125.0), (105.0, 150.0, 180.0)
 """Green markers on grey-blue links before a warm wall: they differ in hue, hardly in luma."""
 
 
-def make_colour_clip(path: Path, n_frames: int) -> None:
-    """The clip of :func:`make_clip` (mp4v) in colour, its markers standing out in hue only."""
+def make_colour_clip(path: Path, n_frames: int, colour: bool = True) -> None:
+    """The trial of :func:`make_clip` (mp4v) with bare markers on their links, in colour
+    (its markers standing out in hue only) or, ``colour=False``, its grey twin (the same
+    scene with grey levels: light markers, dark links)."""
     if path.exists():
         return
     render_trial(load_robot(), path, camera=default_camera(1280, 800,
                                                            scale_px_per_m=SCALE_PX_PER_M),
-                 sensor=Sensor(exposure_s=1e-3, colour=True),
+                 sensor=Sensor(exposure_s=1e-3, colour=colour),
                  scene=Scene(colours_bgr=COLOURS_BGR, backing_ratio=1.0, link_width_ratio=0.5,
                              ground="line"),
                  n_frames=n_frames, seed=11, codec="mp4v")
@@ -237,10 +240,12 @@ def main() -> None:
           + "; ".join(f"{codec} median {sp.reader_ratio:.2f}, runs {sp.reader_range[0]:.2f}–"
                       f"{sp.reader_range[1]:.2f}" for codec, (_, sp) in runs.items()))
     colour = folder / f"bench_{args.frames}_colour.mp4"
+    twin = folder / f"bench_{args.frames}_colour_grey.mp4"
     make_colour_clip(colour, args.frames)
-    grey_s, colour_s = tracking_seconds([runs["mp4v"][0], colour], args.runs)
-    print(f"colour (green markers differing in hue only, mp4v): tracking "
-          f"{colour_s / args.frames * 1e6:.0f} µs/frame, the grey clip's "
+    make_colour_clip(twin, args.frames, colour=False)
+    grey_s, colour_s = tracking_seconds([twin, colour], args.runs)
+    print(f"colour (bare green markers differing in hue only, mp4v): tracking "
+          f"{colour_s / args.frames * 1e6:.0f} µs/frame, the same scene in grey "
           f"{grey_s / args.frames * 1e6:.0f}: colour over grey {colour_s / grey_s:.2f} "
           "(target <= 2)")
     clip, sp = runs["mp4v"]          # accuracy against trackpy on the MPEG-4 clip
