@@ -553,7 +553,10 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
     if found:
         tracks = replace(tracks, video={**tracks.video, "timing_faults": found})
     if src.capture_offsets_s is not None:
-        tracks = replace(tracks, frame_offsets_s=_place_offsets(
+        # the offsets are in the container's seconds: in frame intervals they are the same
+        # on the capture clock (--fps scales the container's clock to the capture rate)
+        scale = (src.container_fps or src.fps) / src.fps
+        tracks = replace(tracks, frame_offsets_s=scale * _place_offsets(
             src.capture_offsets_s, places or src.frame_numbers, start, tracks.n_frames))
     return TrackedVideo(tracks, crops.crops(), exposure_s, source)
 

@@ -45,3 +45,19 @@ def test_a_robot_that_never_takes_off_is_a_result(tmp_path, capsys):
     assert rc == 0 and s is not None
     assert s["takeoff"] is None and s["classification"] == "no take-off"
     assert "no take-off:" in capsys.readouterr().out
+
+
+@pytest.mark.filterwarnings("ignore:.*captured at uneven times")
+def test_a_capture_rate_given_scales_the_timestamps_jitter_with_the_clock():
+    """e10's frames captured at uneven times (its container's timestamps): with ``--fps``
+    scaling the clock, each frame's offset is the same fraction of a frame interval."""
+    import numpy as np
+
+    from pipeline.analysis import track_video
+
+    clip = FOOTAGE / "e10" / "e10.mp4"
+    own = track_video(clip, frames=(0, 20), check_frame_rate=False).tracks
+    scaled = track_video(clip, fps=1000.0, frames=(0, 20), check_frame_rate=False).tracks
+    np.testing.assert_allclose(scaled.frame_offsets_s * scaled.fps,
+                               own.frame_offsets_s * own.fps, atol=1e-9)
+    assert np.max(np.abs(own.frame_offsets_s * own.fps)) > 0.05      # (it is jittered)
