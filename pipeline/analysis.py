@@ -21,7 +21,7 @@ import pandas as pd
 from . import G_MPS2, __version__, columns as col, progress as stages
 from .budget import loss_budget
 from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
-from .capture import READOUTS, RollingShutter, frames_at, marker_offsets, retimed
+from .capture import READOUTS, RollingShutter, frames_at
 from .errors import (FreeFallError, MeasurementError, PipelineError, PipelineWarning, VideoError,
                      check_argument, located)
 from .fit import FitResult, fit, knee_floor_rad, nominal
@@ -136,10 +136,7 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
                                f"interval ({1e3 / tracks.fps:g} ms at {tracks.fps:g} fps): "
                                "check --rolling-shutter-ms (or the camera file's "
                                "rolling_shutter_ms) and --fps")
-    pos = tracks.positions()
-    offsets = tracks.capture_offsets()
-    if offsets is not None:         # each marker moved to its frame's time (pipeline.capture)
-        pos = retimed(pos, offsets, tracks.fps)
+    pos = tracks.positions_at_frame_times()        # (pipeline.capture)
     world_floor = math.isnan(tracks.centre_floor)
     plane = calibrate_plane(pos, spec, camera=camera,
                             image_size=(tracks.width, tracks.height) if tracks.width else None,
@@ -194,16 +191,12 @@ def _rolling_shutter_hint(tracks: Tracks, measured: Callable[[np.ndarray], Kinem
     the camera's data sheet gives it)."""
     if tracks.rolling_shutter is not None or not tracks.height:
         return ""
-    raw = tracks.positions()
     free: dict[str, list[float]] = {d: [] for d in READOUTS}
     for direction in READOUTS:
         for fraction in SHUTTER_READOUTS:
             shutter = RollingShutter(fraction / tracks.fps, direction)
-            pos = retimed(raw, marker_offsets(raw, height=tracks.height,
-                                              frame_offsets_s=tracks.frame_offsets_s,
-                                              shutter=shutter), tracks.fps)
             try:
-                measured(pos)
+                measured(replace(tracks, rolling_shutter=shutter).positions_at_frame_times())
             except PipelineError:
                 continue
             free[direction].append(shutter.readout_s)

@@ -41,7 +41,7 @@ import pandas as pd
 
 from . import columns as col
 from .columns import A, B, D, F
-from .capture import RollingShutter, marker_offsets
+from .capture import RollingShutter, marker_offsets, retimed
 from .errors import TrackingError, VideoError, located
 from .frames.video import VideoSource
 from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, StillMarker,
@@ -142,14 +142,17 @@ class Tracks:
     rolling_shutter: RollingShutter | None = None
     """The camera's rolling shutter, where it has one (each marker imaged at its row's time)."""
 
-    def capture_offsets(self) -> np.ndarray | None:
-        """When each marker ``(n_frames, 4)`` was imaged after its frame's time (s), ``None``
-        where every marker was imaged at its frame's time (an even clock, a global shutter)."""
+    def positions_at_frame_times(self) -> np.ndarray:
+        """:meth:`positions`, each moved from when it was imaged (its row's time in a rolling
+        shutter, its frame's on an uneven clock) to its frame's time
+        (:func:`pipeline.capture.retimed`); as measured where every marker was imaged at its
+        frame's time (an even clock, a global shutter)."""
+        pos = self.positions()
         if self.frame_offsets_s is None and self.rolling_shutter is None:
-            return None
-        return marker_offsets(self.positions(), height=self.height,
-                              frame_offsets_s=self.frame_offsets_s,
-                              shutter=self.rolling_shutter)
+            return pos
+        return retimed(pos, marker_offsets(pos, height=self.height,
+                                           frame_offsets_s=self.frame_offsets_s,
+                                           shutter=self.rolling_shutter), self.fps)
 
     @classmethod
     def from_rows(cls, positions: np.ndarray, quality: np.ndarray, **fields) -> "Tracks":

@@ -99,7 +99,7 @@ def test_a_knee_behind_a_paddle_is_a_gap_not_a_wrong_measurement(paddled, demons
     their kind to be weighed against yet), A is a gap while wholly hidden and measured again in
     every frame after where it is clear of the paddle and its handle (and of D); the take-off
     knee angle (from D and the linkage, A hidden through it) within 0.6° and its sd, the CoM
-    velocity within 0.5 %. Without the checks, A is measured up to 1.8 px off."""
+    velocity within 0.5 %."""
     from pipeline.synthetic.footage import measure_trial
 
     motion, clip, hidden, clear, to = paddled
