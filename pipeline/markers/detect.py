@@ -147,25 +147,40 @@ def _combinations(n: int) -> np.ndarray:
 
 
 def _rhombi(points: np.ndarray, combos: np.ndarray):
-    """Order every 4-point combination as B (top), A (left), D (right), F (bottom).
+    """Order every 4-point combination as B (top), A (left), D (right), F (bottom): the
+    rhombus's diagonals are the two pairs whose segments cross; B–F is the one nearer the
+    image's vertical (a robot leaning, or a flat charged rhombus tilted, may have a knee
+    higher than B), B its upper end, A the other's left end.
 
     Returns the ordered points ``(n, 4, 2)``, the relative spread of the four link lengths
     ``(n,)`` and whether A and D lie on opposite sides of the B–F axis ``(n,)``.
     """
     pts = points[combos]                                     # (n, 4, 2)
-    order = np.argsort(pts[:, :, 1], axis=1)
-    pts = np.take_along_axis(pts, order[:, :, None], axis=1)  # by image y: B, ?, ?, F
-    mid = pts[:, 1:3]
-    swap = mid[:, 0, 0] > mid[:, 1, 0]
-    mid = np.where(swap[:, None, None], mid[:, ::-1], mid)   # A: smaller x
-    ordered = np.stack([pts[:, 0], mid[:, 0], mid[:, 1], pts[:, 3]], axis=1)
+    pairings = np.array([[0, 1, 2, 3], [0, 2, 1, 3], [0, 3, 1, 2]])
+    cand = pts[:, pairings]                                  # (n, 3, 4, 2): p, q | r, s
+
+    def side(o, u, w):                                       # which side of o→u w lies on
+        return ((u[..., 0] - o[..., 0]) * (w[..., 1] - o[..., 1])
+                - (u[..., 1] - o[..., 1]) * (w[..., 0] - o[..., 0]))
+
+    p, q, r, t = (cand[:, :, k] for k in range(4))
+    crossing = (side(p, q, r) * side(p, q, t) < 0) & (side(r, t, p) * side(r, t, q) < 0)
+    k = np.argmax(crossing, axis=1)                          # the diagonals (or 0: none)
+    diag = cand[np.arange(len(pts)), k]                      # (n, 4, 2)
+    first, second = diag[:, :2], diag[:, 2:]
+    upright = lambda pair: np.abs(pair[:, 1, 0] - pair[:, 0, 0]) / np.maximum(  # noqa: E731
+        np.linalg.norm(pair[:, 1] - pair[:, 0], axis=1), 1e-12)
+    swap = upright(first) > upright(second)
+    axis = np.where(swap[:, None, None], second, first)
+    knees = np.where(swap[:, None, None], first, second)
+    axis = np.where((axis[:, 0, 1] > axis[:, 1, 1])[:, None, None], axis[:, ::-1], axis)
+    knees = np.where((knees[:, 0, 0] > knees[:, 1, 0])[:, None, None], knees[:, ::-1], knees)
+    ordered = np.stack([axis[:, 0], knees[:, 0], knees[:, 1], axis[:, 1]], axis=1)
     b, a, d, f = (ordered[:, k] for k in range(4))
     links = np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(a - f, axis=1),
                       np.linalg.norm(b - d, axis=1), np.linalg.norm(d - f, axis=1)], axis=1)
     spread = links.std(axis=1) / links.mean(axis=1)
-    axis = f - b
-    side = lambda q: axis[:, 0] * (q[:, 1] - b[:, 1]) - axis[:, 1] * (q[:, 0] - b[:, 0])  # noqa
-    opposite = side(a) * side(d) < 0
+    opposite = crossing.any(axis=1)
     return ordered, spread, opposite, links.mean(axis=1)
 
 
@@ -245,11 +260,16 @@ def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
 def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
                     diameter_px: float | None, bit_depth: int,
                     round_px: float = ROUND_PX) -> list[Centre]:
-    """The candidates that are round disc markers, measured by their edges."""
+    """The candidates that are round disc markers, measured by their edges (a candidate whose
+    scale is a step too small, as where the blob's peak lies on the marker's dimmer side, is
+    measured again at the next scale)."""
     meas = []
     for c in cands:
         r = diameter_px / 2 if diameter_px else c.sigma * math.sqrt(2)
         m = edge_centre(frame, c.x, c.y, radius=r, polarity=pol, noise=noise)
+        if m is None and not diameter_px:
+            m = edge_centre(frame, c.x, c.y, radius=r * math.sqrt(2), polarity=pol,
+                            noise=noise)
         if m is not None and not diameter_px:   # the blob's scale is a rough radius
             m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol, noise=noise) or m
         if m is not None and m.radius >= 1.0 and \
