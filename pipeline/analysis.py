@@ -20,7 +20,7 @@ import pandas as pd
 
 from . import G_MPS2, __version__, columns as col, progress as stages
 from .budget import loss_budget
-from .calibrate import CameraCalibration, PlaneCalibration, calibrate_plane
+from .calibrate import GRAVITY, CameraCalibration, PlaneCalibration, calibrate_plane
 from .capture import READOUTS, RollingShutter, frames_at
 from .errors import (FreeFallError, MeasurementError, PipelineError, PipelineWarning, VideoError,
                      check_argument, located)
@@ -28,7 +28,7 @@ from .fit import FitResult, fit, knee_floor_rad, nominal
 from .frames.video import open_video
 from .frames.writer import VIEWING_FPS
 from .geometry import link_lengths
-from .kinematics import Kinematics, measure
+from .kinematics import FLIGHT_FALL_S, Kinematics, measure
 from .model.linkage import LinkageResult
 from .markers.detect import kind_of
 from .robot import RobotSpec, default_robot_path
@@ -55,8 +55,9 @@ SCALE_WARN = 0.01
 """... links measured this far (fraction) from the spec's length at a camera file's scale
 draw a warning naming both files;"""
 TILT_WARN_DEG = 0.5
-"""... a flight falling this far from the vertical used (the roll) draws a warning naming
-where the roll came from."""
+"""... a flight falling this far from the vertical used (the roll), and beyond its sd,
+draws a warning naming where the roll came from (its sd, which holds the markers'
+systematic error, is a bound: a level robot's flight falls within a tenth of it)."""
 
 __all__ = ["Measured", "TrialResult", "TrackedVideo", "track_video", "analyse_video",
            "analyse_tracks", "measure_tracks", "trial_summary"]
@@ -111,20 +112,45 @@ class Measured:
     centre_floor_m: float        # a centre's systematic error the fit was given (m)
     positions_px: np.ndarray = field(repr=False)
     """The positions measured ``(n, 4, 2)``, each at its frame's time (:mod:`pipeline.capture`)."""
+    spec: RobotSpec | None = field(default=None, repr=False)
+    """The robot as it stood: the spec with its lean from the vertical used (the models' and
+    the loss budget's gravity along its axis, :attr:`RobotSpec.lean_rad`)."""
 
 
 def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
                    camera: CameraCalibration | None = None,
-                   exposure_s: float | None = None) -> Measured:
+                   exposure_s: float | None = None, gravity: str = GRAVITY[0]) -> Measured:
     """Calibration, kinematics, model fit and nominal model from tracks (the exposure, unless
-    given, from the markers' smear). The stages' errors name ``video``, the tracks' file."""
+    given, from the markers' smear). The stages' errors name ``video``, the tracks' file.
+    ``gravity``: where it points (:data:`~pipeline.calibrate.GRAVITY`): ``"flight"`` measures
+    the clip again with the world's vertical turned to the flight's fall."""
+    if gravity not in GRAVITY:
+        raise ValueError(f"measure_tracks: gravity must be one of {', '.join(GRAVITY)}, got "
+                         f"{gravity!r}")
     stages.stage("smoothing and fit")
     with located(video):
-        return _measured(tracks, spec, camera, exposure_s)
+        m = _measured(tracks, spec, camera, exposure_s)
+        if gravity == "flight":
+            m = _measured(tracks, spec, camera, exposure_s, roll=flight_roll(m))
+        return m
+
+
+def flight_roll(m: Measured) -> Estimate:
+    """The roll (rad) that turns the world's vertical to the flight's fall, and its sd: the
+    one used, turned by the fall's tilt from it (``--gravity flight``)."""
+    kin = m.kinematics
+    if not kin.took_off:
+        raise MeasurementError("--gravity flight measures gravity from the flight, but the "
+                               "robot does not take off: leave it out")
+    if not math.isfinite(kin.flight_tilt.value):
+        raise MeasurementError("--gravity flight measures gravity from the flight, but the clip "
+                               "holds too little of it (less than 8 frames free of gaps in the "
+                               f"first {FLIGHT_FALL_S * 1e3:g} ms): leave it out")
+    return Estimate(m.plane.roll_rad + kin.flight_tilt.value, kin.flight_tilt.sd, "rad")
 
 
 def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
-              exposure_s: float | None) -> Measured:
+              exposure_s: float | None, roll: Estimate | None = None) -> Measured:
     if exposure_s is not None and exposure_s > 1.0 / tracks.fps * (1 + 1e-9):
         raise MeasurementError(f"an exposure of {exposure_s * 1e3:g} ms is longer than the "
                                f"frame interval ({1e3 / tracks.fps:g} ms at {tracks.fps:g} "
@@ -142,6 +168,11 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
                             image_size=(tracks.width, tracks.height) if tracks.width else None,
                             pixel_size=tracks.pixel_size,
                             centre_floor=link_floor(pos) if world_floor else tracks.centre_floor)
+    if roll is not None:
+        plane = replace(plane, roll_rad=roll.value, roll_sd_rad=roll.sd, roll_source="flight")
+    standing = np.nanmedian(plane.to_world(pos[:plane.static_frames]), axis=0)
+    axis = standing[col.B] - standing[col.F]
+    spec = spec.replace(lean_rad=math.atan2(axis[0], axis[1]))     # 0 on the B-F axis's roll
     if exposure_s is None and math.isfinite(tracks.exposure_frames):
         exposure_s = tracks.exposure_frames / tracks.fps
     world = plane.to_world(pos)
@@ -174,7 +205,8 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
         kin = measured(fitted, floor_m)
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks)
-    return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle.value), floor0_m, pos)
+    return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle.value), floor0_m, pos,
+                    spec)
 
 
 SHUTTER_READOUTS = (0.1, 0.2, 0.35, 0.5, 0.7, 1.0)
@@ -579,7 +611,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                   points_frame: int | None = None,
                   roi: tuple[int, int, int, int] | None = None,
                   rolling_shutter: RollingShutter | None = None,
-                  marker_colour: str | None = None,
+                  marker_colour: str | None = None, gravity: str = GRAVITY[0],
                   name: str | None = None) -> TrialResult:
     """Analyse one video of a trial: track it (:func:`track_video`), then measure, fit and
     summarise. ``name`` is the trial's (its results folder; default: the video's stem).
@@ -588,6 +620,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
     times are timed by the container's timestamps whatever the shutter. ``marker_colour``:
     the markers' colour in a colour clip (a name of :data:`~pipeline.markers.colour.COLOURS`
     or ``RRGGBB``; ``None``: found from the first frame, :mod:`pipeline.markers.colour`).
+    ``gravity``: where it points, ``"standing"`` (the camera file's roll, else the standing
+    robot's B–F axis) or ``"flight"`` (the flight's fall: :func:`measure_tracks`).
 
     ``decode_threads=1`` keeps the analysis on one core (for batches of trials run side by
     side). ``allow_gaps``: a folder of images whose numbering skips frames is analysed with
@@ -625,7 +659,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       roi=roi, marker_colour=marker_colour)
         shutter = rolling_shutter or (camera.rolling_shutter if camera else None)
         tracks = replace(clip.tracks, rolling_shutter=shutter)
-        m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=clip.exposure_s)
+        m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=clip.exposure_s,
+                           gravity=gravity)
         result = _result(video, spec, tracks, m, frames[0], clip.exposure_source,
                          crops=clip.crops, name=name)
     return kept.into(result)
@@ -644,7 +679,8 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec | None = None, fmt: str,
                    camera: CameraCalibration | None = None, fps: float | None = None,
                    height_px: int | None = None, exposure_s: float | None = None,
                    units: str | None = None, name: str | None = None,
-                   min_likelihood: float | None = None) -> TrialResult:
+                   min_likelihood: float | None = None,
+                   gravity: str = GRAVITY[0]) -> TrialResult:
     """Analyse a trial from tracks another tool digitised (:func:`pipeline.importers.
     read_tracks`, in ``units``: px, mm, cm or m, ``None``: found from the links;
     ``min_likelihood``: DeepLabCut's least likelihood of a point kept, default 0.9): the same
@@ -688,7 +724,8 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec | None = None, fmt: str,
                              link_length_m=spec.segment_length_m,
                              min_likelihood=min_likelihood)
         tracks = _retimed(tracks, path)
-        m = measure_tracks(tracks, path, spec, camera=camera, exposure_s=exposure_s)
+        m = measure_tracks(tracks, path, spec, camera=camera, exposure_s=exposure_s,
+                           gravity=gravity)
         result = _result(path, spec, tracks, m, 0,
                          "given" if exposure_s is not None else "none", name=name)
     return kept.into(result)
@@ -899,13 +936,14 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
                    f"(−{G_MPS2:.2f}): the frame rate (--fps) or the scale is off (a scale "
                    "error goes one to one into the take-off velocity)")
     tilt, tilt_sd = math.degrees(kin.flight_tilt.value), math.degrees(kin.flight_tilt.sd)
-    if math.isfinite(tilt) and abs(tilt) > max(TILT_WARN_DEG, CROSS_CHECK_SD * tilt_sd):
+    if math.isfinite(tilt) and abs(tilt) > max(TILT_WARN_DEG, tilt_sd):
         source = f"camera file {camera.source}" if plane.roll_source == "camera file" else \
             plane.roll_source
         out.append(f"{video}: in flight the centre of mass falls {abs(tilt):.2f} ± "
                    f"{tilt_sd:.2f}° {'right' if tilt > 0 else 'left'} of the vertical used "
                    f"(a roll of {math.degrees(plane.roll_rad):.2f}° from {source}): the "
-                   "roll is off, and every velocity leans with it")
+                   "robot leans or stands on a slope, or the roll is off, and every velocity "
+                   "leans with it (--gravity flight takes the vertical from the flight)")
     return out
 
 
@@ -965,7 +1003,8 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
                         rolling_shutter_s=shutter and shutter.readout_s,
                         readout=shutter and shutter.direction),
         robot=RobotInfo(name=spec.name, spec=spec.source, total_mass_kg=m_t,
-                        body_mass_fraction=spec.body_mass_fraction),
+                        body_mass_fraction=spec.body_mass_fraction,
+                        lean_deg=math.degrees((m.spec or spec).lean_rad)),
         charged_knee_angle=kin.charged_angle.in_degrees(),
         stored_energy=Estimate(stored, stored_sd, "J"),
         # the release: where the linkage model fitted to the knee angle starts to move (the
@@ -1014,16 +1053,18 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
                 max_knee_angle=kin.max_knee_angle.in_degrees(),
                 nominal_model=_verdict(nom), fitted_model=_verdict(fitted.model)),
             loss_budget_reason="the robot does not take off")
-    velocity = kin.takeoff_com_vy
+    vector = velocity_vector(kin, plane.roll_sd_rad)
+    velocity = vector.vertical
     v, v_sd = velocity.value, velocity.sd
     eff = 0.5 * m_t * v * v / stored
     eff_sd = eff * math.hypot(2 * v_sd / v, stored_sd / stored)
     stages.stage("loss budget")
-    budget = loss_budget(spec, fitted, {
+    budget = loss_budget(m.spec or spec, fitted, {
         "efficiency": (eff, eff_sd), "com_vertical_velocity_mps": (v, v_sd),
         "takeoff_knee_angle_deg": (deg(kin.takeoff_angle.value), deg(kin.takeoff_angle.sd))},
         measured_charge_rad=kin.charged_angle.value,
         measured_charge_sd_rad=kin.charged_angle.sd)
+    energy = _takeoff_energy(vector, kin, m_t, Estimate(stored, stored_sd, "J"))
     h = v * v / (2 * G_MPS2)
     h_sd = h * 2 * v_sd / v
     d = spec.characteristic_length_m
@@ -1038,6 +1079,10 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
                                                  tracks.frame_offsets_s, kin.fps)),
             knee_angle=kin.takeoff_angle.in_degrees(),
             com_vertical_velocity=velocity,
+            com_horizontal_velocity=vector.horizontal,
+            com_speed=vector.speed, launch_angle=vector.launch_angle,
+            energy_fractions={k: e.value for k, e in energy.items()},
+            energy_fractions_sd={k: e.sd for k, e in energy.items()},
             classification=kin.classification,
             acceleration_time_s=acceleration_time,
             # the take-off: the foot's lift-off (where it starts to rise as the fitted model's
@@ -1061,6 +1106,68 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             acceleration_time=_pct(acceleration_time, model.time_s)),
         loss_budget=None if isinstance(budget, str) else budget,
         loss_budget_reason=budget if isinstance(budget, str) else None)
+
+
+@dataclass(frozen=True)
+class VelocityVector:
+    """The CoM's take-off velocity as a vector in the world (x across, y up)."""
+
+    horizontal: Estimate          # m/s, + towards +x
+    vertical: Estimate            # m/s
+    speed: Estimate               # m/s
+    launch_angle: Estimate        # deg from the horizontal (+x), anticlockwise
+
+
+def velocity_vector(kin: Kinematics, roll_sd_rad: float = 0.0) -> VelocityVector:
+    """:class:`VelocityVector` from the flight's fits. The angle's sd is the fits' and the
+    vertical's (``roll_sd_rad``, where it was measured): a scale error stretches both
+    components alike and leaves the direction be. The vertical's sd turns each component
+    into the other too."""
+    vx, vy = kin.takeoff_com_vx, kin.takeoff_com_vy
+    turned = Estimate(vx.value, math.hypot(vx.sd, vy.value * roll_sd_rad), "mps")
+    upright = Estimate(vy.value, math.hypot(vy.sd, vx.value * roll_sd_rad), "mps")
+    speed = math.hypot(vx.value, vy.value)
+    if not speed > 0:
+        nan = math.nan
+        return VelocityVector(turned, upright, Estimate(nan, nan, "mps"),
+                              Estimate(nan, nan, "deg"))
+    speed_sd = math.hypot(vx.value * vx.sd, vy.value * vy.sd) / speed
+    rel = kin.velocity_scale_sd_rel
+
+    def fit_sd(e: Estimate) -> float:
+        return math.sqrt(max(e.sd**2 - (e.value * rel) ** 2, 0.0))
+
+    angle_sd = math.hypot(math.hypot(vy.value * fit_sd(vx), vx.value * fit_sd(vy)) / speed**2,
+                          roll_sd_rad)
+    return VelocityVector(turned, upright, Estimate(speed, speed_sd, "mps"),
+                          Estimate(math.degrees(math.atan2(vy.value, vx.value)),
+                                   math.degrees(angle_sd), "deg"))
+
+
+def _takeoff_energy(vector: VelocityVector, kin: Kinematics, mass_kg: float, stored: Estimate
+                    ) -> dict[str, Estimate]:
+    """The measured parts of the stored energy at the take-off: the CoM's vertical and
+    horizontal kinetic energy and its rise from the charged pose (the rest is the springs'
+    residual, the links' motion about the CoM and the losses, which the fitted model splits)."""
+    def part(energy_J: float, sd_J: float) -> Estimate:
+        frac = energy_J / stored.value
+        return Estimate(frac, math.hypot(sd_J / stored.value, frac * stored.sd / stored.value))
+
+    ts, t_to = kin.timeseries, kin.takeoff_time.value
+    t = ts[col.T].to_numpy()
+    rise = math.nan
+    y, y_sd = ts[col.COM_Y].to_numpy(), ts[col.COM_Y + "_sd"].to_numpy()
+    ok = np.isfinite(y)
+    still = ts["com_y_raw_m"].to_numpy()[:kin.static_frames]
+    if ok.sum() > 1 and np.isfinite(still).any():
+        rise = float(np.interp(t_to, t[ok], y[ok])) - float(np.nanmean(still))
+        rise_sd = float(np.interp(t_to, t[ok], y_sd[ok]))
+    out = {}
+    for key, v in (("ke_y_com", vector.vertical), ("ke_x_com", vector.horizontal)):
+        out[key] = part(0.5 * mass_kg * v.value**2, mass_kg * abs(v.value) * v.sd)
+    if math.isfinite(rise):
+        out["gpe"] = part(mass_kg * G_MPS2 * rise, mass_kg * G_MPS2 * rise_sd)
+    return out
 
 
 def _nominal_model(nom: LinkageResult) -> NominalModel:

@@ -42,7 +42,11 @@ from .pinhole import undistort_points
 from .robot import RobotSpec
 from .summary import CalibrationInfo, ScaleChange
 
-__all__ = ["CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibration",
+GRAVITY = ("standing", "flight")
+"""Where gravity points (``--gravity``): the standing robot's (the camera file's roll, else its
+B–F axis; the default) or the flight's (the CoM's fall, :func:`flight_gravity`)."""
+
+__all__ = ["GRAVITY", "CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibration",
            "calibrate_plane", "static_frame_count", "BoardResult"]
 
 MIN_BOARDS = 5
@@ -495,13 +499,14 @@ class PlaneCalibration:
     origin_px: np.ndarray            # ideal (undistorted) pixel of the world origin
     camera: CameraCalibration | None
     scale_source: str                # "camera file" | "link length" | "plane photo"
-    roll_source: str                 # "camera file" | "B-F axis" | "image vertical"
+    roll_source: str                 # "camera file" | "B-F axis" | "image vertical" | "flight"
     link_length_px: float = math.nan
     link_spread: float = math.nan    # relative sd of the link lengths (static frames)
     axis_check_deg: float = math.nan  # B–F axis against the normal of the A–D line
     static_frames: int = 0
     scale_sd_rel: float = 0.0        # relative sd of the scale (0 when taken as given)
     metres_per_px: float = math.nan  # one image pixel at the robot, in the plane (m)
+    roll_sd_rad: float = 0.0         # the roll's sd where it was measured (the flight's)
 
     def to_world(self, uv_px: np.ndarray) -> np.ndarray:
         """Recorded pixels ``(..., 2)`` to world metres (x right, y up, origin at the foot)."""
@@ -519,6 +524,7 @@ class PlaneCalibration:
         return CalibrationInfo(
             scale_m_per_px=self.scale_m_per_px, scale_source=self.scale_source,
             roll_deg=math.degrees(self.roll_rad), roll_source=self.roll_source,
+            roll_sd_deg=math.degrees(self.roll_sd_rad),
             origin_px=[float(v) for v in self.origin_px], link_length_px=self.link_length_px,
             link_spread=self.link_spread, axis_check_deg=self.axis_check_deg,
             static_frames=self.static_frames, scale_sd_rel=self.scale_sd_rel,

@@ -103,6 +103,10 @@ class Kinematics:
     no_takeoff_reason: str | None = None     # set when the robot never leaves the ground
     flight_tilt: Estimate = UNKNOWN_RAD      # the flight's fall from the vertical used (+:
     #                                          towards +x): the roll's error (flight_fall)
+    takeoff_com_vx: Estimate = Estimate(math.nan, math.nan, "mps")
+    #                                          m/s: the flight's straight line across
+    velocity_scale_sd_rel: float = 0.0       # the part of both velocities' sds that is the
+    #                                          scale's (shared by both: not in their angle)
 
     @property
     def took_off(self) -> bool:
@@ -706,6 +710,9 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
         v_sd = math.sqrt(v_sd**2 + (G_MPS2 * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
     else:
         v_to, v_sd = v_smooth, v_smooth_sd
+    # across: the flight's CoM moves on a straight line (gravity has no part across)
+    vx_to, vx_sd = _ballistic(t, raw[col.COM_X], t_to, s_c.r, floors.position_m, g=0.0)
+    vx_sd = math.hypot(vx_sd, vx_to * scale_sd_rel)
 
     # acceleration start: smoothed CoM velocity passing 0.5 m/s
     vy = ts[col.COM_VY]
@@ -737,7 +744,8 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
         exposure_s=exposure, stop_frames=ev.stops, smoothers=smoothers,
         ground_reaction_time=Estimate(t_grf, t_grf_sd, "s"),
         lift_time=Estimate(ev.takeoff.foot_time_s, ev.takeoff.foot_sd_s, "s"),
-        flight_tilt=Estimate(fall.tilt_rad, fall.tilt_sd_rad, "rad"))
+        flight_tilt=Estimate(fall.tilt_rad, fall.tilt_sd_rad, "rad"),
+        takeoff_com_vx=Estimate(vx_to, vx_sd, "mps"), velocity_scale_sd_rel=scale_sd_rel)
 
 
 FLIGHT_FALL_S = 0.060
@@ -877,17 +885,18 @@ def _stance_acceleration(t: np.ndarray, y: np.ndarray, t_to: float, r: float
     return a0, 2.0 * math.sqrt(cov[2, 2]), t_to + tau, tau_sd
 
 
-def _ballistic(t: np.ndarray, y: np.ndarray, t_to: float, r: float, floor_m: float = 0.0
-               ) -> tuple[float, float]:
+def _ballistic(t: np.ndarray, y: np.ndarray, t_to: float, r: float, floor_m: float = 0.0,
+               *, g: float = G_MPS2) -> tuple[float, float]:
     """Take-off velocity from a parabola with known g through the early-flight CoM, and its sd:
     the fit's, and what the markers' systematic error (``floor_m``, which changes with the pose
     and which no fit averages out) is worth in a slope over the frames fitted, ``√2·floor/T``
-    (a short flight, as when the clip ends or the robot leaves the view, is worth less)."""
+    (a short flight, as when the clip ends or the robot leaves the view, is worth less).
+    ``g`` is the coordinate's fall (0 across: a straight line)."""
     sel = (t > t_to + 1e-3) & (t <= t_to + FLIGHT_FIT_S) & np.isfinite(y)
     if sel.sum() < 5:
         return math.nan, math.nan
     tau = t[sel] - t_to
-    coef, cov = _local_fit(tau, y[sel] + 0.5 * G_MPS2 * tau**2, 1, r)
+    coef, cov = _local_fit(tau, y[sel] + 0.5 * g * tau**2, 1, r)
     systematic = math.sqrt(2.0) * floor_m / float(tau[-1] - tau[0])
     return float(coef[1]), math.hypot(math.sqrt(cov[1, 1]), systematic)
 

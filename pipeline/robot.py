@@ -88,6 +88,11 @@ class RobotSpec:
     charged_angle_rad: float | None = None
     """The nominal charge (the knee angle the latch is made to hold), where the spec gives it."""
     source: str = "<memory>"
+    lean_rad: float = 0.0
+    """How far the robot stands from the vertical in a trial (its B–F axis, + towards +x): not a
+    key of the file but how the analysis found it standing (a lean, or a slope, measured
+    against the flight's gravity or the camera file's roll). The linkage's gravity along its
+    axis is g·cos(lean)."""
 
     def __post_init__(self) -> None:
         def bad(key: str, msg: str) -> SpecError:
@@ -117,6 +122,10 @@ class RobotSpec:
                           f"must be below the natural angle "
                           f"({math.degrees(self.natural_angle_rad):g}), got "
                           f"{math.degrees(self.charged_angle_rad):g}")
+        _check_number(self.lean_rad, "lean", bad, positive=None)
+        if not abs(self.lean_rad) < math.radians(45.0):
+            raise bad("lean", f"must be within ±45° of the vertical, got "
+                      f"{math.degrees(self.lean_rad):g}°")
         if not isinstance(self.knee_stop, bool):
             raise bad("linkage.knee_stop", f"must be true or false, got {self.knee_stop!r}")
 

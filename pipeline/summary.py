@@ -209,6 +209,8 @@ class RobotInfo(Record):
     spec: str                      # the spec file
     total_mass_kg: float
     body_mass_fraction: float
+    lean_deg: float = 0.0          # its B–F axis from the vertical used, standing (+: towards
+    #                                +x); the models' gravity along the axis is g·cos(lean)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -220,6 +222,17 @@ class Takeoff(Record):
     frame: float
     knee_angle: Estimate = estimate("deg")
     com_vertical_velocity: Estimate = estimate("mps")     # the flight's parabola, known g
+    com_horizontal_velocity: Estimate | None = estimate("mps", default=None)
+    #                                    the flight's straight line across (+: towards +x)
+    com_speed: Estimate | None = estimate("mps", default=None)       # of the two
+    launch_angle: Estimate | None = estimate("deg", default=None)
+    #                                    from the horizontal (+x), anticlockwise: 90 straight up,
+    #                                    below 90 leaning towards +x; its sd leaves out the
+    #                                    scale (shared by both velocities)
+    energy_fractions: dict | None = None   # measured at the take-off, of the stored energy:
+    #                                        ke_y_com (the efficiency), ke_x_com, gpe (the
+    #                                        CoM's rise from the charged pose)
+    energy_fractions_sd: dict | None = None
     classification: str                # premature, idealised or delayed
     acceleration_time_s: float         # from the release
     lift: Estimate = keyed("lift_time_s", "lift_sd_s", "s")      # the foot's lift-off alone
@@ -318,7 +331,8 @@ class CalibrationInfo(Record):
     scale_m_per_px: float
     scale_source: str              # camera file, link length or plane photo
     roll_deg: float                # the image's roll from the vertical
-    roll_source: str               # camera file, B-F axis or image vertical
+    roll_source: str               # camera file, B-F axis, image vertical or flight
+    roll_sd_deg: float = 0.0       # where the roll was measured (the flight's fall)
     origin_px: list                # the world origin (the foot standing), ideal pixels
     link_length_px: float          # the links' mean length standing
     link_spread: float             # the links' relative sd standing
@@ -522,6 +536,12 @@ QUANTITIES: tuple[Quantity, ...] = (
              _takeoff("knee_angle")),
     Quantity("takeoff", "com_vertical_velocity", "mps", "CoM take-off velocity", "m/s", 3,
              _takeoff("com_vertical_velocity")),
+    Quantity("takeoff", "com_horizontal_velocity", "mps", "CoM horizontal velocity", "m/s", 3,
+             _takeoff("com_horizontal_velocity")),
+    Quantity("takeoff", "com_speed", "mps", "CoM take-off speed", "m/s", 3,
+             _takeoff("com_speed")),
+    Quantity("takeoff", "launch_angle", "deg", "launch angle (from horizontal)", "°", 1,
+             _takeoff("launch_angle")),
     Quantity("", "efficiency", "", "efficiency", "", 3, lambda s: s.efficiency),
     Quantity("", "jump_height", "m", "jump height", "m", 3, lambda s: s.jump_height),
     Quantity("", "normalised_jump_height", "", "h/d", "", 2,
@@ -544,6 +564,7 @@ def summary_rows(s: TrialSummary) -> list[tuple[Quantity, Estimate | None]]:
 
 ENERGY_LABELS = {"gpe": "gravitational (GPE)", "ke_y_com": "vertical KE of CoM",
                  "epe_residual": "residual elastic (EPE)", "ke_x": "horizontal KE",
+                 "ke_x_com": "horizontal KE of CoM",
                  "ke_y_relative": "vertical KE relative to CoM", "ke_rot": "rotational KE",
                  "dissipated": "dissipated (damping)"}
 """The parts of the energy breakdown (``energy_fractions``' keys), in words."""

@@ -91,6 +91,7 @@ class TrialOptions:
     rolling_shutter_ms: float | None = None     # None: the camera file's, if it gives one
     readout: str | None = None                  # None: the camera file's, else top-down
     marker_colour: str | None = None            # a colour video's markers (None: found)
+    gravity: str = "standing"                   # where gravity points (analysis.GRAVITY)
 
     @property
     def exposure_s(self) -> float | None:
@@ -206,7 +207,10 @@ def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
            else {}),
         "points": None if trial.points is None else dict(trial.points),
         **({"points_frame": trial.points_frame} if trial.points_frame is not None else {}),
-        "options": dataclasses.asdict(options),
+        # an option at its default is left out: results made before it existed still hold
+        # (the gravity's default, GRAVITY[0] of pipeline.calibrate)
+        "options": {k: v for k, v in dataclasses.asdict(options).items()
+                    if not (k == "gravity" and v == "standing")},
         "program_version": __version__,
         "output_format": OUTPUT_FORMAT,
     }
@@ -293,7 +297,8 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                                     names=parse_names(trial.names), camera=camera,
                                     fps=trial.fps, height_px=trial.height_px,
                                     exposure_s=options.exposure_s, units=trial.units,
-                                    name=trial.name, min_likelihood=trial.min_likelihood)
+                                    name=trial.name, min_likelihood=trial.min_likelihood,
+                                    gravity=options.gravity)
         else:
             result = analyse_video(
                 trial.video, spec=spec, camera=camera, fps=trial.fps, backend=options.backend,
@@ -304,7 +309,8 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 points=None if trial.points is None else dict(trial.points),
                 points_frame=trial.points_frame, roi=options.roi,
                 rolling_shutter=options.rolling_shutter(camera),
-                marker_colour=options.marker_colour, name=trial.name)
+                marker_colour=options.marker_colour, gravity=options.gravity,
+                name=trial.name)
         stages.stage("figures and report")
         images = trial_images(result, backend=options.backend, offset=options.frames[0])
         write_trial(result, out_dir, images=images, wanted=wanted,

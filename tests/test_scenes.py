@@ -109,11 +109,11 @@ def test_events_hold_on_every_scene(measured, name):
 @SLOW
 def test_uncertainties_are_honest(measured):
     """The truth within ±2 reported sd in at least 90 % of the scenes that take off, for each
-    of take-off time, knee angle, CoM velocity and efficiency."""
+    of take-off time, knee angle, CoM velocity, efficiency and launch angle."""
     takeoffs = [measured(c.name).takeoff for c in CASES if c.takes_off]
     assert all(to is not None for to in takeoffs)
     inside = [to.within_two_sd() for to in takeoffs]
-    for value in ("frame", "angle", "velocity", "efficiency"):
+    for value in ("frame", "angle", "velocity", "efficiency", "launch"):
         assert sum(i[value] for i in inside) >= math.ceil(0.9 * len(inside)), value
 
 
@@ -128,15 +128,16 @@ def test_shortfalls_name_every_target_missed_and_only_those():
         v = {k: (1.01 * TARGETS[k] if k in over else math.nan if k in nan else inside[k])
              for k in TARGETS}
         to = TakeoffErrors(v["takeoff_frames"], 0.1, -v["angle_deg"], 0.3,
-                           v["velocity_percent"], 0.3, -v["efficiency"], 0.003)
+                           v["velocity_percent"], 0.3, -v["efficiency"], 0.003,
+                           v["launch_angle_deg"], 0.3)
         return CaseErrors(case, v["still_px"], v["moving_px"], 1.0, 0, -v["release_frames"],
                           0.1, to if takeoff else None, said, error)
 
     assert errors(jumping).takeoff.within_two_sd() == dict.fromkeys(
-        ("frame", "angle", "velocity", "efficiency"), True)
+        ("frame", "angle", "velocity", "efficiency", "launch"), True)
     wide = dataclasses.replace(errors(jumping).takeoff, angle_deg=0.61, velocity_percent=math.nan)
     assert wide.within_two_sd() == {"frame": True, "angle": False, "velocity": False,
-                                    "efficiency": True}
+                                    "efficiency": True, "launch": True}
     assert errors(jumping).shortfalls("markers") == []
     assert errors(jumping).shortfalls("events") == []
     for key in TARGETS:

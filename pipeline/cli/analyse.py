@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
+from ..calibrate import GRAVITY
 from ..capture import READOUTS
 from ..frames.writer import VIEWING_FPS
 from .args import EXIT_FAILED, EXIT_OK, Parser, number, path
@@ -53,6 +54,11 @@ def parser() -> argparse.ArgumentParser:
                         "global shutter)")
     p.add_argument("--readout", choices=READOUTS, default=None,
                    help="the order the rolling shutter reads the rows (default top-down)")
+    p.add_argument("--gravity", choices=GRAVITY, default=GRAVITY[0],
+                   help="where gravity points: standing (the camera file's roll_deg, else "
+                        "the standing robot's B-F axis; the default) or flight (the centre "
+                        "of mass's fall in the flight: for a robot that leans or stands on "
+                        "a slope)")
     g = p.add_argument_group("tracks digitised by another tool (instead of a video)")
     g.add_argument("--tracks", type=path, default=None, metavar="FILE",
                    help="analyse these tracks: a Tracker export table or .trk project, a "
@@ -101,7 +107,7 @@ def _options(args) -> "TrialOptions":
                         backend=args.backend, allow_gaps=args.allow_gaps, roi=args.roi,
                         rolling_shutter_ms=args.rolling_shutter_ms,
                         marker_colour=args.marker_colour,
-                        readout=args.readout)
+                        readout=args.readout, gravity=args.gravity)
 
 
 def run(argv: Sequence[str]) -> int:

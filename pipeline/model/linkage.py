@@ -133,6 +133,7 @@ class Linkage:
             sum_mb2=sum(p.mass_kg * p.b**2 for p in parts),
             sum_mb=sum(p.mass_kg * p.b for p in parts),
             sum_inertia=sum(p.inertia_kgm2 for p in parts),
+            g=G_MPS2 * math.cos(spec.lean_rad),       # gravity along the robot's axis
         )
 
     # -- equation of motion -------------------------------------------------------------

@@ -49,6 +49,7 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         f"  CoM velocity    "
         f"{_pm(to.com_vertical_velocity, 'takeoff.com_vertical_velocity_mps')}"
         + vs_model(vs and vs.com_vertical_velocity, model.com_vertical_velocity_mps, 3),
+        *_launch_line(s),
         f"  efficiency      {_pm(s.efficiency, 'efficiency')}"
         + vs_model(vs and vs.efficiency, model.efficiency, 3),
         f"  jump height     {_pm(s.jump_height, 'jump_height_m')} "
@@ -62,6 +63,17 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         *_spec_line(s),
         f"  wrote {folder}/ {WROTE}",
     ])
+
+
+def _launch_line(s: TrialSummary) -> list[str]:
+    """The take-off velocity as a vector (none in a summary written before it was)."""
+    to = s.takeoff
+    if to.com_speed is None:
+        return []
+    return [f"  launch          {_pm(to.com_speed, 'takeoff.com_speed_mps')} at "
+            f"{_pm(to.launch_angle, 'takeoff.launch_angle_deg')} from the horizontal "
+            f"(horizontal {_pm(to.com_horizontal_velocity, 'takeoff.com_horizontal_velocity_mps')}"
+            f"; vertical from the {s.calibration.roll_source})"]
 
 
 def _spec_line(s: TrialSummary) -> list[str]:

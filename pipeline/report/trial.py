@@ -478,7 +478,12 @@ def _comparison(s: TrialSummary) -> list[Row]:
     ]
     split = ", ".join(f"{ENERGY_LABELS[k]} {100 * v:.1f} %"
                       for k, v in model.energy_fractions.items() if k != "dissipated" or v)
-    return rows + [Row("nominal energy split at take-off", split)]
+    rows.append(Row("nominal energy split at take-off", split))
+    if to.energy_fractions:
+        rows.append(Row("measured at take-off", ", ".join(
+            f"{ENERGY_LABELS[k]} {plus_minus(100 * v, 100 * to.energy_fractions_sd[k], 1, '%')}"
+            for k, v in to.energy_fractions.items())))
+    return rows
 
 
 def _quality(s: TrialSummary) -> list[Row]:
@@ -506,7 +511,8 @@ def _quality(s: TrialSummary) -> list[Row]:
         Row("gaps", _gaps_text(trk.gaps)),
         Row("scale", scale + f"link spread {100 * cal.link_spread:.3f} %"),
         Row("scale over the clip", change, note=askew_note),
-        Row("gravity axis", f"roll {cal.roll_deg:.2f}° from {cal.roll_source} "
+        Row("gravity axis", f"roll {plus_minus(cal.roll_deg, cal.roll_sd_deg or None, 2, '°')}"
+                            f" from {cal.roll_source} "
                             f"(A–D check {cal.axis_check_deg:+.2f}°)"),
         Row("knee difference", f"{s.quality.knee_difference_deg:.3f}° (mean |θ_A − θ_D|)"),
         Row("robot spec", s.quality.spec, strong=s.quality.spec != "fits"),
@@ -565,7 +571,12 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
     headline = _headline(s, {
         "takeoff.knee_angle_deg": f" ({to.classification}; natural angle "
                                   f"{spec.natural_angle_deg:.1f}°)",
-        "takeoff.com_vertical_velocity_mps": "", "efficiency": "",
+        "takeoff.com_vertical_velocity_mps": "",
+        "takeoff.com_horizontal_velocity_mps": " (+: towards the image's right)",
+        "takeoff.com_speed_mps": "",
+        "takeoff.launch_angle_deg": f" (90°: straight up; the vertical from the "
+                                    f"{s.calibration.roll_source})",
+        "efficiency": "",
         "jump_height_m": f" (h/d {_pm(s.normalised_jump_height, 2)})",
         "stored_energy_J": "", "charged_knee_angle_deg": ""})
     events = [

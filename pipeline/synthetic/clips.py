@@ -1,7 +1,8 @@
 """A whole trial rendered into a file (a video, or a folder of frames) with its exact truth.
 
 Truth per frame (``<stem>.truth.csv``): ``frame, t_s, phase, knee_angle_deg, knee_rate_degps,
-foot_y_m, com_y_m, com_vy_mps`` and for each joint J in B, A, D, F: ``J_x_m, J_y_m`` (world),
+foot_y_m`` (along the robot's axis), ``com_x_m, com_y_m, com_vx_mps, com_vy_mps`` and for each
+joint J in B, A, D, F: ``J_x_m, J_y_m`` (world),
 ``J_x_px, J_y_px`` (recorded image, at mid-exposure), ``J_x_px_exp, J_y_px_exp`` (recorded image,
 averaged over the exposure as rendered), ``J_x_ideal_px, J_y_ideal_px`` (undistorted image).
 Per trial (``<stem>.truth.json``): release, take-off, stored energy, efficiency, the camera, the
@@ -20,7 +21,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from .. import columns as col
+from .. import G_MPS2, columns as col
 from ..frames.video import available_backends
 from ..frames.writer import PyAVWriter
 from ..model.linkage import simulate
@@ -111,17 +112,23 @@ def truth_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor:
         "took_off": motion.took_off,
         "camera": camera.as_dict(), "sensor": asdict(sensor), "scene": asdict(scene),
     }
+    out["lean_deg"] = math.degrees(motion.lean_rad)
     if motion.took_off:
         to = motion.stance.takeoff
         t_to = motion.takeoff_time_s
+        com = motion.com_world([t_to])
+        vx, vy = float(com["vx"][0]), float(com["vy"][0])
+        lift = math.cos(motion.lean_rad) ** 2      # the vertical part of the CoM's energy
         out.update({
             "takeoff": {"time_s": t_to, "frame": t_to * fps, "knee_angle_deg": to.knee_angle_deg,
                         "knee_rate_degps": math.degrees(to.knee_rate_radps),
-                        "com_vertical_velocity_mps": to.com_vy_mps,
-                        "com_height_m": to.com_height_m, "classification": to.classification},
+                        "com_vertical_velocity_mps": vy, "com_horizontal_velocity_mps": vx,
+                        "com_speed_mps": math.hypot(vx, vy),
+                        "launch_angle_deg": math.degrees(math.atan2(vy, vx)),
+                        "com_height_m": float(com["y"][0]), "classification": to.classification},
             "acceleration_time_s": to.time_s,
-            "efficiency": to.efficiency, "jump_height_m": to.jump_height_m,
-            "normalised_jump_height": to.normalised_jump_height,
+            "efficiency": to.efficiency * lift, "jump_height_m": vy * vy / (2 * G_MPS2),
+            "normalised_jump_height": vy * vy / (2 * G_MPS2) / to.characteristic_length_m,
             "energy_fractions": to.energy.fractions(to.stored_energy_J),
             "straight_pose_stops_s": [motion.release_time_s + s for s in motion.flight.stops_s],
             "landed_in_clip": motion.flight.landed,
@@ -143,7 +150,8 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                  charged_angle_rad: float = math.radians(25.0), hold_frames: int = 30,
                  release_phase: float = 0.37, flight_frames: int = 80,
                  n_frames: int | None = None, seed: int = 0, codec: str = "auto",
-                 crf: int = 10, preset: str = "medium", capture: Capture = Capture()) -> dict:
+                 crf: int = 10, preset: str = "medium", capture: Capture = Capture(),
+                 lean_deg: float = 0.0) -> dict:
     """Render a whole trial with ``<stem>.truth.csv``, ``.truth.json`` and ``.robot.toml`` beside.
 
     ``path`` is a video file or, without a suffix, a folder of numbered PNG frames (16-bit
@@ -156,6 +164,8 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     and ``flight_frames``. Frames are streamed to the writer; everything is written to a staging
     folder and moved into place when complete. ``capture`` writes some of the camera's
     ``n_frames`` frames, or some twice, with honest or even timestamps (:class:`Capture`).
+    The robot leans ``lean_deg`` from the vertical, + towards +x, on a guide that holds it in
+    line until the take-off (:mod:`pipeline.synthetic.motion`).
     Returns the truth summary (as ``<stem>.truth.json`` reads). With ``TAKEOFF_RENDER_CACHE``
     set, a trial rendered before is copied from that folder (:mod:`pipeline.synthetic.cache`).
     """
@@ -181,24 +191,25 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                          "rendered")
     names = render_outputs(path)
     kept = cache.key(spec, path.name, camera, sensor, scene, charged_angle_rad, hold_frames,
-                     release_phase, n_frames, seed, codec, crf, preset, capture)
+                     release_phase, n_frames, seed, codec, crf, preset, capture,
+                     *([lean_deg] if lean_deg else []))
     with staged_files(path.parent, names) as tmp:
         if not cache.fetch(kept, tmp):
             _render(spec, tmp / path.name, camera=camera, sensor=sensor, scene=scene,
                     charged_angle_rad=charged_angle_rad, release_s=release,
                     n_frames=n_frames, seed=seed, codec=codec, crf=crf, preset=preset,
-                    capture=capture)
+                    capture=capture, lean_rad=math.radians(lean_deg))
             cache.store(kept, tmp, names)
         return json.loads((tmp / names[2]).read_text())
 
 
 def _render(spec: RobotSpec, path: Path, *, camera: Camera, sensor: Sensor, scene: Scene,
             charged_angle_rad: float, release_s: float, n_frames: int, seed: int, codec: str,
-            crf: int, preset: str, capture: Capture) -> None:
+            crf: int, preset: str, capture: Capture, lean_rad: float = 0.0) -> None:
     """:func:`render_trial`'s files, written into ``path``'s folder."""
     suffix = path.suffix.lower()
     motion = trial_motion(spec, charged_angle_rad=charged_angle_rad, release_time_s=release_s,
-                          end_time_s=(n_frames + 1) / sensor.fps)
+                          end_time_s=(n_frames + 1) / sensor.fps, lean_rad=lean_rad)
     renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
     stem, tmp = path.stem, path.parent
     rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,

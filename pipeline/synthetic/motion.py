@@ -1,14 +1,22 @@
 """A trial's motion, from the linkage model: the hold at the charged knee angle, the release at
 a sub-frame instant, the acceleration phase, the take-off and the free flight
-(:mod:`pipeline.model.flight`), as joint positions at any instant."""
+(:mod:`pipeline.model.flight`), as joint positions at any instant.
+
+A robot may lean (``lean_rad``, + towards +x): it stands on its foot with its B–F axis that far
+from the vertical, held in line by a frictionless guide until the take-off (a launch rail, as
+leaning jumps are launched). Along the axis it moves as the model does under the axial part of
+gravity, ``g·cos(lean)``; across it the guide balances the rest until the take-off, after which
+that part accelerates it too: the flight's CoM falls at g, straight down, with its take-off
+velocity ``v·(sin lean, cos lean)``."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .. import columns as col
+from .. import G_MPS2, columns as col
 from ..model.flight import FlightSolution, fly
 from ..model.linkage import Linkage, LinkageResult, joint_positions, simulate
 from ..robot import RobotSpec
@@ -33,6 +41,9 @@ class TrialMotion:
     end_time_s: float
     stance: LinkageResult
     flight: FlightSolution | None
+    lean_rad: float = 0.0
+    """The B–F axis from the vertical (+ towards +x); the stance and the flight are the axial
+    model's (``linkage.g`` is the axial part of gravity)."""
 
     @property
     def took_off(self) -> bool:
@@ -68,25 +79,52 @@ class TrialMotion:
         return {"phase": phase, col.KNEE_ANGLE: theta, col.KNEE_RATE: rate,
                 col.FOOT_Y: y, "foot_vy_mps": yd}
 
+    @property
+    def axes(self) -> np.ndarray:
+        """The robot's axes in the world: columns across (its x) and along (B–F, up)."""
+        s, c = math.sin(self.lean_rad), math.cos(self.lean_rad)
+        return np.array([[c, s], [-s, c]])
+
+    def _drift(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Across the axis (m, m/s): what the part of gravity the guide held does in flight."""
+        if not self.took_off or self.lean_rad == 0.0:
+            return np.zeros_like(t), np.zeros_like(t)
+        a = G_MPS2 * math.sin(self.lean_rad)
+        tau = np.clip(t - self.takeoff_time_s, 0.0, self.flight.t_end - self.flight.t0)
+        return 0.5 * a * tau**2, a * tau
+
     def joints_world(self, t) -> np.ndarray:
         """World positions (m) of B, A, D, F at times ``t``: shape ``(n, 4, 2)``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
         st = self.state(t)
         rel = joint_positions(st[col.KNEE_ANGLE], self.spec.segment_length_m)
         out = np.stack([rel[j] for j in col.JOINTS], axis=1)
         out[:, :, 1] += st[col.FOOT_Y][:, None]
-        return out
+        out[:, :, 0] += self._drift(t)[0][:, None]
+        return out @ self.axes.T
+
+    def com_world(self, t) -> dict[str, np.ndarray]:
+        """The CoM's world position (m) and velocity (m/s) at times ``t``: ``x, y, vx, vy``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        st = self.state(t)
+        lk, th, w = self.linkage, st[col.KNEE_ANGLE], st[col.KNEE_RATE]
+        along = (st[col.FOOT_Y] + lk.com_height(th), st["foot_vy_mps"] + lk.com_velocity(th, w))
+        across = self._drift(t)
+        (xx, xy), (yx, yy) = self.axes
+        return {"x": xx * across[0] + xy * along[0], "y": yx * across[0] + yy * along[0],
+                "vx": xx * across[1] + xy * along[1], "vy": yx * across[1] + yy * along[1]}
 
     def com(self, t) -> tuple[np.ndarray, np.ndarray]:
         """CoM height (m) and vertical velocity (m/s) at times ``t``."""
-        st = self.state(t)
-        lk, th, w = self.linkage, st[col.KNEE_ANGLE], st[col.KNEE_RATE]
-        return (st[col.FOOT_Y] + lk.com_height(th), st["foot_vy_mps"] + lk.com_velocity(th, w))
+        c = self.com_world(t)
+        return c["y"], c["vy"]
 
 
 def trial_motion(spec: RobotSpec, *, charged_angle_rad: float, release_time_s: float,
-                 end_time_s: float) -> TrialMotion:
-    """Integrate a whole trial: stance from ``release_time_s``, then flight to ``end_time_s``."""
-    lk = Linkage.from_spec(spec)
+                 end_time_s: float, lean_rad: float = 0.0) -> TrialMotion:
+    """Integrate a whole trial: stance from ``release_time_s``, then flight to ``end_time_s``;
+    the robot leaning ``lean_rad`` from the vertical (module docstring)."""
+    lk = Linkage.from_spec(spec.replace(lean_rad=lean_rad))
     horizon = max(end_time_s - release_time_s, 1e-6)
     stance = simulate(lk, charged_angle_rad=charged_angle_rad, t_max_s=horizon,
                       stop_at_stall=False)
@@ -98,4 +136,5 @@ def trial_motion(spec: RobotSpec, *, charged_angle_rad: float, release_time_s: f
         flight = fly(lk, t0=to.time_s, knee_angle_rad=to.knee_angle_rad,
                      knee_rate_radps=to.knee_rate_radps, t_end=max(horizon, to.time_s),
                      knee_stop=spec.knee_stop)
-    return TrialMotion(spec, lk, charged_angle_rad, release_time_s, end_time_s, stance, flight)
+    return TrialMotion(spec, lk, charged_angle_rad, release_time_s, end_time_s, stance, flight,
+                       lean_rad)

@@ -308,17 +308,18 @@ class FrameRenderer:
         b, f = joints_m[0], joints_m[3]
         gap = max(self.backing_r, 2.0 * self.marker_r) / cam.scale_px_per_m
         parts = []
+        axes = self.motion.axes.T          # the robot's own frame, as it leans
         if scene.body_parts:
             cw, ch = scene.casing_size_m
             parts.append((cam.world_to_image(b + np.array([[-cw / 2, gap], [cw / 2, gap],
                                                            [cw / 2, gap + ch],
-                                                           [-cw / 2, gap + ch]])),
+                                                           [-cw / 2, gap + ch]]) @ axes),
                           self.casing_colour))
             if scene.ground == "plate":
                 pw = 0.06
                 parts.append((cam.world_to_image(f + np.array(
                     [[-pw / 2, -gap - 0.004], [pw / 2, -gap - 0.004], [pw / 2, -gap + 0.002],
-                     [-pw / 2, -gap + 0.002]])), self.plate_colour))
+                     [-pw / 2, -gap + 0.002]]) @ axes), self.plate_colour))
         half = 0.5 * scene.link_width_ratio * scene.marker_diameter_px
         for i, j in ((0, 1), (1, 3), (0, 2), (2, 3)):
             p, q = joints_px[i], joints_px[j]
@@ -445,10 +446,11 @@ class FrameRenderer:
         jm = m.joints_world([t])[0]
         ideal = self.camera.world_to_ideal(jm)
         px = self.camera.distort(ideal)
-        com_y, com_vy = m.com([t])
+        com = m.com_world([t])
         row = {col.FRAME: i, col.T: t, "phase": st["phase"][0],
                col.KNEE_ANGLE: st[col.KNEE_ANGLE][0], col.KNEE_RATE: st[col.KNEE_RATE][0],
-               col.FOOT_Y: st[col.FOOT_Y][0], col.COM_Y: com_y[0], col.COM_VY: com_vy[0]}
+               col.FOOT_Y: st[col.FOOT_Y][0], col.COM_X: com["x"][0], col.COM_Y: com["y"][0],
+               "com_vx_mps": com["vx"][0], col.COM_VY: com["vy"][0]}
         for k, j in enumerate(col.JOINTS):
             row[f"{j}_x_m"], row[f"{j}_y_m"] = jm[k]
             row[f"{j}_x_px"], row[f"{j}_y_px"] = px[k]

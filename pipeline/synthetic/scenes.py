@@ -17,6 +17,7 @@ itself with exact truth (:func:`pipeline.synthetic.clips.render_trial`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,8 +29,8 @@ from ..robot import RobotSpec, load_robot
 from .clips import render_trial
 from .raster import Scene, Sensor
 
-__all__ = ["SceneCase", "scene_matrix", "KINDS", "CaseErrors", "TakeoffErrors", "evaluate",
-           "TARGETS", "ObliqueTrial", "oblique_trial"]
+__all__ = ["SceneCase", "scene_matrix", "leaning", "KINDS", "CaseErrors", "TakeoffErrors",
+           "evaluate", "TARGETS", "ObliqueTrial", "oblique_trial"]
 
 KINDS = (
     "backed markers",
@@ -77,6 +78,7 @@ class SceneCase:
     flight_frames: int
     seed: int
     n_frames: int | None = None        # None: the hold, the stance and ``flight_frames``
+    lean_deg: float = 0.0              # the robot's lean from the vertical (+: towards +x)
 
     @property
     def suffix(self) -> str:
@@ -96,7 +98,7 @@ class SceneCase:
                              release_phase=self.release_phase,
                              flight_frames=self.flight_frames, n_frames=self.n_frames,
                              seed=self.seed, codec=self.codec, crf=self.crf,
-                             preset="veryfast")
+                             preset="veryfast", lean_deg=self.lean_deg)
         return path, truth
 
 
@@ -190,6 +192,19 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
         n_frames=None if n_frames is None else n_frames + 40)
 
 
+def leaning(case: SceneCase, lean_deg: float) -> SceneCase:
+    """``case`` with its robot leaning ``lean_deg`` from the vertical (+: towards +x) on a
+    launch guide, the view widened by the room the lean takes: the 0.45 m of rise in view
+    drawn out along the lean, to each side (the foot stays where it was in the view)."""
+    cam = case.camera
+    extra = int(math.ceil(0.45 * abs(math.sin(math.radians(lean_deg))) * cam.scale_px_per_m
+                          / 16)) * 16
+    wide = dataclasses.replace(cam, width_px=cam.width_px + 2 * extra,
+                               origin_px=(cam.origin_px[0] + extra, cam.origin_px[1]))
+    return dataclasses.replace(case, name=f"{case.name}_lean{lean_deg:+g}", camera=wide,
+                               lean_deg=float(lean_deg))
+
+
 STICKERS_BGR = ((60.0, 180.0, 95.0), (70.0, 60.0, 200.0), (200.0, 120.0, 40.0),
                 (40.0, 150.0, 230.0))
 """Sticker colours (green, red, blue, orange) the hue-only scenes draw from."""
@@ -234,10 +249,10 @@ FLIGHT_FRAMES_JUDGED = 30
 
 TARGETS = {"still_px": 0.05, "moving_px": 0.15, "release_frames": 0.15,
            "takeoff_frames": 0.15, "angle_deg": 0.6, "velocity_percent": 0.5,
-           "efficiency": 0.005}
+           "efficiency": 0.005, "launch_angle_deg": 0.5}
 """The accuracy every scene of the matrix is held to (largest |measured − true|): marker
 centres RMS on still frames and in motion, release and take-off time, take-off knee angle,
-CoM take-off velocity and efficiency."""
+CoM take-off velocity, efficiency and launch angle."""
 
 
 @dataclass(frozen=True)
@@ -252,14 +267,17 @@ class TakeoffErrors:
     velocity_sd_percent: float
     efficiency: float
     efficiency_sd: float
+    launch_angle_deg: float = math.nan
+    launch_angle_sd_deg: float = math.nan
 
     def within_two_sd(self) -> dict[str, bool]:
-        """For each take-off value (``frame``, ``angle``, ``velocity``, ``efficiency``): does
-        the truth lie within ±2 reported sd of the measurement?"""
+        """For each take-off value (``frame``, ``angle``, ``velocity``, ``efficiency``,
+        ``launch``): does the truth lie within ±2 reported sd of the measurement?"""
         pairs = {"frame": (self.frame, self.frame_sd),
                  "angle": (self.angle_deg, self.angle_sd_deg),
                  "velocity": (self.velocity_percent, self.velocity_sd_percent),
-                 "efficiency": (self.efficiency, self.efficiency_sd)}
+                 "efficiency": (self.efficiency, self.efficiency_sd),
+                 "launch": (self.launch_angle_deg, self.launch_angle_sd_deg)}
         return {name: bool(abs(error) <= 2 * sd) for name, (error, sd) in pairs.items()}
 
 
@@ -313,7 +331,8 @@ class CaseErrors:
                 checks += [("takeoff_frames", to.frame, " frame take-off"),
                            ("angle_deg", to.angle_deg, "° knee angle"),
                            ("velocity_percent", to.velocity_percent, " % velocity"),
-                           ("efficiency", to.efficiency, " efficiency")]
+                           ("efficiency", to.efficiency, " efficiency"),
+                           ("launch_angle_deg", to.launch_angle_deg, "° launch angle")]
         else:
             raise ValueError(f"part: {part!r} is neither 'markers' nor 'events'")
         for key, value, unit in checks:
@@ -323,10 +342,11 @@ class CaseErrors:
         return out
 
 
-def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
+def evaluate(case: SceneCase, folder: str | Path, *, gravity: str = "standing"
+             ) -> CaseErrors:
     """Render ``case`` into ``folder`` (unless its clip is there already), analyse it as
-    ``analyse`` does (one core) and compare the markers, the events and the take-off with the
-    truth."""
+    ``analyse`` does (one core; ``gravity`` as ``--gravity``) and compare the markers, the
+    events and the take-off with the truth."""
     import json
     import warnings
 
@@ -347,7 +367,7 @@ def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             result = analyse_video(path, spec=case.spec, fps=case.sensor.fps,
-                                   decode_threads=1)
+                                   decode_threads=1, gravity=gravity)
     except PipelineError as exc:
         return CaseErrors(case, nan, nan, nan, 0, nan, nan, None, False, str(exc))
     pos = result.tracks.positions()
@@ -377,7 +397,8 @@ def evaluate(case: SceneCase, folder: str | Path) -> CaseErrors:
             to["knee_angle_deg"] - to_truth["knee_angle_deg"], to["knee_angle_sd_deg"],
             100 * (to["com_vertical_velocity_mps"] / v_true - 1),
             100 * to["com_vertical_velocity_sd_mps"] / v_true,
-            s["efficiency"] - truth["efficiency"], s["efficiency_sd"])
+            s["efficiency"] - truth["efficiency"], s["efficiency_sd"],
+            to["launch_angle_deg"] - to_truth["launch_angle_deg"], to["launch_angle_sd_deg"])
     return CaseErrors(case, rms(phase == "hold"), rms(moving),
                       float(np.nanmax(seen)) if np.isfinite(seen).any() else nan, swapped,
                       s["release_frame"] - truth["release_frame"], s["release_sd_s"] * fps,
