@@ -9,6 +9,7 @@ import pytest
 
 from pipeline import G_MPS2
 from pipeline.analysis import analyse_video
+from pipeline.cli import main
 from pipeline.errors import MeasurementError
 from pipeline.synthetic.motion import trial_motion
 from pipeline.synthetic.scenes import evaluate, leaning, scene_matrix
@@ -77,7 +78,7 @@ def test_a_leaning_launch_measured_against_the_standing_axis_warns_naming_both(
     assert result.summary.calibration.roll_source == "B-F axis"
 
 
-def test_gravity_from_the_flight_needs_a_flight(tmp_path, demonstrator, samples):
+def test_gravity_from_the_flight_needs_a_flight(tmp_path, demonstrator, capsys):
     """A clip that ends at the take-off has no flight to take gravity from: an error naming
     the option (and the default analysis of the same clip is unaffected)."""
     from pipeline.synthetic.clips import render_trial
@@ -88,6 +89,12 @@ def test_gravity_from_the_flight_needs_a_flight(tmp_path, demonstrator, samples)
                       decode_threads=1)
     standing = analyse_video(tmp_path / "short.mkv", spec=demonstrator, decode_threads=1)
     assert standing.summary.takeoff.launch_angle.value == pytest.approx(90.0, abs=0.5)
+    # on the command line: one line naming the option, exit code 1, nothing written
+    assert main([str(tmp_path / "short.mkv"), "--gravity", "flight", "--out",
+                 str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--gravity flight" in err[0]
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("lean_deg", [-20.0, 20.0])
