@@ -33,11 +33,13 @@ from .model.linkage import LinkageResult
 from .markers.detect import kind_of
 from .robot import RobotSpec, default_robot_path
 from .summary import (Comparison, Estimate, FitParameters, FitSummary, Gap, NominalModel,
-                      NoTakeoff, QualityInfo, RobotInfo, ScaleChange, SmootherFit, Takeoff,
-                      TrackingInfo, TrialSummary, VideoInfo)
+                      NoTakeoff, OutOfPlane, QualityInfo, RobotInfo, ScaleChange, SmootherFit,
+                      Takeoff, TrackingInfo, TrialSummary, VideoInfo)
 from .timing import (MIN_SPEED_PX, TimingFault, UnresolvedFault, corrected_places, describe,
                      find_faults)
 from .tracking import Tracking, Tracks
+from .turn import (FLIGHT_FRAMES as TURN_FLIGHT_FRAMES, LARGE_DEG as TURN_LARGE_DEG, Turn,
+                   measure_turn, square_on)
 from .watchers import Crops, FrameCrops, Overlay, staged_overlay
 
 log = logging.getLogger(__name__)
@@ -115,6 +117,13 @@ class Measured:
     spec: RobotSpec | None = field(default=None, repr=False)
     """The robot as it stood: the spec with its lean from the vertical used (the models' and
     the loss budget's gravity along its axis, :attr:`RobotSpec.lean_rad`)."""
+    world_m: np.ndarray | None = field(default=None, repr=False)
+    """The joints in metres as measured: put back square-on where the robot turned out of the
+    camera's plane (:mod:`pipeline.turn`)."""
+    turn: Turn | None = None
+    """The robot's turn out of the camera's plane from the release on (``None``: no
+    take-off, or too few frames to tell)."""
+    turn_corrected: bool = False       # the turn stood out of its sd, and was undone
 
 
 def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
@@ -179,18 +188,28 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
     # a centre's systematic error: this tracker's, or (imported tracks) the links' own
     floor0_m = link_floor_m(world) if world_floor else tracks.centre_floor * plane.metres_per_px
 
-    def measured(fitted: FitResult | None = None, floor_m: float = floor0_m) -> Kinematics:
+    def measured(world: np.ndarray, fitted: FitResult | None = None, floor_m: float = floor0_m
+                 ) -> Kinematics:
         return measure(world, fps=tracks.fps, spec=spec, static_frames=plane.static_frames,
                        scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s,
                        position_floor_m=floor_m,
                        rise_shape=fitted.foot_rise(knee_stop=spec.knee_stop) if fitted else None,
                        model_takeoff=fitted.model_takeoff() if fitted else None)
 
-    # the take-off from the foot's rise as a cubic, the model fitted through it, then the
-    # take-off again: the lift-off from the rise of the fitted model's foot, weighed with the
-    # fitted model's own take-off (see kinematics._fit_takeoff and _with_model)
+    def through(world: np.ndarray) -> tuple[Kinematics, FitResult]:
+        # the take-off from the foot's rise as a cubic, the model fitted through it, then the
+        # take-off again: the lift-off from the rise of the fitted model's foot, weighed with
+        # the fitted model's own take-off (see kinematics._fit_takeoff and _with_model)
+        kin = measured(world)
+        fitted = fit(kin, spec, floor_rad=knee_floor_rad(floor0_m, spec.segment_length_m))
+        if kin.took_off and fitted.model.took_off:
+            end = int(kin.takeoff_frame) + LINK_FLOOR_FLIGHT_FRAMES
+            floor_m = max(floor0_m, link_floor_m(world[:end]))
+            kin = measured(world, fitted, floor_m)
+        return kin, fitted
+
     try:
-        kin = measured()
+        kin, fitted = through(world)
     except FreeFallError as exc:
         hint = _rolling_shutter_hint(tracks, lambda pos: measure(
             plane.to_world(pos), fps=tracks.fps, spec=spec, static_frames=plane.static_frames,
@@ -198,15 +217,19 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
         if not hint:
             raise
         raise FreeFallError(f"{exc}, or {hint}", exc.a_mps2, exc.sd_mps2) from None
-    fitted = fit(kin, spec, floor_rad=knee_floor_rad(floor0_m, spec.segment_length_m))
-    if kin.took_off and fitted.model.took_off:
-        end = int(kin.takeoff_frame) + LINK_FLOOR_FLIGHT_FRAMES
-        floor_m = max(floor0_m, link_floor_m(world[:end]))
-        kin = measured(fitted, floor_m)
+    # a robot turned out of the camera's plane: measured again square-on (pipeline.turn)
+    turn, corrected = None, False
+    if kin.took_off:
+        turn = measure_turn(world, spec.segment_length_m, kin.release_frame,
+                            kin.takeoff_frame + TURN_FLIGHT_FRAMES, tracks.fps,
+                            plane.scale_sd_rel)
+        if turn is not None and turn.significant(kin.takeoff_frame):
+            world, corrected = square_on(world, turn), True
+            kin, fitted = through(world)
     if not kin.took_off:
         _check_clip_covers_the_motion(kin, fitted, tracks)
     return Measured(plane, kin, fitted, nominal(spec, kin.charged_angle.value), floor0_m, pos,
-                    spec)
+                    spec, world, turn, corrected)
 
 
 SHUTTER_READOUTS = (0.1, 0.2, 0.35, 0.5, 0.7, 1.0)
@@ -819,6 +842,14 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
                       "PHOTO_OF_THE_BOARD_IN_THE_ROBOTS_PLANE", PipelineWarning, stacklevel=2)
     for message in cross_checks(video, spec, plane, kin, m.centre_floor_m):
         warnings.warn(message, PipelineWarning, stacklevel=2)
+    turned = summary.quality.out_of_plane
+    if turned is not None and turned.takeoff.value > TURN_LARGE_DEG:
+        warnings.warn(f"{video}: the robot turned {turned.takeoff.value:.1f} ± "
+                      f"{turned.takeoff.sd:.1f}° about its axis out of the camera's plane by the "
+                      f"take-off, which opens the knee angle seen by "
+                      f"{turned.knee_angle_effect_deg:.2f}°: corrected as if seen from afar, "
+                      "which a turn this large does not hold to (its near side looms larger); "
+                      "film the robot square-on", PipelineWarning, stacklevel=2)
     misfit = spec_verdict(summary, spec)
     summary = replace(summary, quality=replace(
         summary.quality, spec=f"spec does not fit: {'; '.join(misfit)}" if misfit else "fits"))
@@ -1026,7 +1057,7 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             com_vertical_velocity_mps=None if fit_model is None else fit_model.com_vy_mps),
         calibration=plane.info(
             centre_floor_m=centre_floor_m,
-            scale_change=scale_change(plane.to_world(m.positions_px), plane.static_frames,
+            scale_change=scale_change(m.world_m, plane.static_frames,
                                       kin.takeoff_frame if kin.took_off else math.nan)),
         tracking=TrackingInfo(
             markers="imported" if tracks.video.get("imported") else
@@ -1042,7 +1073,8 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             knee_difference_deg=kin.knee_difference_deg,
             link_length_spread=plane.link_spread, axis_check_deg=plane.axis_check_deg,
             smoothers={name: SmootherFit(q=s.q, r=s.r, nis=s.nis)
-                       for name, s in kin.smoothers.items()}),
+                       for name, s in kin.smoothers.items()},
+            out_of_plane=_out_of_plane(m)),
         classification=kin.classification)
     if not kin.took_off:
         return TrialSummary(
@@ -1106,6 +1138,24 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             acceleration_time=_pct(acceleration_time, model.time_s)),
         loss_budget=None if isinstance(budget, str) else budget,
         loss_budget_reason=budget if isinstance(budget, str) else None)
+
+
+def _out_of_plane(m: Measured) -> OutOfPlane | None:
+    """``quality.out_of_plane`` of a trial that took off (``None`` where too few frames told
+    the turn)."""
+    turn, kin = m.turn, m.kinematics
+    if turn is None or not kin.took_off:
+        return None
+    at = kin.takeoff_frame
+    cos = math.cos(math.radians(turn.angle(at).value))
+    half = kin.takeoff_angle.value / 2.0
+    seen = 2.0 * math.atan(math.tan(half) / cos)   # the knee angle the camera sees
+    if not m.turn_corrected:                       # the value measured is the seen one
+        seen, half = kin.takeoff_angle.value, math.atan(math.tan(half) * cos)
+    flight = at + TURN_FLIGHT_FRAMES
+    return OutOfPlane(takeoff=turn.angle(at), flight=turn.angle(flight), flight_frame=flight,
+                      corrected=m.turn_corrected,
+                      knee_angle_effect_deg=math.degrees(seen - 2.0 * half))
 
 
 @dataclass(frozen=True)

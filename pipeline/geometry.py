@@ -15,7 +15,7 @@ from .columns import A, B, D, F
 from .robot import RobotSpec
 
 __all__ = ["LINKS", "link_lengths", "knee_angles", "fill_knees", "centre_of_mass",
-           "raw_series"]
+           "raw_series", "axis_components", "unturned"]
 
 LINKS = ((B, A), (A, F), (B, D), (D, F))
 """The four links, as pairs of joints."""
@@ -84,3 +84,27 @@ def raw_series(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndarray]:
             "foot_y_raw_m": world[:, F, 1],
             "stroke_raw": np.linalg.norm(world[:, B] - world[:, F], axis=1) / (2 * L),
             col.COM_X: com[:, 0]}
+
+
+def axis_components(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each link's components across and along its frame's B–F axis: ``(across, along)``,
+    each ``(n, 4)`` (absolute values, in the positions' unit; NaN where a joint is missing).
+    A robot turned about that axis out of the camera's plane by ψ shows its links'
+    across-components foreshortened by cos ψ and their along-components whole."""
+    axis = world[:, B] - world[:, F]
+    e = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    n = np.stack([-e[:, 1], e[:, 0]], axis=-1)
+    links = np.stack([world[:, i] - world[:, j] for i, j in LINKS], axis=1)
+    return (np.abs(np.einsum("nkc,nc->nk", links, n)),
+            np.abs(np.einsum("nkc,nc->nk", links, e)))
+
+
+def unturned(world: np.ndarray, cos_turn: np.ndarray) -> np.ndarray:
+    """The joints as the robot would show square-on: each joint's offset across its frame's
+    B–F axis divided by that frame's ``cos_turn`` (B and F, on the axis, stay)."""
+    axis = world[:, B] - world[:, F]
+    e = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    rel = world - world[:, F:F + 1]
+    along = np.einsum("nkc,nc->nk", rel, e)[..., None] * e[:, None, :]
+    across = rel - along
+    return world[:, F:F + 1] + along + across / np.asarray(cos_turn, float)[:, None, None]

@@ -104,11 +104,18 @@ class Camera:
         h = np.concatenate([uv, np.ones(uv.shape[:-1] + (1,))], axis=-1) @ H.T
         return h[..., :2] / h[..., 2:]
 
-    def world_to_ideal(self, xy_m: np.ndarray) -> np.ndarray:
-        """World points ``(..., 2)`` in metres to ideal (undistorted) pixels."""
+    def world_to_ideal(self, xy_m: np.ndarray, depth_m: np.ndarray | None = None
+                       ) -> np.ndarray:
+        """World points ``(..., 2)`` in metres to ideal (undistorted) pixels; ``depth_m``
+        ``(...)``: how far each lies off the marker plane towards the camera (exact
+        perspective: nearer points are magnified about the principal point)."""
         xy = np.asarray(xy_m, dtype=float)
         img = np.stack([xy[..., 0], -xy[..., 1]], axis=-1) @ self._rotation().T
         square_on = np.asarray(self.origin_px) + self.scale_px_per_m * img
+        if depth_m is not None:
+            c = np.asarray(self.principal)
+            square_on = c + (square_on - c) * (self.distance_m / (
+                self.distance_m - np.asarray(depth_m, dtype=float)))[..., None]
         return self._apply(self._homography(), square_on) if self.tilted else square_on
 
     def ideal_to_world(self, uv_px: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 __all__ = ["Estimate", "TrialSummary", "Takeoff", "NoTakeoff", "NominalModel", "Comparison",
            "FitParameters", "FitSummary", "VideoInfo", "RobotInfo", "CalibrationInfo",
            "ScaleChange", "TrackingInfo", "Gap", "QualityInfo", "SmootherFit", "LossBudget",
-           "BudgetLine", "Quantity", "QUANTITIES", "summary_rows"]
+           "BudgetLine", "OutOfPlane", "Quantity", "QUANTITIES", "summary_rows"]
 
 
 @dataclass(frozen=True)
@@ -394,6 +394,22 @@ class QualityInfo(Record):
     axis_check_deg: float
     smoothers: dict[str, SmootherFit]
     spec: str = "fits"             # or "spec does not fit: <why>"
+    out_of_plane: OutOfPlane | None = None   # null without a take-off (pipeline.turn)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OutOfPlane(Record):
+    """``quality.out_of_plane``: how far the robot turned about its B–F axis out of the
+    camera's plane, from its links' known length (none while it stood: the scale is set
+    there), at the take-off and at the end of the early flight fitted."""
+
+    takeoff: Estimate = estimate("deg")
+    flight: Estimate = estimate("deg")
+    flight_frame: float                # where the flight's value is read
+    corrected: bool                    # stood out of its sd at the take-off: measured again
+    #                                    with the joints put back square-on
+    knee_angle_effect_deg: float       # what the turn adds to the take-off knee angle seen
+    #                                    as it was (foreshortening opens it)
 
 
 @dataclass(frozen=True, kw_only=True)

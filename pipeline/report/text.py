@@ -50,6 +50,7 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         f"{_pm(to.com_vertical_velocity, 'takeoff.com_vertical_velocity_mps')}"
         + vs_model(vs and vs.com_vertical_velocity, model.com_vertical_velocity_mps, 3),
         *_launch_line(s),
+        *_turn_line(s),
         f"  efficiency      {_pm(s.efficiency, 'efficiency')}"
         + vs_model(vs and vs.efficiency, model.efficiency, 3),
         f"  jump height     {_pm(s.jump_height, 'jump_height_m')} "
@@ -63,6 +64,16 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         *_spec_line(s),
         f"  wrote {folder}/ {WROTE}",
     ])
+
+
+def _turn_line(s: TrialSummary) -> list[str]:
+    """The robot's turn out of the camera's plane, where it was undone (none elsewhere)."""
+    turn = s.quality.out_of_plane
+    if turn is None or not turn.corrected:
+        return []
+    return [f"  out of plane    turned {plus_minus(turn.takeoff.value, turn.takeoff.sd, 1, '°')}"
+            f" by the take-off: measured square-on (as seen, the knee angle "
+            f"{turn.knee_angle_effect_deg:+.2f}°)"]
 
 
 def _launch_line(s: TrialSummary) -> list[str]:

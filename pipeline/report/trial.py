@@ -21,6 +21,7 @@ from matplotlib.ticker import MaxNLocator
 
 from .. import columns as col
 from ..analysis import TrialResult, askew
+from ..turn import FLIGHT_FRAMES as TURN_FLIGHT_FRAMES
 from ..frames.video import open_video, to_8bit
 from ..output import staged_dir
 from ..summary import ENERGY_LABELS, CalibrationInfo, Gap, TrialSummary, summary_rows
@@ -515,11 +516,26 @@ def _quality(s: TrialSummary) -> list[Row]:
                             f" from {cal.roll_source} "
                             f"(A–D check {cal.axis_check_deg:+.2f}°)"),
         Row("knee difference", f"{s.quality.knee_difference_deg:.3f}° (mean |θ_A − θ_D|)"),
+        *_out_of_plane(s),
         Row("robot spec", s.quality.spec, strong=s.quality.spec != "fits"),
         Row("smoother consistency", ", ".join(f"{k} NIS {v.nis:.2f}" for k, v in
                                               s.quality.smoothers.items()
                                               if not k[-1].isdigit())),
     ]
+
+
+def _out_of_plane(s: TrialSummary) -> list[Row]:
+    """The robot's turn out of the camera's plane (none without a take-off)."""
+    turn = s.quality.out_of_plane
+    if turn is None:
+        return []
+    done = ("corrected: measured again square-on" if turn.corrected else
+            "not told from none: left as seen")
+    return [Row("out of the camera's plane",
+                f"turned {_pm(turn.takeoff, 1, '°')} by the take-off, "
+                f"{_pm(turn.flight, 1, '°')} {TURN_FLIGHT_FRAMES} frames into the flight; "
+                f"{done} (the turn opens the knee angle seen by "
+                f"{turn.knee_angle_effect_deg:.2f}°)")]
 
 
 CAPTIONS = {

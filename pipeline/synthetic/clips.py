@@ -1,10 +1,11 @@
 """A whole trial rendered into a file (a video, or a folder of frames) with its exact truth.
 
 Truth per frame (``<stem>.truth.csv``): ``frame, t_s, phase, knee_angle_deg, knee_rate_degps,
-foot_y_m`` (along the robot's axis), ``com_x_m, com_y_m, com_vx_mps, com_vy_mps`` and for each
-joint J in B, A, D, F: ``J_x_m, J_y_m`` (world),
-``J_x_px, J_y_px`` (recorded image, at mid-exposure), ``J_x_px_exp, J_y_px_exp`` (recorded image,
-averaged over the exposure as rendered), ``J_x_ideal_px, J_y_ideal_px`` (undistorted image).
+yaw_deg`` (the robot's turn out of the camera's plane), ``foot_y_m`` (along the robot's axis),
+``com_x_m, com_y_m, com_vx_mps, com_vy_mps`` and for each joint J in B, A, D, F: ``J_x_m,
+J_y_m`` (world, in the camera's plane), ``J_x_px, J_y_px`` (recorded image, at mid-exposure),
+``J_x_px_exp, J_y_px_exp`` (recorded image, averaged over the exposure as rendered),
+``J_x_ideal_px, J_y_ideal_px`` (undistorted image).
 Per trial (``<stem>.truth.json``): release, take-off, stored energy, efficiency, the camera, the
 sensor and the scene; the robot spec used is written as ``<stem>.robot.toml``. A faulty capture
 chain (frames dropped or written twice, honest or even timestamps) is a :class:`Capture`."""
@@ -113,6 +114,7 @@ def truth_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor:
         "camera": camera.as_dict(), "sensor": asdict(sensor), "scene": asdict(scene),
     }
     out["lean_deg"] = math.degrees(motion.lean_rad)
+    out["yaw_rate_degps"] = math.degrees(motion.yaw_rate_radps)
     if motion.took_off:
         to = motion.stance.takeoff
         t_to = motion.takeoff_time_s
@@ -151,7 +153,7 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                  release_phase: float = 0.37, flight_frames: int = 80,
                  n_frames: int | None = None, seed: int = 0, codec: str = "auto",
                  crf: int = 10, preset: str = "medium", capture: Capture = Capture(),
-                 lean_deg: float = 0.0) -> dict:
+                 lean_deg: float = 0.0, yaw_rate_degps: float = 0.0) -> dict:
     """Render a whole trial with ``<stem>.truth.csv``, ``.truth.json`` and ``.robot.toml`` beside.
 
     ``path`` is a video file or, without a suffix, a folder of numbered PNG frames (16-bit
@@ -165,7 +167,8 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     folder and moved into place when complete. ``capture`` writes some of the camera's
     ``n_frames`` frames, or some twice, with honest or even timestamps (:class:`Capture`).
     The robot leans ``lean_deg`` from the vertical, + towards +x, on a guide that holds it in
-    line until the take-off (:mod:`pipeline.synthetic.motion`).
+    line until the take-off, and turns about its axis out of the camera's plane at
+    ``yaw_rate_degps`` from the release (:mod:`pipeline.synthetic.motion`).
     Returns the truth summary (as ``<stem>.truth.json`` reads). With ``TAKEOFF_RENDER_CACHE``
     set, a trial rendered before is copied from that folder (:mod:`pipeline.synthetic.cache`).
     """
@@ -192,24 +195,28 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     names = render_outputs(path)
     kept = cache.key(spec, path.name, camera, sensor, scene, charged_angle_rad, hold_frames,
                      release_phase, n_frames, seed, codec, crf, preset, capture,
-                     *([lean_deg] if lean_deg else []))
+                     *([lean_deg] if lean_deg else []),
+                     *([("yaw", yaw_rate_degps)] if yaw_rate_degps else []))
     with staged_files(path.parent, names) as tmp:
         if not cache.fetch(kept, tmp):
             _render(spec, tmp / path.name, camera=camera, sensor=sensor, scene=scene,
                     charged_angle_rad=charged_angle_rad, release_s=release,
                     n_frames=n_frames, seed=seed, codec=codec, crf=crf, preset=preset,
-                    capture=capture, lean_rad=math.radians(lean_deg))
+                    capture=capture, lean_rad=math.radians(lean_deg),
+                    yaw_rate_radps=math.radians(yaw_rate_degps))
             cache.store(kept, tmp, names)
         return json.loads((tmp / names[2]).read_text())
 
 
 def _render(spec: RobotSpec, path: Path, *, camera: Camera, sensor: Sensor, scene: Scene,
             charged_angle_rad: float, release_s: float, n_frames: int, seed: int, codec: str,
-            crf: int, preset: str, capture: Capture, lean_rad: float = 0.0) -> None:
+            crf: int, preset: str, capture: Capture, lean_rad: float = 0.0,
+            yaw_rate_radps: float = 0.0) -> None:
     """:func:`render_trial`'s files, written into ``path``'s folder."""
     suffix = path.suffix.lower()
     motion = trial_motion(spec, charged_angle_rad=charged_angle_rad, release_time_s=release_s,
-                          end_time_s=(n_frames + 1) / sensor.fps, lean_rad=lean_rad)
+                          end_time_s=(n_frames + 1) / sensor.fps, lean_rad=lean_rad,
+                          yaw_rate_radps=yaw_rate_radps)
     renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
     stem, tmp = path.stem, path.parent
     rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,

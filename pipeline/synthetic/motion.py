@@ -7,7 +7,12 @@ from the vertical, held in line by a frictionless guide until the take-off (a la
 leaning jumps are launched). Along the axis it moves as the model does under the axial part of
 gravity, ``g·cos(lean)``; across it the guide balances the rest until the take-off, after which
 that part accelerates it too: the flight's CoM falls at g, straight down, with its take-off
-velocity ``v·(sin lean, cos lean)``."""
+velocity ``v·(sin lean, cos lean)``.
+
+A robot may also turn about its own B–F axis from the release on (``yaw_rate_radps``: a twist
+the push gives it), out of the plane the camera looks at: its joints then lie off that plane
+(``joints_3d``' depth, + towards the camera), foreshortened across as ``cos(yaw)``. The turn is
+kinematic: its energy (the robot's inertia about its axis at a few rad/s) is left out."""
 
 from __future__ import annotations
 
@@ -44,6 +49,14 @@ class TrialMotion:
     lean_rad: float = 0.0
     """The B–F axis from the vertical (+ towards +x); the stance and the flight are the axial
     model's (``linkage.g`` is the axial part of gravity)."""
+    yaw_rate_radps: float = 0.0
+    """The turn about the robot's own axis from the release on (+: its +x side towards the
+    camera)."""
+
+    def yaw(self, t) -> np.ndarray:
+        """The robot's turn out of the camera's plane (rad) at times ``t``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return self.yaw_rate_radps * np.clip(t - self.release_time_s, 0.0, None)
 
     @property
     def took_off(self) -> bool:
@@ -93,15 +106,24 @@ class TrialMotion:
         tau = np.clip(t - self.takeoff_time_s, 0.0, self.flight.t_end - self.flight.t0)
         return 0.5 * a * tau**2, a * tau
 
-    def joints_world(self, t) -> np.ndarray:
-        """World positions (m) of B, A, D, F at times ``t``: shape ``(n, 4, 2)``."""
+    def joints_3d(self, t) -> np.ndarray:
+        """World positions (m) of B, A, D, F at times ``t`` with their depth off the camera's
+        plane (+: towards the camera): shape ``(n, 4, 3)``."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         st = self.state(t)
         rel = joint_positions(st[col.KNEE_ANGLE], self.spec.segment_length_m)
         out = np.stack([rel[j] for j in col.JOINTS], axis=1)
+        yaw = self.yaw(t)[:, None]
+        depth = out[:, :, 0] * np.sin(yaw)
+        out[:, :, 0] *= np.cos(yaw)
         out[:, :, 1] += st[col.FOOT_Y][:, None]
         out[:, :, 0] += self._drift(t)[0][:, None]
-        return out @ self.axes.T
+        return np.concatenate([out @ self.axes.T, depth[:, :, None]], axis=2)
+
+    def joints_world(self, t) -> np.ndarray:
+        """World positions (m) of B, A, D, F at times ``t`` in the camera's plane (a robot
+        turned out of it foreshortened across): shape ``(n, 4, 2)``."""
+        return self.joints_3d(t)[:, :, :2]
 
     def com_world(self, t) -> dict[str, np.ndarray]:
         """The CoM's world position (m) and velocity (m/s) at times ``t``: ``x, y, vx, vy``."""
@@ -121,9 +143,11 @@ class TrialMotion:
 
 
 def trial_motion(spec: RobotSpec, *, charged_angle_rad: float, release_time_s: float,
-                 end_time_s: float, lean_rad: float = 0.0) -> TrialMotion:
+                 end_time_s: float, lean_rad: float = 0.0,
+                 yaw_rate_radps: float = 0.0) -> TrialMotion:
     """Integrate a whole trial: stance from ``release_time_s``, then flight to ``end_time_s``;
-    the robot leaning ``lean_rad`` from the vertical (module docstring)."""
+    the robot leaning ``lean_rad`` from the vertical and turning about its axis at
+    ``yaw_rate_radps`` from the release (module docstring)."""
     lk = Linkage.from_spec(spec.replace(lean_rad=lean_rad))
     horizon = max(end_time_s - release_time_s, 1e-6)
     stance = simulate(lk, charged_angle_rad=charged_angle_rad, t_max_s=horizon,
@@ -137,4 +161,4 @@ def trial_motion(spec: RobotSpec, *, charged_angle_rad: float, release_time_s: f
                      knee_rate_radps=to.knee_rate_radps, t_end=max(horizon, to.time_s),
                      knee_stop=spec.knee_stop)
     return TrialMotion(spec, lk, charged_angle_rad, release_time_s, end_time_s, stance, flight,
-                       lean_rad)
+                       lean_rad, yaw_rate_radps)

@@ -332,8 +332,9 @@ class FrameRenderer:
         """Frame ``i`` as uint8 (``H×W`` grey or ``H×W×3`` BGR) and its truth row."""
         cam = self.camera
         times = self._subframe_times(i)
-        joints_m = self.motion.joints_world(times)                # (n, 4, 2)
-        ideal = cam.world_to_ideal(joints_m)
+        joints_3d = self.motion.joints_3d(times)                  # (n, 4, 3)
+        joints_m = joints_3d[..., :2]
+        ideal = cam.world_to_ideal(joints_m, joints_3d[..., 2])
         joints_px = cam.distort(ideal)
         pad = int(math.ceil(self.backing_r)) + 4
         polys = [self._robot_polys(joints_px[k], joints_m[k]) for k in range(len(times))]
@@ -443,11 +444,13 @@ class FrameRenderer:
     def _truth_row(self, i: int, t: float, exposure_px: np.ndarray) -> dict:
         m = self.motion
         st = m.state([t])
-        jm = m.joints_world([t])[0]
-        ideal = self.camera.world_to_ideal(jm)
+        j3 = m.joints_3d([t])[0]
+        jm = j3[:, :2]
+        ideal = self.camera.world_to_ideal(jm, j3[:, 2])
         px = self.camera.distort(ideal)
         com = m.com_world([t])
         row = {col.FRAME: i, col.T: t, "phase": st["phase"][0],
+               "yaw_deg": float(np.degrees(m.yaw([t])[0])),
                col.KNEE_ANGLE: st[col.KNEE_ANGLE][0], col.KNEE_RATE: st[col.KNEE_RATE][0],
                col.FOOT_Y: st[col.FOOT_Y][0], col.COM_X: com["x"][0], col.COM_Y: com["y"][0],
                "com_vx_mps": com["vx"][0], col.COM_VY: com["vy"][0]}

@@ -79,6 +79,7 @@ class SceneCase:
     seed: int
     n_frames: int | None = None        # None: the hold, the stance and ``flight_frames``
     lean_deg: float = 0.0              # the robot's lean from the vertical (+: towards +x)
+    yaw_rate_degps: float = 0.0        # its turn out of the camera's plane from the release
 
     @property
     def suffix(self) -> str:
@@ -98,7 +99,8 @@ class SceneCase:
                              release_phase=self.release_phase,
                              flight_frames=self.flight_frames, n_frames=self.n_frames,
                              seed=self.seed, codec=self.codec, crf=self.crf,
-                             preset="veryfast", lean_deg=self.lean_deg)
+                             preset="veryfast", lean_deg=self.lean_deg,
+                             yaw_rate_degps=self.yaw_rate_degps)
         return path, truth
 
 
@@ -306,6 +308,7 @@ class CaseErrors:
     error: str | None = None
     scale_change: float = math.nan
     warnings: tuple[str, ...] = ()     # what the analysis warned of (summary.json's)
+    out_of_plane: dict | None = None   # summary.json's quality.out_of_plane
 
     def shortfalls(self, part: str) -> list[str]:
         """What falls short of :data:`TARGETS` in ``part``, ``"markers"`` (centres and
@@ -404,7 +407,8 @@ def evaluate(case: SceneCase, folder: str | Path, *, gravity: str = "standing"
                       s["release_frame"] - truth["release_frame"], s["release_sd_s"] * fps,
                       takeoff, s["takeoff"] is None,
                       scale_change=s["calibration"]["scale_change"]["change"],
-                      warnings=tuple(s["warnings"]))
+                      warnings=tuple(s["warnings"]),
+                      out_of_plane=s["quality"]["out_of_plane"])
 
 
 @dataclass(frozen=True)
