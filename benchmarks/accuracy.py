@@ -33,6 +33,12 @@
    blurred boards and on OpenCV's real photos (``pipeline.calibrate.CORNER_WINDOW``).
    ``oblique``: cameras pitched 5–8° and yawed 2–4° to the robot's plane: the take-off with
    the lens calibration alone and with the plane's pose (``calibrate --plane``).
+   ``motion``: robots leaning on a launch guide (5°, −15°; gravity from the standing axis and
+   from the flight) and turning about their axis out of the camera's plane (100–400°/s from
+   the release) in two looks of the scene matrix (its seed 11, as ``tests/test_launch.py``
+   and ``tests/test_turn.py``): the take-off errors and sds, the launch angle's, the turn
+   measured against the truth, and the knee angle the camera saw before the turn's
+   correction.
 4. ``tracking``: the tracker on in-memory rendered frames of ``tests/test_tracking.py``
    (640×480, 12 px markers, noise σ = 2): RMS error on static frames, and in the acceleration
    phase and flight with 1 ms exposure against the exposure-averaged truth.
@@ -78,7 +84,7 @@ from pipeline.synthetic.footage import (blurred_footage, centroid_errors, measur
                                         stiff_damped_footage)
 from pipeline.synthetic.motion import trial_motion
 from pipeline.synthetic.raster import FrameRenderer, RenderedClip, Scene, Sensor, default_camera
-from pipeline.synthetic.scenes import KINDS, evaluate, scene_matrix
+from pipeline.synthetic.scenes import KINDS, evaluate, leaning, scene_matrix
 from pipeline.tracking import track
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -576,11 +582,47 @@ def fit_recovery(seeds: int) -> None:
           f"{worst[2]:.1f} % (targets: 3 %, 2°)")
 
 
+def motion() -> None:
+    looks = scene_matrix(2, seed=11)
+    print("\nleaning and turning robots (errors: measured - truth; in brackets the reported sd)")
+    print(f"{'trial':46}{'take-off fr':>16}{'angle °':>16}{'v %':>16}{'efficiency':>18}"
+          f"{'launch °':>16}   turn at take-off °: measured (sd) true; knee angle as seen")
+    cases = [(f"{looks[0].kind}, lean +5°", leaning(looks[0], 5.0), "flight"),
+             (f"{looks[1].kind}, lean -15°", leaning(looks[1], -15.0), "flight"),
+             (f"{looks[1].kind}, lean -15°, standing", leaning(looks[1], -15.0), "standing")]
+    cases += [(f"{looks[k].kind}, turn {r:g}°/s",
+               replace(looks[k], name=f"{looks[k].name}_turn{r:g}", yaw_rate_degps=r),
+               "standing") for k, r in ((0, 0.0), (1, 100.0), (0, 200.0), (0, 400.0))]
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, case, gravity in cases:
+            e = evaluate(case, tmp, gravity=gravity)
+            if e.error is not None:
+                print(f"{label:46}refused: {e.error}")
+                continue
+            to = e.takeoff
+            line = (f"{label:46}{to.frame:+8.3f} ({to.frame_sd:.3f})"
+                    f"{to.angle_deg:+8.3f} ({to.angle_sd_deg:.3f})"
+                    f"{to.velocity_percent:+8.3f} ({to.velocity_sd_percent:.3f})"
+                    f"{to.efficiency:+9.4f} ({to.efficiency_sd:.4f})"
+                    f"{to.launch_angle_deg:+8.2f} ({to.launch_angle_sd_deg:.2f})")
+            turn = e.out_of_plane
+            if case.yaw_rate_degps or gravity == "standing":
+                rows = pd.read_csv(Path(tmp) / f"{case.name}.truth.csv")
+                truth = json.loads((Path(tmp) / f"{case.name}.truth.json").read_text())
+                true = float(np.interp(truth["takeoff"]["frame"], rows["frame"],
+                                       rows["yaw_deg"]))
+                seen = to.angle_deg + (turn["knee_angle_effect_deg"] if turn["corrected"]
+                                       else 0.0)
+                line += (f"   {turn['takeoff_deg']:.2f} ({turn['takeoff_sd_deg']:.2f}) "
+                         f"{true:.2f}; {seen:+.3f}{'' if turn['corrected'] else ' (as measured)'}")
+            print(line + ("; warns" if e.warnings else ""))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sections = {"matrix": None, "release": None, "external": external, "samples": samples,
                 "render": render_truth, "calibration": calibration,
-                "windows": corner_windows, "oblique": oblique,
+                "windows": corner_windows, "oblique": oblique, "motion": motion,
                 "tracking": tracking,
                 "kinematics": None, "fit": None}
     ap.add_argument("--only", nargs="+", choices=sections, default=list(sections),

@@ -58,8 +58,8 @@ SCALE_WARN = 0.01
 draw a warning naming both files;"""
 TILT_WARN_DEG = 0.5
 """... a flight falling this far from the vertical used (the roll), and beyond its sd,
-draws a warning naming where the roll came from (its sd, which holds the markers'
-systematic error, is a bound: a level robot's flight falls within a tenth of it)."""
+draws a warning naming where the roll came from (its sd holds the markers' systematic
+error, a bound: on rendered leaning launches the fall came out within a third of it)."""
 
 __all__ = ["Measured", "TrialResult", "TrackedVideo", "track_video", "analyse_video",
            "analyse_tracks", "measure_tracks", "trial_summary"]
