@@ -294,7 +294,9 @@ def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity
                   ) -> tuple[float, float, float] | None:
     """Centre and radius of a marker from a guess off by up to about half the radius: the
     circle through the steepest descent along each of rays twice the guessed radius long,
-    repeated until it settles (at most 4 times)."""
+    repeated until it settles (at most 4 times). Rays whose edge lies far off that circle (an
+    object touching the marker, whose edge they found instead) are left out and the circle
+    fitted again (:func:`_robust_circle_step`)."""
     for _ in range(4):
         n = _ray_count(radius)
         geo = _geometry(2.0 * radius, n=n)
@@ -303,7 +305,7 @@ def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity
             return None
         edge, ok = rays.steepest_edges(img, ox, oy, geo.cos, geo.sin, RAY_STEP_PX,
                                        geo.samples, max(int(0.3 * radius / RAY_STEP_PX), 1))
-        step = _circle_step(geo.basis[:, ok], edge[ok])
+        step = _robust_circle_step(geo.basis[:, ok], edge[ok])
         if step is None or not 0.5 <= step[0] <= 2.0 * radius:
             return None
         grown, dx, dy = step
@@ -313,6 +315,34 @@ def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity
         if settled:
             break
     return x, y, radius
+
+
+ROUGH_OUTLIER_PX = 1.0
+"""An edge of :func:`_rough_centre` further than this (px), and than 3 robust sds of the
+edges' scatter, from the circle fitted to all of them is not the marker's."""
+
+
+def _robust_circle_step(basis: np.ndarray, edge: np.ndarray):
+    """:func:`_circle_step` without the edges far off the circle: the circle of least
+    absolute deviations first (reweighted least squares, which edges found on an object
+    touching the marker do not pull as they pull squares), then least squares on the edges
+    within :data:`ROUGH_OUTLIER_PX` (and 3 robust sds) of it, where at least 6 and half of
+    them are."""
+    step = _circle_step(basis, edge)
+    if step is None:
+        return None
+    for _ in range(10):
+        weight = 1.0 / np.maximum(np.abs(edge - step @ basis), 0.05)
+        normal = (basis * weight) @ basis.T
+        if np.linalg.cond(normal) > 1e6:
+            return step
+        step = np.linalg.solve(normal, (basis * weight) @ edge)
+    off = np.abs(edge - step @ basis)
+    keep = off <= max(ROUGH_OUTLIER_PX, 3.0 * 1.4826 * float(np.median(off)))
+    if keep.sum() < max(6, len(edge) // 2):
+        return _circle_step(basis, edge)
+    again = _circle_step(basis[:, keep], edge[keep])
+    return step if again is None else again
 
 
 def _circle_step(basis: np.ndarray, edge: np.ndarray):

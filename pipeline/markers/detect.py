@@ -257,19 +257,26 @@ def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
                        half_size=False, round_px=ROUND_PX * pixel_step)
 
 
+OTHER_SCALES = (math.sqrt(2.0), 1.0 / math.sqrt(2.0), 0.5)
+"""The radii, as fractions of a candidate's own, at which a candidate not measured at its own
+is measured again (in this order)."""
+
+
 def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
                     diameter_px: float | None, bit_depth: int,
                     round_px: float = ROUND_PX) -> list[Centre]:
-    """The candidates that are round disc markers, measured by their edges (a candidate whose
-    scale is a step too small, as where the blob's peak lies on the marker's dimmer side, is
-    measured again at the next scale)."""
+    """The candidates that are round disc markers, measured by their edges. A candidate whose
+    scale is off is measured again at the scales about it (:data:`OTHER_SCALES`): a step too
+    small where the blob's peak lies on the marker's dimmer side, one or two too large where
+    the blob is the marker merged with something touching it (a ruler's end)."""
     meas = []
     for c in cands:
         r = diameter_px / 2 if diameter_px else c.sigma * math.sqrt(2)
         m = edge_centre(frame, c.x, c.y, radius=r, polarity=pol, noise=noise)
-        if m is None and not diameter_px:
-            m = edge_centre(frame, c.x, c.y, radius=r * math.sqrt(2), polarity=pol,
-                            noise=noise)
+        for factor in () if diameter_px else OTHER_SCALES:
+            if m is not None:
+                break
+            m = edge_centre(frame, c.x, c.y, radius=r * factor, polarity=pol, noise=noise)
         if m is not None and not diameter_px:   # the blob's scale is a rough radius
             m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol, noise=noise) or m
         if m is not None and m.radius >= 1.0 and \
@@ -298,6 +305,9 @@ def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_
             if all(math.hypot(m.x - b.x, m.y - b.y) > b.radius for b in seen):
                 seen.append(Blob(m.x, m.y, m.radius, m.contrast, pol))
         found_here = _best_rhombus(meas, pol)
+        if found_here is None or found_here[5] > MAX_LINK_SPREAD or \
+                found_here[6] > MAX_SIZE_SPREAD:
+            found_here = _completed(frame, meas, pol, noise, bit_depth, round_px) or found_here
         if found_here is not None and (best is None or found_here[0] < best[0]):
             best = found_here
     if best is None or best[5] > MAX_LINK_SPREAD or best[6] > MAX_SIZE_SPREAD:
@@ -313,6 +323,41 @@ def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_
     return replace(_detection(ordered, pol, diameter_px / 2 if diameter_px else radius,
                               contrast), candidates=tuple(sorted(seen, key=lambda m:
                                                                  -m.contrast)))
+
+
+def _completed(frame, meas: Sequence[Centre], pol: int, noise: float, bit_depth: int,
+               round_px: float):
+    """Where no four blobs form the robot, three that do (two links alike meeting at one of
+    them) put the fourth joint where the rhombus closes: it is measured there at their size
+    (a marker that something touches, a ruler's end or a cable, merges with it into a blob
+    of another size and place). The best rhombus so completed, as :func:`_best_rhombus`;
+    ``None`` where none is."""
+    best = None
+    h, w = frame.shape[:2]
+    for i, j, k in itertools.combinations(range(len(meas)), 3):
+        trio = [meas[i], meas[j], meas[k]]
+        radius = float(np.mean([m.radius for m in trio]))
+        if max(m.radius for m in trio) > (1 + MAX_SIZE_SPREAD) * min(m.radius for m in trio):
+            continue
+        for q in range(3):
+            p, s = trio[(q + 1) % 3], trio[(q + 2) % 3]
+            a = math.hypot(p.x - trio[q].x, p.y - trio[q].y)
+            b = math.hypot(s.x - trio[q].x, s.y - trio[q].y)
+            if not abs(a - b) <= 2 * MAX_LINK_SPREAD * max(a, b) or min(a, b) < 3 * radius:
+                continue
+            x, y = p.x + s.x - trio[q].x, p.y + s.y - trio[q].y
+            if not (0 <= x < w and 0 <= y < h):
+                continue
+            m = edge_centre(frame, x, y, radius=radius, polarity=pol, noise=noise,
+                            radius_known=True)
+            if m is None or math.hypot(m.x - x, m.y - y) > 0.5 * radius or \
+                    m.contrast < min_contrast(noise, bit_depth) or \
+                    m.edge_rms_px > round_px + 3.0 * noise / m.contrast:
+                continue
+            found = _best_rhombus([*trio, m], pol)
+            if found is not None and (best is None or found[0] < best[0]):
+                best = found
+    return best
 
 
 def _best_rhombus(meas: Sequence[Centre], pol: int):
@@ -391,14 +436,38 @@ POINTS_MARGIN_PX = 24
 responds to the crop's edges)."""
 
 
+def _at_point(frame, x: float, y: float, radius: float, pol: int, noise: float,
+              bit_depth: int, reach: float) -> Centre | None:
+    """The marker of ``radius`` measured at a point given by hand (within ``reach``), where
+    no round blob is there: centred on its steepest edges from the click (the edges far off
+    the circle left out: something touching it takes rays, not the circle), then from its
+    edges at its size."""
+    m = edge_centre(frame, x, y, radius=radius, polarity=pol, noise=noise) or \
+        edge_centre(frame, x, y, radius=radius, polarity=pol, noise=noise, radius_known=True)
+    for _ in range(2):                  # settled from where the first measurement led
+        if m is None or math.hypot(m.x - x, m.y - y) > reach:
+            return None
+        again = edge_centre(frame, m.x, m.y, radius=radius, polarity=pol, noise=noise,
+                            radius_known=True)
+        if again is None:
+            break
+        m = again
+    if m is None or m.contrast < min_contrast(noise, bit_depth) or \
+            m.edge_rms_px > ROUND_PX + 3.0 * noise / m.contrast:
+        return None
+    return m
+
+
 def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]], *,
                       noise: float, polarity: int | None = None,
                       diameter_px: float | None = None,
                       bit_depth: int = 8) -> RobotDetection:
     """B, A, D, F from positions given by hand: each marker is measured at the round blob
     nearest its point (within :data:`POINTS_REACH`), of the polarity (unless given) for which
-    all four are found with the most contrast. The identities are the user's; the four must
-    still form the linkage (links equal within :data:`MAX_LINK_SPREAD`)."""
+    all four are found with the most contrast. A marker that something touches (a ruler's end,
+    a cable), which merges with it into no round blob, is measured at the point itself at the
+    others' size. The identities are the user's; the four must still form the linkage (links
+    equal within :data:`MAX_LINK_SPREAD`)."""
     names = "BADF"
     given = np.array([points[k] for k in names], float)
     h, w = frame.shape[:2]
@@ -414,7 +483,7 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
     polarities = (LIGHT, DARK, QUADRANT) if polarity is None else (polarity,)
     best, missing = None, (0, None)
     for pol in polarities:
-        found = []
+        found: list = []
         for k, (x, y) in zip(names, given):
             x0, y0 = int(max(x - pad, 0)), int(max(y - pad, 0))
             x1, y1 = int(min(x + pad + 1, w)), int(min(y + pad + 1, h))
@@ -427,11 +496,19 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
                          for c in cands if math.hypot(c.x + x0 - x, c.y + y0 - y) <= r]
                 meas = _measured_blobs(frame, cands, pol, noise, diameter_px, bit_depth)
             meas = [m for m in meas if math.hypot(m.x - x, m.y - y) <= r]
-            if not meas:
-                if len(found) >= missing[0]:
-                    missing = (len(found), (k, x, y))
-                break
-            found.append(min(meas, key=lambda m: math.hypot(m.x - x, m.y - y)))
+            found.append(min(meas, key=lambda m: math.hypot(m.x - x, m.y - y))
+                         if meas else None)
+        if pol != QUADRANT and 0 < sum(m is None for m in found) < 4:
+            size = diameter_px / 2 if diameter_px else \
+                float(np.mean([m.radius for m in found if m is not None]))
+            found = [m if m is not None else
+                     _at_point(frame, x, y, size, pol, noise, bit_depth, r)
+                     for m, (x, y) in zip(found, given)]
+        if None in found:
+            k = names[found.index(None)]
+            if 4 - found.count(None) >= missing[0]:
+                missing = (4 - found.count(None), (k, *given[names.index(k)]))
+            continue
         if len(found) == 4:
             score = min(m.contrast for m in found)
             if best is None or score > best[0]:

@@ -86,6 +86,12 @@ class Scene:
     colours_bgr: tuple[tuple[float, float, float], ...] | None = None
     """Colour frames: the markers', the links' and the wall's BGR levels (in that order;
     ``None``: light or dark markers and links between them and a warm grey wall)."""
+    clutter: bool = False
+    """Things behind the robot (drawn with ``texture_seed``): a ruler nearly as bright (or
+    dark) as the markers lying on the ground, its end touching F's marker from one side; a
+    dark cable whose end touches a knee's marker from outside as the robot stands; and
+    marker-like discs (the markers' size and polarity) scattered over the wall the robot flies
+    past."""
 
     def __post_init__(self) -> None:
         if self.ground not in ("plate", "line"):
@@ -258,6 +264,8 @@ class FrameRenderer:
             line = np.clip(np.minimum(depth + half, half - depth) + 0.5, 0.0, 1.0)
             line = line.astype(np.float32)[:, :, None]
             img = img * (1 - line) + self.line_colour * line
+        if scene.clutter:
+            img = self._paint_clutter(img, rng)
         self.ground_y_m = ground_y
         self.illumination = self._illumination()
         img *= self.illumination[:, :, None]
@@ -270,6 +278,52 @@ class FrameRenderer:
                     )[:, :, None].astype(np.float32)
         bg = img if self.deep else np.clip(np.rint(img), 0, 255).astype(np.uint8)
         self.background = bg[:, :, 0].copy() if c == 1 else bg
+
+    def _paint_clutter(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """:attr:`Scene.clutter`, painted on the wall (anti-aliased coverage, 1/16 px)."""
+        h, w = img.shape[:2]
+        r = self.marker_r
+        rest = self.camera.world_to_image(self.motion.joints_world([0.0])[0])   # B, A, D, F
+        wall = self.marker_level * 0.85 + self.base_level * 0.15
+
+        def paint(mask_poly, level, closed=True, thickness=0):
+            mask = np.zeros((h, w), np.uint8)
+            pts = [np.round(np.asarray(mask_poly) * 16).astype(np.int32)]
+            if closed:
+                cv2.fillPoly(mask, pts, 255, cv2.LINE_AA, shift=4)
+            else:
+                cv2.polylines(mask, pts, False, 255, thickness, cv2.LINE_AA, shift=4)
+            cover = (mask.astype(np.float32) / 255.0)[:, :, None]
+            return img * (1 - cover) + np.asarray(level, np.float32) * cover
+
+        # a ruler 1.5 marker widths wide lying on the ground, its end touching F's side (the
+        # robot's markers never pass over it: a marker moving over something as bright as
+        # itself is not seen)
+        side = 1.0 if rng.uniform() < 0.5 else -1.0
+        width, length = 3.0 * r, rng.uniform(8.0, 14.0) * r
+        a = rest[3] + np.array([side * (r + 0.3), 0.0])
+        b = a + np.array([side * length, 0.0])
+        img = paint([a + [0.0, -width / 2], b + [0.0, -width / 2], b + [0.0, width / 2],
+                     a + [0.0, width / 2]], wall)
+        # a dark cable whose end touches a knee's outer side, sagging away from the robot
+        knee = rest[1] if rng.uniform() < 0.5 else rest[2]
+        out = 1.0 if knee[0] > rest[0][0] else -1.0
+        thick = max(int(round(0.8 * r)), 1)
+        x = np.linspace(0.0, 12.0 * r, 40)
+        start = knee + np.array([out * (r + 0.5 * thick + 0.3), 0.0])
+        cable = np.stack([start[0] + out * x, start[1] + 2.0 * r * np.sin(
+            0.5 * np.pi * x / x[-1])], axis=1)
+        img = paint(cable, np.asarray(self.backing_level) * 0.5 + 10.0, closed=False,
+                    thickness=thick)
+        # marker-like discs on the wall above the robot
+        for _ in range(6):
+            cx, cy = rng.uniform(2 * r, w - 2 * r), rng.uniform(2 * r, 0.6 * h)
+            if np.min(np.hypot(rest[:, 0] - cx, rest[:, 1] - cy)) < 6 * r:
+                continue
+            ring = [(cx + r * math.cos(t), cy + r * math.sin(t))
+                    for t in np.linspace(0, 2 * math.pi, 48, endpoint=False)]
+            img = paint(ring, self.marker_level * 0.8 + self.base_level * 0.2)
+        return img
 
     def _make_noise(self) -> None:
         sigma = self.sensor.noise_sigma

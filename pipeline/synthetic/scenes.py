@@ -8,7 +8,8 @@ interval, so a fast marker smears by up to more than its own size; the foot's ma
 bright ground line; backgrounds are textured or plain, unevenly lit, and flicker with the mains;
 clips are saved with lossy or lossless codecs; in flight the robot leaves the top of the view,
 its knees meet (or pass each other, without a knee stop); a weak spring makes a slow hop, or
-no take-off at all; the push twists the robot about its axis, out of the camera's plane.
+no take-off at all; the push twists the robot about its axis, out of the camera's plane;
+a ruler's end and a cable touch the markers, and marker-like dots lie on the wall.
 
 :func:`scene_matrix` draws trials from those ranges, seeded. Each :class:`SceneCase` has a
 ``kind`` (the feature it is made to show; the other features are drawn at random) and renders
@@ -53,6 +54,7 @@ KINDS = (
     "colour, hue only",
     "quadrant markers",
     "turns out of the plane",
+    "clutter touching markers",
 )
 """What each case of the matrix is made to show (the cases cycle through these)."""
 
@@ -132,7 +134,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     leave = False
     flight = 45
     n_frames = None
-    colour, colours, quadrants, yaw = False, None, False, 0.0
+    colour, colours, quadrants, yaw, clutter = False, None, False, 0.0, False
     if kind == "backed markers":
         backing = u(1.6, 2.2)
     elif kind == "bare markers, dark links":
@@ -176,6 +178,8 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
         diameter, link_level = max(diameter, 14.0), u(0.2, 0.45)
     elif kind == "turns out of the plane":     # up to 200°/s either way (10° at take-off)
         yaw = u(100.0, 200.0) * (1.0 if u() < 0.5 else -1.0)
+    elif kind == "clutter touching markers":
+        clutter, backing = True, 0.0
     # a marker no wider than a quarter of a link
     diameter = float(min(diameter, 0.25 * LINK_M * scale))
     spec = spec.replace(knee_stop=knee_stop, name=f"{spec.name} ({kind})")
@@ -191,7 +195,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
                     textured_background=textured, uneven_lighting=float(vignette),
                     flicker_amplitude=float(flicker), flicker_hz=flicker_hz,
                     texture_seed=int(rng.integers(1 << 16)), colours_bgr=colours,
-                    quadrant_markers=quadrants),
+                    quadrant_markers=quadrants, clutter=clutter),
         codec=codec, crf=crf, hold_frames=int(rng.integers(20, 41)),
         release_phase=float(u(0.0, 1.0)), flight_frames=flight, seed=int(rng.integers(1 << 16)),
         n_frames=None if n_frames is None else n_frames + 40, yaw_rate_degps=float(yaw))
