@@ -511,7 +511,8 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
                 points: dict[str, tuple[float, float]] | None = None,
                 points_frame: int | None = None,
                 roi: tuple[int, int, int, int] | None = None,
-                marker_colour: str | None = None) -> TrackedVideo:
+                marker_colour: str | None = None,
+                rolling_shutter: RollingShutter | None = None) -> TrackedVideo:
     """Track a clip's joint markers on its true clock.
 
     The clip is tracked on the clock its file gives (the container's timestamps, an image
@@ -521,8 +522,10 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
     is a warning and a record in ``tracks.video["timing_faults"]``; faults the mended clock
     still shows are a :class:`~pipeline.errors.VideoError` naming the frame. ``overlay``, a
     video of the tracked markers, is moved into place once the clip is tracked. The options
-    are :func:`analyse_video`'s.
+    are :func:`analyse_video`'s (``rolling_shutter``: the camera's, which the tracker
+    allows for and the tracks then carry).
     """
+    check_argument("track_video", "rolling_shutter", rolling_shutter, RollingShutter)
     _check_video_options("track_video", video=video, fps=fps, backend=backend,
                          polarity=polarity, marker_diameter_px=marker_diameter_px,
                          frames=frames, exposure_s=exposure_s, overlay=overlay,
@@ -536,12 +539,14 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
                       progress=progress,
                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
                       allow_gaps=allow_gaps, knees_pass=knees_pass, points=points, roi=roi,
-                      points_frame=points_frame, marker_colour=marker_colour)
+                      points_frame=points_frame, marker_colour=marker_colour,
+                      rolling_shutter=rolling_shutter)
 
 
 def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
            overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps,
-           knees_pass, points, roi, points_frame=None, marker_colour=None) -> TrackedVideo:
+           knees_pass, points, roi, points_frame=None, marker_colour=None,
+           rolling_shutter=None) -> TrackedVideo:
     """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
     stages.stage("tracking")
     start, stop = frames
@@ -561,7 +566,7 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
             tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                                 start=start, stop=stop, knees_pass=knees_pass, points=points,
                                 roi=roi, points_frame=points_frame,
-                                marker_colour=marker_colour)
+                                marker_colour=marker_colour, rolling_shutter=rolling_shutter)
             crops = Crops(tracking)
             consumers: list[Callable] = [crops]
             if progress is not None:
@@ -606,6 +611,8 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
         scale = (src.container_fps or src.fps) / src.fps
         tracks = replace(tracks, frame_offsets_s=scale * _place_offsets(
             src.capture_offsets_s, places or src.frame_numbers, start, tracks.n_frames))
+    if rolling_shutter is not None:
+        tracks = replace(tracks, rolling_shutter=rolling_shutter)
     return TrackedVideo(tracks, crops.crops(), exposure_s, source)
 
 
@@ -671,6 +678,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                          decode_threads=decode_threads, points=points, roi=roi,
                          points_frame=points_frame, marker_colour=marker_colour)
     video = Path(video)
+    shutter = rolling_shutter or (camera.rolling_shutter if camera else None)
     with _warnings_kept() as kept, staged_overlay(overlay) as drawn:
         clip = _track(video, fps=fps, backend=backend, polarity=polarity,
                       marker_diameter_px=marker_diameter_px, frames=frames,
@@ -679,8 +687,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
                       allow_gaps=allow_gaps, knees_pass=not spec.knee_stop, points=points,
                       points_frame=points_frame,
-                      roi=roi, marker_colour=marker_colour)
-        shutter = rolling_shutter or (camera.rolling_shutter if camera else None)
+                      roi=roi, marker_colour=marker_colour, rolling_shutter=shutter)
         tracks = replace(clip.tracks, rolling_shutter=shutter)
         m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=clip.exposure_s,
                            gravity=gravity)

@@ -378,6 +378,10 @@ class Tracking:
         The markers' colour in a colour clip (a name of
         :data:`~pipeline.markers.colour.COLOURS` or ``RRGGBB``); ``None``: found from the
         first frame (:mod:`pipeline.markers.colour`).
+    rolling_shutter
+        The camera's rolling shutter, where it has one: the knees are put where B and F,
+        imaged at their own rows' times, and the links place them at the knees' row's time
+        (near the straight pose a fraction of a pixel in B–F moves them by many).
 
     Raises
     ------
@@ -394,7 +398,8 @@ class Tracking:
                  stop: int | None = None, max_gap: int = 60, knees_pass: bool = False,
                  points: dict[str, tuple[float, float]] | None = None,
                  roi: Roi | None = None, points_frame: int | None = None,
-                 marker_colour: str | None = None) -> None:
+                 marker_colour: str | None = None,
+                 rolling_shutter: RollingShutter | None = None) -> None:
         self.source, self.start = source, start
         if points_frame is not None and (points is None or points_frame < start or (
                 stop is not None and points_frame >= stop)):
@@ -448,7 +453,8 @@ class Tracking:
             # image's own fine structure still shows it (and a projection of colour, the
             # codec's texture in the chroma: the markers' edges are weighed against it)
             floor = spatial_noise(f0) if source.projection is None else texture_noise(f0)
-            return det, _Tracker(f0, det, max(noise, floor), source, max_gap, knees_pass)
+            return det, _Tracker(f0, det, max(noise, floor), source, max_gap, knees_pass,
+                                 rolling_shutter)
 
         (det, self._tracker), f0, noise = self._detected(begin) if bgr is None else \
             self._detect_in_colour(begin, bgr, marker_colour)
@@ -693,9 +699,11 @@ class _Tracker:
     """The markers' state from frame to frame."""
 
     def __init__(self, frame: np.ndarray, det: RobotDetection, noise: float,
-                 source: VideoSource, max_gap: int, knees_pass: bool = False) -> None:
+                 source: VideoSource, max_gap: int, knees_pass: bool = False,
+                 shutter: RollingShutter | None = None) -> None:
         self.noise, self.pol = noise, det.polarity
         self.knees_pass = knees_pass
+        self.shutter, self.fps = shutter, (source.fps if shutter is not None else 0.0)
         self.a_side = 1.0           # A left of the B→F axis (+1) or right of it (-1)
         self.a_offsets: deque[tuple[int, float]] = deque(maxlen=2)   # A's distance from it
         self.linkage_offsets: dict[int, tuple[int, float, float] | None] = {A: None, D: None}
@@ -743,8 +751,8 @@ class _Tracker:
         # the knees: from B and F by the link lengths when both were measured
         knees = None
         if B in found and F in found:
-            knees = _knees_from((found[B].x, found[B].y), (found[F].x, found[F].y),
-                                self.l_ba, self.l_af)
+            b, f = self._at_knee_row(i, found[B], found[F])
+            knees = _knees_from(b, f, self.l_ba, self.l_af)
         if knees is not None:
             if self.knees_pass and mk[A].gap_reason == "merged" and mk[A].gap_start is not None:
                 self._side_after_meeting(i)
@@ -778,6 +786,22 @@ class _Tracker:
             self._close_gap(m, i)
             m.accept(i, c.x, c.y, c)
         return pos, quality
+
+    def _at_knee_row(self, i: int, b: Centre, f: Centre
+                     ) -> tuple[tuple[float, float], tuple[float, float]]:
+        """B and F where they were when the knees' row (half-way between them) was imaged:
+        each moved along its motion by its row's readout time from there (a global shutter:
+        as measured)."""
+        if self.shutter is None:
+            return (b.x, b.y), (f.x, f.y)
+        row = 0.5 * (b.y + f.y)
+        out = []
+        for k, c in ((B, b), (F, f)):
+            lag = float(self.shutter.row_offsets_s(row, self.height)
+                        - self.shutter.row_offsets_s(c.y, self.height)) * self.fps
+            vx, vy = self.markers[k].velocity(i)
+            out.append((c.x + vx * lag, c.y + vy * lag))
+        return out[0], out[1]
 
     def skip(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Frame ``i`` is missing from the clip: every marker has a gap there."""

@@ -8,6 +8,7 @@ from pipeline.calibrate import CameraCalibration, load_camera
 from pipeline.capture import RollingShutter, frames_at, marker_offsets, retimed
 from pipeline.errors import CalibrationError
 from pipeline.smoothing import smooth
+from pipeline.synthetic.scenes import evaluate, scene_matrix
 
 FPS = 1000.0
 H = 768
@@ -200,3 +201,21 @@ def test_the_flags_and_the_camera_file_each_give_what_they_name():
     assert TrialOptions().rolling_shutter(plain) is None
     with pytest.raises(CalibrationError, match="--readout is the order of a rolling shutter"):
         TrialOptions(readout="bottom-up").rolling_shutter(plain)
+
+
+ROLLING = [next(c for c in scene_matrix(44, seed=s) if c.kind == "rolling shutter")
+           for s in (2, 7)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ROLLING, ids=[f"{c.sensor.readout} {c.spec.knee_stop}"
+                                               for c in ROLLING])
+def test_a_clip_read_row_by_row_keeps_the_knees_through_their_meeting(tmp_path, case):
+    """Rendered row by row (0.6–0.7 ms top-down, each row exposed about its own time), the
+    shutter given as --rolling-shutter-ms gives it: every marker within the scene matrix's
+    targets through the knees' meeting in flight (the knees placed by B and F moved to their
+    row's time: B and F are read a third of a millisecond apart, which near the straight pose
+    moves the knees the links put by many pixels), and the take-off within its targets."""
+    errors = evaluate(case, tmp_path)
+    assert errors.shortfalls("markers") == [] and errors.shortfalls("events") == []
+    assert errors.swapped == 0

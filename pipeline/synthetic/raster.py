@@ -19,6 +19,7 @@ import pandas as pd
 
 from .. import columns as col
 from ..frames.video import VideoSource
+from ..capture import RollingShutter
 from ..pinhole import Camera
 
 from .motion import TrialMotion
@@ -35,7 +36,10 @@ class Sensor:
 
     ``bit_depth`` above 8 gives ``uint16`` frames with that many significant bits (grey only):
     the scene's levels and ``noise_sigma`` are on the 8-bit scale, multiplied by
-    ``(2**bit_depth − 1) / 255`` and rounded once, at the end."""
+    ``(2**bit_depth − 1) / 255`` and rounded once, at the end. ``readout_s`` > 0: a rolling
+    shutter that reads the rows over that time in ``readout`` order, each row exposed about
+    its own time (:class:`pipeline.capture.RollingShutter`: the frame's time is its centre
+    row's)."""
 
     fps: float = 1000.0
     container_fps: float | None = None
@@ -44,10 +48,16 @@ class Sensor:
     colour: bool = False
     max_blur_step_px: float = 0.5
     bit_depth: int = 8
+    readout_s: float = 0.0
+    readout: str = "top-down"
 
     @property
     def written_fps(self) -> float:
         return self.fps if self.container_fps is None else self.container_fps
+
+    @property
+    def rolling_shutter(self) -> RollingShutter | None:
+        return RollingShutter(self.readout_s, self.readout) if self.readout_s > 0 else None
 
 
 @dataclass(frozen=True)
@@ -344,7 +354,7 @@ class FrameRenderer:
 
     def _subframe_times(self, i: int) -> np.ndarray:
         t = self.frame_time(i)
-        e = self.sensor.exposure_s
+        e = self.sensor.exposure_s + self.sensor.readout_s   # a row's exposure, all rows'
         if e <= 0:
             return np.array([t])
         probe = t + e * np.array([-0.5, 0.0, 0.5])
@@ -399,14 +409,18 @@ class FrameRenderer:
         y0 = int(np.clip(np.floor(pts[:, 1].min()) - pad, 0, cam.height_px))
         y1 = int(np.clip(np.ceil(pts[:, 1].max()) + pad + 1, 0, cam.height_px))
         frame = self.background.copy()
+        t = self.frame_time(i)
+        rolling = self.sensor.rolling_shutter is not None
         if x1 > x0 and y1 > y0:
             acc = np.zeros((y1 - y0, x1 - x0, self.n_channels), np.float32)
+            share = self._row_weights(times, t, np.arange(y0, y1)) if rolling else None
             for k in range(len(times)):
-                acc += self._draw_robot(polys[k], joints_px[k], x0, y0, x1, y1)
-            region = acc / len(times) if self.deep else \
-                np.clip(np.rint(acc / len(times)), 0, 255).astype(np.uint8)
+                drawn = self._draw_robot(polys[k], joints_px[k], x0, y0, x1, y1)
+                acc += drawn if share is None else drawn * share[k][:, None, None]
+            if share is None:
+                acc /= len(times)
+            region = acc if self.deep else np.clip(np.rint(acc), 0, 255).astype(np.uint8)
             frame[y0:y1, x0:x1] = region if self.n_channels == 3 else region[:, :, 0]
-        t = self.frame_time(i)
         if self.scene.flicker_amplitude > 0:
             frame = frame * np.float32(self.flicker(t))
             if not self.deep:
@@ -417,7 +431,27 @@ class FrameRenderer:
         if self.deep:
             full = 2 ** self.sensor.bit_depth - 1
             frame = np.clip(np.rint(frame * np.float32(full / 255.0)), 0, full).astype(np.uint16)
-        return frame, self._truth_row(i, t, joints_px.mean(axis=0))
+        if not rolling:
+            seen = joints_px.mean(axis=0)
+        else:                               # each marker as exposed about its own row's time
+            rows_of = np.clip(np.rint(joints_px.mean(axis=0)[:, 1]), 0, cam.height_px - 1)
+            w = self._row_weights(times, t, rows_of)                          # (n, 4)
+            seen = (w[:, :, None] * joints_px).sum(axis=0)
+        return frame, self._truth_row(i, t, seen)
+
+    def _row_weights(self, times: np.ndarray, t: float, y: np.ndarray) -> np.ndarray:
+        """Under a rolling shutter, how much each subframe of ``times`` counts in each of rows
+        ``y``, ``(len(times), len(y))``: its overlap with the row's exposure about the row's
+        own time (at least a subframe long), the shares of a row adding up to 1."""
+        if len(times) < 2:
+            return np.ones((len(times), len(y)), np.float32)
+        step = float(times[1] - times[0])
+        half = 0.5 * max(self.sensor.exposure_s, step)
+        centre = t + self.sensor.rolling_shutter.row_offsets_s(y, self.camera.height_px)
+        lo = np.maximum(times[:, None] - 0.5 * step, centre[None, :] - half)
+        hi = np.minimum(times[:, None] + 0.5 * step, centre[None, :] + half)
+        w = np.clip(hi - lo, 0.0, None)
+        return (w / w.sum(axis=0, keepdims=True)).astype(np.float32)
 
     def _draw_robot(self, polys, joints_px, x0, y0, x1, y1) -> np.ndarray:
         region = self.background[y0:y1, x0:x1].copy()

@@ -9,7 +9,8 @@ bright ground line; backgrounds are textured or plain, unevenly lit, and flicker
 clips are saved with lossy or lossless codecs; in flight the robot leaves the top of the view,
 its knees meet (or pass each other, without a knee stop); a weak spring makes a slow hop, or
 no take-off at all; the push twists the robot about its axis, out of the camera's plane;
-a ruler's end and a cable touch the markers, and marker-like dots lie on the wall.
+a ruler's end and a cable touch the markers, and marker-like dots lie on the wall; a rolling
+shutter reads the rows over most of a frame interval.
 
 :func:`scene_matrix` draws trials from those ranges, seeded. Each :class:`SceneCase` has a
 ``kind`` (the feature it is made to show; the other features are drawn at random) and renders
@@ -55,6 +56,7 @@ KINDS = (
     "quadrant markers",
     "turns out of the plane",
     "clutter touching markers",
+    "rolling shutter",
 )
 """What each case of the matrix is made to show (the cases cycle through these)."""
 
@@ -135,6 +137,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     flight = 45
     n_frames = None
     colour, colours, quadrants, yaw, clutter = False, None, False, 0.0, False
+    readout, order = 0.0, "top-down"
     if kind == "backed markers":
         backing = u(1.6, 2.2)
     elif kind == "bare markers, dark links":
@@ -180,6 +183,8 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
         yaw = u(100.0, 200.0) * (1.0 if u() < 0.5 else -1.0)
     elif kind == "clutter touching markers":
         clutter, backing = True, 0.0
+    elif kind == "rolling shutter":            # 0.5-0.9 ms of the 1 ms frame interval
+        readout, order = u(0.5e-3, 0.9e-3), ("top-down" if u() < 0.5 else "bottom-up")
     # a marker no wider than a quarter of a link
     diameter = float(min(diameter, 0.25 * LINK_M * scale))
     spec = spec.replace(knee_stop=knee_stop, name=f"{spec.name} ({kind})")
@@ -188,7 +193,8 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     return SceneCase(
         name=f"s{k:02d}", kind=kind, spec=spec, charged_angle_deg=float(charged),
         camera=camera,
-        sensor=Sensor(exposure_s=float(exposure), noise_sigma=float(noise), colour=colour),
+        sensor=Sensor(exposure_s=float(exposure), noise_sigma=float(noise), colour=colour,
+                      readout_s=float(readout), readout=order),
         scene=Scene(marker_diameter_px=diameter, backing_ratio=float(backing),
                     light_markers=light, link_level=float(link_level),
                     link_width_ratio=float(link_width), body_parts=u() < 0.5, ground=ground,
@@ -355,8 +361,9 @@ class CaseErrors:
 def evaluate(case: SceneCase, folder: str | Path, *, gravity: str = "standing"
              ) -> CaseErrors:
     """Render ``case`` into ``folder`` (unless its clip is there already), analyse it as
-    ``analyse`` does (one core; ``gravity`` as ``--gravity``) and compare the markers, the
-    events and the take-off with the truth."""
+    ``analyse`` does (one core; ``gravity`` as ``--gravity``; a rolling shutter given, as
+    ``--rolling-shutter-ms`` gives the camera's) and compare the markers, the events and the
+    take-off with the truth."""
     import json
     import warnings
 
@@ -377,7 +384,8 @@ def evaluate(case: SceneCase, folder: str | Path, *, gravity: str = "standing"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             result = analyse_video(path, spec=case.spec, fps=case.sensor.fps,
-                                   decode_threads=1, gravity=gravity)
+                                   decode_threads=1, gravity=gravity,
+                                   rolling_shutter=case.sensor.rolling_shutter)
     except PipelineError as exc:
         return CaseErrors(case, nan, nan, nan, 0, nan, nan, None, False, str(exc))
     pos = result.tracks.positions()
