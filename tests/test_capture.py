@@ -219,3 +219,24 @@ def test_a_clip_read_row_by_row_keeps_the_knees_through_their_meeting(tmp_path, 
     errors = evaluate(case, tmp_path)
     assert errors.shortfalls("markers") == [] and errors.shortfalls("events") == []
     assert errors.swapped == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("look", [0, 1])
+def test_a_clip_captured_off_an_even_clock_is_timed_by_its_timestamps(tmp_path, look):
+    """Rendered with each frame captured off the even clock (sd 0.06 ms, H.264 through PyAV,
+    the capture times its timestamps): it is said, and the take-off is within the scene
+    matrix's targets and 3 reported sd."""
+    import dataclasses
+
+    case = scene_matrix(2, seed=11)[look]
+    case = dataclasses.replace(case, name=f"jitter{look}", codec="x264", crf=12,
+                               sensor=dataclasses.replace(case.sensor, jitter_s=0.06e-3))
+    errors = evaluate(case, tmp_path)
+    assert errors.shortfalls("markers") == [] and errors.shortfalls("events") == []
+    to = errors.takeoff
+    for error, sd in ((to.frame, to.frame_sd), (to.angle_deg, to.angle_sd_deg),
+                      (to.velocity_percent, to.velocity_sd_percent),
+                      (to.efficiency, to.efficiency_sd)):
+        assert abs(error) <= 3 * sd
+    assert len(errors.warnings) == 1 and "captured at uneven times" in errors.warnings[0]

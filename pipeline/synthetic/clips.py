@@ -100,16 +100,25 @@ FOURCC = {".mp4": "mp4v", ".avi": "MJPG", ".mkv": "FFV1", ".mov": "mp4v"}
 
 
 def truth_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor: Sensor,
-                  scene: Scene, seed: int, video: str) -> dict:
-    """The per-trial truth (JSON-ready)."""
+                  scene: Scene, seed: int, video: str,
+                  capture_times_s: np.ndarray | None = None) -> dict:
+    """The per-trial truth (JSON-ready). Frames of events are places in the clip: where the
+    frames were captured at ``capture_times_s`` (an uneven clock), between the two frames
+    captured either side."""
     fps = sensor.fps
+
+    def frame_at(t: float) -> float:
+        if capture_times_s is None:
+            return t * fps
+        return float(np.interp(t, capture_times_s, np.arange(len(capture_times_s))))
+
     out = {
         "video": video, "fps": fps, "container_fps": sensor.written_fps, "frames": n_frames,
         "width": camera.width_px, "height": camera.height_px, "seed": seed,
         "robot": motion.spec.name,
         "charged_knee_angle_deg": math.degrees(motion.charged_angle_rad),
         "stored_energy_J": motion.stance.stored_energy_J,
-        "release_time_s": motion.release_time_s, "release_frame": motion.release_time_s * fps,
+        "release_time_s": motion.release_time_s, "release_frame": frame_at(motion.release_time_s),
         "took_off": motion.took_off,
         "camera": camera.as_dict(), "sensor": asdict(sensor), "scene": asdict(scene),
     }
@@ -122,7 +131,7 @@ def truth_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor:
         vx, vy = float(com["vx"][0]), float(com["vy"][0])
         lift = math.cos(motion.lean_rad) ** 2      # the vertical part of the CoM's energy
         out.update({
-            "takeoff": {"time_s": t_to, "frame": t_to * fps, "knee_angle_deg": to.knee_angle_deg,
+            "takeoff": {"time_s": t_to, "frame": frame_at(t_to), "knee_angle_deg": to.knee_angle_deg,
                         "knee_rate_degps": math.degrees(to.knee_rate_radps),
                         "com_vertical_velocity_mps": vy, "com_horizontal_velocity_mps": vx,
                         "com_speed_mps": math.hypot(vx, vy),
@@ -224,7 +233,9 @@ def _render(spec: RobotSpec, path: Path, *, camera: Camera, sensor: Sensor, scen
     col.in_output_units(pd.DataFrame(rows)).to_csv(tmp / f"{stem}.truth.csv", index=False)
     (tmp / f"{stem}.robot.toml").write_text(spec.to_toml())
     summary = truth_summary(motion, n_frames=n_frames, camera=camera, sensor=sensor,
-                            scene=scene, seed=seed, video=path.name)
+                            scene=scene, seed=seed, video=path.name,
+                            capture_times_s=None if sensor.jitter_s <= 0 else
+                            np.array([renderer.frame_time(i) for i in range(n_frames)]))
     summary["codec"] = _codec(suffix, codec) if suffix else \
         ("tiff" if sensor.bit_depth > 8 else "png")
     summary["robot_spec"] = f"{stem}.robot.toml"
@@ -286,8 +297,11 @@ def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: 
             yield place, last[1], last[2] if capture.faithful else \
                 {**last[2], col.FRAME: place, "camera_frame": i}
 
-    stamped = capture.timestamps == "capture" and not capture.faithful
+    stamped = (capture.timestamps == "capture" and not capture.faithful) or sensor.jitter_s > 0
     if not suffix:
+        if sensor.jitter_s > 0:
+            raise ValueError(f"{target}: a folder of frames has no timestamps: render a capture "
+                             "clock's jitter to a video file")
         if capture.timestamps == "even" and not capture.faithful:
             raise ValueError(f"{target}: a folder of frames is numbered by the camera's frames: "
                              "render a faulty capture chain to a video file")
@@ -302,8 +316,8 @@ def _write_frames(renderer: FrameRenderer, n_frames: int, target: Path, suffix: 
         return
     codec = _codec(suffix, codec)
     if stamped and not (codec == "x264" or sensor.bit_depth > 8):
-        raise ValueError(f"{target}: capture timestamps with gaps are written through PyAV "
-                         "(H.264 in .mp4/.mov, FFV1 in .mkv)")
+        raise ValueError(f"{target}: capture timestamps with gaps or jitter are written "
+                         "through PyAV (H.264 in .mp4/.mov, FFV1 in .mkv)")
     size = (sensor.written_fps, camera.width_px, camera.height_px, sensor.colour)
     if sensor.bit_depth > 8:
         writer = PyAVWriter.deep_ffv1(target, sensor.written_fps, camera.width_px,

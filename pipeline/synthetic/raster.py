@@ -39,7 +39,10 @@ class Sensor:
     ``(2**bit_depth − 1) / 255`` and rounded once, at the end. ``readout_s`` > 0: a rolling
     shutter that reads the rows over that time in ``readout`` order, each row exposed about
     its own time (:class:`pipeline.capture.RollingShutter`: the frame's time is its centre
-    row's)."""
+    row's). ``jitter_s`` > 0: an uneven capture clock (a phone's), each frame captured off
+    its place on the even clock by a seeded Gaussian offset of that sd (at most a quarter of
+    a frame interval either way); a video file then carries the capture times as its
+    timestamps."""
 
     fps: float = 1000.0
     container_fps: float | None = None
@@ -50,6 +53,7 @@ class Sensor:
     bit_depth: int = 8
     readout_s: float = 0.0
     readout: str = "top-down"
+    jitter_s: float = 0.0
 
     @property
     def written_fps(self) -> float:
@@ -213,6 +217,7 @@ class FrameRenderer:
         self.deep = sensor.bit_depth > 8      # float levels, rounded once to uint16
         self.n_channels = 3 if sensor.colour else 1
         self.rng = np.random.default_rng(seed)
+        self.jitter_seed = seed
         self.marker_r = scene.marker_diameter_px / 2.0
         self.backing_r = self.marker_r * scene.backing_ratio if scene.has_backing \
             else self.marker_r
@@ -350,7 +355,13 @@ class FrameRenderer:
 
     # -- per frame ---------------------------------------------------------------------------
     def frame_time(self, i: int) -> float:
-        return i / self.sensor.fps
+        """When frame ``i`` was captured (its centre row, mid-exposure)."""
+        jitter = self.sensor.jitter_s
+        if jitter <= 0:
+            return i / self.sensor.fps
+        limit = 0.25 / self.sensor.fps
+        offset = np.random.default_rng((self.jitter_seed, i)).normal(0.0, jitter)
+        return i / self.sensor.fps + float(np.clip(offset, -limit, limit))
 
     def _subframe_times(self, i: int) -> np.ndarray:
         t = self.frame_time(i)
