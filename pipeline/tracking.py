@@ -88,8 +88,9 @@ LINKAGE_JUMP_SPEED = 0.3
 """... or this fraction of its motion per frame from one frame to the next (a rolling
 shutter, a capture clock's jitter and perspective draw a fast marker off the links' geometry
 by a part of its motion) ..."""
-LINKAGE_RESTART = 5
-"""... and after a gap of more than this many frames it is set afresh."""
+LINKAGE_DRIFT_PX = 0.2
+"""... and by this many pixels more for each frame since it was last measured (over a gap the
+perspective of a camera askew to the robot's plane moves it as the robot opens)."""
 GREY_LEVELS = 3
 """A pixel whose channels differ by at most this many levels is grey ..."""
 COLOURED_FRACTION = 0.01
@@ -951,17 +952,18 @@ class _Tracker:
         to the robot's plane makes it a few pixels that change as the robot opens) jumps from
         the last one by more than :data:`LINKAGE_JUMP_RADII` and :data:`LINKAGE_JUMP_SPEED` of
         its motion per frame: a gap, which the linkage bridges until it shows whole again.
-        After a gap of more than :data:`LINKAGE_RESTART` frames the offset is set afresh."""
+        Across a gap the offset may have drifted by :data:`LINKAGE_DRIFT_PX` a frame."""
         for k in (A, D):
             if k not in found:
                 continue
             c, p = found[k], expected[k]
             offset = (i, c.x - p[0], c.y - p[1])
             last = self.linkage_offsets[k]
-            jump = 0.0 if last is None or i - last[0] > LINKAGE_RESTART else \
+            jump = 0.0 if last is None else \
                 math.hypot(offset[1] - last[1], offset[2] - last[2])
             limit = max(LINKAGE_JUMP_RADII * self.markers[k].look.radius_px,
-                        LINKAGE_JUMP_SPEED * math.hypot(*self.markers[k].vel))
+                        LINKAGE_JUMP_SPEED * math.hypot(*self.markers[k].vel)) + \
+                (0.0 if last is None else LINKAGE_DRIFT_PX * max(i - last[0] - 1, 0))
             if jump > limit:
                 del found[k]
                 reasons[k] = "off the linkage"

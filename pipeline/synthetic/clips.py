@@ -131,7 +131,8 @@ def truth_summary(motion: TrialMotion, *, n_frames: int, camera: Camera, sensor:
         vx, vy = float(com["vx"][0]), float(com["vy"][0])
         lift = math.cos(motion.lean_rad) ** 2      # the vertical part of the CoM's energy
         out.update({
-            "takeoff": {"time_s": t_to, "frame": frame_at(t_to), "knee_angle_deg": to.knee_angle_deg,
+            "takeoff": {"time_s": t_to, "frame": frame_at(t_to),
+                        "knee_angle_deg": to.knee_angle_deg,
                         "knee_rate_degps": math.degrees(to.knee_rate_radps),
                         "com_vertical_velocity_mps": vy, "com_horizontal_velocity_mps": vx,
                         "com_speed_mps": math.hypot(vx, vy),

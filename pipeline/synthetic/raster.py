@@ -100,6 +100,11 @@ class Scene:
     colours_bgr: tuple[tuple[float, float, float], ...] | None = None
     """Colour frames: the markers', the links' and the wall's BGR levels (in that order;
     ``None``: light or dark markers and links between them and a warm grey wall)."""
+    occluder: bool = False
+    """A dark paddle on a handle pushed in front of a knee's marker from outside and pulled
+    back (drawn with ``texture_seed``: which knee, at the push's middle or at the take-off,
+    how fast), the marker wholly hidden for a few frames; its handle points away from the
+    robot."""
     clutter: bool = False
     """Things behind the robot (drawn with ``texture_seed``): a ruler nearly as bright (or
     dark) as the markers lying on the ground, its end touching F's marker from one side; a
@@ -243,6 +248,7 @@ class FrameRenderer:
         self.plate_colour = (120.0,) if not sensor.colour else (90.0, 90.0, 90.0)
         self._make_background()
         self._make_noise()
+        self._paddle = self._paddle_path() if scene.occluder else None
 
     # -- static parts ------------------------------------------------------------------------
     def _illumination(self) -> np.ndarray:
@@ -293,6 +299,42 @@ class FrameRenderer:
                     )[:, :, None].astype(np.float32)
         bg = img if self.deep else np.clip(np.rint(img), 0, 255).astype(np.uint8)
         self.background = bg[:, :, 0].copy() if c == 1 else bg
+
+    def _paddle_path(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """:attr:`Scene.occluder`'s sweep: where the paddle's head is centred at ``t0`` (on a
+        knee as it was then, px), its velocity (px/s, outward from the robot: it comes in
+        to there and goes back out the way it came) and ``t0``."""
+        rng = np.random.default_rng((self.scene.texture_seed, 1))
+        m = self.motion
+        push = m.release_time_s + 0.5 * (m.takeoff_time_s - m.release_time_s) \
+            if m.took_off else m.release_time_s + 0.02
+        t0 = push if rng.uniform() < 0.5 or not m.took_off else m.takeoff_time_s
+        knee = 1 if rng.uniform() < 0.5 else 2
+        at = self.camera.world_to_image(m.joints_world([t0])[0])
+        outward = 1.0 if at[knee][0] > at[0][0] else -1.0
+        speed = rng.uniform(3.0, 6.0) * self.marker_r * self.sensor.fps / 4.0
+        return at[knee], np.array([outward * speed, 0.0]), t0
+
+    def _paint_paddle(self, frame: np.ndarray, t: float) -> np.ndarray:
+        """The paddle of :attr:`Scene.occluder` at ``t``, in front of everything."""
+        centre, velocity, t0 = self._paddle
+        c = centre + velocity * abs(t - t0)
+        r = self.marker_r
+        hw, hh = 3.0 * r, 2.5 * r                    # the head's half width and height
+        out = 1.0 if velocity[0] > 0 else -1.0
+        head = [c + [-hw, -hh], c + [hw, -hh], c + [hw, hh], c + [-hw, hh]]
+        a, b = c[0] + out * hw, c[0] + out * (hw + 40 * r)
+        handle = [[a, c[1] - 0.4 * r], [b, c[1] - 0.4 * r], [b, c[1] + 0.4 * r],
+                  [a, c[1] + 0.4 * r]]
+        mask = np.zeros(frame.shape[:2], np.uint8)
+        for poly in (head, handle):
+            cv2.fillConvexPoly(mask, np.round(np.asarray(poly) * 16).astype(np.int32), 255,
+                               cv2.LINE_AA, 4)
+        cover = mask.astype(np.float32) / 255.0
+        if frame.ndim == 3:
+            cover = cover[:, :, None]
+        out = frame.astype(np.float32) * (1 - cover) + 35.0 * cover
+        return out if self.deep else np.clip(np.rint(out), 0, 255).astype(np.uint8)
 
     def _paint_clutter(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """:attr:`Scene.clutter`, painted on the wall (anti-aliased coverage, 1/16 px)."""
@@ -432,6 +474,8 @@ class FrameRenderer:
                 acc /= len(times)
             region = acc if self.deep else np.clip(np.rint(acc), 0, 255).astype(np.uint8)
             frame[y0:y1, x0:x1] = region if self.n_channels == 3 else region[:, :, 0]
+        if self.scene.occluder:
+            frame = self._paint_paddle(frame, t)
         if self.scene.flicker_amplitude > 0:
             frame = frame * np.float32(self.flicker(t))
             if not self.deep:

@@ -10,7 +10,8 @@ clips are saved with lossy or lossless codecs; in flight the robot leaves the to
 its knees meet (or pass each other, without a knee stop); a weak spring makes a slow hop, or
 no take-off at all; the push twists the robot about its axis, out of the camera's plane;
 a ruler's end and a cable touch the markers, and marker-like dots lie on the wall; a rolling
-shutter reads the rows over most of a frame interval.
+shutter reads the rows over most of a frame interval; a paddle swept in front of a knee hides
+it for a few frames at the push or at the take-off.
 
 :func:`scene_matrix` draws trials from those ranges, seeded. Each :class:`SceneCase` has a
 ``kind`` (the feature it is made to show; the other features are drawn at random) and renders
@@ -57,6 +58,7 @@ KINDS = (
     "turns out of the plane",
     "clutter touching markers",
     "rolling shutter",
+    "occluder across a knee",
 )
 """What each case of the matrix is made to show (the cases cycle through these)."""
 
@@ -137,7 +139,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     flight = 45
     n_frames = None
     colour, colours, quadrants, yaw, clutter = False, None, False, 0.0, False
-    readout, order = 0.0, "top-down"
+    readout, order, occluder = 0.0, "top-down", False
     if kind == "backed markers":
         backing = u(1.6, 2.2)
     elif kind == "bare markers, dark links":
@@ -185,6 +187,8 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
         clutter, backing = True, 0.0
     elif kind == "rolling shutter":            # 0.5-0.9 ms of the 1 ms frame interval
         readout, order = u(0.5e-3, 0.9e-3), ("top-down" if u() < 0.5 else "bottom-up")
+    elif kind == "occluder across a knee":
+        occluder = True
     # a marker no wider than a quarter of a link
     diameter = float(min(diameter, 0.25 * LINK_M * scale))
     spec = spec.replace(knee_stop=knee_stop, name=f"{spec.name} ({kind})")
@@ -201,7 +205,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
                     textured_background=textured, uneven_lighting=float(vignette),
                     flicker_amplitude=float(flicker), flicker_hz=flicker_hz,
                     texture_seed=int(rng.integers(1 << 16)), colours_bgr=colours,
-                    quadrant_markers=quadrants, clutter=clutter),
+                    quadrant_markers=quadrants, clutter=clutter, occluder=occluder),
         codec=codec, crf=crf, hold_frames=int(rng.integers(20, 41)),
         release_phase=float(u(0.0, 1.0)), flight_frames=flight, seed=int(rng.integers(1 << 16)),
         n_frames=None if n_frames is None else n_frames + 40, yaw_rate_degps=float(yaw))
