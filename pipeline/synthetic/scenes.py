@@ -11,7 +11,8 @@ its knees meet (or pass each other, without a knee stop); a weak spring makes a 
 no take-off at all; the push twists the robot about its axis, out of the camera's plane;
 a ruler's end and a cable touch the markers, and marker-like dots lie on the wall; a rolling
 shutter reads the rows over most of a frame interval; a paddle swept in front of a knee hides
-it for a few frames at the push or at the take-off.
+it for a few frames at the push or at the take-off; 6–8 px markers are saved at H.264 CRF
+28–32.
 
 :func:`scene_matrix` draws trials from those ranges, seeded. Each :class:`SceneCase` has a
 ``kind`` (the feature it is made to show; the other features are drawn at random) and renders
@@ -59,6 +60,7 @@ KINDS = (
     "clutter touching markers",
     "rolling shutter",
     "occluder across a knee",
+    "tiny markers, high CRF",
 )
 """What each case of the matrix is made to show (the cases cycle through these)."""
 
@@ -139,7 +141,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     flight = 45
     n_frames = None
     colour, colours, quadrants, yaw, clutter = False, None, False, 0.0, False
-    readout, order, occluder = 0.0, "top-down", False
+    readout, order, occluder, high_crf = 0.0, "top-down", False, None
     if kind == "backed markers":
         backing = u(1.6, 2.2)
     elif kind == "bare markers, dark links":
@@ -189,11 +191,15 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
         readout, order = u(0.5e-3, 0.9e-3), ("top-down" if u() < 0.5 else "bottom-up")
     elif kind == "occluder across a knee":
         occluder = True
+    elif kind == "tiny markers, high CRF":
+        scale, diameter, codec = u(500.0, 800.0), u(6.0, 8.0), "x264"
+        high_crf = int(rng.integers(28, 33))
     # a marker no wider than a quarter of a link
     diameter = float(min(diameter, 0.25 * LINK_M * scale))
     spec = spec.replace(knee_stop=knee_stop, name=f"{spec.name} ({kind})")
     camera = _framing(scale, charged, diameter, leave, rng)
     crf = int(rng.integers(8, 19))
+    crf = crf if high_crf is None else high_crf
     return SceneCase(
         name=f"s{k:02d}", kind=kind, spec=spec, charged_angle_deg=float(charged),
         camera=camera,
