@@ -106,7 +106,7 @@ def matrix(seeds: list[int]) -> None:
 
 
 def matrix_seed(seed: int) -> None:
-    cases = scene_matrix(24, seed=seed)
+    cases = scene_matrix(seed=seed)
     with tempfile.TemporaryDirectory() as folder, ProcessPoolExecutor(2) as pool:
         results = list(pool.map(_evaluate, [(c, folder) for c in cases]))
     print(f"scene matrix (seed {seed}, {len(cases)} trials), per kind: worst |error| / RMS "
@@ -186,7 +186,7 @@ def release_limit(seeds: list[int], realisations: int) -> None:
                f"(sd {fitted.release_time.sd * fps:.2f})"
 
     for seed in seeds:
-        case = next(c for c in scene_matrix(24, seed=seed) if not c.takes_off)
+        case = next(c for c in scene_matrix(seed=seed) if not c.takes_off)
         result, truth, rows = analysed(case)
         plain = "-"
         if case.scene.textured_background:

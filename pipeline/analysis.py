@@ -882,7 +882,11 @@ spec it comes out up to 3.7 reported sds, 24°, off the spec's)."""
 UNPINNED_ANGLE_SD_DEG = 45.0
 """The fit leaves the spring unpinned when the natural angle's sd exceeds this ..."""
 UNPINNED_STIFFNESS_SD = 0.5
-"""... or the stiffness's relative sd this: the spec's masses cannot move as the knees did."""
+"""... or the stiffness's relative sd this: the spec's masses cannot move as the knees did;
+unless the push was filmed in fewer than ..."""
+PINNING_FRAMES = 20
+"""... this many frames (at 240 fps some 11): then it is no verdict on the spec, and the fit's
+sds say how little the frames pin the spring."""
 
 
 def spec_verdict(s: TrialSummary, spec: RobotSpec) -> list[str]:
@@ -900,10 +904,14 @@ def spec_verdict(s: TrialSummary, spec: RobotSpec) -> list[str]:
     if outside > max(1.0, SPEC_NATURAL_SD * theta_sd):
         out.append(f"the fitted natural angle {theta:.1f} ± {theta_sd:.1f}° lies outside "
                    "(0°, 180°]")
-    if theta_sd > UNPINNED_ANGLE_SD_DEG or not k > 0 or k_sd > UNPINNED_STIFFNESS_SD * k:
-        out.append(f"the fit cannot pin the spring (stiffness {k:.3g} ± {k_sd:.2g} N m/rad, "
-                   f"natural angle {theta:.1f} ± {theta_sd:.1f}°): the spec's masses do not "
-                   "move as the robot did")
+    unpinned = theta_sd > UNPINNED_ANGLE_SD_DEG or not k > 0 or \
+        k_sd > UNPINNED_STIFFNESS_SD * k
+    if unpinned:
+        push = s.fit.points if s.takeoff is None else s.takeoff.acceleration_time_s * s.video.fps
+        if push >= PINNING_FRAMES:
+            out.append(f"the fit cannot pin the spring (stiffness {k:.3g} ± {k_sd:.2g} N m/rad, "
+                       f"natural angle {theta:.1f} ± {theta_sd:.1f}°): the spec's masses do "
+                       "not move as the robot did")
     elif abs(theta - spec.natural_angle_deg) > max(SPEC_NATURAL_DEG,
                                                    SPEC_NATURAL_SD * theta_sd):
         out.append(f"the fitted natural angle {theta:.1f} ± {theta_sd:.1f}° is far off the "

@@ -431,6 +431,18 @@ def test_a_spec_that_does_not_fit_the_robot_is_said_so(samples, results, tmp_pat
         assert summary["quality"]["spec"].startswith("spec does not fit")
         assert re.search(says, summary["quality"]["spec"])
         assert "spec does not fit" in (out / clip / "report.html").read_text()
+        if clip == "payload":             # the same fit from a push of 12 frames (240 fps):
+            import dataclasses            # no verdict on the spec, its sds say it all
+
+            from pipeline.analysis import spec_verdict
+            from pipeline.robot import load_robot
+            from pipeline.summary import TrialSummary
+
+            s = TrialSummary.from_dict(summary)
+            fast = dataclasses.replace(s, video=dataclasses.replace(
+                s.video, fps=12 / s.takeoff.acceleration_time_s))
+            assert any("cannot pin" in v for v in spec_verdict(s, load_robot()))
+            assert not any("cannot pin" in v for v in spec_verdict(fast, load_robot()))
     for folder in results.values():
         assert json.loads((folder / "summary.json").read_text())["quality"]["spec"] == "fits"
 

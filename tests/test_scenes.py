@@ -1,5 +1,6 @@
-"""The scene matrix: 24 seeded trials with the variety real footage has, each rendered with
-exact truth and analysed as ``analyse`` does, against the targets of the accuracy contract.
+"""The scene matrix: seeded trials, one of each kind, with the variety real footage has, each
+rendered with exact truth and analysed as ``analyse`` does, against the targets of the
+accuracy contract.
 
 Targets on every scene (``pipeline.synthetic.scenes.TARGETS``): marker centres RMS ≤ 0.05 px on
 still frames and ≤ 0.15 px in motion (the acceleration phase and 30 frames of flight), no identity
@@ -24,7 +25,7 @@ from pipeline.synthetic.scenes import (KINDS, TARGETS, CaseErrors, TakeoffErrors
 SLOW = pytest.mark.slow      # every scene rendered and analysed end to end
 
 SEED = 0
-CASES = scene_matrix(24, seed=SEED)
+CASES = scene_matrix(seed=SEED)
 BY_NAME = {c.name: c for c in CASES}
 
 SHORT: dict[tuple[str, str], str] = {
@@ -66,7 +67,7 @@ def measured(folder):
 
 @SLOW
 def test_the_matrix_draws_the_scenes_real_footage_has(measured, folder):
-    assert len(CASES) >= 24 and {c.kind for c in CASES} == set(KINDS)
+    assert len(CASES) >= 25 and {c.kind for c in CASES} == set(KINDS)
     scenes = [c.scene for c in CASES]
     assert {s.backing_ratio > 1 for s in scenes} == {True, False}
     levels = [s.link_level for s in scenes if s.backing_ratio <= 1]

@@ -399,7 +399,7 @@ class FrameRenderer:
     def frame_time(self, i: int) -> float:
         """When frame ``i`` was captured (its centre row, mid-exposure)."""
         jitter = self.sensor.jitter_s
-        if jitter <= 0:
+        if jitter <= 0 or i == 0:           # (the clock starts at the first frame)
             return i / self.sensor.fps
         limit = 0.25 / self.sensor.fps
         offset = np.random.default_rng((self.jitter_seed, i)).normal(0.0, jitter)

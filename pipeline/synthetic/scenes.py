@@ -12,7 +12,8 @@ no take-off at all; the push twists the robot about its axis, out of the camera'
 a ruler's end and a cable touch the markers, and marker-like dots lie on the wall; a rolling
 shutter reads the rows over most of a frame interval; a paddle swept in front of a knee hides
 it for a few frames at the push or at the take-off; 6–8 px markers are saved at H.264 CRF
-28–32.
+28–32; a phone films at 240 fps in colour, its rows read over 2–4 ms and its frames captured
+off an even clock, the capture times its H.264 timestamps.
 
 :func:`scene_matrix` draws trials from those ranges, seeded. Each :class:`SceneCase` has a
 ``kind`` (the feature it is made to show; the other features are drawn at random) and renders
@@ -34,7 +35,7 @@ from .clips import render_trial
 from .raster import Scene, Sensor
 
 __all__ = ["SceneCase", "scene_matrix", "leaning", "KINDS", "CaseErrors", "TakeoffErrors",
-           "evaluate", "TARGETS", "ObliqueTrial", "oblique_trial"]
+           "evaluate", "TARGETS", "KIND_TARGETS", "ObliqueTrial", "oblique_trial"]
 
 KINDS = (
     "backed markers",
@@ -61,6 +62,7 @@ KINDS = (
     "rolling shutter",
     "occluder across a knee",
     "tiny markers, high CRF",
+    "phone, 240 fps",
 )
 """What each case of the matrix is made to show (the cases cycle through these)."""
 
@@ -113,7 +115,11 @@ class SceneCase:
         return path, truth
 
 
-def scene_matrix(count: int = 24, *, seed: int = 0) -> list[SceneCase]:
+MATRIX_SIZE = len(KINDS)
+"""The matrix's trials: one of each kind."""
+
+
+def scene_matrix(count: int = MATRIX_SIZE, *, seed: int = 0) -> list[SceneCase]:
     """``count`` trials cycling through :data:`KINDS`, every other feature drawn from its
     range with ``np.random.default_rng(seed)``."""
     rng = np.random.default_rng(seed)
@@ -142,6 +148,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     n_frames = None
     colour, colours, quadrants, yaw, clutter = False, None, False, 0.0, False
     readout, order, occluder, high_crf = 0.0, "top-down", False, None
+    fps, jitter, rise = 1000.0, 0.0, 0.45
     if kind == "backed markers":
         backing = u(1.6, 2.2)
     elif kind == "bare markers, dark links":
@@ -194,17 +201,23 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     elif kind == "tiny markers, high CRF":
         scale, diameter, codec = u(500.0, 800.0), u(6.0, 8.0), "x264"
         high_crf = int(rng.integers(28, 33))
+    elif kind == "phone, 240 fps":             # a metre of flight in view: 40 frames
+        fps, jitter, readout = 240.0, u(0.15e-3, 0.25e-3), u(2e-3, 4e-3)
+        order, exposure = ("top-down" if u() < 0.5 else "bottom-up"), u(0.5e-3, 2e-3)
+        colour, codec, flight, rise = True, "x264", 40, 1.0
+        scale, diameter = u(400.0, 600.0), u(8.0, 12.0)
     # a marker no wider than a quarter of a link
     diameter = float(min(diameter, 0.25 * LINK_M * scale))
     spec = spec.replace(knee_stop=knee_stop, name=f"{spec.name} ({kind})")
-    camera = _framing(scale, charged, diameter, leave, rng)
+    camera = _framing(scale, charged, diameter, leave, rng, rise_m=rise)
     crf = int(rng.integers(8, 19))
     crf = crf if high_crf is None else high_crf
     return SceneCase(
         name=f"s{k:02d}", kind=kind, spec=spec, charged_angle_deg=float(charged),
         camera=camera,
-        sensor=Sensor(exposure_s=float(exposure), noise_sigma=float(noise), colour=colour,
-                      readout_s=float(readout), readout=order),
+        sensor=Sensor(fps=fps, exposure_s=float(exposure), noise_sigma=float(noise),
+                      colour=colour, readout_s=float(readout), readout=order,
+                      jitter_s=float(jitter)),
         scene=Scene(marker_diameter_px=diameter, backing_ratio=float(backing),
                     light_markers=light, link_level=float(link_level),
                     link_width_ratio=float(link_width), body_parts=u() < 0.5, ground=ground,
@@ -253,13 +266,13 @@ def _hue_only(rng: np.random.Generator) -> tuple[tuple[float, float, float], ...
 
 
 def _framing(scale: float, charged_deg: float, diameter: float, leave: bool,
-             rng: np.random.Generator) -> Camera:
+             rng: np.random.Generator, rise_m: float = 0.45) -> Camera:
     """A camera square to the robot, the foot near the bottom centre, rolled by up to 2°;
     tall enough for the early flight, or (``leave``) for the take-off and a few centimetres
     more (the body then leaves the top of the view early in the flight)."""
     half_width = LINK_M * math.cos(math.radians(charged_deg) / 2) * scale + 2 * diameter + 24
     width = int(math.ceil(2 * half_width / 16)) * 16
-    rise = 2 * LINK_M + 0.05 if leave else 0.45      # metres above the foot's rest in view
+    rise = 2 * LINK_M + 0.05 if leave else rise_m    # metres above the foot's rest in view
     height = int(math.ceil((rise * scale + 3 * diameter + 30) / 16)) * 16
     origin = (width / 2 - 0.5 + rng.uniform(-4, 4), height - 1.5 * diameter - 12)
     return Camera(width, height, scale, origin, focal_px=2.0 * max(width, height),
@@ -277,7 +290,11 @@ TARGETS = {"still_px": 0.05, "moving_px": 0.15, "release_frames": 0.15,
            "efficiency": 0.005, "launch_angle_deg": 0.5}
 """The accuracy every scene of the matrix is held to (largest |measured − true|): marker
 centres RMS on still frames and in motion, release and take-off time, take-off knee angle,
-CoM take-off velocity, efficiency and launch angle."""
+CoM take-off velocity, efficiency and launch angle ..."""
+KIND_TARGETS = {"phone, 240 fps": {"angle_deg": 1.5, "velocity_percent": 1.0,
+                                   "efficiency": 0.01}}
+"""... but at 240 fps the take-off's own (a frame interval is 4.2 ms, in which the knees open
+by some 18°)."""
 
 
 @dataclass(frozen=True)
@@ -361,10 +378,11 @@ class CaseErrors:
                            ("launch_angle_deg", to.launch_angle_deg, "° launch angle")]
         else:
             raise ValueError(f"part: {part!r} is neither 'markers' nor 'events'")
+        targets = {**TARGETS, **KIND_TARGETS.get(self.case.kind, {})}
         for key, value, unit in checks:
-            if not abs(value) <= TARGETS[key]:           # NaN falls short too
+            if not abs(value) <= targets[key]:           # NaN falls short too
                 sign = "" if key.endswith("_px") else "+"
-                out.append(f"{value:{sign}.3g}{unit} (target {TARGETS[key]:g})")
+                out.append(f"{value:{sign}.3g}{unit} (target {targets[key]:g})")
         return out
 
 
