@@ -57,9 +57,9 @@ SCALE_WARN = 0.01
 """... links measured this far (fraction) from the spec's length at a camera file's scale
 draw a warning naming both files;"""
 TILT_WARN_DEG = 0.5
-"""... a flight falling this far from the vertical used (the roll), and beyond its sd,
-draws a warning naming where the roll came from (its sd holds the markers' systematic
-error, a bound: on rendered leaning launches the fall came out within a third of it)."""
+"""... a flight falling this far from the vertical used (the roll), and beyond
+:data:`CROSS_CHECK_SD` of its sd, draws a warning naming where the roll came from (beyond one
+sd alone it warned on a level robot's noisy clip of the scene matrix, 1.24 ± 1.09°)."""
 
 __all__ = ["Measured", "TrialResult", "TrackedVideo", "track_video", "analyse_video",
            "analyse_tracks", "measure_tracks", "trial_summary"]
@@ -982,7 +982,7 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
                    f"(−{G_MPS2:.2f}): the frame rate (--fps) or the scale is off (a scale "
                    "error goes one to one into the take-off velocity)")
     tilt, tilt_sd = math.degrees(kin.flight_tilt.value), math.degrees(kin.flight_tilt.sd)
-    if math.isfinite(tilt) and abs(tilt) > max(TILT_WARN_DEG, tilt_sd):
+    if math.isfinite(tilt) and abs(tilt) > max(TILT_WARN_DEG, CROSS_CHECK_SD * tilt_sd):
         source = f"camera file {camera.source}" if plane.roll_source == "camera file" else \
             plane.roll_source
         out.append(f"{video}: in flight the centre of mass falls {abs(tilt):.2f} ± "
