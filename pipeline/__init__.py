@@ -56,7 +56,7 @@ _API = {
     "TrackedVideo": "analysis", "Tracks": "tracking", "TrialResult": "analysis",
     "Kinematics": "kinematics", "FitResult": "fit", "TrialSummary": "summary",
     "Estimate": "summary", "Trial": "trial", "TrialOptions": "trial", "Outcome": "trial",
-    "BatchRun": "batch",
+    "BatchRun": "batch", "RollingShutter": "capture",
     "SavedTrial": "results", "SavedBatch": "results", "PipelineError": "errors",
     "PipelineWarning": "errors",
 }
