@@ -257,6 +257,8 @@ def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
                        half_size=False, round_px=ROUND_PX * pixel_step)
 
 
+MIN_RADIUS_PX = 2.0
+"""A blob smaller than this (px, radius) is no marker (the tracker measures none smaller)."""
 OTHER_SCALES = (math.sqrt(2.0), 1.0 / math.sqrt(2.0), 0.5)
 """The radii, as fractions of a candidate's own, at which a candidate not measured at its own
 is measured again (in this order)."""
@@ -279,7 +281,7 @@ def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
             m = edge_centre(frame, c.x, c.y, radius=r * factor, polarity=pol, noise=noise)
         if m is not None and not diameter_px:   # the blob's scale is a rough radius
             m = edge_centre(frame, m.x, m.y, radius=m.radius, polarity=pol, noise=noise) or m
-        if m is not None and m.radius >= 1.0 and \
+        if m is not None and m.radius >= MIN_RADIUS_PX and \
                 m.contrast >= min_contrast(noise, bit_depth) and \
                 m.edge_rms_px <= round_px + 3.0 * noise / m.contrast:
             meas.append(m)
@@ -325,6 +327,11 @@ def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_
                                                                  -m.contrast)))
 
 
+MIN_DIAGONAL = 0.15
+"""A rhombus closed from three joints has both diagonals at least this fraction of its side
+(a knee angle of some 9°; a flatter one is three blobs in a row)."""
+
+
 def _completed(frame, meas: Sequence[Centre], pol: int, noise: float, bit_depth: int,
                round_px: float):
     """Where no four blobs form the robot, three that do (two links alike meeting at one of
@@ -346,7 +353,9 @@ def _completed(frame, meas: Sequence[Centre], pol: int, noise: float, bit_depth:
             if not abs(a - b) <= 2 * MAX_LINK_SPREAD * max(a, b) or min(a, b) < 3 * radius:
                 continue
             x, y = p.x + s.x - trio[q].x, p.y + s.y - trio[q].y
-            if not (0 <= x < w and 0 <= y < h):
+            if not (0 <= x < w and 0 <= y < h) or \
+                    min(math.hypot(x - trio[q].x, y - trio[q].y),
+                        math.hypot(p.x - s.x, p.y - s.y)) < MIN_DIAGONAL * max(a, b):
                 continue
             m = edge_centre(frame, x, y, radius=radius, polarity=pol, noise=noise,
                             radius_known=True)
@@ -374,7 +383,8 @@ def _best_rhombus(meas: Sequence[Centre], pol: int):
     size_spread = radii.std(axis=1) / radii.mean(axis=1)
     score = spread + 0.5 * size_spread - 0.02 * np.log(contrast.min(axis=1) + 1.0)
     similar = contrast.min(axis=1) * 3.0 >= contrast.max(axis=1)
-    score[~opposite | ~similar | (link < 3 * radii.mean(axis=1))] = np.inf
+    score[~opposite | ~similar | (link < 3 * radii.mean(axis=1)) | (spread > MAX_LINK_SPREAD)
+          | (size_spread > MAX_SIZE_SPREAD)] = np.inf
     j = int(np.argmin(score))
     if not np.isfinite(score[j]):
         return None
