@@ -99,6 +99,9 @@ SHORT_FIT_FRAMES = 3
 """... or, where that quadratic fits no shift, against a line through this many frames."""
 SHIFTS = (-2, -1, 1, 2)
 """The jumps looked for, in frame intervals."""
+STILL_FRACTION = 0.25
+"""A marker moving less than this fraction of the least speed weighed is at rest (its steps
+then the noise's, some hundredths of a pixel)."""
 JUDGED_FRAMES = 3
 """A jump at a frame is judged by it and the frames after it: a whole shift that most of
 them agree on (the tracker may measure the first frame after a fault with the motion before
@@ -111,13 +114,21 @@ def _shift_of(pos: np.ndarray, k: int, m: int, min_speed: float) -> int | None:
     shift, as just after an abrupt change of the acceleration, the line through the last
     :data:`SHORT_FIT_FRAMES`): the one that puts every moving marker within
     :data:`SHIFT_AGREEMENT` of its motion per frame; ``None`` if none does, or nothing
-    moves."""
+    moves; and ``None`` where the quadratic's frames hold the start of a moving marker's
+    motion from rest (a step into or within them below :data:`STILL_FRACTION` of
+    ``min_speed``: the release): from rest the motion grows faster than either fit follows
+    (at 240 fps without blur a line through the first frames of the push put the next one a
+    whole frame of motion ahead)."""
     at = [float(m + n) for n in (0, *SHIFTS)]
     for fit in ({}, {"frames": SHORT_FIT_FRAMES, "degree": 1}):
         ahead, vel = _extrapolate(pos, k, at, **fit)
         speed = np.linalg.norm(vel, axis=1)
         moving = np.isfinite(speed) & (speed >= min_speed) & np.isfinite(pos[m]).all(axis=1)
         if not moving.any():
+            return None
+        window = pos[max(k - FIT_FRAMES - 1, 0):k][:, moving]
+        steps = np.linalg.norm(np.diff(window, axis=0), axis=2)
+        if np.any(steps[np.isfinite(steps)] < STILL_FRACTION * min_speed):
             return None
         off = np.linalg.norm(pos[m][moving] - ahead[:, moving], axis=2) / speed[moving]
         fits = np.all(off < SHIFT_AGREEMENT, axis=1)

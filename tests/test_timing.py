@@ -14,14 +14,14 @@ from pipeline.timing import TimingFault, UnresolvedFault, corrected_places, find
 
 
 # -- faults in tracked positions ------------------------------------------------------------
-def motion(n=80, *, start=20, seed=0, noise=0.02):
-    """Four markers at rest until ``start``, then accelerating apart and up (px, image y
-    down), each centre with ``noise`` px of white noise: ``(n, 4, 2)``."""
+def motion(n=80, *, start=20, seed=0, noise=0.02, accel=0.12):
+    """Four markers at rest until ``start``, then accelerating apart and up by ``accel``
+    px/frame² (image y down), each centre with ``noise`` px of white noise: ``(n, 4, 2)``."""
     rng = np.random.default_rng(seed)
     t = np.clip(np.arange(n, dtype=float) - start, 0, None)
     base = np.array([[100.0, 50.0], [80.0, 100.0], [120.0, 100.0], [100.0, 150.0]])
     direction = np.array([[0.0, -1.0], [-0.6, -0.8], [0.6, -0.8], [0.0, -0.7]])
-    travel = 0.5 * 0.12 * t ** 2                          # 0.12 px/frame², from rest
+    travel = 0.5 * accel * t ** 2                         # from rest
     pos = base + travel[:, None, None] * direction
     return pos + rng.normal(0.0, noise, pos.shape)
 
@@ -43,6 +43,17 @@ def test_a_kink_in_the_motion_is_no_fault():
     t = np.arange(90.0) - 60
     pos[60:] += (0.5 * -0.2 * t[60:] ** 2)[:, None, None] * np.array([0.0, -1.0])
     assert find_faults(pos) == []
+
+
+@pytest.mark.parametrize("acceleration", [0.12, 0.8, 1.6])
+def test_a_start_from_rest_is_no_fault(acceleration):
+    """The release at 240 fps: markers still, then accelerating by up to 1.6 px a frame² (a
+    push filmed at a quarter of 1000 fps): neither the quadratic nor the line through frames
+    that hold the start from rest judges the first frames of the motion."""
+    assert find_faults(motion(60, accel=acceleration)) == []
+    seq = [i for i in range(60) if i != 30]                 # a frame dropped later is found
+    assert find_faults(clock_of(motion, seq, accel=acceleration)) == [
+        TimingFault(30, "jump", 1)]
 
 
 @pytest.mark.parametrize("gone", [58, 61, 62, 63, 64])
