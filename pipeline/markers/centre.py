@@ -331,6 +331,9 @@ def _robust_circle_step(basis: np.ndarray, edge: np.ndarray):
     step = _circle_step(basis, edge)
     if step is None:
         return None
+    off = np.abs(edge - step @ basis)
+    if off.max() <= max(ROUGH_OUTLIER_PX, 3.0 * 1.4826 * float(np.median(off))):
+        return step                       # no edge far off: least squares as they are
     for _ in range(10):
         weight = 1.0 / np.maximum(np.abs(edge - step @ basis), 0.05)
         normal = (basis * weight) @ basis.T

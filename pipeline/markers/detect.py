@@ -266,16 +266,18 @@ is measured again (in this order)."""
 
 def _measured_blobs(frame, cands: Sequence[Candidate], pol: int, noise: float,
                     diameter_px: float | None, bit_depth: int,
-                    round_px: float = ROUND_PX) -> list[Centre]:
-    """The candidates that are round disc markers, measured by their edges. A candidate whose
-    scale is off is measured again at the scales about it (:data:`OTHER_SCALES`): a step too
-    small where the blob's peak lies on the marker's dimmer side, one or two too large where
-    the blob is the marker merged with something touching it (a ruler's end)."""
+                    round_px: float = ROUND_PX, *, other_scales: bool = True
+                    ) -> list[Centre]:
+    """The candidates that are round disc markers, measured by their edges. With
+    ``other_scales``, a candidate whose scale is off is measured again at the scales about it
+    (:data:`OTHER_SCALES`): a step too small where the blob's peak lies on the marker's dimmer
+    side, one or two too large where the blob is the marker merged with something touching
+    it (a ruler's end)."""
     meas = []
     for c in cands:
         r = diameter_px / 2 if diameter_px else c.sigma * math.sqrt(2)
         m = edge_centre(frame, c.x, c.y, radius=r, polarity=pol, noise=noise)
-        for factor in () if diameter_px else OTHER_SCALES:
+        for factor in OTHER_SCALES if other_scales and not diameter_px else ():
             if m is not None:
                 break
             m = edge_centre(frame, c.x, c.y, radius=r * factor, polarity=pol, noise=noise)
@@ -296,22 +298,30 @@ def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_
     found = find_candidates(frame[y0:y1, x0:x1], polarities=polarities, max_candidates=12,
                             half_size=half_size)
     seen: list[Blob] = []
+    candidates = {}
     for pol in polarities:
         cands = [Candidate(c.x + x0, c.y + y0, c.sigma, c.response, c.polarity)
                  for c in found[pol]]
         if diameter_px is not None:
             want = diameter_px / 2 / math.sqrt(2)
             cands = [c for c in cands if 0.5 * want <= c.sigma <= 2.0 * want] or cands
-        meas = _measured_blobs(frame, cands, pol, noise, diameter_px, bit_depth, round_px)
-        for m in meas:                    # one blob per marker (candidates can converge)
-            if all(math.hypot(m.x - b.x, m.y - b.y) > b.radius for b in seen):
-                seen.append(Blob(m.x, m.y, m.radius, m.contrast, pol))
-        found_here = _best_rhombus(meas, pol)
-        if found_here is None or found_here[5] > MAX_LINK_SPREAD or \
-                found_here[6] > MAX_SIZE_SPREAD:
-            found_here = _completed(frame, meas, pol, noise, bit_depth, round_px) or found_here
-        if found_here is not None and (best is None or found_here[0] < best[0]):
-            best = found_here
+        candidates[pol] = cands
+    # each blob at its own scale first; only where that finds no robot, at the scales about
+    # it and by closing the rhombus from three (a marker something touches)
+    for harder in (False, True):
+        for pol in polarities:
+            meas = _measured_blobs(frame, candidates[pol], pol, noise, diameter_px, bit_depth,
+                                   round_px, other_scales=harder)
+            for m in meas:                # one blob per marker (candidates can converge)
+                if all(math.hypot(m.x - b.x, m.y - b.y) > b.radius for b in seen):
+                    seen.append(Blob(m.x, m.y, m.radius, m.contrast, pol))
+            found_here = _best_rhombus(meas, pol)
+            if harder and found_here is None:
+                found_here = _completed(frame, meas, pol, noise, bit_depth, round_px)
+            if found_here is not None and (best is None or found_here[0] < best[0]):
+                best = found_here
+        if best is not None:
+            break
     if best is None or best[5] > MAX_LINK_SPREAD or best[6] > MAX_SIZE_SPREAD:
         where = "in the first frame" if region == (0, 0, frame.shape[1], frame.shape[0]) \
             else f"in the search region {region}"
