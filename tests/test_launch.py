@@ -119,27 +119,21 @@ def test_a_marker_whose_blob_peaks_on_its_dim_side_is_still_a_candidate():
     """Dark markers on a vignetted wall (a look the scene matrix draws): the right knee's
     blob peaks off its centre at too small a scale; measured again a scale up, it is found,
     and with it the robot."""
-    from pipeline.markers.detect import find_robot
-    from pipeline.synthetic.raster import FrameRenderer
-
-    case = LOOKS[1]
-    motion = trial_motion(case.spec, charged_angle_rad=math.radians(case.charged_angle_deg),
-                          release_time_s=0.05, end_time_s=0.06)
-    frame, truth = FrameRenderer(motion, case.camera, sensor=case.sensor, scene=case.scene,
-                                 seed=case.seed).render(0)
-    true = np.array([[truth[f"{j}_x_px"], truth[f"{j}_y_px"]] for j in "BADF"])
-    found = find_robot(frame, noise=case.sensor.noise_sigma)
-    np.testing.assert_allclose(found.positions, true, atol=0.2)
+    assert_found_in_its_first_frame(LOOKS[1])
 
 
 def test_three_specks_in_a_row_are_no_robot():
     """Small dark markers on a bright ground line (a look of the scene matrix, seed 1): the
     line's specks, measured at half their blob's scale, are no markers (a radius below 2 px),
     and three in a row close no rhombus; the four markers are found."""
+    assert_found_in_its_first_frame(scene_matrix(seed=1)[3])
+
+
+def assert_found_in_its_first_frame(case):
+    """The robot of a scene-matrix ``case`` found in its first frame, within 0.2 px."""
     from pipeline.markers.detect import find_robot
     from pipeline.synthetic.raster import FrameRenderer
 
-    case = scene_matrix(seed=1)[3]
     motion = trial_motion(case.spec, charged_angle_rad=math.radians(case.charged_angle_deg),
                           release_time_s=0.05, end_time_s=0.06)
     frame, truth = FrameRenderer(motion, case.camera, sensor=case.sensor, scene=case.scene,
