@@ -31,7 +31,7 @@ from .geometry import link_lengths
 from .kinematics import FLIGHT_FALL_S, Kinematics, measure
 from .model.linkage import LinkageResult
 from .markers.detect import kind_of
-from .robot import RobotSpec, default_robot_path
+from .robot import PrismaticSpec, RobotSpec, default_robot_path
 from .summary import (Comparison, Estimate, FitParameters, FitSummary, Gap, NominalModel,
                       NoTakeoff, OutOfPlane, QualityInfo, RobotInfo, ScaleChange, SmootherFit,
                       Takeoff, TrackingInfo, TrialSummary, VideoInfo)
@@ -546,7 +546,7 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
 def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
            overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps,
            knees_pass, points, roi, points_frame=None, marker_colour=None,
-           rolling_shutter=None) -> TrackedVideo:
+           rolling_shutter=None, joints=col.JOINTS) -> TrackedVideo:
     """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
     stages.stage("tracking")
     start, stop = frames
@@ -566,7 +566,8 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
             tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                                 start=start, stop=stop, knees_pass=knees_pass, points=points,
                                 roi=roi, points_frame=points_frame,
-                                marker_colour=marker_colour, rolling_shutter=rolling_shutter)
+                                marker_colour=marker_colour, rolling_shutter=rolling_shutter,
+                                joints=joints)
             crops = Crops(tracking)
             consumers: list[Callable] = [crops]
             if progress is not None:
@@ -685,10 +686,17 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       exposure_s=exposure_s, overlay_file=drawn, overlay_fps=overlay_fps,
                       progress=progress,
                       check_frame_rate=check_frame_rate, decode_threads=decode_threads,
-                      allow_gaps=allow_gaps, knees_pass=not spec.knee_stop, points=points,
-                      points_frame=points_frame,
-                      roi=roi, marker_colour=marker_colour, rolling_shutter=shutter)
+                      allow_gaps=allow_gaps, knees_pass=getattr(spec, "knee_stop", True) is False,
+                      points=points, points_frame=points_frame,
+                      roi=roi, marker_colour=marker_colour, rolling_shutter=shutter,
+                      joints=spec.joints)
         tracks = replace(clip.tracks, rolling_shutter=shutter)
+        if spec.kind != "rhomboid":
+            result = _two_marker_result(video, spec, tracks, camera=camera,
+                                        exposure_s=clip.exposure_s, gravity=gravity,
+                                        start=frames[0], exposure_source=clip.exposure_source,
+                                        crops=clip.crops, name=name)
+            return kept.into(result)
         m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=clip.exposure_s,
                            gravity=gravity)
         result = _result(video, spec, tracks, m, frames[0], clip.exposure_source,
@@ -696,11 +704,30 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
     return kept.into(result)
 
 
+def _two_marker_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s, gravity,
+                       start: int, exposure_source: str, crops=None, name=None) -> TrialResult:
+    """The result of a robot of two markers (:mod:`pipeline.hopper`), with its warnings."""
+    from .hopper import check_measured, hopper_summary, hopper_warnings, measure_hopper
+
+    m = measure_hopper(tracks, video, spec, camera=camera, exposure_s=exposure_s)
+    if gravity == "flight":
+        m = measure_hopper(tracks, video, spec, camera=camera, exposure_s=exposure_s,
+                           roll=flight_roll(m))
+    with located(video):
+        check_measured(m)
+    summary = hopper_summary(video, spec, tracks, m, frame_offset=start,
+                             exposure_source=exposure_source, name=name)
+    for message in hopper_warnings(video, spec, summary, m):
+        warnings.warn(message, PipelineWarning, stacklevel=2)
+    return TrialResult(video, spec, tracks, m.plane, m.kinematics, m.fit, m.nominal, summary,
+                       crops)
+
+
 def _spec_or_default(func: str, spec: RobotSpec | None) -> RobotSpec:
     """``spec``, or the shipped demonstrator's where ``None`` (as the command line)."""
     from .robot import load_robot
 
-    check_argument(func, "spec", spec, RobotSpec)
+    check_argument(func, "spec", spec, (RobotSpec, PrismaticSpec))
     return load_robot() if spec is None else spec
 
 
@@ -959,18 +986,23 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
     roll). Each fails beyond :data:`CROSS_CHECK_SD` combined sds and its own margin."""
     out = []
     camera = plane.camera
-    if camera is not None and plane.scale_source in ("camera file", "plane photo"):
+    # the standing robot's reference length: the links (a two-marker robot's charged B-F
+    # distance, where its spec gives it)
+    rhombus = spec.kind == "rhomboid"
+    reference = spec.segment_length_m if rhombus else spec.charged_length_m
+    if camera is not None and plane.scale_source in ("camera file", "plane photo") and \
+            reference is not None:
         measured = plane.link_length_px * plane.metres_per_px
         sd = math.hypot(plane.link_spread / 2.0,
                         math.sqrt(2.0) * centre_floor_m / measured) if measured > 0 else 0.0
-        off = measured / spec.segment_length_m - 1.0
+        off = measured / reference - 1.0
         if abs(off) > max(SCALE_WARN, CROSS_CHECK_SD * sd):
             where = "" if plane.scale_source == "camera file" else " (its plane photo)"
-            out.append(f"{video}: at the scale of camera file {camera.source}{where} the links "
-                       f"measure "
+            what = "the links measure" if rhombus else "the charged B-F distance measures"
+            out.append(f"{video}: at the scale of camera file {camera.source}{where} {what} "
                        f"{measured:.4f} m, {100 * abs(off):.1f} ± {100 * sd:.1f} % "
                        f"{'longer' if off > 0 else 'shorter'} than robot spec "
-                       f"{spec.source}'s {spec.segment_length_m:g} m: one of the two is off, "
+                       f"{spec.source}'s {reference:g} m: one of the two is off, "
                        "and the take-off velocity with it (the efficiency twice as much)")
     if not kin.took_off:
         return out
@@ -1030,27 +1062,11 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
     stored = spec.elastic_energy_J(kin.charged_angle.value)
     stored_sd = abs(2 * spec.stiffness_per_knee_Nm_per_rad
                     * (spec.natural_angle_rad - kin.charged_angle.value)) * kin.charged_angle.sd
-    md = tracks.video
-    shutter = tracks.rolling_shutter
     fit_model = fitted.model.takeoff
     common = dict(
         trial=name or video.stem, program_version=__version__,
-        video=VideoInfo(path=str(video), fps=kin.fps, frames=md.get("frames"),
-                        width=tracks.width, height=tracks.height,
-                        container_fps=md.get("container_fps"), reader=md.get("backend"),
-                        first_frame_analysed=frame_offset, bit_depth=md.get("bit_depth", 8),
-                        first_frame_number=md.get("first_frame_number"),
-                        header_exposure_s=md.get("header_exposure_s"),
-                        missing_frames=md.get("missing_frames", []),
-                        repeated_frames=md.get("repeated_frames", []),
-                        timing_faults=md.get("timing_faults", []),
-                        capture_jitter_sd_s=None if tracks.frame_offsets_s is None else
-                        float(np.std(tracks.frame_offsets_s)),
-                        rolling_shutter_s=shutter and shutter.readout_s,
-                        readout=shutter and shutter.direction),
-        robot=RobotInfo(name=spec.name, spec=spec.source, total_mass_kg=m_t,
-                        body_mass_fraction=spec.body_mass_fraction,
-                        lean_deg=math.degrees((m.spec or spec).lean_rad)),
+        video=video_info(video, tracks, kin.fps, frame_offset),
+        robot=robot_info(spec, m.spec),
         charged_knee_angle=kin.charged_angle.in_degrees(),
         stored_energy=Estimate(stored, stored_sd, "J"),
         # the release: where the linkage model fitted to the knee angle starts to move (the
@@ -1074,16 +1090,7 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             centre_floor_m=centre_floor_m,
             scale_change=scale_change(m.world_m, plane.static_frames,
                                       kin.takeoff_frame if kin.took_off else math.nan)),
-        tracking=TrackingInfo(
-            markers="imported" if tracks.video.get("imported") else
-            kind_of(tracks.polarity),
-            units=tracks.units, marker_diameter_px=2 * tracks.marker_radius_px,
-            noise_sigma=tracks.noise_sigma, exposure_s=kin.exposure_s,
-            exposure_source=exposure_source,
-            gaps=[Gap(marker=m, first=a, last=b, reason=r) for m, a, b, r in tracks.gaps],
-            lost=tracks.lost, colour=md.get("colour"),
-            colour_weights_bgr=md.get("colour_weights_bgr"),
-            colour_offset=md.get("colour_offset")),
+        tracking=tracking_info(tracks, kin.exposure_s, exposure_source),
         quality=QualityInfo(
             knee_difference_deg=kin.knee_difference_deg,
             link_length_spread=plane.link_spread, axis_check_deg=plane.axis_check_deg,
@@ -1153,6 +1160,45 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
             acceleration_time=_pct(acceleration_time, model.time_s)),
         loss_budget=None if isinstance(budget, str) else budget,
         loss_budget_reason=budget if isinstance(budget, str) else None)
+
+
+def video_info(video: Path, tracks: Tracks, fps: float, frame_offset: int) -> VideoInfo:
+    """``summary.json``'s ``video``: the clip, its clock and what its file said."""
+    md = tracks.video
+    shutter = tracks.rolling_shutter
+    return VideoInfo(path=str(video), fps=fps, frames=md.get("frames"),
+                     width=tracks.width, height=tracks.height,
+                     container_fps=md.get("container_fps"), reader=md.get("backend"),
+                     first_frame_analysed=frame_offset, bit_depth=md.get("bit_depth", 8),
+                     first_frame_number=md.get("first_frame_number"),
+                     header_exposure_s=md.get("header_exposure_s"),
+                     missing_frames=md.get("missing_frames", []),
+                     repeated_frames=md.get("repeated_frames", []),
+                     timing_faults=md.get("timing_faults", []),
+                     capture_jitter_sd_s=None if tracks.frame_offsets_s is None else
+                     float(np.std(tracks.frame_offsets_s)),
+                     rolling_shutter_s=shutter and shutter.readout_s,
+                     readout=shutter and shutter.direction)
+
+
+def robot_info(spec, standing=None) -> RobotInfo:
+    """``summary.json``'s ``robot``: the spec, and its lean as it stood (``standing``)."""
+    return RobotInfo(name=spec.name, spec=spec.source, total_mass_kg=spec.total_mass_kg,
+                     body_mass_fraction=spec.body_mass_fraction,
+                     lean_deg=math.degrees((standing or spec).lean_rad), kind=spec.kind)
+
+
+def tracking_info(tracks: Tracks, exposure_s: float, exposure_source: str) -> TrackingInfo:
+    """``summary.json``'s ``tracking``: the markers, the noise, the exposure, the gaps."""
+    md = tracks.video
+    return TrackingInfo(
+        markers="imported" if md.get("imported") else kind_of(tracks.polarity),
+        units=tracks.units, marker_diameter_px=2 * tracks.marker_radius_px,
+        noise_sigma=tracks.noise_sigma, exposure_s=exposure_s,
+        exposure_source=exposure_source,
+        gaps=[Gap(marker=m, first=a, last=b, reason=r) for m, a, b, r in tracks.gaps],
+        lost=tracks.lost, colour=md.get("colour"),
+        colour_weights_bgr=md.get("colour_weights_bgr"), colour_offset=md.get("colour_offset"))
 
 
 def _out_of_plane(m: Measured) -> OutOfPlane | None:

@@ -462,7 +462,8 @@ frame-to-frame jitter)."""
 
 
 def static_frame_count(positions: np.ndarray, *, noise_px: float | None = None,
-                       min_frames: int = 3, still_px: float = STILL_PX) -> int:
+                       min_frames: int = 3, still_px: float = STILL_PX,
+                       joints: tuple[str, ...] = col.JOINTS) -> int:
     """Number of frames at the start in which no marker has moved (the hold before release).
 
     A marker has moved once it is more than ``max(still_px, 8 × jitter)`` from its median
@@ -472,7 +473,7 @@ def static_frame_count(positions: np.ndarray, *, noise_px: float | None = None,
     pos = np.asarray(positions, float)
     n = pos.shape[0]
     head = pos[: max(min_frames, min(10, n))]
-    missing = [col.JOINTS[k] for k in range(pos.shape[1])
+    missing = [joints[k] for k in range(pos.shape[1])
                if not np.isfinite(head[:, k]).all(axis=-1).any()]
     if missing:
         raise CalibrationError(f"marker {missing[0]} is not tracked in the first frames (at the "
@@ -612,6 +613,56 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
         roll, roll_src = 0.0, "image vertical"
     return PlaneCalibration(scale, roll, ref[F].copy(), camera, scale_src, roll_src, link_px,
                             spread, check, n_static, scale_sd, local or scale)
+
+
+def calibrate_pair(positions: np.ndarray, spec, *, camera: CameraCalibration | None = None,
+                   image_size: tuple[int, int] | None = None, pixel_size: float = 1.0,
+                   centre_floor: float = MARKER_FLOOR_PX) -> PlaneCalibration:
+    """Scale, gravity axis and ground of a robot of two markers (B, F: a prismatic hopper)
+    from the static frames ``positions`` ``(n, 2, 2)`` (recorded pixels).
+
+    Its B–F distance changes as it pushes, so it is no scale by itself: the scale is the
+    camera file's (its plane's pose, or ``scale_m_per_px``), else the spec's charged length
+    (``spring.charged_length_m``: the clip starts latched at it) over the standing B–F
+    distance, whose sd is two centres' systematic error over it. Neither is a
+    :class:`CalibrationError` naming both ways. The roll is the camera file's, else the
+    standing B–F axis's."""
+    pos = np.asarray(positions, float)
+    if camera is not None and image_size is not None and \
+            (camera.width_px, camera.height_px) != tuple(image_size):
+        raise CalibrationError(f"camera file {camera.source}: made for "
+                               f"{camera.width_px}x{camera.height_px} images, not "
+                               f"{image_size[0]}x{image_size[1]}")
+    n_static = static_frame_count(pos, still_px=STILL_PX * pixel_size, joints=spec.joints)
+    ideal = ideal_points(pos[:n_static], camera)
+    ref = np.nanmedian(ideal, axis=0)                             # (2, 2)
+    if not np.isfinite(ref).all():
+        raise CalibrationError("a joint marker is missing in the static frames")
+    pixels = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
+    length_px = float(np.nanmedian(np.linalg.norm(pixels[:, 0] - pixels[:, 1], axis=-1)))
+    standing = float(np.linalg.norm(ref[0] - ref[1]))
+    local = None
+    if camera is not None and camera.has_plane:
+        scale, source, scale_sd = 1.0, "plane photo", 0.0
+        local = standing / length_px
+    elif camera is not None and camera.scale_m_per_px is not None:
+        scale, source, scale_sd = camera.scale_m_per_px, "camera file", 0.0
+    elif spec.charged_length_m is not None:
+        scale, source = spec.charged_length_m / length_px, "charged length"
+        scale_sd = math.sqrt(2.0) * centre_floor / length_px
+    else:
+        raise CalibrationError(
+            f"robot spec {spec.source}: the {spec.kind} robot's B-F distance changes as it "
+            "pushes, so it cannot set the scale by itself: give a camera file with "
+            "scale_m_per_px (or a plane photo's pose: --camera), or the charged length the "
+            "clip starts latched at (spring.charged_length_m in the spec)")
+    up = ref[0] - ref[1]
+    if camera is not None and camera.roll_deg is not None:
+        roll, roll_src = math.radians(camera.roll_deg), "camera file"
+    else:
+        roll, roll_src = math.atan2(-up[0], -up[1]), "B-F axis"
+    return PlaneCalibration(scale, roll, ref[1].copy(), camera, source, roll_src, length_px,
+                            0.0, math.nan, n_static, scale_sd, local or scale)
 
 
 def opencv_sample_corners(images: list[np.ndarray], half: int) -> list[np.ndarray]:

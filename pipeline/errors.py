@@ -112,7 +112,8 @@ def check_argument(func: str, name: str, value, kind: str, *, optional: bool = T
     """Raise ``TypeError`` naming ``func``'s argument ``name`` unless ``value`` is of ``kind``:
     ``"number"`` (a real number, not a bool or text), ``"positive"`` (a number > 0),
     ``"count"`` (a whole number >= 1), ``"path"`` (text or a path), ``"text"``, ``"flag"``
-    (a bool), ``"callable"``, or a class; ``None`` passes where ``optional``."""
+    (a bool), ``"callable"``, or a class (or a tuple of classes); ``None`` passes where
+    ``optional``."""
     import math
     import os
 
@@ -120,6 +121,8 @@ def check_argument(func: str, name: str, value, kind: str, *, optional: bool = T
         return
     if isinstance(kind, type):
         ok, want = isinstance(value, kind), f"a {kind.__name__}"
+    elif isinstance(kind, tuple):                   # one of these classes
+        ok, want = isinstance(value, kind), " or ".join(f"a {k.__name__}" for k in kind)
     elif kind == "number":
         ok, want = _number_like(value) and math.isfinite(value), "a finite number"
     elif kind == "positive":

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import columns as col
 from .columns import A, B, D, F
-from .robot import RobotSpec
+from .robot import PrismaticSpec, RobotSpec, Spec
 
 __all__ = ["LINKS", "link_lengths", "knee_angles", "fill_knees", "centre_of_mass",
            "raw_series", "axis_components", "unturned"]
@@ -70,8 +70,12 @@ def centre_of_mass(world: np.ndarray, spec: RobotSpec) -> np.ndarray:
     return total / spec.total_mass_kg
 
 
-def raw_series(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndarray]:
-    """The unsmoothed per-frame columns of :attr:`Kinematics.timeseries`."""
+def raw_series(world: np.ndarray, spec: Spec) -> dict[str, np.ndarray]:
+    """The unsmoothed per-frame columns of :attr:`Kinematics.timeseries`: the kind's stroke
+    coordinate (:attr:`~pipeline.robot.Stroke.raw_column`), the CoM, the foot's height and
+    the stroke ``|BF|/d``. Positions are of the kind's joints (:attr:`RobotSpec.joints`)."""
+    if spec.kind != "rhomboid":
+        return _two_marker_series(world, spec)
     L = spec.segment_length_m
     th_a, th_d = knee_angles(world)
     com = centre_of_mass(fill_knees(world, L), spec)
@@ -84,6 +88,16 @@ def raw_series(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndarray]:
             "foot_y_raw_m": world[:, F, 1],
             "stroke_raw": np.linalg.norm(world[:, B] - world[:, F], axis=1) / (2 * L),
             col.COM_X: com[:, 0]}
+
+
+def _two_marker_series(world: np.ndarray, spec: PrismaticSpec) -> dict[str, np.ndarray]:
+    """:func:`raw_series` of a robot with markers B and F only (``world`` ``(n, 2, 2)``): the
+    CoM of the body's mass at B and the foot's at F, the spring's length B–F."""
+    b, f = world[:, 0], world[:, 1]
+    com = (spec.body_mass_kg * b + spec.foot_mass_kg * f) / spec.total_mass_kg
+    length = np.linalg.norm(b - f, axis=1)
+    return {spec.stroke.raw_column: length, "com_y_raw_m": com[:, 1], "foot_y_raw_m": f[:, 1],
+            "stroke_raw": length / spec.characteristic_length_m, col.COM_X: com[:, 0]}
 
 
 def axis_components(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

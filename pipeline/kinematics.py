@@ -44,7 +44,7 @@ from .columns import A, D
 from .errors import FreeFallError, MeasurementError, NoTakeoff
 from .geometry import knee_angles, raw_series
 from .model.takeoff import classify_takeoff
-from .robot import RobotSpec
+from .robot import RobotSpec, Stroke
 from .smoothing import Smoothed, butterworth, central_difference, smooth
 from .summary import Estimate
 
@@ -81,7 +81,8 @@ class Kinematics:
     timeseries: pd.DataFrame = field(repr=False)
     fps: float
     static_frames: int
-    charged_angle: Estimate              # rad: the still frames' mean
+    charged_angle: Estimate              # rad: the still frames' mean (the kind's stroke,
+    #                                      in its unit: a spring length in m)
     release_time: Estimate               # s: the onset of the measured angle
     acceleration_start_time_s: float
     takeoff_time: Estimate               # s
@@ -500,7 +501,7 @@ class _Events:
 
 
 def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: int,
-            scale_sd_rel: float = 0.0, tolerance_rad: float = math.radians(1.0),
+            scale_sd_rel: float = 0.0, tolerance: float | None = None,
             exposure_s: float | None = None, position_floor_m: float = 0.0,
             rise_shape: Callable[[np.ndarray], np.ndarray] | None = None,
             model_takeoff: ModelTakeoff | None = None) -> Kinematics:
@@ -509,8 +510,17 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     Parameters
     ----------
     world
-        ``(n_frames, 4, 2)`` positions of B, A, D, F in metres (NaN in gaps), frame ``i`` at
-        ``t = i / fps`` (mid-exposure).
+        ``(n_frames, J, 2)`` positions of the kind's joints in metres (B, A, D, F; B and F
+        for a robot of two markers; NaN in gaps), frame ``i`` at ``t = i / fps``
+        (mid-exposure).
+    spec
+        The robot: its kind's stroke (:class:`~pipeline.robot.Stroke`, the knee angle or
+        the spring's length) is the coordinate the release, the take-off value and the
+        classification are measured in (the fields named for the knee angle hold it, in its
+        unit).
+    tolerance
+        The idealised band's half-width about the natural stroke (``None``: the kind's,
+        :attr:`~pipeline.robot.Stroke.tolerance`).
     static_frames
         Frames of the hold before release (from calibration).
     scale_sd_rel
@@ -542,20 +552,20 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
     """
     world = np.asarray(world, float)
     t = np.arange(world.shape[0]) * (1.0 / fps)
-    floors = _Floors.of(position_floor_m, spec.segment_length_m)
+    floors = _Floors.of(position_floor_m, spec.stroke.lever_m)
     raw = raw_series(world, spec)
     exposure = float(exposure_s or 0.0)
     ev = _events(world, t, raw, static_frames, exposure, floors, spec,
                  rise_shape=rise_shape, model_takeoff=model_takeoff)
     if ev.takeoff is None:
-        return _stance_only(world, t, raw["knee_angle_raw_rad"], ev.static_frames,
+        return _stance_only(world, t, raw[spec.stroke.raw_column], ev.static_frames,
                             (ev.release_s, ev.release_sd_s), exposure, spec,
                             ang_floor=floors.angle_var, systematic_rad=floors.angle_rad,
                             reason=ev.no_takeoff_reason)
-    ts, smoothers, knee = _smoothed(t, raw, ev, floors)
+    ts, smoothers, knee = _smoothed(t, raw, ev, floors, spec.stroke)
     return _takeoff_state(t, raw, ts, smoothers, knee, ev, floors, spec, fps=fps,
                           exposure=exposure, scale_sd_rel=scale_sd_rel,
-                          tolerance_rad=tolerance_rad)
+                          tolerance=spec.stroke.tolerance if tolerance is None else tolerance)
 
 
 def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exposure: float,
@@ -567,7 +577,7 @@ def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exp
     if static_frames < 3:
         raise MeasurementError("the clip needs at least 3 static frames before the "
                                f"release, found {static_frames}")
-    theta, foot = raw["knee_angle_raw_rad"], raw["foot_y_raw_m"]
+    theta, foot = raw[spec.stroke.raw_column], raw["foot_y_raw_m"]
     t_r, sd_r = _fit_release(t, theta, static_frames, exposure,
                              floor_rad=floors.angle_rad)
     k_r = int(math.ceil(t_r / dt - 1e-9))
@@ -579,13 +589,16 @@ def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exp
                                f"release, found {max(static_frames, 0)}")
     foot_noise = math.sqrt(_static_variance(foot, static_frames, (1e-7) ** 2))
     # the straight-pose stops in flight (mid-way through the gaps where the knees meet)
-    knee_gap = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2))
-    stops = [int((a + b) // 2) for a, b in _segments(knee_gap, min_len=1) if a > k_r]
+    stops = []
+    if spec.kind == "rhomboid":
+        knee_gap = ~np.isfinite(world[:, [A, D]]).all(axis=(1, 2))
+        stops = [int((a + b) // 2) for a, b in _segments(knee_gap, min_len=1) if a > k_r]
     release = dict(release_s=t_r, release_sd_s=sd_r, release_frame=k_r,
                    static_frames=static_frames)
     try:
         timing = _fit_takeoff(t, foot, foot_noise, k_r,
-                              leg_length_m=2 * spec.segment_length_m, floor_m=floors.position_m,
+                              leg_length_m=spec.characteristic_length_m,
+                              floor_m=floors.position_m,
                               exposure=exposure, stops=stops, rise_shape=rise_shape)
     except NoTakeoff as exc:
         return _Events(**release, takeoff=None, no_takeoff_reason=str(exc))
@@ -597,7 +610,7 @@ def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exp
                                f"release ({t_r:.4f} s)")
     k_to = int(math.ceil(t_to / dt - 1e-9))
     # every marker must be seen through the acceleration phase (gaps are fine, losses are not)
-    for k, name in enumerate(col.JOINTS):
+    for k, name in enumerate(spec.joints):
         seen = np.flatnonzero(np.isfinite(world[:, k, 0]))
         if not len(seen) or seen[-1] < k_to:
             last = int(seen[-1]) if len(seen) else 0
@@ -608,11 +621,11 @@ def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exp
                    stops=tuple(k for k in stops if k > k_to))
 
 
-def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors):
+def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, stroke: Stroke):
     """The smoothed series over the analysis window (release − 50 frames to take-off + 60),
     each one's process noise by the likelihood of the dynamic part of it: the time-series
-    columns, the smoothers by name, and the knee angle's smoother across the take-off with
-    its first frame."""
+    columns, the smoothers by name, and the stroke's (the knee angle's) smoother across the
+    take-off with its first frame."""
     n, dt = len(t), t[1] - t[0]
     k_r, k_to = ev.release_frame, ev.takeoff_frame
     events = [k_r, k_to]
@@ -631,7 +644,8 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors):
         smoothers.setdefault(name, s)
 
     # knee angle: segments between knee gaps (the legs' stops reverse θ̇ inside the gaps)
-    theta = raw["knee_angle_raw_rad"]
+    theta = raw[stroke.raw_column]
+    name = stroke.column[: -len(stroke.unit) - 1]          # knee_angle, spring_length
     valid = np.isfinite(theta)
     valid[:w0] = valid[w1:] = False
     knee = None
@@ -642,18 +656,19 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors):
         if win[1] - win[0] < 10:
             win = (0, b_ - a_)
         # one knee's angle where the other is hidden: twice the variance of both's mean
-        one = ~(np.isfinite(raw["knee_angle_A_rad"][a_:b_])
-                & np.isfinite(raw["knee_angle_D_rad"][a_:b_]))
+        one = np.zeros(b_ - a_, bool) if "knee_angle_A_rad" not in raw else \
+            ~(np.isfinite(raw["knee_angle_A_rad"][a_:b_])
+              & np.isfinite(raw["knee_angle_D_rad"][a_:b_]))
         s = _smooth_series(theta[a_:b_], dt, r_theta, local, win,
                            r_scale=np.where(one, 2.0, 1.0) if one.any() else None)
-        put("knee_angle" if a_ <= k_to < b_ else f"knee_angle_{a_}", s,
-            col.KNEE_ANGLE, col.KNEE_RATE, None, (a_, b_))
+        put(name if a_ <= k_to < b_ else f"{name}_{a_}", s,
+            stroke.column, stroke.rate_column, None, (a_, b_))
         if a_ <= k_to - 1 < b_:
             knee = (a_, s)
     if knee is None:
-        raise MeasurementError("the knees are not tracked at the take-off")
+        raise MeasurementError(f"the {stroke.name} is not tracked at the take-off")
     stops = list(ev.stops)
-    for name, z, cols, ev_, quiet in (
+    for name, z, cols, ev_, quiet in (      # noqa: B020 (the stroke's name is done with)
             # the CoM falls freely after take-off: constant acceleration there, reached
             # without a jump (the ground reaction vanishes continuously)
             ("com_y", raw["com_y_raw_m"], (col.COM_Y, col.COM_VY, col.COM_AY), [k_r], k_to),
@@ -669,7 +684,7 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors):
 
 def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev: _Events,
                    floors: _Floors, spec: RobotSpec, *, fps: float, exposure: float,
-                   scale_sd_rel: float, tolerance_rad: float) -> Kinematics:
+                   scale_sd_rel: float, tolerance: float) -> Kinematics:
     """The knee angle and the CoM's velocity at the take-off, the flight's free fall (checked),
     the cross-checks and the charged angle."""
     n, dt = len(t), t[1] - t[0]
@@ -725,22 +740,23 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
     else:
         t_acc = math.nan
 
-    static = raw["knee_angle_raw_rad"][:ev.static_frames]
+    static = raw[spec.stroke.raw_column][:ev.static_frames]
     accel = slice(k_r, max(ev.takeoff_frame, k_r + 1))
-    diff = np.degrees(np.nanmean(np.abs(raw["knee_angle_A_rad"][accel]
-                                        - raw["knee_angle_D_rad"][accel])))
+    diff = math.nan if "knee_angle_A_rad" not in raw else \
+        np.degrees(np.nanmean(np.abs(raw["knee_angle_A_rad"][accel]
+                                     - raw["knee_angle_D_rad"][accel])))
     return Kinematics(
         timeseries=pd.DataFrame(ts), fps=fps, static_frames=ev.static_frames,
-        charged_angle=_charged(static, floors.angle_rad),
+        charged_angle=_charged(static, floors.angle_rad, spec.stroke.unit),
         release_time=Estimate(ev.release_s, ev.release_sd_s, "s"),
         acceleration_start_time_s=t_acc, takeoff_time=Estimate(t_to, sd_to, "s"),
-        takeoff_angle=Estimate(th_to, th_sd, "rad"),
+        takeoff_angle=Estimate(th_to, th_sd, spec.stroke.unit),
         takeoff_com_vy=Estimate(v_to, v_sd, "mps"),
         takeoff_com_ay=Estimate(a_to, a_sd, "mps2"),
         flight_com_ay=Estimate(a_flight, a_flight_sd, "mps2"),
         smoother_com_vy=Estimate(v_smooth, v_smooth_sd, "mps"),
         knee_difference_deg=float(diff),
-        classification=classify_takeoff(th_to, spec.natural_angle_rad, tolerance=tolerance_rad),
+        classification=classify_takeoff(th_to, spec.stroke.natural, tolerance=tolerance),
         exposure_s=exposure, stop_frames=ev.stops, smoothers=smoothers,
         ground_reaction_time=Estimate(t_grf, t_grf_sd, "s"),
         lift_time=Estimate(ev.takeoff.foot_time_s, ev.takeoff.foot_sd_s, "s"),
@@ -787,13 +803,13 @@ def flight_fall(t: np.ndarray, com: np.ndarray, t_to: float, r: float, floor_m: 
     return FlightFall(float(ay), sd_y, math.atan2(ax, -ay), tilt_sd)
 
 
-def _charged(static: np.ndarray, systematic_rad: float) -> Estimate:
+def _charged(static: np.ndarray, systematic_rad: float, unit: str = "rad") -> Estimate:
     """The charged angle, the still frames' mean, and its sd: the mean's, and the markers'
     systematic error, which the mean over frames of one pose does not average out."""
     n = int(np.isfinite(static).sum())
     return Estimate(float(np.nanmean(static)),
                     math.hypot(float(np.nanstd(static, ddof=1)) / math.sqrt(n), systematic_rad),
-                    "rad")
+                    unit)
 
 
 def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_frames: int,
@@ -807,7 +823,8 @@ def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_fra
     t_r, sd_r = release
     k_r = int(math.ceil(t_r / dt - 1e-9))
     ts = {col.FRAME: np.arange(n), col.T: t, **raw_series(world, spec)}
-    for name in (col.KNEE_ANGLE, col.KNEE_RATE, col.STROKE, col.COM_Y, col.COM_VY,
+    st = spec.stroke
+    for name in (st.column, st.rate_column, col.STROKE, col.COM_Y, col.COM_VY,
                  col.COM_AY, col.FOOT_Y):
         ts[name] = np.full(n, np.nan)
         ts[name + "_sd"] = np.full(n, np.nan)
@@ -817,9 +834,9 @@ def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_fra
         ev = [k_r - a_] if a_ < k_r < b_ else []
         s = _smooth_series(theta[a_:b_], dt, _static_variance(theta, static_frames, ang_floor),
                            ev, (0, b_ - a_))
-        ts[col.KNEE_ANGLE][a_:b_], ts[col.KNEE_ANGLE + "_sd"][a_:b_] = s.x[:, 0], s.sd[:, 0]
-        ts[col.KNEE_RATE][a_:b_], ts[col.KNEE_RATE + "_sd"][a_:b_] = s.x[:, 1], s.sd[:, 1]
-        smoothers.setdefault("knee_angle", s)
+        ts[st.column][a_:b_], ts[st.column + "_sd"][a_:b_] = s.x[:, 0], s.sd[:, 0]
+        ts[st.rate_column][a_:b_], ts[st.rate_column + "_sd"][a_:b_] = s.x[:, 1], s.sd[:, 1]
+        smoothers.setdefault(st.column[: -len(st.unit) - 1], s)
         after = np.arange(a_, b_) >= k_r
         if after.any():
             j = int(np.argmax(np.where(after, s.x[:, 0], -np.inf)))
@@ -829,15 +846,15 @@ def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_fra
     nan = math.nan
     return Kinematics(
         timeseries=pd.DataFrame(ts), fps=1.0 / dt, static_frames=static_frames,
-        charged_angle=_charged(static, systematic_rad),
+        charged_angle=_charged(static, systematic_rad, st.unit),
         release_time=Estimate(t_r, sd_r, "s"), acceleration_start_time_s=nan,
         takeoff_time=UNKNOWN_S, takeoff_angle=UNKNOWN_RAD,
         takeoff_com_vy=Estimate(nan, nan, "mps"), takeoff_com_ay=Estimate(nan, nan, "mps2"),
         flight_com_ay=Estimate(nan, nan, "mps2"), smoother_com_vy=Estimate(nan, nan, "mps"),
-        knee_difference_deg=float(np.degrees(np.nanmean(np.abs(
-            knee_angles(world)[0][k_r:] - knee_angles(world)[1][k_r:])))),
+        knee_difference_deg=math.nan if spec.kind != "rhomboid" else float(np.degrees(
+            np.nanmean(np.abs(knee_angles(world)[0][k_r:] - knee_angles(world)[1][k_r:])))),
         classification="no take-off", exposure_s=exposure, smoothers=smoothers,
-        max_knee_angle=Estimate(best[0], best[1], "rad"), no_takeoff_reason=reason)
+        max_knee_angle=Estimate(best[0], best[1], st.unit), no_takeoff_reason=reason)
 
 
 def _local_fit(tau: np.ndarray, y: np.ndarray, degree: int, r: float):

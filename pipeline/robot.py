@@ -24,8 +24,25 @@ A spec is a TOML file (see ``calibration/demonstrator.toml``)::
     knee_stop = true       # the legs stop against their straight pose (false: the knees
                            # pass each other in flight); default true
 
+``kind`` says which robot it is (:data:`KINDS`): ``"rhomboid"`` (the default, above), or a
+robot with two markers, B and F, on a spring between them::
+
+    name = "prismatic hopper"
+    kind = "prismatic"               # a body and a foot on a linear spring
+    natural_length_m = 0.20          # d: the spring's natural length, B to F
+    [spring]
+    stiffness_N_per_m = 900.0
+    damping_Ns_per_m = 0.0           # optional, default 0
+    charged_length_m = 0.09          # optional: the B-F distance the latch holds
+    [masses_kg]
+    body = 0.20                      # joint B
+    foot = 0.03                      # joint F
+
 Every key is checked: a missing or unknown key, a value of the wrong type or out of range
 raises :class:`~pipeline.errors.SpecError` naming the file and the key.
+
+Each kind names its markers (``joints``) and the coordinate its spring works along, its
+:class:`Stroke`: the knee angle, or the prismatic hopper's spring length.
 """
 
 from __future__ import annotations
@@ -39,10 +56,52 @@ from typing import Any, Mapping
 
 from .errors import SpecError, check_argument, read_toml
 
-__all__ = ["Masses", "Payload", "RobotSpec", "load_robot", "default_robot_path", "MASS_KEYS"]
+__all__ = ["Masses", "Payload", "RobotSpec", "PrismaticSpec", "Spec", "Stroke", "load_robot",
+           "default_robot_path", "require_rhomboid", "MASS_KEYS", "KINDS"]
 
 MASS_KEYS = ("body", "upper_links", "knees", "lower_links", "foot")
 PAYLOAD_KEYS = ("body", "knees", "foot")
+KINDS = ("rhomboid", "prismatic")
+"""The robots a spec can describe (its ``kind``)."""
+IDEALISED_LENGTH = 1e-3
+"""A take-off within this fraction of the natural length of it counts as idealised
+(:data:`pipeline.model.prismatic.LENGTH_TOLERANCE`)."""
+
+
+@dataclass(frozen=True)
+class Stroke:
+    """The coordinate a kind's spring works along, as the kinematics measure it: its name in
+    words, the time-series column of its value (``knee_angle_rad``, ``spring_length_m``) and
+    of its rate, its natural value and the half-width of the idealised band about it (in the
+    column's unit), and the lever a marker centre's error acts over (m: the link length for
+    an angle between links; 1 for a length between two markers, whose error is the centres'
+    own)."""
+
+    name: str
+    column: str
+    rate_column: str
+    unit: str                  # "rad" or "m"
+    natural: float
+    tolerance: float
+    lever_m: float
+
+    @property
+    def raw_column(self) -> str:
+        """The unsmoothed column: ``knee_angle_raw_rad``, ``spring_length_raw_m``."""
+        base = self.column[: -len(self.unit) - 1]
+        return f"{base}_raw_{self.unit}"
+
+    @property
+    def is_angle(self) -> bool:
+        return self.unit == "rad"
+
+    def shown(self, value: float) -> float:
+        """A value in its display unit (degrees for an angle, metres for a length)."""
+        return math.degrees(value) if self.is_angle else value
+
+    @property
+    def shown_unit(self) -> str:
+        return "deg" if self.is_angle else "m"
 
 
 @dataclass(frozen=True)
@@ -130,6 +189,15 @@ class RobotSpec:
             raise bad("linkage.knee_stop", f"must be true or false, got {self.knee_stop!r}")
 
     # -- derived quantities -------------------------------------------------------------
+    kind = "rhomboid"
+    joints = ("B", "A", "D", "F")
+
+    @property
+    def stroke(self) -> Stroke:
+        """The knee angle, idealised within 1° of the natural angle."""
+        return Stroke("knee angle", "knee_angle_rad", "knee_rate_radps", "rad",
+                      self.natural_angle_rad, math.radians(1.0), self.segment_length_m)
+
     @property
     def natural_angle_deg(self) -> float:
         return math.degrees(self.natural_angle_rad)
@@ -201,8 +269,8 @@ class RobotSpec:
         def bad(key: str, msg: str) -> SpecError:
             return SpecError(f"robot spec {source}: {key} {msg}")
 
-        top = _section(data, "", {"name", "segment_length_m", "spring", "masses_kg", "payload_kg",
-                                  "linkage"},
+        top = _section(data, "", {"name", "kind", "segment_length_m", "spring", "masses_kg",
+                                  "payload_kg", "linkage"},
                        {"name", "segment_length_m", "spring", "masses_kg"}, bad)
         spring = _section(top["spring"], "spring.",
                           {"stiffness_per_knee_Nm_per_rad", "natural_angle_deg",
@@ -259,13 +327,142 @@ def _check_number(value: Any, key: str, bad, *, positive: bool | None) -> None:
         raise bad(key, f"must be >= 0, got {value!r}")
 
 
+@dataclass(frozen=True)
+class PrismaticSpec:
+    """A validated prismatic hopper (SI units): a body (marker B) and a foot (marker F) on a
+    linear spring along B–F, of natural length ``natural_length_m`` (the B–F distance at which
+    it pushes no more), optionally damped (viscous), charged by a latch to
+    ``charged_length_m`` where the spec gives it."""
+
+    name: str
+    natural_length_m: float
+    stiffness_N_per_m: float
+    body_kg: float
+    foot_kg: float
+    damping_Ns_per_m: float = 0.0
+    charged_length_m: float | None = None
+    source: str = "<memory>"
+    lean_rad: float = 0.0          # as RobotSpec's: found standing, not a key of the file
+
+    kind = "prismatic"
+    joints = ("B", "F")
+
+    def __post_init__(self) -> None:
+        def bad(key: str, msg: str) -> SpecError:
+            return SpecError(f"robot spec {self.source}: {key} {msg}")
+
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise bad("name", "must be a non-empty string")
+        _check_number(self.natural_length_m, "natural_length_m", bad, positive=True)
+        _check_number(self.stiffness_N_per_m, "spring.stiffness_N_per_m", bad, positive=True)
+        _check_number(self.damping_Ns_per_m, "spring.damping_Ns_per_m", bad, positive=False)
+        _check_number(self.body_kg, "masses_kg.body", bad, positive=True)
+        _check_number(self.foot_kg, "masses_kg.foot", bad, positive=False)
+        if self.charged_length_m is not None:
+            _check_number(self.charged_length_m, "spring.charged_length_m", bad, positive=True)
+            if not self.charged_length_m < self.natural_length_m:
+                raise bad("spring.charged_length_m",
+                          f"must be below the natural length ({self.natural_length_m:g} m), "
+                          f"got {self.charged_length_m:g}")
+        _check_number(self.lean_rad, "lean", bad, positive=None)
+
+    @property
+    def stroke(self) -> Stroke:
+        """The spring's length B–F, idealised within :data:`IDEALISED_LENGTH` of the natural
+        length."""
+        d = self.natural_length_m
+        return Stroke("spring length", "spring_length_m", "spring_rate_mps", "m", d,
+                      IDEALISED_LENGTH * d, 1.0)
+
+    @property
+    def total_mass_kg(self) -> float:
+        return self.body_kg + self.foot_kg
+
+    @property
+    def body_mass_kg(self) -> float:
+        return self.body_kg
+
+    @property
+    def foot_mass_kg(self) -> float:
+        return self.foot_kg
+
+    @property
+    def body_mass_fraction(self) -> float:
+        return self.body_kg / self.total_mass_kg
+
+    @property
+    def characteristic_length_m(self) -> float:
+        """d, the spring's natural length."""
+        return self.natural_length_m
+
+    def elastic_energy_J(self, length_m: float) -> float:
+        """The spring's energy at a B–F length, ½k(d−s)² (none once it is past d: it pushes
+        only)."""
+        return 0.5 * self.stiffness_N_per_m * max(self.natural_length_m - length_m, 0.0) ** 2
+
+    def replace(self, **changes: Any) -> "PrismaticSpec":
+        return dataclasses.replace(self, **changes)
+
+    def to_toml(self) -> str:
+        lines = [f"name = {_toml_str(self.name)}", 'kind = "prismatic"',
+                 f"natural_length_m = {self.natural_length_m!r}", "", "[spring]",
+                 f"stiffness_N_per_m = {self.stiffness_N_per_m!r}",
+                 f"damping_Ns_per_m = {self.damping_Ns_per_m!r}",
+                 *([] if self.charged_length_m is None else
+                   [f"charged_length_m = {self.charged_length_m!r}"]),
+                 "", "[masses_kg]", f"body = {self.body_kg!r}", f"foot = {self.foot_kg!r}"]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, source: str = "<memory>"
+                     ) -> "PrismaticSpec":
+        def bad(key: str, msg: str) -> SpecError:
+            return SpecError(f"robot spec {source}: {key} {msg}")
+
+        top = _section(data, "", {"name", "kind", "natural_length_m", "spring", "masses_kg"},
+                       {"name", "kind", "natural_length_m", "spring", "masses_kg"}, bad)
+        spring = _section(top["spring"], "spring.", {"stiffness_N_per_m", "damping_Ns_per_m",
+                                                     "charged_length_m"},
+                          {"stiffness_N_per_m"}, bad)
+        masses = _section(top["masses_kg"], "masses_kg.", {"body", "foot"}, {"body", "foot"},
+                          bad)
+        return cls(name=top["name"], natural_length_m=top["natural_length_m"],
+                   stiffness_N_per_m=spring["stiffness_N_per_m"],
+                   damping_Ns_per_m=spring.get("damping_Ns_per_m", 0.0),
+                   charged_length_m=spring.get("charged_length_m"),
+                   body_kg=masses["body"], foot_kg=masses["foot"], source=source)
+
+
+Spec = RobotSpec | PrismaticSpec
+"""A robot spec of any kind."""
+
+
+def spec_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>") -> Spec:
+    """The spec of the kind ``data`` names (``kind``, default ``"rhomboid"``)."""
+    kind = data.get("kind", KINDS[0]) if isinstance(data, Mapping) else KINDS[0]
+    if kind not in KINDS:
+        raise SpecError(f"robot spec {source}: kind must be one of {', '.join(KINDS)}, got "
+                        f"{kind!r}")
+    return (RobotSpec if kind == "rhomboid" else PrismaticSpec).from_mapping(data,
+                                                                              source=source)
+
+
+def require_rhomboid(spec: Spec, what: str) -> RobotSpec:
+    """``spec``, where ``what`` (a command or a study) handles only the rhomboid linkage; else a
+    :class:`SpecError` naming the spec and its kind."""
+    if spec.kind != "rhomboid":
+        raise SpecError(f"robot spec {spec.source}: {what} handles only rhomboid robots, and "
+                        f"this one is {spec.kind}")
+    return spec
+
+
 def default_robot_path() -> Path:
     """The shipped demonstrator spec (``calibration/demonstrator.toml``)."""
     return Path(str(resources.files("pipeline") / "data" / "demonstrator.toml"))
 
 
-def load_robot(path: str | Path | None = None) -> RobotSpec:
-    """Read and validate a robot spec TOML file; ``None`` gives the demonstrator.
+def load_robot(path: str | Path | None = None) -> Spec:
+    """Read and validate a robot spec TOML file of any kind; ``None`` gives the demonstrator.
 
     Raises
     ------
@@ -274,4 +471,4 @@ def load_robot(path: str | Path | None = None) -> RobotSpec:
     """
     check_argument("load_robot", "path", path, "path")
     path = default_robot_path() if path is None else Path(path)
-    return RobotSpec.from_mapping(read_toml(path, "robot spec", SpecError), source=str(path))
+    return spec_from_mapping(read_toml(path, "robot spec", SpecError), source=str(path))

@@ -24,14 +24,36 @@ __all__ = ["summary_schema", "shipped_schema", "SCHEMA_FILE"]
 SCHEMA_FILE = "summary.schema.json"
 UNIT_WORDS = {"": "a ratio", "s": "seconds", "deg": "degrees", "mps": "m/s", "mps2": "m/s²",
               "m": "metres", "J": "joules", "Nm_per_rad": "N m/rad", "Nms_per_rad": "N m s/rad",
-              "rad": "radians"}
+              "rad": "radians", "N_per_m": "N/m", "Ns_per_m": "N s/m"}
 
 
 def summary_schema() -> dict:
     """The schema of a ``summary.json`` (JSON Schema, draft 2020-12)."""
     return {"$schema": "https://json-schema.org/draft/2020-12/schema",
             "title": "summary.json: one trial's take-off, as analyse writes it",
-            **_object(sm.TrialSummary)}
+            **_object(sm.TrialSummary), "allOf": _kind_rules()}
+
+
+KIND_FIELDS = {"rhomboid": ("charged_knee_angle", "knee_angle"),
+               "prismatic": ("charged_spring_length", "spring_length")}
+"""Each robot kind's own estimates: at the top level, and in ``takeoff`` (their keys are
+required of a summary of that kind, ``robot.kind``)."""
+
+
+def _kind_rules() -> list[dict]:
+    """For each kind (:data:`KIND_FIELDS`), the keys its summaries must have."""
+    def keys(cls, name: str) -> list[str]:
+        f = next(f for f in dataclasses.fields(cls) if f.name == name)
+        return list(sm._keys(f))
+
+    rules = []
+    for kind, (top, takeoff) in KIND_FIELDS.items():
+        rules.append({
+            "if": {"properties": {"robot": {"properties": {"kind": {"const": kind}}}}},
+            "then": {"required": keys(sm.TrialSummary, top),
+                     "properties": {"takeoff": {"anyOf": [
+                         NULL, {"required": keys(sm.Takeoff, takeoff)}]}}}})
+    return rules
 
 
 def shipped_schema() -> dict:
@@ -98,7 +120,8 @@ def _object(cls, *, own: bool = True) -> dict:
             words = UNIT_WORDS.get(f.metadata["unit"], f.metadata["unit"])
             properties[value_key] = _number(nullable, f"{f.name.replace('_', ' ')}, {words}")
             properties[sd_key] = _number(nullable, f"its standard deviation, {words}")
-            required += [value_key, sd_key]
+            if not f.metadata.get("omit_if_none"):      # else only some robot kinds have it
+                required += [value_key, sd_key]
             continue
         properties[f.name] = _type(hints[f.name])
         if not f.metadata.get("omit_if_none"):

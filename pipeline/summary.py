@@ -83,10 +83,16 @@ def keyed(value_key: str, sd_key: str, unit: str, **kw):
     return field(metadata={"keys": (value_key, sd_key), "unit": unit}, **kw)
 
 
-def estimate(unit: str, **kw):
+def estimate(unit: str, *, omit: bool = False, **kw):
     """A field holding an :class:`Estimate` (or ``None``) in ``unit``: what its keys are
-    named after when it is ``None``."""
-    return field(metadata={"unit": unit}, **kw)
+    named after when it is ``None``; with ``omit``, a ``None`` has no keys (a value only some
+    robot kinds have: ``takeoff.spring_length_m``)."""
+    return field(metadata={"unit": unit, "omit_if_none": omit}, **kw)
+
+
+def kind_estimate(unit: str):
+    """An :class:`Estimate` field that only some robot kinds have: left out where ``None``."""
+    return estimate(unit, omit=True, default=None)
 
 
 OMIT_IF_NONE = {"omit_if_none": True}
@@ -211,6 +217,7 @@ class RobotInfo(Record):
     body_mass_fraction: float
     lean_deg: float = 0.0          # its B–F axis from the vertical used, standing (+: towards
     #                                +x); the models' gravity along the axis is g·cos(lean)
+    kind: str = "rhomboid"         # rhomboid or prismatic (pipeline.robot.KINDS)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -220,7 +227,8 @@ class Takeoff(Record):
     time: Estimate = estimate("s")     # the foot's lift-off and the fitted model's take-off
     #                                    weighed by their inverse variances
     frame: float
-    knee_angle: Estimate = estimate("deg")
+    knee_angle: Estimate | None = kind_estimate("deg")    # the rhombus's
+    spring_length: Estimate | None = kind_estimate("m")   # a prismatic hopper's B–F length
     com_vertical_velocity: Estimate = estimate("mps")     # the flight's parabola, known g
     com_horizontal_velocity: Estimate | None = estimate("mps", default=None)
     #                                    the flight's straight line across (+: towards +x)
@@ -248,9 +256,9 @@ class Takeoff(Record):
 
 @dataclass(frozen=True, kw_only=True)
 class NominalModel(Record):
-    """``model``: the spec's linkage model from the measured charged angle."""
+    """``model``: the spec's model (the linkage's, or the kind's) from the measured charge."""
 
-    takeoff_knee_angle_deg: float | None
+    takeoff_knee_angle_deg: float | None           # null for a robot without knees
     com_vertical_velocity_mps: float | None
     efficiency: float | None
     takeoff_time_after_release_s: float | None = None
@@ -259,6 +267,7 @@ class NominalModel(Record):
     energy_fractions: dict | None = None   # gpe, ke_y_com, epe_residual, ke_x, ke_y_relative,
     #                                        ke_rot, dissipated: fractions of the stored energy
     no_takeoff_reason: str | None = None   # when the spec as given would not leave the ground
+    takeoff_spring_length_m: float | None = None   # a prismatic hopper's (else left out)
 
     def json(self) -> dict:
         if self.no_takeoff_reason is not None:
@@ -266,7 +275,12 @@ class NominalModel(Record):
                     "efficiency": None, "energy_fractions": None,
                     "no_takeoff_reason": self.no_takeoff_reason}
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if f.name != "no_takeoff_reason"}
+                if f.name != "no_takeoff_reason" and not (
+                    f.name in KIND_KEYS and getattr(self, f.name) is None)}
+
+
+KIND_KEYS = ("takeoff_spring_length_m", "takeoff_spring_length", "rms_residual_m")
+"""Plain keys only some robot kinds have: left out of ``summary.json`` where ``None``."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -275,17 +289,21 @@ class Comparison(Record):
 
     com_vertical_velocity: float
     efficiency: float
-    takeoff_knee_angle: float
+    takeoff_knee_angle: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    takeoff_spring_length: float | None = field(default=None, metadata=OMIT_IF_NONE)
     acceleration_time: float
 
 
 @dataclass(frozen=True, kw_only=True)
 class FitParameters(Record):
-    """``fit.parameters``: the linkage model fitted to the knee angle."""
+    """``fit.parameters``: the linkage model fitted to the knee angle (a prismatic hopper's
+    to its spring's length: its stiffness and damping)."""
 
-    stiffness_per_knee: Estimate = estimate("Nm_per_rad")
-    natural_angle: Estimate = estimate("deg")
-    damping_per_knee: Estimate = estimate("Nms_per_rad")                # viscous
+    stiffness_per_knee: Estimate | None = kind_estimate("Nm_per_rad")
+    natural_angle: Estimate | None = kind_estimate("deg")
+    damping_per_knee: Estimate | None = kind_estimate("Nms_per_rad")    # viscous
+    stiffness: Estimate | None = kind_estimate("N_per_m")               # prismatic
+    damping: Estimate | None = kind_estimate("Ns_per_m")                # prismatic, viscous
     release: Estimate = keyed("release_time_s", "release_sd_s", "s")   # from the clip's start
 
 
@@ -294,11 +312,13 @@ class FitSummary(Record):
     """``fit``."""
 
     parameters: FitParameters
-    rms_residual_deg: float
+    rms_residual_deg: float | None = field(default=None, metadata=OMIT_IF_NONE)   # an angle's
+    rms_residual_m: float | None = field(default=None, metadata=OMIT_IF_NONE)     # a length's
     points: int                               # frames fitted
     converged: bool
     takeoff_knee_angle_deg: float | None      # the fitted model's take-off
     com_vertical_velocity_mps: float | None
+    takeoff_spring_length_m: float | None = field(default=None, metadata=OMIT_IF_NONE)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -306,7 +326,8 @@ class NoTakeoff(Record):
     """``no_takeoff`` (only when the robot never leaves the ground)."""
 
     reason: str
-    max_knee_angle: Estimate = estimate("deg")   # the largest reached
+    max_knee_angle: Estimate | None = kind_estimate("deg")   # the largest reached
+    max_spring_length: Estimate | None = kind_estimate("m")
     nominal_model: str                        # the spec's model's verdict, in words
     fitted_model: str
 
@@ -336,7 +357,7 @@ class CalibrationInfo(Record):
     origin_px: list                # the world origin (the foot standing), ideal pixels
     link_length_px: float          # the links' mean length standing
     link_spread: float             # the links' relative sd standing
-    axis_check_deg: float          # the B–F axis against the normal of the A–D line
+    axis_check_deg: float | None   # the B–F axis against the normal of the A–D line
     static_frames: int             # frames before the release
     scale_sd_rel: float            # the scale's relative sd (0 when taken as given)
     metres_per_px: float           # one image pixel at the robot, in the plane
@@ -389,9 +410,9 @@ class SmootherFit(Record):
 class QualityInfo(Record):
     """``quality``: the checks of the measurement."""
 
-    knee_difference_deg: float     # mean |θ_A − θ_D|
+    knee_difference_deg: float | None   # mean |θ_A − θ_D| (null without knees)
     link_length_spread: float
-    axis_check_deg: float
+    axis_check_deg: float | None
     smoothers: dict[str, SmootherFit]
     spec: str = "fits"             # or "spec does not fit: <why>"
     out_of_plane: OutOfPlane | None = None   # null without a take-off (pipeline.turn)
@@ -468,7 +489,8 @@ class TrialSummary(Record):
     program_version: str
     video: VideoInfo
     robot: RobotInfo
-    charged_knee_angle: Estimate = estimate("deg")   # the hold's mean
+    charged_knee_angle: Estimate | None = kind_estimate("deg")   # the hold's mean
+    charged_spring_length: Estimate | None = kind_estimate("m")  # a prismatic hopper's
     stored_energy: Estimate = estimate("J")          # the spec's springs
     release: Estimate = keyed("release_time_s", "release_sd_s", "s")
     #                                           where the fitted model starts to move
@@ -525,6 +547,10 @@ class Quantity:
     unit: str
     digits: int
     get: Callable[[TrialSummary], Estimate | None]
+    kinds: tuple[str, ...] = ()   # the robot kinds that have it (empty: every kind)
+
+    def applies(self, kind: str) -> bool:
+        return not self.kinds or kind in self.kinds
 
     def _dotted(self, key: str) -> str:
         return f"{self.block}.{key}" if self.block else key
@@ -549,7 +575,9 @@ def _acceleration_time(s: TrialSummary) -> Estimate | None:
 
 QUANTITIES: tuple[Quantity, ...] = (
     Quantity("takeoff", "knee_angle", "deg", "take-off knee angle", "°", 1,
-             _takeoff("knee_angle")),
+             _takeoff("knee_angle"), ("rhomboid",)),
+    Quantity("takeoff", "spring_length", "m", "take-off spring length", "m", 4,
+             _takeoff("spring_length"), ("prismatic",)),
     Quantity("takeoff", "com_vertical_velocity", "mps", "CoM take-off velocity", "m/s", 3,
              _takeoff("com_vertical_velocity")),
     Quantity("takeoff", "com_horizontal_velocity", "mps", "CoM horizontal velocity", "m/s", 3,
@@ -565,17 +593,22 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("takeoff", "acceleration_time", "s", "acceleration phase", "s", 4,
              _acceleration_time),
     Quantity("", "charged_knee_angle", "deg", "charged knee angle", "°", 2,
-             lambda s: s.charged_knee_angle),
+             lambda s: s.charged_knee_angle, ("rhomboid",)),
+    Quantity("", "charged_spring_length", "m", "charged spring length", "m", 4,
+             lambda s: s.charged_spring_length, ("prismatic",)),
     Quantity("", "stored_energy", "J", "stored energy", "J", 3, lambda s: s.stored_energy),
     Quantity("fit.parameters", "stiffness_per_knee", "Nm_per_rad", "fitted stiffness",
-             "N m/rad", 3, lambda s: s.fit.parameters.stiffness_per_knee),
+             "N m/rad", 3, lambda s: s.fit.parameters.stiffness_per_knee, ("rhomboid",)),
+    Quantity("fit.parameters", "stiffness", "N_per_m", "fitted stiffness", "N/m", 1,
+             lambda s: s.fit.parameters.stiffness, ("prismatic",)),
 )
 """The headline results: the terminal's and the report's table, the batch's group means."""
 
 
 def summary_rows(s: TrialSummary) -> list[tuple[Quantity, Estimate | None]]:
-    """Each of :data:`QUANTITIES` with its estimate in ``s`` (``None`` where it has none)."""
-    return [(q, q.get(s)) for q in QUANTITIES]
+    """Each of :data:`QUANTITIES` its robot's kind has, with its estimate in ``s`` (``None``
+    where it has none)."""
+    return [(q, q.get(s)) for q in QUANTITIES if q.applies(s.robot.kind)]
 
 
 ENERGY_LABELS = {"gpe": "gravitational (GPE)", "ke_y_com": "vertical KE of CoM",

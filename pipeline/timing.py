@@ -53,9 +53,17 @@ class TimingFault:
     shift: int = 0
 
 
+MIN_SEEN = 2
+"""A fault moves every marker alike by whole frames of its own motion: it is judged only in
+frames that show at least this many markers (one alone cannot tell a fault from a change of
+its acceleration: a hopper's foot turning about on its spring in flight, its body out of
+view)."""
+
+
 def _repeats(pos: np.ndarray, min_speed: float) -> list[int]:
     """Frames whose moving markers all sit where they were in the last frame before them
-    that is not itself a repeat (a frame written two or more times in a row)."""
+    that is not itself a repeat (a frame written two or more times in a row), of the frames
+    that show at least :data:`MIN_SEEN` markers."""
     out: list[int] = []
     prev, before = None, None            # the last two frames not repeated
     for k in range(len(pos)):
@@ -64,7 +72,8 @@ def _repeats(pos: np.ndarray, min_speed: float) -> list[int]:
             speed = np.linalg.norm(pos[prev] - pos[before], axis=1) / (prev - before)
             step = np.linalg.norm(pos[k] - pos[prev], axis=1)
             moving = np.isfinite(speed) & np.isfinite(step) & (speed >= min_speed)
-            if moving.any() and np.all(step[moving] < REPEAT_FRACTION * speed[moving]):
+            if moving.any() and np.all(step[moving] < REPEAT_FRACTION * speed[moving]) and \
+                    np.isfinite(pos[k]).all(axis=1).sum() >= MIN_SEEN:
                 out.append(k)
                 continue
         if np.isfinite(pos[k]).any():
@@ -74,16 +83,17 @@ def _repeats(pos: np.ndarray, min_speed: float) -> list[int]:
 
 def _extrapolate(pos: np.ndarray, k: int, at: Sequence[float], *, frames: int = 0,
                  degree: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """Positions ``(len(at), 4, 2)`` at places ``at`` and velocities ``(4, 2)`` at ``k``
+    """Positions ``(len(at), J, 2)`` at places ``at`` and velocities ``(J, 2)`` at ``k``
     from a polynomial of ``degree`` through the ``frames`` (default :data:`FIT_FRAMES`)
     frames before ``k`` (NaN where a marker was not measured in enough of them)."""
     frames = frames or FIT_FRAMES
     lo = max(k - frames, 0)
     t = np.arange(lo, k, dtype=float) - k
     window = pos[lo:k]
-    out = np.full((len(at), 4, 2), np.nan)
-    vel = np.full((4, 2), np.nan)
-    for j in range(4):
+    n_joints = pos.shape[1]
+    out = np.full((len(at), n_joints, 2), np.nan)
+    vel = np.full((n_joints, 2), np.nan)
+    for j in range(n_joints):
         for c in range(2):
             y = window[:, j, c]
             ok = np.isfinite(y)
@@ -114,17 +124,18 @@ def _shift_of(pos: np.ndarray, k: int, m: int, min_speed: float) -> int | None:
     shift, as just after an abrupt change of the acceleration, the line through the last
     :data:`SHORT_FIT_FRAMES`): the one that puts every moving marker within
     :data:`SHIFT_AGREEMENT` of its motion per frame; ``None`` if none does, or nothing
-    moves; and ``None`` where the quadratic's frames hold the start of a moving marker's
-    motion from rest (a step into or within them below :data:`STILL_FRACTION` of
-    ``min_speed``: the release): from rest the motion grows faster than either fit follows
+    moves, or frame ``m`` shows fewer than :data:`MIN_SEEN` markers; and ``None`` where
+    the quadratic's frames hold the start of a moving marker's motion from rest (a step into
+    or within them below :data:`STILL_FRACTION` of ``min_speed``: the release): from rest the motion grows faster than either fit follows
     (at 240 fps without blur a line through the first frames of the push put the next one a
     whole frame of motion ahead)."""
     at = [float(m + n) for n in (0, *SHIFTS)]
     for fit in ({}, {"frames": SHORT_FIT_FRAMES, "degree": 1}):
         ahead, vel = _extrapolate(pos, k, at, **fit)
         speed = np.linalg.norm(vel, axis=1)
-        moving = np.isfinite(speed) & (speed >= min_speed) & np.isfinite(pos[m]).all(axis=1)
-        if not moving.any():
+        seen = np.isfinite(pos[m]).all(axis=1)
+        moving = np.isfinite(speed) & (speed >= min_speed) & seen
+        if not moving.any() or seen.sum() < MIN_SEEN:
             return None
         window = pos[max(k - FIT_FRAMES - 1, 0):k][:, moving]
         steps = np.linalg.norm(np.diff(window, axis=0), axis=2)
@@ -161,7 +172,7 @@ class UnresolvedFault(ValueError):
 
 def find_faults(positions: np.ndarray, *, min_speed: float = MIN_SPEED_PX
                 ) -> list[TimingFault]:
-    """The first timing fault in tracked positions ``(n, 4, 2)`` on the clock (NaN where a
+    """The first timing fault in tracked positions ``(n, J, 2)`` on the clock (NaN where a
     marker was not found; markers slower than ``min_speed`` per frame, in the positions'
     unit, are not weighed): a frame repeated (with the repeats straight after it), or
     a jump; empty if there is none. The tracks after a fault are measured with the wrong

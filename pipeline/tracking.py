@@ -49,8 +49,8 @@ from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook
                              smear_centre, spatial_noise)
 from .markers.colour import (LUMA, fisher_projection, named_colour, sticker_projections,
                              texture_noise)
-from .markers.detect import (QUADRANT, RobotDetection, RobotNotFound, Roi, find_quadrant_robot,
-                             find_robot, robot_from_points)
+from .markers.detect import (QUADRANT, RobotDetection, RobotNotFound, Roi, find_pair,
+                             find_quadrant_robot, find_robot, robot_from_points)
 from .markers.quadrant import quadrant_centre, saddle_candidates
 
 log = logging.getLogger(__name__)
@@ -59,7 +59,13 @@ __all__ = ["Tracks", "TrackedFrame", "Tracking", "track", "TRACK_COLUMNS"]
 
 TRACK_COLUMNS = (col.FRAME, col.T, col.MARKER, col.X_PX, col.Y_PX, col.DETECTED, col.QUALITY)
 NEIGHBOURS = ((A, D), (B, F), (B, F), (A, D))
-"""The joints each marker's links run to."""
+"""The joints each marker's links run to (the rhombus; a robot of two markers, B and F, has
+the one link between them: :func:`neighbours`)."""
+
+
+def neighbours(joints: tuple[str, ...]) -> tuple[tuple[int, ...], ...]:
+    """The joints each of ``joints``' markers is linked to, by index."""
+    return NEIGHBOURS if tuple(joints) == col.JOINTS else ((1,), (0,))
 BODY_EDGE_VOTES = 8
 """A marker's body edge (:func:`pipeline.markers.centre.marker_look`) is kept or dropped by the
 median verdict of its first this many smeared measurements that reach it
@@ -142,6 +148,9 @@ class Tracks:
     place on the even clock (s, ``(n_frames,)``; :mod:`pipeline.capture`); ``None``: even."""
     rolling_shutter: RollingShutter | None = None
     """The camera's rolling shutter, where it has one (each marker imaged at its row's time)."""
+    joints: tuple[str, ...] = col.JOINTS
+    """The markers tracked, in the order of the position arrays: B, A, D, F (the rhombus) or
+    B, F (a robot of two markers, :attr:`pipeline.robot.PrismaticSpec.joints`)."""
 
     def positions_at_frame_times(self) -> np.ndarray:
         """:meth:`positions`, each moved from when it was imaged (its row's time in a rolling
@@ -157,26 +166,29 @@ class Tracks:
 
     @classmethod
     def from_rows(cls, positions: np.ndarray, quality: np.ndarray, **fields) -> "Tracks":
-        """Tracks from per-frame rows: ``positions`` ``(n, 4, 2)`` px (NaN where a marker was
-        not found) and ``quality`` ``(n, 4)``; every other field by name."""
-        return cls(table=_tracks_table(positions, quality, fields["fps"]),
+        """Tracks from per-frame rows: ``positions`` ``(n, J, 2)`` px (NaN where a marker was
+        not found) and ``quality`` ``(n, J)`` of the ``joints`` (default B, A, D, F); every
+        other field by name."""
+        joints = fields.get("joints", col.JOINTS)
+        return cls(table=_tracks_table(positions, quality, fields["fps"], joints),
                    n_frames=len(positions), **fields)
 
     def positions(self) -> np.ndarray:
-        """Array ``(n_frames, 4, 2)`` of pixel positions (B, A, D, F), NaN in gaps."""
-        out = np.full((self.n_frames, 4, 2), np.nan)
+        """Array ``(n_frames, J, 2)`` of pixel positions of the :attr:`joints` (B, A, D, F),
+        NaN in gaps."""
+        out = np.full((self.n_frames, len(self.joints), 2), np.nan)
         t = self.table
-        for k, name in enumerate(col.JOINTS):
+        for k, name in enumerate(self.joints):
             rows = t[t[col.MARKER] == name]
             out[rows[col.FRAME].to_numpy(), k, 0] = rows[col.X_PX].to_numpy()
             out[rows[col.FRAME].to_numpy(), k, 1] = rows[col.Y_PX].to_numpy()
         return out
 
     def quality(self) -> np.ndarray:
-        """Array ``(n_frames, 4)`` of the markers' qualities (B, A, D, F; 0 in gaps)."""
-        out = np.zeros((self.n_frames, 4))
+        """Array ``(n_frames, J)`` of the markers' qualities (B, A, D, F; 0 in gaps)."""
+        out = np.zeros((self.n_frames, len(self.joints)))
         t = self.table
-        for k, name in enumerate(col.JOINTS):
+        for k, name in enumerate(self.joints):
             rows = t[t[col.MARKER] == name]
             out[rows[col.FRAME].to_numpy(), k] = rows[col.QUALITY].to_numpy()
         return out
@@ -185,18 +197,19 @@ class Tracks:
         """One row per frame: ``frame, t_s, B_x_px, B_y_px, ..., F_y_px``."""
         pos = self.positions()
         data = {col.FRAME: np.arange(self.n_frames), col.T: np.arange(self.n_frames) / self.fps}
-        for k, name in enumerate(col.JOINTS):
+        for k, name in enumerate(self.joints):
             data[f"{name}_x_px"], data[f"{name}_y_px"] = pos[:, k, 0], pos[:, k, 1]
         return pd.DataFrame(data)
 
 
-def _tracks_table(pos: np.ndarray, quality: np.ndarray, fps: float) -> pd.DataFrame:
+def _tracks_table(pos: np.ndarray, quality: np.ndarray, fps: float,
+                  joints: tuple[str, ...] = col.JOINTS) -> pd.DataFrame:
     n = pos.shape[0]
-    frames = np.repeat(np.arange(n), 4)
+    frames = np.repeat(np.arange(n), len(joints))
     return pd.DataFrame({
         col.FRAME: frames,
         col.T: frames / fps,
-        col.MARKER: np.tile(np.array(col.JOINTS), n),
+        col.MARKER: np.tile(np.array(joints), n),
         col.X_PX: pos[:, :, 0].ravel(),
         col.Y_PX: pos[:, :, 1].ravel(),
         col.DETECTED: np.isfinite(pos[:, :, 0]).ravel(),
@@ -212,8 +225,8 @@ class TrackedFrame:
     number: int                 # the frame's index in the clip
     frame: np.ndarray | None    # its image, valid until the next row (None: missing from
     #                             the clip's numbering, a gap in every track)
-    positions: np.ndarray       # (4, 2) px of B, A, D, F, NaN where not found
-    quality: np.ndarray         # (4,) contrast over noise, 0 where not found
+    positions: np.ndarray       # (J, 2) px of the joints (B, A, D, F), NaN where not found
+    quality: np.ndarray         # (J,) contrast over noise, 0 where not found
 
 
 def _knees_from(b, f, l_ba: float, l_af: float):
@@ -383,6 +396,10 @@ class Tracking:
         The camera's rolling shutter, where it has one: the knees are put where B and F,
         imaged at their own rows' times, and the links place them at the knees' row's time
         (near the straight pose a fraction of a pixel in B–F moves them by many).
+    joints
+        The robot's markers: B, A, D, F (the rhombus), or B, F (a robot of two markers,
+        found by :func:`~pipeline.markers.detect.find_pair`; quadrant markers are the
+        rhombus's only).
 
     Raises
     ------
@@ -400,7 +417,8 @@ class Tracking:
                  points: dict[str, tuple[float, float]] | None = None,
                  roi: Roi | None = None, points_frame: int | None = None,
                  marker_colour: str | None = None,
-                 rolling_shutter: RollingShutter | None = None) -> None:
+                 rolling_shutter: RollingShutter | None = None,
+                 joints: tuple[str, ...] = col.JOINTS) -> None:
         self.source, self.start = source, start
         if points_frame is not None and (points is None or points_frame < start or (
                 stop is not None and points_frame >= stop)):
@@ -419,7 +437,14 @@ class Tracking:
                 if points is not None:
                     return robot_from_points(f0, points, noise=noise, polarity=polarity,
                                              diameter_px=marker_diameter_px,
-                                             bit_depth=source.bit_depth)
+                                             bit_depth=source.bit_depth, joints=joints)
+                if tuple(joints) != col.JOINTS:
+                    if polarity == QUADRANT:
+                        raise TrackingError("quadrant markers are tracked on the rhomboid "
+                                            "linkage only (--markers light or dark)")
+                    return find_pair(f0, noise=noise, polarity=polarity,
+                                     diameter_px=marker_diameter_px, roi=roi,
+                                     bit_depth=source.bit_depth)
                 quadrants = dict(noise=noise, diameter_px=marker_diameter_px, roi=roi,
                                  bit_depth=source.bit_depth)
                 if polarity == QUADRANT:
@@ -554,12 +579,18 @@ class Tracking:
 
     @property
     def start_positions(self) -> np.ndarray:
-        """``(4, 2)`` px of B, A, D, F measured in the first frame."""
+        """``(J, 2)`` px of the joints (B, A, D, F) measured in the first frame."""
         return self._tracker.start_positions
 
     @property
     def link_length_px(self) -> float:
+        """The links' mean length in the first frame (a two-marker robot's B–F distance)."""
         return self._tracker.link_length_px
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """The markers tracked, in the positions' order (B, A, D, F; or B, F)."""
+        return self._tracker.joints
 
     @property
     def marker_radius_px(self) -> float:
@@ -583,7 +614,8 @@ class Tracking:
                 tracker.reseed(k, self._reseed[1])
             pos, quality = tracker.step(frame, k)
             if reseeding and not np.isfinite(pos).all():
-                missed = [name for name, p in zip(col.JOINTS, pos) if not np.isfinite(p).all()]
+                missed = [name for name, p in zip(tracker.joints, pos)
+                          if not np.isfinite(p).all()]
                 x, y = self._reseed[1][missed[0]]
                 raise TrackingError(f"video {self.source.path}: frame {i}: no marker {missed[0]} "
                                     f"found near --points {missed[0]}={x:g},{y:g} (the points of "
@@ -597,7 +629,7 @@ class Tracking:
                                 f"{self._reseed[0] + start} is not in the clip (its last frame "
                                 f"tracked is {self.n_frames - 1 + start})")
         tracker.finish(self.n_frames)
-        _check_first_frames(self._results, self.source.path)
+        _check_first_frames(self._results, self.source.path, tracker.joints)
         for name, frame in tracker.lost.items():
             log.warning("video %s: marker %s lost for good at frame %d", self.source.path,
                         name, frame + start)
@@ -605,14 +637,14 @@ class Tracking:
 
     def tracks(self) -> Tracks:
         """The tracks of the frames so far."""
-        pos, quality = self._results.arrays()
         t = self._tracker
+        pos, quality = self._results.arrays(len(t.joints))
         return Tracks.from_rows(
             pos, quality, fps=self.source.fps, width=self.source.width,
             height=self.source.height, polarity=self.polarity, marker_radius_px=t.radius,
             noise_sigma=t.noise, link_length_px=t.link_length_px, gaps=list(t.gaps),
             lost=dict(t.lost), video=dict(self._meta), exposure_frames=t.exposure.estimate,
-            exposure_samples=len(t.exposure.samples))
+            exposure_samples=len(t.exposure.samples), joints=t.joints)
 
 
     def run(self, *consumers: Callable[[TrackedFrame], None]) -> Tracks:
@@ -629,7 +661,8 @@ def track(source: VideoSource, **options) -> Tracks:
     return Tracking(source, **options).run()
 
 
-def _background(frame: np.ndarray, pts: np.ndarray, looks: list[MarkerLook]) -> np.ndarray:
+def _background(frame: np.ndarray, pts: np.ndarray, looks: list[MarkerLook],
+                links: tuple[tuple[int, ...], ...] = NEIGHBOURS) -> np.ndarray:
     """The first frame without the robot's markers and links (filled in from around them,
     ``cv2.inpaint``): what a marker moving away uncovers (the ground, its line, texture)."""
     mask = np.zeros(frame.shape[:2], np.uint8)
@@ -637,7 +670,7 @@ def _background(frame: np.ndarray, pts: np.ndarray, looks: list[MarkerLook]) -> 
         outer = (look.backing_radius_px or look.radius_px) + 2.0
         cv2.circle(mask, (int(round(pts[k][0] * 16)), int(round(pts[k][1] * 16))),
                    int(round(outer * 16)), 255, -1, cv2.LINE_8, 4)
-        for j, width in zip(NEIGHBOURS[k], look.link_widths_px):
+        for j, width in zip(links[k], look.link_widths_px):
             p, q = pts[k], pts[j]
             cv2.line(mask, (int(round(p[0] * 16)), int(round(p[1] * 16))),
                      (int(round(q[0] * 16)), int(round(q[1] * 16))), 255,
@@ -656,12 +689,13 @@ FIRST_FRAMES = 5
 """Every marker must be found in most of this many first frames (it is the robot at rest)."""
 
 
-def _check_first_frames(results: "_Results", path) -> None:
+def _check_first_frames(results: "_Results", path, joints: tuple[str, ...] = col.JOINTS
+                        ) -> None:
     """A joint the first frames do not show is not one of the robot's markers (or is at the
     image's edge, or hidden): an error, not a track with holes."""
-    pos, _ = results.arrays()
+    pos, _ = results.arrays(len(joints))
     head = np.isfinite(pos[:FIRST_FRAMES, :, 0])
-    for k, name in enumerate(col.JOINTS):
+    for k, name in enumerate(joints):
         if len(head) and head[:, k].sum() < 0.5 * len(head) + 0.5:
             raise TrackingError(f"video {path}: marker {name} is not found in the first "
                                 f"{len(head)} frames (at the image's edge, or hidden): is this "
@@ -675,7 +709,7 @@ def _chain(first, second, rest):
 
 
 class _Results:
-    """Positions ``(4, 2)`` and qualities ``(4,)`` of each frame, gathered into arrays in
+    """Positions ``(J, 2)`` and qualities ``(J,)`` of each frame, gathered into arrays in
     blocks (bounded overhead per frame)."""
 
     BLOCK = 256
@@ -690,10 +724,10 @@ class _Results:
             self.blocks.append(np.array(self.rows))
             self.rows = []
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """Positions ``(n, 4, 2)`` and qualities ``(n, 4)`` of the frames so far."""
-        table = np.concatenate(self.blocks + [np.array(self.rows).reshape(-1, 12)])
-        return table[:, :8].reshape(-1, 4, 2), table[:, 8:]
+    def arrays(self, n_joints: int = 4) -> tuple[np.ndarray, np.ndarray]:
+        """Positions ``(n, J, 2)`` and qualities ``(n, J)`` of the frames so far."""
+        table = np.concatenate(self.blocks + [np.array(self.rows).reshape(-1, 3 * n_joints)])
+        return table[:, :2 * n_joints].reshape(-1, n_joints, 2), table[:, 2 * n_joints:]
 
 
 class _Tracker:
@@ -710,17 +744,22 @@ class _Tracker:
         self.linkage_offsets: dict[int, tuple[int, float, float] | None] = {A: None, D: None}
         """Each knee's last offset from where B, F and the links put it: (frame, dx, dy)."""
         self.width, self.height, self.max_gap = source.width, source.height, max_gap
+        self.joints = det.joints
+        self.links = neighbours(self.joints)
+        self.ib, self.if_ = 0, len(self.joints) - 1      # B and F: the first and the last
+        self.has_knees = len(self.joints) == 4
         pts = det.positions
         looks, centres = [], []
-        for k, name in enumerate(col.JOINTS):
-            links = [pts[j] - pts[k] for j in NEIGHBOURS[k]]
+        for k, name in enumerate(self.joints):
+            links = [pts[j] - pts[k] for j in self.links[k]]
             if det.polarity == QUADRANT:       # measured at its saddle: no layer model
                 c = quadrant_centre(frame, *pts[k], radius=det.radius)
                 got = None if c is None else StillMarker(c, MarkerLook(det.radius, QUADRANT,
                                                                        c.contrast))
             else:
                 got = marker_look(frame, *pts[k], polarity=det.polarity, noise=noise,
-                                  radius_px=det.radius, links=links, body_edge=k in (B, F))
+                                  radius_px=det.radius, links=links,
+                                  body_edge=name in ("B", "F"))
             if got is None:
                 raise TrackingError(f"video {source.path}: marker {name} cannot be measured in "
                                     "the first frame")
@@ -728,27 +767,54 @@ class _Tracker:
             looks.append(got.look)
         self.start_positions = np.array(centres)
         pts = self.start_positions
-        self.l_ba = float(np.mean([np.hypot(*(pts[B] - pts[A])), np.hypot(*(pts[B] - pts[D]))]))
-        self.l_af = float(np.mean([np.hypot(*(pts[A] - pts[F])), np.hypot(*(pts[D] - pts[F]))]))
-        self.link_length_px = 0.5 * (self.l_ba + self.l_af)
+        if self.has_knees:
+            self.l_ba = float(np.mean([np.hypot(*(pts[B] - pts[A])),
+                                       np.hypot(*(pts[B] - pts[D]))]))
+            self.l_af = float(np.mean([np.hypot(*(pts[A] - pts[F])),
+                                       np.hypot(*(pts[D] - pts[F]))]))
+            self.link_length_px = 0.5 * (self.l_ba + self.l_af)
+        else:                               # the B-F distance standing
+            self.l_ba = self.l_af = math.nan
+            self.link_length_px = float(np.hypot(*(pts[self.ib] - pts[self.if_])))
         self.radius = float(np.mean([lk.radius_px for lk in looks]))
-        self.markers = [_Marker(n, lk, p) for n, lk, p in zip(col.JOINTS, looks, pts)]
-        self.background = _background(frame, pts, looks)
+        self.markers = [_Marker(n, lk, p) for n, lk, p in zip(self.joints, looks, pts)]
+        self.background = _background(frame, pts, looks, self.links)
         self.exposure = _Exposure()
         self.gaps: list = []
         self.lost: dict = {}
 
     # -- one frame --------------------------------------------------------------------------
     def step(self, frame: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Track frame ``i``: positions ``(4, 2)`` (px, NaN in gaps) and qualities ``(4,)``
+        """Track frame ``i``: positions ``(J, 2)`` (px, NaN in gaps) and qualities ``(J,)``
         (contrast in noise σ, 0 in gaps)."""
         mk = self.markers
         expected = [m.predict(i) for m in mk]
         found: dict[int, Centre] = {}
         reasons: dict[int, str] = {}
-        for k in (B, F):                  # B and F first: their own motion predicts them
+        for k in (self.ib, self.if_):     # B and F first: their own motion predicts them
             if mk[k].lost_at is None:
                 self._find(frame, i, k, expected, found, reasons)
+        if self.has_knees:
+            self._step_knees(frame, i, expected, found, reasons)
+        pos = np.full((len(mk), 2), np.nan)
+        quality = np.zeros(len(mk))
+        for k, m in enumerate(mk):
+            if m.lost_at is not None:
+                continue
+            c = found.get(k)
+            if c is None:
+                self._open_gap(m, i, reasons.get(k, "missed"))
+                continue
+            pos[k] = c.x, c.y
+            quality[k] = c.contrast / self.noise
+            self._close_gap(m, i)
+            m.accept(i, c.x, c.y, c)
+        return pos, quality
+
+    def _step_knees(self, frame: np.ndarray, i: int, expected: list, found: dict,
+                    reasons: dict) -> None:
+        """The knees A and D of frame ``i``, from B and F found there."""
+        mk = self.markers
         # the knees: from B and F by the link lengths when both were measured
         knees = None
         if B in found and F in found:
@@ -773,20 +839,6 @@ class _Tracker:
                 self._check_linkage(i, found, reasons, expected)
         if A in found and B in found and F in found:
             self.a_offsets.append((i, _axis_offset(found[B], found[F], found[A])))
-        pos = np.full((4, 2), np.nan)
-        quality = np.zeros(4)
-        for k, m in enumerate(mk):
-            if m.lost_at is not None:
-                continue
-            c = found.get(k)
-            if c is None:
-                self._open_gap(m, i, reasons.get(k, "missed"))
-                continue
-            pos[k] = c.x, c.y
-            quality[k] = c.contrast / self.noise
-            self._close_gap(m, i)
-            m.accept(i, c.x, c.y, c)
-        return pos, quality
 
     def _at_knee_row(self, i: int, b: Centre, f: Centre
                      ) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -809,7 +861,7 @@ class _Tracker:
         for m in self.markers:
             if m.lost_at is None:
                 self._open_gap(m, i, "no frame")
-        return np.full((4, 2), np.nan), np.zeros(4)
+        return np.full((len(self.markers), 2), np.nan), np.zeros(len(self.markers))
 
     def _find(self, frame, i: int, k: int, expected, found: dict, reasons: dict, *,
               trusted: bool = False) -> None:
@@ -852,10 +904,11 @@ class _Tracker:
         v = m.velocity(i)
         exposure = self.exposure.known
         smear = (v[0] * (exposure or 1.0), v[1] * (exposure or 1.0))
-        near = [(found[j].x, found[j].y) if j in found else expected[j] for j in range(4)]
-        links = [(near[j][0] - p[0], near[j][1] - p[1]) for j in NEIGHBOURS[k]]
+        n = len(self.markers)
+        near = [(found[j].x, found[j].y) if j in found else expected[j] for j in range(n)]
+        links = [(near[j][0] - p[0], near[j][1] - p[1]) for j in self.links[k]]
         others = []
-        for j in range(4):
+        for j in range(n):
             if j != k:
                 vj = self.markers[j].vel
                 clear = self.markers[j].look.radius_px + 2.0 + 0.5 * math.hypot(*vj)
@@ -1012,7 +1065,8 @@ class _Tracker:
                 m.lost_at, m.gap_start = None, None
             m.history.clear()
             m.last, m.vel = (float(x), float(y)), (0.0, 0.0)
-        knees = _knees_from(points["B"], points["F"], self.l_ba, self.l_af)
+        knees = _knees_from(points["B"], points["F"], self.l_ba, self.l_af) \
+            if self.has_knees else None
         if knees is not None:
             left, right = knees
             a = points["A"]

@@ -19,7 +19,6 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from . import columns as col
 from .columns import A, B, D, F
 from .errors import VideoError
 from .frames.video import to_8bit
@@ -52,6 +51,7 @@ class Overlay:
         self.capture_fps = src.fps
         self.slower = src.fps / fps
         self.ring_px = max(1.6 * tracking.marker_radius_px, tracking.marker_radius_px + 3.0)
+        self.joints = tracking.joints
         even = (src.width + src.width % 2, src.height + src.height % 2)   # for yuv420p
         try:
             self.writer = PyAVWriter.viewing(self.path, fps, *even)
@@ -67,16 +67,16 @@ class Overlay:
             img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
         scale = 16
         pos = row.positions
-        for i, j in self.LINKS:
+        for i, j in (self.LINKS if len(pos) == 4 else ((0, 1),)):
             if np.isfinite(pos[[i, j]]).all():
                 cv2.line(img, tuple(int(round(v * scale)) for v in pos[i]),
                          tuple(int(round(v * scale)) for v in pos[j]), (200, 200, 200), 1,
                          cv2.LINE_AA, 4)
-        for k, name in enumerate(col.JOINTS):
+        for k, name in enumerate(self.joints):
             x, y = pos[k]
             if not np.isfinite(x):
                 continue
-            c = self.COLOURS[k]
+            c = self.COLOURS[k if len(pos) == 4 else 3 * k]
             cv2.circle(img, (int(round(x * scale)), int(round(y * scale))),
                        int(round(self.ring_px * scale)), c, 1, cv2.LINE_AA, 4)
             cv2.putText(img, name, (int(x + self.ring_px) + 2, int(y - self.ring_px)),
@@ -131,7 +131,7 @@ class FrameCrops:
 def crop_box(tracking: Tracking) -> tuple[int, int, int, int]:
     """The region the robot occupies from the charged pose to its early flight (x0, y0, x1,
     y1): 1.8 links either side of the foot, from below it to 4.5 links above it."""
-    fx, fy = tracking.start_positions[F]
+    fx, fy = tracking.start_positions[-1]         # F: the last joint of every kind
     link, radius = tracking.link_length_px, tracking.marker_radius_px
     width, height = tracking.source.width, tracking.source.height
     x0, x1 = int(max(fx - 1.8 * link, 0)), int(min(fx + 1.8 * link, width))
@@ -157,7 +157,7 @@ class Crops:
 
     def __call__(self, row: TrackedFrame) -> None:
         k, pos = row.index, row.positions
-        if self.lift_at is None and self.rest[F, 1] - pos[F, 1] > LIFT_PX:
+        if self.lift_at is None and self.rest[-1, 1] - pos[-1, 1] > LIFT_PX:
             self.lift_at = k
             self.kept.update((j, c) for j, c in self.odd if j >= k - self.near)
             self.odd = []

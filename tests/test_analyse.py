@@ -314,13 +314,21 @@ def test_the_shipped_schema_is_the_typed_results_and_refuses_what_they_are_not()
     validator = jsonschema.Draft202012Validator(shipped_schema())
     required = shipped_schema()["required"]
     assert {"trial", "takeoff", "efficiency", "efficiency_sd", "jump_height_m", "model",
-            "fit", "charged_knee_angle_deg", "stored_energy_J", "release_time_s"} <= \
-        set(required)
+            "fit", "stored_energy_J", "release_time_s"} <= set(required)
     takeoff = shipped_schema()["properties"]["takeoff"]["anyOf"][0]
-    assert {"time_s", "frame", "knee_angle_deg", "knee_angle_sd_deg",
-            "com_vertical_velocity_mps", "com_vertical_velocity_sd_mps",
+    assert {"time_s", "frame", "com_vertical_velocity_mps", "com_vertical_velocity_sd_mps",
             "classification"} <= set(takeoff["required"])
     assert not validator.is_valid({"trial": "t1"})
+    # each kind's own keys are required of its summaries: the rhombus's knee angles
+    rules = {r["if"]["properties"]["robot"]["properties"]["kind"]["const"]: r["then"]
+             for r in shipped_schema()["allOf"]}
+    assert {"charged_knee_angle_deg", "charged_knee_angle_sd_deg"} <= \
+        set(rules["rhomboid"]["required"])
+    assert {"knee_angle_deg", "knee_angle_sd_deg"} <= set(
+        rules["rhomboid"]["properties"]["takeoff"]["anyOf"][1]["required"])
+    assert {"charged_spring_length_m"} <= set(rules["prismatic"]["required"])
+    assert {"spring_length_m", "spring_length_sd_m"} <= set(
+        rules["prismatic"]["properties"]["takeoff"]["anyOf"][1]["required"])
 
 
 @pytest.mark.slow

@@ -127,7 +127,8 @@ def find_candidates(frame: np.ndarray, *, polarities=(1, -1),
 # ------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class RobotDetection:
-    """The four joint markers found in one frame, in the order B, A, D, F."""
+    """The joint markers found in one frame, in the order of ``joints``: B, A, D, F (the
+    rhombus) or B, F (a robot of two markers, :func:`find_pair`)."""
 
     positions: np.ndarray      # (4, 2) px
     polarity: int
@@ -136,6 +137,7 @@ class RobotDetection:
     link_length_px: float
     link_spread: float         # relative spread of the four link lengths
     candidates: tuple = ()     # the round blobs the search measured (Blob), strongest first
+    joints: tuple = ("B", "A", "D", "F")   # the markers found, in the positions' order
 
 
 @functools.lru_cache(maxsize=None)
@@ -337,6 +339,64 @@ def _find_robot(frame, noise, polarity, diameter_px, region, bit_depth, *, half_
                                                                  -m.contrast)))
 
 
+PAIR_TILT_DEG = 45.0
+"""A robot of two markers stands with its B–F axis within this of the image's vertical ..."""
+PAIR_MIN_RADII = 4.0
+"""... its two markers at least this many radii apart."""
+
+
+def find_pair(frame: np.ndarray, *, noise: float, polarity: int | None = None,
+              diameter_px: float | None = None, roi: Roi | None = None,
+              bit_depth: int = 8) -> RobotDetection:
+    """Find B and F of a robot of two markers (a prismatic hopper) in a static frame: of the
+    round disc markers measured (of either polarity, unless given), the pair of one size
+    (radii within :data:`MAX_SIZE_SPREAD`) whose axis is within :data:`PAIR_TILT_DEG` of the
+    vertical and that stands out most (the larger least contrast); B is its upper marker.
+    Raises :class:`RobotNotFound` (with the blobs measured) when no pair qualifies; a scene
+    with other round blobs of the markers' size and contrast needs ``--points``."""
+    h, w = frame.shape[:2]
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        raise TrackingError(f"the search region {roi} holds almost none of the {w}x{h} "
+                            "image")
+    polarities = (LIGHT, DARK) if polarity is None else (polarity,)
+    found = find_candidates(frame[y0:y1, x0:x1], polarities=polarities, max_candidates=12)
+    best, seen = None, []
+    for pol in polarities:
+        cands = [Candidate(c.x + x0, c.y + y0, c.sigma, c.response, c.polarity)
+                 for c in found[pol]]
+        meas = _measured_blobs(frame, cands, pol, noise, diameter_px, bit_depth)
+        unique: list[Centre] = []
+        for m in meas:                     # one blob per marker (candidates can converge)
+            if all(math.hypot(m.x - u.x, m.y - u.y) > u.radius for u in unique):
+                unique.append(m)
+                seen.append(Blob(m.x, m.y, m.radius, m.contrast, pol))
+        for a, b in itertools.combinations(unique, 2):
+            mean_r = 0.5 * (a.radius + b.radius)
+            dx, dy = b.x - a.x, b.y - a.y
+            dist = math.hypot(dx, dy)
+            if abs(a.radius - b.radius) / mean_r > MAX_SIZE_SPREAD or \
+                    dist < PAIR_MIN_RADII * mean_r or \
+                    math.degrees(math.atan2(abs(dx), abs(dy))) > PAIR_TILT_DEG:
+                continue
+            score = min(a.contrast, b.contrast)
+            if best is None or score > best[0]:
+                top, bottom = (a, b) if a.y < b.y else (b, a)
+                best = (score, pol, top, bottom, mean_r)
+    blobs = tuple(sorted(seen, key=lambda m: -m.contrast))
+    if best is None:
+        whole = (x0, y0, x1, y1) == (0, 0, w, h)
+        raise RobotNotFound("no two markers of the robot (B above F, of one size) were found "
+                            + ("in the first frame" if whole else
+                               f"in the search region {(x0, y0, x1, y1)}"),
+                            frame, list(blobs), None if whole else (x0, y0, x1, y1))
+    score, pol, top, bottom, radius = best
+    pts = np.array([[top.x, top.y], [bottom.x, bottom.y]])
+    return RobotDetection(pts, pol, diameter_px / 2 if diameter_px else radius, score,
+                          float(np.hypot(*(pts[0] - pts[1]))), 0.0, blobs, ("B", "F"))
+
+
 MIN_DIAGONAL = 0.15
 """A rhombus closed from three joints has both diagonals at least this fraction of its side
 (a knee angle of some 9°; a flatter one is three blobs in a row)."""
@@ -481,22 +541,24 @@ def _at_point(frame, x: float, y: float, radius: float, pol: int, noise: float,
 def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]], *,
                       noise: float, polarity: int | None = None,
                       diameter_px: float | None = None,
-                      bit_depth: int = 8) -> RobotDetection:
+                      bit_depth: int = 8, joints: tuple[str, ...] = ("B", "A", "D", "F")
+                      ) -> RobotDetection:
     """B, A, D, F from positions given by hand: each marker is measured at the round blob
     nearest its point (within :data:`POINTS_REACH`), of the polarity (unless given) for which
     all four are found with the most contrast. A marker that something touches (a ruler's end,
     a cable), which merges with it into no round blob, is measured at the point itself at the
     others' size. The identities are the user's; the four must still form the linkage (links
-    equal within :data:`MAX_LINK_SPREAD`)."""
-    names = "BADF"
+    equal within :data:`MAX_LINK_SPREAD`). A robot of two markers (``joints`` B, F) has no
+    links to check: its reach is a quarter of the B–F distance."""
+    names = tuple(joints)
     given = np.array([points[k] for k in names], float)
     h, w = frame.shape[:2]
     for k, (x, y) in zip(names, given):
         if not (0 <= x < w and 0 <= y < h):
             raise TrackingError(f"--points {k}={x:g},{y:g} lies outside the "
                                 f"{w}x{h} image")
-    link = np.mean([np.hypot(*(given[i] - given[j])) for i, j in ((0, 1), (1, 3), (0, 2),
-                                                                   (2, 3))])
+    pairs = ((0, 1), (1, 3), (0, 2), (2, 3)) if len(names) == 4 else ((0, 1),)
+    link = np.mean([np.hypot(*(given[i] - given[j])) for i, j in pairs])
     reach = POINTS_REACH * link
     r = max(reach, 1.5 * (diameter_px or 0.0), 6.0)
     pad = r + POINTS_MARGIN_PX        # the blob filter's response at a crop's edge stays out
@@ -518,7 +580,7 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
             meas = [m for m in meas if math.hypot(m.x - x, m.y - y) <= r]
             found.append(min(meas, key=lambda m: math.hypot(m.x - x, m.y - y))
                          if meas else None)
-        if pol != QUADRANT and 0 < sum(m is None for m in found) < 4:
+        if pol != QUADRANT and 0 < sum(m is None for m in found) < len(names):
             size = diameter_px / 2 if diameter_px else \
                 float(np.mean([m.radius for m in found if m is not None]))
             found = [m if m is not None else
@@ -526,10 +588,10 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
                      for m, (x, y) in zip(found, given)]
         if None in found:
             k = names[found.index(None)]
-            if 4 - found.count(None) >= missing[0]:
-                missing = (4 - found.count(None), (k, *given[names.index(k)]))
+            if len(names) - found.count(None) >= missing[0]:
+                missing = (len(names) - found.count(None), (k, *given[names.index(k)]))
             continue
-        if len(found) == 4:
+        if len(found) == len(names):
             score = min(m.contrast for m in found)
             if best is None or score > best[0]:
                 best = (score, pol, found)
@@ -541,6 +603,11 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
                             f"--points {k}={x:g},{y:g}")
     _, pol, found = best
     ordered = np.array([[m.x, m.y] for m in found])
+    if len(names) != 4:
+        return RobotDetection(ordered, pol, diameter_px / 2 if diameter_px else
+                              float(np.mean([m.radius for m in found])),
+                              float(np.mean([m.contrast for m in found])), float(link), 0.0,
+                              joints=names)
     det = _detection(ordered, pol, diameter_px / 2 if diameter_px else
                      float(np.mean([m.radius for m in found])),
                      float(np.mean([m.contrast for m in found])))

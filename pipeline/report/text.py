@@ -29,7 +29,6 @@ def format_result(s: TrialSummary, folder: Path) -> str:
     if s.takeoff is None:
         return _format_no_takeoff(s, folder)
     to, model, vs = s.takeoff, s.model, s.measured_vs_model_percent
-    p = s.fit.parameters
 
     def vs_model(percent, model_value, digits):
         if model_value is None or percent is None:
@@ -43,9 +42,7 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         f"(frame {s.release_frame:.2f})",
         f"  take-off        {plus_minus(to.time.value * ms, to.time.sd * ms, 2, 'ms')} "
         f"(frame {to.frame:.2f}; {to.acceleration_time_s * ms:.1f} ms after release)",
-        f"  knee angle      {_pm(to.knee_angle, 'takeoff.knee_angle_deg')} "
-        f"({to.classification}; charged {s.charged_knee_angle.value:.1f}°)"
-        + vs_model(vs and vs.takeoff_knee_angle, model.takeoff_knee_angle_deg, 1),
+        _stroke_line(s, vs_model),
         f"  CoM velocity    "
         f"{_pm(to.com_vertical_velocity, 'takeoff.com_vertical_velocity_mps')}"
         + vs_model(vs and vs.com_vertical_velocity, model.com_vertical_velocity_mps, 3),
@@ -56,14 +53,37 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         f"  jump height     {_pm(s.jump_height, 'jump_height_m')} "
         f"(h/d {s.normalised_jump_height.value:.2f})",
         f"  stored energy   {_pm(s.stored_energy, 'stored_energy_J')}",
-        f"  fit             k {plus_minus(p.stiffness_per_knee.value, p.stiffness_per_knee.sd, 3)}"
-        f" N m/rad, θ0 {plus_minus(p.natural_angle.value, p.natural_angle.sd, 1, '°')}, "
-        f"damping {plus_minus(p.damping_per_knee.value, p.damping_per_knee.sd, 4)}"
-        f" N m s/rad, RMS {s.fit.rms_residual_deg:.3f}°",
-        *_budget_lines(s),
+        _fit_line(s),
+        *(_budget_lines(s) if s.robot.kind == "rhomboid" else []),
         *_spec_line(s),
         f"  wrote {folder}/ {WROTE}",
     ])
+
+
+def _stroke_line(s: TrialSummary, vs_model) -> str:
+    """The take-off's stroke: the knee angle, or a hopper's spring length."""
+    to, model, vs = s.takeoff, s.model, s.measured_vs_model_percent
+    if to.knee_angle is not None:
+        return (f"  knee angle      {_pm(to.knee_angle, 'takeoff.knee_angle_deg')} "
+                f"({to.classification}; charged {s.charged_knee_angle.value:.1f}°)"
+                + vs_model(vs and vs.takeoff_knee_angle, model.takeoff_knee_angle_deg, 1))
+    return (f"  spring length   {_pm(to.spring_length, 'takeoff.spring_length_m')} "
+            f"({to.classification}; charged {s.charged_spring_length.value:.4f} m)"
+            + vs_model(vs and vs.takeoff_spring_length, model.takeoff_spring_length_m, 4))
+
+
+def _fit_line(s: TrialSummary) -> str:
+    """The fitted model's parameters and residual."""
+    p = s.fit.parameters
+    if s.robot.kind != "rhomboid":
+        return (f"  fit             k {plus_minus(p.stiffness.value, p.stiffness.sd, 1)} N/m, "
+                f"damping {plus_minus(p.damping.value, p.damping.sd, 4)} N s/m, RMS "
+                f"{s.fit.rms_residual_m * 1e3:.4f} mm")
+    k = plus_minus(p.stiffness_per_knee.value, p.stiffness_per_knee.sd, 3)
+    return (f"  fit             k {k} N m/rad, θ0 "
+            f"{plus_minus(p.natural_angle.value, p.natural_angle.sd, 1, '°')}, "
+            f"damping {plus_minus(p.damping_per_knee.value, p.damping_per_knee.sd, 4)}"
+            f" N m s/rad, RMS {s.fit.rms_residual_deg:.3f}°")
 
 
 def _turn_line(s: TrialSummary) -> list[str]:
@@ -116,12 +136,18 @@ def _budget_lines(s: TrialSummary) -> list[str]:
 
 def _format_no_takeoff(s: TrialSummary, folder: Path) -> str:
     nt = s.no_takeoff
+    reached = (f"  largest knee angle "
+               f"{plus_minus(nt.max_knee_angle.value, nt.max_knee_angle.sd, 1, '°')}"
+               f" (charged {s.charged_knee_angle.value:.1f}°, release frame "
+               f"{s.release_frame:.2f})") if nt.max_knee_angle is not None else (
+        f"  longest spring  "
+        f"{plus_minus(nt.max_spring_length.value, nt.max_spring_length.sd, 4, 'm')}"
+        f" (charged {s.charged_spring_length.value:.4f} m, release frame "
+        f"{s.release_frame:.2f})")
     return "\n".join([
         f"{s.trial}: {s.robot.name}",
         f"  no take-off: {nt.reason}",
-        f"  largest knee angle "
-        f"{plus_minus(nt.max_knee_angle.value, nt.max_knee_angle.sd, 1, '°')}"
-        f" (charged {s.charged_knee_angle.value:.1f}°, release frame {s.release_frame:.2f})",
+        reached,
         f"  stored energy   {_pm(s.stored_energy, 'stored_energy_J')}",
         f"  spec's model    {nt.nominal_model}",
         f"  fitted model    {nt.fitted_model}",
@@ -140,11 +166,13 @@ def trial_line(name: str, status: str, summary: TrialSummary | None, *, reused: 
     if summary.takeoff is None:
         reason = summary.no_takeoff.reason if summary.no_takeoff else ""
         return f"{name}: {how}  no take-off" + (f": {reason}" if reason else "")
-    angle = summary.takeoff.knee_angle.value
-    speed = summary.takeoff.com_vertical_velocity.value
+    to = summary.takeoff
+    stroke = f"{to.knee_angle.value:.1f}°" if to.knee_angle is not None else \
+        f"{to.spring_length.value * 1e3:.1f} mm"
+    speed = to.com_vertical_velocity.value
     eff = summary.efficiency.value
     misfit = "" if summary.quality.spec == "fits" else "; spec does not fit"
-    return (f"{name}: {how}  {angle:.1f}° {summary.classification}, {speed:.3f} m/s, "
+    return (f"{name}: {how}  {stroke} {summary.classification}, {speed:.3f} m/s, "
             f"efficiency {eff:.3f}{misfit}")
 
 

@@ -70,16 +70,26 @@ def _finish(ax, result: TrialResult, t0_ms: float, ylabel: str,
     ax.legend(fontsize=7, loc=legend)
 
 
+def _shown(stroke) -> tuple[float, str]:
+    """How a stroke is plotted: the factor from its unit, and the axis's unit."""
+    return (math.degrees(1.0), "°") if stroke.is_angle else (1e3, "mm")
+
+
 def knee_angle_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
+    """The kind's stroke (the knee angle; a hopper's spring length), measured and modelled,
+    with its natural value dotted."""
     kin = result.kinematics
     ts = kin.timeseries
+    st = result.spec.stroke
+    factor, unit = _shown(st)
     t = ts[col.T].to_numpy() * 1e3 + t0_ms
-    ax.plot(t, np.degrees(ts["knee_angle_raw_rad"]), ".", ms=3, color="k", label="measured")
+    ax.plot(t, ts[st.raw_column] * factor, ".", ms=3, color="k", label="measured")
     for name, tm, mts in _model_series(result):
-        ax.plot(tm * 1e3 + t0_ms, np.degrees(mts[col.KNEE_ANGLE]), color=MODEL_COLOURS[name],
+        ax.plot(tm * 1e3 + t0_ms, mts[st.column] * factor, color=MODEL_COLOURS[name],
                 lw=1.4, label=f"{name} model")
-    ax.axhline(result.spec.natural_angle_deg, color="0.6", lw=0.8, ls=":")
-    _finish(ax, result, t0_ms, "knee angle θ (°)")
+    ax.axhline(st.natural * factor, color="0.6", lw=0.8, ls=":")
+    _finish(ax, result, t0_ms, f"{st.name} ({unit})" if not st.is_angle else
+            "knee angle θ (°)")
 
 
 def com_velocity_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
@@ -108,8 +118,11 @@ def stroke_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     ts = kin.timeseries
     t = ts[col.T].to_numpy() * 1e3 + t0_ms
     ax.plot(t, ts[col.STROKE], color="k", lw=1.4, label="measured |BF| / d")
+    spec = result.spec
     for name, tm, mts in _model_series(result):
-        ax.plot(tm * 1e3 + t0_ms, np.sin(mts[col.KNEE_ANGLE] / 2), color=MODEL_COLOURS[name],
+        stroke = np.sin(mts[col.KNEE_ANGLE] / 2) if spec.kind == "rhomboid" else \
+            mts[spec.stroke.column] / spec.characteristic_length_m
+        ax.plot(tm * 1e3 + t0_ms, stroke, color=MODEL_COLOURS[name],
                 lw=1.0, ls="--", label=f"{name} model")
     _finish(ax, result, t0_ms, "normalised stroke |BF| / d")
 
@@ -153,18 +166,20 @@ def stance_figure(result: TrialResult, offset: int = 0) -> Figure:
     ax = fig.subplots()
     ax.grid(alpha=0.3)
     ts = kin.timeseries
+    st = result.spec.stroke
+    factor, unit = _shown(st)
     t = ts[col.T].to_numpy() * 1e3 + t0_ms
-    th, sd = np.degrees(ts[col.KNEE_ANGLE]), np.degrees(ts[col.KNEE_ANGLE + "_sd"])
-    ax.plot(t, np.degrees(ts["knee_angle_raw_rad"]), ".", ms=2, color="0.55", label="measured")
+    th, sd = ts[st.column] * factor, ts[st.column + "_sd"] * factor
+    ax.plot(t, ts[st.raw_column] * factor, ".", ms=2, color="0.55", label="measured")
     ax.fill_between(t, th - 2 * sd, th + 2 * sd, color="k", alpha=0.2, lw=0)
     ax.plot(t, th, color="k", lw=1.2, label="measured (RTS smoothed, ±2 sd)")
     for name, tm, mts in _model_series(result):
-        ax.plot(tm * 1e3 + t0_ms, np.degrees(mts[col.KNEE_ANGLE]), color=MODEL_COLOURS[name],
+        ax.plot(tm * 1e3 + t0_ms, mts[st.column] * factor, color=MODEL_COLOURS[name],
                 lw=1.4, label=f"{name} model")
     ax.axvline(kin.release_time.value * 1e3 + t0_ms, color="0.45", ls="--", lw=1)
     ax.set_xlim(max(kin.release_time.value - 0.02, 0.0) * 1e3 + t0_ms, t[-1])
     ax.set_xlabel("time (ms)")
-    ax.set_ylabel("knee angle θ (°)")
+    ax.set_ylabel("knee angle θ (°)" if st.is_angle else f"{st.name} ({unit})")
     ax.legend(fontsize=8, loc="lower right")
     return fig
 
@@ -222,14 +237,15 @@ def _tiles(result: TrialResult, frames: dict[int, np.ndarray], idx, origin, *, o
         crop = cv2.cvtColor(np.ascontiguousarray(to_8bit(frames[i][y0:y1, x0:x1], bits)),
                             cv2.COLOR_GRAY2BGR)
         crop = cv2.resize(crop, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_LINEAR)
-        for k, name in enumerate(col.JOINTS):
+        for k, name in enumerate(result.tracks.joints):
             x, y = pos[i, k]
             if np.isfinite(x):
                 c = (int(round((x - x0 + 0.5) * zoom - 0.5)), int(round((y - y0 + 0.5) * zoom
                                                                        - 0.5)))
-                cv2.circle(crop, c, int(1.6 * radius * zoom), colours[k], 1, cv2.LINE_AA)
+                colour = colours[k if len(result.tracks.joints) == 4 else 3 * k]
+                cv2.circle(crop, c, int(1.6 * radius * zoom), colour, 1, cv2.LINE_AA)
                 cv2.putText(crop, name, (c[0] + 9, c[1] - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                            colours[k], 1, cv2.LINE_AA)
+                            colour, 1, cv2.LINE_AA)
         ms = (i / kin.fps - kin.takeoff_time.value) * 1e3
         band = np.full((38, max(crop.shape[1], 96), 3), 255, np.uint8)
         for line, text in enumerate((f"frame {offset + i}", f"{ms:+.{decimals}f} ms")):
@@ -322,8 +338,9 @@ def trial_images(result: TrialResult, frames: dict[int, np.ndarray] | None = Non
         offset = first_frame(result)
     if not result.kinematics.took_off:
         return {"kinematics": figure_png(stance_figure(result, offset))}
-    images = {"kinematics": figure_png(kinematics_figure(result, offset)),
-              "energy": figure_png(energy_figure(result))}
+    images = {"kinematics": figure_png(kinematics_figure(result, offset))}
+    if result.spec.kind == "rhomboid":        # the fitted linkage's energy over the stance
+        images["energy"] = figure_png(energy_figure(result))
     budget = result.summary.loss_budget
     if budget is not None:
         images["budget"] = figure_png(budget_figure(
@@ -438,20 +455,28 @@ def _warnings(s: TrialSummary) -> list[dict]:
 def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
     """The report of a trial in which the robot never leaves the ground."""
     s = result.summary
-    nt, p = s.no_takeoff, s.fit.parameters
+    nt, p, spec = s.no_takeoff, s.fit.parameters, result.spec
+    if spec.kind == "rhomboid":
+        reached = [Row("largest knee angle reached", _pm(nt.max_knee_angle, 1, "°")
+                       + f" (natural angle {spec.natural_angle_deg:.1f}°)")]
+        fitted = (f"stiffness {p.stiffness_per_knee.value:.4f} N m/rad, natural angle "
+                  f"{p.natural_angle.value:.1f}°")
+    else:
+        reached = [Row("longest spring reached", _pm(nt.max_spring_length, 4, "m")
+                       + f" (natural length {spec.natural_length_m:g} m)")]
+        fitted = f"stiffness {p.stiffness.value:.1f} N/m"
     facts = [
         Row("result", "no take-off", strong=True, note=f": {nt.reason}"),
-        Row("largest knee angle reached", _pm(nt.max_knee_angle, 1, "°")
-            + f" (natural angle {result.spec.natural_angle_deg:.1f}°)"),
-        *_headline(s, {"charged_knee_angle_deg": "", "stored_energy_J": ""}),
+        *reached,
+        *_headline(s, {"charged_knee_angle_deg": "", "charged_spring_length_m": "",
+                       "stored_energy_J": ""}),
         Row("release", f"{_pm(s.release, 2, 'ms', 1e3)} (frame {s.release_frame:.2f})"),
-        Row("the spec's model", f"from the measured charged angle it {nt.nominal_model}"),
-        Row("the model fitted to the knee angle",
-            f"stiffness {p.stiffness_per_knee.value:.4f} N m/rad, natural angle "
-            f"{p.natural_angle.value:.1f}°: it {nt.fitted_model}"),
+        Row("the spec's model", f"from the measured charge it {nt.nominal_model}"),
+        Row(f"the model fitted to the {spec.stroke.name}", f"{fitted}: it {nt.fitted_model}"),
     ]
-    figs = _figures(images, {"kinematics": "Knee angle from the release to the end of the "
-                                           "clip, measured and modelled; dashed: release."})
+    figs = _figures(images, {"kinematics": f"{spec.stroke.name.capitalize()} from the release "
+                                           "to the end of the clip, measured and modelled; "
+                                           "dashed: release."})
     return TEMPLATES.get_template("trial.html.j2").render(
         title=f"{s.trial}: no take-off", heading=f"{s.trial}: no take-off",
         note=f"{result.spec.name}, analysed by analyse {s.program_version}. Values are ± one "
@@ -472,14 +497,20 @@ def _comparison(s: TrialSummary) -> list[Row]:
                           f"{vs.efficiency:+.1f} %"),
         Row("take-off knee angle", f"{to.knee_angle.value:.1f} / "
                                    f"{model.takeoff_knee_angle_deg:.1f}° / "
-                                   f"{vs.takeoff_knee_angle:+.1f} %"),
+                                   f"{vs.takeoff_knee_angle:+.1f} %")
+        if to.knee_angle is not None else
+        Row("take-off spring length", f"{to.spring_length.value * 1e3:.2f} / "
+                                      f"{model.takeoff_spring_length_m * 1e3:.2f} mm / "
+                                      f"{vs.takeoff_spring_length:+.2f} %"),
         Row("acceleration phase", f"{to.acceleration_time_s * 1e3:.1f} / "
                                   f"{model.takeoff_time_after_release_s * 1e3:.1f} ms / "
                                   f"{vs.acceleration_time:+.1f} %"),
     ]
     split = ", ".join(f"{ENERGY_LABELS[k]} {100 * v:.1f} %"
-                      for k, v in model.energy_fractions.items() if k != "dissipated" or v)
-    rows.append(Row("nominal energy split at take-off", split))
+                      for k, v in (model.energy_fractions or {}).items()
+                      if k != "dissipated" or v)
+    if split:
+        rows.append(Row("nominal energy split at take-off", split))
     if to.energy_fractions:
         rows.append(Row("measured at take-off", ", ".join(
             f"{ENERGY_LABELS[k]} {plus_minus(100 * v, 100 * to.energy_fractions_sd[k], 1, '%')}"
@@ -504,6 +535,19 @@ def _quality(s: TrialSummary) -> list[Row]:
         scale = (f"{cal.scale_m_per_px * 1e3:.4f} mm/px ± {100 * cal.scale_sd_rel:.3f} % "
                  f"from {cal.scale_source}; ")
     change, askew_note = _scale_change_text(cal)
+    if s.robot.kind != "rhomboid":
+        return [
+            Row("video", f"{video.path}: {video.frames} frames, "
+                + (f"{video.width}×{video.height}, " if video.width else "")
+                + f"{video.fps:g} fps"
+                + (f" (container {video.container_fps})" if video.container_fps else "")),
+            Row("markers", markers), Row("gaps", _gaps_text(trk.gaps)),
+            Row("scale", scale + f"the standing B–F distance {cal.link_length_px:.2f} px"),
+            Row("gravity axis", f"roll {plus_minus(cal.roll_deg, cal.roll_sd_deg or None, 2, '°')}"
+                                f" from {cal.roll_source}"),
+            Row("smoother consistency", ", ".join(f"{k} NIS {v.nis:.2f}" for k, v in
+                                                  s.quality.smoothers.items()
+                                                  if not k[-1].isdigit()))]
     return [
         Row("video", f"{video.path}: {video.frames} frames, "
             + (f"{video.width}×{video.height}, " if video.width else "") + f"{video.fps:g} fps"
@@ -584,9 +628,13 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
     if s.takeoff is None:
         return no_takeoff_html(result, images)
     to, p, spec = s.takeoff, s.fit.parameters, result.spec
+    rhombus = spec.kind == "rhomboid"
+    natural = f"natural angle {spec.natural_angle_deg:.1f}°" if rhombus else \
+        f"natural length {spec.natural_length_m * 1e3:.1f} mm"
     headline = _headline(s, {
-        "takeoff.knee_angle_deg": f" ({to.classification}; natural angle "
-                                  f"{spec.natural_angle_deg:.1f}°)",
+        "takeoff.knee_angle_deg": f" ({to.classification}; {natural})",
+        "takeoff.spring_length_m": f" ({to.classification}; {natural})",
+        "charged_spring_length_m": "",
         "takeoff.com_vertical_velocity_mps": "",
         "takeoff.com_horizontal_velocity_mps": " (+: towards the image's right)",
         "takeoff.com_speed_mps": "",
@@ -616,15 +664,25 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
         Row("damping per knee", _pm(p.damping_per_knee, 4, "N m s/rad")),
         Row("release instant", _pm(p.release, 2, "ms", 1e3)),
         Row("RMS residual", f"{s.fit.rms_residual_deg:.4f}° over {s.fit.points} frames"),
+    ] if rhombus else [
+        Row("stiffness", _pm(p.stiffness, 1, "N/m") + f" (spec {spec.stiffness_N_per_m:g})"),
+        Row("damping", _pm(p.damping, 4, "N s/m")),
+        Row("release instant", _pm(p.release, 2, "ms", 1e3)),
+        Row("RMS residual", f"{s.fit.rms_residual_m * 1e3:.4f} mm over {s.fit.points} "
+                            "frames"),
     ]
+    budget = [{"title": "Why it falls short of the model: the loss budget",
+               "rows": _budget(s)}] if rhombus else []
+    captions = CAPTIONS if rhombus else {
+        **CAPTIONS, "kinematics": CAPTIONS["kinematics"].replace(
+            "Knee angle", "Spring length B–F")}
     return TEMPLATES.get_template("trial.html.j2").render(
         title=f"{s.trial}: take-off", heading=f"{s.trial}: take-off analysis",
-        note=f"{spec.name}, analysed by analyse {s.program_version}. Values are ± one standard "
-             "deviation.", headline=headline,
+        note=f"{spec.name} ({spec.kind}), analysed by analyse {s.program_version}. Values are "
+             "± one standard deviation.", headline=headline,
         before=[{"title": "Events", "rows": events},
                 {"title": "Measured against the nominal model", "rows": _comparison(s)},
-                {"title": "Why it falls short of the model: the loss budget",
-                 "rows": _budget(s)},
-                {"title": "Model fit to the measured knee angle", "rows": fit_rows}],
-        figs=_figures(images, CAPTIONS),
+                *budget,
+                {"title": f"Model fit to the measured {spec.stroke.name}", "rows": fit_rows}],
+        figs=_figures(images, captions),
         after=[{"title": "Measurement quality", "rows": _quality(s)}, *_warnings(s)])

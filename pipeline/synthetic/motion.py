@@ -52,6 +52,7 @@ class TrialMotion:
     yaw_rate_radps: float = 0.0
     """The turn about the robot's own axis from the release on (+: its +x side towards the
     camera)."""
+    joints = col.JOINTS
 
     def yaw(self, t) -> np.ndarray:
         """The robot's turn out of the camera's plane (rad) at times ``t``."""

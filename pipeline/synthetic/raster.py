@@ -420,9 +420,9 @@ class FrameRenderer:
     def _robot_polys(self, joints_px: np.ndarray, joints_m: np.ndarray
                      ) -> list[tuple[np.ndarray, tuple]]:
         """Polygons (image px) and colours of the body parts (casing, foot plate) and the four
-        links, in drawing order."""
+        links (a hopper's telescopic tube: :meth:`_tube`), in drawing order."""
         cam, scene = self.camera, self.scene
-        b, f = joints_m[0], joints_m[3]
+        b, f = joints_m[0], joints_m[-1]
         gap = max(self.backing_r, 2.0 * self.marker_r) / cam.scale_px_per_m
         parts = []
         axes = self.motion.axes.T          # the robot's own frame, as it leans
@@ -438,12 +438,31 @@ class FrameRenderer:
                     [[-pw / 2, -gap - 0.004], [pw / 2, -gap - 0.004], [pw / 2, -gap + 0.002],
                      [-pw / 2, -gap + 0.002]]) @ axes), self.plate_colour))
         half = 0.5 * scene.link_width_ratio * scene.marker_diameter_px
+        if len(joints_px) == 2:
+            return parts + self._tube(joints_px, half)
         for i, j in ((0, 1), (1, 3), (0, 2), (2, 3)):
             p, q = joints_px[i], joints_px[j]
             d = q - p
             n = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9) * half
             parts.append((np.array([p + n, q + n, q - n, p - n]), self.link_colour))
         return parts
+
+    def _tube(self, joints_px: np.ndarray, half: float) -> list[tuple[np.ndarray, tuple]]:
+        """A hopper's telescopic tube from B to F: an outer tube down from B, half the natural
+        length long (a little wider than a link), over an inner rod up from F (a link's
+        width)."""
+        b, f = joints_px
+        d = f - b
+        dist = max(float(np.hypot(*d)), 1e-9)
+        e = d / dist
+        n = np.array([-e[1], e[0]])
+        outer = min(0.5 * self.motion.spec.natural_length_m * self.camera.scale_px_per_m, dist)
+        wide = 1.6 * half
+        end = b + e * outer
+        return [(np.array([f + n * half, b + n * half, b - n * half, f - n * half]),
+                 self.link_colour),
+                (np.array([b + n * wide, end + n * wide, end - n * wide, b - n * wide]),
+                 self.link_colour)]
 
     def render(self, i: int) -> tuple[np.ndarray, dict]:
         """Frame ``i`` as uint8 (``H×W`` grey or ``H×W×3`` BGR) and its truth row."""
@@ -592,12 +611,14 @@ class FrameRenderer:
         ideal = self.camera.world_to_ideal(jm, j3[:, 2])
         px = self.camera.distort(ideal)
         com = m.com_world([t])
+        stroke = m.spec.stroke
         row = {col.FRAME: i, col.T: t, "phase": st["phase"][0],
                "yaw_deg": float(np.degrees(m.yaw([t])[0])),
-               col.KNEE_ANGLE: st[col.KNEE_ANGLE][0], col.KNEE_RATE: st[col.KNEE_RATE][0],
+               stroke.column: st[stroke.column][0],
+               stroke.rate_column: st[stroke.rate_column][0],
                col.FOOT_Y: st[col.FOOT_Y][0], col.COM_X: com["x"][0], col.COM_Y: com["y"][0],
                "com_vx_mps": com["vx"][0], col.COM_VY: com["vy"][0]}
-        for k, j in enumerate(col.JOINTS):
+        for k, j in enumerate(m.joints):
             row[f"{j}_x_m"], row[f"{j}_y_m"] = jm[k]
             row[f"{j}_x_px"], row[f"{j}_y_px"] = px[k]
             row[f"{j}_x_px_exp"], row[f"{j}_y_px_exp"] = exposure_px[k]

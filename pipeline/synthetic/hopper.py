@@ -1,0 +1,302 @@
+"""Rendered trials of a prismatic hopper (:class:`pipeline.robot.PrismaticSpec`): a body block
+(marker B) and a foot plate (marker F) joined by a telescopic tube, from the hold at the
+charged length through the release, the stance of :class:`pipeline.model.prismatic.Hopper` and
+the take-off into the free flight, as the rhombus's trials are (:mod:`.motion`, :mod:`.clips`).
+
+A hopper may lean on a launch guide as the rhombus does (``lean_rad``): along its axis it moves
+under ``g·cos(lean)``; across, the guide holds it until the take-off, after which that part of
+gravity acts too, so the flight's CoM falls at g, straight down.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .. import G_MPS2, columns as col
+from ..model.prismatic import Hopper, HopperStance
+from ..output import staged_files
+from ..robot import PrismaticSpec
+from . import cache
+from .clips import FOURCC, Capture, _codec, _write_frames, render_outputs
+from .motion import ACCELERATION, FLIGHT, HOLD
+from .raster import Camera, FrameRenderer, Scene, Sensor, default_camera
+
+__all__ = ["HopperMotion", "hopper_motion", "render_hopper"]
+
+
+@dataclass(frozen=True, eq=False)
+class HopperMotion:
+    """A hopper's trial as joint positions at any instant (the interface of
+    :class:`~pipeline.synthetic.motion.TrialMotion` the renderer draws from)."""
+
+    spec: PrismaticSpec
+    hopper: Hopper
+    charged_angle_rad: float          # the charged length (m): the stroke's charged value
+    release_time_s: float
+    end_time_s: float
+    stance: HopperStance
+    lean_rad: float = 0.0
+    yaw_rate_radps: float = 0.0
+    joints = ("B", "F")
+
+    @property
+    def charged_length_m(self) -> float:
+        return self.charged_angle_rad
+
+    def yaw(self, t) -> np.ndarray:
+        return np.zeros(np.atleast_1d(np.asarray(t, float)).shape)
+
+    @property
+    def took_off(self) -> bool:
+        return self.stance.took_off
+
+    @property
+    def takeoff_time_s(self) -> float | None:
+        return self.release_time_s + self.stance.takeoff.time_s if self.took_off else None
+
+    @property
+    def axes(self) -> np.ndarray:
+        s, c = math.sin(self.lean_rad), math.cos(self.lean_rad)
+        return np.array([[c, s], [-s, c]])
+
+    def _along(self, t: np.ndarray) -> dict[str, np.ndarray]:
+        """Along the axis from the foot's rest: B's and F's heights and velocities, the
+        spring's length and rate, and the phase."""
+        h, sc = self.hopper, self.charged_length_m
+        s, ds = np.full(t.shape, sc), np.zeros(t.shape)
+        foot, vfoot = np.zeros(t.shape), np.zeros(t.shape)
+        phase = np.full(t.shape, HOLD, dtype=object)
+        tau = t - self.release_time_s
+        on = (tau >= 0) & (tau <= self.stance.end_s)
+        if on.any():
+            s[on], ds[on] = self.stance.solution(tau[on])
+            phase[on] = ACCELERATION
+        after = tau > self.stance.end_s
+        if after.any() and self.took_off:
+            to = self.stance.takeoff
+            mb, mt = h.body_kg, h.total_kg
+            up = tau[after] - to.time_s
+            s[after], ds[after] = h.flight(to.length_m, to.rate_mps,
+                                           self.end_time_s - self.takeoff_time_s + 1e-3)(up)
+            com0, v0 = mb / mt * to.length_m, mb / mt * to.rate_mps
+            com = com0 + v0 * up - 0.5 * h.g * up**2
+            vcom = v0 - h.g * up
+            foot[after] = com - mb / mt * s[after]
+            vfoot[after] = vcom - mb / mt * ds[after]
+            phase[after] = FLIGHT
+        elif after.any():
+            s[after], ds[after] = self.stance.solution(np.full(after.sum(), self.stance.end_s))
+            ds[after] = 0.0
+            phase[after] = ACCELERATION
+        return {"phase": phase, "length": s, "rate": ds, "foot": foot, "foot_v": vfoot}
+
+    def _drift(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not self.took_off or self.lean_rad == 0.0:
+            return np.zeros_like(t), np.zeros_like(t)
+        a = G_MPS2 * math.sin(self.lean_rad)
+        tau = np.clip(t - self.takeoff_time_s, 0.0, None)
+        return 0.5 * a * tau**2, a * tau
+
+    def state(self, t) -> dict[str, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, float))
+        a = self._along(t)
+        st = self.spec.stroke
+        return {"phase": a["phase"], st.column: a["length"], st.rate_column: a["rate"],
+                col.FOOT_Y: a["foot"], "foot_vy_mps": a["foot_v"]}
+
+    def joints_3d(self, t) -> np.ndarray:
+        """World positions (m) of B and F at times ``t``, depth 0: ``(n, 2, 3)``."""
+        t = np.atleast_1d(np.asarray(t, float))
+        a = self._along(t)
+        across = self._drift(t)[0]
+        rel = np.zeros((len(t), 2, 2))
+        rel[:, 0, 1] = a["foot"] + a["length"]
+        rel[:, 1, 1] = a["foot"]
+        rel[:, :, 0] = across[:, None]
+        out = rel @ self.axes.T
+        return np.concatenate([out, np.zeros((len(t), 2, 1))], axis=2)
+
+    def joints_world(self, t) -> np.ndarray:
+        return self.joints_3d(t)[:, :, :2]
+
+    def com_world(self, t) -> dict[str, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, float))
+        a = self._along(t)
+        h = self.hopper
+        fb = h.body_kg / h.total_kg
+        along = (a["foot"] + fb * a["length"], a["foot_v"] + fb * a["rate"])
+        across = self._drift(t)
+        (xx, xy), (yx, yy) = self.axes
+        return {"x": xx * across[0] + xy * along[0], "y": yx * across[0] + yy * along[0],
+                "vx": xx * across[1] + xy * along[1], "vy": yx * across[1] + yy * along[1]}
+
+    def com(self, t) -> tuple[np.ndarray, np.ndarray]:
+        c = self.com_world(t)
+        return c["y"], c["vy"]
+
+
+def hopper_motion(spec: PrismaticSpec, *, charged_length_m: float, release_time_s: float,
+                  end_time_s: float, lean_rad: float = 0.0) -> HopperMotion:
+    hopper = Hopper.from_spec(spec.replace(lean_rad=lean_rad))
+    stance = hopper.stance(charged_length_m, t_max_s=max(end_time_s - release_time_s, 1e-3))
+    return HopperMotion(spec, hopper, charged_length_m, release_time_s, end_time_s, stance,
+                        lean_rad)
+
+
+def hopper_truth(motion: HopperMotion, *, n_frames: int, camera: Camera, sensor: Sensor,
+                 scene: Scene, seed: int, video: str) -> dict:
+    """The per-trial truth of a hopper's clip (JSON-ready)."""
+    fps = sensor.fps
+    h = motion.hopper
+    out = {"video": video, "fps": fps, "container_fps": sensor.written_fps, "frames": n_frames,
+           "width": camera.width_px, "height": camera.height_px, "seed": seed,
+           "robot": motion.spec.name, "kind": motion.spec.kind,
+           "charged_spring_length_m": motion.charged_length_m,
+           "stored_energy_J": h.stored_energy_J(motion.charged_length_m),
+           "release_time_s": motion.release_time_s,
+           "release_frame": motion.release_time_s * fps, "took_off": motion.took_off,
+           "lean_deg": math.degrees(motion.lean_rad),
+           "camera": camera.as_dict(), "sensor": asdict(sensor), "scene": asdict(scene)}
+    if motion.took_off:
+        to = motion.stance.takeoff
+        t_to = motion.takeoff_time_s
+        com = motion.com_world([t_to])
+        vx, vy = float(com["vx"][0]), float(com["vy"][0])
+        energy = out["stored_energy_J"]
+        out.update({
+            "takeoff": {"time_s": t_to, "frame": t_to * fps, "spring_length_m": to.length_m,
+                        "spring_rate_mps": to.rate_mps, "com_vertical_velocity_mps": vy,
+                        "com_horizontal_velocity_mps": vx, "com_speed_mps": math.hypot(vx, vy),
+                        "launch_angle_deg": math.degrees(math.atan2(vy, vx)),
+                        "com_height_m": float(com["y"][0]),
+                        "classification": to.classification},
+            "acceleration_time_s": to.time_s,
+            "efficiency": 0.5 * h.total_kg * vy * vy / energy,
+            "jump_height_m": vy * vy / (2 * G_MPS2),
+        })
+    else:
+        out["no_takeoff_reason"] = motion.stance.reason
+    return out
+
+
+def render_hopper(spec: PrismaticSpec, path: str | Path, *, camera: Camera | None = None,
+                  sensor: Sensor = Sensor(), scene: Scene = Scene(),
+                  charged_length_m: float | None = None, hold_frames: int = 30,
+                  release_phase: float = 0.37, flight_frames: int = 50, seed: int = 0,
+                  codec: str = "auto", crf: int = 10, preset: str = "medium",
+                  lean_deg: float = 0.0) -> dict:
+    """Render a hopper's trial with ``<stem>.truth.csv``, ``.truth.json`` and ``.robot.toml``
+    beside (as :func:`~pipeline.synthetic.clips.render_trial` does the rhombus's): charged to
+    ``charged_length_m`` (default: the spec's), released ``release_phase`` of a frame after
+    frame ``hold_frames``, through ``flight_frames`` of flight. Returns the truth summary."""
+    path = Path(path)
+    camera = camera or default_camera()
+    charged = spec.charged_length_m if charged_length_m is None else charged_length_m
+    if charged is None:
+        raise ValueError(f"robot spec {spec.source}: give the charged length to render")
+    suffix = path.suffix.lower()
+    if suffix and suffix not in FOURCC:
+        raise ValueError(f"{path}: unsupported video extension (use one of {sorted(FOURCC)})")
+    fps = sensor.fps
+    release = (hold_frames + release_phase) / fps
+    probe = Hopper.from_spec(spec.replace(lean_rad=math.radians(lean_deg))).stance(charged)
+    accel = probe.takeoff.time_s if probe.took_off else 0.1
+    n_frames = int(math.ceil((release + accel) * fps)) + flight_frames
+    names = render_outputs(path)
+    kept = cache.key("hopper", spec, path.name, camera, sensor, scene, charged, hold_frames,
+                     release_phase, n_frames, seed, codec, crf, preset, lean_deg)
+    with staged_files(path.parent, names) as tmp:
+        if not cache.fetch(kept, tmp):
+            motion = hopper_motion(spec, charged_length_m=charged, release_time_s=release,
+                                   end_time_s=(n_frames + 1) / fps,
+                                   lean_rad=math.radians(lean_deg))
+            renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
+            rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name,
+                                                    suffix, sensor, camera, codec, crf, preset,
+                                                    Capture())]
+            col.in_output_units(pd.DataFrame(rows)).to_csv(tmp / names[1], index=False)
+            (tmp / names[3]).write_text(spec.to_toml())
+            truth = hopper_truth(motion, n_frames=n_frames, camera=camera, sensor=sensor,
+                                 scene=scene, seed=seed, video=path.name)
+            truth["codec"] = _codec(suffix, codec) if suffix else "png"
+            truth["robot_spec"] = names[3]
+            (tmp / names[2]).write_text(json.dumps(truth, indent=2) + "\n")
+            cache.store(kept, tmp, names)
+        return json.loads((tmp / names[2]).read_text())
+
+
+# ------------------------------------------------------------------------------------------
+# a matrix of filmed hops
+# ------------------------------------------------------------------------------------------
+HOPPER_KINDS = ("plain", "dark markers", "foot-heavy", "damped", "leaning 5°",
+                "leaning 15°", "500 fps, lossy", "backed markers, flicker")
+"""What each hop of the matrix is made to show (the cases cycle through these)."""
+
+
+@dataclass(frozen=True)
+class HopperCase:
+    """One filmed hop of the matrix: the hopper, its charge, the camera, sensor and scene."""
+
+    name: str
+    kind: str
+    spec: PrismaticSpec = field(repr=False)
+    camera: Camera
+    sensor: Sensor
+    scene: Scene
+    crf: int
+    release_phase: float
+    seed: int
+    lean_deg: float = 0.0
+
+    def render(self, folder: str | Path) -> tuple[Path, dict]:
+        path = Path(folder) / f"{self.name}.mp4"
+        truth = render_hopper(self.spec, path, camera=self.camera, sensor=self.sensor,
+                              scene=self.scene, release_phase=self.release_phase,
+                              seed=self.seed, crf=self.crf, preset="veryfast",
+                              lean_deg=self.lean_deg)
+        return path, truth
+
+
+def hopper_matrix(count: int = len(HOPPER_KINDS), *, seed: int = 0) -> list[HopperCase]:
+    """``count`` hops cycling through :data:`HOPPER_KINDS`, every other feature drawn from its
+    range with ``np.random.default_rng(seed)``: the spring (300–1500 N/m, natural length
+    0.15–0.25 m, charged to 40–60 % of it), the masses (body 0.1–0.3 kg, foot a tenth to a
+    third of it; foot-heavy: as heavy as the body), the markers (8–16 px, light or dark, on
+    backing discs or not), the lighting, noise and exposure, the release's phase."""
+    rng = np.random.default_rng(seed)
+    return [_hopper_case(k, HOPPER_KINDS[k % len(HOPPER_KINDS)], rng) for k in range(count)]
+
+
+def _hopper_case(k: int, kind: str, rng: np.random.Generator) -> HopperCase:
+    u = rng.uniform
+    d = u(0.15, 0.25)
+    body = u(0.1, 0.3)
+    foot = body * (u(0.8, 1.2) if kind == "foot-heavy" else u(0.1, 0.33))
+    stiffness = u(300.0, 1500.0)
+    damping = u(0.3, 1.0) if kind == "damped" else 0.0
+    spec = PrismaticSpec(name=f"hopper {k}", natural_length_m=round(d, 4),
+                         stiffness_N_per_m=round(stiffness, 1), body_kg=round(body, 4),
+                         foot_kg=round(foot, 4), damping_Ns_per_m=round(damping, 3),
+                         charged_length_m=round(d * u(0.4, 0.6), 4))
+    fps = 500.0 if kind.startswith("500 fps") else 1000.0
+    height = 480
+    # the robot's natural length a third of the frame: room for the push and early flight
+    scale = height / 3.0 / d
+    camera = default_camera(640, height, scale_px_per_m=scale)
+    sensor = Sensor(fps=fps, exposure_s=u(0.1e-3, 0.5e-3), noise_sigma=u(1.0, 3.0))
+    light = kind != "dark markers"
+    scene = Scene(marker_diameter_px=u(8.0, 16.0), light_markers=light,
+                  backing_ratio=u(1.6, 2.2) if kind.startswith("backed") else
+                  (2.0 if u() < 0.5 else 0.0),
+                  uneven_lighting=u(0.0, 0.4), texture_seed=int(rng.integers(1000)),
+                  flicker_amplitude=0.1 if "flicker" in kind else 0.0)
+    lean = {"leaning 5°": 5.0, "leaning 15°": -15.0}.get(kind, 0.0)
+    return HopperCase(name=f"h{k:02d}", kind=kind, spec=spec, camera=camera, sensor=sensor,
+                      scene=scene, crf=int(u(18, 24)) if "lossy" in kind else 10,
+                      release_phase=float(u(0.0, 1.0)), seed=1000 + k, lean_deg=lean)
