@@ -22,8 +22,8 @@ from . import G_MPS2, __version__, columns as col, progress as stages
 from .budget import loss_budget
 from .calibrate import GRAVITY, CameraCalibration, PlaneCalibration, calibrate_plane
 from .capture import READOUTS, RollingShutter, frames_at
-from .errors import (FreeFallError, MeasurementError, PipelineError, PipelineWarning, VideoError,
-                     check_argument, located)
+from .errors import (FreeFallError, MeasurementError, PipelineError, PipelineWarning,
+                     TrackingError, VideoError, check_argument, located)
 from .fit import FitResult, fit, knee_floor_rad, nominal
 from .frames.video import open_video
 from .frames.writer import VIEWING_FPS
@@ -679,8 +679,13 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                          decode_threads=decode_threads, points=points, roi=roi,
                          points_frame=points_frame, marker_colour=marker_colour)
     video = Path(video)
+    if points is not None and set(points) != set(spec.joints):
+        raise TrackingError(f"--points names {', '.join(sorted(points))}, but robot spec "
+                            f"{spec.source} ({spec.kind}) has the markers "
+                            f"{', '.join(spec.joints)}: give each of those once")
     shutter = rolling_shutter or (camera.rolling_shutter if camera else None)
-    with _warnings_kept() as kept, staged_overlay(overlay) as drawn:
+    with _warnings_kept() as kept, staged_overlay(overlay) as drawn, \
+            _spec_hinted(video, spec):
         clip = _track(video, fps=fps, backend=backend, polarity=polarity,
                       marker_diameter_px=marker_diameter_px, frames=frames,
                       exposure_s=exposure_s, overlay_file=drawn, overlay_fps=overlay_fps,
@@ -702,6 +707,22 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
         result = _result(video, spec, tracks, m, frames[0], clip.exposure_source,
                          crops=clip.crops, name=name)
     return kept.into(result)
+
+
+@contextlib.contextmanager
+def _spec_hinted(video: Path, spec):
+    """A failed search for the robot says where a spec lies beside the clip that was not the
+    one used (another robot, perhaps another kind)."""
+    from .markers.detect import RobotNotFound
+
+    try:
+        yield
+    except RobotNotFound as exc:
+        hint = _spec_beside(video, spec, "; ")
+        if not hint:
+            raise
+        raise RobotNotFound(f"{exc}{hint}", exc.frame, exc.candidates, exc.region,
+                            exc.joints) from None
 
 
 def _two_marker_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s, gravity,
@@ -749,6 +770,10 @@ def analyse_tracks(path: str | Path, *, spec: RobotSpec | None = None, fmt: str,
 
     spec = _spec_or_default("analyse_tracks", spec)
     func = "analyse_tracks"
+    if spec.kind != "rhomboid":
+        raise MeasurementError(f"tracks {path}: imported tracks are read for the rhomboid "
+                               f"linkage (B, A, D, F); robot spec {spec.source} is "
+                               f"{spec.kind}: analyse its video instead")
     check_argument(func, "path", path, "path", optional=False)
     check_argument(func, "camera", camera, CameraCalibration)
     check_argument(func, "fps", fps, "positive")

@@ -243,7 +243,7 @@ def fit_groups(table, out_dir: Path) -> dict[str, GroupResult | str]:
     the trials analysed that took off, read from their folders in ``out_dir``; a string says
     why a group has none (fewer than two such trials, a fit that failed)."""
     from .errors import PipelineError
-    from .robot import load_robot
+    from .robot import load_robot, require_rhomboid
 
     out: dict[str, GroupResult | str] = {}
     for group, rows in table.groupby("group", sort=False):
@@ -256,8 +256,12 @@ def fit_groups(table, out_dir: Path) -> dict[str, GroupResult | str]:
             out[group] = f"{len(ok)} trial{'s' if len(ok) != 1 else ''} with a take-off " \
                          "(a joint fit needs two)"
             continue
+        kind = ok["robot.kind"].iloc[0] if "robot.kind" in ok else "rhomboid"
+        if kind != "rhomboid":
+            out[group] = f"the joint fit is the rhomboid linkage's (these are {kind})"
+            continue
         try:
-            spec = load_robot(ok["robot.spec"].iloc[0])
+            spec = require_rhomboid(load_robot(ok["robot.spec"].iloc[0]), "the joint fit")
             read = [knee_data_from(Path(out_dir) / name, spec) for name in ok["trial"]]
             group_fit = joint_fit([d for d, _ in read], spec, name=str(group))
         except (PipelineError, OSError, KeyError, ValueError) as exc:

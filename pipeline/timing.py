@@ -126,9 +126,9 @@ def _shift_of(pos: np.ndarray, k: int, m: int, min_speed: float) -> int | None:
     :data:`SHIFT_AGREEMENT` of its motion per frame; ``None`` if none does, or nothing
     moves, or frame ``m`` shows fewer than :data:`MIN_SEEN` markers; and ``None`` where
     the quadratic's frames hold the start of a moving marker's motion from rest (a step into
-    or within them below :data:`STILL_FRACTION` of ``min_speed``: the release): from rest the motion grows faster than either fit follows
-    (at 240 fps without blur a line through the first frames of the push put the next one a
-    whole frame of motion ahead)."""
+    or within them below :data:`STILL_FRACTION` of ``min_speed``: the release): from rest
+    the motion grows faster than either fit follows (at 240 fps without blur a line through
+    the first frames of the push put the next one a whole frame of motion ahead)."""
     at = [float(m + n) for n in (0, *SHIFTS)]
     for fit in ({}, {"frames": SHORT_FIT_FRAMES, "degree": 1}):
         ahead, vel = _extrapolate(pos, k, at, **fit)

@@ -561,7 +561,8 @@ class Tracking:
             if marker_colour is not None and isinstance(first_error, RobotNotFound):
                 raise RobotNotFound(f"{first_error} (searched where {marker_colour} stands out: "
                                     "check --marker-colour)", first_error.frame,
-                                    first_error.candidates, first_error.region) from None
+                                    first_error.candidates, first_error.region,
+                                    first_error.joints) from None
             raise first_error
         if source.projection is None:
             return found, f0, noise

@@ -109,8 +109,9 @@ def number(low: float | None = None, high: float | None = None, *, low_open: boo
 
 
 def points(text: str) -> dict[str, tuple[float, float]]:
-    """An argparse ``type`` for ``--points``: ``"B=x,y A=x,y D=x,y F=x,y"`` (pixels; the four
-    joints each once, in any order, separated by spaces or semicolons)."""
+    """An argparse ``type`` for ``--points``: ``"B=x,y A=x,y D=x,y F=x,y"`` (pixels; the
+    robot's joints each once, in any order, separated by spaces or semicolons: the rhombus's
+    four, a two-marker robot's B and F; which the robot needs is checked against its spec)."""
     out: dict[str, tuple[float, float]] = {}
     for item in text.replace(";", " ").split():
         name, eq, xy = item.partition("=")
@@ -126,10 +127,11 @@ def points(text: str) -> dict[str, tuple[float, float]]:
         if name in out:
             raise argparse.ArgumentTypeError(f"{name} is given twice")
         out[name] = (x, y)
-    missing = [k for k in "BADF" if k not in out]
+    missing = [k for k in "BF" if k not in out]
     if missing:
         raise argparse.ArgumentTypeError(f"the positions of {', '.join(missing)} are missing "
-                                         '(give "B=x,y A=x,y D=x,y F=x,y")')
+                                         '(give "B=x,y A=x,y D=x,y F=x,y", or "B=x,y F=x,y" '
+                                         "for a robot of two markers)")
     return out
 
 

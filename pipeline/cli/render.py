@@ -103,6 +103,7 @@ def run(argv: Sequence[str]) -> int:
     from ..robot import load_robot
     from ..synthetic.boards import render_checkerboards
     from ..synthetic.clips import render_outputs, render_trial
+    from ..synthetic.hopper import render_hopper
     from ..synthetic.raster import Scene, Sensor, default_camera
 
     args = parser().parse_args(argv)
@@ -137,18 +138,32 @@ def run(argv: Sequence[str]) -> int:
                       textured_background=not args.plain_background,
                       uneven_lighting=args.lighting, reflection_spot=args.reflection,
                       timestamp=args.timestamp)
-        truth = render_trial(spec, args.out, camera=camera, sensor=sensor, scene=scene,
-                             charged_angle_rad=math.radians(args.charged_angle),
-                             hold_frames=args.hold_frames, release_phase=args.release_phase,
-                             flight_frames=args.flight_frames, n_frames=args.frames,
-                             seed=args.seed, codec=args.codec, crf=args.crf)
+        if spec.kind == "prismatic":          # charged to the spec's charged length
+            if spec.charged_length_m is None or args.frames is not None:
+                raise PipelineError(f"robot spec {spec.source}: a prismatic hopper is rendered "
+                                    "charged to its spring.charged_length_m (give it in the "
+                                    "spec; --frames is the rhombus's)")
+            truth = render_hopper(spec, args.out, camera=camera, sensor=sensor, scene=scene,
+                                  hold_frames=args.hold_frames,
+                                  release_phase=args.release_phase,
+                                  flight_frames=args.flight_frames, seed=args.seed,
+                                  codec=args.codec, crf=args.crf)
+        else:
+            truth = render_trial(spec, args.out, camera=camera, sensor=sensor, scene=scene,
+                                 charged_angle_rad=math.radians(args.charged_angle),
+                                 hold_frames=args.hold_frames,
+                                 release_phase=args.release_phase,
+                                 flight_frames=args.flight_frames, n_frames=args.frames,
+                                 seed=args.seed, codec=args.codec, crf=args.crf)
     except ValueError as exc:
         raise PipelineError(str(exc)) from None
     line = f"wrote {args.out} ({truth['frames']} frames, {w}x{h}) with its truth"
     if truth["took_off"]:
         to = truth["takeoff"]
+        at = f"{to['knee_angle_deg']:.1f}°" if "knee_angle_deg" in to else \
+            f"a spring length of {to['spring_length_m'] * 1e3:.1f} mm"
         line += (f"; release {truth['release_time_s'] * 1e3:.2f} ms, take-off "
-                 f"{to['time_s'] * 1e3:.2f} ms at {to['knee_angle_deg']:.1f}°, "
+                 f"{to['time_s'] * 1e3:.2f} ms at {at}, "
                  f"{to['com_vertical_velocity_mps']:.3f} m/s")
     else:
         line += f"; {truth['no_takeoff_reason']}"

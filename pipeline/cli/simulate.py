@@ -32,11 +32,11 @@ def run(argv: Sequence[str]) -> int:
     from ..output import staged_files
     from ..report.figures import energy_breakdown_figure, model_kinematics_figure
     from ..report.text import format_simulation
-    from ..robot import load_robot
+    from ..robot import load_robot, require_rhomboid
     from ..summary import simulation_summary
 
     args = parser().parse_args(argv)
-    spec = load_robot(args.robot)
+    spec = require_rhomboid(load_robot(args.robot), "analyse simulate")
     if not 0.0 < args.charged_angle < spec.natural_angle_deg:
         raise PipelineError(f"--charged-angle must be between 0 and the natural angle "
                             f"{spec.natural_angle_deg:g}° of robot spec {spec.source}, got "

@@ -53,7 +53,7 @@ def run(argv: Sequence[str]) -> int:
     from ..columns import in_output_units
     from ..output import staged_dir
     from ..report.sweep import sweep_figure
-    from ..robot import load_robot
+    from ..robot import load_robot, require_rhomboid
 
     p = parser()
     args = p.parse_args(argv)
@@ -68,7 +68,7 @@ def run(argv: Sequence[str]) -> int:
         moves = [sweep.parse_move(m) for m in args.move]
     except ValueError as exc:
         p.error(str(exc))
-    spec = load_robot(args.robot)
+    spec = require_rhomboid(load_robot(args.robot), "analyse sweep")
     charged = math.radians(args.charged_angle)
     name = args.preset or "what-if"
     if name == "prismatic":

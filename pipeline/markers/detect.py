@@ -216,11 +216,13 @@ class RobotNotFound(TrackingError):
     for a picture from which the user can read the markers' positions."""
 
     def __init__(self, message: str, frame: np.ndarray, candidates: list[Blob],
-                 region: "Roi | None" = None) -> None:
+                 region: "Roi | None" = None,
+                 joints: tuple[str, ...] = ("B", "A", "D", "F")) -> None:
         super().__init__(message)
         self.frame = frame
         self.candidates = candidates
         self.region = region            # the search region (--roi), None: the whole frame
+        self.joints = joints            # the markers searched for
 
 
 Roi = tuple[int, int, int, int]
@@ -390,7 +392,8 @@ def find_pair(frame: np.ndarray, *, noise: float, polarity: int | None = None,
         raise RobotNotFound("no two markers of the robot (B above F, of one size) were found "
                             + ("in the first frame" if whole else
                                f"in the search region {(x0, y0, x1, y1)}"),
-                            frame, list(blobs), None if whole else (x0, y0, x1, y1))
+                            frame, list(blobs), None if whole else (x0, y0, x1, y1),
+                            ("B", "F"))
     score, pol, top, bottom, radius = best
     pts = np.array([[top.x, top.y], [bottom.x, bottom.y]])
     return RobotDetection(pts, pol, diameter_px / 2 if diameter_px else radius, score,

@@ -31,15 +31,25 @@ def _num(table: pd.DataFrame, column: str) -> np.ndarray:
     return pd.to_numeric(table[column], errors="coerce").to_numpy(dtype=float)
 
 
+STROKE_KEYS = ("takeoff.knee_angle_deg", "takeoff.spring_length_m")
+"""The take-off's stroke of each robot kind (the rhombus's knee angle, a hopper's spring
+length)."""
+
+
+def _present(table: pd.DataFrame, keys) -> list[str]:
+    """Those of ``keys`` some trial of the batch has a value of."""
+    return [k for k in keys if np.isfinite(_num(table, k)).any()]
+
+
 def per_trial_figure(table: pd.DataFrame, groups: pd.DataFrame) -> Figure:
-    """Take-off knee angle and efficiency of every trial (± sd), coloured by group, with
-    each group's mean ± sd as a band."""
+    """The take-off's stroke (knee angle, or a hopper's spring length) and efficiency of every
+    trial (± sd), coloured by group, with each group's mean ± sd as a band."""
     fig = Figure(figsize=(9.0, 6.0), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     x = np.arange(len(table))
     q = {q.key: q for q in QUANTITIES}
-    angle, eff = q["takeoff.knee_angle_deg"], q["efficiency"]
-    panels = ((angle.key, angle.sd_key, "take-off knee angle (°)"),
+    angle, eff = q[(_present(table, STROKE_KEYS) or [STROKE_KEYS[0]])[0]], q["efficiency"]
+    panels = ((angle.key, angle.sd_key, f"{angle.label} ({angle.unit})"),
               (eff.key, eff.sd_key, "efficiency ½m_T v²/E_stored"))
     for ax, (column, sd_column, label) in zip(axes, panels):
         y, sd = _num(table, column), _num(table, sd_column)
@@ -79,6 +89,8 @@ def _model_curve(table: pd.DataFrame, fractions: np.ndarray):
     ok = table[table["status"] == "ok"]
     base_row = ok.loc[_num(ok, "robot.body_mass_fraction").argmin()]
     spec = load_robot(base_row["robot.spec"])
+    if spec.kind != "rhomboid":          # the curve is the linkage's
+        return np.array([]), np.array([]), spec, math.nan
     charged = math.radians(float(np.nanmean(_num(ok, "charged_knee_angle_deg"))))
     m_b, m_t = spec.body_mass_kg, spec.total_mass_kg
     xs, ys = [], []
@@ -131,13 +143,14 @@ def mass_fraction_figure(table: pd.DataFrame, groups: pd.DataFrame) -> Figure | 
 
 
 BATCH_CAPTIONS = {
-    "batch_trials": "Take-off knee angle and efficiency of each trial (± sd); lines and bands: "
-                    "group mean ± sd.",
+    "batch_trials": "The take-off knee angle (a hopper's spring length) and efficiency of each "
+                    "trial (± sd); lines and bands: group mean ± sd.",
     "batch_mass_fraction": "Efficiency against body-mass fraction: group mean ± sd (filled), "
                            "each group's nominal model (open), and the model's curve.",
 }
 TRIAL_COLUMNS = ("takeoff.knee_angle_deg", "takeoff.com_vertical_velocity_mps", "efficiency")
-"""The headline results shown for each trial of a batch."""
+"""The headline results shown for each trial of a batch (the first: its kind's stroke,
+:data:`STROKE_KEYS`)."""
 
 
 JOINT_ROWS = (("stiffness_per_knee", "stiffness per knee", 4, "N m/rad"),
@@ -193,14 +206,17 @@ def batch_html(table: pd.DataFrame, groups: pd.DataFrame, images: dict[str, byte
                      "trials": [f"{g['ok']} of {g['trials']}" for g in part],
                      "rows": [{"label": _headed(q), "cells": [
                          plus_minus(g[f"{q.key}.mean"], g[f"{q.key}.sd"], q.digits)
-                         for g in part]} for q in QUANTITIES]}
+                         for g in part]} for q in QUANTITIES
+                         if not q.kinds or any(np.isfinite(float(g[f"{q.key}.mean"]))
+                                               for g in named)]}
                     for part in (named[i:i + GROUPS_PER_TABLE]
                                  for i in range(0, len(named), GROUPS_PER_TABLE))]
+    columns = [*(_present(table, STROKE_KEYS) or [STROKE_KEYS[0]]), *TRIAL_COLUMNS[1:]]
     trial_rows = []
     for _, r in table.iterrows():
         ok = r["status"] == "ok"
         cells = [plus_minus(r.get(k), r.get(quantities[k].sd_key), quantities[k].digits)
-                 for k in TRIAL_COLUMNS] if ok else []
+                 for k in columns] if ok else []
         trial_rows.append({"name": r["trial"], "group": r["group"], "link": ok,
                            "error": None if ok else f"{r['status']}: {r['error']}",
                            "cells": cells,
@@ -213,7 +229,7 @@ def batch_html(table: pd.DataFrame, groups: pd.DataFrame, images: dict[str, byte
         title="batch: take-off analysis", heading="Batch: take-off analysis",
         analysed=n_ok, total=len(table), failed=len(table) - n_ok,
         group_tables=group_tables, joint=_joint_rows(joint or {}),
-        trial_head=[_headed(quantities[k]) for k in TRIAL_COLUMNS], trials=trial_rows,
+        trial_head=[_headed(quantities[k]) for k in columns], trials=trial_rows,
         figs=figs)
 
 

@@ -18,6 +18,8 @@ __all__ = ["candidates_image", "explain_search_failure", "search_picture", "prev
 HOW_TO = ('pass --points "B=x,y A=x,y D=x,y F=x,y" (the markers\' pixel positions in the first '
           "frame analysed: B top, F foot, A left knee, D right knee) or --roi x0,y0,x1,y1 (search "
           "only there)")
+HOW_TO_PAIR = ('pass --points "B=x,y F=x,y" (the markers\' pixel positions in the first frame '
+               "analysed: B the body, F the foot) or --roi x0,y0,x1,y1 (search only there)")
 
 
 def candidates_image(frame: np.ndarray, candidates: Sequence[Blob], *,
@@ -99,13 +101,15 @@ def write_search_picture(png: bytes, directory: Path, name: str) -> Path:
     return Path(directory) / picture_name(name)
 
 
-def search_failure_message(failure: str, picture: Path | None, why_not: str = "") -> str:
+def search_failure_message(failure: str, picture: Path | None, why_not: str = "", *,
+                           joints: tuple[str, ...] = ("B", "A", "D", "F")) -> str:
     """The error of a failed search (``failure``, the search's own message): where the
-    numbered candidate blobs are and how to give the markers by hand."""
+    numbered candidate blobs are and how to give the markers (``joints``) by hand."""
+    how = HOW_TO if len(joints) == 4 else HOW_TO_PAIR
     if picture is None:
-        return f"{failure}; {HOW_TO} (the picture of the candidate blobs could not be " \
+        return f"{failure}; {how} (the picture of the candidate blobs could not be " \
                f"written: {why_not})"
-    return f"{failure}; the candidate blobs are numbered in {picture}: {HOW_TO}"
+    return f"{failure}; the candidate blobs are numbered in {picture}: {how}"
 
 
 def explain_search_failure(exc: RobotNotFound, directory: Path, name: str) -> TrackingError:
@@ -115,4 +119,4 @@ def explain_search_failure(exc: RobotNotFound, directory: Path, name: str) -> Tr
         picture, why_not = write_search_picture(search_picture(exc), directory, name), ""
     except (OSError, PipelineError) as err:     # the failure itself still gets reported
         picture, why_not = None, str(err)
-    return TrackingError(search_failure_message(str(exc), picture, why_not))
+    return TrackingError(search_failure_message(str(exc), picture, why_not, joints=exc.joints))

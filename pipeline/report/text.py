@@ -186,8 +186,11 @@ def group_line(g: pd.Series) -> str:
         q = _Q[key]
         return f"{label} {plus_minus(g[f'{key}.mean'], g[f'{key}.sd'], digits, q.unit)}"
 
+    stroke = mean_sd("takeoff.knee_angle_deg", "knee angle", 1) \
+        if pd.notna(g.get("takeoff.knee_angle_deg.mean")) else \
+        mean_sd("takeoff.spring_length_m", "spring length", 4)
     line = (f"  {g['group']} ({g['ok']} of {g['trials']}): "
-            + ", ".join([mean_sd("takeoff.knee_angle_deg", "knee angle", 1),
+            + ", ".join([stroke,
                          mean_sd("takeoff.com_vertical_velocity_mps", "CoM velocity", 2),
                          mean_sd("efficiency", "efficiency", 2)]))
     if pd.notna(g.get("joint.trials")):

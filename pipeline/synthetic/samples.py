@@ -2,9 +2,10 @@
 
     python -m pipeline.synthetic.samples [OUT_DIR]       (default: sample_videos/)
 
-writes ``demonstrator.mp4``, ``payload.mp4`` and ``distorted.mp4`` (H.264 at CRF 10, tuned
-for grain, through PyAV; 400×480) with their truth files, and the distorted-lens clip's
-checkerboards in ``distorted_checkerboards/``.
+writes ``demonstrator.mp4``, ``payload.mp4``, ``distorted.mp4`` and ``hopper.mp4`` (a
+prismatic hopper, :func:`hopper_robot`) (H.264 at CRF 10, tuned for grain, through PyAV;
+400×480) with their truth files, and the distorted-lens clip's checkerboards in
+``distorted_checkerboards/``.
 """
 
 from __future__ import annotations
@@ -14,18 +15,25 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..robot import Payload, RobotSpec, load_robot
+from ..robot import Payload, PrismaticSpec, RobotSpec, load_robot
 from .boards import render_checkerboards
 from .clips import render_trial
 from .raster import Scene, Sensor, default_camera
 
-__all__ = ["SAMPLES", "Sample", "make_sample", "payload_robot"]
+__all__ = ["SAMPLES", "Sample", "make_sample", "payload_robot", "hopper_robot"]
 
 
 def payload_robot() -> RobotSpec:
     """The demonstrator carrying 200 g: 150 g on the body, 50 g on the foot."""
     return load_robot().replace(name="demonstrator with 200 g payload (150 g body, 50 g foot)",
                                 payload_kg=Payload(body=0.150, foot=0.050), source="<payload>")
+
+
+def hopper_robot() -> PrismaticSpec:
+    """A prismatic hopper: a 200 g body on a 600 N/m spring of natural length 0.2 m over a
+    50 g foot, latched at 0.1 m (``calibration/prismatic_hopper.toml``)."""
+    return PrismaticSpec(name="prismatic hopper", natural_length_m=0.2, stiffness_N_per_m=600.0,
+                         body_kg=0.2, foot_kg=0.05, charged_length_m=0.1, source="<hopper>")
 
 
 @dataclass(frozen=True)
@@ -42,8 +50,8 @@ class Sample:
     hold_frames: int = 20
     flight_frames: int = 45
 
-    def spec(self) -> RobotSpec:
-        return payload_robot() if self.robot == "payload" else load_robot()
+    def spec(self) -> RobotSpec | PrismaticSpec:
+        return {"payload": payload_robot, "hopper": hopper_robot}.get(self.robot, load_robot)()
 
 
 SAMPLES = {
@@ -54,6 +62,8 @@ SAMPLES = {
                scene=Scene(light_markers=False, reflection_spot=True, timestamp=True)),
         Sample("distorted", "demonstrator", seed=3, release_phase=0.05,
                camera={"k1": -0.15, "roll_deg": 3.0}, checkerboards=12),
+        Sample("hopper", "hopper", seed=4, release_phase=0.62, flight_frames=30,
+               sensor=Sensor(exposure_s=0.3e-3)),
     )
 }
 
@@ -61,6 +71,16 @@ SAMPLES = {
 def make_sample(sample: Sample, out_dir: str | Path) -> dict:
     """Render one sample into ``out_dir``; returns its truth summary."""
     out_dir = Path(out_dir)
+    if sample.robot == "hopper":
+        from .hopper import render_hopper
+
+        camera = default_camera(400, 480, scale_px_per_m=700.0, focal_px=800.0,
+                                **sample.camera)
+        return render_hopper(sample.spec(), out_dir / f"{sample.name}.mp4", camera=camera,
+                             sensor=sample.sensor, scene=sample.scene,
+                             hold_frames=sample.hold_frames, flight_frames=sample.flight_frames,
+                             release_phase=sample.release_phase, seed=sample.seed,
+                             codec="x264", crf=10, preset="slow")
     camera = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0, **sample.camera)
     truth = render_trial(sample.spec(), out_dir / f"{sample.name}.mp4", camera=camera,
                          sensor=sample.sensor, scene=sample.scene,

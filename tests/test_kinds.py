@@ -1,0 +1,247 @@
+"""Robot kinds beyond the rhombus: the prismatic hopper's spec, its model against the closed
+forms and a numerical integration of its energy, and its analysis from rendered footage
+(the matrix of filmed hops: the rhombus's targets, each within 3 reported sds)."""
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from pipeline import G_MPS2
+from pipeline.cli import main
+from pipeline.errors import SpecError
+from pipeline.model.prismatic import Hopper, takeoff_closed_form
+from pipeline.robot import PrismaticSpec, RobotSpec, load_robot
+from pipeline.synthetic.hopper import HOPPER_KINDS, hopper_matrix, render_hopper
+from pipeline.synthetic.raster import Sensor, default_camera
+
+from test_analyse import assert_valid_summary
+
+HOPPER = """name = "test hopper"
+kind = "prismatic"
+natural_length_m = 0.2
+[spring]
+stiffness_N_per_m = 600.0
+charged_length_m = 0.1
+[masses_kg]
+body = 0.2
+foot = 0.05
+"""
+
+TARGETS = {"frame": 0.15, "velocity_pct": 0.5, "efficiency": 0.005, "launch_deg": 0.5}
+"""The scene matrix's targets (the rhombus's), and the launch angle's of a leaning hop."""
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+# -- the spec -------------------------------------------------------------------------------
+def test_a_prismatic_spec_loads_and_reads_back_as_itself(tmp_path):
+    spec = load_robot(write(tmp_path / "h.toml", HOPPER))
+    assert isinstance(spec, PrismaticSpec) and spec.kind == "prismatic"
+    assert spec.joints == ("B", "F") and spec.stroke.column == "spring_length_m"
+    assert spec.total_mass_kg == pytest.approx(0.25) and spec.damping_Ns_per_m == 0.0
+    again = load_robot(write(tmp_path / "again.toml", spec.to_toml()))
+    assert again.replace(source=spec.source) == spec
+    # the demonstrator is a rhombus, with or without the key
+    assert load_robot().kind == "rhomboid" and isinstance(load_robot(), RobotSpec)
+
+
+@pytest.mark.parametrize("change, key", [
+    (("natural_length_m = 0.2\n", ""), "natural_length_m is missing"),
+    (('kind = "prismatic"', 'kind = "pogo"'), "kind must be one of"),
+    (("charged_length_m = 0.1", "charged_length_m = 0.3"), "spring.charged_length_m must be "
+                                                           "below the natural length"),
+    (("stiffness_N_per_m = 600.0", "stiffness_N_per_m = -1.0"), "spring.stiffness_N_per_m "
+                                                                "must be > 0"),
+    (("foot = 0.05", "foot = 0.05\nknees = 0.1"), "masses_kg.knees is not a known key"),
+    (("body = 0.2", 'body = "heavy"'), "masses_kg.body must be a number"),
+])
+def test_a_bad_prismatic_spec_names_the_file_and_the_key(tmp_path, change, key):
+    path = write(tmp_path / "bad.toml", HOPPER.replace(*change))
+    with pytest.raises(SpecError) as err:
+        load_robot(path)
+    assert str(path) in str(err.value) and key in str(err.value)
+
+
+# -- the model ------------------------------------------------------------------------------
+@pytest.mark.parametrize("k, body, foot, d, charged", [
+    (600.0, 0.2, 0.05, 0.2, 0.1), (1500.0, 0.1, 0.1, 0.15, 0.06), (300.0, 0.3, 0.01, 0.25, 0.15),
+])
+def test_the_hopper_meets_the_papers_closed_forms(k, body, foot, d, charged):
+    """Undamped and charged to s_c, the hopper's stance (integrated) is the paper's prismatic
+    model of natural length d − s_c: take-off time, spring length d + m_F g/k, CoM velocity and
+    efficiency from the closed forms; its energy parts add up to the stored energy."""
+    h = Hopper(body, foot, k, d)
+    to = h.stance(charged).takeoff
+    closed = takeoff_closed_form(h.undamped_equivalent(charged))
+    assert to.time_s == pytest.approx(closed.time_s, rel=1e-7)
+    assert to.length_m == pytest.approx(d + foot * G_MPS2 / k, abs=1e-9)
+    assert to.com_vy_mps == pytest.approx(closed.com_vy_mps, rel=1e-7)
+    assert to.efficiency == pytest.approx(closed.efficiency, rel=1e-7)
+    assert to.classification == closed.classification == "delayed"
+    assert sum(to.energy_fractions.values()) == pytest.approx(1.0, abs=1e-7)
+
+
+def test_damping_dissipates_what_its_integral_says():
+    """With damping the parts still add up: the dissipated part is ∫ c ṡ² dt over the stance
+    (quadrature of the integrated motion), and the efficiency falls."""
+    h = Hopper(0.2, 0.05, 600.0, 0.2, damping_Ns_per_m=0.8)
+    stance = h.stance(0.1)
+    to = stance.takeoff
+    lost, _ = quad(lambda t: 0.8 * float(stance.solution(t)[1]) ** 2, 0.0, to.time_s,
+                   limit=200, epsabs=1e-12)
+    assert to.energy_fractions["dissipated"] == pytest.approx(lost / h.stored_energy_J(0.1),
+                                                              rel=1e-5)
+    assert to.efficiency < Hopper(0.2, 0.05, 600.0, 0.2).stance(0.1).takeoff.efficiency
+
+
+def test_a_hopper_too_weak_to_lift_is_a_result():
+    """A spring whose charged push is below the robot's weight never lifts the foot."""
+    stance = Hopper(0.2, 0.05, 20.0, 0.2).stance(0.15, t_max_s=0.5)
+    assert stance.takeoff is None and "below the total weight" in stance.reason
+
+
+# -- the analysis of a rendered hop ---------------------------------------------------------
+@pytest.fixture(scope="module")
+def hop(tmp_path_factory):
+    """A plain hop rendered at 1000 fps (H.264), analysed through the command line."""
+    folder = tmp_path_factory.mktemp("hop")
+    spec = load_robot(write(folder / "hopper.toml", HOPPER))
+    truth = render_hopper(spec, folder / "hop.mp4", camera=default_camera(
+        480, 480, scale_px_per_m=700.0), sensor=Sensor(exposure_s=0.3e-3), flight_frames=30,
+        seed=3, preset="veryfast")
+    code = main([str(folder / "hop.mp4"), "--robot", str(folder / "hopper.toml"), "--out",
+                 str(folder / "out")])
+    summary = json.loads((folder / "out" / "hop" / "summary.json").read_text())
+    return folder, code, summary, truth
+
+
+def test_a_hop_is_measured_within_the_matrix_targets(hop):
+    _, code, s, truth = hop
+    assert code == 0
+    to, tt = s["takeoff"], truth["takeoff"]
+    assert abs(to["frame"] - tt["frame"]) <= min(TARGETS["frame"], 3 * to["time_sd_s"] * 1e3
+                                                 + 1e-3)
+    v_err = to["com_vertical_velocity_mps"] - tt["com_vertical_velocity_mps"]
+    assert abs(v_err) <= min(TARGETS["velocity_pct"] / 100 * tt["com_vertical_velocity_mps"],
+                             3 * to["com_vertical_velocity_sd_mps"])
+    assert abs(s["efficiency"] - truth["efficiency"]) <= min(TARGETS["efficiency"],
+                                                             3 * s["efficiency_sd"])
+    assert abs(to["spring_length_m"] - tt["spring_length_m"]) <= 3 * to["spring_length_sd_m"]
+    assert to["classification"] == tt["classification"] == "delayed"
+    assert s["calibration"]["scale_source"] == "charged length"
+    assert abs(s["fit"]["parameters"]["stiffness_N_per_m"] - 600.0) <= \
+        3 * s["fit"]["parameters"]["stiffness_sd_N_per_m"] + 1.0
+
+
+def test_a_hop_summary_has_the_kinds_keys_and_holds_to_the_schema(hop):
+    import jsonschema
+
+    _, _, s, _ = hop
+    to = s["takeoff"]
+    for key in ("com_vertical_velocity_mps", "classification", "spring_length_m",
+                "spring_length_sd_m", "com_horizontal_velocity_mps",
+                "com_horizontal_velocity_sd_mps", "com_speed_mps", "com_speed_sd_mps",
+                "launch_angle_deg", "launch_angle_sd_deg"):
+        assert key in to
+    assert "knee_angle_deg" not in to and "charged_knee_angle_deg" not in s
+    assert s["robot"]["kind"] == "prismatic" and "efficiency" in s
+    assert_valid_summary(s)
+    broken = {**s, "takeoff": {k: v for k, v in to.items() if k != "spring_length_m"}}
+    with pytest.raises(jsonschema.ValidationError):
+        assert_valid_summary(broken)
+
+
+def test_a_hop_without_a_scale_is_a_clear_error(hop, tmp_path, capsys):
+    """Without a camera file or the charged length the B-F distance, which changes, sets no
+    scale: an error naming both ways, exit 1, no results."""
+    folder, *_ = hop
+    spec = write(tmp_path / "free.toml", HOPPER.replace("charged_length_m = 0.1\n", ""))
+    code = main([str(folder / "hop.mp4"), "--robot", str(spec), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and len(err.splitlines()) == 1
+    assert "scale_m_per_px" in err and "charged_length_m" in err and str(spec) in err
+    assert not list(tmp_path.glob("o/*/summary.json"))
+
+
+def test_a_hop_from_points_and_the_points_a_kind_needs(hop, tmp_path, capsys):
+    """--points gives B and F by hand (the same take-off as the search's); the rhombus's four
+    names for a hopper are an error naming the markers it has."""
+    folder, _, s, _ = hop
+    tracks = (folder / "out" / "hop" / "tracks.csv").read_text().splitlines()
+    first = {row.split(",")[2]: row.split(",")[3:5] for row in tracks[1:3]}
+    points = " ".join(f"{k}={float(x):.1f},{float(y):.1f}" for k, (x, y) in first.items())
+    assert main([str(folder / "hop.mp4"), "--robot", str(folder / "hopper.toml"), "--points",
+                 points, "--out", str(tmp_path / "p")]) == 0
+    again = json.loads((tmp_path / "p" / "hop" / "summary.json").read_text())
+    assert again["takeoff"]["frame"] == pytest.approx(s["takeoff"]["frame"], abs=0.01)
+    code = main([str(folder / "hop.mp4"), "--robot", str(folder / "hopper.toml"), "--points",
+                 points + " A=1,1 D=2,2", "--out", str(tmp_path / "q")])
+    assert code == 1 and "has the markers B, F" in capsys.readouterr().err
+
+
+def test_a_hop_is_no_rhombus(hop, tmp_path, capsys):
+    """Analysed as the demonstrator (the default spec), a hop's search fails and says which
+    spec lies beside the clip."""
+    folder, *_ = hop
+    shutil.copy(folder / "hopper.toml", folder / "hop.robot.toml")
+    try:
+        code = main([str(folder / "hop.mp4"), "--out", str(tmp_path / "r")])
+    finally:
+        (folder / "hop.robot.toml").unlink()
+    err = capsys.readouterr().err
+    assert code == 1 and "hop.robot.toml lies beside the clip" in err
+
+
+def test_the_rhombus_only_commands_say_so(tmp_path, capsys):
+    spec = write(tmp_path / "h.toml", HOPPER)
+    assert main(["simulate", "--robot", str(spec)]) == 1
+    assert "handles only rhomboid robots" in capsys.readouterr().err
+
+
+# -- the matrix of filmed hops --------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize("case", hopper_matrix(seed=0), ids=lambda c: f"{c.name} {c.kind}")
+def test_filmed_hops_meet_the_matrix_targets_within_three_sd(case, tmp_path):
+    """Each look of the matrix (:data:`~pipeline.synthetic.hopper.HOPPER_KINDS`): take-off
+    within 0.15 frame, CoM velocity within 0.5 %, efficiency within 0.005, each within 3 of
+    its reported sds; the class as the truth's (a foot-heavy hop: delayed); a leaning hop's
+    launch angle within 0.5° (gravity from its flight)."""
+    from pipeline.analysis import analyse_video
+
+    path, truth = case.render(tmp_path)
+    r = analyse_video(path, spec=case.spec, gravity="flight" if case.lean_deg else "standing")
+    s, tt = r.summary, truth["takeoff"]
+    to = s.takeoff
+    fps = truth["fps"]
+    frame_err = to.frame - tt["frame"]
+    assert abs(frame_err) <= TARGETS["frame"] and abs(frame_err) <= 3 * to.time.sd * fps + 1e-3
+    v_err = to.com_vertical_velocity.value - tt["com_vertical_velocity_mps"]
+    assert abs(v_err) <= TARGETS["velocity_pct"] / 100 * tt["com_vertical_velocity_mps"]
+    assert abs(v_err) <= 3 * to.com_vertical_velocity.sd
+    e_err = s.efficiency.value - truth["efficiency"]
+    assert abs(e_err) <= TARGETS["efficiency"] and abs(e_err) <= 3 * s.efficiency.sd
+    assert abs(to.spring_length.value - tt["spring_length_m"]) <= 3 * to.spring_length.sd
+    if case.kind == "foot-heavy":
+        assert to.classification == tt["classification"] == "delayed"
+    if case.lean_deg:
+        a_err = to.launch_angle.value - tt["launch_angle_deg"]
+        assert abs(a_err) <= TARGETS["launch_deg"] and abs(a_err) <= 3 * to.launch_angle.sd
+    assert not [w for w in s.warnings if "does not fit" in w or "model" in w]
+
+
+def test_the_hop_matrix_shows_each_look():
+    cases = hopper_matrix(seed=0)
+    assert [c.kind for c in cases] == list(HOPPER_KINDS)
+    heavy = next(c for c in cases if c.kind == "foot-heavy").spec
+    assert heavy.foot_kg >= 0.8 * heavy.body_kg
+    assert {c.lean_deg for c in cases} == {0.0, 5.0, -15.0}
+    assert math.isclose(next(c for c in cases if "500" in c.kind).sensor.fps, 500.0)
+    assert np.all([c.spec.charged_length_m < c.spec.natural_length_m for c in cases])
