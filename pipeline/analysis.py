@@ -31,7 +31,7 @@ from .geometry import link_lengths
 from .kinematics import FLIGHT_FALL_S, Kinematics, measure
 from .model.linkage import LinkageResult
 from .markers.detect import kind_of
-from .robot import PrismaticSpec, RobotSpec, default_robot_path
+from .robot import BatonSpec, PrismaticSpec, RobotSpec, default_robot_path
 from .summary import (Comparison, Estimate, FitParameters, FitSummary, Gap, NominalModel,
                       NoTakeoff, OutOfPlane, QualityInfo, RobotInfo, ScaleChange, SmootherFit,
                       Takeoff, TrackingInfo, TrialSummary, VideoInfo)
@@ -546,7 +546,7 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
 def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
            overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps,
            knees_pass, points, roi, points_frame=None, marker_colour=None,
-           rolling_shutter=None, joints=col.JOINTS) -> TrackedVideo:
+           rolling_shutter=None, joints=col.JOINTS, upright=True) -> TrackedVideo:
     """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
     stages.stage("tracking")
     start, stop = frames
@@ -567,7 +567,7 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
                                 start=start, stop=stop, knees_pass=knees_pass, points=points,
                                 roi=roi, points_frame=points_frame,
                                 marker_colour=marker_colour, rolling_shutter=rolling_shutter,
-                                joints=joints)
+                                joints=joints, upright=upright)
             crops = Crops(tracking)
             consumers: list[Callable] = [crops]
             if progress is not None:
@@ -694,7 +694,7 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       allow_gaps=allow_gaps, knees_pass=getattr(spec, "knee_stop", True) is False,
                       points=points, points_frame=points_frame,
                       roi=roi, marker_colour=marker_colour, rolling_shutter=shutter,
-                      joints=spec.joints)
+                      joints=spec.joints, upright=spec.kind != "baton")
         tracks = replace(clip.tracks, rolling_shutter=shutter)
         if spec.kind != "rhomboid":
             result = _two_marker_result(video, spec, tracks, camera=camera,
@@ -727,18 +727,18 @@ def _spec_hinted(video: Path, spec):
 
 def _two_marker_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s, gravity,
                        start: int, exposure_source: str, crops=None, name=None) -> TrialResult:
-    """The result of a robot of two markers (:mod:`pipeline.hopper`), with its warnings."""
-    from .hopper import check_measured, hopper_summary, hopper_warnings, measure_hopper
+    """The result of a robot of two markers (:mod:`pipeline.twomarker`), with its warnings."""
+    from .twomarker import check_measured, measure_pair, pair_summary, pair_warnings
 
-    m = measure_hopper(tracks, video, spec, camera=camera, exposure_s=exposure_s)
+    m = measure_pair(tracks, video, spec, camera=camera, exposure_s=exposure_s)
     if gravity == "flight":
-        m = measure_hopper(tracks, video, spec, camera=camera, exposure_s=exposure_s,
-                           roll=flight_roll(m))
+        m = measure_pair(tracks, video, spec, camera=camera, exposure_s=exposure_s,
+                         roll=flight_roll(m))
     with located(video):
         check_measured(m)
-    summary = hopper_summary(video, spec, tracks, m, frame_offset=start,
-                             exposure_source=exposure_source, name=name)
-    for message in hopper_warnings(video, spec, summary, m):
+    summary = pair_summary(video, spec, tracks, m, frame_offset=start,
+                           exposure_source=exposure_source, name=name)
+    for message in pair_warnings(video, spec, summary, m):
         warnings.warn(message, PipelineWarning, stacklevel=2)
     return TrialResult(video, spec, tracks, m.plane, m.kinematics, m.fit, m.nominal, summary,
                        crops)
@@ -748,7 +748,7 @@ def _spec_or_default(func: str, spec: RobotSpec | None) -> RobotSpec:
     """``spec``, or the shipped demonstrator's where ``None`` (as the command line)."""
     from .robot import load_robot
 
-    check_argument(func, "spec", spec, (RobotSpec, PrismaticSpec))
+    check_argument(func, "spec", spec, (RobotSpec, PrismaticSpec, BatonSpec))
     return load_robot() if spec is None else spec
 
 
@@ -1014,7 +1014,8 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
     # the standing robot's reference length: the links (a two-marker robot's charged B-F
     # distance, where its spec gives it)
     rhombus = spec.kind == "rhomboid"
-    reference = spec.segment_length_m if rhombus else spec.charged_length_m
+    reference = spec.segment_length_m if rhombus else \
+        spec.rod_length_m if spec.kind == "baton" else spec.charged_length_m
     if camera is not None and plane.scale_source in ("camera file", "plane photo") and \
             reference is not None:
         measured = plane.link_length_px * plane.metres_per_px
@@ -1023,7 +1024,9 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
         off = measured / reference - 1.0
         if abs(off) > max(SCALE_WARN, CROSS_CHECK_SD * sd):
             where = "" if plane.scale_source == "camera file" else " (its plane photo)"
-            what = "the links measure" if rhombus else "the charged B-F distance measures"
+            what = "the links measure" if rhombus else \
+                "the rod measures" if spec.kind == "baton" else \
+                "the charged B-F distance measures"
             out.append(f"{video}: at the scale of camera file {camera.source}{where} {what} "
                        f"{measured:.4f} m, {100 * abs(off):.1f} ± {100 * sd:.1f} % "
                        f"{'longer' if off > 0 else 'shorter'} than robot spec "
@@ -1132,59 +1135,95 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
                 max_knee_angle=kin.max_knee_angle.in_degrees(),
                 nominal_model=_verdict(nom), fitted_model=_verdict(fitted.model)),
             loss_budget_reason="the robot does not take off")
-    vector = velocity_vector(kin, plane.roll_sd_rad)
-    velocity = vector.vertical
-    v, v_sd = velocity.value, velocity.sd
-    eff = 0.5 * m_t * v * v / stored
-    eff_sd = eff * math.hypot(2 * v_sd / v, stored_sd / stored)
+    measured = measured_takeoff(kin, tracks, plane.roll_sd_rad, {"knee_angle": kin.takeoff_angle
+                                                                  .in_degrees()},
+                                mass_kg=m_t, stored=Estimate(stored, stored_sd, "J"),
+                                length_m=spec.characteristic_length_m,
+                                fitted_release=fitted.release_time,
+                                fitted_takeoff=fitted.takeoff_time, frame_offset=frame_offset)
+    eff, v = measured.efficiency, measured.takeoff.com_vertical_velocity
     stages.stage("loss budget")
     budget = loss_budget(m.spec or spec, fitted, {
-        "efficiency": (eff, eff_sd), "com_vertical_velocity_mps": (v, v_sd),
+        "efficiency": (eff.value, eff.sd), "com_vertical_velocity_mps": (v.value, v.sd),
         "takeoff_knee_angle_deg": (deg(kin.takeoff_angle.value), deg(kin.takeoff_angle.sd))},
         measured_charge_rad=kin.charged_angle.value,
         measured_charge_sd_rad=kin.charged_angle.sd)
-    energy = _takeoff_energy(vector, kin, m_t, Estimate(stored, stored_sd, "J"))
-    h = v * v / (2 * G_MPS2)
-    h_sd = h * 2 * v_sd / v
-    d = spec.characteristic_length_m
-    acceleration_time = kin.takeoff_time.value - fitted.release_time.value
     model = nom.takeoff
     return TrialSummary(
-        **common,
-        acceleration_start_time_s=t0 + kin.acceleration_start_time_s,
-        takeoff=Takeoff(
-            time=kin.takeoff_time.after(t0),
-            frame=frame_offset + float(frames_at(kin.takeoff_time.value,
-                                                 tracks.frame_offsets_s, kin.fps)),
-            knee_angle=kin.takeoff_angle.in_degrees(),
-            com_vertical_velocity=velocity,
-            com_horizontal_velocity=vector.horizontal,
-            com_speed=vector.speed, launch_angle=vector.launch_angle,
-            energy_fractions={k: e.value for k, e in energy.items()},
-            energy_fractions_sd={k: e.sd for k, e in energy.items()},
-            classification=kin.classification,
-            acceleration_time_s=acceleration_time,
-            # the take-off: the foot's lift-off (where it starts to rise as the fitted model's
-            # foot does) and the fitted model's take-off, weighed by their inverse variances;
-            # each is kept, with their distance in sds, and the ground reaction's end
-            lift=kin.lift_time.after(t0),
-            model=fitted.takeoff_time.after(t0),
-            lift_vs_model_sd=_apart(kin.lift_time, fitted.takeoff_time),
-            ground_reaction=kin.ground_reaction_time.after(t0),
-            lift_vs_ground_reaction_sd=_disagreement(kin),
-            com_acceleration_at_takeoff=kin.takeoff_com_ay,
-            smoother_com_vertical_velocity=kin.smoother_com_vy,
-            flight_com_acceleration=kin.flight_com_ay),
-        efficiency=Estimate(eff, eff_sd),
-        jump_height=Estimate(h, h_sd, "m"),
-        normalised_jump_height=Estimate(h / d, h_sd / d),
+        **common, **measured.blocks(),
         measured_vs_model_percent=None if model is None else Comparison(
-            com_vertical_velocity=_pct(v, model.com_vy_mps),
-            efficiency=_pct(eff, model.efficiency),
+            com_vertical_velocity=_pct(v.value, model.com_vy_mps),
+            efficiency=_pct(eff.value, model.efficiency),
             takeoff_knee_angle=_pct(kin.takeoff_angle.value, model.knee_angle_rad),
-            acceleration_time=_pct(acceleration_time, model.time_s)),
+            acceleration_time=_pct(measured.acceleration_time_s, model.time_s)),
         loss_budget=None if isinstance(budget, str) else budget,
         loss_budget_reason=budget if isinstance(budget, str) else None)
+
+
+@dataclass(frozen=True)
+class MeasuredTakeoff:
+    """The take-off's blocks of ``summary.json`` every robot kind has: the ``takeoff`` block,
+    the efficiency, the jump height (and over the robot's length), the acceleration phase and
+    the acceleration's start (s from the clip's first frame analysed)."""
+
+    takeoff: Takeoff
+    efficiency: Estimate
+    jump_height: Estimate
+    normalised_jump_height: Estimate
+    acceleration_time_s: float
+    acceleration_start_time_s: float
+
+    def blocks(self) -> dict:
+        """The :class:`TrialSummary` fields these are."""
+        return dict(takeoff=self.takeoff, efficiency=self.efficiency,
+                    jump_height=self.jump_height,
+                    normalised_jump_height=self.normalised_jump_height,
+                    acceleration_start_time_s=self.acceleration_start_time_s)
+
+
+def measured_takeoff(kin: Kinematics, tracks: Tracks, roll_sd_rad: float, stroke: dict, *,
+                     mass_kg: float, stored: Estimate, length_m: float,
+                     fitted_release: Estimate, fitted_takeoff: Estimate,
+                     frame_offset: int) -> MeasuredTakeoff:
+    """What the take-off measured, for any kind: ``stroke`` its stroke at the take-off (the
+    ``takeoff`` block's field for it: ``knee_angle``, ``spring_length``, ``rod_angle``), the
+    velocity vector (:func:`velocity_vector`), the efficiency ½ m v² over ``stored``, the jump
+    height v²/2g (and over ``length_m``), the measured parts of the stored energy, and the
+    take-off's cross-checks: the foot's lift-off alone, the fitted model's take-off
+    (``fitted_takeoff``, whose release ``fitted_release`` starts the acceleration phase), the
+    ground reaction's end."""
+    t0 = frame_offset / kin.fps
+    vector = velocity_vector(kin, roll_sd_rad)
+    v, v_sd = vector.vertical.value, vector.vertical.sd
+    eff = 0.5 * mass_kg * v * v / stored.value
+    eff_sd = eff * math.hypot(2 * v_sd / v, stored.sd / stored.value)
+    energy = _takeoff_energy(vector, kin, mass_kg, stored)
+    h = v * v / (2 * G_MPS2)
+    h_sd = h * 2 * v_sd / v
+    acceleration_time = kin.takeoff_time.value - fitted_release.value
+    takeoff = Takeoff(
+        time=kin.takeoff_time.after(t0),
+        frame=frame_offset + float(frames_at(kin.takeoff_time.value, tracks.frame_offsets_s,
+                                             kin.fps)),
+        **stroke,
+        com_vertical_velocity=vector.vertical, com_horizontal_velocity=vector.horizontal,
+        com_speed=vector.speed, launch_angle=vector.launch_angle,
+        energy_fractions={k: e.value for k, e in energy.items()},
+        energy_fractions_sd={k: e.sd for k, e in energy.items()},
+        classification=kin.classification, acceleration_time_s=acceleration_time,
+        # the take-off: the foot's lift-off (where it starts to rise as the fitted model's
+        # foot does) and the fitted model's take-off, weighed by their inverse variances;
+        # each is kept, with their distance in sds, and the ground reaction's end
+        lift=kin.lift_time.after(t0), model=fitted_takeoff.after(t0),
+        lift_vs_model_sd=_apart(kin.lift_time, fitted_takeoff),
+        ground_reaction=kin.ground_reaction_time.after(t0),
+        lift_vs_ground_reaction_sd=_disagreement(kin),
+        com_acceleration_at_takeoff=kin.takeoff_com_ay,
+        smoother_com_vertical_velocity=kin.smoother_com_vy,
+        flight_com_acceleration=kin.flight_com_ay)
+    return MeasuredTakeoff(takeoff, Estimate(eff, eff_sd), Estimate(h, h_sd, "m"),
+                           Estimate(h / length_m, h_sd / length_m), acceleration_time,
+                           t0 + kin.acceleration_start_time_s)
 
 
 def video_info(video: Path, tracks: Tracks, fps: float, frame_offset: int) -> VideoInfo:

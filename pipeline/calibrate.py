@@ -618,15 +618,16 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
 def calibrate_pair(positions: np.ndarray, spec, *, camera: CameraCalibration | None = None,
                    image_size: tuple[int, int] | None = None, pixel_size: float = 1.0,
                    centre_floor: float = MARKER_FLOOR_PX) -> PlaneCalibration:
-    """Scale, gravity axis and ground of a robot of two markers (B, F: a prismatic hopper)
-    from the static frames ``positions`` ``(n, 2, 2)`` (recorded pixels).
+    """Scale, gravity axis and ground of a robot of two markers (B, F: a prismatic hopper, a
+    baton) from the static frames ``positions`` ``(n, 2, 2)`` (recorded pixels).
 
-    Its B–F distance changes as it pushes, so it is no scale by itself: the scale is the
-    camera file's (its plane's pose, or ``scale_m_per_px``), else the spec's charged length
-    (``spring.charged_length_m``: the clip starts latched at it) over the standing B–F
+    A hopper's B–F distance changes as it pushes, so it is no scale by itself: the scale is
+    the camera file's (its plane's pose, or ``scale_m_per_px``), else the spec's charged
+    length (``spring.charged_length_m``: the clip starts latched at it) over the standing B–F
     distance, whose sd is two centres' systematic error over it. Neither is a
-    :class:`CalibrationError` naming both ways. The roll is the camera file's, else the
-    standing B–F axis's."""
+    :class:`CalibrationError` naming both ways. A baton's rod is rigid: its length is the
+    scale where no camera file gives one. The roll is the camera file's, else the standing
+    B–F axis's (a baton's, whose rod lies at an angle: the image's vertical)."""
     pos = np.asarray(positions, float)
     if camera is not None and image_size is not None and \
             (camera.width_px, camera.height_px) != tuple(image_size):
@@ -647,6 +648,9 @@ def calibrate_pair(positions: np.ndarray, spec, *, camera: CameraCalibration | N
         local = standing / length_px
     elif camera is not None and camera.scale_m_per_px is not None:
         scale, source, scale_sd = camera.scale_m_per_px, "camera file", 0.0
+    elif spec.kind == "baton":                       # a rigid rod: its length
+        scale, source = spec.rod_length_m / length_px, "rod length"
+        scale_sd = math.sqrt(2.0) * centre_floor / length_px
     elif spec.charged_length_m is not None:
         scale, source = spec.charged_length_m / length_px, "charged length"
         scale_sd = math.sqrt(2.0) * centre_floor / length_px
@@ -659,6 +663,8 @@ def calibrate_pair(positions: np.ndarray, spec, *, camera: CameraCalibration | N
     up = ref[0] - ref[1]
     if camera is not None and camera.roll_deg is not None:
         roll, roll_src = math.radians(camera.roll_deg), "camera file"
+    elif spec.kind == "baton":                       # its rod lies at an angle: no vertical
+        roll, roll_src = 0.0, "image vertical"
     else:
         roll, roll_src = math.atan2(-up[0], -up[1]), "B-F axis"
     return PlaneCalibration(scale, roll, ref[1].copy(), camera, source, roll_src, length_px,

@@ -12,10 +12,10 @@ import numpy as np
 
 from . import columns as col
 from .columns import A, B, D, F
-from .robot import PrismaticSpec, RobotSpec, Spec
+from .robot import BatonSpec, PrismaticSpec, RobotSpec, Spec
 
 __all__ = ["LINKS", "link_lengths", "knee_angles", "fill_knees", "centre_of_mass",
-           "raw_series", "axis_components", "unturned"]
+           "raw_series", "axis_components", "unturned", "rod_angles", "rod_side"]
 
 LINKS = ((B, A), (A, F), (B, D), (D, F))
 """The four links, as pairs of joints."""
@@ -90,14 +90,32 @@ def raw_series(world: np.ndarray, spec: Spec) -> dict[str, np.ndarray]:
             col.COM_X: com[:, 0]}
 
 
-def _two_marker_series(world: np.ndarray, spec: PrismaticSpec) -> dict[str, np.ndarray]:
+def _two_marker_series(world: np.ndarray, spec: PrismaticSpec | BatonSpec
+                       ) -> dict[str, np.ndarray]:
     """:func:`raw_series` of a robot with markers B and F only (``world`` ``(n, 2, 2)``): the
-    CoM of the body's mass at B and the foot's at F, the spring's length B–F."""
+    CoM of the body's mass at B and the foot's at F, and the stroke: a prismatic hopper's
+    spring length B–F, a baton's rod angle from the ground (:func:`rod_angles`)."""
     b, f = world[:, 0], world[:, 1]
     com = (spec.body_mass_kg * b + spec.foot_mass_kg * f) / spec.total_mass_kg
     length = np.linalg.norm(b - f, axis=1)
-    return {spec.stroke.raw_column: length, "com_y_raw_m": com[:, 1], "foot_y_raw_m": f[:, 1],
+    stroke = rod_angles(world) if spec.kind == "baton" else length
+    return {spec.stroke.raw_column: stroke, "com_y_raw_m": com[:, 1], "foot_y_raw_m": f[:, 1],
             "stroke_raw": length / spec.characteristic_length_m, col.COM_X: com[:, 0]}
+
+
+def rod_side(world: np.ndarray) -> float:
+    """The side a baton's rod lies towards standing (+1: B right of F, world +x), from the
+    first frames of B and F ``(n, 2, 2)``."""
+    dx = world[:10, 0, 0] - world[:10, 1, 0]
+    side = float(np.sign(np.nanmedian(dx))) if np.isfinite(dx).any() else 1.0
+    return side or 1.0
+
+
+def rod_angles(world: np.ndarray) -> np.ndarray:
+    """A baton's rod angle from the ground (rad) per frame: B–F from the horizontal on the side
+    it lies towards standing (:func:`rod_side`), 90° upright."""
+    d = world[:, 0] - world[:, 1]
+    return np.arctan2(d[:, 1], rod_side(world) * d[:, 0])
 
 
 def axis_components(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -38,11 +38,26 @@ robot with two markers, B and F, on a spring between them::
     body = 0.20                      # joint B
     foot = 0.03                      # joint F
 
+and the baton (a body on a rod turning about its foot on a torsion spring; markers B at the
+body, F at the foot, the pivot)::
+
+    name = "baton"
+    kind = "baton"
+    rod_length_m = 0.15              # d: B to F, rigid (the scale reference)
+    [spring]
+    stiffness_Nm_per_rad = 1.2
+    natural_angle_deg = 90.0         # the rod's angle from the ground where it pushes no more
+    damping_Nms_per_rad = 0.0        # optional, default 0
+    charged_angle_deg = 5.0          # optional: the angle the latch holds
+    [masses_kg]
+    body = 0.20                      # joint B
+    foot = 0.02                      # joint F
+
 Every key is checked: a missing or unknown key, a value of the wrong type or out of range
 raises :class:`~pipeline.errors.SpecError` naming the file and the key.
 
 Each kind names its markers (``joints``) and the coordinate its spring works along, its
-:class:`Stroke`: the knee angle, or the prismatic hopper's spring length.
+:class:`Stroke`: the knee angle, the prismatic hopper's spring length, the baton's rod angle.
 """
 
 from __future__ import annotations
@@ -56,12 +71,13 @@ from typing import Any, Mapping
 
 from .errors import SpecError, check_argument, read_toml
 
-__all__ = ["Masses", "Payload", "RobotSpec", "PrismaticSpec", "Spec", "Stroke", "load_robot",
+__all__ = ["Masses", "Payload", "RobotSpec", "PrismaticSpec", "BatonSpec", "Spec", "Stroke",
+           "load_robot",
            "default_robot_path", "require_rhomboid", "MASS_KEYS", "KINDS"]
 
 MASS_KEYS = ("body", "upper_links", "knees", "lower_links", "foot")
 PAYLOAD_KEYS = ("body", "knees", "foot")
-KINDS = ("rhomboid", "prismatic")
+KINDS = ("rhomboid", "prismatic", "baton")
 """The robots a spec can describe (its ``kind``)."""
 IDEALISED_LENGTH = 1e-3
 """A take-off within this fraction of the natural length of it counts as idealised
@@ -327,8 +343,32 @@ def _check_number(value: Any, key: str, bad, *, positive: bool | None) -> None:
         raise bad(key, f"must be >= 0, got {value!r}")
 
 
+class _TwoMasses:
+    """What a robot of two point masses, a body at B and a foot at F, derives from them."""
+
+    @property
+    def total_mass_kg(self) -> float:
+        return self.body_kg + self.foot_kg
+
+    @property
+    def body_mass_kg(self) -> float:
+        return self.body_kg
+
+    @property
+    def foot_mass_kg(self) -> float:
+        return self.foot_kg
+
+    @property
+    def body_mass_fraction(self) -> float:
+        return self.body_kg / self.total_mass_kg
+
+    def replace(self, **changes: Any):
+        """A copy with fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
 @dataclass(frozen=True)
-class PrismaticSpec:
+class PrismaticSpec(_TwoMasses):
     """A validated prismatic hopper (SI units): a body (marker B) and a foot (marker F) on a
     linear spring along B–F, of natural length ``natural_length_m`` (the B–F distance at which
     it pushes no more), optionally damped (viscous), charged by a latch to
@@ -374,21 +414,6 @@ class PrismaticSpec:
         return Stroke("spring length", "spring_length_m", "spring_rate_mps", "m", d,
                       IDEALISED_LENGTH * d, 1.0)
 
-    @property
-    def total_mass_kg(self) -> float:
-        return self.body_kg + self.foot_kg
-
-    @property
-    def body_mass_kg(self) -> float:
-        return self.body_kg
-
-    @property
-    def foot_mass_kg(self) -> float:
-        return self.foot_kg
-
-    @property
-    def body_mass_fraction(self) -> float:
-        return self.body_kg / self.total_mass_kg
 
     @property
     def characteristic_length_m(self) -> float:
@@ -396,12 +421,9 @@ class PrismaticSpec:
         return self.natural_length_m
 
     def elastic_energy_J(self, length_m: float) -> float:
-        """The spring's energy at a B–F length, ½k(d−s)² (none once it is past d: it pushes
-        only)."""
-        return 0.5 * self.stiffness_N_per_m * max(self.natural_length_m - length_m, 0.0) ** 2
-
-    def replace(self, **changes: Any) -> "PrismaticSpec":
-        return dataclasses.replace(self, **changes)
+        """The spring's energy at a B–F length, ½k(d − s)² (stretched beyond d too: the
+        foot's weight hangs on it in flight)."""
+        return 0.5 * self.stiffness_N_per_m * (self.natural_length_m - length_m) ** 2
 
     def to_toml(self) -> str:
         lines = [f"name = {_toml_str(self.name)}", 'kind = "prismatic"',
@@ -433,7 +455,111 @@ class PrismaticSpec:
                    body_kg=masses["body"], foot_kg=masses["foot"], source=source)
 
 
-Spec = RobotSpec | PrismaticSpec
+@dataclass(frozen=True)
+class BatonSpec(_TwoMasses):
+    """A validated baton (SI units): a body (marker B) on a rigid rod of length
+    ``rod_length_m`` turning about its foot (marker F, the pivot on the ground) on a torsion
+    spring of natural angle ``natural_angle_rad`` from the ground, optionally damped
+    (viscous), charged by a latch to ``charged_angle_rad`` where the spec gives it."""
+
+    name: str
+    rod_length_m: float
+    stiffness_Nm_per_rad: float
+    natural_angle_rad: float
+    body_kg: float
+    foot_kg: float
+    damping_Nms_per_rad: float = 0.0
+    charged_angle_rad: float | None = None
+    source: str = "<memory>"
+    lean_rad: float = 0.0          # not used: a baton's B-F axis is no vertical
+
+    kind = "baton"
+    joints = ("B", "F")
+
+    def __post_init__(self) -> None:
+        def bad(key: str, msg: str) -> SpecError:
+            return SpecError(f"robot spec {self.source}: {key} {msg}")
+
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise bad("name", "must be a non-empty string")
+        _check_number(self.rod_length_m, "rod_length_m", bad, positive=True)
+        _check_number(self.stiffness_Nm_per_rad, "spring.stiffness_Nm_per_rad", bad,
+                      positive=True)
+        _check_number(self.damping_Nms_per_rad, "spring.damping_Nms_per_rad", bad,
+                      positive=False)
+        _check_number(self.natural_angle_rad, "spring.natural_angle_deg", bad, positive=True)
+        if not self.natural_angle_rad <= math.pi * (1 + 1e-12):
+            raise bad("spring.natural_angle_deg",
+                      f"must be in (0, 180], got {math.degrees(self.natural_angle_rad):g}")
+        _check_number(self.body_kg, "masses_kg.body", bad, positive=True)
+        _check_number(self.foot_kg, "masses_kg.foot", bad, positive=False)
+        if self.charged_angle_rad is not None:
+            _check_number(self.charged_angle_rad, "spring.charged_angle_deg", bad,
+                          positive=False)
+            if not self.charged_angle_rad < self.natural_angle_rad:
+                raise bad("spring.charged_angle_deg",
+                          f"must be below the natural angle "
+                          f"({math.degrees(self.natural_angle_rad):g}), got "
+                          f"{math.degrees(self.charged_angle_rad):g}")
+
+    @property
+    def stroke(self) -> Stroke:
+        """The rod's angle from the ground, idealised within 1° of the natural angle."""
+        return Stroke("rod angle", "rod_angle_rad", "rod_rate_radps", "rad",
+                      self.natural_angle_rad, math.radians(1.0), self.rod_length_m)
+
+    @property
+    def natural_angle_deg(self) -> float:
+        return math.degrees(self.natural_angle_rad)
+
+
+    @property
+    def characteristic_length_m(self) -> float:
+        """d, the rod's length."""
+        return self.rod_length_m
+
+    def elastic_energy_J(self, angle_rad: float) -> float:
+        """The spring's energy at a rod angle, ½k_r(θ_i − θ)²."""
+        return 0.5 * self.stiffness_Nm_per_rad * (self.natural_angle_rad - angle_rad) ** 2
+
+    def to_toml(self) -> str:
+        lines = [f"name = {_toml_str(self.name)}", 'kind = "baton"',
+                 f"rod_length_m = {self.rod_length_m!r}", "", "[spring]",
+                 f"stiffness_Nm_per_rad = {self.stiffness_Nm_per_rad!r}",
+                 f"natural_angle_deg = {math.degrees(self.natural_angle_rad)!r}",
+                 f"damping_Nms_per_rad = {self.damping_Nms_per_rad!r}",
+                 *([] if self.charged_angle_rad is None else
+                   [f"charged_angle_deg = {math.degrees(self.charged_angle_rad)!r}"]),
+                 "", "[masses_kg]", f"body = {self.body_kg!r}", f"foot = {self.foot_kg!r}"]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, source: str = "<memory>"
+                     ) -> "BatonSpec":
+        def bad(key: str, msg: str) -> SpecError:
+            return SpecError(f"robot spec {source}: {key} {msg}")
+
+        top = _section(data, "", {"name", "kind", "rod_length_m", "spring", "masses_kg"},
+                       {"name", "kind", "rod_length_m", "spring", "masses_kg"}, bad)
+        spring = _section(top["spring"], "spring.", {"stiffness_Nm_per_rad", "natural_angle_deg",
+                                                     "damping_Nms_per_rad",
+                                                     "charged_angle_deg"},
+                          {"stiffness_Nm_per_rad", "natural_angle_deg"}, bad)
+        masses = _section(top["masses_kg"], "masses_kg.", {"body", "foot"}, {"body", "foot"},
+                          bad)
+        for key in ("natural_angle_deg", "charged_angle_deg"):
+            if key in spring:
+                _check_number(spring[key], f"spring.{key}", bad, positive=None)
+        charged = spring.get("charged_angle_deg")
+        return cls(name=top["name"], rod_length_m=top["rod_length_m"],
+                   stiffness_Nm_per_rad=spring["stiffness_Nm_per_rad"],
+                   natural_angle_rad=math.radians(spring["natural_angle_deg"]),
+                   damping_Nms_per_rad=spring.get("damping_Nms_per_rad", 0.0),
+                   charged_angle_rad=None if charged is None else math.radians(charged),
+                   body_kg=masses["body"], foot_kg=masses["foot"], source=source)
+
+
+Spec = RobotSpec | PrismaticSpec | BatonSpec
 """A robot spec of any kind."""
 
 
@@ -443,8 +569,8 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>") -> S
     if kind not in KINDS:
         raise SpecError(f"robot spec {source}: kind must be one of {', '.join(KINDS)}, got "
                         f"{kind!r}")
-    return (RobotSpec if kind == "rhomboid" else PrismaticSpec).from_mapping(data,
-                                                                              source=source)
+    cls = {"rhomboid": RobotSpec, "prismatic": PrismaticSpec, "baton": BatonSpec}[kind]
+    return cls.from_mapping(data, source=source)
 
 
 def require_rhomboid(spec: Spec, what: str) -> RobotSpec:

@@ -35,7 +35,8 @@ def summary_schema() -> dict:
 
 
 KIND_FIELDS = {"rhomboid": ("charged_knee_angle", "knee_angle"),
-               "prismatic": ("charged_spring_length", "spring_length")}
+               "prismatic": ("charged_spring_length", "spring_length"),
+               "baton": ("charged_rod_angle", "rod_angle")}
 """Each robot kind's own estimates: at the top level, and in ``takeoff`` (their keys are
 required of a summary of that kind, ``robot.kind``)."""
 

@@ -217,7 +217,7 @@ class RobotInfo(Record):
     body_mass_fraction: float
     lean_deg: float = 0.0          # its B–F axis from the vertical used, standing (+: towards
     #                                +x); the models' gravity along the axis is g·cos(lean)
-    kind: str = "rhomboid"         # rhomboid or prismatic (pipeline.robot.KINDS)
+    kind: str = "rhomboid"         # rhomboid, prismatic or baton (pipeline.robot.KINDS)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -229,6 +229,7 @@ class Takeoff(Record):
     frame: float
     knee_angle: Estimate | None = kind_estimate("deg")    # the rhombus's
     spring_length: Estimate | None = kind_estimate("m")   # a prismatic hopper's B–F length
+    rod_angle: Estimate | None = kind_estimate("deg")     # a baton's, from the ground
     com_vertical_velocity: Estimate = estimate("mps")     # the flight's parabola, known g
     com_horizontal_velocity: Estimate | None = estimate("mps", default=None)
     #                                    the flight's straight line across (+: towards +x)
@@ -268,6 +269,7 @@ class NominalModel(Record):
     #                                        ke_rot, dissipated: fractions of the stored energy
     no_takeoff_reason: str | None = None   # when the spec as given would not leave the ground
     takeoff_spring_length_m: float | None = None   # a prismatic hopper's (else left out)
+    takeoff_rod_angle_deg: float | None = None     # a baton's (else left out)
 
     def json(self) -> dict:
         if self.no_takeoff_reason is not None:
@@ -279,7 +281,7 @@ class NominalModel(Record):
                     f.name in KIND_KEYS and getattr(self, f.name) is None)}
 
 
-KIND_KEYS = ("takeoff_spring_length_m", "takeoff_spring_length", "rms_residual_m")
+KIND_KEYS = ("takeoff_spring_length_m", "takeoff_rod_angle_deg")
 """Plain keys only some robot kinds have: left out of ``summary.json`` where ``None``."""
 
 
@@ -291,6 +293,7 @@ class Comparison(Record):
     efficiency: float
     takeoff_knee_angle: float | None = field(default=None, metadata=OMIT_IF_NONE)
     takeoff_spring_length: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    takeoff_rod_angle: float | None = field(default=None, metadata=OMIT_IF_NONE)
     acceleration_time: float
 
 
@@ -304,6 +307,12 @@ class FitParameters(Record):
     damping_per_knee: Estimate | None = kind_estimate("Nms_per_rad")    # viscous
     stiffness: Estimate | None = kind_estimate("N_per_m")               # prismatic
     damping: Estimate | None = kind_estimate("Ns_per_m")                # prismatic, viscous
+    torsion_stiffness: Estimate | None = field(default=None, metadata={    # a baton's spring
+        "keys": ("stiffness_Nm_per_rad", "stiffness_sd_Nm_per_rad"), "unit": "Nm_per_rad",
+        "omit_if_none": True})
+    torsion_damping: Estimate | None = field(default=None, metadata={      # a baton's, viscous
+        "keys": ("damping_Nms_per_rad", "damping_sd_Nms_per_rad"), "unit": "Nms_per_rad",
+        "omit_if_none": True})
     release: Estimate = keyed("release_time_s", "release_sd_s", "s")   # from the clip's start
 
 
@@ -319,6 +328,7 @@ class FitSummary(Record):
     takeoff_knee_angle_deg: float | None      # the fitted model's take-off
     com_vertical_velocity_mps: float | None
     takeoff_spring_length_m: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    takeoff_rod_angle_deg: float | None = field(default=None, metadata=OMIT_IF_NONE)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -328,6 +338,7 @@ class NoTakeoff(Record):
     reason: str
     max_knee_angle: Estimate | None = kind_estimate("deg")   # the largest reached
     max_spring_length: Estimate | None = kind_estimate("m")
+    max_rod_angle: Estimate | None = kind_estimate("deg")
     nominal_model: str                        # the spec's model's verdict, in words
     fitted_model: str
 
@@ -491,6 +502,7 @@ class TrialSummary(Record):
     robot: RobotInfo
     charged_knee_angle: Estimate | None = kind_estimate("deg")   # the hold's mean
     charged_spring_length: Estimate | None = kind_estimate("m")  # a prismatic hopper's
+    charged_rod_angle: Estimate | None = kind_estimate("deg")    # a baton's
     stored_energy: Estimate = estimate("J")          # the spec's springs
     release: Estimate = keyed("release_time_s", "release_sd_s", "s")
     #                                           where the fitted model starts to move
@@ -578,6 +590,8 @@ QUANTITIES: tuple[Quantity, ...] = (
              _takeoff("knee_angle"), ("rhomboid",)),
     Quantity("takeoff", "spring_length", "m", "take-off spring length", "m", 4,
              _takeoff("spring_length"), ("prismatic",)),
+    Quantity("takeoff", "rod_angle", "deg", "take-off rod angle", "°", 1,
+             _takeoff("rod_angle"), ("baton",)),
     Quantity("takeoff", "com_vertical_velocity", "mps", "CoM take-off velocity", "m/s", 3,
              _takeoff("com_vertical_velocity")),
     Quantity("takeoff", "com_horizontal_velocity", "mps", "CoM horizontal velocity", "m/s", 3,
@@ -596,13 +610,33 @@ QUANTITIES: tuple[Quantity, ...] = (
              lambda s: s.charged_knee_angle, ("rhomboid",)),
     Quantity("", "charged_spring_length", "m", "charged spring length", "m", 4,
              lambda s: s.charged_spring_length, ("prismatic",)),
+    Quantity("", "charged_rod_angle", "deg", "charged rod angle", "°", 2,
+             lambda s: s.charged_rod_angle, ("baton",)),
     Quantity("", "stored_energy", "J", "stored energy", "J", 3, lambda s: s.stored_energy),
     Quantity("fit.parameters", "stiffness_per_knee", "Nm_per_rad", "fitted stiffness",
              "N m/rad", 3, lambda s: s.fit.parameters.stiffness_per_knee, ("rhomboid",)),
     Quantity("fit.parameters", "stiffness", "N_per_m", "fitted stiffness", "N/m", 1,
              lambda s: s.fit.parameters.stiffness, ("prismatic",)),
+    Quantity("fit.parameters", "stiffness", "Nm_per_rad", "fitted torsion stiffness",
+             "N m/rad", 3, lambda s: s.fit.parameters.torsion_stiffness, ("baton",)),
 )
 """The headline results: the terminal's and the report's table, the batch's group means."""
+
+
+STROKES = {"rhomboid": "knee_angle", "prismatic": "spring_length", "baton": "rod_angle"}
+"""Each robot kind's stroke: the name of its estimates (``takeoff.<name>``,
+``charged_<name>``, ``no_takeoff.max_<name>``)."""
+
+
+def stroke_of(s: TrialSummary, prefix: str = "") -> Estimate | None:
+    """The summary's stroke estimate named ``<prefix><its kind's stroke>`` (``charged_``,
+    ``takeoff``'s with ``prefix`` ``"takeoff."``, ``no_takeoff``'s ``max_``)."""
+    name = STROKES[s.robot.kind]
+    if prefix == "takeoff.":
+        return None if s.takeoff is None else getattr(s.takeoff, name)
+    if prefix == "max_":
+        return None if s.no_takeoff is None else getattr(s.no_takeoff, f"max_{name}")
+    return getattr(s, f"{prefix}{name}")
 
 
 def summary_rows(s: TrialSummary) -> list[tuple[Quantity, Estimate | None]]:
@@ -615,7 +649,7 @@ ENERGY_LABELS = {"gpe": "gravitational (GPE)", "ke_y_com": "vertical KE of CoM",
                  "epe_residual": "residual elastic (EPE)", "ke_x": "horizontal KE",
                  "ke_x_com": "horizontal KE of CoM",
                  "ke_y_relative": "vertical KE relative to CoM", "ke_rot": "rotational KE",
-                 "dissipated": "dissipated (damping)"}
+                 "dissipated": "dissipated (damping)", "ke_relative": "KE relative to CoM"}
 """The parts of the energy breakdown (``energy_fractions``' keys), in words."""
 
 

@@ -400,6 +400,9 @@ class Tracking:
         The robot's markers: B, A, D, F (the rhombus), or B, F (a robot of two markers,
         found by :func:`~pipeline.markers.detect.find_pair`; quadrant markers are the
         rhombus's only).
+    upright
+        A robot of two markers stands about upright (a prismatic hopper; a baton's rod lies
+        at an angle: :func:`~pipeline.markers.detect.find_pair`).
 
     Raises
     ------
@@ -418,7 +421,7 @@ class Tracking:
                  roi: Roi | None = None, points_frame: int | None = None,
                  marker_colour: str | None = None,
                  rolling_shutter: RollingShutter | None = None,
-                 joints: tuple[str, ...] = col.JOINTS) -> None:
+                 joints: tuple[str, ...] = col.JOINTS, upright: bool = True) -> None:
         self.source, self.start = source, start
         if points_frame is not None and (points is None or points_frame < start or (
                 stop is not None and points_frame >= stop)):
@@ -444,7 +447,7 @@ class Tracking:
                                             "linkage only (--markers light or dark)")
                     return find_pair(f0, noise=noise, polarity=polarity,
                                      diameter_px=marker_diameter_px, roi=roi,
-                                     bit_depth=source.bit_depth)
+                                     bit_depth=source.bit_depth, upright=upright)
                 quadrants = dict(noise=noise, diameter_px=marker_diameter_px, roi=roi,
                                  bit_depth=source.bit_depth)
                 if polarity == QUADRANT:

@@ -1,6 +1,7 @@
-"""Robot kinds beyond the rhombus: the prismatic hopper's spec, its model against the closed
-forms and a numerical integration of its energy, and its analysis from rendered footage
-(the matrix of filmed hops: the rhombus's targets, each within 3 reported sds)."""
+"""Robot kinds beyond the rhombus: the prismatic hopper's and the baton's specs, their models
+against the paper's closed forms and a numerical integration of the energy, and their analysis
+from rendered footage (the matrix of filmed hops: the rhombus's targets, each within 3
+reported sds)."""
 
 import json
 import math
@@ -14,8 +15,10 @@ from scipy.integrate import quad
 from pipeline import G_MPS2
 from pipeline.cli import main
 from pipeline.errors import SpecError
+from pipeline.model import baton as paper_baton
+from pipeline.model.baton import BatonRobot
 from pipeline.model.prismatic import Hopper, takeoff_closed_form
-from pipeline.robot import PrismaticSpec, RobotSpec, load_robot
+from pipeline.robot import BatonSpec, PrismaticSpec, RobotSpec, load_robot
 from pipeline.synthetic.hopper import HOPPER_KINDS, hopper_matrix, render_hopper
 from pipeline.synthetic.raster import Sensor, default_camera
 
@@ -30,6 +33,18 @@ charged_length_m = 0.1
 [masses_kg]
 body = 0.2
 foot = 0.05
+"""
+
+BATON = """name = "test baton"
+kind = "baton"
+rod_length_m = 0.15
+[spring]
+stiffness_Nm_per_rad = 1.2
+natural_angle_deg = 95.0
+charged_angle_deg = 8.0
+[masses_kg]
+body = 0.2
+foot = 0.03
 """
 
 TARGETS = {"frame": 0.15, "velocity_pct": 0.5, "efficiency": 0.005, "launch_deg": 0.5}
@@ -51,6 +66,11 @@ def test_a_prismatic_spec_loads_and_reads_back_as_itself(tmp_path):
     assert again.replace(source=spec.source) == spec
     # the demonstrator is a rhombus, with or without the key
     assert load_robot().kind == "rhomboid" and isinstance(load_robot(), RobotSpec)
+    baton = load_robot(write(tmp_path / "b.toml", BATON))
+    assert isinstance(baton, BatonSpec) and baton.stroke.column == "rod_angle_rad"
+    assert baton.charged_angle_rad == pytest.approx(math.radians(8.0))
+    assert load_robot(write(tmp_path / "b2.toml", baton.to_toml())).replace(
+        source=baton.source) == baton
 
 
 @pytest.mark.parametrize("change, key", [
@@ -70,6 +90,22 @@ def test_a_bad_prismatic_spec_names_the_file_and_the_key(tmp_path, change, key):
     assert str(path) in str(err.value) and key in str(err.value)
 
 
+@pytest.mark.parametrize("change, key", [
+    (("rod_length_m = 0.15\n", ""), "rod_length_m is missing"),
+    (("natural_angle_deg = 95.0", "natural_angle_deg = 200.0"), "spring.natural_angle_deg "
+                                                               "must be in (0, 180]"),
+    (("charged_angle_deg = 8.0", "charged_angle_deg = 120.0"), "spring.charged_angle_deg must "
+                                                               "be below the natural angle"),
+    (("stiffness_Nm_per_rad = 1.2", "stiffness_N_per_m = 1.2"), "spring.stiffness_N_per_m is "
+                                                                "not a known key"),
+])
+def test_a_bad_baton_spec_names_the_file_and_the_key(tmp_path, change, key):
+    path = write(tmp_path / "bad.toml", BATON.replace(*change))
+    with pytest.raises(SpecError) as err:
+        load_robot(path)
+    assert str(path) in str(err.value) and key in str(err.value)
+
+
 # -- the model ------------------------------------------------------------------------------
 @pytest.mark.parametrize("k, body, foot, d, charged", [
     (600.0, 0.2, 0.05, 0.2, 0.1), (1500.0, 0.1, 0.1, 0.15, 0.06), (300.0, 0.3, 0.01, 0.25, 0.15),
@@ -82,10 +118,27 @@ def test_the_hopper_meets_the_papers_closed_forms(k, body, foot, d, charged):
     to = h.stance(charged).takeoff
     closed = takeoff_closed_form(h.undamped_equivalent(charged))
     assert to.time_s == pytest.approx(closed.time_s, rel=1e-7)
-    assert to.length_m == pytest.approx(d + foot * G_MPS2 / k, abs=1e-9)
+    assert to.stroke == pytest.approx(d + foot * G_MPS2 / k, abs=1e-9)
     assert to.com_vy_mps == pytest.approx(closed.com_vy_mps, rel=1e-7)
     assert to.efficiency == pytest.approx(closed.efficiency, rel=1e-7)
     assert to.classification == closed.classification == "delayed"
+    assert sum(to.energy_fractions.values()) == pytest.approx(1.0, abs=1e-7)
+
+
+@pytest.mark.parametrize("ratio, natural_deg", [(2.0, 100.0), (5.0, 90.0), (3.0, 120.0)])
+def test_the_baton_meets_the_papers_closed_forms(ratio, natural_deg):
+    """Without a foot's mass, charged flat and undamped, the baton's stance (integrated) is
+    the paper's baton: the take-off angle (the first root of F_R), its time (the energy
+    integral's quadrature), the CoM velocity and efficiency; premature, as stiff batons are."""
+    m, d = 0.2, 0.15
+    b = BatonRobot(m, 0.0, ratio * m * G_MPS2 * d, math.radians(natural_deg), d)
+    to = b.stance(0.0).takeoff
+    closed = paper_baton.takeoff_closed_form(b.as_paper_baton())
+    assert to.time_s == pytest.approx(closed.time_s, rel=1e-7)
+    assert to.stroke == pytest.approx(closed.angle_rad, abs=1e-8)
+    assert to.com_vy_mps == pytest.approx(closed.com_vy_mps, rel=1e-7)
+    assert to.efficiency == pytest.approx(closed.efficiency, rel=1e-7)
+    assert to.classification == closed.classification == "premature"
     assert sum(to.energy_fractions.values()) == pytest.approx(1.0, abs=1e-7)
 
 
@@ -103,9 +156,13 @@ def test_damping_dissipates_what_its_integral_says():
 
 
 def test_a_hopper_too_weak_to_lift_is_a_result():
-    """A spring whose charged push is below the robot's weight never lifts the foot."""
+    """A spring whose charged push is below the body's weight holds it; one that lifts the
+    body but whose pull at the top cannot lift the foot turns back: neither leaves the
+    ground, each says why."""
     stance = Hopper(0.2, 0.05, 20.0, 0.2).stance(0.15, t_max_s=0.5)
-    assert stance.takeoff is None and "below the total weight" in stance.reason
+    assert stance.takeoff is None and "below the body's weight" in stance.reason
+    stance = Hopper(0.2, 0.05, 40.0, 0.2).stance(0.1, t_max_s=0.5)
+    assert stance.takeoff is None and "falls back" in stance.reason
 
 
 # -- the analysis of a rendered hop ---------------------------------------------------------
@@ -200,6 +257,46 @@ def test_a_hop_is_no_rhombus(hop, tmp_path, capsys):
     assert code == 1 and "hop.robot.toml lies beside the clip" in err
 
 
+@pytest.fixture(scope="module")
+def baton_hop(tmp_path_factory):
+    """A baton rendered at 1000 fps (its rod charged to the left), analysed through the
+    command line."""
+    folder = tmp_path_factory.mktemp("baton")
+    spec = load_robot(write(folder / "baton.toml", BATON))
+    truth = render_hopper(spec, folder / "baton.mp4", camera=default_camera(
+        640, 480, scale_px_per_m=900.0), sensor=Sensor(exposure_s=0.3e-3), flight_frames=30,
+        seed=5, preset="veryfast", side=-1.0)
+    code = main([str(folder / "baton.mp4"), "--robot", str(folder / "baton.toml"), "--out",
+                 str(folder / "out")])
+    summary = json.loads((folder / "out" / "baton" / "summary.json").read_text())
+    return code, summary, truth
+
+
+def test_a_baton_is_measured_within_the_matrix_targets(baton_hop):
+    """The rod's scale from its length, its angle from the ground on the side it lies, the
+    take-off premature, its velocity leaning away from that side."""
+    code, s, truth = baton_hop
+    assert code == 0
+    to, tt = s["takeoff"], truth["takeoff"]
+    assert abs(to["frame"] - tt["frame"]) <= TARGETS["frame"]
+    assert abs(to["frame"] - tt["frame"]) <= 3 * to["time_sd_s"] * truth["fps"] + 1e-3
+    v_err = to["com_vertical_velocity_mps"] - tt["com_vertical_velocity_mps"]
+    assert abs(v_err) <= min(TARGETS["velocity_pct"] / 100 * tt["com_vertical_velocity_mps"],
+                             3 * to["com_vertical_velocity_sd_mps"])
+    assert abs(s["efficiency"] - truth["efficiency"]) <= min(TARGETS["efficiency"],
+                                                             3 * s["efficiency_sd"])
+    assert abs(to["rod_angle_deg"] - tt["rod_angle_deg"]) <= 3 * to["rod_angle_sd_deg"]
+    assert abs(to["launch_angle_deg"] - tt["launch_angle_deg"]) <= 0.5
+    assert to["classification"] == tt["classification"] == "premature"
+    assert to["com_horizontal_velocity_mps"] > 0      # charged to the left, it flies right
+    assert s["calibration"]["scale_source"] == "rod length"
+    assert s["charged_rod_angle_deg"] == pytest.approx(8.0, abs=3 * s["charged_rod_angle_sd_deg"]
+                                                       + 0.05)
+    assert {"stiffness_Nm_per_rad", "natural_angle_deg", "damping_Nms_per_rad"} <= \
+        set(s["fit"]["parameters"])
+    assert_valid_summary(s)
+
+
 def test_the_rhombus_only_commands_say_so(tmp_path, capsys):
     spec = write(tmp_path / "h.toml", HOPPER)
     assert main(["simulate", "--robot", str(spec)]) == 1
@@ -228,7 +325,14 @@ def test_filmed_hops_meet_the_matrix_targets_within_three_sd(case, tmp_path):
     assert abs(v_err) <= 3 * to.com_vertical_velocity.sd
     e_err = s.efficiency.value - truth["efficiency"]
     assert abs(e_err) <= TARGETS["efficiency"] and abs(e_err) <= 3 * s.efficiency.sd
-    assert abs(to.spring_length.value - tt["spring_length_m"]) <= 3 * to.spring_length.sd
+    stroke = to.rod_angle if case.spec.kind == "baton" else to.spring_length
+    true = tt["rod_angle_deg" if case.spec.kind == "baton" else "spring_length_m"]
+    assert abs(stroke.value - true) <= 3 * stroke.sd
+    # the class as the truth's, where the truth lies clear (3 sd) of the idealised band's edges
+    band = case.spec.stroke
+    edges = [band.shown(band.natural + e * band.tolerance) for e in (-1.0, 1.0)]
+    if min(abs(true - e) for e in edges) > 3 * stroke.sd:
+        assert to.classification == tt["classification"]
     if case.kind == "foot-heavy":
         assert to.classification == tt["classification"] == "delayed"
     if case.lean_deg:
@@ -240,8 +344,10 @@ def test_filmed_hops_meet_the_matrix_targets_within_three_sd(case, tmp_path):
 def test_the_hop_matrix_shows_each_look():
     cases = hopper_matrix(seed=0)
     assert [c.kind for c in cases] == list(HOPPER_KINDS)
+    assert {c.spec.kind for c in cases} == {"prismatic", "baton"}
     heavy = next(c for c in cases if c.kind == "foot-heavy").spec
     assert heavy.foot_kg >= 0.8 * heavy.body_kg
     assert {c.lean_deg for c in cases} == {0.0, 5.0, -15.0}
     assert math.isclose(next(c for c in cases if "500" in c.kind).sensor.fps, 500.0)
-    assert np.all([c.spec.charged_length_m < c.spec.natural_length_m for c in cases])
+    assert np.all([c.spec.charged_length_m < c.spec.natural_length_m for c in cases
+                   if c.spec.kind == "prismatic"])

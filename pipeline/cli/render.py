@@ -138,11 +138,14 @@ def run(argv: Sequence[str]) -> int:
                       textured_background=not args.plain_background,
                       uneven_lighting=args.lighting, reflection_spot=args.reflection,
                       timestamp=args.timestamp)
-        if spec.kind == "prismatic":          # charged to the spec's charged length
-            if spec.charged_length_m is None or args.frames is not None:
-                raise PipelineError(f"robot spec {spec.source}: a prismatic hopper is rendered "
-                                    "charged to its spring.charged_length_m (give it in the "
-                                    "spec; --frames is the rhombus's)")
+        if spec.kind != "rhomboid":           # charged to the spec's charged stroke
+            charged = spec.charged_length_m if spec.kind == "prismatic" else \
+                spec.charged_angle_rad
+            key = "charged_length_m" if spec.kind == "prismatic" else "charged_angle_deg"
+            if charged is None or args.frames is not None:
+                raise PipelineError(f"robot spec {spec.source}: a {spec.kind} robot is rendered "
+                                    f"charged to its spring.{key} (give it in the spec; "
+                                    "--frames is the rhombus's)")
             truth = render_hopper(spec, args.out, camera=camera, sensor=sensor, scene=scene,
                                   hold_frames=args.hold_frames,
                                   release_phase=args.release_phase,
@@ -161,7 +164,8 @@ def run(argv: Sequence[str]) -> int:
     if truth["took_off"]:
         to = truth["takeoff"]
         at = f"{to['knee_angle_deg']:.1f}°" if "knee_angle_deg" in to else \
-            f"a spring length of {to['spring_length_m'] * 1e3:.1f} mm"
+            f"a spring length of {to['spring_length_m'] * 1e3:.1f} mm" \
+            if "spring_length_m" in to else f"a rod angle of {to['rod_angle_deg']:.1f}°"
         line += (f"; release {truth['release_time_s'] * 1e3:.2f} ms, take-off "
                  f"{to['time_s'] * 1e3:.2f} ms at {at}, "
                  f"{to['com_vertical_velocity_mps']:.3f} m/s")

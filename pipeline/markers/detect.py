@@ -349,11 +349,13 @@ PAIR_MIN_RADII = 4.0
 
 def find_pair(frame: np.ndarray, *, noise: float, polarity: int | None = None,
               diameter_px: float | None = None, roi: Roi | None = None,
-              bit_depth: int = 8) -> RobotDetection:
-    """Find B and F of a robot of two markers (a prismatic hopper) in a static frame: of the
-    round disc markers measured (of either polarity, unless given), the pair of one size
-    (radii within :data:`MAX_SIZE_SPREAD`) whose axis is within :data:`PAIR_TILT_DEG` of the
-    vertical and that stands out most (the larger least contrast); B is its upper marker.
+              bit_depth: int = 8, upright: bool = True) -> RobotDetection:
+    """Find B and F of a robot of two markers (a prismatic hopper, a baton) in a static
+    frame: of the round disc markers measured (of either polarity, unless given), the pair of
+    one size (radii within :data:`MAX_SIZE_SPREAD`) whose axis is within
+    :data:`PAIR_TILT_DEG` of the vertical (``upright``; else B at least a radius above F: a
+    baton's rod, charged low) and that stands out most (the larger least contrast); B is its
+    upper marker.
     Raises :class:`RobotNotFound` (with the blobs measured) when no pair qualifies; a scene
     with other round blobs of the markers' size and contrast needs ``--points``."""
     h, w = frame.shape[:2]
@@ -379,8 +381,9 @@ def find_pair(frame: np.ndarray, *, noise: float, polarity: int | None = None,
             dx, dy = b.x - a.x, b.y - a.y
             dist = math.hypot(dx, dy)
             if abs(a.radius - b.radius) / mean_r > MAX_SIZE_SPREAD or \
-                    dist < PAIR_MIN_RADII * mean_r or \
-                    math.degrees(math.atan2(abs(dx), abs(dy))) > PAIR_TILT_DEG:
+                    dist < PAIR_MIN_RADII * mean_r or (
+                        math.degrees(math.atan2(abs(dx), abs(dy))) > PAIR_TILT_DEG if upright
+                        else abs(dy) < mean_r):
                 continue
             score = min(a.contrast, b.contrast)
             if best is None or score > best[0]:
@@ -389,7 +392,8 @@ def find_pair(frame: np.ndarray, *, noise: float, polarity: int | None = None,
     blobs = tuple(sorted(seen, key=lambda m: -m.contrast))
     if best is None:
         whole = (x0, y0, x1, y1) == (0, 0, w, h)
-        raise RobotNotFound("no two markers of the robot (B above F, of one size) were found "
+        raise RobotNotFound("no two markers of the robot (B above F, of one size"
+                            + (", about upright" if upright else "") + ") were found "
                             + ("in the first frame" if whole else
                                f"in the search region {(x0, y0, x1, y1)}"),
                             frame, list(blobs), None if whole else (x0, y0, x1, y1),

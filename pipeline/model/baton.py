@@ -25,9 +25,10 @@ from scipy.integrate import quad, solve_ivp
 from scipy.optimize import brentq
 
 from .. import G_MPS2, columns as col
+from .pair import PairModel
 from .takeoff import DEFAULT_TOLERANCE_RAD, classify_takeoff
 
-__all__ = ["Baton", "BatonTakeoff", "takeoff_closed_form", "simulate"]
+__all__ = ["Baton", "BatonTakeoff", "takeoff_closed_form", "simulate", "BatonRobot"]
 
 
 @dataclass(frozen=True)
@@ -145,3 +146,96 @@ def simulate(b: Baton, *, t_max_s: float = 10.0, n_samples: int = 400,
         return None, ts
     th, w = sol.y_events[0][0]
     return _takeoff(b, t_end, float(th), float(w), tolerance_rad), ts
+
+
+# ------------------------------------------------------------------------------------------
+# the baton of a spec: a foot's mass, any charge, viscous damping, and the flight
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BatonRobot(PairModel):
+    """The baton of a spec (:class:`pipeline.robot.BatonSpec`): a body mass at B on a massless
+    rod of length ``d`` turning about its foot F on the ground on a torsion spring. The rod's
+    angle θ from the ground (the stroke; B on the ``side`` it was charged towards, +1: +x)
+    obeys, with the foot on the ground,
+
+        m_B d² θ̈ = k_r (θ_i − θ) − c θ̇ − m_B g d cos θ,
+        F_R = m_B d (θ̈ cos θ − θ̇² sin θ) + m_T g          (vertical ground reaction),
+
+    from rest at the charged angle; the foot leaves when ``F_R`` reaches 0 (with ``m_F = 0``
+    and the rod charged flat this is :class:`Baton`, whose closed forms it meets). In flight
+    the foot, a point mass, holds no torque: the two masses turn about the freely falling CoM
+    at the take-off's rate."""
+
+    body_kg: float
+    foot_kg: float
+    stiffness_Nm_per_rad: float
+    natural_angle_rad: float
+    rod_length_m: float
+    damping_Nms_per_rad: float = 0.0
+    side: float = 1.0
+    g: float = G_MPS2
+
+    columns = ("rod_angle_rad", "rod_rate_radps")
+    FITTED = ("stiffness_Nm_per_rad", "damping_Nms_per_rad", "natural_angle_rad")
+
+    @classmethod
+    def from_spec(cls, spec, **changes) -> "BatonRobot":
+        base = dict(body_kg=spec.body_kg, foot_kg=spec.foot_kg,
+                    stiffness_Nm_per_rad=spec.stiffness_Nm_per_rad,
+                    natural_angle_rad=spec.natural_angle_rad, rod_length_m=spec.rod_length_m,
+                    damping_Nms_per_rad=spec.damping_Nms_per_rad)
+        return cls(**{**base, **changes})
+
+    @property
+    def natural(self) -> float:
+        return self.natural_angle_rad
+
+    @property
+    def tolerance(self) -> float:
+        return DEFAULT_TOLERANCE_RAD
+
+    @property
+    def damped(self) -> bool:
+        return self.damping_Nms_per_rad > 0
+
+    def as_paper_baton(self) -> Baton:
+        """The paper's baton of this one (its body's mass alone, no damping)."""
+        return Baton(self.body_kg, self.rod_length_m, self.stiffness_Nm_per_rad,
+                     self.natural_angle_rad, self.g)
+
+    def spring_energy_J(self, angle_rad):
+        return 0.5 * self.stiffness_Nm_per_rad * (self.natural_angle_rad - angle_rad) ** 2
+
+    def acceleration(self, angle_rad, rate_radps):
+        d = self.rod_length_m
+        torque = self.stiffness_Nm_per_rad * (self.natural_angle_rad - angle_rad) \
+            - self.damping_Nms_per_rad * rate_radps
+        return (torque - self.body_kg * self.g * d * np.cos(angle_rad)) / (self.body_kg * d * d)
+
+    def grf_N(self, angle_rad, rate_radps):
+        d = self.rod_length_m
+        acc = self.acceleration(angle_rad, rate_radps)
+        return self.body_kg * d * (acc * np.cos(angle_rad) - rate_radps**2 * np.sin(angle_rad)) \
+            + self.total_kg * self.g
+
+    def relative(self, angle_rad):
+        d = self.rod_length_m
+        return (self.side * d * np.cos(angle_rad), d * np.sin(angle_rad))
+
+    def relative_rate(self, angle_rad, rate_radps):
+        d = self.rod_length_m
+        return (-self.side * d * np.sin(angle_rad) * rate_radps,
+                d * np.cos(angle_rad) * rate_radps)
+
+    def flight_acceleration(self, angle_rad, rate_radps):
+        return 0.0
+
+    def fit_scale(self) -> np.ndarray:
+        """The fitted parameters' scales: the stiffness, the damping that takes a tenth of the
+        spring's torque at the push's rate, and 0.1 rad of natural angle."""
+        k, inertia = self.stiffness_Nm_per_rad, self.body_kg * self.rod_length_m**2
+        return np.array([k, 0.1 * k * math.sqrt(inertia / k), 0.1])
+
+    def fit_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        k = self.stiffness_Nm_per_rad
+        return np.array([0.05 * k, 0.0, 1e-3]), np.array([20.0 * k, np.inf, math.pi])

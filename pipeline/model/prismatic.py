@@ -20,16 +20,17 @@ Take-off needs ``F_max ≥ m_T g`` (α ≥ 1) and a body mass; otherwise the foo
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
 
 from .. import G_MPS2, columns as col
+from .pair import PairModel
 from .takeoff import classify_takeoff
 
-__all__ = ["Prismatic", "PrismaticTakeoff", "takeoff_closed_form", "simulate"]
+__all__ = ["Prismatic", "PrismaticTakeoff", "takeoff_closed_form", "simulate", "Hopper"]
 
 LENGTH_TOLERANCE = 1e-3
 """Idealised band of the classification, as a fraction of the natural length."""
@@ -151,48 +152,9 @@ def simulate(p: Prismatic, *, t_max_s: float | None = None, n_samples: int = 400
 # the hopper of a spec: any charge, viscous damping, and the flight
 # ------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class HopperTakeoff:
-    """Where a :class:`Hopper` leaves the ground: time after the release (s), the spring's
-    length (m) and rate (m/s), the CoM's vertical velocity (m/s) and height above the charged
-    CoM (m), and the efficiency over the stored energy."""
-
-    time_s: float
-    length_m: float
-    rate_mps: float
-    com_vy_mps: float
-    com_rise_m: float
-    efficiency: float
-    classification: str
-    energy_fractions: dict = field(default_factory=dict)
-    """The stored energy at the take-off, in parts: ``gpe`` (the CoM's rise), ``ke_y_com``
-    (the efficiency), ``epe_residual`` (the spring's), ``ke_y_relative`` (the body's motion
-    about the CoM) and ``dissipated`` (by the damping)."""
-
-
-@dataclass(frozen=True)
-class HopperStance:
-    """The stance from the release: the spring's length and rate at any time after it
-    (``solution(tau) -> (length, rate)``, held where it stops without a take-off), the
-    take-off (``None``: the foot never lifts, ``reason`` says why) and a time series from the
-    release to its end (``t_s`` after the release, ``spring_length_m``, ``spring_rate_mps``,
-    ``com_vy_mps``)."""
-
-    solution: object
-    end_s: float
-    takeoff: HopperTakeoff | None
-    reason: str | None = None
-    timeseries: pd.DataFrame | None = field(default=None, repr=False)
-    stored_energy_J: float = math.nan
-
-    @property
-    def took_off(self) -> bool:
-        return self.takeoff is not None
-
-
-@dataclass(frozen=True)
-class Hopper:
+class Hopper(PairModel):
     """The prismatic hopper of a spec (:class:`pipeline.robot.PrismaticSpec`): with the foot on
-    the ground the spring's length ``s`` (B–F) obeys
+    the ground the spring's length ``s`` (B–F, the stroke) obeys
 
         m_B s̈ = k (d − s) − c ṡ − m_B g,        F_R = k (d − s) − c ṡ + m_F g,
 
@@ -210,6 +172,9 @@ class Hopper:
     damping_Ns_per_m: float = 0.0
     g: float = G_MPS2
 
+    columns = ("spring_length_m", "spring_rate_mps")
+    FITTED = ("stiffness_N_per_m", "damping_Ns_per_m")
+
     @classmethod
     def from_spec(cls, spec, **changes) -> "Hopper":
         base = dict(body_kg=spec.body_kg, foot_kg=spec.foot_kg,
@@ -220,87 +185,53 @@ class Hopper:
         return cls(**{**base, **changes})
 
     @property
-    def total_kg(self) -> float:
-        return self.body_kg + self.foot_kg
+    def natural(self) -> float:
+        return self.natural_length_m
 
-    def stored_energy_J(self, charged_length_m: float) -> float:
-        return 0.5 * self.stiffness_N_per_m * (self.natural_length_m - charged_length_m) ** 2
+    @property
+    def tolerance(self) -> float:
+        return LENGTH_TOLERANCE * self.natural_length_m
+
+    @property
+    def damped(self) -> bool:
+        return self.damping_Ns_per_m > 0
+
+    def spring_energy_J(self, length_m):
+        return 0.5 * self.stiffness_N_per_m * (self.natural_length_m - length_m) ** 2
 
     def undamped_equivalent(self, charged_length_m: float) -> Prismatic:
         """The paper's model of this hopper charged to ``charged_length_m`` (no damping)."""
         return Prismatic(self.body_kg, self.foot_kg, self.stiffness_N_per_m,
                          self.natural_length_m - charged_length_m, self.g)
 
+    def _push(self, length_m, rate_mps):
+        return self.stiffness_N_per_m * (self.natural_length_m - length_m) \
+            - self.damping_Ns_per_m * rate_mps
+
+    def acceleration(self, length_m, rate_mps):
+        return self._push(length_m, rate_mps) / self.body_kg - self.g
+
     def grf_N(self, length_m, rate_mps):
         """The vertical ground reaction (N) with the foot on the ground."""
-        k, c, d = self.stiffness_N_per_m, self.damping_Ns_per_m, self.natural_length_m
-        return k * (d - length_m) - c * rate_mps + self.foot_kg * self.g
+        return self._push(length_m, rate_mps) + self.foot_kg * self.g
 
-    def stance(self, charged_length_m: float, *, t_max_s: float = 1.0,
-               rtol: float = 1e-10) -> HopperStance:
-        """Integrate the stance from rest at ``charged_length_m`` to the take-off (or
-        ``t_max_s``)."""
-        k, c, d, mb, g = (self.stiffness_N_per_m, self.damping_Ns_per_m, self.natural_length_m,
-                          self.body_kg, self.g)
-        s0 = float(charged_length_m)
-        if self.grf_N(s0, 0.0) <= 0.0:
-            raise ValueError("the hopper is off the ground when charged")
+    def relative(self, length_m):
+        return (np.zeros(np.shape(length_m)), np.asarray(length_m, float))
 
-        def rhs(_, y):
-            return (y[1], (k * (d - y[0]) - c * y[1]) / mb - g)
+    def relative_rate(self, length_m, rate_mps):
+        return (np.zeros(np.shape(rate_mps)), np.asarray(rate_mps, float))
 
-        def lift(_, y):
-            return self.grf_N(y[0], y[1])
+    def flight_acceleration(self, length_m, rate_mps):
+        if self.foot_kg <= 0.0:                # a massless foot: the spring pushes no more
+            return 0.0
+        return self._push(length_m, rate_mps) / (self.body_kg * self.foot_kg / self.total_kg)
 
-        lift.terminal, lift.direction = True, -1
-        sol = solve_ivp(rhs, (0.0, t_max_s), (s0, 0.0), method="DOP853", events=lift,
-                        dense_output=True, rtol=rtol, atol=(1e-12, 1e-10))
-        end = float(sol.t[-1])
-        dense = sol.sol
+    def fit_scale(self) -> np.ndarray:
+        """The fitted parameters' scales: the stiffness, and the damping that takes a tenth
+        of the spring's force at the push's speed."""
+        k = self.stiffness_N_per_m
+        return np.array([k, 0.1 * k * math.sqrt(self.body_kg / k)])
 
-        def solution(tau):
-            tau = np.clip(np.asarray(tau, float), 0.0, end)
-            s, v = dense(tau)
-            return s, v
-
-        t = np.linspace(0.0, end, 400)
-        s_t, v_t = solution(t)
-        series = pd.DataFrame({col.T: t, "spring_length_m": s_t, "spring_rate_mps": v_t,
-                               col.COM_VY: mb / self.total_kg * v_t})
-        energy = self.stored_energy_J(s0)
-
-        if not len(sol.t_events[0]):
-            reason = ("no take-off: the spring's push never outweighs the robot "
-                      f"within {t_max_s:g} s")
-            if (k * (d - s0) - mb * g) < self.total_kg * g:
-                reason = ("no take-off: the charged spring's force is below the total weight")
-            return HopperStance(solution, end, None, reason, series, energy)
-        s_to, v_to = (float(x) for x in sol.y_events[0][0])
-        mt = self.total_kg
-        vcg = mb / mt * v_to
-        rise = mb / mt * (s_to - s0)
-        tol = LENGTH_TOLERANCE * self.natural_length_m
-        parts = {"gpe": mt * g * rise, "ke_y_com": 0.5 * mt * vcg**2,
-                 "epe_residual": 0.5 * k * (d - s_to) ** 2,
-                 "ke_y_relative": 0.5 * mb * v_to**2 - 0.5 * mt * vcg**2}
-        parts["dissipated"] = max(energy - sum(parts.values()), 0.0) if c > 0 else 0.0
-        return HopperStance(solution, end, HopperTakeoff(
-            end, s_to, v_to, vcg, rise, mt * vcg**2 / (2 * energy),
-            classify_takeoff(s_to, self.natural_length_m, tolerance=tol),
-            {key: value / energy for key, value in parts.items()}), None, series, energy)
-
-    def flight(self, length_m: float, rate_mps: float, t_end_s: float):
-        """The spring's length and rate in flight, ``tau`` s after a take-off at
-        ``(length_m, rate_mps)``: a function ``tau -> (length, rate)``."""
-        k, c, d = self.stiffness_N_per_m, self.damping_Ns_per_m, self.natural_length_m
-        if self.foot_kg <= 0.0:              # a massless foot: the spring stays relaxed
-            return lambda tau: (np.full(np.shape(tau), d), np.zeros(np.shape(tau)))
-        mu = self.body_kg * self.foot_kg / self.total_kg
-        sol = solve_ivp(lambda _, y: (y[1], (k * (d - y[0]) - c * y[1]) / mu),
-                        (0.0, max(t_end_s, 1e-6)), (length_m, rate_mps), method="DOP853",
-                        dense_output=True, rtol=1e-10, atol=(1e-12, 1e-10))
-
-        def at(tau):
-            s, v = sol.sol(np.clip(np.asarray(tau, float), 0.0, sol.t[-1]))
-            return s, v
-        return at
+    def fit_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        k = self.stiffness_N_per_m
+        return np.array([0.05 * k, 0.0]), np.array([20.0 * k, np.inf])

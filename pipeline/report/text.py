@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..summary import ENERGY_LABELS, QUANTITIES, Estimate, TrialSummary
+from ..summary import ENERGY_LABELS, QUANTITIES, STROKES, Estimate, TrialSummary, stroke_of
 from . import plus_minus
 
 __all__ = ["format_result", "trial_line", "group_line", "format_simulation", "sweep_lines"]
@@ -67,18 +67,28 @@ def _stroke_line(s: TrialSummary, vs_model) -> str:
         return (f"  knee angle      {_pm(to.knee_angle, 'takeoff.knee_angle_deg')} "
                 f"({to.classification}; charged {s.charged_knee_angle.value:.1f}°)"
                 + vs_model(vs and vs.takeoff_knee_angle, model.takeoff_knee_angle_deg, 1))
-    return (f"  spring length   {_pm(to.spring_length, 'takeoff.spring_length_m')} "
-            f"({to.classification}; charged {s.charged_spring_length.value:.4f} m)"
-            + vs_model(vs and vs.takeoff_spring_length, model.takeoff_spring_length_m, 4))
+    if to.spring_length is not None:
+        return (f"  spring length   {_pm(to.spring_length, 'takeoff.spring_length_m')} "
+                f"({to.classification}; charged {s.charged_spring_length.value:.4f} m)"
+                + vs_model(vs and vs.takeoff_spring_length, model.takeoff_spring_length_m, 4))
+    return (f"  rod angle       {_pm(to.rod_angle, 'takeoff.rod_angle_deg')} "
+            f"({to.classification}; charged {s.charged_rod_angle.value:.1f}°)"
+            + vs_model(vs and vs.takeoff_rod_angle, model.takeoff_rod_angle_deg, 1))
 
 
 def _fit_line(s: TrialSummary) -> str:
     """The fitted model's parameters and residual."""
     p = s.fit.parameters
-    if s.robot.kind != "rhomboid":
+    if s.robot.kind == "prismatic":
         return (f"  fit             k {plus_minus(p.stiffness.value, p.stiffness.sd, 1)} N/m, "
                 f"damping {plus_minus(p.damping.value, p.damping.sd, 4)} N s/m, RMS "
                 f"{s.fit.rms_residual_m * 1e3:.4f} mm")
+    if s.robot.kind == "baton":
+        k, c = p.torsion_stiffness, p.torsion_damping
+        return (f"  fit             k {plus_minus(k.value, k.sd, 3)} N m/rad, θ_i "
+                f"{plus_minus(p.natural_angle.value, p.natural_angle.sd, 1, '°')}, "
+                f"damping {plus_minus(c.value, c.sd, 4)} N m s/rad, RMS "
+                f"{s.fit.rms_residual_deg:.3f}°")
     k = plus_minus(p.stiffness_per_knee.value, p.stiffness_per_knee.sd, 3)
     return (f"  fit             k {k} N m/rad, θ0 "
             f"{plus_minus(p.natural_angle.value, p.natural_angle.sd, 1, '°')}, "
@@ -136,14 +146,12 @@ def _budget_lines(s: TrialSummary) -> list[str]:
 
 def _format_no_takeoff(s: TrialSummary, folder: Path) -> str:
     nt = s.no_takeoff
-    reached = (f"  largest knee angle "
-               f"{plus_minus(nt.max_knee_angle.value, nt.max_knee_angle.sd, 1, '°')}"
-               f" (charged {s.charged_knee_angle.value:.1f}°, release frame "
-               f"{s.release_frame:.2f})") if nt.max_knee_angle is not None else (
-        f"  longest spring  "
-        f"{plus_minus(nt.max_spring_length.value, nt.max_spring_length.sd, 4, 'm')}"
-        f" (charged {s.charged_spring_length.value:.4f} m, release frame "
-        f"{s.release_frame:.2f})")
+    most, charged = stroke_of(s, "max_"), stroke_of(s, "charged_")
+    unit, digits = ("m", 4) if most.unit == "m" else ("°", 1)
+    reached = (f"  largest {STROKES[s.robot.kind].replace('_', ' '):<11}"
+               f"{plus_minus(most.value, most.sd, digits, unit)} (charged "
+               f"{plus_minus(charged.value, None, digits, unit)}, release frame "
+               f"{s.release_frame:.2f})")
     return "\n".join([
         f"{s.trial}: {s.robot.name}",
         f"  no take-off: {nt.reason}",
@@ -167,8 +175,8 @@ def trial_line(name: str, status: str, summary: TrialSummary | None, *, reused: 
         reason = summary.no_takeoff.reason if summary.no_takeoff else ""
         return f"{name}: {how}  no take-off" + (f": {reason}" if reason else "")
     to = summary.takeoff
-    stroke = f"{to.knee_angle.value:.1f}°" if to.knee_angle is not None else \
-        f"{to.spring_length.value * 1e3:.1f} mm"
+    at = stroke_of(summary, "takeoff.")
+    stroke = f"{at.value * 1e3:.1f} mm" if at.unit == "m" else f"{at.value:.1f}°"
     speed = to.com_vertical_velocity.value
     eff = summary.efficiency.value
     misfit = "" if summary.quality.spec == "fits" else "; spec does not fit"
@@ -186,9 +194,11 @@ def group_line(g: pd.Series) -> str:
         q = _Q[key]
         return f"{label} {plus_minus(g[f'{key}.mean'], g[f'{key}.sd'], digits, q.unit)}"
 
-    stroke = mean_sd("takeoff.knee_angle_deg", "knee angle", 1) \
-        if pd.notna(g.get("takeoff.knee_angle_deg.mean")) else \
-        mean_sd("takeoff.spring_length_m", "spring length", 4)
+    stroke = next((mean_sd(key, label, digits) for key, label, digits in (
+        ("takeoff.knee_angle_deg", "knee angle", 1),
+        ("takeoff.spring_length_m", "spring length", 4),
+        ("takeoff.rod_angle_deg", "rod angle", 1)) if pd.notna(g.get(f"{key}.mean"))),
+        mean_sd("takeoff.knee_angle_deg", "knee angle", 1))
     line = (f"  {g['group']} ({g['ok']} of {g['trials']}): "
             + ", ".join([stroke,
                          mean_sd("takeoff.com_vertical_velocity_mps", "CoM velocity", 2),

@@ -88,8 +88,8 @@ def knee_angle_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
         ax.plot(tm * 1e3 + t0_ms, mts[st.column] * factor, color=MODEL_COLOURS[name],
                 lw=1.4, label=f"{name} model")
     ax.axhline(st.natural * factor, color="0.6", lw=0.8, ls=":")
-    _finish(ax, result, t0_ms, f"{st.name} ({unit})" if not st.is_angle else
-            "knee angle θ (°)")
+    _finish(ax, result, t0_ms, "knee angle θ (°)" if result.spec.kind == "rhomboid" else
+            f"{st.name} ({unit})")
 
 
 def com_velocity_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
@@ -120,11 +120,15 @@ def stroke_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     ax.plot(t, ts[col.STROKE], color="k", lw=1.4, label="measured |BF| / d")
     spec = result.spec
     for name, tm, mts in _model_series(result):
-        stroke = np.sin(mts[col.KNEE_ANGLE] / 2) if spec.kind == "rhomboid" else \
-            mts[spec.stroke.column] / spec.characteristic_length_m
+        if spec.kind == "baton":                  # a rigid rod: |BF| is d throughout
+            stroke = np.ones(len(tm))
+        else:
+            stroke = np.sin(mts[col.KNEE_ANGLE] / 2) if spec.kind == "rhomboid" else \
+                mts[spec.stroke.column] / spec.characteristic_length_m
         ax.plot(tm * 1e3 + t0_ms, stroke, color=MODEL_COLOURS[name],
                 lw=1.0, ls="--", label=f"{name} model")
-    _finish(ax, result, t0_ms, "normalised stroke |BF| / d")
+    _finish(ax, result, t0_ms, "rod length |BF| / d (rigid: 1)" if spec.kind == "baton" else
+            "normalised stroke |BF| / d")
 
 
 def foot_height_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
@@ -179,7 +183,8 @@ def stance_figure(result: TrialResult, offset: int = 0) -> Figure:
     ax.axvline(kin.release_time.value * 1e3 + t0_ms, color="0.45", ls="--", lw=1)
     ax.set_xlim(max(kin.release_time.value - 0.02, 0.0) * 1e3 + t0_ms, t[-1])
     ax.set_xlabel("time (ms)")
-    ax.set_ylabel("knee angle θ (°)" if st.is_angle else f"{st.name} ({unit})")
+    ax.set_ylabel("knee angle θ (°)" if result.spec.kind == "rhomboid" else
+                  f"{st.name} ({unit})")
     ax.legend(fontsize=8, loc="lower right")
     return fig
 
@@ -461,6 +466,11 @@ def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
                        + f" (natural angle {spec.natural_angle_deg:.1f}°)")]
         fitted = (f"stiffness {p.stiffness_per_knee.value:.4f} N m/rad, natural angle "
                   f"{p.natural_angle.value:.1f}°")
+    elif spec.kind == "baton":
+        reached = [Row("largest rod angle reached", _pm(nt.max_rod_angle, 1, "°")
+                       + f" (natural angle {spec.natural_angle_deg:.1f}°)")]
+        fitted = (f"stiffness {p.torsion_stiffness.value:.4f} N m/rad, natural angle "
+                  f"{p.natural_angle.value:.1f}°")
     else:
         reached = [Row("longest spring reached", _pm(nt.max_spring_length, 4, "m")
                        + f" (natural length {spec.natural_length_m:g} m)")]
@@ -469,7 +479,7 @@ def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
         Row("result", "no take-off", strong=True, note=f": {nt.reason}"),
         *reached,
         *_headline(s, {"charged_knee_angle_deg": "", "charged_spring_length_m": "",
-                       "stored_energy_J": ""}),
+                       "charged_rod_angle_deg": "", "stored_energy_J": ""}),
         Row("release", f"{_pm(s.release, 2, 'ms', 1e3)} (frame {s.release_frame:.2f})"),
         Row("the spec's model", f"from the measured charge it {nt.nominal_model}"),
         Row(f"the model fitted to the {spec.stroke.name}", f"{fitted}: it {nt.fitted_model}"),
@@ -501,7 +511,11 @@ def _comparison(s: TrialSummary) -> list[Row]:
         if to.knee_angle is not None else
         Row("take-off spring length", f"{to.spring_length.value * 1e3:.2f} / "
                                       f"{model.takeoff_spring_length_m * 1e3:.2f} mm / "
-                                      f"{vs.takeoff_spring_length:+.2f} %"),
+                                      f"{vs.takeoff_spring_length:+.2f} %")
+        if to.spring_length is not None else
+        Row("take-off rod angle", f"{to.rod_angle.value:.1f} / "
+                                  f"{model.takeoff_rod_angle_deg:.1f}° / "
+                                  f"{vs.takeoff_rod_angle:+.1f} %"),
         Row("acceleration phase", f"{to.acceleration_time_s * 1e3:.1f} / "
                                   f"{model.takeoff_time_after_release_s * 1e3:.1f} ms / "
                                   f"{vs.acceleration_time:+.1f} %"),
@@ -629,12 +643,13 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
         return no_takeoff_html(result, images)
     to, p, spec = s.takeoff, s.fit.parameters, result.spec
     rhombus = spec.kind == "rhomboid"
-    natural = f"natural angle {spec.natural_angle_deg:.1f}°" if rhombus else \
-        f"natural length {spec.natural_length_m * 1e3:.1f} mm"
+    natural = f"natural length {spec.natural_length_m * 1e3:.1f} mm" \
+        if spec.kind == "prismatic" else f"natural angle {spec.natural_angle_deg:.1f}°"
     headline = _headline(s, {
         "takeoff.knee_angle_deg": f" ({to.classification}; {natural})",
         "takeoff.spring_length_m": f" ({to.classification}; {natural})",
-        "charged_spring_length_m": "",
+        "takeoff.rod_angle_deg": f" ({to.classification}; {natural}, from the ground)",
+        "charged_spring_length_m": "", "charged_rod_angle_deg": "",
         "takeoff.com_vertical_velocity_mps": "",
         "takeoff.com_horizontal_velocity_mps": " (+: towards the image's right)",
         "takeoff.com_speed_mps": "",
@@ -670,12 +685,21 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
         Row("release instant", _pm(p.release, 2, "ms", 1e3)),
         Row("RMS residual", f"{s.fit.rms_residual_m * 1e3:.4f} mm over {s.fit.points} "
                             "frames"),
+    ] if spec.kind == "prismatic" else [
+        Row("stiffness", _pm(p.torsion_stiffness, 3, "N m/rad")
+            + f" (spec {spec.stiffness_Nm_per_rad:g})"),
+        Row("natural angle", _pm(p.natural_angle, 1, "°")
+            + f" (spec {spec.natural_angle_deg:g}°)"),
+        Row("damping", _pm(p.torsion_damping, 4, "N m s/rad")),
+        Row("release instant", _pm(p.release, 2, "ms", 1e3)),
+        Row("RMS residual", f"{s.fit.rms_residual_deg:.4f}° over {s.fit.points} frames"),
     ]
     budget = [{"title": "Why it falls short of the model: the loss budget",
                "rows": _budget(s)}] if rhombus else []
     captions = CAPTIONS if rhombus else {
         **CAPTIONS, "kinematics": CAPTIONS["kinematics"].replace(
-            "Knee angle", "Spring length B–F")}
+            "Knee angle", "Spring length B–F" if spec.kind == "prismatic" else
+            "Rod angle from the ground")}
     return TEMPLATES.get_template("trial.html.j2").render(
         title=f"{s.trial}: take-off", heading=f"{s.trial}: take-off analysis",
         note=f"{spec.name} ({spec.kind}), analysed by analyse {s.program_version}. Values are "

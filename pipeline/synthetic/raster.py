@@ -438,8 +438,13 @@ class FrameRenderer:
                     [[-pw / 2, -gap - 0.004], [pw / 2, -gap - 0.004], [pw / 2, -gap + 0.002],
                      [-pw / 2, -gap + 0.002]]) @ axes), self.plate_colour))
         half = 0.5 * scene.link_width_ratio * scene.marker_diameter_px
-        if len(joints_px) == 2:
-            return parts + self._tube(joints_px, half)
+        if len(joints_px) == 2:            # a hopper's telescope, a baton's rod
+            if self.motion.spec.kind == "prismatic":
+                return parts + self._tube(joints_px, half)
+            p, q = joints_px
+            d = q - p
+            n = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9) * half
+            return parts + [(np.array([p + n, q + n, q - n, p - n]), self.link_colour)]
         for i, j in ((0, 1), (1, 3), (0, 2), (2, 3)):
             p, q = joints_px[i], joints_px[j]
             d = q - p

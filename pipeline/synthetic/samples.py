@@ -2,10 +2,10 @@
 
     python -m pipeline.synthetic.samples [OUT_DIR]       (default: sample_videos/)
 
-writes ``demonstrator.mp4``, ``payload.mp4``, ``distorted.mp4`` and ``hopper.mp4`` (a
-prismatic hopper, :func:`hopper_robot`) (H.264 at CRF 10, tuned for grain, through PyAV;
-400×480) with their truth files, and the distorted-lens clip's checkerboards in
-``distorted_checkerboards/``.
+writes ``demonstrator.mp4``, ``payload.mp4``, ``distorted.mp4``, ``hopper.mp4`` (a
+prismatic hopper, :func:`hopper_robot`) and ``baton.mp4`` (:func:`baton_robot`) (H.264 at CRF
+10, tuned for grain, through PyAV; 400×480, the baton's 480×480) with their truth files, and
+the distorted-lens clip's checkerboards in ``distorted_checkerboards/``.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..robot import Payload, PrismaticSpec, RobotSpec, load_robot
+from ..robot import BatonSpec, Payload, PrismaticSpec, RobotSpec, load_robot
 from .boards import render_checkerboards
 from .clips import render_trial
 from .raster import Scene, Sensor, default_camera
 
-__all__ = ["SAMPLES", "Sample", "make_sample", "payload_robot", "hopper_robot"]
+__all__ = ["SAMPLES", "Sample", "make_sample", "payload_robot", "hopper_robot", "baton_robot"]
 
 
 def payload_robot() -> RobotSpec:
@@ -34,6 +34,14 @@ def hopper_robot() -> PrismaticSpec:
     50 g foot, latched at 0.1 m (``calibration/prismatic_hopper.toml``)."""
     return PrismaticSpec(name="prismatic hopper", natural_length_m=0.2, stiffness_N_per_m=600.0,
                          body_kg=0.2, foot_kg=0.05, charged_length_m=0.1, source="<hopper>")
+
+
+def baton_robot() -> BatonSpec:
+    """A baton: a 200 g body on a 0.15 m rod over a 30 g foot, a 1.2 N m/rad torsion spring of
+    natural angle 95° from the ground, latched at 8° (``calibration/baton.toml``)."""
+    return BatonSpec(name="baton", rod_length_m=0.15, stiffness_Nm_per_rad=1.2,
+                     natural_angle_rad=math.radians(95.0), body_kg=0.2, foot_kg=0.03,
+                     charged_angle_rad=math.radians(8.0), source="<baton>")
 
 
 @dataclass(frozen=True)
@@ -51,7 +59,8 @@ class Sample:
     flight_frames: int = 45
 
     def spec(self) -> RobotSpec | PrismaticSpec:
-        return {"payload": payload_robot, "hopper": hopper_robot}.get(self.robot, load_robot)()
+        return {"payload": payload_robot, "hopper": hopper_robot,
+                "baton": baton_robot}.get(self.robot, load_robot)()
 
 
 SAMPLES = {
@@ -64,6 +73,8 @@ SAMPLES = {
                camera={"k1": -0.15, "roll_deg": 3.0}, checkerboards=12),
         Sample("hopper", "hopper", seed=4, release_phase=0.62, flight_frames=30,
                sensor=Sensor(exposure_s=0.3e-3)),
+        Sample("baton", "baton", seed=5, release_phase=0.29, flight_frames=20,
+               sensor=Sensor(exposure_s=0.3e-3), camera={"side": -1.0}),
     )
 }
 
@@ -71,16 +82,18 @@ SAMPLES = {
 def make_sample(sample: Sample, out_dir: str | Path) -> dict:
     """Render one sample into ``out_dir``; returns its truth summary."""
     out_dir = Path(out_dir)
-    if sample.robot == "hopper":
+    if sample.robot in ("hopper", "baton"):
         from .hopper import render_hopper
 
-        camera = default_camera(400, 480, scale_px_per_m=700.0, focal_px=800.0,
-                                **sample.camera)
+        side = sample.camera.get("side", 1.0)      # a baton's rod charged to the left
+        width = 400 if sample.robot == "hopper" else 480
+        camera = default_camera(width, 480, scale_px_per_m=700.0 if sample.robot == "hopper"
+                                else 900.0, focal_px=800.0)
         return render_hopper(sample.spec(), out_dir / f"{sample.name}.mp4", camera=camera,
                              sensor=sample.sensor, scene=sample.scene,
                              hold_frames=sample.hold_frames, flight_frames=sample.flight_frames,
                              release_phase=sample.release_phase, seed=sample.seed,
-                             codec="x264", crf=10, preset="slow")
+                             codec="x264", crf=10, preset="slow", side=side)
     camera = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0, **sample.camera)
     truth = render_trial(sample.spec(), out_dir / f"{sample.name}.mp4", camera=camera,
                          sensor=sample.sensor, scene=sample.scene,
