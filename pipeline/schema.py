@@ -92,8 +92,8 @@ def _type(kind) -> dict:
         schema = {"type": "boolean"}
     elif kind is int:
         schema = {"type": "integer"}
-    elif kind is float:
-        schema = {"type": "number"}
+    elif kind is float:                         # null: not measured (NaN inside)
+        schema = {"type": ["number", "null"]}
     elif kind is str:
         schema = {"type": "string"}
     elif kind is list or origin is list:
@@ -117,10 +117,10 @@ def _object(cls, *, own: bool = True) -> dict:
     for f in dataclasses.fields(cls):
         if "unit" in f.metadata:
             value_key, sd_key = sm._keys(f)
-            _, nullable = _optional(hints[f.name])
             words = UNIT_WORDS.get(f.metadata["unit"], f.metadata["unit"])
-            properties[value_key] = _number(nullable, f"{f.name.replace('_', ' ')}, {words}")
-            properties[sd_key] = _number(nullable, f"its standard deviation, {words}")
+            # (a value not measured is null: a cross-check that found nothing)
+            properties[value_key] = _number(True, f"{f.name.replace('_', ' ')}, {words}")
+            properties[sd_key] = _number(True, f"its standard deviation, {words}")
             if not f.metadata.get("omit_if_none"):      # else only some robot kinds have it
                 required += [value_key, sd_key]
             continue

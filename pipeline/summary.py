@@ -128,6 +128,18 @@ def to_json(obj) -> Any:
     return out
 
 
+def _finite(value):
+    """``value`` with every non-finite float (NaN: not measured) made ``None``, through
+    lists and mappings."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    return value
+
+
 def from_json(cls, data: Any):
     """The dataclass ``cls`` of this module from its ``summary.json`` mapping
     (:func:`to_json`'s inverse); a key the mapping lacks takes the field's default, and a
@@ -145,9 +157,13 @@ def from_json(cls, data: Any):
             if value_key not in data and _has_default(f):
                 continue
             value = data[value_key]
-            kw[f.name] = None if value is None else Estimate(
-                value, math.nan if data[sd_key] is None else data[sd_key],
-                f.metadata["unit"])
+            optional = type(None) in typing.get_args(kind)
+            if value is None and optional:
+                kw[f.name] = None
+            else:                      # a value not measured (null) is NaN
+                kw[f.name] = Estimate(math.nan if value is None else value,
+                                      math.nan if data[sd_key] is None else data[sd_key],
+                                      f.metadata["unit"])
             continue
         if f.name not in data:
             if _has_default(f):
@@ -531,8 +547,9 @@ class TrialSummary(Record):
     warnings: list = field(default_factory=list)   # what the analysis warned of, in words
 
     def to_dict(self) -> dict:
-        """The ``summary.json`` mapping."""
-        return to_json(self)
+        """The ``summary.json`` mapping (a value not measured, NaN inside, is ``null``: JSON
+        has no NaN)."""
+        return _finite(to_json(self))
 
     @classmethod
     def from_dict(cls, data: dict) -> "TrialSummary":

@@ -268,7 +268,11 @@ def baton_hop(tmp_path_factory):
         seed=5, preset="veryfast", side=-1.0)
     code = main([str(folder / "baton.mp4"), "--robot", str(folder / "baton.toml"), "--out",
                  str(folder / "out")])
-    summary = json.loads((folder / "out" / "baton" / "summary.json").read_text())
+    def no_nan(name):
+        raise AssertionError(f"summary.json holds {name}: JSON has none (null: not measured)")
+
+    summary = json.loads((folder / "out" / "baton" / "summary.json").read_text(),
+                         parse_constant=no_nan)
     return code, summary, truth
 
 
