@@ -39,6 +39,13 @@
    and ``tests/test_turn.py``): the take-off errors and sds, the launch angle's, the turn
    measured against the truth, and the knee angle the camera saw before the turn's
    correction.
+   ``kinds``: the matrix of filmed hops of ``tests/test_kinds.py`` (prismatic hoppers and
+   batons in ten looks, ``pipeline.synthetic.hopper.HOPPER_KINDS``; one table per
+   ``--matrix-seed``), each analysed as ``analyse`` does (the leaning ones with ``--gravity
+   flight``): the take-off frame, the stroke (spring length or rod angle), the CoM velocity,
+   the efficiency and the launch angle against the truth with their sds, the class, and how
+   many meet every target; and the demonstrator sample measured as a marker set without a
+   model (its markers given, its masses and links, its stored energy).
 4. ``tracking``: the tracker on in-memory rendered frames of ``tests/test_tracking.py``
    (640×480, 12 px markers, noise σ = 2): RMS error on static frames, and in the acceleration
    phase and flight with 1 ms exposure against the exposure-averaged truth.
@@ -618,12 +625,84 @@ def motion() -> None:
             print(line + ("; warns" if e.warnings else ""))
 
 
+def kinds(seeds: list[int]) -> None:
+    """The matrix of filmed hops (prismatic hoppers and batons, ``tests/test_kinds.py``) of
+    each seed, and the demonstrator sample measured as a marker set without a model."""
+    from pipeline.analysis import analyse_video
+    from pipeline.robot import load_robot
+    from pipeline.synthetic.hopper import hopper_matrix
+
+    print("\nrobot kinds (errors: measured - truth; in brackets the reported sd; the leaning "
+          "hops with --gravity flight)")
+    print(f"{'seed, hop':34}{'take-off fr':>17}{'stroke':>22}{'v %':>17}{'efficiency':>19}"
+          f"{'launch °':>16}   class (truth)")
+    met = total = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in seeds:
+            for case in hopper_matrix(seed=seed):
+                path, truth = case.render(tmp)
+                r = analyse_video(path, spec=case.spec,
+                                  gravity="flight" if case.lean_deg else "standing")
+                s, tt = r.summary, truth["takeoff"]
+                to = s.takeoff
+                fps = truth["fps"]
+                if case.spec.kind == "baton":
+                    stroke, true, unit, scale = to.rod_angle, tt["rod_angle_deg"], "°", 1.0
+                else:
+                    stroke, true, unit, scale = to.spring_length, tt["spring_length_m"], "mm", 1e3
+                errors = dict(frame=(to.frame - tt["frame"], to.time.sd * fps),
+                              v=(100 * (to.com_vertical_velocity.value
+                                        / tt["com_vertical_velocity_mps"] - 1),
+                                 100 * to.com_vertical_velocity.sd
+                                 / tt["com_vertical_velocity_mps"]),
+                              eff=(s.efficiency.value - truth["efficiency"], s.efficiency.sd),
+                              launch=(to.launch_angle.value - tt["launch_angle_deg"],
+                                      to.launch_angle.sd))
+                ok = (abs(errors["frame"][0]) <= 0.15 and abs(errors["v"][0]) <= 0.5
+                      and abs(errors["eff"][0]) <= 0.005
+                      and all(abs(e) <= 3 * sd + 1e-9 for e, sd in errors.values())
+                      and (not case.lean_deg or abs(errors["launch"][0]) <= 0.5))
+                met, total = met + ok, total + 1
+                print(f"{seed:>2} {case.name} {case.kind:27}"
+                      f"{errors['frame'][0]:+8.3f} ({errors['frame'][1]:.3f})"
+                      f"{(stroke.value - true) * scale:+10.3f} ({stroke.sd * scale:.3f}) {unit:2}"
+                      f"{errors['v'][0]:+8.3f} ({errors['v'][1]:.3f})"
+                      f"{errors['eff'][0]:+9.4f} ({errors['eff'][1]:.4f})"
+                      f"{errors['launch'][0]:+8.2f} ({errors['launch'][1]:.2f})"
+                      f"   {to.classification} ({tt['classification']})"
+                      + ("" if ok else "   short of a target"))
+    print(f"{met} of {total} hops meet every target (take-off within 0.15 frame, CoM velocity "
+          "within 0.5 %, efficiency within 0.005, each within 3 sd; a leaning hop's launch "
+          "angle within 0.5°)")
+    truth = json.loads((SAMPLES / "demonstrator.truth.json").read_text())
+    rows = pd.read_csv(SAMPLES / "demonstrator.truth.csv").iloc[0]
+    points = {j: (float(rows[f"{j}_x_px"]), float(rows[f"{j}_y_px"])) for j in "BADF"}
+    with tempfile.TemporaryDirectory() as tmp:
+        links = "".join(f'[[links]]\nbetween = ["{a}", "{b}"]\nmass_kg = 0.00405\n'
+                        + ("length_m = 0.15\n" if (a, b) == ("B", "A") else "")
+                        for a, b in (("B", "A"), ("B", "D"), ("A", "F"), ("D", "F")))
+        spec_path = Path(tmp) / "markers.toml"
+        spec_path.write_text(f'name = "demonstrator as markers"\nkind = "markers"\n'
+                             f'ground = ["F"]\nstored_energy_J = {truth["stored_energy_J"]!r}'
+                             f"\n[masses_kg]\nB = 0.1155\nA = 0.0317\nD = 0.0317\n"
+                             f"F = 0.0105\n{links}")
+        r = analyse_video(SAMPLES / "demonstrator.mp4", spec=load_robot(spec_path),
+                          points=points)
+    s, tt = r.summary, truth["takeoff"]
+    v, v_true = s.takeoff.com_vertical_velocity, tt["com_vertical_velocity_mps"]
+    print(f"demonstrator.mp4 as a marker set, model-free: take-off frame "
+          f"{s.takeoff.frame - tt['frame']:+.3f} ({s.takeoff.time.sd * 1e3:.3f}), CoM velocity "
+          f"{100 * (v.value / v_true - 1):+.3f} % ({100 * v.sd / v_true:.3f}), efficiency "
+          f"{s.efficiency.value - truth['efficiency']:+.4f} ({s.efficiency.sd:.4f}), class "
+          f"{s.classification}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sections = {"matrix": None, "release": None, "external": external, "samples": samples,
                 "render": render_truth, "calibration": calibration,
                 "windows": corner_windows, "oblique": oblique, "motion": motion,
-                "tracking": tracking,
+                "kinds": None, "tracking": tracking,
                 "kinematics": None, "fit": None}
     ap.add_argument("--only", nargs="+", choices=sections, default=list(sections),
                     metavar="SECTION", help="the sections to run: " + ", ".join(sections))
@@ -634,6 +713,7 @@ def main() -> None:
                     help="noise realisations for the kinematics")
     args = ap.parse_args()
     sections.update(matrix=lambda: matrix(args.matrix_seed),
+                    kinds=lambda: kinds(args.matrix_seed),
                     release=lambda: release_limit(args.matrix_seed, args.realisations),
                     kinematics=lambda: kinematics(args.realisations),
                     fit=lambda: fit_recovery(args.seeds))

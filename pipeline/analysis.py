@@ -31,7 +31,7 @@ from .geometry import link_lengths
 from .kinematics import FLIGHT_FALL_S, Kinematics, measure
 from .model.linkage import LinkageResult
 from .markers.detect import kind_of
-from .robot import BatonSpec, PrismaticSpec, RobotSpec, default_robot_path
+from .robot import BatonSpec, MarkerSetSpec, PrismaticSpec, RobotSpec, default_robot_path
 from .summary import (Comparison, Estimate, FitParameters, FitSummary, Gap, NominalModel,
                       NoTakeoff, OutOfPlane, QualityInfo, RobotInfo, ScaleChange, SmootherFit,
                       Takeoff, TrackingInfo, TrialSummary, VideoInfo)
@@ -532,6 +532,10 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
                          overlay_fps=overlay_fps, progress=progress,
                          decode_threads=decode_threads, points=points, roi=roi,
                          points_frame=points_frame, marker_colour=marker_colour)
+    if points is not None and set(points) != set(col.JOINTS):
+        raise TrackingError(f"--points names {', '.join(sorted(points))}, but tracking without "
+                            "a robot spec follows the rhombus's markers B, A, D, F: give each "
+                            "of those once")
     with staged_overlay(overlay) as drawn:
         return _track(Path(video), fps=fps, backend=backend, polarity=polarity,
                       marker_diameter_px=marker_diameter_px, frames=frames,
@@ -546,7 +550,7 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
 def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
            overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps,
            knees_pass, points, roi, points_frame=None, marker_colour=None,
-           rolling_shutter=None, joints=col.JOINTS, upright=True) -> TrackedVideo:
+           rolling_shutter=None, joints=col.JOINTS, upright=True, links=None) -> TrackedVideo:
     """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
     stages.stage("tracking")
     start, stop = frames
@@ -567,7 +571,7 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
                                 start=start, stop=stop, knees_pass=knees_pass, points=points,
                                 roi=roi, points_frame=points_frame,
                                 marker_colour=marker_colour, rolling_shutter=rolling_shutter,
-                                joints=joints, upright=upright)
+                                joints=joints, upright=upright, links=links)
             crops = Crops(tracking)
             consumers: list[Callable] = [crops]
             if progress is not None:
@@ -694,8 +698,16 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       allow_gaps=allow_gaps, knees_pass=getattr(spec, "knee_stop", True) is False,
                       points=points, points_frame=points_frame,
                       roi=roi, marker_colour=marker_colour, rolling_shutter=shutter,
-                      joints=spec.joints, upright=spec.kind != "baton")
+                      joints=spec.joints, upright=spec.kind != "baton",
+                      links=tuple(link.between for link in spec.links)
+                      if spec.kind == "markers" else None)
         tracks = replace(clip.tracks, rolling_shutter=shutter)
+        if spec.kind == "markers":
+            result = _marker_set_result(video, spec, tracks, camera=camera,
+                                        exposure_s=clip.exposure_s, gravity=gravity,
+                                        start=frames[0], exposure_source=clip.exposure_source,
+                                        crops=clip.crops, name=name)
+            return kept.into(result)
         if spec.kind != "rhomboid":
             result = _two_marker_result(video, spec, tracks, camera=camera,
                                         exposure_s=clip.exposure_s, gravity=gravity,
@@ -725,6 +737,24 @@ def _spec_hinted(video: Path, spec):
                             exc.joints) from None
 
 
+def _marker_set_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s, gravity,
+                       start: int, exposure_source: str, crops=None, name=None) -> TrialResult:
+    """The result of a marker set, model-free (:mod:`pipeline.markerset`), with its
+    warnings."""
+    from .markerset import markers_summary, markers_warnings, measure_markers
+
+    m = measure_markers(tracks, video, spec, camera=camera, exposure_s=exposure_s)
+    if gravity == "flight":
+        m = measure_markers(tracks, video, spec, camera=camera, exposure_s=exposure_s,
+                            roll=flight_roll(m))
+    summary = markers_summary(video, spec, tracks, m, frame_offset=start,
+                              exposure_source=exposure_source, name=name)
+    for message in markers_warnings(video, spec, summary, m):
+        warnings.warn(message, PipelineWarning, stacklevel=2)
+    return TrialResult(video, m.spec, tracks, m.plane, m.kinematics, None, None, summary,
+                       crops)
+
+
 def _two_marker_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s, gravity,
                        start: int, exposure_source: str, crops=None, name=None) -> TrialResult:
     """The result of a robot of two markers (:mod:`pipeline.twomarker`), with its warnings."""
@@ -748,7 +778,7 @@ def _spec_or_default(func: str, spec: RobotSpec | None) -> RobotSpec:
     """``spec``, or the shipped demonstrator's where ``None`` (as the command line)."""
     from .robot import load_robot
 
-    check_argument(func, "spec", spec, (RobotSpec, PrismaticSpec, BatonSpec))
+    check_argument(func, "spec", spec, (RobotSpec, PrismaticSpec, BatonSpec, MarkerSetSpec))
     return load_robot() if spec is None else spec
 
 
@@ -1011,11 +1041,8 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
     roll). Each fails beyond :data:`CROSS_CHECK_SD` combined sds and its own margin."""
     out = []
     camera = plane.camera
-    # the standing robot's reference length: the links (a two-marker robot's charged B-F
-    # distance, where its spec gives it)
-    rhombus = spec.kind == "rhomboid"
-    reference = spec.segment_length_m if rhombus else \
-        spec.rod_length_m if spec.kind == "baton" else spec.charged_length_m
+    # the standing robot's reference length (:func:`_reference_length`)
+    reference = _reference_length(spec)
     if camera is not None and plane.scale_source in ("camera file", "plane photo") and \
             reference is not None:
         measured = plane.link_length_px * plane.metres_per_px
@@ -1024,9 +1051,9 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
         off = measured / reference - 1.0
         if abs(off) > max(SCALE_WARN, CROSS_CHECK_SD * sd):
             where = "" if plane.scale_source == "camera file" else " (its plane photo)"
-            what = "the links measure" if rhombus else \
-                "the rod measures" if spec.kind == "baton" else \
-                "the charged B-F distance measures"
+            what = {"rhomboid": "the links measure", "baton": "the rod measures",
+                    "prismatic": "the charged B-F distance measures",
+                    "markers": "the rigid link measures"}[spec.kind]
             out.append(f"{video}: at the scale of camera file {camera.source}{where} {what} "
                        f"{measured:.4f} m, {100 * abs(off):.1f} ± {100 * sd:.1f} % "
                        f"{'longer' if off > 0 else 'shorter'} than robot spec "
@@ -1051,6 +1078,19 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
                    "robot leans or stands on a slope, or the roll is off, and every velocity "
                    "leans with it (--gravity flight takes the vertical from the flight)")
     return out
+
+
+def _reference_length(spec) -> float | None:
+    """The length (m) the standing robot's calibration measured in pixels: the rhombus's
+    links, a baton's rod, a hopper's charged B–F distance, a marker set's first rigid link
+    (``None`` where the spec gives none)."""
+    if spec.kind == "rhomboid":
+        return spec.segment_length_m
+    if spec.kind == "baton":
+        return spec.rod_length_m
+    if spec.kind == "prismatic":
+        return spec.charged_length_m
+    return next((link.length_m for link in spec.links if link.length_m is not None), None)
 
 
 MODEL_DISAGREES_SD = 4.0

@@ -671,6 +671,59 @@ def calibrate_pair(positions: np.ndarray, spec, *, camera: CameraCalibration | N
                             0.0, math.nan, n_static, scale_sd, local or scale)
 
 
+def calibrate_markers(positions: np.ndarray, spec, *, camera: CameraCalibration | None = None,
+                      image_size: tuple[int, int] | None = None, pixel_size: float = 1.0,
+                      centre_floor: float = MARKER_FLOOR_PX) -> PlaneCalibration:
+    """Scale, gravity axis and ground of a marker set (:class:`~pipeline.robot.MarkerSetSpec`)
+    from the static frames ``positions`` ``(n, J, 2)`` (recorded pixels): the scale is the
+    camera file's (its plane's pose, or ``scale_m_per_px``), else a rigid link's (a
+    ``[[links]]`` entry with ``length_m``: the first such) over its standing length; neither
+    is a :class:`CalibrationError` naming both ways. The roll is the camera file's, else the
+    image's vertical (a marker set has no axis); the origin is the ground markers' middle."""
+    pos = np.asarray(positions, float)
+    if camera is not None and image_size is not None and \
+            (camera.width_px, camera.height_px) != tuple(image_size):
+        raise CalibrationError(f"camera file {camera.source}: made for "
+                               f"{camera.width_px}x{camera.height_px} images, not "
+                               f"{image_size[0]}x{image_size[1]}")
+    names = spec.joints
+    n_static = static_frame_count(pos, still_px=STILL_PX * pixel_size, joints=names)
+    ideal = ideal_points(pos[:n_static], camera)
+    ref = np.nanmedian(ideal, axis=0)
+    if not np.isfinite(ref).all():
+        raise CalibrationError("a marker is missing in the static frames")
+    pixels = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
+    rigid = next((link for link in spec.links if link.length_m is not None), None)
+    length_px = math.nan
+    if rigid is not None:
+        i, j = (names.index(n) for n in rigid.between)
+        length_px = float(np.nanmedian(np.linalg.norm(pixels[:, i] - pixels[:, j], axis=-1)))
+    local = None
+    ground = [names.index(n) for n in spec.ground]
+    if camera is not None and camera.has_plane:
+        scale, source, scale_sd = 1.0, "plane photo", 0.0
+        # one image pixel at the ground markers, met with the plane
+        at = np.nanmedian(pos[:n_static, ground], axis=(0, 1))
+        local = float(np.linalg.norm(np.diff(camera.to_plane(np.array([at, at + (1.0, 0.0)])),
+                                             axis=0)))
+    elif camera is not None and camera.scale_m_per_px is not None:
+        scale, source, scale_sd = camera.scale_m_per_px, "camera file", 0.0
+    elif rigid is not None:
+        scale, source = rigid.length_m / length_px, "link length"
+        scale_sd = math.sqrt(2.0) * centre_floor / length_px
+    else:
+        raise CalibrationError(
+            f"robot spec {spec.source}: a marker set has no length to set the scale by: give "
+            "a camera file with scale_m_per_px (or a plane photo's pose: --camera), or a rigid "
+            "link's length_m in the spec's [[links]]")
+    if camera is not None and camera.roll_deg is not None:
+        roll, roll_src = math.radians(camera.roll_deg), "camera file"
+    else:
+        roll, roll_src = 0.0, "image vertical"
+    return PlaneCalibration(scale, roll, ref[ground].mean(axis=0), camera, source, roll_src,
+                            length_px, 0.0, math.nan, n_static, scale_sd, local or scale)
+
+
 def opencv_sample_corners(images: list[np.ndarray], half: int) -> list[np.ndarray]:
     """The corners as OpenCV's calibration sample refines them: ``findChessboardCorners``,
     then one ``half``-size ``cornerSubPix`` window for every corner, 30 iterations or 0.1 px

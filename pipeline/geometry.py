@@ -12,7 +12,7 @@ import numpy as np
 
 from . import columns as col
 from .columns import A, B, D, F
-from .robot import BatonSpec, PrismaticSpec, RobotSpec, Spec
+from .robot import BatonSpec, MarkerSetSpec, PrismaticSpec, RobotSpec, Spec
 
 __all__ = ["LINKS", "link_lengths", "knee_angles", "fill_knees", "centre_of_mass",
            "raw_series", "axis_components", "unturned", "rod_angles", "rod_side"]
@@ -74,6 +74,8 @@ def raw_series(world: np.ndarray, spec: Spec) -> dict[str, np.ndarray]:
     """The unsmoothed per-frame columns of :attr:`Kinematics.timeseries`: the kind's stroke
     coordinate (:attr:`~pipeline.robot.Stroke.raw_column`), the CoM, the foot's height and
     the stroke ``|BF|/d``. Positions are of the kind's joints (:attr:`RobotSpec.joints`)."""
+    if spec.kind == "markers":
+        return _marker_set_series(world, spec)
     if spec.kind != "rhomboid":
         return _two_marker_series(world, spec)
     L = spec.segment_length_m
@@ -101,6 +103,28 @@ def _two_marker_series(world: np.ndarray, spec: PrismaticSpec | BatonSpec
     stroke = rod_angles(world) if spec.kind == "baton" else length
     return {spec.stroke.raw_column: stroke, "com_y_raw_m": com[:, 1], "foot_y_raw_m": f[:, 1],
             "stroke_raw": length / spec.characteristic_length_m, col.COM_X: com[:, 0]}
+
+
+def marker_set_com(world: np.ndarray, spec: MarkerSetSpec) -> np.ndarray:
+    """The CoM ``(n, 2)`` of a marker set: a point mass at each marker, each link's at its
+    middle."""
+    names = spec.joints
+    total = sum(m * world[:, names.index(n)] for n, m in spec.masses_kg)
+    for link in spec.links:
+        a, b = (world[:, names.index(n)] for n in link.between)
+        total = total + link.mass_kg * 0.5 * (a + b)
+    return total / spec.total_mass_kg
+
+
+def _marker_set_series(world: np.ndarray, spec: MarkerSetSpec) -> dict[str, np.ndarray]:
+    """:func:`raw_series` of a marker set: its CoM (:func:`marker_set_com`, whose height is
+    its stroke: the coordinate the release is the onset of) and the ground markers' mean
+    height as the foot's."""
+    com = marker_set_com(world, spec)
+    ground = [spec.joints.index(n) for n in spec.ground]
+    foot = np.mean(world[:, ground, 1], axis=1)
+    return {spec.stroke.raw_column: com[:, 1], "com_y_raw_m": com[:, 1], "foot_y_raw_m": foot,
+            "stroke_raw": com[:, 1] / spec.characteristic_length_m, col.COM_X: com[:, 0]}
 
 
 def rod_side(world: np.ndarray) -> float:

@@ -53,6 +53,25 @@ body, F at the foot, the pivot)::
     body = 0.20                      # joint B
     foot = 0.02                      # joint F
 
+and any set of markers, measured without a model (``kind = "markers"``)::
+
+    name = "three-marker jumper"
+    kind = "markers"
+    ground = ["F"]                   # the marker(s) that touch the ground standing
+    stored_energy_J = 2.5            # or a [spring] to compute it from (below)
+    [masses_kg]                      # a point mass at each marker (the first: the body)
+    B = 0.15
+    K = 0.05
+    F = 0.03
+    [[links]]                        # optional: uniform links between two markers
+    between = ["B", "K"]
+    mass_kg = 0.01
+    length_m = 0.12                  # optional: a rigid link's length (a scale reference)
+    [spring]                         # optional, instead of stored_energy_J: a linear spring
+    between = ["B", "F"]             # between two markers, charged as the clip starts
+    stiffness_N_per_m = 900.0
+    natural_length_m = 0.2
+
 Every key is checked: a missing or unknown key, a value of the wrong type or out of range
 raises :class:`~pipeline.errors.SpecError` naming the file and the key.
 
@@ -71,13 +90,14 @@ from typing import Any, Mapping
 
 from .errors import SpecError, check_argument, read_toml
 
-__all__ = ["Masses", "Payload", "RobotSpec", "PrismaticSpec", "BatonSpec", "Spec", "Stroke",
+__all__ = ["Masses", "Payload", "RobotSpec", "PrismaticSpec", "BatonSpec", "MarkerSetSpec",
+           "Link", "LinearSpring", "Spec", "Stroke",
            "load_robot",
            "default_robot_path", "require_rhomboid", "MASS_KEYS", "KINDS"]
 
 MASS_KEYS = ("body", "upper_links", "knees", "lower_links", "foot")
 PAYLOAD_KEYS = ("body", "knees", "foot")
-KINDS = ("rhomboid", "prismatic", "baton")
+KINDS = ("rhomboid", "prismatic", "baton", "markers")
 """The robots a spec can describe (its ``kind``)."""
 IDEALISED_LENGTH = 1e-3
 """A take-off within this fraction of the natural length of it counts as idealised
@@ -559,7 +579,171 @@ class BatonSpec(_TwoMasses):
                    body_kg=masses["body"], foot_kg=masses["foot"], source=source)
 
 
-Spec = RobotSpec | PrismaticSpec | BatonSpec
+@dataclass(frozen=True)
+class Link:
+    """A uniform link between two markers: its mass (at its middle) and, where it is rigid,
+    its length."""
+
+    between: tuple[str, str]
+    mass_kg: float
+    length_m: float | None = None
+
+
+@dataclass(frozen=True)
+class LinearSpring:
+    """A linear spring between two markers: the stored energy is ½k(d − s)² at the distance
+    ``s`` they stand apart when the clip starts (charged)."""
+
+    between: tuple[str, str]
+    stiffness_N_per_m: float
+    natural_length_m: float
+
+
+@dataclass(frozen=True)
+class MarkerSetSpec:
+    """A validated set of markers, measured without a model (SI units): a point mass at each
+    (``masses_kg``: name → kg, in the order they are tracked; the first is the body), uniform
+    links between pairs, the markers that touch the ground, and the stored energy (given, or
+    from a linear spring between two markers)."""
+
+    name: str
+    masses_kg: tuple[tuple[str, float], ...]
+    ground: tuple[str, ...]
+    stored_energy_J: float | None = None
+    spring: LinearSpring | None = None
+    links: tuple[Link, ...] = ()
+    source: str = "<memory>"
+    lean_rad: float = 0.0           # not used: a marker set has no axis
+    span_m: float = math.nan
+    """Not a key of the file: the markers' largest distance apart standing, as measured
+    (the characteristic length of h/d and the take-off's rise threshold)."""
+
+    kind = "markers"
+
+    def __post_init__(self) -> None:
+        def bad(key: str, msg: str) -> SpecError:
+            return SpecError(f"robot spec {self.source}: {key} {msg}")
+
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise bad("name", "must be a non-empty string")
+        names = self.joints
+        if len(names) < 2:
+            raise bad("masses_kg", "must name at least two markers")
+        for name, mass in self.masses_kg:
+            _check_number(mass, f"masses_kg.{name}", bad, positive=False)
+        if not self.ground or any(g not in names for g in self.ground):
+            raise bad("ground", f"must name one or more of the markers ({', '.join(names)}), "
+                      f"got {list(self.ground)!r}")
+        for k, link in enumerate(self.links):
+            if len(link.between) != 2 or any(m not in names for m in link.between) or \
+                    link.between[0] == link.between[1]:
+                raise bad(f"links[{k}].between", f"must name two of the markers "
+                          f"({', '.join(names)}), got {list(link.between)!r}")
+            _check_number(link.mass_kg, f"links[{k}].mass_kg", bad, positive=False)
+            if link.length_m is not None:
+                _check_number(link.length_m, f"links[{k}].length_m", bad, positive=True)
+        if (self.stored_energy_J is None) == (self.spring is None):
+            raise bad("stored_energy_J", "or a [spring] gives the stored energy: give one of "
+                      "the two")
+        if self.stored_energy_J is not None:
+            _check_number(self.stored_energy_J, "stored_energy_J", bad, positive=True)
+        if self.spring is not None:
+            sp = self.spring
+            if len(sp.between) != 2 or any(m not in names for m in sp.between) or \
+                    sp.between[0] == sp.between[1]:
+                raise bad("spring.between", f"must name two of the markers "
+                          f"({', '.join(names)}), got {list(sp.between)!r}")
+            _check_number(sp.stiffness_N_per_m, "spring.stiffness_N_per_m", bad, positive=True)
+            _check_number(sp.natural_length_m, "spring.natural_length_m", bad, positive=True)
+        if self.total_mass_kg <= 0.0:
+            raise bad("masses_kg", "must add up to a total mass > 0, got 0")
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        return tuple(name for name, _ in self.masses_kg)
+
+    @property
+    def stroke(self) -> Stroke:
+        """No spring state to classify by: the CoM's height is the coordinate whose onset is
+        the release (natural value and band NaN: the take-off is not classified)."""
+        return Stroke("CoM height", "com_height_m", "com_height_rate_mps", "m", math.nan,
+                      math.nan, 1.0)
+
+    @property
+    def total_mass_kg(self) -> float:
+        return sum(m for _, m in self.masses_kg) + sum(link.mass_kg for link in self.links)
+
+    @property
+    def body_mass_fraction(self) -> float:
+        """The first marker's (the body's) share of the mass."""
+        return self.masses_kg[0][1] / self.total_mass_kg
+
+    @property
+    def characteristic_length_m(self) -> float:
+        return self.span_m
+
+    def replace(self, **changes: Any) -> "MarkerSetSpec":
+        return dataclasses.replace(self, **changes)
+
+    def to_toml(self) -> str:
+        lines = [f"name = {_toml_str(self.name)}", 'kind = "markers"',
+                 "ground = [" + ", ".join(_toml_str(g) for g in self.ground) + "]"]
+        if self.stored_energy_J is not None:
+            lines.append(f"stored_energy_J = {self.stored_energy_J!r}")
+        lines += ["", "[masses_kg]", *(f"{n} = {m!r}" for n, m in self.masses_kg)]
+        for link in self.links:
+            lines += ["", "[[links]]",
+                      "between = [" + ", ".join(_toml_str(m) for m in link.between) + "]",
+                      f"mass_kg = {link.mass_kg!r}",
+                      *([] if link.length_m is None else [f"length_m = {link.length_m!r}"])]
+        if self.spring is not None:
+            sp = self.spring
+            lines += ["", "[spring]",
+                      "between = [" + ", ".join(_toml_str(m) for m in sp.between) + "]",
+                      f"stiffness_N_per_m = {sp.stiffness_N_per_m!r}",
+                      f"natural_length_m = {sp.natural_length_m!r}"]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, source: str = "<memory>"
+                     ) -> "MarkerSetSpec":
+        def bad(key: str, msg: str) -> SpecError:
+            return SpecError(f"robot spec {source}: {key} {msg}")
+
+        top = _section(data, "", {"name", "kind", "ground", "stored_energy_J", "masses_kg",
+                                  "links", "spring"}, {"name", "kind", "ground", "masses_kg"},
+                       bad)
+        masses = top["masses_kg"]
+        if not isinstance(masses, Mapping):
+            raise bad("masses_kg", "must be a table of marker = mass")
+        for name in masses:
+            if not str(name).isidentifier():
+                raise bad(f"masses_kg.{name}", "must be a marker name (letters, digits, _)")
+        ground = top["ground"]
+        if not isinstance(ground, list) or not all(isinstance(g, str) for g in ground):
+            raise bad("ground", f"must be a list of marker names, got {ground!r}")
+        links = top.get("links", [])
+        if not isinstance(links, list):
+            raise bad("links", "must be an array of tables ([[links]])")
+        made = []
+        for k, link in enumerate(links):
+            entry = _section(link, f"links[{k}].", {"between", "mass_kg", "length_m"},
+                             {"between", "mass_kg"}, bad)
+            made.append(Link(tuple(entry["between"]) if isinstance(entry["between"], list)
+                             else (), entry["mass_kg"], entry.get("length_m")))
+        spring = None
+        if "spring" in top:
+            sp = _section(top["spring"], "spring.", {"between", "stiffness_N_per_m",
+                                                     "natural_length_m"},
+                          {"between", "stiffness_N_per_m", "natural_length_m"}, bad)
+            spring = LinearSpring(tuple(sp["between"]) if isinstance(sp["between"], list)
+                                  else (), sp["stiffness_N_per_m"], sp["natural_length_m"])
+        return cls(name=top["name"], masses_kg=tuple((str(n), m) for n, m in masses.items()),
+                   ground=tuple(ground), stored_energy_J=top.get("stored_energy_J"),
+                   spring=spring, links=tuple(made), source=source)
+
+
+Spec = RobotSpec | PrismaticSpec | BatonSpec | MarkerSetSpec
 """A robot spec of any kind."""
 
 
@@ -569,7 +753,8 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>") -> S
     if kind not in KINDS:
         raise SpecError(f"robot spec {source}: kind must be one of {', '.join(KINDS)}, got "
                         f"{kind!r}")
-    cls = {"rhomboid": RobotSpec, "prismatic": PrismaticSpec, "baton": BatonSpec}[kind]
+    cls = {"rhomboid": RobotSpec, "prismatic": PrismaticSpec, "baton": BatonSpec,
+           "markers": MarkerSetSpec}[kind]
     return cls.from_mapping(data, source=source)
 
 

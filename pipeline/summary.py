@@ -233,7 +233,7 @@ class RobotInfo(Record):
     body_mass_fraction: float
     lean_deg: float = 0.0          # its B–F axis from the vertical used, standing (+: towards
     #                                +x); the models' gravity along the axis is g·cos(lean)
-    kind: str = "rhomboid"         # rhomboid, prismatic or baton (pipeline.robot.KINDS)
+    kind: str = "rhomboid"         # rhomboid, prismatic, baton or markers (robot.KINDS)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -532,7 +532,7 @@ class TrialSummary(Record):
     normalised_jump_height: Estimate | None = estimate("")   # h/d, d = 2L
     model: NominalModel
     measured_vs_model_percent: Comparison | None
-    fit: FitSummary
+    fit: FitSummary | None                    # null: a model-free marker set
     calibration: CalibrationInfo
     tracking: TrackingInfo
     quality: QualityInfo
@@ -640,7 +640,8 @@ QUANTITIES: tuple[Quantity, ...] = (
 """The headline results: the terminal's and the report's table, the batch's group means."""
 
 
-STROKES = {"rhomboid": "knee_angle", "prismatic": "spring_length", "baton": "rod_angle"}
+STROKES = {"rhomboid": "knee_angle", "prismatic": "spring_length", "baton": "rod_angle",
+           "markers": None}
 """Each robot kind's stroke: the name of its estimates (``takeoff.<name>``,
 ``charged_<name>``, ``no_takeoff.max_<name>``)."""
 
@@ -649,6 +650,8 @@ def stroke_of(s: TrialSummary, prefix: str = "") -> Estimate | None:
     """The summary's stroke estimate named ``<prefix><its kind's stroke>`` (``charged_``,
     ``takeoff``'s with ``prefix`` ``"takeoff."``, ``no_takeoff``'s ``max_``)."""
     name = STROKES[s.robot.kind]
+    if name is None:                      # a marker set: no spring state
+        return None
     if prefix == "takeoff.":
         return None if s.takeoff is None else getattr(s.takeoff, name)
     if prefix == "max_":

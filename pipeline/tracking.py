@@ -63,8 +63,13 @@ NEIGHBOURS = ((A, D), (B, F), (B, F), (A, D))
 the one link between them: :func:`neighbours`)."""
 
 
-def neighbours(joints: tuple[str, ...]) -> tuple[tuple[int, ...], ...]:
-    """The joints each of ``joints``' markers is linked to, by index."""
+def neighbours(joints: tuple[str, ...], links: tuple[tuple[str, str], ...] | None = None
+               ) -> tuple[tuple[int, ...], ...]:
+    """The joints each of ``joints``' markers is linked to, by index: the rhombus's, a pair's
+    one link, or a marker set's ``links`` (pairs of names)."""
+    if links is not None:
+        return tuple(tuple(joints.index(b if a == name else a) for a, b in links
+                           if name in (a, b)) for name in joints)
     return NEIGHBOURS if tuple(joints) == col.JOINTS else ((1,), (0,))
 BODY_EDGE_VOTES = 8
 """A marker's body edge (:func:`pipeline.markers.centre.marker_look`) is kept or dropped by the
@@ -403,6 +408,9 @@ class Tracking:
     upright
         A robot of two markers stands about upright (a prismatic hopper; a baton's rod lies
         at an angle: :func:`~pipeline.markers.detect.find_pair`).
+    links
+        A marker set's links (pairs of the ``joints``' names; a marker set is found by its
+        ``points`` only: it has no topology to search by).
 
     Raises
     ------
@@ -421,7 +429,8 @@ class Tracking:
                  roi: Roi | None = None, points_frame: int | None = None,
                  marker_colour: str | None = None,
                  rolling_shutter: RollingShutter | None = None,
-                 joints: tuple[str, ...] = col.JOINTS, upright: bool = True) -> None:
+                 joints: tuple[str, ...] = col.JOINTS, upright: bool = True,
+                 links: tuple[tuple[str, str], ...] | None = None) -> None:
         self.source, self.start = source, start
         if points_frame is not None and (points is None or points_frame < start or (
                 stop is not None and points_frame >= stop)):
@@ -441,6 +450,12 @@ class Tracking:
                     return robot_from_points(f0, points, noise=noise, polarity=polarity,
                                              diameter_px=marker_diameter_px,
                                              bit_depth=source.bit_depth, joints=joints)
+                if links is not None:
+                    raise TrackingError(f"video {source.path}: a set of markers "
+                                        f"({', '.join(joints)}) is found by its points: give "
+                                        "--points " + " ".join(f"{j}=x,y" for j in joints)
+                                        + " (the markers' pixel positions in the first frame "
+                                        "analysed)")
                 if tuple(joints) != col.JOINTS:
                     if polarity == QUADRANT:
                         raise TrackingError("quadrant markers are tracked on the rhomboid "
@@ -483,7 +498,8 @@ class Tracking:
             # codec's texture in the chroma: the markers' edges are weighed against it)
             floor = spatial_noise(f0) if source.projection is None else texture_noise(f0)
             return det, _Tracker(f0, det, max(noise, floor), source, max_gap, knees_pass,
-                                 rolling_shutter)
+                                 rolling_shutter,
+                                 None if links is None else neighbours(det.joints, links))
 
         (det, self._tracker), f0, noise = self._detected(begin) if bgr is None else \
             self._detect_in_colour(begin, bgr, marker_colour)
@@ -739,7 +755,8 @@ class _Tracker:
 
     def __init__(self, frame: np.ndarray, det: RobotDetection, noise: float,
                  source: VideoSource, max_gap: int, knees_pass: bool = False,
-                 shutter: RollingShutter | None = None) -> None:
+                 shutter: RollingShutter | None = None,
+                 links: tuple[tuple[int, ...], ...] | None = None) -> None:
         self.noise, self.pol = noise, det.polarity
         self.knees_pass = knees_pass
         self.shutter, self.fps = shutter, (source.fps if shutter is not None else 0.0)
@@ -749,9 +766,13 @@ class _Tracker:
         """Each knee's last offset from where B, F and the links put it: (frame, dx, dy)."""
         self.width, self.height, self.max_gap = source.width, source.height, max_gap
         self.joints = det.joints
-        self.links = neighbours(self.joints)
+        self.links = links if links is not None else neighbours(self.joints)
         self.ib, self.if_ = 0, len(self.joints) - 1      # B and F: the first and the last
-        self.has_knees = len(self.joints) == 4
+        self.has_knees = tuple(self.joints) == col.JOINTS and links is None
+        # the markers each frame's own motion predicts: the rhombus's B and F (its knees
+        # follow from them), every marker of any other robot
+        self.own = (self.ib, self.if_) if self.has_knees else tuple(range(len(self.joints)))
+        known = tuple(self.joints) in (col.JOINTS, ("B", "F"))   # B's and F's body parts
         pts = det.positions
         looks, centres = [], []
         for k, name in enumerate(self.joints):
@@ -763,7 +784,7 @@ class _Tracker:
             else:
                 got = marker_look(frame, *pts[k], polarity=det.polarity, noise=noise,
                                   radius_px=det.radius, links=links,
-                                  body_edge=name in ("B", "F"))
+                                  body_edge=known and name in ("B", "F"))
             if got is None:
                 raise TrackingError(f"video {source.path}: marker {name} cannot be measured in "
                                     "the first frame")
@@ -777,9 +798,10 @@ class _Tracker:
             self.l_af = float(np.mean([np.hypot(*(pts[A] - pts[F])),
                                        np.hypot(*(pts[D] - pts[F]))]))
             self.link_length_px = 0.5 * (self.l_ba + self.l_af)
-        else:                               # the B-F distance standing
+        else:                   # the markers' largest distance apart standing (a pair's B-F)
             self.l_ba = self.l_af = math.nan
-            self.link_length_px = float(np.hypot(*(pts[self.ib] - pts[self.if_])))
+            self.link_length_px = max(float(np.hypot(*(p - q))) for k, p in enumerate(pts)
+                                      for q in pts[k + 1:])
         self.radius = float(np.mean([lk.radius_px for lk in looks]))
         self.markers = [_Marker(n, lk, p) for n, lk, p in zip(self.joints, looks, pts)]
         self.background = _background(frame, pts, looks, self.links)
@@ -795,7 +817,7 @@ class _Tracker:
         expected = [m.predict(i) for m in mk]
         found: dict[int, Centre] = {}
         reasons: dict[int, str] = {}
-        for k in (self.ib, self.if_):     # B and F first: their own motion predicts them
+        for k in self.own:                # B and F first: their own motion predicts them
             if mk[k].lost_at is None:
                 self._find(frame, i, k, expected, found, reasons)
         if self.has_knees:

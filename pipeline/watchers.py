@@ -76,7 +76,7 @@ class Overlay:
             x, y = pos[k]
             if not np.isfinite(x):
                 continue
-            c = self.COLOURS[k if len(pos) == 4 else 3 * k]
+            c = self.COLOURS[3 * k if len(pos) == 2 else k % 4]
             cv2.circle(img, (int(round(x * scale)), int(round(y * scale))),
                        int(round(self.ring_px * scale)), c, 1, cv2.LINE_AA, 4)
             cv2.putText(img, name, (int(x + self.ring_px) + 2, int(y - self.ring_px)),

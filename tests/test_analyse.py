@@ -600,11 +600,13 @@ def test_points_that_are_not_the_robot_are_errors(dim_marker, tmp_path, capsys):
     outside = [("B", at["B"]), ("A", (-5.0, 3.0)), ("D", at["D"]), ("F", at["F"])]
     code, err = run(outside)
     assert code == 1 and "A=-5,3 lies outside the 640x480 image" in err
-    for bad, message in (("B=1,2 A=3,4 D=5,6", "the positions of F are missing"),
-                         ("B=1,2 A=3,4 D=5,6 F=7", "expected NAME=x,y"),
+    for bad, message in (("B=1,2 A=3,4 D=5,6 F=7", "expected NAME=x,y"),
                          ("B=1,2 B=3,4 D=5,6 F=7,8", "B is given twice")):
         assert main([str(folder), "--points", bad]) == 2
         assert message in capsys.readouterr().err
+    # the markers the robot has: the demonstrator's four
+    assert main([str(folder), "--points", "B=1,2 A=3,4 D=5,6", "--out", str(tmp_path)]) == 1
+    assert "--points names A, B, D, but robot spec" in capsys.readouterr().err
     assert not list(tmp_path.glob("*/summary.json"))
 
 

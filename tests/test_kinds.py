@@ -301,6 +301,91 @@ def test_a_baton_is_measured_within_the_matrix_targets(baton_hop):
     assert_valid_summary(s)
 
 
+# -- any set of markers, without a model ---------------------------------------------------
+def markers_spec(energy_J: float) -> str:
+    """The demonstrator as a marker set: its mass budget as point masses at B, A, D, F and
+    four uniform links, one of them rigid of 0.15 m (the scale)."""
+    links = "".join(f'[[links]]\nbetween = ["{a}", "{b}"]\nmass_kg = 0.00405\n'
+                    + ("length_m = 0.15\n" if (a, b) == ("B", "A") else "")
+                    for a, b in (("B", "A"), ("B", "D"), ("A", "F"), ("D", "F")))
+    return (f'name = "demonstrator as markers"\nkind = "markers"\nground = ["F"]\n'
+            f"stored_energy_J = {energy_J!r}\n[masses_kg]\nB = 0.1155\nA = 0.0317\n"
+            f"D = 0.0317\nF = 0.0105\n{links}")
+
+
+@pytest.mark.parametrize("change, key", [
+    (('ground = ["F"]', 'ground = ["Q"]'), "ground must name one or more of the markers"),
+    (("stored_energy_J = 5.0\n", ""), "stored_energy_J or a [spring] gives the stored energy"),
+    (('between = ["B", "A"]', 'between = ["B", "Z"]'), "links[0].between must name two"),
+    (("F = 0.0105", "F = -1.0"), "masses_kg.F must be >= 0"),
+])
+def test_a_bad_marker_set_names_the_file_and_the_key(tmp_path, change, key):
+    path = write(tmp_path / "bad.toml", markers_spec(5.0).replace(*change))
+    with pytest.raises(SpecError) as err:
+        load_robot(path)
+    assert str(path) in str(err.value) and key in str(err.value)
+
+
+def test_the_demonstrator_measured_as_a_marker_set_without_a_model(samples, tmp_path, capsys):
+    """The shipped demonstrator clip, its markers given by hand and analysed model-free (its
+    masses as point masses and links, its stored energy given): the take-off (the foot's
+    lift-off alone), the CoM velocity and the efficiency meet the matrix targets, each within
+    3 sd; no class, no fit, said so; a marker set without --points is an error naming it."""
+    import csv
+
+    truth = json.loads((samples / "demonstrator.truth.json").read_text())
+    with (samples / "demonstrator.truth.csv").open() as table:
+        row = next(csv.DictReader(table))
+    points = " ".join(f"{j}={float(row[f'{j}_x_px']):.1f},{float(row[f'{j}_y_px']):.1f}"
+                      for j in "BADF")
+    spec = write(tmp_path / "markers.toml", markers_spec(truth["stored_energy_J"]))
+    video = str(samples / "demonstrator.mp4")
+    assert main([video, "--robot", str(spec), "--out", str(tmp_path / "none")]) == 1
+    assert "found by its points: give --points B=x,y A=x,y D=x,y F=x,y" in \
+        capsys.readouterr().err
+    assert main([video, "--robot", str(spec), "--points", points, "--out",
+                 str(tmp_path / "o")]) == 0
+    s = json.loads((tmp_path / "o" / "demonstrator" / "summary.json").read_text())
+    to, tt = s["takeoff"], truth["takeoff"]
+    assert abs(to["frame"] - tt["frame"]) <= min(TARGETS["frame"], 3 * to["time_sd_s"] * 1e3)
+    v_err = to["com_vertical_velocity_mps"] - tt["com_vertical_velocity_mps"]
+    assert abs(v_err) <= min(TARGETS["velocity_pct"] / 100 * tt["com_vertical_velocity_mps"],
+                             3 * to["com_vertical_velocity_sd_mps"])
+    assert abs(s["efficiency"] - truth["efficiency"]) <= min(TARGETS["efficiency"],
+                                                             3 * s["efficiency_sd"])
+    assert to["classification"] == s["classification"] == "unclassified"
+    assert s["fit"] is None and s["quality"]["spec"].startswith("model-free")
+    assert s["calibration"]["scale_source"] == "link length"
+    assert_valid_summary(s)
+    report = (tmp_path / "o" / "demonstrator" / "report.html").read_text()
+    assert "model-free" in report and "No model is fitted" in report
+
+
+def test_a_marker_set_takes_its_stored_energy_from_a_spring(hop, tmp_path):
+    """A hop as a marker set of two with a linear spring between them, scaled by a camera
+    file: the stored energy ½k(d − s)² at the distance measured standing, the efficiency
+    over it as the hopper's analysis finds it."""
+    folder, _, hopper, truth = hop
+    camera = write(tmp_path / "camera.toml", "image_width_px = 480\nimage_height_px = 480\n"
+                   "camera_matrix = [[600.0, 0.0, 239.5], [0.0, 600.0, 239.5], "
+                   "[0.0, 0.0, 1.0]]\ndistortion = [0.0, 0.0, 0.0, 0.0, 0.0]\n"
+                   f"scale_m_per_px = {1 / 700.0!r}\n")
+    spec = write(tmp_path / "pair.toml", 'name = "hop as markers"\nkind = "markers"\n'
+                 'ground = ["F"]\n[masses_kg]\nB = 0.2\nF = 0.05\n[spring]\n'
+                 'between = ["B", "F"]\nstiffness_N_per_m = 600.0\nnatural_length_m = 0.2\n')
+    first = (folder / "out" / "hop" / "tracks.csv").read_text().splitlines()[1:3]
+    points = " ".join(f"{r.split(',')[2]}={float(r.split(',')[3]):.1f},"
+                      f"{float(r.split(',')[4]):.1f}" for r in first)
+    assert main([str(folder / "hop.mp4"), "--robot", str(spec), "--camera", str(camera),
+                 "--points", points, "--out", str(tmp_path / "o")]) == 0
+    s = json.loads((tmp_path / "o" / "hop" / "summary.json").read_text())
+    assert s["stored_energy_J"] == pytest.approx(truth["stored_energy_J"],
+                                                 abs=3 * s["stored_energy_sd_J"] + 1e-3)
+    assert abs(s["efficiency"] - truth["efficiency"]) <= min(TARGETS["efficiency"],
+                                                             3 * s["efficiency_sd"])
+    assert abs(s["takeoff"]["frame"] - truth["takeoff"]["frame"]) <= TARGETS["frame"]
+
+
 def test_the_rhombus_only_commands_say_so(tmp_path, capsys):
     spec = write(tmp_path / "h.toml", HOPPER)
     assert main(["simulate", "--robot", str(spec)]) == 1
@@ -355,3 +440,16 @@ def test_the_hop_matrix_shows_each_look():
     assert math.isclose(next(c for c in cases if "500" in c.kind).sensor.fps, 500.0)
     assert np.all([c.spec.charged_length_m < c.spec.natural_length_m for c in cases
                    if c.spec.kind == "prismatic"])
+
+
+def test_the_shipped_specs_of_every_kind_load(samples):
+    """calibration/'s specs, one per kind, and the samples' specs beside their clips."""
+    root = samples.parent / "calibration"
+    kinds = {load_robot(root / name).kind for name in ("demonstrator.toml",
+                                                        "prismatic_hopper.toml", "baton.toml",
+                                                        "demonstrator_markers.toml")}
+    assert kinds == {"rhomboid", "prismatic", "baton", "markers"}
+    for name in ("hopper", "baton"):
+        spec = load_robot(samples / f"{name}.robot.toml")
+        assert spec == load_robot(root / ("prismatic_hopper.toml" if name == "hopper" else
+                                          "baton.toml")).replace(source=spec.source)

@@ -110,29 +110,32 @@ def number(low: float | None = None, high: float | None = None, *, low_open: boo
 
 def points(text: str) -> dict[str, tuple[float, float]]:
     """An argparse ``type`` for ``--points``: ``"B=x,y A=x,y D=x,y F=x,y"`` (pixels; the
-    robot's joints each once, in any order, separated by spaces or semicolons: the rhombus's
-    four, a two-marker robot's B and F; which the robot needs is checked against its spec)."""
+    robot's markers each once, in any order, separated by spaces or semicolons: the rhombus's
+    four, a two-marker robot's B and F, a marker set's names; which the robot needs is
+    checked against its spec)."""
     out: dict[str, tuple[float, float]] = {}
     for item in text.replace(";", " ").split():
         name, eq, xy = item.partition("=")
-        name = name.strip().upper()
+        name = name.strip()
+        name = name.upper() if name.upper() in JOINT_LETTERS else name
         try:
             x, y = (float(v) for v in xy.split(","))
         except ValueError:
             x = y = math.nan
-        if not eq or name not in "BADF" or len(name) != 1 or not (math.isfinite(x)
-                                                                 and math.isfinite(y)):
-            raise argparse.ArgumentTypeError(f"expected NAME=x,y with NAME one of B, A, D, F, "
-                                             f"got {item!r}")
+        if not eq or not name.isidentifier() or not (math.isfinite(x) and math.isfinite(y)):
+            raise argparse.ArgumentTypeError(f"expected NAME=x,y with NAME a marker (B, A, D, F; "
+                                             f"a marker set's own names), got {item!r}")
         if name in out:
             raise argparse.ArgumentTypeError(f"{name} is given twice")
         out[name] = (x, y)
-    missing = [k for k in "BF" if k not in out]
-    if missing:
-        raise argparse.ArgumentTypeError(f"the positions of {', '.join(missing)} are missing "
-                                         '(give "B=x,y A=x,y D=x,y F=x,y", or "B=x,y F=x,y" '
-                                         "for a robot of two markers)")
+    if not out:
+        raise argparse.ArgumentTypeError('no positions given (give "B=x,y A=x,y D=x,y F=x,y", '
+                                         'or "B=x,y F=x,y" for a robot of two markers)')
     return out
+
+
+JOINT_LETTERS = ("B", "A", "D", "F")
+"""The rhombus's and the pairs' markers, named in either case."""
 
 
 def region(text: str) -> tuple[int, int, int, int]:

@@ -555,8 +555,9 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
     all four are found with the most contrast. A marker that something touches (a ruler's end,
     a cable), which merges with it into no round blob, is measured at the point itself at the
     others' size. The identities are the user's; the four must still form the linkage (links
-    equal within :data:`MAX_LINK_SPREAD`). A robot of two markers (``joints`` B, F) has no
-    links to check: its reach is a quarter of the B–F distance."""
+    equal within :data:`MAX_LINK_SPREAD`). Any other robot (``joints``: B, F; a marker set's
+    names) has no links to check: its reach is a quarter of its markers' least distance
+    apart."""
     names = tuple(joints)
     given = np.array([points[k] for k in names], float)
     h, w = frame.shape[:2]
@@ -564,8 +565,12 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
         if not (0 <= x < w and 0 <= y < h):
             raise TrackingError(f"--points {k}={x:g},{y:g} lies outside the "
                                 f"{w}x{h} image")
-    pairs = ((0, 1), (1, 3), (0, 2), (2, 3)) if len(names) == 4 else ((0, 1),)
-    link = np.mean([np.hypot(*(given[i] - given[j])) for i, j in pairs])
+    rhombus = names == ("B", "A", "D", "F")
+    pairs = ((0, 1), (1, 3), (0, 2), (2, 3)) if rhombus else \
+        tuple((i, j) for i in range(len(names)) for j in range(i + 1, len(names)))
+    # (a marker set: its markers' least distance apart sets how far to look)
+    link = np.mean([np.hypot(*(given[i] - given[j])) for i, j in pairs]) if rhombus else \
+        min(np.hypot(*(given[i] - given[j])) for i, j in pairs)
     reach = POINTS_REACH * link
     r = max(reach, 1.5 * (diameter_px or 0.0), 6.0)
     pad = r + POINTS_MARGIN_PX        # the blob filter's response at a crop's edge stays out
@@ -610,7 +615,7 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
                             f"--points {k}={x:g},{y:g}")
     _, pol, found = best
     ordered = np.array([[m.x, m.y] for m in found])
-    if len(names) != 4:
+    if not rhombus:
         return RobotDetection(ordered, pol, diameter_px / 2 if diameter_px else
                               float(np.mean([m.radius for m in found])),
                               float(np.mean([m.contrast for m in found])), float(link), 0.0,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+UNCLASSIFIED = "unclassified"
+"""The class of a take-off with no spring state to judge it by (a model-free marker set)."""
 PREMATURE = "premature"
 IDEALISED = "idealised"
 DELAYED = "delayed"
@@ -25,8 +27,11 @@ def classify_takeoff(takeoff: float, natural: float, *,
 
     Returns
     -------
-    ``"premature"`` (spring still compressed), ``"idealised"`` or ``"delayed"`` (stretched).
+    ``"premature"`` (spring still compressed), ``"idealised"`` or ``"delayed"`` (stretched);
+    ``"unclassified"`` where the natural value is not known (NaN).
     """
+    if math.isnan(natural):
+        return UNCLASSIFIED
     if takeoff < natural - tolerance:
         return PREMATURE
     if takeoff > natural + tolerance:

@@ -42,7 +42,7 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         f"(frame {s.release_frame:.2f})",
         f"  take-off        {plus_minus(to.time.value * ms, to.time.sd * ms, 2, 'ms')} "
         f"(frame {to.frame:.2f}; {to.acceleration_time_s * ms:.1f} ms after release)",
-        _stroke_line(s, vs_model),
+        *_stroke_line(s, vs_model),
         f"  CoM velocity    "
         f"{_pm(to.com_vertical_velocity, 'takeoff.com_vertical_velocity_mps')}"
         + vs_model(vs and vs.com_vertical_velocity, model.com_vertical_velocity_mps, 3),
@@ -60,24 +60,30 @@ def format_result(s: TrialSummary, folder: Path) -> str:
     ])
 
 
-def _stroke_line(s: TrialSummary, vs_model) -> str:
-    """The take-off's stroke: the knee angle, or a hopper's spring length."""
+def _stroke_line(s: TrialSummary, vs_model) -> list[str]:
+    """The take-off's stroke: the knee angle, a hopper's spring length, a baton's rod angle
+    (none for a marker set, which has no spring state: its class instead)."""
     to, model, vs = s.takeoff, s.model, s.measured_vs_model_percent
     if to.knee_angle is not None:
-        return (f"  knee angle      {_pm(to.knee_angle, 'takeoff.knee_angle_deg')} "
+        return [f"  knee angle      {_pm(to.knee_angle, 'takeoff.knee_angle_deg')} "
                 f"({to.classification}; charged {s.charged_knee_angle.value:.1f}°)"
-                + vs_model(vs and vs.takeoff_knee_angle, model.takeoff_knee_angle_deg, 1))
+                + vs_model(vs and vs.takeoff_knee_angle, model.takeoff_knee_angle_deg, 1)]
     if to.spring_length is not None:
-        return (f"  spring length   {_pm(to.spring_length, 'takeoff.spring_length_m')} "
+        return [f"  spring length   {_pm(to.spring_length, 'takeoff.spring_length_m')} "
                 f"({to.classification}; charged {s.charged_spring_length.value:.4f} m)"
-                + vs_model(vs and vs.takeoff_spring_length, model.takeoff_spring_length_m, 4))
-    return (f"  rod angle       {_pm(to.rod_angle, 'takeoff.rod_angle_deg')} "
-            f"({to.classification}; charged {s.charged_rod_angle.value:.1f}°)"
-            + vs_model(vs and vs.takeoff_rod_angle, model.takeoff_rod_angle_deg, 1))
+                + vs_model(vs and vs.takeoff_spring_length, model.takeoff_spring_length_m, 4)]
+    if to.rod_angle is not None:
+        return [f"  rod angle       {_pm(to.rod_angle, 'takeoff.rod_angle_deg')} "
+                f"({to.classification}; charged {s.charged_rod_angle.value:.1f}°)"
+                + vs_model(vs and vs.takeoff_rod_angle, model.takeoff_rod_angle_deg, 1)]
+    return [f"  class           {to.classification} (a marker set, measured without a model, has "
+            "no spring state to judge it by)"]
 
 
 def _fit_line(s: TrialSummary) -> str:
     """The fitted model's parameters and residual."""
+    if s.fit is None:
+        return f"  fit             none: {s.quality.spec}"
     p = s.fit.parameters
     if s.robot.kind == "prismatic":
         return (f"  fit             k {plus_minus(p.stiffness.value, p.stiffness.sd, 1)} N/m, "
@@ -120,7 +126,7 @@ def _launch_line(s: TrialSummary) -> list[str]:
 def _spec_line(s: TrialSummary) -> list[str]:
     """The quality line of a spec that does not fit the robot (none where it fits)."""
     verdict = s.quality.spec
-    return [] if verdict == "fits" else [f"  quality         {verdict}"]
+    return [] if verdict == "fits" or s.fit is None else [f"  quality         {verdict}"]
 
 
 BUDGET_COLUMNS = (("efficiency", "efficiency", 3), ("com_vertical_velocity_mps", "CoM m/s", 3),
@@ -146,12 +152,15 @@ def _budget_lines(s: TrialSummary) -> list[str]:
 
 def _format_no_takeoff(s: TrialSummary, folder: Path) -> str:
     nt = s.no_takeoff
-    most, charged = stroke_of(s, "max_"), stroke_of(s, "charged_")
-    unit, digits = ("m", 4) if most.unit == "m" else ("°", 1)
-    reached = (f"  largest {STROKES[s.robot.kind].replace('_', ' '):<11}"
-               f"{plus_minus(most.value, most.sd, digits, unit)} (charged "
-               f"{plus_minus(charged.value, None, digits, unit)}, release frame "
-               f"{s.release_frame:.2f})")
+    if s.robot.kind == "markers":
+        reached = f"  release frame   {s.release_frame:.2f} (the onset of the CoM's rise)"
+    else:
+        most, charged = stroke_of(s, "max_"), stroke_of(s, "charged_")
+        unit, digits = ("m", 4) if most.unit == "m" else ("°", 1)
+        reached = (f"  largest {STROKES[s.robot.kind].replace('_', ' '):<11}"
+                   f"{plus_minus(most.value, most.sd, digits, unit)} (charged "
+                   f"{plus_minus(charged.value, None, digits, unit)}, release frame "
+                   f"{s.release_frame:.2f})")
     return "\n".join([
         f"{s.trial}: {s.robot.name}",
         f"  no take-off: {nt.reason}",
@@ -176,11 +185,12 @@ def trial_line(name: str, status: str, summary: TrialSummary | None, *, reused: 
         return f"{name}: {how}  no take-off" + (f": {reason}" if reason else "")
     to = summary.takeoff
     at = stroke_of(summary, "takeoff.")
-    stroke = f"{at.value * 1e3:.1f} mm" if at.unit == "m" else f"{at.value:.1f}°"
+    stroke = "" if at is None else \
+        f"{at.value * 1e3:.1f} mm " if at.unit == "m" else f"{at.value:.1f}° "
     speed = to.com_vertical_velocity.value
     eff = summary.efficiency.value
     misfit = "" if summary.quality.spec == "fits" else "; spec does not fit"
-    return (f"{name}: {how}  {stroke} {summary.classification}, {speed:.3f} m/s, "
+    return (f"{name}: {how}  {stroke}{summary.classification}, {speed:.3f} m/s, "
             f"efficiency {eff:.3f}{misfit}")
 
 

@@ -44,8 +44,11 @@ def _events(ax, result: TrialResult, t0_ms: float) -> None:
 
 
 def _model_series(result: TrialResult):
-    """Model time series on the clip's clock: (name, t_s, DataFrame)."""
+    """Model time series on the clip's clock: (name, t_s, DataFrame); none for a model-free
+    marker set."""
     out = []
+    if result.fit is None:
+        return out
     for name, res, t_release in (("fit", result.fit.model, result.fit.release_time.value),
                                  ("nominal", result.nominal, result.kinematics.release_time.value)):
         ts = res.timeseries
@@ -117,7 +120,8 @@ def stroke_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
     kin = result.kinematics
     ts = kin.timeseries
     t = ts[col.T].to_numpy() * 1e3 + t0_ms
-    ax.plot(t, ts[col.STROKE], color="k", lw=1.4, label="measured |BF| / d")
+    ax.plot(t, ts[col.STROKE], color="k", lw=1.4,
+            label="measured" if result.spec.kind == "markers" else "measured |BF| / d")
     spec = result.spec
     for name, tm, mts in _model_series(result):
         if spec.kind == "baton":                  # a rigid rod: |BF| is d throughout
@@ -127,8 +131,9 @@ def stroke_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
                 mts[spec.stroke.column] / spec.characteristic_length_m
         ax.plot(tm * 1e3 + t0_ms, stroke, color=MODEL_COLOURS[name],
                 lw=1.0, ls="--", label=f"{name} model")
-    _finish(ax, result, t0_ms, "rod length |BF| / d (rigid: 1)" if spec.kind == "baton" else
-            "normalised stroke |BF| / d")
+    _finish(ax, result, t0_ms, {"baton": "rod length |BF| / d (rigid: 1)",
+                                "markers": "CoM height / the markers' span"}.get(
+        spec.kind, "normalised stroke |BF| / d"))
 
 
 def foot_height_panel(ax, result: TrialResult, t0_ms: float = 0.0) -> None:
@@ -247,7 +252,7 @@ def _tiles(result: TrialResult, frames: dict[int, np.ndarray], idx, origin, *, o
             if np.isfinite(x):
                 c = (int(round((x - x0 + 0.5) * zoom - 0.5)), int(round((y - y0 + 0.5) * zoom
                                                                        - 0.5)))
-                colour = colours[k if len(result.tracks.joints) == 4 else 3 * k]
+                colour = colours[3 * k if len(result.tracks.joints) == 2 else k % 4]
                 cv2.circle(crop, c, int(1.6 * radius * zoom), colour, 1, cv2.LINE_AA)
                 cv2.putText(crop, name, (c[0] + 9, c[1] - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                             colour, 1, cv2.LINE_AA)
@@ -460,12 +465,15 @@ def _warnings(s: TrialSummary) -> list[dict]:
 def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
     """The report of a trial in which the robot never leaves the ground."""
     s = result.summary
-    nt, p, spec = s.no_takeoff, s.fit.parameters, result.spec
+    nt, spec = s.no_takeoff, result.spec
+    p = None if s.fit is None else s.fit.parameters
     if spec.kind == "rhomboid":
         reached = [Row("largest knee angle reached", _pm(nt.max_knee_angle, 1, "°")
                        + f" (natural angle {spec.natural_angle_deg:.1f}°)")]
         fitted = (f"stiffness {p.stiffness_per_knee.value:.4f} N m/rad, natural angle "
                   f"{p.natural_angle.value:.1f}°")
+    elif spec.kind == "markers":
+        reached, fitted = [], s.quality.spec
     elif spec.kind == "baton":
         reached = [Row("largest rod angle reached", _pm(nt.max_rod_angle, 1, "°")
                        + f" (natural angle {spec.natural_angle_deg:.1f}°)")]
@@ -482,7 +490,8 @@ def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
                        "charged_rod_angle_deg": "", "stored_energy_J": ""}),
         Row("release", f"{_pm(s.release, 2, 'ms', 1e3)} (frame {s.release_frame:.2f})"),
         Row("the spec's model", f"from the measured charge it {nt.nominal_model}"),
-        Row(f"the model fitted to the {spec.stroke.name}", f"{fitted}: it {nt.fitted_model}"),
+        *([Row(f"the model fitted to the {spec.stroke.name}",
+               f"{fitted}: it {nt.fitted_model}")] if spec.kind != "markers" else []),
     ]
     figs = _figures(images, {"kinematics": f"{spec.stroke.name.capitalize()} from the release "
                                            "to the end of the clip, measured and modelled; "
@@ -496,6 +505,10 @@ def no_takeoff_html(result: TrialResult, images: dict[str, bytes]) -> str:
 
 def _comparison(s: TrialSummary) -> list[Row]:
     to, model, vs = s.takeoff, s.model, s.measured_vs_model_percent
+    if s.fit is None:                 # a marker set: what was measured of the energy only
+        return [Row("no model", s.quality.spec)] + ([Row("measured at take-off", ", ".join(
+            f"{ENERGY_LABELS[k]} {plus_minus(100 * v, 100 * to.energy_fractions_sd[k], 1, '%')}"
+            for k, v in to.energy_fractions.items()))] if to.energy_fractions else [])
     rows = [Row("", "measured / nominal model / difference", strong=True)]
     if model.no_takeoff_reason is not None:
         return rows + [Row("nominal model", str(model.no_takeoff_reason))]
@@ -641,10 +654,12 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
     s = result.summary
     if s.takeoff is None:
         return no_takeoff_html(result, images)
-    to, p, spec = s.takeoff, s.fit.parameters, result.spec
+    to, spec = s.takeoff, result.spec
+    p = None if s.fit is None else s.fit.parameters
     rhombus = spec.kind == "rhomboid"
     natural = f"natural length {spec.natural_length_m * 1e3:.1f} mm" \
-        if spec.kind == "prismatic" else f"natural angle {spec.natural_angle_deg:.1f}°"
+        if spec.kind == "prismatic" else "" if spec.kind == "markers" else \
+        f"natural angle {spec.natural_angle_deg:.1f}°"
     headline = _headline(s, {
         "takeoff.knee_angle_deg": f" ({to.classification}; {natural})",
         "takeoff.spring_length_m": f" ({to.classification}; {natural})",
@@ -686,6 +701,8 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
         Row("RMS residual", f"{s.fit.rms_residual_m * 1e3:.4f} mm over {s.fit.points} "
                             "frames"),
     ] if spec.kind == "prismatic" else [
+        Row("no model fitted", s.quality.spec),
+    ] if spec.kind == "markers" else [
         Row("stiffness", _pm(p.torsion_stiffness, 3, "N m/rad")
             + f" (spec {spec.stiffness_Nm_per_rad:g})"),
         Row("natural angle", _pm(p.natural_angle, 1, "°")
@@ -698,15 +715,24 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
                "rows": _budget(s)}] if rhombus else []
     captions = CAPTIONS if rhombus else {
         **CAPTIONS, "kinematics": CAPTIONS["kinematics"].replace(
-            "Knee angle", "Spring length B–F" if spec.kind == "prismatic" else
-            "Rod angle from the ground")}
+            "Knee angle", {"prismatic": "Spring length B–F", "baton": "Rod angle from the ground",
+                           "markers": "CoM height (no model)"}[spec.kind])}
+    if spec.kind == "markers":
+        captions["kinematics"] = (
+            "CoM height from the markers' masses and links; CoM vertical velocity "
+            "(RTS-smoothed, ±2 sd) and the take-off velocity (the flight's parabola with the "
+            "known g); CoM height over the markers' span; the ground markers' height around "
+            "the take-off. Dashed lines: release (the CoM's rise) and take-off. No model is "
+            "fitted.")
     return TEMPLATES.get_template("trial.html.j2").render(
         title=f"{s.trial}: take-off", heading=f"{s.trial}: take-off analysis",
         note=f"{spec.name} ({spec.kind}), analysed by analyse {s.program_version}. Values are "
              "± one standard deviation.", headline=headline,
         before=[{"title": "Events", "rows": events},
-                {"title": "Measured against the nominal model", "rows": _comparison(s)},
+                {"title": "Measured against the nominal model" if s.fit is not None else
+                 "Measured at take-off", "rows": _comparison(s)},
                 *budget,
-                {"title": f"Model fit to the measured {spec.stroke.name}", "rows": fit_rows}],
+                {"title": f"Model fit to the measured {spec.stroke.name}"
+                 if s.fit is not None else "Model fit", "rows": fit_rows}],
         figs=_figures(images, captions),
         after=[{"title": "Measurement quality", "rows": _quality(s)}, *_warnings(s)])
