@@ -37,7 +37,7 @@ from .model.linkage import Linkage, simulate
 from .robot import RobotSpec
 from .summary import BudgetLine, Estimate, LossBudget
 
-__all__ = ["FACTORS", "BUDGET_QUANTITIES", "loss_budget",
+__all__ = ["FACTORS", "BUDGET_QUANTITIES", "loss_budget", "part_gradients", "budget_lines",
            "ModelState", "ModelParts", "model_parts", "nominal_state", "shapley", "NoTakeoff"]
 
 FACTORS = ("spring", "damping", "charge")
@@ -159,30 +159,47 @@ def loss_budget(spec: RobotSpec, fitted: FitResult, measured: Mapping[str, tuple
                      fitted.damping_per_knee.value, fitted.charged_angle_rad)
     try:
         at = model_parts(spec, start, end)
-        # first-order propagation of the fit's covariance: each part's gradient in the four
-        # parameters (forward differences of STEP_SDS sd; damping only upwards from 0)
-        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        grads = {name: np.zeros((len(BUDGET_QUANTITIES), 4)) for name in (*FACTORS, "end")}
-        for i in range(4):
-            if sd[i] <= 0:
-                continue
-            step = np.zeros(4)
-            step[i] = STEP_SDS * sd[i]
-            moved = model_parts(spec, start, ModelState.of(end.vector() + step))
-            grads["end"][:, i] = (moved.end - at.end) / step[i]
-            for name in FACTORS:
-                grads[name][:, i] = (moved.parts[name] - at.parts[name]) / step[i]
+        grads = part_gradients(lambda v: model_parts(spec, start, ModelState.of(v)),
+                               end.vector(), at, cov)
     except NoTakeoff as exc:
         return f"a model between the spec and the fit does not take off ({exc})"
+    return LossBudget(lines=budget_lines(measured, at, grads, cov), nominal_charge_given=given)
+
+
+def part_gradients(parts_at: Callable[[np.ndarray], ModelParts], end: np.ndarray,
+                   at: ModelParts, cov: np.ndarray) -> dict[str, np.ndarray]:
+    """Each part's (and the fully switched model's, ``"end"``) gradient in the fitted
+    parameters ``end`` (forward differences of :data:`STEP_SDS` of each one's sd in ``cov``;
+    the damping only upwards from 0), for the first-order propagation of the fit's
+    covariance: ``parts_at(v)`` are the parts with the fit at ``v``. Raises what it does."""
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    grads = {name: np.zeros((len(at.end), len(end))) for name in (*FACTORS, "end")}
+    for i in range(len(end)):
+        if sd[i] <= 0:
+            continue
+        step = np.zeros(len(end))
+        step[i] = STEP_SDS * sd[i]
+        moved = parts_at(end + step)
+        grads["end"][:, i] = (moved.end - at.end) / step[i]
+        for name in FACTORS:
+            grads[name][:, i] = (moved.parts[name] - at.parts[name]) / step[i]
+    return grads
+
+
+def budget_lines(measured: Mapping[str, tuple[float, float]], at: ModelParts,
+                 grads: dict[str, np.ndarray], cov: np.ndarray) -> dict[str, BudgetLine]:
+    """The budget's lines, one per value of ``measured`` (its ``(value, sd)``, in the order
+    of the parts' arrays): the nominal model's value, each part with its sd, and the residual
+    (measured less the fully switched model, with both sds)."""
     lines = {}
-    for q, name in enumerate(BUDGET_QUANTITIES):
+    for q, name in enumerate(measured):
         value, value_sd = measured[name]
         model_sd = {f: math.sqrt(max(float(grads[f][q] @ cov @ grads[f][q]), 0.0))
                     for f in (*FACTORS, "end")}
         out = {f: Estimate(float(at.parts[f][q]), model_sd[f]) for f in FACTORS}
         out["residual"] = Estimate(float(value - at.end[q]), math.hypot(value_sd, model_sd["end"]))
         lines[name] = BudgetLine(nominal=float(at.start[q]), measured=float(value), parts=out)
-    return LossBudget(lines=lines, nominal_charge_given=given)
+    return lines
 
 
 def nominal_state(spec: RobotSpec, charged_angle_rad: float) -> ModelState:

@@ -158,9 +158,11 @@ def _loss_budget() -> dict:
     spec gave the nominal charge."""
     from .budget import BUDGET_QUANTITIES
 
-    properties = {q: _budget_line() for q in BUDGET_QUANTITIES}
+    strokes = ("takeoff_spring_length_m", "takeoff_rod_angle_deg")   # the other kinds'
+    properties = {q: _budget_line() for q in (*BUDGET_QUANTITIES, *strokes)}
     properties["nominal_charge_given"] = {"type": "boolean"}
-    return {"type": "object", "properties": properties, "required": list(properties),
+    required = [q for q in properties if q not in (*strokes, BUDGET_QUANTITIES[2])]
+    return {"type": "object", "properties": properties, "required": required,
             "additionalProperties": False}
 
 

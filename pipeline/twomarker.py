@@ -37,9 +37,10 @@ from .model.baton import BatonRobot
 from .model.pair import PairModel, PairStance
 from .model.prismatic import Hopper
 from .robot import BatonSpec, PrismaticSpec
-from .summary import (CalibrationInfo, Comparison, Estimate, FitParameters, FitSummary,
-                      NominalModel, NoTakeoff, QualityInfo, ScaleChange, SmootherFit,
-                      TrialSummary)
+from .budget import FACTORS, ModelParts, NoTakeoff, budget_lines, part_gradients, shapley
+from .summary import (CalibrationInfo, Comparison, Estimate, FitParameters,
+                      FitSummary, LossBudget, NominalModel, NoTakeoff as NoTakeoffSummary,
+                      QualityInfo, ScaleChange, SmootherFit, TrialSummary)
 from .tracking import Tracks
 
 __all__ = ["PairFit", "pair_model", "fit_pair", "measure_pair", "pair_summary"]
@@ -76,6 +77,9 @@ class PairFit:
     takeoff_time: Estimate = Estimate(math.nan, math.nan, "s")
     success: bool = True
     message: str = ""
+    covariance: np.ndarray | None = field(default=None, repr=False)
+    """Covariance of the :attr:`~PairModel.FITTED` parameters and the charged stroke, in that
+    order (the fit's with the damping: :func:`fit_pair`); ``None`` where the fit gave none."""
 
     def model_takeoff(self) -> ModelTakeoff | None:
         """The fitted model's take-off for :func:`pipeline.kinematics.measure` (its rate is
@@ -220,12 +224,14 @@ def fit_pair(kin: Kinematics, spec: PairSpec, model: PairModel, *, floor: float 
             if np.all(np.isfinite(grad)):
                 t_sd = float(np.sqrt(max(grad @ cov @ grad, 0.0)))
     values = fitted.fit_vector()
+    physical = [*range(n_model), n_model + 1]          # the parameters and the charge
     return PairFit(
         parameters={name: Estimate(values[i], sd[i]) for i, name in enumerate(model.FITTED)},
         release_time=Estimate(release, sd[n_model], "s"), charged=float(charged),
         rms_residual=float(np.sqrt(np.mean(sol.fun**2))) * noise, n_points=len(data.t),
         pair=fitted, model=stance, takeoff_time=Estimate(t_model, t_sd, "s"),
-        success=bool(sol.success), message=str(sol.message))
+        success=bool(sol.success), message=str(sol.message),
+        covariance=cov[np.ix_(physical, physical)] if np.all(np.isfinite(cov)) else None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -385,27 +391,35 @@ def pair_summary(video: Path, spec: PairSpec, tracks: Tracks, m: PairMeasured, *
         return TrialSummary(
             **common, acceleration_start_time_s=None, takeoff=None, efficiency=None,
             jump_height=None, normalised_jump_height=None, measured_vs_model_percent=None,
-            no_takeoff=NoTakeoff(
+            no_takeoff=NoTakeoffSummary(
                 reason=kin.no_takeoff_reason,
                 **{f"max_{key}": _shown(kin.max_knee_angle, spec)},
                 nominal_model=nom.reason or "takes off",
                 fitted_model=fitted.model.reason or "takes off"),
-            loss_budget_reason="the loss budget is the rhomboid linkage's")
+            loss_budget_reason="the robot does not take off")
     measured = measured_takeoff(kin, tracks, plane.roll_sd_rad,
                                 {key: _shown(kin.takeoff_angle, spec)}, mass_kg=m_t,
                                 stored=Estimate(stored, stored_sd, "J"),
                                 length_m=spec.characteristic_length_m,
                                 fitted_release=fitted.release_time,
                                 fitted_takeoff=fitted.takeoff_time, frame_offset=frame_offset)
-    v, eff = measured.takeoff.com_vertical_velocity.value, measured.efficiency.value
+    v, eff = measured.takeoff.com_vertical_velocity, measured.efficiency
+    stages.stage("loss budget")
+    shown = _shown(kin.takeoff_angle, spec)
+    budget = pair_loss_budget(
+        spec, fitted, pair_model(m.spec, side=getattr(fitted.pair, "side", 1.0)),
+        {"efficiency": (eff.value, eff.sd), "com_vertical_velocity_mps": (v.value, v.sd),
+         f"takeoff_{key}_{unit}": (shown.value, shown.sd)},
+        measured_charge=charged.value, measured_charge_sd=charged.sd)
     return TrialSummary(
         **common, **measured.blocks(),
         measured_vs_model_percent=None if model_to is None else Comparison(
-            com_vertical_velocity=_pct(v, model_to.com_vy_mps),
-            efficiency=_pct(eff, model_to.efficiency),
+            com_vertical_velocity=_pct(v.value, model_to.com_vy_mps),
+            efficiency=_pct(eff.value, model_to.efficiency),
             **{f"takeoff_{key}": _pct(kin.takeoff_angle.value, model_to.stroke)},
             acceleration_time=_pct(measured.acceleration_time_s, model_to.time_s)),
-        loss_budget_reason="the loss budget is the rhomboid linkage's")
+        loss_budget=None if isinstance(budget, str) else budget,
+        loss_budget_reason=budget if isinstance(budget, str) else None)
 
 
 def _stored_sd(spec: PairSpec, charged: Estimate) -> float:
@@ -457,3 +471,72 @@ def check_measured(m: PairMeasured) -> None:
             f"{m.fit.takeoff_time.value * 1e3:.1f} ms: film until the foot has left the "
             "ground")
 
+
+
+# ------------------------------------------------------------------------------------------
+# the loss budget
+# ------------------------------------------------------------------------------------------
+PAIR_FACTORS = {"spring": ("stiffness_N_per_m", "stiffness_Nm_per_rad", "natural_angle_rad"),
+                "damping": ("damping_Ns_per_m", "damping_Nms_per_rad"), "charge": ("charge",)}
+"""What each part of a two-marker robot's loss budget switches from the spec's to the fit's
+(:data:`pipeline.budget.FACTORS`): the spring (its stiffness; a baton's natural angle too),
+the damping, the charged stroke."""
+
+
+def pair_loss_budget(spec: PairSpec, fitted: PairFit, nominal_model: PairModel,
+                     measured: dict[str, tuple[float, float]], *, measured_charge: float,
+                     measured_charge_sd: float = 0.0) -> LossBudget | str:
+    """The loss budget of a two-marker robot (as :func:`pipeline.budget.loss_budget` is the
+    linkage's): from the spec's model, started from the spec's charged stroke (else the
+    measured one), to the measured take-off in Shapley parts (:data:`PAIR_FACTORS`) and the
+    residual, each part's sd from the fit's covariance (the charge's not below
+    ``measured_charge_sd``). ``measured`` maps the budgeted values (``efficiency``,
+    ``com_vertical_velocity_mps``, the stroke's ``takeoff_<stroke>_<unit>``) to their measured
+    ``(value, sd)``; the efficiency of every state is over the *spec's* spring at that state's
+    charge (as measured). A string says why there is none."""
+    cov = fitted.covariance
+    if cov is None or not np.all(np.isfinite(cov)):
+        return "the fit gives no covariance of its parameters"
+    cov = cov.copy()
+    c = len(cov) - 1                                   # the charge's place
+    if measured_charge_sd ** 2 > cov[c, c]:
+        scale = measured_charge_sd / math.sqrt(cov[c, c]) if cov[c, c] > 0 else 0.0
+        cov[c, :] *= scale
+        cov[:, c] *= scale
+        cov[c, c] = measured_charge_sd ** 2
+    names = (*nominal_model.FITTED, "charge")
+    st = spec.stroke
+    given = spec.charged_angle_rad if spec.kind == "baton" else spec.charged_length_m
+    start = np.concatenate([nominal_model.fit_vector(),
+                            [measured_charge if given is None else given]])
+    end = np.concatenate([fitted.pair.fit_vector(), [fitted.charged]])
+    switched = {f: [names.index(p) for p in params if p in names]
+                for f, params in PAIR_FACTORS.items()}
+
+    def values(state: np.ndarray) -> np.ndarray:
+        model = nominal_model.fitted(np.maximum(state[:-1], [0.0 if n.startswith("damping")
+                                                             else -np.inf for n in names[:-1]]))
+        stance = model.stance(state[-1], t_max_s=1.0)
+        if not stance.took_off:
+            raise NoTakeoff(stance.reason)
+        to = stance.takeoff
+        ke = 0.5 * model.total_kg * to.com_vy_mps ** 2
+        return np.array([ke / spec.elastic_energy_J(state[-1]), to.com_vy_mps,
+                         st.shown(to.stroke)])
+
+    def parts(stop: np.ndarray) -> ModelParts:
+        def value(on: frozenset) -> np.ndarray:
+            v = start.copy()
+            for factor in on:
+                v[switched[factor]] = stop[switched[factor]]
+            return values(v)
+        return ModelParts(value(frozenset()), value(frozenset(FACTORS)),
+                          shapley(value, FACTORS))
+
+    try:
+        at = parts(end)
+        grads = part_gradients(parts, end, at, cov)
+    except (NoTakeoff, ValueError) as exc:
+        return f"a model between the spec and the fit does not take off ({exc})"
+    return LossBudget(lines=budget_lines(measured, at, grads, cov),
+                      nominal_charge_given=given is not None)

@@ -198,6 +198,23 @@ def test_a_hop_is_measured_within_the_matrix_targets(hop):
         3 * s["fit"]["parameters"]["stiffness_sd_N_per_m"] + 1.0
 
 
+def test_a_hops_loss_budget_adds_up_and_finds_no_loss_where_there_is_none(hop):
+    """The budget of a hop true to its spec: its parts add up to measured − nominal, and
+    the spring's, the damping's and the charge's parts are each within 3 of their sds of 0
+    (the clip's robot is the spec's, charged as the spec says)."""
+    _, _, s, _ = hop
+    budget = s["loss_budget"]
+    assert set(budget) == {"efficiency", "com_vertical_velocity_mps", "takeoff_spring_length_m",
+                           "nominal_charge_given"} and budget["nominal_charge_given"]
+    for key in ("efficiency", "com_vertical_velocity_mps", "takeoff_spring_length_m"):
+        line = budget[key]
+        parts = ("spring", "damping", "charge", "residual")
+        assert sum(line[p] for p in parts) == pytest.approx(line["measured"] - line["nominal"],
+                                                            abs=1e-9)
+        for p in parts:
+            assert abs(line[p]) <= 3 * line[f"{p}_sd"] + 1e-9, (key, p, line)
+
+
 def test_a_hop_summary_has_the_kinds_keys_and_holds_to_the_schema(hop):
     import jsonschema
 

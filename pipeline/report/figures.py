@@ -11,7 +11,7 @@ from .. import columns as col
 __all__ = ["model_kinematics_figure", "energy_breakdown_figure", "budget_figure",
            "ENERGY_LABELS", "BUDGET_LABELS"]
 
-BUDGET_LABELS = {"spring": "spring\n(k, θ₀)", "damping": "damping", "charge": "charge",
+BUDGET_LABELS = {"spring": "spring\n(its fit)", "damping": "damping", "charge": "charge",
                  "residual": "residual\n(not modelled)"}
 """The loss budget's parts as the figure names them."""
 

@@ -54,7 +54,7 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         f"(h/d {s.normalised_jump_height.value:.2f})",
         f"  stored energy   {_pm(s.stored_energy, 'stored_energy_J')}",
         _fit_line(s),
-        *(_budget_lines(s) if s.robot.kind == "rhomboid" else []),
+        *(_budget_lines(s) if s.fit is not None else []),
         *_spec_line(s),
         f"  wrote {folder}/ {WROTE}",
     ])
@@ -130,7 +130,9 @@ def _spec_line(s: TrialSummary) -> list[str]:
 
 
 BUDGET_COLUMNS = (("efficiency", "efficiency", 3), ("com_vertical_velocity_mps", "CoM m/s", 3),
-                  ("takeoff_knee_angle_deg", "knee °", 2))
+                  ("takeoff_knee_angle_deg", "knee °", 2),
+                  ("takeoff_spring_length_m", "spring m", 5), ("takeoff_rod_angle_deg", "rod °", 2))
+"""The loss budget's lines, each where the kind has it."""
 
 
 def _budget_lines(s: TrialSummary) -> list[str]:
@@ -143,6 +145,8 @@ def _budget_lines(s: TrialSummary) -> list[str]:
         f"{n:>20}" for n in names) + f"{'measured':>10}"
     rows = [head]
     for key, label, digits in BUDGET_COLUMNS:
+        if key not in b.lines:
+            continue
         line = b.lines[key]
         rows.append(f"    {label:<26}{line.nominal:>9.{digits}f}" + "".join(
             f" {plus_minus(p.value, p.sd, digits, signed=True):>19}"

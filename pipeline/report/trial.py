@@ -626,7 +626,9 @@ CAPTIONS = {
 
 BUDGET_ROWS = (("efficiency", "efficiency", 3, ""),
                ("com_vertical_velocity_mps", "CoM take-off velocity", 3, "m/s"),
-               ("takeoff_knee_angle_deg", "take-off knee angle", 2, "°"))
+               ("takeoff_knee_angle_deg", "take-off knee angle", 2, "°"),
+               ("takeoff_spring_length_m", "take-off spring length", 5, "m"),
+               ("takeoff_rod_angle_deg", "take-off rod angle", 2, "°"))
 
 
 def _budget(s: TrialSummary) -> list[Row]:
@@ -636,6 +638,8 @@ def _budget(s: TrialSummary) -> list[Row]:
         return [Row("loss budget", f"none: {s.loss_budget_reason}")]
     rows = []
     for key, label, digits, unit in BUDGET_ROWS:
+        if key not in b.lines:                    # (each kind has its stroke's)
+            continue
         line = b.lines[key]
         parts = ", ".join(f"{BUDGET_LABELS[k].split(chr(10))[0]} "
                           f"{plus_minus(p.value, p.sd, digits, unit, signed=True)}"
@@ -644,7 +648,7 @@ def _budget(s: TrialSummary) -> list[Row]:
                                f" → measured {plus_minus(line.measured, None, digits, unit)}: "
                                f"{parts}"))
     charge = ("the spec's nominal charge" if b.nominal_charge_given else
-              "the measured charged angle (the spec gives no nominal charge)")
+              "the measured charge (the spec gives no nominal charge)")
     rows.append(Row("nominal model", f"the spec's spring and damping, from {charge}"))
     return rows
 
@@ -712,7 +716,7 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
         Row("RMS residual", f"{s.fit.rms_residual_deg:.4f}° over {s.fit.points} frames"),
     ]
     budget = [{"title": "Why it falls short of the model: the loss budget",
-               "rows": _budget(s)}] if rhombus else []
+               "rows": _budget(s)}] if s.fit is not None else []
     captions = CAPTIONS if rhombus else {
         **CAPTIONS, "kinematics": CAPTIONS["kinematics"].replace(
             "Knee angle", {"prismatic": "Spring length B–F", "baton": "Rod angle from the ground",
