@@ -49,7 +49,8 @@ def results(samples, tmp_path_factory):
         (tmp / folder).symlink_to(samples.parent / folder)
     commands = sample_commands(samples)
     assert [c[1] for c in commands if c[1] != "calibrate"] == [
-        f"sample_videos/{name}.mp4" for name in ("demonstrator", "payload", "distorted")]
+        f"sample_videos/{name}.mp4" for name in ("demonstrator", "payload", "distorted",
+                                                 "hopper", "baton", "demonstrator")]
     here = os.getcwd()
     os.chdir(tmp)
     try:
@@ -62,13 +63,41 @@ def results(samples, tmp_path_factory):
     finally:
         os.chdir(here)
     assert (tmp / "distorted_camera.toml").is_file()
-    return {name: tmp / "results" / name for name in ("demonstrator", "payload", "distorted")}
+    return {**{name: tmp / "results" / name for name in ("demonstrator", "payload", "distorted",
+                                                          "hopper", "baton")},
+            "markers": tmp / "results" / "markers" / "demonstrator"}
 
 
 def test_the_readme_points_to_the_samples_commands(samples):
     readme = (samples.parent / "README.md").read_text(encoding="utf-8")
     assert "sample_videos/README.md" in readme
     assert ["analyse", "sample_videos/demonstrator.mp4"] in sample_commands(samples)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, clip, stroke", [
+    ("hopper", "hopper", "spring_length_m"), ("baton", "baton", "rod_angle_deg"),
+    ("markers", "demonstrator", None)])
+def test_each_kinds_worked_example_against_its_truth(results, samples, name, clip, stroke):
+    """The other kinds' worked examples of sample_videos/README.md, run as written: the
+    take-off within 0.15 frame, the CoM velocity within 0.5 %, the efficiency within 0.005,
+    the kind's stroke and class as the truth's."""
+    s = json.loads((results[name] / "summary.json").read_text())
+    truth = json.loads((samples / f"{clip}.truth.json").read_text())
+    to, tt = s["takeoff"], truth["takeoff"]
+    assert s["robot"]["kind"] == {"hopper": "prismatic", "baton": "baton",
+                                  "markers": "markers"}[name]
+    assert abs(to["frame"] - tt["frame"]) <= 0.15
+    assert abs(to["com_vertical_velocity_mps"] / tt["com_vertical_velocity_mps"] - 1) <= 0.005
+    assert abs(s["efficiency"] - truth["efficiency"]) <= 0.005
+    if stroke is None:
+        assert to["classification"] == "unclassified" and s["fit"] is None
+    else:
+        sd_key = stroke.replace("_m", "_sd_m") if stroke.endswith("_m") else \
+            stroke.replace("_deg", "_sd_deg")
+        assert abs(to[stroke] - tt[stroke]) <= 3 * to[sd_key]
+        assert to["classification"] == tt["classification"]
+    assert_valid_summary(s)
 
 
 @pytest.mark.slow

@@ -470,3 +470,29 @@ def test_the_shipped_specs_of_every_kind_load(samples):
         spec = load_robot(samples / f"{name}.robot.toml")
         assert spec == load_robot(root / ("prismatic_hopper.toml" if name == "hopper" else
                                           "baton.toml")).replace(source=spec.source)
+
+
+def test_a_batch_of_hops_reports_their_kind(hop, tmp_path, capsys):
+    """Two hops in a batch: the group's mean ± sd of the spring length at take-off, the
+    velocity and the efficiency; the batch table's stroke column is the kind's; no joint fit,
+    said so."""
+    import pandas as pd
+
+    folder, _, s, _ = hop
+    (tmp_path / "one").mkdir()
+    shutil.copy(folder / "hop.mp4", tmp_path / "one" / "one.mp4")
+    # the same clip twice is refused as one trial counted twice: a second rendered hop
+    spec = load_robot(folder / "hopper.toml")
+    render_hopper(spec, tmp_path / "two" / "two.mp4", camera=default_camera(
+        480, 480, scale_px_per_m=700.0), sensor=Sensor(exposure_s=0.3e-3), flight_frames=30,
+        seed=9, preset="veryfast")
+    assert main([str(tmp_path / "one" / "one.mp4"), str(tmp_path / "two" / "two.mp4"),
+                 "--robot", str(folder / "hopper.toml"), "--out", str(tmp_path / "out"),
+                 "--jobs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "spring length" in out and "the joint fit is the rhomboid linkage's" in out
+    groups = pd.read_csv(tmp_path / "out" / "batch_groups.csv")
+    assert groups["takeoff.spring_length_m.mean"].iloc[0] == pytest.approx(
+        s["takeoff"]["spring_length_m"], abs=1e-3)
+    report = (tmp_path / "out" / "batch_report.html").read_text()
+    assert "take-off spring length (m)" in report and "take-off knee angle (°)" not in report

@@ -4,7 +4,8 @@
 
 writes ``demonstrator.mp4``, ``payload.mp4``, ``distorted.mp4``, ``hopper.mp4`` (a
 prismatic hopper, :func:`hopper_robot`) and ``baton.mp4`` (:func:`baton_robot`) (H.264 at CRF
-10, tuned for grain, through PyAV; 400×480, the baton's 480×480) with their truth files, and
+10, tuned for grain, through PyAV; 400×480; the hopper's and the baton's at CRF 16, 288×400 and
+400×360) with their truth files, and
 the distorted-lens clip's checkerboards in ``distorted_checkerboards/``.
 """
 
@@ -71,7 +72,7 @@ SAMPLES = {
                scene=Scene(light_markers=False, reflection_spot=True, timestamp=True)),
         Sample("distorted", "demonstrator", seed=3, release_phase=0.05,
                camera={"k1": -0.15, "roll_deg": 3.0}, checkerboards=12),
-        Sample("hopper", "hopper", seed=4, release_phase=0.62, flight_frames=30,
+        Sample("hopper", "hopper", seed=4, release_phase=0.62, flight_frames=25,
                sensor=Sensor(exposure_s=0.3e-3)),
         Sample("baton", "baton", seed=5, release_phase=0.29, flight_frames=20,
                sensor=Sensor(exposure_s=0.3e-3), camera={"side": -1.0}),
@@ -85,15 +86,16 @@ def make_sample(sample: Sample, out_dir: str | Path) -> dict:
     if sample.robot in ("hopper", "baton"):
         from .hopper import render_hopper
 
+        # smaller frames and CRF 16 (the shipped clips stay within 20 MB together)
         side = sample.camera.get("side", 1.0)      # a baton's rod charged to the left
-        width = 400 if sample.robot == "hopper" else 480
-        camera = default_camera(width, 480, scale_px_per_m=700.0 if sample.robot == "hopper"
-                                else 900.0, focal_px=800.0)
+        size = (288, 400) if sample.robot == "hopper" else (400, 360)
+        camera = default_camera(*size, scale_px_per_m=600.0 if sample.robot == "hopper"
+                                else 800.0, focal_px=800.0)
         return render_hopper(sample.spec(), out_dir / f"{sample.name}.mp4", camera=camera,
                              sensor=sample.sensor, scene=sample.scene,
                              hold_frames=sample.hold_frames, flight_frames=sample.flight_frames,
                              release_phase=sample.release_phase, seed=sample.seed,
-                             codec="x264", crf=10, preset="slow", side=side)
+                             codec="x264", crf=16, preset="slow", side=side)
     camera = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0, **sample.camera)
     truth = render_trial(sample.spec(), out_dir / f"{sample.name}.mp4", camera=camera,
                          sensor=sample.sensor, scene=sample.scene,
