@@ -158,8 +158,9 @@ def flight_roll(m: Measured) -> Estimate:
     return Estimate(m.plane.roll_rad + kin.flight_tilt.value, kin.flight_tilt.sd, "rad")
 
 
-def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
-              exposure_s: float | None, roll: Estimate | None = None) -> Measured:
+def check_capture(tracks: Tracks, exposure_s: float | None) -> None:
+    """An exposure or a rolling shutter's readout longer than the frame interval is an error
+    naming the options (every robot kind's)."""
     if exposure_s is not None and exposure_s > 1.0 / tracks.fps * (1 + 1e-9):
         raise MeasurementError(f"an exposure of {exposure_s * 1e3:g} ms is longer than the "
                                f"frame interval ({1e3 / tracks.fps:g} ms at {tracks.fps:g} "
@@ -171,6 +172,11 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
                                f"interval ({1e3 / tracks.fps:g} ms at {tracks.fps:g} fps): "
                                "check --rolling-shutter-ms (or the camera file's "
                                "rolling_shutter_ms) and --fps")
+
+
+def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
+              exposure_s: float | None, roll: Estimate | None = None) -> Measured:
+    check_capture(tracks, exposure_s)
     pos = tracks.positions_at_frame_times()        # (pipeline.capture)
     world_floor = math.isnan(tracks.centre_floor)
     plane = calibrate_plane(pos, spec, camera=camera,
@@ -532,6 +538,8 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
                          overlay_fps=overlay_fps, progress=progress,
                          decode_threads=decode_threads, points=points, roi=roi,
                          points_frame=points_frame, marker_colour=marker_colour)
+    if points is not None:                                  # B, A, D, F in either case
+        points = {k.upper() if k.upper() in col.JOINTS else k: v for k, v in points.items()}
     if points is not None and set(points) != set(col.JOINTS):
         raise TrackingError(f"--points names {', '.join(sorted(points))}, but tracking without "
                             "a robot spec follows the rhombus's markers B, A, D, F: give each "
@@ -550,7 +558,8 @@ def track_video(video: str | Path, *, fps: float | None = None, backend: str = "
 def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, exposure_s,
            overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps,
            knees_pass, points, roi, points_frame=None, marker_colour=None,
-           rolling_shutter=None, joints=col.JOINTS, upright=True, links=None) -> TrackedVideo:
+           rolling_shutter=None, joints=col.JOINTS, upright=True, links=None,
+           foot=None) -> TrackedVideo:
     """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
     stages.stage("tracking")
     start, stop = frames
@@ -571,7 +580,7 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
                                 start=start, stop=stop, knees_pass=knees_pass, points=points,
                                 roi=roi, points_frame=points_frame,
                                 marker_colour=marker_colour, rolling_shutter=rolling_shutter,
-                                joints=joints, upright=upright, links=links)
+                                joints=joints, upright=upright, links=links, foot=foot)
             crops = Crops(tracking)
             consumers: list[Callable] = [crops]
             if progress is not None:
@@ -683,6 +692,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                          decode_threads=decode_threads, points=points, roi=roi,
                          points_frame=points_frame, marker_colour=marker_colour)
     video = Path(video)
+    if points is not None and spec.kind != "markers":      # B, A, D, F in either case
+        points = {k.upper() if k.upper() in col.JOINTS else k: v for k, v in points.items()}
     if points is not None and set(points) != set(spec.joints):
         raise TrackingError(f"--points names {', '.join(sorted(points))}, but robot spec "
                             f"{spec.source} ({spec.kind}) has the markers "
@@ -700,7 +711,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       roi=roi, marker_colour=marker_colour, rolling_shutter=shutter,
                       joints=spec.joints, upright=spec.kind != "baton",
                       links=tuple(link.between for link in spec.links)
-                      if spec.kind == "markers" else None)
+                      if spec.kind == "markers" else None,
+                      foot=spec.ground[0] if spec.kind == "markers" else None)
         tracks = replace(clip.tracks, rolling_shutter=shutter)
         if spec.kind == "markers":
             result = _marker_set_result(video, spec, tracks, camera=camera,
@@ -743,6 +755,8 @@ def _marker_set_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s,
     warnings."""
     from .markerset import markers_summary, markers_warnings, measure_markers
 
+    with located(video):
+        check_capture(tracks, exposure_s)
     m = measure_markers(tracks, video, spec, camera=camera, exposure_s=exposure_s)
     if gravity == "flight":
         m = measure_markers(tracks, video, spec, camera=camera, exposure_s=exposure_s,
@@ -760,6 +774,8 @@ def _two_marker_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s,
     """The result of a robot of two markers (:mod:`pipeline.twomarker`), with its warnings."""
     from .twomarker import check_measured, measure_pair, pair_summary, pair_warnings
 
+    with located(video):
+        check_capture(tracks, exposure_s)
     m = measure_pair(tracks, video, spec, camera=camera, exposure_s=exposure_s)
     if gravity == "flight":
         m = measure_pair(tracks, video, spec, camera=camera, exposure_s=exposure_s,

@@ -219,6 +219,10 @@ HOLD_FRAMES = 40
 """Still frames before the release that the release's fits take in: they pin the charged level
 from which the slow first opening is told apart."""
 RELEASE_RISE_RAD = math.radians(4.0)
+RELEASE_RISE_LENGTH = 0.035
+"""... or, for a stroke that is a length (a hopper's spring, a marker set's CoM height), by this
+fraction of the robot's length (a 4° knee opening moves the rhombus's B–F by about as much
+of its leg)."""
 """The release's onset fit runs until the knee angle has opened by this much ..."""
 TAKEOFF_RISE = 0.02
 """... the take-off's until the foot has risen by this fraction of the leg length ..."""
@@ -230,14 +234,16 @@ term takes away, is a slow rise (a weak spring): the fourth power is kept."""
 
 
 def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int,
-                 exposure: float = 0.0, floor_rad: float = 0.0) -> tuple[float, float]:
+                 exposure: float = 0.0, floor_rad: float = 0.0,
+                 rise: float = RELEASE_RISE_RAD) -> tuple[float, float]:
     """Sub-frame release from the onset of the knee angle's motion.
 
     At the release the spring's torque sets in at once, so the knee angle opens as
     ``½ατ² + ⅙βτ³`` (τ = t − t_r; a fourth power too when that does not describe a slow
     opening, see :data:`CUBIC_MISFIT`), each frame averaged over the exposure; the onset fit runs
-    from the still frames until the angle has opened by :data:`RELEASE_RISE_RAD` (at least 6,
-    at most 40 frames after the motion shows). The level's noise comes from the still frames
+    from the still frames until the angle has opened by ``rise`` (:data:`RELEASE_RISE_RAD`; a
+    length stroke's: :data:`RELEASE_RISE_LENGTH` of the robot's; at least 6, at most 40 frames
+    after the motion shows). The level's noise comes from the still frames
     but not below ``floor_rad`` (the markers' systematic error; a lossy codec freezes still
     frames, so their scatter alone would make any drift look like motion). The standard
     deviation adds, to the fit's own, half the change of t_r with a window a third shorter
@@ -252,7 +258,7 @@ def _fit_release(t: np.ndarray, theta: np.ndarray, n_static: int,
     onset = _first_rise(theta, theta_c, 6.0 * noise, 0)
     if onset is None:
         raise MeasurementError("the robot never moves (no release in the clip)")
-    opened = np.flatnonzero((theta - theta_c > RELEASE_RISE_RAD) & (np.arange(len(t)) > onset))
+    opened = np.flatnonzero((theta - theta_c > rise) & (np.arange(len(t)) > onset))
     end = int(opened[0]) if len(opened) else len(t)
     end = int(np.clip(end, onset + 6, onset + 40))
     start = max(onset - HOLD_FRAMES, 0)
@@ -578,8 +584,10 @@ def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exp
         raise MeasurementError("the clip needs at least 3 static frames before the "
                                f"release, found {static_frames}")
     theta, foot = raw[spec.stroke.raw_column], raw["foot_y_raw_m"]
+    rise = RELEASE_RISE_RAD if spec.stroke.is_angle else \
+        RELEASE_RISE_LENGTH * spec.characteristic_length_m
     t_r, sd_r = _fit_release(t, theta, static_frames, exposure,
-                             floor_rad=floors.angle_rad)
+                             floor_rad=floors.angle_rad, rise=rise)
     k_r = int(math.ceil(t_r / dt - 1e-9))
     # still frames: those exposed wholly before the release (the calibration's count may
     # include the first frames of motion, which would bias the charged angle and the noise)

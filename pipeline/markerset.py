@@ -130,7 +130,7 @@ def markers_summary(video: Path, spec: MarkerSetSpec, tracks: Tracks, m: Markers
             scale_sd_rel=plane.scale_sd_rel, metres_per_px=plane.metres_per_px,
             camera_file=None if plane.camera is None else plane.camera.source,
             centre_floor_m=m.centre_floor_m,
-            scale_change=ScaleChange(change=0.0, sd=0.0, frame=0)),
+            scale_change=ScaleChange(change=math.nan, sd=math.nan, frame=-1)),   # not made
         tracking=tracking_info(tracks, kin.exposure_s, exposure_source),
         quality=QualityInfo(
             knee_difference_deg=None, link_length_spread=0.0, axis_check_deg=None,

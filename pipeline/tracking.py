@@ -411,6 +411,9 @@ class Tracking:
     links
         A marker set's links (pairs of the ``joints``' names; a marker set is found by its
         ``points`` only: it has no topology to search by).
+    foot
+        The marker on the ground (a marker set's first ground marker; default F, the
+        last joint): where the report's crops are framed and the lift is watched for.
 
     Raises
     ------
@@ -430,8 +433,10 @@ class Tracking:
                  marker_colour: str | None = None,
                  rolling_shutter: RollingShutter | None = None,
                  joints: tuple[str, ...] = col.JOINTS, upright: bool = True,
-                 links: tuple[tuple[str, str], ...] | None = None) -> None:
+                 links: tuple[tuple[str, str], ...] | None = None,
+                 foot: str | None = None) -> None:
         self.source, self.start = source, start
+        self.foot_index = len(joints) - 1 if foot is None else tuple(joints).index(foot)
         if points_frame is not None and (points is None or points_frame < start or (
                 stop is not None and points_frame >= stop)):
             need = "needs points and " if points is None else ""
@@ -439,6 +444,11 @@ class Tracking:
                                 f"must lie in the frames tracked ({start}:"
                                 f"{'' if stop is None else stop})")
         self._reseed = None
+        if links is not None and points_frame is not None and points_frame > start:
+            raise TrackingError(f"video {source.path}: a set of markers is found by its points "
+                                "in the first frame tracked: give --points there (without "
+                                "--points-frame), or start the frames tracked at the points' "
+                                "frame (--frames)")
         if points_frame is not None and points_frame > start:   # a fresh start there
             self._reseed, points = (points_frame - start, points), None
         self.stop = stop
@@ -449,7 +459,8 @@ class Tracking:
                 if points is not None:
                     return robot_from_points(f0, points, noise=noise, polarity=polarity,
                                              diameter_px=marker_diameter_px,
-                                             bit_depth=source.bit_depth, joints=joints)
+                                             bit_depth=source.bit_depth, joints=joints,
+                                             linkage=links is None)
                 if links is not None:
                     raise TrackingError(f"video {source.path}: a set of markers "
                                         f"({', '.join(joints)}) is found by its points: give "

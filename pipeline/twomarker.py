@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from scipy.optimize import least_squares
 
 from . import G_MPS2, __version__, progress as stages
@@ -290,10 +291,14 @@ def measure_pair(tracks: Tracks, video: Path, spec: PairSpec, *,
             kin = measured(fitted)
         try:
             nominal = model.stance(kin.charged_angle.value, t_max_s=1.0)
-        except ValueError as exc:
-            nominal = PairStance(lambda tau: (np.full(np.shape(tau), kin.charged_angle.value),
+        except ValueError as exc:         # (the spec's model is off the ground charged)
+            q0 = kin.charged_angle.value
+            stroke_col, rate_col = model.columns
+            nominal = PairStance(lambda tau: (np.full(np.shape(tau), q0),
                                               np.zeros(np.shape(tau))), 0.0, None,
-                                 f"no take-off: {exc}")
+                                 f"no take-off: {exc}",
+                                 pd.DataFrame({"t_s": [0.0], stroke_col: [q0], rate_col: [0.0],
+                                               "com_vy_mps": [0.0]}))
     return PairMeasured(plane, kin, fitted, nominal, floor_m, pos, spec, world)
 
 
@@ -380,7 +385,7 @@ def pair_summary(video: Path, spec: PairSpec, tracks: Tracks, m: PairMeasured, *
             scale_sd_rel=plane.scale_sd_rel, metres_per_px=plane.metres_per_px,
             camera_file=None if plane.camera is None else plane.camera.source,
             centre_floor_m=m.centre_floor_m,
-            scale_change=ScaleChange(change=0.0, sd=0.0, frame=0)),
+            scale_change=ScaleChange(change=math.nan, sd=math.nan, frame=-1)),   # not made
         tracking=tracking_info(tracks, kin.exposure_s, exposure_source),
         quality=QualityInfo(
             knee_difference_deg=None, link_length_spread=0.0, axis_check_deg=None,

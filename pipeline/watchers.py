@@ -131,7 +131,7 @@ class FrameCrops:
 def crop_box(tracking: Tracking) -> tuple[int, int, int, int]:
     """The region the robot occupies from the charged pose to its early flight (x0, y0, x1,
     y1): 1.8 links either side of the foot, from below it to 4.5 links above it."""
-    fx, fy = tracking.start_positions[-1]         # F: the last joint of every kind
+    fx, fy = tracking.start_positions[tracking.foot_index]      # the marker on the ground
     link, radius = tracking.link_length_px, tracking.marker_radius_px
     width, height = tracking.source.width, tracking.source.height
     x0, x1 = int(max(fx - 1.8 * link, 0)), int(min(fx + 1.8 * link, width))
@@ -148,6 +148,7 @@ class Crops:
     def __init__(self, tracking: Tracking, window: int = 50, near: int = 8) -> None:
         self.box = crop_box(tracking)
         self.rest = tracking.start_positions.copy()
+        self.foot = tracking.foot_index
         self.window, self.near = window, near
         self.kept: dict[int, np.ndarray] = {}
         self.recent: list[tuple[int, np.ndarray]] = []   # before the robot moves
@@ -157,7 +158,7 @@ class Crops:
 
     def __call__(self, row: TrackedFrame) -> None:
         k, pos = row.index, row.positions
-        if self.lift_at is None and self.rest[-1, 1] - pos[-1, 1] > LIFT_PX:
+        if self.lift_at is None and self.rest[self.foot, 1] - pos[self.foot, 1] > LIFT_PX:
             self.lift_at = k
             self.kept.update((j, c) for j, c in self.odd if j >= k - self.near)
             self.odd = []

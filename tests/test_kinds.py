@@ -496,3 +496,28 @@ def test_a_batch_of_hops_reports_their_kind(hop, tmp_path, capsys):
         s["takeoff"]["spring_length_m"], abs=1e-3)
     report = (tmp_path / "out" / "batch_report.html").read_text()
     assert "take-off spring length (m)" in report and "take-off knee angle (°)" not in report
+
+
+def test_the_kinds_bad_input_is_one_line_each(hop, samples, tmp_path, capsys):
+    """An exposure longer than a frame (a hopper), rendering a marker set, the rhombus-only
+    preview given two points, a marker set's points in a later frame: each a one-line error
+    naming its option, exit 1, nothing written."""
+    folder, *_ = hop
+    markers = str(samples.parent / "calibration" / "demonstrator_markers.toml")
+    points = "B=199.5,410.0 A=133.6,424.6 D=265.4,424.6 F=199.5,439.2"
+    for argv, said in (
+            ([str(folder / "hop.mp4"), "--robot", str(folder / "hopper.toml"),
+              "--exposure-ms", "3", "--out", str(tmp_path / "a")], "--exposure-ms"),
+            (["render", "--robot", markers, str(tmp_path / "m.mp4")], "no model to render"),
+            (["track", str(folder / "hop.mp4"), "--preview", "--points", "B=1,2 F=3,4",
+              "--out", str(tmp_path / "p")], "the rhombus's markers B, A, D, F"),
+            ([str(samples / "demonstrator.mp4"), "--robot", markers, "--points", points,
+              "--points-frame", "5", "--out", str(tmp_path / "f")], "without --points-frame")):
+        assert main(argv) == 1, argv
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and said in err, err
+    assert not list(tmp_path.rglob("summary.json")) and not (tmp_path / "m.mp4").exists()
+    # a marker set's own names keep their case (b and f are not the rhombus's B and F)
+    spec = load_robot(write(tmp_path / "lower.toml", markers_spec(5.0).replace(
+        "B = 0.1155", "b = 0.1155").replace('["B", ', '["b", ')))
+    assert spec.joints[0] == "b"

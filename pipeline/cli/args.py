@@ -116,8 +116,7 @@ def points(text: str) -> dict[str, tuple[float, float]]:
     out: dict[str, tuple[float, float]] = {}
     for item in text.replace(";", " ").split():
         name, eq, xy = item.partition("=")
-        name = name.strip()
-        name = name.upper() if name.upper() in JOINT_LETTERS else name
+        name = name.strip()               # (B, A, D, F in either case: the analysis's)
         try:
             x, y = (float(v) for v in xy.split(","))
         except ValueError:
@@ -133,9 +132,6 @@ def points(text: str) -> dict[str, tuple[float, float]]:
                                          'or "B=x,y F=x,y" for a robot of two markers)')
     return out
 
-
-JOINT_LETTERS = ("B", "A", "D", "F")
-"""The rhombus's and the pairs' markers, named in either case."""
 
 
 def region(text: str) -> tuple[int, int, int, int]:

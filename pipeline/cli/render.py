@@ -138,6 +138,10 @@ def run(argv: Sequence[str]) -> int:
                       textured_background=not args.plain_background,
                       uneven_lighting=args.lighting, reflection_spot=args.reflection,
                       timestamp=args.timestamp)
+        if spec.kind == "markers":
+            raise PipelineError(f"robot spec {spec.source}: a set of markers has no model to "
+                                "render its motion from (render a rhomboid, prismatic or "
+                                "baton robot)")
         if spec.kind != "rhomboid":           # charged to the spec's charged stroke
             charged = spec.charged_length_m if spec.kind == "prismatic" else \
                 spec.charged_angle_rad

@@ -185,12 +185,21 @@ def preview(video: Path, args) -> int:
                                       write_search_picture)
     from ..tracking import Tracking
 
+    from .. import columns as col
+    from ..errors import TrackingError
+
+    points = args.points and {k.upper() if k.upper() in col.JOINTS else k: v
+                              for k, v in args.points.items()}
+    if points is not None and set(points) != set(col.JOINTS):
+        raise TrackingError(f"--points names {', '.join(sorted(points))}, but tracking without "
+                            "a robot spec follows the rhombus's markers B, A, D, F: give each "
+                            "of those once")
     with open_video(video, fps=args.fps, backend=args.backend,
                     allow_gaps=args.allow_gaps) as src:
         try:
             tracking = Tracking(src, polarity=args.markers,
                                 marker_diameter_px=args.marker_diameter, start=args.frames[0],
-                                stop=args.frames[1], points=args.points, roi=args.roi,
+                                stop=args.frames[1], points=points, roi=args.roi,
                                 points_frame=args.points_frame,
                                 marker_colour=args.marker_colour)
         except RobotNotFound as exc:

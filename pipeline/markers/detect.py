@@ -548,8 +548,8 @@ def _at_point(frame, x: float, y: float, radius: float, pol: int, noise: float,
 def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]], *,
                       noise: float, polarity: int | None = None,
                       diameter_px: float | None = None,
-                      bit_depth: int = 8, joints: tuple[str, ...] = ("B", "A", "D", "F")
-                      ) -> RobotDetection:
+                      bit_depth: int = 8, joints: tuple[str, ...] = ("B", "A", "D", "F"),
+                      linkage: bool = True) -> RobotDetection:
     """B, A, D, F from positions given by hand: each marker is measured at the round blob
     nearest its point (within :data:`POINTS_REACH`), of the polarity (unless given) for which
     all four are found with the most contrast. A marker that something touches (a ruler's end,
@@ -565,7 +565,7 @@ def robot_from_points(frame: np.ndarray, points: dict[str, tuple[float, float]],
         if not (0 <= x < w and 0 <= y < h):
             raise TrackingError(f"--points {k}={x:g},{y:g} lies outside the "
                                 f"{w}x{h} image")
-    rhombus = names == ("B", "A", "D", "F")
+    rhombus = names == ("B", "A", "D", "F") and linkage     # (a marker set: no linkage)
     pairs = ((0, 1), (1, 3), (0, 2), (2, 3)) if rhombus else \
         tuple((i, j) for i in range(len(names)) for j in range(i + 1, len(names)))
     # (a marker set: its markers' least distance apart sets how far to look)

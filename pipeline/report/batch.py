@@ -31,7 +31,7 @@ def _num(table: pd.DataFrame, column: str) -> np.ndarray:
     return pd.to_numeric(table[column], errors="coerce").to_numpy(dtype=float)
 
 
-STROKE_KEYS = ("takeoff.knee_angle_deg", "takeoff.spring_length_m")
+STROKE_KEYS = ("takeoff.knee_angle_deg", "takeoff.spring_length_m", "takeoff.rod_angle_deg")
 """The take-off's stroke of each robot kind (the rhombus's knee angle, a hopper's spring
 length)."""
 
