@@ -714,14 +714,8 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                       if spec.kind == "markers" else None,
                       foot=spec.ground[0] if spec.kind == "markers" else None)
         tracks = replace(clip.tracks, rolling_shutter=shutter)
-        if spec.kind == "markers":
-            result = _marker_set_result(video, spec, tracks, camera=camera,
-                                        exposure_s=clip.exposure_s, gravity=gravity,
-                                        start=frames[0], exposure_source=clip.exposure_source,
-                                        crops=clip.crops, name=name)
-            return kept.into(result)
         if spec.kind != "rhomboid":
-            result = _two_marker_result(video, spec, tracks, camera=camera,
+            result = _other_kind_result(video, spec, tracks, camera=camera,
                                         exposure_s=clip.exposure_s, gravity=gravity,
                                         start=frames[0], exposure_source=clip.exposure_source,
                                         crops=clip.crops, name=name)
@@ -749,44 +743,32 @@ def _spec_hinted(video: Path, spec):
                             exc.joints) from None
 
 
-def _marker_set_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s, gravity,
+def _other_kind_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s, gravity,
                        start: int, exposure_source: str, crops=None, name=None) -> TrialResult:
-    """The result of a marker set, model-free (:mod:`pipeline.markerset`), with its
-    warnings."""
-    from .markerset import markers_summary, markers_warnings, measure_markers
-
+    """The result of a robot other than the rhombus, with its warnings: a robot of two
+    markers (:mod:`pipeline.twomarker`) or a marker set (:mod:`pipeline.markerset`, which has
+    no model to check the clip's end against)."""
+    if spec.kind == "markers":
+        from .markerset import (markers_summary as summarised, markers_warnings as warned,
+                                measure_markers as measured_of)
+        ends_early = None
+    else:
+        from .twomarker import (check_measured as ends_early, measure_pair as measured_of,
+                                pair_summary as summarised, pair_warnings as warned)
     with located(video):
         check_capture(tracks, exposure_s)
-    m = measure_markers(tracks, video, spec, camera=camera, exposure_s=exposure_s)
+    m = measured_of(tracks, video, spec, camera=camera, exposure_s=exposure_s)
     if gravity == "flight":
-        m = measure_markers(tracks, video, spec, camera=camera, exposure_s=exposure_s,
-                            roll=flight_roll(m))
-    summary = markers_summary(video, spec, tracks, m, frame_offset=start,
-                              exposure_source=exposure_source, name=name)
-    for message in markers_warnings(video, spec, summary, m):
+        m = measured_of(tracks, video, spec, camera=camera, exposure_s=exposure_s,
+                        roll=flight_roll(m))
+    if ends_early is not None:
+        with located(video):
+            ends_early(m)
+    summary = summarised(video, spec, tracks, m, frame_offset=start,
+                         exposure_source=exposure_source, name=name)
+    for message in warned(video, spec, summary, m):
         warnings.warn(message, PipelineWarning, stacklevel=2)
-    return TrialResult(video, m.spec, tracks, m.plane, m.kinematics, None, None, summary,
-                       crops)
-
-
-def _two_marker_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s, gravity,
-                       start: int, exposure_source: str, crops=None, name=None) -> TrialResult:
-    """The result of a robot of two markers (:mod:`pipeline.twomarker`), with its warnings."""
-    from .twomarker import check_measured, measure_pair, pair_summary, pair_warnings
-
-    with located(video):
-        check_capture(tracks, exposure_s)
-    m = measure_pair(tracks, video, spec, camera=camera, exposure_s=exposure_s)
-    if gravity == "flight":
-        m = measure_pair(tracks, video, spec, camera=camera, exposure_s=exposure_s,
-                         roll=flight_roll(m))
-    with located(video):
-        check_measured(m)
-    summary = pair_summary(video, spec, tracks, m, frame_offset=start,
-                           exposure_source=exposure_source, name=name)
-    for message in pair_warnings(video, spec, summary, m):
-        warnings.warn(message, PipelineWarning, stacklevel=2)
-    return TrialResult(video, spec, tracks, m.plane, m.kinematics, m.fit, m.nominal, summary,
+    return TrialResult(video, m.spec, tracks, m.plane, m.kinematics, m.fit, m.nominal, summary,
                        crops)
 
 
@@ -1178,8 +1160,7 @@ def trial_summary(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, *,
         quality=QualityInfo(
             knee_difference_deg=kin.knee_difference_deg,
             link_length_spread=plane.link_spread, axis_check_deg=plane.axis_check_deg,
-            smoothers={name: SmootherFit(q=s.q, r=s.r, nis=s.nis)
-                       for name, s in kin.smoothers.items()},
+            smoothers=smoother_fits(kin),
             out_of_plane=_out_of_plane(m)),
         classification=kin.classification)
     if not kin.took_off:
@@ -1280,6 +1261,11 @@ def measured_takeoff(kin: Kinematics, tracks: Tracks, roll_sd_rad: float, stroke
     return MeasuredTakeoff(takeoff, Estimate(eff, eff_sd), Estimate(h, h_sd, "m"),
                            Estimate(h / length_m, h_sd / length_m), acceleration_time,
                            t0 + kin.acceleration_start_time_s)
+
+
+def smoother_fits(kin: Kinematics) -> dict[str, SmootherFit]:
+    """``quality.smoothers``: each smoother's process noise, measurement noise and NIS."""
+    return {name: SmootherFit(q=s.q, r=s.r, nis=s.nis) for name, s in kin.smoothers.items()}
 
 
 def video_info(video: Path, tracks: Tracks, fps: float, frame_offset: int) -> VideoInfo:

@@ -543,6 +543,16 @@ def ideal_points(uv_px: np.ndarray, camera: CameraCalibration | None) -> np.ndar
     return camera.to_plane(uv_px) if camera.has_plane else camera.undistort(uv_px)
 
 
+def _check_image_size(camera: CameraCalibration | None,
+                      image_size: tuple[int, int] | None) -> None:
+    """A camera file made for another image size is an error naming it."""
+    if camera is not None and image_size is not None and \
+            (camera.width_px, camera.height_px) != tuple(image_size):
+        raise CalibrationError(f"camera file {camera.source}: made for "
+                               f"{camera.width_px}x{camera.height_px} images, not "
+                               f"{image_size[0]}x{image_size[1]}")
+
+
 def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
                     camera: CameraCalibration | None = None,
                     image_size: tuple[int, int] | None = None,
@@ -570,11 +580,7 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
         (:class:`~pipeline.tracking.Tracks`).
     """
     pos = np.asarray(positions, float)
-    if camera is not None and image_size is not None and \
-            (camera.width_px, camera.height_px) != tuple(image_size):
-        raise CalibrationError(f"camera file {camera.source}: made for "
-                               f"{camera.width_px}x{camera.height_px} images, not "
-                               f"{image_size[0]}x{image_size[1]}")
+    _check_image_size(camera, image_size)
     if static_frames is None:
         n_static = static_frame_count(pos, still_px=STILL_PX * pixel_size)
     else:
@@ -615,109 +621,76 @@ def calibrate_plane(positions: np.ndarray, spec: RobotSpec, *,
                             spread, check, n_static, scale_sd, local or scale)
 
 
-def calibrate_pair(positions: np.ndarray, spec, *, camera: CameraCalibration | None = None,
-                   image_size: tuple[int, int] | None = None, pixel_size: float = 1.0,
-                   centre_floor: float = MARKER_FLOOR_PX) -> PlaneCalibration:
-    """Scale, gravity axis and ground of a robot of two markers (B, F: a prismatic hopper, a
-    baton) from the static frames ``positions`` ``(n, 2, 2)`` (recorded pixels).
-
-    A hopper's B–F distance changes as it pushes, so it is no scale by itself: the scale is
-    the camera file's (its plane's pose, or ``scale_m_per_px``), else the spec's charged
-    length (``spring.charged_length_m``: the clip starts latched at it) over the standing B–F
-    distance, whose sd is two centres' systematic error over it. Neither is a
-    :class:`CalibrationError` naming both ways. A baton's rod is rigid: its length is the
-    scale where no camera file gives one. The roll is the camera file's, else the standing
-    B–F axis's (a baton's, whose rod lies at an angle: the image's vertical)."""
-    pos = np.asarray(positions, float)
-    if camera is not None and image_size is not None and \
-            (camera.width_px, camera.height_px) != tuple(image_size):
-        raise CalibrationError(f"camera file {camera.source}: made for "
-                               f"{camera.width_px}x{camera.height_px} images, not "
-                               f"{image_size[0]}x{image_size[1]}")
-    n_static = static_frame_count(pos, still_px=STILL_PX * pixel_size, joints=spec.joints)
-    ideal = ideal_points(pos[:n_static], camera)
-    ref = np.nanmedian(ideal, axis=0)                             # (2, 2)
-    if not np.isfinite(ref).all():
-        raise CalibrationError("a joint marker is missing in the static frames")
-    pixels = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
-    length_px = float(np.nanmedian(np.linalg.norm(pixels[:, 0] - pixels[:, 1], axis=-1)))
-    standing = float(np.linalg.norm(ref[0] - ref[1]))
-    local = None
-    if camera is not None and camera.has_plane:
-        scale, source, scale_sd = 1.0, "plane photo", 0.0
-        local = standing / length_px
-    elif camera is not None and camera.scale_m_per_px is not None:
-        scale, source, scale_sd = camera.scale_m_per_px, "camera file", 0.0
-    elif spec.kind == "baton":                       # a rigid rod: its length
-        scale, source = spec.rod_length_m / length_px, "rod length"
-        scale_sd = math.sqrt(2.0) * centre_floor / length_px
-    elif spec.charged_length_m is not None:
-        scale, source = spec.charged_length_m / length_px, "charged length"
-        scale_sd = math.sqrt(2.0) * centre_floor / length_px
-    else:
-        raise CalibrationError(
-            f"robot spec {spec.source}: the {spec.kind} robot's B-F distance changes as it "
-            "pushes, so it cannot set the scale by itself: give a camera file with "
-            "scale_m_per_px (or a plane photo's pose: --camera), or the charged length the "
-            "clip starts latched at (spring.charged_length_m in the spec)")
-    up = ref[0] - ref[1]
-    if camera is not None and camera.roll_deg is not None:
-        roll, roll_src = math.radians(camera.roll_deg), "camera file"
-    elif spec.kind == "baton":                       # its rod lies at an angle: no vertical
-        roll, roll_src = 0.0, "image vertical"
-    else:
-        roll, roll_src = math.atan2(-up[0], -up[1]), "B-F axis"
-    return PlaneCalibration(scale, roll, ref[1].copy(), camera, source, roll_src, length_px,
-                            0.0, math.nan, n_static, scale_sd, local or scale)
+def _scale_reference(spec) -> tuple[tuple[int, int] | None, float | None, str, str]:
+    """What a robot other than the rhombus is scaled by without a camera file: the markers
+    (indices) whose distance apart standing is known, that distance (m; ``None``: the spec
+    gives none), the source's name, and the error where it gives none."""
+    names = spec.joints
+    if spec.kind == "baton":                     # a rigid rod
+        return (0, 1), spec.rod_length_m, "rod length", ""
+    if spec.kind == "prismatic":                 # the latch's length
+        return (0, 1), spec.charged_length_m, "charged length", (
+            f"the {spec.kind} robot's B-F distance changes as it pushes, so it cannot set the "
+            "scale by itself: give a camera file with scale_m_per_px (or a plane photo's pose: "
+            "--camera), or the charged length the clip starts latched at "
+            "(spring.charged_length_m in the spec)")
+    rigid = next((link for link in spec.links if link.length_m is not None), None)
+    return (None if rigid is None else tuple(names.index(n) for n in rigid.between),
+            None if rigid is None else rigid.length_m, "link length",
+            "a marker set has no length to set the scale by: give a camera file with "
+            "scale_m_per_px (or a plane photo's pose: --camera), or a rigid link's length_m "
+            "in the spec's [[links]]")
 
 
 def calibrate_markers(positions: np.ndarray, spec, *, camera: CameraCalibration | None = None,
                       image_size: tuple[int, int] | None = None, pixel_size: float = 1.0,
                       centre_floor: float = MARKER_FLOOR_PX) -> PlaneCalibration:
-    """Scale, gravity axis and ground of a marker set (:class:`~pipeline.robot.MarkerSetSpec`)
-    from the static frames ``positions`` ``(n, J, 2)`` (recorded pixels): the scale is the
-    camera file's (its plane's pose, or ``scale_m_per_px``), else a rigid link's (a
-    ``[[links]]`` entry with ``length_m``: the first such) over its standing length; neither
-    is a :class:`CalibrationError` naming both ways. The roll is the camera file's, else the
-    image's vertical (a marker set has no axis); the origin is the ground markers' middle."""
+    """Scale, gravity axis and ground of a robot other than the rhombus (a prismatic hopper,
+    a baton, a marker set) from the static frames ``positions`` ``(n, J, 2)`` (recorded
+    pixels).
+
+    The scale is the camera file's (its plane's pose, or ``scale_m_per_px``), else a known
+    distance between two markers standing (:func:`_scale_reference`) over the pixels they
+    stand apart, whose sd is two centres' systematic error over it: a baton's rigid rod, a
+    hopper's charged length (``spring.charged_length_m``: the clip starts latched at it; its
+    B–F distance changes as it pushes, so it is no scale by itself), a marker set's rigid
+    link. Neither is a :class:`CalibrationError` naming both ways. The roll is the camera
+    file's, else a hopper's standing B–F axis, else the image's vertical (a baton's rod lies
+    at an angle, a marker set has no axis). The origin is the ground markers' middle (F's)."""
     pos = np.asarray(positions, float)
-    if camera is not None and image_size is not None and \
-            (camera.width_px, camera.height_px) != tuple(image_size):
-        raise CalibrationError(f"camera file {camera.source}: made for "
-                               f"{camera.width_px}x{camera.height_px} images, not "
-                               f"{image_size[0]}x{image_size[1]}")
+    _check_image_size(camera, image_size)
     names = spec.joints
     n_static = static_frame_count(pos, still_px=STILL_PX * pixel_size, joints=names)
     ideal = ideal_points(pos[:n_static], camera)
-    ref = np.nanmedian(ideal, axis=0)
+    ref = np.nanmedian(ideal, axis=0)                             # (J, 2)
     if not np.isfinite(ref).all():
         raise CalibrationError("a marker is missing in the static frames")
     pixels = camera.undistort(pos[:n_static]) if camera is not None else pos[:n_static]
-    rigid = next((link for link in spec.links if link.length_m is not None), None)
+    pair, length_m, reference, missing = _scale_reference(spec)
     length_px = math.nan
-    if rigid is not None:
-        i, j = (names.index(n) for n in rigid.between)
+    if pair is not None:
+        i, j = pair
         length_px = float(np.nanmedian(np.linalg.norm(pixels[:, i] - pixels[:, j], axis=-1)))
+    ground = [names.index(n) for n in spec.ground] if spec.kind == "markers" else [1]
     local = None
-    ground = [names.index(n) for n in spec.ground]
     if camera is not None and camera.has_plane:
         scale, source, scale_sd = 1.0, "plane photo", 0.0
-        # one image pixel at the ground markers, met with the plane
+        # one image pixel at the ground, met with the plane
         at = np.nanmedian(pos[:n_static, ground], axis=(0, 1))
         local = float(np.linalg.norm(np.diff(camera.to_plane(np.array([at, at + (1.0, 0.0)])),
                                              axis=0)))
     elif camera is not None and camera.scale_m_per_px is not None:
         scale, source, scale_sd = camera.scale_m_per_px, "camera file", 0.0
-    elif rigid is not None:
-        scale, source = rigid.length_m / length_px, "link length"
+    elif length_m is not None:
+        scale, source = length_m / length_px, reference
         scale_sd = math.sqrt(2.0) * centre_floor / length_px
     else:
-        raise CalibrationError(
-            f"robot spec {spec.source}: a marker set has no length to set the scale by: give "
-            "a camera file with scale_m_per_px (or a plane photo's pose: --camera), or a rigid "
-            "link's length_m in the spec's [[links]]")
+        raise CalibrationError(f"robot spec {spec.source}: {missing}")
     if camera is not None and camera.roll_deg is not None:
         roll, roll_src = math.radians(camera.roll_deg), "camera file"
+    elif spec.kind == "prismatic":                 # it stands on its B-F axis
+        up = ref[0] - ref[1]
+        roll, roll_src = math.atan2(-up[0], -up[1]), "B-F axis"
     else:
         roll, roll_src = 0.0, "image vertical"
     return PlaneCalibration(scale, roll, ref[ground].mean(axis=0), camera, source, roll_src,

@@ -23,8 +23,7 @@ from .calibrate import CameraCalibration, PlaneCalibration, calibrate_markers
 from .errors import located
 from .kinematics import Kinematics, measure
 from .robot import MarkerSetSpec
-from .summary import (CalibrationInfo, Estimate, NominalModel, NoTakeoff, QualityInfo,
-                      ScaleChange, SmootherFit, TrialSummary)
+from .summary import Estimate, NominalModel, NoTakeoff, QualityInfo, ScaleChange, TrialSummary
 from .tracking import Tracks
 
 __all__ = ["MarkersMeasured", "measure_markers", "markers_summary", "stored_energy"]
@@ -104,7 +103,8 @@ def markers_summary(video: Path, spec: MarkerSetSpec, tracks: Tracks, m: Markers
     has (the take-off's time, velocity vector and class, the efficiency, the jump height),
     ``model`` and ``fit`` null-valued (no model), ``quality.spec`` saying the analysis is
     model-free."""
-    from .analysis import measured_takeoff, robot_info, tracking_info, video_info
+    from .analysis import (measured_takeoff, robot_info, smoother_fits, tracking_info,
+                           video_info)
     from .capture import frames_at
 
     plane, kin = m.plane, m.kinematics
@@ -121,21 +121,12 @@ def markers_summary(video: Path, spec: MarkerSetSpec, tracks: Tracks, m: Markers
         model=NominalModel(takeoff_knee_angle_deg=None, com_vertical_velocity_mps=None,
                            efficiency=None),
         fit=None,
-        calibration=CalibrationInfo(
-            scale_m_per_px=plane.scale_m_per_px, scale_source=plane.scale_source,
-            roll_deg=math.degrees(plane.roll_rad), roll_source=plane.roll_source,
-            roll_sd_deg=math.degrees(plane.roll_sd_rad),
-            origin_px=[float(v) for v in plane.origin_px], link_length_px=plane.link_length_px,
-            link_spread=0.0, axis_check_deg=None, static_frames=plane.static_frames,
-            scale_sd_rel=plane.scale_sd_rel, metres_per_px=plane.metres_per_px,
-            camera_file=None if plane.camera is None else plane.camera.source,
-            centre_floor_m=m.centre_floor_m,
-            scale_change=ScaleChange(change=math.nan, sd=math.nan, frame=-1)),   # not made
+        calibration=plane.info(centre_floor_m=m.centre_floor_m, scale_change=ScaleChange(
+            change=math.nan, sd=math.nan, frame=-1)),        # (no links to watch: not made)
         tracking=tracking_info(tracks, kin.exposure_s, exposure_source),
         quality=QualityInfo(
             knee_difference_deg=None, link_length_spread=0.0, axis_check_deg=None,
-            smoothers={k: SmootherFit(q=s.q, r=s.r, nis=s.nis)
-                       for k, s in kin.smoothers.items()}, spec=MODEL_FREE),
+            smoothers=smoother_fits(kin), spec=MODEL_FREE),
         classification=kin.classification)
     if not kin.took_off:
         return TrialSummary(

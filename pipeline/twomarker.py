@@ -4,9 +4,9 @@ about its foot on a torsion spring, :class:`~pipeline.robot.BatonSpec`).
 
 The stages are the rhombus's where the measurement needs no linkage: the tracks
 (:class:`~pipeline.tracking.Tracking` with the kind's joints), the calibration
-(:func:`~pipeline.calibrate.calibrate_pair`: a camera file's scale, the spec's charged length
-or the baton's rod length), the kinematics (:func:`~pipeline.kinematics.measure` on the kind's
-stroke, the spring's length B–F or the rod's angle from the ground: the release from its
+(:func:`~pipeline.calibrate.calibrate_markers`: a camera file's scale, the spec's charged
+length or the baton's rod length), the kinematics (:func:`~pipeline.kinematics.measure` on
+the kind's stroke, the spring's length B–F or the rod's angle from the ground: the release from its
 onset, the take-off from the foot's lift weighed with the fitted model's, the take-off velocity
 vector from the flight's parabola). The model fitted is the kind's own
 (:class:`~pipeline.model.prismatic.Hopper`, :class:`~pipeline.model.baton.BatonRobot`): its
@@ -29,7 +29,7 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from . import G_MPS2, __version__, progress as stages
-from .calibrate import CameraCalibration, PlaneCalibration, calibrate_pair
+from .calibrate import CameraCalibration, PlaneCalibration, calibrate_markers
 from .errors import FitError, MeasurementError, located
 from .fit import JAC_STEP, RISE_DURATION_S, KneeData, _exposed, fit_covariance
 from .geometry import rod_side
@@ -39,9 +39,9 @@ from .model.pair import PairModel, PairStance
 from .model.prismatic import Hopper
 from .robot import BatonSpec, PrismaticSpec
 from .budget import FACTORS, ModelParts, NoTakeoff, budget_lines, part_gradients, shapley
-from .summary import (CalibrationInfo, Comparison, Estimate, FitParameters,
-                      FitSummary, LossBudget, NominalModel, NoTakeoff as NoTakeoffSummary,
-                      QualityInfo, ScaleChange, SmootherFit, TrialSummary)
+from .summary import (Comparison, Estimate, FitParameters, FitSummary, LossBudget,
+                      NominalModel, NoTakeoff as NoTakeoffSummary, QualityInfo, ScaleChange,
+                      TrialSummary)
 from .tracking import Tracks
 
 __all__ = ["PairFit", "pair_model", "fit_pair", "measure_pair", "pair_summary"]
@@ -258,7 +258,7 @@ def measure_pair(tracks: Tracks, video: Path, spec: PairSpec, *,
     stages.stage("smoothing and fit")
     with located(video):
         pos = tracks.positions_at_frame_times()
-        plane = calibrate_pair(pos, spec, camera=camera,
+        plane = calibrate_markers(pos, spec, camera=camera,
                                image_size=(tracks.width, tracks.height) if tracks.width else None,
                                pixel_size=tracks.pixel_size, centre_floor=tracks.centre_floor)
         if roll is not None:
@@ -335,7 +335,8 @@ def pair_summary(video: Path, spec: PairSpec, tracks: Tracks, m: PairMeasured, *
     rhombus's keys where the kind has them, its stroke under its own names
     (``charged_spring_length_m``, ``takeoff.spring_length_m``, ``takeoff.rod_angle_deg`` ...),
     its fitted model's parameters (``fit.parameters.stiffness_N_per_m`` ...)."""
-    from .analysis import _pct, measured_takeoff, robot_info, tracking_info, video_info
+    from .analysis import (_pct, measured_takeoff, robot_info, smoother_fits, tracking_info,
+                           video_info)
     from .capture import frames_at
 
     plane, kin, fitted, nom = m.plane, m.kinematics, m.fit, m.nominal
@@ -376,21 +377,12 @@ def pair_summary(video: Path, spec: PairSpec, tracks: Tracks, m: PairMeasured, *
             converged=fitted.success, takeoff_knee_angle_deg=None,
             com_vertical_velocity_mps=None if fit_to is None else fit_to.com_vy_mps,
             **{f"takeoff_{key}_{unit}": None if fit_to is None else st.shown(fit_to.stroke)}),
-        calibration=CalibrationInfo(
-            scale_m_per_px=plane.scale_m_per_px, scale_source=plane.scale_source,
-            roll_deg=math.degrees(plane.roll_rad), roll_source=plane.roll_source,
-            roll_sd_deg=math.degrees(plane.roll_sd_rad),
-            origin_px=[float(v) for v in plane.origin_px], link_length_px=plane.link_length_px,
-            link_spread=0.0, axis_check_deg=None, static_frames=plane.static_frames,
-            scale_sd_rel=plane.scale_sd_rel, metres_per_px=plane.metres_per_px,
-            camera_file=None if plane.camera is None else plane.camera.source,
-            centre_floor_m=m.centre_floor_m,
-            scale_change=ScaleChange(change=math.nan, sd=math.nan, frame=-1)),   # not made
+        calibration=plane.info(centre_floor_m=m.centre_floor_m, scale_change=ScaleChange(
+            change=math.nan, sd=math.nan, frame=-1)),        # (no links to watch: not made)
         tracking=tracking_info(tracks, kin.exposure_s, exposure_source),
         quality=QualityInfo(
             knee_difference_deg=None, link_length_spread=0.0, axis_check_deg=None,
-            smoothers={k: SmootherFit(q=s.q, r=s.r, nis=s.nis)
-                       for k, s in kin.smoothers.items()}),
+            smoothers=smoother_fits(kin)),
         classification=kin.classification)
     if not kin.took_off:
         return TrialSummary(

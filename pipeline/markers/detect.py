@@ -229,6 +229,18 @@ Roi = tuple[int, int, int, int]
 """A search region in pixels: x0, y0, x1, y1 (x1 and y1 exclusive)."""
 
 
+def _search_region(frame: np.ndarray, roi: Roi | None) -> Roi:
+    """``roi`` (default: the whole frame) clipped to the frame; one too small to search is an
+    error naming it."""
+    h, w = frame.shape[:2]
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        raise TrackingError(f"the search region {roi} holds almost none of the {w}x{h} "
+                            "image")
+    return x0, y0, x1, y1
+
+
 def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
                diameter_px: float | None = None, roi: Roi | None = None,
                bit_depth: int = 8, pixel_step: int = 1) -> RobotDetection:
@@ -243,12 +255,7 @@ def find_robot(frame: np.ndarray, *, noise: float, polarity: int | None = None,
     that resolution draws them, :data:`ROUND_PX` as many times). Raises :class:`RobotNotFound`
     (with the blobs it measured) when no four of them form the linkage.
     """
-    h, w = frame.shape[:2]
-    x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
-    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
-    if x1 - x0 < 8 or y1 - y0 < 8:
-        raise TrackingError(f"the search region {roi} holds almost none of the {w}x{h} "
-                            "image")
+    x0, y0, x1, y1 = _search_region(frame, roi)
     region = (x0, y0, x1, y1)
     big = min(y1 - y0, x1 - x0) >= 600 and (diameter_px is None or diameter_px >= 8)
     if big:
@@ -358,12 +365,7 @@ def find_pair(frame: np.ndarray, *, noise: float, polarity: int | None = None,
     upper marker.
     Raises :class:`RobotNotFound` (with the blobs measured) when no pair qualifies; a scene
     with other round blobs of the markers' size and contrast needs ``--points``."""
-    h, w = frame.shape[:2]
-    x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
-    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
-    if x1 - x0 < 8 or y1 - y0 < 8:
-        raise TrackingError(f"the search region {roi} holds almost none of the {w}x{h} "
-                            "image")
+    x0, y0, x1, y1 = _search_region(frame, roi)
     polarities = (LIGHT, DARK) if polarity is None else (polarity,)
     found = find_candidates(frame[y0:y1, x0:x1], polarities=polarities, max_candidates=12)
     best, seen = None, []
@@ -391,7 +393,7 @@ def find_pair(frame: np.ndarray, *, noise: float, polarity: int | None = None,
                 best = (score, pol, top, bottom, mean_r)
     blobs = tuple(sorted(seen, key=lambda m: -m.contrast))
     if best is None:
-        whole = (x0, y0, x1, y1) == (0, 0, w, h)
+        whole = (x0, y0, x1, y1) == (0, 0, frame.shape[1], frame.shape[0])
         raise RobotNotFound("no two markers of the robot (B above F, of one size"
                             + (", about upright" if upright else "") + ") were found "
                             + ("in the first frame" if whole else

@@ -27,7 +27,7 @@ from ..robot import BatonSpec, PrismaticSpec
 from ..twomarker import pair_model
 from . import cache
 from .clips import FOURCC, Capture, _codec, _write_frames, render_outputs
-from .motion import ACCELERATION, FLIGHT, HOLD
+from .motion import ACCELERATION, FLIGHT, HOLD, LaunchedMotion
 from .raster import Camera, FrameRenderer, Scene, Sensor, default_camera
 
 __all__ = ["PairMotion", "pair_motion", "render_hopper", "hopper_matrix", "HopperCase",
@@ -35,7 +35,7 @@ __all__ = ["PairMotion", "pair_motion", "render_hopper", "hopper_matrix", "Hoppe
 
 
 @dataclass(frozen=True, eq=False)
-class PairMotion:
+class PairMotion(LaunchedMotion):
     """A two-marker robot's trial as joint positions at any instant (the interface of
     :class:`~pipeline.synthetic.motion.TrialMotion` the renderer draws from)."""
 
@@ -48,22 +48,6 @@ class PairMotion:
     lean_rad: float = 0.0
     yaw_rate_radps: float = 0.0
     joints = ("B", "F")
-
-    def yaw(self, t) -> np.ndarray:
-        return np.zeros(np.atleast_1d(np.asarray(t, float)).shape)
-
-    @property
-    def took_off(self) -> bool:
-        return self.stance.took_off
-
-    @property
-    def takeoff_time_s(self) -> float | None:
-        return self.release_time_s + self.stance.takeoff.time_s if self.took_off else None
-
-    @property
-    def axes(self) -> np.ndarray:
-        s, c = math.sin(self.lean_rad), math.cos(self.lean_rad)
-        return np.array([[c, s], [-s, c]])
 
     def _robot(self, t: np.ndarray) -> dict[str, np.ndarray]:
         """In the robot's frame (x across its axis, y along it, the foot standing at 0): the
@@ -128,19 +112,12 @@ class PairMotion:
                        axis=1)
         return np.concatenate([out, np.zeros((len(t), 2, 1))], axis=2)
 
-    def joints_world(self, t) -> np.ndarray:
-        return self.joints_3d(t)[:, :, :2]
-
     def com_world(self, t) -> dict[str, np.ndarray]:
         t = np.atleast_1d(np.asarray(t, float))
         r = self._robot(t)
         across, across_v = self._drift(t)
         pos, vel = self._world(r["com"], across), self._world(r["com_v"], across_v)
         return {"x": pos[:, 0], "y": pos[:, 1], "vx": vel[:, 0], "vy": vel[:, 1]}
-
-    def com(self, t) -> tuple[np.ndarray, np.ndarray]:
-        c = self.com_world(t)
-        return c["y"], c["vy"]
 
 
 def pair_motion(spec: PrismaticSpec | BatonSpec, *, charged: float, release_time_s: float,

@@ -26,7 +26,7 @@ from ..model.flight import FlightSolution, fly
 from ..model.linkage import Linkage, LinkageResult, joint_positions, simulate
 from ..robot import RobotSpec
 
-__all__ = ["TrialMotion", "trial_motion", "HOLD", "ACCELERATION", "FLIGHT"]
+__all__ = ["TrialMotion", "LaunchedMotion", "trial_motion", "HOLD", "ACCELERATION", "FLIGHT"]
 
 
 HOLD, ACCELERATION, FLIGHT = "hold", "acceleration", "flight"
@@ -35,8 +35,45 @@ HOLD, ACCELERATION, FLIGHT = "hold", "acceleration", "flight"
 # ------------------------------------------------------------------------------------------
 # motion
 # ------------------------------------------------------------------------------------------
+class LaunchedMotion:
+    """What a trial's motion derives from its ``release_time_s``, ``stance`` (with
+    ``took_off`` and ``takeoff.time_s``), ``lean_rad``, ``yaw_rate_radps``, ``joints_3d`` and
+    ``com_world`` (:class:`TrialMotion`, and the two-marker robots'
+    :class:`~pipeline.synthetic.hopper.PairMotion`)."""
+
+    def yaw(self, t) -> np.ndarray:
+        """The robot's turn out of the camera's plane (rad) at times ``t``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return self.yaw_rate_radps * np.clip(t - self.release_time_s, 0.0, None)
+
+    @property
+    def took_off(self) -> bool:
+        return self.stance.took_off
+
+    @property
+    def takeoff_time_s(self) -> float | None:
+        """Take-off instant in clip time (``None`` if it never takes off)."""
+        return self.release_time_s + self.stance.takeoff.time_s if self.took_off else None
+
+    @property
+    def axes(self) -> np.ndarray:
+        """The robot's axes in the world: columns across (its x) and along (B–F, up)."""
+        s, c = math.sin(self.lean_rad), math.cos(self.lean_rad)
+        return np.array([[c, s], [-s, c]])
+
+    def joints_world(self, t) -> np.ndarray:
+        """World positions (m) of the joints at times ``t`` in the camera's plane (a robot
+        turned out of it foreshortened across): shape ``(n, J, 2)``."""
+        return self.joints_3d(t)[:, :, :2]
+
+    def com(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """CoM height (m) and vertical velocity (m/s) at times ``t``."""
+        c = self.com_world(t)
+        return c["y"], c["vy"]
+
+
 @dataclass(frozen=True, eq=False)
-class TrialMotion:
+class TrialMotion(LaunchedMotion):
     """Continuous motion of a trial: hold, release at ``release_time_s``, stance, flight."""
 
     spec: RobotSpec
@@ -53,20 +90,6 @@ class TrialMotion:
     """The turn about the robot's own axis from the release on (+: its +x side towards the
     camera)."""
     joints = col.JOINTS
-
-    def yaw(self, t) -> np.ndarray:
-        """The robot's turn out of the camera's plane (rad) at times ``t``."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        return self.yaw_rate_radps * np.clip(t - self.release_time_s, 0.0, None)
-
-    @property
-    def took_off(self) -> bool:
-        return self.stance.took_off
-
-    @property
-    def takeoff_time_s(self) -> float | None:
-        """Take-off instant in clip time (``None`` if it never takes off)."""
-        return self.release_time_s + self.stance.takeoff.time_s if self.took_off else None
 
     def state(self, t) -> dict[str, np.ndarray]:
         """Knee angle and rate, foot height and rate at clip times ``t`` (1-D)."""
@@ -93,12 +116,6 @@ class TrialMotion:
         return {"phase": phase, col.KNEE_ANGLE: theta, col.KNEE_RATE: rate,
                 col.FOOT_Y: y, "foot_vy_mps": yd}
 
-    @property
-    def axes(self) -> np.ndarray:
-        """The robot's axes in the world: columns across (its x) and along (B–F, up)."""
-        s, c = math.sin(self.lean_rad), math.cos(self.lean_rad)
-        return np.array([[c, s], [-s, c]])
-
     def _drift(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Across the axis (m, m/s): what the part of gravity the guide held does in flight."""
         if not self.took_off or self.lean_rad == 0.0:
@@ -121,11 +138,6 @@ class TrialMotion:
         out[:, :, 0] += self._drift(t)[0][:, None]
         return np.concatenate([out @ self.axes.T, depth[:, :, None]], axis=2)
 
-    def joints_world(self, t) -> np.ndarray:
-        """World positions (m) of B, A, D, F at times ``t`` in the camera's plane (a robot
-        turned out of it foreshortened across): shape ``(n, 4, 2)``."""
-        return self.joints_3d(t)[:, :, :2]
-
     def com_world(self, t) -> dict[str, np.ndarray]:
         """The CoM's world position (m) and velocity (m/s) at times ``t``: ``x, y, vx, vy``."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -137,10 +149,6 @@ class TrialMotion:
         return {"x": xx * across[0] + xy * along[0], "y": yx * across[0] + yy * along[0],
                 "vx": xx * across[1] + xy * along[1], "vy": yx * across[1] + yy * along[1]}
 
-    def com(self, t) -> tuple[np.ndarray, np.ndarray]:
-        """CoM height (m) and vertical velocity (m/s) at times ``t``."""
-        c = self.com_world(t)
-        return c["y"], c["vy"]
 
 
 def trial_motion(spec: RobotSpec, *, charged_angle_rad: float, release_time_s: float,
