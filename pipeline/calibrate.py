@@ -14,6 +14,8 @@ Camera file (TOML, written by ``analyse calibrate``)::
     image_height_px = 480
     camera_matrix = [[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]
     distortion = [k1, k2, p1, p2, k3]      # OpenCV's order
+    lens = "pinhole"                       # or "fisheye": distortion is then cv2.fisheye's
+    #                                        [k1, k2, k3, k4] (analyse calibrate --lens fisheye)
     rms_reprojection_px = 0.05
     boards_used = 12
     scale_m_per_px = 0.00222               # optional: marker-plane scale
@@ -46,7 +48,8 @@ GRAVITY = ("standing", "flight")
 """Where gravity points (``--gravity``): the standing robot's (the camera file's roll, else its
 B–F axis; the default) or the flight's (the CoM's fall, :func:`flight_gravity`)."""
 
-__all__ = ["GRAVITY", "CameraCalibration", "calibrate_camera", "load_camera", "PlaneCalibration",
+__all__ = ["GRAVITY", "LENSES", "CameraCalibration", "calibrate_camera", "solve_lens",
+           "load_camera", "PlaneCalibration",
            "calibrate_plane", "static_frame_count", "BoardResult"]
 
 MIN_BOARDS = 5
@@ -71,10 +74,13 @@ class CameraCalibration:
     plane_tvec: np.ndarray | None = field(default=None, repr=False)
     rolling_shutter: RollingShutter | None = None
     """The camera's rolling shutter (``rolling_shutter_ms`` and ``readout`` in the file)."""
+    lens: str = "pinhole"
+    """:data:`LENSES`: OpenCV's pinhole model, or its fisheye model (``cv2.fisheye``, whose
+    ``distortion`` is k1–k4)."""
 
     def undistort(self, uv_px: np.ndarray) -> np.ndarray:
         """Recorded pixels ``(..., 2)`` to ideal pixels (same camera matrix)."""
-        return undistort_points(uv_px, self.matrix, self.distortion)
+        return undistort_points(uv_px, self.matrix, self.distortion, lens=self.lens)
 
     @property
     def has_plane(self) -> bool:
@@ -109,6 +115,8 @@ class CameraCalibration:
             f"rms_reprojection_px = {float(self.rms_reprojection_px)!r}",
             f"boards_used = {self.boards_used}",
         ]
+        if self.lens != "pinhole":
+            lines.insert(5, f'lens = "{self.lens}"')
         if self.scale_m_per_px is not None:
             lines.append(f"scale_m_per_px = {float(self.scale_m_per_px)!r}")
         if self.roll_deg is not None:
@@ -127,6 +135,11 @@ class CameraCalibration:
         return "\n".join(lines) + "\n"
 
 
+LENSES = ("pinhole", "fisheye")
+"""Lens models (``--lens``, a camera file's ``lens``): OpenCV's pinhole camera with radial (and
+tangential) distortion, and its fisheye model (``cv2.fisheye``: the ray's angle θ from the axis
+recorded at ``θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸)``, for lenses of 100–180°)."""
+
 FOCAL_RANGE = (0.1, 100.0)
 """Plausible focal lengths, in image widths (a fisheye to a long telephoto)."""
 RADIAL_RANGE = (0.2, 5.0)
@@ -134,7 +147,8 @@ RADIAL_RANGE = (0.2, 5.0)
 principal point changes."""
 
 
-def _implausible(matrix: np.ndarray, dist: np.ndarray, w: int, h: int) -> str:
+def _implausible(matrix: np.ndarray, dist: np.ndarray, w: int, h: int,
+                 lens: str = "pinhole") -> str:
     """What makes a camera matrix and distortion implausible for a ``w`` × ``h`` image, or ''.
 
     The focal lengths lie within :data:`FOCAL_RANGE` image widths and within a factor of 2 of
@@ -149,9 +163,12 @@ def _implausible(matrix: np.ndarray, dist: np.ndarray, w: int, h: int) -> str:
                 f"({lo:g}–{hi:g} widths, aspect within 2)")
     if not (0.0 <= cx <= w and 0.0 <= cy <= h):
         return f"principal point ({cx:g}, {cy:g}) lies outside the {w}x{h} image"
+    corners = np.array([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]])
+    if lens == "fisheye":
+        return _implausible_fisheye(dist, float(np.max(np.hypot(
+            (corners[:, 0] - cx) / fx, (corners[:, 1] - cy) / fy))))
     k = np.zeros(14)
     k[:dist.size] = dist
-    corners = np.array([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]])
     r_max = float(np.max(np.hypot((corners[:, 0] - cx) / fx, (corners[:, 1] - cy) / fy)))
     r2 = np.linspace(0.0, r_max, 200) ** 2
     factor = ((1 + k[0] * r2 + k[1] * r2 ** 2 + k[4] * r2 ** 3)
@@ -165,6 +182,21 @@ def _implausible(matrix: np.ndarray, dist: np.ndarray, w: int, h: int) -> str:
     return ""
 
 
+def _implausible_fisheye(dist: np.ndarray, reach: float) -> str:
+    """What makes a fisheye's k1–k4 implausible, or '': the recorded angle θ_d must grow with
+    the ray's angle θ until it reaches the image's corners (``reach``, normalised) at a ray
+    within 100° of the axis (a lens of up to 200°)."""
+    th = np.linspace(0.0, math.radians(100.0), 2001)
+    t2 = th * th
+    theta_d = th * (1 + t2 * (dist[0] + t2 * (dist[1] + t2 * (dist[2] + t2 * dist[3]))))
+    rising = np.diff(theta_d) > 0
+    far = int(np.argmax(theta_d >= reach)) if (theta_d >= reach).any() else len(th)
+    if far == len(th) or not rising[:max(far, 1)].all():
+        return (f"the fisheye distortion {', '.join(f'{v:g}' for v in dist)} folds the image "
+                "or does not reach its corners within 100° of the axis")
+    return ""
+
+
 def load_camera(path: str | Path) -> CameraCalibration:
     """Read and check a camera TOML file."""
     check_argument("load_camera", "path", path, "path", optional=False)
@@ -172,7 +204,7 @@ def load_camera(path: str | Path) -> CameraCalibration:
     data = read_toml(path, "camera file", CalibrationError)
     known = {"image_width_px", "image_height_px", "camera_matrix", "distortion",
              "rms_reprojection_px", "boards_used", "scale_m_per_px", "roll_deg",
-             "plane_rotation", "plane_translation_m", "rolling_shutter_ms", "readout"}
+             "plane_rotation", "plane_translation_m", "rolling_shutter_ms", "readout", "lens"}
     for key in data:
         if key not in known:
             raise CalibrationError(f"camera file {path}: {key} is not a known key")
@@ -191,10 +223,17 @@ def load_camera(path: str | Path) -> CameraCalibration:
             or matrix[1, 1] <= 0:
         raise CalibrationError(f"camera file {path}: camera_matrix must be a 3x3 matrix with "
                                "positive focal lengths")
+    lens = data.get("lens", "pinhole")
+    if lens not in LENSES:
+        raise CalibrationError(f"camera file {path}: lens must be {' or '.join(LENSES)}, not "
+                               f"{lens!r}")
+    if lens == "fisheye" and (dist.size != 4 or not np.isfinite(dist).all()):
+        raise CalibrationError(f"camera file {path}: a fisheye's distortion is four finite "
+                               "coefficients, k1-k4")
     if dist.size not in (4, 5, 8, 12, 14) or not np.isfinite(dist).all():
         raise CalibrationError(f"camera file {path}: distortion must have 4, 5, 8, 12 or 14 "
                                "finite coefficients")
-    problem = _implausible(matrix, dist, w, h)
+    problem = _implausible(matrix, dist, w, h, lens)
     if problem:
         raise CalibrationError(f"camera file {path}: {problem}: not a calibration of a real "
                                "camera (recalibrate with analyse calibrate)")
@@ -224,7 +263,7 @@ def load_camera(path: str | Path) -> CameraCalibration:
                              int(data.get("boards_used", 0)),
                              None if scale is None else float(scale),
                              None if roll is None else float(roll), str(path), pose[0],
-                             pose[1], _rolling_shutter(data, path))
+                             pose[1], _rolling_shutter(data, path), lens)
 
 
 def _rolling_shutter(data: dict, path: Path) -> RollingShutter | None:
@@ -342,8 +381,8 @@ def find_board(path: Path, pattern: tuple[int, int]) -> tuple[BoardResult, tuple
 
 def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
                      square_m: float, full_distortion: bool = False,
-                     kind: str = "checkerboard", drop_worst: int = 0
-                     ) -> tuple[CameraCalibration, list[BoardResult]]:
+                     kind: str = "checkerboard", drop_worst: int = 0,
+                     lens: str = "pinhole") -> tuple[CameraCalibration, list[BoardResult]]:
     """Intrinsics and distortion from photos of a calibration target (OpenCV).
 
     ``kind`` is one of :data:`BOARD_KINDS`; ``pattern`` counts a checkerboard's inner corners
@@ -351,9 +390,16 @@ def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
     spacing (:func:`board_points`). The radial model (k1, k2) is fitted by default;
     ``full_distortion`` adds the tangential terms and k3. Each view's RMS reprojection error
     is in its :class:`BoardResult`; ``drop_worst`` leaves out that many of the worst views and
-    calibrates again (their results keep their error, ``found`` stays true). Raises
-    :class:`CalibrationError` if fewer than five targets are usable or image sizes differ.
+    calibrates again (their results keep their error, ``found`` stays true). ``lens`` is one of
+    :data:`LENSES`: a fisheye is fitted with ``cv2.fisheye.calibrate`` (k1–k4, no skew).
+    Raises :class:`CalibrationError` if fewer than five targets are usable or image sizes
+    differ.
     """
+    if lens not in LENSES:
+        raise CalibrationError(f"unknown lens {lens!r} (one of {', '.join(LENSES)})")
+    if lens == "fisheye" and full_distortion:
+        raise CalibrationError("a fisheye lens always has its four coefficients k1-k4: leave "
+                               "out full distortion")
     if kind not in BOARD_KINDS:
         raise CalibrationError(f"unknown calibration target {kind!r} (one of "
                                f"{', '.join(BOARD_KINDS)})")
@@ -381,15 +427,13 @@ def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
                                f"{pattern[0]}x{pattern[1]} {what} (need {MIN_BOARDS}); "
                                f"not found in: {missing}")
     obj = board_points(kind, pattern, square_m)
-    flags = 0 if full_distortion else (cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3)
 
     def solve(views):
-        rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(
-            [obj] * len(views), [r.corners.astype(np.float32) for r in views], size, None,
-            None, flags=flags)
+        rms, K, dist, rvecs, tvecs = solve_lens(obj, [r.corners for r in views], size,
+                                                lens=lens, full_distortion=full_distortion)
         errors = {}
         for r, rv, tv in zip(views, rvecs, tvecs):
-            proj, _ = cv2.projectPoints(obj, rv, tv, K, dist)
+            proj = _project(obj, rv, tv, K, dist, lens)
             errors[r.path] = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - r.corners)
                                                           ** 2, axis=1))))
         return float(rms), K, dist, errors
@@ -404,14 +448,51 @@ def calibrate_camera(images: Sequence[str | Path], *, pattern: tuple[int, int],
         rms, K, dist, kept = solve(keep)
         errors.update(kept)
         used = keep
-    problem = _implausible(K, dist.ravel(), *size)
+    problem = _implausible(K, dist.ravel(), *size, lens)
     if problem:
         raise CalibrationError(f"calibration from {len(used)} {target} images: {problem} "
                                "(targets too few, too alike or too small in the view)")
     kept = {r.path for r in used}
     results = [dataclasses.replace(r, rms_px=errors.get(r.path, math.nan),
                                    dropped=r.found and r.path not in kept) for r in results]
-    return (CameraCalibration(size[0], size[1], K, dist.ravel(), rms, len(used)), results)
+    return (CameraCalibration(size[0], size[1], K, dist.ravel(), rms, len(used), lens=lens),
+            results)
+
+
+def _project(obj: np.ndarray, rvec, tvec, K: np.ndarray, dist: np.ndarray, lens: str
+             ) -> np.ndarray:
+    """Board points ``(N, 3)`` seen in a pose, in recorded pixels ``(N, 2)``."""
+    if lens == "fisheye":
+        proj, _ = cv2.fisheye.projectPoints(obj.reshape(-1, 1, 3).astype(np.float64),
+                                            np.asarray(rvec, float), np.asarray(tvec, float),
+                                            K, dist)
+    else:
+        proj, _ = cv2.projectPoints(obj, rvec, tvec, K, dist)
+    return proj.reshape(-1, 2)
+
+
+def solve_lens(obj: np.ndarray, corners: Sequence[np.ndarray], size: tuple[int, int], *,
+               lens: str = "pinhole", full_distortion: bool = False):
+    """The lens from a target's points ``obj`` ``(N, 3)`` (m) found at ``corners`` (one
+    ``(N, 2)`` array of pixels per view) in images of ``size``: RMS reprojection error (px),
+    camera matrix, distortion (a pinhole's k1, k2, or with ``full_distortion`` k1, k2, p1, p2,
+    k3; a fisheye's k1–k4, no skew), and each view's pose (rvecs, tvecs)."""
+    if lens != "fisheye":
+        flags = 0 if full_distortion else (cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3)
+        return cv2.calibrateCamera([obj.astype(np.float32)] * len(corners),
+                                   [np.asarray(c, np.float32) for c in corners], size, None,
+                                   None, flags=flags)
+    flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+    try:
+        return cv2.fisheye.calibrate(
+            [obj.reshape(-1, 1, 3).astype(np.float64)] * len(corners),
+            [np.asarray(c, np.float64).reshape(-1, 1, 2) for c in corners], size, None, None,
+            flags=flags, criteria=crit)
+    except cv2.error as exc:
+        reason = str(exc).strip().splitlines()[-1] if str(exc).strip() else "no solution"
+        raise CalibrationError(f"fisheye calibration from {len(corners)} images failed "
+                               f"({reason}); use more, and more varied, views") from None
 
 
 def outlier_views(results: Sequence[BoardResult]) -> list[BoardResult]:
@@ -442,8 +523,14 @@ def plane_pose(camera: CameraCalibration, image: str | Path, *, kind: str,
                                f"{'checkerboard' if kind == 'checkerboard' else 'circle grid'} "
                                "found")
     obj = board_points(kind, pattern, square_m)
-    ok, rvec, tvec = cv2.solvePnP(obj, res.corners.astype(np.float64), camera.matrix,
-                                  camera.distortion, flags=cv2.SOLVEPNP_ITERATIVE)
+    if camera.lens == "fisheye":      # solved on the rays: the fisheye's points undistorted
+        rays = cv2.fisheye.undistortPoints(res.corners.reshape(-1, 1, 2).astype(np.float64),
+                                           camera.matrix, camera.distortion)
+        ok, rvec, tvec = cv2.solvePnP(obj, rays.reshape(-1, 2), np.eye(3), None,
+                                      flags=cv2.SOLVEPNP_ITERATIVE)
+    else:
+        ok, rvec, tvec = cv2.solvePnP(obj, res.corners.astype(np.float64), camera.matrix,
+                                      camera.distortion, flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok or tvec[2, 0] <= 0:
         raise CalibrationError(f"plane image {image}: the target's pose cannot be solved")
     R, _ = cv2.Rodrigues(rvec)

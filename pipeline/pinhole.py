@@ -9,6 +9,10 @@ centre by ``pitch`` (about the image's x axis, positive: looking down) and ``yaw
 axis, positive: looking right) sees that image through the homography ``K·R·K⁻¹`` — the exact
 perspective of the plane. Then the recorded image follows OpenCV's model about the principal
 point: ``x_n = (u − c_x)/f``, ``r² = x_n² + y_n²``, ``u_d = c_x + f·x_n·(1 + k₁r² + k₂r⁴)``.
+
+A fisheye lens (``fisheye``: OpenCV's ``cv2.fisheye`` model, k₁–k₄) instead bends each ray by
+its angle ``θ = atan r`` from the axis: ``θ_d = θ(1 + k₁θ² + k₂θ⁴ + k₃θ⁶ + k₄θ⁸)``,
+``u_d = c_x + f·x_n·θ_d/r``.
 """
 
 from __future__ import annotations
@@ -43,12 +47,16 @@ class Camera:
     roll_deg: float = 0.0
     pitch_deg: float = 0.0
     yaw_deg: float = 0.0
+    fisheye: tuple[float, float, float, float] | None = None
+    """A fisheye lens's k1–k4 (``cv2.fisheye``); then ``k1``, ``k2`` are unused."""
 
     def __post_init__(self) -> None:
         if self.width_px <= 0 or self.height_px <= 0:
             raise ValueError(f"image size must be positive, got {self.width_px}x{self.height_px}")
         if not self.scale_px_per_m > 0 or not self.focal_px > 0:
             raise ValueError("scale_px_per_m and focal_px must be > 0")
+        if self.fisheye is not None and len(self.fisheye) != 4:
+            raise ValueError("a fisheye lens has four coefficients, k1-k4")
 
     @property
     def principal(self) -> tuple[float, float]:
@@ -64,12 +72,19 @@ class Camera:
 
     @property
     def distortion(self) -> np.ndarray:
-        """OpenCV distortion vector (k1, k2, p1, p2, k3)."""
+        """OpenCV distortion vector: (k1, k2, p1, p2, k3), or a fisheye's (k1, k2, k3, k4)."""
+        if self.fisheye is not None:
+            return np.array(self.fisheye, dtype=float)
         return np.array([self.k1, self.k2, 0.0, 0.0, 0.0])
 
     @property
+    def lens(self) -> str:
+        """``"fisheye"`` or ``"pinhole"``."""
+        return "pinhole" if self.fisheye is None else "fisheye"
+
+    @property
     def distorted(self) -> bool:
-        return self.k1 != 0.0 or self.k2 != 0.0
+        return self.fisheye is not None or self.k1 != 0.0 or self.k2 != 0.0
 
     @property
     def distance_m(self) -> float:
@@ -151,6 +166,8 @@ class Camera:
         c = np.asarray(self.principal)
         n = (uv - c) / self.focal_px
         r2 = (n * n).sum(axis=-1, keepdims=True)
+        if self.fisheye is not None:
+            return c + self.focal_px * n * fisheye_factor(np.sqrt(r2), self.distortion)
         return c + self.focal_px * n * (1.0 + self.k1 * r2 + self.k2 * r2 * r2)
 
     def undistort(self, uv_px: np.ndarray) -> np.ndarray:
@@ -158,7 +175,15 @@ class Camera:
         uv = np.asarray(uv_px, dtype=float)
         if not self.distorted:
             return uv.copy()
-        return undistort_points(uv, self.matrix, self.distortion)
+        return undistort_points(uv, self.matrix, self.distortion, lens=self.lens)
+
+    def project(self, points_cam_m: np.ndarray) -> np.ndarray:
+        """Points ``(..., 3)`` in the camera's frame (m, z forward) to recorded pixels."""
+        p = np.asarray(points_cam_m, dtype=float)
+        cx, cy = self.principal
+        ideal = np.stack([cx + self.focal_px * p[..., 0] / p[..., 2],
+                          cy + self.focal_px * p[..., 1] / p[..., 2]], axis=-1)
+        return self.distort(ideal)
 
     def world_to_image(self, xy_m: np.ndarray) -> np.ndarray:
         """World metres to recorded pixels."""
@@ -171,19 +196,33 @@ class Camera:
             "focal_px": self.focal_px, "principal_px": list(self.principal),
             "k1": self.k1, "k2": self.k2, "roll_deg": self.roll_deg,
             "pitch_deg": self.pitch_deg, "yaw_deg": self.yaw_deg,
+            **({} if self.fisheye is None else {"fisheye": list(self.fisheye)}),
         }
 
 
-def undistort_points(uv_px: np.ndarray, matrix: np.ndarray, distortion: np.ndarray
-                     ) -> np.ndarray:
-    """Distorted pixels ``(..., 2)`` to ideal pixels with camera matrix ``matrix``."""
+def fisheye_factor(r: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """A fisheye lens's radial factor ``θ_d / r`` at normalised ideal radii ``r`` (1 at 0)."""
+    r = np.asarray(r, dtype=float)
+    th = np.arctan(r)
+    t2 = th * th
+    theta_d = th * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))))
+    return np.where(r > 1e-12, theta_d / np.maximum(r, 1e-12), 1.0)
+
+
+def undistort_points(uv_px: np.ndarray, matrix: np.ndarray, distortion: np.ndarray, *,
+                     lens: str = "pinhole") -> np.ndarray:
+    """Distorted pixels ``(..., 2)`` to ideal pixels with camera matrix ``matrix``, through a
+    pinhole lens's distortion or a fisheye's (``lens``)."""
     uv = np.asarray(uv_px, dtype=float)
     flat = uv.reshape(-1, 1, 2)
     ok = np.isfinite(flat).all(axis=-1).ravel()
     out = np.full_like(flat, np.nan)
     if ok.any():
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
-        if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4: the iterating variant
+        if lens == "fisheye":
+            out[ok] = cv2.fisheye.undistortPoints(flat[ok], matrix, distortion, P=matrix,
+                                                  criteria=crit)
+        elif hasattr(cv2, "undistortPointsIter"):  # OpenCV 4: the iterating variant
             out[ok] = cv2.undistortPointsIter(flat[ok], matrix, distortion, None, matrix, crit)
         else:  # OpenCV 5: undistortPoints takes the criteria
             out[ok] = cv2.undistortPoints(flat[ok], matrix, distortion, P=matrix, criteria=crit)

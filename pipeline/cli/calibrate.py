@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 from typing import Sequence
 
+from ..calibrate import LENSES
 from .args import EXIT_OK, Parser, number, path, target
 
 
@@ -29,6 +30,9 @@ def parser() -> argparse.ArgumentParser:
                         "did not write)")
     p.add_argument("--full-distortion", action="store_true",
                    help="fit k1, k2, p1, p2, k3 (default: radial k1, k2)")
+    p.add_argument("--lens", choices=LENSES, default="pinhole",
+                   help="the lens model: pinhole (OpenCV's radial distortion, the default) or "
+                        "fisheye (cv2.fisheye, k1-k4: wide lenses such as an action camera's)")
     p.add_argument("--drop-worst", type=number(0, 1000, integer=True), default=0, metavar="N",
                    help="leave out the N views with the largest reprojection error and "
                         "calibrate again")
@@ -37,6 +41,10 @@ def parser() -> argparse.ArgumentParser:
                         "with the trials' camera set-up: the camera file then holds the plane's "
                         "pose, and each tracked point is met with that plane (exact for a "
                         "camera not square to it)")
+    p.add_argument("--plane-square-mm", type=number(0, 1e4, low_open=True), default=None,
+                   metavar="MM",
+                   help="--plane's board, where it is another checkerboard of the same pattern: "
+                        "its square size in mm (default: --square-mm)")
     p.add_argument("--scale-m-per-px", type=number(0, 1e3, low_open=True), default=None,
                    help="also record the marker-plane scale (else the robot's link length "
                         "gives it per video)")
@@ -60,19 +68,25 @@ def run(argv: Sequence[str]) -> int:
         check_files(args.output.parent, [args.output.name])
     board = args.pattern.kind == "checkerboard"
     size_mm = args.square_mm if board else args.spacing_mm
+    if args.lens == "fisheye" and args.full_distortion:
+        p.error("--full-distortion: a fisheye lens always has its four coefficients k1-k4")
     if size_mm is None or (args.spacing_mm if board else args.square_mm) is not None:
         p.error("a checkerboard needs --square-mm" if board else
                      "a circle grid needs --spacing-mm")
     cam, boards = calibrate_camera(args.images, pattern=args.pattern.size,
                                    square_m=size_mm * 1e-3, kind=args.pattern.kind,
                                    full_distortion=args.full_distortion,
-                                   drop_worst=int(args.drop_worst))
+                                   drop_worst=int(args.drop_worst), lens=args.lens)
     if args.plane is not None and args.scale_m_per_px is not None:
         p.error("--plane gives the scale; leave out --scale-m-per-px")
     cam = dataclasses.replace(cam, scale_m_per_px=args.scale_m_per_px, roll_deg=args.roll)
+    if args.plane_square_mm is not None and (args.plane is None or not board):
+        p.error("--plane-square-mm is the square size of --plane's checkerboard: give --plane "
+                "and a checkerboard --pattern")
     if args.plane is not None:
+        plane_mm = args.plane_square_mm if args.plane_square_mm is not None else size_mm
         cam = plane_pose(cam, args.plane, kind=args.pattern.kind, pattern=args.pattern.size,
-                         square_m=size_mm * 1e-3)
+                         square_m=plane_mm * 1e-3)
     with staged_files(args.output.parent, [args.output.name]) as tmp:
         (tmp / args.output.name).write_text(cam.to_toml())
     missing = [b.path.name for b in boards if not b.found]
@@ -81,7 +95,9 @@ def run(argv: Sequence[str]) -> int:
           f"({cam.width_px}x{cam.height_px}): RMS reprojection error "
           f"{cam.rms_reprojection_px:.3f} px")
     print(f"  focal length {cam.matrix[0, 0]:.1f} x {cam.matrix[1, 1]:.1f} px, principal point "
-          f"({cam.matrix[0, 2]:.1f}, {cam.matrix[1, 2]:.1f}), k1 {k[0]:.4f}, k2 {k[1]:.4f}")
+          f"({cam.matrix[0, 2]:.1f}, {cam.matrix[1, 2]:.1f}), "
+          + (f"fisheye k1-k4 {', '.join(f'{v:.4f}' for v in k)}" if cam.lens == "fisheye"
+             else f"k1 {k[0]:.4f}, k2 {k[1]:.4f}"))
     if missing:
         print(f"  no board found in: {', '.join(missing)}")
     views = [b for b in boards if b.found and not b.dropped]

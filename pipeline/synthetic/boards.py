@@ -37,23 +37,31 @@ def _board_poses(n: int, rng: np.random.Generator, camera: Camera, size_m: tuple
     f = camera.focal_px
     w_m, h_m = size_m
     while len(poses) < n:
-        # distance so the board spans 45–80 % of the image width
-        frac = rng.uniform(0.45, 0.8)
+        # distance so the board spans 45–80 % of the image width (a fisheye's 30–60 %: its
+        # boards reach into the corners)
+        frac = rng.uniform(0.3, 0.6) if camera.fisheye is not None else rng.uniform(0.45, 0.8)
         z = f * w_m / (frac * camera.width_px)
         rx, ry = np.radians(rng.uniform(-35, 35, size=2))
         rz = np.radians(rng.uniform(-20, 20))
         R, _ = cv2.Rodrigues(np.array([rx, ry, rz]))
-        # centre the board somewhere in the middle 60 % of the image
+        # centre the board somewhere in the middle 60 % of the image (a fisheye's: 80 %, its
+        # rim is where its lens bends most: 90 %)
         cx, cy = camera.principal
-        u = rng.uniform(0.3, 0.7) * camera.width_px
-        v = rng.uniform(0.3, 0.7) * camera.height_px
+        lo, hi = (0.05, 0.95) if camera.fisheye is not None else (0.3, 0.7)
+        u = rng.uniform(lo, hi) * camera.width_px
+        v = rng.uniform(lo, hi) * camera.height_px
+        if camera.fisheye is not None:
+            u, v = camera.undistort(np.array([u, v]))
         centre = np.array([(u - cx) / f * z, (v - cy) / f * z, z])
         t = centre - R @ np.array([w_m / 2, h_m / 2, 0.0])
         corners = np.array([[0, 0, 0], [w_m, 0, 0], [w_m, h_m, 0], [0, h_m, 0]], float)
-        cam_pts = corners @ R.T + t
+        edges = np.linspace(0.0, 1.0, 9)[:, None]      # along the board's rim: a fisheye
+        rim = np.concatenate([corners[i] + edges * (corners[(i + 1) % 4] - corners[i])
+                              for i in range(4)])      # bends its edges
+        cam_pts = rim @ R.T + t
         if (cam_pts[:, 2] <= 0.05).any():
             continue
-        uv = cam_pts[:, :2] / cam_pts[:, 2:] * f + np.array([cx, cy])
+        uv = camera.project(cam_pts)
         margin = 0.03 * camera.width_px
         if ((uv[:, 0] < margin) | (uv[:, 0] > camera.width_px - margin)
                 | (uv[:, 1] < margin) | (uv[:, 1] > camera.height_px - margin)).any():
@@ -189,8 +197,7 @@ def _paint_boards(camera: Camera, out_dir: Path, chosen, rays, shape, obj, paint
         path = out_dir / f"{prefix}_{k:02d}.png"
         cv2.imwrite(str(path), img8)
         paths.append(path)
-        proj, _ = cv2.projectPoints(obj, rvec, tvec, camera.matrix, camera.distortion)
-        image_points.append(proj.reshape(-1, 2))
+        image_points.append(camera.project(obj @ R.T + tvec))
         rvecs.append(rvec)
         tvecs.append(tvec)
     boards = CheckerboardSet(paths, obj, image_points, pattern, spacing_m, rvecs, tvecs)
