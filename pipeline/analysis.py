@@ -128,7 +128,8 @@ class Measured:
 
 def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
                    camera: CameraCalibration | None = None,
-                   exposure_s: float | None = None, gravity: str = GRAVITY[0]) -> Measured:
+                   exposure_s: float | None = None, gravity: str = GRAVITY[0],
+                   drag_per_m: float = 0.0) -> Measured:
     """Calibration, kinematics, model fit and nominal model from tracks (the exposure, unless
     given, from the markers' smear). The stages' errors name ``video``, the tracks' file.
     ``gravity``: where it points (:data:`~pipeline.calibrate.GRAVITY`): ``"flight"`` measures
@@ -138,9 +139,10 @@ def measure_tracks(tracks: Tracks, video: Path, spec: RobotSpec, *,
                          f"{gravity!r}")
     stages.stage("smoothing and fit")
     with located(video):
-        m = _measured(tracks, spec, camera, exposure_s)
+        m = _measured(tracks, spec, camera, exposure_s, drag_per_m=drag_per_m)
         if gravity == "flight":
-            m = _measured(tracks, spec, camera, exposure_s, roll=flight_roll(m))
+            m = _measured(tracks, spec, camera, exposure_s, roll=flight_roll(m),
+                          drag_per_m=drag_per_m)
         return m
 
 
@@ -175,7 +177,8 @@ def check_capture(tracks: Tracks, exposure_s: float | None) -> None:
 
 
 def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
-              exposure_s: float | None, roll: Estimate | None = None) -> Measured:
+              exposure_s: float | None, roll: Estimate | None = None,
+              drag_per_m: float = 0.0) -> Measured:
     check_capture(tracks, exposure_s)
     pos = tracks.positions_at_frame_times()        # (pipeline.capture)
     world_floor = math.isnan(tracks.centre_floor)
@@ -200,7 +203,8 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
                        scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s,
                        position_floor_m=floor_m,
                        rise_shape=fitted.foot_rise(knee_stop=spec.knee_stop) if fitted else None,
-                       model_takeoff=fitted.model_takeoff() if fitted else None)
+                       model_takeoff=fitted.model_takeoff() if fitted else None,
+                       drag_per_m=drag_per_m)
 
     def through(world: np.ndarray) -> tuple[Kinematics, FitResult]:
         # the take-off from the foot's rise as a cubic, the model fitted through it, then the
@@ -559,8 +563,11 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
            overlay_file, overlay_fps, progress, check_frame_rate, decode_threads, allow_gaps,
            knees_pass, points, roi, points_frame=None, marker_colour=None,
            rolling_shutter=None, joints=col.JOINTS, upright=True, links=None,
-           foot=None) -> TrackedVideo:
-    """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew)."""
+           foot=None, motion_timing: bool = True, anchored: bool = False) -> TrackedVideo:
+    """:func:`track_video`, the overlay written into ``overlay_file`` (each pass anew).
+    ``motion_timing=False`` leaves out the timing faults the motion shows (a flight camera's
+    few frames per swing of the linkage cannot show them: its container's clock is taken);
+    ``anchored``: :class:`~pipeline.tracking.Tracking`'s."""
     stages.stage("tracking")
     start, stop = frames
     with open_video(video, fps=fps, backend=backend, threads=decode_threads,
@@ -580,7 +587,8 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
                                 start=start, stop=stop, knees_pass=knees_pass, points=points,
                                 roi=roi, points_frame=points_frame,
                                 marker_colour=marker_colour, rolling_shutter=rolling_shutter,
-                                joints=joints, upright=upright, links=links, foot=foot)
+                                joints=joints, upright=upright, links=links, foot=foot,
+                                anchored=anchored)
             crops = Crops(tracking)
             consumers: list[Callable] = [crops]
             if progress is not None:
@@ -598,7 +606,7 @@ def _track(video: Path, *, fps, backend, polarity, marker_diameter_px, frames, e
         with _held() as held:             # a pass tracked again says nothing of its own
             src, tracks, crops = tracked(places)
         clock = src.frame_numbers or list(range(src.decoded_frames or start + tracks.n_frames))
-        if src.capture_offsets_s is not None:
+        if src.capture_offsets_s is not None or not motion_timing:
             break     # timestamps that show each frame's jitter are the capture times: they
             #           show a frame dropped too (and the jitter is no fault of the motion)
         try:
@@ -656,9 +664,12 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
                   roi: tuple[int, int, int, int] | None = None,
                   rolling_shutter: RollingShutter | None = None,
                   marker_colour: str | None = None, gravity: str = GRAVITY[0],
-                  name: str | None = None) -> TrialResult:
+                  name: str | None = None, drag_per_m: float = 0.0) -> TrialResult:
     """Analyse one video of a trial: track it (:func:`track_video`), then measure, fit and
     summarise. ``name`` is the trial's (its results folder; default: the video's stem).
+    ``drag_per_m``: the CoM's quadratic air drag ``k`` (1/m, a flight camera's measure,
+    :mod:`pipeline.flight`): the take-off velocity is fitted to an early flight decelerating
+    by it too (0: free fall alone).
     ``rolling_shutter``: the camera's (default: the camera file's, if it gives one): each
     marker is then timed by its row (:mod:`pipeline.capture`). Frames captured at uneven
     times are timed by the container's timestamps whatever the shutter. ``marker_colour``:
@@ -718,10 +729,10 @@ def analyse_video(video: str | Path, *, spec: RobotSpec | None = None,
             result = _other_kind_result(video, spec, tracks, camera=camera,
                                         exposure_s=clip.exposure_s, gravity=gravity,
                                         start=frames[0], exposure_source=clip.exposure_source,
-                                        crops=clip.crops, name=name)
+                                        crops=clip.crops, name=name, drag_per_m=drag_per_m)
             return kept.into(result)
         m = measure_tracks(tracks, video, spec, camera=camera, exposure_s=clip.exposure_s,
-                           gravity=gravity)
+                           gravity=gravity, drag_per_m=drag_per_m)
         result = _result(video, spec, tracks, m, frames[0], clip.exposure_source,
                          crops=clip.crops, name=name)
     return kept.into(result)
@@ -744,7 +755,8 @@ def _spec_hinted(video: Path, spec):
 
 
 def _other_kind_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s, gravity,
-                       start: int, exposure_source: str, crops=None, name=None) -> TrialResult:
+                       start: int, exposure_source: str, crops=None, name=None,
+                       drag_per_m: float = 0.0) -> TrialResult:
     """The result of a robot other than the rhombus, with its warnings: a robot of two
     markers (:mod:`pipeline.twomarker`) or a marker set (:mod:`pipeline.markerset`, which has
     no model to check the clip's end against)."""
@@ -757,10 +769,11 @@ def _other_kind_result(video: Path, spec, tracks: Tracks, *, camera, exposure_s,
                                 pair_summary as summarised, pair_warnings as warned)
     with located(video):
         check_capture(tracks, exposure_s)
-    m = measured_of(tracks, video, spec, camera=camera, exposure_s=exposure_s)
+    drag = {"drag_per_m": drag_per_m} if drag_per_m else {}     # (a marker set: none)
+    m = measured_of(tracks, video, spec, camera=camera, exposure_s=exposure_s, **drag)
     if gravity == "flight":
         m = measured_of(tracks, video, spec, camera=camera, exposure_s=exposure_s,
-                        roll=flight_roll(m))
+                        roll=flight_roll(m), **drag)
     if ends_early is not None:
         with located(video):
             ends_early(m)
@@ -1060,12 +1073,14 @@ def cross_checks(video: Path, spec: RobotSpec, plane: PlaneCalibration, kin: Kin
     if not kin.took_off:
         return out
     a, a_sd = kin.flight_com_ay.value, kin.flight_com_ay.sd
-    miss = abs(a + G_MPS2)
+    miss = abs(a + kin.flight_fall_mps2)
     if math.isfinite(miss) and miss > max(FREE_FALL_WARN * G_MPS2, CROSS_CHECK_SD * a_sd):
         out.append(f"{video}: after the take-off the centre of mass accelerates at {a:+.2f} ± "
                    f"{a_sd:.2f} m/s², {100 * miss / G_MPS2:.1f} % off free fall "
-                   f"(−{G_MPS2:.2f}): the frame rate (--fps) or the scale is off (a scale "
-                   "error goes one to one into the take-off velocity)")
+                   f"(−{kin.flight_fall_mps2:.2f}"
+                   f"{' with the air drag' if kin.flight_fall_mps2 != G_MPS2 else ''}): the "
+                   "frame rate (--fps) or the scale is off (a scale error goes one to one into "
+                   "the take-off velocity)")
     tilt, tilt_sd = math.degrees(kin.flight_tilt.value), math.degrees(kin.flight_tilt.sd)
     if math.isfinite(tilt) and abs(tilt) > max(TILT_WARN_DEG, CROSS_CHECK_SD * tilt_sd):
         source = f"camera file {camera.source}" if plane.roll_source == "camera file" else \

@@ -116,19 +116,27 @@ class FitResult(SpringEstimate):
         model does not leave the ground."""
         if self.linkage is None or not self.model.took_off:
             return None
-        to = self.model.takeoff
-        flight = fly(self.linkage, t0=0.0, knee_angle_rad=to.knee_angle_rad,
-                     knee_rate_radps=to.knee_rate_radps, t_end=duration_s, rtol=MODEL_RTOL,
-                     knee_stop=knee_stop)
+        return linkage_foot_rise(self.linkage, self.model, knee_stop=knee_stop,
+                                 duration_s=duration_s)
 
-        def rise(tau: np.ndarray) -> np.ndarray:
-            tau = np.asarray(tau, float)
-            out = np.zeros(tau.shape)
-            up = tau > 0.0
-            if up.any():
-                out[up] = flight(np.minimum(tau[up], flight.t_end))[0]
-            return out
-        return rise
+
+def linkage_foot_rise(linkage: Linkage, stance: LinkageResult, *, knee_stop: bool = True,
+                      duration_s: float = RISE_DURATION_S) -> Callable[[np.ndarray], np.ndarray]:
+    """The foot's height (m) ``τ`` s after the take-off of ``stance`` (0 for τ ≤ 0), through
+    the flight of ``linkage`` (with the straight-pose stop where the robot has one)."""
+    to = stance.takeoff
+    flight = fly(linkage, t0=0.0, knee_angle_rad=to.knee_angle_rad,
+                 knee_rate_radps=to.knee_rate_radps, t_end=duration_s, rtol=MODEL_RTOL,
+                 knee_stop=knee_stop)
+
+    def rise(tau: np.ndarray) -> np.ndarray:
+        tau = np.asarray(tau, float)
+        out = np.zeros(tau.shape)
+        up = tau > 0.0
+        if up.any():
+            out[up] = flight(np.minimum(tau[up], flight.t_end))[0]
+        return out
+    return rise
 
 
 PHYSICAL = ("stiffness_per_knee", "natural_angle_rad", "damping_per_knee", "charged_angle_rad")

@@ -108,6 +108,8 @@ class Kinematics:
     #                                          m/s: the flight's straight line across
     velocity_scale_sd_rel: float = 0.0       # the part of both velocities' sds that is the
     #                                          scale's (shared by both: not in their angle)
+    flight_fall_mps2: float = G_MPS2         # the early flight's expected fall: g, and a
+    #                                          known air drag's deceleration
 
     @property
     def took_off(self) -> bool:
@@ -466,11 +468,23 @@ def _smooth_series(z, dt, r, events, window, quiet_from=None, r_scale=None) -> S
     return s
 
 
-def free_fall_miss(a_mps2: float, sd_mps2: float) -> float:
-    """How far (fraction of g) a vertical acceleration in flight is from −g, or 0 where
-    it is within 5 sd of it (or unknown)."""
-    off = abs(a_mps2 + G_MPS2)
+def free_fall_miss(a_mps2: float, sd_mps2: float, *, g: float = G_MPS2) -> float:
+    """How far (fraction of g) a vertical acceleration in flight is from −``g`` (the fall:
+    gravity, and a known drag's deceleration), or 0 where it is within 5 sd of it (or
+    unknown)."""
+    off = abs(a_mps2 + g)
     return off / G_MPS2 if off > 5.0 * sd_mps2 else 0.0
+
+
+def drag_deceleration(drag_per_m: float, v_mps: float, window_s: float = FLIGHT_FIT_S
+                      ) -> float:
+    """The mean deceleration (m/s²) quadratic air drag ``k|v|v`` (``drag_per_m`` = k, 1/m; a
+    flight camera's measure) adds to gravity over the early flight's ``window_s`` for a CoM
+    leaving upwards at ``v_mps``: ``k`` times the mean of ``v²`` over it (0 without drag)."""
+    if not drag_per_m or not math.isfinite(v_mps):
+        return 0.0
+    T, g = window_s, G_MPS2
+    return drag_per_m * (v_mps * v_mps - v_mps * g * T + g * g * T * T / 3.0)
 
 
 @dataclass(frozen=True)
@@ -510,7 +524,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
             scale_sd_rel: float = 0.0, tolerance: float | None = None,
             exposure_s: float | None = None, position_floor_m: float = 0.0,
             rise_shape: Callable[[np.ndarray], np.ndarray] | None = None,
-            model_takeoff: ModelTakeoff | None = None) -> Kinematics:
+            model_takeoff: ModelTakeoff | None = None, drag_per_m: float = 0.0) -> Kinematics:
     """Measure the kinematics and events from calibrated joint positions.
 
     Parameters
@@ -570,6 +584,7 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
                             reason=ev.no_takeoff_reason)
     ts, smoothers, knee = _smoothed(t, raw, ev, floors, spec.stroke)
     return _takeoff_state(t, raw, ts, smoothers, knee, ev, floors, spec, fps=fps,
+                          drag_per_m=drag_per_m,
                           exposure=exposure, scale_sd_rel=scale_sd_rel,
                           tolerance=spec.stroke.tolerance if tolerance is None else tolerance)
 
@@ -692,7 +707,8 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, stroke: St
 
 def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev: _Events,
                    floors: _Floors, spec: RobotSpec, *, fps: float, exposure: float,
-                   scale_sd_rel: float, tolerance: float) -> Kinematics:
+                   scale_sd_rel: float, tolerance: float, drag_per_m: float = 0.0
+                   ) -> Kinematics:
     """The knee angle and the CoM's velocity at the take-off, the flight's free fall (checked),
     the cross-checks and the charged angle."""
     n, dt = len(t), t[1] - t[0]
@@ -712,15 +728,19 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
     v_smooth_sd = math.sqrt(max(P[1, 1], 0.0) + (a_flight * sd_to) ** 2
                             + (v_smooth * scale_sd_rel) ** 2)
     a_flight_sd = math.sqrt(max(P[2, 2], 0.0))
-    if free_fall_miss(a_flight, a_flight_sd) > FREE_FALL_TOLERANCE:
+    v_to, v_sd = _ballistic(t, raw["com_y_raw_m"], t_to, s_c.r, floors.position_m)
+    fall_g = G_MPS2 + drag_deceleration(drag_per_m, v_to if math.isfinite(v_to) else v_smooth)
+    if free_fall_miss(a_flight, a_flight_sd, g=fall_g) > FREE_FALL_TOLERANCE:
         raise FreeFallError(
             f"after the take-off the centre of mass accelerates at {a_flight:+.3g} "
-            f"± {a_flight_sd:.2g} m/s², not −{G_MPS2:.2f} (free fall): the tracked markers are "
+            f"± {a_flight_sd:.2g} m/s², not −{fall_g:.2f} (free fall"
+            f"{', with the air drag' if drag_per_m else ''}): the tracked markers are "
             "not the robot's joints, or the frame rate or the scale is wrong", a_flight,
             a_flight_sd)
     com_y = raw["com_y_raw_m"]
     a_to, a_sd, t_grf, t_grf_sd = _stance_acceleration(t, com_y, t_to, s_c.r)
-    # the take-off velocity: the flight's parabola with the known g (the smoother, which fits
+    # the take-off velocity: the flight's parabola with the known g, and the air drag's mean
+    # deceleration where a flight camera measured it (the smoother, which fits
     # the flight's acceleration too, takes in the speed-dependent bias of smeared markers as
     # an acceleration a few per cent off g, and its velocity with it); the smoother's where
     # the flight is too short to fit
@@ -728,7 +748,8 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
                        floors.position_m)
     if math.isfinite(fall.ay_mps2):     # the smoother's takes in the smear's speed-dependent
         a_flight, a_flight_sd = fall.ay_mps2, fall.ay_sd_mps2      # bias, and not its sd
-    v_to, v_sd = _ballistic(t, com_y, t_to, s_c.r, floors.position_m)
+    if drag_per_m:                      # the flight decelerating by the drag too
+        v_to, v_sd = _ballistic(t, com_y, t_to, s_c.r, floors.position_m, g=fall_g)
     if math.isfinite(v_to):
         v_sd = math.sqrt(v_sd**2 + (G_MPS2 * sd_to) ** 2 + (v_to * scale_sd_rel) ** 2)
     else:
@@ -761,7 +782,7 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
         takeoff_angle=Estimate(th_to, th_sd, spec.stroke.unit),
         takeoff_com_vy=Estimate(v_to, v_sd, "mps"),
         takeoff_com_ay=Estimate(a_to, a_sd, "mps2"),
-        flight_com_ay=Estimate(a_flight, a_flight_sd, "mps2"),
+        flight_com_ay=Estimate(a_flight, a_flight_sd, "mps2"), flight_fall_mps2=fall_g,
         smoother_com_vy=Estimate(v_smooth, v_smooth_sd, "mps"),
         knee_difference_deg=float(diff),
         classification=classify_takeoff(th_to, spec.stroke.natural, tolerance=tolerance),

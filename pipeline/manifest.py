@@ -43,18 +43,32 @@ def _check_names(trials: Sequence[Trial], source: str) -> None:
 
 
 def trials_from_videos(videos: Iterable[Path], *, robot: Path | None = None,
-                       camera: Path | None = None, fps: float | None = None) -> list[Trial]:
-    """Trials for videos given on the command line, all with the same spec and camera."""
-    trials = [Trial(Path(v).absolute(), Path(v).stem,
-                    robot=Path(robot).absolute() if robot else None,
-                    camera=Path(camera).absolute() if camera else None, fps=fps)
+                       camera: Path | None = None, fps: float | None = None,
+                       flight: Path | None = None, flight_camera: Path | None = None
+                       ) -> list[Trial]:
+    """Trials for videos given on the command line, all with the same spec and camera (and
+    one video's flight camera clip and file)."""
+    videos = list(videos)
+    if flight is None and flight_camera is not None:
+        raise ManifestError("--flight-camera is the file of --flight's camera: give --flight "
+                            "too")
+    if flight is not None and len(videos) != 1:
+        raise ManifestError(f"--flight is one jump's flight clip, but {len(videos)} videos are "
+                            "given (a manifest gives each trial its own: flight = \"...\")")
+
+    def absolute(p):
+        return Path(p).absolute() if p else None
+
+    trials = [Trial(Path(v).absolute(), Path(v).stem, robot=absolute(robot),
+                    camera=absolute(camera), fps=fps, flight=absolute(flight),
+                    flight_camera=absolute(flight_camera))
               for v in videos]
     _check_names(trials, "command line")
     return trials
 
 
 _TRIAL_KEYS = {"video", "tracks", "format", "names", "units", "height", "min_likelihood",
-               "name", "robot", "camera", "fps", "label", "labels"}
+               "name", "robot", "camera", "fps", "label", "labels", "flight", "flight_camera"}
 
 
 def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
@@ -139,9 +153,16 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
     if names is not None and not isinstance(names, str):
         raise ManifestError(f"{where}: 'names' must be text like \"B=body,A=knee L,...\", "
                             f"got {names!r}")
+    if merged.get("flight_camera") and not merged.get("flight"):
+        raise ManifestError(f"{where}: 'flight_camera' is the file of the 'flight' clip's "
+                            "camera: give 'flight' too")
+    if merged.get("flight") and merged.get("tracks"):
+        raise ManifestError(f"{where}: 'flight' is put beside a video's take-off, not beside "
+                            "'tracks'")
     return Trial(video, name, robot=path("robot"), camera=path("camera"), fps=fps,
                  labels=tuple(labels), tracks_format=fmt if merged.get("tracks") else None,
-                 names=names, units=units, height_px=height, min_likelihood=least)
+                 names=names, units=units, height_px=height, min_likelihood=least,
+                 flight=path("flight"), flight_camera=path("flight_camera"))
 
 
 def _csv_rows(text: str, path: Path) -> list[tuple[int, dict[str, str]]]:

@@ -19,9 +19,11 @@ from typing import Any
 
 from . import summary as sm
 
-__all__ = ["summary_schema", "shipped_schema", "SCHEMA_FILE"]
+__all__ = ["summary_schema", "flight_schema", "shipped_schema", "SCHEMA_FILE",
+           "FLIGHT_SCHEMA_FILE"]
 
 SCHEMA_FILE = "summary.schema.json"
+FLIGHT_SCHEMA_FILE = "flight.schema.json"
 UNIT_WORDS = {"": "a ratio", "s": "seconds", "deg": "degrees", "mps": "m/s", "mps2": "m/s²",
               "m": "metres", "J": "joules", "Nm_per_rad": "N m/rad", "Nms_per_rad": "N m s/rad",
               "rad": "radians", "N_per_m": "N/m", "Ns_per_m": "N s/m"}
@@ -57,9 +59,17 @@ def _kind_rules() -> list[dict]:
     return rules
 
 
-def shipped_schema() -> dict:
-    """The schema as shipped in the package (``pipeline/data/summary.schema.json``)."""
-    return json.loads((resources.files("pipeline") / "data" / SCHEMA_FILE).read_text("utf-8"))
+def flight_schema() -> dict:
+    """The schema of a flight clip's ``summary.json`` (``analyse flight``)."""
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": "summary.json: one flight clip's flight, as analyse flight writes it",
+            **_object(sm.FlightClipSummary)}
+
+
+def shipped_schema(name: str = SCHEMA_FILE) -> dict:
+    """The schema as shipped in the package (``pipeline/data/summary.schema.json``, or
+    :data:`FLIGHT_SCHEMA_FILE`)."""
+    return json.loads((resources.files("pipeline") / "data" / name).read_text("utf-8"))
 
 
 NULL = {"type": "null"}
@@ -171,5 +181,8 @@ CUSTOM = {sm.NominalModel: _nominal_model, sm.BudgetLine: _budget_line,
 """Blocks written by their own ``json()``, with their own schemas."""
 
 
-if __name__ == "__main__":
-    print(json.dumps(summary_schema(), indent=2))
+if __name__ == "__main__":       # python -m pipeline.schema [flight]
+    import sys
+
+    made = flight_schema() if sys.argv[1:] == ["flight"] else summary_schema()
+    print(json.dumps(made, indent=2))

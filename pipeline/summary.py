@@ -24,7 +24,8 @@ import numpy as np
 __all__ = ["Estimate", "TrialSummary", "Takeoff", "NoTakeoff", "NominalModel", "Comparison",
            "FitParameters", "FitSummary", "VideoInfo", "RobotInfo", "CalibrationInfo",
            "ScaleChange", "TrackingInfo", "Gap", "QualityInfo", "SmootherFit", "LossBudget",
-           "BudgetLine", "OutOfPlane", "Quantity", "QUANTITIES", "summary_rows"]
+           "BudgetLine", "OutOfPlane", "Quantity", "QUANTITIES", "summary_rows", "FlightSummary",
+           "FlightClipSummary"]
 
 
 @dataclass(frozen=True)
@@ -505,6 +506,68 @@ class LossBudget(Record):
 
 
 @dataclass(frozen=True, kw_only=True)
+class FlightSummary(Record):
+    """``flight``: the flight measured from a second camera (:mod:`pipeline.flight`). Times
+    of the apexes are after the take-off; heights above the ground (B's: its marker's
+    clearance; the CoM's: its gain from the take-off to the apex). In a trial with both
+    cameras, also what the high-speed clip predicts (v²/2g) and the shortfall of the
+    measured gain from it, with the clips' clocks' offset (the flight clip's take-off in its
+    own time less the high-speed clip's)."""
+
+    video: str
+    top_apex_clearance_m: float
+    top_apex_clearance_sd_m: float
+    top_apex_time_s: float
+    top_apex_time_sd_s: float
+    com_apex_gain_m: float
+    com_apex_gain_sd_m: float
+    com_apex_time_s: float
+    com_apex_time_sd_s: float
+    gravity_mps2: float
+    gravity_sd_mps2: float
+    drag_per_m: float                 # k of the CoM's deceleration k|v|v
+    drag_sd_per_m: float
+    takeoff_time_s: float             # in the flight clip's time
+    takeoff_sd_s: float
+    com_takeoff_height_m: float
+    com_takeoff_vertical_velocity_mps: float
+    com_takeoff_vertical_velocity_sd_mps: float
+    rotation_rate_degps: float        # the B–F axis turning, + anticlockwise as seen
+    rotation_sd_degps: float
+    frames_fitted: int
+    fit_rms_m: float
+    predicted_com_apex_gain_m: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    predicted_com_apex_gain_sd_m: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    apex_gain_shortfall_m: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    apex_gain_shortfall_sd_m: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    clock_offset_s: float | None = field(default=None, metadata=OMIT_IF_NONE)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlightClipSummary(Record):
+    """``summary.json`` of a flight clip analysed on its own (``analyse flight``)."""
+
+    trial: str
+    program_version: str
+    video: VideoInfo
+    robot: RobotInfo
+    flight: FlightSummary
+    calibration: CalibrationInfo
+    tracking: TrackingInfo
+    warnings: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return _finite(to_json(self))
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "FlightClipSummary":
+        try:
+            return from_json(cls, data)
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"not a flight summary ({type(exc).__name__}: {exc})") from None
+
+
+@dataclass(frozen=True, kw_only=True)
 class TrialSummary(Record):
     """Everything ``summary.json`` holds, in its order. ``calibration`` (scale and its source,
     roll, origin, link length and spread, the camera file, ``scale_change``), ``tracking``
@@ -545,6 +608,8 @@ class TrialSummary(Record):
     #   null without a take-off or where it cannot be made, with the reason:
     loss_budget_reason: str | None = field(default=None, metadata=OMIT_IF_NONE)
     warnings: list = field(default_factory=list)   # what the analysis warned of, in words
+    flight: FlightSummary | None = field(default=None, metadata=OMIT_IF_NONE)
+    #   the flight from a second camera (a trial with both cameras: analyse --flight)
 
     def to_dict(self) -> dict:
         """The ``summary.json`` mapping (a value not measured, NaN inside, is ``null``: JSON
@@ -598,6 +663,20 @@ def _takeoff(name: str) -> Callable[[TrialSummary], Estimate | None]:
     return lambda s: None if s.takeoff is None else getattr(s.takeoff, name)
 
 
+def _flight(name: str) -> Callable[[TrialSummary], Estimate | None]:
+    """A flight's estimate in metres (``flight.<name>_m`` and its ``_sd_m``), ``None`` without
+    a flight camera's clip."""
+    def get(s: TrialSummary) -> Estimate | None:
+        f = s.flight
+        value = None if f is None else getattr(f, f"{name}_m")
+        return None if value is None else Estimate(value, getattr(f, f"{name}_sd_m"), "m")
+    return get
+
+
+FLIGHT_KINDS = ("rhomboid", "prismatic", "baton")
+"""The robot kinds whose flight a flight camera's clip measures (:mod:`pipeline.flight`)."""
+
+
 def _acceleration_time(s: TrialSummary) -> Estimate | None:
     return None if s.takeoff is None else Estimate(s.takeoff.acceleration_time_s, math.nan, "s")
 
@@ -636,6 +715,12 @@ QUANTITIES: tuple[Quantity, ...] = (
              lambda s: s.fit.parameters.stiffness, ("prismatic",)),
     Quantity("fit.parameters", "stiffness", "Nm_per_rad", "fitted torsion stiffness",
              "N m/rad", 3, lambda s: s.fit.parameters.torsion_stiffness, ("baton",)),
+    Quantity("flight", "top_apex_clearance", "m", "flight apex of B (ground clearance)", "m", 3,
+             _flight("top_apex_clearance"), FLIGHT_KINDS),
+    Quantity("flight", "com_apex_gain", "m", "CoM rise to the flight apex", "m", 3,
+             _flight("com_apex_gain"), FLIGHT_KINDS),
+    Quantity("flight", "apex_gain_shortfall", "m", "CoM rise short of v²/2g", "m", 3,
+             _flight("apex_gain_shortfall"), FLIGHT_KINDS),
 )
 """The headline results: the terminal's and the report's table, the batch's group means."""
 

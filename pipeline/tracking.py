@@ -102,6 +102,16 @@ by a part of its motion) ..."""
 LINKAGE_DRIFT_PX = 0.2
 """... and by this many pixels more for each frame since it was last measured (over a gap the
 perspective of a camera askew to the robot's plane moves it as the robot opens)."""
+ANCHOR_REACH = 0.25
+"""An ``anchored`` marker is searched for this fraction of its distance from B beyond its
+predicted place (at a few frames per swing, a foot yanked by the linkage's straight-pose stop
+moves by up to a fifth of the B–F distance from one frame to the next)."""
+ANCHORED_SIMILAR = 0.5
+"""... and, ``anchored``, half as much (see :data:`ANCHORED_CONTRAST_RATIO`)."""
+ANCHORED_CONTRAST_RATIO = 0.25
+"""... and, ``anchored``, this much: a marker of a few pixels smeared by more than its size
+(a flight camera's at the take-off) measures at 0.4 of its still contrast; the wall's texture
+at under 0.1."""
 GREY_LEVELS = 3
 """A pixel whose channels differ by at most this many levels is grey ..."""
 COLOURED_FRACTION = 0.01
@@ -414,6 +424,12 @@ class Tracking:
     foot
         The marker on the ground (a marker set's first ground marker; default F, the
         last joint): where the report's crops are framed and the lift is watched for.
+    anchored
+        The markers move with the first (B) from frame to frame, each changing its offset
+        from it steadily (a flight filmed at a few frames per swing of the linkage, when the
+        foot's own motion, yanked off the ground, does not predict it): B is found by its own
+        motion, every other marker where its last offset from B, and that offset's rate,
+        put it.
 
     Raises
     ------
@@ -434,7 +450,7 @@ class Tracking:
                  rolling_shutter: RollingShutter | None = None,
                  joints: tuple[str, ...] = col.JOINTS, upright: bool = True,
                  links: tuple[tuple[str, str], ...] | None = None,
-                 foot: str | None = None) -> None:
+                 foot: str | None = None, anchored: bool = False) -> None:
         self.source, self.start = source, start
         self.foot_index = len(joints) - 1 if foot is None else tuple(joints).index(foot)
         if points_frame is not None and (points is None or points_frame < start or (
@@ -510,7 +526,8 @@ class Tracking:
             floor = spatial_noise(f0) if source.projection is None else texture_noise(f0)
             return det, _Tracker(f0, det, max(noise, floor), source, max_gap, knees_pass,
                                  rolling_shutter,
-                                 None if links is None else neighbours(det.joints, links))
+                                 None if links is None else neighbours(det.joints, links),
+                                 anchored)
 
         (det, self._tracker), f0, noise = self._detected(begin) if bgr is None else \
             self._detect_in_colour(begin, bgr, marker_colour)
@@ -767,8 +784,10 @@ class _Tracker:
     def __init__(self, frame: np.ndarray, det: RobotDetection, noise: float,
                  source: VideoSource, max_gap: int, knees_pass: bool = False,
                  shutter: RollingShutter | None = None,
-                 links: tuple[tuple[int, ...], ...] | None = None) -> None:
+                 links: tuple[tuple[int, ...], ...] | None = None,
+                 anchored: bool = False) -> None:
         self.noise, self.pol = noise, det.polarity
+        self.anchored = anchored
         self.knees_pass = knees_pass
         self.shutter, self.fps = shutter, (source.fps if shutter is not None else 0.0)
         self.a_side = 1.0           # A left of the B→F axis (+1) or right of it (-1)
@@ -783,6 +802,8 @@ class _Tracker:
         # the markers each frame's own motion predicts: the rhombus's B and F (its knees
         # follow from them), every marker of any other robot
         self.own = (self.ib, self.if_) if self.has_knees else tuple(range(len(self.joints)))
+        if anchored:
+            self.own = (self.ib,)
         known = tuple(self.joints) in (col.JOINTS, ("B", "F"))   # B's and F's body parts
         pts = det.positions
         looks, centres = [], []
@@ -833,6 +854,8 @@ class _Tracker:
                 self._find(frame, i, k, expected, found, reasons)
         if self.has_knees:
             self._step_knees(frame, i, expected, found, reasons)
+        if self.anchored:
+            self._step_anchored(frame, i, expected, found, reasons)
         pos = np.full((len(mk), 2), np.nan)
         quality = np.zeros(len(mk))
         for k, m in enumerate(mk):
@@ -847,6 +870,38 @@ class _Tracker:
             self._close_gap(m, i)
             m.accept(i, c.x, c.y, c)
         return pos, quality
+
+    def _step_anchored(self, frame: np.ndarray, i: int, expected: list, found: dict,
+                       reasons: dict) -> None:
+        """Every marker but B, where B found in frame ``i`` and its last offset from B, and
+        that offset's rate, put it (``anchored``)."""
+        mk = self.markers
+        if self.ib not in found:
+            return
+        b, mb = found[self.ib], mk[self.ib]
+        for k, m in enumerate(mk):
+            if k == self.ib or m.lost_at is not None:
+                continue
+            dv = self._offset_rate(k, i)
+            steps = 1 if m.gap_start is None else i - m.history[-1][0] if m.history else 1
+            expected[k] = (b.x + m.last[0] - mb.last[0] + dv[0] * steps,
+                           b.y + m.last[1] - mb.last[1] + dv[1] * steps)
+            self._find(frame, i, k, expected, found, reasons, trusted=True)
+
+    def _offset_rate(self, k: int, i: int) -> tuple[float, float]:
+        """Marker ``k``'s offset from B, its change per frame (``anchored``)."""
+        vb, vk = self.markers[self.ib].vel, self.markers[k].vel
+        return (vk[0] - vb[0], vk[1] - vb[1])
+
+    def _velocity(self, k: int, i: int, p) -> tuple[float, float]:
+        """Marker ``k``'s expected velocity in frame ``i`` (px per frame interval) measured at
+        ``p``: its own; ``anchored``, the step from its last place to ``p`` (a foot yanked by
+        the linkage, and B jerked by it, move as their own past does not foretell)."""
+        m = self.markers[k]
+        if not self.anchored or not m.history:
+            return m.velocity(i)
+        i0, x0, y0 = m.history[-1]
+        return ((p[0] - x0) / max(i - i0, 1), (p[1] - y0) / max(i - i0, 1))
 
     def _step_knees(self, frame: np.ndarray, i: int, expected: list, found: dict,
                     reasons: dict) -> None:
@@ -908,23 +963,33 @@ class _Tracker:
         gap = 0 if m.gap_start is None else i - m.gap_start
         p = expected[k]
         reach = m.look.radius_px + 3.0 + math.hypot(*m.vel) + 2.0 * min(gap, 10)
+        if self.anchored and k != self.ib:    # the linkage's swing changes its offset from B
+            b = self.markers[self.ib].last
+            reach += ANCHOR_REACH * math.hypot(m.last[0] - b[0], m.last[1] - b[1])
         if not in_view(frame.shape, p[0], p[1], edge_reach_px(m.look.radius_px, m.vel)):
             reasons[k] = "outside"       # at the image's edge: it cannot be measured there
             return
-        if gap == 0 or trusted:
+        if (gap == 0 or trusted) and not self.anchored:
             c = self._measure(frame, i, k, p, expected, found)
             if c is not None:
                 found[k] = c
                 return
         # every blob near enough that measures as a marker: the nearest of those that stand
         # out about as much as the strongest (a patch of background framed by the links
-        # passes as a weak marker, not as a strong one)
-        measured = [c for q in self._candidates(frame, p, reach)
+        # passes as a weak marker, not as a strong one). Anchored (a few frames per swing of
+        # the linkage, no prediction good to a radius), the strongest blobs, each measured
+        # with its smear from its step and kept only where the measurement stays on its blob
+        r = m.look.radius_px
+        measured = [c for q in self._candidates(frame, p, reach, strongest=self.anchored)
                     if (c := self._measure(frame, i, k, q, expected, found,
-                                           gate=(p, reach))) is not None]
+                                           gate=(q, r) if self.anchored else (p, reach)))
+                    is not None]
         if measured:
+            # (anchored, of those standing out half as much: a knee's marker close by may
+            # stand out more than a smeared foot)
+            alike = ANCHORED_SIMILAR if self.anchored else SIMILAR_CONTRAST
             strongest = max(c.contrast for c in measured)
-            found[k] = next(c for c in measured if c.contrast >= SIMILAR_CONTRAST * strongest)
+            found[k] = next(c for c in measured if c.contrast >= alike * strongest)
             return
         reasons[k] = "missed"
 
@@ -938,7 +1003,7 @@ class _Tracker:
         if look.polarity == QUADRANT:      # at its saddle point (:mod:`.markers.quadrant`)
             c = quadrant_centre(frame, p[0], p[1], radius=look.radius_px)
             return c if c is not None and self._passes(c, k, p, found, gate) else None
-        v = m.velocity(i)
+        v = self._velocity(k, i, p)
         exposure = self.exposure.known
         smear = (v[0] * (exposure or 1.0), v[1] * (exposure or 1.0))
         n = len(self.markers)
@@ -977,7 +1042,8 @@ class _Tracker:
         within half a radius of ``p`` (or inside ``gate``: centre and radius) and is no other
         marker."""
         look = self.markers[k].look
-        if c.contrast < MIN_CONTRAST_RATIO * look.contrast:
+        least = ANCHORED_CONTRAST_RATIO if self.anchored else MIN_CONTRAST_RATIO
+        if c.contrast < least * look.contrast:
             return False
         if c.edges and not 0.7 * look.radius_px <= c.radius <= 1.4 * look.radius_px:
             return False                  # not this marker's edge (two discs merged)
@@ -987,8 +1053,11 @@ class _Tracker:
         return all(j == k or math.hypot(c.x - q.x, c.y - q.y) >= 2.0 * look.radius_px
                    for j, q in found.items())
 
-    def _candidates(self, frame: np.ndarray, p, reach: float) -> list[tuple[float, float]]:
-        """Blobs of about a marker's size within ``reach`` of ``p``, nearest first."""
+    def _candidates(self, frame: np.ndarray, p, reach: float, *, strongest: bool = False
+                    ) -> list[tuple[float, float]]:
+        """Blobs of about a marker's size within ``reach`` of ``p``, nearest first: the
+        nearest :data:`CANDIDATES`, with ``strongest`` and the strongest as many (a wide
+        search over a textured wall)."""
         r = self.radius
         half = int(math.ceil(reach))
         x0, y0 = int(round(p[0])) - half, int(round(p[1])) - half
@@ -1008,7 +1077,13 @@ class _Tracker:
                 (sm > np.percentile(sm, 75))
             ys, xs = np.nonzero(peaks)
             cands = [(float(x + cx0), float(y + cy0)) for x, y in zip(xs, ys)]
+            if strongest:
+                best = [cands[j] for j in np.argsort(-sm[ys, xs])[:CANDIDATES]]
         cands.sort(key=lambda q: (q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2)
+        if strongest and self.pol != QUADRANT:         # the nearest and the strongest
+            near = cands[:CANDIDATES]
+            return sorted(set(near) | set(best), key=lambda q: (q[0] - p[0]) ** 2
+                          + (q[1] - p[1]) ** 2)
         return cands[:CANDIDATES]
 
     def _check_knees(self, found: dict, reasons: dict, expected) -> None:

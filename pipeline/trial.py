@@ -31,6 +31,7 @@ from .summary import TrialSummary
 
 if TYPE_CHECKING:
     from .analysis import TrialResult
+    from .flight import FlightResult
     from .calibrate import CameraCalibration
     from .capture import RollingShutter
 
@@ -71,6 +72,8 @@ class Trial:
     min_likelihood: float | None = None   # dlc tracks (None: importers.MIN_LIKELIHOOD)
     points: tuple[tuple[str, tuple[float, float]], ...] | None = None
     points_frame: int | None = None    # the clip's frame the points are in (None: the first)
+    flight: Path | None = None         # the flight camera's clip of the same jump
+    flight_camera: Path | None = None  # the flight camera's file (its lens and plane)
 
     @property
     def label_text(self) -> str:
@@ -207,6 +210,10 @@ def trial_inputs(trial: Trial, options: TrialOptions) -> dict:
            else {}),
         "points": None if trial.points is None else dict(trial.points),
         **({"points_frame": trial.points_frame} if trial.points_frame is not None else {}),
+        # (a second camera's, where the trial has one)
+        **({"flight_sha256": video_hash(trial.flight),
+            "flight_camera_sha256": file_hash(trial.flight_camera) if trial.flight_camera
+            else None} if trial.flight is not None else {}),
         # an option at its default is left out: results made before it existed still hold
         # (the gravity's default, GRAVITY[0] of pipeline.calibrate)
         "options": {k: v for k, v in dataclasses.asdict(options).items()
@@ -284,7 +291,8 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
 
     out_dir = Path(out_dir)
     check_replaceable(out_dir / trial.name, inputs=[trial.video, trial.robot, trial.camera,
-                                                    overlay])
+                                                    overlay, trial.flight,
+                                                    trial.flight_camera])
     if inputs is None:
         check_regular_files(trial)
         inputs = _inputs(trial, options)
@@ -292,6 +300,10 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
     try:
         spec = load_robot(trial.robot)
         camera = load_camera(trial.camera) if trial.camera else None
+        flight = None
+        if trial.flight is not None:      # first: its drag slows the high-speed clip's flight
+            stages.stage("flight")
+            flight = _flight(trial, spec, options)
         if trial.tracks_format:
             result = analyse_tracks(trial.video, spec=spec, fmt=trial.tracks_format,
                                     names=parse_names(trial.names), camera=camera,
@@ -310,16 +322,63 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 points_frame=trial.points_frame, roi=options.roi,
                 rolling_shutter=options.rolling_shutter(camera),
                 marker_colour=options.marker_colour, gravity=options.gravity,
-                name=trial.name)
+                name=trial.name,
+                drag_per_m=0.0 if flight is None else flight.trajectory.drag_per_m)
+        extra = {INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"}
+        flown = None
+        if flight is not None:
+            flown = _with_flight(result, trial, flight)
+            result, extra["flight.csv"] = flown.result, flown.table_csv
         stages.stage("figures and report")
         images = trial_images(result, backend=options.backend, offset=options.frames[0])
-        write_trial(result, out_dir, images=images, wanted=wanted,
-                    extra={INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"})
+        if flown is not None:
+            images["flight"] = flown.png
+        write_trial(result, out_dir, images=images, wanted=wanted, extra=extra)
     except BaseException:
         if new_overlay:          # a failed run leaves no overlay of its own behind
             discard(overlay)
         raise
     return result
+
+
+@dataclass(frozen=True, eq=False)
+class _Flown:
+    """A trial with its flight camera's clip measured: the result with the flight in its
+    summary, the flight's table (CSV) and its figure (PNG)."""
+
+    result: TrialResult
+    table_csv: str
+    png: bytes
+
+
+def _flight(trial: Trial, spec, options: TrialOptions) -> FlightResult:
+    """The trial's flight camera clip measured (:func:`pipeline.flight.analyse_flight`), its
+    warnings said."""
+    from .calibrate import load_camera
+    from .flight import analyse_flight
+
+    camera = load_camera(trial.flight_camera) if trial.flight_camera else None
+    flight = analyse_flight(trial.flight, spec=spec, camera=camera, backend=options.backend)
+    for note in flight.warnings:
+        warnings.warn(note, PipelineWarning, stacklevel=2)
+    return flight
+
+
+def _with_flight(result: TrialResult, trial: Trial, flight: FlightResult) -> _Flown:
+    """The flight put beside the take-off (:func:`pipeline.flight.with_takeoff`): the
+    predicted rise v²/2g of the high-speed clip's take-off velocity, the measured rise's
+    shortfall from it, the clips' clocks' offset (each shows the take-off)."""
+    from .errors import MeasurementError
+    from .flight import with_takeoff
+    from .report.flight import flight_png
+
+    if result.summary.takeoff is None:
+        raise MeasurementError(f"{trial.video}: no take-off in the high-speed clip, so the "
+                               f"flight clip {trial.flight} cannot be put beside it")
+    summary = with_takeoff(flight.flight_summary(), result.summary)
+    flown = dataclasses.replace(result, summary=dataclasses.replace(
+        result.summary, flight=summary, warnings=[*result.summary.warnings, *flight.warnings]))
+    return _Flown(flown, flight.table.to_csv(index=False), flight_png(flight, flown))
 
 
 def run_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,

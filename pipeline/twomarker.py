@@ -251,10 +251,11 @@ class PairMeasured:
 
 def measure_pair(tracks: Tracks, video: Path, spec: PairSpec, *,
                  camera: CameraCalibration | None = None, exposure_s: float | None = None,
-                 roll: Estimate | None = None) -> PairMeasured:
+                 roll: Estimate | None = None, drag_per_m: float = 0.0) -> PairMeasured:
     """Calibration, kinematics, the fitted and the nominal model of a two-marker robot's
     tracks (the exposure, unless given, from the markers' smear); ``roll``: the vertical to
-    use instead of the standing one (``--gravity flight``)."""
+    use instead of the standing one (``--gravity flight``); ``drag_per_m``: the CoM's air
+    drag (:func:`pipeline.kinematics.measure`)."""
     stages.stage("smoothing and fit")
     with located(video):
         pos = tracks.positions_at_frame_times()
@@ -282,7 +283,8 @@ def measure_pair(tracks: Tracks, video: Path, spec: PairSpec, *,
                            scale_sd_rel=plane.scale_sd_rel, exposure_s=exposure_s,
                            position_floor_m=floor_m,
                            rise_shape=fitted.foot_rise() if fitted else None,
-                           model_takeoff=fitted.model_takeoff() if fitted else None)
+                           model_takeoff=fitted.model_takeoff() if fitted else None,
+                           drag_per_m=drag_per_m)
 
         kin = measured()
         fitted = fit_pair(kin, spec, model,

@@ -15,7 +15,8 @@ def test_help_lists_every_verb(capsys):
     out = capsys.readouterr().out
     verbs = [line.split()[0] for line in out.split("verbs:")[1].splitlines() if line.strip()
              and line.startswith("  ") and not line.startswith("   ")]
-    assert verbs == ["calibrate", "render", "track", "simulate", "sweep"]   # no pseudo-verb
+    assert verbs == ["calibrate", "render", "track", "flight", "simulate", "sweep"]   # no
+    #                                                                        pseudo-verb
     assert "analyse VIDEO ... measures the take-off" in out
     assert main(["VIDEO", "--help"]) == 0                   # as the help says
     assert "--overlay" in capsys.readouterr().out
@@ -24,9 +25,9 @@ def test_help_lists_every_verb(capsys):
 def test_every_option_and_argument_has_help_text():
     import argparse
 
-    from pipeline.cli import analyse, calibrate, render, simulate, sweep, track
+    from pipeline.cli import analyse, calibrate, flight, render, simulate, sweep, track
 
-    for verb in (analyse, calibrate, render, simulate, sweep, track):
+    for verb in (analyse, calibrate, flight, render, simulate, sweep, track):
         for action in verb.parser()._actions:
             assert action.help and action.help != argparse.SUPPRESS, \
                 (verb.__name__, action.option_strings or action.dest)

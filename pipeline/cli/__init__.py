@@ -20,7 +20,7 @@ from typing import Callable, Sequence
 from .. import __version__
 from ..errors import PipelineError, PipelineWarning
 from ..output import deferred
-from . import analyse, calibrate, render, simulate, sweep, track
+from . import analyse, calibrate, flight, render, simulate, sweep, track
 from .args import EXIT_FAILED, EXIT_OK, EXIT_USAGE, did_you_mean, one_line
 
 
@@ -29,6 +29,7 @@ VERBS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "calibrate": (calibrate.run, "camera intrinsics and distortion from checkerboard photos"),
     "render": (render.run, "render synthetic footage of a trial with exact ground truth"),
     "track": (track.run, "track the joint markers of a video into tracks.csv"),
+    "flight": (flight.run, "measure the flight and its apex from a flight camera's clip"),
     "simulate": (simulate.run, "simulate a robot spec's take-off with the linkage model"),
     "sweep": (sweep.run, "design studies: the paper's design figures, what-if changes to a "
                          "robot"),

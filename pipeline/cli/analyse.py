@@ -35,6 +35,14 @@ def parser() -> argparse.ArgumentParser:
                    help="robot spec (default: the shipped demonstrator)")
     p.add_argument("--camera", type=path, default=None, metavar="CAMERA.toml",
                    help="camera calibration from 'analyse calibrate'")
+    p.add_argument("--flight", type=path, default=None, metavar="FLIGHT_CLIP",
+                   help="the same jump from a flight camera (120-240 fps, wide): its apex is "
+                        "measured and put beside the predicted v^2/2g, the clips aligned by "
+                        "the take-off both show (one video; a manifest's trials: flight = "
+                        "\"...\")")
+    p.add_argument("--flight-camera", type=path, default=None, metavar="C.toml",
+                   help="the flight camera's file (analyse calibrate --lens fisheye --plane "
+                        "...)")
     p.add_argument("--out", type=path, default=Path("results"), metavar="DIR",
                    help="output folder (default: results)")
     p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
@@ -120,6 +128,12 @@ def run(argv: Sequence[str]) -> int:
     if args.tracks is not None and args.rolling_shutter_ms is not None:
         p.error("--rolling-shutter-ms times each marker by its row in the video: use it "
                 "with a video, not --tracks")
+    if args.flight_camera is not None and args.flight is None:
+        p.error("--flight-camera is the file of --flight's camera: give --flight too")
+    if args.flight is not None and (args.tracks is not None or args.manifest is not None
+                                    or len(args.videos) != 1):
+        p.error("--flight is one jump's flight clip: give it with one video (a manifest's "
+                "trials give theirs as flight = \"...\")")
     if args.tracks is not None:
         return analyse_imported(args, p)
     if args.tracks_format or args.names or args.height or args.units or \
@@ -142,8 +156,10 @@ def run(argv: Sequence[str]) -> int:
     video = args.videos[0]
     trial = Trial(video, video.stem, robot=args.robot, camera=args.camera, fps=args.fps,
                   points=None if args.points is None else tuple(args.points.items()),
-                  points_frame=args.points_frame)
-    check_overlay(args.overlay, [video, args.robot, args.camera])
+                  points_frame=args.points_frame, flight=args.flight,
+                  flight_camera=args.flight_camera)
+    check_overlay(args.overlay, [video, args.robot, args.camera, args.flight,
+                                 args.flight_camera])
     return analyse_single(trial, _options(args), args.out, overlay=args.overlay,
                           overlay_fps=args.overlay_fps or VIEWING_FPS)
 

@@ -9,10 +9,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..summary import ENERGY_LABELS, QUANTITIES, STROKES, Estimate, TrialSummary, stroke_of
+from ..summary import (ENERGY_LABELS, QUANTITIES, STROKES, Estimate, FlightSummary,
+                       TrialSummary, stroke_of)
 from . import plus_minus
 
-__all__ = ["format_result", "trial_line", "group_line", "format_simulation", "sweep_lines"]
+__all__ = ["format_result", "trial_line", "group_line", "format_simulation", "sweep_lines",
+           "flight_lines"]
 
 _Q = {q.key: q for q in QUANTITIES}
 WROTE = "(summary.json, report.html, timeseries.csv, tracks.csv, figures)"
@@ -56,8 +58,32 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         _fit_line(s),
         *(_budget_lines(s) if s.fit is not None else []),
         *_spec_line(s),
+        *(flight_lines(s.flight) if s.flight is not None else []),
         f"  wrote {folder}/ {WROTE}",
     ])
+
+
+def flight_lines(f: FlightSummary) -> list[str]:
+    """The terminal's lines of a flight (the flight camera's)."""
+    ms = 1e3
+    apex = plus_minus(f.top_apex_clearance_m, f.top_apex_clearance_sd_m, 4, "m")
+    when = plus_minus(f.top_apex_time_s * ms, f.top_apex_time_sd_s * ms, 1, "ms")
+    rise = plus_minus(f.com_apex_gain_m, f.com_apex_gain_sd_m, 4, "m")
+    if f.predicted_com_apex_gain_m is not None:
+        predicted = plus_minus(f.predicted_com_apex_gain_m, f.predicted_com_apex_gain_sd_m, 4,
+                               "m")
+        short = plus_minus(f.apex_gain_shortfall_m, f.apex_gain_shortfall_sd_m, 4, "m")
+        rise += f" (v²/2g {predicted}, short by {short})"
+    lines = [
+        f"  flight apex     B {apex} above the ground, {when} after the take-off",
+        f"  CoM rise        {rise}",
+        f"  flight gravity  {plus_minus(f.gravity_mps2, f.gravity_sd_mps2, 3, 'm/s²')}"
+        f" (drag k {plus_minus(f.drag_per_m, f.drag_sd_per_m, 4, '/m')})",
+    ]
+    if abs(f.rotation_rate_degps) > 3 * f.rotation_sd_degps:
+        lines.append(f"  rotation        "
+                     f"{plus_minus(f.rotation_rate_degps, f.rotation_sd_degps, 1, '°/s')}")
+    return lines
 
 
 def _stroke_line(s: TrialSummary, vs_model) -> list[str]:
@@ -217,6 +243,8 @@ def group_line(g: pd.Series) -> str:
             + ", ".join([stroke,
                          mean_sd("takeoff.com_vertical_velocity_mps", "CoM velocity", 2),
                          mean_sd("efficiency", "efficiency", 2)]))
+    if pd.notna(g.get("flight.top_apex_clearance_m.mean")):
+        line += ", " + mean_sd("flight.top_apex_clearance_m", "flight apex of B", 3)
     if pd.notna(g.get("joint.trials")):
         def joint(name, unit_key, digits, unit=""):
             return plus_minus(g[f"joint.{name}{unit_key}"], g[f"joint.{name}_sd{unit_key}"],

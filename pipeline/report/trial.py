@@ -27,10 +27,11 @@ from ..output import staged_dir
 from ..summary import ENERGY_LABELS, CalibrationInfo, Gap, TrialSummary, summary_rows
 from . import plus_minus
 from .figures import BUDGET_LABELS, budget_figure, energy_breakdown_figure
+from .flight import flight_rows
 
 __all__ = ["write_trial", "trial_images", "FIGURES", "StripFrames", "strip_frames"]
 
-FIGURES = ("kinematics", "energy", "budget", "frames")
+FIGURES = ("kinematics", "energy", "budget", "frames", "flight")
 MODEL_COLOURS = {"fit": "#1f77b4", "nominal": "#ff7f0e"}
 
 
@@ -618,6 +619,11 @@ CAPTIONS = {
     "budget": "Loss budget of the efficiency: the nominal model's, each difference the fit "
               "found switched on (averaged over the orders they can be switched on in), ±1 sd, "
               "and what the fitted model does not explain, down to the measured efficiency.",
+    "flight": "The flight from the flight camera, its clock put on the high-speed clip's by "
+              "the take-off both show: the body marker B's height above the ground and the "
+              "CoM's, measured (dots), the CoM's flight fitted with gravity and air drag "
+              "(line) and without drag (dashed), the high-speed clip's CoM (orange) and the "
+              "apex it predicts (v²/2g, dotted), the measured apexes (±1 sd).",
     "frames": "Frames from the release into the flight (above) and each frame from two before "
               "the take-off to two after (below), with the tracked markers; frame numbers are "
               "the clip's, times from the take-off.",
@@ -733,6 +739,8 @@ def report_html(result: TrialResult, images: dict[str, bytes]) -> str:
         note=f"{spec.name} ({spec.kind}), analysed by analyse {s.program_version}. Values are "
              "± one standard deviation.", headline=headline,
         before=[{"title": "Events", "rows": events},
+                *([{"title": "The flight (the flight camera)",
+                    "rows": flight_rows(s.flight)}] if s.flight is not None else []),
                 {"title": "Measured against the nominal model" if s.fit is not None else
                  "Measured at take-off", "rows": _comparison(s)},
                 *budget,

@@ -163,7 +163,8 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
                  release_phase: float = 0.37, flight_frames: int = 80,
                  n_frames: int | None = None, seed: int = 0, codec: str = "auto",
                  crf: int = 10, preset: str = "medium", capture: Capture = Capture(),
-                 lean_deg: float = 0.0, yaw_rate_degps: float = 0.0) -> dict:
+                 lean_deg: float = 0.0, yaw_rate_degps: float = 0.0,
+                 drag_shortfall: float = 0.0) -> dict:
     """Render a whole trial with ``<stem>.truth.csv``, ``.truth.json`` and ``.robot.toml`` beside.
 
     ``path`` is a video file or, without a suffix, a folder of numbered PNG frames (16-bit
@@ -178,9 +179,12 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     ``n_frames`` frames, or some twice, with honest or even timestamps (:class:`Capture`).
     The robot leans ``lean_deg`` from the vertical, + towards +x, on a guide that holds it in
     line until the take-off, and turns about its axis out of the camera's plane at
-    ``yaw_rate_degps`` from the release (:mod:`pipeline.synthetic.motion`).
-    Returns the truth summary (as ``<stem>.truth.json`` reads). With ``TAKEOFF_RENDER_CACHE``
-    set, a trial rendered before is copied from that folder (:mod:`pipeline.synthetic.cache`).
+    ``yaw_rate_degps`` from the release (:mod:`pipeline.synthetic.motion`). ``drag_shortfall``
+    > 0: its CoM flies with the quadratic air drag that leaves the apex that fraction short
+    of v²/2g (:func:`pipeline.synthetic.flight.with_drag`: the high-speed view of a flight
+    camera's jump). Returns the truth summary (as ``<stem>.truth.json`` reads). With
+    ``TAKEOFF_RENDER_CACHE`` set, a trial rendered before is copied from that folder
+    (:mod:`pipeline.synthetic.cache`).
     """
     path = Path(path)
     camera = camera or default_camera()
@@ -206,14 +210,16 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
     kept = cache.key(spec, path.name, camera, sensor, scene, charged_angle_rad, hold_frames,
                      release_phase, n_frames, seed, codec, crf, preset, capture,
                      *([lean_deg] if lean_deg else []),
-                     *([("yaw", yaw_rate_degps)] if yaw_rate_degps else []))
+                     *([("yaw", yaw_rate_degps)] if yaw_rate_degps else []),
+                     *([("drag", drag_shortfall)] if drag_shortfall else []))
     with staged_files(path.parent, names) as tmp:
         if not cache.fetch(kept, tmp):
             _render(spec, tmp / path.name, camera=camera, sensor=sensor, scene=scene,
                     charged_angle_rad=charged_angle_rad, release_s=release,
                     n_frames=n_frames, seed=seed, codec=codec, crf=crf, preset=preset,
                     capture=capture, lean_rad=math.radians(lean_deg),
-                    yaw_rate_radps=math.radians(yaw_rate_degps))
+                    yaw_rate_radps=math.radians(yaw_rate_degps),
+                    drag_shortfall=drag_shortfall)
             cache.store(kept, tmp, names)
         return json.loads((tmp / names[2]).read_text())
 
@@ -221,12 +227,16 @@ def render_trial(spec: RobotSpec, path: str | Path, *, camera: Camera | None = N
 def _render(spec: RobotSpec, path: Path, *, camera: Camera, sensor: Sensor, scene: Scene,
             charged_angle_rad: float, release_s: float, n_frames: int, seed: int, codec: str,
             crf: int, preset: str, capture: Capture, lean_rad: float = 0.0,
-            yaw_rate_radps: float = 0.0) -> None:
+            yaw_rate_radps: float = 0.0, drag_shortfall: float = 0.0) -> None:
     """:func:`render_trial`'s files, written into ``path``'s folder."""
     suffix = path.suffix.lower()
     motion = trial_motion(spec, charged_angle_rad=charged_angle_rad, release_time_s=release_s,
                           end_time_s=(n_frames + 1) / sensor.fps, lean_rad=lean_rad,
                           yaw_rate_radps=yaw_rate_radps)
+    if drag_shortfall:
+        from .flight import with_drag
+
+        motion = with_drag(motion, drag_shortfall)
     renderer = FrameRenderer(motion, camera, sensor=sensor, scene=scene, seed=seed)
     stem, tmp = path.stem, path.parent
     rows = [row for _, row in _write_frames(renderer, n_frames, tmp / path.name, suffix,

@@ -33,7 +33,7 @@ from .clips import FOURCC, _codec, _write_frames
 from .motion import TrialMotion, trial_motion
 from .raster import FrameRenderer, Scene, Sensor
 
-__all__ = ["FlightMotion", "flight_camera", "drag_for_shortfall", "render_flight",
+__all__ = ["FlightMotion", "flight_camera", "drag_for_shortfall", "with_drag", "render_flight",
            "FLIGHT_LENS"]
 
 FLIGHT_LENS = (0.03, -0.01, 0.004, -0.001)
@@ -124,6 +124,17 @@ class FlightMotion(TrialMotion):
         return {**c, "x": c["x"] + d[:, 0], "vx": c["vx"] + d[:, 2]}
 
 
+def with_drag(motion: TrialMotion, shortfall: float, *, tumble_degps: float = 0.0
+              ) -> FlightMotion:
+    """``motion`` (which takes off) with its CoM flying under the drag that leaves its apex
+    ``shortfall`` (a fraction) short of ``v²/2g`` for its take-off velocity straight up, and
+    tumbling at ``tumble_degps``."""
+    vy = float(motion.com_world([motion.takeoff_time_s])["vy"][0])
+    return FlightMotion(**{f: getattr(motion, f) for f in motion.__dataclass_fields__},
+                        drag_per_m=drag_for_shortfall(vy, shortfall),
+                        tumble_radps=math.radians(tumble_degps))
+
+
 def flight_camera(width_px: int = 1280, height_px: int = 720, *, robot_px: float = 130.0,
                   robot_m: float = 0.3, axis_height_m: float = 0.5,
                   lens: tuple[float, float, float, float] = FLIGHT_LENS) -> Camera:
@@ -192,13 +203,12 @@ def render_flight(spec: RobotSpec, path: str | Path, *, camera: Camera | None = 
         raise ValueError(f"robot spec {spec.source}: the robot does not take off when charged "
                          f"to {math.degrees(charged_angle_rad):.1f}°")
     vy = float(probe.com_world([probe.takeoff_time_s])["vy"][0])
-    drag = drag_for_shortfall(vy, shortfall)
     end = probe.takeoff_time_s + vy / G_MPS2 + after_apex_s
     n_frames = int(math.ceil(end * sensor.fps))
-    base = trial_motion(spec, charged_angle_rad=charged_angle_rad, release_time_s=release,
-                        end_time_s=(n_frames + 1) / sensor.fps)
-    motion = FlightMotion(**{f: getattr(base, f) for f in base.__dataclass_fields__},
-                          drag_per_m=drag, tumble_radps=math.radians(tumble_degps))
+    motion = with_drag(trial_motion(spec, charged_angle_rad=charged_angle_rad,
+                                    release_time_s=release,
+                                    end_time_s=(n_frames + 1) / sensor.fps),
+                       shortfall, tumble_degps=tumble_degps)
     names = [path.name, f"{path.stem}.truth.csv", f"{path.stem}.truth.json",
              f"{path.stem}.robot.toml"]
     with staged_files(path.parent, names) as tmp:
