@@ -15,7 +15,7 @@ other), so its CoM, like a two-marker robot's, is fixed by B and F and the mass 
   the frame rate; the CoM's apex (``ṙ_y = 0``) less its height at take-off is the CoM's
   measured gain, which drag leaves short of ``v²/2g``.
 * **B's ground clearance** is the fitted CoM's height plus B's measured offset from the CoM
-  (a smooth spline through the frames: the linkage swings in flight); its greatest value and
+  (a cubic spline through the frames: the linkage swings in flight); its greatest value and
   when, with sds from the fit's covariance and the markers' noise (Monte Carlo).
 * **The scale's share** of the heights' sds: the flight's gravity checks the scale (a camera
   file's plane photo, or the standing robot's length): each height's sd holds the relative
@@ -38,7 +38,8 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import least_squares
 
 from . import G_MPS2, columns as col
-from .calibrate import CameraCalibration, PlaneCalibration, calibrate_markers, calibrate_plane
+from .calibrate import (CameraCalibration, PlaneCalibration, _check_image_size, calibrate_markers,
+                        calibrate_plane)
 from .errors import MeasurementError, PipelineWarning
 from .kinematics import correlation_factor
 from .robot import RobotSpec
@@ -81,6 +82,8 @@ class Trajectory:
     covariance: np.ndarray = field(repr=False)
     rms_m: float = math.nan
     frames_used: int = 0
+    used: np.ndarray | None = field(default=None, repr=False)
+    """Which of the frames given the fit used (the others beyond :data:`OUTLIER_SD`)."""
 
     @property
     def parameters(self) -> np.ndarray:
@@ -123,6 +126,8 @@ def _apex(p: np.ndarray, t0: float) -> tuple[float, float]:
     top.terminal, top.direction = True, -1
     sol = solve_ivp(rhs, (t0, t0 + 4 * vy / g + 1.0), [x0, y0, vx, vy], method="DOP853",
                     rtol=1e-10, atol=1e-12, events=top)
+    if not len(sol.t_events[0]):         # (no apex: a drag pulling it up, say)
+        return math.nan, math.nan
     return float(sol.t_events[0][0]), float(sol.y_events[0][0][1])
 
 
@@ -147,13 +152,14 @@ def fit_trajectory(t: np.ndarray, com: np.ndarray, t0: float) -> Trajectory:
         return (_flown(p, t0, tt[keep])[:, :2] - cc[keep]).ravel()
 
     keep = np.ones(len(tt), bool)
-    for _ in range(2):
+    for _ in range(3):
         fit = least_squares(residuals, p0, args=(keep,), x_scale=[0.1, 0.1, 1, 1, 1, 0.01],
                             method="lm")
         off = np.linalg.norm(_flown(fit.x, t0, tt)[:, :2] - cc, axis=1)
-        scale = 1.4826 * float(np.median(off[keep])) + 1e-9
-        new = off <= OUTLIER_SD * scale * math.sqrt(2.0)
-        if (new == keep).all():
+        # a coordinate's robust sd: the median distance of a 2-D Gaussian is 1.1774 sd
+        sd = float(np.median(off[keep])) / 1.1774 + 1e-9
+        new = off <= OUTLIER_SD * sd
+        if (new == keep).all() or new.sum() < MIN_FLIGHT_FRAMES:
             break
         keep, p0 = new, fit.x
     r = fit.fun
@@ -164,8 +170,10 @@ def fit_trajectory(t: np.ndarray, com: np.ndarray, t0: float) -> Trajectory:
     # independent frames than fitted
     grow = max(correlation_factor(r[0::2]), correlation_factor(r[1::2]))
     cov = np.linalg.pinv(J.T @ J) * sigma2 * grow
+    used = np.zeros(len(t), bool)
+    used[np.flatnonzero(ok)[keep]] = True
     return Trajectory(t0, fit.x[:4].copy(), float(fit.x[4]), float(fit.x[5]), cov,
-                      math.sqrt(sigma2), int(keep.sum()))
+                      math.sqrt(sigma2), int(keep.sum()), used)
 
 
 @dataclass(frozen=True, eq=False)
@@ -269,9 +277,9 @@ def nominal_rise(spec: RobotSpec, charged: float):
 
 
 def _first_positions(video: Path, spec: RobotSpec, *, fps, backend, polarity,
-                     marker_diameter_px, points) -> np.ndarray:
+                     marker_diameter_px, points) -> tuple[np.ndarray, tuple[int, int]]:
     """The robot's markers measured in the clip's first frame ``(J, 2)`` (px): found as the
-    take-off's tracker finds them (or at ``points``)."""
+    take-off's tracker finds them (or at ``points``); and the frames' size."""
     from .frames.video import open_video
     from .tracking import Tracking
 
@@ -280,7 +288,7 @@ def _first_positions(video: Path, spec: RobotSpec, *, fps, backend, polarity,
         tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
                             points=points, joints=spec.joints,
                             upright=spec.kind != "baton", stop=2)
-        return np.asarray(tracking.start_positions, float)
+        return np.asarray(tracking.start_positions, float), (src.width, src.height)
 
 
 def analyse_flight(video: str | Path, *, spec: RobotSpec,
@@ -300,13 +308,14 @@ def analyse_flight(video: str | Path, *, spec: RobotSpec,
     from .geometry import centre_of_mass, raw_series
     from .kinematics import _fit_takeoff, _first_rise
 
-    if spec.kind == "markers":
-        raise MeasurementError(f"robot spec {spec.source}: a marker set has no model to time "
-                               "its take-off by; the flight is measured for the rhombus, "
-                               "prismatic and baton kinds")
+    if spec.kind != "rhomboid":
+        raise MeasurementError(f"robot spec {spec.source}: the flight is measured for the "
+                               f"rhomboid linkage, not a {spec.kind} robot (its flights are "
+                               "not yet rendered and tested)")
     video = Path(video)
-    first = _first_positions(video, spec, fps=fps, backend=backend, polarity=polarity,
-                             marker_diameter_px=marker_diameter_px, points=points)
+    first, size = _first_positions(video, spec, fps=fps, backend=backend, polarity=polarity,
+                                   marker_diameter_px=marker_diameter_px, points=points)
+    _check_image_size(camera, size)            # (before the clip is tracked)
     ib, jf = 0, len(spec.joints) - 1
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PipelineWarning)
@@ -365,12 +374,22 @@ def analyse_flight(video: str | Path, *, spec: RobotSpec,
     t0, t0_sd = timing.time_s, timing.sd_s
     flying = t > t0 + 0.5 * exposure
     top = int(np.nanargmax(np.where(flying, com[:, 1], -np.inf)))
-    landing = _first_rise(-foot, 0.0, -6.0 * noise, top)
-    if landing is not None:             # the foot back on the ground: the flight is over
-        flying &= np.arange(n) < landing
+    down = np.flatnonzero((np.arange(n) > top) & (foot < 6.0 * noise))
+    if len(down):                       # the foot back on the ground: the flight is over
+        flying &= np.arange(n) < down[0] - 1
     traj = fit_trajectory(t[flying], com[flying], t0)
+    fitted = np.flatnonzero(flying)[traj.used]
+    t_apex, _ = traj.apex()
+    last = t[fitted[-1]] if len(fitted) else -math.inf
+    if not t_apex + 2.0 / tracks.fps <= last:
+        raise MeasurementError(f"video {video}: the flight's frames end "
+                               f"{(last - t0) * 1e3:.0f} ms after the take-off, before the "
+                               "apex: a flight clip shows the robot through its apex (and the "
+                               "robot in view)")
     noise = max(noise, traj.rms_m)
-    measured = _measured(t, world, com, flying, traj, t0, t0_sd, noise, floor_m, video)
+    inside = np.zeros(n, bool)
+    inside[fitted] = True
+    measured = _measured(t, world, com, inside, traj, t0, t0_sd, noise, floor_m, video)
     notes += measured.pop("notes")
     return FlightResult(video, spec, t0, t0_sd, trajectory=traj, calibration=cal,
                         tracks=tracks, exposure_s=exposure,
@@ -401,6 +420,9 @@ def _measured(t, world, com, flying, traj: Trajectory, t0, t0_sd, noise, floor_m
         return grid[k], h[k]
 
     tb, hb = top(p, offset)
+    if not ts[0] < tb < ts[-1]:
+        raise MeasurementError(f"video {video}: B is highest at the end of the flight's "
+                               "frames: a flight clip shows the robot through its apex")
     tops = np.array([top(d, offset + rng.normal(0.0, b_noise, offset.shape))
                      for d in draws[:50]])
     gains = np.array([(ta - t0, ha - d[1]) for d in draws for ta, ha in [_apex(d, t0)]])
@@ -427,7 +449,7 @@ def _measured(t, world, com, flying, traj: Trajectory, t0, t0_sd, noise, floor_m
     coef, res, *_ = np.linalg.lstsq(A, angle[ok], rcond=None)
     resid = angle[ok] - A @ coef
     rate_sd = math.sqrt(float(resid @ resid) / max(ok.sum() - 2, 1)
-                        / float(((t[ok] - t[ok].mean()) ** 2).sum()))
+                        / float(((t[ok] - t[ok].mean()) ** 2).sum()) * correlation_factor(resid))
     n = len(t)
     fitted = np.full((n, 2), np.nan)
     fitted[flying] = traj(t[flying])[:, :2]

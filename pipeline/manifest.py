@@ -153,9 +153,11 @@ def _trial_from(entry: dict, base: Path, defaults: dict, where: str) -> Trial:
     if names is not None and not isinstance(names, str):
         raise ManifestError(f"{where}: 'names' must be text like \"B=body,A=knee L,...\", "
                             f"got {names!r}")
-    if merged.get("flight_camera") and not merged.get("flight"):
+    if entry.get("flight_camera") and not merged.get("flight"):
         raise ManifestError(f"{where}: 'flight_camera' is the file of the 'flight' clip's "
                             "camera: give 'flight' too")
+    if not merged.get("flight"):            # (a default camera file: for those that have one)
+        merged.pop("flight_camera", None)
     if merged.get("flight") and merged.get("tracks"):
         raise ManifestError(f"{where}: 'flight' is put beside a video's take-off, not beside "
                             "'tracks'")
@@ -247,7 +249,7 @@ def load_manifest(path: str | Path, *, defaults: dict | None = None) -> list[Tri
         defaults = data.get("defaults", {})
         if not isinstance(defaults, dict):
             raise ManifestError(f"manifest {path}: 'defaults' must be a table")
-        bad = set(defaults) - (_TRIAL_KEYS - {"video", "tracks", "name"})
+        bad = set(defaults) - (_TRIAL_KEYS - {"video", "tracks", "name", "flight"})
         if bad:
             raise ManifestError(f"manifest {path}: [defaults]: unknown key {sorted(bad)[0]!r}")
         entries = data.get("trial", [])

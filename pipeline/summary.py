@@ -673,7 +673,7 @@ def _flight(name: str) -> Callable[[TrialSummary], Estimate | None]:
     return get
 
 
-FLIGHT_KINDS = ("rhomboid", "prismatic", "baton")
+FLIGHT_KINDS = ("rhomboid",)
 """The robot kinds whose flight a flight camera's clip measures (:mod:`pipeline.flight`)."""
 
 

@@ -106,6 +106,9 @@ ANCHOR_REACH = 0.25
 """An ``anchored`` marker is searched for this fraction of its distance from B beyond its
 predicted place (at a few frames per swing, a foot yanked by the linkage's straight-pose stop
 moves by up to a fifth of the B–F distance from one frame to the next)."""
+ANCHOR_ACROSS = 3.0
+"""An ``anchored`` marker's distance across the robot's axis from where it is expected counts
+this many times its distance along it."""
 ANCHORED_SIMILAR = 0.5
 """... and, ``anchored``, half as much (see :data:`ANCHORED_CONTRAST_RATIO`)."""
 ANCHORED_CONTRAST_RATIO = 0.25
@@ -888,6 +891,22 @@ class _Tracker:
                            b.y + m.last[1] - mb.last[1] + dv[1] * steps)
             self._find(frame, i, k, expected, found, reasons, trusted=True)
 
+    def _off_axis(self, k: int, p, b: Centre) -> tuple[Callable[[Centre], float], float]:
+        """How far a measurement of marker ``k`` lies from where its offset from B (found at
+        ``b``) is expected, ``p``, its part across the offset's direction weighed
+        :data:`ANCHOR_ACROSS` times, and the most it may be: :data:`ANCHOR_REACH` of the
+        offset's length (``anchored``: the robot's axis from B turns slowly, the distance along
+        it changes fast; a knee lies off it, or half-way along it)."""
+        ax, ay = p[0] - b.x, p[1] - b.y
+        length = math.hypot(ax, ay) or 1.0
+        ux, uy = ax / length, ay / length
+
+        def cost(c: Centre) -> float:
+            vx, vy = c.x - b.x, c.y - b.y
+            along, across = vx * ux + vy * uy - length, vx * uy - vy * ux
+            return along * along + (ANCHOR_ACROSS * across) ** 2
+        return cost, (ANCHOR_REACH * length + self.markers[k].look.radius_px) ** 2
+
     def _offset_rate(self, k: int, i: int) -> tuple[float, float]:
         """Marker ``k``'s offset from B, its change per frame (``anchored``)."""
         vb, vk = self.markers[self.ib].vel, self.markers[k].vel
@@ -989,8 +1008,13 @@ class _Tracker:
             # stand out more than a smeared foot)
             alike = ANCHORED_SIMILAR if self.anchored else SIMILAR_CONTRAST
             strongest = max(c.contrast for c in measured)
-            found[k] = next(c for c in measured if c.contrast >= alike * strongest)
-            return
+            if self.anchored and k != self.ib and self.ib in found:
+                cost, limit = self._off_axis(k, p, found[self.ib])
+                measured = sorted((c for c in measured if cost(c) <= limit), key=cost)
+            chosen = next((c for c in measured if c.contrast >= alike * strongest), None)
+            if chosen is not None:
+                found[k] = chosen
+                return
         reasons[k] = "missed"
 
     def _measure(self, frame, i: int, k: int, p, expected, found: dict,

@@ -15,6 +15,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import threading
 import time
@@ -23,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
-from . import __version__, progress as stages
+from . import G_MPS2, __version__, progress as stages
 from .frames.writer import VIEWING_FPS
 from .errors import PipelineError, PipelineWarning
 from .robot import default_robot_path
@@ -148,6 +149,9 @@ def check_regular_files(trial: Trial) -> None:
         files = [trial.video]          # (an MRAW without its header fails as its trial)
     for f in files:
         check_regular(f, "tracks" if trial.tracks_format else "video")
+    for f, what in ((trial.flight, "flight clip"), (trial.flight_camera, "camera file")):
+        if f is not None:
+            check_regular(f, what)
 
 
 FINGERPRINT_BYTES = 1 << 20
@@ -323,7 +327,7 @@ def analyse_trial(trial: Trial, options: TrialOptions, out_dir: str | Path, *,
                 rolling_shutter=options.rolling_shutter(camera),
                 marker_colour=options.marker_colour, gravity=options.gravity,
                 name=trial.name,
-                drag_per_m=0.0 if flight is None else flight.trajectory.drag_per_m)
+                drag_per_m=0.0 if flight is None else _flight_drag(flight))
         extra = {INPUTS_FILE: json.dumps(inputs, indent=2) + "\n"}
         flown = None
         if flight is not None:
@@ -362,6 +366,24 @@ def _flight(trial: Trial, spec, options: TrialOptions) -> FlightResult:
     for note in flight.warnings:
         warnings.warn(note, PipelineWarning, stacklevel=2)
     return flight
+
+
+def _flight_drag(flight: FlightResult) -> float:
+    """The flight's drag k to put into the high-speed clip's early flight: its fitted k where
+    the flight passes its gravity check and k stands above 2 of its sds, else 0 (with a
+    warning: a flight that misreads gravity misreads its drag too)."""
+    from .flight import GRAVITY_WARN
+
+    tr = flight.trajectory
+    k, k_sd = tr.drag_per_m, math.sqrt(max(tr.covariance[5, 5], 0.0))
+    if abs(tr.gravity_mps2 / G_MPS2 - 1.0) > GRAVITY_WARN or not k > 2.0 * k_sd:
+        warnings.warn(f"flight clip {flight.video}: its drag ({k:.4f} ± {k_sd:.4f} /m, the "
+                      f"flight falling at {tr.gravity_mps2:.2f} m/s²) is not put into the "
+                      "high-speed clip's take-off velocity (gravity off 9.81 m/s² by more "
+                      f"than {100 * GRAVITY_WARN:g} %, or a drag not above 2 sd)",
+                      PipelineWarning, stacklevel=2)
+        return 0.0
+    return k
 
 
 def _with_flight(result: TrialResult, trial: Trial, flight: FlightResult) -> _Flown:

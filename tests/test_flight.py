@@ -231,8 +231,8 @@ def test_the_flight_measured_through_a_calibrated_fisheye(flights, flight_camera
     out = tmp_path / "results"
     assert main(["flight", str(folder / f"{name}.mp4"), "--camera", str(flight_camera_file),
                  "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "flight apex     B" in printed and "warning" not in printed
+    captured = capsys.readouterr()
+    assert "flight apex     B" in captured.out and "warning" not in captured.err
     data = json.loads((out / name / "summary.json").read_text())
     jsonschema.validate(data, shipped_schema(FLIGHT_SCHEMA_FILE))
     f = data["flight"]
@@ -260,15 +260,16 @@ def test_a_fisheye_clip_without_its_lens_fails_the_gravity_check(flights, tmp_pa
     check the scale (the lens) and the frame rate."""
     folder, _ = flights
     assert main(["flight", str(folder / "f120.mp4"), "--out", str(tmp_path)]) == 0
-    printed = capsys.readouterr().out
+    printed = capsys.readouterr().err
     g = json.loads((tmp_path / "f120" / "summary.json").read_text())["flight"]["gravity_mps2"]
     assert abs(g / G_MPS2 - 1) > 0.01
     assert "check the scale (the camera file, with a fisheye's lens" in printed
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--robot", "calibration/demonstrator_markers.toml"], "a marker set has no model"),
-    (["--points", "B=1,2 A=3,4"], "a flight clip is tracked by B and F"),
+    (["--robot", "calibration/demonstrator_markers.toml"], "not a markers robot"),
+    (["--robot", "calibration/prismatic_hopper.toml"], "not a prismatic robot"),
+    (["--points", "B=1,2 F=3,4"], "give each of the robot's markers (B, A, D, F) once"),
     (["--markers", "quadrant"], "a flight clip's markers are light or dark discs"),
 ])
 def test_flight_inputs_it_cannot_measure(flights, tmp_path, capsys, extra, message):
@@ -395,12 +396,74 @@ def test_flight_options_that_do_not_go_together(both_cameras, flight_camera_file
 
 
 def test_a_manifest_flight_camera_needs_its_flight(tmp_path):
+    """A trial's flight camera file needs its flight clip; a default one goes to the trials
+    that have a flight clip; a flight clip is one jump's, never a default."""
     from pipeline.manifest import ManifestError, load_manifest
 
     manifest = tmp_path / "m.toml"
     manifest.write_text('[[trial]]\nvideo = "a.mp4"\nflight_camera = "c.toml"\n')
     with pytest.raises(ManifestError, match="'flight_camera' is the file of the 'flight'"):
         load_manifest(manifest)
-    manifest.write_text('[[trial]]\nvideo = "a.mp4"\nflight = "f.mp4"\n')
-    (trial,) = load_manifest(manifest)
-    assert trial.flight == (tmp_path / "f.mp4").absolute()
+    manifest.write_text('[defaults]\nflight_camera = "c.toml"\n[[trial]]\nvideo = "a.mp4"\n'
+                        'flight = "f.mp4"\n[[trial]]\nvideo = "b.mp4"\n')
+    with_flight, without = load_manifest(manifest)
+    assert with_flight.flight == (tmp_path / "f.mp4").absolute()
+    assert with_flight.flight_camera == (tmp_path / "c.toml").absolute()
+    assert without.flight is None and without.flight_camera is None
+    manifest.write_text('[defaults]\nflight = "f.mp4"\n[[trial]]\nvideo = "a.mp4"\n')
+    with pytest.raises(ManifestError, match="unknown key 'flight'"):
+        load_manifest(manifest)
+
+
+def test_a_flight_that_misreads_gravity_leaves_the_take_off_alone(both_cameras, tmp_path,
+                                                                  capsys):
+    """The flight clip through its fisheye without the camera file falls percents off 9.81
+    m/s²: its drag is not put into the high-speed clip's take-off velocity, and the run says
+    so (the take-off is then the high-speed clip's alone)."""
+    folder, _, _ = both_cameras
+    assert main([str(folder / "jump.mp4"), "--flight", str(folder / "jump_flight.mp4"),
+                 "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert "is not put into the high-speed clip's take-off velocity" in err
+    assert main([str(folder / "jump.mp4"), "--out", str(tmp_path / "b")]) == 0
+    a, b = (json.loads((tmp_path / x / "jump" / "summary.json").read_text())["takeoff"]
+            for x in "ab")
+    assert a["com_vertical_velocity_mps"] == b["com_vertical_velocity_mps"]
+
+
+def test_a_flight_clip_that_is_no_file_is_refused_before_reading(both_cameras, tmp_path,
+                                                                 capsys):
+    import os
+
+    folder, _, _ = both_cameras
+    fifo = tmp_path / "flight.mp4"
+    os.mkfifo(fifo)
+    assert main([str(folder / "jump.mp4"), "--flight", str(fifo), "--out",
+                 str(tmp_path / "out")]) == 1
+    assert "flight.mp4" in capsys.readouterr().err
+
+
+def test_a_flight_clip_that_ends_before_the_apex_is_refused(flights, tmp_path, capsys):
+    """A clip that shows the take-off but not the apex (the high-speed sample, 45 ms of
+    flight) is an error naming it, not an apex extrapolated; nothing is written."""
+    clip = Path(__file__).resolve().parents[1] / "sample_videos" / "demonstrator.mp4"
+    assert main(["flight", str(clip), "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "before the apex" in err and "demonstrator.mp4" in err
+    assert not (tmp_path / "demonstrator").exists()
+
+
+def test_points_give_the_standing_robot(flights, tmp_path, capsys):
+    """``--points`` with the robot's four markers in the first frame (as the truth has them)
+    measures the same flight as the automatic search."""
+    import pandas as pd
+
+    folder, truths = flights
+    first = pd.read_csv(folder / "f120.truth.csv").iloc[0]
+    given = " ".join(f"{j}={first[f'{j}_x_px']:.2f},{first[f'{j}_y_px']:.2f}" for j in "BADF")
+    assert main(["flight", str(folder / "f120.mp4"), "--points", given, "--out",
+                 str(tmp_path / "a")]) == 0
+    assert main(["flight", str(folder / "f120.mp4"), "--out", str(tmp_path / "b")]) == 0
+    a, b = (json.loads((tmp_path / x / "f120" / "summary.json").read_text())["flight"]
+            for x in "ab")
+    assert a["top_apex_clearance_m"] == pytest.approx(b["top_apex_clearance_m"], abs=2e-4)

@@ -70,6 +70,9 @@ def run(argv: Sequence[str]) -> int:
     size_mm = args.square_mm if board else args.spacing_mm
     if args.lens == "fisheye" and args.full_distortion:
         p.error("--full-distortion: a fisheye lens always has its four coefficients k1-k4")
+    if args.plane_square_mm is not None and (args.plane is None or not board):
+        p.error("--plane-square-mm is the square size of --plane's checkerboard: give --plane "
+                "and a checkerboard --pattern")
     if size_mm is None or (args.spacing_mm if board else args.square_mm) is not None:
         p.error("a checkerboard needs --square-mm" if board else
                      "a circle grid needs --spacing-mm")
@@ -80,9 +83,6 @@ def run(argv: Sequence[str]) -> int:
     if args.plane is not None and args.scale_m_per_px is not None:
         p.error("--plane gives the scale; leave out --scale-m-per-px")
     cam = dataclasses.replace(cam, scale_m_per_px=args.scale_m_per_px, roll_deg=args.roll)
-    if args.plane_square_mm is not None and (args.plane is None or not board):
-        p.error("--plane-square-mm is the square size of --plane's checkerboard: give --plane "
-                "and a checkerboard --pattern")
     if args.plane is not None:
         plane_mm = args.plane_square_mm if args.plane_square_mm is not None else size_mm
         cam = plane_pose(cam, args.plane, kind=args.pattern.kind, pattern=args.pattern.size,

@@ -35,23 +35,24 @@ def parser() -> argparse.ArgumentParser:
                    help="the markers: light or dark discs (default: detected)")
     p.add_argument("--marker-diameter", type=number(2, 1000), default=None, metavar="PX",
                    help="marker disc diameter (default: measured)")
-    p.add_argument("--points", type=points, default=None, metavar='"B=x,y F=x,y"',
-                   help="the markers' pixel positions in the first frame, instead of the "
-                        "automatic search")
+    p.add_argument("--points", type=points, default=None, metavar='"B=x,y A=x,y D=x,y F=x,y"',
+                   help="the robot's markers' pixel positions in the first frame (every one "
+                        "of its spec's: the standing robot gives the scale and the charge), "
+                        "instead of the automatic search")
     p.add_argument("--backend", choices=("auto", "pyav", "opencv"), default="auto",
                    help="video reader (default: PyAV if installed, else OpenCV)")
     return p
 
 
 def run(argv: Sequence[str]) -> int:
+    import sys
     from pathlib import Path
 
     from ..calibrate import load_camera
-    from ..errors import PipelineError
     from ..flight import analyse_flight
     from ..frames.video import check_present
     from ..markers.detect import QUADRANT
-    from ..output import check_replaceable
+    from ..output import check_replaceable, locked
     from ..report.flight import write_flight
     from ..report.text import flight_lines
     from ..robot import load_robot
@@ -70,16 +71,17 @@ def run(argv: Sequence[str]) -> int:
     camera = load_camera(args.camera) if args.camera else None
     if args.points is not None:
         given = {k.upper(): v for k, v in args.points.items()}
-        if set(given) != {"B", "F"}:
-            raise PipelineError(f"--points names {', '.join(sorted(args.points))}: a flight "
-                                "clip is tracked by B and F: give each of those once")
+        if set(given) != set(spec.joints):
+            p.error(f"--points names {', '.join(sorted(args.points))}: give each of the "
+                    f"robot's markers ({', '.join(spec.joints)}) once, in the first frame")
         args.points = given
-    flight = analyse_flight(args.video, spec=spec, camera=camera, fps=args.fps,
-                            backend=args.backend, polarity=args.markers,
-                            marker_diameter_px=args.marker_diameter, points=args.points)
-    folder = write_flight(flight, out, name)
+    with locked(out, inputs=[args.video]):
+        flight = analyse_flight(args.video, spec=spec, camera=camera, fps=args.fps,
+                                backend=args.backend, polarity=args.markers,
+                                marker_diameter_px=args.marker_diameter, points=args.points)
+        folder = write_flight(flight, out, name)
     for w in flight.warnings:
-        print(f"analyse: warning: {w}")
+        print(f"analyse: warning: {w}", file=sys.stderr)
     print("\n".join(flight_lines(flight.flight_summary())))
     print(f"wrote {folder}/ (summary.json, flight.csv, flight.png, report.html)")
     return EXIT_OK

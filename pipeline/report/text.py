@@ -59,7 +59,7 @@ def format_result(s: TrialSummary, folder: Path) -> str:
         *(_budget_lines(s) if s.fit is not None else []),
         *_spec_line(s),
         *(flight_lines(s.flight) if s.flight is not None else []),
-        f"  wrote {folder}/ {WROTE}",
+        f"  wrote {folder}/ {WROTE if s.flight is None else WROTE[:-1] + ', flight.csv)'}",
     ])
 
 
