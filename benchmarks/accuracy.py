@@ -46,6 +46,12 @@
    the efficiency and the launch angle against the truth with their sds, the class, and how
    many meet every target; and the demonstrator sample measured as a marker set without a
    model (its markers given, its masses and links, its stored energy).
+   ``flight``: the matrix of rendered flights (eight looks per ``--matrix-seed``,
+   ``pipeline.synthetic.flight.flight_matrix``: 120 and 240 fps through the flight camera's
+   fisheye, markers 6–12 px, the CoM's apex 1–3 % short of v²/2g by drag, some tumbling),
+   each analysed as ``analyse flight`` does with the lens calibrated from 20 rendered boards
+   and its plane from a photo: B's apex, its time, the CoM's rise, the gravity and the
+   rotation against the truth, with their sds, and how many meet every target.
 4. ``tracking``: the tracker on in-memory rendered frames of ``tests/test_tracking.py``
    (640×480, 12 px markers, noise σ = 2): RMS error on static frames, and in the acceleration
    phase and flight with 1 ms exposure against the exposure-averaged truth.
@@ -697,12 +703,61 @@ def kinds(seeds: list[int]) -> None:
           f"{s.classification}")
 
 
+def flights(seeds: list[int]) -> None:
+    """The matrix of rendered flights (:func:`pipeline.synthetic.flight.flight_matrix`) of
+    each seed, through the flight camera's fisheye calibrated from 20 rendered boards, each
+    flight's plane from a photo of a board lying in its robot's plane."""
+    from pipeline import G_MPS2
+    from pipeline.calibrate import plane_pose
+    from pipeline.flight import analyse_flight
+    from pipeline.synthetic.flight import flight_camera, flight_matrix
+
+    print("\nflights (errors: measured - truth; in brackets the reported sd)")
+    print(f"{'seed, flight':16}{'fps':>5}{'marker':>7}{'tumble':>8}{'B apex mm':>20}"
+          f"{'%':>8}{'apex time ms':>18}{'CoM rise mm':>20}{'g %':>8}{'rotation °/s':>16}")
+    met = total = 0
+    spec = load_robot()
+    with tempfile.TemporaryDirectory() as tmp:
+        boards = render_checkerboards(flight_camera(), Path(tmp) / "boards", n_images=20,
+                                      square_m=0.03, seed=1)
+        lens, _ = calibrate_camera(boards.paths, pattern=(9, 6), square_m=0.03, lens="fisheye")
+        for seed in seeds:
+            for case in flight_matrix(seed=seed):
+                photo = render_checkerboards(case.camera, Path(tmp) / case.name, prefix="plane",
+                                             square_m=0.06,
+                                             poses=[case.camera.plane_pose((-0.3, 0.75))])
+                camera = plane_pose(lens, photo.paths[0], kind="checkerboard", pattern=(9, 6),
+                                    square_m=0.06)
+                path, truth = case.render(tmp)
+                f, t = analyse_flight(path, spec=spec, camera=camera).flight_summary(), \
+                    truth["flight"]
+                apex = f.top_apex_clearance_m - t["top_apex_clearance_m"]
+                when = f.top_apex_time_s - t["top_apex_time_s"]
+                gain = f.com_apex_gain_m - t["com_apex_gain_m"]
+                g = f.gravity_mps2 / G_MPS2 - 1
+                turn = f.rotation_rate_degps - t["rotation_rate_degps"]
+                ok = (abs(apex) <= 0.005 * t["top_apex_clearance_m"]
+                      and abs(apex) <= 3 * f.top_apex_clearance_sd_m and abs(when) <= 5e-3
+                      and abs(gain) <= 3 * f.com_apex_gain_sd_m and abs(g) <= 0.01)
+                met, total = met + ok, total + 1
+                print(f"{seed:>2} {case.name:13}{case.sensor.fps:5.0f}"
+                      f"{case.scene.marker_diameter_px:6.1f}{case.tumble_degps:8.0f}"
+                      f"{apex * 1e3:+10.2f} ({f.top_apex_clearance_sd_m * 1e3:.2f})"
+                      f"{100 * apex / t['top_apex_clearance_m']:+8.3f}"
+                      f"{when * 1e3:+9.2f} ({f.top_apex_time_sd_s * 1e3:.2f})"
+                      f"{gain * 1e3:+10.2f} ({f.com_apex_gain_sd_m * 1e3:.2f})"
+                      f"{100 * g:+8.3f}{turn:+9.2f} ({f.rotation_sd_degps:.2f})"
+                      + ("" if ok else "   short of a target"))
+    print(f"{met} of {total} flights meet every target (B's apex within 0.5 % and 3 sd, its "
+          "time within 5 ms, the CoM's rise within 3 sd, the gravity within 1 %)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sections = {"matrix": None, "release": None, "external": external, "samples": samples,
                 "render": render_truth, "calibration": calibration,
                 "windows": corner_windows, "oblique": oblique, "motion": motion,
-                "kinds": None, "tracking": tracking,
+                "kinds": None, "flight": None, "tracking": tracking,
                 "kinematics": None, "fit": None}
     ap.add_argument("--only", nargs="+", choices=sections, default=list(sections),
                     metavar="SECTION", help="the sections to run: " + ", ".join(sections))
@@ -714,6 +769,7 @@ def main() -> None:
     args = ap.parse_args()
     sections.update(matrix=lambda: matrix(args.matrix_seed),
                     kinds=lambda: kinds(args.matrix_seed),
+                    flight=lambda: flights(args.matrix_seed),
                     release=lambda: release_limit(args.matrix_seed, args.realisations),
                     kinematics=lambda: kinematics(args.realisations),
                     fit=lambda: fit_recovery(args.seeds))

@@ -34,7 +34,7 @@ from .motion import TrialMotion, trial_motion
 from .raster import FrameRenderer, Scene, Sensor
 
 __all__ = ["FlightMotion", "flight_camera", "drag_for_shortfall", "with_drag", "render_flight",
-           "FLIGHT_LENS"]
+           "flight_matrix", "FlightCase", "FLIGHT_LENS"]
 
 FLIGHT_LENS = (0.03, -0.01, 0.004, -0.001)
 """The flight camera's fisheye k1–k4 (``cv2.fisheye``): an action camera's wide lens."""
@@ -226,3 +226,55 @@ def render_flight(spec: RobotSpec, path: str | Path, *, camera: Camera | None = 
                  "sensor": asdict(sensor), "scene": asdict(scene)}
         (tmp / names[2]).write_text(json.dumps(truth, indent=2) + "\n")
     return truth
+
+
+@dataclass(frozen=True)
+class FlightCase:
+    """One rendered flight of :func:`flight_matrix`: its look, and how it is rendered."""
+
+    name: str
+    charged_deg: float
+    shortfall: float
+    tumble_degps: float
+    sensor: Sensor
+    scene: Scene
+    camera: Camera
+    seed: int
+
+    def render(self, folder: str | Path) -> tuple[Path, dict]:
+        from ..robot import load_robot
+
+        path = Path(folder) / f"{self.name}.mp4"
+        truth = render_flight(load_robot(), path, camera=self.camera, sensor=self.sensor,
+                              scene=self.scene, charged_angle_rad=math.radians(self.charged_deg),
+                              shortfall=self.shortfall, tumble_degps=self.tumble_degps,
+                              seed=self.seed)
+        return path, truth
+
+
+def flight_matrix(count: int = 8, *, seed: int = 0) -> list[FlightCase]:
+    """``count`` flights of the demonstrator through the flight camera's fisheye, each look
+    drawn with ``np.random.default_rng(seed)``: 120 or 240 fps (alternately), exposure
+    1/480–1/240 s, markers 6–12 px light on dark backings or dark on light, the robot
+    100–160 px tall, the camera's axis 0.4–0.6 m up, charged to 40–65°, the CoM's apex 1–3 %
+    short of v²/2g, every third robot tumbling at 50–250°/s either way, the wall's texture,
+    its lighting and the sensor's noise."""
+    rng = np.random.default_rng(seed)
+    u = rng.uniform
+    cases = []
+    for k in range(count):
+        fps = 120.0 if k % 2 == 0 else 240.0
+        light = bool(u() < 0.7)
+        scene = Scene(marker_diameter_px=round(u(6.0, 12.0), 1),
+                      backing_ratio=round(u(1.6, 2.0), 2) if light else 0.0,
+                      light_markers=light, link_level=-0.385 if light else 0.35,
+                      uneven_lighting=round(u(0.1, 0.4), 2), texture_seed=int(rng.integers(100)))
+        sensor = Sensor(fps=fps, exposure_s=round(1.0 / u(240.0, 480.0), 6),
+                        noise_sigma=round(u(1.0, 3.0), 2))
+        camera = flight_camera(robot_px=round(u(100.0, 160.0)), axis_height_m=round(u(0.4, 0.6),
+                                                                                   2))
+        tumble = round(u(50.0, 250.0) * (1 if u() < 0.5 else -1)) if k % 3 == 2 else 0.0
+        cases.append(FlightCase(f"flight{seed}_{k}", round(u(40.0, 65.0), 1),
+                                round(u(0.01, 0.03), 4), tumble, sensor, scene, camera,
+                                seed=1000 * seed + k))
+    return cases
