@@ -48,9 +48,10 @@ def results(samples, tmp_path_factory):
     for folder in ("sample_videos", "calibration"):
         (tmp / folder).symlink_to(samples.parent / folder)
     commands = sample_commands(samples)
-    assert [c[1] for c in commands if c[1] != "calibrate"] == [
+    assert [c[1] for c in commands if c[1] not in ("calibrate", "flight")] == [
         f"sample_videos/{name}.mp4" for name in ("demonstrator", "payload", "distorted",
-                                                 "hopper", "baton", "demonstrator")]
+                                                 "hopper", "baton", "demonstrator", "jump")]
+    assert [c[2] for c in commands if c[1] == "flight"] == ["sample_videos/jump_flight.mp4"]
     here = os.getcwd()
     os.chdir(tmp)
     try:
@@ -64,7 +65,8 @@ def results(samples, tmp_path_factory):
         os.chdir(here)
     assert (tmp / "distorted_camera.toml").is_file()
     return {**{name: tmp / "results" / name for name in ("demonstrator", "payload", "distorted",
-                                                          "hopper", "baton")},
+                                                          "hopper", "baton", "jump",
+                                                          "jump_flight")},
             "markers": tmp / "results" / "markers" / "demonstrator"}
 
 
@@ -98,6 +100,32 @@ def test_each_kinds_worked_example_against_its_truth(results, samples, name, cli
         assert abs(to[stroke] - tt[stroke]) <= 3 * to[sd_key]
         assert to["classification"] == tt["classification"]
     assert_valid_summary(s)
+
+
+@pytest.mark.slow
+def test_the_jumps_worked_examples_against_their_truth(results, samples):
+    """The sample jump of sample_videos/README.md, run as written: the flight alone (B's apex
+    within 0.5 % and 3 sd, its time within 5 ms, the gravity within 1 %) and with both
+    cameras (the take-off velocity within 0.5 % and 3 sd, the shortfall from v²/2g within its
+    sd of the truth, the same flight)."""
+    alone = json.loads((results["jump_flight"] / "summary.json").read_text())["flight"]
+    both = json.loads((results["jump"] / "summary.json").read_text())
+    truth = json.loads((samples / "jump_flight.truth.json").read_text())["flight"]
+    high = json.loads((samples / "jump.truth.json").read_text())
+    for f in (alone, both["flight"]):
+        err = f["top_apex_clearance_m"] - truth["top_apex_clearance_m"]
+        assert abs(err) <= 0.005 * truth["top_apex_clearance_m"]
+        assert abs(err) <= 3 * f["top_apex_clearance_sd_m"]
+        assert abs(f["top_apex_time_s"] - truth["top_apex_time_s"]) <= 5e-3
+        assert abs(f["gravity_mps2"] / 9.81 - 1) <= 0.01
+    v, v_truth = both["takeoff"]["com_vertical_velocity_mps"], \
+        high["takeoff"]["com_vertical_velocity_mps"]
+    assert abs(v / v_truth - 1) <= 0.005
+    assert abs(v - v_truth) <= 3 * both["takeoff"]["com_vertical_velocity_sd_mps"]
+    f = both["flight"]
+    short = high["jump_height_m"] - truth["com_apex_gain_m"]
+    assert abs(f["apex_gain_shortfall_m"] - short) <= f["apex_gain_shortfall_sd_m"]
+    assert_valid_summary(both)
 
 
 @pytest.mark.slow

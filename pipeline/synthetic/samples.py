@@ -6,7 +6,12 @@ writes ``demonstrator.mp4``, ``payload.mp4``, ``distorted.mp4``, ``hopper.mp4`` 
 prismatic hopper, :func:`hopper_robot`) and ``baton.mp4`` (:func:`baton_robot`) (H.264 at CRF
 10, tuned for grain, through PyAV; 400×480; the hopper's and the baton's at CRF 16, 288×400 and
 400×360) with their truth files, and
-the distorted-lens clip's checkerboards in ``distorted_checkerboards/``.
+the distorted-lens clip's checkerboards in ``distorted_checkerboards/``; and one jump filmed by
+both cameras (:func:`make_jump`): ``jump.mp4`` (1000 fps, 320×400, CRF 16) and
+``jump_flight.mp4`` (the flight camera's: 120 fps, 1280×720 through a fisheye, CRF 20), the
+CoM's apex 2 % short of v²/2g by air drag, with ``flight_camera.toml``, the flight camera
+calibrated by :func:`pipeline.calibrate.calibrate_camera` from 20 rendered checkerboards
+and a photo of one lying in the robot's plane (rendered, used, and not kept).
 """
 
 from __future__ import annotations
@@ -16,12 +21,14 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..output import staged_files
 from ..robot import BatonSpec, Payload, PrismaticSpec, RobotSpec, load_robot
 from .boards import render_checkerboards
 from .clips import render_trial
 from .raster import Scene, Sensor, default_camera
 
-__all__ = ["SAMPLES", "Sample", "make_sample", "payload_robot", "hopper_robot", "baton_robot"]
+__all__ = ["SAMPLES", "Sample", "make_sample", "make_jump", "payload_robot", "hopper_robot",
+           "baton_robot"]
 
 
 def payload_robot() -> RobotSpec:
@@ -109,6 +116,43 @@ def make_sample(sample: Sample, out_dir: str | Path) -> dict:
     return truth
 
 
+JUMP_CHARGED_DEG = 50.0
+JUMP_SHORTFALL = 0.02
+
+
+def make_jump(out_dir: str | Path) -> tuple[dict, dict]:
+    """The jump filmed by both cameras (module notes) into ``out_dir``; returns the two
+    truth summaries (the high-speed clip's, the flight clip's)."""
+    import tempfile
+
+    from ..calibrate import calibrate_camera, plane_pose
+    from .flight import flight_camera, render_flight
+
+    out_dir = Path(out_dir)
+    spec, charged = load_robot(), math.radians(JUMP_CHARGED_DEG)
+    high = render_trial(spec, out_dir / "jump.mp4", charged_angle_rad=charged,
+                        camera=default_camera(320, 400, scale_px_per_m=360.0, focal_px=640.0),
+                        sensor=Sensor(fps=1000.0, exposure_s=3e-4), hold_frames=20,
+                        flight_frames=40, release_phase=0.44, drag_shortfall=JUMP_SHORTFALL,
+                        seed=6, codec="x264", crf=16, preset="slow")
+    flight = render_flight(spec, out_dir / "jump_flight.mp4", charged_angle_rad=charged,
+                           shortfall=JUMP_SHORTFALL, seed=7, codec="x264", crf=20,
+                           preset="slow")
+    lens = flight_camera()
+    with tempfile.TemporaryDirectory() as tmp:
+        boards = render_checkerboards(lens, Path(tmp) / "boards", n_images=20, square_m=0.03,
+                                      seed=1)
+        plane = render_checkerboards(lens, Path(tmp) / "plane", prefix="plane", square_m=0.06,
+                                     poses=[lens.plane_pose((-0.3, 0.75))])
+        camera, _ = calibrate_camera(boards.paths, pattern=(9, 6), square_m=0.03,
+                                     lens="fisheye")
+        camera = plane_pose(camera, plane.paths[0], kind="checkerboard", pattern=(9, 6),
+                            square_m=0.06)
+    with staged_files(out_dir, ["flight_camera.toml"]) as tmp:
+        (tmp / "flight_camera.toml").write_text(camera.to_toml())
+    return high, flight
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     out = Path(argv[0]) if argv else Path("sample_videos")
@@ -116,6 +160,10 @@ def main(argv: list[str] | None = None) -> int:
         truth = make_sample(sample, out)
         print(f"{sample.name}: {truth['frames']} frames, take-off at frame "
               f"{truth['takeoff']['frame']:.2f}")
+    high, flight = make_jump(out)
+    print(f"jump: {high['frames']} frames, take-off at frame {high['takeoff']['frame']:.2f}; "
+          f"its flight: {flight['frames']} frames, B's apex "
+          f"{flight['flight']['top_apex_clearance_m']:.4f} m")
     return 0
 
 
