@@ -508,7 +508,9 @@ def test_a_spec_that_does_not_fit_the_robot_is_said_so(samples, results, tmp_pat
                 s.video, fps=12 / s.takeoff.acceleration_time_s))
             assert any("cannot pin" in v for v in spec_verdict(s, load_robot()))
             assert not any("cannot pin" in v for v in spec_verdict(fast, load_robot()))
-    for name, folder in results.items():        # (a marker set is measured without one)
+    for name, folder in results.items():        # (a marker set is measured without one;
+        if name == "jump_flight":               # a flight clip alone is no take-off)
+            continue
         verdict = json.loads((folder / "summary.json").read_text())["quality"]["spec"]
         assert verdict == "fits" if name != "markers" else verdict.startswith("model-free")
 
