@@ -38,8 +38,8 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import least_squares
 
 from . import G_MPS2, columns as col
-from .calibrate import (CameraCalibration, PlaneCalibration, _check_image_size, calibrate_markers,
-                        calibrate_plane)
+from .calibrate import (CameraCalibration, PlaneCalibration, _check_image_size, calibrate_plane,
+                        static_frame_count)
 from .errors import MeasurementError, PipelineWarning
 from .kinematics import correlation_factor
 from .robot import RobotSpec
@@ -47,7 +47,7 @@ from .summary import FlightClipSummary, FlightSummary, TrialSummary
 from .tracking import Tracks
 
 __all__ = ["Apex", "Trajectory", "FlightResult", "analyse_flight", "fit_trajectory",
-           "with_takeoff", "FLIGHT_KEYS"]
+           "with_takeoff"]
 
 GRAVITY_WARN = 0.02
 """A flight whose fitted gravity is off 9.81 m/s² by more than this fraction is warned about:
@@ -89,14 +89,18 @@ class Trajectory:
     def parameters(self) -> np.ndarray:
         return np.r_[self.start, self.gravity_mps2, self.drag_per_m]
 
+    @property
+    def sds(self) -> np.ndarray:
+        """The six parameters' sds (:attr:`parameters`' order)."""
+        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
     def __call__(self, t) -> np.ndarray:
         """``(n, 4)``: x, y, vx, vy at clip times ``t`` (≥ t0)."""
         return _flown(self.parameters, self.t0_s, np.atleast_1d(np.asarray(t, float)))
 
-    def apex(self, parameters: np.ndarray | None = None) -> tuple[float, float]:
+    def apex(self) -> tuple[float, float]:
         """The CoM's apex: its time (clip s) and height (m)."""
-        p = self.parameters if parameters is None else parameters
-        return _apex(p, self.t0_s)
+        return _apex(self.parameters, self.t0_s)
 
 
 def _flown(p: np.ndarray, t0: float, t: np.ndarray) -> np.ndarray:
@@ -198,19 +202,14 @@ class FlightResult:
     warnings: list[str] = field(default_factory=list)
 
     @property
-    def gravity_sd_mps2(self) -> float:
-        return math.sqrt(max(self.trajectory.covariance[4, 4], 0.0))
-
-    @property
     def takeoff_vertical_velocity(self) -> tuple[float, float]:
         """The CoM's vertical velocity at the take-off (m/s) and its sd (the fit's, and g
         times the take-off's)."""
         tr = self.trajectory
-        return (float(tr.start[3]), math.hypot(math.sqrt(max(tr.covariance[3, 3], 0.0)),
-                                                tr.gravity_mps2 * self.takeoff_sd_s))
+        return (float(tr.start[3]), math.hypot(tr.sds[3], tr.gravity_mps2 * self.takeoff_sd_s))
 
     def flight_summary(self) -> FlightSummary:
-        """``summary.json``'s ``flight`` (:data:`FLIGHT_KEYS` and the rest)."""
+        """``summary.json``'s ``flight``."""
         tr = self.trajectory
         vy, vy_sd = self.takeoff_vertical_velocity
         return FlightSummary(
@@ -220,9 +219,8 @@ class FlightResult:
             top_apex_time_s=self.top_apex.time_s, top_apex_time_sd_s=self.top_apex.time_sd_s,
             com_apex_gain_m=self.com_apex.height_m, com_apex_gain_sd_m=self.com_apex.height_sd_m,
             com_apex_time_s=self.com_apex.time_s, com_apex_time_sd_s=self.com_apex.time_sd_s,
-            gravity_mps2=tr.gravity_mps2, gravity_sd_mps2=self.gravity_sd_mps2,
-            drag_per_m=tr.drag_per_m,
-            drag_sd_per_m=math.sqrt(max(tr.covariance[5, 5], 0.0)),
+            gravity_mps2=tr.gravity_mps2, gravity_sd_mps2=float(tr.sds[4]),
+            drag_per_m=tr.drag_per_m, drag_sd_per_m=float(tr.sds[5]),
             takeoff_time_s=self.takeoff_time_s, takeoff_sd_s=self.takeoff_sd_s,
             com_takeoff_height_m=self.com_takeoff_height_m,
             com_takeoff_vertical_velocity_mps=vy, com_takeoff_vertical_velocity_sd_mps=vy_sd,
@@ -248,29 +246,18 @@ class FlightResult:
             warnings=list(self.warnings))
 
 
-FLIGHT_KEYS = ("top_apex_clearance_m", "top_apex_clearance_sd_m", "top_apex_time_s",
-               "com_apex_gain_m", "com_apex_gain_sd_m", "gravity_mps2", "gravity_sd_mps2")
-"""The contract's keys of a flight's summary (``summary.json``'s ``flight``)."""
-
 
 def nominal_rise(spec: RobotSpec, charged: float):
-    """The foot's rise after the take-off of the spec's model charged to ``charged`` (the
-    stroke's unit): the shape the flight clip's lift-off is fitted with. Raises
+    """The foot's rise after the take-off of the linkage's model charged to ``charged`` (rad):
+    the shape the flight clip's lift-off is fitted with. Raises
     :class:`MeasurementError` where the model does not leave the ground."""
-    from .fit import RISE_DURATION_S, linkage_foot_rise
+    from .fit import linkage_foot_rise
     from .model.linkage import Linkage, simulate
-    from .twomarker import pair_model
 
-    if spec.kind == "rhomboid":
-        lk = Linkage.from_spec(spec)
-        stance = simulate(lk, charged_angle_rad=charged)
-        if stance.took_off:
-            return linkage_foot_rise(lk, stance, knee_stop=spec.knee_stop)
-    else:
-        pair = pair_model(spec)
-        stance = pair.stance(charged)
-        if stance.took_off:
-            return pair.foot_rise(stance.takeoff, RISE_DURATION_S)
+    lk = Linkage.from_spec(spec)
+    stance = simulate(lk, charged_angle_rad=charged)
+    if stance.took_off:
+        return linkage_foot_rise(lk, stance, knee_stop=spec.knee_stop)
     raise MeasurementError(f"robot spec {spec.source}: its model charged as the robot stands "
                            "does not leave the ground, so the flight clip's take-off cannot "
                            "be fitted")
@@ -286,8 +273,7 @@ def _first_positions(video: Path, spec: RobotSpec, *, fps, backend, polarity,
     with open_video(video, fps=fps, backend=backend) as src, warnings.catch_warnings():
         warnings.simplefilter("ignore", PipelineWarning)
         tracking = Tracking(src, polarity=polarity, marker_diameter_px=marker_diameter_px,
-                            points=points, joints=spec.joints,
-                            upright=spec.kind != "baton", stop=2)
+                            points=points, stop=2)
         return np.asarray(tracking.start_positions, float), (src.width, src.height)
 
 
@@ -316,15 +302,14 @@ def analyse_flight(video: str | Path, *, spec: RobotSpec,
     first, size = _first_positions(video, spec, fps=fps, backend=backend, polarity=polarity,
                                    marker_diameter_px=marker_diameter_px, points=points)
     _check_image_size(camera, size)            # (before the clip is tracked)
-    ib, jf = 0, len(spec.joints) - 1
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PipelineWarning)
         tracked = _track(video, fps=fps, backend=backend, polarity=polarity,
                          marker_diameter_px=marker_diameter_px, frames=(0, None),
                          exposure_s=None, overlay_file=None, overlay_fps=30.0, progress=None,
                          check_frame_rate=False, decode_threads=2, allow_gaps=False,
-                         knees_pass=not spec.knee_stop if spec.kind == "rhomboid" else False,
-                         points={"B": tuple(first[ib]), "F": tuple(first[jf])}, roi=None,
+                         knees_pass=not spec.knee_stop,
+                         points={"B": tuple(first[0]), "F": tuple(first[3])}, roi=None,
                          joints=("B", "F"), links=(), foot="F", motion_timing=False,
                          anchored=True)
     notes = [str(w.message) for w in caught]
@@ -334,30 +319,19 @@ def analyse_flight(video: str | Path, *, spec: RobotSpec,
     t = np.arange(n) / tracks.fps
     if tracks.frame_offsets_s is not None:
         t = t + tracks.frame_offsets_s
-    from .calibrate import static_frame_count
     n_static = static_frame_count(pos, joints=("B", "F"))
     if n_static < 3:
         raise MeasurementError(f"video {video}: the robot stands still for {n_static} frames "
                                "at the start; the flight clip needs at least 3 (from the "
                                "standing robot)")
-    size = (tracks.width, tracks.height)
-    if spec.kind == "rhomboid":
-        full = np.repeat(first[None], n_static, axis=0)
-        full[:, [0, 3]] = pos[:n_static]
-        cal = calibrate_plane(full, spec, camera=camera, image_size=size,
-                              static_frames=n_static)
-        standing = cal.to_world(full)
-    else:
-        cal = calibrate_markers(pos[:n_static], spec, camera=camera, image_size=size)
-        standing = cal.to_world(pos[:n_static])
-    charged = float(np.nanmedian(raw_series(standing, spec)[spec.stroke.raw_column]))
+    # the standing robot: its four markers in the first frame, B and F through the hold
+    full = np.repeat(first[None], n_static, axis=0)
+    full[:, [0, 3]] = pos[:n_static]
+    cal = calibrate_plane(full, spec, camera=camera, image_size=size, static_frames=n_static)
+    charged = float(np.nanmedian(raw_series(cal.to_world(full), spec)[spec.stroke.raw_column]))
     world = cal.to_world(pos)                                  # (n, 2, 2)
-    if spec.kind == "rhomboid":
-        mid = 0.5 * (world[:, 0] + world[:, 1])                # A + D = B + F
-        com = centre_of_mass(np.stack([world[:, 0], mid, mid, world[:, 1]], axis=1), spec)
-    else:
-        com = (spec.body_mass_kg * world[:, 0] + spec.foot_mass_kg * world[:, 1]) \
-            / spec.total_mass_kg
+    mid = 0.5 * (world[:, 0] + world[:, 1])                    # A + D = B + F
+    com = centre_of_mass(np.stack([world[:, 0], mid, mid, world[:, 1]], axis=1), spec)
     foot = world[:, 1, 1]
     floor_m = tracks.centre_floor * cal.metres_per_px
     noise = max(float(np.nanstd(foot[:n_static])), floor_m)
@@ -431,7 +405,7 @@ def _measured(t, world, com, flying, traj: Trajectory, t0, t0_sd, noise, floor_m
     gain_sd = math.hypot(float(np.std(gains[:, 1])), vy0 * t0_sd)
     # the scale as far as the flight's own gravity vouches for it: off 9.81 m/s² by as much
     # as the fit cannot tell from nothing
-    g, g_sd = traj.gravity_mps2, math.sqrt(max(traj.covariance[4, 4], 0.0))
+    g, g_sd = traj.gravity_mps2, float(traj.sds[4])
     scale_rel = max(abs(g / G_MPS2 - 1.0), g_sd / G_MPS2)
     top_apex = Apex(float(hb), float(np.linalg.norm([np.std(tops[:, 1]), floor_m,
                                                      scale_rel * hb])),
@@ -446,7 +420,7 @@ def _measured(t, world, com, flying, traj: Trajectory, t0, t0_sd, noise, floor_m
     ok = seen & np.isfinite(angle)
     angle[ok] = np.unwrap(angle[ok])
     A = np.stack([np.ones(ok.sum()), t[ok] - t0], axis=1)
-    coef, res, *_ = np.linalg.lstsq(A, angle[ok], rcond=None)
+    coef, *_ = np.linalg.lstsq(A, angle[ok], rcond=None)
     resid = angle[ok] - A @ coef
     rate_sd = math.sqrt(float(resid @ resid) / max(ok.sum() - 2, 1)
                         / float(((t[ok] - t[ok].mean()) ** 2).sum()) * correlation_factor(resid))

@@ -15,7 +15,6 @@ import contextlib
 import dataclasses
 import hashlib
 import json
-import math
 import os
 import threading
 import time
@@ -375,7 +374,7 @@ def _flight_drag(flight: FlightResult) -> float:
     from .flight import GRAVITY_WARN
 
     tr = flight.trajectory
-    k, k_sd = tr.drag_per_m, math.sqrt(max(tr.covariance[5, 5], 0.0))
+    k, k_sd = tr.drag_per_m, float(tr.sds[5])
     if abs(tr.gravity_mps2 / G_MPS2 - 1.0) > GRAVITY_WARN or not k > 2.0 * k_sd:
         warnings.warn(f"flight clip {flight.video}: its drag ({k:.4f} ± {k_sd:.4f} /m, the "
                       f"flight falling at {tr.gravity_mps2:.2f} m/s²) is not put into the "
