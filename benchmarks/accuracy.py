@@ -729,8 +729,8 @@ def flights(seeds: list[int]) -> None:
                 camera = plane_pose(lens, photo.paths[0], kind="checkerboard", pattern=(9, 6),
                                     square_m=0.06)
                 path, truth = case.render(tmp)
-                f, t = analyse_flight(path, spec=spec, camera=camera).flight_summary(), \
-                    truth["flight"]
+                result = analyse_flight(path, spec=spec, camera=camera)
+                f, t = result.flight_summary(), truth["flight"]
                 apex = f.top_apex_clearance_m - t["top_apex_clearance_m"]
                 when = f.top_apex_time_s - t["top_apex_time_s"]
                 gain = f.com_apex_gain_m - t["com_apex_gain_m"]
@@ -748,8 +748,37 @@ def flights(seeds: list[int]) -> None:
                       f"{gain * 1e3:+10.2f} ({f.com_apex_gain_sd_m * 1e3:.2f})"
                       f"{100 * g:+8.3f}{turn:+9.2f} ({f.rotation_sd_degps:.2f})"
                       + ("" if ok else "   short of a target"))
+                if not ok:
+                    print("      " + _flight_shortfall(case, truth, result, path))
     print(f"{met} of {total} flights meet every target (B's apex within 0.5 % and 3 sd, its "
           "time within 5 ms, the CoM's rise within 3 sd, the gravity within 1 %)")
+
+
+def _flight_shortfall(case, truth: dict, result, path: Path) -> str:
+    """What a flight short of a target shows: the truth's two highest crests of B's clearance
+    (the linkage swings in flight) and F's tracking error in the three frames after the
+    lift."""
+    from scipy.signal import find_peaks
+
+    from pipeline.synthetic.flight import with_drag
+    from pipeline.synthetic.motion import trial_motion
+
+    motion = with_drag(trial_motion(load_robot(), charged_angle_rad=math.radians(
+        case.charged_deg), release_time_s=truth["release_time_s"],
+        end_time_s=(truth["frames"] + 1) / case.sensor.fps), case.shortfall,
+        tumble_degps=case.tumble_degps)
+    t0 = motion.takeoff_time_s
+    grid = np.arange(t0, truth["frames"] / case.sensor.fps, 1e-4)
+    b = motion.joints_3d(grid)[:, 0, 1]
+    crests = sorted(find_peaks(b)[0], key=lambda i: -b[i])[:2]
+    rows = pd.read_csv(path.with_suffix(".truth.csv"))
+    lift = int(math.ceil(t0 * case.sensor.fps))
+    seen = result.tracks.positions()[lift:lift + 3, 1]
+    true = rows[["F_x_px_exp", "F_y_px_exp"]].to_numpy()[lift:lift + 3]
+    return ("truth's crests of B: " + ", ".join(f"{b[i] * 1e3:.3f} mm at {(grid[i] - t0) * 1e3:.1f}"
+                                             " ms" for i in crests)
+            + f"; F off by up to {np.nanmax(np.hypot(*(seen - true).T)):.2f} px in the three "
+            "frames after the lift")
 
 
 def main() -> None:
