@@ -917,6 +917,14 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
                           f"{' and '.join(jumps)} would take off: does "
                           f"{_spec_named(spec)} describe this robot (masses, springs)?"
                           f"{_spec_beside(video, spec, ' ')}", PipelineWarning, stacklevel=2)
+    if kin.took_off and spec.kind == "rhomboid":
+        for marker, a, b, _ in tracks.gaps:
+            if marker == "F" and b is not None and a <= kin.takeoff_frame <= b + 1:
+                warnings.warn(f"{video}: the foot is hidden in frames {a + start}–{b + start}, "
+                              f"through the take-off (frame {kin.takeoff_frame + start:.1f}): "
+                              "its lift is timed from the frames before and after, the knee "
+                              "angle and the centre of mass there from the three joints seen "
+                              "(their sds wider)", PipelineWarning, stacklevel=2)
     apart = _disagreement(kin)
     if abs(apart) > GROUND_REACTION_DISAGREES_SD:
         warnings.warn(f"{video}: the foot leaves the ground {kin.lift_time.value * 1e3:.2f} ms "

@@ -14,8 +14,9 @@ from . import columns as col
 from .columns import A, B, D, F
 from .robot import BatonSpec, MarkerSetSpec, PrismaticSpec, RobotSpec, Spec
 
-__all__ = ["LINKS", "link_lengths", "knee_angles", "fill_knees", "centre_of_mass",
-           "raw_series", "axis_components", "unturned", "rod_angles", "rod_side"]
+__all__ = ["LINKS", "link_lengths", "knee_angles", "fill_knees", "fill_ends",
+           "centre_of_mass", "raw_series", "hidden_end_variance", "axis_components", "unturned",
+           "rod_angles", "rod_side"]
 
 LINKS = ((B, A), (A, F), (B, D), (D, F))
 """The four links, as pairs of joints."""
@@ -60,6 +61,60 @@ def fill_knees(world: np.ndarray, length_m: float) -> np.ndarray:
     return out
 
 
+def fill_ends(world: np.ndarray) -> np.ndarray:
+    """B or F missing in a frame where the three other joints are measured, placed where the
+    linkage puts it: the rhombus's diagonals bisect each other, so the hidden end is the other
+    one reflected through the knees' midpoint (F = A + D − B, B = A + D − F; the mirror
+    placement, on the seen end's side, is B itself). Every measured joint keeps its
+    measurement."""
+    out = world.copy()
+    seen = np.isfinite(world).all(axis=2)
+    for k, other in ((F, B), (B, F)):
+        fill = ~seen[:, k] & seen[:, [A, D, other]].all(axis=1)
+        out[fill, k] = world[fill, A] + world[fill, D] - world[fill, other]
+    return out
+
+
+def _knee_angle(world: np.ndarray) -> np.ndarray:
+    th_a, th_d = knee_angles(world)
+    both = np.isfinite(th_a) & np.isfinite(th_d)
+    return np.where(both, 0.5 * (th_a + th_d), np.where(np.isfinite(th_a), th_a, th_d))
+
+
+def hidden_end_variance(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndarray]:
+    """Where :func:`fill_ends` placed B or F, how many times the variance of a frame with all
+    four joints measured the knee angle's and the CoM height's have (1 elsewhere): the squared
+    gradient of each with respect to the joints' coordinates (markers of equal, independent
+    noise), through the placed end against through the four, by central differences at the
+    frame's pose. Keys ``knee_angle`` and ``com_y``."""
+    n = len(world)
+    out = {"knee_angle": np.ones(n), "com_y": np.ones(n)}
+    seen = np.isfinite(world).all(axis=2)
+    filled = fill_ends(world)
+    rows = np.flatnonzero(~seen[:, [B, F]].all(axis=1) & np.isfinite(filled).all(axis=(1, 2)))
+    if not len(rows):
+        return out
+    pose = filled[rows]
+    quantities = {"knee_angle": _knee_angle, "com_y": lambda w: centre_of_mass(w, spec)[:, 1]}
+    h = 1e-6 * max(spec.segment_length_m, 1e-9)
+    for name, of in quantities.items():
+        full, placed = np.zeros(len(rows)), np.zeros(len(rows))
+        for k in range(4):
+            for c in range(2):
+                step = np.zeros_like(pose)
+                step[:, k, c] = h
+                # through the four joints; through the three seen, the hidden end placed
+                full += ((of(pose + step) - of(pose - step)) / (2 * h)) ** 2
+                hidden = pose + step, pose - step
+                up, down = (w.copy() for w in hidden)
+                for w in (up, down):
+                    w[~seen[rows]] = np.nan
+                placed += ((of(fill_ends(up)) - of(fill_ends(down))) / (2 * h)) ** 2 \
+                    * np.isfinite(world[rows, k, c])
+        out[name][rows] = placed / np.maximum(full, 1e-300)
+    return out
+
+
 def centre_of_mass(world: np.ndarray, spec: RobotSpec) -> np.ndarray:
     """CoM ``(n, 2)`` from the mass budget: joints at the joints, links at their midpoints."""
     m = spec.masses_kg
@@ -79,16 +134,18 @@ def raw_series(world: np.ndarray, spec: Spec) -> dict[str, np.ndarray]:
     if spec.kind != "rhomboid":
         return _two_marker_series(world, spec)
     L = spec.segment_length_m
-    th_a, th_d = knee_angles(world)
-    com = centre_of_mass(fill_knees(world, L), spec)
+    # B or F hidden: placed by the linkage for the angle and the CoM (the foot's height, from
+    # which the take-off is timed, stays as measured: the lift from its frames before and
+    # after)
+    placed = fill_ends(world)
+    th_a, th_d = knee_angles(placed)
+    com = centre_of_mass(fill_knees(placed, L), spec)
     # the triangles BAF and BDF have the same sides, so the same angle at the knee: one knee
     # hidden, the other gives it
-    both = np.isfinite(th_a) & np.isfinite(th_d)
-    knee = np.where(both, 0.5 * (th_a + th_d), np.where(np.isfinite(th_a), th_a, th_d))
     return {"knee_angle_A_rad": th_a, "knee_angle_D_rad": th_d,
-            "knee_angle_raw_rad": knee, "com_y_raw_m": com[:, 1],
+            "knee_angle_raw_rad": _knee_angle(placed), "com_y_raw_m": com[:, 1],
             "foot_y_raw_m": world[:, F, 1],
-            "stroke_raw": np.linalg.norm(world[:, B] - world[:, F], axis=1) / (2 * L),
+            "stroke_raw": np.linalg.norm(placed[:, B] - placed[:, F], axis=1) / (2 * L),
             col.COM_X: com[:, 0]}
 
 

@@ -42,7 +42,7 @@ from scipy.optimize import least_squares
 from . import G_MPS2, columns as col
 from .columns import A, D
 from .errors import FreeFallError, MeasurementError, NoTakeoff
-from .geometry import knee_angles, raw_series
+from .geometry import hidden_end_variance, knee_angles, raw_series
 from .model.takeoff import classify_takeoff
 from .robot import RobotSpec, Stroke
 from .smoothing import Smoothed, butterworth, central_difference, smooth
@@ -582,7 +582,8 @@ def measure(world: np.ndarray, *, fps: float, spec: RobotSpec, static_frames: in
                             (ev.release_s, ev.release_sd_s), exposure, spec,
                             ang_floor=floors.angle_var, systematic_rad=floors.angle_rad,
                             reason=ev.no_takeoff_reason)
-    ts, smoothers, knee = _smoothed(t, raw, ev, floors, spec.stroke)
+    hidden = hidden_end_variance(world, spec) if spec.kind == "rhomboid" else None
+    ts, smoothers, knee = _smoothed(t, raw, ev, floors, spec.stroke, hidden)
     return _takeoff_state(t, raw, ts, smoothers, knee, ev, floors, spec, fps=fps,
                           drag_per_m=drag_per_m,
                           exposure=exposure, scale_sd_rel=scale_sd_rel,
@@ -644,11 +645,14 @@ def _events(world: np.ndarray, t: np.ndarray, raw: dict, static_frames: int, exp
                    stops=tuple(k for k in stops if k > k_to))
 
 
-def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, stroke: Stroke):
+def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, stroke: Stroke,
+              hidden: dict[str, np.ndarray] | None = None):
     """The smoothed series over the analysis window (release − 50 frames to take-off + 60),
     each one's process noise by the likelihood of the dynamic part of it: the time-series
     columns, the smoothers by name, and the stroke's (the knee angle's) smoother across the
-    take-off with its first frame."""
+    take-off with its first frame. ``hidden``: the knee angle's and the CoM height's variance,
+    per frame, in units of a frame with every joint measured
+    (:func:`~pipeline.geometry.hidden_end_variance`)."""
     n, dt = len(t), t[1] - t[0]
     k_r, k_to = ev.release_frame, ev.takeoff_frame
     events = [k_r, k_to]
@@ -682,8 +686,11 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, stroke: St
         one = np.zeros(b_ - a_, bool) if "knee_angle_A_rad" not in raw else \
             ~(np.isfinite(raw["knee_angle_A_rad"][a_:b_])
               & np.isfinite(raw["knee_angle_D_rad"][a_:b_]))
+        scale = np.where(one, 2.0, 1.0)
+        if hidden is not None:                  # (B or F placed by the linkage)
+            scale = np.maximum(scale, hidden["knee_angle"][a_:b_])
         s = _smooth_series(theta[a_:b_], dt, r_theta, local, win,
-                           r_scale=np.where(one, 2.0, 1.0) if one.any() else None)
+                           r_scale=scale if np.any(scale != 1.0) else None)
         put(name if a_ <= k_to < b_ else f"{name}_{a_}", s,
             stroke.column, stroke.rate_column, None, (a_, b_))
         if a_ <= k_to - 1 < b_:
@@ -699,8 +706,11 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, stroke: St
             ("stroke", raw["stroke_raw"], (col.STROKE, None, None), events + stops, None)):
         floor = floors.position_var if name != "stroke" else (1e-6) ** 2
         r = _static_variance(z, ev.static_frames, floor)
+        scale = None if hidden is None or name != "com_y" else hidden["com_y"][w0:w1]
         s = _smooth_series(z[w0:w1], dt, r, [k - w0 for k in ev_ if w0 <= k < w1], (lo, hi),
-                           quiet_from=None if quiet is None else quiet - w0)
+                           quiet_from=None if quiet is None else quiet - w0,
+                           r_scale=scale if scale is not None and np.any(scale != 1.0)
+                           else None)
         put(name, s, *cols, seg=(w0, w1))
     return ts, smoothers, knee
 

@@ -289,8 +289,13 @@ class _Marker:
             return False
         # (measured by the edges or by the smear model, a marker's contrast is over its rim or
         # over the scene beyond it: each is weighed against its own kind; its surround is not,
-        # as mains flicker moves a light scene's by more than a partly covered marker's)
+        # as mains flicker moves a light scene's by more than a partly covered marker's. A
+        # marker coming back from a gap is weighed against its last looks of either kind
+        # where it has too few of its own: it comes out from behind what hid it part by part,
+        # and its edges fail while it does)
         alike = [v for v, e in self.recent if math.isfinite(e) == bool(c.edges)]
+        if self.gap_start is not None and len(alike) < OWN_LOOK_MIN:
+            alike = [v for v, _ in self.recent]
         if len(alike) >= OWN_LOOK_MIN:
             contrast = statistics.median(alike)
             if not CONTRAST_DROP < c.contrast / contrast < 1.0 / CONTRAST_DROP:
@@ -795,8 +800,10 @@ class _Tracker:
         self.shutter, self.fps = shutter, (source.fps if shutter is not None else 0.0)
         self.a_side = 1.0           # A left of the B→F axis (+1) or right of it (-1)
         self.a_offsets: deque[tuple[int, float]] = deque(maxlen=2)   # A's distance from it
-        self.linkage_offsets: dict[int, tuple[int, float, float] | None] = {A: None, D: None}
-        """Each knee's last offset from where B, F and the links put it: (frame, dx, dy)."""
+        self.linkage_offsets: dict[int, tuple[int, float, float] | None] = {
+            A: None, D: None, B: None, F: None}
+        """Each knee's last offset from where B, F and the links put it, and each end's from
+        where the other three joints put it: (frame, dx, dy)."""
         self.width, self.height, self.max_gap = source.width, source.height, max_gap
         self.joints = det.joints
         self.links = links if links is not None else neighbours(self.joints)
@@ -853,10 +860,12 @@ class _Tracker:
         found: dict[int, Centre] = {}
         reasons: dict[int, str] = {}
         for k in self.own:                # B and F first: their own motion predicts them
-            if mk[k].lost_at is None:
+            # (the rhombus's end in a gap: where the knees and the other end put it, after)
+            if mk[k].lost_at is None and (mk[k].gap_start is None or not self.has_knees):
                 self._find(frame, i, k, expected, found, reasons)
         if self.has_knees:
             self._step_knees(frame, i, expected, found, reasons)
+            self._step_ends(frame, i, expected, found, reasons)
         if self.anchored:
             self._step_anchored(frame, i, expected, found, reasons)
         pos = np.full((len(mk), 2), np.nan)
@@ -950,6 +959,40 @@ class _Tracker:
                 self._check_linkage(i, found, reasons, expected)
         if A in found and B in found and F in found:
             self.a_offsets.append((i, _axis_offset(found[B], found[F], found[A])))
+
+    def _step_ends(self, frame: np.ndarray, i: int, expected: list, found: dict,
+                   reasons: dict) -> None:
+        """B and F of frame ``i`` against where the three other joints found there put each
+        (the rhombus's diagonals bisect each other: F at A + D − B, B at A + D − F, each
+        moved by its last offset from there, which the perspective of a camera askew to the
+        robot's plane changes slowly): one not found by its own motion (covered, or
+        reappearing after a gap) is looked for there, and one found is no measurement of its
+        marker where it departs from its own look or from the linkage
+        (:meth:`_check_linkage`)."""
+        for k, other in ((F, B), (B, F)):
+            m = self.markers[k]
+            if m.lost_at is not None:
+                continue
+            if not all(j in found for j in (A, D, other)):
+                if k not in found and m.gap_start is not None:      # by its own motion
+                    self._find(frame, i, k, expected, found, reasons)
+                if k in found and m.gap_start is not None and m.departs(found[k]):
+                    del found[k]
+                    reasons[k] = "partly hidden"
+                continue
+            a, d, o = found[A], found[D], found[other]
+            place = [a.x + d.x - o.x, a.y + d.y - o.y]
+            last = self.linkage_offsets[k]
+            if last is not None:
+                place = [place[0] + last[1], place[1] + last[2]]
+            if k not in found:
+                expected[k] = tuple(place)
+                self._find(frame, i, k, expected, found, reasons, trusted=True)
+            if k not in found:
+                continue
+            self._check_linkage(i, found, reasons, {k: (place[0] - (last or (0, 0, 0))[1],
+                                                        place[1] - (last or (0, 0, 0))[2])},
+                                joints=(k,))
 
     def _at_knee_row(self, i: int, b: Centre, f: Centre
                      ) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -1134,15 +1177,17 @@ class _Tracker:
                     del found[k]
                     reasons[k] = "wrong side"
 
-    def _check_linkage(self, i: int, found: dict, reasons: dict, expected) -> None:
-        """A knee is no measurement of its marker (a part of it covered, an occluder's edge
-        beside it) where its look departs from its own (:meth:`_Marker.departs`), or where its
-        offset from the place B, F and the link lengths put it (``expected``: a camera askew
-        to the robot's plane makes it a few pixels that change as the robot opens) jumps from
-        the last one by more than :data:`LINKAGE_JUMP_RADII` and :data:`LINKAGE_JUMP_SPEED` of
-        its motion per frame: a gap, which the linkage bridges until it shows whole again.
-        Across a gap the offset may have drifted by :data:`LINKAGE_DRIFT_PX` a frame."""
-        for k in (A, D):
+    def _check_linkage(self, i: int, found: dict, reasons: dict, expected,
+                       joints: tuple[int, ...] = (A, D)) -> None:
+        """A knee (or an end, ``joints``) is no measurement of its marker (a part of it
+        covered, an occluder's edge beside it) where its look departs from its own
+        (:meth:`_Marker.departs`), or where its offset from the place the linkage puts it
+        (``expected``; a knee's from B, F and the link lengths: a camera askew to the robot's
+        plane makes it a few pixels that change as the robot opens) jumps from the last one by
+        more than :data:`LINKAGE_JUMP_RADII` and :data:`LINKAGE_JUMP_SPEED` of its motion per
+        frame: a gap, which the linkage bridges until it shows whole again. Across a gap the
+        offset may have drifted by :data:`LINKAGE_DRIFT_PX` a frame."""
+        for k in joints:
             if k not in found:
                 continue
             c, p = found[k], expected[k]

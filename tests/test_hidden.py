@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from pipeline.columns import A, B, D, F
-from pipeline.geometry import fill_knees, knee_angles, raw_series
+from pipeline.geometry import (fill_ends, fill_knees, hidden_end_variance, knee_angles,
+                               raw_series)
 from pipeline.smoothing import smooth
 
 L = 0.075
@@ -46,6 +47,49 @@ def test_a_hidden_knee_is_placed_by_the_linkage_and_a_seen_one_kept():
     np.testing.assert_array_equal(filled[1, D], seen)
     np.testing.assert_array_equal(filled[0], world[0])
     np.testing.assert_array_equal(filled[:, [B, F]], world[:, [B, F]])
+
+
+@pytest.mark.parametrize("end", [B, F])
+def test_a_hidden_end_is_placed_by_the_linkage(end, demonstrator):
+    """B or F hidden, the three other joints seen: the end where the rhombus puts it (exact for
+    a kite of equal links), so the knee angle and the CoM are those of the whole pose; the foot's
+    height stays as measured (NaN: its lift is timed from its frames before and after)."""
+    thetas = np.radians([40.0, 80.0, 120.0])
+    world = np.stack([kite(th) for th in thetas])
+    whole = raw_series(world, demonstrator)
+    world[1, end] = np.nan
+    np.testing.assert_allclose(fill_ends(world)[1], kite(thetas[1]), atol=1e-15)
+    series = raw_series(world, demonstrator)
+    np.testing.assert_allclose(series["knee_angle_raw_rad"], thetas, atol=1e-12)
+    np.testing.assert_allclose(series["com_y_raw_m"], whole["com_y_raw_m"], atol=1e-15)
+    assert np.isnan(series["foot_y_raw_m"][1]) == (end == F)
+    two = world.copy()
+    two[1, A] = np.nan                     # two joints hidden: nothing placed
+    assert np.isnan(fill_ends(two)[1, end]).all()
+
+
+@pytest.mark.parametrize("end", [B, F])
+def test_a_placed_end_s_variance_is_that_of_its_noise(end, demonstrator):
+    """The variance scales of :func:`hidden_end_variance` (the knee angle's and the CoM
+    height's through the placed end, against through the four joints) agree within 5 % with a
+    Monte Carlo of 40 000 poses whose markers carry independent noise of 0.1 mm, at three
+    poses; 1 where every joint is seen; the knee angle's is 2 + cos θ."""
+    rng = np.random.default_rng(3)
+    for theta in np.radians([35.0, 90.0, 150.0]):
+        pose = kite(theta)
+        noisy = pose + rng.normal(0.0, 1e-4, (40_000, 4, 2))
+        hidden = noisy.copy()
+        hidden[:, end] = np.nan
+        full, placed = raw_series(noisy, demonstrator), raw_series(hidden, demonstrator)
+        pair = np.stack([pose, pose])
+        pair[1, end] = np.nan
+        scale = hidden_end_variance(pair, demonstrator)
+        for key, column in (("knee_angle", "knee_angle_raw_rad"), ("com_y", "com_y_raw_m")):
+            ratio = np.var(placed[column]) / np.var(full[column])
+            assert scale[key][0] == 1.0
+            assert scale[key][1] == pytest.approx(ratio, rel=0.05), (key, theta)
+        # (the knee angle's comes out 2 + cos θ: 3 closed, 1 straight)
+        assert scale["knee_angle"][1] == pytest.approx(2.0 + math.cos(theta), rel=1e-6)
 
 
 def test_measurements_of_twice_the_variance_widen_the_smoothed_sd():
@@ -116,3 +160,92 @@ def test_a_knee_behind_a_paddle_is_a_gap_not_a_wrong_measurement(paddled, demons
     dk = math.degrees(kin.takeoff_angle.value) - motion.stance.takeoff.knee_angle_deg
     assert abs(dk) < 0.6 and abs(dk) < 3 * math.degrees(kin.takeoff_angle.sd)
     assert abs(kin.takeoff_com_vy.value / motion.stance.takeoff.com_vy_mps - 1) < 0.005
+
+
+def _paddle_clip(spec, joint: str, seed: int):
+    """:func:`blurred_footage`'s trial rendered with the renderer's paddle crossing ``joint``
+    (``texture_seed`` 1: at the push's middle, 2: at the take-off), and without it:
+    ``(motion, clip, bare, covered)``, ``covered`` each frame's share of the joint's disc
+    that the paddle changes."""
+    from pipeline.synthetic.footage import NoisyFrames
+    from pipeline.synthetic.motion import trial_motion
+    from pipeline.synthetic.raster import FrameRenderer, Scene, Sensor, default_camera
+
+    motion = trial_motion(spec, charged_angle_rad=math.radians(25.0),
+                          release_time_s=20.37e-3, end_time_s=0.14)
+    cam = default_camera(400, 480, scale_px_per_m=450.0, focal_px=800.0)
+    sensor = Sensor(exposure_s=1e-3, noise_sigma=0.0)
+    renderers = [FrameRenderer(motion, cam, sensor=sensor, scene=Scene(
+        occluder=paddle, occluded_joint=joint if paddle else "", texture_seed=seed))
+        for paddle in (True, False)]
+    clip, bare = (NoisyFrames(r, 120) for r in renderers)
+    yy, xx = np.mgrid[0:cam.height_px, 0:cam.width_px]
+    covered = np.zeros(len(clip.frames))
+    for i, (f, g) in enumerate(zip(clip.frames, bare.frames)):
+        x, y = clip.truth[f"{joint}_x_px"][i], clip.truth[f"{joint}_y_px"][i]
+        disc = (xx - x) ** 2 + (yy - y) ** 2 <= renderers[0].marker_r ** 2
+        covered[i] = np.mean(np.abs(f[disc].astype(float) - g[disc]) > 1.0)
+    return motion, clip, bare, covered
+
+
+@pytest.mark.parametrize("joint, seed", [("F", 2), ("B", 1), ("F", 1), ("B", 2)])
+def test_an_end_behind_a_paddle_is_a_gap_placed_by_the_linkage(joint, seed, demonstrator):
+    """A paddle crosses the foot (or the body marker) at the take-off (or at the push): every
+    measurement of it is where it was drawn within 0.6 px, it is a gap while half covered or
+    more, measured again in every frame after the paddle has left it, and the take-off is
+    still measured (the foot's lift from its frames before and after the gap, the knee angle
+    and the CoM from the three joints seen): the knee angle within 0.6° and 3 sd, the CoM
+    velocity within 0.5 % and 3 sd, the take-off instant within 0.05 frame and 3 sd. The
+    smoothed knee angle's sd is wider where the end is placed than without the paddle."""
+    from pipeline.synthetic.footage import measure_trial
+
+    motion, clip, bare, covered = _paddle_clip(demonstrator, joint, seed)
+    k = "BADF".index(joint)
+    touched = np.flatnonzero(covered > 0)
+    assert (covered >= 1.0).sum() >= 3
+    tracks, m = measure_trial(clip.source(seed=1), demonstrator)
+    pos, truth = tracks.positions(), clip.truth
+    err = np.hypot(pos[:, k, 0] - truth[f"{joint}_x_px_exp"],
+                   pos[:, k, 1] - truth[f"{joint}_y_px_exp"])
+    seen = np.isfinite(err)
+    assert np.max(err[seen]) < 0.6
+    assert not seen[covered >= 0.5].any()
+    assert seen[touched[-1] + 1:].all()
+    kin, st = m.kinematics, motion.stance.takeoff
+    dk = math.degrees(kin.takeoff_angle.value) - st.knee_angle_deg
+    assert abs(dk) < 0.6 and abs(dk) < 3 * math.degrees(kin.takeoff_angle.sd)
+    dv = kin.takeoff_com_vy.value - st.com_vy_mps
+    assert abs(dv) < 0.005 * st.com_vy_mps and abs(dv) < 3 * kin.takeoff_com_vy.sd
+    dt = kin.takeoff_time.value - motion.takeoff_time_s
+    assert abs(dt) < 0.05 / clip.fps and abs(dt) < 3 * kin.takeoff_time.sd
+    _, plain = measure_trial(bare.source(seed=1), demonstrator)
+    gap = ~seen & (covered > 0)
+    sd, sd_plain = (r.kinematics.timeseries["knee_angle_rad_sd"].to_numpy()[gap]
+                    for r in (m, plain))
+    assert np.all(sd > sd_plain)
+
+
+@pytest.mark.slow
+def test_a_foot_hidden_through_the_take_off_is_analysed_and_said(tmp_path, demonstrator):
+    """The analysis of a clip (the default camera, H.264) whose foot a paddle hides through the
+    take-off: the take-off within 0.6°, 0.5 % and 3 sd of the truth, the foot's gap in
+    ``tracking.gaps``, and one warning naming its frames and the take-off's."""
+    from pipeline.analysis import analyse_video
+    from pipeline.synthetic.clips import render_trial
+    from pipeline.synthetic.raster import Scene
+
+    truth = render_trial(demonstrator, tmp_path / "hidden.mp4", seed=4,
+                         scene=Scene(occluder=True, occluded_joint="F", texture_seed=2))
+    with pytest.warns(Warning) as caught:
+        result = analyse_video(tmp_path / "hidden.mp4", spec=demonstrator, decode_threads=1)
+    to = result.summary.takeoff
+    dk = to.knee_angle.value - truth["takeoff"]["knee_angle_deg"]
+    assert abs(dk) < 0.6 and abs(dk) < 3 * to.knee_angle.sd
+    dv = to.com_vertical_velocity.value - truth["takeoff"]["com_vertical_velocity_mps"]
+    assert abs(dv) < 0.005 * truth["takeoff"]["com_vertical_velocity_mps"]
+    assert abs(dv) < 3 * to.com_vertical_velocity.sd
+    gaps = [g for g in result.summary.tracking.gaps if g.marker == "F"
+            and g.first <= truth["takeoff"]["frame"] <= g.last + 1]
+    assert len(gaps) == 1
+    said = [str(w.message) for w in caught if "foot is hidden" in str(w.message)]
+    assert len(said) == 1 and f"frames {gaps[0].first}–{gaps[0].last}" in said[0]

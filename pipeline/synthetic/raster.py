@@ -105,6 +105,10 @@ class Scene:
     back (drawn with ``texture_seed``: which knee, at the push's middle or at the take-off,
     how fast), the marker wholly hidden for a few frames; its handle points away from the
     robot."""
+    occluded_joint: str = ""
+    """The joint the :attr:`occluder` crosses, ``"B"``, ``"A"``, ``"D"`` or ``"F"`` (an end's
+    paddle comes from the side ``texture_seed`` draws), instead of a knee drawn with
+    ``texture_seed``."""
     clutter: bool = False
     """Things behind the robot (drawn with ``texture_seed``): a ruler nearly as bright (or
     dark) as the markers lying on the ground, its end touching F's marker from one side; a
@@ -117,6 +121,9 @@ class Scene:
             raise ValueError(f"scene ground must be 'plate' or 'line', got {self.ground!r}")
         if not self.marker_diameter_px > 0 or not self.link_width_ratio >= 0:
             raise ValueError("marker_diameter_px must be > 0 and link_width_ratio >= 0")
+        if self.occluded_joint not in ("", "B", "A", "D", "F"):
+            raise ValueError("scene occluded_joint must be B, A, D, F or empty, got "
+                             f"{self.occluded_joint!r}")
         if not 0.0 <= self.flicker_amplitude < 1.0:
             raise ValueError(f"flicker_amplitude must be in [0, 1), got {self.flicker_amplitude}")
         if self.colours_bgr is not None and (len(self.colours_bgr) != 3 or any(
@@ -309,9 +316,12 @@ class FrameRenderer:
         push = m.release_time_s + 0.5 * (m.takeoff_time_s - m.release_time_s) \
             if m.took_off else m.release_time_s + 0.02
         t0 = push if rng.uniform() < 0.5 or not m.took_off else m.takeoff_time_s
-        knee = 1 if rng.uniform() < 0.5 else 2
+        side = rng.uniform() < 0.5
+        knee = "BADF".index(self.scene.occluded_joint) if self.scene.occluded_joint else \
+            1 if side else 2
         at = self.camera.world_to_image(m.joints_world([t0])[0])
-        outward = 1.0 if at[knee][0] > at[0][0] else -1.0
+        outward = (1.0 if side else -1.0) if knee in (0, 3) else \
+            1.0 if at[knee][0] > at[0][0] else -1.0
         speed = rng.uniform(3.0, 6.0) * self.marker_r * self.sensor.fps / 4.0
         return at[knee], np.array([outward * speed, 0.0]), t0
 
