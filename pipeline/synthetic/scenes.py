@@ -10,8 +10,8 @@ clips are saved with lossy or lossless codecs; in flight the robot leaves the to
 its knees meet (or pass each other, without a knee stop); a weak spring makes a slow hop, or
 no take-off at all; the push twists the robot about its axis, out of the camera's plane;
 a ruler's end and a cable touch the markers, and marker-like dots lie on the wall; a rolling
-shutter reads the rows over most of a frame interval; a paddle swept in front of a knee hides
-it for a few frames at the push or at the take-off; 6–8 px markers are saved at H.264 CRF
+shutter reads the rows over most of a frame interval; a paddle swept in front of a knee, the foot
+or the body marker hides it for a few frames at the push or at the take-off; 6–8 px markers are saved at H.264 CRF
 28–32; a phone films at 240 fps in colour, its rows read over 2–4 ms and its frames captured
 off an even clock, the capture times its H.264 timestamps.
 
@@ -63,6 +63,7 @@ KINDS = (
     "occluder across a knee",
     "tiny markers, high CRF",
     "phone, 240 fps",
+    "occluder across an end",
 )
 """What each case of the matrix is made to show (the cases cycle through these)."""
 
@@ -147,7 +148,7 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
     flight = 45
     n_frames = None
     colour, colours, quadrants, yaw, clutter = False, None, False, 0.0, False
-    readout, order, occluder, high_crf = 0.0, "top-down", False, None
+    readout, order, occluder, high_crf, occluded = 0.0, "top-down", False, None, ""
     fps, jitter, rise = 1000.0, 0.0, 0.45
     if kind == "backed markers":
         backing = u(1.6, 2.2)
@@ -198,6 +199,8 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
         readout, order = u(0.5e-3, 0.9e-3), ("top-down" if u() < 0.5 else "bottom-up")
     elif kind == "occluder across a knee":
         occluder = True
+    elif kind == "occluder across an end":     # the foot or the body marker
+        occluder, occluded = True, "F" if u() < 0.5 else "B"
     elif kind == "tiny markers, high CRF":
         scale, diameter, codec = u(500.0, 800.0), u(6.0, 8.0), "x264"
         high_crf = int(rng.integers(28, 33))
@@ -224,7 +227,8 @@ def _case(k: int, kind: str, rng: np.random.Generator) -> SceneCase:
                     textured_background=textured, uneven_lighting=float(vignette),
                     flicker_amplitude=float(flicker), flicker_hz=flicker_hz,
                     texture_seed=int(rng.integers(1 << 16)), colours_bgr=colours,
-                    quadrant_markers=quadrants, clutter=clutter, occluder=occluder),
+                    quadrant_markers=quadrants, clutter=clutter, occluder=occluder,
+                    occluded_joint=occluded),
         codec=codec, crf=crf, hold_frames=int(rng.integers(20, 41)),
         release_phase=float(u(0.0, 1.0)), flight_frames=flight, seed=int(rng.integers(1 << 16)),
         n_frames=None if n_frames is None else n_frames + 40, yaw_rate_degps=float(yaw))
