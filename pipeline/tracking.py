@@ -44,9 +44,9 @@ from .columns import A, B, D, F
 from .capture import RollingShutter, marker_offsets, retimed
 from .errors import TrackingError, VideoError, located
 from .frames.video import VideoSource
-from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, StillMarker,
-                             edge_reach_px, estimate_noise, in_view, marker_look, measure_marker,
-                             smear_centre, spatial_noise)
+from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, SMEAR_MODEL_RADII, Centre,
+                             MarkerLook, StillMarker, edge_reach_px, estimate_noise, in_view,
+                             marker_look, measure_marker, smear_centre, spatial_noise)
 from .markers.colour import (LUMA, fisher_projection, named_colour, sticker_projections,
                              texture_noise)
 from .markers.detect import (QUADRANT, RobotDetection, RobotNotFound, Roi, find_pair,
@@ -92,6 +92,9 @@ EDGE_RMS_PX = 0.15
 """... this (px) and ..."""
 EDGE_RMS_FACTOR = 4.0
 """... this many times their recent median."""
+COVERED = ("partly hidden", "off the linkage")
+"""The gap reasons of a marker covered in part: coming back, it is measured as before (by its
+edges where they measured it) or not at all."""
 LINKAGE_JUMP_RADII = 1.0
 """A knee's offset from where B, F and the link lengths put it moves by at most this many of
 its marker's radii (perspective moves it by a few pixels as the robot rises) ..."""
@@ -296,6 +299,13 @@ class _Marker:
         alike = [v for v, e in self.recent if math.isfinite(e) == bool(c.edges)]
         if self.gap_start is not None and len(alike) < OWN_LOOK_MIN:
             alike = [v for v, _ in self.recent]
+            # (back from behind something, a marker whose edges always measured it and whose
+            # edges were tried, smeared by less than SMEAR_MODEL_RADII radii, but failed: a
+            # part of it is still covered)
+            if not c.edges and self.gap_reason in COVERED and \
+                    c.smear_px <= SMEAR_MODEL_RADII * self.look.radius_px and \
+                    all(math.isfinite(e) for _, e in self.recent):
+                return True
         if len(alike) >= OWN_LOOK_MIN:
             contrast = statistics.median(alike)
             if not CONTRAST_DROP < c.contrast / contrast < 1.0 / CONTRAST_DROP:

@@ -34,11 +34,6 @@ SHORT: dict[tuple[str, str], str] = {
                         "MPEG-4 part 2 (4:2:0 chroma): centres 0.16 px RMS still, 0.23 px "
                         "moving, read through the chroma's half resolution and its codec "
                         "texture (the take-off is within every target)",
-    ("s22", "markers"): "25 px light markers, a dark paddle pushed in front of knee D at the "
-                        "take-off: centres 0.24 px RMS moving, two frames of D partly covered "
-                        "(2.5 and 3.3 px off) measured by the smear model, whose fit no check "
-                        "of the marker's own look weighs (the take-off is within every "
-                        "target)",
 }
 
 
