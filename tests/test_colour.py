@@ -135,3 +135,25 @@ def test_a_projection_from_the_planes_is_the_projection_of_the_bgr_frame(fmt):
     assert inside.mean() > 0.5
     miss = (direct.astype(float) - via_bgr)[inside] / gain
     assert abs(np.mean(miss)) < 1.5 and np.std(miss) < 1.0
+
+
+def test_each_projected_frame_is_its_own_array():
+    """The planes' projection keeps its work images from call to call, never its result: a
+    frame projected before is unchanged by the next one, and equals a projection made afresh
+    in another thread (which has work images of its own)."""
+    import threading
+
+    rng = np.random.default_rng(5)
+    planes = [(rng.integers(0, 256, (96, 128), np.uint8), rng.integers(0, 256, (48, 64), np.uint8),
+               rng.integers(0, 256, (48, 64), np.uint8)) for _ in range(2)]
+    projection = named_colour("green")
+    first = projection.apply_yuv420(*planes[0])
+    kept = first.copy()
+    second = projection.apply_yuv420(*planes[1])
+    assert second is not first and not np.shares_memory(first, second)
+    np.testing.assert_array_equal(first, kept)
+    other = []
+    worker = threading.Thread(target=lambda: other.append(projection.apply_yuv420(*planes[0])))
+    worker.start()
+    worker.join()
+    np.testing.assert_array_equal(other[0], kept)

@@ -21,6 +21,7 @@ not lost to rounding, and no pixel saturates).
 from __future__ import annotations
 
 import re
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -52,20 +53,38 @@ class Projection:
 
     def apply_yuv420(self, y: np.ndarray, u: np.ndarray, v: np.ndarray, *,
                      full_range: bool = False) -> np.ndarray:
-        """The grey frame (uint8) straight from a 4:2:0 frame's planes: the projection is
-        linear in the BGR levels, which are linear in Y, U and V (ITU-R BT.601; limited range
-        unless ``full_range``), so it is one weighted sum of the luma and the chroma (the
-        chroma's part at its own resolution, then upsampled), in 16-bit integers; a third of
-        the cost of converting to BGR first."""
+        """The grey frame (uint8, a new array) straight from a 4:2:0 frame's planes: the
+        projection is linear in the BGR levels, which are linear in Y, U and V (ITU-R BT.601;
+        limited range unless ``full_range``), so it is one weighted sum of the luma and the
+        chroma (the chroma's part at its own resolution in 16-bit integers, then upsampled).
+        The chroma's two images are kept from frame to frame (:func:`_scratch`): allocated
+        afresh, their memory's first touch cost several times the arithmetic."""
         a, b, c, d = yuv_coefficients(self.weights, self.offset, full_range=full_range)
         h, w = y.shape
-        chroma = cv2.addWeighted(u, b, v, c, d, dtype=cv2.CV_16S)
-        chroma = cv2.resize(chroma, (w, h), interpolation=cv2.INTER_LINEAR)
-        return cv2.add(cv2.multiply(y, a, dtype=cv2.CV_16S), chroma, dtype=cv2.CV_8U)
+        chroma = cv2.addWeighted(u, b, v, c, d, dst=_scratch("chroma", u.shape, np.int16),
+                                 dtype=cv2.CV_16S)
+        up = cv2.resize(chroma, (w, h), dst=_scratch("upsampled", (h, w), np.int16),
+                        interpolation=cv2.INTER_LINEAR)
+        return cv2.addWeighted(y, a, up, 1.0, 0.0, dtype=cv2.CV_8U)
 
     @property
     def is_luma(self) -> bool:
         return np.allclose(self.weights, LUMA_WEIGHTS_BGR) and self.offset == 0.0
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch(name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+    """A work image of this thread's, kept for the next call of the same shape (one per
+    ``name``; its contents are not kept)."""
+    held = getattr(_SCRATCH, "images", None)
+    if held is None:
+        held = _SCRATCH.images = {}
+    image = held.get(name)
+    if image is None or image.shape != tuple(shape) or image.dtype != dtype:
+        image = held[name] = np.empty(shape, dtype)
+    return image
 
 
 LUMA = Projection(LUMA_WEIGHTS_BGR, 0.0, None, "luma")
