@@ -987,7 +987,12 @@ UNPINNED_STIFFNESS_SD = 0.5
 unless the push was filmed in fewer than ..."""
 PINNING_FRAMES = 20
 """... this many frames (at 240 fps some 11): then it is no verdict on the spec, and the fit's
-sds say how little the frames pin the spring."""
+sds say how little the frames pin the spring; nor where ..."""
+MISFIT_RESIDUAL = 5.0
+"""... the fit's RMS residual is at most this many times the knee angle's noise: the model
+follows the knee angle, whose noise (a lossy colour clip's chroma, 6 px markers) leaves the
+spring unpinned (``tests/test_analyse.py``: a spec 200 g light is far above it, the samples'
+own specs and a noisy colour clip's true spec below it)."""
 
 
 def spec_verdict(s: TrialSummary, spec: RobotSpec) -> list[str]:
@@ -1009,9 +1014,11 @@ def spec_verdict(s: TrialSummary, spec: RobotSpec) -> list[str]:
         k_sd > UNPINNED_STIFFNESS_SD * k
     if unpinned:
         push = s.fit.points if s.takeoff is None else s.takeoff.acceleration_time_s * s.video.fps
-        if push >= PINNING_FRAMES:
+        misfit = _residual_over_noise(s)
+        if push >= PINNING_FRAMES and not misfit <= MISFIT_RESIDUAL:
             out.append(f"the fit cannot pin the spring (stiffness {k:.3g} ± {k_sd:.2g} N m/rad, "
-                       f"natural angle {theta:.1f} ± {theta_sd:.1f}°): the spec's masses do "
+                       f"natural angle {theta:.1f} ± {theta_sd:.1f}°; its residual "
+                       f"{misfit:.3g} times the knee angle's noise): the spec's masses do "
                        "not move as the robot did")
     elif abs(theta - spec.natural_angle_deg) > max(SPEC_NATURAL_DEG,
                                                    SPEC_NATURAL_SD * theta_sd):
@@ -1030,6 +1037,15 @@ def spec_verdict(s: TrialSummary, spec: RobotSpec) -> list[str]:
             out.append(f"the measured charged angle {charged:.1f} ± {charged_sd:.1f}° is far "
                        f"off the spec's nominal charge {nominal:g}°")
     return out
+
+
+def _residual_over_noise(s: TrialSummary) -> float:
+    """The fit's RMS residual over the knee angle's measurement noise (its smoother's; NaN
+    where either is not known)."""
+    smoother = s.quality.smoothers.get("knee_angle")
+    if s.fit.rms_residual_deg is None or smoother is None or not smoother.r > 0:
+        return math.nan
+    return s.fit.rms_residual_deg / math.degrees(math.sqrt(smoother.r))
 
 
 def _spec_named(spec: RobotSpec) -> str:

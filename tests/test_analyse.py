@@ -11,10 +11,12 @@ import re
 import shlex
 import shutil
 import subprocess
+import warnings
 
 import pandas as pd
 import pytest
 
+from pipeline.analysis import MISFIT_RESIDUAL, UNPINNED_ANGLE_SD_DEG, analyse_video
 from pipeline.cli import main
 from pipeline.output import LOCK_FILE, staged_dir
 from pipeline.summary import TrialSummary
@@ -476,7 +478,8 @@ def test_a_spec_that_does_not_fit_the_robot_is_said_so(samples, results, tmp_pat
     beside = f"{samples / 'payload.robot.toml'} lies beside the clip: analyse it with --robot"
     for clip, spec, says, used, hint in (
             ("payload", [], r"the fit cannot pin the spring \(stiffness [0-9.]+ ± [0-9.]+ "
-                            r"N m/rad, natural angle [0-9.]+ ± [0-9.]+°\)",
+                            r"N m/rad, natural angle [0-9.]+ ± [0-9.]+°; its residual "
+                            r"[0-9.]+ times the knee angle's noise\)",
              "the default robot spec (the shipped demonstrator's) does not fit", beside),
             ("demonstrator", ["--robot", str(samples / "payload.robot.toml")],
              r"the efficiency 1\.0[0-9]+ ± 0\.0[0-9]+ is above 1",
@@ -508,6 +511,8 @@ def test_a_spec_that_does_not_fit_the_robot_is_said_so(samples, results, tmp_pat
                 s.video, fps=12 / s.takeoff.acceleration_time_s))
             assert any("cannot pin" in v for v in spec_verdict(s, load_robot()))
             assert not any("cannot pin" in v for v in spec_verdict(fast, load_robot()))
+            assert float(re.search(r"its residual ([0-9.]+) times", summary["quality"][
+                "spec"]).group(1)) > MISFIT_RESIDUAL
     for name, folder in results.items():        # (a marker set is measured without one;
         if name == "jump_flight":               # a flight clip alone is no take-off)
             continue
@@ -791,3 +796,25 @@ def test_the_strip_shows_each_frame_around_the_takeoff_from_the_crops_kept(sampl
         np.testing.assert_array_equal(crop, whole[i][y0:y0 + h, x0:x0 + w])
     strip = frames_strip(result, frames, kept[0], result.crops.origin)
     assert strip.shape[0] > 2 * 260 and strip.shape[2] == 3
+
+
+@pytest.mark.slow
+def test_a_fit_the_knee_angle_s_noise_leaves_unpinned_is_no_verdict(tmp_path):
+    """A hue-only colour scene of the matrix (seed 4's s17: MPEG-4 part 2, 16 px stickers), its
+    robot true to its spec: the knee angle's noise leaves the fit's natural angle unpinned (sd
+    above 45°), but the fit follows the knee angle to within a few times its noise, so the spec
+    fits and nothing warns of it."""
+    from pipeline.analysis import _residual_over_noise
+    from pipeline.synthetic.scenes import scene_matrix
+
+    case = scene_matrix(seed=4)[17]
+    assert case.kind == "colour, hue only"
+    path, _ = case.render(tmp_path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = analyse_video(path, spec=case.spec, fps=case.sensor.fps, decode_threads=1)
+    s = result.summary
+    assert s.fit.parameters.natural_angle.sd > UNPINNED_ANGLE_SD_DEG
+    assert 1.0 < _residual_over_noise(s) <= MISFIT_RESIDUAL
+    assert s.quality.spec == "fits"
+    assert not [w for w in caught if "does not fit" in str(w.message)]
