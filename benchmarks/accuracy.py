@@ -176,6 +176,29 @@ def matrix_seed(seed: int) -> None:
         print(f"  {e.case.name} {e.case.kind} ({e.case.codec}, {e.case.camera.scale_px_per_m:.0f}"
               f" px/m, {e.case.scene.marker_diameter_px:.0f} px markers): "
               + "; ".join(missed) + f" [{sds}]")
+    _beyond_three_sd(jumped)
+
+
+def _beyond_three_sd(jumped: list) -> None:
+    """The take-offs whose knee angle or instant lies more than 3 reported sd from the truth;
+    under each one filmed through a rolling shutter, the same scene without it (the one stress
+    switched off)."""
+    far = [e for e in jumped if abs(e.takeoff.angle_deg) > 3 * e.takeoff.angle_sd_deg
+           or abs(e.takeoff.frame) > 3 * e.takeoff.frame_sd]
+    print(f"take-offs more than 3 reported sd from the truth (knee angle or instant): "
+          f"{len(far)} of {len(jumped)}")
+    for e in far:
+        to = e.takeoff
+        print(f"  {e.case.name} {e.case.kind}: frame {to.frame:+.3f} (sd {to.frame_sd:.3f}), "
+              f"knee angle {to.angle_deg:+.3f}° (sd {to.angle_sd_deg:.3f})")
+        sensor = e.case.sensor
+        if sensor.readout_s > 0:
+            with tempfile.TemporaryDirectory() as alone:
+                plain = evaluate(replace(e.case, sensor=replace(sensor, readout_s=0.0)),
+                                 alone).takeoff
+            print(f"    without its rolling shutter ({sensor.readout_s * 1e3:.2f} ms, "
+                  f"{sensor.readout}): frame {plain.frame:+.3f} (sd {plain.frame_sd:.3f}), "
+                  f"knee angle {plain.angle_deg:+.3f}° (sd {plain.angle_sd_deg:.3f})")
 
 
 def release_limit(seeds: list[int], realisations: int) -> None:
