@@ -195,10 +195,12 @@ def _beyond_three_sd(jumped: list) -> None:
         if sensor.readout_s > 0:
             with tempfile.TemporaryDirectory() as alone:
                 plain = evaluate(replace(e.case, sensor=replace(sensor, readout_s=0.0)),
-                                 alone).takeoff
+                                 alone)
+            got = f"refused: {plain.error}" if plain.takeoff is None else \
+                (f"frame {plain.takeoff.frame:+.3f} (sd {plain.takeoff.frame_sd:.3f}), knee "
+                 f"angle {plain.takeoff.angle_deg:+.3f}° (sd {plain.takeoff.angle_sd_deg:.3f})")
             print(f"    without its rolling shutter ({sensor.readout_s * 1e3:.2f} ms, "
-                  f"{sensor.readout}): frame {plain.frame:+.3f} (sd {plain.frame_sd:.3f}), "
-                  f"knee angle {plain.angle_deg:+.3f}° (sd {plain.angle_sd_deg:.3f})")
+                  f"{sensor.readout}): {got}")
 
 
 def release_limit(seeds: list[int], realisations: int) -> None:

@@ -921,10 +921,10 @@ def _result(video: Path, spec: RobotSpec, tracks: Tracks, m: Measured, start: in
         for marker, a, b, _ in tracks.gaps:
             if marker == "F" and b is not None and a <= kin.takeoff_frame <= b + 1:
                 warnings.warn(f"{video}: the foot is hidden in frames {a + start}–{b + start}, "
-                              f"through the take-off (frame {kin.takeoff_frame + start:.1f}): "
+                              f"through the take-off (frame {summary.takeoff.frame:.1f}): "
                               "its lift is timed from the frames before and after, the knee "
                               "angle and the centre of mass there from the three joints seen "
-                              "(their sds wider)", PipelineWarning, stacklevel=2)
+                              "(the knee angle's sd wider)", PipelineWarning, stacklevel=2)
     apart = _disagreement(kin)
     if abs(apart) > GROUND_REACTION_DISAGREES_SD:
         warnings.warn(f"{video}: the foot leaves the ground {kin.lift_time.value * 1e3:.2f} ms "
@@ -1016,10 +1016,11 @@ def spec_verdict(s: TrialSummary, spec: RobotSpec) -> list[str]:
         push = s.fit.points if s.takeoff is None else s.takeoff.acceleration_time_s * s.video.fps
         misfit = _residual_over_noise(s)
         if push >= PINNING_FRAMES and not misfit <= MISFIT_RESIDUAL:
+            residual = f"; its residual {misfit:.3g} times the knee angle's noise" \
+                if math.isfinite(misfit) else ""
             out.append(f"the fit cannot pin the spring (stiffness {k:.3g} ± {k_sd:.2g} N m/rad, "
-                       f"natural angle {theta:.1f} ± {theta_sd:.1f}°; its residual "
-                       f"{misfit:.3g} times the knee angle's noise): the spec's masses do "
-                       "not move as the robot did")
+                       f"natural angle {theta:.1f} ± {theta_sd:.1f}°{residual}): the spec's "
+                       "masses do not move as the robot did")
     elif abs(theta - spec.natural_angle_deg) > max(SPEC_NATURAL_DEG,
                                                    SPEC_NATURAL_SD * theta_sd):
         out.append(f"the fitted natural angle {theta:.1f} ± {theta_sd:.1f}° is far off the "

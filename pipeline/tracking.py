@@ -44,9 +44,9 @@ from .columns import A, B, D, F
 from .capture import RollingShutter, marker_offsets, retimed
 from .errors import TrackingError, VideoError, located
 from .frames.video import VideoSource
-from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, SMEAR_MODEL_RADII, Centre,
-                             MarkerLook, StillMarker, edge_reach_px, estimate_noise, in_view,
-                             marker_look, measure_marker, smear_centre, spatial_noise)
+from .markers.centre import (BODY_EDGE_GAIN, MARKER_FLOOR_PX, Centre, MarkerLook, StillMarker,
+                             edge_reach_px, edges_tried, estimate_noise, in_view, marker_look,
+                             measure_marker, smear_centre, spatial_noise)
 from .markers.colour import (LUMA, fisher_projection, named_colour, sticker_projections,
                              texture_noise)
 from .markers.detect import (QUADRANT, RobotDetection, RobotNotFound, Roi, find_pair,
@@ -278,11 +278,13 @@ class _Marker:
         self.lost_at: int | None = None
         self.last = (float(pos[0]), float(pos[1]))
         self.vel = (0.0, 0.0)      # px per frame at the last position
+        self.edges_tried = False
+        """Whether its last measurement tried its edges first (:func:`edges_tried`)."""
         self.recent: deque[tuple[float, float]] = deque(maxlen=OWN_LOOK_FRAMES)
         """The last measurements' contrast and edges' RMS off their circle (NaN: measured by
         the smear model): the marker's own look, which a part of it covered departs from."""
 
-    def departs(self, c: Centre) -> bool:
+    def departs(self, c: Centre, i: int) -> bool:
         """Whether measurement ``c`` departs from the marker's own look (a part of it
         covered, an object touching it): its contrast below :data:`CONTRAST_DROP` of its
         recent median or above its inverse (a dark occluder behind a light marker), or,
@@ -300,10 +302,10 @@ class _Marker:
         if self.gap_start is not None and len(alike) < OWN_LOOK_MIN:
             alike = [v for v, _ in self.recent]
             # (back from behind something, a marker whose edges always measured it and whose
-            # edges were tried, smeared by less than SMEAR_MODEL_RADII radii, but failed: a
-            # part of it is still covered)
-            if not c.edges and self.gap_reason in COVERED and \
-                    c.smear_px <= SMEAR_MODEL_RADII * self.look.radius_px and \
+            # edges were tried but failed: a part of it is still covered; for at most
+            # OWN_LOOK_FRAMES, after which the smear model may take it, its other checks kept)
+            if not c.edges and self.edges_tried and self.gap_reason in COVERED and \
+                    i - self.gap_start < OWN_LOOK_FRAMES and \
                     all(math.isfinite(e) for _, e in self.recent):
                 return True
         if len(alike) >= OWN_LOOK_MIN:
@@ -870,8 +872,12 @@ class _Tracker:
         found: dict[int, Centre] = {}
         reasons: dict[int, str] = {}
         for k in self.own:                # B and F first: their own motion predicts them
-            # (the rhombus's end in a gap: where the knees and the other end put it, after)
-            if mk[k].lost_at is None and (mk[k].gap_start is None or not self.has_knees):
+            # (the rhombus's end in a gap, the other seen: where the knees and the other end
+            # put it, after)
+            other = mk[F if k == B else B] if self.has_knees else None
+            deferred = other is not None and mk[k].gap_start is not None and \
+                other.gap_start is None and other.lost_at is None
+            if mk[k].lost_at is None and not deferred:
                 self._find(frame, i, k, expected, found, reasons)
         if self.has_knees:
             self._step_knees(frame, i, expected, found, reasons)
@@ -979,6 +985,7 @@ class _Tracker:
         reappearing after a gap) is looked for there, and one found is no measurement of its
         marker where it departs from its own look or from the linkage
         (:meth:`_check_linkage`)."""
+        places = {}
         for k, other in ((F, B), (B, F)):
             m = self.markers[k]
             if m.lost_at is not None:
@@ -986,23 +993,42 @@ class _Tracker:
             if not all(j in found for j in (A, D, other)):
                 if k not in found and m.gap_start is not None:      # by its own motion
                     self._find(frame, i, k, expected, found, reasons)
-                if k in found and m.gap_start is not None and m.departs(found[k]):
+                if k in found and m.gap_start is not None and m.departs(found[k], i):
                     del found[k]
                     reasons[k] = "partly hidden"
                 continue
             a, d, o = found[A], found[D], found[other]
-            place = [a.x + d.x - o.x, a.y + d.y - o.y]
+            place = (a.x + d.x - o.x, a.y + d.y - o.y)
             last = self.linkage_offsets[k]
-            if last is not None:
-                place = [place[0] + last[1], place[1] + last[2]]
             if k not in found:
-                expected[k] = tuple(place)
+                expected[k] = place if last is None else (place[0] + last[1],
+                                                          place[1] + last[2])
                 self._find(frame, i, k, expected, found, reasons, trusted=True)
-            if k not in found:
-                continue
-            self._check_linkage(i, found, reasons, {k: (place[0] - (last or (0, 0, 0))[1],
-                                                        place[1] - (last or (0, 0, 0))[2])},
-                                joints=(k,))
+            if k in found:
+                places[k] = place
+        if len(places) == 2:
+            # F's offset from A + D − B is B's from A + D − F turned round: a jump in it is
+            # one end's, the one further from where its own motion put it (an end just found
+            # again after a gap, whose motion foretells little, before one followed)
+            off = {k: self.predicted_miss(k, found[k], i) for k in places}
+            blame = max(places, key=lambda k: off[k])
+            rest = B if blame == F else F
+            self._check_linkage(i, found, reasons, {blame: places[blame]}, joints=(blame,))
+            c = found[rest]
+            if self.markers[rest].departs(c, i):
+                del found[rest]
+                reasons[rest] = "partly hidden"
+            elif blame in found:               # (its offset, where the other end's holds)
+                self.linkage_offsets[rest] = (i, c.x - places[rest][0], c.y - places[rest][1])
+        else:
+            for k, place in places.items():
+                self._check_linkage(i, found, reasons, {k: place}, joints=(k,))
+
+    def predicted_miss(self, k: int, c: Centre, i: int) -> float:
+        """How far (px) measurement ``c`` of marker ``k`` lies from where the marker's own
+        motion puts it in frame ``i``."""
+        p = self.markers[k].predict(i)
+        return math.hypot(c.x - p[0], c.y - p[1])
 
     def _at_knee_row(self, i: int, b: Centre, f: Centre
                      ) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -1096,6 +1122,7 @@ class _Tracker:
         c = measure_marker(frame, p[0], p[1], look=look, noise=self.noise, smear=smear,
                            links=links, others=others, background=self.background,
                            fit_smear=exposure is None, compare_edges=weigh)
+        m.edges_tried = edges_tried(look, smear)
         if c is None or not self._passes(c, k, p, found, gate):
             return None
         speed = math.hypot(*v)
@@ -1211,7 +1238,7 @@ class _Tracker:
             if jump > limit:
                 del found[k]
                 reasons[k] = "off the linkage"
-            elif self.markers[k].departs(c):
+            elif self.markers[k].departs(c, i):
                 del found[k]
                 reasons[k] = "partly hidden"
             else:

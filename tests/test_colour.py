@@ -139,8 +139,8 @@ def test_a_projection_from_the_planes_is_the_projection_of_the_bgr_frame(fmt):
 
 def test_each_projected_frame_is_its_own_array():
     """The planes' projection keeps its work images from call to call, never its result: a
-    frame projected before is unchanged by the next one, and equals a projection made afresh
-    in another thread (which has work images of its own)."""
+    frame projected before is unchanged by the next one; two threads projecting different
+    frames at once, 30 times each, each get their own frame's projection every time."""
     import threading
 
     rng = np.random.default_rng(5)
@@ -150,10 +150,21 @@ def test_each_projected_frame_is_its_own_array():
     first = projection.apply_yuv420(*planes[0])
     kept = first.copy()
     second = projection.apply_yuv420(*planes[1])
-    assert second is not first and not np.shares_memory(first, second)
+    assert not np.shares_memory(first, second)
     np.testing.assert_array_equal(first, kept)
-    other = []
-    worker = threading.Thread(target=lambda: other.append(projection.apply_yuv420(*planes[0])))
-    worker.start()
-    worker.join()
-    np.testing.assert_array_equal(other[0], kept)
+    truth = [kept, second.copy()]
+    assert np.any(truth[0] != truth[1])
+    wrong = []
+    start = threading.Barrier(2)
+
+    def project(k):
+        start.wait()
+        for _ in range(30):
+            got = projection.apply_yuv420(*planes[k])
+            wrong.append(not np.array_equal(got, truth[k]))
+    workers = [threading.Thread(target=project, args=(k,)) for k in (0, 1)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    assert len(wrong) == 60 and not any(wrong)

@@ -44,7 +44,7 @@ from . import layers, rays
 
 __all__ = ["Centre", "MarkerLook", "estimate_noise", "edge_centre", "smear_centre",
            "measure_marker", "marker_look", "spatial_noise", "edge_reach_px", "in_view",
-           "min_contrast", "SMEAR_MODEL_RADII", "MARKER_FLOOR_PX"]
+           "min_contrast", "edges_tried", "SMEAR_MODEL_RADII", "MARKER_FLOOR_PX"]
 MIN_CONTRAST_SIGMA = 12.0
 """A marker stands at least this many noise σ above its surround ..."""
 MIN_CONTRAST = 15.0
@@ -532,6 +532,15 @@ def _edge_in_reach(model: _LayerModel, x: float, y: float, e: np.ndarray, b: flo
     return bool(len(reach)) and float(reach.max()) + 1.0 >= dist
 
 
+def edges_tried(look: MarkerLook, smear: tuple[float, float]) -> bool:
+    """Whether :func:`measure_marker` tries a marker's edges first at this smear: smeared by at
+    most :data:`SMEAR_MODEL_RADII` radii, or keeping it and its edge on its backing disc."""
+    b = math.hypot(*smear)
+    on_backing = look.backing_radius_px is not None and \
+        look.radius_px + 0.5 * b + HALO_PX + 1.0 <= look.backing_radius_px
+    return b <= SMEAR_MODEL_RADII * look.radius_px or on_backing
+
+
 def measure_marker(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, noise: float,
                    smear: tuple[float, float] = (0.0, 0.0),
                    links: Sequence[Sequence[float]] = (),
@@ -544,10 +553,7 @@ def measure_marker(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, n
     also takes over where the edges cannot pin the centre (a marker half on the ground line,
     hemmed in by its links). (Smeared into links or ground of another level, the edges are
     pulled; a backing disc is one level all round.)"""
-    b = math.hypot(*smear)
-    on_backing = look.backing_radius_px is not None and \
-        look.radius_px + 0.5 * b + HALO_PX + 1.0 <= look.backing_radius_px
-    if b <= SMEAR_MODEL_RADII * look.radius_px or on_backing:
+    if edges_tried(look, smear):
         c = edge_centre(frame, x, y, radius=look.radius_px, polarity=look.polarity,
                         smear=smear, noise=noise, contrast=look.contrast, radius_known=True)
         if c is not None:
