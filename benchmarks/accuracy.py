@@ -122,6 +122,15 @@ def matrix_seed(seed: int) -> None:
     cases = scene_matrix(seed=seed)
     with tempfile.TemporaryDirectory() as folder, ProcessPoolExecutor(2) as pool:
         results = list(pool.map(_evaluate, [(c, folder) for c in cases]))
+        # (evaluated by the pool too: a process that decoded video runs threads, which a
+        # pool forked from it later inherits half-held)
+        far = [e for e in results if e.case.takes_off and e.takeoff and (
+            abs(e.takeoff.angle_deg) > 3 * e.takeoff.angle_sd_deg
+            or abs(e.takeoff.frame) > 3 * e.takeoff.frame_sd)]
+        shutterless = [replace(e.case, name=f"{e.case.name}_global", sensor=replace(
+            e.case.sensor, readout_s=0.0)) for e in far if e.case.sensor.readout_s > 0]
+        plain = {c.name[:-len("_global")]: e for c, e in zip(
+            shutterless, pool.map(_evaluate, [(c, folder) for c in shutterless]))}
     print(f"scene matrix (seed {seed}, {len(cases)} trials), per kind: worst |error| / RMS "
           "(errors: measured - truth)")
     columns = ("still px", "moving px", "release fr", "take-off fr", "angle °", "v %",
@@ -176,29 +185,25 @@ def matrix_seed(seed: int) -> None:
         print(f"  {e.case.name} {e.case.kind} ({e.case.codec}, {e.case.camera.scale_px_per_m:.0f}"
               f" px/m, {e.case.scene.marker_diameter_px:.0f} px markers): "
               + "; ".join(missed) + f" [{sds}]")
-    _beyond_three_sd(jumped)
+    _beyond_three_sd(far, plain, len(jumped))
 
 
-def _beyond_three_sd(jumped: list) -> None:
-    """The take-offs whose knee angle or instant lies more than 3 reported sd from the truth;
-    under each one filmed through a rolling shutter, the same scene without it (the one stress
-    switched off)."""
-    far = [e for e in jumped if abs(e.takeoff.angle_deg) > 3 * e.takeoff.angle_sd_deg
-           or abs(e.takeoff.frame) > 3 * e.takeoff.frame_sd]
+def _beyond_three_sd(far: list, plain: dict, n: int) -> None:
+    """The take-offs (of ``n``) whose knee angle or instant lies more than 3 reported sd from
+    the truth; under each one filmed through a rolling shutter, the same scene without it
+    (``plain``, by name: the one stress switched off)."""
     print(f"take-offs more than 3 reported sd from the truth (knee angle or instant): "
-          f"{len(far)} of {len(jumped)}")
+          f"{len(far)} of {n}")
     for e in far:
         to = e.takeoff
         print(f"  {e.case.name} {e.case.kind}: frame {to.frame:+.3f} (sd {to.frame_sd:.3f}), "
               f"knee angle {to.angle_deg:+.3f}° (sd {to.angle_sd_deg:.3f})")
-        sensor = e.case.sensor
-        if sensor.readout_s > 0:
-            with tempfile.TemporaryDirectory() as alone:
-                plain = evaluate(replace(e.case, sensor=replace(sensor, readout_s=0.0)),
-                                 alone)
-            got = f"refused: {plain.error}" if plain.takeoff is None else \
-                (f"frame {plain.takeoff.frame:+.3f} (sd {plain.takeoff.frame_sd:.3f}), knee "
-                 f"angle {plain.takeoff.angle_deg:+.3f}° (sd {plain.takeoff.angle_sd_deg:.3f})")
+        alone = plain.get(e.case.name)
+        if alone is not None:
+            sensor = e.case.sensor
+            got = f"refused: {alone.error}" if alone.takeoff is None else \
+                (f"frame {alone.takeoff.frame:+.3f} (sd {alone.takeoff.frame_sd:.3f}), knee "
+                 f"angle {alone.takeoff.angle_deg:+.3f}° (sd {alone.takeoff.angle_sd_deg:.3f})")
             print(f"    without its rolling shutter ({sensor.readout_s * 1e3:.2f} ms, "
                   f"{sensor.readout}): {got}")
 
