@@ -105,8 +105,7 @@ def hidden_end_variance(world: np.ndarray, spec: RobotSpec) -> dict[str, np.ndar
                 step[:, k, c] = h
                 # through the four joints; through the three seen, the hidden end placed
                 full += ((of(pose + step) - of(pose - step)) / (2 * h)) ** 2
-                hidden = pose + step, pose - step
-                up, down = (w.copy() for w in hidden)
+                up, down = pose + step, pose - step
                 for w in (up, down):
                     w[~seen[rows]] = np.nan
                 placed += ((of(fill_ends(up)) - of(fill_ends(down))) / (2 * h)) ** 2 \

@@ -1010,8 +1010,7 @@ class _Tracker:
             # F's offset from A + D − B is B's from A + D − F turned round: a jump in it is
             # one end's, the one further from where its own motion put it (an end just found
             # again after a gap, whose motion foretells little, before one followed)
-            off = {k: self.predicted_miss(k, found[k], i) for k in places}
-            blame = max(places, key=lambda k: off[k])
+            blame = max(places, key=lambda k: self._predicted_miss(k, found[k], i))
             rest = B if blame == F else F
             self._check_linkage(i, found, reasons, {blame: places[blame]}, joints=(blame,))
             c = found[rest]
@@ -1024,7 +1023,7 @@ class _Tracker:
             for k, place in places.items():
                 self._check_linkage(i, found, reasons, {k: place}, joints=(k,))
 
-    def predicted_miss(self, k: int, c: Centre, i: int) -> float:
+    def _predicted_miss(self, k: int, c: Centre, i: int) -> float:
         """How far (px) measurement ``c`` of marker ``k`` lies from where the marker's own
         motion puts it in frame ``i``."""
         p = self.markers[k].predict(i)
