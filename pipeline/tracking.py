@@ -521,7 +521,9 @@ class Tracking:
                                       pixel_step=1 if source.projection is None else
                                       source.chroma_step)
                 except RobotNotFound:
-                    if polarity is not None:
+                    # black and white checkers show in the luma only (a projection toward a
+                    # colour cancels them)
+                    if polarity is not None or source.projection is not None:
                         raise
                     try:                    # no discs: quadrant markers, perhaps
                         return find_quadrant_robot(f0, **quadrants)
@@ -1063,7 +1065,8 @@ class _Tracker:
         if self.anchored and k != self.ib:    # the linkage's swing changes its offset from B
             b = self.markers[self.ib].last
             reach += ANCHOR_REACH * math.hypot(m.last[0] - b[0], m.last[1] - b[1])
-        if not in_view(frame.shape, p[0], p[1], edge_reach_px(m.look.radius_px, m.vel)):
+        if not in_view(frame.shape, p[0], p[1], edge_reach_px(m.look.radius_px, m.vel,
+                                                            m.look.halo_px)):
             reasons[k] = "outside"       # at the image's edge: it cannot be measured there
             return
         if (gap == 0 or trusted) and not self.anchored:

@@ -801,10 +801,14 @@ def test_the_strip_shows_each_frame_around_the_takeoff_from_the_crops_kept(sampl
 @pytest.mark.slow
 def test_a_fit_the_knee_angle_s_noise_leaves_unpinned_is_no_verdict(tmp_path):
     """A hue-only colour scene of the matrix (seed 4's s17: MPEG-4 part 2, 16 px stickers), its
-    robot true to its spec: the knee angle's noise leaves the fit's natural angle unpinned (sd
-    above 45°), but the fit follows the knee angle to within a few times its noise, so the spec
-    fits and nothing warns of it."""
-    from pipeline.analysis import _residual_over_noise
+    robot true to its spec: the fit follows the knee angle to within a few times its noise
+    (its RMS residual 1–5 times the knee-angle smoother's measurement sd), so the spec fits and
+    nothing warns of it; and had the noise left the spring unpinned (the natural angle's sd
+    widened past 45°, as it came out where the chroma pulled the markers' edges further), that
+    is still no verdict on the spec, while a residual above 5 times the noise is."""
+    import dataclasses
+
+    from pipeline.analysis import _residual_over_noise, spec_verdict
     from pipeline.synthetic.scenes import scene_matrix
 
     case = scene_matrix(seed=4)[17]
@@ -814,7 +818,18 @@ def test_a_fit_the_knee_angle_s_noise_leaves_unpinned_is_no_verdict(tmp_path):
         warnings.simplefilter("always")
         result = analyse_video(path, spec=case.spec, fps=case.sensor.fps, decode_threads=1)
     s = result.summary
-    assert s.fit.parameters.natural_angle.sd > UNPINNED_ANGLE_SD_DEG
-    assert 1.0 < _residual_over_noise(s) <= MISFIT_RESIDUAL
+    ratio = _residual_over_noise(s)
+    assert 1.0 < ratio <= MISFIT_RESIDUAL
     assert s.quality.spec == "fits"
     assert not [w for w in caught if "does not fit" in str(w.message)]
+
+    def refitted(**fit):
+        return dataclasses.replace(s, fit=dataclasses.replace(s.fit, **fit))
+
+    p = s.fit.parameters
+    wide = dataclasses.replace(p, natural_angle=dataclasses.replace(
+        p.natural_angle, sd=UNPINNED_ANGLE_SD_DEG + 1.0))
+    assert not any("cannot pin" in v for v in spec_verdict(refitted(parameters=wide), case.spec))
+    worse = s.fit.rms_residual_deg * 1.01 * MISFIT_RESIDUAL / ratio
+    assert any("cannot pin" in v for v in spec_verdict(
+        refitted(parameters=wide, rms_residual_deg=worse), case.spec))

@@ -294,3 +294,49 @@ def test_spatial_noise_of_one_frame():
     for sigma in (1.0, 2.0, 4.0):
         frame = np.clip(np.rint(base + rng.normal(0, sigma, base.shape)), 0, 255).astype(np.uint8)
         assert mk.spatial_noise(frame) == pytest.approx(sigma, rel=0.1)
+
+
+def blurred_patch(cx, cy, sigma, rng, **kw):
+    """:func:`marker_patch` drawn without noise, blurred by a Gaussian of ``sigma`` px (a
+    projection of colour upsampled from 4:2:0 chroma, soft optics), then given noise of 1."""
+    img, dirs = patch(cx, cy, rng=rng, noise=0.0, **kw)
+    if sigma:
+        img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), sigma)
+    return np.clip(np.rint(img + rng.normal(0.0, 1.0, img.shape)), 0, 255).astype(np.uint8), dirs
+
+
+@pytest.mark.parametrize("sigma", [1.0, 1.5, 2.0])
+def test_the_blur_of_a_markers_edge_is_measured(sigma):
+    """:func:`~pipeline.markers.centre.edge_blur_px` on 6 px markers with links: a sharp
+    edge's σ at most ``HALO_PX / HALO_SIGMAS`` (its surround is read where it always was);
+    the same marker blurred by a Gaussian, within 10 % of that σ and the blur's added in
+    quadrature."""
+    rng = np.random.default_rng(int(10 * sigma) + 40)
+    for cx, cy in centres(10, rng):
+        blurs = []
+        for s in (0.0, sigma):
+            img, _ = blurred_patch(cx, cy, s, rng, r=6.0, link=60.0, link_width=6.0)
+            c = mk.edge_centre(img, cx + 0.3, cy - 0.2, radius=6.0, polarity=1, noise=1.0)
+            blurs.append(mk.edge_blur_px(img, c, 1))
+        sharp, blurred = blurs
+        assert sharp <= mk.HALO_PX / mk.HALO_SIGMAS
+        assert blurred == pytest.approx(math.hypot(sigma, sharp), rel=0.1)
+
+
+@pytest.mark.parametrize("sigma", [1.5, 2.0])
+def test_a_blurred_marker_keeps_its_size_and_gets_no_backing_disc(sigma):
+    """A 6 px marker on links, blurred by σ 1.5–2 px: its look's radius within 0.5 px of
+    the blurred disc's half-level radius (r − σ²/2r), no backing disc, the centre's RMS error
+    ≤ 0.05 px (its surround read where the blur has settled: read 1.5 px beyond the edge,
+    the radius came out 0.6–0.9 px small with a backing disc round every marker)."""
+    rng = np.random.default_rng(int(10 * sigma) + 50)
+    r, errors = 6.0, []
+    for cx, cy in centres(15, rng):
+        img, dirs = blurred_patch(cx, cy, sigma, rng, r=r, link=60.0, link_width=r)
+        got = mk.marker_look(img, cx + 0.3, cy - 0.2, polarity=1, noise=1.0, radius_px=7.0,
+                             links=dirs)
+        assert got.look.backing_radius_px is None
+        assert got.look.radius_px == pytest.approx(r - sigma**2 / (2 * r), abs=0.5)
+        assert got.look.halo_px > mk.HALO_PX
+        errors.append(math.hypot(got.centre.x - cx, got.centre.y - cy))
+    assert rms(errors) <= 0.05

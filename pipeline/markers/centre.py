@@ -68,7 +68,13 @@ still frames of a lossy codec, which show next to no noise, must not make it loo
 RAY_STEP_PX = 0.5
 HALO_PX = 1.5
 """The level beyond an edge is read this far outside the marker's outer boundary (the edge's
-anti-aliasing and the interpolation reach about a pixel)."""
+anti-aliasing and the interpolation reach about a pixel) ..."""
+HALO_SIGMAS = 2.0
+"""... or this many of the edge's blur σ (:func:`edge_blur_px`), where that is further: a
+blurred step has risen to 98 % of its height there. A sharp edge's σ is 0.5–0.8 px (the
+halo stays :data:`HALO_PX`); a projection of colour, whose chroma is upsampled from 4:2:0
+planes, blurs it to 1.1–1.8 px, and a surround read nearer than the blur reaches shrinks the
+marker by a pixel and puts a false backing disc round it."""
 
 
 class Centre(NamedTuple):
@@ -101,7 +107,8 @@ class MarkerLook:
     """What one marker looks like, measured on a still frame (:func:`marker_look`).
 
     ``link_widths_px`` follows the order of the link directions it was measured with;
-    ``backing_radius_px`` is ``None`` without a backing disc. ``body_edges`` are straight
+    ``backing_radius_px`` is ``None`` without a backing disc; ``halo_px`` is measured from
+    the blur of its edge (:data:`HALO_SIGMAS`). ``body_edges`` are straight
     edges of body parts beside the marker that may move with it (:func:`_body_edge`), each
     ``(m_x, m_y, distance_px)``: the unit normal away from the marker and the distance.
     """
@@ -112,6 +119,8 @@ class MarkerLook:
     link_widths_px: tuple[float, ...] = ()
     backing_radius_px: float | None = None
     body_edges: tuple[tuple[float, float, float], ...] = ()
+    halo_px: float = HALO_PX
+    """How far beyond its edge the marker's surround is read (:data:`HALO_SIGMAS`)."""
 
 
 def estimate_noise(a: np.ndarray, b: np.ndarray) -> float:
@@ -205,13 +214,14 @@ def _smoothed_crop(frame: np.ndarray, x: float, y: float, half: int, polarity: i
     return img, x - x0, y - y0
 
 
-def edge_reach_px(radius: float, smear: tuple[float, float] = (0.0, 0.0)) -> float:
+def edge_reach_px(radius: float, smear: tuple[float, float] = (0.0, 0.0),
+                  halo: float = HALO_PX) -> float:
     """How far from a marker's centre (px) :func:`edge_centre` reads the image: the marker,
     its edge and the surround beyond it must lie this far inside the frame (a marker cut by
     the image's edge has no edge to measure; its centre would be off by a tenth of a pixel).
-    The surround is read :data:`HALO_PX` beyond the smeared marker and 1.5 px further,
+    The surround is read ``halo`` beyond the smeared marker and 1.5 px further,
     interpolated, on the smoothed image."""
-    return (radius + 0.5 * math.hypot(*smear) + HALO_PX + (_FURTHER + 1) * RAY_STEP_PX
+    return (radius + 0.5 * math.hypot(*smear) + halo + (_FURTHER + 1) * RAY_STEP_PX
             + 3.0 * EDGE_BLUR_PX + 1.0)
 
 
@@ -237,17 +247,18 @@ def _crop(frame: np.ndarray, x: float, y: float, half: int, polarity: int):
 def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarity: int,
                 smear: tuple[float, float] = (0.0, 0.0), noise: float = 1.0,
                 contrast: float | None = None, radius_known: bool = False,
-                iterations: int = 3) -> Centre | None:
+                iterations: int = 3, halo: float = HALO_PX) -> Centre | None:
     """Centre of the disc marker near ``(x, y)`` from its edge along rays.
 
     Each ray is sampled every half pixel (bilinear) on the image smoothed by
     :data:`EDGE_BLUR_PX` (the loops are compiled: :mod:`pipeline.markers.rays`). The marker's
     level is the mean within a pixel of the centre; the level beyond the edge is read on the same
     ray just outside the marker's outer boundary (the edge plus half the ``smear`` along the ray,
-    plus :data:`HALO_PX`); the edge is where the ray first falls half-way between the two. A ray is
-    not used when the marker does not stand out of that surround by 0.4 of its ``contrast``
-    (the first frame's, when known), or when the surround is not uniform: along the ray over
-    1.5 px, and between neighbouring rays (a link's side, another marker). A circle fitted to
+    plus ``halo``: :data:`HALO_PX`, or the look's ``halo_px``); the edge is where the ray first
+    falls half-way between the two. A ray is not used when the marker does not stand out of
+    that surround by 0.4 of its ``contrast`` (the first frame's, when known), or when the
+    surround is not uniform: along the ray over 1.5 px, and between neighbouring rays (a
+    link's side, another marker). A circle fitted to
     the edges (radius and centre, linear least squares) moves the estimate; this is repeated
     up to ``iterations`` times, until it moves by less than :data:`pipeline.markers.rays.SETTLED_PX`
     (within :data:`ITERATION_ROOM_PX` of the guess). When the usable edges lie on one side only
@@ -272,8 +283,8 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
         cx, cy, radius = got          # measured on every edge found: known well enough
         radius_known = True
         room += int(math.ceil(0.5 * radius))     # (but the centre only to half of it)
-    geo = _geometry(radius, math.hypot(*smear))
-    reach = edge_reach_px(radius, smear)
+    geo = _geometry(radius, math.hypot(*smear), halo=halo)
+    reach = edge_reach_px(radius, smear, halo)
     if not in_view(frame.shape, cx, cy, reach):
         return None
     # the smoothed image about the guess, wide enough for the estimate to move by `room`
@@ -282,7 +293,7 @@ def edge_centre(frame: np.ndarray, x: float, y: float, *, radius: float, polarit
     # (the estimate keeps its surround inside the crop, so inside the frame)
     fitted, x1, y1, a0, used, surround, rms, inside = rays.edge_centre(
         img, ox, oy, reach, geo.cos, geo.sin, float(smear[0]), float(smear[1]), radius,
-        HALO_PX, geo.first, _FURTHER, RAY_STEP_PX, geo.samples, noise,
+        halo, geo.first, _FURTHER, RAY_STEP_PX, geo.samples, noise,
         -1.0 if contrast is None else contrast, radius_known, iterations)
     if not fitted:
         return None
@@ -380,11 +391,12 @@ def _ray_geometry(n: int, radius: float, samples: int) -> _RayGeometry:
                         max(int(0.3 * radius / RAY_STEP_PX), 1))
 
 
-def _geometry(radius: float, smear_px: float = 0.0, n: int | None = None) -> _RayGeometry:
+def _geometry(radius: float, smear_px: float = 0.0, n: int | None = None,
+              halo: float = HALO_PX) -> _RayGeometry:
     """``n`` rays (by default :func:`_ray_count`) for a marker of ``radius`` smeared by
-    ``smear_px``, long enough to read its surround (and 3 px more)."""
+    ``smear_px``, long enough to read its surround ``halo`` beyond it (and 3 px more)."""
     n = n or _ray_count(radius)
-    far = (radius + 0.5 * smear_px + HALO_PX) / RAY_STEP_PX
+    far = (radius + 0.5 * smear_px + halo) / RAY_STEP_PX
     return _ray_geometry(n, round(radius, 1), int(math.ceil(far + 3.0 / RAY_STEP_PX)) + 3)
 
 
@@ -537,7 +549,7 @@ def edges_tried(look: MarkerLook, smear: tuple[float, float]) -> bool:
     most :data:`SMEAR_MODEL_RADII` radii, or keeping it and its edge on its backing disc."""
     b = math.hypot(*smear)
     on_backing = look.backing_radius_px is not None and \
-        look.radius_px + 0.5 * b + HALO_PX + 1.0 <= look.backing_radius_px
+        look.radius_px + 0.5 * b + look.halo_px + 1.0 <= look.backing_radius_px
     return b <= SMEAR_MODEL_RADII * look.radius_px or on_backing
 
 
@@ -555,7 +567,8 @@ def measure_marker(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, n
     pulled; a backing disc is one level all round.)"""
     if edges_tried(look, smear):
         c = edge_centre(frame, x, y, radius=look.radius_px, polarity=look.polarity,
-                        smear=smear, noise=noise, contrast=look.contrast, radius_known=True)
+                        smear=smear, noise=noise, contrast=look.contrast, radius_known=True,
+                        halo=look.halo_px)
         if c is not None:
             return c
     return smear_centre(frame, x, y, look=look, smear=smear, links=links, others=others,
@@ -563,19 +576,55 @@ def measure_marker(frame: np.ndarray, x: float, y: float, *, look: MarkerLook, n
                         compare_edges=compare_edges)
 
 
-def _backing_radius(frame: np.ndarray, c: Centre, polarity: int) -> float | None:
-    """Radius of a backing disc around a still marker, if there is one: on most rays, a
-    second edge between the level just outside the marker and the level further out, at the
-    same radius (within 1 px)."""
-    n = _ray_count(c.radius)
-    cos, sin = _rays(n)
-    rho = np.arange(c.radius + 1.5, 3.5 * c.radius + 3.0, RAY_STEP_PX)
+def _profiles(frame: np.ndarray, c: Centre, polarity: int, rho: np.ndarray
+              ) -> np.ndarray | None:
+    """The frame along :func:`_ray_count` rays from a marker's centre, at the distances
+    ``rho`` (px; bilinear, NaN outside the frame; negated for a dark marker): ``(rays,
+    len(rho))``, or ``None`` where the rays leave the frame altogether."""
+    cos, sin = _rays(_ray_count(c.radius))
     img, ox, oy = _crop(frame, c.x, c.y, int(math.ceil(rho[-1])) + 2, polarity)
     if img is None:
         return None
-    prof = cv2.remap(img, (ox + cos[:, None] * rho).astype(np.float32),
+    return cv2.remap(img, (ox + cos[:, None] * rho).astype(np.float32),
                      (oy + sin[:, None] * rho).astype(np.float32), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=math.nan)
+
+
+EDGE_BLUR_REACH_PX = 6.0
+""":func:`edge_blur_px` reads the edge's profile this far beyond the marker's edge."""
+
+
+def edge_blur_px(frame: np.ndarray, c: Centre, polarity: int) -> float:
+    """The σ (px) of the Gaussian blur that gives a still marker's edge its steepest slope:
+    the step from the marker's inner level (within half its radius) to the lowest level
+    beyond its edge (within :data:`EDGE_BLUR_REACH_PX`) over √(2π) times that slope, on the
+    rays' median profile (the few rays across links are outvoted). NaN where the rays leave
+    the frame (they stay within :func:`edge_reach_px` of a marker measured by its edges)."""
+    rho = np.arange(0.0, c.radius + EDGE_BLUR_REACH_PX, RAY_STEP_PX)
+    prof = _profiles(frame, c, polarity, rho)
+    if prof is None or not np.isfinite(prof).all():
+        return math.nan
+    profile = np.median(prof, axis=0)
+    inner = float(np.median(profile[rho <= 0.5 * c.radius]))
+    outer = float(np.min(profile[rho >= c.radius]))
+    steepest = float(np.max(-np.diff(profile))) / RAY_STEP_PX
+    if not steepest > 0.0 or not inner > outer:
+        return math.nan
+    return (inner - outer) / (math.sqrt(2.0 * math.pi) * steepest)
+
+
+def _backing_radius(frame: np.ndarray, c: Centre, polarity: int, halo: float = HALO_PX
+                    ) -> float | None:
+    """Radius of a backing disc around a still marker, if there is one: on most rays, a
+    second edge between the level just outside the marker (``halo`` beyond its edge) and the
+    level further out, at the same radius (within 1 px)."""
+    n = _ray_count(c.radius)
+    rho = np.arange(c.radius + halo, 3.5 * c.radius + 3.0, RAY_STEP_PX)
+    if len(rho) < 2:
+        return None
+    prof = _profiles(frame, c, polarity, rho)
+    if prof is None:
+        return None
     near, far = prof[:, 0], prof[:, -1]
     step = near - far                       # light marker: a darker backing has step < 0
     level = 0.5 * (near + far)
@@ -604,17 +653,26 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
     ``links`` (unit vectors from the joint) — by fitting the model to the frame (no smear);
     with ``body_edge`` also the straight edge of a body part beside it (:func:`_body_edge`:
     the body's and the foot's markers, not the knees', which are joints of links only).
-    ``radius_px`` is a first guess. Returns ``None`` if the marker's edge cannot be measured.
+    The edge's blur (:func:`edge_blur_px`) sets how far beyond it the surround is read, then
+    and while tracking (the look's ``halo_px``, :data:`HALO_SIGMAS`). ``radius_px`` is a first
+    guess. Returns ``None`` if the marker's edge cannot be measured.
     """
-    c = None
+    c, halo = None, HALO_PX
     for _ in range(2):                       # the guess of the radius may be poor
-        c = edge_centre(frame, x, y, radius=radius_px, polarity=polarity, noise=noise) or c
+        c = edge_centre(frame, x, y, radius=radius_px, polarity=polarity, noise=noise,
+                        halo=halo) or c
         if c is None:
             return None
         x, y, radius_px = c.x, c.y, c.radius
-    backing = _backing_radius(frame, c, polarity)
+        blur = edge_blur_px(frame, c, polarity)       # a blurred edge: its surround further
+        halo = max(halo, HALO_SIGMAS * blur) if math.isfinite(blur) else halo
+    if halo > HALO_PX:
+        c = edge_centre(frame, x, y, radius=radius_px, polarity=polarity, noise=noise,
+                        halo=halo) or c
+    backing = _backing_radius(frame, c, polarity, halo)
     dirs = [np.asarray(d, float) / math.hypot(*d) for d in links]
-    guess = MarkerLook(c.radius, polarity, c.contrast, (c.radius,) * len(dirs), backing)
+    guess = MarkerLook(c.radius, polarity, c.contrast, (c.radius,) * len(dirs), backing,
+                       halo_px=halo)
     if not dirs:
         return StillMarker(c, guess)
     e = np.array([1.0, 0.0])
@@ -623,7 +681,7 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
         return StillMarker(c, guess)
 
     def residuals(p):
-        look = MarkerLook(p[2], polarity, c.contrast, tuple(p[3:]), backing)
+        look = MarkerLook(p[2], polarity, c.contrast, tuple(p[3:]), backing, halo_px=halo)
         model.look = look
         return model.solve(p[:1], p[1:2], np.zeros(1))[0][0]
 
@@ -635,7 +693,7 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
                                                + [top] * len(dirs)),
                         diff_step=1e-3, x_scale=1.0, xtol=1e-4, ftol=1e-4)
     look = MarkerLook(float(fit.x[2]), polarity, c.contrast, tuple(map(float, fit.x[3:])),
-                      backing)
+                      backing, halo_px=halo)
     edge = _body_edge(frame, c, look, dirs) if body_edge else None
     if edge is not None:
         look = replace(look, body_edges=(edge,))
