@@ -535,13 +535,18 @@ class Tracking:
         if marker_colour is not None and bgr is None:
             raise TrackingError(f"video {source.path}: --marker-colour {marker_colour} needs a "
                                 "colour video, and this one is grey")
-        def begin(f0, noise):
-            """The robot found in the first frame, and the tracker set up on it."""
+        def found(f0, noise):
+            """The robot found in the first frame."""
             det = detect(f0, noise)
             if marker_diameter_px is None and det.radius < 2.0:
                 raise TrackingError(f"video {source.path}: markers of {2 * det.radius:.1f} px "
                                     "are too small to measure (need a diameter of at least "
                                     "4 px)")
+            return det
+
+        def begin(f0, noise):
+            """The robot found in the first frame, and the tracker set up on it."""
+            det = found(f0, noise)
             # codec-frozen still frames hide the sensor's noise from frame differences; the
             # image's own fine structure still shows it (and a projection of colour, the
             # codec's texture in the chroma: the markers' edges are weighed against it)
@@ -552,7 +557,7 @@ class Tracking:
                                  anchored)
 
         (det, self._tracker), f0, noise = self._detected(begin) if bgr is None else \
-            self._detect_in_colour(begin, bgr, marker_colour)
+            self._detect_in_colour(begin, found, bgr, marker_colour)
         self.polarity = det.polarity
         self.detection = det            # what the search found in the first frame
         self.first_frame = f0
@@ -608,10 +613,11 @@ class Tracking:
         spread = bgr.max(axis=2).astype(np.int16) - bgr.min(axis=2)
         return bgr if float(np.mean(spread > GREY_LEVELS)) > COLOURED_FRACTION else None
 
-    def _detect_in_colour(self, detect, bgr: np.ndarray, marker_colour: str | None):
-        """The robot in a colour clip's first frame (:mod:`pipeline.markers.colour`): in the
-        named colour's projection, else in the luma or, where the luma shows none, in a
-        sticker colour's projection; then in the projection fitted to the markers found."""
+    def _detect_in_colour(self, begin, found, bgr: np.ndarray, marker_colour: str | None):
+        """``begin`` (the robot found, the tracker set up on it) in a colour clip's first frame
+        (:mod:`pipeline.markers.colour`): in the projection fitted to the markers ``found`` in
+        the named colour's projection, else in the luma or, where the luma shows none, in a
+        sticker colour's projection (in the luma, the tracker set up there)."""
         source = self.source
         if marker_colour is not None:
             tries = [named_colour(marker_colour, bgr)]
@@ -621,7 +627,7 @@ class Tracking:
         for projection in tries:
             source.projection = None if projection.is_luma else projection
             try:
-                found, f0, noise = self._detected(detect)
+                got, f0, noise = self._detected(begin if projection.is_luma else found)
                 break
             except TrackingError as exc:
                 first_error = first_error or exc
@@ -634,14 +640,13 @@ class Tracking:
                                     first_error.joints) from None
             raise first_error
         if source.projection is None:
-            return found, f0, noise
-        det = found[0]
+            return got, f0, noise
         try:                          # the direction the markers found stand out most in
-            source.projection = fisher_projection(bgr, det.positions, det.radius)
-            return self._detected(detect)
+            source.projection = fisher_projection(bgr, got.positions, got.radius)
+            return self._detected(begin)
         except (TrackingError, ValueError):
             source.projection = projection
-            return self._detected(detect)
+            return self._detected(begin)
         finally:
             p = source.projection
             self._colour = {"colour": p.name, "colour_weights_bgr": list(p.weights),

@@ -330,7 +330,10 @@ def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity
 
 ROUGH_OUTLIER_PX = 1.0
 """An edge of :func:`_rough_centre` further than this (px), and than 3 robust sds of the
-edges' scatter, from the circle fitted to all of them is not the marker's."""
+edges' scatter, from the circle fitted to all of them is not the marker's ..."""
+ROUGH_SETTLED_PX = 1e-3
+"""... that circle's reweighting stops once it moves less than this (px): a thousandth of
+the distance that decides which edges are kept."""
 
 
 def _robust_circle_step(basis: np.ndarray, edge: np.ndarray):
@@ -350,7 +353,9 @@ def _robust_circle_step(basis: np.ndarray, edge: np.ndarray):
         normal = (basis * weight) @ basis.T
         if np.linalg.cond(normal) > 1e6:
             return step
-        step = np.linalg.solve(normal, (basis * weight) @ edge)
+        moved, step = step, np.linalg.solve(normal, (basis * weight) @ edge)
+        if np.max(np.abs(step - moved)) < ROUGH_SETTLED_PX:
+            break
     off = np.abs(edge - step @ basis)
     keep = off <= max(ROUGH_OUTLIER_PX, 3.0 * 1.4826 * float(np.median(off)))
     if keep.sum() < max(6, len(edge) // 2):

@@ -87,8 +87,11 @@ def _ring(frame: np.ndarray, x: float, y: float, radius: float) -> np.ndarray:
     h, w = frame.shape[:2]
     if px.min() < 0 or py.min() < 0 or px.max() > w - 2 or py.max() > h - 2:
         return np.zeros(0)
-    return cv2.remap(frame.astype(np.float32), px.astype(np.float32)[None, :],
-                     py.astype(np.float32)[None, :], cv2.INTER_LINEAR)[0]
+    # (of the pixels the circle's samples lie between only: not the whole frame made float)
+    x0, y0 = int(px.min()), int(py.min())
+    crop = frame[y0:int(py.max()) + 2, x0:int(px.max()) + 2].astype(np.float32)
+    return cv2.remap(crop, (px - x0).astype(np.float32)[None, :],
+                     (py - y0).astype(np.float32)[None, :], cv2.INTER_LINEAR)[0]
 
 
 def quadrant_centre(frame: np.ndarray, x: float, y: float, *, radius: float
