@@ -9,7 +9,8 @@ plain decoding frames/s (the project's fastest reader, frames discarded), tracki
 own ratio; the median and range of the same ratio for the tracker's reader alone (its
 read-ahead thread, frames discarded: how far the machine's load moves the ratio with no
 tracking at all); the tracking time per frame of a clip of bare markers in colour (standing
-out in hue only, read through a projection of their colour) against the same scene's in grey;
+out in hue only, read through a projection of their colour) against the same scene's in grey
+(their best runs' ratio, and the median and range of each run's);
 then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
 trackpy is installed); then the tracker's own cost per frame on frames decoded beforehand (up
 to 1000 held in memory) and how much of it is its setup, and the best ratio the CPU allows:
@@ -80,16 +81,17 @@ def make_colour_clip(path: Path, n_frames: int, colour: bool = True) -> None:
                  n_frames=n_frames, seed=11, codec="mp4v")
 
 
-def tracking_seconds(clips: list[Path], runs: int) -> list[float]:
-    """Each clip's best tracking time (decoding included), the clips run in turn."""
-    best = [math.inf] * len(clips)
-    for _ in range(runs):
+def tracking_seconds(clips: list[Path], runs: int) -> np.ndarray:
+    """Each run's tracking time (decoding included) of each clip, ``(runs, clips)``: the
+    clips run in turn."""
+    seconds = np.zeros((runs, len(clips)))
+    for r in range(runs):
         for k, clip in enumerate(clips):
             with open_video(clip) as src:
                 start = time.perf_counter()
                 track(src)
-                best[k] = min(best[k], time.perf_counter() - start)
-    return best
+                seconds[r, k] = time.perf_counter() - start
+    return seconds
 
 
 class Speed(NamedTuple):
@@ -243,11 +245,14 @@ def main() -> None:
     twin = folder / f"bench_{args.frames}_colour_grey.mp4"
     make_colour_clip(colour, args.frames)
     make_colour_clip(twin, args.frames, colour=False)
-    grey_s, colour_s = tracking_seconds([twin, colour], args.runs)
+    seconds = tracking_seconds([twin, colour], args.runs)
+    grey_s, colour_s = seconds.min(axis=0)
+    each = np.sort(seconds[:, 1] / seconds[:, 0])        # each run's, the two side by side
     print(f"colour (bare green markers differing in hue only, mp4v): tracking "
           f"{colour_s / args.frames * 1e6:.0f} µs/frame, the same scene in grey "
           f"{grey_s / args.frames * 1e6:.0f}: colour over grey {colour_s / grey_s:.2f} "
-          "(target <= 2)")
+          f"(target <= 2; each run's median {np.median(each):.2f}, runs {each[0]:.2f}–"
+          f"{each[-1]:.2f})")
     clip, sp = runs["mp4v"]          # accuracy against trackpy on the MPEG-4 clip
     t, tr = sp.tracking_fps, sp.tracks
     truth = pd.read_csv(clip.with_suffix(".truth.csv"))
