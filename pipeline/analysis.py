@@ -220,6 +220,12 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
 
     try:
         kin, fitted = through(world)
+        if tracks.needs_retiming and kin.stop_frames:
+            # the markers' velocities jump at the legs' stops: moved to their frames' times
+            # again with each stretch between the stops smoothed on its own
+            pos = tracks.positions_at_frame_times(breaks=kin.stop_frames)
+            world = plane.to_world(pos)
+            kin, fitted = through(world)
     except FreeFallError as exc:
         hint = _rolling_shutter_hint(tracks, lambda pos: measure(
             plane.to_world(pos), fps=tracks.fps, spec=spec, static_frames=plane.static_frames,

@@ -17,13 +17,16 @@ are smoothed (:func:`pipeline.smoothing.smooth`) with every measurement taken at
 and each measurement is moved by the smoothed motion between its time and its frame's. The
 measurement's own noise is kept (the move is the smoothed track's, whose error over a fraction
 of a frame interval is far below the noise), so the analysis after it is that of an even clock
-and a global shutter.
+and a global shutter. Where the motion's velocity jumps (the legs' straight-pose stops in
+flight), a smoother run across the jump moves the measurements around it by a fraction of the
+jump: given those frames (``breaks``), each stretch between them is smoothed on its own.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -93,29 +96,41 @@ MIN_MEASURED = 10
 """A track with fewer measurements than this is not moved (too few to smooth)."""
 
 
-def retimed(positions_px: np.ndarray, offsets_s: np.ndarray, fps: float) -> np.ndarray:
+def retimed(positions_px: np.ndarray, offsets_s: np.ndarray, fps: float, *,
+            breaks: Sequence[int] = ()) -> np.ndarray:
     """The positions ``(n, m, 2)`` each moved from the time it was imaged (its frame's time
-    plus ``offsets_s`` ``(n, m)``) to its frame's time (see the module's notes)."""
-    from .smoothing import smooth          # (scipy and filterpy: not for the command's help)
-
+    plus ``offsets_s`` ``(n, m)``) to its frame's time (see the module's notes). ``breaks``:
+    frames where the velocity may jump (the step into that frame); each stretch between them
+    with at least :data:`MIN_MEASURED` measurements is smoothed on its own, a shorter one with
+    the whole track."""
     pos = np.array(positions_px, float)
-    dt = 1.0 / fps
+    out = pos.copy()
+    bounds = [0, *sorted(b for b in set(breaks) if 0 < b < len(pos)), len(pos)]
     for j in range(pos.shape[1]):
         d = np.nan_to_num(np.asarray(offsets_s, float)[:, j])
         if not np.any(d):
             continue
         for c in range(pos.shape[2]):
-            z = pos[:, j, c]
-            seen = np.isfinite(z)
-            if seen.sum() < MIN_MEASURED:
-                continue
-            lo, hi = np.flatnonzero(seen)[[0, -1]]
-            s = smooth(z[lo:hi + 1], dt=dt, r=_noise_variance(z[lo:hi + 1]),
-                       offsets_s=d[lo:hi + 1])
-            v, a = s.x[:, 1], s.x[:, 2]
-            dd = d[lo:hi + 1]
-            pos[lo:hi + 1, j, c] = z[lo:hi + 1] - (v * dd + 0.5 * a * dd * dd)
-    return pos
+            _move(out[:, j, c], pos[:, j, c], d, fps)          # the whole track, then ...
+            if len(bounds) > 2:
+                for a, b in zip(bounds[:-1], bounds[1:]):      # ... each stretch on its own
+                    _move(out[a:b, j, c], pos[a:b, j, c], d[a:b], fps)
+    return out
+
+
+def _move(out: np.ndarray, z: np.ndarray, offsets_s: np.ndarray, fps: float) -> None:
+    """``out`` (in place): the track ``z`` moved from its measurements' times to its frames'
+    (its smoothed velocity and acceleration times each offset), where it has at least
+    :data:`MIN_MEASURED` measurements."""
+    from .smoothing import smooth          # (scipy and filterpy: not for the command's help)
+
+    seen = np.isfinite(z)
+    if seen.sum() < MIN_MEASURED:
+        return
+    lo, hi = np.flatnonzero(seen)[[0, -1]]
+    z, d = z[lo:hi + 1], offsets_s[lo:hi + 1]
+    s = smooth(z, dt=1.0 / fps, r=_noise_variance(z), offsets_s=d)
+    out[lo:hi + 1] = z - (s.x[:, 1] * d + 0.5 * s.x[:, 2] * d * d)
 
 
 def frames_at(times_s: np.ndarray, frame_offsets_s: np.ndarray | None, fps: float

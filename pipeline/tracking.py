@@ -33,7 +33,7 @@ import math
 import statistics
 from collections import deque
 from dataclasses import dataclass, field, replace
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Sequence
 
 import cv2
 import numpy as np
@@ -173,17 +173,25 @@ class Tracks:
     """The markers tracked, in the order of the position arrays: B, A, D, F (the rhombus) or
     B, F (a robot of two markers, :attr:`pipeline.robot.PrismaticSpec.joints`)."""
 
-    def positions_at_frame_times(self) -> np.ndarray:
+    @property
+    def needs_retiming(self) -> bool:
+        """Whether markers were imaged off their frames' times (a rolling shutter, an uneven
+        clock): :meth:`positions_at_frame_times` moves them."""
+        return self.frame_offsets_s is not None or self.rolling_shutter is not None
+
+    def positions_at_frame_times(self, breaks: Sequence[int] = ()) -> np.ndarray:
         """:meth:`positions`, each moved from when it was imaged (its row's time in a rolling
         shutter, its frame's on an uneven clock) to its frame's time
-        (:func:`pipeline.capture.retimed`); as measured where every marker was imaged at its
-        frame's time (an even clock, a global shutter)."""
+        (:func:`pipeline.capture.retimed`, its velocity allowed to jump into the frames
+        ``breaks``); as measured where every marker was imaged at its frame's time (an even
+        clock, a global shutter)."""
         pos = self.positions()
-        if self.frame_offsets_s is None and self.rolling_shutter is None:
+        if not self.needs_retiming:
             return pos
         return retimed(pos, marker_offsets(pos, height=self.height,
                                            frame_offsets_s=self.frame_offsets_s,
-                                           shutter=self.rolling_shutter), self.fps)
+                                           shutter=self.rolling_shutter), self.fps,
+                       breaks=breaks)
 
     @classmethod
     def from_rows(cls, positions: np.ndarray, quality: np.ndarray, **fields) -> "Tracks":

@@ -89,6 +89,38 @@ def test_retimed_markers_are_where_they_were_at_their_frames_time(direction):
     np.testing.assert_allclose(moved[..., 0], pos[..., 0], atol=1e-3)   # x still: kept
 
 
+def bounce_px(t):
+    """A marker's height (px), low in the frame, rising at 1500 px/s that turns back at
+    0.12 s and falls at 1000 px/s (a knee at the legs' straight-pose stop: its velocity
+    jumps)."""
+    t = np.asarray(t, float)
+    return 720.0 - 1500.0 * np.minimum(t, 0.12) + 1000.0 * np.clip(t - 0.12, 0.0, None)
+
+
+@pytest.mark.parametrize("direction", ["top-down", "bottom-up"])
+def test_a_velocity_jump_is_retimed_on_each_side_of_it(direction):
+    """240 fps through a 3 ms rolling shutter (noise 0.05 px), the marker's velocity jumping
+    at 0.12 s: given the frame of the jump, each side is moved by its own motion, every
+    measurement within 0.2 px of the path at its frame's time (RMS within the noise); smoothed
+    across the jump, the frames about it are moved by a share of the jump, half a pixel
+    off."""
+    fps, n = 240.0, 60
+    rng = np.random.default_rng(3)
+    shutter = RollingShutter(3e-3, direction)
+    k = np.arange(n)
+    y = bounce_px(k / fps)
+    for _ in range(20):                    # the row a marker is on sets when it is imaged
+        y = bounce_px(k / fps + shutter.row_offsets_s(y, H))
+    pos = np.stack([np.full(n, 300.0), y], axis=1)[:, None, :] + rng.normal(0, 0.05, (n, 1, 2))
+    offsets = marker_offsets(pos, height=H, shutter=shutter)
+    truth = bounce_px(k / fps)
+    jump = int(np.ceil(0.12 * fps))
+    across = retimed(pos, offsets, fps)[:, 0, 1] - truth
+    split = retimed(pos, offsets, fps, breaks=[jump])[:, 0, 1] - truth
+    assert np.max(np.abs(across)) > 0.4
+    assert np.max(np.abs(split)) < 0.2 and np.sqrt(np.mean(split ** 2)) < 0.07
+
+
 def test_frames_at_times_between_the_capture_times():
     assert frames_at(np.array([0.0105]), None, FPS)[0] == pytest.approx(10.5)
     off = np.array([0.0, 0.2, -0.1, 0.0]) / FPS      # frames at 0, 1.2, 1.9, 3 ms
@@ -240,3 +272,20 @@ def test_a_clip_captured_off_an_even_clock_is_timed_by_its_timestamps(tmp_path, 
                       (to.efficiency, to.efficiency_sd)):
         assert abs(error) <= 3 * sd
     assert len(errors.warnings) == 1 and "captured at uneven times" in errors.warnings[0]
+
+
+@pytest.mark.slow
+def test_a_phone_clips_take_off_is_within_its_sd_through_the_legs_stops(tmp_path):
+    """The scene matrix's phone (seed 0: 240 fps colour H.264, a 2.9 ms bottom-up rolling
+    shutter, capture jitter of sd 0.25 ms), whose knees meet at the legs' straight-pose stop
+    three frames after the take-off: the take-off's instant, knee angle, CoM velocity and
+    efficiency each within 3 reported sd of the truth (moved to their frames' times by one
+    smoother across the stop, the markers put the instant 0.043 frame early, 4.8 sd, and the
+    knee angle 1.1° low, 6.9 sd)."""
+    case = scene_matrix(seed=0)[24]
+    assert case.kind == "phone, 240 fps"
+    to = evaluate(case, tmp_path).takeoff
+    for error, sd in ((to.frame, to.frame_sd), (to.angle_deg, to.angle_sd_deg),
+                      (to.velocity_percent, to.velocity_sd_percent),
+                      (to.efficiency, to.efficiency_sd)):
+        assert abs(error) <= 3 * sd
