@@ -71,10 +71,11 @@ HALO_PX = 1.5
 anti-aliasing and the interpolation reach about a pixel) ..."""
 HALO_SIGMAS = 2.0
 """... or this many of the edge's blur σ (:func:`edge_blur_px`), where that is further: a
-blurred step has risen to 98 % of its height there. A sharp edge's σ is 0.5–0.8 px (the
-halo stays :data:`HALO_PX`); a projection of colour, whose chroma is upsampled from 4:2:0
-planes, blurs it to 1.1–1.8 px, and a surround read nearer than the blur reaches shrinks the
-marker by a pixel and puts a false backing disc round it."""
+blurred step has risen to 98 % of its height there. A sharp edge's σ is below
+``HALO_PX / HALO_SIGMAS`` (the halo stays :data:`HALO_PX`; ``tests/test_markers.py``); a
+projection of colour, whose chroma is upsampled from 4:2:0 planes, blurs it by more than a
+pixel, and a surround read nearer than the blur reaches shrinks the marker and puts a false
+backing disc round it."""
 
 
 class Centre(NamedTuple):
