@@ -31,7 +31,7 @@ BY_NAME = {c.name: c for c in CASES}
 SHORT: dict[tuple[str, str], str] = {
     # (scene, "markers" or "events"): what it measures, where a scene falls short
     ("s17", "markers"): "12 px red stickers differing from links and wall in hue only, "
-                        "MPEG-4 part 2 (4:2:0 chroma): centres 0.16 px RMS still, 0.23 px "
+                        "MPEG-4 part 2 (4:2:0 chroma): centres 0.15 px RMS still, 0.21 px "
                         "moving, read through the chroma's half resolution and its codec "
                         "texture (the take-off is within every target)",
 }
