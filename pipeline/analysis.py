@@ -22,7 +22,7 @@ from . import G_MPS2, __version__, columns as col, progress as stages
 from .budget import loss_budget
 from .calibrate import GRAVITY, CameraCalibration, PlaneCalibration, calibrate_plane
 from .capture import READOUTS, RollingShutter, frames_at
-from .errors import (FreeFallError, MeasurementError, PipelineError, PipelineWarning,
+from .errors import (FitError, FreeFallError, MeasurementError, PipelineError, PipelineWarning,
                      TrackingError, VideoError, check_argument, located)
 from .fit import FitResult, fit, knee_floor_rad, nominal
 from .frames.video import open_video
@@ -222,10 +222,14 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
         kin, fitted = through(world)
         if tracks.needs_retiming and kin.stop_frames:
             # the markers' velocities jump at the legs' stops: moved to their frames' times
-            # again with each stretch between the stops smoothed on its own
-            pos = tracks.positions_at_frame_times(breaks=kin.stop_frames)
-            world = plane.to_world(pos)
-            kin, fitted = through(world)
+            # again with each stretch between the stops smoothed on its own (where that
+            # cannot be measured, the first pass stands)
+            again = tracks.positions_at_frame_times(breaks=kin.stop_frames)
+            try:
+                kin, fitted = through(plane.to_world(again))
+                pos, world = again, plane.to_world(again)
+            except (MeasurementError, FitError):
+                pass
     except FreeFallError as exc:
         hint = _rolling_shutter_hint(tracks, lambda pos: measure(
             plane.to_world(pos), fps=tracks.fps, spec=spec, static_frames=plane.static_frames,

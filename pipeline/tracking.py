@@ -624,8 +624,10 @@ class Tracking:
     def _detect_in_colour(self, begin, found, bgr: np.ndarray, marker_colour: str | None):
         """``begin`` (the robot found, the tracker set up on it) in a colour clip's first frame
         (:mod:`pipeline.markers.colour`): in the projection fitted to the markers ``found`` in
-        the named colour's projection, else in the luma or, where the luma shows none, in a
-        sticker colour's projection (in the luma, the tracker set up there)."""
+        the named colour's projection, else in the luma or, where the luma shows none, in the
+        first sticker colour's projection that shows them (in the luma, the tracker set up
+        there); where the fitted projection fails, in that colour's own (its error, if that
+        fails too)."""
         source = self.source
         if marker_colour is not None:
             tries = [named_colour(marker_colour, bgr)]

@@ -71,7 +71,8 @@ HALO_PX = 1.5
 anti-aliasing and the interpolation reach about a pixel) ..."""
 HALO_SIGMAS = 2.0
 """... or this many of the edge's blur σ (:func:`edge_blur_px`), where that is further: a
-blurred step has risen to 98 % of its height there. A sharp edge's σ is below
+blurred step has all but settled there (96–98 % of its height, the rays' own smoothing
+counted or not). A sharp edge's σ is below
 ``HALO_PX / HALO_SIGMAS`` (the halo stays :data:`HALO_PX`; ``tests/test_markers.py``); a
 projection of colour, whose chroma is upsampled from 4:2:0 planes, blurs it by more than a
 pixel, and a surround read nearer than the blur reaches shrinks the marker and puts a false
@@ -109,7 +110,8 @@ class MarkerLook:
 
     ``link_widths_px`` follows the order of the link directions it was measured with;
     ``backing_radius_px`` is ``None`` without a backing disc; ``halo_px`` is measured from
-    the blur of its edge (:data:`HALO_SIGMAS`). ``body_edges`` are straight
+    the blur of its edge by :func:`marker_look` (:data:`HALO_SIGMAS`; else
+    :data:`HALO_PX`). ``body_edges`` are straight
     edges of body parts beside the marker that may move with it (:func:`_body_edge`), each
     ``(m_x, m_y, distance_px)``: the unit normal away from the marker and the distance.
     """
