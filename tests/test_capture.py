@@ -121,6 +121,28 @@ def test_a_velocity_jump_is_retimed_on_each_side_of_it(direction):
     assert np.max(np.abs(split)) < 0.2 and np.sqrt(np.mean(split ** 2)) < 0.07
 
 
+def test_a_stretch_too_short_to_smooth_keeps_the_whole_tracks_move():
+    """Breaks 5 frames apart: that stretch, too short to smooth on its own
+    (``MIN_MEASURED``), is moved as the whole track moves it; a gap stays a gap, and the
+    stretches long enough are moved on their own."""
+    from pipeline.capture import MIN_MEASURED
+
+    fps, n = 240.0, 60
+    rng = np.random.default_rng(4)
+    shutter = RollingShutter(3e-3, "top-down")
+    k = np.arange(n)
+    y = bounce_px(k / fps)
+    pos = np.stack([np.full(n, 300.0), y], axis=1)[:, None, :] + rng.normal(0, 0.05, (n, 1, 2))
+    pos[40:42] = np.nan                                  # a gap in the last stretch
+    offsets = marker_offsets(pos, height=H, shutter=shutter)
+    whole = retimed(pos, offsets, fps)
+    short = (20, 20 + MIN_MEASURED // 2)
+    split = retimed(pos, offsets, fps, breaks=short)
+    np.testing.assert_array_equal(split[short[0]:short[1]], whole[short[0]:short[1]])
+    assert np.isnan(split[40:42]).all() and np.isfinite(np.delete(split, [40, 41], 0)).all()
+    assert not np.allclose(split[short[1]:, 0, 1], whole[short[1]:, 0, 1])
+
+
 def test_frames_at_times_between_the_capture_times():
     assert frames_at(np.array([0.0105]), None, FPS)[0] == pytest.approx(10.5)
     off = np.array([0.0, 0.2, -0.1, 0.0]) / FPS      # frames at 0, 1.2, 1.9, 3 ms
