@@ -264,13 +264,28 @@ class KneeData:
 
 def fit_covariance(sol) -> np.ndarray:
     """The parameters' covariance of a ``least_squares`` solution whose residuals are in
-    units of the noise: from the Jacobian, scaled by the reduced chi-square when it exceeds 1
-    and by the residuals' frame-to-frame correlation (:func:`correlation_factor`). Raises
-    ``numpy.linalg.LinAlgError`` when the Jacobian does not determine the parameters."""
-    dof = max(len(sol.fun) - len(sol.x), 1)
-    chi2 = float(np.sum(sol.fun ** 2)) / dof
-    return (np.linalg.inv(sol.jac.T @ sol.jac) * max(chi2, 1.0)
-            * correlation_factor(sol.fun))
+    units of the noise: the Jacobian's sandwich about each frame's own residual over one less
+    its leverage (the heteroscedasticity-consistent estimate HC2, unbiased where every frame's
+    noise is the same), the residuals' scale that of the reduced chi-square, at least 1 (the
+    noise), and scaled by their frame-to-frame correlation (:func:`correlation_factor`).
+    Where a few frames that the model does not follow pin a parameter nearly alone (the last
+    flight frames of a 240 fps clip), they widen its sd about as far as they move it; the
+    Jacobian's covariance scaled by the reduced chi-square puts the same move several sds
+    off (``tests/test_fit.py``). Raises ``numpy.linalg.LinAlgError`` when the Jacobian does
+    not determine the parameters."""
+    J, r = sol.jac, np.asarray(sol.fun, float)
+    dof = max(len(r) - len(sol.x), 1)
+    chi2 = float(np.sum(r ** 2)) / dof
+    bread = np.linalg.inv(J.T @ J)
+    leverage = np.einsum("ij,jk,ik->i", J, bread, J)
+    shape = r ** 2 / chi2 if chi2 > 0 else np.ones(len(r))
+    weight = max(chi2, 1.0) * shape / np.clip(1.0 - leverage, MIN_FREEDOM, None)
+    return bread @ (J.T @ (J * weight[:, None])) @ bread * correlation_factor(r)
+
+
+MIN_FREEDOM = 0.01
+"""One less a frame's leverage is taken as at least this (a frame that alone pins a
+parameter)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -73,3 +73,48 @@ def test_a_damping_the_knee_angle_does_not_show_is_left_out(demonstrator):
         kept.append(abs(forced.stiffness_per_knee.value / k0 - 1))
     assert max(left_out) <= 0.002, left_out
     assert max(kept) > 0.002, kept
+
+
+def _line_fit(x, y):
+    from scipy.optimize import least_squares
+    return least_squares(lambda p: p[0] + p[1] * x - y, [0.0, 0.0],
+                         jac=lambda p: np.stack([np.ones_like(x), x], axis=1))
+
+
+def test_fit_covariance_is_the_classical_one_where_every_frame_has_the_same_noise():
+    """A straight line through 40 points of equal noise, 2000 draws: the covariance's mean
+    slope variance is within 10 % of the draws' spread of the slope and of the Jacobian's
+    covariance scaled by the reduced chi-square."""
+    from pipeline.fit import fit_covariance
+    from pipeline.kinematics import correlation_factor
+
+    rng = np.random.default_rng(5)
+    x = np.linspace(0.0, 1.0, 40) ** 2          # uneven leverage, as frames near an end
+    slopes, ours, classical = [], [], []
+    for _ in range(2000):
+        sol = _line_fit(x, 1.0 + 2.0 * x + rng.normal(0.0, 3.0, len(x)))
+        slopes.append(sol.x[1])
+        ours.append(fit_covariance(sol)[1, 1] / correlation_factor(sol.fun))
+        chi2 = np.sum(sol.fun ** 2) / (len(x) - 2)
+        classical.append(np.linalg.inv(sol.jac.T @ sol.jac)[1, 1] * max(chi2, 1.0))
+    assert np.mean(ours) == pytest.approx(np.var(slopes), rel=0.1)
+    assert np.mean(ours) == pytest.approx(np.mean(classical), rel=0.1)
+
+
+def test_a_frame_that_nearly_alone_pins_a_parameter_widens_its_sd_as_far_as_it_moves_it():
+    """Forty points of unit noise in 0 ≤ x ≤ 1 and one at x = 3 (its leverage 0.64), 20
+    noise units off the line: the slope it moves lies within 2 of the covariance's sds of the
+    slope without it, where the Jacobian's covariance scaled by the reduced chi-square puts it
+    more than 3 off."""
+    from pipeline.fit import fit_covariance
+
+    rng = np.random.default_rng(6)
+    x = np.r_[np.linspace(0.0, 1.0, 40), 3.0]
+    y = 1.0 + 2.0 * x + np.r_[rng.normal(0.0, 1.0, 40), 20.0]
+    with_it, without = _line_fit(x, y), _line_fit(x[:-1], y[:-1])
+    moved = abs(with_it.x[1] - without.x[1])
+    sd = math.sqrt(fit_covariance(with_it)[1, 1])
+    chi2 = np.sum(with_it.fun ** 2) / (len(x) - 2)
+    classical = math.sqrt(np.linalg.inv(with_it.jac.T @ with_it.jac)[1, 1] * chi2)
+    assert moved < 2.0 * sd
+    assert moved > 3.0 * classical
