@@ -453,18 +453,20 @@ def _event_scale(z: np.ndarray, dt: float, window: tuple[int, int]) -> float:
     return 3.0 * float(np.percentile(d2, 99)) if len(d2) else 0.0
 
 
-def _smooth_series(z, dt, r, events, window, quiet_from=None, r_scale=None) -> Smoothed:
+def _smooth_series(z, dt, r, events, window, quiet_from=None, r_scale=None, kinks=()
+                   ) -> Smoothed:
     """Smooth with maximum-likelihood q; if the innovations show the static-frame noise too
     small for the moving frames (NIS > 2, e.g. a lossy codec), scale it up to match.
-    ``r_scale``: each measurement's variance in units of ``r``."""
+    ``r_scale``: each measurement's variance in units of ``r``; ``events`` and ``kinks`` as
+    :func:`~pipeline.smoothing.smooth` takes them."""
     scale = _event_scale(z, dt, window)
-    s = smooth(z, dt=dt, r=r, events=events, event_scale=scale, window=window,
+    s = smooth(z, dt=dt, r=r, events=events, kinks=kinks, event_scale=scale, window=window,
                quiet_from=quiet_from, r_scale=r_scale)
     for _ in range(2):
         if not s.nis > NIS_LIMIT:
             break
-        s = smooth(z, dt=dt, r=s.r * s.nis, events=events, event_scale=scale, window=window,
-                   quiet_from=quiet_from, r_scale=r_scale)
+        s = smooth(z, dt=dt, r=s.r * s.nis, events=events, kinks=kinks, event_scale=scale,
+                   window=window, quiet_from=quiet_from, r_scale=r_scale)
     return s
 
 
@@ -677,8 +679,11 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, stroke: St
     valid[:w0] = valid[w1:] = False
     knee = None
     r_theta = _static_variance(theta, ev.static_frames, floors.angle_var)
+    # the knee angle's value and rate are continuous through the release and the take-off,
+    # its acceleration jumps at each instant (a step's end state from either side of it)
+    instants = [(ev.release_s - t[0]) / dt, (ev.takeoff.time_s - t[0]) / dt]
     for a_, b_ in _segments(valid):
-        local = [k - a_ for k in events if 0 < k - a_ < b_ - a_]
+        local = [e - a_ for e in instants if 0 < e - a_ < b_ - a_ - 1]
         win = (max(lo + w0, a_) - a_, min(hi + w0, b_) - a_)
         if win[1] - win[0] < 10:
             win = (0, b_ - a_)
@@ -689,8 +694,8 @@ def _smoothed(t: np.ndarray, raw: dict, ev: _Events, floors: _Floors, stroke: St
         scale = np.where(one, 2.0, 1.0)
         if hidden is not None:                  # (B or F placed by the linkage)
             scale = np.maximum(scale, hidden["knee_angle"][a_:b_])
-        s = _smooth_series(theta[a_:b_], dt, r_theta, local, win,
-                           r_scale=scale if np.any(scale != 1.0) else None)
+        s = _smooth_series(theta[a_:b_], dt, r_theta, (), win,
+                           r_scale=scale if np.any(scale != 1.0) else None, kinks=local)
         put(name if a_ <= k_to < b_ else f"{name}_{a_}", s,
             stroke.column, stroke.rate_column, None, (a_, b_))
         if a_ <= k_to - 1 < b_:
@@ -725,7 +730,7 @@ def _takeoff_state(t: np.ndarray, raw: dict, ts: dict, smoothers: dict, knee, ev
     t_to, sd_to = ev.takeoff.time_s, ev.takeoff.sd_s
     a_, s_th = knee
     # from the nearer frame: θ and θ̇ are continuous at the take-off and the smoother lets θ̈
-    # jump there, so either side's state holds up to the instant, and the shorter
+    # jump there (a kink at the instant), so either side's state holds up to it, and the shorter
     # extrapolation carries less of the rate's error
     x, P = s_th.at(t_to, t0=a_ * dt, side=0)
     th_to = float(x[0])
@@ -870,9 +875,9 @@ def _stance_only(world: np.ndarray, t: np.ndarray, theta: np.ndarray, static_fra
     valid = np.isfinite(theta)
     best, smoothers = (math.nan, math.nan), {}
     for a_, b_ in _segments(valid):
-        ev = [k_r - a_] if a_ < k_r < b_ else []
+        at = (t_r - t[0]) / dt - a_          # the release: a kink, as with a take-off
         s = _smooth_series(theta[a_:b_], dt, _static_variance(theta, static_frames, ang_floor),
-                           ev, (0, b_ - a_))
+                           (), (0, b_ - a_), kinks=[at] if 0 < at < b_ - a_ - 1 else [])
         ts[st.column][a_:b_], ts[st.column + "_sd"][a_:b_] = s.x[:, 0], s.sd[:, 0]
         ts[st.rate_column][a_:b_], ts[st.rate_column + "_sd"][a_:b_] = s.x[:, 1], s.sd[:, 1]
         smoothers.setdefault(st.column[: -len(st.unit) - 1], s)

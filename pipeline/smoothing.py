@@ -5,9 +5,13 @@ constant-acceleration state ``[value, rate, acceleration]`` driven by white jerk
 density ``q`` (``filterpy.common.Q_continuous_white_noise``) — a quintic smoothing spline. The
 measurement variance ``r`` comes from the static frames before release; ``q`` is the one that
 maximises the innovation likelihood (checked by the normalised innovation squared, ≈ 1). The
-release and the take-off are discontinuities: at those frames the process noise of the step
+release and the take-off are discontinuities: in the step through each, the process noise
 grows by a large "event" covariance (passed as per-step ``Qs`` to both ``batch_filter`` and
 ``rts_smoother``), so the acceleration may jump there instead of being smeared across them.
+An event in a frame (``events``: the legs' stops) lets the value, rate and acceleration each
+jump within the step into it; a kink at an instant (``kinks``: the release and the take-off of
+a knee angle, whose value and rate are continuous) lets only the acceleration jump, at that
+instant within its step, so the rate on either side of it is read from both.
 
 For comparison, :func:`central_difference` and :func:`butterworth` are the usual alternatives.
 """
@@ -78,22 +82,41 @@ def _event_cov(scale: float, dt: float) -> np.ndarray:
     return np.diag(s * s)
 
 
-def _filter(z: np.ndarray, dt: float, r: float, q: float, events: Sequence[int],
-            event_scale: float, quiet_from: int | None = None, spread: float = 1.0,
+def _jumps(n: int, events: Sequence[int], kinks: Sequence[float], scale: float
+           ) -> dict[int, np.ndarray]:
+    """The event covariances (frame units) by the step they are added to (the step into
+    frame ``k``): each of ``events`` a frame whose value, rate and acceleration may each jump
+    (:func:`_event_cov`); each of ``kinks`` an instant (frames, fractional) where only the
+    acceleration jumps, by ``scale``: a fraction ``f`` into its step, the jump moves the
+    step's end state by ``(½(1 − f)², 1 − f, 1)`` times it."""
+    out: dict[int, np.ndarray] = {}
+    for k in events:
+        if 0 <= k < n:
+            out[k] = out.get(k, 0.0) + _event_cov(scale, 1.0)
+    for e in kinks:
+        k = int(math.ceil(e))
+        if 0 <= k < n:
+            rest = k - e
+            g = scale * np.array([0.5 * rest * rest, rest, 1.0])
+            out[k] = out.get(k, 0.0) + np.outer(g, g)
+    return out
+
+
+def _filter(z: np.ndarray, r: float, q: float, jumps: dict[int, np.ndarray],
+            quiet_from: int | None = None, spread: float = 1.0,
             offsets: np.ndarray | None = None, r_scale: np.ndarray | None = None):
-    """filterpy's batch filter on a series already in frame units (dt = 1, unit noise);
-    ``offsets`` (frame units): when each measurement was taken after its frame's time."""
-    n = len(z)
+    """filterpy's batch filter on a series already in frame units (dt = 1, unit noise), with
+    the steps' event covariances ``jumps`` (:func:`_jumps`); ``offsets`` (frame units): when
+    each measurement was taken after its frame's time."""
+    n, dt = len(z), 1.0
     F = transition(dt)
     Q = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q)
     Qs = [Q] * n
     if quiet_from is not None:  # constant acceleration from there on (e.g. free fall)
         Q0 = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q * QUIET)
         Qs[max(quiet_from, 0):] = [Q0] * (n - max(quiet_from, 0))
-    jump = _event_cov(event_scale, dt)
-    for k in events:
-        if 0 <= k < n:
-            Qs[k] = Q + jump
+    for k, jump in jumps.items():
+        Qs[k] = Qs[k] + jump
     Fs = [F] * n
     kf = KalmanFilter(dim_x=3, dim_z=1)
     kf.F, kf.H, kf.R = F, np.array([[1.0, 0.0, 0.0]]), np.array([[r]])
@@ -162,9 +185,10 @@ def _log_likelihood(z, means_p, covs_p, r, offsets=None, r_scale=None
     return ll, float(np.mean(nu * nu / s))
 
 
-def _loglik_fast(z: np.ndarray, r: float, q: float, events: Sequence[int], event: float,
+def _loglik_fast(z: np.ndarray, r: float, q: float, jumps: dict[int, np.ndarray],
                  quiet_from: int | None, spread: float, skip: int = 3) -> float:
-    """The innovation log-likelihood of :func:`_filter` (frame units), in plain floats.
+    """The innovation log-likelihood of :func:`_filter` (frame units; ``jumps`` the steps'
+    event covariances, :func:`_jumps`), in plain floats.
 
     The same predict-then-update recursion as filterpy's ``batch_filter``, written out for the
     3-state model so that the likelihood search costs microseconds per frame.
@@ -177,8 +201,7 @@ def _loglik_fast(z: np.ndarray, r: float, q: float, events: Sequence[int], event
     p00, p01, p02, p11, p12, p22 = big, 0.0, 0.0, big, 0.0, big
     qa = (q / 20.0, q / 8.0, q / 6.0, q / 3.0, q / 2.0, q)
     qq = tuple(v * QUIET for v in qa)
-    ev = set(int(k) for k in events)
-    je = (0.25 * event * event, 0.0, 0.0, event * event, 0.0, event * event)
+    ev = {int(k): tuple(float(v) for v in c[np.triu_indices(3)]) for k, c in jumps.items()}
     zl = z.tolist()
     ll, seen = 0.0, 0
     two_pi = 2.0 * math.pi
@@ -195,7 +218,9 @@ def _loglik_fast(z: np.ndarray, r: float, q: float, events: Sequence[int], event
         p00, p01, p02 = a00 + Q[0], a01 + Q[1], a02 + Q[2]
         p11, p12, p22 = a11 + Q[3], a12 + Q[4], p22 + Q[5]
         if k in ev:
-            p00, p11, p22 = p00 + je[0], p11 + je[3], p22 + je[5]
+            je = ev[k]
+            p00, p01, p02 = p00 + je[0], p01 + je[1], p02 + je[2]
+            p11, p12, p22 = p11 + je[3], p12 + je[4], p22 + je[5]
         if not finite[k]:
             continue
         nu = zl[k] - x0
@@ -213,12 +238,14 @@ def _loglik_fast(z: np.ndarray, r: float, q: float, events: Sequence[int], event
 
 
 def fit_process_noise(z: np.ndarray, *, dt: float, r: float, events: Sequence[int] = (),
-                      event_scale: float = 0.0, window: tuple[int, int] | None = None,
+                      kinks: Sequence[float] = (), event_scale: float = 0.0,
+                      window: tuple[int, int] | None = None,
                       quiet_from: int | None = None,
                       bounds_log10: tuple[float, float] = (-12.0, 6.0)) -> float:
     """The white-jerk density ``q`` maximising the innovation likelihood of ``z``.
 
-    Only ``z[window[0]:window[1]]`` is used (the events shifted accordingly), which keeps the
+    Only ``z[window[0]:window[1]]`` is used (the events and kinks shifted accordingly), which
+    keeps the
     search fast on long clips. ``bounds_log10`` bound q in frame units (time in frames, values
     in units of the measurement noise).
     """
@@ -227,11 +254,11 @@ def fit_process_noise(z: np.ndarray, *, dt: float, r: float, events: Sequence[in
     zw = z[lo:hi]
     u = _Units(zw, dt, r)
     zn, rn, en = u.series(zw), u.r(r), u.event(event_scale)
-    ev = [k - lo for k in events if lo <= k < hi]
+    jumps = _jumps(hi - lo, [k - lo for k in events], [e - lo for e in kinks], en)
     quiet = None if quiet_from is None else quiet_from - lo
 
     def cost(log_q: float) -> float:
-        ll = _loglik_fast(zn, rn, 10.0**log_q, ev, en, quiet, u.spread)
+        ll = _loglik_fast(zn, rn, 10.0**log_q, jumps, quiet, u.spread)
         return -ll if math.isfinite(ll) else 1e300
 
     res = minimize_scalar(cost, bounds=bounds_log10, method="bounded",
@@ -240,7 +267,7 @@ def fit_process_noise(z: np.ndarray, *, dt: float, r: float, events: Sequence[in
 
 
 def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
-           events: Sequence[int] = (), event_scale: float = 0.0,
+           events: Sequence[int] = (), kinks: Sequence[float] = (), event_scale: float = 0.0,
            window: tuple[int, int] | None = None, quiet_from: int | None = None,
            offsets_s: np.ndarray | None = None, r_scale: np.ndarray | None = None
            ) -> Smoothed:
@@ -254,7 +281,11 @@ def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
         White-jerk spectral density (unit²/s⁵); ``None``: maximum likelihood
         (:func:`fit_process_noise`, over ``window``).
     events
-        Frame indices at which the acceleration may jump (the step *into* that frame).
+        Frame indices at which the acceleration may jump (the step *into* that frame), the
+        value and the rate with it (by the jump's share of the step).
+    kinks
+        Instants (frames from the first, fractional) at which only the acceleration jumps:
+        the value and the rate are continuous through them.
     event_scale
         Size of those jumps (unit/s²): the event covariance is that of a jump of this size.
     quiet_from
@@ -273,8 +304,8 @@ def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
     if r <= 0 or not math.isfinite(r):
         raise ValueError(f"measurement variance must be > 0, got {r!r}")
     if q is None:
-        q = fit_process_noise(z, dt=dt, r=r, events=events, event_scale=event_scale,
-                              window=window, quiet_from=quiet_from)
+        q = fit_process_noise(z, dt=dt, r=r, events=events, kinks=kinks,
+                              event_scale=event_scale, window=window, quiet_from=quiet_from)
     u = _Units(z, dt, r)
     zn, rn = u.series(z), u.r(r)
     offsets = None if offsets_s is None else np.asarray(offsets_s, float) / dt
@@ -283,8 +314,8 @@ def smooth(z: np.ndarray, *, dt: float, r: float, q: float | None = None,
     if r_scale is not None and (np.shape(r_scale) != z.shape or not np.all(
             np.asarray(r_scale) > 0)):
         raise ValueError("r_scale must be > 0, one for each measurement")
-    kf, means, covs, means_p, covs_p, Fs, Qs = _filter(zn, 1.0, rn, u.q(q), events,
-                                                       u.event(event_scale), quiet_from,
+    jumps = _jumps(len(zn), events, kinks, u.event(event_scale))
+    kf, means, covs, means_p, covs_p, Fs, Qs = _filter(zn, rn, u.q(q), jumps, quiet_from,
                                                        u.spread, offsets, r_scale)
     xs, Ps, _, _ = kf.rts_smoother(means, covs, Fs=Fs, Qs=Qs)
     ll, nis = _log_likelihood(zn, means_p, covs_p, rn, offsets, r_scale)

@@ -7,7 +7,7 @@ from filterpy.kalman import KalmanFilter
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.smoothing import (QUIET, _loglik_fast, butterworth, central_difference,
+from pipeline.smoothing import (QUIET, _jumps, _loglik_fast, butterworth, central_difference,
                                 fit_process_noise, smooth)
 
 DT = 1e-3
@@ -117,6 +117,38 @@ def test_central_difference_and_butterworth():
     np.testing.assert_allclose(f[50:-50], y[50:-50], atol=3e-3)
 
 
+def test_a_kink_reads_the_value_at_a_take_off_from_both_sides():
+    """240 fps: released at a sub-frame instant, the value grows with a rising acceleration
+    (constant jerk) until a sub-frame take-off, then on with a constant one; value and rate
+    continuous (a knee angle's). Over 100 noise draws (σ 1e-3, the take-off 29 units a frame
+    fast), the value at the take-off read with kinks at both instants is within 0.003 RMS of
+    the truth (mean within 0.001); with events in their frames, which let the value and rate
+    jump too, the stance side's rate is read from its side alone and lags the rising
+    acceleration: more than 0.01 low on average, 0.02 RMS."""
+    dt = 1.0 / 240.0
+    rng = np.random.default_rng(7)
+    t = np.arange(60) * dt
+    t_r, jerk, a_flight = 20.3 * dt, 2e6, 1e3
+
+    def stance(x):
+        return np.where(x > t_r, jerk * (x - t_r) ** 3 / 6.0, 0.0)
+
+    errors = {"kinks": [], "events": []}
+    for _ in range(100):
+        t_j = (40 + rng.uniform(0.2, 0.8)) * dt
+        rate = jerk * (t_j - t_r) ** 2 / 2.0
+        y = np.where(t < t_j, stance(t),
+                     stance(t_j) + rate * (t - t_j) + 0.5 * a_flight * (t - t_j) ** 2)
+        z = y + rng.normal(0.0, 1e-3, len(t))
+        for name, how in (("kinks", {"kinks": [t_r / dt, t_j / dt]}),
+                          ("events", {"events": [math.ceil(t_r / dt), math.ceil(t_j / dt)]})):
+            s = smooth(z, dt=dt, r=1e-6, event_scale=3e4, **how)
+            errors[name].append(s.at(t_j, side=0)[0][0] - stance(t_j))
+    kinks, events = np.array(errors["kinks"]), np.array(errors["events"])
+    assert np.sqrt(np.mean(kinks ** 2)) < 0.003 and abs(np.mean(kinks)) < 0.001
+    assert np.mean(events) < -0.01 and np.sqrt(np.mean(events ** 2)) > 0.02
+
+
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(8, 120), log_q=st.floats(-12.0, 6.0),
        gaps=st.floats(0.0, 0.4), event=st.floats(0.0, 50.0),
        quiet=st.one_of(st.none(), st.integers(0, 120)))
@@ -150,18 +182,21 @@ def test_the_fast_likelihood_is_filterpys(seed, n, log_q, gaps, event, quiet):
     kf.x = np.array([[z[np.isfinite(z)][0]], [0.0], [0.0]])
     kf.P = np.eye(3) * (10.0 * max(spread, 1.0)) ** 2
     jump = np.diag([0.5 * event, event, event]) ** 2
+    kinks = [float(k) - 1.0 + f for k, f in zip(events, rng.random(len(events))) if k >= 1]
     expected, updates = 0.0, 0
     for k in range(n):
         Q = Q_continuous_white_noise(dim=3, dt=1.0,
                                      spectral_density=q * (QUIET if quiet is not None
                                                            and k >= quiet else 1.0))
-        kf.predict(Q=Q + (jump if k in events else 0.0))
+        kink = sum(event ** 2 * np.outer(g, g) for e in kinks if math.ceil(e) == k
+                   for g in [np.array([0.5 * (k - e) ** 2, k - e, 1.0])])
+        kf.predict(Q=Q + (jump if k in events else 0.0) + kink)
         if np.isfinite(z[k]):
             kf.update(np.array([[z[k]]]))
             updates += 1
             if updates > 3:
                 expected += kf.log_likelihood
-    got = _loglik_fast(z, r, q, events, event, quiet, spread)
+    got = _loglik_fast(z, r, q, _jumps(n, events, kinks, event), quiet, spread)
     if updates <= 3:
         assert got == -math.inf
     else:
