@@ -225,9 +225,10 @@ def _measured(tracks: Tracks, spec: RobotSpec, camera: CameraCalibration | None,
             # again with each stretch between the stops smoothed on its own (where that
             # cannot be measured, the first pass stands)
             again = tracks.positions_at_frame_times(breaks=kin.stop_frames)
+            world_again = plane.to_world(again)
             try:
-                kin, fitted = through(plane.to_world(again))
-                pos, world = again, plane.to_world(again)
+                kin, fitted = through(world_again)
+                pos, world = again, world_again
             except (MeasurementError, FitError):
                 pass
     except FreeFallError as exc:

@@ -111,10 +111,15 @@ def retimed(positions_px: np.ndarray, offsets_s: np.ndarray, fps: float, *,
         if not np.any(d):
             continue
         for c in range(pos.shape[2]):
-            _move(out[:, j, c], pos[:, j, c], d, fps)          # the whole track, then ...
-            if len(bounds) > 2:
-                for a, b in zip(bounds[:-1], bounds[1:]):      # ... each stretch on its own
+            whole = None                    # the whole track's move, where a stretch needs it
+            for a, b in zip(bounds[:-1], bounds[1:]):
+                if np.isfinite(pos[a:b, j, c]).sum() >= MIN_MEASURED:
                     _move(out[a:b, j, c], pos[a:b, j, c], d[a:b], fps)
+                    continue
+                if whole is None:
+                    whole = pos[:, j, c].copy()
+                    _move(whole, pos[:, j, c], d, fps)
+                out[a:b, j, c] = whole[a:b]
     return out
 
 

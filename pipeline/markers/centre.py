@@ -665,8 +665,9 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
     and while tracking (the look's ``halo_px``, :data:`HALO_SIGMAS`). ``radius_px`` is a first
     guess. Returns ``None`` if the marker's edge cannot be measured.
     """
-    c, halo = None, HALO_PX
+    c, halo, used = None, HALO_PX, HALO_PX
     for _ in range(2):                       # the guess of the radius may be poor
+        used = halo
         c = edge_centre(frame, x, y, radius=radius_px, polarity=polarity, noise=noise,
                         halo=halo) or c
         if c is None:
@@ -674,7 +675,7 @@ def marker_look(frame: np.ndarray, x: float, y: float, *, polarity: int, noise: 
         x, y, radius_px = c.x, c.y, c.radius
         blur = edge_blur_px(frame, c, polarity)       # a blurred edge: its surround further
         halo = max(halo, HALO_SIGMAS * blur) if math.isfinite(blur) else halo
-    if halo > HALO_PX:
+    if halo > used:                          # measured once more with the halo found last
         c = edge_centre(frame, x, y, radius=radius_px, polarity=polarity, noise=noise,
                         halo=halo) or c
     backing = _backing_radius(frame, c, polarity, halo)
