@@ -416,10 +416,13 @@ def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *,
     if keep_damping or got.covariance is None \
             or got.x[DAMPING] > DAMPING_SHOWN_SD * got.sd()[DAMPING]:
         return got
+    # from the damped fit without its damping, and from the spec: the stiffness that the
+    # damping traded for may lead the undamped fit into another valley (kept: the lower)
     start = got.x.copy()
     start[DAMPING] = 0.0
-    undamped = _optimise(trials, spec, max_evaluations=max_evaluations,
-                         damped=False, start=start)
+    undamped = min((_optimise(trials, spec, max_evaluations=max_evaluations, damped=False,
+                              start=x0) for x0 in (start, None)),
+                   key=lambda f: f.solution.cost)
     return replace(undamped, covariance=got.covariance, with_damping=got)
 
 
