@@ -13,7 +13,8 @@ out in hue only, read through a projection of their colour) against the same sce
 (their best runs' ratio, and the median and range of each run's);
 then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
 trackpy is installed); then the tracker's own cost per frame on frames decoded beforehand (up
-to 1000 held in memory) and how much of it is its setup, and the best ratio the CPU allows:
+to 1000 held in memory: wall and CPU time, best runs) and how much of it is its setup, and the
+best ratio the CPU allows:
 plain decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over
 the machine's cores, against plain decoding's wall time; then the CPU time per frame the
 fastest tracking run took, every thread's (decoder, read-ahead, tracker: more than the two
@@ -146,21 +147,26 @@ class _InMemory(VideoSource):
 
 
 class TrackerAlone(NamedTuple):
-    per_frame_us: float          # the whole tracking, per frame (best run)
+    per_frame_us: float          # the whole tracking, per frame (best run, wall)
+    cpu_us: float                # its CPU time per frame, every thread's (best run)
     setup_ms: float              # of which finding the robot and its markers' looks (best run)
 
 
 def tracker_alone(clip: Path, n_frames: int, runs: int) -> TrackerAlone:
-    """The tracker's own cost on frames decoded beforehand (best of runs)."""
+    """The tracker's own cost on frames decoded beforehand (best of runs): wall time, and
+    the CPU time of this process (which another process's load on the machine moves far
+    less)."""
     source = _InMemory(clip, n_frames)
-    best, setup = math.inf, math.inf
+    best, cpu, setup = math.inf, math.inf, math.inf
     for _ in range(runs):
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         tracking = Tracking(source)
         setup = min(setup, time.perf_counter() - start)
         tracking.run()
         best = min(best, time.perf_counter() - start)
-    return TrackerAlone(best / len(source.frames_) * 1e6, setup * 1e3)
+        cpu = min(cpu, time.process_time() - cpu_start)
+    n = len(source.frames_)
+    return TrackerAlone(best / n * 1e6, cpu / n * 1e6, setup * 1e3)
 
 
 def rms_error(pos: np.ndarray, truth: pd.DataFrame, frames: np.ndarray) -> float:
@@ -270,9 +276,10 @@ def main() -> None:
         print(f"\nRMS error on {len(sample)} frames: {ours:.3f} px (trackpy not installed)")
 
     alone = tracker_alone(clip, min(args.frames, 1000), args.runs)
-    us = alone.per_frame_us
-    print(f"\nthe tracker alone, on the MPEG-4 clip's frames held in memory: {us:.0f} µs/frame, "
-          f"of which {alone.setup_ms:.0f} ms once (finding the robot, its markers' looks)")
+    us = alone.cpu_us
+    print(f"\nthe tracker alone, on the MPEG-4 clip's frames held in memory: "
+          f"{alone.per_frame_us:.0f} µs/frame wall, {us:.0f} µs of CPU, of which "
+          f"{alone.setup_ms:.0f} ms once (finding the robot, its markers' looks)")
     # the CPU both need, shared perfectly over the cores, bounds what any overlap can reach
     cores = len(os.sched_getaffinity(0))
     bound_us = (sp.decode_cpu_us + us) / cores
