@@ -245,9 +245,8 @@ def fit_process_noise(z: np.ndarray, *, dt: float, r: float, events: Sequence[in
     """The white-jerk density ``q`` maximising the innovation likelihood of ``z``.
 
     Only ``z[window[0]:window[1]]`` is used (the events and kinks shifted accordingly), which
-    keeps the
-    search fast on long clips. ``bounds_log10`` bound q in frame units (time in frames, values
-    in units of the measurement noise).
+    keeps the search fast on long clips. ``bounds_log10`` bound q in frame units (time in
+    frames, values in units of the measurement noise).
     """
     z = np.asarray(z, float)
     lo, hi = window if window is not None else (0, len(z))
