@@ -266,8 +266,11 @@ def fit_covariance(sol) -> np.ndarray:
     """The parameters' covariance of a ``least_squares`` solution whose residuals are in
     units of the noise: the Jacobian's sandwich about each frame's own residual over one less
     its leverage (the heteroscedasticity-consistent estimate HC2, unbiased where every frame's
-    noise is the same), the residuals' scale that of the reduced chi-square, at least 1 (the
-    noise), and scaled by their frame-to-frame correlation (:func:`correlation_factor`).
+    noise is the same), the residuals rescaled so that their reduced chi-square is at least 1
+    (the noise, on average over the frames: a parameter that frames fitting better than the
+    noise pin can come out narrower than the noise alone gives it), and scaled by their
+    frame-to-frame correlation (:func:`correlation_factor`). Residuals all zero (exact data)
+    give the Jacobian's covariance.
     Where a few frames that the model does not follow pin a parameter nearly alone (the last
     flight frames of a 240 fps clip), they widen its sd about as far as they move it; the
     Jacobian's covariance scaled by the reduced chi-square puts the same move several sds
@@ -278,7 +281,7 @@ def fit_covariance(sol) -> np.ndarray:
     chi2 = float(np.sum(r ** 2)) / dof
     bread = np.linalg.inv(J.T @ J)
     leverage = np.einsum("ij,jk,ik->i", J, bread, J)
-    shape = r ** 2 / chi2 if chi2 > 0 else np.ones(len(r))
+    shape = r ** 2 / chi2 if chi2 > 0 else 1.0 - leverage
     weight = max(chi2, 1.0) * shape / np.clip(1.0 - leverage, MIN_FREEDOM, None)
     return bread @ (J.T @ (J * weight[:, None])) @ bread * correlation_factor(r)
 
@@ -407,11 +410,12 @@ def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *,
     """Fit one stiffness, natural angle and damping per knee to every trial's knee angle,
     each trial with its own release and start angle (the single fit is the case of one
     trial). ``max_evaluations`` bounds the optimiser's model evaluations (the Jacobian's
-    not counted) in each of at most two fits: where the damping is no more than
+    not counted) in each of at most three fits: where the damping is no more than
     :data:`DAMPING_SHOWN_SD` of its sds (:meth:`LinkageFit.sd`, with the trials' systematic
-    floors), the fit is repeated without it, keeping the first fit's sds
-    (:attr:`LinkageFit.with_damping`); ``keep_damping`` keeps it whatever it is. Raises
-    :class:`FitError` if the optimiser fails."""
+    floors), the fit is repeated without it, from the first fit (its damping taken out) and
+    from the spec, the lower kept, with the first fit's sds (:attr:`LinkageFit.with_damping`);
+    ``keep_damping`` keeps it whatever it is. Raises :class:`FitError` if the optimiser fails
+    (without the damping: from both starts)."""
     got = _optimise(trials, spec, max_evaluations=max_evaluations, damped=True)
     if keep_damping or got.covariance is None \
             or got.x[DAMPING] > DAMPING_SHOWN_SD * got.sd()[DAMPING]:
@@ -420,9 +424,16 @@ def fit_linkage(trials: Sequence[KneeData], spec: RobotSpec, *,
     # damping traded for may lead the undamped fit into another valley (kept: the lower)
     start = got.x.copy()
     start[DAMPING] = 0.0
-    undamped = min((_optimise(trials, spec, max_evaluations=max_evaluations, damped=False,
-                              start=x0) for x0 in (start, None)),
-                   key=lambda f: f.solution.cost)
+    fits, failed = [], None
+    for x0 in (start, None):
+        try:
+            fits.append(_optimise(trials, spec, max_evaluations=max_evaluations,
+                                  damped=False, start=x0))
+        except FitError as exc:
+            failed = exc
+    if not fits:
+        raise failed
+    undamped = min(fits, key=lambda f: f.solution.cost)
     return replace(undamped, covariance=got.covariance, with_damping=got)
 
 

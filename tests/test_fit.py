@@ -104,17 +104,21 @@ def test_fit_covariance_is_the_classical_one_where_every_frame_has_the_same_nois
 def test_a_frame_that_nearly_alone_pins_a_parameter_widens_its_sd_as_far_as_it_moves_it():
     """Forty points of unit noise in 0 ≤ x ≤ 1 and one at x = 3 (its leverage 0.64), 20
     noise units off the line: the slope it moves lies within 2 of the covariance's sds of the
-    slope without it, where the Jacobian's covariance scaled by the reduced chi-square puts it
-    more than 3 off."""
+    slope without it (its frame-to-frame correlation factor divided out: 1.7 here), where the
+    sandwich without the leverage (HC0) puts it more than 2.5 off (2.7) and the Jacobian's
+    covariance scaled by the reduced chi-square more than 3."""
     from pipeline.fit import fit_covariance
+    from pipeline.kinematics import correlation_factor
 
     rng = np.random.default_rng(6)
     x = np.r_[np.linspace(0.0, 1.0, 40), 3.0]
     y = 1.0 + 2.0 * x + np.r_[rng.normal(0.0, 1.0, 40), 20.0]
     with_it, without = _line_fit(x, y), _line_fit(x[:-1], y[:-1])
     moved = abs(with_it.x[1] - without.x[1])
-    sd = math.sqrt(fit_covariance(with_it)[1, 1])
-    chi2 = np.sum(with_it.fun ** 2) / (len(x) - 2)
-    classical = math.sqrt(np.linalg.inv(with_it.jac.T @ with_it.jac)[1, 1] * chi2)
+    J, r = with_it.jac, with_it.fun
+    bread = np.linalg.inv(J.T @ J)
+    sd = math.sqrt(fit_covariance(with_it)[1, 1] / correlation_factor(r))
+    hc0 = math.sqrt((bread @ (J.T @ (J * (r ** 2)[:, None])) @ bread)[1, 1])
+    classical = math.sqrt(bread[1, 1] * np.sum(r ** 2) / (len(x) - 2))
     assert moved < 2.0 * sd
-    assert moved > 3.0 * classical
+    assert moved > 2.5 * hc0 and moved > 3.0 * classical

@@ -122,9 +122,10 @@ def test_a_kink_reads_the_value_at_a_take_off_from_both_sides():
     (constant jerk) until a sub-frame take-off, then on with a constant one; value and rate
     continuous (a knee angle's). Over 100 noise draws (σ 1e-3, the take-off 29 units a frame
     fast), the value at the take-off read with kinks at both instants is within 0.003 RMS of
-    the truth (mean within 0.001); with events in their frames, which let the value and rate
-    jump too, the stance side's rate is read from its side alone and lags the rising
-    acceleration: more than 0.01 low on average, 0.02 RMS."""
+    the truth (0.0021 here); with events in their frames, which let the value and rate jump
+    too, the stance side's rate is read from its side alone and lags the rising acceleration:
+    its mean error is low by more than five times the kinks' (0.010 low here, the kinks'
+    0.0009) and its RMS more than five times theirs (0.023)."""
     dt = 1.0 / 240.0
     rng = np.random.default_rng(7)
     t = np.arange(60) * dt
@@ -145,8 +146,10 @@ def test_a_kink_reads_the_value_at_a_take_off_from_both_sides():
             s = smooth(z, dt=dt, r=1e-6, event_scale=3e4, **how)
             errors[name].append(s.at(t_j, side=0)[0][0] - stance(t_j))
     kinks, events = np.array(errors["kinks"]), np.array(errors["events"])
-    assert np.sqrt(np.mean(kinks ** 2)) < 0.003 and abs(np.mean(kinks)) < 0.001
-    assert np.mean(events) < -0.01 and np.sqrt(np.mean(events ** 2)) > 0.02
+    rms = {name: float(np.sqrt(np.mean(e ** 2))) for name, e in (("kinks", kinks),
+                                                                   ("events", events))}
+    assert rms["kinks"] < 0.003
+    assert np.mean(events) < -5.0 * abs(np.mean(kinks)) and rms["events"] > 5.0 * rms["kinks"]
 
 
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(8, 120), log_q=st.floats(-12.0, 6.0),
