@@ -16,7 +16,9 @@ trackpy is installed); then the tracker's own cost per frame on frames decoded b
 to 1000 held in memory: wall and CPU time, best runs) and how much of it is its setup, and the
 best ratio the CPU allows:
 plain decoding's CPU time per frame (every thread's) and the tracker's, shared perfectly over
-the machine's cores, against plain decoding's wall time; then the CPU time per frame the
+the machine's cores, against plain decoding's wall time; the tracker's CPU time per frame over
+plain decoding's (both CPU times: another process's load moves wall times far more); then the
+CPU time per frame the
 fastest tracking run took, every thread's (decoder, read-ahead, tracker: more than the two
 alone where they slow each other down), and how busy it kept the cores. With ``--memory`` it
 also tracks a 1,000-frame and a 10,000-frame clip in fresh processes and prints their peak
