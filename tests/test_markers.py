@@ -340,3 +340,25 @@ def test_a_blurred_marker_keeps_its_size_and_gets_no_backing_disc(sigma):
         assert got.look.halo_px > mk.HALO_PX
         errors.append(math.hypot(got.centre.x - cx, got.centre.y - cy))
     assert rms(errors) <= 0.05
+
+
+def test_a_marker_jerked_off_its_prediction_is_measured_where_it_is():
+    """A marker whose velocity jumped (a foot pulled up by the legs' stop): smeared 3.5 px,
+    but predicted 3 px short along its smear and smeared only 2.2 px. The layer model's
+    Gauss–Newton goes on past its usual four steps while they still shrink and are large,
+    and finds the centre within 0.15 px, RMS 0.08 px over 20 markers (stopped after four, it
+    stops up to 0.25 px short, 0.14 px RMS)."""
+    rng = np.random.default_rng(12)
+    r, errors = 4.0, []
+    for cx, cy in centres(20, rng):
+        angle = rng.uniform(0, 2 * math.pi)
+        u = np.array([math.cos(angle), math.sin(angle)])
+        img, dirs = patch(cx, cy, r=r, rng=rng, link=80.0, link_width=r, smear=tuple(3.5 * u),
+                          noise=2.0)
+        look = mk.MarkerLook(r, 1, 133.0, (r, r), None)
+        start = np.array([cx, cy]) - 3.0 * u
+        c = mk.smear_centre(img, *start, look=look, smear=tuple(2.2 * u), links=dirs,
+                            fit_smear=False)
+        assert c is not None
+        errors.append(math.hypot(c.x - cx, c.y - cy))
+    assert max(errors) <= 0.15 and rms(errors) <= 0.08

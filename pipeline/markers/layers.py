@@ -214,6 +214,12 @@ STEPS = np.array([0.05, 0.05, 0.1])
 length (px)."""
 SETTLED_PX = 5e-3
 """:func:`gauss_newton` stops once a step moves the centre by less than this (px)."""
+MOVING_PX = 0.05
+"""After its iterations :func:`gauss_newton` goes on while each step moves the centre by at
+least this (px) and less than the step before (a fit still converging from a start far off:
+a marker whose velocity jumped, so its prediction and its smear were short), ..."""
+LONGER = 3
+"""... for up to this many times its iterations."""
 
 
 @njit(cache=True, nogil=True)
@@ -222,8 +228,10 @@ def gauss_newton(px, py, z, ground, p, free, iterations, x, y, wander, e0, e1, r
     """Gauss–Newton on the centre ``p[:2]`` and, with ``free == 3``, the smear length
     ``p[2]`` (``p`` is updated in place; the length stays at least 0), from ``(x, y)``: each
     step's Jacobian by forward differences of :data:`STEPS`, the unnudged set and the nudged
-    ones evaluated as one batch of :func:`fit_levels`; at most ``iterations`` steps (at least
-    one), until one moves the centre by less than :data:`SETTLED_PX`. Returns ``(ok,
+    ones evaluated as one batch of :func:`fit_levels`; ``iterations`` steps (at least one),
+    and more while the steps still shrink and are large (:data:`MOVING_PX`, at most
+    :data:`LONGER` times as many), until one moves the centre by less than
+    :data:`SETTLED_PX`. Returns ``(ok,
     residuals, levels)`` of the last unnudged evaluation (made before the last step); ``ok``
     is false if the centre wandered more than ``wander`` px from ``(x, y)``."""
     n_sets = free + 1
@@ -232,7 +240,8 @@ def gauss_newton(px, py, z, ground, p, free, iterations, x, y, wander, e0, e1, r
     jac = np.empty((n_pix, free))
     rcond = np.finfo(np.float64).eps * max(n_pix, free)     # as numpy's rcond=None
     res, levels = np.empty((n_sets, n_pix)), np.empty((n_sets, 1))
-    for _ in range(max(iterations, 1)):      # (res and levels above only type them)
+    last = math.inf
+    for it in range(1, LONGER * max(iterations, 1) + 1):   # (res, levels above type them)
         cx[:], cy[:], b[:] = p[0], p[1], p[2]
         cx[1] += STEPS[0]
         cy[2] += STEPS[1]
@@ -248,6 +257,10 @@ def gauss_newton(px, py, z, ground, p, free, iterations, x, y, wander, e0, e1, r
         p[2] = max(p[2], 0.0)
         if math.hypot(p[0] - x, p[1] - y) > wander:
             return False, res[0], levels[0]
-        if math.hypot(delta[0], delta[1]) < SETTLED_PX:
+        step = math.hypot(delta[0], delta[1])
+        if step < SETTLED_PX:
             break
+        if it >= iterations and not (MOVING_PX <= step < last):
+            break
+        last = step
     return True, res[0], levels[0]
