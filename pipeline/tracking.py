@@ -977,7 +977,16 @@ class _Tracker:
             if self.knees_pass and mk[A].gap_reason == "merged" and mk[A].gap_start is not None:
                 self._side_after_meeting(i)
             left, right = knees
-            expected[A], expected[D] = (left, right) if self.a_side > 0 else (right, left)
+            places = dict(zip((A, D), (left, right) if self.a_side > 0 else (right, left)))
+            for k, place in places.items():
+                # a knee followed without a gap: where its last offset from the linkage's
+                # place puts it (a camera askew to the robot's plane moves it a few pixels;
+                # in the first frame, where it was found); after a gap, at that place
+                last = self.linkage_offsets[k]
+                if mk[k].gap_start is not None:
+                    expected[k] = place
+                elif last is not None:
+                    expected[k] = (place[0] + last[1], place[1] + last[2])
         va, vd = mk[A].velocity(i), mk[D].velocity(i)
         apart = math.hypot(expected[A][0] - expected[D][0], expected[A][1] - expected[D][1])
         if apart < 3.0 * self.radius + 0.5 * math.hypot(va[0] - vd[0], va[1] - vd[1]):
@@ -989,7 +998,7 @@ class _Tracker:
                     self._find(frame, i, k, expected, found, reasons, trusted=knees is not None)
             self._check_knees(found, reasons, expected)
             if knees is not None:
-                self._check_linkage(i, found, reasons, expected)
+                self._check_linkage(i, found, reasons, places)
         if A in found and B in found and F in found:
             self.a_offsets.append((i, _axis_offset(found[B], found[F], found[A])))
 
