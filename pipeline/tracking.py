@@ -324,7 +324,8 @@ class _Marker:
         return bool(c.edges and rms and c.edge_rms_px > max(
             EDGE_RMS_PX, EDGE_RMS_FACTOR * statistics.median(rms)))
 
-    def _steady(self, i: int) -> bool:
+    def steady(self, i: int) -> bool:
+        """Whether its last three frames, up to frame ``i`` − 1, were all measured."""
         h = self.history
         return len(h) == 3 and h[-1][0] == i - 1 and h[0][0] == i - 3
 
@@ -335,7 +336,7 @@ class _Marker:
         if not h:
             return self.last
         i1, x1, y1 = h[-1]
-        if self._steady(i):
+        if self.steady(i):
             (_, xa, ya), (_, xb, yb) = h[0], h[1]
             return (3 * x1 - 3 * xb + xa, 3 * y1 - 3 * yb + ya)
         return (x1 + self.vel[0] * (i - i1), y1 + self.vel[1] * (i - i1))
@@ -343,7 +344,7 @@ class _Marker:
     def velocity(self, i: int) -> tuple[float, float]:
         """Expected velocity in frame ``i`` (px per frame interval)."""
         h = self.history
-        if self._steady(i):
+        if self.steady(i):
             (_, xa, ya), (_, xb, yb), (_, x1, y1) = h
             ax, ay = x1 - 2 * xb + xa, y1 - 2 * yb + ya
             return (x1 - xb + 1.5 * ax, y1 - yb + 1.5 * ay)
@@ -833,6 +834,10 @@ class _Tracker:
             A: None, D: None, B: None, F: None}
         """Each knee's last offset from where B, F and the links put it, and each end's from
         where the other three joints put it: (frame, dx, dy)."""
+        self.knee_places: dict[int, tuple[int, float, tuple[float, float]]] = {}
+        """Each knee's last place from B, F and the links: (frame, A's side, (x, y))."""
+        self.knee_steps: dict[int, tuple[float, float]] = {}
+        """This frame's step of the place of each knee whose own track is not steady."""
         self.width, self.height, self.max_gap = source.width, source.height, max_gap
         self.joints = det.joints
         self.links = links if links is not None else neighbours(self.joints)
@@ -956,11 +961,14 @@ class _Tracker:
 
     def _velocity(self, k: int, i: int, p) -> tuple[float, float]:
         """Marker ``k``'s expected velocity in frame ``i`` (px per frame interval) measured at
-        ``p``: its own; ``anchored``, the step from its last place to ``p`` (a foot yanked by
-        the linkage, and B jerked by it, move as their own past does not foretell)."""
+        ``p``: its own (a knee whose own track is not steady: its place's step,
+        :meth:`_step_places`); ``anchored``, the step from its last place to ``p`` (a foot
+        yanked by the linkage, and B jerked by it, move as their own past does not
+        foretell)."""
         m = self.markers[k]
         if not self.anchored or not m.history:
-            return m.velocity(i)
+            step = self.knee_steps.get(k)
+            return m.velocity(i) if step is None else step
         i0, x0, y0 = m.history[-1]
         return ((p[0] - x0) / max(i - i0, 1), (p[1] - y0) / max(i - i0, 1))
 
@@ -970,6 +978,7 @@ class _Tracker:
         mk = self.markers
         # the knees: from B and F by the link lengths when both were measured
         knees = None
+        self.knee_steps = {}
         if B in found and F in found:
             b, f = self._at_knee_row(i, found[B], found[F])
             knees = _knees_from(b, f, self.l_ba, self.l_af)
@@ -978,6 +987,7 @@ class _Tracker:
                 self._side_after_meeting(i)
             left, right = knees
             places = dict(zip((A, D), (left, right) if self.a_side > 0 else (right, left)))
+            self._step_places(i, places)
             for k, place in places.items():
                 # a knee followed without a gap: where its last offset from the linkage's
                 # place puts it (a camera askew to the robot's plane moves it a few pixels;
@@ -1001,6 +1011,18 @@ class _Tracker:
                 self._check_linkage(i, found, reasons, places)
         if A in found and B in found and F in found:
             self.a_offsets.append((i, _axis_offset(found[B], found[F], found[A])))
+
+    def _step_places(self, i: int, places: dict) -> None:
+        """The knees' places in frame ``i``, and the step each made from the frame before,
+        the velocity of a knee whose own track foretells nothing (just back from a gap, or
+        in one: the knees turn back at the legs' stop, and its smear along its last motion
+        is not the one imaged)."""
+        for k, place in places.items():
+            before = self.knee_places.get(k)
+            if before is not None and before[0] == i - 1 and before[1] == self.a_side and \
+                    not self.markers[k].steady(i):
+                self.knee_steps[k] = (place[0] - before[2][0], place[1] - before[2][1])
+            self.knee_places[k] = (i, self.a_side, place)
 
     def _step_ends(self, frame: np.ndarray, i: int, expected: list, found: dict,
                    reasons: dict) -> None:
