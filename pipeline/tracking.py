@@ -95,9 +95,11 @@ EDGE_RMS_FACTOR = 4.0
 COVERED = ("partly hidden", "off the linkage")
 """The gap reasons of a marker covered in part: coming back, it is measured as before (by its
 edges where they measured it) or not at all."""
-LINKAGE_JUMP_RADII = 1.0
-"""A knee's offset from where B, F and the link lengths put it moves by at most this many of
-its marker's radii (perspective moves it by a few pixels as the robot rises) ..."""
+LINKAGE_JUMP_RADII = 0.5
+"""A knee's offset from where B, F and the link lengths put it moves from one frame to the
+next by at most this many of its marker's radii (perspective moves it by a few pixels over the
+robot's rise, a small part of that in a frame; an occluder's edge over a part of the marker
+draws its centre off by more) ..."""
 LINKAGE_JUMP_SPEED = 0.3
 """... or this fraction of its motion per frame from one frame to the next (a rolling
 shutter, a capture clock's jitter and perspective draw a fast marker off the links' geometry

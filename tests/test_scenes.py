@@ -108,6 +108,18 @@ def test_events_hold_on_every_scene(measured, name):
 
 
 @SLOW
+@pytest.mark.parametrize("seed, index", [(4, 5), (4, 22)], ids=["long-smear", "occluder-knee"])
+def test_knees_back_from_a_gap_and_partly_covered_hold(tmp_path, seed, index):
+    """Two scenes of another seed's matrix: a long smear at 1000 fps whose knees meet at the
+    legs' stop and turn back (a smear modelled along their motion before the gap put them
+    3.5 px off), and a paddle over a knee drawing its centre 3 px off in one frame (no
+    measurement of it): the marker targets hold."""
+    case = scene_matrix(seed=seed)[index]
+    assert case.kind == ("long smear" if index == 5 else "occluder across a knee")
+    assert evaluate(case, tmp_path).shortfalls("markers") == []
+
+
+@SLOW
 def test_uncertainties_are_honest(measured):
     """The truth within ±2 reported sd in at least 90 % of the scenes that take off, for each
     of take-off time, knee angle, CoM velocity, efficiency and launch angle."""
