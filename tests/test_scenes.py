@@ -108,14 +108,17 @@ def test_events_hold_on_every_scene(measured, name):
 
 
 @SLOW
-@pytest.mark.parametrize("seed, index", [(4, 5), (4, 22)], ids=["long-smear", "occluder-knee"])
-def test_knees_back_from_a_gap_and_partly_covered_hold(tmp_path, seed, index):
-    """Two scenes of another seed's matrix: a long smear at 1000 fps whose knees meet at the
+@pytest.mark.parametrize("seed, index, kind", [
+    (4, 5, "long smear"), (4, 22, "occluder across a knee"), (1, 18, "quadrant markers"),
+    (3, 18, "quadrant markers")])
+def test_scenes_of_other_seeds_hold(tmp_path, seed, index, kind):
+    """Scenes of other seeds' matrices: a long smear at 1000 fps whose knees meet at the
     legs' stop and turn back (a smear modelled along their motion before the gap put them
-    3.5 px off), and a paddle over a knee drawing its centre 3 px off in one frame (no
-    measurement of it): the marker targets hold."""
+    3.5 px off), a paddle over a knee drawing its centre 3 px off in one frame (no
+    measurement of it), and 14 px quadrant markers whose saddles the links and the pixel grid
+    pulled 0.06 px off on still frames: the marker targets hold."""
     case = scene_matrix(seed=seed)[index]
-    assert case.kind == ("long smear" if index == 5 else "occluder across a knee")
+    assert case.kind == kind
     assert evaluate(case, tmp_path).shortfalls("markers") == []
 
 

@@ -4,12 +4,17 @@ found and measured at their saddle point.
 * **Found** as the strongest saddles of the image's grey levels: where the Hessian of the
   image smoothed at a marker's scale has the most negative determinant (scale-normalised,
   ``σ⁴ (I_xy² − I_xx I_yy)``, over a few scales), each at the scale where it is strongest.
-* **Measured** at the saddle point to a fraction of a pixel by OpenCV's
-  :func:`cv2.cornerSubPix` (each pixel's gradient about the corner is orthogonal to its
-  direction from it: exact at an X-corner, whatever the pattern's turn and contrast) in a
-  window of half the marker's radius, on the image smoothed by 1 px. A marker smeared by
-  its motion stays point-symmetric about its exposure's mean position, so the saddle is
-  still at its centre.
+* **Measured** at the saddle point: first by OpenCV's :func:`cv2.cornerSubPix` (each
+  pixel's gradient about the corner is orthogonal to its direction from it) in a window of
+  half the marker's radius, on the image smoothed by 1 px; then by a least-squares fit of a
+  blurred checker, ``m + a erf(u/s) erf(v/s)`` (``u``, ``v``: the distances from its two
+  edges, each at its own angle, so a camera askew to the marker still fits; ``s``: the blur,
+  at least a pixel's width), to the pixels within :data:`FIT_RADII` of the radius: the
+  quarters only, not the marker's rim, whose surround (links, background) pulls the
+  gradients' corner off, and each pixel the mean of its sub-samples, so the pixel grid's
+  phase does not move it either (the gradients' corner of a sharp marker square to the grid
+  does move with it). A marker smeared by its motion stays point-symmetric about its
+  exposure's mean position, and so is the model: the fit's centre is still there.
 * Its **contrast** is the quarters' difference: the amplitude of the grey levels' second
   harmonic around a circle of 0.6 of the radius (black, white, black, white).
 """
@@ -20,6 +25,8 @@ import math
 
 import cv2
 import numpy as np
+from scipy.optimize import least_squares
+from scipy.special import erf
 
 from .centre import Centre
 
@@ -76,6 +83,79 @@ joint of links, an edge: half and more)."""
 SMOOTH_PX = 1.0
 """... of the image smoothed by a Gaussian of this sd (px): the noise averaged over more of
 the quarters' edges, the saddle where it was (the pattern is point-symmetric)."""
+FIT_RADII = 0.75
+"""The checker is fitted to the pixels within this fraction of the radius of the saddle."""
+PIXEL_BLUR = 0.02
+"""The least blur the checker's edges are fitted with, ``s²`` (px²; ``s² = 2σ²``, keeping the
+fit's gradients finite on a sharp marker) ..."""
+SUBSAMPLES = 3
+"""... each pixel the mean of this many by this many sub-samples of the checker (a pixel's
+box: a sharp edge square to the grid is a ramp, not an erf)."""
+
+
+def _fit_checker(frame: np.ndarray, x: float, y: float, radius: float, turn: float
+                 ) -> tuple[float, float] | None:
+    """The centre of the blurred checker ``m + a erf(u/s) erf(v/s)`` fitted to ``frame``'s
+    pixels within :data:`FIT_RADII` of ``radius`` of ``(x, y)`` (its edges starting along
+    ``turn`` and across it); ``None`` at the frame's edge, or where the fit ends more than
+    half a radius away."""
+    reach = FIT_RADII * radius
+    x0, y0 = int(math.floor(x - reach)), int(math.floor(y - reach))
+    x1, y1 = int(math.ceil(x + reach)) + 1, int(math.ceil(y + reach)) + 1
+    h, w = frame.shape[:2]
+    if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+        return None
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    inside = (xx - x) ** 2 + (yy - y) ** 2 <= reach * reach
+    xs, ys = xx[inside].astype(float), yy[inside].astype(float)
+    z = frame[y0:y1, x0:x1][inside].astype(float)
+
+    n = SUBSAMPLES
+    sub = (np.arange(n) + 0.5) / n - 0.5
+    sx, sy = (a.ravel() for a in np.meshgrid(sub, sub))
+    gx, gy = xs[:, None] + sx, ys[:, None] + sy          # each pixel's sub-samples
+    root_pi = 2.0 / math.sqrt(math.pi)
+
+    def parts(p):
+        """The checker's sub-samples: its two edges' distances over ``s`` and the blur."""
+        cx, cy, t1, t2, blur = p[:5]
+        s = math.sqrt(blur * blur + PIXEL_BLUR)
+        dx, dy = gx - cx, gy - cy
+        return dx, dy, (dy * math.cos(t1) - dx * math.sin(t1)) / s, \
+            (dy * math.cos(t2) - dx * math.sin(t2)) / s, s
+
+    def residuals(p):
+        _, _, u, v, _ = parts(p)
+        return p[5] + p[6] * (erf(u) * erf(v)).mean(axis=1) - z
+
+    def jacobian(p):
+        dx, dy, u, v, s = parts(p)
+        t1, t2, blur, a = p[2], p[3], p[4], p[6]
+        eu, ev = erf(u), erf(v)
+        gu, gv = root_pi * np.exp(-u * u) / s, root_pi * np.exp(-v * v) / s   # d erf / d distance
+        columns = [(gu * math.sin(t1) * ev + eu * gv * math.sin(t2)),
+                   -(gu * math.cos(t1) * ev + eu * gv * math.cos(t2)),
+                   gu * (-dy * math.sin(t1) - dx * math.cos(t1)) * ev,
+                   eu * gv * (-dy * math.sin(t2) - dx * math.cos(t2)),
+                   -(gu * u * ev + eu * gv * v) * blur / s]
+        jac = np.empty((len(z), 7))
+        for k, col in enumerate(columns):
+            jac[:, k] = a * col.mean(axis=1)
+        jac[:, 5] = 1.0
+        jac[:, 6] = (eu * ev).mean(axis=1)
+        return jac
+
+    start = [x, y, turn, turn + 0.5 * math.pi, 0.7]
+    _, _, u, v, _ = parts(start)
+    b = (erf(u) * erf(v)).mean(axis=1)
+    db = b - b.mean()
+    a = float(np.dot(db, z - z.mean()) / max(float(np.dot(db, db)), 1e-9))
+    fit = least_squares(residuals, [*start, float(z.mean() - a * b.mean()), a], jac=jacobian,
+                        method="lm", max_nfev=100, ftol=1e-6, xtol=1e-6)
+    cx, cy = float(fit.x[0]), float(fit.x[1])
+    if not fit.success or math.hypot(cx - x, cy - y) > 0.5 * radius:
+        return None
+    return cx, cy
 
 
 def _ring(frame: np.ndarray, x: float, y: float, radius: float) -> np.ndarray:
@@ -122,7 +202,13 @@ def quadrant_centre(frame: np.ndarray, x: float, y: float, *, radius: float
     second = harmonic[1]                                         # the quarters' amplitude
     if max(harmonic[0], harmonic[2]) > ODD_FRACTION * second:  # not point-symmetric: an edge
         return None                                              # or a joint of links
-    return Centre(cx, cy, 2.0 * second, float(ring.mean()), float(radius))
+    # (the quarters' edges' turn from the second harmonic's phase: the ring goes as
+    # sin 2(φ − turn))
+    turn = -0.5 * (float(np.angle(np.mean(ring * np.exp(-2j * phi)))) + 0.5 * math.pi)
+    fitted = _fit_checker(frame, cx, cy, radius, turn)
+    if fitted is None:
+        return None
+    return Centre(*fitted, 2.0 * second, float(ring.mean()), float(radius))
 
 
 HALF_AMPLITUDE = 0.5
