@@ -10,7 +10,8 @@ own ratio; the median and range of the same ratio for the tracker's reader alone
 read-ahead thread, frames discarded: how far the machine's load moves the ratio with no
 tracking at all); the tracking time per frame of a clip of bare markers in colour (standing
 out in hue only, read through a projection of their colour) against the same scene's in grey
-(their best runs' ratio, and the median and range of each run's);
+(their best runs' ratio, and the median and range of each run's); the same for a clip of
+quadrant markers against its twin with discs;
 then trackpy.locate's frames/s and RMS error on the same frames beside ours (if
 trackpy is installed); then the tracker's own cost per frame on frames decoded beforehand (up
 to 1000 held in memory: wall and CPU time, best runs) and how much of it is its setup, and the
@@ -81,6 +82,19 @@ def make_colour_clip(path: Path, n_frames: int, colour: bool = True) -> None:
                  sensor=Sensor(exposure_s=1e-3, colour=colour),
                  scene=Scene(colours_bgr=COLOURS_BGR, backing_ratio=1.0, link_width_ratio=0.5,
                              ground="line"),
+                 n_frames=n_frames, seed=11, codec="mp4v")
+
+
+def make_quadrant_clip(path: Path, n_frames: int, quadrant: bool = True) -> None:
+    """The trial of :func:`make_clip` (mp4v) with 20 px quadrant (black and white checker)
+    markers, or, ``quadrant=False``, its twin with discs."""
+    if path.exists():
+        return
+    render_trial(load_robot(), path, camera=default_camera(1280, 800,
+                                                           scale_px_per_m=SCALE_PX_PER_M),
+                 sensor=Sensor(exposure_s=1e-3),
+                 scene=Scene(quadrant_markers=quadrant, marker_diameter_px=20.0,
+                             backing_ratio=0.0, light_markers=False, link_level=0.4),
                  n_frames=n_frames, seed=11, codec="mp4v")
 
 
@@ -261,6 +275,15 @@ def main() -> None:
           f"{grey_s / args.frames * 1e6:.0f}: colour over grey {colour_s / grey_s:.2f} "
           f"(target <= 2; each run's median {np.median(each):.2f}, runs {each[0]:.2f}–"
           f"{each[-1]:.2f})")
+    quadrant = folder / f"bench_{args.frames}_quadrant.mp4"
+    discs = folder / f"bench_{args.frames}_quadrant_discs.mp4"
+    make_quadrant_clip(quadrant, args.frames)
+    make_quadrant_clip(discs, args.frames, quadrant=False)
+    seconds = tracking_seconds([discs, quadrant], args.runs)
+    disc_s, quadrant_s = seconds.min(axis=0)
+    print(f"quadrant markers (20 px checkers, fitted at their saddles, mp4v): tracking "
+          f"{quadrant_s / args.frames * 1e6:.0f} µs/frame, the same scene with discs "
+          f"{disc_s / args.frames * 1e6:.0f}: quadrant over disc {quadrant_s / disc_s:.2f}")
     clip, sp = runs["mp4v"]          # accuracy against trackpy on the MPEG-4 clip
     t, tr = sp.tracking_fps, sp.tracks
     truth = pd.read_csv(clip.with_suffix(".truth.csv"))
