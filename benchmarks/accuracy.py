@@ -9,7 +9,9 @@
    (still, and in the acceleration phase and the first 30 flight frames), release, take-off frame,
    knee angle, CoM velocity and efficiency, how often the truth lies within ±2 reported sd, the
    links' largest length change from the standing robot, and every scene that falls short of
-   a target (``pipeline.synthetic.scenes.TARGETS``) with its reported sd.
+   a target (``pipeline.synthetic.scenes.TARGETS``) with its reported sd (one short of a
+   marker target through a lossy codec, with the same scene's marker errors lossless: the
+   codec's share).
    ``release``: the matrix's robot that never takes off (each ``--matrix-seed``): its measured
    release against the truth, the same knee angle fitted with the damping kept though the
    knee angle does not show it, the same scene on a plain background where its background is
@@ -131,6 +133,12 @@ def matrix_seed(seed: int) -> None:
             e.case.sensor, readout_s=0.0)) for e in far if e.case.sensor.readout_s > 0]
         plain = {c.name[:-len("_global")]: e for c, e in zip(
             shutterless, pool.map(_evaluate, [(c, folder) for c in shutterless]))}
+        # a scene short of a marker target through a lossy codec, again losslessly: how much
+        # of its error the codec's
+        lossy = [replace(e.case, name=f"{e.case.name}_lossless", codec="FFV1") for e in results
+                 if e.shortfalls("markers") and e.case.codec != "FFV1"]
+        lossless = {c.name[:-len("_lossless")]: e for c, e in zip(
+            lossy, pool.map(_evaluate, [(c, folder) for c in lossy]))}
     print(f"scene matrix (seed {seed}, {len(cases)} trials), per kind: worst |error| / RMS "
           "(errors: measured - truth)")
     columns = ("still px", "moving px", "release fr", "take-off fr", "angle °", "v %",
@@ -185,6 +193,10 @@ def matrix_seed(seed: int) -> None:
         print(f"  {e.case.name} {e.case.kind} ({e.case.codec}, {e.case.camera.scale_px_per_m:.0f}"
               f" px/m, {e.case.scene.marker_diameter_px:.0f} px markers): "
               + "; ".join(missed) + f" [{sds}]")
+        if e.case.name in lossless:
+            again = lossless[e.case.name]
+            print(f"    the same scene lossless (FFV1): {again.still_rms_px:.3f} px RMS still, "
+                  f"{again.moving_rms_px:.3f} moving")
     _beyond_three_sd(far, plain, len(jumped))
 
 
