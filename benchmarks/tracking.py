@@ -98,6 +98,14 @@ def make_quadrant_clip(path: Path, n_frames: int, quadrant: bool = True) -> None
                  n_frames=n_frames, seed=11, codec="mp4v")
 
 
+def side_by_side(first: Path, second: Path, runs: int) -> tuple[float, float, np.ndarray]:
+    """The best tracking times of two clips run in turn (s), and each run's second over its
+    first, sorted."""
+    seconds = tracking_seconds([first, second], runs)
+    best = seconds.min(axis=0)
+    return float(best[0]), float(best[1]), np.sort(seconds[:, 1] / seconds[:, 0])
+
+
 def tracking_seconds(clips: list[Path], runs: int) -> np.ndarray:
     """Each run's tracking time (decoding included) of each clip, ``(runs, clips)``: the
     clips run in turn."""
@@ -267,9 +275,7 @@ def main() -> None:
     twin = folder / f"bench_{args.frames}_colour_grey.mp4"
     make_colour_clip(colour, args.frames)
     make_colour_clip(twin, args.frames, colour=False)
-    seconds = tracking_seconds([twin, colour], args.runs)
-    grey_s, colour_s = seconds.min(axis=0)
-    each = np.sort(seconds[:, 1] / seconds[:, 0])        # each run's, the two side by side
+    grey_s, colour_s, each = side_by_side(twin, colour, args.runs)
     print(f"colour (bare green markers differing in hue only, mp4v): tracking "
           f"{colour_s / args.frames * 1e6:.0f} µs/frame, the same scene in grey "
           f"{grey_s / args.frames * 1e6:.0f}: colour over grey {colour_s / grey_s:.2f} "
@@ -279,8 +285,7 @@ def main() -> None:
     discs = folder / f"bench_{args.frames}_quadrant_discs.mp4"
     make_quadrant_clip(quadrant, args.frames)
     make_quadrant_clip(discs, args.frames, quadrant=False)
-    seconds = tracking_seconds([discs, quadrant], args.runs)
-    disc_s, quadrant_s = seconds.min(axis=0)
+    disc_s, quadrant_s, _ = side_by_side(discs, quadrant, args.runs)
     print(f"quadrant markers (20 px checkers, fitted at their saddles, mp4v): tracking "
           f"{quadrant_s / args.frames * 1e6:.0f} µs/frame, the same scene with discs "
           f"{disc_s / args.frames * 1e6:.0f}: quadrant over disc {quadrant_s / disc_s:.2f}")

@@ -21,6 +21,7 @@ found and measured at their saddle point.
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import cv2
@@ -114,25 +115,31 @@ def _fit_checker(frame: np.ndarray, x: float, y: float, radius: float, turn: flo
     sub = (np.arange(n) + 0.5) / n - 0.5
     sx, sy = (a.ravel() for a in np.meshgrid(sub, sub))
     gx, gy = xs[:, None] + sx, ys[:, None] + sy          # each pixel's sub-samples
-    root_pi = 2.0 / math.sqrt(math.pi)
+    two_over_root_pi = 2.0 / math.sqrt(math.pi)
 
     def parts(p):
-        """The checker's sub-samples: its two edges' distances over ``s`` and the blur."""
+        """Each sub-sample's offset from the centre (``dx``, ``dy``), its distances from the
+        two edges over the blur (``u``, ``v``), and the blur ``s``."""
         cx, cy, t1, t2, blur = p[:5]
         s = math.sqrt(blur * blur + PIXEL_BLUR)
         dx, dy = gx - cx, gy - cy
         return dx, dy, (dy * math.cos(t1) - dx * math.sin(t1)) / s, \
             (dy * math.cos(t2) - dx * math.sin(t2)) / s, s
 
+    def checker(u, v):
+        """Each pixel's mean of its sub-samples' ``erf(u) erf(v)``."""
+        return (erf(u) * erf(v)).mean(axis=1)
+
     def residuals(p):
         _, _, u, v, _ = parts(p)
-        return p[5] + p[6] * (erf(u) * erf(v)).mean(axis=1) - z
+        return p[5] + p[6] * checker(u, v) - z
 
     def jacobian(p):
         dx, dy, u, v, s = parts(p)
         t1, t2, blur, a = p[2], p[3], p[4], p[6]
         eu, ev = erf(u), erf(v)
-        gu, gv = root_pi * np.exp(-u * u) / s, root_pi * np.exp(-v * v) / s   # d erf / d distance
+        # d erf(distance / s) / d distance
+        gu, gv = two_over_root_pi * np.exp(-u * u) / s, two_over_root_pi * np.exp(-v * v) / s
         columns = [(gu * math.sin(t1) * ev + eu * gv * math.sin(t2)),
                    -(gu * math.cos(t1) * ev + eu * gv * math.cos(t2)),
                    gu * (-dy * math.sin(t1) - dx * math.cos(t1)) * ev,
@@ -145,9 +152,8 @@ def _fit_checker(frame: np.ndarray, x: float, y: float, radius: float, turn: flo
         jac[:, 6] = (eu * ev).mean(axis=1)
         return jac
 
-    start = [x, y, turn, turn + 0.5 * math.pi, 0.7]
-    _, _, u, v, _ = parts(start)
-    b = (erf(u) * erf(v)).mean(axis=1)
+    start = [x, y, turn, turn + 0.5 * math.pi, 0.7]      # (a blur of 0.7 px to start from)
+    b = checker(*parts(start)[2:4])
     db = b - b.mean()
     a = float(np.dot(db, z - z.mean()) / max(float(np.dot(db, db)), 1e-9))
     fit = least_squares(residuals, [*start, float(z.mean() - a * b.mean()), a], jac=jacobian,
@@ -198,13 +204,14 @@ def quadrant_centre(frame: np.ndarray, x: float, y: float, *, radius: float
     if not len(ring):
         return None
     phi = np.linspace(0.0, 2 * math.pi, len(ring), endpoint=False)
-    harmonic = [2.0 * abs(np.mean(ring * np.exp(-1j * k * phi))) for k in (1, 2, 3)]
+    coefficients = [complex(np.mean(ring * np.exp(-1j * k * phi))) for k in (1, 2, 3)]
+    harmonic = [2.0 * abs(c) for c in coefficients]
     second = harmonic[1]                                         # the quarters' amplitude
     if max(harmonic[0], harmonic[2]) > ODD_FRACTION * second:  # not point-symmetric: an edge
         return None                                              # or a joint of links
     # (the quarters' edges' turn from the second harmonic's phase: the ring goes as
     # sin 2(φ − turn))
-    turn = -0.5 * (float(np.angle(np.mean(ring * np.exp(-2j * phi)))) + 0.5 * math.pi)
+    turn = -0.5 * (cmath.phase(coefficients[1]) + 0.5 * math.pi)
     fitted = _fit_checker(frame, cx, cy, radius, turn)
     if fitted is None:
         return None
