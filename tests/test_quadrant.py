@@ -50,29 +50,36 @@ def test_a_still_quadrant_marker_is_measured_at_its_saddle_within_005_px(footage
 @pytest.mark.parametrize("radius", [4.0, 7.0, 11.0])
 @pytest.mark.parametrize("turn", [0.0, 0.7])
 @pytest.mark.parametrize("blur", [0.0, 1.0])
-def test_the_saddle_holds_at_every_phase_of_the_pixel_grid(radius, turn, blur):
+def test_the_saddle_holds_at_every_phase_of_the_pixel_grid(monkeypatch, radius, turn, blur):
     """One marker drawn on a plain grey at 36 places within a pixel, sharp (its quarters'
     edges square to the grid, or turned 40°) or blurred by 1 px: its centre within 0.02 px RMS
-    of where it was drawn (the gradients' corner alone: 0.04 px RMS on a sharp marker square to
-    the grid)."""
+    of where it was drawn. The premise: the gradients' corner alone (the checker's fit left
+    out) is more than 0.03 px RMS off on a sharp marker square to the grid."""
     import cv2
 
+    from pipeline.markers import quadrant
     from pipeline.synthetic.raster import QUADRANT_LEVELS, _quadrant_coverage
 
-    errors = []
-    for fx in np.arange(6) / 6:
-        for fy in np.arange(6) / 6:
-            cx, cy = 40.0 + fx, 40.0 + fy
-            white, black = _quadrant_coverage(cx, cy, radius, turn, 0, 0, 80, 80)
-            img = np.full((80, 80), 120.0)
-            img += (QUADRANT_LEVELS[0] - img) * white
-            img += (QUADRANT_LEVELS[1] - img) * black
-            if blur:
-                img = cv2.GaussianBlur(img, (0, 0), blur)
-            c = quadrant_centre(np.round(img).astype(np.uint8), cx + 0.3, cy - 0.2,
-                                radius=radius)
-            errors.append(math.hypot(c.x - cx, c.y - cy))
-    assert math.sqrt(np.mean(np.square(errors))) < 0.02
+    def rms_error():
+        errors = []
+        for fx in np.arange(6) / 6:
+            for fy in np.arange(6) / 6:
+                cx, cy = 40.0 + fx, 40.0 + fy
+                white, black = _quadrant_coverage(cx, cy, radius, turn, 0, 0, 80, 80)
+                img = np.full((80, 80), 120.0)
+                img += (QUADRANT_LEVELS[0] - img) * white
+                img += (QUADRANT_LEVELS[1] - img) * black
+                if blur:
+                    img = cv2.GaussianBlur(img, (0, 0), blur)
+                c = quadrant_centre(np.round(img).astype(np.uint8), cx + 0.3, cy - 0.2,
+                                    radius=radius)
+                errors.append(math.hypot(c.x - cx, c.y - cy))
+        return math.sqrt(np.mean(np.square(errors)))
+
+    assert rms_error() < 0.02
+    if blur == 0.0 and turn == 0.0:
+        monkeypatch.setattr(quadrant, "_fit_checker", lambda frame, x, y, radius, turn: (x, y))
+        assert rms_error() > 0.03
 
 
 def test_the_robot_of_quadrant_markers_is_found_where_discs_are_not(footage):

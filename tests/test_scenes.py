@@ -114,9 +114,9 @@ def test_events_hold_on_every_scene(measured, name):
 def test_scenes_of_other_seeds_hold(tmp_path, seed, index, kind):
     """Scenes of other seeds' matrices: a long smear at 1000 fps whose knees meet at the
     legs' stop and turn back (a smear modelled along their motion before the gap put them
-    3.5 px off), a paddle over a knee drawing its centre 3 px off in one frame (no
-    measurement of it), and 14 px quadrant markers whose saddles the links and the pixel grid
-    pulled 0.06 px off on still frames: the marker targets hold."""
+    off along it), a paddle over a knee drawing its centre more than half a radius off in one
+    frame (no measurement of it), and 14 px quadrant markers whose saddles the links and the
+    pixel grid pulled off on still frames: the marker targets hold."""
     case = scene_matrix(seed=seed)[index]
     assert case.kind == kind
     assert evaluate(case, tmp_path).shortfalls("markers") == []
