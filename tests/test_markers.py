@@ -362,3 +362,23 @@ def test_a_marker_jerked_off_its_prediction_is_measured_where_it_is():
         assert c is not None
         errors.append(math.hypot(c.x - cx, c.y - cy))
     assert max(errors) <= 0.15 and rms(errors) <= 0.08
+
+
+def test_the_rough_circle_leaves_out_an_object_touching_the_marker():
+    """Edges along 32 rays of a circle (radius 8 px, centre 0.4, −0.3 px off the rays' origin,
+    0.05 px of scatter), an eighth of them found 2–4 px out on a cable touching the marker:
+    the robust circle is the marker's within 0.05 px, where least squares on every edge is
+    more than 0.3 px off; fewer than 6 rays fit no circle."""
+    from pipeline.markers import rays
+
+    rng = np.random.default_rng(3)
+    phi = np.linspace(0.0, 2 * np.pi, 32, endpoint=False)
+    cos, sin = np.cos(phi), np.sin(phi)
+    edge = 8.0 + 0.4 * cos - 0.3 * sin + rng.normal(0.0, 0.05, 32)
+    edge[:4] += rng.uniform(2.0, 4.0, 4)
+    ok, radius, dx, dy = rays.robust_circle(cos, sin, edge)
+    assert ok
+    assert abs(radius - 8.0) < 0.05 and math.hypot(dx - 0.4, dy + 0.3) < 0.05
+    plain = np.linalg.lstsq(np.stack([np.ones(32), cos, sin], axis=1), edge, rcond=None)[0]
+    assert math.hypot(plain[1] - 0.4, plain[2] + 0.3) > 0.3
+    assert not rays.robust_circle(cos[:5], sin[:5], edge[:5])[0]

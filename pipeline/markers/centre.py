@@ -310,7 +310,7 @@ def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity
     circle through the steepest descent along each of rays twice the guessed radius long,
     repeated until it settles (at most 4 times). Rays whose edge lies far off that circle (an
     object touching the marker, whose edge they found instead) are left out and the circle
-    fitted again (:func:`_robust_circle_step`)."""
+    fitted again (:func:`pipeline.markers.rays.robust_circle`)."""
     for _ in range(4):
         n = _ray_count(radius)
         geo = _geometry(2.0 * radius, n=n)
@@ -319,63 +319,15 @@ def _rough_centre(frame: np.ndarray, x: float, y: float, radius: float, polarity
             return None
         edge, ok = rays.steepest_edges(img, ox, oy, geo.cos, geo.sin, RAY_STEP_PX,
                                        geo.samples, max(int(0.3 * radius / RAY_STEP_PX), 1))
-        step = _robust_circle_step(geo.basis[:, ok], edge[ok])
-        if step is None or not 0.5 <= step[0] <= 2.0 * radius:
+        fitted, grown, dx, dy = rays.robust_circle(geo.cos[ok], geo.sin[ok], edge[ok])
+        if not fitted or not 0.5 <= grown <= 2.0 * radius:
             return None
-        grown, dx, dy = step
         x, y = x + dx, y + dy
         settled = abs(grown - radius) < 0.2 and dx * dx + dy * dy < 0.04
         radius = float(grown)
         if settled:
             break
     return x, y, radius
-
-
-ROUGH_OUTLIER_PX = 1.0
-"""An edge of :func:`_rough_centre` further than this (px), and than 3 robust sds of the
-edges' scatter, from the circle fitted to all of them is not the marker's ..."""
-ROUGH_SETTLED_PX = 1e-3
-"""... that circle's reweighting stops once it moves less than this (px): a thousandth of
-the distance that decides which edges are kept."""
-
-
-def _robust_circle_step(basis: np.ndarray, edge: np.ndarray):
-    """:func:`_circle_step` without the edges far off the circle: the circle of least
-    absolute deviations first (reweighted least squares, which edges found on an object
-    touching the marker do not pull as they pull squares), then least squares on the edges
-    within :data:`ROUGH_OUTLIER_PX` (and 3 robust sds) of it, where at least 6 and half of
-    them are."""
-    step = _circle_step(basis, edge)
-    if step is None:
-        return None
-    off = np.abs(edge - step @ basis)
-    if off.max() <= max(ROUGH_OUTLIER_PX, 3.0 * 1.4826 * float(np.median(off))):
-        return step                       # no edge far off: least squares as they are
-    for _ in range(10):
-        weight = 1.0 / np.maximum(np.abs(edge - step @ basis), 0.05)
-        normal = (basis * weight) @ basis.T
-        if np.linalg.cond(normal) > 1e6:
-            return step
-        moved, step = step, np.linalg.solve(normal, (basis * weight) @ edge)
-        if np.max(np.abs(step - moved)) < ROUGH_SETTLED_PX:
-            break
-    off = np.abs(edge - step @ basis)
-    keep = off <= max(ROUGH_OUTLIER_PX, 3.0 * 1.4826 * float(np.median(off)))
-    if keep.sum() < max(6, len(edge) // 2):
-        return _circle_step(basis, edge)
-    again = _circle_step(basis[:, keep], edge[keep])
-    return step if again is None else again
-
-
-def _circle_step(basis: np.ndarray, edge: np.ndarray):
-    """Radius and centre offset of the circle through ``edge`` along the rays of ``basis``
-    (linear least squares), or None if they do not surround the centre."""
-    if basis.shape[1] < 6:
-        return None
-    normal = basis @ basis.T
-    if np.linalg.cond(normal) > 1e6:
-        return None
-    return np.linalg.solve(normal, basis @ edge)
 
 
 @dataclass(frozen=True, eq=False)
@@ -386,7 +338,6 @@ class _RayGeometry:
     cos: np.ndarray            # (n,)
     sin: np.ndarray
     samples: int
-    basis: np.ndarray          # (3, n): 1, cos, sin
     half: int                  # half size of the square the rays lie in
     first: int                 # the first sample searched for the edge
 
@@ -394,7 +345,7 @@ class _RayGeometry:
 @functools.lru_cache(maxsize=256)
 def _ray_geometry(n: int, radius: float, samples: int) -> _RayGeometry:
     cos, sin = _rays(n)
-    return _RayGeometry(cos, sin, samples, np.stack([np.ones(n), cos, sin]),
+    return _RayGeometry(cos, sin, samples,
                         int(math.ceil((samples - 1) * RAY_STEP_PX)) + 2,
                         max(int(0.3 * radius / RAY_STEP_PX), 1))
 

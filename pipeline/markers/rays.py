@@ -273,6 +273,84 @@ def steepest_edges(img, ox, oy, cos, sin, step, n_samples, skip):
     return edge, ok
 
 
+ROUGH_OUTLIER_PX = 1.0
+"""An edge of :func:`robust_circle` further than this (px), and than 3 robust sds of the
+edges' scatter, from the circle fitted to all of them is not the marker's ..."""
+ROUGH_SETTLED_PX = 1e-3
+"""... that circle's reweighting stops once it moves less than this (px): a thousandth of
+the distance that decides which edges are kept."""
+_MAX_CONDITION = 1e6
+"""Rays whose normal equations are worse conditioned than this do not surround the centre."""
+
+
+@njit(cache=True, nogil=True)
+def _weighted_circle(cos, sin, edge, weight):
+    """Radius and centre offset ``(a0, dx, dy)`` of the circle through ``edge`` along the
+    rays (weighted linear least squares in ``1, cos, sin``); ``ok`` False where the normal
+    equations do not pin them (:data:`_MAX_CONDITION`)."""
+    normal = np.zeros((3, 3))
+    rhs = np.zeros(3)
+    row = np.empty(3)
+    for i in range(len(edge)):
+        row[0], row[1], row[2] = 1.0, cos[i], sin[i]
+        for a in range(3):
+            rhs[a] += weight[i] * row[a] * edge[i]
+            for b in range(3):
+                normal[a, b] += weight[i] * row[a] * row[b]
+    eig = np.linalg.eigvalsh(normal)
+    if eig[0] <= 0.0 or eig[2] > _MAX_CONDITION * eig[0]:
+        return False, np.zeros(3)
+    return True, np.linalg.solve(normal, rhs)
+
+
+@njit(cache=True, nogil=True)
+def _circle_misses(cos, sin, edge, step):
+    return np.abs(edge - (step[0] + step[1] * cos + step[2] * sin))
+
+
+@njit(cache=True, nogil=True)
+def _far_off(miss):
+    """The distance beyond which an edge is far off its circle."""
+    return max(ROUGH_OUTLIER_PX, 3.0 * 1.4826 * np.median(miss))
+
+
+@njit(cache=True, nogil=True)
+def robust_circle(cos, sin, edge):
+    """Radius and centre offset ``(ok, a0, dx, dy)`` of the circle through the edges along
+    the rays, without the edges far off it: least squares where no edge is further off than
+    :data:`ROUGH_OUTLIER_PX` (and 3 robust sds); else the circle of least absolute deviations
+    (reweighted least squares, which edges found on an object touching the marker do not
+    pull as they pull squares), then least squares on the edges within that distance of it,
+    where at least 6 and half of them are (else on all). ``ok`` False where fewer than 6
+    rays or rays that do not surround the centre."""
+    n = len(edge)
+    if n < 6:
+        return False, 0.0, 0.0, 0.0
+    ok, step = _weighted_circle(cos, sin, edge, np.ones(n))
+    if not ok:
+        return False, 0.0, 0.0, 0.0
+    miss = _circle_misses(cos, sin, edge, step)
+    if miss.max() <= _far_off(miss):
+        return True, step[0], step[1], step[2]
+    for _ in range(10):
+        weight = 1.0 / np.maximum(_circle_misses(cos, sin, edge, step), 0.05)
+        ok, moved = _weighted_circle(cos, sin, edge, weight)
+        if not ok:
+            return True, step[0], step[1], step[2]
+        settled = np.max(np.abs(moved - step)) < ROUGH_SETTLED_PX
+        step = moved
+        if settled:
+            break
+    miss = _circle_misses(cos, sin, edge, step)
+    keep = miss <= _far_off(miss)
+    if keep.sum() < max(6, n // 2):
+        keep[:] = True
+    ok, again = _weighted_circle(cos[keep], sin[keep], edge[keep], np.ones(int(keep.sum())))
+    if ok:
+        step = again
+    return True, step[0], step[1], step[2]
+
+
 @njit(cache=True, nogil=True)
 def edge_centre(img, x, y, reach, cos, sin, sx, sy, radius, halo, first, further, step,
                 n_samples, noise, contrast, radius_known, iterations):
