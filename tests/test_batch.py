@@ -194,6 +194,31 @@ def test_a_failed_trial_does_not_stop_the_others(clips, tmp_path, capsys):
     assert "failed: " in (tmp_path / "out" / "batch_report.html").read_text()
 
 
+PARALLEL_AFTER_SERIAL = """
+import sys
+from pathlib import Path
+from pipeline.batch import run_trials
+from pipeline.manifest import trials_from_videos
+clips, out = Path(sys.argv[1]), Path(sys.argv[2])
+trials = trials_from_videos([clips / "t1.mp4", clips / "t2.mp4"], fps=1000.0)
+run_trials(trials, out / "serial", jobs=1)
+print(*(o.status for o in run_trials(trials, out / "parallel", jobs=2)))
+"""
+
+
+def test_a_parallel_batch_after_analyses_in_the_same_process_finishes(clips, tmp_path):
+    """A Python session that analysed trials itself (its decoder's colour conversion run)
+    and then starts a batch of two jobs: the workers forked from it finish (they once waited
+    forever on the colour converter's threads, which a fork does not copy)."""
+    try:
+        done = subprocess.run([sys.executable, "-c", PARALLEL_AFTER_SERIAL, str(clips),
+                               str(tmp_path)], capture_output=True, text=True, timeout=240)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the batch of two jobs did not finish within 240 s")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["ok", "ok"]
+
+
 @pytest.mark.slow
 def test_rerun_skips_unchanged_trials_and_redoes_changed_ones(clips, tmp_path, capsys):
     work = tmp_path / "clips"

@@ -200,7 +200,7 @@ class PyAVVideo(VideoSource):
                                 planes[2][:(h + 1) // 2],
                                 full_range=frame.format.name == "yuvj420p")
                         elif colour:
-                            bgr = frame.to_ndarray(format="bgr24")
+                            bgr = _bgr(frame)
                             yield bgr if self.colour_out else self.projection.apply(bgr)
                         elif frame.format.name in LUMA_FORMATS:
                             plane = frame.planes[0]
@@ -211,13 +211,19 @@ class PyAVVideo(VideoSource):
                             yield np.frombuffer(plane, "<u2").reshape(
                                 h, plane.line_size // 2)[:, :w]
                         else:      # RGB, packed YUV, palette: grey from BGR (as OpenCV)
-                            yield cv2.cvtColor(frame.to_ndarray(format="bgr24"),
-                                               cv2.COLOR_BGR2GRAY)
+                            yield cv2.cvtColor(_bgr(frame), cv2.COLOR_BGR2GRAY)
                 except av.error.FFmpegError as exc:
                     raise VideoError(f"video {self.path}: corrupt: decoding failed after {n} "
                                      f"frames ({_reason(exc)})") from None
         finally:
             avlog.set_level(previous)
+
+
+def _bgr(frame) -> np.ndarray:
+    """A decoded frame in BGR, converted on this thread alone: PyAV keeps its converter
+    from call to call, and a converter's own threads are not copied into a process forked
+    from this one (a batch's worker), which would wait on them forever."""
+    return frame.to_ndarray(format="bgr24", threads=1)
 
 
 def _has_colour(pix_fmt: str | None) -> bool:
