@@ -197,18 +197,17 @@ def test_a_failed_trial_does_not_stop_the_others(clips, tmp_path, capsys):
 PARALLEL_AFTER_SERIAL = """
 import sys
 from pathlib import Path
-from pipeline.batch import run_trials
-from pipeline.manifest import trials_from_videos
+import pipeline
 clips, out = Path(sys.argv[1]), Path(sys.argv[2])
-trials = trials_from_videos([clips / "t1.mp4", clips / "t2.mp4"], fps=1000.0)
-run_trials(trials, out / "serial", jobs=1)
-print(*(o.status for o in run_trials(trials, out / "parallel", jobs=2)))
+pipeline.analyse_video(clips / "t1.mp4", fps=1000.0)
+trials = pipeline.trials_from_videos([clips / "t1.mp4", clips / "t2.mp4"], fps=1000.0)
+print(*(o.status for o in pipeline.run_batch(trials, out, jobs=2).outcomes))
 """
 
 
 def test_a_parallel_batch_after_analyses_in_the_same_process_finishes(clips, tmp_path):
-    """A Python session that analysed trials itself (its decoder's colour conversion run)
-    and then starts a batch of two jobs: the workers forked from it finish (they once waited
+    """A Python session that analysed a trial itself (its decoder's colour conversion run)
+    and then runs a batch of two jobs: the workers forked from it finish (they once waited
     forever on the colour converter's threads, which a fork does not copy)."""
     try:
         done = subprocess.run([sys.executable, "-c", PARALLEL_AFTER_SERIAL, str(clips),
