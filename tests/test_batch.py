@@ -199,15 +199,15 @@ import sys
 from pathlib import Path
 import pipeline
 clips, out = Path(sys.argv[1]), Path(sys.argv[2])
-pipeline.analyse_video(clips / "t1.mp4", fps=1000.0)
 trials = pipeline.trials_from_videos([clips / "t1.mp4", clips / "t2.mp4"], fps=1000.0)
-print(*(o.status for o in pipeline.run_batch(trials, out, jobs=2).outcomes))
+pipeline.run_batch(trials, out / "serial", jobs=1)
+print(*(o.status for o in pipeline.run_batch(trials, out / "parallel", jobs=2).outcomes))
 """
 
 
-def test_a_parallel_batch_after_analyses_in_the_same_process_finishes(clips, tmp_path):
-    """A Python session that analysed a trial itself (its decoder's colour conversion run)
-    and then runs a batch of two jobs: the workers forked from it finish (they once waited
+def test_a_parallel_batch_after_a_serial_one_in_the_same_session_finishes(clips, tmp_path):
+    """A Python session that ran a batch of one job (its trials analysed in the session
+    itself, the decoder's colour conversion run there) and then one of two jobs: the workers forked from it finish (they once waited
     forever on the colour converter's threads, which a fork does not copy)."""
     try:
         done = subprocess.run([sys.executable, "-c", PARALLEL_AFTER_SERIAL, str(clips),
