@@ -207,8 +207,9 @@ print(*(o.status for o in pipeline.run_batch(trials, out / "parallel", jobs=2).o
 
 def test_a_parallel_batch_after_a_serial_one_in_the_same_session_finishes(clips, tmp_path):
     """A Python session that ran a batch of one job (its trials analysed in the session
-    itself, the decoder's colour conversion run there) and then one of two jobs: the workers forked from it finish (they once waited
-    forever on the colour converter's threads, which a fork does not copy)."""
+    itself, the decoder's colour conversion run there) and then one of two jobs: the
+    workers forked from it finish (they once waited forever on the colour converter's
+    threads, which a fork does not copy)."""
     try:
         done = subprocess.run([sys.executable, "-c", PARALLEL_AFTER_SERIAL, str(clips),
                                str(tmp_path)], capture_output=True, text=True, timeout=240)
