@@ -33,12 +33,11 @@ from scipy import ndimage, optimize
 from _record import record
 
 from pipeline.frames.video import open_video
-from pipeline.synthetic.scenes import SceneCase, evaluate, scene_matrix
+from pipeline.synthetic.scenes import FLIGHT_FRAMES_JUDGED, SceneCase, evaluate, scene_matrix
 from pipeline.tracking import Tracking
 
 STRESSED = ("colour, hue only", "tiny markers, high CRF")
 MARGIN_PX = 3.0           # the window's reach beyond the marker's radius
-JUDGED_FLIGHT_FRAMES = 10  # moving frames judged: the stance and the flight's first frames
 
 
 def tracked_projection(path: Path):
@@ -49,19 +48,19 @@ def tracked_projection(path: Path):
 
 
 def grey_frames(path: Path, projection):
-    """Each frame of ``path`` as float ``H×W×1``, made grey by ``projection`` (the tracker's)."""
+    """Each frame of ``path`` as float, made grey by ``projection`` (the tracker's)."""
     with open_video(path) as source:
         if source.has_colour:
             source.projection = projection
         for _, frame in source.frames():
-            yield np.asarray(frame, np.float64)[:, :, None]
+            yield np.asarray(frame, np.float64)
 
 
 def registration_shift(lossy: np.ndarray, lossless: np.ndarray, x: float, y: float,
                        radius: float) -> float:
     """How far (px) the lossy frame's image of the marker at ``(x, y)`` lies from the lossless
-    frame's (``H×W×C`` both): the shift of the lossless window that, with a gain and an
-    offset per channel, best fits the lossy one (least squares)."""
+    frame's (grey both): the shift of the lossless window that, with a gain and an offset,
+    best fits the lossy one (least squares)."""
     half = int(math.ceil(radius + MARGIN_PX))
     ix, iy = int(round(x)), int(round(y))
     pad = half + 3
@@ -72,15 +71,13 @@ def registration_shift(lossy: np.ndarray, lossless: np.ndarray, x: float, y: flo
     target = lossy[iy - half:iy + half + 1, ix - half:ix + half + 1]
     inner = slice(pad - half, pad + half + 1)
 
+    want = target.ravel()
+
     def residual(shift):
-        out = []
-        for c in range(big.shape[2]):
-            moved = ndimage.shift(big[:, :, c], (shift[1], shift[0]), order=3,
-                                  mode="nearest")[inner, inner].ravel()
-            design = np.stack([moved, np.ones_like(moved)], axis=1)
-            coef = np.linalg.lstsq(design, target[:, :, c].ravel(), rcond=None)[0]
-            out.append(design @ coef - target[:, :, c].ravel())
-        return np.concatenate(out)
+        moved = ndimage.shift(big, (shift[1], shift[0]), order=3,
+                              mode="nearest")[inner, inner].ravel()
+        design = np.stack([moved, np.ones_like(moved)], axis=1)
+        return design @ np.linalg.lstsq(design, want, rcond=None)[0] - want
 
     fit = optimize.least_squares(residual, np.zeros(2), diff_step=1e-3, x_scale=0.1)
     return float(math.hypot(*fit.x))
@@ -92,7 +89,7 @@ def codec_shifts(case: SceneCase, lossy: Path, lossless: Path, folder: Path):
     rows = pd.read_csv(folder / f"{case.name}.truth.csv")
     phase = rows["phase"].to_numpy()
     moving = phase == "acceleration"
-    moving[np.flatnonzero(phase == "flight")[:JUDGED_FLIGHT_FRAMES]] = True
+    moving[np.flatnonzero(phase == "flight")[:FLIGHT_FRAMES_JUDGED]] = True
     radius = 0.5 * case.scene.marker_diameter_px
     projection = tracked_projection(lossy)
     still, moved = [], []
